@@ -1,0 +1,2 @@
+"""CLI commands: models."""
+from narrow_road.cli import app  # noqa: F401

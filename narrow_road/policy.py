@@ -1,0 +1,94 @@
+"""The one policy interface: a batched ``act`` over many games at once.
+
+Rules, tables, solved MDPs, scripted human-like players and neural networks all implement
+:class:`Policy`.  A policy plays one *side* (``AGENT`` or ``HUMAN``, see :mod:`narrow_road.grid.rules`)
+chosen at :meth:`Policy.reset`; it sees an :class:`Observation` of every game in the batch in
+absolute board cells (``me``/``other`` name the cells from its own side) and returns one action
+code per game.  Actions of finished games are ignored by the rules.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from narrow_road.grid.rules import AGENT, HUMAN, NONE, GameState, GridConfig
+
+
+@dataclass
+class Observation:
+    """What a player sees of B games: its own and the other's cell and previous cell, the step."""
+
+    cfg: GridConfig
+    side: int
+    me: np.ndarray
+    other: np.ndarray
+    me_prev: np.ndarray
+    other_prev: np.ndarray
+    t: np.ndarray
+    active: np.ndarray
+
+    @property
+    def agent(self):
+        return self.me if self.side == AGENT else self.other
+
+    @property
+    def human(self):
+        return self.other if self.side == AGENT else self.me
+
+    @property
+    def agent_prev(self):
+        return self.me_prev if self.side == AGENT else self.other_prev
+
+    @property
+    def human_prev(self):
+        return self.other_prev if self.side == AGENT else self.me_prev
+
+    @property
+    def legal(self) -> np.ndarray:
+        """(B, 4) legal-action mask of this side."""
+        return self.cfg.legal[self.side, self.me]
+
+    def gap(self) -> np.ndarray:
+        """Columns between the two players along my direction of travel (negative once passed)."""
+        cm, co = self.cfg.col[self.me], self.cfg.col[self.other]
+        return (co - cm) if self.side == HUMAN else (cm - co)
+
+
+def observe(cfg: GridConfig, s: GameState, side: int) -> Observation:
+    if side == AGENT:
+        return Observation(cfg, AGENT, s.agent, s.human, s.agent_prev, s.human_prev, s.t, ~s.done)
+    return Observation(cfg, HUMAN, s.human, s.agent, s.human_prev, s.agent_prev, s.t, ~s.done)
+
+
+class Policy:
+    """Base class.  Subclasses override :meth:`act` (and :meth:`reset` when they keep per-episode
+    state or draw per-participant parameters).  Every random draw uses the ``rng`` passed in."""
+
+    name: str = "policy"
+
+    def reset(self, cfg: GridConfig, side: int, batch: int, rng: np.random.Generator) -> None:
+        self.cfg, self.side, self.batch = cfg, side, batch
+
+    def act(self, obs: Observation, rng: np.random.Generator) -> np.ndarray:  # pragma: no cover
+        raise NotImplementedError
+
+    def action_values(self, obs: Observation) -> np.ndarray | None:
+        """(B, 4) values of each action where the policy has them (solved MDPs), else None."""
+        return None
+
+    def __repr__(self):
+        return f"<{type(self).__name__} {self.name}>"
+
+
+def sample_legal(legal: np.ndarray, probs: np.ndarray | None, rng: np.random.Generator) -> np.ndarray:
+    """Draw one action per row from ``probs`` (B, 4) restricted to ``legal`` (B, 4); uniform if None."""
+    p = legal.astype(float) if probs is None else np.where(legal, probs, 0.0)
+    p = p / p.sum(axis=1, keepdims=True)
+    u = rng.random(len(p))[:, None]
+    idx = (np.cumsum(p, axis=1) < u).sum(axis=1)
+    last_legal = 3 - np.argmax(legal[:, ::-1], axis=1)  # guards against rounding past the end
+    return np.minimum(idx, last_legal)
+
+
+__all__ = ["Observation", "observe", "Policy", "sample_legal", "NONE"]
