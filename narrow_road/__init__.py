@@ -1,1 +1,33 @@
-"""narrow-road."""
+"""narrow-road: a toolkit for the single track road problem.
+
+The grid game (:mod:`narrow_road.grid`), the study's data (:mod:`narrow_road.data`), human models
+(:mod:`narrow_road.models`), beta-weighted planning (:mod:`narrow_road.planning`), the paper's agents
+and SARL (:mod:`narrow_road.agents`), experiments (:mod:`narrow_road.experiments`), a highway-env
+scenario (:mod:`narrow_road.scenario`), rerun recordings (:mod:`narrow_road.recording`) and RL
+environments and baselines (:mod:`narrow_road.rl`).
+
+Importing the package registers the gymnasium ids (gymnasium 1.4 loads no entry-point plugins):
+``gym.make("narrow_road/GridRoad-v0")`` or ``gym.make("narrow_road:GridRoad-v0")``.
+"""
+from __future__ import annotations
+
+__version__ = "0.1.0"
+
+_ENVS = {
+    "GridRoad-v0": ("narrow_road.rl.grid_env:GridRoadEnv", {}),
+    "NarrowRoad-v0": ("narrow_road.scenario.env:NarrowRoadEnv", {}),
+}
+
+
+def _register_envs() -> None:
+    try:
+        import gymnasium as gym
+    except ImportError:  # pragma: no cover
+        return
+    for env_id, (entry, kwargs) in _ENVS.items():
+        for full in (f"narrow_road/{env_id}", env_id):
+            if full not in gym.registry:
+                gym.register(id=full, entry_point=entry, kwargs=dict(kwargs))
+
+
+_register_envs()

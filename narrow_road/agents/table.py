@@ -1,0 +1,1 @@
+"""Study policy tables as agents (placeholder until written)."""

@@ -1,0 +1,27 @@
+"""Shared fixtures: where the study export lives (read from ../shared, never copied here)."""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def study_export_path() -> Path | None:
+    env = os.environ.get("NARROW_ROAD_STUDY_EXPORT")
+    candidates = [Path(env)] if env else []
+    candidates.append(ROOT.parent / "shared" / "data" / "seed-study" / "road-game-export.json")
+    for p in candidates:
+        if p.is_file():
+            return p
+    return None
+
+
+@pytest.fixture(scope="session")
+def study_export() -> Path:
+    p = study_export_path()
+    if p is None:
+        pytest.skip("study export not found (set NARROW_ROAD_STUDY_EXPORT)")
+    return p
