@@ -73,6 +73,11 @@ class Policy:
     def act(self, obs: Observation, rng: np.random.Generator) -> np.ndarray:  # pragma: no cover
         raise NotImplementedError
 
+    def action_probs(self, obs: Observation) -> np.ndarray | None:
+        """(B, 4) probability of each action, for stochastic policies that can say it (used by exact
+        policy evaluation and likelihoods).  None means: deterministic, ask :meth:`act`."""
+        return None
+
     def action_values(self, obs: Observation) -> np.ndarray | None:
         """(B, 4) values of each action where the policy has them (solved MDPs), else None."""
         return None
