@@ -1,0 +1,292 @@
+"""The grid game as a single-agent gymnasium environment (``narrow_road/GridRoad-v0``): the agent's side.
+
+The human is a batched :class:`narrow_road.policy.Policy` (a population draws a participant at every
+reset); the rules are :mod:`narrow_road.grid.rules`.  For speed, the env tabulates one call of
+:func:`narrow_road.grid.rules.advance` over every (cell, cell, parked, action, action, last step)
+combination at construction and then steps by table lookup, so a step costs a few list reads plus
+the human's decision; ``tests/test_rl_grid_env.py`` checks the table against ``advance`` itself.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from narrow_road.grid import rules
+from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, NONE, STAY, GridConfig
+from narrow_road.grid.states import n_states, state_index
+from narrow_road.policy import Observation, Policy, sample_legal
+
+DEFAULT_HUMANS = "mixed"
+OBS_TYPES = ("cells", "index")
+
+
+class GridEnvConfigError(ValueError):
+    """A bad GridRoadEnv configuration; the message names the field and the valid values."""
+
+
+def check_beta(beta) -> float:
+    try:
+        b = float(beta)
+    except (TypeError, ValueError):
+        raise GridEnvConfigError(f"beta must be a number in [0, 1], got {beta!r}") from None
+    if not 0.0 <= b <= 1.0 or not np.isfinite(b):
+        raise GridEnvConfigError(
+            f"beta must be in [0, 1] (1 = selfish, 0.5 = social, 0 = the human's score only), got {beta!r}")
+    return b
+
+
+class UniformRandomHuman(Policy):
+    """A human that picks a legal action uniformly at random each step (the local fallback
+    population while no population named ``mixed`` is registered)."""
+
+    name = "uniform-random(local)"
+
+    def act(self, obs: Observation, rng: np.random.Generator) -> np.ndarray:
+        return sample_legal(obs.legal, None, rng)
+
+    def action_probs(self, obs: Observation) -> np.ndarray:
+        legal = obs.legal.astype(float)
+        return legal / legal.sum(axis=1, keepdims=True)
+
+
+def resolve_humans(humans, cfg: GridConfig) -> tuple[Policy, str]:
+    """A humans SPEC (or a Policy, or None for the default) -> (Policy, description)."""
+    if isinstance(humans, Policy):
+        return humans, getattr(humans, "name", type(humans).__name__)
+    from narrow_road.registry import SpecError, human_names, make_humans
+    if humans is None:
+        if DEFAULT_HUMANS in human_names():
+            return make_humans(DEFAULT_HUMANS, cfg), DEFAULT_HUMANS
+        return UniformRandomHuman(), UniformRandomHuman.name
+    if not isinstance(humans, str):
+        raise GridEnvConfigError(f"humans must be a humans SPEC string or a Policy, got {type(humans).__name__}")
+    if humans in ("uniform-random(local)", "local-uniform"):
+        return UniformRandomHuman(), UniformRandomHuman.name
+    try:
+        return make_humans(humans, cfg), humans
+    except SpecError:
+        raise
+    except Exception as e:  # a provider failed to build it: say which SPEC
+        raise GridEnvConfigError(f"humans SPEC {humans!r} could not be built: {e}") from e
+
+
+@dataclass(frozen=True)
+class StepTable:
+    """Tabulated :func:`rules.advance` for one config.  Index ``key(a, h, home, aa, ha, last)``."""
+
+    a_to: list
+    h_to: list
+    d_agent: list
+    d_human: list
+    outcome: list
+    home: list
+    illegal: list
+    n_cells: int
+
+    def key(self, a, h, home, aa, ha, last):
+        c = self.n_cells
+        return (((((a * c + h) * 2 + home) * N_ACTIONS + aa) * N_ACTIONS + ha) * 2 + last)
+
+
+@lru_cache(maxsize=32)
+def step_table(cfg: GridConfig) -> StepTable:
+    c = cfg.n_cells
+    grid = np.indices((c, c, 2, N_ACTIONS, N_ACTIONS, 2)).reshape(6, -1)
+    a, h, home, aa, ha, last = grid
+    B = a.size
+    s = rules.initial_state(cfg, B)
+    s.agent, s.human = a.copy(), h.copy()
+    s.agent_home = home.astype(bool)
+    s.t = np.where(last == 1, cfg.max_steps - 1, 0).astype(np.int64)
+    # cells that do not exist never occur; park them on an existing cell so advance is happy
+    exists = cfg.exists
+    s.agent = np.where(exists[s.agent], s.agent, 0)
+    s.human = np.where(exists[s.human], s.human, 0)
+    out = rules.advance(cfg, s, aa, ha, illegal="stay")
+    illegal_agent = ~cfg.legal[AGENT, s.agent, aa] & ~s.agent_home
+    return StepTable(
+        a_to=out.agent.tolist(), h_to=out.human.tolist(),
+        d_agent=(out.agent_score - s.agent_score).tolist(),
+        d_human=(out.human_score - s.human_score).tolist(),
+        outcome=out.outcome.tolist(), home=out.agent_home.tolist(),
+        illegal=illegal_agent.tolist(), n_cells=c)
+
+
+class GridRoadEnv(gym.Env):
+    """The single track road grid game from the agent's (blue's) side.
+
+    ## Description
+    A 2 x n grid: the road (row ``a``, cells 0..n-1) and pull-over cells (row ``b``, cells n..2n-1,
+    only in bay columns).  The agent starts at ``a<n>`` and drives left to ``a1``; the human starts at
+    ``a1`` and drives right to ``a<n>``.  Both move at once; ending in one cell or swapping head-on on
+    the road is a collision.  A human is drawn from the ``humans`` population at every reset.
+    Rules and scores: :mod:`narrow_road.grid.rules` (the study's web game).
+
+    ## Action Space
+    ``Discrete(4)``, side-relative: 0 advance (left), 1 stay, 2 down (into a bay), 3 up (back to the road).
+    An action illegal in the current cell is executed as stay and flagged ``info["illegal"] = True``;
+    ``info["action_mask"]`` and :meth:`action_masks` give the legal actions (MaskablePPO uses them).
+
+    ## Observation Space
+    ``obs_type="cells"`` (default): ``MultiDiscrete([2n, 2n, 2n+1, 2n+1])`` =
+    (agent cell, human cell, agent previous cell + 1, human previous cell + 1); a previous cell of 0
+    means "no previous cell" (before the first move).  ``obs_type="index"``: ``Discrete(N)``, the dense
+    velocity-state index of :func:`narrow_road.grid.states.state_index` (for tabular methods).
+
+    ## Rewards
+    The per-step change of ``beta * agent_score + (1 - beta) * human_score`` in the game's units
+    (step -1, arrival +30, collision -100 each).  ``beta=1`` (default) is the agent's own score.
+    The episode return equals the weighted final game score.
+
+    ## Episode End
+    Terminated on a collision, or when the game is over: the human has arrived, or the agent has arrived
+    (the agent is then parked and the rest of the human's drive is played out within that step, so its
+    reward includes the human's remaining score when ``beta < 1``).  Truncated at ``max_steps`` (timeout).
+
+    ## Info
+    ``action_mask`` (4,) int8, ``illegal`` (the action just taken was illegal), ``outcome``
+    (running | arrived | collision | timeout), ``agent_score``, ``human_score``, ``t``, ``humans``.
+
+    ## Arguments
+    ``n=6, bays=None`` (study columns with a bay, None = all), ``max_steps=50``, ``humans=None`` (a humans
+    SPEC such as ``"mixed"`` or ``"model:PATH"``, or a Policy; None = ``"mixed"`` when registered, else a
+    local uniform-random human), ``beta=1.0``, ``obs_type="cells"``, ``cfg`` (a GridConfig overriding n,
+    bays and max_steps), ``render_mode`` None | ``"ansi"`` | ``"rgb_array"``.
+    """
+
+    metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 4}
+
+    def __init__(self, n: int = 6, bays=None, max_steps: int = 50, humans=None, beta: float = 1.0,
+                 obs_type: str = "cells", cfg: GridConfig | None = None, render_mode: str | None = None):
+        self.cfg = cfg if cfg is not None else GridConfig(
+            n=n, bays=tuple(bays) if bays is not None else None, max_steps=max_steps)
+        self.beta = check_beta(beta)
+        if obs_type not in OBS_TYPES:
+            raise GridEnvConfigError(f"obs_type must be one of {', '.join(OBS_TYPES)}, got {obs_type!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise GridEnvConfigError(
+                f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        self.obs_type, self.render_mode = obs_type, render_mode
+        self.human_policy, self.humans_spec = resolve_humans(humans, self.cfg)
+        self._table = step_table(self.cfg)
+        c = self.cfg.n_cells
+        self.action_space = spaces.Discrete(N_ACTIONS)
+        if obs_type == "cells":
+            self.observation_space = spaces.MultiDiscrete([c, c, c + 1, c + 1])
+        else:
+            self.observation_space = spaces.Discrete(n_states(self.cfg, velocity=True))
+        self._legal = [self.cfg.legal[AGENT, x].astype(np.int8) for x in range(c)]
+        self._parked_mask = np.array([0, 1, 0, 0], dtype=np.int8)
+        self._uniform = isinstance(self.human_policy, UniformRandomHuman)
+        self._human_legal = [self.cfg.legal_actions(HUMAN, x) for x in range(c)]
+        self._reset_state()
+
+    # --- state ------------------------------------------------------------------------------
+    def _reset_state(self):
+        self.agent, self.human = self.cfg.start
+        self.agent_prev = self.human_prev = NONE
+        self.t, self.home, self.outcome = 0, False, rules.RUNNING
+        self.agent_score = self.human_score = 0.0
+        self._ones = np.ones(1, bool)
+
+    def _obs(self):
+        if self.obs_type == "cells":
+            return np.array([self.agent, self.human, self.agent_prev + 1, self.human_prev + 1], dtype=np.int64)
+        return int(state_index(self.cfg, self.agent, self.human, self.agent_prev, self.human_prev, velocity=True))
+
+    def action_masks(self) -> np.ndarray:
+        """(4,) bool: the agent's legal actions now (only stay once parked or after the game)."""
+        return self._mask().astype(bool)  # a new array
+
+    def _mask(self):
+        if self.home or self.outcome != rules.RUNNING:
+            return self._parked_mask
+        return self._legal[self.agent]
+
+    def _info(self, illegal=False):
+        return {"action_mask": self._mask().copy(), "illegal": illegal, "outcome": rules.OUTCOME_NAMES[self.outcome],
+                "agent_score": self.agent_score, "human_score": self.human_score, "t": self.t,
+                "humans": self.humans_spec}
+
+    def _human_action(self) -> int:
+        if self._uniform:
+            legal = self._human_legal[self.human]
+            return legal[int(self.np_random.random() * len(legal))]
+        obs = Observation(self.cfg, HUMAN, np.array([self.human]), np.array([self.agent]),
+                          np.array([self.human_prev]), np.array([self.agent_prev]),
+                          np.array([self.t]), self._ones)
+        return int(self.human_policy.act(obs, self.np_random)[0])
+
+    # --- gymnasium API ----------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self._reset_state()
+        self.human_policy.reset(self.cfg, HUMAN, 1, self.np_random)
+        return self._obs(), self._info()
+
+    def _advance(self, aa: int) -> tuple[float, bool]:
+        tb = self._table
+        last = 1 if self.t + 1 >= self.cfg.max_steps else 0
+        k = tb.key(self.agent, self.human, int(self.home), aa, self._human_action(), last)
+        self.agent_prev, self.human_prev = self.agent, self.human
+        self.agent, self.human = tb.a_to[k], tb.h_to[k]
+        self.t += 1
+        da, dh = tb.d_agent[k], tb.d_human[k]
+        self.agent_score += da
+        self.human_score += dh
+        self.outcome, self.home = tb.outcome[k], tb.home[k]
+        return self.beta * da + (1.0 - self.beta) * dh, tb.illegal[k]
+
+    def step(self, action):
+        if self.outcome != rules.RUNNING:
+            raise RuntimeError("GridRoadEnv.step called after the episode ended; call reset()")
+        aa = int(action)
+        if not 0 <= aa < N_ACTIONS:
+            raise ValueError(f"action must be in 0..3 (advance, stay, down, up), got {action!r}")
+        reward, illegal = self._advance(aa)
+        while self.home and self.outcome == rules.RUNNING:  # parked: play out the human's drive
+            r, _ = self._advance(STAY)
+            reward += r
+        terminated = self.outcome in (rules.ARRIVED, rules.COLLISION)
+        truncated = self.outcome == rules.TIMEOUT
+        return self._obs(), float(reward), terminated, truncated, self._info(illegal)
+
+    def render(self):
+        if self.render_mode == "rgb_array":
+            return self._rgb()
+        if self.render_mode != "ansi":
+            return None
+        n = self.cfg.n
+        rows = []
+        for row in (0, 1):
+            line = []
+            for col in range(n):
+                c = row * n + col
+                ch = "A" if c == self.agent else "H" if c == self.human else ("." if self.cfg.exists[c] else "#")
+                if c == self.agent and c == self.human:
+                    ch = "X"
+                line.append(ch)
+            rows.append(" ".join(line))
+        return "\n".join(rows) + f"\nt={self.t} agent={self.agent_score:g} human={self.human_score:g}\n"
+
+    def _rgb(self, px: int = 32) -> np.ndarray:
+        """(2*px, n*px, 3) uint8: road grey, bays light grey, no cell black, agent blue, human red."""
+        n = self.cfg.n
+        img = np.zeros((2 * px, n * px, 3), dtype=np.uint8)
+        for c in range(self.cfg.n_cells):
+            r, col = divmod(c, n)
+            color = (0, 0, 0) if not self.cfg.exists[c] else (110, 110, 110) if r == 0 else (170, 170, 170)
+            if c == self.human:
+                color = (220, 40, 40)
+            if c == self.agent:
+                color = (40, 80, 220) if c != self.human else (255, 200, 0)
+            img[r * px + 1:(r + 1) * px - 1, col * px + 1:(col + 1) * px - 1] = color
+        return img
+
+
+__all__ = ["GridRoadEnv", "GridEnvConfigError", "UniformRandomHuman", "resolve_humans", "check_beta",
+           "step_table", "DEFAULT_HUMANS"]
