@@ -1,0 +1,160 @@
+"""The two-player grid game as a PettingZoo ``ParallelEnv``: both the agent and the human are learnable.
+
+Agents ``"agent"`` (blue, drives left) and ``"human"`` (red, drives right) act at once every step under
+:mod:`narrow_road.grid.rules` (through the same tabulated ``advance`` as :class:`GridRoadEnv`).
+
+* Observation of each side, side-relative: ``MultiDiscrete([2n, 2n, 2n+1, 2n+1])`` = (my cell, the other's
+  cell, my previous cell + 1, the other's previous cell + 1); previous 0 = none yet.
+* Action: ``Discrete(4)`` side-relative (advance, stay, down, up); an illegal one is executed as stay
+  and flagged in ``infos[side]["illegal"]``; ``infos[side]["action_mask"]`` holds the legal actions
+  (also :meth:`action_mask`).
+* Reward: per-step change of ``beta_side * own score + (1 - beta_side) * other's score``
+  (``agent_beta`` and ``human_beta``, both 1 = selfish by default).
+* An agent that arrives first is parked (terminated) and leaves ``agents``; the human plays on alone.
+  A collision or the human's arrival terminates both; the step cap truncates both (timeout).
+
+The continuous scenario is not offered as a ParallelEnv: see :data:`CONTINUOUS_NOTE`.
+"""
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from narrow_road.grid import rules
+from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, NONE, STAY, GridConfig
+from narrow_road.rl.grid_env import check_beta, step_table
+
+SIDE_NAMES = ("agent", "human")
+
+CONTINUOUS_NOTE = """\
+A two-learner version of the continuous scenario (NarrowRoad-v0) is not implemented.  highway-env's
+multi-agent support is config-level: ``controlled_vehicles: 2`` with ``action: {"type": "MultiAgentAction",
+"action_config": {...}}`` and ``observation: {"type": "MultiAgentObservation", ...}`` makes ``step`` take a
+tuple of actions and return a tuple of observations, but the reward, termination and truncation stay
+single scalars computed for the first vehicle.  What it takes: (1) the scenario env creating the oncoming
+car as a second *controlled* vehicle (instead of a scripted driver) on its own route; (2) per-vehicle
+rewards, terminations (arrival, collision) and the decision-epoch logic of the abstraction for each car
+(the two cars reach decision points at different times, so a ParallelEnv would either step on a common
+clock with 'stay' for a car between epochs or become an AEC env); (3) a thin ParallelEnv adapter mapping
+the tuples to {"agent", "human"} dicts.  (1)-(2) live in narrow_road/scenario (the SCENARIO team's env);
+(3) is ~80 lines here once they exist."""
+
+
+class GridRoadParallelEnv(ParallelEnv):
+    """Two-player grid game; see the module docstring for spaces, rewards and episode ends."""
+
+    metadata = {"name": "narrow_road_grid_v0", "render_modes": ["ansi"], "is_parallelizable": True}
+
+    def __init__(self, n: int = 6, bays=None, max_steps: int = 50, agent_beta: float = 1.0,
+                 human_beta: float = 1.0, cfg: GridConfig | None = None, render_mode: str | None = None):
+        self.cfg = cfg if cfg is not None else GridConfig(
+            n=n, bays=tuple(bays) if bays is not None else None, max_steps=max_steps)
+        self.betas = (check_beta(agent_beta), check_beta(human_beta))
+        self.render_mode = render_mode
+        self.possible_agents = list(SIDE_NAMES)
+        self.agents: list[str] = []
+        self._table = step_table(self.cfg)
+        c = self.cfg.n_cells
+        self._spaces = {a: (spaces.MultiDiscrete([c, c, c + 1, c + 1]), spaces.Discrete(N_ACTIONS))
+                        for a in self.possible_agents}
+        self._stay_only = np.array([0, 1, 0, 0], dtype=np.int8)
+        self._reset_state()
+
+    @functools.lru_cache(maxsize=None)
+    def observation_space(self, agent):
+        return self._spaces[agent][0]
+
+    @functools.lru_cache(maxsize=None)
+    def action_space(self, agent):
+        return self._spaces[agent][1]
+
+    def _reset_state(self):
+        self.cells = list(self.cfg.start)          # [agent, human]
+        self.prev = [NONE, NONE]
+        self.scores = [0.0, 0.0]
+        self.t, self.home, self.outcome = 0, False, rules.RUNNING
+
+    def action_mask(self, agent: str) -> np.ndarray:
+        side = SIDE_NAMES.index(agent)
+        if self.outcome != rules.RUNNING or (side == AGENT and self.home):
+            return self._stay_only.copy()
+        return self.cfg.legal[side, self.cells[side]].astype(np.int8)
+
+    def _obs(self, side):
+        o = 1 - side
+        return np.array([self.cells[side], self.cells[o], self.prev[side] + 1, self.prev[o] + 1], dtype=np.int64)
+
+    def _info(self, side, illegal=False):
+        return {"action_mask": self.action_mask(SIDE_NAMES[side]), "illegal": illegal,
+                "outcome": rules.OUTCOME_NAMES[self.outcome], "score": self.scores[side], "t": self.t}
+
+    def reset(self, seed=None, options=None):
+        if seed is not None:
+            for i, a in enumerate(self.possible_agents):
+                self.action_space(a).seed(seed + i)
+        self._reset_state()
+        self.agents = list(self.possible_agents)
+        return ({a: self._obs(i) for i, a in enumerate(SIDE_NAMES)},
+                {a: self._info(i) for i, a in enumerate(SIDE_NAMES)})
+
+    def step(self, actions):
+        if not self.agents:
+            raise RuntimeError("GridRoadParallelEnv.step called after the episode ended; call reset()")
+        acts = []
+        for side, name in enumerate(SIDE_NAMES):
+            a = actions.get(name, STAY) if name in self.agents else STAY
+            a = int(a)
+            if not 0 <= a < N_ACTIONS:
+                raise ValueError(f"{name} action must be in 0..3 (advance, stay, down, up), got {a!r}")
+            acts.append(a)
+        live = list(self.agents)
+        illegal = [bool(not self.cfg.legal[s, self.cells[s], acts[s]]) and not (s == AGENT and self.home)
+                   for s in (AGENT, HUMAN)]
+        tb = self._table
+        last = 1 if self.t + 1 >= self.cfg.max_steps else 0
+        k = tb.key(self.cells[AGENT], self.cells[HUMAN], int(self.home), acts[AGENT], acts[HUMAN], last)
+        self.prev = list(self.cells)
+        self.cells = [tb.a_to[k], tb.h_to[k]]
+        self.t += 1
+        d = (tb.d_agent[k], tb.d_human[k])
+        self.scores = [self.scores[0] + d[0], self.scores[1] + d[1]]
+        self.outcome, was_home, self.home = tb.outcome[k], self.home, tb.home[k]
+        rewards, terms, truncs, obs, infos = {}, {}, {}, {}, {}
+        over = self.outcome in (rules.ARRIVED, rules.COLLISION)
+        timeout = self.outcome == rules.TIMEOUT
+        for side, name in enumerate(SIDE_NAMES):
+            if name not in live:
+                continue
+            b = self.betas[side]
+            rewards[name] = float(b * d[side] + (1 - b) * d[1 - side])
+            terms[name] = bool(over or (side == AGENT and self.home and not was_home))
+            truncs[name] = bool(timeout)
+            obs[name] = self._obs(side)
+            infos[name] = self._info(side, illegal[side])
+        self.agents = [a for a in live if not (terms[a] or truncs[a])]
+        return obs, rewards, terms, truncs, infos
+
+    def render(self):
+        if self.render_mode != "ansi":
+            return None
+        n = self.cfg.n
+        rows = []
+        for row in (0, 1):
+            rows.append(" ".join(
+                "A" if c == self.cells[AGENT] else "H" if c == self.cells[HUMAN]
+                else ("." if self.cfg.exists[c] else "#") for c in range(row * n, (row + 1) * n)))
+        return "\n".join(rows) + "\n"
+
+    def close(self):
+        pass
+
+
+def parallel_env(**kwargs) -> GridRoadParallelEnv:
+    """PettingZoo-style constructor."""
+    return GridRoadParallelEnv(**kwargs)
+
+
+__all__ = ["GridRoadParallelEnv", "parallel_env", "SIDE_NAMES", "CONTINUOUS_NOTE"]
