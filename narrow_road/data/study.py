@@ -1,0 +1,280 @@
+"""Reader for the study's web-game export (a Firebase realtime-database JSON export).
+
+Layout (see ``../shared/data/seed-study/README.md``): ``all-games`` maps a game id to an entry with
+``behavior``, ``log`` (a Firebase array: element 0 is ``null``, then
+``{"red": "from: a3, action: right", "blue": "from: a5, action: left"}`` per move, positions before
+the move), ``redScore`` (human) / ``blueScore`` (agent), ``steps``, ``win`` and survey answers; every
+other top-level key holding a ``{key: label}`` object is an agent's policy table
+(``"<blue> <red>,<prev blue> <prev red>" -> blue's action``).
+
+:func:`read_export` validates every game entry and keeps the good ones as
+:class:`~narrow_road.data.records.GameRecord`; every other entry is reported as a
+:class:`~narrow_road.data.records.Skipped` with its id and reason ("no log", "no score",
+"unparseable move", a position that does not follow, an illegal action, ...).  It never raises on a
+bad entry; only a file that is not an export at all raises :class:`ExportError`.
+
+Unscored games: sessions abandoned after some moves have a (partial) log but no score.  By default
+(``unscored="keep"``) they are kept as records with ``agent_score = human_score = None`` and
+``outcome = None`` (``extra["partial"] = True``), so a human model can use their moves when asked,
+and they are also listed in :attr:`StudyExport.unscored`; everything that uses scores
+(:meth:`Dataset.scored`, replay conformance, model fitting) ignores them.  With ``unscored="skip"``
+they become Skipped entries with the reason "no score".  Their logs are validated like any other.
+
+Outcome: a scored record's ``outcome`` is the one the web game logged, read from the human's score
+(see :func:`logged_outcome`; the ``win`` flag is kept in ``extra`` but is true for two collisions on
+the human's destination cell); if the score says neither, the replayed outcome with
+``extra["outcome_source"] = "replay"``.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from narrow_road.data.records import Dataset, GameRecord, Skipped
+from narrow_road.data.validate import check_log
+from narrow_road.grid.rules import (
+    AGENT, HUMAN, NONE, OUTCOME_NAMES, RUNNING, GridConfig, parse_action, parse_cell,
+)
+
+ENV_VAR = "NARROW_ROAD_STUDY_EXPORT"
+DEFAULT_RELATIVE = Path("..") / "shared" / "data" / "seed-study" / "road-game-export.json"
+GAMES_KEY = "all-games"
+SURVEY_SUFFIX = "_value"
+EXTRA_FIELDS = ("drivinglicense", "win", "steps", "answer-the-quiz", "press-the-read-instructions-button")
+
+_MOVE = re.compile(r"^\s*from:\s*(\S+?)\s*,\s*action:\s*(\S+)\s*$")
+
+
+class ExportError(ValueError):
+    """The file is not a study export at all; the message names the file and what is wrong."""
+
+
+class _Bad(Exception):
+    """An entry that cannot be kept (internal: becomes a Skipped)."""
+
+
+@dataclass
+class StudyExport:
+    """A read export: the kept games, the agents' tables, and what was skipped and why."""
+
+    dataset: Dataset
+    tables: dict[str, dict[str, str]]
+    skipped: list[Skipped]
+    path: str = ""
+    unscored: list[Skipped] = field(default_factory=list)   # kept, but without a score
+    ignored_keys: list[str] = field(default_factory=list)    # top-level keys that are neither
+
+    @property
+    def games(self) -> list[GameRecord]:
+        return self.dataset.games
+
+
+def default_export_path() -> Path | None:
+    """``$NARROW_ROAD_STUDY_EXPORT``, else ``../shared/data/seed-study/road-game-export.json``
+    relative to the current folder, then relative to the repository root; None if none exists."""
+    env = os.environ.get(ENV_VAR)
+    if env:
+        p = Path(env)
+        return p if p.is_file() else None
+    repo_root = Path(__file__).resolve().parents[2]
+    for base in (Path.cwd(), repo_root):
+        p = base / DEFAULT_RELATIVE
+        if p.is_file():
+            return p.resolve()
+    return None
+
+
+# ---- one entry ----------------------------------------------------------------------------
+
+def _number(entry: dict, key: str):
+    v = entry.get(key)
+    if v is None:
+        return None
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise _Bad(f"{key} is not a finite number (got {v!r})")
+    return float(v)
+
+
+def _firebase_list(log, what: str) -> list:
+    """A Firebase array: a list whose element 0 is null, or an object keyed "1", "2", ..."""
+    if isinstance(log, dict):
+        try:
+            idx = {int(k): v for k, v in log.items()}
+        except (TypeError, ValueError):
+            raise _Bad(f"{what} is an object with non-numeric keys") from None
+        if not idx:
+            return []
+        top = max(idx)
+        missing = [i for i in range(1, top + 1) if i not in idx]
+        if missing:
+            raise _Bad(f"{what} has no move {missing[0]}")
+        return [idx[i] for i in range(1, top + 1)]
+    if not isinstance(log, list):
+        raise _Bad(f"{what} is not a list (got {type(log).__name__})")
+    moves = log[1:] if log and log[0] is None else list(log)
+    return moves
+
+
+def _parse_move(cfg: GridConfig, k: int, move) -> tuple[int, int, int, int]:
+    if not isinstance(move, dict):
+        raise _Bad(f"unparseable move {k}: expected an object with 'red' and 'blue', got {move!r}")
+    out = []
+    for colour, side in (("blue", AGENT), ("red", HUMAN)):
+        text = move.get(colour)
+        if not isinstance(text, str):
+            raise _Bad(f"unparseable move {k}: no {colour} move (got {text!r})")
+        m = _MOVE.match(text)
+        if not m:
+            raise _Bad(f"unparseable move {k}: {colour} {text!r} (expected 'from: a3, action: right')")
+        try:
+            cell = parse_cell(cfg, m.group(1))
+            if cell == NONE:
+                raise ValueError(f"cell {m.group(1)!r} is the no-position placeholder")
+            act = parse_action(side, m.group(2))
+        except ValueError as e:
+            raise _Bad(f"unparseable move {k}: {colour} {text!r}: {e}") from None
+        out += [cell, act]
+    return out[0], out[2], out[1], out[3]
+
+
+def logged_outcome(cfg: GridConfig, human_score: float, steps: int, win) -> str | None:
+    """The outcome the web game logged, read from the human's score: ``steps * step + arrival``
+    is an arrival, ``steps * step + collision`` a collision.  The ``win`` flag only says whether the
+    human reached its destination: the web game sets it true when the human drives into an agent
+    waiting on that destination (game-0150, game-0296: a collision), so it is the fallback only
+    when the score is neither.  None if neither says."""
+    base = steps * cfg.step
+    if math.isclose(human_score, base + cfg.arrival):
+        return "arrived"
+    if math.isclose(human_score, base + cfg.collision):
+        return "collision"
+    if isinstance(win, bool):
+        return "arrived" if win else "collision"
+    return None
+
+
+def parse_entry(cfg: GridConfig, game_id: str, entry, *, unscored: str = "keep") -> GameRecord:
+    """One ``all-games`` entry -> GameRecord; raises _Bad(reason) if it cannot be kept."""
+    if not isinstance(entry, dict):
+        raise _Bad(f"entry is not an object (got {type(entry).__name__})")
+    behavior = entry.get("behavior")
+    if behavior is not None and not isinstance(behavior, str):
+        raise _Bad(f"behavior is not a string (got {behavior!r})")
+    log = entry.get("log")
+    moves = [] if log is None else _firebase_list(log, "log")
+    if not moves:
+        raise _Bad("no log")
+    red, blue = _number(entry, "redScore"), _number(entry, "blueScore")
+    if red is None or blue is None:
+        if red is not None or blue is not None:
+            raise _Bad(f"no score: only {'redScore' if red is not None else 'blueScore'} is present")
+        if unscored != "keep":
+            raise _Bad("no score")
+    parsed = [_parse_move(cfg, k + 1, m) for k, m in enumerate(moves)]
+    ac, hc, aa, ha = (np.array(x, dtype=np.int64) for x in zip(*parsed))
+    state, reason = check_log(cfg, ac, hc, aa, ha)
+    if reason:
+        raise _Bad(reason)
+
+    survey, extra = {}, {}
+    for key, v in entry.items():
+        if key.endswith(SURVEY_SUFFIX):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                extra.setdefault("invalid_survey", {})[key] = v
+            else:
+                survey[key] = float(v)
+    for key in EXTRA_FIELDS:
+        if key in entry:
+            extra[key] = entry[key]
+    outcome = None
+    if red is not None:
+        outcome = logged_outcome(cfg, red, len(moves), entry.get("win"))
+        if outcome is None:
+            extra["outcome_source"] = "replay"
+            outcome = None if state.outcome[0] == RUNNING else OUTCOME_NAMES[state.outcome[0]]
+    else:
+        extra["partial"] = True
+    return GameRecord(game_id=str(game_id), behavior=behavior, agent_cells=ac, human_cells=hc,
+                      agent_actions=aa, human_actions=ha, agent_score=blue, human_score=red,
+                      outcome=outcome, n=cfg.n, bays=cfg.bays, survey=survey, extra=extra)
+
+
+# ---- the file -----------------------------------------------------------------------------
+
+def _load_json(path: Path):
+    if not path.exists():
+        raise ExportError(f"{path}: no such file")
+    if path.is_dir():
+        raise ExportError(f"{path}: is a folder, expected a study export JSON file")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as e:
+        raise ExportError(f"{path}: not a text file ({e.reason} at byte {e.start})") from None
+    except OSError as e:
+        raise ExportError(f"{path}: cannot read ({e.strerror})") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as e:
+        raise ExportError(f"{path}: not JSON ({e.msg} at line {e.lineno} column {e.colno})") from None
+
+
+def _is_table(v) -> bool:
+    return isinstance(v, dict) and bool(v) and all(isinstance(k, str) and isinstance(x, str)
+                                                   for k, x in v.items())
+
+
+def read_export(path, cfg: GridConfig | None = None, *, unscored: str = "keep") -> StudyExport:
+    """Read a study export: validated games, the agents' tables, skipped entries with reasons."""
+    if unscored not in ("keep", "skip"):
+        raise ValueError(f"unscored must be 'keep' or 'skip', got {unscored!r}")
+    cfg = cfg or GridConfig()
+    path = Path(path)
+    doc = _load_json(path)
+    if not isinstance(doc, dict):
+        raise ExportError(f"{path}: top level is a JSON {type(doc).__name__}, expected an object "
+                          f"with an '{GAMES_KEY}' key (a study export)")
+    if GAMES_KEY not in doc:
+        keys = ", ".join(list(doc)[:8]) or "none"
+        raise ExportError(f"{path}: no '{GAMES_KEY}' key, so not a study export (top-level keys: {keys})")
+    games = doc[GAMES_KEY]
+    if isinstance(games, list):        # Firebase writes an object with numeric keys as an array
+        items = [(str(i), g) for i, g in enumerate(games) if g is not None]
+    elif isinstance(games, dict):
+        items = list(games.items())
+    else:
+        raise ExportError(f"{path}: '{GAMES_KEY}' is a JSON {type(games).__name__}, expected an "
+                          "object of game entries")
+
+    records, skipped, partial = [], [], []
+    for gid, entry in items:
+        try:
+            rec = parse_entry(cfg, gid, entry, unscored=unscored)
+        except _Bad as e:
+            skipped.append(Skipped(str(gid), str(e)))
+            continue
+        records.append(rec)
+        if not rec.scored:
+            partial.append(Skipped(str(gid), f"no score: partial log of {rec.steps} moves kept "
+                                             "as an unscored record"))
+    tables, ignored = {}, []
+    for key, v in doc.items():
+        if key == GAMES_KEY:
+            continue
+        (tables.__setitem__(key, dict(v)) if _is_table(v) else ignored.append(key))
+    ds = Dataset(records, skipped, source=str(path))
+    return StudyExport(dataset=ds, tables=tables, skipped=skipped, path=str(path),
+                       unscored=partial, ignored_keys=ignored)
+
+
+def read_study_dataset(path=None, cfg: GridConfig | None = None) -> Dataset:
+    """Convenience: the Dataset of an export (default: :func:`default_export_path`)."""
+    path = path or default_export_path()
+    if path is None:
+        raise ExportError(f"no study export found (set {ENV_VAR} or put it at {DEFAULT_RELATIVE})")
+    return read_export(path, cfg).dataset
