@@ -1,0 +1,293 @@
+"""The evaluation engine: any agent against any human population for N episodes, vectorised.
+
+:func:`run_episodes` plays ``episodes`` games at once: every running game advances one step together
+through :func:`narrow_road.grid.rules.advance`, each policy acting on the whole batch.  It returns an
+:class:`EvalResult` with
+
+* ``episodes`` - per-episode arrays (scores, outcome, steps, who got through first), always;
+* ``dataset`` - the games as a :class:`narrow_road.data.records.Dataset` (positions before each move,
+  actions, scores, outcome; ``extra`` holds who got through first and the participant type when the
+  humans policy says it), when ``record=True``; ``None`` on the record-less fast path;
+* ``summary`` - :class:`Summary`: mean agent score, human score and welfare each with a 95% t-interval,
+  collision / timeout (deadlock) rates with Wilson intervals, mean steps, and who got through first.
+
+Random numbers: ``np.random.SeedSequence(seed)`` is spawned into four independent streams - the
+humans' participant draws (``reset``), the humans' per-move noise (``act``), the agent's ``reset`` and
+the agent's ``act``.  So two agents evaluated on one population with one seed meet *the same
+participants* (common random numbers), whatever the agents draw themselves.
+
+Speed: recording uses preallocated ``(max_steps, B)`` arrays.  Games that have finished are dropped
+from the batch (the batch is compacted when fewer than half of its rows still run) *if* both policies
+allow it: a policy allows it by having ``batch_independent = True`` (its action for a game depends only
+on that game's observation - e.g. tables, solved MDPs, Laplace models) or a ``compact(keep)`` method
+that keeps only the given rows of its per-episode state.  Otherwise every step acts on the full batch.
+
+"Who got through first" (``first``): ``agent`` if the agent reached its destination before the human,
+``human`` if the human arrived while the agent was still on its way, ``both`` if they arrived in the
+same step, ``none`` if neither arrived (a collision or a timeout before any arrival).
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from narrow_road.data.records import Dataset, GameRecord
+from narrow_road.experiments.stats import MeanCI, RateCI, mean_ci, wilson_ci
+from narrow_road.grid.rules import (AGENT, ARRIVED, COLLISION, HUMAN, OUTCOME_NAMES, RUNNING, TIMEOUT,
+                                    GameState, GridConfig, advance, initial_state)
+from narrow_road.policy import Policy, observe
+
+FIRST_NAMES = ("none", "agent", "human", "both")
+FIRST_NONE, FIRST_AGENT, FIRST_HUMAN, FIRST_BOTH = 0, 1, 2, 3
+
+
+class EngineError(ValueError):
+    """Bad arguments to the engine (episodes, seed, policy output); the message says which."""
+
+
+@dataclass
+class Episodes:
+    """Per-episode results, index = episode number."""
+
+    agent_score: np.ndarray      # (B,) float
+    human_score: np.ndarray      # (B,) float
+    outcome: np.ndarray          # (B,) int outcome code (rules.ARRIVED / COLLISION / TIMEOUT)
+    steps: np.ndarray            # (B,) int moves played
+    first: np.ndarray            # (B,) int FIRST_* code
+    agent_home_t: np.ndarray     # (B,) int step the agent arrived (-1: never)
+
+    @property
+    def welfare(self) -> np.ndarray:
+        return self.agent_score + self.human_score
+
+    def __len__(self):
+        return len(self.agent_score)
+
+
+@dataclass
+class Summary:
+    agent: str
+    humans: str
+    episodes: int
+    seed: int | None
+    agent_score: MeanCI
+    human_score: MeanCI
+    welfare: MeanCI
+    collision_rate: RateCI
+    timeout_rate: RateCI
+    mean_steps: float
+    first: dict[str, float]            # fraction of episodes per FIRST_NAMES
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        return d
+
+    def row(self) -> dict:
+        """Flat dict for tables / CSV."""
+        return {
+            "agent": self.agent, "humans": self.humans, "episodes": self.episodes, "seed": self.seed,
+            "agent_score": self.agent_score.mean, "agent_low": self.agent_score.low,
+            "agent_high": self.agent_score.high,
+            "human_score": self.human_score.mean, "human_low": self.human_score.low,
+            "human_high": self.human_score.high,
+            "welfare": self.welfare.mean, "welfare_low": self.welfare.low, "welfare_high": self.welfare.high,
+            "collision_rate": self.collision_rate.rate, "timeout_rate": self.timeout_rate.rate,
+            "mean_steps": self.mean_steps,
+            **{f"first_{k}": v for k, v in self.first.items()},
+        }
+
+
+@dataclass
+class EvalResult:
+    summary: Summary
+    episodes: Episodes
+    dataset: Dataset | None = None
+    meta: dict = field(default_factory=dict)
+
+
+def spawn_streams(seed: int) -> dict[str, np.random.Generator]:
+    """The four independent generator streams of one evaluation (see module doc)."""
+    if seed is None or isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise EngineError(f"seed must be a non-negative integer, got {seed!r}")
+    ss = np.random.SeedSequence(int(seed))
+    h_reset, h_act, a_reset, a_act = ss.spawn(4)
+    return {"humans_reset": np.random.default_rng(h_reset), "humans_act": np.random.default_rng(h_act),
+            "agent_reset": np.random.default_rng(a_reset), "agent_act": np.random.default_rng(a_act)}
+
+
+def _can_compact(p: Policy) -> bool:
+    return bool(getattr(p, "batch_independent", False)) or callable(getattr(p, "compact", None))
+
+
+def _compact(p: Policy, keep: np.ndarray) -> None:
+    if not getattr(p, "batch_independent", False):
+        p.compact(keep)
+
+
+def _participants(humans: Policy, batch: int) -> list | None:
+    """Per-episode participant description, if the humans policy offers one.
+
+    Looks for ``participant_types()`` (or ``participants``) giving one entry per episode."""
+    for attr in ("participant_types", "participants"):
+        v = getattr(humans, attr, None)
+        if v is None:
+            continue
+        try:
+            v = v() if callable(v) else v
+            v = list(v)
+        except Exception:  # noqa: BLE001 - optional metadata must never break an evaluation
+            return None
+        if len(v) == batch:
+            return [x if isinstance(x, (str, int, float, dict)) else str(x) for x in v]
+    return None
+
+
+def _name(p: Policy, given: str | None) -> str:
+    return given or getattr(p, "spec", None) or getattr(p, "name", None) or type(p).__name__
+
+
+def _check_actions(a, n: int, who: str) -> np.ndarray:
+    a = np.asarray(a)
+    if a.shape != (n,):
+        raise EngineError(f"{who} policy returned actions of shape {a.shape}, expected ({n},)")
+    return a
+
+
+def run_episodes(cfg: GridConfig, agent: Policy, humans: Policy, episodes: int, seed: int,
+                 record: bool = True, *, agent_name: str | None = None, humans_name: str | None = None,
+                 illegal: str = "raise", compact: bool = True) -> EvalResult:
+    """Play ``episodes`` games of ``agent`` (agent side) against ``humans`` (human side).
+
+    ``record=False`` is the fast path for sweeps: no dataset, only per-episode arrays and the summary.
+    ``compact=False`` forces full-batch steps (for checking that compaction changes nothing but speed
+    and the order of random draws)."""
+    if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
+        raise EngineError(f"episodes must be a positive integer, got {episodes!r}")
+    B = int(episodes)
+    rng = spawn_streams(seed)
+    agent.reset(cfg, AGENT, B, rng["agent_reset"])
+    humans.reset(cfg, HUMAN, B, rng["humans_reset"])
+    participants = _participants(humans, B) if record else None
+    T = cfg.max_steps
+    do_compact = compact and _can_compact(agent) and _can_compact(humans)
+
+    if record:
+        rec_a = np.empty((T, B), np.int16)
+        rec_h = np.empty((T, B), np.int16)
+        rec_aa = np.empty((T, B), np.int8)
+        rec_ha = np.empty((T, B), np.int8)
+
+    # final results, written as episodes leave the batch
+    f_agent = np.zeros(B)
+    f_human = np.zeros(B)
+    f_outcome = np.zeros(B, np.int64)
+    f_steps = np.zeros(B, np.int64)
+    f_home_t = np.full(B, -1, np.int64)
+
+    s: GameState = initial_state(cfg, B)
+    idx = np.arange(B)            # original episode number of each batch row
+    for t in range(T):
+        oa, oh = observe(cfg, s, AGENT), observe(cfg, s, HUMAN)
+        n = len(idx)
+        aa = _check_actions(agent.act(oa, rng["agent_act"]), n, "agent")
+        ha = _check_actions(humans.act(oh, rng["humans_act"]), n, "humans")
+        run = s.outcome == RUNNING
+        if record:
+            if run.all():
+                rec_a[t, idx], rec_h[t, idx] = s.agent, s.human
+                rec_aa[t, idx], rec_ha[t, idx] = np.where(s.agent_home, 1, aa), ha
+            else:
+                r = idx[run]
+                rec_a[t, r], rec_h[t, r] = s.agent[run], s.human[run]
+                rec_aa[t, r] = np.where(s.agent_home[run], 1, aa[run])
+                rec_ha[t, r] = ha[run]
+        s = advance(cfg, s, aa, ha, illegal=illegal)
+        if t == T - 1:
+            break
+        done = s.outcome != RUNNING
+        nd = int(done.sum())
+        if nd == n:
+            break
+        if do_compact and nd * 2 > n:
+            _store(s, idx, done, f_agent, f_human, f_outcome, f_steps, f_home_t)
+            keep = np.flatnonzero(~done)
+            s = GameState(**{k: v[keep] for k, v in s.__dict__.items()})
+            idx = idx[keep]
+            _compact(agent, keep)
+            _compact(humans, keep)
+    _store(s, idx, np.ones(len(idx), bool), f_agent, f_human, f_outcome, f_steps, f_home_t)
+
+    first = first_through(f_outcome, f_steps, f_home_t)
+    ep = Episodes(f_agent, f_human, f_outcome, f_steps, first, f_home_t)
+    a_name, h_name = _name(agent, agent_name), _name(humans, humans_name)
+    summary = summarize(ep, agent=a_name, humans=h_name, seed=seed)
+    ds = None
+    if record:
+        ds = _to_dataset(cfg, ep, rec_a, rec_h, rec_aa, rec_ha, a_name, h_name, seed, participants)
+    return EvalResult(summary, ep, ds, {"compacted": do_compact})
+
+
+def _store(s, idx, rows, f_agent, f_human, f_outcome, f_steps, f_home_t):
+    r = idx[rows]
+    f_agent[r] = s.agent_score[rows]
+    f_human[r] = s.human_score[rows]
+    f_outcome[r] = s.outcome[rows]
+    f_steps[r] = s.t[rows]
+    f_home_t[r] = s.agent_home_t[rows]
+
+
+def first_through(outcome, steps, agent_home_t) -> np.ndarray:
+    """FIRST_* code per episode from the outcome, the final step and the agent's arrival step."""
+    outcome, steps, home = map(np.asarray, (outcome, steps, agent_home_t))
+    h_arr = outcome == ARRIVED
+    a_arr = home >= 0
+    first = np.full(len(outcome), FIRST_NONE, np.int64)
+    first[a_arr & (~h_arr | (home < steps))] = FIRST_AGENT
+    first[a_arr & h_arr & (home == steps)] = FIRST_BOTH
+    first[h_arr & ~a_arr] = FIRST_HUMAN
+    return first
+
+
+def summarize(ep: Episodes, *, agent: str = "agent", humans: str = "humans", seed=None,
+              level: float = 0.95) -> Summary:
+    """The summary numbers of a set of episodes."""
+    B = len(ep)
+    counts = np.bincount(ep.first, minlength=len(FIRST_NAMES))
+    return Summary(
+        agent=agent, humans=humans, episodes=B, seed=seed,
+        agent_score=mean_ci(ep.agent_score, level), human_score=mean_ci(ep.human_score, level),
+        welfare=mean_ci(ep.welfare, level),
+        collision_rate=wilson_ci(int((ep.outcome == COLLISION).sum()), B, level),
+        timeout_rate=wilson_ci(int((ep.outcome == TIMEOUT).sum()), B, level),
+        mean_steps=float(ep.steps.mean()) if B else float("nan"),
+        first={name: float(counts[i] / B) if B else float("nan") for i, name in enumerate(FIRST_NAMES)},
+    )
+
+
+def _to_dataset(cfg, ep, rec_a, rec_h, rec_aa, rec_ha, a_name, h_name, seed, participants) -> Dataset:
+    games = []
+    outcome_names = [OUTCOME_NAMES[o] for o in ep.outcome.tolist()]
+    firsts = [FIRST_NAMES[f] for f in ep.first.tolist()]
+    steps = ep.steps.tolist()
+    a_sc, h_sc = ep.agent_score.tolist(), ep.human_score.tolist()
+    # one transpose per array: per-episode rows are then contiguous slices
+    ra, rh = np.ascontiguousarray(rec_a.T), np.ascontiguousarray(rec_h.T)
+    raa, rha = np.ascontiguousarray(rec_aa.T), np.ascontiguousarray(rec_ha.T)
+    width = len(str(len(ep) - 1))
+    for i in range(len(ep)):
+        T = steps[i]
+        extra = {"first": firsts[i], "humans": h_name, "seed": seed, "episode": i}
+        if participants is not None:
+            extra["participant"] = participants[i]
+        games.append(GameRecord(
+            game_id=f"{a_name}-s{seed}-{i:0{width}d}", behavior=a_name,
+            agent_cells=ra[i, :T].astype(np.int64), human_cells=rh[i, :T].astype(np.int64),
+            agent_actions=raa[i, :T].astype(np.int64), human_actions=rha[i, :T].astype(np.int64),
+            agent_score=a_sc[i], human_score=h_sc[i], outcome=outcome_names[i],
+            n=cfg.n, bays=cfg.bays, extra=extra))
+    return Dataset(games, [], source=f"simulated: {a_name} vs {h_name}, seed {seed}")
+
+
+__all__ = ["run_episodes", "EvalResult", "Episodes", "Summary", "summarize", "spawn_streams",
+           "first_through", "FIRST_NAMES", "EngineError"]
