@@ -1,0 +1,468 @@
+"""Scripted human-like player types: batched, parametrised, usable on either side, with exact likelihoods.
+
+Every type is a :class:`narrow_road.policy.Policy` over a batch of games, where each game has its own
+*participant* parameters (arrays of shape ``(B,)``).  The parameters are drawn from distributions at
+:meth:`Player.reset` (see :func:`sample_param`) or set explicitly with ``reset(..., params=...)``.
+Everything is side-relative (``Observation.me/other/gap()``, actions ADVANCE/STAY/DOWN/UP), so a type
+plays the human or the agent side alike.
+
+How a type decides.  When the other player is *in the way* (on the road ahead of me, see
+:func:`features`) a type chooses between three *intents*:
+
+* ``GO``    - advance on the road, or come up from a pull-over cell;
+* ``HOLD``  - stay where I am on the road;
+* ``YIELD`` - pull over (down) where my column has a pull-over cell, else stay; in a bay, keep waiting.
+
+When nobody is in the way every strategic type goes.  Intent probabilities map to action
+probabilities, and every type then mixes in ``eps`` of uniform legal moves (its noise), so
+:meth:`Player.action_probs` is the exact ``(B, 4)`` distribution of :meth:`Player.act`, zero on
+illegal moves.  Thresholds are soft (logistic with slope :data:`SHARP`) so likelihoods are smooth in
+the parameters and calibration (:mod:`narrow_road.experiments.calibrate`) can use L-BFGS.
+
+The types (``TYPES`` maps the names):
+
+* ``uniform``  - uniform legal moves (no parameters).
+* ``yielder``  - pulls over when the other is within ``reach`` columns, hesitating (holding instead)
+  with probability ``hesitation``.
+* ``pusher``   - holds the road (advances while there is room, stays at gap 1) and yields once the
+  standoff (steps facing each other within 2 columns) has lasted ``patience`` steps.
+* ``reactive`` - mirrors what the other just did (advance/up -> go, stay -> hold, down -> yield) with
+  probability ``mirror``; otherwise (and at its first move) goes with probability ``p_go`` else yields.
+* ``tom``      - theory of mind: a per-game belief that the other will yield (starting at ``prior``),
+  Bayesian-updated from each of the other's moves made while in the way (likelihood tables
+  :data:`TOM_LIK_YIELDER` / :data:`TOM_LIK_PUSHER`), best response by quantal response with temperature
+  ``temp`` over intent utilities from a one-step look-ahead of the game's payoffs (:func:`utilities`).
+* ``level-k``  - level 0 goes with probability ``l0_go`` and otherwise moves uniformly at random;
+  level k >= 1 quantal-best-responds (``temp``) to the other being level k-1 (computed from both
+  players' perspectives by recursion).
+
+Internal state (the ToM belief, the pusher's standoff count) is a deterministic function of the
+observations: each call of :meth:`Player.action_probs` first folds in any new step (per game, keyed on
+``obs.t``), so calling it along a logged trajectory gives the trajectory's likelihood, and calling
+``act`` and ``action_probs`` on one observation does not update twice.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from narrow_road.grid.rules import ADVANCE, AGENT, DOWN, HUMAN, NONE, STAY, UP, GridConfig
+from narrow_road.policy import Observation, Policy
+
+GO, HOLD, YIELD = 0, 1, 2
+INTENT_NAMES = ("go", "hold", "yield")
+SHARP = 6.0                      # slope of the soft thresholds (per column / per step)
+STANDOFF_GAP = 2                 # facing each other within this many columns counts as a standoff
+# P(the other's move | the other is a yielder / a pusher), indexed by ADVANCE, STAY, DOWN, UP
+TOM_LIK_YIELDER = np.array([0.15, 0.35, 0.45, 0.05])
+TOM_LIK_PUSHER = np.array([0.65, 0.20, 0.05, 0.10])
+_TOM_LLR = np.log(TOM_LIK_YIELDER / TOM_LIK_PUSHER)
+KMAX = 4
+
+
+class PlayerSpecError(ValueError):
+    """A bad parameter name or distribution in a player/population spec."""
+
+
+@dataclass(frozen=True)
+class Param:
+    """One per-participant parameter: its bounds (also the calibration bounds) and default."""
+
+    name: str
+    lo: float
+    hi: float
+    default: float
+    integer: bool = False
+    doc: str = ""
+
+
+def _sig(x):
+    return 1.0 / (1.0 + np.exp(-x))
+
+
+# ---- parameter distributions -------------------------------------------------------------
+
+def sample_param(dist, p: Param, size: int, rng: np.random.Generator) -> np.ndarray:
+    """Draw ``size`` values of parameter ``p`` from a JSON distribution spec, clipped to its bounds.
+
+    Forms: a number (fixed); ``{"fixed": v}``; ``{"uniform": [lo, hi]}``; ``{"beta": [a, b]}`` (scaled to
+    the bounds); ``{"normal": [mu, sd]}``; ``{"choice": [values], "p": [probs]}`` (p optional).
+    """
+    if isinstance(dist, (int, float)) and not isinstance(dist, bool):
+        v = np.full(size, float(dist))
+    elif isinstance(dist, dict) and len(set(dist) - {"p"}) == 1:
+        kind = next(k for k in dist if k != "p")
+        arg = dist[kind]
+        try:
+            if kind == "fixed":
+                v = np.full(size, float(arg))
+            elif kind == "uniform":
+                lo, hi = map(float, arg)
+                v = rng.uniform(lo, hi, size)
+            elif kind == "beta":
+                a, b = map(float, arg)
+                v = p.lo + (p.hi - p.lo) * rng.beta(a, b, size)
+            elif kind == "normal":
+                mu, sd = map(float, arg)
+                v = rng.normal(mu, sd, size)
+            elif kind == "choice":
+                vals = np.asarray(arg, float)
+                pr = None if dist.get("p") is None else np.asarray(dist["p"], float)
+                if pr is not None:
+                    pr = pr / pr.sum()
+                v = rng.choice(vals, size=size, p=pr)
+            else:
+                raise PlayerSpecError(
+                    f"parameter {p.name!r}: unknown distribution {kind!r} "
+                    "(expected fixed, uniform, beta, normal or choice)")
+        except (TypeError, ValueError) as e:
+            if isinstance(e, PlayerSpecError):
+                raise
+            raise PlayerSpecError(f"parameter {p.name!r}: bad {kind} distribution {arg!r}: {e}") from None
+    else:
+        raise PlayerSpecError(f"parameter {p.name!r}: distribution must be a number or a one-key dict, got {dist!r}")
+    v = np.clip(v, p.lo, p.hi)
+    return np.round(v) if p.integer else v
+
+
+def dist_mean(dist, p: Param) -> float:
+    """Mean of a distribution spec (for descriptions)."""
+    if isinstance(dist, (int, float)):
+        return float(dist)
+    kind = next(k for k in dist if k != "p")
+    arg = dist[kind]
+    if kind == "fixed":
+        return float(arg)
+    if kind == "uniform":
+        return (float(arg[0]) + float(arg[1])) / 2
+    if kind == "beta":
+        a, b = map(float, arg)
+        return p.lo + (p.hi - p.lo) * a / (a + b)
+    if kind == "normal":
+        return float(arg[0])
+    vals = np.asarray(arg, float)
+    pr = np.ones(len(vals)) if dist.get("p") is None else np.asarray(dist["p"], float)
+    return float((vals * pr).sum() / pr.sum())
+
+
+# ---- features of a position --------------------------------------------------------------
+
+@dataclass
+class Features:
+    """Side-relative facts about each game of a batch (all (B,) arrays)."""
+
+    on_road: np.ndarray        # I am on the road row
+    can_down: np.ndarray       # my column has a pull-over cell and I am on the road
+    can_advance: np.ndarray
+    gap: np.ndarray            # columns to the other along my direction
+    in_way: np.ndarray         # the other is on the road ahead of (or right above) me
+    n_legal: np.ndarray
+    remaining: np.ndarray      # my shortest remaining path
+    o_on_road: np.ndarray
+    o_can_down: np.ndarray
+    o_remaining: np.ndarray
+    o_n_legal: np.ndarray
+    prev_valid: np.ndarray     # there is a previous position (t > 0)
+    prev_in_way: np.ndarray    # the other was in my way at the previous position
+    prev_gap: np.ndarray
+    other_move: np.ndarray     # the other's last move (side-relative for it): 0..3, -1 none
+
+
+def _in_way(cfg, me_row, o_row, gap):
+    return (o_row == 0) & ((gap > 0) | ((gap == 0) & (me_row == 1)))
+
+
+def features(obs: Observation) -> Features:
+    cfg, side = obs.cfg, obs.side
+    oside = 1 - side
+    row, col = cfg.row, cfg.col
+    me, other = obs.me, obs.other
+    legal = cfg.legal[side, me]
+    olegal = cfg.legal[oside, other]
+    gap = obs.gap()
+    me_row, o_row = row[me], row[other]
+    mp, op = obs.me_prev, obs.other_prev
+    pv = (mp >= 0) & (op >= 0)
+    mp0, op0 = np.where(pv, mp, 0), np.where(pv, op, 0)
+    cmp_, cop = col[mp0], col[op0]
+    pgap = (cop - cmp_) if side == HUMAN else (cmp_ - cop)
+    prev_in_way = pv & _in_way(cfg, row[mp0], row[op0], pgap)
+    dr = o_row - row[op0]
+    dc = col[other] - cop
+    toward = (dc > 0) if oside == HUMAN else (dc < 0)
+    move = np.where(dr == 1, DOWN, np.where(dr == -1, UP, np.where(toward, ADVANCE, STAY)))
+    move = np.where(pv, move, -1)
+    return Features(
+        on_road=me_row == 0, can_down=legal[:, DOWN], can_advance=legal[:, ADVANCE], gap=gap,
+        in_way=_in_way(cfg, me_row, o_row, gap), n_legal=legal.sum(axis=1),
+        remaining=cfg.remaining[side, me], o_on_road=o_row == 0, o_can_down=olegal[:, DOWN],
+        o_remaining=cfg.remaining[oside, other], o_n_legal=olegal.sum(axis=1),
+        prev_valid=pv, prev_in_way=prev_in_way, prev_gap=pgap, other_move=move)
+
+
+def intents_to_actions(ip: np.ndarray, on_road: np.ndarray, can_down: np.ndarray,
+                       can_advance: np.ndarray) -> np.ndarray:
+    """(B, 3) intent probabilities -> (B, 4) action probabilities (see module doc)."""
+    B = len(ip)
+    p = np.zeros((B, 4))
+    go_adv = on_road & can_advance
+    p[:, ADVANCE] = np.where(go_adv, ip[:, GO], 0.0)
+    p[:, UP] = np.where(on_road, 0.0, ip[:, GO])
+    down = ip[:, YIELD] * can_down
+    p[:, DOWN] = down
+    p[:, STAY] = 1.0 - p[:, ADVANCE] - p[:, UP] - down
+    return p
+
+
+def utilities(cfg: GridConfig, b, gap, remaining, on_road, can_down) -> np.ndarray:
+    """(B, 3) payoff of GO / HOLD / YIELD when the other yields with probability ``b``.
+
+    One-step look-ahead in the game's own payoffs: going past a yielder costs my remaining path;
+    going (within 2 columns) or holding (at 1 column) against a pusher collides; otherwise a pusher
+    makes me wait (``gap + 2`` steps on the road, ``gap + 1`` in a bay) before I can finish.
+    Impossible intents (yield on a road cell without pull-over, hold in a bay) get -inf.
+    """
+    A, C, s = cfg.arrival, cfg.collision, -cfg.step
+    g = np.maximum(gap, 0)
+    R = remaining
+    wait = g + np.where(on_road, 2, 1)
+    finish = A - s * R
+    late = A - s * (R + wait)
+    u = np.empty((len(g), 3))
+    u[:, GO] = b * finish + (1 - b) * np.where(g <= 2, C, late)
+    u[:, HOLD] = np.where(on_road, b * (finish - s) + (1 - b) * np.where(g <= 1, C, late - s), -np.inf)
+    u[:, YIELD] = np.where(on_road & ~can_down, -np.inf, late)
+    return u
+
+
+def quantal(u: np.ndarray, temp) -> np.ndarray:
+    """Softmax of utilities ``u`` (B, 3) at temperature ``temp`` (B,) (-inf entries get 0)."""
+    z = u / np.maximum(np.asarray(temp, float), 1e-6)[:, None]
+    z = z - z.max(axis=1, keepdims=True)
+    e = np.exp(z)
+    return e / e.sum(axis=1, keepdims=True)
+
+
+# ---- the player base ---------------------------------------------------------------------
+
+class Player(Policy):
+    """Base of the scripted types.  ``dists`` maps parameter names to distribution specs
+    (missing ones take the parameter's default).  Subclasses implement :meth:`_intents` (and
+    :meth:`_update` when they keep state)."""
+
+    type_name = "player"
+    PARAMS: tuple[Param, ...] = ()
+    EPS = Param("eps", 0.0, 1.0, 0.05, doc="noise: probability of a uniform legal move")
+
+    def __init__(self, **dists):
+        names = {p.name for p in self.params()}
+        bad = sorted(set(dists) - names)
+        if bad:
+            raise PlayerSpecError(
+                f"{self.type_name}: unknown parameter(s) {bad}; valid: {sorted(names)}")
+        self.dists = {p.name: dists.get(p.name, p.default) for p in self.params()}
+        self.name = self.type_name
+
+    @classmethod
+    def params(cls) -> tuple[Param, ...]:
+        return cls.PARAMS + (cls.EPS,)
+
+    # -- episode state
+    def reset(self, cfg: GridConfig, side: int, batch: int, rng: np.random.Generator | None = None,
+              params: dict | None = None) -> None:
+        super().reset(cfg, side, batch, rng)
+        self.p = {}
+        for prm in self.params():
+            if params is not None and prm.name in params:
+                v = np.broadcast_to(np.asarray(params[prm.name], float), (batch,)).copy()
+                self.p[prm.name] = np.clip(v, prm.lo, prm.hi)
+            else:
+                if rng is None:
+                    raise PlayerSpecError(f"{self.type_name}.reset needs an rng to draw {prm.name!r}")
+                self.p[prm.name] = sample_param(self.dists[prm.name], prm, batch, rng)
+        self._seen_t = np.full(batch, -1, dtype=np.int64)
+        self._init_state(batch)
+
+    def _init_state(self, batch: int) -> None:
+        pass
+
+    def _update(self, f: Features, new: np.ndarray) -> None:
+        """Fold the step just observed into the state of the games in mask ``new``."""
+
+    def _intents(self, obs: Observation, f: Features) -> np.ndarray:  # pragma: no cover
+        raise NotImplementedError
+
+    # -- Policy
+    def action_probs(self, obs: Observation) -> np.ndarray:
+        f = features(obs)
+        t = np.asarray(obs.t)
+        new = t != self._seen_t
+        if new.any():
+            self._update(f, new)
+            self._seen_t = np.where(new, t, self._seen_t)
+        return self._probs(obs, f)
+
+    def _probs(self, obs: Observation, f: Features) -> np.ndarray:
+        legal = obs.cfg.legal[obs.side, obs.me]
+        p = self._action_level(obs, f)
+        if p is None:
+            ip = self._intents(obs, f)
+            ip = np.where(f.in_way[:, None], ip, np.array([1.0, 0.0, 0.0]))
+            p = intents_to_actions(ip, f.on_road, f.can_down, f.can_advance)
+        eps = self.p["eps"][:, None]
+        return (1.0 - eps) * p + eps * legal / f.n_legal[:, None]
+
+    def _action_level(self, obs, f):
+        return None
+
+    def act(self, obs: Observation, rng: np.random.Generator) -> np.ndarray:
+        p = self.action_probs(obs)
+        u = rng.random(len(p))
+        c = np.cumsum(p, axis=1)
+        a = (c[:, :3] < u[:, None] * c[:, 3:4]).sum(axis=1)
+        # rounding guard: never return an illegal move
+        legal = obs.cfg.legal[obs.side, obs.me]
+        ok = legal[np.arange(len(a)), a]
+        if not ok.all():
+            a = np.where(ok, a, np.argmax(p, axis=1))
+        return a
+
+
+class Uniform(Player):
+    type_name = "uniform"
+    EPS = Param("eps", 1.0, 1.0, 1.0, doc="always 1: every move is uniform")
+
+    @classmethod
+    def params(cls):
+        return ()
+
+    def reset(self, cfg, side, batch, rng=None, params=None):
+        super().reset(cfg, side, batch, rng, params)
+        self.p["eps"] = np.ones(batch)
+
+    def _action_level(self, obs, f):
+        return np.zeros((len(obs.me), 4))
+
+
+class Yielder(Player):
+    type_name = "yielder"
+    PARAMS = (Param("reach", 0.0, 6.0, 2.0, doc="pulls over when the other is within this many columns"),
+              Param("hesitation", 0.0, 1.0, 0.1, doc="probability of holding instead of pulling over"))
+
+    def _intents(self, obs, f):
+        y = _sig(SHARP * (self.p["reach"] - f.gap + 0.5))
+        h = self.p["hesitation"]
+        return np.stack([1 - y, y * h, y * (1 - h)], axis=1)
+
+
+class Pusher(Player):
+    type_name = "pusher"
+    PARAMS = (Param("patience", 0.0, 20.0, 3.0, doc="standoff steps it holds before yielding"),)
+
+    def _init_state(self, batch):
+        self.standoff = np.zeros(batch)
+
+    def _update(self, f, new):
+        hit = new & f.prev_in_way & (f.prev_gap <= STANDOFF_GAP)
+        self.standoff = self.standoff + hit
+
+    def _intents(self, obs, f):
+        y = _sig(SHARP * (self.standoff - self.p["patience"] + 0.5))
+        close = f.gap <= 1
+        return np.stack([(1 - y) * ~close, (1 - y) * close, y], axis=1)
+
+
+class Reactive(Player):
+    type_name = "reactive"
+    PARAMS = (Param("mirror", 0.0, 1.0, 0.8, doc="probability of copying the other's last move"),
+              Param("p_go", 0.0, 1.0, 0.5, doc="probability of going otherwise (else yield)"))
+
+    _MIRROR = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 0, 0]], float)  # ADVANCE STAY DOWN UP
+
+    def _intents(self, obs, f):
+        pg = self.p["p_go"]
+        base = np.stack([pg, np.zeros_like(pg), 1 - pg], axis=1)
+        m = np.where(f.other_move >= 0, self.p["mirror"], 0.0)[:, None]
+        return m * self._MIRROR[np.maximum(f.other_move, 0)] + (1 - m) * base
+
+
+class TheoryOfMind(Player):
+    type_name = "tom"
+    PARAMS = (Param("prior", 0.01, 0.99, 0.5, doc="initial belief that the other will yield"),
+              Param("temp", 0.5, 100.0, 10.0, doc="rationality temperature of the quantal response"))
+
+    def _init_state(self, batch):
+        p = self.p["prior"]
+        self.logit = np.log(p / (1 - p))
+
+    def _update(self, f, new):
+        inf = new & f.prev_in_way & (f.other_move >= 0)
+        self.logit = self.logit + np.where(inf, _TOM_LLR[np.maximum(f.other_move, 0)], 0.0)
+
+    @property
+    def belief(self) -> np.ndarray:
+        """Current P(the other yields) per game."""
+        return _sig(self.logit)
+
+    def _intents(self, obs, f):
+        u = utilities(obs.cfg, self.belief, f.gap, f.remaining, f.on_road, f.can_down)
+        return quantal(u, self.p["temp"])
+
+
+class LevelK(Player):
+    type_name = "level-k"
+    PARAMS = (Param("k", 0, KMAX, 1, integer=True, doc="reasoning level (0 = non-strategic)"),
+              Param("temp", 0.5, 100.0, 10.0, doc="rationality temperature of the quantal response"),
+              Param("l0_go", 0.0, 1.0, 0.5, doc="level 0 goes with this probability, else uniform"))
+
+    def level_go(self, obs, f, kmax: int):
+        """P(go) of each level 0..kmax from my perspective and from the other's: two (kmax+1, B) arrays."""
+        l0 = self.p["l0_go"]
+        me = np.empty((kmax + 1, len(l0)))
+        ot = np.empty_like(me)
+        me[0] = l0 + (1 - l0) / f.n_legal
+        ot[0] = l0 + (1 - l0) / np.maximum(f.o_n_legal, 1)
+        temp = self.p["temp"]
+        for j in range(1, kmax + 1):
+            um = utilities(obs.cfg, 1 - ot[j - 1], f.gap, f.remaining, f.on_road, f.can_down)
+            uo = utilities(obs.cfg, 1 - me[j - 1], f.gap, f.o_remaining, f.o_on_road, f.o_can_down)
+            me[j] = quantal(um, temp)[:, GO]
+            ot[j] = quantal(uo, temp)[:, GO]
+        return me, ot
+
+    def _probs(self, obs, f):
+        k = self.p["k"].astype(np.int64)
+        legal = obs.cfg.legal[obs.side, obs.me]
+        kmax = int(k.max()) if len(k) else 0
+        l0 = self.p["l0_go"][:, None]
+        ip_go = np.array([1.0, 0.0, 0.0])
+        p0 = l0 * intents_to_actions(np.broadcast_to(ip_go, (len(k), 3)), f.on_road, f.can_down,
+                                     f.can_advance) + (1 - l0) * legal / f.n_legal[:, None]
+        if kmax == 0:
+            p = p0
+        else:
+            _, ot = self.level_go(obs, f, kmax - 1)
+            b = 1 - ot[np.maximum(k - 1, 0), np.arange(len(k))]
+            u = utilities(obs.cfg, b, f.gap, f.remaining, f.on_road, f.can_down)
+            ip = np.where(f.in_way[:, None], quantal(u, self.p["temp"]), ip_go)
+            pk = intents_to_actions(ip, f.on_road, f.can_down, f.can_advance)
+            p = np.where((k == 0)[:, None], p0, pk)
+        eps = self.p["eps"][:, None]
+        return (1.0 - eps) * p + eps * legal / f.n_legal[:, None]
+
+
+TYPES: dict[str, type[Player]] = {c.type_name: c for c in (Uniform, Yielder, Pusher, Reactive, TheoryOfMind, LevelK)}
+
+
+def make_player(type_name: str, **dists) -> Player:
+    try:
+        cls = TYPES[type_name]
+    except KeyError:
+        raise PlayerSpecError(f"unknown player type {type_name!r}; valid: {', '.join(TYPES)}") from None
+    return cls(**dists)
+
+
+__all__ = ["GO", "HOLD", "YIELD", "Param", "Player", "Uniform", "Yielder", "Pusher", "Reactive",
+           "TheoryOfMind", "LevelK", "TYPES", "make_player", "features", "utilities", "quantal",
+           "sample_param", "PlayerSpecError", "AGENT", "HUMAN", "NONE"]
