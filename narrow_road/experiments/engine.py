@@ -1,7 +1,7 @@
 """The evaluation engine: any agent against any human population for N episodes, vectorised.
 
 :func:`run_episodes` plays ``episodes`` games at once: every running game advances one step together
-through :func:`narrow_road.grid.rules.advance`, each policy acting on the whole batch.  It returns an
+through :func:`narrow_road.grid.rules.advance_inplace` (the rules of ``advance``, without the copy), each policy acting on the whole batch.  It returns an
 :class:`EvalResult` with
 
 * ``episodes`` - per-episode arrays (scores, outcome, steps, who got through first), always;
@@ -35,7 +35,7 @@ import numpy as np
 from narrow_road.data.records import Dataset, GameRecord
 from narrow_road.experiments.stats import MeanCI, RateCI, mean_ci, wilson_ci
 from narrow_road.grid.rules import (AGENT, ARRIVED, COLLISION, HUMAN, OUTCOME_NAMES, RUNNING, TIMEOUT,
-                                    GameState, GridConfig, advance, initial_state)
+                                    GameState, GridConfig, advance_inplace, initial_state)
 from narrow_road.policy import Policy, observe
 
 FIRST_NAMES = ("none", "agent", "human", "both")
@@ -202,7 +202,7 @@ def run_episodes(cfg: GridConfig, agent: Policy, humans: Policy, episodes: int, 
                 rec_a[t, r], rec_h[t, r] = s.agent[run], s.human[run]
                 rec_aa[t, r] = np.where(s.agent_home[run], 1, aa[run])
                 rec_ha[t, r] = ha[run]
-        s = advance(cfg, s, aa, ha, illegal=illegal)
+        s = advance_inplace(cfg, s, aa, ha, illegal=illegal)
         if t == T - 1:
             break
         done = s.outcome != RUNNING

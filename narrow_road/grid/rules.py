@@ -320,3 +320,112 @@ def parse_action(side: int, label: str) -> int:
         raise ValueError(
             f"unknown {SIDES[side]} action {label!r} (expected one of {', '.join(STUDY_ACTIONS[side])})"
         ) from None
+
+
+# ---- fast in-place stepping (the evaluation engine's hot loop) -----------------------------
+
+_JOINT_CACHE: dict = {}
+
+
+def joint_tables(cfg: GridConfig):
+    """Joint move tables over ``j = ((agent * C + human) * 4 + agent_act) * 4 + human_act``:
+    (agent's next cell, human's next cell, collision) built from :attr:`GridConfig.move` and
+    :func:`collides`, so :func:`advance_inplace` follows exactly the rules of :func:`advance`."""
+    key = cfg
+    if key not in _JOINT_CACHE:
+        C = cfg.n_cells
+        a, h, x, y = np.meshgrid(np.arange(C), np.arange(C), np.arange(N_ACTIONS), np.arange(N_ACTIONS),
+                                 indexing="ij")
+        a, h, x, y = (v.ravel() for v in (a, h, x, y))
+        a_to, h_to = cfg.move[AGENT, a, x], cfg.move[HUMAN, h, y]
+        crash = collides(cfg, a, h, np.where(a_to < 0, a, a_to), np.where(h_to < 0, h, h_to))
+        crash &= (a_to >= 0) & (h_to >= 0)
+        for v in (a_to, h_to, crash):
+            v.setflags(write=False)
+        _JOINT_CACHE[key] = (a_to, h_to, crash)
+    return _JOINT_CACHE[key]
+
+
+def advance_inplace(cfg: GridConfig, s: GameState, agent_act, human_act, *, illegal: str = "raise") -> GameState:
+    """:func:`advance` without the copy: overwrites and returns ``s``.  Same rules (the moves and the
+    collision test come from :func:`joint_tables`, built from :attr:`GridConfig.move` and
+    :func:`collides`); faster on big batches because it skips work when every game is running."""
+    agent_act = np.asarray(agent_act, dtype=np.int64)
+    human_act = np.asarray(human_act, dtype=np.int64)
+    run = s.outcome == RUNNING
+    all_run = bool(run.all())
+    home_any = bool(s.agent_home.any())
+    a_act = np.where(s.agent_home, STAY, agent_act) if home_any else agent_act
+    lo = min(int(a_act.min(initial=0)), int(human_act.min(initial=0)))
+    hi = max(int(a_act.max(initial=0)), int(human_act.max(initial=0)))
+    if lo < 0 or hi >= N_ACTIONS:
+        bad = ((a_act < 0) | (a_act >= N_ACTIONS) | (human_act < 0) | (human_act >= N_ACTIONS)) & run
+        if bad.any():
+            raise IllegalActionError(f"action out of range 0..3 in episode(s) {np.flatnonzero(bad)[:10].tolist()}")
+        a_act, human_act = np.clip(a_act, 0, 3), np.clip(human_act, 0, 3)
+    J_a, J_h, J_c = joint_tables(cfg)
+    C = cfg.n_cells
+    j = s.agent * (C * 16)
+    j += s.human * 16
+    j += a_act * 4
+    j += human_act
+    a_to, h_to, crash = J_a[j], J_h[j], J_c[j]
+    bad_a, bad_h = a_to < 0, h_to < 0
+    if not all_run:
+        bad_a &= run
+        bad_h &= run
+    if bad_a.any() or bad_h.any():
+        if illegal == "raise":
+            i = int(np.flatnonzero(bad_a | bad_h)[0])
+            who = "agent" if bad_a[i] else "human"
+            cell = (s.agent if bad_a[i] else s.human)[i]
+            act = (a_act if bad_a[i] else human_act)[i]
+            raise IllegalActionError(
+                f"episode {i}: {who} cannot {ACTION_NAMES[act]} from {cell_name(cfg, int(cell))}")
+        # an illegal move is a stay: recompute moves and collisions from the legal replacement
+        a_act = np.where(bad_a, STAY, a_act)
+        h_act = np.where(bad_h, STAY, human_act)
+        j = ((s.agent * C + s.human) * 4 + a_act) * 4 + h_act
+        a_to, h_to, crash = J_a[j], J_h[j], J_c[j]
+    if not all_run:
+        a_to = np.where(run, a_to, s.agent)
+        h_to = np.where(run, h_to, s.human)
+        crash &= run
+        s.agent_prev = np.where(run, s.agent, s.agent_prev)
+        s.human_prev = np.where(run, s.human, s.human_prev)
+        s.t += run
+        s.human_score += cfg.step * run
+    else:
+        s.agent_prev, s.human_prev = s.agent, s.human
+        s.t += 1
+        s.human_score += cfg.step
+    paying = ~s.agent_home
+    if not all_run:
+        paying &= run
+    s.agent_score += cfg.step * paying
+    s.agent, s.human = a_to, h_to
+    if crash.any():
+        s.agent_score += cfg.collision * crash
+        s.human_score += cfg.collision * crash
+        s.outcome[crash] = COLLISION
+        ok = ~crash
+        if not all_run:
+            ok &= run
+    else:
+        ok = run
+    a_goal, h_goal = cfg.goal
+    a_arr = ok & paying & (a_to == a_goal)
+    if a_arr.any():
+        s.agent_score += cfg.arrival * a_arr
+        s.agent_home = s.agent_home | a_arr
+        s.agent_home_t = np.where(a_arr, s.t, s.agent_home_t)
+    h_arr = ok & (h_to == h_goal)
+    if h_arr.any():
+        credit = h_arr & ~s.agent_home
+        s.human_score += cfg.arrival * h_arr
+        s.agent_score += credit * (cfg.step * cfg.remaining[AGENT, a_to] + cfg.arrival)
+        s.outcome[h_arr] = ARRIVED
+    if int(s.t.max(initial=0)) >= cfg.max_steps:
+        timeout = (s.outcome == RUNNING) & (s.t >= cfg.max_steps)
+        s.outcome[timeout] = TIMEOUT
+    return s
