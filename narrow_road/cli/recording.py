@@ -1,2 +1,110 @@
-"""CLI commands: recording."""
-from narrow_road.cli import app  # noqa: F401
+"""CLI command ``record``: play episodes and write them into a rerun ``.rrd`` file.
+
+``narrow-road record --agent SPEC --driver SPEC [--grid] [--preset NAME] --episodes K --seed S
+--out recordings/NAME.rrd``.  With ``--grid`` the game is the 2 x n grid and ``--driver`` is a humans
+SPEC (a population name, ``model:PATH``, ``table:PATH#NAME``); otherwise it is the continuous
+highway-env scenario and ``--driver`` names the oncoming car's driver.  The file is finalised even
+when the run fails; the command prints where it went and how to play it (``rerun PATH``).
+"""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import typer
+
+from narrow_road.cli import app
+from narrow_road.cli.common import console, err_console, fail, print_json, table
+
+
+def _default_out(agent: str, driver: str, grid: bool) -> Path:
+    def clean(s: str) -> str:
+        s = s.rsplit("/", 1)[-1]
+        return re.sub(r"[^A-Za-z0-9_.-]+", "-", s).strip("-.") or "x"
+    return Path("recordings") / f"{'grid-' if grid else ''}{clean(agent)}-vs-{clean(driver)}.rrd"
+
+
+def _parse_bays(bays: str | None):
+    if bays is None or bays.strip().lower() in ("", "all", "none"):
+        return None
+    try:
+        return tuple(int(b) for b in bays.split(","))
+    except ValueError:
+        fail(f"--bays must be comma-separated column numbers (e.g. 3,4) or 'all', got {bays!r}")
+
+
+@app.command()
+def record(
+    agent: str = typer.Option(..., "--agent", help="agent SPEC (careful, sarl, table:PATH#NAME, sb3:..., ...)"),
+    driver: str = typer.Option(..., "--driver",
+                               help="with --grid: humans SPEC (population, model:PATH, table:...); "
+                                    "else the scenario's oncoming driver SPEC"),
+    grid: bool = typer.Option(False, "--grid", help="record the grid game instead of the continuous scenario"),
+    preset: str = typer.Option("passing-place", "--preset", help="scenario preset (not with --grid)"),
+    episodes: int = typer.Option(3, "--episodes", "-k", min=1, help="episodes to record"),
+    seed: int = typer.Option(0, "--seed", min=0),
+    out: Path = typer.Option(None, "--out", "-o", help="output .rrd (default recordings/<agent>-vs-<driver>.rrd)"),
+    n: int = typer.Option(6, "--n", help="grid columns (with --grid)"),
+    bays: str = typer.Option(None, "--bays", help="grid pull-over columns, e.g. 3,4 (with --grid; default all)"),
+    frames: bool = typer.Option(False, "--frames", help="also log the rendered frame (scenario; slower)"),
+    json_out: bool = typer.Option(False, "--json", help="machine-readable output"),
+):
+    """Record K episodes of an agent against a driver into a rerun file (open it with `rerun FILE`)."""
+    from rich.progress import Progress
+
+    from narrow_road.registry import SpecError
+
+    out = out if out is not None else _default_out(agent, driver, grid)
+    if out.suffix != ".rrd":
+        fail(f"--out must end in .rrd, got {str(out)!r}")
+    try:
+        if grid:
+            runner, title = _grid_runner(agent, driver, n, _parse_bays(bays), episodes, seed), "grid"
+        else:
+            runner, title = _scenario_runner(agent, driver, preset, episodes, seed, frames), f"scenario {preset}"
+    except (SpecError, ValueError, KeyError) as e:
+        fail(str(e).strip("'\""))
+
+    with Progress(console=err_console, transient=True, disable=json_out) as bar:
+        task = bar.add_task(f"recording {episodes} episode(s)", total=episodes)
+        try:
+            summaries = runner(out, lambda m: bar.advance(task, m))
+        except Exception as e:  # the file is finalised by open_recording; say where it is
+            where = f" (partial recording finalised at {out})" if out.exists() else ""
+            fail(f"recording failed: {type(e).__name__}: {e}{where}")
+
+    rows = [dict(s.__dict__) for s in summaries]
+    command = f"rerun {out}"
+    if json_out:
+        print_json({"path": str(out), "kind": "grid" if grid else "scenario", "agent": agent, "driver": driver,
+                    "seed": seed, "episodes": rows, "command": command})
+        return
+    cols = list(rows[0]) if rows else []
+    console.print(table(f"recorded {title}: {agent} vs {driver}, seed {seed}", cols,
+                        [[r[c] for c in cols] for r in rows]))
+    console.print(f"wrote [bold]{out}[/]  ({out.stat().st_size / 1024:.0f} KiB)")
+    console.print(f"play it: [bold]{command}[/]")
+
+
+def _grid_runner(agent: str, driver: str, n: int, bays, episodes: int, seed: int):
+    from narrow_road.grid.rules import GridConfig
+    from narrow_road.recording.blueprint import grid_blueprint
+    from narrow_road.recording.grid import record_grid_episodes
+    from narrow_road.recording.stream import open_recording
+    from narrow_road.registry import make_agent, make_humans
+
+    cfg = GridConfig(n=n, bays=bays)
+    a, h = make_agent(agent, cfg), make_humans(driver, cfg)
+
+    def run(out: Path, progress):
+        with open_recording(out, app_id="narrow-road-grid", blueprint=grid_blueprint(episodes, cfg.n)) as rec:
+            return record_grid_episodes(rec, cfg, a, h, episodes, seed, progress=progress)
+    return run
+
+
+def _scenario_runner(agent: str, driver: str, preset: str, episodes: int, seed: int, frames: bool):
+    try:
+        from narrow_road.recording import scenario as rs
+    except ImportError as e:
+        raise ValueError(f"the continuous scenario recorder is unavailable ({e}); use --grid") from e
+    return rs.cli_runner(agent, driver, preset, episodes, seed, frames)

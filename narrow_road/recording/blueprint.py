@@ -1,0 +1,86 @@
+"""The default rerun blueprint of a narrow-road recording: the scene large, plots and log beside it.
+
+Both recorders (grid and scenario) use one entity layout, so one blueprint serves both:
+
+* ``world/**``                  static scenery shared by every episode (the board, or road/bays/markings);
+* ``episode/<k>/scene/**``      what moves in episode ``k`` (players, vehicles, the grid overlay);
+* ``episode/<k>/series/<g>/*``  time series, one plot per group ``g`` (``scores``, ``speed``, ``gap``, ...);
+* ``episode/<k>/decision/values``  bar chart of the agent's action values at the current decision;
+* ``episode/<k>/log/**``        text logs (``moves``/``decisions`` one row per decision, ``outcome``);
+* ``run``                       the run's own messages (a failure is logged here, see :mod:`.stream`).
+
+Each episode gets one tab: a large 2-D view of ``world`` + its scene on the left (60 %), and on the
+right its time series, the value bars and the text log stacked.  At most ``max_tabs`` episodes get a
+tab (the others are still in the file: add a view for them in the viewer).  The time panel opens on
+the ``step`` timeline.
+"""
+from __future__ import annotations
+
+from typing import Sequence
+
+import rerun.blueprint as rrb
+
+WORLD = "world"
+MAX_TABS = 12
+
+
+def episode_path(episode: int) -> str:
+    return f"episode/{int(episode)}"
+
+
+def _episode_tab(k: int, series: Sequence[str], bars: bool, bounds, name: str | None):
+    ep = episode_path(k)
+    scene = rrb.Spatial2DView(
+        name=name or f"episode {k}",
+        origin="/",
+        contents=[f"/{WORLD}/**", f"/{ep}/scene/**"],
+        visual_bounds=(rrb.VisualBounds2D(x_range=bounds[0], y_range=bounds[1])
+                       if bounds is not None else None),
+    )
+    side: list = [rrb.TimeSeriesView(name=g, origin=f"/{ep}/series/{g}") for g in series]
+    if bars:
+        side.append(rrb.BarChartView(name="action values", origin=f"/{ep}/decision/values"))
+    side.append(rrb.TextLogView(name="decisions", contents=[f"/{ep}/log/**", "/run"]))
+    return rrb.Horizontal(scene, rrb.Vertical(*side), column_shares=[3, 2], name=f"episode {k}")
+
+
+def default_blueprint(episodes: int | Sequence[int], *, series: Sequence[str] = ("scores",),
+                      bars: bool = True, bounds: tuple[tuple[float, float], tuple[float, float]] | None = None,
+                      max_tabs: int = MAX_TABS, timeline: str = "step") -> rrb.Blueprint:
+    """Blueprint with one tab per episode (the first ``max_tabs``).
+
+    ``episodes``: a count or the episode numbers.  ``series``: the time-series groups, one plot
+    each.  ``bars``: include the action-value bar chart.  ``bounds``: ((x0, x1), (y0, y1)) the scene
+    view opens on (the whole road), None lets the viewer fit it.
+    """
+    ks = list(range(episodes)) if isinstance(episodes, int) else [int(k) for k in episodes]
+    if not ks:
+        raise ValueError("default_blueprint needs at least one episode")
+    if max_tabs < 1:
+        raise ValueError(f"max_tabs must be >= 1, got {max_tabs}")
+    tabs = [_episode_tab(k, series, bars, bounds, None) for k in ks[:max_tabs]]
+    root = tabs[0] if len(tabs) == 1 else rrb.Tabs(*tabs, active_tab=0)
+    return rrb.Blueprint(
+        root,
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="expanded", timeline=timeline),
+        auto_views=False,
+    )
+
+
+def grid_blueprint(episodes: int | Sequence[int], n: int, **kw) -> rrb.Blueprint:
+    """The grid recorder's blueprint: the 2 x n board framed with a margin."""
+    return default_blueprint(episodes, series=("scores",), bars=True,
+                             bounds=((-0.75, n - 0.25), (-0.9, 1.9)), **kw)
+
+
+def scenario_blueprint(episodes: int | Sequence[int], length: float, half_width: float,
+                       bars: bool = True, **kw) -> rrb.Blueprint:
+    """The scenario recorder's blueprint: the whole road, kinematics and scores plotted."""
+    m = 0.03 * length
+    return default_blueprint(episodes, series=("speed", "gap", "ttc", "scores"), bars=bars,
+                             bounds=((-m, length + m), (-half_width, half_width)), **kw)
+
+
+__all__ = ["default_blueprint", "grid_blueprint", "scenario_blueprint", "episode_path", "WORLD", "MAX_TABS"]

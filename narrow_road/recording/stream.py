@@ -1,0 +1,143 @@
+"""One rerun recording file, always finalised: :func:`open_recording`.
+
+Every ``.rrd`` written by the toolkit goes through :func:`open_recording`, a context manager that
+
+* creates ONE :class:`rerun.RecordingStream` for the file (never the process-global recording, so
+  several files can be written from one process, one after another or at once);
+* saves it to a temporary name beside the target (``.NAME.rrd.<random>.tmp``) and renames it to
+  ``path`` when the block exits - **also when the block raises**: the stream is flushed and
+  disconnected in a ``finally`` clause, which makes rerun write the file's footer (its chunk
+  manifest), so a failed run still leaves a complete, readable recording of everything logged up
+  to the failure, plus an ``ERROR`` entry at :data:`RUN_LOG` naming the exception;
+* sends the default blueprint (if given) into the file;
+* turns rerun's wall-clock ``log_time`` timeline off, so a file depends on the seed only.
+
+The logging functions of :mod:`narrow_road.recording.grid` and :mod:`narrow_road.recording.scenario`
+take the stream explicitly.  :func:`read_recording` reads a file back (rows and times per entity), which the
+tests and the CLI use to check what was written.
+"""
+from __future__ import annotations
+
+import os
+import tempfile
+import traceback
+import uuid
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterator
+
+import rerun as rr
+
+DEFAULT_APP_ID = "narrow-road"
+RUN_LOG = "run"  # entity path of the run's own messages (start, failure)
+
+
+@contextmanager
+def open_recording(path: str | Path, app_id: str = DEFAULT_APP_ID, *, blueprint=None,
+                   recording_id: str | uuid.UUID | None = None,
+                   log_time: bool = False) -> Iterator[rr.RecordingStream]:
+    """Open ``path`` as a new rerun recording; yield its :class:`rerun.RecordingStream`.
+
+    ``blueprint``: a :class:`rerun.blueprint.Blueprint` (or anything rerun accepts as one) sent as
+    the file's default and active blueprint.  ``recording_id``: fixed id (a fresh UUID if None).
+    ``log_time``: keep rerun's wall-clock ``log_time`` timeline (off: files depend on the seed only).
+
+    The file appears at ``path`` only when the block exits; it is finalised (footer written) whether
+    the block succeeds or raises.  The exception, if any, propagates after the file is complete.
+    """
+    path = Path(path)
+    if path.suffix != ".rrd":
+        raise ValueError(f"recording path must end in .rrd, got {str(path)!r}")
+    if path.exists() and path.is_dir():
+        raise ValueError(f"recording path {str(path)!r} is a directory")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    rec = rr.RecordingStream(app_id, recording_id=recording_id or uuid.uuid4())
+    finished = False
+    try:
+        rec.save(tmp)
+        rec.set_log_time_enabled(log_time)
+        if blueprint is not None:
+            rec.send_blueprint(blueprint, make_active=True, make_default=True)
+        yield rec
+        finished = True
+    except BaseException as exc:
+        _log_failure(rec, exc)
+        raise
+    finally:
+        try:
+            rec.flush()
+        finally:
+            rec.disconnect()  # writes the footer and closes the file
+            if os.path.exists(tmp):
+                if os.path.getsize(tmp) > 0 or finished:
+                    os.replace(tmp, path)
+                else:  # nothing was ever written (save itself failed)
+                    os.unlink(tmp)
+
+
+def _log_failure(rec: rr.RecordingStream, exc: BaseException) -> None:
+    """Write the failure into the recording itself (static, so it shows at every time)."""
+    try:
+        text = "run failed: " + "".join(traceback.format_exception_only(type(exc), exc)).strip()
+        rec.log(RUN_LOG, rr.TextLog(text, level=rr.TextLogLevel.ERROR), static=True)
+    except Exception:  # never mask the original error
+        pass
+
+
+@dataclass
+class EntityRows:
+    """What a recording holds for one entity path: static rows, and the time of every temporal
+    row on each timeline (``times["step"]`` -> sorted step numbers), and the component columns."""
+
+    static: int = 0
+    times: dict[str, list] = field(default_factory=dict)
+    components: set[str] = field(default_factory=set)
+
+    def rows(self, timeline: str = "step") -> int:
+        return len(self.times.get(timeline, []))
+
+
+def read_recording(path: str | Path, *, with_text: bool = False) -> dict[str, EntityRows]:
+    """Read a finalised recording back: entity path -> :class:`EntityRows`.
+
+    Raises ValueError when the file lacks its footer (not finalised) or is not an rrd file.
+    ``with_text``: also collect TextLog bodies under ``times["text"]`` (in step order).
+    """
+    from rerun.chunk import RrdReader
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no recording at {str(path)!r}")
+    try:
+        store = RrdReader(path).store()  # needs the footer/manifest
+    except Exception as e:
+        raise ValueError(f"{str(path)!r} is not a finalised rerun recording: {e}") from e
+    out: dict[str, EntityRows] = {}
+    for chunk in store.stream():
+        e = out.setdefault(chunk.entity_path, EntityRows())
+        if chunk.is_static:
+            e.static += chunk.num_rows
+            continue
+        rb = chunk.to_record_batch()
+        names = rb.schema.names
+        e.components.update(n for n in names if ":" in n)
+        for tl in chunk.timeline_names:
+            vals = rb.column(tl).to_pylist()
+            e.times.setdefault(tl, []).extend(
+                v.total_seconds() if hasattr(v, "total_seconds") else v for v in vals)
+        if with_text and "TextLog:text" in names:
+            e.times.setdefault("text", []).extend(x[0] for x in rb.column("TextLog:text").to_pylist())
+    for e in out.values():
+        if "text" in e.times and "step" in e.times:  # keep text in step order
+            order = sorted(range(len(e.times["step"])), key=lambda i: e.times["step"][i])
+            e.times["text"] = [e.times["text"][i] for i in order]
+        for tl, v in e.times.items():
+            if tl != "text":
+                e.times[tl] = sorted(v)
+    return out
+
+
+__all__ = ["open_recording", "read_recording", "EntityRows", "DEFAULT_APP_ID", "RUN_LOG"]

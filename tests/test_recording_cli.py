@@ -1,0 +1,66 @@
+"""`narrow-road record --grid`: writes a finalised file with the episodes, prints where and how to play it."""
+from __future__ import annotations
+
+import json
+
+from typer.testing import CliRunner
+
+from narrow_road.cli import app
+from narrow_road.grid.rules import ADVANCE
+from narrow_road.recording.stream import read_recording
+from narrow_road.registry import register_agent, register_humans
+
+from _recording_policies import Always, FailAt, RandomLegal
+
+register_agent("rec-test-random", help="recording tests")(lambda cfg, **kw: RandomLegal())
+register_agent("rec-test-crash", help="recording tests")(lambda cfg, **kw: FailAt(1))
+register_humans("rec-test-advance", help="recording tests")(lambda cfg, **kw: Always(ADVANCE))
+
+runner = CliRunner()
+
+
+def test_record_grid_writes_the_file(tmp_path):
+    out = tmp_path / "recordings" / "demo.rrd"
+    r = runner.invoke(app, ["record", "--grid", "--agent", "rec-test-random", "--driver", "rec-test-advance",
+                            "--episodes", "3", "--seed", "2", "--bays", "3,4", "--out", str(out), "--json"])
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.stdout)
+    assert doc["path"] == str(out) and doc["command"] == f"rerun {out}"
+    assert [e["episode"] for e in doc["episodes"]] == [0, 1, 2]
+    got = read_recording(out)
+    for e in doc["episodes"]:
+        assert got[f"/episode/{e['episode']}/scene/agent"].rows() == e["steps"] + 1
+    assert "/world/board/bays" in got
+
+
+def test_record_table_output_names_file_and_command(tmp_path):
+    out = tmp_path / "t.rrd"
+    r = runner.invoke(app, ["record", "--grid", "--agent", "rec-test-random", "--driver", "rec-test-advance",
+                            "--episodes", "1", "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    assert "rerun" in r.stdout and out.name in r.stdout.replace("\n", "")
+    assert out.is_file()
+
+
+def test_record_errors(tmp_path):
+    out = tmp_path / "bad.rrd"
+    r = runner.invoke(app, ["record", "--grid", "--agent", "no-such-agent", "--driver", "rec-test-advance",
+                            "--out", str(out)])
+    assert r.exit_code == 2 and "unknown agent SPEC" in r.output and "rec-test-random" in r.output
+    assert not out.exists()
+    r = runner.invoke(app, ["record", "--grid", "--agent", "rec-test-random", "--driver", "rec-test-advance",
+                            "--out", str(tmp_path / "bad.txt")])
+    assert r.exit_code == 2 and ".rrd" in r.output
+    r = runner.invoke(app, ["record", "--grid", "--agent", "rec-test-random", "--driver", "rec-test-advance",
+                            "--bays", "x", "--out", str(out)])
+    assert r.exit_code == 2 and "--bays" in r.output
+
+
+def test_record_failure_leaves_a_finalised_file(tmp_path):
+    out = tmp_path / "crash.rrd"
+    r = runner.invoke(app, ["record", "--grid", "--agent", "rec-test-crash", "--driver", "rec-test-advance",
+                            "--episodes", "2", "--out", str(out)])
+    assert r.exit_code == 2 and "recording failed" in r.output
+    got = read_recording(out)
+    assert got["/episode/0/scene/agent"].times["step"] == [0, 1]
+    assert got["/run"].static == 1

@@ -1,0 +1,86 @@
+"""open_recording: one stream per file, always finalised (footer), blueprint inside, atomic name."""
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+import rerun as rr
+from rerun.chunk import RrdReader
+
+from narrow_road.recording.blueprint import default_blueprint, grid_blueprint
+from narrow_road.recording.stream import RUN_LOG, open_recording, read_recording
+
+
+def _log_steps(rec, entity, n):
+    for t in range(n):
+        rec.set_time("step", sequence=t)
+        rec.log(entity, rr.Scalars(float(t)))
+
+
+def test_file_is_finalised_and_has_the_rows(tmp_path):
+    p = tmp_path / "a.rrd"
+    with open_recording(p, app_id="t") as rec:
+        assert not p.exists()  # written under a temporary name until the block ends
+        _log_steps(rec, "x/y", 5)
+    RrdReader(p).store()  # raises on a file without footer
+    got = read_recording(p)
+    assert got["/x/y"].times["step"] == [0, 1, 2, 3, 4]
+    assert "log_time" not in got["/x/y"].times  # wall clock off by default
+    assert [f.name for f in tmp_path.iterdir()] == ["a.rrd"]  # no temp file left
+
+
+def test_failing_run_still_leaves_a_finalised_file_with_the_error(tmp_path):
+    p = tmp_path / "fail.rrd"
+    with pytest.raises(ZeroDivisionError):
+        with open_recording(p) as rec:
+            _log_steps(rec, "x", 3)
+            1 / 0
+    RrdReader(p).store()
+    got = read_recording(p, with_text=False)
+    assert got["/x"].rows() == 3
+    assert got["/" + RUN_LOG].static == 1
+    assert [f.name for f in tmp_path.iterdir()] == ["fail.rrd"]
+
+
+def test_unfinalised_file_is_reported(tmp_path):
+    # a process killed before disconnecting leaves a file without footer: read_recording says so
+    p = tmp_path / "raw.rrd"
+    code = ("import os, uuid, rerun as rr\n"
+            f"rec = rr.RecordingStream('t', recording_id=uuid.uuid4()); rec.save({str(p)!r})\n"
+            "rec.set_time('step', sequence=0); rec.log('x', rr.Scalars(1.0)); rec.flush(); os._exit(0)\n")
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
+    with pytest.warns(Warning, match="no footer"), pytest.raises(ValueError, match="not a finalised"):
+        read_recording(p)
+
+
+def test_two_files_at_once_are_independent(tmp_path):
+    a, b = tmp_path / "a.rrd", tmp_path / "b.rrd"
+    with open_recording(a) as ra, open_recording(b) as rb:
+        _log_steps(ra, "only/a", 2)
+        _log_steps(rb, "only/b", 4)
+    ga, gb = read_recording(a), read_recording(b)
+    assert "/only/a" in ga and "/only/b" not in ga
+    assert "/only/b" in gb and "/only/a" not in gb
+    assert gb["/only/b"].rows() == 4
+    ids = {RrdReader(a).recordings()[0].recording_id, RrdReader(b).recordings()[0].recording_id}
+    assert len(ids) == 2
+
+
+def test_blueprint_is_sent_into_the_file(tmp_path):
+    p = tmp_path / "bp.rrd"
+    with open_recording(p, app_id="narrow-road-test", blueprint=grid_blueprint(3, 6)) as rec:
+        _log_steps(rec, "episode/0/series/scores/agent", 2)
+    r = RrdReader(p)
+    assert len(r.blueprints()) == 1
+    assert r.blueprints()[0].application_id == r.recordings()[0].application_id == "narrow-road-test"
+
+
+def test_bad_paths_and_blueprint_args(tmp_path):
+    with pytest.raises(ValueError, match=r"\.rrd"):
+        with open_recording(tmp_path / "x.txt"):
+            pass
+    with pytest.raises(ValueError, match="at least one episode"):
+        default_blueprint([])
+    with pytest.raises(FileNotFoundError):
+        read_recording(tmp_path / "missing.rrd")
