@@ -1,0 +1,285 @@
+"""A generic tabular MDP with sparse transitions, and its solvers.
+
+:class:`TabularMDP` holds ``S`` states and ``A`` (= 4) actions: one ``(S*A, S)`` CSR matrix ``P`` whose
+row ``s*A + a`` is the (possibly sub-stochastic) distribution of the next state after action ``a`` in
+``s`` - missing mass means the episode ended on that step - the expected immediate reward ``R``
+``(S, A)``, a legal-action mask, a terminal mask with each terminal state's fixed value, ``gamma`` and
+the start state.  The Bellman optimality equation it defines is
+
+    V(s) = max_{a legal} R(s, a) + gamma * sum_s' P(s' | s, a) V(s')      (s not terminal)
+    V(s) = terminal_value(s)                                             (s terminal)
+
+:func:`solve` solves it with
+
+* ``"vi"``  - synchronous value iteration: one sparse mat-vec per sweep;
+* ``"vi-inplace"`` - in-place (Gauss-Seidel) value iteration by *ordered block sweeps*: the states
+  are grouped into blocks (by default the breadth-first layers from the start, swept from the
+  farthest layer back to the start, so values flow from the terminal states towards the start in
+  one sweep); each block is updated with the values already updated in this sweep;
+* ``"exact"`` - policy iteration with exact policy evaluation by a sparse LU solve
+  (``scipy.sparse.linalg.splu``), warm-started from a few in-place sweeps.
+
+All three agree to 1e-6 (tests/test_planning_solvers.py).  Illegal actions get Q = -inf.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import splu
+
+N_A = 4
+METHODS = ("exact", "vi", "vi-inplace")
+
+
+class MDPError(ValueError):
+    """An inconsistent MDP or solver request; the message names the field."""
+
+
+@dataclass
+class TabularMDP:
+    P: sp.csr_matrix                 # (S*A, S) row s*A+a -> next-state distribution
+    R: np.ndarray                    # (S, A) expected immediate reward
+    legal: np.ndarray                # (S, A) bool
+    gamma: float
+    start: int = 0
+    terminal: np.ndarray | None = None        # (S,) bool
+    terminal_value: np.ndarray | None = None  # (S,) value of terminal states (0 where None)
+    blocks: list[np.ndarray] | None = None    # sweep order of vi-inplace (default: reverse BFS layers)
+    info: dict = field(default_factory=dict)  # builder's extras (cells of each state, reward kind...)
+
+    def __post_init__(self):
+        self.R = np.asarray(self.R, dtype=np.float64)
+        if self.R.ndim != 2:
+            raise MDPError(f"R must be (S, A), got shape {self.R.shape}")
+        S, A = self.R.shape
+        self.legal = np.asarray(self.legal, dtype=bool)
+        if self.legal.shape != (S, A):
+            raise MDPError(f"legal must have shape {(S, A)}, got {self.legal.shape}")
+        if not sp.issparse(self.P):
+            self.P = sp.csr_matrix(self.P)
+        self.P = sp.csr_matrix(self.P, dtype=np.float64)
+        if self.P.shape != (S * A, S):
+            raise MDPError(f"P must have shape {(S * A, S)} (rows s*A+a), got {self.P.shape}")
+        if not (0.0 < float(self.gamma) <= 1.0):
+            raise MDPError(f"gamma must be in (0, 1], got {self.gamma!r}")
+        self.gamma = float(self.gamma)
+        if not 0 <= int(self.start) < S:
+            raise MDPError(f"start state {self.start} out of range 0..{S - 1}")
+        self.terminal = np.zeros(S, bool) if self.terminal is None else np.asarray(self.terminal, bool)
+        tv = np.zeros(S) if self.terminal_value is None else np.asarray(self.terminal_value, np.float64)
+        self.terminal_value = np.where(self.terminal, tv, 0.0)
+        nonterm_no_action = ~self.terminal & ~self.legal.any(axis=1)
+        if nonterm_no_action.any():
+            raise MDPError(f"state {int(np.flatnonzero(nonterm_no_action)[0])} is not terminal but has no legal action")
+        rs = np.asarray(self.P.sum(axis=1)).ravel()
+        if (rs > 1 + 1e-9).any() or (self.P.data < -1e-15).any():
+            raise MDPError("P rows must be (sub-)probability distributions")
+
+    @property
+    def n_states(self) -> int:
+        return self.R.shape[0]
+
+    @property
+    def n_actions(self) -> int:
+        return self.R.shape[1]
+
+    @classmethod
+    def from_per_action(cls, P_list, R, legal, gamma, **kw) -> "TabularMDP":
+        """Build from one (S, S) sparse matrix per action."""
+        A = len(P_list)
+        S = P_list[0].shape[0]
+        stacked = sp.vstack([sp.csr_matrix(p) for p in P_list]).tocsr()   # row a*S + s
+        perm = (np.arange(A)[None, :] * S + np.arange(S)[:, None]).ravel()   # row s*A+a <- a*S+s
+        return cls(stacked[perm], R, legal, gamma, **kw)
+
+    def P_action(self, a: int) -> sp.csr_matrix:
+        """(S, S) transitions of action ``a``."""
+        return self.P[a::self.n_actions]
+
+    def q_values(self, V: np.ndarray) -> np.ndarray:
+        """(S, A) one-step look-ahead values; -inf for illegal actions."""
+        Q = self.R + self.gamma * (self.P @ V).reshape(self.R.shape)
+        return np.where(self.legal, Q, -np.inf)
+
+    def layers(self) -> list[np.ndarray]:
+        """Breadth-first layers of the states from the start (unreachable states last, one block)."""
+        S = self.n_states
+        adj = sp.csr_matrix((np.ones(self.P.nnz, bool), self.P.indices, self.P.indptr), shape=self.P.shape)
+        # state -> state adjacency: collapse the A rows of each state
+        rows = np.repeat(np.arange(self.P.shape[0]) // self.n_actions, np.diff(adj.indptr))
+        G = sp.csr_matrix((np.ones(len(rows), bool), (rows, adj.indices)), shape=(S, S))
+        level = np.full(S, -1)
+        front = np.array([self.start])
+        level[self.start] = 0
+        d = 0
+        out = []
+        while len(front):
+            out.append(front)
+            d += 1
+            nxt = np.unique(G[front].indices)
+            nxt = nxt[level[nxt] < 0]
+            level[nxt] = d
+            front = nxt
+        rest = np.flatnonzero(level < 0)
+        if len(rest):
+            out.append(rest)
+        return out
+
+
+@dataclass
+class Solution:
+    """A solved MDP: optimal values V (S,), Q (S, A) (-inf illegal), greedy policy (S,) (ties to the
+    lowest action code), sweeps / policy-iteration steps, last change, wall time."""
+
+    V: np.ndarray
+    Q: np.ndarray
+    policy: np.ndarray
+    method: str
+    iterations: int
+    delta: float
+    seconds: float
+    converged: bool = True
+
+    def start_value(self, mdp: TabularMDP) -> float:
+        return float(self.V[mdp.start])
+
+
+def _greedy(mdp: TabularMDP, V: np.ndarray):
+    Q = mdp.q_values(V)
+    Q[mdp.terminal] = np.where(mdp.legal[mdp.terminal], mdp.terminal_value[mdp.terminal, None], -np.inf)
+    pol = np.argmax(Q, axis=1)
+    return Q, pol
+
+
+def _vi_sync(mdp, V, tol, max_iter):
+    term, tv = mdp.terminal, mdp.terminal_value
+    R, legal, g, P = mdp.R, mdp.legal, mdp.gamma, mdp.P
+    shape = R.shape
+    neg = np.where(legal, 0.0, -np.inf)
+    delta = np.inf
+    it = 0
+    for it in range(1, max_iter + 1):
+        Vn = (R + neg + g * (P @ V).reshape(shape)).max(axis=1)
+        Vn[term] = tv[term]
+        delta = float(np.max(np.abs(Vn - V))) if len(V) else 0.0
+        V = Vn
+        if delta < tol:
+            break
+    return V, it, delta
+
+
+def _blocks(mdp: TabularMDP):
+    cache = mdp.info.get("_blocks")
+    if cache is not None:
+        return cache
+    order = mdp.blocks if mdp.blocks is not None else mdp.layers()[::-1]
+    A = mdp.n_actions
+    blocks = []
+    neg = np.where(mdp.legal, 0.0, -np.inf)
+    for b in order:
+        b = np.asarray(b, np.int64)
+        b = b[~mdp.terminal[b]]
+        if not len(b):
+            continue
+        rows = (b[:, None] * A + np.arange(A)).ravel()
+        blocks.append((b, mdp.P[rows], mdp.R[b] + neg[b]))
+    mdp.info["_blocks"] = blocks
+    return blocks
+
+
+def _vi_inplace(mdp, V, tol, max_iter):
+    g = mdp.gamma
+    blocks = _blocks(mdp)
+    V = V.copy()
+    V[mdp.terminal] = mdp.terminal_value[mdp.terminal]
+    delta, it = np.inf, 0
+    for it in range(1, max_iter + 1):
+        delta = 0.0
+        for b, Pb, Rb in blocks:
+            vb = (Rb + g * (Pb @ V).reshape(Rb.shape)).max(axis=1)
+            d = float(np.max(np.abs(vb - V[b])))
+            if d > delta:
+                delta = d
+            V[b] = vb
+        if delta < tol:
+            break
+    return V, it, delta
+
+
+def policy_values(mdp: TabularMDP, policy: np.ndarray) -> np.ndarray:
+    """Exact values of a deterministic policy (S,) by one sparse LU solve."""
+    S, A = mdp.R.shape
+    rows = np.arange(S) * A + policy
+    Ppi = mdp.P[rows]
+    r = mdp.R[np.arange(S), policy]
+    term = mdp.terminal
+    if term.any():
+        keep = sp.diags((~term).astype(float))
+        Ppi = keep @ Ppi
+        r = np.where(term, mdp.terminal_value, r)
+    M = (sp.identity(S, format="csc") - mdp.gamma * Ppi).tocsc()
+    try:
+        return splu(M).solve(r)
+    except RuntimeError as e:  # singular: gamma = 1 with a policy that never ends
+        raise MDPError(f"policy evaluation is singular ({e}); use gamma < 1") from None
+
+
+def _policy_iteration(mdp, V, max_iter, tol):
+    Q, pol = _greedy(mdp, V)
+    it = 0
+    delta = np.inf
+    for it in range(1, max_iter + 1):
+        V = policy_values(mdp, pol)
+        Q, new = _greedy(mdp, V)
+        # keep the current action unless another is better by more than round-off
+        cur = Q[np.arange(len(pol)), pol]
+        better = Q.max(axis=1) > cur + tol * np.maximum(1.0, np.abs(cur))
+        delta = float(np.max(Q.max(axis=1) - cur)) if len(cur) else 0.0
+        if not better.any():
+            return V, pol, it, delta
+        pol = np.where(better, new, pol)
+    return V, pol, it, delta
+
+
+def solve(mdp: TabularMDP, method: str = "exact", *, tol: float | None = None, max_iter: int | None = None,
+          v0: np.ndarray | str | None = None) -> Solution:
+    """Solve ``mdp`` (see module doc).  ``tol``: stop when no value changes by more than it in a
+    sweep (vi / vi-inplace; default 1e-10) or the policy-improvement threshold (exact; 1e-12).
+    ``v0``: start values, an (S,) array, ``"R"`` (max legal R, the study's start) or None (zeros)."""
+    if method not in METHODS:
+        raise MDPError(f"unknown solver method {method!r} (expected one of {', '.join(METHODS)})")
+    t0 = time.perf_counter()
+    S = mdp.n_states
+    if v0 is None:
+        V = np.zeros(S)
+    elif isinstance(v0, str):
+        if v0 != "R":
+            raise MDPError(f"v0 must be an array, 'R' or None, got {v0!r}")
+        V = np.where(mdp.legal, mdp.R, -np.inf).max(axis=1)
+        V = np.where(np.isfinite(V), V, 0.0)
+    else:
+        V = np.asarray(v0, np.float64).copy()
+        if V.shape != (S,):
+            raise MDPError(f"v0 must have shape ({S},), got {V.shape}")
+    V = np.where(mdp.terminal, mdp.terminal_value, V)
+    converged = True
+    if method == "vi":
+        tol = 1e-10 if tol is None else tol
+        max_iter = 100_000 if max_iter is None else max_iter
+        V, it, delta = _vi_sync(mdp, V, tol, max_iter)
+        converged = delta < tol
+    elif method == "vi-inplace":
+        tol = 1e-10 if tol is None else tol
+        max_iter = 100_000 if max_iter is None else max_iter
+        V, it, delta = _vi_inplace(mdp, V, tol, max_iter)
+        converged = delta < tol
+    else:
+        # warm start: a few ordered in-place sweeps usually give the optimal policy already
+        V, _, _ = _vi_inplace(mdp, V, 1e-6, 8)
+        V, pol, it, delta = _policy_iteration(mdp, V, 1000 if max_iter is None else max_iter,
+                                              1e-12 if tol is None else tol)
+    Q, pol = _greedy(mdp, V)
+    return Solution(V, Q, pol, method, it, float(delta), time.perf_counter() - t0, bool(converged))
