@@ -1,2 +1,7 @@
-"""The paper's agents and SARL, each a batched Policy available by name (see narrow_road.registry)."""
+"""The paper's agents and SARL, each a batched Policy available by name (see narrow_road.registry).
+
+rule_based: careful, semi-careful, aggressive, semi-aggressive; randomized: random, fresh-random;
+planned: vi, vel-vi, social-vi, sarl, altruist (solved MDPs over a fitted human model).
+"""
 from narrow_road.agents import table  # noqa: F401  (registers table: SPECs)
+from narrow_road.agents import randomized, rule_based  # noqa: F401  (register their names)
