@@ -1,0 +1,203 @@
+"""Trained stable-baselines3 models as batched :class:`narrow_road.policy.Policy` objects.
+
+A trained artefact is a folder ``policies/NAME/`` with ``model.zip`` (SB3's own format) and
+``manifest.json`` (algorithm, env id and config, population, seed, steps, evaluation scores, package
+versions; see :mod:`narrow_road.rl.train`).  :func:`load_sb3_policy` accepts the folder, its
+``model.zip``, or a bare manifest NAME looked up in ``./policies`` and the repository's ``policies/``.
+SPEC forms: ``sb3:policies/NAME`` or ``sb3:NAME`` (agent side, or the human side for models trained
+as the human).  torch and SB3 are imported only when a model is loaded.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from narrow_road.grid.rules import AGENT, HUMAN, STAY, GridConfig
+from narrow_road.policy import Observation, Policy, sample_legal
+from narrow_road.registry import SpecError
+
+REPO_POLICIES = Path(__file__).resolve().parents[2] / "policies"
+ALGOS = ("ppo", "dqn", "maskable-ppo")
+
+
+class PolicyLoadError(SpecError):
+    """An sb3 SPEC that names no loadable model; the message lists what was tried and what exists."""
+
+
+def set_torch_threads(n: int = 1) -> None:
+    import torch
+    if torch.get_num_threads() != n:
+        torch.set_num_threads(n)
+
+
+def algo_class(algo: str):
+    """'ppo' | 'dqn' | 'maskable-ppo' -> the SB3 class (imported lazily)."""
+    algo = algo.lower()
+    if algo == "ppo":
+        from stable_baselines3 import PPO
+        return PPO
+    if algo == "dqn":
+        from stable_baselines3 import DQN
+        return DQN
+    if algo in ("maskable-ppo", "maskableppo", "maskable_ppo"):
+        from sb3_contrib import MaskablePPO
+        return MaskablePPO
+    raise ValueError(f"unknown algorithm {algo!r}; valid: {', '.join(ALGOS)}")
+
+
+def available_policies(dirs=None) -> list[str]:
+    out = []
+    for d in dirs or (Path("policies"), REPO_POLICIES):
+        if Path(d).is_dir():
+            out += [p.name for p in sorted(Path(d).iterdir()) if (p / "manifest.json").is_file()]
+    return sorted(set(out))
+
+
+def resolve_policy_dir(ref: str | Path) -> Path:
+    """``policies/NAME``, ``.../model.zip`` or a manifest NAME -> the folder holding model.zip + manifest."""
+    ref = str(ref).strip()
+    p = Path(ref)
+    tried = []
+    cands = [p.parent if p.suffix == ".zip" else p]
+    if not p.is_absolute():
+        cands += [Path("policies") / ref, REPO_POLICIES / ref, REPO_POLICIES.parent / ref]
+    for c in cands:
+        tried.append(str(c))
+        if (c / "model.zip").is_file() and (c / "manifest.json").is_file():
+            return c
+    names = available_policies()
+    raise PolicyLoadError(
+        f"no trained policy at {ref!r} (looked for model.zip + manifest.json in: {', '.join(tried)}). "
+        f"Valid forms: sb3:policies/NAME, sb3:PATH/TO/DIR, sb3:NAME with NAME one of: "
+        f"{', '.join(names) if names else '(none trained yet; see narrow-road train)'}")
+
+
+def read_manifest(folder: Path) -> dict:
+    try:
+        return json.loads((Path(folder) / "manifest.json").read_text())
+    except (OSError, json.JSONDecodeError) as e:
+        raise PolicyLoadError(f"{folder}/manifest.json is unreadable: {e}") from e
+
+
+def observation_batch(obs: Observation, obs_type: str = "cells") -> np.ndarray:
+    """The GridRoadEnv / HumanSideEnv observation of a batch, side-relative (me, other, prevs + 1)."""
+    if obs_type == "index":
+        from narrow_road.grid.states import state_index
+        if obs.side == AGENT:
+            return state_index(obs.cfg, obs.me, obs.other, obs.me_prev, obs.other_prev, velocity=True)
+        raise ValueError("obs_type 'index' is defined for the agent side only")
+    return np.stack([obs.me, obs.other, obs.me_prev + 1, obs.other_prev + 1], axis=1).astype(np.int64)
+
+
+class SB3Policy(Policy):
+    """A trained SB3 model acting through the Policy interface, batched over games.
+
+    ``deterministic=True`` (default) plays the model's greedy action; ``False`` samples from the
+    model's action distribution (PPO / MaskablePPO) with the ``rng`` passed to :meth:`act`.  The legal
+    mask is always applied: MaskablePPO gets it as ``action_masks``; other models' illegal picks become
+    stay, exactly as the training env executed them.
+    """
+
+    batch_independent = True
+
+    def __init__(self, model, algo: str, side: int = AGENT, obs_type: str = "cells", name: str = "sb3",
+                 cfg: GridConfig | None = None, deterministic: bool = True, manifest: dict | None = None):
+        self.model, self.algo, self.play_side, self.obs_type = model, algo, side, obs_type
+        self.name, self.spec = name, name
+        self.trained_cfg, self.deterministic = cfg, deterministic
+        self.manifest = manifest or {}
+
+    def reset(self, cfg, side, batch, rng):
+        if side != self.play_side:
+            raise ValueError(f"{self.name} was trained as the {('agent', 'human')[self.play_side]}, "
+                             f"not the {('agent', 'human')[side]}")
+        if self.trained_cfg is not None and (cfg.n, cfg.bays) != (self.trained_cfg.n, self.trained_cfg.bays):
+            raise ValueError(f"{self.name} was trained on n={self.trained_cfg.n}, bays={self.trained_cfg.bays}; "
+                             f"cannot play n={cfg.n}, bays={cfg.bays}")
+        super().reset(cfg, side, batch, rng)
+
+    def _torch_obs(self, obs: Observation):
+        x = observation_batch(obs, self.obs_type)
+        t, _ = self.model.policy.obs_to_tensor(x)
+        return t
+
+    def _probs(self, obs: Observation) -> np.ndarray | None:
+        if self.algo == "dqn":
+            return None
+        import torch
+        set_torch_threads(1)
+        with torch.no_grad():
+            t = self._torch_obs(obs)
+            if self.algo == "maskable-ppo":
+                dist = self.model.policy.get_distribution(t, action_masks=obs.legal)
+            else:
+                dist = self.model.policy.get_distribution(t)
+            return dist.distribution.probs.cpu().numpy().astype(float)
+
+    def action_probs(self, obs: Observation) -> np.ndarray | None:
+        if self.deterministic:
+            return None
+        p = self._probs(obs)
+        if p is None:
+            return None
+        p = np.where(obs.legal, p, 0.0)
+        s = p.sum(axis=1, keepdims=True)
+        return np.where(s > 0, p / np.where(s > 0, s, 1), obs.legal / obs.legal.sum(axis=1, keepdims=True))
+
+    def action_values(self, obs: Observation) -> np.ndarray | None:
+        if self.algo != "dqn":
+            return None
+        import torch
+        set_torch_threads(1)
+        with torch.no_grad():
+            return self.model.q_net(self._torch_obs(obs)).cpu().numpy().astype(float)
+
+    def act(self, obs: Observation, rng: np.random.Generator) -> np.ndarray:
+        set_torch_threads(1)
+        legal = obs.legal
+        if not self.deterministic and self.algo != "dqn":
+            return sample_legal(legal, self.action_probs(obs), rng)
+        x = observation_batch(obs, self.obs_type)
+        if self.algo == "maskable-ppo":
+            a, _ = self.model.predict(x, deterministic=True, action_masks=legal)
+        else:
+            a, _ = self.model.predict(x, deterministic=True)
+        a = np.asarray(a, dtype=np.int64).reshape(-1)
+        return np.where(legal[np.arange(len(a)), a], a, STAY)
+
+
+def load_sb3_policy(ref: str | Path, cfg: GridConfig | None = None, deterministic: bool = True) -> SB3Policy:
+    """Load ``policies/NAME`` (or a model.zip path, or a manifest NAME) as an :class:`SB3Policy`."""
+    folder = resolve_policy_dir(ref)
+    man = read_manifest(folder)
+    algo = man.get("algorithm", "ppo")
+    set_torch_threads(1)
+    model = algo_class(algo).load(str(folder / "model.zip"), device="cpu")
+    env_cfg = man.get("env_config", {})
+    trained = GridConfig(n=int(env_cfg.get("n", 6)),
+                         bays=tuple(env_cfg["bays"]) if env_cfg.get("bays") is not None else None,
+                         max_steps=int(env_cfg.get("max_steps", 50)))
+    side = HUMAN if man.get("side", "agent") == "human" else AGENT
+    if cfg is not None and (cfg.n, cfg.bays) != (trained.n, trained.bays):
+        raise PolicyLoadError(f"policy {folder.name} was trained on n={trained.n}, bays={trained.bays}; "
+                              f"the game here has n={cfg.n}, bays={cfg.bays}")
+    return SB3Policy(model, algo, side=side, obs_type=env_cfg.get("obs_type", "cells"),
+                     name=f"sb3:{man.get('name', folder.name)}", cfg=trained,
+                     deterministic=deterministic, manifest=man)
+
+
+def _parse_spec_rest(rest: str) -> tuple[str, bool]:
+    """'policies/NAME' or 'policies/NAME#stochastic' -> (ref, deterministic)."""
+    if "#" in rest:
+        ref, mode = rest.split("#", 1)
+        if mode not in ("greedy", "stochastic"):
+            raise PolicyLoadError(f"sb3 SPEC mode {mode!r} unknown; valid: sb3:REF, sb3:REF#greedy, "
+                                  f"sb3:REF#stochastic")
+        return ref, mode == "greedy"
+    return rest, True
+
+
+__all__ = ["SB3Policy", "load_sb3_policy", "resolve_policy_dir", "read_manifest", "available_policies",
+           "algo_class", "observation_batch", "PolicyLoadError", "ALGOS", "set_torch_threads"]
