@@ -1,2 +1,213 @@
-"""CLI commands: experiments."""
-from narrow_road.cli import app  # noqa: F401
+"""CLI commands: ``evaluate`` (agents against a population, with statistics), ``collect`` (the
+data-gathering agents against a population, as a dataset) and ``reproduce`` (the reproduction report)."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import List, Optional
+
+import numpy as np
+import typer
+
+from narrow_road.cli import app
+from narrow_road.cli.common import console, fail, print_json, table
+
+
+def _progress():
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                    console=console, transient=True)
+
+
+def _cfg(max_steps: int):
+    from narrow_road.grid.rules import GameConfigError, GridConfig
+    try:
+        return GridConfig(max_steps=max_steps)
+    except GameConfigError as e:
+        fail(str(e))
+
+
+def _check_specs(agents: list[str], humans: str, cfg):
+    from narrow_road.registry import SpecError, make_agent, make_humans
+    for a in agents:
+        try:
+            make_agent(a, cfg)
+        except SpecError as e:
+            fail(str(e))
+        except (OSError, ValueError) as e:
+            fail(f"agent {a!r}: {e}")
+    try:
+        make_humans(humans, cfg)
+    except SpecError as e:
+        fail(str(e))
+    except (OSError, ValueError) as e:
+        fail(f"humans {humans!r}: {e}")
+
+
+def evaluate_agents(cfg, agents: list[str], humans: str, episodes: int, seed: int, *, workers: int = 1,
+                    record: bool = False, baseline: str | None = None, progress=None) -> dict:
+    """Run every agent on one population with one seed (common random numbers: the same participants
+    for every agent) and compare each with the baseline (``sarl`` if evaluated, else the first agent)."""
+    from narrow_road.experiments.parallel import Task, run_tasks
+    from narrow_road.experiments.stats import compare_to_baseline
+
+    tasks = [Task(a, humans, episodes, seed, record, cfg) for a in agents]
+    results = run_tasks(tasks, workers=workers, progress=progress)
+    names = list(dict.fromkeys(agents))
+    by_name = dict(zip(agents, results))
+    if baseline is None:
+        baseline = "sarl" if "sarl" in by_name else agents[0]
+    comps = []
+    if len(names) > 1:
+        groups = {a: {"agent": r.episodes.agent_score, "human": r.episodes.human_score,
+                      "welfare": r.episodes.welfare} for a, r in by_name.items()}
+        comps = compare_to_baseline(groups, baseline, np.random.default_rng(seed))
+    return {"humans": humans, "episodes": episodes, "seed": seed, "baseline": baseline,
+            "results": [by_name[a] for a in names], "comparisons": comps}
+
+
+@app.command()
+def evaluate(
+    agent: List[str] = typer.Option(..., "--agent", help="agent SPEC (repeatable): a name, table:PATH#NAME, ..."),
+    humans: str = typer.Option("mixed", "--humans", help="humans SPEC: population name, model:PATH, table:PATH#NAME"),
+    episodes: int = typer.Option(10000, "--episodes", min=1),
+    seed: int = typer.Option(0, "--seed", min=0),
+    workers: int = typer.Option(1, "--workers", min=1, help="processes (results do not depend on it)"),
+    out: Optional[Path] = typer.Option(None, "--out", help="write every game to this dataset (.jsonl/.parquet)"),
+    baseline: Optional[str] = typer.Option(None, "--baseline", help="compare against this agent (default sarl, else the first)"),
+    max_steps: int = typer.Option(50, "--max-steps", min=1, help="step cap of a game (then a timeout)"),
+    json_out: bool = typer.Option(False, "--json", help="machine-readable output"),
+):
+    """Evaluate agents against a population: scores with 95% CIs, collision/timeout rates, comparisons
+    against a baseline (Welch and Mann-Whitney, Holm-corrected; bootstrap CIs of the differences)."""
+    cfg = _cfg(max_steps)
+    _check_specs(agent, humans, cfg)
+    if baseline is not None and baseline not in agent:
+        fail(f"--baseline {baseline!r} is not one of the --agent SPECs {agent}")
+    if json_out:
+        rep = evaluate_agents(cfg, agent, humans, episodes, seed, workers=workers, record=out is not None,
+                              baseline=baseline)
+    else:
+        with _progress() as p:
+            task = p.add_task(f"evaluating on {humans}", total=len(agent))
+            rep = evaluate_agents(cfg, agent, humans, episodes, seed, workers=workers, record=out is not None,
+                                  baseline=baseline, progress=lambda i, t: p.advance(task))
+    if out is not None:
+        from narrow_road.data.io import write_dataset
+        from narrow_road.data.records import Dataset
+        games = [g for r in rep["results"] for g in r.dataset.games]
+        write_dataset(Dataset(games, [], source=f"narrow-road evaluate vs {humans}, seed {seed}"), out)
+    if json_out:
+        print_json({"humans": humans, "episodes": episodes, "seed": seed, "baseline": rep["baseline"],
+                    "summaries": [r.summary.to_dict() for r in rep["results"]],
+                    "comparisons": [c.to_dict() for c in rep["comparisons"]],
+                    "out": str(out) if out else None})
+        return
+    rows = []
+    for r in rep["results"]:
+        s = r.summary
+        rows.append([s.agent, _ci(s.agent_score), _ci(s.human_score), _ci(s.welfare),
+                     f"{s.collision_rate.rate:.3f}", f"{s.timeout_rate.rate:.3f}", f"{s.mean_steps:.1f}",
+                     " ".join(f"{k}={v:.2f}" for k, v in s.first.items() if v)])
+    console.print(table(f"{humans}: {episodes} episodes per agent, seed {seed} (95% CIs)",
+                        ["agent", "agent score", "human score", "welfare", "collision", "timeout", "steps",
+                         "first through"], rows))
+    if rep["comparisons"]:
+        crow = [[c.x, c.measure, f"{c.diff:+.2f} [{c.diff_low:+.2f}, {c.diff_high:+.2f}]",
+                 _p(c.welch_p), _p(c.p_holm), _p(c.mwu_p), _p(c.mwu_p_holm)] for c in rep["comparisons"]]
+        console.print(table(f"against {rep['baseline']} (Holm over {len(crow)} comparisons)",
+                            ["agent", "measure", "difference [bootstrap 95% CI]", "Welch p", "Holm", "MWU p",
+                             "Holm"], crow))
+    if out is not None:
+        console.print(f"wrote {out}")
+
+
+def _ci(m) -> str:
+    return f"{m.mean:.2f} [{m.low:.2f}, {m.high:.2f}]"
+
+
+def _p(p: float) -> str:
+    if p != p:
+        return "n/a"
+    return "<1e-4" if p < 1e-4 else f"{p:.4f}"
+
+
+@app.command()
+def collect(
+    humans: str = typer.Option("mixed", "--humans", help="humans SPEC the data-gathering agents play against"),
+    episodes: int = typer.Option(250, "--episodes", min=1, help="games per data-gathering agent"),
+    seed: int = typer.Option(0, "--seed", min=0),
+    out: Path = typer.Option(..., "--out", help="dataset to write (.jsonl or .parquet)"),
+    agents: str = typer.Option("random,semi-careful,aggressive,semi-aggressive", "--agents",
+                               help="comma-separated agent SPECs (default: the study's four)"),
+    max_steps: int = typer.Option(50, "--max-steps", min=1),
+    json_out: bool = typer.Option(False, "--json"),
+):
+    """Play the data-gathering agents against a population and write the games as a dataset whose
+    behaviors are the study's names, so fit / beta / solve / evaluate run on it unchanged."""
+    from narrow_road.data.io import DatasetError, write_dataset
+    from narrow_road.experiments.collect import collect as run_collect
+
+    cfg = _cfg(max_steps)
+    names = [a.strip() for a in agents.split(",") if a.strip()]
+    if not names:
+        fail("--agents is empty")
+    _check_specs(names, humans, cfg)
+    if out.suffix.lower() not in (".jsonl", ".parquet"):
+        fail(f"--out {out}: use a .jsonl or .parquet file")
+    if json_out:
+        ds = run_collect(cfg, names, humans, episodes, seed)
+    else:
+        with _progress() as p:
+            task = p.add_task(f"collecting vs {humans}", total=len(names))
+            ds = run_collect(cfg, names, humans, episodes, seed, progress=lambda i, n: p.advance(task))
+    try:
+        write_dataset(ds, out)
+    except DatasetError as e:
+        fail(str(e))
+    per = {}
+    for g in ds.games:
+        d = per.setdefault(g.behavior, [0, 0.0, 0.0])
+        d[0] += 1
+        d[1] += g.agent_score
+        d[2] += g.human_score
+    rows = [[b, n, a / n, h / n, (a + h) / n] for b, (n, a, h) in per.items()]
+    if json_out:
+        print_json({"out": str(out), "games": len(ds), "humans": humans, "seed": seed,
+                    "per_behavior": [dict(zip(["behavior", "n", "agent", "human", "welfare"], r)) for r in rows]})
+        return
+    console.print(table(f"collected {len(ds)} games vs {humans} (seed {seed})",
+                        ["behavior", "n", "mean agent", "mean human", "mean welfare"], rows))
+    console.print(f"wrote {out}")
+
+
+@app.command()
+def reproduce(
+    export: Optional[Path] = typer.Option(None, "--export", help="the study export (real games); "
+                                          "without it the report runs on a shipped population"),
+    out: Path = typer.Option(Path("report"), "--out", help="folder for report.md, figures and numbers"),
+    episodes: int = typer.Option(5000, "--episodes", min=10, help="evaluation episodes per agent"),
+    population: Optional[str] = typer.Option(None, "--population",
+                                             help="population for the agents' rows (default study-fit, else mixed)"),
+    seed: int = typer.Option(0, "--seed", min=0),
+    collect_episodes: int = typer.Option(300, "--collect-episodes", min=10,
+                                         help="games per data-gathering agent when collecting (no --export)"),
+    sweep_episodes: int = typer.Option(2000, "--sweep-episodes", min=10, help="episodes per point of the beta sweep"),
+    workers: int = typer.Option(1, "--workers", min=1),
+    json_out: bool = typer.Option(False, "--json"),
+):
+    """Write the reproduction report: the paper's tables beside ours, with figures and the numbers."""
+    from narrow_road.experiments.report import ReportOptions, reproduce as run_reproduce
+
+    if export is not None and not export.is_file():
+        fail(f"--export {export}: no such file")
+    opts = ReportOptions(export=export, out=out, episodes=episodes, population=population, seed=seed,
+                         collect_episodes=collect_episodes, sweep_episodes=sweep_episodes, workers=workers)
+    res = run_reproduce(opts, console=None if json_out else console)
+    if json_out:
+        print_json({"report": str(res.report), "artefacts": [str(p) for p in res.artefacts],
+                    "sections": res.sections})
+        return
+    console.print(f"wrote {res.report} ({len(res.artefacts)} artefacts)")
+    missing = {k: v for k, v in res.sections.items() if v != "ok"}
+    for k, v in missing.items():
+        console.print(f"  section {k}: {v}")

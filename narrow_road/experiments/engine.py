@@ -116,12 +116,32 @@ def spawn_streams(seed: int) -> dict[str, np.random.Generator]:
             "agent_reset": np.random.default_rng(a_reset), "agent_act": np.random.default_rng(a_act)}
 
 
+# policies of the other teams known to act on each game from its observation alone (no per-episode
+# state); a class can say so itself with ``batch_independent = True``
+KNOWN_BATCH_INDEPENDENT = {
+    "narrow_road.agents.table.TablePolicy",
+    "narrow_road.models.laplace.LaplaceModel",
+    "narrow_road.planning.policy.SolvedPolicy",
+    "narrow_road.agents.rule_based.RulePolicy",
+    "narrow_road.agents.randomized.RandomTablePolicy",
+    "narrow_road.agents.randomized.FreshRandomPolicy",
+}
+
+
+def is_batch_independent(p: Policy) -> bool:
+    flag = getattr(p, "batch_independent", None)
+    if flag is not None:
+        return bool(flag)
+    cls = type(p)
+    return f"{cls.__module__}.{cls.__qualname__}" in KNOWN_BATCH_INDEPENDENT
+
+
 def _can_compact(p: Policy) -> bool:
-    return bool(getattr(p, "batch_independent", False)) or callable(getattr(p, "compact", None))
+    return is_batch_independent(p) or callable(getattr(p, "compact", None))
 
 
 def _compact(p: Policy, keep: np.ndarray) -> None:
-    if not getattr(p, "batch_independent", False):
+    if not is_batch_independent(p):
         p.compact(keep)
 
 

@@ -220,3 +220,23 @@ def holm_family(comparisons: list[Comparison]) -> list[Comparison]:
 
 __all__ = ["MeanCI", "RateCI", "TestResult", "DiffCI", "Comparison", "mean_ci", "wilson_ci", "welch",
            "mann_whitney", "holm", "bootstrap_diff_ci", "compare", "holm_family"]
+
+
+def compare_to_baseline(groups: dict[str, dict[str, np.ndarray]], baseline: str, rng: np.random.Generator, *,
+                        measures: tuple[str, ...] = ("agent", "human", "welfare"), level: float = 0.95,
+                        n_boot: int = 2000) -> list[Comparison]:
+    """Every group against ``baseline`` on every measure (``groups[name][measure]`` = per-episode
+    values), Holm-adjusted over the whole family (all groups x measures)."""
+    if baseline not in groups:
+        raise ValueError(f"baseline {baseline!r} is not one of {sorted(groups)}")
+    comps = []
+    for name, g in groups.items():
+        if name == baseline:
+            continue
+        for m in measures:
+            comps.append(compare(g[m], groups[baseline][m], rng, measure=m, x_name=name, y_name=baseline,
+                                 level=level, n_boot=n_boot))
+    return holm_family(comps)
+
+
+__all__.append("compare_to_baseline")
