@@ -223,60 +223,10 @@ def advance(cfg: GridConfig, s: GameState, agent_act, human_act, *, illegal: str
     """Move every running game of ``s`` one step; finished games are left as they are.
 
     ``illegal``: ``"raise"`` (IllegalActionError naming the episode) or ``"stay"`` (an illegal
-    action is executed as stay).  A parked agent stays whatever it chose.  Returns a new state.
+    action is executed as stay).  A parked agent stays whatever it chose.  Returns a new state
+    (``s`` is untouched); :func:`advance_inplace` is the same step without the copy.
     """
-    agent_act = np.broadcast_to(np.asarray(agent_act, dtype=np.int64), s.agent.shape)
-    human_act = np.broadcast_to(np.asarray(human_act, dtype=np.int64), s.human.shape)
-    run = s.outcome == RUNNING
-    a_act = np.where(s.agent_home, STAY, agent_act)
-    if np.any(((a_act < 0) | (a_act >= N_ACTIONS) | (human_act < 0) | (human_act >= N_ACTIONS)) & run):
-        bad = np.flatnonzero(((a_act < 0) | (a_act >= N_ACTIONS) | (human_act < 0) | (human_act >= N_ACTIONS)) & run)
-        raise IllegalActionError(f"action out of range 0..3 in episode(s) {bad[:10].tolist()}")
-    a_to = cfg.move[AGENT, s.agent, np.clip(a_act, 0, 3)]
-    h_to = cfg.move[HUMAN, s.human, np.clip(human_act, 0, 3)]
-    bad_a, bad_h = (a_to < 0) & run, (h_to < 0) & run
-    if bad_a.any() or bad_h.any():
-        if illegal == "raise":
-            i = int(np.flatnonzero(bad_a | bad_h)[0])
-            who = "agent" if bad_a[i] else "human"
-            cell = (s.agent if bad_a[i] else s.human)[i]
-            act = (a_act if bad_a[i] else human_act)[i]
-            raise IllegalActionError(
-                f"episode {i}: {who} cannot {ACTION_NAMES[act]} from {cell_name(cfg, int(cell))}")
-        a_to = np.where(a_to < 0, s.agent, a_to)
-        h_to = np.where(h_to < 0, s.human, h_to)
-    a_to = np.where(run, a_to, s.agent)
-    h_to = np.where(run, h_to, s.human)
-
-    out = s.copy()
-    out.agent_prev = np.where(run, s.agent, s.agent_prev)
-    out.human_prev = np.where(run, s.human, s.human_prev)
-    out.agent, out.human = a_to, h_to
-    out.t = s.t + run
-    out.human_score = s.human_score + cfg.step * run
-    out.agent_score = s.agent_score + cfg.step * (run & ~s.agent_home)
-
-    crash = run & collides(cfg, s.agent, s.human, a_to, h_to)
-    out.agent_score = out.agent_score + cfg.collision * crash
-    out.human_score = out.human_score + cfg.collision * crash
-    out.outcome = np.where(crash, COLLISION, out.outcome)
-
-    ok = run & ~crash
-    a_goal, h_goal = cfg.goal
-    a_arr = ok & ~s.agent_home & (a_to == a_goal)
-    out.agent_score = out.agent_score + cfg.arrival * a_arr
-    out.agent_home = s.agent_home | a_arr
-    out.agent_home_t = np.where(a_arr, out.t, s.agent_home_t)
-
-    h_arr = ok & (h_to == h_goal)
-    credit = h_arr & ~out.agent_home
-    out.human_score = out.human_score + cfg.arrival * h_arr
-    out.agent_score = out.agent_score + credit * (cfg.step * cfg.remaining[AGENT, a_to] + cfg.arrival)
-    out.outcome = np.where(h_arr, ARRIVED, out.outcome)
-
-    timeout = (out.outcome == RUNNING) & run & (out.t >= cfg.max_steps)
-    out.outcome = np.where(timeout, TIMEOUT, out.outcome)
-    return out
+    return advance_inplace(cfg, s.copy(), agent_act, human_act, illegal=illegal)
 
 
 # ---- study notation -----------------------------------------------------------------------
@@ -347,11 +297,17 @@ def joint_tables(cfg: GridConfig):
 
 
 def advance_inplace(cfg: GridConfig, s: GameState, agent_act, human_act, *, illegal: str = "raise") -> GameState:
-    """:func:`advance` without the copy: overwrites and returns ``s``.  Same rules (the moves and the
+    """The game's step (see the module doc), overwriting and returning ``s``.  The moves and the
     collision test come from :func:`joint_tables`, built from :attr:`GridConfig.move` and
-    :func:`collides`); faster on big batches because it skips work when every game is running."""
+    :func:`collides`; it skips work when every game is running."""
+    if illegal not in ("raise", "stay"):
+        raise ValueError(f"illegal must be 'raise' or 'stay', got {illegal!r}")
     agent_act = np.asarray(agent_act, dtype=np.int64)
     human_act = np.asarray(human_act, dtype=np.int64)
+    if agent_act.shape != s.agent.shape:
+        agent_act = np.broadcast_to(agent_act, s.agent.shape)
+    if human_act.shape != s.human.shape:
+        human_act = np.broadcast_to(human_act, s.human.shape)
     run = s.outcome == RUNNING
     all_run = bool(run.all())
     home_any = bool(s.agent_home.any())
