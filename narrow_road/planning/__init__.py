@@ -7,3 +7,4 @@ from narrow_road.planning.build import (DEFAULT_GAMMA, SEED_SOLVE, BuildError, b
                                         reachable_pairs, running_states)
 from narrow_road.planning.mdp import METHODS, MDPError, Solution, TabularMDP, policy_values, solve  # noqa: F401
 from narrow_road.planning.policy import SolvedPolicy  # noqa: F401
+from narrow_road.planning.evaluate import Prediction, evaluate  # noqa: F401
