@@ -1,0 +1,256 @@
+"""Exact best responses and exploitability of strategy pairs in the grid game.
+
+A *fixed* policy on one side becomes part of the environment; the other side's problem is then an
+MDP over the game graph (:mod:`narrow_road.equilibria.game`), scored in the game's own terms:
+
+* the agent side is scored like the web game: -1 per move until it arrives, +30 on arrival, then
+  parked (still an obstacle) at no cost; when the human arrives first the agent is credited its
+  remaining shortest path and +30; a collision costs -100 (also with a parked agent);
+* the human side: -1 per move, +30 on arrival (the game ends), -100 on a collision.
+
+Undiscounted, over a finite horizon (a game that reaches it ends as a timeout with no further
+score); every state is treated as the start of a subgame with the full horizon to go, and backward
+induction over the horizon is exact.  The default horizon, :func:`default_horizon`, is
+``max(cfg.max_steps, 200)``: the Theorem is about the uncapped game, and with the simulation's cap
+of 50 steps, waiting out the cap (-50) would beat a certain collision (-100) in deadlocked
+subgames - an artefact of the cap, not of the game.  Pass ``horizon=cfg.max_steps`` for the game
+exactly as simulated.
+
+:func:`best_response` returns the optimal values and actions against the fixed side.
+:func:`exploitability` takes a strategy pair and, for each side, measures the best-response value
+minus the strategy's own value at the start, plus every state where a one-shot deviation (one
+different action, then back to the strategy) gains - the subgame-perfection check of the paper's
+Theorem.  Policies are asked once for every node of the graph with ``t = 0``, so they must be
+stationary (rules, tables, solved MDPs and human models are); stochastic policies must provide
+:meth:`Policy.action_probs`, otherwise :meth:`Policy.act` is taken as their deterministic choice.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from narrow_road.grid.rules import AGENT, HUMAN, SIDES, GridConfig, action_label
+from narrow_road.equilibria.game import GameGraph, game_graph
+from narrow_road.policy import Policy
+
+TOL = 1e-9
+LONG_HORIZON = 200
+
+
+def default_horizon(cfg: GridConfig) -> int:
+    return max(int(cfg.max_steps), LONG_HORIZON)
+
+
+def policy_probs(g: GameGraph, policy: Policy, side: int, seed: int = 0) -> np.ndarray:
+    """(S, 4) action distribution of ``policy`` playing ``side`` at every node of ``g``."""
+    rng = np.random.default_rng(seed)
+    policy.reset(g.cfg, side, g.n, rng)
+    obs = g.observation(side)
+    p = policy.action_probs(obs)
+    if p is None:
+        a = np.asarray(policy.act(obs, rng), dtype=np.int64)
+        p = np.zeros((g.n, 4))
+        p[np.arange(g.n), a] = 1.0
+    p = np.asarray(p, dtype=float)
+    if p.shape != (g.n, 4):
+        raise ValueError(f"{policy!r} returned action probabilities of shape {p.shape}, expected {(g.n, 4)}")
+    legal = g.legal[side] | (g.home[:, None] if side == AGENT else False)
+    if np.any((p > 1e-12) & ~legal):
+        i = int(np.flatnonzero(((p > 1e-12) & ~legal).any(axis=1))[0])
+        raise ValueError(f"{policy!r} puts probability on an illegal {SIDES[side]} action in state {g.key(i)}")
+    s = p.sum(axis=1, keepdims=True)
+    if np.any(np.abs(s - 1) > 1e-6):
+        raise ValueError(f"{policy!r} action probabilities do not sum to 1")
+    return p
+
+
+def _side_view(g: GameGraph, side: int, fixed_probs: np.ndarray):
+    """Expected reward (S, 4) and successor distribution for ``side``'s own actions, the other fixed.
+
+    Returns r (S, 4) and (nxt (S, 4, 4), w (S, 4, 4)) with w the other's action probability.
+    """
+    r = g.reward[side]                      # (S, a_agent, a_human)
+    nxt = g.nxt
+    if side == HUMAN:                       # put the deciding side's action first
+        r, nxt = r.transpose(0, 2, 1), nxt.transpose(0, 2, 1)
+    w = np.broadcast_to(fixed_probs[:, None, :], nxt.shape)
+    return (r * w).sum(axis=2), nxt, w
+
+
+def _backup(V, nxt, w):
+    """Expected next value: sum over the other's actions of w * V[next] (0 past the game's end)."""
+    Vn = np.where(nxt >= 0, V[np.maximum(nxt, 0)], 0.0)
+    return (w * Vn).sum(axis=2)
+
+
+@dataclass
+class BestResponse:
+    side: int
+    horizon: int
+    value: np.ndarray        # (S,) optimal value with the full horizon to go
+    q: np.ndarray            # (S, 4) action values (illegal: -inf)
+    action: np.ndarray       # (S,) an optimal action
+    graph: GameGraph = field(repr=False)
+
+    @property
+    def start_value(self) -> float:
+        return float(self.value[0])
+
+
+def best_response(cfg: GridConfig, fixed_policy: Policy, fixed_side: int, *, horizon: int | None = None,
+                  graph: GameGraph | None = None) -> BestResponse:
+    """The other side's exact best response to ``fixed_policy`` playing ``fixed_side``."""
+    if fixed_side not in (AGENT, HUMAN):
+        raise ValueError(f"fixed_side must be AGENT (0) or HUMAN (1), got {fixed_side!r}")
+    g = graph or game_graph(cfg)
+    side = 1 - fixed_side
+    H = int(horizon or default_horizon(cfg))
+    r, nxt, w = _side_view(g, side, policy_probs(g, fixed_policy, fixed_side))
+    legal = _legal(g, side)
+    V = np.zeros(g.n)
+    Q = np.zeros((g.n, 4))
+    for _ in range(H):
+        Q = np.where(legal, r + _backup(V, nxt, w), -np.inf)
+        newV = Q.max(axis=1)
+        if np.array_equal(newV, V):     # converged: more horizon changes nothing
+            break
+        V = newV
+    return BestResponse(side, H, V, Q, Q.argmax(axis=1), g)
+
+
+def _legal(g: GameGraph, side: int) -> np.ndarray:
+    if side == AGENT:   # a parked agent's actions all mean stay: keep one
+        return np.where(g.home[:, None], np.arange(4)[None, :] == 1, g.legal[AGENT])
+    return g.legal[HUMAN]
+
+
+def evaluate_pair(g: GameGraph, p_agent: np.ndarray, p_human: np.ndarray, horizon: int):
+    """Exact values (2, S) of both sides when both play the given action distributions,
+    and each side's one-shot-deviation action values (2, S, 4)."""
+    V = np.zeros((2, g.n))
+    Q = np.zeros((2, g.n, 4))
+    probs = (p_agent, p_human)
+    for _ in range(horizon):
+        newV = np.empty_like(V)
+        for side in (AGENT, HUMAN):
+            r, nxt, w = _side_view(g, side, probs[1 - side])
+            Q[side] = np.where(_legal(g, side), r + _backup(V[side], nxt, w), -np.inf)
+            mine = probs[side]
+            if side == AGENT:   # parked: the action is moot, value of stay
+                mine = np.where(g.home[:, None], np.eye(4)[1][None, :], mine)
+            newV[side] = (np.where(mine > 0, Q[side], 0.0) * mine).sum(axis=1)
+        if np.array_equal(newV, V):
+            break
+        V = newV
+    return V, Q
+
+
+def reach_probability(g: GameGraph, p_agent: np.ndarray, p_human: np.ndarray, horizon: int) -> np.ndarray:
+    """(S,) probability that play of the pair visits each node within the horizon."""
+    joint = p_agent[:, :, None] * p_human[:, None, :]
+    joint = np.where(g.home[:, None, None], p_human[:, None, :] * np.eye(4)[1][None, :, None], joint)
+    seen = np.zeros(g.n)
+    cur = np.zeros(g.n)
+    cur[0] = 1.0
+    for _ in range(horizon):
+        seen = np.maximum(seen, cur)
+        nxt = np.zeros(g.n)
+        m = (g.nxt >= 0) & (joint > 0)
+        np.add.at(nxt, g.nxt[m], (cur[:, None, None] * joint)[m])
+        cur = nxt
+        if not cur.any():
+            break
+    return seen
+
+
+@dataclass
+class Deviation:
+    side: str
+    state: str                 # study table key (+ " parked")
+    on_path: bool              # visited by the pair's own play
+    strategy_action: str
+    strategy_value: float      # the strategy's value in this state
+    better_action: str
+    deviation_value: float     # value of the better action once, then the strategy
+    gain: float
+
+
+@dataclass
+class SideReport:
+    side: str
+    strategy: str
+    value: float               # the strategy's expected score at the start, against the other
+    best_response: float       # the best response's expected score at the start
+    exploitability: float      # best_response - value (>= 0)
+    max_subgame_gain: float    # largest best-response gain over all reachable subgames
+    deviations: list[Deviation]          # one-shot deviations that gain
+    subgame_gains: list[Deviation]       # states where the full best response gains (its first action)
+
+
+@dataclass
+class Exploitability:
+    agent_strategy: str
+    human_strategy: str
+    horizon: int
+    n_states: int
+    agent: SideReport
+    human: SideReport
+
+    @property
+    def is_equilibrium(self) -> bool:
+        """No profitable deviation for either side in any subgame (a subgame perfect equilibrium)."""
+        return not self.agent.deviations and not self.human.deviations
+
+    @property
+    def is_nash(self) -> bool:
+        """No profitable deviation from the start."""
+        return self.agent.exploitability <= 1e-7 and self.human.exploitability <= 1e-7
+
+
+def exploitability(cfg: GridConfig, agent_policy: Policy, human_policy: Policy, *, horizon: int | None = None,
+                   agent_name: str | None = None, human_name: str | None = None,
+                   max_deviations: int = 50) -> Exploitability:
+    """Best-response value minus the strategy's value, for each side of the pair, with deviations.
+
+    ``agent_policy`` plays the agent, ``human_policy`` the human.  Deviations are the states (every
+    reachable subgame, on the pair's path first) where one different action, followed by the
+    strategy, scores more than the strategy's own action; at most ``max_deviations`` per side.
+    """
+    g = game_graph(cfg)
+    H = int(horizon or default_horizon(cfg))
+    pa = policy_probs(g, agent_policy, AGENT)
+    ph = policy_probs(g, human_policy, HUMAN)
+    V, Q = evaluate_pair(g, pa, ph, H)
+    onpath = reach_probability(g, pa, ph, H) > 0
+    names = {AGENT: agent_name or getattr(agent_policy, "name", "agent"),
+             HUMAN: human_name or getattr(human_policy, "name", "human")}
+    reports = {}
+    for side, fixed_p, mine in ((AGENT, ph, pa), (HUMAN, pa, ph)):
+        fixed = human_policy if side == AGENT else agent_policy
+        br = best_response(cfg, fixed, 1 - side, horizon=H, graph=g)
+        gain_state = br.value - V[side]
+        qbest = Q[side].max(axis=1)
+        one_shot = qbest - V[side]
+        bad = np.flatnonzero(one_shot > 1e-7)
+        bad = bad[np.lexsort((-one_shot[bad], ~onpath[bad]))][:max_deviations]
+        devs = []
+        for i in bad:
+            my = int(np.argmax(mine[i]))
+            b = int(np.argmax(Q[side][i]))
+            devs.append(Deviation(SIDES[side], g.key(i), bool(onpath[i]), action_label(side, my),
+                                  float(V[side][i]), action_label(side, b), float(Q[side][i, b]),
+                                  float(one_shot[i])))
+        sub = np.flatnonzero(gain_state > 1e-7)
+        sub = sub[np.lexsort((-gain_state[sub], ~onpath[sub]))][:max_deviations]
+        subs = [Deviation(SIDES[side], g.key(i), bool(onpath[i]), action_label(side, int(np.argmax(mine[i]))),
+                          float(V[side][i]), action_label(side, int(br.action[i])), float(br.value[i]),
+                          float(gain_state[i])) for i in sub]
+        reports[side] = SideReport(SIDES[side], names[side], float(V[side][0]), br.start_value,
+                                   float(br.start_value - V[side][0]), float(max(gain_state.max(), 0.0)),
+                                   devs, subs)
+    return Exploitability(names[AGENT], names[HUMAN], H, g.n, reports[AGENT], reports[HUMAN])
+
+
+__all__ = ["best_response", "BestResponse", "exploitability", "Exploitability", "SideReport", "Deviation",
+           "policy_probs", "evaluate_pair", "reach_probability", "TOL"]
