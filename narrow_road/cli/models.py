@@ -1,2 +1,93 @@
-"""CLI commands: models."""
-from narrow_road.cli import app  # noqa: F401
+"""CLI commands on human models: ``fit`` (the paper's Laplace model from games) and ``model-score``
+(log-likelihood and accuracy of a saved model on games)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from narrow_road.cli import app
+from narrow_road.cli.common import console, fail, print_json, table
+
+
+def _kv(d: dict) -> list[list]:
+    """field/value rows with floats at full useful precision (the shared table rounds to 2 places)."""
+    return [[k, f"{v:.6g}" if isinstance(v, float) else v] for k, v in d.items()]
+
+
+def read_games_or_fail(path: Path):
+    """A study export (.json) or a dataset (.jsonl/.parquet) -> Dataset; a clear error otherwise."""
+    from narrow_road.data.io import DatasetError, read_games
+    from narrow_road.data.study import ExportError
+
+    if not path.exists():
+        fail(f"{path}: no such file")
+    try:
+        return read_games(path)
+    except (ExportError, DatasetError, ValueError, OSError) as e:
+        fail(f"{path}: {e}")
+
+
+def load_model_or_fail(path: Path):
+    from narrow_road.models import LaplaceModel, ModelError
+
+    try:
+        return LaplaceModel.load(path)
+    except ModelError as e:
+        fail(str(e))
+
+
+@app.command()
+def fit(
+    export: Path = typer.Argument(..., help="study export JSON or a .jsonl/.parquet dataset"),
+    out: Path = typer.Option(..., "--out", help="MODEL.json to write"),
+    no_velocity: bool = typer.Option(False, "--no-velocity", help="state = (agent, human) cells only"),
+    behaviors: str = typer.Option("", "--behaviors", help="only games against these agents, comma separated"),
+    json_out: bool = typer.Option(False, "--json", help="machine-readable JSON"),
+):
+    """Fit the paper's Laplace-rule human model on the scored games and save it as JSON."""
+    from narrow_road.models import LaplaceModel, ModelError
+
+    ds = read_games_or_fail(export)
+    want = [b.strip() for b in behaviors.split(",") if b.strip()] or None
+    try:
+        m = LaplaceModel.fit(ds, velocity=not no_velocity, behaviors=want)
+        m.save(out)
+    except ModelError as e:
+        fail(str(e))
+    except OSError as e:
+        fail(f"cannot write {out}: {e}")
+    ll = m.log_likelihood(ds, behaviors=want)
+    res = {"model": str(out), "velocity": m.velocity, "n": m.model_cfg.n, "bays": m.model_cfg.bays,
+           "behaviors": want, "games": m.games, "moves": m.moves, "seen_states": m.seen_states,
+           "train_log_likelihood": ll.total, "train_mean_log_likelihood": ll.mean,
+           "train_accuracy": ll.accuracy}
+    if json_out:
+        print_json(res)
+        return
+    console.print(table(f"Laplace model -> {out}", ["field", "value"], _kv(res)))
+
+
+@app.command("model-score")
+def model_score(
+    model: Path = typer.Argument(..., help="MODEL.json written by `fit`"),
+    export: Path = typer.Argument(..., help="study export JSON or a .jsonl/.parquet dataset"),
+    behaviors: str = typer.Option("", "--behaviors", help="only games against these agents, comma separated"),
+    json_out: bool = typer.Option(False, "--json", help="machine-readable JSON"),
+):
+    """Log-likelihood (total, mean per move) and accuracy of a model on the human moves of games."""
+    from narrow_road.models import ModelError
+
+    m = load_model_or_fail(model)
+    ds = read_games_or_fail(export)
+    want = [b.strip() for b in behaviors.split(",") if b.strip()] or None
+    try:
+        ll = m.log_likelihood(ds, behaviors=want)
+    except ModelError as e:
+        fail(str(e))
+    res = {"model": str(model), "data": str(export), "games": ll.games, "moves": ll.moves,
+           "log_likelihood": ll.total, "mean_log_likelihood": ll.mean, "accuracy": ll.accuracy}
+    if json_out:
+        print_json(res)
+        return
+    console.print(table("model score", ["field", "value"], _kv(res)))

@@ -16,8 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from narrow_road.grid.rules import AGENT, N_ACTIONS, STAY, GridConfig, action_label
-from narrow_road.grid.states import state_index, table_key
+from narrow_road.grid.rules import AGENT, N_ACTIONS, STAY, GridConfig
+from narrow_road.grid.states import state_index
 from narrow_road.planning.mdp import Solution, TabularMDP, solve
 from narrow_road.policy import Observation, Policy
 
@@ -94,12 +94,9 @@ class SolvedPolicy(Policy):
     def act(self, obs: Observation, rng=None) -> np.ndarray:
         return np.argmax(self.action_values(obs), axis=1)
 
-    def to_table(self) -> dict[str, str]:
-        """The policy as a study table over the reachable velocity states of the paper's game
-        (601 for n = 6): key -> the agent's action label."""
-        from narrow_road.planning.build import running_states
-        g = self.grid
-        a, h, ap, hp = running_states(g, velocity=True, reward="paper")
-        acts = np.argmax(self.q_of(a, h, ap, hp), axis=1)
-        return {table_key(g, *map(int, c)): action_label(AGENT, int(x))
-                for *c, x in zip(a, h, ap, hp, acts)}
+    def to_table(self, states: str = "study") -> dict[str, str]:
+        """The policy as a study table (key -> the agent's action label) over ``states``: "study"
+        (the study's key set, 601 for n = 6, playable in the original web game) or "reachable"
+        (the 492 states the agent can meet); see :func:`narrow_road.agents.table.table_from_policy`."""
+        from narrow_road.agents.table import table_from_policy
+        return table_from_policy(self, self.grid, states=states)
