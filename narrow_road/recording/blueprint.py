@@ -75,12 +75,14 @@ def grid_blueprint(episodes: int | Sequence[int], n: int, **kw) -> rrb.Blueprint
                              bounds=((-0.75, n - 0.25), (-0.9, 1.9)), **kw)
 
 
-def scenario_blueprint(episodes: int | Sequence[int], length: float, half_width: float,
-                       bars: bool = True, **kw) -> rrb.Blueprint:
-    """The scenario recorder's blueprint: the whole road, kinematics and scores plotted."""
-    m = 0.03 * length
+def scenario_blueprint(episodes: int | Sequence[int], cfg, bars: bool = True, **kw) -> rrb.Blueprint:
+    """The scenario recorder's blueprint for a :class:`~narrow_road.scenario.road.ScenarioConfig`:
+    the whole road and its bays in view, speed / gap / time-to-collision / scores plotted."""
+    L = float(cfg.road_length)
+    y0, y1 = -cfg.lane_width / 2, cfg.lane_width / 2 + cfg.bay_width
+    m = 0.02 * L
     return default_blueprint(episodes, series=("speed", "gap", "ttc", "scores"), bars=bars,
-                             bounds=((-m, length + m), (-half_width, half_width)), **kw)
+                             bounds=((-m, L + m), (y0 - 4 * m, y1 + 4 * m)), **kw)
 
 
 __all__ = ["default_blueprint", "grid_blueprint", "scenario_blueprint", "episode_path", "WORLD", "MAX_TABS"]
