@@ -158,3 +158,10 @@ def test_shared_export_reads_completely(study_export):
         assert g.steps == len(log)
         assert g.agent_cells[0] == CFG.start[AGENT] and g.human_cells[0] == CFG.start[HUMAN]
     assert all(np.isfinite(v) for g in ex.games for v in g.survey.values())
+
+
+def test_outcome_from_the_replay_when_the_score_does_not_say(tmp_path):
+    # a score that is neither steps+arrival nor steps+collision and no win flag
+    ex = read_export(write(tmp_path, {"g": entry(red=0.0, win=None)}))
+    g = ex.games[0]
+    assert g.outcome == "arrived" and g.extra["outcome_source"] == "replay"

@@ -26,14 +26,15 @@ from __future__ import annotations
 import io
 import json
 import math
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
 from narrow_road.data.records import Dataset, GameRecord, Skipped
-from narrow_road.data.validate import check_log
+from narrow_road.data.validate import check_logs
 from narrow_road.grid.rules import (
-    AGENT, HUMAN, NONE, OUTCOME_NAMES, GameConfigError, GridConfig, action_label, cell_name,
+    AGENT, HUMAN, OUTCOME_NAMES, GameConfigError, GridConfig, action_label, cell_name,
     parse_action, parse_cell,
 )
 
@@ -100,8 +101,26 @@ def _str_list(d: dict, key: str) -> list[str]:
     return v
 
 
-def record_from_dict(d, default_n: int = 6, default_bays=None) -> GameRecord:
-    """Validate one record dict; raises _Bad(reason)."""
+@lru_cache(maxsize=64)
+def _codes(cfg: GridConfig) -> tuple[dict, dict, dict]:
+    cells = {cell_name(cfg, c): c for c in np.flatnonzero(cfg.exists).tolist()}
+    return cells, {action_label(AGENT, a): a for a in range(4)}, {action_label(HUMAN, a): a for a in range(4)}
+
+
+def _encode(table: dict, names: list[str], slow) -> np.ndarray:
+    try:
+        return np.array([table[x] for x in names], np.int64)
+    except KeyError:
+        for x in names:           # find the culprit and let the parser word the error
+            if x not in table:
+                slow(x)
+                raise ValueError(f"{x!r} is not a position here") from None
+        raise
+
+
+def record_from_dict(d, default_n: int = 6, default_bays=None, *, check: bool = True) -> GameRecord:
+    """Validate one record dict; raises _Bad(reason).  ``check=False`` skips replaying the log
+    (the readers replay all records at once with :func:`~narrow_road.data.validate.check_logs`)."""
     if not isinstance(d, dict):
         raise _Bad(f"record is not an object (got {type(d).__name__})")
     unknown = set(d) - set(FIELDS)
@@ -133,18 +152,18 @@ def record_from_dict(d, default_n: int = 6, default_bays=None) -> GameRecord:
                    f"({', '.join(str(len(v)) for v in cols.values())})")
     if not lens.pop():
         raise _Bad("no moves")
+    cells, a_codes, h_codes = _codes(cfg)
     try:
-        ac = np.array([parse_cell(cfg, c) for c in cols["agent_cells"]], np.int64)
-        hc = np.array([parse_cell(cfg, c) for c in cols["human_cells"]], np.int64)
-        aa = np.array([parse_action(AGENT, a) for a in cols["agent_actions"]], np.int64)
-        ha = np.array([parse_action(HUMAN, a) for a in cols["human_actions"]], np.int64)
+        ac = _encode(cells, cols["agent_cells"], lambda x: parse_cell(cfg, x))
+        hc = _encode(cells, cols["human_cells"], lambda x: parse_cell(cfg, x))
+        aa = _encode(a_codes, cols["agent_actions"], lambda x: parse_action(AGENT, x))
+        ha = _encode(h_codes, cols["human_actions"], lambda x: parse_action(HUMAN, x))
     except ValueError as e:
         raise _Bad(f"unparseable move: {e}") from None
-    if (ac == NONE).any() or (hc == NONE).any():
-        raise _Bad("a position is the no-position placeholder a-9")
-    _, reason = check_log(cfg, ac, hc, aa, ha)
-    if reason:
-        raise _Bad(reason)
+    if check:
+        _, (reason,) = check_logs(cfg, [(ac, hc, aa, ha)])
+        if reason:
+            raise _Bad(reason)
     a_s, h_s = _score(d, "agent_score"), _score(d, "human_score")
     if (a_s is None) != (h_s is None):
         raise _Bad("only one of agent_score / human_score is present")
@@ -162,6 +181,23 @@ def record_from_dict(d, default_n: int = 6, default_bays=None) -> GameRecord:
                       agent_actions=aa, human_actions=ha, agent_score=a_s, human_score=h_s,
                       outcome=outcome, n=cfg.n, bays=cfg.bays,
                       survey={k: float(v) for k, v in survey.items()}, extra=extra)
+
+
+def _validate_batch(parsed: list[tuple[int, str, GameRecord]], label: str):
+    """Replay all parsed records (grouped by board) at once; returns (good records in order,
+    [(position, Skipped)] for the ones whose log is bad)."""
+    groups: dict[tuple, list[int]] = {}
+    for i, (_, _, g) in enumerate(parsed):
+        groups.setdefault((g.n, g.bays), []).append(i)
+    bad: dict[int, str] = {}
+    for (n, bays), idx in groups.items():
+        logs = [(g.agent_cells, g.human_cells, g.agent_actions, g.human_actions)
+                for g in (parsed[i][2] for i in idx)]
+        _, reasons = check_logs(GridConfig(n=n, bays=bays), logs)
+        bad.update({i: r for i, r in zip(idx, reasons) if r})
+    good = [g for i, (_, _, g) in enumerate(parsed) if i not in bad]
+    skipped = [(parsed[i][0], Skipped(parsed[i][1], f"{label} {parsed[i][0]}: {r}")) for i, r in bad.items()]
+    return good, skipped
 
 
 # ---- header -------------------------------------------------------------------------------
@@ -249,9 +285,10 @@ def _read_jsonl(path: Path) -> Dataset:
     except json.JSONDecodeError as e:
         raise DatasetError(f"{path}: line 1 (the header) is not JSON ({e.msg})") from None
     header = _check_header(path, header)
-    games, skipped = [], _carried(header)
+    carried = _carried(header)
     n0, bays0 = header.get("n") or 6, header.get("bays")
     count = 0
+    parsed, early = [], []
     for no, line in enumerate(lines[1:], start=2):
         if not line.strip():
             continue
@@ -259,13 +296,15 @@ def _read_jsonl(path: Path) -> Dataset:
         try:
             d = json.loads(line)
         except json.JSONDecodeError as e:
-            skipped.append(Skipped(f"line {no}", f"line {no}: not JSON ({e.msg})"))
+            early.append((no, Skipped(f"line {no}", f"line {no}: not JSON ({e.msg})")))
             continue
+        gid = d.get("game_id") if isinstance(d, dict) and isinstance(d.get("game_id"), str) else f"line {no}"
         try:
-            games.append(record_from_dict(d, n0, bays0))
+            parsed.append((no, gid, record_from_dict(d, n0, bays0, check=False)))
         except _Bad as e:
-            gid = d.get("game_id") if isinstance(d, dict) and isinstance(d.get("game_id"), str) else f"line {no}"
-            skipped.append(Skipped(gid, f"line {no}: {e}"))
+            early.append((no, Skipped(gid, f"line {no}: {e}")))
+    games, late = _validate_batch(parsed, "line")
+    skipped = carried + [s for _, s in sorted(early + late, key=lambda x: x[0])]
     _check_count(path, header, count, skipped)
     return Dataset(games, skipped, source=str(path))
 
@@ -298,11 +337,12 @@ def _read_parquet(path: Path) -> Dataset:
                if f not in table.column_names]
     if missing:
         raise DatasetError(f"{path}: Parquet dataset without column(s) {missing}")
-    games, skipped = [], _carried(header)
+    carried = _carried(header)
     n0, bays0 = header.get("n") or 6, header.get("bays")
     rows = table.to_pylist()
+    parsed, early = [], []
     for no, r in enumerate(rows, start=1):
-        r = {k: v for k, v in r.items()}
+        gid = r.get("game_id") if isinstance(r.get("game_id"), str) else f"row {no}"
         try:
             for k in ("survey", "extra"):
                 if isinstance(r.get(k), str):
@@ -310,10 +350,11 @@ def _read_parquet(path: Path) -> Dataset:
                         r[k] = json.loads(r[k])
                     except json.JSONDecodeError:
                         raise _Bad(f"{k} is not JSON text") from None
-            games.append(record_from_dict(r, n0, bays0))
+            parsed.append((no, gid, record_from_dict(r, n0, bays0, check=False)))
         except _Bad as e:
-            gid = r.get("game_id") if isinstance(r.get("game_id"), str) else f"row {no}"
-            skipped.append(Skipped(gid, f"row {no}: {e}"))
+            early.append((no, Skipped(gid, f"row {no}: {e}")))
+    games, late = _validate_batch(parsed, "row")
+    skipped = carried + [s for _, s in sorted(early + late, key=lambda x: x[0])]
     _check_count(path, header, len(rows), skipped)
     return Dataset(games, skipped, source=str(path))
 

@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from narrow_road.data.records import Dataset, GameRecord, Skipped
-from narrow_road.data.validate import check_log
+from narrow_road.data.validate import check_log, check_logs
 from narrow_road.grid.rules import (
     AGENT, HUMAN, NONE, OUTCOME_NAMES, RUNNING, GridConfig, parse_action, parse_cell,
 )
@@ -159,8 +159,14 @@ def logged_outcome(cfg: GridConfig, human_score: float, steps: int, win) -> str 
     return None
 
 
-def parse_entry(cfg: GridConfig, game_id: str, entry, *, unscored: str = "keep") -> GameRecord:
-    """One ``all-games`` entry -> GameRecord; raises _Bad(reason) if it cannot be kept."""
+def _replayed_outcome(state, b: int) -> str | None:
+    return None if state.outcome[b] == RUNNING else OUTCOME_NAMES[state.outcome[b]]
+
+
+def parse_entry(cfg: GridConfig, game_id: str, entry, *, unscored: str = "keep", check: bool = True) -> GameRecord:
+    """One ``all-games`` entry -> GameRecord; raises _Bad(reason) if it cannot be kept.
+    ``check=False`` leaves replaying the log to the caller (:func:`read_export` replays all entries
+    at once), including the replayed outcome of a record marked ``extra["outcome_source"]``."""
     if not isinstance(entry, dict):
         raise _Bad(f"entry is not an object (got {type(entry).__name__})")
     behavior = entry.get("behavior")
@@ -178,9 +184,11 @@ def parse_entry(cfg: GridConfig, game_id: str, entry, *, unscored: str = "keep")
             raise _Bad("no score")
     parsed = [_parse_move(cfg, k + 1, m) for k, m in enumerate(moves)]
     ac, hc, aa, ha = (np.array(x, dtype=np.int64) for x in zip(*parsed))
-    state, reason = check_log(cfg, ac, hc, aa, ha)
-    if reason:
-        raise _Bad(reason)
+    state = None
+    if check:
+        state, reason = check_log(cfg, ac, hc, aa, ha)
+        if reason:
+            raise _Bad(reason)
 
     survey, extra = {}, {}
     for key, v in entry.items():
@@ -197,7 +205,7 @@ def parse_entry(cfg: GridConfig, game_id: str, entry, *, unscored: str = "keep")
         outcome = logged_outcome(cfg, red, len(moves), entry.get("win"))
         if outcome is None:
             extra["outcome_source"] = "replay"
-            outcome = None if state.outcome[0] == RUNNING else OUTCOME_NAMES[state.outcome[0]]
+            outcome = None if state is None else _replayed_outcome(state, 0)
     else:
         extra["partial"] = True
     return GameRecord(game_id=str(game_id), behavior=behavior, agent_cells=ac, human_cells=hc,
@@ -251,17 +259,27 @@ def read_export(path, cfg: GridConfig | None = None, *, unscored: str = "keep") 
         raise ExportError(f"{path}: '{GAMES_KEY}' is a JSON {type(games).__name__}, expected an "
                           "object of game entries")
 
-    records, skipped, partial = [], [], []
+    parsed, skipped = [], []
     for gid, entry in items:
         try:
-            rec = parse_entry(cfg, gid, entry, unscored=unscored)
+            parsed.append(parse_entry(cfg, gid, entry, unscored=unscored, check=False))
         except _Bad as e:
             skipped.append(Skipped(str(gid), str(e)))
+    state, reasons = check_logs(cfg, [(g.agent_cells, g.human_cells, g.agent_actions, g.human_actions)
+                                      for g in parsed])
+    records, partial = [], []
+    for b, (rec, reason) in enumerate(zip(parsed, reasons)):
+        if reason:
+            skipped.append(Skipped(rec.game_id, reason))
             continue
+        if rec.extra.get("outcome_source") == "replay":
+            rec.outcome = _replayed_outcome(state, b)
         records.append(rec)
         if not rec.scored:
-            partial.append(Skipped(str(gid), f"no score: partial log of {rec.steps} moves kept "
-                                             "as an unscored record"))
+            partial.append(Skipped(rec.game_id, f"no score: partial log of {rec.steps} moves kept "
+                                                "as an unscored record"))
+    order = {str(gid): i for i, (gid, _) in enumerate(items)}
+    skipped.sort(key=lambda s: order.get(s.game_id, -1))
     tables, ignored = {}, []
     for key, v in doc.items():
         if key == GAMES_KEY:
