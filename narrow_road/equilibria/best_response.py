@@ -184,8 +184,10 @@ class SideReport:
     best_response: float       # the best response's expected score at the start
     exploitability: float      # best_response - value (>= 0)
     max_subgame_gain: float    # largest best-response gain over all reachable subgames
-    deviations: list[Deviation]          # one-shot deviations that gain
+    deviations: list[Deviation]          # one-shot deviations that gain (at most max_deviations)
     subgame_gains: list[Deviation]       # states where the full best response gains (its first action)
+    n_deviations: int = 0                # states with a profitable one-shot deviation (all of them)
+    n_subgame_gains: int = 0             # states where the best response gains (all of them)
 
 
 @dataclass
@@ -233,6 +235,7 @@ def exploitability(cfg: GridConfig, agent_policy: Policy, human_policy: Policy, 
         qbest = Q[side].max(axis=1)
         one_shot = qbest - V[side]
         bad = np.flatnonzero(one_shot > 1e-7)
+        n_bad = len(bad)
         bad = bad[np.lexsort((-one_shot[bad], ~onpath[bad]))][:max_deviations]
         devs = []
         for i in bad:
@@ -242,13 +245,14 @@ def exploitability(cfg: GridConfig, agent_policy: Policy, human_policy: Policy, 
                                   float(V[side][i]), action_label(side, b), float(Q[side][i, b]),
                                   float(one_shot[i])))
         sub = np.flatnonzero(gain_state > 1e-7)
+        n_sub = len(sub)
         sub = sub[np.lexsort((-gain_state[sub], ~onpath[sub]))][:max_deviations]
         subs = [Deviation(SIDES[side], g.key(i), bool(onpath[i]), action_label(side, int(np.argmax(mine[i]))),
                           float(V[side][i]), action_label(side, int(br.action[i])), float(br.value[i]),
                           float(gain_state[i])) for i in sub]
         reports[side] = SideReport(SIDES[side], names[side], float(V[side][0]), br.start_value,
                                    float(br.start_value - V[side][0]), float(max(gain_state.max(), 0.0)),
-                                   devs, subs)
+                                   devs, subs, n_bad, n_sub)
     return Exploitability(names[AGENT], names[HUMAN], H, g.n, reports[AGENT], reports[HUMAN])
 
 
