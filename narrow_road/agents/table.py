@@ -172,6 +172,8 @@ class TablePolicy(Policy):
     TableError listing how many are missing and one example), unless a fallback is given.
     """
 
+    batch_independent = True   # each game's action depends on its own observation only
+
     def __init__(self, cfg: GridConfig, table: dict, name: str = "table", side: int = AGENT,
                  fallback: str | None = None):
         if fallback not in (None, "stay"):
