@@ -235,9 +235,11 @@ def _policy_iteration(mdp, V, max_iter, tol):
         V = policy_values(mdp, pol)
         Q, new = _greedy(mdp, V)
         # keep the current action unless another is better by more than round-off
-        cur = Q[np.arange(len(pol)), pol]
-        better = Q.max(axis=1) > cur + tol * np.maximum(1.0, np.abs(cur))
-        delta = float(np.max(Q.max(axis=1) - cur)) if len(cur) else 0.0
+        nt = ~mdp.terminal
+        cur = np.where(nt, Q[np.arange(len(pol)), pol], 0.0)
+        best = np.where(nt, Q.max(axis=1), 0.0)
+        better = best > cur + tol * np.maximum(1.0, np.abs(cur))
+        delta = float(np.max(best - cur)) if len(cur) else 0.0
         if not better.any():
             return V, pol, it, delta
         pol = np.where(better, new, pol)
