@@ -166,3 +166,12 @@ def test_read_games_takes_exports_and_datasets(study_export, tmp_path):
     a = read_games(study_export)
     b = read_games(write_dataset(a, tmp_path / "s.jsonl"))
     assert dicts(a) == dicts(b)
+
+
+@pytest.mark.parametrize("suffix", [".jsonl", ".parquet"])
+def test_mixed_boards_in_one_file(tmp_path, suffix):
+    rng = np.random.default_rng(3)
+    games = [random_game(GridConfig(n=4), rng, "four"), random_game(GridConfig(n=7, bays=(2, 6)), rng, "seven")]
+    ds = Dataset(games, [], "mixed")
+    back = read_dataset(write_dataset(ds, tmp_path / f"m{suffix}"))
+    assert dicts(back) == dicts(ds) and [(g.n, g.bays) for g in back] == [(4, None), (7, (2, 6))]

@@ -165,3 +165,8 @@ def test_outcome_from_the_replay_when_the_score_does_not_say(tmp_path):
     ex = read_export(write(tmp_path, {"g": entry(red=0.0, win=None)}))
     g = ex.games[0]
     assert g.outcome == "arrived" and g.extra["outcome_source"] == "replay"
+
+
+def test_all_games_as_a_firebase_array(tmp_path):
+    ex = read_export(write(tmp_path, [None, entry(), entry(log=None)]))
+    assert [g.game_id for g in ex.games] == ["1"] and [(s.game_id, s.reason) for s in ex.skipped] == [("2", "no log")]

@@ -20,7 +20,7 @@ reachability set but a local product (checked key for key on the shared export,
 neither on ``a1``, times every (red, prev red) one legal human move apart where red's ``a6`` is
 absorbing (from ``a6`` only stay), with the two current cells different and the two previous cells
 different, plus the start key ``a6 a1,a-9 a-9``.  The 109 extra keys are (i) 80 states with the
-human on its destination ``a6`` or in ``b6`` (the study's planning model let the game go on after the
+human on its destination ``a6`` or in ``b6`` (besides those in (ii) and (iii)) (the study's planning model let the game go on after the
 human's arrival), (ii) 4 head-on road swaps (``a2 a3,a3 a2``: the study's model did not count a swap
 as a collision, the web game does), (iii) 25 states with the agent in ``b1`` having stayed there,
 which no game can reach (the agent's arrival on ``a1`` ends its part).  Mirrored, (i) is exactly what

@@ -77,7 +77,8 @@ class StudyExport:
 
 def default_export_path() -> Path | None:
     """``$NARROW_ROAD_STUDY_EXPORT``, else ``../shared/data/seed-study/road-game-export.json``
-    relative to the current folder, then relative to the repository root; None if none exists."""
+    relative to the current folder, then relative to the repository root; None if none exists.
+    A set variable is taken as meant: if it names no file the answer is None, not a fallback."""
     env = os.environ.get(ENV_VAR)
     if env:
         p = Path(env)
