@@ -535,10 +535,13 @@ def _evaluation(b, cfg, o, st):
 
 
 def _predictions(b, cfg, o, st):
+    import importlib
     try:
-        from narrow_road.planning import evaluate as exact_evaluate
+        exact_evaluate = getattr(importlib.import_module("narrow_road.planning"), "evaluate", None)
     except ImportError as e:
-        raise _Unavailable(f"exact policy evaluation (narrow_road.planning.evaluate) is not in this build ({e})")
+        exact_evaluate = None
+    if not callable(exact_evaluate):
+        raise _Unavailable("exact policy evaluation (narrow_road.planning.evaluate) is not in this build")
     if "model_v" not in st or not st.get("agents"):
         raise _Unavailable("no human model or no agents")
     rows, csv_rows, num = [], [], {}
@@ -564,6 +567,8 @@ def _predictions(b, cfg, o, st):
         csv_rows.append([k, obs, truth, preds["velocity"], err["velocity"], preds["no_velocity"], err["no_velocity"],
                          *(pp if pp else (None, None, None))])
         num[k] = {"observed_population": obs, "observed_real": truth, "predicted": preds, "error": err}
+    if all(v is None for k, d in num.items() if k != "notes" for v in d["predicted"].values()):
+        raise _Unavailable("every exact evaluation failed, e.g. " + next(iter(num.get("notes", {}).values()), "?"))
     st["predictions"] = num
     ref_label = "the real games' score where the export has it, else the population score"
     b.text("Each agent's exact expected score under the Laplace models (with and without velocity), "
@@ -778,9 +783,11 @@ def _verdict(b, o, st):
                                else "Does not reproduce as stated."))
         if "vel-vi" in ev:
             d = s.agent_score.mean - ev["vel-vi"].summary.agent_score.mean
-            lines.append(f"**SARL vs velocity VI (β=1)**: the paper reports +21.2 agent score for SARL; here "
-                         f"{d:+.2f}" + (" (the data's β is so close to 1 - or the model so decisive - that both agents "
-                                        "act almost alike)" if abs(d) < 1 else "") + ".")
+            diff = _policy_difference(o.cfg, st["agents"].get("sarl"), st["agents"].get("vel-vi"))
+            lines.append(f"**SARL vs velocity VI (β=1)**: the paper reports {PAPER_SCORES['sarl'][0] - PAPER_SCORES['vel-vi'][0]:+.2f} "
+                         f"agent score for SARL; here {d:+.2f}"
+                         + (f" (the two solved policies choose differently in {diff[0]} of the {diff[1]} states the "
+                            "study's tables cover)" if diff else "") + ".")
     if ev:
         pk = [k for k in ev if k in PAPER_SCORES]
         if len(pk) >= 3:
@@ -801,6 +808,13 @@ def _verdict(b, o, st):
                             f" ({'within' if inside else 'outside'} the 95% CI)")
         if bits:
             lines.append("**Data-gathering agents in the real games** (agent score): " + "; ".join(bits) + ".")
+    if dr:
+        same = _matching_rows(dr)
+        if same:
+            lines.append("**The paper's results table and the data**: " + "; ".join(
+                f"the paper's {PAPER_LABELS[k]} row ({PAPER_SCORES[k][0]:.2f}, {PAPER_SCORES[k][1]:.2f}) equals the "
+                f"{beh} games of the data to 0.01" + (" - a different agent than the label says" if STUDY_TO_AGENT.get(beh) != k else "")
+                for k, beh in same) + ".")
     rv = b.numbers.get("reward_variants") or {}
     if rv:
         bits = []
@@ -836,6 +850,28 @@ def _verdict(b, o, st):
         raise _Unavailable("no numbers to compare (earlier sections failed)")
     b.text("\n".join(f"- {x}" for x in lines))
     b.numbers["verdict"] = lines
+
+
+def _matching_rows(data_rows: dict) -> list[tuple[str, str]]:
+    """(paper agent, data behavior) pairs whose mean agent and human scores agree to 0.01."""
+    out = []
+    for k, (pa, ph, _) in PAPER_SCORES.items():
+        for beh, v in data_rows.items():
+            if abs(v["agent"]["mean"] - pa) < 0.01 and abs(v["human"]["mean"] - ph) < 0.01:
+                out.append((k, beh))
+    return out
+
+
+def _policy_difference(cfg, p, q):
+    """(states where p and q choose differently, states compared) over the study's table states."""
+    if p is None or q is None:
+        return None
+    try:
+        from narrow_road.agents.table import table_from_policy
+        tp, tq = table_from_policy(p, cfg), table_from_policy(q, cfg)
+    except Exception:  # noqa: BLE001
+        return None
+    return sum(tp[k] != tq.get(k) for k in tp), len(tp)
 
 
 def _write(b: _Builder) -> ReportResult:

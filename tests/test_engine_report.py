@@ -1,0 +1,125 @@
+"""`reproduce` end to end (embedded default and the shared export), section degradation, and the CLI."""
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from narrow_road.cli import app
+from narrow_road.experiments.report import PAPER_SCORES, ReportOptions, reproduce
+
+SMALL = dict(episodes=200, sweep_episodes=100, collect_episodes=60, sweep_betas=(0.0, 0.5, 1.0))
+
+
+def _check_artefacts(res, out: Path):
+    assert res.report == out / "report.md" and res.report.is_file()
+    for p in res.artefacts:
+        assert Path(p).is_file(), p
+    md = res.report.read_text()
+    # every figure and file the report links exists
+    for link in re.findall(r"\]\(([^)]+)\)", md):
+        assert (out / link).is_file(), link
+    nums = json.loads((out / "numbers.json").read_text())
+    assert nums["sections"] == res.sections
+    return md, nums
+
+
+def test_reproduce_embedded_default(tmp_path):
+    res = reproduce(ReportOptions(out=tmp_path, **SMALL))
+    md, nums = _check_artefacts(res, tmp_path)
+    for key in ("data", "paper_table", "models", "beta", "agents", "evaluation", "beta_sweep", "verdict"):
+        assert res.sections[key] == "ok", (key, res.sections[key], nums.get("errors", {}).get(key))
+    assert res.sections["survey"].startswith("not available")       # synthetic games carry no survey
+    assert "_Not available: the games carry no survey" in md
+    for f in ("figures/scores.png", "figures/beta_sweep.png", "results.csv", "beta_sweep.csv", "collected.jsonl"):
+        assert (tmp_path / f).is_file(), f
+    # the paper's reference numbers are printed as the paper's
+    assert "-2.29" in md and "paper" in md.lower()
+    ev = nums["evaluation"]["summaries"]
+    assert set(ev) >= {"careful", "aggressive", "sarl", "vel-vi"}
+    assert all(v["episodes"] == SMALL["episodes"] for v in ev.values())
+    # the collected data is the study's four behaviors
+    assert set(nums["data_rows"]) == {"randomBehavior", "semiCarefulBehavior", "aggressiveBehavior",
+                                      "semiAggressiveBehavior"}
+    sweep = nums["beta_sweep"]
+    assert sweep and all(len(d) >= 3 for d in sweep.values())
+
+
+def test_reproduce_on_the_study_export(study_export, tmp_path):
+    res = reproduce(ReportOptions(export=study_export, out=tmp_path, **SMALL))
+    md, nums = _check_artefacts(res, tmp_path)
+    for key in ("data", "models", "beta", "evaluation", "survey", "verdict"):
+        assert res.sections[key] == "ok", (key, res.sections[key], nums.get("errors", {}).get(key))
+    # the data rows are the export's real games: mean scores recomputed from the games themselves
+    from narrow_road.data.study import read_export
+    ds = read_export(study_export).dataset.scored()
+    agg = [g.agent_score for g in ds.games if g.behavior == "aggressiveBehavior"]
+    assert nums["data_rows"]["aggressiveBehavior"]["agent"]["mean"] == pytest.approx(np.mean(agg))
+    assert nums["data_rows"]["aggressiveBehavior"]["n"] == len(agg)
+    assert nums["data"]["source"] == "export"
+    assert (tmp_path / "survey.csv").is_file()
+    assert not (tmp_path / "collected.jsonl").exists()
+
+
+def test_sections_degrade_when_a_dependency_is_missing(tmp_path, monkeypatch):
+    import narrow_road.planning as planning
+    monkeypatch.delattr(planning, "evaluate", raising=False)
+    monkeypatch.setattr("narrow_road.experiments.report._beta_sweep",
+                        lambda *a: (_ for _ in ()).throw(RuntimeError("sweep broke")))
+    res = reproduce(ReportOptions(out=tmp_path, **SMALL))
+    assert res.sections["predictions"].startswith("not available")
+    assert res.sections["beta_sweep"] == "not available: RuntimeError: sweep broke"
+    assert res.sections["evaluation"] == "ok"
+    md = res.report.read_text()
+    assert "_Not available: RuntimeError: sweep broke_" in md
+
+
+def test_cli_evaluate_json_and_collect_round_trip(tmp_path):
+    r = CliRunner().invoke(app, ["evaluate", "--agent", "careful", "--agent", "aggressive", "--humans", "mixed",
+                                 "--episodes", "300", "--seed", "2", "--json"])
+    assert r.exit_code == 0, r.output
+    d = json.loads(r.output)
+    assert [s["agent"] for s in d["summaries"]] == ["careful", "aggressive"]
+    assert d["baseline"] == "careful" and len(d["comparisons"]) == 3
+    assert all(0 <= c["p_holm"] <= 1 for c in d["comparisons"])
+
+    out = tmp_path / "c.jsonl"
+    r = CliRunner().invoke(app, ["collect", "--humans", "cautious", "--episodes", "20", "--seed", "1", "--out",
+                                 str(out), "--json"])
+    assert r.exit_code == 0, r.output
+    from narrow_road.data.io import read_dataset
+    from narrow_road.models import LaplaceModel
+    ds = read_dataset(out)
+    assert len(ds) == 80
+    assert ds.behaviors() == ["aggressiveBehavior", "randomBehavior", "semiAggressiveBehavior",
+                              "semiCarefulBehavior"]
+    m = LaplaceModel.fit(ds, velocity=True)       # fit runs on it unchanged
+    assert m.moves == sum(g.steps for g in ds)
+
+
+def test_cli_errors_are_clear():
+    r = CliRunner().invoke(app, ["evaluate", "--agent", "no-such-agent", "--episodes", "10"])
+    assert r.exit_code == 2 and "unknown agent SPEC" in r.output
+    r = CliRunner().invoke(app, ["evaluate", "--agent", "careful", "--humans", "nobody", "--episodes", "10"])
+    assert r.exit_code == 2 and "unknown humans SPEC" in r.output
+
+
+def test_parallel_results_do_not_depend_on_workers():
+    from narrow_road.experiments.parallel import grid_tasks, run_tasks
+    tasks = grid_tasks(["careful", "random"], ["mixed", "uniform-random"], [0, 1], 300)
+    one = run_tasks(tasks, workers=1)
+    two = run_tasks(tasks, workers=2)
+    for a, b in zip(one, two):
+        assert a.summary.to_dict() == b.summary.to_dict()
+        np.testing.assert_array_equal(a.episodes.agent_score, b.episodes.agent_score)
+    assert one[0].summary.to_dict() != one[1].summary.to_dict()   # different seeds differ
+
+
+def test_paper_reference_table_is_the_papers():
+    # the paper's welfare column is agent + human to rounding
+    for k, (a, h, w) in PAPER_SCORES.items():
+        assert abs(a + h - w) <= 0.011, k
