@@ -86,7 +86,7 @@ def test_policy_probs_rejects_illegal_choices():
             return np.full(len(obs.me), DOWN)
 
     g = game_graph(GridConfig(n=4, bays=(2,)))
-    with pytest.raises(ValueError, match="illegal"):
+    with pytest.raises(ValueError, match="legal"):
         policy_probs(g, Down(), HUMAN)
 
 
@@ -132,3 +132,31 @@ def test_two_aggressive_players_crash():
     e = exploitability(CFG, RulePolicy("aggressive"), RulePolicy("aggressive"))
     assert e.agent.value == pytest.approx(-103.0) and e.human.value == pytest.approx(-103.0)
     assert e.agent.exploitability == pytest.approx(126.0)
+
+
+@pytest.mark.parametrize("fixed", ["fresh-random", "careful", "semi-aggressive", "random"])
+def test_best_response_value_agrees_with_planning_evaluate(fixed):
+    """Cross-check against the planning team's independent exact evaluator: playing the best
+    response against the fixed policy scores exactly its value, on both sides."""
+    from narrow_road.planning import evaluate
+    from narrow_road.registry import make_agent
+
+    opp = make_agent(fixed, CFG)
+    br = best_response(CFG, opp, HUMAN)                     # agent best-responds to a fixed human
+    assert evaluate(CFG, br.policy(), opp).agent_score == pytest.approx(br.start_value, abs=1e-6)
+    br_h = best_response(CFG, opp, AGENT)                   # human best-responds to a fixed agent
+    assert evaluate(CFG, opp, br_h.policy()).human_score == pytest.approx(br_h.start_value, abs=1e-6)
+
+
+def test_best_response_to_a_laplace_model_beats_the_planners():
+    """Against a human model, the exact (undiscounted, web-scored) best response is an upper bound
+    on every agent's expected score, the planning agents included."""
+    from narrow_road.models import LaplaceModel
+    from narrow_road.planning import evaluate
+    from narrow_road.registry import make_agent
+
+    m = LaplaceModel.uniform(CFG)
+    br = best_response(CFG, m, HUMAN)
+    for name in ("vel-vi", "careful", "aggressive"):
+        kw = {"model": m} if name == "vel-vi" else {}
+        assert evaluate(CFG, make_agent(name, CFG, **kw), m).agent_score <= br.start_value + 1e-6

@@ -6,3 +6,4 @@ planned: vi, vel-vi, social-vi, sarl, altruist (solved MDPs over a fitted human 
 from narrow_road.agents import table  # noqa: F401  (registers table: SPECs)
 from narrow_road.agents import randomized, rule_based  # noqa: F401  (register their names)
 from narrow_road.agents import planned  # noqa: F401,E402  (vi, vel-vi, social-vi, sarl, altruist)
+from narrow_road.equilibria import theorem  # noqa: F401,E402  (theorem-A, theorem-B, theorem-B-yield)

@@ -11,14 +11,6 @@ import typer
 from narrow_road.cli import app
 from narrow_road.cli.common import console, fail, print_json, table
 
-# strategies of the paper's Theorem, playable on either side (equilibrium only)
-THEOREM_SPECS = {
-    "theorem-A": ("A", "go"),
-    "theorem-B": ("B", "go"),
-    "theorem-B-yield": ("B", "yield"),
-}
-
-
 @app.command()
 def agents(json_out: bool = typer.Option(False, "--json", help="machine-readable JSON")):
     """List the agent names (and SPEC forms) with a line of help each."""
@@ -88,13 +80,7 @@ def predict(
 
 
 def _strategy(spec: str, cfg, side: int):
-    from narrow_road.equilibria import TheoremPolicy
-
-    spec = spec.strip()
-    if spec in THEOREM_SPECS:
-        s, prefer = THEOREM_SPECS[spec]
-        return TheoremPolicy(s, prefer, cfg)
-    pol = _make_agent_or_fail(spec, cfg)
+    pol = _make_agent_or_fail(spec.strip(), cfg)
     try:
         pol.reset(cfg, side, 1, np.random.default_rng(0))
     except ValueError as e:

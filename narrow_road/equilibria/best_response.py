@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from narrow_road.grid.rules import AGENT, HUMAN, SIDES, GridConfig, action_label
-from narrow_road.equilibria.game import GameGraph, game_graph
+from narrow_road.equilibria.game import GameGraph, game_graph, node_code
 from narrow_road.policy import Policy
 
 TOL = 1e-9
@@ -43,15 +43,14 @@ def default_horizon(cfg: GridConfig) -> int:
 
 
 def policy_probs(g: GameGraph, policy: Policy, side: int, seed: int = 0) -> np.ndarray:
-    """(S, 4) action distribution of ``policy`` playing ``side`` at every node of ``g``."""
+    """(S, 4) action distribution of ``policy`` playing ``side`` at every node of ``g``.
+
+    Asked through :func:`narrow_road.planning.query.action_distribution` (so a Laplace human model
+    works as well as any Policy): ``action_probs`` where given, else ``act`` once (one-hot)."""
+    from narrow_road.planning.query import action_distribution
+
     rng = np.random.default_rng(seed)
-    policy.reset(g.cfg, side, g.n, rng)
-    obs = g.observation(side)
-    p = policy.action_probs(obs)
-    if p is None:
-        a = np.asarray(policy.act(obs, rng), dtype=np.int64)
-        p = np.zeros((g.n, 4))
-        p[np.arange(g.n), a] = 1.0
+    p = action_distribution(policy, g.cfg, side, g.agent, g.human, g.agent_prev, g.human_prev, rng=rng)
     p = np.asarray(p, dtype=float)
     if p.shape != (g.n, 4):
         raise ValueError(f"{policy!r} returned action probabilities of shape {p.shape}, expected {(g.n, 4)}")
@@ -96,6 +95,35 @@ class BestResponse:
     @property
     def start_value(self) -> float:
         return float(self.value[0])
+
+    def policy(self) -> "BestResponsePolicy":
+        """The best response as a playable Policy of its side."""
+        return BestResponsePolicy(self)
+
+
+class BestResponsePolicy(Policy):
+    """Plays a :class:`BestResponse`'s optimal action in every state of its game graph (stationary:
+    the first action with the full horizon to go).  States outside the graph get stay."""
+
+    def __init__(self, br: BestResponse):
+        self.br, self.name = br, f"best-response-{SIDES[br.side]}"
+        g = br.graph
+        code = g.code
+        self._order = np.argsort(code)
+        self._codes = code[self._order]
+
+    def act(self, obs, rng=None) -> np.ndarray:
+        if obs.side != self.br.side:
+            raise ValueError(f"this best response plays the {SIDES[self.br.side]} side")
+        cfg = self.br.graph.cfg
+        if cfg.n != obs.cfg.n or cfg.bays != obs.cfg.bays:
+            raise ValueError(f"best response computed for n={cfg.n} bays={cfg.bays}, asked on n={obs.cfg.n}")
+        code = node_code(cfg, obs.agent, obs.human, obs.agent_prev, obs.human_prev,
+                         np.asarray(obs.agent) == cfg.goal[AGENT])
+        pos = np.clip(np.searchsorted(self._codes, code), 0, len(self._codes) - 1)
+        found = self._codes[pos] == code
+        a = self.br.action[self._order[pos]]
+        return np.where(found, a, 1).astype(np.int64)
 
 
 def best_response(cfg: GridConfig, fixed_policy: Policy, fixed_side: int, *, horizon: int | None = None,
@@ -256,5 +284,5 @@ def exploitability(cfg: GridConfig, agent_policy: Policy, human_policy: Policy, 
     return Exploitability(names[AGENT], names[HUMAN], H, g.n, reports[AGENT], reports[HUMAN])
 
 
-__all__ = ["best_response", "BestResponse", "exploitability", "Exploitability", "SideReport", "Deviation",
+__all__ = ["best_response", "BestResponse", "BestResponsePolicy", "exploitability", "Exploitability", "SideReport", "Deviation",
            "policy_probs", "evaluate_pair", "reach_probability", "TOL"]

@@ -37,6 +37,11 @@ class GameGraph:
     def n(self) -> int:
         return len(self.agent)
 
+    @property
+    def code(self) -> np.ndarray:
+        """(S,) integer code of each node (:func:`node_code`)."""
+        return node_code(self.cfg, self.agent, self.human, self.agent_prev, self.human_prev, self.home)
+
     def observation(self, side: int) -> Observation:
         """Every node as one batch, seen from ``side`` (t = 0: policies here must be stationary)."""
         a, h, ap, hp = self.agent, self.human, self.agent_prev, self.human_prev
@@ -52,8 +57,14 @@ class GameGraph:
         return k + (" parked" if self.home[i] else "")
 
 
+def node_code(cfg: GridConfig, agent, human, agent_prev, human_prev, home) -> np.ndarray:
+    """Velocity state index * 2 + parked.  (An agent on its destination is always parked, so
+    ``home`` can be read off an observation as ``agent == cfg.goal[AGENT]``.)"""
+    return state_index(cfg, agent, human, agent_prev, human_prev, velocity=True) * 2 + np.asarray(home, np.int64)
+
+
 def _node_code(cfg: GridConfig, s: GameState) -> np.ndarray:
-    return state_index(cfg, s.agent, s.human, s.agent_prev, s.human_prev, velocity=True) * 2 + s.agent_home
+    return node_code(cfg, s.agent, s.human, s.agent_prev, s.human_prev, s.agent_home)
 
 
 def _state_of(cfg: GridConfig, a, h, ap, hp, home) -> GameState:
@@ -114,4 +125,4 @@ def game_graph(cfg: GridConfig) -> GameGraph:
     return g
 
 
-__all__ = ["GameGraph", "game_graph"]
+__all__ = ["GameGraph", "game_graph", "node_code"]

@@ -96,3 +96,21 @@ class TheoremPolicy(Policy):
 
 
 __all__ = ["allowed", "TheoremPolicy", "STRATEGIES"]
+
+
+def _register():
+    from narrow_road.registry import register_agent
+    for name, s, prefer, h in (
+            ("theorem-A", "A", "go", "the Theorem's strategy A exactly as the paper states it (= aggressive)"),
+            ("theorem-B", "B", "go", "the Theorem's strategy B as stated; 'may either' -> down / up"),
+            ("theorem-B-yield", "B", "yield", "the Theorem's strategy B; 'may either' -> stay")):
+        def make(cfg=None, _s=s, _p=prefer, _n=name, **kw):
+            if kw:
+                raise TypeError(f"{_n} takes no options, got {sorted(kw)}")
+            pol = TheoremPolicy(_s, _p, cfg)
+            pol.name = _n
+            return pol
+        register_agent(name, h)(make)
+
+
+_register()
