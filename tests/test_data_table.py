@@ -1,7 +1,6 @@
 """Study tables as policies: round trips, the mirrored human side, state sets, SPECs, errors."""
 from __future__ import annotations
 
-import json
 
 import numpy as np
 import pytest
