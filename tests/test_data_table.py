@@ -195,6 +195,9 @@ def test_policy_files_and_specs(tables, study_export, tmp_path):
         make_agent(f"table:{study_export}#nope")
     with pytest.raises(TableError, match="no such file"):
         load_table(tmp_path / "none.json")
+    (tmp_path / "odd.json").write_text('{"t": {"a6 a1,a-9 a-9": 1}, "u": {"a6 a1,a-9 a-9": "left"}}')
+    with pytest.raises(TableError, match="'t' is not a table"):
+        load_table(tmp_path / "odd.json", "t")
     (tmp_path / "bad.json").write_text("{")
     with pytest.raises(TableError, match="not JSON"):
         load_table(tmp_path / "bad.json")

@@ -313,6 +313,10 @@ def read_policy_file(path) -> tuple[dict[str, dict[str, str]], dict]:
     return tables, meta
 
 
+def _raw_keys(path) -> set:
+    return set(json.loads(Path(path).read_text(encoding="utf-8")))
+
+
 def load_table(path, name: str | None = None) -> dict[str, str]:
     """Table ``name`` from a policy file or export; ``name=None`` if the file holds exactly one."""
     tables, _ = read_policy_file(path)
@@ -323,6 +327,8 @@ def load_table(path, name: str | None = None) -> dict[str, str]:
             raise TableError(f"{path} holds {len(tables)} tables; name one with #NAME: {', '.join(sorted(tables))}")
         return next(iter(tables.values()))
     if name not in tables:
+        if name in _raw_keys(path):
+            raise TableError(f"{path}: {name!r} is not a table of key -> action label")
         raise TableError(f"{path}: no table {name!r}; it holds: {', '.join(sorted(tables))}")
     return tables[name]
 
