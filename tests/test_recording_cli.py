@@ -64,3 +64,27 @@ def test_record_failure_leaves_a_finalised_file(tmp_path):
     got = read_recording(out)
     assert got["/episode/0/scene/agent"].times["step"] == [0, 1]
     assert got["/run"].static == 1
+
+
+def test_record_scenario_writes_the_file(tmp_path):
+    import pytest
+    pytest.importorskip("narrow_road.scenario.evaluate")
+    out = tmp_path / "s.rrd"
+    r = runner.invoke(app, ["record", "--agent", "bay-careful", "--driver", "yielder", "--preset", "shoulder",
+                            "--episodes", "1", "--seed", "3", "--out", str(out), "--json"])
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.stdout)
+    assert doc["kind"] == "scenario" and doc["episodes"][0]["seed"] == 3
+    got = read_recording(out)
+    assert got["/episode/0/scene/cells"].rows() == doc["episodes"][0]["steps"] + 1
+    assert "/world/road/markings" in got
+    for bad, msg in ((["--driver", "no-such-driver"], "unknown driver"), (["--preset", "nowhere"], "preset")):
+        args = ["record", "--agent", "bay-careful", "--driver", "yielder", "--out", str(tmp_path / "b.rrd")]
+        argv = list(args)
+        if bad[0] in argv:
+            argv[argv.index(bad[0]) + 1] = bad[1]
+        else:
+            argv += bad
+        r = runner.invoke(app, argv)
+        assert r.exit_code == 2 and msg in r.output, r.output
+        assert not (tmp_path / "b.rrd").exists()

@@ -48,3 +48,111 @@ def test_static_road_of_every_preset(tmp_path, name):
             assert sum(lb.startswith("b") for lb in labels) == int(grid.bay_mask.sum())
         if chunk.entity_path == "/world/road/bays":
             assert rb.column("Boxes2D:labels").to_pylist()[0] == [f"bay {k + 1}" for k in range(len(cfg.bays))]
+
+
+# ---- continuous rollouts ---------------------------------------------------------------------
+
+def _scenario():
+    pytest.importorskip("narrow_road.scenario.env")
+    return pytest.importorskip("narrow_road.scenario.evaluate")
+
+
+def _record_scenario(path, agent, episodes=1, seed=0, preset="passing-place", driver="pusher", **kw):
+    from narrow_road.recording.blueprint import scenario_blueprint
+    from narrow_road.recording.scenario import make_scenario_env, record_scenario_episodes
+
+    env = make_scenario_env(preset, driver)
+    env.reset(seed=seed)
+    with open_recording(path, blueprint=scenario_blueprint(episodes, env.scenario)) as rec:
+        return env, record_scenario_episodes(rec, agent, env, episodes, seed, **kw)
+
+
+EPISODE_LEAVES = ("scene/vehicles/agent", "scene/vehicles/human", "scene/headings/agent", "scene/headings/human",
+                  "scene/cells", "series/speed/agent", "series/speed/human", "series/gap/gap", "series/ttc/ttc",
+                  "series/scores/agent", "series/scores/human", "log/decisions", "log/driver", "log/outcome")
+
+
+@pytest.mark.parametrize("preset", ["passing-place", "shoulder"])
+def test_scenario_recording_paths_and_one_row_per_step(tmp_path, preset):
+    ev = _scenario()
+    p = tmp_path / "s.rrd"
+    env, out = _record_scenario(p, "bay-careful", episodes=2, seed=4, preset=preset)
+    got = read_recording(p)
+    assert {e for e in got if e.startswith("/episode/")} == {
+        f"/episode/{k}/{leaf}" for k in range(2) for leaf in EPISODE_LEAVES}
+    dt = env.unwrapped.step_seconds
+    for o in out:
+        ep = f"/episode/{o.episode}"
+        steps = list(range(o.steps + 1))
+        for leaf in ("scene/cells", "series/scores/agent", "series/scores/human"):
+            assert got[f"{ep}/{leaf}"].times["step"] == steps, leaf
+        sim = np.array(got[f"{ep}/scene/cells"].times["sim_time"])
+        assert np.allclose(sim[:-1], np.array(steps[:-1]) * dt)  # the last step may end early
+        assert np.isclose(sim[-1], o.time) and sim[-2] < sim[-1] <= steps[-1] * dt + 1e-9
+        for name in ("agent", "human"):
+            speed = got[f"{ep}/series/speed/{name}"].times["step"]
+            box = got[f"{ep}/scene/vehicles/{name}"].times["step"]
+            assert speed == steps[:len(speed)]  # drawn from the start until it leaves the road
+            # a car that arrived gets one Clear row at the step it left; otherwise one row per step
+            assert box == (speed + [len(speed)] if len(speed) < len(steps) else steps)
+        both = min(got[f"{ep}/series/speed/agent"].rows(), got[f"{ep}/series/speed/human"].rows())
+        assert got[f"{ep}/series/gap/gap"].rows() == got[f"{ep}/series/ttc/ttc"].rows() == both
+        assert got[f"{ep}/log/outcome"].times["step"] == [o.steps]
+        # the same episode as drive's: seeds seed, seed + 1, ...
+        row = ev.run_episode(ev.make_env(preset, "pusher"), "bay-careful", o.seed)
+        assert (row["outcome"], row["agent_score"], row["human_score"]) == (o.outcome, o.agent_score, o.human_score)
+        assert got[f"{ep}/log/decisions"].rows() >= row["epochs"]
+
+
+def test_scenario_decisions_and_values(tmp_path):
+    _scenario()
+    from _recording_policies import RandomLegal
+
+    p = tmp_path / "v.rrd"
+    _, out = _record_scenario(p, RandomLegal(), seed=1)
+    got = read_recording(p, with_text=True)
+    texts = got["/episode/0/log/decisions"].times["text"]
+    assert texts[0].startswith("t=0.0s agent ")
+    assert all("values advance=0.00 stay=1.00" in t for t in texts)  # RandomLegal's made-up values
+    assert got["/episode/0/decision/values"].rows() == got["/episode/0/log/decisions"].rows()
+    assert texts == sorted(texts, key=lambda t: float(t[2:t.index("s ")]))  # in time order
+
+
+def test_scenario_failure_mid_episode_leaves_a_readable_file(tmp_path):
+    _scenario()
+    from _recording_policies import FailAt
+
+    p = tmp_path / "crash.rrd"
+    with pytest.raises(RuntimeError, match="crashed"):
+        _record_scenario(p, FailAt(1))  # raises at its first decision after one grid step
+    RrdReader(p).store()
+    got = read_recording(p)
+    steps = got["/episode/0/scene/cells"].times["step"]
+    assert len(steps) > 2 and steps == list(range(len(steps)))
+    assert "/episode/0/log/outcome" not in got and got["/run"].static == 1
+
+
+def test_scenario_same_seed_same_recording(tmp_path):
+    _scenario()
+    _, a = _record_scenario(tmp_path / "a.rrd", "bay-careful", seed=7, driver="tom")
+    _, b = _record_scenario(tmp_path / "b.rrd", "bay-careful", seed=7, driver="tom")
+    assert a == b
+    ta = read_recording(tmp_path / "a.rrd", with_text=True)["/episode/0/log/decisions"].times
+    tb = read_recording(tmp_path / "b.rrd", with_text=True)["/episode/0/log/decisions"].times
+    assert ta == tb
+
+
+def test_scenario_frames_are_logged(tmp_path):
+    _scenario()
+    from narrow_road.recording.scenario import make_scenario_env, record_scenario_episodes
+
+    env = make_scenario_env("passing-place", "yielder", frames=True)
+    env.reset(seed=0)
+    p = tmp_path / "f.rrd"
+    with open_recording(p) as rec:
+        out = record_scenario_episodes(rec, "bay-careful", env, 1, 0, frames=True)
+    got = read_recording(p)
+    assert got["/episode/0/frame"].times["step"] == list(range(out[0].steps + 1))
+    env2 = make_scenario_env("passing-place", "yielder")
+    with open_recording(tmp_path / "g.rrd") as rec, pytest.raises(ValueError, match="rgb_array"):
+        record_scenario_episodes(rec, "bay-careful", env2, 1, 0, frames=True)

@@ -6,7 +6,8 @@ Both recorders (grid and scenario) use one entity layout, so one blueprint serve
 * ``episode/<k>/scene/**``      what moves in episode ``k`` (players, vehicles, the grid overlay);
 * ``episode/<k>/series/<g>/*``  time series, one plot per group ``g`` (``scores``, ``speed``, ``gap``, ...);
 * ``episode/<k>/decision/values``  bar chart of the agent's action values at the current decision;
-* ``episode/<k>/log/**``        text logs (``moves``/``decisions`` one row per decision, ``outcome``);
+* ``episode/<k>/log/**``        text logs (``moves``/``decisions``/``driver``, ``outcome``);
+* ``episode/<k>/frame``         the rendered frame (scenario, optional);
 * ``run``                       the run's own messages (a failure is logged here, see :mod:`.stream`).
 
 Each episode gets one tab: a large 2-D view of ``world`` + its scene on the left (60 %), and on the
@@ -28,7 +29,7 @@ def episode_path(episode: int) -> str:
     return f"episode/{int(episode)}"
 
 
-def _episode_tab(k: int, series: Sequence[str], bars: bool, bounds, name: str | None):
+def _episode_tab(k: int, series: Sequence[str], bars: bool, bounds, name: str | None, frames: bool = False):
     ep = episode_path(k)
     scene = rrb.Spatial2DView(
         name=name or f"episode {k}",
@@ -37,6 +38,9 @@ def _episode_tab(k: int, series: Sequence[str], bars: bool, bounds, name: str | 
         visual_bounds=(rrb.VisualBounds2D(x_range=bounds[0], y_range=bounds[1])
                        if bounds is not None else None),
     )
+    if frames:  # the rendered frame under the scene
+        scene = rrb.Vertical(scene, rrb.Spatial2DView(name="rendered frame", origin=f"/{ep}/frame"),
+                             row_shares=[3, 2])
     side: list = [rrb.TimeSeriesView(name=g, origin=f"/{ep}/series/{g}") for g in series]
     if bars:
         side.append(rrb.BarChartView(name="action values", origin=f"/{ep}/decision/values"))
@@ -46,19 +50,20 @@ def _episode_tab(k: int, series: Sequence[str], bars: bool, bounds, name: str | 
 
 def default_blueprint(episodes: int | Sequence[int], *, series: Sequence[str] = ("scores",),
                       bars: bool = True, bounds: tuple[tuple[float, float], tuple[float, float]] | None = None,
-                      max_tabs: int = MAX_TABS, timeline: str = "step") -> rrb.Blueprint:
+                      max_tabs: int = MAX_TABS, timeline: str = "step", frames: bool = False) -> rrb.Blueprint:
     """Blueprint with one tab per episode (the first ``max_tabs``).
 
     ``episodes``: a count or the episode numbers.  ``series``: the time-series groups, one plot
     each.  ``bars``: include the action-value bar chart.  ``bounds``: ((x0, x1), (y0, y1)) the scene
-    view opens on (the whole road), None lets the viewer fit it.
+    view opens on (the whole road), None lets the viewer fit it.  ``frames``: add a view of
+    ``episode/<k>/frame`` (the rendered image) under the scene.
     """
     ks = list(range(episodes)) if isinstance(episodes, int) else [int(k) for k in episodes]
     if not ks:
         raise ValueError("default_blueprint needs at least one episode")
     if max_tabs < 1:
         raise ValueError(f"max_tabs must be >= 1, got {max_tabs}")
-    tabs = [_episode_tab(k, series, bars, bounds, None) for k in ks[:max_tabs]]
+    tabs = [_episode_tab(k, series, bars, bounds, None, frames) for k in ks[:max_tabs]]
     root = tabs[0] if len(tabs) == 1 else rrb.Tabs(*tabs, active_tab=0)
     return rrb.Blueprint(
         root,

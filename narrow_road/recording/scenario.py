@@ -14,21 +14,31 @@ Per episode ``k`` (``episode/<k>/``), at every env step on the ``step`` sequence
 
 * ``scene/vehicles/<name>``   oriented box outline (LineStrips2D) labelled with name and speed;
 * ``scene/headings/<name>``   heading arrow (Arrows2D, 1 s of travel at the current speed, >= 2 m);
+  (a car taken off the road at its destination gets one ``Clear`` row and is not drawn again);
 * ``scene/cells``             the grid cells the abstraction puts the two cars in (Boxes2D overlay);
-* ``series/speed/<name>``, ``series/gap/gap``, ``series/ttc/ttc``, ``series/scores/<name>``;
-* ``decision/values``         the agent's value of each manoeuvre at a decision (BarChart, SARL etc.);
-* ``log/decisions``           one TextLog per decision epoch: manoeuvre, executed, values;
-* ``log/outcome``             one TextLog at the end;
-* ``frame``                   the rendered rgb frame (rr.Image), only with ``frames=True``.
+* ``series/speed/<name>`` (while on the road), ``series/gap/gap`` and ``series/ttc/ttc`` (while both
+  are on the road; an infinite time to collision is logged as NaN, a gap in the plot),
+  ``series/scores/<name>`` (every step);
+* ``decision/values``         the ego's value of each manoeuvre (order advance, stay, pull over,
+  return) at its decision epochs, when its policy has values (SARL and the other solved agents);
+* ``log/decisions``           one TextLog per decision epoch of the ego (and whenever its manoeuvre
+  was unavailable): manoeuvre, what was executed, the values, logged at the step it was taken in;
+* ``log/driver``              the oncoming driver's manoeuvre whenever it changes;
+* ``log/outcome``             one TextLog at the last step;
+* ``frame``                   the rendered rgb frame (JPEG-compressed rr.Image), only with ``frames=True``.
+
+Episodes are :func:`narrow_road.scenario.evaluate.run_episode` runs with seeds ``seed, seed + 1, ...``
+(its ``on_step`` hook does the logging), so a recording shows exactly the episodes ``drive`` scores.
 """
 from __future__ import annotations
 
-from typing import Sequence
+from dataclasses import dataclass
+from typing import Callable, Sequence
 
 import numpy as np
 import rerun as rr
 
-from narrow_road.grid.rules import cell_name
+from narrow_road.grid.rules import AGENT, HUMAN, cell_name
 from narrow_road.recording.blueprint import WORLD
 from narrow_road.recording.grid import AGENT_BLUE, HUMAN_RED
 
@@ -37,6 +47,7 @@ MARKING_WHITE = (235, 235, 235)
 BAY_GREEN = (80, 160, 80)
 GRID_CELL = (150, 150, 190, 120)
 DASH, GAP = 3.0, 3.0  # dashed marking: metres drawn, metres left out
+MANOEUVRES = ("advance", "stay", "pull over", "return")  # the env's manoeuvre codes 0..3
 
 
 def box_corners(x: float, y: float, heading: float, length: float, width: float) -> np.ndarray:
@@ -110,4 +121,208 @@ def log_vehicle(stream: rr.RecordingStream, ep: str, name: str, x: float, y: flo
         radii=[0.12], draw_order=11.0))
 
 
-__all__ = ["log_road", "log_vehicle", "box_corners", "dashes"]
+def _finite(v: float) -> float:
+    return float(v) if np.isfinite(v) else float("nan")
+
+
+def _values_text(values) -> str:
+    if values is None:
+        return ""
+    return "; values " + " ".join(f"{MANOEUVRES[i]}={v:.2f}" for i, v in enumerate(values) if np.isfinite(v))
+
+
+class ScenarioLogger:
+    """Logs one continuous episode into ``episode/<k>/``; its :meth:`on_step` is the
+    ``on_step(env, obs, reward, info)`` hook of :func:`narrow_road.scenario.evaluate.run_episode`.
+
+    Step ``t`` (sequence timeline ``step``) is the state after ``t`` env steps, ``sim_time`` its
+    simulated time.  The ego's decision taken in state ``t`` is logged at step ``t`` (once the env
+    has said what it executed), on decision epochs and whenever the manoeuvre was unavailable.
+    """
+
+    def __init__(self, stream: rr.RecordingStream, episode: int, frames: bool = False):
+        self.rec, self.ep, self.frames = stream, f"episode/{int(episode)}", frames
+        self.t = -1
+        self.gone: set[str] = set()
+        self.last_driver = None
+        self.result = None
+
+    def _time(self, t: int, sim_time: float) -> None:
+        self.rec.set_time("step", sequence=t)
+        self.rec.set_time("sim_time", duration=float(sim_time))
+
+    def on_step(self, env, obs, reward, info) -> None:
+        env = env.unwrapped
+        rec, ep = self.rec, self.ep
+        if reward is None:  # after reset
+            self.t = 0
+            for name, colour in (("agent", AGENT_BLUE), ("human", HUMAN_RED)):
+                rec.log(f"{ep}/series/speed/{name}", rr.SeriesLines(colors=[colour], names=[name]), static=True)
+                rec.log(f"{ep}/series/scores/{name}", rr.SeriesLines(colors=[colour], names=[name]), static=True)
+            rec.log(f"{ep}/series/gap/gap", rr.SeriesLines(names=["gap [m]"]), static=True)
+            rec.log(f"{ep}/series/ttc/ttc", rr.SeriesLines(names=["time to collision [s]"]), static=True)
+        else:
+            self._log_decisions(env, info)
+            self.t += 1
+        self._time(self.t, info["time"])
+        self._log_state(env, info)
+        if env.done:
+            self._log_outcome(env, info)
+
+    def _log_decisions(self, env, info) -> None:
+        """The decisions taken in the previous state (step t), now that the env executed them."""
+        rec, ep = self.rec, self.ep
+        d = env.decisions.get(AGENT)
+        if d is not None and (d["epoch"] or d["unavailable"]):
+            self._time(self.t, d["time"])
+            vals = d.get("values")
+            if vals is not None:
+                vals = np.asarray(vals, dtype=float).reshape(-1)
+                rec.log(f"{ep}/decision/values", rr.BarChart(vals, color=AGENT_BLUE))
+            text = f"t={d['time']:.1f}s agent {MANOEUVRES[d['manoeuvre']]}"
+            if d.get("executed") is not None and d["executed"] != d["manoeuvre"]:
+                text += f" (executed {MANOEUVRES[d['executed']]}" + (": unavailable)" if d["unavailable"] else ")")
+            text += _values_text(vals)
+            if d.get("source"):
+                text += f" [{d['source']}]"
+            rec.log(f"{ep}/log/decisions", rr.TextLog(
+                text, level=rr.TextLogLevel.WARN if d["unavailable"] else rr.TextLogLevel.INFO))
+        h = env.decisions.get(HUMAN)
+        if h is not None:
+            key = (h["manoeuvre"], h.get("executed"))
+            if key != self.last_driver:
+                self._time(self.t, h["time"])
+                text = f"t={h['time']:.1f}s human {MANOEUVRES[h['manoeuvre']]}"
+                if h.get("executed") is not None and h["executed"] != h["manoeuvre"]:
+                    text += f" (executed {MANOEUVRES[h['executed']]})"
+                rec.log(f"{ep}/log/driver", rr.TextLog(text + f" [{h.get('source', '')}]",
+                                                       level=rr.TextLogLevel.DEBUG))
+                self.last_driver = key
+
+    def _log_state(self, env, info) -> None:
+        rec, ep = self.rec, self.ep
+        on_road = []
+        for car, colour in zip(env.cars, (AGENT_BLUE, HUMAN_RED)):
+            if car.arrived:
+                if car.name not in self.gone:  # taken off the road: clear its outline and arrow
+                    rec.log(f"{ep}/scene/vehicles/{car.name}", rr.Clear(recursive=False))
+                    rec.log(f"{ep}/scene/headings/{car.name}", rr.Clear(recursive=False))
+                    self.gone.add(car.name)
+                continue
+            on_road.append(car)
+            x, y = (float(v) for v in car.position)
+            log_vehicle(rec, ep, car.name, x, y, float(car.heading), float(car.speed),
+                        float(car.LENGTH), float(car.WIDTH), colour)
+            rec.log(f"{ep}/series/speed/{car.name}", rr.Scalars(float(car.speed)))
+        grid, geom = env.grid, env.geometry
+        st = env.abstraction.state()
+        polys = [geom.cell_polygon(c) for c in (st.agent, st.human)]
+        rec.log(f"{ep}/scene/cells", rr.Boxes2D(
+            mins=[p.min(axis=0) for p in polys], sizes=[p.max(axis=0) - p.min(axis=0) for p in polys],
+            colors=[AGENT_BLUE + (70,), HUMAN_RED + (70,)], radii=[0.25],
+            labels=[f"agent {cell_name(grid, st.agent)}", f"human {cell_name(grid, st.human)}"],
+            show_labels=False, draw_order=4.0))
+        if len(on_road) == 2:
+            rec.log(f"{ep}/series/gap/gap", rr.Scalars(_finite(info["gap"])))
+            rec.log(f"{ep}/series/ttc/ttc", rr.Scalars(_finite(info["ttc"])))
+        rec.log(f"{ep}/series/scores/agent", rr.Scalars(float(info["agent_score"])))
+        rec.log(f"{ep}/series/scores/human", rr.Scalars(float(info["human_score"])))
+        if self.frames:
+            frame = env.render()
+            if frame is not None:
+                rec.log(f"{ep}/frame", rr.Image(np.ascontiguousarray(frame[..., :3])).compress(jpeg_quality=85))
+
+    def _log_outcome(self, env, info) -> None:
+        self.result = info["outcome"]
+        level = rr.TextLogLevel.INFO if info["outcome"] == "passed" else rr.TextLogLevel.WARN
+        first = f", {info['first']} first" if info.get("first") else ""
+        self.rec.log(f"{self.ep}/log/outcome", rr.TextLog(
+            f"{info['outcome']} at t={info['time']:.1f}s after {self.t} steps{first}: "
+            f"agent {info['agent_score']:.1f}, human {info['human_score']:.1f}", level=level))
+
+
+@dataclass(frozen=True)
+class ScenarioEpisodeSummary:
+    """How one recorded continuous episode ended."""
+
+    episode: int
+    seed: int
+    steps: int
+    outcome: str
+    first: str
+    time: float
+    agent_score: float
+    human_score: float
+    min_gap: float | None
+
+
+def make_scenario_env(preset_name: str = "passing-place", driver: str = "pusher",
+                      driver_params: dict | None = None, scenario: dict | None = None, frames: bool = False):
+    """The scenario env as :func:`narrow_road.scenario.evaluate.make_env` builds it; ``frames``
+    turns on headless ``rgb_array`` rendering."""
+    from narrow_road.scenario.env import NarrowRoadEnv
+
+    config = {"preset": preset_name, "driver": driver, "driver_params": driver_params or {},
+              "scenario": scenario or {}}
+    if frames:
+        config["offscreen_rendering"] = True
+    return NarrowRoadEnv(config=config, render_mode="rgb_array" if frames else None)
+
+
+def record_scenario_episodes(stream: rr.RecordingStream, agent, env, episodes: int, seed: int, *,
+                             frames: bool = False,
+                             progress: Callable[[int], None] | None = None) -> list[ScenarioEpisodeSummary]:
+    """Drive and log ``episodes`` continuous episodes (the static road once, then ``episode/0..K-1``).
+
+    ``agent``: an agent SPEC or grid Policy at the ego's wheel; ``env``: a NarrowRoadEnv (its driver
+    is the oncoming car).  Episode ``k`` is :func:`~narrow_road.scenario.evaluate.run_episode` with
+    seed ``seed + k``: the same episode ``narrow-road drive --seed S`` plays as its ``k``-th.
+    ``frames`` logs the rendered frame (the env must render ``rgb_array``).  ``progress(1)`` is called
+    after each episode.
+    """
+    from narrow_road.scenario.evaluate import run_episode
+
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    u = env.unwrapped
+    if frames and getattr(u, "render_mode", None) != "rgb_array":
+        raise ValueError("frames=True needs an env made with render_mode='rgb_array' (make_scenario_env(frames=True))")
+    if getattr(u, "road", None) is None:
+        u.reset(seed=int(seed))
+    log_road(stream, u.scenario)
+    out = []
+    for k in range(episodes):
+        log = ScenarioLogger(stream, k, frames=frames)
+        row = run_episode(u, agent, int(seed) + k, on_step=log.on_step)
+        out.append(ScenarioEpisodeSummary(k, int(seed) + k, log.t, row["outcome"], row["first"], float(row["time"]),
+                                          float(row["agent_score"]), float(row["human_score"]), row["min_gap"]))
+        if progress is not None:
+            progress(1)
+    return out
+
+
+def cli_runner(agent: str, driver: str, preset_name: str, episodes: int, seed: int, frames: bool):
+    """For ``narrow-road record``: check the SPECs now (clear errors before any file is opened) and
+    return ``run(out, progress) -> summaries``."""
+    from narrow_road.recording.blueprint import scenario_blueprint
+    from narrow_road.recording.stream import open_recording
+    from narrow_road.scenario.evaluate import resolve_agent
+
+    env = make_scenario_env(preset_name, driver, frames=frames)
+    env.reset(seed=int(seed))  # builds the road and the driver: bad presets / drivers raise here
+    policy = resolve_agent(agent, env.grid)
+
+    def run(out, progress):
+        try:
+            with open_recording(out, app_id="narrow-road-scenario",
+                                blueprint=scenario_blueprint(episodes, env.scenario, frames=frames)) as rec:
+                return record_scenario_episodes(rec, policy, env, episodes, seed, frames=frames, progress=progress)
+        finally:
+            env.close()
+    return run
+
+
+__all__ = ["log_road", "log_vehicle", "box_corners", "dashes", "ScenarioLogger", "ScenarioEpisodeSummary",
+           "record_scenario_episodes", "make_scenario_env", "cli_runner", "MANOEUVRES"]
