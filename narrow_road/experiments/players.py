@@ -284,8 +284,18 @@ class Player(Policy):
         self._seen_t = np.full(batch, -1, dtype=np.int64)
         self._init_state(batch)
 
+    STATE: tuple[str, ...] = ()      # names of per-game state arrays (kept by :meth:`compact`)
+
     def _init_state(self, batch: int) -> None:
         pass
+
+    def compact(self, keep: np.ndarray) -> None:
+        """Keep only the games ``keep`` (indices) of the batch: parameters and state."""
+        self.p = {k: v[keep] for k, v in self.p.items()}
+        self._seen_t = self._seen_t[keep]
+        for name in self.STATE:
+            setattr(self, name, getattr(self, name)[keep])
+        self.batch = len(self._seen_t)
 
     def _update(self, f: Features, new: np.ndarray) -> None:
         """Fold the step just observed into the state of the games in mask ``new``."""
@@ -360,6 +370,8 @@ class Pusher(Player):
     type_name = "pusher"
     PARAMS = (Param("patience", 0.0, 20.0, 3.0, doc="standoff steps it holds before yielding"),)
 
+    STATE = ("standoff",)
+
     def _init_state(self, batch):
         self.standoff = np.zeros(batch)
 
@@ -391,6 +403,8 @@ class TheoryOfMind(Player):
     type_name = "tom"
     PARAMS = (Param("prior", 0.01, 0.99, 0.5, doc="initial belief that the other will yield"),
               Param("temp", 0.5, 100.0, 10.0, doc="rationality temperature of the quantal response"))
+
+    STATE = ("logit",)
 
     def _init_state(self, batch):
         p = self.p["prior"]

@@ -140,6 +140,23 @@ class Population(Policy):
                           **{k: float(v[j]) for k, v in pl.p.items()}}
         return out
 
+    def participant_types(self) -> list[dict]:
+        """Per-game participant (for the engine's records): see :meth:`participant_params`."""
+        return self.participant_params()
+
+    def compact(self, keep: np.ndarray) -> None:
+        """Keep only the games ``keep`` (sorted indices into the current batch)."""
+        keep = np.asarray(keep)
+        new_pos = np.full(self.batch, -1, dtype=np.int64)
+        new_pos[keep] = np.arange(len(keep))
+        for t, idx in self._idx.items():
+            kept = new_pos[idx] >= 0
+            self._players[t].compact(np.flatnonzero(kept))
+            self._idx[t] = new_pos[idx[kept]]
+        self.component = self.component[keep]
+        self.type_index = self.type_index[keep]
+        self.batch = len(keep)
+
     def action_probs(self, obs: Observation) -> np.ndarray:
         p = np.empty((len(obs.me), 4))
         for t, idx in self._idx.items():
