@@ -37,3 +37,29 @@ def test_inplace_raises_like_advance():
         advance_inplace(cfg, s, [0, 0, 0], [0, 3, 0])
     with pytest.raises(IllegalActionError, match="out of range"):
         advance_inplace(cfg, initial_state(cfg, 2), [0, 7], [0, 0])
+
+
+def _games(res):
+    return [(g.agent_actions.tolist(), g.human_actions.tolist(), g.agent_score, g.human_score) for g in res.dataset]
+
+
+def test_tabulated_policies_play_the_same_games():
+    from _engine_policies import Participants, UniformRandom
+    from narrow_road.experiments.engine import run_episodes
+    from narrow_road.experiments.tabulate import Tabulated, is_markov
+    from narrow_road.models import LaplaceModel
+    from narrow_road.registry import make_agent
+
+    cfg = GridConfig()
+    train = run_episodes(cfg, UniformRandom(), Participants(), 300, seed=0).dataset
+    model = LaplaceModel.fit(train, velocity=True)
+    agent = make_agent("semi-aggressive", cfg)
+    assert is_markov(model) and is_markov(agent) and not is_markov(Participants())
+    slow = run_episodes(cfg, agent, model, 3000, seed=5, tabulate=False)
+    fast = run_episodes(cfg, agent, model, 3000, seed=5, tabulate=True)
+    assert fast.meta["tabulated"] == [True, True] and slow.meta["tabulated"] == [False, False]
+    assert _games(slow) == _games(fast)
+    t = Tabulated(model, cfg, 1)
+    assert not t.deterministic and Tabulated(agent, cfg, 0).deterministic
+    with pytest.raises(ValueError, match="side"):
+        t.reset(cfg, 0, 3, np.random.default_rng(0))

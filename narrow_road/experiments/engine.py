@@ -176,16 +176,22 @@ def _check_actions(a, n: int, who: str) -> np.ndarray:
 
 def run_episodes(cfg: GridConfig, agent: Policy, humans: Policy, episodes: int, seed: int,
                  record: bool = True, *, agent_name: str | None = None, humans_name: str | None = None,
-                 illegal: str = "raise", compact: bool = True) -> EvalResult:
+                 illegal: str = "raise", compact: bool = True, tabulate: bool = True) -> EvalResult:
     """Play ``episodes`` games of ``agent`` (agent side) against ``humans`` (human side).
 
     ``record=False`` is the fast path for sweeps: no dataset, only per-episode arrays and the summary.
     ``compact=False`` forces full-batch steps (for checking that compaction changes nothing but speed
-    and the order of random draws)."""
+    and the order of random draws).  ``tabulate``: play declared-Markov policies (tables, solved MDPs,
+    Laplace models, position rules) from a dense table of their choices (:mod:`.tabulate`); same games,
+    faster."""
     if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
         raise EngineError(f"episodes must be a positive integer, got {episodes!r}")
     B = int(episodes)
     rng = spawn_streams(seed)
+    a_name, h_name = _name(agent, agent_name), _name(humans, humans_name)
+    if tabulate:
+        from narrow_road.experiments.tabulate import maybe_tabulate
+        agent, humans = maybe_tabulate(agent, cfg, AGENT), maybe_tabulate(humans, cfg, HUMAN)
     agent.reset(cfg, AGENT, B, rng["agent_reset"])
     humans.reset(cfg, HUMAN, B, rng["humans_reset"])
     participants = _participants(humans, B) if record else None
@@ -240,12 +246,12 @@ def run_episodes(cfg: GridConfig, agent: Policy, humans: Policy, episodes: int, 
 
     first = first_through(f_outcome, f_steps, f_home_t)
     ep = Episodes(f_agent, f_human, f_outcome, f_steps, first, f_home_t)
-    a_name, h_name = _name(agent, agent_name), _name(humans, humans_name)
     summary = summarize(ep, agent=a_name, humans=h_name, seed=seed)
     ds = None
     if record:
         ds = _to_dataset(cfg, ep, rec_a, rec_h, rec_aa, rec_ha, a_name, h_name, seed, participants)
-    return EvalResult(summary, ep, ds, {"compacted": do_compact})
+    return EvalResult(summary, ep, ds, {"compacted": do_compact, "tabulated": [
+        type(p).__name__ == "Tabulated" for p in (agent, humans)]})
 
 
 def _store(s, idx, rows, f_agent, f_human, f_outcome, f_steps, f_home_t):
