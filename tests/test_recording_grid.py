@@ -14,6 +14,16 @@ from narrow_road.recording.stream import RUN_LOG, open_recording, read_recording
 
 from _recording_policies import Always, FailAt, RandomLegal, Script
 
+@pytest.fixture(autouse=True)
+def _strict_rerun():
+    """rerun logs bad archetype arguments as warnings by default; make them errors here."""
+    import rerun as rr
+    old = rr.strict_mode()
+    rr.set_strict_mode(True)
+    yield
+    rr.set_strict_mode(old)
+
+
 
 def _record(path, cfg, agent, humans, episodes=1, seed=0, **kw):
     with open_recording(path, blueprint=grid_blueprint(episodes, cfg.n)) as rec:
@@ -153,3 +163,19 @@ def test_bad_arguments(tmp_path):
             record_grid_episodes(rec, cfg, RandomLegal(), RandomLegal(), 0, 0)
         with pytest.raises(ValueError, match="seed must be a non-negative integer"):
             record_grid_episodes(rec, cfg, RandomLegal(), RandomLegal(), 1, -1)
+
+
+def test_participant_of_a_population_is_logged(tmp_path):
+    class Typed(Always):
+        def participant_types(self):
+            return [{"component": 0, "type": "yielder", "reach": 0.5}, {"component": 1, "type": "pusher"}]
+
+    p = tmp_path / "who.rrd"
+    out = _record(p, GridConfig(n=4), Always(ADVANCE), Typed(STAY), episodes=2)
+    assert [o.participant for o in out] == ["yielder(reach=0.5)", "pusher"]
+    got = read_recording(p, with_text=True)
+    assert got["/episode/0/log/participant"].times["text"] == ["human participant: yielder(reach=0.5)"]
+    assert got["/episode/1/log/participant"].times["step"] == [0]
+    # a policy without participant metadata logs none
+    _record(tmp_path / "none.rrd", GridConfig(n=4), Always(ADVANCE), Always(STAY))
+    assert "/episode/0/log/participant" not in read_recording(tmp_path / "none.rrd")

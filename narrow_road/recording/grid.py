@@ -18,7 +18,9 @@ tab each) and their score curves can be overlaid:
   in (``0..T-1``): both actions in study labels (left|right|stay|down|up) and the cells.
 * ``episode/<k>/decision/values``: BarChart of ``agent.action_values`` (order advance, stay, down,
   up; illegal actions NaN), steps ``0..T-1``, only when the policy has values.
-* ``episode/<k>/log/outcome``: one TextLog at step ``T``: outcome and both scores.
+* ``episode/<k>/log/outcome``: one TextLog at step ``T``: outcome and both scores;
+* ``episode/<k>/log/participant``: one TextLog at step 0 naming the drawn human participant (type and
+  parameters), when the humans policy says (``participant_types()``, as populations do).
 """
 from __future__ import annotations
 
@@ -52,6 +54,33 @@ class EpisodeSummary:
     outcome: str
     agent_score: float
     human_score: float
+    participant: str = ""   # the humans policy's drawn participant, when it says (populations)
+
+
+def participants(humans: Policy, batch: int) -> list[str] | None:
+    """One text per episode describing the drawn participant, if the humans policy offers
+    ``participant_types()`` (or ``participants``) with one entry per episode, as the engine reads it."""
+    for attr in ("participant_types", "participants"):
+        v = getattr(humans, attr, None)
+        if v is None:
+            continue
+        try:
+            v = list(v() if callable(v) else v)
+        except Exception:  # optional metadata never breaks a recording
+            return None
+        if len(v) != batch:
+            return None
+        out = []
+        for x in v:
+            if isinstance(x, dict):
+                kind = x.get("type", "")
+                rest = ", ".join(f"{k}={val:.3g}" if isinstance(val, float) else f"{k}={val}"
+                                 for k, val in x.items() if k not in ("type", "component"))
+                out.append(f"{kind}({rest})" if rest else str(kind))
+            else:
+                out.append(str(x))
+        return out
+    return None
 
 
 def spawn_streams(seed: int) -> dict[str, np.random.Generator]:
@@ -111,9 +140,9 @@ def _log_state(stream: rr.RecordingStream, cfg: GridConfig, s: GameState, k: int
     stream.log(f"{ep}/series/scores/human", rr.Scalars(float(s.human_score[k])))
 
 
-def _summary(s: GameState, k: int) -> EpisodeSummary:
+def _summary(s: GameState, k: int, who: list[str] | None = None) -> EpisodeSummary:
     return EpisodeSummary(k, int(s.t[k]), OUTCOME_NAMES[int(s.outcome[k])],
-                          float(s.agent_score[k]), float(s.human_score[k]))
+                          float(s.agent_score[k]), float(s.human_score[k]), who[k] if who else "")
 
 
 def record_grid_episodes(stream: rr.RecordingStream, cfg: GridConfig, agent: Policy, humans: Policy,
@@ -134,14 +163,17 @@ def record_grid_episodes(stream: rr.RecordingStream, cfg: GridConfig, agent: Pol
     rng = spawn_streams(seed)
     agent.reset(cfg, AGENT, episodes, rng["agent_reset"])
     humans.reset(cfg, HUMAN, episodes, rng["humans_reset"])
+    who = participants(humans, episodes)
     log_board(stream, cfg)
+    stream.set_time("step", sequence=0)
     for k in range(episodes):
         ep = episode_path(k)
+        if who:
+            stream.log(f"{ep}/log/participant", rr.TextLog(f"human participant: {who[k]}"))
         stream.log(f"{ep}/series/scores/agent", rr.SeriesLines(colors=[AGENT_BLUE], names=["agent"]), static=True)
         stream.log(f"{ep}/series/scores/human", rr.SeriesLines(colors=[HUMAN_RED], names=["human"]), static=True)
     s = initial_state(cfg, episodes)
     t = 0
-    stream.set_time("step", sequence=0)
     for k in range(episodes):
         _log_state(stream, cfg, s, k)
     while not s.done.all():
@@ -169,7 +201,7 @@ def record_grid_episodes(stream: rr.RecordingStream, cfg: GridConfig, agent: Pol
             _log_state(stream, cfg, s1, int(k))
             if s1.done[k]:
                 ended += 1
-                out = _summary(s1, int(k))
+                out = _summary(s1, int(k), who)
                 level = rr.TextLogLevel.WARN if out.outcome in ("collision", "timeout") else rr.TextLogLevel.INFO
                 stream.log(f"{episode_path(k)}/log/outcome", rr.TextLog(
                     f"{out.outcome} after {out.steps} steps: agent {out.agent_score:g}, human {out.human_score:g}",
@@ -177,7 +209,7 @@ def record_grid_episodes(stream: rr.RecordingStream, cfg: GridConfig, agent: Pol
         s = s1
         if progress is not None and ended:
             progress(ended)
-    return [_summary(s, k) for k in range(episodes)]
+    return [_summary(s, k, who) for k in range(episodes)]
 
 
-__all__ = ["record_grid_episodes", "log_board", "EpisodeSummary", "HUMAN_RED", "AGENT_BLUE"]
+__all__ = ["record_grid_episodes", "log_board", "participants", "EpisodeSummary", "HUMAN_RED", "AGENT_BLUE"]
