@@ -1,9 +1,56 @@
-"""CLI commands: the main job (``narrow-road demo``) and small helpers."""
+"""CLI commands: the main job (``narrow-road demo``) and small helpers.
+
+``demo`` runs the toolkit end to end: the reproduction report (on the study export when it can be
+found, else on the embedded default population) and one rerun demonstration file of SARL on the
+highway-env single-track road, plus one of the grid game.
+"""
 from __future__ import annotations
+
+from pathlib import Path
 
 import typer
 
 from narrow_road.cli import app
+from narrow_road.cli.common import console
+
+
+def _run(args: list[str]) -> None:
+    """Run another narrow-road command in-process, exactly as on the command line."""
+    from typer.main import get_command
+
+    console.rule(f"[bold]narrow-road {' '.join(args)}")
+    get_command(app).main(args=args, prog_name="narrow-road", standalone_mode=False)
+
+
+@app.command()
+def demo(
+    out: Path = typer.Option(Path("reports/demo"), help="folder for the reproduction report"),
+    export: Path = typer.Option(None, help="study export (default: found from NARROW_ROAD_STUDY_EXPORT "
+                                           "or ../shared/data/seed-study/)"),
+    recordings: Path = typer.Option(Path("recordings"), help="folder for the rerun demonstration files"),
+    episodes: int = typer.Option(5000, min=10, help="evaluation episodes per agent in the report"),
+):
+    """The main job: the reproduction report and two rerun demonstration files."""
+    from narrow_road.data.study import default_export_path
+
+    export = export or default_export_path()
+    if export is not None:
+        console.print(f"study export: [bold]{export}[/]")
+        _run(["replay", str(export), "--mismatches"])
+    else:
+        console.print("study export not found: running on the embedded default population")
+    args = ["reproduce", "--out", str(out), "--episodes", str(episodes)]
+    if export is not None:
+        args += ["--export", str(export)]
+    _run(args)
+    _run(["record", "--agent", "sarl", "--driver", "pusher", "--preset", "passing-place",
+          "--episodes", "2", "--seed", "0", "--out", str(recordings / "demo-scenario.rrd")])
+    _run(["record", "--grid", "--agent", "sarl", "--driver", "mixed", "--episodes", "5", "--seed", "0",
+          "--out", str(recordings / "demo-grid.rrd")])
+    console.rule("[bold green]done")
+    console.print(f"report: {out / 'report.md'}")
+    console.print(f"play the recordings: rerun {recordings / 'demo-scenario.rrd'}   "
+                  f"rerun {recordings / 'demo-grid.rrd'}")
 
 
 @app.command()
