@@ -75,7 +75,7 @@ def test_record_failure_leaves_a_finalised_file(tmp_path):
     assert r.exit_code == 2 and "recording failed" in r.output
     got = read_recording(out)
     assert got["/episode/0/scene/agent"].times["step"] == [0, 1]
-    assert got["/run"].static == 1
+    assert got["/run/error"].static == 1
 
 
 def test_record_scenario_writes_the_file(tmp_path):

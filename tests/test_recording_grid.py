@@ -10,7 +10,7 @@ from rerun.chunk import RrdReader
 from narrow_road.grid.rules import ADVANCE, DOWN, STAY, GridConfig
 from narrow_road.recording.blueprint import grid_blueprint
 from narrow_road.recording.grid import record_grid_episodes
-from narrow_road.recording.stream import RUN_LOG, open_recording, read_recording
+from narrow_road.recording.stream import RUN_ERROR, open_recording, read_recording
 
 from _recording_policies import Always, FailAt, RandomLegal, Script
 
@@ -26,7 +26,7 @@ def _strict_rerun():
 
 
 def _record(path, cfg, agent, humans, episodes=1, seed=0, **kw):
-    with open_recording(path, blueprint=grid_blueprint(episodes, cfg.n)) as rec:
+    with open_recording(path, blueprint=grid_blueprint(episodes, cfg.n), description="grid test") as rec:
         return record_grid_episodes(rec, cfg, agent, humans, episodes, seed, **kw)
 
 
@@ -152,7 +152,7 @@ def test_policy_failing_mid_episode_leaves_a_readable_file(tmp_path):
         assert got[f"/episode/{k}/scene/agent"].times["step"] == [0, 1, 2]  # states up to the failure
         assert got[f"/episode/{k}/log/moves"].times["step"] == [0, 1]
         assert f"/episode/{k}/log/outcome" not in got
-    assert got["/" + RUN_LOG].static == 1
+    assert got["/" + RUN_ERROR].static == 1
     assert [f.name for f in tmp_path.iterdir()] == ["crash.rrd"]
 
 
@@ -179,3 +179,13 @@ def test_participant_of_a_population_is_logged(tmp_path):
     # a policy without participant metadata logs none
     _record(tmp_path / "none.rrd", GridConfig(n=4), Always(ADVANCE), Always(STAY))
     assert "/episode/0/log/participant" not in read_recording(tmp_path / "none.rrd")
+
+
+def test_blueprint_views_point_at_the_recorded_entities(tmp_path):
+    from _recording_helpers import check_blueprint_points_at_data
+
+    p = tmp_path / "bp.rrd"
+    _record(p, GridConfig(n=5), RandomLegal(), RandomLegal(), episodes=3, seed=2)
+    views = check_blueprint_points_at_data(p, set(read_recording(p)))
+    kinds = sorted(v["class"] for v in views)
+    assert kinds == sorted(["2D", "TimeSeries", "BarChart", "TextLog"] * 3)  # one tab per episode

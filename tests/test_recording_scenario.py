@@ -73,7 +73,7 @@ def _record_scenario(path, agent, episodes=1, seed=0, preset="passing-place", dr
 
     env = make_scenario_env(preset, driver)
     env.reset(seed=seed)
-    with open_recording(path, blueprint=scenario_blueprint(episodes, env.scenario)) as rec:
+    with open_recording(path, blueprint=scenario_blueprint(episodes, env.scenario), description="test") as rec:
         return env, record_scenario_episodes(rec, agent, env, episodes, seed, **kw)
 
 
@@ -139,7 +139,7 @@ def test_scenario_failure_mid_episode_leaves_a_readable_file(tmp_path):
     got = read_recording(p)
     steps = got["/episode/0/scene/cells"].times["step"]
     assert len(steps) > 2 and steps == list(range(len(steps)))
-    assert "/episode/0/log/outcome" not in got and got["/run"].static == 1
+    assert "/episode/0/log/outcome" not in got and got["/run/error"].static == 1
 
 
 def test_scenario_same_seed_same_recording(tmp_path):
@@ -166,3 +166,14 @@ def test_scenario_frames_are_logged(tmp_path):
     env2 = make_scenario_env("passing-place", "yielder")
     with open_recording(tmp_path / "g.rrd") as rec, pytest.raises(ValueError, match="rgb_array"):
         record_scenario_episodes(rec, "bay-careful", env2, 1, 0, frames=True)
+
+
+def test_scenario_blueprint_views_point_at_the_recorded_entities(tmp_path):
+    _scenario()
+    from _recording_helpers import check_blueprint_points_at_data
+    from _recording_policies import RandomLegal
+
+    p = tmp_path / "bp.rrd"
+    _record_scenario(p, RandomLegal(), episodes=2, seed=0)
+    views = check_blueprint_points_at_data(p, set(read_recording(p)))
+    assert sorted(v["class"] for v in views).count("TimeSeries") == 2 * 4  # speed, gap, ttc, scores

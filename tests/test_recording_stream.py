@@ -9,7 +9,7 @@ import rerun as rr
 from rerun.chunk import RrdReader
 
 from narrow_road.recording.blueprint import default_blueprint, grid_blueprint
-from narrow_road.recording.stream import RUN_LOG, open_recording, read_recording
+from narrow_road.recording.stream import RUN_ERROR, open_recording, read_recording
 
 
 def _log_steps(rec, entity, n):
@@ -39,7 +39,7 @@ def test_failing_run_still_leaves_a_finalised_file_with_the_error(tmp_path):
     RrdReader(p).store()
     got = read_recording(p, with_text=False)
     assert got["/x"].rows() == 3
-    assert got["/" + RUN_LOG].static == 1
+    assert got["/" + RUN_ERROR].static == 1
     assert [f.name for f in tmp_path.iterdir()] == ["fail.rrd"]
 
 
@@ -65,6 +65,17 @@ def test_two_files_at_once_are_independent(tmp_path):
     assert gb["/only/b"].rows() == 4
     ids = {RrdReader(a).recordings()[0].recording_id, RrdReader(b).recordings()[0].recording_id}
     assert len(ids) == 2
+
+
+def test_description_is_logged(tmp_path):
+    p = tmp_path / "d.rrd"
+    with open_recording(p, description="narrow-road record --agent x") as rec:
+        _log_steps(rec, "x", 1)
+    got = read_recording(p)
+    assert got["/run/info"].static == 1 and "/run/error" not in got
+    with open_recording(tmp_path / "e.rrd") as rec:
+        _log_steps(rec, "x", 1)
+    assert "/run/info" not in read_recording(tmp_path / "e.rrd")
 
 
 def test_blueprint_is_sent_into_the_file(tmp_path):

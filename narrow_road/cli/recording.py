@@ -57,11 +57,15 @@ def record(
     out = out if out is not None else _default_out(agent, driver, grid)
     if out.suffix != ".rrd":
         fail(f"--out must end in .rrd, got {str(out)!r}")
+    what = (f"narrow-road record --agent {agent} --driver {driver} "
+            + (f"--grid --n {n} --bays {bays or 'all'} " if grid else f"--preset {preset} ")
+            + f"--episodes {episodes} --seed {seed}" + (" --frames" if frames and not grid else ""))
     try:
         if grid:
-            runner, title = _grid_runner(agent, driver, n, _parse_bays(bays), episodes, seed), "grid"
+            runner, title = _grid_runner(agent, driver, n, _parse_bays(bays), episodes, seed, what), "grid"
         else:
-            runner, title = _scenario_runner(agent, driver, preset, episodes, seed, frames), f"scenario {preset}"
+            runner, title = (_scenario_runner(agent, driver, preset, episodes, seed, frames, what),
+                             f"scenario {preset}")
     except (SpecError, ValueError, KeyError) as e:
         fail(str(e).strip("'\""))
 
@@ -86,7 +90,7 @@ def record(
     console.print(f"play it: [bold]{command}[/]")
 
 
-def _grid_runner(agent: str, driver: str, n: int, bays, episodes: int, seed: int):
+def _grid_runner(agent: str, driver: str, n: int, bays, episodes: int, seed: int, what: str):
     from narrow_road.grid.rules import GridConfig
     from narrow_road.recording.blueprint import grid_blueprint
     from narrow_road.recording.grid import record_grid_episodes
@@ -97,14 +101,15 @@ def _grid_runner(agent: str, driver: str, n: int, bays, episodes: int, seed: int
     a, h = make_agent(agent, cfg), make_humans(driver, cfg)
 
     def run(out: Path, progress):
-        with open_recording(out, app_id="narrow-road-grid", blueprint=grid_blueprint(episodes, cfg.n)) as rec:
+        with open_recording(out, app_id="narrow-road-grid", blueprint=grid_blueprint(episodes, cfg.n),
+                            description=what) as rec:
             return record_grid_episodes(rec, cfg, a, h, episodes, seed, progress=progress)
     return run
 
 
-def _scenario_runner(agent: str, driver: str, preset: str, episodes: int, seed: int, frames: bool):
+def _scenario_runner(agent: str, driver: str, preset: str, episodes: int, seed: int, frames: bool, what: str):
     try:
         from narrow_road.recording import scenario as rs
     except ImportError as e:
         raise ValueError(f"the continuous scenario recorder is unavailable ({e}); use --grid") from e
-    return rs.cli_runner(agent, driver, preset, episodes, seed, frames)
+    return rs.cli_runner(agent, driver, preset, episodes, seed, frames, description=what)

@@ -8,7 +8,7 @@ Both recorders (grid and scenario) use one entity layout, so one blueprint serve
 * ``episode/<k>/decision/values``  bar chart of the agent's action values at the current decision;
 * ``episode/<k>/log/**``        text logs (``moves``/``decisions``/``driver``, ``outcome``);
 * ``episode/<k>/frame``         the rendered frame (scenario, optional);
-* ``run``                       the run's own messages (a failure is logged here, see :mod:`.stream`).
+* ``run/info``, ``run/error``    what the file records, and the exception of a failed run (:mod:`.stream`).
 
 Each episode gets one tab: a large 2-D view of ``world`` + its scene on the left (60 %), and on the
 right its time series, the value bars and the text log stacked.  At most ``max_tabs`` episodes get a
@@ -44,7 +44,7 @@ def _episode_tab(k: int, series: Sequence[str], bars: bool, bounds, name: str | 
     side: list = [rrb.TimeSeriesView(name=g, origin=f"/{ep}/series/{g}") for g in series]
     if bars:
         side.append(rrb.BarChartView(name="action values", origin=f"/{ep}/decision/values"))
-    side.append(rrb.TextLogView(name="decisions", contents=[f"/{ep}/log/**", "/run"]))
+    side.append(rrb.TextLogView(name="decisions", contents=[f"/{ep}/log/**", "/run/**"]))
     return rrb.Horizontal(scene, rrb.Vertical(*side), column_shares=[3, 2], name=f"episode {k}")
 
 

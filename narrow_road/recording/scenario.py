@@ -303,7 +303,8 @@ def record_scenario_episodes(stream: rr.RecordingStream, agent, env, episodes: i
     return out
 
 
-def cli_runner(agent: str, driver: str, preset_name: str, episodes: int, seed: int, frames: bool):
+def cli_runner(agent: str, driver: str, preset_name: str, episodes: int, seed: int, frames: bool,
+               description: str | None = None):
     """For ``narrow-road record``: check the SPECs now (clear errors before any file is opened) and
     return ``run(out, progress) -> summaries``."""
     from narrow_road.recording.blueprint import scenario_blueprint
@@ -317,7 +318,8 @@ def cli_runner(agent: str, driver: str, preset_name: str, episodes: int, seed: i
     def run(out, progress):
         try:
             with open_recording(out, app_id="narrow-road-scenario",
-                                blueprint=scenario_blueprint(episodes, env.scenario, frames=frames)) as rec:
+                                blueprint=scenario_blueprint(episodes, env.scenario, frames=frames),
+                                description=description) as rec:
                 return record_scenario_episodes(rec, policy, env, episodes, seed, frames=frames, progress=progress)
         finally:
             env.close()

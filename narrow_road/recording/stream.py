@@ -8,7 +8,7 @@ Every ``.rrd`` written by the toolkit goes through :func:`open_recording`, a con
   ``path`` when the block exits - **also when the block raises**: the stream is flushed and
   disconnected in a ``finally`` clause, which makes rerun write the file's footer (its chunk
   manifest), so a failed run still leaves a complete, readable recording of everything logged up
-  to the failure, plus an ``ERROR`` entry at :data:`RUN_LOG` naming the exception;
+  to the failure, plus an ``ERROR`` entry at :data:`RUN_ERROR` naming the exception;
 * sends the default blueprint (if given) into the file;
 * turns rerun's wall-clock ``log_time`` timeline off, so a file depends on the seed only.
 
@@ -30,18 +30,22 @@ from typing import Iterator
 import rerun as rr
 
 DEFAULT_APP_ID = "narrow-road"
-RUN_LOG = "run"  # entity path of the run's own messages (start, failure)
+RUN_LOG = "run"                 # the run's own messages:
+RUN_INFO = f"{RUN_LOG}/info"    #   what was recorded (static, when a description is given)
+RUN_ERROR = f"{RUN_LOG}/error"  #   the exception that ended a failed run (static)
 
 
 @contextmanager
 def open_recording(path: str | Path, app_id: str = DEFAULT_APP_ID, *, blueprint=None,
-                   recording_id: str | uuid.UUID | None = None,
+                   recording_id: str | uuid.UUID | None = None, description: str | None = None,
                    log_time: bool = False) -> Iterator[rr.RecordingStream]:
     """Open ``path`` as a new rerun recording; yield its :class:`rerun.RecordingStream`.
 
     ``blueprint``: a :class:`rerun.blueprint.Blueprint` (or anything rerun accepts as one) sent as
     the file's default and active blueprint.  ``recording_id``: fixed id (a fresh UUID if None).
-    ``log_time``: keep rerun's wall-clock ``log_time`` timeline (off: files depend on the seed only).
+    ``description``: what is recorded (e.g. the command line), logged statically at :data:`RUN_INFO`
+    and as the recording's name.  ``log_time``: keep rerun's wall-clock ``log_time`` timeline (off:
+    files depend on the seed only).
 
     The file appears at ``path`` only when the block exits; it is finalised (footer written) whether
     the block succeeds or raises.  The exception, if any, propagates after the file is complete.
@@ -61,6 +65,9 @@ def open_recording(path: str | Path, app_id: str = DEFAULT_APP_ID, *, blueprint=
         rec.set_log_time_enabled(log_time)
         if blueprint is not None:
             rec.send_blueprint(blueprint, make_active=True, make_default=True)
+        if description:
+            rec.send_recording_name(description)
+            rec.log(RUN_INFO, rr.TextLog(description, level=rr.TextLogLevel.INFO), static=True)
         yield rec
         finished = True
     except BaseException as exc:
@@ -82,7 +89,7 @@ def _log_failure(rec: rr.RecordingStream, exc: BaseException) -> None:
     """Write the failure into the recording itself (static, so it shows at every time)."""
     try:
         text = "run failed: " + "".join(traceback.format_exception_only(type(exc), exc)).strip()
-        rec.log(RUN_LOG, rr.TextLog(text, level=rr.TextLogLevel.ERROR), static=True)
+        rec.log(RUN_ERROR, rr.TextLog(text, level=rr.TextLogLevel.ERROR), static=True)
     except Exception:  # never mask the original error
         pass
 
@@ -140,4 +147,5 @@ def read_recording(path: str | Path, *, with_text: bool = False) -> dict[str, En
     return out
 
 
-__all__ = ["open_recording", "read_recording", "EntityRows", "DEFAULT_APP_ID", "RUN_LOG"]
+__all__ = ["open_recording", "read_recording", "EntityRows", "DEFAULT_APP_ID", "RUN_LOG", "RUN_INFO",
+           "RUN_ERROR"]
