@@ -16,6 +16,9 @@ __version__ = "0.1.0"
 _ENVS = {
     "GridRoad-v0": ("narrow_road.rl.grid_env:GridRoadEnv", {}),
     "NarrowRoad-v0": ("narrow_road.scenario.env:NarrowRoadEnv", {}),
+    "NarrowRoad-passing-place-v0": ("narrow_road.scenario.env:NarrowRoadEnv", {"config": {"preset": "passing-place"}}),
+    "NarrowRoad-shoulder-v0": ("narrow_road.scenario.env:NarrowRoadEnv", {"config": {"preset": "shoulder"}}),
+    "NarrowRoad-passing-places-v0": ("narrow_road.scenario.env:NarrowRoadEnv", {"config": {"preset": "passing-places"}}),
 }
 
 

@@ -1,0 +1,239 @@
+"""The continuous road -> the grid game: cells, velocity state, decision epochs, fidelity check.
+
+* :func:`cells` maps world positions to grid cells: the column is the road segment of the car's centre
+  (``n_cols`` equal segments), the row is 1 (pull-over) when the centre is more than half-way across to
+  the bay's centre line - only ever in a column that has a pull-over cell (a car in a bay counts in the
+  nearest pull-over column of that bay).  A car taken off the road at its destination sits on its goal
+  cell, like the grid's parked agent.  In its goal column a car is done with the grid game and drives
+  out to the goal point (the column's centre), where it is taken off the road.
+* :class:`Abstraction` keeps the cell history of an episode; the *previous* cells (the grid's velocity
+  state) are the cells one grid step (``ScenarioConfig.grid_step`` seconds) ago - a car cruising at the
+  speed limit has moved one column, a stopped car has the same cell - and ``NONE`` before the first
+  grid step, as in the grid.
+* :class:`GridPilot` lets any grid :class:`~narrow_road.policy.Policy` drive a car unchanged: it asks the
+  policy for a manoeuvre at each *decision epoch* - when the grid state changes (a car can now change
+  cell), when its own manoeuvre completes (controller mode change), when the held manoeuvre becomes
+  unavailable, and at least once per grid step - and holds it in between.
+* :func:`fidelity` compares, per agent x driver pair, the grid's predicted outcome distribution (the
+  grid game simulated with :func:`narrow_road.grid.rules.advance`, vectorised over episodes, against the
+  driver's grid counterpart) with the continuous one over many seeds.
+"""
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from narrow_road.grid.rules import (ADVANCE, AGENT, ARRIVED, COLLISION, HUMAN, NONE, UP, GridConfig,
+                                    advance, initial_state)
+from narrow_road.policy import Observation, Policy, observe
+from narrow_road.scenario.road import ScenarioConfig
+
+
+def _bay_column_table(cfg: ScenarioConfig, grid: GridConfig) -> list[list[int]]:
+    return [cfg.bay_columns(k) for k in range(len(cfg.bays))]
+
+
+def cells(cfg: ScenarioConfig, x, y, grid: GridConfig | None = None) -> np.ndarray:
+    """Grid cells (``row * n + col``) of cars at world positions ``x``, ``y`` (arrays or scalars)."""
+    grid = grid or cfg.grid_config()
+    x = np.atleast_1d(np.asarray(x, dtype=float))
+    y = np.atleast_1d(np.asarray(y, dtype=float))
+    n = int(cfg.n_cols)
+    col = np.clip(np.floor(x / cfg.segment), 0, n - 1).astype(np.int64)
+    out = col.copy()
+    pulled = y > cfg.bay_offset / 2
+    if pulled.any():
+        table = _bay_column_table(cfg, grid)
+        for i in np.flatnonzero(pulled):
+            k = _nearest_bay(cfg, x[i])
+            if k < 0 or not table[k]:
+                continue
+            bc = np.asarray(table[k])
+            c = int(bc[np.argmin(np.abs(bc - col[i]))])
+            out[i] = n + c
+    return out
+
+
+def _nearest_bay(cfg: ScenarioConfig, x: float) -> int:
+    best, dist = -1, np.inf
+    for k, (s, ln) in enumerate(cfg.bays):
+        d = max(s - x, 0.0, x - s - ln)
+        if d < dist:
+            best, dist = k, d
+    return best if dist <= cfg.segment else -1
+
+
+@dataclass
+class CellState:
+    """The grid state of the continuous scene at one moment (absolute cells, NONE = none)."""
+
+    agent: int
+    human: int
+    agent_prev: int
+    human_prev: int
+    t: int            # whole grid steps elapsed
+
+    def as_tuple(self) -> tuple:
+        return (self.agent, self.human, self.agent_prev, self.human_prev)
+
+
+class Abstraction:
+    """Cell history of one episode; ``update`` once per env step, ``state`` for the grid view."""
+
+    def __init__(self, cfg: ScenarioConfig, step_seconds: float):
+        self.cfg = cfg
+        self.grid = cfg.grid_config()
+        self.step_seconds = float(step_seconds)
+        self.lag = max(1, int(round(cfg.grid_step / self.step_seconds)))
+        self.reset()
+
+    def reset(self) -> None:
+        self.history: deque[tuple[int, int]] = deque(maxlen=self.lag + 1)
+        self.steps = 0
+        self.time = 0.0
+
+    def update(self, agent_cell: int, human_cell: int, time: float) -> None:
+        self.history.append((int(agent_cell), int(human_cell)))
+        self.time = float(time)
+
+    def state(self) -> CellState:
+        a, h = self.history[-1]
+        if len(self.history) > self.lag:
+            ap, hp = self.history[0]
+        else:
+            ap = hp = NONE
+        return CellState(a, h, ap, hp, int(self.time // self.cfg.grid_step + 1e-9))
+
+    def observation(self, side: int) -> Observation:
+        """The grid :class:`Observation` (batch of one) a grid policy playing ``side`` sees."""
+        s = self.state()
+        arr = lambda v: np.array([v], dtype=np.int64)  # noqa: E731
+        me, other = (s.agent, s.human) if side == AGENT else (s.human, s.agent)
+        me_p, other_p = (s.agent_prev, s.human_prev) if side == AGENT else (s.human_prev, s.agent_prev)
+        return Observation(self.grid, side, arr(me), arr(other), arr(me_p), arr(other_p), arr(s.t),
+                           np.array([True]))
+
+
+class GridPilot:
+    """Drives one car with a grid Policy: decides at decision epochs, holds the manoeuvre in between."""
+
+    def __init__(self, policy: Policy, side: int, name: str = ""):
+        self.policy, self.side = policy, side
+        self.name = name or getattr(policy, "name", type(policy).__name__)
+
+    def reset(self, grid: GridConfig, rng: np.random.Generator) -> None:
+        self.policy.reset(grid, self.side, 1, rng)
+        self._key = None
+        self._last_time = -np.inf
+        self.action = None
+        self.values = None
+        self.epochs = 0
+
+    def decide(self, env, rng: np.random.Generator) -> tuple[int, bool]:
+        """(manoeuvre, epoch) for this env step; ``env`` is a NarrowRoadEnv (unwrapped)."""
+        ab = env.abstraction
+        ctrl = env.controllers[self.side]
+        me = ab.state().agent if self.side == AGENT else ab.state().human
+        if ab.grid.col[me] == ab.grid.col[ab.grid.goal[self.side]]:
+            # in the goal column the grid game is over for this car: drive out to the road's end
+            self.action = ADVANCE if ab.grid.row[me] == 0 else UP
+            return self.action, False
+        key = (ab.state().as_tuple(), ctrl.mode)
+        held_ok = self.action is not None and bool(ctrl.available()[self.action])
+        epoch = (key != self._key or not held_ok
+                 or env.time - self._last_time >= env.scenario.grid_step - 1e-9)
+        if epoch:
+            obs = ab.observation(self.side)
+            self.action = int(np.asarray(self.policy.act(obs, rng))[0])
+            vals = self.policy.action_values(obs)
+            self.values = None if vals is None else np.asarray(vals, dtype=float)[0]
+            self._key, self._last_time = key, env.time
+            self.epochs += 1
+        return self.action, epoch
+
+
+# ---- abstraction fidelity ----------------------------------------------------------------------
+
+def grid_outcomes(grid: GridConfig, agent: Policy, human: Policy, episodes: int,
+                  rng: np.random.Generator) -> dict:
+    """Outcome distribution of the grid game (vectorised over ``episodes``)."""
+    s = initial_state(grid, episodes)
+    agent.reset(grid, AGENT, episodes, rng)
+    human.reset(grid, HUMAN, episodes, rng)
+    first = np.full(episodes, "", dtype=object)
+    for _ in range(grid.max_steps):
+        if s.done.all():
+            break
+        a = np.asarray(agent.act(observe(grid, s, AGENT), rng))
+        h = np.asarray(human.act(observe(grid, s, HUMAN), rng))
+        was_home = s.agent_home.copy()
+        run = ~s.done
+        s = advance(grid, s, a, h, illegal="stay")
+        new_home = s.agent_home & ~was_home & run
+        first[(first == "") & new_home] = "agent"
+        h_arr = run & (s.outcome == ARRIVED) & (first == "")
+        first[h_arr] = "human"
+    col = s.outcome == COLLISION
+    return {
+        "collision": float(col.mean()),
+        "agent_first": float((first == "agent").mean()),
+        "human_first": float((first == "human").mean()),
+        "no_pass": float(((first == "") & ~col).mean()),
+        "agent_score": float(s.agent_score.mean()),
+        "human_score": float(s.human_score.mean()),
+    }
+
+
+def continuous_outcomes(agent_spec: str, driver_spec: str, preset_name: str, episodes: int,
+                        seed: int, driver_params: dict | None = None, scenario: dict | None = None) -> dict:
+    """The same statistics from continuous episodes (seeds ``seed .. seed + episodes - 1``)."""
+    from narrow_road.scenario.evaluate import run_episode, make_env
+    env = make_env(preset_name, driver_spec, driver_params, scenario)
+    rows = [run_episode(env, agent_spec, seed + i) for i in range(episodes)]
+    env.close()
+    first = np.array([r["first"] for r in rows], dtype=object)
+    col = np.array([r["outcome"] == "collision" for r in rows])
+    return {
+        "collision": float(col.mean()),
+        "agent_first": float((first == "agent").mean()),
+        "human_first": float((first == "human").mean()),
+        "no_pass": float(((first == "") & ~col).mean()),
+        "agent_score": float(np.mean([r["agent_score"] for r in rows])),
+        "human_score": float(np.mean([r["human_score"] for r in rows])),
+    }
+
+
+FIDELITY_COLUMNS = ("agent", "driver", "source", "collision", "agent_first", "human_first", "no_pass",
+                    "agent_score", "human_score")
+
+
+def fidelity(agents: list[str], drivers: list[str], preset_name: str = "passing-place",
+             episodes: int = 50, seed: int = 0, grid_episodes: int = 2000) -> list[dict]:
+    """Rows of the fidelity table: for each agent x driver, a 'grid' row (predicted) and a
+    'continuous' row (observed).  A scripted continuous driver is represented on the grid by its
+    :meth:`~narrow_road.scenario.drivers.Driver.grid_proxy`; a ``grid:SPEC`` driver by its own policy.
+
+    The scores differ by construction in one rule: the grid credits the agent its remaining path when
+    the human arrives first, the continuous scene lets it drive the rest (see NarrowRoadEnv)."""
+    from narrow_road.scenario.drivers import make_driver
+    from narrow_road.scenario.evaluate import resolve_agent
+    from narrow_road.scenario.road import preset
+    cfg = preset(preset_name)
+    grid = cfg.grid_config()
+    rows = []
+    for a_spec in agents:
+        for d_spec in drivers:
+            rng = np.random.default_rng([seed, 7])
+            agent = resolve_agent(a_spec, grid)
+            proxy = make_driver(d_spec, grid=grid).grid_proxy(grid)
+            g = grid_outcomes(grid, agent, proxy, grid_episodes, rng)
+            c = continuous_outcomes(a_spec, d_spec, preset_name, episodes, seed)
+            rows.append({"agent": a_spec, "driver": d_spec, "source": "grid", **g})
+            rows.append({"agent": a_spec, "driver": d_spec, "source": "continuous", **c})
+    return rows
+
+
+__all__ = ["cells", "CellState", "Abstraction", "GridPilot", "grid_outcomes", "continuous_outcomes",
+           "fidelity", "FIDELITY_COLUMNS"]

@@ -1,0 +1,427 @@
+"""Human-like drivers for the oncoming car: scripted in continuous terms, or any grid player lifted.
+
+Every driver decides one manoeuvre (the grid's action codes) per env step and hands it to the same
+:class:`~narrow_road.scenario.controller.Controller` as the ego.  Scripted drivers see the scene through
+:func:`perceive` - bumper gap, closing speed, time to collision, whether the other car is in their path
+or pulled over - the other car *delayed by a reaction time* (their own motion is known at once) and
+with multiplicative noise on the gap and additive noise on the closing speed.  Their parameters are drawn per episode from a population range (like the
+grid populations) unless fixed by the caller:
+
+* ``yielder`` - yields early: once the oncoming car is within ``yield_dist`` metres or ``ttc_yield``
+  seconds it heads for the nearest bay between the two cars, pulls in, and returns once the other has
+  passed (or after ``patience`` seconds when the other also waits in a bay); with no bay between them it
+  stops and waits.
+* ``pusher`` - never yields: drives at ``v0`` and only brakes when the car ahead in its path is closer
+  than ``ttc_brake`` seconds, or than its stopping distance (reaction + braking at 4 m/s^2 + ``s0``) -
+  it stops for a standing car but not for an oncoming one until late, so two pushers end nose to nose,
+  or crash when slow to react.
+* ``tom`` (theory of mind) - holds a belief that the ego yields, starting at ``prior`` and updated from
+  the ego's motion each step (braking, slow, or moving towards a bay: evidence of yielding; cruising
+  while closing in: evidence of pushing, step size ``rate``); pushes while the belief exceeds
+  ``threshold``, otherwise yields like the yielder.
+* ``mixed`` - a population: each episode draws one of yielder / pusher / tom with weights ``w_yielder``,
+  ``w_pusher``, ``w_tom``, then that driver's parameters.
+* ``grid:SPEC`` - any grid player (``make_humans`` SPEC, ``make_agent`` SPEC, ``table:PATH#NAME``, or a
+  scenario policy name) driving through the abstraction and the controller (:class:`GridPilot`).
+
+:func:`make_driver` builds one from a name and params; unknown names and bad params raise
+:class:`DriverError` listing the valid ones.
+"""
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from narrow_road.grid.rules import ADVANCE, AGENT, DOWN, HUMAN, STAY, UP, GridConfig
+from narrow_road.policy import Policy
+from narrow_road.scenario.controller import BAY, ROAD, TO_BAY, TO_ROAD
+
+
+class DriverError(ValueError):
+    """An unknown driver name or bad driver parameters; the message lists the valid ones."""
+
+
+@dataclass
+class Perception:
+    """What a driver sees of the other car (from its own side)."""
+
+    present: bool        # the other car is still on the road
+    gap: float           # bumper gap along my direction [m] (inf when absent; negative once level)
+    ahead: float         # signed centre distance along my direction [m]
+    closing: float       # closing speed [m/s] (positive: getting closer)
+    ttc: float           # time to collision [s] (inf unless in my path and closing)
+    in_path: bool        # laterally overlapping my lane
+    passed: bool         # the other is behind me or gone
+    pulled: bool         # the other is (mostly) in a bay
+    other_speed: float
+    other_acc: float     # the other's commanded acceleration (brake lights)
+    other_lateral: float  # the other's lateral speed towards the bays [m/s]
+    my_speed: float
+    my_p: float          # my progress [m]
+
+
+def perceive(env, side: int) -> Perception:
+    """The other car as seen by ``side`` in ``env`` (a NarrowRoadEnv, unwrapped), noise-free."""
+    me, other = env.cars[side], env.cars[1 - side]
+    d = -1.0 if side == AGENT else 1.0
+    ctrl = env.controllers[side]
+    my_speed = float(me.speed)
+    if other.arrived or other not in env.road.vehicles:
+        return Perception(False, np.inf, np.inf, 0.0, np.inf, False, True, False, 0.0, 0.0, 0.0,
+                          my_speed, ctrl.progress())
+    dx = d * float(other.position[0] - me.position[0])
+    gap = dx - me.LENGTH
+    vme = d * float(me.velocity[0])
+    vo = d * float(other.velocity[0])
+    closing = vme - vo
+    in_path = abs(float(other.position[1] - me.position[1])) < me.WIDTH + 0.5
+    ttc = gap / closing if (in_path and closing > 0.05 and dx > 0) else np.inf
+    pulled = float(other.position[1]) > env.scenario.bay_offset / 2
+    return Perception(True, gap, dx, closing, max(ttc, 0.0), in_path, dx < -me.LENGTH, pulled,
+                      float(other.speed), float(other.action.get("acceleration", 0.0)),
+                      float(other.velocity[1]), my_speed, ctrl.progress())
+
+
+def _bay_between(env, side: int, per: Perception) -> tuple[int, float]:
+    """(bay index, distance to its entry) of the nearest bay ahead of me and before the other car;
+    (-1, inf) if none. The entry distance is negative when I am already beside the bay."""
+    ctrl = env.controllers[side]
+    best, best_d = -1, np.inf
+    for k, (p0, _) in enumerate(ctrl._bays_p):
+        d_entry = p0 - per.my_p
+        if ctrl.stop_p(k) - per.my_p < 4.0:      # already past the usable part
+            continue
+        if per.present and p0 > per.my_p + per.ahead:   # beyond the other car
+            continue
+        if d_entry < best_d:
+            best, best_d = k, d_entry
+    return best, best_d
+
+
+class Driver:
+    """Base of the drivers; subclasses define PARAMS (population ranges) and ``_decide``."""
+
+    name = "driver"
+    PARAMS: dict[str, tuple[float, float]] = {}
+    COMMON = {"reaction": (0.3, 0.9), "noise": (0.0, 0.15)}
+
+    def __init__(self, params: dict | None = None):
+        self.ranges = {**self.COMMON, **self.PARAMS}
+        self.fixed: dict[str, float] = {}
+        for k, v in (params or {}).items():
+            if k not in self.ranges:
+                raise DriverError(f"driver {self.name!r} has no parameter {k!r}; valid: "
+                                  f"{', '.join(sorted(self.ranges))}")
+            if isinstance(v, (list, tuple)) and len(v) == 2:
+                lo, hi = float(v[0]), float(v[1])
+                if not (np.isfinite(lo) and np.isfinite(hi) and 0 <= lo <= hi):
+                    raise DriverError(f"driver {self.name!r} parameter {k!r}: range must be 0 <= lo <= hi, got {v!r}")
+                self.ranges[k] = (lo, hi)
+            else:
+                try:
+                    f = float(v)
+                except (TypeError, ValueError):
+                    raise DriverError(f"driver {self.name!r} parameter {k!r} must be a number or a "
+                                      f"[lo, hi] range, got {v!r}") from None
+                if not np.isfinite(f) or f < 0:
+                    raise DriverError(f"driver {self.name!r} parameter {k!r} must be a finite number >= 0, got {v!r}")
+                self.fixed[k] = f
+        self.values: dict[str, float] = {}
+
+    @property
+    def cruise(self) -> float | None:
+        return self.values.get("v0")
+
+    def reset(self, env, side: int, rng: np.random.Generator) -> None:
+        self.side = side
+        self.values = {k: self.fixed.get(k, float(rng.uniform(*self.ranges[k]))) for k in self.ranges}
+        self._delay = max(0, int(round(self.values["reaction"] / env.step_seconds)))
+        self._memory: deque[Perception] = deque(maxlen=self._delay + 1)
+        self._wait = 0.0
+
+    def perceived(self, env, rng: np.random.Generator) -> Perception:
+        per = perceive(env, self.side)
+        noise = self.values["noise"]
+        if noise > 0 and per.present:
+            per.gap = per.gap * float(np.exp(rng.normal(0, noise)))
+            per.closing = per.closing + float(rng.normal(0, 2 * noise))
+            if per.in_path and per.closing > 0.05 and per.ahead > 0:
+                per.ttc = max(per.gap, 0.0) / per.closing
+        self._memory.append(per)
+        old = self._memory[0]
+        if old is per or not old.present:
+            return per
+        # the other car is seen with the reaction delay, my own motion is known now
+        moved = per.my_p - old.my_p
+        gap, ahead = old.gap - moved, old.ahead - moved
+        closing = old.closing + (per.my_speed - old.my_speed)
+        ttc = max(gap, 0.0) / closing if (old.in_path and closing > 0.05 and ahead > 0) else np.inf
+        return Perception(True, gap, ahead, closing, ttc, old.in_path, ahead < -env.cars[self.side].LENGTH,
+                          old.pulled, old.other_speed, old.other_acc, old.other_lateral, per.my_speed, per.my_p)
+
+    def decide(self, env, rng: np.random.Generator) -> int:
+        per = self.perceived(env, rng)
+        return int(self._decide(env, per, rng))
+
+    def _decide(self, env, per: Perception, rng) -> int:  # pragma: no cover
+        raise NotImplementedError
+
+    # shared behaviours
+    def _push(self, env, per: Perception) -> int:
+        ctrl = env.controllers[self.side]
+        if ctrl.mode in (BAY, TO_BAY):
+            return UP
+        if per.passed or not per.in_path:
+            return ADVANCE
+        s0 = self.values.get("s0", 3.0)
+        if per.my_speed < 0.3 and per.other_speed < 0.3 and per.gap < 15.0:
+            return STAY              # do not creep up on a standing car
+        v = max(per.my_speed, 3.0)   # a standing car creeps on only with room for a creep speed
+        stop_dist = s0 + v * (self.values["reaction"] + env.step_seconds) + v * v / (2 * 4.0)
+        if per.ttc < self.values.get("ttc_brake", 1.5) or per.gap < stop_dist:
+            return STAY
+        return ADVANCE
+
+    def _yield(self, env, per: Perception) -> int:
+        ctrl = env.controllers[self.side]
+        if ctrl.mode in (BAY, TO_BAY):
+            if per.passed:
+                return UP
+            if per.pulled and per.other_speed < 0.3:
+                self._wait += env.step_seconds
+                if self._wait > self.values.get("patience", 4.0):
+                    return UP
+            else:
+                self._wait = 0.0
+            return DOWN if ctrl.mode == TO_BAY else STAY
+        if ctrl.mode == TO_ROAD:
+            return UP if (per.passed or per.pulled or per.gap > 25) else DOWN
+        if per.passed or per.pulled:
+            return ADVANCE
+        near = per.gap < self.values.get("yield_dist", 60.0) or per.ttc < self.values.get("ttc_yield", 5.0)
+        if not near:
+            return ADVANCE
+        if ctrl.down_reachable() >= 0:
+            return DOWN
+        k, d_entry = _bay_between(env, self.side, per)
+        if k >= 0 and d_entry > -2.0:
+            # approach the bay; brake in time when it is close so that pulling in stays possible
+            v = per.my_speed
+            if d_entry < v * v / (2 * 3.0) + 2.0 and v > 5.0:
+                return STAY
+            return ADVANCE if per.gap > 2 * d_entry + 8 else STAY
+        if k >= 0:   # beside the bay but too fast: stop, then pull in
+            return STAY
+        return STAY if per.gap < self.values.get("yield_dist", 60.0) else ADVANCE
+
+    def grid_proxy(self, grid: GridConfig) -> Policy:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def describe(self) -> dict:
+        return {"driver": self.name, **{k: round(v, 4) for k, v in self.values.items()}}
+
+
+class Pusher(Driver):
+    name = "pusher"
+    PARAMS = {"v0": (9.0, 10.0), "ttc_brake": (1.0, 2.0), "s0": (2.0, 4.0)}
+
+    def _decide(self, env, per, rng):
+        return self._push(env, per)
+
+    def grid_proxy(self, grid):
+        from narrow_road.scenario.policies import PushWait
+        return PushWait()
+
+
+class Yielder(Driver):
+    name = "yielder"
+    PARAMS = {"v0": (7.0, 10.0), "yield_dist": (40.0, 80.0), "ttc_yield": (3.0, 6.0), "patience": (3.0, 6.0)}
+
+    def _decide(self, env, per, rng):
+        return self._yield(env, per)
+
+    def grid_proxy(self, grid):
+        from narrow_road.scenario.policies import BayCareful
+        return BayCareful()
+
+
+class TheoryOfMind(Driver):
+    """Belief b = P(the ego yields), a logit updated from the ego's observed motion each step."""
+
+    name = "tom"
+    PARAMS = {"v0": (8.0, 10.0), "prior": (0.2, 0.8), "rate": (0.2, 0.8), "threshold": (0.4, 0.6),
+              "yield_dist": (40.0, 70.0), "ttc_yield": (3.0, 5.0), "ttc_brake": (1.0, 2.0),
+              "s0": (2.0, 4.0), "patience": (3.0, 6.0)}
+
+    def reset(self, env, side, rng):
+        super().reset(env, side, rng)
+        p = float(np.clip(self.values["prior"], 1e-3, 1 - 1e-3))
+        self.logit = float(np.log(p / (1 - p)))
+        self.pushing = None
+
+    @property
+    def belief(self) -> float:
+        return float(1 / (1 + np.exp(-self.logit)))
+
+    def _decide(self, env, per, rng):
+        if per.present and not per.passed:
+            lim = env.scenario.speed_limit
+            evidence = 0.0
+            if per.pulled or per.other_lateral > 0.5:
+                evidence += 2.0
+            if per.other_acc < -1.0 or per.other_speed < 0.4 * lim:
+                evidence += 1.0
+            if per.other_speed > 0.8 * lim and per.other_acc >= -0.2 and per.gap < 80:
+                evidence -= 1.0
+            self.logit = float(np.clip(self.logit + self.values["rate"] * evidence, -8, 8))
+        # keep a decision once committed to a manoeuvre that is under way
+        ctrl = env.controllers[self.side]
+        if ctrl.mode in (BAY, TO_BAY, TO_ROAD):
+            return self._yield(env, per)
+        push = self.belief > self.values["threshold"]
+        self.pushing = push
+        return self._push(env, per) if push else self._yield(env, per)
+
+    def describe(self):
+        return {**super().describe(), "belief": round(self.belief, 4)}
+
+    def grid_proxy(self, grid):
+        from narrow_road.scenario.policies import ReadMotion
+        return ReadMotion()
+
+
+class Mixed(Driver):
+    """A population of scripted drivers: one member drawn per episode."""
+
+    name = "mixed"
+    PARAMS = {"w_yielder": (1.0, 1.0), "w_pusher": (1.0, 1.0), "w_tom": (1.0, 1.0)}
+    MEMBERS = (Yielder, Pusher, TheoryOfMind)
+
+    def reset(self, env, side, rng):
+        super().reset(env, side, rng)
+        w = np.array([self.values["w_yielder"], self.values["w_pusher"], self.values["w_tom"]])
+        if w.sum() <= 0:
+            raise DriverError("driver 'mixed' needs a positive weight (w_yielder, w_pusher, w_tom)")
+        self.member = self.MEMBERS[int(rng.choice(3, p=w / w.sum()))]()
+        self.member.reset(env, side, rng)
+        self.values = {**self.values, **self.member.values}
+
+    @property
+    def cruise(self):
+        return self.member.cruise
+
+    def decide(self, env, rng):
+        return self.member.decide(env, rng)
+
+    def describe(self):
+        return {**self.member.describe(), "population": "mixed"}
+
+    def grid_proxy(self, grid):
+        from narrow_road.scenario.policies import BayCareful, PushWait, ReadMotion
+        w = np.array([self.fixed.get(k, np.mean(self.ranges[k])) for k in ("w_yielder", "w_pusher", "w_tom")])
+        return _MixturePolicy([BayCareful(), PushWait(), ReadMotion()], w / w.sum())
+
+
+class _MixturePolicy(Policy):
+    """Per-episode mixture of grid policies (the grid counterpart of ``mixed``)."""
+
+    name = "mixture"
+
+    def __init__(self, members, weights):
+        self.members, self.weights = members, np.asarray(weights, float)
+
+    def reset(self, cfg, side, batch, rng):
+        super().reset(cfg, side, batch, rng)
+        self.pick = rng.choice(len(self.members), size=batch, p=self.weights)
+        for m in self.members:
+            m.reset(cfg, side, batch, rng)
+
+    def act(self, obs, rng):
+        acts = np.stack([np.asarray(m.act(obs, rng)) for m in self.members])
+        return acts[self.pick, np.arange(acts.shape[1])]
+
+
+class GridDriver(Driver):
+    """Any grid Policy driving the oncoming car through the abstraction (decision epochs) and the
+    controller, at the speed limit."""
+
+    name = "grid"
+    PARAMS: dict = {}
+    COMMON: dict = {}
+
+    def __init__(self, spec: str, grid: GridConfig | None = None, params: dict | None = None):
+        super().__init__(params)
+        self.spec = spec
+        self.grid = grid
+        self.policy = resolve_grid_player(spec, grid or GridConfig())
+
+    def reset(self, env, side, rng):
+        from narrow_road.scenario.abstraction import GridPilot
+        self.side = side
+        self.values = {k: self.fixed.get(k, float(rng.uniform(*self.ranges[k]))) for k in self.ranges}
+        if self.grid != env.grid:
+            self.grid = env.grid
+            self.policy = resolve_grid_player(self.spec, env.grid)
+        self.pilot = GridPilot(self.policy, side, self.spec)
+        self.pilot.reset(env.grid, rng)
+
+    def decide(self, env, rng):
+        a, epoch = self.pilot.decide(env, rng)
+        env.note_decision(self.side, a, epoch, self.pilot.values, source=f"grid:{self.spec}")
+        return a
+
+    def describe(self):
+        return {"driver": f"grid:{self.spec}", **self.values}
+
+    def grid_proxy(self, grid):
+        return resolve_grid_player(self.spec, grid)
+
+
+def resolve_grid_player(spec: str, grid: GridConfig) -> Policy:
+    """A grid player for the human side: a scenario policy name, a humans SPEC, or an agent SPEC."""
+    from narrow_road.registry import SpecError, make_agent, make_humans, valid_forms
+    from narrow_road.scenario.policies import LOCAL_POLICIES, local_policy
+    p = local_policy(spec, grid)
+    if p is not None:
+        return p
+    try:
+        return make_humans(spec, grid)
+    except SpecError:
+        pass
+    try:
+        return make_agent(spec, grid)
+    except SpecError:
+        raise DriverError(
+            f"unknown grid player {spec!r} in 'grid:{spec}'. Valid: {', '.join(sorted(LOCAL_POLICIES))}, "
+            f"humans SPECs ({valid_forms('humans')}), agent SPECs ({valid_forms('agent')})") from None
+
+
+DRIVERS: dict[str, type[Driver]] = {"yielder": Yielder, "pusher": Pusher, "tom": TheoryOfMind,
+                                    "theory-of-mind": TheoryOfMind, "mixed": Mixed}
+
+
+def driver_names() -> list[str]:
+    return sorted(DRIVERS) + ["grid:SPEC"]
+
+
+def make_driver(name_or_spec: str | Driver, params: dict | None = None, grid: GridConfig | None = None) -> Driver:
+    """A driver by name (``yielder``, ``pusher``, ``tom``, ``mixed``) or ``grid:SPEC``; ``params`` fix
+    parameters (a number) or set their population range (``[lo, hi]``)."""
+    if isinstance(name_or_spec, Driver):
+        return name_or_spec
+    if not isinstance(name_or_spec, str) or not name_or_spec.strip():
+        raise DriverError(f"driver must be a name, got {name_or_spec!r}; valid: {', '.join(driver_names())}")
+    name = name_or_spec.strip()
+    if params is not None and not isinstance(params, dict):
+        raise DriverError(f"driver params must be a dict of name -> value, got {params!r}")
+    if name.startswith("grid:"):
+        return GridDriver(name[5:], grid, params)
+    if name not in DRIVERS:
+        raise DriverError(f"unknown driver {name!r}; valid: {', '.join(driver_names())}")
+    return DRIVERS[name](params)
+
+
+__all__ = ["Driver", "DriverError", "Perception", "perceive", "Pusher", "Yielder", "TheoryOfMind", "Mixed",
+           "GridDriver", "DRIVERS", "driver_names", "make_driver", "resolve_grid_player", "HUMAN"]

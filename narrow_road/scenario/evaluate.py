@@ -1,0 +1,166 @@
+"""Headless evaluation of the continuous scenario: a grid agent at the ego's wheel vs a driver.
+
+:func:`run_episode` drives one seeded episode (the ego through :class:`GridPilot`), :func:`drive` runs
+many (optionally in worker processes) and :func:`summarise` turns them into rates and means with 95%
+confidence intervals (Wilson for rates, normal for means).  Each episode is also a
+:class:`~narrow_road.data.records.GameRecord` (:func:`episode_record`): the abstraction's cells and the
+manoeuvres in effect at every grid step, the scores, and the continuous details in ``extra``.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from narrow_road.grid.rules import AGENT, HUMAN, GridConfig, parse_cell
+from narrow_road.policy import Policy
+from narrow_road.scenario.abstraction import GridPilot
+from narrow_road.scenario.env import NarrowRoadEnv
+
+
+def resolve_agent(spec: str | Policy, grid: GridConfig) -> Policy:
+    """An agent SPEC -> grid Policy: a scenario policy name (``bay-careful``, ``push``, ...) or any
+    toolkit agent SPEC (:func:`narrow_road.registry.make_agent`)."""
+    if isinstance(spec, Policy):
+        return spec
+    from narrow_road.registry import make_agent
+    from narrow_road.scenario.policies import local_policy
+    p = local_policy(spec, grid)
+    return p if p is not None else make_agent(spec, grid)
+
+
+def make_env(preset_name: str = "passing-place", driver: str = "pusher", driver_params: dict | None = None,
+             scenario: dict | None = None, **config) -> NarrowRoadEnv:
+    return NarrowRoadEnv(config={"preset": preset_name, "driver": driver, "driver_params": driver_params or {},
+                                 "scenario": scenario or {}, **config})
+
+
+def run_episode(env: NarrowRoadEnv, agent: str | Policy, seed: int, on_step=None) -> dict:
+    """One episode with the ego driven by a grid agent; returns the episode's summary row.
+    ``on_step(env, obs, reward, info)`` is called after reset (reward None) and after every step."""
+    env = env.unwrapped
+    obs, info = env.reset(seed=int(seed))
+    rng = np.random.default_rng([int(seed), 1])
+    policy = resolve_agent(agent, env.grid)
+    pilot = GridPilot(policy, AGENT, agent if isinstance(agent, str) else policy.name)
+    pilot.reset(env.grid, rng)
+    if on_step:
+        on_step(env, obs, None, info)
+    trace = []                      # (time, agent cell, human cell, agent manoeuvre, human manoeuvre)
+    next_tick = 0.0
+    done = False
+    while not done:
+        a, epoch = pilot.decide(env, rng)
+        env.note_decision(AGENT, a, epoch, pilot.values, source=pilot.name)
+        if env.time >= next_tick - 1e-9:
+            s = env.abstraction.state()
+            trace.append((env.time, s.agent, s.human, a))
+            next_tick += env.scenario.grid_step
+        obs, reward, term, trunc, info = env.step(a)
+        if trace and len(trace[-1]) == 4:
+            h = env.decisions[HUMAN]
+            trace[-1] = trace[-1] + (h["executed"] if h else 1,)
+        if on_step:
+            on_step(env, obs, reward, info)
+        done = term or trunc
+    cars = env.cars
+    t_pass = max(c.arrival_time for c in cars) if all(c.arrived for c in cars) else None
+    return {
+        "seed": int(seed), "outcome": info["outcome"], "first": info["first"],
+        "agent_score": info["agent_score"], "human_score": info["human_score"],
+        "time": info["time"], "time_to_pass": t_pass,
+        "agent_time": cars[AGENT].arrival_time, "human_time": cars[HUMAN].arrival_time,
+        "min_gap": None if not np.isfinite(env.min_gap) else float(env.min_gap),
+        "driver": info["driver"], "epochs": pilot.epochs, "trace": trace,
+        "n": env.grid.n, "bays": env.grid.bays, "preset": env.scenario.preset,
+    }
+
+
+def episode_record(row: dict, agent_spec: str, driver_spec: str):
+    """A GameRecord of an episode row (cells before each grid step, the manoeuvres in effect)."""
+    from narrow_road.data.records import GameRecord
+    tr = [t for t in row["trace"] if len(t) == 5]
+    outcome = {"passed": "arrived", "collision": "collision"}.get(row["outcome"], "timeout")
+    extra = {k: row[k] for k in ("seed", "outcome", "first", "time", "time_to_pass", "agent_time",
+                                 "human_time", "min_gap", "driver", "epochs", "preset")}
+    extra.update({"continuous": True, "driver_spec": driver_spec, "times": [float(t[0]) for t in tr]})
+    return GameRecord(
+        game_id=f"drive-{row['preset']}-{row['seed']}", behavior=agent_spec,
+        agent_cells=np.array([t[1] for t in tr], np.int64), human_cells=np.array([t[2] for t in tr], np.int64),
+        agent_actions=np.array([t[3] for t in tr], np.int64), human_actions=np.array([t[4] for t in tr], np.int64),
+        agent_score=float(row["agent_score"]), human_score=float(row["human_score"]), outcome=outcome,
+        n=int(row["n"]), bays=row["bays"], extra=extra)
+
+
+def _worker(args):
+    agent, driver, preset_name, driver_params, seeds = args
+    env = make_env(preset_name, driver, driver_params)
+    out = [run_episode(env, agent, s) for s in seeds]
+    env.close()
+    return out
+
+
+def drive(agent: str, driver: str, preset_name: str = "passing-place", episodes: int = 100, seed: int = 0,
+          workers: int = 1, driver_params: dict | None = None, progress=None) -> list[dict]:
+    """Run ``episodes`` seeded episodes (seeds ``seed .. seed + episodes - 1``); ``progress(k)`` is
+    called with the number of finished episodes.  Workers split the seeds in chunks (same results)."""
+    seeds = list(range(int(seed), int(seed) + int(episodes)))
+    rows: list[dict] = []
+    if workers <= 1:
+        env = make_env(preset_name, driver, driver_params)
+        for s in seeds:
+            rows.append(run_episode(env, agent, s))
+            if progress:
+                progress(1)
+        env.close()
+        return rows
+    import multiprocessing as mp
+    chunk = max(1, min(25, len(seeds) // (workers * 2) or 1))
+    jobs = [(agent, driver, preset_name, driver_params, seeds[i:i + chunk]) for i in range(0, len(seeds), chunk)]
+    ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context()
+    with ctx.Pool(workers) as pool:
+        for part in pool.imap(_worker, jobs):
+            rows.extend(part)
+            if progress:
+                progress(len(part))
+    return rows
+
+
+def _wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    if n == 0:
+        return (float("nan"), float("nan"))
+    p = k / n
+    den = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / den
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return (float(max(0.0, centre - half)), float(min(1.0, centre + half)))
+
+
+def _mean_ci(x) -> dict:
+    x = np.asarray([v for v in x if v is not None], float)
+    if len(x) == 0:
+        return {"mean": None, "lo": None, "hi": None, "n": 0}
+    m = float(x.mean())
+    h = float(1.96 * x.std(ddof=1) / np.sqrt(len(x))) if len(x) > 1 else 0.0
+    return {"mean": m, "lo": m - h, "hi": m + h, "n": int(len(x))}
+
+
+def summarise(rows: list[dict]) -> dict:
+    """Success (both passed), collision and deadlock rates (Wilson 95% CIs); time to pass, minimum gap
+    and both scores (mean, normal 95% CI)."""
+    n = len(rows)
+    out = {"episodes": n}
+    for name, pred in (("success", lambda r: r["outcome"] == "passed"),
+                       ("collision", lambda r: r["outcome"] == "collision"),
+                       ("deadlock", lambda r: r["outcome"] == "deadlock"),
+                       ("timeout", lambda r: r["outcome"] == "timeout"),
+                       ("agent_first", lambda r: r["first"] == "agent")):
+        k = sum(1 for r in rows if pred(r))
+        lo, hi = _wilson(k, n)
+        out[name] = {"rate": k / n if n else float("nan"), "lo": lo, "hi": hi, "count": k}
+    out["time_to_pass"] = _mean_ci([r["time_to_pass"] for r in rows])
+    out["min_gap"] = _mean_ci([r["min_gap"] for r in rows])
+    out["agent_score"] = _mean_ci([r["agent_score"] for r in rows])
+    out["human_score"] = _mean_ci([r["human_score"] for r in rows])
+    return out
+
+
+__all__ = ["resolve_agent", "make_env", "run_episode", "episode_record", "drive", "summarise", "parse_cell"]
