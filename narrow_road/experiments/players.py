@@ -402,7 +402,7 @@ class Reactive(Player):
 class TheoryOfMind(Player):
     type_name = "tom"
     PARAMS = (Param("prior", 0.01, 0.99, 0.5, doc="initial belief that the other will yield"),
-              Param("temp", 0.5, 100.0, 10.0, doc="rationality temperature of the quantal response"))
+              Param("temp", 0.1, 100.0, 10.0, doc="rationality temperature of the quantal response"))
 
     STATE = ("logit",)
 
@@ -427,20 +427,24 @@ class TheoryOfMind(Player):
 class LevelK(Player):
     type_name = "level-k"
     PARAMS = (Param("k", 0, KMAX, 1, integer=True, doc="reasoning level (0 = non-strategic)"),
-              Param("temp", 0.5, 100.0, 10.0, doc="rationality temperature of the quantal response"),
+              Param("temp", 0.1, 100.0, 10.0, doc="rationality temperature of the quantal response"),
               Param("l0_go", 0.0, 1.0, 0.5, doc="level 0 goes with this probability, else uniform"))
 
     def level_go(self, obs, f, kmax: int):
         """P(go) of each level 0..kmax from my perspective and from the other's: two (kmax+1, B) arrays."""
-        l0 = self.p["l0_go"]
+        return self._level_go(obs.cfg, f, self.p, kmax)
+
+    @staticmethod
+    def _level_go(cfg, f, prm, kmax: int):
+        l0 = prm["l0_go"]
         me = np.empty((kmax + 1, len(l0)))
         ot = np.empty_like(me)
         me[0] = l0 + (1 - l0) / f.n_legal
         ot[0] = l0 + (1 - l0) / np.maximum(f.o_n_legal, 1)
-        temp = self.p["temp"]
+        temp = prm["temp"]
         for j in range(1, kmax + 1):
-            um = utilities(obs.cfg, 1 - ot[j - 1], f.gap, f.remaining, f.on_road, f.can_down)
-            uo = utilities(obs.cfg, 1 - me[j - 1], f.gap, f.o_remaining, f.o_on_road, f.o_can_down)
+            um = utilities(cfg, 1 - ot[j - 1], f.gap, f.remaining, f.on_road, f.can_down)
+            uo = utilities(cfg, 1 - me[j - 1], f.gap, f.o_remaining, f.o_on_road, f.o_can_down)
             me[j] = quantal(um, temp)[:, GO]
             ot[j] = quantal(uo, temp)[:, GO]
         return me, ot
@@ -453,15 +457,20 @@ class LevelK(Player):
         ip_go = np.array([1.0, 0.0, 0.0])
         p0 = l0 * intents_to_actions(np.broadcast_to(ip_go, (len(k), 3)), f.on_road, f.can_down,
                                      f.can_advance) + (1 - l0) * legal / f.n_legal[:, None]
-        if kmax == 0:
-            p = p0
-        else:
-            _, ot = self.level_go(obs, f, kmax - 1)
-            b = 1 - ot[np.maximum(k - 1, 0), np.arange(len(k))]
-            u = utilities(obs.cfg, b, f.gap, f.remaining, f.on_road, f.can_down)
-            ip = np.where(f.in_way[:, None], quantal(u, self.p["temp"]), ip_go)
-            pk = intents_to_actions(ip, f.on_road, f.can_down, f.can_advance)
-            p = np.where((k == 0)[:, None], p0, pk)
+        p = p0
+        strat = np.flatnonzero((k >= 1) & f.in_way)
+        if kmax >= 1:
+            # strategic levels off the conflict just go; in it they quantal-best-respond
+            go = intents_to_actions(np.broadcast_to(ip_go, (len(k), 3)), f.on_road, f.can_down, f.can_advance)
+            p = np.where((k >= 1)[:, None], go, p0)
+        if len(strat):
+            fs = Features(**{n: getattr(f, n)[strat] for n in f.__dataclass_fields__})
+            sub = {n: v[strat] for n, v in self.p.items()}
+            ks = k[strat]
+            _, ot = self._level_go(obs.cfg, fs, sub, int(ks.max()) - 1)
+            b = 1 - ot[ks - 1, np.arange(len(ks))]
+            u = utilities(obs.cfg, b, fs.gap, fs.remaining, fs.on_road, fs.can_down)
+            p[strat] = intents_to_actions(quantal(u, sub["temp"]), fs.on_road, fs.can_down, fs.can_advance)
         eps = self.p["eps"][:, None]
         return (1.0 - eps) * p + eps * legal / f.n_legal[:, None]
 
