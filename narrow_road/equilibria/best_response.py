@@ -29,6 +29,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.sparse as sp
 
 from narrow_road.grid.rules import AGENT, HUMAN, SIDES, GridConfig, action_label
 from narrow_road.equilibria.game import GameGraph, game_graph, node_code
@@ -65,22 +66,25 @@ def policy_probs(g: GameGraph, policy: Policy, side: int, seed: int = 0) -> np.n
 
 
 def _side_view(g: GameGraph, side: int, fixed_probs: np.ndarray):
-    """Expected reward (S, 4) and successor distribution for ``side``'s own actions, the other fixed.
-
-    Returns r (S, 4) and (nxt (S, 4, 4), w (S, 4, 4)) with w the other's action probability.
-    """
+    """``side``'s MDP with the other side fixed: expected reward r (S, 4) of each own action and one
+    sparse (S, S) successor matrix per own action (rows sum to the probability the game goes on)."""
     r = g.reward[side]                      # (S, a_agent, a_human)
     nxt = g.nxt
     if side == HUMAN:                       # put the deciding side's action first
         r, nxt = r.transpose(0, 2, 1), nxt.transpose(0, 2, 1)
     w = np.broadcast_to(fixed_probs[:, None, :], nxt.shape)
-    return (r * w).sum(axis=2), nxt, w
+    S = g.n
+    P = []
+    for x in range(4):
+        m = (nxt[:, x, :] >= 0) & (w[:, x, :] > 0)
+        rows = np.broadcast_to(np.arange(S)[:, None], m.shape)[m]
+        P.append(sp.csr_matrix((w[:, x, :][m], (rows, nxt[:, x, :][m])), shape=(S, S)))
+    return (r * w).sum(axis=2), P
 
 
-def _backup(V, nxt, w):
-    """Expected next value: sum over the other's actions of w * V[next] (0 past the game's end)."""
-    Vn = np.where(nxt >= 0, V[np.maximum(nxt, 0)], 0.0)
-    return (w * Vn).sum(axis=2)
+def _backup(V, P):
+    """(S, 4) expected next value of each own action."""
+    return np.stack([Px @ V for Px in P], axis=1)
 
 
 @dataclass
@@ -134,12 +138,12 @@ def best_response(cfg: GridConfig, fixed_policy: Policy, fixed_side: int, *, hor
     g = graph or game_graph(cfg)
     side = 1 - fixed_side
     H = int(horizon or default_horizon(cfg))
-    r, nxt, w = _side_view(g, side, policy_probs(g, fixed_policy, fixed_side))
+    r, P = _side_view(g, side, policy_probs(g, fixed_policy, fixed_side))
     legal = _legal(g, side)
     V = np.zeros(g.n)
     Q = np.zeros((g.n, 4))
     for _ in range(H):
-        Q = np.where(legal, r + _backup(V, nxt, w), -np.inf)
+        Q = np.where(legal, r + _backup(V, P), -np.inf)
         newV = Q.max(axis=1)
         if np.array_equal(newV, V):     # converged: more horizon changes nothing
             break
@@ -159,35 +163,40 @@ def evaluate_pair(g: GameGraph, p_agent: np.ndarray, p_human: np.ndarray, horizo
     V = np.zeros((2, g.n))
     Q = np.zeros((2, g.n, 4))
     probs = (p_agent, p_human)
-    for _ in range(horizon):
-        newV = np.empty_like(V)
-        for side in (AGENT, HUMAN):
-            r, nxt, w = _side_view(g, side, probs[1 - side])
-            Q[side] = np.where(_legal(g, side), r + _backup(V[side], nxt, w), -np.inf)
-            mine = probs[side]
-            if side == AGENT:   # parked: the action is moot, value of stay
-                mine = np.where(g.home[:, None], np.eye(4)[1][None, :], mine)
-            newV[side] = (np.where(mine > 0, Q[side], 0.0) * mine).sum(axis=1)
-        if np.array_equal(newV, V):
-            break
-        V = newV
+    for side in (AGENT, HUMAN):
+        r, P = _side_view(g, side, probs[1 - side])
+        mine = probs[side]
+        if side == AGENT:   # parked: the action is moot, value of stay
+            mine = np.where(g.home[:, None], np.eye(4)[1][None, :], mine)
+        r_pi = (r * mine).sum(axis=1)
+        P_pi = sum(sp.diags(mine[:, x]) @ P[x] for x in range(4)).tocsr()
+        v = np.zeros(g.n)
+        prev = v
+        for _ in range(horizon):
+            new = r_pi + P_pi @ v
+            prev, v = v, new
+            if np.array_equal(prev, v):
+                break
+        V[side] = v
+        Q[side] = np.where(_legal(g, side), r + _backup(prev, P), -np.inf)
     return V, Q
 
 
 def reach_probability(g: GameGraph, p_agent: np.ndarray, p_human: np.ndarray, horizon: int) -> np.ndarray:
-    """(S,) probability that play of the pair visits each node within the horizon."""
+    """(S,) positive exactly where the pair's play visits the node within the horizon (the value
+    is the largest probability of being there at any one step)."""
     joint = p_agent[:, :, None] * p_human[:, None, :]
     joint = np.where(g.home[:, None, None], p_human[:, None, :] * np.eye(4)[1][None, :, None], joint)
+    m = (g.nxt >= 0) & (joint > 0)
+    rows = np.broadcast_to(np.arange(g.n)[:, None, None], m.shape)[m]
+    MT = sp.csr_matrix((joint[m], (g.nxt[m], rows)), shape=(g.n, g.n))   # transposed step matrix
     seen = np.zeros(g.n)
     cur = np.zeros(g.n)
     cur[0] = 1.0
     for _ in range(horizon):
         seen = np.maximum(seen, cur)
-        nxt = np.zeros(g.n)
-        m = (g.nxt >= 0) & (joint > 0)
-        np.add.at(nxt, g.nxt[m], (cur[:, None, None] * joint)[m])
-        cur = nxt
-        if not cur.any():
+        cur = MT @ cur
+        if ((cur > 0) <= (seen > 0)).all():     # no new node: the support only repeats from here
             break
     return seen
 
