@@ -112,3 +112,17 @@ def test_solvers_agree_on_the_game(velocity, reward, beta):
     sols = {k: solve(mdp, k, tol=1e-12) for k in METHODS}
     for k in METHODS:
         np.testing.assert_allclose(sols[k].V, sols["exact"].V, atol=1e-6, err_msg=k)
+
+
+def test_solving_leaves_the_mdp_unchanged_and_values_bounded():
+    cfg = GridConfig()
+    mdp = build_agent_mdp(cfg, LaplaceModel.uniform(cfg), 1.0)
+    P0, R0 = mdp.P.copy(), mdp.R.copy()
+    for method in METHODS:
+        for order in ("auto", "sweep"):
+            for loops in ("eliminate", "keep"):
+                s = solve(mdp, method, order=order, self_loops=loops, tol=1e-10)
+                assert (mdp.P != P0).nnz == 0 and np.array_equal(mdp.R, R0)
+                # nothing is worth more than one arrival, nothing less than a collision
+                assert s.V.max() <= cfg.arrival + 1e-9 and s.V.min() >= cfg.collision - 1e-9
+                np.testing.assert_allclose(s.V, solve(mdp, "exact").V, atol=1e-6)

@@ -52,7 +52,7 @@ from narrow_road.planning.query import action_distribution
 
 REWARDS = ("paper", "seed")
 DEFAULT_GAMMA = {"paper": 0.999, "seed": 0.995}
-SEED_SOLVE = {"method": "vi-inplace", "v0": "R", "tol": 1e-4}
+SEED_SOLVE = {"method": "vi-inplace", "v0": "R", "tol": 1e-4, "self_loops": "keep", "order": "sweep"}
 
 
 class BuildError(ValueError):
@@ -205,7 +205,8 @@ def build_agent_mdp(cfg: GridConfig, human_model, beta: float = 1.0, velocity: b
         r = np.where(s.crash, coll, r)
         R = (p * r).sum(axis=2)
         P = _csr_from_flat(K * N_ACTIONS, rows, col, p[cont], K)
-        return TabularMDP(P, R, legal, gamma, start=_start_index(cfg, keys, velocity), info=info)
+        return TabularMDP(P, R, legal, gamma, start=_start_index(cfg, keys, velocity), info=info,
+                          blocks=progress_blocks(cfg, a, h), blocks_dag=True)
 
     # seed: explicit terminal states - arrival states after the running ones, then the collision sink
     arrive = (p > 0) & s.a_arr
@@ -237,7 +238,17 @@ def build_agent_mdp(cfg: GridConfig, human_model, beta: float = 1.0, velocity: b
     L[:K] = legal
     info.update(terminal_keys=tkeys, terminal_cells=(ta[tfirst], th_f), sink=sink)
     return TabularMDP(P, R, L, gamma, start=_start_index(cfg, keys, velocity), terminal=term,
-                      terminal_value=tv, info=info)
+                      terminal_value=tv, info=info, blocks=progress_blocks(cfg, a, h), blocks_dag=True)
+
+
+def progress_blocks(cfg: GridConfig, a: np.ndarray, h: np.ndarray) -> list[np.ndarray]:
+    """States grouped by total progress (columns travelled by both), highest first.  Progress never
+    decreases along a move, so each block leads only to itself and to earlier blocks: the MDP is
+    solved exactly in one pass over them (see :func:`narrow_road.planning.mdp.solve`)."""
+    level = cfg.progress(AGENT, a) + cfg.progress(HUMAN, h)
+    order = np.argsort(-level, kind="stable")
+    cuts = np.flatnonzero(np.diff(level[order])) + 1
+    return np.split(order, cuts)
 
 
 def _start_index(cfg, keys, velocity):

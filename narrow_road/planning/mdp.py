@@ -14,11 +14,17 @@ the start state.  The Bellman optimality equation it defines is
 * ``"vi"``  - synchronous value iteration: one sparse mat-vec per sweep;
 * ``"vi-inplace"`` - in-place (Gauss-Seidel) value iteration by *ordered block sweeps*: the states
   are grouped into blocks (by default the breadth-first layers from the start, swept from the
-  farthest layer back to the start, so values flow from the terminal states towards the start in
-  one sweep); each block is updated with the values already updated in this sweep;
+  farthest layer back to the start); each block is updated with the values already updated in
+  this sweep;
 * ``"exact"`` - policy iteration with exact policy evaluation by a sparse LU solve
   (``scipy.sparse.linalg.splu``), warm-started from a few in-place sweeps.
 
+Two exact speed-ups (on by default, see :func:`solve`): each action's self-loop ("both stay") is
+folded into it in closed form, which leaves the optimal values unchanged; and an MDP whose blocks
+form a DAG (``blocks_dag``: block i leads only to earlier blocks and itself - the grid game's
+progress levels, :func:`narrow_road.planning.build.progress_blocks`) is solved in one pass over the
+blocks, each to the end (``exact``: policy iteration inside the block; ``vi-inplace``: in-place
+iteration of the block to ``tol``).  ``order="sweep", self_loops="keep"`` gives the plain sweeps.
 All three agree to 1e-6 (tests/test_planning_solvers.py).  Illegal actions get Q = -inf.
 """
 from __future__ import annotations
@@ -48,6 +54,7 @@ class TabularMDP:
     terminal: np.ndarray | None = None        # (S,) bool
     terminal_value: np.ndarray | None = None  # (S,) value of terminal states (0 where None)
     blocks: list[np.ndarray] | None = None    # sweep order of vi-inplace (default: reverse BFS layers)
+    blocks_dag: bool = False                  # True: block i only leads to blocks < i and itself
     info: dict = field(default_factory=dict)  # builder's extras (cells of each state, reward kind...)
 
     def __post_init__(self):
@@ -154,16 +161,47 @@ def _greedy(mdp: TabularMDP, V: np.ndarray):
     return Q, pol
 
 
-def _vi_sync(mdp, V, tol, max_iter):
+def _prepared(mdp: TabularMDP, eliminate: bool):
+    """(Rn, Pn) with V <- max_a Rn + Pn V the Bellman update.  ``eliminate``: fold each action's
+    self-loop into it exactly - Q(s,a) = R + g p V(s) + g O  has, for fixed O, the fixed point
+    (R + g O) / (1 - g p), and the max of such increasing maps with slope < 1 is fixed at the max of
+    their fixed points, so the optimal V is unchanged while loops of "stay" cost no sweeps."""
+    key = ("_prep", eliminate)
+    if key in mdp.info:
+        return mdp.info[key]
+    S, A = mdp.R.shape
+    neg = np.where(mdp.legal, 0.0, -np.inf)
+    P = mdp.P
+    if not eliminate:
+        out = (mdp.R + neg, (mdp.gamma * P).tocsr())
+    else:
+        rows = np.repeat(np.arange(S * A), np.diff(P.indptr))
+        own = P.indices == rows // A
+        p_self = np.zeros(S * A)
+        np.add.at(p_self, rows[own], P.data[own])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            c = 1.0 / (1.0 - mdp.gamma * p_self)
+        data = np.where(own, 0.0, P.data * mdp.gamma * c[rows])
+        Pn = sp.csr_matrix((data, P.indices.copy(), P.indptr.copy()), shape=P.shape)
+        Pn.eliminate_zeros()
+        with np.errstate(invalid="ignore"):
+            Rn = mdp.R * c.reshape(S, A) + neg
+        out = (np.where(mdp.legal, Rn, -np.inf), Pn)
+    mdp.info[key] = out
+    return out
+
+
+def _vi_sync(mdp, V, tol, max_iter, eliminate=True):
     term, tv = mdp.terminal, mdp.terminal_value
-    R, legal, g, P = mdp.R, mdp.legal, mdp.gamma, mdp.P
-    shape = R.shape
-    neg = np.where(legal, 0.0, -np.inf)
+    Rn, Pn = _prepared(mdp, eliminate)
+    shape = Rn.shape
+    has_term = bool(term.any())
     delta = np.inf
     it = 0
     for it in range(1, max_iter + 1):
-        Vn = (R + neg + g * (P @ V).reshape(shape)).max(axis=1)
-        Vn[term] = tv[term]
+        Vn = (Rn + (Pn @ V).reshape(shape)).max(axis=1)
+        if has_term:
+            Vn[term] = tv[term]
         delta = float(np.max(np.abs(Vn - V))) if len(V) else 0.0
         V = Vn
         if delta < tol:
@@ -171,35 +209,35 @@ def _vi_sync(mdp, V, tol, max_iter):
     return V, it, delta
 
 
-def _blocks(mdp: TabularMDP):
-    cache = mdp.info.get("_blocks")
+def _blocks(mdp: TabularMDP, eliminate: bool = True):
+    key = ("_blocks", eliminate)
+    cache = mdp.info.get(key)
     if cache is not None:
         return cache
     order = mdp.blocks if mdp.blocks is not None else mdp.layers()[::-1]
+    Rn, Pn = _prepared(mdp, eliminate)
     A = mdp.n_actions
     blocks = []
-    neg = np.where(mdp.legal, 0.0, -np.inf)
     for b in order:
         b = np.asarray(b, np.int64)
         b = b[~mdp.terminal[b]]
         if not len(b):
             continue
         rows = (b[:, None] * A + np.arange(A)).ravel()
-        blocks.append((b, mdp.P[rows], mdp.R[b] + neg[b]))
-    mdp.info["_blocks"] = blocks
+        blocks.append((b, Pn[rows], Rn[b]))
+    mdp.info[key] = blocks
     return blocks
 
 
-def _vi_inplace(mdp, V, tol, max_iter):
-    g = mdp.gamma
-    blocks = _blocks(mdp)
+def _vi_inplace(mdp, V, tol, max_iter, eliminate=True):
+    blocks = _blocks(mdp, eliminate)
     V = V.copy()
     V[mdp.terminal] = mdp.terminal_value[mdp.terminal]
     delta, it = np.inf, 0
     for it in range(1, max_iter + 1):
         delta = 0.0
         for b, Pb, Rb in blocks:
-            vb = (Rb + g * (Pb @ V).reshape(Rb.shape)).max(axis=1)
+            vb = (Rb + (Pb @ V).reshape(Rb.shape)).max(axis=1)
             d = float(np.max(np.abs(vb - V[b])))
             if d > delta:
                 delta = d
@@ -207,6 +245,103 @@ def _vi_inplace(mdp, V, tol, max_iter):
         if delta < tol:
             break
     return V, it, delta
+
+
+def _dag_blocks(mdp: TabularMDP, eliminate: bool):
+    """Per block, from the raw entries of the Bellman matrix: the block's states, its rewards, its
+    entries into earlier blocks (local row, column, value) and into itself (local row, local column,
+    value).  Plain arrays: the per-block work is a bincount and a small solve, no sparse objects."""
+    key = ("_dag", eliminate)
+    if key in mdp.info:
+        return mdp.info[key]
+    Rn, Pn = _prepared(mdp, eliminate)
+    S, A = mdp.R.shape
+    blk = np.full(S, -1)
+    local = np.zeros(S, np.int64)
+    blocks = []
+    for b in mdp.blocks:
+        b = np.asarray(b, np.int64)
+        b = b[~mdp.terminal[b]]
+        if len(b):
+            blk[b] = len(blocks)
+            local[b] = np.arange(len(b))
+            blocks.append(b)
+    rows = np.repeat(np.arange(S * A), np.diff(Pn.indptr))
+    cols, vals = Pn.indices, Pn.data
+    rblk = blk[rows // A]
+    order = np.argsort(rblk, kind="stable")
+    rows, cols, vals, rblk = rows[order], cols[order], vals[order], rblk[order]
+    bounds = np.searchsorted(rblk, np.arange(len(blocks) + 1))
+    lrow = local[rows // A] * A + rows % A
+    inside = blk[cols] == rblk
+    out = []
+    for i, b in enumerate(blocks):
+        sl = slice(bounds[i], bounds[i + 1])
+        ins, lr, c, v = inside[sl], lrow[sl], cols[sl], vals[sl]
+        out.append((b, Rn[b], (lr[~ins], c[~ins], v[~ins]), (lr[ins], local[c[ins]], v[ins])))
+    mdp.info[key] = out
+    return out
+
+
+_DENSE_BLOCK = 40   # larger blocks use sparse LU: multi-threaded BLAS on a busy machine is erratic
+
+
+def _block_matrix(nb, A, inn):
+    lr, lc, v = inn
+    if nb <= _DENSE_BLOCK:
+        M = np.zeros((nb * A, nb))
+        np.add.at(M, (lr, lc), v)
+        return M, True
+    return sp.csr_matrix((v, (lr, lc)), shape=(nb * A, nb)), False
+
+
+def _block_exact(M, dense, c, tol, max_iter=1000):
+    """Exact solution of a block's Bellman equation V = max_a c + M V by policy iteration."""
+    nb, A = c.shape
+    pol = np.argmax(c, axis=1)
+    ar = np.arange(nb)
+    for it in range(1, max_iter + 1):
+        rows = ar * A + pol
+        r = c[ar, pol]
+        if dense:
+            Vb = np.linalg.solve(np.eye(nb) - M[rows], r)
+        else:
+            Vb = splu((sp.identity(nb, format="csc") - M[rows]).tocsc()).solve(r)
+        Q = c + (M @ Vb).reshape(nb, A)
+        cur = Q[ar, pol]
+        best = Q.max(axis=1)
+        better = best > cur + tol * np.maximum(1.0, np.abs(cur))
+        if not better.any():
+            return Vb, it
+        pol = np.where(better, np.argmax(Q, axis=1), pol)
+    return Vb, max_iter
+
+
+def _solve_dag(mdp, V, method, tol, max_iter, eliminate):
+    """One pass over the blocks in order, each solved to the end (exact PI, or in-place VI to tol)."""
+    V = V.copy()
+    V[mdp.terminal] = mdp.terminal_value[mdp.terminal]
+    A = mdp.n_actions
+    total, delta = 0, 0.0
+    for b, Rb, (olr, oc, ov), inn in _dag_blocks(mdp, eliminate):
+        nb = len(b)
+        c = Rb + np.bincount(olr, weights=ov * V[oc], minlength=nb * A).reshape(nb, A)
+        M, dense = _block_matrix(nb, A, inn)
+        if method == "exact":
+            Vb, it = _block_exact(M, dense, c, tol)
+        else:
+            Vb = V[b]
+            Vb = np.where(np.isfinite(Vb), Vb, 0.0)
+            d, it = np.inf, 0
+            while d >= tol and it < max_iter:
+                it += 1
+                Vn = (c + (M @ Vb).reshape(c.shape)).max(axis=1)
+                d = float(np.max(np.abs(Vn - Vb)))
+                Vb = Vn
+            delta = max(delta, d)
+        total = max(total, it)
+        V[b] = Vb
+    return V, total, delta
 
 
 def policy_values(mdp: TabularMDP, policy: np.ndarray) -> np.ndarray:
@@ -247,10 +382,23 @@ def _policy_iteration(mdp, V, max_iter, tol):
 
 
 def solve(mdp: TabularMDP, method: str = "exact", *, tol: float | None = None, max_iter: int | None = None,
-          v0: np.ndarray | str | None = None) -> Solution:
+          v0: np.ndarray | str | None = None, self_loops: str = "eliminate",
+          order: str = "auto") -> Solution:
     """Solve ``mdp`` (see module doc).  ``tol``: stop when no value changes by more than it in a
     sweep (vi / vi-inplace; default 1e-10) or the policy-improvement threshold (exact; 1e-12).
-    ``v0``: start values, an (S,) array, ``"R"`` (max legal R, the study's start) or None (zeros)."""
+    ``v0``: start values, an (S,) array, ``"R"`` (max legal R, the study's start) or None (zeros).
+    ``self_loops``: ``"eliminate"`` (default: fold self-transitions into each action exactly, see
+    :func:`_prepared`; same fixed point, far fewer sweeps) or ``"keep"`` (plain sweeps, as the study).
+    ``order``: ``"auto"`` - when the MDP declares ``blocks_dag`` (each block leads only to earlier
+    blocks and itself, as the grid game's progress levels do), solve block by block in one pass:
+    ``exact`` by policy iteration inside each block, ``vi-inplace`` by in-place iteration of each
+    block to ``tol``; ``"sweep"`` - repeated full sweeps over all blocks (the study's way)."""
+    if self_loops not in ("eliminate", "keep"):
+        raise MDPError(f"self_loops must be 'eliminate' or 'keep', got {self_loops!r}")
+    elim = self_loops == "eliminate"
+    if order not in ("auto", "sweep"):
+        raise MDPError(f"order must be 'auto' or 'sweep', got {order!r}")
+    dag = order == "auto" and mdp.blocks is not None and mdp.blocks_dag
     if method not in METHODS:
         raise MDPError(f"unknown solver method {method!r} (expected one of {', '.join(METHODS)})")
     t0 = time.perf_counter()
@@ -271,16 +419,21 @@ def solve(mdp: TabularMDP, method: str = "exact", *, tol: float | None = None, m
     if method == "vi":
         tol = 1e-10 if tol is None else tol
         max_iter = 100_000 if max_iter is None else max_iter
-        V, it, delta = _vi_sync(mdp, V, tol, max_iter)
+        V, it, delta = _vi_sync(mdp, V, tol, max_iter, elim)
         converged = delta < tol
     elif method == "vi-inplace":
         tol = 1e-10 if tol is None else tol
         max_iter = 100_000 if max_iter is None else max_iter
-        V, it, delta = _vi_inplace(mdp, V, tol, max_iter)
+        if dag:
+            V, it, delta = _solve_dag(mdp, V, "vi-inplace", tol, max_iter, elim)
+        else:
+            V, it, delta = _vi_inplace(mdp, V, tol, max_iter, elim)
         converged = delta < tol
+    elif dag:
+        V, it, delta = _solve_dag(mdp, V, "exact", 1e-12 if tol is None else tol, 0, elim)
     else:
         # warm start: a few ordered in-place sweeps usually give the optimal policy already
-        V, _, _ = _vi_inplace(mdp, V, 1e-6, 8)
+        V, _, _ = _vi_inplace(mdp, V, 1e-6, 8, elim)
         V, pol, it, delta = _policy_iteration(mdp, V, 1000 if max_iter is None else max_iter,
                                               1e-12 if tol is None else tol)
     Q, pol = _greedy(mdp, V)
