@@ -84,3 +84,14 @@ def test_factory_options_are_checked():
     assert make_agent("random", CFG, seed=4).seed == 4
     with pytest.raises(TypeError, match="careful"):
         make_agent("careful", CFG, beta=0.5)
+
+
+def test_agent_specs_play_the_human_side():
+    from narrow_road.registry import make_humans
+
+    h = make_humans("agent:careful", CFG)
+    s = initial_state(CFG, 1)
+    h.reset(CFG, HUMAN, 1, np.random.default_rng(0))
+    assert h.act(observe(CFG, s, HUMAN), None)[0] == 0          # far apart: advance (right)
+    with pytest.raises(SpecError):
+        make_humans("agent:nobody", CFG)

@@ -160,3 +160,19 @@ def test_best_response_to_a_laplace_model_beats_the_planners():
     for name in ("vel-vi", "careful", "aggressive"):
         kw = {"model": m} if name == "vel-vi" else {}
         assert evaluate(CFG, make_agent(name, CFG, **kw), m).agent_score <= br.start_value + 1e-6
+
+
+@pytest.mark.parametrize("pair", [("aggressive", "theorem-B"), ("careful", "aggressive"),
+                                  ("semi-aggressive", "semi-careful"), ("theorem-B-yield", "theorem-A")])
+def test_pair_values_equal_a_played_game(pair):
+    """Deterministic pairs: the exact values are the scores of the one game they play (rules.advance)."""
+    from narrow_road.grid.rules import advance, initial_state
+    from narrow_road.policy import observe
+    from narrow_road.registry import make_agent
+
+    a, h = (make_agent(x, CFG) for x in pair)
+    s = initial_state(CFG, 1)
+    while not s.done.all():
+        s = advance(CFG, s, a.act(observe(CFG, s, AGENT), None), h.act(observe(CFG, s, HUMAN), None))
+    e = exploitability(CFG, make_agent(pair[0], CFG), make_agent(pair[1], CFG), horizon=CFG.max_steps)
+    assert e.agent.value == pytest.approx(s.agent_score[0]) and e.human.value == pytest.approx(s.human_score[0])
