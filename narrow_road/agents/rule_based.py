@@ -26,10 +26,11 @@ directly above me on the road; else up.  Where the table and the paper's words d
   other will come up into the cell ahead) and advances at d = 0 and d = 2;
 * pull-over row, other on the road directly above (d = 0): the Theorem says up (the other, playing
   A, advances out of the way); the table *stays* - one step more than the Theorem's B needs;
-* pull-over row, d = 2 or 3 with the other on the road, d = 2 with the other below: "may either"
-  in the Theorem; the table goes up (and pulls over again next step if still needed);
-* pull-over row, other in the pull-over row one column ahead: the Theorem says nothing for
-  y(A) = 2, d = 1; the table stays.
+* pull-over row, d = 2 or 3 with the other on the road, d = 2 with the other in the pull-over
+  row: "may either" (stay or up) in the Theorem; the table goes up (and pulls over again next step
+  if still needed);
+* pull-over row, the other in the pull-over row one column ahead (d = 1): also "may either"; the
+  table stays.
 
 ``semi-careful`` - not described in the paper; the table is careful with less waiting in the bay
 and waiting on the road instead.  On the road: down when the other is one column ahead on the
