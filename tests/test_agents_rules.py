@@ -122,3 +122,20 @@ def test_rules_only_choose_legal_actions(n, data):
 def test_unknown_rule_names_the_valid_ones():
     with pytest.raises(ValueError, match="careful"):
         RulePolicy("reckless")
+
+
+@pytest.mark.parametrize("side", [AGENT, HUMAN])
+def test_rules_equal_the_loaded_tables_on_every_reachable_state(study_export, side):
+    """Through the DATA team's TablePolicy (mirrored for the human side), on every state the game
+    can reach (the equilibria game graph), parked agent included for the human side."""
+    from narrow_road.equilibria import game_graph
+    from narrow_road.registry import make_agent
+
+    g = game_graph(CFG)
+    o = g.observation(side)
+    keep = ~g.home if side == AGENT else np.ones(g.n, bool)
+    for name, tname in STUDY_TABLES.items():
+        tp = make_agent(f"table:{study_export}#{tname}", CFG)
+        tp.reset(CFG, side, g.n, np.random.default_rng(0))
+        got, want = RulePolicy(name).act(o, None), tp.act(o)
+        assert (got == want)[keep].all(), (name, side, [g.key(i) for i in np.flatnonzero((got != want) & keep)[:5]])
