@@ -242,12 +242,14 @@ def build_agent_mdp(cfg: GridConfig, human_model, beta: float = 1.0, velocity: b
 
 
 def progress_blocks(cfg: GridConfig, a: np.ndarray, h: np.ndarray) -> list[np.ndarray]:
-    """States grouped by total progress (columns travelled by both), highest first.  Progress never
-    decreases along a move, so each block leads only to itself and to earlier blocks: the MDP is
-    solved exactly in one pass over them (see :func:`narrow_road.planning.mdp.solve`)."""
-    level = cfg.progress(AGENT, a) + cfg.progress(HUMAN, h)
-    order = np.argsort(-level, kind="stable")
-    cuts = np.flatnonzero(np.diff(level[order])) + 1
+    """States grouped by the columns both players have travelled, (agent progress, human progress),
+    highest total first.  Neither progress ever decreases along a move, so each block leads only to
+    itself and to earlier blocks (blocks of one total never lead into each other and are solved
+    together): the MDP is solved exactly in one pass (see :func:`narrow_road.planning.mdp.solve`)."""
+    pa, ph = cfg.progress(AGENT, a), cfg.progress(HUMAN, h)
+    key = (pa + ph) * cfg.n * cfg.n + pa * cfg.n + ph
+    order = np.argsort(-key, kind="stable")
+    cuts = np.flatnonzero(np.diff(key[order])) + 1
     return np.split(order, cuts)
 
 

@@ -247,70 +247,124 @@ def _vi_inplace(mdp, V, tol, max_iter, eliminate=True):
     return V, it, delta
 
 
-def _dag_blocks(mdp: TabularMDP, eliminate: bool):
-    """Per block, from the raw entries of the Bellman matrix: the block's states, its rewards, its
-    entries into earlier blocks (local row, column, value) and into itself (local row, local column,
-    value).  Plain arrays: the per-block work is a bincount and a small solve, no sparse objects."""
+_DENSE_BLOCK = 64   # blocks up to this size are solved batched and dense; larger ones by sparse LU
+
+
+@dataclass
+class _Stage:
+    """Blocks that do not lead into each other, solved together: padded to (k blocks, m states)."""
+
+    states: np.ndarray      # (n,) global state ids
+    slot: np.ndarray        # (n,) flat padded position q*m + p
+    k: int
+    m: int
+    c_base: np.ndarray      # (k, m, A) rewards, -inf for illegal / padding (padding: 0 for action 0)
+    out: tuple              # (flat row index into (k, m, A), column, value) of entries leaving the stage
+    M: object               # dense (k, m*A, m) in-block transitions, or a list of sparse blocks
+
+
+def _dag_stages(mdp: TabularMDP, eliminate: bool) -> list[_Stage]:
     key = ("_dag", eliminate)
     if key in mdp.info:
         return mdp.info[key]
     Rn, Pn = _prepared(mdp, eliminate)
     S, A = mdp.R.shape
+    blocks = [b[~mdp.terminal[b]] for b in (np.asarray(x, np.int64) for x in mdp.blocks)]
+    blocks = [b for b in blocks if len(b)]
     blk = np.full(S, -1)
-    local = np.zeros(S, np.int64)
-    blocks = []
-    for b in mdp.blocks:
-        b = np.asarray(b, np.int64)
-        b = b[~mdp.terminal[b]]
-        if len(b):
-            blk[b] = len(blocks)
-            local[b] = np.arange(len(b))
-            blocks.append(b)
+    pos = np.zeros(S, np.int64)
+    for i, b in enumerate(blocks):
+        if (blk[b] >= 0).any():
+            raise MDPError("a state appears in two blocks")
+        blk[b] = i
+        pos[b] = np.arange(len(b))
+    if ((blk < 0) & ~mdp.terminal).any():
+        raise MDPError(f"state {int(np.flatnonzero((blk < 0) & ~mdp.terminal)[0])} is in no block")
     rows = np.repeat(np.arange(S * A), np.diff(Pn.indptr))
     cols, vals = Pn.indices, Pn.data
-    rblk = blk[rows // A]
-    order = np.argsort(rblk, kind="stable")
-    rows, cols, vals, rblk = rows[order], cols[order], vals[order], rblk[order]
-    bounds = np.searchsorted(rblk, np.arange(len(blocks) + 1))
-    lrow = local[rows // A] * A + rows % A
-    inside = blk[cols] == rblk
-    out = []
-    for i, b in enumerate(blocks):
-        sl = slice(bounds[i], bounds[i + 1])
-        ins, lr, c, v = inside[sl], lrow[sl], cols[sl], vals[sl]
-        out.append((b, Rn[b], (lr[~ins], c[~ins], v[~ins]), (lr[ins], local[c[ins]], v[ins])))
-    mdp.info[key] = out
-    return out
+    rb, cb = blk[rows // A], blk[cols]
+    keep = rb >= 0
+    rows, cols, vals, rb, cb = rows[keep], cols[keep], vals[keep], rb[keep], cb[keep]
+    nB = len(blocks)
+    # which blocks each block leads into (other than itself); group consecutive independent blocks
+    edge = (rb != cb) & (cb >= 0)
+    if (cb[edge] > rb[edge]).any():
+        raise MDPError("blocks_dag is set but a block leads into a later block")
+    e = np.unique(rb[edge] * nB + cb[edge])
+    tgt_of = np.split(e % nB, np.searchsorted(e // nB, np.arange(1, nB)))
+    stage_of = np.zeros(nB, np.int64)
+    cur, members = 0, set()
+    for j in range(nB):
+        if members.intersection(tgt_of[j].tolist()):
+            cur += 1
+            members = set()
+        stage_of[j] = cur
+        members.add(j)
+    order = np.argsort(stage_of[rb], kind="stable")
+    rows, cols, vals, rb, cb = rows[order], cols[order], vals[order], rb[order], cb[order]
+    bounds = np.searchsorted(stage_of[rb], np.arange(cur + 2))
+    stages = []
+    for st in range(cur + 1):
+        ids = np.flatnonzero(stage_of == st)
+        sizes = np.array([len(blocks[j]) for j in ids])
+        k, m = len(ids), int(sizes.max())
+        q_of = np.zeros(nB, np.int64)
+        q_of[ids] = np.arange(k)
+        states = np.concatenate([blocks[j] for j in ids])
+        slot = q_of[blk[states]] * m + pos[states]
+        c_base = np.full((k * m, A), -np.inf)
+        c_base[:, 0] = 0.0
+        c_base[slot] = Rn[states]
+        sl = slice(bounds[st], bounds[st + 1])
+        r, c, v, rbs, cbs = rows[sl], cols[sl], vals[sl], rb[sl], cb[sl]
+        srow = q_of[rbs] * m + pos[r // A]          # padded row state
+        flat_row = srow * A + r % A
+        inside = cbs == rbs
+        out = (flat_row[~inside], c[~inside], v[~inside])
+        if m <= _DENSE_BLOCK:
+            M = np.zeros((k, m * A, m))
+            np.add.at(M, (q_of[rbs[inside]], pos[r[inside] // A] * A + r[inside] % A, pos[c[inside]]), v[inside])
+        else:
+            M = []
+            for j in ids:
+                sel = inside & (rbs == j)
+                M.append(sp.csr_matrix((v[sel], (pos[r[sel] // A] * A + r[sel] % A, pos[c[sel]])),
+                                       shape=(m * A, m)))
+        stages.append(_Stage(states, slot, k, m, c_base.reshape(k, m, A), out, M))
+    mdp.info[key] = stages
+    return stages
 
 
-_DENSE_BLOCK = 40   # larger blocks use sparse LU: multi-threaded BLAS on a busy machine is erratic
+def _stage_exact(st: _Stage, c: np.ndarray, tol: float, max_iter: int = 1000):
+    """Policy iteration on all blocks of a stage at once (batched dense solves)."""
+    k, m, A = c.shape
+    pol = np.argmax(c, axis=2)
+    M4 = st.M.reshape(k, m, A, m)
+    eye = np.eye(m)
+    it = 0
+    for it in range(1, max_iter + 1):
+        Mp = np.take_along_axis(M4, pol[:, :, None, None], axis=2)[:, :, 0, :]
+        r = np.take_along_axis(c, pol[:, :, None], axis=2)[:, :, 0]
+        Vb = np.linalg.solve(eye - Mp, r[:, :, None])[:, :, 0]
+        Q = c + (st.M @ Vb[:, :, None]).reshape(k, m, A)
+        cur = np.take_along_axis(Q, pol[:, :, None], axis=2)[:, :, 0]
+        better = Q.max(axis=2) > cur + tol * np.maximum(1.0, np.abs(cur))
+        if not better.any():
+            break
+        pol = np.where(better, np.argmax(Q, axis=2), pol)
+    return Vb, it
 
 
-def _block_matrix(nb, A, inn):
-    lr, lc, v = inn
-    if nb <= _DENSE_BLOCK:
-        M = np.zeros((nb * A, nb))
-        np.add.at(M, (lr, lc), v)
-        return M, True
-    return sp.csr_matrix((v, (lr, lc)), shape=(nb * A, nb)), False
-
-
-def _block_exact(M, dense, c, tol, max_iter=1000):
-    """Exact solution of a block's Bellman equation V = max_a c + M V by policy iteration."""
+def _sparse_block_exact(M, c, tol, max_iter=1000):
+    """Policy iteration on one block with sparse LU (blocks too large to batch densely)."""
     nb, A = c.shape
     pol = np.argmax(c, axis=1)
     ar = np.arange(nb)
     for it in range(1, max_iter + 1):
-        rows = ar * A + pol
-        r = c[ar, pol]
-        if dense:
-            Vb = np.linalg.solve(np.eye(nb) - M[rows], r)
-        else:
-            Vb = splu((sp.identity(nb, format="csc") - M[rows]).tocsc()).solve(r)
+        Vb = splu((sp.identity(nb, format="csc") - M[ar * A + pol]).tocsc()).solve(c[ar, pol])
         Q = c + (M @ Vb).reshape(nb, A)
         cur = Q[ar, pol]
-        best = Q.max(axis=1)
-        better = best > cur + tol * np.maximum(1.0, np.abs(cur))
+        better = Q.max(axis=1) > cur + tol * np.maximum(1.0, np.abs(cur))
         if not better.any():
             return Vb, it
         pol = np.where(better, np.argmax(Q, axis=1), pol)
@@ -318,29 +372,41 @@ def _block_exact(M, dense, c, tol, max_iter=1000):
 
 
 def _solve_dag(mdp, V, method, tol, max_iter, eliminate):
-    """One pass over the blocks in order, each solved to the end (exact PI, or in-place VI to tol)."""
+    """One pass over the stages in order, each solved to the end (exact PI, or in-place VI to tol)."""
     V = V.copy()
     V[mdp.terminal] = mdp.terminal_value[mdp.terminal]
     A = mdp.n_actions
     total, delta = 0, 0.0
-    for b, Rb, (olr, oc, ov), inn in _dag_blocks(mdp, eliminate):
-        nb = len(b)
-        c = Rb + np.bincount(olr, weights=ov * V[oc], minlength=nb * A).reshape(nb, A)
-        M, dense = _block_matrix(nb, A, inn)
-        if method == "exact":
-            Vb, it = _block_exact(M, dense, c, tol)
+    for st in _dag_stages(mdp, eliminate):
+        k, m = st.k, st.m
+        fr, oc, ov = st.out
+        c = st.c_base + np.bincount(fr, weights=ov * V[oc], minlength=k * m * A).reshape(k, m, A)
+        dense = not isinstance(st.M, list)
+        if method == "exact" and dense:
+            Vb, it = _stage_exact(st, c, tol)
+        elif method == "exact":
+            Vb = np.zeros((k, m))
+            it = 0
+            for q in range(k):
+                Vb[q], i = _sparse_block_exact(st.M[q], c[q], tol)
+                it = max(it, i)
         else:
-            Vb = V[b]
-            Vb = np.where(np.isfinite(Vb), Vb, 0.0)
+            Vb = np.zeros(k * m)
+            Vb[st.slot] = np.where(np.isfinite(V[st.states]), V[st.states], 0.0)
+            Vb = Vb.reshape(k, m)
             d, it = np.inf, 0
             while d >= tol and it < max_iter:
                 it += 1
-                Vn = (c + (M @ Vb).reshape(c.shape)).max(axis=1)
+                if dense:
+                    MV = (st.M @ Vb[:, :, None]).reshape(k, m, A)
+                else:
+                    MV = np.stack([(st.M[q] @ Vb[q]).reshape(m, A) for q in range(k)])
+                Vn = (c + MV).max(axis=2)
                 d = float(np.max(np.abs(Vn - Vb)))
                 Vb = Vn
             delta = max(delta, d)
         total = max(total, it)
-        V[b] = Vb
+        V[st.states] = Vb.reshape(-1)[st.slot]
     return V, total, delta
 
 
