@@ -44,6 +44,7 @@ observations: each call of :meth:`Player.action_probs` first folds in any new st
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -148,57 +149,74 @@ def dist_mean(dist, p: Param) -> float:
 
 # ---- features of a position --------------------------------------------------------------
 
-@dataclass
+@lru_cache(maxsize=32)
+def _tables(cfg: GridConfig, side: int) -> dict:
+    """Per-cell lookup tables of one side (cached per grid)."""
+    legal = cfg.legal[side]
+    return {"can_down": legal[:, DOWN].copy(), "can_advance": legal[:, ADVANCE].copy(),
+            "n_legal": legal.sum(axis=1).astype(float), "on_road": cfg.row == 0,
+            "remaining": cfg.remaining[side].copy(), "legal_u": legal / np.maximum(legal.sum(axis=1), 1)[:, None]}
+
+
 class Features:
-    """Side-relative facts about each game of a batch (all (B,) arrays)."""
+    """Side-relative facts about each game of a batch (all (B,) arrays), computed on first use.
 
-    on_road: np.ndarray        # I am on the road row
-    can_down: np.ndarray       # my column has a pull-over cell and I am on the road
-    can_advance: np.ndarray
-    gap: np.ndarray            # columns to the other along my direction
-    in_way: np.ndarray         # the other is on the road ahead of (or right above) me
-    n_legal: np.ndarray
-    remaining: np.ndarray      # my shortest remaining path
-    o_on_road: np.ndarray
-    o_can_down: np.ndarray
-    o_remaining: np.ndarray
-    o_n_legal: np.ndarray
-    prev_valid: np.ndarray     # there is a previous position (t > 0)
-    prev_in_way: np.ndarray    # the other was in my way at the previous position
-    prev_gap: np.ndarray
-    other_move: np.ndarray     # the other's last move (side-relative for it): 0..3, -1 none
+    on_road / can_down / can_advance / n_legal / remaining: mine; ``o_*``: the other's; gap: columns to
+    the other along my direction; in_way: the other is on the road ahead of (or right above) me;
+    prev_valid: there is a previous position; prev_in_way / prev_gap: the same at the previous
+    position; other_move: the other's last move (side-relative for it) 0..3, -1 for none."""
 
+    def __init__(self, obs: Observation):
+        self.obs = obs
+        self._t = _tables(obs.cfg, obs.side)
+        self._o = _tables(obs.cfg, 1 - obs.side)
 
-def _in_way(cfg, me_row, o_row, gap):
-    return (o_row == 0) & ((gap > 0) | ((gap == 0) & (me_row == 1)))
+    def subset(self, idx) -> "Features":
+        o = self.obs
+        return Features(Observation(o.cfg, o.side, o.me[idx], o.other[idx], o.me_prev[idx], o.other_prev[idx],
+                                    np.asarray(o.t)[idx], np.asarray(o.active)[idx]))
+
+    on_road = cached_property(lambda self: self._t["on_road"][self.obs.me])
+    can_down = cached_property(lambda self: self._t["can_down"][self.obs.me])
+    can_advance = cached_property(lambda self: self._t["can_advance"][self.obs.me])
+    n_legal = cached_property(lambda self: self._t["n_legal"][self.obs.me])
+    legal_uniform = cached_property(lambda self: self._t["legal_u"][self.obs.me])
+    remaining = cached_property(lambda self: self._t["remaining"][self.obs.me])
+    o_on_road = cached_property(lambda self: self._o["on_road"][self.obs.other])
+    o_can_down = cached_property(lambda self: self._o["can_down"][self.obs.other])
+    o_n_legal = cached_property(lambda self: self._o["n_legal"][self.obs.other])
+    o_remaining = cached_property(lambda self: self._o["remaining"][self.obs.other])
+    gap = cached_property(lambda self: self.obs.gap())
+
+    @cached_property
+    def in_way(self):
+        return self.o_on_road & ((self.gap > 0) | ((self.gap == 0) & ~self.on_road))
+
+    @cached_property
+    def _prev(self):
+        o = self.obs
+        cfg, side = o.cfg, o.side
+        row, col = cfg.row, cfg.col
+        mp, op = o.me_prev, o.other_prev
+        pv = (mp >= 0) & (op >= 0)
+        mp0, op0 = np.where(pv, mp, 0), np.where(pv, op, 0)
+        cmp_, cop = col[mp0], col[op0]
+        pgap = (cop - cmp_) if side == HUMAN else (cmp_ - cop)
+        prev_in_way = pv & (row[op0] == 0) & ((pgap > 0) | ((pgap == 0) & (row[mp0] == 1)))
+        dr = row[o.other] - row[op0]
+        dc = col[o.other] - cop
+        toward = (dc > 0) if side == AGENT else (dc < 0)    # the other's direction
+        move = np.where(dr == 1, DOWN, np.where(dr == -1, UP, np.where(toward, ADVANCE, STAY)))
+        return pv, prev_in_way, pgap, np.where(pv, move, -1)
+
+    prev_valid = property(lambda self: self._prev[0])
+    prev_in_way = property(lambda self: self._prev[1])
+    prev_gap = property(lambda self: self._prev[2])
+    other_move = property(lambda self: self._prev[3])
 
 
 def features(obs: Observation) -> Features:
-    cfg, side = obs.cfg, obs.side
-    oside = 1 - side
-    row, col = cfg.row, cfg.col
-    me, other = obs.me, obs.other
-    legal = cfg.legal[side, me]
-    olegal = cfg.legal[oside, other]
-    gap = obs.gap()
-    me_row, o_row = row[me], row[other]
-    mp, op = obs.me_prev, obs.other_prev
-    pv = (mp >= 0) & (op >= 0)
-    mp0, op0 = np.where(pv, mp, 0), np.where(pv, op, 0)
-    cmp_, cop = col[mp0], col[op0]
-    pgap = (cop - cmp_) if side == HUMAN else (cmp_ - cop)
-    prev_in_way = pv & _in_way(cfg, row[mp0], row[op0], pgap)
-    dr = o_row - row[op0]
-    dc = col[other] - cop
-    toward = (dc > 0) if oside == HUMAN else (dc < 0)
-    move = np.where(dr == 1, DOWN, np.where(dr == -1, UP, np.where(toward, ADVANCE, STAY)))
-    move = np.where(pv, move, -1)
-    return Features(
-        on_road=me_row == 0, can_down=legal[:, DOWN], can_advance=legal[:, ADVANCE], gap=gap,
-        in_way=_in_way(cfg, me_row, o_row, gap), n_legal=legal.sum(axis=1),
-        remaining=cfg.remaining[side, me], o_on_road=o_row == 0, o_can_down=olegal[:, DOWN],
-        o_remaining=cfg.remaining[oside, other], o_n_legal=olegal.sum(axis=1),
-        prev_valid=pv, prev_in_way=prev_in_way, prev_gap=pgap, other_move=move)
+    return Features(obs)
 
 
 def intents_to_actions(ip: np.ndarray, on_road: np.ndarray, can_down: np.ndarray,
@@ -238,10 +256,10 @@ def utilities(cfg: GridConfig, b, gap, remaining, on_road, can_down) -> np.ndarr
 
 def quantal(u: np.ndarray, temp) -> np.ndarray:
     """Softmax of utilities ``u`` (B, 3) at temperature ``temp`` (B,) (-inf entries get 0)."""
-    z = u / np.maximum(np.asarray(temp, float), 1e-6)[:, None]
-    z = z - z.max(axis=1, keepdims=True)
-    e = np.exp(z)
-    return e / e.sum(axis=1, keepdims=True)
+    inv = 1.0 / np.maximum(np.asarray(temp, float), 1e-6)
+    m = np.maximum(np.maximum(u[:, 0], u[:, 1]), u[:, 2])
+    e = np.exp((u - m[:, None]) * inv[:, None])
+    return e / (e[:, 0] + e[:, 1] + e[:, 2])[:, None]
 
 
 # ---- the player base ---------------------------------------------------------------------
@@ -314,29 +332,25 @@ class Player(Policy):
         return self._probs(obs, f)
 
     def _probs(self, obs: Observation, f: Features) -> np.ndarray:
-        legal = obs.cfg.legal[obs.side, obs.me]
         p = self._action_level(obs, f)
         if p is None:
             ip = self._intents(obs, f)
             ip = np.where(f.in_way[:, None], ip, np.array([1.0, 0.0, 0.0]))
             p = intents_to_actions(ip, f.on_road, f.can_down, f.can_advance)
         eps = self.p["eps"][:, None]
-        return (1.0 - eps) * p + eps * legal / f.n_legal[:, None]
+        return (1.0 - eps) * p + eps * f.legal_uniform
 
     def _action_level(self, obs, f):
         return None
 
     def act(self, obs: Observation, rng: np.random.Generator) -> np.ndarray:
         p = self.action_probs(obs)
-        u = rng.random(len(p))
-        c = np.cumsum(p, axis=1)
-        a = (c[:, :3] < u[:, None] * c[:, 3:4]).sum(axis=1)
-        # rounding guard: never return an illegal move
-        legal = obs.cfg.legal[obs.side, obs.me]
-        ok = legal[np.arange(len(a)), a]
-        if not ok.all():
-            a = np.where(ok, a, np.argmax(p, axis=1))
-        return a
+        # inverse CDF on u * total: an action of probability exactly 0 is never drawn
+        c0 = p[:, 0]
+        c1 = c0 + p[:, 1]
+        c2 = c1 + p[:, 2]
+        v = rng.random(len(p)) * (c2 + p[:, 3])
+        return (v >= c0).astype(np.int64) + (v >= c1) + (v >= c2)
 
 
 class Uniform(Player):
@@ -351,8 +365,8 @@ class Uniform(Player):
         super().reset(cfg, side, batch, rng, params)
         self.p["eps"] = np.ones(batch)
 
-    def _action_level(self, obs, f):
-        return np.zeros((len(obs.me), 4))
+    def _probs(self, obs, f):
+        return f.legal_uniform
 
 
 class Yielder(Player):
@@ -451,12 +465,11 @@ class LevelK(Player):
 
     def _probs(self, obs, f):
         k = self.p["k"].astype(np.int64)
-        legal = obs.cfg.legal[obs.side, obs.me]
         kmax = int(k.max()) if len(k) else 0
         l0 = self.p["l0_go"][:, None]
         ip_go = np.array([1.0, 0.0, 0.0])
         p0 = l0 * intents_to_actions(np.broadcast_to(ip_go, (len(k), 3)), f.on_road, f.can_down,
-                                     f.can_advance) + (1 - l0) * legal / f.n_legal[:, None]
+                                     f.can_advance) + (1 - l0) * f.legal_uniform
         p = p0
         strat = np.flatnonzero((k >= 1) & f.in_way)
         if kmax >= 1:
@@ -464,7 +477,7 @@ class LevelK(Player):
             go = intents_to_actions(np.broadcast_to(ip_go, (len(k), 3)), f.on_road, f.can_down, f.can_advance)
             p = np.where((k >= 1)[:, None], go, p0)
         if len(strat):
-            fs = Features(**{n: getattr(f, n)[strat] for n in f.__dataclass_fields__})
+            fs = f.subset(strat)
             sub = {n: v[strat] for n, v in self.p.items()}
             ks = k[strat]
             _, ot = self._level_go(obs.cfg, fs, sub, int(ks.max()) - 1)
@@ -472,7 +485,7 @@ class LevelK(Player):
             u = utilities(obs.cfg, b, fs.gap, fs.remaining, fs.on_road, fs.can_down)
             p[strat] = intents_to_actions(quantal(u, sub["temp"]), fs.on_road, fs.can_down, fs.can_advance)
         eps = self.p["eps"][:, None]
-        return (1.0 - eps) * p + eps * legal / f.n_legal[:, None]
+        return (1.0 - eps) * p + eps * f.legal_uniform
 
 
 TYPES: dict[str, type[Player]] = {c.type_name: c for c in (Uniform, Yielder, Pusher, Reactive, TheoryOfMind, LevelK)}
