@@ -340,14 +340,14 @@ def _stage_exact(st: _Stage, c: np.ndarray, tol: float, max_iter: int = 1000):
     k, m, A = c.shape
     pol = np.argmax(c, axis=2)
     M4 = st.M.reshape(k, m, A, m)
+    kk = np.arange(k)[:, None]
+    ii = np.arange(m)[None, :]
     eye = np.eye(m)
     it = 0
     for it in range(1, max_iter + 1):
-        Mp = np.take_along_axis(M4, pol[:, :, None, None], axis=2)[:, :, 0, :]
-        r = np.take_along_axis(c, pol[:, :, None], axis=2)[:, :, 0]
-        Vb = np.linalg.solve(eye - Mp, r[:, :, None])[:, :, 0]
+        Vb = np.linalg.solve(eye - M4[kk, ii, pol], c[kk, ii, pol][:, :, None])[:, :, 0]
         Q = c + (st.M @ Vb[:, :, None]).reshape(k, m, A)
-        cur = np.take_along_axis(Q, pol[:, :, None], axis=2)[:, :, 0]
+        cur = Q[kk, ii, pol]
         better = Q.max(axis=2) > cur + tol * np.maximum(1.0, np.abs(cur))
         if not better.any():
             break
