@@ -95,3 +95,13 @@ def test_equilibrium_classifies_trajectories(study_export):
     t = json.loads(r.output)["trajectories"]
     assert t["games"] == 328
     assert sum(x["count"] for x in t["rates"] if x["label"] in ("careful", "aggressive", "both", "neither")) == 328
+
+
+def test_equilibrium_under_the_papers_rules():
+    r = run("equilibrium", "--rules", "paper", "--json")
+    assert r.exit_code == 0, r.output
+    out = json.loads(r.output)
+    assert out["rules"] == "paper"
+    assert all(p["subgame_perfect"] for p in out["pairs"] if p["agent_strategy"].startswith("theorem"))
+    r = run("equilibrium", "--rules", "road")
+    assert r.exit_code == 2 and "web or paper" in r.output

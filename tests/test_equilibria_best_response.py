@@ -176,3 +176,27 @@ def test_pair_values_equal_a_played_game(pair):
         s = advance(CFG, s, a.act(observe(CFG, s, AGENT), None), h.act(observe(CFG, s, HUMAN), None))
     e = exploitability(CFG, make_agent(pair[0], CFG), make_agent(pair[1], CFG), horizon=CFG.max_steps)
     assert e.agent.value == pytest.approx(s.agent_score[0]) and e.human.value == pytest.approx(s.human_score[0])
+
+
+def test_under_the_papers_rules_the_theorem_pair_is_subgame_perfect():
+    """With a finished player leaving the board (the paper's game), the web game's parked-agent trap
+    is gone and the Theorem holds in every subgame, for both assignments and both selections of B."""
+    g = game_graph(CFG, "paper")
+    assert g.human_done.any() and g.home.any()
+    for a, h in ((TheoremPolicy("A"), TheoremPolicy("B", "go")), (TheoremPolicy("A"), TheoremPolicy("B", "yield")),
+                 (TheoremPolicy("B", "go"), TheoremPolicy("A")), (TheoremPolicy("B", "yield"), TheoremPolicy("A"))):
+        e = exploitability(CFG, a, h, semantics="paper")
+        assert e.is_equilibrium, (a.name, h.name, e.agent.deviations[:2], e.human.deviations[:2])
+        assert {e.agent.value, e.human.value} == {25.0, 23.0}
+
+
+def test_paper_rules_score_without_credit():
+    """Paper rules: the agent that lets the human through first plays on and pays for every step."""
+    e = exploitability(CFG, TheoremPolicy("B"), TheoremPolicy("A"), semantics="paper")
+    # B (agent) loses 2 steps against A: 7 steps, +30 -> 23, the same as with the web game's credit
+    assert e.agent.value == pytest.approx(23.0)
+    # a blocking human that never moves: the agent can only crash into a1 (no credit, no arrival)
+    br = best_response(CFG, Stay(), HUMAN, semantics="paper")
+    assert br.start_value == pytest.approx(-105.0)
+    with pytest.raises(ValueError, match="web, paper"):
+        game_graph(CFG, "rules-of-the-road")

@@ -91,7 +91,8 @@ def _strategy(spec: str, cfg, side: int):
 def _report(e) -> dict:
     from dataclasses import asdict
 
-    return {"agent_strategy": e.agent_strategy, "human_strategy": e.human_strategy, "horizon": e.horizon,
+    return {"agent_strategy": e.agent_strategy, "human_strategy": e.human_strategy, "rules": e.semantics,
+            "horizon": e.horizon,
             "states": e.n_states, "nash": e.is_nash, "subgame_perfect": e.is_equilibrium,
             "agent": asdict(e.agent), "human": asdict(e.human)}
 
@@ -111,6 +112,8 @@ def equilibrium(
                                           "uncapped game; the simulator's cap is 50)"),
     deviations: int = typer.Option(5, "--deviations", help="deviations to show per side"),
     n: int = typer.Option(6, "--n", help="grid columns"),
+    rules: str = typer.Option("web", "--rules", help="web: the study's web game (parked agent, credit); "
+                              "paper: the paper's game (a finished player leaves the board)"),
     trajectories: Optional[Path] = typer.Option(None, "--trajectories",
                                                 help="also classify the human trajectories of this export / "
                                                      "dataset as careful (B), aggressive (A) or neither"),
@@ -125,6 +128,8 @@ def equilibrium(
         cfg = GridConfig(n=n)
     except GameConfigError as e:
         fail(str(e))
+    if rules not in ("web", "paper"):
+        fail(f"--rules {rules!r}: expected web or paper")
     if (agent is None) != (human is None):
         fail("give both --agent and --human (or neither for the Theorem's pairs only)")
     pairs = [("theorem-A", "theorem-B"), ("theorem-B", "theorem-A"), ("aggressive", "careful"),
@@ -134,7 +139,7 @@ def equilibrium(
     results = []
     for a, h in pairs:
         e = exploitability(cfg, _strategy(a, cfg, AGENT), _strategy(h, cfg, HUMAN), horizon=horizon,
-                           agent_name=a, human_name=h, max_deviations=max(deviations, 0))
+                           agent_name=a, human_name=h, max_deviations=max(deviations, 0), semantics=rules)
         results.append(e)
     traj = None
     if trajectories is not None:
@@ -143,7 +148,7 @@ def equilibrium(
 
         traj = classify_trajectories(read_games_or_fail(trajectories))
     if json_out:
-        out = {"n": n, "pairs": [_report(e) for e in results]}
+        out = {"n": n, "rules": rules, "pairs": [_report(e) for e in results]}
         if traj is not None:
             from dataclasses import asdict
             out["trajectories"] = {"data": str(trajectories), "games": traj.n_games, "excluded": traj.excluded,
@@ -159,7 +164,8 @@ def equilibrium(
                          s.n_deviations,
                          ("yes" if e.is_nash else "no") if first else "",
                          ("yes" if e.is_equilibrium else "no") if first else ""])
-    console.print(table(f"exploitability = best response - value, per side (horizon {results[0].horizon}, exact)",
+    console.print(table(f"exploitability = best response - value, per side ({rules} rules, horizon "
+                        f"{results[0].horizon}, exact)",
                         ["agent", "human", "side", "value", "BR", "expl.", "subgame", "devs", "NE", "SPE"], rows))
     console.print("subgame: largest best-response gain in any reachable subgame; devs: states with a "
                   "profitable one-shot deviation; NE: no gain from the start; SPE: no deviation anywhere")

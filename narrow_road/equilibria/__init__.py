@@ -9,8 +9,11 @@ What the exact computation finds on the paper's 2 x 6 grid (``narrow-road equili
   equilibrium.  It is *not* subgame perfect under the web game's rules, in which an agent that
   arrives stays parked on ``a1``: off the path, with the human waiting in ``b1`` (its start column's
   pull-over cell), A drives on and parks above it, and the human can never come up again
-  (e.g. state ``a4 b1,a5 a1``: A's ``left`` is worth -73, ``stay`` 26).  Under the paper's own
-  rules (the arrived player leaves the game) that trap does not exist.
+  (e.g. state ``a4 b1,a5 a1``: A's ``left`` is worth -73, ``stay`` 26).
+* Under the paper's own rules (``semantics="paper"``, ``--rules paper``: a player that arrives leaves
+  the board and the other plays on) the trap does not exist, and both assignments of the pair, with
+  either selection of B's "may either" choices, are subgame perfect: no profitable deviation in any
+  reachable subgame - the Theorem, verified.
 * The symmetric assignment, B as the agent and A as the human, is subgame perfect: the human's
   arrival ends the game, so no parked player blocks anyone.
 * The study's ``careful`` agent is not exactly B: with the other directly above it on the road it

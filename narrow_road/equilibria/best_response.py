@@ -8,6 +8,9 @@ MDP over the game graph (:mod:`narrow_road.equilibria.game`), scored in the game
   remaining shortest path and +30; a collision costs -100 (also with a parked agent);
 * the human side: -1 per move, +30 on arrival (the game ends), -100 on a collision.
 
+``semantics="paper"`` scores the paper's game instead (a finished player leaves the board, the
+other plays on, nobody is credited; see :mod:`narrow_road.equilibria.game`).
+
 Undiscounted, over a finite horizon (a game that reaches it ends as a timeout with no further
 score); every state is treated as the start of a subgame with the full horizon to go, and backward
 induction over the horizon is exact.  The default horizon, :func:`default_horizon`, is
@@ -55,7 +58,9 @@ def policy_probs(g: GameGraph, policy: Policy, side: int, seed: int = 0) -> np.n
     p = np.asarray(p, dtype=float)
     if p.shape != (g.n, 4):
         raise ValueError(f"{policy!r} returned action probabilities of shape {p.shape}, expected {(g.n, 4)}")
-    legal = g.legal[side] | (g.home[:, None] if side == AGENT else False)
+    done = g.done(side)
+    p = np.where(done[:, None], np.eye(4)[1][None, :], p)      # a finished player's action is moot: stay
+    legal = g.legal[side]
     if np.any((p > 1e-12) & ~legal):
         i = int(np.flatnonzero(((p > 1e-12) & ~legal).any(axis=1))[0])
         raise ValueError(f"{policy!r} puts probability on an illegal {SIDES[side]} action in state {g.key(i)}")
@@ -123,7 +128,7 @@ class BestResponsePolicy(Policy):
         if cfg.n != obs.cfg.n or cfg.bays != obs.cfg.bays:
             raise ValueError(f"best response computed for n={cfg.n} bays={cfg.bays}, asked on n={obs.cfg.n}")
         code = node_code(cfg, obs.agent, obs.human, obs.agent_prev, obs.human_prev,
-                         np.asarray(obs.agent) == cfg.goal[AGENT])
+                         np.asarray(obs.agent) == cfg.goal[AGENT], np.asarray(obs.human) == cfg.goal[HUMAN])
         pos = np.clip(np.searchsorted(self._codes, code), 0, len(self._codes) - 1)
         found = self._codes[pos] == code
         a = self.br.action[self._order[pos]]
@@ -131,11 +136,12 @@ class BestResponsePolicy(Policy):
 
 
 def best_response(cfg: GridConfig, fixed_policy: Policy, fixed_side: int, *, horizon: int | None = None,
-                  graph: GameGraph | None = None) -> BestResponse:
-    """The other side's exact best response to ``fixed_policy`` playing ``fixed_side``."""
+                  graph: GameGraph | None = None, semantics: str = "web") -> BestResponse:
+    """The other side's exact best response to ``fixed_policy`` playing ``fixed_side``
+    (``semantics``: "web" game scoring, or the "paper"'s game, see :mod:`narrow_road.equilibria.game`)."""
     if fixed_side not in (AGENT, HUMAN):
         raise ValueError(f"fixed_side must be AGENT (0) or HUMAN (1), got {fixed_side!r}")
-    g = graph or game_graph(cfg)
+    g = graph or game_graph(cfg, semantics)
     side = 1 - fixed_side
     H = int(horizon or default_horizon(cfg))
     r, P = _side_view(g, side, policy_probs(g, fixed_policy, fixed_side))
@@ -152,9 +158,7 @@ def best_response(cfg: GridConfig, fixed_policy: Policy, fixed_side: int, *, hor
 
 
 def _legal(g: GameGraph, side: int) -> np.ndarray:
-    if side == AGENT:   # a parked agent's actions all mean stay: keep one
-        return np.where(g.home[:, None], np.arange(4)[None, :] == 1, g.legal[AGENT])
-    return g.legal[HUMAN]
+    return g.legal[side]     # a finished player (parked agent) has stay only
 
 
 def evaluate_pair(g: GameGraph, p_agent: np.ndarray, p_human: np.ndarray, horizon: int):
@@ -166,8 +170,6 @@ def evaluate_pair(g: GameGraph, p_agent: np.ndarray, p_human: np.ndarray, horizo
     for side in (AGENT, HUMAN):
         r, P = _side_view(g, side, probs[1 - side])
         mine = probs[side]
-        if side == AGENT:   # parked: the action is moot, value of stay
-            mine = np.where(g.home[:, None], np.eye(4)[1][None, :], mine)
         r_pi = (r * mine).sum(axis=1)
         P_pi = sum(sp.diags(mine[:, x]) @ P[x] for x in range(4)).tocsr()
         v = np.zeros(g.n)
@@ -185,8 +187,7 @@ def evaluate_pair(g: GameGraph, p_agent: np.ndarray, p_human: np.ndarray, horizo
 def reach_probability(g: GameGraph, p_agent: np.ndarray, p_human: np.ndarray, horizon: int) -> np.ndarray:
     """(S,) positive exactly where the pair's play visits the node within the horizon (the value
     is the largest probability of being there at any one step)."""
-    joint = p_agent[:, :, None] * p_human[:, None, :]
-    joint = np.where(g.home[:, None, None], p_human[:, None, :] * np.eye(4)[1][None, :, None], joint)
+    joint = p_agent[:, :, None] * p_human[:, None, :]      # finished sides already play stay
     m = (g.nxt >= 0) & (joint > 0)
     rows = np.broadcast_to(np.arange(g.n)[:, None, None], m.shape)[m]
     MT = sp.csr_matrix((joint[m], (g.nxt[m], rows)), shape=(g.n, g.n))   # transposed step matrix
@@ -235,6 +236,7 @@ class Exploitability:
     n_states: int
     agent: SideReport
     human: SideReport
+    semantics: str = "web"
 
     @property
     def is_equilibrium(self) -> bool:
@@ -249,14 +251,14 @@ class Exploitability:
 
 def exploitability(cfg: GridConfig, agent_policy: Policy, human_policy: Policy, *, horizon: int | None = None,
                    agent_name: str | None = None, human_name: str | None = None,
-                   max_deviations: int = 50) -> Exploitability:
+                   max_deviations: int = 50, semantics: str = "web") -> Exploitability:
     """Best-response value minus the strategy's value, for each side of the pair, with deviations.
 
     ``agent_policy`` plays the agent, ``human_policy`` the human.  Deviations are the states (every
     reachable subgame, on the pair's path first) where one different action, followed by the
     strategy, scores more than the strategy's own action; at most ``max_deviations`` per side.
     """
-    g = game_graph(cfg)
+    g = game_graph(cfg, semantics)
     H = int(horizon or default_horizon(cfg))
     pa = policy_probs(g, agent_policy, AGENT)
     ph = policy_probs(g, human_policy, HUMAN)
@@ -290,7 +292,7 @@ def exploitability(cfg: GridConfig, agent_policy: Policy, human_policy: Policy, 
         reports[side] = SideReport(SIDES[side], names[side], float(V[side][0]), br.start_value,
                                    float(br.start_value - V[side][0]), float(max(gain_state.max(), 0.0)),
                                    devs, subs, n_bad, n_sub)
-    return Exploitability(names[AGENT], names[HUMAN], H, g.n, reports[AGENT], reports[HUMAN])
+    return Exploitability(names[AGENT], names[HUMAN], H, g.n, reports[AGENT], reports[HUMAN], semantics)
 
 
 __all__ = ["best_response", "BestResponse", "BestResponsePolicy", "exploitability", "Exploitability", "SideReport", "Deviation",

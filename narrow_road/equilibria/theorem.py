@@ -10,7 +10,9 @@ paper's ``d(A, B) = x(A) - x(B)`` seen from B), ``y = 1`` the road and ``y = 2``
   on the road at d >= 4 or in the pull-over row at d >= 3; otherwise stay or up.
 
 The Theorem leaves B unspecified on the road when the other is in the pull-over row at d = 0, 1, 2
-(the opponent A never pulls over, so these are off its path).  There we allow what the study's
+(the opponent A never pulls over, so these are off its path).  (On the road with the other in the
+same road cell - possible only under the paper's rules, where a finished player leaves the board
+and is shown on its destination - B advances: nothing is in the way.)  There we allow what the study's
 careful agent does (advance at d = 0 and d = 2, down at d = 1, where A would come up into the cell
 ahead) - see :mod:`narrow_road.agents.rule_based`.
 
@@ -40,7 +42,9 @@ def allowed(strategy: str, obs: Observation) -> np.ndarray:
         m[road, ADVANCE] = True
         m[bay, UP] = True
     elif strategy == "B":
-        adv = road & ((d >= 3) | (d < 0))
+        # both on one road cell happens only when the other has left the board (paper rules, see
+        # narrow_road.equilibria.game): nothing is in the way
+        adv = road & ((d >= 3) | (d < 0) | (o_road & (d == 0)))
         m[adv, ADVANCE] = True
         m[road & o_road & (d == 1), DOWN] = True
         either = road & o_road & (d == 2)
