@@ -17,7 +17,7 @@ the agent's ``act``.  So two agents evaluated on one population with one seed me
 participants* (common random numbers), whatever the agents draw themselves.
 
 Speed: recording uses preallocated ``(max_steps, B)`` arrays.  Games that have finished are dropped
-from the batch (the batch is compacted when fewer than half of its rows still run) *if* both policies
+from the batch (the batch is compacted once half of its rows have finished) *if* both policies
 allow it: a policy allows it by having ``batch_independent = True`` (its action for a game depends only
 on that game's observation - e.g. tables, solved MDPs, Laplace models) or a ``compact(keep)`` method
 that keeps only the given rows of its per-episode state.  Otherwise every step acts on the full batch.
@@ -39,6 +39,7 @@ from narrow_road.grid.rules import (AGENT, ARRIVED, COLLISION, HUMAN, OUTCOME_NA
 from narrow_road.policy import Policy, observe
 
 FIRST_NAMES = ("none", "agent", "human", "both")
+COMPACT_DIV = 2   # compact the batch once more than 1/COMPACT_DIV of its rows have finished
 FIRST_NONE, FIRST_AGENT, FIRST_HUMAN, FIRST_BOTH = 0, 1, 2, 3
 
 
@@ -183,7 +184,8 @@ def run_episodes(cfg: GridConfig, agent: Policy, humans: Policy, episodes: int, 
     ``compact=False`` forces full-batch steps (for checking that compaction changes nothing but speed
     and the order of random draws).  ``tabulate``: play declared-Markov policies (tables, solved MDPs,
     Laplace models, position rules) from a dense table of their choices (:mod:`.tabulate`); same games,
-    faster."""
+    faster.  Record-less runs of a deterministic tabulated agent against a tabulated human go through
+    the Markov-chain path (:mod:`.chain`), which returns the same episodes."""
     if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
         raise EngineError(f"episodes must be a positive integer, got {episodes!r}")
     B = int(episodes)
@@ -196,6 +198,7 @@ def run_episodes(cfg: GridConfig, agent: Policy, humans: Policy, episodes: int, 
     humans.reset(cfg, HUMAN, B, rng["humans_reset"])
     participants = _participants(humans, B) if record else None
     T = cfg.max_steps
+    share_index = tabulate and [type(p).__name__ for p in (agent, humans)].count("Tabulated") == 2
     do_compact = compact and _can_compact(agent) and _can_compact(humans)
 
     if record:
@@ -211,11 +214,21 @@ def run_episodes(cfg: GridConfig, agent: Policy, humans: Policy, episodes: int, 
     f_steps = np.zeros(B, np.int64)
     f_home_t = np.full(B, -1, np.int64)
 
-    s: GameState = initial_state(cfg, B)
+    chain = False
+    if not record and tabulate and do_compact == compact:
+        from narrow_road.experiments.chain import chain_applies, run_chain
+        chain = chain_applies(agent, humans, cfg)
+    if chain:
+        f_agent, f_human, f_outcome, f_steps, f_home_t = run_chain(cfg, agent, humans, B, rng["humans_act"],
+                                                                   compact=do_compact)
+        T = 0                     # skip the general loop
+    s: GameState = initial_state(cfg, 1 if chain else B)
     idx = np.arange(B)            # original episode number of each batch row
     for t in range(T):
         oa, oh = observe(cfg, s, AGENT), observe(cfg, s, HUMAN)
         n = len(idx)
+        if share_index:   # both tabulated players look up the same velocity-state index
+            oa.velocity_index = oh.velocity_index = velocity_index(cfg, s)
         aa = _check_actions(agent.act(oa, rng["agent_act"]), n, "agent")
         ha = _check_actions(humans.act(oh, rng["humans_act"]), n, "humans")
         run = s.outcome == RUNNING
@@ -235,14 +248,15 @@ def run_episodes(cfg: GridConfig, agent: Policy, humans: Policy, episodes: int, 
         nd = int(done.sum())
         if nd == n:
             break
-        if do_compact and nd * 2 > n:
+        if do_compact and nd * COMPACT_DIV > n:
             _store(s, idx, done, f_agent, f_human, f_outcome, f_steps, f_home_t)
             keep = np.flatnonzero(~done)
             s = GameState(**{k: v[keep] for k, v in s.__dict__.items()})
             idx = idx[keep]
             _compact(agent, keep)
             _compact(humans, keep)
-    _store(s, idx, np.ones(len(idx), bool), f_agent, f_human, f_outcome, f_steps, f_home_t)
+    if not chain:
+        _store(s, idx, np.ones(len(idx), bool), f_agent, f_human, f_outcome, f_steps, f_home_t)
 
     first = first_through(f_outcome, f_steps, f_home_t)
     ep = Episodes(f_agent, f_human, f_outcome, f_steps, first, f_home_t)
@@ -250,8 +264,22 @@ def run_episodes(cfg: GridConfig, agent: Policy, humans: Policy, episodes: int, 
     ds = None
     if record:
         ds = _to_dataset(cfg, ep, rec_a, rec_h, rec_aa, rec_ha, a_name, h_name, seed, participants)
-    return EvalResult(summary, ep, ds, {"compacted": do_compact, "tabulated": [
+    return EvalResult(summary, ep, ds, {"compacted": do_compact, "chain": chain, "tabulated": [
         type(p).__name__ == "Tabulated" for p in (agent, humans)]})
+
+
+def velocity_index(cfg: GridConfig, s: GameState) -> np.ndarray:
+    """Dense velocity-state index of every game (:func:`narrow_road.grid.states.state_index`), in place."""
+    C = cfg.n_cells
+    j = s.agent * C
+    j += s.human
+    j *= C + 1
+    j += s.agent_prev
+    j += 1
+    j *= C + 1
+    j += s.human_prev
+    j += 1
+    return j
 
 
 def _store(s, idx, rows, f_agent, f_human, f_outcome, f_steps, f_home_t):

@@ -90,18 +90,20 @@ class Tabulated(Policy):
         super().reset(cfg, side, batch, rng)
 
     def act(self, obs: Observation, rng: np.random.Generator) -> np.ndarray:
-        C = self.cfg.n_cells
-        j = obs.agent * C
-        j += obs.human
-        j *= C + 1
-        j += obs.agent_prev
-        j += 1
-        j *= C + 1
-        j += obs.human_prev
-        j += 1
+        j = getattr(obs, "velocity_index", None)
+        if j is None:
+            C = self.cfg.n_cells
+            j = obs.agent * C
+            j += obs.human
+            j *= C + 1
+            j += obs.agent_prev
+            j += 1
+            j *= C + 1
+            j += obs.human_prev
+            j += 1
         if self.deterministic:
             out = self.action[j]
-            if out.min(initial=0) < 0:
+            if out.min(initial=0) < 0 and ((out < 0) & obs.active).any():
                 return self._fallback(obs, out, rng)
             return out
         u = rng.random(len(j))

@@ -1,0 +1,183 @@
+"""Benchmark of the evaluation engine: episodes per second, ours beside a plain per-episode Python loop.
+
+(a) a table agent against a fitted tabular (Laplace, velocity) human model;
+(b) a table agent against the ``mixed`` scripted population.
+
+Ours: :func:`narrow_road.experiments.engine.run_episodes` on the record-less path (all episodes step
+together in numpy, finished games dropped, Markov players tabulated).  Plain: one game at a time with
+:class:`narrow_road.experiments.plain.PlainRules` (scalar Python rules); in (a) the table and the model
+are Python dicts (state -> action, state -> cumulative probabilities, `random.Random` draws); in (b) the
+population's players are called on a batch of one each move (they exist only as numpy policies).
+For (a) two plain loops are timed: "study-style" players (the study's string-keyed table; the Laplace formula
+from the counts at each move, random.choices) and players precomputed into Python dicts (a stronger baseline).
+Throughput is episodes per CPU-second of this process (the machine is shared, so wall time is not ours).
+
+Targets (issue 3): (a) >= 500,000 episodes/s, (b) >= 100,000 episodes/s on one core, >= 50x plain in both.
+Run: ``.venv/bin/python scripts/bench_evaluate.py [--episodes N] [--quick]``.  Pins itself to one core.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import time
+
+import numpy as np
+
+
+def _one_core():
+    try:
+        cpu = sorted(os.sched_getaffinity(0))[0]
+        os.sched_setaffinity(0, {cpu})
+        return f"pinned to CPU {cpu}"
+    except (AttributeError, OSError):
+        return "not pinned (no sched_setaffinity)"
+
+
+def _setup(cfg):
+    from narrow_road.agents.table import TablePolicy, table_from_policy
+    from narrow_road.data.study import default_export_path, read_export
+    from narrow_road.models import LaplaceModel
+    from narrow_road.registry import make_agent
+
+    path = default_export_path()
+    if path is not None:
+        ex = read_export(path, cfg)
+        ds = ex.dataset.scored()
+        table = ex.tables["carefulBehavior"]
+        src = f"study export ({len(ds)} games), table carefulBehavior"
+    else:
+        from narrow_road.experiments.collect import collect
+        ds = collect(cfg, humans="mixed", episodes_per_agent=300, seed=0)
+        table = table_from_policy(make_agent("careful", cfg), cfg)
+        src = "no export: model fitted on 1200 collected games, table of the careful rule"
+    model = LaplaceModel.fit(ds, velocity=True, cfg=cfg)
+    agent = TablePolicy(cfg, table, name="careful-table")
+    return agent, model, src
+
+
+def _plain_players(cfg, agent, model):
+    """Python dicts of the same players, keyed by (agent, human, agent_prev, human_prev)."""
+    from narrow_road.agents.table import reachable_velocity_states
+    from narrow_road.experiments.tabulate import Tabulated
+
+    a, h, ap, hp = (x.tolist() for x in reachable_velocity_states(cfg, include_parked=True))
+    ta, tm = Tabulated(agent, cfg, 0), Tabulated(model, cfg, 1)
+    from narrow_road.grid.states import state_index
+    idx = state_index(cfg, np.array(a), np.array(h), np.array(ap), np.array(hp), velocity=True).tolist()
+    act = {(x, y, z, w): int(ta.action[i]) for x, y, z, w, i in zip(a, h, ap, hp, idx)}
+    cum = {(x, y, z, w): [float(tm.cum[k, i]) for k in range(4)] for x, y, z, w, i in zip(a, h, ap, hp, idx)}
+    last = {(x, y, z, w): int(tm.last_legal[i]) for x, y, z, w, i in zip(a, h, ap, hp, idx)}
+
+    def agent_choose(me, other, me_prev, other_prev, t, rng):
+        return act[(me, other, me_prev, other_prev)]
+
+    def human_choose(me, other, me_prev, other_prev, t, rng):
+        key = (other, me, other_prev, me_prev)
+        u = rng.random()
+        c = cum[key]
+        k = (c[0] < u) + (c[1] < u) + (c[2] < u) + (c[3] < u)
+        return min(k, last[key])
+    return agent_choose, human_choose
+
+
+def _study_style_players(cfg, table: dict, model):
+    """The plain players as one would write them without the toolkit: the study's string-keyed
+    table, and the Laplace formula evaluated from the counts at every move (random.choices)."""
+    from narrow_road.grid.rules import STUDY_ACTIONS, cell_name
+    from narrow_road.experiments.plain import PlainRules
+
+    names = {c: cell_name(cfg, c) for c in range(-1, cfg.n_cells)}
+    blue = {lab: i for i, lab in enumerate(STUDY_ACTIONS[0])}
+    red = STUDY_ACTIONS[1]
+    counts = model.to_json()["counts"]
+    move = PlainRules(cfg).move[1]
+
+    def agent_choose(me, other, me_prev, other_prev, t, rng):
+        return blue[table[f"{names[me]} {names[other]},{names[me_prev]} {names[other_prev]}"]]
+
+    def human_choose(me, other, me_prev, other_prev, t, rng):
+        c = counts.get(f"{names[other]} {names[me]},{names[other_prev]} {names[me_prev]}", {})
+        legal = [a for a in range(4) if move[me][a] >= 0]
+        return rng.choices(legal, weights=[c.get(red[a], 0) + 1 for a in legal])[0]
+    return agent_choose, human_choose
+
+
+def _time(fn, min_s=0.5):
+    """CPU seconds per call of ``fn`` (process time: the machine is shared, wall time is not ours)."""
+    n, t0 = 0, time.process_time()
+    while True:
+        fn()
+        n += 1
+        dt = time.process_time() - t0
+        if dt >= min_s:
+            return dt / n
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--episodes", type=int, default=400_000, help="episodes per run of ours")
+    ap.add_argument("--quick", action="store_true", help="smaller runs (a smoke test, not a measurement)")
+    args = ap.parse_args()
+    pin = _one_core()
+    from narrow_road.experiments.engine import run_episodes
+    from narrow_road.experiments.plain import PlainRules, policy_chooser
+    from narrow_road.grid.rules import GridConfig
+    from narrow_road.registry import make_humans
+
+    cfg = GridConfig()
+    agent, model, src = _setup(cfg)
+    N = 20_000 if args.quick else args.episodes
+    rules = PlainRules(cfg)
+    a_plain, h_plain = _plain_players(cfg, agent, model)
+    rows = []
+
+    # (a) table agent vs Laplace model
+    run_episodes(cfg, agent, model, 1000, seed=0, record=False)      # warm up (tabulation caches)
+    t_ours = _time(lambda: run_episodes(cfg, agent, model, N, seed=1, record=False))
+    ours_a = run_episodes(cfg, agent, model, N, seed=1, record=False).summary
+    n_plain = 2_000 if args.quick else 20_000
+    a_study, h_study = _study_style_players(cfg, agent.table, model)
+    for label, (pa, ph) in (("plain loop, study-style players", (a_study, h_study)),
+                            ("plain loop, precomputed dict players", (a_plain, h_plain))):
+        rr = random.Random(0)
+        t0 = time.process_time()
+        games = [rules.play(pa, ph, None, rr) for _ in range(n_plain)]
+        t_plain = time.process_time() - t0
+        rows.append((f"(a) table vs Laplace model [{label}]", N / t_ours, n_plain / t_plain, 500_000,
+                     ours_a.agent_score.mean, float(np.mean([g.agent_score for g in games]))))
+
+    # (b) table agent vs the mixed population
+    mixed = make_humans("mixed", cfg)
+    Nb = max(N // 2, 10_000)
+    run_episodes(cfg, agent, mixed, 1000, seed=0, record=False)
+    t_ours = _time(lambda: run_episodes(cfg, agent, mixed, Nb, seed=1, record=False))
+    ours_b = run_episodes(cfg, agent, mixed, Nb, seed=1, record=False).summary
+    n_plain_b = 100 if args.quick else 1_000
+    rng = np.random.default_rng(0)
+    scores = []
+    t0 = time.process_time()
+    for _ in range(n_plain_b):
+        mixed.reset(cfg, 1, 1, rng)     # a fresh participant per game
+        g = rules.play(a_plain, policy_chooser(mixed, cfg, 1), None, rng)
+        scores.append(g.agent_score)
+    t_plain = time.process_time() - t0
+    rows.append(("(b) table vs mixed population [plain loop, players on a batch of one]", Nb / t_ours, n_plain_b / t_plain, 100_000,
+                 ours_b.agent_score.mean, float(np.mean(scores))))
+
+    print(f"bench_evaluate: {src}; {pin}; ours: {N} / {Nb} episodes per run, record-less; "
+          "episodes per CPU-second (process time)")
+    print(f"{'case':80s} {'ours eps/s':>12s} {'plain eps/s':>12s} {'ratio':>8s} {'target':>10s}  "
+          f"{'mean agent score ours / plain':>30s}")
+    ok = True
+    for name, ours, plain, target, sa, sp in rows:
+        ratio = ours / plain
+        good = ours >= target and ratio >= 50
+        ok &= good
+        print(f"{name:80s} {ours:12,.0f} {plain:12,.0f} {ratio:7.0f}x {target:10,d}  {sa:14.2f} / {sp:<14.2f}"
+              f" {'OK' if good else 'BELOW TARGET'}")
+    print("all targets met" if ok else "some targets missed (see the rows above)")
+
+
+if __name__ == "__main__":
+    main()
