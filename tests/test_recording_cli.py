@@ -88,7 +88,7 @@ def test_record_scenario_writes_the_file(tmp_path):
     doc = json.loads(r.stdout)
     assert doc["kind"] == "scenario" and doc["episodes"][0]["seed"] == 3
     got = read_recording(out)
-    assert got["/episode/0/scene/cells"].rows() == doc["episodes"][0]["steps"] + 1
+    assert got["/episode/0/scene/cells/human"].rows() == doc["episodes"][0]["steps"] + 1
     assert "/world/road/markings" in got
     for bad, msg in ((["--driver", "no-such-driver"], "unknown driver"), (["--preset", "nowhere"], "preset")):
         args = ["record", "--agent", "bay-careful", "--driver", "yielder", "--out", str(tmp_path / "b.rrd")]

@@ -78,7 +78,7 @@ def _record_scenario(path, agent, episodes=1, seed=0, preset="passing-place", dr
 
 
 EPISODE_LEAVES = ("scene/vehicles/agent", "scene/vehicles/human", "scene/headings/agent", "scene/headings/human",
-                  "scene/cells", "series/speed/agent", "series/speed/human", "series/gap/gap", "series/ttc/ttc",
+                  "scene/cells/agent", "scene/cells/human", "series/speed/agent", "series/speed/human", "series/gap/gap", "series/ttc/ttc",
                   "series/scores/agent", "series/scores/human", "log/decisions", "log/driver", "log/outcome")
 
 
@@ -94,9 +94,9 @@ def test_scenario_recording_paths_and_one_row_per_step(tmp_path, preset):
     for o in out:
         ep = f"/episode/{o.episode}"
         steps = list(range(o.steps + 1))
-        for leaf in ("scene/cells", "series/scores/agent", "series/scores/human"):
+        for leaf in ("scene/cells/agent", "scene/cells/human", "series/scores/agent", "series/scores/human"):
             assert got[f"{ep}/{leaf}"].times["step"] == steps, leaf
-        sim = np.array(got[f"{ep}/scene/cells"].times["sim_time"])
+        sim = np.array(got[f"{ep}/scene/cells/agent"].times["sim_time"])
         assert np.allclose(sim[:-1], np.array(steps[:-1]) * dt)  # the last step may end early
         assert np.isclose(sim[-1], o.time) and sim[-2] < sim[-1] <= steps[-1] * dt + 1e-9
         for name in ("agent", "human"):
@@ -137,7 +137,7 @@ def test_scenario_failure_mid_episode_leaves_a_readable_file(tmp_path):
         _record_scenario(p, FailAt(1))  # raises at its first decision after one grid step
     RrdReader(p).store()
     got = read_recording(p)
-    steps = got["/episode/0/scene/cells"].times["step"]
+    steps = got["/episode/0/scene/cells/agent"].times["step"]
     assert len(steps) > 2 and steps == list(range(len(steps)))
     assert "/episode/0/log/outcome" not in got and got["/run/error"].static == 1
 

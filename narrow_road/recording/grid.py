@@ -36,6 +36,7 @@ from narrow_road.grid.rules import (
 )
 from narrow_road.policy import Policy, observe
 from narrow_road.recording.blueprint import WORLD, episode_path
+from narrow_road.recording.columns import ColumnBuffer, log_style
 
 # study colours: the human's red circle, the agent's blue circle
 HUMAN_RED = (220, 40, 40)
@@ -129,15 +130,13 @@ def _move_text(cfg: GridConfig, t: int, s0: GameState, s1: GameState, k: int, a:
     return text
 
 
-def _log_state(stream: rr.RecordingStream, cfg: GridConfig, s: GameState, k: int) -> None:
-    ep = episode_path(k)
-    for who, cells, colour in (("agent", s.agent, AGENT_BLUE), ("human", s.human, HUMAN_RED)):
+def _log_state(buf: ColumnBuffer, cfg: GridConfig, s: GameState, k: int, t: int) -> None:
+    ep, at = episode_path(k), {"step": t}
+    for who, cells in (("agent", s.agent), ("human", s.human)):
         c = int(cells[k])
-        stream.log(f"{ep}/scene/{who}", rr.Points2D(
-            [_xy(cfg, c)], radii=[PLAYER_RADIUS], colors=[colour],
-            labels=[f"{who} {cell_name(cfg, c)}"], show_labels=True, draw_order=10.0))
-    stream.log(f"{ep}/series/scores/agent", rr.Scalars(float(s.agent_score[k])))
-    stream.log(f"{ep}/series/scores/human", rr.Scalars(float(s.human_score[k])))
+        buf.add(f"{ep}/scene/{who}", rr.Points2D, at, positions=_xy(cfg, c), labels=f"{who} {cell_name(cfg, c)}")
+    buf.add(f"{ep}/series/scores/agent", rr.Scalars, at, scalars=float(s.agent_score[k]))
+    buf.add(f"{ep}/series/scores/human", rr.Scalars, at, scalars=float(s.human_score[k]))
 
 
 def _summary(s: GameState, k: int, who: list[str] | None = None) -> EpisodeSummary:
@@ -170,12 +169,24 @@ def record_grid_episodes(stream: rr.RecordingStream, cfg: GridConfig, agent: Pol
         ep = episode_path(k)
         if who:
             stream.log(f"{ep}/log/participant", rr.TextLog(f"human participant: {who[k]}"))
-        stream.log(f"{ep}/series/scores/agent", rr.SeriesLines(colors=[AGENT_BLUE], names=["agent"]), static=True)
-        stream.log(f"{ep}/series/scores/human", rr.SeriesLines(colors=[HUMAN_RED], names=["human"]), static=True)
+        for name, colour in (("agent", AGENT_BLUE), ("human", HUMAN_RED)):
+            log_style(stream, f"{ep}/scene/{name}", rr.Points2D, radii=[PLAYER_RADIUS], colors=[colour],
+                      show_labels=True, draw_order=10.0)
+            stream.log(f"{ep}/series/scores/{name}", rr.SeriesLines(colors=[colour], names=[name]), static=True)
+    buf = ColumnBuffer(stream)
+    try:
+        s = _play(stream, buf, cfg, agent, humans, episodes, rng, who, illegal, progress)
+    finally:  # a failing policy: send every row buffered so far
+        buf.flush()
+    return [_summary(s, k, who) for k in range(episodes)]
+
+
+def _play(stream, buf: ColumnBuffer, cfg: GridConfig, agent: Policy, humans: Policy, episodes: int, rng,
+          who, illegal: str, progress) -> GameState:
     s = initial_state(cfg, episodes)
     t = 0
     for k in range(episodes):
-        _log_state(stream, cfg, s, k)
+        _log_state(buf, cfg, s, k, 0)
     while not s.done.all():
         oa, oh = observe(cfg, s, AGENT), observe(cfg, s, HUMAN)
         vals = agent.action_values(oa)
@@ -188,28 +199,29 @@ def record_grid_episodes(stream: rr.RecordingStream, cfg: GridConfig, agent: Pol
                             np.nan)
         s1 = advance(cfg, s, a, h, illegal=illegal)
         running = np.flatnonzero(~s.done)
+        stream.set_time("step", sequence=t)
         for k in running:
             v = None if vals is None else vals[k]
-            if v is not None:
+            if v is not None:  # a tensor per row: logged row by row
                 stream.log(f"{episode_path(k)}/decision/values", rr.BarChart(v, color=AGENT_BLUE))
-            stream.log(f"{episode_path(k)}/log/moves", rr.TextLog(
-                _move_text(cfg, t, s, s1, int(k), int(a[k]), int(h[k]), v), level=rr.TextLogLevel.INFO))
+            buf.add(f"{episode_path(k)}/log/moves", rr.TextLog, {"step": t},
+                    text=_move_text(cfg, t, s, s1, int(k), int(a[k]), int(h[k]), v), level="INFO")
         t += 1
-        stream.set_time("step", sequence=t)
         ended = 0
         for k in running:
-            _log_state(stream, cfg, s1, int(k))
+            _log_state(buf, cfg, s1, int(k), t)
             if s1.done[k]:
                 ended += 1
                 out = _summary(s1, int(k), who)
-                level = rr.TextLogLevel.WARN if out.outcome in ("collision", "timeout") else rr.TextLogLevel.INFO
-                stream.log(f"{episode_path(k)}/log/outcome", rr.TextLog(
-                    f"{out.outcome} after {out.steps} steps: agent {out.agent_score:g}, human {out.human_score:g}",
-                    level=level))
+                level = "WARN" if out.outcome in ("collision", "timeout") else "INFO"
+                buf.add(f"{episode_path(k)}/log/outcome", rr.TextLog, {"step": t}, level=level,
+                        text=f"{out.outcome} after {out.steps} steps: agent {out.agent_score:g}, "
+                             f"human {out.human_score:g}")
+                buf.flush(episode_path(k))
         s = s1
         if progress is not None and ended:
             progress(ended)
-    return [_summary(s, k, who) for k in range(episodes)]
+    return s
 
 
 __all__ = ["record_grid_episodes", "log_board", "participants", "EpisodeSummary", "HUMAN_RED", "AGENT_BLUE"]

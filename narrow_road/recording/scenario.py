@@ -15,7 +15,7 @@ Per episode ``k`` (``episode/<k>/``), at every env step on the ``step`` sequence
 * ``scene/vehicles/<name>``   oriented box outline (LineStrips2D) labelled with name and speed;
 * ``scene/headings/<name>``   heading arrow (Arrows2D, 1 s of travel at the current speed, >= 2 m);
   (a car taken off the road at its destination gets one ``Clear`` row and is not drawn again);
-* ``scene/cells``             the grid cells the abstraction puts the two cars in (Boxes2D overlay);
+* ``scene/cells/<name>``      the grid cell the abstraction puts each car in (Boxes2D overlay);
 * ``series/speed/<name>`` (while on the road), ``series/gap/gap`` and ``series/ttc/ttc`` (while both
   are on the road; an infinite time to collision is logged as NaN, a gap in the plot),
   ``series/scores/<name>`` (every step);
@@ -33,13 +33,14 @@ Episodes are :func:`narrow_road.scenario.evaluate.run_episode` runs with seeds `
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import Callable
 
 import numpy as np
 import rerun as rr
 
 from narrow_road.grid.rules import AGENT, HUMAN, cell_name
 from narrow_road.recording.blueprint import WORLD
+from narrow_road.recording.columns import ColumnBuffer, log_style
 from narrow_road.recording.grid import AGENT_BLUE, HUMAN_RED
 
 ROAD_GREY = (110, 110, 110)
@@ -109,16 +110,13 @@ def log_road(stream: rr.RecordingStream, cfg) -> None:
         draw_order=3.0), static=True)
 
 
-def log_vehicle(stream: rr.RecordingStream, ep: str, name: str, x: float, y: float, heading: float,
-                speed: float, length: float, width: float, colour: Sequence[int]) -> None:
-    """One car: its oriented outline labelled with name and speed, and its heading arrow."""
-    stream.log(f"{ep}/scene/vehicles/{name}", rr.LineStrips2D(
-        [box_corners(x, y, heading, length, width)], colors=[colour], radii=[0.15],
-        labels=[f"{name} {speed:.1f} m/s"], show_labels=True, draw_order=10.0))
+def vehicle_rows(x: float, y: float, heading: float, speed: float, length: float, width: float,
+                 name: str) -> tuple[dict, dict]:
+    """One car's row fields: its oriented outline labelled with name and speed (LineStrips2D), and
+    its heading arrow (Arrows2D, 1 s of travel at the current speed, at least 2 m)."""
     reach = max(abs(speed) * 1.0, 2.0)
-    stream.log(f"{ep}/scene/headings/{name}", rr.Arrows2D(
-        origins=[[x, y]], vectors=[[np.cos(heading) * reach, np.sin(heading) * reach]], colors=[colour],
-        radii=[0.12], draw_order=11.0))
+    return ({"strips": box_corners(x, y, heading, length, width), "labels": f"{name} {speed:.1f} m/s"},
+            {"origins": [x, y], "vectors": [np.cos(heading) * reach, np.sin(heading) * reach]})
 
 
 def _finite(v: float) -> float:
@@ -138,107 +136,127 @@ class ScenarioLogger:
     Step ``t`` (sequence timeline ``step``) is the state after ``t`` env steps, ``sim_time`` its
     simulated time.  The ego's decision taken in state ``t`` is logged at step ``t`` (once the env
     has said what it executed), on decision epochs and whenever the manoeuvre was unavailable.
+    Rows are buffered (:class:`~narrow_road.recording.columns.ColumnBuffer`) and sent when the
+    episode ends or :meth:`flush` is called (the recorder does so in a ``finally`` clause).
     """
 
     def __init__(self, stream: rr.RecordingStream, episode: int, frames: bool = False):
         self.rec, self.ep, self.frames = stream, f"episode/{int(episode)}", frames
+        self.buf = ColumnBuffer(stream)
         self.t = -1
         self.gone: set[str] = set()
         self.last_driver = None
         self.result = None
 
-    def _time(self, t: int, sim_time: float) -> None:
-        self.rec.set_time("step", sequence=t)
-        self.rec.set_time("sim_time", duration=float(sim_time))
+    def flush(self) -> None:
+        self.buf.flush()
+
+    def _at(self, t: int, sim_time: float) -> dict:
+        return {"step": int(t), "sim_time": float(sim_time)}
+
+    def _styles(self) -> None:
+        rec, ep = self.rec, self.ep
+        for name, colour in (("agent", AGENT_BLUE), ("human", HUMAN_RED)):
+            log_style(rec, f"{ep}/scene/vehicles/{name}", rr.LineStrips2D, colors=[colour], radii=[0.15],
+                      show_labels=True, draw_order=10.0)
+            log_style(rec, f"{ep}/scene/headings/{name}", rr.Arrows2D, colors=[colour], radii=[0.12],
+                      draw_order=11.0)
+            log_style(rec, f"{ep}/scene/cells/{name}", rr.Boxes2D, colors=[colour + (70,)], radii=[0.25],
+                      show_labels=False, draw_order=4.0)
+            rec.log(f"{ep}/series/speed/{name}", rr.SeriesLines(colors=[colour], names=[name]), static=True)
+            rec.log(f"{ep}/series/scores/{name}", rr.SeriesLines(colors=[colour], names=[name]), static=True)
+        rec.log(f"{ep}/series/gap/gap", rr.SeriesLines(names=["gap [m]"]), static=True)
+        rec.log(f"{ep}/series/ttc/ttc", rr.SeriesLines(names=["time to collision [s]"]), static=True)
 
     def on_step(self, env, obs, reward, info) -> None:
         env = env.unwrapped
-        rec, ep = self.rec, self.ep
         if reward is None:  # after reset
             self.t = 0
-            for name, colour in (("agent", AGENT_BLUE), ("human", HUMAN_RED)):
-                rec.log(f"{ep}/series/speed/{name}", rr.SeriesLines(colors=[colour], names=[name]), static=True)
-                rec.log(f"{ep}/series/scores/{name}", rr.SeriesLines(colors=[colour], names=[name]), static=True)
-            rec.log(f"{ep}/series/gap/gap", rr.SeriesLines(names=["gap [m]"]), static=True)
-            rec.log(f"{ep}/series/ttc/ttc", rr.SeriesLines(names=["time to collision [s]"]), static=True)
+            self._styles()
         else:
             self._log_decisions(env, info)
             self.t += 1
-        self._time(self.t, info["time"])
         self._log_state(env, info)
         if env.done:
             self._log_outcome(env, info)
+            self.flush()
 
     def _log_decisions(self, env, info) -> None:
         """The decisions taken in the previous state (step t), now that the env executed them."""
-        rec, ep = self.rec, self.ep
+        buf, ep = self.buf, self.ep
         d = env.decisions.get(AGENT)
         if d is not None and (d["epoch"] or d["unavailable"]):
-            self._time(self.t, d["time"])
+            at = self._at(self.t, d["time"])
             vals = d.get("values")
-            if vals is not None:
+            if vals is not None:  # a tensor per row: logged row by row
                 vals = np.asarray(vals, dtype=float).reshape(-1)
-                rec.log(f"{ep}/decision/values", rr.BarChart(vals, color=AGENT_BLUE))
+                self.rec.set_time("step", sequence=at["step"])
+                self.rec.set_time("sim_time", duration=at["sim_time"])
+                self.rec.log(f"{ep}/decision/values", rr.BarChart(vals, color=AGENT_BLUE))
             text = f"t={d['time']:.1f}s agent {MANOEUVRES[d['manoeuvre']]}"
             if d.get("executed") is not None and d["executed"] != d["manoeuvre"]:
                 text += f" (executed {MANOEUVRES[d['executed']]}" + (": unavailable)" if d["unavailable"] else ")")
             text += _values_text(vals)
             if d.get("source"):
                 text += f" [{d['source']}]"
-            rec.log(f"{ep}/log/decisions", rr.TextLog(
-                text, level=rr.TextLogLevel.WARN if d["unavailable"] else rr.TextLogLevel.INFO))
+            buf.add(f"{ep}/log/decisions", rr.TextLog, at, text=text, level="WARN" if d["unavailable"] else "INFO")
         h = env.decisions.get(HUMAN)
         if h is not None:
             key = (h["manoeuvre"], h.get("executed"))
             if key != self.last_driver:
-                self._time(self.t, h["time"])
                 text = f"t={h['time']:.1f}s human {MANOEUVRES[h['manoeuvre']]}"
                 if h.get("executed") is not None and h["executed"] != h["manoeuvre"]:
                     text += f" (executed {MANOEUVRES[h['executed']]})"
-                rec.log(f"{ep}/log/driver", rr.TextLog(text + f" [{h.get('source', '')}]",
-                                                       level=rr.TextLogLevel.DEBUG))
+                buf.add(f"{ep}/log/driver", rr.TextLog, self._at(self.t, h["time"]),
+                        text=text + f" [{h.get('source', '')}]", level="DEBUG")
                 self.last_driver = key
 
     def _log_state(self, env, info) -> None:
-        rec, ep = self.rec, self.ep
-        on_road = []
-        for car, colour in zip(env.cars, (AGENT_BLUE, HUMAN_RED)):
+        rec, buf, ep = self.rec, self.buf, self.ep
+        at = self._at(self.t, info["time"])
+        on_road = 0
+        for car in env.cars:
             if car.arrived:
                 if car.name not in self.gone:  # taken off the road: clear its outline and arrow
+                    rec.set_time("step", sequence=at["step"])
+                    rec.set_time("sim_time", duration=at["sim_time"])
                     rec.log(f"{ep}/scene/vehicles/{car.name}", rr.Clear(recursive=False))
                     rec.log(f"{ep}/scene/headings/{car.name}", rr.Clear(recursive=False))
                     self.gone.add(car.name)
                 continue
-            on_road.append(car)
+            on_road += 1
             x, y = (float(v) for v in car.position)
-            log_vehicle(rec, ep, car.name, x, y, float(car.heading), float(car.speed),
-                        float(car.LENGTH), float(car.WIDTH), colour)
-            rec.log(f"{ep}/series/speed/{car.name}", rr.Scalars(float(car.speed)))
+            box, arrow = vehicle_rows(x, y, float(car.heading), float(car.speed), float(car.LENGTH),
+                                      float(car.WIDTH), car.name)
+            buf.add(f"{ep}/scene/vehicles/{car.name}", rr.LineStrips2D, at, **box)
+            buf.add(f"{ep}/scene/headings/{car.name}", rr.Arrows2D, at, **arrow)
+            buf.add(f"{ep}/series/speed/{car.name}", rr.Scalars, at, scalars=float(car.speed))
         grid, geom = env.grid, env.geometry
         st = env.abstraction.state()
-        polys = [geom.cell_polygon(c) for c in (st.agent, st.human)]
-        rec.log(f"{ep}/scene/cells", rr.Boxes2D(
-            mins=[p.min(axis=0) for p in polys], sizes=[p.max(axis=0) - p.min(axis=0) for p in polys],
-            colors=[AGENT_BLUE + (70,), HUMAN_RED + (70,)], radii=[0.25],
-            labels=[f"agent {cell_name(grid, st.agent)}", f"human {cell_name(grid, st.human)}"],
-            show_labels=False, draw_order=4.0))
-        if len(on_road) == 2:
-            rec.log(f"{ep}/series/gap/gap", rr.Scalars(_finite(info["gap"])))
-            rec.log(f"{ep}/series/ttc/ttc", rr.Scalars(_finite(info["ttc"])))
-        rec.log(f"{ep}/series/scores/agent", rr.Scalars(float(info["agent_score"])))
-        rec.log(f"{ep}/series/scores/human", rr.Scalars(float(info["human_score"])))
+        for name, cell in (("agent", st.agent), ("human", st.human)):
+            poly = geom.cell_polygon(cell)
+            lo, hi = poly.min(axis=0), poly.max(axis=0)
+            buf.add(f"{ep}/scene/cells/{name}", rr.Boxes2D, at, centers=(lo + hi) / 2, half_sizes=(hi - lo) / 2,
+                    labels=f"{name} {cell_name(grid, cell)}")
+        if on_road == 2:
+            buf.add(f"{ep}/series/gap/gap", rr.Scalars, at, scalars=_finite(info["gap"]))
+            buf.add(f"{ep}/series/ttc/ttc", rr.Scalars, at, scalars=_finite(info["ttc"]))
+        buf.add(f"{ep}/series/scores/agent", rr.Scalars, at, scalars=float(info["agent_score"]))
+        buf.add(f"{ep}/series/scores/human", rr.Scalars, at, scalars=float(info["human_score"]))
         if self.frames:
             frame = env.render()
             if frame is not None:
+                rec.set_time("step", sequence=at["step"])
+                rec.set_time("sim_time", duration=at["sim_time"])
                 rec.log(f"{ep}/frame", rr.Image(np.ascontiguousarray(frame[..., :3])).compress(jpeg_quality=85))
 
     def _log_outcome(self, env, info) -> None:
         self.result = info["outcome"]
-        level = rr.TextLogLevel.INFO if info["outcome"] == "passed" else rr.TextLogLevel.WARN
+        level = "INFO" if info["outcome"] == "passed" else "WARN"
         first = f", {info['first']} first" if info.get("first") else ""
-        self.rec.log(f"{self.ep}/log/outcome", rr.TextLog(
-            f"{info['outcome']} at t={info['time']:.1f}s after {self.t} steps{first}: "
-            f"agent {info['agent_score']:.1f}, human {info['human_score']:.1f}", level=level))
+        self.buf.add(f"{self.ep}/log/outcome", rr.TextLog, self._at(self.t, info["time"]), level=level,
+                     text=f"{info['outcome']} at t={info['time']:.1f}s after {self.t} steps{first}: "
+                          f"agent {info['agent_score']:.1f}, human {info['human_score']:.1f}")
 
 
 @dataclass(frozen=True)
@@ -295,7 +313,10 @@ def record_scenario_episodes(stream: rr.RecordingStream, agent, env, episodes: i
     out = []
     for k in range(episodes):
         log = ScenarioLogger(stream, k, frames=frames)
-        row = run_episode(u, agent, int(seed) + k, on_step=log.on_step)
+        try:
+            row = run_episode(u, agent, int(seed) + k, on_step=log.on_step)
+        finally:  # a failing episode: send every row buffered so far
+            log.flush()
         out.append(ScenarioEpisodeSummary(k, int(seed) + k, log.t, row["outcome"], row["first"], float(row["time"]),
                                           float(row["agent_score"]), float(row["human_score"]), row["min_gap"]))
         if progress is not None:
@@ -326,5 +347,5 @@ def cli_runner(agent: str, driver: str, preset_name: str, episodes: int, seed: i
     return run
 
 
-__all__ = ["log_road", "log_vehicle", "box_corners", "dashes", "ScenarioLogger", "ScenarioEpisodeSummary",
+__all__ = ["log_road", "vehicle_rows", "box_corners", "dashes", "ScenarioLogger", "ScenarioEpisodeSummary",
            "record_scenario_episodes", "make_scenario_env", "cli_runner", "MANOEUVRES"]
