@@ -1,2 +1,136 @@
-"""CLI commands: scenario."""
-from narrow_road.cli import app  # noqa: F401
+"""CLI commands of the continuous scenario: ``drive`` (headless evaluation of a grid agent at the ego's
+wheel against an oncoming driver) and ``fidelity`` (grid-predicted vs continuous outcomes)."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from narrow_road.cli import app
+from narrow_road.cli.common import console, fail, print_json, table
+
+
+def _progress():
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                    console=console, transient=True)
+
+
+def _params(items: list[str] | None) -> dict:
+    out = {}
+    for it in items or []:
+        if "=" not in it:
+            fail(f"--driver-param must be NAME=VALUE or NAME=LO,HI, got {it!r}")
+        k, v = it.split("=", 1)
+        try:
+            vals = [float(x) for x in v.split(",")]
+        except ValueError:
+            fail(f"--driver-param {k}: {v!r} is not a number (or LO,HI)")
+        out[k.strip()] = vals[0] if len(vals) == 1 else vals
+    return out
+
+
+def _check(agent: str, driver: str, preset_name: str, params: dict):
+    from narrow_road.registry import SpecError
+    from narrow_road.scenario.drivers import DriverError, make_driver
+    from narrow_road.scenario.evaluate import resolve_agent
+    from narrow_road.scenario.road import ScenarioConfigError, preset
+    try:
+        cfg = preset(preset_name)
+    except ScenarioConfigError as e:
+        fail(str(e))
+    try:
+        resolve_agent(agent, cfg.grid_config())
+    except SpecError as e:
+        fail(str(e) + ", or a scenario policy: bay-careful, push, push-wait, read-motion")
+    except (OSError, ValueError) as e:
+        fail(f"agent {agent!r}: {e}")
+    try:
+        make_driver(driver, params, cfg.grid_config())
+    except DriverError as e:
+        fail(str(e))
+    return cfg
+
+
+def _fmt_rate(d):
+    return f"{d['rate']:.3f} [{d['lo']:.3f}, {d['hi']:.3f}]"
+
+
+def _fmt_mean(d):
+    if d["mean"] is None:
+        return "-"
+    return f"{d['mean']:.2f} [{d['lo']:.2f}, {d['hi']:.2f}]"
+
+
+@app.command()
+def drive(agent: str = typer.Option("careful", help="agent SPEC driving the ego (grid policy)"),
+          driver: str = typer.Option("pusher", help="oncoming driver: yielder, pusher, tom, mixed, grid:SPEC"),
+          preset: str = typer.Option("passing-place", help="road preset: passing-place, shoulder, passing-places"),
+          episodes: int = typer.Option(100, min=1), seed: int = typer.Option(0),
+          workers: int = typer.Option(1, min=1, help="worker processes"),
+          driver_param: Optional[List[str]] = typer.Option(None, "--driver-param",
+                                                           help="NAME=VALUE (fixed) or NAME=LO,HI (population range)"),
+          json: bool = typer.Option(False, "--json", help="machine-readable output"),
+          out: Optional[Path] = typer.Option(None, help="write per-episode records (.jsonl / .parquet)")):
+    """Drive the continuous scenario headless: success, collision and deadlock rates, time to pass,
+    minimum gap and both cars' scores, with 95% CIs."""
+    from narrow_road.scenario.evaluate import drive as run_drive, episode_record, summarise
+    params = _params(driver_param)
+    _check(agent, driver, preset, params)
+    if json:
+        rows = run_drive(agent, driver, preset, episodes, seed, workers, params)
+    else:
+        with _progress() as prog:
+            task = prog.add_task(f"drive {agent} vs {driver} ({preset})", total=episodes)
+            rows = run_drive(agent, driver, preset, episodes, seed, workers, params,
+                             progress=lambda k: prog.advance(task, k))
+    summary = summarise(rows)
+    summary.update({"agent": agent, "driver": driver, "preset": preset, "seed": seed})
+    if out is not None:
+        from narrow_road.data.records import Dataset
+        ds = Dataset([episode_record(r, agent, driver) for r in rows], source=f"drive:{agent}:{driver}:{preset}")
+        try:
+            from narrow_road.data.io import write_dataset
+        except ImportError:  # pragma: no cover - the DATA team's writer is part of the toolkit
+            fail("narrow_road.data.io is not available to write records")
+        try:
+            write_dataset(ds, out)
+        except (OSError, ValueError) as e:
+            fail(f"cannot write {out}: {e}")
+        summary["out"] = str(out)
+    if json:
+        print_json(summary)
+        return
+    rows_t = [[name, _fmt_rate(summary[name])] for name in ("success", "collision", "deadlock", "timeout", "agent_first")]
+    rows_t += [[name, _fmt_mean(summary[name])] for name in ("time_to_pass", "min_gap", "agent_score", "human_score")]
+    console.print(table(f"drive: {agent} vs {driver} on {preset}, {episodes} episodes from seed {seed}",
+                        ["measure", "value [95% CI]"], rows_t))
+    if out is not None:
+        console.print(f"records: {out}")
+
+
+@app.command()
+def fidelity(agent: List[str] = typer.Option(["careful"], help="agent SPEC (repeat for several)"),
+             driver: List[str] = typer.Option(["pusher", "yielder"], help="driver (repeat for several)"),
+             preset: str = typer.Option("passing-place"), episodes: int = typer.Option(30, min=1),
+             seed: int = typer.Option(0), grid_episodes: int = typer.Option(2000, min=1),
+             json: bool = typer.Option(False, "--json")):
+    """The abstraction's fidelity: for each agent x driver, the grid game's predicted outcome
+    distribution beside the continuous one."""
+    from narrow_road.scenario.abstraction import FIDELITY_COLUMNS, fidelity as run_fidelity
+    for a in agent:
+        for d in driver:
+            _check(a, d, preset, {})
+    with _progress() as prog:
+        task = prog.add_task("fidelity", total=len(agent) * len(driver))
+        rows = []
+        for a in agent:
+            for d in driver:
+                rows += run_fidelity([a], [d], preset, episodes, seed, grid_episodes)
+                prog.advance(task)
+    if json:
+        print_json(rows)
+        return
+    console.print(table(f"abstraction fidelity on {preset} ({episodes} continuous episodes per pair)",
+                        list(FIDELITY_COLUMNS), [[r[c] for c in FIDELITY_COLUMNS] for r in rows]))

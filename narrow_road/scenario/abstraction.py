@@ -14,6 +14,7 @@
   policy for a manoeuvre at each *decision epoch* - when the grid state changes (a car can now change
   cell), when its own manoeuvre completes (controller mode change), when the held manoeuvre becomes
   unavailable, and at least once per grid step - and holds it in between.
+* :func:`grid_log` turns an episode's cell sequence into a grid-game log (for dataset records).
 * :func:`fidelity` compares, per agent x driver pair, the grid's predicted outcome distribution (the
   grid game simulated with :func:`narrow_road.grid.rules.advance`, vectorised over episodes, against the
   driver's grid counterpart) with the continuous one over many seeds.
@@ -62,7 +63,7 @@ def _nearest_bay(cfg: ScenarioConfig, x: float) -> int:
         d = max(s - x, 0.0, x - s - ln)
         if d < dist:
             best, dist = k, d
-    return best if dist <= cfg.segment else -1
+    return best if dist <= 5.0 else -1      # a car length past a bay end still counts as in it
 
 
 @dataclass
@@ -154,6 +155,62 @@ class GridPilot:
         return self.action, epoch
 
 
+# ---- grid log of a continuous episode ------------------------------------------------------------
+
+def _path(grid: GridConfig, side: int, c0: int, c1: int) -> list[int]:
+    """Shortest action sequence moving ``side`` from cell c0 to c1 (BFS over the move table)."""
+    if c0 == c1:
+        return []
+    frontier, seen = [(c0, [])], {c0}
+    while frontier:
+        nxt = []
+        for c, acts in frontier:
+            for a in range(4):
+                d = int(grid.move[side, c, a])
+                if d < 0 or d in seen:
+                    continue
+                if d == c1:
+                    return acts + [a]
+                seen.add(d)
+                nxt.append((d, acts + [a]))
+        frontier = nxt
+    raise ValueError(f"no grid path for side {side} from {c0} to {c1}")
+
+
+def grid_log(grid: GridConfig, states: list[tuple[int, int]]):
+    """The grid game's log of a sequence of (agent cell, human cell) states of a continuous episode.
+
+    Every change of state becomes one move (a car whose cell did not change stays; a change that
+    needs several grid moves, e.g. ``b4 -> a3``, is split, the other car staying).  The log ends where
+    the grid game would end (a collision by the grid's rules, the human's arrival).  Returns
+    ``(agent_cells, human_cells, agent_actions, human_actions, grid_outcome)`` with the cells *before*
+    each move, as :class:`~narrow_road.data.records.GameRecord` wants them."""
+    from narrow_road.grid.rules import OUTCOME_NAMES, RUNNING, STAY
+    big = grid.with_(max_steps=10 ** 6)
+    s = initial_state(big, 1)
+    s.agent[:], s.human[:] = states[0]
+    ac, hc, aa, ha = [], [], [], []
+    prev = states[0]
+    for st in states[1:]:
+        if st == prev:
+            continue
+        pa, ph = _path(grid, AGENT, int(prev[0]), int(st[0])), _path(grid, HUMAN, int(prev[1]), int(st[1]))
+        for k in range(max(len(pa), len(ph))):
+            a = pa[k] if k < len(pa) else STAY
+            h = ph[k] if k < len(ph) else STAY
+            if s.agent_home[0]:
+                a = STAY
+            ac.append(int(s.agent[0]))
+            hc.append(int(s.human[0]))
+            aa.append(a)
+            ha.append(h)
+            s = advance(big, s, a, h)
+            if s.outcome[0] != RUNNING:
+                return (np.array(ac), np.array(hc), np.array(aa), np.array(ha), OUTCOME_NAMES[int(s.outcome[0])])
+        prev = st
+    return np.array(ac), np.array(hc), np.array(aa), np.array(ha), "running"
+
+
 # ---- abstraction fidelity ----------------------------------------------------------------------
 
 def grid_outcomes(grid: GridConfig, agent: Policy, human: Policy, episodes: int,
@@ -235,5 +292,5 @@ def fidelity(agents: list[str], drivers: list[str], preset_name: str = "passing-
     return rows
 
 
-__all__ = ["cells", "CellState", "Abstraction", "GridPilot", "grid_outcomes", "continuous_outcomes",
+__all__ = ["cells", "CellState", "Abstraction", "GridPilot", "grid_log", "grid_outcomes", "continuous_outcomes",
            "fidelity", "FIDELITY_COLUMNS"]

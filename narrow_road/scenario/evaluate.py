@@ -47,6 +47,8 @@ def run_episode(env: NarrowRoadEnv, agent: str | Policy, seed: int, on_step=None
     trace = []                      # (time, agent cell, human cell, agent manoeuvre, human manoeuvre)
     next_tick = 0.0
     done = False
+    s0 = env.abstraction.state()
+    states = [(s0.agent, s0.human)]      # the abstraction's cells after reset and after every step
     while not done:
         a, epoch = pilot.decide(env, rng)
         env.note_decision(AGENT, a, epoch, pilot.values, source=pilot.name)
@@ -55,6 +57,8 @@ def run_episode(env: NarrowRoadEnv, agent: str | Policy, seed: int, on_step=None
             trace.append((env.time, s.agent, s.human, a))
             next_tick += env.scenario.grid_step
         obs, reward, term, trunc, info = env.step(a)
+        st = env.abstraction.state()
+        states.append((st.agent, st.human))
         if trace and len(trace[-1]) == 4:
             h = env.decisions[HUMAN]
             trace[-1] = trace[-1] + (h["executed"] if h else 1,)
@@ -69,25 +73,31 @@ def run_episode(env: NarrowRoadEnv, agent: str | Policy, seed: int, on_step=None
         "time": info["time"], "time_to_pass": t_pass,
         "agent_time": cars[AGENT].arrival_time, "human_time": cars[HUMAN].arrival_time,
         "min_gap": None if not np.isfinite(env.min_gap) else float(env.min_gap),
-        "driver": info["driver"], "epochs": pilot.epochs, "trace": trace,
+        "driver": info["driver"], "epochs": pilot.epochs, "trace": trace, "states": states,
         "n": env.grid.n, "bays": env.grid.bays, "preset": env.scenario.preset,
     }
 
 
 def episode_record(row: dict, agent_spec: str, driver_spec: str):
-    """A GameRecord of an episode row (cells before each grid step, the manoeuvres in effect)."""
+    """A GameRecord of an episode row: the grid-game log of the abstraction's cell sequence
+    (:func:`~narrow_road.scenario.abstraction.grid_log`, valid under the grid rules, so the toolkit's
+    readers accept it), the continuous scores and outcome, and the continuous details in ``extra``
+    (``grid_outcome`` says how the grid log ends; ``trace`` the cells and manoeuvres at each grid step)."""
     from narrow_road.data.records import GameRecord
-    tr = [t for t in row["trace"] if len(t) == 5]
+    from narrow_road.grid.rules import GridConfig
+    from narrow_road.scenario.abstraction import grid_log
+    grid = GridConfig(n=int(row["n"]), bays=row["bays"])
+    ac, hc, aa, ha, grid_outcome = grid_log(grid, row["states"])
     outcome = {"passed": "arrived", "collision": "collision"}.get(row["outcome"], "timeout")
     extra = {k: row[k] for k in ("seed", "outcome", "first", "time", "time_to_pass", "agent_time",
                                  "human_time", "min_gap", "driver", "epochs", "preset")}
-    extra.update({"continuous": True, "driver_spec": driver_spec, "times": [float(t[0]) for t in tr]})
+    extra.update({"continuous": True, "driver_spec": driver_spec, "grid_outcome": grid_outcome,
+                  "trace": [[round(float(t[0]), 3), *map(int, t[1:])] for t in row["trace"]]})
     return GameRecord(
         game_id=f"drive-{row['preset']}-{row['seed']}", behavior=agent_spec,
-        agent_cells=np.array([t[1] for t in tr], np.int64), human_cells=np.array([t[2] for t in tr], np.int64),
-        agent_actions=np.array([t[3] for t in tr], np.int64), human_actions=np.array([t[4] for t in tr], np.int64),
+        agent_cells=ac, human_cells=hc, agent_actions=aa, human_actions=ha,
         agent_score=float(row["agent_score"]), human_score=float(row["human_score"]), outcome=outcome,
-        n=int(row["n"]), bays=row["bays"], extra=extra)
+        n=grid.n, bays=grid.bays, extra=extra)
 
 
 def _worker(args):
