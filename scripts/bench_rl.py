@@ -1,0 +1,139 @@
+"""Speed of the RL environments: ``narrow_road/GridRoad-v0`` beside gymnasium's ``FrozenLake-v1``.
+
+Run: ``.venv/bin/python scripts/bench_rl.py [--steps 100000] [--ppo-steps 50000] [--no-ppo]``
+
+(a) environment steps per second, one run, same harness for both envs: random actions from a seeded
+    numpy Generator (for GridRoad-v0 a uniformly random *legal* action from ``info["action_mask"]``,
+    for FrozenLake-v1 a uniform action of its Discrete(4)), ``reset`` whenever an episode ends, both
+    built with ``gymnasium.make`` (so both carry gymnasium's default wrappers).  Rows: the single env
+    and ``gymnasium.make_vec(..., vectorization_mode="sync")`` with 8 copies (GridRoad-v0 has no
+    vector entry point of its own, so ``make_vec`` gives a ``SyncVectorEnv`` for both).  GridRoad-v0 is
+    measured against its default population (``mixed``: a participant drawn per episode, one batched
+    policy call per step) and against a uniform random human (the cheapest human).
+(b) wall time of a PPO run of ``--ppo-steps`` steps (SB3, the hyperparameters of
+    :data:`narrow_road.rl.train.HYPERPARAMS`, 4 DummyVecEnv copies, ``torch.set_num_threads(1)``) on
+    GridRoad-v0 and, with the same settings, on FrozenLake-v1.
+
+Each env-steps rate is the best of ``--repeat`` timed runs (the machine is shared).
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import narrow_road  # noqa: F401  (registers the ids)
+
+GRID = "narrow_road/GridRoad-v0"
+LAKE = "FrozenLake-v1"
+
+
+def _legal_choice(mask: np.ndarray, u: float) -> int:
+    legal = np.flatnonzero(mask)
+    return int(legal[int(u * len(legal))])
+
+
+def single_rate(env_id: str, steps: int, seed: int = 0, **kw) -> float:
+    env = gym.make(env_id, **kw)
+    rng = np.random.default_rng(seed)
+    masked = env_id == GRID
+    u = rng.random(steps)
+    _, info = env.reset(seed=seed)
+    t0 = time.perf_counter()
+    for i in range(steps):
+        a = _legal_choice(info["action_mask"], u[i]) if masked else int(u[i] * 4)
+        _, _, term, trunc, info = env.step(a)
+        if term or trunc:
+            _, info = env.reset()
+    dt = time.perf_counter() - t0
+    env.close()
+    return steps / dt
+
+
+def vector_rate(env_id: str, steps: int, num_envs: int = 8, seed: int = 0, **kw) -> float:
+    """Env steps (num_envs per call) per second of make_vec(sync); autoreset is the vector env's."""
+    venv = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="sync", **kw)
+    rng = np.random.default_rng(seed)
+    masked = env_id == GRID
+    calls = max(steps // num_envs, 1)
+    u = rng.random((calls, num_envs))
+    _, info = venv.reset(seed=seed)
+    t0 = time.perf_counter()
+    for i in range(calls):
+        if masked:
+            m = info["action_mask"]                       # (num_envs, 4)
+            cnt = m.sum(axis=1)
+            k = (u[i] * cnt).astype(np.int64)             # k-th legal action of each row
+            a = (np.cumsum(m, axis=1) <= k[:, None]).sum(axis=1)
+        else:
+            a = (u[i] * 4).astype(np.int64)
+        _, _, _, _, info = venv.step(a)
+    dt = time.perf_counter() - t0
+    venv.close()
+    return calls * num_envs / dt
+
+
+def ppo_wall(env_id: str, steps: int, seed: int = 0) -> float:
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from narrow_road.rl.train import HYPERPARAMS
+    torch.set_num_threads(1)
+    venv = make_vec_env(env_id, n_envs=4, seed=seed)
+    model = PPO("MlpPolicy", venv, seed=seed, device="cpu", verbose=0, **HYPERPARAMS["ppo"])
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=steps)
+    dt = time.perf_counter() - t0
+    venv.close()
+    return dt
+
+
+def best(fn, repeat: int, *a, **kw) -> float:
+    return max(fn(*a, **kw) for _ in range(repeat))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=100_000, help="env steps per timed run")
+    ap.add_argument("--repeat", type=int, default=3, help="timed runs per row (best is kept)")
+    ap.add_argument("--num-envs", type=int, default=8)
+    ap.add_argument("--ppo-steps", type=int, default=50_000)
+    ap.add_argument("--no-ppo", action="store_true", help="skip the PPO wall-time part")
+    ap.add_argument("--no-ppo-peer", action="store_true", help="skip the FrozenLake PPO run")
+    args = ap.parse_args(argv)
+
+    # warm up: step tables, population tables, imports
+    single_rate(GRID, 2000)
+    single_rate(GRID, 2000, humans="uniform-random")
+    single_rate(LAKE, 2000)
+
+    print(f"(a) env steps per second, random actions (legal-masked for GridRoad-v0), "
+          f"{args.steps} steps, best of {args.repeat}")
+    lake1 = best(single_rate, args.repeat, LAKE, args.steps)
+    lakev = best(vector_rate, args.repeat, LAKE, args.steps, args.num_envs)
+    rows = [("single", lake1, {}), (f"make_vec sync x{args.num_envs}", lakev, {})]
+    print(f"{'env':<16}{'humans':<16}{'mode':<20}{'steps/s':>12}{'vs FrozenLake':>15}")
+    print(f"{LAKE:<16}{'-':<16}{'single':<20}{lake1:>12,.0f}{1.0:>14.2f}x")
+    print(f"{LAKE:<16}{'-':<16}{rows[1][0]:<20}{lakev:>12,.0f}{1.0:>14.2f}x")
+    for humans in ("mixed", "uniform-random"):
+        g1 = best(single_rate, args.repeat, GRID, args.steps, humans=humans)
+        gv = best(vector_rate, args.repeat, GRID, args.steps, args.num_envs, humans=humans)
+        print(f"{'GridRoad-v0':<16}{humans:<16}{'single':<20}{g1:>12,.0f}{g1 / lake1:>14.2f}x")
+        print(f"{'GridRoad-v0':<16}{humans:<16}{rows[1][0]:<20}{gv:>12,.0f}{gv / lakev:>14.2f}x")
+
+    if args.no_ppo:
+        return
+    print(f"\n(b) PPO wall time, {args.ppo_steps} steps, 4 envs, torch 1 thread")
+    g = ppo_wall(GRID, args.ppo_steps)
+    print(f"GridRoad-v0   {g:8.1f} s  ({args.ppo_steps / g:,.0f} steps/s)")
+    if not args.no_ppo_peer:
+        f = ppo_wall(LAKE, args.ppo_steps)
+        print(f"FrozenLake-v1 {f:8.1f} s  ({args.ppo_steps / f:,.0f} steps/s)   GridRoad/FrozenLake time ratio "
+              f"{g / f:.2f}")
+
+
+if __name__ == "__main__":
+    main()
