@@ -123,3 +123,15 @@ def test_paper_reference_table_is_the_papers():
     # the paper's welfare column is agent + human to rounding
     for k, (a, h, w) in PAPER_SCORES.items():
         assert abs(a + h - w) <= 0.011, k
+
+
+def test_rank_shares_ties_and_names_the_tied_agents():
+    from types import SimpleNamespace as NS
+    from narrow_road.experiments.report import _rank
+
+    def row(a):
+        return NS(summary=NS(agent_score=NS(mean=a)))
+    ev = {"vi": row(13.7), "vel-vi": row(15.08), "sarl": row(15.08), "careful": row(7.5), "x": row(16.0)}
+    assert _rank(ev, "sarl", "agent_score") == (2, ["vel-vi"])
+    assert _rank(ev, "x", "agent_score") == (1, [])
+    assert _rank(ev, "careful", "agent_score") == (5, [])

@@ -771,16 +771,20 @@ def _verdict(b, o, st):
         comps = [c for c in st.get("comparisons", []) if c.measure in ("agent", "human")]
         worse = [c for c in comps if c.diff > 0 and c.p_holm < 0.01]        # other agent better than sarl
         beaten = [c for c in comps if c.diff < 0 and c.p_holm < 0.01]
-        ranks_a = sorted(ev, key=lambda k: -ev[k].summary.agent_score.mean)
-        ranks_h = sorted(ev, key=lambda k: -ev[k].summary.human_score.mean)
+        rank_a, tied_a = _rank(ev, "sarl", "agent_score")
+        rank_h, tied_h = _rank(ev, "sarl", "human_score")
+        tied = sorted(set(tied_a) & set(tied_h))
+        strict = rank_a == 1 and rank_h == 1 and not worse
         lines.append(f"**SARL best?** The paper: SARL has the best agent and human scores (p < 0.01). Here on "
-                     f"{st['population']}: SARL ranks {ranks_a.index('sarl') + 1}/{len(ranks_a)} by agent score "
-                     f"({s.agent_score.mean:.2f}) and {ranks_h.index('sarl') + 1}/{len(ranks_h)} by human score "
-                     f"({s.human_score.mean:.2f}); significantly better than SARL (Holm p < 0.01): "
+                     f"{st['population']}: SARL ranks {rank_a}/{len(ev)} by agent score "
+                     f"({s.agent_score.mean:.2f}) and {rank_h}/{len(ev)} by human score ({s.human_score.mean:.2f})"
+                     + (f", tied with {', '.join(tied)} (identical games on these participants)" if tied else "")
+                     + "; significantly better than SARL (Holm p < 0.01): "
                      + (", ".join(sorted({f'{c.x} ({c.measure})' for c in worse})) or "none")
                      + "; significantly worse: " + (", ".join(sorted({f'{c.x} ({c.measure})' for c in beaten})) or "none")
-                     + ". " + ("Reproduces." if ranks_a[0] == "sarl" and ranks_h[0] == "sarl" and not worse
-                               else "Does not reproduce as stated."))
+                     + ". " + ("Does not reproduce as stated." if not strict else
+                               "Best, but not better than " + ", ".join(tied) + ": SARL's advantage is not reproduced."
+                               if tied else "Reproduces."))
         if "vel-vi" in ev:
             d = s.agent_score.mean - ev["vel-vi"].summary.agent_score.mean
             diff = _policy_difference(o.cfg, st["agents"].get("sarl"), st["agents"].get("vel-vi"))
@@ -850,6 +854,14 @@ def _verdict(b, o, st):
         raise _Unavailable("no numbers to compare (earlier sections failed)")
     b.text("\n".join(f"- {x}" for x in lines))
     b.numbers["verdict"] = lines
+
+
+def _rank(ev: dict, name: str, measure: str) -> tuple[int, list[str]]:
+    """Competition rank of ``name`` by mean ``measure`` (1 = best; ties share a rank) and the agents whose
+    mean equals its own (to 1e-9)."""
+    m = {k: getattr(r.summary, measure).mean for k, r in ev.items()}
+    rank = 1 + sum(v > m[name] + 1e-9 for v in m.values())
+    return rank, [k for k, v in m.items() if k != name and abs(v - m[name]) <= 1e-9]
 
 
 def _matching_rows(data_rows: dict) -> list[tuple[str, str]]:
