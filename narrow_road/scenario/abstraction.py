@@ -13,7 +13,13 @@
 * :class:`GridPilot` lets any grid :class:`~narrow_road.policy.Policy` drive a car unchanged: it asks the
   policy for a manoeuvre at each *decision epoch* - when the grid state changes (a car can now change
   cell), when its own manoeuvre completes (controller mode change), when the held manoeuvre becomes
-  unavailable, and at least once per grid step - and holds it in between.
+  unavailable, and at least once per grid step - and holds it in between.  A lateral move under way
+  (pulling in or out) is one grid move, ``down`` or ``up``: the pilot asks again only once it is done
+  (asking at the cell boundary made tables like ``careful``, which go up at d = 2 and down again,
+  swerve in and out of the bay every half second until the bay ran out).  Where the grid game is
+  over for the car (its goal column; for the agent, also once the human has arrived - the grid ends
+  the game there and credits the agent its remaining path) the pilot drives it out without asking
+  the policy, which has never seen such states (SARL, for one, would stay put until the time limit).
 * :func:`grid_log` turns an episode's cell sequence into a grid-game log (for dataset records).
 * :func:`fidelity` compares, per agent x driver pair, the grid's predicted outcome distribution (the
   grid game simulated with :func:`narrow_road.grid.rules.advance`, vectorised over episodes, against the
@@ -29,6 +35,7 @@ import numpy as np
 from narrow_road.grid.rules import (ADVANCE, AGENT, ARRIVED, COLLISION, HUMAN, NONE, UP, GridConfig,
                                     advance, initial_state)
 from narrow_road.policy import Observation, Policy, observe
+from narrow_road.scenario.controller import TO_BAY, TO_ROAD
 from narrow_road.scenario.road import ScenarioConfig
 
 
@@ -137,12 +144,17 @@ class GridPilot:
         ab = env.abstraction
         ctrl = env.controllers[self.side]
         me = ab.state().agent if self.side == AGENT else ab.state().human
-        if ab.grid.col[me] == ab.grid.col[ab.grid.goal[self.side]]:
-            # in the goal column the grid game is over for this car: drive out to the road's end
+        other_gone = self.side == AGENT and env.cars[HUMAN].arrived
+        if ab.grid.col[me] == ab.grid.col[ab.grid.goal[self.side]] or other_gone:
+            # the grid game is over for this car - it is in its goal column, or it is the agent and
+            # the human has arrived (the grid credits it its remaining path): drive out to the end
             self.action = ADVANCE if ab.grid.row[me] == 0 else UP
             return self.action, False
         key = (ab.state().as_tuple(), ctrl.mode)
         held_ok = self.action is not None and bool(ctrl.available()[self.action])
+        if held_ok and ctrl.mode in (TO_BAY, TO_ROAD):
+            # a lateral move under way is one grid move (down / up): no new decision until it is done
+            return self.action, False
         epoch = (key != self._key or not held_ok
                  or env.time - self._last_time >= env.scenario.grid_step - 1e-9)
         if epoch:

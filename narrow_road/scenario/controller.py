@@ -9,8 +9,16 @@ bay), ``BAY``, ``TO_ROAD`` - and handles the pitfalls of doing this with highway
   and stop before the bay's end at its current speed (:meth:`Controller.down_reachable`);
 * slow down for the lateral move (``v_bay``) and stop once in the bay;
 * never leave the bay on its own: a car in a bay only returns on ``UP`` (the policy's "return");
+  a car still on its way out (``TO_ROAD``) turns back in on ``DOWN`` - a stopped car that has
+  left the bay cannot pull in again at the same spot (too little room before the bay end), so a
+  grid policy's "up, then down again next step" would otherwise leave it standing on the road;
 * stop before the bay end (with room to get back onto the road), so highway-env never merges a car
-  back blindly at the end of a lane (its ``follow_road`` is switched off in :class:`NarrowVehicle`).
+  back blindly at the end of a lane (its ``follow_road`` is switched off in :class:`NarrowVehicle`);
+* never stop half-way through a lateral move (a standing car steers no more, and one left at an
+  angle with its nose in the road is hit by the passing car): a move into the bay that reaches the
+  planned stop point finishes at ``v_creep`` within the exit margin, "stay" while pulling out
+  finishes the move onto the road (or, still in the bay's half, turns back in), and once a car
+  leaving the bay is past the bay's half the bay end no longer limits it.
 
 Each frame :meth:`Controller.command` turns the mode and manoeuvre into steering (highway-env's
 lateral/heading cascade of :class:`ControlledVehicle`) and acceleration (a clipped proportional speed
@@ -41,6 +49,7 @@ class ControlParams:
     v_bay: float = 6.0          # speed of the lateral move into / out of a bay
     lateral_tol: float = 0.35   # |y error| at which a lateral move counts as done
     exit_margin: float = 6.0    # room kept before the bay end to get back onto the road
+    v_creep: float = 1.5        # speed that finishes a lateral move the car must not stop in
     tau_acc: float = 0.6        # speed controller time constant
 
 
@@ -135,8 +144,8 @@ class Controller:
             m[DOWN] = self.down_reachable() >= 0
         if self.mode in (TO_BAY, BAY, TO_ROAD):
             m[UP] = True
-        if self.mode in (TO_BAY, BAY):
-            m[DOWN] = True   # keep pulling in / stay pulled over
+        if self.mode in (TO_BAY, BAY, TO_ROAD):
+            m[DOWN] = True   # keep pulling in / stay pulled over / turn back into the bay
         return m
 
     # --- decisions ----------------------------------------------------------------------------
@@ -151,6 +160,10 @@ class Controller:
             self.mode = TO_BAY
         elif manoeuvre == UP and self.mode in (TO_BAY, BAY):
             self.mode = TO_ROAD
+        elif manoeuvre == DOWN and self.mode == TO_ROAD:
+            self.mode = TO_BAY    # not out of the bay yet: turn back in (the grid's "up, then down again")
+        elif manoeuvre == STAY and self.mode == TO_ROAD and self.v.position[1] > self.cfg.bay_offset / 2:
+            self.mode = TO_BAY    # still in the bay's cell: staying means staying pulled over
         elif manoeuvre == ADVANCE and self.mode == TO_BAY:
             self.mode = TO_ROAD   # abort the pull-over before reaching the bay
         self.manoeuvre = manoeuvre
@@ -177,12 +190,19 @@ class Controller:
             v_t = min(self.cruise, p.v_bay) if man != STAY else min(self.cruise, p.v_bay) * 0.5
         elif mode == BAY:
             v_t = 0.0
-        else:  # TO_ROAD
-            v_t = min(self.cruise, p.v_bay) if man in (UP, ADVANCE) else 0.0
+        else:  # TO_ROAD; "stay" finishes the move onto the road at a creep, then stops there
+            v_t = min(self.cruise, p.v_bay) if man in (UP, ADVANCE) else p.v_creep
         d = np.inf
         if mode != ROAD and self.bay >= 0:
-            # leaving the bay may use the exit margin; otherwise stop before the bay end
-            d = self.stop_p(self.bay) + (p.exit_margin if mode == TO_ROAD else 0.0) - self.progress()
+            # stop before the bay end; leaving the bay may use the exit margin, and so may a lateral
+            # move into the bay that is not done yet (at a creep: never stop half-way, nose in the road)
+            d = self.stop_p(self.bay) - self.progress()
+            if mode == TO_ROAD or (mode == TO_BAY and d < 0):
+                d += p.exit_margin
+                if mode == TO_BAY:
+                    v_t = min(v_t, p.v_creep)
+            if mode == TO_ROAD and vehicle.position[1] < self.cfg.bay_offset / 2:
+                d = np.inf        # out of the bay's half already: the road goes on
             v_t = min(v_t, float(np.sqrt(2 * p.b_comf * max(d, 0.0))))
         speed = vehicle.speed
         if speed < 0:               # never reverse
