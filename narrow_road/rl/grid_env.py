@@ -5,6 +5,13 @@ reset); the rules are :mod:`narrow_road.grid.rules`.  For speed, the env tabulat
 :func:`narrow_road.grid.rules.advance` over every (cell, cell, parked, action, action, last step)
 combination at construction and then steps by table lookup, so a step costs a few list reads plus
 the human's decision; ``tests/test_rl_grid_env.py`` checks the table against ``advance`` itself.
+
+A human declared Markov (tables, Laplace models, position rules, solved policies; see
+:mod:`narrow_road.experiments.tabulate`) is played from the engine's :class:`~narrow_road.experiments.
+tabulate.Tabulated` table as plain Python lists: one index and, when it is stochastic, one uniform
+draw from the env's generator with ``sample_legal``'s cumulative sums - the same actions from the same
+draws as the policy's own ``act`` (``tests/test_rl_grid_speed.py``).  Other humans (populations) are
+asked through their batched ``act`` each step, which is then most of the cost of a step.
 """
 from __future__ import annotations
 
@@ -72,6 +79,39 @@ def resolve_humans(humans, cfg: GridConfig) -> tuple[Policy, str]:
         raise
     except Exception as e:  # a provider failed to build it: say which SPEC
         raise GridEnvConfigError(f"humans SPEC {humans!r} could not be built: {e}") from e
+
+
+@dataclass(frozen=True)
+class HumanTable:
+    """A Markov human's choices as lists over the dense velocity-state index (see module doc).
+
+    ``action[j]`` (deterministic; -1 = not tabulated) or ``c0..c3[j]`` cumulative probabilities
+    (2.0 = not tabulated) and ``last[j]`` the last legal action."""
+
+    deterministic: bool
+    action: list | None
+    c0: list | None
+    c1: list | None
+    c2: list | None
+    c3: list | None
+    last: list | None
+    known: list
+
+
+def human_table(policy: Policy, cfg: GridConfig) -> HumanTable | None:
+    """The :class:`HumanTable` of ``policy`` on the human side if it is declared Markov, else None."""
+    try:
+        from narrow_road.experiments.tabulate import Tabulated, is_markov
+    except ImportError:  # pragma: no cover - the engine package is optional here
+        return None
+    if not is_markov(policy):
+        return None
+    tab = Tabulated(policy, cfg, HUMAN)
+    if tab.deterministic:
+        return HumanTable(True, tab.action.tolist(), None, None, None, None, None, tab.known.tolist())
+    c = tab.cum
+    return HumanTable(False, None, c[0].tolist(), c[1].tolist(), c[2].tolist(), c[3].tolist(),
+                      tab.last_legal.tolist(), tab.known.tolist())
 
 
 @dataclass(frozen=True)
@@ -183,6 +223,8 @@ class GridRoadEnv(gym.Env):
         self._parked_mask = np.array([0, 1, 0, 0], dtype=np.int8)
         self._uniform = isinstance(self.human_policy, UniformRandomHuman)
         self._human_legal = [self.cfg.legal_actions(HUMAN, x) for x in range(c)]
+        self._htab = None if self._uniform else human_table(self.human_policy, self.cfg)
+        self._c1 = c + 1
         self._reset_state()
 
     # --- state ------------------------------------------------------------------------------
@@ -216,6 +258,19 @@ class GridRoadEnv(gym.Env):
         if self._uniform:
             legal = self._human_legal[self.human]
             return legal[int(self.np_random.random() * len(legal))]
+        ht = self._htab
+        if ht is not None:
+            c1 = self._c1
+            j = ((self.agent * (c1 - 1) + self.human) * c1 + self.agent_prev + 1) * c1 + self.human_prev + 1
+            if ht.deterministic:
+                a = ht.action[j]
+                if a >= 0:
+                    return a
+            elif ht.known[j]:
+                u = self.np_random.random()
+                a = (ht.c0[j] < u) + (ht.c1[j] < u) + (ht.c2[j] < u) + (ht.c3[j] < u)
+                last = ht.last[j]
+                return a if a < last else last
         obs = Observation(self.cfg, HUMAN, np.array([self.human]), np.array([self.agent]),
                           np.array([self.human_prev]), np.array([self.agent_prev]),
                           np.array([self.t]), self._ones)
