@@ -5,7 +5,8 @@ one run), and the wall time of a 30-second simulated NarrowRoad episode.
 
 Both envs step with a fixed action (NarrowRoad: advance - the oncoming pusher still runs its driver
 model; two-way-v0: IDLE) and reset on episode end; the ratio is NarrowRoad steps/s over two-way-v0's.
-A profile of NarrowRoad's step says what dominates the remaining cost.
+A cProfile run of NarrowRoad's step prints one line of what dominates the remaining cost (own time
+grouped by component); ``--profile`` adds the top functions.
 """
 from __future__ import annotations
 
@@ -66,14 +67,65 @@ def main():
     print(f"ratio in simulated seconds per wall second: {sim_ratio:.1f}x")
     wall = episode_wall(30.0)
     print(f"30-second NarrowRoad episode: {wall * 1000:.1f} ms wall   (target < 300 ms)")
+    pr = cProfile.Profile()
+    pr.enable()
+    steps_per_second(nr, 0, 1000)
+    pr.disable()
+    stats = pstats.Stats(pr)
+    print(cost_summary(stats))
     if args.profile:
-        pr = cProfile.Profile()
-        pr.enable()
-        steps_per_second(nr, 0, 1000)
-        pr.disable()
         s = io.StringIO()
         pstats.Stats(pr, stream=s).sort_stats("tottime").print_stats(12)
         print(s.getvalue())
+
+
+# where a function's own time goes: (label, path fragment), first match wins
+COST_GROUPS = (
+    ("highway-env vehicle dynamics + steering (vehicle/)", "highway_env/vehicle/"),
+    ("highway-env road, lanes and collision checks (road/)", "highway_env/road/"),
+    ("other highway-env", "highway_env/"),
+    ("numpy scalar calls (np.clip, arcsin, ... on floats)", "numpy/"),
+    ("our controller", "narrow_road/scenario/controller.py"),
+    ("our oncoming drivers", "narrow_road/scenario/drivers.py"),
+    ("our abstraction (cells, history)", "narrow_road/scenario/abstraction.py"),
+    ("our env (frame loop, observation, info)", "narrow_road/scenario/env.py"),
+    ("the toolkit (rules, policies)", "narrow_road/"),
+)
+
+
+def cost_summary(stats: pstats.Stats) -> str:
+    """One line: the share of NarrowRoad's step time per component (cProfile's own time per function,
+    grouped by file), the largest first, with the single most expensive function."""
+    groups: dict[str, float] = {}
+    top_fn, top_t = "", 0.0
+    total = 0.0
+    for (path, line, fn), (_cc, _nc, tottime, _ct, _callers) in stats.stats.items():
+        total += tottime
+        label = next((lab for lab, frag in COST_GROUPS if frag in path.replace("\\", "/")),
+                     "builtins / C calls" if path == "~" else "other python")
+        groups[label] = groups.get(label, 0.0) + tottime
+        if tottime > top_t:
+            top_fn, top_t = f"{path.rsplit('/', 1)[-1]}:{fn}" if path != "~" else fn, tottime
+    parts = sorted(groups.items(), key=lambda kv: -kv[1])[:4]
+    body = "; ".join(f"{lab} {t / total:.0%}" for lab, t in parts)
+    # cumulative shares of the main stages (numpy's scalar calls land in their callers here)
+    step_total = max((ct for (p, _, fn), (_, _, _, ct, _) in stats.stats.items()
+                      if fn == "step" and p.endswith("scenario/env.py")), default=total)
+    cum = []
+    for label, path_end, name in CUM_STAGES:
+        ct = sum(v[3] for (p, _, fn), v in stats.stats.items() if fn == name and p.endswith(path_end))
+        cum.append(f"{label} {ct / step_total:.0%}")
+    return (f"what dominates NarrowRoad's step (cProfile, 1000 steps) - own time: {body}; "
+            f"top function {top_fn} {top_t / total:.0%}.  Cumulative share of env.step: {', '.join(cum)}")
+
+
+CUM_STAGES = (
+    ("highway-env steering_control (lateral controller, per frame)", "vehicle/controller.py", "steering_control"),
+    ("highway-env Vehicle.step (kinematics)", "vehicle/kinematics.py", "step"),
+    ("highway-env Road.step (kinematics + collision checks)", "road/road.py", "step"),
+    ("oncoming driver decide", "scenario/drivers.py", "decide"),
+    ("observation + info", "scenario/env.py", "_observe"),
+)
 
 
 if __name__ == "__main__":
