@@ -24,6 +24,38 @@
 * :func:`fidelity` compares, per agent x driver pair, the grid's predicted outcome distribution (the
   grid game simulated with :func:`narrow_road.grid.rules.advance`, vectorised over episodes, against the
   driver's grid counterpart) with the continuous one over many seeds.
+
+Where the grid and the continuous scene disagree (measured with ``narrow-road fidelity --agent careful
+--agent sarl --agent vel-vi --driver pusher --driver yielder --driver tom --episodes 100`` on
+``passing-place`` and ``shoulder``; grid rows from 2000 grid games against the driver's grid proxy).
+They agree where the agent yields for a car that comes on: careful vs pusher has no collision and the
+pusher first in every game in both worlds, on both roads.  They disagree a lot elsewhere, for reasons
+of the abstraction itself, not of a parameter:
+
+* A grid move is simultaneous and crosses a whole column (30 m) in one step; a car needs 3 s for it.
+  SARL's and vel-vi's solved policies return from the pull-over cell when the oncoming car is
+  *directly above* (d = 0): on the grid the other has moved on within the same step, so this is safe
+  and quick; here the other car is anywhere in those 30 m, still approaching, and the ego pulls out
+  in front of it.  sarl / vel-vi vs pusher: grid 0 collisions, continuous 72 % (passing-place) and
+  100 % (shoulder); vs tom on the shoulder 100 %.  (sarl and vel-vi act alike here: their values
+  differ, their greedy actions against these drivers do not.)
+* Two cars can share a column here, which the grid scores as a collision at once, so no grid policy
+  was made for it: careful's table, on the road at d = 0, advances - into a standing car.
+* Both yield and wait for each other.  careful's table leaves the bay at d = 2 expecting the other to
+  come on in the same step ("up, and down again next step if needed"); the grid's yielder proxy
+  (bay-careful) does move then, the continuous yielder waits, with its reaction delay, until it has
+  *seen* the ego stand in the bay.  careful vs yielder on passing-place: grid 0 collisions and the
+  yielder first in all games; continuous 41 % collisions, 18 % nobody passes, 41 % the yielder first.
+  With a bay everywhere (shoulder) the yielder pulls over itself and both pass (2 % collisions; the
+  ego first in 42 %, never on the grid: the grid proxy yields later than the scripted yielder).
+* Scores: the grid credits the agent its remaining path once the human arrives, here it drives it
+  (and pays time per metre, not per whole column): careful vs pusher 21.0 on the grid, 22.4 here
+  (passing-place).
+
+The grid is therefore a faithful model of the continuous scene only for policies that leave a bay
+once the other car has *passed* (gap < 0), not when it is level; a grid with more, shorter columns
+or a return rule that waits for a clear road would narrow the gap - not done here, so the numbers
+above are the honest distance between the two worlds.
 """
 from __future__ import annotations
 
