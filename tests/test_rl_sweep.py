@@ -92,15 +92,19 @@ def test_deleting_one_cell_reruns_only_that_cell(tmp_path):
     assert run_sweep(two_cell(tmp_path)).ran == 1
 
 
-def test_interrupted_sweep_keeps_the_first_cell_and_resumes(tmp_path):
+@pytest.mark.parametrize("workers", [1, 2])
+def test_interrupted_sweep_keeps_the_first_cell_and_resumes(tmp_path, workers):
     sw = two_cell(tmp_path)
+    done = []
 
     def stop(cell, stored):
+        done.append(cell)
         raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        run_sweep(sw, on_cell=stop)
-    first, second = sw.cells
+        run_sweep(sw, workers=workers, on_cell=stop)
+    (first,) = done
+    (second,) = [c for c in sw.cells if c is not first]
     assert finished(sw.out, first) is not None and finished(sw.out, second) is None
     assert not (sw.out / "summary.csv").exists()
     res = run_sweep(two_cell(tmp_path))

@@ -528,16 +528,18 @@ class LocalExecutor:
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         from narrow_road.experiments.parallel import _context
-        with ProcessPoolExecutor(max_workers=min(self.workers, len(items)), mp_context=_context()) as ex:
-            futs = {ex.submit(fn, x): i for i, x in enumerate(items)}
-            try:
-                for f in as_completed(futs):
-                    e = f.exception()
-                    yield futs[f], (None if e else f.result()), e
-            except BaseException:
-                for f in futs:
-                    f.cancel()
-                raise
+        ex = ProcessPoolExecutor(max_workers=min(self.workers, len(items)), mp_context=_context())
+        futs = {ex.submit(fn, x): i for i, x in enumerate(items)}
+        stopped = False
+        try:
+            for f in as_completed(futs):
+                e = f.exception()
+                yield futs[f], (None if e else f.result()), e
+        except BaseException:
+            stopped = True      # interrupted: drop the queued cells, do not wait for the running ones
+            raise
+        finally:
+            ex.shutdown(wait=not stopped, cancel_futures=True)
 
     def close(self):
         pass
@@ -728,6 +730,9 @@ def run_sweep(sw: Sweep, workers: int = 1, ray_address: str | None = None, progr
     stops the sweep; the cells stored so far are kept).  Cells that fail are reported together in a
     :class:`SweepError` after the others have finished."""
     from narrow_road.cli.common import write_atomic
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise SweepError(f"workers must be a positive integer (local processes, or Ray CPUs with "
+                         f"ray_address='local'), got {workers!r}")
     t0 = time.perf_counter()
     out = Path(sw.out)
     out.mkdir(parents=True, exist_ok=True)
