@@ -52,6 +52,14 @@ of the abstraction itself, not of a parameter:
   (and pays time per metre, not per whole column): careful vs pusher 21.0 on the grid, 22.4 here
   (passing-place).
 
+* The pilot's hold of lateral moves, the agent driving out once the human has arrived and the
+  controller's creep (this version) removed stuck states, not disagreements: before them careful vs
+  yielder ended in 68 % deadlocks (0 collisions) with the ego swerving in and out until it stood
+  beside the bay unable to pull in, and sarl vs yielder in 84 % timeouts (the ego never drove on after
+  the yielder had gone).  Now the ego leaves the bay as its table says; leaving from the bay's far end
+  it lands one column on (the grid's ``up`` keeps the column), next to or in the yielder's column - the
+  d = 0 case above.
+
 The grid is therefore a faithful model of the continuous scene only for policies that leave a bay
 once the other car has *passed* (gap < 0), not when it is level; a grid with more, shorter columns
 or a return rule that waits for a clear road would narrow the gap - not done here, so the numbers
