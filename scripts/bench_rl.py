@@ -6,10 +6,12 @@ Run: ``.venv/bin/python scripts/bench_rl.py [--steps 100000] [--ppo-steps 50000]
     numpy Generator (for GridRoad-v0 a uniformly random *legal* action from ``info["action_mask"]``,
     for FrozenLake-v1 a uniform action of its Discrete(4)), ``reset`` whenever an episode ends, both
     built with ``gymnasium.make`` (so both carry gymnasium's default wrappers).  Rows: the single env
-    and ``gymnasium.make_vec(..., vectorization_mode="sync")`` with 8 copies (GridRoad-v0 has no
-    vector entry point of its own, so ``make_vec`` gives a ``SyncVectorEnv`` for both).  GridRoad-v0 is
-    measured against its default population (``mixed``: a participant drawn per episode, one batched
-    policy call per step) and against a uniform random human (the cheapest human).
+    ``gymnasium.make_vec(..., vectorization_mode="sync")`` with 8 copies (a ``SyncVectorEnv`` for both)
+    and GridRoad-v0's own vector form :class:`narrow_road.rl.grid_env.GridRoadVectorEnv` (same results
+    as the sync vector env, infos built per key instead of per key per game).  GridRoad-v0 is
+    measured against three humans: its default population ``mixed`` (a participant drawn per episode,
+    one batched population call per step), the population ``uniform-random`` (the cheapest population)
+    and ``agent:careful`` (a position rule: a Markov human, played from its table by the env).
 (b) wall time of a PPO run of ``--ppo-steps`` steps (SB3, the hyperparameters of
     :data:`narrow_road.rl.train.HYPERPARAMS`, 4 DummyVecEnv copies, ``torch.set_num_threads(1)``) on
     GridRoad-v0 and, with the same settings, on FrozenLake-v1.
@@ -52,9 +54,14 @@ def single_rate(env_id: str, steps: int, seed: int = 0, **kw) -> float:
     return steps / dt
 
 
-def vector_rate(env_id: str, steps: int, num_envs: int = 8, seed: int = 0, **kw) -> float:
-    """Env steps (num_envs per call) per second of make_vec(sync); autoreset is the vector env's."""
-    venv = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="sync", **kw)
+def vector_rate(env_id: str, steps: int, num_envs: int = 8, seed: int = 0, own: bool = False, **kw) -> float:
+    """Env steps (num_envs per call) per second of make_vec(sync) (or, ``own=True``, GridRoadVectorEnv);
+    autoreset is the vector env's."""
+    if own:
+        from narrow_road.rl.grid_env import GridRoadVectorEnv
+        venv = GridRoadVectorEnv(num_envs, **kw)
+    else:
+        venv = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="sync", **kw)
     rng = np.random.default_rng(seed)
     masked = env_id == GRID
     calls = max(steps // num_envs, 1)
@@ -108,6 +115,7 @@ def main(argv=None):
     # warm up: step tables, population tables, imports
     single_rate(GRID, 2000)
     single_rate(GRID, 2000, humans="uniform-random")
+    single_rate(GRID, 2000, humans="agent:careful")
     single_rate(LAKE, 2000)
 
     print(f"(a) env steps per second, random actions (legal-masked for GridRoad-v0), "
@@ -118,11 +126,14 @@ def main(argv=None):
     print(f"{'env':<16}{'humans':<16}{'mode':<20}{'steps/s':>12}{'vs FrozenLake':>15}")
     print(f"{LAKE:<16}{'-':<16}{'single':<20}{lake1:>12,.0f}{1.0:>14.2f}x")
     print(f"{LAKE:<16}{'-':<16}{rows[1][0]:<20}{lakev:>12,.0f}{1.0:>14.2f}x")
-    for humans in ("mixed", "uniform-random"):
+    for humans in ("mixed", "uniform-random", "agent:careful"):
         g1 = best(single_rate, args.repeat, GRID, args.steps, humans=humans)
         gv = best(vector_rate, args.repeat, GRID, args.steps, args.num_envs, humans=humans)
         print(f"{'GridRoad-v0':<16}{humans:<16}{'single':<20}{g1:>12,.0f}{g1 / lake1:>14.2f}x")
         print(f"{'GridRoad-v0':<16}{humans:<16}{rows[1][0]:<20}{gv:>12,.0f}{gv / lakev:>14.2f}x")
+        go = best(vector_rate, args.repeat, GRID, args.steps, args.num_envs, own=True, humans=humans)
+        print(f"{'GridRoad-v0':<16}{humans:<16}{'own vector x' + str(args.num_envs):<20}{go:>12,.0f}"
+              f"{go / lakev:>14.2f}x")
 
     if args.no_ppo:
         return

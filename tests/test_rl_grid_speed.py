@@ -52,3 +52,38 @@ def test_stochastic_table_is_used_and_populations_are_not_tabulated():
     assert human_table(_laplace(cfg), cfg).deterministic is False
     assert human_table(make_humans("agent:careful", cfg), cfg).deterministic is True
     assert human_table(make_humans("mixed", cfg), cfg) is None
+
+
+def _same_infos(a: dict, b: dict):
+    assert sorted(a) == sorted(b)
+    for k in a:
+        assert a[k].dtype == b[k].dtype and a[k].shape == b[k].shape, k
+        assert (a[k] == b[k]).all(), k
+
+
+@pytest.mark.parametrize("humans, obs_type", [("mixed", "cells"), ("agent:semi-careful", "index"),
+                                              ("uniform-random", "cells")])
+def test_own_vector_env_equals_make_vec_sync(humans, obs_type):
+    import gymnasium as gym
+
+    from narrow_road.rl.grid_env import GridRoadVectorEnv
+    kw = dict(humans=humans, obs_type=obs_type, beta=0.5)
+    ref = gym.make_vec("narrow_road/GridRoad-v0", num_envs=3, vectorization_mode="sync", **kw)
+    own = GridRoadVectorEnv(3, **kw)
+    assert own.observation_space == ref.observation_space and own.action_space == ref.action_space
+    (o1, i1), (o2, i2) = ref.reset(seed=11), own.reset(seed=11)
+    assert (o1 == o2).all() and o1.dtype == o2.dtype
+    _same_infos(i1, i2)
+    rng = np.random.default_rng(0)
+    ends = 0
+    for _ in range(300):
+        a = rng.integers(0, 4, size=3)
+        r1, r2 = ref.step(a), own.step(a)
+        for x, y in zip(r1[:4], r2[:4]):
+            assert x.dtype == y.dtype and (x == y).all()
+        _same_infos(r1[4], r2[4])
+        assert (own.action_masks() == r2[4]["action_mask"].astype(bool)).all()
+        ends += int((r1[2] | r1[3]).sum())
+    assert ends > 20          # the comparison went through many autoresets
+    ref.close()
+    own.close()

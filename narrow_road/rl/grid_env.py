@@ -343,5 +343,94 @@ class GridRoadEnv(gym.Env):
         return img
 
 
-__all__ = ["GridRoadEnv", "GridEnvConfigError", "UniformRandomHuman", "resolve_humans", "check_beta",
-           "step_table", "DEFAULT_HUMANS"]
+class GridRoadVectorEnv(gym.vector.VectorEnv):
+    """``num_envs`` :class:`GridRoadEnv` games behind gymnasium's vector API, without the generic cost.
+
+    The same results as ``gymnasium.make_vec("narrow_road/GridRoad-v0", num_envs, vectorization_mode=
+    "sync", **kwargs)`` - observations, rewards, terminations, truncations, the info arrays and their
+    ``_key`` masks, autoreset on the next step, the seeds ``seed + i`` - but the infos are built as one
+    array per key instead of key by key per game (``SyncVectorEnv._add_info``), which costs more than
+    the game itself.  ``kwargs`` are :class:`GridRoadEnv`'s; a humans Policy object is copied per game.
+    """
+
+    metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP, "render_modes": []}
+    INFO_KEYS = ("action_mask", "illegal", "outcome", "agent_score", "human_score", "t", "humans")
+    _OBJECT = {"outcome", "humans"}
+    _DTYPES = {"illegal": np.bool_, "agent_score": np.float64, "human_score": np.float64, "t": np.int64}
+
+    def __init__(self, num_envs: int = 1, **kwargs):
+        import copy
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise GridEnvConfigError(f"num_envs must be a positive integer, got {num_envs!r}")
+        self.num_envs = int(num_envs)
+        humans = kwargs.pop("humans", None)
+        self.envs = [GridRoadEnv(humans=copy.deepcopy(humans) if isinstance(humans, Policy) else humans, **kwargs)
+                     for _ in range(self.num_envs)]
+        from gymnasium.vector.utils import batch_space
+        self.single_observation_space = self.envs[0].observation_space
+        self.single_action_space = self.envs[0].action_space
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.render_mode = None
+        self._autoreset = [False] * self.num_envs
+        self._cells = self.envs[0].obs_type == "cells"
+        self._true = np.ones(self.num_envs, bool)
+
+    def _infos(self, infos: list[dict]) -> dict:
+        out = {}
+        for k in self.INFO_KEYS:
+            vals = [d[k] for d in infos]
+            if k == "action_mask":
+                arr = np.stack(vals)
+            elif k in self._OBJECT:
+                arr = np.empty(self.num_envs, dtype=object)
+                arr[:] = vals
+            else:
+                arr = np.array(vals, dtype=self._DTYPES[k])
+            out[k] = arr
+            out["_" + k] = self._true.copy()
+        return out
+
+    def _batch(self, obs: list):
+        return np.array(obs, dtype=np.int64)
+
+    def reset(self, *, seed=None, options=None):
+        if seed is None:
+            seed = [None] * self.num_envs
+        elif isinstance(seed, (int, np.integer)):
+            seed = [int(seed) + i for i in range(self.num_envs)]
+        if len(seed) != self.num_envs:
+            raise ValueError(f"seed list of length {len(seed)} for num_envs={self.num_envs}")
+        obs, infos = zip(*(e.reset(seed=s, options=options) for e, s in zip(self.envs, seed)))
+        self._autoreset = [False] * self.num_envs
+        return self._batch(obs), self._infos(list(infos))
+
+    def step(self, actions):
+        actions = np.asarray(actions).reshape(self.num_envs).tolist()
+        obs, rew, term, trunc, infos = [], [], [], [], []
+        for i, (e, a) in enumerate(zip(self.envs, actions)):
+            if self._autoreset[i]:
+                o, inf = e.reset()
+                r, te, tr = 0.0, False, False
+            else:
+                o, r, te, tr, inf = e.step(a)
+            self._autoreset[i] = te or tr
+            obs.append(o)
+            rew.append(r)
+            term.append(te)
+            trunc.append(tr)
+            infos.append(inf)
+        return (self._batch(obs), np.array(rew, dtype=np.float64), np.array(term, dtype=np.bool_),
+                np.array(trunc, dtype=np.bool_), self._infos(infos))
+
+    def action_masks(self) -> np.ndarray:
+        """(num_envs, 4) bool legal actions of every game now."""
+        return np.stack([e.action_masks() for e in self.envs])
+
+    def close_extras(self, **kwargs):
+        for e in self.envs:
+            e.close()
+
+
+__all__ = ["GridRoadEnv", "GridRoadVectorEnv", "HumanTable", "human_table", "GridEnvConfigError",
+           "UniformRandomHuman", "resolve_humans", "check_beta", "step_table", "DEFAULT_HUMANS"]
