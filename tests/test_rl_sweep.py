@@ -259,3 +259,10 @@ def test_training_sweep_trains_evaluates_and_resumes(tmp_path):
     assert len(read_dataset(res.dataset).games) == 60
     again = run_sweep(parse_sweep(cfg, out=tmp_path / "tr"))
     assert (again.ran, again.skipped) == (0, 2) and again.rows == res.rows
+
+
+@pytest.mark.parametrize("name, kind, cells", [("sweep_beta.toml", "evaluate", 108), ("sweep_train.toml", "train", 12)])
+def test_example_configs_are_valid(name, kind, cells):
+    from pathlib import Path
+    sw = load_sweep(Path(__file__).resolve().parents[1] / "scripts" / name)
+    assert sw.kind == kind and len(sw.cells) == cells

@@ -21,7 +21,7 @@ Example (``scripts/sweep_beta.toml``)::
 
     name = "beta-grid"
     kind = "evaluate"
-    episodes = 2000
+    episodes = 1000
     dataset = "jsonl"            # or "parquet": format of the combined dataset
     # out = "sweeps/beta-grid"   # default: sweeps/NAME (relative to the working directory)
 
@@ -35,7 +35,7 @@ Example (``scripts/sweep_beta.toml``)::
     n = 6
     max_steps = 50
 
-    # kind = "train" uses instead
+    # kind = "train" (scripts/sweep_train.toml) has no grid.agents and uses
     # [train]
     # algo = "ppo"               # ppo | dqn | maskable-ppo
     # steps = 50000
