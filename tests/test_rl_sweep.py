@@ -266,3 +266,16 @@ def test_example_configs_are_valid(name, kind, cells):
     from pathlib import Path
     sw = load_sweep(Path(__file__).resolve().parents[1] / "scripts" / name)
     assert sw.kind == kind and len(sw.cells) == cells
+
+
+def test_parquet_dataset_holds_the_same_games(tmp_path):
+    j = run_sweep(two_cell(tmp_path, "j"))
+    cfg = tmp_path / "p.toml"
+    cfg.write_text(TOML.replace('episodes', 'dataset = "parquet"\nepisodes'))
+    p = run_sweep(load_sweep(cfg, out=tmp_path / "p"))
+    assert p.dataset.suffix == ".parquet"
+    a, b = read_dataset(j.dataset), read_dataset(p.dataset)
+    assert not b.skipped and len(b.games) == len(a.games)
+    assert [(g.game_id, g.agent_score, g.outcome, g.extra["cell"]) for g in a.games] == \
+        [(g.game_id, g.agent_score, g.outcome, g.extra["cell"]) for g in b.games]
+    assert all((x.agent_cells == y.agent_cells).all() for x, y in zip(a.games, b.games))
