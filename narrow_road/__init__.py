@@ -14,12 +14,15 @@ from __future__ import annotations
 __version__ = "0.1.0"
 
 _ENVS = {
-    "GridRoad-v0": ("narrow_road.rl.grid_env:GridRoadEnv", {}),
+    "GridRoad-v0": ("narrow_road.rl.grid_env:GridRoadEnv", {}),  # vector form: GridRoadVectorEnv
     "NarrowRoad-v0": ("narrow_road.scenario.env:NarrowRoadEnv", {}),
     "NarrowRoad-passing-place-v0": ("narrow_road.scenario.env:NarrowRoadEnv", {"config": {"preset": "passing-place"}}),
     "NarrowRoad-shoulder-v0": ("narrow_road.scenario.env:NarrowRoadEnv", {"config": {"preset": "shoulder"}}),
     "NarrowRoad-passing-places-v0": ("narrow_road.scenario.env:NarrowRoadEnv", {"config": {"preset": "passing-places"}}),
 }
+
+# envs with their own vectorised form: gym.make_vec(id, n, vectorization_mode="vector_entry_point")
+_VECTOR = {"GridRoad-v0": "narrow_road.rl.grid_env:GridRoadVectorEnv"}
 
 
 def _register_envs() -> None:
@@ -30,7 +33,9 @@ def _register_envs() -> None:
     for env_id, (entry, kwargs) in _ENVS.items():
         for full in (f"narrow_road/{env_id}", env_id):
             if full not in gym.registry:
-                gym.register(id=full, entry_point=entry, kwargs=dict(kwargs))
+                vec = _VECTOR.get(env_id)
+                gym.register(id=full, entry_point=entry, kwargs=dict(kwargs),
+                             **({"vector_entry_point": vec} if vec else {}))
 
 
 _register_envs()

@@ -87,3 +87,12 @@ def test_own_vector_env_equals_make_vec_sync(humans, obs_type):
     assert ends > 20          # the comparison went through many autoresets
     ref.close()
     own.close()
+
+
+def test_make_vec_uses_the_registered_vector_form_for_both_ids():
+    import gymnasium as gym
+    from narrow_road.rl.grid_env import GridRoadVectorEnv
+    for env_id in ("narrow_road/GridRoad-v0", "GridRoad-v0"):
+        env = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point", humans="agent:careful")
+        assert isinstance(env, GridRoadVectorEnv) and env.num_envs == 2
+        env.close()
