@@ -112,7 +112,9 @@ def test_the_yielder_pulls_over_for_a_pushing_ego():
 def test_theory_of_mind_belief_follows_the_egos_motion():
     beliefs = {}
     for agent in ("push", "careful"):
-        env = make_env("passing-place", "tom", {"prior": 0.5, "rate": 0.5, "noise": 0.0})
+        # without the ego's safety envelope: "push" really cruises at it (the envelope would brake)
+        env = make_env("passing-place", "tom", {"prior": 0.5, "rate": 0.5, "noise": 0.0},
+                       scenario={"envelope": False})
         trace = []
         run_episode(env, agent, 0, on_step=lambda e, o, r, i: trace.append(e.driver.belief))
         assert trace[0] == pytest.approx(0.5)

@@ -100,7 +100,8 @@ def test_same_seed_same_episode_and_rewards_in_game_units():
 
 
 def test_episode_rewards_sum_to_the_ego_score_and_collision_costs_100():
-    env = NarrowRoadEnv(config={"driver": "pusher"})
+    # the old lifting (no safety envelope): an always-advancing ego drives into the pusher
+    env = NarrowRoadEnv(config={"driver": "pusher", "scenario": {"envelope": False}})
     env.reset(seed=3)
     total, done = 0.0, False
     while not done:

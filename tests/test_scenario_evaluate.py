@@ -54,7 +54,7 @@ def test_summary_rates_and_intervals_by_hand():
 
 
 def test_episode_records_are_valid_grid_logs_and_round_trip(tmp_path):
-    env = make_env("passing-place", "pusher")
+    env = make_env("passing-place", "pusher", scenario={"envelope": False})   # "push" can crash
     rows = [run_episode(env, "careful", s) for s in (0, 1)] + [run_episode(env, "push", 2)]
     recs = [episode_record(r, "careful" if r["seed"] < 2 else "push", "pusher") for r in rows]
     grid = GridConfig(n=6, bays=(4,))

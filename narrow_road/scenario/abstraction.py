@@ -113,6 +113,39 @@ def _nearest_bay(cfg: ScenarioConfig, x: float) -> int:
     return best if dist <= 5.0 else -1      # a car length past a bay end still counts as in it
 
 
+def predicted_cells(cfg: ScenarioConfig, grid: GridConfig, cars, now: tuple[int, int],
+                    horizon: float | None = None) -> tuple[int, int]:
+    """Each car's cell ``horizon`` seconds on (default ``cfg.lookahead``), as the *other* car sees it.
+
+    The car moves along x at its current velocity (its row is where it is now).  A car on the road
+    that is coming towards the other, which is on the road too, is never placed in or beyond the
+    other's column: it stops one column short (the grid's "adjacent", d = 1) - two cars in one road
+    column is a collision on the grid, a state no grid policy was made for.  When the other is in a
+    bay, the car may be predicted level with it or past it (the grid's d = 0 or d < 0).  A car that
+    has arrived, or stands still, keeps its cell."""
+    h = float(cfg.lookahead if horizon is None else horizon)
+    if h <= 0:
+        return now
+    n = grid.n
+    out = list(now)
+    for i, car in enumerate(cars):
+        if car.arrived or abs(float(car.velocity[0])) < 1e-3:
+            continue
+        x = float(np.clip(car.position[0] + float(car.velocity[0]) * h, 0.0, cfg.road_length))
+        c = int(cells(cfg, x, car.position[1], grid)[0])
+        j = 1 - i
+        other = cars[j]
+        ci, cj = now[i] % n, now[j] % n
+        d = 1 if i == HUMAN else -1             # the human drives east (+col), the agent west
+        if (not other.arrived and now[i] < n and now[j] < n and d * (cj - ci) > 0
+                and d * ((c % n) - cj) >= 0):
+            c = (c // n) * n + (cj - d)         # coming on in my road lane: one column short of me
+            if c // n == 1 and not grid.bay_mask[c % n]:
+                c = c % n
+        out[i] = c
+    return out[0], out[1]
+
+
 @dataclass
 class CellState:
     """The grid state of the continuous scene at one moment (absolute cells, NONE = none)."""
@@ -139,27 +172,41 @@ class Abstraction:
 
     def reset(self) -> None:
         self.history: deque[tuple[int, int]] = deque(maxlen=self.lag + 1)
+        self.predicted: deque[tuple[int, int]] = deque(maxlen=self.lag + 1)
         self.steps = 0
         self.time = 0.0
 
-    def update(self, agent_cell: int, human_cell: int, time: float) -> None:
+    def update(self, agent_cell: int, human_cell: int, time: float,
+               predicted: tuple[int, int] | None = None) -> None:
+        """Append the cells of this moment; ``predicted`` = each car's lookahead cell as the other
+        sees it (:func:`predicted_cells`; default: the cells themselves, no lookahead)."""
         self.history.append((int(agent_cell), int(human_cell)))
+        self.predicted.append((int(agent_cell), int(human_cell)) if predicted is None
+                              else (int(predicted[0]), int(predicted[1])))
         self.time = float(time)
 
-    def state(self) -> CellState:
-        a, h = self.history[-1]
-        if len(self.history) > self.lag:
-            ap, hp = self.history[0]
+    def state(self, predicted: bool = False) -> CellState:
+        """The grid state now; ``predicted=True``: both cars at their lookahead cells (current and
+        one grid step ago) - what each side's pilot sees of the *other* car."""
+        hist = self.predicted if predicted else self.history
+        a, h = hist[-1]
+        if len(hist) > self.lag:
+            ap, hp = hist[0]
         else:
             ap = hp = NONE
         return CellState(a, h, ap, hp, int(self.time // self.cfg.grid_step + 1e-9))
 
-    def observation(self, side: int) -> Observation:
-        """The grid :class:`Observation` (batch of one) a grid policy playing ``side`` sees."""
+    def observation(self, side: int, lookahead: bool = False) -> Observation:
+        """The grid :class:`Observation` (batch of one) a grid policy playing ``side`` sees; with
+        ``lookahead`` the other car's cells (now and previous) are its predicted ones, ``side``'s own
+        are where it is."""
         s = self.state()
+        o = self.state(predicted=True) if lookahead else s
         arr = lambda v: np.array([v], dtype=np.int64)  # noqa: E731
-        me, other = (s.agent, s.human) if side == AGENT else (s.human, s.agent)
-        me_p, other_p = (s.agent_prev, s.human_prev) if side == AGENT else (s.human_prev, s.agent_prev)
+        if side == AGENT:
+            me, me_p, other, other_p = s.agent, s.agent_prev, o.human, o.human_prev
+        else:
+            me, me_p, other, other_p = s.human, s.human_prev, o.agent, o.agent_prev
         return Observation(self.grid, side, arr(me), arr(other), arr(me_p), arr(other_p), arr(s.t),
                            np.array([True]))
 
@@ -190,7 +237,8 @@ class GridPilot:
             # the human has arrived (the grid credits it its remaining path): drive out to the end
             self.action = ADVANCE if ab.grid.row[me] == 0 else UP
             return self.action, False
-        key = (ab.state().as_tuple(), ctrl.mode)
+        look = env.scenario.lookahead > 0
+        key = (ab.state().as_tuple(), ab.state(predicted=True).as_tuple() if look else None, ctrl.mode)
         held_ok = self.action is not None and bool(ctrl.available()[self.action])
         if held_ok and ctrl.mode in (TO_BAY, TO_ROAD):
             # a lateral move under way is one grid move (down / up): no new decision until it is done
@@ -198,7 +246,7 @@ class GridPilot:
         epoch = (key != self._key or not held_ok
                  or env.time - self._last_time >= env.scenario.grid_step - 1e-9)
         if epoch:
-            obs = ab.observation(self.side)
+            obs = ab.observation(self.side, lookahead=look)
             self.action = int(np.asarray(self.policy.act(obs, rng))[0])
             vals = self.policy.action_values(obs)
             self.values = None if vals is None else np.asarray(vals, dtype=float)[0]
@@ -311,25 +359,33 @@ def continuous_outcomes(agent_spec: str, driver_spec: str, preset_name: str, epi
         "no_pass": float(((first == "") & ~col).mean()),
         "agent_score": float(np.mean([r["agent_score"] for r in rows])),
         "human_score": float(np.mean([r["human_score"] for r in rows])),
+        # how often the ego's safety envelope stepped in (env steps per episode)
+        "deferred_steps": float(np.mean([r["deferred_steps"] for r in rows])),
+        "braking_steps": float(np.mean([r["braking_steps"] for r in rows])),
     }
 
 
 FIDELITY_COLUMNS = ("agent", "driver", "source", "collision", "agent_first", "human_first", "no_pass",
-                    "agent_score", "human_score")
+                    "agent_score", "human_score", "deferred_steps", "braking_steps")
 
 
 def fidelity(agents: list[str], drivers: list[str], preset_name: str = "passing-place",
-             episodes: int = 50, seed: int = 0, grid_episodes: int = 2000) -> list[dict]:
+             episodes: int = 50, seed: int = 0, grid_episodes: int = 2000,
+             scenario: dict | None = None) -> list[dict]:
     """Rows of the fidelity table: for each agent x driver, a 'grid' row (predicted) and a
     'continuous' row (observed).  A scripted continuous driver is represented on the grid by its
     :meth:`~narrow_road.scenario.drivers.Driver.grid_proxy`; a ``grid:SPEC`` driver by its own policy.
+    ``scenario``: ScenarioConfig overrides of the continuous runs, e.g. ``{"lookahead": 0, "envelope":
+    False}`` for the old lifting.  ``no_pass`` is the deadlock rate (neither car passed, no collision);
+    ``deferred_steps`` / ``braking_steps`` (continuous rows; None on the grid) are the env steps per
+    episode in which the ego's safety envelope held a return / capped its speed.
 
     The scores differ by construction in one rule: the grid credits the agent its remaining path when
     the human arrives first, the continuous scene lets it drive the rest (see NarrowRoadEnv)."""
     from narrow_road.scenario.drivers import make_driver
     from narrow_road.scenario.evaluate import resolve_agent
     from narrow_road.scenario.road import preset
-    cfg = preset(preset_name)
+    cfg = preset(preset_name, **dict(scenario or {}))
     grid = cfg.grid_config()
     rows = []
     for a_spec in agents:
@@ -338,11 +394,12 @@ def fidelity(agents: list[str], drivers: list[str], preset_name: str = "passing-
             agent = resolve_agent(a_spec, grid)
             proxy = make_driver(d_spec, grid=grid).grid_proxy(grid)
             g = grid_outcomes(grid, agent, proxy, grid_episodes, rng)
-            c = continuous_outcomes(a_spec, d_spec, preset_name, episodes, seed)
-            rows.append({"agent": a_spec, "driver": d_spec, "source": "grid", **g})
+            c = continuous_outcomes(a_spec, d_spec, preset_name, episodes, seed, scenario=scenario)
+            rows.append({"agent": a_spec, "driver": d_spec, "source": "grid", **g,
+                         "deferred_steps": None, "braking_steps": None})
             rows.append({"agent": a_spec, "driver": d_spec, "source": "continuous", **c})
     return rows
 
 
-__all__ = ["cells", "CellState", "Abstraction", "GridPilot", "grid_log", "grid_outcomes", "continuous_outcomes",
+__all__ = ["cells", "predicted_cells", "CellState", "Abstraction", "GridPilot", "grid_log", "grid_outcomes", "continuous_outcomes",
            "fidelity", "FIDELITY_COLUMNS"]

@@ -104,6 +104,7 @@ class Driver:
     """Base of the drivers; subclasses define PARAMS (population ranges) and ``_decide``."""
 
     name = "driver"
+    envelope = False   # scripted drivers brake by their own (delayed, noisy) perception, no envelope
     PARAMS: dict[str, tuple[float, float]] = {}
     COMMON = {"reaction": (0.3, 0.9), "noise": (0.0, 0.15)}
 
@@ -348,6 +349,7 @@ class GridDriver(Driver):
     controller, at the speed limit."""
 
     name = "grid"
+    envelope = True    # a grid player drives through the controller's safety envelope, like the ego
     PARAMS: dict = {}
     COMMON: dict = {}
 

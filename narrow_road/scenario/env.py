@@ -15,7 +15,9 @@ Also the API for recorders and evaluators (the RECORDING team reads this):
   "unavailable", "epoch", "values" (Policy.action_values or None), "source", "time"}``; a grid pilot
   driving the ego should call ``env.unwrapped.note_decision(AGENT, ...)`` (``evaluate.run_episode`` does).
 * ``info``: ``agent_score``, ``human_score``, ``outcome``, ``time``, ``gap``, ``ttc``, ``min_gap``,
-  ``speeds``, ``modes``, ``action_mask``, ``executed_action``, ``action_unavailable``, ``driver``.
+  ``speeds``, ``modes``, ``action_mask``, ``executed_action``, ``action_unavailable``, ``driver``,
+  ``deferred`` (per car: a return held by the safety envelope until the road is clear), ``braking``
+  (per car: the envelope capped its speed for a car in its path).
 * ``env.unwrapped.time`` (simulated seconds), ``env.unwrapped.step_seconds`` (seconds per env step).
 """
 from __future__ import annotations
@@ -188,10 +190,13 @@ class NarrowRoadEnv(AbstractEnv):
         self.road.vehicles = [ego, human]
         self.controlled_vehicles = [ego]
         params = ControlParams()
-        self.controllers = [Controller(ego, cfg, ego_v, params), Controller(human, cfg, None, params)]
+        self.controllers = [Controller(ego, cfg, ego_v, params, envelope=cfg.envelope),
+                            Controller(human, cfg, None, params)]
         self.abstraction = Abstraction(cfg, self.step_seconds)
-        self.abstraction.update(*self._cells(), 0.0)
+        self.abstraction.update(*self._cells(), 0.0, predicted=self._predicted_cells())
         self.driver.reset(self, HUMAN, self._rng)
+        # grid drivers get the envelope like the ego; scripted drivers brake by their own perception
+        self.controllers[HUMAN].envelope = bool(cfg.envelope and getattr(self.driver, "envelope", False))
         v0 = self.driver.cruise
         if v0 is not None:
             self.controllers[HUMAN].cruise = float(v0)
@@ -212,6 +217,12 @@ class NarrowRoadEnv(AbstractEnv):
             else:
                 out.append(int(cells(self.scenario, car.position[0], car.position[1], self.grid)[0]))
         return out[0], out[1]
+
+    def _predicted_cells(self) -> tuple[int, int]:
+        """Each car's cell ``scenario.lookahead`` seconds on at its current velocity, as the *other*
+        car's grid policy sees it (:func:`~narrow_road.scenario.abstraction.predicted_cells`)."""
+        from narrow_road.scenario.abstraction import predicted_cells
+        return predicted_cells(self.scenario, self.grid, self.cars, self._cells())
 
     def action_masks(self) -> np.ndarray:
         """(4,) bool mask of the ego's available manoeuvres (sb3-contrib MaskablePPO reads this)."""
@@ -264,7 +275,7 @@ class NarrowRoadEnv(AbstractEnv):
         before = self.scores.copy()
         self._simulate_frames()
         self.steps += 1
-        self.abstraction.update(*self._cells(), self.time)
+        self.abstraction.update(*self._cells(), self.time, predicted=self._predicted_cells())
         terminated = self.crashed or all(c.arrived for c in self.cars)
         truncated = (not terminated) and self.time >= cfg.time_limit - 1e-9
         if terminated:
@@ -377,6 +388,10 @@ class NarrowRoadEnv(AbstractEnv):
             "gap": float(gap), "ttc": float(ttc), "min_gap": float(self.min_gap),
             "speeds": {"agent": float(self.cars[AGENT].speed), "human": float(self.cars[HUMAN].speed)},
             "modes": {"agent": MODE_NAMES[self.controllers[AGENT].mode], "human": MODE_NAMES[self.controllers[HUMAN].mode]},
+            "deferred": {"agent": bool(self.controllers[AGENT].deferred),
+                         "human": bool(self.controllers[HUMAN].deferred)},
+            "braking": {"agent": bool(self.controllers[AGENT].braking),
+                        "human": bool(self.controllers[HUMAN].braking)},
             "action_mask": self.action_masks().astype(np.int8),
             "action": None if action is None else np.asarray(action).tolist(),
             "executed_action": executed, "action_unavailable": bool(unavailable),

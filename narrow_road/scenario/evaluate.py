@@ -47,6 +47,7 @@ def run_episode(env: NarrowRoadEnv, agent: str | Policy, seed: int, on_step=None
     trace = []                      # (time, agent cell, human cell, agent manoeuvre, human manoeuvre)
     next_tick = 0.0
     done = False
+    deferred = braking = 0           # env steps the ego's safety envelope held a return / capped speed
     s0 = env.abstraction.state()
     states = [(s0.agent, s0.human)]      # the abstraction's cells after reset and after every step
     while not done:
@@ -57,6 +58,8 @@ def run_episode(env: NarrowRoadEnv, agent: str | Policy, seed: int, on_step=None
             trace.append((env.time, s.agent, s.human, a))
             next_tick += env.scenario.grid_step
         obs, reward, term, trunc, info = env.step(a)
+        deferred += int(info["deferred"]["agent"])
+        braking += int(info["braking"]["agent"])
         st = env.abstraction.state()
         states.append((st.agent, st.human))
         if trace and len(trace[-1]) == 4:
@@ -74,6 +77,7 @@ def run_episode(env: NarrowRoadEnv, agent: str | Policy, seed: int, on_step=None
         "agent_time": cars[AGENT].arrival_time, "human_time": cars[HUMAN].arrival_time,
         "min_gap": None if not np.isfinite(env.min_gap) else float(env.min_gap),
         "driver": info["driver"], "epochs": pilot.epochs, "trace": trace, "states": states,
+        "deferred_steps": deferred, "braking_steps": braking,
         "n": env.grid.n, "bays": env.grid.bays, "preset": env.scenario.preset,
     }
 

@@ -36,6 +36,14 @@ class ScenarioConfig:
     speed_limit [m/s] (also the cruise speed of a grid car); bays: ``(start, length)`` pairs in metres
     along x; duration [s]: time limit of an episode (``None``: 2.5x the grid's shortest trip, see
     :attr:`time_limit`); preset: the preset name this came from (informational).
+
+    How grid decisions are lifted (see :mod:`narrow_road.scenario.abstraction` and
+    :mod:`narrow_road.scenario.controller`): lookahead [s]: the grid observation a
+    :class:`~narrow_road.scenario.abstraction.GridPilot` acts on places the *other* car where it will be
+    this many seconds on at its current velocity (the time a manoeuvre takes to complete; 0: the
+    cells where the cars are now, the old behaviour); envelope: the controller's safety envelope for
+    the ego and grid drivers (brake for a car in the path, hold a return from a bay until the road is
+    clear; False: the old behaviour).
     """
 
     road_length: float = 180.0
@@ -46,6 +54,8 @@ class ScenarioConfig:
     bays: tuple[tuple[float, float], ...] = ((90.0, 30.0),)
     duration: float | None = None
     preset: str = "custom"
+    lookahead: float = 0.0
+    envelope: bool = True
 
     def __post_init__(self):
         def bad(name, value, why):
@@ -59,6 +69,11 @@ class ScenarioConfig:
             bad("n_cols", self.n_cols, "must be an integer >= 3")
         if self.duration is not None and (not np.isfinite(self.duration) or self.duration <= 0):
             bad("duration", self.duration, "must be a positive number of seconds or None")
+        if (not isinstance(self.lookahead, (int, float, np.number)) or isinstance(self.lookahead, bool)
+                or not np.isfinite(self.lookahead) or not 0 <= self.lookahead <= 30):
+            bad("lookahead", self.lookahead, "must be a number of seconds in 0..30 (0: no lookahead)")
+        if not isinstance(self.envelope, (bool, np.bool_)):
+            bad("envelope", self.envelope, "must be True or False")
         if self.segment < 10.0:
             raise ScenarioConfigError(
                 f"ScenarioConfig.road_length / n_cols must be >= 10 m (two car lengths) per grid column, "
