@@ -114,34 +114,79 @@ def _nearest_bay(cfg: ScenarioConfig, x: float) -> int:
 
 
 def predicted_cells(cfg: ScenarioConfig, grid: GridConfig, cars, now: tuple[int, int],
-                    horizon: float | None = None) -> tuple[int, int]:
-    """Each car's cell ``horizon`` seconds on (default ``cfg.lookahead``), as the *other* car sees it.
+                    horizon: float | None = None, view: str | None = None) -> tuple[int, int]:
+    """Each car's cell as the *other* car's pilot sees it (``view`` / ``horizon`` default to
+    ``cfg.view`` / ``cfg.lookahead``).
 
-    The car moves along x at its current velocity (its row is where it is now).  A car on the road
-    that is coming towards the other, which is on the road too, is never placed in or beyond the
-    other's column: it stops one column short (the grid's "adjacent", d = 1) - two cars in one road
-    column is a collision on the grid, a state no grid policy was made for.  When the other is in a
-    bay, the car may be predicted level with it or past it (the grid's d = 0 or d < 0).  A car that
-    has arrived, or stands still, keeps its cell."""
+    The car is first moved ``horizon`` seconds on along x at its current velocity.  Then, for a car on
+    the road (row a) while the other has not arrived:
+
+    * ``view="gap"``: its column is the viewer's column plus the bumper gap between them in whole
+      columns, rounded up - ``d = ceil(gap / segment)`` - so d = 1 means "within one column length of
+      me", d = 0 "level with me" (bodies overlapping along x) and d < 0 "passed me" (by more than a
+      car length), clipped to the board.  This is the grid's d in the grid's own time: a car one
+      column away reaches me within one grid step at the speed limit, wherever in our segments we are;
+    * ``view="cells"``: the road segment its centre is in (the cell of :func:`cells`), except that a
+      car coming towards the other, which is on the road too, is never placed in or beyond the other's
+      column (one column short: two cars in one road column is a collision on the grid).
+
+    A car in a bay keeps the cell it is in (the pull-over row exists only beside bays).  An arrived car
+    keeps its goal cell."""
     h = float(cfg.lookahead if horizon is None else horizon)
-    if h <= 0:
+    view = cfg.view if view is None else view
+    if h <= 0 and view == "cells":
         return now
     n = grid.n
     out = list(now)
     for i, car in enumerate(cars):
-        if car.arrived or abs(float(car.velocity[0])) < 1e-3:
-            continue
-        x = float(np.clip(car.position[0] + float(car.velocity[0]) * h, 0.0, cfg.road_length))
-        c = int(cells(cfg, x, car.position[1], grid)[0])
         j = 1 - i
         other = cars[j]
-        ci, cj = now[i] % n, now[j] % n
+        if car.arrived or now[i] >= n:
+            continue
+        x = float(np.clip(car.position[0] + float(car.velocity[0]) * h, 0.0, cfg.road_length))
+        cj = now[j] % n
+        if view == "gap":
+            if other.arrived:
+                out[i] = int(cells(cfg, x, car.position[1], grid)[0])
+                continue
+            dj = 1 if j == HUMAN else -1             # the viewer's direction in columns (human east)
+            dx = dj * (x - float(other.position[0]))
+            half = (car.LENGTH + other.LENGTH) / 2
+            if abs(dx) < half:
+                c = cj
+            else:
+                k = max(1, int(np.ceil((abs(dx) - half) / cfg.segment)))
+                c = cj + dj * k if dx > 0 else cj - dj * k
+            out[i] = int(np.clip(c, 0, n - 1))
+            continue
+        c = int(cells(cfg, x, car.position[1], grid)[0])
+        ci = now[i] % n
         d = 1 if i == HUMAN else -1             # the human drives east (+col), the agent west
-        if (not other.arrived and now[i] < n and now[j] < n and d * (cj - ci) > 0
-                and d * ((c % n) - cj) >= 0):
-            c = (c // n) * n + (cj - d)         # coming on in my road lane: one column short of me
-            if c // n == 1 and not grid.bay_mask[c % n]:
-                c = c % n
+        if not other.arrived and now[j] < n and d * (cj - ci) > 0 and d * (c - cj) >= 0:
+            c = cj - d                          # coming on in my road lane: one column short of me
+        out[i] = c
+    return out[0], out[1]
+
+
+def stop_cells(cfg: ScenarioConfig, grid: GridConfig, cars, now: tuple[int, int],
+               decel: float = 3.0) -> tuple[int, int]:
+    """Each car's cell at the point where it can still stop (braking at ``decel`` m/s^2 from its
+    current speed) - its own cell in its pilot's grid view with ``ScenarioConfig.stop_cell``.  As in
+    :func:`predicted_cells`, a car on the road coming towards the other (on the road too) stops one
+    column short of it."""
+    n = grid.n
+    out = list(now)
+    for i, car in enumerate(cars):
+        vx = float(car.velocity[0])
+        if car.arrived or abs(vx) < 1e-3 or now[i] >= n:
+            continue
+        x = float(np.clip(car.position[0] + np.sign(vx) * vx * vx / (2 * decel), 0.0, cfg.road_length))
+        c = int(cells(cfg, x, 0.0, grid)[0])
+        j = 1 - i
+        d = 1 if i == HUMAN else -1
+        ci, cj = now[i] % n, now[j] % n
+        if not cars[j].arrived and now[j] < n and d * (cj - ci) > 0 and d * (c - cj) >= 0:
+            c = cj - d
         out[i] = c
     return out[0], out[1]
 
@@ -173,22 +218,26 @@ class Abstraction:
     def reset(self) -> None:
         self.history: deque[tuple[int, int]] = deque(maxlen=self.lag + 1)
         self.predicted: deque[tuple[int, int]] = deque(maxlen=self.lag + 1)
+        self.own: deque[tuple[int, int]] = deque(maxlen=self.lag + 1)
         self.steps = 0
         self.time = 0.0
 
     def update(self, agent_cell: int, human_cell: int, time: float,
-               predicted: tuple[int, int] | None = None) -> None:
+               predicted: tuple[int, int] | None = None, own: tuple[int, int] | None = None) -> None:
         """Append the cells of this moment; ``predicted`` = each car's lookahead cell as the other
-        sees it (:func:`predicted_cells`; default: the cells themselves, no lookahead)."""
-        self.history.append((int(agent_cell), int(human_cell)))
-        self.predicted.append((int(agent_cell), int(human_cell)) if predicted is None
-                              else (int(predicted[0]), int(predicted[1])))
+        sees it (:func:`predicted_cells`), ``own`` = each car's cell as its own pilot sees it
+        (:func:`stop_cells`); both default to the cells themselves."""
+        now = (int(agent_cell), int(human_cell))
+        self.history.append(now)
+        self.predicted.append(now if predicted is None else (int(predicted[0]), int(predicted[1])))
+        self.own.append(now if own is None else (int(own[0]), int(own[1])))
         self.time = float(time)
 
-    def state(self, predicted: bool = False) -> CellState:
+    def state(self, predicted: bool = False, own: bool = False) -> CellState:
         """The grid state now; ``predicted=True``: both cars at their lookahead cells (current and
-        one grid step ago) - what each side's pilot sees of the *other* car."""
-        hist = self.predicted if predicted else self.history
+        one grid step ago) - what each side's pilot sees of the *other* car; ``own=True``: at their
+        stop cells - what each side's pilot sees of itself."""
+        hist = self.predicted if predicted else (self.own if own else self.history)
         a, h = hist[-1]
         if len(hist) > self.lag:
             ap, hp = hist[0]
@@ -196,12 +245,12 @@ class Abstraction:
             ap = hp = NONE
         return CellState(a, h, ap, hp, int(self.time // self.cfg.grid_step + 1e-9))
 
-    def observation(self, side: int, lookahead: bool = False) -> Observation:
+    def observation(self, side: int, lookahead: bool = False, own: bool = False) -> Observation:
         """The grid :class:`Observation` (batch of one) a grid policy playing ``side`` sees; with
-        ``lookahead`` the other car's cells (now and previous) are its predicted ones, ``side``'s own
-        are where it is."""
-        s = self.state()
-        o = self.state(predicted=True) if lookahead else s
+        ``lookahead`` the other car's cells (now and previous) are its predicted ones; with ``own``
+        ``side``'s cells are its stop cells, else where it is."""
+        s = self.state(own=True) if own else self.state()
+        o = self.state(predicted=True) if lookahead else self.state()
         arr = lambda v: np.array([v], dtype=np.int64)  # noqa: E731
         if side == AGENT:
             me, me_p, other, other_p = s.agent, s.agent_prev, o.human, o.human_prev
@@ -237,8 +286,10 @@ class GridPilot:
             # the human has arrived (the grid credits it its remaining path): drive out to the end
             self.action = ADVANCE if ab.grid.row[me] == 0 else UP
             return self.action, False
-        look = env.scenario.lookahead > 0
-        key = (ab.state().as_tuple(), ab.state(predicted=True).as_tuple() if look else None, ctrl.mode)
+        look = env.scenario.lookahead > 0 or env.scenario.view != "cells"
+        own = bool(env.scenario.stop_cell)
+        key = (ab.state().as_tuple(), ab.state(predicted=True).as_tuple() if look else None,
+               ab.state(own=True).as_tuple() if own else None, ctrl.mode)
         held_ok = self.action is not None and bool(ctrl.available()[self.action])
         if held_ok and ctrl.mode in (TO_BAY, TO_ROAD):
             # a lateral move under way is one grid move (down / up): no new decision until it is done
@@ -246,7 +297,7 @@ class GridPilot:
         epoch = (key != self._key or not held_ok
                  or env.time - self._last_time >= env.scenario.grid_step - 1e-9)
         if epoch:
-            obs = ab.observation(self.side, lookahead=look)
+            obs = ab.observation(self.side, lookahead=look, own=own)
             self.action = int(np.asarray(self.policy.act(obs, rng))[0])
             vals = self.policy.action_values(obs)
             self.values = None if vals is None else np.asarray(vals, dtype=float)[0]
@@ -401,5 +452,5 @@ def fidelity(agents: list[str], drivers: list[str], preset_name: str = "passing-
     return rows
 
 
-__all__ = ["cells", "predicted_cells", "CellState", "Abstraction", "GridPilot", "grid_log", "grid_outcomes", "continuous_outcomes",
+__all__ = ["cells", "predicted_cells", "stop_cells", "CellState", "Abstraction", "GridPilot", "grid_log", "grid_outcomes", "continuous_outcomes",
            "fidelity", "FIDELITY_COLUMNS"]

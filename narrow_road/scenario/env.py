@@ -193,7 +193,7 @@ class NarrowRoadEnv(AbstractEnv):
         self.controllers = [Controller(ego, cfg, ego_v, params, envelope=cfg.envelope),
                             Controller(human, cfg, None, params)]
         self.abstraction = Abstraction(cfg, self.step_seconds)
-        self.abstraction.update(*self._cells(), 0.0, predicted=self._predicted_cells())
+        self.abstraction.update(*self._cells(), 0.0, *self._view_cells())
         self.driver.reset(self, HUMAN, self._rng)
         # grid drivers get the envelope like the ego; scripted drivers brake by their own perception
         self.controllers[HUMAN].envelope = bool(cfg.envelope and getattr(self.driver, "envelope", False))
@@ -218,11 +218,20 @@ class NarrowRoadEnv(AbstractEnv):
                 out.append(int(cells(self.scenario, car.position[0], car.position[1], self.grid)[0]))
         return out[0], out[1]
 
-    def _predicted_cells(self) -> tuple[int, int]:
-        """Each car's cell ``scenario.lookahead`` seconds on at its current velocity, as the *other*
-        car's grid policy sees it (:func:`~narrow_road.scenario.abstraction.predicted_cells`)."""
-        from narrow_road.scenario.abstraction import predicted_cells
-        return predicted_cells(self.scenario, self.grid, self.cars, self._cells())
+    def _view_cells(self):
+        """(predicted, own): each car's cell as the *other* car's grid policy sees it (``scenario.view``,
+        ``scenario.lookahead`` (:func:`~narrow_road.scenario.abstraction.predicted_cells`),
+        and, with ``scenario.stop_cell``, its cell at its stopping point as its own policy sees it
+        (:func:`~narrow_road.scenario.abstraction.stop_cells`); None when off."""
+        from narrow_road.scenario.abstraction import predicted_cells, stop_cells
+        cfg = self.scenario
+        look = cfg.lookahead > 0 or cfg.view != "cells"
+        if not look and not cfg.stop_cell:
+            return None, None
+        now = self._cells()
+        pred = predicted_cells(cfg, self.grid, self.cars, now) if look else None
+        own = stop_cells(cfg, self.grid, self.cars, now, self.controllers[0].p.b_comf) if cfg.stop_cell else None
+        return pred, own
 
     def action_masks(self) -> np.ndarray:
         """(4,) bool mask of the ego's available manoeuvres (sb3-contrib MaskablePPO reads this)."""
@@ -275,7 +284,7 @@ class NarrowRoadEnv(AbstractEnv):
         before = self.scores.copy()
         self._simulate_frames()
         self.steps += 1
-        self.abstraction.update(*self._cells(), self.time, predicted=self._predicted_cells())
+        self.abstraction.update(*self._cells(), self.time, *self._view_cells())
         terminated = self.crashed or all(c.arrived for c in self.cars)
         truncated = (not terminated) and self.time >= cfg.time_limit - 1e-9
         if terminated:

@@ -38,12 +38,16 @@ class ScenarioConfig:
     :attr:`time_limit`); preset: the preset name this came from (informational).
 
     How grid decisions are lifted (see :mod:`narrow_road.scenario.abstraction` and
-    :mod:`narrow_road.scenario.controller`): lookahead [s]: the grid observation a
-    :class:`~narrow_road.scenario.abstraction.GridPilot` acts on places the *other* car where it will be
-    this many seconds on at its current velocity (the time a manoeuvre takes to complete; 0: the
-    cells where the cars are now, the old behaviour); envelope: the controller's safety envelope for
-    the ego and grid drivers (brake for a car in the path, hold a return from a bay until the road is
-    clear; False: the old behaviour).
+    :mod:`narrow_road.scenario.controller`; the old lifting is ``view="cells", lookahead=0,
+    envelope=False``): view: how the grid observation a
+    :class:`~narrow_road.scenario.abstraction.GridPilot` acts on places the *other* car - ``"gap"``
+    (default) at the bumper gap to the viewer in whole columns, ``"cells"`` in the road segment it is in;
+    lookahead [s]: the other car is first moved this many seconds on at its current velocity (0:
+    where it is now, the default - measured, every horizon tried made things worse, see
+    :mod:`~narrow_road.scenario.abstraction`); stop_cell: the viewer's own cell is the cell of its
+    stopping point (default False, measured worse for SARL); envelope: the controller's safety
+    envelope for the ego and grid drivers (brake for a car in the path, hold a return from a bay
+    until the road is clear).
     """
 
     road_length: float = 180.0
@@ -54,7 +58,9 @@ class ScenarioConfig:
     bays: tuple[tuple[float, float], ...] = ((90.0, 30.0),)
     duration: float | None = None
     preset: str = "custom"
+    view: str = "gap"
     lookahead: float = 0.0
+    stop_cell: bool = False
     envelope: bool = True
 
     def __post_init__(self):
@@ -72,8 +78,11 @@ class ScenarioConfig:
         if (not isinstance(self.lookahead, (int, float, np.number)) or isinstance(self.lookahead, bool)
                 or not np.isfinite(self.lookahead) or not 0 <= self.lookahead <= 30):
             bad("lookahead", self.lookahead, "must be a number of seconds in 0..30 (0: no lookahead)")
-        if not isinstance(self.envelope, (bool, np.bool_)):
-            bad("envelope", self.envelope, "must be True or False")
+        if self.view not in ("gap", "cells"):
+            bad("view", self.view, "must be 'gap' (the other car by its gap to me) or 'cells' (by its road segment)")
+        for name in ("envelope", "stop_cell"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                bad(name, getattr(self, name), "must be True or False")
         if self.segment < 10.0:
             raise ScenarioConfigError(
                 f"ScenarioConfig.road_length / n_cols must be >= 10 m (two car lengths) per grid column, "
