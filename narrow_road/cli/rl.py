@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
+from typing import List, Optional
 
 import typer
 
@@ -42,25 +42,81 @@ def train(
     out: Path = typer.Option(Path("policies"), help="where policies/NAME goes"),
     resume: bool = typer.Option(False, "--resume", help="continue from the newest checkpoint / saved model"),
     keep_checkpoints: bool = typer.Option(False, "--keep-checkpoints"),
+    anchor: Optional[str] = typer.Option(None, help="HumanSide-v0: humans SPEC of the likelihood bonus "
+                                                    "(e.g. bc:PATH)"),
+    anchor_weight: float = typer.Option(0.0, help="HumanSide-v0: weight of log p_anchor(move | state)"),
+    init_anchor: bool = typer.Option(False, "--init-anchor", help="HumanSide-v0: start the policy as the anchor "
+                                     "(distilled over every state) before RL"),
+    anchor_kl: bool = typer.Option(False, "--anchor-kl", help="HumanSide-v0: subtract weight * log pi(move) too "
+                                   "(KL-regularised towards the anchor)"),
+    preset: str = typer.Option("passing-place", help="NarrowRoad-v0: road preset"),
+    driver: str = typer.Option("mixed", help="NarrowRoad-v0: oncoming driver"),
+    play: str = typer.Option("greedy", help="how the saved policy plays by default: greedy | stochastic"),
+    eval_seed: int = typer.Option(12345, help="first evaluation seed (NarrowRoad-v0: drive seeds from here)"),
+    eval_baseline: Optional[List[str]] = typer.Option(None, "--eval-baseline",
+                                                      help="NarrowRoad-v0: agent SPEC driven on the same seeds"),
+    hp: Optional[List[str]] = typer.Option(None, "--hp", help="hyperparameter KEY=VALUE (JSON value), repeatable"),
+    reevaluate: bool = typer.Option(False, "--reevaluate", help="do not train: re-run the evaluation of "
+                                    "--out/--name with the current code and rewrite its manifest"),
     json_out: bool = typer.Option(False, "--json", help="print the manifest as JSON"),
 ):
     """Train an SB3 agent (or human-side player) and write policies/NAME/{model.zip,manifest.json}."""
+    import json as _json
+
     from narrow_road.registry import SpecError
     from narrow_road.rl.grid_env import GridEnvConfigError
     from narrow_road.rl.train import TrainConfig, TrainError, train as _train
+    hyper = {}
+    for item in hp or []:
+        k, sep, v = item.partition("=")
+        if not sep or not k.strip():
+            fail(f"--hp must be KEY=VALUE (VALUE as JSON, e.g. ent_coef=0.05), got {item!r}")
+        try:
+            hyper[k.strip()] = _json.loads(v)
+        except _json.JSONDecodeError:
+            hyper[k.strip()] = v
     tc = TrainConfig(algo=algo, env=env, humans=humans, agents=agents, steps=steps, seed=seed, name=name,
-                     beta=beta, n=n, n_envs=n_envs, eval_episodes=eval_episodes,
-                     checkpoint_every=checkpoint_every, out_dir=str(out))
+                     beta=beta, n=n, n_envs=n_envs, eval_episodes=eval_episodes, eval_seed=eval_seed,
+                     checkpoint_every=checkpoint_every, out_dir=str(out), anchor=anchor,
+                     anchor_weight=anchor_weight, init_anchor=init_anchor, anchor_kl=anchor_kl, preset=preset,
+                     driver=driver, play=play,
+                     eval_baselines=tuple(eval_baseline or ()), hyperparams=hyper)
     try:
-        man = _train(tc, resume=resume, progress=not json_out, keep_checkpoints=keep_checkpoints,
-                     log=(lambda *a: None) if json_out else console.print)
+        if reevaluate:
+            from narrow_road.rl.policies import PolicyLoadError
+            from narrow_road.rl.train import reevaluate as _reeval
+            try:
+                man = _reeval(out / name, log=(lambda *a: None) if json_out else console.print)
+            except PolicyLoadError as e:
+                fail(str(e))
+        else:
+            man = _train(tc, resume=resume, progress=not json_out, keep_checkpoints=keep_checkpoints,
+                         log=(lambda *a: None) if json_out else console.print)
     except (TrainError, GridEnvConfigError, SpecError) as e:
         fail(str(e))
+    except TypeError as e:  # an SB3 constructor rejecting a --hp key
+        fail(f"--hp: {e}")
     if json_out:
         print_json(man)
         return
-    console.print(table(f"{man['algorithm']} {man['name']}: {man['steps']} steps in {man['train_seconds']} s "
-                        f"({out / name})", ["metric", "value", "95% CI"], _eval_rows(man["evaluation"])))
+    title = (f"{man['algorithm']} {man['name']}: {man['steps']} steps in {man['train_seconds']} s "
+             f"({out / name})")
+    if man["env_id"].endswith("NarrowRoad-v0"):
+        console.print(table(title, ["agent", "success", "collision", "deadlock", "agent score", "human score"],
+                            _drive_rows({man["evaluation"]["agent"]: man["evaluation"],
+                                         **man.get("baselines_same_seeds", {})})))
+        return
+    console.print(table(title, ["metric", "value", "95% CI"], _eval_rows(man["evaluation"])))
+
+
+def _drive_rows(evals: dict) -> list[list]:
+    def rate(d):
+        return f"{d['rate']:.3f} [{d['lo']:.3f}, {d['hi']:.3f}]"
+
+    def mean(d):
+        return "-" if d["mean"] is None else f"{d['mean']:.2f} [{d['lo']:.2f}, {d['hi']:.2f}]"
+    return [[name, rate(e["success"]), rate(e["collision"]), rate(e["deadlock"]), mean(e["agent_score"]),
+             mean(e["human_score"])] for name, e in evals.items()]
 
 
 @app.command()
@@ -97,10 +153,32 @@ def bc(
     folds: int = typer.Option(5, help="k for the held-out log-likelihood (k-fold by game); 0 skips it"),
     seed: int = typer.Option(0),
     epochs: int = typer.Option(300),
+    exclude_fold: Optional[int] = typer.Option(None, "--exclude-fold",
+                                               help="fit on the games outside this fold of the --folds k-fold "
+                                                    "(seed --seed) and skip the report: an anchor whose "
+                                                    "held-out games are known"),
     json_out: bool = typer.Option(False, "--json"),
 ):
     """Fit a behaviour-cloned human player on the study's moves; report held-out log-likelihood."""
-    from narrow_road.rl.bc import BCError, fit_and_report
+    from narrow_road.rl.bc import BCError, fit_and_report, fit_bc_excluding_fold, load_moves_dataset
+    if exclude_fold is not None:
+        try:
+            if folds < 2:
+                raise BCError(f"--exclude-fold needs --folds >= 2, got {folds}")
+            player = fit_bc_excluding_fold(load_moves_dataset(export), k=folds, seed=seed, fold=exclude_fold,
+                                           kind=model, epochs=epochs)
+            player.meta["source"] = str(export) if export else "study export"
+            player.save(out)
+        except BCError as e:
+            fail(str(e))
+        info = {"out": str(out), "kind": model, **player.meta}
+        if json_out:
+            print_json(info)
+        else:
+            h = player.meta["held_out"]
+            console.print(f"{player.name}: fitted on {player.meta['games']} games ({player.meta['moves']} moves), "
+                          f"fold {h['fold']} of {h['k']} (seed {h['seed']}, {h['games']} games) held out -> {out}")
+        return
     try:
         rep = fit_and_report(export, out, kind=model, folds=folds, seed=seed, epochs=epochs,
                              progress=not json_out)
@@ -112,3 +190,50 @@ def bc(
     rows = [[r["model"], r["moves"], r["mean_loglik"], r.get("note", "")] for r in rep["held_out"]]
     console.print(table(f"held-out log-likelihood per human move ({rep['folds']}-fold by game); "
                         f"player written to {rep['out']}", ["model", "moves", "mean log-lik", "note"], rows))
+
+
+@app.command("human-ll")
+def human_ll(
+    export: Optional[Path] = typer.Option(None, help="study export JSON or a dataset (.jsonl/.parquet); "
+                                                    "default: the shared study export"),
+    folds: int = typer.Option(5, help="k of the k-fold by game"),
+    seed: int = typer.Option(0, help="seed of the fold assignment"),
+    player: Optional[List[str]] = typer.Option(None, "--player", help="humans SPEC of a learned player not "
+                                               "fitted to the moves (repeatable; default: every shipped "
+                                               "human-side SB3 policy)"),
+    eps: float = typer.Option(1e-3, help="uniform-over-legal mixed into the learned players' probabilities"),
+    bc_kind: str = typer.Option("logistic", help="BC model kind of the k-fold row: logistic | mlp"),
+    population: bool = typer.Option(True, "--population/--no-population",
+                                    help="include the calibrated population (EM per fold; the slow part)"),
+    json_out: bool = typer.Option(False, "--json"),
+):
+    """Log-likelihood per move of the study's human moves: learned human players (BC k-fold, PPO) beside
+    the Laplace models, the calibrated population and uniform, on all games and on one held-out fold."""
+    from narrow_road.registry import SpecError
+    from narrow_road.rl.bc import BCError
+    from narrow_road.rl.human_ll import human_loglik_table
+    try:
+        if json_out:
+            rep = human_loglik_table(export, k=folds, seed=seed, players=player, eps=eps, bc_kind=bc_kind,
+                                     population=population)
+        else:
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+            with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                          TimeElapsedColumn(), console=console, transient=True) as prog:
+                task = prog.add_task("human-ll", total=None)
+
+                def cb(done, total, label):
+                    prog.update(task, completed=done, total=total, description=f"human-ll: {label}")
+                rep = human_loglik_table(export, k=folds, seed=seed, players=player, eps=eps, bc_kind=bc_kind,
+                                         population=population, progress=cb)
+    except (BCError, SpecError) as e:
+        fail(str(e))
+    if json_out:
+        print_json(rep)
+        return
+    s = rep["subset"]
+    sub = rep["rows"][0]
+    rows = [[r["model"], r["kind"], f"{r['ll_all']:.3f}", f"{r['ll_subset']:.3f}", r["note"]] for r in rep["rows"]]
+    console.print(table(f"log-likelihood per human move: {rep['games']} games / {rep['moves']} moves; subset = "
+                        f"fold {s['fold']} of {s['k']} (seed {s['seed']}): {sub['subset_games']} games / "
+                        f"{sub['subset_moves']} moves", ["model", "kind", "all games", "subset", "note"], rows))

@@ -284,6 +284,31 @@ def _folds(n_games: int, k: int, seed: int) -> np.ndarray:
     return fold_assignment(n_games, k, np.random.default_rng(seed))
 
 
+def holdout_mask(n_games: int, k: int, seed: int, fold: int) -> np.ndarray:
+    """(n_games,) bool: the games of ``fold`` in the k-fold assignment used by :func:`cross_validate_bc`
+    (and the calibration's ``held_out_table``) for ``seed`` over the scored games."""
+    if not 0 <= int(fold) < int(k):
+        raise BCError(f"fold must be in 0..{k - 1} for k={k}, got {fold!r}")
+    return _folds(n_games, int(k), int(seed)) == int(fold)
+
+
+def fit_bc_excluding_fold(dataset: Dataset, k: int = 5, seed: int = 0, fold: int = 0, kind: str = "logistic",
+                          epochs: int = 300, l2: float = 3.0) -> BCPlayer:
+    """A BC player fitted on the scored games *outside* fold ``fold`` of the k-fold assignment (seed
+    ``seed``); its meta records the split, so models built on it (e.g. a PPO player with a likelihood
+    bonus) can be scored on the games it never saw."""
+    games = _scored_games(dataset)
+    held = holdout_mask(len(games), k, seed, fold)
+    tr = [g for g, h in zip(games, held) if not h]
+    player = fit_bc(tr, games[0].cfg, kind=kind, seed=seed, epochs=epochs, l2=l2,
+                    name=f"bc-{kind}-excl-fold{fold}of{k}")
+    player.meta["held_out"] = {"k": int(k), "seed": int(seed), "fold": int(fold), "games": int(held.sum()),
+                               "of_games": len(games),
+                               "assignment": "narrow_road.models.laplace.fold_assignment(n_scored_games, k, "
+                                             "numpy.random.default_rng(seed)) == fold"}
+    return player
+
+
 def cross_validate_bc(dataset: Dataset, k: int = 5, seed: int = 0, kind: str = "logistic", epochs: int = 300,
                       l2: float = 3.0, progress=None) -> dict[str, np.ndarray]:
     """k-fold by game: per-game held-out log-likelihood of BC, the Laplace models (with / without
@@ -385,5 +410,5 @@ def fit_and_report(export, out, kind: str = "logistic", folds: int = 5, seed: in
             "games": len(games), "moves": moves}
 
 
-__all__ = ["BCPlayer", "BCError", "BCLoadError", "fit_bc", "load_bc", "features", "n_features", "cross_validate_bc",
+__all__ = ["BCPlayer", "BCError", "BCLoadError", "fit_bc", "fit_bc_excluding_fold", "holdout_mask", "load_bc", "features", "n_features", "cross_validate_bc",
            "policy_game_loglik", "game_moves", "fit_and_report", "load_moves_dataset", "KINDS"]

@@ -5,8 +5,13 @@ The learner drives right from ``a1``; the agent is drawn per episode from a list
 Spaces mirror :class:`narrow_road.rl.grid_env.GridRoadEnv` but side-relative for the human:
 observation ``MultiDiscrete([2n, 2n, 2n+1, 2n+1])`` = (my cell, agent cell, my previous + 1, agent
 previous + 1), ``Discrete(4)`` actions (advance = right, stay, down, up) with a mask; reward the
-per-step change of ``beta * human score + (1 - beta) * agent score``.  Terminated on a collision or
-the human's arrival; truncated at the step cap.
+per-step change of ``beta * human score + (1 - beta) * agent score`` (with ``beta = 1``: the study's
+human reward, the human's own game score) plus, when an *anchor* is given, a likelihood bonus
+``anchor_weight * log p_anchor(executed action | state)`` - the log-probability of the move under a
+model of human moves (e.g. a behaviour-cloned player, SPEC ``bc:PATH``).  The bonus makes the learner
+trade its score against moving like the people in the data (a KL-regularised, "human-regularised" RL
+objective when the learner's entropy is weighted alike).  Terminated on a collision or the human's
+arrival; truncated at the step cap.
 """
 from __future__ import annotations
 
@@ -19,6 +24,7 @@ from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, NONE, GridConfig
 from narrow_road.policy import Observation, Policy, sample_legal
 from narrow_road.rl.grid_env import GridEnvConfigError, check_beta, step_table
 
+ANCHOR_FLOOR = 1e-6          # floor of the anchor's probability in the likelihood bonus
 STUDY_AGENTS = ("random", "semi-careful", "aggressive", "semi-aggressive")
 
 
@@ -55,6 +61,24 @@ class AgentMixture(Policy):
         return out
 
 
+def resolve_anchor(spec: str | Policy | None, cfg: GridConfig) -> tuple[Policy | None, str | None]:
+    """A humans SPEC (or Policy) giving action probabilities -> (Policy, name); None -> (None, None)."""
+    if spec is None:
+        return None, None
+    if isinstance(spec, Policy):
+        pol, name = spec, getattr(spec, "name", "anchor")
+    else:
+        from narrow_road.registry import make_humans
+        pol, name = make_humans(str(spec), cfg), str(spec)
+    probe = Observation(cfg, HUMAN, np.array([cfg.start[HUMAN]]), np.array([cfg.start[AGENT]]), np.array([NONE]),
+                        np.array([NONE]), np.array([0]), np.ones(1, bool))
+    pol.reset(cfg, HUMAN, 1, np.random.default_rng(0))
+    if pol.action_probs(probe) is None:
+        raise GridEnvConfigError(f"anchor {name!r} gives no action probabilities (a deterministic player); "
+                                 f"the likelihood bonus needs a stochastic human model, e.g. bc:PATH or laplace")
+    return pol, name
+
+
 def resolve_agents(spec: str | None, cfg: GridConfig) -> tuple[Policy, str]:
     """Comma-separated agent SPECs (None = the study's four if registered) -> (Policy, name)."""
     from narrow_road.registry import agent_names, make_agent
@@ -80,7 +104,8 @@ class HumanSideEnv(gym.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, n: int = 6, bays=None, max_steps: int = 50, agents: str | Policy | None = None,
-                 beta: float = 1.0, cfg: GridConfig | None = None):
+                 beta: float = 1.0, cfg: GridConfig | None = None, anchor: str | Policy | None = None,
+                 anchor_weight: float = 0.0):
         self.cfg = cfg if cfg is not None else GridConfig(
             n=n, bays=tuple(bays) if bays is not None else None, max_steps=max_steps)
         self.beta = check_beta(beta)
@@ -88,6 +113,16 @@ class HumanSideEnv(gym.Env):
             self.agent_policy, self.agents_spec = agents, getattr(agents, "name", "agent")
         else:
             self.agent_policy, self.agents_spec = resolve_agents(agents, self.cfg)
+        try:
+            self.anchor_weight = float(anchor_weight)
+        except (TypeError, ValueError):
+            raise GridEnvConfigError(f"anchor_weight must be a number >= 0, got {anchor_weight!r}") from None
+        if not np.isfinite(self.anchor_weight) or self.anchor_weight < 0:
+            raise GridEnvConfigError(f"anchor_weight must be a finite number >= 0, got {anchor_weight!r}")
+        if self.anchor_weight > 0 and anchor is None:
+            raise GridEnvConfigError("anchor_weight > 0 needs an anchor (a humans SPEC with action probabilities, "
+                                     "e.g. bc:PATH)")
+        self.anchor, self.anchor_spec = resolve_anchor(anchor, self.cfg) if self.anchor_weight > 0 else (None, None)
         self._table = step_table(self.cfg)
         c = self.cfg.n_cells
         self.action_space = spaces.Discrete(N_ACTIONS)
@@ -101,6 +136,7 @@ class HumanSideEnv(gym.Env):
         self.agent_prev = self.human_prev = NONE
         self.t, self.home, self.outcome = 0, False, rules.RUNNING
         self.agent_score = self.human_score = 0.0
+        self.anchor_loglik = 0.0
 
     def _obs(self):
         return np.array([self.human, self.agent, self.human_prev + 1, self.agent_prev + 1], dtype=np.int64)
@@ -111,12 +147,14 @@ class HumanSideEnv(gym.Env):
     def _info(self, illegal=False):
         return {"action_mask": self._legal[self.human].copy(), "illegal": illegal,
                 "outcome": rules.OUTCOME_NAMES[self.outcome], "agent_score": self.agent_score,
-                "human_score": self.human_score, "t": self.t}
+                "human_score": self.human_score, "t": self.t, "anchor_loglik": self.anchor_loglik}
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
         self._reset_state()
         self.agent_policy.reset(self.cfg, AGENT, 1, self.np_random)
+        if self.anchor is not None:
+            self.anchor.reset(self.cfg, HUMAN, 1, self.np_random)
         return self._obs(), self._info()
 
     def step(self, action):
@@ -131,6 +169,15 @@ class HumanSideEnv(gym.Env):
         if not self.cfg.legal[AGENT, self.agent, aa]:
             aa = rules.STAY
         illegal = not self.cfg.legal[HUMAN, self.human, ha]
+        bonus = 0.0
+        if self.anchor is not None:
+            hobs = Observation(self.cfg, HUMAN, np.array([self.human]), np.array([self.agent]),
+                               np.array([self.human_prev]), np.array([self.agent_prev]), np.array([self.t]),
+                               self._ones)
+            p = float(np.asarray(self.anchor.action_probs(hobs))[0, rules.STAY if illegal else ha])
+            lp = float(np.log(max(p, ANCHOR_FLOOR)))
+            self.anchor_loglik += lp
+            bonus = self.anchor_weight * lp
         tb = self._table
         last = 1 if self.t + 1 >= self.cfg.max_steps else 0
         k = tb.key(self.agent, self.human, int(self.home), aa, ha, last)
@@ -141,10 +188,10 @@ class HumanSideEnv(gym.Env):
         self.agent_score += da
         self.human_score += dh
         self.outcome, self.home = tb.outcome[k], tb.home[k]
-        r = self.beta * dh + (1 - self.beta) * da
+        r = self.beta * dh + (1 - self.beta) * da + bonus
         terminated = self.outcome in (rules.ARRIVED, rules.COLLISION)
         truncated = self.outcome == rules.TIMEOUT
         return self._obs(), float(r), terminated, truncated, self._info(illegal)
 
 
-__all__ = ["HumanSideEnv", "resolve_agents", "AgentMixture", "UniformRandomAgent", "STUDY_AGENTS"]
+__all__ = ["HumanSideEnv", "resolve_agents", "resolve_anchor", "ANCHOR_FLOOR", "AgentMixture", "UniformRandomAgent", "STUDY_AGENTS"]

@@ -5,7 +5,11 @@ A trained artefact is a folder ``policies/NAME/`` with ``model.zip`` (SB3's own 
 versions; see :mod:`narrow_road.rl.train`).  :func:`load_sb3_policy` accepts the folder, its
 ``model.zip``, or a bare manifest NAME looked up in ``./policies`` and the repository's ``policies/``.
 SPEC forms: ``sb3:policies/NAME`` or ``sb3:NAME`` (agent side, or the human side for models trained
-as the human).  torch and SB3 are imported only when a model is loaded.
+as the human), ``#greedy`` / ``#stochastic`` to choose how it plays (default: the manifest's ``play``,
+``greedy`` unless trained otherwise - the human-like ``ppo-human`` samples its moves).  Models trained on
+``NarrowRoad-v0`` (:mod:`narrow_road.rl.narrow_env`) see the abstraction's grid cells, so they are grid
+policies of the road's grid and drive through the scenario's ``GridPilot`` like SARL
+(``narrow-road drive --agent sb3:ppo-narrowroad``).  torch and SB3 are imported only when a model is loaded.
 """
 from __future__ import annotations
 
@@ -168,11 +172,15 @@ class SB3Policy(Policy):
         return np.where(legal[np.arange(len(a)), a], a, STAY)
 
 
-def load_sb3_policy(ref: str | Path, cfg: GridConfig | None = None, deterministic: bool = True) -> SB3Policy:
-    """Load ``policies/NAME`` (or a model.zip path, or a manifest NAME) as an :class:`SB3Policy`."""
+def load_sb3_policy(ref: str | Path, cfg: GridConfig | None = None, deterministic: bool | None = None) -> SB3Policy:
+    """Load ``policies/NAME`` (or a model.zip path, or a manifest NAME) as an :class:`SB3Policy`.
+    ``deterministic=None`` plays as the manifest's ``play`` says (``greedy`` unless trained otherwise,
+    e.g. a human-like player that samples its moves)."""
     folder = resolve_policy_dir(ref)
     man = read_manifest(folder)
     algo = man.get("algorithm", "ppo")
+    if deterministic is None:
+        deterministic = man.get("play", "greedy") != "stochastic" or algo == "dqn"
     set_torch_threads(1)
     model = algo_class(algo).load(str(folder / "model.zip"), device="cpu")
     env_cfg = man.get("env_config", {})
@@ -188,15 +196,16 @@ def load_sb3_policy(ref: str | Path, cfg: GridConfig | None = None, deterministi
                      deterministic=deterministic, manifest=man)
 
 
-def _parse_spec_rest(rest: str) -> tuple[str, bool]:
-    """'policies/NAME' or 'policies/NAME#stochastic' -> (ref, deterministic)."""
+def _parse_spec_rest(rest: str) -> tuple[str, bool | None]:
+    """'policies/NAME' or 'policies/NAME#stochastic' -> (ref, deterministic); no mode -> None (the
+    manifest's ``play``)."""
     if "#" in rest:
         ref, mode = rest.split("#", 1)
         if mode not in ("greedy", "stochastic"):
             raise PolicyLoadError(f"sb3 SPEC mode {mode!r} unknown; valid: sb3:REF, sb3:REF#greedy, "
                                   f"sb3:REF#stochastic")
         return ref, mode == "greedy"
-    return rest, True
+    return rest, None
 
 
 __all__ = ["SB3Policy", "load_sb3_policy", "resolve_policy_dir", "read_manifest", "available_policies",

@@ -1,15 +1,19 @@
 """Training stable-baselines3 agents (PPO, DQN, MaskablePPO) on the grid game and writing ``policies/NAME/``.
 
 :func:`train` builds the env (``GridRoad-v0``: the agent's side against a humans population;
-``HumanSide-v0``: the human's side against agents, see :mod:`narrow_road.rl.human_env`;
-``NarrowRoad-v0``: the continuous scenario, when installed), trains with torch on one thread, saves
+``HumanSide-v0``: the human's side against agents, optionally with a likelihood bonus towards a model
+of human moves, see :mod:`narrow_road.rl.human_env`; ``NarrowRoad-v0``: the continuous scenario at the
+grid pilot's decision epochs, see :mod:`narrow_road.rl.narrow_env`, so the model drives through
+``narrow-road drive`` like SARL), trains with torch on one thread, saves
 checkpoints every ``checkpoint_every`` steps (SB3's ``CheckpointCallback``; ``resume=True`` continues from
 the newest checkpoint or the saved model) and writes, atomically,
 
 * ``policies/NAME/model.zip`` - the SB3 model;
-* ``policies/NAME/manifest.json`` - algorithm, env id and config, population, beta, seed, steps,
-  hyperparameters, evaluation scores (the ENGINE's ``run_episodes`` with CIs), package versions,
-  wall time, and the ``narrow-road train`` command that reproduces it.
+* ``policies/NAME/manifest.json`` - algorithm, env id and config, population, beta, the training
+  objective in words, seed, steps, hyperparameters, evaluation scores (grid: the ENGINE's
+  ``run_episodes`` with CIs; NarrowRoad-v0: ``scenario.evaluate.drive`` on seeds ``eval_seed ..``, with
+  the same-seed scores of baseline agents such as SARL), package versions, wall time, and the
+  ``narrow-road train`` command that reproduces it.
 
 Checkpoints go to ``policies/NAME/checkpoints/`` and are deleted once training completes (keep them with
 ``keep_checkpoints=True``).
@@ -69,6 +73,14 @@ class TrainConfig:
     checkpoint_every: int = 10_000
     out_dir: str = "policies"
     agents: str | None = None          # HumanSide-v0: comma-separated agent SPECs
+    anchor: str | None = None          # HumanSide-v0: humans SPEC of the likelihood bonus (e.g. bc:PATH)
+    anchor_weight: float = 0.0         # HumanSide-v0: weight of log p_anchor(action | state) in the reward
+    preset: str = "passing-place"      # NarrowRoad-v0: road preset
+    driver: str = "mixed"              # NarrowRoad-v0: oncoming driver
+    init_anchor: bool = False          # HumanSide-v0: distil the anchor into the policy before RL
+    anchor_kl: bool = False            # HumanSide-v0: also subtract weight * log pi(move) -> a per-step KL
+    play: str = "greedy"               # how the saved policy plays by default: greedy | stochastic
+    eval_baselines: tuple[str, ...] = ()  # NarrowRoad-v0: agents evaluated on the same seeds (e.g. sarl)
     hyperparams: dict = field(default_factory=dict)
 
     def validate(self) -> "TrainConfig":
@@ -87,6 +99,27 @@ class TrainConfig:
         self.beta = check_beta(self.beta)
         if self.n_envs < 1:
             raise TrainError(f"n_envs must be >= 1, got {self.n_envs}")
+        if self.play not in ("greedy", "stochastic"):
+            raise TrainError(f"--play must be greedy or stochastic, got {self.play!r}")
+        if self.play == "stochastic" and self.algo == "dqn":
+            raise TrainError("--play stochastic needs a policy-gradient model (ppo, maskable-ppo), not dqn")
+        if (self.anchor is not None or self.anchor_weight or self.init_anchor) and self.env != "HumanSide-v0":
+            raise TrainError("--anchor / --anchor-weight / --init-anchor apply to --env HumanSide-v0 only")
+        if self.anchor_kl and (not self.anchor_weight or self.algo == "dqn"):
+            raise TrainError("--anchor-kl needs --anchor with --anchor-weight > 0 and ppo or maskable-ppo")
+        if self.init_anchor and (self.anchor is None or self.algo == "dqn"):
+            raise TrainError("--init-anchor needs --anchor and a policy-gradient algorithm (ppo, maskable-ppo)")
+        self.eval_baselines = tuple(self.eval_baselines or ())
+        if self.eval_baselines and self.env != "NarrowRoad-v0":
+            raise TrainError("--eval-baseline applies to --env NarrowRoad-v0 (grid agents compare in "
+                             "`narrow-road evaluate`)")
+        if self.env == "NarrowRoad-v0":
+            from narrow_road.scenario.road import ScenarioConfigError, preset
+            try:
+                g = preset(self.preset).grid_config()
+            except ScenarioConfigError as e:
+                raise TrainError(f"--preset: {e}") from e
+            self.n, self.bays, self.max_steps = g.n, g.bays, g.max_steps
         return self
 
     @property
@@ -94,9 +127,38 @@ class TrainConfig:
         return GridConfig(n=self.n, bays=tuple(self.bays) if self.bays else None, max_steps=self.max_steps)
 
     def env_config(self) -> dict:
-        return {"n": self.n, "bays": list(self.bays) if self.bays else None, "max_steps": self.max_steps,
-                "obs_type": self.obs_type, "beta": self.beta,
-                "humans": self.humans, "agents": self.agents}
+        d = {"n": self.n, "bays": list(self.bays) if self.bays else None, "max_steps": self.max_steps,
+             "obs_type": self.obs_type, "beta": self.beta,
+             "humans": self.humans, "agents": self.agents}
+        if self.env == "HumanSide-v0":
+            d.update(anchor=self.anchor, anchor_weight=self.anchor_weight, init_anchor=self.init_anchor,
+                     anchor_kl=self.anchor_kl)
+        if self.env == "NarrowRoad-v0":
+            d.update(preset=self.preset, driver=self.driver, wrapper="narrow_road.rl.narrow_env.PilotDecisionEnv",
+                     decisions="the scenario GridPilot's decision epochs; observation = the abstraction's cells")
+        return d
+
+    def objective(self) -> str:
+        """The training reward in words (for the manifest)."""
+        if self.env == "HumanSide-v0":
+            base = ("the human's own game score (the study's human reward: -1 per step, +30 on arrival, "
+                    "-100 collision)" if self.beta == 1.0 else
+                    f"{self.beta} * human score + {1 - self.beta:g} * agent score (game units)")
+            if self.anchor_weight and self.anchor_kl:
+                base += (f" + {self.anchor_weight:g} * (log p_anchor(move | state) - log pi(move | state)) "
+                         f"(sampled, i.e. -{self.anchor_weight:g} * KL(pi || anchor) per step: the optimum is "
+                         f"pi ~ p_anchor * exp(Q / {self.anchor_weight:g})), anchor = {self.anchor} (a model of "
+                         f"the study's human moves; probability floored at 1e-6)")
+            elif self.anchor_weight:
+                base += (f" + {self.anchor_weight:g} * log p_anchor(move | state), anchor = {self.anchor} "
+                         f"(a model of the study's human moves; probability floored at 1e-6)")
+            if self.init_anchor:
+                base += "; the policy starts as the anchor (distilled over every human-side state)"
+            return base + f", against the agents {self.agents or 'of the study'}"
+        who = "the ego's" if self.env == "NarrowRoad-v0" else "the agent's"
+        base = f"{who} own score" if self.beta == 1.0 else f"{self.beta} * own score + {1 - self.beta:g} * other's score"
+        vs = f"the {self.driver} driver on {self.preset}" if self.env == "NarrowRoad-v0" else f"humans {self.humans}"
+        return f"{base} (game units), against {vs}"
 
 
 def _versions() -> dict:
@@ -115,6 +177,21 @@ def _versions() -> dict:
     return v
 
 
+def code_version() -> dict:
+    """The git commit of the source tree and whether the scenario / rl code differs from it (the
+    continuous scenario is edited by others: a manifest says which code trained and evaluated it)."""
+    import subprocess
+    root = Path(__file__).resolve().parents[2]
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True,
+                              timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "narrow_road/scenario", "narrow_road/rl"],
+                               cwd=root, capture_output=True, text=True, timeout=10).stdout.split("\n")
+    except (OSError, subprocess.SubprocessError):
+        return {"commit": None}
+    return {"commit": head or None, "dirty": sorted(ln[3:] for ln in dirty if ln.strip())}
+
+
 def make_env_fn(tc: TrainConfig, rank: int = 0):
     """A thunk building one (Monitor-wrapped) env of the training config."""
     def thunk():
@@ -124,15 +201,15 @@ def make_env_fn(tc: TrainConfig, rank: int = 0):
             env = GridRoadEnv(cfg=tc.grid, humans=tc.humans, beta=tc.beta, obs_type=tc.obs_type)
         elif tc.env == "HumanSide-v0":
             from narrow_road.rl.human_env import HumanSideEnv
-            env = HumanSideEnv(cfg=tc.grid, agents=tc.agents, beta=tc.beta)
+            env = HumanSideEnv(cfg=tc.grid, agents=tc.agents, beta=tc.beta, anchor=tc.anchor,
+                               anchor_weight=tc.anchor_weight)
         else:
-            import gymnasium as gym
-            import narrow_road  # noqa: F401
             try:
-                env = gym.make("narrow_road/NarrowRoad-v0")
-            except Exception as e:  # noqa: BLE001
+                from narrow_road.rl.narrow_env import PilotDecisionEnv
+            except ImportError as e:
                 raise TrainError(f"NarrowRoad-v0 is not available here ({e}); the scenario package "
-                                 f"(narrow_road.scenario.env) must be installed") from e
+                                 f"(narrow_road.scenario, highway-env) must be installed") from e
+            env = PilotDecisionEnv(preset=tc.preset, driver=tc.driver, beta=tc.beta)
         return Monitor(env)
     return thunk
 
@@ -188,7 +265,7 @@ def evaluate_model(policy: SB3Policy, tc: TrainConfig) -> dict | None:
     """Evaluation scores for the manifest: the policy against the training population (agent side) or
     against the training agents (human side), with the engine's CIs."""
     if tc.env == "NarrowRoad-v0":
-        return None
+        return evaluate_drive(policy, tc.driver, tc.preset, tc.eval_episodes, tc.eval_seed)
     from narrow_road.rl.evaluation import evaluate
     if tc.env == "GridRoad-v0":
         from narrow_road.rl.grid_env import resolve_humans
@@ -199,6 +276,76 @@ def evaluate_model(policy: SB3Policy, tc: TrainConfig) -> dict | None:
     agents, aname = resolve_agents(tc.agents, tc.grid)
     return evaluate(tc.grid, agents, policy, tc.eval_episodes, tc.eval_seed,
                     agent_name=aname, humans_name=policy.name)
+
+
+def _kl_callback(weight: float):
+    """Subtract ``weight * log pi(a_t | s_t)`` (the rollout's own log-probabilities) from the rewards and
+    recompute returns and advantages: with the env's ``weight * log p_anchor`` bonus, the per-step reward
+    becomes ``r - weight * log(pi / p_anchor)`` (KL-regularised RL towards the anchor)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class KLToAnchor(BaseCallback):
+        def _on_step(self):
+            return True
+
+        def _on_rollout_end(self):
+            import torch
+            from stable_baselines3.common.utils import obs_as_tensor
+            m = self.model
+            buf = m.rollout_buffer
+            buf.rewards -= weight * buf.log_probs
+            with torch.no_grad():
+                v = m.policy.predict_values(obs_as_tensor(m._last_obs, m.device))
+            buf.compute_returns_and_advantage(last_values=v, dones=m._last_episode_starts)
+
+    return KLToAnchor()
+
+
+def distil_anchor(model, algo: str, anchor, cfg: GridConfig, epochs: int = 400, lr: float = 3e-3) -> dict:
+    """Fit the policy head of a fresh SB3 model to ``anchor``'s move probabilities on every human-side
+    state with both players on distinct existing cells (cross-entropy, Adam, full batch): an RL start
+    that already moves like the anchor.  Returns {"states", "epochs", "cross_entropy", "anchor_entropy"}."""
+    import torch
+    from narrow_road.grid.rules import HUMAN
+    from narrow_road.grid.states import decode_index, n_states
+    from narrow_road.policy import Observation
+    from narrow_road.rl.policies import observation_batch
+    a, h, ap, hp = decode_index(cfg, np.arange(n_states(cfg, velocity=True)), velocity=True)
+    ok = cfg.exists[a] & cfg.exists[h] & (a != h)
+    a, h, ap, hp = a[ok], h[ok], ap[ok], hp[ok]
+    obs = Observation(cfg, HUMAN, h, a, hp, ap, np.zeros(len(a), np.int64), np.ones(len(a), bool))
+    anchor.reset(cfg, HUMAN, len(a), np.random.default_rng(0))
+    target = np.asarray(anchor.action_probs(obs), float)
+    legal = obs.legal
+    x, _ = model.policy.obs_to_tensor(observation_batch(obs))
+    tt = torch.tensor(target, dtype=torch.float32)
+    mask = torch.tensor(legal)
+    params = [p for n, p in model.policy.named_parameters() if not n.startswith(("value_net", "mlp_extractor.value_net"))]
+    opt = torch.optim.Adam(params, lr=lr)
+    for _ in range(int(epochs)):
+        opt.zero_grad()
+        kw = {"action_masks": legal} if algo == "maskable-ppo" else {}
+        logits = model.policy.get_distribution(x, **kw).distribution.logits
+        logp = torch.log_softmax(logits.masked_fill(~mask, -1e9), dim=1) if algo != "maskable-ppo" else logits
+        # also push the illegal moves' mass to zero for the unmasked policy
+        loss = -(tt * logp.masked_fill(~mask, 0.0)).sum(1).mean()
+        if algo != "maskable-ppo":
+            loss = loss - torch.log(torch.softmax(logits, 1).masked_fill(~mask, 0.0).sum(1)).mean()
+        loss.backward()
+        opt.step()
+    ent = float(-(target * np.log(np.where(target > 0, target, 1.0))).sum(1).mean())
+    return {"states": int(len(a)), "epochs": int(epochs), "cross_entropy": float(loss.item()), "anchor_entropy": ent}
+
+
+def evaluate_drive(agent, driver: str, preset: str, episodes: int, seed: int) -> dict:
+    """``scenario.evaluate.drive`` of one agent (Policy or SPEC) on seeds ``seed .. seed + episodes - 1``,
+    summarised (rates with Wilson CIs, means with normal CIs)."""
+    from narrow_road.scenario.evaluate import drive, summarise
+    rows = drive(agent, driver, preset, episodes, seed)
+    out = summarise(rows)
+    out.update(agent=agent if isinstance(agent, str) else getattr(agent, "name", "agent"), driver=driver,
+               preset=preset, seed=int(seed), engine="narrow_road.scenario.evaluate.drive")
+    return out
 
 
 def reproduce_command(tc: TrainConfig) -> str:
@@ -214,6 +361,24 @@ def reproduce_command(tc: TrainConfig) -> str:
         parts += ["--n", str(tc.n)]
     if tc.n_envs != 4:
         parts += ["--n-envs", str(tc.n_envs)]
+    if tc.anchor:
+        parts += ["--anchor", tc.anchor, "--anchor-weight", f"{tc.anchor_weight:g}"]
+    if tc.init_anchor:
+        parts += ["--init-anchor"]
+    if tc.anchor_kl:
+        parts += ["--anchor-kl"]
+    if tc.env == "NarrowRoad-v0":
+        parts += ["--preset", tc.preset, "--driver", tc.driver]
+    if tc.play != "greedy":
+        parts += ["--play", tc.play]
+    if tc.eval_episodes != 2000:
+        parts += ["--eval-episodes", str(tc.eval_episodes)]
+    if tc.eval_seed != 12345:
+        parts += ["--eval-seed", str(tc.eval_seed)]
+    for b in tc.eval_baselines:
+        parts += ["--eval-baseline", b]
+    for k, v in sorted(tc.hyperparams.items()):
+        parts += ["--hp", f"{k}={json.dumps(v, separators=(',', ':'))}"]
     return " ".join(parts)
 
 
@@ -239,6 +404,7 @@ def train(tc: TrainConfig, *, resume: bool = False, progress: bool = True, keep_
     venv = make_vec_env(tc)
     set_random_seed(tc.seed)
     start_steps = 0
+    init_info = None
     ckpt, ck_steps = latest_checkpoint(folder) if resume else (None, 0)
     if ckpt is not None:
         model = cls.load(str(ckpt), env=venv, device="cpu")
@@ -250,12 +416,18 @@ def train(tc: TrainConfig, *, resume: bool = False, progress: bool = True, keep_
     else:
         hp = {**HYPERPARAMS[tc.algo], **tc.hyperparams}
         model = cls("MlpPolicy", venv, seed=tc.seed, device="cpu", verbose=0, **hp)
+        if tc.init_anchor:
+            from narrow_road.rl.human_env import resolve_anchor
+            init_info = distil_anchor(model, tc.algo, resolve_anchor(tc.anchor, tc.grid)[0], tc.grid)
+            log(f"policy initialised from the anchor: {init_info}")
     remaining = tc.steps - start_steps
     t0 = time.perf_counter()
     if remaining > 0:
         every = max(tc.checkpoint_every // tc.n_envs, 1)
         cbs = [CheckpointCallback(save_freq=every, save_path=str(folder / "checkpoints"), name_prefix="ckpt",
                                   save_replay_buffer=(tc.algo == "dqn"))]
+        if tc.anchor_kl:
+            cbs.append(_kl_callback(tc.anchor_weight))
         if progress:
             cbs.append(_rich_progress_callback(tc.steps, start_steps, f"{tc.algo} {tc.name}"))
         model.learn(total_timesteps=remaining, callback=CallbackList(cbs), reset_num_timesteps=(ckpt is None),
@@ -265,8 +437,16 @@ def train(tc: TrainConfig, *, resume: bool = False, progress: bool = True, keep_
     model.save(str(tmp))
     tmp.replace(folder / "model.zip")
     side = 1 if tc.env == "HumanSide-v0" else 0
-    policy = SB3Policy(model, tc.algo, side=side, obs_type=tc.obs_type, name=f"sb3:{tc.name}", cfg=tc.grid)
+    policy = SB3Policy(model, tc.algo, side=side, obs_type=tc.obs_type, name=f"sb3:{tc.name}", cfg=tc.grid,
+                       deterministic=(tc.play == "greedy"))
     evaluation = evaluate_model(policy, tc)
+    anchor_meta = None
+    if tc.anchor:
+        from narrow_road.rl.human_env import resolve_anchor
+        anchor_meta = getattr(resolve_anchor(tc.anchor, tc.grid)[0], "meta", {}).get("held_out")
+    baselines = {}
+    for b in tc.eval_baselines:
+        baselines[b] = evaluate_drive(b, tc.driver, tc.preset, tc.eval_episodes, tc.eval_seed)
     prev = {}
     if resume and (folder / "manifest.json").is_file():
         prev = json.loads((folder / "manifest.json").read_text())
@@ -274,16 +454,29 @@ def train(tc: TrainConfig, *, resume: bool = False, progress: bool = True, keep_
     population = None
     if tc.env == "GridRoad-v0":
         population = resolve_humans(tc.humans, tc.grid)[1]
+    elif tc.env == "HumanSide-v0":
+        from narrow_road.rl.human_env import resolve_agents
+        population = "agents " + resolve_agents(tc.agents, tc.grid)[1]
+    elif tc.env == "NarrowRoad-v0":
+        population = f"driver {tc.driver} ({tc.preset})"
     manifest = {
         "kind": "sb3-policy", "name": tc.name, "algorithm": tc.algo,
         "env_id": f"narrow_road/{tc.env}", "env_config": tc.env_config(),
         "side": "human" if side == 1 else "agent",
-        "population": population, "beta": tc.beta, "seed": tc.seed,
+        "population": population,
+        "beta": tc.beta, "objective": tc.objective(), "play": tc.play, "seed": tc.seed,
         "steps": int(model.num_timesteps), "n_envs": tc.n_envs,
         "hyperparameters": json.loads(json.dumps({**HYPERPARAMS[tc.algo], **tc.hyperparams})),
         "evaluation": evaluation,
+        **({"baselines_same_seeds": baselines} if baselines else {}),
+        **({"anchor_held_out": anchor_meta,
+            "anchor_reproduce": (f"narrow-road bc --exclude-fold {anchor_meta['fold']} --folds {anchor_meta['k']} "
+                                 f"--seed {anchor_meta['seed']} --out {tc.anchor[3:]}")
+            if tc.anchor.startswith("bc:") else None} if anchor_meta else {}),
+        **({"init_from_anchor": init_info or prev.get("init_from_anchor")}
+           if (init_info or prev.get("init_from_anchor")) else {}),
         "train_seconds": round(wall + float(prev.get("train_seconds", 0.0)) * (ckpt is not None), 2),
-        "versions": _versions(), "reproduce": reproduce_command(tc),
+        "versions": _versions(), "code": code_version(), "reproduce": reproduce_command(tc),
         "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
     write_atomic(folder / "manifest.json", json.dumps(manifest, indent=2) + "\n")
@@ -293,4 +486,49 @@ def train(tc: TrainConfig, *, resume: bool = False, progress: bool = True, keep_
     return (manifest, model) if return_model else manifest
 
 
-__all__ = ["TrainConfig", "TrainError", "train", "HYPERPARAMS", "ENV_IDS", "latest_checkpoint", "make_vec_env"]
+def config_from_manifest(man: dict, out_dir: str = "policies") -> TrainConfig:
+    """The TrainConfig a manifest was written from (enough to re-evaluate it)."""
+    e = man.get("env_config") or {}
+    return TrainConfig(algo=man["algorithm"], env=man["env_id"].split("/")[-1], humans=e.get("humans"),
+                       agents=e.get("agents"), steps=int(man["steps"]), seed=int(man["seed"]), name=man["name"],
+                       beta=float(man.get("beta", 1.0)), n=int(e.get("n", 6)),
+                       bays=tuple(e["bays"]) if e.get("bays") else None, max_steps=int(e.get("max_steps", 50)),
+                       obs_type=e.get("obs_type", "cells"), n_envs=int(man.get("n_envs", 4)),
+                       eval_episodes=int(man["evaluation"]["episodes"]),
+                       eval_seed=int(man["evaluation"]["seed"]), out_dir=out_dir, anchor=e.get("anchor"),
+                       anchor_weight=float(e.get("anchor_weight", 0.0)), init_anchor=bool(e.get("init_anchor")),
+                       anchor_kl=bool(e.get("anchor_kl")), preset=e.get("preset", "passing-place"),
+                       driver=e.get("driver", "mixed"), play=man.get("play", "greedy"),
+                       eval_baselines=tuple(man.get("baselines_same_seeds", {}) or ()))
+
+
+def reevaluate(folder, log=print) -> dict:
+    """Re-run a trained policy's manifest evaluation (and same-seed baselines) with the code as it is now
+    - for policies whose environment (the continuous scenario) changed after training - and rewrite the
+    manifest; the training fields stay, ``evaluated_code`` records the code of the new numbers and
+    ``evaluation_at_training`` keeps the old ones."""
+    from narrow_road.cli.common import write_atomic
+    from narrow_road.rl.policies import load_sb3_policy, read_manifest
+    folder = Path(folder)
+    man = read_manifest(folder)
+    tc = config_from_manifest(man, str(folder.parent)).validate()
+    set_torch_threads(1)
+    pol = load_sb3_policy(folder, tc.grid)
+    ev = evaluate_model(pol, tc)
+    base = {b: evaluate_drive(b, tc.driver, tc.preset, tc.eval_episodes, tc.eval_seed) for b in tc.eval_baselines}
+    if "evaluation_at_training" not in man:
+        man["evaluation_at_training"] = {"evaluation": man["evaluation"],
+                                         "baselines_same_seeds": man.get("baselines_same_seeds"),
+                                         "code": man.get("code")}
+    man["evaluation"] = ev
+    if base:
+        man["baselines_same_seeds"] = base
+    man["evaluated_code"] = code_version()
+    man["evaluated"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    write_atomic(folder / "manifest.json", json.dumps(man, indent=2) + "\n")
+    log(f"re-evaluated {folder}")
+    return man
+
+
+__all__ = ["TrainConfig", "TrainError", "train", "HYPERPARAMS", "ENV_IDS", "latest_checkpoint", "make_vec_env",
+           "evaluate_drive", "reevaluate", "config_from_manifest", "code_version", "distil_anchor"]

@@ -1,0 +1,153 @@
+"""``NarrowRoad-v0`` at the grid pilot's decision epochs: the continuous scenario as an env whose
+policies drive through the same path as SARL (``narrow-road drive --agent sb3:NAME``).
+
+:class:`PilotDecisionEnv` wraps :class:`narrow_road.scenario.env.NarrowRoadEnv` (manoeuvre actions)
+and asks the learner for a manoeuvre exactly when the scenario's
+:class:`~narrow_road.scenario.abstraction.GridPilot` would ask a grid policy: at a decision epoch (the
+abstraction's cells or the controller's mode changed, the held manoeuvre became unavailable, or one
+grid step of simulated time passed).  Between epochs the manoeuvre is held, and in the goal column
+the car drives out by itself - both done by a real ``GridPilot`` whose policy is the learner.  So a
+model trained here is a plain grid :class:`~narrow_road.rl.policies.SB3Policy` on the road's grid
+(e.g. ``n=6, bays=(4,)`` for ``passing-place``) and drives identically in ``scenario.evaluate.drive``.
+
+* observation: the abstraction's grid state as ``GridRoad-v0``'s ``cells`` observation,
+  ``MultiDiscrete([2n, 2n, 2n + 1, 2n + 1])`` = (my cell, other's cell, my previous + 1, other's
+  previous + 1) - what ``GridPilot`` hands a grid policy (no kinematics: the pilot gives none);
+* actions: ``Discrete(4)`` manoeuvres (advance, stay, pull over, return); ``action_masks()`` /
+  ``info["action_mask"]`` is the grid-legal mask of that observation (what the policy sees when it
+  drives); the controller's own availability is ``info["controller_mask"]`` - an unavailable
+  manoeuvre is executed as stay by the scenario and flagged ``info["action_unavailable"]``;
+* reward: the change, over the held steps, of ``beta * ego score + (1 - beta) * oncoming score``
+  (the scenario's units: -1 per grid step of time, +30 on arrival, -100 collision).
+"""
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from narrow_road.grid.rules import AGENT, N_ACTIONS, STAY
+from narrow_road.policy import Policy
+from narrow_road.rl.grid_env import GridEnvConfigError, check_beta
+
+
+class _Ask(Policy):
+    """The pilot's policy inside the env: records that a decision is wanted, answers a placeholder that
+    the env replaces by the learner's manoeuvre before the scenario steps."""
+
+    name = "learner"
+    batch_independent = True
+
+    def __init__(self):
+        self.asked, self.obs = False, None
+
+    def act(self, obs, rng):
+        self.asked, self.obs = True, obs
+        return np.array([STAY], dtype=np.int64)
+
+
+class PilotDecisionEnv(gym.Env):
+    """The ego's side of the continuous scenario at grid decision epochs (see module doc)."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, preset: str = "passing-place", driver: str = "mixed", driver_params: dict | None = None,
+                 beta: float = 1.0, scenario: dict | None = None):
+        from narrow_road.scenario.abstraction import GridPilot
+        from narrow_road.scenario.drivers import DriverError
+        from narrow_road.scenario.evaluate import make_env
+        from narrow_road.scenario.road import ScenarioConfigError
+        self.beta = check_beta(beta)
+        self.preset, self.driver_spec = preset, driver
+        try:
+            self.env = make_env(preset, driver, driver_params, scenario)
+        except (ScenarioConfigError, DriverError) as e:
+            raise GridEnvConfigError(f"NarrowRoad-v0 config: {e}") from e
+        self.grid = self.env.grid
+        self._ask = _Ask()
+        self.pilot = GridPilot(self._ask, AGENT, "learner")
+        c = self.grid.n_cells
+        self.action_space = spaces.Discrete(N_ACTIONS)
+        self.observation_space = spaces.MultiDiscrete([c, c, c + 1, c + 1])
+        self._obs, self._legal, self._done, self._info = None, np.ones(N_ACTIONS, bool), True, {}
+        self.decisions = 0
+
+    # -- helpers -----------------------------------------------------------------------------------
+    def _weighted(self, info) -> float:
+        return self.beta * float(info["agent_score"]) + (1 - self.beta) * float(info["human_score"])
+
+    def _advance(self) -> tuple[float, bool, bool]:
+        """Step the scenario with the pilot's held / automatic manoeuvres until it asks for a decision
+        or the episode ends; returns (reward, terminated, truncated)."""
+        env, total = self.env, 0.0
+        while True:
+            self._ask.asked = False
+            a, _ = self.pilot.decide(env, self._rng)
+            if self._ask.asked:
+                o = self._ask.obs
+                self._obs = np.array([o.me[0], o.other[0], o.me_prev[0] + 1, o.other_prev[0] + 1], dtype=np.int64)
+                self._legal = np.asarray(o.legal[0], bool)
+                return total, False, False
+            r, term, trunc = self._env_step(a)
+            total += r
+            if term or trunc:
+                return total, term, trunc
+
+    def _env_step(self, a: int) -> tuple[float, bool, bool]:
+        before = self._score
+        _, _, term, trunc, info = self.env.step(int(a))
+        self._info, self._score = info, self._weighted(info)
+        if term or trunc:
+            o = self.env.abstraction.observation(AGENT)
+            self._obs = np.array([o.me[0], o.other[0], o.me_prev[0] + 1, o.other_prev[0] + 1], dtype=np.int64)
+            self._legal = np.asarray(o.legal[0], bool)
+        return self._score - before, term, trunc
+
+    def _out_info(self, illegal: bool = False) -> dict:
+        i = self._info
+        return {"action_mask": self._legal.astype(np.int8), "illegal": bool(illegal),
+                "controller_mask": self.env.action_masks().astype(np.int8),
+                "action_unavailable": bool(i.get("action_unavailable", False)),
+                "outcome": i.get("outcome", "running"), "agent_score": float(i.get("agent_score", 0.0)),
+                "human_score": float(i.get("human_score", 0.0)), "time": float(i.get("time", 0.0)),
+                "first": i.get("first", ""), "decisions": self.decisions}
+
+    # -- gym API -----------------------------------------------------------------------------------
+    def action_masks(self) -> np.ndarray:
+        return self._legal.copy()
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        s = int(seed) if seed is not None else int(self.np_random.integers(2 ** 31))
+        _, info = self.env.reset(seed=s)
+        self._rng = np.random.default_rng([s, 1])       # as scenario.evaluate.run_episode seeds its pilot
+        self.pilot.reset(self.grid, self._rng)
+        self._info, self._score, self._done, self.decisions = info, self._weighted(info), False, 0
+        _, term, trunc = self._advance()
+        self._done = term or trunc
+        return self._obs.copy(), self._out_info()
+
+    def step(self, action):
+        if self._done:
+            raise RuntimeError("PilotDecisionEnv.step called after the episode ended; call reset()")
+        a = int(action)
+        if not 0 <= a < N_ACTIONS:
+            raise ValueError(f"action must be in 0..3 (advance, stay, pull over, return), got {action!r}")
+        illegal = not self._legal[a]
+        if illegal:
+            a = STAY                                    # as SB3Policy plays an illegal pick when driving
+        self.pilot.action = a                           # the pilot holds the learner's manoeuvre
+        self.env.note_decision(AGENT, a, True, None, source="learner")
+        self.decisions += 1
+        r, term, trunc = self._env_step(a)
+        if not (term or trunc):
+            r2, term, trunc = self._advance()
+            r += r2
+        self._done = term or trunc
+        return self._obs.copy(), float(r), bool(term), bool(trunc), self._out_info(illegal)
+
+    def close(self):
+        self.env.close()
+
+
+__all__ = ["PilotDecisionEnv"]
