@@ -488,6 +488,376 @@ class LevelK(Player):
         return (1.0 - eps) * p + eps * f.legal_uniform
 
 
+# ---- one game at a time: the batch-1 fast path ---------------------------------------------
+#
+# A gymnasium env plays ONE game, so the batched numpy code above pays its per-call overhead
+# (~0.1 ms a move) for a single row.  :class:`OneGame` plays one participant in one game with
+# Python floats, doing exactly the arithmetic of the batched code (the same IEEE operations in the
+# same order, numpy's own ``exp``/``log`` for the transcendental ones - numpy's SIMD exp differs from
+# ``math.exp`` in the last bit on AVX-512 machines) and the same single ``rng.random()`` draw per move,
+# so it returns the same probabilities and the same actions as :meth:`Player.act` on a batch of one.
+# The per-state facts (gap, in the way, legal moves, ...) come from :class:`Features` itself, computed
+# once per grid and side over the reachable velocity states (:func:`one_features`).
+# ``tests/test_populations_fastpath.py`` checks the equality over long random runs.
+
+_np_exp, _np_log = np.exp, np.log
+_NEG_INF = float("-inf")
+
+
+def _exp1(x: float) -> float:
+    """``np.exp`` of one float (bit-identical to the batched ufunc; exp(0) = 1 and exp(-inf) = 0 exactly)."""
+    if x == 0.0:
+        return 1.0
+    if x == _NEG_INF:
+        return 0.0
+    return float(_np_exp(x))
+
+
+def _sig1(x: float) -> float:
+    return 1.0 / (1.0 + _exp1(-x))
+
+
+class NotFast(Exception):
+    """Raised by :class:`OneGame` (before any draw or state change) for a state it does not handle;
+    the caller then plays the move through the batched path."""
+
+
+class StateFeatures:
+    """The :class:`Features` of one velocity state as Python scalars (see :func:`one_features`)."""
+
+    __slots__ = ("ok", "in_way", "gap", "on_road", "can_down", "go_adv", "lu", "n_legal", "remaining",
+                 "o_on_road", "o_can_down", "o_n_legal", "o_remaining", "prev_in_way", "prev_gap",
+                 "other_move", "go")
+
+
+def _build_features(cfg: GridConfig, side: int, js: np.ndarray) -> list:
+    from narrow_road.grid.states import decode_index
+    js = np.asarray(js, np.int64)
+    a, h, ap, hp = decode_index(cfg, js, velocity=True)
+    me, other, mp, op = (a, h, ap, hp) if side == AGENT else (h, a, hp, ap)
+    K = len(js)
+    f = Features(Observation(cfg, side, me, other, mp, op, np.zeros(K, np.int64), np.ones(K, bool)))
+    go = intents_to_actions(np.broadcast_to(np.array([1.0, 0.0, 0.0]), (K, 3)), f.on_road, f.can_down,
+                            f.can_advance)
+    cols = dict(ok=(f.n_legal > 0).tolist(), in_way=f.in_way.tolist(), gap=f.gap.tolist(),
+                on_road=f.on_road.tolist(), can_down=f.can_down.tolist(),
+                go_adv=(f.on_road & f.can_advance).tolist(), lu=[tuple(r) for r in f.legal_uniform.tolist()],
+                n_legal=f.n_legal.tolist(), remaining=f.remaining.tolist(), o_on_road=f.o_on_road.tolist(),
+                o_can_down=f.o_can_down.tolist(), o_n_legal=f.o_n_legal.tolist(),
+                o_remaining=f.o_remaining.tolist(), prev_in_way=f.prev_in_way.tolist(),
+                prev_gap=f.prev_gap.tolist(), other_move=f.other_move.tolist(),
+                go=[tuple(r) for r in go.tolist()])
+    out = []
+    for i in range(K):
+        sf = StateFeatures()
+        for k, v in cols.items():
+            setattr(sf, k, v[i])
+        out.append(sf)
+    return out
+
+
+class FeatureTable:
+    """Velocity state index -> :class:`StateFeatures` for one grid and side: the reachable states are
+    built at once, any other valid state on first use."""
+
+    def __init__(self, cfg: GridConfig, side: int):
+        from narrow_road.grid.states import n_states
+        self.cfg, self.side, self.n = cfg, side, n_states(cfg, velocity=True)
+        self.table: dict[int, StateFeatures] = {}
+        try:
+            from narrow_road.agents.table import reachable_velocity_states
+            from narrow_road.grid.states import state_index
+            a, h, ap, hp = reachable_velocity_states(cfg, include_parked=True)
+            js = np.unique(state_index(cfg, a, h, ap, hp, velocity=True))
+            self.table.update(zip(js.tolist(), _build_features(cfg, side, js)))
+        except ImportError:  # pragma: no cover - the agents package is optional here
+            pass
+
+    def get(self, j: int) -> StateFeatures:
+        sf = self.table.get(j)
+        if sf is None:
+            if not 0 <= j < self.n:
+                raise NotFast(f"velocity state index {j} outside 0..{self.n - 1}")
+            sf = self.table[j] = _build_features(self.cfg, self.side, np.array([j]))[0]
+        if not sf.ok:
+            raise NotFast(f"state {j}: no legal move")
+        return sf
+
+
+@lru_cache(maxsize=32)
+def one_features(cfg: GridConfig, side: int) -> FeatureTable:
+    """The (cached) :class:`FeatureTable` of a grid and side."""
+    return FeatureTable(cfg, side)
+
+
+def _i2a(go: float, yld: float, sf: StateFeatures) -> tuple:
+    """:func:`intents_to_actions` of one game (the hold intent is what is left: stay)."""
+    adv = go if sf.go_adv else 0.0
+    up = 0.0 if sf.on_road else go
+    down = yld * sf.can_down
+    return adv, 1.0 - adv - up - down, down, up
+
+
+def _utilities1(cfg: GridConfig, b: float, gap: int, R, on_road: bool, can_down: bool) -> tuple:
+    """:func:`utilities` of one game."""
+    A, C, s = cfg.arrival, cfg.collision, -cfg.step
+    g = gap if gap > 0 else 0
+    wait = g + (2 if on_road else 1)
+    finish = A - s * R
+    late = A - s * (R + wait)
+    u_go = b * finish + (1 - b) * (C if g <= 2 else late)
+    u_hold = b * (finish - s) + (1 - b) * (C if g <= 1 else late - s) if on_road else _NEG_INF
+    u_yield = _NEG_INF if (on_road and not can_down) else late
+    return u_go, u_hold, u_yield
+
+
+def _quantal1(u: tuple, inv: float) -> tuple:
+    """:func:`quantal` of one game (``inv`` = 1 / max(temp, 1e-6))."""
+    u0, u1, u2 = u
+    m = u0 if u0 >= u1 else u1
+    if u2 > m:
+        m = u2
+    e0, e1, e2 = _exp1((u0 - m) * inv), _exp1((u1 - m) * inv), _exp1((u2 - m) * inv)
+    tot = e0 + e1 + e2
+    return e0 / tot, e1 / tot, e2 / tot
+
+
+class OneGame:
+    """One participant of a :class:`Player` type in one game (see the section comment above).
+
+    ``params`` are the participant's parameter values (floats, as :meth:`Player.reset` holds them);
+    ``memo`` (optional, may be shared by participants with identical parameters) caches the move
+    distribution per state; ``feats`` is :func:`one_features` of the grid and side (looked up if not
+    given).  :meth:`act` / :meth:`probs` take the dense velocity state index ``j``
+    (:func:`narrow_road.grid.states.state_index`) and the step ``t`` (state updates are keyed on it,
+    as in :meth:`Player.action_probs`).  A memo entry is ``(c0, c1, c2, total, p0, p1, p2, p3)``:
+    the cumulative sums :meth:`Player.act` compares its draw with, and the probabilities."""
+
+    __slots__ = ("cfg", "side", "params", "feats", "memo", "seen_t", "eps", "keep", "__dict__")
+    type_name = "player"
+    STATEFUL = False
+    MEMO_MAX = 200_000
+
+    def __init__(self, cfg: GridConfig, side: int, params: dict, memo: dict | None = None,
+                 feats: FeatureTable | None = None):
+        self.cfg, self.side, self.params = cfg, side, params
+        self.feats = one_features(cfg, side) if feats is None else feats
+        self.memo = {} if memo is None else memo
+        self.seen_t = -1
+        eps = params.get("eps", 1.0)
+        self.eps, self.keep = eps, 1.0 - eps
+        self._init_state()
+
+    def _init_state(self):
+        pass
+
+    def _update(self, sf: StateFeatures) -> None:
+        pass
+
+    def _raw(self, sf: StateFeatures) -> tuple:  # pragma: no cover
+        raise NotImplementedError
+
+    def _fill(self, key, sf: StateFeatures) -> tuple:
+        p0, p1, p2, p3 = self._raw(sf)
+        eps = self.eps
+        if eps is not None:                          # (1 - eps) * p + eps * legal_uniform
+            keep, lu = self.keep, sf.lu
+            p0, p1, p2, p3 = (keep * p0 + eps * lu[0], keep * p1 + eps * lu[1],
+                              keep * p2 + eps * lu[2], keep * p3 + eps * lu[3])
+        c1 = p0 + p1
+        c2 = c1 + p2
+        e = (p0, c1, c2, c2 + p3, p0, p1, p2, p3)
+        memo = self.memo
+        if key is not None:
+            if len(memo) >= self.MEMO_MAX:
+                memo.clear()
+            memo[key] = e
+        return e
+
+    def _entry(self, j: int, t: int) -> tuple:
+        """Fold in step ``t`` (stateful types) and return the memo entry of state ``j``."""
+        self.seen_t = t
+        e = self.memo.get(j)
+        if e is None:
+            e = self._fill(j, self.feats.get(j))     # NotFast here changes nothing that matters
+        return e
+
+    def probs(self, j: int, t: int) -> tuple:
+        """The four action probabilities (as :meth:`Player.action_probs` of a batch of one)."""
+        return self._entry(j, t)[4:]
+
+    def act(self, j: int, t: int, rng: np.random.Generator) -> int:
+        """One move, drawn as :meth:`Player.act` does (inverse CDF on one ``rng.random()``)."""
+        e = self._entry(j, t)
+        v = rng.random() * e[3]
+        return (v >= e[0]) + (v >= e[1]) + (v >= e[2])
+
+    def state(self) -> dict:
+        """Internal state (name -> float) in :attr:`Player.STATE` terms."""
+        return {}
+
+
+class _StatefulOne(OneGame):
+    """A type with internal state (standoff count, belief): the memo (only when shared by identical
+    participants) is keyed on (state index, internal state)."""
+
+    STATEFUL = True
+    SHARED_ONLY = True
+
+    def __init__(self, cfg, side, params, memo=None, feats=None):
+        super().__init__(cfg, side, params, memo, feats)
+        self._shared = memo is not None
+
+    def _entry(self, j, t):
+        sf = self.feats.get(j)                       # may raise NotFast: nothing changed yet
+        if t != self.seen_t:
+            self._update(sf)
+            self.seen_t = t
+        if not self._shared:
+            return self._fill(None, sf)
+        key = (j, self._state_key())
+        e = self.memo.get(key)
+        if e is None:
+            e = self._fill(key, sf)
+        return e
+
+
+class _UniformOne(OneGame):
+    type_name = "uniform"
+
+    def _init_state(self):
+        self.eps = None                              # Uniform._probs: legal_uniform as is
+
+    def _raw(self, sf):
+        return sf.lu
+
+
+class _YielderOne(OneGame):
+    type_name = "yielder"
+
+    def _init_state(self):
+        self._y = {}
+
+    def _raw(self, sf):
+        if not sf.in_way:
+            return sf.go
+        y = self._y.get(sf.gap)
+        if y is None:
+            y = self._y[sf.gap] = _sig1(SHARP * (self.params["reach"] - sf.gap + 0.5))
+        h = self.params["hesitation"]
+        return _i2a(1 - y, y * (1 - h), sf)
+
+
+class _PusherOne(_StatefulOne):
+    type_name = "pusher"
+
+    def _init_state(self):
+        self.standoff = 0.0
+
+    def _update(self, sf):
+        if sf.prev_in_way and sf.prev_gap <= STANDOFF_GAP:
+            self.standoff = self.standoff + 1.0
+
+    def _state_key(self):
+        return self.standoff
+
+    def _raw(self, sf):
+        if not sf.in_way:
+            return sf.go
+        y = _sig1(SHARP * (self.standoff - self.params["patience"] + 0.5))
+        return _i2a((1 - y) * (not sf.gap <= 1), y, sf)
+
+    def state(self):
+        return {"standoff": self.standoff}
+
+
+class _ReactiveOne(OneGame):
+    type_name = "reactive"
+    _MIRROR = Reactive._MIRROR.tolist()
+
+    def _raw(self, sf):
+        if not sf.in_way:
+            return sf.go
+        pg = self.params["p_go"]
+        om = sf.other_move
+        m = self.params["mirror"] if om >= 0 else 0.0
+        mr = self._MIRROR[om if om > 0 else 0]
+        return _i2a(m * mr[0] + (1 - m) * pg, m * mr[2] + (1 - m) * (1 - pg), sf)
+
+
+class _TomOne(_StatefulOne):
+    type_name = "tom"
+    _LLR = _TOM_LLR.tolist()
+
+    def _init_state(self):
+        p = self.params["prior"]
+        self.logit = float(_np_log(p / (1 - p)))
+        self._inv = 1.0 / max(self.params["temp"], 1e-6)
+        self._b_at = None
+
+    def _update(self, sf):
+        om = sf.other_move
+        self.logit = self.logit + (self._LLR[om if om > 0 else 0] if (sf.prev_in_way and om >= 0) else 0.0)
+
+    def _state_key(self):
+        return self.logit
+
+    def _raw(self, sf):
+        if not sf.in_way:
+            return sf.go
+        if self._b_at != self.logit:
+            self._b, self._b_at = _sig1(self.logit), self.logit
+        u = _utilities1(self.cfg, self._b, sf.gap, sf.remaining, sf.on_road, sf.can_down)
+        ip = _quantal1(u, self._inv)
+        return _i2a(ip[GO], ip[YIELD], sf)
+
+    def state(self):
+        return {"logit": self.logit}
+
+
+class _LevelKOne(OneGame):
+    type_name = "level-k"
+
+    def _init_state(self):
+        self.k = int(self.params["k"])
+        self._inv = 1.0 / max(self.params["temp"], 1e-6)
+
+    def _go_me(self, j, sf):
+        """P(go) of level ``j`` from my perspective (LevelK._level_go's ``me[j]``)."""
+        l0 = self.params["l0_go"]
+        if j == 0:
+            return l0 + (1 - l0) / sf.n_legal
+        u = _utilities1(self.cfg, 1 - self._go_ot(j - 1, sf), sf.gap, sf.remaining, sf.on_road, sf.can_down)
+        return _quantal1(u, self._inv)[GO]
+
+    def _go_ot(self, j, sf):
+        """... and from the other's (``ot[j]``; the gap is mine, as in the batched code)."""
+        l0 = self.params["l0_go"]
+        if j == 0:
+            return l0 + (1 - l0) / max(sf.o_n_legal, 1.0)
+        u = _utilities1(self.cfg, 1 - self._go_me(j - 1, sf), sf.gap, sf.o_remaining, sf.o_on_road,
+                        sf.o_can_down)
+        return _quantal1(u, self._inv)[GO]
+
+    def _raw(self, sf):
+        k = self.k
+        if k < 1:
+            l0 = self.params["l0_go"]
+            go, lu = sf.go, sf.lu
+            return (l0 * go[0] + (1 - l0) * lu[0], l0 * go[1] + (1 - l0) * lu[1],
+                    l0 * go[2] + (1 - l0) * lu[2], l0 * go[3] + (1 - l0) * lu[3])
+        if not sf.in_way:
+            return sf.go
+        b = 1 - self._go_ot(k - 1, sf)
+        u = _utilities1(self.cfg, b, sf.gap, sf.remaining, sf.on_road, sf.can_down)
+        ip = _quantal1(u, self._inv)
+        return _i2a(ip[GO], ip[YIELD], sf)
+
+
+ONE_GAME: dict[str, type[OneGame]] = {c.type_name: c for c in
+                                      (_UniformOne, _YielderOne, _PusherOne, _ReactiveOne, _TomOne, _LevelKOne)}
+
+
 TYPES: dict[str, type[Player]] = {c.type_name: c for c in (Uniform, Yielder, Pusher, Reactive, TheoryOfMind, LevelK)}
 
 
@@ -501,4 +871,5 @@ def make_player(type_name: str, **dists) -> Player:
 
 __all__ = ["GO", "HOLD", "YIELD", "Param", "Player", "Uniform", "Yielder", "Pusher", "Reactive",
            "TheoryOfMind", "LevelK", "TYPES", "make_player", "features", "utilities", "quantal",
-           "sample_param", "PlayerSpecError", "AGENT", "HUMAN", "NONE"]
+           "sample_param", "PlayerSpecError", "AGENT", "HUMAN", "NONE", "OneGame", "ONE_GAME", "NotFast",
+           "one_features"]

@@ -27,6 +27,18 @@ Named populations shipped with the package (each a ``humans`` SPEC for ``narrow-
   (:mod:`narrow_road.experiments.calibrate`, ``scripts/calibrate_study_fit.py``); parameters only, stored in
   ``narrow_road/data/study-fit.json`` with the held-out log-likelihoods in its ``meta``.
 
+Batch-1 fast path.  A gymnasium env plays one game at a time, where the batched code above pays numpy's
+per-call overhead for a single row.  With ``batch == 1`` (and :attr:`Population.fastpath` on),
+:meth:`Population.reset` draws the participant with the same Generator calls in the same order as the
+batched code (one ``rng.random()`` for the component - what ``rng.choice(..., p=weights)`` does inside -
+then the component's parameters, each by the scalar form of its :func:`sample_param` call), and the
+participant plays through :class:`narrow_road.experiments.players.OneGame` (plain-float arithmetic,
+identical to the batched code, one ``rng.random()`` a move).  :meth:`Population.act_index` is the entry
+for callers that hold the velocity state index (``GridRoadEnv``).  The batched state (``component``,
+``participant_params``, the players' arrays) is built on first use from the drawn participant, so every
+method behaves as after the general reset; ``tests/test_populations_fastpath.py`` checks that both paths
+draw the same participants and play the same moves.
+
 Other humans SPECs: ``pop:PATH`` loads a population JSON (e.g. written by ``narrow-road calibrate``);
 ``model:PATH`` is a fitted tabular human model (the planning team's LaplaceModel, itself a Policy for the
 human side), so any fitted model is a population too; ``table:PATH#NAME`` plays a study table as the human.
@@ -35,12 +47,14 @@ from __future__ import annotations
 
 import copy
 import json
+from bisect import bisect_right
 from pathlib import Path
 
 import numpy as np
 
-from narrow_road.experiments.players import TYPES, PlayerSpecError, dist_mean, make_player, sample_param
-from narrow_road.grid.rules import GridConfig
+from narrow_road.experiments.players import (ONE_GAME, TYPES, NotFast, Param, PlayerSpecError, dist_mean,
+                                             make_player, one_features, sample_param)
+from narrow_road.grid.rules import AGENT, GridConfig
 from narrow_road.policy import Observation, Policy
 from narrow_road.registry import register_humans, register_humans_prefix
 
@@ -52,8 +66,88 @@ def _sub_obs(obs: Observation, idx: np.ndarray) -> Observation:
                        obs.other_prev[idx], np.asarray(obs.t)[idx], np.asarray(obs.active)[idx])
 
 
+class _NoPlan(Exception):
+    """A distribution the batch-1 fast path does not draw itself (the general path then does, and reports
+    any error in it)."""
+
+
+def _finish(p: Param):
+    """np.clip(v, lo, hi) (and np.round for integer parameters) of one finite float."""
+    lo, hi = float(p.lo), float(p.hi)
+    if p.integer:
+        return lambda v: float(round(lo if v < lo else hi if v > hi else v))   # round half to even, as np.round
+    return lambda v: lo if v < lo else hi if v > hi else v
+
+
+def _inside(p: Param, lo: float, hi: float) -> bool:
+    """Every float ``lo + (hi - lo) * u`` (0 <= u < 1) is within p's bounds: clipping is the identity."""
+    return not p.integer and p.lo <= lo <= hi and hi + 1e-9 * max(1.0, abs(hi)) < p.hi
+
+
+def _scalar_draw(dist, p: Param):
+    """A function ``rng -> float`` drawing what ``sample_param(dist, p, 1, rng)[0]`` draws, with the same
+    Generator consumption (checked in tests/test_populations_fastpath.py); _NoPlan for anything else."""
+    fin = _finish(p)
+    if isinstance(dist, (int, float)) and not isinstance(dist, bool):
+        v = float(sample_param(dist, p, 1, None)[0])
+        return lambda rng: v
+    if not (isinstance(dist, dict) and len(set(dist) - {"p"}) == 1):
+        raise _NoPlan
+    kind = next(k for k in dist if k != "p")
+    arg = dist[kind]
+    try:
+        if kind == "fixed":
+            v = float(sample_param(dist, p, 1, None)[0])
+            return lambda rng: v
+        if kind == "uniform":
+            lo, hi = map(float, arg)
+            span = hi - lo                          # Generator.uniform: low + (high - low) * next_double
+            if not np.isfinite(span) or span < 0:  # (Generator.uniform rejects high < low)
+                raise _NoPlan
+            if _inside(p, lo, hi):
+                return lambda rng: lo + span * rng.random()
+            return lambda rng: fin(lo + span * rng.random())
+        if kind == "beta":
+            a, b = map(float, arg)
+            if not (a > 0 and b > 0 and np.isfinite(a) and np.isfinite(b)):
+                raise _NoPlan
+            plo, span = p.lo, p.hi - p.lo
+            return lambda rng: fin(plo + span * rng.beta(a, b))
+        if kind == "normal":
+            mu, sd = map(float, arg)
+            if not (np.isfinite(mu) and np.isfinite(sd) and sd >= 0):
+                raise _NoPlan
+            return lambda rng: fin(rng.normal(mu, sd))
+        if kind == "choice":
+            vals = np.asarray(arg, float)
+            if vals.ndim != 1 or len(vals) == 0 or not np.all(np.isfinite(vals)):
+                raise _NoPlan
+            vl = vals.tolist()
+            if dist.get("p") is None:               # Generator.choice: integers(0, len, dtype=int64)
+                n = len(vl)
+                return lambda rng: fin(vl[int(rng.integers(0, n, dtype=np.int64))])
+            pr = np.asarray(dist["p"], float)
+            if pr.shape != vals.shape or not np.all(np.isfinite(pr)) or np.any(pr < 0) or not pr.sum() > 0:
+                raise _NoPlan
+            pr = pr / pr.sum()
+            if abs(pr.sum() - 1.0) > np.sqrt(np.finfo(np.float64).eps):
+                raise _NoPlan
+            cdf = pr.cumsum()                       # Generator.choice: cdf /= cdf[-1]; searchsorted(random())
+            cdf /= cdf[-1]
+            cl = cdf.tolist()
+            return lambda rng: fin(vl[bisect_right(cl, rng.random())])
+    except (TypeError, ValueError):
+        raise _NoPlan from None
+    raise _NoPlan
+
+
 class Population(Policy):
-    """A mixture of participant types.  ``components``: list of dicts ``{"type", "weight", "params"}``."""
+    """A mixture of participant types.  ``components``: list of dicts ``{"type", "weight", "params"}``.
+
+    ``fastpath`` (default True): play batches of one through the scalar path (module doc); set it to
+    False on an instance (or the class) to force the batched path."""
+
+    fastpath = True
 
     def __init__(self, components: list[dict], name: str = "population", description: str = "",
                  meta: dict | None = None):
@@ -76,6 +170,118 @@ class Population(Policy):
         self.name, self.description, self.meta = name, description, dict(meta or {})
         self._types = sorted({c["type"] for c in self.components}, key=list(TYPES).index)
         self._players = {t: make_player(t) for t in self._types}
+        self._one = None          # the batch-1 participant (OneGame) while the batched state is not built
+        self._plan_built = False
+        self._one_cfg = self._one_side = None
+
+    # ---- the batch-1 fast path
+    def _fast_plan(self):
+        """Per component: (type, [(param name, scalar draw)], shared memo or None); None if some
+        distribution is not handled (then every reset takes the general path)."""
+        if not self._plan_built:
+            self._plan_built = True
+            self._plan = None
+            try:
+                plan = []
+                for c in self.components:
+                    cls = TYPES[c["type"]]
+                    proto = make_player(c["type"], **c["params"])
+                    draws = [(p.name, _scalar_draw(proto.dists[p.name], p)) for p in cls.params()]
+                    fixed = all(isinstance(proto.dists[p.name], (int, float)) or "fixed" in proto.dists[p.name]
+                                for p in cls.params())
+                    plan.append((c["type"], draws, {} if fixed else None))   # identical participants share a memo
+            except _NoPlan:
+                return None
+            cdf = self.weights.cumsum()             # Generator.choice(len, p=weights): cdf, then random()
+            cdf /= cdf[-1]
+            self._cdf = cdf.tolist()
+            self._plan = plan
+        return self._plan
+
+    def _reset_one(self, cfg: GridConfig, side: int, rng: np.random.Generator, plan) -> None:
+        ci = bisect_right(self._cdf, rng.random())
+        t, draws, shared = plan[ci]
+        params = {name: draw(rng) for name, draw in draws}
+        if cfg is not self._one_cfg or side != self._one_side:   # per grid and side: features, shared memos
+            self._one_cfg, self._one_side = cfg, side
+            self._one_feats = one_features(cfg, side)
+            self._one_memos = [None if sh is None else sh.setdefault((cfg, side), {}) for _, _, sh in plan]
+        self._one = ONE_GAME[t](cfg, side, params, self._one_memos[ci], self._one_feats)
+        self._one_ci = ci
+
+    def _materialise(self) -> None:
+        """Build the batched state (players' arrays) of the batch-1 participant, as the general reset
+        would have, with its current internal state; the batched path plays from here on."""
+        one = self._one
+        if one is None:
+            return
+        self._one = None
+        ci = self._one_ci
+        t = self.components[ci]["type"]
+        self._component = np.array([ci])
+        self._type_index = np.array([self._types.index(t)])
+        self.__dict__["_idx"] = {}
+        for ti, tt in enumerate(self._types):
+            idx = np.flatnonzero(self._type_index == ti)
+            self.__dict__["_idx"][tt] = idx
+            player = self._players[tt]
+            params = {p.name: np.full(len(idx), one.params[p.name]) if tt == t else np.empty(0)
+                      for p in player.params()}
+            player.reset(self.cfg, self.side, len(idx), None, params=params)
+            if tt == t:
+                player._seen_t[0] = one.seen_t
+                for name, v in one.state().items():
+                    getattr(player, name)[0] = v
+
+    @property
+    def component(self) -> np.ndarray:
+        self._materialise()
+        return self._component
+
+    @component.setter
+    def component(self, v):
+        self._component = v
+
+    @property
+    def type_index(self) -> np.ndarray:
+        self._materialise()
+        return self._type_index
+
+    @type_index.setter
+    def type_index(self, v):
+        self._type_index = v
+
+    @property
+    def _idx(self) -> dict:
+        self._materialise()
+        return self.__dict__["_idx"]
+
+    @_idx.setter
+    def _idx(self, v):
+        self.__dict__["_idx"] = v
+
+    def act_index(self, j: int, t: int, rng: np.random.Generator) -> int:
+        """One move of a batch-of-one game given its velocity state index ``j``
+        (:func:`narrow_road.grid.states.state_index` of agent, human, agent_prev, human_prev) and step
+        ``t``: the same move as ``act`` on that observation."""
+        one = self._one
+        if one is not None:
+            try:
+                return one.act(j, t, rng)
+            except NotFast:
+                self._materialise()
+        return int(self.act(self._obs_of_index(j, t), rng)[0])
+
+    def _obs_of_index(self, j: int, t: int) -> Observation:
+        from narrow_road.grid.states import decode_index
+        a, h, ap, hp = (np.array([int(x)]) for x in decode_index(self.cfg, j, velocity=True))
+        me, other, mp, op = (a, h, ap, hp) if self.side == AGENT else (h, a, hp, ap)
+        return Observation(self.cfg, self.side, me, other, mp, op, np.array([t]), np.ones(1, bool))
+
+    def _index_of_obs(self, obs: Observation) -> int:
+        c = self.cfg.n_cells
+        return ((int(obs.agent[0]) * c + int(obs.human[0])) * (c + 1) + int(obs.agent_prev[0]) + 1) * (c + 1) \
+            + int(obs.human_prev[0]) + 1
 
     # ---- serialisation
     def to_spec(self) -> dict:
@@ -107,6 +313,11 @@ class Population(Policy):
     # ---- Policy
     def reset(self, cfg: GridConfig, side: int, batch: int, rng: np.random.Generator) -> None:
         super().reset(cfg, side, batch, rng)
+        self._one = None
+        if batch == 1 and self.fastpath and rng is not None:
+            plan = self._fast_plan()
+            if plan is not None:
+                return self._reset_one(cfg, side, rng, plan)
         comp = rng.choice(len(self.components), size=batch, p=self.weights)
         self.component = comp
         types = np.array([self._types.index(c["type"]) for c in self.components])[comp]
@@ -158,6 +369,12 @@ class Population(Policy):
         self.batch = len(keep)
 
     def action_probs(self, obs: Observation) -> np.ndarray:
+        one = self._one
+        if one is not None and len(obs.me) == 1:
+            try:
+                return np.array([one.probs(self._index_of_obs(obs), int(np.asarray(obs.t).reshape(-1)[0]))])
+            except NotFast:
+                pass
         p = np.empty((len(obs.me), 4))
         for t, idx in self._idx.items():
             if len(idx):
@@ -165,6 +382,13 @@ class Population(Policy):
         return p
 
     def act(self, obs: Observation, rng: np.random.Generator) -> np.ndarray:
+        one = self._one
+        if one is not None and len(obs.me) == 1:
+            try:
+                return np.array([one.act(self._index_of_obs(obs), int(np.asarray(obs.t).reshape(-1)[0]), rng)],
+                                dtype=np.int64)
+            except NotFast:
+                pass
         a = np.empty(len(obs.me), dtype=np.int64)
         if len(self._idx) == 1:
             (t,) = self._idx

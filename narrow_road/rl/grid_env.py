@@ -10,8 +10,9 @@ A human declared Markov (tables, Laplace models, position rules, solved policies
 :mod:`narrow_road.experiments.tabulate`) is played from the engine's :class:`~narrow_road.experiments.
 tabulate.Tabulated` table as plain Python lists: one index and, when it is stochastic, one uniform
 draw from the env's generator with ``sample_legal``'s cumulative sums - the same actions from the same
-draws as the policy's own ``act`` (``tests/test_rl_grid_speed.py``).  Other humans (populations) are
-asked through their batched ``act`` each step, which is then most of the cost of a step.
+draws as the policy's own ``act`` (``tests/test_rl_grid_speed.py``).  A human with an ``act_index(j, t,
+rng)`` method (populations: their batch-1 fast path, :mod:`narrow_road.experiments.populations`) is
+asked with the velocity state index; other humans through their batched ``act`` each step.
 """
 from __future__ import annotations
 
@@ -224,6 +225,8 @@ class GridRoadEnv(gym.Env):
         self._uniform = isinstance(self.human_policy, UniformRandomHuman)
         self._human_legal = [self.cfg.legal_actions(HUMAN, x) for x in range(c)]
         self._htab = None if self._uniform else human_table(self.human_policy, self.cfg)
+        self._act_index = None if (self._uniform or self._htab is not None) else \
+            getattr(self.human_policy, "act_index", None)
         self._c1 = c + 1
         self._reset_state()
 
@@ -259,9 +262,11 @@ class GridRoadEnv(gym.Env):
             legal = self._human_legal[self.human]
             return legal[int(self.np_random.random() * len(legal))]
         ht = self._htab
-        if ht is not None:
+        if ht is not None or self._act_index is not None:
             c1 = self._c1
             j = ((self.agent * (c1 - 1) + self.human) * c1 + self.agent_prev + 1) * c1 + self.human_prev + 1
+            if ht is None:
+                return self._act_index(j, self.t, self.np_random)
             if ht.deterministic:
                 a = ht.action[j]
                 if a >= 0:
