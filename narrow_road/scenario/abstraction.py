@@ -25,45 +25,72 @@
   grid game simulated with :func:`narrow_road.grid.rules.advance`, vectorised over episodes, against the
   driver's grid counterpart) with the continuous one over many seeds.
 
-Where the grid and the continuous scene disagree (measured with ``narrow-road fidelity --agent careful
---agent sarl --agent vel-vi --driver pusher --driver yielder --driver tom --episodes 100`` on
-``passing-place`` and ``shoulder``; grid rows from 2000 grid games against the driver's grid proxy).
-They agree where the agent yields for a car that comes on: careful vs pusher has no collision and the
-pusher first in every game in both worlds, on both roads.  They disagree a lot elsewhere, for reasons
-of the abstraction itself, not of a parameter:
+* What the pilot shows the policy of the *other* car (:func:`predicted_cells`,
+  ``ScenarioConfig.view``): by default (``"gap"``) the other car on the road sits at the viewer's
+  column plus the bumper gap in whole columns, rounded up (d = 1: within one column length, d = 0:
+  level, d < 0: passed); ``"cells"`` is the old mapping, the road segment it is in.  Optional, off by
+  default: ``lookahead`` seconds of constant-velocity prediction of the other car first, and
+  ``stop_cell`` (the viewer's own cell at its stopping point).  The controller's safety envelope
+  (``ScenarioConfig.envelope``, :mod:`~narrow_road.scenario.controller`) brakes for a car in the path
+  and holds a return from a bay until the road is clear (``info["deferred"]``).
+
+Fidelity, before and after (``fidelity(..., scenario=...)``, seeds 0..99, 100 continuous episodes per
+pair; grid rows from 2000 grid games against the driver's grid proxy: **0 collisions, the human
+first in every pair**).  Collision % / deadlock % (no one passed) of the continuous episodes; *old* =
+``view="cells", envelope=False`` (the previous lifting; it reproduces the previous measurements
+exactly), *gap* = gap view alone, *env* = envelope alone, *new* = both (the default)::
+
+                             passing-place                     shoulder
+    agent    driver    old    gap    env    new  |   old    gap    env    new
+    careful  pusher    0/0    0/0    0/0    0/0  |   0/0    0/0    0/0    0/0
+    careful  yielder  41/18   4/84   0/0    0/0  |   2/0    2/0    0/3    0/3
+    careful  tom      15/0   12/40   0/0    0/0  |   2/0    2/0    0/2    0/2
+    sarl     pusher   72/0    4/0    0/0    0/0  | 100/0    0/0    0/0    0/0
+    sarl     yielder   9/0    0/0    0/0    0/0  |  77/0    0/0    0/0    0/0
+    sarl     tom       1/0    0/0    0/0    0/0  | 100/0    0/0    0/0    0/0
+    vel-vi   (= sarl, except gap alone on the shoulder: yielder 4/0, tom 5/0)
+
+With the new lifting every pair passes in >= 97 % of episodes with no collision; the remaining
+deadlocks are careful vs yielder / tom on the shoulder (3 / 2 %: both pulled over and waiting).
+Agent scores come close to the grid's (sarl vs pusher on passing-place: 22.0 on the grid and here;
+before -67.9).  Who passes first
+still differs on the shoulder (the ego first in 13 % vs sarl, 51 % careful vs yielder; never on the
+grid): the scripted yielder pulls over earlier than its grid proxy.  The envelope steps in less for sarl with
+the gap view: returns held 1.5 - 1.9 env steps (0.5 s each) per episode (segment view: 2.4 - 3.2 on
+passing-place, 5.1 - 5.9 on the shoulder); speed capped in < 1 step per episode.
+
+Why (the diagnosis behind each piece):
 
 * A grid move is simultaneous and crosses a whole column (30 m) in one step; a car needs 3 s for it.
   SARL's and vel-vi's solved policies return from the pull-over cell when the oncoming car is
-  *directly above* (d = 0): on the grid the other has moved on within the same step, so this is safe
-  and quick; here the other car is anywhere in those 30 m, still approaching, and the ego pulls out
-  in front of it.  sarl / vel-vi vs pusher: grid 0 collisions, continuous 72 % (passing-place) and
-  100 % (shoulder); vs tom on the shoulder 100 %.  (sarl and vel-vi act alike here: their values
-  differ, their greedy actions against these drivers do not.)
-* Two cars can share a column here, which the grid scores as a collision at once, so no grid policy
-  was made for it: careful's table, on the road at d = 0, advances - into a standing car.
-* Both yield and wait for each other.  careful's table leaves the bay at d = 2 expecting the other to
-  come on in the same step ("up, and down again next step if needed"); the grid's yielder proxy
-  (bay-careful) does move then, the continuous yielder waits, with its reaction delay, until it has
-  *seen* the ego stand in the bay.  careful vs yielder on passing-place: grid 0 collisions and the
-  yielder first in all games; continuous 41 % collisions, 18 % nobody passes, 41 % the yielder first.
-  With a bay everywhere (shoulder) the yielder pulls over itself and both pass (2 % collisions; the
-  ego first in 42 %, never on the grid: the grid proxy yields later than the scripted yielder).
+  *directly above* (d = 0): on the grid the other has moved on within the same step; with segment
+  cells the other is anywhere in those 30 m, still approaching, and the ego pulls out in front of it.
+  The gap view calls it d = 0 only when the cars are level, so the policy's "return at d = 0" starts
+  as the other passes - alone it takes sarl vs pusher from 72 / 100 % collisions to 4 / 0 %; the
+  envelope holds the return for the rest.  (sarl and vel-vi act alike: their greedy actions against
+  these drivers coincide.)
+* Two cars can share a column here, which the grid scores as a collision, so no grid policy was made
+  for it: careful's table, on the road at d = 0, advances - into a standing car.  The envelope brakes.
+* careful leaves the bay at d = 2 expecting the other to come on in the same step; the scripted
+  yielder waits, stopped on the road, and the two meet nose to nose (old: 41 % collisions, 18 %
+  deadlocks; gap view alone: 84 % deadlocks - it returns earlier).  The envelope keeps the return
+  held while a car on the road ahead is within ``clear_min`` (60 m, two columns) or its stopping
+  reach, the yielder drives past the pulled-over ego, and both pass.
+* The lookahead was measured and left off: moving the other car ``h`` seconds on double-counts the
+  grid step already in d (a car one column away reaches me within one grid step), so policies that
+  yield by distance yield a column early, on the road before the bay: careful vs pusher on
+  passing-place deadlocked in 50 / 50 at h = 1.5 s and 3 s (segment view, envelope on; 0 at h = 0),
+  and with the envelope off every h > 0 tried (0.75, 1, 1.5, 2, 3 s; both views) had more collisions
+  over these 12 pairs than h = 0 (gap view: 14 of 600 at h = 0, 309 at 1 s, 484 at 2 s).
+  ``stop_cell`` (own cell at the stopping point; segment view) took careful vs tom to 0 % collisions
+  without the envelope but not sarl (vs pusher still 100 %), so it is off too.
 * Scores: the grid credits the agent its remaining path once the human arrives, here it drives it
-  (and pays time per metre, not per whole column): careful vs pusher 21.0 on the grid, 22.4 here
-  (passing-place).
+  (and pays time per metre, not per whole column): careful vs pusher 21.0 on the grid, 23.0 here.
 
-* The pilot's hold of lateral moves, the agent driving out once the human has arrived and the
-  controller's creep (this version) removed stuck states, not disagreements: before them careful vs
-  yielder ended in 68 % deadlocks (0 collisions) with the ego swerving in and out until it stood
-  beside the bay unable to pull in, and sarl vs yielder in 84 % timeouts (the ego never drove on after
-  the yielder had gone).  Now the ego leaves the bay as its table says; leaving from the bay's far end
-  it lands one column on (the grid's ``up`` keeps the column), next to or in the yielder's column - the
-  d = 0 case above.
-
-The grid is therefore a faithful model of the continuous scene only for policies that leave a bay
-once the other car has *passed* (gap < 0), not when it is level; a grid with more, shorter columns
-or a return rule that waits for a clear road would narrow the gap - not done here, so the numbers
-above are the honest distance between the two worlds.
+The grid is a faithful model of the continuous scene under the new lifting for these agents and
+drivers in outcome (no collisions, the human first on the passing place), not in every detail (who
+goes first on the shoulder, envelope interventions, a few deadlocks); the envelope, not the grid
+policy, is what guarantees the safety of a return.
 """
 from __future__ import annotations
 
