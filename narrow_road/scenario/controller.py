@@ -40,8 +40,10 @@ all, the old behaviour):
   standing in the bay ahead counts.
 * *return only onto a clear road* (:meth:`Controller.road_clear`): ``UP`` from a bay (or ``ADVANCE``
   aborting a pull-over) starts only when no car on the road that has not yet passed me is within
-  ``v_o t_out + v_o^2 / 2b + v_bay^2 / 2b + margin`` (it covers ``v_o t_out`` while I pull out, then
-  both must be able to stop).  Until then the manoeuvre is *held and deferred* (``Controller.deferred``,
+  ``max(v_o t_out + v_o^2 / 2b + v_bay^2 / 2b + margin, clear_min)`` (it covers ``v_o t_out`` while I
+  pull out, then both must be able to stop; ``clear_min`` = 60 m, two columns: a car standing on the
+  road ahead with no bay between us would leave both stuck nose to nose - held, the drivers come on
+  past the pulled-over car).  Until then the manoeuvre is *held and deferred* (``Controller.deferred``,
   ``info["deferred"]``): the car stays (or keeps pulling) in the bay and starts the return by itself
   the first frame the road is clear.  A car already pulling out that is still in the bay's half turns
   back in (deferred again) if a car comes within half that distance.
