@@ -38,7 +38,8 @@ def trained_cfg(man: dict) -> GridConfig:
 
 
 def test_the_expected_policies_ship():
-    for name in ("ppo-mixed", "ppo-mixed-social", "dqn-mixed", "maskable-ppo-mixed", "ppo-human", "ppo-narrowroad"):
+    for name in ("ppo-mixed", "ppo-mixed-social", "dqn-mixed", "maskable-ppo-mixed", "ppo-human", "ppo-human-score",
+                 "ppo-narrowroad"):
         assert name in SHIPPED, f"policies/{name} is missing"
     assert set(SHIPPED) <= set(available_policies())
 
