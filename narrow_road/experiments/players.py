@@ -527,7 +527,7 @@ class StateFeatures:
 
     __slots__ = ("ok", "in_way", "gap", "on_road", "can_down", "go_adv", "lu", "n_legal", "remaining",
                  "o_on_road", "o_can_down", "o_n_legal", "o_remaining", "prev_in_way", "prev_gap",
-                 "other_move", "go")
+                 "other_move", "go", "util", "o_util")
 
 
 def _build_features(cfg: GridConfig, side: int, js: np.ndarray) -> list:
@@ -552,8 +552,41 @@ def _build_features(cfg: GridConfig, side: int, js: np.ndarray) -> list:
         sf = StateFeatures()
         for k, v in cols.items():
             setattr(sf, k, v[i])
+        sf.util = _util_consts(cfg, sf.gap, sf.remaining, sf.on_road, sf.can_down)
+        sf.o_util = _util_consts(cfg, sf.gap, sf.o_remaining, sf.o_on_road, sf.o_can_down)
         out.append(sf)
     return out
+
+
+def _util_consts(cfg: GridConfig, gap: int, R, on_road: bool, can_down: bool) -> tuple:
+    """The belief-free parts of :func:`utilities` of one game: (finish, go-vs-pusher, finish - s,
+    hold-vs-pusher, hold possible, yield) - the same operations as the batched code."""
+    A, C, s = cfg.arrival, cfg.collision, -cfg.step
+    g = gap if gap > 0 else 0
+    wait = g + (2 if on_road else 1)
+    finish = A - s * R
+    late = A - s * (R + wait)
+    return (finish, C if g <= 2 else late, finish - s, C if g <= 1 else late - s, bool(on_road),
+            _NEG_INF if (on_road and not can_down) else late)
+
+
+def _qgo(b: float, uc: tuple, inv: float) -> tuple:
+    """quantal(utilities(b, ...), temp)[GO, YIELD] of one game from :func:`_util_consts` ``uc``."""
+    finish, x_go, finish1, x_hold, hold_ok, u2 = uc
+    nb = 1 - b
+    u0 = b * finish + nb * x_go
+    u1 = b * finish1 + nb * x_hold if hold_ok else _NEG_INF
+    m = u0 if u0 >= u1 else u1
+    if u2 > m:
+        m = u2
+    d = (u0 - m) * inv
+    e0 = 1.0 if d == 0.0 else 0.0 if d == _NEG_INF else float(_np_exp(d))
+    d = (u1 - m) * inv
+    e1 = 1.0 if d == 0.0 else 0.0 if d == _NEG_INF else float(_np_exp(d))
+    d = (u2 - m) * inv
+    e2 = 1.0 if d == 0.0 else 0.0 if d == _NEG_INF else float(_np_exp(d))
+    tot = e0 + e1 + e2
+    return e0 / tot, e2 / tot
 
 
 class FeatureTable:
@@ -569,18 +602,22 @@ class FeatureTable:
             from narrow_road.grid.states import state_index
             a, h, ap, hp = reachable_velocity_states(cfg, include_parked=True)
             js = np.unique(state_index(cfg, a, h, ap, hp, velocity=True))
-            self.table.update(zip(js.tolist(), _build_features(cfg, side, js)))
+            self.table.update((j, sf) for j, sf in zip(js.tolist(), _build_features(cfg, side, js)) if sf.ok)
         except ImportError:  # pragma: no cover - the agents package is optional here
             pass
 
     def get(self, j: int) -> StateFeatures:
+        """The features of state ``j``; NotFast for an index out of range or a state without legal moves."""
         sf = self.table.get(j)
-        if sf is None:
-            if not 0 <= j < self.n:
-                raise NotFast(f"velocity state index {j} outside 0..{self.n - 1}")
-            sf = self.table[j] = _build_features(self.cfg, self.side, np.array([j]))[0]
+        return sf if sf is not None else self.miss(j)
+
+    def miss(self, j: int) -> StateFeatures:
+        if not 0 <= j < self.n:
+            raise NotFast(f"velocity state index {j} outside 0..{self.n - 1}")
+        sf = _build_features(self.cfg, self.side, np.array([j]))[0]
         if not sf.ok:
             raise NotFast(f"state {j}: no legal move")
+        self.table[j] = sf
         return sf
 
 
@@ -588,38 +625,6 @@ class FeatureTable:
 def one_features(cfg: GridConfig, side: int) -> FeatureTable:
     """The (cached) :class:`FeatureTable` of a grid and side."""
     return FeatureTable(cfg, side)
-
-
-def _i2a(go: float, yld: float, sf: StateFeatures) -> tuple:
-    """:func:`intents_to_actions` of one game (the hold intent is what is left: stay)."""
-    adv = go if sf.go_adv else 0.0
-    up = 0.0 if sf.on_road else go
-    down = yld * sf.can_down
-    return adv, 1.0 - adv - up - down, down, up
-
-
-def _utilities1(cfg: GridConfig, b: float, gap: int, R, on_road: bool, can_down: bool) -> tuple:
-    """:func:`utilities` of one game."""
-    A, C, s = cfg.arrival, cfg.collision, -cfg.step
-    g = gap if gap > 0 else 0
-    wait = g + (2 if on_road else 1)
-    finish = A - s * R
-    late = A - s * (R + wait)
-    u_go = b * finish + (1 - b) * (C if g <= 2 else late)
-    u_hold = b * (finish - s) + (1 - b) * (C if g <= 1 else late - s) if on_road else _NEG_INF
-    u_yield = _NEG_INF if (on_road and not can_down) else late
-    return u_go, u_hold, u_yield
-
-
-def _quantal1(u: tuple, inv: float) -> tuple:
-    """:func:`quantal` of one game (``inv`` = 1 / max(temp, 1e-6))."""
-    u0, u1, u2 = u
-    m = u0 if u0 >= u1 else u1
-    if u2 > m:
-        m = u2
-    e0, e1, e2 = _exp1((u0 - m) * inv), _exp1((u1 - m) * inv), _exp1((u2 - m) * inv)
-    tot = e0 + e1 + e2
-    return e0 / tot, e1 / tot, e2 / tot
 
 
 class OneGame:
@@ -633,7 +638,6 @@ class OneGame:
     as in :meth:`Player.action_probs`).  A memo entry is ``(c0, c1, c2, total, p0, p1, p2, p3)``:
     the cumulative sums :meth:`Player.act` compares its draw with, and the probabilities."""
 
-    __slots__ = ("cfg", "side", "params", "feats", "memo", "seen_t", "eps", "keep", "__dict__")
     type_name = "player"
     STATEFUL = False
     MEMO_MAX = 200_000
@@ -642,6 +646,7 @@ class OneGame:
                  feats: FeatureTable | None = None):
         self.cfg, self.side, self.params = cfg, side, params
         self.feats = one_features(cfg, side) if feats is None else feats
+        self._ftab = self.feats.table
         self.memo = {} if memo is None else memo
         self.seen_t = -1
         eps = params.get("eps", 1.0)
@@ -679,7 +684,7 @@ class OneGame:
         self.seen_t = t
         e = self.memo.get(j)
         if e is None:
-            e = self._fill(j, self.feats.get(j))     # NotFast here changes nothing that matters
+            e = self._fill(j, self._ftab.get(j) or self.feats.miss(j))   # NotFast: nothing that matters changed
         return e
 
     def probs(self, j: int, t: int) -> tuple:
@@ -688,7 +693,10 @@ class OneGame:
 
     def act(self, j: int, t: int, rng: np.random.Generator) -> int:
         """One move, drawn as :meth:`Player.act` does (inverse CDF on one ``rng.random()``)."""
-        e = self._entry(j, t)
+        self.seen_t = t
+        e = self.memo.get(j)
+        if e is None:
+            e = self._fill(j, self._ftab.get(j) or self.feats.miss(j))
         v = rng.random() * e[3]
         return (v >= e[0]) + (v >= e[1]) + (v >= e[2])
 
@@ -709,7 +717,7 @@ class _StatefulOne(OneGame):
         self._shared = memo is not None
 
     def _entry(self, j, t):
-        sf = self.feats.get(j)                       # may raise NotFast: nothing changed yet
+        sf = self._ftab.get(j) or self.feats.miss(j)   # may raise NotFast: nothing changed yet
         if t != self.seen_t:
             self._update(sf)
             self.seen_t = t
@@ -720,6 +728,11 @@ class _StatefulOne(OneGame):
         if e is None:
             e = self._fill(key, sf)
         return e
+
+    def act(self, j, t, rng):
+        e = self._entry(j, t)
+        v = rng.random() * e[3]
+        return (v >= e[0]) + (v >= e[1]) + (v >= e[2])
 
 
 class _UniformOne(OneGame):
@@ -745,7 +758,11 @@ class _YielderOne(OneGame):
         if y is None:
             y = self._y[sf.gap] = _sig1(SHARP * (self.params["reach"] - sf.gap + 0.5))
         h = self.params["hesitation"]
-        return _i2a(1 - y, y * (1 - h), sf)
+        go, yld = 1 - y, y * (1 - h)
+        adv = go if sf.go_adv else 0.0                # intents_to_actions, inline
+        up = 0.0 if sf.on_road else go
+        down = yld * sf.can_down
+        return adv, 1.0 - adv - up - down, down, up
 
 
 class _PusherOne(_StatefulOne):
@@ -765,7 +782,11 @@ class _PusherOne(_StatefulOne):
         if not sf.in_way:
             return sf.go
         y = _sig1(SHARP * (self.standoff - self.params["patience"] + 0.5))
-        return _i2a((1 - y) * (not sf.gap <= 1), y, sf)
+        go = (1 - y) * (not sf.gap <= 1)
+        adv = go if sf.go_adv else 0.0                # intents_to_actions, inline
+        up = 0.0 if sf.on_road else go
+        down = y * sf.can_down
+        return adv, 1.0 - adv - up - down, down, up
 
     def state(self):
         return {"standoff": self.standoff}
@@ -782,7 +803,11 @@ class _ReactiveOne(OneGame):
         om = sf.other_move
         m = self.params["mirror"] if om >= 0 else 0.0
         mr = self._MIRROR[om if om > 0 else 0]
-        return _i2a(m * mr[0] + (1 - m) * pg, m * mr[2] + (1 - m) * (1 - pg), sf)
+        go, yld = m * mr[0] + (1 - m) * pg, m * mr[2] + (1 - m) * (1 - pg)
+        adv = go if sf.go_adv else 0.0                # intents_to_actions, inline
+        up = 0.0 if sf.on_road else go
+        down = yld * sf.can_down
+        return adv, 1.0 - adv - up - down, down, up
 
 
 class _TomOne(_StatefulOne):
@@ -807,9 +832,11 @@ class _TomOne(_StatefulOne):
             return sf.go
         if self._b_at != self.logit:
             self._b, self._b_at = _sig1(self.logit), self.logit
-        u = _utilities1(self.cfg, self._b, sf.gap, sf.remaining, sf.on_road, sf.can_down)
-        ip = _quantal1(u, self._inv)
-        return _i2a(ip[GO], ip[YIELD], sf)
+        go, yld = _qgo(self._b, sf.util, self._inv)
+        adv = go if sf.go_adv else 0.0                # intents_to_actions, inline
+        up = 0.0 if sf.on_road else go
+        down = yld * sf.can_down
+        return adv, 1.0 - adv - up - down, down, up
 
     def state(self):
         return {"logit": self.logit}
@@ -824,20 +851,17 @@ class _LevelKOne(OneGame):
 
     def _go_me(self, j, sf):
         """P(go) of level ``j`` from my perspective (LevelK._level_go's ``me[j]``)."""
-        l0 = self.params["l0_go"]
         if j == 0:
+            l0 = self.params["l0_go"]
             return l0 + (1 - l0) / sf.n_legal
-        u = _utilities1(self.cfg, 1 - self._go_ot(j - 1, sf), sf.gap, sf.remaining, sf.on_road, sf.can_down)
-        return _quantal1(u, self._inv)[GO]
+        return _qgo(1 - self._go_ot(j - 1, sf), sf.util, self._inv)[0]
 
     def _go_ot(self, j, sf):
         """... and from the other's (``ot[j]``; the gap is mine, as in the batched code)."""
-        l0 = self.params["l0_go"]
         if j == 0:
+            l0 = self.params["l0_go"]
             return l0 + (1 - l0) / max(sf.o_n_legal, 1.0)
-        u = _utilities1(self.cfg, 1 - self._go_me(j - 1, sf), sf.gap, sf.o_remaining, sf.o_on_road,
-                        sf.o_can_down)
-        return _quantal1(u, self._inv)[GO]
+        return _qgo(1 - self._go_me(j - 1, sf), sf.o_util, self._inv)[0]
 
     def _raw(self, sf):
         k = self.k
@@ -848,10 +872,11 @@ class _LevelKOne(OneGame):
                     l0 * go[2] + (1 - l0) * lu[2], l0 * go[3] + (1 - l0) * lu[3])
         if not sf.in_way:
             return sf.go
-        b = 1 - self._go_ot(k - 1, sf)
-        u = _utilities1(self.cfg, b, sf.gap, sf.remaining, sf.on_road, sf.can_down)
-        ip = _quantal1(u, self._inv)
-        return _i2a(ip[GO], ip[YIELD], sf)
+        go, yld = _qgo(1 - self._go_ot(k - 1, sf), sf.util, self._inv)
+        adv = go if sf.go_adv else 0.0                # intents_to_actions, inline
+        up = 0.0 if sf.on_road else go
+        down = yld * sf.can_down
+        return adv, 1.0 - adv - up - down, down, up
 
 
 ONE_GAME: dict[str, type[OneGame]] = {c.type_name: c for c in

@@ -176,7 +176,7 @@ class Population(Policy):
 
     # ---- the batch-1 fast path
     def _fast_plan(self):
-        """Per component: (type, [(param name, scalar draw)], shared memo or None); None if some
+        """Per component: (OneGame class, [(param name, scalar draw)], shared memo or None); None if some
         distribution is not handled (then every reset takes the general path)."""
         if not self._plan_built:
             self._plan_built = True
@@ -189,7 +189,8 @@ class Population(Policy):
                     draws = [(p.name, _scalar_draw(proto.dists[p.name], p)) for p in cls.params()]
                     fixed = all(isinstance(proto.dists[p.name], (int, float)) or "fixed" in proto.dists[p.name]
                                 for p in cls.params())
-                    plan.append((c["type"], draws, {} if fixed else None))   # identical participants share a memo
+                    # participants with identical parameters share a memo
+                    plan.append((ONE_GAME[c["type"]], draws, {} if fixed else None))
             except _NoPlan:
                 return None
             cdf = self.weights.cumsum()             # Generator.choice(len, p=weights): cdf, then random()
@@ -200,13 +201,15 @@ class Population(Policy):
 
     def _reset_one(self, cfg: GridConfig, side: int, rng: np.random.Generator, plan) -> None:
         ci = bisect_right(self._cdf, rng.random())
-        t, draws, shared = plan[ci]
-        params = {name: draw(rng) for name, draw in draws}
+        cls, draws, _ = plan[ci]
+        params = {}
+        for name, draw in draws:                    # in Player.params() order, as the batched reset
+            params[name] = draw(rng)
         if cfg is not self._one_cfg or side != self._one_side:   # per grid and side: features, shared memos
             self._one_cfg, self._one_side = cfg, side
             self._one_feats = one_features(cfg, side)
             self._one_memos = [None if sh is None else sh.setdefault((cfg, side), {}) for _, _, sh in plan]
-        self._one = ONE_GAME[t](cfg, side, params, self._one_memos[ci], self._one_feats)
+        self._one = cls(cfg, side, params, self._one_memos[ci], self._one_feats)
         self._one_ci = ci
 
     def _materialise(self) -> None:
@@ -315,7 +318,7 @@ class Population(Policy):
         super().reset(cfg, side, batch, rng)
         self._one = None
         if batch == 1 and self.fastpath and rng is not None:
-            plan = self._fast_plan()
+            plan = self._plan if self._plan_built else self._fast_plan()
             if plan is not None:
                 return self._reset_one(cfg, side, rng, plan)
         comp = rng.choice(len(self.components), size=batch, p=self.weights)
