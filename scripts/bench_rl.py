@@ -10,8 +10,12 @@ Run: ``.venv/bin/python scripts/bench_rl.py [--steps 100000] [--ppo-steps 50000]
     and GridRoad-v0's own vector form :class:`narrow_road.rl.grid_env.GridRoadVectorEnv` (same results
     as the sync vector env, infos built per key instead of per key per game).  GridRoad-v0 is
     measured against three humans: its default population ``mixed`` (a participant drawn per episode,
-    one batched population call per step), the population ``uniform-random`` (the cheapest population)
-    and ``agent:careful`` (a position rule: a Markov human, played from its table by the env).
+    played by the populations' batch-1 fast path), the population ``uniform-random`` (the cheapest
+    population) and ``agent:careful`` (a position rule: a Markov human, played from its table by the env).
+    Two more rows for ``mixed``: ``batched path`` (``Population.fastpath = False``: the populations' general
+    batched code on a batch of one, as before the fast path; same games, fewer steps timed) and
+    ``single, unmasked`` (FrozenLake's own harness: a uniform action of Discrete(4), an illegal one is
+    executed as stay - the same per-step harness cost for both envs).
 (b) wall time of a PPO run of ``--ppo-steps`` steps (SB3, the hyperparameters of
     :data:`narrow_road.rl.train.HYPERPARAMS`, 4 DummyVecEnv copies, ``torch.set_num_threads(1)``) on
     GridRoad-v0 and, with the same settings, on FrozenLake-v1.
@@ -37,10 +41,12 @@ def _legal_choice(mask: np.ndarray, u: float) -> int:
     return int(legal[int(u * len(legal))])
 
 
-def single_rate(env_id: str, steps: int, seed: int = 0, **kw) -> float:
+def single_rate(env_id: str, steps: int, seed: int = 0, masked: bool | None = None, **kw) -> float:
+    """Steps per second of one env; ``masked`` (default: GridRoad-v0 only) picks a uniformly random legal
+    action from ``info["action_mask"]``, else a uniform action of Discrete(4)."""
     env = gym.make(env_id, **kw)
     rng = np.random.default_rng(seed)
-    masked = env_id == GRID
+    masked = env_id == GRID if masked is None else masked
     u = rng.random(steps)
     _, info = env.reset(seed=seed)
     t0 = time.perf_counter()
@@ -134,6 +140,24 @@ def main(argv=None):
         go = best(vector_rate, args.repeat, GRID, args.steps, args.num_envs, own=True, humans=humans)
         print(f"{'GridRoad-v0':<16}{humans:<16}{'own vector x' + str(args.num_envs):<20}{go:>12,.0f}"
               f"{go / lakev:>14.2f}x")
+        if humans == "mixed":
+            g_mixed = (g1, go)
+
+    from narrow_road.experiments.populations import Population
+    slow = max(args.steps // 10, 1000)
+    Population.fastpath = False                       # the batched path on a batch of one (before)
+    try:
+        b1 = best(single_rate, args.repeat, GRID, slow, humans="mixed")
+        bo = best(vector_rate, args.repeat, GRID, slow, args.num_envs, own=True, humans="mixed")
+    finally:
+        Population.fastpath = True
+    print(f"{'GridRoad-v0':<16}{'mixed':<16}{'single, batched path':<20}{b1:>12,.0f}{b1 / lake1:>14.2f}x"
+          f"   (fast path: {g_mixed[0] / b1:.1f}x)")
+    print(f"{'GridRoad-v0':<16}{'mixed':<16}{'own vec, batched':<20}{bo:>12,.0f}{bo / lakev:>14.2f}x"
+          f"   (fast path: {g_mixed[1] / bo:.1f}x)")
+    u1 = best(single_rate, args.repeat, GRID, args.steps, masked=False, humans="mixed")
+    print(f"{'GridRoad-v0':<16}{'mixed':<16}{'single, unmasked':<20}{u1:>12,.0f}{u1 / lake1:>14.2f}x"
+          "   (FrozenLake's harness: uniform Discrete(4) actions)")
 
     if args.no_ppo:
         return

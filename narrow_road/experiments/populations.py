@@ -316,11 +316,11 @@ class Population(Policy):
     # ---- Policy
     def reset(self, cfg: GridConfig, side: int, batch: int, rng: np.random.Generator) -> None:
         super().reset(cfg, side, batch, rng)
-        self._one = None
         if batch == 1 and self.fastpath and rng is not None:
             plan = self._plan if self._plan_built else self._fast_plan()
             if plan is not None:
                 return self._reset_one(cfg, side, rng, plan)
+        self._one = None
         comp = rng.choice(len(self.components), size=batch, p=self.weights)
         self.component = comp
         types = np.array([self._types.index(c["type"]) for c in self.components])[comp]
