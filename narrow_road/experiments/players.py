@@ -527,7 +527,7 @@ class StateFeatures:
 
     __slots__ = ("ok", "in_way", "gap", "on_road", "can_down", "go_adv", "lu", "n_legal", "remaining",
                  "o_on_road", "o_can_down", "o_n_legal", "o_remaining", "prev_in_way", "prev_gap",
-                 "other_move", "go", "util", "o_util")
+                 "other_move", "go", "util", "o_util", "keys")
 
 
 def _build_features(cfg: GridConfig, side: int, js: np.ndarray) -> list:
@@ -539,7 +539,14 @@ def _build_features(cfg: GridConfig, side: int, js: np.ndarray) -> list:
     f = Features(Observation(cfg, side, me, other, mp, op, np.zeros(K, np.int64), np.ones(K, bool)))
     go = intents_to_actions(np.broadcast_to(np.array([1.0, 0.0, 0.0]), (K, 3)), f.on_road, f.can_down,
                             f.can_advance)
-    cols = dict(ok=(f.n_legal > 0).tolist(), in_way=f.in_way.tolist(), gap=f.gap.tolist(),
+    # memo keys: the facts each type's move depends on (besides its parameters and internal state)
+    n, c = cfg.n, cfg.n_cells
+    iw = f.in_way
+    keys = np.stack([me,                                                  # my cell (uniform, level 0)
+                     me * (2 * n + 1) + np.where(iw, f.gap + n, 0),        # + gap when in the way (yielder...)
+                     me * 6 + np.where(iw, f.other_move + 2, 0),           # + the other's move (reactive)
+                     me * (c + 1) + np.where(iw, other + 1, 0)], axis=1)   # + the other's cell (level-k)
+    cols = dict(keys=[tuple(r) for r in keys.tolist()], ok=(f.n_legal > 0).tolist(), in_way=f.in_way.tolist(), gap=f.gap.tolist(),
                 on_road=f.on_road.tolist(), can_down=f.can_down.tolist(),
                 go_adv=(f.on_road & f.can_advance).tolist(), lu=[tuple(r) for r in f.legal_uniform.tolist()],
                 n_legal=f.n_legal.tolist(), remaining=f.remaining.tolist(), o_on_road=f.o_on_road.tolist(),
@@ -641,6 +648,7 @@ class OneGame:
     type_name = "player"
     STATEFUL = False
     MEMO_MAX = 200_000
+    KEY = 0          # which of StateFeatures.keys the move depends on (see _build_features)
 
     def __init__(self, cfg: GridConfig, side: int, params: dict, memo: dict | None = None,
                  feats: FeatureTable | None = None):
@@ -673,18 +681,18 @@ class OneGame:
         c2 = c1 + p2
         e = (p0, c1, c2, c2 + p3, p0, p1, p2, p3)
         memo = self.memo
-        if key is not None:
-            if len(memo) >= self.MEMO_MAX:
-                memo.clear()
-            memo[key] = e
+        if len(memo) >= self.MEMO_MAX:
+            memo.clear()
+        memo[key] = e
         return e
 
     def _entry(self, j: int, t: int) -> tuple:
-        """Fold in step ``t`` (stateful types) and return the memo entry of state ``j``."""
-        self.seen_t = t
-        e = self.memo.get(j)
+        """The memo entry of state ``j`` (Markov types: ``t`` does not matter)."""
+        sf = self._ftab.get(j) or self.feats.miss(j)         # NotFast: nothing changed
+        key = sf.keys[self.KEY]
+        e = self.memo.get(key)
         if e is None:
-            e = self._fill(j, self._ftab.get(j) or self.feats.miss(j))   # NotFast: nothing that matters changed
+            e = self._fill(key, sf)
         return e
 
     def probs(self, j: int, t: int) -> tuple:
@@ -693,10 +701,11 @@ class OneGame:
 
     def act(self, j: int, t: int, rng: np.random.Generator) -> int:
         """One move, drawn as :meth:`Player.act` does (inverse CDF on one ``rng.random()``)."""
-        self.seen_t = t
-        e = self.memo.get(j)
+        sf = self._ftab.get(j) or self.feats.miss(j)
+        key = sf.keys[self.KEY]
+        e = self.memo.get(key)
         if e is None:
-            e = self._fill(j, self._ftab.get(j) or self.feats.miss(j))
+            e = self._fill(key, sf)
         v = rng.random() * e[3]
         return (v >= e[0]) + (v >= e[1]) + (v >= e[2])
 
@@ -706,24 +715,18 @@ class OneGame:
 
 
 class _StatefulOne(OneGame):
-    """A type with internal state (standoff count, belief): the memo (only when shared by identical
-    participants) is keyed on (state index, internal state)."""
+    """A type with internal state (standoff count, belief): the memo is keyed on (facts, internal state)
+    and ``t`` folds in a step (:meth:`_update`) once, as :meth:`Player.action_probs` does."""
 
     STATEFUL = True
-    SHARED_ONLY = True
-
-    def __init__(self, cfg, side, params, memo=None, feats=None):
-        super().__init__(cfg, side, params, memo, feats)
-        self._shared = memo is not None
+    KEY = 1
 
     def _entry(self, j, t):
         sf = self._ftab.get(j) or self.feats.miss(j)   # may raise NotFast: nothing changed yet
         if t != self.seen_t:
             self._update(sf)
             self.seen_t = t
-        if not self._shared:
-            return self._fill(None, sf)
-        key = (j, self._state_key())
+        key = (sf.keys[1], self._state_key())
         e = self.memo.get(key)
         if e is None:
             e = self._fill(key, sf)
@@ -747,6 +750,7 @@ class _UniformOne(OneGame):
 
 class _YielderOne(OneGame):
     type_name = "yielder"
+    KEY = 1
 
     def _init_state(self):
         self._y = {}
@@ -794,6 +798,7 @@ class _PusherOne(_StatefulOne):
 
 class _ReactiveOne(OneGame):
     type_name = "reactive"
+    KEY = 2
     _MIRROR = Reactive._MIRROR.tolist()
 
     def _raw(self, sf):
@@ -848,6 +853,7 @@ class _LevelKOne(OneGame):
     def _init_state(self):
         self.k = int(self.params["k"])
         self._inv = 1.0 / max(self.params["temp"], 1e-6)
+        self.KEY = 0 if self.k < 1 else 3               # level 0: my cell only
 
     def _go_me(self, j, sf):
         """P(go) of level ``j`` from my perspective (LevelK._level_go's ``me[j]``)."""
