@@ -48,6 +48,7 @@ def _walk(pop: Population, fast: bool, side: int, seed: int, steps: int, cfg=CFG
                 parts.append(pop.participant_params())  # at the game's end (this builds the batched state)
             pop.reset(cfg, side, 1, rng)
             assert (pop._one is not None) == fast   # the path under test is the one in use
+            held = pop.act_index                    # as GridRoadEnv holds it for the episode
             t, mp, op = 0, -1, -1
             me, other = int(world.choice(cells)), int(world.choice(cells))
         obs = _obs(cfg, side, me, other, mp, op, t)
@@ -55,9 +56,13 @@ def _walk(pop: Population, fast: bool, side: int, seed: int, steps: int, cfg=CFG
             probs.append(pop.action_probs(obs)[0])
         if materialise_at is not None and t == materialise_at:
             parts.append(pop.participant_params())     # builds the batched state mid-game
-        a = pop.act(obs, rng)
-        assert a.shape == (1,) and a.dtype == np.int64
-        acts.append(int(a[0]))
+        if i % 2:
+            a = pop.act(obs, rng)
+            assert a.shape == (1,) and a.dtype == np.int64
+            acts.append(int(a[0]))
+        else:                                       # by state index, through the handle held since reset
+            ag, hu, agp, hup = (me, other, mp, op) if side == AGENT else (other, me, op, mp)
+            acts.append(held(int(state_index(cfg, ag, hu, agp, hup, velocity=True)), t, rng))
         if world.random() >= 0.25:                 # else: both stay (the same state with prev = current)
             mp, op = me, other
             me, other = int(world.choice(cells)), int(world.choice(cells))
@@ -179,9 +184,9 @@ def test_a_state_the_scalar_path_declines_is_played_by_the_batched_path():
     rng_f, rng_g = np.random.default_rng(1), np.random.default_rng(1)
     pop.reset(cfg, HUMAN, 1, rng_f)
     ref.reset(cfg, HUMAN, 1, rng_g)
-    with pytest.raises(NotFast):
-        pop._one.act(int(state_index(cfg, 0, ghost, -1, -1, velocity=True)), 0, rng_f)
     j = int(state_index(cfg, 0, ghost, -1, -1, velocity=True))
+    with pytest.raises(NotFast):
+        pop._one.probs(j, 0)
     with np.errstate(all="ignore"):
         a = pop.act_index(j, 0, rng_f)
         b = ref.act_index(j, 0, rng_g)

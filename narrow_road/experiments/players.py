@@ -628,6 +628,14 @@ class FeatureTable:
         return sf
 
 
+class _Retired:
+    def miss(self, j):
+        raise NotFast("this participant was retired")
+
+
+_RETIRED = _Retired()
+
+
 @lru_cache(maxsize=32)
 def one_features(cfg: GridConfig, side: int) -> FeatureTable:
     """The (cached) :class:`FeatureTable` of a grid and side."""
@@ -649,6 +657,11 @@ class OneGame:
     STATEFUL = False
     MEMO_MAX = 200_000
     KEY = 0          # which of StateFeatures.keys the move depends on (see _build_features)
+    fallback = None  # (j, t, rng) -> action for a state :meth:`act` declines
+
+    def retire(self) -> None:
+        """From now on every :meth:`act` goes to the fallback (its owner has moved on)."""
+        self._ftab, self.feats = {}, _RETIRED
 
     def __init__(self, cfg: GridConfig, side: int, params: dict, memo: dict | None = None,
                  feats: FeatureTable | None = None):
@@ -700,8 +713,16 @@ class OneGame:
         return self._entry(j, t)[4:]
 
     def act(self, j: int, t: int, rng: np.random.Generator) -> int:
-        """One move, drawn as :meth:`Player.act` does (inverse CDF on one ``rng.random()``)."""
-        sf = self._ftab.get(j) or self.feats.miss(j)
+        """One move, drawn as :meth:`Player.act` does (inverse CDF on one ``rng.random()``).  A state it
+        declines (NotFast) goes to ``self.fallback(j, t, rng)`` when one is set."""
+        sf = self._ftab.get(j)
+        if sf is None:
+            try:
+                sf = self.feats.miss(j)
+            except NotFast:
+                if self.fallback is None:
+                    raise
+                return self.fallback(j, t, rng)
         key = sf.keys[self.KEY]
         e = self.memo.get(key)
         if e is None:
@@ -733,7 +754,12 @@ class _StatefulOne(OneGame):
         return e
 
     def act(self, j, t, rng):
-        e = self._entry(j, t)
+        try:
+            e = self._entry(j, t)
+        except NotFast:
+            if self.fallback is None:
+                raise
+            return self.fallback(j, t, rng)
         v = rng.random() * e[3]
         return (v >= e[0]) + (v >= e[1]) + (v >= e[2])
 

@@ -209,8 +209,10 @@ class Population(Policy):
             self._one_cfg, self._one_side = cfg, side
             self._one_feats = one_features(cfg, side)
             self._one_memos = [None if sh is None else sh.setdefault((cfg, side), {}) for _, _, sh in plan]
-        self._one = cls(cfg, side, params, self._one_memos[ci], self._one_feats)
+        one = self._one = cls(cfg, side, params, self._one_memos[ci], self._one_feats)
+        one.fallback = self._declined
         self._one_ci = ci
+        self.act_index = one.act                    # callers holding act_index call the participant directly
 
     def _materialise(self) -> None:
         """Build the batched state (players' arrays) of the batch-1 participant, as the general reset
@@ -218,7 +220,7 @@ class Population(Policy):
         one = self._one
         if one is None:
             return
-        self._one = None
+        self._retire()
         ci = self._one_ci
         t = self.components[ci]["type"]
         self._component = np.array([ci])
@@ -263,16 +265,27 @@ class Population(Policy):
     def _idx(self, v):
         self.__dict__["_idx"] = v
 
+    def _retire(self) -> None:
+        """Drop the batch-1 participant: a caller still holding its ``act`` is sent to :meth:`_declined`."""
+        one = self._one
+        if one is not None:
+            one.retire()
+            self._one = None
+        self.__dict__.pop("act_index", None)
+
     def act_index(self, j: int, t: int, rng: np.random.Generator) -> int:
         """One move of a batch-of-one game given its velocity state index ``j``
         (:func:`narrow_road.grid.states.state_index` of agent, human, agent_prev, human_prev) and step
-        ``t``: the same move as ``act`` on that observation."""
+        ``t``: the same move as ``act`` on that observation.  After a batch-1 reset this attribute is
+        the participant's own :meth:`OneGame.act` (fetch it again after every reset)."""
         one = self._one
         if one is not None:
-            try:
-                return one.act(j, t, rng)
-            except NotFast:
-                self._materialise()
+            return one.act(j, t, rng)
+        return self._declined(j, t, rng)
+
+    def _declined(self, j: int, t: int, rng: np.random.Generator) -> int:
+        """The batched path for a move the participant declined (or after it was retired)."""
+        self._materialise()
         return int(self.act(self._obs_of_index(j, t), rng)[0])
 
     def _obs_of_index(self, j: int, t: int) -> Observation:
@@ -316,11 +329,13 @@ class Population(Policy):
     # ---- Policy
     def reset(self, cfg: GridConfig, side: int, batch: int, rng: np.random.Generator) -> None:
         super().reset(cfg, side, batch, rng)
+        if self._one is not None:
+            self._retire()
         if batch == 1 and self.fastpath and rng is not None:
             plan = self._plan if self._plan_built else self._fast_plan()
             if plan is not None:
                 return self._reset_one(cfg, side, rng, plan)
-        self._one = None
+        self.__dict__.pop("act_index", None)
         comp = rng.choice(len(self.components), size=batch, p=self.weights)
         self.component = comp
         types = np.array([self._types.index(c["type"]) for c in self.components])[comp]

@@ -286,6 +286,8 @@ class GridRoadEnv(gym.Env):
         super().reset(seed=seed)
         self._reset_state()
         self.human_policy.reset(self.cfg, HUMAN, 1, self.np_random)
+        if self._act_index is not None:   # a population's batch-1 participant, called directly
+            self._act_index = self.human_policy.act_index
         return self._obs(), self._info()
 
     def _advance(self, aa: int) -> tuple[float, bool]:
