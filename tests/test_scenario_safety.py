@@ -1,5 +1,5 @@
-"""Lifting grid decisions into continuous driving: the pilot's gap view of the other car (and the
-lookahead), the controller's safety envelope (braking for a car in the path, returns from a bay held
+"""Lifting grid decisions into continuous driving: the pilot's view of the other car (level / gap /
+cells, and the lookahead), the controller's safety envelope (braking for a car in the path, returns from a bay held
 until the road is clear), and SARL at the wheel against the pusher."""
 import numpy as np
 import pytest
@@ -33,7 +33,7 @@ def _seen(env, side, **kw):
 
 # ---- the pilot's view of the other car ----------------------------------------------------------
 
-def test_gap_view_places_the_other_car_by_its_gap_in_columns():
+def test_level_and_gap_views_place_the_other_car_by_where_it_is_relative_to_me():
     env = _env()                                   # 30 m columns, bay beside column 4 (90..120 m)
     a, h = env.cars
     yb = env.scenario.bay_offset
@@ -42,19 +42,27 @@ def test_gap_view_places_the_other_car_by_its_gap_in_columns():
     _place(h, 92.0, 0.0, 8.0)
     assert _seen(env, AGENT, view="cells") == "a4"  # same road segment: "directly above" (d = 0)
     assert _seen(env, AGENT, view="gap") == "a3"    # not level yet: still coming (d = 1)
+    assert _seen(env, AGENT, view="level") == "a3"
     _place(h, 103.0, 0.0, 8.0)                      # bodies overlap along x: level, d = 0
-    assert _seen(env, AGENT, view="gap") == "a4"
+    assert _seen(env, AGENT, view="gap") == _seen(env, AGENT, view="level") == "a4"
     _place(h, 110.0, 0.0, 8.0)                      # 10 m on: passed (d = -1), still segment 4
-    assert _seen(env, AGENT, view="gap") == "a5" and _seen(env, AGENT, view="cells") == "a4"
-    # on the road: ego at 145 (a5), human at 95 (a4): gap 45 m -> two columns away
+    assert _seen(env, AGENT, view="gap") == _seen(env, AGENT, view="level") == "a5"
+    assert _seen(env, AGENT, view="cells") == "a4"
+    # on the road: ego at 145 (a5), human at 95 (a4): gap 45 m -> two columns away by gap
     _place(a, 145.0, 0.0, 10.0)
     _place(h, 95.0, 0.0, 8.0)
     assert _seen(env, AGENT, view="gap") == "a3" and _seen(env, AGENT, view="cells") == "a4"
+    assert _seen(env, AGENT, view="level") == "a4"  # other columns: the road segment
     # ... and the human's pilot sees the ego the same way (its own direction)
     assert _seen(env, HUMAN, view="gap") == "a6" and _seen(env, HUMAN, view="cells") == "a5"
+    # both on the road in one segment, not touching: "coming" (d = 1), not the grid's collision
+    _place(h, 130.0, 0.0, 0.0)
+    assert _seen(env, AGENT, view="level") == "a4" and _seen(env, AGENT, view="cells") == "a5"
+    assert _seen(env, HUMAN, view="level") == "a6"
     # a car in a bay keeps its cell
     _place(h, 100.0, yb)
-    assert _seen(env, AGENT, view="gap") == "b4"
+    assert _seen(env, AGENT, view="gap") == _seen(env, AGENT, view="level") == "b4"
+    assert env.scenario.view == "level" and env.scenario.envelope and env.scenario.lookahead == 0
 
 
 def test_lookahead_moves_the_other_car_on_and_never_through_me():
@@ -228,7 +236,7 @@ def test_return_onto_a_clear_road_starts_at_once_and_old_controller_never_waits(
 
 def test_sarl_passes_the_pusher_on_the_passing_place():
     """Measured over seeds 0..99 (narrow-road fidelity): sarl vs pusher on passing-place passes in
-    100/100 with the gap view and the envelope, and collides in 72/100 with the old lifting (segment
+    100/100 with the default lifting (level view + envelope), and collides in 72/100 with the old lifting (segment
     cells, no envelope).  Asserted on 40 seeds: >= 39 pass and none collide; the old lifting collides
     in >= 10 of the same seeds (so this test can fail)."""
     new = make_env("passing-place", "pusher")

@@ -26,38 +26,45 @@
   driver's grid counterpart) with the continuous one over many seeds.
 
 * What the pilot shows the policy of the *other* car (:func:`predicted_cells`,
-  ``ScenarioConfig.view``): by default (``"gap"``) the other car on the road sits at the viewer's
-  column plus the bumper gap in whole columns, rounded up (d = 1: within one column length, d = 0:
-  level, d < 0: passed); ``"cells"`` is the old mapping, the road segment it is in.  Optional, off by
-  default: ``lookahead`` seconds of constant-velocity prediction of the other car first, and
-  ``stop_cell`` (the viewer's own cell at its stopping point).  The controller's safety envelope
-  (``ScenarioConfig.envelope``, :mod:`~narrow_road.scenario.controller`) brakes for a car in the path
-  and holds a return from a bay until the road is clear (``info["deferred"]``).
+  ``ScenarioConfig.view``): by default (``"level"``) the road segment it is in, except in the
+  viewer's own column, where it is one column short (d = 1) until the two cars are level, then d = 0,
+  and d = -1 once it has passed; ``"gap"`` places it at the bumper gap in whole columns; ``"cells"`` is
+  the old mapping.  Optional, off by default: ``lookahead`` seconds of constant-velocity prediction of
+  the other car first, and ``stop_cell`` (the viewer's own cell at its stopping point).  The
+  controller's safety envelope (``ScenarioConfig.envelope``, :mod:`~narrow_road.scenario.controller`)
+  brakes for a car in the path and holds a return from a bay until the road is clear
+  (``info["deferred"]``).
 
-Fidelity, before and after (``fidelity(..., scenario=...)``, seeds 0..99, 100 continuous episodes per
-pair; grid rows from 2000 grid games against the driver's grid proxy: **0 collisions, the human
-first in every pair**).  Collision % / deadlock % (no one passed) of the continuous episodes; *old* =
-``view="cells", envelope=False`` (the previous lifting; it reproduces the previous measurements
-exactly), *gap* = gap view alone, *env* = envelope alone, *new* = both (the default)::
+Fidelity, before and after (``fidelity(..., scenario=...)``, seeds 0..99: 100 continuous episodes per
+pair; the grid rows, 2000 grid games against the driver's grid proxy, predict **0 collisions and the
+human first in every pair**).  Continuous collision % / deadlock % (no one passed); *old* =
+``view="cells", envelope=False`` (the previous lifting - it reproduces the previous measurements
+exactly), *level* / *gap* = that view alone, *env* = the envelope alone, *new* = level view +
+envelope (the default)::
 
-                             passing-place                     shoulder
-    agent    driver    old    gap    env    new  |   old    gap    env    new
-    careful  pusher    0/0    0/0    0/0    0/0  |   0/0    0/0    0/0    0/0
-    careful  yielder  41/18   4/84   0/0    0/0  |   2/0    2/0    0/3    0/3
-    careful  tom      15/0   12/40   0/0    0/0  |   2/0    2/0    0/2    0/2
-    sarl     pusher   72/0    4/0    0/0    0/0  | 100/0    0/0    0/0    0/0
-    sarl     yielder   9/0    0/0    0/0    0/0  |  77/0    0/0    0/0    0/0
-    sarl     tom       1/0    0/0    0/0    0/0  | 100/0    0/0    0/0    0/0
-    vel-vi   (= sarl, except gap alone on the shoulder: yielder 4/0, tom 5/0)
+                        passing-place                    |            shoulder
+    agent    driver   old   level  gap    env    new     |  old   level  gap    env    new
+    careful  pusher   0/0   0/0    0/0    0/0    0/0     |  0/0   0/0    0/0    0/0    0/0
+    careful  yielder 41/18  0/59   4/84   0/0    0/0     |  2/0   2/0    2/0    0/3    0/3
+    careful  tom     15/0   1/14  12/40   0/0    0/0     |  2/0   2/0    2/0    0/2    0/2
+    sarl     pusher  72/0   4/0    4/0    0/0    0/0     | 100/0  0/0    0/0    0/0    0/0
+    sarl     yielder  9/0   0/0    0/0    0/0    0/0     | 77/0   0/0    0/0    0/0    0/0
+    sarl     tom      1/0   0/0    0/0    0/0    0/0     | 100/0  0/0    0/0    0/0    0/0
+    vel-vi: as sarl, except gap alone on the shoulder (yielder 4/0, tom 5/0).
+    passing-places (3 bays), old -> new: careful vs yielder 44/38 -> 0/0, vs tom 35/0 -> 0/0,
+    sarl / vel-vi vs yielder 17/0 -> 0/0, vs tom 1/0 -> 0/0; the rest 0/0 in both.
 
-With the new lifting every pair passes in >= 97 % of episodes with no collision; the remaining
-deadlocks are careful vs yielder / tom on the shoulder (3 / 2 %: both pulled over and waiting).
-Agent scores come close to the grid's (sarl vs pusher on passing-place: 22.0 on the grid and here;
-before -67.9).  Who passes first
-still differs on the shoulder (the ego first in 13 % vs sarl, 51 % careful vs yielder; never on the
-grid): the scripted yielder pulls over earlier than its grid proxy.  The envelope steps in less for sarl with
-the gap view: returns held 1.5 - 1.9 env steps (0.5 s each) per episode (segment view: 2.4 - 3.2 on
-passing-place, 5.1 - 5.9 on the shoulder); speed capped in < 1 step per episode.
+With the new lifting no pair collides in 100 episodes (27 pairs, three presets); the deadlocks left
+are careful vs yielder / tom on the shoulder (3 / 2 %: both pulled over, each waiting for the other).
+Agent scores come close to the grid's (sarl vs pusher on passing-place: grid 22.0, new 22.3, old
+-67.9).  Who passes first still differs on the shoulder (the ego first in 14 % vs sarl, 51 % careful
+vs yielder; never on the grid): the scripted yielder pulls over earlier than its grid proxy.
+
+The envelope alone already removes every collision and deadlock above except the shoulder's; the
+level view is what makes the *policy's* decisions fit the road: alone it takes sarl vs pusher from
+72 / 100 % collisions to 4 / 0 %, and with the envelope it cuts the returns the envelope has to
+hold for sarl by 40 - 75 % (env steps of 0.5 s per episode: 1.5 - 1.9 with the level view, 2.4 - 3.2 on
+passing-place and 5.1 - 5.9 on the shoulder with segment cells); speed capped < 1 step per episode.
 
 Why (the diagnosis behind each piece):
 
@@ -65,32 +72,35 @@ Why (the diagnosis behind each piece):
   SARL's and vel-vi's solved policies return from the pull-over cell when the oncoming car is
   *directly above* (d = 0): on the grid the other has moved on within the same step; with segment
   cells the other is anywhere in those 30 m, still approaching, and the ego pulls out in front of it.
-  The gap view calls it d = 0 only when the cars are level, so the policy's "return at d = 0" starts
-  as the other passes - alone it takes sarl vs pusher from 72 / 100 % collisions to 4 / 0 %; the
-  envelope holds the return for the rest.  (sarl and vel-vi act alike: their greedy actions against
-  these drivers coincide.)
+  The level view says d = 0 only when the cars are level, so "return at d = 0" starts as the other
+  passes; the envelope holds it until it has.  (sarl and vel-vi act alike: their greedy actions
+  against these drivers coincide.)
 * Two cars can share a column here, which the grid scores as a collision, so no grid policy was made
-  for it: careful's table, on the road at d = 0, advances - into a standing car.  The envelope brakes.
+  for it: careful's table, on the road at d = 0, advances - into a standing car.  The level view
+  shows such a car as d = 1 (coming), and the envelope brakes.
 * careful leaves the bay at d = 2 expecting the other to come on in the same step; the scripted
   yielder waits, stopped on the road, and the two meet nose to nose (old: 41 % collisions, 18 %
-  deadlocks; gap view alone: 84 % deadlocks - it returns earlier).  The envelope keeps the return
-  held while a car on the road ahead is within ``clear_min`` (60 m, two columns) or its stopping
-  reach, the yielder drives past the pulled-over ego, and both pass.
+  deadlocks; level view alone: 59 % deadlocks).  The envelope holds the return while a car on the
+  road ahead is within ``clear_min`` (60 m, two columns) or its stopping reach; the yielder then
+  drives past the pulled-over ego, and both pass.
+* ``view="gap"`` (d by the bumper gap everywhere) fixes the returns as well, but moves the other's
+  column elsewhere too: careful, whose table yields by d at its own column, decides to pull over
+  too late for the bay on passing-places (with the envelope: 36 % deadlocks vs yielder, 50 seeds).
 * The lookahead was measured and left off: moving the other car ``h`` seconds on double-counts the
   grid step already in d (a car one column away reaches me within one grid step), so policies that
   yield by distance yield a column early, on the road before the bay: careful vs pusher on
   passing-place deadlocked in 50 / 50 at h = 1.5 s and 3 s (segment view, envelope on; 0 at h = 0),
-  and with the envelope off every h > 0 tried (0.75, 1, 1.5, 2, 3 s; both views) had more collisions
-  over these 12 pairs than h = 0 (gap view: 14 of 600 at h = 0, 309 at 1 s, 484 at 2 s).
-  ``stop_cell`` (own cell at the stopping point; segment view) took careful vs tom to 0 % collisions
-  without the envelope but not sarl (vs pusher still 100 %), so it is off too.
+  and with the envelope off every h > 0 tried (0.75, 1, 1.5, 2, 3 s; segment and gap views) had more
+  collisions over careful / sarl x the three drivers x two presets than h = 0 (gap view: 14 of 600
+  at h = 0, 309 at 1 s, 484 at 2 s).  ``stop_cell`` (own cell at the stopping point; segment view)
+  took careful vs tom to 0 % collisions without the envelope but not sarl (vs pusher still 100 %),
+  so it is off too.
 * Scores: the grid credits the agent its remaining path once the human arrives, here it drives it
   (and pays time per metre, not per whole column): careful vs pusher 21.0 on the grid, 23.0 here.
 
-The grid is a faithful model of the continuous scene under the new lifting for these agents and
-drivers in outcome (no collisions, the human first on the passing place), not in every detail (who
-goes first on the shoulder, envelope interventions, a few deadlocks); the envelope, not the grid
-policy, is what guarantees the safety of a return.
+Under the new lifting the grid predicts the continuous outcome of these agents and drivers (no
+collision, the human first on the passing places) but not every detail (who goes first on the
+shoulder, a few deadlocks); what guarantees a safe return is the envelope, not the grid policy.
 """
 from __future__ import annotations
 
@@ -153,9 +163,13 @@ def predicted_cells(cfg: ScenarioConfig, grid: GridConfig, cars, now: tuple[int,
       me", d = 0 "level with me" (bodies overlapping along x) and d < 0 "passed me" (by more than a
       car length), clipped to the board.  This is the grid's d in the grid's own time: a car one
       column away reaches me within one grid step at the speed limit, wherever in our segments we are;
-    * ``view="cells"``: the road segment its centre is in (the cell of :func:`cells`), except that a
-      car coming towards the other, which is on the road too, is never placed in or beyond the other's
-      column (one column short: two cars in one road column is a collision on the grid).
+    * ``view="level"`` (the default): the road segment its centre is in (the cell of :func:`cells`),
+      except in the viewer's own column: there it is one column short of the viewer (d = 1) until the
+      two are level (bodies overlapping along x, d = 0) and one column past it (d = -1) once it has
+      passed - the grid's "directly above" is "level with me", not "somewhere in my 30 m";
+    * ``view="cells"``: the road segment its centre is in, except that (with a lookahead) a car coming
+      towards the other, which is on the road too, is never placed in or beyond the other's column
+      (one column short: two cars in one road column is a collision on the grid).
 
     A car in a bay keeps the cell it is in (the pull-over row exists only beside bays).  An arrived car
     keeps its goal cell."""
@@ -189,7 +203,13 @@ def predicted_cells(cfg: ScenarioConfig, grid: GridConfig, cars, now: tuple[int,
         c = int(cells(cfg, x, car.position[1], grid)[0])
         ci = now[i] % n
         d = 1 if i == HUMAN else -1             # the human drives east (+col), the agent west
-        if not other.arrived and now[j] < n and d * (cj - ci) > 0 and d * (c - cj) >= 0:
+        if view == "level" and not other.arrived and c % n == cj:
+            # in the viewer's column: d = 0 only once level with it, before that d = 1, after d = -1
+            dx = d * (float(other.position[0]) - x)          # > 0: still coming towards the viewer
+            half = (car.LENGTH + other.LENGTH) / 2
+            if abs(dx) >= half:
+                c = int(np.clip(cj - d if dx > 0 else cj + d, 0, n - 1))
+        elif not other.arrived and now[j] < n and d * (cj - ci) > 0 and d * (c - cj) >= 0:
             c = cj - d                          # coming on in my road lane: one column short of me
         out[i] = c
     return out[0], out[1]

@@ -40,8 +40,10 @@ class ScenarioConfig:
     How grid decisions are lifted (see :mod:`narrow_road.scenario.abstraction` and
     :mod:`narrow_road.scenario.controller`; the old lifting is ``view="cells", lookahead=0,
     envelope=False``): view: how the grid observation a
-    :class:`~narrow_road.scenario.abstraction.GridPilot` acts on places the *other* car - ``"gap"``
-    (default) at the bumper gap to the viewer in whole columns, ``"cells"`` in the road segment it is in;
+    :class:`~narrow_road.scenario.abstraction.GridPilot` acts on places the *other* car - ``"level"``
+    (default) in the road segment it is in, but in the viewer's own column one column before it until
+    the two are level and one after once it has passed; ``"gap"`` at the bumper gap to the viewer in
+    whole columns; ``"cells"`` in the road segment it is in (the old view);
     lookahead [s]: the other car is first moved this many seconds on at its current velocity (0:
     where it is now, the default - measured, every horizon tried made things worse, see
     :mod:`~narrow_road.scenario.abstraction`); stop_cell: the viewer's own cell is the cell of its
@@ -58,7 +60,7 @@ class ScenarioConfig:
     bays: tuple[tuple[float, float], ...] = ((90.0, 30.0),)
     duration: float | None = None
     preset: str = "custom"
-    view: str = "gap"
+    view: str = "level"
     lookahead: float = 0.0
     stop_cell: bool = False
     envelope: bool = True
@@ -78,8 +80,9 @@ class ScenarioConfig:
         if (not isinstance(self.lookahead, (int, float, np.number)) or isinstance(self.lookahead, bool)
                 or not np.isfinite(self.lookahead) or not 0 <= self.lookahead <= 30):
             bad("lookahead", self.lookahead, "must be a number of seconds in 0..30 (0: no lookahead)")
-        if self.view not in ("gap", "cells"):
-            bad("view", self.view, "must be 'gap' (the other car by its gap to me) or 'cells' (by its road segment)")
+        if self.view not in ("gap", "cells", "level"):
+            bad("view", self.view, "must be 'level' (road segment, d = 0 only when level), 'gap' (by its gap "
+                "to me in columns) or 'cells' (by its road segment)")
         for name in ("envelope", "stop_cell"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 bad(name, getattr(self, name), "must be True or False")
