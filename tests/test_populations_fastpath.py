@@ -241,3 +241,29 @@ def test_gridroad_vector_env_identical_with_and_without_the_fast_path():
             rec.append((obs.tolist(), r.tolist(), te.tolist(), tr.tolist(), info["outcome"].tolist()))
         out.append(rec)
     assert out[0] == out[1]
+
+
+def test_pickle_and_deepcopy_mid_game_continue_identically():
+    import pickle
+    ref = named("mixed")
+    ref.fastpath = False
+    for seed in range(6):
+        pops = [named("mixed"), copy.deepcopy(ref)]
+        rngs = [np.random.default_rng(seed), np.random.default_rng(seed)]
+        for pop, rng in zip(pops, rngs):
+            pop.reset(CFG, HUMAN, 1, rng)
+        me, other, mp, op = int(CFG.start[1]), int(CFG.start[0]), -1, -1
+        world = np.random.default_rng(seed + 50)
+        cells = np.flatnonzero(CFG.exists)
+        for t in range(14):
+            if t == 5:
+                pops[0] = pickle.loads(pickle.dumps(pops[0]))
+            if t == 9:
+                pops[0] = copy.deepcopy(pops[0])
+            o = _obs(CFG, HUMAN, me, other, mp, op, t)
+            a = [int(p.act(o, r)[0]) for p, r in zip(pops, rngs)]
+            assert a[0] == a[1]
+            mp, op, me, other = me, other, int(world.choice(cells)), int(world.choice(cells))
+        assert pops[0].participant_params() == pops[1].participant_params()
+        pops[0].reset(CFG, HUMAN, 1, rngs[0])          # the fast path is rebuilt after unpickling
+        assert pops[0]._one is not None

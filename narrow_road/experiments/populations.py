@@ -265,6 +265,16 @@ class Population(Policy):
     def _idx(self, v):
         self.__dict__["_idx"] = v
 
+    def __getstate__(self):
+        """Pickle / deepcopy: the batched state (built from a batch-1 participant first); the fast path's
+        plan (closures) and caches are rebuilt on the next reset."""
+        self._materialise()
+        d = self.__dict__.copy()
+        for k in ("_plan", "_cdf", "_one_feats", "_one_memos", "act_index", "_one_ci"):
+            d.pop(k, None)
+        d["_plan_built"], d["_one_cfg"], d["_one_side"] = False, None, None
+        return d
+
     def _retire(self) -> None:
         """Drop the batch-1 participant: a caller still holding its ``act`` is sent to :meth:`_declined`."""
         one = self._one
