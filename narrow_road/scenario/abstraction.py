@@ -58,8 +58,9 @@ With the new lifting no pair collides in 100 episodes (27 pairs, three presets);
 are careful vs yielder / tom on the shoulder (3 / 2 %, all five alike): the driver already stands in
 the shoulder 12 m ahead, careful's table still says "pull over" at d = 1 (as on the grid, into the
 next pull-over cell), the controller refuses a pull-in that close to a standing car (it keeps
-``margin + exit_margin`` = 10 m so that either can pull out again - without that rule the old
-lifting's 2 % collisions here were the driver clipping the ego on its way out), the ego stands on the
+``margin + exit_margin`` = 10 m so that either can pull out again - the old lifting, without that
+rule, pulled in nose to nose on the same seeds and both pulled out into each other: its 2 %
+collisions here), the ego stands on the
 road and the driver waits for it to pass.
 Agent scores come close to the grid's (sarl vs pusher on passing-place: grid 22.0, new 22.3, old
 -67.9).  Who passes first still differs on the shoulder (the ego first in 14 % vs sarl, 51 % careful
