@@ -201,3 +201,23 @@ def test_human_ll_cli_json_and_bad_eps(study_export):
     assert {"bc-logistic", "uniform", "sb3:ppo-human"} <= {x["model"] for x in out["rows"]}
     r = CliRunner().invoke(app, ["human-ll", "--export", str(study_export), "--eps", "1.5", "--no-population"])
     assert r.exit_code == 2 and "eps" in r.output
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_manifest_round_trips_to_its_reproduce_command(name):
+    from narrow_road.rl.train import config_from_manifest, reproduce_command
+    man = read_manifest(REPO_POLICIES / name)
+    assert reproduce_command(config_from_manifest(man).validate()) == man["reproduce"]
+
+
+@pytest.mark.parametrize("kw,msg", [
+    ({"env": "HumanSide-v0", "anchor_kl": True}, "--anchor-kl needs --anchor"),
+    ({"env": "GridRoad-v0", "anchor": "bc:x.json"}, "HumanSide-v0 only"),
+    ({"env": "NarrowRoad-v0", "preset": "nope"}, "valid presets: passing-place"),
+    ({"algo": "dqn", "play": "stochastic"}, "policy-gradient"),
+    ({"env": "GridRoad-v0", "eval_baselines": ("sarl",)}, "NarrowRoad-v0"),
+    ({"play": "sometimes"}, "greedy or stochastic")])
+def test_bad_learned_training_options_name_the_fix(kw, msg):
+    from narrow_road.rl.train import TrainConfig, TrainError
+    with pytest.raises(TrainError, match=msg):
+        TrainConfig(**kw).validate()

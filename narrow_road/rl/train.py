@@ -395,6 +395,7 @@ def train(tc: TrainConfig, *, resume: bool = False, progress: bool = True, keep_
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
     from stable_baselines3.common.utils import set_random_seed
 
+    code = code_version()          # the code this process imports (others may edit it meanwhile)
     folder = Path(tc.out_dir) / tc.name
     if folder.exists() and not resume and (folder / "model.zip").exists():
         raise TrainError(f"{folder} already holds a trained model; pass --resume to continue it or pick "
@@ -465,7 +466,7 @@ def train(tc: TrainConfig, *, resume: bool = False, progress: bool = True, keep_
         "side": "human" if side == 1 else "agent",
         "population": population,
         "beta": tc.beta, "objective": tc.objective(), "play": tc.play, "seed": tc.seed,
-        "steps": int(model.num_timesteps), "n_envs": tc.n_envs,
+        "steps": int(model.num_timesteps), "requested_steps": int(tc.steps), "n_envs": tc.n_envs,
         "hyperparameters": json.loads(json.dumps({**HYPERPARAMS[tc.algo], **tc.hyperparams})),
         "evaluation": evaluation,
         **({"baselines_same_seeds": baselines} if baselines else {}),
@@ -476,7 +477,7 @@ def train(tc: TrainConfig, *, resume: bool = False, progress: bool = True, keep_
         **({"init_from_anchor": init_info or prev.get("init_from_anchor")}
            if (init_info or prev.get("init_from_anchor")) else {}),
         "train_seconds": round(wall + float(prev.get("train_seconds", 0.0)) * (ckpt is not None), 2),
-        "versions": _versions(), "code": code_version(), "reproduce": reproduce_command(tc),
+        "versions": _versions(), "code": code, "reproduce": reproduce_command(tc),
         "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
     write_atomic(folder / "manifest.json", json.dumps(manifest, indent=2) + "\n")
@@ -489,8 +490,12 @@ def train(tc: TrainConfig, *, resume: bool = False, progress: bool = True, keep_
 def config_from_manifest(man: dict, out_dir: str = "policies") -> TrainConfig:
     """The TrainConfig a manifest was written from (enough to re-evaluate it)."""
     e = man.get("env_config") or {}
+    steps = man.get("requested_steps")
+    if steps is None:  # older manifests: the --steps of the reproduce command, else the steps done
+        m = re.search(r"--steps (\d+)", man.get("reproduce", ""))
+        steps = int(m.group(1)) if m else int(man["steps"])
     return TrainConfig(algo=man["algorithm"], env=man["env_id"].split("/")[-1], humans=e.get("humans"),
-                       agents=e.get("agents"), steps=int(man["steps"]), seed=int(man["seed"]), name=man["name"],
+                       agents=e.get("agents"), steps=int(steps), seed=int(man["seed"]), name=man["name"],
                        beta=float(man.get("beta", 1.0)), n=int(e.get("n", 6)),
                        bays=tuple(e["bays"]) if e.get("bays") else None, max_steps=int(e.get("max_steps", 50)),
                        obs_type=e.get("obs_type", "cells"), n_envs=int(man.get("n_envs", 4)),
@@ -499,7 +504,9 @@ def config_from_manifest(man: dict, out_dir: str = "policies") -> TrainConfig:
                        anchor_weight=float(e.get("anchor_weight", 0.0)), init_anchor=bool(e.get("init_anchor")),
                        anchor_kl=bool(e.get("anchor_kl")), preset=e.get("preset", "passing-place"),
                        driver=e.get("driver", "mixed"), play=man.get("play", "greedy"),
-                       eval_baselines=tuple(man.get("baselines_same_seeds", {}) or ()))
+                       eval_baselines=tuple(man.get("baselines_same_seeds", {}) or ()),
+                       hyperparams={k: v for k, v in (man.get("hyperparameters") or {}).items()
+                                    if json.loads(json.dumps(HYPERPARAMS[man["algorithm"]].get(k))) != v})
 
 
 def reevaluate(folder, log=print) -> dict:
