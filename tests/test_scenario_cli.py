@@ -107,3 +107,15 @@ def test_fidelity_rows_pair_grid_and_continuous():
     assert rows[0]["human_first"] == 1.0 and rows[1]["human_first"] == 1.0
     bad = runner.invoke(app, ["fidelity", "--driver", "speedster", "--episodes", "1"])
     assert bad.exit_code == 2 and "unknown driver" in bad.output
+
+
+def test_fidelity_lifting_flags_compare_the_old_lifting():
+    base = ["fidelity", "--agent", "sarl", "--driver", "pusher", "--episodes", "10", "--grid-episodes", "20", "--json"]
+    new = json.loads(runner.invoke(app, base).output)
+    old = runner.invoke(app, base + ["--view", "cells", "--lookahead", "0", "--no-envelope"])
+    assert old.exit_code == 0, old.output
+    old = json.loads(old.output)
+    assert new[1]["source"] == old[1]["source"] == "continuous"
+    assert new[1]["collision"] == 0.0 and old[1]["collision"] > 0.0     # SARL's last-moment yield needs the new lifting
+    bad = runner.invoke(app, ["fidelity", "--view", "sideways", "--episodes", "1"])
+    assert bad.exit_code == 2 and "view" in bad.output

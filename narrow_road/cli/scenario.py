@@ -115,10 +115,23 @@ def fidelity(agent: List[str] = typer.Option(["careful"], help="agent SPEC (repe
              driver: List[str] = typer.Option(["pusher", "yielder"], help="driver (repeat for several)"),
              preset: str = typer.Option("passing-place"), episodes: int = typer.Option(30, min=1),
              seed: int = typer.Option(0), grid_episodes: int = typer.Option(2000, min=1),
+             view: Optional[str] = typer.Option(None, help="pilot's grid view: level (default), gap, cells (old)"),
+             lookahead: Optional[float] = typer.Option(None, help="seconds of constant-velocity prediction of "
+                                                                 "the other car in the pilot's view (default 0)"),
+             envelope: Optional[bool] = typer.Option(None, "--envelope/--no-envelope",
+                                                     help="the controller's safety envelope (default on)"),
              json: bool = typer.Option(False, "--json")):
     """The abstraction's fidelity: for each agent x driver, the grid game's predicted outcome
     distribution beside the continuous one."""
     from narrow_road.scenario.abstraction import FIDELITY_COLUMNS, fidelity as run_fidelity
+    from narrow_road.scenario.road import ScenarioConfigError
+    from narrow_road.scenario.road import preset as make_preset
+    overrides = {k: v for k, v in (("view", view), ("lookahead", lookahead), ("envelope", envelope))
+                 if v is not None}
+    try:
+        make_preset(preset, **overrides)
+    except ScenarioConfigError as e:
+        fail(str(e))
     for a in agent:
         for d in driver:
             _check(a, d, preset, {})
@@ -127,7 +140,7 @@ def fidelity(agent: List[str] = typer.Option(["careful"], help="agent SPEC (repe
         rows = []
         for a in agent:
             for d in driver:
-                rows += run_fidelity([a], [d], preset, episodes, seed, grid_episodes)
+                rows += run_fidelity([a], [d], preset, episodes, seed, grid_episodes, scenario=overrides or None)
                 prog.advance(task)
     if json:
         print_json(rows)
