@@ -36,6 +36,9 @@ The types (``TYPES`` maps the names):
   level k >= 1 quantal-best-responds (``temp``) to the other being level k-1 (computed from both
   players' perspectives by recursion).
 
+A batch of one game (a gymnasium env) is played by :class:`OneGame` in plain floats - the same numbers
+and moves as the batched code (see the section "one game at a time").
+
 Internal state (the ToM belief, the pusher's standoff count) is a deterministic function of the
 observations: each call of :meth:`Player.action_probs` first folds in any new step (per game, keyed on
 ``obs.t``), so calling it along a logged trajectory gives the trajectory's likelihood, and calling
@@ -497,7 +500,9 @@ class LevelK(Player):
 # ``math.exp`` in the last bit on AVX-512 machines) and the same single ``rng.random()`` draw per move,
 # so it returns the same probabilities and the same actions as :meth:`Player.act` on a batch of one.
 # The per-state facts (gap, in the way, legal moves, ...) come from :class:`Features` itself, computed
-# once per grid and side over the reachable velocity states (:func:`one_features`).
+# once per grid and side over the reachable velocity states (:func:`one_features`).  Each participant
+# memoises its move distribution keyed on exactly the facts its type's move depends on (e.g. a yielder:
+# my cell, and the gap when the other is in the way), so a repeated situation costs a dict lookup.
 # ``tests/test_populations_fastpath.py`` checks the equality over long random runs.
 
 _np_exp, _np_log = np.exp, np.log
@@ -546,8 +551,8 @@ def _build_features(cfg: GridConfig, side: int, js: np.ndarray) -> list:
                      me * (2 * n + 1) + np.where(iw, f.gap + n, 0),        # + gap when in the way (yielder...)
                      me * 6 + np.where(iw, f.other_move + 2, 0),           # + the other's move (reactive)
                      me * (c + 1) + np.where(iw, other + 1, 0)], axis=1)   # + the other's cell (level-k)
-    cols = dict(keys=[tuple(r) for r in keys.tolist()], ok=(f.n_legal > 0).tolist(), in_way=f.in_way.tolist(), gap=f.gap.tolist(),
-                on_road=f.on_road.tolist(), can_down=f.can_down.tolist(),
+    cols = dict(keys=[tuple(r) for r in keys.tolist()], ok=(f.n_legal > 0).tolist(), in_way=iw.tolist(),
+                gap=f.gap.tolist(), on_road=f.on_road.tolist(), can_down=f.can_down.tolist(),
                 go_adv=(f.on_road & f.can_advance).tolist(), lu=[tuple(r) for r in f.legal_uniform.tolist()],
                 n_legal=f.n_legal.tolist(), remaining=f.remaining.tolist(), o_on_road=f.o_on_road.tolist(),
                 o_can_down=f.o_can_down.tolist(), o_n_legal=f.o_n_legal.tolist(),
