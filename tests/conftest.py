@@ -6,6 +6,10 @@ from pathlib import Path
 
 import pytest
 
+# CLI output is checked for phrases: a wide console so that rich does not wrap them on narrow terminals
+# (read by rich when narrow_road.cli creates its consoles, so set before any test imports it)
+os.environ["COLUMNS"] = "200"
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
