@@ -135,3 +135,16 @@ def test_rank_shares_ties_and_names_the_tied_agents():
     assert _rank(ev, "sarl", "agent_score") == (2, ["vel-vi"])
     assert _rank(ev, "x", "agent_score") == (1, [])
     assert _rank(ev, "careful", "agent_score") == (5, [])
+
+
+def test_learned_agents_are_the_shipped_grid_policies_of_the_same_grid():
+    from narrow_road.experiments.report import _learned_agents
+    from narrow_road.grid.rules import GridConfig
+    from narrow_road.rl.policies import available_policies
+    notes = []
+    got = _learned_agents(GridConfig(n=6), notes)
+    assert "ppo-mixed" in available_policies() and "sb3:ppo-mixed" in got
+    assert not any(k.startswith("sb3:ppo-human") or k == "sb3:ppo-narrowroad" for k in got)   # other env / side
+    assert notes == []
+    assert _learned_agents(GridConfig(n=5), []) == {}                  # trained on n=6 only
+    assert _learned_agents(GridConfig(n=6, bays=(4,)), []) == {}

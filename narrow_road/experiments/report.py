@@ -99,6 +99,7 @@ class ReportOptions:
     sweep_betas: tuple[float, ...] = tuple(np.round(np.linspace(0, 1, 11), 2))
     workers: int = 1
     cfg: GridConfig = field(default_factory=GridConfig)
+    learned: bool = True                 # add the shipped SB3 agents trained on this grid (policies/)
 
 
 @dataclass
@@ -447,12 +448,17 @@ def _build_agents(b, cfg, o, st):
                 solved_rows.append([key, "yes" if vel else "no", beta, reward, p.start_value])
     else:
         notes.append("solved agents: no human model (see the models section)")
+    learned = _learned_agents(cfg, notes) if o.learned else {}
+    agents.update(learned)
     st["agents"] = agents
     b.text("Rule-based and random agents come from the registry (`careful`, `semi-careful`, `aggressive`, "
            "`semi-aggressive`, `random` = the study's fixed random table). The planning agents are solved "
            "here against the Laplace model fitted on the data above (velocity model unless noted):\n")
     if solved_rows:
         b.text(_md_table(["agent", "velocity", "β", "reward", "value of the start state"], solved_rows))
+    if learned:
+        b.text("\nLearned agents (stable-baselines3, shipped in `policies/`, trained on `GridRoad-v0` against a "
+               "population; see each manifest): " + ", ".join(f"`{k}`" for k in learned) + ".\n")
         b.csv("solved_agents.csv", ["agent", "velocity", "beta", "reward", "start_value"], solved_rows)
     if notes:
         b.text("\nMissing: " + "; ".join(notes))
@@ -461,6 +467,29 @@ def _build_agents(b, cfg, o, st):
                                       for k, v in st["solved"].items()}}
     if not agents:
         raise _Unavailable("no agent could be built: " + "; ".join(notes))
+
+
+def _learned_agents(cfg, notes: list) -> dict:
+    """The shipped SB3 agent-side policies trained on this grid (``sb3:NAME``), if SB3 is importable."""
+    try:
+        from narrow_road.rl.policies import available_policies, read_manifest, resolve_policy_dir
+        from narrow_road.registry import make_agent
+    except Exception as e:  # noqa: BLE001 - the RL extra is optional for the report
+        notes.append(f"learned agents: {type(e).__name__}: {e}")
+        return {}
+    out = {}
+    for name in available_policies():
+        try:
+            m = read_manifest(resolve_policy_dir(name))
+            ec = m.get("env_config") or {}
+            if not (m.get("env_id", "").endswith("GridRoad-v0") and m.get("side") == "agent"):
+                continue
+            trained = GridConfig(n=int(ec.get("n", 6)), bays=ec.get("bays"))
+            if trained.n == cfg.n and np.array_equal(trained.bay_mask, cfg.bay_mask):
+                out[f"sb3:{name}"] = make_agent(f"sb3:{name}", cfg)
+        except Exception as e:  # noqa: BLE001
+            notes.append(f"sb3:{name}: {type(e).__name__}: {e}")
+    return out
 
 
 def _run(cfg, agents: dict, humans: str, episodes: int, seed: int, workers: int):
