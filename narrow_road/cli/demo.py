@@ -1,8 +1,9 @@
 """CLI commands: the main job (``narrow-road demo``) and small helpers.
 
 ``demo`` runs the toolkit end to end: the reproduction report (on the study export when it can be
-found, else on the embedded default population) and one rerun demonstration file of SARL on the
-highway-env single-track road, plus one of the grid game.
+found, else on the embedded default population), the abstraction-fidelity table of SARL and the careful
+agent at the wheel of the highway-env single-track road against three scripted drivers, and one rerun
+demonstration file of SARL on that road, plus one of the grid game.
 """
 from __future__ import annotations
 
@@ -43,6 +44,8 @@ def demo(
     if export is not None:
         args += ["--export", str(export)]
     _run(args)
+    _run(["fidelity", "--agent", "sarl", "--agent", "careful", "--driver", "pusher", "--driver", "yielder",
+          "--driver", "tom", "--preset", "passing-place", "--episodes", "30", "--seed", "0"])
     _run(["record", "--agent", "sarl", "--driver", "pusher", "--preset", "passing-place",
           "--episodes", "2", "--seed", "0", "--out", str(recordings / "demo-scenario.rrd")])
     _run(["record", "--grid", "--agent", "sarl", "--driver", "mixed", "--episodes", "5", "--seed", "0",

@@ -146,4 +146,4 @@ def fidelity(agent: List[str] = typer.Option(["careful"], help="agent SPEC (repe
         print_json(rows)
         return
     console.print(table(f"abstraction fidelity on {preset} ({episodes} continuous episodes per pair)",
-                        list(FIDELITY_COLUMNS), [[r[c] for c in FIDELITY_COLUMNS] for r in rows]))
+                        list(FIDELITY_COLUMNS), [["-" if r[c] is None else r[c] for c in FIDELITY_COLUMNS] for r in rows]))
