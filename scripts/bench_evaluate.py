@@ -7,7 +7,9 @@ Ours: :func:`narrow_road.experiments.engine.run_episodes` on the record-less pat
 together in numpy, finished games dropped, Markov players tabulated).  Plain: one game at a time with
 :class:`narrow_road.experiments.plain.PlainRules` (scalar Python rules); in (a) the table and the model
 are Python dicts (state -> action, state -> cumulative probabilities, `random.Random` draws); in (b) the
-population's players are called on a batch of one each move (they exist only as numpy policies).
+population's players are called on a batch of one each move, two ways: through their numpy path (the
+players as first written) and through their scalar batch-1 path (a pure-Python fast path with identical
+results, added for GridRoad-v0; a strong plain baseline).
 For (a) two plain loops are timed: "study-style" players (the study's string-keyed table; the Laplace formula
 from the counts at each move, random.choices) and players precomputed into Python dicts (a stronger baseline).
 Throughput is episodes per CPU-second of this process (the machine is shared, so wall time is not ours).
@@ -154,16 +156,20 @@ def main():
     t_ours = _time(lambda: run_episodes(cfg, agent, mixed, Nb, seed=1, record=False))
     ours_b = run_episodes(cfg, agent, mixed, Nb, seed=1, record=False).summary
     n_plain_b = 100 if args.quick else 1_000
-    rng = np.random.default_rng(0)
-    scores = []
-    t0 = time.process_time()
-    for _ in range(n_plain_b):
-        mixed.reset(cfg, 1, 1, rng)     # a fresh participant per game
-        g = rules.play(a_plain, policy_chooser(mixed, cfg, 1), None, rng)
-        scores.append(g.agent_score)
-    t_plain = time.process_time() - t0
-    rows.append(("(b) table vs mixed population [plain loop, players on a batch of one]", Nb / t_ours, n_plain_b / t_plain, 100_000,
-                 ours_b.agent_score.mean, float(np.mean(scores))))
+    for label, fast in (("players' numpy path on a batch of one", False), ("players' scalar batch-1 path", True)):
+        plain_mixed = make_humans("mixed", cfg)
+        plain_mixed.fastpath = fast
+        rng = np.random.default_rng(0)
+        scores = []
+        n_b = n_plain_b * (10 if fast else 1)
+        t0 = time.process_time()
+        for _ in range(n_b):
+            plain_mixed.reset(cfg, 1, 1, rng)     # a fresh participant per game
+            g = rules.play(a_plain, policy_chooser(plain_mixed, cfg, 1), None, rng)
+            scores.append(g.agent_score)
+        t_plain = time.process_time() - t0
+        rows.append((f"(b) table vs mixed population [plain loop, {label}]", Nb / t_ours, n_b / t_plain, 100_000,
+                     ours_b.agent_score.mean, float(np.mean(scores))))
 
     print(f"bench_evaluate: {src}; {pin}; ours: {N} / {Nb} episodes per run, record-less; "
           "episodes per CPU-second (process time)")
