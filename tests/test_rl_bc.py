@@ -115,3 +115,26 @@ def test_bc_errors_name_the_valid_forms(tmp_path):
     player = fit_bc(simulate(cfg, 20, 4), cfg)
     with pytest.raises(BCError, match="n=6"):
         player.reset(GridConfig(n=7), HUMAN, 1, np.random.default_rng(0))
+
+
+def test_bc_player_plays_another_bay_layout_of_the_same_road_and_is_lifted_into_the_scenario(tmp_path):
+    from narrow_road.scenario.drivers import DriverError, make_driver
+    cfg = GridConfig()
+    path = fit_bc(simulate(cfg, 40, 5), cfg).save(tmp_path / "bc.json")
+    one_bay = GridConfig(n=6, bays=(4,))
+    p = load_bc(path, one_bay)
+    assert p.meta["extrapolated_bays"] == {"fitted": None, "played": (4,)}
+    rng = np.random.default_rng(0)
+    p.reset(one_bay, HUMAN, 64, rng)
+    s = rules.initial_state(one_bay, 64)
+    for _ in range(12):                          # random-ish play: every chosen move is legal on the one-bay road
+        obs = observe(one_bay, s, HUMAN)
+        probs = p.action_probs(obs)
+        legal = one_bay.legal[HUMAN, s.human]
+        assert np.all(probs[~legal] == 0)
+        s = rules.advance(one_bay, s, rng.integers(0, 2, 64), p.act(obs, rng))
+    with pytest.raises(BCError, match="n=6"):
+        load_bc(path, GridConfig(n=5))
+    assert make_driver(f"grid:bc:{path}", None, one_bay) is not None
+    with pytest.raises(DriverError, match="cannot read BC player"):
+        make_driver(f"grid:bc:{tmp_path / 'missing.json'}", None, one_bay)

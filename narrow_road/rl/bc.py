@@ -152,9 +152,16 @@ def load_bc(path, cfg: GridConfig | None = None) -> BCPlayer:
     tc = GridConfig(n=int(d["n"]), bays=tuple(d["bays"]) if d.get("bays") is not None else None)
     if d.get("n_features") != n_features(tc):
         raise BCLoadError(f"{path}: written for {d.get('n_features')} features, this version uses {n_features(tc)}")
-    if cfg is not None and (cfg.n, cfg.bays) != (tc.n, tc.bays):
-        raise BCLoadError(f"{path}: fitted on n={tc.n}, bays={tc.bays}; the game has n={cfg.n}, bays={cfg.bays}")
-    return BCPlayer(tc, d["kind"], d["weights"], name=d.get("name", f"bc:{path}"), meta=d.get("meta", {}))
+    if cfg is not None and cfg.n != tc.n:
+        raise BCLoadError(f"{path}: fitted on n={tc.n} columns; the game has n={cfg.n} (a BC player's "
+                          "features one-hot the column, so it plays only roads of the length it was fitted on)")
+    meta = dict(d.get("meta", {}))
+    if cfg is not None and not np.array_equal(cfg.bay_mask, tc.bay_mask):
+        # the features say whether my column / the next one has a pull-over cell, so another bay layout
+        # is well defined - an extrapolation from the study's boards (a bay in every column)
+        meta["extrapolated_bays"] = {"fitted": tc.bays, "played": cfg.bays}
+        tc = cfg
+    return BCPlayer(tc, d["kind"], d["weights"], name=d.get("name", f"bc:{path}"), meta=meta)
 
 
 # ---- data -------------------------------------------------------------------------------------

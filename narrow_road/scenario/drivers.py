@@ -390,11 +390,15 @@ def resolve_grid_player(spec: str, grid: GridConfig) -> Policy:
         return p
     try:
         return make_humans(spec, grid)
-    except SpecError:
-        pass
+    except SpecError as e:
+        humans_error = e
     try:
         return make_agent(spec, grid)
     except SpecError:
+        prefix = spec.split(":", 1)[0] if ":" in spec else None
+        if prefix is not None and f"{prefix}:" in valid_forms("humans"):
+            # a known humans SPEC form whose content is bad (a missing file, another grid): say that
+            raise DriverError(f"grid player 'grid:{spec}': {humans_error}") from None
         raise DriverError(
             f"unknown grid player {spec!r} in 'grid:{spec}'. Valid: {', '.join(sorted(LOCAL_POLICIES))}, "
             f"humans SPECs ({valid_forms('humans')}), agent SPECs ({valid_forms('agent')})") from None
