@@ -29,3 +29,16 @@ def study_export() -> Path:
     if p is None:
         pytest.skip("study export not found (set NARROW_ROAD_STUDY_EXPORT)")
     return p
+
+
+@pytest.fixture(autouse=True)
+def _strict_rerun(request):
+    """In the recording tests: rerun logs bad archetype arguments as warnings by default; make them errors."""
+    if not request.module.__name__.split(".")[-1].startswith("test_recording"):
+        yield
+        return
+    import rerun as rr
+    old = rr.strict_mode()
+    rr.set_strict_mode(True)
+    yield
+    rr.set_strict_mode(old)

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import json
 
-import pytest
 
 from typer.testing import CliRunner
 
@@ -14,15 +13,6 @@ from narrow_road.registry import register_agent, register_humans
 
 from _recording_policies import Always, FailAt, RandomLegal
 
-
-@pytest.fixture(autouse=True)
-def _strict_rerun():
-    """rerun logs bad archetype arguments as warnings by default; make them errors here."""
-    import rerun as rr
-    old = rr.strict_mode()
-    rr.set_strict_mode(True)
-    yield
-    rr.set_strict_mode(old)
 
 register_agent("rec-test-random", help="recording tests")(lambda cfg, **kw: RandomLegal())
 register_agent("rec-test-crash", help="recording tests")(lambda cfg, **kw: FailAt(1))

@@ -14,16 +14,6 @@ from narrow_road.recording.stream import RUN_ERROR, open_recording, read_recordi
 
 from _recording_policies import Always, FailAt, RandomLegal, Script
 
-@pytest.fixture(autouse=True)
-def _strict_rerun():
-    """rerun logs bad archetype arguments as warnings by default; make them errors here."""
-    import rerun as rr
-    old = rr.strict_mode()
-    rr.set_strict_mode(True)
-    yield
-    rr.set_strict_mode(old)
-
-
 
 def _record(path, cfg, agent, humans, episodes=1, seed=0, **kw):
     with open_recording(path, blueprint=grid_blueprint(episodes, cfg.n), description="grid test") as rec:

@@ -11,16 +11,6 @@ from narrow_road.recording.stream import open_recording, read_recording
 
 road = pytest.importorskip("narrow_road.scenario.road")
 
-@pytest.fixture(autouse=True)
-def _strict_rerun():
-    """rerun logs bad archetype arguments as warnings by default; make them errors here."""
-    import rerun as rr
-    old = rr.strict_mode()
-    rr.set_strict_mode(True)
-    yield
-    rr.set_strict_mode(old)
-
-
 
 def test_box_corners_hand_worked():
     # a 4 x 2 car at (10, 1) heading west (pi): corners 2 m ahead/behind and 1 m to each side

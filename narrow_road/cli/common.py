@@ -5,6 +5,7 @@ import json
 import os
 import sys
 import tempfile
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -61,18 +62,25 @@ def fail(msg: str, code: int = 2):
     raise typer.Exit(code)
 
 
-def write_atomic(path: str | Path, data: str | bytes) -> Path:
-    """Write a file atomically: a temporary file in the same folder, then rename."""
+@contextmanager
+def atomic_writer(path: str | Path, mode: str = "w"):
+    """Open a file to be written atomically: the writes go to a temporary file in the same folder, which
+    replaces ``path`` only when the ``with`` block ends without an error (else it is removed)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    mode = "wb" if isinstance(data, bytes) else "w"
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
-        with os.fdopen(fd, mode) as f:
-            f.write(data)
+        with os.fdopen(fd, mode, **({} if "b" in mode else {"encoding": "utf-8"})) as f:
+            yield f
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
-    return path
+
+
+def write_atomic(path: str | Path, data: str | bytes) -> Path:
+    """Write a file atomically: a temporary file in the same folder, then rename."""
+    with atomic_writer(path, "wb" if isinstance(data, bytes) else "w") as f:
+        f.write(data)
+    return Path(path)

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from narrow_road.grid.rules import (AGENT, ARRIVED, COLLISION, HUMAN, NONE, RUNNING, TIMEOUT, GameState,
+from narrow_road.grid.rules import (AGENT, HUMAN, NONE, RUNNING, TIMEOUT, GameState,
                                     GridConfig, advance)
 from narrow_road.grid.states import n_states, state_index
 

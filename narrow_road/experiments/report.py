@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import math
 import time
 import traceback
@@ -567,7 +566,7 @@ def _predictions(b, cfg, o, st):
     import importlib
     try:
         exact_evaluate = getattr(importlib.import_module("narrow_road.planning"), "evaluate", None)
-    except ImportError as e:
+    except ImportError:
         exact_evaluate = None
     if not callable(exact_evaluate):
         raise _Unavailable("exact policy evaluation (narrow_road.planning.evaluate) is not in this build")

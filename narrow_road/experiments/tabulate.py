@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, GridConfig
+from narrow_road.grid.rules import AGENT, N_ACTIONS, GridConfig
 from narrow_road.grid.states import n_states, state_index
 from narrow_road.policy import Observation, Policy
 

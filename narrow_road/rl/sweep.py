@@ -659,9 +659,6 @@ def _combine(sw: Sweep) -> Path | None:
     replaying the logs (``.parquet``)."""
     if not sw.record:
         return None
-    import os
-    import tempfile
-
     from narrow_road.data.io import FORMAT, VERSION
     path = sw.out / f"dataset.{sw.dataset}"
     paths = [cell_paths(sw.out, c["id"])[1] for c in sw.cells]
@@ -681,18 +678,12 @@ def _combine(sw: Sweep) -> Path | None:
     n, bays = boards.pop() if len(boards) == 1 else (None, None)
     header = {"format": FORMAT, "version": VERSION, "n": n, "bays": list(bays) if bays is not None else None,
               "games": sum(int(h.get("games", 0)) for h in headers), "source": source, "skipped": []}
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(json.dumps(header) + "\n")
-            for p in paths:
-                _, lines = _cell_lines(p)
-                f.writelines(lines)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    from narrow_road.cli.common import atomic_writer
+    with atomic_writer(path) as f:
+        f.write(json.dumps(header) + "\n")
+        for p in paths:
+            _, lines = _cell_lines(p)
+            f.writelines(lines)
     return path
 
 

@@ -24,7 +24,6 @@ import json
 import platform
 import re
 import shutil
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path

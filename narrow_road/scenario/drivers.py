@@ -36,7 +36,7 @@ import numpy as np
 
 from narrow_road.grid.rules import ADVANCE, AGENT, DOWN, HUMAN, STAY, UP, GridConfig
 from narrow_road.policy import Policy
-from narrow_road.scenario.controller import BAY, ROAD, TO_BAY, TO_ROAD
+from narrow_road.scenario.controller import BAY, TO_BAY, TO_ROAD
 
 
 class DriverError(ValueError):
