@@ -37,8 +37,10 @@ LAKE = "FrozenLake-v1"
 
 
 def _legal_choice(mask: np.ndarray, u: float) -> int:
-    legal = np.flatnonzero(mask)
-    return int(legal[int(u * len(legal))])
+    """The uniformly random legal action for the draw ``u`` (plain Python on the 4 entries: the harness
+    should cost as little as FrozenLake's ``int(u * 4)``, numpy's flatnonzero took ~1.5 us a step)."""
+    legal = [a for a, ok in enumerate(mask.tolist()) if ok]
+    return legal[int(u * len(legal))]
 
 
 def single_rate(env_id: str, steps: int, seed: int = 0, masked: bool | None = None, **kw) -> float:
