@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from pettingzoo import ParallelEnv
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 from narrow_road.grid import rules
@@ -60,5 +61,8 @@ def test_random_play_matches_rules_and_beta_rewards():
         assert env.scores == pytest.approx([s.agent_score[0], s.human_score[0]])
 
 
-def test_continuous_note_says_what_it_takes():
-    assert "controlled_vehicles" in CONTINUOUS_NOTE and "ParallelEnv" in CONTINUOUS_NOTE
+def test_continuous_note_points_to_the_scenario_parallel_env():
+    from narrow_road.rl import pettingzoo_scenario
+    assert "NarrowRoadParallelEnv" in CONTINUOUS_NOTE and "not implemented" not in CONTINUOUS_NOTE
+    assert issubclass(pettingzoo_scenario.NarrowRoadParallelEnv, ParallelEnv)
+    assert isinstance(pettingzoo_scenario.parallel_env(time_limit=1.0), ParallelEnv)

@@ -13,7 +13,7 @@ Agents ``"agent"`` (blue, drives left) and ``"human"`` (red, drives right) act a
 * An agent that arrives first is parked (terminated) and leaves ``agents``; the human plays on alone.
   A collision or the human's arrival terminates both; the step cap truncates both (timeout).
 
-The continuous scenario is not offered as a ParallelEnv: see :data:`CONTINUOUS_NOTE`.
+The continuous scenario's ParallelEnv is :mod:`narrow_road.rl.pettingzoo_scenario` (see :data:`CONTINUOUS_NOTE`).
 """
 from __future__ import annotations
 
@@ -30,17 +30,15 @@ from narrow_road.rl.grid_env import check_beta, step_table
 SIDE_NAMES = ("agent", "human")
 
 CONTINUOUS_NOTE = """\
-A two-learner version of the continuous scenario (NarrowRoad-v0) is not implemented.  highway-env's
-multi-agent support is config-level: ``controlled_vehicles: 2`` with ``action: {"type": "MultiAgentAction",
-"action_config": {...}}`` and ``observation: {"type": "MultiAgentObservation", ...}`` makes ``step`` take a
-tuple of actions and return a tuple of observations, but the reward, termination and truncation stay
-single scalars computed for the first vehicle.  What it takes: (1) the scenario env creating the oncoming
-car as a second *controlled* vehicle (instead of a scripted driver) on its own route; (2) per-vehicle
-rewards, terminations (arrival, collision) and the decision-epoch logic of the abstraction for each car
-(the two cars reach decision points at different times, so a ParallelEnv would either step on a common
-clock with 'stay' for a car between epochs or become an AEC env); (3) a thin ParallelEnv adapter mapping
-the tuples to {"agent", "human"} dicts.  (1)-(2) live in narrow_road/scenario (the SCENARIO team's env);
-(3) is ~80 lines here once they exist."""
+The continuous scenario (NarrowRoad-v0) with both cars learnable is
+:class:`narrow_road.rl.pettingzoo_scenario.NarrowRoadParallelEnv` (``pettingzoo_scenario.parallel_env(**config)``).
+It does not use highway-env's multi-agent support (``controlled_vehicles: 2`` with ``MultiAgentAction`` /
+``MultiAgentObservation``, whose reward, termination and truncation stay single scalars for the first
+vehicle): the scenario env already drives both cars through the same manoeuvre Controller and computes
+both cars' scores, so the oncoming car's scripted driver is replaced by an ExternalDriver whose manoeuvre
+the ParallelEnv sets each step (a common clock: both cars choose every env step), and the env maps the
+two sides to {"agent", "human"} dicts with per-car rewards, terminations (arrival, collision) and
+truncation (time limit)."""
 
 
 class GridRoadParallelEnv(ParallelEnv):
