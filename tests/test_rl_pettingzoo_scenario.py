@@ -66,21 +66,30 @@ def test_both_advancing_with_the_envelope_stop_short_and_time_out():
         assert total[a] == pytest.approx(-20.0 / 3.0)
 
 
-def _ego_yields(env, infos):
-    """The ego brakes before the passing place, pulls in as soon as that is available, waits until the
-    oncoming car is past it, returns and drives on; the oncoming car always advances."""
-    acts = {a: ADVANCE for a in env.agents}
-    if "agent" in env.agents:
-        ego, other = env.env.cars
-        ctrl = env.env.controllers[0]
-        p, p0 = ctrl.progress(), ctrl._bays_p[0][0]
-        mode, mask = infos["agent"]["mode"], infos["agent"]["action_mask"]
-        passed = other.arrived or other.position[0] > ego.position[0] + ego.LENGTH + 1
-        if mode == "road" and not passed:
-            acts["agent"] = DOWN if mask[DOWN] else (STAY if p > p0 - 10 and ego.speed > 3 else ADVANCE)
-        elif mode in ("to-bay", "bay"):
-            acts["agent"] = UP if passed else DOWN
-    return acts
+def _yields(side):
+    """A policy: the car on ``side`` brakes before the first passing place ahead, pulls in as soon as
+    that is available, waits until the oncoming car is past it, returns and drives on; the other car
+    always advances."""
+    name = NAMES[side]
+
+    def policy(env, infos):
+        acts = {a: ADVANCE for a in env.agents}
+        if name in env.agents:
+            me, other = env.env.cars[side], env.env.cars[1 - side]
+            ctrl = env.env.controllers[side]
+            p, p0 = ctrl.progress(), ctrl._bays_p[0][0]
+            mode, mask = infos[name]["mode"], infos[name]["action_mask"]
+            ahead = ctrl.dir * (other.position[0] - me.position[0])
+            passed = other.arrived or ahead < -(me.LENGTH + 1)
+            if mode == "road" and not passed:
+                acts[name] = DOWN if mask[DOWN] else (STAY if p > p0 - 10 and me.speed > 3 else ADVANCE)
+            elif mode in ("to-bay", "bay"):
+                acts[name] = UP if passed else DOWN
+        return acts
+    return policy
+
+
+_ego_yields = _yields(0)
 
 
 def test_ego_yielding_at_the_bay_lets_both_pass_with_positive_scores():
@@ -101,6 +110,22 @@ def test_ego_yielding_at_the_bay_lets_both_pass_with_positive_scores():
     assert steps[k]["live"] == ["agent", "human"] and not steps[k]["term"]["agent"]
     assert all(s["live"] == ["agent"] and set(s["rew"]) == {"agent"} for s in steps[k + 1:])
     assert steps[-1]["term"] == {"agent": True}
+
+
+def test_human_yielding_on_the_shoulder_lets_the_ego_pass_first():
+    env = parallel_env(preset="shoulder")
+    steps, total = _play(env, _yields(1))
+    assert env.env.outcome == "passed" and env.env.first == "agent"
+    modes = [s["infos"]["human"]["mode"] for s in steps if "human" in s["infos"]]
+    assert "bay" in modes and modes[-1] == "road"
+    assert any(s["infos"]["human"]["executed_action"] == UP for s in steps if "human" in s["infos"])
+    k = next(i for i, s in enumerate(steps) if s["term"].get("agent"))
+    assert all(s["live"] == ["human"] for s in steps[k + 1:]) and steps[-1]["term"] == {"human": True}
+    for side, a in enumerate(NAMES):
+        t = env.env.cars[side].arrival_time
+        assert env.scores[side] == pytest.approx(30.0 - t / 3.0) and env.scores[side] > 0
+        assert total[a] == pytest.approx(env.scores[side])
+    assert env.env.cars[1].arrival_time > env.env.cars[0].arrival_time + 3.0   # the yield cost the human time
 
 
 def test_masks_forbid_exactly_the_unavailable_manoeuvres():
