@@ -327,6 +327,12 @@ def _build(b: _Builder, cfg: GridConfig, o: ReportOptions, st: dict):
                 drows.append([beh, len(gs), _ci_str(ca), _ci_str(ch), _ci_str(cw),
                               _fmt(paper[0]) if paper else "-", _fmt(paper[1]) if paper else "-"])
                 dnum[beh] = {"n": len(gs), "agent": ca.to_dict(), "human": ch.to_dict(), "welfare": cw.to_dict()}
+            matched = {beh: k for k, beh in _matching_rows(dnum)}
+            for r in drows:        # a paper row these games equal although the study's name differs
+                k = matched.get(r[0])
+                if r[5] == "-" and k is not None:
+                    r[5], r[6] = (f"{_fmt(PAPER_SCORES[k][0])} ({PAPER_LABELS[k]} row)",
+                                  f"{_fmt(PAPER_SCORES[k][1])} ({PAPER_LABELS[k]} row)")
             label = "real games of the export" if o.export else "collected synthetic games"
             b.text(f"\n**Rows the data gives** ({label}; mean ± 95% t-interval half-width):\n")
             b.text(_md_table(["behavior", "games", "agent score", "human score", "welfare", "paper agent",
