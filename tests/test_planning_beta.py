@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import assume, given, strategies as st
 
 from narrow_road.data.records import Dataset, GameRecord
 from narrow_road.planning.beta import (BetaError, beta_from_scores, beta_from_svo, beta_report,
@@ -20,10 +20,13 @@ def test_perfect_and_anti_correlation():
     assert beta_from_scores([1, -1, 1, -1], [1, 1, -1, -1]) == pytest.approx(0.5)
 
 
-@given(st.lists(st.floats(-100, 100), min_size=3, max_size=30), st.floats(0.1, 10), st.floats(-50, 50))
+@given(st.lists(st.floats(-100, 100, allow_subnormal=False), min_size=3, max_size=30), st.floats(0.1, 10),
+       st.floats(-50, 50))
 def test_beta_is_invariant_to_affine_rescaling(xs, scale, shift):
     x = np.array(xs)
     y = np.cos(x)  # some other vector
+    # well-conditioned data only: with a spread near rounding error the shifted copy is another dataset
+    assume(np.std(x) > 1e-3 and np.std(y) > 1e-3)
     try:
         b = beta_from_scores(x, y)
     except BetaError:
