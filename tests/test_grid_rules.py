@@ -174,3 +174,15 @@ def test_random_play_properties(cfg, seed):
     assert (s.human_score >= lo).all() and (s.human_score <= hi - (cfg.n - 1)).all()
     assert (s.agent_score >= lo).all() and (s.agent_score <= hi - (cfg.n - 1)).all()
     assert ((s.outcome == COLLISION) == (s.human_score < cfg.collision / 2)).all()
+
+
+def test_fast_velocity_index_equals_state_index():
+    from narrow_road.grid.states import state_index, velocity_index_fast
+    cfg = GridConfig(n=5, bays=(2, 4))
+    rng = np.random.default_rng(3)
+    a, h = rng.integers(0, cfg.n_cells, 200), rng.integers(0, cfg.n_cells, 200)
+    ap, hp = rng.integers(-1, cfg.n_cells, 200), rng.integers(-1, cfg.n_cells, 200)
+    before = [x.copy() for x in (a, h, ap, hp)]
+    ref = state_index(cfg, a, h, ap, hp, velocity=True)
+    assert np.array_equal(velocity_index_fast(cfg.n_cells, a, h, ap, hp), ref)
+    assert all(np.array_equal(x, y) for x, y in zip((a, h, ap, hp), before))      # inputs untouched

@@ -36,6 +36,7 @@ from narrow_road.data.records import Dataset, GameRecord
 from narrow_road.experiments.stats import MeanCI, RateCI, mean_ci, wilson_ci
 from narrow_road.grid.rules import (AGENT, ARRIVED, COLLISION, HUMAN, OUTCOME_NAMES, RUNNING, TIMEOUT,
                                     GameState, GridConfig, advance_inplace, initial_state)
+from narrow_road.grid.states import velocity_index_fast
 from narrow_road.policy import Policy, observe
 
 FIRST_NAMES = ("none", "agent", "human", "both")
@@ -269,17 +270,8 @@ def run_episodes(cfg: GridConfig, agent: Policy, humans: Policy, episodes: int, 
 
 
 def velocity_index(cfg: GridConfig, s: GameState) -> np.ndarray:
-    """Dense velocity-state index of every game (:func:`narrow_road.grid.states.state_index`), in place."""
-    C = cfg.n_cells
-    j = s.agent * C
-    j += s.human
-    j *= C + 1
-    j += s.agent_prev
-    j += 1
-    j *= C + 1
-    j += s.human_prev
-    j += 1
-    return j
+    """Dense velocity-state index of every game (:func:`narrow_road.grid.states.state_index`)."""
+    return velocity_index_fast(cfg.n_cells, s.agent, s.human, s.agent_prev, s.human_prev)
 
 
 def _store(s, idx, rows, f_agent, f_human, f_outcome, f_steps, f_home_t):

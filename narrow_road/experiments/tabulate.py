@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from narrow_road.grid.rules import AGENT, N_ACTIONS, GridConfig
-from narrow_road.grid.states import n_states, state_index
+from narrow_road.grid.states import n_states, state_index, velocity_index_fast
 from narrow_road.policy import Observation, Policy
 
 KNOWN_MARKOV = {
@@ -92,15 +92,7 @@ class Tabulated(Policy):
     def act(self, obs: Observation, rng: np.random.Generator) -> np.ndarray:
         j = getattr(obs, "velocity_index", None)
         if j is None:
-            C = self.cfg.n_cells
-            j = obs.agent * C
-            j += obs.human
-            j *= C + 1
-            j += obs.agent_prev
-            j += 1
-            j *= C + 1
-            j += obs.human_prev
-            j += 1
+            j = velocity_index_fast(self.cfg.n_cells, obs.agent, obs.human, obs.agent_prev, obs.human_prev)
         if self.deterministic:
             out = self.action[j]
             if out.min(initial=0) < 0 and ((out < 0) & obs.active).any():

@@ -27,6 +27,21 @@ def state_index(cfg: GridConfig, agent, human, agent_prev=None, human_prev=None,
     return (base * (c + 1) + (np.asarray(agent_prev) + 1)) * (c + 1) + (np.asarray(human_prev) + 1)
 
 
+def velocity_index_fast(n_cells: int, agent: np.ndarray, human: np.ndarray, agent_prev: np.ndarray,
+                        human_prev: np.ndarray) -> np.ndarray:
+    """:func:`state_index` with velocity for int64 arrays, computed in place on one new array (the
+    engine's hot path: no temporaries)."""
+    j = agent * n_cells
+    j += human
+    j *= n_cells + 1
+    j += agent_prev
+    j += 1
+    j *= n_cells + 1
+    j += human_prev
+    j += 1
+    return j
+
+
 def decode_index(cfg: GridConfig, idx, *, velocity: bool):
     """Inverse of :func:`state_index`: returns (agent, human) or (agent, human, agent_prev, human_prev)."""
     c = cfg.n_cells
