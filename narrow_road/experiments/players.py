@@ -85,6 +85,10 @@ def _sig(x):
     return 1.0 / (1.0 + np.exp(-x))
 
 
+def _sel(x, rows):
+    return x if rows is None else x[rows]
+
+
 # ---- parameter distributions -------------------------------------------------------------
 
 def sample_param(dist, p: Param, size: int, rng: np.random.Generator) -> np.ndarray:
@@ -222,6 +226,66 @@ def features(obs: Observation) -> Features:
     return Features(obs)
 
 
+# every :class:`Features` fact is a function of the velocity state (me, other, me_prev, other_prev) alone;
+# :func:`state_tables` evaluates them once per grid and side over every velocity state index, and
+# :class:`TabFeatures` gathers them by index: the same values (the same elementwise operations), one
+# gather per fact instead of the lookups and arithmetic per step.
+STATE_FACTS = ("on_road", "can_down", "can_advance", "n_legal", "legal_uniform", "remaining", "o_on_road",
+               "o_can_down", "o_n_legal", "o_remaining", "gap", "in_way", "prev_valid", "prev_in_way",
+               "prev_gap", "other_move")
+STATE_TABLES_MAX = 4_000_000     # velocity states above which no tables are built (memory)
+
+
+@lru_cache(maxsize=16)
+def state_tables(cfg: GridConfig, side: int) -> dict | None:
+    """Fact name -> array over every velocity state index (plus ``go``: the (n, 4) action probabilities
+    of the GO intent), for :class:`TabFeatures`; None on a grid with too many states."""
+    from narrow_road.grid.states import decode_index, n_states
+    n = n_states(cfg, velocity=True)
+    if n > STATE_TABLES_MAX:
+        return None
+    a, h, ap, hp = decode_index(cfg, np.arange(n, dtype=np.int64), velocity=True)
+    me, other, mp, op = (a, h, ap, hp) if side == AGENT else (h, a, hp, ap)
+    f = Features(Observation(cfg, side, me, other, mp, op, np.zeros(n, np.int64), np.ones(n, bool)))
+    tab = {name: np.ascontiguousarray(getattr(f, name)) for name in STATE_FACTS}
+    tab["go"] = intents_to_actions(np.broadcast_to(np.array([1.0, 0.0, 0.0]), (n, 3)), f.on_road, f.can_down,
+                                   f.can_advance)
+    for v in tab.values():
+        v.flags.writeable = False
+    return tab
+
+
+class TabFeatures:
+    """:class:`Features` of the games with velocity state indices ``j``, gathered from
+    :func:`state_tables` ``tab`` on first use of each fact."""
+
+    def __init__(self, tab: dict, j: np.ndarray):
+        self._tab, self.j = tab, j
+
+    def __getattr__(self, name):
+        if name.startswith("_"):
+            raise AttributeError(name)
+        try:
+            col = self._tab[name]
+        except KeyError:
+            raise AttributeError(name) from None
+        v = col[self.j]
+        self.__dict__[name] = v
+        return v
+
+    def subset(self, idx) -> "TabFeatures":
+        return TabFeatures(self._tab, self.j[idx])
+
+
+class _Ctx:
+    """What :meth:`Player._probs` needs of an observation besides the features: the grid and side."""
+
+    __slots__ = ("cfg", "side")
+
+    def __init__(self, cfg, side):
+        self.cfg, self.side = cfg, side
+
+
 def intents_to_actions(ip: np.ndarray, on_road: np.ndarray, can_down: np.ndarray,
                        can_advance: np.ndarray) -> np.ndarray:
     """(B, 3) intent probabilities -> (B, 4) action probabilities (see module doc)."""
@@ -321,7 +385,8 @@ class Player(Policy):
     def _update(self, f: Features, new: np.ndarray) -> None:
         """Fold the step just observed into the state of the games in mask ``new``."""
 
-    def _intents(self, obs: Observation, f: Features) -> np.ndarray:  # pragma: no cover
+    def _intents(self, obs: Observation, f: Features, rows=None) -> np.ndarray:  # pragma: no cover
+        """(B, 3) intent probabilities; ``rows``: the games of ``f`` among the batch (None: all)."""
         raise NotImplementedError
 
     # -- Policy
@@ -337,17 +402,42 @@ class Player(Policy):
     def _probs(self, obs: Observation, f: Features) -> np.ndarray:
         p = self._action_level(obs, f)
         if p is None:
-            ip = self._intents(obs, f)
-            ip = np.where(f.in_way[:, None], ip, np.array([1.0, 0.0, 0.0]))
-            p = intents_to_actions(ip, f.on_road, f.can_down, f.can_advance)
+            tab = getattr(f, "_tab", None)
+            rows = None
+            if tab is not None:    # TabFeatures: intents only where the other is in the way, GO elsewhere
+                iw = f.in_way
+                rows = np.flatnonzero(iw)
+                if len(rows) == len(iw):
+                    rows = None
+            if rows is None:
+                ip = self._intents(obs, f)
+                ip = np.where(f.in_way[:, None], ip, np.array([1.0, 0.0, 0.0]))
+                p = intents_to_actions(ip, f.on_road, f.can_down, f.can_advance)
+            else:
+                p = tab["go"][f.j]
+                if len(rows):
+                    fs = f.subset(rows)
+                    p[rows] = intents_to_actions(self._intents(obs, fs, rows), fs.on_road, fs.can_down,
+                                                 fs.can_advance)
         eps = self.p["eps"][:, None]
         return (1.0 - eps) * p + eps * f.legal_uniform
 
     def _action_level(self, obs, f):
         return None
 
+    def act_tab(self, f: "TabFeatures", t: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """:meth:`act` on the games of :class:`TabFeatures` ``f`` at steps ``t`` (the same moves and draws)."""
+        new = t != self._seen_t
+        if new.any():
+            self._update(f, new)
+            self._seen_t = np.where(new, t, self._seen_t)
+        return self._draw(self._probs(_Ctx(self.cfg, self.side), f), rng)
+
     def act(self, obs: Observation, rng: np.random.Generator) -> np.ndarray:
-        p = self.action_probs(obs)
+        return self._draw(self.action_probs(obs), rng)
+
+    @staticmethod
+    def _draw(p, rng):
         # inverse CDF on u * total: an action of probability exactly 0 is never drawn
         c0 = p[:, 0]
         c1 = c0 + p[:, 1]
@@ -377,9 +467,9 @@ class Yielder(Player):
     PARAMS = (Param("reach", 0.0, 6.0, 2.0, doc="pulls over when the other is within this many columns"),
               Param("hesitation", 0.0, 1.0, 0.1, doc="probability of holding instead of pulling over"))
 
-    def _intents(self, obs, f):
-        y = _sig(SHARP * (self.p["reach"] - f.gap + 0.5))
-        h = self.p["hesitation"]
+    def _intents(self, obs, f, rows=None):
+        y = _sig(SHARP * (_sel(self.p["reach"], rows) - f.gap + 0.5))
+        h = _sel(self.p["hesitation"], rows)
         return np.stack([1 - y, y * h, y * (1 - h)], axis=1)
 
 
@@ -396,8 +486,8 @@ class Pusher(Player):
         hit = new & f.prev_in_way & (f.prev_gap <= STANDOFF_GAP)
         self.standoff = self.standoff + hit
 
-    def _intents(self, obs, f):
-        y = _sig(SHARP * (self.standoff - self.p["patience"] + 0.5))
+    def _intents(self, obs, f, rows=None):
+        y = _sig(SHARP * (_sel(self.standoff, rows) - _sel(self.p["patience"], rows) + 0.5))
         close = f.gap <= 1
         return np.stack([(1 - y) * ~close, (1 - y) * close, y], axis=1)
 
@@ -409,10 +499,10 @@ class Reactive(Player):
 
     _MIRROR = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 0, 0]], float)  # ADVANCE STAY DOWN UP
 
-    def _intents(self, obs, f):
-        pg = self.p["p_go"]
+    def _intents(self, obs, f, rows=None):
+        pg = _sel(self.p["p_go"], rows)
         base = np.stack([pg, np.zeros_like(pg), 1 - pg], axis=1)
-        m = np.where(f.other_move >= 0, self.p["mirror"], 0.0)[:, None]
+        m = np.where(f.other_move >= 0, _sel(self.p["mirror"], rows), 0.0)[:, None]
         return m * self._MIRROR[np.maximum(f.other_move, 0)] + (1 - m) * base
 
 
@@ -436,9 +526,9 @@ class TheoryOfMind(Player):
         """Current P(the other yields) per game."""
         return _sig(self.logit)
 
-    def _intents(self, obs, f):
-        u = utilities(obs.cfg, self.belief, f.gap, f.remaining, f.on_road, f.can_down)
-        return quantal(u, self.p["temp"])
+    def _intents(self, obs, f, rows=None):
+        u = utilities(obs.cfg, _sig(_sel(self.logit, rows)), f.gap, f.remaining, f.on_road, f.can_down)
+        return quantal(u, _sel(self.p["temp"], rows))
 
 
 class LevelK(Player):
@@ -466,27 +556,44 @@ class LevelK(Player):
             ot[j] = quantal(uo, temp)[:, GO]
         return me, ot
 
+    @staticmethod
+    def _chain_go(cfg, f, l0, temp, ks):
+        """``ot[k - 1]`` of :meth:`_level_go` for each game's own level ``k`` (>= 1), computing only the
+        chain it depends on (ot[k-1] <- me[k-2] <- ot[k-3] ...): the same operations per game."""
+        x = np.where((ks - 1) % 2 == 0, l0 + (1 - l0) / np.maximum(f.o_n_legal, 1), l0 + (1 - l0) / f.n_legal)
+        for j in range(1, int(ks.max())):
+            act = np.flatnonzero(ks > j)
+            mine = (ks[act] - 1 - j) % 2 == 1          # level j of the chain is from my perspective
+            u = utilities(cfg, 1 - x[act], f.gap[act], np.where(mine, f.remaining[act], f.o_remaining[act]),
+                          np.where(mine, f.on_road[act], f.o_on_road[act]),
+                          np.where(mine, f.can_down[act], f.o_can_down[act]))
+            x[act] = quantal(u, temp[act])[:, GO]
+        return x
+
     def _probs(self, obs, f):
         k = self.p["k"].astype(np.int64)
         kmax = int(k.max()) if len(k) else 0
         l0 = self.p["l0_go"][:, None]
-        ip_go = np.array([1.0, 0.0, 0.0])
-        p0 = l0 * intents_to_actions(np.broadcast_to(ip_go, (len(k), 3)), f.on_road, f.can_down,
-                                     f.can_advance) + (1 - l0) * f.legal_uniform
-        p = p0
+        tab = getattr(f, "_tab", None)
+        if tab is not None:
+            go = tab["go"][f.j]
+        else:
+            go = intents_to_actions(np.broadcast_to(np.array([1.0, 0.0, 0.0]), (len(k), 3)), f.on_road,
+                                    f.can_down, f.can_advance)
         strat = np.flatnonzero((k >= 1) & f.in_way)
         if kmax >= 1:
             # strategic levels off the conflict just go; in it they quantal-best-respond
-            go = intents_to_actions(np.broadcast_to(ip_go, (len(k), 3)), f.on_road, f.can_down, f.can_advance)
-            p = np.where((k >= 1)[:, None], go, p0)
+            lev0 = k < 1
+            p = np.where(lev0[:, None], l0 * go + (1 - l0) * f.legal_uniform, go) if lev0.any() else go
+        else:
+            p = l0 * go + (1 - l0) * f.legal_uniform
         if len(strat):
             fs = f.subset(strat)
-            sub = {n: v[strat] for n, v in self.p.items()}
             ks = k[strat]
-            _, ot = self._level_go(obs.cfg, fs, sub, int(ks.max()) - 1)
-            b = 1 - ot[ks - 1, np.arange(len(ks))]
+            temp = self.p["temp"][strat]
+            b = 1 - self._chain_go(obs.cfg, fs, self.p["l0_go"][strat], temp, ks)
             u = utilities(obs.cfg, b, fs.gap, fs.remaining, fs.on_road, fs.can_down)
-            p[strat] = intents_to_actions(quantal(u, sub["temp"]), fs.on_road, fs.can_down, fs.can_advance)
+            p[strat] = intents_to_actions(quantal(u, temp), fs.on_road, fs.can_down, fs.can_advance)
         eps = self.p["eps"][:, None]
         return (1.0 - eps) * p + eps * f.legal_uniform
 

@@ -54,7 +54,9 @@ import numpy as np
 
 from narrow_road.experiments.players import (ONE_GAME, TYPES, NotFast, Param, PlayerSpecError, dist_mean,
                                              make_player, one_features, sample_param)
+from narrow_road.experiments.players import TabFeatures, state_tables
 from narrow_road.grid.rules import AGENT, GridConfig
+from narrow_road.grid.states import velocity_index_fast
 from narrow_road.policy import Observation, Policy
 from narrow_road.registry import register_humans, register_humans_prefix
 
@@ -145,9 +147,13 @@ class Population(Policy):
     """A mixture of participant types.  ``components``: list of dicts ``{"type", "weight", "params"}``.
 
     ``fastpath`` (default True): play batches of one through the scalar path (module doc); set it to
-    False on an instance (or the class) to force the batched path."""
+    False on an instance (or the class) to force the batched path.  ``state_tables`` (default True): the
+    batched ``act`` gathers the players' position facts from per-velocity-state tables
+    (:func:`narrow_road.experiments.players.state_tables`; the same values and draws, faster); False
+    computes them from the observation (:class:`narrow_road.experiments.players.Features`)."""
 
     fastpath = True
+    state_tables = True
 
     def __init__(self, components: list[dict], name: str = "population", description: str = "",
                  meta: dict | None = None):
@@ -270,7 +276,7 @@ class Population(Policy):
         plan (closures) and caches are rebuilt on the next reset."""
         self._materialise()
         d = self.__dict__.copy()
-        for k in ("_plan", "_cdf", "_one_feats", "_one_memos", "act_index", "_one_ci"):
+        for k in ("_plan", "_cdf", "_one_feats", "_one_memos", "act_index", "_one_ci", "_tab", "_tab_key"):
             d.pop(k, None)
         d["_plan_built"], d["_one_cfg"], d["_one_side"] = False, None, None
         return d
@@ -417,6 +423,17 @@ class Population(Policy):
                                 dtype=np.int64)
             except NotFast:
                 pass
+        j = self._state_index(obs)
+        if j is not None:        # every fact from the per-state tables (same values, same draws)
+            tab, steps = self._tab, np.asarray(obs.t)
+            if len(self._idx) == 1:
+                (t,) = self._idx
+                return self._players[t].act_tab(TabFeatures(tab, j), steps, rng)
+            a = np.empty(len(j), dtype=np.int64)
+            for t, idx in self._idx.items():
+                if len(idx):
+                    a[idx] = self._players[t].act_tab(TabFeatures(tab, j[idx]), steps[idx], rng)
+            return a
         a = np.empty(len(obs.me), dtype=np.int64)
         if len(self._idx) == 1:
             (t,) = self._idx
@@ -425,6 +442,29 @@ class Population(Policy):
             if len(idx):
                 a[idx] = self._players[t].act(_sub_obs(obs, idx), rng)
         return a
+
+    def _state_index(self, obs: Observation):
+        """Velocity state index of every game of ``obs`` for the :func:`state_tables` path, or None
+        (no tables for this grid, or a position outside the grid)."""
+        if not self.state_tables:
+            return None
+        cfg, side = obs.cfg, obs.side
+        if getattr(self, "_tab_key", None) != (cfg, side):
+            self._tab, self._tab_key = state_tables(cfg, side), (cfg, side)
+        if self._tab is None:
+            return None
+        t = np.asarray(obs.t)
+        if t.shape != (len(obs.me),):
+            return None
+        c = cfg.n_cells
+        a, h, ap, hp = obs.agent, obs.human, obs.agent_prev, obs.human_prev
+        if not all(getattr(x, "dtype", None) == np.int64 for x in (a, h, ap, hp)):
+            return None
+        if (min(a.min(), h.min()) < 0 or max(a.max(), h.max()) >= c or min(ap.min(), hp.min()) < -1
+                or max(ap.max(), hp.max()) >= c):
+            return None
+        j = getattr(obs, "velocity_index", None)
+        return velocity_index_fast(c, a, h, ap, hp) if j is None else j
 
     # ---- description
     def describe(self) -> dict:
