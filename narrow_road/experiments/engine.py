@@ -199,7 +199,8 @@ def run_episodes(cfg: GridConfig, agent: Policy, humans: Policy, episodes: int, 
     humans.reset(cfg, HUMAN, B, rng["humans_reset"])
     participants = _participants(humans, B) if record else None
     T = cfg.max_steps
-    share_index = tabulate and [type(p).__name__ for p in (agent, humans)].count("Tabulated") == 2
+    # both players look up the velocity-state index (tabulated players; populations' state tables)
+    share_index = tabulate and all(type(p).__name__ in ("Tabulated", "Population") for p in (agent, humans))
     do_compact = compact and _can_compact(agent) and _can_compact(humans)
 
     if record:
@@ -228,7 +229,7 @@ def run_episodes(cfg: GridConfig, agent: Policy, humans: Policy, episodes: int, 
     for t in range(T):
         oa, oh = observe(cfg, s, AGENT), observe(cfg, s, HUMAN)
         n = len(idx)
-        if share_index:   # both tabulated players look up the same velocity-state index
+        if share_index:   # both players look up the same velocity-state index
             oa.velocity_index = oh.velocity_index = velocity_index(cfg, s)
         aa = _check_actions(agent.act(oa, rng["agent_act"]), n, "agent")
         ha = _check_actions(humans.act(oh, rng["humans_act"]), n, "humans")

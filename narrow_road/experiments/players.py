@@ -250,6 +250,10 @@ def state_tables(cfg: GridConfig, side: int) -> dict | None:
     tab = {name: np.ascontiguousarray(getattr(f, name)) for name in STATE_FACTS}
     tab["go"] = intents_to_actions(np.broadcast_to(np.array([1.0, 0.0, 0.0]), (n, 3)), f.on_road, f.can_down,
                                    f.can_advance)
+    tab["legal_uniform_T"] = np.ascontiguousarray(tab["legal_uniform"].T)
+    # the state updates' per-state parts (Pusher._update, TheoryOfMind._update)
+    tab["standoff_step"] = f.prev_in_way & (f.prev_gap <= STANDOFF_GAP)
+    tab["tom_llr"] = np.where(f.prev_in_way & (f.other_move >= 0), _TOM_LLR[np.maximum(f.other_move, 0)], 0.0)
     for v in tab.values():
         v.flags.writeable = False
     return tab
@@ -419,8 +423,20 @@ class Player(Policy):
                     fs = f.subset(rows)
                     p[rows] = intents_to_actions(self._intents(obs, fs, rows), fs.on_road, fs.can_down,
                                                  fs.can_advance)
+        return self._mix_eps(p, f)
+
+    def _mix_eps(self, p, f):
+        """(1 - eps) * p + eps * legal_uniform (in place on ``p``, a fresh array, on the table path)."""
         eps = self.p["eps"][:, None]
-        return (1.0 - eps) * p + eps * f.legal_uniform
+        tab = getattr(f, "_tab", None)
+        if tab is None:
+            return (1.0 - eps) * p + eps * f.legal_uniform
+        eps, ome, j, luT = eps[:, 0], 1.0 - eps[:, 0], f.j, tab["legal_uniform_T"]
+        for k in range(4):          # column by column: no per-row broadcasting loop
+            c = p[:, k]
+            np.multiply(c, ome, out=c)
+            c += eps * luT[k].take(j)
+        return p
 
     def _action_level(self, obs, f):
         return None
@@ -483,7 +499,11 @@ class Pusher(Player):
         self.standoff = np.zeros(batch)
 
     def _update(self, f, new):
-        hit = new & f.prev_in_way & (f.prev_gap <= STANDOFF_GAP)
+        tab = getattr(f, "_tab", None)
+        if tab is not None:
+            hit = new & tab["standoff_step"][f.j]
+        else:
+            hit = new & f.prev_in_way & (f.prev_gap <= STANDOFF_GAP)
         self.standoff = self.standoff + hit
 
     def _intents(self, obs, f, rows=None):
@@ -518,6 +538,10 @@ class TheoryOfMind(Player):
         self.logit = np.log(p / (1 - p))
 
     def _update(self, f, new):
+        tab = getattr(f, "_tab", None)
+        if tab is not None:
+            self.logit = self.logit + np.where(new, tab["tom_llr"][f.j], 0.0)
+            return
         inf = new & f.prev_in_way & (f.other_move >= 0)
         self.logit = self.logit + np.where(inf, _TOM_LLR[np.maximum(f.other_move, 0)], 0.0)
 
@@ -575,18 +599,24 @@ class LevelK(Player):
         kmax = int(k.max()) if len(k) else 0
         l0 = self.p["l0_go"][:, None]
         tab = getattr(f, "_tab", None)
-        if tab is not None:
-            go = tab["go"][f.j]
+        strat = np.flatnonzero((k >= 1) & f.in_way)
+        if tab is not None:       # level 0: l0 * go + (1 - l0) * legal_uniform, column by column
+            p = tab["go"][f.j]
+            r0 = np.flatnonzero(k < 1)
+            if len(r0):
+                l0r = l0[r0, 0]
+                ol, jr, luT = 1 - l0r, f.j[r0], tab["legal_uniform_T"]
+                for c in range(4):
+                    p[r0, c] = l0r * p[r0, c] + ol * luT[c].take(jr)
         else:
             go = intents_to_actions(np.broadcast_to(np.array([1.0, 0.0, 0.0]), (len(k), 3)), f.on_road,
                                     f.can_down, f.can_advance)
-        strat = np.flatnonzero((k >= 1) & f.in_way)
-        if kmax >= 1:
-            # strategic levels off the conflict just go; in it they quantal-best-respond
-            lev0 = k < 1
-            p = np.where(lev0[:, None], l0 * go + (1 - l0) * f.legal_uniform, go) if lev0.any() else go
-        else:
-            p = l0 * go + (1 - l0) * f.legal_uniform
+            if kmax >= 1:
+                # strategic levels off the conflict just go; in it they quantal-best-respond
+                lev0 = k < 1
+                p = np.where(lev0[:, None], l0 * go + (1 - l0) * f.legal_uniform, go) if lev0.any() else go
+            else:
+                p = l0 * go + (1 - l0) * f.legal_uniform
         if len(strat):
             fs = f.subset(strat)
             ks = k[strat]
@@ -594,8 +624,7 @@ class LevelK(Player):
             b = 1 - self._chain_go(obs.cfg, fs, self.p["l0_go"][strat], temp, ks)
             u = utilities(obs.cfg, b, fs.gap, fs.remaining, fs.on_road, fs.can_down)
             p[strat] = intents_to_actions(quantal(u, temp), fs.on_road, fs.can_down, fs.can_advance)
-        eps = self.p["eps"][:, None]
-        return (1.0 - eps) * p + eps * f.legal_uniform
+        return self._mix_eps(p, f)
 
 
 # ---- one game at a time: the batch-1 fast path ---------------------------------------------
