@@ -37,7 +37,7 @@ from narrow_road.experiments.stats import MeanCI, RateCI, mean_ci, wilson_ci
 from narrow_road.grid.rules import (AGENT, ARRIVED, COLLISION, HUMAN, OUTCOME_NAMES, RUNNING, TIMEOUT,
                                     GameState, GridConfig, advance_inplace, initial_state)
 from narrow_road.grid.states import velocity_index_fast
-from narrow_road.policy import Policy, observe
+from narrow_road.policy import Observation, Policy
 
 FIRST_NAMES = ("none", "agent", "human", "both")
 COMPACT_DIV = 2   # compact the batch once more than 1/COMPACT_DIV of its rows have finished
@@ -227,14 +227,16 @@ def run_episodes(cfg: GridConfig, agent: Policy, humans: Policy, episodes: int, 
     s: GameState = initial_state(cfg, 1 if chain else B)
     idx = np.arange(B)            # original episode number of each batch row
     for t in range(T):
-        oa, oh = observe(cfg, s, AGENT), observe(cfg, s, HUMAN)
+        active = s.outcome == RUNNING      # observe(cfg, s, side) for both sides, ~s.done computed once
+        oa = Observation(cfg, AGENT, s.agent, s.human, s.agent_prev, s.human_prev, s.t, active)
+        oh = Observation(cfg, HUMAN, s.human, s.agent, s.human_prev, s.agent_prev, s.t, active)
         n = len(idx)
         if share_index:   # both players look up the same velocity-state index
             oa.velocity_index = oh.velocity_index = velocity_index(cfg, s)
         aa = _check_actions(agent.act(oa, rng["agent_act"]), n, "agent")
         ha = _check_actions(humans.act(oh, rng["humans_act"]), n, "humans")
-        run = s.outcome == RUNNING
         if record:
+            run = s.outcome == RUNNING
             if run.all():
                 rec_a[t, idx], rec_h[t, idx] = s.agent, s.human
                 rec_aa[t, idx], rec_ha[t, idx] = np.where(s.agent_home, 1, aa), ha
@@ -258,7 +260,7 @@ def run_episodes(cfg: GridConfig, agent: Policy, humans: Policy, episodes: int, 
             _compact(agent, keep)
             _compact(humans, keep)
     if not chain:
-        _store(s, idx, np.ones(len(idx), bool), f_agent, f_human, f_outcome, f_steps, f_home_t)
+        _store(s, idx, None, f_agent, f_human, f_outcome, f_steps, f_home_t)
 
     first = first_through(f_outcome, f_steps, f_home_t)
     ep = Episodes(f_agent, f_human, f_outcome, f_steps, first, f_home_t)
@@ -276,7 +278,12 @@ def velocity_index(cfg: GridConfig, s: GameState) -> np.ndarray:
 
 
 def _store(s, idx, rows, f_agent, f_human, f_outcome, f_steps, f_home_t):
-    r = idx[rows]
+    """Write the results of the batch rows ``rows`` (a mask; None: every row) to their episodes."""
+    if rows is None:
+        r, rows = idx, slice(None)
+    else:
+        rows = np.flatnonzero(rows)
+        r = idx[rows]
     f_agent[r] = s.agent_score[rows]
     f_human[r] = s.human_score[rows]
     f_outcome[r] = s.outcome[rows]

@@ -404,6 +404,12 @@ class Player(Policy):
         return self._probs(obs, f)
 
     def _probs(self, obs: Observation, f: Features) -> np.ndarray:
+        return self._mix_eps(self._unmixed(obs, f), f)
+
+    MIXES = True    # _probs is _unmixed mixed with eps of uniform legal moves (act_tab fuses the two)
+
+    def _unmixed(self, obs: Observation, f: Features) -> np.ndarray:
+        """(B, 4) action probabilities before the ``eps`` noise (a fresh array)."""
         p = self._action_level(obs, f)
         if p is None:
             tab = getattr(f, "_tab", None)
@@ -423,7 +429,7 @@ class Player(Policy):
                     fs = f.subset(rows)
                     p[rows] = intents_to_actions(self._intents(obs, fs, rows), fs.on_road, fs.can_down,
                                                  fs.can_advance)
-        return self._mix_eps(p, f)
+        return p
 
     def _mix_eps(self, p, f):
         """(1 - eps) * p + eps * legal_uniform (in place on ``p``, a fresh array, on the table path)."""
@@ -446,8 +452,27 @@ class Player(Policy):
         new = t != self._seen_t
         if new.any():
             self._update(f, new)
-            self._seen_t = np.where(new, t, self._seen_t)
-        return self._draw(self._probs(_Ctx(self.cfg, self.side), f), rng)
+            self._seen_t = t.copy()      # = np.where(new, t, self._seen_t): equal where not new
+        if not self.MIXES:
+            return self._draw(self._probs(_Ctx(self.cfg, self.side), f), rng)
+        # _mix_eps and _draw fused, on contiguous columns: the same operations in the same order
+        p = self._unmixed(_Ctx(self.cfg, self.side), f)
+        eps = self.p["eps"]
+        ome, j, luT = 1.0 - eps, f.j, f._tab["legal_uniform_T"]
+        q = []
+        for k in range(4):
+            c = p[:, k] * ome
+            c += eps * luT[k].take(j)
+            q.append(c)
+        q[1] += q[0]
+        q[2] += q[1]
+        q[3] += q[2]
+        v = rng.random(len(p))
+        v *= q[3]
+        a = (v >= q[0]).astype(np.int64)
+        a += v >= q[1]
+        a += v >= q[2]
+        return a
 
     def act(self, obs: Observation, rng: np.random.Generator) -> np.ndarray:
         return self._draw(self.action_probs(obs), rng)
@@ -473,6 +498,8 @@ class Uniform(Player):
     def reset(self, cfg, side, batch, rng=None, params=None):
         super().reset(cfg, side, batch, rng, params)
         self.p["eps"] = np.ones(batch)
+
+    MIXES = False
 
     def _probs(self, obs, f):
         return f.legal_uniform
@@ -594,7 +621,7 @@ class LevelK(Player):
             x[act] = quantal(u, temp[act])[:, GO]
         return x
 
-    def _probs(self, obs, f):
+    def _unmixed(self, obs, f):
         k = self.p["k"].astype(np.int64)
         kmax = int(k.max()) if len(k) else 0
         l0 = self.p["l0_go"][:, None]
@@ -624,7 +651,7 @@ class LevelK(Player):
             b = 1 - self._chain_go(obs.cfg, fs, self.p["l0_go"][strat], temp, ks)
             u = utilities(obs.cfg, b, fs.gap, fs.remaining, fs.on_road, fs.can_down)
             p[strat] = intents_to_actions(quantal(u, temp), fs.on_road, fs.can_down, fs.can_advance)
-        return self._mix_eps(p, f)
+        return p
 
 
 # ---- one game at a time: the batch-1 fast path ---------------------------------------------

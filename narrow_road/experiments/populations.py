@@ -456,6 +456,9 @@ class Population(Policy):
         t = np.asarray(obs.t)
         if t.shape != (len(obs.me),):
             return None
+        j = getattr(obs, "velocity_index", None)
+        if j is not None:       # the engine's: positions of its own game states
+            return j
         c = cfg.n_cells
         a, h, ap, hp = obs.agent, obs.human, obs.agent_prev, obs.human_prev
         if not all(getattr(x, "dtype", None) == np.int64 for x in (a, h, ap, hp)):
@@ -463,8 +466,7 @@ class Population(Policy):
         if (min(a.min(), h.min()) < 0 or max(a.max(), h.max()) >= c or min(ap.min(), hp.min()) < -1
                 or max(ap.max(), hp.max()) >= c):
             return None
-        j = getattr(obs, "velocity_index", None)
-        return velocity_index_fast(c, a, h, ap, hp) if j is None else j
+        return velocity_index_fast(c, a, h, ap, hp)
 
     # ---- description
     def describe(self) -> dict:
