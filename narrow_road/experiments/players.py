@@ -273,12 +273,12 @@ class TabFeatures:
             col = self._tab[name]
         except KeyError:
             raise AttributeError(name) from None
-        v = col[self.j]
+        v = col.take(self.j, axis=0)
         self.__dict__[name] = v
         return v
 
     def subset(self, idx) -> "TabFeatures":
-        return TabFeatures(self._tab, self.j[idx])
+        return TabFeatures(self._tab, self.j.take(idx))
 
 
 class _Ctx:
@@ -329,8 +329,18 @@ def quantal(u: np.ndarray, temp) -> np.ndarray:
     """Softmax of utilities ``u`` (B, 3) at temperature ``temp`` (B,) (-inf entries get 0)."""
     inv = 1.0 / np.maximum(np.asarray(temp, float), 1e-6)
     m = np.maximum(np.maximum(u[:, 0], u[:, 1]), u[:, 2])
-    e = np.exp((u - m[:, None]) * inv[:, None])
-    return e / (e[:, 0] + e[:, 1] + e[:, 2])[:, None]
+    # exp((u - m) * inv) / sum, column by column (no per-row broadcasting loop; the same operations)
+    d = np.empty((3, len(u)))
+    for k in range(3):
+        np.subtract(u[:, k], m, out=d[k])
+        d[k] *= inv
+    np.exp(d, out=d)
+    tot = d[0] + d[1]
+    tot += d[2]
+    e = np.empty((len(u), 3))
+    for k in range(3):
+        np.divide(d[k], tot, out=e[:, k])
+    return e
 
 
 # ---- the player base ---------------------------------------------------------------------
@@ -424,7 +434,7 @@ class Player(Policy):
                 ip = np.where(f.in_way[:, None], ip, np.array([1.0, 0.0, 0.0]))
                 p = intents_to_actions(ip, f.on_road, f.can_down, f.can_advance)
             else:
-                p = tab["go"][f.j]
+                p = tab["go"].take(f.j, axis=0)
                 if len(rows):
                     fs = f.subset(rows)
                     p[rows] = intents_to_actions(self._intents(obs, fs, rows), fs.on_road, fs.can_down,
@@ -628,7 +638,7 @@ class LevelK(Player):
         tab = getattr(f, "_tab", None)
         strat = np.flatnonzero((k >= 1) & f.in_way)
         if tab is not None:       # level 0: l0 * go + (1 - l0) * legal_uniform, column by column
-            p = tab["go"][f.j]
+            p = tab["go"].take(f.j, axis=0)
             r0 = np.flatnonzero(k < 1)
             if len(r0):
                 l0r = l0[r0, 0]

@@ -432,7 +432,7 @@ class Population(Policy):
             a = np.empty(len(j), dtype=np.int64)
             for t, idx in self._idx.items():
                 if len(idx):
-                    a[idx] = self._players[t].act_tab(TabFeatures(tab, j[idx]), steps[idx], rng)
+                    a[idx] = self._players[t].act_tab(TabFeatures(tab, j.take(idx)), steps.take(idx), rng)
             return a
         a = np.empty(len(obs.me), dtype=np.int64)
         if len(self._idx) == 1:
