@@ -251,6 +251,7 @@ def state_tables(cfg: GridConfig, side: int) -> dict | None:
     tab["go"] = intents_to_actions(np.broadcast_to(np.array([1.0, 0.0, 0.0]), (n, 3)), f.on_road, f.can_down,
                                    f.can_advance)
     tab["legal_uniform_T"] = np.ascontiguousarray(tab["legal_uniform"].T)
+    tab["go_T"] = np.ascontiguousarray(tab["go"].T)
     # the state updates' per-state parts (Pusher._update, TheoryOfMind._update)
     tab["standoff_step"] = f.prev_in_way & (f.prev_gap <= STANDOFF_GAP)
     tab["tom_llr"] = np.where(f.prev_in_way & (f.other_move >= 0), _TOM_LLR[np.maximum(f.other_move, 0)], 0.0)
@@ -441,6 +442,22 @@ class Player(Policy):
                                                  fs.can_advance)
         return p
 
+    def _unmixed_cols(self, obs, f: "TabFeatures") -> list:
+        """The four columns of :meth:`_unmixed` on the table path, as fresh contiguous arrays."""
+        if type(self)._unmixed is not Player._unmixed or self._action_level(obs, f) is not None:
+            p = self._unmixed(obs, f)
+            return [p[:, k].copy() for k in range(4)]
+        tab, j = f._tab, f.j
+        goT = tab["go_T"]
+        cols = [goT[k].take(j) for k in range(4)]
+        rows = np.flatnonzero(f.in_way)
+        if len(rows):        # intents where the other is in the way, GO elsewhere (as _unmixed)
+            fs = f.subset(rows)
+            p = intents_to_actions(self._intents(obs, fs, rows), fs.on_road, fs.can_down, fs.can_advance)
+            for k in range(4):
+                cols[k][rows] = p[:, k]
+        return cols
+
     def _mix_eps(self, p, f):
         """(1 - eps) * p + eps * legal_uniform (in place on ``p``, a fresh array, on the table path)."""
         eps = self.p["eps"][:, None]
@@ -466,18 +483,17 @@ class Player(Policy):
         if not self.MIXES:
             return self._draw(self._probs(_Ctx(self.cfg, self.side), f), rng)
         # _mix_eps and _draw fused, on contiguous columns: the same operations in the same order
-        p = self._unmixed(_Ctx(self.cfg, self.side), f)
+        q = self._unmixed_cols(_Ctx(self.cfg, self.side), f)
         eps = self.p["eps"]
         ome, j, luT = 1.0 - eps, f.j, f._tab["legal_uniform_T"]
-        q = []
         for k in range(4):
-            c = p[:, k] * ome
+            c = q[k]
+            c *= ome
             c += eps * luT[k].take(j)
-            q.append(c)
         q[1] += q[0]
         q[2] += q[1]
         q[3] += q[2]
-        v = rng.random(len(p))
+        v = rng.random(len(q[0]))
         v *= q[3]
         a = (v >= q[0]).astype(np.int64)
         a += v >= q[1]
