@@ -445,8 +445,7 @@ class Player(Policy):
     def _unmixed_cols(self, obs, f: "TabFeatures") -> list:
         """The four columns of :meth:`_unmixed` on the table path, as fresh contiguous arrays."""
         if type(self)._unmixed is not Player._unmixed or self._action_level(obs, f) is not None:
-            p = self._unmixed(obs, f)
-            return [p[:, k].copy() for k in range(4)]
+            return list(np.ascontiguousarray(self._unmixed(obs, f).T))
         tab, j = f._tab, f.j
         goT = tab["go_T"]
         cols = [goT[k].take(j) for k in range(4)]
@@ -671,13 +670,36 @@ class LevelK(Player):
             else:
                 p = l0 * go + (1 - l0) * f.legal_uniform
         if len(strat):
-            fs = f.subset(strat)
-            ks = k[strat]
-            temp = self.p["temp"][strat]
-            b = 1 - self._chain_go(obs.cfg, fs, self.p["l0_go"][strat], temp, ks)
-            u = utilities(obs.cfg, b, fs.gap, fs.remaining, fs.on_road, fs.can_down)
-            p[strat] = intents_to_actions(quantal(u, temp), fs.on_road, fs.can_down, fs.can_advance)
+            p[strat] = self._strategic(obs, f, k, strat)
         return p
+
+    def _strategic(self, obs, f, k, strat):
+        """(len(strat), 4) action probabilities of the strategic games ``strat`` (level >= 1, in the way)."""
+        fs = f.subset(strat)
+        ks = k[strat]
+        temp = self.p["temp"][strat]
+        b = 1 - self._chain_go(obs.cfg, fs, self.p["l0_go"][strat], temp, ks)
+        u = utilities(obs.cfg, b, fs.gap, fs.remaining, fs.on_road, fs.can_down)
+        return intents_to_actions(quantal(u, temp), fs.on_road, fs.can_down, fs.can_advance)
+
+    def _unmixed_cols(self, obs, f):
+        """:meth:`_unmixed` on the table path, built column by column (the same values)."""
+        tab, j = f._tab, f.j
+        k = self.p["k"].astype(np.int64)
+        strat = np.flatnonzero((k >= 1) & f.in_way)
+        goT, luT = tab["go_T"], tab["legal_uniform_T"]
+        cols = [goT[c].take(j) for c in range(4)]
+        r0 = np.flatnonzero(k < 1)
+        if len(r0):               # level 0: l0 * go + (1 - l0) * legal_uniform
+            l0r = self.p["l0_go"].take(r0)
+            ol, jr = 1 - l0r, j.take(r0)
+            for c in range(4):
+                cols[c][r0] = l0r * cols[c].take(r0) + ol * luT[c].take(jr)
+        if len(strat):
+            p = self._strategic(obs, f, k, strat)
+            for c in range(4):
+                cols[c][strat] = p[:, c]
+        return cols
 
 
 # ---- one game at a time: the batch-1 fast path ---------------------------------------------
