@@ -21,6 +21,9 @@ from the batch (the batch is compacted once half of its rows have finished) *if*
 allow it: a policy allows it by having ``batch_independent = True`` (its action for a game depends only
 on that game's observation - e.g. tables, solved MDPs, Laplace models) or a ``compact(keep)`` method
 that keeps only the given rows of its per-episode state.  Otherwise every step acts on the full batch.
+Scripted populations (:class:`narrow_road.experiments.populations.Population`) read the players' position
+facts from per-velocity-state tables (the index is computed once per step and shared with tabulated
+players); the same probabilities and draws as computing them from the observation.
 
 "Who got through first" (``first``): ``agent`` if the agent reached its destination before the human,
 ``human`` if the human arrived while the agent was still on its way, ``both`` if they arrived in the

@@ -233,7 +233,7 @@ def features(obs: Observation) -> Features:
 STATE_FACTS = ("on_road", "can_down", "can_advance", "n_legal", "legal_uniform", "remaining", "o_on_road",
                "o_can_down", "o_n_legal", "o_remaining", "gap", "in_way", "prev_valid", "prev_in_way",
                "prev_gap", "other_move")
-STATE_TABLES_MAX = 4_000_000     # velocity states above which no tables are built (memory)
+STATE_TABLES_MAX = 500_000       # velocity states above which no tables are built (~200 bytes a state)
 
 
 @lru_cache(maxsize=16)
