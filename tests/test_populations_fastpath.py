@@ -16,6 +16,7 @@ from narrow_road.experiments.populations import Population, _scalar_draw, named,
 from narrow_road.grid.rules import AGENT, HUMAN, GridConfig
 from narrow_road.grid.states import state_index
 from narrow_road.policy import Observation
+from _grid_env_play import random_play_log
 
 CFG = GridConfig()
 
@@ -194,20 +195,7 @@ def test_a_state_the_scalar_path_declines_is_played_by_the_batched_path():
 
 
 def _episodes(env, seed: int, episodes: int) -> list:
-    rng = np.random.default_rng(seed)
-    log = []
-    for ep in range(episodes):
-        obs, info = env.reset(seed=seed + ep)
-        log.append((tuple(obs), info["humans"]))
-        done = False
-        while not done:
-            legal = np.flatnonzero(info["action_mask"])
-            a = int(rng.choice(legal)) if rng.random() < 0.9 else int(rng.integers(4))  # some illegal picks
-            obs, r, term, trunc, info = env.step(a)
-            done = term or trunc
-            log.append((tuple(obs), r, term, trunc, info["outcome"], info["illegal"], info["agent_score"],
-                        info["human_score"], info["t"]))
-    return log
+    return random_play_log(env, seed, episodes)
 
 
 def test_gridroad_default_humans_episodes_identical_with_and_without_the_fast_path():

@@ -7,23 +7,13 @@ import pytest
 from narrow_road.grid.rules import GridConfig
 from narrow_road.registry import make_humans
 from narrow_road.rl.grid_env import GridRoadEnv, human_table
+from _grid_env_play import random_play_log
 
 
 def _play(env: GridRoadEnv, fast: bool, episodes: int, seed: int) -> list:
     if not fast:
         env._htab = None
-    rng = np.random.default_rng(seed)
-    log = []
-    for ep in range(episodes):
-        obs, info = env.reset(seed=seed + ep)
-        done = False
-        while not done:
-            legal = np.flatnonzero(info["action_mask"])
-            a = int(rng.choice(legal)) if rng.random() < 0.9 else int(rng.integers(4))  # some illegal picks
-            obs, r, term, trunc, info = env.step(a)
-            done = term or trunc
-            log.append((tuple(obs), r, term, trunc, info["outcome"], info["illegal"], info["human_score"]))
-    return log
+    return random_play_log(env, seed, episodes)
 
 
 def _laplace(cfg):

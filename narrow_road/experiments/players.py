@@ -733,6 +733,15 @@ def _sig1(x: float) -> float:
     return 1.0 / (1.0 + _exp1(-x))
 
 
+def _intent_probs(sf, go: float, yld: float) -> tuple:
+    """(advance, stay, down, up) probabilities of one game from its go / yield intents - the scalar
+    :func:`intents_to_actions` (same operations, same order, so the same floats)."""
+    adv = go if sf.go_adv else 0.0
+    up = 0.0 if sf.on_road else go
+    down = yld * sf.can_down
+    return adv, 1.0 - adv - up - down, down, up
+
+
 class NotFast(Exception):
     """Raised by :class:`OneGame` (before any draw or state change) for a state it does not handle;
     the caller then plays the move through the batched path."""
@@ -1005,10 +1014,7 @@ class _YielderOne(OneGame):
             y = self._y[sf.gap] = _sig1(SHARP * (self.params["reach"] - sf.gap + 0.5))
         h = self.params["hesitation"]
         go, yld = 1 - y, y * (1 - h)
-        adv = go if sf.go_adv else 0.0                # intents_to_actions, inline
-        up = 0.0 if sf.on_road else go
-        down = yld * sf.can_down
-        return adv, 1.0 - adv - up - down, down, up
+        return _intent_probs(sf, go, yld)
 
 
 class _PusherOne(_StatefulOne):
@@ -1029,10 +1035,7 @@ class _PusherOne(_StatefulOne):
             return sf.go
         y = _sig1(SHARP * (self.standoff - self.params["patience"] + 0.5))
         go = (1 - y) * (not sf.gap <= 1)
-        adv = go if sf.go_adv else 0.0                # intents_to_actions, inline
-        up = 0.0 if sf.on_road else go
-        down = y * sf.can_down
-        return adv, 1.0 - adv - up - down, down, up
+        return _intent_probs(sf, go, y)
 
     def state(self):
         return {"standoff": self.standoff}
@@ -1051,10 +1054,7 @@ class _ReactiveOne(OneGame):
         m = self.params["mirror"] if om >= 0 else 0.0
         mr = self._MIRROR[om if om > 0 else 0]
         go, yld = m * mr[0] + (1 - m) * pg, m * mr[2] + (1 - m) * (1 - pg)
-        adv = go if sf.go_adv else 0.0                # intents_to_actions, inline
-        up = 0.0 if sf.on_road else go
-        down = yld * sf.can_down
-        return adv, 1.0 - adv - up - down, down, up
+        return _intent_probs(sf, go, yld)
 
 
 class _TomOne(_StatefulOne):
@@ -1080,10 +1080,7 @@ class _TomOne(_StatefulOne):
         if self._b_at != self.logit:
             self._b, self._b_at = _sig1(self.logit), self.logit
         go, yld = _qgo(self._b, sf.util, self._inv)
-        adv = go if sf.go_adv else 0.0                # intents_to_actions, inline
-        up = 0.0 if sf.on_road else go
-        down = yld * sf.can_down
-        return adv, 1.0 - adv - up - down, down, up
+        return _intent_probs(sf, go, yld)
 
     def state(self):
         return {"logit": self.logit}
@@ -1121,10 +1118,7 @@ class _LevelKOne(OneGame):
         if not sf.in_way:
             return sf.go
         go, yld = _qgo(1 - self._go_ot(k - 1, sf), sf.util, self._inv)
-        adv = go if sf.go_adv else 0.0                # intents_to_actions, inline
-        up = 0.0 if sf.on_road else go
-        down = yld * sf.can_down
-        return adv, 1.0 - adv - up - down, down, up
+        return _intent_probs(sf, go, yld)
 
 
 ONE_GAME: dict[str, type[OneGame]] = {c.type_name: c for c in
