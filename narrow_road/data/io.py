@@ -239,17 +239,22 @@ def _suffix(path: Path) -> str:
     return suf
 
 
+def jsonl_text(ds: Dataset) -> str:
+    """The dataset in the JSON-lines format: the header line, then one line per game."""
+    lines = [json.dumps(_header(ds))] + [json.dumps(record_to_dict(g), default=_plain) for g in ds.games]
+    return "\n".join(lines) + "\n"
+
+
 def write_dataset(ds: Dataset, path) -> Path:
     """Write ``ds`` to ``path`` (.jsonl or .parquet), atomically."""
     from narrow_road.cli.common import write_atomic
 
     path = Path(path)
     suf = _suffix(path)
+    if suf == ".jsonl":
+        return write_atomic(path, jsonl_text(ds))
     header = _header(ds)
     rows = [record_to_dict(g) for g in ds.games]
-    if suf == ".jsonl":
-        lines = [json.dumps(header)] + [json.dumps(r, default=_plain) for r in rows]
-        return write_atomic(path, "\n".join(lines) + "\n")
     import pyarrow as pa
     import pyarrow.parquet as pq
 

@@ -279,13 +279,7 @@ def policy_game_loglik(policy: Policy, games: list[GameRecord], cfg: GridConfig)
 
 
 def _folds(n_games: int, k: int, seed: int) -> np.ndarray:
-    try:
-        from narrow_road.models.laplace import fold_assignment
-    except ImportError:  # pragma: no cover - same assignment as the planning team's
-        def fold_assignment(n, k, rng):
-            f = np.empty(n, np.int64)
-            f[rng.permutation(n)] = np.arange(n) % k
-            return f
+    from narrow_road.models.laplace import fold_assignment
     if k < 2 or n_games < k:
         raise BCError(f"k-fold needs k >= 2 and at least k games (k={k}, games={n_games})")
     return fold_assignment(n_games, k, np.random.default_rng(seed))

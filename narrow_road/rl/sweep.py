@@ -453,14 +453,13 @@ def _summary_row(cell: dict, summary, beta) -> dict:
 
 def _records_text(res, cell: dict, beta) -> tuple[str, int]:
     """The cell's games as dataset JSON lines (header first), ids prefixed by the cell."""
-    from narrow_road.data.io import _header, _plain, record_to_dict
+    from narrow_road.data.io import jsonl_text
     ds = res.dataset
     for g in ds.games:
         g.game_id = f"{cell['id']}/{g.game_id}"
         g.extra = {**g.extra, "cell": cell["id"], "beta": beta, "population": cell["population"]}
     ds.source = f"narrow-road sweep cell {cell['id']}"
-    lines = [json.dumps(_header(ds))] + [json.dumps(record_to_dict(g), default=_plain) for g in ds.games]
-    return "\n".join(lines) + "\n", len(ds.games)
+    return jsonl_text(ds), len(ds.games)
 
 
 def run_cell(cell: dict) -> dict:
