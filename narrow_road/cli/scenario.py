@@ -90,10 +90,7 @@ def drive(agent: str = typer.Option("careful", help="agent SPEC driving the ego 
     if out is not None:
         from narrow_road.data.records import Dataset
         ds = Dataset([episode_record(r, agent, driver) for r in rows], source=f"drive:{agent}:{driver}:{preset}")
-        try:
-            from narrow_road.data.io import write_dataset
-        except ImportError:  # pragma: no cover - the DATA team's writer is part of the toolkit
-            fail("narrow_road.data.io is not available to write records")
+        from narrow_road.data.io import write_dataset
         try:
             write_dataset(ds, out)
         except (OSError, ValueError) as e:

@@ -332,28 +332,20 @@ def _laplace_game_ll(model, games: list[GameRecord]) -> np.ndarray:
 def held_out_table(dataset: Dataset, k: int = 5, types=DEFAULT_TYPES, rng: np.random.Generator | None = None,
                    *, max_iter: int = 25, laplace: bool = True, progress=None) -> list[HeldOutRow]:
     """k-fold held-out log-likelihood by game of the fitted population, the Laplace models (with and without
-    velocity, if the planning team's module is present) and the uniform model, on the scored games.
+    velocity) and the uniform model, on the scored games.
 
     ``progress(fold, k)`` is called after each fold."""
     rng = np.random.default_rng(0) if rng is None else rng
     games = [g for g in dataset.games if g.scored and g.steps > 0]
     if len(games) < k:
         raise CalibrationError(f"{k}-fold cross-validation needs at least {k} scored games, got {len(games)}")
-    try:
-        from narrow_road.models.laplace import LaplaceModel, fold_assignment
-    except ImportError:  # planning team's module absent: same folds, own assignment
-        LaplaceModel = None
-
-        def fold_assignment(n, k, rng):
-            f = np.empty(n, np.int64)
-            f[rng.permutation(n)] = np.arange(n) % k
-            return f
+    from narrow_road.models.laplace import LaplaceModel, fold_assignment
     fold = fold_assignment(len(games), k, rng)
     traj = trajectories(games)
     cfg = traj.cfg
     label = "population(" + ",".join(types) + ")"
     names = [label, "uniform"]
-    if laplace and LaplaceModel is not None:
+    if laplace:
         names += ["laplace-vel", "laplace"]
     ll = {n: np.empty(len(games)) for n in names}
     for f in range(k):
@@ -361,7 +353,7 @@ def held_out_table(dataset: Dataset, k: int = 5, types=DEFAULT_TYPES, rng: np.ra
         fit = fit_population(traj.subset(tr), types, max_iter=max_iter)
         ll[label][te] = fit.game_loglik(traj.subset(te))
         ll["uniform"][te] = game_loglik("uniform", {}, traj.subset(te))
-        if laplace and LaplaceModel is not None:
+        if laplace:
             train = Dataset([games[i] for i in tr])
             test = [games[i] for i in te]
             for vel, n in ((True, "laplace-vel"), (False, "laplace")):
