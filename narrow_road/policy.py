@@ -27,6 +27,9 @@ class Observation:
     other_prev: np.ndarray
     t: np.ndarray
     active: np.ndarray
+    # optional: the dense velocity-state index of each game (grid.states.state_index), when the caller
+    # has computed it once for both players (the engine does for policies with reads_velocity_index)
+    velocity_index: np.ndarray | None = None
 
     @property
     def agent(self):
@@ -55,10 +58,14 @@ class Observation:
         return (co - cm) if self.side == HUMAN else (cm - co)
 
 
-def observe(cfg: GridConfig, s: GameState, side: int) -> Observation:
+def observe(cfg: GridConfig, s: GameState, side: int, active: np.ndarray | None = None,
+            velocity_index: np.ndarray | None = None) -> Observation:
+    """What ``side`` sees of the games ``s``; ``active`` (default ``~s.done``) and ``velocity_index`` may
+    be passed in when the caller has them for both sides."""
+    active = ~s.done if active is None else active
     if side == AGENT:
-        return Observation(cfg, AGENT, s.agent, s.human, s.agent_prev, s.human_prev, s.t, ~s.done)
-    return Observation(cfg, HUMAN, s.human, s.agent, s.human_prev, s.agent_prev, s.t, ~s.done)
+        return Observation(cfg, AGENT, s.agent, s.human, s.agent_prev, s.human_prev, s.t, active, velocity_index)
+    return Observation(cfg, HUMAN, s.human, s.agent, s.human_prev, s.agent_prev, s.t, active, velocity_index)
 
 
 class Policy:
@@ -66,6 +73,7 @@ class Policy:
     state or draw per-participant parameters).  Every random draw uses the ``rng`` passed in."""
 
     name: str = "policy"
+    reads_velocity_index: bool = False   # act uses Observation.velocity_index when it is given
 
     def reset(self, cfg: GridConfig, side: int, batch: int, rng: np.random.Generator) -> None:
         self.cfg, self.side, self.batch = cfg, side, batch

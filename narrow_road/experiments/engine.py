@@ -40,7 +40,7 @@ from narrow_road.experiments.stats import MeanCI, RateCI, mean_ci, wilson_ci
 from narrow_road.grid.rules import (AGENT, ARRIVED, COLLISION, HUMAN, OUTCOME_NAMES, RUNNING, TIMEOUT,
                                     GameState, GridConfig, advance_inplace, initial_state)
 from narrow_road.grid.states import velocity_index_fast
-from narrow_road.policy import Observation, Policy
+from narrow_road.policy import Policy, observe
 
 FIRST_NAMES = ("none", "agent", "human", "both")
 COMPACT_DIV = 2   # compact the batch once more than 1/COMPACT_DIV of its rows have finished
@@ -203,7 +203,7 @@ def run_episodes(cfg: GridConfig, agent: Policy, humans: Policy, episodes: int, 
     participants = _participants(humans, B) if record else None
     T = cfg.max_steps
     # both players look up the velocity-state index (tabulated players; populations' state tables)
-    share_index = tabulate and all(type(p).__name__ in ("Tabulated", "Population") for p in (agent, humans))
+    share_index = tabulate and agent.reads_velocity_index and humans.reads_velocity_index
     do_compact = compact and _can_compact(agent) and _can_compact(humans)
 
     if record:
@@ -230,12 +230,10 @@ def run_episodes(cfg: GridConfig, agent: Policy, humans: Policy, episodes: int, 
     s: GameState = initial_state(cfg, 1 if chain else B)
     idx = np.arange(B)            # original episode number of each batch row
     for t in range(T):
-        active = s.outcome == RUNNING      # observe(cfg, s, side) for both sides, ~s.done computed once
-        oa = Observation(cfg, AGENT, s.agent, s.human, s.agent_prev, s.human_prev, s.t, active)
-        oh = Observation(cfg, HUMAN, s.human, s.agent, s.human_prev, s.agent_prev, s.t, active)
+        active = ~s.done                   # computed once for both sides, as is the shared state index
+        vi = velocity_index(cfg, s) if share_index else None
+        oa, oh = observe(cfg, s, AGENT, active, vi), observe(cfg, s, HUMAN, active, vi)
         n = len(idx)
-        if share_index:   # both players look up the same velocity-state index
-            oa.velocity_index = oh.velocity_index = velocity_index(cfg, s)
         aa = _check_actions(agent.act(oa, rng["agent_act"]), n, "agent")
         ha = _check_actions(humans.act(oh, rng["humans_act"]), n, "humans")
         if record:

@@ -154,6 +154,7 @@ class Population(Policy):
 
     fastpath = True
     state_tables = True
+    reads_velocity_index = True
 
     def __init__(self, components: list[dict], name: str = "population", description: str = "",
                  meta: dict | None = None):
@@ -456,7 +457,7 @@ class Population(Policy):
         t = np.asarray(obs.t)
         if t.shape != (len(obs.me),):
             return None
-        j = getattr(obs, "velocity_index", None)
+        j = obs.velocity_index
         if j is not None:       # the engine's: positions of its own game states
             return j
         c = cfg.n_cells

@@ -47,6 +47,7 @@ class Tabulated(Policy):
     """``policy`` played from a dense table over the reachable velocity states (see module doc)."""
 
     batch_independent = True
+    reads_velocity_index = True
 
     def __init__(self, policy: Policy, cfg: GridConfig, side: int, rng_for_build=None):
         self.inner, self.cfg, self.side = policy, cfg, side
@@ -90,7 +91,7 @@ class Tabulated(Policy):
         super().reset(cfg, side, batch, rng)
 
     def act(self, obs: Observation, rng: np.random.Generator) -> np.ndarray:
-        j = getattr(obs, "velocity_index", None)
+        j = obs.velocity_index
         if j is None:
             j = velocity_index_fast(self.cfg.n_cells, obs.agent, obs.human, obs.agent_prev, obs.human_prev)
         if self.deterministic:
