@@ -1,7 +1,7 @@
 """narrow-road: a toolkit for the single track road problem.
 
 The grid game (:mod:`narrow_road.grid`), the study's data (:mod:`narrow_road.data`), human models
-(:mod:`narrow_road.models`), beta-weighted planning (:mod:`narrow_road.planning`), the paper's agents
+(:mod:`narrow_road.humans`), beta-weighted planning (:mod:`narrow_road.planning`), the paper's agents
 and SARL (:mod:`narrow_road.agents`), experiments (:mod:`narrow_road.experiments`), a highway-env
 scenario (:mod:`narrow_road.scenario`), rerun recordings (:mod:`narrow_road.recording`) and RL
 environments and baselines (:mod:`narrow_road.rl`).

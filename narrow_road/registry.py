@@ -22,8 +22,7 @@ _HUMAN_PREFIXES: dict[str, tuple[Callable, str]] = {}
 # modules whose import registers their entries
 _PROVIDERS = (
     "narrow_road.agents",
-    "narrow_road.models",
-    "narrow_road.experiments",
+    "narrow_road.humans",
     "narrow_road.rl",
 )
 

@@ -39,7 +39,7 @@ def _one_core():
 def _setup(cfg):
     from narrow_road.agents.table import TablePolicy, table_from_policy
     from narrow_road.data.study import default_export_path, read_export
-    from narrow_road.models import LaplaceModel
+    from narrow_road.humans.laplace import LaplaceModel
     from narrow_road.registry import make_agent
 
     path = default_export_path()

@@ -18,7 +18,7 @@ import time
 import numpy as np
 
 from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, NONE, GridConfig, cell_name
-from narrow_road.models import LaplaceModel
+from narrow_road.humans.laplace import LaplaceModel
 from narrow_road.planning import SolvedPolicy, build_agent_mdp, solve
 
 BETAS = (1.0, 0.5, 0.13, 0.0)

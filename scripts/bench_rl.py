@@ -145,7 +145,7 @@ def main(argv=None):
         if humans == "mixed":
             g_mixed = (g1, go)
 
-    from narrow_road.experiments.populations import Population
+    from narrow_road.humans.populations import Population
     slow = max(args.steps // 10, 1000)
     Population.fastpath = False                       # the batched path on a batch of one (before)
     try:

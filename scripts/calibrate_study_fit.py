@@ -3,7 +3,7 @@
     .venv/bin/python scripts/calibrate_study_fit.py [--export PATH] [--folds 5] [--types yielder,pusher,...]
 
 Fits the mixture on every scored game of the export (maximum likelihood, EM + L-BFGS-B, see
-narrow_road.experiments.calibrate), then runs the k-fold held-out comparison with the Laplace models and
+narrow_road.humans.calibrate), then runs the k-fold held-out comparison with the Laplace models and
 records both in the JSON's ``meta``.  Only parameters are written - never games.
 """
 from __future__ import annotations
@@ -22,9 +22,9 @@ sys.path.insert(0, str(ROOT))
 from narrow_road.cli.common import write_atomic  # noqa: E402
 from narrow_road.data.records import Dataset  # noqa: E402
 from narrow_road.data.study import default_export_path, read_export  # noqa: E402
-from narrow_road.experiments.calibrate import (DEFAULT_TYPES, fit_population, held_out_table,  # noqa: E402
+from narrow_road.humans.calibrate import (DEFAULT_TYPES, fit_population, held_out_table,  # noqa: E402
                                                trajectories)
-from narrow_road.experiments.populations import STUDY_FIT_PATH  # noqa: E402
+from narrow_road.humans.populations import STUDY_FIT_PATH  # noqa: E402
 
 
 def main(argv=None):

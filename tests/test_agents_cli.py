@@ -8,7 +8,7 @@ from typer.testing import CliRunner
 
 from narrow_road.cli import app
 from narrow_road.grid.rules import GridConfig
-from narrow_road.models import LaplaceModel
+from narrow_road.humans.laplace import LaplaceModel
 
 runner = CliRunner()
 

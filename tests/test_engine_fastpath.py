@@ -47,7 +47,7 @@ def test_tabulated_policies_play_the_same_games():
     from _engine_policies import Participants, UniformRandom
     from narrow_road.experiments.engine import run_episodes
     from narrow_road.experiments.tabulate import Tabulated, is_markov
-    from narrow_road.models import LaplaceModel
+    from narrow_road.humans.laplace import LaplaceModel
     from narrow_road.registry import make_agent
 
     cfg = GridConfig()

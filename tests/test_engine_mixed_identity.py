@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from narrow_road.experiments.engine import run_episodes
-from narrow_road.experiments.players import (STATE_FACTS, TYPES, Features, LevelK, TabFeatures, make_player,
+from narrow_road.humans.players import (STATE_FACTS, TYPES, Features, LevelK, TabFeatures, make_player,
                                              state_tables)
-from narrow_road.experiments.populations import named
+from narrow_road.humans.populations import named
 from narrow_road.grid.rules import AGENT, HUMAN, GridConfig
 from narrow_road.grid.states import decode_index, n_states, state_index
 from narrow_road.policy import Observation

@@ -92,7 +92,7 @@ def test_cli_evaluate_json_and_collect_round_trip(tmp_path):
                                  str(out), "--json"])
     assert r.exit_code == 0, r.output
     from narrow_road.data.io import read_dataset
-    from narrow_road.models import LaplaceModel
+    from narrow_road.humans.laplace import LaplaceModel
     ds = read_dataset(out)
     assert len(ds) == 80
     assert ds.behaviors() == ["aggressiveBehavior", "randomBehavior", "semiAggressiveBehavior",

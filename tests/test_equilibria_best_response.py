@@ -151,7 +151,7 @@ def test_best_response_value_agrees_with_planning_evaluate(fixed):
 def test_best_response_to_a_laplace_model_beats_the_planners():
     """Against a human model, the exact (undiscounted, web-scored) best response is an upper bound
     on every agent's expected score, the planning agents included."""
-    from narrow_road.models import LaplaceModel
+    from narrow_road.humans.laplace import LaplaceModel
     from narrow_road.planning import evaluate
     from narrow_road.registry import make_agent
 

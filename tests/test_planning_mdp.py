@@ -7,7 +7,7 @@ import pytest
 
 from narrow_road.grid.rules import (ADVANCE, AGENT, DOWN, NONE, STAY, UP, GridConfig, parse_cell)
 from narrow_road.grid.states import state_index
-from narrow_road.models import LaplaceModel
+from narrow_road.humans.laplace import LaplaceModel
 from narrow_road.planning import (BetaError, BuildError, SolvedPolicy, build_agent_mdp, evaluate,
                                   running_states, solve)
 from narrow_road.planning.query import make_obs

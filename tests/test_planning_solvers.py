@@ -8,7 +8,7 @@ import scipy.sparse as sp
 from hypothesis import given, settings, strategies as st
 
 from narrow_road.grid.rules import GridConfig
-from narrow_road.models import LaplaceModel
+from narrow_road.humans.laplace import LaplaceModel
 from narrow_road.planning import (MDPError, TabularMDP, build_agent_mdp, policy_values, solve)
 from narrow_road.planning.mdp import METHODS
 

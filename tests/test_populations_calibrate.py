@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 from narrow_road.data.records import Dataset
-from narrow_road.experiments.calibrate import (CalibrationError, fit_population, fit_type, game_loglik,
+from narrow_road.humans.calibrate import (CalibrationError, fit_population, fit_type, game_loglik,
                                                held_out_table, simulate_dataset, trajectories)
-from narrow_road.experiments.players import make_player
-from narrow_road.experiments.populations import Population
+from narrow_road.humans.players import make_player
+from narrow_road.humans.populations import Population
 from narrow_road.grid.rules import HUMAN, NONE, GridConfig, advance, initial_state
 from narrow_road.policy import Observation
 

@@ -7,9 +7,9 @@ import numpy as np
 from typer.testing import CliRunner
 
 from narrow_road.cli import app
-from narrow_road.experiments.calibrate import simulate_dataset
-from narrow_road.experiments.players import make_player
-from narrow_road.experiments.populations import Population, population_names
+from narrow_road.humans.calibrate import simulate_dataset
+from narrow_road.humans.players import make_player
+from narrow_road.humans.populations import Population, population_names
 from narrow_road.grid.rules import GridConfig
 from narrow_road.registry import make_humans
 

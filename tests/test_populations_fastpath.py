@@ -11,8 +11,8 @@ import copy
 import numpy as np
 import pytest
 
-from narrow_road.experiments.players import TYPES, NotFast, sample_param
-from narrow_road.experiments.populations import Population, _scalar_draw, named, population_names
+from narrow_road.humans.players import TYPES, NotFast, sample_param
+from narrow_road.humans.populations import Population, _scalar_draw, named, population_names
 from narrow_road.grid.rules import AGENT, HUMAN, GridConfig
 from narrow_road.grid.states import state_index
 from narrow_road.policy import Observation
@@ -152,7 +152,7 @@ DISTS = [3.0, {"fixed": 0.2}, {"uniform": [0.5, 4.0]}, {"uniform": [-1.0, 9.0]},
 @pytest.mark.parametrize("dist", DISTS, ids=str)
 @pytest.mark.parametrize("integer", [False, True])
 def test_scalar_draw_equals_sample_param(dist, integer):
-    from narrow_road.experiments.players import Param
+    from narrow_road.humans.players import Param
     p = Param("x", 0.0, 6.0, 1.0, integer=integer)
     draw = _scalar_draw(dist, p)
     for seed in range(300):
@@ -165,7 +165,7 @@ def test_scalar_draw_equals_sample_param(dist, integer):
 
 
 def test_bad_distributions_still_raise_the_general_errors():
-    from narrow_road.experiments.players import PlayerSpecError
+    from narrow_road.humans.players import PlayerSpecError
     for params in ({"reach": {"gamma": [1, 2]}}, {"reach": {"uniform": 3}}, {"reach": {"normal": [1, -1]}},
                    {"reach": {"beta": [0, 1]}}, {"reach": {"uniform": [5.0, 1.0]}},
                    {"reach": {"choice": [1, 2], "p": [1]}}):

@@ -6,7 +6,7 @@ import time
 import numpy as np
 import pytest
 
-from narrow_road.experiments.players import TYPES, LevelK, Pusher, Reactive, TheoryOfMind, Yielder, make_player
+from narrow_road.humans.players import TYPES, LevelK, Pusher, Reactive, TheoryOfMind, Yielder, make_player
 from narrow_road.grid.rules import ADVANCE, AGENT, DOWN, HUMAN, NONE, STAY, UP, GridConfig
 from narrow_road.policy import Observation
 

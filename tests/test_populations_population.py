@@ -6,8 +6,8 @@ import json
 import numpy as np
 import pytest
 
-from narrow_road.experiments.players import PlayerSpecError
-from narrow_road.experiments.populations import Population, describe, named, population_names
+from narrow_road.humans.players import PlayerSpecError
+from narrow_road.humans.populations import Population, describe, named, population_names
 from narrow_road.grid.rules import AGENT, HUMAN, GridConfig, advance, initial_state
 from narrow_road.policy import observe
 from narrow_road.registry import SpecError, make_humans

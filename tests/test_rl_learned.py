@@ -148,7 +148,7 @@ def test_narrowroad_policy_drives_in_the_drive_command():
 
 def test_anchor_bonus_is_weight_times_log_probability_of_the_move(tmp_path):
     """First step from the start: reward = human score change (-1) + w * log p_anchor(advance)."""
-    from narrow_road.rl.bc import load_bc
+    from narrow_road.humans.bc import load_bc
     from narrow_road.rl.grid_env import GridEnvConfigError
     from narrow_road.rl.human_env import HumanSideEnv
     path = str(REPO_POLICIES / "ppo-human" / "anchor-bc.json")
@@ -174,7 +174,7 @@ def test_anchor_bonus_is_weight_times_log_probability_of_the_move(tmp_path):
 # ---- the log-likelihood table ------------------------------------------------------------------
 
 def test_human_loglik_table_has_every_row(study_export):
-    from narrow_road.rl.human_ll import human_loglik_table
+    from narrow_road.humans.likelihood import human_loglik_table
     rep = human_loglik_table(study_export, k=3, seed=0, pop_max_iter=3, pop_types=("yielder", "reactive", "uniform"))
     rows = {r["model"]: r for r in rep["rows"]}
     pop = [m for m in rows if m.startswith("population(")]

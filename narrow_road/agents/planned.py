@@ -11,7 +11,7 @@ name           velocity    beta (weight of the agent's own outcome)
 =============  ==========  ======================================================
 
 Every factory takes ``beta=``, ``model=``, ``gamma=`` and ``reward=`` ("paper" | "seed") to override
-the defaults.  ``model`` is a :class:`~narrow_road.models.LaplaceModel`, a path to a model JSON
+the defaults.  ``model`` is a :class:`~narrow_road.humans.LaplaceModel`, a path to a model JSON
 (``narrow-road fit``) or any human-side Policy.  The default human model is the paper's Laplace
 model fitted on the scored games of the study export when one is found
 (:func:`narrow_road.data.study.default_export_path`, grid n = 6 with every bay); otherwise on a
@@ -77,7 +77,7 @@ def default_dataset(cfg: GridConfig):
 
 def default_model(cfg: GridConfig, velocity: bool = True):
     """The default Laplace human model for ``cfg`` (cached); uniform if there is no data."""
-    from narrow_road.models import LaplaceModel
+    from narrow_road.humans.laplace import LaplaceModel
     key = (cfg.n, cfg.bays, velocity)
     if key not in _MODELS:
         data = default_dataset(cfg)
@@ -102,7 +102,7 @@ def _resolve_model(model, cfg: GridConfig, velocity: bool):
     if model is None:
         return default_model(cfg, velocity), ("default", cfg.n, cfg.bays, velocity)
     if isinstance(model, (str, Path)):
-        from narrow_road.models import LaplaceModel
+        from narrow_road.humans.laplace import LaplaceModel
         p = Path(model)
         if not p.is_file():
             raise FileNotFoundError(f"human model file {str(p)!r} not found")

@@ -16,8 +16,8 @@ def populations(
     json_out: bool = typer.Option(False, "--json", help="machine-readable JSON"),
 ):
     """List the shipped human-like populations (humans SPECs): components, weights, parameter distributions."""
-    from narrow_road.experiments.players import PlayerSpecError
-    from narrow_road.experiments.populations import describe, population_names
+    from narrow_road.humans.players import PlayerSpecError
+    from narrow_road.humans.populations import describe, population_names
 
     if name is not None and name not in population_names():
         fail(f"unknown population {name!r}; shipped: {', '.join(population_names())}")
@@ -85,8 +85,8 @@ def calibrate(
     from rich.progress import Progress
 
     from narrow_road.data.records import Dataset
-    from narrow_road.experiments.calibrate import CalibrationError, fit_population, held_out_table
-    from narrow_road.experiments.players import TYPES, PlayerSpecError
+    from narrow_road.humans.calibrate import CalibrationError, fit_population, held_out_table
+    from narrow_road.humans.players import TYPES, PlayerSpecError
 
     tlist = [t.strip() for t in types.split(",") if t.strip()]
     bad = [t for t in tlist if t not in TYPES]

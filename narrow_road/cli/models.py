@@ -29,7 +29,7 @@ def read_games_or_fail(path: Path):
 
 
 def load_model_or_fail(path: Path):
-    from narrow_road.models import LaplaceModel, ModelError
+    from narrow_road.humans.laplace import LaplaceModel, ModelError
 
     try:
         return LaplaceModel.load(path)
@@ -46,7 +46,7 @@ def fit(
     json_out: bool = typer.Option(False, "--json", help="machine-readable JSON"),
 ):
     """Fit the paper's Laplace-rule human model on the scored games and save it as JSON."""
-    from narrow_road.models import LaplaceModel, ModelError
+    from narrow_road.humans.laplace import LaplaceModel, ModelError
 
     ds = read_games_or_fail(export)
     want = [b.strip() for b in behaviors.split(",") if b.strip()] or None
@@ -76,7 +76,7 @@ def model_score(
     json_out: bool = typer.Option(False, "--json", help="machine-readable JSON"),
 ):
     """Log-likelihood (total, mean per move) and accuracy of a model on the human moves of games."""
-    from narrow_road.models import ModelError
+    from narrow_road.humans.laplace import ModelError
 
     m = load_model_or_fail(model)
     ds = read_games_or_fail(export)

@@ -160,7 +160,7 @@ def bc(
     json_out: bool = typer.Option(False, "--json"),
 ):
     """Fit a behaviour-cloned human player on the study's moves; report held-out log-likelihood."""
-    from narrow_road.rl.bc import BCError, fit_and_report, fit_bc_excluding_fold, load_moves_dataset
+    from narrow_road.humans.bc import BCError, fit_and_report, fit_bc_excluding_fold, load_moves_dataset
     if exclude_fold is not None:
         try:
             if folds < 2:
@@ -210,8 +210,8 @@ def human_ll(
     """Log-likelihood per move of the study's human moves: learned human players (BC k-fold, PPO) beside
     the Laplace models, the calibrated population and uniform, on all games and on one held-out fold."""
     from narrow_road.registry import SpecError
-    from narrow_road.rl.bc import BCError
-    from narrow_road.rl.human_ll import human_loglik_table
+    from narrow_road.humans.bc import BCError
+    from narrow_road.humans.likelihood import human_loglik_table
     try:
         if json_out:
             rep = human_loglik_table(export, k=folds, seed=seed, players=player, eps=eps, bc_kind=bc_kind,

@@ -1,2 +1,3 @@
-"""experiments."""
-from narrow_road.experiments import players, populations  # noqa: F401,E402  (registers the named populations)
+"""Experiments: the batched evaluation engine (:mod:`.engine`, its chain fast path :mod:`.chain` and
+the plain loop :mod:`.plain`), parallel runs, statistics (:mod:`.stats`), tables and the reproduction
+report (:mod:`.report`).  Models of people live in :mod:`narrow_road.humans`."""

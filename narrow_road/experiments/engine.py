@@ -21,7 +21,7 @@ from the batch (the batch is compacted once half of its rows have finished) *if*
 allow it: a policy allows it by having ``batch_independent = True`` (its action for a game depends only
 on that game's observation - e.g. tables, solved MDPs, Laplace models) or a ``compact(keep)`` method
 that keeps only the given rows of its per-episode state.  Otherwise every step acts on the full batch.
-Scripted populations (:class:`narrow_road.experiments.populations.Population`) read the players' position
+Scripted populations (:class:`narrow_road.humans.populations.Population`) read the players' position
 facts from per-velocity-state tables (the index is computed once per step and shared with tabulated
 players); the same probabilities and draws as computing them from the observation.
 
@@ -125,7 +125,7 @@ def spawn_streams(seed: int) -> dict[str, np.random.Generator]:
 # state); a class can say so itself with ``batch_independent = True``
 KNOWN_BATCH_INDEPENDENT = {
     "narrow_road.agents.table.TablePolicy",
-    "narrow_road.models.laplace.LaplaceModel",
+    "narrow_road.humans.laplace.LaplaceModel",
     "narrow_road.planning.policy.SolvedPolicy",
     "narrow_road.agents.rule_based.RulePolicy",
     "narrow_road.agents.randomized.RandomTablePolicy",

@@ -228,7 +228,7 @@ def _available_population(pref: str | None, cfg) -> tuple[str, str]:
 def _shipped_populations(cfg) -> list[str]:
     from narrow_road.registry import make_humans
     try:
-        from narrow_road.experiments.populations import population_names
+        from narrow_road.humans.populations import population_names
         names = population_names()
     except Exception:  # noqa: BLE001
         names = ["uniform-random", "cautious", "assertive", "mixed", "study-fit"]
@@ -347,7 +347,7 @@ def _build(b: _Builder, cfg: GridConfig, o: ReportOptions, st: dict):
     with b.section("models", "Human models (Laplace rule)"):
         if "ds" not in st:
             raise _Unavailable("no data")
-        from narrow_road.models import LaplaceModel, cross_validate
+        from narrow_road.humans.laplace import LaplaceModel, cross_validate
         ds = st["ds"]
         st["model_v"] = LaplaceModel.fit(ds, velocity=True, cfg=cfg)
         st["model_nv"] = LaplaceModel.fit(ds, velocity=False, cfg=cfg)

@@ -23,7 +23,7 @@ from narrow_road.policy import Observation, Policy
 
 KNOWN_MARKOV = {
     "narrow_road.agents.table.TablePolicy",
-    "narrow_road.models.laplace.LaplaceModel",
+    "narrow_road.humans.laplace.LaplaceModel",
     "narrow_road.planning.policy.SolvedPolicy",
     "narrow_road.agents.rule_based.RulePolicy",
     "narrow_road.agents.randomized.RandomTablePolicy",

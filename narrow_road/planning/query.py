@@ -3,7 +3,7 @@
 Planning and exact evaluation need P(action | state) of a player on many states at once.  This
 module turns whatever the caller has into that:
 
-* a :class:`~narrow_road.models.laplace.LaplaceModel` (or anything with the same
+* a :class:`~narrow_road.humans.laplace.LaplaceModel` (or anything with the same
   ``action_probs(agent, human, agent_prev, human_prev)``) - its formula;
 * any :class:`~narrow_road.policy.Policy` - reset once for a batch of the queried states, then
   ``action_probs(obs)`` if it gives one, else ``act`` once (a deterministic policy) as a one-hot row.
@@ -44,7 +44,7 @@ def action_distribution(policy, cfg: GridConfig, side: int, agent, human, agent_
         return np.zeros((0, N_ACTIONS))
     rng = np.random.default_rng(0) if rng is None else rng
     p = None
-    from narrow_road.models.laplace import LaplaceModel
+    from narrow_road.humans.laplace import LaplaceModel
     if isinstance(policy, LaplaceModel):
         if side != HUMAN:
             raise QueryError("a LaplaceModel models the human side only")

@@ -11,7 +11,7 @@ A human declared Markov (tables, Laplace models, position rules, solved policies
 tabulate.Tabulated` table as plain Python lists: one index and, when it is stochastic, one uniform
 draw from the env's generator with ``sample_legal``'s cumulative sums - the same actions from the same
 draws as the policy's own ``act`` (``tests/test_rl_grid_speed.py``).  A human with an ``act_index(j, t,
-rng)`` method (populations: their batch-1 fast path, :mod:`narrow_road.experiments.populations`) is
+rng)`` method (populations: their batch-1 fast path, :mod:`narrow_road.humans.populations`) is
 asked with the velocity state index; other humans through their batched ``act`` each step.
 """
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """SPEC registrations of the RL package (light: torch and SB3 load only when a SPEC is built).
 
 * agent prefix ``sb3``: ``sb3:policies/NAME``, ``sb3:NAME`` (a manifest name), ``sb3:PATH#stochastic``;
-* humans prefix ``sb3``: the same for models trained on the human's side (``HumanSide-v0``);
-* humans prefix ``bc``: ``bc:PATH`` a behaviour-cloned human player (JSON written by ``narrow-road bc``).
+* humans prefix ``sb3``: the same for models trained on the human's side (``HumanSide-v0``).
+(``bc:PATH``, a behaviour-cloned player, is registered by :mod:`narrow_road.humans`.)
 """
 from __future__ import annotations
 
@@ -29,8 +29,3 @@ def _sb3_agent(rest, cfg, **kw):
 def _sb3_humans(rest, cfg, **kw):
     return _load(rest, cfg, "human")
 
-
-@register_humans_prefix("bc", "PATH (a behaviour-cloned player written by `narrow-road bc`)")
-def _bc_humans(rest, cfg, **kw):
-    from narrow_road.rl.bc import load_bc
-    return load_bc(rest, cfg)

@@ -10,7 +10,7 @@ side plays either side, and the scenario's ``grid:`` driver lifts it like any gr
 Saved as JSON (``format: narrow-road/bc-player``); SPEC ``bc:PATH`` (humans).
 
 Held-out quality: :func:`cross_validate_bc` is k-fold *by game* with the folds of
-:func:`narrow_road.models.laplace.fold_assignment` over the scored games (the same games and folds as
+:func:`narrow_road.humans.laplace.fold_assignment` over the scored games (the same games and folds as
 the Laplace ``cross_validate`` and the calibration's ``held_out_table`` for one seed).
 """
 from __future__ import annotations
@@ -279,7 +279,7 @@ def policy_game_loglik(policy: Policy, games: list[GameRecord], cfg: GridConfig)
 
 
 def _folds(n_games: int, k: int, seed: int) -> np.ndarray:
-    from narrow_road.models.laplace import fold_assignment
+    from narrow_road.humans.laplace import fold_assignment
     if k < 2 or n_games < k:
         raise BCError(f"k-fold needs k >= 2 and at least k games (k={k}, games={n_games})")
     return fold_assignment(n_games, k, np.random.default_rng(seed))
@@ -305,7 +305,7 @@ def fit_bc_excluding_fold(dataset: Dataset, k: int = 5, seed: int = 0, fold: int
                     name=f"bc-{kind}-excl-fold{fold}of{k}")
     player.meta["held_out"] = {"k": int(k), "seed": int(seed), "fold": int(fold), "games": int(held.sum()),
                                "of_games": len(games),
-                               "assignment": "narrow_road.models.laplace.fold_assignment(n_scored_games, k, "
+                               "assignment": "narrow_road.humans.laplace.fold_assignment(n_scored_games, k, "
                                              "numpy.random.default_rng(seed)) == fold"}
     return player
 
@@ -319,7 +319,7 @@ def cross_validate_bc(dataset: Dataset, k: int = 5, seed: int = 0, kind: str = "
     fold = _folds(len(games), k, seed)
     names = [f"bc-{kind}", "uniform"]
     try:
-        from narrow_road.models.laplace import LaplaceModel
+        from narrow_road.humans.laplace import LaplaceModel
         names += ["laplace-vel", "laplace"]
     except ImportError:  # pragma: no cover
         LaplaceModel = None
@@ -374,7 +374,7 @@ def fit_and_report(export, out, kind: str = "logistic", folds: int = 5, seed: in
                    progress: bool = True, population: bool = False, extra_players: dict | None = None) -> dict:
     """Fit a BC player on all scored games, write it to ``out``, and report held-out log-likelihood
     per move (k-fold by game) beside uniform and Laplace (and, with ``population=True``, the calibrated
-    population of :func:`narrow_road.experiments.calibrate.held_out_table`).  ``extra_players``:
+    population of :func:`narrow_road.humans.calibrate.held_out_table`).  ``extra_players``:
     name -> humans Policy not fitted to these data (e.g. a PPO-trained human), scored on every game."""
     ds = load_moves_dataset(export)
     games = _scored_games(ds)
@@ -390,7 +390,7 @@ def fit_and_report(export, out, kind: str = "logistic", folds: int = 5, seed: in
                          "note": "held-out"})
         if population:
             try:
-                from narrow_road.experiments.calibrate import held_out_table
+                from narrow_road.humans.calibrate import held_out_table
             except ImportError:
                 rows.append({"model": "population", "moves": moves, "mean_loglik": math.nan,
                              "note": "calibration module not present"})

@@ -4,9 +4,9 @@ model of the human side, in one table (``narrow-road human-ll``).
 Rows (all on the scored games of the study export, per move, natural log):
 
 * ``bc-<kind>``, ``laplace-vel``, ``laplace``, ``uniform`` - k-fold by game
-  (:func:`narrow_road.rl.bc.cross_validate_bc`);
+  (:func:`narrow_road.humans.bc.cross_validate_bc`);
 * ``population(...)`` - the calibrated population, k-fold on the same folds (the EM fit of
-  :func:`narrow_road.experiments.calibrate.fit_population` per fold, as ``held_out_table`` does);
+  :func:`narrow_road.humans.calibrate.fit_population` per fold, as ``held_out_table`` does);
 * ``study-fit`` - the shipped population ``narrow_road/data/study-fit.json``, fitted on all these games
   (in-sample: an upper reference, not a held-out number);
 * learned players not fitted to the moves (e.g. ``sb3:ppo-human``, a PPO player): scored on every game
@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from narrow_road.grid.rules import HUMAN
-from narrow_road.rl.bc import (BCError, _folds, _scored_games, cross_validate_bc, game_moves, holdout_mask,
+from narrow_road.humans.bc import (BCError, _folds, _scored_games, cross_validate_bc, game_moves, holdout_mask,
                                load_bc, load_moves_dataset)
 
 DEFAULT_EPS = 1e-3
@@ -125,7 +125,7 @@ def human_loglik_table(export=None, *, k: int = 5, seed: int = 0, players: list[
         per_game.append((name, f"{k}-fold held-out", v, ""))
     tick("bc / laplace / uniform")
     if population:
-        from narrow_road.experiments.calibrate import DEFAULT_TYPES, fit_population, trajectories
+        from narrow_road.humans.calibrate import DEFAULT_TYPES, fit_population, trajectories
         types = tuple(pop_types or DEFAULT_TYPES)
         traj = trajectories(games)
         fold = _folds(len(games), k, seed)
@@ -142,7 +142,7 @@ def human_loglik_table(export=None, *, k: int = 5, seed: int = 0, players: list[
         if path.is_file():
             import json
 
-            from narrow_road.experiments.calibrate import Component, mixture_loglik, trajectories
+            from narrow_road.humans.calibrate import Component, mixture_loglik, trajectories
             d = json.loads(path.read_text())
             comps = [Component(c["type"], float(c["weight"]), dict(c["params"])) for c in d["components"]]
             per_game.append(("study-fit", "in-sample", mixture_loglik(comps, trajectories(games)),

@@ -6,7 +6,7 @@ mixture over participants *per game*::
 
     log L = sum_games log sum_k w_k prod_t p_k(a_t | h_t; theta_k)
 
-where ``p_k`` is player type k's exact :meth:`~narrow_road.experiments.players.Player.action_probs` fed the
+where ``p_k`` is player type k's exact :meth:`~narrow_road.humans.players.Player.action_probs` fed the
 logged positions step by step (:func:`game_loglik`).  :func:`fit_population` maximises it by EM: the E-step
 computes each game's responsibility of each component, the M-step sets the weights to the mean
 responsibilities and re-fits each component's parameters by bounded L-BFGS-B on the responsibility-weighted
@@ -14,7 +14,7 @@ log-likelihood (finite differences batched into one vectorised evaluation; integ
 ``k`` - by profiling every value).  Fitted components have point parameters.
 
 :func:`held_out_table` scores the fit out of sample: k-fold by game (the folds of
-:func:`narrow_road.models.laplace.fold_assignment`), side by side with the paper's Laplace models with and
+:func:`narrow_road.humans.laplace.fold_assignment`), side by side with the paper's Laplace models with and
 without velocity and the uniform model, as mean held-out log-likelihood per move and per game.
 
 :func:`simulate_dataset` plays a humans policy against an agent policy with the grid rules and records the
@@ -30,8 +30,8 @@ from scipy.optimize import minimize
 from scipy.special import logsumexp
 
 from narrow_road.data.records import Dataset, GameRecord
-from narrow_road.experiments.players import TYPES, PlayerSpecError, make_player
-from narrow_road.experiments.populations import Population
+from narrow_road.humans.players import TYPES, PlayerSpecError, make_player
+from narrow_road.humans.populations import Population
 from narrow_road.grid.rules import (AGENT, HUMAN, NONE, OUTCOME_NAMES, GridConfig, advance,
                                     initial_state)
 from narrow_road.policy import Observation, Policy, observe
@@ -180,7 +180,7 @@ class FitResult:
         m = {"log_likelihood": self.log_likelihood, "games": self.games, "moves": self.moves,
              "ll_per_move": self.ll_per_move, "iterations": self.iterations, **(meta or {})}
         return Population([c.spec() for c in self.components], name,
-                          description or "fitted by maximum likelihood (narrow_road.experiments.calibrate)", m)
+                          description or "fitted by maximum likelihood (narrow_road.humans.calibrate)", m)
 
     def game_loglik(self, traj: Trajectories) -> np.ndarray:
         """(G,) mixture log-likelihood of each game of ``traj`` under the fitted population."""
@@ -255,7 +255,7 @@ def fit_type(type_name: str, traj: Trajectories, resp: np.ndarray | None = None,
 def fit_population(data, types=DEFAULT_TYPES, *, max_iter: int = 25, tol: float = 1e-3,
                    init: list[Component] | None = None, fixed: dict | None = None,
                    progress=None) -> FitResult:
-    """EM fit of a mixture of ``types`` (names of :data:`~narrow_road.experiments.players.TYPES`; a name may
+    """EM fit of a mixture of ``types`` (names of :data:`~narrow_road.humans.players.TYPES`; a name may
     repeat for several components of one type) to the moves in ``data`` (Trajectories or a Dataset:
     its human moves).  ``fixed``: {type: {param: value}} held during the fit.  ``progress(i, total, ll)`` is
     called after each EM iteration."""
@@ -320,7 +320,7 @@ class HeldOutRow:
 
 
 def _laplace_game_ll(model, games: list[GameRecord]) -> np.ndarray:
-    from narrow_road.models.laplace import game_states
+    from narrow_road.humans.laplace import game_states
     out = np.empty(len(games))
     for i, g in enumerate(games):
         a, h, ap, hp = game_states(g)
@@ -339,7 +339,7 @@ def held_out_table(dataset: Dataset, k: int = 5, types=DEFAULT_TYPES, rng: np.ra
     games = [g for g in dataset.games if g.scored and g.steps > 0]
     if len(games) < k:
         raise CalibrationError(f"{k}-fold cross-validation needs at least {k} scored games, got {len(games)}")
-    from narrow_road.models.laplace import LaplaceModel, fold_assignment
+    from narrow_road.humans.laplace import LaplaceModel, fold_assignment
     fold = fold_assignment(len(games), k, rng)
     traj = trajectories(games)
     cfg = traj.cfg

@@ -9,7 +9,7 @@ from narrow_road.grid import rules
 from narrow_road.grid.rules import ADVANCE, AGENT, HUMAN, STAY, GridConfig
 from narrow_road.policy import Observation, Policy, observe, sample_legal
 from narrow_road.registry import SpecError, make_humans
-from narrow_road.rl.bc import (BCError, BCPlayer, cross_validate_bc, features, fit_bc, load_bc,
+from narrow_road.humans.bc import (BCError, BCPlayer, cross_validate_bc, features, fit_bc, load_bc,
                                policy_game_loglik)
 
 

@@ -2,7 +2,7 @@
 
 A :class:`Population` is a :class:`narrow_road.policy.Policy`.  At :meth:`Population.reset` every game
 of the batch draws one participant from the ``rng``: a *component* by its mixture weight, then the
-component's parameters from its distributions (see :func:`narrow_road.experiments.players.sample_param`).
+component's parameters from its distributions (see :func:`narrow_road.humans.players.sample_param`).
 ``act`` dispatches each player type's vectorised ``act`` on the games it plays (one numpy call per type,
 no per-game Python loop); ``action_probs`` gives the drawn participant's exact move probabilities.
 
@@ -24,7 +24,7 @@ Named populations shipped with the package (each a ``humans`` SPEC for ``narrow-
   a few hesitant short-reach yielders.
 * ``mixed``          - every type in similar shares with broad parameter ranges.
 * ``study-fit``      - calibrated by maximum likelihood on the study's human moves
-  (:mod:`narrow_road.experiments.calibrate`, ``scripts/calibrate_study_fit.py``); parameters only, stored in
+  (:mod:`narrow_road.humans.calibrate`, ``scripts/calibrate_study_fit.py``); parameters only, stored in
   ``narrow_road/data/study-fit.json`` with the held-out log-likelihoods in its ``meta``.
 
 Batch-1 fast path.  A gymnasium env plays one game at a time, where the batched code above pays numpy's
@@ -32,7 +32,7 @@ per-call overhead for a single row.  With ``batch == 1`` (and :attr:`Population.
 :meth:`Population.reset` draws the participant with the same Generator calls in the same order as the
 batched code (one ``rng.random()`` for the component - what ``rng.choice(..., p=weights)`` does inside -
 then the component's parameters, each by the scalar form of its :func:`sample_param` call), and the
-participant plays through :class:`narrow_road.experiments.players.OneGame` (plain-float arithmetic,
+participant plays through :class:`narrow_road.humans.players.OneGame` (plain-float arithmetic,
 identical to the batched code, one ``rng.random()`` a move).  :meth:`Population.act_index` is the entry
 for callers that hold the velocity state index (``GridRoadEnv``).  The batched state (``component``,
 ``participant_params``, the players' arrays) is built on first use from the drawn participant, so every
@@ -52,9 +52,9 @@ from pathlib import Path
 
 import numpy as np
 
-from narrow_road.experiments.players import (ONE_GAME, TYPES, NotFast, Param, PlayerSpecError, dist_mean,
+from narrow_road.humans.players import (ONE_GAME, TYPES, NotFast, Param, PlayerSpecError, dist_mean,
                                              make_player, one_features, sample_param)
-from narrow_road.experiments.players import TabFeatures, state_tables
+from narrow_road.humans.players import TabFeatures, state_tables
 from narrow_road.grid.rules import AGENT, GridConfig
 from narrow_road.grid.states import velocity_index_fast
 from narrow_road.policy import Observation, Policy
@@ -149,8 +149,8 @@ class Population(Policy):
     ``fastpath`` (default True): play batches of one through the scalar path (module doc); set it to
     False on an instance (or the class) to force the batched path.  ``state_tables`` (default True): the
     batched ``act`` gathers the players' position facts from per-velocity-state tables
-    (:func:`narrow_road.experiments.players.state_tables`; the same values and draws, faster); False
-    computes them from the observation (:class:`narrow_road.experiments.players.Features`)."""
+    (:func:`narrow_road.humans.players.state_tables`; the same values and draws, faster); False
+    computes them from the observation (:class:`narrow_road.humans.players.Features`)."""
 
     fastpath = True
     state_tables = True

@@ -17,7 +17,7 @@ When nobody is in the way every strategic type goes.  Intent probabilities map t
 probabilities, and every type then mixes in ``eps`` of uniform legal moves (its noise), so
 :meth:`Player.action_probs` is the exact ``(B, 4)`` distribution of :meth:`Player.act`, zero on
 illegal moves.  Thresholds are soft (logistic with slope :data:`SHARP`) so likelihoods are smooth in
-the parameters and calibration (:mod:`narrow_road.experiments.calibrate`) can use L-BFGS.
+the parameters and calibration (:mod:`narrow_road.humans.calibrate`) can use L-BFGS.
 
 The types (``TYPES`` maps the names):
 

@@ -11,8 +11,8 @@ from hypothesis import given, settings, strategies as st
 from narrow_road.data.records import Dataset, GameRecord
 from narrow_road.grid.rules import ADVANCE, DOWN, HUMAN, NONE, STAY, UP, GridConfig, parse_cell
 from narrow_road.grid.states import n_states, decode_index
-from narrow_road.models import LaplaceModel, ModelError, cross_validate
-from narrow_road.models.laplace import fold_assignment
+from narrow_road.humans.laplace import LaplaceModel, ModelError, cross_validate
+from narrow_road.humans.laplace import fold_assignment
 from narrow_road.policy import Observation
 
 CFG = GridConfig()
