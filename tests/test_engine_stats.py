@@ -49,6 +49,11 @@ def test_wilson_edges_and_errors():
     c = wilson_ci(20, 20)
     assert c.high == 1 and c.low > 0.8
     assert math.isnan(wilson_ci(0, 0).rate)
+    for n in (1, 3, 7, 10, 100, 1000, 12345):        # the bounds hold the rate exactly, also at 0 and 1
+        assert wilson_ci(0, n).low == 0.0 and wilson_ci(n, n).high == 1.0
+        for k in (0, 1, n // 3, n - 1, n):
+            c = wilson_ci(k, n)
+            assert c.low <= c.rate <= c.high
     with pytest.raises(ValueError, match="k <= n"):
         wilson_ci(3, 2)
     with pytest.raises(ValueError, match="level"):

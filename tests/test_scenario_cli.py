@@ -6,7 +6,7 @@ from typer.testing import CliRunner
 
 from narrow_road.cli import app
 from narrow_road.data.io import read_dataset
-from narrow_road.scenario.abstraction import FIDELITY_COLUMNS
+from narrow_road.scenario.fidelity import FIDELITY_COLUMNS
 from narrow_road.scenario.evaluate import drive
 
 runner = CliRunner()

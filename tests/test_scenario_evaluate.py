@@ -6,7 +6,9 @@ from narrow_road.data.io import read_dataset, write_dataset
 from narrow_road.data.records import Dataset
 from narrow_road.data.validate import check_logs
 from narrow_road.grid.rules import GridConfig
-from narrow_road.scenario.evaluate import _wilson, drive, episode_record, make_env, run_episode, summarise
+from scipy import stats as st
+
+from narrow_road.scenario.evaluate import drive, episode_record, make_env, run_episode, summarise
 
 
 def test_same_seed_same_drive_and_summary():
@@ -43,14 +45,27 @@ def test_summary_rates_and_intervals_by_hand():
     assert s["collision"]["rate"] == 0.25 and s["deadlock"]["rate"] == 0.25 and s["timeout"]["count"] == 0
     assert s["timeout"]["lo"] == 0.0 and 0 < s["timeout"]["hi"] < 0.5
     assert s["agent_first"]["count"] == 1
-    # mean +- 1.96 s / sqrt(n); episodes without a time to pass are left out
-    # (20 and 22: sd = sqrt(2), so the half-width is 1.96 * sqrt(2) / sqrt(2))
-    assert s["time_to_pass"] == pytest.approx({"mean": 21.0, "lo": 21.0 - 1.96, "hi": 21.0 + 1.96, "n": 2})
+    # mean +- t_{n-1} s / sqrt(n) (Student-t, experiments.stats); episodes without a time to pass are
+    # left out (20 and 22: sd = sqrt(2), so the half-width is t_1 * sqrt(2) / sqrt(2) = 12.706)
+    t1 = st.t.ppf(0.975, 1)
+    assert t1 == pytest.approx(12.7062, abs=1e-4)
+    assert s["time_to_pass"] == pytest.approx({"mean": 21.0, "lo": 21.0 - t1, "hi": 21.0 + t1, "n": 2})
     sd = np.std([1, 2, 3, 4], ddof=1)
     assert s["agent_score"]["mean"] == 2.5
-    assert s["agent_score"]["hi"] - 2.5 == pytest.approx(1.96 * sd / 2)
+    assert s["agent_score"]["hi"] - 2.5 == pytest.approx(st.t.ppf(0.975, 3) * sd / 2)
     assert s["human_score"]["lo"] == s["human_score"]["hi"] == 10.0
-    assert _wilson(0, 0) != _wilson(0, 0)           # nan for no episodes
+
+
+def test_summary_of_nothing_and_of_one_is_strict_json():
+    import json
+    empty = summarise([])
+    assert empty["episodes"] == 0 and empty["success"] == {"rate": None, "lo": None, "hi": None, "count": 0}
+    assert empty["agent_score"] == {"mean": None, "lo": None, "hi": None, "n": 0}
+    one = summarise([{"outcome": "passed", "first": "human", "time_to_pass": 20.0, "min_gap": 1.0,
+                      "agent_score": 5.0, "human_score": 7.0}])
+    assert one["agent_score"] == {"mean": 5.0, "lo": None, "hi": None, "n": 1}    # one value: no spread
+    assert one["success"]["rate"] == 1.0 and one["success"]["hi"] == 1.0
+    json.dumps([empty, one], allow_nan=False)
 
 
 def test_episode_records_are_valid_grid_logs_and_round_trip(tmp_path):

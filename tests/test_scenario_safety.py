@@ -93,7 +93,7 @@ def test_lookahead_moves_the_other_car_on_and_never_through_me():
         def action_values(self, obs):
             return None
 
-    from narrow_road.scenario.abstraction import GridPilot
+    from narrow_road.scenario.pilot import GridPilot
     for view, expect in (("gap", "a2"), ("cells", "a3")):
         env2 = _env(view=view)
         a2, h2 = env2.cars

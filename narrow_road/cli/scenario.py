@@ -54,12 +54,16 @@ def _check(agent: str, driver: str, preset_name: str, params: dict):
 
 
 def _fmt_rate(d):
+    if d["lo"] is None:
+        return f"{d['rate']:.3f}"
     return f"{d['rate']:.3f} [{d['lo']:.3f}, {d['hi']:.3f}]"
 
 
 def _fmt_mean(d):
     if d["mean"] is None:
         return "-"
+    if d["lo"] is None:          # one value: no interval
+        return f"{d['mean']:.2f}"
     return f"{d['mean']:.2f} [{d['lo']:.2f}, {d['hi']:.2f}]"
 
 
@@ -120,7 +124,7 @@ def fidelity(agent: List[str] = typer.Option(["careful"], help="agent SPEC (repe
              json: bool = typer.Option(False, "--json")):
     """The abstraction's fidelity: for each agent x driver, the grid game's predicted outcome
     distribution beside the continuous one."""
-    from narrow_road.scenario.abstraction import FIDELITY_COLUMNS, fidelity as run_fidelity
+    from narrow_road.scenario.fidelity import FIDELITY_COLUMNS, fidelity as run_fidelity
     from narrow_road.scenario.road import ScenarioConfigError
     from narrow_road.scenario.road import preset as make_preset
     overrides = {k: v for k, v in (("view", view), ("lookahead", lookahead), ("envelope", envelope))

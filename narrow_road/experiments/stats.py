@@ -94,7 +94,10 @@ def wilson_ci(k: int, n: int, level: float = 0.95) -> RateCI:
     denom = 1 + z * z / n
     centre = (p + z * z / (2 * n)) / denom
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return RateCI(p, max(0.0, centre - half), min(1.0, centre + half), k, n)
+    # the interval always holds p; exactly 0 / 1 at k = 0 / n (the formula leaves ~1e-17 of rounding)
+    low = 0.0 if k == 0 else min(p, max(0.0, centre - half))
+    high = 1.0 if k == n else max(p, min(1.0, centre + half))
+    return RateCI(p, low, high, k, n)
 
 
 @dataclass(frozen=True)

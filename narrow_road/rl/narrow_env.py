@@ -3,7 +3,7 @@ policies drive through the same path as SARL (``narrow-road drive --agent sb3:NA
 
 :class:`PilotDecisionEnv` wraps :class:`narrow_road.scenario.env.NarrowRoadEnv` (manoeuvre actions)
 and asks the learner for a manoeuvre exactly when the scenario's
-:class:`~narrow_road.scenario.abstraction.GridPilot` would ask a grid policy: at a decision epoch (the
+:class:`~narrow_road.scenario.pilot.GridPilot` would ask a grid policy: at a decision epoch (the
 abstraction's cells or the controller's mode changed, the held manoeuvre became unavailable, or one
 grid step of simulated time passed).  Between epochs the manoeuvre is held, and in the goal column
 the car drives out by itself - both done by a real ``GridPilot`` whose policy is the learner.  So a
@@ -53,7 +53,7 @@ class PilotDecisionEnv(gym.Env):
 
     def __init__(self, preset: str = "passing-place", driver: str = "mixed", driver_params: dict | None = None,
                  beta: float = 1.0, scenario: dict | None = None):
-        from narrow_road.scenario.abstraction import GridPilot
+        from narrow_road.scenario.pilot import GridPilot
         from narrow_road.scenario.drivers import DriverError
         from narrow_road.scenario.evaluate import make_env
         from narrow_road.scenario.road import ScenarioConfigError

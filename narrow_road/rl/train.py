@@ -338,7 +338,7 @@ def distil_anchor(model, algo: str, anchor, cfg: GridConfig, epochs: int = 400, 
 
 def evaluate_drive(agent, driver: str, preset: str, episodes: int, seed: int) -> dict:
     """``scenario.evaluate.drive`` of one agent (Policy or SPEC) on seeds ``seed .. seed + episodes - 1``,
-    summarised (rates with Wilson CIs, means with normal CIs)."""
+    summarised (rates with Wilson CIs, means with Student-t CIs)."""
     from narrow_road.scenario.evaluate import drive, summarise
     rows = drive(agent, driver, preset, episodes, seed)
     out = summarise(rows)

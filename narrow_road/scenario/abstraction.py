@@ -1,4 +1,4 @@
-"""The continuous road -> the grid game: cells, velocity state, decision epochs, fidelity check.
+"""The continuous road -> the grid game: cells, velocity state, the pilot's grid view, grid logs.
 
 * :func:`cells` maps world positions to grid cells: the column is the road segment of the car's centre
   (``n_cols`` equal segments), the row is 1 (pull-over) when the centre is more than half-way across to
@@ -10,8 +10,8 @@
   state) are the cells one grid step (``ScenarioConfig.grid_step`` seconds) ago - a car cruising at the
   speed limit has moved one column, a stopped car has the same cell - and ``NONE`` before the first
   grid step, as in the grid.
-* :class:`GridPilot` lets any grid :class:`~narrow_road.policy.Policy` drive a car unchanged: it asks the
-  policy for a manoeuvre at each *decision epoch* - when the grid state changes (a car can now change
+* :class:`~narrow_road.scenario.pilot.GridPilot` (:mod:`.pilot`) lets any grid Policy drive a car
+  unchanged: it asks the policy for a manoeuvre at each *decision epoch* - when the grid state changes (a car can now change
   cell), when its own manoeuvre completes (controller mode change), when the held manoeuvre becomes
   unavailable, and at least once per grid step - and holds it in between.  A lateral move under way
   (pulling in or out) is one grid move, ``down`` or ``up``: the pilot asks again only once it is done
@@ -21,10 +21,6 @@
   the game there and credits the agent its remaining path) the pilot drives it out without asking
   the policy, which has never seen such states (SARL, for one, would stay put until the time limit).
 * :func:`grid_log` turns an episode's cell sequence into a grid-game log (for dataset records).
-* :func:`fidelity` compares, per agent x driver pair, the grid's predicted outcome distribution (the
-  grid game simulated with :func:`narrow_road.grid.rules.advance`, vectorised over episodes, against the
-  driver's grid counterpart) with the continuous one over many seeds.
-
 * What the pilot shows the policy of the *other* car (:func:`predicted_cells`,
   ``ScenarioConfig.view``): by default (``"level"``) the road segment it is in, except in the
   viewer's own column, where it is one column short (d = 1) until the two cars are level, then d = 0,
@@ -35,78 +31,8 @@
   brakes for a car in the path and holds a return from a bay until the road is clear
   (``info["deferred"]``).
 
-Fidelity, before and after (``fidelity(..., scenario=...)``, seeds 0..99: 100 continuous episodes per
-pair; the grid rows, 2000 grid games against the driver's grid proxy, predict **0 collisions and the
-human first in every pair**).  Continuous collision % / deadlock % (no one passed); *old* =
-``view="cells", envelope=False`` (the previous lifting - it reproduces the previous measurements
-exactly), *level* / *gap* = that view alone, *env* = the envelope alone, *new* = level view +
-envelope (the default)::
-
-                        passing-place                    |            shoulder
-    agent    driver   old   level  gap    env    new     |  old   level  gap    env    new
-    careful  pusher   0/0   0/0    0/0    0/0    0/0     |  0/0   0/0    0/0    0/0    0/0
-    careful  yielder 41/18  0/59   4/84   0/0    0/0     |  2/0   2/0    2/0    0/3    0/3
-    careful  tom     15/0   1/14  12/40   0/0    0/0     |  2/0   2/0    2/0    0/2    0/2
-    sarl     pusher  72/0   4/0    4/0    0/0    0/0     | 100/0  0/0    0/0    0/0    0/0
-    sarl     yielder  9/0   0/0    0/0    0/0    0/0     | 77/0   0/0    0/0    0/0    0/0
-    sarl     tom      1/0   0/0    0/0    0/0    0/0     | 100/0  0/0    0/0    0/0    0/0
-    vel-vi: as sarl, except gap alone on the shoulder (yielder 4/0, tom 5/0).
-    passing-places (3 bays), old -> new: careful vs yielder 44/38 -> 0/0, vs tom 35/0 -> 0/0,
-    sarl / vel-vi vs yielder 17/0 -> 0/0, vs tom 1/0 -> 0/0; the rest 0/0 in both.
-
-With the new lifting no pair collides in 100 episodes (27 pairs, three presets); the deadlocks left
-are careful vs yielder / tom on the shoulder (3 / 2 %, all five alike): the driver already stands in
-the shoulder 12 m ahead, careful's table still says "pull over" at d = 1 (as on the grid, into the
-next pull-over cell), the controller refuses a pull-in that close to a standing car (it keeps
-``margin + exit_margin`` = 10 m so that either can pull out again - the old lifting, without that
-rule, pulled in nose to nose on the same seeds and both pulled out into each other: its 2 %
-collisions here), the ego stands on the
-road and the driver waits for it to pass.
-Agent scores come close to the grid's (sarl vs pusher on passing-place: grid 22.0, new 22.3, old
--67.9).  Who passes first still differs on the shoulder (the ego first in 14 % vs sarl, 51 % careful
-vs yielder; never on the grid): the scripted yielder pulls over earlier than its grid proxy.
-
-The envelope alone already removes every collision and deadlock above except the shoulder's; the
-level view is what makes the *policy's* decisions fit the road: alone it takes sarl vs pusher from
-72 / 100 % collisions to 4 / 0 %, and with the envelope it cuts the returns the envelope has to
-hold for sarl by 40 - 75 % (env steps of 0.5 s per episode: 1.5 - 1.9 with the level view, 2.4 - 3.2 on
-passing-place and 5.1 - 5.9 on the shoulder with segment cells); speed capped < 1 step per episode.
-
-Why (the diagnosis behind each piece):
-
-* A grid move is simultaneous and crosses a whole column (30 m) in one step; a car needs 3 s for it.
-  SARL's and vel-vi's solved policies return from the pull-over cell when the oncoming car is
-  *directly above* (d = 0): on the grid the other has moved on within the same step; with segment
-  cells the other is anywhere in those 30 m, still approaching, and the ego pulls out in front of it.
-  The level view says d = 0 only when the cars are level, so "return at d = 0" starts as the other
-  passes; the envelope holds it until it has.  (sarl and vel-vi act alike: their greedy actions
-  against these drivers coincide.)
-* Two cars can share a column here, which the grid scores as a collision, so no grid policy was made
-  for it: careful's table, on the road at d = 0, advances - into a standing car.  The level view
-  shows such a car as d = 1 (coming), and the envelope brakes.
-* careful leaves the bay at d = 2 expecting the other to come on in the same step; the scripted
-  yielder waits, stopped on the road, and the two meet nose to nose (old: 41 % collisions, 18 %
-  deadlocks; level view alone: 59 % deadlocks).  The envelope holds the return while a car on the
-  road ahead is within ``clear_min`` (60 m, two columns) or its stopping reach; the yielder then
-  drives past the pulled-over ego, and both pass.
-* ``view="gap"`` (d by the bumper gap everywhere) fixes the returns as well, but moves the other's
-  column elsewhere too: careful, whose table yields by d at its own column, decides to pull over
-  too late for the bay on passing-places (with the envelope: 36 % deadlocks vs yielder, 50 seeds).
-* The lookahead was measured and left off: moving the other car ``h`` seconds on double-counts the
-  grid step already in d (a car one column away reaches me within one grid step), so policies that
-  yield by distance yield a column early, on the road before the bay: careful vs pusher on
-  passing-place deadlocked in 50 / 50 at h = 1.5 s and 3 s (segment view, envelope on; 0 at h = 0),
-  and with the envelope off every h > 0 tried (0.75, 1, 1.5, 2, 3 s; segment and gap views) had more
-  collisions over careful / sarl x the three drivers x two presets than h = 0 (gap view: 14 of 600
-  at h = 0, 309 at 1 s, 484 at 2 s).  ``stop_cell`` (own cell at the stopping point; segment view)
-  took careful vs tom to 0 % collisions without the envelope but not sarl (vs pusher still 100 %),
-  so it is off too.
-* Scores: the grid credits the agent its remaining path once the human arrives, here it drives it
-  (and pays time per metre, not per whole column): careful vs pusher 21.0 on the grid, 23.0 here.
-
-Under the new lifting the grid predicts the continuous outcome of these agents and drivers (no
-collision, the human first on the passing places) but not every detail (who goes first on the
-shoulder, a few deadlocks); what guarantees a safe return is the envelope, not the grid policy.
+The fidelity experiment (grid-predicted vs continuous outcomes) and the measurements behind the
+default lifting are in :mod:`narrow_road.scenario.fidelity`.
 """
 from __future__ import annotations
 
@@ -115,10 +41,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from narrow_road.grid.rules import (ADVANCE, AGENT, ARRIVED, COLLISION, HUMAN, NONE, UP, GridConfig,
-                                    advance, initial_state)
-from narrow_road.policy import Observation, Policy, observe
-from narrow_road.scenario.controller import TO_BAY, TO_ROAD
+from narrow_road.grid.rules import AGENT, HUMAN, NONE, OUTCOME_NAMES, RUNNING, STAY, GridConfig, advance, initial_state
+from narrow_road.policy import Observation
 from narrow_road.scenario.road import ScenarioConfig
 
 
@@ -313,52 +237,6 @@ class Abstraction:
                            np.array([True]))
 
 
-class GridPilot:
-    """Drives one car with a grid Policy: decides at decision epochs, holds the manoeuvre in between."""
-
-    def __init__(self, policy: Policy, side: int, name: str = ""):
-        self.policy, self.side = policy, side
-        self.name = name or getattr(policy, "name", type(policy).__name__)
-
-    def reset(self, grid: GridConfig, rng: np.random.Generator) -> None:
-        self.policy.reset(grid, self.side, 1, rng)
-        self._key = None
-        self._last_time = -np.inf
-        self.action = None
-        self.values = None
-        self.epochs = 0
-
-    def decide(self, env, rng: np.random.Generator) -> tuple[int, bool]:
-        """(manoeuvre, epoch) for this env step; ``env`` is a NarrowRoadEnv (unwrapped)."""
-        ab = env.abstraction
-        ctrl = env.controllers[self.side]
-        me = ab.state().agent if self.side == AGENT else ab.state().human
-        other_gone = self.side == AGENT and env.cars[HUMAN].arrived
-        if ab.grid.col[me] == ab.grid.col[ab.grid.goal[self.side]] or other_gone:
-            # the grid game is over for this car - it is in its goal column, or it is the agent and
-            # the human has arrived (the grid credits it its remaining path): drive out to the end
-            self.action = ADVANCE if ab.grid.row[me] == 0 else UP
-            return self.action, False
-        look = env.scenario.lookahead > 0 or env.scenario.view != "cells"
-        own = bool(env.scenario.stop_cell)
-        key = (ab.state().as_tuple(), ab.state(predicted=True).as_tuple() if look else None,
-               ab.state(own=True).as_tuple() if own else None, ctrl.mode)
-        held_ok = self.action is not None and bool(ctrl.available()[self.action])
-        if held_ok and ctrl.mode in (TO_BAY, TO_ROAD):
-            # a lateral move under way is one grid move (down / up): no new decision until it is done
-            return self.action, False
-        epoch = (key != self._key or not held_ok
-                 or env.time - self._last_time >= env.scenario.grid_step - 1e-9)
-        if epoch:
-            obs = ab.observation(self.side, lookahead=look, own=own)
-            self.action = int(np.asarray(self.policy.act(obs, rng))[0])
-            vals = self.policy.action_values(obs)
-            self.values = None if vals is None else np.asarray(vals, dtype=float)[0]
-            self._key, self._last_time = key, env.time
-            self.epochs += 1
-        return self.action, epoch
-
-
 # ---- grid log of a continuous episode ------------------------------------------------------------
 
 def _path(grid: GridConfig, side: int, c0: int, c1: int) -> list[int]:
@@ -389,7 +267,6 @@ def grid_log(grid: GridConfig, states: list[tuple[int, int]]):
     the grid game would end (a collision by the grid's rules, the human's arrival).  Returns
     ``(agent_cells, human_cells, agent_actions, human_actions, grid_outcome)`` with the cells *before*
     each move, as :class:`~narrow_road.data.records.GameRecord` wants them."""
-    from narrow_road.grid.rules import OUTCOME_NAMES, RUNNING, STAY
     big = grid.with_(max_steps=10 ** 6)
     s = initial_state(big, 1)
     s.agent[:], s.human[:] = states[0]
@@ -415,95 +292,4 @@ def grid_log(grid: GridConfig, states: list[tuple[int, int]]):
     return np.array(ac), np.array(hc), np.array(aa), np.array(ha), "running"
 
 
-# ---- abstraction fidelity ----------------------------------------------------------------------
-
-def grid_outcomes(grid: GridConfig, agent: Policy, human: Policy, episodes: int,
-                  rng: np.random.Generator) -> dict:
-    """Outcome distribution of the grid game (vectorised over ``episodes``)."""
-    s = initial_state(grid, episodes)
-    agent.reset(grid, AGENT, episodes, rng)
-    human.reset(grid, HUMAN, episodes, rng)
-    first = np.full(episodes, "", dtype=object)
-    for _ in range(grid.max_steps):
-        if s.done.all():
-            break
-        a = np.asarray(agent.act(observe(grid, s, AGENT), rng))
-        h = np.asarray(human.act(observe(grid, s, HUMAN), rng))
-        was_home = s.agent_home.copy()
-        run = ~s.done
-        s = advance(grid, s, a, h, illegal="stay")
-        new_home = s.agent_home & ~was_home & run
-        first[(first == "") & new_home] = "agent"
-        h_arr = run & (s.outcome == ARRIVED) & (first == "")
-        first[h_arr] = "human"
-    col = s.outcome == COLLISION
-    return {
-        "collision": float(col.mean()),
-        "agent_first": float((first == "agent").mean()),
-        "human_first": float((first == "human").mean()),
-        "no_pass": float(((first == "") & ~col).mean()),
-        "agent_score": float(s.agent_score.mean()),
-        "human_score": float(s.human_score.mean()),
-    }
-
-
-def continuous_outcomes(agent_spec: str, driver_spec: str, preset_name: str, episodes: int,
-                        seed: int, driver_params: dict | None = None, scenario: dict | None = None) -> dict:
-    """The same statistics from continuous episodes (seeds ``seed .. seed + episodes - 1``)."""
-    from narrow_road.scenario.evaluate import run_episode, make_env
-    env = make_env(preset_name, driver_spec, driver_params, scenario)
-    rows = [run_episode(env, agent_spec, seed + i) for i in range(episodes)]
-    env.close()
-    first = np.array([r["first"] for r in rows], dtype=object)
-    col = np.array([r["outcome"] == "collision" for r in rows])
-    return {
-        "collision": float(col.mean()),
-        "agent_first": float((first == "agent").mean()),
-        "human_first": float((first == "human").mean()),
-        "no_pass": float(((first == "") & ~col).mean()),
-        "agent_score": float(np.mean([r["agent_score"] for r in rows])),
-        "human_score": float(np.mean([r["human_score"] for r in rows])),
-        # how often the ego's safety envelope stepped in (env steps per episode)
-        "deferred_steps": float(np.mean([r["deferred_steps"] for r in rows])),
-        "braking_steps": float(np.mean([r["braking_steps"] for r in rows])),
-    }
-
-
-FIDELITY_COLUMNS = ("agent", "driver", "source", "collision", "agent_first", "human_first", "no_pass",
-                    "agent_score", "human_score", "deferred_steps", "braking_steps")
-
-
-def fidelity(agents: list[str], drivers: list[str], preset_name: str = "passing-place",
-             episodes: int = 50, seed: int = 0, grid_episodes: int = 2000,
-             scenario: dict | None = None) -> list[dict]:
-    """Rows of the fidelity table: for each agent x driver, a 'grid' row (predicted) and a
-    'continuous' row (observed).  A scripted continuous driver is represented on the grid by its
-    :meth:`~narrow_road.scenario.drivers.Driver.grid_proxy`; a ``grid:SPEC`` driver by its own policy.
-    ``scenario``: ScenarioConfig overrides of the continuous runs, e.g. ``{"lookahead": 0, "envelope":
-    False}`` for the old lifting.  ``no_pass`` is the deadlock rate (neither car passed, no collision);
-    ``deferred_steps`` / ``braking_steps`` (continuous rows; None on the grid) are the env steps per
-    episode in which the ego's safety envelope held a return / capped its speed.
-
-    The scores differ by construction in one rule: the grid credits the agent its remaining path when
-    the human arrives first, the continuous scene lets it drive the rest (see NarrowRoadEnv)."""
-    from narrow_road.scenario.drivers import make_driver
-    from narrow_road.scenario.evaluate import resolve_agent
-    from narrow_road.scenario.road import preset
-    cfg = preset(preset_name, **dict(scenario or {}))
-    grid = cfg.grid_config()
-    rows = []
-    for a_spec in agents:
-        for d_spec in drivers:
-            rng = np.random.default_rng([seed, 7])
-            agent = resolve_agent(a_spec, grid)
-            proxy = make_driver(d_spec, grid=grid).grid_proxy(grid)
-            g = grid_outcomes(grid, agent, proxy, grid_episodes, rng)
-            c = continuous_outcomes(a_spec, d_spec, preset_name, episodes, seed, scenario=scenario)
-            rows.append({"agent": a_spec, "driver": d_spec, "source": "grid", **g,
-                         "deferred_steps": None, "braking_steps": None})
-            rows.append({"agent": a_spec, "driver": d_spec, "source": "continuous", **c})
-    return rows
-
-
-__all__ = ["cells", "predicted_cells", "stop_cells", "CellState", "Abstraction", "GridPilot", "grid_log", "grid_outcomes", "continuous_outcomes",
-           "fidelity", "FIDELITY_COLUMNS"]
+__all__ = ["cells", "predicted_cells", "stop_cells", "CellState", "Abstraction", "grid_log"]

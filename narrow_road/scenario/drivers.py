@@ -37,6 +37,7 @@ import numpy as np
 from narrow_road.grid.rules import ADVANCE, AGENT, DOWN, HUMAN, STAY, UP, GridConfig
 from narrow_road.policy import Policy
 from narrow_road.scenario.controller import BAY, TO_BAY, TO_ROAD
+from narrow_road.scenario.pilot import GridPilot
 
 
 class DriverError(ValueError):
@@ -360,7 +361,6 @@ class GridDriver(Driver):
         self.policy = resolve_grid_player(spec, grid or GridConfig())
 
     def reset(self, env, side, rng):
-        from narrow_road.scenario.abstraction import GridPilot
         self.side = side
         self.values = {k: self.fixed.get(k, float(rng.uniform(*self.ranges[k]))) for k in self.ranges}
         if self.grid != env.grid:

@@ -27,7 +27,7 @@ from gymnasium import spaces
 from highway_env.envs.common.abstract import AbstractEnv
 
 from narrow_road.grid.rules import ACTION_NAMES, AGENT, HUMAN, NONE, cell_name
-from narrow_road.scenario.abstraction import Abstraction, cells
+from narrow_road.scenario.abstraction import Abstraction, cells, predicted_cells, stop_cells
 from narrow_road.scenario.controller import MODE_NAMES, ControlParams, Controller, NarrowVehicle
 from narrow_road.scenario.drivers import make_driver
 from narrow_road.scenario.road import ScenarioConfig, ScenarioConfigError, build_road, preset
@@ -223,7 +223,6 @@ class NarrowRoadEnv(AbstractEnv):
         ``scenario.lookahead`` (:func:`~narrow_road.scenario.abstraction.predicted_cells`),
         and, with ``scenario.stop_cell``, its cell at its stopping point as its own policy sees it
         (:func:`~narrow_road.scenario.abstraction.stop_cells`); None when off."""
-        from narrow_road.scenario.abstraction import predicted_cells, stop_cells
         cfg = self.scenario
         look = cfg.lookahead > 0 or cfg.view != "cells"
         if not look and not cfg.stop_cell:

@@ -2,7 +2,7 @@
 
 :func:`run_episode` drives one seeded episode (the ego through :class:`GridPilot`), :func:`drive` runs
 many (optionally in worker processes) and :func:`summarise` turns them into rates and means with 95%
-confidence intervals (Wilson for rates, normal for means).  Each episode is also a
+confidence intervals (Wilson for rates, Student-t for means: :mod:`narrow_road.experiments.stats`).  Each episode is also a
 :class:`~narrow_road.data.records.GameRecord` (:func:`episode_record`): the abstraction's cells and the
 manoeuvres in effect at every grid step, the scores, and the continuous details in ``extra``.
 """
@@ -12,8 +12,11 @@ import numpy as np
 
 from narrow_road.grid.rules import AGENT, HUMAN, GridConfig, parse_cell
 from narrow_road.policy import Policy
-from narrow_road.scenario.abstraction import GridPilot
+from narrow_road.data.records import GameRecord
+from narrow_road.experiments.stats import mean_ci, wilson_ci
+from narrow_road.scenario.abstraction import grid_log
 from narrow_road.scenario.env import NarrowRoadEnv
+from narrow_road.scenario.pilot import GridPilot
 
 
 def resolve_agent(spec: str | Policy, grid: GridConfig) -> Policy:
@@ -87,9 +90,6 @@ def episode_record(row: dict, agent_spec: str, driver_spec: str):
     (:func:`~narrow_road.scenario.abstraction.grid_log`, valid under the grid rules, so the toolkit's
     readers accept it), the continuous scores and outcome, and the continuous details in ``extra``
     (``grid_outcome`` says how the grid log ends; ``trace`` the cells and manoeuvres at each grid step)."""
-    from narrow_road.data.records import GameRecord
-    from narrow_road.grid.rules import GridConfig
-    from narrow_road.scenario.abstraction import grid_log
     grid = GridConfig(n=int(row["n"]), bays=row["bays"])
     ac, hc, aa, ha, grid_outcome = grid_log(grid, row["states"])
     outcome = {"passed": "arrived", "collision": "collision"}.get(row["outcome"], "timeout")
@@ -138,28 +138,26 @@ def drive(agent: str, driver: str, preset_name: str = "passing-place", episodes:
     return rows
 
 
-def _wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    if n == 0:
-        return (float("nan"), float("nan"))
-    p = k / n
-    den = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / den
-    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return (float(max(0.0, centre - half)), float(min(1.0, centre + half)))
+def _rate(k: int, n: int) -> dict:
+    ci = wilson_ci(k, n)
+    nan = lambda v: None if v != v else float(v)  # noqa: E731  (strict JSON: no NaN)
+    return {"rate": nan(ci.rate), "lo": nan(ci.low), "hi": nan(ci.high), "count": int(k)}
 
 
-def _mean_ci(x) -> dict:
-    x = np.asarray([v for v in x if v is not None], float)
-    if len(x) == 0:
+def _mean(x) -> dict:
+    vals = [v for v in x if v is not None]
+    if not vals:
         return {"mean": None, "lo": None, "hi": None, "n": 0}
-    m = float(x.mean())
-    h = float(1.96 * x.std(ddof=1) / np.sqrt(len(x))) if len(x) > 1 else 0.0
-    return {"mean": m, "lo": m - h, "hi": m + h, "n": int(len(x))}
+    ci = mean_ci(vals)
+    nan = lambda v: None if v != v else float(v)  # noqa: E731
+    return {"mean": nan(ci.mean), "lo": nan(ci.low), "hi": nan(ci.high), "n": int(ci.n)}
 
 
 def summarise(rows: list[dict]) -> dict:
     """Success (both passed), collision and deadlock rates (Wilson 95% CIs); time to pass, minimum gap
-    and both scores (mean, normal 95% CI)."""
+    and both scores (mean, Student-t 95% CI) - both from :mod:`narrow_road.experiments.stats`, the
+    toolkit's one statistics module.  A bound that is not defined (no episodes; one value of a mean) is
+    None."""
     n = len(rows)
     out = {"episodes": n}
     for name, pred in (("success", lambda r: r["outcome"] == "passed"),
@@ -168,12 +166,11 @@ def summarise(rows: list[dict]) -> dict:
                        ("timeout", lambda r: r["outcome"] == "timeout"),
                        ("agent_first", lambda r: r["first"] == "agent")):
         k = sum(1 for r in rows if pred(r))
-        lo, hi = _wilson(k, n)
-        out[name] = {"rate": k / n if n else float("nan"), "lo": lo, "hi": hi, "count": k}
-    out["time_to_pass"] = _mean_ci([r["time_to_pass"] for r in rows])
-    out["min_gap"] = _mean_ci([r["min_gap"] for r in rows])
-    out["agent_score"] = _mean_ci([r["agent_score"] for r in rows])
-    out["human_score"] = _mean_ci([r["human_score"] for r in rows])
+        out[name] = _rate(k, n)
+    out["time_to_pass"] = _mean([r["time_to_pass"] for r in rows])
+    out["min_gap"] = _mean([r["min_gap"] for r in rows])
+    out["agent_score"] = _mean([r["agent_score"] for r in rows])
+    out["human_score"] = _mean([r["human_score"] for r in rows])
     return out
 
 

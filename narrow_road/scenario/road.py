@@ -40,7 +40,7 @@ class ScenarioConfig:
     How grid decisions are lifted (see :mod:`narrow_road.scenario.abstraction` and
     :mod:`narrow_road.scenario.controller`; the old lifting is ``view="cells", lookahead=0,
     envelope=False``): view: how the grid observation a
-    :class:`~narrow_road.scenario.abstraction.GridPilot` acts on places the *other* car - ``"level"``
+    :class:`~narrow_road.scenario.pilot.GridPilot` acts on places the *other* car - ``"level"``
     (default) in the road segment it is in, but in the viewer's own column one column before it until
     the two are level and one after once it has passed; ``"gap"`` at the bumper gap to the viewer in
     whole columns; ``"cells"`` in the road segment it is in (the old view);

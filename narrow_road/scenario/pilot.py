@@ -1,0 +1,68 @@
+"""``GridPilot``: any grid :class:`~narrow_road.policy.Policy` at the wheel of a car of the continuous scene.
+
+It asks the policy for a manoeuvre at each *decision epoch* - when the grid state changes (a car can now
+change cell), when its own manoeuvre completes (controller mode change), when the held manoeuvre becomes
+unavailable, and at least once per grid step - and holds it in between; a lateral move under way is one
+grid move; in the goal column (and, for the agent, once the human has arrived) it drives the car out
+without asking.  See :mod:`narrow_road.scenario.abstraction` for the grid view it hands the policy.
+
+Its own module so that both the env's drivers (``grid:SPEC``) and the evaluation import it without a
+loop: it reads the env it is given (``env.abstraction``, ``env.controllers``, ``env.cars``) and imports
+only the controller's mode codes.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from narrow_road.grid.rules import ADVANCE, AGENT, HUMAN, UP, GridConfig
+from narrow_road.policy import Policy
+from narrow_road.scenario.controller import TO_BAY, TO_ROAD
+
+
+class GridPilot:
+    """Drives one car with a grid Policy: decides at decision epochs, holds the manoeuvre in between."""
+
+    def __init__(self, policy: Policy, side: int, name: str = ""):
+        self.policy, self.side = policy, side
+        self.name = name or getattr(policy, "name", type(policy).__name__)
+
+    def reset(self, grid: GridConfig, rng: np.random.Generator) -> None:
+        self.policy.reset(grid, self.side, 1, rng)
+        self._key = None
+        self._last_time = -np.inf
+        self.action = None
+        self.values = None
+        self.epochs = 0
+
+    def decide(self, env, rng: np.random.Generator) -> tuple[int, bool]:
+        """(manoeuvre, epoch) for this env step; ``env`` is a NarrowRoadEnv (unwrapped)."""
+        ab = env.abstraction
+        ctrl = env.controllers[self.side]
+        me = ab.state().agent if self.side == AGENT else ab.state().human
+        other_gone = self.side == AGENT and env.cars[HUMAN].arrived
+        if ab.grid.col[me] == ab.grid.col[ab.grid.goal[self.side]] or other_gone:
+            # the grid game is over for this car - it is in its goal column, or it is the agent and
+            # the human has arrived (the grid credits it its remaining path): drive out to the end
+            self.action = ADVANCE if ab.grid.row[me] == 0 else UP
+            return self.action, False
+        look = env.scenario.lookahead > 0 or env.scenario.view != "cells"
+        own = bool(env.scenario.stop_cell)
+        key = (ab.state().as_tuple(), ab.state(predicted=True).as_tuple() if look else None,
+               ab.state(own=True).as_tuple() if own else None, ctrl.mode)
+        held_ok = self.action is not None and bool(ctrl.available()[self.action])
+        if held_ok and ctrl.mode in (TO_BAY, TO_ROAD):
+            # a lateral move under way is one grid move (down / up): no new decision until it is done
+            return self.action, False
+        epoch = (key != self._key or not held_ok
+                 or env.time - self._last_time >= env.scenario.grid_step - 1e-9)
+        if epoch:
+            obs = ab.observation(self.side, lookahead=look, own=own)
+            self.action = int(np.asarray(self.policy.act(obs, rng))[0])
+            vals = self.policy.action_values(obs)
+            self.values = None if vals is None else np.asarray(vals, dtype=float)[0]
+            self._key, self._last_time = key, env.time
+            self.epochs += 1
+        return self.action, epoch
+
+
+__all__ = ["GridPilot"]
