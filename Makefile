@@ -5,7 +5,10 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 PIP    := $(PY) -m pip install --disable-pip-version-check -q -c constraints.txt
 
-.PHONY: demo test install install-test clean
+.PHONY: demo test install install-test test-system clean
+
+# system packages of the browser and PostgreSQL tests (Debian); installed once, skipped when present
+TEST_SYSTEM_PKGS := chromium chromium-driver postgresql
 
 $(VENV)/.installed: pyproject.toml constraints.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -23,7 +26,16 @@ install-test: $(VENV)/.installed-test
 demo: install
 	$(VENV)/bin/narrow-road demo
 
-test: install-test
+test-system:
+	@if command -v chromium >/dev/null 2>&1 && command -v chromedriver >/dev/null 2>&1 \
+	    && ls /usr/lib/postgresql/*/bin/initdb >/dev/null 2>&1; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	  echo "installing $(TEST_SYSTEM_PKGS) (browser and PostgreSQL tests)"; \
+	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(TEST_SYSTEM_PKGS) >/dev/null) \
+	    || echo "warning: could not install $(TEST_SYSTEM_PKGS): those tests will skip"; \
+	else echo "note: $(TEST_SYSTEM_PKGS) missing and not root with apt-get: the browser / PostgreSQL tests will skip"; fi
+
+test: install-test test-system
 	$(PY) -m pytest
 
 clean:
