@@ -1,5 +1,6 @@
-"""CLI of the web study: ``narrow-road study serve`` (the study server) and ``narrow-road study export``
-(the database -> the study's export format or the toolkit's dataset)."""
+"""CLI of studies with people: ``narrow-road study serve`` (the web study server), ``narrow-road study
+export`` (the database -> the study's export format or the toolkit's dataset) and ``narrow-road play``
+(a person drives the oncoming car of the continuous road with the keyboard)."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -110,3 +111,43 @@ def export_cmd(
 
 
 __all__ = ["study_app"]
+
+
+@app.command()
+def play(
+    agent: str = typer.Option("sarl", "--agent", help="agent SPEC driving the ego (careful, sarl, sb3:...)"),
+    preset: str = typer.Option("passing-place", "--preset", help="road preset: passing-place, shoulder, passing-places"),
+    episodes: int = typer.Option(1, "--episodes", min=1, help="episodes to play"),
+    seed: int = typer.Option(0, "--seed", min=0, help="seed of episode 0 (episode k: seed + k)"),
+    out: Path = typer.Option(Path("recordings/play"), "--out", help="folder for play-K.rrd and play.jsonl"),
+    speed: float = typer.Option(1.0, "--speed", min=0.1, help="simulated seconds per real second"),
+    force: bool = typer.Option(False, "--force", help="replace an earlier session's files in --out"),
+    json_out: bool = typer.Option(False, "--json", help="machine-readable JSON"),
+):
+    """Drive the oncoming (red) car of NarrowRoad-v0 yourself in a window: Right = drive on, Down =
+    pull over, Up = back onto the road, Space = stay, Esc = stop.  The ego is driven by --agent through
+    the controller.  Each episode is saved as a rerun recording and as a dataset record (grid log included)."""
+    from narrow_road.study.play import PlayError, play as run_play
+
+    if out.exists() and not out.is_dir():
+        fail(f"--out {out} is a file, expected a folder")
+    clash = [p for p in [out / "play.jsonl"] + [out / f"play-{k}.rrd" for k in range(episodes)] if p.exists()]
+    if clash and not force:
+        fail(f"--out {out} already has {clash[0].name} (use --force to replace, or another --out)")
+
+    def shown(ep):
+        if not json_out:
+            err_console.print(f"episode {ep['episode']}: {ep['outcome']}, you {ep.get('human_score', 0):.1f}, "
+                              f"agent {ep.get('agent_score', 0):.1f}")
+    try:
+        res = run_play(agent, preset, episodes, seed, out, speed=speed, progress=shown)
+    except PlayError as e:
+        fail(str(e))
+    if json_out:
+        print_json(res)
+        return
+    console.print(table(f"narrow-road play vs {agent} ({preset})", ["episode", "outcome", "you", "agent", "recording"],
+                        [[e["episode"], e["outcome"], e.get("human_score", "-"), e.get("agent_score", "-"),
+                          e["recording"]] for e in res["episodes"]]))
+    if res["dataset"]:
+        console.print(f"dataset: {res['dataset']} (narrow-road replay / fit / beta read it)")
