@@ -114,7 +114,7 @@ def build_export(engine: Engine, *, tables: bool = True, policies: dict | None =
         all_games[game_key(g["id"])] = entry
     doc: dict = {GAMES_KEY: all_games}
     meta = {"format": "narrow-road-study-export", "version": 1, "games": len(all_games),
-            "participants_without_game": sum(1 for pid in parts if pid not in {g["participant_id"] for g in games}),
+            "participants_without_game": len(set(parts) - {g["participant_id"] for g in games}),
             "boards": [{"n": n, "bays": list(b) if b else None, "agents": sorted(a)} for (n, b), a in boards.items()]}
     if tables:
         std = [a for (n, b), agents in boards.items() if n == 6 and b is None for a in sorted(agents)]

@@ -140,6 +140,9 @@ async function goto(stage, me) {
   if (stage === "survey") buildSurvey();
   if (stage === "done" && me && me.code) $("code").textContent = me.code;
   show(stage);
+  if (stage === "quiz") {            // the rules stay readable above the quiz
+    $("stage-instructions").classList.remove("hidden"); $("instructions-btn").classList.add("hidden");
+  }
 }
 
 // ---- consent, instructions, quiz -------------------------------------------------------------
@@ -168,8 +171,6 @@ function buildQuiz() {
     }
     f.appendChild(d);
   }
-  // the instructions stay readable next to the quiz
-  $("stage-instructions").classList.remove("hidden");
 }
 $("quiz-btn").addEventListener("click", async () => {
   const answers = {};
