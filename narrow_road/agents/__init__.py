@@ -6,6 +6,7 @@ planned: vi, vel-vi, social-vi, sarl, altruist (solved MDPs over a fitted human 
 from narrow_road.agents import table  # noqa: F401  (registers table: SPECs)
 from narrow_road.agents import randomized, rule_based  # noqa: F401  (register their names)
 from narrow_road.agents import planned  # noqa: F401,E402  (vi, vel-vi, social-vi, sarl, altruist)
+from narrow_road.agents import played  # noqa: F401,E402  (played:EXPORT#BEHAVIOR)
 from narrow_road.equilibria import theorem  # noqa: F401,E402  (theorem-A, theorem-B, theorem-B-yield)
 
 from narrow_road.registry import register_humans_prefix  # noqa: E402

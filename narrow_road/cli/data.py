@@ -10,19 +10,50 @@ from narrow_road.cli import app
 from narrow_road.cli.common import console, fail, print_json, table
 
 
-def _read(path: Path):
-    """A study export (.json) or a dataset (.jsonl/.parquet) -> (Dataset, unscored list)."""
+def _read(path: Path, with_tables: bool = False):
+    """A study export (.json) or a dataset (.jsonl/.parquet) -> (Dataset, unscored list[, tables])."""
     from narrow_road.data.io import SUFFIXES, DatasetError, read_dataset
     from narrow_road.data.study import ExportError, read_export
 
     try:
         if path.suffix.lower() in SUFFIXES:
             ds = read_dataset(path)
-            return ds, [g.game_id for g in ds.games if not g.scored]
-        ex = read_export(path)
-        return ex.dataset, [s.game_id for s in ex.unscored]
+            out = ds, [g.game_id for g in ds.games if not g.scored], {}
+        else:
+            ex = read_export(path)
+            out = ex.dataset, [s.game_id for s in ex.unscored], ex.tables
     except (ExportError, DatasetError) as e:
         fail(str(e))
+    return out if with_tables else out[:2]
+
+
+def _ids(ids: list[str], limit: int = 1000) -> str:
+    return ", ".join(ids[:limit]) + (f", ... ({len(ids) - limit} more)" if len(ids) > limit else "")
+
+
+def print_agreement(rows) -> None:
+    """The per-behavior agreement of the logged agent moves with the behaviors' tables."""
+    def cp(a):
+        c = a.change
+        if c is None or not c.significant:
+            return "none" if c is None else f"none (p={c.p_value:.2f})"
+        return f"after {c.after_game}: {100 * c.rate_before:.0f}% -> {100 * c.rate_after:.0f}% (p={c.p_value:.3f})"
+
+    def uni(a):
+        u = a.uniform
+        if u is None:
+            return "-"
+        return (f"{'consistent' if u.consistent else 'rejected'} (chi2 {u.chi2:.0f}/{u.chi2_df} df p={u.chi2_p:.3f}; "
+                f"stays {100 * u.stay_rate:.0f}% vs {100 * u.stay_rate_uniform:.0f}%)")
+    console.print(table(
+        "agent as played: logged agent moves (agent not parked) vs the behavior's table",
+        ["behavior", "games", "moves", "agree", "rate", "games differing", "verdict", "table weight",
+         "change point", "fresh uniform draw per move"],
+        [[a.behavior, a.games, a.moves, a.agree, f"{100 * a.rate:.1f}%" if a.moves else "-",
+          len(a.disagreeing_games), a.verdict, a.table_weight, cp(a), uni(a)] for a in rows]))
+    for a in rows:
+        if a.disagreeing_games:
+            console.print(f"{a.behavior}: games with a move differing from its table: {_ids(a.disagreeing_games)}")
 
 
 @app.command()
@@ -30,15 +61,23 @@ def replay(
     export: Path = typer.Argument(..., help="study export JSON (or a .jsonl/.parquet dataset)"),
     json_out: bool = typer.Option(False, "--json", help="machine-readable JSON"),
     mismatches: bool = typer.Option(False, "--mismatches", help="list only games that do not match"),
+    seed: int = typer.Option(0, "--seed", help="seed of the agreement tests' Monte Carlo draws"),
 ):
     """Replay every scored game through the rules: per game replayed vs logged scores, skipped
-    entries with reasons, per-behavior means and the conformance line."""
+    entries with reasons, per-behavior means and the conformance line; and the agent as played: per
+    behavior, how many logged agent moves agree with its table, the games that differ, a change
+    point and a test of a fresh uniform draw per move (see narrow_road.agents.played)."""
+    from narrow_road.agents.played import PlayedError, agreement
     from narrow_road.data.replay import replay as run_replay
 
-    ds, _ = _read(export)
+    ds, _, tables = _read(export, with_tables=True)
     rep = run_replay(ds)
+    try:
+        agree = agreement(ds, tables, seed=seed)
+    except PlayedError as e:
+        fail(str(e))
     if json_out:
-        print_json(rep.to_dict())
+        print_json(rep.to_dict() | {"agent_agreement": [a.to_dict() for a in agree]})
         return
     rows = [[g.game_id, g.behavior or "", g.outcome, g.logged_outcome or "-", g.agent_score,
              g.logged_agent, g.human_score, g.logged_human, "yes" if g.match else "NO", g.reason]
@@ -60,6 +99,7 @@ def replay(
                         [[b.behavior, b.n, b.mean_agent, b.mean_human, b.mean_welfare,
                           b.mean_agent_replayed, b.collisions] for b in rep.by_behavior()]))
     console.print(rep.conformance_line())
+    print_agreement(agree)
 
 
 @app.command()
