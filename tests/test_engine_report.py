@@ -12,7 +12,8 @@ from typer.testing import CliRunner
 from narrow_road.cli import app
 from narrow_road.experiments.report import PAPER_SCORES, ReportOptions, reproduce
 
-SMALL = dict(episodes=200, sweep_episodes=100, collect_episodes=60, sweep_betas=(0.0, 0.5, 1.0))
+SMALL = dict(episodes=200, sweep_episodes=100, collect_episodes=60, sweep_betas=(0.0, 0.5, 1.0),
+             validation_models=("laplace-vel",))
 
 
 def _check_artefacts(res, out: Path):
@@ -63,6 +64,20 @@ def test_reproduce_on_the_study_export(study_export, tmp_path):
     assert nums["data"]["source"] == "export"
     assert (tmp_path / "survey.csv").is_file()
     assert not (tmp_path / "collected.jsonl").exists()
+    # how human are the simulated humans: leave one agent out against the agents as played
+    assert res.sections["validation"] == "ok", nums.get("errors", {}).get("validation")
+    val = nums["validation"]
+    assert {s["model"] for s in val["summaries"]} == {nums["population"], "laplace-vel"}
+    assert {p["behavior"]: p["verdict"] for p in val["played"]}["randomBehavior"] == "not-table"
+    assert (tmp_path / "figures" / "validation.png").is_file() and (tmp_path / "validation.csv").is_file()
+    assert "How human are the simulated humans" in md and "SARL's advantage" in md
+    # the real-games comparison predicts the random agent as played, not the fixed random table
+    from narrow_road.agents.played import played_agent
+    from narrow_road.humans.laplace import LaplaceModel
+    from narrow_road.planning import evaluate
+    model = LaplaceModel.fit(ds, velocity=True)
+    want = evaluate(ds.games[0].cfg, played_agent(study_export, "randomBehavior"), model).agent
+    assert nums["predictions"]["random"]["predicted"]["velocity"] == pytest.approx(want)
 
 
 def test_sections_degrade_when_a_dependency_is_missing(tmp_path, monkeypatch):

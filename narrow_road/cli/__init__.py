@@ -13,7 +13,8 @@ app = typer.Typer(add_completion=False, no_args_is_help=True,
                        "a highway-env scenario, rerun recordings and RL baselines.")
 
 # topic modules, each owning its commands
-_TOPICS = ("data", "models", "planning", "agents", "experiments", "experiments_pop", "scenario", "recording", "rl", "study", "demo")
+_TOPICS = ("data", "models", "planning", "agents", "experiments", "experiments_pop", "validation", "scenario",
+           "recording", "rl", "study", "demo")
 for _t in _TOPICS:
     importlib.import_module(f"narrow_road.cli.{_t}")
 

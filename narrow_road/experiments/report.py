@@ -79,6 +79,9 @@ PAPER_BETA = 0.13
 STUDY_TO_AGENT = {"randomBehavior": "random", "semiCarefulBehavior": "semi-careful",
                   "aggressiveBehavior": "aggressive", "semiAggressiveBehavior": "semi-aggressive",
                   "carefulBehavior": "careful"}
+# the humans the agents are evaluated on when none is asked for: the validated `study` model once shipped
+DEFAULT_POPULATIONS = ("study", "study-fit", "mixed")
+VALIDATION_RECIPES = ("laplace-vel", "bc")   # model classes validated beside the evaluation population
 RULE_AGENTS = ("careful", "semi-careful", "aggressive", "semi-aggressive", "random")
 # solved agents: name -> (velocity, beta or "data")
 SOLVED_AGENTS = {"vi": (False, 1.0), "vel-vi": (True, 1.0), "social-vi": (True, 0.5), "sarl": (True, "data"),
@@ -99,6 +102,7 @@ class ReportOptions:
     workers: int = 1
     cfg: GridConfig = field(default_factory=GridConfig)
     learned: bool = True                 # add the shipped SB3 agents trained on this grid (policies/)
+    validation_models: tuple[str, ...] = VALIDATION_RECIPES   # recipes validated beside the population
 
 
 @dataclass
@@ -211,10 +215,10 @@ def _plt():
 
 
 def _available_population(pref: str | None, cfg) -> tuple[str, str]:
-    """(population name, note) - the requested one, else study-fit, else mixed."""
+    """(population name, note) - the requested one, else the first of DEFAULT_POPULATIONS available."""
     from narrow_road.registry import make_humans
     tried = []
-    for name in ([pref] if pref else ["study-fit", "mixed"]):
+    for name in ([pref] if pref else list(DEFAULT_POPULATIONS)):
         try:
             make_humans(name, cfg)
             return name, "; ".join(tried)
@@ -392,6 +396,9 @@ def _build(b: _Builder, cfg: GridConfig, o: ReportOptions, st: dict):
 
     with b.section("predictions", "Predictions of the human models"):
         _predictions(b, cfg, o, st)
+
+    with b.section("validation", "How human are the simulated humans"):
+        _validation(b, cfg, o, st)
 
     with b.section("reward_variants", "Reward variants: `paper` vs `seed`"):
         _reward_variants(b, cfg, o, st)
@@ -581,7 +588,10 @@ def _predictions(b, cfg, o, st):
     rows, csv_rows, num = [], [], {}
     real = b.numbers.get("data_rows", {})
     real_by_agent = {STUDY_TO_AGENT.get(k, k): v["agent"]["mean"] for k, v in real.items()}
+    played = _played_agents(cfg, o, st) if o.export else {}
     for k, p in st["agents"].items():
+        if k in played and k in real_by_agent:
+            p = played[k]      # compared with the real games: the agent the participants faced
         preds = {}
         for tag, model in (("velocity", st["model_v"]), ("no_velocity", st["model_nv"])):
             try:
@@ -604,7 +614,8 @@ def _predictions(b, cfg, o, st):
     if all(v is None for k, d in num.items() if k != "notes" for v in d["predicted"].values()):
         raise _Unavailable("every exact evaluation failed, e.g. " + next(iter(num.get("notes", {}).values()), "?"))
     st["predictions"] = num
-    ref_label = "the real games' score where the export has it, else the population score"
+    ref_label = ("the real games' score where the export has it (predicted for the agent as played, "
+                 "`played:EXPORT#BEHAVIOR`), else the population score")
     b.text("Each agent's exact expected score under the Laplace models (with and without velocity), "
            f"beside its observed score; error = |prediction - observed| against {ref_label}. "
            "Paper column: true / with velocity / without velocity.\n")
@@ -614,6 +625,125 @@ def _predictions(b, cfg, o, st):
                               "pred_no_velocity", "err_no_velocity", "paper_true", "paper_pred_velocity",
                               "paper_pred_no_velocity"], csv_rows)
     b.numbers["predictions"] = num
+
+
+def _played_agents(cfg, o, st) -> dict:
+    """Our agent name -> the study's agent as played (its logged moves, :mod:`narrow_road.agents.played`),
+    for every data-gathering behavior of the data; cached in ``st``."""
+    if "played" in st:
+        return st["played"]
+    from narrow_road.agents.played import played_policy
+    ds = st.get("ds")
+    out = {}
+    if ds is not None:
+        tables = st.get("tables") or {}
+        for beh in ds.behaviors():
+            name = STUDY_TO_AGENT.get(beh, beh)
+            out[name] = played_policy(ds, beh, tables.get(beh), cfg, name=f"played:{beh}")
+    st["played"] = out
+    return out
+
+
+def _validation_tables(cfg, st) -> dict:
+    """The behaviors' tables: the export's, or (collected data) the data-gathering agents' own."""
+    if st.get("tables"):
+        return st["tables"]
+    from narrow_road.agents.table import table_from_policy
+    from narrow_road.experiments.collect import STUDY_NAMES
+    out = {}
+    for name, beh in STUDY_NAMES.items():
+        try:
+            out[beh] = table_from_policy((st.get("agents") or {}).get(name) or _make(name, cfg), cfg)
+        except Exception:  # noqa: BLE001 - a behavior without a table gets its logged moves only
+            pass
+    return out
+
+
+def _make(name, cfg):
+    from narrow_road.registry import make_agent
+    return make_agent(name, cfg)
+
+
+def _validation(b, cfg, o, st):
+    """Leave-one-agent-out validation of the evaluation population and the model classes beside it
+    (:mod:`narrow_road.humans.validation`), and whether SARL's advantage holds on validated humans."""
+    if "ds" not in st or "population" not in st:
+        raise _Unavailable("no data or no population")
+    from narrow_road.humans.recipe import recipe_names
+    from narrow_road.humans.validation import figure, validate
+    pop = st["population"]
+    recipes = [r for r in o.validation_models if r in recipe_names() and r != pop]
+    episodes = int(min(o.episodes, 2000))
+    rep = validate(st["ds"], [pop, *recipes], tables=_validation_tables(cfg, st), cfg=cfg, episodes=episodes,
+                   seed=o.seed, folds=0)
+    st["validation"] = rep
+    src = "the study's real games" if o.export else "the collected games"
+    b.text(f"Each model of people predicts what people do with an agent it has not seen: for each data-gathering "
+           f"agent, the model is fitted on the games of the *other* agents only (a fixed population such as "
+           f"`{pop}` is scored as is, flagged *not refitted*), then plays {episodes} games against that agent "
+           f"*as played* (its logged moves, `played:EXPORT#BEHAVIOR`), beside {src}. Real means carry their own "
+           "noise, so every error stands beside the error a perfect model would make from that noise alone; the "
+           "chi-square sums ((predicted - real) / SE_real)^2 over the agents (collisions: binomial at the "
+           "predicted rate) against its 95% point; coverage is the share of agents whose real value lies in the "
+           "95% predictive interval for a sample of the real size; dist LL is the log-likelihood per real game of "
+           "its outcome features (outcome, who passed first, steps, where each car waited) under the simulated "
+           "games (reference: the real games' own leave-one-out histograms).\n")
+    rows = [[s.model + ("" if s.refitted else " (not refitted)"), s.kind, f"{s.score_mae:.2f} ({s.score_mae_noise:.2f})",
+             f"{s.collision_mae_pp:.1f} ({s.collision_mae_noise_pp:.1f})", s.rank_corr,
+             f"{s.coverage_score:.0%} / {s.coverage_collision:.0%}", f"{s.chi2_score:.1f}", f"{s.chi2_collisions:.1f}",
+             f"{s.chi2_critical:.2f}", "yes" if s.passes else "no", f"{s.dist_ll:.2f} ({s.dist_ll_reference:.2f})"]
+            for s in rep.summaries]
+    b.text(_md_table(["model", "rows", "score MAE (noise)", "collision MAE pp (noise)", "rank corr",
+                      "coverage score / collisions", "chi2 score", "chi2 collisions", "chi2 95%", "within noise",
+                      "dist LL (reference)"], rows))
+    arows = []
+    for r in rep.rows:
+        if r.kind != "loao":
+            continue
+        a, c = r.quantities["agent_score"], r.quantities["collision_rate"]
+        arows.append([r.model, r.behavior, a["n_real"], f"{a['real']:.2f} [{a['real_low']:.1f}, {a['real_high']:.1f}]",
+                      f"{a['pred']:.2f} [{a['pi_low']:.1f}, {a['pi_high']:.1f}]", f"{c['real']:.0%}",
+                      f"{c['pred']:.0%} [{c['pi_low']:.0%}, {c['pi_high']:.0%}]",
+                      f"{r.quantities['steps']['real']:.1f} / {r.quantities['steps']['pred']:.1f}"])
+    b.text("\nPer agent, leave one agent out (real mean [95% CI]; predicted [95% predictive interval]):\n")
+    b.text(_md_table(["model", "agent (as played)", "games", "real agent score", "predicted", "real collisions",
+                      "predicted", "steps real / pred"], arows))
+    b.csv("validation.csv", ["model", "kind", "behavior", "quantity", "real", "real_se", "real_low", "real_high",
+                             "pred", "pred_se", "pi_low", "pi_high", "covered", "z", "n_real", "n_sim"],
+          [list(r.values()) for r in rep.csv_rows()])
+    b.figure("figures/validation.png", figure(rep))
+    b.numbers["validation"] = {"summaries": rep.to_dict()["summaries"], "played": rep.played,
+                               "episodes": episodes}
+    # the plain answer: does SARL's advantage reproduce on validated humans?
+    main = next(s for s in rep.summaries if s.model == pop and s.kind == "loao")
+    valid = main.passes
+    b.text("\n" + _sarl_on_validated(st, pop, main, valid))
+
+
+def _sarl_on_validated(st, pop, main, valid) -> str:
+    head = (f"**`{pop}` is {'within' if valid else 'not within'} the real games' noise** when it predicts an "
+            f"agent it has not seen (chi-square of the scores {main.chi2_score:.1f} and of the collisions "
+            f"{main.chi2_collisions:.1f} against {main.chi2_critical:.2f}; score MAE {main.score_mae:.2f} vs "
+            f"{main.score_mae_noise:.2f} from noise alone"
+            + ("" if main.refitted else "; a fixed population, not refitted per agent, so these rows are partly "
+               "in-sample") + "). ")
+    ev = st.get("eval") or {}
+    if "sarl" not in ev:
+        return head + "SARL was not evaluated, so its advantage cannot be judged here."
+    comps = [c for c in st.get("comparisons", []) if c.measure == "agent"]
+    better = sorted(c.x for c in comps if c.diff > 0 and c.p_holm < 0.01)
+    worse = sorted(c.x for c in comps if c.diff < 0 and c.p_holm < 0.01)
+    rank, tied = _rank(ev, "sarl", "agent_score")
+    s = ev["sarl"].summary.agent_score
+    adv = rank == 1 and not tied and not better and len(worse) == len(ev) - 1
+    on = "validated humans" if valid else "the best available humans (not validated)"
+    verdict = ("SARL's advantage reproduces" if adv and valid else
+               "SARL is best here, but on humans that are not validated the advantage is not established"
+               if adv else "SARL's advantage does not reproduce")
+    return head + (f"On {on} (`{pop}`), SARL's agent score is {s.mean:.2f} ± {s.half_width:.2f}, rank {rank} of "
+                   f"{len(ev)}" + (f" (tied with {', '.join(tied)})" if tied else "")
+                   + f"; significantly better than SARL (Holm p < 0.01): {', '.join(better) or 'none'}. "
+                   f"**{verdict}.**")
 
 
 def _reward_variants(b, cfg, o, st):
@@ -866,6 +996,13 @@ def _verdict(b, o, st):
                      + (f"under `seed` the altruist times out in {rv['altruist']['seed']['timeout_rate']['rate']:.0%} of games"
                         f" and under `paper` in {rv['altruist']['paper']['timeout_rate']['rate']:.0%}."
                         if "altruist" in rv and rv["altruist"]["paper"] else "see the table above."))
+    val = st.get("validation")
+    if val is not None:
+        best = min((x for x in val.summaries if x.kind == "loao"), key=lambda x: x.chi2_score)
+        lines.append(f"**Validated humans**: leave one agent out, the best model of people here is `{best.model}` "
+                     f"(score chi-square {best.chi2_score:.1f} vs {best.chi2_critical:.2f}, score MAE "
+                     f"{best.score_mae:.2f} vs {best.score_mae_noise:.2f} from the real means' noise); see "
+                     "'How human are the simulated humans'.")
     pr = st.get("predictions") or {}
     if pr:
         ev_err = [v["error"]["velocity"] for v in pr.values() if v["error"].get("velocity") is not None]

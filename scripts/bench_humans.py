@@ -1,0 +1,74 @@
+"""Benchmark the models of people: fit time and full leave-one-agent-out validation time per model class.
+
+    .venv/bin/python scripts/bench_humans.py [--export PATH] [--models laplace,laplace-vel,bc,...]
+                                             [--episodes 4000] [--folds 5] [--seed 0]
+
+For each recipe (narrow_road.humans.recipe; default: every registered one) it times one fit on every
+scored game of the export, then the whole `validate-humans` run of that model alone (leave one agent out
+against the four agents as played, the in-sample row, the k-fold move likelihood, the distributional
+score), and prints them side by side with the ratio to the fastest model and the budget (the validation of
+`study` should take under 2 minutes on a 2-core machine).  Times are wall-clock seconds of one run on a
+possibly shared machine, measured back to back; CPU seconds beside them say how much was ours.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from narrow_road.data.study import default_export_path, read_export  # noqa: E402
+from narrow_road.grid.rules import GridConfig  # noqa: E402
+from narrow_road.humans.recipe import RECIPES, recipe_names  # noqa: E402
+from narrow_road.humans.validation import validate  # noqa: E402
+
+BUDGET_S = 120.0
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--export", type=Path, default=None)
+    ap.add_argument("--models", default=None, help="comma-separated recipe names (default: every recipe)")
+    ap.add_argument("--episodes", type=int, default=4000)
+    ap.add_argument("--folds", type=int, default=5)
+    ap.add_argument("--seed", type=int, default=0)
+    a = ap.parse_args(argv)
+    export = a.export or default_export_path()
+    if export is None:
+        sys.exit("no study export found: pass --export PATH or set NARROW_ROAD_STUDY_EXPORT")
+    ex = read_export(export)
+    ds = ex.dataset.scored()
+    cfg = GridConfig()
+    names = [m.strip() for m in a.models.split(",")] if a.models else recipe_names()
+    unknown = [m for m in names if m not in RECIPES]
+    if unknown:
+        sys.exit(f"unknown recipes {unknown}; recipes: {', '.join(recipe_names())}")
+    rows = []
+    for name in names:
+        r = RECIPES[name]
+        t0, c0 = time.perf_counter(), time.process_time()
+        r.fit(ds, cfg, np.random.default_rng(a.seed))
+        fit_w, fit_c = time.perf_counter() - t0, time.process_time() - c0
+        t0, c0 = time.perf_counter(), time.process_time()
+        rep = validate(ex.dataset, [r], tables=ex.tables, episodes=a.episodes, seed=a.seed, folds=a.folds)
+        val_w, val_c = time.perf_counter() - t0, time.process_time() - c0
+        s = next(x for x in rep.summaries if x.kind == "loao")
+        rows.append((name, fit_w, fit_c, val_w, val_c, s.fit_seconds, s.score_mae, s.chi2_score))
+        print(f"  {name}: fit {fit_w:.2f} s, validation {val_w:.1f} s", file=sys.stderr, flush=True)
+    fastest = min(r[3] for r in rows)
+    print(f"\nvalidation: {a.episodes} episodes per agent and fit, {a.folds}-fold move likelihood, seed {a.seed}; "
+          f"budget {BUDGET_S:.0f} s\n")
+    print(f"{'model':<14}{'fit s':>8}{'fit cpu':>9}{'validate s':>12}{'cpu':>8}{'of it fits':>12}"
+          f"{'x fastest':>11}{'budget':>8}{'LOAO MAE':>10}{'chi2':>8}")
+    for name, fw, fc, vw, vc, vf, mae, chi in rows:
+        print(f"{name:<14}{fw:>8.2f}{fc:>9.2f}{vw:>12.1f}{vc:>8.1f}{vf:>12.1f}{vw / fastest:>11.1f}"
+              f"{'ok' if vw < BUDGET_S else 'OVER':>8}{mae:>10.2f}{chi:>8.1f}")
+
+
+if __name__ == "__main__":
+    main()
