@@ -9,6 +9,10 @@ against the four agents as played, the in-sample row, the k-fold move likelihood
 score), and prints them side by side with the ratio to the fastest model and the budget (the validation of
 `study` should take under 2 minutes on a 2-core machine).  Times are wall-clock seconds of one run on a
 possibly shared machine, measured back to back; CPU seconds beside them say how much was ours.
+
+``--loglik`` first compares calibration's per-game move likelihood of each player type (what every EM
+fit of a population - and so `narrow-road human-ll` - spends its time in) the step-by-step way and the
+all-at-once way (:func:`narrow_road.humans.calibrate._game_loglik_flat`), side by side, same numbers.
 """
 from __future__ import annotations
 
@@ -37,6 +41,7 @@ def main(argv=None):
     ap.add_argument("--episodes", type=int, default=4000)
     ap.add_argument("--folds", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--loglik", action="store_true", help="also: step-by-step vs all-at-once move likelihood")
     a = ap.parse_args(argv)
     export = a.export or default_export_path()
     if export is None:
@@ -48,6 +53,8 @@ def main(argv=None):
     unknown = [m for m in names if m not in RECIPES]
     if unknown:
         sys.exit(f"unknown recipes {unknown}; recipes: {', '.join(recipe_names())}")
+    if a.loglik:
+        bench_loglik(ds)
     rows = []
     for name in names:
         r = RECIPES[name]
@@ -68,6 +75,29 @@ def main(argv=None):
     for name, fw, fc, vw, vc, vf, mae, chi in rows:
         print(f"{name:<14}{fw:>8.2f}{fc:>9.2f}{vw:>12.1f}{vc:>8.1f}{vf:>12.1f}{vw / fastest:>11.1f}"
               f"{'ok' if vw < BUDGET_S else 'OVER':>8}{mae:>10.2f}{chi:>8.1f}")
+
+
+def bench_loglik(ds, reps: int = 5):
+    import narrow_road.humans.calibrate as C
+    from narrow_road.humans.players import TYPES
+    traj = C.trajectories(ds.games).tile(3)        # as fit_type scores d + 1 parameter sets at once
+    rng = np.random.default_rng(0)
+    flat = C._stateless
+    print(f"\nper-game move likelihood of each player type, {traj.games} games ({reps} calls each)")
+    print(f"{'type':<10}{'step-by-step ms':>17}{'all at once ms':>16}{'ratio':>8}{'same numbers':>14}")
+    for name in TYPES:
+        params = {p.name: (np.round(rng.uniform(p.lo, p.hi, traj.games)) if p.integer else
+                           rng.uniform(p.lo, p.hi, traj.games)) for p in TYPES[name].params()}
+        out, ms = {}, {}
+        for way, fn in (("loop", lambda player: False), ("flat", flat)):
+            C._stateless = fn
+            t0 = time.perf_counter()
+            for _ in range(reps):
+                out[way] = C.game_loglik(name, params, traj)
+            ms[way] = 1000 * (time.perf_counter() - t0) / reps
+        C._stateless = flat
+        print(f"{name:<10}{ms['loop']:>17.1f}{ms['flat']:>16.1f}{ms['loop'] / ms['flat']:>8.1f}"
+              f"{str(bool(np.array_equal(out['loop'], out['flat']))):>14}")
 
 
 if __name__ == "__main__":

@@ -125,12 +125,14 @@ def game_loglik(type_name: str, params: dict, traj: Trajectories) -> np.ndarray:
     Games are played longest first and finished ones dropped from the batch (``Player.compact``),
     so a few long games do not make every game pay for their length."""
     G = traj.games
+    player = make_player(type_name)
+    if _stateless(player):
+        return _game_loglik_flat(player, params, traj)
     lengths = traj.moves
     order = np.argsort(-lengths, kind="stable")
     params = {k: (np.asarray(v, float)[order] if np.ndim(v) else v) for k, v in params.items()}
     me, other, act = traj.me[order], traj.other[order], traj.actions[order]
     lens = lengths[order]
-    player = make_player(type_name)
     player.reset(traj.cfg, traj.side, G, None, params=params)
     ll = np.zeros(G)
     n = G
@@ -149,6 +151,65 @@ def game_loglik(type_name: str, params: dict, traj: Trajectories) -> np.ndarray:
     out = np.empty(G)
     out[order] = ll
     return out
+
+
+def _stateless(player) -> bool:
+    """A type whose moves can be scored all at once: its move probabilities depend on the current
+    observation and its parameters only, or on an *additive* per-game state (the pusher's standoff count,
+    the theory-of-mind belief's log-odds) that :func:`_fold_state` rebuilds step by step exactly."""
+    from narrow_road.humans.players import Player, Pusher, TheoryOfMind
+    if type(player) in (Pusher, TheoryOfMind):
+        return True
+    return isinstance(player, Player) and not type(player).STATE and type(player)._update is Player._update
+
+
+def _fold_state(player, obs: Observation, g: np.ndarray, t: np.ndarray, G: int) -> None:
+    """Set an additive-state type's per-row state to what the step-by-step loop holds at each row's step:
+    the per-step increments of its ``_update`` (computed for every row at once) added game by game in
+    step order, starting from the state ``_init_state`` gave (the same additions in the same order)."""
+    from narrow_road.humans.players import Pusher, TheoryOfMind, features
+    if type(player) not in (Pusher, TheoryOfMind):
+        return
+    name = "standoff" if isinstance(player, Pusher) else "logit"
+    f = features(obs)
+    before = np.array(getattr(player, name), float, copy=True)
+    setattr(player, name, np.zeros(len(g)))
+    player._update(f, np.ones(len(g), bool))                  # each row's increment from a zero state
+    inc = np.asarray(getattr(player, name), float)
+    first = np.zeros(G, np.int64)
+    first[g[::-1]] = np.arange(len(g))[::-1]                  # each game's first row (its step 0)
+    acc = before[first].copy()
+    T = int(t.max()) + 1 if len(t) else 0
+    grid = np.zeros((G, T))
+    grid[g, t] = inc
+    out = np.empty(len(g))
+    order = np.argsort(t, kind="stable")
+    bounds = np.searchsorted(t[order], np.arange(T + 1))
+    for s in range(T):
+        acc = acc + grid[:, s]
+        rows = order[bounds[s]:bounds[s + 1]]
+        out[rows] = acc[g[rows]]
+    setattr(player, name, out)
+    player._seen_t = t.astype(np.int64).copy()                # the update of each row's step is done
+
+
+def _game_loglik_flat(player, params: dict, traj: Trajectories) -> np.ndarray:
+    """:func:`game_loglik` of a stateless type: every move of every game in one batch (rows in game, then
+    step order, so each game's log-probabilities are summed in the order of the step-by-step loop)."""
+    g, t = np.nonzero(traj.mask)
+    M = len(g)
+    prm = {k: (np.asarray(v, float)[g] if np.ndim(v) else v) for k, v in params.items()}
+    prev = t > 0
+    tm1 = np.maximum(t - 1, 0)
+    me_prev = np.where(prev, traj.me[g, tm1], NONE)
+    other_prev = np.where(prev, traj.other[g, tm1], NONE)
+    obs = Observation(traj.cfg, traj.side, traj.me[g, t], traj.other[g, t], me_prev, other_prev,
+                      t.astype(np.int64), np.ones(M, bool))
+    player.reset(traj.cfg, traj.side, M, None, params=prm)
+    _fold_state(player, obs, g, t, traj.games)
+    p = player.action_probs(obs)
+    lp = np.log(np.maximum(p[np.arange(M), traj.actions[g, t]], _FLOOR))
+    return np.bincount(g, weights=lp, minlength=traj.games)
 
 
 # ---- fitting -----------------------------------------------------------------------------
