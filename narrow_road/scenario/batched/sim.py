@@ -1,0 +1,1059 @@
+"""``BatchedScene``: N episodes of the continuous road as numpy arrays, step for step as ``NarrowRoadEnv``.
+
+Everything :class:`~narrow_road.scenario.env.NarrowRoadEnv` does in one ``step`` is done here for N envs at
+once, in the same order and with the same floating-point formulas:
+
+* the ego's manoeuvre (or continuous action) and the oncoming driver's decision, each through
+  :meth:`Controller.apply <narrow_road.scenario.controller.Controller.apply>`'s mode machine;
+* ``frames`` simulation frames: :meth:`Controller.command` (modes, speed target, the safety envelope's
+  path gap and clear-road tests, the stop-before-the-bay-end constraint) and highway-env's lateral
+  controller (``ControlledVehicle.steering_control``), then highway-env's kinematic bicycle model
+  (``Vehicle.step``, with its speed clip) and its collision test (``RoadObject.handle_collisions``: the
+  spherical pre-check and the separating-axis test with the next frame's displacement and the impact
+  transition), then time costs, arrivals, the minimum gap and collisions;
+* the abstraction's cells (:func:`~narrow_road.scenario.abstraction.cells`, the pilot's view
+  :func:`~narrow_road.scenario.abstraction.predicted_cells` / :func:`~narrow_road.scenario.abstraction.stop_cells`)
+  and its history (previous cells one grid step ago);
+* the scripted drivers (yielder, pusher, tom, mixed: their perception with reaction delay and noise, and
+  their rules) and the grid drivers (any grid Policy through a batched :class:`BatchPilot`).
+
+Random draws: each env has the generators the single env has (``np_random`` seeded like
+``gym.Env.reset(seed=...)``, the driver's generator drawn from it), and draws from them what the single env
+draws: driver parameters at reset (by the drivers' own ``reset``), the perception noise (drawn as one block
+of standard normals at reset - the same numbers the single env draws one by one, since nothing else draws
+from that generator), and a grid policy's draws through that env's generator (a policy that draws is
+called env by env; one that never touches its generator is called once for the whole batch).
+
+Floats agree with highway-env's to rounding (numpy's vectorised transcendental functions and dot
+products may differ from the scalar ones in the last bit); discrete results (modes, cells, outcomes)
+agree unless a comparison sits exactly on such a bit - ``tests/test_scenario_batched.py`` checks it.
+"""
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+
+from narrow_road.grid.rules import ADVANCE, AGENT, DOWN, HUMAN, NONE, STAY, UP, GridConfig
+from narrow_road.policy import Observation, Policy
+from narrow_road.scenario.controller import BAY, ROAD, TO_BAY, TO_ROAD, ControlParams
+from narrow_road.scenario.road import ScenarioConfig
+
+# highway-env's constants (Vehicle, ControlledVehicle; checked against highway-env in the tests)
+LENGTH, WIDTH = 5.0, 2.0
+DIAGONAL = math.sqrt(LENGTH ** 2 + WIDTH ** 2)
+MAX_SPEED, MIN_SPEED = 40.0, -40.0
+TAU_HEADING, TAU_LATERAL = 0.2, 0.6
+KP_HEADING, KP_LATERAL = 1 / TAU_HEADING, 1 / TAU_LATERAL
+MAX_STEERING_ANGLE = np.pi / 3
+
+OUT_RUNNING, OUT_PASSED, OUT_COLLISION, OUT_DEADLOCK, OUT_TIMEOUT = 0, 1, 2, 3, 4
+OUTCOME_CODES = ("running", "passed", "collision", "deadlock", "timeout")
+FIRST_NAMES = ("", "agent", "human")
+KIND_YIELDER, KIND_PUSHER, KIND_TOM, KIND_GRID = 0, 1, 2, 3
+_DIR = (-1.0, 1.0)            # agent drives west, human east
+
+
+def _not_zero(x: np.ndarray, eps: float = 1e-2) -> np.ndarray:
+    return np.where(np.abs(x) > eps, x, np.where(x >= 0, eps, -eps))
+
+
+def _wrap_to_pi(x):
+    return ((x + np.pi) % (2 * np.pi)) - np.pi
+
+
+class _Drew(Exception):
+    """A policy touched its generator (so it has to be called env by env with each env's own)."""
+
+
+class _NoDraw:
+    def __getattr__(self, name):
+        raise _Drew(name)
+
+
+_NO_DRAW = _NoDraw()
+
+
+class _StepSeconds:
+    """The little of an env a driver's ``reset`` reads."""
+
+    def __init__(self, step_seconds: float):
+        self.step_seconds = step_seconds
+
+
+def _is_batch_independent(p: Policy) -> bool:
+    from narrow_road.experiments.engine import is_batch_independent   # the engine's list of known classes
+    return is_batch_independent(p)
+
+
+class PolicyRunner:
+    """Calls a grid Policy for a set of envs with the draws the single env would make.
+
+    Modes: ``batched`` (a batch-independent policy that never draws: one call for all envs), ``per-env``
+    (a batch-independent policy that draws: one call per env with that env's generator) and ``copies``
+    (a policy with per-episode state: a copy per env, reset per episode with that env's generator)."""
+
+    def __init__(self, proto: Policy, grid: GridConfig, side: int, n: int):
+        self.proto, self.grid, self.side, self.n = proto, grid, side, n
+        self.mode = "batched"
+        if not _is_batch_independent(proto):
+            self.mode = "copies"
+        else:
+            try:
+                copy.deepcopy(proto).reset(grid, side, 1, _NO_DRAW)
+            except _Drew:
+                self.mode = "copies"
+        self.copies: list[Policy | None] = [None] * n
+        if self.mode != "copies":
+            proto.reset(grid, side, 1, _NO_DRAW)
+
+    def reset_env(self, i: int, rng: np.random.Generator) -> None:
+        if self.mode == "copies":
+            p = copy.deepcopy(self.proto)
+            p.reset(self.grid, self.side, 1, rng)
+            self.copies[i] = p
+
+    def act(self, idx: np.ndarray, me, other, me_prev, other_prev, t, rngs) -> np.ndarray:
+        g, side = self.grid, self.side
+        if self.mode == "batched":
+            obs = Observation(g, side, me, other, me_prev, other_prev, t, np.ones(len(idx), bool))
+            try:
+                return np.asarray(self.proto.act(obs, _NO_DRAW), dtype=np.int64).reshape(len(idx))
+            except _Drew:
+                self.mode = "per-env"
+        out = np.empty(len(idx), np.int64)
+        one = np.ones(1, bool)
+        for j, i in enumerate(idx.tolist()):
+            p = self.copies[i] if self.mode == "copies" else self.proto
+            obs = Observation(g, side, me[j:j + 1], other[j:j + 1], me_prev[j:j + 1], other_prev[j:j + 1],
+                              t[j:j + 1], one)
+            out[j] = int(np.asarray(p.act(obs, rngs[i]))[0])
+        return out
+
+
+class BatchPilot:
+    """:class:`~narrow_road.scenario.pilot.GridPilot` for one side of N envs."""
+
+    def __init__(self, scene: "BatchedScene", side: int, runner: PolicyRunner | None):
+        self.scene, self.side, self.runner = scene, side, runner
+        n = scene.n
+        self.action = np.full(n, -1, np.int64)
+        self.key = np.full((n, 13), -(10 ** 6), np.int64)
+        self.last_time = np.full(n, -np.inf)
+        self.epochs = np.zeros(n, np.int64)
+
+    def reset_envs(self, idx: np.ndarray, rngs) -> None:
+        self.action[idx] = -1
+        self.key[idx] = -(10 ** 6)
+        self.last_time[idx] = -np.inf
+        self.epochs[idx] = 0
+        if self.runner is not None:
+            for i in idx.tolist():
+                self.runner.reset_env(i, rngs[i])
+
+    def pending(self, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(actions, epoch mask, key) for the envs in ``mask``: the held or automatic manoeuvre, and
+        which envs need a decision now (their entry in ``actions`` is the held one, -1 if none)."""
+        sc, s = self.scene, self.side
+        g = sc.grid
+        cur = sc.cur_cells()
+        me = cur[:, s]
+        other_gone = sc.arrived[:, HUMAN] if s == AGENT else np.zeros(sc.n, bool)
+        done_col = (g.col[me] == g.col[g.goal[s]]) | other_gone
+        auto = mask & done_col
+        act = self.action.copy()
+        act[auto] = np.where(g.row[me[auto]] == 0, ADVANCE, UP)
+        self.action[auto] = act[auto]
+        rest = mask & ~done_col
+        key = sc.pilot_key(s)
+        avail = sc.available(s)
+        held = self.action >= 0
+        held_ok = held & avail[np.arange(sc.n), np.maximum(self.action, 0)]
+        moving = (sc.mode[:, s] == TO_BAY) | (sc.mode[:, s] == TO_ROAD)
+        keep = rest & held_ok & moving
+        ask = rest & ~keep
+        changed = (key != self.key).any(axis=1)
+        epoch = ask & (changed | ~held_ok | (sc.time - self.last_time >= sc.cfg.grid_step - 1e-9))
+        return act, epoch, key
+
+    def commit(self, epoch: np.ndarray, key: np.ndarray, actions: np.ndarray) -> None:
+        self.action[epoch] = actions
+        self.key[epoch] = key[epoch]
+        self.last_time[epoch] = self.scene.time[epoch]
+        self.epochs[epoch] += 1
+
+    def decide(self, mask: np.ndarray, rngs) -> tuple[np.ndarray, np.ndarray]:
+        """(manoeuvre, epoch) for every env in ``mask`` (others: -1), asking the policy where needed."""
+        act, epoch, key = self.pending(mask)
+        idx = np.flatnonzero(epoch)
+        if len(idx):
+            obs = self.scene.grid_obs(self.side, idx)
+            a = self.runner.act(idx, *obs, rngs)
+            self.commit(epoch, key, a)
+            act[idx] = a
+        act = np.where(mask, np.where(epoch, self.action, act), -1)
+        return act, epoch
+
+
+class BatchedScene:
+    """N envs of the continuous road (see the module doc); ``reset_envs``, ``step``, ``observe``."""
+
+    def __init__(self, n: int, cfg: ScenarioConfig, driver: str = "pusher", driver_params: dict | None = None,
+                 *, ego_cruise: float | None = None, action: str = "manoeuvre", frames: int = 5, dt: float = 0.1,
+                 step_reward: float = -1.0, arrival_reward: float = 30.0, collision_reward: float = -100.0,
+                 params: ControlParams | None = None):
+        from narrow_road.scenario.drivers import GridDriver, make_driver
+        if n < 1:
+            raise ValueError(f"BatchedScene needs n >= 1 envs, got {n!r}")
+        self.n, self.cfg = int(n), cfg
+        self.grid = cfg.grid_config()
+        self.frames, self.dt = int(frames), float(dt)
+        self.step_seconds = self.frames * self.dt
+        self.action_kind = action
+        self.p = params or ControlParams()
+        self.rewards = (float(step_reward), float(arrival_reward), float(collision_reward))
+        self.ego_cruise = ego_cruise
+        self.driver_spec, self.driver_params = driver, dict(driver_params or {})
+        proto = make_driver(driver, self.driver_params, self.grid)
+        self.grid_driver = isinstance(proto, GridDriver)
+        self.driver_name = proto.name
+        g = self.grid
+        self.half_off = cfg.bay_offset / 2
+        self.L = float(cfg.road_length)
+        K = len(cfg.bays)
+        self.K = K
+        L = self.L
+        # bay intervals in progress coordinates per side
+        self.bays_p = np.zeros((2, max(K, 1), 2))
+        for s in (AGENT, HUMAN):
+            for k, (b0, ln) in enumerate(cfg.bays):
+                self.bays_p[s, k] = (b0, b0 + ln) if _DIR[s] > 0 else (L - b0 - ln, L - b0)
+        self.stop_p = self.bays_p[:, :, 1] - LENGTH / 2 - self.p.exit_margin          # (2, K)
+        self.bay_cols = [np.asarray(cfg.bay_columns(k), np.int64) for k in range(K)]
+        self.lag = max(1, int(round(cfg.grid_step / self.step_seconds)))
+        self.look = cfg.lookahead > 0 or cfg.view != "cells"
+        self.max_steps = int(math.ceil(cfg.time_limit / self.step_seconds)) + 2
+        N = self.n
+        f = lambda *shape: np.zeros((N, *shape))            # noqa: E731
+        self.x, self.y, self.h, self.v = f(2), f(2), f(2), f(2)
+        self.acc, self.steer = f(2), f(2)                    # the last commanded action (after highway's clip)
+        self.impact = f(2, 2)
+        self.has_impact = np.zeros((N, 2), bool)
+        self.crashed_car = np.zeros((N, 2), bool)
+        self.arrived = np.zeros((N, 2), bool)
+        self.arrival_time = np.full((N, 2), np.nan)
+        self.mode = np.zeros((N, 2), np.int64)
+        self.bay = np.full((N, 2), -1, np.int64)
+        self.man = np.full((N, 2), ADVANCE, np.int64)
+        self.deferred = np.zeros((N, 2), bool)
+        self.braking = np.zeros((N, 2), bool)
+        self.envelope = np.zeros((N, 2), bool)
+        self.cruise = f(2)
+        self.raw = f(2)                                      # ego's continuous (acc, steering)
+        self.time = f()
+        self.steps = np.zeros(N, np.int64)
+        self.scores = f(2)
+        self.outcome = np.zeros(N, np.int64)
+        self.crashed = np.zeros(N, bool)
+        self.min_gap = np.full(N, np.inf)
+        self.first = np.zeros(N, np.int64)
+        self.done = np.ones(N, bool)
+        self.exec_ego = np.ones(N, np.int64)
+        self.unav_ego = np.zeros(N, bool)
+        # abstraction history: (N, lag + 1, 2) rings of cells, views
+        self.hist = np.zeros((N, self.lag + 1, 2), np.int64)
+        self.hist_pred = np.zeros_like(self.hist)
+        self.hist_own = np.zeros_like(self.hist)
+        self.count = np.zeros(N, np.int64)
+        self.ab_time = f()
+        # generators
+        self.np_random: list[np.random.Generator | None] = [None] * N
+        self.rngs: list[np.random.Generator | None] = [None] * N
+        # scripted drivers
+        self.kind = np.zeros(N, np.int64)
+        self.dv = {k: f() for k in ("reaction", "noise", "v0", "ttc_brake", "s0", "yield_dist", "ttc_yield",
+                                   "patience", "prior", "rate", "threshold")}
+        self.delay = np.zeros(N, np.int64)
+        self.wait = f()
+        self.logit = f()
+        self.zs = np.zeros((N, 2 * self.max_steps + 4))
+        self.zi = np.zeros(N, np.int64)
+        self.mem_len = 1
+        self.mem = np.zeros((N, 1, 13))
+        self.mem_count = np.zeros(N, np.int64)
+        self.descriptions: list[dict | None] = [None] * N
+        self.human_pilot = None
+        if self.grid_driver:
+            self.human_pilot = BatchPilot(self, HUMAN, PolicyRunner(proto.policy, g, HUMAN, N))
+        self._proto_driver = proto
+
+    # --- reset ------------------------------------------------------------------------------------
+    def seed_envs(self, idx, seeds) -> None:
+        """Seed envs like ``gym.Env.reset(seed=...)`` (None: keep the env's generator)."""
+        from gymnasium.utils import seeding
+        for i, s in zip(np.asarray(idx).tolist(), seeds):
+            if s is not None or self.np_random[i] is None:
+                self.np_random[i], _ = seeding.np_random(None if s is None else int(s))
+
+    def reset_envs(self, idx, seeds=None) -> None:
+        """Start new episodes in envs ``idx`` (seeds per env as ``reset(seed=...)``, None: go on)."""
+        from narrow_road.scenario.drivers import Mixed, make_driver
+        idx = np.asarray(idx, np.int64).reshape(-1)
+        if len(idx) == 0:
+            return
+        self.seed_envs(idx, [None] * len(idx) if seeds is None else seeds)
+        cfg, p = self.cfg, self.p
+        for i in idx.tolist():
+            self.rngs[i] = np.random.default_rng(int(self.np_random[i].integers(2 ** 63)))
+        ego_v = float(self.ego_cruise or cfg.speed_limit)
+        self.x[idx] = (cfg.start_x(AGENT), cfg.start_x(HUMAN))
+        self.y[idx] = 0.0
+        self.h[idx] = (np.pi, 0.0)
+        self.v[idx] = (ego_v, cfg.speed_limit)
+        self.acc[idx] = 0.0
+        self.steer[idx] = 0.0
+        self.impact[idx] = 0.0
+        self.has_impact[idx] = False
+        self.crashed_car[idx] = False
+        self.arrived[idx] = False
+        self.arrival_time[idx] = np.nan
+        self.mode[idx] = ROAD
+        self.bay[idx] = -1
+        self.man[idx] = ADVANCE
+        self.deferred[idx] = False
+        self.braking[idx] = False
+        self.cruise[idx, AGENT] = min(ego_v, cfg.speed_limit * 1.2)
+        self.cruise[idx, HUMAN] = float(cfg.speed_limit)
+        self.envelope[idx, AGENT] = bool(cfg.envelope)
+        self.envelope[idx, HUMAN] = bool(cfg.envelope and self.grid_driver)
+        self.raw[idx] = 0.0
+        self.time[idx] = 0.0
+        self.steps[idx] = 0
+        self.scores[idx] = 0.0
+        self.outcome[idx] = OUT_RUNNING
+        self.crashed[idx] = False
+        self.min_gap[idx] = np.inf
+        self.first[idx] = 0
+        self.done[idx] = False
+        self.exec_ego[idx] = 1
+        self.unav_ego[idx] = False
+        # abstraction after reset
+        self.count[idx] = 0
+        self._ab_update(idx)
+        # the driver (draws from the env's generator in the single env's order)
+        fake = _StepSeconds(self.step_seconds)
+        if self.grid_driver:
+            self.kind[idx] = KIND_GRID
+            self.human_pilot.reset_envs(idx, self.rngs)
+            for i in idx.tolist():
+                self.descriptions[i] = self._proto_driver.describe()
+            return
+        need_mem = False
+        for i in idx.tolist():
+            drv = make_driver(self.driver_spec, self.driver_params, self.grid)
+            rng = self.rngs[i]
+            drv.reset(fake, HUMAN, rng)
+            self.descriptions[i] = drv.describe()
+            m = drv.member if isinstance(drv, Mixed) else drv
+            self.kind[i] = {"yielder": KIND_YIELDER, "pusher": KIND_PUSHER, "tom": KIND_TOM}[m.name]
+            vals = m.values
+            defaults = {"s0": 3.0, "ttc_brake": 1.5, "yield_dist": 60.0, "ttc_yield": 5.0, "patience": 4.0,
+                        "v0": np.nan, "prior": 0.5, "rate": 0.0, "threshold": 0.5}
+            for k, arr in self.dv.items():
+                arr[i] = vals.get(k, defaults.get(k, 0.0))
+            self.delay[i] = m._delay
+            need_mem = need_mem or m._delay + 1 > self.mem_len
+            if m.name == "tom":
+                self.logit[i] = m.logit
+            self.wait[i] = 0.0
+            v0 = drv.cruise
+            if v0 is not None:
+                self.cruise[i, HUMAN] = float(v0)
+                self.v[i, HUMAN] = float(v0)
+            if vals["noise"] > 0:
+                self.zs[i] = rng.standard_normal(self.zs.shape[1])
+            self.zi[i] = 0
+        if need_mem:                       # grow the perception rings, keeping what running envs hold
+            size = int(self.delay.max()) + 1
+            mem = np.zeros((self.n, size, 13))
+            r = np.arange(self.n)
+            for back in range(self.mem_len):
+                a = self.mem_count - 1 - back
+                ok = a >= 0
+                mem[r[ok], a[ok] % size] = self.mem[r[ok], a[ok] % self.mem_len]
+            self.mem, self.mem_len = mem, size
+        self.mem_count[idx] = 0
+
+    # --- geometry helpers -------------------------------------------------------------------------
+    def progress(self, s: int, x):
+        return x if _DIR[s] > 0 else self.L - x
+
+    def _present(self, s: int) -> np.ndarray:
+        """Whether the *other* car of side s is on the road (not arrived)."""
+        return ~self.arrived[:, 1 - s]
+
+    def bay_stop(self, s: int, k: np.ndarray) -> np.ndarray:
+        """Controller.bay_stop_p for side s and bay index k (N,) (k >= 0 where used)."""
+        kk = np.maximum(k, 0)
+        stop = self.stop_p[s, kk]
+        o = 1 - s
+        p_me = self.progress(s, self.x[:, s])
+        po = self.progress(s, self.x[:, o])
+        p0, p1 = self.bays_p[s, kk, 0], self.bays_p[s, kk, 1]
+        cand = (self.envelope[:, s] & self._present(s) & (self.y[:, o] > self.half_off) & (po > p_me)
+                & (p0 - LENGTH <= po) & (po <= p1 + LENGTH))
+        alt = po - (LENGTH + LENGTH) / 2 - self.p.margin - self.p.exit_margin
+        return np.where(cand, np.minimum(stop, alt), stop)
+
+    def pull_over_distance(self, speed):
+        p = self.p
+        v_in = np.minimum(np.maximum(speed, 0.0), p.v_bay)
+        slow = np.maximum(speed - p.v_bay, 0.0) * (speed + p.v_bay) / 2 / p.b_max
+        return slow + np.maximum(v_in, 2.5) * 1.3 + v_in ** 2 / (2 * p.b_comf)
+
+    def down_reachable(self, s: int) -> np.ndarray:
+        out = np.full(self.n, -1, np.int64)
+        pos = self.progress(s, self.x[:, s])
+        need = self.pull_over_distance(np.maximum(self.v[:, s], 0.0))
+        on_road = self.mode[:, s] == ROAD
+        for k in range(self.K):
+            kk = np.full(self.n, k)
+            ok = on_road & (out < 0) & (self.bays_p[s, k, 0] - 1.5 <= pos) & (pos + need <= self.bay_stop(s, kk))
+            out[ok] = k
+        return out
+
+    def available(self, s: int) -> np.ndarray:
+        mode = self.mode[:, s]
+        m = np.zeros((self.n, 4), bool)
+        m[:, STAY] = True
+        m[:, ADVANCE] = mode != BAY
+        lat = (mode == TO_BAY) | (mode == BAY) | (mode == TO_ROAD)
+        m[:, DOWN] = np.where(mode == ROAD, self.down_reachable(s) >= 0, lat) if self.K else lat
+        m[:, UP] = lat
+        return m
+
+    def path_gap(self, s: int) -> tuple[np.ndarray, np.ndarray]:
+        o, d = 1 - s, _DIR[s]
+        mode = self.mode[:, s]
+        y_ref = np.where((mode == TO_BAY) | (mode == BAY), self.cfg.bay_offset, 0.0)
+        dx = d * (self.x[:, o] - self.x[:, s])
+        half = (LENGTH + LENGTH) / 2
+        w = (WIDTH + WIDTH) / 2 + self.p.lat_margin
+        yo = self.y[:, o]
+        vyo = self.v[:, o] * np.sin(self.h[:, o])
+        vxo = self.v[:, o] * np.cos(self.h[:, o])
+        ok = (self._present(s) & ~(dx <= -half + 0.5)
+              & ~(np.minimum(np.abs(yo - y_ref), np.abs(yo + 0.5 * vyo - y_ref)) >= w))
+        return np.where(ok, dx - half, np.inf), np.where(ok, d * vxo, 0.0)
+
+    def envelope_speed(self, gap, vo):
+        b, room = self.p.b_comf, gap - self.p.margin
+        root = np.sqrt(np.maximum(vo * vo + 2 * b * room, 0.0))
+        return np.where(room <= 0, 0.0, np.where(vo < 0, -(-vo) + root, root))
+
+    def clear_distance(self, towards):
+        p = self.p
+        v = np.maximum(towards, 0.0)
+        return np.maximum(v * p.t_out + v * v / (2 * p.b_comf) + p.v_bay ** 2 / (2 * p.b_comf) + p.margin,
+                          p.clear_min)
+
+    def road_clear(self, s: int, factor: float = 1.0) -> np.ndarray:
+        o, d = 1 - s, _DIR[s]
+        dx = d * (self.x[:, o] - self.x[:, s])
+        half = (LENGTH + LENGTH) / 2
+        in_bay = self.y[:, o] > self.half_off
+        other_mode = self.mode[:, o]
+        skip = (dx < -half - 1.0) | (in_bay & ((other_mode == BAY) | (other_mode == TO_BAY)))
+        level = np.abs(dx) < half + 1.0
+        towards = -d * (self.v[:, o] * np.cos(self.h[:, o]))
+        near = dx - half < factor * self.clear_distance(towards)
+        blocked = self._present(s) & ~skip & (level | near)
+        return ~blocked
+
+    # --- decisions --------------------------------------------------------------------------------
+    def apply(self, s: int, man: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Controller.apply for side s where ``mask``; returns (executed, unavailable)."""
+        man = np.where(mask, man, STAY).astype(np.int64)
+        avail = self.available(s)[np.arange(self.n), man]
+        unav = mask & ~avail
+        mode = self.mode[:, s]
+        ok = mask & avail
+        leaving = ((man == UP) & ((mode == TO_BAY) | (mode == BAY))) | ((man == ADVANCE) & (mode == TO_BAY))
+        hold = ok & leaving & self.envelope[:, s]
+        if hold.any():
+            hold &= ~self.road_clear(s)
+        rest = ok & ~hold
+        c1 = rest & (man == DOWN) & (mode == ROAD)
+        c2 = rest & ~c1 & (man == UP) & ((mode == TO_BAY) | (mode == BAY))
+        c3 = rest & ~c1 & ~c2 & (man == DOWN) & (mode == TO_ROAD)
+        c4 = rest & ~c1 & ~c2 & ~c3 & (man == STAY) & (mode == TO_ROAD) & (self.y[:, s] > self.half_off)
+        c5 = rest & ~c1 & ~c2 & ~c3 & ~c4 & (man == ADVANCE) & (mode == TO_BAY)
+        if c1.any():
+            self.bay[c1, s] = self.down_reachable(s)[c1]
+        new_mode = mode.copy()
+        new_mode[c1 | c3 | c4] = TO_BAY
+        new_mode[c2 | c5] = TO_ROAD
+        self.mode[:, s] = new_mode
+        self.deferred[mask, s] = hold[mask]
+        self.man[:, s] = np.where(unav, STAY, np.where(ok, man, self.man[:, s]))
+        executed = np.where(unav, STAY, man)
+        return executed, unav
+
+    # --- per frame --------------------------------------------------------------------------------
+    def command(self, s: int, m: np.ndarray) -> None:
+        """Controller.command for side s on envs ``m`` (its car on the road): sets acc / steer."""
+        p, cfg = self.p, self.cfg
+        if s == AGENT and self.action_kind == "continuous":
+            self.acc[m, s] = self.raw[m, 0]
+            self.steer[m, s] = self.raw[m, 1]
+            return
+        y = self.y[:, s]
+        mode = self.mode[:, s].copy()
+        to_bay_done = m & (mode == TO_BAY) & (np.abs(y - cfg.bay_offset) < p.lateral_tol)
+        to_road_done = m & ~to_bay_done & (mode == TO_ROAD) & (np.abs(y) < p.lateral_tol)
+        mode[to_bay_done] = BAY
+        mode[to_road_done] = ROAD
+        self.bay[to_road_done, s] = -1
+        env = m & self.envelope[:, s]
+        if env.any():
+            self.mode[:, s] = mode
+            a = env & self.deferred[:, s] & ((mode == BAY) | (mode == TO_BAY))
+            if a.any():
+                a &= self.road_clear(s)
+            b = (env & ~(self.deferred[:, s] & ((mode == BAY) | (mode == TO_BAY))) & (mode == TO_ROAD)
+                 & (y > self.half_off) & ((self.man[:, s] == UP) | (self.man[:, s] == ADVANCE)))
+            if b.any():
+                b &= ~self.road_clear(s, 0.5)
+            mode[a] = TO_ROAD
+            self.deferred[a, s] = False
+            mode[b] = TO_BAY
+            self.deferred[b, s] = True
+        self.mode[:, s] = mode
+        man = self.man[:, s]
+        cruise = self.cruise[:, s]
+        vb = np.minimum(cruise, p.v_bay)
+        v_t = np.where(mode == ROAD, np.where((man == ADVANCE) | (man == UP), cruise, 0.0),
+                       np.where(mode == TO_BAY, np.where(man != STAY, vb, vb * 0.5),
+                                np.where(mode == BAY, 0.0,
+                                         np.where((man == UP) | (man == ADVANCE), vb, p.v_creep))))
+        d = np.full(self.n, np.inf)
+        bay = self.bay[:, s]
+        lat = (mode != ROAD) & (bay >= 0)
+        if self.K and lat.any():
+            in_b = (mode == TO_BAY) | (mode == BAY)
+            stop = np.where(in_b, self.bay_stop(s, bay), self.stop_p[s, np.maximum(bay, 0)])
+            dd = stop - self.progress(s, self.x[:, s])
+            ext = (mode == TO_ROAD) | ((mode == TO_BAY) & (dd < 0))
+            dd = np.where(ext, dd + p.exit_margin, dd)
+            v_t = np.where(lat & ext & (mode == TO_BAY), np.minimum(v_t, p.v_creep), v_t)
+            dd = np.where((mode == TO_ROAD) & (y < self.half_off), np.inf, dd)
+            v_t = np.where(lat, np.minimum(v_t, np.sqrt(2 * p.b_comf * np.maximum(dd, 0.0))), v_t)
+            d = np.where(lat, dd, d)
+        speed = self.v[:, s]
+        neg = m & (speed < 0)
+        if neg.any():
+            self.v[neg, s] = 0.0
+            speed = self.v[:, s]
+        hard = np.zeros(self.n, bool)
+        brk = np.zeros(self.n, bool)
+        ec = env & (mode != BAY)
+        if ec.any():
+            gap, vo = self.path_gap(s)
+            fin = ec & np.isfinite(gap)
+            v_env = self.envelope_speed(np.where(fin, gap, 1e9), vo)
+            brk = fin & (v_env < v_t)
+            v_new = np.where((mode == TO_BAY), np.where(gap > p.margin / 2, np.maximum(v_env, p.v_creep), 0.0), v_env)
+            v_t = np.where(brk, v_new, v_t)
+            hard = brk & (gap < p.margin)
+        self.braking[m, s] = brk[m]
+        acc = np.clip((v_t - speed) / p.tau_acc, -p.b_max, p.a_max)
+        acc = np.where((d < 0) | hard, np.where(speed > 0, -p.b_max, 0.0), acc)
+        acc = np.where((speed <= 0) & (acc < 0), 0.0, acc)
+        # highway-env's steering_control towards the target lane (road or bay lane of my direction)
+        sgn = _DIR[s]                          # lateral axis of my lanes: +y eastbound, -y westbound
+        y0 = np.where((mode == TO_BAY) | (mode == BAY), cfg.bay_offset, 0.0)
+        lat_c = sgn * (y - y0)
+        h_lane = 0.0 if s == HUMAN else np.pi
+        nz = _not_zero(speed)
+        heading_cmd = np.arcsin(np.clip(-KP_LATERAL * lat_c / nz, -1, 1))
+        heading_ref = h_lane + np.clip(heading_cmd, -np.pi / 4, np.pi / 4)
+        rate = KP_HEADING * _wrap_to_pi(heading_ref - self.h[:, s])
+        slip = np.arcsin(np.clip(LENGTH / 2 / nz * rate, -1, 1))
+        steer = np.clip(np.arctan(2 * np.tan(slip)), -MAX_STEERING_ANGLE, MAX_STEERING_ANGLE)
+        steer = np.where(speed > 0.05, steer, 0.0)
+        self.acc[m, s] = acc[m]
+        self.steer[m, s] = steer[m]
+
+    def _kinematics(self, s: int, m: np.ndarray) -> None:
+        """highway-env Vehicle.step (clip_actions, bicycle model, impact) for side s on envs m."""
+        dt = self.dt
+        v = self.v[:, s]
+        acc = self.acc[:, s]
+        acc = np.where(v > MAX_SPEED, np.minimum(acc, 1.0 * (MAX_SPEED - v)),
+                       np.where(v < MIN_SPEED, np.maximum(acc, 1.0 * (MIN_SPEED - v)), acc))
+        self.acc[m, s] = acc[m]
+        delta = self.steer[:, s]
+        beta = np.arctan(1 / 2 * np.tan(delta))
+        hb = self.h[:, s] + beta
+        nx = self.x[:, s] + v * np.cos(hb) * dt
+        ny = self.y[:, s] + v * np.sin(hb) * dt
+        imp = m & self.has_impact[:, s]
+        if imp.any():
+            nx = np.where(imp, nx + self.impact[:, s, 0], nx)
+            ny = np.where(imp, ny + self.impact[:, s, 1], ny)
+            self.crashed_car[imp, s] = True
+            self.has_impact[imp, s] = False
+        nh = self.h[:, s] + v * np.sin(beta) / (LENGTH / 2) * dt
+        self.x[m, s], self.y[m, s], self.h[m, s] = nx[m], ny[m], nh[m]
+        self.v[m, s] = (v + acc * dt)[m]
+
+    def _polygons(self, s: int, idx: np.ndarray) -> np.ndarray:
+        c, sn = np.cos(self.h[idx, s]), np.sin(self.h[idx, s])
+        px = np.array([-LENGTH / 2, -LENGTH / 2, LENGTH / 2, LENGTH / 2])
+        py = np.array([-WIDTH / 2, WIDTH / 2, WIDTH / 2, -WIDTH / 2])
+        X = c[:, None] * px + (-sn)[:, None] * py + self.x[idx, s][:, None]
+        Y = sn[:, None] * px + c[:, None] * py + self.y[idx, s][:, None]
+        return np.stack([X, Y], axis=-1)                                  # (M, 4, 2)
+
+    def _collisions(self, m: np.ndarray) -> None:
+        """highway-env's handle_collisions(ego, human, dt) on envs m (both cars on the road)."""
+        dt = self.dt
+        dx = self.x[:, HUMAN] - self.x[:, AGENT]
+        dy = self.y[:, HUMAN] - self.y[:, AGENT]
+        near = m & ~(np.sqrt(dx * dx + dy * dy) > (DIAGONAL + DIAGONAL) / 2 + self.v[:, AGENT] * dt)
+        idx = np.flatnonzero(near)
+        if len(idx) == 0:
+            return
+        A, B = self._polygons(AGENT, idx), self._polygons(HUMAN, idx)
+        va = np.stack([self.v[idx, 0] * np.cos(self.h[idx, 0]), self.v[idx, 0] * np.sin(self.h[idx, 0])], -1) * dt
+        vb = np.stack([self.v[idx, 1] * np.cos(self.h[idx, 1]), self.v[idx, 1] * np.sin(self.h[idx, 1])], -1) * dt
+        normals = []
+        for P in (A, B):
+            for k in range(4):
+                p1, p2 = P[:, k], P[:, (k + 1) % 4]
+                nrm = np.stack([-p2[:, 1] + p1[:, 1], p2[:, 0] - p1[:, 0]], -1)
+                nrm = nrm / np.sqrt((nrm * nrm).sum(-1))[:, None]
+                normals.append(nrm)
+        Nn = np.stack(normals, 1)                                         # (M, 8, 2)
+        pa = A[:, None, :, 0] * Nn[:, :, None, 0] + A[:, None, :, 1] * Nn[:, :, None, 1]   # (M, 8, 4)
+        pb = B[:, None, :, 0] * Nn[:, :, None, 0] + B[:, None, :, 1] * Nn[:, :, None, 1]
+        min_a, max_a, min_b, max_b = pa.min(-1), pa.max(-1), pb.min(-1), pb.max(-1)
+
+        def interval(a0, a1, b0, b1):
+            return np.where(a0 < b0, b0 - a1, a0 - b1)
+        intersecting = ~(interval(min_a, max_a, min_b, max_b) > 0).any(1)
+        rel = va - vb
+        vp = Nn[..., 0] * rel[:, None, 0] + Nn[..., 1] * rel[:, None, 1]
+        min_a2 = np.where(vp < 0, min_a + vp, min_a)
+        max_a2 = np.where(vp < 0, max_a, max_a + vp)
+        dist = interval(min_a2, max_a2, min_b, max_b)
+        will = ~(dist > 0).any(1)
+        if will.any():
+            j = np.argmin(np.abs(dist), axis=1)
+            r = np.arange(len(idx))
+            md = np.abs(dist[r, j])
+            nsel = Nn[r, j]
+            cd = A.mean(1) - B.mean(1)
+            sign = np.where((cd * nsel).sum(-1) > 0, 1.0, -1.0)
+            tr = md[:, None] * (nsel * sign[:, None])
+            wi = idx[will]
+            self.impact[wi, AGENT] = tr[will] / 2
+            self.impact[wi, HUMAN] = -tr[will] / 2
+            self.has_impact[wi] = True
+        hit = idx[intersecting]
+        self.crashed_car[hit] = True
+
+    def _frames(self, run: np.ndarray) -> None:
+        cfg, dt = self.cfg, self.dt
+        step_r, arrive_r, crash_r = self.rewards
+        cost = float(step_r) * dt / cfg.grid_step
+        goal = (cfg.goal_x(AGENT), cfg.goal_x(HUMAN))
+        fa = run.copy()
+        for _ in range(self.frames):
+            if not fa.any():
+                break
+            on = fa[:, None] & ~self.arrived
+            for s in (AGENT, HUMAN):
+                if on[:, s].any():
+                    self.command(s, on[:, s])
+            for s in (AGENT, HUMAN):
+                if on[:, s].any():
+                    self._kinematics(s, on[:, s])
+            both = on[:, 0] & on[:, 1]
+            if both.any():
+                self._collisions(both)
+            self.time[fa] += dt
+            for s in (AGENT, HUMAN):
+                o = on[:, s]
+                self.scores[o, s] += cost
+                reached = (self.x[:, s] <= goal[AGENT]) if s == AGENT else (self.x[:, s] >= goal[HUMAN])
+                arr = o & reached & ~self.crashed_car[:, s]
+                if arr.any():
+                    self.arrived[arr, s] = True
+                    self.arrival_time[arr, s] = self.time[arr]
+                    self.scores[arr, s] += arrive_r
+                    self.first[arr & (self.first == 0)] = s + 1
+            both = fa & ~self.arrived[:, 0] & ~self.arrived[:, 1]
+            if both.any():
+                self.min_gap = np.where(both, np.minimum(self.min_gap, self.clearance()), self.min_gap)
+            crash = fa & self.crashed_car.any(1)
+            if crash.any():
+                self.crashed[crash] = True
+                for s in (AGENT, HUMAN):
+                    self.scores[crash & ~self.arrived[:, s], s] += crash_r
+            fa &= ~crash & ~(self.arrived[:, 0] & self.arrived[:, 1])
+
+    def clearance(self) -> np.ndarray:
+        dx = np.abs(self.x[:, 0] - self.x[:, 1]) - LENGTH
+        dy = np.abs(self.y[:, 0] - self.y[:, 1]) - WIDTH
+        return np.where((dx <= 0) & (dy <= 0), 0.0, np.hypot(np.maximum(dx, 0.0), np.maximum(dy, 0.0)))
+
+    # --- abstraction ------------------------------------------------------------------------------
+    def cells_at(self, x, y) -> np.ndarray:
+        cfg, n = self.cfg, self.grid.n
+        col = np.clip(np.floor(x / cfg.segment), 0, n - 1).astype(np.int64)
+        out = col.copy()
+        pulled = y > self.half_off
+        if pulled.any() and self.K:
+            best = np.full(x.shape, -1, np.int64)
+            dist = np.full(x.shape, np.inf)
+            for k, (b0, ln) in enumerate(cfg.bays):
+                dk = np.maximum(np.maximum(b0 - x, 0.0), x - b0 - ln)
+                better = dk < dist
+                best = np.where(better, k, best)
+                dist = np.where(better, dk, dist)
+            best = np.where(dist <= 5.0, best, -1)
+            for k in range(self.K):
+                bc = self.bay_cols[k]
+                sel = pulled & (best == k)
+                if sel.any() and len(bc):
+                    c = bc[np.argmin(np.abs(bc[None, :] - col[sel][:, None]), axis=1)]
+                    out[sel] = n + c
+        return out
+
+    def now_cells(self) -> np.ndarray:
+        """(N, 2) cells of both cars now (the goal cell once arrived)."""
+        c = self.cells_at(self.x, self.y)
+        goal = np.array(self.grid.goal)
+        return np.where(self.arrived, goal[None, :], c)
+
+    def view_cells(self, now: np.ndarray) -> np.ndarray:
+        """predicted_cells: each car's cell as the other's pilot sees it."""
+        cfg, n = self.cfg, self.grid.n
+        h = float(cfg.lookahead)
+        view = cfg.view
+        out = now.copy()
+        half = (LENGTH + LENGTH) / 2
+        for i in (AGENT, HUMAN):
+            j = 1 - i
+            skip = self.arrived[:, i] | (now[:, i] >= n)
+            vx = self.v[:, i] * np.cos(self.h[:, i])
+            x = np.clip(self.x[:, i] + vx * h, 0.0, cfg.road_length)
+            cj = now[:, j] % n
+            oa = self.arrived[:, j]
+            if view == "gap":
+                dj = 1 if j == HUMAN else -1
+                dx = dj * (x - self.x[:, j])
+                k = np.maximum(1, np.ceil((np.abs(dx) - half) / cfg.segment)).astype(np.int64)
+                c = np.where(np.abs(dx) < half, cj, np.where(dx > 0, cj + dj * k, cj - dj * k))
+                c = np.clip(c, 0, n - 1)
+                c = np.where(oa, self.cells_at(x, self.y[:, i]), c)
+            else:
+                c = self.cells_at(x, self.y[:, i])
+                ci = now[:, i] % n
+                d = 1 if i == HUMAN else -1
+                lvl = (view == "level") & ~oa & (c % n == cj)
+                dxl = d * (self.x[:, j] - x)
+                c_l = np.where(np.abs(dxl) >= half, np.clip(np.where(dxl > 0, cj - d, cj + d), 0, n - 1), c)
+                short = ~lvl & ~oa & (now[:, j] < n) & (d * (cj - ci) > 0) & (d * (c - cj) >= 0)
+                c = np.where(lvl, c_l, np.where(short, cj - d, c))
+            out[:, i] = np.where(skip, now[:, i], c)
+        return out
+
+    def own_cells(self, now: np.ndarray) -> np.ndarray:
+        """stop_cells: each car's cell at its stopping point (ScenarioConfig.stop_cell)."""
+        cfg, n = self.cfg, self.grid.n
+        decel = self.p.b_comf
+        out = now.copy()
+        for i in (AGENT, HUMAN):
+            j = 1 - i
+            vx = self.v[:, i] * np.cos(self.h[:, i])
+            skip = self.arrived[:, i] | (np.abs(vx) < 1e-3) | (now[:, i] >= n)
+            x = np.clip(self.x[:, i] + np.sign(vx) * vx * vx / (2 * decel), 0.0, cfg.road_length)
+            c = self.cells_at(x, np.zeros(self.n))
+            d = 1 if i == HUMAN else -1
+            ci, cj = now[:, i] % n, now[:, j] % n
+            short = ~self.arrived[:, j] & (now[:, j] < n) & (d * (cj - ci) > 0) & (d * (c - cj) >= 0)
+            c = np.where(short, cj - d, c)
+            out[:, i] = np.where(skip, now[:, i], c)
+        return out
+
+    def _ab_update(self, idx: np.ndarray) -> None:
+        now = self.now_cells()
+        pred = self.view_cells(now) if self.look else now
+        own = self.own_cells(now) if self.cfg.stop_cell else now
+        w = self.count[idx] % (self.lag + 1)
+        self.hist[idx, w] = now[idx]
+        self.hist_pred[idx, w] = pred[idx]
+        self.hist_own[idx, w] = own[idx]
+        self.count[idx] += 1
+        self.ab_time[idx] = self.time[idx]
+
+    def _state(self, hist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(cells now (N, 2), previous cells (N, 2), NONE before one grid step)."""
+        r = np.arange(self.n)
+        L = self.lag + 1
+        cur = hist[r, (self.count - 1) % L]
+        prev = np.where((self.count > self.lag)[:, None], hist[r, self.count % L], NONE)
+        return cur, prev
+
+    def cur_cells(self) -> np.ndarray:
+        return self._state(self.hist)[0]
+
+    def grid_t(self) -> np.ndarray:
+        return (self.ab_time // self.cfg.grid_step + 1e-9).astype(np.int64)
+
+    def pilot_key(self, s: int) -> np.ndarray:
+        cur, prev = self._state(self.hist)
+        parts = [cur, prev]
+        if self.look:
+            pc, pp = self._state(self.hist_pred)
+            parts += [pc, pp]
+        else:
+            parts += [np.zeros((self.n, 2), np.int64)] * 2
+        if self.cfg.stop_cell:
+            oc, op = self._state(self.hist_own)
+            parts += [oc, op]
+        else:
+            parts += [np.zeros((self.n, 2), np.int64)] * 2
+        parts.append(self.mode[:, s:s + 1])
+        return np.concatenate(parts, axis=1)
+
+    def grid_obs(self, side: int, idx: np.ndarray):
+        """(me, other, me_prev, other_prev, t) of the grid observation of ``side`` in envs idx (the
+        Abstraction.observation the single env's pilot builds)."""
+        own_c, own_p = self._state(self.hist_own if self.cfg.stop_cell else self.hist)
+        oth_c, oth_p = self._state(self.hist_pred if self.look else self.hist)
+        o = 1 - side
+        t = self.grid_t()
+        return (own_c[idx, side], oth_c[idx, o], own_p[idx, side], oth_p[idx, o], t[idx])
+
+    # --- the scripted drivers ---------------------------------------------------------------------
+    def _perceive(self, m: np.ndarray) -> dict:
+        s, o, d = HUMAN, AGENT, 1.0
+        present = ~self.arrived[:, o]
+        my_speed = self.v[:, s].copy()
+        my_p = self.progress(s, self.x[:, s])
+        dx = d * (self.x[:, o] - self.x[:, s])
+        gap = dx - LENGTH
+        vme = d * (self.v[:, s] * np.cos(self.h[:, s]))
+        vo = d * (self.v[:, o] * np.cos(self.h[:, o]))
+        closing = vme - vo
+        in_path = np.abs(self.y[:, o] - self.y[:, s]) < WIDTH + 0.5
+        ok = in_path & (closing > 0.05) & (dx > 0)
+        ttc = np.where(ok, gap / np.where(ok, closing, 1.0), np.inf)
+        ttc = np.maximum(ttc, 0.0)
+        per = {
+            "present": present, "gap": np.where(present, gap, np.inf), "ahead": np.where(present, dx, np.inf),
+            "closing": np.where(present, closing, 0.0), "ttc": np.where(present, ttc, np.inf),
+            "in_path": present & in_path, "passed": np.where(present, dx < -LENGTH, True),
+            "pulled": present & (self.y[:, o] > self.half_off),
+            "other_speed": np.where(present, self.v[:, o], 0.0),
+            "other_acc": np.where(present, self.acc[:, o], 0.0),
+            "other_lateral": np.where(present, self.v[:, o] * np.sin(self.h[:, o]), 0.0),
+            "my_speed": my_speed, "my_p": my_p}
+        # noise (the single env draws two normals per perception while the other is present)
+        noise = self.dv["noise"]
+        nz = m & (noise > 0) & present
+        if nz.any():
+            r = np.flatnonzero(nz)
+            z1 = self.zs[r, self.zi[r]]
+            z2 = self.zs[r, self.zi[r] + 1]
+            self.zi[r] += 2
+            g = per["gap"].copy()
+            c = per["closing"].copy()
+            g[r] = g[r] * np.exp(noise[r] * z1)
+            c[r] = c[r] + (2 * noise[r]) * z2
+            per["gap"], per["closing"] = g, c
+            t_ok = nz & per["in_path"] & (c > 0.05) & (per["ahead"] > 0)
+            per["ttc"] = np.where(t_ok, np.maximum(g, 0.0) / np.where(t_ok, c, 1.0), per["ttc"])
+        return per
+
+    _MEM = ("present", "gap", "ahead", "closing", "ttc", "in_path", "passed", "pulled", "other_speed",
+            "other_acc", "other_lateral", "my_speed", "my_p")
+
+    def _perceived(self, m: np.ndarray) -> dict:
+        per = self._perceive(m)
+        Lm = self.mem_len
+        r = np.flatnonzero(m)
+        vec = np.stack([np.asarray(per[k], float) for k in self._MEM], axis=1)
+        self.mem[r, self.mem_count[r] % Lm] = vec[r]
+        self.mem_count[r] += 1
+        k = self.mem_count
+        old_i = np.maximum(0, k - 1 - self.delay)
+        old = self.mem[np.arange(self.n), old_i % Lm]
+        same = (old_i == k - 1)
+        o = {name: old[:, j] for j, name in enumerate(self._MEM)}
+        use_old = m & ~same & (o["present"] > 0.5)
+        if not use_old.any():
+            return per
+        moved = per["my_p"] - o["my_p"]
+        gap = o["gap"] - moved
+        ahead = o["ahead"] - moved
+        closing = o["closing"] + (per["my_speed"] - o["my_speed"])
+        oip = o["in_path"] > 0.5
+        t_ok = oip & (closing > 0.05) & (ahead > 0)
+        ttc = np.where(t_ok, np.maximum(gap, 0.0) / np.where(t_ok, closing, 1.0), np.inf)
+        new = {"present": np.ones(self.n, bool), "gap": gap, "ahead": ahead, "closing": closing, "ttc": ttc,
+               "in_path": oip, "passed": ahead < -LENGTH, "pulled": o["pulled"] > 0.5,
+               "other_speed": o["other_speed"], "other_acc": o["other_acc"], "other_lateral": o["other_lateral"],
+               "my_speed": per["my_speed"], "my_p": per["my_p"]}
+        return {k: np.where(use_old, new[k], per[k]) for k in per}
+
+    def _push(self, per: dict) -> np.ndarray:
+        dv, mode = self.dv, self.mode[:, HUMAN]
+        v = np.maximum(per["my_speed"], 3.0)
+        stop_dist = dv["s0"] + v * (dv["reaction"] + self.step_seconds) + v * v / (2 * 4.0)
+        a = np.where((per["ttc"] < dv["ttc_brake"]) | (per["gap"] < stop_dist), STAY, ADVANCE)
+        a = np.where((per["my_speed"] < 0.3) & (per["other_speed"] < 0.3) & (per["gap"] < 15.0), STAY, a)
+        a = np.where(per["passed"] | ~per["in_path"], ADVANCE, a)
+        return np.where((mode == BAY) | (mode == TO_BAY), UP, a)
+
+    def _bay_between(self, per: dict) -> tuple[np.ndarray, np.ndarray]:
+        best, best_d = np.full(self.n, -1, np.int64), np.full(self.n, np.inf)
+        for k in range(self.K):
+            p0 = self.bays_p[HUMAN, k, 0]
+            d_entry = p0 - per["my_p"]
+            ok = ~(self.stop_p[HUMAN, k] - per["my_p"] < 4.0) & ~(per["present"] & (p0 > per["my_p"] + per["ahead"]))
+            better = ok & (d_entry < best_d)
+            best = np.where(better, k, best)
+            best_d = np.where(better, d_entry, best_d)
+        return best, best_d
+
+    def _yield(self, per: dict, m: np.ndarray) -> np.ndarray:
+        """Driver._yield (updates the patience clock where it applies to envs ``m``)."""
+        dv, mode = self.dv, self.mode[:, HUMAN]
+        in_bay = (mode == BAY) | (mode == TO_BAY)
+        # in a bay
+        waiting = per["pulled"] & (per["other_speed"] < 0.3)
+        upd = m & in_bay & ~per["passed"]
+        self.wait = np.where(upd, np.where(waiting, self.wait + self.step_seconds, 0.0), self.wait)
+        a_bay = np.where(per["passed"] | (upd & waiting & (self.wait > dv["patience"])), UP,
+                         np.where(mode == TO_BAY, DOWN, STAY))
+        # leaving a bay
+        a_out = np.where(per["passed"] | per["pulled"] | (per["gap"] > 25), UP, DOWN)
+        # on the road
+        near = (per["gap"] < dv["yield_dist"]) | (per["ttc"] < dv["ttc_yield"])
+        reach = self.down_reachable(HUMAN) >= 0
+        k, d_entry = self._bay_between(per)
+        v = per["my_speed"]
+        approach = np.where((d_entry < v * v / (2 * 3.0) + 2.0) & (v > 5.0), STAY,
+                            np.where(per["gap"] > 2 * d_entry + 8, ADVANCE, STAY))
+        a_road = np.where(k >= 0, np.where(d_entry > -2.0, approach, STAY),
+                          np.where(per["gap"] < dv["yield_dist"], STAY, ADVANCE))
+        a_road = np.where(reach, DOWN, a_road)
+        a_road = np.where(near, a_road, ADVANCE)
+        a_road = np.where(per["passed"] | per["pulled"], ADVANCE, a_road)
+        return np.where(in_bay, a_bay, np.where(mode == TO_ROAD, a_out, a_road))
+
+    def _decide_scripted(self, m: np.ndarray) -> np.ndarray:
+        per = self._perceived(m)
+        kind = self.kind
+        tom = m & (kind == KIND_TOM)
+        push_mask = kind == KIND_PUSHER
+        if tom.any():
+            lim = self.cfg.speed_limit
+            look = tom & per["present"] & ~per["passed"]
+            ev = np.zeros(self.n)
+            ev += np.where(per["pulled"] | (per["other_lateral"] > 0.5), 2.0, 0.0)
+            ev += np.where((per["other_acc"] < -1.0) | (per["other_speed"] < 0.4 * lim), 1.0, 0.0)
+            ev -= np.where((per["other_speed"] > 0.8 * lim) & (per["other_acc"] >= -0.2) & (per["gap"] < 80), 1.0, 0.0)
+            self.logit = np.where(look, np.clip(self.logit + self.dv["rate"] * ev, -8, 8), self.logit)
+            mode = self.mode[:, HUMAN]
+            moving = (mode == BAY) | (mode == TO_BAY) | (mode == TO_ROAD)
+            belief = 1 / (1 + np.exp(-self.logit))
+            push_mask = push_mask | (tom & ~moving & (belief > self.dv["threshold"]))
+        yield_m = m & ~push_mask
+        a_push = self._push(per)
+        a_yield = self._yield(per, yield_m) if yield_m.any() else a_push
+        return np.where(push_mask, a_push, a_yield)
+
+    # --- step -------------------------------------------------------------------------------------
+    def step(self, ego_action, mask: np.ndarray | None = None) -> np.ndarray:
+        """One env step of the envs in ``mask`` (default: all not done); returns the ego's reward (N,)."""
+        run = ~self.done if mask is None else (mask & ~self.done)
+        if self.action_kind == "manoeuvre":
+            a = np.asarray(ego_action, dtype=np.int64).reshape(self.n)
+            ego_on = run & ~self.arrived[:, AGENT]
+            ex, un = self.apply(AGENT, a, ego_on)
+            self.exec_ego = np.where(run, np.where(ego_on, ex, 1), self.exec_ego)
+            self.unav_ego = np.where(run, ego_on & un, self.unav_ego)
+        else:
+            u = np.clip(np.asarray(ego_action, dtype=float).reshape(self.n, 2), -1, 1)
+            acc = np.where(u[:, 0] >= 0, u[:, 0] * self.p.a_max, u[:, 0] * self.p.b_max)
+            self.raw[run, 0] = acc[run]
+            self.raw[run, 1] = (u[:, 1] * MAX_STEERING_ANGLE)[run]
+        h_on = run & ~self.arrived[:, HUMAN]
+        if h_on.any():
+            if self.grid_driver:
+                m, _ = self.human_pilot.decide(h_on, self.rngs)
+            else:
+                m = self._decide_scripted(h_on)
+            self.apply(HUMAN, m, h_on)
+        before = self.scores[:, AGENT].copy()
+        self._frames(run)
+        self.steps[run] += 1
+        self._ab_update(np.flatnonzero(run))
+        term = run & (self.crashed | self.arrived.all(1))
+        trunc = run & ~term & (self.time >= self.cfg.time_limit - 1e-9)
+        self.outcome[term] = np.where(self.crashed[term], OUT_COLLISION, OUT_PASSED)
+        self.outcome[trunc] = np.where(self.arrived[trunc].any(1), OUT_TIMEOUT, OUT_DEADLOCK)
+        self.done |= term | trunc
+        self.last_term, self.last_trunc = term, trunc
+        return np.where(run, self.scores[:, AGENT] - before, 0.0)
+
+    # --- observations -----------------------------------------------------------------------------
+    def kinematics(self) -> np.ndarray:
+        """(N, 2, 7) float32: present, x, y, vx, vy scaled to [-1, 1], cos / sin heading (0 once arrived)."""
+        cfg = self.cfg
+        vmax = 1.5 * cfg.speed_limit
+        ylo, yhi = cfg.y_range
+        c, sn = np.cos(self.h), np.sin(self.h)
+        k = np.empty((self.n, 2, 7))
+        k[..., 0] = 1.0
+        k[..., 1] = 2.0 * (self.x - 0.0) / (float(cfg.road_length) - 0.0) - 1.0
+        k[..., 2] = 2.0 * (self.y - ylo) / (yhi - ylo) - 1.0
+        k[..., 3] = 2.0 * (self.v * c - -vmax) / (vmax - -vmax) - 1.0
+        k[..., 4] = 2.0 * (self.v * sn - -vmax) / (vmax - -vmax) - 1.0
+        k[..., 5], k[..., 6] = c, sn
+        k[self.arrived] = 0.0
+        return np.clip(k.astype(np.float32), -1.0, 1.0)
+
+    def cell_slots(self) -> np.ndarray:
+        cur, prev = self._state(self.hist)
+        slots = np.concatenate([cur, prev], axis=1)
+        return np.where(slots == NONE, 2 * self.grid.n, slots)
+
+    def time_obs(self) -> np.ndarray:
+        return np.minimum(self.time / self.cfg.time_limit, 1.0).astype(np.float32)
+
+    def flat_obs(self) -> np.ndarray:
+        n_slots = 2 * self.grid.n + 1
+        kin = self.kinematics().reshape(self.n, -1)
+        onehot = np.zeros((self.n, 4, n_slots), np.float32)
+        slots = self.cell_slots()
+        onehot[np.arange(self.n)[:, None], np.arange(4)[None, :], slots] = 1.0
+        return np.concatenate([kin, onehot.reshape(self.n, -1), self.time_obs()[:, None]], axis=1)
+
+    def dict_obs(self) -> dict:
+        return {"kinematics": self.kinematics(), "cells": self.cell_slots(), "time": self.time_obs()[:, None]}
+
+    def action_masks(self) -> np.ndarray:
+        m = self.available(AGENT)
+        off = self.arrived[:, AGENT] | self.done
+        m[off] = (False, True, False, False)
+        return m
+
+
+__all__ = ["BatchedScene", "BatchPilot", "PolicyRunner", "OUTCOME_CODES", "FIRST_NAMES"]

@@ -1,0 +1,122 @@
+"""The batched continuous road (narrow_road.scenario.batched) against the highway-env single env.
+
+From the same seeds and the same ego actions, every step: both cars' positions, headings and speeds, the
+controller modes, the observation, the reward, and at the end the outcome.  Tolerance: 1e-9 (the batched
+arrays use numpy's vectorised functions; they agree bit for bit on this machine, the tolerance leaves room
+for a last-bit difference of another libm).
+"""
+import numpy as np
+import pytest
+
+from narrow_road.scenario.batched.sim import OUTCOME_CODES, BatchedScene
+from narrow_road.scenario.env import NarrowRoadEnv
+from narrow_road.scenario.road import PRESETS, preset
+
+TOL = 1e-9
+DRIVERS = ("pusher", "yielder", "tom", "mixed", "grid:careful", "grid:bay-careful")
+
+
+def _ego_actions(kind: str, steps: int, n: int, seed: int = 123) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    if kind == "manoeuvre":      # mostly advance, with every other manoeuvre mixed in
+        return rng.choice(4, size=(steps, n), p=[0.55, 0.15, 0.15, 0.15])
+    return np.clip(rng.normal(0.2, 0.5, size=(steps, n, 2)) * [1.0, 0.05], -1, 1)
+
+
+def _single(preset_name, driver, seed, actions, kind, scenario=None):
+    env = NarrowRoadEnv(config={"preset": preset_name, "driver": driver, "action": {"type": kind},
+                                "scenario": scenario or {}})
+    obs, _ = env.reset(seed=seed)
+
+    def snap(obs, r, info):
+        return {"obs": obs, "r": r, "info": info, "x": [c.position[0] for c in env.cars],
+                "y": [c.position[1] for c in env.cars], "v": [c.speed for c in env.cars],
+                "h": [c.heading for c in env.cars], "mode": [c.mode for c in env.controllers]}
+    out = [snap(obs, 0.0, None)]
+    for a in actions:
+        obs, r, term, trunc, info = env.step(a)
+        out.append(snap(obs, r, info))
+        out[-1]["done"] = term or trunc
+        if term or trunc:
+            break
+    return out
+
+
+def _compare(preset_name, driver, kind, seeds, steps, scenario=None):
+    cfg = preset(preset_name, **(scenario or {}))
+    acts = _ego_actions(kind, steps, len(seeds))
+    traces = [_single(preset_name, driver, s, acts[:, i], kind, scenario) for i, s in enumerate(seeds)]
+    sc = BatchedScene(len(seeds), cfg, driver, action=kind)
+    sc.reset_envs(np.arange(len(seeds)), seeds)
+    obs, r = sc.flat_obs(), np.zeros(len(seeds))
+    outcomes = []
+    for t in range(steps + 1):
+        if t:
+            r = sc.step(acts[t - 1])
+            obs = sc.flat_obs()
+        for i, tr in enumerate(traces):
+            if t >= len(tr):
+                continue
+            e = tr[t]
+            for name, arr in (("x", sc.x), ("y", sc.y), ("v", sc.v), ("h", sc.h)):
+                np.testing.assert_allclose(arr[i], e[name], rtol=0, atol=TOL, err_msg=f"{name} seed {seeds[i]} step {t}")
+            assert sc.mode[i].tolist() == e["mode"], (seeds[i], t)
+            np.testing.assert_allclose(obs[i], e["obs"], rtol=0, atol=1e-6)
+            assert r[i] == pytest.approx(e["r"], abs=TOL)
+            if t == len(tr) - 1 and t:
+                assert bool(sc.done[i]) == e["done"]
+                if e["done"]:
+                    assert OUTCOME_CODES[sc.outcome[i]] == e["info"]["outcome"]
+                    assert sc.scores[i].tolist() == pytest.approx([e["info"]["agent_score"], e["info"]["human_score"]],
+                                                                  abs=TOL)
+                    outcomes.append(e["info"]["outcome"])
+    return outcomes
+
+
+@pytest.mark.parametrize("kind", ["manoeuvre", "continuous"])
+@pytest.mark.parametrize("driver", DRIVERS)
+@pytest.mark.parametrize("preset_name", PRESETS)
+def test_batched_scene_matches_the_single_env_step_for_step(preset_name, driver, kind):
+    # up to 36 steps (18 s): the cars meet at the bay in that time
+    _compare(preset_name, driver, kind, [1], 36)
+
+
+def test_whole_episodes_and_their_outcomes_match():
+    outcomes = _compare("passing-place", "mixed", "manoeuvre", list(range(4)), 100)
+    assert len(outcomes) == 4 and set(outcomes) <= {"passed", "collision", "deadlock", "timeout"}
+    # without the envelope random manoeuvres crash: the collision test (SAT, impact) is compared too
+    crashes = _compare("passing-place", "pusher", "manoeuvre", list(range(4)), 100, {"envelope": False})
+    assert "collision" in crashes
+
+
+@pytest.mark.parametrize("scenario", [{"envelope": False}, {"view": "gap"}, {"view": "cells", "lookahead": 1.0},
+                                      {"stop_cell": True}])
+def test_the_lifting_options_match(scenario):
+    _compare("passing-place", "grid:careful", "manoeuvre", [2], 36, scenario)
+
+
+def test_highway_env_constants_are_the_ones_the_batch_uses():
+    from highway_env.vehicle.controller import ControlledVehicle
+
+    from narrow_road.scenario.batched import sim
+    assert (sim.LENGTH, sim.WIDTH) == (ControlledVehicle.LENGTH, ControlledVehicle.WIDTH)
+    assert (sim.KP_HEADING, sim.KP_LATERAL) == (ControlledVehicle.KP_HEADING, ControlledVehicle.KP_LATERAL)
+    assert sim.MAX_STEERING_ANGLE == ControlledVehicle.MAX_STEERING_ANGLE
+    assert (sim.MAX_SPEED, sim.MIN_SPEED) == (ControlledVehicle.MAX_SPEED, ControlledVehicle.MIN_SPEED)
+
+
+def test_envs_reset_on_their_own_keep_the_others_running():
+    cfg = preset("passing-place")
+    sc = BatchedScene(3, cfg, "tom")
+    sc.reset_envs(np.arange(3), [5, 6, 7])
+    for _ in range(4):
+        sc.step(np.zeros(3, np.int64))
+    x_before = sc.x[[0, 2]].copy()
+    sc.reset_envs([1], [6])          # env 1 starts over from seed 6: its first step is the first step again
+    assert sc.x[[0, 2]].tolist() == x_before.tolist()
+    ref = BatchedScene(1, cfg, "tom")
+    ref.reset_envs([0], [6])
+    for _ in range(3):
+        sc.step(np.zeros(3, np.int64))
+        ref.step(np.zeros(1, np.int64))
+        assert sc.x[1].tolist() == ref.x[0].tolist() and sc.v[1].tolist() == ref.v[0].tolist()
