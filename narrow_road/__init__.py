@@ -22,7 +22,11 @@ _ENVS = {
 }
 
 # envs with their own vectorised form: gym.make_vec(id, n, vectorization_mode="vector_entry_point")
-_VECTOR = {"GridRoad-v0": "narrow_road.rl.grid_env:GridRoadVectorEnv"}
+_VECTOR = {"GridRoad-v0": "narrow_road.rl.grid_env:GridRoadVectorEnv",
+           # the batched continuous road (scenario/batched): numpy arrays over all N envs
+           **{k: "narrow_road.scenario.batched.vector:NarrowRoadVectorEnv"
+              for k in ("NarrowRoad-v0", "NarrowRoad-passing-place-v0", "NarrowRoad-shoulder-v0",
+                        "NarrowRoad-passing-places-v0")}}
 
 
 def _register_envs() -> None:

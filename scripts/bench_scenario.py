@@ -1,7 +1,15 @@
 """Benchmark: env steps per second of NarrowRoad-v0 beside highway-env's two-way-v0 (rendering off,
 one run), and the wall time of a 30-second simulated NarrowRoad episode.
 
-    .venv/bin/python scripts/bench_scenario.py [--steps 2000]
+    .venv/bin/python scripts/bench_scenario.py [--steps 2000] [--batched-seconds 3] [--ppo-steps 50000]
+        [--drive-episodes 10000] [--no-ppo]
+
+Rows of the batched road (``narrow_road.scenario.batched``), in the same run: env steps per second of the
+native vector env (``make_vec(..., vectorization_mode="vector_entry_point")``) at 1, 64 and 4,096 envs beside
+the single highway-env env, and the same as vehicle-frames per second (cars on the road x simulation frames
+per env step) beside two-way-v0's; ``drive`` episodes per second (batched vs one highway-env episode after
+another, same rows); and the wall time of PPO (``--ppo-steps`` decisions, 4 envs, ``train.HYPERPARAMS``)
+on the pilot-epoch env (batched, as ``train --env NarrowRoad-v0`` runs it) beside CartPole-v1.
 
 Both envs step with a fixed action (NarrowRoad: advance - the oncoming pusher still runs its driver
 model; two-way-v0: IDLE) and reset on episode end; the ratio is NarrowRoad steps/s over two-way-v0's.
@@ -17,6 +25,7 @@ import pstats
 import time
 
 import gymnasium as gym
+import numpy as np
 import highway_env  # noqa: F401  (registers two-way-v0)
 
 import narrow_road  # noqa: F401  (registers NarrowRoad-v0)
@@ -53,6 +62,11 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--profile", action="store_true", help="print the top of NarrowRoad's step profile")
+    ap.add_argument("--batched-seconds", type=float, default=3.0, help="seconds per batched env-steps row")
+    ap.add_argument("--ppo-steps", type=int, default=50000)
+    ap.add_argument("--no-ppo", action="store_true")
+    ap.add_argument("--drive-episodes", type=int, default=10000)
+    ap.add_argument("--no-batched", action="store_true", help="only the single-env rows")
     args = ap.parse_args()
     two = gym.make("two-way-v0").unwrapped
     two_sps = steps_per_second(two, 1, max(200, args.steps // 5))
@@ -65,6 +79,8 @@ def main():
     print(f"ratio (NarrowRoad / two-way): {nr_sps / two_sps:.1f}x   (target >= 3x)")
     sim_ratio = (nr_sps / nr.config["policy_frequency"]) / (two_sps / two.config["policy_frequency"])
     print(f"ratio in simulated seconds per wall second: {sim_ratio:.1f}x")
+    if not args.no_batched:
+        batched_rows(nr_sps, two_sps, two, args)
     wall = episode_wall(30.0)
     print(f"30-second NarrowRoad episode: {wall * 1000:.1f} ms wall   (target < 300 ms)")
     pr = cProfile.Profile()
@@ -77,6 +93,77 @@ def main():
         s = io.StringIO()
         pstats.Stats(pr, stream=s).sort_stats("tottime").print_stats(12)
         print(s.getvalue())
+
+
+def batched_rate(num_envs: int, seconds: float) -> float:
+    """Env steps per second of the native vector env (advance for every env, autoreset on the next step)."""
+    venv = gym.make_vec("narrow_road/NarrowRoad-v0", num_envs=num_envs, vectorization_mode="vector_entry_point")
+    venv.reset(seed=0)
+    a = np.zeros(num_envs, np.int64)
+    venv.step(a)
+    calls, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        venv.step(a)
+        calls += 1
+    return calls * num_envs / (time.perf_counter() - t0)
+
+
+def drive_rates(episodes: int) -> tuple[float, float]:
+    """(batched, single) drive episodes per second: careful vs mixed on passing-place; the single engine
+    runs a 50th of the episodes (the rows are the same, tests/test_scenario_batched_drive.py)."""
+    from narrow_road.scenario.evaluate import drive
+    t0 = time.perf_counter()
+    drive("careful", "mixed", "passing-place", episodes, 0)
+    b = episodes / (time.perf_counter() - t0)
+    k = max(20, episodes // 50)
+    t0 = time.perf_counter()
+    drive("careful", "mixed", "passing-place", k, 0, engine="single")
+    return b, k / (time.perf_counter() - t0)
+
+
+def ppo_walls(steps: int) -> tuple[float, float]:
+    """(pilot-epoch env, CartPole-v1) wall seconds of PPO for ``steps`` steps, 4 envs, same settings."""
+    import torch
+    from sb3_contrib import MaskablePPO
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from narrow_road.rl.train import HYPERPARAMS
+    from narrow_road.rl.vec import sb3_vec_env
+    torch.set_num_threads(1)
+    venv = sb3_vec_env(4, preset="passing-place", driver="mixed")
+    venv.seed(0)
+    model = MaskablePPO("MlpPolicy", venv, seed=0, device="cpu", verbose=0, **HYPERPARAMS["ppo"])
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=steps)
+    ours = time.perf_counter() - t0
+    cp = make_vec_env("CartPole-v1", n_envs=4, seed=0)
+    model = PPO("MlpPolicy", cp, seed=0, device="cpu", verbose=0, **HYPERPARAMS["ppo"])
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=steps)
+    return ours, time.perf_counter() - t0
+
+
+def batched_rows(nr_sps: float, two_sps: float, two, args) -> None:
+    frames_nr = 10 // 2                                   # 10 Hz simulation, 2 Hz policy
+    frames_two = two.config["simulation_frequency"] // two.config["policy_frequency"]
+    vf_two = two_sps * len(two.road.vehicles) * frames_two
+    print(f"per vehicle-frame: NarrowRoad-v0 single {nr_sps * 2 * frames_nr:10.0f}/s  "
+          f"two-way-v0 {vf_two:10.0f}/s  ratio {nr_sps * 2 * frames_nr / vf_two:.1f}x  "
+          f"(per step {nr_sps / two_sps:.1f}x)")
+    for n in (1, 64, 4096):
+        r = batched_rate(n, args.batched_seconds)
+        print(f"batched NarrowRoad-v0 x{n:<5d}: {r:10.0f} env steps/s = {r * 2 * frames_nr:11.0f} vehicle-frames/s "
+              f"(at most; fewer once cars arrive)  {r / nr_sps:7.1f}x the single env, "
+              f"{r * 2 * frames_nr / vf_two:7.1f}x two-way-v0 per vehicle-frame   (targets: >= 100k steps/s at 4096, "
+              f">= 20k for one env)")
+    b, sgl = drive_rates(args.drive_episodes)
+    print(f"drive careful vs mixed: batched {b:8.0f} episodes/s ({args.drive_episodes} episodes in "
+          f"{args.drive_episodes / b:.1f} s), single env {sgl:6.1f} episodes/s, ratio {b / sgl:.0f}x")
+    if not args.no_ppo:
+        ours, cart = ppo_walls(args.ppo_steps)
+        print(f"PPO {args.ppo_steps} steps: pilot-epoch env (batched, MaskablePPO) {ours:6.1f} s, "
+              f"CartPole-v1 (PPO) {cart:6.1f} s, ratio {ours / cart:.2f}x   (target <= 2x)")
 
 
 # where a function's own time goes: (label, path fragment), first match wins

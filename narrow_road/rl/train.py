@@ -213,8 +213,15 @@ def make_env_fn(tc: TrainConfig, rank: int = 0):
     return thunk
 
 
-def make_vec_env(tc: TrainConfig):
+def make_vec_env(tc: TrainConfig, batched: bool = True):
+    """The training VecEnv; NarrowRoad-v0 runs on the batched scene (``batched=False``: a DummyVecEnv of
+    single highway-env envs - the same observations, rewards and episodes, :mod:`narrow_road.rl.vec`)."""
     from stable_baselines3.common.vec_env import DummyVecEnv
+    if tc.env == "NarrowRoad-v0" and batched:
+        from narrow_road.rl.vec import sb3_vec_env
+        venv = sb3_vec_env(tc.n_envs, preset=tc.preset, driver=tc.driver, beta=tc.beta)
+        venv.seed(tc.seed)
+        return venv
     venv = DummyVecEnv([make_env_fn(tc, i) for i in range(tc.n_envs)])
     venv.seed(tc.seed)
     return venv

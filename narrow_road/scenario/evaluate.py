@@ -15,19 +15,10 @@ from narrow_road.policy import Policy
 from narrow_road.data.records import GameRecord
 from narrow_road.experiments.stats import mean_ci, wilson_ci
 from narrow_road.scenario.abstraction import grid_log
+from narrow_road.scenario.batched.drive import drive_batched
 from narrow_road.scenario.env import NarrowRoadEnv
 from narrow_road.scenario.pilot import GridPilot
-
-
-def resolve_agent(spec: str | Policy, grid: GridConfig) -> Policy:
-    """An agent SPEC -> grid Policy: a scenario policy name (``bay-careful``, ``push``, ...) or any
-    toolkit agent SPEC (:func:`narrow_road.registry.make_agent`)."""
-    if isinstance(spec, Policy):
-        return spec
-    from narrow_road.registry import make_agent
-    from narrow_road.scenario.policies import local_policy
-    p = local_policy(spec, grid)
-    return p if p is not None else make_agent(spec, grid)
+from narrow_road.scenario.policies import resolve_agent
 
 
 def make_env(preset_name: str = "passing-place", driver: str = "pusher", driver_params: dict | None = None,
@@ -112,13 +103,29 @@ def _worker(args):
     return out
 
 
+def _batched_worker(args):
+    agent, driver, preset_name, driver_params, seeds = args
+    return drive_batched(agent, driver, preset_name, seeds, driver_params=driver_params)
+
+
+ENGINES = ("batched", "single")
+
+
 def drive(agent: str, driver: str, preset_name: str = "passing-place", episodes: int = 100, seed: int = 0,
-          workers: int = 1, driver_params: dict | None = None, progress=None) -> list[dict]:
+          workers: int = 1, driver_params: dict | None = None, progress=None, engine: str = "batched") -> list[dict]:
     """Run ``episodes`` seeded episodes (seeds ``seed .. seed + episodes - 1``); ``progress(k)`` is
-    called with the number of finished episodes.  Workers split the seeds in chunks (same results)."""
+    called with the number of finished episodes.  ``engine="batched"`` (default) runs them as numpy
+    arrays (:func:`narrow_road.scenario.batched.drive.drive_batched`, up to 1024 episodes at a time),
+    ``"single"`` one highway-env episode after another (:func:`run_episode`); both give the same rows.
+    Workers split the seeds in chunks (same results)."""
+    if engine not in ENGINES:
+        raise ValueError(f"drive engine must be one of {', '.join(ENGINES)}, got {engine!r}")
     seeds = list(range(int(seed), int(seed) + int(episodes)))
     rows: list[dict] = []
     if workers <= 1:
+        if engine == "batched":
+            return drive_batched(agent, driver, preset_name, seeds, driver_params=driver_params, chunk=1024,
+                                 progress=progress)
         env = make_env(preset_name, driver, driver_params)
         for s in seeds:
             rows.append(run_episode(env, agent, s))
@@ -126,12 +133,17 @@ def drive(agent: str, driver: str, preset_name: str = "passing-place", episodes:
                 progress(1)
         env.close()
         return rows
-    import multiprocessing as mp
-    chunk = max(1, min(25, len(seeds) // (workers * 2) or 1))
+    import multiprocessing as mp   # only when asked for workers
+    if engine == "batched":
+        chunk = max(1, min(1024, -(-len(seeds) // workers)))
+        work = _batched_worker
+    else:
+        chunk = max(1, min(25, len(seeds) // (workers * 2) or 1))
+        work = _worker
     jobs = [(agent, driver, preset_name, driver_params, seeds[i:i + chunk]) for i in range(0, len(seeds), chunk)]
     ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context()
     with ctx.Pool(workers) as pool:
-        for part in pool.imap(_worker, jobs):
+        for part in pool.imap(work, jobs):
             rows.extend(part)
             if progress:
                 progress(len(part))
@@ -174,4 +186,4 @@ def summarise(rows: list[dict]) -> dict:
     return out
 
 
-__all__ = ["resolve_agent", "make_env", "run_episode", "episode_record", "drive", "summarise", "parse_cell"]
+__all__ = ["resolve_agent", "make_env", "run_episode", "episode_record", "drive", "ENGINES", "summarise", "parse_cell"]

@@ -86,6 +86,7 @@ import numpy as np
 from narrow_road.grid.rules import AGENT, ARRIVED, COLLISION, HUMAN, GridConfig, advance, initial_state
 from narrow_road.policy import Policy, observe
 from narrow_road.scenario.drivers import make_driver
+from narrow_road.scenario.batched.drive import drive_batched
 from narrow_road.scenario.evaluate import make_env, resolve_agent, run_episode
 from narrow_road.scenario.road import preset
 
@@ -121,11 +122,19 @@ def grid_outcomes(grid: GridConfig, agent: Policy, human: Policy, episodes: int,
 
 
 def continuous_outcomes(agent_spec: str, driver_spec: str, preset_name: str, episodes: int,
-                        seed: int, driver_params: dict | None = None, scenario: dict | None = None) -> dict:
-    """The same statistics from continuous episodes (seeds ``seed .. seed + episodes - 1``)."""
-    env = make_env(preset_name, driver_spec, driver_params, scenario)
-    rows = [run_episode(env, agent_spec, seed + i) for i in range(episodes)]
-    env.close()
+                        seed: int, driver_params: dict | None = None, scenario: dict | None = None,
+                        engine: str = "batched") -> dict:
+    """The same statistics from continuous episodes (seeds ``seed .. seed + episodes - 1``), run on the
+    batched scene (``engine="batched"``, default) or one highway-env episode after another (``"single"``):
+    the same rows either way."""
+    seeds = [seed + i for i in range(episodes)]
+    if engine == "batched":
+        rows = drive_batched(agent_spec, driver_spec, preset_name, seeds, driver_params=driver_params,
+                             scenario=scenario, details=False)
+    else:
+        env = make_env(preset_name, driver_spec, driver_params, scenario)
+        rows = [run_episode(env, agent_spec, s) for s in seeds]
+        env.close()
     first = np.array([r["first"] for r in rows], dtype=object)
     col = np.array([r["outcome"] == "collision" for r in rows])
     return {
@@ -147,7 +156,7 @@ FIDELITY_COLUMNS = ("agent", "driver", "source", "collision", "agent_first", "hu
 
 def fidelity(agents: list[str], drivers: list[str], preset_name: str = "passing-place",
              episodes: int = 50, seed: int = 0, grid_episodes: int = 2000,
-             scenario: dict | None = None) -> list[dict]:
+             scenario: dict | None = None, engine: str = "batched") -> list[dict]:
     """Rows of the fidelity table: for each agent x driver, a 'grid' row (predicted) and a
     'continuous' row (observed).  A scripted continuous driver is represented on the grid by its
     :meth:`~narrow_road.scenario.drivers.Driver.grid_proxy`; a ``grid:SPEC`` driver by its own policy.
@@ -167,7 +176,7 @@ def fidelity(agents: list[str], drivers: list[str], preset_name: str = "passing-
             agent = resolve_agent(a_spec, grid)
             proxy = make_driver(d_spec, grid=grid).grid_proxy(grid)
             g = grid_outcomes(grid, agent, proxy, grid_episodes, rng)
-            c = continuous_outcomes(a_spec, d_spec, preset_name, episodes, seed, scenario=scenario)
+            c = continuous_outcomes(a_spec, d_spec, preset_name, episodes, seed, scenario=scenario, engine=engine)
             rows.append({"agent": a_spec, "driver": d_spec, "source": "grid", **g,
                          "deferred_steps": None, "braking_steps": None})
             rows.append({"agent": a_spec, "driver": d_spec, "source": "continuous", **c})

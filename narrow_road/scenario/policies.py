@@ -19,6 +19,7 @@ import numpy as np
 
 from narrow_road.grid.rules import ADVANCE, DOWN, STAY, UP, GridConfig
 from narrow_road.policy import Observation, Policy
+from narrow_road.registry import make_agent
 
 
 def _fallback(obs: Observation, act: np.ndarray) -> np.ndarray:
@@ -83,4 +84,13 @@ def local_policy(name: str, cfg: GridConfig | None = None) -> Policy | None:
     return cls() if cls else None
 
 
-__all__ = ["BayCareful", "Push", "PushWait", "ReadMotion", "LOCAL_POLICIES", "local_policy"]
+def resolve_agent(spec: "str | Policy", grid: GridConfig) -> Policy:
+    """An agent SPEC -> grid Policy: a scenario policy name (``bay-careful``, ``push``, ...) or any
+    toolkit agent SPEC (:func:`narrow_road.registry.make_agent`)."""
+    if isinstance(spec, Policy):
+        return spec
+    p = local_policy(spec, grid)
+    return p if p is not None else make_agent(spec, grid)
+
+
+__all__ = ["resolve_agent", "BayCareful", "Push", "PushWait", "ReadMotion", "LOCAL_POLICIES", "local_policy"]

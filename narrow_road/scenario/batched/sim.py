@@ -260,6 +260,7 @@ class BatchedScene:
         self.first = np.zeros(N, np.int64)
         self.done = np.ones(N, bool)
         self.exec_ego = np.ones(N, np.int64)
+        self.exec_human = np.ones(N, np.int64)     # the human's last executed manoeuvre (1 before any)
         self.unav_ego = np.zeros(N, bool)
         # abstraction history: (N, lag + 1, 2) rings of cells, views
         self.hist = np.zeros((N, self.lag + 1, 2), np.int64)
@@ -337,6 +338,7 @@ class BatchedScene:
         self.first[idx] = 0
         self.done[idx] = False
         self.exec_ego[idx] = 1
+        self.exec_human[idx] = 1
         self.unav_ego[idx] = False
         # abstraction after reset
         self.count[idx] = 0
@@ -1000,7 +1002,8 @@ class BatchedScene:
                 m, _ = self.human_pilot.decide(h_on, self.rngs)
             else:
                 m = self._decide_scripted(h_on)
-            self.apply(HUMAN, m, h_on)
+            ex, _ = self.apply(HUMAN, m, h_on)
+            self.exec_human = np.where(h_on, ex, self.exec_human)
         before = self.scores[:, AGENT].copy()
         self._frames(run)
         self.steps[run] += 1

@@ -1,0 +1,102 @@
+"""stable-baselines3's ``VecEnv`` over a native gymnasium vector env (the batched continuous road).
+
+:class:`SB3VecEnv` drives a gymnasium ``VectorEnv`` built with ``autoreset_mode="same-step"`` (what SB3
+expects: a finished env is reset in the same step, its last observation in
+``infos[i]["terminal_observation"]``, ``infos[i]["TimeLimit.truncated"]`` on a time limit) and answers
+``env_method("action_masks")`` from the vector env's ``action_masks()`` (sb3-contrib's MaskablePPO).  The
+results are those of a ``DummyVecEnv`` of the single envs: ``seed(s)`` seeds the next reset with ``s + i``
+as DummyVecEnv does.  :func:`sb3_vec_env` builds one for ``NarrowRoad-v0`` / the pilot-epoch env, wrapped in
+``VecMonitor`` (episode returns and lengths in ``infos[i]["episode"]``, as ``Monitor`` gives them).
+"""
+from __future__ import annotations
+
+import numpy as np
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+
+
+class SB3VecEnv(VecEnv):
+    """SB3 VecEnv of a same-step-autoreset gymnasium vector env (see the module doc)."""
+
+    INFO_KEYS = ("outcome", "agent_score", "human_score", "time", "first", "action_mask")
+
+    def __init__(self, venv):
+        mode = getattr(venv.metadata.get("autoreset_mode"), "value", venv.metadata.get("autoreset_mode"))
+        if mode not in ("SameStep", "same-step"):
+            raise ValueError("SB3VecEnv needs a vector env built with autoreset_mode='same-step'")
+        self.venv = venv
+        super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
+        self._seeds: list | None = None
+        self._actions = None
+
+    def reset(self):
+        seed = self._seeds
+        self._seeds = None
+        obs, _ = self.venv.reset(seed=seed)
+        return obs
+
+    def step_async(self, actions):
+        self._actions = np.asarray(actions)
+
+    def step_wait(self):
+        obs, rew, term, trunc, info = self.venv.step(self._actions)
+        dones = term | trunc
+        infos = []
+        final = info.get("final_obs")
+        for i in range(self.num_envs):
+            d = {k: info[k][i] for k in self.INFO_KEYS if k in info}
+            if dones[i]:
+                src = info["final_info"]
+                d.update({k: src[k][i] for k in self.INFO_KEYS if k in src})
+                d["terminal_observation"] = final[i]
+                d["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
+            infos.append(d)
+        return obs, np.asarray(rew, dtype=np.float32), dones, infos
+
+    def seed(self, seed=None):
+        self._seeds = None if seed is None else [int(seed) + i for i in range(self.num_envs)]
+        return self._seeds
+
+    def close(self):
+        self.venv.close()
+
+    def action_masks(self) -> np.ndarray:
+        return self.venv.action_masks()
+
+    def get_attr(self, attr_name, indices=None):
+        val = getattr(self.venv, attr_name)
+        return [val for _ in self._get_indices(indices)]
+
+    def set_attr(self, attr_name, value, indices=None):
+        setattr(self.venv, attr_name, value)
+
+    def env_method(self, method_name, *method_args, indices=None, **method_kwargs):
+        idx = list(self._get_indices(indices))
+        if method_name == "action_masks":
+            m = self.venv.action_masks()
+            return [m[i] for i in idx]
+        out = getattr(self.venv, method_name)(*method_args, **method_kwargs)
+        return [out for _ in idx]
+
+    def env_is_wrapped(self, wrapper_class, indices=None):
+        return [False for _ in self._get_indices(indices)]
+
+    def get_images(self):
+        return []
+
+    def render(self, mode=None):
+        return None
+
+
+def sb3_vec_env(num_envs: int, *, decisions: bool = True, monitor: bool = True, **kwargs):
+    """An SB3 VecEnv of the batched continuous road: the pilot-epoch decision env
+    (:class:`~narrow_road.scenario.batched.vector.PilotDecisionVectorEnv`, kwargs ``preset``, ``driver``,
+    ``beta``...) or, with ``decisions=False``, NarrowRoad-v0 itself (kwarg ``config``)."""
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from narrow_road.scenario.batched.vector import NarrowRoadVectorEnv, PilotDecisionVectorEnv
+    cls = PilotDecisionVectorEnv if decisions else NarrowRoadVectorEnv
+    venv = SB3VecEnv(cls(num_envs, autoreset_mode="same-step", **kwargs))
+    return VecMonitor(venv) if monitor else venv
+
+
+__all__ = ["SB3VecEnv", "sb3_vec_env"]

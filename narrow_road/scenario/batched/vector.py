@@ -1,0 +1,328 @@
+"""Native vector envs of the continuous road on :class:`~narrow_road.scenario.batched.sim.BatchedScene`.
+
+* :class:`NarrowRoadVectorEnv` - ``narrow_road/NarrowRoad-v0`` (and its preset ids) as a gymnasium
+  ``VectorEnv``: ``gymnasium.make_vec("narrow_road/NarrowRoad-v0", num_envs=N,
+  vectorization_mode="vector_entry_point", config={...})``.  The config is the single env's (it is parsed
+  and checked by a :class:`~narrow_road.scenario.env.NarrowRoadEnv`, so the spaces and errors are its own);
+  seeds ``seed + i``; autoreset on the next step (gymnasium's default) or in the same step
+  (``autoreset_mode="same-step"``: ``info["final_obs"]`` / ``info["final_info"]``, what SB3 wants).
+* :class:`PilotDecisionVectorEnv` - :class:`narrow_road.rl.narrow_env.PilotDecisionEnv` (the ego at the
+  grid pilot's decision epochs, what ``ppo-narrowroad`` was trained on) for N envs: between two decisions
+  of an env the scene is stepped with the pilot's held or automatic manoeuvre, env by env as the single
+  env does, all envs at once.
+
+Both give the single envs' observations, rewards and episode ends from the same seeds
+(``tests/test_scenario_batched_vector.py``).  :func:`narrow_road.rl.vec.sb3_vec_env` wraps either for
+stable-baselines3.
+"""
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector.utils import batch_space
+
+from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, STAY
+from narrow_road.scenario.batched.sim import (FIRST_NAMES, OUT_COLLISION, OUT_PASSED, OUTCOME_CODES, BatchedScene,
+                                             BatchPilot)
+
+_OUTCOMES = np.array(OUTCOME_CODES, dtype=object)
+_FIRST = np.array(FIRST_NAMES, dtype=object)
+
+
+def _check_num_envs(num_envs) -> int:
+    if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+        raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+    return int(num_envs)
+
+
+def _seeds(seed, n: int) -> list:
+    if seed is None:
+        return [None] * n
+    if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+        return [int(seed) + i for i in range(n)]
+    seeds = list(seed)
+    if len(seeds) != n:
+        raise ValueError(f"seed list of length {len(seeds)} for num_envs={n}")
+    return seeds
+
+
+def _autoreset_mode(mode):
+    m = getattr(mode, "value", mode)
+    if m in ("next-step", "NextStep", "next_step"):
+        return gym.vector.AutoresetMode.NEXT_STEP
+    if m in ("same-step", "SameStep", "same_step"):
+        return gym.vector.AutoresetMode.SAME_STEP
+    raise ValueError(f"autoreset_mode must be 'next-step' or 'same-step', got {mode!r}")
+
+
+def scene_from_config(num_envs: int, config: dict | None):
+    """(BatchedScene, the reference NarrowRoadEnv that parsed ``config``)."""
+    from narrow_road.scenario.env import NarrowRoadEnv
+    ref = NarrowRoadEnv(config=config)
+    c = ref.config
+    scene = BatchedScene(num_envs, ref.scenario, c["driver"], c.get("driver_params") or {},
+                         ego_cruise=c.get("ego_cruise"), action=ref._action_kind, frames=ref.frames, dt=ref.dt,
+                         step_reward=c["step_reward"], arrival_reward=c["arrival_reward"],
+                         collision_reward=c["collision_reward"])
+    return scene, ref
+
+
+class NarrowRoadVectorEnv(gym.vector.VectorEnv):
+    """``num_envs`` NarrowRoad-v0 episodes as one batched scene (see the module doc)."""
+
+    metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(self, num_envs: int = 1, config: dict | None = None, render_mode: str | None = None,
+                 autoreset_mode="next-step"):
+        if render_mode is not None:
+            raise ValueError("NarrowRoadVectorEnv does not render; use the single env "
+                             "(gymnasium.make_vec(..., vectorization_mode='sync')) to render")
+        self.num_envs = _check_num_envs(num_envs)
+        self.scene, self.ref = scene_from_config(self.num_envs, config)
+        self.autoreset = _autoreset_mode(autoreset_mode)
+        self.metadata = {**self.metadata, "autoreset_mode": self.autoreset}
+        self.single_observation_space = self.ref.observation_space
+        self.single_action_space = self.ref.action_space
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.render_mode = None
+        self._obs_kind = self.ref._obs_kind
+        self._pending = np.zeros(self.num_envs, bool)
+        self._started = False
+
+    # -- helpers -----------------------------------------------------------------------------------
+    def _obs(self):
+        return self.scene.flat_obs() if self._obs_kind == "flat" else self.scene.dict_obs()
+
+    def _info(self) -> dict:
+        sc = self.scene
+        true = np.ones(self.num_envs, bool)
+        out = {"agent_score": sc.scores[:, AGENT].copy(), "human_score": sc.scores[:, HUMAN].copy(),
+               "outcome": _OUTCOMES[sc.outcome], "first": _FIRST[sc.first], "time": sc.time.copy(),
+               "action_mask": sc.action_masks().astype(np.int8), "executed_action": sc.exec_ego.copy(),
+               "action_unavailable": sc.unav_ego.copy(), "crashed": sc.crashed.copy(),
+               "min_gap": sc.min_gap.copy()}
+        for k in list(out):
+            out["_" + k] = true
+        return out
+
+    def _check_actions(self, actions) -> np.ndarray:
+        a = np.asarray(actions)
+        if self.scene.action_kind == "manoeuvre":
+            if a.shape != (self.num_envs,) or a.dtype.kind not in "iu" or ((a < 0) | (a >= N_ACTIONS)).any():
+                raise ValueError(f"NarrowRoad-v0 vector actions must be {self.num_envs} integers in 0..3 "
+                                 f"(advance, stay, pull over, return), got {actions!r}")
+            return a.astype(np.int64)
+        a = np.asarray(a, dtype=float)
+        if a.shape != (self.num_envs, 2) or not np.isfinite(a).all():
+            raise ValueError(f"NarrowRoad-v0 continuous vector actions must be finite, shape ({self.num_envs}, 2), "
+                             f"got shape {a.shape}")
+        return a
+
+    # -- gym API -----------------------------------------------------------------------------------
+    def action_masks(self) -> np.ndarray:
+        """(num_envs, 4) bool: the ego's available manoeuvres in each env (MaskablePPO reads this)."""
+        return self.scene.action_masks()
+
+    def reset(self, *, seed=None, options=None):
+        seeds = _seeds(seed, self.num_envs)
+        self.scene.reset_envs(np.arange(self.num_envs), seeds)
+        self._pending[:] = False
+        self._started = True
+        return self._obs(), self._info()
+
+    def step(self, actions):
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        a = self._check_actions(actions)
+        sc = self.scene
+        if self.autoreset == gym.vector.AutoresetMode.NEXT_STEP:
+            again = self._pending.copy()
+            if again.any():
+                sc.reset_envs(np.flatnonzero(again))
+            rew = sc.step(a, mask=~again)
+            term, trunc = sc.last_term.copy(), sc.last_trunc.copy()
+            self._pending = term | trunc
+            return self._obs(), rew, term, trunc, self._info()
+        rew = sc.step(a)
+        term, trunc = sc.last_term.copy(), sc.last_trunc.copy()
+        info = self._info()
+        done = term | trunc
+        if done.any():
+            final_obs = self._obs()
+            idx = np.flatnonzero(done)
+            sc.reset_envs(idx)
+            info["final_obs"] = final_obs
+            info["final_info"] = {k: v.copy() for k, v in info.items() if not k.startswith("_")}
+            info["_final_obs"] = info["_final_info"] = done
+        return self._obs(), rew, term, trunc, info
+
+    def close(self, **kwargs):
+        self.ref.close()
+
+
+class PilotDecisionVectorEnv(gym.vector.VectorEnv):
+    """``num_envs`` :class:`~narrow_road.rl.narrow_env.PilotDecisionEnv` on one batched scene."""
+
+    metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(self, num_envs: int = 1, preset: str = "passing-place", driver: str = "mixed",
+                 driver_params: dict | None = None, beta: float = 1.0, scenario: dict | None = None,
+                 autoreset_mode="next-step", render_mode: str | None = None):
+        from narrow_road.rl.grid_env import GridEnvConfigError, check_beta
+        from narrow_road.scenario.drivers import DriverError
+        from narrow_road.scenario.road import ScenarioConfigError
+        if render_mode is not None:
+            raise ValueError("PilotDecisionVectorEnv does not render")
+        self.num_envs = _check_num_envs(num_envs)
+        self.beta = check_beta(beta)
+        config = {"preset": preset, "driver": driver, "driver_params": driver_params or {}, "scenario": scenario or {}}
+        try:
+            self.scene, self.ref = scene_from_config(self.num_envs, config)
+        except (ScenarioConfigError, DriverError) as e:
+            raise GridEnvConfigError(f"NarrowRoad-v0 config: {e}") from e
+        self.autoreset = _autoreset_mode(autoreset_mode)
+        self.metadata = {**self.metadata, "autoreset_mode": self.autoreset}
+        self.grid = self.scene.grid
+        self.pilot = BatchPilot(self.scene, AGENT, None)
+        c = self.grid.n_cells
+        self.single_action_space = spaces.Discrete(N_ACTIONS)
+        self.single_observation_space = spaces.MultiDiscrete([c, c, c + 1, c + 1])
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.render_mode = None
+        N = self.num_envs
+        self._outer: list = [None] * N          # each env's own np_random (PilotDecisionEnv's)
+        self._obs = np.zeros((N, 4), np.int64)
+        self._legal = np.ones((N, N_ACTIONS), bool)
+        self._score = np.zeros(N)
+        self.decisions = np.zeros(N, np.int64)
+        self._pending = np.zeros(N, bool)
+        self._illegal = np.zeros(N, bool)
+        self._started = False
+
+    # -- helpers -----------------------------------------------------------------------------------
+    def _weighted(self) -> np.ndarray:
+        sc = self.scene.scores
+        return self.beta * sc[:, AGENT] + (1 - self.beta) * sc[:, HUMAN]
+
+    def _env_step(self, actions: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        sc = self.scene
+        before = self._score.copy()
+        sc.step(actions, mask=mask)
+        w = self._weighted()
+        self._score = np.where(mask, w, self._score)
+        ended = mask & sc.done
+        if ended.any():
+            idx = np.flatnonzero(ended)
+            cur, prev = sc._state(sc.hist)
+            self._obs[idx] = np.stack([cur[idx, AGENT], cur[idx, HUMAN], prev[idx, AGENT] + 1,
+                                       prev[idx, HUMAN] + 1], axis=1)
+            self._legal[idx] = self.grid.legal[AGENT, cur[idx, AGENT]]
+        return np.where(mask, self._score - before, 0.0)
+
+    def _advance(self, mask: np.ndarray) -> np.ndarray:
+        """Step the envs in ``mask`` with held / automatic manoeuvres until each asks for a decision or
+        ends; returns each env's summed reward."""
+        sc = self.scene
+        total = np.zeros(self.num_envs)
+        active = mask & ~sc.done
+        while active.any():
+            act, epoch, key = self.pilot.pending(active)
+            if epoch.any():
+                self.pilot.commit(epoch, key, np.full(int(epoch.sum()), STAY))
+                idx = np.flatnonzero(epoch)
+                me, other, me_p, other_p, _ = sc.grid_obs(AGENT, idx)
+                self._obs[idx] = np.stack([me, other, me_p + 1, other_p + 1], axis=1)
+                self._legal[idx] = self.grid.legal[AGENT, me]
+            go = active & ~epoch
+            if not go.any():
+                break
+            total += self._env_step(np.where(go, act, STAY), go)
+            active = go & ~sc.done
+        return total
+
+    def _start(self, idx: np.ndarray, seeds: list) -> None:
+        from gymnasium.utils import seeding
+        sc = self.scene
+        inner = []
+        for i, s in zip(idx.tolist(), seeds):
+            if s is not None or self._outer[i] is None:
+                self._outer[i], _ = seeding.np_random(s)
+            inner.append(int(s) if s is not None else int(self._outer[i].integers(2 ** 31)))
+        sc.reset_envs(idx, inner)
+        self.pilot.reset_envs(idx, None)
+        m = np.zeros(self.num_envs, bool)
+        m[idx] = True
+        self._score = np.where(m, self._weighted(), self._score)
+        self.decisions[idx] = 0
+        self._illegal[idx] = False
+        self._advance(m)
+
+    def _info(self) -> dict:
+        sc = self.scene
+        true = np.ones(self.num_envs, bool)
+        out = {"action_mask": self._legal.astype(np.int8), "illegal": self._illegal.copy(),
+               "controller_mask": sc.action_masks().astype(np.int8), "action_unavailable": sc.unav_ego.copy(),
+               "outcome": _OUTCOMES[sc.outcome], "agent_score": sc.scores[:, AGENT].copy(),
+               "human_score": sc.scores[:, HUMAN].copy(), "time": sc.time.copy(), "first": _FIRST[sc.first],
+               "decisions": self.decisions.copy()}
+        for k in list(out):
+            out["_" + k] = true
+        return out
+
+    # -- gym API -----------------------------------------------------------------------------------
+    def action_masks(self) -> np.ndarray:
+        return self._legal.copy()
+
+    def reset(self, *, seed=None, options=None):
+        seeds = _seeds(seed, self.num_envs)
+        self._start(np.arange(self.num_envs), seeds)
+        self._pending[:] = False
+        self._started = True
+        return self._obs.copy(), self._info()
+
+    def step(self, actions):
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        a = np.asarray(actions)
+        if a.shape != (self.num_envs,) or a.dtype.kind not in "iu" or ((a < 0) | (a >= N_ACTIONS)).any():
+            raise ValueError(f"actions must be {self.num_envs} integers in 0..3 (advance, stay, pull over, "
+                             f"return), got {actions!r}")
+        a = a.astype(np.int64)
+        sc = self.scene
+        nxt = self.autoreset == gym.vector.AutoresetMode.NEXT_STEP
+        again = self._pending.copy() if nxt else np.zeros(self.num_envs, bool)
+        go = ~again
+        illegal = go & ~self._legal[np.arange(self.num_envs), a]
+        a = np.where(illegal, STAY, a)
+        self.pilot.action[go] = a[go]                    # the pilot holds the learner's manoeuvre
+        self.decisions[go] += 1
+        self._illegal = illegal
+        r = self._env_step(a, go)
+        more = go & ~sc.done
+        if more.any():
+            r = np.where(more, r + self._advance(more), r)
+        ended = go & sc.done
+        term = ended & ((sc.outcome == OUT_PASSED) | (sc.outcome == OUT_COLLISION))
+        trunc = ended & ~term
+        if again.any():
+            self._start(np.flatnonzero(again), [None] * int(again.sum()))
+        info = self._info()
+        done = term | trunc
+        if nxt:
+            self._pending = done
+        elif done.any():
+            info["final_obs"] = self._obs.copy()
+            info["final_info"] = {k: v.copy() for k, v in info.items() if not k.startswith("_")}
+            info["_final_obs"] = info["_final_info"] = done
+            self._start(np.flatnonzero(done), [None] * int(done.sum()))
+            info.update({k: v for k, v in self._info().items() if k in ("action_mask", "_action_mask")})
+        return self._obs.copy(), r.astype(np.float64), term, trunc, info
+
+    def close(self, **kwargs):
+        self.ref.close()
+
+
+__all__ = ["NarrowRoadVectorEnv", "PilotDecisionVectorEnv", "scene_from_config"]

@@ -1,0 +1,144 @@
+"""Native vector envs of the continuous road (scenario.batched.vector) and their SB3 adapter (rl.vec) against
+the single envs: same seeds, same actions -> the same observations, rewards, episode ends and autoresets."""
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import narrow_road  # noqa: F401  (registers the ids)
+from narrow_road.rl.narrow_env import PilotDecisionEnv
+from narrow_road.scenario.batched.vector import NarrowRoadVectorEnv, PilotDecisionVectorEnv
+
+
+def _singles_next_step(envs, actions, pending):
+    """Step single envs with gymnasium's next-step autoreset (what a SyncVectorEnv does)."""
+    out = []
+    for i, e in enumerate(envs):
+        if pending[i]:
+            o, info = e.reset()
+            r, te, tr = 0.0, False, False
+            pending[i] = False
+        else:
+            o, r, te, tr, info = e.step(int(actions[i]))
+            pending[i] = te or tr
+        out.append((o, r, te, tr, info))
+    return out
+
+
+@pytest.mark.parametrize("env_id,driver", [("narrow_road/NarrowRoad-v0", "mixed"),
+                                           ("narrow_road/NarrowRoad-shoulder-v0", "grid:bay-careful")])
+def test_make_vec_is_the_batched_env_and_matches_single_envs(env_id, driver):
+    n = 2
+    preset = "shoulder" if "shoulder" in env_id else "passing-place"
+    cfg = {"preset": preset, "driver": driver}
+    venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", config=cfg)
+    assert isinstance(venv.unwrapped, NarrowRoadVectorEnv)
+    envs = [gym.make("narrow_road/NarrowRoad-v0", config=cfg) for _ in range(n)]
+    obs, info = venv.reset(seed=3)
+    for i, e in enumerate(envs):
+        o, _ = e.reset(seed=3 + i)
+        np.testing.assert_array_equal(o, obs[i])
+    assert venv.single_observation_space == envs[0].observation_space
+    rng = np.random.default_rng(0)
+    pending, ends = [False] * n, 0
+    for _ in range(80):
+        a = rng.choice(4, size=n, p=[0.7, 0.1, 0.1, 0.1])
+        obs, rew, term, trunc, info = venv.step(a)
+        for i, (o, r, te, tr, inf) in enumerate(_singles_next_step(envs, a, pending)):
+            np.testing.assert_allclose(obs[i], o, atol=1e-6)
+            assert rew[i] == pytest.approx(r, abs=1e-9) and (term[i], trunc[i]) == (te, tr)
+            assert info["action_mask"][i].tolist() == inf["action_mask"].tolist()
+            if te or tr:
+                ends += 1
+                assert info["outcome"][i] == inf["outcome"] and info["agent_score"][i] == pytest.approx(inf["agent_score"])
+    assert ends >= n                     # every env finished an episode and was reset on its next step
+
+
+def test_decision_vector_env_matches_pilot_decision_envs():
+    n = 2
+    venv = PilotDecisionVectorEnv(n, driver="mixed", beta=0.7)
+    refs = [PilotDecisionEnv(driver="mixed", beta=0.7) for _ in range(n)]
+    obs, info = venv.reset(seed=10)
+    for i, e in enumerate(refs):
+        o, inf = e.reset(seed=10 + i)
+        assert o.tolist() == obs[i].tolist() and inf["action_mask"].tolist() == info["action_mask"][i].tolist()
+    rng = np.random.default_rng(1)
+    pending, ends = [False] * n, 0
+    for _ in range(45):
+        masks = info["action_mask"].astype(bool)
+        # mostly legal picks, sometimes any (an illegal one is played as stay in both)
+        a = np.array([rng.choice(np.flatnonzero(m)) if rng.random() < 0.85 else rng.integers(4) for m in masks])
+        obs, rew, term, trunc, info = venv.step(a)
+        for i, (o, r, te, tr, inf) in enumerate(_singles_next_step(refs, a, pending)):
+            assert o.tolist() == obs[i].tolist()
+            assert rew[i] == pytest.approx(r, abs=1e-9) and (term[i], trunc[i]) == (te, tr)
+            assert info["action_mask"][i].tolist() == inf["action_mask"].tolist()
+            assert info["decisions"][i] == inf["decisions"] and info["illegal"][i] == inf["illegal"]
+            ends += te or tr
+    assert ends >= n
+
+
+def test_same_step_autoreset_gives_the_final_observation():
+    nxt = NarrowRoadVectorEnv(2, config={"driver": "pusher"})
+    same = NarrowRoadVectorEnv(2, config={"driver": "pusher"}, autoreset_mode="same-step")
+    nxt.reset(seed=0)
+    same.reset(seed=0)
+    for _ in range(200):
+        o1, r1, te1, tr1, _ = nxt.step(np.zeros(2, np.int64))
+        o2, r2, te2, tr2, i2 = same.step(np.zeros(2, np.int64))
+        assert r1.tolist() == r2.tolist() and te1.tolist() == te2.tolist()
+        if (te1 | tr1).any():
+            done = te1 | tr1
+            np.testing.assert_array_equal(i2["final_obs"][done], o1[done])
+            assert (o2[done] != o1[done]).any()          # already the next episode's first observation
+            return
+    pytest.fail("no episode ended")
+
+
+def test_sb3_adapter_gives_dummy_vec_env_results():
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from narrow_road.rl.vec import sb3_vec_env
+    n = 2
+    ours = sb3_vec_env(n, preset="passing-place", driver="yielder")
+    ref = DummyVecEnv([lambda: Monitor(PilotDecisionEnv(driver="yielder")) for _ in range(n)])
+    ours.seed(4)
+    ref.seed(4)
+    assert ours.reset().tolist() == ref.reset().tolist()
+    masks = [m.tolist() for m in ours.env_method("action_masks")]
+    assert masks == [m.tolist() for m in ref.env_method("action_masks")]
+    rng = np.random.default_rng(2)
+    episodes = 0
+    for _ in range(30):
+        a = np.array([rng.choice(np.flatnonzero(m)) for m in masks])
+        o1, r1, d1, i1 = ours.step(a)
+        o2, r2, d2, i2 = ref.step(a)
+        assert o1.tolist() == o2.tolist() and np.allclose(r1, r2) and d1.tolist() == d2.tolist()
+        for x, y, done in zip(i1, i2, d1):
+            if done:
+                episodes += 1
+                assert x["terminal_observation"].tolist() == y["terminal_observation"].tolist()
+                assert x["episode"]["r"] == pytest.approx(y["episode"]["r"], abs=1e-4)
+                assert x["episode"]["l"] == y["episode"]["l"]
+        masks = [m.tolist() for m in ours.env_method("action_masks")]
+        assert masks == [m.tolist() for m in ref.env_method("action_masks")]
+    assert episodes >= 1
+
+
+@pytest.mark.parametrize("bad", [np.array([0, 5]), np.array([0.5, 1.0]), np.array([0]), np.array([True, False])])
+def test_bad_actions_are_refused(bad):
+    venv = NarrowRoadVectorEnv(2)
+    venv.reset(seed=0)
+    with pytest.raises(ValueError, match="integers in 0..3"):
+        venv.step(bad)
+    dv = PilotDecisionVectorEnv(2)
+    dv.reset(seed=0)
+    with pytest.raises(ValueError, match="integers in 0..3"):
+        dv.step(bad)
+
+
+def test_step_before_reset_is_an_error():
+    with pytest.raises(RuntimeError, match="reset"):
+        NarrowRoadVectorEnv(1).step(np.zeros(1, np.int64))
+    with pytest.raises(ValueError, match="num_envs"):
+        NarrowRoadVectorEnv(0)
