@@ -213,10 +213,19 @@ def make_env_fn(tc: TrainConfig, rank: int = 0):
     return thunk
 
 
-def make_vec_env(tc: TrainConfig, batched: bool = True):
-    """The training VecEnv; NarrowRoad-v0 runs on the batched scene (``batched=False``: a DummyVecEnv of
-    single highway-env envs - the same observations, rewards and episodes, :mod:`narrow_road.rl.vec`)."""
+# NarrowRoad-v0 trains on the batched scene from this many envs on: below it a DummyVecEnv of highway-env
+# envs is faster (measured on the pilot-epoch env: 0.65x at 4 envs, 6.1x at 32; the numpy batch pays a
+# fixed cost per step that only many envs share)
+BATCHED_MIN_ENVS = 8
+
+
+def make_vec_env(tc: TrainConfig, batched: bool | None = None):
+    """The training VecEnv.  NarrowRoad-v0 runs on the batched scene (:mod:`narrow_road.rl.vec`) when
+    ``batched`` (default: ``n_envs >= BATCHED_MIN_ENVS``), else as a DummyVecEnv of single highway-env
+    envs - the same observations, rewards and episodes either way (tests/test_scenario_batched_vector.py)."""
     from stable_baselines3.common.vec_env import DummyVecEnv
+    if batched is None:
+        batched = tc.n_envs >= BATCHED_MIN_ENVS
     if tc.env == "NarrowRoad-v0" and batched:
         from narrow_road.rl.vec import sb3_vec_env
         venv = sb3_vec_env(tc.n_envs, preset=tc.preset, driver=tc.driver, beta=tc.beta)
