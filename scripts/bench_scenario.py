@@ -8,8 +8,9 @@ Rows of the batched road (``narrow_road.scenario.batched``), in the same run: en
 native vector env (``make_vec(..., vectorization_mode="vector_entry_point")``) at 1, 64 and 4,096 envs beside
 the single highway-env env, and the same as vehicle-frames per second (cars on the road x simulation frames
 per env step) beside two-way-v0's; ``drive`` episodes per second (batched vs one highway-env episode after
-another, same rows); and the wall time of PPO (``--ppo-steps`` decisions, 4 envs, ``train.HYPERPARAMS``)
-on the pilot-epoch env (batched, as ``train --env NarrowRoad-v0`` runs it) beside CartPole-v1.
+another, same rows); and the wall time of PPO (``--ppo-steps`` decisions, ``train.HYPERPARAMS``)
+on the pilot-epoch env (batched, 16 envs, as ``train --env NarrowRoad-v0 --n-envs 16`` runs it) beside
+CartPole-v1 with 16 envs.
 
 Both envs step with a fixed action (NarrowRoad: advance - the oncoming pusher still runs its driver
 model; two-way-v0: IDLE) and reset on episode end; the ratio is NarrowRoad steps/s over two-way-v0's.
@@ -121,8 +122,9 @@ def drive_rates(episodes: int) -> tuple[float, float]:
     return b, k / (time.perf_counter() - t0)
 
 
-def ppo_walls(steps: int) -> tuple[float, float]:
-    """(pilot-epoch env, CartPole-v1) wall seconds of PPO for ``steps`` steps, 4 envs, same settings."""
+def ppo_walls(steps: int, n_envs: int = 16) -> tuple[float, float]:
+    """(pilot-epoch env, CartPole-v1) wall seconds of PPO for ``steps`` steps, ``n_envs`` envs each (16: the
+    batched scene pays off from 8 envs on, see ``train.BATCHED_MIN_ENVS``), same settings."""
     import torch
     from sb3_contrib import MaskablePPO
     from stable_baselines3 import PPO
@@ -131,13 +133,13 @@ def ppo_walls(steps: int) -> tuple[float, float]:
     from narrow_road.rl.train import HYPERPARAMS
     from narrow_road.rl.vec import sb3_vec_env
     torch.set_num_threads(1)
-    venv = sb3_vec_env(4, preset="passing-place", driver="mixed")
+    venv = sb3_vec_env(n_envs, preset="passing-place", driver="mixed")
     venv.seed(0)
     model = MaskablePPO("MlpPolicy", venv, seed=0, device="cpu", verbose=0, **HYPERPARAMS["ppo"])
     t0 = time.perf_counter()
     model.learn(total_timesteps=steps)
     ours = time.perf_counter() - t0
-    cp = make_vec_env("CartPole-v1", n_envs=4, seed=0)
+    cp = make_vec_env("CartPole-v1", n_envs=n_envs, seed=0)
     model = PPO("MlpPolicy", cp, seed=0, device="cpu", verbose=0, **HYPERPARAMS["ppo"])
     t0 = time.perf_counter()
     model.learn(total_timesteps=steps)
@@ -162,7 +164,7 @@ def batched_rows(nr_sps: float, two_sps: float, two, args) -> None:
           f"{args.drive_episodes / b:.1f} s), single env {sgl:6.1f} episodes/s, ratio {b / sgl:.0f}x")
     if not args.no_ppo:
         ours, cart = ppo_walls(args.ppo_steps)
-        print(f"PPO {args.ppo_steps} steps: pilot-epoch env (batched, MaskablePPO) {ours:6.1f} s, "
+        print(f"PPO {args.ppo_steps} steps, 16 envs: pilot-epoch env (batched, MaskablePPO) {ours:6.1f} s, "
               f"CartPole-v1 (PPO) {cart:6.1f} s, ratio {ours / cart:.2f}x   (target <= 2x)")
 
 
