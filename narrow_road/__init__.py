@@ -13,12 +13,17 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
+# id -> (entry point, registered kwargs).  The preset ids pass ``preset=`` beside the user's ``config``
+# (NarrowRoadEnv merges the user's keys over the preset: a user config never silently drops the preset).
+PRESET_IDS = {"NarrowRoad-passing-place-v0": "passing-place", "NarrowRoad-shoulder-v0": "shoulder",
+              "NarrowRoad-passing-places-v0": "passing-places"}
 _ENVS = {
     "GridRoad-v0": ("narrow_road.rl.grid_env:GridRoadEnv", {}),  # vector form: GridRoadVectorEnv
+    "HumanSide-v0": ("narrow_road.rl.human_env:HumanSideEnv", {}),  # the grid game from the human's side
     "NarrowRoad-v0": ("narrow_road.scenario.env:NarrowRoadEnv", {}),
-    "NarrowRoad-passing-place-v0": ("narrow_road.scenario.env:NarrowRoadEnv", {"config": {"preset": "passing-place"}}),
-    "NarrowRoad-shoulder-v0": ("narrow_road.scenario.env:NarrowRoadEnv", {"config": {"preset": "shoulder"}}),
-    "NarrowRoad-passing-places-v0": ("narrow_road.scenario.env:NarrowRoadEnv", {"config": {"preset": "passing-places"}}),
+    **{k: ("narrow_road.scenario.env:NarrowRoadEnv", {"preset": v}) for k, v in PRESET_IDS.items()},
+    # the continuous road at the grid pilot's decision epochs (what ppo-narrowroad was trained on)
+    "NarrowRoadDecision-v0": ("narrow_road.rl.narrow_env:PilotDecisionEnv", {}),
 }
 
 # envs with their own vectorised form: gym.make_vec(id, n, vectorization_mode="vector_entry_point")

@@ -47,6 +47,9 @@ def test_stochastic_table_is_used_and_populations_are_not_tabulated():
 def _same_infos(a: dict, b: dict):
     assert sorted(a) == sorted(b)
     for k in a:
+        if isinstance(a[k], dict):        # nested info (participant): batched the same way
+            _same_infos(a[k], b[k])
+            continue
         assert a[k].dtype == b[k].dtype and a[k].shape == b[k].shape, k
         assert (a[k] == b[k]).all(), k
 

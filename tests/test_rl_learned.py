@@ -134,7 +134,7 @@ def test_decision_env_drives_exactly_like_scenario_drive():
 def test_narrowroad_policy_drives_in_the_drive_command():
     from narrow_road.cli import app
     man = read_manifest(REPO_POLICIES / "ppo-narrowroad")
-    assert man["env_id"] == "narrow_road/NarrowRoad-v0" and man["env_config"]["driver"] == "mixed"
+    assert man["env_id"] == "narrow_road/NarrowRoadDecision-v0" and man["env_config"]["driver"] == "mixed"
     ev, base = man["evaluation"], man["baselines_same_seeds"]
     assert "sarl" in base and base["sarl"]["seed"] == ev["seed"] and base["sarl"]["episodes"] == ev["episodes"]
     r = CliRunner().invoke(app, ["drive", "--agent", "sb3:ppo-narrowroad", "--driver", "mixed", "--episodes", "2",

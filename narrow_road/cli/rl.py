@@ -101,7 +101,7 @@ def train(
         return
     title = (f"{man['algorithm']} {man['name']}: {man['steps']} steps in {man['train_seconds']} s "
              f"({out / name})")
-    if man["env_id"].endswith("NarrowRoad-v0"):
+    if man["env_id"].endswith(("NarrowRoad-v0", "NarrowRoadDecision-v0")):
         console.print(table(title, ["agent", "success", "collision", "deadlock", "agent score", "human score"],
                             _drive_rows({man["evaluation"]["agent"]: man["evaluation"],
                                          **man.get("baselines_same_seeds", {})})))

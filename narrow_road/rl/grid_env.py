@@ -30,6 +30,8 @@ from narrow_road.policy import Observation, Policy, sample_legal
 
 DEFAULT_HUMANS = "mixed"
 OBS_TYPES = ("cells", "index")
+# GridRoadEnv's config keys (``config=`` / ``configure``) and defaults; the same names as its kwargs
+GRID_CONFIG_DEFAULTS = {"n": 6, "bays": None, "max_steps": 50, "humans": None, "beta": 1.0, "obs_type": "cells"}
 
 
 class GridEnvConfigError(ValueError):
@@ -80,6 +82,37 @@ def resolve_humans(humans, cfg: GridConfig) -> tuple[Policy, str]:
         raise
     except Exception as e:  # a provider failed to build it: say which SPEC
         raise GridEnvConfigError(f"humans SPEC {humans!r} could not be built: {e}") from e
+
+
+def merge_config(env_name: str, kwargs: dict, config: dict | None) -> dict:
+    """``kwargs`` (an env's keyword arguments) updated by ``config`` (the same keys as a dict, the way
+    NarrowRoad-v0 is configured); unknown keys raise naming the valid ones."""
+    if config is None:
+        return dict(kwargs)
+    if not isinstance(config, dict):
+        raise GridEnvConfigError(f"{env_name} config must be a dict, got {type(config).__name__}")
+    unknown = sorted((k for k in config if k not in kwargs), key=str)
+    if unknown:
+        raise GridEnvConfigError(f"{env_name} config has unknown key(s) {unknown}; valid: {', '.join(kwargs)}")
+    return {**kwargs, **config}
+
+
+def drawn_participant(policy: Policy, spec: str) -> dict:
+    """The human drawn for the current game (batch 1) as a dict: ``{"type", ...parameters}`` when the
+    policy says (populations: ``participant_types()``, with the mixture ``component``), else
+    ``{"type": spec}`` (a fixed human)."""
+    f = getattr(policy, "participant_types", None)
+    if callable(f):
+        try:
+            v = f()
+            first = v[0] if len(v) else None
+        except Exception:  # noqa: BLE001 - optional metadata never breaks an episode
+            first = None
+        if isinstance(first, dict):
+            return dict(first)
+        if first is not None:
+            return {"type": str(first)}
+    return {"type": spec}
 
 
 @dataclass(frozen=True)
@@ -190,29 +223,65 @@ class GridRoadEnv(gym.Env):
 
     ## Info
     ``action_mask`` (4,) int8, ``illegal`` (the action just taken was illegal), ``outcome``
-    (running | arrived | collision | timeout), ``agent_score``, ``human_score``, ``t``, ``humans``.
+    (running | arrived | collision | timeout), ``agent_score``, ``human_score``, ``t``, ``humans`` (the
+    SPEC) and ``participant``: the human drawn at this reset - ``{"type": ..., parameters}`` for a
+    population (e.g. ``{"component": 1, "type": "pusher", "patience": 2.39, "eps": 0.12}``), else
+    ``{"type": SPEC}`` - so results can be split by human type.
 
     ## Arguments
     ``n=6, bays=None`` (study columns with a bay, None = all), ``max_steps=50``, ``humans=None`` (a humans
     SPEC such as ``"mixed"`` or ``"model:PATH"``, or a Policy; None = ``"mixed"`` when registered, else a
     local uniform-random human), ``beta=1.0``, ``obs_type="cells"``, ``cfg`` (a GridConfig overriding n,
-    bays and max_steps), ``render_mode`` None | ``"ansi"`` | ``"rgb_array"``.
+    bays and max_steps), ``render_mode`` None | ``"ansi"`` | ``"rgb_array"``.  The same keys (but ``cfg``)
+    as a dict: ``config={"humans": "cautious", "beta": 0.5}`` (over the kwargs), or later
+    ``env.unwrapped.configure({...})`` (then ``reset()``), as ``NarrowRoad-v0`` is configured.
     """
 
     metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 4}
 
     def __init__(self, n: int = 6, bays=None, max_steps: int = 50, humans=None, beta: float = 1.0,
-                 obs_type: str = "cells", cfg: GridConfig | None = None, render_mode: str | None = None):
-        self.cfg = cfg if cfg is not None else GridConfig(
-            n=n, bays=tuple(bays) if bays is not None else None, max_steps=max_steps)
-        self.beta = check_beta(beta)
-        if obs_type not in OBS_TYPES:
-            raise GridEnvConfigError(f"obs_type must be one of {', '.join(OBS_TYPES)}, got {obs_type!r}")
+                 obs_type: str = "cells", cfg: GridConfig | None = None, render_mode: str | None = None,
+                 config: dict | None = None):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise GridEnvConfigError(
                 f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
-        self.obs_type, self.render_mode = obs_type, render_mode
-        self.human_policy, self.humans_spec = resolve_humans(humans, self.cfg)
+        self.render_mode = render_mode
+        self.config = self.default_config()
+        self.config.update(n=n, bays=bays, max_steps=max_steps, humans=humans, beta=beta, obs_type=obs_type)
+        self._cfg_given = cfg
+        self.configure(config)
+
+    @classmethod
+    def default_config(cls) -> dict:
+        """The keys ``config=`` / :meth:`configure` accept, with their defaults."""
+        return dict(GRID_CONFIG_DEFAULTS)
+
+    def configure(self, config: dict | None = None) -> None:
+        """Update the env's config (keys of :meth:`default_config`; unknown keys raise naming the valid
+        ones) and rebuild it; the game restarts, so call ``reset()`` before stepping again.  ``n``,
+        ``bays`` or ``max_steps`` given here replace a ``cfg=`` passed at construction."""
+        if config:
+            if not isinstance(config, dict):
+                raise GridEnvConfigError(f"GridRoadEnv config must be a dict, got {type(config).__name__}")
+            unknown = sorted((k for k in config if k not in GRID_CONFIG_DEFAULTS), key=str)
+            if unknown:
+                raise GridEnvConfigError(f"GridRoadEnv config has unknown key(s) {unknown}; valid: "
+                                         f"{', '.join(GRID_CONFIG_DEFAULTS)}")
+            if {"n", "bays", "max_steps"} & set(config):
+                self._cfg_given = None
+            self.config.update(config)
+        self._build()
+
+    def _build(self) -> None:
+        c_ = self.config
+        bays, obs_type = c_["bays"], c_["obs_type"]
+        self.cfg = self._cfg_given if self._cfg_given is not None else GridConfig(
+            n=c_["n"], bays=tuple(bays) if bays is not None else None, max_steps=c_["max_steps"])
+        self.beta = check_beta(c_["beta"])
+        if obs_type not in OBS_TYPES:
+            raise GridEnvConfigError(f"obs_type must be one of {', '.join(OBS_TYPES)}, got {obs_type!r}")
+        self.obs_type = obs_type
+        self.human_policy, self.humans_spec = resolve_humans(c_["humans"], self.cfg)
         self._table = step_table(self.cfg)
         c = self.cfg.n_cells
         self.action_space = spaces.Discrete(N_ACTIONS)
@@ -228,6 +297,7 @@ class GridRoadEnv(gym.Env):
         self._act_index = None if (self._uniform or self._htab is not None) else \
             getattr(self.human_policy, "act_index", None)
         self._c1 = c + 1
+        self.participant = {"type": self.humans_spec}
         self._reset_state()
 
     # --- state ------------------------------------------------------------------------------
@@ -255,7 +325,7 @@ class GridRoadEnv(gym.Env):
     def _info(self, illegal=False):
         return {"action_mask": self._mask().copy(), "illegal": illegal, "outcome": rules.OUTCOME_NAMES[self.outcome],
                 "agent_score": self.agent_score, "human_score": self.human_score, "t": self.t,
-                "humans": self.humans_spec}
+                "humans": self.humans_spec, "participant": dict(self.participant)}
 
     def _human_action(self) -> int:
         if self._uniform:
@@ -288,6 +358,7 @@ class GridRoadEnv(gym.Env):
         self.human_policy.reset(self.cfg, HUMAN, 1, self.np_random)
         if self._act_index is not None:   # a population's batch-1 participant, called directly
             self._act_index = self.human_policy.act_index
+        self.participant = drawn_participant(self.human_policy, self.humans_spec)
         return self._obs(), self._info()
 
     def _advance(self, aa: int) -> tuple[float, bool]:
@@ -336,18 +407,23 @@ class GridRoadEnv(gym.Env):
         return "\n".join(rows) + f"\nt={self.t} agent={self.agent_score:g} human={self.human_score:g}\n"
 
     def _rgb(self, px: int = 32) -> np.ndarray:
-        """(2*px, n*px, 3) uint8: road grey, bays light grey, no cell black, agent blue, human red."""
-        n = self.cfg.n
-        img = np.zeros((2 * px, n * px, 3), dtype=np.uint8)
-        for c in range(self.cfg.n_cells):
-            r, col = divmod(c, n)
-            color = (0, 0, 0) if not self.cfg.exists[c] else (110, 110, 110) if r == 0 else (170, 170, 170)
-            if c == self.human:
-                color = (220, 40, 40)
-            if c == self.agent:
-                color = (40, 80, 220) if c != self.human else (255, 200, 0)
-            img[r * px + 1:(r + 1) * px - 1, col * px + 1:(col + 1) * px - 1] = color
-        return img
+        return grid_rgb(self.cfg, self.agent, self.human, px)
+
+
+def grid_rgb(cfg: GridConfig, agent: int, human: int, px: int = 32) -> np.ndarray:
+    """(2*px, n*px, 3) uint8 frame of a grid position: road grey, bays light grey, no cell black, agent
+    blue, human red, both in one cell yellow."""
+    n = cfg.n
+    img = np.zeros((2 * px, n * px, 3), dtype=np.uint8)
+    for c in range(cfg.n_cells):
+        r, col = divmod(c, n)
+        color = (0, 0, 0) if not cfg.exists[c] else (110, 110, 110) if r == 0 else (170, 170, 170)
+        if c == human:
+            color = (220, 40, 40)
+        if c == agent:
+            color = (40, 80, 220) if c != human else (255, 200, 0)
+        img[r * px + 1:(r + 1) * px - 1, col * px + 1:(col + 1) * px - 1] = color
+    return img
 
 
 class GridRoadVectorEnv(gym.vector.VectorEnv):
@@ -363,6 +439,7 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
     metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP, "render_modes": []}
     INFO_KEYS = ("action_mask", "illegal", "outcome", "agent_score", "human_score", "t", "humans")
     _OBJECT = {"outcome", "humans"}
+    _NESTED = ("participant",)   # dict-valued: batched by gymnasium's own rule (a dict of arrays + masks)
     _DTYPES = {"illegal": np.bool_, "agent_score": np.float64, "human_score": np.float64, "t": np.int64}
 
     def __init__(self, num_envs: int = 1, **kwargs):
@@ -371,7 +448,12 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
             raise GridEnvConfigError(f"num_envs must be a positive integer, got {num_envs!r}")
         self.num_envs = int(num_envs)
         humans = kwargs.pop("humans", None)
-        self.envs = [GridRoadEnv(humans=copy.deepcopy(humans) if isinstance(humans, Policy) else humans, **kwargs)
+        config = kwargs.pop("config", None)
+
+        def own(h):  # a humans Policy object is copied per game
+            return copy.deepcopy(h) if isinstance(h, Policy) else h
+        self.envs = [GridRoadEnv(humans=own(humans), **kwargs,
+                                 config={k: own(v) for k, v in config.items()} if isinstance(config, dict) else config)
                      for _ in range(self.num_envs)]
         from gymnasium.vector.utils import batch_space
         self.single_observation_space = self.envs[0].observation_space
@@ -396,6 +478,11 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
                 arr = np.array(vals, dtype=self._DTYPES[k])
             out[k] = arr
             out["_" + k] = self._true.copy()
+        for k in self._NESTED:
+            sub: dict = {}
+            for i, d in enumerate(infos):
+                sub = self._add_info(sub, d[k], i)
+            out[k], out["_" + k] = sub, self._true.copy()
         return out
 
     def _batch(self, obs: list):
@@ -440,4 +527,5 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
 
 
 __all__ = ["GridRoadEnv", "GridRoadVectorEnv", "HumanTable", "human_table", "GridEnvConfigError",
-           "UniformRandomHuman", "resolve_humans", "check_beta", "step_table", "DEFAULT_HUMANS"]
+           "UniformRandomHuman", "resolve_humans", "check_beta", "step_table", "DEFAULT_HUMANS",
+           "GRID_CONFIG_DEFAULTS", "drawn_participant", "merge_config", "grid_rgb"]

@@ -11,7 +11,8 @@ human reward, the human's own game score) plus, when an *anchor* is given, a lik
 model of human moves (e.g. a behaviour-cloned player, SPEC ``bc:PATH``).  The bonus makes the learner
 trade its score against moving like the people in the data (a KL-regularised, "human-regularised" RL
 objective when the learner's entropy is weighted alike).  Terminated on a collision or the human's
-arrival; truncated at the step cap.
+arrival; truncated at the step cap.  Registered as ``narrow_road/HumanSide-v0`` (what ``ppo-human`` and
+``ppo-human-score`` were trained on); configure with keyword arguments or ``config={...}`` (the same keys).
 """
 from __future__ import annotations
 
@@ -22,7 +23,7 @@ from gymnasium import spaces
 from narrow_road.grid import rules
 from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, NONE, GridConfig
 from narrow_road.policy import Observation, Policy, sample_legal
-from narrow_road.rl.grid_env import GridEnvConfigError, check_beta, step_table
+from narrow_road.rl.grid_env import GridEnvConfigError, check_beta, merge_config, step_table
 
 ANCHOR_FLOOR = 1e-6          # floor of the anchor's probability in the likelihood bonus
 STUDY_AGENTS = ("random", "semi-careful", "aggressive", "semi-aggressive")
@@ -105,7 +106,14 @@ class HumanSideEnv(gym.Env):
 
     def __init__(self, n: int = 6, bays=None, max_steps: int = 50, agents: str | Policy | None = None,
                  beta: float = 1.0, cfg: GridConfig | None = None, anchor: str | Policy | None = None,
-                 anchor_weight: float = 0.0):
+                 anchor_weight: float = 0.0, config: dict | None = None):
+        if config is not None:   # the same keys as a dict (gym.make("narrow_road/HumanSide-v0", config={...}))
+            kw = merge_config("HumanSideEnv", dict(n=n, bays=bays, max_steps=max_steps, agents=agents, beta=beta,
+                                                   anchor=anchor, anchor_weight=anchor_weight), config)
+            n, bays, max_steps, agents, beta, anchor, anchor_weight = (
+                kw["n"], kw["bays"], kw["max_steps"], kw["agents"], kw["beta"], kw["anchor"], kw["anchor_weight"])
+            if {"n", "bays", "max_steps"} & set(config):
+                cfg = None
         self.cfg = cfg if cfg is not None else GridConfig(
             n=n, bays=tuple(bays) if bays is not None else None, max_steps=max_steps)
         self.beta = check_beta(beta)

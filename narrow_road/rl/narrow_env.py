@@ -9,6 +9,8 @@ grid step of simulated time passed).  Between epochs the manoeuvre is held, and 
 the car drives out by itself - both done by a real ``GridPilot`` whose policy is the learner.  So a
 model trained here is a plain grid :class:`~narrow_road.rl.policies.SB3Policy` on the road's grid
 (e.g. ``n=6, bays=(4,)`` for ``passing-place``) and drives identically in ``scenario.evaluate.drive``.
+Registered as ``narrow_road/NarrowRoadDecision-v0`` (``gym.make(..., preset="shoulder", driver="tom")`` or
+``config={...}`` with the same keys); ``ppo-narrowroad`` was trained on it.
 
 * observation: the abstraction's grid state as ``GridRoad-v0``'s ``cells`` observation,
   ``MultiDiscrete([2n, 2n, 2n + 1, 2n + 1])`` = (my cell, other's cell, my previous + 1, other's
@@ -28,7 +30,7 @@ from gymnasium import spaces
 
 from narrow_road.grid.rules import AGENT, N_ACTIONS, STAY
 from narrow_road.policy import Policy
-from narrow_road.rl.grid_env import GridEnvConfigError, check_beta
+from narrow_road.rl.grid_env import GridEnvConfigError, check_beta, merge_config
 
 
 class _Ask(Policy):
@@ -52,7 +54,12 @@ class PilotDecisionEnv(gym.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, preset: str = "passing-place", driver: str = "mixed", driver_params: dict | None = None,
-                 beta: float = 1.0, scenario: dict | None = None):
+                 beta: float = 1.0, scenario: dict | None = None, config: dict | None = None):
+        if config is not None:   # the same keys as a dict, as NarrowRoad-v0 is configured
+            kw = merge_config("NarrowRoadDecision-v0", dict(preset=preset, driver=driver, driver_params=driver_params,
+                                                            beta=beta, scenario=scenario), config)
+            preset, driver, driver_params, beta, scenario = (kw["preset"], kw["driver"], kw["driver_params"],
+                                                             kw["beta"], kw["scenario"])
         from narrow_road.scenario.pilot import GridPilot
         from narrow_road.scenario.drivers import DriverError
         from narrow_road.scenario.evaluate import make_env
@@ -62,7 +69,7 @@ class PilotDecisionEnv(gym.Env):
         try:
             self.env = make_env(preset, driver, driver_params, scenario)
         except (ScenarioConfigError, DriverError) as e:
-            raise GridEnvConfigError(f"NarrowRoad-v0 config: {e}") from e
+            raise GridEnvConfigError(f"NarrowRoadDecision-v0 config: {e}") from e
         self.grid = self.env.grid
         self._ask = _Ask()
         self.pilot = GridPilot(self._ask, AGENT, "learner")

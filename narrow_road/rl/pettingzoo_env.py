@@ -12,6 +12,9 @@ Agents ``"agent"`` (blue, drives left) and ``"human"`` (red, drives right) act a
   (``agent_beta`` and ``human_beta``, both 1 = selfish by default).
 * An agent that arrives first is parked (terminated) and leaves ``agents``; the human plays on alone.
   A collision or the human's arrival terminates both; the step cap truncates both (timeout).
+* :meth:`state` (``state_space``): the whole position for centralised critics, the agent-ordered
+  ``[agent cell, human cell, agent previous + 1, human previous + 1]`` (the agent's own observation).
+* ``render_mode="rgb_array"``: a ``(64, 32 n, 3)`` uint8 frame (as ``GridRoad-v0`` renders); ``"ansi"``: text.
 
 The continuous scenario's ParallelEnv is :mod:`narrow_road.rl.pettingzoo_scenario` (see :data:`CONTINUOUS_NOTE`).
 """
@@ -25,7 +28,7 @@ from pettingzoo import ParallelEnv
 
 from narrow_road.grid import rules
 from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, NONE, STAY, GridConfig
-from narrow_road.rl.grid_env import check_beta, step_table
+from narrow_road.rl.grid_env import GridEnvConfigError, check_beta, grid_rgb, step_table
 
 SIDE_NAMES = ("agent", "human")
 
@@ -44,13 +47,17 @@ truncation (time limit)."""
 class GridRoadParallelEnv(ParallelEnv):
     """Two-player grid game; see the module docstring for spaces, rewards and episode ends."""
 
-    metadata = {"name": "narrow_road_grid_v0", "render_modes": ["ansi"], "is_parallelizable": True}
+    metadata = {"name": "narrow_road_grid_v0", "render_modes": ["ansi", "rgb_array"], "is_parallelizable": True,
+                "render_fps": 4}
 
     def __init__(self, n: int = 6, bays=None, max_steps: int = 50, agent_beta: float = 1.0,
                  human_beta: float = 1.0, cfg: GridConfig | None = None, render_mode: str | None = None):
         self.cfg = cfg if cfg is not None else GridConfig(
             n=n, bays=tuple(bays) if bays is not None else None, max_steps=max_steps)
         self.betas = (check_beta(agent_beta), check_beta(human_beta))
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise GridEnvConfigError(f"GridRoadParallelEnv render_mode must be None or one of "
+                                     f"{', '.join(self.metadata['render_modes'])}, got {render_mode!r}")
         self.render_mode = render_mode
         self.possible_agents = list(SIDE_NAMES)
         self.agents: list[str] = []
@@ -59,6 +66,7 @@ class GridRoadParallelEnv(ParallelEnv):
         self._spaces = {a: (spaces.MultiDiscrete([c, c, c + 1, c + 1]), spaces.Discrete(N_ACTIONS))
                         for a in self.possible_agents}
         self._stay_only = np.array([0, 1, 0, 0], dtype=np.int8)
+        self.state_space = spaces.MultiDiscrete([c, c, c + 1, c + 1])
         self._reset_state()
 
     @functools.lru_cache(maxsize=None)
@@ -84,6 +92,10 @@ class GridRoadParallelEnv(ParallelEnv):
     def _obs(self, side):
         o = 1 - side
         return np.array([self.cells[side], self.cells[o], self.prev[side] + 1, self.prev[o] + 1], dtype=np.int64)
+
+    def state(self) -> np.ndarray:
+        """The whole position (agent-ordered; in ``state_space``), for centralised critics."""
+        return self._obs(AGENT)
 
     def _info(self, side, illegal=False):
         return {"action_mask": self.action_mask(SIDE_NAMES[side]), "illegal": illegal,
@@ -136,6 +148,8 @@ class GridRoadParallelEnv(ParallelEnv):
         return obs, rewards, terms, truncs, infos
 
     def render(self):
+        if self.render_mode == "rgb_array":
+            return grid_rgb(self.cfg, self.cells[AGENT], self.cells[HUMAN])
         if self.render_mode != "ansi":
             return None
         n = self.cfg.n

@@ -39,7 +39,7 @@ oncoming car, red, drives east).
 
 Config (a dict, validated; unknown keys raise :class:`ScenarioParallelConfigError` listing the valid
 ones): ``preset`` (``passing-place`` | ``shoulder`` | ``passing-places``), ``scenario`` (ScenarioConfig
-field overrides), ``time_limit`` [s], ``observation`` (``"flat"`` | ``"dict"``, or ``{"type": ...}``),
+field overrides), ``time_limit`` [s] (or highway-env's ``duration``, as :class:`NarrowRoadEnv`), ``observation`` (``"flat"`` | ``"dict"``, or ``{"type": ...}``),
 ``simulation_frequency``, ``policy_frequency``, ``screen_width``, ``screen_height``.  ``render_mode``
 ``"rgb_array"`` renders headless through the single env's renderer.
 
@@ -95,8 +95,8 @@ class ExternalDriver(Driver):
         raise DriverError("driver 'external' is set from outside (a learner); it has no grid counterpart")
 
 
-CONFIG_KEYS = ("preset", "scenario", "time_limit", "observation", "simulation_frequency", "policy_frequency",
-               "screen_width", "screen_height")
+CONFIG_KEYS = ("preset", "scenario", "time_limit", "duration", "observation", "simulation_frequency",
+               "policy_frequency", "screen_width", "screen_height")
 RENDER_MODES = ("rgb_array",)
 
 
@@ -123,6 +123,10 @@ def check_config(config: dict | None) -> dict:
             hint = " (the oncoming car is the 'human' learner here; scripted drivers: NarrowRoadEnv)"
         raise ScenarioParallelConfigError(
             f"NarrowRoadParallelEnv config has unknown key(s) {unknown}{hint}; valid: {', '.join(CONFIG_KEYS)}")
+    if "duration" in config:        # highway-env's name of the time limit [s], as NarrowRoadEnv accepts it
+        if "time_limit" in config:
+            raise _bad("duration", config["duration"], "and config['time_limit'] both set the time limit; give one")
+        config = {("time_limit" if k == "duration" else k): v for k, v in config.items()}
     out: dict = {}
     name = config.get("preset", "passing-place")
     if name not in PRESETS:

@@ -23,7 +23,12 @@ from narrow_road.policy import Observation, Policy, sample_legal
 from narrow_road.registry import SpecError
 
 REPO_POLICIES = Path(__file__).resolve().parents[2] / "policies"
-ALGOS = ("ppo", "dqn", "maskable-ppo")
+ALGOS = ("ppo", "dqn", "maskable-ppo", "a2c")
+# the class that loads each algorithm's model.zip (written into every manifest as ``algorithm_class``)
+ALGO_CLASSES = {"ppo": "stable_baselines3.PPO", "dqn": "stable_baselines3.DQN", "a2c": "stable_baselines3.A2C",
+                "maskable-ppo": "sb3_contrib.MaskablePPO"}
+# SB3 algorithms that need a continuous (Box) action space; every trainable env here acts in Discrete(4)
+CONTINUOUS_ONLY = ("sac", "td3", "ddpg")
 
 
 class PolicyLoadError(SpecError):
@@ -37,7 +42,7 @@ def set_torch_threads(n: int = 1) -> None:
 
 
 def algo_class(algo: str):
-    """'ppo' | 'dqn' | 'maskable-ppo' -> the SB3 class (imported lazily)."""
+    """'ppo' | 'dqn' | 'maskable-ppo' | 'a2c' -> the SB3 class (imported lazily)."""
     algo = algo.lower()
     if algo == "ppo":
         from stable_baselines3 import PPO
@@ -45,9 +50,15 @@ def algo_class(algo: str):
     if algo == "dqn":
         from stable_baselines3 import DQN
         return DQN
+    if algo == "a2c":
+        from stable_baselines3 import A2C
+        return A2C
     if algo in ("maskable-ppo", "maskableppo", "maskable_ppo"):
         from sb3_contrib import MaskablePPO
         return MaskablePPO
+    if algo in CONTINUOUS_ONLY:
+        raise ValueError(f"algorithm {algo!r} needs a continuous action space; the trainable envs act in "
+                         f"Discrete(4) manoeuvres: use one of {', '.join(ALGOS)}")
     raise ValueError(f"unknown algorithm {algo!r}; valid: {', '.join(ALGOS)}")
 
 
@@ -208,5 +219,5 @@ def _parse_spec_rest(rest: str) -> tuple[str, bool | None]:
     return rest, None
 
 
-__all__ = ["SB3Policy", "load_sb3_policy", "resolve_policy_dir", "read_manifest", "available_policies",
+__all__ = ["ALGO_CLASSES", "CONTINUOUS_ONLY", "SB3Policy", "load_sb3_policy", "resolve_policy_dir", "read_manifest", "available_policies",
            "algo_class", "observation_batch", "PolicyLoadError", "ALGOS", "set_torch_threads"]

@@ -32,9 +32,13 @@ import numpy as np
 
 from narrow_road.grid.rules import GridConfig
 from narrow_road.rl.grid_env import check_beta
-from narrow_road.rl.policies import ALGOS, SB3Policy, algo_class, set_torch_threads
+from narrow_road.rl.policies import ALGO_CLASSES, ALGOS, CONTINUOUS_ONLY, SB3Policy, algo_class, set_torch_threads
 
 ENV_IDS = ("GridRoad-v0", "HumanSide-v0", "NarrowRoad-v0")
+# the registered gymnasium id each training env is (NarrowRoad-v0 trains at the pilot's decision epochs)
+REGISTERED_IDS = {"GridRoad-v0": "narrow_road/GridRoad-v0", "HumanSide-v0": "narrow_road/HumanSide-v0",
+                  "NarrowRoad-v0": "narrow_road/NarrowRoadDecision-v0"}
+ENV_ALIASES = {"NarrowRoadDecision-v0": "NarrowRoad-v0"}
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 
 # small-env defaults (the SB3 defaults are tuned for Atari/MuJoCo-sized problems)
@@ -43,6 +47,7 @@ HYPERPARAMS = {
                 policy_kwargs=dict(net_arch=[64, 64])),
     "maskable-ppo": dict(n_steps=512, batch_size=128, n_epochs=4, gamma=0.99, learning_rate=1e-3,
                          ent_coef=0.01, policy_kwargs=dict(net_arch=[64, 64])),
+    "a2c": dict(n_steps=16, gamma=0.99, learning_rate=1e-3, ent_coef=0.01, policy_kwargs=dict(net_arch=[64, 64])),
     "dqn": dict(learning_rate=1e-3, buffer_size=50_000, learning_starts=500, batch_size=64, gamma=0.99,
                 train_freq=4, target_update_interval=500, exploration_fraction=0.3,
                 exploration_final_eps=0.02, policy_kwargs=dict(net_arch=[64, 64])),
@@ -84,9 +89,14 @@ class TrainConfig:
 
     def validate(self) -> "TrainConfig":
         self.algo = self.algo.lower()
+        if self.algo in CONTINUOUS_ONLY:
+            raise TrainError(f"--algo {self.algo} needs a continuous action space; every trainable env here "
+                             f"(GridRoad-v0, HumanSide-v0, NarrowRoad-v0 at decision epochs) acts in Discrete(4) "
+                             f"manoeuvres: use one of {', '.join(ALGOS)}")
         if self.algo not in ALGOS:
             raise TrainError(f"--algo must be one of {', '.join(ALGOS)}, got {self.algo!r}")
         env = self.env.split("/")[-1]
+        env = ENV_ALIASES.get(env, env)
         if env not in ENV_IDS:
             raise TrainError(f"--env must be one of {', '.join(ENV_IDS)} (optionally narrow_road/...), "
                              f"got {self.env!r}")
@@ -101,7 +111,7 @@ class TrainConfig:
         if self.play not in ("greedy", "stochastic"):
             raise TrainError(f"--play must be greedy or stochastic, got {self.play!r}")
         if self.play == "stochastic" and self.algo == "dqn":
-            raise TrainError("--play stochastic needs a policy-gradient model (ppo, maskable-ppo), not dqn")
+            raise TrainError("--play stochastic needs a policy-gradient model (ppo, maskable-ppo, a2c), not dqn")
         if (self.anchor is not None or self.anchor_weight or self.init_anchor) and self.env != "HumanSide-v0":
             raise TrainError("--anchor / --anchor-weight / --init-anchor apply to --env HumanSide-v0 only")
         if self.anchor_kl and (not self.anchor_weight or self.algo == "dqn"):
@@ -136,6 +146,25 @@ class TrainConfig:
             d.update(preset=self.preset, driver=self.driver, wrapper="narrow_road.rl.narrow_env.PilotDecisionEnv",
                      decisions="the scenario GridPilot's decision epochs; observation = the abstraction's cells")
         return d
+
+    def env_kwargs(self) -> dict:
+        """Keyword arguments of ``gymnasium.make(registered id, **kwargs)`` giving the training env (paths
+        relative to the folder the training ran in, the repository root for shipped policies)."""
+        if self.env == "GridRoad-v0":
+            return {"config": {"n": self.n, "bays": list(self.bays) if self.bays else None,
+                               "max_steps": self.max_steps, "obs_type": self.obs_type, "beta": self.beta,
+                               "humans": self.humans}}
+        if self.env == "HumanSide-v0":
+            return {"config": {"n": self.n, "bays": list(self.bays) if self.bays else None,
+                               "max_steps": self.max_steps, "beta": self.beta, "agents": self.agents,
+                               "anchor": self.anchor, "anchor_weight": self.anchor_weight}}
+        return {"config": {"preset": self.preset, "driver": self.driver, "beta": self.beta}}
+
+    def load_fields(self) -> dict:
+        """What a manifest says about loading: the registered env id, the gym.make kwargs and the class
+        whose ``load`` reads model.zip."""
+        return {"env_id": REGISTERED_IDS[self.env], "env_kwargs": self.env_kwargs(),
+                "algorithm_class": ALGO_CLASSES[self.algo]}
 
     def objective(self) -> str:
         """The training reward in words (for the manifest)."""
@@ -475,9 +504,10 @@ def train(tc: TrainConfig, *, resume: bool = False, progress: bool = True, keep_
         population = "agents " + resolve_agents(tc.agents, tc.grid)[1]
     elif tc.env == "NarrowRoad-v0":
         population = f"driver {tc.driver} ({tc.preset})"
+    load = tc.load_fields()
     manifest = {
-        "kind": "sb3-policy", "name": tc.name, "algorithm": tc.algo,
-        "env_id": f"narrow_road/{tc.env}", "env_config": tc.env_config(),
+        "kind": "sb3-policy", "name": tc.name, "algorithm": tc.algo, "algorithm_class": load["algorithm_class"],
+        "env_id": load["env_id"], "env_kwargs": load["env_kwargs"], "env_config": tc.env_config(),
         "side": "human" if side == 1 else "agent",
         "population": population,
         "beta": tc.beta, "objective": tc.objective(), "play": tc.play, "seed": tc.seed,
@@ -552,5 +582,5 @@ def reevaluate(folder, log=print) -> dict:
     return man
 
 
-__all__ = ["TrainConfig", "TrainError", "train", "HYPERPARAMS", "ENV_IDS", "latest_checkpoint", "make_vec_env",
+__all__ = ["TrainConfig", "TrainError", "train", "HYPERPARAMS", "ENV_IDS", "REGISTERED_IDS", "latest_checkpoint", "make_vec_env",
            "evaluate_drive", "reevaluate", "config_from_manifest", "code_version", "distil_anchor"]

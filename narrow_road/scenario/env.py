@@ -33,6 +33,9 @@ from narrow_road.scenario.drivers import make_driver
 from narrow_road.scenario.road import ScenarioConfig, ScenarioConfigError, build_road, preset
 
 N_KIN = 7
+# highway-env AbstractEnv keys this env does not read (it drives both cars itself): not accepted
+UNUSED_HIGHWAY_KEYS = ("manual_control", "other_vehicles_type", "neighbour_vehicles_connected_lanes")
+TIME_LIMIT_ALIASES = ("duration",)   # highway-env's name of the episode length [s]
 KIN_FEATURES = ("present", "x", "y", "vx", "vy", "cos_h", "sin_h")
 OUTCOMES = ("passed", "collision", "deadlock", "timeout")
 
@@ -81,18 +84,37 @@ class NarrowRoadEnv(AbstractEnv):
 
     ## Config
     ``preset`` (``passing-place`` | ``shoulder`` | ``passing-places``), ``scenario`` (ScenarioConfig field
-    overrides), ``driver``, ``driver_params``, ``ego_cruise`` [m/s], ``action``, ``observation``,
-    ``simulation_frequency`` (10 Hz), ``policy_frequency`` (2 Hz), rendering as highway-env.
-    Renders ``rgb_array`` headless (leave ``SDL_VIDEODRIVER`` unset or ``offscreen``; ``dummy`` gives
-    black frames).
+    overrides), ``time_limit`` [s] (None: the scenario's; highway-env's name ``duration`` [s] is accepted
+    and means the same; the PettingZoo :class:`~narrow_road.rl.pettingzoo_scenario.NarrowRoadParallelEnv`
+    takes the same ``time_limit``), ``driver``, ``driver_params``, ``ego_cruise`` [m/s], ``action``,
+    ``observation``, ``simulation_frequency`` (10 Hz), ``policy_frequency`` (2 Hz), rendering as
+    highway-env (``screen_width``, ``screen_height``, ``scaling``, ``centering_position``,
+    ``show_trajectories``, ``render_agent``, ``offscreen_rendering``, ``real_time_rendering``).
+    Unknown keys raise :class:`~narrow_road.scenario.road.ScenarioConfigError` naming the key and the
+    valid ones (highway-env keys this env does not use, such as ``manual_control``, included).
+    The preset ids (``NarrowRoad-shoulder-v0``, ...) merge the user's ``config`` over the preset:
+    ``gym.make("narrow_road/NarrowRoad-shoulder-v0", config={"driver": "yielder"})`` is the shoulder road
+    with the yielder.  Renders ``rgb_array`` headless (leave ``SDL_VIDEODRIVER`` unset or ``offscreen``;
+    ``dummy`` gives black frames).
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 4}
 
+    def __init__(self, config: dict | None = None, render_mode: str | None = None, preset: str | None = None):
+        # ``preset`` comes from a preset id's registration; the user's config keys win over it
+        merged = {"preset": preset} if preset is not None else {}
+        if config is not None and not isinstance(config, dict):
+            raise ScenarioConfigError(f"NarrowRoadEnv config must be a dict, got {type(config).__name__}")
+        merged.update(config or {})
+        super().__init__(config=merged, render_mode=render_mode)
+
     @classmethod
     def default_config(cls) -> dict:
         config = super().default_config()
+        for unused in UNUSED_HIGHWAY_KEYS:   # highway-env keys this env never reads: rejected if given
+            config.pop(unused, None)
         config.update({
+            "time_limit": None,
             "preset": "passing-place",
             "scenario": {},
             "driver": "pusher",
@@ -113,13 +135,33 @@ class NarrowRoadEnv(AbstractEnv):
         })
         return config
 
+    def configure(self, config: dict | None) -> None:
+        """Update the config (validated: unknown keys raise, naming the key and the valid ones); takes
+        effect at the next ``reset()``.  ``duration`` (highway-env's name) is stored as ``time_limit``."""
+        if config:
+            if not isinstance(config, dict):
+                raise ScenarioConfigError(f"NarrowRoadEnv config must be a dict, got {type(config).__name__}")
+            config = check_config(config)
+        super().configure(config)
+
     # --- spaces -----------------------------------------------------------------------------------
     def define_spaces(self) -> None:
         c = self.config
         if isinstance(c.get("scenario"), ScenarioConfig):
             self.scenario = c["scenario"]
         else:
-            self.scenario = preset(c.get("preset") or "passing-place", **dict(c.get("scenario") or {}))
+            scen = c.get("scenario") or {}
+            if not isinstance(scen, dict):
+                raise ScenarioConfigError(
+                    f"NarrowRoadEnv config['scenario'] must be a dict of ScenarioConfig field overrides or a "
+                    f"ScenarioConfig, got {scen!r}")
+            if c.get("time_limit") is not None and "duration" in scen:
+                raise ScenarioConfigError(
+                    "NarrowRoadEnv config['time_limit'] and config['scenario']['duration'] both set the time "
+                    "limit; give one")
+            self.scenario = preset(c.get("preset") or "passing-place", **dict(scen))
+        if c.get("time_limit") is not None:
+            self.scenario = self.scenario.with_(duration=float(c["time_limit"]))
         self.grid = self.scenario.grid_config()
         sim, pol = int(c["simulation_frequency"]), float(c["policy_frequency"])
         if sim <= 0 or pol <= 0 or sim < pol:
@@ -423,6 +465,43 @@ class NarrowRoadEnv(AbstractEnv):
         return self.cars
 
 
+def config_keys() -> tuple[str, ...]:
+    """The keys a NarrowRoadEnv config accepts (``duration`` is highway-env's name of ``time_limit``)."""
+    return tuple(sorted(NarrowRoadEnv.default_config())) + TIME_LIMIT_ALIASES
+
+
+def check_config(config: dict) -> dict:
+    """``config`` with every key checked (:class:`ScenarioConfigError` naming an unknown key and the
+    valid ones) and ``duration`` renamed ``time_limit``."""
+    valid = config_keys()
+    unknown = sorted((k for k in config if k not in valid), key=str)
+    if unknown:
+        hint = ""
+        if "manual_control" in unknown:
+            hint = (" (manual_control is not supported: the ego is driven through step(), the oncoming car by "
+                    "config['driver'])")
+        raise ScenarioConfigError(f"NarrowRoadEnv config has unknown key(s) {unknown}{hint}; valid: "
+                                  f"{', '.join(valid)}")
+    out = dict(config)
+    given = [k for k in ("time_limit", *TIME_LIMIT_ALIASES) if out.get(k) is not None]
+    if len(given) > 1 and len({float(out[k]) if _is_number(out[k]) else repr(out[k]) for k in given}) > 1:
+        raise ScenarioConfigError(f"NarrowRoadEnv config keys {given} both set the time limit; give one")
+    for alias in TIME_LIMIT_ALIASES:
+        if alias in out:
+            v = out.pop(alias)
+            if v is not None:
+                out["time_limit"] = v
+    t = out.get("time_limit")
+    if t is not None and (not _is_number(t) or not np.isfinite(float(t)) or float(t) <= 0):
+        raise ScenarioConfigError(f"NarrowRoadEnv config['time_limit'] must be a positive number of seconds "
+                                  f"or None, got {t!r}")
+    return out
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+
+
 class _Anchor:
     """A fixed point the viewer centres on (the whole road stays in view)."""
 
@@ -430,4 +509,4 @@ class _Anchor:
         self.position = position
 
 
-__all__ = ["NarrowRoadEnv", "KIN_FEATURES", "OUTCOMES"]
+__all__ = ["NarrowRoadEnv", "KIN_FEATURES", "OUTCOMES", "check_config", "config_keys"]
