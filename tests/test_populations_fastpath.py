@@ -255,3 +255,18 @@ def test_pickle_and_deepcopy_mid_game_continue_identically():
         assert pops[0].participant_params() == pops[1].participant_params()
         pops[0].reset(CFG, HUMAN, 1, rngs[0])          # the fast path is rebuilt after unpickling
         assert pops[0]._one is not None
+
+
+@pytest.mark.parametrize("name", population_names())
+def test_current_participant_on_the_fast_path_equals_the_batched_one(name):
+    for seed in range(6):
+        fast, slow = named(name), named(name)
+        slow.fastpath = False
+        cfg = GridConfig()
+        fast.reset(cfg, HUMAN, 1, np.random.default_rng(seed))
+        slow.reset(cfg, HUMAN, 1, np.random.default_rng(seed))
+        assert fast._one is not None
+        got = fast.current_participant()
+        assert got == slow.participant_params()[0] == slow.current_participant()
+        if got["type"] != "uniform":
+            assert fast._one is not None        # reading it did not leave the fast path

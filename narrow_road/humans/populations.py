@@ -386,6 +386,18 @@ class Population(Policy):
                           **{k: float(v[j]) for k, v in pl.p.items()}}
         return out
 
+    def current_participant(self) -> dict:
+        """The participant of a batch-of-one game (as :meth:`participant_params` gives it) without leaving
+        the batch-1 fast path (``GridRoad-v0`` puts it in every ``info``)."""
+        one = self._one
+        if one is not None:
+            ci = self._one_ci
+            t = self.components[ci]["type"]
+            names = [p.name for p in self._players[t].params()]
+            if names and list(one.params) == names:   # else (uniform: no declared parameters) batched
+                return {"component": int(ci), "type": t, **{k: float(one.params[k]) for k in names}}
+        return self.participant_params()[0]
+
     def participant_types(self) -> list[dict]:
         """Per-game participant (for the engine's records): see :meth:`participant_params`."""
         return self.participant_params()

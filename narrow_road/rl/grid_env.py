@@ -101,6 +101,12 @@ def drawn_participant(policy: Policy, spec: str) -> dict:
     """The human drawn for the current game (batch 1) as a dict: ``{"type", ...parameters}`` when the
     policy says (populations: ``participant_types()``, with the mixture ``component``), else
     ``{"type": spec}`` (a fixed human)."""
+    cur = getattr(policy, "current_participant", None)     # populations: without leaving their fast path
+    if callable(cur):
+        try:
+            return dict(cur())
+        except Exception:  # noqa: BLE001 - optional metadata never breaks an episode
+            pass
     f = getattr(policy, "participant_types", None)
     if callable(f):
         try:
