@@ -10,10 +10,12 @@ import typer
 
 from narrow_road.cli import app
 from narrow_road.cli.common import console, fail, print_json, table
+from narrow_road.cli.vocab import NOTATION, hidden, one
+
 
 @app.command()
 def agents(json_out: bool = typer.Option(False, "--json", help="machine-readable JSON")):
-    """List the agent names (and SPEC forms) with a line of help each."""
+    """List the agent names and SPEC forms with a line of help each."""
     from narrow_road import registry
 
     registry._load_providers()
@@ -48,7 +50,11 @@ def predict(
                                           "(default: uncapped when every game ends, else the step cap)"),
     json_out: bool = typer.Option(False, "--json", help="machine-readable JSON"),
 ):
-    """Exact expected scores (agent, human, welfare, collision probability) of agents against a model."""
+    """Exact expected scores of agents against a human model.
+
+    Agent, human and welfare scores [game units], the collision and timeout probabilities and the expected
+    game length [grid steps].
+    """
     from narrow_road.agents.planned import PLANNED
     from narrow_road.cli.models import load_model_or_fail
     from narrow_road.planning import evaluate
@@ -106,8 +112,8 @@ def _dev_table(title, devs):
 @app.command()
 def equilibrium(
     agent: Optional[str] = typer.Option(None, "--agent", help="agent SPEC playing the agent side"),
-    human: Optional[str] = typer.Option(None, "--human", help="agent SPEC playing the human side "
-                                        "(also theorem-A, theorem-B, theorem-B-yield)"),
+    humans: Optional[str] = typer.Option(None, "--humans", help="agent SPEC playing the human side "
+                                         "(also theorem-A, theorem-B, theorem-B-yield)"),
     horizon: Optional[int] = typer.Option(None, "--horizon", help="steps of the game (default 200: the "
                                           "uncapped game; the simulator's cap is 50)"),
     deviations: int = typer.Option(5, "--deviations", help="deviations to show per side"),
@@ -118,9 +124,13 @@ def equilibrium(
                                                 help="also classify the human trajectories of this export / "
                                                      "dataset as careful (B), aggressive (A) or neither"),
     json_out: bool = typer.Option(False, "--json", help="machine-readable JSON"),
+    human: Optional[str] = hidden(None, "--human"),
 ):
-    """Exploitability (best-response value minus the strategy's value, per side) of the Theorem's
-    pair, the study's rules for it, and of --agent vs --human; with the profitable deviations."""
+    """Exploitability of the Theorem's pairs (and --agent vs --humans), with deviations.
+
+    Exploitability = best-response value minus the strategy's value, per side, for the Theorem's pair,
+    the study's rules for it, and --agent vs --humans; states and moves in the study's notation.
+    """
     from narrow_road.equilibria import exploitability
     from narrow_road.grid.rules import AGENT, HUMAN, GameConfigError, GridConfig
 
@@ -130,8 +140,9 @@ def equilibrium(
         fail(str(e))
     if rules not in ("web", "paper"):
         fail(f"--rules {rules!r}: expected web or paper")
+    human = one("--humans", humans, human=human)
     if (agent is None) != (human is None):
-        fail("give both --agent and --human (or neither for the Theorem's pairs only)")
+        fail("give both --agent and --humans (or neither for the Theorem's pairs only)")
     pairs = [("theorem-A", "theorem-B"), ("theorem-B", "theorem-A"), ("aggressive", "careful"),
              ("careful", "aggressive")]
     if agent is not None:
@@ -179,6 +190,8 @@ def equilibrium(
         if path and not any(d.on_path for d in devs):
             console.print(_dev_table(f"best response gains on the path (first move of the best response): "
                                      f"{e.agent_strategy} vs {e.human_strategy}", path))
+    if any(s.deviations or s.subgame_gains for e in results for s in (e.agent, e.human)):
+        console.print(NOTATION)
     if traj is not None:
         console.print(table(f"human trajectories of {trajectories} vs the Theorem's strategies "
                             f"({traj.n_games} games, 95% Wilson CIs)", ["label", "games", "%", "95% CI"],

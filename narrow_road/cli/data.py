@@ -63,10 +63,13 @@ def replay(
     mismatches: bool = typer.Option(False, "--mismatches", help="list only games that do not match"),
     seed: int = typer.Option(0, "--seed", help="seed of the agreement tests' Monte Carlo draws"),
 ):
-    """Replay every scored game through the rules: per game replayed vs logged scores, skipped
-    entries with reasons, per-behavior means and the conformance line; and the agent as played: per
-    behavior, how many logged agent moves agree with its table, the games that differ, a change
-    point and a test of a fresh uniform draw per move (see narrow_road.agents.played)."""
+    """Replay every scored game through the rules and compare with the logged scores.
+
+    Per game replayed vs logged scores, skipped entries with reasons, per-behavior means and the
+    conformance line; and the agent as played: per behavior, how many logged agent moves agree with its
+    table, the games that differ, a change point and a test of a fresh uniform draw per move (see
+    narrow_road.agents.played).
+    """
     from narrow_road.agents.played import PlayedError, agreement
     from narrow_road.data.replay import replay as run_replay
 

@@ -8,11 +8,13 @@ demonstration file of SARL on that road, plus one of the grid game.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Optional
 
 import typer
 
 from narrow_road.cli import app
 from narrow_road.cli.common import console
+from narrow_road.cli.vocab import hidden, one
 
 
 def _run(args: list[str]) -> None:
@@ -25,16 +27,18 @@ def _run(args: list[str]) -> None:
 
 @app.command()
 def demo(
+    export: Optional[Path] = typer.Argument(None, help="study export [default: $NARROW_ROAD_STUDY_EXPORT or "
+                                            "../shared/data/seed-study/road-game-export.json; without one the "
+                                            "report runs on the embedded default population]"),
     out: Path = typer.Option(Path("reports/demo"), help="folder for the reproduction report"),
-    export: Path = typer.Option(None, help="study export (default: found from NARROW_ROAD_STUDY_EXPORT "
-                                           "or ../shared/data/seed-study/)"),
     recordings: Path = typer.Option(Path("recordings"), help="folder for the rerun demonstration files"),
     episodes: int = typer.Option(5000, min=10, help="evaluation episodes per agent in the report"),
+    export_opt: Optional[Path] = hidden(None, "--export"),
 ):
     """The main job: the reproduction report and two rerun demonstration files."""
     from narrow_road.data.study import default_export_path
 
-    export = export or default_export_path()
+    export = one("EXPORT", export, export=export_opt) or default_export_path()
     if export is not None:
         console.print(f"study export: [bold]{export}[/]")
         _run(["replay", str(export), "--mismatches"])
@@ -42,13 +46,13 @@ def demo(
         console.print("study export not found: running on the embedded default population")
     args = ["reproduce", "--out", str(out), "--episodes", str(episodes)]
     if export is not None:
-        args += ["--export", str(export)]
+        args += [str(export)]
     _run(args)
-    _run(["fidelity", "--agent", "sarl", "--agent", "careful", "--driver", "pusher", "--driver", "yielder",
-          "--driver", "tom", "--preset", "passing-place", "--episodes", "30", "--seed", "0"])
-    _run(["record", "--agent", "sarl", "--driver", "pusher", "--preset", "passing-place",
+    _run(["fidelity", "--agent", "sarl", "--agent", "careful", "--humans", "pusher", "--humans", "yielder",
+          "--humans", "tom", "--preset", "passing-place", "--episodes", "30", "--seed", "0"])
+    _run(["record", "--agent", "sarl", "--humans", "pusher", "--preset", "passing-place",
           "--episodes", "2", "--seed", "0", "--out", str(recordings / "demo-scenario.rrd")])
-    _run(["record", "--grid", "--agent", "sarl", "--driver", "mixed", "--episodes", "5", "--seed", "0",
+    _run(["record", "--grid", "--agent", "sarl", "--humans", "mixed", "--episodes", "5", "--seed", "0",
           "--out", str(recordings / "demo-grid.rrd")])
     console.rule("[bold green]done")
     console.print(f"report: {out / 'report.md'}")

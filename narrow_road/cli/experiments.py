@@ -10,6 +10,7 @@ import typer
 
 from narrow_road.cli import app
 from narrow_road.cli.common import console, fail, print_json, table
+from narrow_road.cli.vocab import check_out, hidden, many, one
 
 
 def _progress():
@@ -77,9 +78,13 @@ def evaluate(
     max_steps: int = typer.Option(50, "--max-steps", min=1, help="step cap of a game (then a timeout)"),
     json_out: bool = typer.Option(False, "--json", help="machine-readable output"),
 ):
-    """Evaluate agents against a population: scores with 95% CIs, collision/timeout rates, comparisons
-    against a baseline (Welch and Mann-Whitney, Holm-corrected; bootstrap CIs of the differences)."""
+    """Evaluate agents against a population: scores with 95% CIs and comparisons.
+
+    Scores [game units] with 95% CIs, collision/timeout rates, game length [grid steps], and each agent
+    against a baseline (Welch and Mann-Whitney, Holm-corrected; bootstrap CIs of the differences).
+    """
     cfg = _cfg(max_steps)
+    check_out(out)
     _check_specs(agent, humans, cfg)
     if baseline is not None and baseline not in agent:
         fail(f"--baseline {baseline!r} is not one of the --agent SPECs {agent}")
@@ -109,8 +114,9 @@ def evaluate(
                      f"{s.collision_rate.rate:.3f}", f"{s.timeout_rate.rate:.3f}", f"{s.mean_steps:.1f}",
                      " ".join(f"{k}={v:.2f}" for k, v in s.first.items() if v)])
     console.print(table(f"{humans}: {episodes} episodes per agent, seed {seed} (95% CIs)",
-                        ["agent", "agent score", "human score", "welfare", "collision", "timeout", "steps",
-                         "first through"], rows))
+                        ["agent", "agent score [game units]", "human score [game units]",
+                         "welfare [game units]", "collision [rate]", "timeout [rate]", "steps [grid steps]",
+                         "first through [share]"], rows))
     if rep["comparisons"]:
         crow = [[c.x, c.measure, f"{c.diff:+.2f} [{c.diff_low:+.2f}, {c.diff_high:+.2f}]",
                  _p(c.welch_p), _p(c.p_holm), _p(c.mwu_p), _p(c.mwu_p_holm)] for c in rep["comparisons"]]
@@ -137,21 +143,23 @@ def collect(
     episodes: int = typer.Option(250, "--episodes", min=1, help="games per data-gathering agent"),
     seed: int = typer.Option(0, "--seed", min=0),
     out: Path = typer.Option(..., "--out", help="dataset to write (.jsonl or .parquet)"),
-    agents: str = typer.Option("random,semi-careful,aggressive,semi-aggressive", "--agents",
-                               help="comma-separated agent SPECs (default: the study's four)"),
+    agent: Optional[List[str]] = typer.Option(None, "--agent", help="data-gathering agent SPEC (repeatable) "
+                                              "[default: random, semi-careful, aggressive, semi-aggressive]"),
     max_steps: int = typer.Option(50, "--max-steps", min=1),
     json_out: bool = typer.Option(False, "--json"),
+    agents: Optional[str] = hidden(None, "--agents"),
 ):
-    """Play the data-gathering agents against a population and write the games as a dataset whose
-    behaviors are the study's names, so fit / beta / solve / evaluate run on it unchanged."""
+    """Play the data-gathering agents against a population and write the games as a dataset.
+
+    The dataset's behaviors are the study's names, so fit / beta / solve / evaluate run on it unchanged.
+    """
     from narrow_road.data.io import DatasetError, write_dataset
     from narrow_road.experiments.collect import collect as run_collect
 
     cfg = _cfg(max_steps)
-    names = [a.strip() for a in agents.split(",") if a.strip()]
-    if not names:
-        fail("--agents is empty")
+    names = many("--agent", agent, agents=agents) or ["random", "semi-careful", "aggressive", "semi-aggressive"]
     _check_specs(names, humans, cfg)
+    check_out(out)
     if out.suffix.lower() not in (".jsonl", ".parquet"):
         fail(f"--out {out}: use a .jsonl or .parquet file")
     if json_out:
@@ -182,24 +190,27 @@ def collect(
 
 @app.command()
 def reproduce(
-    export: Optional[Path] = typer.Option(None, "--export", help="the study export (real games); "
-                                          "without it the report runs on a shipped population"),
+    export: Optional[Path] = typer.Argument(None, help="the study export (real games); without it the report "
+                                            "runs on games collected from a shipped population"),
     out: Path = typer.Option(Path("report"), "--out", help="folder for report.md, figures and numbers"),
     episodes: int = typer.Option(5000, "--episodes", min=10, help="evaluation episodes per agent"),
-    population: Optional[str] = typer.Option(None, "--population",
-                                             help="population for the agents' rows (default study-fit, else mixed)"),
+    humans: Optional[str] = typer.Option(None, "--humans",
+                                         help="population for the agents' rows (default study-fit, else mixed)"),
     seed: int = typer.Option(0, "--seed", min=0),
     collect_episodes: int = typer.Option(300, "--collect-episodes", min=10,
-                                         help="games per data-gathering agent when collecting (no --export)"),
+                                         help="games per data-gathering agent when collecting (no EXPORT)"),
     sweep_episodes: int = typer.Option(2000, "--sweep-episodes", min=10, help="episodes per point of the beta sweep"),
     workers: int = typer.Option(1, "--workers", min=1),
     json_out: bool = typer.Option(False, "--json"),
+    export_opt: Optional[Path] = hidden(None, "--export"),
+    population: Optional[str] = hidden(None, "--population"),
 ):
-    """Write the reproduction report: the paper's tables beside ours, with figures and the numbers."""
+    """Write the reproduction report: the paper's tables beside ours, with figures and numbers."""
+    from narrow_road.cli.vocab import export_path
     from narrow_road.experiments.report import ReportOptions, reproduce as run_reproduce
 
-    if export is not None and not export.is_file():
-        fail(f"--export {export}: no such file")
+    export = export_path(export, export_opt, required=False)
+    population = one("--humans", humans, population=population)
     opts = ReportOptions(export=export, out=out, episodes=episodes, population=population, seed=seed,
                          collect_episodes=collect_episodes, sweep_episodes=sweep_episodes, workers=workers)
     res = run_reproduce(opts, console=None if json_out else console)

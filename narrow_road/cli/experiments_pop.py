@@ -15,7 +15,10 @@ def populations(
     name: str = typer.Argument(None, help="describe only this population"),
     json_out: bool = typer.Option(False, "--json", help="machine-readable JSON"),
 ):
-    """List the shipped human-like populations (humans SPECs): components, weights, parameter distributions."""
+    """List the shipped human-like populations (humans SPECs).
+
+    Their components, weights and parameter distributions.
+    """
     from narrow_road.humans.players import PlayerSpecError
     from narrow_road.humans.populations import describe, population_names
 
@@ -79,8 +82,10 @@ def calibrate(
     name: str = typer.Option("calibrated", "--name", help="name stored in the population file"),
     json_out: bool = typer.Option(False, "--json", help="machine-readable JSON"),
 ):
-    """Fit a population's mixture weights and parameters by maximum likelihood to the human moves of the
-    scored games (per-game mixture; EM + bounded L-BFGS-B)."""
+    """Fit a population to the human moves of the scored games by maximum likelihood.
+
+    The mixture weights and the players' parameters (a per-game mixture; EM + bounded L-BFGS-B).
+    """
     import numpy as np
     from rich.progress import Progress
 

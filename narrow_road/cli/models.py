@@ -45,7 +45,7 @@ def fit(
     behaviors: str = typer.Option("", "--behaviors", help="only games against these agents, comma separated"),
     json_out: bool = typer.Option(False, "--json", help="machine-readable JSON"),
 ):
-    """Fit the paper's Laplace-rule human model on the scored games and save it as JSON."""
+    """Fit the paper's Laplace-rule human model on the scored games; save it as JSON."""
     from narrow_road.humans.laplace import LaplaceModel, ModelError
 
     ds = read_games_or_fail(export)
@@ -75,7 +75,10 @@ def model_score(
     behaviors: str = typer.Option("", "--behaviors", help="only games against these agents, comma separated"),
     json_out: bool = typer.Option(False, "--json", help="machine-readable JSON"),
 ):
-    """Log-likelihood (total, mean per move) and accuracy of a model on the human moves of games."""
+    """Log-likelihood and accuracy of a human model on the human moves of games.
+
+    The total log-likelihood, its mean per move and the accuracy of the model's most likely move.
+    """
     from narrow_road.humans.laplace import ModelError
 
     m = load_model_or_fail(model)

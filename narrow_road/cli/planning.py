@@ -9,6 +9,7 @@ import typer
 from narrow_road.cli import app
 from narrow_road.cli.common import console, fail, print_json, table
 from narrow_road.cli.models import _kv, load_model_or_fail, read_games_or_fail
+from narrow_road.cli.vocab import NOTATION, check_out
 
 
 @app.command()
@@ -16,7 +17,10 @@ def beta(
     export: Path = typer.Argument(..., help="study export JSON or a .jsonl/.parquet dataset"),
     json_out: bool = typer.Option(False, "--json", help="machine-readable JSON"),
 ):
-    """beta = (1 - corr(R_agent, R_human)) / 2 over the scored games: all, without collisions, per agent."""
+    """The paper's beta = (1 - corr(R_agent, R_human)) / 2 from the games' scores.
+
+    Over all scored games, without collisions, and per agent.
+    """
     from narrow_road.planning.beta import BetaError, beta_report
 
     ds = read_games_or_fail(export)
@@ -45,7 +49,11 @@ def solve(
     name: str = typer.Option("solved", "--name", help="table name inside the policy file"),
     json_out: bool = typer.Option(False, "--json", help="machine-readable JSON"),
 ):
-    """Solve the agent's MDP against a human model and write the greedy policy as a study table."""
+    """Solve the agent's MDP against a human model; write the greedy policy as a study table.
+
+    The table maps states in the study's notation (``a4 b1,a5 a1``: agent cell, human cell, then their
+    previous cells) to the agent's move (left / stay / down / up).
+    """
     from narrow_road.agents.table import TableError, write_policy_file
     from narrow_road.planning import (METHODS, REWARDS, SEED_SOLVE, BetaError, BuildError, MDPError,
                                       SolvedPolicy, build_agent_mdp, solve as solve_mdp)
@@ -54,6 +62,7 @@ def solve(
         fail(f"--reward {reward!r}: expected one of {', '.join(REWARDS)}")
     if method is not None and method not in METHODS:
         fail(f"--method {method!r}: expected one of {', '.join(METHODS)}")
+    check_out(out, inputs=[model])
     m = load_model_or_fail(model)
     try:
         mdp = build_agent_mdp(m.model_cfg, m, beta=beta_, velocity=m.velocity, reward=reward, gamma=gamma)
@@ -78,3 +87,4 @@ def solve(
         print_json(res)
         return
     console.print(table(f"solved -> {out}#{name}", ["field", "value"], _kv(res)))
+    console.print(f"{out}#{name} maps each state to the agent's move (play it as table:{out}#{name}). " + NOTATION)

@@ -1,20 +1,30 @@
 """CLI command ``record``: play episodes and write them into a rerun ``.rrd`` file.
 
-``narrow-road record --agent SPEC --driver SPEC [--grid] [--preset NAME] --episodes K --seed S
---out recordings/NAME.rrd``.  With ``--grid`` the game is the 2 x n grid and ``--driver`` is a humans
+``narrow-road record --agent SPEC --humans SPEC [--grid] [--preset NAME] --episodes K --seed S
+--out recordings/NAME.rrd``.  With ``--grid`` the game is the 2 x n grid and ``--humans`` is a humans
 SPEC (a population name, ``model:PATH``, ``table:PATH#NAME``); otherwise it is the continuous
-highway-env scenario and ``--driver`` names the oncoming car's driver.  The file is finalised even
+highway-env scenario and ``--humans`` names the oncoming car's driver (``--driver``: the old spelling).
+Options of the other mode (``--preset``/``--frames`` with ``--grid``, ``--n``/``--bays`` without) are
+rejected.  The file is finalised even
 when the run fails; the command prints where it went and how to play it (``rerun PATH``).
 """
 from __future__ import annotations
 
 import re
 from pathlib import Path
+from typing import Optional
 
 import typer
 
 from narrow_road.cli import app
 from narrow_road.cli.common import console, err_console, fail, print_json, table
+from narrow_road.cli.vocab import hidden, one, unused
+
+
+# units of the summary columns (physical ones and scores)
+SCENARIO_UNITS = {"time": "s", "min_gap": "m", "steps": "env steps", "agent_score": "game units",
+                  "human_score": "game units"}
+GRID_UNITS = {"steps": "grid steps", "agent_score": "game units", "human_score": "game units"}
 
 
 def _default_out(agent: str, driver: str, grid: bool) -> Path:
@@ -36,28 +46,41 @@ def _parse_bays(bays: str | None):
 @app.command()
 def record(
     agent: str = typer.Option(..., "--agent", help="agent SPEC (careful, sarl, table:PATH#NAME, sb3:..., ...)"),
-    driver: str = typer.Option(..., "--driver",
-                               help="with --grid: humans SPEC (population, model:PATH, table:...); "
-                                    "else the scenario's oncoming driver SPEC"),
+    humans: Optional[str] = typer.Option(None, "--humans",
+                                         help="the human side: with --grid a humans SPEC (population, model:PATH, "
+                                              "table:...); else the scenario's oncoming driver SPEC"),
     grid: bool = typer.Option(False, "--grid", help="record the grid game instead of the continuous scenario"),
-    preset: str = typer.Option("passing-place", "--preset", help="scenario preset (not with --grid)"),
+    preset: Optional[str] = typer.Option(None, "--preset",
+                                         help="scenario preset [default: passing-place] (not with --grid)"),
     episodes: int = typer.Option(3, "--episodes", "-k", min=1, help="episodes to record"),
     seed: int = typer.Option(0, "--seed", min=0),
-    out: Path = typer.Option(None, "--out", "-o", help="output .rrd (default recordings/<agent>-vs-<driver>.rrd)"),
-    n: int = typer.Option(6, "--n", help="grid columns (with --grid)"),
-    bays: str = typer.Option(None, "--bays", help="grid pull-over columns, e.g. 3,4 (with --grid; default all)"),
-    frames: bool = typer.Option(False, "--frames", help="also log the rendered frame (scenario; slower)"),
+    out: Path = typer.Option(None, "--out", "-o", help="output .rrd (default recordings/<agent>-vs-<humans>.rrd)"),
+    n: Optional[int] = typer.Option(None, "--n", help="grid columns [default: 6] (with --grid only)"),
+    bays: Optional[str] = typer.Option(None, "--bays",
+                                       help="grid pull-over columns, e.g. 3,4 [default: all] (with --grid only)"),
+    frames: bool = typer.Option(False, "--frames", help="also log the rendered frame (scenario only; slower)"),
     json_out: bool = typer.Option(False, "--json", help="machine-readable output"),
+    driver: Optional[str] = hidden(None, "--driver"),
 ):
-    """Record K episodes of an agent against a driver into a rerun file (open it with `rerun FILE`)."""
+    """Record K episodes of an agent against the human side into a rerun file (`rerun FILE`)."""
     from rich.progress import Progress
 
     from narrow_road.registry import SpecError
 
+    driver = one("--humans", humans, driver=driver)
+    if driver is None:
+        fail("give the human side: --humans SPEC (with --grid a humans SPEC such as mixed; else a driver "
+             "such as pusher)")
+    if grid:
+        unused("with --grid (the grid game has no road preset or frames)", preset=preset, frames=frames)
+    else:
+        unused("to the continuous scenario (the road's grid comes from --preset)", n=n, bays=bays)
+    preset = preset or "passing-place"
+    n = 6 if n is None else n
     out = out if out is not None else _default_out(agent, driver, grid)
     if out.suffix != ".rrd":
         fail(f"--out must end in .rrd, got {str(out)!r}")
-    what = (f"narrow-road record --agent {agent} --driver {driver} "
+    what = (f"narrow-road record --agent {agent} --humans {driver} "
             + (f"--grid --n {n} --bays {bays or 'all'} " if grid else f"--preset {preset} ")
             + f"--episodes {episodes} --seed {seed}" + (" --frames" if frames and not grid else ""))
     try:
@@ -84,7 +107,9 @@ def record(
                     "seed": seed, "episodes": rows, "command": command})
         return
     cols = list(rows[0]) if rows else []
-    console.print(table(f"recorded {title}: {agent} vs {driver}, seed {seed}", cols,
+    units = SCENARIO_UNITS if not grid else GRID_UNITS
+    console.print(table(f"recorded {title}: {agent} vs {driver}, seed {seed}",
+                        [f"{c} [{units[c]}]" if c in units else c for c in cols],
                         [[r[c] for c in cols] for r in rows]))
     console.print(f"wrote [bold]{out}[/]  ({out.stat().st_size / 1024:.0f} KiB)")
     console.print(f"play it: [bold]{command}[/]")

@@ -9,6 +9,7 @@ import typer
 
 from narrow_road.cli import app
 from narrow_road.cli.common import console, fail, print_json, table
+from narrow_road.cli.vocab import check_out, export_path, hidden, many, one, unused
 
 
 def _eval_rows(ev: dict | None) -> list[list]:
@@ -27,10 +28,14 @@ def _eval_rows(ev: dict | None) -> list[list]:
 
 @app.command()
 def train(
-    algo: str = typer.Option("ppo", help="ppo | dqn | maskable-ppo"),
-    env: str = typer.Option("GridRoad-v0", help="GridRoad-v0 | HumanSide-v0 | NarrowRoad-v0"),
-    humans: Optional[str] = typer.Option(None, help="humans SPEC the agent trains against (default: mixed)"),
-    agents: Optional[str] = typer.Option(None, help="HumanSide-v0: comma-separated agent SPECs to train against"),
+    algo: str = typer.Option("ppo", help="ppo | maskable-ppo | a2c | dqn (every env acts in Discrete(4): "
+                                         "no SAC / TD3)"),
+    env: str = typer.Option("GridRoad-v0", help="GridRoad-v0 | HumanSide-v0 | NarrowRoad-v0 (the road at the "
+                                                "grid pilot's decision epochs, NarrowRoadDecision-v0)"),
+    humans: Optional[str] = typer.Option(None, help="the human side: GridRoad-v0 a humans SPEC [default: mixed]; "
+                                                    "NarrowRoad-v0 the oncoming driver [default: mixed]"),
+    agent: Optional[List[str]] = typer.Option(None, "--agent", help="HumanSide-v0: agent SPEC to train against "
+                                              "(repeatable) [default: the study's four]"),
     steps: int = typer.Option(50_000, help="total environment steps"),
     seed: int = typer.Option(0),
     name: str = typer.Option(..., help="folder name under --out (policies/NAME)"),
@@ -49,8 +54,7 @@ def train(
                                      "(distilled over every state) before RL"),
     anchor_kl: bool = typer.Option(False, "--anchor-kl", help="HumanSide-v0: subtract weight * log pi(move) too "
                                    "(KL-regularised towards the anchor)"),
-    preset: str = typer.Option("passing-place", help="NarrowRoad-v0: road preset"),
-    driver: str = typer.Option("mixed", help="NarrowRoad-v0: oncoming driver"),
+    preset: Optional[str] = typer.Option(None, help="NarrowRoad-v0: road preset [default: passing-place]"),
     play: str = typer.Option("greedy", help="how the saved policy plays by default: greedy | stochastic"),
     eval_seed: int = typer.Option(12345, help="first evaluation seed (NarrowRoad-v0: drive seeds from here)"),
     eval_baseline: Optional[List[str]] = typer.Option(None, "--eval-baseline",
@@ -59,8 +63,14 @@ def train(
     reevaluate: bool = typer.Option(False, "--reevaluate", help="do not train: re-run the evaluation of "
                                     "--out/--name with the current code and rewrite its manifest"),
     json_out: bool = typer.Option(False, "--json", help="print the manifest as JSON"),
+    agents: Optional[str] = hidden(None, "--agents"),
+    driver: Optional[str] = hidden(None, "--driver"),
 ):
-    """Train an SB3 agent (or human-side player) and write policies/NAME/{model.zip,manifest.json}."""
+    """Train an SB3 agent (or human-side player) into OUT/NAME.
+
+    Writes OUT/NAME/model.zip, manifest.json, SB3's monitor and progress logs (logs/) and
+    learning-curve.png.
+    """
     import json as _json
 
     from narrow_road.registry import SpecError
@@ -75,7 +85,24 @@ def train(
             hyper[k.strip()] = _json.loads(v)
         except _json.JSONDecodeError:
             hyper[k.strip()] = v
-    tc = TrainConfig(algo=algo, env=env, humans=humans, agents=agents, steps=steps, seed=seed, name=name,
+    envname = env.split("/")[-1]
+    road = envname in ("NarrowRoad-v0", "NarrowRoadDecision-v0")
+    agent_list = many("--agent", agent, agents=agents)
+    if road:
+        driver = one("--humans", humans, driver=driver) or "mixed"
+        humans = None
+        unused("to --env NarrowRoad-v0 (the ego plays against --humans, the oncoming driver)",
+               agent=agent_list or None)
+    else:
+        unused(f"to --env {env} (only NarrowRoad-v0 has a road)", preset=preset, driver=driver)
+        driver = "mixed"
+        if envname == "HumanSide-v0":
+            unused("to --env HumanSide-v0 (the learner is the human; give its opponents with --agent)",
+                   humans=humans)
+        else:
+            unused(f"to --env {env} (the agent trains against --humans)", agent=agent_list or None)
+    preset = preset or "passing-place"
+    tc = TrainConfig(algo=algo, env=env, humans=humans, agents=",".join(agent_list) or None, steps=steps, seed=seed, name=name,
                      beta=beta, n=n, n_envs=n_envs, eval_episodes=eval_episodes, eval_seed=eval_seed,
                      checkpoint_every=checkpoint_every, out_dir=str(out), anchor=anchor,
                      anchor_weight=anchor_weight, init_anchor=init_anchor, anchor_kl=anchor_kl, preset=preset,
@@ -127,7 +154,7 @@ def sweep(
     ray_address: Optional[str] = typer.Option(None, "--ray-address", help="run cells on Ray ('local' or host:port)"),
     json_out: bool = typer.Option(False, "--json"),
 ):
-    """Run a grid of experiments (beta x populations x seeds x agents, or training seeds); resumable."""
+    """Run a resumable grid of experiments (beta x populations x seeds x agents, or training seeds)."""
     from narrow_road.rl.sweep import SweepError, load_sweep, run_sweep, summary_rows
     try:
         sw = load_sweep(config, out=out)
@@ -146,9 +173,10 @@ def sweep(
 
 @app.command()
 def bc(
-    export: Optional[Path] = typer.Option(None, help="study export JSON or a dataset (.jsonl/.parquet); "
-                                                    "default: the shared study export"),
-    out: Path = typer.Option(Path("policies/bc-study.json"), help="where the fitted player is written"),
+    export: Optional[Path] = typer.Argument(None, help="study export JSON or a dataset (.jsonl/.parquet) "
+                                            "[default: $NARROW_ROAD_STUDY_EXPORT or the shared study export]"),
+    out: Optional[Path] = typer.Option(None, "--out", help="where to write the fitted player (a bc:PATH SPEC); "
+                                       "without it nothing is written"),
     model: str = typer.Option("logistic", help="logistic | mlp"),
     folds: int = typer.Option(5, help="k for the held-out log-likelihood (k-fold by game); 0 skips it"),
     seed: int = typer.Option(0),
@@ -157,9 +185,18 @@ def bc(
                                                help="fit on the games outside this fold of the --folds k-fold "
                                                     "(seed --seed) and skip the report: an anchor whose "
                                                     "held-out games are known"),
+    force: bool = typer.Option(False, "--force", help="allow --out to replace a shipped file or the input"),
     json_out: bool = typer.Option(False, "--json"),
+    export_opt: Optional[Path] = hidden(None, "--export"),
 ):
-    """Fit a behaviour-cloned human player on the study's moves; report held-out log-likelihood."""
+    """Fit a behaviour-cloned human player on the study's moves; report held-out log-likelihood.
+
+    The player is written only where --out says.
+    """
+    export = export_path(export, export_opt)
+    check_out(out, force=force, inputs=[export])
+    if exclude_fold is not None and out is None:
+        fail("--exclude-fold fits a player to save: give --out PATH")
     from narrow_road.humans.bc import BCError, fit_and_report, fit_bc_excluding_fold, load_moves_dataset
     if exclude_fold is not None:
         try:
@@ -188,30 +225,40 @@ def bc(
         print_json(rep)
         return
     rows = [[r["model"], r["moves"], r["mean_loglik"], r.get("note", "")] for r in rep["held_out"]]
-    console.print(table(f"held-out log-likelihood per human move ({rep['folds']}-fold by game); "
-                        f"player written to {rep['out']}", ["model", "moves", "mean log-lik", "note"], rows))
+    where = f"player written to {rep['out']}" if rep["out"] else "player not saved (give --out PATH)"
+    console.print(table(f"held-out log-likelihood per human move ({rep['folds']}-fold by game); {where}",
+                        ["model", "moves", "mean log-lik [nats]", "note"], rows))
 
 
 @app.command("human-ll")
 def human_ll(
-    export: Optional[Path] = typer.Option(None, help="study export JSON or a dataset (.jsonl/.parquet); "
-                                                    "default: the shared study export"),
+    export: Optional[Path] = typer.Argument(None, help="study export JSON or a dataset (.jsonl/.parquet) "
+                                            "[default: $NARROW_ROAD_STUDY_EXPORT or the shared study export]"),
     folds: int = typer.Option(5, help="k of the k-fold by game"),
     seed: int = typer.Option(0, help="seed of the fold assignment"),
-    player: Optional[List[str]] = typer.Option(None, "--player", help="humans SPEC of a learned player not "
-                                               "fitted to the moves (repeatable; default: every shipped "
-                                               "human-side SB3 policy)"),
+    humans: Optional[List[str]] = typer.Option(None, "--humans", help="humans SPEC of a learned player not "
+                                               "fitted to the moves (repeatable) [default: every shipped "
+                                               "human-side SB3 policy]"),
     eps: float = typer.Option(1e-3, help="uniform-over-legal mixed into the learned players' probabilities"),
     bc_kind: str = typer.Option("logistic", help="BC model kind of the k-fold row: logistic | mlp"),
-    population: bool = typer.Option(True, "--population/--no-population",
+    calibrated: bool = typer.Option(True, "--calibrated/--no-calibrated",
                                     help="include the calibrated population (EM per fold; the slow part)"),
     json_out: bool = typer.Option(False, "--json"),
+    export_opt: Optional[Path] = hidden(None, "--export"),
+    player: Optional[List[str]] = hidden(None, "--player"),
+    population: Optional[bool] = hidden(None, "--population/--no-population"),
 ):
-    """Log-likelihood per move of the study's human moves: learned human players (BC k-fold, PPO) beside
-    the Laplace models, the calibrated population and uniform, on all games and on one held-out fold."""
+    """Log-likelihood per move of the study's human moves under each model of people.
+
+    Learned human players (BC k-fold, PPO) beside the Laplace models, the calibrated population and
+    uniform, on all games and on one held-out fold.
+    """
     from narrow_road.registry import SpecError
     from narrow_road.humans.bc import BCError
     from narrow_road.humans.likelihood import human_loglik_table
+    export = export_path(export, export_opt)
+    player = many("--humans", humans, player=player) or None
+    population = calibrated if population is None else population
     try:
         if json_out:
             rep = human_loglik_table(export, k=folds, seed=seed, players=player, eps=eps, bc_kind=bc_kind,

@@ -9,6 +9,10 @@ import typer
 
 from narrow_road.cli import app
 from narrow_road.cli.common import console, fail, print_json, table
+from narrow_road.cli.vocab import hidden, many, one
+
+# the unit of each measure `drive` prints
+DRIVE_UNITS = {"time_to_pass": "s", "min_gap": "m", "agent_score": "game units", "human_score": "game units"}
 
 
 def _progress():
@@ -21,12 +25,12 @@ def _params(items: list[str] | None) -> dict:
     out = {}
     for it in items or []:
         if "=" not in it:
-            fail(f"--driver-param must be NAME=VALUE or NAME=LO,HI, got {it!r}")
+            fail(f"--humans-param must be NAME=VALUE or NAME=LO,HI, got {it!r}")
         k, v = it.split("=", 1)
         try:
             vals = [float(x) for x in v.split(",")]
         except ValueError:
-            fail(f"--driver-param {k}: {v!r} is not a number (or LO,HI)")
+            fail(f"--humans-param {k}: {v!r} is not a number (or LO,HI)")
         out[k.strip()] = vals[0] if len(vals) == 1 else vals
     return out
 
@@ -68,17 +72,28 @@ def _fmt_mean(d):
 
 
 @app.command()
-def drive(agent: str = typer.Option("careful", help="agent SPEC driving the ego (grid policy)"),
-          driver: str = typer.Option("pusher", help="oncoming driver: yielder, pusher, tom, mixed, grid:SPEC"),
-          preset: str = typer.Option("passing-place", help="road preset: passing-place, shoulder, passing-places"),
-          episodes: int = typer.Option(100, min=1), seed: int = typer.Option(0),
-          workers: int = typer.Option(1, min=1, help="worker processes"),
-          driver_param: Optional[List[str]] = typer.Option(None, "--driver-param",
-                                                           help="NAME=VALUE (fixed) or NAME=LO,HI (population range)"),
+def drive(agent: str = typer.Option("careful", "--agent", help="agent SPEC driving the ego (a grid policy)"),
+          humans: Optional[str] = typer.Option(None, "--humans",
+                                               help="the oncoming driver: yielder, pusher, tom, mixed, grid:SPEC "
+                                                    "[default: pusher]"),
+          preset: str = typer.Option("passing-place", "--preset",
+                                     help="road preset: passing-place, shoulder, passing-places"),
+          episodes: int = typer.Option(100, "--episodes", min=1), seed: int = typer.Option(0, "--seed", min=0),
+          workers: int = typer.Option(1, "--workers", min=1, help="worker processes"),
+          humans_param: Optional[List[str]] = typer.Option(None, "--humans-param",
+                                                           help="driver parameter NAME=VALUE (fixed) or NAME=LO,HI "
+                                                                "(population range); repeatable"),
           json: bool = typer.Option(False, "--json", help="machine-readable output"),
-          out: Optional[Path] = typer.Option(None, help="write per-episode records (.jsonl / .parquet)")):
-    """Drive the continuous scenario headless: success, collision and deadlock rates, time to pass,
-    minimum gap and both cars' scores, with 95% CIs."""
+          out: Optional[Path] = typer.Option(None, "--out", help="write per-episode records (.jsonl / .parquet)"),
+          driver: Optional[str] = hidden(None, "--driver"),
+          driver_param: Optional[List[str]] = hidden(None, "--driver-param")):
+    """Drive the continuous road headless: pass, collision and deadlock rates with 95% CIs.
+
+    Also the time to pass [s], the minimum gap between the cars [m] and both cars' scores [game units],
+    with 95% CIs, over episodes seeded SEED, SEED+1, ...
+    """
+    driver = one("--humans", humans, driver=driver) or "pusher"
+    driver_param = many("--humans-param", humans_param, driver_param=driver_param)
     from narrow_road.scenario.evaluate import drive as run_drive, episode_record, summarise
     params = _params(driver_param)
     _check(agent, driver, preset, params)
@@ -104,26 +119,37 @@ def drive(agent: str = typer.Option("careful", help="agent SPEC driving the ego 
         print_json(summary)
         return
     rows_t = [[name, _fmt_rate(summary[name])] for name in ("success", "collision", "deadlock", "timeout", "agent_first")]
-    rows_t += [[name, _fmt_mean(summary[name])] for name in ("time_to_pass", "min_gap", "agent_score", "human_score")]
+    rows_t += [[f"{name} [{DRIVE_UNITS[name]}]", _fmt_mean(summary[name])]
+               for name in ("time_to_pass", "min_gap", "agent_score", "human_score")]
     console.print(table(f"drive: {agent} vs {driver} on {preset}, {episodes} episodes from seed {seed}",
                         ["measure", "value [95% CI]"], rows_t))
+    console.print("rates: share of episodes [0-1]; time_to_pass: until both cars passed; min_gap: the smallest "
+                  "clearance between the two cars; scores: -1 per grid step of time, +30 on arrival, -100 collision")
     if out is not None:
         console.print(f"records: {out}")
 
 
 @app.command()
-def fidelity(agent: List[str] = typer.Option(["careful"], help="agent SPEC (repeat for several)"),
-             driver: List[str] = typer.Option(["pusher", "yielder"], help="driver (repeat for several)"),
-             preset: str = typer.Option("passing-place"), episodes: int = typer.Option(30, min=1),
-             seed: int = typer.Option(0), grid_episodes: int = typer.Option(2000, min=1),
+def fidelity(agent: Optional[List[str]] = typer.Option(None, "--agent",
+                                                      help="agent SPEC (repeatable) [default: careful]"),
+             humans: Optional[List[str]] = typer.Option(None, "--humans",
+                                                       help="oncoming driver (repeatable) [default: pusher, yielder]"),
+             preset: str = typer.Option("passing-place", "--preset"),
+             episodes: int = typer.Option(30, "--episodes", min=1),
+             seed: int = typer.Option(0, "--seed", min=0), grid_episodes: int = typer.Option(2000, min=1),
              view: Optional[str] = typer.Option(None, help="pilot's grid view: level (default), gap, cells (old)"),
              lookahead: Optional[float] = typer.Option(None, help="seconds of constant-velocity prediction of "
                                                                  "the other car in the pilot's view (default 0)"),
              envelope: Optional[bool] = typer.Option(None, "--envelope/--no-envelope",
                                                      help="the controller's safety envelope (default on)"),
-             json: bool = typer.Option(False, "--json")):
-    """The abstraction's fidelity: for each agent x driver, the grid game's predicted outcome
-    distribution beside the continuous one."""
+             json: bool = typer.Option(False, "--json"),
+             driver: Optional[List[str]] = hidden(None, "--driver")):
+    """The abstraction's fidelity: grid-predicted vs continuous outcomes per agent and driver.
+
+    For each agent x driver, the grid game's predicted outcome distribution beside the continuous one.
+    """
+    agent = agent or ["careful"]
+    driver = many("--humans", humans, driver=driver) or ["pusher", "yielder"]
     from narrow_road.scenario.fidelity import FIDELITY_COLUMNS, fidelity as run_fidelity
     from narrow_road.scenario.road import ScenarioConfigError
     from narrow_road.scenario.road import preset as make_preset

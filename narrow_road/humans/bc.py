@@ -372,7 +372,7 @@ def load_moves_dataset(path) -> Dataset:
 
 def fit_and_report(export, out, kind: str = "logistic", folds: int = 5, seed: int = 0, epochs: int = 300,
                    progress: bool = True, population: bool = False, extra_players: dict | None = None) -> dict:
-    """Fit a BC player on all scored games, write it to ``out``, and report held-out log-likelihood
+    """Fit a BC player on all scored games, write it to ``out`` (None: nothing), and report held-out log-likelihood
     per move (k-fold by game) beside uniform and Laplace (and, with ``population=True``, the calibrated
     population of :func:`narrow_road.humans.calibrate.held_out_table`).  ``extra_players``:
     name -> humans Policy not fitted to these data (e.g. a PPO-trained human), scored on every game."""
@@ -406,8 +406,9 @@ def fit_and_report(export, out, kind: str = "logistic", folds: int = 5, seed: in
     player = fit_bc(ds, cfg, kind=kind, seed=seed, epochs=epochs, name=f"bc-{kind}")
     player.meta["held_out"] = rows
     player.meta["source"] = str(export) if export else "study export"
-    player.save(out)
-    return {"out": str(out), "folds": folds, "seed": seed, "kind": kind, "held_out": rows,
+    if out is not None:          # None: report only, nothing written
+        player.save(out)
+    return {"out": None if out is None else str(out), "folds": folds, "seed": seed, "kind": kind, "held_out": rows,
             "games": len(games), "moves": moves}
 
 

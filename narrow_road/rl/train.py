@@ -9,6 +9,9 @@ checkpoints every ``checkpoint_every`` steps (SB3's ``CheckpointCallback``; ``re
 the newest checkpoint or the saved model) and writes, atomically,
 
 * ``policies/NAME/model.zip`` - the SB3 model;
+* ``policies/NAME/logs/`` - SB3's ``monitor-<env>.monitor.csv`` (every training episode: return, length,
+  time) and ``progress.csv`` (the algorithm's training statistics), and ``policies/NAME/learning-curve.png``
+  (episode return against training steps);
 * ``policies/NAME/manifest.json`` - algorithm, env id and config, population, beta, the training
   objective in words, seed, steps, hyperparameters, evaluation scores (grid: the ENGINE's
   ``run_episodes`` with CIs; NarrowRoad-v0: ``scenario.evaluate.drive`` on seeds ``eval_seed ..``, with
@@ -20,6 +23,7 @@ Checkpoints go to ``policies/NAME/checkpoints/`` and are deleted once training c
 """
 from __future__ import annotations
 
+import copy
 import json
 import platform
 import re
@@ -220,8 +224,9 @@ def code_version() -> dict:
     return {"commit": head or None, "dirty": sorted(ln[3:] for ln in dirty if ln.strip())}
 
 
-def make_env_fn(tc: TrainConfig, rank: int = 0):
-    """A thunk building one (Monitor-wrapped) env of the training config."""
+def make_env_fn(tc: TrainConfig, rank: int = 0, log_dir: Path | None = None, append: bool = False):
+    """A thunk building one (Monitor-wrapped) env of the training config; with ``log_dir`` the Monitor
+    writes its episodes to ``log_dir/monitor-<rank>.monitor.csv``."""
     def thunk():
         from stable_baselines3.common.monitor import Monitor
         if tc.env == "GridRoad-v0":
@@ -238,7 +243,8 @@ def make_env_fn(tc: TrainConfig, rank: int = 0):
                 raise TrainError(f"NarrowRoad-v0 is not available here ({e}); the scenario package "
                                  f"(narrow_road.scenario, highway-env) must be installed") from e
             env = PilotDecisionEnv(preset=tc.preset, driver=tc.driver, beta=tc.beta)
-        return Monitor(env)
+        return Monitor(env, filename=None if log_dir is None else str(Path(log_dir) / f"monitor-{rank}"),
+                       override_existing=not append)
     return thunk
 
 
@@ -248,19 +254,27 @@ def make_env_fn(tc: TrainConfig, rank: int = 0):
 BATCHED_MIN_ENVS = 8
 
 
-def make_vec_env(tc: TrainConfig, batched: bool | None = None):
+def make_vec_env(tc: TrainConfig, batched: bool | None = None, log_dir: Path | None = None,
+                 append: bool = False):
     """The training VecEnv.  NarrowRoad-v0 runs on the batched scene (:mod:`narrow_road.rl.vec`) when
     ``batched`` (default: ``n_envs >= BATCHED_MIN_ENVS``), else as a DummyVecEnv of single highway-env
-    envs - the same observations, rewards and episodes either way (tests/test_scenario_batched_vector.py)."""
+    envs - the same observations, rewards and episodes either way (tests/test_scenario_batched_vector.py).
+    With ``log_dir`` every episode goes to SB3 monitor files there (``append``: continue them)."""
     from stable_baselines3.common.vec_env import DummyVecEnv
     if batched is None:
         batched = tc.n_envs >= BATCHED_MIN_ENVS
     if tc.env == "NarrowRoad-v0" and batched:
         from narrow_road.rl.vec import sb3_vec_env
         venv = sb3_vec_env(tc.n_envs, preset=tc.preset, driver=tc.driver, beta=tc.beta)
+        if log_dir is not None:
+            from stable_baselines3.common.vec_env import VecMonitor
+            mon = Path(log_dir) / "monitor-vec.monitor.csv"
+            if append and mon.is_file():        # VecMonitor starts its file anew: keep the earlier episodes
+                mon.replace(Path(log_dir) / "monitor-vec-before-resume.monitor.csv")
+            venv = VecMonitor(venv, filename=str(Path(log_dir) / "monitor-vec"))
         venv.seed(tc.seed)
         return venv
-    venv = DummyVecEnv([make_env_fn(tc, i) for i in range(tc.n_envs)])
+    venv = DummyVecEnv([make_env_fn(tc, i, log_dir, append) for i in range(tc.n_envs)])
     venv.seed(tc.seed)
     return venv
 
@@ -397,8 +411,9 @@ def reproduce_command(tc: TrainConfig) -> str:
              "--seed", str(tc.seed), "--name", tc.name]
     if tc.humans:
         parts += ["--humans", tc.humans]
-    if tc.agents:
-        parts += ["--agents", tc.agents]
+    for a in (tc.agents or "").split(","):
+        if a.strip():
+            parts += ["--agent", a.strip()]
     if tc.beta != 1.0:
         parts += ["--beta", repr(tc.beta)]
     if tc.n != 6:
@@ -412,7 +427,7 @@ def reproduce_command(tc: TrainConfig) -> str:
     if tc.anchor_kl:
         parts += ["--anchor-kl"]
     if tc.env == "NarrowRoad-v0":
-        parts += ["--preset", tc.preset, "--driver", tc.driver]
+        parts += ["--preset", tc.preset, "--humans", tc.driver]
     if tc.play != "greedy":
         parts += ["--play", tc.play]
     if tc.eval_episodes != 2000:
@@ -446,7 +461,9 @@ def train(tc: TrainConfig, *, resume: bool = False, progress: bool = True, keep_
                          f"another --name")
     folder.mkdir(parents=True, exist_ok=True)
     cls = algo_class(tc.algo)
-    venv = make_vec_env(tc)
+    logs = folder / "logs"
+    logs.mkdir(exist_ok=True)
+    venv = make_vec_env(tc, log_dir=logs, append=resume)
     set_random_seed(tc.seed)
     start_steps = 0
     init_info = None
@@ -459,12 +476,14 @@ def train(tc: TrainConfig, *, resume: bool = False, progress: bool = True, keep_
             model.load_replay_buffer(str(rb))
         log(f"resuming {tc.name} from {ckpt} at {start_steps} steps")
     else:
-        hp = {**HYPERPARAMS[tc.algo], **tc.hyperparams}
+        hp = copy.deepcopy({**HYPERPARAMS[tc.algo], **tc.hyperparams})   # SB3 (A2C) edits policy_kwargs in place
         model = cls("MlpPolicy", venv, seed=tc.seed, device="cpu", verbose=0, **hp)
         if tc.init_anchor:
             from narrow_road.rl.human_env import resolve_anchor
             init_info = distil_anchor(model, tc.algo, resolve_anchor(tc.anchor, tc.grid)[0], tc.grid)
             log(f"policy initialised from the anchor: {init_info}")
+    from stable_baselines3.common.logger import configure as configure_logger
+    model.set_logger(configure_logger(str(logs), ["csv"]))     # logs/progress.csv (SB3's training stats)
     remaining = tc.steps - start_steps
     t0 = time.perf_counter()
     if remaining > 0:
@@ -525,11 +544,62 @@ def train(tc: TrainConfig, *, resume: bool = False, progress: bool = True, keep_
         "versions": _versions(), "code": code, "reproduce": reproduce_command(tc),
         "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
+    curve = learning_curve(logs, folder / "learning-curve.png", title=f"{tc.algo} {tc.name}")
+    manifest["logs"] = {"monitor": sorted(p.name for p in logs.glob("monitor-*.monitor.csv")),
+                        "progress": "progress.csv" if (logs / "progress.csv").is_file() else None,
+                        "learning_curve": curve.name if curve else None}
     write_atomic(folder / "manifest.json", json.dumps(manifest, indent=2) + "\n")
     if not keep_checkpoints and (folder / "checkpoints").is_dir():
         shutil.rmtree(folder / "checkpoints")
     venv.close()
     return (manifest, model) if return_model else manifest
+
+
+def read_monitor(logs: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(timesteps at each finished episode, episode returns) from SB3's monitor files in ``logs``, the
+    episodes of all envs ordered by wall time; timesteps count every env's steps."""
+    rows = []
+    for f in sorted(Path(logs).glob("monitor-*.monitor.csv")):
+        lines = f.read_text().splitlines()
+        for ln in lines[2:]:                      # a JSON header line, then "r,l,t"
+            parts = ln.split(",")
+            if len(parts) >= 3:
+                try:
+                    rows.append((float(parts[2]), float(parts[0]), int(float(parts[1]))))
+                except ValueError:
+                    continue
+    rows.sort()
+    if not rows:
+        return np.zeros(0), np.zeros(0)
+    t = np.cumsum([r[2] for r in rows])
+    return t.astype(float), np.array([r[1] for r in rows])
+
+
+def learning_curve(logs: Path, out: Path, title: str = "", window: int = 100) -> Path | None:
+    """Plot the episode return against training steps (each episode, and a rolling mean of ``window``)
+    into ``out``; None when no episode finished."""
+    steps, ret = read_monitor(logs)
+    if len(ret) == 0:
+        return None
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    w = max(1, min(window, len(ret) // 5 or 1))
+    mean = np.convolve(ret, np.ones(w) / w, mode="valid")
+    fig, ax = plt.subplots(figsize=(7, 3.6), dpi=110)
+    ax.plot(steps, ret, ".", ms=2, alpha=0.25, color="tab:blue", label="episode return")
+    ax.plot(steps[w - 1:], mean, color="tab:red", lw=1.8, label=f"rolling mean ({w} episodes)")
+    ax.set_xlabel("training steps (all envs)")
+    ax.set_ylabel("episode return [game units]")
+    ax.set_title(title or "learning curve")
+    ax.legend(loc="lower right", fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    tmp = out.with_name(f".{out.name}.tmp.png")
+    fig.savefig(tmp)
+    plt.close(fig)
+    tmp.replace(out)
+    return out
 
 
 def config_from_manifest(man: dict, out_dir: str = "policies") -> TrainConfig:
@@ -583,4 +653,4 @@ def reevaluate(folder, log=print) -> dict:
 
 
 __all__ = ["TrainConfig", "TrainError", "train", "HYPERPARAMS", "ENV_IDS", "REGISTERED_IDS", "latest_checkpoint", "make_vec_env",
-           "evaluate_drive", "reevaluate", "config_from_manifest", "code_version", "distil_anchor"]
+           "evaluate_drive", "reevaluate", "learning_curve", "read_monitor", "config_from_manifest", "code_version", "distil_anchor"]
