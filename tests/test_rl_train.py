@@ -111,7 +111,8 @@ def test_beta_weighted_training_records_beta(tmp_path):
     assert man["beta"] == 0.5 and man["env_config"]["beta"] == 0.5 and "--beta 0.5" in man["reproduce"]
 
 
-@pytest.mark.parametrize("kw,msg", [({"algo": "a2c"}, "ppo, dqn, maskable-ppo"),
+@pytest.mark.parametrize("kw,msg", [({"algo": "trpo"}, "ppo, dqn, maskable-ppo, a2c"),
+                                    ({"algo": "sac"}, "continuous action space"),
                                     ({"env": "CartPole-v1"}, "GridRoad-v0, HumanSide-v0, NarrowRoad-v0"),
                                     ({"beta": 2.0}, "beta must be in"), ({"name": "../x"}, "--name"),
                                     ({"steps": 0}, "positive")])

@@ -26,7 +26,8 @@ def test_drive_prints_a_table_of_every_measure():
     assert r.exit_code == 0, r.output
     flat = " ".join(r.output.split())
     assert "drive: careful vs pusher on passing-place, 3 episodes from seed 1" in flat
-    lines = {ln.split("│")[1].strip(): ln.split("│")[2].strip() for ln in r.output.splitlines() if ln.count("│") == 3}
+    lines = {ln.split("│")[1].strip().split(" [")[0]: ln.split("│")[2].strip()
+             for ln in r.output.splitlines() if ln.count("│") == 3}   # the means carry their unit: "min_gap [m]"
     assert set(lines) == {*RATES, *MEANS}
     rows = drive("careful", "pusher", "passing-place", episodes=3, seed=1)
     k = sum(x["outcome"] == "passed" for x in rows)

@@ -536,7 +536,7 @@ def train(tc: TrainConfig, *, resume: bool = False, progress: bool = True, keep_
         **({"baselines_same_seeds": baselines} if baselines else {}),
         **({"anchor_held_out": anchor_meta,
             "anchor_reproduce": (f"narrow-road bc --exclude-fold {anchor_meta['fold']} --folds {anchor_meta['k']} "
-                                 f"--seed {anchor_meta['seed']} --out {tc.anchor[3:]}")
+                                 f"--seed {anchor_meta['seed']} --out {tc.anchor[3:]} --force")
             if tc.anchor.startswith("bc:") else None} if anchor_meta else {}),
         **({"init_from_anchor": init_info or prev.get("init_from_anchor")}
            if (init_info or prev.get("init_from_anchor")) else {}),
