@@ -124,9 +124,12 @@ def play(
     force: bool = typer.Option(False, "--force", help="replace an earlier session's files in --out"),
     json_out: bool = typer.Option(False, "--json", help="machine-readable JSON"),
 ):
-    """Drive the oncoming (red) car of NarrowRoad-v0 yourself in a window: Right = drive on, Down =
-    pull over, Up = back onto the road, Space = stay, Esc = stop.  The ego is driven by --agent through
-    the controller.  Each episode is saved as a rerun recording and as a dataset record (grid log included)."""
+    """Drive the oncoming (red) car of NarrowRoad-v0 yourself, in a window.
+
+    Right = drive on, Down = pull over, Up = back onto the road, Space = stay, Esc = stop.  The ego is
+    driven by --agent through the controller.  Each episode is saved as a rerun recording and as a
+    dataset record (grid log included).
+    """
     from narrow_road.study.play import PlayError, play as run_play
 
     if out.exists() and not out.is_dir():

@@ -98,9 +98,12 @@ def validate_humans(
     folds: int = typer.Option(5, "--folds", help="k of the held-out move log-likelihood (0: skip it)"),
     export_opt: Optional[Path] = typer.Option(None, "--export", hidden=True),
 ):
-    """Leave one agent out: fit each model on the other behaviors' games, predict the held-out agent's
-    (as played) real games - scores, collisions, who passed first, steps - against the real means with
-    their noise; plus the in-sample row, the held-out move log-likelihood and a distributional score."""
+    """Judge models of people by leaving one agent out: predicted vs real outcomes.
+
+    Fit each model on the other behaviors' games, predict the held-out agent's (as played) real games -
+    scores, collisions, who passed first, steps - against the real means with their noise; plus the
+    in-sample row, the held-out move log-likelihood and a distributional score.
+    """
     from narrow_road.agents.played import PlayedError, read_source
     from narrow_road.data.study import default_export_path
     from narrow_road.humans.recipe import RecipeError
