@@ -162,3 +162,10 @@ def test_grid_parallel_env_state_and_rgb_array():
     assert tuple(img[hr * 32 + 16, hc * 32 + 16]) == (220, 40, 40)     # the human red
     with pytest.raises(GridEnvConfigError):
         parallel_env(render_mode="human")
+
+
+@pytest.mark.parametrize("env_id, preset", PRESET_IDS)
+def test_preset_id_vector_form_merges_the_users_config_too(env_id, preset):
+    venv = gym.make_vec(f"narrow_road/{env_id}", 2, vectorization_mode="vector_entry_point",
+                        config={"driver": "yielder"})
+    assert venv.ref.scenario.preset == preset and venv.ref.config["driver"] == "yielder"

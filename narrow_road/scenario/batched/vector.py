@@ -74,10 +74,13 @@ class NarrowRoadVectorEnv(gym.vector.VectorEnv):
     metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP, "render_modes": []}
 
     def __init__(self, num_envs: int = 1, config: dict | None = None, render_mode: str | None = None,
-                 autoreset_mode="next-step"):
+                 autoreset_mode="next-step", preset: str | None = None):
         if render_mode is not None:
             raise ValueError("NarrowRoadVectorEnv does not render; use the single env "
                              "(gymnasium.make_vec(..., vectorization_mode='sync')) to render")
+        if preset is not None:   # a preset id's registration: the user's config keys win over it
+            config = {"preset": preset, **(config if isinstance(config, dict) else {})} \
+                if config is None or isinstance(config, dict) else config
         self.num_envs = _check_num_envs(num_envs)
         self.scene, self.ref = scene_from_config(self.num_envs, config)
         self.autoreset = _autoreset_mode(autoreset_mode)
