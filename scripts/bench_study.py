@@ -10,7 +10,7 @@ every move a client got an answer for is in the export, every finished game repl
 Bounded: loopback only, ``--seconds`` of load per server (default 15), then the servers are stopped.
 
     python scripts/bench_study.py                      # 200 participants, SQLite, one process
-    python scripts/bench_study.py --postgres --think 0.1,0.5
+    python scripts/bench_study.py --postgres --think 0.1,0.5   # 5x busier participants
 """
 from __future__ import annotations
 
@@ -36,7 +36,8 @@ SURVEY = {"aggressively": 3, "generously": 4, "wisely": 5, "predictable": 4, "co
 
 
 def start_server(db_url: str, port: int, workers: int, agents: list[str]) -> subprocess.Popen:
-    cmd = [sys.executable, "-m", "narrow_road.cli", "study", "serve", "--db", db_url, "--port", str(port),
+    cmd = [sys.executable, "-c", "import sys; from narrow_road.cli import main; sys.argv[0] = 'narrow-road'; main()",
+           "study", "serve", "--db", db_url, "--port", str(port),
            "--workers", str(workers), "--admin-token", "bench"]
     for a in agents:
         cmd += ["--agent", a]
@@ -59,8 +60,9 @@ async def wait_up(client, base: str, proc: subprocess.Popen, timeout: float = 60
     raise RuntimeError("server did not start in time")
 
 
-async def participant(client, base, rng, think, deadline, lat, games, errors):
+async def participant(client, base, rng, think, deadline, lat, games, errors, requests):
     while time.time() < deadline:
+        requests[0] += 5          # consent, instructions, quiz, game, survey (+ the moves below)
         r = await client.post(base + "/api/participants", json={"consent": True})
         if r.status_code != 200:
             errors.append(r.text)
@@ -78,6 +80,7 @@ async def participant(client, base, rng, think, deadline, lat, games, errors):
             t0 = time.perf_counter()
             r = await client.post(f"{base}/api/games/{g['game']}/moves", headers=h, json={"t": g["t"], "action": action})
             lat.append(time.perf_counter() - t0)
+            requests[0] += 1
             if r.status_code != 200:
                 errors.append(f"{r.status_code} {r.text}")
                 break
@@ -93,15 +96,14 @@ async def load(base: str, proc, participants: int, think, seconds: float, seed: 
 
     limits = httpx.Limits(max_connections=participants + 10, max_keepalive_connections=participants + 10)
     async with httpx.AsyncClient(limits=limits, timeout=30.0) as client:
-        await wait_up(client, base, proc)
-        lat, games, errors = [], {}, []
+        lat, games, errors, requests = [], {}, [], [0]
         deadline = time.time() + seconds
         rngs = np.random.default_rng(seed).spawn(participants)
         t0 = time.perf_counter()
-        await asyncio.gather(*(participant(client, base, rngs[i], think, deadline, lat, games, errors)
+        await asyncio.gather(*(participant(client, base, rngs[i], think, deadline, lat, games, errors, requests)
                                for i in range(participants)))
         wall = time.perf_counter() - t0
-    return lat, games, errors, wall
+    return lat, games, errors, wall, requests
 
 
 def check_export(db_url: str, games: dict) -> dict:
@@ -119,15 +121,42 @@ def check_export(db_url: str, games: dict) -> dict:
             "conformance": min(c["human_score_rate"], c["agent_score_rate"]) if c["games"] else float("nan")}
 
 
+def server_cpu(pgid: int) -> float:
+    """CPU seconds (user + system) used so far by the server's processes (its process group)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    total = 0.0
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[2]) == pgid:          # fields after the name: state, ppid, pgrp, ...
+            total += (int(fields[11]) + int(fields[12])) / tick
+    return total
+
+
 def run_one(label, db_url, workers, args, port):
     proc = start_server(db_url, port, workers, args.agent)
+    cpu0 = None
     try:
-        lat, games, errors, wall = asyncio.run(load(f"http://127.0.0.1:{port}", proc, args.participants,
-                                                    args.think, args.seconds, args.seed))
+        async def go():
+            nonlocal cpu0
+            import httpx
+            async with httpx.AsyncClient() as c:
+                await wait_up(c, f"http://127.0.0.1:{port}", proc)
+            cpu0 = server_cpu(proc.pid)
+            return await load(f"http://127.0.0.1:{port}", proc, args.participants, args.think, args.seconds, args.seed)
+        lat, games, errors, wall, requests = asyncio.run(go())
+        cpu = server_cpu(proc.pid) - cpu0
     finally:
-        os.killpg(proc.pid, signal.SIGINT)
         try:
+            os.killpg(proc.pid, signal.SIGINT)
             proc.wait(timeout=15)
+        except ProcessLookupError:
+            pass
         except subprocess.TimeoutExpired:
             os.killpg(proc.pid, signal.SIGKILL)
     lat_ms = np.array(lat) * 1000
@@ -135,7 +164,8 @@ def run_one(label, db_url, workers, args, port):
            "p50_ms": float(np.percentile(lat_ms, 50)) if len(lat) else float("nan"),
            "p99_ms": float(np.percentile(lat_ms, 99)) if len(lat) else float("nan"),
            "max_ms": float(lat_ms.max()) if len(lat) else float("nan"),
-           "games": len(games), "finished": sum(1 for _, over in games.values() if over), "errors": len(errors)}
+           "games": len(games), "finished": sum(1 for _, over in games.values() if over), "errors": len(errors),
+           "requests": requests[0], "server_cpu_ms_per_request": 1000 * cpu / max(requests[0], 1)}
     res.update(check_export(db_url, games))
     if errors:
         res["first_error"] = errors[0][:200]
@@ -148,7 +178,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--participants", type=int, default=200)
     ap.add_argument("--seconds", type=float, default=15.0, help="load duration per server (bounded)")
-    ap.add_argument("--think", default="0.1,0.5", help="think time range per move, seconds (LO,HI)")
+    ap.add_argument("--think", default="0.5,2.0", help="think time range per move, seconds (LO,HI; people: about 1 s)")
     ap.add_argument("--agent", action="append", default=None, help="agent SPEC (repeatable; default careful, aggressive)")
     ap.add_argument("--postgres", action="store_true", help="also two workers on a loopback PostgreSQL")
     ap.add_argument("--seed", type=int, default=0)
@@ -170,12 +200,13 @@ def main():
         print(json.dumps(rows, indent=2))
         return
     cols = ["server", "moves", "moves_per_s", "p50_ms", "p99_ms", "max_ms", "games", "finished", "errors",
-            "games_lost_or_short", "conformance"]
+            "games_lost_or_short", "conformance", "server_cpu_ms_per_request"]
     print(" | ".join(f"{c:>12}" for c in cols))
     for r in rows:
         print(" | ".join(f"{r[c]:>12.1f}" if isinstance(r[c], float) else f"{str(r[c]):>12}" for c in cols))
     if len(rows) > 1:
         print(f"moves/s ratio {rows[1]['server']} / {rows[0]['server']}: {rows[1]['moves_per_s'] / rows[0]['moves_per_s']:.2f}")
+    print(f"machine load average now: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (latency counts queueing for CPU)")
     for r in rows:
         ok = r["p99_ms"] < 50 and r["games_lost_or_short"] == 0 and r["errors"] == 0
         print(f"{r['server']}: p99 {r['p99_ms']:.1f} ms (target < 50), lost {r['games_lost_or_short']}: "

@@ -117,7 +117,7 @@ def test_a_participant_plays_the_whole_study_in_chromium(served, browser, tmp_pa
         assert action.replace("right", "drove on").replace("stay", "stayed").replace("down", "pulled over") \
             .replace("up", "went back") in d.find_element(By.ID, "last-move").text
         if k == 3:                                     # the README's picture: a cropped window
-            d.set_window_size(780, 520)
+            d.set_window_size(780, 660)
             d.save_screenshot(str(shot))
             d.set_window_size(820, 900)
     outcome = d.find_element(By.ID, "outcome").get_attribute("data-outcome")

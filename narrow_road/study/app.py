@@ -32,7 +32,7 @@ from fastapi import FastAPI, Header, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import HTMLResponse, JSONResponse
 from pydantic import BaseModel
-from sqlalchemy import func, select, update
+from sqlalchemy import bindparam, func, select, update
 from sqlalchemy.engine import Engine
 from sqlalchemy.exc import IntegrityError
 
@@ -86,6 +86,21 @@ class StudyConfig:
     @property
     def grid(self) -> GridConfig:
         return GridConfig(n=self.n, bays=self.bays, max_steps=self.max_steps)
+
+
+# statements built once (the hot path: a move is one SELECT, one UPDATE, one INSERT)
+_P, _G, _M = db.participants, db.games, db.moves
+Q_PARTICIPANT = select(_P).where(_P.c.token_hash == bindparam("th"))
+Q_GAME_OF = select(_G).where(_G.c.participant_id == bindparam("pid"))
+Q_GAME = select(_G).where(_G.c.id == bindparam("gid"))
+Q_OWN_GAME = (select(_G).join(_P, _P.c.id == _G.c.participant_id)
+              .where(_G.c.id == bindparam("gid"), _P.c.token_hash == bindparam("th")))
+Q_OWN_GAME_LOCKED = Q_OWN_GAME.with_for_update(of=_G)
+Q_MOVE = select(_M).where(_M.c.game_id == bindparam("gid"), _M.c.t == bindparam("t"))
+Q_HISTORY = (select(_M.c.agent_cell, _M.c.human_cell, _M.c.agent_action)
+             .where(_M.c.game_id == bindparam("gid")).order_by(_M.c.t))
+U_GAME_STEP = update(_G).where(_G.c.id == bindparam("b_id"), _G.c.steps == bindparam("b_steps"))
+I_MOVE = _M.insert()
 
 
 class StudyError(Exception):
@@ -179,14 +194,13 @@ class Study:
     def _participant(self, c, token: str | None):
         if not token:
             raise StudyError(401, "no session token (header X-Study-Token): start at the consent page")
-        p = c.execute(select(db.participants).where(db.participants.c.token_hash == db.token_hash(token))
-                      ).mappings().first()
+        p = c.execute(Q_PARTICIPANT, {"th": db.token_hash(token)}).mappings().first()
         if p is None:
             raise StudyError(403, "unknown session token")
         return p
 
     def _game_of(self, c, pid: int):
-        return c.execute(select(db.games).where(db.games.c.participant_id == pid)).mappings().first()
+        return c.execute(Q_GAME_OF, {"pid": pid}).mappings().first()
 
     def _assign(self, c) -> str:
         agents = list(dict.fromkeys(self.config.agents))
@@ -290,13 +304,16 @@ class Study:
     def _last_move(self, c, g):
         if int(g["steps"]) == 0:
             return None
-        return c.execute(select(db.moves).where(db.moves.c.game_id == g["id"], db.moves.c.t == g["steps"] - 1)
-                         ).mappings().first()
+        return c.execute(Q_MOVE, {"gid": g["id"], "t": g["steps"] - 1}).mappings().first()
 
     def _own_game(self, c, token, game_id: int, lock: bool = False):
-        p = self._participant(c, token)
-        q = select(db.games).where(db.games.c.id == game_id)
-        g = c.execute(q.with_for_update() if lock else q).mappings().first()
+        if token:                    # the common case in one query: my game, by my token
+            g = c.execute(Q_OWN_GAME_LOCKED if lock else Q_OWN_GAME,
+                          {"gid": game_id, "th": db.token_hash(token)}).mappings().first()
+            if g is not None:
+                return g
+        p = self._participant(c, token)     # else say why: no token, unknown token, no game, not yours
+        g = c.execute(Q_GAME, {"gid": game_id}).mappings().first()
         if g is None:
             raise StudyError(404, f"no game {game_id}")
         if g["participant_id"] != p["id"]:
@@ -345,8 +362,7 @@ class Study:
             human = STAY if timed_out else requested
 
             def history():
-                rows = c.execute(select(db.moves.c.agent_cell, db.moves.c.human_cell, db.moves.c.agent_action)
-                                 .where(db.moves.c.game_id == game_id).order_by(db.moves.c.t)).all()
+                rows = c.execute(Q_HISTORY, {"gid": game_id}).all()
                 return [tuple(map(int, r)) for r in rows]
             try:
                 agent = self.agents.action(int(g["id"]), g["agent"], int(g["seed"]), history, g)
@@ -355,14 +371,13 @@ class Study:
                 raise StudyError(500, f"agent error: {e}") from None
             if int(new["outcome"]) != 0:
                 new["finished_at"] = now
-            res = c.execute(update(db.games).where(db.games.c.id == game_id, db.games.c.steps == steps)
-                            .values(last_move_at=now, **new))
+            res = c.execute(U_GAME_STEP, {"b_id": game_id, "b_steps": steps, "last_move_at": now, **new})
             if res.rowcount != 1:
                 raise _Raced()
             move = dict(game_id=game_id, t=steps, agent_cell=int(g["agent_cell"]), human_cell=int(g["human_cell"]),
                         agent_action=agent, human_action=human, requested=requested, timed_out=timed_out,
                         at=now, think_ms=1000.0 * (now - g["last_move_at"]))
-            c.execute(db.moves.insert().values(**move))
+            c.execute(I_MOVE, move)
         if int(new["outcome"]) != 0:
             self.agents.finish(game_id)
         return _game_view(cfg, dict(g) | new, move)
