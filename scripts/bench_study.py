@@ -60,7 +60,28 @@ async def wait_up(client, base: str, proc: subprocess.Popen, timeout: float = 60
     raise RuntimeError("server did not start in time")
 
 
-async def participant(client, base, rng, think, deadline, lat, games, errors, requests):
+class Retrying:
+    """The client with one retry of a request whose connection the server closed (a move is
+    idempotent: the retry of the same step gets the stored answer)."""
+
+    def __init__(self, client):
+        self.client = client
+
+    async def post(self, url, **kw):
+        import httpx
+
+        for attempt in range(3):
+            try:
+                return await self.client.post(url, **kw)
+            except (httpx.RemoteProtocolError, httpx.ConnectError, httpx.ReadError):
+                if attempt == 2:
+                    raise
+                await asyncio.sleep(0.05)
+
+
+async def participant(client, base, rng, think, deadline, lat, games, errors, requests, delay=0.0):
+    client = Retrying(client)
+    await asyncio.sleep(delay)             # arrivals spread over --ramp seconds
     while time.time() < deadline:
         requests[0] += 5          # consent, instructions, quiz, game, survey (+ the moves below)
         r = await client.post(base + "/api/participants", json={"consent": True})
@@ -91,7 +112,7 @@ async def participant(client, base, rng, think, deadline, lat, games, errors, re
             await client.post(base + "/api/me/survey", headers=h, json=SURVEY)
 
 
-async def load(base: str, proc, participants: int, think, seconds: float, seed: int):
+async def load(base: str, proc, participants: int, think, seconds: float, seed: int, ramp: float = 0.0):
     import httpx
 
     limits = httpx.Limits(max_connections=participants + 10, max_keepalive_connections=participants + 10)
@@ -100,8 +121,8 @@ async def load(base: str, proc, participants: int, think, seconds: float, seed: 
         deadline = time.time() + seconds
         rngs = np.random.default_rng(seed).spawn(participants)
         t0 = time.perf_counter()
-        await asyncio.gather(*(participant(client, base, rngs[i], think, deadline, lat, games, errors, requests)
-                               for i in range(participants)))
+        await asyncio.gather(*(participant(client, base, rngs[i], think, deadline, lat, games, errors, requests,
+                                           ramp * i / participants) for i in range(participants)))
         wall = time.perf_counter() - t0
     return lat, games, errors, wall, requests
 
@@ -148,7 +169,8 @@ def run_one(label, db_url, workers, args, port):
             async with httpx.AsyncClient() as c:
                 await wait_up(c, f"http://127.0.0.1:{port}", proc)
             cpu0 = server_cpu(proc.pid)
-            return await load(f"http://127.0.0.1:{port}", proc, args.participants, args.think, args.seconds, args.seed)
+            return await load(f"http://127.0.0.1:{port}", proc, args.participants, args.think, args.seconds, args.seed,
+                              args.ramp)
         lat, games, errors, wall, requests = asyncio.run(go())
         cpu = server_cpu(proc.pid) - cpu0
     finally:
@@ -180,6 +202,7 @@ def main():
     ap.add_argument("--seconds", type=float, default=15.0, help="load duration per server (bounded)")
     ap.add_argument("--think", default="0.5,2.0", help="think time range per move, seconds (LO,HI; people: about 1 s)")
     ap.add_argument("--agent", action="append", default=None, help="agent SPEC (repeatable; default careful, aggressive)")
+    ap.add_argument("--ramp", type=float, default=5.0, help="participants arrive over this many seconds")
     ap.add_argument("--postgres", action="store_true", help="also two workers on a loopback PostgreSQL")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", action="store_true")
@@ -191,7 +214,8 @@ def main():
         sys.exit("error: --participants 1..1000 and --seconds up to 120 (a bounded load test)")
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        print(f"{args.participants} participants, think {lo}-{hi} s, {args.seconds:g} s per server ...", file=sys.stderr)
+        print(f"{args.participants} participants arriving over {args.ramp:g} s, think {lo}-{hi} s, "
+              f"{args.seconds:g} s per server ...", file=sys.stderr)
         rows.append(run_one("sqlite, 1 process", f"sqlite:///{tmp}/bench.db", 1, args, free_port()))
         if args.postgres:
             with postgres_server() as pg:

@@ -13,6 +13,7 @@ import os
 from narrow_road.study.app import StudyConfig, create_app
 
 ENV = "NARROW_ROAD_STUDY_CONFIG"
+KEEP_ALIVE = 75      # seconds an idle connection stays open: longer than a participant thinks about a move
 
 
 def config_to_json(config: StudyConfig) -> str:
@@ -39,8 +40,8 @@ def serve(config: StudyConfig, *, host: str = "127.0.0.1", port: int = 8000, wor
 
     if workers <= 1:
         uvicorn.run(app or create_app(config), host=host, port=port, log_level=log_level,
-                    access_log=False)
+                    access_log=False, timeout_keep_alive=KEEP_ALIVE)
         return
     os.environ[ENV] = config_to_json(config)
     uvicorn.run("narrow_road.study.server:app_from_env", factory=True, host=host, port=port,
-                workers=workers, log_level=log_level, access_log=False)
+                workers=workers, log_level=log_level, access_log=False, timeout_keep_alive=KEEP_ALIVE)
