@@ -54,3 +54,17 @@ def test_export_by_suffix_and_never_over_a_file(tmp_path):
     one_line_error(run("study", "export", "--db", url, "--out", tmp_path / "e.csv"), "use a .json")
     one_line_error(run("study", "export", "--db", f"sqlite:///{tmp_path}/none.db", "--out", tmp_path / "x.json"),
                    "no such database file")
+
+
+def test_worker_processes_get_the_same_study(monkeypatch, tmp_path):
+    """`--workers N`: each uvicorn worker builds its app from the settings in the environment."""
+    from narrow_road.study import server
+
+    config = StudyConfig(agents=["careful", "aggressive"], db_url=f"sqlite:///{tmp_path / 's.db'}", bays=(2, 4),
+                         move_seconds=7.5, admin_token="tok", seed=3, assign="random")
+    back = server.config_from_json(server.config_to_json(config))
+    assert back == config
+    monkeypatch.setenv(server.ENV, server.config_to_json(config))
+    client = TestClient(server.app_from_env())
+    assert client.get("/api/config").json()["bays"] == [2, 4]
+    assert client.get("/api/admin/summary", headers={"X-Admin-Token": "tok"}).status_code == 200
