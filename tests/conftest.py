@@ -42,3 +42,17 @@ def _strict_rerun(request):
     rr.set_strict_mode(True)
     yield
     rr.set_strict_mode(old)
+
+
+@pytest.fixture(scope="session")
+def ray_local():
+    """One local Ray cluster (2 CPUs, on 127.0.0.1) for the whole session: starting one costs 5-30 s, so
+    tests that need Ray share it (a RayExecutor joins an initialised Ray and leaves it running)."""
+    ray = pytest.importorskip("ray", reason="Ray is not installed (optional extra: pip install 'narrow-road[ray]')")
+    started = not ray.is_initialized()
+    if started:
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False,
+                 _node_ip_address="127.0.0.1")
+    yield ray
+    if started:
+        ray.shutdown()

@@ -119,3 +119,84 @@ def test_compare_and_holm_family():
     assert c1.diff_low < c1.diff < c1.diff_high
     # seeded: same generator seed, same interval
     assert compare(x, y, np.random.default_rng(0)).diff_low == c1.diff_low
+
+
+# ---- statistics on distinct-value counts (what the streaming engine keeps)
+
+from narrow_road.experiments.stats import (ValueCounts, bootstrap_counts_ci, compare_counts,  # noqa: E402
+                                           mann_whitney_counts, mean_ci_counts, welch_counts)
+
+
+def _scores(rng, n, p):
+    """Game-like scores: a few distinct integers (arrival after 6..9 steps, a collision)."""
+    return rng.choice(np.array([24.0, 23.0, 22.0, 21.0, -104.0]), size=n, p=p)
+
+
+def test_value_counts_round_trip_merge_and_moments():
+    rng = np.random.default_rng(5)
+    x = _scores(rng, 1000, [0.4, 0.3, 0.15, 0.1, 0.05])
+    c = ValueCounts.of(x)
+    assert c.n == 1000 and len(c.values) == 5
+    assert np.array_equal(c.sample(), np.sort(x))
+    assert c.mean == pytest.approx(x.mean(), rel=1e-12) and c.var() == pytest.approx(x.var(ddof=1), rel=1e-12)
+    # chunked: any split and merge order gives the same counts (and so the same statistics, exactly)
+    parts = [ValueCounts.of(x[:137]), ValueCounts.of(x[137:600]), ValueCounts.of(x[600:])]
+    m1 = parts[0].merge(parts[1]).merge(parts[2])
+    m2 = parts[2].merge(parts[0].merge(parts[1]))
+    assert m1 == c and m2 == c and m1.mean == c.mean and m1.var() == c.var()
+    frac = rng.normal(size=50)              # non-integer values take the np.unique route
+    assert np.array_equal(ValueCounts.of(frac).sample(), np.sort(frac))
+    assert ValueCounts.from_dict(c.to_dict()) == c
+    mc, ma = mean_ci_counts(c), mean_ci(x)
+    assert (mc.mean, mc.low, mc.high, mc.n) == pytest.approx((ma.mean, ma.low, ma.high, ma.n), rel=1e-12)
+
+
+def test_welch_and_mann_whitney_from_counts_match_scipy():
+    rng = np.random.default_rng(6)
+    x = _scores(rng, 700, [0.4, 0.3, 0.15, 0.1, 0.05])
+    y = _scores(rng, 900, [0.3, 0.3, 0.2, 0.1, 0.1])
+    w = welch_counts(ValueCounts.of(x), ValueCounts.of(y))
+    ref = st.ttest_ind(x, y, equal_var=False)
+    assert w.statistic == pytest.approx(ref.statistic, rel=1e-9) and w.p == pytest.approx(ref.pvalue, rel=1e-7)
+    u = mann_whitney_counts(ValueCounts.of(x), ValueCounts.of(y))
+    ref = st.mannwhitneyu(x, y, alternative="two-sided", method="asymptotic")
+    assert u.statistic == pytest.approx(ref.statistic) and u.p == pytest.approx(ref.pvalue, rel=1e-9)
+    same = ValueCounts.of(np.full(10, 3.0))
+    assert mann_whitney_counts(same, same).p == 1.0 and welch_counts(same, same).p == 1.0
+
+
+def test_counts_bootstrap_has_the_resampling_bootstraps_distribution():
+    """Multinomial draws of the counts are the ordinary bootstrap in distribution: both CIs of one
+    sample pair agree to within the bootstrap's own Monte Carlo error."""
+    rng = np.random.default_rng(7)
+    x = _scores(rng, 400, [0.4, 0.3, 0.15, 0.1, 0.05])
+    y = _scores(rng, 300, [0.3, 0.3, 0.2, 0.1, 0.1])
+    old = bootstrap_diff_ci(x, y, np.random.default_rng(1), n_boot=4000)
+    new = bootstrap_counts_ci(ValueCounts.of(x), ValueCounts.of(y), np.random.default_rng(1), n_boot=4000)
+    assert new.diff == pytest.approx(old.diff)
+    width = old.high - old.low
+    assert abs(new.low - old.low) < 0.08 * width and abs(new.high - old.high) < 0.08 * width
+
+
+def test_counts_bootstrap_covers_the_true_difference():
+    rng = np.random.default_rng(8)
+    vals = np.array([24.0, 23.0, 22.0, 21.0, -104.0])
+    px, py = np.array([0.4, 0.3, 0.15, 0.1, 0.05]), np.array([0.3, 0.3, 0.2, 0.1, 0.1])
+    true = float(vals @ px - vals @ py)
+    R, hits = 400, 0
+    for _ in range(R):
+        c = compare_counts(ValueCounts.of(_scores(rng, 300, px)), ValueCounts.of(_scores(rng, 300, py)), rng,
+                           n_boot=500)
+        hits += c.diff_low <= true <= c.diff_high
+    assert 0.92 <= hits / R <= 0.98, hits / R
+
+
+def test_compare_accepts_counts_and_arrays_alike():
+    rng = np.random.default_rng(9)
+    x, y = _scores(rng, 500, [0.4, 0.3, 0.15, 0.1, 0.05]), _scores(rng, 500, [0.3, 0.3, 0.2, 0.1, 0.1])
+    a = compare(x, y, np.random.default_rng(3))
+    b = compare(ValueCounts.of(x), ValueCounts.of(y), np.random.default_rng(3))
+    assert (a.diff, a.diff_low, a.diff_high) == pytest.approx((b.diff, b.diff_low, b.diff_high))
+    assert a.welch_p == pytest.approx(b.welch_p, rel=1e-7)
+    with pytest.raises(ValueError, match="NaN"):
+        ValueCounts.of([1.0, float("nan")])

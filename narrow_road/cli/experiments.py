@@ -45,23 +45,39 @@ def _check_specs(agents: list[str], humans: str, cfg):
 
 
 def evaluate_agents(cfg, agents: list[str], humans: str, episodes: int, seed: int, *, workers: int = 1,
-                    record: bool = False, baseline: str | None = None, progress=None) -> dict:
+                    record: bool = False, baseline: str | None = None, progress=None, chunk: int | None = None,
+                    on_chunk=None, ray_address: str | None = None) -> dict:
     """Run every agent on one population with one seed (common random numbers: the same participants
-    for every agent) and compare each with the baseline (``sarl`` if evaluated, else the first agent)."""
-    from narrow_road.experiments.parallel import Task, run_tasks
-    from narrow_road.experiments.stats import compare_to_baseline
+    for every agent) and compare each with the baseline (``sarl`` if evaluated, else the first agent).
 
-    tasks = [Task(a, humans, episodes, seed, record, cfg) for a in agents]
-    results = run_tasks(tasks, workers=workers, progress=progress)
+    The engine runs in chunks (:mod:`narrow_road.experiments.streaming`): memory does not grow with
+    ``episodes``; ``on_chunk(agent, k, result)`` receives each chunk (its games when ``record``).
+    ``workers > 1`` spreads the chunks over processes, ``ray_address`` over a Ray cluster (record-less);
+    the numbers do not depend on either.  ``progress(done, total)`` counts chunks."""
+    from narrow_road.experiments.parallel import make_executor
+    from narrow_road.experiments.streaming import DEFAULT_CHUNK, compare_streams, evaluate_many, evaluate_stream
+
+    chunk = chunk or DEFAULT_CHUNK
     names = list(dict.fromkeys(agents))
-    by_name = dict(zip(agents, results))
+    if not record and on_chunk is None and (workers > 1 or ray_address):
+        executor = make_executor(workers, ray_address)
+        try:     # every chunk of every agent is one job: the agents run side by side
+            res = evaluate_many(cfg, names, humans, episodes, seed, chunk=chunk, executor=executor,
+                                progress=progress)
+        finally:
+            executor.close()
+        by_name = dict(zip(names, res))
+    else:
+        by_name = {}
+        per = -(-episodes // chunk)
+        for i, a in enumerate(names):
+            cb = None if on_chunk is None else (lambda k, r, a=a: on_chunk(a, k, r))
+            pr = None if progress is None else (lambda d, n, i=i: progress(i * per + d, per * len(names)))
+            by_name[a] = evaluate_stream(cfg, a, humans, episodes, seed, chunk=chunk, record=record, on_chunk=cb,
+                                         progress=pr)
     if baseline is None:
-        baseline = "sarl" if "sarl" in by_name else agents[0]
-    comps = []
-    if len(names) > 1:
-        groups = {a: {"agent": r.episodes.agent_score, "human": r.episodes.human_score,
-                      "welfare": r.episodes.welfare} for a, r in by_name.items()}
-        comps = compare_to_baseline(groups, baseline, np.random.default_rng(seed))
+        baseline = "sarl" if "sarl" in by_name else names[0]
+    comps = compare_streams(by_name, baseline, np.random.default_rng(seed)) if len(names) > 1 else []
     return {"humans": humans, "episodes": episodes, "seed": seed, "baseline": baseline,
             "results": [by_name[a] for a in names], "comparisons": comps}
 
@@ -76,31 +92,53 @@ def evaluate(
     out: Optional[Path] = typer.Option(None, "--out", help="write every game to this dataset (.jsonl/.parquet)"),
     baseline: Optional[str] = typer.Option(None, "--baseline", help="compare against this agent (default sarl, else the first)"),
     max_steps: int = typer.Option(50, "--max-steps", min=1, help="step cap of a game (then a timeout)"),
+    chunk: int = typer.Option(1_000_000, "--chunk", min=1,
+                              help="episodes per engine chunk (memory; part of the seed's definition)"),
+    ray_address: Optional[str] = typer.Option(None, "--ray-address",
+                                              help="run the chunks on Ray: 'local' or HOST:PORT"),
     json_out: bool = typer.Option(False, "--json", help="machine-readable output"),
 ):
     """Evaluate agents against a population: scores with 95% CIs and comparisons.
 
     Scores [game units] with 95% CIs, collision/timeout rates, game length [grid steps], and each agent
     against a baseline (Welch and Mann-Whitney, Holm-corrected; bootstrap CIs of the differences).
+    Any number of episodes at constant memory (the engine runs in chunks; --out streams the games).
     """
     cfg = _cfg(max_steps)
     check_out(out)
     _check_specs(agent, humans, cfg)
     if baseline is not None and baseline not in agent:
         fail(f"--baseline {baseline!r} is not one of the --agent SPECs {agent}")
-    if json_out:
-        rep = evaluate_agents(cfg, agent, humans, episodes, seed, workers=workers, record=out is not None,
-                              baseline=baseline)
-    else:
-        with _progress() as p:
-            task = p.add_task(f"evaluating on {humans}", total=len(agent))
-            rep = evaluate_agents(cfg, agent, humans, episodes, seed, workers=workers, record=out is not None,
-                                  baseline=baseline, progress=lambda i, t: p.advance(task))
+    if out is not None and ray_address:
+        fail("--out writes every game on this machine; run it without --ray-address")
+    from contextlib import nullcontext
+
+    from narrow_road.data.io import DatasetError, DatasetWriter
+    names = list(dict.fromkeys(agent))
+    writer = None
     if out is not None:
-        from narrow_road.data.io import write_dataset
-        from narrow_road.data.records import Dataset
-        games = [g for r in rep["results"] for g in r.dataset.games]
-        write_dataset(Dataset(games, [], source=f"narrow-road evaluate vs {humans}, seed {seed}"), out)
+        if out.suffix.lower() not in (".jsonl", ".parquet"):
+            fail(f"--out {out}: use a .jsonl or .parquet file")
+        # the games go to the file chunk by chunk; it replaces --out only once every game is in it
+        writer = DatasetWriter(out, games=episodes * len(names), n=cfg.n, bays=cfg.bays,
+                               source=f"narrow-road evaluate vs {humans}, seed {seed}")
+    on_chunk = None if writer is None else (lambda a, k, r: writer.write(r.dataset.games))
+
+    def run(progress=None):
+        return evaluate_agents(cfg, agent, humans, episodes, seed, workers=workers, record=out is not None,
+                               baseline=baseline, chunk=chunk, on_chunk=on_chunk, ray_address=ray_address,
+                               progress=progress)
+
+    try:
+        with writer if writer is not None else nullcontext():
+            if json_out:
+                rep = run()
+            else:
+                with _progress() as p:
+                    task = p.add_task(f"evaluating on {humans} (chunks)", total=-(-episodes // chunk) * len(names))
+                    rep = run(lambda done, total: p.update(task, completed=done, total=total))
+    except DatasetError as e:
+        fail(str(e))
     if json_out:
         print_json({"humans": humans, "episodes": episodes, "seed": seed, "baseline": rep["baseline"],
                     "summaries": [r.summary.to_dict() for r in rep["results"]],

@@ -18,7 +18,8 @@ Both formats hold the same record fields, in the study's notation so a file is r
 the study reader: every record is validated (fields, cells, actions, the log replayed through the
 rules); a bad line or row becomes a Skipped entry naming its line / row number and the reason, the
 good ones are kept; a file that is not a dataset at all raises :class:`DatasetError`.
-:func:`write_dataset` writes atomically.  The ``skipped`` list of the header carries forward what the
+:func:`write_dataset` writes atomically; :class:`DatasetWriter` writes the same files chunk by chunk (a
+streaming evaluation's games at constant memory), also atomically.  The ``skipped`` list of the header carries forward what the
 source of the data skipped (e.g. the study export's abandoned sessions).
 """
 from __future__ import annotations
@@ -245,6 +246,27 @@ def jsonl_text(ds: Dataset) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _parquet_schema(header: dict):
+    import pyarrow as pa
+    return pa.schema([
+        ("game_id", pa.string()), ("behavior", pa.string()), ("n", pa.int32()),
+        ("bays", pa.list_(pa.int32())),
+        ("agent_cells", pa.list_(pa.string())), ("human_cells", pa.list_(pa.string())),
+        ("agent_actions", pa.list_(pa.string())), ("human_actions", pa.list_(pa.string())),
+        ("agent_score", pa.float64()), ("human_score", pa.float64()), ("outcome", pa.string()),
+        ("survey", pa.string()), ("extra", pa.string()),
+    ], metadata={META_KEY: json.dumps(header).encode()})
+
+
+def _parquet_table(games: list[GameRecord], schema):
+    import pyarrow as pa
+    rows = [record_to_dict(g) for g in games]
+    cols = {f: [r[f] for r in rows] for f in FIELDS}
+    cols["survey"] = [json.dumps(r["survey"]) for r in rows]
+    cols["extra"] = [json.dumps(r["extra"]) for r in rows]
+    return pa.table(cols, schema=schema)
+
+
 def write_dataset(ds: Dataset, path) -> Path:
     """Write ``ds`` to ``path`` (.jsonl or .parquet), atomically."""
     from narrow_road.cli.common import write_atomic
@@ -253,26 +275,71 @@ def write_dataset(ds: Dataset, path) -> Path:
     suf = _suffix(path)
     if suf == ".jsonl":
         return write_atomic(path, jsonl_text(ds))
-    header = _header(ds)
-    rows = [record_to_dict(g) for g in ds.games]
-    import pyarrow as pa
     import pyarrow.parquet as pq
 
-    schema = pa.schema([
-        ("game_id", pa.string()), ("behavior", pa.string()), ("n", pa.int32()),
-        ("bays", pa.list_(pa.int32())),
-        ("agent_cells", pa.list_(pa.string())), ("human_cells", pa.list_(pa.string())),
-        ("agent_actions", pa.list_(pa.string())), ("human_actions", pa.list_(pa.string())),
-        ("agent_score", pa.float64()), ("human_score", pa.float64()), ("outcome", pa.string()),
-        ("survey", pa.string()), ("extra", pa.string()),
-    ], metadata={META_KEY: json.dumps(header).encode()})
-    cols = {f: [r[f] for r in rows] for f in FIELDS}
-    cols["survey"] = [json.dumps(r["survey"]) for r in rows]
-    cols["extra"] = [json.dumps(r["extra"]) for r in rows]
-    table = pa.table(cols, schema=schema)
+    table = _parquet_table(ds.games, _parquet_schema(_header(ds)))
     buf = io.BytesIO()
     pq.write_table(table, buf)
     return write_atomic(path, buf.getvalue())
+
+
+class DatasetWriter:
+    """Write a dataset chunk by chunk: ``with DatasetWriter(path, games=N, n=6, bays=None, source=...) as w:
+    w.write(games)``.  The header (which holds the number of games) is written first, so ``games`` is
+    the total to come; the file appears at ``path`` only when the block ends without an error and exactly
+    ``games`` records were written (a temporary file in the same folder until then, removed on an error
+    or Ctrl-C).  Memory: one chunk of games at a time."""
+
+    def __init__(self, path, *, games: int, n: int | None = 6, bays=None, source: str = ""):
+        self.path = Path(path)
+        self.suffix = _suffix(self.path)
+        self.header = {"format": FORMAT, "version": VERSION, "n": n,
+                       "bays": list(bays) if bays is not None else None, "games": int(games),
+                       "source": source, "skipped": []}
+        self.count = 0
+        self._cm = self._f = self._pq = None
+
+    def __enter__(self) -> "DatasetWriter":
+        from narrow_road.cli.common import atomic_writer
+        self._cm = atomic_writer(self.path, "w" if self.suffix == ".jsonl" else "wb")
+        self._f = self._cm.__enter__()
+        if self.suffix == ".jsonl":
+            self._f.write(json.dumps(self.header) + "\n")
+        else:
+            import pyarrow.parquet as pq
+            self._schema = _parquet_schema(self.header)
+            self._pq = pq.ParquetWriter(self._f, self._schema)
+        return self
+
+    def write(self, games: list[GameRecord]) -> None:
+        if not games:
+            return
+        self.count += len(games)
+        if self.count > self.header["games"]:
+            raise DatasetError(f"{self.path}: more games written ({self.count}) than the header's "
+                               f"{self.header['games']}")
+        if self._pq is None:
+            self._f.write("".join(json.dumps(record_to_dict(g), default=_plain) + "\n" for g in games))
+        else:
+            self._pq.write_table(_parquet_table(games, self._schema))
+
+    def __exit__(self, et, ev, tb):
+        err = None
+        if et is None and self.count != self.header["games"]:
+            err = DatasetError(f"{self.path}: {self.count} games written, the header says "
+                               f"{self.header['games']}; the file was not written")
+        if self._pq is not None:
+            try:
+                self._pq.close()
+            except Exception as e:  # noqa: BLE001 - an earlier error is the one to report
+                err = err or (e if et is None else None)
+        if et is None and err is None:
+            self._cm.__exit__(None, None, None)          # the temporary file replaces path
+            return False
+        if et is None:
+            self._cm.__exit__(type(err), err, None)      # removes the temporary file
+            raise err
+        return self._cm.__exit__(et, ev, tb)             # removes it; the error propagates
 
 
 # ---- reading ------------------------------------------------------------------------------

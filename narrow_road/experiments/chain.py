@@ -7,14 +7,17 @@ built once by calling :func:`narrow_road.grid.rules.advance` itself on every rea
 human action - so the rules are exactly the rules - and the episodes are then stepped with a handful of
 gathers per step.
 
-:func:`run_chain` reproduces :func:`~narrow_road.experiments.engine.run_episodes`' record-less path
-draw for draw (the same human uniforms per step and the same compaction schedule), so it returns the
-same per-episode arrays; the engine uses it automatically when it applies.
+:func:`run_chain` reproduces the engine's general loop (``narrow_road.experiments.engine.run_general``)
+record-less, draw for draw (the same human uniforms per step and the same compaction schedule, which the
+engine passes in as ``compact_div``), so it returns the same per-episode arrays; the engine chooses between
+the two functions (:func:`chain_applies`).  This module sits below the engine and never imports it.
 """
 from __future__ import annotations
 
 import numpy as np
 
+from narrow_road.agents.table import reachable_velocity_states
+from narrow_road.experiments.tabulate import Tabulated
 from narrow_road.grid.rules import (AGENT, HUMAN, NONE, RUNNING, TIMEOUT, GameState,
                                     GridConfig, advance)
 from narrow_road.grid.states import n_states, state_index
@@ -23,7 +26,7 @@ _CACHE: dict = {}
 
 
 def chain_applies(agent, humans, cfg: GridConfig) -> bool:
-    from narrow_road.experiments.tabulate import Tabulated
+    """Both players tabulated, the agent deterministic and legal wherever the game can go."""
     if not (isinstance(agent, Tabulated) and isinstance(humans, Tabulated) and agent.deterministic):
         return False
     return _tables(cfg, agent, humans) is not None
@@ -34,7 +37,6 @@ def _tables(cfg: GridConfig, agent, humans):
     hit = _CACHE.get(key)
     if hit is not None and hit[0] is agent and hit[1] is humans:
         return hit[2]
-    from narrow_road.agents.table import reachable_velocity_states
     a, h, ap, hp = reachable_velocity_states(cfg, include_parked=True)
     K = len(a)
     N = n_states(cfg, True)
@@ -91,9 +93,10 @@ def _tables(cfg: GridConfig, agent, humans):
     return tables
 
 
-def run_chain(cfg: GridConfig, agent, humans, B: int, rng_humans: np.random.Generator, compact: bool = True):
-    """(agent score, human score, outcome, steps, agent arrival step) arrays of B episodes."""
-    from narrow_road.experiments.engine import COMPACT_DIV
+def run_chain(cfg: GridConfig, agent, humans, B: int, rng_humans: np.random.Generator, compact: bool = True,
+              compact_div: int = 2):
+    """(agent score, human score, outcome, steps, agent arrival step) arrays of B episodes; the batch is
+    compacted once more than 1/``compact_div`` of its rows have finished (the engine's schedule)."""
     tb = _tables(cfg, agent, humans)
     T = cfg.max_steps
     f_agent, f_human = np.zeros(B), np.zeros(B)
@@ -144,7 +147,7 @@ def run_chain(cfg: GridConfig, agent, humans, B: int, rng_humans: np.random.Gene
             break
         if nd == n:
             break
-        if compact and nd * COMPACT_DIV > n:
+        if compact and nd * compact_div > n:
             done = j == dummy
             r = idx[done]
             f_agent[r], f_human[r], f_outcome[r], f_steps[r], f_home[r] = (

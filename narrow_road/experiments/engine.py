@@ -36,7 +36,9 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from narrow_road.data.records import Dataset, GameRecord
+from narrow_road.experiments.chain import chain_applies, run_chain
 from narrow_road.experiments.stats import MeanCI, RateCI, mean_ci, wilson_ci
+from narrow_road.experiments.tabulate import maybe_tabulate
 from narrow_road.grid.rules import (AGENT, ARRIVED, COLLISION, HUMAN, OUTCOME_NAMES, RUNNING, TIMEOUT,
                                     GameState, GridConfig, advance_inplace, initial_state)
 from narrow_road.grid.states import velocity_index_fast
@@ -181,7 +183,8 @@ def _check_actions(a, n: int, who: str) -> np.ndarray:
 
 def run_episodes(cfg: GridConfig, agent: Policy, humans: Policy, episodes: int, seed: int,
                  record: bool = True, *, agent_name: str | None = None, humans_name: str | None = None,
-                 illegal: str = "raise", compact: bool = True, tabulate: bool = True) -> EvalResult:
+                 illegal: str = "raise", compact: bool = True, tabulate: bool = True,
+                 streams: dict | None = None, first_episode: int = 0, id_width: int | None = None) -> EvalResult:
     """Play ``episodes`` games of ``agent`` (agent side) against ``humans`` (human side).
 
     ``record=False`` is the fast path for sweeps: no dataset, only per-episode arrays and the summary.
@@ -189,53 +192,74 @@ def run_episodes(cfg: GridConfig, agent: Policy, humans: Policy, episodes: int, 
     and the order of random draws).  ``tabulate``: play declared-Markov policies (tables, solved MDPs,
     Laplace models, position rules) from a dense table of their choices (:mod:`.tabulate`); same games,
     faster.  Record-less runs of a deterministic tabulated agent against a tabulated human go through
-    the Markov-chain path (:mod:`.chain`), which returns the same episodes."""
+    the Markov-chain path (:mod:`.chain`), which returns the same episodes.
+
+    ``streams`` (default ``spawn_streams(seed)``), ``first_episode`` and ``id_width`` are for the chunked
+    engine (:mod:`.streaming`): a chunk's own generators, and its games' ids numbered from
+    ``first_episode`` with ``id_width`` digits."""
     if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
         raise EngineError(f"episodes must be a positive integer, got {episodes!r}")
     B = int(episodes)
-    rng = spawn_streams(seed)
+    rng = spawn_streams(seed) if streams is None else streams
     a_name, h_name = _name(agent, agent_name), _name(humans, humans_name)
     if tabulate:
-        from narrow_road.experiments.tabulate import maybe_tabulate
         agent, humans = maybe_tabulate(agent, cfg, AGENT), maybe_tabulate(humans, cfg, HUMAN)
     agent.reset(cfg, AGENT, B, rng["agent_reset"])
     humans.reset(cfg, HUMAN, B, rng["humans_reset"])
     participants = _participants(humans, B) if record else None
-    T = cfg.max_steps
-    # both players look up the velocity-state index (tabulated players; populations' state tables)
-    share_index = tabulate and agent.reads_velocity_index and humans.reads_velocity_index
     do_compact = compact and _can_compact(agent) and _can_compact(humans)
+    # the Markov-chain path plays record-less runs of a deterministic tabulated agent against a tabulated
+    # human (same episodes); everything else goes through the general loop
+    chain = not record and tabulate and do_compact == compact and chain_applies(agent, humans, cfg)
+    rec = None
+    if chain:
+        f_agent, f_human, f_outcome, f_steps, f_home_t = run_chain(
+            cfg, agent, humans, B, rng["humans_act"], compact=do_compact, compact_div=COMPACT_DIV)
+    else:
+        # both players look up the velocity-state index (tabulated players; populations' state tables)
+        share_index = tabulate and agent.reads_velocity_index and humans.reads_velocity_index
+        (f_agent, f_human, f_outcome, f_steps, f_home_t), rec = run_general(
+            cfg, agent, humans, B, rng["agent_act"], rng["humans_act"], record=record, illegal=illegal,
+            compact=do_compact, share_index=share_index)
 
+    first = first_through(f_outcome, f_steps, f_home_t)
+    ep = Episodes(f_agent, f_human, f_outcome, f_steps, first, f_home_t)
+    summary = summarize(ep, agent=a_name, humans=h_name, seed=seed)
+    ds = None
     if record:
-        rec_a = np.empty((T, B), np.int16)
-        rec_h = np.empty((T, B), np.int16)
-        rec_aa = np.empty((T, B), np.int8)
-        rec_ha = np.empty((T, B), np.int8)
+        ds = _to_dataset(cfg, ep, *rec, a_name, h_name, seed, participants, first_episode=first_episode,
+                         id_width=id_width)
+    return EvalResult(summary, ep, ds, {"compacted": do_compact, "chain": chain, "tabulated": [
+        type(p).__name__ == "Tabulated" for p in (agent, humans)]})
 
+
+def run_general(cfg: GridConfig, agent: Policy, humans: Policy, B: int, rng_agent: np.random.Generator,
+                rng_humans: np.random.Generator, *, record: bool, illegal: str, compact: bool,
+                share_index: bool):
+    """The general loop: every running game advances one step together, each policy acting on the batch
+    (both already reset for ``B`` games).  Returns the final (agent score, human score, outcome, steps,
+    agent arrival step) arrays and, with ``record``, the ``(T, B)`` position and action arrays."""
+    T = cfg.max_steps
+    rec = None
+    if record:
+        rec = (np.empty((T, B), np.int16), np.empty((T, B), np.int16), np.empty((T, B), np.int8),
+               np.empty((T, B), np.int8))
+        rec_a, rec_h, rec_aa, rec_ha = rec
     # final results, written as episodes leave the batch
     f_agent = np.zeros(B)
     f_human = np.zeros(B)
     f_outcome = np.zeros(B, np.int64)
     f_steps = np.zeros(B, np.int64)
     f_home_t = np.full(B, -1, np.int64)
-
-    chain = False
-    if not record and tabulate and do_compact == compact:
-        from narrow_road.experiments.chain import chain_applies, run_chain
-        chain = chain_applies(agent, humans, cfg)
-    if chain:
-        f_agent, f_human, f_outcome, f_steps, f_home_t = run_chain(cfg, agent, humans, B, rng["humans_act"],
-                                                                   compact=do_compact)
-        T = 0                     # skip the general loop
-    s: GameState = initial_state(cfg, 1 if chain else B)
+    s: GameState = initial_state(cfg, B)
     idx = np.arange(B)            # original episode number of each batch row
     for t in range(T):
         active = ~s.done                   # computed once for both sides, as is the shared state index
         vi = velocity_index(cfg, s) if share_index else None
         oa, oh = observe(cfg, s, AGENT, active, vi), observe(cfg, s, HUMAN, active, vi)
         n = len(idx)
-        aa = _check_actions(agent.act(oa, rng["agent_act"]), n, "agent")
-        ha = _check_actions(humans.act(oh, rng["humans_act"]), n, "humans")
+        aa = _check_actions(agent.act(oa, rng_agent), n, "agent")
+        ha = _check_actions(humans.act(oh, rng_humans), n, "humans")
         if record:
             run = s.outcome == RUNNING
             if run.all():
@@ -253,24 +277,15 @@ def run_episodes(cfg: GridConfig, agent: Policy, humans: Policy, episodes: int, 
         nd = int(done.sum())
         if nd == n:
             break
-        if do_compact and nd * COMPACT_DIV > n:
+        if compact and nd * COMPACT_DIV > n:
             _store(s, idx, done, f_agent, f_human, f_outcome, f_steps, f_home_t)
             keep = np.flatnonzero(~done)
             s = GameState(**{k: v[keep] for k, v in s.__dict__.items()})
             idx = idx[keep]
             _compact(agent, keep)
             _compact(humans, keep)
-    if not chain:
-        _store(s, idx, None, f_agent, f_human, f_outcome, f_steps, f_home_t)
-
-    first = first_through(f_outcome, f_steps, f_home_t)
-    ep = Episodes(f_agent, f_human, f_outcome, f_steps, first, f_home_t)
-    summary = summarize(ep, agent=a_name, humans=h_name, seed=seed)
-    ds = None
-    if record:
-        ds = _to_dataset(cfg, ep, rec_a, rec_h, rec_aa, rec_ha, a_name, h_name, seed, participants)
-    return EvalResult(summary, ep, ds, {"compacted": do_compact, "chain": chain, "tabulated": [
-        type(p).__name__ == "Tabulated" for p in (agent, humans)]})
+    _store(s, idx, None, f_agent, f_human, f_outcome, f_steps, f_home_t)
+    return (f_agent, f_human, f_outcome, f_steps, f_home_t), rec
 
 
 def velocity_index(cfg: GridConfig, s: GameState) -> np.ndarray:
@@ -320,7 +335,8 @@ def summarize(ep: Episodes, *, agent: str = "agent", humans: str = "humans", see
     )
 
 
-def _to_dataset(cfg, ep, rec_a, rec_h, rec_aa, rec_ha, a_name, h_name, seed, participants) -> Dataset:
+def _to_dataset(cfg, ep, rec_a, rec_h, rec_aa, rec_ha, a_name, h_name, seed, participants, *,
+                first_episode: int = 0, id_width: int | None = None) -> Dataset:
     games = []
     outcome_names = [OUTCOME_NAMES[o] for o in ep.outcome.tolist()]
     firsts = [FIRST_NAMES[f] for f in ep.first.tolist()]
@@ -329,14 +345,15 @@ def _to_dataset(cfg, ep, rec_a, rec_h, rec_aa, rec_ha, a_name, h_name, seed, par
     # one transpose per array: per-episode rows are then contiguous slices
     ra, rh = np.ascontiguousarray(rec_a.T), np.ascontiguousarray(rec_h.T)
     raa, rha = np.ascontiguousarray(rec_aa.T), np.ascontiguousarray(rec_ha.T)
-    width = len(str(len(ep) - 1))
+    width = id_width or len(str(first_episode + len(ep) - 1))
     for i in range(len(ep)):
         T = steps[i]
-        extra = {"first": firsts[i], "humans": h_name, "seed": seed, "episode": i}
+        e = first_episode + i
+        extra = {"first": firsts[i], "humans": h_name, "seed": seed, "episode": e}
         if participants is not None:
             extra["participant"] = participants[i]
         games.append(GameRecord(
-            game_id=f"{a_name}-s{seed}-{i:0{width}d}", behavior=a_name,
+            game_id=f"{a_name}-s{seed}-{e:0{width}d}", behavior=a_name,
             agent_cells=ra[i, :T].astype(np.int64), human_cells=rh[i, :T].astype(np.int64),
             agent_actions=raa[i, :T].astype(np.int64), human_actions=rha[i, :T].astype(np.int64),
             agent_score=a_sc[i], human_score=h_sc[i], outcome=outcome_names[i],
@@ -344,5 +361,5 @@ def _to_dataset(cfg, ep, rec_a, rec_h, rec_aa, rec_ha, a_name, h_name, seed, par
     return Dataset(games, [], source=f"simulated: {a_name} vs {h_name}, seed {seed}")
 
 
-__all__ = ["run_episodes", "EvalResult", "Episodes", "Summary", "summarize", "spawn_streams",
+__all__ = ["run_episodes", "run_general", "EvalResult", "Episodes", "Summary", "summarize", "spawn_streams",
            "first_through", "FIRST_NAMES", "EngineError"]

@@ -5,6 +5,11 @@ strings (or picklable Policy objects) so a worker process can build it.  :func:`
 tasks inline (``workers=1``) or on a :class:`concurrent.futures.ProcessPoolExecutor`; every task is
 self-contained and seeded, so the results are identical whatever the number of workers, and come back
 in the order of the tasks.
+
+:func:`make_executor` gives the chunked engine (:mod:`narrow_road.experiments.streaming`) somewhere to run
+its chunks: a process pool, or a Ray cluster through the sweep's :class:`RayExecutor` (``"local"`` starts
+one bound to 127.0.0.1).  Both have ``map(fn, items)`` yielding ``(index, result, error)`` as items finish
+and ``close()``.
 """
 from __future__ import annotations
 
@@ -83,4 +88,41 @@ def grid_tasks(agents: list, populations: list, seeds: list[int], episodes: int,
     return [Task(a, p, episodes, s, record, cfg) for a in agents for p in populations for s in seeds]
 
 
-__all__ = ["Task", "run_task", "run_tasks", "grid_tasks"]
+class ProcessExecutor:
+    """``map`` over a process pool of ``workers`` processes (the same interface as the sweep's Ray one)."""
+
+    def __init__(self, workers: int):
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+            raise ValueError(f"workers must be a positive integer, got {workers!r}")
+        self.workers = workers
+
+    def map(self, fn, items: list):
+        items = list(items)
+        if self.workers == 1 or len(items) <= 1:
+            for i, x in enumerate(items):
+                yield i, fn(x), None
+            return
+        with ProcessPoolExecutor(max_workers=min(self.workers, len(items)), mp_context=_context()) as ex:
+            futs = {ex.submit(fn, x): i for i, x in enumerate(items)}
+            try:
+                for f in as_completed(futs):
+                    e = f.exception()
+                    yield futs[f], (None if e else f.result()), e
+            except BaseException:
+                for f in futs:
+                    f.cancel()
+                raise
+
+    def close(self):
+        pass
+
+
+def make_executor(workers: int = 1, ray_address: str | None = None):
+    """A Ray executor when ``ray_address`` is given (``"local"`` or ``HOST:PORT``), else a process pool."""
+    if ray_address:
+        from narrow_road.rl.sweep import RayExecutor   # ray is an optional extra: imported on demand
+        return RayExecutor(ray_address, workers)
+    return ProcessExecutor(workers)
+
+
+__all__ = ["Task", "run_task", "run_tasks", "grid_tasks", "ProcessExecutor", "make_executor"]

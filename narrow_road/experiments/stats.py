@@ -7,8 +7,18 @@ Pure functions over 1-d samples (per-episode scores) and counts:
 * :func:`welch` - Welch's unequal-variance t-test;
 * :func:`mann_whitney` - Mann-Whitney U test (scipy), two-sided;
 * :func:`holm` - Holm-Bonferroni step-down adjustment of a family of p-values;
-* :func:`bootstrap_diff_ci` - percentile bootstrap CI of a difference of means (seeded generator);
-* :func:`compare` - all of the above for one pair of samples, as a :class:`Comparison`.
+* :func:`bootstrap_diff_ci` - percentile bootstrap CI of a difference of means (seeded generator),
+  resampling every observation (the reference; O(n_boot x n));
+* :class:`ValueCounts` - a sample as its distinct values and their counts: exact, mergeable (a streaming
+  engine adds chunk after chunk), and all that the tests below need.  Scores take few distinct values
+  (a grid game's score is an integer between -150 and 30), so a million episodes are a few hundred counts;
+* :func:`bootstrap_counts_ci` - the same percentile bootstrap drawn on the distinct values: a resample of
+  n observations from a sample with counts c is a multinomial draw of n over the values with probabilities
+  c / n, so each resample costs O(distinct values) instead of O(n) - the same distribution of resampled
+  means (``tests/test_engine_stats.py`` checks it against :func:`bootstrap_diff_ci` and its coverage);
+* :func:`mean_ci_counts`, :func:`welch_counts`, :func:`mann_whitney_counts` - the interval and the tests
+  from counts (Mann-Whitney's asymptotic normal form with tie and continuity correction, as scipy's);
+* :func:`compare` / :func:`compare_counts` - all of the above for one pair of samples, as a :class:`Comparison`.
 
 Degenerate input (too few values, zero variance) gives NaN or an exact answer, never an exception,
 except for genuinely bad arguments (a confidence level outside (0, 1), a negative count), which raise
@@ -181,6 +191,165 @@ def bootstrap_diff_ci(x, y, rng: np.random.Generator, *, level: float = 0.95,
     return DiffCI(d, float(lo), float(hi))
 
 
+@dataclass(frozen=True, eq=False)
+class ValueCounts:
+    """A sample as sorted distinct ``values`` and their ``counts`` (see module doc).
+
+    :meth:`of` builds one from a 1-d sample, :meth:`merge` adds two (the result does not depend on the
+    order of merging: the same values and integer counts), :meth:`sample` gives the observations back
+    (sorted).  Mean and variance are computed over the distinct values in sorted order, so they are the
+    same however the sample was split into chunks."""
+
+    values: np.ndarray     # (k,) float, strictly increasing
+    counts: np.ndarray     # (k,) int64, > 0
+
+    @classmethod
+    def of(cls, x) -> "ValueCounts":
+        a = _as_sample(x)
+        if len(a) == 0:
+            return cls(np.empty(0), np.empty(0, np.int64))
+        lo, hi = a.min(), a.max()
+        if np.isfinite(lo) and np.isfinite(hi) and hi - lo < 1_000_000:
+            ai = a.astype(np.int64)
+            if (ai == a).all():          # integer-valued (game scores): a bincount, ~10x np.unique
+                base = int(lo)
+                c = np.bincount(ai - base)
+                nz = np.flatnonzero(c)
+                return cls((nz + base).astype(float), c[nz].astype(np.int64))
+        v, c = np.unique(a, return_counts=True)
+        return cls(v.astype(float), c.astype(np.int64))
+
+    @classmethod
+    def empty(cls) -> "ValueCounts":
+        return cls(np.empty(0), np.empty(0, np.int64))
+
+    def merge(self, other: "ValueCounts") -> "ValueCounts":
+        if len(self.values) == 0:
+            return other
+        if len(other.values) == 0:
+            return self
+        v, inv = np.unique(np.concatenate([self.values, other.values]), return_inverse=True)
+        c = np.zeros(len(v), np.int64)
+        np.add.at(c, inv, np.concatenate([self.counts, other.counts]))
+        return ValueCounts(v, c)
+
+    @property
+    def n(self) -> int:
+        return int(self.counts.sum())
+
+    @property
+    def mean(self) -> float:
+        n = self.n
+        return float(np.dot(self.counts, self.values) / n) if n else math.nan
+
+    def var(self, ddof: int = 1) -> float:
+        n = self.n
+        if n - ddof <= 0:
+            return math.nan
+        d = self.values - self.mean
+        return float(np.dot(self.counts, d * d) / (n - ddof))
+
+    def sample(self) -> np.ndarray:
+        return np.repeat(self.values, self.counts)
+
+    def to_dict(self) -> dict:
+        return {"values": self.values.tolist(), "counts": self.counts.tolist()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ValueCounts":
+        return cls(np.asarray(d["values"], float), np.asarray(d["counts"], np.int64))
+
+    def __eq__(self, other):
+        return (isinstance(other, ValueCounts) and np.array_equal(self.values, other.values)
+                and np.array_equal(self.counts, other.counts))
+
+    def __repr__(self):
+        return f"ValueCounts(n={self.n}, distinct={len(self.values)}, mean={self.mean:.4g})"
+
+
+def _counts(x) -> ValueCounts:
+    return x if isinstance(x, ValueCounts) else ValueCounts.of(x)
+
+
+def mean_ci_counts(c: ValueCounts, level: float = 0.95) -> MeanCI:
+    """:func:`mean_ci` of the sample ``c`` holds (same numbers up to float rounding)."""
+    _check_level(level)
+    n = c.n
+    if n == 0:
+        return MeanCI(math.nan, math.nan, math.nan, 0, math.nan)
+    m = c.mean
+    if n == 1:
+        return MeanCI(m, math.nan, math.nan, 1, math.nan)
+    sd = math.sqrt(c.var(1))
+    h = float(_st.t.ppf(0.5 + level / 2, n - 1)) * sd / math.sqrt(n)
+    return MeanCI(m, m - h, m + h, n, sd)
+
+
+def welch_counts(x: ValueCounts, y: ValueCounts) -> TestResult:
+    """:func:`welch` from counts (Welch-Satterthwaite degrees of freedom)."""
+    n1, n2 = x.n, y.n
+    if n1 < 2 or n2 < 2:
+        return TestResult(math.nan, math.nan)
+    m1, m2, v1, v2 = x.mean, y.mean, x.var(1), y.var(1)
+    if v1 == 0 and v2 == 0:
+        same = m1 == m2
+        return TestResult(0.0 if same else math.copysign(math.inf, m1 - m2), 1.0 if same else 0.0)
+    a, b = v1 / n1, v2 / n2
+    t = (m1 - m2) / math.sqrt(a + b)
+    df = (a + b) ** 2 / (a * a / (n1 - 1) + b * b / (n2 - 1))
+    return TestResult(float(t), float(2 * _st.t.sf(abs(t), df)))
+
+
+def mann_whitney_counts(x: ValueCounts, y: ValueCounts) -> TestResult:
+    """Two-sided Mann-Whitney U from counts: U of x, asymptotic normal p-value with tie and continuity
+    correction (scipy's ``mannwhitneyu(method="asymptotic")``)."""
+    n1, n2 = x.n, y.n
+    if n1 == 0 or n2 == 0:
+        return TestResult(math.nan, math.nan)
+    v = np.union1d(x.values, y.values)
+    cx = np.zeros(len(v), np.int64)
+    cy = np.zeros(len(v), np.int64)
+    cx[np.searchsorted(v, x.values)] = x.counts
+    cy[np.searchsorted(v, y.values)] = y.counts
+    if len(v) == 1:
+        return TestResult(n1 * n2 / 2, 1.0)
+    tot = (cx + cy).astype(float)
+    before = np.concatenate([[0.0], np.cumsum(tot)[:-1]])
+    rank = before + (tot + 1) / 2                       # average rank of each distinct value
+    u1 = float(np.dot(cx, rank)) - n1 * (n1 + 1) / 2
+    n = n1 + n2
+    tie = float(np.dot(tot, tot * tot) - tot.sum())
+    s = math.sqrt(n1 * n2 / 12 * ((n + 1) - tie / (n * (n - 1))))
+    if s == 0:
+        return TestResult(u1, 1.0)
+    u = max(u1, n1 * n2 - u1)
+    z = (u - n1 * n2 / 2 - 0.5) / s
+    return TestResult(u1, float(min(1.0, 2 * _st.norm.sf(z))))
+
+
+def _boot_means(c: ValueCounts, k: int, rng: np.random.Generator) -> np.ndarray:
+    n = c.n
+    p = c.counts / n
+    draws = rng.multinomial(n, p, size=k)                # (k, distinct): one resample per row
+    return draws @ c.values / n
+
+
+def bootstrap_counts_ci(x, y, rng: np.random.Generator, *, level: float = 0.95, n_boot: int = 2000) -> DiffCI:
+    """Percentile bootstrap CI of mean(x) - mean(y) drawn on the distinct values (module doc); ``x`` and
+    ``y`` are samples or :class:`ValueCounts`.  The same distribution of resampled differences as
+    :func:`bootstrap_diff_ci`, at O(n_boot x distinct values)."""
+    _check_level(level)
+    if n_boot < 1:
+        raise ValueError(f"n_boot must be >= 1, got {n_boot}")
+    a, b = _counts(x), _counts(y)
+    if a.n == 0 or b.n == 0:
+        return DiffCI(math.nan, math.nan, math.nan)
+    d = a.mean - b.mean
+    diffs = _boot_means(a, n_boot, rng) - _boot_means(b, n_boot, rng)
+    lo, hi = np.quantile(diffs, [0.5 - level / 2, 0.5 + level / 2])
+    return DiffCI(float(d), float(lo), float(hi))
+
+
 @dataclass(frozen=True)
 class Comparison:
     """x versus y on one measure: the difference of means with a bootstrap CI and both tests.
@@ -205,9 +374,21 @@ class Comparison:
 
 def compare(x, y, rng: np.random.Generator, *, measure: str = "score", x_name: str = "x",
             y_name: str = "y", level: float = 0.95, n_boot: int = 2000) -> Comparison:
-    """Welch, Mann-Whitney and a bootstrap CI of mean(x) - mean(y)."""
+    """Welch, Mann-Whitney and a bootstrap CI of mean(x) - mean(y) (:func:`bootstrap_counts_ci`).
+    ``x`` and ``y`` may be :class:`ValueCounts` (then :func:`compare_counts`)."""
+    if isinstance(x, ValueCounts) or isinstance(y, ValueCounts):
+        return compare_counts(_counts(x), _counts(y), rng, measure=measure, x_name=x_name, y_name=y_name,
+                              level=level, n_boot=n_boot)
     w, u = welch(x, y), mann_whitney(x, y)
-    ci = bootstrap_diff_ci(x, y, rng, level=level, n_boot=n_boot)
+    ci = bootstrap_counts_ci(x, y, rng, level=level, n_boot=n_boot)
+    return Comparison(measure, x_name, y_name, ci.diff, ci.low, ci.high, w.statistic, w.p, u.statistic, u.p)
+
+
+def compare_counts(x: ValueCounts, y: ValueCounts, rng: np.random.Generator, *, measure: str = "score",
+                   x_name: str = "x", y_name: str = "y", level: float = 0.95, n_boot: int = 2000) -> Comparison:
+    """:func:`compare` from counts: what a streaming evaluation keeps (constant memory in the episodes)."""
+    w, u = welch_counts(x, y), mann_whitney_counts(x, y)
+    ci = bootstrap_counts_ci(x, y, rng, level=level, n_boot=n_boot)
     return Comparison(measure, x_name, y_name, ci.diff, ci.low, ci.high, w.statistic, w.p, u.statistic, u.p)
 
 
@@ -222,14 +403,15 @@ def holm_family(comparisons: list[Comparison]) -> list[Comparison]:
 
 
 __all__ = ["MeanCI", "RateCI", "TestResult", "DiffCI", "Comparison", "mean_ci", "wilson_ci", "welch",
-           "mann_whitney", "holm", "bootstrap_diff_ci", "compare", "holm_family"]
+           "mann_whitney", "holm", "bootstrap_diff_ci", "compare", "holm_family", "ValueCounts",
+           "mean_ci_counts", "welch_counts", "mann_whitney_counts", "bootstrap_counts_ci", "compare_counts"]
 
 
 def compare_to_baseline(groups: dict[str, dict[str, np.ndarray]], baseline: str, rng: np.random.Generator, *,
                         measures: tuple[str, ...] = ("agent", "human", "welfare"), level: float = 0.95,
                         n_boot: int = 2000) -> list[Comparison]:
     """Every group against ``baseline`` on every measure (``groups[name][measure]`` = per-episode
-    values), Holm-adjusted over the whole family (all groups x measures)."""
+    values or their :class:`ValueCounts`), Holm-adjusted over the whole family (all groups x measures)."""
     if baseline not in groups:
         raise ValueError(f"baseline {baseline!r} is not one of {sorted(groups)}")
     comps = []
