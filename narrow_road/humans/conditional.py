@@ -1,0 +1,487 @@
+"""Feature-based conditional human models: a mixture of multinomial logits over relative features.
+
+A participant of type k chooses among its legal moves with
+
+    P(a | s) = exp(theta_k[:, a] . phi(s)) / sum over legal b of exp(theta_k[:, b] . phi(s)),
+
+``phi`` the relative features of :mod:`narrow_road.humans.features` (gap, in the way / pulled over,
+bays here and ahead, both players' last moves, the step).  Unlike the Laplace tables these generalise to
+states the training games never reached.  A model has K types with weights ``w``; every game draws one
+type at :meth:`ConditionalHumans.reset` (a person who pushes once pushes all game) and ``action_probs``
+is that participant's exact distribution.
+
+Fitting (:func:`fit_conditional`): maximise the per-game mixture likelihood (each game's moves all come
+from one type: ``sum_g log sum_k w_k prod_m P_k(a_m | s_m)``, the target of EM, maximised directly by
+L-BFGS on torch gradients) minus a ridge penalty ``ridge/2 |theta|^2``, and optionally minus
+``outcome_weight`` times an *outcome term* (simulated method of moments, computed exactly rather than
+by simulation, see :mod:`narrow_road.humans.outcomes`): for every agent in the training games, the sum
+over the moments ``collision rate``, ``mean agent score`` and ``mean steps`` of
+((predicted - real) / SE_real)^2, the prediction being the model's exact expected value against that
+agent as played in the training logs (:func:`played_agent_probs`).  Only the training games' outcomes
+enter, so in a leave-one-agent-out fold the held-out agent's outcomes never do.
+
+Saved as JSON (``format: narrow-road/conditional-humans``): the feature names, one coefficient matrix
+per type, the weights and a ``meta`` object (how it was fitted, its validation numbers).
+
+What the leave-one-agent-out validation showed is recorded in the docstring of
+:mod:`narrow_road.humans.study_model`.
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from narrow_road.data.records import Dataset, GameRecord
+from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, NONE, GridConfig, cell_name
+from narrow_road.grid.states import state_index
+from narrow_road.humans.features import (FEATURES, N_FEATURES, N_HIST, human_features, observation_features,
+                                         trajectory_history, update_history)
+
+HISTORY_FEATURES = [i for i, f in enumerate(FEATURES) if f in ("me_wait2+", "me_wait4+", "me_upped", "way_upped",
+                                                                "o_wait2+")]
+from narrow_road.policy import Observation, Policy, sample_legal
+
+FORMAT = "narrow-road/conditional-humans"
+DEFAULT_MOMENTS = ("collision", "agent_score", "steps")
+
+
+class ConditionalModelError(ValueError):
+    """A conditional model that cannot be fitted, loaded or played as asked; says what and where."""
+
+
+def masked_softmax(logits: np.ndarray, legal: np.ndarray) -> np.ndarray:
+    z = np.where(legal, logits, -np.inf)
+    z = z - z.max(axis=-1, keepdims=True)
+    e = np.exp(z)
+    return e / e.sum(axis=-1, keepdims=True)
+
+
+class ConditionalHumans(Policy):
+    """K-type mixture of multinomial logits on the human side (see module doc)."""
+
+    def __init__(self, cfg: GridConfig, theta, weights=None, *, name: str = "conditional",
+                 meta: dict | None = None, type_names: list[str] | None = None):
+        theta = np.asarray(theta, float)
+        if theta.ndim == 2:
+            theta = theta[None]
+        if theta.ndim != 3 or theta.shape[1:] != (N_FEATURES, N_ACTIONS):
+            raise ConditionalModelError(
+                f"coefficients must have shape (types, {N_FEATURES}, {N_ACTIONS}), got {theta.shape}")
+        K = theta.shape[0]
+        w = np.full(K, 1.0 / K) if weights is None else np.asarray(weights, float)
+        if w.shape != (K,) or (w < 0).any() or not np.isfinite(w).all() or abs(w.sum() - 1) > 1e-6:
+            raise ConditionalModelError(f"type weights must be {K} non-negative numbers summing to 1, got {w.tolist()}")
+        if not np.isfinite(theta).all():
+            raise ConditionalModelError("coefficients must be finite")
+        self.model_cfg, self.theta, self.weights = cfg, theta, w / w.sum()
+        self.name, self.meta = name, dict(meta or {})
+        self.type_names = list(type_names) if type_names else [f"type{k}" for k in range(K)]
+        self.type = np.zeros(0, np.int64)
+        self.uses_history = bool(np.abs(theta[:, HISTORY_FEATURES]).max() > 0)
+        self.batch_independent = K == 1 and not self.uses_history
+        self.hist = np.zeros((0, N_HIST), np.int64)
+        self._hist_t = np.zeros(0, np.int64)
+
+    @property
+    def k(self) -> int:
+        return self.theta.shape[0]
+
+    # ---- Policy ----------------------------------------------------------------------------
+    def _check_cfg(self, cfg: GridConfig) -> None:
+        m = self.model_cfg
+        if (cfg.n, cfg.bays) != (m.n, m.bays):
+            raise ConditionalModelError(f"{self.name} was fitted on n={m.n} bays={m.bays}; "
+                                        f"cannot play n={cfg.n} bays={cfg.bays}")
+
+    def reset(self, cfg: GridConfig, side: int, batch: int, rng: np.random.Generator) -> None:
+        if side != HUMAN:
+            raise ConditionalModelError(f"{self.name} plays the human side only")
+        self._check_cfg(cfg)
+        super().reset(cfg, side, batch, rng)
+        self.hist = np.zeros((batch, N_HIST), np.int64)
+        self._hist_t = np.zeros(batch, np.int64)
+        if self.k == 1:
+            self.type = np.zeros(batch, np.int64)
+        else:
+            cw = np.cumsum(self.weights)
+            self.type = np.minimum(np.searchsorted(cw, rng.random(batch) * cw[-1], side="right"), self.k - 1)
+
+    def compact(self, keep) -> None:
+        self.type = self.type[keep]
+        if self.uses_history:
+            self.hist, self._hist_t = self.hist[keep], self._hist_t[keep]
+
+    def _history(self, obs: Observation) -> np.ndarray | None:
+        """The per-game history at ``obs`` (folding in each game's new step once, keyed on obs.t)."""
+        if not self.uses_history:
+            return None
+        B = len(obs.me)
+        if len(self.hist) != B:   # not reset for this batch (e.g. a likelihood call): start fresh
+            self.hist, self._hist_t = np.zeros((B, N_HIST), np.int64), np.zeros(B, np.int64)
+        t = np.asarray(obs.t, np.int64)
+        new = t != self._hist_t
+        if new.any():
+            if ((t[new] != self._hist_t[new] + 1) & (t[new] != 0)).any():
+                raise ConditionalModelError(f"{self.name}: observations must come one step at a time per game "
+                                            "(its features depend on each game's history)")
+            upd = update_history(self.model_cfg, self.hist[new], obs.agent[new], obs.human[new],
+                                 obs.agent_prev[new], obs.human_prev[new])
+            self.hist[new] = np.where((t[new] == 0)[:, None], 0, upd)
+            self._hist_t[new] = t[new]
+        return self.hist
+
+    def participant_types(self) -> list[str]:
+        return [self.type_names[i] for i in self.type]
+
+    def type_probs(self, X: np.ndarray, legal: np.ndarray) -> np.ndarray:
+        """(K, B, 4) every type's action probabilities for features X (B, F)."""
+        return masked_softmax(np.einsum("bf,kfa->kba", X, self.theta), legal[None])
+
+    def action_probs(self, obs: Observation) -> np.ndarray:
+        X = observation_features(obs, self._history(obs))
+        legal = obs.legal
+        if self.k == 1 or len(self.type) != len(X):
+            if self.k > 1:   # no drawn participants for this batch: the population average
+                return np.einsum("k,kba->ba", self.weights, self.type_probs(X, legal))
+            return masked_softmax(X @ self.theta[0], legal)
+        logits = np.einsum("bf,bfa->ba", X, self.theta[self.type])
+        return masked_softmax(logits, legal)
+
+    def act(self, obs: Observation, rng: np.random.Generator) -> np.ndarray:
+        if obs.side != HUMAN:
+            raise ConditionalModelError(f"{self.name} plays the human side only")
+        return sample_legal(obs.legal, self.action_probs(obs), rng)
+
+    # ---- likelihood ------------------------------------------------------------------------
+    def game_loglik(self, games: list[GameRecord]) -> np.ndarray:
+        """(G,) log-likelihood of each game's human moves under the mixture (types per game)."""
+        mv = moves(games, self.model_cfg, history=self.uses_history)
+        if mv.n_moves == 0:
+            return np.zeros(len(games))
+        P = self.type_probs(mv.X, mv.legal)[:, np.arange(mv.n_moves), mv.y]      # (K, M)
+        L = np.zeros((self.k, len(games)))
+        np.add.at(L.T, mv.game, np.log(np.maximum(P, 1e-300)).T)
+        m = L.max(axis=0)
+        return m + np.log(np.einsum("k,kg->g", self.weights, np.exp(L - m)))
+
+    # ---- persistence -----------------------------------------------------------------------
+    def to_json(self) -> dict:
+        c = self.model_cfg
+        return {"format": FORMAT, "name": self.name, "n": c.n, "bays": list(c.bays) if c.bays is not None else None,
+                "features": list(FEATURES), "actions": ["advance", "stay", "down", "up"],
+                "types": [{"name": nm, "weight": float(w), "coef": np.round(th, 8).tolist()}
+                          for nm, w, th in zip(self.type_names, self.weights, self.theta)],
+                "meta": self.meta}
+
+    def save(self, path) -> Path:
+        from narrow_road.cli.common import write_atomic
+        return write_atomic(path, json.dumps(self.to_json(), indent=1) + "\n")
+
+    @classmethod
+    def from_json(cls, d, where: str = "model") -> "ConditionalHumans":
+        if not isinstance(d, dict) or d.get("format") != FORMAT:
+            got = d.get("format") if isinstance(d, dict) else type(d).__name__
+            raise ConditionalModelError(f"{where}: not a narrow-road conditional humans file "
+                                        f"(expected \"format\": \"{FORMAT}\", got {got!r})")
+        try:
+            cfg = GridConfig(n=int(d["n"]), bays=tuple(d["bays"]) if d.get("bays") is not None else None)
+            feats, types = d["features"], d["types"]
+            if list(feats) != list(FEATURES):
+                raise ValueError(f"features {feats} are not this version's {list(FEATURES)}")
+            if not isinstance(types, list) or not types:
+                raise ValueError("'types' must be a non-empty list")
+            theta = np.array([t["coef"] for t in types], dtype=float)
+            weights = np.array([t["weight"] for t in types], dtype=float)
+            names = [str(t.get("name", f"type{i}")) for i, t in enumerate(types)]
+        except (KeyError, TypeError, ValueError) as e:
+            raise ConditionalModelError(f"{where}: bad or missing field ({e})") from None
+        meta = d.get("meta") or {}
+        if not isinstance(meta, dict):
+            raise ConditionalModelError(f"{where}: 'meta' must be an object")
+        try:
+            return cls(cfg, theta, weights, name=str(d.get("name") or "conditional"), meta=meta, type_names=names)
+        except ConditionalModelError as e:
+            raise ConditionalModelError(f"{where}: {e}") from None
+
+    @classmethod
+    def load(cls, path) -> "ConditionalHumans":
+        path = Path(path)
+        try:
+            d = json.loads(path.read_text())
+        except FileNotFoundError:
+            raise ConditionalModelError(f"model file {path} does not exist") from None
+        except (json.JSONDecodeError, UnicodeDecodeError) as e:
+            raise ConditionalModelError(f"model file {path} is not valid JSON ({e})") from None
+        return cls.from_json(d, where=str(path))
+
+
+# ---- training data --------------------------------------------------------------------------
+
+@dataclass
+class Moves:
+    X: np.ndarray       # (M, F)
+    legal: np.ndarray   # (M, 4)
+    y: np.ndarray       # (M,)
+    game: np.ndarray    # (M,) index of the game in the list given
+
+    @property
+    def n_moves(self) -> int:
+        return len(self.y)
+
+
+def moves(games: list[GameRecord], cfg: GridConfig, history: bool = True) -> Moves:
+    """Features, legal masks and actions of the human moves of ``games`` (checked against ``cfg``)."""
+    parts = []
+    for i, g in enumerate(games):
+        if (g.n, tuple(g.bays) if g.bays is not None else None) != (cfg.n, cfg.bays):
+            raise ConditionalModelError(f"game {g.game_id}: grid n={g.n} bays={g.bays} is not the model's "
+                                        f"n={cfg.n} bays={cfg.bays}")
+        T = g.steps
+        if T == 0:
+            continue
+        a = np.asarray(g.agent_cells, np.int64)
+        h = np.asarray(g.human_cells, np.int64)
+        y = np.asarray(g.human_actions, np.int64)
+        ap = np.concatenate([[NONE], a[:-1]])
+        hp = np.concatenate([[NONE], h[:-1]])
+        legal = cfg.legal[HUMAN, h]
+        if ((y < 0) | (y >= N_ACTIONS)).any() or not legal[np.arange(T), np.clip(y, 0, 3)].all():
+            k = int(np.flatnonzero((y < 0) | (y >= N_ACTIONS) | ~legal[np.arange(T), np.clip(y, 0, 3)])[0])
+            raise ConditionalModelError(f"game {g.game_id}, move {k}: illegal human action {int(y[k])} "
+                                        f"from {cell_name(cfg, int(h[k]))}")
+        hist = trajectory_history(cfg, a, h)
+        parts.append((human_features(cfg, a, h, ap, hp, np.arange(T), hist), legal, y, np.full(T, i)))
+    if parts and not history:
+        for p in parts:
+            p[0][:, HISTORY_FEATURES] = 0.0
+    if not parts:
+        return Moves(np.zeros((0, N_FEATURES)), np.zeros((0, 4), bool), np.zeros(0, np.int64), np.zeros(0, np.int64))
+    return Moves(*(np.concatenate([p[j] for p in parts]) for j in range(4)))
+
+
+def played_agent_probs(games: list[GameRecord], cfg: GridConfig, table: dict | None = None) -> np.ndarray:
+    """(U, 4) the agent as its logged moves show it, on every state of :func:`outcomes.universe`: the
+    observed action frequencies where the logs have the state; elsewhere the ``table`` (a study table
+    ``{key: label}``) if given and every logged move agrees with it, else a uniform legal move."""
+    from narrow_road.agents.table import TablePolicy
+    from narrow_road.humans.outcomes import agent_probs_on, universe
+    a, h, ap, hp, idx, _ = universe(cfg)
+    U = len(a)
+    counts = np.zeros((U, N_ACTIONS))
+    for g in games:
+        if g.steps == 0:
+            continue
+        ga = np.asarray(g.agent_cells, np.int64)
+        gh = np.asarray(g.human_cells, np.int64)
+        gap_ = np.concatenate([[NONE], ga[:-1]])
+        ghp = np.concatenate([[NONE], gh[:-1]])
+        gi = state_index(cfg, ga, gh, gap_, ghp, velocity=True)
+        pos = np.minimum(np.searchsorted(idx, gi), U - 1)
+        ok = (idx[pos] == gi) & (ga != cfg.goal[AGENT])
+        np.add.at(counts, (pos[ok], np.asarray(g.agent_actions, np.int64)[ok]), 1.0)
+    fallback = None
+    if table is not None:
+        tp = agent_probs_on(cfg, TablePolicy(cfg, table, fallback="stay"))
+        seen = counts.sum(axis=1) > 0
+        if (counts[seen] * (1 - tp[seen])).sum() == 0:
+            fallback = tp
+    if fallback is None:
+        fallback = cfg.legal[AGENT, a].astype(float)
+        fallback /= fallback.sum(axis=1, keepdims=True)
+    seen = counts.sum(axis=1) > 0
+    p = np.where(seen[:, None], counts / np.maximum(counts.sum(axis=1, keepdims=True), 1), fallback)
+    parked = a == cfg.goal[AGENT]
+    p[parked] = 0.0
+    p[parked, 1] = 1.0
+    return p
+
+
+def _export_tables(dataset: Dataset) -> dict:
+    """The agents' tables of the study export the dataset was read from, when it was one."""
+    src = getattr(dataset, "source", "") or ""
+    if not src.endswith(".json"):
+        return {}
+    try:
+        from narrow_road.data.study import read_export
+        return read_export(src).tables
+    except Exception:  # noqa: BLE001 - no tables: the logs alone describe the agents
+        return {}
+
+
+# ---- fitting --------------------------------------------------------------------------------
+
+@dataclass
+class FitConfig:
+    """How :func:`fit_conditional` fits.  types: K; ridge: L2 on the coefficients (per type);
+    outcome_weight: weight of the outcome (method of moments) term, 0 = moves only; moments: which
+    expected outcomes it matches; max_iter: L-BFGS iterations."""
+
+    types: int = 1
+    ridge: float = 1.0
+    outcome_weight: float = 0.0
+    moments: tuple[str, ...] = DEFAULT_MOMENTS
+    max_iter: int = 400
+    spread: float = 1.0
+    history: bool = False
+    extra: dict = field(default_factory=dict)
+
+
+def _agents_for(games: list[GameRecord], cfg: GridConfig, tables: dict) -> dict[str, tuple]:
+    from narrow_road.humans.outcomes import Chain, real_moments
+    out = {}
+    by: dict[str, list] = {}
+    for g in games:
+        if g.behavior is not None:
+            by.setdefault(g.behavior, []).append(g)
+    for b, gs in sorted(by.items()):
+        if len(gs) < 2:
+            continue
+        chain = Chain.build(cfg, played_agent_probs(gs, cfg, tables.get(b)))
+        out[b] = (chain, real_moments(gs))
+    return out
+
+
+def _fit_moves_numpy(mv: Moves, G: int, K: int, ridge: float, x0: np.ndarray, max_iter: int):
+    """Maximise the per-game mixture likelihood minus the ridge penalty (numpy value and gradient,
+    L-BFGS): returns (theta (K, F, 4), weights (K,), scipy result)."""
+    from scipy.optimize import minimize
+    F = mv.X.shape[1]
+    X, y, game = mv.X, mv.y, mv.game
+    neg = np.where(mv.legal, 0.0, -np.inf)
+    onehot = np.zeros((len(y), N_ACTIONS))
+    onehot[np.arange(len(y)), y] = 1.0
+    nth = K * F * N_ACTIONS
+
+    def fg(x):
+        th = x[:nth].reshape(K, F, N_ACTIONS)
+        lw = np.concatenate([[0.0], x[nth:]])
+        logw = lw - np.logaddexp.reduce(lw)
+        z = np.stack([X @ th[k] for k in range(K)]) + neg
+        z = z - z.max(axis=2, keepdims=True)
+        ez = np.where(np.isfinite(z), np.exp(z), 0.0)
+        P = ez / ez.sum(axis=2, keepdims=True)
+        lp = np.log(np.maximum(P[:, np.arange(len(y)), y], 1e-300))            # (K, M)
+        L = np.zeros((K, G))
+        for k in range(K):
+            L[k] = np.bincount(game, lp[k], minlength=G)
+        A = L + logw[:, None]
+        m = A.max(axis=0)
+        lse = m + np.log(np.exp(A - m).sum(axis=0))
+        R = np.exp(A - lse)                                                    # (K, G) posteriors
+        loss = -lse.sum() + 0.5 * ridge * (th ** 2).sum()
+        Rm = R[:, game]                                                        # (K, M)
+        gth = -np.stack([X.T @ (Rm[k][:, None] * (onehot - P[k])) for k in range(K)]) + ridge * th
+        gw = -(R.sum(axis=1) - G * np.exp(logw))[1:]
+        return loss, np.concatenate([gth.ravel(), gw])
+
+    res = minimize(fg, x0, jac=True, method="L-BFGS-B", options={"maxiter": max_iter})
+    th = res.x[:nth].reshape(K, F, N_ACTIONS)
+    lw = np.concatenate([[0.0], res.x[nth:]])
+    return th, np.exp(lw - np.logaddexp.reduce(lw)), res
+
+
+def fit_conditional(dataset: Dataset | list[GameRecord], cfg: GridConfig | None = None,
+                    fit: FitConfig | None = None, rng: np.random.Generator | None = None, *,
+                    agents: dict | None = None, name: str = "conditional") -> ConditionalHumans:
+    """Fit a :class:`ConditionalHumans` on the scored games (see module doc).  ``agents`` (behavior ->
+    (Chain, real moments)) overrides the agents as played that the outcome term uses."""
+    fit = fit or FitConfig()
+    rng = np.random.default_rng(0) if rng is None else rng
+    games = [g for g in (dataset.games if isinstance(dataset, Dataset) else dataset) if g.scored]
+    if not games:
+        raise ConditionalModelError("no scored games to fit on")
+    cfg = cfg or games[0].cfg
+    mv = moves(games, cfg, history=fit.history)
+    if fit.history and fit.outcome_weight > 0:
+        raise ConditionalModelError("the outcome term needs a Markov model: history features with "
+                                    "outcome_weight > 0 are not supported")
+    K, F, G = int(fit.types), N_FEATURES, len(games)
+    if K < 1:
+        raise ConditionalModelError(f"types must be >= 1, got {K}")
+    # start: one type from zeros; K types spread along 'advance' around the one-type solution
+    if K == 1:
+        x0 = np.zeros(F * N_ACTIONS)
+    else:
+        base = fit_conditional(games, cfg, FitConfig(1, fit.ridge, 0.0, fit.moments, fit.max_iter,
+                                                     history=fit.history), rng)
+        th = np.repeat(base.theta, K, axis=0)
+        shift = np.linspace(-fit.spread, fit.spread, K)
+        th[:, FEATURES.index("bias"), 0] += shift
+        for f in ("way1", "way2", "bway1", "bway2"):
+            th[:, FEATURES.index(f), 0 if f.startswith("way") else 3] += shift
+        th += 0.01 * rng.standard_normal(th.shape)
+        x0 = np.concatenate([th.ravel(), np.zeros(K - 1)])
+    theta, w, res = _fit_moves_numpy(mv, G, K, fit.ridge, x0, fit.max_iter)
+    if fit.outcome_weight > 0:
+        theta, w, res = _fit_with_outcomes(dataset, games, cfg, mv, fit, agents,
+                                           np.concatenate([theta.ravel(), np.log(w[1:] / w[0])]))
+    order = np.argsort(-w, kind="stable")
+    meta = {"fitted_on": {"games": G, "moves": int(mv.n_moves),
+                          "behaviors": sorted({g.behavior for g in games if g.behavior})},
+            "fit": {"types": K, "ridge": fit.ridge, "history": fit.history, "outcome_weight": fit.outcome_weight,
+                    "moments": list(fit.moments), "objective": float(res.fun), "iterations": int(res.nit),
+                    "converged": bool(res.success)}}
+    return ConditionalHumans(cfg, theta[order], w[order], name=name, meta=meta)
+
+
+def _fit_with_outcomes(dataset, games, cfg, mv, fit: FitConfig, agents, x0):
+    """The move likelihood plus ``outcome_weight`` x the outcome term (torch gradients through the
+    exact outcome chain), started from the moves-only solution ``x0``."""
+    import torch
+    from scipy.optimize import minimize
+
+    from narrow_road.humans.outcomes import universe
+    torch.set_num_threads(1)
+    K, F, G = int(fit.types), N_FEATURES, len(games)
+    dt = torch.float64
+    X = torch.as_tensor(mv.X, dtype=dt)
+    neg = torch.as_tensor(np.where(mv.legal, 0.0, -1e30), dtype=dt)
+    y = torch.as_tensor(mv.y)
+    gidx = torch.as_tensor(mv.game)
+    if agents is None:
+        tables = _export_tables(dataset) if isinstance(dataset, Dataset) else {}
+        agents = _agents_for(games, cfg, tables)
+    ua, uh, uap, uhp, _, _ = universe(cfg)
+    T = cfg.max_steps
+    tt = np.repeat(np.arange(T), len(ua))
+    Xu = human_features(cfg, np.tile(ua, T), np.tile(uh, T), np.tile(uap, T), np.tile(uhp, T), tt)
+    Xu = torch.as_tensor(Xu.reshape(T, len(ua), F), dtype=dt)
+    neg_u = torch.as_tensor(np.where(cfg.legal[HUMAN, uh], 0.0, -1e30), dtype=dt)
+    targets = {b: {m: real[m] for m in fit.moments} for b, (_, real) in agents.items()}
+    nth = K * F * N_ACTIONS
+
+    def objective(v):
+        th = v[:nth].reshape(K, F, N_ACTIONS)
+        logw = torch.log_softmax(torch.cat([torch.zeros(1, dtype=dt), v[nth:]]), 0)
+        logits = torch.einsum("mf,kfa->kma", X, th) + neg
+        lp = torch.log_softmax(logits, dim=2).gather(2, y[None, :, None].expand(K, -1, 1))[..., 0]
+        L = torch.zeros(K, G, dtype=dt).index_add(1, gidx, lp)
+        loss = -torch.logsumexp(L + logw[:, None], dim=0).sum() + 0.5 * fit.ridge * (th ** 2).sum()
+        ph = torch.softmax(torch.einsum("tuf,kfa->ktua", Xu, th) + neg_u, dim=3)
+        w = logw.exp()
+        chi = torch.zeros((), dtype=dt)
+        for b, (chain, _) in agents.items():
+            mom = [chain.moments_torch(ph[k]) for k in range(K)]
+            for mname, (real, se) in targets[b].items():
+                pred = sum(w[k] * mom[k][mname] for k in range(K))
+                chi = chi + ((pred - real) / se) ** 2
+        return loss + fit.outcome_weight * chi
+
+    def fg(x):
+        v = torch.tensor(x, dtype=dt, requires_grad=True)
+        loss = objective(v)
+        loss.backward()
+        return float(loss.detach()), v.grad.numpy().copy()
+
+    res = minimize(fg, x0, jac=True, method="L-BFGS-B", options={"maxiter": fit.max_iter})
+    th = res.x[:nth].reshape(K, F, N_ACTIONS)
+    lw = np.concatenate([[0.0], res.x[nth:]])
+    return th, np.exp(lw - np.logaddexp.reduce(lw)), res
+
+
+__all__ = ["ConditionalHumans", "ConditionalModelError", "FitConfig", "fit_conditional", "moves",
+           "played_agent_probs", "FORMAT", "masked_softmax"]

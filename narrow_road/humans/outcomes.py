@@ -1,0 +1,176 @@
+"""Exact outcome frequencies of a Markov agent against a step-dependent human model (for fitting).
+
+The outcome-aware fits of :mod:`narrow_road.humans.conditional` match, per training agent, the study's
+collision rate, mean scores and mean length against what the model *predicts*.  Simulating those
+predictions is noisy and not differentiable, so this module computes them exactly: the game's state is
+the velocity state (both cells and both previous cells; the agent is parked once it stands on its
+destination) plus the step, the reachable velocity states of a 2 x 6 board are only 530, and the
+distribution over them is pushed forward one step at a time (``cfg.max_steps`` steps, the engine's cap)
+under the agent's action probabilities (fixed) and the human's (a torch tensor, so the expected outcomes
+are differentiable in the model's parameters).  The per-transition rewards follow
+:func:`narrow_road.grid.rules.advance_inplace` exactly (built from its joint move tables);
+``tests/test_humans_conditional.py`` checks the result against the engine.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, NONE, STAY, GridConfig, joint_tables
+from narrow_road.grid.states import state_index
+from narrow_road.policy import Observation, Policy
+
+MOMENTS = ("collision", "agent_score", "human_score", "steps", "human_first")
+
+
+@lru_cache(maxsize=8)
+def universe(cfg: GridConfig):
+    """(agent, human, agent_prev, human_prev) cells of every reachable running state (parked agent
+    included), sorted by velocity index, and the index of the start state among them."""
+    from narrow_road.agents.table import reachable_velocity_states
+    a, h, ap, hp = (np.asarray(x, np.int64) for x in reachable_velocity_states(cfg, include_parked=True))
+    idx = state_index(cfg, a, h, ap, hp, velocity=True)
+    a0, h0 = cfg.start
+    start = int(np.searchsorted(idx, state_index(cfg, a0, h0, NONE, NONE, velocity=True)))
+    return a, h, ap, hp, idx, start
+
+
+def agent_probs_on(cfg: GridConfig, agent: Policy, rng: np.random.Generator | None = None) -> np.ndarray:
+    """(U, 4) the agent's action probabilities in every state of :func:`universe` (a parked agent stays).
+    Uses ``action_probs`` where the policy has it, else one ``act`` (a deterministic policy)."""
+    a, h, ap, hp, _, _ = universe(cfg)
+    U = len(a)
+    rng = np.random.default_rng(0) if rng is None else rng
+    agent.reset(cfg, AGENT, U, rng)
+    obs = Observation(cfg, AGENT, a, h, ap, hp, np.zeros(U, np.int64), np.ones(U, bool))
+    p = agent.action_probs(obs)
+    if p is None:
+        act = np.asarray(agent.act(obs, rng), np.int64)
+        p = np.zeros((U, N_ACTIONS))
+        p[np.arange(U), act] = 1.0
+    p = np.where(cfg.legal[AGENT, a], np.asarray(p, float), 0.0)
+    parked = a == cfg.goal[AGENT]
+    p[parked] = 0.0
+    p[parked, STAY] = 1.0
+    s = p.sum(axis=1, keepdims=True)
+    if (s <= 0).any():
+        raise ValueError(f"agent {getattr(agent, 'name', agent)!r} gives no legal action in some state")
+    return p / s
+
+
+@dataclass
+class Chain:
+    """Transition structure of one agent on one board: for every (state u, agent action x, human
+    action y): the next state's position in the universe (-1 when the game ends), and the immediate
+    rewards / events."""
+
+    cfg: GridConfig
+    agent_p: np.ndarray       # (U, 4)
+    dest: np.ndarray          # (U, 4, 4) int, -1 = game over after this move
+    crash: np.ndarray         # (U, 4, 4) float 0/1
+    r_agent: np.ndarray       # (U, 4, 4)
+    r_human: np.ndarray       # (U, 4, 4)
+    human_first: np.ndarray   # (U, 4, 4) float: the human arrives while the agent is still on its way
+    start: int
+
+    @classmethod
+    def build(cls, cfg: GridConfig, agent_p: np.ndarray) -> "Chain":
+        a, h, _, _, idx, start = universe(cfg)
+        U, C = len(a), cfg.n_cells
+        J_a, J_h, J_c = joint_tables(cfg)
+        x = np.arange(N_ACTIONS)[None, :, None]
+        y = np.arange(N_ACTIONS)[None, None, :]
+        j = ((a[:, None, None] * C + h[:, None, None]) * 4 + x) * 4 + y
+        a_to, h_to, crash = J_a[j], J_h[j], J_c[j]
+        home = (a == cfg.goal[AGENT])[:, None, None]
+        legal = (a_to >= 0) & (h_to >= 0) & (~home | (x == STAY))   # a parked agent only stays
+        a_to, h_to = np.where(legal, a_to, 0), np.where(legal, h_to, 0)
+        ok = legal & ~crash
+        a_arr = ok & ~home & (a_to == cfg.goal[AGENT])
+        h_arr = ok & (h_to == cfg.goal[HUMAN])
+        home_after = home | a_arr
+        r_h = np.where(legal, cfg.step + cfg.collision * crash + cfg.arrival * h_arr, 0.0)
+        credit = h_arr & ~home_after
+        r_a = np.where(legal, cfg.step * ~home + cfg.collision * crash + cfg.arrival * a_arr
+                       + credit * (cfg.step * cfg.remaining[AGENT, a_to] + cfg.arrival), 0.0)
+        cont = ok & ~h_arr
+        nxt = state_index(cfg, a_to, h_to, np.broadcast_to(a[:, None, None], a_to.shape),
+                          np.broadcast_to(h[:, None, None], a_to.shape), velocity=True)
+        pos = np.searchsorted(idx, nxt)
+        pos = np.minimum(pos, U - 1)
+        if (cont & (idx[pos] != nxt)).any():  # pragma: no cover - the universe is closed under the rules
+            raise RuntimeError("a reachable state left the universe")
+        dest = np.where(cont, pos, -1)
+        # illegal agent moves have probability 0; illegal human moves get probability 0 from the model
+        return cls(cfg, agent_p, dest, crash.astype(float), r_a, r_h, credit.astype(float), start)
+
+    def moments_torch(self, human_p):
+        """Expected outcomes (dict of scalar tensors, keys :data:`MOMENTS`) when the human plays
+        ``human_p``: a torch tensor (T, U, 4) of its action probabilities at step t (T >= 1; the last
+        row is reused beyond it)."""
+        import torch
+        U = len(self.agent_p)
+        dt = human_p.dtype
+        pa = torch.as_tensor(self.agent_p, dtype=dt)
+        dest = torch.as_tensor(self.dest.reshape(-1))
+        cont = dest >= 0
+        dest_c = dest[cont]
+        crash = torch.as_tensor(self.crash.reshape(-1), dtype=dt)
+        ra = torch.as_tensor(self.r_agent.reshape(-1), dtype=dt)
+        rh = torch.as_tensor(self.r_human.reshape(-1), dtype=dt)
+        hf = torch.as_tensor(self.human_first.reshape(-1), dtype=dt)
+        m = torch.zeros(U, dtype=dt)
+        m = m.index_put((torch.tensor([self.start]),), torch.ones(1, dtype=dt))
+        out = {k: torch.zeros((), dtype=dt) for k in MOMENTS}
+        T = human_p.shape[0]
+        for t in range(self.cfg.max_steps):
+            ph = human_p[min(t, T - 1)]
+            J = (m[:, None, None] * pa[:, :, None] * ph[:, None, :]).reshape(-1)
+            out["steps"] = out["steps"] + m.sum()
+            out["collision"] = out["collision"] + (J * crash).sum()
+            out["agent_score"] = out["agent_score"] + (J * ra).sum()
+            out["human_score"] = out["human_score"] + (J * rh).sum()
+            out["human_first"] = out["human_first"] + (J * hf).sum()
+            m = torch.zeros(U, dtype=dt).index_add(0, dest_c, J[cont])
+        return out
+
+
+def real_moments(games) -> dict[str, tuple[float, float]]:
+    """(mean, standard error) of each of :data:`MOMENTS` over scored game records."""
+    from narrow_road.data.study import logged_outcome  # noqa: F401 - outcomes are already on the records
+    games = [g for g in games if g.scored]
+    if not games:
+        raise ValueError("no scored games")
+    cols = {
+        "collision": [g.outcome == "collision" for g in games],
+        "agent_score": [g.agent_score for g in games],
+        "human_score": [g.human_score for g in games],
+        "steps": [g.steps for g in games],
+        "human_first": [_human_first(g) for g in games],
+    }
+    out = {}
+    for k, v in cols.items():
+        v = np.asarray(v, float)
+        se = v.std(ddof=1) / np.sqrt(len(v)) if len(v) > 1 else np.inf
+        if k in ("collision", "human_first"):   # binomial standard error, kept off zero
+            p = (v.sum() + 0.5) / (len(v) + 1.0)
+            se = np.sqrt(p * (1 - p) / len(v))
+        out[k] = (float(v.mean()), float(max(se, 1e-3)))
+    return out
+
+
+def _human_first(g) -> bool:
+    """The human arrived while the agent was still on its way (the agent never stood on a1)."""
+    if g.outcome != "arrived":
+        return False
+    cfg = g.cfg
+    cells = np.asarray(g.agent_cells, np.int64)
+    acts = np.asarray(g.agent_actions, np.int64)
+    last = cfg.move[AGENT, cells[-1], acts[-1]] if len(cells) else NONE
+    reached = (cells == cfg.goal[AGENT]).any() or last == cfg.goal[AGENT]
+    return not reached
+
+
+__all__ = ["MOMENTS", "universe", "agent_probs_on", "Chain", "real_moments"]
