@@ -39,12 +39,25 @@ def recipes():
                                         fit_conditional(ds, cfg, FitConfig(K, ridge, history=True), rng))
 
     def laplace(ds, cfg, rng):
-        from narrow_road.models.laplace import LaplaceModel
+        from narrow_road.humans.laplace import LaplaceModel
         return LaplaceModel.fit(ds, velocity=True, cfg=cfg)
 
     def bc(ds, cfg, rng):
-        from narrow_road.rl.bc import fit_bc
+        from narrow_road.humans.bc import fit_bc
         return fit_bc(ds, cfg)
+    from narrow_road.humans.ensemble import HumansEnsemble
+    for K in (1, 2, 3):
+        for wb in (0.3, 0.5, 0.7):
+            R[f"ens-bc{wb}-k{K}"] = (lambda ds, cfg, rng, K=K, wb=wb: HumansEnsemble(
+                [bc(ds, cfg, rng), fit_conditional(ds, cfg, FitConfig(K, 1.0), rng)], [wb, 1 - wb]))
+    from narrow_road.humans.soft_response import fit_soft_response
+    for lam in (1.0, 3.0, 10.0, 30.0):
+        R[f"klrl-{lam}"] = (lambda ds, cfg, rng, lam=lam: fit_soft_response(ds, cfg, lam, rng))
+    for ow in (0.1, 0.3, 1.0):
+        R[f"mnl-k1-coll{ow}"] = (lambda ds, cfg, rng, ow=ow: fit_conditional(
+            ds, cfg, FitConfig(1, 1.0, ow, moments=("collision",)), rng))
+        R[f"ens-bc0.5-k1coll{ow}"] = (lambda ds, cfg, rng, ow=ow: HumansEnsemble(
+            [bc(ds, cfg, rng), fit_conditional(ds, cfg, FitConfig(1, 1.0, ow, moments=("collision",)), rng)], [0.5, 0.5]))
     R["laplace-vel"] = laplace
     R["bc"] = bc
     return R

@@ -178,9 +178,11 @@ def test_history_model_plays_what_its_likelihood_scores():
     assert np.isfinite(ll).all() and ll.sum() > ConditionalHumans(CFG, th0).game_loglik(r.dataset.games).sum()
 
 
-def test_wrong_side_and_grid():
+def test_wrong_side_and_other_boards():
     m = ConditionalHumans(CFG, _model())
     with pytest.raises(ConditionalModelError, match="human side"):
         m.reset(CFG, 0, 1, np.random.default_rng(0))
-    with pytest.raises(ConditionalModelError, match="n=6"):
-        m.reset(GridConfig(n=7), 1, 1, np.random.default_rng(0))
+    # relative features: a model fitted on 2 x 6 plays a longer road with a few bays (an extrapolation)
+    other = GridConfig(n=10, bays=(3, 6, 9))
+    e = run_episodes(other, make_agent("careful", other), m, 200, 0, record=False).episodes
+    assert m.extrapolated and len(e) == 200 and set(np.unique(e.outcome)) <= {1, 2, 3}

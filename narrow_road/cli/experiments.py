@@ -233,7 +233,7 @@ def reproduce(
     out: Path = typer.Option(Path("report"), "--out", help="folder for report.md, figures and numbers"),
     episodes: int = typer.Option(5000, "--episodes", min=10, help="evaluation episodes per agent"),
     humans: Optional[str] = typer.Option(None, "--humans",
-                                         help="population for the agents' rows (default study-fit, else mixed)"),
+                                         help="humans for the agents' rows (default study, else study-fit, else mixed)"),
     seed: int = typer.Option(0, "--seed", min=0),
     collect_episodes: int = typer.Option(300, "--collect-episodes", min=10,
                                          help="games per data-gathering agent when collecting (no EXPORT)"),

@@ -93,7 +93,7 @@ class ReportOptions:
     export: Path | None = None
     out: Path = Path("report")
     episodes: int = 5000                 # evaluation episodes per agent
-    population: str | None = None        # default: study-fit, else mixed
+    population: str | None = None        # default: study, else study-fit, else mixed
     seed: int = 0
     collect_episodes: int = 300          # per data-gathering agent (no export)
     collect_population: str | None = None  # default: the evaluation population

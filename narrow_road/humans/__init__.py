@@ -1,18 +1,35 @@
 """Every model of people in one place: the paper's Laplace-rule model of the human's moves
 (:mod:`.laplace`), scripted player types (:mod:`.players`) and populations of them (:mod:`.populations`),
 their maximum-likelihood calibration on the study's games (:mod:`.calibrate`), behaviour-cloned players
-(:mod:`.bc`) and the held-out log-likelihood comparison of all of them (:mod:`.likelihood`).
+(:mod:`.bc`) and the held-out log-likelihood comparison of all of them (:mod:`.likelihood`); the
+feature-based conditional models (:mod:`.features`, :mod:`.conditional`, fitted with the exact outcome
+chain of :mod:`.outcomes`), ensembles of models (:mod:`.ensemble`) and the shipped default ``study``
+(:mod:`.study_model`, whose docstring records what the leave-one-agent-out validation showed).
 
-Importing this package registers the humans SPECs: the named populations, ``pop:PATH``, ``model:PATH``
-(a Laplace model JSON) and ``bc:PATH`` (a behaviour-cloned player).
+Importing this package registers the humans SPECs: the named populations, ``study``, ``pop:PATH``,
+``model:PATH`` (a Laplace model JSON, a conditional model, an ensemble or a BC player: the file's
+``format`` says which) and ``bc:PATH`` (a behaviour-cloned player).
 """
 from narrow_road.humans import populations  # noqa: F401  (registers the named populations and pop:)
+from narrow_road.humans import study_model  # noqa: F401  (registers study)
 from narrow_road.humans.laplace import LaplaceModel
 from narrow_road.registry import register_humans_prefix
 
 
-@register_humans_prefix("model", "PATH (a Laplace model JSON written by `narrow-road fit`)")
+@register_humans_prefix("model", "PATH (a human model JSON: Laplace (`narrow-road fit`), conditional, ensemble)")
 def _model_humans(rest: str, cfg, **kw):
+    import json
+    from pathlib import Path
+    try:
+        fmt = json.loads(Path(rest).read_text()).get("format")
+    except (OSError, ValueError, AttributeError):
+        fmt = None   # LaplaceModel.load says what is wrong with the file
+    if fmt not in (None, "narrow-road/laplace-model"):
+        from narrow_road.humans.ensemble import load_humans_file
+        m = load_humans_file(rest, cfg)
+        if hasattr(m, "_check_cfg"):
+            m._check_cfg(cfg)
+        return m
     m = LaplaceModel.load(rest)
     m._check_cfg(cfg)
     return m

@@ -147,6 +147,13 @@ def load_bc(path, cfg: GridConfig | None = None) -> BCPlayer:
                       f"written by `narrow-road bc --out PATH`") from e
     except json.JSONDecodeError as e:
         raise BCLoadError(f"{path}: not JSON ({e})") from e
+    return bc_from_json(d, str(path), cfg)
+
+
+def bc_from_json(d, where: str, cfg: GridConfig | None = None) -> BCPlayer:
+    """A BC player from its JSON object (as written by :meth:`BCPlayer.to_json`); ``where`` names the
+    source in errors."""
+    path = where
     if not isinstance(d, dict) or d.get("format") != FORMAT:
         raise BCLoadError(f"{path}: not a BC player file (format must be {FORMAT!r})")
     tc = GridConfig(n=int(d["n"]), bays=tuple(d["bays"]) if d.get("bays") is not None else None)

@@ -92,10 +92,10 @@ class ConditionalHumans(Policy):
 
     # ---- Policy ----------------------------------------------------------------------------
     def _check_cfg(self, cfg: GridConfig) -> None:
+        """Any board: the features are relative (gap, bays here / ahead, progress as a share of the
+        road), so a model fitted on one board plays another - an extrapolation, noted in ``extrapolated``."""
         m = self.model_cfg
-        if (cfg.n, cfg.bays) != (m.n, m.bays):
-            raise ConditionalModelError(f"{self.name} was fitted on n={m.n} bays={m.bays}; "
-                                        f"cannot play n={cfg.n} bays={cfg.bays}")
+        self.extrapolated = (cfg.n, cfg.bays) != (m.n, m.bays)
 
     def reset(self, cfg: GridConfig, side: int, batch: int, rng: np.random.Generator) -> None:
         if side != HUMAN:
@@ -116,7 +116,8 @@ class ConditionalHumans(Policy):
             self.hist, self._hist_t = self.hist[keep], self._hist_t[keep]
 
     def _history(self, obs: Observation) -> np.ndarray | None:
-        """The per-game history at ``obs`` (folding in each game's new step once, keyed on obs.t)."""
+        """The per-game history at ``obs``: each game's move is folded in once, when its ``obs.t`` changes
+        (``t == 0`` starts afresh)."""
         if not self.uses_history:
             return None
         B = len(obs.me)
@@ -124,11 +125,8 @@ class ConditionalHumans(Policy):
             self.hist, self._hist_t = np.zeros((B, N_HIST), np.int64), np.zeros(B, np.int64)
         t = np.asarray(obs.t, np.int64)
         new = t != self._hist_t
-        if new.any():
-            if ((t[new] != self._hist_t[new] + 1) & (t[new] != 0)).any():
-                raise ConditionalModelError(f"{self.name}: observations must come one step at a time per game "
-                                            "(its features depend on each game's history)")
-            upd = update_history(self.model_cfg, self.hist[new], obs.agent[new], obs.human[new],
+        if new.any():   # a game whose step changed has moved once more (the pilot's epochs may skip steps)
+            upd = update_history(obs.cfg, self.hist[new], obs.agent[new], obs.human[new],
                                  obs.agent_prev[new], obs.human_prev[new])
             self.hist[new] = np.where((t[new] == 0)[:, None], 0, upd)
             self._hist_t[new] = t[new]
@@ -159,7 +157,7 @@ class ConditionalHumans(Policy):
     # ---- likelihood ------------------------------------------------------------------------
     def game_loglik(self, games: list[GameRecord]) -> np.ndarray:
         """(G,) log-likelihood of each game's human moves under the mixture (types per game)."""
-        mv = moves(games, self.model_cfg, history=self.uses_history)
+        mv = moves(games, games[0].cfg if games else self.model_cfg, history=self.uses_history)
         if mv.n_moves == 0:
             return np.zeros(len(games))
         P = self.type_probs(mv.X, mv.legal)[:, np.arange(mv.n_moves), mv.y]      # (K, M)

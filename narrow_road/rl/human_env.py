@@ -8,7 +8,8 @@ previous + 1), ``Discrete(4)`` actions (advance = right, stay, down, up) with a 
 per-step change of ``beta * human score + (1 - beta) * agent score`` (with ``beta = 1``: the study's
 human reward, the human's own game score) plus, when an *anchor* is given, a likelihood bonus
 ``anchor_weight * log p_anchor(executed action | state)`` - the log-probability of the move under a
-model of human moves (e.g. a behaviour-cloned player, SPEC ``bc:PATH``).  The bonus makes the learner
+model of human moves (default ``study``, the validated model of the study's people; or e.g. a
+behaviour-cloned player, SPEC ``bc:PATH``).  The bonus makes the learner
 trade its score against moving like the people in the data (a KL-regularised, "human-regularised" RL
 objective when the learner's entropy is weighted alike).  Terminated on a collision or the human's
 arrival; truncated at the step cap.  Registered as ``narrow_road/HumanSide-v0`` (what ``ppo-human`` and
@@ -26,6 +27,7 @@ from narrow_road.policy import Observation, Policy, sample_legal
 from narrow_road.rl.grid_env import GridEnvConfigError, check_beta, merge_config, step_table
 
 ANCHOR_FLOOR = 1e-6          # floor of the anchor's probability in the likelihood bonus
+DEFAULT_ANCHOR = "study"     # the anchor when anchor_weight > 0 and none is named: the validated humans
 STUDY_AGENTS = ("random", "semi-careful", "aggressive", "semi-aggressive")
 
 
@@ -128,8 +130,7 @@ class HumanSideEnv(gym.Env):
         if not np.isfinite(self.anchor_weight) or self.anchor_weight < 0:
             raise GridEnvConfigError(f"anchor_weight must be a finite number >= 0, got {anchor_weight!r}")
         if self.anchor_weight > 0 and anchor is None:
-            raise GridEnvConfigError("anchor_weight > 0 needs an anchor (a humans SPEC with action probabilities, "
-                                     "e.g. bc:PATH)")
+            anchor = DEFAULT_ANCHOR
         self.anchor, self.anchor_spec = resolve_anchor(anchor, self.cfg) if self.anchor_weight > 0 else (None, None)
         self._table = step_table(self.cfg)
         c = self.cfg.n_cells

@@ -1,0 +1,173 @@
+"""Ensembles of human models: every game draws one member model (by weight) and plays it all game.
+
+:class:`HumansEnsemble` is a :class:`~narrow_road.policy.Policy` for the human side.  At ``reset`` each
+game of the batch draws its member with one ``rng.random()`` per game, then every member is reset on the
+whole batch (so members that keep per-game history see every step of every game) and ``action_probs`` is
+the drawn member's exact distribution.  A member that cannot play the board (a behaviour-cloned player,
+whose features one-hot the study board's columns, on another road) sits out: the others share its weight.  The predicted outcome frequencies of an ensemble are the
+weighted means of its members' (a participant population made of the members' people).
+
+Saved as JSON (``format: narrow-road/humans-ensemble``): the weights and each member's own JSON object
+(a conditional model of :mod:`narrow_road.humans.conditional`, a behaviour-cloned player of
+:mod:`narrow_road.humans.bc`, a soft response of :mod:`narrow_road.humans.soft_response`), and a ``meta`` object; nothing in a file can run code.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from narrow_road.grid.rules import HUMAN, GridConfig
+from narrow_road.policy import Observation, Policy, sample_legal
+
+FORMAT = "narrow-road/humans-ensemble"
+
+
+class EnsembleError(ValueError):
+    """An ensemble that cannot be built or loaded; the message says what and where."""
+
+
+class HumansEnsemble(Policy):
+    """Per-game mixture of human models (see module doc)."""
+
+    batch_independent = False
+
+    def __init__(self, members: list[Policy], weights=None, *, name: str = "ensemble", meta: dict | None = None):
+        if not members:
+            raise EnsembleError("an ensemble needs at least one member")
+        w = np.full(len(members), 1.0 / len(members)) if weights is None else np.asarray(weights, float)
+        if w.shape != (len(members),) or (w < 0).any() or not np.isfinite(w).all() or w.sum() <= 0:
+            raise EnsembleError(f"ensemble weights must be {len(members)} non-negative numbers, got {np.asarray(weights).tolist()}")
+        self.members, self.weights = list(members), w / w.sum()
+        self.name, self.meta = name, dict(meta or {})
+        self.member = np.zeros(0, np.int64)
+
+    def reset(self, cfg: GridConfig, side: int, batch: int, rng: np.random.Generator) -> None:
+        if side != HUMAN:
+            raise EnsembleError(f"{self.name} plays the human side only")
+        super().reset(cfg, side, batch, rng)
+        self.playing, errors = [], []
+        for i, m in enumerate(self.members):
+            try:
+                m.reset(cfg, side, batch, rng)
+                self.playing.append(i)
+            except ValueError as e:   # a member that cannot play this board (e.g. BC on another length)
+                errors.append(f"{getattr(m, 'name', i)}: {e}")
+        if not self.playing:
+            raise EnsembleError(f"{self.name}: no member can play n={cfg.n} bays={cfg.bays} ({'; '.join(errors)})")
+        self.unplayable = errors
+        w = np.zeros(len(self.members))
+        w[self.playing] = self.weights[self.playing]
+        cw = np.cumsum(w / w.sum())
+        self.member = np.minimum(np.searchsorted(cw, rng.random(batch) * cw[-1], side="right"),
+                                 len(self.members) - 1)
+
+    def compact(self, keep) -> None:
+        self.member = self.member[keep]
+        from narrow_road.experiments.engine import is_batch_independent
+        for i in getattr(self, "playing", range(len(self.members))):
+            m = self.members[i]
+            if not is_batch_independent(m):
+                m.compact(keep)
+
+    def participant_types(self) -> list[str]:
+        return [getattr(self.members[i], "name", f"member{i}") for i in self.member]
+
+    def action_probs(self, obs: Observation) -> np.ndarray:
+        B = len(obs.me)
+        playing = getattr(self, "playing", None) or list(range(len(self.members)))
+        probs = {i: self.members[i].action_probs(obs) for i in playing}
+        if len(self.member) != B:   # no drawn participants for this batch: the population average
+            w = self.weights[playing] / self.weights[playing].sum()
+            return sum(wi * probs[i] for wi, i in zip(w, playing))
+        out = np.empty((B, 4))
+        for i, p in probs.items():
+            rows = self.member == i
+            out[rows] = p[rows]
+        return out
+
+    def act(self, obs: Observation, rng: np.random.Generator) -> np.ndarray:
+        return sample_legal(obs.legal, self.action_probs(obs), rng)
+
+    def game_loglik(self, games) -> np.ndarray:
+        """(G,) log-likelihood of each game's human moves under the ensemble (a member per game)."""
+        from narrow_road.humans.bc import policy_game_loglik
+        L = []
+        for m in self.members:
+            if hasattr(m, "game_loglik"):
+                L.append(m.game_loglik(games))
+            else:
+                L.append(policy_game_loglik(m, games, games[0].cfg))
+        L = np.stack(L) + np.log(np.maximum(self.weights, 1e-300))[:, None]
+        mx = L.max(axis=0)
+        return mx + np.log(np.exp(L - mx).sum(axis=0))
+
+    # ---- persistence -----------------------------------------------------------------------
+    def to_json(self) -> dict:
+        return {"format": FORMAT, "name": self.name,
+                "members": [{"weight": float(w), "model": m.to_json()} for w, m in zip(self.weights, self.members)],
+                "meta": self.meta}
+
+    def save(self, path) -> Path:
+        from narrow_road.cli.common import write_atomic
+        return write_atomic(path, json.dumps(self.to_json(), indent=1) + "\n")
+
+    @classmethod
+    def from_json(cls, d, where: str = "ensemble", cfg: GridConfig | None = None) -> "HumansEnsemble":
+        if not isinstance(d, dict) or d.get("format") != FORMAT:
+            got = d.get("format") if isinstance(d, dict) else type(d).__name__
+            raise EnsembleError(f"{where}: not a narrow-road humans ensemble file (expected \"format\": "
+                                f"\"{FORMAT}\", got {got!r})")
+        members, weights = [], []
+        raw = d.get("members")
+        if not isinstance(raw, list) or not raw:
+            raise EnsembleError(f"{where}: 'members' must be a non-empty list")
+        for i, e in enumerate(raw):
+            if not isinstance(e, dict) or "model" not in e or "weight" not in e:
+                raise EnsembleError(f"{where}: member {i} must be an object with 'weight' and 'model'")
+            members.append(model_from_json(e["model"], f"{where}: member {i}"))
+            weights.append(e["weight"])
+        meta = d.get("meta") or {}
+        if not isinstance(meta, dict):
+            raise EnsembleError(f"{where}: 'meta' must be an object")
+        return cls(members, weights, name=str(d.get("name") or "ensemble"), meta=meta)
+
+
+def model_from_json(d, where: str, cfg: GridConfig | None = None) -> Policy:
+    """A human model from its JSON object, by its ``format`` (conditional, BC player or ensemble)."""
+    from narrow_road.humans.bc import FORMAT as BC_FORMAT
+    from narrow_road.humans.bc import bc_from_json
+    from narrow_road.humans.conditional import FORMAT as COND_FORMAT
+    from narrow_road.humans.conditional import ConditionalHumans
+    fmt = d.get("format") if isinstance(d, dict) else None
+    if fmt == COND_FORMAT:
+        return ConditionalHumans.from_json(d, where)
+    if fmt == BC_FORMAT:
+        try:
+            return bc_from_json(d, where, cfg)
+        except (KeyError, TypeError, ValueError) as e:
+            raise EnsembleError(f"{where}: bad BC player ({e})") from None
+    if fmt == FORMAT:
+        return HumansEnsemble.from_json(d, where, cfg)
+    from narrow_road.humans.soft_response import FORMAT as SOFT_FORMAT
+    from narrow_road.humans.soft_response import SoftResponseHumans
+    if fmt == SOFT_FORMAT:
+        return SoftResponseHumans.from_json(d, where)
+    raise EnsembleError(f"{where}: unknown human model format {fmt!r} (expected {COND_FORMAT!r}, "
+                        f"{BC_FORMAT!r} or {FORMAT!r})")
+
+
+def load_humans_file(path, cfg: GridConfig | None = None) -> Policy:
+    """Any human model JSON of the formats above."""
+    path = Path(path)
+    try:
+        d = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise EnsembleError(f"model file {path} does not exist") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise EnsembleError(f"model file {path} is not valid JSON ({e})") from None
+    return model_from_json(d, str(path), cfg)
+
+
+__all__ = ["HumansEnsemble", "EnsembleError", "model_from_json", "load_humans_file", "FORMAT"]

@@ -1,0 +1,140 @@
+"""The humans SPEC ``study``: the human model that best predicts, by leaving one agent out, what the
+study's people did with an agent whose games it never saw.  The toolkit's default humans.
+
+``study`` is read from ``narrow_road/humans/study.json`` (JSON only: coefficients and weights, nothing
+that runs code).  Its ``meta.manifest`` records how it was fitted (the recipe, its settings, the export
+and its SHA-256, the command that regenerates it: ``python scripts/fit_study_humans.py``) and its
+validation numbers (leave-one-agent-out on the four agents as played, and in-sample).
+:func:`fit_study` is its recipe: fit on a dataset -> a humans Policy, so a validation harness refits
+it per fold.
+
+What the validation showed (leave-one-agent-out on the shared export, each fold fitted on the other
+three agents' games and simulated against the held-out agent as played: randomBehavior = a fresh uniform
+legal move, the others = their tables; chi-square = sum over agents of ((pred - real)/SE_real)^2,
+target < 9.49; collision chi-square binomial at the predicted rate).  Numbers from
+``scripts/loao_humans.py`` (10-20k simulated games per agent):
+
+================================  ==============  ==============  =========  ==========
+model                             chi2 score      chi2 collisions score MAE  coll. MAE
+================================  ==============  ==============  =========  ==========
+Laplace tables (velocity)         58.2            40.1            14.3       11.9 pp
+behaviour cloning (logistic)      6.8             14.5            6.8        8.1 pp
+conditional logit, 1 type         51.6            9.9             13.4       5.3 pp
+  + per-game history features     47.4            8.3             13.2       5.4 pp
+  2 types (per-game mixture)      37.7            12.9            12.6       6.3 pp
+  3 types                         34.5            12.2            11.4       6.0 pp
+1 type + outcome term (weight 1)  60.5            11.4            14.6       5.6 pp
+================================  ==============  ==============  =========  ==========
+
+Every conditional model misses the held-out *semi-careful* agent by ~30 points: against it the real
+people break the mutual-yield dance quickly (they come up from a bay after ~3 waits where the agent
+stands waiting; 36% per step) while the other three agents' games never show an agent that waits for
+the human, so every model fitted on them waits in the bay and a third to a half of the simulated games
+time out.  The outcome term (matching the training agents' collision rate, mean agent score and
+length exactly) does not help that fold and costs likelihood; per-game history features (how long I
+have waited, whether I came up before) do not either.  Behaviour cloning, with position one-hots and
+no row-specific terms, happens to come up from a bay sooner and gets semi-careful right, but
+over-predicts collisions against the semi-aggressive agent.
+"""
+from __future__ import annotations
+
+import json
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from narrow_road.data.records import Dataset
+from narrow_road.grid.rules import GridConfig
+from narrow_road.policy import Policy
+from narrow_road.registry import register_humans
+
+STUDY_PATH = Path(__file__).resolve().parent / "study.json"
+
+# the recipe of the shipped model (scripts/fit_study_humans.py writes these into the manifest)
+STUDY_RECIPE = {"kind": "ensemble", "members": [
+    {"weight": 0.5, "recipe": "bc", "settings": {"kind": "logistic", "l2": 3.0}},
+    {"weight": 0.5, "recipe": "conditional", "settings": {"types": 3, "ridge": 1.0, "history": False,
+                                                          "outcome_weight": 0.0}}]}
+
+
+class StudyModelError(ValueError):
+    """The shipped ``study`` model is missing or damaged; the message names the file."""
+
+
+def fit_member(recipe: str, settings: dict, dataset: Dataset, cfg: GridConfig, rng: np.random.Generator) -> Policy:
+    if recipe == "bc":
+        from narrow_road.humans.bc import fit_bc
+        return fit_bc(dataset, cfg, kind=settings.get("kind", "logistic"), l2=float(settings.get("l2", 3.0)))
+    if recipe == "conditional":
+        from narrow_road.humans.conditional import FitConfig, fit_conditional
+        fc = FitConfig(types=int(settings.get("types", 1)), ridge=float(settings.get("ridge", 1.0)),
+                       outcome_weight=float(settings.get("outcome_weight", 0.0)),
+                       history=bool(settings.get("history", False)))
+        return fit_conditional(dataset, cfg, fc, rng, name=f"conditional-k{fc.types}")
+    raise StudyModelError(f"unknown member recipe {recipe!r}")
+
+
+def fit_recipe(spec: dict, dataset: Dataset, cfg: GridConfig, rng: np.random.Generator) -> Policy:
+    """Fit a recipe description (``STUDY_RECIPE``'s form) on a dataset."""
+    if spec.get("kind") == "ensemble":
+        from narrow_road.humans.ensemble import HumansEnsemble
+        members = [fit_member(m["recipe"], m.get("settings", {}), dataset, cfg, rng) for m in spec["members"]]
+        return HumansEnsemble(members, [m["weight"] for m in spec["members"]], name="study")
+    return fit_member(spec["recipe"], spec.get("settings", {}), dataset, cfg, rng)
+
+
+def fit_study(dataset: Dataset, cfg: GridConfig, rng: np.random.Generator) -> Policy:
+    """The recipe of ``study``: fit on ``dataset`` (its scored games) -> a humans Policy."""
+    return fit_recipe(STUDY_RECIPE, dataset, cfg, rng)
+
+
+@lru_cache(maxsize=4)
+def _study_json() -> str:
+    try:
+        return STUDY_PATH.read_text()
+    except FileNotFoundError:
+        raise StudyModelError(f"the shipped model {STUDY_PATH} is missing (regenerate it with "
+                              "`python scripts/fit_study_humans.py`)") from None
+
+
+def load_study(cfg: GridConfig | None = None) -> Policy:
+    """A fresh instance of the shipped ``study`` humans (each call its own per-game state)."""
+    from narrow_road.humans.ensemble import EnsembleError, model_from_json
+    try:
+        d = json.loads(_study_json())
+    except json.JSONDecodeError as e:
+        raise StudyModelError(f"{STUDY_PATH}: not valid JSON ({e})") from None
+    try:
+        m = model_from_json(d, str(STUDY_PATH), cfg)
+    except (EnsembleError, ValueError) as e:
+        raise StudyModelError(str(e)) from None
+    m.name = "study"
+    m.spec = "study"
+    return m
+
+
+def manifest() -> dict:
+    """The shipped model's manifest (how it was fitted, its validation numbers)."""
+    return dict((json.loads(_study_json()).get("meta") or {}).get("manifest") or {})
+
+
+def default_humans(cfg: GridConfig | None = None) -> tuple[Policy, str]:
+    """(Policy, name) of the default humans for a board: ``study`` where it can play it (it was fitted on
+    the study's 2 x 6 board), else the ``mixed`` population."""
+    cfg = cfg or GridConfig()
+    from narrow_road.registry import make_humans
+    if cfg.n == 6 and cfg.bays is None:
+        return load_study(cfg), "study"
+    return make_humans("mixed", cfg), "mixed"
+
+
+@register_humans("study", "the default: fitted on the study's games, validated by leaving one agent out "
+                          "(narrow_road/humans/study.json)")
+def _study_humans(cfg=None, **kw):
+    if kw:
+        raise TypeError(f"study takes no options, got {sorted(kw)}")
+    return load_study(cfg)
+
+
+__all__ = ["default_humans", "STUDY_PATH", "STUDY_RECIPE", "fit_study", "fit_recipe", "load_study", "manifest", "StudyModelError"]

@@ -1,0 +1,69 @@
+"""Fit and validate the shipped humans SPEC `study` -> narrow_road/humans/study.json.
+
+Fits narrow_road.humans.study_model.STUDY_RECIPE on every scored game of the export, validates the recipe
+by leaving one agent out (each fold refitted on the other agents' games, simulated against the held-out
+agent as played) and in-sample, and writes the model with a manifest holding those numbers.
+Usage: python scripts/fit_study_humans.py [EXPORT] [--episodes N] [--seed S] [--out PATH]
+(~2-4 minutes on 2 cores)."""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from loao_humans import played_spec, score, summarise  # noqa: E402
+
+from narrow_road.data.records import Dataset  # noqa: E402
+from narrow_road.data.study import default_export_path, read_study_dataset  # noqa: E402
+from narrow_road.grid.rules import GridConfig  # noqa: E402
+from narrow_road.humans.study_model import STUDY_PATH, STUDY_RECIPE, fit_recipe  # noqa: E402
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("export", nargs="?", default=str(default_export_path()))
+    ap.add_argument("--episodes", type=int, default=20000)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--out", default=str(STUDY_PATH))
+    args = ap.parse_args(argv)
+    cfg = GridConfig()
+    ds = read_study_dataset(args.export).scored()
+    t0 = time.time()
+    rows = []
+    for b in ds.behaviors():
+        train = Dataset([g for g in ds if g.behavior != b], source=ds.source)
+        m = fit_recipe(STUDY_RECIPE, train, cfg, np.random.default_rng(0))
+        rows.append(score(m, b, [g for g in ds if g.behavior == b], cfg, args.episodes, args.seed))
+        print(f"fold {b}: real {rows[-1]['real']:.2f} pred {rows[-1]['pred']:.2f}", file=sys.stderr, flush=True)
+    model = fit_recipe(STUDY_RECIPE, ds, cfg, np.random.default_rng(0))
+    ins = [score(model, b, [g for g in ds if g.behavior == b], cfg, args.episodes, args.seed) for b in ds.behaviors()]
+    clean = lambda r: {k: (bool(v) if isinstance(v, (bool, np.bool_)) else (round(float(v), 4) if not isinstance(v, str) else v))  # noqa: E731
+                       for k, v in r.items()}
+    model.meta = {"manifest": {
+        "recipe": STUDY_RECIPE,
+        "fitted_by": "python scripts/fit_study_humans.py",
+        "export": Path(args.export).name,
+        "export_sha256": hashlib.sha256(Path(args.export).read_bytes()).hexdigest(),
+        "games": len(ds), "behaviors": ds.behaviors(),
+        "validation": {
+            "method": "leave one agent out: fit on the other behaviors' scored games, simulate against the "
+                      "held-out agent as played (randomBehavior: fresh-random; the others: their tables)",
+            "episodes": args.episodes, "seed": args.seed, "agents_as_played": {b: played_spec(b).split('/')[-1] for b in ds.behaviors()},
+            "leave_one_agent_out": {"rows": [clean(r) for r in rows], "summary": clean(summarise(rows))},
+            "in_sample": {"rows": [clean(r) for r in ins], "summary": clean(summarise(ins))},
+            "targets": "chi2 of mean agent score and of collision counts < 9.49 (4 agents); every real mean "
+                       "inside its 95% predictive interval"},
+        "seconds": round(time.time() - t0, 1)}}
+    model.save(args.out)
+    s, si = summarise(rows), summarise(ins)
+    print(f"LOAO chi2 score {s['chi_s']:.2f} collisions {s['chi_c']:.2f} MAE {s['mae_s']:.2f} / {s['mae_c']:.1f}pp "
+          f"cover {s['cover']}/4 | in-sample {si['chi_s']:.2f} {si['chi_c']:.2f} -> {args.out}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
