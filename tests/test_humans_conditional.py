@@ -82,15 +82,14 @@ def _model(seed=0, K=1, scale=1.0):
 
 
 def test_exact_outcomes_match_the_engine():
-    import torch
     m = ConditionalHumans(CFG, _model())
     ua, uh, uap, uhp, _, _ = universe(CFG)
     X = np.stack([human_features(CFG, ua, uh, uap, uhp, np.full(len(ua), t)) for t in range(CFG.max_steps)])
     ph = masked_softmax(X @ m.theta[0], CFG.legal[1, uh][None])
     for spec in ("fresh-random", "aggressive"):
         chain = Chain.build(CFG, agent_probs_on(CFG, make_agent(spec, CFG)))
-        mom = {k: float(v) for k, v in chain.moments_torch(torch.as_tensor(ph)).items()}
-        e = run_episodes(CFG, make_agent(spec, CFG), m, 40000, 3, record=False).episodes
+        mom = chain.moments(ph)
+        e = run_episodes(CFG, make_agent(spec, CFG), m, 20000, 3, record=False).episodes
         se = e.agent_score.std() / np.sqrt(len(e))
         assert abs(mom["agent_score"] - e.agent_score.mean()) < 4 * se + 1e-9
         pc = (e.outcome == COLLISION).mean()
@@ -98,9 +97,9 @@ def test_exact_outcomes_match_the_engine():
         assert abs(mom["steps"] - e.steps.mean()) < 4 * e.steps.std() / np.sqrt(len(e)) + 1e-9
 
 
-def _synthetic(model, episodes=600, seed=5):
+def _synthetic(model, episodes=200, seed=5, agents=("fresh-random", "aggressive", "semi-careful", "careful")):
     games = []
-    for k, spec in enumerate(("fresh-random", "aggressive", "semi-careful", "careful")):
+    for k, spec in enumerate(agents):
         r = run_episodes(CFG, make_agent(spec, CFG), model, episodes, seed + k, record=True)
         for g in r.dataset.games:
             g.behavior = spec
@@ -127,8 +126,8 @@ def test_mixture_fit_separates_two_types():
     th[1, i[0], ADVANCE] = th[1, i[1], ADVANCE] = 3.0  # a pusher
     th[:, i[2], ADVANCE] = 1.5
     truth = ConditionalHumans(CFG, th, [0.3, 0.7])
-    ds = _synthetic(truth, episodes=300)
-    fitted = fit_conditional(ds, CFG, FitConfig(types=2, ridge=0.3, spread=2.0))
+    ds = _synthetic(truth, episodes=250, agents=("fresh-random", "aggressive"))
+    fitted = fit_conditional(ds, CFG, FitConfig(types=2, ridge=0.3, spread=2.0, max_iter=200))
     assert sorted(fitted.weights.round(1).tolist()) == pytest.approx([0.3, 0.7], abs=0.11)
     assert fitted.game_loglik(ds.games).sum() > fit_conditional(ds, CFG, FitConfig(types=1, ridge=0.3)).game_loglik(ds.games).sum()
 

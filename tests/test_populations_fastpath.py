@@ -198,9 +198,9 @@ def _episodes(env, seed: int, episodes: int) -> list:
     return random_play_log(env, seed, episodes)
 
 
-def test_gridroad_default_humans_episodes_identical_with_and_without_the_fast_path():
+def test_gridroad_mixed_humans_episodes_identical_with_and_without_the_fast_path():
     from narrow_road.rl.grid_env import GridRoadEnv
-    fast, slow = GridRoadEnv(), GridRoadEnv()
+    fast, slow = GridRoadEnv(humans="mixed"), GridRoadEnv(humans="mixed")
     assert fast.humans_spec == "mixed" and isinstance(fast.human_policy, Population)
     slow.human_policy.fastpath = False
     assert _episodes(fast, 11, 250) == _episodes(slow, 11, 250)
@@ -217,7 +217,7 @@ def test_gridroad_vector_env_identical_with_and_without_the_fast_path():
     slow_pop = named("mixed")
     slow_pop.fastpath = False
     out = []
-    for humans in (None, slow_pop):
+    for humans in ("mixed", slow_pop):
         venv = GridRoadVectorEnv(4, humans=humans)
         rng = np.random.default_rng(0)
         obs, info = venv.reset(seed=5)

@@ -165,8 +165,7 @@ def test_anchor_bonus_is_weight_times_log_probability_of_the_move(tmp_path):
     assert r0 == -1.0
     assert r1 == pytest.approx(-1.0 + 2.0 * math.log(p[rules.ADVANCE]))
     assert info["anchor_loglik"] == pytest.approx(math.log(p[rules.ADVANCE]))
-    with pytest.raises(GridEnvConfigError, match="needs an anchor"):
-        HumanSideEnv(anchor_weight=1.0)
+    assert HumanSideEnv(anchor_weight=1.0).anchor_spec == "study"   # the default anchor: the validated humans
     with pytest.raises(GridEnvConfigError, match="no action probabilities"):
         HumanSideEnv(anchor="sb3:ppo-human#greedy", anchor_weight=1.0)
 

@@ -81,7 +81,7 @@ def test_drive_out_to_a_bad_suffix_fails_clearly(tmp_path):
     (["--agent", "nobody"], ["unknown agent SPEC 'nobody'", "careful", "sarl", "bay-careful"]),
     (["--driver", "speedster"], ["unknown driver 'speedster'", "yielder", "pusher", "tom", "mixed", "grid:SPEC"]),
     (["--driver", "grid:nobody"], ["unknown grid player 'nobody'", "push-wait"]),
-    (["--driver-param", "speed=3"], ["no parameter 'speed'", "ttc_brake", "v0"]),
+    (["--driver", "pusher", "--driver-param", "speed=3"], ["no parameter 'speed'", "ttc_brake", "v0"]),
     (["--driver-param", "v0"], ["NAME=VALUE"]),
     (["--driver-param", "v0=fast"], ["not a number"]),
 ])

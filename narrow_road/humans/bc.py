@@ -101,6 +101,7 @@ class BCPlayer(Policy):
     """A behaviour-cloned player (either side); ``act`` samples its probabilities with the given rng."""
 
     batch_independent = True
+    velocity_markov = True     # its probabilities are a function of the velocity state alone
 
     def __init__(self, cfg: GridConfig, kind: str, weights: dict, name: str = "bc", meta: dict | None = None):
         if kind not in KINDS:

@@ -81,6 +81,7 @@ class ConditionalHumans(Policy):
         self.name, self.meta = name, dict(meta or {})
         self.type_names = list(type_names) if type_names else [f"type{k}" for k in range(K)]
         self.type = np.zeros(0, np.int64)
+        self.reads_velocity_index = True     # the table path reads Observation.velocity_index when given
         self.uses_history = bool(np.abs(theta[:, HISTORY_FEATURES]).max() > 0)
         self.batch_independent = K == 1 and not self.uses_history
         self.hist = np.zeros((0, N_HIST), np.int64)
@@ -139,7 +140,36 @@ class ConditionalHumans(Policy):
         """(K, B, 4) every type's action probabilities for features X (B, F)."""
         return masked_softmax(np.einsum("bf,kfa->kba", X, self.theta), legal[None])
 
+    def _tables(self, cfg: GridConfig):
+        """(map velocity index -> universe position (-1 outside), (K, T_TAB, U, 4) probabilities) of a
+        Markov model on ``cfg``: every type's action probabilities at every reachable state and step
+        (the features stop changing at step ``T_TAB - 1``), built once per board."""
+        key = (cfg.n, cfg.bays)
+        cache = self.__dict__.setdefault("_tab_cache", {})
+        if key not in cache:
+            from narrow_road.grid.states import n_states
+            from narrow_road.humans.features import T_CAP, T_SCALE
+            from narrow_road.humans.outcomes import universe
+            ua, uh, uap, uhp, idx, _ = universe(GridConfig(n=cfg.n, bays=cfg.bays))
+            T, U = int(T_CAP * T_SCALE) + 1, len(ua)
+            X = human_features(cfg, np.tile(ua, T), np.tile(uh, T), np.tile(uap, T), np.tile(uhp, T),
+                               np.repeat(np.arange(T), U))
+            P = self.type_probs(X, np.tile(cfg.legal[HUMAN, uh], (T, 1))).reshape(self.k, T, U, N_ACTIONS)
+            pos = np.full(n_states(cfg, True), -1, np.int64)
+            pos[idx] = np.arange(U)
+            cache[key] = (pos, P)
+        return cache[key]
+
     def action_probs(self, obs: Observation) -> np.ndarray:
+        if not self.uses_history and (self.k == 1 or len(self.type) == len(obs.me)):
+            pos, P = self._tables(obs.cfg)
+            vi = obs.velocity_index
+            if vi is None:
+                vi = state_index(obs.cfg, obs.agent, obs.human, obs.agent_prev, obs.human_prev, velocity=True)
+            p = pos[vi]
+            if (p >= 0).all():
+                t = np.minimum(np.asarray(obs.t, np.int64), P.shape[1] - 1)
+                return P[0, t, p] if self.k == 1 else P[self.type, t, p]
         X = observation_features(obs, self._history(obs))
         legal = obs.legal
         if self.k == 1 or len(self.type) != len(X):
@@ -155,7 +185,7 @@ class ConditionalHumans(Policy):
         return sample_legal(obs.legal, self.action_probs(obs), rng)
 
     # ---- likelihood ------------------------------------------------------------------------
-    def game_loglik(self, games: list[GameRecord]) -> np.ndarray:
+    def game_loglik(self, games: list[GameRecord], cfg: GridConfig | None = None) -> np.ndarray:
         """(G,) log-likelihood of each game's human moves under the mixture (types per game)."""
         mv = moves(games, games[0].cfg if games else self.model_cfg, history=self.uses_history)
         if mv.n_moves == 0:
@@ -232,8 +262,9 @@ class Moves:
 
 
 def moves(games: list[GameRecord], cfg: GridConfig, history: bool = True) -> Moves:
-    """Features, legal masks and actions of the human moves of ``games`` (checked against ``cfg``)."""
-    parts = []
+    """Features, legal masks and actions of the human moves of ``games`` (checked against ``cfg``);
+    ``history=False`` leaves the history features at zero.  One feature call for all games."""
+    A, H, AP, HP, Y, TT, GI, HIST = [], [], [], [], [], [], [], []
     for i, g in enumerate(games):
         if (g.n, tuple(g.bays) if g.bays is not None else None) != (cfg.n, cfg.bays):
             raise ConditionalModelError(f"game {g.game_id}: grid n={g.n} bays={g.bays} is not the model's "
@@ -244,21 +275,24 @@ def moves(games: list[GameRecord], cfg: GridConfig, history: bool = True) -> Mov
         a = np.asarray(g.agent_cells, np.int64)
         h = np.asarray(g.human_cells, np.int64)
         y = np.asarray(g.human_actions, np.int64)
-        ap = np.concatenate([[NONE], a[:-1]])
-        hp = np.concatenate([[NONE], h[:-1]])
-        legal = cfg.legal[HUMAN, h]
-        if ((y < 0) | (y >= N_ACTIONS)).any() or not legal[np.arange(T), np.clip(y, 0, 3)].all():
-            k = int(np.flatnonzero((y < 0) | (y >= N_ACTIONS) | ~legal[np.arange(T), np.clip(y, 0, 3)])[0])
-            raise ConditionalModelError(f"game {g.game_id}, move {k}: illegal human action {int(y[k])} "
-                                        f"from {cell_name(cfg, int(h[k]))}")
-        hist = trajectory_history(cfg, a, h)
-        parts.append((human_features(cfg, a, h, ap, hp, np.arange(T), hist), legal, y, np.full(T, i)))
-    if parts and not history:
-        for p in parts:
-            p[0][:, HISTORY_FEATURES] = 0.0
-    if not parts:
+        if len(a) != T or len(h) != T or len(y) != T:
+            raise ConditionalModelError(f"game {g.game_id}: cells and actions of different lengths")
+        A.append(a), H.append(h), Y.append(y), TT.append(np.arange(T)), GI.append(np.full(T, i))
+        AP.append(np.concatenate([[NONE], a[:-1]])), HP.append(np.concatenate([[NONE], h[:-1]]))
+        if history:
+            HIST.append(trajectory_history(cfg, a, h))
+    if not A:
         return Moves(np.zeros((0, N_FEATURES)), np.zeros((0, 4), bool), np.zeros(0, np.int64), np.zeros(0, np.int64))
-    return Moves(*(np.concatenate([p[j] for p in parts]) for j in range(4)))
+    a, h, ap, hp, y, tt, gi = (np.concatenate(v) for v in (A, H, AP, HP, Y, TT, GI))
+    legal = cfg.legal[HUMAN, h]
+    bad = (y < 0) | (y >= N_ACTIONS)
+    bad |= ~legal[np.arange(len(y)), np.clip(y, 0, N_ACTIONS - 1)]
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise ConditionalModelError(f"game {games[gi[k]].game_id}, move {int(tt[k])}: illegal human action "
+                                    f"{int(y[k])} from {cell_name(cfg, int(h[k]))}")
+    X = human_features(cfg, a, h, ap, hp, tt, np.concatenate(HIST) if history else None)
+    return Moves(X, legal, y, gi)
 
 
 def played_agent_probs(games: list[GameRecord], cfg: GridConfig, table: dict | None = None) -> np.ndarray:
@@ -412,11 +446,15 @@ def fit_conditional(dataset: Dataset | list[GameRecord], cfg: GridConfig | None 
         for f in ("way1", "way2", "bway1", "bway2"):
             th[:, FEATURES.index(f), 0 if f.startswith("way") else 3] += shift
         th += 0.01 * rng.standard_normal(th.shape)
+        if not fit.history:
+            th[:, HISTORY_FEATURES] = 0.0
         x0 = np.concatenate([th.ravel(), np.zeros(K - 1)])
     theta, w, res = _fit_moves_numpy(mv, G, K, fit.ridge, x0, fit.max_iter)
     if fit.outcome_weight > 0:
         theta, w, res = _fit_with_outcomes(dataset, games, cfg, mv, fit, agents,
                                            np.concatenate([theta.ravel(), np.log(w[1:] / w[0])]))
+    if not fit.history:   # their features were zero: keep the model Markov exactly
+        theta[:, HISTORY_FEATURES] = 0.0
     order = np.argsort(-w, kind="stable")
     meta = {"fitted_on": {"games": G, "moves": int(mv.n_moves),
                           "behaviors": sorted({g.behavior for g in games if g.behavior})},

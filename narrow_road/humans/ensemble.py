@@ -32,6 +32,7 @@ class HumansEnsemble(Policy):
     """Per-game mixture of human models (see module doc)."""
 
     batch_independent = False
+    reads_velocity_index = True
 
     def __init__(self, members: list[Policy], weights=None, *, name: str = "ensemble", meta: dict | None = None):
         if not members:
@@ -77,7 +78,7 @@ class HumansEnsemble(Policy):
     def action_probs(self, obs: Observation) -> np.ndarray:
         B = len(obs.me)
         playing = getattr(self, "playing", None) or list(range(len(self.members)))
-        probs = {i: self.members[i].action_probs(obs) for i in playing}
+        probs = {i: self._member_probs(i, obs) for i in playing}
         if len(self.member) != B:   # no drawn participants for this batch: the population average
             w = self.weights[playing] / self.weights[playing].sum()
             return sum(wi * probs[i] for wi, i in zip(w, playing))
@@ -87,18 +88,46 @@ class HumansEnsemble(Policy):
             out[rows] = p[rows]
         return out
 
+    def _member_probs(self, i: int, obs: Observation) -> np.ndarray:
+        """Member i's probabilities; a member whose probabilities depend on the velocity state alone
+        (``velocity_markov``) is read from a table over the reachable states, built once per board."""
+        m = self.members[i]
+        if not getattr(m, "velocity_markov", False):
+            return m.action_probs(obs)
+        cfg = obs.cfg
+        cache = self.__dict__.setdefault("_tab_cache", {})
+        key = (i, cfg.n, cfg.bays)
+        if key not in cache:
+            from narrow_road.grid.states import n_states
+            from narrow_road.humans.outcomes import universe
+            ua, uh, uap, uhp, idx, _ = universe(GridConfig(n=cfg.n, bays=cfg.bays))
+            U = len(ua)
+            o = Observation(cfg, HUMAN, uh, ua, uhp, uap, np.zeros(U, np.int64), np.ones(U, bool))
+            pos = np.full(n_states(cfg, True), -1, np.int64)
+            pos[idx] = np.arange(U)
+            cache[key] = (pos, np.asarray(m.action_probs(o), float))
+        pos, P = cache[key]
+        vi = obs.velocity_index
+        if vi is None:
+            from narrow_road.grid.states import state_index
+            vi = state_index(cfg, obs.agent, obs.human, obs.agent_prev, obs.human_prev, velocity=True)
+        p = pos[vi]
+        if (p >= 0).all():
+            return P[p]
+        return m.action_probs(obs)
+
     def act(self, obs: Observation, rng: np.random.Generator) -> np.ndarray:
         return sample_legal(obs.legal, self.action_probs(obs), rng)
 
-    def game_loglik(self, games) -> np.ndarray:
+    def game_loglik(self, games, cfg: GridConfig | None = None) -> np.ndarray:
         """(G,) log-likelihood of each game's human moves under the ensemble (a member per game)."""
         from narrow_road.humans.bc import policy_game_loglik
         L = []
         for m in self.members:
             if hasattr(m, "game_loglik"):
-                L.append(m.game_loglik(games))
+                L.append(m.game_loglik(games, cfg))
             else:
-                L.append(policy_game_loglik(m, games, games[0].cfg))
+                L.append(policy_game_loglik(m, games, cfg or games[0].cfg))
         L = np.stack(L) + np.log(np.maximum(self.weights, 1e-300))[:, None]
         mx = L.max(axis=0)
         return mx + np.log(np.exp(L - mx).sum(axis=0))

@@ -106,6 +106,26 @@ class Chain:
         # illegal agent moves have probability 0; illegal human moves get probability 0 from the model
         return cls(cfg, agent_p, dest, crash.astype(float), r_a, r_h, credit.astype(float), start)
 
+    def moments(self, human_p: np.ndarray) -> dict[str, float]:
+        """:meth:`moments_torch` in numpy (no gradients): ``human_p`` (T, U, 4)."""
+        U = len(self.agent_p)
+        dest = self.dest.reshape(-1)
+        cont = dest >= 0
+        m = np.zeros(U)
+        m[self.start] = 1.0
+        out = dict.fromkeys(MOMENTS, 0.0)
+        ev = {"collision": self.crash.reshape(-1), "agent_score": self.r_agent.reshape(-1),
+              "human_score": self.r_human.reshape(-1), "human_first": self.human_first.reshape(-1)}
+        T = human_p.shape[0]
+        for t in range(self.cfg.max_steps):
+            ph = human_p[min(t, T - 1)]
+            J = (m[:, None, None] * self.agent_p[:, :, None] * ph[:, None, :]).reshape(-1)
+            out["steps"] += m.sum()
+            for k, v in ev.items():
+                out[k] += float(J @ v)
+            m = np.bincount(dest[cont], J[cont], minlength=U)
+        return out
+
     def moments_torch(self, human_p):
         """Expected outcomes (dict of scalar tensors, keys :data:`MOMENTS`) when the human plays
         ``human_p``: a torch tensor (T, U, 4) of its action probabilities at step t (T >= 1; the last

@@ -14,17 +14,31 @@ legal move, the others = their tables; chi-square = sum over agents of ((pred - 
 target < 9.49; collision chi-square binomial at the predicted rate).  Numbers from
 ``scripts/loao_humans.py`` (10-20k simulated games per agent):
 
-================================  ==============  ==============  =========  ==========
-model                             chi2 score      chi2 collisions score MAE  coll. MAE
-================================  ==============  ==============  =========  ==========
-Laplace tables (velocity)         58.2            40.1            14.3       11.9 pp
-behaviour cloning (logistic)      6.8             14.5            6.8        8.1 pp
-conditional logit, 1 type         51.6            9.9             13.4       5.3 pp
-  + per-game history features     47.4            8.3             13.2       5.4 pp
-  2 types (per-game mixture)      37.7            12.9            12.6       6.3 pp
-  3 types                         34.5            12.2            11.4       6.0 pp
-1 type + outcome term (weight 1)  60.5            11.4            14.6       5.6 pp
-================================  ==============  ==============  =========  ==========
+====================================  ==========  ===============  =========  ==========
+model                                 chi2 score  chi2 collisions  score MAE  coll. MAE
+====================================  ==========  ===============  =========  ==========
+Laplace tables (velocity)             58.2        40.1             14.3       11.9 pp
+behaviour cloning (logistic)          6.8         14.5             6.8        8.1 pp
+conditional logit, 1 type             51.6        9.9              13.4       5.3 pp
+  + per-game history features         47.4        8.3              13.2       5.4 pp
+  2 types (per-game mixture)          37.7        12.9             12.6       6.3 pp
+  3 types                             34.5        12.2             11.4       6.0 pp
+1 type + outcome term (weight 1)      60.5        11.4             14.6       5.6 pp
+1 type + collision-only term (0.3)    51.6        9.8              13.4       5.3 pp
+KL soft response (lam 3 or 10)        -           -                -          -
+ensemble 0.5 BC + 0.5 logit-3-types   9.5-10.2    12.5-12.7        8.2-8.5    7.2-7.4 pp
+ensemble 0.7 BC + 0.3 logit-3-types   7.8         14.0             8.1        8.0 pp
+====================================  ==========  ===============  =========  ==========
+
+``study`` is the 0.5 / 0.5 ensemble.  Its settings (the ensemble weight, three types) were chosen on
+these same four folds - a selection among about ten variants, not a nested validation - so its
+leave-one-agent-out numbers are slightly optimistic (the manifest has them: the score chi-square at the target's
+edge, the collision chi-square above it, 2 of 4 agents inside both predictive intervals; in-sample
+1.2 / 3.6, all four inside).  The KL-regularised soft response (the human maximising its own score
+minus ``lam`` x KL to a logit anchor, solved exactly against the training agents as played, see
+:mod:`narrow_road.humans.soft_response`) was not scored in full: against the held-out semi-careful agent
+it timed out in 100% of the games at lam 3 and 10 - a best response to agents that push waits in the
+bay, and the semi-careful agent waits too.
 
 Every conditional model misses the held-out *semi-careful* agent by ~30 points: against it the real
 people break the mutual-yield dance quickly (they come up from a bay after ~3 waits where the agent
@@ -120,13 +134,18 @@ def manifest() -> dict:
 
 
 def default_humans(cfg: GridConfig | None = None) -> tuple[Policy, str]:
-    """(Policy, name) of the default humans for a board: ``study`` where it can play it (it was fitted on
-    the study's 2 x 6 board), else the ``mixed`` population."""
+    """(Policy, name) of the default humans for a board: ``study`` (fitted on the study's 2 x 6 board; its
+    conditional members play any board through their relative features), else - when it cannot play
+    the board at all - the ``mixed`` population."""
     cfg = cfg or GridConfig()
+    from narrow_road.grid.rules import HUMAN
     from narrow_road.registry import make_humans
-    if cfg.n == 6 and cfg.bays is None:
-        return load_study(cfg), "study"
-    return make_humans("mixed", cfg), "mixed"
+    m = load_study(cfg)
+    try:
+        m.reset(cfg, HUMAN, 1, np.random.default_rng(0))
+        return m, "study"
+    except ValueError:
+        return make_humans("mixed", cfg), "mixed"
 
 
 @register_humans("study", "the default: fitted on the study's games, validated by leaving one agent out "
@@ -136,5 +155,33 @@ def _study_humans(cfg=None, **kw):
         raise TypeError(f"study takes no options, got {sorted(kw)}")
     return load_study(cfg)
 
+
+def _register_recipes():
+    """The recipes of this module's models for the validation harness (``narrow-road validate-humans``)."""
+    try:
+        from narrow_road.humans.recipe import Recipe, register_recipe
+    except ImportError:   # the harness is not in this version
+        return
+    from narrow_road.humans.conditional import FitConfig, fit_conditional
+    from narrow_road.humans.soft_response import fit_soft_response
+    register_recipe(Recipe("study", fit_study, "the shipped default: " + describe_recipe(STUDY_RECIPE)))
+    for k in (1, 2, 3):
+        register_recipe(Recipe(f"conditional-k{k}", lambda ds, cfg, rng, k=k: fit_conditional(
+            ds, cfg, FitConfig(types=k), rng, name=f"conditional-k{k}"),
+            f"multinomial logit on relative features, {k} per-game type(s), ridge 1"))
+    register_recipe(Recipe("conditional-outcomes", lambda ds, cfg, rng: fit_conditional(
+        ds, cfg, FitConfig(types=1, outcome_weight=1.0), rng, name="conditional-outcomes"),
+        "one-type logit + the exact outcome term (collision rate, agent score, steps per training agent; weight 1)"))
+    register_recipe(Recipe("soft-response", lambda ds, cfg, rng: fit_soft_response(ds, cfg, 10.0, rng),
+                           "KL-regularised soft best response (lam 10) to the training agents, anchor a logit"))
+
+
+def describe_recipe(spec: dict) -> str:
+    if spec.get("kind") == "ensemble":
+        return "ensemble of " + " + ".join(f"{m['weight']:g} x {m['recipe']} {m.get('settings', {})}" for m in spec["members"])
+    return f"{spec['recipe']} {spec.get('settings', {})}"
+
+
+_register_recipes()
 
 __all__ = ["default_humans", "STUDY_PATH", "STUDY_RECIPE", "fit_study", "fit_recipe", "load_study", "manifest", "StudyModelError"]
