@@ -26,7 +26,7 @@ conditional logit, 1 type             51.6        9.9              13.4       5.
 1 type + outcome term (weight 1)      60.5        11.4             14.6       5.6 pp
 1 type + collision-only term (0.3)    51.6        9.8              13.4       5.3 pp
 KL soft response (lam 3 or 10)        -           -                -          -
-ensemble 0.5 BC + 0.5 logit-3-types   9.5-10.2    12.5-12.7        8.2-8.5    7.2-7.4 pp
+ensemble 0.5 BC + 0.5 logit-3-types   9.5-10.3    12.5-12.7        8.2-8.5    7.2-7.4 pp
 ensemble 0.7 BC + 0.3 logit-3-types   7.8         14.0             8.1        8.0 pp
 ====================================  ==========  ===============  =========  ==========
 
@@ -39,6 +39,14 @@ minus ``lam`` x KL to a logit anchor, solved exactly against the training agents
 :mod:`narrow_road.humans.soft_response`) was not scored in full: against the held-out semi-careful agent
 it timed out in 100% of the games at lam 3 and 10 - a best response to agents that push waits in the
 bay, and the semi-careful agent waits too.
+
+With ``narrow-road validate-humans`` (the harness; its random agent as played is the one its logged
+moves show, not a fresh uniform draw; 10k games per agent): ``study`` chi-square 12.1 (score) / 7.4
+(collisions), MAE 9.9 points / 5.9 pp, the real score inside its 95% predictive interval for 2 of 4
+agents, collisions for 4 of 4; ``conditional-k3`` 24.2 / 4.0, MAE 8.8 / 2.9 pp, 3 of 4 / 4 of 4;
+``bc`` 13.4 / 14.5, MAE 10.5 / 8.5 pp.  In-sample all three pass (study 3.1 / 2.9).  So the collision
+target is met and the score target is not: every model misses the semi-careful agent when it is held
+out (``study`` by 12.6 points, SE 5.1).  The manifest holds both validations.
 
 Every conditional model misses the held-out *semi-careful* agent by ~30 points: against it the real
 people break the mutual-yield dance quickly (they come up from a bay after ~3 waits where the agent
