@@ -84,7 +84,7 @@ class TrainConfig:
     anchor: str | None = None          # HumanSide-v0: humans SPEC of the likelihood bonus (e.g. bc:PATH)
     anchor_weight: float = 0.0         # HumanSide-v0: weight of log p_anchor(action | state) in the reward
     preset: str = "passing-place"      # NarrowRoad-v0: road preset
-    driver: str = "grid:study"         # NarrowRoad-v0: oncoming driver
+    driver: str = "mixed"              # NarrowRoad-v0: oncoming driver
     init_anchor: bool = False          # HumanSide-v0: distil the anchor into the policy before RL
     anchor_kl: bool = False            # HumanSide-v0: also subtract weight * log pi(move) -> a per-step KL
     play: str = "greedy"               # how the saved policy plays by default: greedy | stochastic

@@ -117,7 +117,7 @@ class NarrowRoadEnv(AbstractEnv):
             "time_limit": None,
             "preset": "passing-place",
             "scenario": {},
-            "driver": "grid:study",
+            "driver": "pusher",
             "driver_params": {},
             "ego_cruise": None,
             "action": {"type": "manoeuvre"},
