@@ -39,5 +39,14 @@ for _t in _TOPICS:
     importlib.import_module(f"narrow_road.cli.{_t}")
 
 
-def main():  # console script entry point
-    app()
+def main():  # console script entry point: any unexpected error is one line and exit 1, never a traceback
+    import os
+    import sys
+    try:
+        app(standalone_mode=True)
+    except (RecursionError, OverflowError, MemoryError, ValueError, OSError) as e:
+        if os.environ.get("NARROW_ROAD_DEBUG"):
+            raise
+        sys.stderr.write(f"error: {type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''} "
+                         "(set NARROW_ROAD_DEBUG=1 for the traceback)\n")
+        sys.exit(1)

@@ -112,6 +112,9 @@ def _firebase_list(log, what: str) -> list:
         if not idx:
             return []
         top = max(idx)
+        if top > len(idx) or min(idx) < 1:   # a gap: say which move is missing without listing up to `top`
+            first = next((i for i in range(1, len(idx) + 2) if i not in idx), top)
+            raise _Bad(f"{what} has no move {first}")
         missing = [i for i in range(1, top + 1) if i not in idx]
         if missing:
             raise _Bad(f"{what} has no move {missing[0]}")
