@@ -13,6 +13,14 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
+import os as _os
+
+# The toolkit's linear algebra runs on small matrices, where OpenBLAS threads cost more than they save
+# (a conditional-logit fit of the study's games ran 1.6-2x slower with two threads on a 2-core machine);
+# parallel work goes through --workers instead. Set OPENBLAS_NUM_THREADS yourself to override (it takes
+# effect only if numpy has not been imported before narrow_road).
+_os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 # id -> (entry point, registered kwargs).  The preset ids pass ``preset=`` beside the user's ``config``
 # (NarrowRoadEnv merges the user's keys over the preset: a user config never silently drops the preset).
 PRESET_IDS = {"NarrowRoad-passing-place-v0": "passing-place", "NarrowRoad-shoulder-v0": "shoulder",

@@ -30,7 +30,9 @@ def _check_artefacts(res, out: Path):
 
 
 def test_reproduce_embedded_default(tmp_path):
-    res = reproduce(ReportOptions(out=tmp_path, **SMALL))
+    # no export: the games are collected from a population. A fixed one (scored as is) keeps this test quick;
+    # the default population (`study`, refitted per fold) is exercised on the real export below.
+    res = reproduce(ReportOptions(out=tmp_path, population="mixed", **SMALL))
     md, nums = _check_artefacts(res, tmp_path)
     for key in ("data", "paper_table", "models", "beta", "agents", "evaluation", "beta_sweep", "verdict"):
         assert res.sections[key] == "ok", (key, res.sections[key], nums.get("errors", {}).get(key))
@@ -85,7 +87,8 @@ def test_sections_degrade_when_a_dependency_is_missing(tmp_path, monkeypatch):
     monkeypatch.delattr(planning, "evaluate", raising=False)
     monkeypatch.setattr("narrow_road.experiments.report._beta_sweep",
                         lambda *a: (_ for _ in ()).throw(RuntimeError("sweep broke")))
-    res = reproduce(ReportOptions(out=tmp_path, **SMALL))
+    # a fixed population (scored as is, not refitted) and no learned agents: degradation is what is tested here
+    res = reproduce(ReportOptions(out=tmp_path, population="mixed", learned=False, **SMALL))
     assert res.sections["predictions"].startswith("not available")
     assert res.sections["beta_sweep"] == "not available: RuntimeError: sweep broke"
     assert res.sections["evaluation"] == "ok"
