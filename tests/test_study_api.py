@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 import pytest
-from fastapi.testclient import TestClient
+from starlette.testclient import TestClient
 from sqlalchemy import select, update
 from typer.testing import CliRunner
 
@@ -381,3 +381,51 @@ def test_move_time_limit_makes_a_late_move_a_stay(db_url):
     doc = build_export(app.state.study.engine, tables=False)
     (entry,) = doc["all-games"].values()
     assert entry["timed_out"] == [2, 3]
+
+
+# ---- the hot path's pieces ----------------------------------------------------------------------------
+
+def test_memoised_step_is_the_rules_step_and_hands_out_copies():
+    from narrow_road.study.referee import play_move, row_from_state, start_row
+
+    cfg = GridConfig(n=5, bays=(2, 4))
+    rng = np.random.default_rng(4)
+    for _ in range(30):                      # random legal games: every memoised step = rules.advance
+        s, row = initial_state(cfg, 1), start_row(cfg)
+        while s.outcome[0] == 0:
+            a = int(rng.choice(cfg.legal_actions(AGENT, int(s.agent[0]))))
+            h = int(rng.choice(cfg.legal_actions(HUMAN, int(s.human[0]))))
+            got = play_move(cfg, row, a, h)
+            s = advance(cfg, s, a, h)
+            assert got == row_from_state(s)
+            got["outcome"] = 99               # the caller's copy, not the cache's
+            row = play_move(cfg, row, a, h)
+            assert row == row_from_state(s)
+
+
+def test_wal_checkpoints_run_off_the_request_path(tmp_path):
+    import gc
+    import sqlite3
+
+    url = f"sqlite:///{tmp_path / 'w.db'}"
+    engine = db.connect(url, background_checkpoints=True)
+    with engine.begin() as c:
+        c.execute(db.meta.insert().values(key="k", value="x" * 100_000))
+    wal, main = tmp_path / "w.db-wal", tmp_path / "w.db"
+    assert wal.stat().st_size > 100_000 and main.stat().st_size < 100_000   # the commit did not checkpoint
+
+    class Owner:
+        pass
+    owner = Owner()
+    cp = db.WalCheckpointer(str(main), owner, every=0.02)
+    t0 = time.time()
+    while main.stat().st_size < 100_000 and time.time() - t0 < 5:
+        time.sleep(0.02)
+    assert main.stat().st_size > 100_000 and cp.checkpoints >= 1    # the thread copied the WAL in
+    con = sqlite3.connect(main)
+    assert con.execute("SELECT length(value) FROM meta WHERE key = 'k'").fetchone() == (100_000,)
+    con.close()
+    del owner
+    gc.collect()
+    cp._thread.join(timeout=2)
+    assert not cp._thread.is_alive()                          # stops with its owner

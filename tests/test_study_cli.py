@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import json
 
-from fastapi.testclient import TestClient
+from starlette.testclient import TestClient
 from typer.testing import CliRunner
 
 from _study_helpers import Participant

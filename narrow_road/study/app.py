@@ -1,4 +1,4 @@
-"""The study web app (FastAPI/Starlette): the participant's pages, the game API, the admin view.
+"""The study web app (Starlette): the participant's pages, the game API, the admin view.
 
 A participant walks through ``/`` (consent and instructions, the comprehension quiz, the game, the
 survey, the completion code); the page talks to the JSON API below, authenticated by the session token
@@ -28,13 +28,14 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from fastapi import FastAPI, Header, Request
-from fastapi.exceptions import RequestValidationError
-from fastapi.responses import HTMLResponse, JSONResponse
-from pydantic import BaseModel
-from sqlalchemy import bindparam, func, select, update
+from pydantic import BaseModel, ValidationError
+from sqlalchemy import bindparam, func, insert, select, update
 from sqlalchemy.engine import Engine
-from sqlalchemy.exc import IntegrityError
+from starlette.applications import Starlette
+from starlette.exceptions import HTTPException
+from starlette.requests import Request
+from starlette.responses import HTMLResponse, Response
+from starlette.routing import Route
 
 from narrow_road.grid.rules import (
     AGENT, HUMAN, STAY, GridConfig, IllegalActionError, action_label, cell_name, parse_action,
@@ -88,19 +89,45 @@ class StudyConfig:
         return GridConfig(n=self.n, bays=self.bays, max_steps=self.max_steps)
 
 
-# statements built once (the hot path: a move is one SELECT, one UPDATE, one INSERT)
+# the participant API's statements, built once (compiled per engine by :class:`db.Raw`): a move is one
+# SELECT (my game by my token), one UPDATE (guarded by the step), one INSERT
 _P, _G, _M = db.participants, db.games, db.moves
-Q_PARTICIPANT = select(_P).where(_P.c.token_hash == bindparam("th"))
-Q_GAME_OF = select(_G).where(_G.c.participant_id == bindparam("pid"))
-Q_GAME = select(_G).where(_G.c.id == bindparam("gid"))
-Q_OWN_GAME = (select(_G).join(_P, _P.c.id == _G.c.participant_id)
-              .where(_G.c.id == bindparam("gid"), _P.c.token_hash == bindparam("th")))
-Q_OWN_GAME_LOCKED = Q_OWN_GAME.with_for_update(of=_G)
-Q_MOVE = select(_M).where(_M.c.game_id == bindparam("gid"), _M.c.t == bindparam("t"))
-Q_HISTORY = (select(_M.c.agent_cell, _M.c.human_cell, _M.c.agent_action)
-             .where(_M.c.game_id == bindparam("gid")).order_by(_M.c.t))
-U_GAME_STEP = update(_G).where(_G.c.id == bindparam("b_id"), _G.c.steps == bindparam("b_steps"))
-I_MOVE = _M.insert()
+
+
+def _set(table, *cols):
+    return {c: bindparam(c, type_=table.c[c].type) for c in cols}
+
+
+_GAME_STATE = ("agent_cell", "human_cell", "agent_prev", "human_prev", "steps", "agent_score", "human_score",
+               "agent_home", "agent_home_t", "outcome")
+STATEMENTS = {
+    "participant": select(_P).where(_P.c.token_hash == bindparam("th")),
+    "participant_by_pid": select(_P).where(_P.c.pid_hash == bindparam("ph")),
+    "new_token": update(_P).where(_P.c.id == bindparam("b_id")).values(_set(_P, "token_hash")),
+    "add_participant": insert(_P).values(_set(_P, "pid_hash", "pid_raw", "token_hash", "agent", "created_at",
+                                              "instructions_read", "quiz_attempts")),
+    "read_instructions": update(_P).where(_P.c.id == bindparam("b_id")).values(instructions_read=True),
+    "quiz_answers": update(_P).where(_P.c.id == bindparam("b_id")).values(
+        _set(_P, "quiz_attempts", "quiz_passed", "quiz")),
+    "survey_answers": update(_P).where(_P.c.id == bindparam("b_id")).values(
+        _set(_P, "survey", "drivinglicense", "completed_at", "completion_code")),
+    "finished_per_agent": select(_G.c.agent, func.count()).where(_G.c.outcome != 0).group_by(_G.c.agent),
+    "assigned_per_agent": select(_P.c.agent, func.count()).group_by(_P.c.agent),
+    "game_of": select(_G).where(_G.c.participant_id == bindparam("pid")),
+    "game": select(_G).where(_G.c.id == bindparam("gid")),
+    "own_game": (select(_G).join(_P, _P.c.id == _G.c.participant_id)
+                 .where(_G.c.id == bindparam("gid"), _P.c.token_hash == bindparam("th"))),
+    "own_game_locked": (select(_G).join(_P, _P.c.id == _G.c.participant_id)
+                        .where(_G.c.id == bindparam("gid"), _P.c.token_hash == bindparam("th"))
+                        .with_for_update(of=_G)),
+    "add_game": insert(_G).values(_set(_G, *(c.name for c in _G.c if c.name != "id"))),
+    "move_at": select(_M).where(_M.c.game_id == bindparam("gid"), _M.c.t == bindparam("t")),
+    "history": (select(_M.c.agent_cell, _M.c.human_cell, _M.c.agent_action)
+                .where(_M.c.game_id == bindparam("gid")).order_by(_M.c.t)),
+    "step_game": update(_G).where(_G.c.id == bindparam("b_id"), _G.c.steps == bindparam("b_steps")).values(
+        _set(_G, *_GAME_STATE, "last_move_at", "finished_at")),
+    "add_move": insert(_M).values(_set(_M, *(c.name for c in _M.c))),
+}
 
 
 class StudyError(Exception):
@@ -184,32 +211,35 @@ class Study:
         self.cfg = config.grid
         policies = {a: config.policies.get(a) or make_agent(a, self.cfg) for a in dict.fromkeys(config.agents)}
         self.agents = AgentPool(self.cfg, policies)
-        self.engine = engine or db.connect(config.db_url, sqlite_sync=config.sqlite_sync)
+        self.engine = engine or db.connect(config.db_url, sqlite_sync=config.sqlite_sync,
+                                           background_checkpoints=True)
+        path = db.sqlite_path(self.engine) if engine is None else None
+        self.checkpointer = db.WalCheckpointer(path, self) if path else None
+        self.raw = db.Raw(self.engine)
+        self.q = {name: self.raw.compile(stmt) for name, stmt in STATEMENTS.items()}
         self.salt = db.get_meta(self.engine, "salt")
         self.admin_token = config.admin_token or secrets.token_urlsafe(18)
         self.rng = np.random.default_rng(config.seed)
         self.seed_base = int(np.random.default_rng(config.seed).integers(2**62))
 
     # -- participants --------------------------------------------------------------------------
-    def _participant(self, c, token: str | None):
+    def _participant(self, c: db.Tx, token: str | None):
         if not token:
             raise StudyError(401, "no session token (header X-Study-Token): start at the consent page")
-        p = c.execute(Q_PARTICIPANT, {"th": db.token_hash(token)}).mappings().first()
+        p = c.one(self.q["participant"], th=db.token_hash(token))
         if p is None:
             raise StudyError(403, "unknown session token")
         return p
 
-    def _game_of(self, c, pid: int):
-        return c.execute(Q_GAME_OF, {"pid": pid}).mappings().first()
+    def _game_of(self, c: db.Tx, pid: int):
+        return c.one(self.q["game_of"], pid=pid)
 
-    def _assign(self, c) -> str:
+    def _assign(self, c: db.Tx) -> str:
         agents = list(dict.fromkeys(self.config.agents))
         if self.config.assign == "random" or len(agents) == 1:
             return agents[int(self.rng.integers(len(agents)))]
-        done = dict(c.execute(select(db.games.c.agent, func.count()).where(db.games.c.outcome != 0)
-                              .group_by(db.games.c.agent)).all())
-        assigned = dict(c.execute(select(db.participants.c.agent, func.count())
-                                  .group_by(db.participants.c.agent)).all())
+        done = dict(c.all(self.q["finished_per_agent"]))
+        assigned = dict(c.all(self.q["assigned_per_agent"]))
         key = [(done.get(a, 0), assigned.get(a, 0), i) for i, a in enumerate(agents)]
         return agents[min(key)[2]]
 
@@ -221,29 +251,27 @@ class Study:
             raise StudyError(400, "participant id is longer than 200 characters")
         token = secrets.token_urlsafe(24)
         pid_hash = db.hash_text(self.salt, pid) if pid else None
-        with self.engine.begin() as c:
+        with self.raw.begin() as c:
             if pid_hash is not None:
-                old = c.execute(select(db.participants).where(db.participants.c.pid_hash == pid_hash)
-                                ).mappings().first()
+                old = c.one(self.q["participant_by_pid"], ph=pid_hash)
                 if old is not None:
                     if old["completed_at"] is not None:
                         raise StudyError(409, "this participant id has already completed the study")
                     # coming back (a new tab): resume where they were; the old session token ends
-                    c.execute(update(db.participants).where(db.participants.c.id == old["id"])
-                              .values(token_hash=db.token_hash(token)))
+                    c.run(self.q["new_token"], b_id=old["id"], token_hash=db.token_hash(token))
                     return {"token": token, "stage": _stage(old, self._game_of(c, old["id"]), self.config.quiz),
                             "resumed": True}
-            values = dict(pid_hash=pid_hash, pid_raw=pid if self.config.keep_pid else None,
-                          token_hash=db.token_hash(token), agent=self._assign(c), created_at=time.time(),
-                          instructions_read=False, quiz_attempts=0)
             try:
-                c.execute(db.participants.insert().values(**values))
-            except IntegrityError:
+                with c.savepoint():
+                    c.run(self.q["add_participant"], pid_hash=pid_hash,
+                          pid_raw=pid if self.config.keep_pid else None, token_hash=db.token_hash(token),
+                          agent=self._assign(c), created_at=time.time(), instructions_read=False, quiz_attempts=0)
+            except self.raw.IntegrityError:
                 raise StudyError(409, "this participant id has just joined in another window") from None
         return {"token": token, "stage": "instructions", "resumed": False}
 
     def me(self, token) -> dict:
-        with self.engine.connect() as c:
+        with self.raw.read() as c:
             p = self._participant(c, token)
             g = self._game_of(c, p["id"])
             out = {"stage": _stage(p, g, self.config.quiz), "quiz_attempts": p["quiz_attempts"]}
@@ -254,9 +282,9 @@ class Study:
         return out
 
     def instructions(self, token) -> dict:
-        with self.engine.begin() as c:
+        with self.raw.begin() as c:
             p = self._participant(c, token)
-            c.execute(update(db.participants).where(db.participants.c.id == p["id"]).values(instructions_read=True))
+            c.run(self.q["read_instructions"], b_id=p["id"])
         return {"stage": "quiz" if self.config.quiz and not p["quiz_passed"] else "game"}
 
     def quiz(self, token, body: QuizIn) -> dict:
@@ -265,7 +293,7 @@ class Study:
         unknown = sorted(set(body.answers) - set(QUIZ_ANSWERS))
         if unknown:
             raise StudyError(400, f"unknown quiz question(s): {', '.join(unknown)}")
-        with self.engine.begin() as c:
+        with self.raw.begin() as c:
             p = self._participant(c, token)
             if not p["instructions_read"]:
                 raise StudyError(409, "read the instructions before the quiz")
@@ -273,13 +301,13 @@ class Study:
                 raise StudyError(409, "the quiz is already passed")
             wrong = [q for q, a in QUIZ_ANSWERS.items() if body.answers.get(q) != a]
             attempts = list(p["quiz"] or []) + [dict(body.answers)]
-            c.execute(update(db.participants).where(db.participants.c.id == p["id"]).values(
-                quiz_attempts=p["quiz_attempts"] + 1, quiz_passed=not wrong, quiz=attempts))
+            c.run(self.q["quiz_answers"], b_id=p["id"], quiz_attempts=p["quiz_attempts"] + 1,
+                  quiz_passed=not wrong, quiz=attempts)
         return {"passed": not wrong, "wrong": wrong, "attempts": len(attempts)}
 
     # -- the game ------------------------------------------------------------------------------
     def start_game(self, token) -> dict:
-        with self.engine.begin() as c:
+        with self.raw.begin() as c:
             p = self._participant(c, token)
             stage = _stage(p, None, self.config.quiz)
             if stage in ("instructions", "quiz"):
@@ -290,30 +318,28 @@ class Study:
                 seed = (self.seed_base + p["id"] * 1_000_003) % (2**62) if self.config.seed is not None \
                     else secrets.randbits(62)
                 try:
-                    with c.begin_nested():
-                        c.execute(db.games.insert().values(
-                            participant_id=p["id"], agent=p["agent"], n=self.cfg.n,
-                            bays=list(self.cfg.bays) if self.cfg.bays is not None else None, seed=seed,
-                            move_seconds=self.config.move_seconds, created_at=now, last_move_at=now,
-                            **start_row(self.cfg)))
-                except IntegrityError:       # the same participant's other request created it
+                    with c.savepoint():
+                        c.run(self.q["add_game"], participant_id=p["id"], agent=p["agent"], n=self.cfg.n,
+                              bays=list(self.cfg.bays) if self.cfg.bays is not None else None, seed=seed,
+                              move_seconds=self.config.move_seconds, created_at=now, last_move_at=now,
+                              finished_at=None, **start_row(self.cfg))
+                except self.raw.IntegrityError:       # the same participant's other request created it
                     pass
                 g = self._game_of(c, p["id"])
             return _game_view(self.cfg, g, self._last_move(c, g))
 
-    def _last_move(self, c, g):
+    def _last_move(self, c: db.Tx, g):
         if int(g["steps"]) == 0:
             return None
-        return c.execute(Q_MOVE, {"gid": g["id"], "t": g["steps"] - 1}).mappings().first()
+        return c.one(self.q["move_at"], gid=g["id"], t=g["steps"] - 1)
 
-    def _own_game(self, c, token, game_id: int, lock: bool = False):
+    def _own_game(self, c: db.Tx, token, game_id: int, lock: bool = False):
         if token:                    # the common case in one query: my game, by my token
-            g = c.execute(Q_OWN_GAME_LOCKED if lock else Q_OWN_GAME,
-                          {"gid": game_id, "th": db.token_hash(token)}).mappings().first()
+            g = c.one(self.q["own_game_locked" if lock else "own_game"], gid=game_id, th=db.token_hash(token))
             if g is not None:
                 return g
         p = self._participant(c, token)     # else say why: no token, unknown token, no game, not yours
-        g = c.execute(Q_GAME, {"gid": game_id}).mappings().first()
+        g = c.one(self.q["game"], gid=game_id)
         if g is None:
             raise StudyError(404, f"no game {game_id}")
         if g["participant_id"] != p["id"]:
@@ -321,7 +347,7 @@ class Study:
         return g
 
     def game(self, token, game_id: int) -> dict:
-        with self.engine.connect() as c:
+        with self.raw.read() as c:
             g = self._own_game(c, token, game_id)
             return _game_view(self.cfg, g, self._last_move(c, g))
 
@@ -339,7 +365,7 @@ class Study:
 
     def _move(self, token, game_id: int, body: MoveIn, requested: int) -> dict:
         cfg = self.cfg
-        with self.engine.begin() as c:
+        with self.raw.begin() as c:
             g = self._own_game(c, token, game_id, lock=True)
             steps = int(g["steps"])
             if steps > 0 and body.t == steps - 1:        # a retry of the last move: same answer
@@ -362,25 +388,22 @@ class Study:
             human = STAY if timed_out else requested
 
             def history():
-                rows = c.execute(Q_HISTORY, {"gid": game_id}).all()
-                return [tuple(map(int, r)) for r in rows]
+                return [tuple(map(int, r)) for r in c.all(self.q["history"], gid=game_id)]
             try:
                 agent = self.agents.action(int(g["id"]), g["agent"], int(g["seed"]), history, g)
                 new = play_move(cfg, g, agent, human)
             except (AgentError, IllegalActionError) as e:
                 raise StudyError(500, f"agent error: {e}") from None
-            if int(new["outcome"]) != 0:
-                new["finished_at"] = now
-            res = c.execute(U_GAME_STEP, {"b_id": game_id, "b_steps": steps, "last_move_at": now, **new})
-            if res.rowcount != 1:
+            new["finished_at"] = now if int(new["outcome"]) != 0 else None
+            if c.run(self.q["step_game"], b_id=game_id, b_steps=steps, last_move_at=now, **new) != 1:
                 raise _Raced()
             move = dict(game_id=game_id, t=steps, agent_cell=int(g["agent_cell"]), human_cell=int(g["human_cell"]),
                         agent_action=agent, human_action=human, requested=requested, timed_out=timed_out,
                         at=now, think_ms=1000.0 * (now - g["last_move_at"]))
-            c.execute(I_MOVE, move)
+            c.run(self.q["add_move"], **move)
         if int(new["outcome"]) != 0:
             self.agents.finish(game_id)
-        return _game_view(cfg, dict(g) | new, move)
+        return _game_view(cfg, g | new, move)
 
     # -- the survey ----------------------------------------------------------------------------
     def survey(self, token, body: SurveyIn) -> dict:
@@ -394,7 +417,7 @@ class Study:
             answers[f"{key}_value"] = v
         if body.drivinglicense is not None and body.drivinglicense not in LICENSES:
             raise StudyError(400, f"drivinglicense must be one of {', '.join(LICENSES)}, got {body.drivinglicense!r}")
-        with self.engine.begin() as c:
+        with self.raw.begin() as c:
             p = self._participant(c, token)
             if p["completed_at"] is not None:
                 raise StudyError(409, "the survey is already submitted")
@@ -402,8 +425,8 @@ class Study:
             if g is None or int(g["outcome"]) == 0:
                 raise StudyError(409, "the survey comes after the game is over")
             code = secrets.token_hex(4).upper()
-            c.execute(update(db.participants).where(db.participants.c.id == p["id"]).values(
-                survey=answers, drivinglicense=body.drivinglicense, completed_at=time.time(), completion_code=code))
+            c.run(self.q["survey_answers"], b_id=p["id"], survey=answers, drivinglicense=body.drivinglicense,
+                  completed_at=time.time(), completion_code=code)
         return {"code": code, "stage": "done"}
 
     # -- admin ---------------------------------------------------------------------------------
@@ -441,84 +464,106 @@ class _Raced(Exception):
     """Another worker made this game's move between our read and our write."""
 
 
-def create_app(config: StudyConfig, engine: Engine | None = None) -> FastAPI:
-    """The ASGI app of one study (one per worker process)."""
+def create_app(config: StudyConfig, engine: Engine | None = None) -> Starlette:
+    """The ASGI app of one study (one per worker process): plain Starlette routes.
+
+    The handlers are ``async`` and call the study's (synchronous, sub-millisecond) database work
+    directly on the event loop: on SQLite one process writes one transaction at a time anyway, and
+    handing each request to a thread pool cost more than the whole move (measured in-process: 2.3 ms
+    per request in the pool against 0.7 ms on the loop).  FastAPI's dependency injection and response
+    encoding were another 0.5-1 ms a request; the bodies are validated with the same pydantic models.
+    """
     from narrow_road.study import pages
 
     study = Study(config, engine)
-    app = FastAPI(title="narrow-road study", docs_url=None, redoc_url=None, openapi_url=None)
+    public = _json({"n": study.cfg.n, "bays": list(study.cfg.bays) if study.cfg.bays else None,
+                    "quiz": config.quiz, "move_seconds": config.move_seconds, "max_steps": study.cfg.max_steps,
+                    "survey": [{"key": k, "text": t} for k, t in SURVEY],
+                    "quiz_questions": [{"key": k, "text": t, "options": [{"key": o, "text": ot} for o, ot in opts]}
+                                       for k, t, opts in QUIZ] if config.quiz else []})
+    page = pages.participant_page(config, study.cfg)
+
+    def token(request: Request) -> str | None:
+        return request.headers.get("x-study-token")
+
+    async def body(request: Request, model: type[BaseModel]):
+        raw = await request.body()
+        try:
+            return model.model_validate_json(raw or b"{}")
+        except ValidationError as e:
+            parts = []
+            for err in e.errors():
+                loc = ".".join(str(x) for x in err.get("loc", ())) or "request"
+                parts.append(f"{loc}: {err.get('msg', 'invalid')}")
+            raise StudyError(422, "bad request: " + "; ".join(parts)) from None
+
+    def game_id(request: Request) -> int:
+        return request.path_params["game_id"]
+
+    async def index(request):
+        return HTMLResponse(page)
+
+    async def public_config(request):
+        return Response(public, media_type=JSON)
+
+    async def join(request):
+        return _reply(study.join(await body(request, ParticipantIn)))
+
+    async def me(request):
+        return _reply(study.me(token(request)))
+
+    async def instructions(request):
+        return _reply(study.instructions(token(request)))
+
+    async def quiz(request):
+        return _reply(study.quiz(token(request), await body(request, QuizIn)))
+
+    async def start_game(request):
+        return _reply(study.start_game(token(request)))
+
+    async def game(request):
+        return _reply(study.game(token(request), game_id(request)))
+
+    async def move(request):
+        return _reply(study.move(token(request), game_id(request), await body(request, MoveIn)))
+
+    async def survey(request):
+        return _reply(study.survey(token(request), await body(request, SurveyIn)))
+
+    async def admin_summary(request):
+        study.check_admin(request.headers.get("x-admin-token"))
+        return _reply(study.summary())
+
+    async def admin(request):
+        study.check_admin(request.query_params.get("token") or request.headers.get("x-admin-token"))
+        return HTMLResponse(pages.admin_page(config, study.summary()))
+
+    async def study_error(_request, e: StudyError):
+        return Response(_json({"error": e.message}), status_code=e.status, media_type=JSON)
+
+    async def http_error(_request, e: HTTPException):
+        return Response(_json({"error": e.detail}), status_code=e.status_code, media_type=JSON)
+
+    routes = [
+        Route("/", index), Route("/api/config", public_config),
+        Route("/api/participants", join, methods=["POST"]),
+        Route("/api/me", me), Route("/api/me/instructions", instructions, methods=["POST"]),
+        Route("/api/me/quiz", quiz, methods=["POST"]), Route("/api/me/game", start_game, methods=["POST"]),
+        Route("/api/games/{game_id:int}", game), Route("/api/games/{game_id:int}/moves", move, methods=["POST"]),
+        Route("/api/me/survey", survey, methods=["POST"]),
+        Route("/api/admin/summary", admin_summary), Route("/admin", admin),
+    ]
+    app = Starlette(routes=routes, exception_handlers={StudyError: study_error, HTTPException: http_error})
     app.state.study = study
-
-    @app.exception_handler(StudyError)
-    async def _study_error(_req: Request, e: StudyError):
-        return JSONResponse({"error": e.message}, status_code=e.status)
-
-    @app.exception_handler(RequestValidationError)
-    async def _invalid(_req: Request, e: RequestValidationError):
-        parts = []
-        for err in e.errors():
-            loc = ".".join(str(x) for x in err.get("loc", ()) if x != "body") or "request"
-            parts.append(f"{loc}: {err.get('msg', 'invalid')}")
-        return JSONResponse({"error": "bad request: " + "; ".join(parts)}, status_code=422)
-
-    T = Header(None, alias="X-Study-Token")
-
-    @app.get("/", response_class=HTMLResponse)
-    async def index():
-        return pages.participant_page(config, study.cfg)
-
-    @app.get("/api/config")
-    async def public_config():
-        return {"n": study.cfg.n, "bays": list(study.cfg.bays) if study.cfg.bays else None,
-                "quiz": config.quiz, "move_seconds": config.move_seconds, "max_steps": study.cfg.max_steps,
-                "survey": [{"key": k, "text": t} for k, t in SURVEY],
-                "quiz_questions": [{"key": k, "text": t, "options": [{"key": o, "text": ot} for o, ot in opts]}
-                                   for k, t, opts in QUIZ] if config.quiz else []}
-
-    @app.post("/api/participants")
-    async def join(body: ParticipantIn):
-        return study.join(body)
-
-    @app.get("/api/me")
-    async def me(token: str | None = T):
-        return study.me(token)
-
-    @app.post("/api/me/instructions")
-    async def instructions(token: str | None = T):
-        return study.instructions(token)
-
-    @app.post("/api/me/quiz")
-    async def quiz(body: QuizIn, token: str | None = T):
-        return study.quiz(token, body)
-
-    @app.post("/api/me/game")
-    async def start_game(token: str | None = T):
-        return study.start_game(token)
-
-    @app.get("/api/games/{game_id}")
-    async def game(game_id: int, token: str | None = T):
-        return study.game(token, game_id)
-
-    @app.post("/api/games/{game_id}/moves")
-    async def move(game_id: int, body: MoveIn, token: str | None = T):
-        return study.move(token, game_id, body)
-
-    @app.post("/api/me/survey")
-    async def survey(body: SurveyIn, token: str | None = T):
-        return study.survey(token, body)
-
-    @app.get("/api/admin/summary")
-    async def admin_summary(x_admin_token: str | None = Header(None)):
-        study.check_admin(x_admin_token)
-        return study.summary()
-
-    @app.get("/admin", response_class=HTMLResponse)
-    async def admin(token: str | None = None, x_admin_token: str | None = Header(None)):
-        study.check_admin(token or x_admin_token)
-        return pages.admin_page(config, study.summary())
-
     return app
 
 
-def json_dumps(o) -> str:
-    return json.dumps(o, separators=(",", ":"))
+JSON = "application/json"
+
+
+def _json(o) -> bytes:
+    return json.dumps(o, separators=(",", ":")).encode()
+
+
+def _reply(o) -> Response:
+    return Response(_json(o), media_type=JSON)

@@ -7,6 +7,11 @@ flight.  SQLite runs in WAL mode with ``BEGIN IMMEDIATE`` write transactions (co
 for each other instead of failing), ``synchronous=NORMAL`` (a committed move survives a crash of the
 server process; ``--sqlite-sync full`` also survives a power cut, at an fsync per move).
 
+The participant API runs on :class:`Raw`: its statements are SQLAlchemy Core statements compiled once
+to the dialect's SQL text and executed on raw DBAPI connections, because SQLAlchemy's per-execute
+machinery cost several times the statement itself (on SQLite: about 2 ms of a 3 ms move, now 0.3 ms).
+The admin view and the export use ordinary SQLAlchemy Core.
+
 Tables (SQLAlchemy Core, portable types only; JSON as text):
 
 * ``meta``: key/value (the participant-id salt, the schema version);
@@ -19,13 +24,16 @@ Tables (SQLAlchemy Core, portable types only; JSON as text):
 from __future__ import annotations
 
 import hashlib
+import json
 import secrets
+from contextlib import contextmanager
 
 from sqlalchemy import (
     JSON, BigInteger, Boolean, Column, Float, ForeignKey, Integer, MetaData, String, Table, Text,
     create_engine, event, select,
 )
 from sqlalchemy.engine import Engine
+from sqlalchemy.sql import ClauseElement
 
 SCHEMA_VERSION = "1"
 
@@ -107,7 +115,7 @@ def normalise_url(url: str) -> str:
     return url
 
 
-def _sqlite_pragmas(engine: Engine, sync: str) -> None:
+def _sqlite_pragmas(engine: Engine, sync: str, autocheckpoint: bool = True) -> None:
     @event.listens_for(engine, "connect")
     def _connect(dbapi_conn, _rec):
         dbapi_conn.isolation_level = None          # SQLAlchemy's begin event issues BEGIN below
@@ -116,6 +124,8 @@ def _sqlite_pragmas(engine: Engine, sync: str) -> None:
         cur.execute("PRAGMA busy_timeout=10000")
         cur.execute(f"PRAGMA synchronous={sync.upper()}")
         cur.execute("PRAGMA foreign_keys=ON")
+        if not autocheckpoint:
+            cur.execute("PRAGMA wal_autocheckpoint=0")
         cur.close()
 
     @event.listens_for(engine, "begin")
@@ -123,15 +133,18 @@ def _sqlite_pragmas(engine: Engine, sync: str) -> None:
         conn.exec_driver_sql("BEGIN IMMEDIATE")
 
 
-def connect(url: str, *, sqlite_sync: str = "normal", create: bool = True) -> Engine:
-    """An engine on ``url`` with the tables created (``create``) and the salt in ``meta``."""
+def connect(url: str, *, sqlite_sync: str = "normal", create: bool = True, background_checkpoints: bool = False
+            ) -> Engine:
+    """An engine on ``url`` with the tables created (``create``) and the salt in ``meta``.
+    ``background_checkpoints`` (a server on a SQLite file): the engine's connections never checkpoint
+    the WAL themselves; :class:`WalCheckpointer` does it from a thread (see there)."""
     if sqlite_sync not in ("normal", "full"):
         raise DatabaseError(f"sqlite sync must be 'normal' or 'full', got {sqlite_sync!r}")
     full = normalise_url(url)
     try:
         if full.startswith("sqlite"):
             engine = create_engine(full, connect_args={"check_same_thread": False, "timeout": 10})
-            _sqlite_pragmas(engine, sqlite_sync)
+            _sqlite_pragmas(engine, sqlite_sync, autocheckpoint=not background_checkpoints)
         else:
             engine = create_engine(full, pool_pre_ping=True, pool_size=10, max_overflow=20)
     except Exception as e:  # noqa: BLE001  (a malformed URL or a missing driver)
@@ -174,3 +187,167 @@ def hash_text(salt: str, text: str) -> str:
 
 def token_hash(token: str) -> str:
     return hashlib.sha256(token.encode("utf-8")).hexdigest()
+
+
+class WalCheckpointer:
+    """Checkpoints a SQLite database's write-ahead log from a daemon thread, once a second.
+
+    With ``synchronous=NORMAL`` a commit only appends to the WAL; the one fsync is the checkpoint
+    (copying the WAL into the database file), which SQLite otherwise runs inside the commit that
+    crosses 1000 pages - a 20-35 ms stall of that request and of every request queued behind it on the
+    event loop, measured on a busy disk.  Here it runs off the loop (the sqlite3 module releases the GIL),
+    ``PASSIVE`` so it never blocks a writer.  Stops when ``owner`` is garbage collected or on ``stop()``."""
+
+    def __init__(self, path: str, owner, every: float = 1.0):
+        import threading
+        import weakref
+
+        self.path, self.every = path, every
+        self.checkpoints = 0
+        self._stop = threading.Event()
+        weakref.finalize(owner, self._stop.set)
+        self._thread = threading.Thread(target=self._run, name="wal-checkpoint", daemon=True)
+        self._thread.start()
+
+    def _run(self):
+        import sqlite3
+
+        con = sqlite3.connect(self.path, timeout=10, isolation_level=None, check_same_thread=False)
+        try:
+            while not self._stop.wait(self.every):
+                try:
+                    con.execute("PRAGMA wal_checkpoint(PASSIVE)").fetchone()
+                    self.checkpoints += 1
+                except sqlite3.Error:       # busy or gone: the next round tries again
+                    pass
+        finally:
+            con.close()
+
+    def stop(self):
+        self._stop.set()
+        self._thread.join(timeout=5)
+
+
+def sqlite_path(engine: Engine) -> str | None:
+    """The file of a SQLite engine (None: another database, or an in-memory one)."""
+    if engine.dialect.name != "sqlite":
+        return None
+    path = engine.url.database
+    return None if not path or path == ":memory:" or path.startswith("file::memory:") else path
+
+
+# ---- the participant API's statements on raw DBAPI connections ----------------------------------
+
+class Sql:
+    """One statement compiled for a dialect: its SQL text, the order of its parameters (positional
+    paramstyles), its JSON parameters and result columns (SQLite keeps JSON as text)."""
+
+    __slots__ = ("text", "order", "json_params", "json_cols", "fixed")
+
+    def __init__(self, stmt: ClauseElement, engine: Engine):
+        c = stmt.compile(dialect=engine.dialect)
+        self.text = c.string
+        self.order = tuple(c.positiontup) if c.positional else None
+        self.json_params = frozenset(k for k, b in c.binds.items() if isinstance(b.type, JSON))
+        self.fixed = {k: b.value for k, b in c.binds.items() if not b.required}   # literals of the statement
+        cols = getattr(stmt, "selected_columns", ())
+        self.json_cols = frozenset(col.name for col in cols if isinstance(col.type, JSON))
+
+    def params(self, kw: dict):
+        if self.fixed:
+            kw = {**self.fixed, **kw}
+        for k in self.json_params:
+            if kw.get(k) is not None:
+                kw[k] = json.dumps(kw[k])
+        return kw if self.order is None else tuple(kw[k] for k in self.order)
+
+
+class Tx:
+    """The statements of one transaction on one raw DBAPI cursor."""
+
+    __slots__ = ("cur", "decode_json")
+
+    def __init__(self, cur, decode_json: bool):
+        self.cur, self.decode_json = cur, decode_json
+
+    def run(self, sql: Sql, **kw) -> int:
+        self.cur.execute(sql.text, sql.params(kw))
+        return self.cur.rowcount
+
+    def one(self, sql: Sql, **kw) -> dict | None:
+        self.cur.execute(sql.text, sql.params(kw))
+        row = self.cur.fetchone()
+        if row is None:
+            return None
+        out = dict(zip([d[0] for d in self.cur.description], row))
+        if self.decode_json:
+            for k in sql.json_cols:
+                if isinstance(out.get(k), str):
+                    out[k] = json.loads(out[k])
+        return out
+
+    def all(self, sql: Sql, **kw) -> list[tuple]:
+        self.cur.execute(sql.text, sql.params(kw))
+        return self.cur.fetchall()
+
+    def savepoint(self, name: str = "sp"):
+        return _Savepoint(self.cur, name)
+
+
+class _Savepoint:
+    def __init__(self, cur, name):
+        self.cur, self.name = cur, name
+
+    def __enter__(self):
+        self.cur.execute(f"SAVEPOINT {self.name}")
+
+    def __exit__(self, exc_type, exc, tb):
+        self.cur.execute(f"ROLLBACK TO SAVEPOINT {self.name}" if exc_type else f"RELEASE SAVEPOINT {self.name}")
+        return False
+
+
+class Raw:
+    """Transactions on raw DBAPI connections of ``engine`` (its pool's connections, with its connect-time
+    pragmas), kept in a free list between requests.  ``begin()`` is a write transaction (SQLite:
+    ``BEGIN IMMEDIATE``, so concurrent writers queue instead of failing); ``read()`` a read."""
+
+    def __init__(self, engine: Engine):
+        self.engine = engine
+        self.sqlite = engine.dialect.name == "sqlite"
+        self.IntegrityError = engine.dialect.dbapi.IntegrityError
+        self._errors = (engine.dialect.dbapi.Error,)
+        self._free: list = []
+
+    def compile(self, stmt: ClauseElement) -> Sql:
+        return Sql(stmt, self.engine)
+
+    @contextmanager
+    def _tx(self, write: bool):
+        conn = self._free.pop() if self._free else self.engine.raw_connection()
+        cur = conn.cursor()
+        healthy = True
+        try:
+            if self.sqlite:             # (psycopg opens its transaction at the first statement)
+                cur.execute("BEGIN IMMEDIATE" if write else "BEGIN")
+            yield Tx(cur, self.sqlite)
+            conn.commit()
+        except BaseException as e:
+            try:
+                conn.rollback()
+            except self._errors:
+                healthy = False
+            if isinstance(e, self._errors) and not isinstance(e, self.IntegrityError):
+                healthy = False          # a broken connection (e.g. the database restarted): not reused
+            raise
+        finally:
+            cur.close()
+            if healthy:
+                self._free.append(conn)
+            else:
+                conn.invalidate()
+
+    def begin(self):
+        return self._tx(True)
+
+    def read(self):
+        return self._tx(False)

@@ -14,6 +14,7 @@ import copy
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -128,9 +129,21 @@ class AgentPool:
             self._live.pop(game_id, None)
 
 
+STATE_FIELDS = ("agent_cell", "human_cell", "agent_prev", "human_prev", "steps", "agent_score", "human_score",
+                "agent_home", "agent_home_t", "outcome")
+
+
 def play_move(cfg: GridConfig, now: dict, agent_action: int, human_action: int) -> dict:
-    """The game row after both moves (rules.advance; raises IllegalActionError for a bad move)."""
-    s = advance(cfg, state_from_row(now), agent_action, human_action, illegal="raise")
+    """The game row after both moves (rules.advance; raises IllegalActionError for a bad move).
+    A pure function of the position and the two actions, so it is memoised: many games pass through
+    the same positions, and a batch-of-one numpy step costs more than the rest of a move."""
+    key = tuple(now[f] for f in STATE_FIELDS)
+    return dict(_step(cfg, key, int(agent_action), int(human_action)))
+
+
+@lru_cache(maxsize=1 << 16)
+def _step(cfg: GridConfig, key: tuple, agent_action: int, human_action: int) -> dict:
+    s = advance(cfg, state_from_row(dict(zip(STATE_FIELDS, key))), agent_action, human_action, illegal="raise")
     return row_from_state(s)
 
 

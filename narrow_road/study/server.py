@@ -7,6 +7,7 @@ and :func:`app_from_env` builds each worker's app from it.
 from __future__ import annotations
 
 import dataclasses
+import gc
 import json
 import os
 
@@ -30,7 +31,16 @@ def config_from_json(text: str) -> StudyConfig:
 
 def app_from_env():
     """uvicorn factory of a worker's app (``narrow_road.study.server:app_from_env``)."""
-    return create_app(config_from_json(os.environ[ENV]))
+    app = create_app(config_from_json(os.environ[ENV]))
+    gc.freeze()
+    return app
+
+
+def _frozen(app):
+    """Move everything built so far (modules, agents, the app) out of the collector's sight: a full
+    collection over them took 55-75 ms, a pause every request in flight would wait for."""
+    gc.freeze()
+    return app
 
 
 def serve(config: StudyConfig, *, host: str = "127.0.0.1", port: int = 8000, workers: int = 1,
@@ -39,7 +49,7 @@ def serve(config: StudyConfig, *, host: str = "127.0.0.1", port: int = 8000, wor
     import uvicorn
 
     if workers <= 1:
-        uvicorn.run(app or create_app(config), host=host, port=port, log_level=log_level,
+        uvicorn.run(_frozen(app or create_app(config)), host=host, port=port, log_level=log_level,
                     access_log=False, timeout_keep_alive=KEEP_ALIVE)
         return
     os.environ[ENV] = config_to_json(config)
