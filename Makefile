@@ -36,7 +36,7 @@ test-system:
 	else echo "note: $(TEST_SYSTEM_PKGS) missing and not root with apt-get: the browser / PostgreSQL tests will skip"; fi
 
 test: install-test test-system
-	$(PY) -m pytest
+	$(PY) -m pytest -n auto --dist loadfile
 
 clean:
 	rm -rf $(VENV) build *.egg-info
