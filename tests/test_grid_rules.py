@@ -154,8 +154,10 @@ def test_random_play_properties(cfg, seed):
     for _ in range(cfg.max_steps):
         legal_a = cfg.legal[AGENT, s.agent]
         legal_h = cfg.legal[HUMAN, s.human]
-        a = np.array([rng.choice(np.flatnonzero(m)) for m in legal_a])
-        h = np.array([rng.choice(np.flatnonzero(m)) for m in legal_h])
+        # a uniform legal action per row: the largest of independent uniforms over the legal ones
+        a = np.where(legal_a, rng.random(legal_a.shape), -1.0).argmax(axis=1)
+        h = np.where(legal_h, rng.random(legal_h.shape), -1.0).argmax(axis=1)
+        assert legal_a[np.arange(B), a].all() and legal_h[np.arange(B), h].all()
         before = s.copy()
         s = advance(cfg, s, a, h)
         run = ~before.done
