@@ -429,3 +429,81 @@ def test_wal_checkpoints_run_off_the_request_path(tmp_path):
     gc.collect()
     cp._thread.join(timeout=2)
     assert not cp._thread.is_alive()                          # stops with its owner
+
+
+# ---- other boards: the study's export format round trip ------------------------------------------------
+
+def test_export_of_another_board_replays_and_fits_at_full_conformance(tmp_path):
+    """A study on a 2 x 5 road with pull-over cells in columns 2 and 4: the JSON export names the board
+    in each entry, `replay` reads every game on it at 100% conformance, `fit` fits a model of that board."""
+    from narrow_road.cli import app as cli
+
+    cfg = GridConfig(n=5, bays=(2, 4))
+    pols = {s: make_agent(s, cfg) for s in ("careful", "aggressive")}
+    config = StudyConfig(agents=["careful", "aggressive"], db_url=f"sqlite:///{tmp_path / 's.db'}", n=5, bays=(2, 4),
+                         policies=pols, admin_token="a")
+    app = create_app(config)
+    client = TestClient(app)
+    scripts = [["right", "down", "stay", "up"], [], ["stay", "right", "down", "stay", "stay", "up"]]
+    logs = []
+    for script in scripts:
+        p = Participant(client)
+        g = p.ready()
+        assert (g["you"], g["agent"]) == ("a1", "a5")
+        moves = []
+        for k in range(60):
+            if p.game["over"]:
+                break
+            a = script[k] if k < len(script) else "right"
+            p.step(a if a in p.game["legal"] else "stay")
+            moves.append((parse_action(AGENT, p.game["last"]["agent"]["action"]),
+                          parse_action(HUMAN, p.game["last"]["you"]["action"])))
+        assert p.game["over"]
+        logs.append((moves, p.game))
+    left = Participant(client)                      # a partial game: two moves, then the tab closes
+    left.ready()
+    left.step("stay")
+    left.step("down" if "down" in left.game["legal"] else "stay")
+
+    out = tmp_path / "study.json"
+    write_export(app.state.study.engine, out)
+    doc = json.loads(out.read_text())
+    assert all((e["n"], e["bays"]) == (5, [2, 4]) for e in doc["all-games"].values())
+    assert "careful" not in doc and "no table for board n=5" in doc["narrow_road"]["tables"]["careful"]
+
+    ex = read_export(out)
+    assert [(g.n, g.bays) for g in ex.games] == [(5, (2, 4))] * 4 and not ex.skipped
+    for rec, (moves, final) in zip(ex.games, logs):
+        s = replayed(cfg, moves)                     # the rules on the logged moves = what the server said
+        assert rec.human_score == final["score"] == s.human_score[0] and rec.agent_score == s.agent_score[0]
+    assert [g.game_id for g in ex.games if not g.scored] == [list(doc["all-games"])[3]]
+    assert any(a == parse_action(HUMAN, "down") for a in ex.games[0].human_actions)   # used a bay
+
+    res = CliRunner().invoke(cli, ["replay", str(out), "--json"])
+    assert res.exit_code == 0, res.output
+    c = json.loads(res.output)["conformance"]
+    assert c["games"] == 3 and c["human_score_rate"] == c["agent_score_rate"] == c["outcome_rate"] == 1.0
+    res = CliRunner().invoke(cli, ["fit", str(out), "--out", str(tmp_path / "m.json"), "--json"])
+    assert res.exit_code == 0, res.output
+    fit = json.loads(res.output)
+    assert (fit["n"], fit["bays"], fit["games"]) == (5, [2, 4], 3)
+
+
+def test_reader_reads_each_entry_on_its_own_board_and_skips_a_bad_board(tmp_path):
+    """Entries without a board are the 2 x 6 study's (the original export's); a malformed board is skipped
+    with its reason, the rest kept."""
+    six = {"behavior": "x", "log": [None, {"red": "from: a1, action: right", "blue": "from: a6, action: left"}]}
+    five = {"behavior": "y", "n": 5, "bays": [2, 4],
+            "log": [None, {"red": "from: a1, action: right", "blue": "from: a5, action: left"},
+                    {"red": "from: a2, action: down", "blue": "from: a4, action: stay"}]}
+    doc = {"all-games": {"g6": six, "g5": five,
+                         "bad-n": {**five, "n": 10**9}, "bad-bays": {**five, "bays": [9]},
+                         "wrong-board": {**five, "bays": [3]}}}       # b2 has no pull-over cell here
+    path = tmp_path / "mixed.json"
+    path.write_text(json.dumps(doc))
+    ex = read_export(path)
+    assert [(g.game_id, g.n, g.bays, g.steps) for g in ex.games] == [("g6", 6, None, 1), ("g5", 5, (2, 4), 2)]
+    reasons = {s.game_id: s.reason for s in ex.skipped}
+    assert set(reasons) == {"bad-n", "bad-bays", "wrong-board"}
+    assert "n must be a whole number of columns in 3..100" in reasons["bad-n"]
+    assert "bays" in reasons["bad-bays"] and "9" in reasons["bad-bays"]

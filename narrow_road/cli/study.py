@@ -32,7 +32,7 @@ def serve(
     agent: List[str] = typer.Option(..., "--agent", help="agent SPEC (repeatable): careful, sarl, table:PATH#NAME, sb3:..."),
     agents_alias: Optional[str] = typer.Option(None, "--agents", hidden=True),
     assign: str = typer.Option("balanced", "--assign", help="balanced (fewest finished games first) or random"),
-    n: int = typer.Option(6, "--n", min=3, help="road length (columns)"),
+    n: int = typer.Option(6, "--n", min=3, max=100, help="road length (columns, 3..100)"),
     bays: Optional[str] = typer.Option(None, "--bays", help="pull-over columns, e.g. 3,4 (default: every column)"),
     max_steps: int = typer.Option(50, "--max-steps", min=1, help="move cap of a game (a timeout)"),
     db_url: str = typer.Option(DEFAULT_DB, "--db", help="SQLAlchemy URL: sqlite:///study.db or postgresql://USER@HOST/DB"),

@@ -5,7 +5,9 @@ Layout (see ``../shared/data/seed-study/README.md``): ``all-games`` maps a game 
 ``{"red": "from: a3, action: right", "blue": "from: a5, action: left"}`` per move, positions before
 the move), ``redScore`` (human) / ``blueScore`` (agent), ``steps``, ``win`` and survey answers; every
 other top-level key holding a ``{key: label}`` object is an agent's policy table
-(``"<blue> <red>,<prev blue> <prev red>" -> blue's action``).
+(``"<blue> <red>,<prev blue> <prev red>" -> blue's action``).  An entry may name its board with
+``"n"`` and ``"bays"`` (``narrow-road study export`` writes them for a board other than 2 x 6); each game
+is read and replayed on its own board, the others on the reader's ``cfg`` (default 2 x 6).
 
 :func:`read_export` validates every game entry and keeps the good ones as
 :class:`~narrow_road.data.records.GameRecord`; every other entry is reported as a
@@ -39,12 +41,13 @@ import numpy as np
 from narrow_road.data.records import Dataset, GameRecord, Skipped
 from narrow_road.data.validate import check_log, check_logs
 from narrow_road.grid.rules import (
-    AGENT, HUMAN, NONE, OUTCOME_NAMES, RUNNING, GridConfig, parse_action, parse_cell,
+    AGENT, HUMAN, NONE, OUTCOME_NAMES, RUNNING, GameConfigError, GridConfig, parse_action, parse_cell,
 )
 
 ENV_VAR = "NARROW_ROAD_STUDY_EXPORT"
 DEFAULT_RELATIVE = Path("..") / "shared" / "data" / "seed-study" / "road-game-export.json"
 GAMES_KEY = "all-games"
+MAX_N = 100          # the widest board an export may name (its move tables grow as n squared)
 SURVEY_SUFFIX = "_value"
 EXTRA_FIELDS = ("drivinglicense", "win", "steps", "answer-the-quiz", "press-the-read-instructions-button")
 
@@ -241,8 +244,29 @@ def _is_table(v) -> bool:
                                                    for k, x in v.items())
 
 
+def entry_board(cfg: GridConfig, entry) -> GridConfig:
+    """The board a game was played on: the entry's own ``n`` / ``bays`` fields (written by
+    ``narrow-road study export`` for a board other than the web game's 2 x 6 with a pull-over cell in
+    every column), else ``cfg``'s board.  Rewards and the move cap are always ``cfg``'s."""
+    if not isinstance(entry, dict) or ("n" not in entry and "bays" not in entry):
+        return cfg
+    n, bays = entry.get("n", cfg.n), entry.get("bays")
+    if isinstance(n, bool) or not isinstance(n, int) or not 3 <= n <= MAX_N:
+        raise _Bad(f"board: n must be a whole number of columns in 3..{MAX_N} (got {n!r})")
+    if bays is not None and (not isinstance(bays, list)
+                             or any(isinstance(b, bool) or not isinstance(b, int) for b in bays)):
+        raise _Bad(f"board: bays is not a list of column numbers (got {bays!r})")
+    try:
+        return cfg.with_(n=n, bays=tuple(bays) if bays is not None else None)
+    except GameConfigError as e:
+        raise _Bad(f"board: {e}") from None
+
+
 def read_export(path, cfg: GridConfig | None = None, *, unscored: str = "keep") -> StudyExport:
-    """Read a study export: validated games, the agents' tables, skipped entries with reasons."""
+    """Read a study export: validated games, the agents' tables, skipped entries with reasons.
+
+    A game is read on its entry's board (``n`` / ``bays`` fields, see :func:`entry_board`), else on
+    ``cfg``'s (default: the study's 2 x 6 board); each board's games are replayed on that board."""
     if unscored not in ("keep", "skip"):
         raise ValueError(f"unscored must be 'keep' or 'skip', got {unscored!r}")
     cfg = cfg or GridConfig()
@@ -263,21 +287,28 @@ def read_export(path, cfg: GridConfig | None = None, *, unscored: str = "keep") 
         raise ExportError(f"{path}: '{GAMES_KEY}' is a JSON {type(games).__name__}, expected an "
                           "object of game entries")
 
-    parsed, skipped = [], []
-    for gid, entry in items:
+    boards: dict[GridConfig, list[tuple[int, GameRecord]]] = {}
+    skipped = []
+    for k, (gid, entry) in enumerate(items):
         try:
-            parsed.append(parse_entry(cfg, gid, entry, unscored=unscored, check=False))
+            board = entry_board(cfg, entry)
+            boards.setdefault(board, []).append((k, parse_entry(board, gid, entry, unscored=unscored,
+                                                                check=False)))
         except _Bad as e:
             skipped.append(Skipped(str(gid), str(e)))
-    state, reasons = check_logs(cfg, [(g.agent_cells, g.human_cells, g.agent_actions, g.human_actions)
-                                      for g in parsed])
+    kept: list[tuple[int, GameRecord]] = []
+    for board, parsed in boards.items():          # every board's logs replayed at once, on that board
+        state, reasons = check_logs(board, [(g.agent_cells, g.human_cells, g.agent_actions, g.human_actions)
+                                            for _, g in parsed])
+        for b, ((k, rec), reason) in enumerate(zip(parsed, reasons)):
+            if reason:
+                skipped.append(Skipped(rec.game_id, reason))
+                continue
+            if rec.extra.get("outcome_source") == "replay":
+                rec.outcome = _replayed_outcome(state, b)
+            kept.append((k, rec))
     records, partial = [], []
-    for b, (rec, reason) in enumerate(zip(parsed, reasons)):
-        if reason:
-            skipped.append(Skipped(rec.game_id, reason))
-            continue
-        if rec.extra.get("outcome_source") == "replay":
-            rec.outcome = _replayed_outcome(state, b)
+    for _, rec in sorted(kept, key=lambda x: x[0]):
         records.append(rec)
         if not rec.scored:
             partial.append(Skipped(rec.game_id, f"no score: partial log of {rec.steps} moves kept "

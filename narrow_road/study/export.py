@@ -11,6 +11,11 @@ shipped its agents).  A game that was left before its end has no score and ``"pa
 readers keep its moves as an unscored record.  Our own fields, which the readers pass over: ``status``,
 ``participant`` (the salted hash), ``started`` / ``finished`` (UTC ISO times), ``think_ms`` (per move),
 ``timed_out`` (moves whose time limit ran out), and a ``narrow_road`` key with the study's settings.
+
+Boards: a game on a board other than the web game's 2 x 6 with a pull-over cell in every column carries
+``"n"`` and ``"bays"`` (study column numbers 1..n, or null for every column) in its entry;
+:func:`narrow_road.data.study.read_export` reads each game on its own board (entries without them, such as
+every game of the original study, on the 2 x 6 board), so ``replay`` / ``fit`` read any study's export.
 """
 from __future__ import annotations
 
@@ -23,7 +28,7 @@ from sqlalchemy import select
 from sqlalchemy.engine import Engine
 
 from narrow_road.data.records import Dataset, Skipped
-from narrow_road.data.study import GAMES_KEY, _Bad, parse_entry
+from narrow_road.data.study import GAMES_KEY, _Bad, entry_board, parse_entry
 from narrow_road.grid.rules import AGENT, HUMAN, OUTCOME_NAMES, GridConfig, action_label, cell_name
 from narrow_road.study import db
 
@@ -121,6 +126,11 @@ def build_export(engine: Engine, *, tables: bool = True, policies: dict | None =
         tabs, none = _tables(GridConfig(), std, policies)
         doc.update({k: v for k, v in tabs.items() if k not in (GAMES_KEY, "narrow_road")})
         meta["tables"] = {a: ("in this export" if a in tabs else none.get(a, "no table")) for a in std}
+        for (n, b), agents in boards.items():   # a top-level table has no board: the study's 2 x 6 only
+            if (n, b) != (6, None):
+                for a in sorted(agents):
+                    meta["tables"].setdefault(a, f"no table for board n={n} bays={list(b) if b else None} "
+                                                 "(tables are written for the 2 x 6 board)")
     doc["narrow_road"] = meta
     return doc
 
@@ -129,9 +139,8 @@ def export_dataset(doc: dict) -> Dataset:
     """The export's games as records (kept: finished and partial games; skipped: sessions without moves)."""
     records, skipped = [], []
     for gid, entry in doc[GAMES_KEY].items():
-        cfg = GridConfig(n=entry.get("n", 6), bays=tuple(entry["bays"]) if entry.get("bays") else None)
         try:
-            rec = parse_entry(cfg, gid, entry)
+            rec = parse_entry(entry_board(GridConfig(), entry), gid, entry)
         except _Bad as e:
             skipped.append(Skipped(gid, str(e)))
             continue
