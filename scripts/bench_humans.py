@@ -13,6 +13,12 @@ possibly shared machine, measured back to back; CPU seconds beside them say how 
 ``--loglik`` first compares calibration's per-game move likelihood of each player type (what every EM
 fit of a population - and so `narrow-road human-ll` - spends its time in) the step-by-step way and the
 all-at-once way (:func:`narrow_road.humans.calibrate._game_loglik_flat`), side by side, same numbers.
+
+``--human-ll`` times the whole ``narrow-road human-ll`` table (BC / Laplace k-fold, the calibrated population
+by EM per fold, study-fit; no SB3 players, which both ways load alike) the old way - every move scored
+per call, BLAS threads left as they are - and the new way (each distinct (parameters, state) scored once
+on the state tables, BLAS held to one thread during the EM fit), back to back in one run: CPU and
+wall-clock seconds, the ratio, and whether every number of the table is identical (issue 8 §6: under 60 s).
 """
 from __future__ import annotations
 
@@ -42,6 +48,7 @@ def main(argv=None):
     ap.add_argument("--folds", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--loglik", action="store_true", help="also: step-by-step vs all-at-once move likelihood")
+    ap.add_argument("--human-ll", action="store_true", help="only: the human-ll table, old way vs new way")
     a = ap.parse_args(argv)
     export = a.export or default_export_path()
     if export is None:
@@ -55,6 +62,9 @@ def main(argv=None):
         sys.exit(f"unknown recipes {unknown}; recipes: {', '.join(recipe_names())}")
     if a.loglik:
         bench_loglik(ds)
+    if a.human_ll:
+        bench_human_ll(export, a.folds, a.seed)
+        return
     rows = []
     for name in names:
         r = RECIPES[name]
@@ -98,6 +108,29 @@ def bench_loglik(ds, reps: int = 5):
         C._stateless = flat
         print(f"{name:<10}{ms['loop']:>17.1f}{ms['flat']:>16.1f}{ms['loop'] / ms['flat']:>8.1f}"
               f"{str(bool(np.array_equal(out['loop'], out['flat']))):>14}")
+
+
+def bench_human_ll(export, folds: int, seed: int) -> None:
+    import narrow_road.humans.calibrate as C
+    from narrow_road.humans.likelihood import human_loglik_table
+    out, cpu, wall = {}, {}, {}
+    for way, fast in (("old", False), ("new", True)):
+        C._tabulated, C._blas_one = fast, fast
+        try:
+            t0, c0 = time.perf_counter(), time.process_time()
+            out[way] = human_loglik_table(export, k=folds, seed=seed, players=[])
+            wall[way], cpu[way] = time.perf_counter() - t0, time.process_time() - c0
+        finally:
+            C._tabulated = C._blas_one = True
+        print(f"  human-ll {way}: {cpu[way]:.1f} s CPU, {wall[way]:.1f} s wall", file=sys.stderr, flush=True)
+    same = out["old"]["rows"] == out["new"]["rows"]
+    print(f"\nhuman-ll table ({folds}-fold, seed {seed}, {out['new']['games']} games; no SB3 players): "
+          f"target under 60 s")
+    print(f"{'way':<6}{'CPU s':>9}{'wall s':>9}")
+    for way in ("old", "new"):
+        print(f"{way:<6}{cpu[way]:>9.1f}{wall[way]:>9.1f}")
+    print(f"ratio old / new: {cpu['old'] / cpu['new']:.1f}x CPU, {wall['old'] / wall['new']:.1f}x wall; "
+          f"identical numbers: {same}")
 
 
 if __name__ == "__main__":

@@ -7,7 +7,8 @@ mixture over participants *per game*::
     log L = sum_games log sum_k w_k prod_t p_k(a_t | h_t; theta_k)
 
 where ``p_k`` is player type k's exact :meth:`~narrow_road.humans.players.Player.action_probs` fed the
-logged positions step by step (:func:`game_loglik`).  :func:`fit_population` maximises it by EM: the E-step
+logged positions step by step (:func:`game_loglik`; all moves at once for the shipped types, each distinct
+(parameters, velocity state, internal state) scored once on the per-state tables - the same numbers).  :func:`fit_population` maximises it by EM: the E-step
 computes each game's responsibility of each component, the M-step sets the weights to the mean
 responsibilities and re-fits each component's parameters by bounded L-BFGS-B on the responsibility-weighted
 log-likelihood (finite differences batched into one vectorised evaluation; integer parameters - the level-k
@@ -23,14 +24,16 @@ games - used to check that calibration recovers the parameters of a population i
 from __future__ import annotations
 
 import math
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import minimize
 from scipy.special import logsumexp
 
+from narrow_road.blas import one_blas_thread
 from narrow_road.data.records import Dataset, GameRecord
-from narrow_road.humans.players import TYPES, PlayerSpecError, make_player
+from narrow_road.humans.players import TYPES, PlayerSpecError, make_player, state_tables
 from narrow_road.humans.populations import Population
 from narrow_road.grid.rules import (AGENT, HUMAN, NONE, OUTCOME_NAMES, GridConfig, advance,
                                     initial_state)
@@ -38,6 +41,9 @@ from narrow_road.policy import Observation, Policy, observe
 
 DEFAULT_TYPES = ("yielder", "pusher", "reactive", "tom", "level-k", "uniform")
 _FLOOR = 1e-300
+# the fast ways, on by default (scripts/bench_humans.py --human-ll turns them off to time the old way):
+_tabulated = True     # score each distinct (parameters, state) once on the state tables (_game_loglik_tab)
+_blas_one = True      # fit_population holds BLAS to one thread
 
 
 class CalibrationError(ValueError):
@@ -57,6 +63,7 @@ class Trajectories:
     actions: np.ndarray
     mask: np.ndarray
     game_ids: list[str]
+    _rows: tuple | None = field(default=None, repr=False, compare=False)   # cache of :func:`_flat_rows`
 
     @property
     def games(self) -> int:
@@ -75,8 +82,14 @@ class Trajectories:
     def tile(self, m: int) -> "Trajectories":
         """The games repeated ``m`` times (block-wise), to score m parameter sets in one pass."""
         r = lambda x: np.tile(x, (m, 1))  # noqa: E731
-        return Trajectories(self.cfg, self.side, r(self.me), r(self.other), r(self.actions),
-                            r(self.mask), self.game_ids * m)
+        out = Trajectories(self.cfg, self.side, r(self.me), r(self.other), r(self.actions),
+                           r(self.mask), self.game_ids * m)
+        if self._rows is not None:     # the tiled rows are the blocks' rows, game indices shifted per block
+            g, t, j, a = self._rows[:4]
+            G = self.games
+            out._rows = (np.concatenate([g + b * G for b in range(m)]), np.tile(t, m), np.tile(j, m),
+                         np.tile(a, m)) + tuple(self._rows[4:5]) + tuple(np.tile(x, m) for x in self._rows[5:])
+        return out
 
     def observation(self, t: int) -> Observation:
         me_prev = self.me[:, t - 1] if t else np.full(self.games, NONE)
@@ -127,6 +140,8 @@ def game_loglik(type_name: str, params: dict, traj: Trajectories) -> np.ndarray:
     G = traj.games
     player = make_player(type_name)
     if _stateless(player):
+        if _tabulated and state_tables(traj.cfg, traj.side) is not None:
+            return _game_loglik_tab(player, params, traj)
         return _game_loglik_flat(player, params, traj)
     lengths = traj.moves
     order = np.argsort(-lengths, kind="stable")
@@ -191,6 +206,95 @@ def _fold_state(player, obs: Observation, g: np.ndarray, t: np.ndarray, G: int) 
         out[rows] = acc[g[rows]]
     setattr(player, name, out)
     player._seen_t = t.astype(np.int64).copy()                # the update of each row's step is done
+
+
+
+def _flat_rows(traj: Trajectories) -> tuple:
+    """(g, t, j, a, ju, jinv) of every move of ``traj`` in game, then step order: game, step, velocity
+    state index from the moving side's perspective (:func:`narrow_road.grid.states.state_index`, previous
+    cells NONE at step 0), action; the distinct state indices and each move's among them.  Cached on
+    ``traj`` (a fit scores the same games hundreds of times)."""
+    if traj._rows is None:
+        from narrow_road.grid.states import state_index
+        g, t = np.nonzero(traj.mask)
+        prev = t > 0
+        tm1 = np.maximum(t - 1, 0)
+        me, other = traj.me[g, t], traj.other[g, t]
+        mp = np.where(prev, traj.me[g, tm1], NONE)
+        op = np.where(prev, traj.other[g, tm1], NONE)
+        if traj.side == AGENT:
+            j = state_index(traj.cfg, me, other, mp, op, velocity=True)
+        else:
+            j = state_index(traj.cfg, other, me, op, mp, velocity=True)
+        traj._rows = (g, t, np.asarray(j, np.int64), traj.actions[g, t])
+    if len(traj._rows) == 4:
+        ju, jinv = np.unique(traj._rows[2], return_inverse=True)
+        traj._rows = traj._rows + (ju, jinv.reshape(-1))
+    return traj._rows
+
+
+def _param_groups(params: dict, G: int) -> tuple[np.ndarray, dict]:
+    """Games with equal parameter values share a group: (group of each game (G,), params per group:
+    scalars as given, arrays one value per group)."""
+    arr = [k for k, v in params.items() if np.ndim(v)]
+    if not arr:
+        return np.zeros(G, np.int64), dict(params)
+    code = np.zeros(G, np.int64)
+    for k in arr:            # mixed-radix code of the per-parameter value ranks (exact float equality)
+        u, inv = np.unique(np.broadcast_to(np.asarray(params[k], float), (G,)), return_inverse=True)
+        code = code * len(u) + inv.reshape(-1)
+    _, first, grp = np.unique(code, return_index=True, return_inverse=True)
+    out = dict(params)
+    for k in arr:
+        out[k] = np.broadcast_to(np.asarray(params[k], float), (G,))[first]
+    return grp.reshape(-1), out
+
+
+def _game_loglik_tab(player, params: dict, traj: Trajectories) -> np.ndarray:
+    """:func:`game_loglik` of a stateless or additive-state type, with the same numbers as
+    :func:`_game_loglik_flat`: a move's probability depends only on the game's parameters, its velocity
+    state and (additive-state types) the state value, so each distinct (parameters, state index, state
+    value) is scored once on the :func:`~narrow_road.humans.players.state_tables` (the same elementwise
+    operations as the per-move path) and gathered back per move; the moves' log-probabilities are then
+    summed per game in step order as before."""
+    from narrow_road.humans.players import Pusher, TabFeatures, TheoryOfMind, _Ctx
+    cfg, side, G = traj.cfg, traj.side, traj.games
+    tab = state_tables(cfg, side)
+    g, t, j, act, ju, jinv = _flat_rows(traj)
+    M, J = len(g), len(ju)
+    if M == 0:
+        return np.zeros(G)
+    grp, gparams = _param_groups(params, G)
+    ng = int(grp.max()) + 1
+    stateful = type(player) in (Pusher, TheoryOfMind)
+    state = None
+    if stateful:
+        name = "standoff" if type(player) is Pusher else "logit"
+        # each game's state before its first move (as _init_state sets it), then the additive steps
+        # summed step by step (a sequential cumulative sum: the same additions in the same order)
+        player.reset(cfg, side, ng, None, params=gparams)
+        before = np.asarray(getattr(player, name), float)[grp]
+        inc = 0.0 + (tab["standoff_step"] if name == "standoff" else tab["tom_llr"]).take(j)
+        grid = np.zeros((G, int(t.max()) + 1))
+        grid[g, t] = inc
+        grid[:, 0] = before + grid[:, 0]
+        np.cumsum(grid, axis=1, out=grid)
+        state = grid[g, t]
+        su, sinv = np.unique(state, return_inverse=True)
+        key = (grp[g] * J + jinv) * len(su) + sinv.reshape(-1)
+        _, first, inv = np.unique(key, return_index=True, return_inverse=True)
+        rj, rgrp, inv = j[first], grp[g[first]], inv.reshape(-1)
+    elif ng * J <= M:          # every (group, distinct state) once
+        rj, rgrp, inv = np.tile(ju, ng), np.repeat(np.arange(ng), J), grp[g] * J + jinv
+    else:                      # (nearly) one parameter set per game: every move once
+        rj, rgrp, inv = j, grp[g], np.arange(M)
+    prm = {k: (v[rgrp] if np.ndim(v) else v) for k, v in gparams.items()}
+    player.reset(cfg, side, len(rj), None, params=prm)
+    if stateful:
+        setattr(player, name, state[first])
+    p = player._probs(_Ctx(cfg, side), TabFeatures(tab, rj))
+    lp = np.log(np.maximum(p, _FLOOR))
+    return np.bincount(g, weights=lp[inv, act], minlength=G)
 
 
 def _game_loglik_flat(player, params: dict, traj: Trajectories) -> np.ndarray:
@@ -319,7 +423,13 @@ def fit_population(data, types=DEFAULT_TYPES, *, max_iter: int = 25, tol: float 
     """EM fit of a mixture of ``types`` (names of :data:`~narrow_road.humans.players.TYPES`; a name may
     repeat for several components of one type) to the moves in ``data`` (Trajectories or a Dataset:
     its human moves).  ``fixed``: {type: {param: value}} held during the fit.  ``progress(i, total, ll)`` is
-    called after each EM iteration."""
+    called after each EM iteration.  BLAS is held to one thread during the fit (:mod:`narrow_road.blas`:
+    the L-BFGS-B steps on a few parameters otherwise spend most of the fit waking BLAS threads)."""
+    with one_blas_thread() if _blas_one else nullcontext():
+        return _fit_population(data, types, max_iter=max_iter, tol=tol, init=init, fixed=fixed, progress=progress)
+
+
+def _fit_population(data, types, *, max_iter, tol, init, fixed, progress) -> FitResult:
     traj = data if isinstance(data, Trajectories) else trajectories(data)
     types = list(types)
     for t in types:
