@@ -4,7 +4,7 @@ Starts ``narrow-road study serve`` (one server process on SQLite; with ``--postg
 on a PostgreSQL server started on loopback for the run) and lets ``--participants`` simulated people play
 at once.  Pacing (closed loop, like people): each participant sends its next request only when the answer
 to the previous one has arrived, after a think time drawn uniformly from ``--think`` seconds (default
-0.5-2 s; people take about 1 s a move) before every move and from ``--page-think`` before every page step
+0.5-2 s) before every move and from ``--page-think`` before every page step
 (consent, instructions, quiz, game start, survey; default 0.5-2 s, far quicker than people read, so a
 heavier load than a real panel).  A participant consents, passes the quiz, plays a whole game (a legal
 move at random, mostly driving on), answers the survey and starts over as a new participant until
