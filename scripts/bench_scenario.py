@@ -8,9 +8,18 @@ Rows of the batched road (``narrow_road.scenario.batched``), in the same run: en
 native vector env (``make_vec(..., vectorization_mode="vector_entry_point")``) at 1, 64 and 4,096 envs beside
 the single highway-env env, and the same as vehicle-frames per second (cars on the road x simulation frames
 per env step) beside two-way-v0's; ``drive`` episodes per second (batched vs one highway-env episode after
-another, same rows); and the wall time of PPO (``--ppo-steps`` decisions, ``train.HYPERPARAMS``)
-on the pilot-epoch env (batched, 16 envs, as ``train --env NarrowRoad-v0 --n-envs 16`` runs it) beside
-CartPole-v1 with 16 envs.
+another, same rows).
+
+Rows of the scalar fast path (``narrow_road.scenario.fast``, ``--no-fast`` skips them): env steps per second
+of :class:`FastRoadEnv` and of ``make_vec(..., num_envs=1)`` (its default engine for few envs) beside the
+single env; decisions per second of the pilot-epoch env (``NarrowRoadDecision-v0``) on the fast path beside
+its highway-env engine and the batched vector env at 64 envs.
+
+PPO (``--ppo-steps`` steps, ``train.HYPERPARAMS``, ``torch.set_num_threads(1)``, ``--ppo-envs`` envs, default 4
+as ``train`` uses): the pilot-epoch env as ``train --env NarrowRoad-v0`` builds it (:func:`rl.vec.sb3_vec_env`:
+the fast path below ``FAST_MAX_ENVS`` envs) with SB3 PPO and with MaskablePPO (what ``ppo-narrowroad`` was
+trained with), beside CartPole-v1's PPO with the same settings; the env's share of each run is timed
+around ``step_wait``.
 
 Both envs step with a fixed action (NarrowRoad: advance - the oncoming pusher still runs its driver
 model; two-way-v0: IDLE) and reset on episode end; the ratio is NarrowRoad steps/s over two-way-v0's.
@@ -68,7 +77,14 @@ def main():
     ap.add_argument("--no-ppo", action="store_true")
     ap.add_argument("--drive-episodes", type=int, default=10000)
     ap.add_argument("--no-batched", action="store_true", help="only the single-env rows")
+    ap.add_argument("--no-fast", action="store_true", help="skip the fast-path rows")
+    ap.add_argument("--fast-only", action="store_true", help="only the fast-path and PPO rows")
+    ap.add_argument("--ppo-envs", type=int, default=4)
     args = ap.parse_args()
+    if args.fast_only:
+        nr = gym.make("narrow_road/NarrowRoad-v0").unwrapped
+        fast_rows(steps_per_second(nr, 0, args.steps), args)
+        return
     two = gym.make("two-way-v0").unwrapped
     two_sps = steps_per_second(two, 1, max(200, args.steps // 5))
     nr = gym.make("narrow_road/NarrowRoad-v0").unwrapped
@@ -82,6 +98,8 @@ def main():
     print(f"ratio in simulated seconds per wall second: {sim_ratio:.1f}x")
     if not args.no_batched:
         batched_rows(nr_sps, two_sps, two, args)
+    if not args.no_fast:
+        fast_rows(nr_sps, args)
     wall = episode_wall(30.0)
     print(f"30-second NarrowRoad episode: {wall * 1000:.1f} ms wall   (target < 300 ms)")
     pr = cProfile.Profile()
@@ -96,9 +114,10 @@ def main():
         print(s.getvalue())
 
 
-def batched_rate(num_envs: int, seconds: float) -> float:
+def batched_rate(num_envs: int, seconds: float, engine: str = "batched") -> float:
     """Env steps per second of the native vector env (advance for every env, autoreset on the next step)."""
-    venv = gym.make_vec("narrow_road/NarrowRoad-v0", num_envs=num_envs, vectorization_mode="vector_entry_point")
+    venv = gym.make_vec("narrow_road/NarrowRoad-v0", num_envs=num_envs, vectorization_mode="vector_entry_point",
+                        engine=engine)
     venv.reset(seed=0)
     a = np.zeros(num_envs, np.int64)
     venv.step(a)
@@ -122,9 +141,37 @@ def drive_rates(episodes: int) -> tuple[float, float]:
     return b, k / (time.perf_counter() - t0)
 
 
-def ppo_walls(steps: int, n_envs: int = 16) -> tuple[float, float]:
-    """(pilot-epoch env, CartPole-v1) wall seconds of PPO for ``steps`` steps, ``n_envs`` envs each (16: the
-    batched scene pays off from 8 envs on, see ``train.BATCHED_MIN_ENVS``), same settings."""
+def decision_rate(engine: str, seconds: float, num_envs: int = 1) -> float:
+    """Decisions per second of the pilot-epoch env (random legal manoeuvres, driver mixed): the single
+    env on ``engine`` ("fast" / "highway"), or with ``num_envs > 1`` the vector env on that engine."""
+    from narrow_road.rl.narrow_env import PilotDecisionEnv
+    from narrow_road.scenario.batched.vector import PilotDecisionVectorEnv
+    rng = np.random.default_rng(0)
+    if num_envs == 1:
+        env = PilotDecisionEnv(driver="mixed", engine=engine)
+        _, info = env.reset(seed=0)
+        n, t0 = 0, time.perf_counter()
+        while time.perf_counter() - t0 < seconds:
+            legal = np.flatnonzero(info["action_mask"])
+            _, _, term, trunc, info = env.step(int(legal[int(rng.random() * len(legal))]))
+            if term or trunc:
+                _, info = env.reset()
+            n += 1
+        return n / (time.perf_counter() - t0)
+    venv = PilotDecisionVectorEnv(num_envs, driver="mixed", autoreset_mode="same-step", engine=engine)
+    _, info = venv.reset(seed=0)
+    calls, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        m = info["action_mask"].astype(bool)
+        k = (rng.random(num_envs) * m.sum(1)).astype(np.int64)
+        _, _, _, _, info = venv.step((np.cumsum(m, 1) <= k[:, None]).sum(1))
+        calls += 1
+    return calls * num_envs / (time.perf_counter() - t0)
+
+
+def ppo_walls(steps: int, n_envs: int = 4) -> dict:
+    """Wall seconds (total, env) of PPO for ``steps`` steps with ``n_envs`` envs: CartPole-v1 (PPO), the
+    pilot-epoch env as ``train`` builds it (PPO and MaskablePPO), same hyperparameters."""
     import torch
     from sb3_contrib import MaskablePPO
     from stable_baselines3 import PPO
@@ -133,17 +180,49 @@ def ppo_walls(steps: int, n_envs: int = 16) -> tuple[float, float]:
     from narrow_road.rl.train import HYPERPARAMS
     from narrow_road.rl.vec import sb3_vec_env
     torch.set_num_threads(1)
-    venv = sb3_vec_env(n_envs, preset="passing-place", driver="mixed")
-    venv.seed(0)
-    model = MaskablePPO("MlpPolicy", venv, seed=0, device="cpu", verbose=0, **HYPERPARAMS["ppo"])
-    t0 = time.perf_counter()
-    model.learn(total_timesteps=steps)
-    ours = time.perf_counter() - t0
-    cp = make_vec_env("CartPole-v1", n_envs=n_envs, seed=0)
-    model = PPO("MlpPolicy", cp, seed=0, device="cpu", verbose=0, **HYPERPARAMS["ppo"])
-    t0 = time.perf_counter()
-    model.learn(total_timesteps=steps)
-    return ours, time.perf_counter() - t0
+    out = {}
+    for name in ("CartPole-v1 PPO", "pilot-epoch PPO", "pilot-epoch MaskablePPO"):
+        if name.startswith("CartPole"):
+            venv, cls, hp = make_vec_env("CartPole-v1", n_envs=n_envs, seed=0), PPO, HYPERPARAMS["ppo"]
+        else:
+            venv = sb3_vec_env(n_envs, preset="passing-place", driver="mixed")
+            venv.seed(0)
+            cls, hp = (MaskablePPO, HYPERPARAMS["maskable-ppo"]) if "Maskable" in name else (PPO, HYPERPARAMS["ppo"])
+        env_s = [0.0]
+        step_wait = venv.step_wait
+
+        def timed(step_wait=step_wait, env_s=env_s):
+            t = time.perf_counter()
+            res = step_wait()
+            env_s[0] += time.perf_counter() - t
+            return res
+        venv.step_wait = timed
+        model = cls("MlpPolicy", venv, seed=0, device="cpu", verbose=0, **hp)
+        t0 = time.perf_counter()
+        model.learn(total_timesteps=steps)
+        out[name] = (time.perf_counter() - t0, env_s[0])
+    return out
+
+
+def fast_rows(nr_sps: float, args) -> None:
+    from narrow_road.scenario.fast import FastRoadEnv
+    sec = args.batched_seconds
+    fast = FastRoadEnv()
+    f_sps = steps_per_second(fast, 0, args.steps * 5)
+    v1 = batched_rate(1, sec, engine="auto")
+    print(f"fast path NarrowRoad-v0 (FastRoadEnv)      : {f_sps:9.0f} env steps/s  {f_sps / nr_sps:5.1f}x the single env "
+          f"(target >= 20k steps/s)")
+    print(f"make_vec NarrowRoad-v0 x1 (fast engine)     : {v1:9.0f} env steps/s  {v1 / nr_sps:5.1f}x the single env")
+    d_fast, d_hw = decision_rate("fast", sec), decision_rate("highway", sec)
+    d_b64 = decision_rate("batched", sec, 64)
+    print(f"pilot-epoch env decisions/s: fast {d_fast:7.0f}, highway-env {d_hw:6.0f} ({d_fast / d_hw:.1f}x), "
+          f"batched x64 {d_b64:7.0f} per env-decision ({d_fast / d_b64:.1f}x one fast env)")
+    if not args.no_ppo:
+        walls = ppo_walls(args.ppo_steps, args.ppo_envs)
+        cart = walls["CartPole-v1 PPO"][0]
+        for name, (total, env) in walls.items():
+            print(f"PPO {args.ppo_steps} steps, {args.ppo_envs} envs, {name:24s}: {total:6.1f} s (env {env:5.1f} s, "
+                  f"{env / total:3.0%})  {total / cart:5.2f}x CartPole   (target <= 2x)")
 
 
 def batched_rows(nr_sps: float, two_sps: float, two, args) -> None:
@@ -162,10 +241,6 @@ def batched_rows(nr_sps: float, two_sps: float, two, args) -> None:
     b, sgl = drive_rates(args.drive_episodes)
     print(f"drive careful vs mixed: batched {b:8.0f} episodes/s ({args.drive_episodes} episodes in "
           f"{args.drive_episodes / b:.1f} s), single env {sgl:6.1f} episodes/s, ratio {b / sgl:.0f}x")
-    if not args.no_ppo:
-        ours, cart = ppo_walls(args.ppo_steps)
-        print(f"PPO {args.ppo_steps} steps, 16 envs: pilot-epoch env (batched, MaskablePPO) {ours:6.1f} s, "
-              f"CartPole-v1 (PPO) {cart:6.1f} s, ratio {ours / cart:.2f}x   (target <= 2x)")
 
 
 # where a function's own time goes: (label, path fragment), first match wins

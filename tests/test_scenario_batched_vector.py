@@ -24,14 +24,16 @@ def _singles_next_step(envs, actions, pending):
     return out
 
 
-@pytest.mark.parametrize("env_id,driver", [("narrow_road/NarrowRoad-v0", "mixed"),
-                                           ("narrow_road/NarrowRoad-shoulder-v0", "grid:bay-careful")])
-def test_make_vec_is_the_batched_env_and_matches_single_envs(env_id, driver):
+@pytest.mark.parametrize("env_id,driver,engine", [("narrow_road/NarrowRoad-v0", "mixed", "batched"),
+                                                  ("narrow_road/NarrowRoad-shoulder-v0", "grid:bay-careful", "batched"),
+                                                  ("narrow_road/NarrowRoad-v0", "mixed", "auto")])
+def test_make_vec_is_the_batched_env_and_matches_single_envs(env_id, driver, engine):
     n = 2
     preset = "shoulder" if "shoulder" in env_id else "passing-place"
     cfg = {"preset": preset, "driver": driver}
-    venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", config=cfg)
+    venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", config=cfg, engine=engine)
     assert isinstance(venv.unwrapped, NarrowRoadVectorEnv)
+    assert venv.unwrapped.engine == ("fast" if engine == "auto" else engine)     # 2 envs: the fast path
     envs = [gym.make("narrow_road/NarrowRoad-v0", config=cfg) for _ in range(n)]
     obs, info = venv.reset(seed=3)
     for i, e in enumerate(envs):
@@ -53,10 +55,12 @@ def test_make_vec_is_the_batched_env_and_matches_single_envs(env_id, driver):
     assert ends >= 1                     # an episode finished and its env was reset on its next step
 
 
-def test_decision_vector_env_matches_pilot_decision_envs():
+@pytest.mark.parametrize("engine", ["batched", "fast"])
+def test_decision_vector_env_matches_pilot_decision_envs(engine):
     n = 2
-    venv = PilotDecisionVectorEnv(n, driver="mixed", beta=0.7)
-    refs = [PilotDecisionEnv(driver="mixed", beta=0.7) for _ in range(n)]
+    venv = PilotDecisionVectorEnv(n, driver="mixed", beta=0.7, engine=engine)
+    refs = [PilotDecisionEnv(driver="mixed", beta=0.7, engine="highway" if engine == "fast" else "fast")
+            for _ in range(n)]
     obs, info = venv.reset(seed=10)
     for i, e in enumerate(refs):
         o, inf = e.reset(seed=10 + i)
@@ -77,9 +81,10 @@ def test_decision_vector_env_matches_pilot_decision_envs():
     assert ends >= 1
 
 
-def test_same_step_autoreset_gives_the_final_observation():
-    nxt = NarrowRoadVectorEnv(2, config={"driver": "pusher"})
-    same = NarrowRoadVectorEnv(2, config={"driver": "pusher"}, autoreset_mode="same-step")
+@pytest.mark.parametrize("engine", ["batched", "fast"])
+def test_same_step_autoreset_gives_the_final_observation(engine):
+    nxt = NarrowRoadVectorEnv(2, config={"driver": "pusher"}, engine=engine)
+    same = NarrowRoadVectorEnv(2, config={"driver": "pusher"}, autoreset_mode="same-step", engine=engine)
     nxt.reset(seed=0)
     same.reset(seed=0)
     for _ in range(200):
@@ -94,13 +99,14 @@ def test_same_step_autoreset_gives_the_final_observation():
     pytest.fail("no episode ended")
 
 
-def test_sb3_adapter_gives_dummy_vec_env_results():
+@pytest.mark.parametrize("engine", ["batched", "fast"])
+def test_sb3_adapter_gives_dummy_vec_env_results(engine):
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     from narrow_road.rl.vec import sb3_vec_env
     n = 2
-    ours = sb3_vec_env(n, preset="passing-place", driver="yielder")
+    ours = sb3_vec_env(n, preset="passing-place", driver="yielder", engine=engine)
     ref = DummyVecEnv([lambda: Monitor(PilotDecisionEnv(driver="yielder")) for _ in range(n)])
     ours.seed(4)
     ref.seed(4)
@@ -131,7 +137,7 @@ def test_bad_actions_are_refused(bad):
     venv.reset(seed=0)
     with pytest.raises(ValueError, match="integers in 0..3"):
         venv.step(bad)
-    dv = PilotDecisionVectorEnv(2)
+    dv = PilotDecisionVectorEnv(2, engine="batched")
     dv.reset(seed=0)
     with pytest.raises(ValueError, match="integers in 0..3"):
         dv.step(bad)

@@ -21,6 +21,10 @@ Registered as ``narrow_road/NarrowRoadDecision-v0`` (``gym.make(..., preset="sho
   manoeuvre is executed as stay by the scenario and flagged ``info["action_unavailable"]``;
 * reward: the change, over the held steps, of ``beta * ego score + (1 - beta) * oncoming score``
   (the scenario's units: -1 per grid step of time, +30 on arrival, -100 collision).
+
+``engine="fast"`` (the default) runs the scenario on the scalar fast path
+(:class:`~narrow_road.scenario.fast.FastRoadEnv`: the same episodes from the same seeds, bit for bit,
+~10x faster); ``engine="highway"`` on the highway-env :class:`~narrow_road.scenario.env.NarrowRoadEnv`.
 """
 from __future__ import annotations
 
@@ -53,21 +57,33 @@ class PilotDecisionEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
+    ENGINES = ("fast", "highway")
+
     def __init__(self, preset: str = "passing-place", driver: str = "mixed", driver_params: dict | None = None,
-                 beta: float = 1.0, scenario: dict | None = None, config: dict | None = None):
+                 beta: float = 1.0, scenario: dict | None = None, config: dict | None = None, engine: str = "fast"):
         if config is not None:   # the same keys as a dict, as NarrowRoad-v0 is configured
             kw = merge_config("NarrowRoadDecision-v0", dict(preset=preset, driver=driver, driver_params=driver_params,
-                                                            beta=beta, scenario=scenario), config)
-            preset, driver, driver_params, beta, scenario = (kw["preset"], kw["driver"], kw["driver_params"],
-                                                             kw["beta"], kw["scenario"])
+                                                            beta=beta, scenario=scenario, engine=engine), config)
+            preset, driver, driver_params, beta, scenario, engine = (
+                kw["preset"], kw["driver"], kw["driver_params"], kw["beta"], kw["scenario"], kw["engine"])
         from narrow_road.scenario.pilot import GridPilot
         from narrow_road.scenario.drivers import DriverError
         from narrow_road.scenario.evaluate import make_env
         from narrow_road.scenario.road import ScenarioConfigError
         self.beta = check_beta(beta)
         self.preset, self.driver_spec = preset, driver
+        if engine not in self.ENGINES:
+            raise GridEnvConfigError(f"NarrowRoadDecision-v0 engine must be one of {', '.join(self.ENGINES)}, "
+                                     f"got {engine!r}")
+        self.engine = engine
         try:
-            self.env = make_env(preset, driver, driver_params, scenario)
+            if engine == "fast":
+                from narrow_road.scenario.fast import FastRoadEnv
+                self.env = FastRoadEnv(config={"preset": preset, "driver": driver,
+                                               "driver_params": driver_params or {}, "scenario": scenario or {}},
+                                       observe=False)
+            else:
+                self.env = make_env(preset, driver, driver_params, scenario)
         except (ScenarioConfigError, DriverError) as e:
             raise GridEnvConfigError(f"NarrowRoadDecision-v0 config: {e}") from e
         self.grid = self.env.grid

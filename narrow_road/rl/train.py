@@ -248,24 +248,21 @@ def make_env_fn(tc: TrainConfig, rank: int = 0, log_dir: Path | None = None, app
     return thunk
 
 
-# NarrowRoad-v0 trains on the batched scene from this many envs on: below it a DummyVecEnv of highway-env
-# envs is faster (measured on the pilot-epoch env: 0.65x at 4 envs, 6.1x at 32; the numpy batch pays a
-# fixed cost per step that only many envs share)
-BATCHED_MIN_ENVS = 8
-
-
 def make_vec_env(tc: TrainConfig, batched: bool | None = None, log_dir: Path | None = None,
                  append: bool = False):
-    """The training VecEnv.  NarrowRoad-v0 runs on the batched scene (:mod:`narrow_road.rl.vec`) when
-    ``batched`` (default: ``n_envs >= BATCHED_MIN_ENVS``), else as a DummyVecEnv of single highway-env
-    envs - the same observations, rewards and episodes either way (tests/test_scenario_batched_vector.py).
-    With ``log_dir`` every episode goes to SB3 monitor files there (``append``: continue them)."""
+    """The training VecEnv.  NarrowRoad-v0 (the pilot-epoch decision env) runs as its native vector env
+    (:func:`narrow_road.rl.vec.sb3_vec_env`): on the scalar fast path up to
+    :data:`~narrow_road.scenario.batched.vector.FAST_MAX_ENVS` envs, on the batched numpy scene above
+    (``batched=True`` / ``False`` forces one) - the highway-env env's observations, rewards and episodes
+    either way (tests/test_scenario_batched_vector.py, tests/test_scenario_fast.py).
+    Other envs: a DummyVecEnv.  With ``log_dir`` every episode goes to SB3 monitor files there (``append``:
+    continue them)."""
     from stable_baselines3.common.vec_env import DummyVecEnv
-    if batched is None:
-        batched = tc.n_envs >= BATCHED_MIN_ENVS
-    if tc.env == "NarrowRoad-v0" and batched:
+    if tc.env == "NarrowRoad-v0":
         from narrow_road.rl.vec import sb3_vec_env
-        venv = sb3_vec_env(tc.n_envs, preset=tc.preset, driver=tc.driver, beta=tc.beta)
+        engine = "auto" if batched is None else ("batched" if batched else "fast")
+        venv = sb3_vec_env(tc.n_envs, preset=tc.preset, driver=tc.driver, beta=tc.beta, engine=engine,
+                           monitor=log_dir is None)
         if log_dir is not None:
             from stable_baselines3.common.vec_env import VecMonitor
             mon = Path(log_dir) / "monitor-vec.monitor.csv"

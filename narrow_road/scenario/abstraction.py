@@ -36,6 +36,7 @@ default lifting are in :mod:`narrow_road.scenario.fidelity`.
 """
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -69,6 +70,48 @@ def cells(cfg: ScenarioConfig, x, y, grid: GridConfig | None = None) -> np.ndarr
             c = int(bc[np.argmin(np.abs(bc - col[i]))])
             out[i] = n + c
     return out
+
+
+class CellMap:
+    """:func:`cells` for one car in plain floats (``cell(x, y) -> int``), the bay column table computed
+    once per scenario."""
+
+    def __init__(self, cfg: ScenarioConfig):
+        self.cfg = cfg
+        self.n = int(cfg.n_cols)
+        self.segment = cfg.segment
+        self.half_off = cfg.bay_offset / 2
+        self.table = [list(cfg.bay_columns(k)) for k in range(len(cfg.bays))]
+        self.bays = [(float(s), float(ln)) for s, ln in cfg.bays]
+
+    def cell(self, x: float, y: float) -> int:
+        n = self.n
+        col = math.floor(x / self.segment)
+        col = 0 if col < 0 else (n - 1 if col > n - 1 else col)
+        if y > self.half_off:
+            best, dist = -1, math.inf
+            for k, (s, ln) in enumerate(self.bays):
+                d = max(s - x, 0.0, x - s - ln)
+                if d < dist:
+                    best, dist = k, d
+            if best >= 0 and dist <= 5.0 and self.table[best]:
+                bc = self.table[best]
+                c = min(bc, key=lambda b: abs(b - col))      # the first nearest, as np.argmin
+                return n + c
+        return col
+
+
+_CELLMAPS: dict[int, tuple[ScenarioConfig, CellMap]] = {}
+
+
+def cell_map(cfg: ScenarioConfig) -> CellMap:
+    """The :class:`CellMap` of ``cfg`` (cached per config object)."""
+    hit = _CELLMAPS.get(id(cfg))
+    if hit is None or hit[0] is not cfg:
+        if len(_CELLMAPS) > 64:
+            _CELLMAPS.clear()
+        hit = _CELLMAPS[id(cfg)] = (cfg, CellMap(cfg))
+    return hit[1]
 
 
 def _nearest_bay(cfg: ScenarioConfig, x: float) -> int:
@@ -108,17 +151,20 @@ def predicted_cells(cfg: ScenarioConfig, grid: GridConfig, cars, now: tuple[int,
     if h <= 0 and view == "cells":
         return now
     n = grid.n
+    cell = cell_map(cfg).cell
+    L = float(cfg.road_length)
     out = list(now)
     for i, car in enumerate(cars):
         j = 1 - i
         other = cars[j]
         if car.arrived or now[i] >= n:
             continue
-        x = float(np.clip(car.position[0] + float(car.velocity[0]) * h, 0.0, cfg.road_length))
+        x = float(car.position[0] + float(car.velocity[0]) * h)
+        x = 0.0 if x < 0.0 else (L if x > L else x)
         cj = now[j] % n
         if view == "gap":
             if other.arrived:
-                out[i] = int(cells(cfg, x, car.position[1], grid)[0])
+                out[i] = cell(x, car.position[1])
                 continue
             dj = 1 if j == HUMAN else -1             # the viewer's direction in columns (human east)
             dx = dj * (x - float(other.position[0]))
@@ -126,11 +172,11 @@ def predicted_cells(cfg: ScenarioConfig, grid: GridConfig, cars, now: tuple[int,
             if abs(dx) < half:
                 c = cj
             else:
-                k = max(1, int(np.ceil((abs(dx) - half) / cfg.segment)))
+                k = max(1, math.ceil((abs(dx) - half) / cfg.segment))
                 c = cj + dj * k if dx > 0 else cj - dj * k
-            out[i] = int(np.clip(c, 0, n - 1))
+            out[i] = 0 if c < 0 else (n - 1 if c > n - 1 else c)
             continue
-        c = int(cells(cfg, x, car.position[1], grid)[0])
+        c = cell(x, car.position[1])
         ci = now[i] % n
         d = 1 if i == HUMAN else -1             # the human drives east (+col), the agent west
         if view == "level" and not other.arrived and c % n == cj:
@@ -138,7 +184,8 @@ def predicted_cells(cfg: ScenarioConfig, grid: GridConfig, cars, now: tuple[int,
             dx = d * (float(other.position[0]) - x)          # > 0: still coming towards the viewer
             half = (car.LENGTH + other.LENGTH) / 2
             if abs(dx) >= half:
-                c = int(np.clip(cj - d if dx > 0 else cj + d, 0, n - 1))
+                c = cj - d if dx > 0 else cj + d
+                c = 0 if c < 0 else (n - 1 if c > n - 1 else c)
         elif not other.arrived and now[j] < n and d * (cj - ci) > 0 and d * (c - cj) >= 0:
             c = cj - d                          # coming on in my road lane: one column short of me
         out[i] = c
@@ -152,13 +199,16 @@ def stop_cells(cfg: ScenarioConfig, grid: GridConfig, cars, now: tuple[int, int]
     :func:`predicted_cells`, a car on the road coming towards the other (on the road too) stops one
     column short of it."""
     n = grid.n
+    cell = cell_map(cfg).cell
+    L = float(cfg.road_length)
     out = list(now)
     for i, car in enumerate(cars):
         vx = float(car.velocity[0])
         if car.arrived or abs(vx) < 1e-3 or now[i] >= n:
             continue
-        x = float(np.clip(car.position[0] + np.sign(vx) * vx * vx / (2 * decel), 0.0, cfg.road_length))
-        c = int(cells(cfg, x, 0.0, grid)[0])
+        x = float(car.position[0] + (1.0 if vx > 0 else -1.0) * vx * vx / (2 * decel))
+        x = 0.0 if x < 0.0 else (L if x > L else x)
+        c = cell(x, 0.0)
         j = 1 - i
         d = 1 if i == HUMAN else -1
         ci, cj = now[i] % n, now[j] % n
@@ -190,6 +240,7 @@ class Abstraction:
         self.grid = cfg.grid_config()
         self.step_seconds = float(step_seconds)
         self.lag = max(1, int(round(cfg.grid_step / self.step_seconds)))
+        self._grid_step = cfg.grid_step
         self.reset()
 
     def reset(self) -> None:
@@ -220,7 +271,7 @@ class Abstraction:
             ap, hp = hist[0]
         else:
             ap = hp = NONE
-        return CellState(a, h, ap, hp, int(self.time // self.cfg.grid_step + 1e-9))
+        return CellState(a, h, ap, hp, int(self.time // self._grid_step + 1e-9))
 
     def observation(self, side: int, lookahead: bool = False, own: bool = False) -> Observation:
         """The grid :class:`Observation` (batch of one) a grid policy playing ``side`` sees; with
@@ -292,4 +343,4 @@ def grid_log(grid: GridConfig, states: list[tuple[int, int]]):
     return np.array(ac), np.array(hc), np.array(aa), np.array(ha), "running"
 
 
-__all__ = ["cells", "predicted_cells", "stop_cells", "CellState", "Abstraction", "grid_log"]
+__all__ = ["cells", "CellMap", "cell_map", "predicted_cells", "stop_cells", "CellState", "Abstraction", "grid_log"]

@@ -50,13 +50,17 @@ all, the old behaviour):
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from highway_env.vehicle.controller import ControlledVehicle
 
 from narrow_road.grid.rules import ADVANCE, AGENT, DOWN, STAY, UP
+from narrow_road.scenario.kinematics import bicycle, steering
 from narrow_road.scenario.road import ScenarioConfig, bay_lane, road_lane
+
+_INF = math.inf
 
 ROAD, TO_BAY, BAY, TO_ROAD = 0, 1, 2, 3
 MODE_NAMES = ("road", "to-bay", "bay", "to-road")
@@ -106,6 +110,21 @@ class NarrowVehicle(ControlledVehicle):
     def follow_road(self) -> None:  # the controller chooses lanes; never merge blindly
         return
 
+    def step(self, dt: float) -> None:
+        """highway-env's ``Vehicle.step`` (clip_actions, kinematic bicycle, impact) in floats
+        (:func:`~narrow_road.scenario.kinematics.bicycle`)."""
+        self.clip_actions()
+        pos = self.position
+        x, y, self.heading, self.speed = bicycle(float(pos[0]), float(pos[1]), float(self.heading),
+                                                 float(self.speed), self.action["acceleration"],
+                                                 self.action["steering"], dt)
+        pos[0], pos[1] = x, y
+        if self.impact is not None:
+            self.position += self.impact
+            self.crashed = True
+            self.impact = None
+        self.on_state_update()
+
     def on_state_update(self) -> None:
         if self.road:
             self.lane_index = self.target_lane_index
@@ -129,10 +148,11 @@ class Controller:
         self.bay = -1
         self.manoeuvre = ADVANCE
         self.raw: tuple[float, float] | None = None   # continuous (acceleration, steering) override
-        net = vehicle.road.network
         self._road_index = road_lane(self.side)
         self._bay_index = [bay_lane(self.side, k) for k in range(len(cfg.bays))]
-        self._lanes = {i: net.get_lane(i) for i in [self._road_index, *self._bay_index]}
+        self._lane_heading = 0.0 if self.dir > 0 else math.pi    # StraightLane.heading_at of my lanes
+        self._bay_offset = cfg.bay_offset
+        self._half_off = self._bay_offset / 2
         # bay intervals in progress coordinates (metres travelled along my direction)
         L = float(cfg.road_length)
         self._bays_p = [((s, s + ln) if self.dir > 0 else (L - s - ln, L - s)) for s, ln in cfg.bays]
@@ -158,7 +178,7 @@ class Controller:
         p_me = self.progress()
         p0, p1 = self._bays_p[k]
         for o in self._others():
-            if float(o.position[1]) <= self.cfg.bay_offset / 2:
+            if float(o.position[1]) <= self._half_off:
                 continue
             po = self.progress(float(o.position[0]))
             if po > p_me and p0 - o.LENGTH <= po <= p1 + o.LENGTH:
@@ -185,23 +205,32 @@ class Controller:
 
     def available(self) -> np.ndarray:
         """(4,) bool: which manoeuvres make sense now (the action mask)."""
-        m = np.zeros(4, dtype=bool)
-        m[STAY] = True
-        if self.mode in (ROAD, TO_ROAD, TO_BAY):
-            m[ADVANCE] = True
-        if self.mode == ROAD:
-            m[DOWN] = self.down_reachable() >= 0
-        if self.mode in (TO_BAY, BAY, TO_ROAD):
-            m[UP] = True
-        if self.mode in (TO_BAY, BAY, TO_ROAD):
-            m[DOWN] = True   # keep pulling in / stay pulled over / turn back into the bay
-        return m
+        return np.array(self.available_list(), dtype=bool)
+
+    def available_list(self) -> list[bool]:
+        """:meth:`available` as a list of 4 Python bools (advance, stay, down, up)."""
+        mode = self.mode
+        if mode == ROAD:
+            return [True, True, self.down_reachable() >= 0, False]
+        # keep pulling in / stay pulled over / turn back into the bay; return
+        return [mode != BAY, True, True, True]
+
+    def can(self, manoeuvre: int) -> bool:
+        """Whether ``manoeuvre`` is available now (one entry of :meth:`available`)."""
+        mode = self.mode
+        if manoeuvre == STAY:
+            return True
+        if manoeuvre == ADVANCE:
+            return mode != BAY
+        if manoeuvre == UP:
+            return mode != ROAD
+        return self.down_reachable() >= 0 if mode == ROAD else True
 
     # --- safety envelope ----------------------------------------------------------------------
     def _others(self):
         me = self.v
         road = me.road
-        return [o for o in (road.vehicles if road is not None else ()) if o is not me]
+        return [o for o in road.vehicles if o is not me] if road is not None else []
 
     def path_gap(self, y_ref: float | None = None) -> tuple[float, float]:
         """(bumper gap [m], its velocity along my direction [m/s]) of the nearest car ahead whose body
@@ -210,7 +239,7 @@ class Controller:
         me = self.v
         if y_ref is None:
             y_ref = self.cfg.bay_offset if self.mode in (TO_BAY, BAY) else 0.0
-        best, vo_best = np.inf, 0.0
+        best, vo_best = _INF, 0.0
         for o in self._others():
             dx = self.dir * float(o.position[0] - me.position[0])
             half = (me.LENGTH + o.LENGTH) / 2
@@ -232,8 +261,8 @@ class Controller:
         if room <= 0:
             return 0.0
         if vo < 0:
-            return float(-(-vo) + np.sqrt(vo * vo + 2 * b * room))
-        return float(np.sqrt(vo * vo + 2 * b * room))
+            return float(-(-vo) + math.sqrt(vo * vo + 2 * b * room))
+        return float(math.sqrt(vo * vo + 2 * b * room))
 
     def clear_distance(self, vo_towards: float) -> float:
         """Gap a car coming towards me at ``vo_towards`` must keep for me to pull out of a bay."""
@@ -246,7 +275,7 @@ class Controller:
         """Whether the road is clear for me to pull out of a bay: no car on the road (not standing or
         pulling into a bay) that has not passed me is within ``factor * clear_distance``."""
         me = self.v
-        half_off = self.cfg.bay_offset / 2
+        half_off = self._half_off
         for o in self._others():
             dx = self.dir * float(o.position[0] - me.position[0])
             half = (me.LENGTH + o.LENGTH) / 2
@@ -268,7 +297,7 @@ class Controller:
         """Set the manoeuvre; an unavailable one is executed as STAY. Returns (executed, unavailable).
         With the envelope a return onto a road that is not clear is held (``deferred``), not changed."""
         manoeuvre = int(manoeuvre)
-        if not self.available()[manoeuvre]:
+        if not self.can(manoeuvre):
             self.manoeuvre = STAY
             self.deferred = False
             return STAY, True
@@ -284,7 +313,7 @@ class Controller:
             self.mode = TO_ROAD
         elif manoeuvre == DOWN and self.mode == TO_ROAD:
             self.mode = TO_BAY    # not out of the bay yet: turn back in (the grid's "up, then down again")
-        elif manoeuvre == STAY and self.mode == TO_ROAD and self.v.position[1] > self.cfg.bay_offset / 2:
+        elif manoeuvre == STAY and self.mode == TO_ROAD and self.v.position[1] > self._half_off:
             self.mode = TO_BAY    # still in the bay's cell: staying means staying pulled over
         elif manoeuvre == ADVANCE and self.mode == TO_BAY:
             self.mode = TO_ROAD   # abort the pull-over before reaching the bay
@@ -300,15 +329,16 @@ class Controller:
             return {"acceleration": float(self.raw[0]), "steering": float(self.raw[1])}
         p = self.p
         y = vehicle.position[1]
-        if self.mode == TO_BAY and abs(y - self.cfg.bay_offset) < p.lateral_tol:
-            self.mode = BAY
-        elif self.mode == TO_ROAD and abs(y) < p.lateral_tol:
-            self.mode = ROAD
+        mode = self.mode
+        if mode == TO_BAY and abs(y - self._bay_offset) < p.lateral_tol:
+            self.mode = mode = BAY
+        elif mode == TO_ROAD and abs(y) < p.lateral_tol:
+            self.mode = mode = ROAD
             self.bay = -1
         if self.envelope:
-            if self.deferred and self.mode in (BAY, TO_BAY) and self.road_clear():
+            if self.deferred and mode in (BAY, TO_BAY) and self.road_clear():
                 self.mode, self.deferred = TO_ROAD, False          # the held return starts now
-            elif (self.mode == TO_ROAD and y > self.cfg.bay_offset / 2 and self.manoeuvre in (UP, ADVANCE)
+            elif (mode == TO_ROAD and y > self._half_off and self.manoeuvre in (UP, ADVANCE)
                   and not self.road_clear(0.5)):
                 self.mode, self.deferred = TO_BAY, True           # a car came: back into the bay
         man, mode = self.manoeuvre, self.mode
@@ -320,7 +350,7 @@ class Controller:
             v_t = 0.0
         else:  # TO_ROAD; "stay" finishes the move onto the road at a creep, then stops there
             v_t = min(self.cruise, p.v_bay) if man in (UP, ADVANCE) else p.v_creep
-        d = np.inf
+        d = _INF
         if mode != ROAD and self.bay >= 0:
             # stop before the bay end; leaving the bay may use the exit margin, and so may a lateral
             # move into the bay that is not done yet (at a creep: never stop half-way, nose in the road)
@@ -330,9 +360,9 @@ class Controller:
                 d += p.exit_margin
                 if mode == TO_BAY:
                     v_t = min(v_t, p.v_creep)
-            if mode == TO_ROAD and vehicle.position[1] < self.cfg.bay_offset / 2:
-                d = np.inf        # out of the bay's half already: the road goes on
-            v_t = min(v_t, float(np.sqrt(2 * p.b_comf * max(d, 0.0))))
+            if mode == TO_ROAD and vehicle.position[1] < self._half_off:
+                d = _INF          # out of the bay's half already: the road goes on
+            v_t = min(v_t, math.sqrt(2 * p.b_comf * max(d, 0.0)))
         speed = vehicle.speed
         if speed < 0:               # never reverse
             vehicle.speed = speed = 0.0
@@ -341,23 +371,30 @@ class Controller:
         if self.envelope and mode != BAY:
             # in TO_BAY only a car standing in the bay ahead counts; on / towards the road any car in it
             gap, vo = self.path_gap()
-            if np.isfinite(gap):
+            if gap != _INF:
                 v_env = self.envelope_speed(gap, vo)
                 if v_env < v_t:
                     v_t, self.braking = v_env, True
                     if mode == TO_BAY:
                         v_t = max(v_t, p.v_creep) if gap > p.margin / 2 else 0.0
                     hard = gap < p.margin
-        acc = float(np.clip((v_t - speed) / p.tau_acc, -p.b_max, p.a_max))
+        acc = (v_t - speed) / p.tau_acc
+        acc = float(-p.b_max if acc < -p.b_max else (p.a_max if acc > p.a_max else acc))
         if d < 0 or hard:
             acc = -p.b_max if speed > 0 else 0.0
         if speed <= 0 and acc < 0:
             acc = 0.0
-        lane_index = self.target_lane()
-        vehicle.target_lane_index = lane_index
+        in_bay = mode == TO_BAY or mode == BAY
+        vehicle.target_lane_index = self._bay_index[self.bay] if in_bay else self._road_index
         vehicle.target_speed = v_t
-        steering = vehicle.steering_control(lane_index) if speed > 0.05 else 0.0
-        return {"acceleration": acc, "steering": steering}
+        if speed > 0.05:
+            # highway-env's steering_control towards my lane (straight, along x: the lateral coordinate
+            # in the lane's frame is my direction times the offset from the lane's centre line)
+            y0 = self._bay_offset if in_bay else 0.0
+            steer = steering(speed, vehicle.heading, self.dir * (y - y0), self._lane_heading)
+        else:
+            steer = 0.0
+        return {"acceleration": acc, "steering": steer}
 
     def state(self) -> dict:
         return {"mode": MODE_NAMES[self.mode], "bay": self.bay, "manoeuvre": MANOEUVRES[self.manoeuvre],

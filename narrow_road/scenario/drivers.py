@@ -44,7 +44,7 @@ class DriverError(ValueError):
     """An unknown driver name or bad driver parameters; the message lists the valid ones."""
 
 
-@dataclass
+@dataclass(slots=True)
 class Perception:
     """What a driver sees of the other car (from its own side)."""
 

@@ -27,7 +27,7 @@ from gymnasium import spaces
 from highway_env.envs.common.abstract import AbstractEnv
 
 from narrow_road.grid.rules import ACTION_NAMES, AGENT, HUMAN, NONE, cell_name
-from narrow_road.scenario.abstraction import Abstraction, cells, predicted_cells, stop_cells
+from narrow_road.scenario.abstraction import Abstraction, cell_map, predicted_cells, stop_cells
 from narrow_road.scenario.controller import MODE_NAMES, ControlParams, Controller, NarrowVehicle
 from narrow_road.scenario.drivers import make_driver
 from narrow_road.scenario.road import ScenarioConfig, ScenarioConfigError, build_road, preset
@@ -235,7 +235,9 @@ class NarrowRoadEnv(AbstractEnv):
         self.controllers = [Controller(ego, cfg, ego_v, params, envelope=cfg.envelope),
                             Controller(human, cfg, None, params)]
         self.abstraction = Abstraction(cfg, self.step_seconds)
-        self.abstraction.update(*self._cells(), 0.0, *self._view_cells())
+        self._cell = cell_map(cfg).cell
+        now = self._cells()
+        self.abstraction.update(*now, 0.0, *self._view_cells(now))
         self.driver.reset(self, HUMAN, self._rng)
         # grid drivers get the envelope like the ego; scripted drivers brake by their own perception
         self.controllers[HUMAN].envelope = bool(cfg.envelope and getattr(self.driver, "envelope", False))
@@ -252,15 +254,12 @@ class NarrowRoadEnv(AbstractEnv):
         self._last_exec = (None, False)
 
     def _cells(self) -> tuple[int, int]:
-        out = []
-        for side, car in enumerate(self.cars):
-            if car.arrived:
-                out.append(self.grid.goal[side])
-            else:
-                out.append(int(cells(self.scenario, car.position[0], car.position[1], self.grid)[0]))
-        return out[0], out[1]
+        a, h = self.cars
+        goal = self.grid.goal
+        return (goal[AGENT] if a.arrived else self._cell(float(a.position[0]), float(a.position[1])),
+                goal[HUMAN] if h.arrived else self._cell(float(h.position[0]), float(h.position[1])))
 
-    def _view_cells(self):
+    def _view_cells(self, now=None):
         """(predicted, own): each car's cell as the *other* car's grid policy sees it (``scenario.view``,
         ``scenario.lookahead`` (:func:`~narrow_road.scenario.abstraction.predicted_cells`),
         and, with ``scenario.stop_cell``, its cell at its stopping point as its own policy sees it
@@ -269,7 +268,7 @@ class NarrowRoadEnv(AbstractEnv):
         look = cfg.lookahead > 0 or cfg.view != "cells"
         if not look and not cfg.stop_cell:
             return None, None
-        now = self._cells()
+        now = self._cells() if now is None else now
         pred = predicted_cells(cfg, self.grid, self.cars, now) if look else None
         own = stop_cells(cfg, self.grid, self.cars, now, self.controllers[0].p.b_comf) if cfg.stop_cell else None
         return pred, own
@@ -325,7 +324,8 @@ class NarrowRoadEnv(AbstractEnv):
         before = self.scores.copy()
         self._simulate_frames()
         self.steps += 1
-        self.abstraction.update(*self._cells(), self.time, *self._view_cells())
+        now = self._cells()
+        self.abstraction.update(*now, self.time, *self._view_cells(now))
         terminated = self.crashed or all(c.arrived for c in self.cars)
         truncated = (not terminated) and self.time >= cfg.time_limit - 1e-9
         if terminated:

@@ -49,7 +49,7 @@ class GridPilot:
         own = bool(env.scenario.stop_cell)
         key = (ab.state().as_tuple(), ab.state(predicted=True).as_tuple() if look else None,
                ab.state(own=True).as_tuple() if own else None, ctrl.mode)
-        held_ok = self.action is not None and bool(ctrl.available()[self.action])
+        held_ok = self.action is not None and ctrl.can(self.action)
         if held_ok and ctrl.mode in (TO_BAY, TO_ROAD):
             # a lateral move under way is one grid move (down / up): no new decision until it is done
             return self.action, False

@@ -132,29 +132,29 @@ class ScenarioConfig:
         d["bays"] = [list(b) for b in self.bays]
         return d
 
-    # --- geometry ---------------------------------------------------------------------------
-    @property
+    # --- geometry (derived values cached on the frozen instance: read every frame) ---------------
+    @cached_property
     def segment(self) -> float:
         """Length of one grid column [m]."""
         return float(self.road_length) / int(self.n_cols)
 
-    @property
+    @cached_property
     def grid_step(self) -> float:
         """Seconds per grid step: one column at the speed limit (the time-cost unit)."""
         return self.segment / float(self.speed_limit)
 
-    @property
+    @cached_property
     def time_limit(self) -> float:
         if self.duration is not None:
             return float(self.duration)
         return 2.5 * (self.n_cols - 1) * self.grid_step + 10.0
 
-    @property
+    @cached_property
     def bay_offset(self) -> float:
         """y of the bays' centre line."""
         return (self.lane_width + self.bay_width) / 2
 
-    @property
+    @cached_property
     def y_range(self) -> tuple[float, float]:
         """Lateral extent of the drivable area (road + bays), the observation's y normalisation range."""
         return (-self.lane_width / 2, self.bay_offset + self.bay_width / 2)

@@ -14,6 +14,11 @@
 Both give the single envs' observations, rewards and episode ends from the same seeds
 (``tests/test_scenario_batched_vector.py``).  :func:`narrow_road.rl.vec.sb3_vec_env` wraps either for
 stable-baselines3.
+
+``engine``: ``"batched"`` (the numpy scene), ``"fast"`` (a loop over scalar fast-path envs,
+:class:`~narrow_road.scenario.fast.FastRoadEnv` / ``PilotDecisionEnv(engine="fast")``: the same episodes) or
+``"auto"`` (the default: fast up to :data:`FAST_MAX_ENVS` envs, where the numpy scene's fixed cost per step
+is not yet shared by enough envs, batched above).
 """
 from __future__ import annotations
 
@@ -28,6 +33,91 @@ from narrow_road.scenario.batched.sim import (FIRST_NAMES, OUT_COLLISION, OUT_PA
 
 _OUTCOMES = np.array(OUTCOME_CODES, dtype=object)
 _FIRST = np.array(FIRST_NAMES, dtype=object)
+
+# up to this many envs the vector envs loop over scalar fast-path envs ("auto"); measured on the decision
+# env (scripts/bench_rl.py --pilot): one fast env ~2x the batched scene's per-env rate at 64 envs, about
+# even at ~128
+FAST_MAX_ENVS = 96
+ENGINES = ("auto", "fast", "batched")
+
+
+def _engine(engine, n: int) -> str:
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+    if engine == "auto":
+        return "fast" if n <= FAST_MAX_ENVS else "batched"
+    return engine
+
+
+class _Loop:
+    """The vector-env core of a list of single envs (the fast path): reset and step them one after the
+    other, stack observations and info values, autoreset as the vector env says."""
+
+    def __init__(self, envs: list, info_keys: tuple, fill: dict | None = None):
+        self.envs, self.keys, self.fill = envs, info_keys, fill or {}
+        self.n = len(envs)
+        self.obs: list = [None] * self.n
+        self.infos: list = [None] * self.n
+
+    def reset(self, seeds: list) -> None:
+        for i, e in enumerate(self.envs):
+            self.obs[i], self.infos[i] = e.reset(seed=seeds[i])
+
+    def stacked_obs(self, dict_obs: bool = False):
+        if dict_obs:
+            return {k: np.stack([o[k] for o in self.obs]) for k in self.obs[0]}
+        return np.stack(self.obs)
+
+    def info(self) -> dict:
+        out = {}
+        for k in self.keys:
+            vals = [inf[k] for inf in self.infos]
+            if k in self.fill:
+                vals = [self.fill[k] if v is None else v for v in vals]
+            out[k] = np.array(vals, dtype=object) if k in ("outcome", "first") else np.array(vals)
+        true = np.ones(self.n, bool)
+        for k in self.keys:
+            out["_" + k] = true
+        return out
+
+    def step(self, actions, skip: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Step every env not in ``skip`` (those are reset instead: next-step autoreset)."""
+        rew = np.zeros(self.n)
+        term = np.zeros(self.n, bool)
+        trunc = np.zeros(self.n, bool)
+        for i, e in enumerate(self.envs):
+            if skip[i]:
+                self.obs[i], self.infos[i] = e.reset()
+                continue
+            self.obs[i], rew[i], term[i], trunc[i], self.infos[i] = e.step(actions[i])
+        return rew, term, trunc
+
+    def reset_some(self, idx) -> None:
+        for i in idx:
+            self.obs[i], self.infos[i] = self.envs[i].reset()
+
+    def vector_step(self, actions, autoreset, pending: np.ndarray, reset_info_keys=(), dict_obs: bool = False):
+        """A vector env's ``step`` with its autoreset mode: (obs, rewards, terminated, truncated, info,
+        pending) - ``pending`` (next-step mode) the envs to reset on the next call.  Same-step mode: finished
+        envs are reset now, ``info["final_obs"]`` / ``info["final_info"]`` hold their last step, and the
+        info keys ``reset_info_keys`` are the new episodes' (as the batched vector envs do)."""
+        if autoreset == gym.vector.AutoresetMode.NEXT_STEP:
+            rew, term, trunc = self.step(actions, pending)
+            return self.stacked_obs(dict_obs), rew, term, trunc, self.info(), term | trunc
+        rew, term, trunc = self.step(actions, np.zeros(self.n, bool))
+        info = self.info()
+        done = term | trunc
+        if done.any():
+            final_obs = self.stacked_obs(dict_obs)
+            self.reset_some(np.flatnonzero(done).tolist())
+            info["final_obs"] = final_obs
+            info["final_info"] = {k: v.copy() for k, v in info.items() if not k.startswith("_")}
+            info["_final_obs"] = info["_final_info"] = done
+            if reset_info_keys:
+                fresh = self.info()
+                for k in reset_info_keys:
+                    info[k] = fresh[k]
+        return self.stacked_obs(dict_obs), rew, term, trunc, info, pending
 
 
 def _check_num_envs(num_envs) -> int:
@@ -71,10 +161,15 @@ def scene_from_config(num_envs: int, config: dict | None):
 class NarrowRoadVectorEnv(gym.vector.VectorEnv):
     """``num_envs`` NarrowRoad-v0 episodes as one batched scene (see the module doc)."""
 
+    RESET_INFO_KEYS = ()         # same-step autoreset: the info stays the finished episode's (as the batch)
+
     metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP, "render_modes": []}
 
+    INFO_KEYS = ("agent_score", "human_score", "outcome", "first", "time", "action_mask", "executed_action",
+                 "action_unavailable", "crashed", "min_gap")
+
     def __init__(self, num_envs: int = 1, config: dict | None = None, render_mode: str | None = None,
-                 autoreset_mode="next-step", preset: str | None = None):
+                 autoreset_mode="next-step", preset: str | None = None, engine: str = "auto"):
         if render_mode is not None:
             raise ValueError("NarrowRoadVectorEnv does not render; use the single env "
                              "(gymnasium.make_vec(..., vectorization_mode='sync')) to render")
@@ -82,7 +177,13 @@ class NarrowRoadVectorEnv(gym.vector.VectorEnv):
             config = {"preset": preset, **(config if isinstance(config, dict) else {})} \
                 if config is None or isinstance(config, dict) else config
         self.num_envs = _check_num_envs(num_envs)
-        self.scene, self.ref = scene_from_config(self.num_envs, config)
+        self.engine = _engine(engine, self.num_envs)
+        self.scene, self.ref = scene_from_config(self.num_envs if self.engine == "batched" else 1, config)
+        self.loop = None
+        if self.engine == "fast":
+            from narrow_road.scenario.fast import FastRoadEnv
+            self.loop = _Loop([FastRoadEnv(reference=self.ref) for _ in range(self.num_envs)], self.INFO_KEYS,
+                              {"executed_action": 1})
         self.autoreset = _autoreset_mode(autoreset_mode)
         self.metadata = {**self.metadata, "autoreset_mode": self.autoreset}
         self.single_observation_space = self.ref.observation_space
@@ -96,9 +197,13 @@ class NarrowRoadVectorEnv(gym.vector.VectorEnv):
 
     # -- helpers -----------------------------------------------------------------------------------
     def _obs(self):
+        if self.loop is not None:
+            return self.loop.stacked_obs(self._obs_kind == "dict")
         return self.scene.flat_obs() if self._obs_kind == "flat" else self.scene.dict_obs()
 
     def _info(self) -> dict:
+        if self.loop is not None:
+            return self.loop.info()
         sc = self.scene
         true = np.ones(self.num_envs, bool)
         out = {"agent_score": sc.scores[:, AGENT].copy(), "human_score": sc.scores[:, HUMAN].copy(),
@@ -126,11 +231,16 @@ class NarrowRoadVectorEnv(gym.vector.VectorEnv):
     # -- gym API -----------------------------------------------------------------------------------
     def action_masks(self) -> np.ndarray:
         """(num_envs, 4) bool: the ego's available manoeuvres in each env (MaskablePPO reads this)."""
+        if self.loop is not None:
+            return np.stack([e.action_masks() for e in self.loop.envs])
         return self.scene.action_masks()
 
     def reset(self, *, seed=None, options=None):
         seeds = _seeds(seed, self.num_envs)
-        self.scene.reset_envs(np.arange(self.num_envs), seeds)
+        if self.loop is not None:
+            self.loop.reset(seeds)
+        else:
+            self.scene.reset_envs(np.arange(self.num_envs), seeds)
         self._pending[:] = False
         self._started = True
         return self._obs(), self._info()
@@ -139,6 +249,8 @@ class NarrowRoadVectorEnv(gym.vector.VectorEnv):
         if not self._started:
             raise RuntimeError("call reset() before step()")
         a = self._check_actions(actions)
+        if self.loop is not None:
+            return self._step_loop(a.tolist() if self.scene.action_kind == "manoeuvre" else a)
         sc = self.scene
         if self.autoreset == gym.vector.AutoresetMode.NEXT_STEP:
             again = self._pending.copy()
@@ -161,6 +273,11 @@ class NarrowRoadVectorEnv(gym.vector.VectorEnv):
             info["_final_obs"] = info["_final_info"] = done
         return self._obs(), rew, term, trunc, info
 
+    def _step_loop(self, a):
+        obs, rew, term, trunc, info, self._pending = self.loop.vector_step(
+            a, self.autoreset, self._pending, self.RESET_INFO_KEYS, self._obs_kind == "dict")
+        return obs, rew, term, trunc, info
+
     def close(self, **kwargs):
         self.ref.close()
 
@@ -170,9 +287,13 @@ class PilotDecisionVectorEnv(gym.vector.VectorEnv):
 
     metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP, "render_modes": []}
 
+    INFO_KEYS = ("action_mask", "illegal", "controller_mask", "action_unavailable", "outcome", "agent_score",
+                 "human_score", "time", "first", "decisions")
+    RESET_INFO_KEYS = ("action_mask", "_action_mask")   # same-step autoreset: the new episode's mask
+
     def __init__(self, num_envs: int = 1, preset: str = "passing-place", driver: str = "mixed",
                  driver_params: dict | None = None, beta: float = 1.0, scenario: dict | None = None,
-                 autoreset_mode="next-step", render_mode: str | None = None):
+                 autoreset_mode="next-step", render_mode: str | None = None, engine: str = "auto"):
         from narrow_road.rl.grid_env import GridEnvConfigError, check_beta
         from narrow_road.scenario.drivers import DriverError
         from narrow_road.scenario.road import ScenarioConfigError
@@ -180,11 +301,17 @@ class PilotDecisionVectorEnv(gym.vector.VectorEnv):
             raise ValueError("PilotDecisionVectorEnv does not render")
         self.num_envs = _check_num_envs(num_envs)
         self.beta = check_beta(beta)
+        self.engine = _engine(engine, self.num_envs)
         config = {"preset": preset, "driver": driver, "driver_params": driver_params or {}, "scenario": scenario or {}}
         try:
-            self.scene, self.ref = scene_from_config(self.num_envs, config)
+            self.scene, self.ref = scene_from_config(self.num_envs if self.engine == "batched" else 1, config)
         except (ScenarioConfigError, DriverError) as e:
             raise GridEnvConfigError(f"NarrowRoad-v0 config: {e}") from e
+        self.loop = None
+        if self.engine == "fast":
+            from narrow_road.rl.narrow_env import PilotDecisionEnv
+            self.loop = _Loop([PilotDecisionEnv(preset, driver, driver_params, self.beta, scenario, engine="fast")
+                               for _ in range(self.num_envs)], self.INFO_KEYS)
         self.autoreset = _autoreset_mode(autoreset_mode)
         self.metadata = {**self.metadata, "autoreset_mode": self.autoreset}
         self.grid = self.scene.grid
@@ -277,13 +404,18 @@ class PilotDecisionVectorEnv(gym.vector.VectorEnv):
 
     # -- gym API -----------------------------------------------------------------------------------
     def action_masks(self) -> np.ndarray:
+        if self.loop is not None:
+            return np.stack([e.action_masks() for e in self.loop.envs])
         return self._legal.copy()
 
     def reset(self, *, seed=None, options=None):
         seeds = _seeds(seed, self.num_envs)
-        self._start(np.arange(self.num_envs), seeds)
         self._pending[:] = False
         self._started = True
+        if self.loop is not None:
+            self.loop.reset(seeds)
+            return self.loop.stacked_obs(), self.loop.info()
+        self._start(np.arange(self.num_envs), seeds)
         return self._obs.copy(), self._info()
 
     def step(self, actions):
@@ -294,6 +426,10 @@ class PilotDecisionVectorEnv(gym.vector.VectorEnv):
             raise ValueError(f"actions must be {self.num_envs} integers in 0..3 (advance, stay, pull over, "
                              f"return), got {actions!r}")
         a = a.astype(np.int64)
+        if self.loop is not None:
+            obs, rew, term, trunc, info, self._pending = self.loop.vector_step(
+                a.tolist(), self.autoreset, self._pending, self.RESET_INFO_KEYS)
+            return obs, rew, term, trunc, info
         sc = self.scene
         nxt = self.autoreset == gym.vector.AutoresetMode.NEXT_STEP
         again = self._pending.copy() if nxt else np.zeros(self.num_envs, bool)
@@ -326,6 +462,9 @@ class PilotDecisionVectorEnv(gym.vector.VectorEnv):
 
     def close(self, **kwargs):
         self.ref.close()
+        if self.loop is not None:
+            for e in self.loop.envs:
+                e.close()
 
 
-__all__ = ["NarrowRoadVectorEnv", "PilotDecisionVectorEnv", "scene_from_config"]
+__all__ = ["NarrowRoadVectorEnv", "PilotDecisionVectorEnv", "scene_from_config", "FAST_MAX_ENVS", "ENGINES"]

@@ -1,0 +1,478 @@
+"""The scalar fast path of the continuous road: ``NarrowRoad-v0`` for one env in plain Python floats.
+
+:class:`FastRoadEnv` runs the same episode as :class:`~narrow_road.scenario.env.NarrowRoadEnv` from the same
+seed, step for step, without highway-env objects: its cars (:class:`FastCar`) are plain float records
+stepped by :mod:`narrow_road.scenario.kinematics` (highway-env's bicycle model, lateral controller and
+collision test restated in floats), and everything else is the single env's own code - the same
+:class:`~narrow_road.scenario.controller.Controller` objects (apply, command, the safety envelope), the same
+drivers (:func:`~narrow_road.scenario.drivers.make_driver`: their perception, generators and draws), the same
+:class:`~narrow_road.scenario.abstraction.Abstraction` and pilot views.  The env exposes what the drivers,
+:class:`~narrow_road.scenario.pilot.GridPilot` and :class:`~narrow_road.rl.narrow_env.PilotDecisionEnv` read of
+a NarrowRoadEnv (``cars``, ``controllers``, ``abstraction``, ``scenario``, ``grid``, ``time``,
+``step_seconds``, ``scores``, ``decisions``, ``note_decision``, ``action_masks``), so the decision env runs
+on it unchanged.
+
+Differences from the single env, all outside the dynamics: no rendering, and a shorter ``info``
+(``time``, ``agent_score``, ``human_score``, ``outcome``, ``first``, ``action_mask``, ``executed_action``,
+``action_unavailable``, ``crashed``, ``min_gap``: the keys the vector envs give); ``observe=False`` skips
+building observations and the info's ``action_mask`` (the decision env reads neither; ``action_masks()``
+still answers).  States, observations, rewards and outcomes
+agree with the single env's bit for bit (``tests/test_scenario_fast.py``).
+
+It is the path for one or a few envs (~10x the single env's steps per second); for many envs at once the
+batched numpy scene (:mod:`narrow_road.scenario.batched`) is faster.
+"""
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+
+from narrow_road.grid.rules import ACTION_NAMES, ADVANCE, AGENT, HUMAN, NONE, STAY, UP
+from narrow_road.scenario.abstraction import Abstraction, cell_map, predicted_cells, stop_cells
+from narrow_road.scenario.controller import BAY, ROAD, TO_BAY, TO_ROAD, ControlParams, Controller
+from narrow_road.scenario.drivers import make_driver
+from narrow_road.scenario.kinematics import (DIAGONAL, LENGTH, MAX_SPEED, MAX_STEERING_ANGLE, MIN_SPEED, WIDTH,
+                                             _atan, _tan, collide, steering)
+
+_cos, _sin, _hypot, _sqrt = math.cos, math.sin, math.hypot, math.sqrt
+_INF = math.inf
+_HALF = (LENGTH + LENGTH) / 2                   # centre distance of two cars touching bumpers
+_W = (WIDTH + WIDTH) / 2
+_NEAR = (DIAGONAL + DIAGONAL) / 2
+
+
+def _command(ctrl: Controller, car: "FastCar", other: "FastCar | None") -> tuple[float, float]:
+    """:meth:`Controller.command` for a car of the fast path (``other``: the other car while it is on the
+    road): the same statements with the envelope's path test inlined; (acceleration, steering)."""
+    raw = ctrl.raw
+    if raw is not None:
+        return float(raw[0]), float(raw[1])
+    p = ctrl.p
+    y = car.position[1]
+    mode = ctrl.mode
+    if mode == TO_BAY:
+        if abs(y - ctrl._bay_offset) < p.lateral_tol:
+            ctrl.mode = mode = BAY
+    elif mode == TO_ROAD and abs(y) < p.lateral_tol:
+        ctrl.mode = mode = ROAD
+        ctrl.bay = -1
+    envelope = ctrl.envelope
+    if envelope:
+        if ctrl.deferred and (mode == BAY or mode == TO_BAY):
+            if ctrl.road_clear():
+                ctrl.mode, ctrl.deferred = TO_ROAD, False
+        elif (mode == TO_ROAD and y > ctrl._half_off and (ctrl.manoeuvre == UP or ctrl.manoeuvre == ADVANCE)
+              and not ctrl.road_clear(0.5)):
+            ctrl.mode, ctrl.deferred = TO_BAY, True
+        mode = ctrl.mode
+    man = ctrl.manoeuvre
+    if mode == ROAD:
+        v_t = ctrl.cruise if (man == ADVANCE or man == UP) else 0.0
+    elif mode == TO_BAY:
+        v_t = min(ctrl.cruise, p.v_bay) if man != STAY else min(ctrl.cruise, p.v_bay) * 0.5
+    elif mode == BAY:
+        v_t = 0.0
+    else:
+        v_t = min(ctrl.cruise, p.v_bay) if (man == UP or man == ADVANCE) else p.v_creep
+    d = _INF
+    bay = ctrl.bay
+    if mode != ROAD and bay >= 0:
+        stop = ctrl.bay_stop_p(bay) if (mode == TO_BAY or mode == BAY) else ctrl.stop_p(bay)
+        d = stop - ctrl.progress()
+        if mode == TO_ROAD or (mode == TO_BAY and d < 0):
+            d += p.exit_margin
+            if mode == TO_BAY:
+                v_t = min(v_t, p.v_creep)
+        if mode == TO_ROAD and y < ctrl._half_off:
+            d = _INF
+        v_t = min(v_t, _sqrt(2 * p.b_comf * max(d, 0.0)))
+    speed = car.speed
+    if speed < 0:
+        car.speed = speed = 0.0
+    hard = False
+    ctrl.braking = False
+    in_bay = mode == TO_BAY or mode == BAY
+    if envelope and mode != BAY and other is not None:
+        # Controller.path_gap: the other car, if ahead and laterally in the strip I am heading for
+        sgn = ctrl.dir
+        op = other.position
+        dx = sgn * (op[0] - car.position[0])
+        if not dx <= -_HALF + 0.5:
+            y_ref = ctrl._bay_offset if in_bay else 0.0
+            oh, ov = other.heading, other.speed
+            yo = op[1]
+            if min(abs(yo - y_ref), abs(yo + 0.5 * (ov * _sin(oh)) - y_ref)) < _W + p.lat_margin:
+                gap, vo = dx - _HALF, sgn * (ov * _cos(oh))
+                b, room = p.b_comf, gap - p.margin                # Controller.envelope_speed
+                if room <= 0:
+                    v_env = 0.0
+                elif vo < 0:
+                    v_env = -(-vo) + _sqrt(vo * vo + 2 * b * room)
+                else:
+                    v_env = _sqrt(vo * vo + 2 * b * room)
+                if v_env < v_t:
+                    v_t, ctrl.braking = v_env, True
+                    if mode == TO_BAY:
+                        v_t = max(v_t, p.v_creep) if gap > p.margin / 2 else 0.0
+                    hard = gap < p.margin
+    acc = (v_t - speed) / p.tau_acc
+    acc = float(-p.b_max if acc < -p.b_max else (p.a_max if acc > p.a_max else acc))
+    if d < 0 or hard:
+        acc = -p.b_max if speed > 0 else 0.0
+    if speed <= 0 and acc < 0:
+        acc = 0.0
+    car.target_speed = v_t
+    if speed > 0.05:
+        y0 = ctrl._bay_offset if in_bay else 0.0
+        return acc, steering(speed, car.heading, ctrl.dir * (y - y0), ctrl._lane_heading)
+    return acc, 0.0
+
+
+def _move(car: "FastCar", acc: float, steer: float, dt: float) -> None:
+    """``Vehicle.step`` (clip_actions, the bicycle model, the impact) of a car of the fast path."""
+    v = car.speed
+    if v > MAX_SPEED:
+        acc = min(acc, 1.0 * (MAX_SPEED - v))
+    elif v < MIN_SPEED:
+        acc = max(acc, 1.0 * (MIN_SPEED - v))
+    car.acc, car.steer = acc, steer
+    h = car.heading
+    pos = car.position
+    if steer == 0.0:               # tan(0) = atan(0) = 0: the bicycle goes straight
+        x = pos[0] + v * _cos(h) * dt
+        y = pos[1] + v * _sin(h) * dt
+    else:
+        beta = _atan(1 / 2 * _tan(steer))
+        hb = h + beta
+        x = pos[0] + v * _cos(hb) * dt
+        y = pos[1] + v * _sin(hb) * dt
+        car.heading = h + v * _sin(beta) / (LENGTH / 2) * dt
+    car.speed = v + acc * dt
+    imp = car.impact
+    if imp is not None:
+        x, y = x + imp[0], y + imp[1]
+        car.crashed = True
+        car.impact = None
+    pos[0] = x
+    pos[1] = y
+
+
+class FastCar:
+    """A car of the fast path: what the controller, the drivers and the abstraction read of a
+    :class:`~narrow_road.scenario.controller.NarrowVehicle` (``position`` is a [x, y] list)."""
+
+    __slots__ = ("position", "heading", "speed", "side", "name", "road", "pilot", "arrived", "arrival_time",
+                 "crashed", "impact", "acc", "steer", "target_lane_index", "target_speed")
+    LENGTH, WIDTH = LENGTH, WIDTH
+    MAX_STEERING_ANGLE = MAX_STEERING_ANGLE
+
+    def __init__(self, road, x: float, heading: float, speed: float, side: int, name: str):
+        self.position = [float(x), 0.0]
+        self.heading, self.speed = float(heading), float(speed)
+        self.side, self.name, self.road = side, name, road
+        self.pilot = None
+        self.arrived, self.arrival_time = False, None
+        self.crashed, self.impact = False, None
+        self.acc = self.steer = 0
+        self.target_lane_index = None
+        self.target_speed = speed
+
+    @property
+    def velocity(self) -> tuple[float, float]:
+        h, v = self.heading, self.speed
+        return v * _cos(h), v * _sin(h)
+
+    @property
+    def action(self) -> dict:
+        """The last commanded action after highway-env's clip (what a driver sees as brake lights)."""
+        return {"steering": self.steer, "acceleration": self.acc}
+
+    @property
+    def diagonal(self) -> float:
+        return DIAGONAL
+
+
+class _Road:
+    __slots__ = ("vehicles",)
+
+    def __init__(self):
+        self.vehicles: list[FastCar] = []
+
+
+class FastRoadEnv(gym.Env):
+    """``NarrowRoad-v0`` in plain floats (see the module doc).  ``config`` and ``preset`` as
+    :class:`~narrow_road.scenario.env.NarrowRoadEnv` (parsed and checked by one, so the spaces and errors
+    are its own); ``observe=False``: ``reset`` / ``step`` return ``None`` for the observation."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, config: dict | None = None, preset: str | None = None, observe: bool = True,
+                 render_mode: str | None = None, reference=None):
+        from narrow_road.scenario.env import NarrowRoadEnv
+        if render_mode is not None:
+            raise ValueError("FastRoadEnv does not render; use NarrowRoadEnv (gymnasium.make('narrow_road/"
+                             "NarrowRoad-v0', render_mode=...)) to render")
+        if reference is None:                 # ``reference``: a NarrowRoadEnv that parsed the config already
+            reference = NarrowRoadEnv(config=config, preset=preset)
+            reference.define_spaces()
+        ref = reference
+        self.config = ref.config
+        self.scenario, self.grid = ref.scenario, ref.grid
+        self.frames, self.dt, self.step_seconds = ref.frames, ref.dt, ref.step_seconds
+        self.n_slots = ref.n_slots
+        self._action_kind, self._obs_kind = ref._action_kind, ref._obs_kind
+        self.action_space, self.observation_space = ref.action_space, ref.observation_space
+        self.obs_ranges = ref.obs_ranges
+        self.observe = bool(observe)
+        self.render_mode = None
+        c = self.config
+        self._rewards = (float(c["step_reward"]), float(c["arrival_reward"]), float(c["collision_reward"]))
+        cfg = self.scenario
+        self._goal_x = (cfg.goal_x(AGENT), cfg.goal_x(HUMAN))
+        self._look = cfg.lookahead > 0 or cfg.view != "cells"
+        self._cell = cell_map(cfg).cell
+        r = self.obs_ranges
+        self._scale = [(lo, hi - lo) for lo, hi in (r["x"], r["y"], r["vx"], r["vy"])]
+        self.road = None
+        self.cars: list[FastCar] = []
+
+    # --- reset ------------------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if options and "config" in options:
+            raise ValueError("FastRoadEnv takes its config at construction; build a new env to change it")
+        cfg, c = self.scenario, self.config
+        self.time = 0.0
+        self.steps = 0
+        self.done = False
+        self._rng = np.random.default_rng(int(self.np_random.integers(2 ** 63)))
+        self.road = road = _Road()
+        self.driver = make_driver(c["driver"], c.get("driver_params") or {}, self.grid)
+        ego_v = float(c["ego_cruise"] or cfg.speed_limit)
+        ego = FastCar(road, cfg.start_x(AGENT), math.pi, ego_v, AGENT, "agent")
+        human = FastCar(road, cfg.start_x(HUMAN), 0.0, cfg.speed_limit, HUMAN, "human")
+        self.cars = [ego, human]
+        road.vehicles = [ego, human]
+        params = ControlParams()
+        self.controllers = [Controller(ego, cfg, ego_v, params, envelope=cfg.envelope),
+                            Controller(human, cfg, None, params)]
+        self.abstraction = Abstraction(cfg, self.step_seconds)
+        now = self._cells()
+        self.abstraction.update(*now, 0.0, *self._view_cells(now))
+        self.driver.reset(self, HUMAN, self._rng)
+        self.controllers[HUMAN].envelope = bool(cfg.envelope and getattr(self.driver, "envelope", False))
+        v0 = self.driver.cruise
+        if v0 is not None:
+            self.controllers[HUMAN].cruise = float(v0)
+            human.speed = float(v0)
+        self.scores = [0.0, 0.0]
+        self.outcome = "running"
+        self.crashed = False
+        self.min_gap = math.inf
+        self.first = ""
+        self.decisions = {AGENT: None, HUMAN: None}
+        self._last_exec = (None, False)
+        return (self._observe() if self.observe else None), self._info()
+
+    def _cells(self) -> tuple[int, int]:
+        a, h = self.cars
+        goal = self.grid.goal
+        return (goal[AGENT] if a.arrived else self._cell(a.position[0], a.position[1]),
+                goal[HUMAN] if h.arrived else self._cell(h.position[0], h.position[1]))
+
+    def _view_cells(self, now):
+        cfg = self.scenario
+        if not self._look and not cfg.stop_cell:
+            return None, None
+        pred = predicted_cells(cfg, self.grid, self.cars, now) if self._look else None
+        own = stop_cells(cfg, self.grid, self.cars, now, self.controllers[0].p.b_comf) if cfg.stop_cell else None
+        return pred, own
+
+    # --- the env's API for drivers, pilots and recorders ------------------------------------------
+    def action_masks(self) -> np.ndarray:
+        if self.cars[AGENT].arrived or self.done:
+            return np.array([False, True, False, False])
+        return np.array(self.controllers[AGENT].available_list())
+
+    def note_decision(self, side: int, manoeuvre: int, epoch: bool = True, values=None, source: str = "",
+                      executed: int | None = None, unavailable: bool = False) -> None:
+        prev = self.decisions.get(side) or {}
+        self.decisions[side] = {
+            "manoeuvre": int(manoeuvre), "label": ACTION_NAMES[int(manoeuvre)],
+            "executed": prev.get("executed") if executed is None else int(executed),
+            "unavailable": bool(unavailable), "epoch": bool(epoch),
+            "values": None if values is None else np.asarray(values, dtype=float).tolist(),
+            "source": source or prev.get("source", ""), "time": float(self.time)}
+
+    @property
+    def unwrapped(self):
+        return self
+
+    # --- step -------------------------------------------------------------------------------------
+    def step(self, action):
+        if self.road is None:
+            raise RuntimeError("call reset() before step()")
+        cfg = self.scenario
+        ego_ctrl, hum_ctrl = self.controllers
+        ego, human = self.cars
+        if self._action_kind == "manoeuvre":
+            a = action if type(action) is int else (
+                int(np.asarray(action).reshape(-1)[0]) if np.ndim(action) else int(action))
+            if not 0 <= a < 4:
+                raise ValueError(f"NarrowRoadEnv action must be 0..3 (advance, stay, pull over, return), got {action!r}")
+            executed, unavailable = ego_ctrl.apply(a) if not ego.arrived else (1, False)
+            d = self.decisions[AGENT]
+            if d is None or d["time"] != self.time:
+                self.note_decision(AGENT, a, True, None, "env")
+                d = self.decisions[AGENT]
+            d["executed"], d["unavailable"] = int(executed), bool(unavailable)
+        else:
+            u = np.clip(np.asarray(action, dtype=float).reshape(2), -1, 1)
+            p = ego_ctrl.p
+            ego_ctrl.raw = (float(u[0]) * p.a_max if u[0] >= 0 else float(u[0]) * p.b_max,
+                            float(u[1]) * MAX_STEERING_ANGLE)
+            executed, unavailable = None, False
+        if not human.arrived:
+            m = self.driver.decide(self, self._rng)
+            h_exec, h_unav = hum_ctrl.apply(m)
+            d = self.decisions[HUMAN]
+            if d is None or d["time"] != self.time:
+                self.note_decision(HUMAN, m, True, None, self.driver.name)
+                d = self.decisions[HUMAN]
+            d["executed"], d["unavailable"] = int(h_exec), bool(h_unav)
+        self._last_exec = (executed, unavailable)
+        before = self.scores[AGENT]
+        self._simulate_frames()
+        self.steps += 1
+        now = self._cells()
+        self.abstraction.update(now[0], now[1], self.time, *self._view_cells(now))
+        terminated = self.crashed or (ego.arrived and human.arrived)
+        truncated = (not terminated) and self.time >= cfg.time_limit - 1e-9
+        if terminated:
+            self.outcome = "collision" if self.crashed else "passed"
+        elif truncated:
+            self.outcome = "deadlock" if not (ego.arrived or human.arrived) else "timeout"
+        self.done = terminated or truncated
+        obs = self._observe() if self.observe else None
+        return obs, float(self.scores[AGENT] - before), terminated, truncated, self._info()
+
+    def _simulate_frames(self) -> None:
+        cfg, dt = self.scenario, self.dt
+        step_r, arrive_r, crash_r = self._rewards
+        cost = step_r * dt / cfg.grid_step
+        goal_a, goal_h = self._goal_x
+        road = self.road
+        cars = self.cars
+        scores = self.scores
+        ego_ctrl, hum_ctrl = self.controllers
+        ego, human = cars
+        for _ in range(self.frames):
+            vs = road.vehicles
+            if len(vs) == 2:
+                # Road.act (both controllers), Road.step (both cars, then the pair's collision test)
+                a_acc, a_st = _command(ego_ctrl, ego, human)
+                h_acc, h_st = _command(hum_ctrl, human, ego)
+                _move(ego, a_acc, a_st, dt)
+                _move(human, h_acc, h_st, dt)
+                pa, pb = ego.position, human.position
+                dx, dy = pb[0] - pa[0], pb[1] - pa[1]
+                if not _sqrt(dx * dx + dy * dy) > _NEAR + ego.speed * dt:     # collide()'s pre-check
+                    inter, will, t = collide(pa[0], pa[1], ego.heading, ego.speed, pb[0], pb[1], human.heading,
+                                             human.speed, dt)
+                    if will:
+                        ego.impact = (t[0] / 2, t[1] / 2)
+                        human.impact = (-t[0] / 2, -t[1] / 2)
+                    if inter:
+                        ego.crashed = human.crashed = True
+            else:
+                for car in vs:
+                    acc, st = _command(car.pilot, car, None)
+                    _move(car, acc, st, dt)
+            self.time += dt
+            if not ego.arrived:
+                scores[0] += cost
+                if ego.position[0] <= goal_a and not ego.crashed:
+                    self._arrive(ego, arrive_r)
+            if not human.arrived:
+                scores[1] += cost
+                if human.position[0] >= goal_h and not human.crashed:
+                    self._arrive(human, arrive_r)
+            if len(vs) == 2:                                 # the clearance (env._clearance)
+                gx = abs(ego.position[0] - human.position[0]) - LENGTH
+                gy = abs(ego.position[1] - human.position[1]) - WIDTH
+                g = 0.0 if (gx <= 0 and gy <= 0) else _hypot(max(gx, 0.0), max(gy, 0.0))
+                if g < self.min_gap:
+                    self.min_gap = g
+            if ego.crashed or human.crashed:
+                self.crashed = True
+                for side in (AGENT, HUMAN):
+                    if not cars[side].arrived:
+                        scores[side] += crash_r
+                break
+            if not vs:
+                break
+
+    def _arrive(self, car: FastCar, reward: float) -> None:
+        car.arrived = True
+        car.arrival_time = self.time
+        self.scores[car.side] += reward
+        self.road.vehicles.remove(car)
+        if not self.first:
+            self.first = car.name
+
+    def _clearance(self) -> float:
+        a, h = self.cars
+        dx = abs(a.position[0] - h.position[0]) - LENGTH
+        dy = abs(a.position[1] - h.position[1]) - WIDTH
+        if dx <= 0 and dy <= 0:
+            return 0.0
+        return _hypot(max(dx, 0.0), max(dy, 0.0))
+
+    # --- observation / info -----------------------------------------------------------------------
+    def _observe(self):
+        vals = []
+        for car in self.cars:
+            if car.arrived:
+                vals += (0.0,) * 7
+                continue
+            h, v = car.heading, car.speed
+            vals.append(1.0)
+            for q, (lo, span) in zip((car.position[0], car.position[1], v * _cos(h), v * _sin(h)), self._scale):
+                z = 2.0 * (q - lo) / span - 1.0
+                vals.append(-1.0 if z < -1.0 else (1.0 if z > 1.0 else z))
+            c, s = _cos(h), _sin(h)
+            vals.append(-1.0 if c < -1.0 else (1.0 if c > 1.0 else c))
+            vals.append(-1.0 if s < -1.0 else (1.0 if s > 1.0 else s))
+        ab = self.abstraction
+        hist = ab.history
+        a, h = hist[-1]
+        ap, hp = hist[0] if len(hist) > ab.lag else (NONE, NONE)
+        last = self.n_slots - 1
+        slots = [c if c != NONE else last for c in (a, h, ap, hp)]
+        t = min(self.time / self.scenario.time_limit, 1.0)
+        if self._obs_kind == "dict":
+            return {"kinematics": np.array(vals, np.float32).reshape(2, 7), "cells": np.array(slots, np.int64),
+                    "time": np.array([t], dtype=np.float32)}
+        n = self.n_slots
+        onehot = [0.0] * (4 * n)
+        for j, c in enumerate(slots):
+            onehot[j * n + c] = 1.0
+        return np.array(vals + onehot + [t], np.float32)
+
+    def _info(self) -> dict:
+        executed, unavailable = self._last_exec
+        info = {"time": float(self.time), "agent_score": float(self.scores[AGENT]),
+                "human_score": float(self.scores[HUMAN]), "outcome": self.outcome, "first": self.first,
+                "executed_action": executed, "action_unavailable": bool(unavailable), "crashed": bool(self.crashed),
+                "min_gap": float(self.min_gap)}
+        if self.observe:            # without observations nobody acts on the mask: action_masks() has it
+            info["action_mask"] = self.action_masks().astype(np.int8)
+        return info
+
+    def close(self):
+        self.road = None
+
+
+__all__ = ["FastRoadEnv", "FastCar"]

@@ -1,0 +1,139 @@
+"""highway-env's car physics in plain Python floats: the lateral controller, the kinematic bicycle model
+and the collision test of two cars.
+
+These are the formulas of highway-env 1.12 (``ControlledVehicle.steering_control`` for a straight lane
+along x, ``Vehicle.step`` after ``clip_actions``, ``RoadObject._is_colliding`` with
+``utils.are_polygons_intersecting``) in the same order of operations, on floats instead of numpy 0-d
+values (numpy's ufunc call on a Python float costs ~1 us; highway-env makes dozens per frame).  The
+controller (:class:`~narrow_road.scenario.controller.Controller`), the single env's cars
+(:class:`~narrow_road.scenario.controller.NarrowVehicle`) and the scalar fast path
+(:mod:`narrow_road.scenario.fast`) all use them.
+
+Bit for bit with highway-env: ``math.cos`` / ``sin`` / ``sqrt`` give numpy's results (sqrt is exact;
+cos and sin checked on millions of headings), but numpy's ``arcsin`` / ``tan`` / ``arctan`` can differ
+from ``math``'s in the last bit (numpy uses its own SIMD code on AVX-512 machines, and a last-bit
+difference grows to 1e-9 m within a few seconds where a car brakes to a stop while steering).  So those
+three are numpy's unless the argument is below 1e-8, where both return the argument itself (a car
+cruising on its lane's centre line steers by ~1e-16 rad: pure floats there).
+``tests/test_scenario_fast.py`` checks the functions against highway-env's own on random states.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+# highway-env's constants (Vehicle, ControlledVehicle; checked against highway-env in the tests)
+LENGTH, WIDTH = 5.0, 2.0
+DIAGONAL = math.sqrt(LENGTH ** 2 + WIDTH ** 2)
+MAX_SPEED, MIN_SPEED = 40.0, -40.0
+TAU_HEADING, TAU_LATERAL = 0.2, 0.6
+KP_HEADING, KP_LATERAL = 1 / TAU_HEADING, 1 / TAU_LATERAL
+MAX_STEERING_ANGLE = math.pi / 3
+_PI, _TWO_PI, _QUARTER = math.pi, 2 * math.pi, math.pi / 4
+_cos, _sin, _sqrt = math.cos, math.sin, math.sqrt
+_TINY = 1e-8          # below this asin(x) = tan(x) = atan(x) = x in float64, numpy and math alike
+
+
+def _asin(x: float) -> float:
+    return math.asin(x) if -_TINY < x < _TINY else float(np.arcsin(x))
+
+
+def _tan(x: float) -> float:
+    return math.tan(x) if -_TINY < x < _TINY else float(np.tan(x))
+
+
+def _atan(x: float) -> float:
+    return math.atan(x) if -_TINY < x < _TINY else float(np.arctan(x))
+
+
+def steering(speed: float, heading: float, lateral: float, lane_heading: float) -> float:
+    """``ControlledVehicle.steering_control`` towards a straight lane: ``lateral`` is the car's lateral
+    coordinate in the lane's frame, ``lane_heading`` the lane's heading (0 eastbound, pi westbound)."""
+    nz = speed if abs(speed) > 1e-2 else (1e-2 if speed >= 0 else -1e-2)       # utils.not_zero
+    c = -KP_LATERAL * lateral / nz
+    c = 1.0 if c > 1.0 else (-1.0 if c < -1.0 else c)
+    heading_cmd = math.asin(c) if -_TINY < c < _TINY else float(np.arcsin(c))
+    heading_ref = lane_heading + (_QUARTER if heading_cmd > _QUARTER else
+                                  (-_QUARTER if heading_cmd < -_QUARTER else heading_cmd))
+    rate = KP_HEADING * (((heading_ref - heading) + _PI) % _TWO_PI - _PI)       # utils.wrap_to_pi
+    c = LENGTH / 2 / nz * rate
+    c = 1.0 if c > 1.0 else (-1.0 if c < -1.0 else c)
+    if -_TINY < c < _TINY:            # asin and tan of a tiny angle: the angle
+        steer = _atan(2 * math.tan(math.asin(c)))
+    else:
+        steer = _atan(2 * float(np.tan(np.arcsin(c))))
+    return MAX_STEERING_ANGLE if steer > MAX_STEERING_ANGLE else (
+        -MAX_STEERING_ANGLE if steer < -MAX_STEERING_ANGLE else steer)
+
+
+def clip_acceleration(speed: float, acc: float) -> float:
+    """``Vehicle.clip_actions``' speed limits (a car that is not crashed)."""
+    if speed > MAX_SPEED:
+        return min(acc, 1.0 * (MAX_SPEED - speed))
+    if speed < MIN_SPEED:
+        return max(acc, 1.0 * (MIN_SPEED - speed))
+    return acc
+
+
+def bicycle(x: float, y: float, heading: float, speed: float, acc: float, steer: float, dt: float):
+    """One ``Vehicle.step`` of the kinematic bicycle model (actions already clipped, no impact):
+    (x, y, heading, speed)."""
+    beta = _atan(1 / 2 * _tan(steer))
+    hb = heading + beta
+    return (x + speed * _cos(hb) * dt, y + speed * _sin(hb) * dt,
+            heading + speed * _sin(beta) / (LENGTH / 2) * dt, speed + acc * dt)
+
+
+def _corners(x: float, y: float, h: float):
+    c, s = _cos(h), _sin(h)
+    out = []
+    for px, py in ((-LENGTH / 2, -WIDTH / 2), (-LENGTH / 2, WIDTH / 2), (LENGTH / 2, WIDTH / 2),
+                   (LENGTH / 2, -WIDTH / 2)):
+        out.append((c * px + -s * py + x, s * px + c * py + y))
+    return out
+
+
+def collide(xa: float, ya: float, ha: float, va: float, xb: float, yb: float, hb: float, vb: float, dt: float):
+    """``a.handle_collisions(b, dt)`` of two cars: (intersecting, will_intersect, (tx, ty)) - the impact
+    transition of ``a`` is ``t / 2``, of ``b`` ``-t / 2`` when ``will_intersect``."""
+    dx, dy = xb - xa, yb - ya
+    if _sqrt(dx * dx + dy * dy) > (DIAGONAL + DIAGONAL) / 2 + va * dt:
+        return False, False, None
+    A, B = _corners(xa, ya, ha), _corners(xb, yb, hb)
+    ca, sa, cb, sb = _cos(ha), _sin(ha), _cos(hb), _sin(hb)
+    rx = va * ca * dt - vb * cb * dt
+    ry = va * sa * dt - vb * sb * dt
+    intersecting = will = True
+    min_distance, axis = math.inf, None
+    for P in (A, B):
+        for k in range(4):
+            p1, p2 = P[k], P[(k + 1) % 4]
+            n0, n1 = -p2[1] + p1[1], p2[0] - p1[0]
+            norm = _sqrt(n0 * n0 + n1 * n1)
+            n0, n1 = n0 / norm, n1 / norm
+            pa = [p[0] * n0 + p[1] * n1 for p in A]
+            pb = [p[0] * n0 + p[1] * n1 for p in B]
+            min_a, max_a, min_b, max_b = min(pa), max(pa), min(pb), max(pb)
+            if (min_b - max_a if min_a < min_b else min_a - max_b) > 0:
+                intersecting = False
+            vp = n0 * rx + n1 * ry
+            if vp < 0:
+                min_a += vp
+            else:
+                max_a += vp
+            dist = min_b - max_a if min_a < min_b else min_a - max_b
+            if dist > 0:
+                will = False
+            if not intersecting and not will:
+                return False, False, None
+            if abs(dist) < min_distance:
+                min_distance = abs(dist)
+                cdx = (A[0][0] + A[1][0] + A[2][0] + A[3][0]) / 4 - (B[0][0] + B[1][0] + B[2][0] + B[3][0]) / 4
+                cdy = (A[0][1] + A[1][1] + A[2][1] + A[3][1]) / 4 - (B[0][1] + B[1][1] + B[2][1] + B[3][1]) / 4
+                axis = (n0, n1) if cdx * n0 + cdy * n1 > 0 else (-n0, -n1)
+    return intersecting, will, ((min_distance * axis[0], min_distance * axis[1]) if will else None)
+
+
+__all__ = ["steering", "bicycle", "clip_acceleration", "collide", "LENGTH", "WIDTH", "DIAGONAL",
+           "MAX_STEERING_ANGLE"]
