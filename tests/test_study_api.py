@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 from starlette.testclient import TestClient
-from sqlalchemy import select, update
+from sqlalchemy import bindparam, select, update
 from typer.testing import CliRunner
 
 from _study_helpers import QUIZ_OK, SURVEY_OK, Participant, new_database, postgres_server
@@ -507,3 +507,31 @@ def test_reader_reads_each_entry_on_its_own_board_and_skips_a_bad_board(tmp_path
     assert set(reasons) == {"bad-n", "bad-bays", "wrong-board"}
     assert "n must be a whole number of columns in 3..100" in reasons["bad-n"]
     assert "bays" in reasons["bad-bays"] and "9" in reasons["bad-bays"]
+
+
+def test_raw_transactions_roll_back_and_drop_a_broken_connection(tmp_path):
+    """db.Raw: an error inside a transaction rolls it back; a database error other than an integrity
+    error drops the connection (e.g. the server restarted) instead of putting it back in the free list."""
+    engine = db.connect(f"sqlite:///{tmp_path / 'r.db'}")
+    raw = db.Raw(engine)
+    put = raw.compile(db.meta.insert().values(key=bindparam("k"), value="v"))
+    get = raw.compile(select(db.meta.c.value).where(db.meta.c.key == bindparam("k")))
+    with pytest.raises(RuntimeError):
+        with raw.begin() as c:
+            c.run(put, k="a")
+            raise RuntimeError("a 4xx after a write")
+    assert len(raw._free) == 1                                  # kept: nothing wrong with the connection
+    with raw.read() as c:
+        assert c.one(get, k="a") is None                        # rolled back
+    with raw.begin() as c:
+        c.run(put, k="b")
+    with pytest.raises(raw.IntegrityError):
+        with raw.begin() as c:
+            c.run(put, k="b")
+    assert len(raw._free) == 1
+    with pytest.raises(engine.dialect.dbapi.OperationalError):
+        with raw.begin() as c:
+            c.cur.execute("SELECT * FROM no_such_table")
+    assert raw._free == []                                      # dropped
+    with raw.read() as c:
+        assert c.one(get, k="b") == {"value": "v"}              # a fresh connection serves the next one
