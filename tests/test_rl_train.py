@@ -124,7 +124,7 @@ def test_bad_train_arguments_name_valid_values(kw, msg):
 
 def test_sb3_spec_errors_name_the_valid_forms(trained):
     out, _, _ = trained
-    with pytest.raises(SpecError, match="Valid forms: sb3:policies/NAME"):
+    with pytest.raises(SpecError, match="Valid forms: sb3:NAME"):
         make_agent("sb3:policies/no-such-policy")
     with pytest.raises(SpecError, match="sb3:REF#stochastic"):
         make_agent(f"sb3:{out / 'tiny'}#sometimes")

@@ -284,3 +284,26 @@ def human_ll(
     console.print(table(f"log-likelihood per human move: {rep['games']} games / {rep['moves']} moves; subset = "
                         f"fold {s['fold']} of {s['k']} (seed {s['seed']}): {sub['subset_games']} games / "
                         f"{sub['subset_moves']} moves", ["model", "kind", "all games", "subset", "note"], rows))
+
+
+@app.command("policy-seal")
+def policy_seal(
+    folder: Path = typer.Argument(..., help="a policy folder (model.zip + manifest.json) you made or checked"),
+    json_out: bool = typer.Option(False, "--json", help="print the manifest's new sha256 entries as JSON"),
+):
+    """Record the SHA-256 of each file of a policy folder in its manifest (train does this for the models
+    it writes).  Loading refuses a folder whose files do not match; seal only files you trust to be what
+    you think they are - loading never unpickles anything, the digest guards against a changed file."""
+    from narrow_road.cli.common import write_atomic
+    from narrow_road.rl.safe_load import UnsafeFileError, seal_folder
+    from narrow_road.rl.policies import REPO_POLICIES
+    if Path(folder).resolve().is_relative_to(REPO_POLICIES.resolve()):
+        fail(f"{folder} is a shipped policy; its digests are part of the release (copy it elsewhere to reseal)")
+    try:
+        man = seal_folder(folder, write=write_atomic)
+    except UnsafeFileError as e:
+        fail(str(e))
+    if json_out:
+        print_json(man["sha256"])
+    else:
+        console.print(table(f"sealed {folder}", ["file", "sha256"], [[k, v] for k, v in man["sha256"].items()]))

@@ -3,7 +3,8 @@
 A trained artefact is a folder ``policies/NAME/`` with ``model.zip`` (SB3's own format) and
 ``manifest.json`` (algorithm, env id and config, population, seed, steps, evaluation scores, package
 versions; see :mod:`narrow_road.rl.train`).  :func:`load_sb3_policy` accepts the folder, its
-``model.zip``, or a bare manifest NAME looked up in ``./policies`` and the repository's ``policies/``.
+``model.zip``, or a bare NAME of a shipped policy (see :func:`resolve_policy_dir`).  Loading never unpickles
+anything from the archive and checks it against the SHA-256 in its manifest (:mod:`narrow_road.rl.safe_load`).
 SPEC forms: ``sb3:policies/NAME`` or ``sb3:NAME`` (agent side, or the human side for models trained
 as the human), ``#greedy`` / ``#stochastic`` to choose how it plays (default: the manifest's ``play``,
 ``greedy`` unless trained otherwise - the human-like ``ppo-human`` samples its moves).  Models trained on
@@ -21,6 +22,7 @@ import numpy as np
 from narrow_road.grid.rules import AGENT, HUMAN, STAY, GridConfig
 from narrow_road.policy import Observation, Policy, sample_legal
 from narrow_road.registry import SpecError
+from narrow_road.rl.safe_load import UnsafeFileError, load_model, read_manifest_file, verify_folder
 
 REPO_POLICIES = Path(__file__).resolve().parents[2] / "policies"
 ALGOS = ("ppo", "dqn", "maskable-ppo", "a2c")
@@ -63,37 +65,56 @@ def algo_class(algo: str):
 
 
 def available_policies(dirs=None) -> list[str]:
+    """Names of the policy folders in ``dirs`` (default: the shipped ``policies/`` only; a user's own
+    trained folders are loaded by path, ``sb3:./policies/NAME``)."""
     out = []
-    for d in dirs or (Path("policies"), REPO_POLICIES):
+    for d in dirs or (REPO_POLICIES,):
         if Path(d).is_dir():
             out += [p.name for p in sorted(Path(d).iterdir()) if (p / "manifest.json").is_file()]
     return sorted(set(out))
 
 
+def _is_policy_dir(c: Path) -> bool:
+    return (c / "model.zip").is_file() and (c / "manifest.json").is_file()
+
+
 def resolve_policy_dir(ref: str | Path) -> Path:
-    """``policies/NAME``, ``.../model.zip`` or a manifest NAME -> the folder holding model.zip + manifest."""
+    """A policy reference -> the folder holding model.zip + manifest.json.
+
+    * a bare NAME (no path separator) is a shipped policy (``policies/NAME`` of this package) - a folder
+      of the same name in the working directory never shadows it; a NAME that is not shipped falls back
+      to ``./policies/NAME`` (where ``narrow-road train`` writes by default);
+    * ``policies/NAME`` (the README's form) is the shipped NAME when one exists, else that relative path;
+    * any other path (``./policies/NAME``, ``results/run1``, ``/abs/dir``, ``.../model.zip``) is that path.
+    """
     ref = str(ref).strip()
     p = Path(ref)
+    if p.suffix == ".zip":
+        p = p.parent
     tried = []
-    cands = [p.parent if p.suffix == ".zip" else p]
-    if not p.is_absolute():
-        cands += [Path("policies") / ref, REPO_POLICIES / ref, REPO_POLICIES.parent / ref]
+    if isinstance(ref, str) and ref and "/" not in ref and "\\" not in ref and ref not in (".", ".."):
+        cands = [REPO_POLICIES / ref, Path("policies") / ref]
+    elif len(p.parts) == 2 and p.parts[0] == "policies" and not ref.startswith("."):
+        cands = [REPO_POLICIES / p.parts[1], p]
+    else:
+        cands = [p]
     for c in cands:
         tried.append(str(c))
-        if (c / "model.zip").is_file() and (c / "manifest.json").is_file():
+        if _is_policy_dir(c):
             return c
     names = available_policies()
     raise PolicyLoadError(
         f"no trained policy at {ref!r} (looked for model.zip + manifest.json in: {', '.join(tried)}). "
-        f"Valid forms: sb3:policies/NAME, sb3:PATH/TO/DIR, sb3:NAME with NAME one of: "
-        f"{', '.join(names) if names else '(none trained yet; see narrow-road train)'}")
+        f"Valid forms: sb3:NAME with NAME a shipped policy ({', '.join(names) if names else 'none'}), "
+        f"sb3:./policies/NAME or sb3:PATH/TO/DIR for your own (see narrow-road train)")
 
 
 def read_manifest(folder: Path) -> dict:
+    """The folder's manifest.json, checked for kinds (not yet against the files' digests)."""
     try:
-        return json.loads((Path(folder) / "manifest.json").read_text())
-    except (OSError, json.JSONDecodeError) as e:
-        raise PolicyLoadError(f"{folder}/manifest.json is unreadable: {e}") from e
+        return read_manifest_file(folder)
+    except UnsafeFileError as e:
+        raise PolicyLoadError(str(e)) from None
 
 
 def observation_batch(obs: Observation, obs_type: str = "cells") -> np.ndarray:
@@ -188,13 +209,20 @@ def load_sb3_policy(ref: str | Path, cfg: GridConfig | None = None, deterministi
     ``deterministic=None`` plays as the manifest's ``play`` says (``greedy`` unless trained otherwise,
     e.g. a human-like player that samples its moves)."""
     folder = resolve_policy_dir(ref)
-    man = read_manifest(folder)
+    try:
+        man = verify_folder(folder)
+    except UnsafeFileError as e:
+        raise PolicyLoadError(str(e)) from None
     algo = man.get("algorithm", "ppo")
     if deterministic is None:
         deterministic = man.get("play", "greedy") != "stochastic" or algo == "dqn"
     set_torch_threads(1)
-    model = algo_class(algo).load(str(folder / "model.zip"), device="cpu")
-    env_cfg = man.get("env_config", {})
+    try:
+        algo_class(algo)
+        model = load_model(folder / "model.zip", algo, man, where=str(folder))
+    except (UnsafeFileError, ValueError) as e:
+        raise PolicyLoadError(str(e)) from None
+    env_cfg = man.get("env_config") or {}
     trained = GridConfig(n=int(env_cfg.get("n", 6)),
                          bays=tuple(env_cfg["bays"]) if env_cfg.get("bays") is not None else None,
                          max_steps=int(env_cfg.get("max_steps", 50)))

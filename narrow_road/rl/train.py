@@ -37,6 +37,7 @@ import numpy as np
 from narrow_road.grid.rules import GridConfig
 from narrow_road.rl.grid_env import check_beta
 from narrow_road.rl.policies import ALGO_CLASSES, ALGOS, CONTINUOUS_ONLY, SB3Policy, algo_class, set_torch_threads
+from narrow_road.rl.safe_load import sha256_file
 
 ENV_IDS = ("GridRoad-v0", "HumanSide-v0", "NarrowRoad-v0")
 # the registered gymnasium id each training env is (NarrowRoad-v0 trains at the pilot's decision epochs)
@@ -299,21 +300,127 @@ def _rich_progress_callback(total: int, start: int, label: str):
     return RichProgress()
 
 
+CHECKPOINT_INDEX = "index.json"
+
+
+def _checkpoint_callback(folder: Path, every: int, algo: str):
+    """Every ``every`` calls: ``checkpoints/ckpt_<N>_steps.zip`` (SB3's archive, loaded back without
+    unpickling, see :mod:`narrow_road.rl.safe_load`), for DQN the replay buffer as
+    ``ckpt_replay_buffer_<N>_steps.npz`` (plain arrays, no pickle), and ``checkpoints/index.json`` with
+    the SHA-256 of each file written - ``--resume`` loads only files that match it."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    ck = folder / "checkpoints"
+
+    class SafeCheckpoint(BaseCallback):
+        def _on_step(self):
+            if self.n_calls % every:
+                return True
+            ck.mkdir(parents=True, exist_ok=True)
+            steps = int(self.model.num_timesteps)
+            written = {}
+            zp = ck / f"ckpt_{steps}_steps.zip"
+            self.model.save(str(zp))
+            written[zp.name] = sha256_file(zp)
+            if algo == "dqn" and getattr(self.model, "replay_buffer", None) is not None:
+                rp = ck / f"ckpt_replay_buffer_{steps}_steps.npz"
+                save_replay_buffer(self.model.replay_buffer, rp)
+                written[rp.name] = sha256_file(rp)
+            index = _read_index(ck)
+            index.update(written)
+            _write(ck / CHECKPOINT_INDEX, json.dumps({"sha256": index}, indent=2) + "\n")
+            return True
+
+    return SafeCheckpoint()
+
+
+def _write(path: Path, text: str) -> None:
+    from narrow_road.cli.common import write_atomic
+    write_atomic(path, text)
+
+
+def _read_index(ck: Path) -> dict:
+    """{file name: sha256} of the checkpoints this toolkit wrote ({} when absent or unreadable)."""
+    try:
+        d = json.loads((ck / CHECKPOINT_INDEX).read_text(encoding="utf-8"))
+        idx = d.get("sha256") if isinstance(d, dict) else None
+        return {k: v for k, v in idx.items() if isinstance(k, str) and isinstance(v, str)} if isinstance(
+            idx, dict) else {}
+    except (OSError, ValueError, RecursionError):
+        return {}
+
+
+_RB_FIELDS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
+
+
+def save_replay_buffer(rb, path: Path) -> None:
+    """A replay buffer's arrays and position as a plain .npz (no pickle; read back with
+    :func:`load_replay_buffer`)."""
+    from narrow_road.cli.common import atomic_writer
+    arrays = {k: getattr(rb, k) for k in _RB_FIELDS if isinstance(getattr(rb, k, None), np.ndarray)}
+    with atomic_writer(path, "wb") as f:
+        np.savez(f, pos=np.int64(rb.pos), full=np.bool_(rb.full), **arrays)
+
+
+def load_replay_buffer(rb, path: Path) -> None:
+    """Fill ``rb`` (a fresh buffer of the same shape) from a .npz written by :func:`save_replay_buffer`;
+    ``allow_pickle=False``, every array checked against the buffer's own shape and dtype."""
+    with np.load(path, allow_pickle=False) as z:
+        for k in _RB_FIELDS:
+            cur = getattr(rb, k, None)
+            if not isinstance(cur, np.ndarray):
+                continue
+            if k not in z or z[k].shape != cur.shape or z[k].dtype != cur.dtype:
+                raise TrainError(f"{path}: replay buffer field {k} does not match this model's buffer")
+            setattr(rb, k, z[k].copy())
+        pos, full = int(z["pos"]), bool(z["full"])
+    if not 0 <= pos <= rb.buffer_size:
+        raise TrainError(f"{path}: replay buffer position {pos} out of range")
+    rb.pos, rb.full = pos, full
+
+
 def latest_checkpoint(folder: Path) -> tuple[Path | None, int]:
-    """Newest resumable model under ``folder``: checkpoints/ckpt_<N>_steps.zip or model.zip (steps from
-    the manifest).  Returns (path, steps) or (None, 0)."""
+    """Newest resumable model under ``folder``: checkpoints/ckpt_<N>_steps.zip listed (with a matching
+    digest) in checkpoints/index.json, or model.zip (steps from the manifest).  Returns (path, steps) or
+    (None, 0).  Checkpoints this toolkit did not record (older ones, or files put there by hand) are
+    never loaded."""
     best, steps = None, 0
     ck = folder / "checkpoints"
     if ck.is_dir():
+        index = _read_index(ck)
         for p in ck.glob("ckpt_*_steps.zip"):
             m = re.match(r"ckpt_(\d+)_steps\.zip", p.name)
-            if m and int(m.group(1)) > steps:
+            if m and int(m.group(1)) > steps and index.get(p.name) == sha256_file(p):
                 best, steps = p, int(m.group(1))
     if (folder / "model.zip").is_file() and (folder / "manifest.json").is_file():
-        done = int(json.loads((folder / "manifest.json").read_text()).get("steps", 0))
+        try:
+            done = int(json.loads((folder / "manifest.json").read_text()).get("steps", 0))
+        except (OSError, ValueError, TypeError, AttributeError, RecursionError) as e:
+            raise TrainError(f"{folder}/manifest.json is unreadable ({e}); cannot resume") from None
         if done >= steps:
             best, steps = folder / "model.zip", done
     return best, steps
+
+
+def _load_checkpoint(ckpt: Path, tc: "TrainConfig", venv):
+    """Load a checkpoint or the saved model.zip without unpickling, verified against the digest recorded
+    for it (index.json / the manifest); DQN's replay buffer from its .npz when one was recorded."""
+    from narrow_road.rl.safe_load import UnsafeFileError, load_model, read_manifest_file
+    try:
+        if ckpt.name == "model.zip":
+            man = read_manifest_file(ckpt.parent)
+        else:
+            man = {"sha256": _read_index(ckpt.parent)}
+        man = {**man, "hyperparameters": {**HYPERPARAMS[tc.algo], **tc.hyperparams}}
+        model = load_model(ckpt, tc.algo, man, where=str(ckpt.parent), env=venv)
+    except UnsafeFileError as e:
+        raise TrainError(f"cannot resume: {e}") from None
+    rb = ckpt.parent / ckpt.name.replace("ckpt_", "ckpt_replay_buffer_").replace(".zip", ".npz")
+    if tc.algo == "dqn" and ckpt.name != "model.zip" and rb.is_file():
+        if _read_index(ckpt.parent).get(rb.name) != sha256_file(rb):
+            raise TrainError(f"cannot resume: {rb} does not match checkpoints/index.json")
+        load_replay_buffer(model.replay_buffer, rb)
+    return model
 
 
 def evaluate_model(policy: SB3Policy, tc: TrainConfig) -> dict | None:
@@ -448,7 +555,7 @@ def train(tc: TrainConfig, *, resume: bool = False, progress: bool = True, keep_
         tc.humans = resolve_humans(tc.humans, tc.grid)[1]  # record the population actually used
     set_torch_threads(1)
     from narrow_road.cli.common import write_atomic
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+    from stable_baselines3.common.callbacks import CallbackList
     from stable_baselines3.common.utils import set_random_seed
 
     code = code_version()          # the code this process imports (others may edit it meanwhile)
@@ -466,11 +573,8 @@ def train(tc: TrainConfig, *, resume: bool = False, progress: bool = True, keep_
     init_info = None
     ckpt, ck_steps = latest_checkpoint(folder) if resume else (None, 0)
     if ckpt is not None:
-        model = cls.load(str(ckpt), env=venv, device="cpu")
+        model = _load_checkpoint(ckpt, tc, venv)
         start_steps = model.num_timesteps
-        rb = ckpt.parent / ckpt.name.replace("ckpt_", "ckpt_replay_buffer_").replace(".zip", ".pkl")
-        if tc.algo == "dqn" and rb.is_file():
-            model.load_replay_buffer(str(rb))
         log(f"resuming {tc.name} from {ckpt} at {start_steps} steps")
     else:
         hp = copy.deepcopy({**HYPERPARAMS[tc.algo], **tc.hyperparams})   # SB3 (A2C) edits policy_kwargs in place
@@ -485,8 +589,7 @@ def train(tc: TrainConfig, *, resume: bool = False, progress: bool = True, keep_
     t0 = time.perf_counter()
     if remaining > 0:
         every = max(tc.checkpoint_every // tc.n_envs, 1)
-        cbs = [CheckpointCallback(save_freq=every, save_path=str(folder / "checkpoints"), name_prefix="ckpt",
-                                  save_replay_buffer=(tc.algo == "dqn"))]
+        cbs = [_checkpoint_callback(folder, every, tc.algo)]
         if tc.anchor_kl:
             cbs.append(_kl_callback(tc.anchor_weight))
         if progress:
@@ -540,6 +643,10 @@ def train(tc: TrainConfig, *, resume: bool = False, progress: bool = True, keep_
         "train_seconds": round(wall + float(prev.get("train_seconds", 0.0)) * (ckpt is not None), 2),
         "versions": _versions(), "code": code, "reproduce": reproduce_command(tc),
         "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        # what the loader verifies before loading (model.zip, and any other file an earlier manifest listed)
+        "sha256": {name: sha256_file(folder / name)
+                   for name in ["model.zip"] + sorted(set(prev.get("sha256") or {}) - {"model.zip"})
+                   if (folder / name).is_file()},
     }
     curve = learning_curve(logs, folder / "learning-curve.png", title=f"{tc.algo} {tc.name}")
     manifest["logs"] = {"monitor": sorted(p.name for p in logs.glob("monitor-*.monitor.csv")),
