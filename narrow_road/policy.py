@@ -104,4 +104,22 @@ def sample_legal(legal: np.ndarray, probs: np.ndarray | None, rng: np.random.Gen
     return np.minimum(idx, last_legal)
 
 
-__all__ = ["Observation", "observe", "Policy", "sample_legal", "NONE"]
+def as_action(action, n: int = 4, what: str = "action") -> int:
+    """A discrete action given to an env's ``step``: a Python / numpy integer, or a one-element integer
+    array (what SB3 passes), in ``0..n-1``.  A float (2.5), a string ('0'), a bool (True) or a bigger array
+    is a ValueError naming the valid actions - never silently truncated to an int."""
+    x = action
+    if isinstance(x, np.ndarray):
+        if x.size != 1 or not np.issubdtype(x.dtype, np.integer):
+            raise ValueError(f"{what} must be one integer 0..{n - 1}, got an array of {x.dtype} with shape "
+                             f"{x.shape}")
+        x = x.reshape(-1)[0]
+    if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, np.integer)):
+        raise ValueError(f"{what} must be an integer 0..{n - 1} (advance, stay, down, up), got "
+                         f"{type(action).__name__} {action!r:.40}")
+    if not 0 <= x < n:
+        raise ValueError(f"{what} must be in 0..{n - 1} (advance, stay, down, up), got {action!r}")
+    return int(x)
+
+
+__all__ = ["Observation", "observe", "Policy", "sample_legal", "NONE", "as_action"]

@@ -139,7 +139,7 @@ def test_save_load_round_trip(tmp_path):
 
 
 @pytest.mark.parametrize("content, match", [
-    ("not json", "not valid JSON"),
+    ("not json", "not JSON"),
     ('{"n": 6}', "not a narrow-road Laplace model"),
     ('{"format": "narrow-road/laplace-model", "n": 6, "bays": null, "velocity": true}', "missing field"),
     ('{"format": "narrow-road/laplace-model", "n": 6, "bays": null, "velocity": true, '

@@ -194,3 +194,25 @@ def test_resume_loads_only_recorded_checkpoints_and_never_a_pickle(tmp_path):
     assert man["steps"] >= 300 and not marker.exists()
     assert man["sha256"]["model.zip"] == sha256_file(folder / "model.zip")
     load_sb3_policy(folder)
+
+
+def test_a_sweep_config_is_validated_without_loading_models(tmp_path, monkeypatch):
+    import narrow_road.rl.policies as policies
+    from narrow_road.rl.sweep import SweepError, parse_sweep
+    marker = tmp_path / "pwned"
+    folder = _crafted_folder(tmp_path, edit_data=lambda d: d.update(
+        {"surprise": {":type:": "x", ":serialized:": _payload(marker)}}))
+
+    def no_load(*a, **k):
+        raise AssertionError("a model was loaded while validating the config")
+    monkeypatch.setattr(policies, "load_sb3_policy", no_load)
+    cfg = {"name": "s", "episodes": 5, "grid": {"agents": [f"sb3:{folder}", "sb3:ppo-mixed"],
+                                                 "populations": ["mixed"], "seeds": [0]}}
+    sw = parse_sweep(cfg, out=tmp_path / "out")
+    assert len(sw.cells) == 2 and not marker.exists()
+    (folder / "model.zip").write_bytes(b"changed")
+    with pytest.raises(SweepError, match="does not match its manifest"):
+        parse_sweep(cfg, out=tmp_path / "out")
+    with pytest.raises(SweepError, match="trained as the agent"):
+        parse_sweep({**cfg, "grid": {**cfg["grid"], "agents": ["careful"], "populations": ["sb3:ppo-mixed"]}},
+                    out=tmp_path / "out")

@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from narrow_road.data import safejson
 from narrow_road.grid.rules import (
     AGENT, HUMAN, N_ACTIONS, NONE, STAY, GridConfig, action_label, collides, parse_action,
 )
@@ -299,22 +300,26 @@ def write_policy_file(path, tables: dict[str, dict[str, str]], meta: dict | None
 def read_policy_file(path) -> tuple[dict[str, dict[str, str]], dict]:
     """(tables, metadata) of a policy file or a study export."""
     path = Path(path)
-    if not path.is_file():
-        raise TableError(f"{path}: no such file")
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise TableError(f"{path}: not JSON ({e})") from None
+        doc = safejson.load_file(path, "policy file or study export", duplicates="keep")
+    except safejson.JSONFileError as e:
+        raise TableError(str(e)) from None
     if not isinstance(doc, dict):
         raise TableError(f"{path}: expected a JSON object of table name -> table")
     meta = doc.get(META_KEY) if isinstance(doc.get(META_KEY), dict) else {}
-    tables = {k: v for k, v in doc.items() if k not in (META_KEY, GAMES_KEY) and isinstance(v, dict)
-              and v and all(isinstance(x, str) for x in v.values())}
+    # a table with a repeated key (or a table name given twice) is ambiguous: it is left out
+    twice = {k for k, _ in getattr(doc, "duplicates", [])}
+    tables = {k: dict(v) for k, v in doc.items() if k not in (META_KEY, GAMES_KEY) and k not in twice
+              and isinstance(v, dict) and v and not getattr(v, "duplicates", None)
+              and all(isinstance(x, str) for x in v.values())}
     return tables, meta
 
 
 def _raw_keys(path) -> set:
-    return set(json.loads(Path(path).read_text(encoding="utf-8")))
+    try:
+        return set(safejson.load_file(path, duplicates="keep"))
+    except (safejson.JSONFileError, TypeError):
+        return set()
 
 
 def load_table(path, name: str | None = None) -> dict[str, str]:

@@ -11,7 +11,10 @@ from pathlib import Path
 import numpy as np
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
+
+from narrow_road.data import safejson
 
 def _width(stream) -> int | None:
     """$COLUMNS if set, else the terminal's width, else 160 for logs and pipes (rich would use 80)."""
@@ -41,7 +44,8 @@ def _default(o):
 
 
 def to_json(obj) -> str:
-    return json.dumps(obj, default=_default, indent=2)
+    """Strict JSON: NaN and infinities are written as null."""
+    return json.dumps(safejson.strict(obj, _default), default=_default, indent=2, allow_nan=False)
 
 
 def print_json(obj) -> None:
@@ -61,7 +65,8 @@ def table(title: str, columns: list[str], rows: list[list]) -> Table:
 
 
 def fail(msg: str, code: int = 2):
-    err_console.print(f"[bold red]error:[/] {msg}")
+    """One ``error: ...`` line on stderr (the message escaped: it often quotes user input) and exit."""
+    err_console.print(f"[bold red]error:[/] {escape(' '.join(str(msg).split()))}", soft_wrap=True)
     raise typer.Exit(code)
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
+from rich.markup import escape
 
 from narrow_road.cli import app
 from narrow_road.cli.common import console, fail, print_json, table
@@ -95,7 +96,7 @@ def replay(
         console.print(table(f"skipped entries ({len(rep.skipped)})", ["reason", "n", "ids"],
                             [[r, len(ids), ", ".join(ids)] for r, ids in by_reason.items()]))
     if rep.unscored:
-        console.print(f"kept without a score (partial logs, not replayed): {', '.join(rep.unscored)}")
+        console.print("kept without a score (partial logs, not replayed): " + escape(", ".join(rep.unscored)))
     console.print(table("per behavior (logged scores)",
                         ["behavior", "n", "mean agent", "mean human", "mean welfare",
                          "mean agent (replayed)", "collisions"],

@@ -7,6 +7,7 @@ from typing import List, Optional
 
 import numpy as np
 import typer
+from rich.markup import escape
 
 from narrow_road.cli import app
 from narrow_road.cli.common import console, fail, print_json, table
@@ -252,11 +253,16 @@ def reproduce(
     opts = ReportOptions(export=export, out=out, episodes=episodes, population=population, seed=seed,
                          collect_episodes=collect_episodes, sweep_episodes=sweep_episodes, workers=workers)
     res = run_reproduce(opts, console=None if json_out else console)
+    failed = sorted((res.numbers or {}).get("errors") or {})   # sections that raised (not merely unavailable)
     if json_out:
         print_json({"report": str(res.report), "artefacts": [str(p) for p in res.artefacts],
-                    "sections": res.sections})
-        return
-    console.print(f"wrote {res.report} ({len(res.artefacts)} artefacts)")
-    missing = {k: v for k, v in res.sections.items() if v != "ok"}
-    for k, v in missing.items():
-        console.print(f"  section {k}: {v}")
+                    "sections": res.sections, "failed_sections": failed})
+    else:
+        console.print(f"wrote {res.report} ({len(res.artefacts)} artefacts)")
+        missing = {k: v for k, v in res.sections.items() if v != "ok"}
+        for k, v in missing.items():
+            console.print(f"  section {k}: {escape(v)}")
+    if failed:
+        fail(f"{len(failed)} report section(s) failed: "
+             + "; ".join(f"{k} ({res.sections.get(k, '?').removeprefix('not available: ')})" for k in failed)
+             + f" - the rest of the report is in {res.report}", code=1)

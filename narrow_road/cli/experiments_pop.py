@@ -101,6 +101,10 @@ def calibrate(
     games = Dataset([g for g in ds.games if g.scored and g.steps > 0], source=str(data))
     if not games.games:
         fail(f"{data}: no scored games with moves")
+    if folds and not 2 <= folds <= len(games.games):      # checked before the fit, not after it
+        fail(f"--folds must be 0 (skip) or between 2 and the {len(games.games)} scored games, got {folds}")
+    if max_iter < 1:
+        fail(f"--max-iter must be >= 1, got {max_iter}")
     rows = []
     try:
         with Progress(console=console, disable=json_out) as prog:

@@ -88,6 +88,10 @@ def model_score(
         ll = m.log_likelihood(ds, behaviors=want)
     except ModelError as e:
         fail(str(e))
+    if ll.moves == 0:
+        have = sorted({g.behavior for g in ds.games if g.behavior})
+        fail(f"no human moves to score in {export}"
+             + (f" among games against {', '.join(want)} (behaviors in the data: {', '.join(have)})" if want else ""))
     res = {"model": str(model), "data": str(export), "games": ll.games, "moves": ll.moves,
            "log_likelihood": ll.total, "mean_log_likelihood": ll.mean, "accuracy": ll.accuracy}
     if json_out:

@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from narrow_road.data import safejson
 from narrow_road.data.records import Dataset, GameRecord, Skipped
 from narrow_road.data.validate import check_logs
 from narrow_road.grid.rules import (
@@ -188,16 +189,21 @@ def _validate_batch(parsed: list[tuple[int, str, GameRecord]], label: str):
     """Replay all parsed records (grouped by board) at once; returns (good records in order,
     [(position, Skipped)] for the ones whose log is bad)."""
     groups: dict[tuple, list[int]] = {}
-    for i, (_, _, g) in enumerate(parsed):
-        groups.setdefault((g.n, g.bays), []).append(i)
     bad: dict[int, str] = {}
+    seen: set[str] = set()
+    for i, (_, _, g) in enumerate(parsed):
+        if g.game_id in seen:
+            bad[i] = "duplicate game id: an earlier record with this id is kept"
+            continue
+        seen.add(g.game_id)
+        groups.setdefault((g.n, g.bays), []).append(i)
     for (n, bays), idx in groups.items():
         logs = [(g.agent_cells, g.human_cells, g.agent_actions, g.human_actions)
                 for g in (parsed[i][2] for i in idx)]
         _, reasons = check_logs(GridConfig(n=n, bays=bays), logs)
         bad.update({i: r for i, r in zip(idx, reasons) if r})
     good = [g for i, (_, _, g) in enumerate(parsed) if i not in bad]
-    skipped = [(parsed[i][0], Skipped(parsed[i][1], f"{label} {parsed[i][0]}: {r}")) for i, r in bad.items()]
+    skipped = [(parsed[i][0], Skipped(parsed[i][1], f"{label} {parsed[i][0]}: {r}")) for i, r in sorted(bad.items())]
     return good, skipped
 
 
@@ -225,7 +231,8 @@ def _check_header(path: Path, h) -> dict:
 
 def _carried(h: dict) -> list[Skipped]:
     out = []
-    for s in h.get("skipped") or []:
+    carried = h.get("skipped") or []
+    for s in carried if isinstance(carried, list) else []:
         if isinstance(s, dict) and "game_id" in s and "reason" in s:
             out.append(Skipped(str(s["game_id"]), str(s["reason"])))
     return out
@@ -353,9 +360,9 @@ def _read_jsonl(path: Path) -> Dataset:
     if not lines or not lines[0].strip():
         raise DatasetError(f"{path}: empty file, no dataset header")
     try:
-        header = json.loads(lines[0])
-    except json.JSONDecodeError as e:
-        raise DatasetError(f"{path}: line 1 (the header) is not JSON ({e.msg})") from None
+        header = safejson.loads(lines[0], f"{path}: line 1 (the header)")
+    except safejson.JSONFileError as e:
+        raise DatasetError(str(e)) from None
     header = _check_header(path, header)
     carried = _carried(header)
     n0, bays0 = header.get("n") or 6, header.get("bays")
@@ -366,9 +373,9 @@ def _read_jsonl(path: Path) -> Dataset:
             continue
         count += 1
         try:
-            d = json.loads(line)
-        except json.JSONDecodeError as e:
-            early.append((no, Skipped(f"line {no}", f"line {no}: not JSON ({e.msg})")))
+            d = safejson.loads(line, f"line {no}")
+        except safejson.JSONFileError as e:
+            early.append((no, Skipped(f"line {no}", str(e))))
             continue
         gid = d.get("game_id") if isinstance(d, dict) and isinstance(d.get("game_id"), str) else f"line {no}"
         try:
@@ -401,9 +408,9 @@ def _read_parquet(path: Path) -> Dataset:
         raise DatasetError(f"{path}: Parquet file without a narrow-road dataset header "
                            f"(schema metadata {META_KEY.decode()!r})")
     try:
-        header = json.loads(meta[META_KEY])
-    except json.JSONDecodeError as e:
-        raise DatasetError(f"{path}: the dataset header is not JSON ({e.msg})") from None
+        header = safejson.loads(meta[META_KEY], f"{path}: the dataset header")
+    except safejson.JSONFileError as e:
+        raise DatasetError(str(e)) from None
     header = _check_header(path, header)
     missing = [f for f in ("game_id", "agent_cells", "human_cells", "agent_actions", "human_actions")
                if f not in table.column_names]
@@ -419,8 +426,8 @@ def _read_parquet(path: Path) -> Dataset:
             for k in ("survey", "extra"):
                 if isinstance(r.get(k), str):
                     try:
-                        r[k] = json.loads(r[k])
-                    except json.JSONDecodeError:
+                        r[k] = safejson.loads(r[k], k)
+                    except safejson.JSONFileError:
                         raise _Bad(f"{k} is not JSON text") from None
             parsed.append((no, gid, record_from_dict(r, n0, bays0, check=False)))
         except _Bad as e:

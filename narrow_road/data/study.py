@@ -38,6 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
+from narrow_road.data import safejson
 from narrow_road.data.records import Dataset, GameRecord, Skipped
 from narrow_road.data.validate import check_log, check_logs
 from narrow_road.grid.rules import (
@@ -96,34 +97,45 @@ def default_export_path() -> Path | None:
 
 # ---- one entry ----------------------------------------------------------------------------
 
+MAX_MOVES = 10_000      # a game on the study's board ends within max_steps; a longer log is not a game
+
+
 def _number(entry: dict, key: str):
     v = entry.get(key)
     if v is None:
         return None
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise _Bad(f"{key} is not a finite number (got {v!r})")
+    try:
+        ok = not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v)
+    except OverflowError:
+        ok = False
+    if not ok:
+        raise _Bad(f"{key} is not a finite number (got {str(v)[:40]!r})")
     return float(v)
 
 
 def _firebase_list(log, what: str) -> list:
     """A Firebase array: a list whose element 0 is null, or an object keyed "1", "2", ..."""
     if isinstance(log, dict):
-        try:
-            idx = {int(k): v for k, v in log.items()}
-        except (TypeError, ValueError):
-            raise _Bad(f"{what} is an object with non-numeric keys") from None
+        if len(log) > MAX_MOVES:
+            raise _Bad(f"{what} has {len(log)} moves (more than {MAX_MOVES})")
+        idx = {}
+        for k, v in log.items():
+            if not (isinstance(k, str) and k.isascii() and k.isdigit() and len(k) <= 6):
+                raise _Bad(f"{what} is an object with a key that is not a move number ({k[:20]!r})")
+            idx[int(k)] = v
         if not idx:
             return []
-        top = max(idx)
-        if top > len(idx) or min(idx) < 1:   # a gap: say which move is missing without listing up to `top`
-            first = next((i for i in range(1, len(idx) + 2) if i not in idx), top)
-            raise _Bad(f"{what} has no move {first}")
-        missing = [i for i in range(1, top + 1) if i not in idx]
-        if missing:
-            raise _Bad(f"{what} has no move {missing[0]}")
-        return [idx[i] for i in range(1, top + 1)]
+        if 0 in idx and idx[0] is not None:
+            raise _Bad(f"{what} has a move 0 (moves are numbered from 1)")
+        count = len(idx) - (0 in idx)
+        for i in range(1, count + 1):   # keys 1..count: anything else leaves a gap (and no 10^9 list)
+            if i not in idx:
+                raise _Bad(f"{what} has no move {i}")
+        return [idx[i] for i in range(1, count + 1)]
     if not isinstance(log, list):
         raise _Bad(f"{what} is not a list (got {type(log).__name__})")
+    if len(log) > MAX_MOVES:
+        raise _Bad(f"{what} has {len(log)} moves (more than {MAX_MOVES})")
     moves = log[1:] if log and log[0] is None else list(log)
     return moves
 
@@ -176,6 +188,9 @@ def parse_entry(cfg: GridConfig, game_id: str, entry, *, unscored: str = "keep",
     at once), including the replayed outcome of a record marked ``extra["outcome_source"]``."""
     if not isinstance(entry, dict):
         raise _Bad(f"entry is not an object (got {type(entry).__name__})")
+    dup = _first_duplicate(entry)
+    if dup is not None:
+        raise _Bad(f"duplicate key {dup!r} in the entry (which one is meant is unknowable)")
     behavior = entry.get("behavior")
     if behavior is not None and not isinstance(behavior, str):
         raise _Bad(f"behavior is not a string (got {behavior!r})")
@@ -223,20 +238,24 @@ def parse_entry(cfg: GridConfig, game_id: str, entry, *, unscored: str = "keep",
 # ---- the file -----------------------------------------------------------------------------
 
 def _load_json(path: Path):
-    if not path.exists():
-        raise ExportError(f"{path}: no such file")
-    if path.is_dir():
-        raise ExportError(f"{path}: is a folder, expected a study export JSON file")
     try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError as e:
-        raise ExportError(f"{path}: not a text file ({e.reason} at byte {e.start})") from None
-    except OSError as e:
-        raise ExportError(f"{path}: cannot read ({e.strerror})") from None
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as e:
-        raise ExportError(f"{path}: not JSON ({e.msg} at line {e.lineno} column {e.colno})") from None
+        return safejson.load_file(path, "study export JSON file", duplicates="keep")
+    except safejson.JSONFileError as e:
+        raise ExportError(str(e)) from None
+
+
+def _first_duplicate(o):
+    """The first key repeated inside ``o`` (any depth), or None."""
+    stack = [o]
+    while stack:
+        x = stack.pop()
+        if isinstance(x, dict):
+            if getattr(x, "duplicates", None):
+                return x.duplicates[0][0]
+            stack.extend(x.values())
+        elif isinstance(x, list):
+            stack.extend(x)
+    return None
 
 
 def _is_table(v) -> bool:
@@ -278,18 +297,26 @@ def read_export(path, cfg: GridConfig | None = None, *, unscored: str = "keep") 
     if GAMES_KEY not in doc:
         keys = ", ".join(list(doc)[:8]) or "none"
         raise ExportError(f"{path}: no '{GAMES_KEY}' key, so not a study export (top-level keys: {keys})")
-    games = doc[GAMES_KEY]
-    if isinstance(games, list):        # Firebase writes an object with numeric keys as an array
-        items = [(str(i), g) for i, g in enumerate(games) if g is not None]
-    elif isinstance(games, dict):
-        items = list(games.items())
-    else:
-        raise ExportError(f"{path}: '{GAMES_KEY}' is a JSON {type(games).__name__}, expected an "
-                          "object of game entries")
+    # two 'all-games' keys: the games of both are read (a later copy of a game id is skipped below)
+    blocks = [doc[GAMES_KEY]] + [v for k, v in getattr(doc, "duplicates", []) if k == GAMES_KEY]
+    items = []
+    for games in blocks:
+        if isinstance(games, list):        # Firebase writes an object with numeric keys as an array
+            items += [(str(i), g) for i, g in enumerate(games) if g is not None]
+        elif isinstance(games, dict):
+            items += list(games.items()) + list(getattr(games, "duplicates", []))
+        else:
+            raise ExportError(f"{path}: '{GAMES_KEY}' is a JSON {type(games).__name__}, expected an "
+                              "object of game entries")
 
     boards: dict[GridConfig, list[tuple[int, GameRecord]]] = {}
     skipped = []
+    seen: set[str] = set()
     for k, (gid, entry) in enumerate(items):
+        if str(gid) in seen:
+            skipped.append(Skipped(str(gid), "duplicate game id: an earlier entry with this id is kept"))
+            continue
+        seen.add(str(gid))
         try:
             board = entry_board(cfg, entry)
             boards.setdefault(board, []).append((k, parse_entry(board, gid, entry, unscored=unscored,
@@ -319,7 +346,9 @@ def read_export(path, cfg: GridConfig | None = None, *, unscored: str = "keep") 
     for key, v in doc.items():
         if key == GAMES_KEY:
             continue
-        (tables.__setitem__(key, dict(v)) if _is_table(v) else ignored.append(key))
+        (tables.__setitem__(key, dict(v)) if _is_table(v) and _first_duplicate(v) is None
+         else ignored.append(key))
+    ignored += [k for k, _ in getattr(doc, "duplicates", []) if k != GAMES_KEY]
     ds = Dataset(records, skipped, source=str(path))
     return StudyExport(dataset=ds, tables=tables, skipped=skipped, path=str(path),
                        unscored=partial, ignored_keys=ignored)

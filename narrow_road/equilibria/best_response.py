@@ -42,8 +42,24 @@ TOL = 1e-9
 LONG_HORIZON = 200
 
 
+MAX_HORIZON = 100_000   # backward induction is horizon x states; the default is 200
+
+
 def default_horizon(cfg: GridConfig) -> int:
     return max(int(cfg.max_steps), LONG_HORIZON)
+
+
+def check_horizon(cfg: GridConfig, horizon) -> int:
+    """The horizon to solve for: None = the default (200); an integer in 1..MAX_HORIZON, else ValueError
+    (0 is not read as "the default")."""
+    if horizon is None:
+        return default_horizon(cfg)
+    if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)):
+        raise ValueError(f"horizon must be an integer, got {horizon!r}")
+    if not 1 <= horizon <= MAX_HORIZON:
+        raise ValueError(f"horizon must be in 1..{MAX_HORIZON} steps (default {default_horizon(cfg)}), "
+                         f"got {horizon}")
+    return int(horizon)
 
 
 def policy_probs(g: GameGraph, policy: Policy, side: int, seed: int = 0) -> np.ndarray:
@@ -143,7 +159,7 @@ def best_response(cfg: GridConfig, fixed_policy: Policy, fixed_side: int, *, hor
         raise ValueError(f"fixed_side must be AGENT (0) or HUMAN (1), got {fixed_side!r}")
     g = graph or game_graph(cfg, semantics)
     side = 1 - fixed_side
-    H = int(horizon or default_horizon(cfg))
+    H = check_horizon(cfg, horizon)
     r, P = _side_view(g, side, policy_probs(g, fixed_policy, fixed_side))
     legal = _legal(g, side)
     V = np.zeros(g.n)
@@ -259,7 +275,7 @@ def exploitability(cfg: GridConfig, agent_policy: Policy, human_policy: Policy, 
     strategy, scores more than the strategy's own action; at most ``max_deviations`` per side.
     """
     g = game_graph(cfg, semantics)
-    H = int(horizon or default_horizon(cfg))
+    H = check_horizon(cfg, horizon)
     pa = policy_probs(g, agent_policy, AGENT)
     ph = policy_probs(g, human_policy, HUMAN)
     V, Q = evaluate_pair(g, pa, ph, H)

@@ -181,6 +181,32 @@ def _check_actions(a, n: int, who: str) -> np.ndarray:
     return a
 
 
+BYTES_PER_EPISODE = 640          # per-game state, results and the players' per-game parameters (measured ~0.5 KB)
+
+
+def available_memory() -> int:
+    """Bytes of memory available now (MemAvailable of /proc/meminfo), else 8 GB."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return 8 * 2**30
+
+
+def check_memory(episodes: int, max_steps: int, record: bool) -> int:
+    """Estimate the memory of one batched run and refuse one that cannot fit, before any work."""
+    est = int(episodes) * (BYTES_PER_EPISODE + (6 * int(max_steps) if record else 0))
+    avail = available_memory()
+    if est > 0.8 * avail:
+        raise EngineError(f"{episodes} episodes in one run need about {est / 2**30:.1f} GB of memory "
+                          f"({avail / 2**30:.1f} GB available): use fewer episodes (or several runs with "
+                          f"different seeds)")
+    return est
+
+
 def run_episodes(cfg: GridConfig, agent: Policy, humans: Policy, episodes: int, seed: int,
                  record: bool = True, *, agent_name: str | None = None, humans_name: str | None = None,
                  illegal: str = "raise", compact: bool = True, tabulate: bool = True,
@@ -199,6 +225,7 @@ def run_episodes(cfg: GridConfig, agent: Policy, humans: Policy, episodes: int, 
     ``first_episode`` with ``id_width`` digits."""
     if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
         raise EngineError(f"episodes must be a positive integer, got {episodes!r}")
+    check_memory(episodes, cfg.max_steps, record)
     B = int(episodes)
     rng = spawn_streams(seed) if streams is None else streams
     a_name, h_name = _name(agent, agent_name), _name(humans, humans_name)

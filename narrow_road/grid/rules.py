@@ -38,6 +38,10 @@ RUNNING, ARRIVED, COLLISION, TIMEOUT = 0, 1, 2, 3
 OUTCOME_NAMES = ("running", "arrived", "collision", "timeout")
 
 
+MAX_N = 100            # columns: the velocity state tables have (2n)^2 (2n+1)^2 entries
+MAX_STEPS = 10**9      # a game's step cap (10**9 = "no cap" for the solvers; commands limit it further)
+
+
 class GameConfigError(ValueError):
     """An impossible grid configuration; the message names the field and the value."""
 
@@ -65,7 +69,13 @@ class GridConfig:
     def __post_init__(self):
         if not isinstance(self.n, (int, np.integer)) or isinstance(self.n, bool) or self.n < 3:
             raise GameConfigError(f"GridConfig.n must be an integer >= 3, got {self.n!r}")
+        if self.n > MAX_N:
+            raise GameConfigError(f"GridConfig.n = {self.n} is larger than {MAX_N} columns (the state tables "
+                                  f"grow as n^4; the study's road has 6)")
         if self.bays is not None:
+            if isinstance(self.bays, (str, bytes)) or not all(
+                    isinstance(b, (int, np.integer)) and not isinstance(b, bool) for b in self.bays):
+                raise GameConfigError(f"GridConfig.bays must be integer column numbers, got {self.bays!r}")
             bays = tuple(int(b) for b in self.bays)
             bad = [b for b in bays if not 1 <= b <= self.n]
             if bad:
@@ -74,12 +84,14 @@ class GridConfig:
             if len(set(bays)) != len(bays):
                 raise GameConfigError(f"GridConfig.bays has repeated columns: {list(bays)}")
             object.__setattr__(self, "bays", tuple(sorted(bays)))
-        if int(self.max_steps) < 1:
-            raise GameConfigError(f"GridConfig.max_steps must be >= 1, got {self.max_steps!r}")
+        if (not isinstance(self.max_steps, (int, np.integer)) or isinstance(self.max_steps, bool)
+                or not 1 <= self.max_steps <= MAX_STEPS):
+            raise GameConfigError(f"GridConfig.max_steps must be an integer in 1..{MAX_STEPS}, got "
+                                  f"{self.max_steps!r}")
         for name in ("collision", "arrival", "step"):
             v = getattr(self, name)
-            if not np.isfinite(v):
-                raise GameConfigError(f"GridConfig.{name} must be finite, got {v!r}")
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.number)) or not np.isfinite(v):
+                raise GameConfigError(f"GridConfig.{name} must be a finite number, got {v!r}")
 
     def with_(self, **changes) -> "GridConfig":
         return replace(self, **changes)
@@ -243,7 +255,7 @@ def parse_cell(cfg: GridConfig, name: str) -> int:
     name = name.strip()
     if name == "a-9":
         return NONE
-    if len(name) < 2 or name[0] not in "ab" or not name[1:].isdigit():
+    if len(name) < 2 or name[0] not in "ab" or not (name[1:].isascii() and name[1:].isdigit()) or len(name) > 8:
         raise ValueError(f"malformed cell {name!r} (expected a1..a{cfg.n} or b1..b{cfg.n})")
     col, row = int(name[1:]) - 1, "ab".index(name[0])
     if not 0 <= col < cfg.n:

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import minimize
 
+from narrow_road.data import safejson
 from narrow_road.data.records import Dataset, GameRecord
 from narrow_road.grid.rules import HUMAN, N_ACTIONS, NONE, GridConfig
 from narrow_road.policy import Observation, Policy, sample_legal
@@ -139,15 +140,39 @@ class BCPlayer(Policy):
         return write_atomic(path, json.dumps(self.to_json()) + "\n")
 
 
+_SHAPES = {"logistic": {"W": ("f", N_ACTIONS)}, "mlp": {"W1": ("f", "h"), "b1": ("h",), "W2": ("h", N_ACTIONS),
+                                                        "b2": (N_ACTIONS,)}}
+
+
+def _check_weights(d: dict, nf: int, where: str) -> None:
+    """A BC file's weights: the kind's arrays, finite numbers, shapes that fit the features."""
+    kind, w = d.get("kind"), d.get("weights")
+    if kind not in _SHAPES:
+        raise BCLoadError(f"{where}: kind must be one of {', '.join(_SHAPES)}, got {kind!r:.40}")
+    if not isinstance(w, dict) or set(w) != set(_SHAPES[kind]):
+        raise BCLoadError(f"{where}: weights must be an object with {', '.join(_SHAPES[kind])}")
+    dims = {"f": nf}
+    for name, shape in _SHAPES[kind].items():
+        try:
+            a = np.asarray(w[name], dtype=float)
+        except (TypeError, ValueError, OverflowError):
+            raise BCLoadError(f"{where}: weights {name} is not an array of numbers") from None
+        if a.ndim != len(shape) or not np.isfinite(a).all():
+            raise BCLoadError(f"{where}: weights {name} must be a {len(shape)}-d array of finite numbers")
+        for size, want in zip(a.shape, shape):
+            want = dims.setdefault(want, size) if isinstance(want, str) else want
+            if size != want:
+                raise BCLoadError(f"{where}: weights {name} has shape {a.shape}, which does not fit "
+                                  f"{nf} features and {N_ACTIONS} actions")
+
+
 def load_bc(path, cfg: GridConfig | None = None) -> BCPlayer:
     p = Path(path)
     try:
-        d = json.loads(p.read_text())
-    except OSError as e:
-        raise BCLoadError(f"cannot read BC player {path!r}: {e.strerror}. Valid form: bc:PATH to a JSON "
-                      f"written by `narrow-road bc --out PATH`") from e
-    except json.JSONDecodeError as e:
-        raise BCLoadError(f"{path}: not JSON ({e})") from e
+        d = safejson.load_file(p, "BC player JSON file")
+    except safejson.JSONFileError as e:
+        raise BCLoadError(f"cannot read BC player: {e}. Valid form: bc:PATH to a JSON written by "
+                          f"`narrow-road bc --out PATH`") from None
     return bc_from_json(d, str(path), cfg)
 
 
@@ -157,13 +182,20 @@ def bc_from_json(d, where: str, cfg: GridConfig | None = None) -> BCPlayer:
     path = where
     if not isinstance(d, dict) or d.get("format") != FORMAT:
         raise BCLoadError(f"{path}: not a BC player file (format must be {FORMAT!r})")
-    tc = GridConfig(n=int(d["n"]), bays=tuple(d["bays"]) if d.get("bays") is not None else None)
+    try:
+        tc = GridConfig(*safejson.board_fields(d, str(path)))
+    except safejson.JSONFileError as e:
+        raise BCLoadError(str(e)) from None
+    _check_weights(d, n_features(tc), str(path))
     if d.get("n_features") != n_features(tc):
         raise BCLoadError(f"{path}: written for {d.get('n_features')} features, this version uses {n_features(tc)}")
     if cfg is not None and cfg.n != tc.n:
         raise BCLoadError(f"{path}: fitted on n={tc.n} columns; the game has n={cfg.n} (a BC player's "
                           "features one-hot the column, so it plays only roads of the length it was fitted on)")
-    meta = dict(d.get("meta", {}))
+    meta = d.get("meta") or {}
+    if not isinstance(meta, dict) or not isinstance(d.get("name", ""), str):
+        raise BCLoadError(f"{path}: 'meta' must be an object and 'name' a string")
+    meta = dict(meta)
     if cfg is not None and not np.array_equal(cfg.bay_mask, tc.bay_mask):
         # the features say whether my column / the next one has a pull-over cell, so another bay layout
         # is well defined - an extrapolation from the study's boards (a bay in every column)
@@ -384,6 +416,10 @@ def fit_and_report(export, out, kind: str = "logistic", folds: int = 5, seed: in
     per move (k-fold by game) beside uniform and Laplace (and, with ``population=True``, the calibrated
     population of :func:`narrow_road.humans.calibrate.held_out_table`).  ``extra_players``:
     name -> humans Policy not fitted to these data (e.g. a PPO-trained human), scored on every game."""
+    if isinstance(folds, bool) or not isinstance(folds, int) or (folds != 0 and folds < 2):
+        raise BCError(f"folds must be 0 (skip the held-out score) or >= 2, got {folds!r}")
+    if isinstance(epochs, bool) or not isinstance(epochs, int) or epochs < 1:
+        raise BCError(f"epochs must be a positive integer, got {epochs!r}")
     ds = load_moves_dataset(export)
     games = _scored_games(ds)
     if not games:

@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from narrow_road.data import safejson
 from narrow_road.data.records import Dataset, GameRecord
 from narrow_road.grid.rules import (HUMAN, N_ACTIONS, NONE, GridConfig, STUDY_ACTIONS, cell_name,
                                     parse_action, parse_cell)
@@ -237,16 +238,23 @@ class LaplaceModel(Policy):
         if not isinstance(d, dict) or d.get("format") != FORMAT:
             raise ModelError(f"{where}: not a narrow-road Laplace model file (missing \"format\": \"{FORMAT}\")")
         try:
-            cfg = GridConfig(n=int(d["n"]), bays=tuple(d["bays"]) if d.get("bays") is not None else None)
+            n, bays = safejson.board_fields(d, where)
+            cfg = GridConfig(n=n, bays=bays)
             velocity = d["velocity"]
             counts = d["counts"]
+            games = safejson.int_field(d, "games", where, 0, None, 0)
+            behaviors = d.get("behaviors")
+            if behaviors is not None and not isinstance(behaviors, (list, dict)):
+                raise ValueError(f"'behaviors' must be a list or an object, got {behaviors!r:.40}")
         except (KeyError, TypeError, ValueError) as e:
-            raise ModelError(f"{where}: bad or missing field ({e})") from None
+            raise ModelError(f"{where}: bad or missing field ({str(e).removeprefix(where + ': ')})") from None
         if not isinstance(velocity, bool) or not isinstance(counts, dict):
             raise ModelError(f"{where}: 'velocity' must be true/false and 'counts' an object")
         keys, rows = [], []
         for key, acts in counts.items():
             try:
+                if not isinstance(key, str) or len(key) > 64:
+                    raise ValueError("not a state name")
                 cur, _, prev = key.partition(",")
                 cells = [parse_cell(cfg, c) for c in cur.split()]
                 if velocity:
@@ -257,8 +265,10 @@ class LaplaceModel(Policy):
                 if not isinstance(acts, dict):
                     raise ValueError("counts must be an object action -> count")
                 for label, v in acts.items():
+                    if not isinstance(label, str):
+                        raise ValueError(f"action {label!r} is not a name")
                     a = parse_action(HUMAN, label)
-                    if not isinstance(v, int) or isinstance(v, bool) or v < 0:
+                    if not isinstance(v, int) or isinstance(v, bool) or not 0 <= v < 2**53:
                         raise ValueError(f"count {v!r} is not a non-negative integer")
                     if not cfg.legal[HUMAN, cells[1], a]:
                         raise ValueError(f"action {label!r} is illegal for the human in {cell_name(cfg, cells[1])}")
@@ -270,17 +280,17 @@ class LaplaceModel(Policy):
         if len(set(keys)) != len(keys):
             raise ModelError(f"{where}: a state appears twice")
         return cls(cfg, velocity, np.array(keys, np.int64), np.array(rows, np.int64).reshape(-1, N_ACTIONS),
-                   behaviors=d.get("behaviors"), games=int(d.get("games") or 0))
+                   behaviors=behaviors, games=games)
 
     @classmethod
     def load(cls, path) -> "LaplaceModel":
         path = Path(path)
+        if not path.exists():
+            raise ModelError(f"model file {path} does not exist")
         try:
-            d = json.loads(path.read_text())
-        except FileNotFoundError:
-            raise ModelError(f"model file {path} does not exist") from None
-        except (json.JSONDecodeError, UnicodeDecodeError) as e:
-            raise ModelError(f"model file {path} is not valid JSON ({e})") from None
+            d = safejson.load_file(path, "Laplace model JSON file")
+        except safejson.JSONFileError as e:
+            raise ModelError(f"model file {e}") from None
         return cls.from_json(d, where=str(path))
 
 

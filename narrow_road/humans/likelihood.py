@@ -90,6 +90,8 @@ def human_loglik_table(export=None, *, k: int = 5, seed: int = 0, players: list[
     ``pop_types``: the population's player types (default: calibrate's ``DEFAULT_TYPES``).
     ``progress(done, total, label)`` is called as the parts finish.  Returns ``{"rows": [...], ...}``
     with per row: model, kind, ll_all (per move), ll_subset (per move), moves, games, note."""
+    if isinstance(k, bool) or not isinstance(k, int) or k < 2:
+        raise ValueError(f"k-fold needs k >= 2 folds, got {k!r}")
     from narrow_road.registry import make_humans
     if not (0 <= float(eps) < 1):
         raise BCError(f"eps must be in [0, 1), got {eps!r}")

@@ -134,6 +134,69 @@ def sample_param(dist, p: Param, size: int, rng: np.random.Generator) -> np.ndar
     return np.round(v) if p.integer else v
 
 
+def _finite(x, what: str, p: Param) -> float:
+    if isinstance(x, bool) or not isinstance(x, (int, float, np.integer, np.floating)):
+        raise PlayerSpecError(f"parameter {p.name!r}: {what} must be a number, got {x!r:.40}")
+    try:
+        v = float(x)
+    except OverflowError:
+        v = float("inf")
+    if not np.isfinite(v):
+        raise PlayerSpecError(f"parameter {p.name!r}: {what} must be finite, got {x!r:.40}")
+    return v
+
+
+def _in_bounds(v: float, what: str, p: Param) -> None:
+    if not p.lo <= v <= p.hi:
+        raise PlayerSpecError(f"parameter {p.name!r}: {what} {v!r} is outside its range [{p.lo}, {p.hi}]")
+
+
+def check_dist(dist, p: Param) -> None:
+    """Validate a distribution spec at the door: finite numbers of the right kinds, fixed and choice
+    values inside the parameter's range (``eps = 2.0`` or NaN is an error, not a silent clip), uniform
+    bounds ordered and inside the range, beta shapes > 0, normal sd >= 0, choice weights >= 0."""
+    if not isinstance(dist, dict):
+        _in_bounds(_finite(dist, "the value", p), "the value", p)
+        return
+    keys = set(dist) - {"p"}
+    if len(keys) != 1 or not all(isinstance(k, str) for k in dist):
+        raise PlayerSpecError(f"parameter {p.name!r}: distribution must be a number or a one-key dict, "
+                              f"got {dist!r:.80}")
+    kind = keys.pop()
+    arg = dist[kind]
+    pair = isinstance(arg, list) and len(arg) == 2
+    if kind == "fixed":
+        _in_bounds(_finite(arg, "fixed", p), "fixed", p)
+    elif kind in ("uniform", "beta", "normal"):
+        if not pair:
+            raise PlayerSpecError(f"parameter {p.name!r}: {kind} takes a list of two numbers, got {arg!r:.60}")
+        a, b = (_finite(x, kind, p) for x in arg)
+        if kind == "uniform":
+            if a > b:
+                raise PlayerSpecError(f"parameter {p.name!r}: uniform [{a}, {b}] has lo > hi")
+            _in_bounds(a, "uniform lo", p)
+            _in_bounds(b, "uniform hi", p)
+        elif kind == "beta" and (a <= 0 or b <= 0):
+            raise PlayerSpecError(f"parameter {p.name!r}: beta shapes must be > 0, got {arg}")
+        elif kind == "normal" and b < 0:
+            raise PlayerSpecError(f"parameter {p.name!r}: normal sd must be >= 0, got {b}")
+    elif kind == "choice":
+        if not isinstance(arg, list) or not arg or len(arg) > 10_000:
+            raise PlayerSpecError(f"parameter {p.name!r}: choice takes a non-empty list of values")
+        for x in arg:
+            _in_bounds(_finite(x, "choice value", p), "choice value", p)
+        pr = dist.get("p")
+        if pr is not None:
+            if not isinstance(pr, list) or len(pr) != len(arg):
+                raise PlayerSpecError(f"parameter {p.name!r}: choice p must list one weight per value")
+            w = [_finite(x, "choice weight", p) for x in pr]
+            if min(w) < 0 or sum(w) <= 0:
+                raise PlayerSpecError(f"parameter {p.name!r}: choice weights must be >= 0 with a positive sum")
+    else:
+        raise PlayerSpecError(f"parameter {p.name!r}: unknown distribution {kind!r:.40} "
+                              "(expected fixed, uniform, beta, normal or choice)")
+
+
 def dist_mean(dist, p: Param) -> float:
     """Mean of a distribution spec (for descriptions)."""
     if isinstance(dist, (int, float)):
@@ -361,6 +424,9 @@ class Player(Policy):
         if bad:
             raise PlayerSpecError(
                 f"{self.type_name}: unknown parameter(s) {bad}; valid: {sorted(names)}")
+        for prm in self.params():
+            if prm.name in dists:
+                check_dist(dists[prm.name], prm)
         self.dists = {p.name: dists.get(p.name, p.default) for p in self.params()}
         self.name = self.type_name
 

@@ -55,6 +55,7 @@ import numpy as np
 from narrow_road.humans.players import (ONE_GAME, TYPES, NotFast, Param, PlayerSpecError, dist_mean,
                                              make_player, one_features, sample_param)
 from narrow_road.humans.players import TabFeatures, state_tables
+from narrow_road.data import safejson
 from narrow_road.grid.rules import AGENT, GridConfig
 from narrow_road.grid.states import velocity_index_fast
 from narrow_road.policy import Observation, Policy
@@ -164,10 +165,22 @@ class Population(Policy):
         for i, c in enumerate(components):
             if not isinstance(c, dict) or "type" not in c:
                 raise PlayerSpecError(f"population {name!r}: component {i} needs a 'type' (got {c!r})")
-            w = float(c.get("weight", 1.0))
-            if not np.isfinite(w) or w < 0:
-                raise PlayerSpecError(f"population {name!r}: component {i} has a bad weight {w!r}")
-            params = dict(c.get("params", {}))
+            w = c.get("weight", 1.0)
+            try:
+                ok = isinstance(w, (int, float, np.number)) and not isinstance(w, bool) and np.isfinite(w) and w >= 0
+            except OverflowError:
+                ok = False
+            if not ok:
+                raise PlayerSpecError(f"population {name!r}: component {i} has a bad weight {w!r:.40} "
+                                      f"(a finite number >= 0)")
+            w = float(w)
+            params = c.get("params", {})
+            if not isinstance(params, dict):
+                raise PlayerSpecError(f"population {name!r}: component {i} params must be an object, got "
+                                      f"{params!r:.40}")
+            params = dict(params)
+            if not isinstance(c["type"], str):
+                raise PlayerSpecError(f"population {name!r}: component {i} type must be a string")
             make_player(c["type"], **params)  # validates type and parameter names
             self.components.append({"type": c["type"], "weight": w, "params": params})
         wsum = sum(c["weight"] for c in self.components)
@@ -323,20 +336,22 @@ class Population(Policy):
 
     @classmethod
     def from_spec(cls, spec: dict) -> "Population":
-        if not isinstance(spec, dict) or "components" not in spec:
+        if not isinstance(spec, dict) or not isinstance(spec.get("components"), list):
             raise PlayerSpecError("a population spec is a JSON object with a 'components' list")
+        for k in ("name", "description"):
+            if k in spec and not isinstance(spec[k], str):
+                raise PlayerSpecError(f"a population spec's {k!r} must be a string, got {spec[k]!r:.40}")
+        if spec.get("meta") is not None and not isinstance(spec["meta"], dict):
+            raise PlayerSpecError("a population spec's 'meta' must be an object")
         return cls(spec["components"], spec.get("name", "population"), spec.get("description", ""),
                    spec.get("meta"))
 
     @classmethod
     def load(cls, path) -> "Population":
-        path = Path(path)
         try:
-            spec = json.loads(path.read_text())
-        except FileNotFoundError:
-            raise PlayerSpecError(f"population file {path} not found") from None
-        except json.JSONDecodeError as e:
-            raise PlayerSpecError(f"population file {path} is not valid JSON: {e}") from None
+            spec = safejson.load_file(path, "population JSON file")
+        except safejson.JSONFileError as e:
+            raise PlayerSpecError(f"population file {e}") from None
         return cls.from_spec(spec)
 
     def save(self, path) -> Path:

@@ -59,6 +59,9 @@ class Prediction:
         return self.human_score
 
 
+MAX_HORIZON = 100_000   # steps of the iterated chain (each a sparse product)
+
+
 def _enumerate(cfg, agent_policy, human_model, velocity, rng):
     """BFS over positive-probability transitions.  Returns per-state cells and the (K, 4, 4) joint
     action probabilities plus the successor bookkeeping."""
@@ -156,8 +159,8 @@ def evaluate(cfg: GridConfig, agent_policy, human_model, velocity: bool = True, 
         out, timeout, used = x, 0.0, None
     else:
         H = int(cfg.max_steps if horizon is None else horizon)
-        if H < 1:
-            raise ValueError(f"horizon must be >= 1, got {horizon!r}")
+        if not 1 <= H <= MAX_HORIZON:
+            raise ValueError(f"horizon must be in 1..{MAX_HORIZON} steps, got {horizon!r}")
         d = np.zeros(K)
         d[0] = 1.0
         out = np.zeros(5)

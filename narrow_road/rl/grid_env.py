@@ -26,7 +26,7 @@ from gymnasium import spaces
 from narrow_road.grid import rules
 from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, NONE, STAY, GridConfig
 from narrow_road.grid.states import n_states, state_index
-from narrow_road.policy import Observation, Policy, sample_legal
+from narrow_road.policy import Observation, Policy, as_action, sample_legal
 
 DEFAULT_HUMANS = "mixed"
 OBS_TYPES = ("cells", "index")
@@ -383,9 +383,7 @@ class GridRoadEnv(gym.Env):
     def step(self, action):
         if self.outcome != rules.RUNNING:
             raise RuntimeError("GridRoadEnv.step called after the episode ended; call reset()")
-        aa = int(action)
-        if not 0 <= aa < N_ACTIONS:
-            raise ValueError(f"action must be in 0..3 (advance, stay, down, up), got {action!r}")
+        aa = as_action(action, N_ACTIONS)
         reward, illegal = self._advance(aa)
         while self.home and self.outcome == rules.RUNNING:  # parked: play out the human's drive
             r, _ = self._advance(STAY)

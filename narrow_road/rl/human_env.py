@@ -23,7 +23,7 @@ from gymnasium import spaces
 
 from narrow_road.grid import rules
 from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, NONE, GridConfig
-from narrow_road.policy import Observation, Policy, sample_legal
+from narrow_road.policy import Observation, Policy, as_action, sample_legal
 from narrow_road.rl.grid_env import GridEnvConfigError, check_beta, merge_config, step_table
 
 ANCHOR_FLOOR = 1e-6          # floor of the anchor's probability in the likelihood bonus
@@ -169,9 +169,7 @@ class HumanSideEnv(gym.Env):
     def step(self, action):
         if self.outcome != rules.RUNNING:
             raise RuntimeError("HumanSideEnv.step called after the episode ended; call reset()")
-        ha = int(action)
-        if not 0 <= ha < N_ACTIONS:
-            raise ValueError(f"action must be in 0..3 (advance, stay, down, up), got {action!r}")
+        ha = as_action(action, N_ACTIONS)
         obs = Observation(self.cfg, AGENT, np.array([self.agent]), np.array([self.human]),
                           np.array([self.agent_prev]), np.array([self.human_prev]), np.array([self.t]), self._ones)
         aa = int(self.agent_policy.act(obs, self.np_random)[0])

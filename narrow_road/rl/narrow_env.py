@@ -33,7 +33,7 @@ import numpy as np
 from gymnasium import spaces
 
 from narrow_road.grid.rules import AGENT, N_ACTIONS, STAY
-from narrow_road.policy import Policy
+from narrow_road.policy import Policy, as_action
 from narrow_road.rl.grid_env import GridEnvConfigError, check_beta, merge_config
 
 
@@ -153,9 +153,7 @@ class PilotDecisionEnv(gym.Env):
     def step(self, action):
         if self._done:
             raise RuntimeError("PilotDecisionEnv.step called after the episode ended; call reset()")
-        a = int(action)
-        if not 0 <= a < N_ACTIONS:
-            raise ValueError(f"action must be in 0..3 (advance, stay, pull over, return), got {action!r}")
+        a = as_action(action, N_ACTIONS)
         illegal = not self._legal[a]
         if illegal:
             a = STAY                                    # as SB3Policy plays an illegal pick when driving

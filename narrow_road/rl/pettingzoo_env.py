@@ -28,6 +28,7 @@ from pettingzoo import ParallelEnv
 
 from narrow_road.grid import rules
 from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, NONE, STAY, GridConfig
+from narrow_road.policy import as_action
 from narrow_road.rl.grid_env import GridEnvConfigError, check_beta, grid_rgb, step_table
 
 SIDE_NAMES = ("agent", "human")
@@ -115,10 +116,13 @@ class GridRoadParallelEnv(ParallelEnv):
             raise RuntimeError("GridRoadParallelEnv.step called after the episode ended; call reset()")
         acts = []
         for side, name in enumerate(SIDE_NAMES):
-            a = actions.get(name, STAY) if name in self.agents else STAY
-            a = int(a)
-            if not 0 <= a < N_ACTIONS:
-                raise ValueError(f"{name} action must be in 0..3 (advance, stay, down, up), got {a!r}")
+            if name in self.agents:
+                if name not in actions:   # a live agent without an action is an error, not "stay"
+                    raise ValueError(f"no action for live agent {name!r}; step takes one action per agent in "
+                                     f"env.agents ({', '.join(self.agents)})")
+                a = as_action(actions[name], N_ACTIONS, f"{name} action")
+            else:
+                a = STAY
             acts.append(a)
         live = list(self.agents)
         illegal = [bool(not self.cfg.legal[s, self.cells[s], acts[s]]) and not (s == AGENT and self.home)

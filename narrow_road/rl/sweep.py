@@ -89,6 +89,8 @@ from typing import Callable, Iterator
 
 import numpy as np
 
+from narrow_road.data import safejson
+
 KINDS = ("evaluate", "train")
 DATASET_FORMATS = ("jsonl", "parquet")
 CELL_VERSION = 1
@@ -216,6 +218,21 @@ def _spec_ok(spec, kind: str, field_name: str, cfg) -> str:
     if spec in names:
         return spec
     prefixes = _AGENT_PREFIXES if kind == "agent" else _HUMAN_PREFIXES
+    if spec.startswith("sb3:") and "sb3" in prefixes:
+        # a trained model is not loaded to validate a config: its folder is found and its files checked
+        # against the manifest's digests (no torch, nothing unpickled; loading happens in the cell)
+        from narrow_road.rl.policies import _parse_spec_rest, resolve_policy_dir
+        from narrow_road.rl.safe_load import UnsafeFileError, verify_folder
+        try:
+            ref, _ = _parse_spec_rest(spec[4:])
+            man = verify_folder(resolve_policy_dir(ref))
+        except (SpecError, UnsafeFileError) as e:
+            raise SweepError(f"{field_name}: {e}") from None
+        side = "agent" if kind == "agent" else "human"
+        if man.get("side", "agent") != side:
+            raise SweepError(f"{field_name}: {spec} was trained as the {man.get('side', 'agent')}; it cannot "
+                             f"play the {side}")
+        return spec
     if ":" in spec and spec.split(":", 1)[0] in prefixes:
         try:
             (make_agent if kind == "agent" else make_humans)(spec, cfg)
@@ -333,12 +350,17 @@ def _read_config(path: Path) -> dict:
     if not path.is_file():
         raise SweepError(f"sweep config {path}: no such file")
     suf = path.suffix.lower()
-    text = path.read_text(encoding="utf-8")
     if suf == ".json":
         try:
-            return json.loads(text)
-        except json.JSONDecodeError as e:
-            raise SweepError(f"sweep config {path}: not valid JSON (line {e.lineno}: {e.msg})") from None
+            return safejson.load_file(path, "sweep config")
+        except safejson.JSONFileError as e:
+            raise SweepError(f"sweep config {e}") from None
+    try:
+        if path.stat().st_size > 16 * 2**20:
+            raise SweepError(f"sweep config {path}: larger than 16 MB; not a config")
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise SweepError(f"sweep config {path}: cannot read ({e})") from None
     if suf == ".toml":
         try:
             import tomllib
@@ -348,10 +370,12 @@ def _read_config(path: Path) -> dict:
             except ImportError:
                 raise SweepError(f"sweep config {path}: TOML needs Python >= 3.11 or the tomli package; "
                                  f"or write the config as JSON") from None
+        if safejson.nesting_depth(text) > safejson.MAX_DEPTH:
+            raise SweepError(f"sweep config {path}: nested more than {safejson.MAX_DEPTH} levels deep")
         try:
             return tomllib.loads(text)
-        except tomllib.TOMLDecodeError as e:
-            raise SweepError(f"sweep config {path}: not valid TOML ({e})") from None
+        except (tomllib.TOMLDecodeError, RecursionError, ValueError) as e:
+            raise SweepError(f"sweep config {path}: not valid TOML ({str(e)[:200]})") from None
     raise SweepError(f"sweep config {path}: unknown format {suf or '(no suffix)'!r}; valid: .toml or .json")
 
 
@@ -559,6 +583,14 @@ class RayExecutor:
         if not ray.is_initialized():
             kw = dict(include_dashboard=False, log_to_driver=False, configure_logging=False)
             if address == "local":
+                # a private local instance whose every server requires a random token that only this
+                # process (and the workers it starts) knows: Ray 2.61's GCS and raylet listen on all
+                # interfaces whatever address is asked (0.0.0.0 is compiled in), so the token is what
+                # keeps other machines out (a client without it is refused; measured)
+                import os
+                import secrets
+                os.environ.setdefault("RAY_AUTH_MODE", "token")
+                os.environ.setdefault("RAY_AUTH_TOKEN", secrets.token_hex(32))
                 ray.init(num_cpus=max(int(workers), 1), **kw)
             else:
                 ray.init(address=address, **kw)
@@ -626,7 +658,7 @@ def _store(out: Path, cell: dict, result: dict) -> dict:
         data = result["records"].encode("utf-8")
         write_atomic(rp, data)
         d["records_bytes"] = len(data)
-    write_atomic(jp, json.dumps(d, indent=1) + "\n")   # written last: its presence marks the cell done
+    write_atomic(jp, safejson.dumps(d, indent=1) + "\n")   # written last: its presence marks the cell done
     return d
 
 
@@ -777,14 +809,17 @@ def run_sweep(sw: Sweep, workers: int = 1, ray_address: str | None = None, progr
                    "dataset_bytes": dataset.stat().st_size if dataset else None,
                    "timings": {c["id"]: stored[c["id"]]["seconds"] for c in sw.cells},
                    "meta": {c["id"]: stored[c["id"]]["meta"] for c in sw.cells if stored[c["id"]].get("meta")}}
-        write_atomic(json_path, json.dumps(summary, indent=2) + "\n")
+        write_atomic(json_path, safejson.dumps(summary, indent=2) + "\n")
     return SweepResult(out=out, csv=csv_path, json=json_path, dataset=dataset, rows=rows, skipped=skipped,
                        ran=len(todo), seconds=round(time.perf_counter() - t0, 3))
 
 
 def _pm(r: dict, k: str) -> str:
     p = k.split("_")[0]
-    return f"{r[k]:.2f}±{(r[p + '_high'] - r[p + '_low']) / 2:.2f}"
+    v, lo, hi = r.get(k), r.get(p + "_low"), r.get(p + "_high")
+    if v is None:                      # a non-finite number is stored as null (strict JSON)
+        return "n/a"
+    return f"{v:.2f}" if lo is None or hi is None else f"{v:.2f}±{(hi - lo) / 2:.2f}"
 
 
 def summary_rows(rows: list[dict]) -> list[dict]:

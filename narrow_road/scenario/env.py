@@ -27,6 +27,7 @@ from gymnasium import spaces
 from highway_env.envs.common.abstract import AbstractEnv
 
 from narrow_road.grid.rules import ACTION_NAMES, AGENT, HUMAN, NONE, cell_name
+from narrow_road.policy import as_action
 from narrow_road.scenario.abstraction import Abstraction, cell_map, predicted_cells, stop_cells
 from narrow_road.scenario.controller import MODE_NAMES, ControlParams, Controller, NarrowVehicle
 from narrow_road.scenario.drivers import make_driver
@@ -107,6 +108,7 @@ class NarrowRoadEnv(AbstractEnv):
             raise ScenarioConfigError(f"NarrowRoadEnv config must be a dict, got {type(config).__name__}")
         merged.update(config or {})
         super().__init__(config=merged, render_mode=render_mode)
+        self._was_reset = False       # highway-env resets once while constructing; the user has not yet
 
     @classmethod
     def default_config(cls) -> dict:
@@ -211,6 +213,7 @@ class NarrowRoadEnv(AbstractEnv):
         self.time = 0.0
         self.steps = 0
         self.done = False
+        self._was_reset = True
         self._reset()
         obs = self._observe()
         info = self._info(obs, None)
@@ -293,15 +296,16 @@ class NarrowRoadEnv(AbstractEnv):
             "source": source or prev.get("source", ""), "time": float(self.time)}
 
     def step(self, action):
-        if self.road is None:
-            raise RuntimeError("call reset() before step()")
+        if self.road is None or not getattr(self, "_was_reset", False):
+            raise RuntimeError("NarrowRoadEnv.step called before reset(); call reset() first")
+        if self.done:
+            raise RuntimeError("NarrowRoadEnv.step called after the episode ended (terminated or truncated); "
+                               "call reset()")
         cfg = self.scenario
         ego_ctrl, hum_ctrl = self.controllers
         # ego
         if self._action_kind == "manoeuvre":
-            a = int(np.asarray(action).reshape(-1)[0]) if np.ndim(action) else int(action)
-            if not 0 <= a < 4:
-                raise ValueError(f"NarrowRoadEnv action must be 0..3 (advance, stay, pull over, return), got {action!r}")
+            a = as_action(action, 4, "NarrowRoadEnv action (advance, stay, pull over, return)")
             executed, unavailable = ego_ctrl.apply(a) if not self.cars[AGENT].arrived else (1, False)
             d = self.decisions.get(AGENT)
             if d is None or d.get("time") != self.time:

@@ -120,6 +120,12 @@ def drive(agent: str, driver: str, preset_name: str = "passing-place", episodes:
     Workers split the seeds in chunks (same results)."""
     if engine not in ENGINES:
         raise ValueError(f"drive engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+    for name, v, lo, hi in (("seed", seed, 0, 2**32 - 1), ("episodes", episodes, 1, 10**7),
+                            ("workers", workers, 1, 1024)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not lo <= v <= hi:
+            raise ValueError(f"{name} must be an integer in {lo}..{hi}, got {v!r}")
+    if seed + episodes - 1 > 2**32 - 1:
+        raise ValueError(f"seeds {seed}..{seed + episodes - 1} go past 2**32 - 1")
     seeds = list(range(int(seed), int(seed) + int(episodes)))
     rows: list[dict] = []
     if workers <= 1:
