@@ -66,6 +66,7 @@ def test_reproduce_on_the_study_export(study_export, tmp_path):
     assert nums["data"]["source"] == "export"
     assert (tmp_path / "survey.csv").is_file()
     assert not (tmp_path / "collected.jsonl").exists()
+    # the paper's Careful row is the semi-careful games: its marker is drawn there, not on `careful`
     # how human are the simulated humans: leave one agent out against the agents as played
     assert res.sections["validation"] == "ok", nums.get("errors", {}).get("validation")
     val = nums["validation"]
@@ -80,6 +81,25 @@ def test_reproduce_on_the_study_export(study_export, tmp_path):
     model = LaplaceModel.fit(ds, velocity=True)
     want = evaluate(ds.games[0].cfg, played_agent(study_export, "randomBehavior"), model).agent
     assert nums["predictions"]["random"]["predicted"]["velocity"] == pytest.approx(want)
+    assert nums["paper_markers"]["careful"] == "semi-careful"
+    # one value of beta: the one SARL is solved with is the one every place shows
+    from narrow_road.experiments.report import beta_str, beta_value
+    from narrow_road.planning import beta_report
+    b = beta_value(beta_report(ds).all.beta)
+    assert nums["beta_used"] == b and nums["agents"]["solved"]["sarl"]["beta"] == b
+    assert f"β = {beta_str(b)}" in md
+    # the sweep under both rewards, and why it is flat
+    an = nums["beta_sweep_analysis"]
+    assert set(an) == {"paper", "seed"} and set(nums["beta_sweep_seed"]) == set(nums["beta_sweep"])
+    for reward, t in (("paper", nums["beta_sweep"]), ("seed", nums["beta_sweep_seed"])):
+        for pop, d in t.items():       # "flat" is exactly "every beta gave the same means"
+            same = len({(round(v["agent"], 9), round(v["human"], 9)) for v in d.values()}) == 1
+            assert (pop in an[reward]["flat_on"]) == same
+    if len(an["paper"]["flat_on"]) == len(nums["beta_sweep"]):
+        assert "flat on every population" in md and "remaining path" in md and not nums["beta_sweep_best"]
+    # identical rows are named and explained
+    for g in nums["identical_rows"]:
+        assert all(f"`{k}`" in md for k in g["agents"])
 
 
 def test_sections_degrade_when_a_dependency_is_missing(tmp_path, monkeypatch):

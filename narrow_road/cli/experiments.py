@@ -240,6 +240,8 @@ def reproduce(
                                          help="games per data-gathering agent when collecting (no EXPORT)"),
     sweep_episodes: int = typer.Option(2000, "--sweep-episodes", min=10, help="episodes per point of the beta sweep"),
     workers: int = typer.Option(1, "--workers", min=1),
+    agent: Optional[List[str]] = typer.Option(None, "--agent", help="also evaluate this agent SPEC (repeatable); "
+                                              "the report's own list is fixed"),
     json_out: bool = typer.Option(False, "--json"),
     export_opt: Optional[Path] = hidden(None, "--export"),
     population: Optional[str] = hidden(None, "--population"),
@@ -251,7 +253,8 @@ def reproduce(
     export = export_path(export, export_opt, required=False)
     population = one("--humans", humans, population=population)
     opts = ReportOptions(export=export, out=out, episodes=episodes, population=population, seed=seed,
-                         collect_episodes=collect_episodes, sweep_episodes=sweep_episodes, workers=workers)
+                         collect_episodes=collect_episodes, sweep_episodes=sweep_episodes, workers=workers,
+                         agents=tuple(agent or ()))
     res = run_reproduce(opts, console=None if json_out else console)
     failed = sorted((res.numbers or {}).get("errors") or {})   # sections that raised (not merely unavailable)
     if json_out:

@@ -76,6 +76,16 @@ PAPER_SURVEY = {
 }
 PAPER_BETA = 0.13
 
+
+def beta_value(x: float) -> float:
+    """The data's β as the report uses it everywhere (SARL's solve, the sweep, figures, text): the formula's
+    value rounded to 3 significant figures, so every place shows and uses one number."""
+    return float(f"{float(x):.3g}")
+
+
+def beta_str(x: float) -> str:
+    return f"{float(x):.3g}"
+
 STUDY_TO_AGENT = {"randomBehavior": "random", "semiCarefulBehavior": "semi-careful",
                   "aggressiveBehavior": "aggressive", "semiAggressiveBehavior": "semi-aggressive",
                   "carefulBehavior": "careful"}
@@ -83,6 +93,12 @@ STUDY_TO_AGENT = {"randomBehavior": "random", "semiCarefulBehavior": "semi-caref
 DEFAULT_POPULATIONS = ("study", "study-fit", "mixed")
 VALIDATION_RECIPES = ("laplace-vel", "bc")   # model classes validated beside the evaluation population
 RULE_AGENTS = ("careful", "semi-careful", "aggressive", "semi-aggressive", "random")
+# the shipped learned agents the report evaluates, by name (whatever else sits in policies/ is only
+# evaluated when asked: ReportOptions.agents / `reproduce --agent SPEC`)
+REPORT_LEARNED = ("ppo-mixed", "ppo-mixed-social", "maskable-ppo-mixed", "dqn-mixed")
+# where the paper's rows sit among our agents: the paper's "Careful" row equals the games the study
+# logged as semiCarefulBehavior (see the data rows); the report re-derives this from the data when it has it
+PAPER_ROW_AT = {"careful": "semi-careful"}
 # solved agents: name -> (velocity, beta or "data")
 SOLVED_AGENTS = {"vi": (False, 1.0), "vel-vi": (True, 1.0), "social-vi": (True, 0.5), "sarl": (True, "data"),
                  "altruist": (True, 0.0)}
@@ -101,8 +117,9 @@ class ReportOptions:
     sweep_betas: tuple[float, ...] = tuple(np.round(np.linspace(0, 1, 11), 2))
     workers: int = 1
     cfg: GridConfig = field(default_factory=GridConfig)
-    learned: bool = True                 # add the shipped SB3 agents trained on this grid (policies/)
+    learned: bool = True                 # add the shipped SB3 agents of REPORT_LEARNED
     validation_models: tuple[str, ...] = VALIDATION_RECIPES   # recipes validated beside the population
+    agents: tuple[str, ...] = ()         # further agent SPECs to evaluate (`reproduce --agent`)
 
 
 @dataclass
@@ -332,6 +349,9 @@ def _build(b: _Builder, cfg: GridConfig, o: ReportOptions, st: dict):
                               _fmt(paper[0]) if paper else "-", _fmt(paper[1]) if paper else "-"])
                 dnum[beh] = {"n": len(gs), "agent": ca.to_dict(), "human": ch.to_dict(), "welfare": cw.to_dict()}
             matched = {beh: k for k, beh in _matching_rows(dnum)}
+            if o.export:        # real games: where each paper row sits is what they show
+                st["paper_row_at"] = {k: STUDY_TO_AGENT[beh] for beh, k in matched.items()
+                                      if beh in STUDY_TO_AGENT and STUDY_TO_AGENT[beh] != k}
             for r in drows:        # a paper row these games equal although the study's name differs
                 k = matched.get(r[0])
                 if r[5] == "-" and k is not None:
@@ -379,12 +399,14 @@ def _build(b: _Builder, cfg: GridConfig, o: ReportOptions, st: dict):
         b.text("β = (1 - corr(R_agent, R_human)) / 2 over the final scores of the games:\n")
         b.text(_md_table(["games", "n", "correlation", "β", "note"], rows))
         b.csv("beta.csv", ["group", "games", "correlation", "beta", "note"], rows)
-        st["beta"] = rep.all.beta
+        st["beta"] = beta_value(rep.all.beta)
         b.numbers["beta"] = {r.group: {"games": r.games, "correlation": r.correlation, "beta": r.beta}
                              for r in rep.rows()}
-        b.text(f"\nThe paper used β = {PAPER_BETA}; this data gives β = {rep.all.beta:.4f} "
-               f"({rep.no_collisions.beta if rep.no_collisions.beta is not None else float('nan'):.4f} "
-               "with collisions excluded).")
+        b.numbers["beta_used"] = st["beta"]
+        nc = rep.no_collisions.beta
+        b.text(f"\nThe paper used β = {PAPER_BETA}; this data gives β = {beta_str(st['beta'])} (the formula's "
+               f"value to 3 significant figures: the one value SARL is solved with and every figure shows; "
+               f"{beta_str(nc) if nc is not None else 'n/a'} with collisions excluded).")
 
     # -- agents
     with b.section("agents", "Agents"):
@@ -457,11 +479,16 @@ def _build_agents(b, cfg, o, st):
                     agents[key] = p
                 else:
                     st.setdefault("seed_agents", {})[key] = p
-                solved_rows.append([key, "yes" if vel else "no", beta, reward, p.start_value])
+                solved_rows.append([key, "yes" if vel else "no", beta_str(beta), reward, p.start_value])
     else:
         notes.append("solved agents: no human model (see the models section)")
     learned = _learned_agents(cfg, notes) if o.learned else {}
     agents.update(learned)
+    for spec in o.agents:                 # asked for by name: built here, an error is a missing row
+        try:
+            agents[spec] = make_agent(spec, cfg)
+        except Exception as e:  # noqa: BLE001
+            notes.append(f"{spec}: {type(e).__name__}: {e}")
     st["agents"] = agents
     b.text("Rule-based and random agents come from the registry (`careful`, `semi-careful`, `aggressive`, "
            "`semi-aggressive`, `random` = the study's fixed random table). The planning agents are solved "
@@ -470,7 +497,9 @@ def _build_agents(b, cfg, o, st):
         b.text(_md_table(["agent", "velocity", "β", "reward", "value of the start state"], solved_rows))
     if learned:
         b.text("\nLearned agents (stable-baselines3, shipped in `policies/`, trained on `GridRoad-v0` against a "
-               "population; see each manifest): " + ", ".join(f"`{k}`" for k in learned) + ".\n")
+               "population; see each manifest): " + ", ".join(f"`{k}`" for k in learned) + " - a fixed list; "
+               "other policies only with `reproduce --agent SPEC`"
+               + (" (asked for here: " + ", ".join(f"`{k}`" for k in o.agents) + ")" if o.agents else "") + ".\n")
         b.csv("solved_agents.csv", ["agent", "velocity", "beta", "reward", "start_value"], solved_rows)
     if notes:
         b.text("\nMissing: " + "; ".join(notes))
@@ -482,26 +511,76 @@ def _build_agents(b, cfg, o, st):
 
 
 def _learned_agents(cfg, notes: list) -> dict:
-    """The shipped SB3 agent-side policies trained on this grid (``sb3:NAME``), if SB3 is importable."""
+    """The shipped SB3 agents named in :data:`REPORT_LEARNED` (``sb3:NAME``), if SB3 is importable - a fixed
+    list, so the report's tables do not change with whatever else is in ``policies/``."""
     try:
-        from narrow_road.rl.policies import available_policies, read_manifest, resolve_policy_dir
         from narrow_road.registry import make_agent
+        from narrow_road.rl.policies import read_manifest, resolve_policy_dir
     except Exception as e:  # noqa: BLE001 - the RL extra is optional for the report
         notes.append(f"learned agents: {type(e).__name__}: {e}")
         return {}
     out = {}
-    for name in available_policies():
+    for name in REPORT_LEARNED:
         try:
             m = read_manifest(resolve_policy_dir(name))
             ec = m.get("env_config") or {}
-            if not (m.get("env_id", "").endswith("GridRoad-v0") and m.get("side") == "agent"):
-                continue
             trained = GridConfig(n=int(ec.get("n", 6)), bays=ec.get("bays"))
             if trained.n == cfg.n and np.array_equal(trained.bay_mask, cfg.bay_mask):
                 out[f"sb3:{name}"] = make_agent(f"sb3:{name}", cfg)
+            else:
+                notes.append(f"sb3:{name}: trained on n={trained.n}, not this grid")
         except Exception as e:  # noqa: BLE001
             notes.append(f"sb3:{name}: {type(e).__name__}: {e}")
     return out
+
+
+def _same_games(s, t) -> bool:
+    return (abs(s.agent_score.mean - t.agent_score.mean) < 1e-9 and abs(s.human_score.mean - t.human_score.mean) < 1e-9
+            and s.collision_rate.rate == t.collision_rate.rate and abs(s.mean_steps - t.mean_steps) < 1e-9)
+
+
+def _identical_rows(b, cfg, res: dict, st: dict) -> None:
+    """Say which agents gave identical rows, and why: with the same participants for every agent (common
+    random numbers), two deterministic agents that choose alike on every state the games reach play the same
+    games, however differently they were trained; how many table states they differ in shows that the
+    difference lies off the path these participants take."""
+    groups: list[list[str]] = []
+    for k in res:
+        for g in groups:
+            if _same_games(res[g[0]].summary, res[k].summary):
+                g.append(k)
+                break
+        else:
+            groups.append([k])
+    groups = [g for g in groups if len(g) > 1]
+    out = []
+    pol = st.get("agents") or {}
+    for g in groups:
+        diffs = [(k, _policy_difference(cfg, pol.get(g[0]), pol.get(k))) for k in g[1:]]
+        known = [(k, d) for k, d in diffs if d is not None]
+        out.append({"agents": g, "table_states_differing_from_first": {k: d[0] for k, d in known},
+                    "table_states": known[0][1][1] if known else None})
+        line = (f"**Identical rows: {', '.join(f'`{k}`' for k in g)}** give the same games on these participants "
+                "(every mean equal to floating point).")
+        if known:
+            line += (" They are different policies - they choose differently from `" + g[0] + "` in "
+                     + ", ".join(f"{d[0]} (`{k}`)" for k, d in known) + f" of the {known[0][1][1]} table states - "
+                     "but alike on every state these participants lead to: each agent meets the same participants "
+                     "(common random numbers), a deterministic agent's game is then fixed by its choices on the "
+                     "reached states, and those agree.")
+        if all(k.startswith("sb3:") for k in g):
+            line += (" So the learned agents' training differences (β, action masking, algorithm) change their "
+                     "choices only in positions these participants never bring about.")
+        out_line = line
+        b.text("\n" + out_line + "\n")
+    st["identical_rows"] = out
+    b.numbers["identical_rows"] = out
+
+
+def paper_marker_agents(found: dict | None = None) -> dict:
+    """paper row -> our agent it is drawn on: what the data's rows show (``found``, from the export), else
+    :data:`PAPER_ROW_AT`; a paper row moved to another agent is no longer drawn on its namesake."""
+    return dict(PAPER_ROW_AT if found is None else found)
 
 
 def _run(cfg, agents: dict, humans: str, episodes: int, seed: int, workers: int):
@@ -549,6 +628,7 @@ def _evaluation(b, cfg, o, st):
                           "human_low", "human_high", "welfare", "welfare_low", "welfare_high", "collision_rate",
                           "timeout_rate", "mean_steps", "first_agent", "first_human", "first_both", "first_none",
                           "p_holm_agent_vs_base", "p_holm_human_vs_base", "paper_agent", "paper_human"], csv_rows)
+    _identical_rows(b, cfg, res, st)
     b.csv("comparisons.csv", list(comps[0].to_dict()) if comps else ["none"], [list(c.to_dict().values()) for c in comps])
     b.numbers["evaluation"] = {"population": pop, "baseline": base,
                                "summaries": {k: r.summary.to_dict() for k, r in res.items()},
@@ -562,11 +642,18 @@ def _evaluation(b, cfg, o, st):
         m = [getattr(res[k].summary, meas).mean for k in names]
         e = [getattr(res[k].summary, meas).half_width for k in names]
         ax.bar(x + (j - 0.5) * 0.38, m, 0.38, yerr=e, capsize=3, label=f"{lab} score (ours, {pop})")
-    pk = [k for k in names if k in PAPER_SCORES]
-    ax.scatter([names.index(k) - 0.19 for k in pk], [PAPER_SCORES[k][0] for k in pk], marker="x", color="k",
+    # each paper row is drawn on the agent whose games it equals: the paper's Careful row on semi-careful
+    at = paper_marker_agents(st.get("paper_row_at"))
+    pk = [(k, at.get(k, k)) for k in PAPER_SCORES if at.get(k, k) in names]
+    ax.scatter([names.index(a) - 0.19 for _, a in pk], [PAPER_SCORES[k][0] for k, _ in pk], marker="x", color="k",
                zorder=3, label="paper: agent score")
-    ax.scatter([names.index(k) + 0.19 for k in pk], [PAPER_SCORES[k][1] for k in pk], marker="+", color="k",
+    ax.scatter([names.index(a) + 0.19 for _, a in pk], [PAPER_SCORES[k][1] for k, _ in pk], marker="+", color="k",
                zorder=3, label="paper: human score")
+    for k, a in pk:
+        if a != k:
+            ax.annotate(f"paper's {PAPER_LABELS[k]} row", (names.index(a), PAPER_SCORES[k][0]), fontsize=6,
+                        xytext=(4, 6), textcoords="offset points")
+    b.numbers["paper_markers"] = {k: a for k, a in pk}
     ax.axhline(0, color="grey", lw=0.5)
     ax.set_xticks(x, names, rotation=30, ha="right")
     ax.set_ylabel("mean score (95% CI)")
@@ -776,6 +863,31 @@ def _reward_variants(b, cfg, o, st):
     b.numbers["reward_variants"] = num
 
 
+def _sweep_one(cfg, o, st, pops, betas, reward):
+    """{population: {beta: summary}} and {beta: policy} of the velocity VI agent solved under ``reward``."""
+    from narrow_road.experiments.parallel import Task, run_tasks
+    tag = "" if reward == "paper" else "[seed]"
+    pols = {bt: _solve_agent(cfg, st["model_v"], bt, True, reward, f"vel-vi{tag}-b{beta_str(bt)}") for bt in betas}
+    tasks, keys = [], []
+    for pop in pops:
+        for bt, p in pols.items():
+            tasks.append(Task(p, pop, o.sweep_episodes, o.seed, False, cfg, agent_name=f"vel-vi{tag} β={beta_str(bt)}",
+                              humans_name=pop))
+            keys.append((pop, bt))
+    table = {}
+    for (pop, bt), r in zip(keys, run_tasks(tasks, workers=o.workers)):
+        table.setdefault(pop, {})[bt] = r.summary
+    return table, pols
+
+
+def _flat(d: dict) -> bool:
+    """Every β gave the same games' means (agent, human, collisions, steps) - to floating point."""
+    ref = next(iter(d.values()))
+    return all(abs(s.agent_score.mean - ref.agent_score.mean) < 1e-9 and abs(s.human_score.mean - ref.human_score.mean)
+               < 1e-9 and s.collision_rate.rate == ref.collision_rate.rate and abs(s.mean_steps - ref.mean_steps) < 1e-9
+               for s in d.values())
+
+
 def _beta_sweep(b, cfg, o, st):
     if "model_v" not in st:
         raise _Unavailable("no velocity human model")
@@ -783,53 +895,93 @@ def _beta_sweep(b, cfg, o, st):
     if not pops:
         raise _Unavailable("no shipped population is available")
     betas = sorted(set(float(x) for x in o.sweep_betas) | ({float(st["beta"])} if st.get("beta") is not None else set()))
-    pols = {f"vel-vi β={bt:.4g}": (bt, _solve_agent(cfg, st["model_v"], bt, True, "paper", f"vel-vi-b{bt:.4g}"))
-            for bt in betas}
-    from narrow_road.experiments.parallel import Task, run_tasks
-    tasks, keys = [], []
-    for pop in pops:
-        for name, (bt, p) in pols.items():
-            tasks.append(Task(p, pop, o.sweep_episodes, o.seed, False, cfg, agent_name=name, humans_name=pop))
-            keys.append((pop, bt))
-    res = run_tasks(tasks, workers=o.workers)
-    table = {}
-    for (pop, bt), r in zip(keys, res):
-        table.setdefault(pop, {})[bt] = r.summary
-    rows = [[pop, bt, s.agent_score.mean, s.agent_score.half_width, s.human_score.mean, s.human_score.half_width,
-             s.collision_rate.rate, s.timeout_rate.rate] for pop, d in table.items() for bt, s in d.items()]
-    b.csv("beta_sweep.csv", ["population", "beta", "agent", "agent_ci", "human", "human_ci", "collision_rate",
-                             "timeout_rate"], rows)
-    b.numbers["beta_sweep"] = {pop: {str(bt): {"agent": s.agent_score.mean, "human": s.human_score.mean,
-                                               "collision_rate": s.collision_rate.rate,
-                                               "timeout_rate": s.timeout_rate.rate} for bt, s in d.items()}
-                               for pop, d in table.items()}
+    tables, pols = {}, {}
+    for reward in ("paper", "seed"):
+        tables[reward], pols[reward] = _sweep_one(cfg, o, st, pops, betas, reward)
+    table = tables["paper"]
+    rows = [[reward, pop, bt, s.agent_score.mean, s.agent_score.half_width, s.human_score.mean, s.human_score.half_width,
+             s.collision_rate.rate, s.timeout_rate.rate] for reward, t in tables.items() for pop, d in t.items()
+            for bt, s in d.items()]
+    b.csv("beta_sweep.csv", ["reward", "population", "beta", "agent", "agent_ci", "human", "human_ci",
+                             "collision_rate", "timeout_rate"], rows)
+    num = {reward: {pop: {str(bt): {"agent": s.agent_score.mean, "human": s.human_score.mean,
+                                    "collision_rate": s.collision_rate.rate, "timeout_rate": s.timeout_rate.rate}
+                          for bt, s in d.items()} for pop, d in t.items()} for reward, t in tables.items()}
+    b.numbers["beta_sweep"] = num["paper"]
+    b.numbers["beta_sweep_seed"] = num["seed"]
     st["sweep"] = table
     plt = _plt()
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharex=True)
-    for pop, d in table.items():
-        bs = sorted(d)
-        for ax, meas in zip(axes, ("agent_score", "human_score")):
-            m = np.array([getattr(d[x], meas).mean for x in bs])
-            e = np.array([getattr(d[x], meas).half_width for x in bs])
-            ax.plot(bs, m, marker="o", ms=3, label=pop)
-            ax.fill_between(bs, m - e, m + e, alpha=0.15)
-    for ax, lab in zip(axes, ("agent score", "human score")):
-        if st.get("beta") is not None:
-            ax.axvline(st["beta"], color="k", ls="--", lw=1, label=f"β from the data = {st['beta']:.3f}")
-        ax.axvline(PAPER_BETA, color="r", ls=":", lw=1, label=f"paper's β = {PAPER_BETA}")
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
+    for row, reward in enumerate(("paper", "seed")):
+        for pop, d in tables[reward].items():
+            bs = sorted(d)
+            for ax, meas in zip(axes[row], ("agent_score", "human_score")):
+                m = np.array([getattr(d[x], meas).mean for x in bs])
+                e = np.array([getattr(d[x], meas).half_width for x in bs])
+                ax.plot(bs, m, marker="o", ms=3, label=pop)
+                ax.fill_between(bs, m - e, m + e, alpha=0.15)
+        for ax, lab in zip(axes[row], ("agent score", "human score")):
+            if st.get("beta") is not None:
+                ax.axvline(st["beta"], color="k", ls="--", lw=1, label=f"β from the data = {beta_str(st['beta'])}")
+            ax.axvline(PAPER_BETA, color="r", ls=":", lw=1, label=f"paper's β = {PAPER_BETA}")
+            ax.set_ylabel(f"{reward} reward: mean {lab}", fontsize=8)
+    for ax in axes[1]:
         ax.set_xlabel("β (weight of the agent's own outcome)")
-        ax.set_ylabel(f"mean {lab} (95% CI band)")
-    axes[0].legend(fontsize=7)
-    fig.suptitle(f"Velocity VI agent (paper reward) solved at each β against the data's model, "
-                 f"{o.sweep_episodes} episodes per point")
-    b.text(f"The velocity VI agent solved at each β ∈ {{{', '.join(f'{x:g}' for x in betas)}}} against the velocity "
-           "Laplace model of the data, evaluated on every shipped population. The dashed line is the formula's β "
-           f"from the data, the dotted one the paper's {PAPER_BETA}.")
+    axes[0][0].legend(fontsize=7)
+    fig.suptitle(f"Velocity VI agent solved at each β (top: the paper's reward, bottom: the study's `seed` "
+                 f"reward) against the data's model, {o.sweep_episodes} episodes per point, 95% CI bands")
+    b.text(f"The velocity VI agent solved at each β ∈ {{{', '.join(beta_str(x) for x in betas)}}} against the "
+           "velocity Laplace model of the data, under the paper's reward and under the study's own (`seed`) "
+           "reward, evaluated on every shipped population with the same participants at every β (common random "
+           f"numbers). The dashed line is the formula's β from the data, the dotted one the paper's {PAPER_BETA}.")
     b.figure("figures/beta_sweep.png", fig)
+    # why the curves are (or are not) flat
+    ref = max(betas)
+    analysis = {}
+    for reward in ("paper", "seed"):
+        flat = [pop for pop, d in tables[reward].items() if _flat(d)]
+        diff = {bt: _policy_difference(cfg, p, pols[reward][ref]) for bt, p in pols[reward].items()}
+        changed = {bt: d[0] for bt, d in diff.items() if d is not None}
+        analysis[reward] = {"flat_on": flat, "states_compared": next((d[1] for d in diff.values() if d), None),
+                            "states_changed_vs_beta_max": {str(k): v for k, v in changed.items()}}
+    b.numbers["beta_sweep_analysis"] = analysis
+    pa, sa = analysis["paper"], analysis["seed"]
+    most = max(pa["states_changed_vs_beta_max"].values(), default=0)
+    lines = []
+    if len(pa["flat_on"]) == len(pops):
+        lines.append(
+            f"**The sweep is flat on every population under the paper's reward**: all {len(betas)} values of β give "
+            "the same games (means equal to floating point), so no β is \"best\". Why: in the paper's reward β "
+            "enters only the arrival terms - the agent arriving first scores 30 - (1-β)·remaining(human), the human "
+            "arriving first 30 - β·remaining(agent) - i.e. whoever arrives first, the other is credited its "
+            "remaining path as if driven free. Both players lose the same 100 in a collision and both gain from an "
+            "early end, so the two interests nearly coincide and β only trades a few steps of remaining path. "
+            f"Solved at different β the agent does choose differently, but in at most {most} of "
+            f"{pa['states_compared']} table states (vs β = {beta_str(ref)}), and none of those states is reached "
+            "against these populations: the games are identical.")
+    else:
+        lines.append(f"Under the paper's reward the sweep is flat on {', '.join(pa['flat_on']) or 'no population'} "
+                     f"(β changes the policy in at most {most} of {pa['states_compared']} table states).")
+    smost = max(sa["states_changed_vs_beta_max"].values(), default=0)
+    if len(sa["flat_on"]) == len(pops):
+        lines.append(
+            "**Under the study's `seed` reward β does not change play either**"
+            + (f": the solved policies are the same in every one of the {sa['states_compared']} table states at "
+               "every β" if smost == 0 else f": the policies differ in at most {smost} table states, none reached")
+            + ". There β enters only the agent-arrives-first terminal (30 - (1-β)·remaining(human)); the human's "
+            "arrival credits nobody and a collision is -100 whatever β, so avoiding the crash and arriving fix the "
+            "choice before β matters.")
+    else:
+        changed = [p for p in pops if p not in sa["flat_on"]]
+        lines.append(f"**Under the study's `seed` reward β changes play** on {', '.join(changed)} (the policies "
+                     f"differ in up to {smost} table states); see the lower panels.")
+    b.text("\n" + "\n\n".join(lines))
     best = {pop: max(d, key=lambda x: d[x].agent_score.mean) for pop, d in table.items()}
-    b.text("\nβ with the best agent score per population: "
-           + ", ".join(f"{p}: {bt:g} ({table[p][bt].agent_score.mean:.2f})" for p, bt in best.items()))
-    b.numbers["beta_sweep_best"] = best
+    if len(pa["flat_on"]) < len(pops):
+        b.text("\nβ with the best agent score per population (paper reward): "
+               + ", ".join(f"{p}: {beta_str(bt)} ({table[p][bt].agent_score.mean:.2f})" for p, bt in best.items()
+                           if p not in pa["flat_on"]))
+    b.numbers["beta_sweep_best"] = {p: bt for p, bt in best.items() if p not in pa["flat_on"]}
 
 
 def _survey(b, o, st):
@@ -925,7 +1077,7 @@ def _verdict(b, o, st):
     beta = st.get("beta")
     if beta is not None:
         rel = "far from" if abs(beta - PAPER_BETA) > 0.05 else "close to"
-        lines.append(f"**β**: the formula gives β = {beta:.4f} on this data, {rel} the paper's {PAPER_BETA}"
+        lines.append(f"**β**: the formula gives β = {beta_str(beta)} on this data, {rel} the paper's {PAPER_BETA}"
                      + (" (the study export's scores are dominated by collisions, where both players lose 100 "
                         "together, so the correlation is near 1 and β near 0)" if o.export and beta < 0.05 else "")
                      + ".")
