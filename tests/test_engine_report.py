@@ -175,13 +175,17 @@ def test_rank_shares_ties_and_names_the_tied_agents():
     assert _rank(ev, "careful", "agent_score") == (5, [])
 
 
-def test_learned_agents_are_the_shipped_grid_policies_of_the_same_grid():
-    from narrow_road.experiments.report import _learned_agents
+def test_learned_agents_are_the_fixed_named_shipped_policies(tmp_path, monkeypatch):
+    import shutil
+    from narrow_road.experiments.report import REPORT_LEARNED, _learned_agents
     from narrow_road.grid.rules import GridConfig
-    from narrow_road.rl.policies import available_policies
+    from narrow_road.rl.policies import REPO_POLICIES
+    # a user's own policy folder in the working directory changes nothing
+    monkeypatch.chdir(tmp_path)
+    shutil.copytree(REPO_POLICIES / "ppo-mixed", tmp_path / "policies" / "my-ppo")
     notes = []
     got = _learned_agents(GridConfig(n=6), notes)
-    assert "ppo-mixed" in available_policies() and "sb3:ppo-mixed" in got
+    assert set(got) == {f"sb3:{n}" for n in REPORT_LEARNED}
     assert not any(k.startswith("sb3:ppo-human") or k == "sb3:ppo-narrowroad" for k in got)   # other env / side
     assert notes == []
     assert _learned_agents(GridConfig(n=5), []) == {}                  # trained on n=6 only
