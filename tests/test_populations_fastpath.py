@@ -169,10 +169,8 @@ def test_bad_distributions_still_raise_the_general_errors():
     for params in ({"reach": {"gamma": [1, 2]}}, {"reach": {"uniform": 3}}, {"reach": {"normal": [1, -1]}},
                    {"reach": {"beta": [0, 1]}}, {"reach": {"uniform": [5.0, 1.0]}},
                    {"reach": {"choice": [1, 2], "p": [1]}}):
-        pop = Population([{"type": "yielder", "params": params}])
-        with pytest.raises(PlayerSpecError, match="reach"):
-            pop.reset(CFG, HUMAN, 1, np.random.default_rng(0))
-        assert pop._fast_plan() is None
+        with pytest.raises(PlayerSpecError, match="reach"):      # refused at the door, before any play
+            Population([{"type": "yielder", "params": params}]).reset(CFG, HUMAN, 1, np.random.default_rng(0))
 
 
 def test_a_state_the_scalar_path_declines_is_played_by_the_batched_path():

@@ -154,7 +154,8 @@ def _in_bounds(v: float, what: str, p: Param) -> None:
 def check_dist(dist, p: Param) -> None:
     """Validate a distribution spec at the door: finite numbers of the right kinds, fixed and choice
     values inside the parameter's range (``eps = 2.0`` or NaN is an error, not a silent clip), uniform
-    bounds ordered and inside the range, beta shapes > 0, normal sd >= 0, choice weights >= 0."""
+    bounds ordered and overlapping the range (draws are clipped to it), beta shapes > 0, normal sd >= 0,
+    choice weights >= 0."""
     if not isinstance(dist, dict):
         _in_bounds(_finite(dist, "the value", p), "the value", p)
         return
@@ -174,8 +175,9 @@ def check_dist(dist, p: Param) -> None:
         if kind == "uniform":
             if a > b:
                 raise PlayerSpecError(f"parameter {p.name!r}: uniform [{a}, {b}] has lo > hi")
-            _in_bounds(a, "uniform lo", p)
-            _in_bounds(b, "uniform hi", p)
+            if b < p.lo or a > p.hi:     # a range reaching past the bounds is clipped; one outside them is an error
+                raise PlayerSpecError(f"parameter {p.name!r}: uniform [{a}, {b}] lies outside its range "
+                                      f"[{p.lo}, {p.hi}]")
         elif kind == "beta" and (a <= 0 or b <= 0):
             raise PlayerSpecError(f"parameter {p.name!r}: beta shapes must be > 0, got {arg}")
         elif kind == "normal" and b < 0:
