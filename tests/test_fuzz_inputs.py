@@ -142,7 +142,9 @@ def test_export_reader_never_crashes_on_mutated_entries(tmp_path_factory, data):
         ex = read_export(p)
     except ExportError:
         return
-    assert len(ex.games) + len(ex.skipped) >= 1
+    games = bad.get("all-games")
+    if isinstance(games, dict):        # every entry is kept or skipped with a reason, none lost
+        assert len(ex.games) + len(ex.skipped) == len(games)
 
 
 # ---- the other readers: each raises only its own one-line error --------------------------------

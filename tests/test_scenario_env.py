@@ -135,5 +135,6 @@ def test_bad_env_configs_raise_clear_errors():
     with pytest.raises(ScenarioConfigError, match="unknown scenario preset"):
         NarrowRoadEnv(config={"preset": "autobahn"})
     env = NarrowRoadEnv()
+    env.reset(seed=0)                 # stepping before reset is itself an error (tests/test_fuzz_inputs.py)
     with pytest.raises(ValueError, match="0..3"):
         env.step(7)
