@@ -25,6 +25,10 @@ def _read(path: Path, with_tables: bool = False):
             out = ex.dataset, [s.game_id for s in ex.unscored], ex.tables
     except (ExportError, DatasetError) as e:
         fail(str(e))
+    ds = out[0]
+    if not ds.games and ds.skipped:   # every entry was bad: say so (the good ones are kept when there are any)
+        fail(f"{path}: no usable game ({len(ds.skipped)} entries skipped; first: {ds.skipped[0].game_id}: "
+             f"{ds.skipped[0].reason})")
     return out if with_tables else out[:2]
 
 

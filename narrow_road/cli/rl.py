@@ -291,9 +291,11 @@ def policy_seal(
     folder: Path = typer.Argument(..., help="a policy folder (model.zip + manifest.json) you made or checked"),
     json_out: bool = typer.Option(False, "--json", help="print the manifest's new sha256 entries as JSON"),
 ):
-    """Record the SHA-256 of each file of a policy folder in its manifest (train does this for the models
-    it writes).  Loading refuses a folder whose files do not match; seal only files you trust to be what
-    you think they are - loading never unpickles anything, the digest guards against a changed file."""
+    """Record the SHA-256 of each policy file in its manifest.
+
+    Train does this for the models it writes.  Loading refuses a folder whose files do not match; seal only
+    files you trust to be what you think they are - loading never unpickles anything, the digest guards
+    against a changed file."""
     from narrow_road.cli.common import write_atomic
     from narrow_road.rl.safe_load import UnsafeFileError, seal_folder
     from narrow_road.rl.policies import REPO_POLICIES

@@ -41,6 +41,9 @@ from narrow_road.grid.rules import AGENT, COLLISION, HUMAN, TIMEOUT, GridConfig
 from narrow_road.policy import Policy
 
 DEFAULT_CHUNK = 1_000_000
+# memory is flat in the episodes, time is not: 1e11 episodes is days of CPU even on a cluster; a count
+# beyond it is refused at once (a typo or a fuzzed value) instead of running for months
+MAX_EPISODES = 10**11
 MEASURES = ("agent", "human", "welfare")
 
 
@@ -58,6 +61,9 @@ def chunks(episodes: int, chunk: int) -> list[tuple[int, int, int]]:
     """``(k, first episode, size)`` of every chunk."""
     if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
         raise EngineError(f"episodes must be a positive integer, got {episodes!r}")
+    if episodes > MAX_EPISODES:
+        raise EngineError(f"{episodes} episodes is more than one evaluation runs (at most {MAX_EPISODES:.0e}, "
+                          f"days of CPU): run several evaluations with different seeds")
     if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
         raise EngineError(f"chunk must be a positive integer, got {chunk!r}")
     return [(k, s, min(chunk, episodes - s)) for k, s in enumerate(range(0, int(episodes), int(chunk)))]

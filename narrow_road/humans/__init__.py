@@ -18,11 +18,10 @@ from narrow_road.registry import register_humans_prefix
 
 @register_humans_prefix("model", "PATH (a human model JSON: Laplace (`narrow-road fit`), conditional, ensemble)")
 def _model_humans(rest: str, cfg, **kw):
-    import json
-    from pathlib import Path
+    from narrow_road.data import safejson
     try:
-        fmt = json.loads(Path(rest).read_text()).get("format")
-    except (OSError, ValueError, AttributeError):
+        fmt = safejson.load_file(rest, "human model JSON file").get("format")
+    except (ValueError, AttributeError):
         fmt = None   # LaplaceModel.load says what is wrong with the file
     if fmt not in (None, "narrow-road/laplace-model"):
         from narrow_road.humans.ensemble import load_humans_file

@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from narrow_road.data import safejson
 from narrow_road.data.records import Dataset, GameRecord
 from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, NONE, GridConfig, cell_name
 from narrow_road.grid.states import state_index
@@ -238,12 +239,12 @@ class ConditionalHumans(Policy):
     @classmethod
     def load(cls, path) -> "ConditionalHumans":
         path = Path(path)
+        if not path.exists():
+            raise ConditionalModelError(f"model file {path} does not exist")
         try:
-            d = json.loads(path.read_text())
-        except FileNotFoundError:
-            raise ConditionalModelError(f"model file {path} does not exist") from None
-        except (json.JSONDecodeError, UnicodeDecodeError) as e:
-            raise ConditionalModelError(f"model file {path} is not valid JSON ({e})") from None
+            d = safejson.load_file(path, "conditional model JSON file")
+        except safejson.JSONFileError as e:
+            raise ConditionalModelError(f"model file is not valid JSON: {e}") from None
         return cls.from_json(d, where=str(path))
 
 

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from narrow_road.data import safejson
 from narrow_road.grid.rules import HUMAN, GridConfig
 from narrow_road.policy import Observation, Policy, sample_legal
 
@@ -190,12 +191,12 @@ def model_from_json(d, where: str, cfg: GridConfig | None = None) -> Policy:
 def load_humans_file(path, cfg: GridConfig | None = None) -> Policy:
     """Any human model JSON of the formats above."""
     path = Path(path)
+    if not path.exists():
+        raise EnsembleError(f"model file {path} does not exist")
     try:
-        d = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise EnsembleError(f"model file {path} does not exist") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise EnsembleError(f"model file {path} is not valid JSON ({e})") from None
+        d = safejson.load_file(path, "human model JSON file")
+    except safejson.JSONFileError as e:
+        raise EnsembleError(f"model file is not valid JSON: {e}") from None
     return model_from_json(d, str(path), cfg)
 
 
