@@ -131,3 +131,40 @@ def test_table_paths_give_the_computed_probabilities():
         for k, mem in enumerate(m.members):
             rows = m.member == k
             assert np.allclose(m.action_probs(obs)[rows], mem.action_probs(obs)[rows])
+
+
+def test_ensemble_batch_of_one_fast_path_makes_the_same_moves_as_act():
+    """HumansEnsemble.act_index (GridRoad-v0's batch-1 path) draws the same move as act on that
+    observation, for every member kind of `study` (a BC player, a three-type conditional model)."""
+    from narrow_road.grid.rules import HUMAN
+    from narrow_road.grid.states import decode_index
+    from narrow_road.humans.outcomes import universe
+    from narrow_road.policy import Observation
+    m = load_study(CFG)
+    idx = universe(CFG)[4]
+    pick = np.random.default_rng(1)
+    members = set()
+    for game in range(60):
+        m.reset(CFG, HUMAN, 1, np.random.default_rng(game))
+        members.add(int(m.member[0]))
+        r1, r2 = np.random.default_rng(100 + game), np.random.default_rng(100 + game)
+        for t in (0, 1, 2, 5, 9, 30, 49):
+            j = int(idx[pick.integers(len(idx))])
+            a, h, ap, hp = (np.array([int(x)]) for x in decode_index(CFG, j, velocity=True))
+            obs = Observation(CFG, HUMAN, h, a, hp, ap, np.array([t]), np.ones(1, bool))
+            assert m.act_index(j, t, r1) == int(m.act(obs, r2)[0])
+    assert members == {0, 1}
+
+
+def test_study_is_the_default_humans_of_gridroad_and_evaluate():
+    import gymnasium as gym
+    from typer.testing import CliRunner
+
+    from narrow_road.cli import app
+    env = gym.make("narrow_road/GridRoad-v0")
+    _, info = env.reset(seed=0)
+    assert env.unwrapped.humans_spec == "study" and info["humans"] == "study"
+    assert env.unwrapped._act_index is not None            # the batch-1 fast path is taken
+    r = CliRunner().invoke(app, ["evaluate", "--agent", "careful", "--episodes", "30", "--json"])
+    assert r.exit_code == 0, r.output
+    assert json.loads(r.stdout)["humans"] == "study"

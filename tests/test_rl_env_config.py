@@ -25,7 +25,8 @@ def test_preset_id_merges_the_users_config_over_the_preset(env_id, preset):
     _, info = env.reset(seed=0)
     assert info["driver"]["driver"] == "yielder"
     plain = gym.make(f"narrow_road/{env_id}").unwrapped
-    assert plain.scenario.preset == preset and plain.config["driver"] == "pusher"
+    # the default oncoming driver is the validated study humans through the grid pilot (issue 8 §3)
+    assert plain.scenario.preset == preset and plain.config["driver"] == "grid:study"
 
 
 def test_preset_id_user_preset_key_wins():

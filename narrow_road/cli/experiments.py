@@ -86,7 +86,8 @@ def evaluate_agents(cfg, agents: list[str], humans: str, episodes: int, seed: in
 @app.command()
 def evaluate(
     agent: List[str] = typer.Option(..., "--agent", help="agent SPEC (repeatable): a name, table:PATH#NAME, ..."),
-    humans: str = typer.Option("mixed", "--humans", help="humans SPEC: population name, model:PATH, table:PATH#NAME"),
+    humans: str = typer.Option("study", "--humans", help="humans SPEC: study (the validated model of the study's "
+                               "people), a population name, model:PATH, table:PATH#NAME"),
     episodes: int = typer.Option(10000, "--episodes", min=1),
     seed: int = typer.Option(0, "--seed", min=0),
     workers: int = typer.Option(1, "--workers", min=1, help="processes (results do not depend on it)"),

@@ -32,8 +32,8 @@ def train(
                                          "no SAC / TD3)"),
     env: str = typer.Option("GridRoad-v0", help="GridRoad-v0 | HumanSide-v0 | NarrowRoad-v0 (the road at the "
                                                 "grid pilot's decision epochs, NarrowRoadDecision-v0)"),
-    humans: Optional[str] = typer.Option(None, help="the human side: GridRoad-v0 a humans SPEC [default: mixed]; "
-                                                    "NarrowRoad-v0 the oncoming driver [default: mixed]"),
+    humans: Optional[str] = typer.Option(None, help="the human side: GridRoad-v0 a humans SPEC [default: study]; "
+                                                    "NarrowRoad-v0 the oncoming driver [default: grid:study]"),
     agent: Optional[List[str]] = typer.Option(None, "--agent", help="HumanSide-v0: agent SPEC to train against "
                                               "(repeatable) [default: the study's four]"),
     steps: int = typer.Option(50_000, help="total environment steps"),
@@ -89,13 +89,15 @@ def train(
     road = envname in ("NarrowRoad-v0", "NarrowRoadDecision-v0")
     agent_list = many("--agent", agent, agents=agents)
     if road:
-        driver = one("--humans", humans, driver=driver) or "mixed"
+        from narrow_road.scenario import DEFAULT_DRIVER
+        driver = one("--humans", humans, driver=driver) or DEFAULT_DRIVER
         humans = None
         unused("to --env NarrowRoad-v0 (the ego plays against --humans, the oncoming driver)",
                agent=agent_list or None)
     else:
         unused(f"to --env {env} (only NarrowRoad-v0 has a road)", preset=preset, driver=driver)
-        driver = "mixed"
+        from narrow_road.scenario import DEFAULT_DRIVER
+        driver = DEFAULT_DRIVER
         if envname == "HumanSide-v0":
             unused("to --env HumanSide-v0 (the learner is the human; give its opponents with --agent)",
                    humans=humans)

@@ -75,7 +75,7 @@ def _fmt_mean(d):
 def drive(agent: str = typer.Option("careful", "--agent", help="agent SPEC driving the ego (a grid policy)"),
           humans: Optional[str] = typer.Option(None, "--humans",
                                                help="the oncoming driver: yielder, pusher, tom, mixed, grid:SPEC "
-                                                    "[default: pusher]"),
+                                                    "[default: grid:study]"),
           preset: str = typer.Option("passing-place", "--preset",
                                      help="road preset: passing-place, shoulder, passing-places"),
           episodes: int = typer.Option(100, "--episodes", min=1), seed: int = typer.Option(0, "--seed", min=0),
@@ -92,7 +92,8 @@ def drive(agent: str = typer.Option("careful", "--agent", help="agent SPEC drivi
     Also the time to pass [s], the minimum gap between the cars [m] and both cars' scores [game units],
     with 95% CIs, over episodes seeded SEED, SEED+1, ...
     """
-    driver = one("--humans", humans, driver=driver) or "pusher"
+    from narrow_road.scenario import DEFAULT_DRIVER
+    driver = one("--humans", humans, driver=driver) or DEFAULT_DRIVER
     driver_param = many("--humans-param", humans_param, driver_param=driver_param)
     from narrow_road.scenario.evaluate import drive as run_drive, episode_record, summarise
     params = _params(driver_param)

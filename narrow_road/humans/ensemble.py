@@ -29,6 +29,13 @@ class EnsembleError(ValueError):
     """An ensemble that cannot be built or loaded; the message says what and where."""
 
 
+def _universe_obs(cfg: GridConfig) -> Observation:
+    from narrow_road.humans.outcomes import universe
+    ua, uh, uap, uhp, _, _ = universe(GridConfig(n=cfg.n, bays=cfg.bays))
+    U = len(ua)
+    return Observation(cfg, HUMAN, uh, ua, uhp, uap, np.zeros(U, np.int64), np.ones(U, bool))
+
+
 class HumansEnsemble(Policy):
     """Per-game mixture of human models (see module doc)."""
 
@@ -119,6 +126,66 @@ class HumansEnsemble(Policy):
 
     def act(self, obs: Observation, rng: np.random.Generator) -> np.ndarray:
         return sample_legal(obs.legal, self.action_probs(obs), rng)
+
+    # ---- one game at a time (GridRoad-v0's batch-1 path) ---------------------------------------
+    def act_index(self, j: int, t: int, rng: np.random.Generator) -> int:
+        """One move of a batch-of-one game from its velocity state index ``j`` and step ``t``: the same
+        move as :meth:`act` on that observation (the same probabilities, the same single draw), read from
+        per-member cumulative tables built once per board (the Markov members: a behaviour-cloned player,
+        a conditional model without history); anything else goes through :meth:`act`."""
+        cfg = self.cfg
+        i = int(self.member[0]) if len(self.member) == 1 else -1
+        tab = self._cum_table(i, cfg) if i >= 0 else None
+        if tab is not None:
+            pos, cum, last = tab
+            p = pos[j] if 0 <= j < len(pos) else -1
+            if p >= 0:
+                m = self.members[i]
+                if cum.ndim == 4:      # a conditional model: (types, steps, states, 4)
+                    c = cum[int(m.type[0]), min(t, cum.shape[1] - 1), p]
+                else:
+                    c = cum[p]
+                u = rng.random()
+                a = int(c[0] < u) + int(c[1] < u) + int(c[2] < u) + int(c[3] < u)
+                return min(a, int(last[p]))
+        from narrow_road.grid.states import decode_index
+        a, h, ap, hp = (np.array([int(x)]) for x in decode_index(cfg, j, velocity=True))
+        obs = Observation(cfg, HUMAN, h, a, hp, ap, np.array([t]), np.ones(1, bool))
+        return int(self.act(obs, rng)[0])
+
+    def _cum_table(self, i: int, cfg: GridConfig):
+        """(map velocity index -> universe position, cumulative normalised legal probabilities, last legal
+        action per position) of member ``i`` on ``cfg`` - :func:`sample_legal`'s arithmetic done once per
+        state - or None for a member that is not Markov in the velocity state (and step)."""
+        cache = self.__dict__.setdefault("_cum_cache", {})
+        key = (i, cfg.n, cfg.bays)
+        if key in cache:
+            return cache[key]
+        from narrow_road.humans.conditional import ConditionalHumans
+        m = self.members[i]
+        out = None
+        if isinstance(m, ConditionalHumans) and not m.uses_history:
+            pos, P = m._tables(cfg)                          # (K, T, U, 4)
+        elif getattr(m, "velocity_markov", False):
+            self._member_probs(i, _universe_obs(cfg))        # fills _tab_cache
+            pos, P = self._tab_cache[(i, cfg.n, cfg.bays)]  # (U, 4)
+        else:
+            pos = None
+        if pos is not None:
+            from narrow_road.humans.outcomes import universe
+            uh = universe(GridConfig(n=cfg.n, bays=cfg.bays))[1]
+            legal = cfg.legal[HUMAN, uh]
+            shape = P.shape
+            flat = P.reshape(-1, shape[-2], 4)
+            cum = np.empty(flat.shape)
+            for b in range(flat.shape[0]):      # sample_legal's arithmetic, row by row as it does it
+                q = np.where(legal, flat[b], 0.0)
+                q = q / q.sum(axis=1, keepdims=True)
+                cum[b] = np.cumsum(q, axis=1)
+            last = 3 - np.argmax(legal[:, ::-1], axis=1)
+            out = (pos, cum.reshape(shape), last)
+        cache[key] = out
+        return out
 
     def game_loglik(self, games, cfg: GridConfig | None = None) -> np.ndarray:
         """(G,) log-likelihood of each game's human moves under the ensemble (a member per game)."""

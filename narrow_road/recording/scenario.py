@@ -42,6 +42,7 @@ from narrow_road.grid.rules import AGENT, HUMAN, cell_name
 from narrow_road.recording.blueprint import WORLD
 from narrow_road.recording.columns import ColumnBuffer, log_style
 from narrow_road.recording.grid import AGENT_BLUE, HUMAN_RED
+from narrow_road.scenario import DEFAULT_DRIVER
 
 ROAD_GREY = (110, 110, 110)
 MARKING_WHITE = (235, 235, 235)
@@ -274,7 +275,7 @@ class ScenarioEpisodeSummary:
     min_gap: float | None
 
 
-def make_scenario_env(preset_name: str = "passing-place", driver: str = "pusher",
+def make_scenario_env(preset_name: str = "passing-place", driver: str = DEFAULT_DRIVER,
                       driver_params: dict | None = None, scenario: dict | None = None, frames: bool = False):
     """The scenario env as :func:`narrow_road.scenario.evaluate.make_env` builds it; ``frames``
     turns on headless ``rgb_array`` rendering."""

@@ -28,7 +28,7 @@ from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, NONE, STAY, GridConf
 from narrow_road.grid.states import n_states, state_index
 from narrow_road.policy import Observation, Policy, as_action, sample_legal
 
-DEFAULT_HUMANS = "mixed"
+DEFAULT_HUMANS = "study"     # the validated model of the study's people (narrow_road/humans/study.json)
 OBS_TYPES = ("cells", "index")
 # GridRoadEnv's config keys (``config=`` / ``configure``) and defaults; the same names as its kwargs
 GRID_CONFIG_DEFAULTS = {"n": 6, "bays": None, "max_steps": 50, "humans": None, "beta": 1.0, "obs_type": "cells"}
@@ -236,7 +236,7 @@ class GridRoadEnv(gym.Env):
 
     ## Arguments
     ``n=6, bays=None`` (study columns with a bay, None = all), ``max_steps=50``, ``humans=None`` (a humans
-    SPEC such as ``"mixed"`` or ``"model:PATH"``, or a Policy; None = ``"mixed"`` when registered, else a
+    SPEC such as ``"mixed"`` or ``"model:PATH"``, or a Policy; None = ``"study"`` when registered, else a
     local uniform-random human), ``beta=1.0``, ``obs_type="cells"``, ``cfg`` (a GridConfig overriding n,
     bays and max_steps), ``render_mode`` None | ``"ansi"`` | ``"rgb_array"``.  The same keys (but ``cfg``)
     as a dict: ``config={"humans": "cautious", "beta": 0.5}`` (over the kwargs), or later

@@ -35,6 +35,7 @@ from gymnasium import spaces
 from narrow_road.grid.rules import AGENT, N_ACTIONS, STAY
 from narrow_road.policy import Policy, as_action
 from narrow_road.rl.grid_env import GridEnvConfigError, check_beta, merge_config
+from narrow_road.scenario import DEFAULT_DRIVER
 
 
 class _Ask(Policy):
@@ -59,7 +60,7 @@ class PilotDecisionEnv(gym.Env):
 
     ENGINES = ("fast", "highway")
 
-    def __init__(self, preset: str = "passing-place", driver: str = "mixed", driver_params: dict | None = None,
+    def __init__(self, preset: str = "passing-place", driver: str = DEFAULT_DRIVER, driver_params: dict | None = None,
                  beta: float = 1.0, scenario: dict | None = None, config: dict | None = None, engine: str = "fast"):
         if config is not None:   # the same keys as a dict, as NarrowRoad-v0 is configured
             kw = merge_config("NarrowRoadDecision-v0", dict(preset=preset, driver=driver, driver_params=driver_params,

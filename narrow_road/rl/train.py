@@ -36,6 +36,7 @@ import numpy as np
 
 from narrow_road.grid.rules import GridConfig
 from narrow_road.rl.grid_env import check_beta
+from narrow_road.scenario import DEFAULT_DRIVER
 from narrow_road.rl.policies import ALGO_CLASSES, ALGOS, CONTINUOUS_ONLY, SB3Policy, algo_class, set_torch_threads
 from narrow_road.rl.safe_load import sha256_file
 
@@ -85,7 +86,7 @@ class TrainConfig:
     anchor: str | None = None          # HumanSide-v0: humans SPEC of the likelihood bonus (e.g. bc:PATH)
     anchor_weight: float = 0.0         # HumanSide-v0: weight of log p_anchor(action | state) in the reward
     preset: str = "passing-place"      # NarrowRoad-v0: road preset
-    driver: str = "mixed"              # NarrowRoad-v0: oncoming driver
+    driver: str = DEFAULT_DRIVER       # NarrowRoad-v0: oncoming driver (grid:study)
     init_anchor: bool = False          # HumanSide-v0: distil the anchor into the policy before RL
     anchor_kl: bool = False            # HumanSide-v0: also subtract weight * log pi(move) -> a per-step KL
     play: str = "greedy"               # how the saved policy plays by default: greedy | stochastic

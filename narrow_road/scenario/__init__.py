@@ -6,3 +6,7 @@ speed targets), :mod:`.abstraction` (continuous state -> grid cells, decision ep
 :mod:`.env` (``NarrowRoadEnv``, gym id ``narrow_road/NarrowRoad-v0``) and :mod:`.evaluate` (headless
 episodes, summaries, records).  Submodules import highway-env; this package file does not.
 """
+
+# the oncoming driver wherever one is optional (NarrowRoad-v0 and its batched twins, drive, record, train on
+# the road): the study's people as the validated humans SPEC ``study`` models them, through the grid pilot
+DEFAULT_DRIVER = "grid:study"

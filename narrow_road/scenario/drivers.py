@@ -23,6 +23,8 @@ grid populations) unless fixed by the caller:
   ``w_pusher``, ``w_tom``, then that driver's parameters.
 * ``grid:SPEC`` - any grid player (``make_humans`` SPEC, ``make_agent`` SPEC, ``table:PATH#NAME``, or a
   scenario policy name) driving through the abstraction and the controller (:class:`GridPilot`).
+  The default oncoming driver everywhere a driver is optional (``narrow_road.scenario.DEFAULT_DRIVER``) is ``grid:study``:
+  the study's people as the validated humans SPEC ``study`` models them, lifted through the grid pilot.
 
 :func:`make_driver` builds one from a name and params; unknown names and bad params raise
 :class:`DriverError` listing the valid ones.

@@ -30,6 +30,7 @@ from narrow_road.grid.rules import ACTION_NAMES, AGENT, HUMAN, NONE, cell_name
 from narrow_road.policy import as_action
 from narrow_road.scenario.abstraction import Abstraction, cell_map, predicted_cells, stop_cells
 from narrow_road.scenario.controller import MODE_NAMES, ControlParams, Controller, NarrowVehicle
+from narrow_road.scenario import DEFAULT_DRIVER
 from narrow_road.scenario.drivers import make_driver
 from narrow_road.scenario.road import ScenarioConfig, ScenarioConfigError, build_road, preset
 
@@ -46,8 +47,9 @@ class NarrowRoadEnv(AbstractEnv):
 
     The ego (the grid's *agent*, blue) starts at the east end and drives west; the oncoming car (the
     *human*, red) starts at the west end and is driven by ``config["driver"]``
-    (:func:`~narrow_road.scenario.drivers.make_driver`: ``pusher`` (default), ``yielder``, ``tom``,
-    ``mixed`` or ``grid:SPEC``; parameters in ``config["driver_params"]``).
+    (:func:`~narrow_road.scenario.drivers.make_driver`: ``grid:study`` (default: the validated humans
+    ``study`` through the grid pilot), ``pusher``, ``yielder``, ``tom``, ``mixed`` or ``grid:SPEC``;
+    parameters in ``config["driver_params"]``).
 
     ## Action space
     ``config["action"]["type"] == "manoeuvre"`` (default): ``Discrete(4)``, the grid's codes -
@@ -119,7 +121,7 @@ class NarrowRoadEnv(AbstractEnv):
             "time_limit": None,
             "preset": "passing-place",
             "scenario": {},
-            "driver": "pusher",
+            "driver": DEFAULT_DRIVER,
             "driver_params": {},
             "ego_cruise": None,
             "action": {"type": "manoeuvre"},

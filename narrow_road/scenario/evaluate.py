@@ -16,12 +16,13 @@ from narrow_road.data.records import GameRecord
 from narrow_road.experiments.stats import mean_ci, wilson_ci
 from narrow_road.scenario.abstraction import grid_log
 from narrow_road.scenario.batched.drive import drive_batched
+from narrow_road.scenario import DEFAULT_DRIVER
 from narrow_road.scenario.env import NarrowRoadEnv
 from narrow_road.scenario.pilot import GridPilot
 from narrow_road.scenario.policies import resolve_agent
 
 
-def make_env(preset_name: str = "passing-place", driver: str = "pusher", driver_params: dict | None = None,
+def make_env(preset_name: str = "passing-place", driver: str = DEFAULT_DRIVER, driver_params: dict | None = None,
              scenario: dict | None = None, **config) -> NarrowRoadEnv:
     return NarrowRoadEnv(config={"preset": preset_name, "driver": driver, "driver_params": driver_params or {},
                                  "scenario": scenario or {}, **config})

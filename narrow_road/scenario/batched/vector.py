@@ -28,6 +28,7 @@ from gymnasium import spaces
 from gymnasium.vector.utils import batch_space
 
 from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, STAY
+from narrow_road.scenario import DEFAULT_DRIVER
 from narrow_road.scenario.batched.sim import (FIRST_NAMES, OUT_COLLISION, OUT_PASSED, OUTCOME_CODES, BatchedScene,
                                              BatchPilot)
 
@@ -291,7 +292,7 @@ class PilotDecisionVectorEnv(gym.vector.VectorEnv):
                  "human_score", "time", "first", "decisions")
     RESET_INFO_KEYS = ("action_mask", "_action_mask")   # same-step autoreset: the new episode's mask
 
-    def __init__(self, num_envs: int = 1, preset: str = "passing-place", driver: str = "mixed",
+    def __init__(self, num_envs: int = 1, preset: str = "passing-place", driver: str = DEFAULT_DRIVER,
                  driver_params: dict | None = None, beta: float = 1.0, scenario: dict | None = None,
                  autoreset_mode="next-step", render_mode: str | None = None, engine: str = "auto"):
         from narrow_road.rl.grid_env import GridEnvConfigError, check_beta
