@@ -216,3 +216,23 @@ def test_a_sweep_config_is_validated_without_loading_models(tmp_path, monkeypatc
     with pytest.raises(SweepError, match="trained as the agent"):
         parse_sweep({**cfg, "grid": {**cfg["grid"], "agents": ["careful"], "populations": ["sb3:ppo-mixed"]}},
                     out=tmp_path / "out")
+
+
+def test_a_policy_loaded_to_play_acts_as_the_trainable_load_and_cannot_be_trained():
+    """play_only skips the torch optimiser (whose construction imports torch._dynamo, seconds of start-up)."""
+    import torch
+
+    from narrow_road.rl.safe_load import PlayOnlyOptimizer, load_model
+    folder = REPO_POLICIES / "ppo-mixed"
+    man = verify_folder(folder)
+    play = load_model(folder / "model.zip", man["algorithm"], man, play_only=True)
+    full = load_model(folder / "model.zip", man["algorithm"], man)
+    assert isinstance(play.policy.optimizer, PlayOnlyOptimizer)
+    assert isinstance(full.policy.optimizer, torch.optim.Optimizer)
+    for a, b in zip(play.policy.state_dict().values(), full.policy.state_dict().values()):
+        assert torch.equal(a, b)
+    x = np.random.default_rng(0).random((16, *play.observation_space.shape)).astype(np.float32)
+    assert np.array_equal(play.predict(x, deterministic=True)[0], full.predict(x, deterministic=True)[0])
+    with pytest.raises(RuntimeError, match="loaded to play"):
+        play.policy.optimizer.step()
+    assert load_sb3_policy("ppo-mixed").model.policy.optimizer.__class__ is PlayOnlyOptimizer

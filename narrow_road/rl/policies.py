@@ -219,7 +219,7 @@ def load_sb3_policy(ref: str | Path, cfg: GridConfig | None = None, deterministi
     set_torch_threads(1)
     try:
         algo_class(algo)
-        model = load_model(folder / "model.zip", algo, man, where=str(folder))
+        model = load_model(folder / "model.zip", algo, man, where=str(folder), play_only=True)
     except (UnsafeFileError, ValueError) as e:
         raise PolicyLoadError(str(e)) from None
     env_cfg = man.get("env_config") or {}

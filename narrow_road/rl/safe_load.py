@@ -303,10 +303,36 @@ def defuse(blob: bytes, algo_cls, where: str, hyperparameters: dict | None = Non
     return out.getvalue(), custom
 
 
+class PlayOnlyOptimizer:
+    """The optimiser of a policy loaded to act, never to learn.
+
+    A torch optimiser imports ``torch._dynamo`` when it is built (3-9 s on this project's 2-core machines,
+    most of the time a policy takes to load); a policy that only plays needs none. Saved optimiser state
+    is ignored; stepping it is an error."""
+
+    def __init__(self, params=None, lr=None, **kwargs):
+        self.param_groups: list = []
+
+    def load_state_dict(self, state, strict: bool = True) -> None:
+        return None
+
+    def state_dict(self) -> dict:
+        return {}
+
+    def zero_grad(self, set_to_none: bool = True) -> None:
+        return None
+
+    def step(self, closure=None):
+        raise RuntimeError("this policy was loaded to play (PlayOnlyOptimizer); load it with play_only=False "
+                           "to train it")
+
+
 def load_model(path: str | Path, algo: str, manifest: dict, where: str | None = None, env=None,
-               verify: bool = True, **kwargs):
+               verify: bool = True, play_only: bool = False, **kwargs):
     """The SB3 model at ``path`` (a model.zip), verified against ``manifest['sha256']['model.zip']`` (or
-    the digest under the file's own name) and loaded without unpickling anything."""
+    the digest under the file's own name) and loaded without unpickling anything. ``play_only`` builds
+    it without a torch optimiser (:class:`PlayOnlyOptimizer`: loads in a fraction of the time; it acts
+    exactly the same but cannot be trained further)."""
     from narrow_road.rl.policies import algo_class
     path = Path(path)
     where = where or str(path.parent)
@@ -315,6 +341,10 @@ def load_model(path: str | Path, algo: str, manifest: dict, where: str | None = 
         verify_digest(blob, manifest, path.name, where)
     cls = algo_class(algo)
     clean, custom = defuse(blob, cls, f"{where}/{path.name}", manifest.get("hyperparameters"))
+    if play_only:
+        stored = json.loads(zipfile.ZipFile(io.BytesIO(clean)).read("data")).get("policy_kwargs")
+        custom["policy_kwargs"] = {**(stored if isinstance(stored, dict) else {}),
+                                   "optimizer_class": PlayOnlyOptimizer}
     try:
         return cls.load(io.BytesIO(clean), env=env, device="cpu", custom_objects=custom, **kwargs)
     except UnsafeFileError:
@@ -324,5 +354,5 @@ def load_model(path: str | Path, algo: str, manifest: dict, where: str | None = 
         raise UnsafeFileError(f"{where}/{path.name} cannot be loaded safely: {msg[:300]}") from None
 
 
-__all__ = ["UnsafeFileError", "sha256_file", "sha256_bytes", "verify_folder", "seal_folder", "load_model",
+__all__ = ["UnsafeFileError", "PlayOnlyOptimizer", "sha256_file", "sha256_bytes", "verify_folder", "seal_folder", "load_model",
            "defuse", "rebuild_space", "read_manifest_file", "check_manifest", "verify_digest"]
