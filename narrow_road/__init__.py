@@ -26,7 +26,7 @@ _os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 PRESET_IDS = {"NarrowRoad-passing-place-v0": "passing-place", "NarrowRoad-shoulder-v0": "shoulder",
               "NarrowRoad-passing-places-v0": "passing-places"}
 _ENVS = {
-    "GridRoad-v0": ("narrow_road.rl.grid_env:GridRoadEnv", {}),  # vector form: GridRoadVectorEnv
+    "GridRoad-v0": ("narrow_road.rl.grid_env:GridRoadEnv", {}),  # vector form: grid_vector.GridRoadVectorEnv
     "HumanSide-v0": ("narrow_road.rl.human_env:HumanSideEnv", {}),  # the grid game from the human's side
     "NarrowRoad-v0": ("narrow_road.scenario.env:NarrowRoadEnv", {}),
     **{k: ("narrow_road.scenario.env:NarrowRoadEnv", {"preset": v}) for k, v in PRESET_IDS.items()},
@@ -35,7 +35,7 @@ _ENVS = {
 }
 
 # envs with their own vectorised form: gym.make_vec(id, n, vectorization_mode="vector_entry_point")
-_VECTOR = {"GridRoad-v0": "narrow_road.rl.grid_env:GridRoadVectorEnv",
+_VECTOR = {"GridRoad-v0": "narrow_road.rl.grid_vector:GridRoadVectorEnv",
            # the batched continuous road (scenario/batched): numpy arrays over all N envs
            **{k: "narrow_road.scenario.batched.vector:NarrowRoadVectorEnv"
               for k in ("NarrowRoad-v0", "NarrowRoad-passing-place-v0", "NarrowRoad-shoulder-v0",

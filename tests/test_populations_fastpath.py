@@ -211,7 +211,7 @@ def test_gridroad_mixed_humans_episodes_identical_with_and_without_the_fast_path
 
 
 def test_gridroad_vector_env_identical_with_and_without_the_fast_path():
-    from narrow_road.rl.grid_env import GridRoadVectorEnv
+    from narrow_road.rl.grid_vector import GridRoadVectorEnv
     slow_pop = named("mixed")
     slow_pop.fastpath = False
     out = []

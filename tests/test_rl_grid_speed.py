@@ -59,7 +59,7 @@ def _same_infos(a: dict, b: dict):
 def test_own_vector_env_equals_make_vec_sync(humans, obs_type):
     import gymnasium as gym
 
-    from narrow_road.rl.grid_env import GridRoadVectorEnv
+    from narrow_road.rl.grid_vector import GridRoadVectorEnv
     kw = dict(humans=humans, obs_type=obs_type, beta=0.5)
     ref = gym.make_vec("narrow_road/GridRoad-v0", num_envs=3, vectorization_mode="sync", **kw)
     own = GridRoadVectorEnv(3, **kw)
@@ -84,7 +84,7 @@ def test_own_vector_env_equals_make_vec_sync(humans, obs_type):
 
 def test_make_vec_uses_the_registered_vector_form_for_both_ids():
     import gymnasium as gym
-    from narrow_road.rl.grid_env import GridRoadVectorEnv
+    from narrow_road.rl.grid_vector import GridRoadVectorEnv
     for env_id in ("narrow_road/GridRoad-v0", "GridRoad-v0"):
         env = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point", humans="agent:careful")
         assert isinstance(env, GridRoadVectorEnv) and env.num_envs == 2

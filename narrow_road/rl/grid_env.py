@@ -430,8 +430,10 @@ def grid_rgb(cfg: GridConfig, agent: int, human: int, px: int = 32) -> np.ndarra
     return img
 
 
-class GridRoadVectorEnv(gym.vector.VectorEnv):
-    """``num_envs`` :class:`GridRoadEnv` games behind gymnasium's vector API, without the generic cost.
+class GridRoadLoopVectorEnv(gym.vector.VectorEnv):
+    """``num_envs`` :class:`GridRoadEnv` games behind gymnasium's vector API, one Python env per game
+    (the previous vector form, kept as the reference and for ``scripts/bench_rl.py``; the registered
+    vector form is :class:`narrow_road.rl.grid_vector.GridRoadVectorEnv`, the games as arrays).
 
     The same results as ``gymnasium.make_vec("narrow_road/GridRoad-v0", num_envs, vectorization_mode=
     "sync", **kwargs)`` - observations, rewards, terminations, truncations, the info arrays and their
@@ -530,6 +532,6 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
             e.close()
 
 
-__all__ = ["GridRoadEnv", "GridRoadVectorEnv", "HumanTable", "human_table", "GridEnvConfigError",
+__all__ = ["GridRoadEnv", "GridRoadLoopVectorEnv", "HumanTable", "human_table", "GridEnvConfigError",
            "UniformRandomHuman", "resolve_humans", "check_beta", "step_table", "DEFAULT_HUMANS",
            "GRID_CONFIG_DEFAULTS", "drawn_participant", "merge_config", "grid_rgb"]

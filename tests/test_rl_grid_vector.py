@@ -1,0 +1,115 @@
+"""GridRoad-v0's native vector env: the same episodes as single envs from the same seeds, gymnasium's
+autoreset, and the generator bookkeeping that makes it exact."""
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from narrow_road.grid.rules import GridConfig
+from narrow_road.rl.grid_vector import GridRoadVectorEnv, RowStreams
+
+
+def _laplace():
+    from narrow_road.agents.planned import default_model
+    return default_model(GridConfig(), velocity=True)
+
+
+def _same_infos(a: dict, b: dict):
+    assert sorted(a) == sorted(b)
+    for k in a:
+        assert a[k].dtype == b[k].dtype and a[k].shape == b[k].shape, k
+        assert (a[k] == b[k]).all(), k
+
+
+@pytest.mark.parametrize("humans, obs_type, beta", [
+    ("laplace", "cells", 1.0),             # stochastic table: one uniform per move from each env's generator
+    ("agent:semi-careful", "index", 0.5),  # deterministic table
+    ("local-uniform", "cells", 0.3),       # the local uniform-random human
+    ("mixed", "cells", 0.5),               # a population: each env's participant, its own generator
+    ("study-fit", "index", 1.0),
+])
+def test_native_vector_env_equals_sync_vector_env_of_single_envs(humans, obs_type, beta):
+    kw = dict(obs_type=obs_type, beta=beta)
+    n = 5
+    if humans == "laplace":
+        ref = gym.vector.SyncVectorEnv([lambda: gym.make("narrow_road/GridRoad-v0", humans=_laplace(), **kw)
+                                        for _ in range(n)])
+        own = GridRoadVectorEnv(n, humans=_laplace(), **kw)
+    else:
+        ref = gym.make_vec("narrow_road/GridRoad-v0", num_envs=n, vectorization_mode="sync", humans=humans, **kw)
+        own = gym.make_vec("narrow_road/GridRoad-v0", num_envs=n, vectorization_mode="vector_entry_point",
+                           humans=humans, **kw)
+        assert isinstance(own, GridRoadVectorEnv)
+    assert own.observation_space == ref.observation_space and own.action_space == ref.action_space
+    assert own.metadata["autoreset_mode"] == ref.metadata["autoreset_mode"]
+    (o1, i1), (o2, i2) = ref.reset(seed=11), own.reset(seed=11)
+    assert (o1 == o2).all() and o1.dtype == o2.dtype
+    _same_infos(i1, i2)
+    rng = np.random.default_rng(0)
+    ends = 0
+    for step in range(400):
+        if step == 200:                      # a second seeded reset mid-run, then reset without a seed
+            (o1, i1), (o2, i2) = ref.reset(seed=3), own.reset(seed=3)
+            assert (o1 == o2).all()
+        if step == 300:
+            (o1, i1), (o2, i2) = ref.reset(), own.reset()
+            assert (o1 == o2).all()
+        a = np.where(rng.random(n) < 0.9, [rng.choice(np.flatnonzero(m)) for m in i2["action_mask"]],
+                     rng.integers(0, 4, size=n))
+        r1, r2 = ref.step(a), own.step(a)
+        for x, y in zip(r1[:4], r2[:4]):
+            assert x.dtype == y.dtype and (x == y).all(), step
+        i1, i2 = r1[4], r2[4]
+        _same_infos(i1, i2)
+        assert (own.action_masks() == i2["action_mask"].astype(bool)).all()
+        ends += int((r1[2] | r1[3]).sum())
+    assert ends > 40          # many autoresets on the way
+    ref.close()
+    own.close()
+
+
+def test_row_streams_draw_what_the_generators_would():
+    gens = [np.random.default_rng(s) for s in (1, 2, 3)]
+    twins = [np.random.default_rng(s) for s in (1, 2, 3)]
+    rs = RowStreams(gens, block=8)
+    got = [[], [], []]
+    rng = np.random.default_rng(9)
+    for step in range(60):
+        rows = np.flatnonzero(rng.random(3) < 0.7)
+        if len(rows):
+            for r, u in zip(rows.tolist(), rs.uniform(rows).tolist()):
+                got[r].append(("u", u))
+        if step % 7 == 3:                     # another kind of draw straight from the generator
+            got[1].append(("i", int(rs.generator(1).integers(10 ** 6))))
+    for r, log in enumerate(got):
+        want = [("u", twins[r].random()) if kind == "u" else ("i", int(twins[r].integers(10 ** 6)))
+                for kind, _ in log]
+        assert log == want
+
+
+def test_actions_are_checked_and_seeds_listed():
+    env = GridRoadVectorEnv(3, humans="agent:careful")
+    env.reset(seed=[4, 5, 6])
+    with pytest.raises(ValueError, match="0..3"):
+        env.step(np.array([0, 7, 1]))
+    with pytest.raises(ValueError, match="integers"):
+        env.step(np.array([0.5, 1, 1]))
+    with pytest.raises(ValueError, match="expected 3 actions"):
+        env.step(np.array([0, 1]))
+    with pytest.raises(ValueError, match="seed list"):
+        env.reset(seed=[1, 2])
+    obs, *_ = env.step(np.array([1, 1, 1]))
+    assert obs.shape == (3, 4)
+
+
+def test_sb3_runs_on_it():
+    from stable_baselines3.common.vec_env import VecEnv  # noqa: F401 - SB3 is installed
+    env = gym.make_vec("narrow_road/GridRoad-v0", num_envs=16, vectorization_mode="vector_entry_point",
+                       humans="agent:careful")
+    obs, _ = env.reset(seed=0)
+    total = 0.0
+    for _ in range(100):
+        obs, r, te, tr, info = env.step(env.action_space.sample())
+        total += r.sum()
+    assert np.isfinite(total)
