@@ -176,3 +176,24 @@ def test_bad_arguments_and_illegal_actions():
 
     with pytest.raises(EngineError, match="shape"):
         run_episodes(CFG, Wrong(), AlwaysAdvance(), 3, seed=0)
+
+
+def test_summary_reads_as_a_table_and_converts():
+    from narrow_road.experiments.engine import run_episodes
+    from narrow_road.grid.rules import GridConfig
+    from narrow_road.registry import make_agent, make_humans
+    cfg = GridConfig()
+    r = run_episodes(cfg, make_agent("careful", cfg), make_humans("mixed", cfg), 400, 0, record=False)
+    s = r.summary
+    text = str(s)
+    lines = text.splitlines()
+    assert lines[0].startswith("careful vs mixed: 400 episodes, seed 0")
+    row = next(x for x in lines if x.startswith("agent score"))
+    assert f"{s.agent_score.mean:.3f}" in row and f"[{s.agent_score.low:.3f}, {s.agent_score.high:.3f}]" in row
+    assert len(repr(s)) < 300 and "careful vs mixed" in repr(s) and "dataclass" not in repr(r)
+    d = s.to_dict()
+    assert d["agent_score"]["mean"] == s.agent_score.mean and d["collision_rate"]["k"] == s.collision_rate.k
+    f = s.to_frame()
+    assert f.loc["welfare", "value"] == s.welfare.mean and f.loc["collision rate", "n"] == 400
+    assert f.loc["first through: human", "value"] == s.first["human"]
+    assert abs(sum(s.first.values()) - 1) < 1e-12

@@ -62,8 +62,9 @@ def test_record_failure_leaves_a_finalised_file(tmp_path):
     out = tmp_path / "crash.rrd"
     r = runner.invoke(app, ["record", "--grid", "--agent", "rec-test-crash", "--driver", "rec-test-advance",
                             "--episodes", "2", "--out", str(out)])
-    assert r.exit_code == 2 and "recording failed" in r.output
-    got = read_recording(out)
+    assert r.exit_code == 2 and "recording failed" in r.output and "crash.partial.rrd" in r.output
+    assert not out.exists()            # a failed run's file is the partial one, beside --out
+    got = read_recording(tmp_path / "crash.partial.rrd")
     assert got["/episode/0/scene/agent"].times["step"] == [0, 1]
     assert got["/run/error"].static == 1
 
@@ -90,3 +91,28 @@ def test_record_scenario_writes_the_file(tmp_path):
         r = runner.invoke(app, argv)
         assert r.exit_code == 2 and msg in r.output, r.output
         assert not (tmp_path / "b.rrd").exists()
+
+
+def test_ctrl_c_during_record_keeps_the_good_recording(tmp_path, monkeypatch):
+    """Ctrl-C half way through `record --out good.rrd`: good.rrd stays as it was, the partial run is
+    finalised beside it as good.partial.rrd, one line on stderr, exit 130."""
+    from typer.testing import CliRunner
+
+    import narrow_road.recording.grid as rgrid
+    from narrow_road.cli import app
+    out = tmp_path / "good.rrd"
+    args = ["record", "--agent", "careful", "--driver", "mixed", "--grid", "--episodes", "3", "--out", str(out)]
+    r = CliRunner().invoke(app, args)
+    assert r.exit_code == 0, r.output
+    good = out.read_bytes()
+    real = rgrid.record_grid_episodes
+
+    def interrupted(rec, *a, progress=None, **kw):
+        real(rec, *a[:3], 1, *a[4:], **kw)         # one episode logged, then Ctrl-C
+        raise KeyboardInterrupt
+    monkeypatch.setattr(rgrid, "record_grid_episodes", interrupted)
+    r = CliRunner().invoke(app, args)
+    assert r.exit_code == 130 and "interrupted" in r.output and "Traceback" not in r.output
+    assert out.read_bytes() == good
+    assert (tmp_path / "good.partial.rrd").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["good.partial.rrd", "good.rrd"]

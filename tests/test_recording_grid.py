@@ -136,6 +136,8 @@ def test_policy_failing_mid_episode_leaves_a_readable_file(tmp_path):
     p = tmp_path / "crash.rrd"
     with pytest.raises(RuntimeError, match="crashed at step 2"):
         _record(p, cfg, FailAt(2), Always(STAY), episodes=2)
+    assert not p.exists()                   # a failed run goes to crash.partial.rrd
+    p = tmp_path / "crash.partial.rrd"
     RrdReader(p).store()  # footer present
     got = read_recording(p, with_text=True)
     for k in range(2):
@@ -143,7 +145,7 @@ def test_policy_failing_mid_episode_leaves_a_readable_file(tmp_path):
         assert got[f"/episode/{k}/log/moves"].times["step"] == [0, 1]
         assert f"/episode/{k}/log/outcome" not in got
     assert got["/" + RUN_ERROR].static == 1
-    assert [f.name for f in tmp_path.iterdir()] == ["crash.rrd"]
+    assert [f.name for f in tmp_path.iterdir()] == ["crash.partial.rrd"]
 
 
 def test_bad_arguments(tmp_path):

@@ -125,6 +125,8 @@ def test_scenario_failure_mid_episode_leaves_a_readable_file(tmp_path):
     p = tmp_path / "crash.rrd"
     with pytest.raises(RuntimeError, match="crashed"):
         _record_scenario(p, FailAt(1))  # raises at its first decision after one grid step
+    assert not p.exists()
+    p = tmp_path / "crash.partial.rrd"      # a failed run's finalised file
     RrdReader(p).store()
     got = read_recording(p)
     steps = got["/episode/0/scene/cells/agent"].times["step"]

@@ -30,17 +30,45 @@ def test_file_is_finalised_and_has_the_rows(tmp_path):
     assert [f.name for f in tmp_path.iterdir()] == ["a.rrd"]  # no temp file left
 
 
-def test_failing_run_still_leaves_a_finalised_file_with_the_error(tmp_path):
+def test_failing_run_leaves_a_finalised_partial_file_and_the_good_one_untouched(tmp_path):
     p = tmp_path / "fail.rrd"
-    with pytest.raises(ZeroDivisionError):
-        with open_recording(p) as rec:
-            _log_steps(rec, "x", 3)
-            1 / 0
-    RrdReader(p).store()
-    got = read_recording(p, with_text=False)
-    assert got["/x"].rows() == 3
-    assert got["/" + RUN_ERROR].static == 1
-    assert [f.name for f in tmp_path.iterdir()] == ["fail.rrd"]
+    with open_recording(p) as rec:             # a good recording first
+        _log_steps(rec, "good", 4)
+    good = p.read_bytes()
+    for exc in (ZeroDivisionError, KeyboardInterrupt):   # an error, or Ctrl-C
+        with pytest.raises(exc):
+            with open_recording(p) as rec:
+                _log_steps(rec, "x", 3)
+                raise exc()
+        assert p.read_bytes() == good          # the good recording is not replaced by a partial one
+        part = tmp_path / "fail.partial.rrd"
+        RrdReader(part).store()
+        got = read_recording(part, with_text=False)
+        assert got["/x"].rows() == 3 and "/good" not in got
+        assert got["/" + RUN_ERROR].static == 1
+        assert sorted(f.name for f in tmp_path.iterdir()) == ["fail.partial.rrd", "fail.rrd"]
+
+
+def test_a_file_depends_on_the_seed_only(tmp_path):
+    """Two runs of one recording: the same recording id and the same rows, times and values."""
+    from narrow_road.grid.rules import GridConfig
+    from narrow_road.recording.grid import record_grid_episodes
+    from narrow_road.registry import make_agent, make_humans
+    cfg = GridConfig()
+    stores = []
+    for name in ("one", "two"):
+        d = tmp_path / name
+        with open_recording(d / "g.rrd", description="record --grid --seed 3") as rec:
+            record_grid_episodes(rec, cfg, make_agent("careful", cfg), make_humans("mixed", cfg), 2, 3)
+        r = RrdReader(d / "g.rrd")
+        rows = []
+        for chunk in r.store().stream():
+            rb = chunk.to_record_batch()
+            cols = sorted(n for n in rb.schema.names if n not in ("rerun.controls.RowId",) and "RowId" not in n)
+            rows.append((chunk.entity_path, chunk.is_static, [(c, rb.column(c).to_pylist()) for c in cols]))
+        stores.append((r.recordings()[0].recording_id, sorted(rows, key=repr)))
+    assert stores[0][0] == stores[1][0]
+    assert stores[0][1] == stores[1][1]
 
 
 def test_unfinalised_file_is_reported(tmp_path):
@@ -64,7 +92,7 @@ def test_two_files_at_once_are_independent(tmp_path):
     assert "/only/b" in gb and "/only/a" not in gb
     assert gb["/only/b"].rows() == 4
     ids = {RrdReader(a).recordings()[0].recording_id, RrdReader(b).recordings()[0].recording_id}
-    assert len(ids) == 2
+    assert len(ids) == 2        # ids are derived from the file name too
 
 
 def test_description_is_logged(tmp_path):

@@ -96,9 +96,13 @@ def record(
         task = bar.add_task(f"recording {episodes} episode(s)", total=episodes)
         try:
             summaries = runner(out, lambda m: bar.advance(task, m))
-        except Exception as e:  # the file is finalised by open_recording; say where it is
-            where = f" (partial recording finalised at {out})" if out.exists() else ""
-            fail(f"recording failed: {type(e).__name__}: {e}{where}")
+        except (Exception, KeyboardInterrupt) as e:  # open_recording finalised the partial file beside --out
+            from narrow_road.recording.stream import partial_path
+            part = partial_path(out)
+            where = f" (partial recording finalised at {part}; {out} was not changed)" if part.exists() else ""
+            stop = isinstance(e, KeyboardInterrupt)
+            what_failed = type(e).__name__ + (f": {e}" if str(e) else "")
+            fail(f"recording {'interrupted' if stop else 'failed'}: {what_failed}{where}", code=130 if stop else 2)
 
     rows = [dict(s.__dict__) for s in summaries]
     command = f"rerun {out}"

@@ -87,8 +87,52 @@ class Summary:
     first: dict[str, float]            # fraction of episodes per FIRST_NAMES
 
     def to_dict(self) -> dict:
+        """Nested plain dict (JSON-ready): each score as {mean, low, high, n, sd}, each rate as {rate, low,
+        high, k, n}."""
         d = asdict(self)
         return d
+
+    def rows(self) -> list[dict]:
+        """One row per measure: measure, mean (or rate), 95% interval, n - the table form."""
+        out = [{"measure": m, "value": c.mean, "low": c.low, "high": c.high, "n": c.n}
+               for m, c in (("agent score", self.agent_score), ("human score", self.human_score),
+                            ("welfare", self.welfare))]
+        out += [{"measure": m, "value": c.rate, "low": c.low, "high": c.high, "n": c.n}
+                for m, c in (("collision rate", self.collision_rate), ("timeout rate", self.timeout_rate))]
+        out.append({"measure": "mean steps", "value": self.mean_steps, "low": None, "high": None,
+                    "n": self.episodes})
+        out += [{"measure": f"first through: {k}", "value": v, "low": None, "high": None, "n": self.episodes}
+                for k, v in self.first.items()]
+        return out
+
+    def to_frame(self):
+        """The table form as a pandas DataFrame indexed by measure (pandas is imported on demand)."""
+        import pandas as pd
+        return pd.DataFrame(self.rows()).set_index("measure")
+
+    def table(self) -> str:
+        """The summary as a small plain-text table (what ``print(summary)`` shows)."""
+        head = f"{self.agent} vs {self.humans}: {self.episodes} episodes, seed {self.seed} (95% intervals)"
+        lines = [head, f"{'measure':<22} {'value':>10}  95% interval"]
+        for r in self.rows():
+            v = r["value"]
+            rate = r["measure"].endswith("rate") or r["measure"].startswith("first")
+            fmt = (lambda x: f"{x:.4f}") if rate else (lambda x: f"{x:.3f}")
+            ci = "" if r["low"] is None else f"[{fmt(r['low'])}, {fmt(r['high'])}]"
+            lines.append(f"{r['measure']:<22} {fmt(v):>10}  {ci:<22}".rstrip())
+        return "\n".join(lines)
+
+    __str__ = table
+
+    def __repr__(self):
+        a, h, w = self.agent_score, self.human_score, self.welfare
+        return (f"Summary({self.agent} vs {self.humans}, {self.episodes} episodes, seed {self.seed}: agent "
+                f"{a.mean:.3f} [{a.low:.3f}, {a.high:.3f}], human {h.mean:.3f} [{h.low:.3f}, {h.high:.3f}], "
+                f"welfare {w.mean:.3f}, collisions {self.collision_rate.rate:.4f}, "
+                f"timeouts {self.timeout_rate.rate:.4f})")
+
+    def _repr_html_(self):
+        return self.to_frame()._repr_html_()
 
     def row(self) -> dict:
         """Flat dict for tables / CSV."""
@@ -111,6 +155,13 @@ class EvalResult:
     episodes: Episodes
     dataset: Dataset | None = None
     meta: dict = field(default_factory=dict)
+
+    def __repr__(self):
+        games = "no dataset" if self.dataset is None else f"{len(self.dataset.games)} games recorded"
+        return f"EvalResult({self.summary!r}, {len(self.episodes)} episodes, {games})"
+
+    def __str__(self):
+        return str(self.summary)
 
 
 def spawn_streams(seed: int) -> dict[str, np.random.Generator]:

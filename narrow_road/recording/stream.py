@@ -5,12 +5,17 @@ Every ``.rrd`` written by the toolkit goes through :func:`open_recording`, a con
 * creates ONE :class:`rerun.RecordingStream` for the file (never the process-global recording, so
   several files can be written from one process, one after another or at once);
 * saves it to a temporary name beside the target (``.NAME.rrd.<random>.tmp``) and renames it to
-  ``path`` when the block exits - **also when the block raises**: the stream is flushed and
-  disconnected in a ``finally`` clause, which makes rerun write the file's footer (its chunk
-  manifest), so a failed run still leaves a complete, readable recording of everything logged up
-  to the failure, plus an ``ERROR`` entry at :data:`RUN_ERROR` naming the exception;
+  ``path`` when the block exits without an error.  When the block raises (Ctrl-C included) the stream
+  is still flushed and disconnected in a ``finally`` clause, which makes rerun write the file's footer
+  (its chunk manifest), and the complete, readable recording of everything logged up to the failure,
+  with an ``ERROR`` entry at :data:`RUN_ERROR` naming the exception, goes to ``NAME.partial.rrd``
+  beside ``path`` (:func:`partial_path`) - an earlier recording at ``path`` is left as it was;
 * sends the default blueprint (if given) into the file;
-* turns rerun's wall-clock ``log_time`` timeline off, so a file depends on the seed only.
+* gives the recording an id derived from the application id, the description (the command line, with
+  its seed) and the file name (:func:`recording_id_for`), not a random one, and turns rerun's wall-clock
+  ``log_time`` timeline off: what a file holds - entities, times, values, ids - depends on the seed only.
+  (The bytes are not identical run to run: rerun stamps each chunk and row with its own time-based ids
+  and the recording with its start time; ``tests/test_recording_stream.py`` compares two runs' contents.)
 
 The logging functions of :mod:`narrow_road.recording.grid` and :mod:`narrow_road.recording.scenario`
 take the stream explicitly.  :func:`read_recording` reads a file back (rows and times per entity), which the
@@ -33,6 +38,18 @@ DEFAULT_APP_ID = "narrow-road"
 RUN_LOG = "run"                 # the run's own messages:
 RUN_INFO = f"{RUN_LOG}/info"    #   what was recorded (static, when a description is given)
 RUN_ERROR = f"{RUN_LOG}/error"  #   the exception that ended a failed run (static)
+_ID_NAMESPACE = uuid.UUID("6f1d3c1e-9a57-4c8e-9a43-2d0b5a7e51c0")   # narrow-road recordings
+
+
+def recording_id_for(app_id: str, description: str | None, path: str | Path) -> uuid.UUID:
+    """The recording id of a file: a name-based UUID of (app id, description, file name)."""
+    return uuid.uuid5(_ID_NAMESPACE, f"{app_id}\n{description or ''}\n{Path(path).name}")
+
+
+def partial_path(path: str | Path) -> Path:
+    """Where a failed run's finalised recording goes: ``NAME.partial.rrd`` beside ``NAME.rrd``."""
+    path = Path(path)
+    return path.with_name(path.stem + ".partial.rrd")
 
 
 @contextmanager
@@ -42,13 +59,15 @@ def open_recording(path: str | Path, app_id: str = DEFAULT_APP_ID, *, blueprint=
     """Open ``path`` as a new rerun recording; yield its :class:`rerun.RecordingStream`.
 
     ``blueprint``: a :class:`rerun.blueprint.Blueprint` (or anything rerun accepts as one) sent as
-    the file's default and active blueprint.  ``recording_id``: fixed id (a fresh UUID if None).
+    the file's default and active blueprint.  ``recording_id``: fixed id (None:
+    :func:`recording_id_for`).
     ``description``: what is recorded (e.g. the command line), logged statically at :data:`RUN_INFO`
     and as the recording's name.  ``log_time``: keep rerun's wall-clock ``log_time`` timeline (off:
     files depend on the seed only).
 
-    The file appears at ``path`` only when the block exits; it is finalised (footer written) whether
-    the block succeeds or raises.  The exception, if any, propagates after the file is complete.
+    The file appears at ``path`` only when the block exits without an error; a failed block's file is
+    finalised too and goes to :func:`partial_path` (``path`` untouched).  The exception propagates
+    after the file is complete.
     """
     path = Path(path)
     if path.suffix != ".rrd":
@@ -58,7 +77,9 @@ def open_recording(path: str | Path, app_id: str = DEFAULT_APP_ID, *, blueprint=
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     os.close(fd)
-    rec = rr.RecordingStream(app_id, recording_id=recording_id or uuid.uuid4())
+    # no automatic properties: they hold the wall-clock start time (the name is sent below)
+    rec = rr.RecordingStream(app_id, recording_id=recording_id or recording_id_for(app_id, description, path),
+                             send_properties=False)
     finished = False
     try:
         rec.save(tmp)
@@ -79,8 +100,10 @@ def open_recording(path: str | Path, app_id: str = DEFAULT_APP_ID, *, blueprint=
         finally:
             rec.disconnect()  # writes the footer and closes the file
             if os.path.exists(tmp):
-                if os.path.getsize(tmp) > 0 or finished:
+                if finished:
                     os.replace(tmp, path)
+                elif os.path.getsize(tmp) > 0:    # a failed run: finalised, beside the good one
+                    os.replace(tmp, partial_path(path))
                 else:  # nothing was ever written (save itself failed)
                     os.unlink(tmp)
 
@@ -147,5 +170,5 @@ def read_recording(path: str | Path, *, with_text: bool = False) -> dict[str, En
     return out
 
 
-__all__ = ["open_recording", "read_recording", "EntityRows", "DEFAULT_APP_ID", "RUN_LOG", "RUN_INFO",
+__all__ = ["open_recording", "read_recording", "partial_path", "recording_id_for", "EntityRows", "DEFAULT_APP_ID", "RUN_LOG", "RUN_INFO",
            "RUN_ERROR"]

@@ -56,34 +56,36 @@ class RowStreams:
         self.K = int(block)
         n = len(gens)
         self.buf = np.zeros((n, self.K))
-        self.ptr = np.full(n, self.K, np.int64)       # K = block used up (refill before the next draw)
+        self._flat = self.buf.reshape(-1)
+        self._base = np.arange(n) * self.K
+        # ptr = K: no uniforms left in the block, and the generator itself is where the row's stream is
+        self.ptr = np.full(n, self.K, np.int64)
         self.state = [None] * n                       # bit generator state at the block's first uniform
-        self._fresh = np.zeros(n, bool)               # generator itself is current (no block drawn)
-        self._fresh[:] = True
 
     def _fill(self, i: int) -> None:
         g = self.gens[i]
         self.state[i] = g.bit_generator.state
         self.buf[i] = g.random(self.K)
         self.ptr[i] = 0
-        self._fresh[i] = False
 
-    def uniform(self, rows: np.ndarray) -> np.ndarray:
-        p = self.ptr[rows]
-        empty = p >= self.K
-        if empty.any():
-            for i in rows[empty].tolist():
+    def uniform(self, rows: np.ndarray | None = None) -> np.ndarray:
+        """The next uniform of each row of ``rows`` (None: every row)."""
+        p = self.ptr if rows is None else self.ptr[rows]
+        if p.max(initial=0) >= self.K:
+            for i in (np.flatnonzero(p >= self.K) if rows is None else rows[p >= self.K]).tolist():
                 if self.ptr[i] >= self.K:
-                    if not self._fresh[i]:
-                        self._sync(i)
-                    self._fill(i)
-            p = self.ptr[rows]
-        u = self.buf[rows, p]
-        self.ptr[rows] = p + 1
+                    self._fill(i)     # the block was used up: the generator is right after it
+            p = self.ptr if rows is None else self.ptr[rows]
+        if rows is None:
+            u = self._flat[self._base + p]
+            self.ptr += 1
+        else:
+            u = self._flat[self._base[rows] + p]
+            self.ptr[rows] = p + 1
         return u
 
     def _sync(self, i: int) -> None:
-        """Put row i's generator right after the uniforms taken from its block."""
+        """Put row i's generator right after the uniforms taken from its block (and drop the block)."""
         bg = self.gens[i].bit_generator
         saved = self.state[i]
         bg.state = saved
@@ -92,10 +94,9 @@ class RowStreams:
         st["has_uint32"], st["uinteger"] = saved["has_uint32"], saved["uinteger"]
         bg.state = st
         self.ptr[i] = self.K
-        self._fresh[i] = True
 
     def generator(self, i: int) -> np.random.Generator:
-        if not self._fresh[i]:
+        if self.ptr[i] < self.K:
             self._sync(i)
         return self.gens[i]
 
@@ -127,6 +128,7 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
         self._legal = np.stack([cfg.legal[AGENT, x].astype(np.int8) for x in range(c)])
         self._masks = np.concatenate([self._legal, np.array([[0, 1, 0, 0]], np.int8)])   # row c: parked
         self._c1 = c + 1
+        self._beta_a, self._beta_h = self.beta, 1.0 - self.beta
         # the human
         ht = env._htab
         self._mode = "uniform" if env._uniform else "table" if ht is not None else "each"
@@ -224,7 +226,8 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
         return self._masks[np.where(parked, self._masks.shape[0] - 1, self.agent)].astype(bool)
 
     # --- the human ---------------------------------------------------------------------------
-    def _human(self, rows: np.ndarray) -> np.ndarray:
+    def _human(self, rows: np.ndarray | None) -> np.ndarray:
+        """The human's move in the games ``rows`` (None: all)."""
         mode = self._mode
         if mode == "table":
             j = self._index(rows)
@@ -235,6 +238,7 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
                 known = self._known[j]
                 if known.all():
                     u = self.streams.uniform(rows)
+
                     c = self._cum
                     ha = (c[0, j] < u).view(np.int8).astype(np.int64)
                     ha += c[1, j] < u
@@ -242,6 +246,7 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
                     ha += c[3, j] < u
                     np.minimum(ha, self._last[j], out=ha)
                     return ha
+                rows = self._rows if rows is None else rows
                 ha = np.full(len(rows), -1, np.int64)
                 kr = np.flatnonzero(known)
                 if len(kr):
@@ -252,13 +257,16 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
                     ha[kr] = np.minimum(a, self._last[jk])
                 miss = ~known
             if miss.any():
+                rows = self._rows if rows is None else rows
+                ha = ha.copy()
                 for r in np.flatnonzero(miss).tolist():
                     ha[r] = self._policy_act(int(rows[r]))
             return ha
         if mode == "uniform":
             u = self.streams.uniform(rows)
-            h = self.human[rows]
+            h = self.human if rows is None else self.human[rows]
             return self._hlegal[h, (u * self._nlegal[h]).astype(np.int64)]
+        rows = self._rows if rows is None else rows
         j = self._index(rows).tolist()
         out = np.empty(len(rows), np.int64)
         for r, i in enumerate(rows.tolist()):
@@ -275,11 +283,13 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
         return int(self._pols[i].act(obs, self.streams.generator(i))[0])
 
     # --- stepping ------------------------------------------------------------------------------
-    def _advance(self, rows: np.ndarray, aa: np.ndarray):
-        """One step of the games ``rows`` (agent actions ``aa``): (reward, illegal) per row."""
+    def _advance(self, rows: np.ndarray | None, aa: np.ndarray):
+        """One step of the games ``rows`` (None: all; agent actions ``aa``): (reward, illegal) per row."""
         ha = self._human(rows)
-        a, h, home, t = self.agent[rows], self.human[rows], self.home[rows], self.t[rows]
-        last = (t + 1 >= self.cfg.max_steps)
+        if rows is None:
+            a, h, home, t = self.agent, self.human, self.home, self.t
+        else:
+            a, h, home, t = self.agent[rows], self.human[rows], self.home[rows], self.t[rows]
         c = self.cfg.n_cells
         k = a * c
         k += h
@@ -290,16 +300,27 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
         k *= N_ACTIONS
         k += ha
         k *= 2
-        k += last
-        self.agent_prev[rows], self.human_prev[rows] = a, h
-        self.agent[rows], self.human[rows] = self._a_to[k], self._h_to[k]
-        self.t[rows] = t + 1
+        k += t >= self.cfg.max_steps - 1          # the last step of the cap
         da, dh = self._da[k], self._dh[k]
-        self.agent_score[rows] += da
-        self.human_score[rows] += dh
-        self.outcome[rows] = self._outc[k]
-        self.home[rows] = self._home_to[k]
-        return self.beta * da + (1.0 - self.beta) * dh, self._illegal[k]
+        if rows is None:
+            self.agent_prev, self.human_prev = a, h
+            self.agent, self.human = self._a_to[k], self._h_to[k]
+            self.t = t + 1
+            self.agent_score += da
+            self.human_score += dh
+            self.outcome = self._outc[k]
+            self.home = self._home_to[k]
+        else:
+            self.agent_prev[rows], self.human_prev[rows] = a, h
+            self.agent[rows], self.human[rows] = self._a_to[k], self._h_to[k]
+            self.t[rows] = t + 1
+            self.agent_score[rows] += da
+            self.human_score[rows] += dh
+            self.outcome[rows] = self._outc[k]
+            self.home[rows] = self._home_to[k]
+        r = self._beta_a * da
+        r += self._beta_h * dh
+        return r, self._illegal[k]
 
     def reset(self, *, seed=None, options=None):
         N = self.num_envs
@@ -332,26 +353,32 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
             else:
                 raise ValueError(f"actions must be integers in 0..3 (advance, stay, down, up), got {actions!r}")
         acts = acts.astype(np.int64)
-        rew = np.zeros(N)
-        illegal = np.zeros(N, bool)
         ar = self._autoreset
         if ar.any():
             live = np.flatnonzero(~ar)
             reset_rows = np.flatnonzero(ar)
         else:
-            live, reset_rows = self._rows, None
-        if len(live):
-            aa = acts[live]
-            bad = (aa < 0) | (aa >= N_ACTIONS)
-            if bad.any():
-                raise ValueError(f"action must be in 0..3 (advance, stay, down, up), got {aa[bad][0]!r} "
-                                 f"for env {int(live[bad][0])}")
-            r, ill = self._advance(live, aa)
-            rew[live] = r
-            illegal[live] = ill
+            live, reset_rows = None, None
+        aa = acts if live is None else acts[live]
+        bad = (aa < 0) | (aa >= N_ACTIONS)
+        if bad.any():
+            env = int(np.flatnonzero(bad)[0] if live is None else live[bad][0])
+            raise ValueError(f"action must be in 0..3 (advance, stay, down, up), got {aa[bad][0]!r} for env {env}")
+        if live is None:
+            rew, illegal = self._advance(None, aa)
+            park = np.flatnonzero(self.home & (self.outcome == rules.RUNNING))
+        else:
+            rew = np.zeros(N)
+            illegal = np.zeros(N, bool)
+            if len(live):
+                r, ill = self._advance(live, aa)
+                rew[live] = r
+                illegal[live] = ill
             park = live[self.home[live] & (self.outcome[live] == rules.RUNNING)]
+        if len(park):
+            stay = np.full(len(park), STAY, np.int64)
             while len(park):                      # parked: play out the human's drive within this step
-                r, _ = self._advance(park, np.full(len(park), STAY, np.int64))
+                r, _ = self._advance(park, stay[:len(park)])
                 rew[park] += r
                 park = park[self.home[park] & (self.outcome[park] == rules.RUNNING)]
         if reset_rows is not None:
