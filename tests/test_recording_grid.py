@@ -181,3 +181,29 @@ def test_blueprint_views_point_at_the_recorded_entities(tmp_path):
     views = check_blueprint_points_at_data(p, set(read_recording(p)))
     kinds = sorted(v["class"] for v in views)
     assert kinds == sorted(["2D", "TimeSeries", "BarChart", "TextLog"] * 3)  # one tab per episode
+
+
+def test_recording_in_chunks_is_the_chunked_engine(tmp_path):
+    """7 episodes recorded 3 at a time: episode k is episode k of the engine's chunks (chunk 3, the full
+    batch stepped as the recorder does), and the file holds every episode once."""
+    from narrow_road.experiments import streaming
+    from narrow_road.recording import grid as rgrid
+    from narrow_road.registry import make_agent, make_humans
+    cfg = GridConfig()
+    for k in (0, 1, 5):
+        a, b = rgrid.chunk_streams(9, k), streaming.chunk_streams(9, k)
+        assert all(np.array_equal(a[s].random(3), b[s].random(3)) for s in a)
+    p = tmp_path / "c.rrd"
+    with open_recording(p) as rec:
+        got = rgrid.record_grid_episodes(rec, cfg, make_agent("careful", cfg), make_humans("mixed", cfg), 7, 9,
+                                         chunk=3)
+    assert [g.episode for g in got] == list(range(7))
+    ref = []
+    from narrow_road.experiments.engine import run_episodes
+    for k, first, n in streaming.chunks(7, 3):
+        e = run_episodes(cfg, make_agent("careful", cfg), make_humans("mixed", cfg), n, 9, record=False,
+                         compact=False, streams=streaming.chunk_streams(9, k)).episodes
+        ref += list(zip(e.steps.tolist(), e.agent_score.tolist(), e.human_score.tolist()))
+    assert [(g.steps, g.agent_score, g.human_score) for g in got] == ref
+    rows = read_recording(p)
+    assert all(rows[f"/episode/{k}/scene/agent"].rows() == got[k].steps + 1 for k in range(7))

@@ -3,7 +3,9 @@
 :func:`record_grid_episodes` plays ``episodes`` games of an agent policy against a humans policy
 (batched, with :func:`narrow_road.grid.rules.advance`, random streams spawned from ``seed`` as the
 evaluation engine spawns them) and logs each game into the stream it is given, step by step, so a
-run that fails mid-game still leaves everything up to the failure in the file.
+run that fails mid-game still leaves everything up to the failure in the file.  Episodes are played and
+written in chunks of ``chunk`` (default :data:`CHUNK`) games, each chunk's rows sent to the file when its
+games end, so memory stays flat however many episodes a file holds.
 
 Layout (see :mod:`narrow_road.recording.blueprint`); episodes are separated by entity-path prefix
 ``episode/<k>/`` and each one's ``step`` timeline restarts at 0, so episodes play side by side (one
@@ -130,8 +132,8 @@ def _move_text(cfg: GridConfig, t: int, s0: GameState, s1: GameState, k: int, a:
     return text
 
 
-def _log_state(buf: ColumnBuffer, cfg: GridConfig, s: GameState, k: int, t: int) -> None:
-    ep, at = episode_path(k), {"step": t}
+def _log_state(buf: ColumnBuffer, cfg: GridConfig, s: GameState, k: int, t: int, first: int = 0) -> None:
+    ep, at = episode_path(first + k), {"step": t}
     for who, cells in (("agent", s.agent), ("human", s.human)):
         c = int(cells[k])
         buf.add(f"{ep}/scene/{who}", rr.Points2D, at, positions=_xy(cfg, c), labels=f"{who} {cell_name(cfg, c)}")
@@ -144,49 +146,77 @@ def _summary(s: GameState, k: int, who: list[str] | None = None) -> EpisodeSumma
                           float(s.agent_score[k]), float(s.human_score[k]), who[k] if who else "")
 
 
+CHUNK = 500       # episodes played (and held) at once
+
+
+def chunk_streams(seed: int, k: int) -> dict[str, np.random.Generator]:
+    """The engine's streams of chunk ``k`` (:func:`narrow_road.experiments.streaming.chunk_streams`:
+    chunk 0 = :func:`spawn_streams`, chunk k >= 1 from ``SeedSequence(seed, spawn_key=(4, k))``)."""
+    if k == 0:
+        return spawn_streams(seed)
+    spawn_streams(seed)
+    h_reset, h_act, a_reset, a_act = np.random.SeedSequence(int(seed), spawn_key=(4, int(k))).spawn(4)
+    return {"humans_reset": np.random.default_rng(h_reset), "humans_act": np.random.default_rng(h_act),
+            "agent_reset": np.random.default_rng(a_reset), "agent_act": np.random.default_rng(a_act)}
+
+
 def record_grid_episodes(stream: rr.RecordingStream, cfg: GridConfig, agent: Policy, humans: Policy,
                          episodes: int, seed: int, *, illegal: str = "raise",
-                         progress: Callable[[int], None] | None = None) -> list[EpisodeSummary]:
-    """Play ``episodes`` grid games at once and log them as they go (board once, then
-    ``episode/0..K-1``); a policy that fails mid-game leaves every step logged so far.
+                         progress: Callable[[int], None] | None = None, chunk: int = CHUNK) -> list[EpisodeSummary]:
+    """Play ``episodes`` grid games and log them as they go (board once, then ``episode/0..K-1``), ``chunk``
+    games at a time; a policy that fails mid-game leaves every step logged so far.
 
-    Random numbers follow the evaluation engine (:func:`spawn_streams`): ``SeedSequence(seed)``
-    spawned into the humans' reset / act and the agent's reset / act streams, so episode ``k`` of a
-    recording is episode ``k`` of ``run_episodes(cfg, agent, humans, K, seed, compact=False)`` (the
-    same participants and moves).  ``illegal`` is passed to
-    :func:`~narrow_road.grid.rules.advance`.  ``progress(m)`` is called with the number of
-    episodes that ended at each step.  Returns each episode's summary.
+    Random numbers follow the chunked evaluation engine (:mod:`narrow_road.experiments.streaming`): chunk
+    ``c`` (episodes ``c*chunk ..``) draws from the engine's streams of chunk ``c``, so episode ``k`` of a
+    recording is that chunk's episode in ``run_episodes(cfg, agent, humans, n, seed, compact=False,
+    streams=chunk_streams(seed, c))`` - with at most ``chunk`` episodes, simply ``run_episodes(cfg, agent,
+    humans, K, seed, compact=False)`` (the same participants and moves).  ``illegal`` is passed to :func:`~narrow_road.grid.rules.advance`.  ``progress(m)`` is called
+    with the number of episodes that ended at each step.  Returns each episode's summary.
     """
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
-    rng = spawn_streams(seed)
-    agent.reset(cfg, AGENT, episodes, rng["agent_reset"])
-    humans.reset(cfg, HUMAN, episodes, rng["humans_reset"])
-    who = participants(humans, episodes)
+    if chunk < 1:
+        raise ValueError(f"chunk must be >= 1, got {chunk}")
     log_board(stream, cfg)
-    stream.set_time("step", sequence=0)
-    for k in range(episodes):
-        ep = episode_path(k)
-        if who:
-            stream.log(f"{ep}/log/participant", rr.TextLog(f"human participant: {who[k]}"))
-        for name, colour in (("agent", AGENT_BLUE), ("human", HUMAN_RED)):
-            log_style(stream, f"{ep}/scene/{name}", rr.Points2D, radii=[PLAYER_RADIUS], colors=[colour],
-                      show_labels=True, draw_order=10.0)
-            stream.log(f"{ep}/series/scores/{name}", rr.SeriesLines(colors=[colour], names=[name]), static=True)
-    buf = ColumnBuffer(stream)
-    try:
-        s = _play(stream, buf, cfg, agent, humans, episodes, rng, who, illegal, progress)
-    finally:  # a failing policy: send every row buffered so far
-        buf.flush()
-    return [_summary(s, k, who) for k in range(episodes)]
+    out: list[EpisodeSummary] = []
+    for c, first in enumerate(range(0, episodes, chunk)):
+        n = min(chunk, episodes - first)
+        rng = chunk_streams(seed, c)
+        agent.reset(cfg, AGENT, n, rng["agent_reset"])
+        humans.reset(cfg, HUMAN, n, rng["humans_reset"])
+        who = participants(humans, n)
+        stream.set_time("step", sequence=0)
+        for k in range(n):
+            ep = episode_path(first + k)
+            if who:
+                stream.log(f"{ep}/log/participant", rr.TextLog(f"human participant: {who[k]}"))
+            for name, colour in (("agent", AGENT_BLUE), ("human", HUMAN_RED)):
+                log_style(stream, f"{ep}/scene/{name}", rr.Points2D, radii=[PLAYER_RADIUS], colors=[colour],
+                          show_labels=True, draw_order=10.0)
+                stream.log(f"{ep}/series/scores/{name}", rr.SeriesLines(colors=[colour], names=[name]),
+                           static=True)
+        buf = ColumnBuffer(stream)
+        try:
+            s = _play(stream, buf, cfg, agent, humans, n, rng, who, illegal, progress, first)
+        finally:  # a failing policy: send every row buffered so far
+            buf.flush()
+        stream.flush()           # this chunk's rows to the file before the next chunk is played
+        out += [_replace_episode(_summary(s, k, who), first + k) for k in range(n)]
+    return out
+
+
+def _replace_episode(e: EpisodeSummary, k: int) -> EpisodeSummary:
+    from dataclasses import replace
+    return replace(e, episode=k)
 
 
 def _play(stream, buf: ColumnBuffer, cfg: GridConfig, agent: Policy, humans: Policy, episodes: int, rng,
-          who, illegal: str, progress) -> GameState:
+          who, illegal: str, progress, first: int = 0) -> GameState:
+    """Play one chunk of ``episodes`` games (recorded as episodes ``first ..``)."""
     s = initial_state(cfg, episodes)
     t = 0
     for k in range(episodes):
-        _log_state(buf, cfg, s, k, 0)
+        _log_state(buf, cfg, s, k, 0, first)
     while not s.done.all():
         oa, oh = observe(cfg, s, AGENT), observe(cfg, s, HUMAN)
         vals = agent.action_values(oa)
@@ -203,25 +233,25 @@ def _play(stream, buf: ColumnBuffer, cfg: GridConfig, agent: Policy, humans: Pol
         for k in running:
             v = None if vals is None else vals[k]
             if v is not None:  # a tensor per row: logged row by row
-                stream.log(f"{episode_path(k)}/decision/values", rr.BarChart(v, color=AGENT_BLUE))
-            buf.add(f"{episode_path(k)}/log/moves", rr.TextLog, {"step": t},
+                stream.log(f"{episode_path(first + k)}/decision/values", rr.BarChart(v, color=AGENT_BLUE))
+            buf.add(f"{episode_path(first + k)}/log/moves", rr.TextLog, {"step": t},
                     text=_move_text(cfg, t, s, s1, int(k), int(a[k]), int(h[k]), v), level="INFO")
         t += 1
         ended = 0
         for k in running:
-            _log_state(buf, cfg, s1, int(k), t)
+            _log_state(buf, cfg, s1, int(k), t, first)
             if s1.done[k]:
                 ended += 1
                 out = _summary(s1, int(k), who)
                 level = "WARN" if out.outcome in ("collision", "timeout") else "INFO"
-                buf.add(f"{episode_path(k)}/log/outcome", rr.TextLog, {"step": t}, level=level,
+                buf.add(f"{episode_path(first + k)}/log/outcome", rr.TextLog, {"step": t}, level=level,
                         text=f"{out.outcome} after {out.steps} steps: agent {out.agent_score:g}, "
                              f"human {out.human_score:g}")
-                buf.flush(episode_path(k))
+                buf.flush(episode_path(first + k))
         s = s1
         if progress is not None and ended:
             progress(ended)
     return s
 
 
-__all__ = ["record_grid_episodes", "log_board", "participants", "EpisodeSummary", "HUMAN_RED", "AGENT_BLUE"]
+__all__ = ["record_grid_episodes", "chunk_streams", "CHUNK", "log_board", "participants", "EpisodeSummary", "HUMAN_RED", "AGENT_BLUE"]
