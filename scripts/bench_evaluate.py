@@ -15,7 +15,20 @@ from the counts at each move, random.choices) and players precomputed into Pytho
 Throughput is episodes per CPU-second of this process (the machine is shared, so wall time is not ours).
 
 Targets (issue 3): (a) >= 500,000 episodes/s, (b) >= 100,000 episodes/s on one core, >= 50x plain in both.
-Run: ``.venv/bin/python scripts/bench_evaluate.py [--episodes N] [--quick]``.  Pins itself to one core.
+
+Evaluation at scale (issue 10, section 3), each beside the old way in the same run:
+
+(c) comparisons of two agents' 1e6-episode samples (three measures, the shape `evaluate` compares): the
+    bootstrap on the distinct values (:func:`narrow_road.experiments.stats.compare_counts`, 2,000
+    multinomial resamples) beside the old resampling bootstrap (:func:`bootstrap_diff_ci`, 2,000 x n draws,
+    timed on 200 resamples and scaled - it is linear in the resamples);
+(d) ``narrow-road evaluate``'s work for three agents x 1e6 episodes against ``mixed`` (the chunked engine and
+    the comparisons; wall and CPU seconds, the same call the command makes);
+(e) memory: the chunked engine (:mod:`narrow_road.experiments.streaming`) for ``--stream-episodes``
+    (default 1e8) episodes beside 1e6, and the old unchunked engine at 1e7, each in a fresh process
+    (peak RSS from ``getrusage``; table agent vs the Laplace model, the Markov-chain path).
+Run: ``.venv/bin/python scripts/bench_evaluate.py [--episodes N] [--quick] [--scale-only]``.  Pins itself to one
+core.
 """
 from __future__ import annotations
 
@@ -120,8 +133,15 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--episodes", type=int, default=400_000, help="episodes per run of ours")
     ap.add_argument("--quick", action="store_true", help="smaller runs (a smoke test, not a measurement)")
+    ap.add_argument("--scale-only", action="store_true", help="only (c)-(e), the evaluation-at-scale rows")
+    ap.add_argument("--stream-episodes", type=int, default=100_000_000, help="episodes of the (e) streaming run")
+    ap.add_argument("--child", nargs=3, help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.child:
+        return _child(*args.child)
     pin = _one_core()
+    if args.scale_only:
+        return scale_rows(args)
     from narrow_road.experiments.engine import run_episodes
     from narrow_road.experiments.plain import PlainRules, policy_chooser
     from narrow_road.grid.rules import GridConfig
@@ -183,6 +203,78 @@ def main():
         print(f"{name:80s} {ours:12,.0f} {plain:12,.0f} {ratio:7.0f}x {target:10,d}  {sa:14.2f} / {sp:<14.2f}"
               f" {'OK' if good else 'BELOW TARGET'}")
     print("all targets met" if ok else "some targets missed (see the rows above)")
+    scale_rows(args)
+
+
+def _child(mode: str, episodes: str, chunk: str):
+    """One engine run in this (fresh) process; prints episodes, CPU seconds, peak RSS in MB."""
+    import resource
+    from narrow_road.experiments.engine import run_episodes
+    from narrow_road.experiments.streaming import evaluate_stream
+    from narrow_road.grid.rules import GridConfig
+    cfg = GridConfig()
+    agent, model, _ = _setup(cfg)
+    E, C = int(episodes), int(chunk)
+    run_episodes(cfg, agent, model, 1000, 0, record=False)          # tabulate / chain tables outside the timing
+    t0 = time.process_time()
+    if mode == "stream":
+        r = evaluate_stream(cfg, agent, model, E, 0, chunk=C)
+        m = r.summary.agent_score.mean
+    else:
+        r = run_episodes(cfg, agent, model, E, 0, record=False)
+        m = r.summary.agent_score.mean
+    t = time.process_time() - t0
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"{E} {t:.3f} {rss:.1f} {m:.6f}")
+
+
+def _run_child(mode, episodes, chunk=1_000_000):
+    import subprocess
+    import sys
+    out = subprocess.run([sys.executable, __file__, "--child", mode, str(episodes), str(chunk)], check=True,
+                         capture_output=True, text=True).stdout.split()
+    return int(out[0]), float(out[1]), float(out[2]), float(out[3])
+
+
+def scale_rows(args):
+    from narrow_road.cli.experiments import evaluate_agents
+    from narrow_road.experiments.stats import ValueCounts, bootstrap_diff_ci, compare_counts
+    from narrow_road.grid.rules import GridConfig
+    from narrow_road.registry import make_agent, make_humans
+    from narrow_road.experiments.engine import run_episodes
+
+    cfg = GridConfig()
+    n = 100_000 if args.quick else 1_000_000
+    print(f"\nevaluation at scale (CPU seconds of this process unless said; {n:,} episodes per agent)")
+    # (c) comparisons
+    ra = run_episodes(cfg, make_agent("sarl", cfg), make_humans("mixed", cfg), n, 0, record=False).episodes
+    rb = run_episodes(cfg, make_agent("careful", cfg), make_humans("mixed", cfg), n, 0, record=False).episodes
+    pairs = [(ra.agent_score, rb.agent_score), (ra.human_score, rb.human_score), (ra.welfare, rb.welfare)]
+    t0 = time.process_time()
+    new = [compare_counts(ValueCounts.of(x), ValueCounts.of(y), np.random.default_rng(0)) for x, y in pairs]
+    t_new = time.process_time() - t0
+    t0 = time.process_time()
+    old = bootstrap_diff_ci(pairs[0][0], pairs[0][1], np.random.default_rng(0), n_boot=200)
+    t_old = (time.process_time() - t0) * 10 * 3           # 2,000 resamples, three measures
+    print(f"(c) one comparison of {n:,} vs {n:,} episodes, 3 measures, 2,000 resamples: distinct-value bootstrap "
+          f"{t_new:.3f} s, resampling bootstrap {t_old:.1f} s (200 resamples timed, scaled): {t_old / t_new:,.0f}x; "
+          f"CI agent score {new[0].diff_low:+.3f}..{new[0].diff_high:+.3f} vs {old.low:+.3f}..{old.high:+.3f}")
+    # (d) three agents x 1e6, the evaluate command's work
+    t0, w0 = time.process_time(), time.perf_counter()
+    rep = evaluate_agents(cfg, ["sarl", "careful", "aggressive"], "mixed", n, 0)
+    t_d, w_d = time.process_time() - t0, time.perf_counter() - w0
+    print(f"(d) evaluate, three agents x {n:,} episodes vs mixed, {len(rep['comparisons'])} comparisons: "
+          f"{t_d:.2f} CPU s ({w_d:.2f} s wall on a shared machine); target < 10 s "
+          f"{'OK' if t_d < 10 else 'ABOVE TARGET'}; the old bootstrap alone: {t_old * 2:.0f} s")
+    # (e) memory and rate, fresh processes
+    E = 10_000_000 if args.quick else args.stream_episodes
+    e1, c1, m1, _ = _run_child("stream", 1_000_000)
+    eN, cN, mN, _ = _run_child("stream", E)
+    eU, cU, mU, _ = _run_child("unchunked", 10_000_000)
+    print(f"(e) table agent vs Laplace model (chain path), fresh process each: chunked 1e6: {e1 / c1:,.0f} eps/s, "
+          f"peak RSS {m1:,.0f} MB; chunked {E:.0e}: {eN / cN:,.0f} eps/s ({eN / cN / (e1 / c1):.2f}x the 1e6 rate), "
+          f"peak RSS {mN:,.0f} MB {'OK' if mN < 1024 else 'ABOVE 1 GB'}; old unchunked engine 1e7: "
+          f"{eU / cU:,.0f} eps/s, peak RSS {mU:,.0f} MB ({mU / mN:.1f}x the chunked {E:.0e})")
 
 
 if __name__ == "__main__":

@@ -20,6 +20,14 @@ Run: ``.venv/bin/python scripts/bench_rl.py [--steps 100000] [--ppo-steps 50000]
     :data:`narrow_road.rl.train.HYPERPARAMS`, 4 DummyVecEnv copies, ``torch.set_num_threads(1)``) on
     GridRoad-v0 and, with the same settings, on FrozenLake-v1.
 
+(c) native vector envs (issue 10, section 2), steps per CPU-second of this process: gymnasium's CartPole-v1 native
+    vector env (``make_vec(..., vectorization_mode="vector_entry_point")``) beside GridRoad-v0's
+    (:class:`narrow_road.rl.grid_vector.GridRoadVectorEnv`, the same episodes as single envs) at 64 and 1,024
+    envs, with a stochastic tabular human (the Laplace model), a deterministic one (``agent:careful``) and the
+    ``mixed`` population, and the previous loop vector form (:class:`~narrow_road.rl.grid_env.
+    GridRoadLoopVectorEnv`).  Random actions (uniform over each env's 4 actions; CartPole's 2) drawn ahead.
+    ``--native-only`` runs only (c).
+
 Each env-steps rate is the best of ``--repeat`` timed runs (the machine is shared).
 """
 from __future__ import annotations
@@ -66,8 +74,8 @@ def vector_rate(env_id: str, steps: int, num_envs: int = 8, seed: int = 0, own: 
     """Env steps (num_envs per call) per second of make_vec(sync) (or, ``own=True``, GridRoadVectorEnv);
     autoreset is the vector env's."""
     if own:
-        from narrow_road.rl.grid_env import GridRoadVectorEnv
-        venv = GridRoadVectorEnv(num_envs, **kw)
+        from narrow_road.rl.grid_env import GridRoadLoopVectorEnv
+        venv = GridRoadLoopVectorEnv(num_envs, **kw)
     else:
         venv = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="sync", **kw)
     rng = np.random.default_rng(seed)
@@ -106,6 +114,42 @@ def ppo_wall(env_id: str, steps: int, seed: int = 0) -> float:
     return dt
 
 
+def native_rate(make, num_envs: int, steps: int, n_actions: int, seed: int = 0) -> float:
+    """Env steps per CPU-second of a native vector env (``make()``), random actions drawn ahead."""
+    venv = make()
+    calls = max(steps // num_envs, 20)
+    acts = np.random.default_rng(seed).integers(0, n_actions, size=(calls, num_envs))
+    venv.reset(seed=seed)
+    t0 = time.process_time()
+    for a in acts:
+        venv.step(a)
+    dt = time.process_time() - t0
+    venv.close()
+    return calls * num_envs / dt
+
+
+def native_rows(steps: int, repeat: int) -> None:
+    from narrow_road.agents.planned import default_model
+    from narrow_road.grid.rules import GridConfig
+    from narrow_road.rl.grid_env import GridRoadLoopVectorEnv
+    from narrow_road.rl.grid_vector import GridRoadVectorEnv
+
+    laplace = default_model(GridConfig(), velocity=True)
+    print(f"\n(c) native vector envs, steps per CPU-second, ~{steps} steps per run, best of {repeat}")
+    print(f"{'env':<34}{'humans':<16}{'envs':>6}{'steps/s':>14}{'vs CartPole':>13}")
+    for N in (64, 1024):
+        cart = best(native_rate, repeat, lambda: gym.make_vec("CartPole-v1", num_envs=N,
+                                                               vectorization_mode="vector_entry_point"), N, steps, 2)
+        print(f"{'CartPole-v1 native vector':<34}{'-':<16}{N:>6}{cart:>14,.0f}{1.0:>12.2f}x")
+        for label, humans in (("laplace (stochastic table)", laplace), ("agent:careful", "agent:careful"),
+                              ("mixed", "mixed")):
+            st = steps if label != "mixed" else max(steps // 10, 2000)
+            r = best(native_rate, repeat, lambda: GridRoadVectorEnv(N, humans=humans), N, st, 4)
+            print(f"{'GridRoad-v0 native vector':<34}{label[:15]:<16}{N:>6}{r:>14,.0f}{r / cart:>12.2f}x")
+        r = best(native_rate, 1, lambda: GridRoadLoopVectorEnv(N, humans="agent:careful"), N, max(steps // 20, 2000), 4)
+        print(f"{'GridRoad-v0 old loop vector env':<34}{'agent:careful':<16}{N:>6}{r:>14,.0f}{r / cart:>12.2f}x")
+
+
 def best(fn, repeat: int, *a, **kw) -> float:
     return max(fn(*a, **kw) for _ in range(repeat))
 
@@ -118,7 +162,11 @@ def main(argv=None):
     ap.add_argument("--ppo-steps", type=int, default=50_000)
     ap.add_argument("--no-ppo", action="store_true", help="skip the PPO wall-time part")
     ap.add_argument("--no-ppo-peer", action="store_true", help="skip the FrozenLake PPO run")
+    ap.add_argument("--native-only", action="store_true", help="only (c), the native vector envs")
+    ap.add_argument("--native-steps", type=int, default=300_000, help="env steps per timed run in (c)")
     args = ap.parse_args(argv)
+    if args.native_only:
+        return native_rows(args.native_steps, args.repeat)
 
     # warm up: step tables, population tables, imports
     single_rate(GRID, 2000)
@@ -160,6 +208,7 @@ def main(argv=None):
     u1 = best(single_rate, args.repeat, GRID, args.steps, masked=False, humans="mixed")
     print(f"{'GridRoad-v0':<16}{'mixed':<16}{'single, unmasked':<20}{u1:>12,.0f}{u1 / lake1:>14.2f}x"
           "   (FrozenLake's harness: uniform Discrete(4) actions)")
+    native_rows(args.native_steps, args.repeat)
 
     if args.no_ppo:
         return

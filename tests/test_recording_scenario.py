@@ -68,6 +68,7 @@ def _record_scenario(path, agent, episodes=1, seed=0, preset="passing-place", dr
 
 
 EPISODE_LEAVES = ("scene/vehicles/agent", "scene/vehicles/human", "scene/headings/agent", "scene/headings/human",
+                  "scene/labels/agent", "scene/labels/human",
                   "scene/cells/agent", "scene/cells/human", "series/speed/agent", "series/speed/human", "series/gap/gap", "series/ttc/ttc",
                   "series/scores/agent", "series/scores/human", "log/decisions", "log/driver", "log/outcome")
 
@@ -95,6 +96,7 @@ def test_scenario_recording_paths_and_one_row_per_step(tmp_path, preset):
             assert speed == steps[:len(speed)]  # drawn from the start until it leaves the road
             # a car that arrived gets one Clear row at the step it left; otherwise one row per step
             assert box == (speed + [len(speed)] if len(speed) < len(steps) else steps)
+            assert got[f"{ep}/scene/labels/{name}"].times["step"] == box     # the speed label beside the road
         both = min(got[f"{ep}/series/speed/agent"].rows(), got[f"{ep}/series/speed/human"].rows())
         assert got[f"{ep}/series/gap/gap"].rows() == got[f"{ep}/series/ttc/ttc"].rows() == both
         assert got[f"{ep}/log/outcome"].times["step"] == [o.steps]

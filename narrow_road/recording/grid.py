@@ -46,6 +46,7 @@ AGENT_BLUE = (40, 90, 230)
 ROAD_GREY = (90, 90, 90)
 BAY_GREEN = (70, 140, 70)
 PLAYER_RADIUS = 0.3
+BAR_X = np.arange(N_ACTIONS, dtype=float)    # the action-value bars at x = 0..3 (the view names them)
 
 
 @dataclass(frozen=True)
@@ -233,7 +234,8 @@ def _play(stream, buf: ColumnBuffer, cfg: GridConfig, agent: Policy, humans: Pol
         for k in running:
             v = None if vals is None else vals[k]
             if v is not None:  # a tensor per row: logged row by row
-                stream.log(f"{episode_path(first + k)}/decision/values", rr.BarChart(v, color=AGENT_BLUE))
+                stream.log(f"{episode_path(first + k)}/decision/values",
+                           rr.BarChart(v, color=AGENT_BLUE, abscissa=BAR_X))
             buf.add(f"{episode_path(first + k)}/log/moves", rr.TextLog, {"step": t},
                     text=_move_text(cfg, t, s, s1, int(k), int(a[k]), int(h[k]), v), level="INFO")
         t += 1

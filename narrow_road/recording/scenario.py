@@ -50,6 +50,7 @@ BAY_GREEN = (80, 160, 80)
 GRID_CELL = (150, 150, 190, 120)
 DASH, GAP = 3.0, 3.0  # dashed marking: metres drawn, metres left out
 MANOEUVRES = ("advance", "stay", "pull over", "return")  # the env's manoeuvre codes 0..3
+LABEL_GAP = 3.5          # m between the road's edge and the speed / bay name labels beside it
 
 
 def box_corners(x: float, y: float, heading: float, length: float, width: float) -> np.ndarray:
@@ -84,6 +85,11 @@ def log_road(stream: rr.RecordingStream, cfg) -> None:
     if cfg.bays:
         stream.log(f"{WORLD}/road/bays", rr.Boxes2D(
             mins=[[s, hw] for s, _ in cfg.bays], sizes=[[ln, cfg.bay_width] for _, ln in cfg.bays],
+            colors=[BAY_GREEN], labels=[f"bay {k + 1}" for k in range(len(cfg.bays))], show_labels=False,
+            draw_order=1.0), static=True)
+        # the bays' names beyond their outer edge, clear of the grid cells' labels inside them
+        stream.log(f"{WORLD}/road/bay_names", rr.Points2D(
+            [[s + ln / 2, hw + cfg.bay_width + LABEL_GAP] for s, ln in cfg.bays], radii=[0.01],
             colors=[BAY_GREEN], labels=[f"bay {k + 1}" for k in range(len(cfg.bays))], show_labels=True,
             draw_order=1.0), static=True)
     # markings: north edge continuous; south edge continuous except where a bay opens (dashed);
@@ -113,11 +119,19 @@ def log_road(stream: rr.RecordingStream, cfg) -> None:
 
 def vehicle_rows(x: float, y: float, heading: float, speed: float, length: float, width: float,
                  name: str) -> tuple[dict, dict]:
-    """One car's row fields: its oriented outline labelled with name and speed (LineStrips2D), and
-    its heading arrow (Arrows2D, 1 s of travel at the current speed, at least 2 m)."""
+    """One car's row fields: its oriented outline labelled with name and speed (LineStrips2D, the label
+    kept for hovering; the drawn label is :func:`speed_label_row`'s), and its heading arrow (Arrows2D, 1 s
+    of travel at the current speed, at least 2 m)."""
     reach = max(abs(speed) * 1.0, 2.0)
     return ({"strips": box_corners(x, y, heading, length, width), "labels": f"{name} {speed:.1f} m/s"},
             {"origins": [x, y], "vectors": [np.cos(heading) * reach, np.sin(heading) * reach]})
+
+
+def speed_label_row(x: float, speed: float, name: str, lane_width: float) -> dict:
+    """The car's name and speed, drawn beside the road (below its south edge; the human's label a row
+    further out), so it never sits on the grid cells' or the bays' labels."""
+    row = 0 if name == "agent" else 1
+    return {"positions": [x, -lane_width / 2 - LABEL_GAP * (1 + row)], "labels": f"{name} {speed:.1f} m/s"}
 
 
 def _finite(v: float) -> float:
@@ -159,7 +173,9 @@ class ScenarioLogger:
         rec, ep = self.rec, self.ep
         for name, colour in (("agent", AGENT_BLUE), ("human", HUMAN_RED)):
             log_style(rec, f"{ep}/scene/vehicles/{name}", rr.LineStrips2D, colors=[colour], radii=[0.15],
-                      show_labels=True, draw_order=10.0)
+                      show_labels=False, draw_order=10.0)
+            log_style(rec, f"{ep}/scene/labels/{name}", rr.Points2D, colors=[colour], radii=[0.01],
+                      show_labels=True, draw_order=12.0)
             log_style(rec, f"{ep}/scene/headings/{name}", rr.Arrows2D, colors=[colour], radii=[0.12],
                       draw_order=11.0)
             log_style(rec, f"{ep}/scene/cells/{name}", rr.Boxes2D, colors=[colour + (70,)], radii=[0.25],
@@ -193,7 +209,8 @@ class ScenarioLogger:
                 vals = np.asarray(vals, dtype=float).reshape(-1)
                 self.rec.set_time("step", sequence=at["step"])
                 self.rec.set_time("sim_time", duration=at["sim_time"])
-                self.rec.log(f"{ep}/decision/values", rr.BarChart(vals, color=AGENT_BLUE))
+                self.rec.log(f"{ep}/decision/values", rr.BarChart(vals, color=AGENT_BLUE,
+                                                                  abscissa=np.arange(len(vals), dtype=float)))
             text = f"t={d['time']:.1f}s agent {MANOEUVRES[d['manoeuvre']]}"
             if d.get("executed") is not None and d["executed"] != d["manoeuvre"]:
                 text += f" (executed {MANOEUVRES[d['executed']]}" + (": unavailable)" if d["unavailable"] else ")")
@@ -223,6 +240,7 @@ class ScenarioLogger:
                     rec.set_time("sim_time", duration=at["sim_time"])
                     rec.log(f"{ep}/scene/vehicles/{car.name}", rr.Clear(recursive=False))
                     rec.log(f"{ep}/scene/headings/{car.name}", rr.Clear(recursive=False))
+                    rec.log(f"{ep}/scene/labels/{car.name}", rr.Clear(recursive=False))
                     self.gone.add(car.name)
                 continue
             on_road += 1
@@ -230,6 +248,8 @@ class ScenarioLogger:
             box, arrow = vehicle_rows(x, y, float(car.heading), float(car.speed), float(car.LENGTH),
                                       float(car.WIDTH), car.name)
             buf.add(f"{ep}/scene/vehicles/{car.name}", rr.LineStrips2D, at, **box)
+            buf.add(f"{ep}/scene/labels/{car.name}", rr.Points2D, at,
+                    **speed_label_row(x, float(car.speed), car.name, float(env.scenario.lane_width)))
             buf.add(f"{ep}/scene/headings/{car.name}", rr.Arrows2D, at, **arrow)
             buf.add(f"{ep}/series/speed/{car.name}", rr.Scalars, at, scalars=float(car.speed))
         grid, geom = env.grid, env.geometry
