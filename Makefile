@@ -7,8 +7,9 @@ PIP    := $(PY) -m pip install --disable-pip-version-check -q -c constraints.txt
 
 .PHONY: demo test install install-test test-system clean
 
-# system packages of the browser and PostgreSQL tests (Debian); installed once, skipped when present
-TEST_SYSTEM_PKGS := chromium chromium-driver postgresql
+# system packages of the browser, PostgreSQL and rerun-screenshot tests (Debian); installed once, skipped when
+# present
+TEST_SYSTEM_PKGS := chromium chromium-driver postgresql xvfb mesa-vulkan-drivers
 
 $(VENV)/.installed: pyproject.toml constraints.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -28,12 +29,13 @@ demo: install
 
 test-system:
 	@if command -v chromium >/dev/null 2>&1 && command -v chromedriver >/dev/null 2>&1 \
-	    && ls /usr/lib/postgresql/*/bin/initdb >/dev/null 2>&1; then :; \
+	    && ls /usr/lib/postgresql/*/bin/initdb >/dev/null 2>&1 && command -v xvfb-run >/dev/null 2>&1 \
+	    && ls /usr/share/vulkan/icd.d/*.json >/dev/null 2>&1; then :; \
 	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
-	  echo "installing $(TEST_SYSTEM_PKGS) (browser and PostgreSQL tests)"; \
+	  echo "installing $(TEST_SYSTEM_PKGS) (browser, PostgreSQL and screenshot tests)"; \
 	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(TEST_SYSTEM_PKGS) >/dev/null) \
 	    || echo "warning: could not install $(TEST_SYSTEM_PKGS): those tests will skip"; \
-	else echo "note: $(TEST_SYSTEM_PKGS) missing and not root with apt-get: the browser / PostgreSQL tests will skip"; fi
+	else echo "note: $(TEST_SYSTEM_PKGS) missing and not root with apt-get: the browser / PostgreSQL / screenshot tests will skip"; fi
 
 test: install-test test-system
 	$(PY) -m pytest -n auto --dist loadfile
