@@ -2,7 +2,10 @@
 
 Grid: the evaluation engine's ``run_episodes`` (no recording) beside ``record_grid_episodes`` into a
 file.  Scenario: ``run_episode`` bare beside ``run_episode`` with the :class:`ScenarioLogger` hook.
-Prints seconds and the ratio (recorded / bare).  Usage: ``python scripts/bench_recording.py``.
+Prints seconds and the ratio (recorded / bare).  Memory: ``--episodes`` (default 5,000) grid episodes
+recorded into one file in a fresh process, written as they go (chunks of 500 episodes, the recorder's
+default) beside all at once (one chunk, as before), peak RSS of each.
+Usage: ``python scripts/bench_recording.py [--episodes N] [--memory-only]``.
 """
 from __future__ import annotations
 
@@ -25,7 +28,45 @@ def timed(fn, repeat=3):
     return best
 
 
+def _child(episodes: int, chunk: int) -> None:
+    import resource
+    from narrow_road.registry import make_agent, make_humans
+    cfg = GridConfig()
+    tmp = Path(tempfile.mkdtemp())
+    t0 = time.perf_counter()
+    with open_recording(tmp / "m.rrd") as rec:
+        record_grid_episodes(rec, cfg, make_agent("careful", cfg), make_humans("mixed", cfg), episodes, 0, chunk=chunk)
+    dt = time.perf_counter() - t0
+    print(f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.1f} {dt:.2f} "
+          f"{(tmp / 'm.rrd').stat().st_size / 2**20:.1f}")
+
+
+def memory_rows(episodes: int) -> None:
+    import subprocess
+    import sys
+    res = {}
+    for label, chunk in (("written as they go (chunks of 500)", 500), ("all at once (one chunk)", episodes)):
+        out = subprocess.run([sys.executable, __file__, "--child", str(episodes), str(chunk)], check=True,
+                             capture_output=True, text=True).stdout.split()
+        res[label] = tuple(float(x) for x in out)
+    (a, b) = res.values()
+    for label, (rss, dt, mb) in res.items():
+        print(f"grid recording, {episodes} episodes careful vs mixed, {label}: peak RSS {rss:,.0f} MB, "
+              f"{dt:.1f} s, file {mb:.1f} MB")
+    print(f"  memory: {b[0] / a[0]:.1f}x less written as they go")
+
+
 def main():
+    import argparse
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--episodes", type=int, default=5000)
+    ap.add_argument("--memory-only", action="store_true")
+    ap.add_argument("--child", nargs=2, type=int, help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.child:
+        return _child(*args.child)
+    if args.memory_only:
+        return memory_rows(args.episodes)
     from narrow_road.experiments.engine import run_episodes
     from narrow_road.registry import make_agent, make_humans
     from narrow_road.scenario.evaluate import run_episode
@@ -55,6 +96,7 @@ def main():
     rec = timed(rec_scen, repeat=2)
     print(f"scenario, {E} episodes bay-careful vs tom: bare {bare:.3f} s, recorded {rec:.3f} s, "
           f"ratio {rec / bare:.2f}x")
+    memory_rows(args.episodes)
 
 
 if __name__ == "__main__":
