@@ -7,7 +7,7 @@ Run: ``.venv/bin/python scripts/bench_rl.py [--steps 100000] [--ppo-steps 50000]
     for FrozenLake-v1 a uniform action of its Discrete(4)), ``reset`` whenever an episode ends, both
     built with ``gymnasium.make`` (so both carry gymnasium's default wrappers).  Rows: the single env
     ``gymnasium.make_vec(..., vectorization_mode="sync")`` with 8 copies (a ``SyncVectorEnv`` for both)
-    and GridRoad-v0's own vector form :class:`narrow_road.rl.grid_env.GridRoadVectorEnv` (same results
+    and GridRoad-v0's previous vector form :class:`narrow_road.rl.grid_env.GridRoadLoopVectorEnv` (same results
     as the sync vector env, infos built per key instead of per key per game).  GridRoad-v0 is
     measured against three humans: its default population ``mixed`` (a participant drawn per episode,
     played by the populations' batch-1 fast path), the population ``uniform-random`` (the cheapest
