@@ -18,6 +18,10 @@ def _laplace():
 def _same_infos(a: dict, b: dict):
     assert sorted(a) == sorted(b)
     for k in a:
+        if isinstance(a[k], dict):          # participant: a dict of arrays, batched by gymnasium's rule
+            assert isinstance(b[k], dict), k
+            _same_infos(a[k], b[k])
+            continue
         assert a[k].dtype == b[k].dtype and a[k].shape == b[k].shape, k
         assert (a[k] == b[k]).all(), k
 
@@ -113,3 +117,30 @@ def test_sb3_runs_on_it():
         obs, r, te, tr, info = env.step(env.action_space.sample())
         total += r.sum()
     assert np.isfinite(total)
+
+
+@pytest.mark.parametrize("humans", ["mixed", "agent:careful"])
+def test_participant_info_and_config_are_the_single_envs(humans):
+    """config= reaches the native vector env, and info["participant"] (each game's drawn human) is what a
+    SyncVectorEnv of single envs batches, through resets and autoresets."""
+    n, kw = 4, dict(config={"humans": humans, "beta": 0.5})
+    ref = gym.make_vec("narrow_road/GridRoad-v0", num_envs=n, vectorization_mode="sync", **kw)
+    own = gym.make_vec("narrow_road/GridRoad-v0", num_envs=n, vectorization_mode="vector_entry_point", **kw)
+    assert isinstance(own, GridRoadVectorEnv) and own.beta == 0.5 and own.humans_spec == humans
+    (_, i1), (_, i2) = ref.reset(seed=5), own.reset(seed=5)
+    _same_infos(i1, i2)
+    single = [gym.make("narrow_road/GridRoad-v0", **kw) for _ in range(n)]
+    for i, e in enumerate(single):
+        p = e.reset(seed=5 + i)[1]["participant"]
+        assert {k: v[i] for k, v in i2["participant"].items() if not k.startswith("_")
+                and i2["participant"]["_" + k][i]} == p
+    types = set()
+    for step in range(60):
+        a = np.array([np.flatnonzero(m)[0] for m in i2["action_mask"]])
+        r1, r2 = ref.step(a), own.step(a)
+        i1, i2 = r1[4], r2[4]
+        _same_infos(i1, i2)
+        types |= set(i2["participant"]["type"].tolist())
+    assert len(types) >= (2 if humans == "mixed" else 1)
+    ref.close()
+    own.close()

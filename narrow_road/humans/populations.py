@@ -409,8 +409,15 @@ class Population(Policy):
             ci = self._one_ci
             t = self.components[ci]["type"]
             names = [p.name for p in self._players[t].params()]
-            if names and list(one.params) == names:   # else (uniform: no declared parameters) batched
+            if names and list(one.params) == names:
                 return {"component": int(ci), "type": t, **{k: float(one.params[k]) for k in names}}
+            if not names and not one.params:   # a type that draws nothing (uniform): its fixed values
+                fixed = self.__dict__.setdefault("_fixed_participants", {})
+                if (ci, cfg_key := (self.cfg, self.side)) not in fixed:
+                    proto = make_player(t, **self.components[ci]["params"])
+                    proto.reset(self.cfg, self.side, 1, None, params={})
+                    fixed[ci, cfg_key] = {k: float(v[0]) for k, v in proto.p.items()}
+                return {"component": int(ci), "type": t, **fixed[ci, cfg_key]}
         return self.participant_params()[0]
 
     def participant_types(self) -> list[dict]:

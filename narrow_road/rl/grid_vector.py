@@ -7,8 +7,9 @@ as arrays: one key per env, every result looked up at once), the human's move, t
 info arrays.  It keeps gymnasium's vector contract (``autoreset_mode = NEXT_STEP``: the step after an
 episode ends resets that env, ignoring its action, with reward 0) and returns, from ``reset(seed=s)``,
 exactly what ``SyncVectorEnv`` over single :class:`~narrow_road.rl.grid_env.GridRoadEnv` envs seeded
-``s + i`` returns - observations, rewards, terminations, truncations and infos - step for step
-(``tests/test_rl_grid_vector.py``).
+``s + i`` returns - observations, rewards, terminations, truncations and infos (with ``participant``,
+each env's drawn human batched as gymnasium batches a dict: a dict of arrays with their ``_key`` masks) -
+step for step (``tests/test_rl_grid_vector.py``).  It takes the single env's arguments, ``config=`` too.
 
 The human.  Each env keeps its own generator (gymnasium's PCG64 from ``s + i``), drawn exactly as the
 single env draws it:
@@ -36,7 +37,7 @@ from gymnasium.vector.utils import batch_space
 from narrow_road.grid import rules
 from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, NONE, STAY
 from narrow_road.policy import Observation, Policy
-from narrow_road.rl.grid_env import GridEnvConfigError, GridRoadEnv, UniformRandomHuman
+from narrow_road.rl.grid_env import GridEnvConfigError, GridRoadEnv, UniformRandomHuman, drawn_participant
 
 BLOCK = 256          # uniforms drawn ahead per env
 
@@ -101,6 +102,20 @@ class RowStreams:
         return self.gens[i]
 
 
+def _fits(arr, v) -> bool:
+    """Whether ``v`` goes into ``arr`` as gymnasium's ``_add_info`` would have made it (same dtype rule)."""
+    if not isinstance(arr, np.ndarray) or isinstance(v, (dict, np.ndarray)):
+        return False
+    if type(v) in (int, float, bool) or isinstance(v, np.number):
+        return arr.dtype == np.dtype(type(v))
+    return arr.dtype == object
+
+
+def _copy_info(d: dict) -> dict:
+    """A batched info dict with its arrays copied (each step hands out its own)."""
+    return {k: _copy_info(v) if isinstance(v, dict) else v.copy() for k, v in d.items()}
+
+
 class GridRoadVectorEnv(gym.vector.VectorEnv):
     """``num_envs`` GridRoad-v0 games as arrays (module doc); ``kwargs`` are :class:`GridRoadEnv`'s."""
 
@@ -144,12 +159,15 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
             hl = [cfg.legal_actions(HUMAN, x) for x in range(c)]
             self._nlegal = np.array([max(len(x), 1) for x in hl], np.int64)
             self._hlegal = np.array([(x + [STAY] * 4)[:4] for x in hl], np.int64)
-        humans = kwargs.get("humans")
+        humans = env.config.get("humans")      # as given (kwargs or config=): a Policy object is copied per env
         # per-env copies of the human for the per-env path (and the rare table fallback)
         self._pols = [env.human_policy] + [copy.deepcopy(env.human_policy) if isinstance(humans, Policy) or
                                            self._mode == "each" else env.human_policy for _ in range(N - 1)]
         self._act_index = [None] * N
         self._pols_ready = False
+        # info["participant"]: each env's drawn human (as the single env's info), batched by gymnasium's rule
+        self._participants: list[dict] = [{"type": self.humans_spec}] * N
+        self._participant_info: dict | None = None
         self._outcome_names = np.array(rules.OUTCOME_NAMES, dtype=object)
         self._humans_arr = np.empty(N, dtype=object)
         self._humans_arr[:] = [self.humans_spec] * N
@@ -183,11 +201,39 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
                 for p in {id(p): p for p in self._pols}.values():
                     p.reset(self.cfg, HUMAN, 1, np.random.default_rng(0))
                 self._pols_ready = True
+                for i in range(self.num_envs):     # a Markov human is the same participant in every game
+                    self._participants[i] = drawn_participant(self._pols[i], self.humans_spec)
         else:                        # the single env resets its human with its generator
             for i in rows.tolist():
                 p = self._pols[i]
                 p.reset(self.cfg, HUMAN, 1, self.streams.generator(i))
                 self._act_index[i] = getattr(p, "act_index", None)
+                self._participants[i] = drawn_participant(p, self.humans_spec)
+            self._update_participants(rows)
+
+    def _update_participants(self, rows: np.ndarray) -> None:
+        """Write the new participants of ``rows`` into the batched info in place (what gymnasium's
+        ``_add_info`` over all envs gives, without a Python pass over every env at each reset); a key or a
+        kind of value the batched info has no array for yet rebuilds it from scratch."""
+        sub = self._participant_info
+        if sub is None:
+            return
+        for i in rows.tolist():
+            d = self._participants[i]
+            for k, v in d.items():
+                arr = sub.get(k)
+                if arr is None or not _fits(arr, v):
+                    self._participant_info = None        # rebuilt by the next _infos
+                    return
+            for k in sub:
+                if not k.startswith("_") and k not in d:   # a key this participant has not: masked off
+                    sub[k][i] = None if sub[k].dtype == object else 0
+                    sub["_" + k][i] = False
+            for k, v in d.items():
+                sub[k][i] = v
+                sub["_" + k][i] = True
+        for k in [k for k in sub if not k.startswith("_") and not sub["_" + k].any()]:
+            del sub[k], sub["_" + k]              # no env has this key any more: as a fresh batch
 
     def _index(self, rows=None):
         c1 = self._c1
@@ -218,6 +264,12 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
                 "human_score": self.human_score.copy(), "t": self.t.copy(), "humans": self._humans_arr.copy()}
         for k in list(info):
             info["_" + k] = self._true.copy()
+        if self._participant_info is None:   # rebuilt only when a participant changed (a game restarted)
+            sub: dict = {}
+            for i, d in enumerate(self._participants):
+                sub = self._add_info(sub, d, i)
+            self._participant_info = sub
+        info["participant"], info["_participant"] = _copy_info(self._participant_info), self._true.copy()
         return info
 
     def action_masks(self) -> np.ndarray:
