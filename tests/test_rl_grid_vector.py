@@ -32,6 +32,7 @@ def _same_infos(a: dict, b: dict):
     ("local-uniform", "cells", 0.3),       # the local uniform-random human
     ("mixed", "cells", 0.5),               # a population: each env's participant, its own generator
     ("study-fit", "index", 1.0),
+    (None, "cells", 0.5),                  # the default (study: an ensemble, each env's own batch-1 path)
 ])
 def test_native_vector_env_equals_sync_vector_env_of_single_envs(humans, obs_type, beta):
     kw = dict(obs_type=obs_type, beta=beta)
