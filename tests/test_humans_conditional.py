@@ -9,7 +9,7 @@ import pytest
 
 from narrow_road.data.records import Dataset
 from narrow_road.experiments.engine import run_episodes
-from narrow_road.grid.rules import ADVANCE, COLLISION, DOWN, STAY, UP, GridConfig, parse_cell
+from narrow_road.grid.rules import ADVANCE, COLLISION, DOWN, STAY, TIMEOUT, UP, GridConfig, parse_cell
 from narrow_road.humans.conditional import (ConditionalHumans, ConditionalModelError, FitConfig,
                                             fit_conditional, masked_softmax, moves)
 from narrow_road.humans.features import FEATURES, human_features, trajectory_history, update_history
@@ -86,7 +86,7 @@ def test_exact_outcomes_match_the_engine():
     ua, uh, uap, uhp, _, _ = universe(CFG)
     X = np.stack([human_features(CFG, ua, uh, uap, uhp, np.full(len(ua), t)) for t in range(CFG.max_steps)])
     ph = masked_softmax(X @ m.theta[0], CFG.legal[1, uh][None])
-    for spec in ("fresh-random", "aggressive"):
+    for spec in ("fresh-random", "aggressive", "theorem-B-yield"):
         chain = Chain.build(CFG, agent_probs_on(CFG, make_agent(spec, CFG)))
         mom = chain.moments(ph)
         e = run_episodes(CFG, make_agent(spec, CFG), m, 20000, 3, record=False).episodes
@@ -95,6 +95,8 @@ def test_exact_outcomes_match_the_engine():
         pc = (e.outcome == COLLISION).mean()
         assert abs(mom["collision"] - pc) < 4 * np.sqrt(pc * (1 - pc) / len(e)) + 1e-9
         assert abs(mom["steps"] - e.steps.mean()) < 4 * e.steps.std() / np.sqrt(len(e)) + 1e-9
+        pt = (e.outcome == TIMEOUT).mean()       # the no-timeout prior's moment
+        assert abs(mom["timeout"] - pt) < 4 * np.sqrt(max(pt * (1 - pt), 1e-4) / len(e)) + 1e-9
 
 
 def _synthetic(model, episodes=200, seed=5, agents=("fresh-random", "aggressive", "semi-careful", "careful")):
@@ -185,3 +187,25 @@ def test_wrong_side_and_other_boards():
     other = GridConfig(n=10, bays=(3, 6, 9))
     e = run_episodes(other, make_agent("careful", other), m, 200, 0, record=False).episodes
     assert m.extrapolated and len(e) == 200 and set(np.unique(e.outcome)) <= {1, 2, 3}
+
+
+def test_no_timeout_prior_makes_people_leave_a_standoff():
+    """Fitted on games against an agent that never waits, people wait in the bay; against an agent that
+    waits too (semi-careful) many games time out.  The no-timeout prior (the likelihood of no timed-out
+    game had the training games been played against a probe agent) cuts that, and the fit records it.
+    (A 20-step game keeps the exact chain short.)"""
+    cfg = GridConfig(max_steps=20)
+    th = _model()[0]
+    th[FEATURES.index("bway1"), UP] = th[FEATURES.index("bway2"), UP] = -4.0   # stays in the bay while the agent comes
+    games = run_episodes(cfg, make_agent("aggressive", cfg), ConditionalHumans(cfg, th), 40, 5, record=True).dataset.games
+    for g in games:
+        g.behavior = "aggressive"
+    probe = Chain.build(cfg, agent_probs_on(cfg, make_agent("semi-careful", cfg)))
+    ua, uh, uap, uhp, _, _ = universe(cfg)
+    X = np.stack([human_features(cfg, ua, uh, uap, uhp, np.full(len(ua), t)) for t in range(cfg.max_steps)])
+    p_to = {}
+    for w in (0.0, 1.0):
+        m = fit_conditional(Dataset(games), cfg, FitConfig(types=1, no_timeout=w, probes=("semi-careful",), max_iter=15))
+        p_to[w] = probe.moments(masked_softmax(X @ m.theta[0], cfg.legal[1, uh][None]))["timeout"]
+        assert m.meta["fit"]["no_timeout"] == w
+    assert p_to[0.0] > 0.2 and p_to[1.0] < 0.5 * p_to[0.0]

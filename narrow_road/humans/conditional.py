@@ -361,6 +361,13 @@ class FitConfig:
     spread: float = 1.0
     history: bool = False
     extra: dict = field(default_factory=dict)
+    no_timeout: float = 0.0
+    probes: tuple[str, ...] = ()
+
+
+# the no-timeout prior's probe agents (FitConfig.no_timeout): the toolkit's rule agents that yield or wait,
+# none of them an agent of the study (its four are aggressive, semi-aggressive, random, semi-careful)
+NO_TIMEOUT_PROBES = ("careful", "theorem-B", "theorem-B-yield")
 
 
 def _agents_for(games: list[GameRecord], cfg: GridConfig, tables: dict) -> dict[str, tuple]:
@@ -429,9 +436,9 @@ def fit_conditional(dataset: Dataset | list[GameRecord], cfg: GridConfig | None 
         raise ConditionalModelError("no scored games to fit on")
     cfg = cfg or games[0].cfg
     mv = moves(games, cfg, history=fit.history)
-    if fit.history and fit.outcome_weight > 0:
-        raise ConditionalModelError("the outcome term needs a Markov model: history features with "
-                                    "outcome_weight > 0 are not supported")
+    if fit.history and (fit.outcome_weight > 0 or fit.no_timeout > 0):
+        raise ConditionalModelError("the outcome and no-timeout terms need a Markov model: history features "
+                                    "with outcome_weight or no_timeout > 0 are not supported")
     K, F, G = int(fit.types), N_FEATURES, len(games)
     if K < 1:
         raise ConditionalModelError(f"types must be >= 1, got {K}")
@@ -451,7 +458,7 @@ def fit_conditional(dataset: Dataset | list[GameRecord], cfg: GridConfig | None 
             th[:, HISTORY_FEATURES] = 0.0
         x0 = np.concatenate([th.ravel(), np.zeros(K - 1)])
     theta, w, res = _fit_moves_numpy(mv, G, K, fit.ridge, x0, fit.max_iter)
-    if fit.outcome_weight > 0:
+    if fit.outcome_weight > 0 or fit.no_timeout > 0:
         theta, w, res = _fit_with_outcomes(dataset, games, cfg, mv, fit, agents,
                                            np.concatenate([theta.ravel(), np.log(w[1:] / w[0])]))
     if not fit.history:   # their features were zero: keep the model Markov exactly
@@ -460,6 +467,7 @@ def fit_conditional(dataset: Dataset | list[GameRecord], cfg: GridConfig | None 
     meta = {"fitted_on": {"games": G, "moves": int(mv.n_moves),
                           "behaviors": sorted({g.behavior for g in games if g.behavior})},
             "fit": {"types": K, "ridge": fit.ridge, "history": fit.history, "outcome_weight": fit.outcome_weight,
+                    "no_timeout": fit.no_timeout, "probes": list(fit.probes or NO_TIMEOUT_PROBES) if fit.no_timeout else [],
                     "moments": list(fit.moments), "objective": float(res.fun), "iterations": int(res.nit),
                     "converged": bool(res.success)}}
     return ConditionalHumans(cfg, theta[order], w[order], name=name, meta=meta)
@@ -479,9 +487,17 @@ def _fit_with_outcomes(dataset, games, cfg, mv, fit: FitConfig, agents, x0):
     neg = torch.as_tensor(np.where(mv.legal, 0.0, -1e30), dtype=dt)
     y = torch.as_tensor(mv.y)
     gidx = torch.as_tensor(mv.game)
-    if agents is None:
+    if fit.outcome_weight <= 0:
+        agents = {}
+    elif agents is None:
         tables = _export_tables(dataset) if isinstance(dataset, Dataset) else {}
         agents = _agents_for(games, cfg, tables)
+    probes = []
+    if fit.no_timeout > 0:
+        from narrow_road.humans.outcomes import Chain, agent_probs_on
+        from narrow_road.registry import make_agent
+        probes = [Chain.build(cfg, agent_probs_on(cfg, make_agent(spec, cfg))) for spec in
+                  (fit.probes or NO_TIMEOUT_PROBES)]
     ua, uh, uap, uhp, _, _ = universe(cfg)
     T = cfg.max_steps
     tt = np.repeat(np.arange(T), len(ua))
@@ -506,7 +522,13 @@ def _fit_with_outcomes(dataset, games, cfg, mv, fit: FitConfig, agents, x0):
             for mname, (real, se) in targets[b].items():
                 pred = sum(w[k] * mom[k][mname] for k in range(K))
                 chi = chi + ((pred - real) / se) ** 2
-        return loss + fit.outcome_weight * chi
+        # the no-timeout prior: none of the G training games timed out; had they been played against a
+        # probe agent, that has likelihood (1 - P(timeout))^G
+        nt = torch.zeros((), dtype=dt)
+        for chain in probes:
+            p_to = sum(w[k] * chain.moments_torch(ph[k])["timeout"] for k in range(K))
+            nt = nt - G * torch.log1p(-torch.clamp(p_to, max=1 - 1e-12))
+        return loss + fit.outcome_weight * chi + fit.no_timeout * nt
 
     def fg(x):
         v = torch.tensor(x, dtype=dt, requires_grad=True)

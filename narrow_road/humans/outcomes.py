@@ -124,10 +124,11 @@ class Chain:
             for k, v in ev.items():
                 out[k] += float(J @ v)
             m = np.bincount(dest[cont], J[cont], minlength=U)
+        out["timeout"] = float(m.sum())      # still running after the engine's cap
         return out
 
     def moments_torch(self, human_p):
-        """Expected outcomes (dict of scalar tensors, keys :data:`MOMENTS`) when the human plays
+        """Expected outcomes (dict of scalar tensors, keys :data:`MOMENTS` and ``timeout``) when the human plays
         ``human_p``: a torch tensor (T, U, 4) of its action probabilities at step t (T >= 1; the last
         row is reused beyond it)."""
         import torch
@@ -154,6 +155,7 @@ class Chain:
             out["human_score"] = out["human_score"] + (J * rh).sum()
             out["human_first"] = out["human_first"] + (J * hf).sum()
             m = torch.zeros(U, dtype=dt).index_add(0, dest_c, J[cont])
+        out["timeout"] = m.sum()             # the probability the game is still running after the cap
         return out
 
 
