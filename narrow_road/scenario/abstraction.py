@@ -241,6 +241,7 @@ class Abstraction:
         self.step_seconds = float(step_seconds)
         self.lag = max(1, int(round(cfg.grid_step / self.step_seconds)))
         self._grid_step = cfg.grid_step
+        self.col = self.grid.col.tolist()          # column of each cell (plain ints, read per step)
         self.reset()
 
     def reset(self) -> None:
@@ -272,6 +273,20 @@ class Abstraction:
         else:
             ap = hp = NONE
         return CellState(a, h, ap, hp, int(self.time // self._grid_step + 1e-9))
+
+    def _cells_tuple(self, hist) -> tuple:
+        a, h = hist[-1]
+        if len(hist) > self.lag:
+            ap, hp = hist[0]
+        else:
+            ap = hp = NONE
+        return (a, h, ap, hp)
+
+    def key(self, predicted: bool = False, own: bool = False) -> tuple:
+        """``(state().as_tuple(), state(predicted=True).as_tuple() or None, state(own=True).as_tuple() or
+        None)`` without building the states (the pilot compares it every step)."""
+        return (self._cells_tuple(self.history), self._cells_tuple(self.predicted) if predicted else None,
+                self._cells_tuple(self.own) if own else None)
 
     def observation(self, side: int, lookahead: bool = False, own: bool = False) -> Observation:
         """The grid :class:`Observation` (batch of one) a grid policy playing ``side`` sees; with

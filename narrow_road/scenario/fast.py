@@ -94,7 +94,8 @@ def _command(ctrl: Controller, car: "FastCar", other: "FastCar | None") -> tuple
     hard = False
     ctrl.braking = False
     in_bay = mode == TO_BAY or mode == BAY
-    if envelope and mode != BAY and other is not None:
+    if envelope and mode != BAY and other is not None and v_t > 0:
+        # (with v_t <= 0 the envelope cannot lower it: its speed is >= 0, so it is skipped)
         # Controller.path_gap: the other car, if ahead and laterally in the strip I am heading for
         sgn = ctrl.dir
         op = other.position
@@ -138,6 +139,9 @@ def _move(car: "FastCar", acc: float, steer: float, dt: float) -> None:
     elif v < MIN_SPEED:
         acc = max(acc, 1.0 * (MIN_SPEED - v))
     car.acc, car.steer = acc, steer
+    imp = car.impact
+    if v == 0.0 and acc == 0.0 and steer == 0.0 and imp is None:
+        return                     # standing still: x + 0 * cos(h) * dt = x, the heading and speed stay
     h = car.heading
     pos = car.position
     if steer == 0.0:               # tan(0) = atan(0) = 0: the bicycle goes straight
@@ -150,7 +154,6 @@ def _move(car: "FastCar", acc: float, steer: float, dt: float) -> None:
         y = pos[1] + v * _sin(hb) * dt
         car.heading = h + v * _sin(beta) / (LENGTH / 2) * dt
     car.speed = v + acc * dt
-    imp = car.impact
     if imp is not None:
         x, y = x + imp[0], y + imp[1]
         car.crashed = True

@@ -38,17 +38,17 @@ class GridPilot:
         """(manoeuvre, epoch) for this env step; ``env`` is a NarrowRoadEnv (unwrapped)."""
         ab = env.abstraction
         ctrl = env.controllers[self.side]
-        me = ab.state().agent if self.side == AGENT else ab.state().human
+        me = ab.history[-1][self.side]                   # = ab.state().agent / .human
         other_gone = self.side == AGENT and env.cars[HUMAN].arrived
-        if ab.grid.col[me] == ab.grid.col[ab.grid.goal[self.side]] or other_gone:
+        col = ab.col
+        if col[me] == col[ab.grid.goal[self.side]] or other_gone:
             # the grid game is over for this car - it is in its goal column, or it is the agent and
             # the human has arrived (the grid credits it its remaining path): drive out to the end
             self.action = ADVANCE if ab.grid.row[me] == 0 else UP
             return self.action, False
         look = env.scenario.lookahead > 0 or env.scenario.view != "cells"
         own = bool(env.scenario.stop_cell)
-        key = (ab.state().as_tuple(), ab.state(predicted=True).as_tuple() if look else None,
-               ab.state(own=True).as_tuple() if own else None, ctrl.mode)
+        key = (*ab.key(look, own), ctrl.mode)
         held_ok = self.action is not None and ctrl.can(self.action)
         if held_ok and ctrl.mode in (TO_BAY, TO_ROAD):
             # a lateral move under way is one grid move (down / up): no new decision until it is done
