@@ -70,15 +70,20 @@ class _Loop:
         return np.stack(self.obs)
 
     def info(self) -> dict:
+        infos, fill = self.infos, self.fill
         out = {}
         for k in self.keys:
-            vals = [inf[k] for inf in self.infos]
-            if k in self.fill:
-                vals = [self.fill[k] if v is None else v for v in vals]
-            out[k] = np.array(vals, dtype=object) if k in ("outcome", "first") else np.array(vals)
+            vals = [inf[k] for inf in infos]
+            if k in fill:
+                vals = [fill[k] if v is None else v for v in vals]
+            if k in ("outcome", "first"):
+                out[k] = np.array(vals, dtype=object)
+            elif k.endswith("mask"):
+                out[k] = np.stack(vals)
+            else:
+                out[k] = np.array(vals)
         true = np.ones(self.n, bool)
-        for k in self.keys:
-            out["_" + k] = true
+        out.update({"_" + k: true for k in self.keys})
         return out
 
     def step(self, actions, skip: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
