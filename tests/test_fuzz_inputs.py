@@ -215,13 +215,14 @@ def test_jsonl_duplicate_ids_and_wrong_kinds(files, tmp_path):
     rec = json.loads(lines[1])
     bad = dict(rec, game_id="other", agent_cells=[{"x": 1}] * len(rec["agent_cells"]))
     big = dict(rec, game_id="big", n=10**6)
+    listed = dict(rec, game_id="listed", outcome=[])          # an unhashable outcome (found by hypothesis)
     p = tmp_path / "d.jsonl"
-    p.write_text("\n".join([lines[0], lines[1], lines[1], json.dumps(bad), json.dumps(big),
+    p.write_text("\n".join([lines[0], lines[1], lines[1], json.dumps(bad), json.dumps(big), json.dumps(listed),
                             "[" * 1000 + "]" * 1000]) + "\n")
     ds = read_dataset(p)
     reasons = " | ".join(s.reason for s in ds.skipped)
     assert [g.game_id for g in ds.games] == [rec["game_id"]]
-    for want in ("duplicate game id", "list of strings", "n = 1000000 is larger", "nested"):
+    for want in ("duplicate game id", "list of strings", "n = 1000000 is larger", "nested", "outcome [] is not"):
         assert want in reasons, (want, reasons)
     (tmp_path / "h.jsonl").write_text('{"format": "narrow-road-dataset", "version": 1, "skipped": -1}\n')
     assert read_dataset(tmp_path / "h.jsonl").games == []

@@ -419,7 +419,8 @@ def test_wal_checkpoints_run_off_the_request_path(tmp_path):
     owner = Owner()
     cp = db.WalCheckpointer(str(main), owner, every=0.02)
     t0 = time.time()
-    while main.stat().st_size < 100_000 and time.time() - t0 < 5:
+    # the count follows the checkpoint call: wait for both (the file can grow before the count does)
+    while (main.stat().st_size < 100_000 or cp.checkpoints < 1) and time.time() - t0 < 5:
         time.sleep(0.02)
     assert main.stat().st_size > 100_000 and cp.checkpoints >= 1    # the thread copied the WAL in
     con = sqlite3.connect(main)

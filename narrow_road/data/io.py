@@ -170,7 +170,7 @@ def record_from_dict(d, default_n: int = 6, default_bays=None, *, check: bool = 
     if (a_s is None) != (h_s is None):
         raise _Bad("only one of agent_score / human_score is present")
     outcome = d.get("outcome")
-    if outcome is not None and outcome not in OUTCOMES:
+    if outcome is not None and (not isinstance(outcome, str) or outcome not in OUTCOMES):
         raise _Bad(f"outcome {outcome!r} is not one of {sorted(OUTCOMES)}")
     survey = d.get("survey") or {}
     if not isinstance(survey, dict) or not all(
