@@ -9,7 +9,7 @@ Run: ``.venv/bin/python scripts/bench_rl.py [--steps 100000] [--ppo-steps 50000]
     ``gymnasium.make_vec(..., vectorization_mode="sync")`` with 8 copies (a ``SyncVectorEnv`` for both)
     and GridRoad-v0's previous vector form :class:`narrow_road.rl.grid_env.GridRoadLoopVectorEnv` (same results
     as the sync vector env, infos built per key instead of per key per game).  GridRoad-v0 is
-    measured against three humans: its default population ``mixed`` (a participant drawn per episode,
+    measured against three humans: ``study`` (the default: the validated model of the study's people, the ensemble's batch-1 path), the population ``mixed`` (a participant drawn per episode,
     played by the populations' batch-1 fast path), the population ``uniform-random`` (the cheapest
     population) and ``agent:careful`` (a position rule: a Markov human, played from its table by the env).
     Two more rows for ``mixed``: ``batched path`` (``Population.fastpath = False``: the populations' general
@@ -182,7 +182,7 @@ def main(argv=None):
     print(f"{'env':<16}{'humans':<16}{'mode':<20}{'steps/s':>12}{'vs FrozenLake':>15}")
     print(f"{LAKE:<16}{'-':<16}{'single':<20}{lake1:>12,.0f}{1.0:>14.2f}x")
     print(f"{LAKE:<16}{'-':<16}{rows[1][0]:<20}{lakev:>12,.0f}{1.0:>14.2f}x")
-    for humans in ("mixed", "uniform-random", "agent:careful"):
+    for humans in ("study", "mixed", "uniform-random", "agent:careful"):
         g1 = best(single_rate, args.repeat, GRID, args.steps, humans=humans)
         gv = best(vector_rate, args.repeat, GRID, args.steps, args.num_envs, humans=humans)
         print(f"{'GridRoad-v0':<16}{humans:<16}{'single':<20}{g1:>12,.0f}{g1 / lake1:>14.2f}x")

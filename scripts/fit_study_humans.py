@@ -4,7 +4,7 @@ Fits narrow_road.humans.study_model.STUDY_RECIPE on every scored game of the exp
 by leaving one agent out (each fold refitted on the other agents' games, simulated against the held-out
 agent as played) and in-sample, and writes the model with a manifest holding those numbers.
 Usage: python scripts/fit_study_humans.py [EXPORT] [--episodes N] [--seed S] [--out PATH]
-(~2-4 minutes on 2 cores)."""
+(about 15 minutes on 2 cores: five fits with the no-timeout prior)."""
 from __future__ import annotations
 
 import argparse
@@ -30,17 +30,26 @@ def main(argv=None):
     ap.add_argument("--episodes", type=int, default=20000)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--out", default=str(STUDY_PATH))
+    ap.add_argument("--harness-episodes", type=int, default=10000,
+                    help="games per agent of the validate-humans run stored beside (0: skip)")
     args = ap.parse_args(argv)
     cfg = GridConfig()
     ds = read_study_dataset(args.export).scored()
     t0 = time.time()
+    fits = {}
+
+    def fit(train):      # one fit per training set, shared by both validations below
+        key = tuple(sorted(g.game_id for g in train))
+        if key not in fits:
+            fits[key] = fit_recipe(STUDY_RECIPE, Dataset(list(train), source=ds.source), cfg, np.random.default_rng(0))
+        return fits[key]
     rows = []
     for b in ds.behaviors():
         train = Dataset([g for g in ds if g.behavior != b], source=ds.source)
-        m = fit_recipe(STUDY_RECIPE, train, cfg, np.random.default_rng(0))
+        m = fit(train.games)
         rows.append(score(m, b, [g for g in ds if g.behavior == b], cfg, args.episodes, args.seed))
         print(f"fold {b}: real {rows[-1]['real']:.2f} pred {rows[-1]['pred']:.2f}", file=sys.stderr, flush=True)
-    model = fit_recipe(STUDY_RECIPE, ds, cfg, np.random.default_rng(0))
+    model = fit(ds.games)
     ins = [score(model, b, [g for g in ds if g.behavior == b], cfg, args.episodes, args.seed) for b in ds.behaviors()]
     clean = lambda r: {k: (bool(v) if isinstance(v, (bool, np.bool_)) else (round(float(v), 4) if not isinstance(v, str) else v))  # noqa: E731
                        for k, v in r.items()}
@@ -59,6 +68,30 @@ def main(argv=None):
             "targets": "chi2 of mean agent score and of collision counts < 9.49 (4 agents); every real mean "
                        "inside its 95% predictive interval"},
         "seconds": round(time.time() - t0, 1)}}
+    if args.harness_episodes:   # the shipped harness (validate-humans) on the same fits
+        import copy
+        from narrow_road.data.study import read_export
+        from narrow_road.humans.recipe import Recipe
+        from narrow_road.humans.validation import validate
+        ex = read_export(args.export)
+        rec = Recipe("study", lambda d, c, rng: copy.deepcopy(fit([g for g in d.games])), "the study recipe")
+        rep = validate(ex.dataset, [rec], tables=ex.tables, episodes=args.harness_episodes, seed=0, folds=0)
+        keep = ("kind", "score_mae", "score_mae_noise", "collision_mae_pp", "collision_mae_noise_pp", "rank_corr",
+                "coverage_score", "coverage_collision", "chi2_score", "chi2_collisions", "chi2_critical", "dist_ll",
+                "dist_ll_reference")
+        model.meta["manifest"]["validate_humans"] = {
+            "command": f"narrow-road validate-humans --humans study --episodes {args.harness_episodes} --folds 0",
+            "note": "the harness's agents as played: randomBehavior = played:EXPORT#randomBehavior (its logged "
+                    "moves), the others their tables; fits shared with the rows above",
+            "summaries": {s_.kind: {**{k: (round(v, 4) if isinstance(v, float) else v) for k, v in vars(s_).items()
+                                       if k in keep}, "passes": bool(s_.passes)} for s_ in rep.summaries},
+            "rows": [{"behavior": r.behavior, "kind": r.kind,
+                      **{q: {k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.quantities[q].items()}
+                         for q in ("agent_score", "collision_rate")}} for r in rep.rows]}
+        for s_ in rep.summaries:
+            print(f"validate-humans {s_.kind}: chi2 score {s_.chi2_score:.2f} collisions {s_.chi2_collisions:.2f} "
+                  f"MAE {s_.score_mae:.2f} / {s_.collision_mae_pp:.2f} pp cover {s_.coverage_score:.2f} / "
+                  f"{s_.coverage_collision:.2f}", file=sys.stderr, flush=True)
     model.save(args.out)
     s, si = summarise(rows), summarise(ins)
     print(f"LOAO chi2 score {s['chi_s']:.2f} collisions {s['chi_c']:.2f} MAE {s['mae_s']:.2f} / {s['mae_c']:.1f}pp "

@@ -135,25 +135,32 @@ def test_table_paths_give_the_computed_probabilities():
 
 def test_ensemble_batch_of_one_fast_path_makes_the_same_moves_as_act():
     """HumansEnsemble.act_index (GridRoad-v0's batch-1 path) draws the same move as act on that
-    observation, for every member kind of `study` (a BC player, a three-type conditional model)."""
+    observation: for `study` and for an ensemble of a BC player and a three-type conditional model."""
+    from pathlib import Path
+
     from narrow_road.grid.rules import HUMAN
     from narrow_road.grid.states import decode_index
+    from narrow_road.humans.bc import load_bc
     from narrow_road.humans.outcomes import universe
     from narrow_road.policy import Observation
-    m = load_study(CFG)
+    study = load_study(CFG)
+    cond = next(x for x in (study.members if isinstance(study, HumansEnsemble) else [study])
+                if isinstance(x, ConditionalHumans))
+    bc = load_bc(Path(__file__).resolve().parents[1] / "policies" / "bc-study.json", CFG)
     idx = universe(CFG)[4]
     pick = np.random.default_rng(1)
-    members = set()
-    for game in range(60):
-        m.reset(CFG, HUMAN, 1, np.random.default_rng(game))
-        members.add(int(m.member[0]))
-        r1, r2 = np.random.default_rng(100 + game), np.random.default_rng(100 + game)
-        for t in (0, 1, 2, 5, 9, 30, 49):
-            j = int(idx[pick.integers(len(idx))])
-            a, h, ap, hp = (np.array([int(x)]) for x in decode_index(CFG, j, velocity=True))
-            obs = Observation(CFG, HUMAN, h, a, hp, ap, np.array([t]), np.ones(1, bool))
-            assert m.act_index(j, t, r1) == int(m.act(obs, r2)[0])
-    assert members == {0, 1}
+    for m in (study, HumansEnsemble([bc, cond], [0.5, 0.5])):
+        members = set()
+        for game in range(40):
+            m.reset(CFG, HUMAN, 1, np.random.default_rng(game))
+            members.add(int(m.member[0]))
+            r1, r2 = np.random.default_rng(100 + game), np.random.default_rng(100 + game)
+            for t in (0, 1, 2, 5, 9, 30, 49):
+                j = int(idx[pick.integers(len(idx))])
+                a, h, ap, hp = (np.array([int(x)]) for x in decode_index(CFG, j, velocity=True))
+                obs = Observation(CFG, HUMAN, h, a, hp, ap, np.array([t]), np.ones(1, bool))
+                assert m.act_index(j, t, r1) == int(m.act(obs, r2)[0])
+        assert members == set(range(len(m.members)))
 
 
 def test_study_is_the_default_humans_of_gridroad_and_evaluate():

@@ -30,33 +30,52 @@ ensemble 0.5 BC + 0.5 logit-3-types   9.5-10.3    12.5-12.7        8.2-8.5    7.
 ensemble 0.7 BC + 0.3 logit-3-types   7.8         14.0             8.1        8.0 pp
 ====================================  ==========  ===============  =========  ==========
 
-``study`` is the 0.5 / 0.5 ensemble.  Its settings (the ensemble weight, three types) were chosen on
-these same four folds - a selection among about ten variants, not a nested validation - so its
-leave-one-agent-out numbers are slightly optimistic (the manifest has them: the score chi-square at the target's
-edge, the collision chi-square above it, 2 of 4 agents inside both predictive intervals; in-sample
-1.2 / 3.6, all four inside).  The KL-regularised soft response (the human maximising its own score
-minus ``lam`` x KL to a logit anchor, solved exactly against the training agents as played, see
-:mod:`narrow_road.humans.soft_response`) was not scored in full: against the held-out semi-careful agent
-it timed out in 100% of the games at lam 3 and 10 - a best response to agents that push waits in the
-bay, and the semi-careful agent waits too.
+Until this revision ``study`` was the 0.5 / 0.5 ensemble (``narrow-road validate-humans``, 10k games per
+agent: chi-square 12.1 / 7.4, MAE 9.9 points / 5.9 pp, score inside its predictive interval for 2 of 4
+agents).  Every conditional model missed the held-out *semi-careful* agent: against it the real people
+break the mutual-yield dance quickly (they come up from a bay after ~3 waits where the agent stands
+waiting; 36% per step), while the other three agents' games never show an agent that waits for the human
+in a bay, so every model fitted on them waits there and a third to a half of the simulated games time
+out; and with the agent pulled over beside them they do not pass.  Outcome matching on the training
+agents and per-game history features did not help that fold.
 
-With ``narrow-road validate-humans`` (the harness; its random agent as played is the one its logged
-moves show, not a fresh uniform draw; 10k games per agent): ``study`` chi-square 12.1 (score) / 7.4
-(collisions), MAE 9.9 points / 5.9 pp, the real score inside its 95% predictive interval for 2 of 4
-agents, collisions for 4 of 4; ``conditional-k3`` 24.2 / 4.0, MAE 8.8 / 2.9 pp, 3 of 4 / 4 of 4;
-``bc`` 13.4 / 14.5, MAE 10.5 / 8.5 pp.  In-sample all three pass (study 3.1 / 2.9).  So the collision
-target is met and the score target is not: every model misses the semi-careful agent when it is held
-out (``study`` by 12.6 points, SE 5.1).  The manifest holds both validations.
+**The no-timeout prior** (:class:`~narrow_road.humans.conditional.FitConfig` ``no_timeout``) is what
+did: none of the study's 328 games timed out - against any of its agents - so the fit adds the
+log-likelihood of that fact had the G training games been played against *probe agents that wait*,
+``G log(1 - P_timeout(probe))`` per probe, computed exactly by the outcome chain.  The probes are the
+toolkit's rule agents that yield or wait and are not agents of the study (``careful``, ``theorem-B``,
+``theorem-B-yield``), so a fold never sees its held-out agent; weight 1 is that likelihood as is (not
+tuned).  Leave one agent out with the harness (2000 games per agent, seed 0, ``folds 0``):
 
-Every conditional model misses the held-out *semi-careful* agent by ~30 points: against it the real
-people break the mutual-yield dance quickly (they come up from a bay after ~3 waits where the agent
-stands waiting; 36% per step) while the other three agents' games never show an agent that waits for
-the human, so every model fitted on them waits in the bay and a third to a half of the simulated games
-time out.  The outcome term (matching the training agents' collision rate, mean agent score and
-length exactly) does not help that fold and costs likelihood; per-game history features (how long I
-have waited, whether I came up before) do not either.  Behaviour cloning, with position one-hots and
-no row-specific terms, happens to come up from a bay sooner and gets semi-careful right, but
-over-predicts collisions against the semi-aggressive agent.
+================================================  ==========  ===============  =========  ==========  =========
+model                                             chi2 score  chi2 collisions  score MAE  coll. MAE   coverage
+================================================  ==========  ===============  =========  ==========  =========
+behaviour cloning (logistic)                      13.5        13.9             10.6       8.5 pp      2/4, 3/4
+ensemble 0.5 BC + 0.5 logit-3 (previous study)    14.2        10.2             10.6       6.3 pp      2/4, 3/4
+nested ensemble BC + logit-3 (inner-LOAO weight)  34.0        13.1             15.2       7.6 pp      2/4, 3/4
+logit-1 + no-timeout prior 0.3                    18.1        14.0             12.3       7.0 pp      2/4, 3/4
+logit-1 + no-timeout prior 1                      23.9        18.7             13.8       9.1 pp      1/4, 3/4
+ensemble 0.5 BC + 0.5 logit-1-nt                  16.3        14.3             12.0       7.5 pp      3/4, 3/4
+ensemble 0.3 BC + 0.7 logit-1-nt                  20.3        16.9             13.3       8.5 pp      1/4, 3/4
+**logit-3 + no-timeout prior 1 (study)**          **6.9**     **8.4**          **6.0**    **4.9 pp**  3/4, 3/4
+ensemble 0.5 BC + 0.5 logit-3-nt                  8.1         11.2             8.1        6.6 pp      3/4, 3/4
+ensemble 0.3 BC + 0.7 logit-3-nt                  7.4         8.6              6.9        5.7 pp      3/4, 3/4
+================================================  ==========  ===============  =========  ==========  =========
+
+(coverage: agents whose real mean score / collision rate lies in its 95% predictive interval.)  The
+nested ensemble shows why weights chosen on the other agents fail: three of the four inner selections
+put 0.75 on BC, but the semi-careful fold - whose three training agents never wait - picks the pure
+logit, which times out against it.  ``study`` is now the three-type logit with the no-timeout prior
+(an ensemble of one member, for the ensemble's batch-1 path in GridRoad-v0).  Its manifest
+(``scripts/fit_study_humans.py``, the fits shared by both validations): with the harness, 10k games per
+agent, leave one agent out chi-square 5.6 (score) / 7.3 (collisions), MAE 5.4 points (noise floor 5.1)
+/ 4.4 pp, 3 of 4 agents inside both predictive intervals; in sample 1.7 / 1.3, 4 of 4.  With the older
+script harness (20k games; its random agent a fresh uniform draw, not the agent as played) 4.2 / 10.7.
+Both chi-square targets are met; the coverage target is not: the semi-aggressive agent's real score
+(-58.3) lies outside its interval (predicted -72.6, collisions 76% vs 66%) - every model tried
+over-predicts collisions against it.  Caveats: the number of types (3) and the
+choice among these ~10 variants were made on these same four folds, so the numbers are slightly
+optimistic; the probe agents are a modelling assumption (people do not wait forever whatever the agent).
 """
 from __future__ import annotations
 
@@ -74,10 +93,10 @@ from narrow_road.registry import register_humans
 STUDY_PATH = Path(__file__).resolve().parent / "study.json"
 
 # the recipe of the shipped model (scripts/fit_study_humans.py writes these into the manifest)
+# (an ensemble of one member: the ensemble's batch-1 path serves GridRoad-v0)
 STUDY_RECIPE = {"kind": "ensemble", "members": [
-    {"weight": 0.5, "recipe": "bc", "settings": {"kind": "logistic", "l2": 3.0}},
-    {"weight": 0.5, "recipe": "conditional", "settings": {"types": 3, "ridge": 1.0, "history": False,
-                                                          "outcome_weight": 0.0}}]}
+    {"weight": 1.0, "recipe": "conditional", "settings": {"types": 3, "ridge": 1.0, "history": False,
+                                                          "outcome_weight": 0.0, "no_timeout": 1.0}}]}
 
 
 class StudyModelError(ValueError):
@@ -92,7 +111,8 @@ def fit_member(recipe: str, settings: dict, dataset: Dataset, cfg: GridConfig, r
         from narrow_road.humans.conditional import FitConfig, fit_conditional
         fc = FitConfig(types=int(settings.get("types", 1)), ridge=float(settings.get("ridge", 1.0)),
                        outcome_weight=float(settings.get("outcome_weight", 0.0)),
-                       history=bool(settings.get("history", False)))
+                       history=bool(settings.get("history", False)),
+                       no_timeout=float(settings.get("no_timeout", 0.0)))
         return fit_conditional(dataset, cfg, fc, rng, name=f"conditional-k{fc.types}")
     raise StudyModelError(f"unknown member recipe {recipe!r}")
 
@@ -180,6 +200,10 @@ def _register_recipes():
     register_recipe(Recipe("conditional-outcomes", lambda ds, cfg, rng: fit_conditional(
         ds, cfg, FitConfig(types=1, outcome_weight=1.0), rng, name="conditional-outcomes"),
         "one-type logit + the exact outcome term (collision rate, agent score, steps per training agent; weight 1)"))
+    register_recipe(Recipe("conditional-k3-nt", lambda ds, cfg, rng: fit_conditional(
+        ds, cfg, FitConfig(types=3, no_timeout=1.0), rng, name="conditional-k3-nt"),
+        "three-type logit + the no-timeout prior (weight 1: the likelihood of no timed-out game against the "
+        "probe agents careful, theorem-B, theorem-B-yield)"))
     register_recipe(Recipe("soft-response", lambda ds, cfg, rng: fit_soft_response(ds, cfg, 10.0, rng),
                            "KL-regularised soft best response (lam 10) to the training agents, anchor a logit"))
 
