@@ -250,6 +250,7 @@ COST_GROUPS = (
     ("other highway-env", "highway_env/"),
     ("numpy scalar calls (np.clip, arcsin, ... on floats)", "numpy/"),
     ("our controller", "narrow_road/scenario/controller.py"),
+    ("highway-env's physics in floats (kinematics.py)", "narrow_road/scenario/kinematics.py"),
     ("our oncoming drivers", "narrow_road/scenario/drivers.py"),
     ("our abstraction (cells, history)", "narrow_road/scenario/abstraction.py"),
     ("our env (frame loop, observation, info)", "narrow_road/scenario/env.py"),
@@ -284,8 +285,8 @@ def cost_summary(stats: pstats.Stats) -> str:
 
 
 CUM_STAGES = (
-    ("highway-env steering_control (lateral controller, per frame)", "vehicle/controller.py", "steering_control"),
-    ("highway-env Vehicle.step (kinematics)", "vehicle/kinematics.py", "step"),
+    ("lateral controller (kinematics.steering, per frame)", "scenario/kinematics.py", "steering"),
+    ("NarrowVehicle.step (bicycle model, per frame)", "scenario/controller.py", "step"),
     ("highway-env Road.step (kinematics + collision checks)", "road/road.py", "step"),
     ("oncoming driver decide", "scenario/drivers.py", "decide"),
     ("observation + info", "scenario/env.py", "_observe"),
