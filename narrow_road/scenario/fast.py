@@ -36,7 +36,7 @@ from narrow_road.scenario.drivers import make_driver
 from narrow_road.scenario.kinematics import (DIAGONAL, LENGTH, MAX_SPEED, MAX_STEERING_ANGLE, MIN_SPEED, WIDTH,
                                              _atan, _tan, collide, steering)
 
-_cos, _sin, _hypot, _sqrt = math.cos, math.sin, math.hypot, math.sqrt
+_cos, _sin, _sqrt = math.cos, math.sin, math.sqrt
 _INF = math.inf
 _HALF = (LENGTH + LENGTH) / 2                   # centre distance of two cars touching bumpers
 _W = (WIDTH + WIDTH) / 2
@@ -371,6 +371,8 @@ class FastRoadEnv(gym.Env):
         scores = self.scores
         ego_ctrl, hum_ctrl = self.controllers
         ego, human = cars
+        pa, pb = ego.position, human.position                # [x, y] lists, updated in place
+        dx = dy = 0.0
         for _ in range(self.frames):
             vs = road.vehicles
             if len(vs) == 2:
@@ -379,7 +381,6 @@ class FastRoadEnv(gym.Env):
                 h_acc, h_st = _command(hum_ctrl, human, ego)
                 _move(ego, a_acc, a_st, dt)
                 _move(human, h_acc, h_st, dt)
-                pa, pb = ego.position, human.position
                 dx, dy = pb[0] - pa[0], pb[1] - pa[1]
                 if not _sqrt(dx * dx + dy * dy) > _NEAR + ego.speed * dt:     # collide()'s pre-check
                     inter, will, t = collide(pa[0], pa[1], ego.heading, ego.speed, pb[0], pb[1], human.heading,
@@ -396,16 +397,20 @@ class FastRoadEnv(gym.Env):
             self.time += dt
             if not ego.arrived:
                 scores[0] += cost
-                if ego.position[0] <= goal_a and not ego.crashed:
+                if pa[0] <= goal_a and not ego.crashed:
                     self._arrive(ego, arrive_r)
             if not human.arrived:
                 scores[1] += cost
-                if human.position[0] >= goal_h and not human.crashed:
+                if pb[0] >= goal_h and not human.crashed:
                     self._arrive(human, arrive_r)
-            if len(vs) == 2:                                 # the clearance (env._clearance)
-                gx = abs(ego.position[0] - human.position[0]) - LENGTH
-                gy = abs(ego.position[1] - human.position[1]) - WIDTH
-                g = 0.0 if (gx <= 0 and gy <= 0) else _hypot(max(gx, 0.0), max(gy, 0.0))
+            if len(vs) == 2:              # the clearance (env._clearance; both moved this frame: dx, dy are now)
+                gx, gy = abs(dx) - LENGTH, abs(dy) - WIDTH
+                if gx <= 0 and gy <= 0:
+                    g = 0.0
+                elif gx <= 0 or gy <= 0:  # hypot(a, 0) = a in any implementation
+                    g = gx if gy <= 0 else gy
+                else:
+                    g = float(np.hypot(gx, gy))                 # numpy's, as the single env
                 if g < self.min_gap:
                     self.min_gap = g
             if ego.crashed or human.crashed:
@@ -424,14 +429,6 @@ class FastRoadEnv(gym.Env):
         self.road.vehicles.remove(car)
         if not self.first:
             self.first = car.name
-
-    def _clearance(self) -> float:
-        a, h = self.cars
-        dx = abs(a.position[0] - h.position[0]) - LENGTH
-        dy = abs(a.position[1] - h.position[1]) - WIDTH
-        if dx <= 0 and dy <= 0:
-            return 0.0
-        return _hypot(max(dx, 0.0), max(dy, 0.0))
 
     # --- observation / info -----------------------------------------------------------------------
     def _observe(self):
