@@ -11,6 +11,8 @@ Importing the package registers the gymnasium ids (gymnasium 1.4 loads no entry-
 """
 from __future__ import annotations
 
+import importlib
+
 __version__ = "0.1.0"
 
 import os as _os
@@ -25,6 +27,29 @@ _os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 # (NarrowRoadEnv merges the user's keys over the preset: a user config never silently drops the preset).
 PRESET_IDS = {"NarrowRoad-passing-place-v0": "passing-place", "NarrowRoad-shoulder-v0": "shoulder",
               "NarrowRoad-passing-places-v0": "passing-places"}
+# Providers: modules that register SPEC names and prefixes (and the planning agents' collected data, the
+# sweep's training cells) with the lower-layer registries they need.  A lower layer must never import a
+# higher one, so the providers are named here, in the package root, and imported by name on first use
+# (:func:`load_providers`, called by :mod:`narrow_road.registry`) - the same way the gymnasium ids below
+# name their entry points.  tests/test_layers.py checks that nothing else imports by name.
+SPEC_PROVIDERS = (
+    "narrow_road.agents",              # careful, ..., sarl, table:, agent:
+    "narrow_road.equilibria.theorem",  # theorem-A, theorem-B, theorem-B-yield
+    "narrow_road.humans",              # the populations, pop:, model:, bc:
+    "narrow_road.experiments.collect",  # the planning agents' fallback data (games collected by the engine)
+    "narrow_road.rl.specs",            # sb3: (agents and humans), the shipped SB3 policies, training sweeps
+)
+_loaded = False
+
+
+def load_providers() -> None:
+    """Import every SPEC provider once (each registers itself on import)."""
+    global _loaded
+    if not _loaded:
+        for mod in SPEC_PROVIDERS:
+            importlib.import_module(mod)
+        _loaded = True
+
 _ENVS = {
     "GridRoad-v0": ("narrow_road.rl.grid_env:GridRoadEnv", {}),  # vector form: grid_vector.GridRoadVectorEnv
     "HumanSide-v0": ("narrow_road.rl.human_env:HumanSideEnv", {}),  # the grid game from the human's side
@@ -43,10 +68,7 @@ _VECTOR = {"GridRoad-v0": "narrow_road.rl.grid_vector:GridRoadVectorEnv",
 
 
 def _register_envs() -> None:
-    try:
-        import gymnasium as gym
-    except ImportError:  # pragma: no cover
-        return
+    import gymnasium as gym  # a runtime dependency; imported here so the registration is one function
     for env_id, (entry, kwargs) in _ENVS.items():
         for full in (f"narrow_road/{env_id}", env_id):
             if full not in gym.registry:

@@ -2,15 +2,18 @@
 
 An agent SPEC is a registered name (``careful``, ``sarl``, ...) or a prefixed form
 (``table:PATH#NAME``, ``sb3:policies/NAME``, ...); a humans SPEC is a population name, ``model:PATH``
-or ``table:PATH#NAME``.  Sub-packages register their names and prefixes with the decorators below;
-:func:`make_agent` / :func:`make_humans` import them lazily so ``import narrow_road`` stays light.
+or ``table:PATH#NAME``.  Sub-packages register their names and prefixes with the decorators below; the
+registering modules (the providers) are named in :data:`narrow_road.SPEC_PROVIDERS` and imported on the
+first look-up, so ``import narrow_road`` stays light and this low module imports nothing above it.
+Providers of saved policies also register a *catalogue* (:func:`register_catalogue`): what
+:func:`saved_policies` lists, e.g. the shipped SB3 policies with their manifests.
 Unknown SPECs raise :class:`SpecError` listing every valid name and form.
 """
 from __future__ import annotations
 
-import importlib
 from typing import Callable
 
+from narrow_road import load_providers
 from narrow_road.grid.rules import GridConfig
 
 # name -> factory(cfg, **kw) -> Policy ; prefix -> factory(rest, cfg, **kw) -> Policy
@@ -19,12 +22,8 @@ _HUMANS: dict[str, tuple[Callable, str]] = {}
 _AGENT_PREFIXES: dict[str, tuple[Callable, str]] = {}
 _HUMAN_PREFIXES: dict[str, tuple[Callable, str]] = {}
 
-# modules whose import registers their entries
-_PROVIDERS = (
-    "narrow_road.agents",
-    "narrow_road.humans",
-    "narrow_road.rl",
-)
+# prefix -> lister() -> [(SPEC, manifest)] of the saved policies of that prefix
+_CATALOGUES: dict[str, Callable] = {}
 
 
 class SpecError(ValueError):
@@ -59,9 +58,26 @@ def register_humans_prefix(prefix: str, help: str = ""):
     return deco
 
 
+def register_catalogue(prefix: str):
+    """Register ``lister() -> [(SPEC, manifest dict)]``: the saved policies a SPEC prefix offers."""
+    def deco(fn):
+        _CATALOGUES[prefix] = fn
+        return fn
+    return deco
+
+
+def saved_policies() -> list[tuple[str, dict]]:
+    """Every saved policy the providers list (shipped ones: the package's ``policies/``), as
+    ``(SPEC, manifest)`` pairs in SPEC order; the manifest says the env, side and algorithm."""
+    _load_providers()
+    out = []
+    for prefix in sorted(_CATALOGUES):
+        out += _CATALOGUES[prefix]()
+    return sorted(out, key=lambda x: x[0])
+
+
 def _load_providers():
-    for mod in _PROVIDERS:
-        importlib.import_module(mod)
+    load_providers()
 
 
 def _resolve(spec: str, names, prefixes, kind: str, cfg: GridConfig, **kw):

@@ -73,7 +73,7 @@ def _setup(cfg):
 
 def _plain_players(cfg, agent, model):
     """Python dicts of the same players, keyed by (agent, human, agent_prev, human_prev)."""
-    from narrow_road.agents.table import reachable_velocity_states
+    from narrow_road.grid.states import reachable_velocity_states
     from narrow_road.experiments.tabulate import Tabulated
 
     a, h, ap, hp = (x.tolist() for x in reachable_velocity_states(cfg, include_parked=True))

@@ -19,7 +19,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from narrow_road.cli.common import write_atomic  # noqa: E402
+from narrow_road.files import write_atomic  # noqa: E402
 from narrow_road.data.records import Dataset  # noqa: E402
 from narrow_road.data.study import default_export_path, read_export  # noqa: E402
 from narrow_road.humans.calibrate import (DEFAULT_TYPES, fit_population, held_out_table,  # noqa: E402

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from narrow_road.agents.table import (
-    TableError, TablePolicy, load_table, mirror_cells, read_policy_file, reachable_velocity_states,
-    study_velocity_states, table_from_policy, write_policy_file,
+    TableError, TablePolicy, load_table, mirror_cells, read_policy_file, study_velocity_states, table_from_policy,
+    write_policy_file,
 )
+from narrow_road.grid.states import reachable_velocity_states
 from narrow_road.data.study import read_export
 from narrow_road.grid.rules import (
     ADVANCE, AGENT, HUMAN, NONE, RUNNING, STAY, UP, GridConfig, advance, collides, initial_state,

@@ -103,8 +103,8 @@ def test_reproduce_on_the_study_export(study_export, tmp_path):
 
 
 def test_sections_degrade_when_a_dependency_is_missing(tmp_path, monkeypatch):
-    import narrow_road.planning as planning
-    monkeypatch.delattr(planning, "evaluate", raising=False)
+    monkeypatch.setattr("narrow_road.experiments.report.exact_evaluate",
+                        lambda *a, **k: (_ for _ in ()).throw(RuntimeError("no exact evaluation")))
     monkeypatch.setattr("narrow_road.experiments.report._beta_sweep",
                         lambda *a: (_ for _ in ()).throw(RuntimeError("sweep broke")))
     # a fixed population (scored as is, not refitted) and no learned agents: degradation is what is tested here

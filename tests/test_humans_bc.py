@@ -64,7 +64,7 @@ def test_bc_recovers_a_known_player_better_than_uniform(kind):
     cfg = GridConfig(n=6)
     train, test = simulate(cfg, 300, 1), simulate(cfg, 100, 2)
     player = fit_bc(train, cfg, kind=kind, epochs=200)
-    from narrow_road.rl.grid_env import UniformRandomHuman
+    from narrow_road.humans.players import UniformRandomHuman
     bc = policy_game_loglik(player, test.games, cfg).sum()
     uni = policy_game_loglik(UniformRandomHuman(), test.games, cfg).sum()
     true = policy_game_loglik(Hesitant(), test.games, cfg).sum()

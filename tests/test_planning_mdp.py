@@ -105,7 +105,7 @@ def test_seed_agent_arrival_after_the_human_scores_minus_one():
 
 
 def test_state_sets_match_the_rules_reachability():
-    from narrow_road.agents.table import reachable_velocity_states
+    from narrow_road.grid.states import reachable_velocity_states
     cfg = GridConfig()
     a, h, ap, hp = running_states(cfg, velocity=True)
     ra, rh, rap, rhp = reachable_velocity_states(cfg)
@@ -162,7 +162,8 @@ def test_solved_policy_acts_everywhere_with_documented_fallback():
     assert np.isneginf(q[:, UP]).all() and q[0, STAY] == 0.0
     with pytest.raises(ValueError, match="agent side"):
         pol.reset(cfg, 1, 1, np.random.default_rng(0))
-    tab = pol.to_table()
+    from narrow_road.agents.table import table_from_policy
+    tab = table_from_policy(pol, pol.grid)
     assert len(tab) == 601 and tab["a6 a1,a-9 a-9"] in ("left", "stay", "down")
 
 

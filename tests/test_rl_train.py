@@ -72,7 +72,7 @@ def test_trained_policy_plays_in_the_engine_loop(trained):
     from narrow_road.rl.evaluation import evaluate
     cfg = GridConfig()
     pol = load_sb3_policy(out / "tiny", cfg)
-    from narrow_road.rl.grid_env import UniformRandomHuman
+    from narrow_road.humans.players import UniformRandomHuman
     r1 = evaluate(cfg, pol, UniformRandomHuman(), 200, 7)
     r2 = evaluate(cfg, pol, UniformRandomHuman(), 200, 7)
     assert r1["agent_score"] == r2["agent_score"] and r1["episodes"] == 200

@@ -198,7 +198,7 @@ def test_resume_loads_only_recorded_checkpoints_and_never_a_pickle(tmp_path):
 
 def test_a_sweep_config_is_validated_without_loading_models(tmp_path, monkeypatch):
     import narrow_road.rl.policies as policies
-    from narrow_road.rl.sweep import SweepError, parse_sweep
+    from narrow_road.experiments.sweep import SweepError, parse_sweep
     marker = tmp_path / "pwned"
     folder = _crafted_folder(tmp_path, edit_data=lambda d: d.update(
         {"surprise": {":type:": "x", ":serialized:": _payload(marker)}}))

@@ -30,7 +30,12 @@ from __future__ import annotations
 import copy
 from pathlib import Path
 
+from narrow_road import load_providers
+from narrow_road.data.study import default_export_path, read_export
 from narrow_road.grid.rules import GridConfig
+from narrow_road.humans.laplace import LaplaceModel
+from narrow_road.planning import SEED_SOLVE, SolvedPolicy, beta_from_scores, build_agent_mdp, check_beta, solve
+from narrow_road.registry import register_agent
 
 PLANNED = {
     # name: (velocity, beta or None for "from the data", help)
@@ -45,6 +50,11 @@ _MODELS: dict = {}
 _DATA: dict = {}
 _SOLVED: dict = {}
 _COLLECT_EPISODES = 250
+# Sources of the default data after the study export, tried in order: callables cfg -> (Dataset, source) or
+# None.  narrow_road.experiments.collect adds the games the engine collects from the data-gathering agents
+# against the calibrated population (the engine is a layer above the agents, so it registers itself here;
+# it is one of narrow_road.SPEC_PROVIDERS).
+FALLBACK_DATA: list = []
 
 
 def _study_grid(cfg: GridConfig) -> bool:
@@ -58,26 +68,21 @@ def default_dataset(cfg: GridConfig):
         return _DATA[key]
     out = None
     if _study_grid(cfg):
-        from narrow_road.data.study import default_export_path, read_export
         path = default_export_path()
         if path is not None:
             out = (read_export(path, cfg).dataset.scored(), f"study export {path}")
     if out is None:
-        from narrow_road.experiments.collect import collect
-        for pop in ("study-fit", "mixed"):
-            try:
-                ds = collect(cfg, humans=pop, episodes_per_agent=_COLLECT_EPISODES, seed=0)
-            except Exception:   # population (or its calibration file) unavailable: try the next
-                continue
-            out = (ds.scored(), f"collected vs {pop} ({_COLLECT_EPISODES} games per data-gathering agent, seed 0)")
-            break
+        load_providers()            # the providers add their FALLBACK_DATA
+        for source in FALLBACK_DATA:
+            out = source(cfg)
+            if out is not None:
+                break
     _DATA[key] = out
     return out
 
 
 def default_model(cfg: GridConfig, velocity: bool = True):
     """The default Laplace human model for ``cfg`` (cached); uniform if there is no data."""
-    from narrow_road.humans.laplace import LaplaceModel
     key = (cfg.n, cfg.bays, velocity)
     if key not in _MODELS:
         data = default_dataset(cfg)
@@ -90,7 +95,6 @@ def default_model(cfg: GridConfig, velocity: bool = True):
 
 def data_beta(cfg: GridConfig | None = None) -> float:
     """sarl's beta: (1 - corr(R_agent, R_human)) / 2 on the default dataset's scored games (0.5 if none)."""
-    from narrow_road.planning import beta_from_scores
     cfg = cfg or GridConfig()
     data = default_dataset(cfg)
     if data is None or len(data[0]) < 2:
@@ -102,7 +106,6 @@ def _resolve_model(model, cfg: GridConfig, velocity: bool):
     if model is None:
         return default_model(cfg, velocity), ("default", cfg.n, cfg.bays, velocity)
     if isinstance(model, (str, Path)):
-        from narrow_road.humans.laplace import LaplaceModel
         p = Path(model)
         if not p.is_file():
             raise FileNotFoundError(f"human model file {str(p)!r} not found")
@@ -116,7 +119,6 @@ def _resolve_model(model, cfg: GridConfig, velocity: bool):
 def planned_agent(cfg: GridConfig | None = None, *, velocity: bool = True, beta: float | None = 1.0,
                   model=None, gamma: float | None = None, reward: str = "paper", name: str = "planned"):
     """A SolvedPolicy for the agent side (cached; each call returns its own shallow copy)."""
-    from narrow_road.planning import build_agent_mdp, check_beta, solve, SolvedPolicy
     cfg = cfg or GridConfig()
     beta = data_beta(cfg) if beta is None else check_beta(beta)
     m, mkey = _resolve_model(model, cfg, velocity)
@@ -125,7 +127,6 @@ def planned_agent(cfg: GridConfig | None = None, *, velocity: bool = True, beta:
     if hit is None or hit[1] is not m:
         mdp = build_agent_mdp(cfg, m, beta=beta, velocity=velocity, reward=reward, gamma=gamma)
         if reward == "seed":
-            from narrow_road.planning import SEED_SOLVE
             sol = solve(mdp, **SEED_SOLVE)
         else:
             sol = solve(mdp, "exact")
@@ -158,7 +159,6 @@ def clear_cache() -> None:
 
 
 def _register():
-    from narrow_road.registry import register_agent
     for n, (_, _, h) in PLANNED.items():
         register_agent(n, h)(_factory(n))
 

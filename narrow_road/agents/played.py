@@ -56,10 +56,13 @@ from pathlib import Path
 
 import numpy as np
 
+from narrow_road.data.io import DatasetError, read_dataset
 from narrow_road.data.records import Dataset
+from narrow_road.data.study import ExportError, read_export
 from narrow_road.grid.rules import AGENT, N_ACTIONS, NONE, STAY, GridConfig, parse_action
-from narrow_road.grid.states import n_states, parse_table_key, state_index
+from narrow_road.grid.states import decode_index, n_states, parse_table_key, state_index
 from narrow_road.policy import Observation, Policy, sample_legal
+from narrow_road.registry import register_agent_prefix
 
 ALPHA = 0.01          # significance level of the change-point and uniform tests
 
@@ -117,7 +120,6 @@ def table_lut(cfg: GridConfig, table: dict | None) -> np.ndarray:
 
 
 def _legal_of_states(cfg: GridConfig, state: np.ndarray) -> np.ndarray:
-    from narrow_road.grid.states import decode_index
     a = decode_index(cfg, state, velocity=True)[0]
     return cfg.legal[AGENT, a]
 
@@ -259,7 +261,6 @@ def uniform_test(cfg: GridConfig, moves: Moves, lut: np.ndarray | None, rng: np.
     rep_states = int(np.sum(n_s > 1))
     inconsistent = int(np.sum((n_s > 1) & (distinct > 1)))
     df = int(np.sum(np.maximum(legal_s.sum(1) - 1, 0)))
-    from narrow_road.grid.states import decode_index
     a, _, ap, _ = decode_index(cfg, moves.state, velocity=True)
     stay = moves.action == STAY
     rate = lambda m: float(stay[m].mean()) if m.any() else float("nan")  # noqa: E731
@@ -362,7 +363,6 @@ class PlayedPolicy(Policy):
 
 def _classes(cfg: GridConfig, state: np.ndarray) -> np.ndarray:
     """Pooling class of each state: (legal-action set of the agent's cell) x (first move | stayed | moved)."""
-    from narrow_road.grid.states import decode_index
     a, _, ap, _ = decode_index(cfg, state, velocity=True)
     legal = cfg.legal[AGENT, a].astype(np.int64)
     code = legal @ (1 << np.arange(N_ACTIONS))
@@ -373,7 +373,6 @@ def _classes(cfg: GridConfig, state: np.ndarray) -> np.ndarray:
 def pooled_probs(cfg: GridConfig, mv: Moves) -> np.ndarray:
     """(n_states, 4): the logged action frequencies pooled over the states of the same class (same legal
     actions, same last agent move: first / stayed / moved), one pseudo-count per legal action."""
-    from narrow_road.grid.states import decode_index
     N = n_states(cfg, True)
     allc = _classes(cfg, np.arange(N))
     C = int(allc.max()) + 1
@@ -399,7 +398,6 @@ def played_policy(ds: Dataset, behavior: str, table: dict | None, cfg: GridConfi
     N = n_states(cfg, True)
     counts = np.bincount(mv.state * N_ACTIONS + mv.action, minlength=N * N_ACTIONS).reshape(N, N_ACTIONS)
     counts = counts.astype(float)
-    from narrow_road.grid.states import decode_index
     me = decode_index(cfg, np.arange(N), velocity=True)[0]
     legal = cfg.legal[AGENT, me].astype(float)
     nl = legal.sum(axis=1, keepdims=True)
@@ -423,10 +421,8 @@ def played_policy(ds: Dataset, behavior: str, table: dict | None, cfg: GridConfi
 
 @lru_cache(maxsize=8)
 def _read_source(path: str, mtime: float, size: int, n: int, bays):
-    from narrow_road.data.study import read_export
     cfg = GridConfig(n=n, bays=bays)
     if Path(path).suffix.lower() in (".jsonl", ".parquet"):
-        from narrow_road.data.io import read_dataset
         return read_dataset(path), {}
     ex = read_export(path, cfg)
     return ex.dataset, ex.tables
@@ -435,8 +431,6 @@ def _read_source(path: str, mtime: float, size: int, n: int, bays):
 def read_source(path, cfg: GridConfig | None = None) -> tuple[Dataset, dict]:
     """(dataset, tables) of a study export (or a .jsonl/.parquet dataset, which has no tables); cached
     on the file's path, modification time and size."""
-    from narrow_road.data.io import DatasetError
-    from narrow_road.data.study import ExportError
     cfg = cfg or GridConfig()
     p = Path(path)
     if not p.is_file():
@@ -465,7 +459,6 @@ def _from_spec(rest: str, cfg: GridConfig, **kw):
 
 
 def _register():
-    from narrow_road.registry import register_agent_prefix
     register_agent_prefix("played", "EXPORT#BEHAVIOR (the agent as its logged moves show it)")(_from_spec)
 
 

@@ -17,6 +17,7 @@ import numpy as np
 from narrow_road.grid.rules import AGENT, GridConfig
 from narrow_road.grid.states import n_states, state_index
 from narrow_road.policy import Observation, Policy, sample_legal
+from narrow_road.registry import register_agent
 
 
 def random_table(cfg: GridConfig, side: int, seed: int = 0) -> np.ndarray:
@@ -95,7 +96,6 @@ __all__ = ["random_table", "RandomTablePolicy", "FreshRandomPolicy", "random_age
 
 
 def _register():
-    from narrow_road.registry import register_agent
     register_agent("random", "the study's kind of random agent: one fixed random table (seed=0)")(random_agent)
     register_agent("fresh-random", "a new uniformly random legal action every move")(fresh_random_agent)
 

@@ -62,6 +62,7 @@ import numpy as np
 
 from narrow_road.grid.rules import ADVANCE, AGENT, DOWN, HUMAN, STAY, UP, GridConfig
 from narrow_road.policy import Observation, Policy
+from narrow_road.registry import register_agent
 
 
 @dataclass
@@ -182,7 +183,6 @@ __all__ = ["RULES", "STUDY_TABLES", "RulePolicy", "rule_policy", "features", "Fe
 
 
 def _register():
-    from narrow_road.registry import register_agent
     helps = {
         "careful": "yields: the Theorem's strategy B as the study's careful table plays it (pulls over at d<=2)",
         "semi-careful": "the study's semi-careful table: pulls over at d=1, waits on the road at d=2",

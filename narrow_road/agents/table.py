@@ -12,7 +12,7 @@ humans SPEC as well as an agent SPEC.
 toolkit can be played in the original web game.  :func:`write_policy_file` / :func:`load_table` read
 and write the policy-file format agreed in ``notes/interfaces.md`` (an export also works as input).
 
-Which states a table has.  :func:`reachable_velocity_states` enumerates the states the agent can be
+Which states a table has.  :func:`~narrow_road.grid.states.reachable_velocity_states` enumerates the states the agent can be
 asked about under the web game's rules (reachable from the start by any legal moves of both, game not
 over, agent not parked): **492 for n = 6, not the study's 601**.  The study's tables are not a
 reachability set but a local product (checked key for key on the shared export,
@@ -31,16 +31,17 @@ a mirrored human meets.  :func:`table_from_policy` writes the study's key set by
 from __future__ import annotations
 
 import json
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
 from narrow_road.data import safejson
+from narrow_road.files import write_atomic
 from narrow_road.grid.rules import (
-    AGENT, HUMAN, N_ACTIONS, NONE, STAY, GridConfig, action_label, collides, parse_action,
+    AGENT, HUMAN, N_ACTIONS, NONE, STAY, GridConfig, action_label, parse_action,
 )
-from narrow_road.grid.states import n_states, parse_table_key, state_index, table_key
+from narrow_road.grid.states import (decode_index, n_states, parse_table_key, reachable_velocity_states, state_index,
+                                     table_key)
 from narrow_road.policy import Observation, Policy
 from narrow_road.registry import register_agent_prefix, register_humans_prefix
 
@@ -66,60 +67,6 @@ def mirror_cells(cfg: GridConfig, cells) -> np.ndarray:
     return np.where(c == NONE, NONE, m)
 
 
-@lru_cache(maxsize=32)
-def _reach(cfg: GridConfig):
-    """BFS over velocity states under the rules; returns (idx, depth, parked) of all states where the
-    game is not over (parked agent included), sorted by index."""
-    c = cfg.with_(max_steps=10**9)
-    a0, h0 = c.start
-    a_goal, h_goal = c.goal
-    start = state_index(c, a0, h0, NONE, NONE, velocity=True)
-    seen = {int(start): 0}
-    frontier = np.array([start])
-    depth = 0
-    while len(frontier):
-        depth += 1
-        a, h, _, _ = (np.asarray(x) for x in _decode(c, frontier))
-        nxt = []
-        for aa in range(N_ACTIONS):
-            # a parked agent only stays
-            a2 = np.where(a == a_goal, np.where(aa == STAY, a, NONE), c.move[AGENT, a, aa])
-            for ha in range(N_ACTIONS):
-                h2 = c.move[HUMAN, h, ha]
-                ok = (a2 >= 0) & (h2 >= 0)
-                ok &= ~collides(c, a, h, np.maximum(a2, 0), np.maximum(h2, 0))
-                ok &= h2 != h_goal
-                if ok.any():
-                    nxt.append(state_index(c, a2[ok], h2[ok], a[ok], h[ok], velocity=True))
-        if not nxt:
-            break
-        new = np.unique(np.concatenate(nxt))
-        new = np.array([i for i in new.tolist() if i not in seen], dtype=np.int64)
-        for i in new.tolist():
-            seen[i] = depth
-        frontier = new
-    idx = np.array(sorted(seen), dtype=np.int64)
-    dep = np.array([seen[i] for i in idx.tolist()], dtype=np.int64)
-    parked = _decode(c, idx)[0] == a_goal
-    return idx, dep, parked
-
-
-def _decode(cfg, idx):
-    from narrow_road.grid.states import decode_index
-    return decode_index(cfg, idx, velocity=True)
-
-
-def reachable_velocity_states(cfg: GridConfig, *, include_parked: bool = False, with_depth: bool = False):
-    """States reachable from the start under any legal moves of both where the game is not over:
-    (agent, human, agent_prev, human_prev) arrays, sorted by state index.  ``include_parked`` adds
-    the states where the agent is parked on its destination (the agent does not choose there).
-    ``with_depth`` also returns the fewest moves that reach each state."""
-    idx, dep, parked = _reach(GridConfig(n=cfg.n, bays=cfg.bays))
-    keep = np.ones(len(idx), bool) if include_parked else ~parked
-    out = tuple(np.asarray(x) for x in _decode(cfg, idx[keep]))
-    return out + (dep[keep],) if with_depth else out
-
-
 def study_velocity_states(cfg: GridConfig):
     """The key set of the study's tables (601 states for n = 6; see the module doc), as
     (agent, human, agent_prev, human_prev) arrays sorted by state index."""
@@ -140,7 +87,7 @@ def study_velocity_states(cfg: GridConfig):
     idx = state_index(cfg, a[ok], h[ok], ap[ok], hp[ok], velocity=True)
     start = state_index(cfg, *cfg.start, NONE, NONE, velocity=True)
     idx = np.unique(np.append(idx, start))
-    return tuple(np.asarray(x) for x in _decode(cfg, idx))
+    return tuple(np.asarray(x) for x in decode_index(cfg, idx, velocity=True))
 
 
 # ---- the table as a policy --------------------------------------------------------------------
@@ -286,7 +233,6 @@ def table_from_policy(policy: Policy, cfg: GridConfig, *, states: str = "study",
 
 def write_policy_file(path, tables: dict[str, dict[str, str]], meta: dict | None = None) -> Path:
     """Write tables (name -> study table) plus optional metadata as a policy file, atomically."""
-    from narrow_road.cli.common import write_atomic
 
     if META_KEY in tables or GAMES_KEY in tables:
         raise TableError(f"a table cannot be named {META_KEY!r} or {GAMES_KEY!r}")

@@ -1,47 +1,18 @@
-"""The ``narrow-road`` command line.  Each topic module adds its commands to :data:`app`.
+"""The ``narrow-road`` command line.  Each topic module adds its commands to :data:`app`
+(:mod:`narrow_road.cli.app`); importing this package imports them all.
 
 Every command prints a readable table by default and machine-readable JSON with ``--json``.
 """
 from __future__ import annotations
 
-import importlib
 import os
-from typing import Optional
 
-import typer
-
-from narrow_road.cli.vocab import plain_flags
-
-plain_flags()   # flags (--json, --help, ...) show no <bool> placeholder
-
-# markdown: a docstring's lines flow into paragraphs (rich mode would keep each source line break)
-app = typer.Typer(add_completion=False, no_args_is_help=True, rich_markup_mode="markdown",
-                  help="narrow-road: the single track road problem - grid game, study data, SARL, "
-                       "a highway-env scenario, rerun recordings and RL baselines.")
-
-
-def _version(value: bool):
-    if value:
-        from narrow_road import __version__
-        typer.echo(f"narrow-road {__version__}")
-        raise typer.Exit()
-
-
-@app.callback()
-def _main(version: Optional[bool] = typer.Option(None, "--version", callback=_version, is_eager=True,
-                                                 help="print the version and exit")):
-    """narrow-road: the single track road problem - grid game, study data, SARL, a highway-env scenario,
-    rerun recordings and RL baselines."""
-
-# topic modules, each owning its commands
-_TOPICS = ("data", "models", "planning", "agents", "experiments", "experiments_pop", "validation", "scenario",
-           "recording", "rl", "study", "demo")
-for _t in _TOPICS:
-    importlib.import_module(f"narrow_road.cli.{_t}")
-
+from narrow_road.cli import (agents, data, demo, experiments, experiments_pop, models, planning,  # noqa: F401
+                             recording, rl, scenario, study, validation)
+from narrow_road.cli.app import app
+from narrow_road.files import check_writable
 
 DEBUG_ENV = "NARROW_ROAD_DEBUG"
-MIN_FREE_BYTES = 64 * 2**20      # refuse to start work whose --out sits on a (nearly) full disk
 
 
 def _out_args(argv: list[str]) -> list[str]:
@@ -56,35 +27,8 @@ def _out_args(argv: list[str]) -> list[str]:
 
 
 def preflight_out(value: str) -> str | None:
-    """Why ``--out value`` cannot be written (a read-only or missing-permission folder, a full disk), or
-    None.  Tried with a real temporary file in the nearest existing folder, so root and read-only mounts
-    are judged right; nothing is left behind."""
-    import errno
-    import shutil
-    import tempfile
-    from pathlib import Path
-    p = Path(value).expanduser()
-    target = p if p.is_dir() else p.parent
-    probe = target
-    while not probe.exists() and probe != probe.parent:
-        probe = probe.parent
-    if not probe.is_dir():
-        return f"--out {value}: {probe} is not a folder"
-    try:
-        fd, tmp = tempfile.mkstemp(dir=probe, prefix=".narrow-road-probe.")
-        os.close(fd)
-        os.unlink(tmp)
-    except OSError as e:
-        why = "read-only file system" if e.errno == errno.EROFS else (e.strerror or str(e)).lower()
-        return f"--out {value}: cannot write in {probe} ({why}); nothing was run"
-    try:
-        free = shutil.disk_usage(probe).free
-    except OSError:
-        return None
-    if free < MIN_FREE_BYTES:
-        return (f"--out {value}: only {free / 2**20:.1f} MB free on the disk of {probe} (at least "
-                f"{MIN_FREE_BYTES // 2**20} MB needed); nothing was run")
-    return None
+    """Why ``--out value`` cannot be written, or None (:func:`narrow_road.files.check_writable`)."""
+    return check_writable(value)
 
 
 def _one_line(e: BaseException) -> str:

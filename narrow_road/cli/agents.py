@@ -8,15 +8,24 @@ from typing import List, Optional
 import numpy as np
 import typer
 
-from narrow_road.cli import app
+from narrow_road import registry
+from narrow_road.agents.planned import PLANNED
+from narrow_road.cli.app import app
 from narrow_road.cli.common import console, fail, print_json, table
 from narrow_road.cli.vocab import NOTATION, hidden, one
+from narrow_road.cli.models import load_model_or_fail, read_games_or_fail
+from narrow_road.equilibria import classify_trajectories, exploitability
+from narrow_road.grid.rules import AGENT, GameConfigError, GridConfig, HUMAN
+from narrow_road.planning import evaluate
+from narrow_road.registry import SpecError, make_agent
+from narrow_road.cli.models import load_model_or_fail
+from narrow_road.equilibria import exploitability
+from narrow_road.grid.rules import AGENT, HUMAN, GameConfigError, GridConfig
 
 
 @app.command()
 def agents(json_out: bool = typer.Option(False, "--json", help="machine-readable JSON")):
     """List the agent names and SPEC forms with a line of help each."""
-    from narrow_road import registry
 
     registry._load_providers()
     rows = [{"name": n, "help": h} for n, (_, h) in sorted(registry._AGENTS.items())]
@@ -29,7 +38,6 @@ def agents(json_out: bool = typer.Option(False, "--json", help="machine-readable
 
 
 def _make_agent_or_fail(spec: str, cfg, **kw):
-    from narrow_road.registry import SpecError, make_agent
 
     try:
         return make_agent(spec, cfg, **kw)
@@ -55,9 +63,6 @@ def predict(
     Agent, human and welfare scores [game units], the collision and timeout probabilities and the expected
     game length [grid steps].
     """
-    from narrow_road.agents.planned import PLANNED
-    from narrow_road.cli.models import load_model_or_fail
-    from narrow_road.planning import evaluate
 
     if not model.is_file():
         fail(f"--model {model}: no such file")
@@ -131,8 +136,6 @@ def equilibrium(
     Exploitability = best-response value minus the strategy's value, per side, for the Theorem's pair,
     the study's rules for it, and --agent vs --humans; states and moves in the study's notation.
     """
-    from narrow_road.equilibria import exploitability
-    from narrow_road.grid.rules import AGENT, HUMAN, GameConfigError, GridConfig
 
     try:
         cfg = GridConfig(n=n)
@@ -154,8 +157,6 @@ def equilibrium(
         results.append(e)
     traj = None
     if trajectories is not None:
-        from narrow_road.cli.models import read_games_or_fail
-        from narrow_road.equilibria import classify_trajectories
 
         traj = classify_trajectories(read_games_or_fail(trajectories))
     if json_out:

@@ -1,20 +1,17 @@
-"""Shared helpers of the CLI: JSON output, tables, errors, atomic writes."""
+"""Shared helpers of the CLI: consoles, JSON on stdout, tables, errors (files are written by
+:mod:`narrow_road.files`)."""
 from __future__ import annotations
 
-import json
 import os
 import sys
-import tempfile
-from contextlib import contextmanager
-from pathlib import Path
 
-import numpy as np
 import typer
 from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from narrow_road.data import safejson
+from narrow_road.files import OutputError, check_output, to_json
+
 
 def _width(stream) -> int | None:
     """$COLUMNS if set, else the terminal's width, else 160 for logs and pipes (rich would use 80)."""
@@ -29,23 +26,6 @@ def _width(stream) -> int | None:
 
 console = Console(width=_width(sys.stdout))
 err_console = Console(stderr=True, width=_width(sys.stderr))
-
-
-def _default(o):
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if hasattr(o, "__dataclass_fields__"):
-        return {k: getattr(o, k) for k in o.__dataclass_fields__}
-    if isinstance(o, Path):
-        return str(o)
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
-
-
-def to_json(obj) -> str:
-    """Strict JSON: NaN and infinities are written as null."""
-    return json.dumps(safejson.strict(obj, _default), default=_default, indent=2, allow_nan=False)
 
 
 def print_json(obj) -> None:
@@ -70,25 +50,16 @@ def fail(msg: str, code: int = 2):
     raise typer.Exit(code)
 
 
-@contextmanager
-def atomic_writer(path: str | Path, mode: str = "w"):
-    """Open a file to be written atomically: the writes go to a temporary file in the same folder, which
-    replaces ``path`` only when the ``with`` block ends without an error (else it is removed)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+FORCE_HELP = "overwrite even a shipped file or one of this command's inputs"
+
+
+def guard_out(out, inputs=(), force: bool = False, what: str = "--out", folder: bool = False):
+    """The command's ``--out`` checked by :func:`narrow_road.files.check_output`: one line and exit 2 if
+    it would overwrite an input or a shipped file (without ``--force``) or is not a writable kind of path."""
+    if out is None:
+        return None
     try:
-        with os.fdopen(fd, mode, **({} if "b" in mode else {"encoding": "utf-8"})) as f:
-            yield f
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def write_atomic(path: str | Path, data: str | bytes) -> Path:
-    """Write a file atomically: a temporary file in the same folder, then rename."""
-    with atomic_writer(path, "wb" if isinstance(data, bytes) else "w") as f:
-        f.write(data)
-    return Path(path)
+        check_output(out, [i for i in inputs if i is not None], force=force, what=what, folder=folder)
+    except OutputError as e:
+        fail(str(e))
+    return out

@@ -7,14 +7,16 @@ from pathlib import Path
 import typer
 from rich.markup import escape
 
-from narrow_road.cli import app
-from narrow_road.cli.common import console, fail, print_json, table
+from narrow_road.agents.played import PlayedError, agreement
+from narrow_road.cli.app import app
+from narrow_road.cli.common import FORCE_HELP, console, fail, guard_out, print_json, table
+from narrow_road.data.io import DatasetError, SUFFIXES, read_dataset, write_dataset
+from narrow_road.data.replay import replay as run_replay
+from narrow_road.data.study import ExportError, read_export
 
 
 def _read(path: Path, with_tables: bool = False):
     """A study export (.json) or a dataset (.jsonl/.parquet) -> (Dataset, unscored list[, tables])."""
-    from narrow_road.data.io import SUFFIXES, DatasetError, read_dataset
-    from narrow_road.data.study import ExportError, read_export
 
     try:
         if path.suffix.lower() in SUFFIXES:
@@ -75,8 +77,6 @@ def replay(
     table, the games that differ, a change point and a test of a fresh uniform draw per move (see
     narrow_road.agents.played).
     """
-    from narrow_road.agents.played import PlayedError, agreement
-    from narrow_road.data.replay import replay as run_replay
 
     ds, _, tables = _read(export, with_tables=True)
     rep = run_replay(ds)
@@ -115,9 +115,10 @@ def convert(
     export: Path = typer.Argument(..., help="study export JSON (or a dataset to re-encode)"),
     out: Path = typer.Option(..., "--out", help="DATASET.jsonl or DATASET.parquet"),
     json_out: bool = typer.Option(False, "--json", help="machine-readable JSON"),
+    force: bool = typer.Option(False, "--force", help=FORCE_HELP),
 ):
     """Convert a study export to the toolkit's dataset format (one record per game)."""
-    from narrow_road.data.io import DatasetError, write_dataset
+    guard_out(out, [export], force)
 
     if out.suffix.lower() not in (".jsonl", ".parquet"):
         fail(f"--out {out}: use a .jsonl or .parquet file name")

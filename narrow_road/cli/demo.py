@@ -12,9 +12,10 @@ from typing import Optional
 
 import typer
 
-from narrow_road.cli import app
+from narrow_road.cli.app import app
 from narrow_road.cli.common import console
 from narrow_road.cli.vocab import hidden, one
+from narrow_road.data.study import default_export_path
 
 
 def _run(args: list[str]) -> None:
@@ -36,7 +37,6 @@ def demo(
     export_opt: Optional[Path] = hidden(None, "--export"),
 ):
     """The main job: the reproduction report and two rerun demonstration files."""
-    from narrow_road.data.study import default_export_path
 
     export = one("EXPORT", export, export=export_opt) or default_export_path()
     if export is not None:

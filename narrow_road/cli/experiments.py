@@ -9,9 +9,22 @@ import numpy as np
 import typer
 from rich.markup import escape
 
-from narrow_road.cli import app
+from narrow_road.cli.app import app
 from narrow_road.cli.common import console, fail, print_json, table
 from narrow_road.cli.vocab import check_out, hidden, many, one
+from narrow_road.cli.common import FORCE_HELP, console, fail, guard_out, print_json, table
+from narrow_road.data.io import DatasetError, write_dataset
+from narrow_road.data.records import Dataset
+from narrow_road.experiments.collect import collect as run_collect
+from narrow_road.experiments.parallel import Task, run_tasks
+from narrow_road.experiments.report import ReportOptions, reproduce as run_reproduce
+from narrow_road.experiments.stats import compare_to_baseline
+from narrow_road.grid.rules import GameConfigError, GridConfig
+from narrow_road.registry import SpecError, make_agent, make_humans
+from narrow_road.experiments.parallel import make_executor
+from narrow_road.experiments.streaming import DEFAULT_CHUNK, compare_streams, evaluate_many, evaluate_stream
+from narrow_road.data.io import DatasetError, DatasetWriter
+from narrow_road.cli.vocab import export_path
 
 
 def _progress():
@@ -21,7 +34,6 @@ def _progress():
 
 
 def _cfg(max_steps: int):
-    from narrow_road.grid.rules import GameConfigError, GridConfig
     try:
         return GridConfig(max_steps=max_steps)
     except GameConfigError as e:
@@ -29,7 +41,6 @@ def _cfg(max_steps: int):
 
 
 def _check_specs(agents: list[str], humans: str, cfg):
-    from narrow_road.registry import SpecError, make_agent, make_humans
     for a in agents:
         try:
             make_agent(a, cfg)
@@ -55,8 +66,6 @@ def evaluate_agents(cfg, agents: list[str], humans: str, episodes: int, seed: in
     ``episodes``; ``on_chunk(agent, k, result)`` receives each chunk (its games when ``record``).
     ``workers > 1`` spreads the chunks over processes, ``ray_address`` over a Ray cluster (record-less);
     the numbers do not depend on either.  ``progress(done, total)`` counts chunks."""
-    from narrow_road.experiments.parallel import make_executor
-    from narrow_road.experiments.streaming import DEFAULT_CHUNK, compare_streams, evaluate_many, evaluate_stream
 
     chunk = chunk or DEFAULT_CHUNK
     names = list(dict.fromkeys(agents))
@@ -99,6 +108,7 @@ def evaluate(
     ray_address: Optional[str] = typer.Option(None, "--ray-address",
                                               help="run the chunks on Ray: 'local' or HOST:PORT"),
     json_out: bool = typer.Option(False, "--json", help="machine-readable output"),
+    force: bool = typer.Option(False, "--force", help=FORCE_HELP),
 ):
     """Evaluate agents against a population: scores with 95% CIs and comparisons.
 
@@ -106,6 +116,7 @@ def evaluate(
     against a baseline (Welch and Mann-Whitney, Holm-corrected; bootstrap CIs of the differences).
     Any number of episodes at constant memory (the engine runs in chunks; --out streams the games).
     """
+    guard_out(out, [], force)
     cfg = _cfg(max_steps)
     check_out(out)
     _check_specs(agent, humans, cfg)
@@ -115,7 +126,6 @@ def evaluate(
         fail("--out writes every game on this machine; run it without --ray-address")
     from contextlib import nullcontext
 
-    from narrow_road.data.io import DatasetError, DatasetWriter
     names = list(dict.fromkeys(agent))
     writer = None
     if out is not None:
@@ -188,13 +198,13 @@ def collect(
     max_steps: int = typer.Option(50, "--max-steps", min=1),
     json_out: bool = typer.Option(False, "--json"),
     agents: Optional[str] = hidden(None, "--agents"),
+    force: bool = typer.Option(False, "--force", help=FORCE_HELP),
 ):
     """Play the data-gathering agents against a population and write the games as a dataset.
 
     The dataset's behaviors are the study's names, so fit / beta / solve / evaluate run on it unchanged.
     """
-    from narrow_road.data.io import DatasetError, write_dataset
-    from narrow_road.experiments.collect import collect as run_collect
+    guard_out(out, [], force)
 
     cfg = _cfg(max_steps)
     names = many("--agent", agent, agents=agents) or ["random", "semi-careful", "aggressive", "semi-aggressive"]
@@ -246,10 +256,10 @@ def reproduce(
     json_out: bool = typer.Option(False, "--json"),
     export_opt: Optional[Path] = hidden(None, "--export"),
     population: Optional[str] = hidden(None, "--population"),
+    force: bool = typer.Option(False, "--force", help=FORCE_HELP),
 ):
     """Write the reproduction report: the paper's tables beside ours, with figures and numbers."""
-    from narrow_road.cli.vocab import export_path
-    from narrow_road.experiments.report import ReportOptions, reproduce as run_reproduce
+    guard_out(out, [export], force, folder=True)
 
     export = export_path(export, export_opt, required=False)
     population = one("--humans", humans, population=population)

@@ -6,8 +6,15 @@ from pathlib import Path
 
 import typer
 
-from narrow_road.cli import app
-from narrow_road.cli.common import console, fail, print_json, table
+from narrow_road.cli.app import app
+from narrow_road.cli.common import FORCE_HELP, console, fail, guard_out, print_json, table
+from narrow_road.data.io import DatasetError, SUFFIXES, read_dataset
+from narrow_road.data.records import Dataset
+from narrow_road.data.study import ExportError, read_export
+from narrow_road.humans.calibrate import CalibrationError, fit_population, held_out_table
+from narrow_road.humans.players import PlayerSpecError, TYPES
+from narrow_road.humans.populations import describe, population_names
+from narrow_road.humans.players import PlayerSpecError
 
 
 @app.command()
@@ -19,8 +26,6 @@ def populations(
 
     Their components, weights and parameter distributions.
     """
-    from narrow_road.humans.players import PlayerSpecError
-    from narrow_road.humans.populations import describe, population_names
 
     if name is not None and name not in population_names():
         fail(f"unknown population {name!r}; shipped: {', '.join(population_names())}")
@@ -57,8 +62,6 @@ def _dist(v) -> str:
 
 
 def _read(path: Path):
-    from narrow_road.data.io import SUFFIXES, DatasetError, read_dataset
-    from narrow_road.data.study import ExportError, read_export
 
     if not path.exists():
         fail(f"{path} not found")
@@ -81,17 +84,16 @@ def calibrate(
     seed: int = typer.Option(0, "--seed", help="seed of the fold assignment"),
     name: str = typer.Option("calibrated", "--name", help="name stored in the population file"),
     json_out: bool = typer.Option(False, "--json", help="machine-readable JSON"),
+    force: bool = typer.Option(False, "--force", help=FORCE_HELP),
 ):
     """Fit a population to the human moves of the scored games by maximum likelihood.
 
     The mixture weights and the players' parameters (a per-game mixture; EM + bounded L-BFGS-B).
     """
+    guard_out(out, [data], force)
     import numpy as np
     from rich.progress import Progress
 
-    from narrow_road.data.records import Dataset
-    from narrow_road.humans.calibrate import CalibrationError, fit_population, held_out_table
-    from narrow_road.humans.players import TYPES, PlayerSpecError
 
     tlist = [t.strip() for t in types.split(",") if t.strip()]
     bad = [t for t in tlist if t not in TYPES]

@@ -6,8 +6,12 @@ from pathlib import Path
 
 import typer
 
-from narrow_road.cli import app
-from narrow_road.cli.common import console, fail, print_json, table
+from narrow_road.cli.app import app
+from narrow_road.cli.common import FORCE_HELP, console, fail, guard_out, print_json, table
+from narrow_road.data.io import DatasetError, read_games
+from narrow_road.data.study import ExportError
+from narrow_road.humans.laplace import LaplaceModel, ModelError
+from narrow_road.humans.laplace import ModelError
 
 
 def _kv(d: dict) -> list[list]:
@@ -17,8 +21,6 @@ def _kv(d: dict) -> list[list]:
 
 def read_games_or_fail(path: Path):
     """A study export (.json) or a dataset (.jsonl/.parquet) -> Dataset; a clear error otherwise."""
-    from narrow_road.data.io import DatasetError, read_games
-    from narrow_road.data.study import ExportError
 
     if not path.exists():
         fail(f"{path}: no such file")
@@ -29,7 +31,6 @@ def read_games_or_fail(path: Path):
 
 
 def load_model_or_fail(path: Path):
-    from narrow_road.humans.laplace import LaplaceModel, ModelError
 
     try:
         return LaplaceModel.load(path)
@@ -44,9 +45,10 @@ def fit(
     no_velocity: bool = typer.Option(False, "--no-velocity", help="state = (agent, human) cells only"),
     behaviors: str = typer.Option("", "--behaviors", help="only games against these agents, comma separated"),
     json_out: bool = typer.Option(False, "--json", help="machine-readable JSON"),
+    force: bool = typer.Option(False, "--force", help=FORCE_HELP),
 ):
     """Fit the paper's Laplace-rule human model on the scored games; save it as JSON."""
-    from narrow_road.humans.laplace import LaplaceModel, ModelError
+    guard_out(out, [export], force)
 
     ds = read_games_or_fail(export)
     want = [b.strip() for b in behaviors.split(",") if b.strip()] or None
@@ -79,7 +81,6 @@ def model_score(
 
     The total log-likelihood, its mean per move and the accuracy of the model's most likely move.
     """
-    from narrow_road.humans.laplace import ModelError
 
     m = load_model_or_fail(model)
     ds = read_games_or_fail(export)

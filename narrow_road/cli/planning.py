@@ -6,10 +6,18 @@ from pathlib import Path
 
 import typer
 
-from narrow_road.cli import app
-from narrow_road.cli.common import console, fail, print_json, table
+from narrow_road.agents.table import TableError, table_from_policy, write_policy_file
+from narrow_road.cli.app import app
+from narrow_road.cli.common import FORCE_HELP, console, fail, guard_out, print_json, table
 from narrow_road.cli.models import _kv, load_model_or_fail, read_games_or_fail
 from narrow_road.cli.vocab import NOTATION, check_out
+from narrow_road.planning import (BetaError, BuildError, MDPError, METHODS, REWARDS, SEED_SOLVE, SolvedPolicy,
+                                  build_agent_mdp, solve as solve_mdp)
+from narrow_road.planning.beta import beta_report
+from narrow_road.planning.beta import BetaError, beta_report
+from narrow_road.agents.table import TableError, write_policy_file
+from narrow_road.planning import (METHODS, REWARDS, SEED_SOLVE, BetaError, BuildError, MDPError,
+    SolvedPolicy, build_agent_mdp, solve as solve_mdp)
 
 
 @app.command()
@@ -21,7 +29,6 @@ def beta(
 
     Over all scored games, without collisions, and per agent.
     """
-    from narrow_road.planning.beta import BetaError, beta_report
 
     ds = read_games_or_fail(export)
     try:
@@ -48,15 +55,14 @@ def solve(
     method: str = typer.Option(None, "--method", help="exact | vi | vi-inplace (default exact; seed: the study's in-place VI)"),
     name: str = typer.Option("solved", "--name", help="table name inside the policy file"),
     json_out: bool = typer.Option(False, "--json", help="machine-readable JSON"),
+    force: bool = typer.Option(False, "--force", help=FORCE_HELP),
 ):
     """Solve the agent's MDP against a human model; write the greedy policy as a study table.
 
     The table maps states in the study's notation (``a4 b1,a5 a1``: agent cell, human cell, then their
     previous cells) to the agent's move (left / stay / down / up).
     """
-    from narrow_road.agents.table import TableError, write_policy_file
-    from narrow_road.planning import (METHODS, REWARDS, SEED_SOLVE, BetaError, BuildError, MDPError,
-                                      SolvedPolicy, build_agent_mdp, solve as solve_mdp)
+    guard_out(out, [model], force)
 
     if reward not in REWARDS:
         fail(f"--reward {reward!r}: expected one of {', '.join(REWARDS)}")
@@ -72,7 +78,7 @@ def solve(
     except (BetaError, BuildError, MDPError) as e:
         fail(str(e))
     pol = SolvedPolicy(mdp, sol, name=name)
-    tab = pol.to_table()
+    tab = table_from_policy(pol, pol.grid)
     meta = {"kind": "policy", "beta": mdp.info["beta"], "gamma": mdp.gamma, "reward": reward,
             "velocity": m.velocity, "start_value": pol.start_value, "n": m.model_cfg.n,
             "bays": list(m.model_cfg.bays) if m.model_cfg.bays is not None else None,

@@ -16,9 +16,12 @@ from typing import Optional
 
 import typer
 
-from narrow_road.cli import app
+from narrow_road.cli.app import app
 from narrow_road.cli.common import console, err_console, fail, print_json, table
 from narrow_road.cli.vocab import hidden, one, unused
+from narrow_road.cli.common import FORCE_HELP, console, err_console, fail, guard_out, print_json, table
+from narrow_road.grid.rules import GridConfig
+from narrow_road.registry import SpecError, make_agent, make_humans
 
 
 # units of the summary columns (physical ones and scores)
@@ -61,11 +64,11 @@ def record(
     frames: bool = typer.Option(False, "--frames", help="also log the rendered frame (scenario only; slower)"),
     json_out: bool = typer.Option(False, "--json", help="machine-readable output"),
     driver: Optional[str] = hidden(None, "--driver"),
+    force: bool = typer.Option(False, "--force", help=FORCE_HELP),
 ):
     """Record K episodes of an agent against the human side into a rerun file (`rerun FILE`)."""
     from rich.progress import Progress
 
-    from narrow_road.registry import SpecError
 
     driver = one("--humans", humans, driver=driver)
     if driver is None:
@@ -78,6 +81,7 @@ def record(
     preset = preset or "passing-place"
     n = 6 if n is None else n
     out = out if out is not None else _default_out(agent, driver, grid)
+    guard_out(out, [], force)
     if out.suffix != ".rrd":
         fail(f"--out must end in .rrd, got {str(out)!r}")
     what = (f"narrow-road record --agent {agent} --humans {driver} "
@@ -97,7 +101,7 @@ def record(
         try:
             summaries = runner(out, lambda m: bar.advance(task, m))
         except (Exception, KeyboardInterrupt) as e:  # open_recording finalised the partial file beside --out
-            from narrow_road.recording.stream import partial_path
+            from narrow_road.recording.stream import partial_path  # rerun is heavy to import: loaded only when used
             part = partial_path(out)
             where = f" (partial recording finalised at {part}; {out} was not changed)" if part.exists() else ""
             stop = isinstance(e, KeyboardInterrupt)
@@ -120,11 +124,9 @@ def record(
 
 
 def _grid_runner(agent: str, driver: str, n: int, bays, episodes: int, seed: int, what: str):
-    from narrow_road.grid.rules import GridConfig
-    from narrow_road.recording.blueprint import grid_blueprint
-    from narrow_road.recording.grid import record_grid_episodes
-    from narrow_road.recording.stream import open_recording
-    from narrow_road.registry import make_agent, make_humans
+    from narrow_road.recording.blueprint import grid_blueprint  # loads rerun (heavy): only when used
+    from narrow_road.recording.grid import record_grid_episodes  # loads rerun (heavy): only when used
+    from narrow_road.recording.stream import open_recording  # loads rerun (heavy): only when used
 
     cfg = GridConfig(n=n, bays=bays)
     a, h = make_agent(agent, cfg), make_humans(driver, cfg)
@@ -138,7 +140,7 @@ def _grid_runner(agent: str, driver: str, n: int, bays, episodes: int, seed: int
 
 def _scenario_runner(agent: str, driver: str, preset: str, episodes: int, seed: int, frames: bool, what: str):
     try:
-        from narrow_road.recording import scenario as rs
+        from narrow_road.recording import scenario as rs  # loads rerun (heavy): only when used
     except ImportError as e:
         raise ValueError(f"the continuous scenario recorder is unavailable ({e}); use --grid") from e
     return rs.cli_runner(agent, driver, preset, episodes, seed, frames, description=what)

@@ -7,9 +7,22 @@ from typing import List, Optional
 
 import typer
 
-from narrow_road.cli import app
+from narrow_road.cli.app import app
 from narrow_road.cli.common import console, fail, print_json, table
 from narrow_road.cli.vocab import check_out, export_path, hidden, many, one, unused
+from narrow_road.cli.common import FORCE_HELP, console, fail, guard_out, print_json, table
+from narrow_road.experiments.sweep import SweepError, load_sweep, run_sweep, summary_rows
+from narrow_road.humans.bc import BCError, fit_and_report, fit_bc_excluding_fold, load_moves_dataset
+from narrow_road.humans.likelihood import human_loglik_table
+from narrow_road.registry import SpecError
+from narrow_road.rl.grid_env import GridEnvConfigError
+from narrow_road.rl.policies import PolicyLoadError
+from narrow_road.rl.train import TrainConfig, TrainError, reevaluate as _reeval, train as _train
+from narrow_road.humans.bc import BCError
+from narrow_road.files import write_atomic
+from narrow_road.rl.safe_load import UnsafeFileError, seal_folder
+from narrow_road.rl.policies import REPO_POLICIES
+from narrow_road.scenario import DEFAULT_DRIVER
 
 
 def _eval_rows(ev: dict | None) -> list[list]:
@@ -65,17 +78,16 @@ def train(
     json_out: bool = typer.Option(False, "--json", help="print the manifest as JSON"),
     agents: Optional[str] = hidden(None, "--agents"),
     driver: Optional[str] = hidden(None, "--driver"),
+    force: bool = typer.Option(False, "--force", help=FORCE_HELP),
 ):
     """Train an SB3 agent (or human-side player) into OUT/NAME.
 
     Writes OUT/NAME/model.zip, manifest.json, SB3's monitor and progress logs (logs/) and
     learning-curve.png.
     """
+    guard_out(out / name, [], force or resume or reevaluate, folder=True)
     import json as _json
 
-    from narrow_road.registry import SpecError
-    from narrow_road.rl.grid_env import GridEnvConfigError
-    from narrow_road.rl.train import TrainConfig, TrainError, train as _train
     hyper = {}
     for item in hp or []:
         k, sep, v = item.partition("=")
@@ -89,14 +101,12 @@ def train(
     road = envname in ("NarrowRoad-v0", "NarrowRoadDecision-v0")
     agent_list = many("--agent", agent, agents=agents)
     if road:
-        from narrow_road.scenario import DEFAULT_DRIVER
         driver = one("--humans", humans, driver=driver) or DEFAULT_DRIVER
         humans = None
         unused("to --env NarrowRoad-v0 (the ego plays against --humans, the oncoming driver)",
                agent=agent_list or None)
     else:
         unused(f"to --env {env} (only NarrowRoad-v0 has a road)", preset=preset, driver=driver)
-        from narrow_road.scenario import DEFAULT_DRIVER
         driver = DEFAULT_DRIVER
         if envname == "HumanSide-v0":
             unused("to --env HumanSide-v0 (the learner is the human; give its opponents with --agent)",
@@ -112,8 +122,6 @@ def train(
                      eval_baselines=tuple(eval_baseline or ()), hyperparams=hyper)
     try:
         if reevaluate:
-            from narrow_road.rl.policies import PolicyLoadError
-            from narrow_road.rl.train import reevaluate as _reeval
             try:
                 man = _reeval(out / name, log=(lambda *a: None) if json_out else console.print)
             except PolicyLoadError as e:
@@ -154,12 +162,16 @@ def sweep(
     out: Optional[Path] = typer.Option(None, help="results folder (default: the config's 'out' or sweeps/NAME)"),
     workers: int = typer.Option(1, help="local worker processes"),
     ray_address: Optional[str] = typer.Option(None, "--ray-address", help="run cells on Ray ('local' or host:port)"),
+    games: Optional[bool] = typer.Option(None, "--games/--no-games",
+                                         help="also store every game in OUT/dataset.* (default: the config's "
+                                              "'games', else summaries only)"),
     json_out: bool = typer.Option(False, "--json"),
+    force: bool = typer.Option(False, "--force", help=FORCE_HELP),
 ):
     """Run a resumable grid of experiments (beta x populations x seeds x agents, or training seeds)."""
-    from narrow_road.rl.sweep import SweepError, load_sweep, run_sweep, summary_rows
+    guard_out(out, [config], force, folder=True)
     try:
-        sw = load_sweep(config, out=out)
+        sw = load_sweep(config, out=out, games=games)
         res = run_sweep(sw, workers=workers, ray_address=ray_address, progress=not json_out)
     except SweepError as e:
         fail(str(e))
@@ -187,7 +199,7 @@ def bc(
                                                help="fit on the games outside this fold of the --folds k-fold "
                                                     "(seed --seed) and skip the report: an anchor whose "
                                                     "held-out games are known"),
-    force: bool = typer.Option(False, "--force", help="allow --out to replace a shipped file or the input"),
+    force: bool = typer.Option(False, "--force", help=FORCE_HELP),
     json_out: bool = typer.Option(False, "--json"),
     export_opt: Optional[Path] = hidden(None, "--export"),
 ):
@@ -199,7 +211,6 @@ def bc(
     check_out(out, force=force, inputs=[export])
     if exclude_fold is not None and out is None:
         fail("--exclude-fold fits a player to save: give --out PATH")
-    from narrow_road.humans.bc import BCError, fit_and_report, fit_bc_excluding_fold, load_moves_dataset
     if exclude_fold is not None:
         try:
             if folds < 2:
@@ -255,9 +266,6 @@ def human_ll(
     Learned human players (BC k-fold, PPO) beside the Laplace models, the calibrated population and
     uniform, on all games and on one held-out fold.
     """
-    from narrow_road.registry import SpecError
-    from narrow_road.humans.bc import BCError
-    from narrow_road.humans.likelihood import human_loglik_table
     export = export_path(export, export_opt)
     player = many("--humans", humans, player=player) or None
     population = calibrated if population is None else population
@@ -298,9 +306,6 @@ def policy_seal(
     Train does this for the models it writes.  Loading refuses a folder whose files do not match; seal only
     files you trust to be what you think they are - loading never unpickles anything, the digest guards
     against a changed file."""
-    from narrow_road.cli.common import write_atomic
-    from narrow_road.rl.safe_load import UnsafeFileError, seal_folder
-    from narrow_road.rl.policies import REPO_POLICIES
     if Path(folder).resolve().is_relative_to(REPO_POLICIES.resolve()):
         fail(f"{folder} is a shipped policy; its digests are part of the release (copy it elsewhere to reseal)")
     try:

@@ -7,9 +7,17 @@ from typing import List, Optional
 
 import typer
 
-from narrow_road.cli import app
+from narrow_road.cli.app import app
 from narrow_road.cli.common import console, fail, print_json, table
 from narrow_road.cli.vocab import hidden, many, one
+from narrow_road.cli.common import FORCE_HELP, console, fail, guard_out, print_json, table
+from narrow_road.data.io import write_dataset
+from narrow_road.data.records import Dataset
+from narrow_road.registry import SpecError
+from narrow_road.scenario.road import ScenarioConfigError, preset, preset as make_preset
+from narrow_road.scenario import DEFAULT_DRIVER
+from narrow_road.scenario.road import ScenarioConfigError
+from narrow_road.scenario.road import preset as make_preset
 
 # the unit of each measure `drive` prints
 DRIVE_UNITS = {"time_to_pass": "s", "min_gap": "m", "agent_score": "game units", "human_score": "game units"}
@@ -36,10 +44,8 @@ def _params(items: list[str] | None) -> dict:
 
 
 def _check(agent: str, driver: str, preset_name: str, params: dict):
-    from narrow_road.registry import SpecError
-    from narrow_road.scenario.drivers import DriverError, make_driver
-    from narrow_road.scenario.evaluate import resolve_agent
-    from narrow_road.scenario.road import ScenarioConfigError, preset
+    from narrow_road.scenario.drivers import DriverError, make_driver  # loads highway-env (heavy): only when used
+    from narrow_road.scenario.evaluate import resolve_agent  # loads highway-env (heavy): only when used
     try:
         cfg = preset(preset_name)
     except ScenarioConfigError as e:
@@ -86,16 +92,17 @@ def drive(agent: str = typer.Option("careful", "--agent", help="agent SPEC drivi
           json: bool = typer.Option(False, "--json", help="machine-readable output"),
           out: Optional[Path] = typer.Option(None, "--out", help="write per-episode records (.jsonl / .parquet)"),
           driver: Optional[str] = hidden(None, "--driver"),
-          driver_param: Optional[List[str]] = hidden(None, "--driver-param")):
+          driver_param: Optional[List[str]] = hidden(None, "--driver-param"),
+          force: bool = typer.Option(False, "--force", help=FORCE_HELP)):
     """Drive the continuous road headless: pass, collision and deadlock rates with 95% CIs.
 
     Also the time to pass [s], the minimum gap between the cars [m] and both cars' scores [game units],
     with 95% CIs, over episodes seeded SEED, SEED+1, ...
     """
-    from narrow_road.scenario import DEFAULT_DRIVER
+    guard_out(out, [], force)
     driver = one("--humans", humans, driver=driver) or DEFAULT_DRIVER
     driver_param = many("--humans-param", humans_param, driver_param=driver_param)
-    from narrow_road.scenario.evaluate import drive as run_drive, episode_record, summarise
+    from narrow_road.scenario.evaluate import drive as run_drive, episode_record, summarise  # loads highway-env (heavy): only when used
     params = _params(driver_param)
     _check(agent, driver, preset, params)
     if json:
@@ -108,9 +115,7 @@ def drive(agent: str = typer.Option("careful", "--agent", help="agent SPEC drivi
     summary = summarise(rows)
     summary.update({"agent": agent, "driver": driver, "preset": preset, "seed": seed})
     if out is not None:
-        from narrow_road.data.records import Dataset
         ds = Dataset([episode_record(r, agent, driver) for r in rows], source=f"drive:{agent}:{driver}:{preset}")
-        from narrow_road.data.io import write_dataset
         try:
             write_dataset(ds, out)
         except (OSError, ValueError) as e:
@@ -151,9 +156,7 @@ def fidelity(agent: Optional[List[str]] = typer.Option(None, "--agent",
     """
     agent = agent or ["careful"]
     driver = many("--humans", humans, driver=driver) or ["pusher", "yielder"]
-    from narrow_road.scenario.fidelity import FIDELITY_COLUMNS, fidelity as run_fidelity
-    from narrow_road.scenario.road import ScenarioConfigError
-    from narrow_road.scenario.road import preset as make_preset
+    from narrow_road.scenario.fidelity import FIDELITY_COLUMNS, fidelity as run_fidelity  # highway_env is heavy to import: loaded only when used
     overrides = {k: v for k, v in (("view", view), ("lookahead", lookahead), ("envelope", envelope))
                  if v is not None}
     try:

@@ -8,8 +8,10 @@ from typing import List, Optional
 
 import typer
 
-from narrow_road.cli import app
+from narrow_road.cli.app import app
 from narrow_road.cli.common import console, err_console, fail, print_json, table
+from narrow_road.grid.rules import GameConfigError
+from narrow_road.registry import SpecError
 
 study_app = typer.Typer(no_args_is_help=True, add_completion=False,
                         help="Run a study with people in a browser, and export its games.")
@@ -49,11 +51,9 @@ def serve(
 ):
     """Serve the study: consent and instructions, quiz, the game against an assigned agent, the
     survey and a completion code.  The server referees every move; every move is committed as made."""
-    from narrow_road.registry import SpecError
-    from narrow_road.grid.rules import GameConfigError
-    from narrow_road.study.app import StudyConfig, create_app
-    from narrow_road.study.db import DatabaseError
-    from narrow_road.study.server import serve as run
+    from narrow_road.study.app import StudyConfig, create_app  # loads fastapi, pydantic, sqlalchemy (heavy): only when used
+    from narrow_road.study.db import DatabaseError  # loads sqlalchemy (heavy): only when used
+    from narrow_road.study.server import serve as run  # loads fastapi, pydantic, sqlalchemy (heavy): only when used
 
     specs = list(agent) + ([a.strip() for a in agents_alias.split(",") if a.strip()] if agents_alias else [])
     if move_seconds is not None and move_seconds <= 0:
@@ -92,8 +92,8 @@ def export_cmd(
 ):
     """Export every game of a study database: finished games with scores, partial games marked as such.
     `narrow-road replay OUT` and the fit/beta/calibrate commands read the result."""
-    from narrow_road.study.db import DatabaseError, connect
-    from narrow_road.study.export import ExportError, write_export
+    from narrow_road.study.db import DatabaseError, connect  # loads sqlalchemy (heavy): only when used
+    from narrow_road.study.export import ExportError, write_export  # loads sqlalchemy (heavy): only when used
 
     if db_url.startswith("sqlite:///") and not Path(db_url[len("sqlite:///"):]).is_file():
         fail(f"--db {db_url}: no such database file")
@@ -130,7 +130,7 @@ def play(
     driven by --agent through the controller.  Each episode is saved as a rerun recording and as a
     dataset record (grid log included).
     """
-    from narrow_road.study.play import PlayError, play as run_play
+    from narrow_road.study.play import PlayError, play as run_play  # highway_env, pettingzoo is heavy to import: loaded only when used
 
     if out.exists() and not out.is_dir():
         fail(f"--out {out} is a file, expected a folder")

@@ -9,8 +9,14 @@ from typing import List, Optional
 
 import typer
 
-from narrow_road.cli import app
-from narrow_road.cli.common import console, err_console, fail, print_json, table, to_json, write_atomic
+from narrow_road.agents.played import PlayedError, read_source
+from narrow_road.cli.app import app
+from narrow_road.cli.common import console, err_console, fail, print_json, table
+from narrow_road.files import to_json, write_atomic
+from narrow_road.data.study import default_export_path
+from narrow_road.humans.recipe import RecipeError, resolve
+from narrow_road.registry import SpecError
+from narrow_road.humans.recipe import RecipeError
 
 
 def _fmt(v, pct=False, digits=2):
@@ -76,7 +82,7 @@ def _csv(rows: list[dict]) -> str:
 
 def write_outputs(rep, out: Path) -> list[Path]:
     """validation.json, validation.csv and validation.png in ``out`` (each written atomically)."""
-    from narrow_road.humans.validation import plot
+    from narrow_road.humans.validation import plot  # loads scipy (heavy): only when used
     out.mkdir(parents=True, exist_ok=True)
     paths = [write_atomic(out / "validation.json", to_json(rep.to_dict()) + "\n"),
              write_atomic(out / "validation.csv", _csv(rep.csv_rows()))]
@@ -104,11 +110,7 @@ def validate_humans(
     scores, collisions, who passed first, steps - against the real means with their noise; plus the
     in-sample row, the held-out move log-likelihood and a distributional score.
     """
-    from narrow_road.agents.played import PlayedError, read_source
-    from narrow_road.data.study import default_export_path
-    from narrow_road.humans.recipe import RecipeError
-    from narrow_road.humans.validation import ValidationError, validate
-    from narrow_road.registry import SpecError
+    from narrow_road.humans.validation import ValidationError, validate  # scipy is heavy to import: loaded only when used
 
     export = export or export_opt or default_export_path()
     if export is None:
@@ -117,7 +119,6 @@ def validate_humans(
         ds, tables = read_source(export)
     except PlayedError as e:
         fail(str(e))
-    from narrow_road.humans.recipe import resolve
     models = []
     for spec in humans:
         try:

@@ -16,6 +16,9 @@ from pathlib import Path
 import typer
 
 from narrow_road.cli.common import fail
+from narrow_road.files import SHIPPED
+from narrow_road.cli.common import guard_out
+from narrow_road.data.study import default_export_path
 
 # how the study writes states and moves (printed under tables that show them)
 NOTATION = ("notation: a state 'a4 b1,a5 a1' is the agent's (blue) cell and the human's (red) cell, then their "
@@ -78,7 +81,6 @@ def export_path(positional: Path | None, option: Path | None = None, *, required
     if p is None:
         if not required:
             return None
-        from narrow_road.data.study import default_export_path
         p = default_export_path()
         if p is None:
             fail(f"no {what} given and no default study export found (set $NARROW_ROAD_STUDY_EXPORT or "
@@ -97,34 +99,14 @@ def shipped(path: Path) -> bool:
         r = Path(path).resolve()
     except OSError:
         return False
-    for root in (PACKAGE_DIR, REPO_POLICIES):
-        try:
-            r.relative_to(root)
-            return True
-        except ValueError:
-            continue
-    return False
+    return any(r.is_relative_to(root.resolve()) for root in SHIPPED)
 
 
-def check_out(out: Path | None, *, force: bool = False, inputs=(), option: str = "--out") -> Path | None:
-    """Refuse an output that is a shipped file or one of the command's inputs (unless ``force``)."""
-    if out is None:
-        return None
-    out = Path(out)
-    if force:
-        return out
-    if shipped(out) and out.exists():
-        fail(f"{option} {out} is a file shipped with narrow-road; write elsewhere (or pass --force)")
-    for i in inputs:
-        if i is None:
-            continue
-        try:
-            same = Path(i).exists() and out.exists() and Path(i).resolve() == out.resolve()
-        except OSError:
-            same = False
-        if same:
-            fail(f"{option} {out} is this command's input; write elsewhere (or pass --force)")
-    return out
+def check_out(out: Path | None, *, force: bool = False, inputs=(), option: str = "--out",
+              folder: bool = False) -> Path | None:
+    """Refuse an output that is a shipped file or one of the command's inputs (unless ``force``): the one
+    guard, :func:`narrow_road.cli.common.guard_out` (:func:`narrow_road.files.check_output`)."""
+    return guard_out(None if out is None else Path(out), list(inputs), force, what=option, folder=folder)
 
 
 def unused(mode: str, **given) -> None:

@@ -33,12 +33,15 @@ from pathlib import Path
 import numpy as np
 
 from narrow_road.data import safejson
+from narrow_road.files import write_atomic
 from narrow_road.data.records import Dataset, GameRecord, Skipped
+from narrow_road.data.study import StudyExport, read_export
 from narrow_road.data.validate import check_logs
 from narrow_road.grid.rules import (
     AGENT, HUMAN, OUTCOME_NAMES, GameConfigError, GridConfig, action_label, cell_name,
     parse_action, parse_cell,
 )
+from narrow_road.files import atomic_writer
 
 FORMAT = "narrow-road-dataset"
 VERSION = 1
@@ -254,7 +257,7 @@ def jsonl_text(ds: Dataset) -> str:
 
 
 def _parquet_schema(header: dict):
-    import pyarrow as pa
+    import pyarrow as pa  # pyarrow is heavy to import: loaded only when used
     return pa.schema([
         ("game_id", pa.string()), ("behavior", pa.string()), ("n", pa.int32()),
         ("bays", pa.list_(pa.int32())),
@@ -266,7 +269,7 @@ def _parquet_schema(header: dict):
 
 
 def _parquet_table(games: list[GameRecord], schema):
-    import pyarrow as pa
+    import pyarrow as pa  # pyarrow is heavy to import: loaded only when used
     rows = [record_to_dict(g) for g in games]
     cols = {f: [r[f] for r in rows] for f in FIELDS}
     cols["survey"] = [json.dumps(r["survey"]) for r in rows]
@@ -276,13 +279,15 @@ def _parquet_table(games: list[GameRecord], schema):
 
 def write_dataset(ds: Dataset, path) -> Path:
     """Write ``ds`` to ``path`` (.jsonl or .parquet), atomically."""
-    from narrow_road.cli.common import write_atomic
 
     path = Path(path)
     suf = _suffix(path)
     if suf == ".jsonl":
         return write_atomic(path, jsonl_text(ds))
-    import pyarrow.parquet as pq
+    header = _header(ds)
+    rows = [record_to_dict(g) for g in ds.games]
+    import pyarrow as pa  # pyarrow is heavy to import: loaded only when used
+    import pyarrow.parquet as pq  # pyarrow is heavy to import: loaded only when used
 
     table = _parquet_table(ds.games, _parquet_schema(_header(ds)))
     buf = io.BytesIO()
@@ -307,13 +312,12 @@ class DatasetWriter:
         self._cm = self._f = self._pq = None
 
     def __enter__(self) -> "DatasetWriter":
-        from narrow_road.cli.common import atomic_writer
         self._cm = atomic_writer(self.path, "w" if self.suffix == ".jsonl" else "wb")
         self._f = self._cm.__enter__()
         if self.suffix == ".jsonl":
             self._f.write(json.dumps(self.header) + "\n")
         else:
-            import pyarrow.parquet as pq
+            import pyarrow.parquet as pq  # pyarrow is heavy to import: loaded only when used
             self._schema = _parquet_schema(self.header)
             self._pq = pq.ParquetWriter(self._f, self._schema)
         return self
@@ -396,8 +400,8 @@ def _check_count(path, header, count, skipped):
 
 
 def _read_parquet(path: Path) -> Dataset:
-    import pyarrow as pa
-    import pyarrow.parquet as pq
+    import pyarrow as pa  # pyarrow is heavy to import: loaded only when used
+    import pyarrow.parquet as pq  # pyarrow is heavy to import: loaded only when used
 
     try:
         table = pq.read_table(path)
@@ -449,7 +453,6 @@ def read_dataset(path) -> Dataset:
 
 def export_to_dataset(export, cfg: GridConfig | None = None) -> Dataset:
     """A study export (path or :class:`~narrow_road.data.study.StudyExport`) -> Dataset."""
-    from narrow_road.data.study import StudyExport, read_export
 
     ex = export if isinstance(export, StudyExport) else read_export(export, cfg)
     return Dataset(list(ex.dataset.games), list(ex.skipped), source=ex.path)

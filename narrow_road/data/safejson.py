@@ -19,6 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
+from narrow_road.files import strict  # one rule for NaN / infinities in every JSON written
+from narrow_road.grid.rules import MAX_N
+
 MAX_DEPTH = 64
 MAX_BYTES = 1 << 30
 _STRING = re.compile(rb'"(?:[^"\\]|\\.)*"', re.S)
@@ -127,7 +130,6 @@ def int_field(d: dict, key: str, where: str, lo: int | None = None, hi: int | No
 
 def board_fields(d: dict, where: str, default_n=_MISSING) -> tuple[int, tuple[int, ...] | None]:
     """(n, bays) of a file's board: n an integer 3..MAX_N, bays null or a list of integer columns."""
-    from narrow_road.grid.rules import MAX_N
     n = int_field(d, "n", where, 3, MAX_N, default_n)
     bays = d.get("bays")
     if bays is not None:
@@ -137,24 +139,6 @@ def board_fields(d: dict, where: str, default_n=_MISSING) -> tuple[int, tuple[in
                                 f"{bays!r:.60}")
         bays = tuple(bays)
     return n, bays
-
-
-def strict(o, default=None):
-    """``o`` with every NaN / infinity replaced by None (JSON has no such numbers; ``NaN`` in a file
-    breaks strict readers); numpy scalars and arrays made plain; ``default`` converts other objects."""
-    if isinstance(o, (float, np.floating)):
-        return float(o) if np.isfinite(o) else None
-    if isinstance(o, dict):
-        return {k: strict(v, default) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [strict(v, default) for v in o]
-    if isinstance(o, np.ndarray):
-        return strict(o.tolist(), default)
-    if isinstance(o, np.generic):
-        return strict(o.item(), default)
-    if default is not None and not isinstance(o, (str, int, bool, type(None))):
-        return strict(default(o), default)
-    return o
 
 
 def dumps(o, **kw) -> str:

@@ -32,10 +32,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.sparse as sp
 
 from narrow_road.grid.rules import AGENT, HUMAN, SIDES, GridConfig, action_label
 from narrow_road.equilibria.game import GameGraph, game_graph, node_code
+from narrow_road.planning.query import action_distribution
 from narrow_road.policy import Policy
 
 TOL = 1e-9
@@ -67,7 +67,6 @@ def policy_probs(g: GameGraph, policy: Policy, side: int, seed: int = 0) -> np.n
 
     Asked through :func:`narrow_road.planning.query.action_distribution` (so a Laplace human model
     works as well as any Policy): ``action_probs`` where given, else ``act`` once (one-hot)."""
-    from narrow_road.planning.query import action_distribution
 
     rng = np.random.default_rng(seed)
     p = action_distribution(policy, g.cfg, side, g.agent, g.human, g.agent_prev, g.human_prev, rng=rng)
@@ -89,6 +88,7 @@ def policy_probs(g: GameGraph, policy: Policy, side: int, seed: int = 0) -> np.n
 def _side_view(g: GameGraph, side: int, fixed_probs: np.ndarray):
     """``side``'s MDP with the other side fixed: expected reward r (S, 4) of each own action and one
     sparse (S, S) successor matrix per own action (rows sum to the probability the game goes on)."""
+    import scipy.sparse as sp  # scipy is heavy to import: loaded on first use
     r = g.reward[side]                      # (S, a_agent, a_human)
     nxt = g.nxt
     if side == HUMAN:                       # put the deciding side's action first
@@ -180,6 +180,7 @@ def _legal(g: GameGraph, side: int) -> np.ndarray:
 def evaluate_pair(g: GameGraph, p_agent: np.ndarray, p_human: np.ndarray, horizon: int):
     """Exact values (2, S) of both sides when both play the given action distributions,
     and each side's one-shot-deviation action values (2, S, 4)."""
+    import scipy.sparse as sp  # scipy is heavy to import: loaded on first use
     V = np.zeros((2, g.n))
     Q = np.zeros((2, g.n, 4))
     probs = (p_agent, p_human)
@@ -203,6 +204,7 @@ def evaluate_pair(g: GameGraph, p_agent: np.ndarray, p_human: np.ndarray, horizo
 def reach_probability(g: GameGraph, p_agent: np.ndarray, p_human: np.ndarray, horizon: int) -> np.ndarray:
     """(S,) positive exactly where the pair's play visits the node within the horizon (the value
     is the largest probability of being there at any one step)."""
+    import scipy.sparse as sp  # scipy is heavy to import: loaded on first use
     joint = p_agent[:, :, None] * p_human[:, None, :]      # finished sides already play stay
     m = (g.nxt >= 0) & (joint > 0)
     rows = np.broadcast_to(np.arange(g.n)[:, None, None], m.shape)[m]

@@ -27,6 +27,7 @@ import numpy as np
 from narrow_road.agents.rule_based import careful_actions, features
 from narrow_road.grid.rules import ADVANCE, DOWN, STAY, UP, GridConfig
 from narrow_road.policy import Observation, Policy
+from narrow_road.registry import register_agent
 
 STRATEGIES = ("A", "B")
 
@@ -103,7 +104,6 @@ __all__ = ["allowed", "TheoremPolicy", "STRATEGIES"]
 
 
 def _register():
-    from narrow_road.registry import register_agent
     for name, s, prefer, h in (
             ("theorem-A", "A", "go", "the Theorem's strategy A exactly as the paper states it (= aggressive)"),
             ("theorem-B", "B", "go", "the Theorem's strategy B as stated; 'may either' -> down / up"),

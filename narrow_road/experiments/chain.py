@@ -37,6 +37,7 @@ def _tables(cfg: GridConfig, agent, humans):
     hit = _CACHE.get(key)
     if hit is not None and hit[0] is agent and hit[1] is humans:
         return hit[2]
+    from narrow_road.grid.states import reachable_velocity_states
     a, h, ap, hp = reachable_velocity_states(cfg, include_parked=True)
     K = len(a)
     N = n_states(cfg, True)

@@ -107,7 +107,7 @@ class Summary:
 
     def to_frame(self):
         """The table form as a pandas DataFrame indexed by measure (pandas is imported on demand)."""
-        import pandas as pd
+        import pandas as pd  # pandas is heavy to import: loaded only when used
         return pd.DataFrame(self.rows()).set_index("measure")
 
     def table(self) -> str:

@@ -22,6 +22,7 @@ from typing import Callable
 
 from narrow_road.experiments.engine import EvalResult, run_episodes
 from narrow_road.grid.rules import GridConfig
+from narrow_road.registry import make_agent, make_humans
 
 
 @dataclass(frozen=True)
@@ -43,7 +44,6 @@ def _build(x, maker, cfg):
 
 
 def run_task(task: Task) -> EvalResult:
-    from narrow_road.registry import make_agent, make_humans
 
     agent = _build(task.agent, make_agent, task.cfg)
     humans = _build(task.humans, make_humans, task.cfg)
@@ -120,7 +120,7 @@ class ProcessExecutor:
 def make_executor(workers: int = 1, ray_address: str | None = None):
     """A Ray executor when ``ray_address`` is given (``"local"`` or ``HOST:PORT``), else a process pool."""
     if ray_address:
-        from narrow_road.rl.sweep import RayExecutor   # ray is an optional extra: imported on demand
+        from narrow_road.experiments.sweep import RayExecutor   # ray is an optional extra: imported on demand
         return RayExecutor(ray_address, workers)
     return ProcessExecutor(workers)
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from narrow_road.grid.rules import AGENT, HUMAN, GridConfig
+from narrow_road.policy import Observation
 
 ADVANCE, STAY, DOWN, UP = 0, 1, 2, 3
 
@@ -100,7 +101,6 @@ def policy_chooser(policy, cfg: GridConfig, side: int):
     """A batched Policy as a plain per-game callable (reset must have been called with batch 1)."""
     import numpy as np
 
-    from narrow_road.policy import Observation
 
     def choose(me, other, me_prev, other_prev, t, rng):
         o = Observation(cfg, side, np.array([me]), np.array([other]), np.array([me_prev]),

@@ -18,12 +18,15 @@ numbers (``numbers.json`` plus one CSV per table):
 
 Each section degrades on its own: if a piece it needs is missing (another team's code, the export), the
 report says ``not available: <reason>`` there and carries on.  Every file is written atomically (a
-temporary file, then a rename); ``report.md`` is written last.
+temporary file, then a rename); ``report.md`` is written last.  ``numbers.json`` lists the files the
+report wrote; re-running into the same folder removes those an earlier report listed and this one did
+not write (and nothing else), so the folder holds one run's results.
 """
 from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 import time
 import traceback
@@ -33,7 +36,24 @@ from pathlib import Path
 
 import numpy as np
 
+from narrow_road.agents.played import played_policy
+from narrow_road.agents.table import table_from_policy
+from narrow_road.files import to_json, write_atomic
+from narrow_road.data.io import write_dataset
+from narrow_road.data.study import read_export
+from narrow_road.data.survey import survey_means
+from narrow_road.equilibria.classify import classify_trajectories
+from narrow_road.experiments.collect import DATA_GATHERING, STUDY_NAMES, collect
+from narrow_road.experiments.parallel import Task, run_tasks
+from narrow_road.experiments.stats import compare_to_baseline, mean_ci, wilson_ci
 from narrow_road.grid.rules import GridConfig
+from narrow_road.humans.laplace import LaplaceModel, cross_validate
+from narrow_road.humans.populations import population_names
+from narrow_road.humans.recipe import recipe_names
+from narrow_road.planning import SEED_SOLVE, SolvedPolicy, beta_report, build_agent_mdp, solve
+from narrow_road.planning import evaluate as exact_evaluate
+from narrow_road.registry import make_agent, make_humans, saved_policies
+from narrow_road.registry import make_agent
 
 # ---- the paper's published numbers (reference data: these are the PAPER's, not our output) ---------
 # Table "scores" of the paper: average agent score, human score and social welfare per agent.
@@ -217,7 +237,7 @@ class _Builder:
     def figure(self, name: str, fig) -> str:
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
-        import matplotlib.pyplot as plt
+        import matplotlib.pyplot as plt  # matplotlib is heavy to import: loaded only when used
         plt.close(fig)
         self.files[name] = buf.getvalue()
         self.md.append(f"\n![{name}]({name})\n")
@@ -225,15 +245,14 @@ class _Builder:
 
 
 def _plt():
-    import matplotlib
+    import matplotlib  # matplotlib is heavy to import: loaded only when used
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # matplotlib is heavy to import: loaded only when used
     return plt
 
 
 def _available_population(pref: str | None, cfg) -> tuple[str, str]:
     """(population name, note) - the requested one, else the first of DEFAULT_POPULATIONS available."""
-    from narrow_road.registry import make_humans
     tried = []
     for name in ([pref] if pref else list(DEFAULT_POPULATIONS)):
         try:
@@ -247,12 +266,7 @@ def _available_population(pref: str | None, cfg) -> tuple[str, str]:
 
 
 def _shipped_populations(cfg) -> list[str]:
-    from narrow_road.registry import make_humans
-    try:
-        from narrow_road.humans.populations import population_names
-        names = population_names()
-    except Exception:  # noqa: BLE001
-        names = ["uniform-random", "cautious", "assertive", "mixed", "study-fit"]
+    names = population_names()
     ok = []
     for n in names:
         try:
@@ -284,7 +298,6 @@ def reproduce(opts: ReportOptions, console=None) -> ReportResult:
 
 
 def _build(b: _Builder, cfg: GridConfig, o: ReportOptions, st: dict):
-    from narrow_road.experiments.collect import DATA_GATHERING, collect
 
     src = "the study export" if o.export else "the embedded default (synthetic participants)"
     b.text("# narrow-road reproduction report\n")
@@ -307,7 +320,6 @@ def _build(b: _Builder, cfg: GridConfig, o: ReportOptions, st: dict):
     # -- data
     with b.section("data", "The data"):
         if o.export:
-            from narrow_road.data.study import read_export
             ex = read_export(o.export, cfg)
             ds = ex.dataset.scored()
             st["tables"] = ex.tables
@@ -336,7 +348,6 @@ def _build(b: _Builder, cfg: GridConfig, o: ReportOptions, st: dict):
               [[k, *v] for k, v in PAPER_SCORES.items()])
         b.numbers["paper"] = {"scores": PAPER_SCORES, "beta": PAPER_BETA}
         if "ds" in st:
-            from narrow_road.experiments.stats import mean_ci
             drows, dnum = [], {}
             for beh in st["ds"].behaviors():
                 gs = [g for g in st["ds"].games if g.behavior == beh and g.scored]
@@ -371,7 +382,6 @@ def _build(b: _Builder, cfg: GridConfig, o: ReportOptions, st: dict):
     with b.section("models", "Human models (Laplace rule)"):
         if "ds" not in st:
             raise _Unavailable("no data")
-        from narrow_road.humans.laplace import LaplaceModel, cross_validate
         ds = st["ds"]
         st["model_v"] = LaplaceModel.fit(ds, velocity=True, cfg=cfg)
         st["model_nv"] = LaplaceModel.fit(ds, velocity=False, cfg=cfg)
@@ -393,7 +403,6 @@ def _build(b: _Builder, cfg: GridConfig, o: ReportOptions, st: dict):
     with b.section("beta", "β from the data"):
         if "ds" not in st:
             raise _Unavailable("no data")
-        from narrow_road.planning import beta_report
         rep = beta_report(st["ds"])
         rows = [[r.group, r.games, r.correlation, r.beta, r.note] for r in rep.rows()]
         b.text("β = (1 - corr(R_agent, R_human)) / 2 over the final scores of the games:\n")
@@ -442,14 +451,12 @@ def _build(b: _Builder, cfg: GridConfig, o: ReportOptions, st: dict):
 
 
 def _solve_agent(cfg, model, beta, velocity, reward, name):
-    from narrow_road.planning import SEED_SOLVE, SolvedPolicy, build_agent_mdp, solve
     mdp = build_agent_mdp(cfg, model, beta=beta, velocity=velocity, reward=reward)
     sol = solve(mdp, **SEED_SOLVE) if reward == "seed" else solve(mdp)
     return SolvedPolicy(mdp, sol, name=name)
 
 
 def _build_agents(b, cfg, o, st):
-    from narrow_road.registry import make_agent
     agents, notes = {}, []
     for name in RULE_AGENTS:
         try:
@@ -514,7 +521,6 @@ def _learned_agents(cfg, notes: list) -> dict:
     """The shipped SB3 agents named in :data:`REPORT_LEARNED` (``sb3:NAME``), if SB3 is importable - a fixed
     list, so the report's tables do not change with whatever else is in ``policies/``."""
     try:
-        from narrow_road.registry import make_agent
         from narrow_road.rl.policies import read_manifest, resolve_policy_dir
     except Exception as e:  # noqa: BLE001 - the RL extra is optional for the report
         notes.append(f"learned agents: {type(e).__name__}: {e}")
@@ -522,7 +528,6 @@ def _learned_agents(cfg, notes: list) -> dict:
     out = {}
     for name in REPORT_LEARNED:
         try:
-            m = read_manifest(resolve_policy_dir(name))
             ec = m.get("env_config") or {}
             trained = GridConfig(n=int(ec.get("n", 6)), bays=ec.get("bays"))
             if trained.n == cfg.n and np.array_equal(trained.bay_mask, cfg.bay_mask):
@@ -530,7 +535,7 @@ def _learned_agents(cfg, notes: list) -> dict:
             else:
                 notes.append(f"sb3:{name}: trained on n={trained.n}, not this grid")
         except Exception as e:  # noqa: BLE001
-            notes.append(f"sb3:{name}: {type(e).__name__}: {e}")
+            notes.append(f"{spec}: {type(e).__name__}: {e}")
     return out
 
 
@@ -584,7 +589,6 @@ def paper_marker_agents(found: dict | None = None) -> dict:
 
 
 def _run(cfg, agents: dict, humans: str, episodes: int, seed: int, workers: int):
-    from narrow_road.experiments.parallel import Task, run_tasks
     tasks = [Task(p, humans, episodes, seed, False, cfg, agent_name=name, humans_name=humans)
              for name, p in agents.items()]
     return dict(zip(agents, run_tasks(tasks, workers=workers)))
@@ -593,7 +597,6 @@ def _run(cfg, agents: dict, humans: str, episodes: int, seed: int, workers: int)
 def _evaluation(b, cfg, o, st):
     if not st.get("agents") or "population" not in st:
         raise _Unavailable("no agents or no population")
-    from narrow_road.experiments.stats import compare_to_baseline
     pop = st["population"]
     res = _run(cfg, st["agents"], pop, o.episodes, o.seed, o.workers)
     st["eval"] = res
@@ -663,13 +666,6 @@ def _evaluation(b, cfg, o, st):
 
 
 def _predictions(b, cfg, o, st):
-    import importlib
-    try:
-        exact_evaluate = getattr(importlib.import_module("narrow_road.planning"), "evaluate", None)
-    except ImportError:
-        exact_evaluate = None
-    if not callable(exact_evaluate):
-        raise _Unavailable("exact policy evaluation (narrow_road.planning.evaluate) is not in this build")
     if "model_v" not in st or not st.get("agents"):
         raise _Unavailable("no human model or no agents")
     rows, csv_rows, num = [], [], {}
@@ -719,7 +715,6 @@ def _played_agents(cfg, o, st) -> dict:
     for every data-gathering behavior of the data; cached in ``st``."""
     if "played" in st:
         return st["played"]
-    from narrow_road.agents.played import played_policy
     ds = st.get("ds")
     out = {}
     if ds is not None:
@@ -735,8 +730,6 @@ def _validation_tables(cfg, st) -> dict:
     """The behaviors' tables: the export's, or (collected data) the data-gathering agents' own."""
     if st.get("tables"):
         return st["tables"]
-    from narrow_road.agents.table import table_from_policy
-    from narrow_road.experiments.collect import STUDY_NAMES
     out = {}
     for name, beh in STUDY_NAMES.items():
         try:
@@ -747,7 +740,6 @@ def _validation_tables(cfg, st) -> dict:
 
 
 def _make(name, cfg):
-    from narrow_road.registry import make_agent
     return make_agent(name, cfg)
 
 
@@ -756,8 +748,7 @@ def _validation(b, cfg, o, st):
     (:mod:`narrow_road.humans.validation`), and whether SARL's advantage holds on validated humans."""
     if "ds" not in st or "population" not in st:
         raise _Unavailable("no data or no population")
-    from narrow_road.humans.recipe import recipe_names
-    from narrow_road.humans.validation import figure, validate
+    from narrow_road.humans.validation import figure, validate  # loads scipy (heavy): only when used
     pop = st["population"]
     recipes = [r for r in o.validation_models if r in recipe_names() and r != pop]
     episodes = int(min(o.episodes, 2000))
@@ -865,7 +856,6 @@ def _reward_variants(b, cfg, o, st):
 
 def _sweep_one(cfg, o, st, pops, betas, reward):
     """{population: {beta: summary}} and {beta: policy} of the velocity VI agent solved under ``reward``."""
-    from narrow_road.experiments.parallel import Task, run_tasks
     tag = "" if reward == "paper" else "[seed]"
     pols = {bt: _solve_agent(cfg, st["model_v"], bt, True, reward, f"vel-vi{tag}-b{beta_str(bt)}") for bt in betas}
     tasks, keys = [], []
@@ -991,7 +981,6 @@ def _survey(b, o, st):
         b.text(_md_table(["agent (paper)", "aggressively", "computer", "generously", "wisely", "predictable"],
                          [[PAPER_LABELS[k], *v] for k, v in PAPER_SURVEY.items()]))
         raise _Unavailable("the games carry no survey answers (the survey needs the study export, --export)")
-    from narrow_road.data.survey import survey_means
     tab = survey_means(ds, PAPER_SURVEY_QUESTIONS)
     rows, csv_rows = [], []
     for r in tab.rows:
@@ -1015,11 +1004,6 @@ def _equilibrium(b, o, st):
     ds = st.get("ds")
     if ds is None:
         raise _Unavailable("no data")
-    try:
-        from narrow_road.equilibria import classify_trajectories
-    except ImportError as e:
-        raise _Unavailable(f"equilibria.classify_trajectories is not in this build ({e})")
-    from narrow_road.experiments.stats import wilson_ci
     res = classify_trajectories(ds)
     labels = _classification_labels(res)
     n = len(labels)
@@ -1113,7 +1097,7 @@ def _verdict(b, o, st):
         if len(pk) >= 3:
             ours = np.array([ev[k].summary.agent_score.mean for k in pk])
             paper = np.array([PAPER_SCORES[k][0] for k in pk])
-            from scipy.stats import spearmanr
+            from scipy.stats import spearmanr  # scipy is heavy to import: loaded only when used
             rho = spearmanr(ours, paper).statistic
             lines.append(f"**Ordering of agents** (agent score, {len(pk)} agents the paper reports): Spearman "
                          f"ρ = {rho:.2f} between this run on {st['population']} and the paper.")
@@ -1202,28 +1186,47 @@ def _policy_difference(cfg, p, q):
     if p is None or q is None:
         return None
     try:
-        from narrow_road.agents.table import table_from_policy
         tp, tq = table_from_policy(p, cfg), table_from_policy(q, cfg)
     except Exception:  # noqa: BLE001
         return None
     return sum(tp[k] != tq.get(k) for k in tp), len(tp)
 
 
+def _earlier_files(out: Path) -> list[str]:
+    """The files an earlier report in ``out`` listed in its numbers.json (relative paths), if any."""
+    try:
+        listed = json.loads((out / "numbers.json").read_text(encoding="utf-8")).get("files") or []
+    except (OSError, ValueError, AttributeError):
+        return []
+    return [f for f in listed if isinstance(f, str)]
+
+
 def _write(b: _Builder) -> ReportResult:
-    from narrow_road.cli.common import to_json, write_atomic
+    """Every file of the report, atomically, ``report.md`` last; then the files an earlier report in the
+    same folder listed and this one did not write are removed (nothing else in the folder is touched), so
+    the folder never mixes two runs' results."""
     out = b.out
     out.mkdir(parents=True, exist_ok=True)
+    earlier = _earlier_files(out)
+    rels = list(b.files) + (["collected.jsonl"] if b.collected is not None else []) + ["numbers.json", "report.md"]
+    b.numbers["files"] = rels
     written = []
     for rel, data in b.files.items():
         written.append(write_atomic(out / rel, data))
     if b.collected is not None:  # the collected games, so fit / beta / solve can be rerun on them
-        from narrow_road.data.io import write_dataset
         written.append(write_dataset(b.collected, out / "collected.jsonl"))
     b.numbers["sections"] = b.sections
     written.append(write_atomic(out / "numbers.json", to_json(_jsonable(b.numbers))))
     md = "\n".join(b.md) + "\n"
     report = write_atomic(out / "report.md", md)
     written.append(report)
+    root = out.resolve()
+    for rel in sorted(set(earlier) - set(rels)):
+        p = (out / rel).resolve()
+        if p.is_relative_to(root) and p.is_file():      # only what the earlier report listed, inside out
+            p.unlink()
+            if p.parent != root and not any(p.parent.iterdir()):
+                p.parent.rmdir()
     return ReportResult(report, written, dict(b.sections), b.numbers)
 
 

@@ -28,9 +28,23 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from functools import lru_cache
 
 import numpy as np
-from scipy import stats as _st
+
+
+@lru_cache(maxsize=256)
+def _t_quantile(q: float, df: int) -> float:
+    """Student-t quantile: scipy.special's stdtrit, the function scipy.stats.t.ppf calls (same floats)."""
+    from scipy.special import stdtrit  # scipy.special only: scipy.stats costs ~0.6 s more to import
+    return float(stdtrit(df, q))
+
+
+@lru_cache(maxsize=64)
+def _normal_quantile(q: float) -> float:
+    """Standard normal quantile: scipy.special's ndtri, what scipy.stats.norm.ppf calls (same floats)."""
+    from scipy.special import ndtri  # scipy.special only: scipy.stats costs ~0.6 s more to import
+    return float(ndtri(q))
 
 
 def _check_level(level: float) -> None:
@@ -75,7 +89,7 @@ def mean_ci(x, level: float = 0.95) -> MeanCI:
     if n == 1:
         return MeanCI(m, math.nan, math.nan, 1, math.nan)
     sd = float(a.std(ddof=1))
-    h = float(_st.t.ppf(0.5 + level / 2, n - 1)) * sd / math.sqrt(n)
+    h = _t_quantile(0.5 + level / 2, n - 1) * sd / math.sqrt(n)
     return MeanCI(m, m - h, m + h, n, sd)
 
 
@@ -99,7 +113,7 @@ def wilson_ci(k: int, n: int, level: float = 0.95) -> RateCI:
         raise ValueError(f"wilson_ci needs 0 <= k <= n, got k={k}, n={n}")
     if n == 0:
         return RateCI(math.nan, math.nan, math.nan, 0, 0)
-    z = float(_st.norm.ppf(0.5 + level / 2))
+    z = _normal_quantile(0.5 + level / 2)
     p = k / n
     denom = 1 + z * z / n
     centre = (p + z * z / (2 * n)) / denom
@@ -126,7 +140,8 @@ def welch(x, y) -> TestResult:
     if va == 0 and vb == 0:
         same = a.mean() == b.mean()
         return TestResult(0.0 if same else math.copysign(math.inf, a.mean() - b.mean()), 1.0 if same else 0.0)
-    r = _st.ttest_ind(a, b, equal_var=False)
+    from scipy import stats  # scipy.stats is heavy to import (~0.6 s): loaded for a test only
+    r = stats.ttest_ind(a, b, equal_var=False)
     return TestResult(float(r.statistic), float(r.pvalue))
 
 
@@ -137,7 +152,8 @@ def mann_whitney(x, y) -> TestResult:
         return TestResult(math.nan, math.nan)
     if np.all(a == a[0]) and np.all(b == a[0]):
         return TestResult(len(a) * len(b) / 2, 1.0)
-    r = _st.mannwhitneyu(a, b, alternative="two-sided")
+    from scipy import stats  # scipy.stats is heavy to import (~0.6 s): loaded for a test only
+    r = stats.mannwhitneyu(a, b, alternative="two-sided")
     return TestResult(float(r.statistic), float(r.pvalue))
 
 

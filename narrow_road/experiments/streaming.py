@@ -39,6 +39,8 @@ from narrow_road.experiments.stats import ValueCounts, mean_ci_counts, wilson_ci
 from narrow_road.experiments.tabulate import maybe_tabulate
 from narrow_road.grid.rules import AGENT, COLLISION, HUMAN, TIMEOUT, GridConfig
 from narrow_road.policy import Policy
+from narrow_road.registry import make_agent, make_humans
+from narrow_road.experiments.stats import compare_to_baseline
 
 DEFAULT_CHUNK = 1_000_000
 # memory is flat in the episodes, time is not: 1e11 episodes is days of CPU even on a cluster; a count
@@ -169,7 +171,6 @@ def _policy(x, maker, cfg, side):
 
 def run_chunk(job: ChunkJob, agent: Policy | None = None, humans: Policy | None = None) -> EvalResult:
     """Play one chunk (building its policies from the job unless given)."""
-    from narrow_road.registry import make_agent, make_humans
     if agent is None:
         agent = _policy(job.agent, make_agent, job.cfg, AGENT)
     if humans is None:
@@ -197,7 +198,6 @@ def evaluate_stream(cfg: GridConfig, agent, humans, episodes: int, seed: int, *,
     ``(index, result, error)`` - e.g. :func:`narrow_road.experiments.parallel.ray_executor` - runs the chunks
     there (record-less: workers send back statistics, not games); None plays them here, one after
     another, with policies built (and tabulated) once."""
-    from narrow_road.registry import make_agent, make_humans
     plan = chunks(episodes, chunk)
     spawn_streams(seed)
     a_name = agent_name or (agent if isinstance(agent, str) else None)
@@ -273,7 +273,6 @@ def evaluate_many(cfg: GridConfig, agents: list, humans, episodes: int, seed: in
 def compare_streams(results: dict[str, StreamResult], baseline: str, rng: np.random.Generator, *,
                     level: float = 0.95, n_boot: int = 2000):
     """Every agent against ``baseline`` on the three measures from the streams' counts (Holm over the family)."""
-    from narrow_road.experiments.stats import compare_to_baseline
     groups = {name: dict(r.counts) for name, r in results.items()}
     return compare_to_baseline(groups, baseline, rng, measures=MEASURES, level=level, n_boot=n_boot)
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from narrow_road.grid.rules import AGENT, N_ACTIONS, GridConfig
-from narrow_road.grid.states import n_states, state_index, velocity_index_fast
+from narrow_road.grid.states import n_states, reachable_velocity_states, state_index, velocity_index_fast
 from narrow_road.policy import Observation, Policy
 
 KNOWN_MARKOV = {
@@ -39,7 +39,6 @@ def is_markov(p: Policy) -> bool:
 
 
 def _states(cfg: GridConfig):
-    from narrow_road.agents.table import reachable_velocity_states
     return reachable_velocity_states(cfg, include_parked=True)
 
 

@@ -8,9 +8,11 @@ Two representations, as in the paper: *without velocity* ``(agent, human)`` and 
 """
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
-from narrow_road.grid.rules import NONE, GridConfig, cell_name, parse_cell
+from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, NONE, STAY, GridConfig, cell_name, collides, parse_cell
 
 
 def n_states(cfg: GridConfig, velocity: bool) -> int:
@@ -69,3 +71,58 @@ def parse_table_key(cfg: GridConfig, key: str) -> tuple[int, int, int, int]:
     except ValueError:
         raise ValueError(f"malformed table key {key!r} (expected '<blue> <red>,<prev blue> <prev red>')") from None
     return parse_cell(cfg, a), parse_cell(cfg, h), parse_cell(cfg, ap), parse_cell(cfg, hp)
+
+
+# ---- reachable states -----------------------------------------------------------------------
+
+@lru_cache(maxsize=32)
+def _reach(cfg: GridConfig):
+    """BFS over velocity states under the rules; returns (idx, depth, parked) of all states where the
+    game is not over (parked agent included), sorted by index."""
+    c = cfg.with_(max_steps=10**9)
+    a0, h0 = c.start
+    a_goal, h_goal = c.goal
+    start = state_index(c, a0, h0, NONE, NONE, velocity=True)
+    seen = {int(start): 0}
+    frontier = np.array([start])
+    depth = 0
+    while len(frontier):
+        depth += 1
+        a, h, _, _ = (np.asarray(x) for x in _decode(c, frontier))
+        nxt = []
+        for aa in range(N_ACTIONS):
+            # a parked agent only stays
+            a2 = np.where(a == a_goal, np.where(aa == STAY, a, NONE), c.move[AGENT, a, aa])
+            for ha in range(N_ACTIONS):
+                h2 = c.move[HUMAN, h, ha]
+                ok = (a2 >= 0) & (h2 >= 0)
+                ok &= ~collides(c, a, h, np.maximum(a2, 0), np.maximum(h2, 0))
+                ok &= h2 != h_goal
+                if ok.any():
+                    nxt.append(state_index(c, a2[ok], h2[ok], a[ok], h[ok], velocity=True))
+        if not nxt:
+            break
+        new = np.unique(np.concatenate(nxt))
+        new = np.array([i for i in new.tolist() if i not in seen], dtype=np.int64)
+        for i in new.tolist():
+            seen[i] = depth
+        frontier = new
+    idx = np.array(sorted(seen), dtype=np.int64)
+    dep = np.array([seen[i] for i in idx.tolist()], dtype=np.int64)
+    parked = _decode(c, idx)[0] == a_goal
+    return idx, dep, parked
+
+
+def _decode(cfg, idx):
+    return decode_index(cfg, idx, velocity=True)
+
+
+def reachable_velocity_states(cfg: GridConfig, *, include_parked: bool = False, with_depth: bool = False):
+    """States reachable from the start under any legal moves of both where the game is not over:
+    (agent, human, agent_prev, human_prev) arrays, sorted by state index.  ``include_parked`` adds
+    the states where the agent is parked on its destination (the agent does not choose there).
+    ``with_depth`` also returns the fewest moves that reach each state."""
+    idx, dep, parked = _reach(GridConfig(n=cfg.n, bays=cfg.bays))
+    keep = np.ones(len(idx), bool) if include_parked else ~parked
+    out = tuple(np.asarray(x) for x in _decode(cfg, idx[keep]))
+    return out + (dep[keep],) if with_depth else out

@@ -12,6 +12,7 @@ Importing this package registers the humans SPECs: the named populations, ``stud
 """
 from narrow_road.humans import populations  # noqa: F401  (registers the named populations and pop:)
 from narrow_road.humans import study_model  # noqa: F401  (registers study)
+from narrow_road.humans.bc import load_bc
 from narrow_road.humans.laplace import LaplaceModel
 from narrow_road.registry import register_humans_prefix
 
@@ -36,5 +37,4 @@ def _model_humans(rest: str, cfg, **kw):
 
 @register_humans_prefix("bc", "PATH (a behaviour-cloned player written by `narrow-road bc`)")
 def _bc_humans(rest, cfg, **kw):
-    from narrow_road.humans.bc import load_bc  # bc imports scipy at module level
     return load_bc(rest, cfg)

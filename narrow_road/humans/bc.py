@@ -16,16 +16,20 @@ the Laplace ``cross_validate`` and the calibration's ``held_out_table`` for one 
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.optimize import minimize
 
 from narrow_road.data import safejson
+from narrow_road.files import write_atomic
+from narrow_road.data.io import read_dataset
 from narrow_road.data.records import Dataset, GameRecord
+from narrow_road.data.study import default_export_path, read_export
 from narrow_road.grid.rules import HUMAN, N_ACTIONS, NONE, GridConfig
+from narrow_road.humans.calibrate import held_out_table
+from narrow_road.humans.laplace import LaplaceModel, fold_assignment
+from narrow_road.humans.players import UniformRandomHuman
 from narrow_road.policy import Observation, Policy, sample_legal
 from narrow_road.registry import SpecError
 
@@ -136,7 +140,6 @@ class BCPlayer(Policy):
                 "weights": {k: v.tolist() for k, v in self.weights.items()}, "meta": self.meta}
 
     def save(self, path) -> Path:
-        from narrow_road.cli.common import write_atomic
         return write_atomic(path, json.dumps(self.to_json()) + "\n")
 
 
@@ -250,6 +253,7 @@ def _scored_games(dataset: Dataset) -> list[GameRecord]:
 # ---- fitting ----------------------------------------------------------------------------------
 
 def fit_logistic(X, legal, y, l2: float = 3.0) -> dict:
+    from scipy.optimize import minimize  # scipy is heavy to import: loaded on first use
     F = X.shape[1]
     Y = np.zeros((len(y), N_ACTIONS))
     Y[np.arange(len(y)), y] = 1
@@ -267,7 +271,7 @@ def fit_logistic(X, legal, y, l2: float = 3.0) -> dict:
 
 def fit_mlp(X, legal, y, hidden: int = 32, epochs: int = 300, weight_decay: float = 1e-3,
             lr: float = 0.02, seed: int = 0) -> dict:
-    import torch
+    import torch  # torch is heavy to import: loaded only when used
     torch.set_num_threads(1)
     g = torch.Generator().manual_seed(seed)
     Xt = torch.tensor(X, dtype=torch.float32)
@@ -319,7 +323,6 @@ def policy_game_loglik(policy: Policy, games: list[GameRecord], cfg: GridConfig)
 
 
 def _folds(n_games: int, k: int, seed: int) -> np.ndarray:
-    from narrow_road.humans.laplace import fold_assignment
     if k < 2 or n_games < k:
         raise BCError(f"k-fold needs k >= 2 and at least k games (k={k}, games={n_games})")
     return fold_assignment(n_games, k, np.random.default_rng(seed))
@@ -357,14 +360,8 @@ def cross_validate_bc(dataset: Dataset, k: int = 5, seed: int = 0, kind: str = "
     games = _scored_games(dataset)
     cfg = games[0].cfg if games else GridConfig()
     fold = _folds(len(games), k, seed)
-    names = [f"bc-{kind}", "uniform"]
-    try:
-        from narrow_road.humans.laplace import LaplaceModel
-        names += ["laplace-vel", "laplace"]
-    except ImportError:  # pragma: no cover
-        LaplaceModel = None
+    names = [f"bc-{kind}", "uniform", "laplace-vel", "laplace"]
     ll = {n: np.empty(len(games)) for n in names}
-    from narrow_road.rl.grid_env import UniformRandomHuman
     for f in range(k):
         tr = [g for g, i in zip(games, fold) if i != f]
         te_idx = np.flatnonzero(fold == f)
@@ -372,10 +369,9 @@ def cross_validate_bc(dataset: Dataset, k: int = 5, seed: int = 0, kind: str = "
         player = fit_bc(tr, cfg, kind=kind, seed=seed, epochs=epochs, l2=l2)
         ll[f"bc-{kind}"][te_idx] = policy_game_loglik(player, te, cfg)
         ll["uniform"][te_idx] = policy_game_loglik(UniformRandomHuman(), te, cfg)
-        if LaplaceModel is not None:
-            for vel, n in ((True, "laplace-vel"), (False, "laplace")):
-                lm = LaplaceModel.fit(Dataset(tr), velocity=vel, cfg=cfg)
-                ll[n][te_idx] = _laplace_ll(lm, te)
+        for vel, n in ((True, "laplace-vel"), (False, "laplace")):
+            lm = LaplaceModel.fit(Dataset(tr), velocity=vel, cfg=cfg)
+            ll[n][te_idx] = _laplace_ll(lm, te)
         if progress is not None:
             progress(f + 1, k)
     return ll
@@ -396,7 +392,6 @@ def _laplace_ll(model, games):
 def load_moves_dataset(path) -> Dataset:
     """A study export (.json) or a toolkit dataset (.jsonl / .parquet); None = the shared study export."""
     if path is None:
-        from narrow_road.data.study import default_export_path
         path = default_export_path()
         if path is None:
             raise BCError("no study export found; pass --export PATH (a study export or a dataset)")
@@ -404,9 +399,7 @@ def load_moves_dataset(path) -> Dataset:
     if not p.is_file():
         raise BCError(f"no such file: {p}")
     if p.suffix in (".jsonl", ".parquet"):
-        from narrow_road.data.io import read_dataset
         return read_dataset(p)
-    from narrow_road.data.study import read_export
     return read_export(p).dataset
 
 
@@ -433,16 +426,10 @@ def fit_and_report(export, out, kind: str = "logistic", folds: int = 5, seed: in
             rows.append({"model": n, "moves": moves, "games": len(games), "mean_loglik": float(v.sum() / moves),
                          "note": "held-out"})
         if population:
-            try:
-                from narrow_road.humans.calibrate import held_out_table
-            except ImportError:
-                rows.append({"model": "population", "moves": moves, "mean_loglik": math.nan,
-                             "note": "calibration module not present"})
-            else:
-                for r in held_out_table(ds, k=folds, rng=np.random.default_rng(seed), laplace=False):
-                    if r.model != "uniform":
-                        rows.append({"model": r.model, "moves": r.moves, "games": r.games,
-                                     "mean_loglik": r.ll_per_move, "note": "held-out (calibrated, same folds)"})
+            for r in held_out_table(ds, k=folds, rng=np.random.default_rng(seed), laplace=False):
+                if r.model != "uniform":
+                    rows.append({"model": r.model, "moves": r.moves, "games": r.games,
+                                 "mean_loglik": r.ll_per_move, "note": "held-out (calibrated, same folds)"})
     for n, pol in (extra_players or {}).items():
         v = policy_game_loglik(pol, games, cfg)
         rows.append({"model": n, "moves": moves, "games": len(games), "mean_loglik": float(v.sum() / moves),

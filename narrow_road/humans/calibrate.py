@@ -28,16 +28,18 @@ from contextlib import nullcontext
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import minimize
-from scipy.special import logsumexp
 
 from narrow_road.blas import one_blas_thread
 from narrow_road.data.records import Dataset, GameRecord
-from narrow_road.humans.players import TYPES, PlayerSpecError, make_player, state_tables
+from narrow_road.humans.laplace import LaplaceModel, fold_assignment, game_states
+from narrow_road.humans.players import (TYPES, Player, PlayerSpecError, Pusher, TheoryOfMind, features, make_player,
+                                       state_tables)
 from narrow_road.humans.populations import Population
 from narrow_road.grid.rules import (AGENT, HUMAN, NONE, OUTCOME_NAMES, GridConfig, advance,
                                     initial_state)
 from narrow_road.policy import Observation, Policy, observe
+from narrow_road.humans.players import Pusher, TabFeatures, TheoryOfMind, _Ctx
+from narrow_road.grid.states import state_index
 
 DEFAULT_TYPES = ("yielder", "pusher", "reactive", "tom", "level-k", "uniform")
 _FLOOR = 1e-300
@@ -172,7 +174,6 @@ def _stateless(player) -> bool:
     """A type whose moves can be scored all at once: its move probabilities depend on the current
     observation and its parameters only, or on an *additive* per-game state (the pusher's standoff count,
     the theory-of-mind belief's log-odds) that :func:`_fold_state` rebuilds step by step exactly."""
-    from narrow_road.humans.players import Player, Pusher, TheoryOfMind
     if type(player) in (Pusher, TheoryOfMind):
         return True
     return isinstance(player, Player) and not type(player).STATE and type(player)._update is Player._update
@@ -182,7 +183,6 @@ def _fold_state(player, obs: Observation, g: np.ndarray, t: np.ndarray, G: int) 
     """Set an additive-state type's per-row state to what the step-by-step loop holds at each row's step:
     the per-step increments of its ``_update`` (computed for every row at once) added game by game in
     step order, starting from the state ``_init_state`` gave (the same additions in the same order)."""
-    from narrow_road.humans.players import Pusher, TheoryOfMind, features
     if type(player) not in (Pusher, TheoryOfMind):
         return
     name = "standoff" if isinstance(player, Pusher) else "logit"
@@ -215,7 +215,6 @@ def _flat_rows(traj: Trajectories) -> tuple:
     cells NONE at step 0), action; the distinct state indices and each move's among them.  Cached on
     ``traj`` (a fit scores the same games hundreds of times)."""
     if traj._rows is None:
-        from narrow_road.grid.states import state_index
         g, t = np.nonzero(traj.mask)
         prev = t > 0
         tm1 = np.maximum(t - 1, 0)
@@ -257,7 +256,6 @@ def _game_loglik_tab(player, params: dict, traj: Trajectories) -> np.ndarray:
     value) is scored once on the :func:`~narrow_road.humans.players.state_tables` (the same elementwise
     operations as the per-move path) and gathered back per move; the moves' log-probabilities are then
     summed per game in step order as before."""
-    from narrow_road.humans.players import Pusher, TabFeatures, TheoryOfMind, _Ctx
     cfg, side, G = traj.cfg, traj.side, traj.games
     tab = state_tables(cfg, side)
     g, t, j, act, ju, jinv = _flat_rows(traj)
@@ -353,6 +351,7 @@ class FitResult:
 
 
 def mixture_loglik(components: list[Component], traj: Trajectories) -> np.ndarray:
+    from scipy.special import logsumexp  # scipy is heavy to import: loaded on first use
     L = np.stack([game_loglik(c.type, c.params, traj) for c in components], axis=1)
     w = np.array([c.weight for c in components])
     return logsumexp(L + np.log(np.maximum(w, 1e-300)), axis=1)
@@ -369,6 +368,7 @@ def fit_type(type_name: str, traj: Trajectories, resp: np.ndarray | None = None,
     """Maximise ``sum_g resp_g * loglik_g`` over one type's parameters (bounded).  Returns
     (params, objective).  ``fixed`` parameters are held; integer ones are profiled over their range
     (``profile=False``: held at their ``init`` values)."""
+    from scipy.optimize import minimize  # scipy is heavy to import: loaded on first use
     fixed = dict(fixed or {})
     cls = TYPES[type_name]
     resp = np.ones(traj.games) if resp is None else np.asarray(resp, float)
@@ -430,6 +430,7 @@ def fit_population(data, types=DEFAULT_TYPES, *, max_iter: int = 25, tol: float 
 
 
 def _fit_population(data, types, *, max_iter, tol, init, fixed, progress) -> FitResult:
+    from scipy.special import logsumexp  # scipy is heavy to import: loaded on first use
     traj = data if isinstance(data, Trajectories) else trajectories(data)
     types = list(types)
     for t in types:
@@ -491,7 +492,6 @@ class HeldOutRow:
 
 
 def _laplace_game_ll(model, games: list[GameRecord]) -> np.ndarray:
-    from narrow_road.humans.laplace import game_states
     out = np.empty(len(games))
     for i, g in enumerate(games):
         a, h, ap, hp = game_states(g)
@@ -510,7 +510,6 @@ def held_out_table(dataset: Dataset, k: int = 5, types=DEFAULT_TYPES, rng: np.ra
     games = [g for g in dataset.games if g.scored and g.steps > 0]
     if len(games) < k:
         raise CalibrationError(f"{k}-fold cross-validation needs at least {k} scored games, got {len(games)}")
-    from narrow_road.humans.laplace import LaplaceModel, fold_assignment
     fold = fold_assignment(len(games), k, rng)
     traj = trajectories(games)
     cfg = traj.cfg

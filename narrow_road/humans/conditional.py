@@ -207,7 +207,7 @@ class ConditionalHumans(Policy):
                 "meta": self.meta}
 
     def save(self, path) -> Path:
-        from narrow_road.cli.common import write_atomic
+        from narrow_road.files import write_atomic
         return write_atomic(path, json.dumps(self.to_json(), indent=1) + "\n")
 
     @classmethod
@@ -388,7 +388,7 @@ def _agents_for(games: list[GameRecord], cfg: GridConfig, tables: dict) -> dict[
 def _fit_moves_numpy(mv: Moves, G: int, K: int, ridge: float, x0: np.ndarray, max_iter: int):
     """Maximise the per-game mixture likelihood minus the ridge penalty (numpy value and gradient,
     L-BFGS): returns (theta (K, F, 4), weights (K,), scipy result)."""
-    from scipy.optimize import minimize
+    from scipy.optimize import minimize  # scipy is heavy to import: loaded only when used
     F = mv.X.shape[1]
     X, y, game = mv.X, mv.y, mv.game
     neg = np.where(mv.legal, 0.0, -np.inf)
@@ -476,8 +476,8 @@ def fit_conditional(dataset: Dataset | list[GameRecord], cfg: GridConfig | None 
 def _fit_with_outcomes(dataset, games, cfg, mv, fit: FitConfig, agents, x0):
     """The move likelihood plus ``outcome_weight`` x the outcome term (torch gradients through the
     exact outcome chain), started from the moves-only solution ``x0``."""
-    import torch
-    from scipy.optimize import minimize
+    import torch  # torch is heavy to import: loaded only when used
+    from scipy.optimize import minimize  # scipy is heavy to import: loaded only when used
 
     from narrow_road.humans.outcomes import universe
     torch.set_num_threads(1)

@@ -207,7 +207,7 @@ class HumansEnsemble(Policy):
                 "meta": self.meta}
 
     def save(self, path) -> Path:
-        from narrow_road.cli.common import write_atomic
+        from narrow_road.files import write_atomic
         return write_atomic(path, json.dumps(self.to_json(), indent=1) + "\n")
 
     @classmethod

@@ -27,10 +27,11 @@ from pathlib import Path
 import numpy as np
 
 from narrow_road.data import safejson
+from narrow_road.files import write_atomic
 from narrow_road.data.records import Dataset, GameRecord
 from narrow_road.grid.rules import (HUMAN, N_ACTIONS, NONE, GridConfig, STUDY_ACTIONS, cell_name,
                                     parse_action, parse_cell)
-from narrow_road.grid.states import n_states, state_index
+from narrow_road.grid.states import decode_index, n_states, state_index
 from narrow_road.policy import Observation, Policy, sample_legal
 
 FORMAT = "narrow-road/laplace-model"
@@ -214,7 +215,6 @@ class LaplaceModel(Policy):
 
     # ---- persistence -----------------------------------------------------------------------
     def _key_name(self, idx: int) -> str:
-        from narrow_road.grid.states import decode_index
         cells = [int(x) for x in decode_index(self.model_cfg, idx, velocity=self.velocity)]
         names = [cell_name(self.model_cfg, c) for c in cells]
         return f"{names[0]} {names[1]},{names[2]} {names[3]}" if self.velocity else f"{names[0]} {names[1]}"
@@ -230,7 +230,6 @@ class LaplaceModel(Policy):
                 "moves": self.moves, "counts": counts}
 
     def save(self, path) -> Path:
-        from narrow_road.cli.common import write_atomic
         return write_atomic(path, json.dumps(self.to_json(), indent=1) + "\n")
 
     @classmethod

@@ -25,7 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
+from narrow_road.files import REPO_ROOT
 from narrow_road.grid.rules import HUMAN
+from narrow_road.humans.calibrate import Component, DEFAULT_TYPES, fit_population, mixture_loglik, trajectories
+from narrow_road.registry import make_humans, saved_policies
 from narrow_road.humans.bc import (BCError, _folds, _scored_games, cross_validate_bc, game_moves, holdout_mask,
                                load_bc, load_moves_dataset)
 
@@ -45,19 +48,9 @@ def _player_game_ll(policy, games, cfg, eps: float) -> np.ndarray:
     return np.bincount(m.game, weights=lp, minlength=len(games))
 
 
-def human_players(dirs=None) -> list[str]:
-    """SPECs of the shipped human-side SB3 players (manifest side ``human``)."""
-    from narrow_road.rl.policies import REPO_POLICIES, read_manifest
-    out = []
-    for d in dirs or (REPO_POLICIES,):
-        d = Path(d)
-        if not d.is_dir():
-            continue
-        for p in sorted(d.iterdir()):
-            if (p / "manifest.json").is_file() and (p / "model.zip").is_file():
-                if read_manifest(p).get("side") == "human":
-                    out.append(f"sb3:{p}" if dirs else f"sb3:{p.name}")
-    return out
+def human_players() -> list[str]:
+    """SPECs of the shipped human-side saved players (manifest side ``human``), e.g. ``sb3:ppo-human``."""
+    return [spec for spec, m in saved_policies() if m.get("side") == "human"]
 
 
 def _anchor_split(policy) -> dict | None:
@@ -71,8 +64,7 @@ def _anchor_split(policy) -> dict | None:
         return None
     path = Path(spec[3:])
     if not path.is_file():
-        from narrow_road.rl.policies import REPO_POLICIES
-        path = REPO_POLICIES.parent / spec[3:]
+        path = REPO_ROOT / spec[3:]
     try:
         return load_bc(path).meta.get("held_out")
     except BCError:
@@ -92,7 +84,6 @@ def human_loglik_table(export=None, *, k: int = 5, seed: int = 0, players: list[
     with per row: model, kind, ll_all (per move), ll_subset (per move), moves, games, note."""
     if isinstance(k, bool) or not isinstance(k, int) or k < 2:
         raise ValueError(f"k-fold needs k >= 2 folds, got {k!r}")
-    from narrow_road.registry import make_humans
     if not (0 <= float(eps) < 1):
         raise BCError(f"eps must be in [0, 1), got {eps!r}")
     ds = load_moves_dataset(export)
@@ -127,7 +118,6 @@ def human_loglik_table(export=None, *, k: int = 5, seed: int = 0, players: list[
         per_game.append((name, f"{k}-fold held-out", v, ""))
     tick("bc / laplace / uniform")
     if population:
-        from narrow_road.humans.calibrate import DEFAULT_TYPES, fit_population, trajectories
         types = tuple(pop_types or DEFAULT_TYPES)
         traj = trajectories(games)
         fold = _folds(len(games), k, seed)
@@ -144,7 +134,6 @@ def human_loglik_table(export=None, *, k: int = 5, seed: int = 0, players: list[
         if path.is_file():
             import json
 
-            from narrow_road.humans.calibrate import Component, mixture_loglik, trajectories
             d = json.loads(path.read_text())
             comps = [Component(c["type"], float(c["weight"]), dict(c["params"])) for c in d["components"]]
             per_game.append(("study-fit", "in-sample", mixture_loglik(comps, trajectories(games)),

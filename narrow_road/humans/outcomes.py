@@ -131,7 +131,7 @@ class Chain:
         """Expected outcomes (dict of scalar tensors, keys :data:`MOMENTS` and ``timeout``) when the human plays
         ``human_p``: a torch tensor (T, U, 4) of its action probabilities at step t (T >= 1; the last
         row is reused beyond it)."""
-        import torch
+        import torch  # torch is heavy to import: loaded only when used
         U = len(self.agent_p)
         dt = human_p.dtype
         pa = torch.as_tensor(self.agent_p, dtype=dt)

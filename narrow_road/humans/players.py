@@ -52,7 +52,8 @@ from functools import cached_property, lru_cache
 import numpy as np
 
 from narrow_road.grid.rules import ADVANCE, AGENT, DOWN, HUMAN, NONE, STAY, UP, GridConfig
-from narrow_road.policy import Observation, Policy
+from narrow_road.grid.states import decode_index, n_states, reachable_velocity_states, state_index
+from narrow_road.policy import Observation, Policy, sample_legal
 
 GO, HOLD, YIELD = 0, 1, 2
 INTENT_NAMES = ("go", "hold", "yield")
@@ -305,7 +306,6 @@ STATE_TABLES_MAX = 500_000       # velocity states above which no tables are bui
 def state_tables(cfg: GridConfig, side: int) -> dict | None:
     """Fact name -> array over every velocity state index (plus ``go``: the (n, 4) action probabilities
     of the GO intent), for :class:`TabFeatures`; None on a grid with too many states."""
-    from narrow_road.grid.states import decode_index, n_states
     n = n_states(cfg, velocity=True)
     if n > STATE_TABLES_MAX:
         return None
@@ -824,7 +824,6 @@ class StateFeatures:
 
 
 def _build_features(cfg: GridConfig, side: int, js: np.ndarray) -> list:
-    from narrow_road.grid.states import decode_index
     js = np.asarray(js, np.int64)
     a, h, ap, hp = decode_index(cfg, js, velocity=True)
     me, other, mp, op = (a, h, ap, hp) if side == AGENT else (h, a, hp, ap)
@@ -894,17 +893,11 @@ class FeatureTable:
     built at once, any other valid state on first use."""
 
     def __init__(self, cfg: GridConfig, side: int):
-        from narrow_road.grid.states import n_states
         self.cfg, self.side, self.n = cfg, side, n_states(cfg, velocity=True)
         self.table: dict[int, StateFeatures] = {}
-        try:
-            from narrow_road.agents.table import reachable_velocity_states
-            from narrow_road.grid.states import state_index
-            a, h, ap, hp = reachable_velocity_states(cfg, include_parked=True)
-            js = np.unique(state_index(cfg, a, h, ap, hp, velocity=True))
-            self.table.update((j, sf) for j, sf in zip(js.tolist(), _build_features(cfg, side, js)) if sf.ok)
-        except ImportError:  # pragma: no cover - the agents package is optional here
-            pass
+        a, h, ap, hp = reachable_velocity_states(cfg, include_parked=True)
+        js = np.unique(state_index(cfg, a, h, ap, hp, velocity=True))
+        self.table.update((j, sf) for j, sf in zip(js.tolist(), _build_features(cfg, side, js)) if sf.ok)
 
     def get(self, j: int) -> StateFeatures:
         """The features of state ``j``; NotFast for an index out of range or a state without legal moves."""
@@ -1204,7 +1197,21 @@ def make_player(type_name: str, **dists) -> Player:
     return cls(**dists)
 
 
+class UniformRandomHuman(Policy):
+    """A human that picks a legal action uniformly at random each step (the local fallback
+    population while no population named ``mixed`` is registered)."""
+
+    name = "uniform-random(local)"
+
+    def act(self, obs: Observation, rng: np.random.Generator) -> np.ndarray:
+        return sample_legal(obs.legal, None, rng)
+
+    def action_probs(self, obs: Observation) -> np.ndarray:
+        legal = obs.legal.astype(float)
+        return legal / legal.sum(axis=1, keepdims=True)
+
+
 __all__ = ["GO", "HOLD", "YIELD", "Param", "Player", "Uniform", "Yielder", "Pusher", "Reactive",
            "TheoryOfMind", "LevelK", "TYPES", "make_player", "features", "utilities", "quantal",
            "sample_param", "PlayerSpecError", "AGENT", "HUMAN", "NONE", "OneGame", "ONE_GAME", "NotFast",
-           "one_features"]
+           "one_features", "UniformRandomHuman"]

@@ -52,12 +52,13 @@ from pathlib import Path
 
 import numpy as np
 
+from narrow_road.files import write_atomic
 from narrow_road.humans.players import (ONE_GAME, TYPES, NotFast, Param, PlayerSpecError, dist_mean,
                                              make_player, one_features, sample_param)
 from narrow_road.humans.players import TabFeatures, state_tables
 from narrow_road.data import safejson
 from narrow_road.grid.rules import AGENT, GridConfig
-from narrow_road.grid.states import velocity_index_fast
+from narrow_road.grid.states import decode_index, velocity_index_fast
 from narrow_road.policy import Observation, Policy
 from narrow_road.registry import register_humans, register_humans_prefix
 
@@ -319,7 +320,6 @@ class Population(Policy):
         return int(self.act(self._obs_of_index(j, t), rng)[0])
 
     def _obs_of_index(self, j: int, t: int) -> Observation:
-        from narrow_road.grid.states import decode_index
         a, h, ap, hp = (np.array([int(x)]) for x in decode_index(self.cfg, j, velocity=True))
         me, other, mp, op = (a, h, ap, hp) if self.side == AGENT else (h, a, hp, ap)
         return Observation(self.cfg, self.side, me, other, mp, op, np.array([t]), np.ones(1, bool))
@@ -355,7 +355,6 @@ class Population(Policy):
         return cls.from_spec(spec)
 
     def save(self, path) -> Path:
-        from narrow_road.cli.common import write_atomic
         return write_atomic(path, json.dumps(self.to_spec(), indent=2) + "\n")
 
     # ---- Policy

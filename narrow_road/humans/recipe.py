@@ -32,7 +32,12 @@ import numpy as np
 
 from narrow_road.data.records import Dataset, GameRecord
 from narrow_road.grid.rules import HUMAN, GridConfig
+from narrow_road.humans.bc import fit_bc, game_moves
+from narrow_road.humans.calibrate import Component, DEFAULT_TYPES, fit_population, mixture_loglik, trajectories
+from narrow_road.humans.laplace import LaplaceModel
+from narrow_road.humans.populations import Population
 from narrow_road.policy import Policy
+from narrow_road.registry import SpecError, make_humans
 
 
 class RecipeError(ValueError):
@@ -72,7 +77,6 @@ def recipe_names() -> list[str]:
 
 def fixed(spec: str, cfg: GridConfig | None = None) -> Recipe:
     """A fixed humans SPEC as a recipe that ignores the data (checked now: a bad SPEC raises here)."""
-    from narrow_road.registry import SpecError, make_humans
     try:
         make_humans(spec, cfg or GridConfig())
     except SpecError:
@@ -97,7 +101,6 @@ def resolve(spec: str, cfg: GridConfig | None = None) -> Recipe:
 # ---- move likelihoods -----------------------------------------------------------------------------
 
 def _point_components(pop):
-    from narrow_road.humans.calibrate import Component
     comps = []
     for c in pop.components:
         if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in c["params"].values()):
@@ -114,14 +117,11 @@ def game_loglik(policy: Policy, games: list[GameRecord], cfg: GridConfig) -> np.
     own = getattr(policy, "game_loglik", None)
     if callable(own):
         return np.asarray(own(games, cfg), float)
-    from narrow_road.humans.populations import Population
     if isinstance(policy, Population):
         comps = _point_components(policy)
         if comps is None:
             return None
-        from narrow_road.humans.calibrate import mixture_loglik, trajectories
         return mixture_loglik(comps, trajectories(games, cfg=cfg))
-    from narrow_road.humans.bc import game_moves
     m = game_moves(games, cfg)
     policy.reset(cfg, HUMAN, len(m.actions), np.random.default_rng(0))
     p = policy.action_probs(m.obs)
@@ -139,13 +139,11 @@ def _scored(ds: Dataset) -> Dataset:
 
 def _fit_laplace(velocity: bool):
     def fit(ds: Dataset, cfg: GridConfig, rng: np.random.Generator) -> Policy:
-        from narrow_road.humans.laplace import LaplaceModel
         return LaplaceModel.fit(_scored(ds), velocity=velocity, cfg=cfg)
     return fit
 
 
 def _fit_uniform(ds: Dataset, cfg: GridConfig, rng: np.random.Generator) -> Policy:
-    from narrow_road.humans.laplace import LaplaceModel
     return LaplaceModel.uniform(cfg)
 
 
@@ -153,13 +151,11 @@ POPULATION_MAX_ITER = 12
 
 
 def _fit_population(ds: Dataset, cfg: GridConfig, rng: np.random.Generator) -> Policy:
-    from narrow_road.humans.calibrate import DEFAULT_TYPES, fit_population, trajectories
     fit = fit_population(trajectories(_scored(ds).games, cfg=cfg), DEFAULT_TYPES, max_iter=POPULATION_MAX_ITER)
     return fit.population("population", "calibrated by EM on the fold's games (narrow_road.humans.recipe)")
 
 
 def _fit_bc(ds: Dataset, cfg: GridConfig, rng: np.random.Generator) -> Policy:
-    from narrow_road.humans.bc import fit_bc
     return fit_bc(_scored(ds), cfg, kind="logistic", seed=int(rng.integers(2**31)))
 
 

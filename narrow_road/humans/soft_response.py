@@ -111,7 +111,7 @@ class SoftResponseHumans(Policy):
                 "agent_probs": np.round(self.agent_p, 8).tolist(), "meta": self.meta}
 
     def save(self, path) -> Path:
-        from narrow_road.cli.common import write_atomic
+        from narrow_road.files import write_atomic
         return write_atomic(path, json.dumps(self.to_json()) + "\n")
 
     @classmethod

@@ -44,10 +44,17 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from scipy import stats as sps
 
+from narrow_road.agents.played import behavior_agreement, played_policy
+from narrow_road.files import atomic_writer
 from narrow_road.data.records import Dataset, GameRecord
+from narrow_road.data.validate import uncapped
+from narrow_road.experiments.engine import FIRST_AGENT, FIRST_BOTH, FIRST_HUMAN, FIRST_NONE, run_episodes
+from narrow_road.experiments.stats import mean_ci, wilson_ci
 from narrow_road.grid.rules import (
     ADVANCE, AGENT, ARRIVED, COLLISION, HUMAN, N_ACTIONS, RUNNING, STAY, GridConfig, advance, initial_state,
 )
+from narrow_road.humans.laplace import fold_assignment
+from narrow_road.humans.recipe import Recipe, game_loglik, resolve
 
 QUANTITIES = ("agent_score", "human_score", "welfare", "collision_rate", "agent_first", "steps")
 RATES = ("collision_rate", "agent_first")
@@ -91,8 +98,6 @@ class GameFeatures:
 
 def game_features(games: list[GameRecord], cfg: GridConfig) -> GameFeatures:
     """Replay ``games`` (all at once) through the rules and read their outcome features."""
-    from narrow_road.data.validate import uncapped
-    from narrow_road.experiments.engine import FIRST_AGENT, FIRST_BOTH, FIRST_HUMAN, FIRST_NONE
     B = len(games)
     if B == 0:
         z = np.zeros(0)
@@ -175,7 +180,6 @@ def dist_ll_reference(real: GameFeatures, cfg: GridConfig) -> dict[str, float]:
 # ---- one agent: predicted vs real --------------------------------------------------------------------
 
 def _real_summary(v: np.ndarray, rate: bool):
-    from narrow_road.experiments.stats import mean_ci, wilson_ci
     n = len(v)
     if rate:
         k = int(round(v.sum()))
@@ -337,10 +341,6 @@ def validate(data: Dataset, models, *, tables: dict | None = None, cfg: GridConf
     the move likelihood; ``progress(message)`` is called per stage."""
     import time
 
-    from narrow_road.agents.played import behavior_agreement, played_policy
-    from narrow_road.experiments.engine import run_episodes
-    from narrow_road.humans.laplace import fold_assignment
-    from narrow_road.humans.recipe import Recipe, game_loglik, resolve
 
     say = progress or (lambda m: None)
     if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 2:
@@ -449,9 +449,8 @@ def validate(data: Dataset, models, *, tables: dict | None = None, cfg: GridConf
 
 def plot(report: ValidationReport, path, kind: str = "loao", quantity: str = "agent_score") -> None:
     """:func:`figure` written to ``path`` (PNG, atomically)."""
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # matplotlib is heavy to import: loaded only when used
 
-    from narrow_road.cli.common import atomic_writer
     fig = figure(report, kind, quantity)
     with atomic_writer(path, "wb") as f:
         fig.savefig(f, format="png", dpi=110)
@@ -461,9 +460,9 @@ def plot(report: ValidationReport, path, kind: str = "loao", quantity: str = "ag
 def figure(report: ValidationReport, kind: str = "loao", quantity: str = "agent_score"):
     """Predicted vs real per agent, one panel per model: the real mean with its 95% CI and the prediction
     with its 95% predictive interval for a sample of the real size (a matplotlib Figure)."""
-    import matplotlib
+    import matplotlib  # matplotlib is heavy to import: loaded only when used
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # matplotlib is heavy to import: loaded only when used
 
     models = list(dict.fromkeys(r.model for r in report.rows if r.kind == kind))
     fig, axes = plt.subplots(1, max(len(models), 1), figsize=(3.4 * max(len(models), 1) + 0.6, 3.6),

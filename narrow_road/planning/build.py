@@ -42,7 +42,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, NONE, STAY, GridConfig, collides
 from narrow_road.grid.states import state_index
@@ -146,6 +145,7 @@ def running_states(cfg: GridConfig, velocity: bool = True, reward: str = "paper"
 
 def _csr_from_flat(n_rows, rows, cols, data, n_cols):
     """CSR from entries whose ``rows`` are non-decreasing (no duplicate (row, col) pairs)."""
+    import scipy.sparse as sp  # scipy is heavy to import: loaded on first use
     indptr = np.zeros(n_rows + 1, np.int64)
     np.cumsum(np.bincount(rows, minlength=n_rows), out=indptr[1:])
     return sp.csr_matrix((data, cols, indptr), shape=(n_rows, n_cols))
@@ -156,6 +156,7 @@ def build_agent_mdp(cfg: GridConfig, human_model, beta: float = 1.0, velocity: b
     """The agent's MDP against ``human_model`` (a LaplaceModel or any human-side Policy).  See the
     module doc for the two reward kinds.  ``info`` of the result holds the cells of every state,
     the sorted dense keys of the running states, and the build parameters."""
+    import scipy.sparse as sp  # scipy is heavy to import: loaded on first use
     if reward not in REWARDS:
         raise BuildError(f"unknown reward {reward!r} (expected one of {', '.join(REWARDS)})")
     beta = check_beta(beta)

@@ -24,9 +24,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.csgraph import breadth_first_order
-from scipy.sparse.linalg import splu
 
 from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, NONE, GridConfig
 from narrow_road.grid.states import n_states, state_index
@@ -113,6 +110,8 @@ def _enumerate(cfg, agent_policy, human_model, velocity, rng):
 def evaluate(cfg: GridConfig, agent_policy, human_model, velocity: bool = True, *,
              horizon: int | None = None, rng: np.random.Generator | None = None) -> Prediction:
     """Exact expected scores of ``agent_policy`` (agent side) against ``human_model`` (human side)."""
+    from scipy.sparse.linalg import splu  # scipy is heavy to import: loaded on first use
+    import scipy.sparse as sp  # scipy is heavy to import: loaded on first use
     rng = np.random.default_rng(0) if rng is None else rng
     layers = _enumerate(cfg, agent_policy, human_model, velocity, rng)
     cat = lambda i: np.concatenate([L[i] for L in layers])  # noqa: E731
@@ -173,8 +172,10 @@ def evaluate(cfg: GridConfig, agent_policy, human_model, velocity: bool = True, 
                       float(timeout), float(out[4]), K, used, velocity)
 
 
-def _terminates(Q: sp.csr_matrix, exit_p: np.ndarray) -> bool:
+def _terminates(Q: "scipy.sparse.csr_matrix", exit_p: np.ndarray) -> bool:
     """True iff every state can reach an exit (then I - Q is invertible)."""
+    from scipy.sparse.csgraph import breadth_first_order  # scipy is heavy to import: loaded on first use
+    import scipy.sparse as sp  # scipy is heavy to import: loaded on first use
     K = Q.shape[0]
     exits = np.flatnonzero(exit_p > 1e-12)
     if not len(exits):

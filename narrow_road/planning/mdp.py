@@ -33,8 +33,6 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.linalg import splu
 
 N_A = 4
 METHODS = ("exact", "vi", "vi-inplace")
@@ -46,7 +44,7 @@ class MDPError(ValueError):
 
 @dataclass
 class TabularMDP:
-    P: sp.csr_matrix                 # (S*A, S) row s*A+a -> next-state distribution
+    P: "scipy.sparse.csr_matrix"     # (S*A, S) row s*A+a -> next-state distribution
     R: np.ndarray                    # (S, A) expected immediate reward
     legal: np.ndarray                # (S, A) bool
     gamma: float
@@ -58,6 +56,7 @@ class TabularMDP:
     info: dict = field(default_factory=dict)  # builder's extras (cells of each state, reward kind...)
 
     def __post_init__(self):
+        import scipy.sparse as sp  # scipy is heavy to import: loaded on first use
         self.R = np.asarray(self.R, dtype=np.float64)
         if self.R.ndim != 2:
             raise MDPError(f"R must be (S, A), got shape {self.R.shape}")
@@ -96,13 +95,14 @@ class TabularMDP:
     @classmethod
     def from_per_action(cls, P_list, R, legal, gamma, **kw) -> "TabularMDP":
         """Build from one (S, S) sparse matrix per action."""
+        import scipy.sparse as sp  # scipy is heavy to import: loaded on first use
         A = len(P_list)
         S = P_list[0].shape[0]
         stacked = sp.vstack([sp.csr_matrix(p) for p in P_list]).tocsr()   # row a*S + s
         perm = (np.arange(A)[None, :] * S + np.arange(S)[:, None]).ravel()   # row s*A+a <- a*S+s
         return cls(stacked[perm], R, legal, gamma, **kw)
 
-    def P_action(self, a: int) -> sp.csr_matrix:
+    def P_action(self, a: int) -> "scipy.sparse.csr_matrix":
         """(S, S) transitions of action ``a``."""
         return self.P[a::self.n_actions]
 
@@ -113,6 +113,7 @@ class TabularMDP:
 
     def layers(self) -> list[np.ndarray]:
         """Breadth-first layers of the states from the start (unreachable states last, one block)."""
+        import scipy.sparse as sp  # scipy is heavy to import: loaded on first use
         S = self.n_states
         adj = sp.csr_matrix((np.ones(self.P.nnz, bool), self.P.indices, self.P.indptr), shape=self.P.shape)
         # state -> state adjacency: collapse the A rows of each state
@@ -166,6 +167,7 @@ def _prepared(mdp: TabularMDP, eliminate: bool):
     self-loop into it exactly - Q(s,a) = R + g p V(s) + g O  has, for fixed O, the fixed point
     (R + g O) / (1 - g p), and the max of such increasing maps with slope < 1 is fixed at the max of
     their fixed points, so the optimal V is unchanged while loops of "stay" cost no sweeps."""
+    import scipy.sparse as sp  # scipy is heavy to import: loaded on first use
     key = ("_prep", eliminate)
     if key in mdp.info:
         return mdp.info[key]
@@ -264,6 +266,7 @@ class _Stage:
 
 
 def _dag_stages(mdp: TabularMDP, eliminate: bool) -> list[_Stage]:
+    import scipy.sparse as sp  # scipy is heavy to import: loaded on first use
     key = ("_dag", eliminate)
     if key in mdp.info:
         return mdp.info[key]
@@ -357,6 +360,8 @@ def _stage_exact(st: _Stage, c: np.ndarray, tol: float, max_iter: int = 1000):
 
 def _sparse_block_exact(M, c, tol, max_iter=1000):
     """Policy iteration on one block with sparse LU (blocks too large to batch densely)."""
+    from scipy.sparse.linalg import splu  # scipy is heavy to import: loaded on first use
+    import scipy.sparse as sp  # scipy is heavy to import: loaded on first use
     nb, A = c.shape
     pol = np.argmax(c, axis=1)
     ar = np.arange(nb)
@@ -412,6 +417,8 @@ def _solve_dag(mdp, V, method, tol, max_iter, eliminate):
 
 def policy_values(mdp: TabularMDP, policy: np.ndarray) -> np.ndarray:
     """Exact values of a deterministic policy (S,) by one sparse LU solve."""
+    from scipy.sparse.linalg import splu  # scipy is heavy to import: loaded on first use
+    import scipy.sparse as sp  # scipy is heavy to import: loaded on first use
     S, A = mdp.R.shape
     rows = np.arange(S) * A + policy
     Ppi = mdp.P[rows]

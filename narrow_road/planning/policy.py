@@ -93,10 +93,3 @@ class SolvedPolicy(Policy):
 
     def act(self, obs: Observation, rng=None) -> np.ndarray:
         return np.argmax(self.action_values(obs), axis=1)
-
-    def to_table(self, states: str = "study") -> dict[str, str]:
-        """The policy as a study table (key -> the agent's action label) over ``states``: "study"
-        (the study's key set, 601 for n = 6, playable in the original web game) or "reachable"
-        (the 492 states the agent can meet); see :func:`narrow_road.agents.table.table_from_policy`."""
-        from narrow_road.agents.table import table_from_policy
-        return table_from_policy(self, self.grid, states=states)

@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, GridConfig, cell_name
+from narrow_road.humans.laplace import LaplaceModel
 from narrow_road.policy import Observation, Policy
 
 
@@ -44,7 +45,6 @@ def action_distribution(policy, cfg: GridConfig, side: int, agent, human, agent_
         return np.zeros((0, N_ACTIONS))
     rng = np.random.default_rng(0) if rng is None else rng
     p = None
-    from narrow_road.humans.laplace import LaplaceModel
     if isinstance(policy, LaplaceModel):
         if side != HUMAN:
             raise QueryError("a LaplaceModel models the human side only")

@@ -39,10 +39,12 @@ import numpy as np
 import rerun as rr
 
 from narrow_road.grid.rules import AGENT, HUMAN, cell_name
-from narrow_road.recording.blueprint import WORLD
+from narrow_road.recording.blueprint import WORLD, scenario_blueprint
 from narrow_road.recording.columns import ColumnBuffer, log_style
 from narrow_road.recording.grid import AGENT_BLUE, HUMAN_RED
 from narrow_road.scenario import DEFAULT_DRIVER
+from narrow_road.recording.stream import open_recording
+from narrow_road.scenario.road import RoadGeometry
 
 ROAD_GREY = (110, 110, 110)
 MARKING_WHITE = (235, 235, 235)
@@ -75,7 +77,6 @@ def dashes(x0: float, x1: float, y: float, dash: float = DASH, gap: float = GAP)
 def log_road(stream: rr.RecordingStream, cfg) -> None:
     """The static road of a :class:`~narrow_road.scenario.road.ScenarioConfig`: surface, bays,
     edge markings and the abstraction's grid cells."""
-    from narrow_road.scenario.road import RoadGeometry
 
     geom = RoadGeometry(cfg)
     L, hw = float(cfg.road_length), cfg.lane_width / 2
@@ -299,7 +300,7 @@ def make_scenario_env(preset_name: str = "passing-place", driver: str = DEFAULT_
                       driver_params: dict | None = None, scenario: dict | None = None, frames: bool = False):
     """The scenario env as :func:`narrow_road.scenario.evaluate.make_env` builds it; ``frames``
     turns on headless ``rgb_array`` rendering."""
-    from narrow_road.scenario.env import NarrowRoadEnv
+    from narrow_road.scenario.env import NarrowRoadEnv  # loads highway-env (heavy): only when used
 
     config = {"preset": preset_name, "driver": driver, "driver_params": driver_params or {},
               "scenario": scenario or {}}
@@ -319,7 +320,7 @@ def record_scenario_episodes(stream: rr.RecordingStream, agent, env, episodes: i
     ``frames`` logs the rendered frame (the env must render ``rgb_array``).  ``progress(1)`` is called
     after each episode.
     """
-    from narrow_road.scenario.evaluate import run_episode
+    from narrow_road.scenario.evaluate import run_episode  # loads highway-env (heavy): only when used
 
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
@@ -349,9 +350,7 @@ def cli_runner(agent: str, driver: str, preset_name: str, episodes: int, seed: i
                description: str | None = None):
     """For ``narrow-road record``: check the SPECs now (clear errors before any file is opened) and
     return ``run(out, progress) -> summaries``."""
-    from narrow_road.recording.blueprint import scenario_blueprint
-    from narrow_road.recording.stream import open_recording
-    from narrow_road.scenario.evaluate import resolve_agent
+    from narrow_road.scenario.evaluate import resolve_agent  # loads highway-env (heavy): only when used
 
     env = make_scenario_env(preset_name, driver, frames=frames)
     env.reset(seed=int(seed))  # builds the road and the driver: bad presets / drivers raise here

@@ -136,7 +136,7 @@ def read_recording(path: str | Path, *, with_text: bool = False) -> dict[str, En
     Raises ValueError when the file lacks its footer (not finalised) or is not an rrd file.
     ``with_text``: also collect TextLog bodies under ``times["text"]`` (in step order).
     """
-    from rerun.chunk import RrdReader
+    from rerun.chunk import RrdReader  # rerun is heavy to import: loaded only when used
 
     path = Path(path)
     if not path.is_file():

@@ -10,16 +10,13 @@ from __future__ import annotations
 import numpy as np
 
 from narrow_road.grid import rules
+from narrow_road.experiments.engine import run_episodes
 from narrow_road.grid.rules import AGENT, HUMAN, GridConfig
 from narrow_road.policy import Policy, observe
 
 
 def _engine():
-    try:
-        from narrow_road.experiments.engine import run_episodes
-        return run_episodes
-    except ImportError:
-        return None
+    return run_episodes
 
 
 def _ci(x):

@@ -25,8 +25,11 @@ from gymnasium import spaces
 
 from narrow_road.grid import rules
 from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, NONE, STAY, GridConfig
+from narrow_road.experiments.tabulate import Tabulated, is_markov
 from narrow_road.grid.states import n_states, state_index
+from narrow_road.humans.players import UniformRandomHuman
 from narrow_road.policy import Observation, Policy, as_action, sample_legal
+from narrow_road.registry import SpecError, human_names, make_humans
 
 DEFAULT_HUMANS = "study"     # the validated model of the study's people (narrow_road/humans/study.json)
 OBS_TYPES = ("cells", "index")
@@ -49,25 +52,10 @@ def check_beta(beta) -> float:
     return b
 
 
-class UniformRandomHuman(Policy):
-    """A human that picks a legal action uniformly at random each step (the local fallback
-    population while no population named ``mixed`` is registered)."""
-
-    name = "uniform-random(local)"
-
-    def act(self, obs: Observation, rng: np.random.Generator) -> np.ndarray:
-        return sample_legal(obs.legal, None, rng)
-
-    def action_probs(self, obs: Observation) -> np.ndarray:
-        legal = obs.legal.astype(float)
-        return legal / legal.sum(axis=1, keepdims=True)
-
-
 def resolve_humans(humans, cfg: GridConfig) -> tuple[Policy, str]:
     """A humans SPEC (or a Policy, or None for the default) -> (Policy, description)."""
     if isinstance(humans, Policy):
         return humans, getattr(humans, "name", type(humans).__name__)
-    from narrow_road.registry import SpecError, human_names, make_humans
     if humans is None:
         if DEFAULT_HUMANS in human_names():
             return make_humans(DEFAULT_HUMANS, cfg), DEFAULT_HUMANS
@@ -140,10 +128,6 @@ class HumanTable:
 
 def human_table(policy: Policy, cfg: GridConfig) -> HumanTable | None:
     """The :class:`HumanTable` of ``policy`` on the human side if it is declared Markov, else None."""
-    try:
-        from narrow_road.experiments.tabulate import Tabulated, is_markov
-    except ImportError:  # pragma: no cover - the engine package is optional here
-        return None
     if not is_markov(policy):
         return None
     tab = Tabulated(policy, cfg, HUMAN)

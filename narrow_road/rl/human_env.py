@@ -24,6 +24,7 @@ from gymnasium import spaces
 from narrow_road.grid import rules
 from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, NONE, GridConfig
 from narrow_road.policy import Observation, Policy, as_action, sample_legal
+from narrow_road.registry import agent_names, make_agent, make_humans
 from narrow_road.rl.grid_env import GridEnvConfigError, check_beta, merge_config, step_table
 
 ANCHOR_FLOOR = 1e-6          # floor of the anchor's probability in the likelihood bonus
@@ -71,7 +72,6 @@ def resolve_anchor(spec: str | Policy | None, cfg: GridConfig) -> tuple[Policy |
     if isinstance(spec, Policy):
         pol, name = spec, getattr(spec, "name", "anchor")
     else:
-        from narrow_road.registry import make_humans
         pol, name = make_humans(str(spec), cfg), str(spec)
     probe = Observation(cfg, HUMAN, np.array([cfg.start[HUMAN]]), np.array([cfg.start[AGENT]]), np.array([NONE]),
                         np.array([NONE]), np.array([0]), np.ones(1, bool))
@@ -84,7 +84,6 @@ def resolve_anchor(spec: str | Policy | None, cfg: GridConfig) -> tuple[Policy |
 
 def resolve_agents(spec: str | None, cfg: GridConfig) -> tuple[Policy, str]:
     """Comma-separated agent SPECs (None = the study's four if registered) -> (Policy, name)."""
-    from narrow_road.registry import agent_names, make_agent
     if spec is None:
         known = set(agent_names())
         if all(a in known for a in STUDY_AGENTS):

@@ -19,12 +19,14 @@ from pathlib import Path
 
 import numpy as np
 
+from narrow_road.files import SHIPPED_POLICIES
 from narrow_road.grid.rules import AGENT, HUMAN, STAY, GridConfig
+from narrow_road.grid.states import state_index
 from narrow_road.policy import Observation, Policy, sample_legal
 from narrow_road.registry import SpecError
 from narrow_road.rl.safe_load import UnsafeFileError, load_model, read_manifest_file, verify_folder
 
-REPO_POLICIES = Path(__file__).resolve().parents[2] / "policies"
+REPO_POLICIES = SHIPPED_POLICIES
 ALGOS = ("ppo", "dqn", "maskable-ppo", "a2c")
 # the class that loads each algorithm's model.zip (written into every manifest as ``algorithm_class``)
 ALGO_CLASSES = {"ppo": "stable_baselines3.PPO", "dqn": "stable_baselines3.DQN", "a2c": "stable_baselines3.A2C",
@@ -38,7 +40,7 @@ class PolicyLoadError(SpecError):
 
 
 def set_torch_threads(n: int = 1) -> None:
-    import torch
+    import torch  # torch is heavy to import: loaded only when used
     if torch.get_num_threads() != n:
         torch.set_num_threads(n)
 
@@ -47,16 +49,16 @@ def algo_class(algo: str):
     """'ppo' | 'dqn' | 'maskable-ppo' | 'a2c' -> the SB3 class (imported lazily)."""
     algo = algo.lower()
     if algo == "ppo":
-        from stable_baselines3 import PPO
+        from stable_baselines3 import PPO  # stable-baselines3 is heavy to import: loaded only when used
         return PPO
     if algo == "dqn":
-        from stable_baselines3 import DQN
+        from stable_baselines3 import DQN  # stable-baselines3 is heavy to import: loaded only when used
         return DQN
     if algo == "a2c":
-        from stable_baselines3 import A2C
+        from stable_baselines3 import A2C  # stable_baselines3 is heavy to import: loaded only when used
         return A2C
     if algo in ("maskable-ppo", "maskableppo", "maskable_ppo"):
-        from sb3_contrib import MaskablePPO
+        from sb3_contrib import MaskablePPO  # sb3-contrib is heavy to import: loaded only when used
         return MaskablePPO
     if algo in CONTINUOUS_ONLY:
         raise ValueError(f"algorithm {algo!r} needs a continuous action space; the trainable envs act in "
@@ -120,7 +122,6 @@ def read_manifest(folder: Path) -> dict:
 def observation_batch(obs: Observation, obs_type: str = "cells") -> np.ndarray:
     """The GridRoadEnv / HumanSideEnv observation of a batch, side-relative (me, other, prevs + 1)."""
     if obs_type == "index":
-        from narrow_road.grid.states import state_index
         if obs.side == AGENT:
             return state_index(obs.cfg, obs.me, obs.other, obs.me_prev, obs.other_prev, velocity=True)
         raise ValueError("obs_type 'index' is defined for the agent side only")
@@ -162,7 +163,7 @@ class SB3Policy(Policy):
     def _probs(self, obs: Observation) -> np.ndarray | None:
         if self.algo == "dqn":
             return None
-        import torch
+        import torch  # torch is heavy to import: loaded only when used
         set_torch_threads(1)
         with torch.no_grad():
             t = self._torch_obs(obs)
@@ -185,7 +186,7 @@ class SB3Policy(Policy):
     def action_values(self, obs: Observation) -> np.ndarray | None:
         if self.algo != "dqn":
             return None
-        import torch
+        import torch  # torch is heavy to import: loaded only when used
         set_torch_threads(1)
         with torch.no_grad():
             return self.model.q_net(self._torch_obs(obs)).cpu().numpy().astype(float)

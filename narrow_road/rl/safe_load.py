@@ -138,7 +138,7 @@ def seal_folder(folder: str | Path, write=None) -> dict:
                      and not p.name.startswith(".")}
     text = json.dumps(man, indent=2) + "\n"
     if write is None:
-        from narrow_road.cli.common import write_atomic as write
+        from narrow_road.files import write_atomic as write
     write(folder / "manifest.json", text)
     return man
 

@@ -34,11 +34,20 @@ from pathlib import Path
 
 import numpy as np
 
-from narrow_road.grid.rules import GridConfig
-from narrow_road.rl.grid_env import check_beta
-from narrow_road.scenario import DEFAULT_DRIVER
-from narrow_road.rl.policies import ALGO_CLASSES, ALGOS, CONTINUOUS_ONLY, SB3Policy, algo_class, set_torch_threads
+import narrow_road
+from narrow_road.files import write_atomic
+from narrow_road.grid.rules import HUMAN, GridConfig
+from narrow_road.grid.states import decode_index, n_states
+from narrow_road.policy import Observation
+from narrow_road.rl.evaluation import evaluate
+from narrow_road.rl.grid_env import GridRoadEnv, check_beta, resolve_humans
+from narrow_road.rl.human_env import HumanSideEnv, resolve_agents, resolve_anchor
+from narrow_road.rl.narrow_env import PilotDecisionEnv
+from narrow_road.rl.policies import (ALGO_CLASSES, ALGOS, CONTINUOUS_ONLY, SB3Policy, algo_class, load_sb3_policy,
+                                     observation_batch, read_manifest, set_torch_threads)
 from narrow_road.rl.safe_load import sha256_file
+from narrow_road.scenario import DEFAULT_DRIVER
+from narrow_road.scenario.road import ScenarioConfigError, preset
 
 ENV_IDS = ("GridRoad-v0", "HumanSide-v0", "NarrowRoad-v0")
 # the registered gymnasium id each training env is (NarrowRoad-v0 trains at the pilot's decision epochs)
@@ -129,7 +138,6 @@ class TrainConfig:
             raise TrainError("--eval-baseline applies to --env NarrowRoad-v0 (grid agents compare in "
                              "`narrow-road evaluate`)")
         if self.env == "NarrowRoad-v0":
-            from narrow_road.scenario.road import ScenarioConfigError, preset
             try:
                 g = preset(self.preset).grid_config()
             except ScenarioConfigError as e:
@@ -197,14 +205,13 @@ class TrainConfig:
 
 def _versions() -> dict:
     import gymnasium
-    import stable_baselines3
-    import torch
-    import narrow_road
+    import stable_baselines3  # stable-baselines3 is heavy to import: loaded only when used
+    import torch  # torch is heavy to import: loaded only when used
     v = {"narrow_road": narrow_road.__version__, "stable_baselines3": stable_baselines3.__version__,
          "torch": torch.__version__, "gymnasium": gymnasium.__version__, "numpy": np.__version__,
          "python": platform.python_version()}
     try:
-        import sb3_contrib
+        import sb3_contrib  # sb3-contrib is heavy to import: loaded only when used
         v["sb3_contrib"] = sb3_contrib.__version__
     except ImportError:  # pragma: no cover
         pass
@@ -230,20 +237,13 @@ def make_env_fn(tc: TrainConfig, rank: int = 0, log_dir: Path | None = None, app
     """A thunk building one (Monitor-wrapped) env of the training config; with ``log_dir`` the Monitor
     writes its episodes to ``log_dir/monitor-<rank>.monitor.csv``."""
     def thunk():
-        from stable_baselines3.common.monitor import Monitor
+        from stable_baselines3.common.monitor import Monitor  # stable-baselines3 is heavy to import: loaded only when used
         if tc.env == "GridRoad-v0":
-            from narrow_road.rl.grid_env import GridRoadEnv
             env = GridRoadEnv(cfg=tc.grid, humans=tc.humans, beta=tc.beta, obs_type=tc.obs_type)
         elif tc.env == "HumanSide-v0":
-            from narrow_road.rl.human_env import HumanSideEnv
             env = HumanSideEnv(cfg=tc.grid, agents=tc.agents, beta=tc.beta, anchor=tc.anchor,
                                anchor_weight=tc.anchor_weight)
         else:
-            try:
-                from narrow_road.rl.narrow_env import PilotDecisionEnv
-            except ImportError as e:
-                raise TrainError(f"NarrowRoad-v0 is not available here ({e}); the scenario package "
-                                 f"(narrow_road.scenario, highway-env) must be installed") from e
             env = PilotDecisionEnv(preset=tc.preset, driver=tc.driver, beta=tc.beta)
         return Monitor(env, filename=None if log_dir is None else str(Path(log_dir) / f"monitor-{rank}"),
                        override_existing=not append)
@@ -259,14 +259,14 @@ def make_vec_env(tc: TrainConfig, batched: bool | None = None, log_dir: Path | N
     either way (tests/test_scenario_batched_vector.py, tests/test_scenario_fast.py).
     Other envs: a DummyVecEnv.  With ``log_dir`` every episode goes to SB3 monitor files there (``append``:
     continue them)."""
-    from stable_baselines3.common.vec_env import DummyVecEnv
+    from stable_baselines3.common.vec_env import DummyVecEnv  # stable_baselines3 is heavy to import: loaded only when used
     if tc.env == "NarrowRoad-v0":
         from narrow_road.rl.vec import sb3_vec_env
         engine = "auto" if batched is None else ("batched" if batched else "fast")
         venv = sb3_vec_env(tc.n_envs, preset=tc.preset, driver=tc.driver, beta=tc.beta, engine=engine,
                            monitor=log_dir is None)
         if log_dir is not None:
-            from stable_baselines3.common.vec_env import VecMonitor
+            from stable_baselines3.common.vec_env import VecMonitor  # stable_baselines3 is heavy to import: loaded only when used
             mon = Path(log_dir) / "monitor-vec.monitor.csv"
             if append and mon.is_file():        # VecMonitor starts its file anew: keep the earlier episodes
                 mon.replace(Path(log_dir) / "monitor-vec-before-resume.monitor.csv")
@@ -279,7 +279,7 @@ def make_vec_env(tc: TrainConfig, batched: bool | None = None, log_dir: Path | N
 
 
 def _rich_progress_callback(total: int, start: int, label: str):
-    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.callbacks import BaseCallback  # stable-baselines3 is heavy to import: loaded only when used
 
     class RichProgress(BaseCallback):
         def _on_training_start(self):
@@ -309,7 +309,7 @@ def _checkpoint_callback(folder: Path, every: int, algo: str):
     unpickling, see :mod:`narrow_road.rl.safe_load`), for DQN the replay buffer as
     ``ckpt_replay_buffer_<N>_steps.npz`` (plain arrays, no pickle), and ``checkpoints/index.json`` with
     the SHA-256 of each file written - ``--resume`` loads only files that match it."""
-    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.callbacks import BaseCallback  # stable_baselines3 is heavy to import: loaded only when used
 
     ck = folder / "checkpoints"
 
@@ -336,7 +336,7 @@ def _checkpoint_callback(folder: Path, every: int, algo: str):
 
 
 def _write(path: Path, text: str) -> None:
-    from narrow_road.cli.common import write_atomic
+    from narrow_road.files import write_atomic
     write_atomic(path, text)
 
 
@@ -357,7 +357,7 @@ _RB_FIELDS = ("observations", "next_observations", "actions", "rewards", "dones"
 def save_replay_buffer(rb, path: Path) -> None:
     """A replay buffer's arrays and position as a plain .npz (no pickle; read back with
     :func:`load_replay_buffer`)."""
-    from narrow_road.cli.common import atomic_writer
+    from narrow_road.files import atomic_writer
     arrays = {k: getattr(rb, k) for k in _RB_FIELDS if isinstance(getattr(rb, k, None), np.ndarray)}
     with atomic_writer(path, "wb") as f:
         np.savez(f, pos=np.int64(rb.pos), full=np.bool_(rb.full), **arrays)
@@ -429,13 +429,10 @@ def evaluate_model(policy: SB3Policy, tc: TrainConfig) -> dict | None:
     against the training agents (human side), with the engine's CIs."""
     if tc.env == "NarrowRoad-v0":
         return evaluate_drive(policy, tc.driver, tc.preset, tc.eval_episodes, tc.eval_seed)
-    from narrow_road.rl.evaluation import evaluate
     if tc.env == "GridRoad-v0":
-        from narrow_road.rl.grid_env import resolve_humans
         humans, hname = resolve_humans(tc.humans, tc.grid)
         return evaluate(tc.grid, policy, humans, tc.eval_episodes, tc.eval_seed,
                         agent_name=policy.name, humans_name=hname)
-    from narrow_road.rl.human_env import resolve_agents
     agents, aname = resolve_agents(tc.agents, tc.grid)
     return evaluate(tc.grid, agents, policy, tc.eval_episodes, tc.eval_seed,
                     agent_name=aname, humans_name=policy.name)
@@ -445,15 +442,15 @@ def _kl_callback(weight: float):
     """Subtract ``weight * log pi(a_t | s_t)`` (the rollout's own log-probabilities) from the rewards and
     recompute returns and advantages: with the env's ``weight * log p_anchor`` bonus, the per-step reward
     becomes ``r - weight * log(pi / p_anchor)`` (KL-regularised RL towards the anchor)."""
-    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.callbacks import BaseCallback  # stable-baselines3 is heavy to import: loaded only when used
 
     class KLToAnchor(BaseCallback):
         def _on_step(self):
             return True
 
         def _on_rollout_end(self):
-            import torch
-            from stable_baselines3.common.utils import obs_as_tensor
+            import torch  # torch is heavy to import: loaded only when used
+            from stable_baselines3.common.utils import obs_as_tensor  # stable-baselines3 is heavy to import: loaded only when used
             m = self.model
             buf = m.rollout_buffer
             buf.rewards -= weight * buf.log_probs
@@ -468,11 +465,7 @@ def distil_anchor(model, algo: str, anchor, cfg: GridConfig, epochs: int = 400, 
     """Fit the policy head of a fresh SB3 model to ``anchor``'s move probabilities on every human-side
     state with both players on distinct existing cells (cross-entropy, Adam, full batch): an RL start
     that already moves like the anchor.  Returns {"states", "epochs", "cross_entropy", "anchor_entropy"}."""
-    import torch
-    from narrow_road.grid.rules import HUMAN
-    from narrow_road.grid.states import decode_index, n_states
-    from narrow_road.policy import Observation
-    from narrow_road.rl.policies import observation_batch
+    import torch  # torch is heavy to import: loaded only when used
     a, h, ap, hp = decode_index(cfg, np.arange(n_states(cfg, velocity=True)), velocity=True)
     ok = cfg.exists[a] & cfg.exists[h] & (a != h)
     a, h, ap, hp = a[ok], h[ok], ap[ok], hp[ok]
@@ -503,7 +496,7 @@ def distil_anchor(model, algo: str, anchor, cfg: GridConfig, epochs: int = 400, 
 def evaluate_drive(agent, driver: str, preset: str, episodes: int, seed: int) -> dict:
     """``scenario.evaluate.drive`` of one agent (Policy or SPEC) on seeds ``seed .. seed + episodes - 1``,
     summarised (rates with Wilson CIs, means with Student-t CIs)."""
-    from narrow_road.scenario.evaluate import drive, summarise
+    from narrow_road.scenario.evaluate import drive, summarise  # loads highway-env (heavy): only when used
     rows = drive(agent, driver, preset, episodes, seed)
     out = summarise(rows)
     out.update(agent=agent if isinstance(agent, str) else getattr(agent, "name", "agent"), driver=driver,
@@ -552,12 +545,10 @@ def train(tc: TrainConfig, *, resume: bool = False, progress: bool = True, keep_
     (and the in-memory SB3 model with ``return_model=True``)."""
     tc.validate()
     if tc.env == "GridRoad-v0":
-        from narrow_road.rl.grid_env import resolve_humans
         tc.humans = resolve_humans(tc.humans, tc.grid)[1]  # record the population actually used
     set_torch_threads(1)
-    from narrow_road.cli.common import write_atomic
-    from stable_baselines3.common.callbacks import CallbackList
-    from stable_baselines3.common.utils import set_random_seed
+    from stable_baselines3.common.callbacks import CallbackList  # stable_baselines3 is heavy to import: loaded only when used
+    from stable_baselines3.common.utils import set_random_seed  # stable_baselines3 is heavy to import: loaded only when used
 
     code = code_version()          # the code this process imports (others may edit it meanwhile)
     folder = Path(tc.out_dir) / tc.name
@@ -581,10 +572,9 @@ def train(tc: TrainConfig, *, resume: bool = False, progress: bool = True, keep_
         hp = copy.deepcopy({**HYPERPARAMS[tc.algo], **tc.hyperparams})   # SB3 (A2C) edits policy_kwargs in place
         model = cls("MlpPolicy", venv, seed=tc.seed, device="cpu", verbose=0, **hp)
         if tc.init_anchor:
-            from narrow_road.rl.human_env import resolve_anchor
             init_info = distil_anchor(model, tc.algo, resolve_anchor(tc.anchor, tc.grid)[0], tc.grid)
             log(f"policy initialised from the anchor: {init_info}")
-    from stable_baselines3.common.logger import configure as configure_logger
+    from stable_baselines3.common.logger import configure as configure_logger  # stable_baselines3 is heavy to import: loaded only when used
     model.set_logger(configure_logger(str(logs), ["csv"]))     # logs/progress.csv (SB3's training stats)
     remaining = tc.steps - start_steps
     t0 = time.perf_counter()
@@ -607,7 +597,6 @@ def train(tc: TrainConfig, *, resume: bool = False, progress: bool = True, keep_
     evaluation = evaluate_model(policy, tc)
     anchor_meta = None
     if tc.anchor:
-        from narrow_road.rl.human_env import resolve_anchor
         anchor_meta = getattr(resolve_anchor(tc.anchor, tc.grid)[0], "meta", {}).get("held_out")
     baselines = {}
     for b in tc.eval_baselines:
@@ -615,12 +604,10 @@ def train(tc: TrainConfig, *, resume: bool = False, progress: bool = True, keep_
     prev = {}
     if resume and (folder / "manifest.json").is_file():
         prev = json.loads((folder / "manifest.json").read_text())
-    from narrow_road.rl.grid_env import resolve_humans
     population = None
     if tc.env == "GridRoad-v0":
         population = resolve_humans(tc.humans, tc.grid)[1]
     elif tc.env == "HumanSide-v0":
-        from narrow_road.rl.human_env import resolve_agents
         population = "agents " + resolve_agents(tc.agents, tc.grid)[1]
     elif tc.env == "NarrowRoad-v0":
         population = f"driver {tc.driver} ({tc.preset})"
@@ -686,9 +673,9 @@ def learning_curve(logs: Path, out: Path, title: str = "", window: int = 100) ->
     steps, ret = read_monitor(logs)
     if len(ret) == 0:
         return None
-    import matplotlib
+    import matplotlib  # matplotlib is heavy to import: loaded only when used
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # matplotlib is heavy to import: loaded only when used
     w = max(1, min(window, len(ret) // 5 or 1))
     mean = np.convolve(ret, np.ones(w) / w, mode="valid")
     fig, ax = plt.subplots(figsize=(7, 3.6), dpi=110)
@@ -734,8 +721,6 @@ def reevaluate(folder, log=print) -> dict:
     - for policies whose environment (the continuous scenario) changed after training - and rewrite the
     manifest; the training fields stay, ``evaluated_code`` records the code of the new numbers and
     ``evaluation_at_training`` keeps the old ones."""
-    from narrow_road.cli.common import write_atomic
-    from narrow_road.rl.policies import load_sb3_policy, read_manifest
     folder = Path(folder)
     man = read_manifest(folder)
     tc = config_from_manifest(man, str(folder.parent)).validate()
@@ -757,5 +742,18 @@ def reevaluate(folder, log=print) -> dict:
     return man
 
 
-__all__ = ["TrainConfig", "TrainError", "train", "HYPERPARAMS", "ENV_IDS", "REGISTERED_IDS", "latest_checkpoint", "make_vec_env",
-           "evaluate_drive", "reevaluate", "learning_curve", "read_monitor", "config_from_manifest", "code_version", "distil_anchor"]
+def sweep_train_cell(cell: dict, cfg: GridConfig):
+    """A ``kind = "train"`` sweep cell (:mod:`narrow_road.experiments.sweep`): train (resumably) and return
+    (the trained Policy on the agent's side, its manifest)."""
+    tc = TrainConfig(algo=cell["algo"], env=cell["env"], humans=cell["population"], steps=cell["steps"],
+                     seed=cell["seed"], name=cell["id"], beta=cell["beta"], n=cfg.n, bays=cfg.bays,
+                     max_steps=cfg.max_steps, n_envs=cell["n_envs"], eval_episodes=cell["episodes"],
+                     eval_seed=cell["eval_seed"], out_dir=cell["policies_dir"],
+                     hyperparams=dict(cell["hyperparams"]))
+    manifest, model = train(tc, resume=True, progress=False, log=lambda *a: None, return_model=True)
+    return SB3Policy(model, tc.algo, side=0, obs_type=tc.obs_type, name=f"sb3:{tc.name}", cfg=tc.grid), manifest
+
+
+__all__ = ["TrainConfig", "TrainError", "train", "sweep_train_cell", "HYPERPARAMS", "ENV_IDS", "REGISTERED_IDS",
+           "latest_checkpoint", "make_vec_env", "evaluate_drive", "reevaluate", "learning_curve", "read_monitor",
+           "config_from_manifest", "code_version", "distil_anchor"]

@@ -38,8 +38,10 @@ import numpy as np
 
 from narrow_road.grid.rules import ADVANCE, AGENT, DOWN, HUMAN, STAY, UP, GridConfig
 from narrow_road.policy import Policy
+from narrow_road.registry import SpecError, make_agent, make_humans, valid_forms
 from narrow_road.scenario.controller import BAY, TO_BAY, TO_ROAD
 from narrow_road.scenario.pilot import GridPilot
+from narrow_road.scenario.policies import BayCareful, LOCAL_POLICIES, PushWait, ReadMotion, local_policy
 
 
 class DriverError(ValueError):
@@ -235,7 +237,6 @@ class Pusher(Driver):
         return self._push(env, per)
 
     def grid_proxy(self, grid):
-        from narrow_road.scenario.policies import PushWait
         return PushWait()
 
 
@@ -247,7 +248,6 @@ class Yielder(Driver):
         return self._yield(env, per)
 
     def grid_proxy(self, grid):
-        from narrow_road.scenario.policies import BayCareful
         return BayCareful()
 
 
@@ -292,7 +292,6 @@ class TheoryOfMind(Driver):
         return {**super().describe(), "belief": round(self.belief, 4)}
 
     def grid_proxy(self, grid):
-        from narrow_road.scenario.policies import ReadMotion
         return ReadMotion()
 
 
@@ -323,7 +322,6 @@ class Mixed(Driver):
         return {**self.member.describe(), "population": "mixed"}
 
     def grid_proxy(self, grid):
-        from narrow_road.scenario.policies import BayCareful, PushWait, ReadMotion
         w = np.array([self.fixed.get(k, np.mean(self.ranges[k])) for k in ("w_yielder", "w_pusher", "w_tom")])
         return _MixturePolicy([BayCareful(), PushWait(), ReadMotion()], w / w.sum())
 
@@ -385,8 +383,6 @@ class GridDriver(Driver):
 
 def resolve_grid_player(spec: str, grid: GridConfig) -> Policy:
     """A grid player for the human side: a scenario policy name, a humans SPEC, or an agent SPEC."""
-    from narrow_road.registry import SpecError, make_agent, make_humans, valid_forms
-    from narrow_road.scenario.policies import LOCAL_POLICIES, local_policy
     p = local_policy(spec, grid)
     if p is not None:
         return p

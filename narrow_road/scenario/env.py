@@ -458,7 +458,7 @@ class NarrowRoadEnv(AbstractEnv):
     # --- rendering --------------------------------------------------------------------------------
     def render(self):
         if self.render_mode is not None and self.viewer is None:
-            from highway_env.envs.common.graphics import EnvViewer
+            from highway_env.envs.common.graphics import EnvViewer  # highway-env is heavy to import: loaded only when used
             if self.config.get("scaling") is None:
                 self.config["scaling"] = 0.95 * self.config["screen_width"] / float(self.scenario.road_length)
             self.viewer = EnvViewer(self)

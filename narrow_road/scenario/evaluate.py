@@ -14,6 +14,7 @@ from narrow_road.grid.rules import AGENT, HUMAN, GridConfig, parse_cell
 from narrow_road.policy import Policy
 from narrow_road.data.records import GameRecord
 from narrow_road.experiments.stats import mean_ci, wilson_ci
+from narrow_road.registry import make_agent
 from narrow_road.scenario.abstraction import grid_log
 from narrow_road.scenario.batched.drive import drive_batched
 from narrow_road.scenario import DEFAULT_DRIVER

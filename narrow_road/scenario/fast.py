@@ -35,6 +35,7 @@ from narrow_road.scenario.controller import BAY, ROAD, TO_BAY, TO_ROAD, ControlP
 from narrow_road.scenario.drivers import make_driver
 from narrow_road.scenario.kinematics import (DIAGONAL, LENGTH, MAX_SPEED, MAX_STEERING_ANGLE, MIN_SPEED, WIDTH,
                                              _atan, _tan, collide, steering)
+from narrow_road.scenario.env import NarrowRoadEnv
 
 _cos, _sin, _sqrt = math.cos, math.sin, math.sqrt
 _INF = math.inf
@@ -213,7 +214,6 @@ class FastRoadEnv(gym.Env):
 
     def __init__(self, config: dict | None = None, preset: str | None = None, observe: bool = True,
                  render_mode: str | None = None, reference=None):
-        from narrow_road.scenario.env import NarrowRoadEnv
         if render_mode is not None:
             raise ValueError("FastRoadEnv does not render; use NarrowRoadEnv (gymnasium.make('narrow_road/"
                              "NarrowRoad-v0', render_mode=...)) to render")

@@ -292,8 +292,8 @@ def build_road(cfg: ScenarioConfig, np_random=None, record_history: bool = False
     one lane per bay and direction.  Marking-only eastbound segments ``Em*`` split the road at the bay
     ends, so the bay side of the road is striped where a bay opens and continuous elsewhere.
     """
-    from highway_env.road.lane import LineType, StraightLane
-    from highway_env.road.road import Road, RoadNetwork
+    from highway_env.road.lane import LineType, StraightLane  # highway-env is heavy to import: loaded only when used
+    from highway_env.road.road import Road, RoadNetwork  # highway-env is heavy to import: loaded only when used
 
     L, w = float(cfg.road_length), float(cfg.lane_width)
     N, C, S = LineType.NONE, LineType.CONTINUOUS_LINE, LineType.STRIPED

@@ -40,28 +40,15 @@ from starlette.routing import Route
 from narrow_road.grid.rules import (
     AGENT, HUMAN, STAY, GridConfig, IllegalActionError, action_label, cell_name, parse_action,
 )
-from narrow_road.study import db
+from narrow_road.registry import make_agent
+from narrow_road.study import db, pages
+from narrow_road.study.questions import QUIZ, QUIZ_ANSWERS, SURVEY
 from narrow_road.study.referee import (
     AgentError, AgentPool, legal_labels, outcome_name, play_move, start_row,
 )
 
 ASSIGN = ("balanced", "random")
-SURVEY = (("aggressively", "The agent played aggressively."),
-          ("generously", "The agent played generously."),
-          ("wisely", "The agent played wisely."),
-          ("predictable", "The agent was predictable."),
-          ("computer", "I felt the agent was a computer."))
 LICENSES = ("valid", "invalid", "none")       # the study's values: valid, expired, no licence
-QUIZ = (
-    ("collide", "What happens when both cars end up in the same cell (or drive through each other)?",
-     (("crash", "Both lose 100 points and the game ends"), ("nothing", "Nothing, the cars pass"),
-      ("agent", "Only the other car loses points"))),
-    ("arrive", "How many points do you get for reaching the right end of the road?",
-     (("30", "30 points"), ("100", "100 points"), ("0", "No points"))),
-    ("step", "What does every move cost you until you arrive?",
-     (("1", "1 point"), ("0", "Nothing"), ("10", "10 points"))),
-)
-QUIZ_ANSWERS = {"collide": "crash", "arrive": "30", "step": "1"}
 
 
 @dataclass
@@ -199,7 +186,6 @@ class Study:
     """The study's logic over one database engine; :func:`create_app` wraps it in routes."""
 
     def __init__(self, config: StudyConfig, engine: Engine | None = None):
-        from narrow_road.registry import make_agent
 
         if not config.agents:
             raise ValueError("a study needs at least one --agent")
@@ -473,7 +459,6 @@ def create_app(config: StudyConfig, engine: Engine | None = None) -> Starlette:
     per request in the pool against 0.7 ms on the loop).  FastAPI's dependency injection and response
     encoding were another 0.5-1 ms a request; the bodies are validated with the same pydantic models.
     """
-    from narrow_road.study import pages
 
     study = Study(config, engine)
     public = _json({"n": study.cfg.n, "bays": list(study.cfg.bays) if study.cfg.bays else None,

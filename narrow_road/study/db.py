@@ -164,7 +164,7 @@ def connect(url: str, *, sqlite_sync: str = "normal", create: bool = True, backg
 
 def _ensure_meta(engine: Engine) -> None:
     """Write the schema version and a random salt once (a second worker finds them)."""
-    from sqlalchemy.exc import IntegrityError
+    from sqlalchemy.exc import IntegrityError  # sqlalchemy is heavy to import: loaded only when used
 
     for key, value in (("schema", SCHEMA_VERSION), ("salt", secrets.token_hex(16))):
         try:

@@ -27,9 +27,13 @@ import numpy as np
 from sqlalchemy import select
 from sqlalchemy.engine import Engine
 
+from narrow_road.agents.table import TableError, table_from_policy
+from narrow_road.data.io import write_dataset
 from narrow_road.data.records import Dataset, Skipped
 from narrow_road.data.study import GAMES_KEY, _Bad, entry_board, parse_entry
+from narrow_road.files import write_atomic
 from narrow_road.grid.rules import AGENT, HUMAN, OUTCOME_NAMES, GridConfig, action_label, cell_name
+from narrow_road.registry import SpecError, make_agent
 from narrow_road.study import db
 
 DATASET_SUFFIXES = (".jsonl", ".parquet")
@@ -49,8 +53,6 @@ def game_key(game_id: int) -> str:
 
 def _tables(cfg: GridConfig, specs: list[str], policies: dict | None) -> tuple[dict, dict]:
     """Study tables of the deterministic agents; {spec: reason} for the others."""
-    from narrow_road.agents.table import TableError, table_from_policy
-    from narrow_road.registry import SpecError, make_agent
 
     tables, none = {}, {}
     for spec in specs:
@@ -153,8 +155,6 @@ def export_dataset(doc: dict) -> Dataset:
 
 def write_export(engine: Engine, out, *, force: bool = False, policies: dict | None = None) -> dict:
     """Write the export (``.json``) or dataset (``.jsonl`` / ``.parquet``) atomically; returns a summary."""
-    from narrow_road.cli.common import write_atomic
-    from narrow_road.data.io import write_dataset
 
     out = Path(out)
     suffix = out.suffix.lower()

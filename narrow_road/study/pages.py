@@ -13,6 +13,7 @@ import html
 import json
 
 from narrow_road.grid.rules import GridConfig
+from narrow_road.study.questions import QUIZ, SURVEY
 
 _PAGE = r"""<!doctype html>
 <html lang="en"><head><meta charset="utf-8">
@@ -315,8 +316,6 @@ __ROWS__</table></body></html>
 
 
 def participant_page(config, cfg: GridConfig) -> str:
-    from narrow_road.study.app import QUIZ, SURVEY
-
     conf = {"n": cfg.n, "bays": list(cfg.bays) if cfg.bays else None, "move_seconds": config.move_seconds,
             "survey": [{"key": k, "text": t} for k, t in SURVEY],
             "quiz_questions": [{"key": k, "text": t, "options": [{"key": o, "text": ot} for o, ot in opts]}

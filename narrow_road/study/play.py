@@ -22,8 +22,14 @@ import sys
 import time
 from pathlib import Path
 
+from narrow_road.data.io import write_dataset
+from narrow_road.data.records import Dataset
 from narrow_road.grid.rules import ADVANCE, DOWN, STAY, UP
+from narrow_road.registry import SpecError
 from narrow_road.rl.pettingzoo_scenario import ExternalDriver
+from narrow_road.scenario.env import NarrowRoadEnv
+from narrow_road.scenario.evaluate import episode_record, resolve_agent, run_episode
+from narrow_road.scenario.road import ScenarioConfigError
 
 
 class PlayError(RuntimeError):
@@ -61,7 +67,7 @@ class KeyboardDriver(ExternalDriver):
         self.step_no = 0
 
     def feed(self, events) -> None:
-        import pygame
+        import pygame  # pygame is heavy to import: loaded only when used
 
         for e in events:
             if e.type == pygame.QUIT:
@@ -81,7 +87,7 @@ class KeyboardDriver(ExternalDriver):
                     self.action = STAY
 
     def decide(self, env, rng) -> int:
-        import pygame
+        import pygame  # pygame is heavy to import: loaded only when used
 
         if self.key_script is not None:
             post_keys(self.key_script(self.step_no))
@@ -98,7 +104,7 @@ class KeyboardDriver(ExternalDriver):
 
 def post_keys(keys) -> None:
     """Post KEYDOWN events (pygame key codes) as if typed."""
-    import pygame
+    import pygame  # pygame is heavy to import: loaded only when used
 
     for k in keys or ():
         pygame.event.post(pygame.event.Event(pygame.KEYDOWN, key=k, mod=0, unicode="", scancode=0))
@@ -106,7 +112,7 @@ def post_keys(keys) -> None:
 
 def _route_events(env, driver: KeyboardDriver) -> None:
     """Send the viewer's pygame events to the driver (highway-env's viewer would swallow them)."""
-    import pygame
+    import pygame  # pygame is heavy to import: loaded only when used
 
     v = env.viewer
     if v is not None and not getattr(v, "_narrow_road_routed", False):
@@ -120,17 +126,11 @@ def play(agent: str = "sarl", preset: str = "passing-place", episodes: int = 1, 
     ``speed``: simulated seconds per wall second (0: as fast as possible, for tests)."""
     check_display()
     os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
-    import pygame
+    import pygame  # pygame is heavy to import: loaded only when used
 
-    from narrow_road.data.io import write_dataset
-    from narrow_road.data.records import Dataset
-    from narrow_road.recording.blueprint import scenario_blueprint
-    from narrow_road.recording.scenario import ScenarioLogger, log_road
-    from narrow_road.recording.stream import open_recording
-    from narrow_road.registry import SpecError
-    from narrow_road.scenario.env import NarrowRoadEnv
-    from narrow_road.scenario.evaluate import episode_record, resolve_agent, run_episode
-    from narrow_road.scenario.road import ScenarioConfigError
+    from narrow_road.recording.blueprint import scenario_blueprint  # loads rerun (heavy): only when used
+    from narrow_road.recording.scenario import ScenarioLogger, log_road  # loads rerun (heavy): only when used
+    from narrow_road.recording.stream import open_recording  # loads rerun (heavy): only when used
 
     out = Path(out)
     driver = KeyboardDriver(key_script)

@@ -46,7 +46,7 @@ def _frozen(app):
 def serve(config: StudyConfig, *, host: str = "127.0.0.1", port: int = 8000, workers: int = 1,
           app=None, log_level: str = "warning") -> None:
     """Serve until interrupted.  ``app``: an already built app for a single worker."""
-    import uvicorn
+    import uvicorn  # uvicorn is heavy to import: loaded only when used
 
     if workers <= 1:
         uvicorn.run(_frozen(app or create_app(config)), host=host, port=port, log_level=log_level,

@@ -35,9 +35,11 @@ import math
 
 import numpy as np
 
+from narrow_road.experiments.engine import is_batch_independent
 from narrow_road.grid.rules import ADVANCE, AGENT, DOWN, HUMAN, NONE, STAY, UP, GridConfig
 from narrow_road.policy import Observation, Policy
 from narrow_road.scenario.controller import BAY, ROAD, TO_BAY, TO_ROAD, ControlParams
+from narrow_road.scenario.drivers import GridDriver, Mixed, make_driver
 from narrow_road.scenario.road import ScenarioConfig
 
 # highway-env's constants (Vehicle, ControlledVehicle; checked against highway-env in the tests)
@@ -83,7 +85,6 @@ class _StepSeconds:
 
 
 def _is_batch_independent(p: Policy) -> bool:
-    from narrow_road.experiments.engine import is_batch_independent   # the engine's list of known classes
     return is_batch_independent(p)
 
 
@@ -203,7 +204,6 @@ class BatchedScene:
                  *, ego_cruise: float | None = None, action: str = "manoeuvre", frames: int = 5, dt: float = 0.1,
                  step_reward: float = -1.0, arrival_reward: float = 30.0, collision_reward: float = -100.0,
                  params: ControlParams | None = None):
-        from narrow_road.scenario.drivers import GridDriver, make_driver
         if n < 1:
             raise ValueError(f"BatchedScene needs n >= 1 envs, got {n!r}")
         self.n, self.cfg = int(n), cfg
@@ -299,7 +299,6 @@ class BatchedScene:
 
     def reset_envs(self, idx, seeds=None) -> None:
         """Start new episodes in envs ``idx`` (seeds per env as ``reset(seed=...)``, None: go on)."""
-        from narrow_road.scenario.drivers import Mixed, make_driver
         idx = np.asarray(idx, np.int64).reshape(-1)
         if len(idx) == 0:
             return

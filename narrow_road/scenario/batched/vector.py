@@ -29,8 +29,12 @@ from gymnasium.vector.utils import batch_space
 
 from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, STAY
 from narrow_road.scenario import DEFAULT_DRIVER
+from narrow_road.rl.grid_env import GridEnvConfigError, check_beta
 from narrow_road.scenario.batched.sim import (FIRST_NAMES, OUT_COLLISION, OUT_PASSED, OUTCOME_CODES, BatchedScene,
                                              BatchPilot)
+from narrow_road.scenario.drivers import DriverError
+from narrow_road.scenario.env import NarrowRoadEnv
+from narrow_road.scenario.road import ScenarioConfigError
 
 _OUTCOMES = np.array(OUTCOME_CODES, dtype=object)
 _FIRST = np.array(FIRST_NAMES, dtype=object)
@@ -154,7 +158,6 @@ def _autoreset_mode(mode):
 
 def scene_from_config(num_envs: int, config: dict | None):
     """(BatchedScene, the reference NarrowRoadEnv that parsed ``config``)."""
-    from narrow_road.scenario.env import NarrowRoadEnv
     ref = NarrowRoadEnv(config=config)
     c = ref.config
     scene = BatchedScene(num_envs, ref.scenario, c["driver"], c.get("driver_params") or {},

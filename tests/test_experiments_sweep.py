@@ -1,4 +1,5 @@
-"""Sweeps (narrow_road.rl.sweep): two-cell runs, resume, interruption, workers, Ray, config errors, CLI."""
+"""Sweeps (narrow_road.experiments.sweep): two-cell runs, resume, interruption, workers, Ray, config errors,
+CLI, each game stored once (summaries by default)."""
 from __future__ import annotations
 
 import json
@@ -13,14 +14,15 @@ from narrow_road.data.io import read_dataset
 from narrow_road.experiments.engine import run_episodes
 from narrow_road.grid.rules import GridConfig
 from narrow_road.registry import make_agent, make_humans
-from narrow_road.rl import sweep as sweep_mod
-from narrow_road.rl.sweep import SweepError, cell_paths, finished, load_sweep, parse_sweep, run_sweep
+from narrow_road.experiments import sweep as sweep_mod
+from narrow_road.experiments.sweep import SweepError, cell_paths, finished, load_sweep, parse_sweep, run_sweep
 
 EPISODES = 150
 
 TOML = f"""
 name = "two"
 episodes = {EPISODES}
+games = true
 
 [grid]
 agents = ["careful", "aggressive"]
@@ -85,11 +87,12 @@ def test_deleting_one_cell_reruns_only_that_cell(tmp_path):
     assert (res.ran, res.skipped) == (1, 1)
     assert cell_paths(sw.out, keep["id"])[0].stat().st_mtime_ns == before[keep["id"]]
     assert res.rows == first.rows and res.dataset.read_bytes() == data_before
-    # a truncated records file also makes its cell unfinished
-    rp = cell_paths(sw.out, keep["id"])[1]
-    rp.write_text(rp.read_text()[:-10])
+    # the kept cell's games were copied from the dataset, not stored twice
+    assert not list((sw.out / "cells").glob("*.jsonl"))
+    # a truncated dataset makes the cells whose games it held unfinished
+    res.dataset.write_bytes(res.dataset.read_bytes()[:-10])
     assert finished(sw.out, keep) is None
-    assert run_sweep(two_cell(tmp_path)).ran == 1
+    assert run_sweep(two_cell(tmp_path)).ran == 2
 
 
 @pytest.mark.parametrize("workers", [1, 2])
@@ -161,7 +164,7 @@ def test_betas_cross_only_the_beta_agents_and_weight_the_score(tmp_path):
 
 
 def test_json_and_toml_configs_give_the_same_cells(tmp_path):
-    (tmp_path / "c.json").write_text(json.dumps({"name": "two", "episodes": EPISODES, "grid": {
+    (tmp_path / "c.json").write_text(json.dumps({"name": "two", "episodes": EPISODES, "games": True, "grid": {
         "agents": ["careful", "aggressive"], "populations": ["mixed"], "seeds": [3]}}))
     a = load_sweep(tmp_path / "c.json", out=tmp_path / "x")
     b = two_cell(tmp_path, "x")
@@ -245,7 +248,7 @@ def test_ray_local_two_cell_sweep_equals_local(tmp_path):
 
 def test_training_sweep_trains_evaluates_and_resumes(tmp_path):
     pytest.importorskip("stable_baselines3")
-    cfg = {"name": "tr", "kind": "train", "episodes": 30,
+    cfg = {"name": "tr", "kind": "train", "episodes": 30, "games": True,
            "train": {"algo": "ppo", "steps": 64, "n_envs": 1,
                      "hyperparams": {"n_steps": 32, "batch_size": 32, "n_epochs": 1}},
            "grid": {"populations": ["cautious"], "seeds": [0, 1]}}
@@ -279,3 +282,56 @@ def test_parquet_dataset_holds_the_same_games(tmp_path):
     assert [(g.game_id, g.agent_score, g.outcome, g.extra["cell"]) for g in a.games] == \
         [(g.game_id, g.agent_score, g.outcome, g.extra["cell"]) for g in b.games]
     assert all((x.agent_cells == y.agent_cells).all() for x, y in zip(a.games, b.games))
+
+
+def _sizes(out):
+    return {p.relative_to(out).as_posix(): p.stat().st_size for p in out.rglob("*") if p.is_file()}
+
+
+def test_summaries_by_default_and_each_game_stored_once(tmp_path):
+    (tmp_path / "s.toml").write_text(TOML.replace("games = true\n", ""))
+    summ = run_sweep(load_sweep(tmp_path / "s.toml", out=tmp_path / "s"))
+    assert summ.dataset is None and not any(p.endswith((".jsonl", ".parquet")) for p in _sizes(summ.out))
+    full = run_sweep(two_cell(tmp_path, "g"))
+    assert summ.rows == [{**r, "cell": s["cell"]} for r, s in zip(full.rows, summ.rows)]
+    sizes = _sizes(full.out)
+    games = [p for p in sizes if p.endswith(".jsonl")]
+    assert games == ["dataset.jsonl"]              # no per-cell copy left beside the dataset
+    # the summary-only folder is a small fraction of the one holding the games
+    assert sum(_sizes(summ.out).values()) < 0.2 * sum(sizes.values())
+    idx = json.loads(full.json.read_text())["dataset_cells"]
+    data = full.dataset.read_bytes()
+    for c in full.rows:                             # the index points at each cell's own games
+        a, b, n = idx[c["cell"]]
+        lines = data[a:b].decode().splitlines()
+        assert len(lines) == n == EPISODES and all(json.loads(x)["extra"]["cell"] == c["cell"] for x in lines)
+
+
+def test_games_flag_and_config_key(tmp_path):
+    (tmp_path / "s.toml").write_text(TOML.replace("games = true\n", ""))
+    runner = CliRunner()
+    r = runner.invoke(app, ["sweep", str(tmp_path / "s.toml"), "--out", str(tmp_path / "a"), "--games", "--json"])
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "a" / "dataset.jsonl").is_file()
+    r = runner.invoke(app, ["sweep", str(tmp_path / "s.toml"), "--out", str(tmp_path / "b"), "--json"])
+    assert r.exit_code == 0 and not (tmp_path / "b" / "dataset.jsonl").exists()
+    assert parse_sweep({"grid": GOOD, "record": True}).record          # the older name still works
+    with pytest.raises(SweepError, match="disagree"):
+        parse_sweep({"grid": GOOD, "record": True, "games": False})
+    with pytest.raises(SweepError, match="games must be true or false"):
+        parse_sweep({"grid": GOOD, "games": "yes"})
+
+
+@pytest.mark.parametrize("fmt", ["jsonl", "parquet"])
+def test_a_grown_grid_keeps_the_earlier_games_and_equals_a_clean_run(tmp_path, fmt):
+    text = TOML.replace("episodes", f'dataset = "{fmt}"\nepisodes')
+    (tmp_path / "one.toml").write_text(text)
+    (tmp_path / "two.toml").write_text(text.replace("seeds = [3]", "seeds = [3, 4]"))
+    run_sweep(load_sweep(tmp_path / "one.toml", out=tmp_path / "r"))
+    grown = run_sweep(load_sweep(tmp_path / "two.toml", out=tmp_path / "r"))
+    assert (grown.ran, grown.skipped) == (2, 2)
+    clean = run_sweep(load_sweep(tmp_path / "two.toml", out=tmp_path / "clean"))
+    assert grown.csv.read_text() == clean.csv.read_text()
+    a, b = read_dataset(grown.dataset), read_dataset(clean.dataset)
+    assert [(g.game_id, g.agent_score, g.extra["cell"]) for g in a.games] == \
+        [(g.game_id, g.agent_score, g.extra["cell"]) for g in b.games]

@@ -15,14 +15,17 @@ A sweep is a config file (TOML or JSON, same keys) describing a grid; every comb
 * ``kind = "train"``: one cell per population x beta x seed - :func:`narrow_road.rl.train.train` of
   ``[train] algo`` on ``GridRoad-v0`` (policies land in ``OUT/policies/<cell>/``, resumable from their
   checkpoints), then the trained policy is evaluated like an evaluate cell (``episodes`` games,
-  ``[train] eval_seed``, the same for every cell).
+  ``[train] eval_seed``, the same for every cell).  The RL package trains: it registers the trainer
+  (:func:`register_trainer`) as one of :data:`narrow_road.SPEC_PROVIDERS`, since this module sits a layer
+  below it.
 
 Example (``scripts/sweep_beta.toml``)::
 
     name = "beta-grid"
     kind = "evaluate"
     episodes = 1000
-    dataset = "jsonl"            # or "parquet": format of the combined dataset
+    # games = true               # also store every game (default: summaries only)
+    dataset = "jsonl"            # or "parquet": format of the games' dataset
     # out = "sweeps/beta-grid"   # default: sweeps/NAME (relative to the working directory)
 
     [grid]
@@ -43,26 +46,29 @@ Example (``scripts/sweep_beta.toml``)::
     # eval_seed = 12345
     # hyperparams = { n_steps = 256 }
 
-Top-level keys: ``name``, ``kind``, ``episodes``, ``record`` (write per-episode records, default true),
-``dataset``, ``out``, ``[grid]``, ``[board]``, ``[train]``.  The config is validated into dataclasses:
+Top-level keys: ``name``, ``kind``, ``episodes``, ``games`` (store every game, default false: summaries
+only; ``narrow-road sweep --games`` sets it; ``record`` is its older name), ``dataset``, ``out``,
+``[grid]``, ``[board]``, ``[train]``.  The config is validated into dataclasses:
 an unknown key, an empty grid list, an unknown agent or population SPEC, a beta outside [0, 1] or a
 value of the wrong type raises :class:`SweepError` naming the field (``grid.betas[2]``) and its valid
 forms.
 
 Results (``OUT/``), every file written atomically:
 
-* ``cells/<cell>.json`` - one per finished cell: its parameters, summary row, timing, and
-  ``cells/<cell>.jsonl`` its games in the toolkit's dataset format (:mod:`narrow_road.data.io`);
-* ``dataset.jsonl`` (or ``.parquet``) - every cell's games in one dataset (game ids prefixed by the
-  cell; ``extra`` carries ``cell``, ``beta``, ``population``);
+* ``cells/<cell>.json`` - one per finished cell: its parameters, summary row, timing;
+* with ``games = true``, ``dataset.jsonl`` (or ``.parquet``) - every cell's games in one dataset (the
+  toolkit's format, :mod:`narrow_road.data.io`; game ids prefixed by the cell; ``extra`` carries
+  ``cell``, ``beta``, ``population``).  Each game is stored once: a finished cell's games wait in
+  ``cells/<cell>.jsonl`` until the dataset is written, then that file is removed (``summary.json``
+  records where each cell's games sit in ``dataset.jsonl``, so a later run keeps them without a copy);
 * ``summary.csv`` and ``summary.json`` - one row per cell (scores with 95% CIs, rates, the
   beta-weighted score ``beta * agent + (1 - beta) * human`` where the agent has a beta); the JSON also
   holds the resolved config and per-cell wall times;
 * ``sweep.json`` - the resolved config.
 
-Resuming: a cell is done when ``cells/<cell>.json`` exists, names the same parameters and its records
-file has the recorded size.  The cell name is readable parameters plus a hash of all of them (episodes,
-board, training settings included), so changing the config never reuses a stale result.  A re-run (after
+Resuming: a cell is done when ``cells/<cell>.json`` exists, names the same parameters and (with games)
+its games are in its records file of the recorded size or in the dataset the last run wrote.  The cell
+name is readable parameters plus a hash of all of them (episodes, board, training settings included), so changing the config never reuses a stale result.  A re-run (after
 an interrupt, a crash, a deleted cell file) runs only the missing cells; the combined files are rebuilt
 from the cell files.  A cell that fails does not stop the others; the sweep then raises
 :class:`SweepError` naming the failed cells (the finished ones are kept).
@@ -83,18 +89,32 @@ import io
 import json
 import re
 import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Callable, Iterator
 
 import numpy as np
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+from narrow_road import load_providers
+from narrow_road.agents.planned import PLANNED
+from narrow_road.data.io import FORMAT, VERSION, jsonl_text, read_dataset, record_from_dict, write_dataset
+from narrow_road.data.records import Dataset
+from narrow_road.experiments.engine import run_episodes
+from narrow_road.experiments.parallel import _context
+from narrow_road.files import atomic_writer, write_atomic
+from narrow_road.grid.rules import GameConfigError, GridConfig
+from narrow_road.registry import (_AGENT_PREFIXES, _HUMAN_PREFIXES, SpecError, agent_names, human_names,
+                                  make_agent, make_humans, valid_forms)
 
 from narrow_road.data import safejson
 
 KINDS = ("evaluate", "train")
 DATASET_FORMATS = ("jsonl", "parquet")
 CELL_VERSION = 1
-TOP_KEYS = ("name", "kind", "episodes", "record", "dataset", "out", "grid", "board", "train")
+TOP_KEYS = ("name", "kind", "episodes", "games", "record", "dataset", "out", "grid", "board", "train")
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 
 # summary columns (CSV order); None values are written as empty fields
@@ -208,8 +228,6 @@ def _list(d: dict, key: str, where: str, form: str, required: bool = True) -> li
 
 def _spec_ok(spec, kind: str, field_name: str, cfg) -> str:
     """Name/prefix check of an agent or humans SPEC; prefixed forms are built once to catch bad paths."""
-    from narrow_road.registry import (_AGENT_PREFIXES, _HUMAN_PREFIXES, SpecError, agent_names, human_names,
-                                      make_agent, make_humans, valid_forms)
     if not isinstance(spec, str) or not spec.strip():
         raise SweepError(f"{field_name} must be a non-empty {kind} SPEC string, got {spec!r}. Valid: "
                          + valid_forms(kind))
@@ -247,12 +265,10 @@ def _spec_ok(spec, kind: str, field_name: str, cfg) -> str:
 
 def beta_agents() -> tuple[str, ...]:
     """Agent names built with ``beta=`` (the planning agents)."""
-    from narrow_road.agents.planned import PLANNED
     return tuple(PLANNED)
 
 
 def grid_config(board: BoardSpec):
-    from narrow_road.grid.rules import GridConfig
     return GridConfig(n=board.n, bays=tuple(board.bays) if board.bays is not None else None,
                       max_steps=board.max_steps)
 
@@ -274,7 +290,6 @@ def _parse_board(d: dict) -> BoardSpec:
             raise SweepError(f"board.bays must be a list of study column numbers 1..{b.n} (or omitted for "
                              f"every column), got {v!r}")
         b.bays = [int(x) for x in v]
-    from narrow_road.grid.rules import GameConfigError
     try:
         grid_config(b)
     except GameConfigError as e:
@@ -283,7 +298,7 @@ def _parse_board(d: dict) -> BoardSpec:
 
 
 def _parse_train(d: dict) -> TrainSpec:
-    from narrow_road.rl.policies import ALGOS
+    ALGOS = trainer()[0]
     _check_keys(d, [f.name for f in fields(TrainSpec)], "[train]")
     t = TrainSpec()
     if "algo" in d:
@@ -379,8 +394,10 @@ def _read_config(path: Path) -> dict:
     raise SweepError(f"sweep config {path}: unknown format {suf or '(no suffix)'!r}; valid: .toml or .json")
 
 
-def parse_sweep(d: dict, *, out=None, default_name: str = "sweep", source: str = "") -> Sweep:
-    """Validate a config dict (the parsed TOML / JSON) into a :class:`Sweep` with its cells."""
+def parse_sweep(d: dict, *, out=None, default_name: str = "sweep", source: str = "",
+                games: bool | None = None) -> Sweep:
+    """Validate a config dict (the parsed TOML / JSON) into a :class:`Sweep` with its cells; ``games``
+    (if not None) overrides the config's ``games``."""
     _check_keys(d, TOP_KEYS, "the sweep config (top level)")
     name = d.get("name", default_name)
     if not isinstance(name, str) or not NAME_RE.match(name):
@@ -391,9 +408,14 @@ def parse_sweep(d: dict, *, out=None, default_name: str = "sweep", source: str =
     episodes = d.get("episodes", 1000)
     if not _is_int(episodes) or episodes < 1:
         raise SweepError(f"episodes must be a positive integer (games per cell), got {episodes!r}")
-    record = d.get("record", True)
+    if "games" in d and "record" in d and d["games"] != d["record"]:
+        raise SweepError(f"games = {d['games']!r} and record = {d['record']!r} disagree; record is the older "
+                         f"name of games: give one of them")
+    key = "games" if "games" in d else "record"
+    record = d.get(key, False) if games is None else games
     if not isinstance(record, bool):
-        raise SweepError(f"record must be true or false (write every game to the dataset), got {record!r}")
+        raise SweepError(f"{key} must be true or false (store every game in the dataset; default false: "
+                         f"summaries only), got {record!r}")
     dataset = d.get("dataset", "jsonl")
     if dataset not in DATASET_FORMATS:
         raise SweepError(f"dataset must be one of {', '.join(DATASET_FORMATS)}, got {dataset!r}")
@@ -415,10 +437,11 @@ def parse_sweep(d: dict, *, out=None, default_name: str = "sweep", source: str =
     return sw
 
 
-def load_sweep(path, out=None) -> Sweep:
-    """Read and validate a sweep config (.toml or .json); ``out`` overrides the config's folder."""
+def load_sweep(path, out=None, games: bool | None = None) -> Sweep:
+    """Read and validate a sweep config (.toml or .json); ``out`` overrides the config's folder and
+    ``games`` (if not None) its ``games``."""
     path = Path(path)
-    return parse_sweep(_read_config(path), out=out, default_name=path.stem, source=str(path))
+    return parse_sweep(_read_config(path), out=out, default_name=path.stem, source=str(path), games=games)
 
 
 # ---- cells -------------------------------------------------------------------------------------
@@ -477,7 +500,6 @@ def _summary_row(cell: dict, summary, beta) -> dict:
 
 def _records_text(res, cell: dict, beta) -> tuple[str, int]:
     """The cell's games as dataset JSON lines (header first), ids prefixed by the cell."""
-    from narrow_road.data.io import jsonl_text
     ds = res.dataset
     for g in ds.games:
         g.game_id = f"{cell['id']}/{g.game_id}"
@@ -489,8 +511,6 @@ def _records_text(res, cell: dict, beta) -> tuple[str, int]:
 def run_cell(cell: dict) -> dict:
     """Run one cell (in whatever process): returns its summary row, its records as dataset text and
     the wall time.  Pure function of ``cell``: the same cell gives the same row and records."""
-    from narrow_road.experiments.engine import run_episodes
-    from narrow_road.registry import make_agent, make_humans
     t0 = time.perf_counter()
     board = BoardSpec(**cell["board"])
     cfg = grid_config(board)
@@ -514,16 +534,27 @@ def run_cell(cell: dict) -> dict:
             "seconds": round(time.perf_counter() - t0, 3), "meta": meta}
 
 
+# the training cells' trainer, registered by the RL package (a layer above): (algos, train_cell) with
+# train_cell(cell, cfg) -> (trained Policy, manifest dict)
+_TRAINER: list = []
+
+
+def register_trainer(algos: tuple[str, ...], train_cell: Callable) -> None:
+    """Register the trainer of ``kind = "train"`` cells (done by :mod:`narrow_road.rl.specs`)."""
+    _TRAINER[:] = [(tuple(algos), train_cell)]
+
+
+def trainer() -> tuple[tuple[str, ...], Callable]:
+    """(algorithm names, train_cell) of the registered trainer; a clear error when there is none."""
+    load_providers()
+    if not _TRAINER:
+        raise SweepError('kind = "train" needs the RL package (narrow_road.rl with stable-baselines3); '
+                         'it registered no trainer')
+    return _TRAINER[0]
+
+
 def _train_cell(cell: dict, cfg):
-    from narrow_road.rl.policies import SB3Policy
-    from narrow_road.rl.train import TrainConfig, train
-    tc = TrainConfig(algo=cell["algo"], env=cell["env"], humans=cell["population"], steps=cell["steps"],
-                     seed=cell["seed"], name=cell["id"], beta=cell["beta"], n=cfg.n, bays=cfg.bays,
-                     max_steps=cfg.max_steps, n_envs=cell["n_envs"], eval_episodes=cell["episodes"],
-                     eval_seed=cell["eval_seed"], out_dir=cell["policies_dir"],
-                     hyperparams=dict(cell["hyperparams"]))
-    manifest, model = train(tc, resume=True, progress=False, log=lambda *a: None, return_model=True)
-    return SB3Policy(model, tc.algo, side=0, obs_type=tc.obs_type, name=f"sb3:{tc.name}", cfg=tc.grid), manifest
+    return trainer()[1](cell, cfg)
 
 
 # ---- executors ---------------------------------------------------------------------------------
@@ -548,9 +579,6 @@ class LocalExecutor:
                 else:
                     yield i, r, None
             return
-        from concurrent.futures import ProcessPoolExecutor, as_completed
-
-        from narrow_road.experiments.parallel import _context
         ex = ProcessPoolExecutor(max_workers=min(self.workers, len(items)), mp_context=_context())
         futs = {ex.submit(fn, x): i for i, x in enumerate(items)}
         stopped = False
@@ -574,7 +602,7 @@ class RayExecutor:
 
     def __init__(self, address: str, workers: int = 1):
         try:
-            import ray
+            import ray  # the optional extra narrow-road[ray], heavy: loaded only for a Ray run
         except ImportError:
             raise SweepError("--ray-address needs Ray: pip install 'narrow-road[ray]' (or pip install ray); "
                              "or run without --ray-address for local processes") from None
@@ -632,8 +660,22 @@ def cell_paths(out: Path, cid: str) -> tuple[Path, Path]:
     return out / "cells" / f"{cid}.json", out / "cells" / f"{cid}.jsonl"
 
 
-def finished(out: Path, cell: dict) -> dict | None:
-    """The stored result of ``cell`` if it is complete and belongs to these parameters, else None."""
+def dataset_index(out: Path) -> dict[str, list]:
+    """Where each cell's games sit in the dataset the last run wrote (``{cell id: [start byte, end byte,
+    games]}``; bytes None for parquet), or {} when there is none or it has changed since."""
+    try:
+        d = json.loads((Path(out) / "summary.json").read_text(encoding="utf-8"))
+        path = Path(out) / Path(d["dataset"]).name
+        if path.is_file() and path.stat().st_size == d.get("dataset_bytes"):
+            return dict(d.get("dataset_cells") or {})
+    except (OSError, ValueError, TypeError, KeyError, AttributeError):
+        pass
+    return {}
+
+
+def finished(out: Path, cell: dict, index: dict | None = None) -> dict | None:
+    """The stored result of ``cell`` if it is complete and belongs to these parameters, else None.
+    ``index``: :func:`dataset_index` of ``out`` (read when not given)."""
     jp, rp = cell_paths(out, cell["id"])
     if not jp.is_file():
         return None
@@ -644,13 +686,16 @@ def finished(out: Path, cell: dict) -> dict | None:
     if not isinstance(d, dict) or d.get("version") != CELL_VERSION or d.get("cell") != cell:
         return None
     if cell["record"]:
-        if not rp.is_file() or rp.stat().st_size != d.get("records_bytes"):
-            return None
+        if rp.is_file() and rp.stat().st_size == d.get("records_bytes"):
+            return d
+        if index is None:
+            index = dataset_index(out)
+        entry = index.get(cell["id"])
+        return d if entry is not None and entry[2] == d.get("games") else None
     return d
 
 
 def _store(out: Path, cell: dict, result: dict) -> dict:
-    from narrow_road.cli.common import write_atomic
     jp, rp = cell_paths(out, cell["id"])
     d = {"version": CELL_VERSION, "cell": cell, "row": result["row"], "games": result["games"],
          "seconds": result["seconds"], "meta": result.get("meta", {})}
@@ -683,39 +728,72 @@ def _cell_lines(path: Path) -> tuple[dict, Iterator[str]]:
     return header, lines()
 
 
-def _combine(sw: Sweep) -> Path | None:
-    """Every cell's records into one dataset (the toolkit's format, :mod:`narrow_road.data.io`), cells in
-    grid order.  The cell files were written by :func:`run_cell` from validated engine games, so they are
-    concatenated as they are (``.jsonl``, streamed to a temporary file, then renamed) or parsed without
-    replaying the logs (``.parquet``)."""
+def _combine(sw: Sweep, index: dict) -> tuple[Path | None, dict]:
+    """Every cell's games into one dataset (the toolkit's format, :mod:`narrow_road.data.io`), cells in grid
+    order: a cell's games come from its records file when this run wrote one, else from the dataset the
+    last run wrote (``index``: where they sit there).  Returns (path, the new index); the records files
+    are then removed, so each game is stored once.  The games were written by :func:`run_cell` from
+    validated engine games, so they are copied as they are (``.jsonl``, streamed to a temporary file,
+    then renamed) or parsed without replaying the logs (``.parquet``)."""
     if not sw.record:
-        return None
-    from narrow_road.data.io import FORMAT, VERSION
+        return None, {}
     path = sw.out / f"dataset.{sw.dataset}"
-    paths = [cell_paths(sw.out, c["id"])[1] for c in sw.cells]
+    fresh = {}
+    for c in sw.cells:
+        rp = cell_paths(sw.out, c["id"])[1]
+        if rp.is_file():
+            fresh[c["id"]] = rp
+        elif c["id"] not in index:
+            raise SweepError(f"cell {c['id']}: its games are neither in {rp} nor in {path}; delete "
+                             f"{cell_paths(sw.out, c['id'])[0]} to run it again")
     source = f"narrow-road sweep {sw.name}: {len(sw.cells)} cells"
+    new_index: dict[str, list] = {}
     if sw.dataset == "parquet":
-        from narrow_road.data.io import record_from_dict, write_dataset
-        from narrow_road.data.records import Dataset
+        old = {}
+        if len(fresh) < len(sw.cells):
+            for g in read_dataset(path).games:
+                old.setdefault(g.extra.get("cell"), []).append(g)
         games = []
-        for p in paths:
-            h, lines = _cell_lines(p)
-            games.extend(record_from_dict(json.loads(x), h.get("n") or 6, h.get("bays"), check=False)
-                         for x in lines)
+        for c in sw.cells:
+            if c["id"] in fresh:
+                h, lines = _cell_lines(fresh[c["id"]])
+                got = [record_from_dict(json.loads(x), h.get("n") or 6, h.get("bays"), check=False) for x in lines]
+            else:
+                got = old.get(c["id"], [])
+            new_index[c["id"]] = [None, None, len(got)]
+            games.extend(got)
         write_dataset(Dataset(games, [], source=source), path)
-        return path
-    headers = [json.loads(p.open("r", encoding="utf-8").readline()) for p in paths]
-    boards = {(h.get("n"), tuple(h["bays"]) if h.get("bays") is not None else None) for h in headers}
-    n, bays = boards.pop() if len(boards) == 1 else (None, None)
-    header = {"format": FORMAT, "version": VERSION, "n": n, "bays": list(bays) if bays is not None else None,
-              "games": sum(int(h.get("games", 0)) for h in headers), "source": source, "skipped": []}
-    from narrow_road.cli.common import atomic_writer
-    with atomic_writer(path) as f:
-        f.write(json.dumps(header) + "\n")
-        for p in paths:
-            _, lines = _cell_lines(p)
-            f.writelines(lines)
-    return path
+    else:
+        counts = {c["id"]: (int(json.loads(fresh[c["id"]].open("r", encoding="utf-8").readline()).get("games", 0))
+                            if c["id"] in fresh else index[c["id"]][2]) for c in sw.cells}
+        header = {"format": FORMAT, "version": VERSION, "n": sw.board.n, "bays": sw.board.bays,
+                  "games": sum(counts.values()), "source": source, "skipped": []}
+        old_f = path.open("rb") if len(fresh) < len(sw.cells) else None
+        try:
+            with atomic_writer(path, "wb") as f:
+                pos = f.write((json.dumps(header) + "\n").encode("utf-8"))
+                for c in sw.cells:
+                    start = pos
+                    if c["id"] in fresh:
+                        _, lines = _cell_lines(fresh[c["id"]])
+                        for line in lines:
+                            pos += f.write(line.encode("utf-8"))
+                    else:
+                        a, b, _ = index[c["id"]]
+                        old_f.seek(a)
+                        left = b - a
+                        while left:
+                            chunk = old_f.read(min(left, 1 << 20))
+                            if not chunk:
+                                raise SweepError(f"{path} is shorter than its summary says; delete it and "
+                                                 f"{sw.out / 'cells'} to run the sweep again")
+                            pos += f.write(chunk)
+                            left -= len(chunk)
+                    new_index[c["id"]] = [start, pos, counts[c["id"]]]
+        finally:
+            if old_f is not None:
+                old_f.close()
+    return path, new_index
 
 
 def _combined_current(sw: Sweep) -> bool:
@@ -730,18 +808,16 @@ def _combined_current(sw: Sweep) -> bool:
         return False
     if sw.record:
         p = sw.out / f"dataset.{sw.dataset}"
-        return p.is_file() and p.stat().st_size == d.get("dataset_bytes")
+        return p.is_file() and p.stat().st_size == d.get("dataset_bytes") and all(
+            not cell_paths(sw.out, c["id"])[1].exists() for c in sw.cells)
     return True
 
 
 # ---- running -----------------------------------------------------------------------------------
 
 def _progress(total: int, done: int, label: str):
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-    from narrow_road.cli.common import console
     p = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                 console=console, transient=True)
+                 console=Console(stderr=True), transient=True)
     return p, p.add_task(label, total=total, completed=done)
 
 
@@ -751,7 +827,6 @@ def run_sweep(sw: Sweep, workers: int = 1, ray_address: str | None = None, progr
     summary.  ``on_cell(cell, stored)`` is called after each cell's files are written (raising in it
     stops the sweep; the cells stored so far are kept).  Cells that fail are reported together in a
     :class:`SweepError` after the others have finished."""
-    from narrow_road.cli.common import write_atomic
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise SweepError(f"workers must be a positive integer (local processes, or Ray CPUs with "
                          f"ray_address='local'), got {workers!r}")
@@ -765,8 +840,9 @@ def run_sweep(sw: Sweep, workers: int = 1, ray_address: str | None = None, progr
         cells = [{**c, "policies_dir": pol_dir} for c in cells]
     stored: dict[str, dict] = {}
     todo = []
+    index = dataset_index(out)
     for c, full in zip(sw.cells, cells):
-        d = finished(out, c)
+        d = finished(out, c, index)
         if d is None:
             todo.append((c, full))
         else:
@@ -802,14 +878,16 @@ def run_sweep(sw: Sweep, workers: int = 1, ray_address: str | None = None, progr
     csv_path, json_path = out / "summary.csv", out / "summary.json"
     dataset = out / f"dataset.{sw.dataset}" if sw.record else None
     if todo or not _combined_current(sw):      # nothing new and the combined files match: keep them
-        dataset = _combine(sw)
+        dataset, new_index = _combine(sw, index)
         write_atomic(csv_path, _csv_text(rows))
         summary = {"name": sw.name, "kind": sw.kind, "config": sw.config(), "cell_ids": [c["id"] for c in sw.cells],
                    "cells": rows, "dataset": str(dataset) if dataset else None,
-                   "dataset_bytes": dataset.stat().st_size if dataset else None,
+                   "dataset_bytes": dataset.stat().st_size if dataset else None, "dataset_cells": new_index,
                    "timings": {c["id"]: stored[c["id"]]["seconds"] for c in sw.cells},
                    "meta": {c["id"]: stored[c["id"]]["meta"] for c in sw.cells if stored[c["id"]].get("meta")}}
         write_atomic(json_path, safejson.dumps(summary, indent=2) + "\n")
+        for c in sw.cells:                      # the games now sit in the dataset only
+            cell_paths(out, c["id"])[1].unlink(missing_ok=True)
     return SweepResult(out=out, csv=csv_path, json=json_path, dataset=dataset, rows=rows, skipped=skipped,
                        ran=len(todo), seconds=round(time.perf_counter() - t0, 3))
 

@@ -1,0 +1,107 @@
+"""Start-up time of the command line: ours beside the previous way, median of several runs, and the ratio.
+
+    python scripts/bench_startup.py [--runs 7] [--baseline REF]
+
+Each command runs in a fresh interpreter (``python -m narrow_road.cli ...``, what the ``narrow-road``
+script does) with this checkout on PYTHONPATH, and once more with the *baseline* on PYTHONPATH: the
+package as it was at git REF (default: the commit before the one that added ``narrow_road/files.py``,
+the start of the lazy-import work, when the CLI imported scipy.stats and highway-env at start), exported to a temporary folder with ``git archive``.  Without git,
+the baseline is this checkout plus ``import scipy.stats, highway_env`` - what the old start-up also paid.
+Runs alternate ours / baseline, so machine load is shared fairly; the ratio is baseline / ours.  Both
+trees get a byte-code cache (in a temporary folder, whatever PYTHONDONTWRITEBYTECODE says), as an
+installed package has.
+
+Targets (issue 10): ``narrow-road --help`` under 0.3 s, ``narrow-road evaluate --episodes 1000`` under 0.5 s.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tarfile
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+COMMANDS = {
+    "--help": ["--help"],
+    "evaluate --episodes 1000": ["evaluate", "--agent", "careful", "--humans", "mixed", "--episodes", "1000",
+                                 "--json"],
+}
+TARGETS = {"--help": 0.3, "evaluate --episodes 1000": 0.5}
+HEAVY = "import scipy.stats, highway_env  # the old start-up's heavy imports\n"
+
+
+def _git(*args: str) -> str:
+    return subprocess.run(["git", "-C", str(ROOT), *args], check=True, capture_output=True, text=True).stdout.strip()
+
+
+def baseline_tree(ref: str | None, into: Path) -> tuple[Path | None, str]:
+    """Export the package at ``ref`` into ``into``; (None, why) when git cannot."""
+    try:
+        if ref is None:
+            added = _git("log", "--diff-filter=A", "--format=%H", "--", "narrow_road/files.py").splitlines()
+            ref = f"{added[-1]}^" if added else "HEAD"
+        sha = _git("rev-parse", "--short", ref)
+        data = subprocess.run(["git", "-C", str(ROOT), "archive", "--format=tar", ref, "narrow_road"],
+                              check=True, capture_output=True).stdout
+    except (OSError, subprocess.CalledProcessError, IndexError) as e:
+        return None, f"no git baseline ({e}); baseline = ours + {HEAVY.split('#')[0].strip()}"
+    into.mkdir(parents=True, exist_ok=True)
+    tar = into / "base.tar"
+    tar.write_bytes(data)
+    with tarfile.open(tar) as t:
+        t.extractall(into, filter="data")
+    return into, f"git {ref} ({sha})"
+
+
+PYCACHE: str | None = None      # byte-code cache of both trees (as an installed package has one)
+
+
+def run_once(pythonpath: Path, args: list[str], prelude: str = "") -> float:
+    code = prelude + "import sys\nfrom narrow_road.cli import main\nsys.argv = ['narrow-road'] + sys.argv[1:]\nmain()\n"
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env.update(PYTHONPATH=str(pythonpath), COLUMNS="120", PYTHONPYCACHEPREFIX=PYCACHE or "")
+    t0 = time.perf_counter()
+    r = subprocess.run([sys.executable, "-c", code, *args], env=env, stdout=subprocess.DEVNULL,
+                       stderr=subprocess.PIPE, cwd=ROOT)
+    dt = time.perf_counter() - t0
+    if r.returncode not in (0,):
+        raise SystemExit(f"{' '.join(args)} failed ({r.returncode}): {r.stderr.decode()[-400:]}")
+    return dt
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=7, help="runs of each command on each side (median)")
+    ap.add_argument("--baseline", default=None,
+                    help="git REF of the previous way (default: the commit before narrow_road/files.py was added)")
+    a = ap.parse_args()
+    if a.runs < 1:
+        raise SystemExit("--runs must be >= 1")
+    global PYCACHE
+    with tempfile.TemporaryDirectory() as tmp:
+        PYCACHE = str(Path(tmp) / "pycache")
+        base, label = baseline_tree(a.baseline, Path(tmp) / "base")
+        prelude = "" if base is not None else HEAVY
+        base = base or ROOT
+        for args in COMMANDS.values():          # warm the byte-code caches of both trees
+            run_once(ROOT, args)
+            run_once(base, args, prelude)
+        print(f"start-up, median of {a.runs} runs; baseline: {label}")
+        print(f"{'command':<28}{'ours [s]':>10}{'baseline [s]':>14}{'ratio':>8}{'target [s]':>12}")
+        for name, args in COMMANDS.items():
+            ours, theirs = [], []
+            for _ in range(a.runs):
+                ours.append(run_once(ROOT, args))
+                theirs.append(run_once(base, args, prelude))
+            mo, mb = statistics.median(ours), statistics.median(theirs)
+            ok = "ok" if mo < TARGETS[name] else "over"
+            print(f"{'narrow-road ' + name:<28}{mo:>10.3f}{mb:>14.3f}{mb / mo:>7.1f}x{TARGETS[name]:>9.1f} {ok}")
+
+
+if __name__ == "__main__":
+    main()
