@@ -230,8 +230,8 @@ def check_output(out: str | Path, inputs=(), *, force: bool = False, what: str =
                               f"(or pass --force)")
     for folder in SHIPPED:
         if real.exists() and _inside(real, folder.resolve()):
-            raise OutputError(f"{what} {out} would overwrite {real}, which ships with narrow-road (under "
-                              f"{folder}); write elsewhere (or pass --force to replace it)")
+            raise OutputError(f"{what} {out} would overwrite {real}, a shipped file (it ships with narrow-road, "
+                              f"under {folder}); write elsewhere (or pass --force to replace it)")
     return out
 
 

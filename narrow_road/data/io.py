@@ -33,7 +33,6 @@ from pathlib import Path
 import numpy as np
 
 from narrow_road.data import safejson
-from narrow_road.files import write_atomic
 from narrow_road.data.records import Dataset, GameRecord, Skipped
 from narrow_road.data.study import StudyExport, read_export
 from narrow_road.data.validate import check_logs
@@ -41,7 +40,7 @@ from narrow_road.grid.rules import (
     AGENT, HUMAN, OUTCOME_NAMES, GameConfigError, GridConfig, action_label, cell_name,
     parse_action, parse_cell,
 )
-from narrow_road.files import atomic_writer
+from narrow_road.files import atomic_writer, write_atomic
 
 FORMAT = "narrow-road-dataset"
 VERSION = 1
@@ -279,14 +278,10 @@ def _parquet_table(games: list[GameRecord], schema):
 
 def write_dataset(ds: Dataset, path) -> Path:
     """Write ``ds`` to ``path`` (.jsonl or .parquet), atomically."""
-
     path = Path(path)
     suf = _suffix(path)
     if suf == ".jsonl":
         return write_atomic(path, jsonl_text(ds))
-    header = _header(ds)
-    rows = [record_to_dict(g) for g in ds.games]
-    import pyarrow as pa  # pyarrow is heavy to import: loaded only when used
     import pyarrow.parquet as pq  # pyarrow is heavy to import: loaded only when used
 
     table = _parquet_table(ds.games, _parquet_schema(_header(ds)))

@@ -53,7 +53,6 @@ from narrow_road.humans.recipe import recipe_names
 from narrow_road.planning import SEED_SOLVE, SolvedPolicy, beta_report, build_agent_mdp, solve
 from narrow_road.planning import evaluate as exact_evaluate
 from narrow_road.registry import make_agent, make_humans, saved_policies
-from narrow_road.registry import make_agent
 
 # ---- the paper's published numbers (reference data: these are the PAPER's, not our output) ---------
 # Table "scores" of the paper: average agent score, human score and social welfare per agent.
@@ -528,6 +527,7 @@ def _learned_agents(cfg, notes: list) -> dict:
     out = {}
     for name in REPORT_LEARNED:
         try:
+            m = read_manifest(resolve_policy_dir(name))
             ec = m.get("env_config") or {}
             trained = GridConfig(n=int(ec.get("n", 6)), bays=ec.get("bays"))
             if trained.n == cfg.n and np.array_equal(trained.bay_mask, cfg.bay_mask):
@@ -535,7 +535,7 @@ def _learned_agents(cfg, notes: list) -> dict:
             else:
                 notes.append(f"sb3:{name}: trained on n={trained.n}, not this grid")
         except Exception as e:  # noqa: BLE001
-            notes.append(f"{spec}: {type(e).__name__}: {e}")
+            notes.append(f"sb3:{name}: {type(e).__name__}: {e}")
     return out
 
 

@@ -41,6 +41,18 @@ def _t_quantile(q: float, df: int) -> float:
 
 
 @lru_cache(maxsize=64)
+def _t_sf(x: float, df: float) -> float:
+    """Student-t survival function: scipy.special's stdtr(df, -x), what scipy.stats.t.sf calls (same floats)."""
+    from scipy.special import stdtr  # scipy.special only: scipy.stats costs ~0.6 s more to import
+    return float(stdtr(df, -x))
+
+
+def _normal_sf(z: float) -> float:
+    """Standard normal survival function: scipy.special's ndtr(-z), what scipy.stats.norm.sf calls."""
+    from scipy.special import ndtr  # scipy.special only: scipy.stats costs ~0.6 s more to import
+    return float(ndtr(-z))
+
+
 def _normal_quantile(q: float) -> float:
     """Standard normal quantile: scipy.special's ndtri, what scipy.stats.norm.ppf calls (same floats)."""
     from scipy.special import ndtri  # scipy.special only: scipy.stats costs ~0.6 s more to import
@@ -297,7 +309,7 @@ def mean_ci_counts(c: ValueCounts, level: float = 0.95) -> MeanCI:
     if n == 1:
         return MeanCI(m, math.nan, math.nan, 1, math.nan)
     sd = math.sqrt(c.var(1))
-    h = float(_st.t.ppf(0.5 + level / 2, n - 1)) * sd / math.sqrt(n)
+    h = _t_quantile(0.5 + level / 2, n - 1) * sd / math.sqrt(n)
     return MeanCI(m, m - h, m + h, n, sd)
 
 
@@ -313,7 +325,7 @@ def welch_counts(x: ValueCounts, y: ValueCounts) -> TestResult:
     a, b = v1 / n1, v2 / n2
     t = (m1 - m2) / math.sqrt(a + b)
     df = (a + b) ** 2 / (a * a / (n1 - 1) + b * b / (n2 - 1))
-    return TestResult(float(t), float(2 * _st.t.sf(abs(t), df)))
+    return TestResult(float(t), 2 * _t_sf(abs(t), df))
 
 
 def mann_whitney_counts(x: ValueCounts, y: ValueCounts) -> TestResult:
@@ -340,7 +352,7 @@ def mann_whitney_counts(x: ValueCounts, y: ValueCounts) -> TestResult:
         return TestResult(u1, 1.0)
     u = max(u1, n1 * n2 - u1)
     z = (u - n1 * n2 / 2 - 0.5) / s
-    return TestResult(u1, float(min(1.0, 2 * _st.norm.sf(z))))
+    return TestResult(u1, float(min(1.0, 2 * _normal_sf(z))))
 
 
 def _boot_means(c: ValueCounts, k: int, rng: np.random.Generator) -> np.ndarray:
