@@ -145,3 +145,49 @@ def test_participant_info_and_config_are_the_single_envs(humans):
     assert len(types) >= (2 if humans == "mixed" else 1)
     ref.close()
     own.close()
+
+
+def _step_both(ref, own, steps: int, seed: int = 7) -> int:
+    """Step a reference vector env and ours with the same mostly-legal random actions; every output equal.
+    Returns the number of episodes that ended."""
+    (o1, i1), (o2, i2) = ref.reset(seed=seed), own.reset(seed=seed)
+    assert (o1 == o2).all()
+    _same_infos(i1, i2)
+    rng = np.random.default_rng(seed)
+    n, ends = own.num_envs, 0
+    for step in range(steps):
+        a = np.where(rng.random(n) < 0.8, [rng.choice(np.flatnonzero(m)) for m in i2["action_mask"]],
+                     rng.integers(0, 4, size=n))
+        r1, r2 = ref.step(a), own.step(a)
+        for x, y in zip(r1[:4], r2[:4]):
+            assert x.dtype == y.dtype and (x == y).all(), step
+        i1, i2 = r1[4], r2[4]
+        _same_infos(i1, i2)
+        ends += int((r1[2] | r1[3]).sum())
+    return ends
+
+
+@pytest.mark.parametrize("fused", [True, False])
+@pytest.mark.parametrize("tail", [0, 1000])
+@pytest.mark.parametrize("humans", ["laplace", "agent:careful", "local-uniform"])
+def test_step_table_forms_and_play_out_paths_equal_single_envs(monkeypatch, fused, tail, humans):
+    """The step tables over the velocity state (fused) and over cell pairs (large boards) and the parked
+    agent's play-out on arrays (tail 0) and in Python scalars (tail 1000) all give the single env's episodes,
+    timeouts (a short cap) included."""
+    from narrow_road.rl import grid_vector
+    monkeypatch.setattr(grid_vector, "TAIL", tail)
+    if not fused:
+        monkeypatch.setattr(grid_vector, "FUSED_MAX", 0)
+    n, kw = 24, dict(max_steps=9, beta=0.3)
+    h = _laplace if humans == "laplace" else (lambda: humans)
+    ref = gym.vector.SyncVectorEnv([lambda: gym.make("narrow_road/GridRoad-v0", humans=h(), **kw) for _ in range(n)])
+    own = GridRoadVectorEnv(n, humans=h(), **kw)
+    assert own._mv.fused is fused
+    assert _step_both(ref, own, 40) > 30
+
+
+def test_a_short_board_with_few_bays_equals_single_envs():
+    kw = dict(n=4, bays=(2,), max_steps=12, humans="local-uniform", obs_type="index")
+    ref = gym.make_vec("narrow_road/GridRoad-v0", num_envs=16, vectorization_mode="sync", **kw)
+    own = gym.make_vec("narrow_road/GridRoad-v0", num_envs=16, vectorization_mode="vector_entry_point", **kw)
+    assert _step_both(ref, own, 50) > 30

@@ -1,15 +1,22 @@
 """GridRoad-v0's native vector env: N games as numpy arrays, the same episodes as N single envs.
 
 ``gymnasium.make_vec("narrow_road/GridRoad-v0", num_envs=N, vectorization_mode="vector_entry_point")``
-gives :class:`GridRoadVectorEnv`.  The game state of every env is a column of int / float arrays; a step
-is a handful of gathers from the single env's tabulated rules (:func:`narrow_road.rl.grid_env.step_table`
-as arrays: one key per env, every result looked up at once), the human's move, the observation and the
-info arrays.  It keeps gymnasium's vector contract (``autoreset_mode = NEXT_STEP``: the step after an
-episode ends resets that env, ignoring its action, with reward 0) and returns, from ``reset(seed=s)``,
-exactly what ``SyncVectorEnv`` over single :class:`~narrow_road.rl.grid_env.GridRoadEnv` envs seeded
-``s + i`` returns - observations, rewards, terminations, truncations and infos (with ``participant``,
-each env's drawn human batched as gymnasium batches a dict: a dict of arrays with their ``_key`` masks) -
-step for step (``tests/test_rl_grid_vector.py``).  It takes the single env's arguments, ``config=`` too.
+gives :class:`GridRoadVectorEnv`.  Each game is one integer, its velocity state ``j`` (agent, human and
+both previous cells; :func:`narrow_road.grid.states.state_index`), plus its step and scores.  A step is a
+few ``take``s from flat tables (:func:`moves`: the single env's tabulated rules,
+:func:`narrow_road.rl.grid_env.step_table`, spread over every velocity state and joint action, so the next
+state, both score changes, the reward, the outcome and the illegal flag are each one gather), the human's
+move, and the observation and the mask gathered from per-state tables.  A finished game's state becomes a
+*sentinel* whose every step leads to the start with nothing scored: gymnasium's autoreset (``autoreset_mode
+= NEXT_STEP``: the step after an episode ends resets that env, ignoring its action, with reward 0) is part
+of the same gathers.  When the agent arrives first it parks and the human's drive is played out within the
+step (as the single env does): on arrays over those games, the last few in Python scalars.  From
+``reset(seed=s)`` it returns exactly what ``SyncVectorEnv`` over single :class:`~narrow_road.rl.grid_env.
+GridRoadEnv` envs seeded ``s + i`` returns - observations, rewards, terminations, truncations and infos (with
+``participant``, each env's drawn human batched as gymnasium batches a dict: a dict of arrays with their
+``_key`` masks) - step for step (``tests/test_rl_grid_vector.py``).  It takes the single env's arguments,
+``config=`` too.  The infos' ``_key`` masks, ``humans`` and (for a Markov human) ``participant``'s arrays
+are shared read-only arrays.
 
 The human.  Each env keeps its own generator (gymnasium's PCG64 from ``s + i``), drawn exactly as the
 single env draws it:
@@ -18,7 +25,7 @@ single env draws it:
   from the table for all envs at once; a stochastic one takes one uniform per move from each env's
   generator.  Uniforms are drawn ahead in blocks per env (:class:`RowStreams`: ``random(K)`` is the
   same numbers as K calls of ``random()``), so a step costs no Python call per env - the fast path
-  (>= 5M steps/s at 1,024 envs, ``scripts/bench_rl.py``);
+  (``scripts/bench_rl.py`` (c));
 * the local uniform-random human likewise (one uniform per move);
 * any other human (populations: a participant drawn per episode, with per-game state) plays each env's
   game through its own copy's batch-1 path (``act_index`` with that env's generator): the same games,
@@ -28,6 +35,8 @@ single env draws it:
 from __future__ import annotations
 
 import copy
+from dataclasses import dataclass
+from functools import lru_cache
 
 import gymnasium as gym
 import numpy as np
@@ -35,9 +44,9 @@ from gymnasium.utils import seeding
 from gymnasium.vector.utils import batch_space
 
 from narrow_road.grid import rules
-from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, NONE, STAY
+from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, STAY, GridConfig
 from narrow_road.policy import Observation, Policy
-from narrow_road.rl.grid_env import GridEnvConfigError, GridRoadEnv, UniformRandomHuman, drawn_participant
+from narrow_road.rl.grid_env import GridEnvConfigError, GridRoadEnv, drawn_participant, step_table
 
 BLOCK = 256          # uniforms drawn ahead per env
 
@@ -59,6 +68,7 @@ class RowStreams:
         self.buf = np.zeros((n, self.K))
         self._flat = self.buf.reshape(-1)
         self._base = np.arange(n) * self.K
+        self._idx = np.empty(n, np.int64)
         # ptr = K: no uniforms left in the block, and the generator itself is where the row's stream is
         self.ptr = np.full(n, self.K, np.int64)
         self.state = [None] * n                       # bit generator state at the block's first uniform
@@ -78,12 +88,26 @@ class RowStreams:
                     self._fill(i)     # the block was used up: the generator is right after it
             p = self.ptr if rows is None else self.ptr[rows]
         if rows is None:
-            u = self._flat[self._base + p]
-            self.ptr += 1
+            np.add(self._base, p, out=self._idx)
+            u = self._flat.take(self._idx)
+            p += 1
         else:
             u = self._flat[self._base[rows] + p]
             self.ptr[rows] = p + 1
         return u
+
+    def uniform_one(self, i: int) -> float:
+        """The next uniform of row ``i`` (a Python float)."""
+        p = self.ptr.item(i)
+        if p >= self.K:
+            self._fill(i)
+            p = 0
+        self.ptr[i] = p + 1
+        return self._flat.item(i * self.K + p)
+
+    def unuse(self, rows: np.ndarray) -> None:
+        """Give back the uniform just taken by each row of ``rows`` (it is the row's next one again)."""
+        self.ptr[rows] -= 1
 
     def _sync(self, i: int) -> None:
         """Put row i's generator right after the uniforms taken from its block (and drop the block)."""
@@ -116,6 +140,91 @@ def _copy_info(d: dict) -> dict:
     return {k: _copy_info(v) if isinstance(v, dict) else v.copy() for k, v in d.items()}
 
 
+def _fits(arr, v) -> bool:
+    """Whether ``v`` goes into ``arr`` as gymnasium's ``_add_info`` would have made it (same dtype rule)."""
+    if not isinstance(arr, np.ndarray) or isinstance(v, (dict, np.ndarray)):
+        return False
+    if type(v) in (int, float, bool) or isinstance(v, np.number):
+        return arr.dtype == np.dtype(type(v))
+    return arr.dtype == object
+
+
+def _copy_info(d: dict) -> dict:
+    """A batched info dict with its arrays copied (each step hands out its own)."""
+    return {k: _copy_info(v) if isinstance(v, dict) else v.copy() for k, v in d.items()}
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a.flags.writeable = False
+    return a
+
+
+PARKED = 4                     # step-table outcome code: running, the agent parked (the human drives on)
+TAIL = 4                       # play-outs of at most this many games run in Python scalars
+FUSED_MAX = 1 << 21            # largest step table over the velocity state (n <= 7 columns); else pair-level
+
+
+@dataclass(frozen=True)
+class Moves:
+    """The game's step as flat tables (see :func:`moves`), keyed ``k = (last * L + base) * 16 + aa * 4 + ha``:
+    ``base`` the velocity state ``j`` (``fused``) or its cell pair ``j // (c+1)^2``, ``last`` whether the step
+    is the cap's last.  ``S`` (the number of velocity states) is the *sentinel* state of a finished game: any
+    step from it leads to the start with nothing scored, which is how a finished game restarts."""
+
+    fused: bool
+    S: int
+    c1sq: int
+    loff: int                  # 16 * the number of bases (with the sentinel)
+    to: np.ndarray             # next velocity state (fused) or next cell pair
+    prev: np.ndarray | None    # per pair: the previous-cells part of the velocity index after a move from it
+    d_agent: np.ndarray
+    d_human: np.ndarray
+    code: np.ndarray           # int8 outcome: RUNNING, ARRIVED, COLLISION, TIMEOUT or PARKED
+    illegal: np.ndarray
+    j0: int                    # the start's velocity state
+
+
+@lru_cache(maxsize=8)
+def moves(cfg: GridConfig, fused_max: int = FUSED_MAX) -> Moves:
+    """:class:`Moves` of ``cfg`` from the single env's :func:`~narrow_road.rl.grid_env.step_table` (itself
+    tabulated from :func:`rules.advance`), with the agent parked exactly when it is on its destination (a
+    running game's agent is there only once it has arrived)."""
+    c = cfg.n_cells
+    c1 = c + 1
+    c1sq = c1 * c1
+    P = c * c
+    S = P * c1sq
+    tb = step_table(cfg)
+    cols = {k: np.asarray(getattr(tb, k)) for k in ("a_to", "h_to", "d_agent", "d_human", "outcome", "home",
+                                                     "illegal")}
+    L, p, aa, ha = (x.ravel() for x in np.meshgrid(np.arange(2), np.arange(P), np.arange(4), np.arange(4),
+                                                    indexing="ij"))
+    a, h = p // c, p % c
+    k = tb.key(a, h, (a == cfg.goal[AGENT]).astype(np.int64), aa, ha, L)
+    shape = (2, P, 16)
+    pt = (cols["a_to"][k] * c + cols["h_to"][k]).reshape(shape)
+    da, dh = cols["d_agent"][k].reshape(shape), cols["d_human"][k].reshape(shape)
+    code = cols["outcome"][k].astype(np.int8)
+    code[(code == rules.RUNNING) & cols["home"][k]] = PARKED
+    code, ill = code.reshape(shape), cols["illegal"][k].astype(bool).reshape(shape)
+    a0, h0 = cfg.start
+    p0 = a0 * c + h0
+
+    def sentinel(x, v):                                   # (2, P, 16) -> (2, P + 1, 16), last base = v
+        return np.concatenate([x, np.full((2, 1, 16), v, x.dtype)], axis=1)
+    pt, da, dh, code, ill = sentinel(pt, p0), sentinel(da, 0.0), sentinel(dh, 0.0), sentinel(code, 0), \
+        sentinel(ill, False)
+    prev = np.append((np.arange(P) // c + 1) * c1 + np.arange(P) % c + 1, 0)   # (a + 1, h + 1) as previous cells
+    j0 = p0 * c1sq
+    if 2 * (S + 1) * 16 <= fused_max:
+        pj = np.minimum(np.arange(S + 1) // c1sq, P)      # the sentinel S -> pair P
+        to = pt[:, pj, :] * c1sq + prev[pj][None, :, None]
+        return Moves(True, S, c1sq, (S + 1) * 16, to.ravel(), None, da[:, pj, :].ravel(), dh[:, pj, :].ravel(),
+                     code[:, pj, :].ravel(), ill[:, pj, :].ravel(), j0)
+    return Moves(False, S, c1sq, (P + 1) * 16, pt.ravel(), prev, da.ravel(), dh.ravel(), code.ravel(), ill.ravel(),
+                 j0)
+
+
 class GridRoadVectorEnv(gym.vector.VectorEnv):
     """``num_envs`` GridRoad-v0 games as arrays (module doc); ``kwargs`` are :class:`GridRoadEnv`'s."""
 
@@ -135,30 +244,42 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
         self.render_mode = None
         cfg = self.cfg
         c = cfg.n_cells
-        tb = env._table
-        self._a_to, self._h_to = np.array(tb.a_to, np.int64), np.array(tb.h_to, np.int64)
-        self._da, self._dh = np.array(tb.d_agent), np.array(tb.d_human)
-        self._outc, self._home_to = np.array(tb.outcome, np.int64), np.array(tb.home, bool)
-        self._illegal = np.array(tb.illegal, bool)
-        self._legal = np.stack([cfg.legal[AGENT, x].astype(np.int8) for x in range(c)])
-        self._masks = np.concatenate([self._legal, np.array([[0, 1, 0, 0]], np.int8)])   # row c: parked
-        self._c1 = c + 1
-        self._beta_a, self._beta_h = self.beta, 1.0 - self.beta
+        c1 = c + 1
+        mv = self._mv = moves(cfg, FUSED_MAX)
+        S = mv.S
+        self._reward = self.beta * mv.d_agent + (1.0 - self.beta) * mv.d_human   # the single env's arithmetic
+        self._last_t = cfg.max_steps - 1
+        # per velocity state (+ the sentinel S): cells, the agent's action mask
+        jj = np.arange(S + 1)
+        hp, rest = jj % c1 - 1, jj // c1
+        ap, pair = rest % c1 - 1, np.minimum(rest // c1, c * c)
+        self._j_agent, self._j_human = np.minimum(pair // c, c - 1), pair % c
+        self._obs_tab = np.stack([self._j_agent, self._j_human, ap + 1, hp + 1], axis=1).astype(np.int64)
+        masks = np.concatenate([cfg.legal[AGENT].astype(np.int8), np.array([[0, 1, 0, 0]], np.int8)])  # row c: parked
+        self._mask_tab = masks[np.where(jj == S, c, self._j_agent)]
+        self._terminal = np.array([False, True, True, False, False])
         # the human
         ht = env._htab
         self._mode = "uniform" if env._uniform else "table" if ht is not None else "each"
+        self._check_known = False
         if self._mode == "table":
             self._det = ht.deterministic
+            known = np.append(np.array(ht.known, bool), True)
             if self._det:
-                self._hact = np.array(ht.action, np.int64)
+                self._hact = np.append(np.array(ht.action, np.int64), 0)
             else:
-                self._cum = np.array([ht.c0, ht.c1, ht.c2, ht.c3])
-                self._last = np.array(ht.last, np.int64)
-            self._known = np.array(ht.known, bool)
+                cum = np.array([ht.c0, ht.c1, ht.c2])                        # c3 < u never counts (see _human)
+                last = np.array(ht.last, np.int64)
+                cum[np.arange(3)[:, None] >= last[None, :]] = 2.0
+                self._cum3 = np.ascontiguousarray(np.append(cum.T, [[2.0, 2.0, 2.0]], axis=0))
+            self._known = known
+            self._check_known = not known[self._reachable()].all()
         elif self._mode == "uniform":
             hl = [cfg.legal_actions(HUMAN, x) for x in range(c)]
-            self._nlegal = np.array([max(len(x), 1) for x in hl], np.int64)
-            self._hlegal = np.array([(x + [STAY] * 4)[:4] for x in hl], np.int64)
+            nl = np.array([max(len(x), 1) for x in hl], np.int64)
+            hla = np.array([(x + [STAY] * 4)[:4] for x in hl], np.int64)
+            self._nlegal = np.append(nl[self._j_human[:S]], 1)
+            self._hlegal = np.append(hla[self._j_human[:S]].ravel(), [0, 0, 0, 0])
         humans = env.config.get("humans")      # as given (kwargs or config=): a Policy object is copied per env
         # per-env copies of the human for the per-env path (and the rare table fallback)
         self._pols = [env.human_policy] + [copy.deepcopy(env.human_policy) if isinstance(humans, Policy) or
@@ -168,34 +289,26 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
         # info["participant"]: each env's drawn human (as the single env's info), batched by gymnasium's rule
         self._participants: list[dict] = [{"type": self.humans_spec}] * N
         self._participant_info: dict | None = None
-        self._outcome_names = np.array(rules.OUTCOME_NAMES, dtype=object)
-        self._humans_arr = np.empty(N, dtype=object)
-        self._humans_arr[:] = [self.humans_spec] * N
-        self._true = np.ones(N, bool)
+        self._outcome_names = np.array(rules.OUTCOME_NAMES + ("running",), dtype=object)
+        humans_arr = np.empty(N, dtype=object)
+        humans_arr[:] = [self.humans_spec] * N
+        self._humans_arr = _frozen(humans_arr)
+        self._true = _frozen(np.ones(N, bool))
         self._rows = np.arange(N)
+        self._block = int(min(max(BLOCK, (1 << 21) // N), 8 * BLOCK))
         self.streams = None
         self._alloc()
 
     # --- state ------------------------------------------------------------------------------
     def _alloc(self):
         N = self.num_envs
-        a0, h0 = self.cfg.start
-        self.agent, self.human = np.full(N, a0, np.int64), np.full(N, h0, np.int64)
-        self.agent_prev, self.human_prev = np.full(N, NONE, np.int64), np.full(N, NONE, np.int64)
+        self.j = np.full(N, self._mv.j0, np.int64)          # each game's velocity state (S: finished)
         self.t = np.zeros(N, np.int64)
-        self.home = np.zeros(N, bool)
-        self.outcome = np.zeros(N, np.int64)
+        self.outcome = np.zeros(N, np.int8)
         self.agent_score, self.human_score = np.zeros(N), np.zeros(N)
-        self._autoreset = np.zeros(N, bool)
+        self._pending = None                                # games that ended at the last step
 
     def _reset_rows(self, rows: np.ndarray):
-        a0, h0 = self.cfg.start
-        self.agent[rows], self.human[rows] = a0, h0
-        self.agent_prev[rows] = self.human_prev[rows] = NONE
-        self.t[rows] = 0
-        self.home[rows] = False
-        self.outcome[rows] = rules.RUNNING
-        self.agent_score[rows] = self.human_score[rows] = 0.0
         if self._mode != "each":     # a Markov or uniform human draws nothing at reset
             if not self._pols_ready:
                 for p in {id(p): p for p in self._pols}.values():
@@ -235,144 +348,174 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
         for k in [k for k in sub if not k.startswith("_") and not sub["_" + k].any()]:
             del sub[k], sub["_" + k]              # no env has this key any more: as a fresh batch
 
-    def _index(self, rows=None):
-        c1 = self._c1
-        if rows is None:
-            a, h, ap, hp = self.agent, self.human, self.agent_prev, self.human_prev
-        else:
-            a, h, ap, hp = self.agent[rows], self.human[rows], self.agent_prev[rows], self.human_prev[rows]
-        j = a * (c1 - 1)
-        j += h
-        j *= c1
-        j += ap
-        j += 1
-        j *= c1
-        j += hp
-        j += 1
-        return j
-
-    def _obs(self):
-        if self.obs_type == "cells":
-            return np.stack([self.agent, self.human, self.agent_prev + 1, self.human_prev + 1], axis=1)
-        return self._index()
-
-    def _infos(self, illegal):
-        parked = self.home | (self.outcome != rules.RUNNING)
-        mrow = np.where(parked, self._masks.shape[0] - 1, self.agent)
-        info = {"action_mask": self._masks[mrow], "illegal": illegal,
-                "outcome": self._outcome_names[self.outcome], "agent_score": self.agent_score.copy(),
-                "human_score": self.human_score.copy(), "t": self.t.copy(), "humans": self._humans_arr.copy()}
-        for k in list(info):
-            info["_" + k] = self._true.copy()
+    def _participants_info(self) -> dict:
         if self._participant_info is None:   # rebuilt only when a participant changed (a game restarted)
             sub: dict = {}
             for i, d in enumerate(self._participants):
                 sub = self._add_info(sub, d, i)
+            if self._mode != "each":         # the same participants for good: shared, read-only
+                sub = {k: _frozen(v) for k, v in sub.items()}
             self._participant_info = sub
-        info["participant"], info["_participant"] = _copy_info(self._participant_info), self._true.copy()
-        return info
+        if self._mode != "each":
+            return dict(self._participant_info)
+        return _copy_info(self._participant_info)
+
+    def _infos(self, illegal, oc):
+        """The batched info (the ``_key`` masks and ``humans`` are shared read-only arrays: all True / the
+        SPEC in every env)."""
+        t = self._true
+        return {"action_mask": self._mask_tab.take(self.j, axis=0), "_action_mask": t, "illegal": illegal,
+                "_illegal": t, "outcome": self._outcome_names.take(oc), "_outcome": t,
+                "agent_score": self.agent_score.copy(), "_agent_score": t, "human_score": self.human_score.copy(),
+                "_human_score": t, "t": self.t.copy(), "_t": t, "humans": self._humans_arr, "_humans": t,
+                "participant": self._participants_info(), "_participant": t}
 
     def action_masks(self) -> np.ndarray:
         """(num_envs, 4) bool legal actions of every game now."""
-        parked = self.home | (self.outcome != rules.RUNNING)
-        return self._masks[np.where(parked, self._masks.shape[0] - 1, self.agent)].astype(bool)
+        return self._mask_tab.take(self.j, axis=0).astype(bool)
 
     # --- the human ---------------------------------------------------------------------------
-    def _human(self, rows: np.ndarray | None) -> np.ndarray:
-        """The human's move in the games ``rows`` (None: all)."""
+    def _human(self, rows: np.ndarray | None, j: np.ndarray, t: np.ndarray, pend: np.ndarray | None) -> np.ndarray:
+        """The human's move in the games ``rows`` (None: all) at states ``j``, steps ``t``; ``pend``: rows (of
+        all) that restart now - they draw nothing (their move is ignored)."""
         mode = self._mode
         if mode == "table":
-            j = self._index(rows)
             if self._det:
-                ha = self._hact[j]
-                miss = ha < 0
+                ha = self._hact.take(j)
             else:
-                known = self._known[j]
-                if known.all():
-                    u = self.streams.uniform(rows)
-
-                    c = self._cum
-                    ha = (c[0, j] < u).view(np.int8).astype(np.int64)
-                    ha += c[1, j] < u
-                    ha += c[2, j] < u
-                    ha += c[3, j] < u
-                    np.minimum(ha, self._last[j], out=ha)
-                    return ha
-                rows = self._rows if rows is None else rows
-                ha = np.full(len(rows), -1, np.int64)
-                kr = np.flatnonzero(known)
-                if len(kr):
-                    jk = j[kr]
-                    u = self.streams.uniform(rows[kr])
-                    c = self._cum
-                    a = (c[0, jk] < u).astype(np.int64) + (c[1, jk] < u) + (c[2, jk] < u) + (c[3, jk] < u)
-                    ha[kr] = np.minimum(a, self._last[jk])
-                miss = ~known
-            if miss.any():
-                rows = self._rows if rows is None else rows
-                ha = ha.copy()
-                for r in np.flatnonzero(miss).tolist():
-                    ha[r] = self._policy_act(int(rows[r]))
+                u = self.streams.uniform(rows)
+                # sample_legal's draw: the number of cumulative probabilities below u, at most the last legal
+                # action; the cumulative sums at and after the last legal action are set to 2 (never below u)
+                ha = np.less(self._cum3.take(j, axis=0), u[:, None]).sum(axis=1)
+                if pend is not None:
+                    self.streams.unuse(pend)
+            if self._check_known:
+                miss = ~self._known.take(j)
+                if miss.any():
+                    rows_ = self._rows if rows is None else rows
+                    for r in np.flatnonzero(miss).tolist():
+                        i = int(rows_[r])
+                        if not self._det:
+                            self.streams.unuse(np.array([i]))
+                        ha[r] = self._policy_act(i, int(j[r]), int(t[r]))
             return ha
         if mode == "uniform":
             u = self.streams.uniform(rows)
-            h = self.human if rows is None else self.human[rows]
-            return self._hlegal[h, (u * self._nlegal[h]).astype(np.int64)]
-        rows = self._rows if rows is None else rows
-        j = self._index(rows).tolist()
-        out = np.empty(len(rows), np.int64)
-        for r, i in enumerate(rows.tolist()):
+            if pend is not None:
+                self.streams.unuse(pend)
+            k = (u * self._nlegal.take(j)).astype(np.int64)
+            k += j * 4
+            return self._hlegal.take(k)
+        rows_ = self._rows if rows is None else rows
+        out = np.zeros(len(rows_), np.int64)
+        skip = set() if pend is None else set(pend.tolist())
+        jl, tl = j.tolist(), t.tolist()
+        for r, i in enumerate(rows_.tolist()):
+            if i in skip:
+                continue
             f = self._act_index[i]
-            g = self.streams.generator(i)
-            out[r] = f(j[r], int(self.t[i]), g) if f is not None else self._policy_act(i)
+            out[r] = f(jl[r], tl[r], self.streams.generator(i)) if f is not None else self._policy_act(i, jl[r], tl[r])
         return out
 
-    def _policy_act(self, i: int) -> int:
+    def _policy_act(self, i: int, j: int, t: int) -> int:
         """The single env's last resort: the human policy's batched ``act`` on a batch of one."""
-        obs = Observation(self.cfg, HUMAN, self.human[i:i + 1].copy(), self.agent[i:i + 1].copy(),
-                          self.human_prev[i:i + 1].copy(), self.agent_prev[i:i + 1].copy(), self.t[i:i + 1].copy(),
-                          np.ones(1, bool))
+        a, h, ap1, hp1 = self._obs_tab[j].tolist()
+        obs = Observation(self.cfg, HUMAN, np.array([h]), np.array([a]), np.array([hp1 - 1]), np.array([ap1 - 1]),
+                          np.array([t]), np.ones(1, bool))
         return int(self._pols[i].act(obs, self.streams.generator(i))[0])
 
+    def _reachable(self) -> np.ndarray:
+        """The velocity states of running games reachable from the start (any actions): where the human is
+        asked to move."""
+        mv = self._mv
+        seen = np.zeros(mv.S + 1, bool)
+        seen[mv.j0] = True
+        front = np.array([mv.j0])
+        a2 = np.arange(16)
+        while len(front):
+            j = np.repeat(front, 16)
+            nxt = []
+            for t in (0, self._last_t):
+                k = self._keys(j, np.tile(a2, len(front)), np.full(len(j), t))
+                code = mv.code.take(k)
+                nxt.append(self._to(k, j)[(code == rules.RUNNING) | (code == PARKED)])
+            nxt = np.unique(np.concatenate(nxt))
+            front = nxt[~seen[nxt]]
+            seen[front] = True
+        return np.flatnonzero(seen)
+
     # --- stepping ------------------------------------------------------------------------------
-    def _advance(self, rows: np.ndarray | None, aa: np.ndarray):
-        """One step of the games ``rows`` (None: all; agent actions ``aa``): (reward, illegal) per row."""
-        ha = self._human(rows)
-        if rows is None:
-            a, h, home, t = self.agent, self.human, self.home, self.t
-        else:
-            a, h, home, t = self.agent[rows], self.human[rows], self.home[rows], self.t[rows]
-        c = self.cfg.n_cells
-        k = a * c
-        k += h
-        k *= 2
-        k += home
-        k *= N_ACTIONS
-        k += aa
-        k *= N_ACTIONS
-        k += ha
-        k *= 2
-        k += t >= self.cfg.max_steps - 1          # the last step of the cap
-        da, dh = self._da[k], self._dh[k]
-        if rows is None:
-            self.agent_prev, self.human_prev = a, h
-            self.agent, self.human = self._a_to[k], self._h_to[k]
-            self.t = t + 1
-            self.agent_score += da
-            self.human_score += dh
-            self.outcome = self._outc[k]
-            self.home = self._home_to[k]
-        else:
-            self.agent_prev[rows], self.human_prev[rows] = a, h
-            self.agent[rows], self.human[rows] = self._a_to[k], self._h_to[k]
-            self.t[rows] = t + 1
-            self.agent_score[rows] += da
-            self.human_score[rows] += dh
-            self.outcome[rows] = self._outc[k]
-            self.home[rows] = self._home_to[k]
-        r = self._beta_a * da
-        r += self._beta_h * dh
-        return r, self._illegal[k]
+    def _keys(self, j: np.ndarray, a2: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """Step-table keys of states ``j``, joint actions ``a2 = 4 * agent's + human's``, steps ``t``."""
+        mv = self._mv
+        k = j * 16 if mv.fused else (j // mv.c1sq) * 16
+        k += a2
+        if t.max(initial=0) >= self._last_t:
+            k += (t >= self._last_t) * mv.loff
+        return k
+
+    def _to(self, k: np.ndarray, j: np.ndarray) -> np.ndarray:
+        mv = self._mv
+        if mv.fused:
+            return mv.to.take(k)
+        p = j // mv.c1sq
+        return mv.to.take(k) * mv.c1sq + mv.prev.take(p)
+
+    def _play_out(self, P: np.ndarray, j, t, agent_score, human_score, rew, oc) -> None:
+        """The parked agent's wait (rows ``P``): the human drives on within this step, all those games at once
+        on compact arrays (a game leaves them when it ends), written back once; the last few games (most
+        waits are short, a few long) one at a time in plain Python, which is cheaper than numpy on so few."""
+        mv = self._mv
+        jp, tp, ags, hs, rw = j[P], t[P], agent_score[P], human_score[P], rew[P]
+        rows = P
+        stay = 4 * STAY
+        while len(rows) > TAIL:
+            ha = self._human(rows, jp, tp, None)
+            ha += stay
+            k = self._keys(jp, ha, tp)
+            jp = self._to(k, jp)
+            tp += 1
+            ags += mv.d_agent.take(k)      # 0 but for a collision (the human comes up into the parked agent)
+            hs += mv.d_human.take(k)
+            rw += self._reward.take(k)
+            o = mv.code.take(k)
+            go = o == PARKED
+            if go.all():
+                continue
+            end = ~go
+            er = rows[end]
+            j[er], t[er], oc[er] = jp[end], tp[end], o[end]
+            agent_score[er], human_score[er], rew[er] = ags[end], hs[end], rw[end]
+            rows, jp, tp, ags, hs, rw = rows[go], jp[go], tp[go], ags[go], hs[go], rw[go]
+        for r, i in enumerate(rows.tolist()):
+            j[i], t[i], agent_score[i], human_score[i], rew[i], oc[i] = self._play_out_one(
+                i, jp.item(r), tp.item(r), ags.item(r), hs.item(r), rw.item(r))
+
+    def _play_out_one(self, i: int, j: int, t: int, ags: float, hs: float, rw: float):
+        """:meth:`_play_out` of one game (row ``i``) in Python scalars: the same arithmetic, the same draws."""
+        mv = self._mv
+        to, da, dh, rew, code = mv.to, mv.d_agent, mv.d_human, self._reward, mv.code
+        mode = self._mode
+        while True:
+            if mode == "table" and not self._check_known:
+                if self._det:
+                    ha = self._hact.item(j)
+                else:
+                    u = self.streams.uniform_one(i)
+                    c = self._cum3
+                    ha = (c.item(3 * j) < u) + (c.item(3 * j + 1) < u) + (c.item(3 * j + 2) < u)
+            else:
+                ha = self._human(np.array([i]), np.array([j]), np.array([t]), None).item(0)
+            p = j if mv.fused else j // mv.c1sq
+            k = p * 16 + 4 * STAY + ha + (mv.loff if t >= self._last_t else 0)
+            j = to.item(k) if mv.fused else to.item(k) * mv.c1sq + mv.prev.item(p)
+            t += 1
+            ags += da.item(k)
+            hs += dh.item(k)
+            rw += rew.item(k)
+            o = code.item(k)
+            if o != PARKED:
+                return j, t, ags, hs, rw, o
 
     def reset(self, *, seed=None, options=None):
         N = self.num_envs
@@ -388,10 +531,15 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
             old = self.streams
             gens = [seeding.np_random(s)[0] if s is not None or old is None else old.generator(i)
                     for i, s in enumerate(seeds)]
-            self.streams = RowStreams(gens)
+            self.streams = RowStreams(gens, self._block)
         self._alloc()
         self._reset_rows(self._rows)
-        return self._obs(), self._infos(np.zeros(N, bool))
+        return self._obs(self.j), self._infos(np.zeros(N, bool), self.outcome)
+
+    def _obs(self, j):
+        if self.obs_type == "cells":
+            return self._obs_tab.take(j, axis=0)
+        return j.copy()
 
     def step(self, actions):
         N = self.num_envs
@@ -404,47 +552,49 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
                 acts = acts.astype(np.int64)
             else:
                 raise ValueError(f"actions must be integers in 0..3 (advance, stay, down, up), got {actions!r}")
-        acts = acts.astype(np.int64)
-        ar = self._autoreset
-        if ar.any():
-            live = np.flatnonzero(~ar)
-            reset_rows = np.flatnonzero(ar)
+        a2 = acts.astype(np.int64)
+        pend = self._pending
+        if (a2 & ~3).any():                        # out of 0..3: an error unless the game restarts now
+            bad = (a2 < 0) | (a2 >= N_ACTIONS)
+            if pend is not None:
+                bad[pend] = False
+            if bad.any():
+                env = int(np.flatnonzero(bad)[0])
+                raise ValueError(f"action must be in 0..3 (advance, stay, down, up), got {a2[env]!r} for env {env}")
+            a2[pend] = 0
+        mv = self._mv
+        j, t = self.j, self.t
+        a2 *= 4
+        a2 += self._human(None, j, t, pend)
+        k = self._keys(j, a2, t)
+        jn = self._to(k, j)
+        rew = self._reward.take(k)
+        agent_score = self.agent_score + mv.d_agent.take(k)
+        human_score = self.human_score + mv.d_human.take(k)
+        oc = mv.code.take(k)
+        illegal = mv.illegal.take(k)
+        t = t + 1
+        if pend is not None:                         # restarted from the sentinel: a new game
+            agent_score[pend] = human_score[pend] = 0.0
+            t[pend] = 0
+            self._reset_rows(pend)
+        if oc.max() == PARKED:
+            self._play_out(np.flatnonzero(oc == PARKED), jn, t, agent_score, human_score, rew, oc)
+        self.t, self.agent_score, self.human_score, self.outcome = t, agent_score, human_score, oc
+        obs = self._obs(jn)
+        term = self._terminal.take(oc)
+        trunc = oc == rules.TIMEOUT
+        done = np.flatnonzero(oc)
+        if len(done):
+            jn[done] = mv.S
+            self._pending = done
         else:
-            live, reset_rows = None, None
-        aa = acts if live is None else acts[live]
-        bad = (aa < 0) | (aa >= N_ACTIONS)
-        if bad.any():
-            env = int(np.flatnonzero(bad)[0] if live is None else live[bad][0])
-            raise ValueError(f"action must be in 0..3 (advance, stay, down, up), got {aa[bad][0]!r} for env {env}")
-        if live is None:
-            rew, illegal = self._advance(None, aa)
-            park = np.flatnonzero(self.home & (self.outcome == rules.RUNNING))
-        else:
-            rew = np.zeros(N)
-            illegal = np.zeros(N, bool)
-            if len(live):
-                r, ill = self._advance(live, aa)
-                rew[live] = r
-                illegal[live] = ill
-            park = live[self.home[live] & (self.outcome[live] == rules.RUNNING)]
-        if len(park):
-            stay = np.full(len(park), STAY, np.int64)
-            while len(park):                      # parked: play out the human's drive within this step
-                r, _ = self._advance(park, stay[:len(park)])
-                rew[park] += r
-                park = park[self.home[park] & (self.outcome[park] == rules.RUNNING)]
-        if reset_rows is not None:
-            self._reset_rows(reset_rows)
-        out = self.outcome
-        term = (out == rules.ARRIVED) | (out == rules.COLLISION)
-        trunc = out == rules.TIMEOUT
-        if reset_rows is not None:
-            term[reset_rows] = trunc[reset_rows] = False
-        self._autoreset = term | trunc
-        return self._obs(), rew, term, trunc, self._infos(illegal)
+            self._pending = None
+        self.j = jn
+        return obs, rew, term, trunc, self._infos(illegal, oc)
 
     def close_extras(self, **kwargs):
         self.proto.close()
 
 
-__all__ = ["GridRoadVectorEnv", "RowStreams", "BLOCK"]
+__all__ = ["GridRoadVectorEnv", "RowStreams", "BLOCK", "Moves", "moves"]
