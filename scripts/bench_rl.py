@@ -23,8 +23,8 @@ Run: ``.venv/bin/python scripts/bench_rl.py [--steps 100000] [--ppo-steps 50000]
 (c) native vector envs (issue 10, section 2), steps per CPU-second of this process: gymnasium's CartPole-v1 native
     vector env (``make_vec(..., vectorization_mode="vector_entry_point")``) beside GridRoad-v0's
     (:class:`narrow_road.rl.grid_vector.GridRoadVectorEnv`, the same episodes as single envs) at 64 and 1,024
-    envs, with a stochastic tabular human (the Laplace model), a deterministic one (``agent:careful``) and the
-    ``mixed`` population, and the previous loop vector form (:class:`~narrow_road.rl.grid_env.
+    envs, with a stochastic tabular human (the Laplace model), a deterministic one (``agent:careful``), the
+    ``mixed`` population and the default humans ``study``, and the previous loop vector form (:class:`~narrow_road.rl.grid_env.
     GridRoadLoopVectorEnv`).  Random actions (uniform over each env's 4 actions; CartPole's 2) drawn ahead.
     ``--native-only`` runs only (c).
 
@@ -142,8 +142,8 @@ def native_rows(steps: int, repeat: int) -> None:
                                                                vectorization_mode="vector_entry_point"), N, steps, 2)
         print(f"{'CartPole-v1 native vector':<34}{'-':<16}{N:>6}{cart:>14,.0f}{1.0:>12.2f}x")
         for label, humans in (("laplace (stochastic table)", laplace), ("agent:careful", "agent:careful"),
-                              ("mixed", "mixed")):
-            st = steps if label != "mixed" else max(steps // 10, 2000)
+                              ("mixed", "mixed"), ("study (default)", None)):
+            st = steps if label[0] in "la" else max(steps // 10, 2000)
             r = best(native_rate, repeat, lambda: GridRoadVectorEnv(N, humans=humans), N, st, 4)
             print(f"{'GridRoad-v0 native vector':<34}{label[:15]:<16}{N:>6}{r:>14,.0f}{r / cart:>12.2f}x")
         r = best(native_rate, 1, lambda: GridRoadLoopVectorEnv(N, humans="agent:careful"), N, max(steps // 20, 2000), 4)

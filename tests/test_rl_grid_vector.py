@@ -191,3 +191,17 @@ def test_a_short_board_with_few_bays_equals_single_envs():
     ref = gym.make_vec("narrow_road/GridRoad-v0", num_envs=16, vectorization_mode="sync", **kw)
     own = gym.make_vec("narrow_road/GridRoad-v0", num_envs=16, vectorization_mode="vector_entry_point", **kw)
     assert _step_both(ref, own, 50) > 30
+
+
+def test_per_env_copies_of_a_human_share_its_table_caches_not_its_game_state():
+    from narrow_road.registry import make_humans
+    from narrow_road.rl.grid_vector import shared_copies
+    cfg = GridConfig()
+    p = make_humans("study", cfg)
+    a, b = shared_copies(p, 2)
+    assert a is not p and a is not b and a.members[0] is not p.members[0]
+    assert a._cum_cache is p._cum_cache is b._cum_cache
+    assert a.members[0]._tab_cache is p.members[0]._tab_cache
+    a.reset(cfg, 1, 1, np.random.default_rng(1))
+    b.reset(cfg, 1, 3, np.random.default_rng(2))
+    assert len(a.member) == 1 and len(b.member) == 3         # each copy its own games

@@ -126,6 +126,34 @@ class RowStreams:
         return self.gens[i]
 
 
+CACHE_ATTRS = ("_tab_cache", "_cum_cache")     # the humans' per-board derived tables (filled lazily)
+
+
+def shared_copies(policy: Policy, n: int) -> list[Policy]:
+    """``n`` deep copies of ``policy`` (per-game state of their own) that share its per-board table caches
+    (dicts named ``*_cache``, keyed by board and derived from the parameters alone), so N envs build the
+    tables of a human model once, not N times."""
+    memo: dict = {}
+    seen: set = set()
+
+    def walk(o):
+        if id(o) in seen or not isinstance(o, Policy):
+            return
+        seen.add(id(o))
+        for name in CACHE_ATTRS:
+            o.__dict__.setdefault(name, {})
+        for k, v in o.__dict__.items():
+            if k.endswith("_cache") and isinstance(v, dict):
+                memo[id(v)] = v
+            elif isinstance(v, (list, tuple)):
+                for x in v:
+                    walk(x)
+            else:
+                walk(v)
+    walk(policy)
+    return [copy.deepcopy(policy, dict(memo)) for _ in range(n)]
+
+
 def _fits(arr, v) -> bool:
     """Whether ``v`` goes into ``arr`` as gymnasium's ``_add_info`` would have made it (same dtype rule)."""
     if not isinstance(arr, np.ndarray) or isinstance(v, (dict, np.ndarray)):
@@ -138,6 +166,34 @@ def _fits(arr, v) -> bool:
 def _copy_info(d: dict) -> dict:
     """A batched info dict with its arrays copied (each step hands out its own)."""
     return {k: _copy_info(v) if isinstance(v, dict) else v.copy() for k, v in d.items()}
+
+
+CACHE_ATTRS = ("_tab_cache", "_cum_cache")     # the humans' per-board derived tables (filled lazily)
+
+
+def shared_copies(policy: Policy, n: int) -> list[Policy]:
+    """``n`` deep copies of ``policy`` (per-game state of their own) that share its per-board table caches
+    (dicts named ``*_cache``, keyed by board and derived from the parameters alone), so N envs build the
+    tables of a human model once, not N times."""
+    memo: dict = {}
+    seen: set = set()
+
+    def walk(o):
+        if id(o) in seen or not isinstance(o, Policy):
+            return
+        seen.add(id(o))
+        for name in CACHE_ATTRS:
+            o.__dict__.setdefault(name, {})
+        for k, v in o.__dict__.items():
+            if k.endswith("_cache") and isinstance(v, dict):
+                memo[id(v)] = v
+            elif isinstance(v, (list, tuple)):
+                for x in v:
+                    walk(x)
+            else:
+                walk(v)
+    walk(policy)
+    return [copy.deepcopy(policy, dict(memo)) for _ in range(n)]
 
 
 def _fits(arr, v) -> bool:
@@ -282,8 +338,9 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
             self._hlegal = np.append(hla[self._j_human[:S]].ravel(), [0, 0, 0, 0])
         humans = env.config.get("humans")      # as given (kwargs or config=): a Policy object is copied per env
         # per-env copies of the human for the per-env path (and the rare table fallback)
-        self._pols = [env.human_policy] + [copy.deepcopy(env.human_policy) if isinstance(humans, Policy) or
-                                           self._mode == "each" else env.human_policy for _ in range(N - 1)]
+        own = isinstance(humans, Policy) or self._mode == "each"
+        self._pols = [env.human_policy] + (shared_copies(env.human_policy, N - 1) if own else
+                                           [env.human_policy] * (N - 1))
         self._act_index = [None] * N
         self._pols_ready = False
         # info["participant"]: each env's drawn human (as the single env's info), batched by gymnasium's rule
