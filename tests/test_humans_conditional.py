@@ -13,7 +13,7 @@ from narrow_road.grid.rules import ADVANCE, COLLISION, DOWN, STAY, TIMEOUT, UP, 
 from narrow_road.humans.conditional import (ConditionalHumans, ConditionalModelError, FitConfig,
                                             fit_conditional, masked_softmax, moves)
 from narrow_road.humans.features import FEATURES, human_features, trajectory_history, update_history
-from narrow_road.humans.outcomes import Chain, agent_probs_on, universe
+from narrow_road.humans.outcomes import Chain, agent_probs_on, timeout_torch, universe
 from narrow_road.registry import make_agent
 
 CFG = GridConfig()
@@ -97,6 +97,10 @@ def test_exact_outcomes_match_the_engine():
         assert abs(mom["steps"] - e.steps.mean()) < 4 * e.steps.std() / np.sqrt(len(e)) + 1e-9
         pt = (e.outcome == TIMEOUT).mean()       # the no-timeout prior's moment
         assert abs(mom["timeout"] - pt) < 4 * np.sqrt(max(pt * (1 - pt), 1e-4) / len(e)) + 1e-9
+        import torch
+        both = timeout_torch(chain, torch.as_tensor(np.stack([ph, ph[::-1].copy()])))   # K models at once
+        assert float(both[0]) == pytest.approx(mom["timeout"], abs=1e-12)
+        assert float(both[1]) == pytest.approx(chain.moments(ph[::-1].copy())["timeout"], abs=1e-12)
 
 
 def _synthetic(model, episodes=200, seed=5, agents=("fresh-random", "aggressive", "semi-careful", "careful")):

@@ -479,7 +479,7 @@ def _fit_with_outcomes(dataset, games, cfg, mv, fit: FitConfig, agents, x0):
     import torch  # torch is heavy to import: loaded only when used
     from scipy.optimize import minimize  # scipy is heavy to import: loaded only when used
 
-    from narrow_road.humans.outcomes import universe
+    from narrow_road.humans.outcomes import timeout_torch, universe
     torch.set_num_threads(1)
     K, F, G = int(fit.types), N_FEATURES, len(games)
     dt = torch.float64
@@ -526,7 +526,7 @@ def _fit_with_outcomes(dataset, games, cfg, mv, fit: FitConfig, agents, x0):
         # probe agent, that has likelihood (1 - P(timeout))^G
         nt = torch.zeros((), dtype=dt)
         for chain in probes:
-            p_to = sum(w[k] * chain.moments_torch(ph[k])["timeout"] for k in range(K))
+            p_to = (w * timeout_torch(chain, ph)).sum()
             nt = nt - G * torch.log1p(-torch.clamp(p_to, max=1 - 1e-12))
         return loss + fit.outcome_weight * chi + fit.no_timeout * nt
 

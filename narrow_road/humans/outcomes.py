@@ -159,6 +159,25 @@ class Chain:
         return out
 
 
+def timeout_torch(chain: "Chain", human_p):
+    """P(timeout) of each of K human models against ``chain``'s agent: ``human_p`` a torch tensor
+    (K, T, U, 4); a (K,) tensor.  The mass still running after ``cfg.max_steps`` steps of
+    :meth:`Chain.moments_torch`, all K at once and nothing else (what the no-timeout prior needs)."""
+    import torch
+    K, T, U = human_p.shape[0], human_p.shape[1], len(chain.agent_p)
+    dt = human_p.dtype
+    pa = torch.as_tensor(chain.agent_p, dtype=dt)[None, :, :, None]
+    dest = torch.as_tensor(chain.dest.reshape(-1))
+    cont = torch.nonzero(dest >= 0).reshape(-1)       # integer indices: a cheap backward (index_add)
+    dest_c = dest[cont]
+    m = torch.zeros(K, U, dtype=dt)
+    m[:, chain.start] = 1.0
+    for t in range(chain.cfg.max_steps):
+        J = (m[:, :, None, None] * pa * human_p[:, min(t, T - 1), :, None, :]).reshape(K, -1)
+        m = torch.zeros(K, U, dtype=dt).index_add(1, dest_c, J.index_select(1, cont))
+    return m.sum(dim=1)
+
+
 def real_moments(games) -> dict[str, tuple[float, float]]:
     """(mean, standard error) of each of :data:`MOMENTS` over scored game records."""
     from narrow_road.data.study import logged_outcome  # noqa: F401 - outcomes are already on the records
@@ -195,4 +214,4 @@ def _human_first(g) -> bool:
     return not reached
 
 
-__all__ = ["MOMENTS", "universe", "agent_probs_on", "Chain", "real_moments"]
+__all__ = ["MOMENTS", "universe", "agent_probs_on", "Chain", "real_moments", "timeout_torch"]
