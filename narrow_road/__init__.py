@@ -12,6 +12,9 @@ Importing the package registers the gymnasium ids (gymnasium 1.4 loads no entry-
 from __future__ import annotations
 
 import importlib
+import importlib.abc
+import importlib.util
+import sys as _sys
 
 __version__ = "0.1.0"
 
@@ -77,4 +80,27 @@ def _register_envs() -> None:
                              **({"vector_entry_point": vec} if vec else {}))
 
 
-_register_envs()
+class _RegisterWhenGymnasiumLoads(importlib.abc.MetaPathFinder):
+    """Registers the ids the moment gymnasium finishes importing (``import narrow_road`` then ``import
+    gymnasium`` in either order gives the registered ids), so importing narrow_road - the command line's
+    start-up - does not pay gymnasium's ~0.5 s import when nothing uses it."""
+
+    def find_spec(self, name, path=None, target=None):
+        if name != "gymnasium":
+            return None
+        _sys.meta_path.remove(self)
+        spec = importlib.util.find_spec(name)
+        if spec is not None and spec.loader is not None and hasattr(spec.loader, "exec_module"):
+            run = spec.loader.exec_module
+
+            def exec_module(module, _run=run):
+                _run(module)
+                _register_envs()
+            spec.loader.exec_module = exec_module
+        return spec
+
+
+if "gymnasium" in _sys.modules:
+    _register_envs()
+elif not any(isinstance(f, _RegisterWhenGymnasiumLoads) for f in _sys.meta_path):
+    _sys.meta_path.insert(0, _RegisterWhenGymnasiumLoads())

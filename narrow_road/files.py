@@ -16,13 +16,13 @@ the command line all write their outputs the same way.
 from __future__ import annotations
 
 import json
+import math
 import os
 import secrets
 import stat
+import sys
 from contextlib import contextmanager
 from pathlib import Path
-
-import numpy as np
 
 PACKAGE_DIR = Path(__file__).resolve().parent           # narrow_road/ (its data files are shipped)
 REPO_ROOT = PACKAGE_DIR.parent
@@ -35,7 +35,19 @@ class OutputError(OSError):
     """An output path that cannot or must not be written (the message names it and why)."""
 
 
+def _numpy():
+    """numpy if it is loaded (no object can be a numpy one otherwise): writing a file never imports it."""
+    return sys.modules.get("numpy")
+
+
 def _default(o):
+    np = _numpy()
+    if np is None:
+        if hasattr(o, "__dataclass_fields__"):
+            return {k: getattr(o, k) for k in o.__dataclass_fields__}
+        if isinstance(o, Path):
+            return str(o)
+        raise TypeError(f"not JSON serialisable: {type(o).__name__}")
     if isinstance(o, np.generic):
         return o.item()
     if isinstance(o, np.ndarray):
@@ -50,6 +62,17 @@ def _default(o):
 def strict(o, default=None):
     """``o`` with every NaN / infinity replaced by None (JSON has no such numbers; ``NaN`` in a file
     breaks strict readers); numpy scalars and arrays made plain; ``default`` converts other objects."""
+    np = _numpy()
+    if np is None:
+        if isinstance(o, float):
+            return o if math.isfinite(o) else None
+        if isinstance(o, dict):
+            return {k: strict(v, default) for k, v in o.items()}
+        if isinstance(o, (list, tuple)):
+            return [strict(v, default) for v in o]
+        if default is not None and not isinstance(o, (str, int, bool, type(None))):
+            return strict(default(o), default)
+        return o
     if isinstance(o, (float, np.floating)):
         return float(o) if np.isfinite(o) else None
     if isinstance(o, dict):

@@ -66,8 +66,10 @@ def run_once(pythonpath: Path, args: list[str], prelude: str = "") -> float:
     env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     env.update(PYTHONPATH=str(pythonpath), COLUMNS="120", PYTHONPYCACHEPREFIX=PYCACHE or "")
     t0 = time.perf_counter()
+    # cwd = the tree measured: ``python -c`` puts the working folder first on sys.path, so running both
+    # sides from this checkout measured this checkout twice
     r = subprocess.run([sys.executable, "-c", code, *args], env=env, stdout=subprocess.DEVNULL,
-                       stderr=subprocess.PIPE, cwd=ROOT)
+                       stderr=subprocess.PIPE, cwd=pythonpath)
     dt = time.perf_counter() - t0
     if r.returncode not in (0,):
         raise SystemExit(f"{' '.join(args)} failed ({r.returncode}): {r.stderr.decode()[-400:]}")

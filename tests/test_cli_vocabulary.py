@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 from narrow_road.cli import app
 
 ROOT = Path(__file__).resolve().parents[1]
-COMMANDS = sorted(get_command(app).commands)
+COMMANDS = sorted(get_command(app).list_commands(None))   # the lazy group lists every command
 OLD = ("--agents", "--driver", "--human ", "--population", "--player", "--export")
 
 

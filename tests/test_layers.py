@@ -32,8 +32,9 @@ LAYERS = [
     {"study"},
     {"cli"},
 ]
-# third-party packages heavy enough to import only where used (seconds of start-up between them)
-HEAVY = {"torch", "stable_baselines3", "sb3_contrib", "highway_env", "ray", "scipy", "matplotlib", "pandas",
+# third-party packages heavy enough to import only where used (seconds of start-up between them; numpy
+# and gymnasium: 0.3-0.5 s each, more than `narrow-road --help` may take)
+HEAVY = {"numpy", "gymnasium", "torch", "stable_baselines3", "sb3_contrib", "highway_env", "ray", "scipy", "matplotlib", "pandas",
          "rerun", "pyarrow", "pettingzoo", "fastapi", "starlette", "pydantic", "sqlalchemy", "uvicorn", "psycopg",
          "pygame", "selenium"}
 # cycles (all import levels) that are known and owned: each entry names its owner, who removes it (their
@@ -71,7 +72,8 @@ KNOWN_UPWARD = {
 # agents.planned fits humans.laplace)
 KNOWN_PACKAGE_CYCLES = [{"narrow_road.agents", "narrow_road.humans", "narrow_road.planning"}]
 # imports by name outside the package root, known and owned: issue 8 (the recipes' providers)
-KNOWN_BY_NAME = {"narrow_road.humans.recipe"}
+KNOWN_BY_NAME = {"narrow_road.humans.recipe",
+                 "narrow_road.cli.app"}   # the lazy command group: a command's topic module, by its name in COMMANDS
 
 
 def _modules() -> dict[str, Path]:

@@ -1,5 +1,5 @@
 """The ``narrow-road`` command line.  Each topic module adds its commands to :data:`app`
-(:mod:`narrow_road.cli.app`); importing this package imports them all.
+(:mod:`narrow_road.cli.app`), imported only when one of its commands runs (:func:`load_all` imports them all).
 
 Every command prints a readable table by default and machine-readable JSON with ``--json``.
 """
@@ -7,9 +7,7 @@ from __future__ import annotations
 
 import os
 
-from narrow_road.cli import (agents, data, demo, experiments, experiments_pop, models, planning,  # noqa: F401
-                             recording, rl, scenario, study, validation)
-from narrow_road.cli.app import app
+from narrow_road.cli.app import COMMANDS, app, load_all  # noqa: F401  (topic modules load on first use)
 from narrow_road.files import check_writable
 
 DEBUG_ENV = "NARROW_ROAD_DEBUG"

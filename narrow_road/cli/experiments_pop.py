@@ -91,7 +91,7 @@ def calibrate(
     The mixture weights and the players' parameters (a per-game mixture; EM + bounded L-BFGS-B).
     """
     guard_out(out, [data], force)
-    import numpy as np
+    import numpy as np  # numpy is heavy to import: loaded only when used
     from rich.progress import Progress
 
 

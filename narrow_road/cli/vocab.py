@@ -15,10 +15,8 @@ from pathlib import Path
 
 import typer
 
-from narrow_road.cli.common import fail
+from narrow_road.cli.common import fail, guard_out
 from narrow_road.files import SHIPPED
-from narrow_road.cli.common import guard_out
-from narrow_road.data.study import default_export_path
 
 # how the study writes states and moves (printed under tables that show them)
 NOTATION = ("notation: a state 'a4 b1,a5 a1' is the agent's (blue) cell and the human's (red) cell, then their "
@@ -81,6 +79,7 @@ def export_path(positional: Path | None, option: Path | None = None, *, required
     if p is None:
         if not required:
             return None
+        from narrow_road.data.study import default_export_path  # loads numpy (heavy for start-up): only when used
         p = default_export_path()
         if p is None:
             fail(f"no {what} given and no default study export found (set $NARROW_ROAD_STUDY_EXPORT or "

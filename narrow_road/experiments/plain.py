@@ -99,7 +99,7 @@ class PlainRules:
 
 def policy_chooser(policy, cfg: GridConfig, side: int):
     """A batched Policy as a plain per-game callable (reset must have been called with batch 1)."""
-    import numpy as np
+    import numpy as np  # numpy is heavy to import: loaded only when used
 
 
     def choose(me, other, me_prev, other_prev, t, rng):

@@ -445,7 +445,7 @@ class GridRoadLoopVectorEnv(gym.vector.VectorEnv):
         self.envs = [GridRoadEnv(humans=own(humans), **kwargs,
                                  config={k: own(v) for k, v in config.items()} if isinstance(config, dict) else config)
                      for _ in range(self.num_envs)]
-        from gymnasium.vector.utils import batch_space
+        from gymnasium.vector.utils import batch_space  # gymnasium is heavy to import: loaded only when used
         self.single_observation_space = self.envs[0].observation_space
         self.single_action_space = self.envs[0].action_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)

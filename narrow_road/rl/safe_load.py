@@ -174,7 +174,7 @@ def _numbers(s, where: str, what: str) -> np.ndarray:
 def rebuild_space(d, where: str):
     """A gymnasium Discrete / MultiDiscrete / MultiBinary / Box from the plain fields SB3 writes beside
     the pickled space."""
-    from gymnasium import spaces
+    from gymnasium import spaces  # gymnasium is heavy to import: loaded only when used
     if not isinstance(d, dict) or not isinstance(d.get(":type:"), str):
         raise UnsafeFileError(f"{where}: not a serialised space")
     kind = d[":type:"]

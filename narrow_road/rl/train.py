@@ -204,7 +204,7 @@ class TrainConfig:
 
 
 def _versions() -> dict:
-    import gymnasium
+    import gymnasium  # gymnasium is heavy to import: loaded only when used
     import stable_baselines3  # stable-baselines3 is heavy to import: loaded only when used
     import torch  # torch is heavy to import: loaded only when used
     v = {"narrow_road": narrow_road.__version__, "stable_baselines3": stable_baselines3.__version__,

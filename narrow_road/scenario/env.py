@@ -207,7 +207,7 @@ class NarrowRoadEnv(AbstractEnv):
 
     # --- reset / step -----------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        import gymnasium as gym
+        import gymnasium as gym  # gymnasium is heavy to import: loaded only when used
         gym.Env.reset(self, seed=seed)
         if options and "config" in options:
             self.configure(options["config"])

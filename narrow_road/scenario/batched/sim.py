@@ -292,7 +292,7 @@ class BatchedScene:
     # --- reset ------------------------------------------------------------------------------------
     def seed_envs(self, idx, seeds) -> None:
         """Seed envs like ``gym.Env.reset(seed=...)`` (None: keep the env's generator)."""
-        from gymnasium.utils import seeding
+        from gymnasium.utils import seeding  # gymnasium is heavy to import: loaded only when used
         for i, s in zip(np.asarray(idx).tolist(), seeds):
             if s is not None or self.np_random[i] is None:
                 self.np_random[i], _ = seeding.np_random(None if s is None else int(s))

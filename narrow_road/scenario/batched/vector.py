@@ -383,7 +383,7 @@ class PilotDecisionVectorEnv(gym.vector.VectorEnv):
         return total
 
     def _start(self, idx: np.ndarray, seeds: list) -> None:
-        from gymnasium.utils import seeding
+        from gymnasium.utils import seeding  # gymnasium is heavy to import: loaded only when used
         sc = self.scene
         inner = []
         for i, s in zip(idx.tolist(), seeds):
