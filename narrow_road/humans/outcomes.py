@@ -163,7 +163,7 @@ def timeout_torch(chain: "Chain", human_p):
     """P(timeout) of each of K human models against ``chain``'s agent: ``human_p`` a torch tensor
     (K, T, U, 4); a (K,) tensor.  The mass still running after ``cfg.max_steps`` steps of
     :meth:`Chain.moments_torch`, all K at once and nothing else (what the no-timeout prior needs)."""
-    import torch
+    import torch  # torch is heavy to import: loaded only when used
     K, T, U = human_p.shape[0], human_p.shape[1], len(chain.agent_p)
     dt = human_p.dtype
     pa = torch.as_tensor(chain.agent_p, dtype=dt)[None, :, :, None]
