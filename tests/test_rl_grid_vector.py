@@ -183,6 +183,8 @@ def test_step_table_forms_and_play_out_paths_equal_single_envs(monkeypatch, fuse
     ref = gym.vector.SyncVectorEnv([lambda: gym.make("narrow_road/GridRoad-v0", humans=h(), **kw) for _ in range(n)])
     own = GridRoadVectorEnv(n, humans=h(), **kw)
     assert own._mv.fused is fused
+    assert own._mode == {"laplace": "table", "agent:careful": "table", "local-uniform": "uniform",
+                         "study": "ensemble"}[humans]
     assert _step_both(ref, own, 40) > 30
 
 
@@ -205,3 +207,15 @@ def test_per_env_copies_of_a_human_share_its_table_caches_not_its_game_state():
     a.reset(cfg, 1, 1, np.random.default_rng(1))
     b.reset(cfg, 1, 3, np.random.default_rng(2))
     assert len(a.member) == 1 and len(b.member) == 3         # each copy its own games
+
+
+def test_the_default_ensemble_played_for_all_envs_at_once_equals_single_envs(monkeypatch):
+    """study (an ensemble): each game's member and type read from one table, one uniform per move from its
+    generator, resets drawing from the same generator in between; the play-out on arrays too."""
+    from narrow_road.rl import grid_vector
+    monkeypatch.setattr(grid_vector, "TAIL", 0)
+    n, kw = 8, dict(max_steps=9, beta=0.3)
+    ref = gym.make_vec("narrow_road/GridRoad-v0", num_envs=n, vectorization_mode="sync", **kw)
+    own = GridRoadVectorEnv(n, **kw)
+    assert own._mode == "ensemble"
+    assert _step_both(ref, own, 40) > 15

@@ -154,6 +154,66 @@ def shared_copies(policy: Policy, n: int) -> list[Policy]:
     return [copy.deepcopy(policy, dict(memo)) for _ in range(n)]
 
 
+@dataclass(frozen=True)
+class EnsembleTables:
+    """A :class:`~narrow_road.humans.ensemble.HumansEnsemble`'s per-member cumulative tables in one array:
+    class ``q`` (a member, or a member's type) has ``steps[q]`` rows of ``U`` states from ``offset[q]``."""
+
+    cum: np.ndarray            # (rows, 4)
+    offset: np.ndarray
+    steps: np.ndarray
+    U: int
+    pos: np.ndarray            # velocity state (+ sentinel) -> universe position, -1 outside
+    last: np.ndarray           # (U,) last legal action
+    classes: dict              # (member, type or -1) -> q
+
+    def class_of(self, policy) -> int:
+        """The class of a reset batch-1 ensemble's game (-1: no table, the game asks act_index)."""
+        if len(policy.member) != 1:
+            return -1
+        i = int(policy.member[0])
+        q = self.classes.get((i, -1))
+        if q is None:
+            typ = getattr(policy.members[i], "type", None)
+            q = self.classes.get((i, int(typ[0]))) if typ is not None and len(typ) == 1 else None
+        return -1 if q is None else q
+
+
+def _ensemble_tables(policy, cfg: GridConfig, S: int) -> EnsembleTables | None:
+    """:class:`EnsembleTables` of a humans ensemble with a batch-1 ``act_index`` over cumulative tables, else
+    None (the human is played through each env's own copy)."""
+    if not (callable(getattr(policy, "_cum_table", None)) and callable(getattr(policy, "act_index", None))
+            and hasattr(policy, "members")):
+        return None
+    parts, classes, offs, steps = [], {}, [], []
+    pos = last = None
+    n = 0
+    for i in range(len(policy.members)):
+        try:
+            tab = policy._cum_table(i, cfg)
+        except Exception:  # noqa: BLE001 - a member that cannot play this board: its games ask act_index
+            tab = None
+        if tab is None:
+            continue
+        p, cum, lst = tab
+        if pos is None:
+            pos, last = np.asarray(p), np.asarray(lst)
+        elif not (np.array_equal(pos, p) and np.array_equal(last, lst)):
+            return None
+        U = cum.shape[-2]
+        blocks = [(k, cum[k]) for k in range(cum.shape[0])] if cum.ndim == 4 else [(-1, cum[None])]
+        for k, b in blocks:                   # b: (T, U, 4)
+            classes[(i, k)] = len(offs)
+            offs.append(n)
+            steps.append(b.shape[0])
+            parts.append(b.reshape(-1, 4))
+            n += b.shape[0] * U
+    if not parts or len(pos) != S:
+        return None
+    return EnsembleTables(np.concatenate(parts), np.array(offs, np.int64), np.array(steps, np.int64), U,
+                          np.append(pos, -1).astype(np.int64), last.astype(np.int64), classes)
+
+
 def _fits(arr, v) -> bool:
     """Whether ``v`` goes into ``arr`` as gymnasium's ``_add_info`` would have made it (same dtype rule)."""
     if not isinstance(arr, np.ndarray) or isinstance(v, (dict, np.ndarray)):
@@ -194,6 +254,66 @@ def shared_copies(policy: Policy, n: int) -> list[Policy]:
                 walk(v)
     walk(policy)
     return [copy.deepcopy(policy, dict(memo)) for _ in range(n)]
+
+
+@dataclass(frozen=True)
+class EnsembleTables:
+    """A :class:`~narrow_road.humans.ensemble.HumansEnsemble`'s per-member cumulative tables in one array:
+    class ``q`` (a member, or a member's type) has ``steps[q]`` rows of ``U`` states from ``offset[q]``."""
+
+    cum: np.ndarray            # (rows, 4)
+    offset: np.ndarray
+    steps: np.ndarray
+    U: int
+    pos: np.ndarray            # velocity state (+ sentinel) -> universe position, -1 outside
+    last: np.ndarray           # (U,) last legal action
+    classes: dict              # (member, type or -1) -> q
+
+    def class_of(self, policy) -> int:
+        """The class of a reset batch-1 ensemble's game (-1: no table, the game asks act_index)."""
+        if len(policy.member) != 1:
+            return -1
+        i = int(policy.member[0])
+        q = self.classes.get((i, -1))
+        if q is None:
+            typ = getattr(policy.members[i], "type", None)
+            q = self.classes.get((i, int(typ[0]))) if typ is not None and len(typ) == 1 else None
+        return -1 if q is None else q
+
+
+def _ensemble_tables(policy, cfg: GridConfig, S: int) -> EnsembleTables | None:
+    """:class:`EnsembleTables` of a humans ensemble with a batch-1 ``act_index`` over cumulative tables, else
+    None (the human is played through each env's own copy)."""
+    if not (callable(getattr(policy, "_cum_table", None)) and callable(getattr(policy, "act_index", None))
+            and hasattr(policy, "members")):
+        return None
+    parts, classes, offs, steps = [], {}, [], []
+    pos = last = None
+    n = 0
+    for i in range(len(policy.members)):
+        try:
+            tab = policy._cum_table(i, cfg)
+        except Exception:  # noqa: BLE001 - a member that cannot play this board: its games ask act_index
+            tab = None
+        if tab is None:
+            continue
+        p, cum, lst = tab
+        if pos is None:
+            pos, last = np.asarray(p), np.asarray(lst)
+        elif not (np.array_equal(pos, p) and np.array_equal(last, lst)):
+            return None
+        U = cum.shape[-2]
+        blocks = [(k, cum[k]) for k in range(cum.shape[0])] if cum.ndim == 4 else [(-1, cum[None])]
+        for k, b in blocks:                   # b: (T, U, 4)
+            classes[(i, k)] = len(offs)
+            offs.append(n)
+            steps.append(b.shape[0])
+            parts.append(b.reshape(-1, 4))
+            n += b.shape[0] * U
+    if not parts or len(pos) != S:
+        return None
+    return EnsembleTables(np.concatenate(parts), np.array(offs, np.int64), np.array(steps, np.int64), U,
+                          np.append(pos, -1).astype(np.int64), last.astype(np.int64), classes)
 
 
 def _fits(arr, v) -> bool:
@@ -336,6 +456,10 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
             hla = np.array([(x + [STAY] * 4)[:4] for x in hl], np.int64)
             self._nlegal = np.append(nl[self._j_human[:S]], 1)
             self._hlegal = np.append(hla[self._j_human[:S]].ravel(), [0, 0, 0, 0])
+        self._ens = _ensemble_tables(env.human_policy, cfg, S) if self._mode == "each" else None
+        if self._ens is not None:
+            self._mode = "ensemble"
+            self._cls = np.full(N, -1, np.int64)
         humans = env.config.get("humans")      # as given (kwargs or config=): a Policy object is copied per env
         # per-env copies of the human for the per-env path (and the rare table fallback)
         own = isinstance(humans, Policy) or self._mode == "each"
@@ -352,7 +476,8 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
         self._humans_arr = _frozen(humans_arr)
         self._true = _frozen(np.ones(N, bool))
         self._rows = np.arange(N)
-        self._block = int(min(max(BLOCK, (1 << 21) // N), 8 * BLOCK))
+        # uniforms drawn ahead per env: many for a Markov human; few when resets draw from the generator too
+        self._block = 16 if self._mode == "ensemble" else int(min(max(BLOCK, (1 << 21) // N), 8 * BLOCK))
         self.streams = None
         self._alloc()
 
@@ -366,7 +491,7 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
         self._pending = None                                # games that ended at the last step
 
     def _reset_rows(self, rows: np.ndarray):
-        if self._mode != "each":     # a Markov or uniform human draws nothing at reset
+        if self._mode not in ("each", "ensemble"):     # a Markov or uniform human draws nothing at reset
             if not self._pols_ready:
                 for p in {id(p): p for p in self._pols}.values():
                     p.reset(self.cfg, HUMAN, 1, np.random.default_rng(0))
@@ -379,6 +504,8 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
                 p.reset(self.cfg, HUMAN, 1, self.streams.generator(i))
                 self._act_index[i] = getattr(p, "act_index", None)
                 self._participants[i] = drawn_participant(p, self.humans_spec)
+                if self._ens is not None:
+                    self._cls[i] = self._ens.class_of(p)
             self._update_participants(rows)
 
     def _update_participants(self, rows: np.ndarray) -> None:
@@ -410,10 +537,10 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
             sub: dict = {}
             for i, d in enumerate(self._participants):
                 sub = self._add_info(sub, d, i)
-            if self._mode != "each":         # the same participants for good: shared, read-only
+            if self._mode not in ("each", "ensemble"):   # the same participants for good: shared, read-only
                 sub = {k: _frozen(v) for k, v in sub.items()}
             self._participant_info = sub
-        if self._mode != "each":
+        if self._mode not in ("each", "ensemble"):
             return dict(self._participant_info)
         return _copy_info(self._participant_info)
 
@@ -464,6 +591,8 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
             k += j * 4
             return self._hlegal.take(k)
         rows_ = self._rows if rows is None else rows
+        if mode == "ensemble":
+            return self._ensemble_human(rows, rows_, j, t, pend)
         out = np.zeros(len(rows_), np.int64)
         skip = set() if pend is None else set(pend.tolist())
         jl, tl = j.tolist(), t.tolist()
@@ -473,6 +602,35 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
             f = self._act_index[i]
             out[r] = f(jl[r], tl[r], self.streams.generator(i)) if f is not None else self._policy_act(i, jl[r], tl[r])
         return out
+
+    def _ensemble_human(self, rows, rows_, j, t, pend) -> np.ndarray:
+        """An ensemble's move in every game at once: each game's drawn member (and type) read from the
+        members' cumulative tables with one uniform from its generator, as its ``act_index`` does; a game
+        whose member or state has no table asks ``act_index`` itself."""
+        e = self._ens
+        q = self._cls if rows is None else self._cls[rows]
+        p = e.pos.take(j)
+        ok = (q >= 0) & (p >= 0)
+        if pend is not None:
+            ok[pend] = False
+        u = self.streams.uniform(rows)
+        qs = np.maximum(q, 0)
+        ps = np.maximum(p, 0)
+        row = np.minimum(t, e.steps.take(qs) - 1)
+        row *= e.U
+        row += e.offset.take(qs)
+        row += ps
+        ha = np.less(e.cum.take(row, axis=0), u[:, None]).sum(axis=1)
+        np.minimum(ha, e.last.take(ps), out=ha)
+        if not ok.all():
+            bad = np.flatnonzero(~ok)
+            self.streams.unuse(rows_[bad])
+            skip = set() if pend is None else set(pend.tolist())
+            for r in bad.tolist():
+                i = int(rows_[r])
+                if i not in skip:
+                    ha[r] = self._act_index[i](int(j[r]), int(t[r]), self.streams.generator(i))
+        return ha
 
     def _policy_act(self, i: int, j: int, t: int) -> int:
         """The single env's last resort: the human policy's batched ``act`` on a batch of one."""
