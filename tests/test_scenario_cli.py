@@ -106,6 +106,11 @@ def test_fidelity_rows_pair_grid_and_continuous():
         assert parts == pytest.approx(1.0)          # the outcomes partition the episodes
     # the careful agent yields to the pusher in both worlds; vs the always-advancing grid:push too
     assert rows[0]["human_first"] == 1.0 and rows[1]["human_first"] == 1.0
+    t = runner.invoke(app, ["fidelity", "--agent", "careful", "--driver", "pusher", "--episodes", "1",
+                            "--grid-episodes", "5"])
+    assert t.exit_code == 0, t.output
+    for head in ("collision [0-1]", "no_pass [0-1]", "agent_score [game", "deferred_steps [env"):   # wide ones fold
+        assert head in t.output, head
     bad = runner.invoke(app, ["fidelity", "--driver", "speedster", "--episodes", "1"])
     assert bad.exit_code == 2 and "unknown driver" in bad.output
 

@@ -20,6 +20,10 @@ from narrow_road.scenario.road import ScenarioConfigError
 from narrow_road.scenario.road import preset as make_preset
 
 # the unit of each measure `drive` prints
+# the fidelity table's physical columns (JSON keys stay bare): rates are shares of the episodes
+FIDELITY_UNITS = {"collision": "0-1", "agent_first": "0-1", "human_first": "0-1", "no_pass": "0-1",
+                  "agent_score": "game units", "human_score": "game units",
+                  "deferred_steps": "env steps", "braking_steps": "env steps"}
 DRIVE_UNITS = {"time_to_pass": "s", "min_gap": "m", "agent_score": "game units", "human_score": "game units"}
 
 
@@ -177,4 +181,4 @@ def fidelity(agent: Optional[List[str]] = typer.Option(None, "--agent",
         print_json(rows)
         return
     console.print(table(f"abstraction fidelity on {preset} ({episodes} continuous episodes per pair)",
-                        list(FIDELITY_COLUMNS), [["-" if r[c] is None else r[c] for c in FIDELITY_COLUMNS] for r in rows]))
+                        [f"{c} [{FIDELITY_UNITS[c]}]" if c in FIDELITY_UNITS else c for c in FIDELITY_COLUMNS], [["-" if r[c] is None else r[c] for c in FIDELITY_COLUMNS] for r in rows]))
