@@ -56,7 +56,12 @@ class RowStreams:
 
     :meth:`uniform` takes the next uniform of each given row; :meth:`generator` returns row ``i``'s
     Generator positioned exactly after the uniforms taken so far (for draws of any other kind), and drops
-    that row's block."""
+    that row's block.  A row's blocks grow from ``block / 4`` uniforms, doubling up to ``block`` (written at the
+    end of the row's buffer, so one ``ptr >= block`` test finds the rows to refill); a row whose generator was
+    handed out starts again from ``FIRST`` (its game is likely to draw from it again soon: a reset).  The
+    generator is put back by PCG64's ``advance`` over the 2^128 cycle: back past the block's unused uniforms."""
+
+    FIRST = 16
 
     def __init__(self, gens: list[np.random.Generator], block: int = BLOCK):
         for g in gens:
@@ -71,13 +76,13 @@ class RowStreams:
         self._idx = np.empty(n, np.int64)
         # ptr = K: no uniforms left in the block, and the generator itself is where the row's stream is
         self.ptr = np.full(n, self.K, np.int64)
-        self.state = [None] * n                       # bit generator state at the block's first uniform
+        self.size = np.full(n, max(self.K // 8, 1), np.int64)     # the last block's size (doubled at a fill)
 
     def _fill(self, i: int) -> None:
-        g = self.gens[i]
-        self.state[i] = g.bit_generator.state
-        self.buf[i] = g.random(self.K)
-        self.ptr[i] = 0
+        k = self.size[i] = min(2 * self.size.item(i), self.K)
+        s = self.K - k
+        self.buf[i, s:] = self.gens[i].random(k)
+        self.ptr[i] = s
 
     def uniform(self, rows: np.ndarray | None = None) -> np.ndarray:
         """The next uniform of each row of ``rows`` (None: every row)."""
@@ -101,7 +106,7 @@ class RowStreams:
         p = self.ptr.item(i)
         if p >= self.K:
             self._fill(i)
-            p = 0
+            p = self.ptr.item(i)
         self.ptr[i] = p + 1
         return self._flat.item(i * self.K + p)
 
@@ -112,13 +117,13 @@ class RowStreams:
     def _sync(self, i: int) -> None:
         """Put row i's generator right after the uniforms taken from its block (and drop the block)."""
         bg = self.gens[i].bit_generator
-        saved = self.state[i]
-        bg.state = saved
-        bg.advance(int(self.ptr[i]))
+        saved = bg.state
+        bg.advance((1 << 128) - int(self.K - self.ptr[i]))     # back past the unused uniforms
         st = bg.state                  # advance() drops the buffered 32-bit half; doubles never touch it
         st["has_uint32"], st["uinteger"] = saved["has_uint32"], saved["uinteger"]
         bg.state = st
         self.ptr[i] = self.K
+        self.size[i] = max(min(self.FIRST, self.K) // 2, 1)
 
     def generator(self, i: int) -> np.random.Generator:
         if self.ptr[i] < self.K:
@@ -477,7 +482,7 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
         self._true = _frozen(np.ones(N, bool))
         self._rows = np.arange(N)
         # uniforms drawn ahead per env: many for a Markov human; few when resets draw from the generator too
-        self._block = 16 if self._mode == "ensemble" else int(min(max(BLOCK, (1 << 21) // N), 8 * BLOCK))
+        self._block = int(min(max(BLOCK, (1 << 21) // N), 8 * BLOCK))
         self.streams = None
         self._alloc()
 
