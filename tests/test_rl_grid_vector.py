@@ -74,13 +74,15 @@ def test_native_vector_env_equals_sync_vector_env_of_single_envs(humans, obs_typ
     own.close()
 
 
-def test_row_streams_draw_what_the_generators_would():
+@pytest.mark.parametrize("block", [8, 64])
+def test_row_streams_draw_what_the_generators_would(block):
+    """Blocks that grow, are refilled, handed back (generator) mid-block and restart small: the same draws."""
     gens = [np.random.default_rng(s) for s in (1, 2, 3)]
     twins = [np.random.default_rng(s) for s in (1, 2, 3)]
-    rs = RowStreams(gens, block=8)
+    rs = RowStreams(gens, block=block)
     got = [[], [], []]
     rng = np.random.default_rng(9)
-    for step in range(60):
+    for step in range(300):
         rows = np.flatnonzero(rng.random(3) < 0.7)
         if len(rows):
             for r, u in zip(rows.tolist(), rs.uniform(rows).tolist()):
