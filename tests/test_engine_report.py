@@ -52,8 +52,17 @@ def test_reproduce_embedded_default(tmp_path):
     assert sweep and all(len(d) >= 3 for d in sweep.values())
 
 
+def test_the_default_population_is_study():
+    from narrow_road.experiments.report import _available_population
+    from narrow_road.grid.rules import GridConfig
+    assert ReportOptions().population is None and _available_population(None, GridConfig())[0] == "study"
+
+
 def test_reproduce_on_the_study_export(study_export, tmp_path):
-    res = reproduce(ReportOptions(export=study_export, out=tmp_path, **SMALL))
+    # `study-fit` (a fixed file, scored as is): the default `study` is refitted in each of the validation's
+    # five folds, about a minute a fold on a loaded 2-core machine (refitting a recipe per fold:
+    # test_humans_validation; the study model's no-timeout prior: test_humans_conditional)
+    res = reproduce(ReportOptions(export=study_export, out=tmp_path, population="study-fit", **SMALL))
     md, nums = _check_artefacts(res, tmp_path)
     for key in ("data", "models", "beta", "evaluation", "survey", "verdict"):
         assert res.sections[key] == "ok", (key, res.sections[key], nums.get("errors", {}).get(key))
