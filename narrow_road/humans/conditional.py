@@ -168,9 +168,30 @@ class ConditionalHumans(Policy):
             if vi is None:
                 vi = state_index(obs.cfg, obs.agent, obs.human, obs.agent_prev, obs.human_prev, velocity=True)
             p = pos[vi]
-            if (p >= 0).all():
-                t = np.minimum(np.asarray(obs.t, np.int64), P.shape[1] - 1)
+            ok = p >= 0
+            t = np.minimum(np.asarray(obs.t, np.int64), P.shape[1] - 1)
+            if ok.all():
                 return P[0, t, p] if self.k == 1 else P[self.type, t, p]
+            if ok.any():   # states off the table (finished games' collision cells...): only those from features
+                out = np.empty((len(p), N_ACTIONS))
+                out[ok] = P[0, t[ok], p[ok]] if self.k == 1 else P[self.type[ok], t[ok], p[ok]]
+                bad = ~ok
+                act = np.asarray(obs.active, bool)
+                idle = bad & ~act      # a finished game's move is never played: any legal distribution will do
+                if idle.any():
+                    lg = obs.cfg.legal[obs.side, obs.me[idle]].astype(float)
+                    out[idle] = lg / lg.sum(axis=1, keepdims=True)
+                    bad &= act
+                    if not bad.any():
+                        return out
+                sub = Observation(obs.cfg, obs.side, obs.me[bad], obs.other[bad], obs.me_prev[bad],
+                                  obs.other_prev[bad], np.asarray(obs.t)[bad], act[bad])
+                X = observation_features(sub, None)
+                if self.k == 1:
+                    out[bad] = masked_softmax(X @ self.theta[0], sub.legal)
+                else:
+                    out[bad] = masked_softmax(np.einsum("bf,bfa->ba", X, self.theta[self.type[bad]]), sub.legal)
+                return out
         X = observation_features(obs, self._history(obs))
         legal = obs.legal
         if self.k == 1 or len(self.type) != len(X):
