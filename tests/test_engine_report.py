@@ -117,7 +117,16 @@ def test_sections_degrade_when_a_dependency_is_missing(tmp_path, monkeypatch):
     monkeypatch.setattr("narrow_road.experiments.report._beta_sweep",
                         lambda *a: (_ for _ in ()).throw(RuntimeError("sweep broke")))
     # a fixed population (scored as is, not refitted) and no learned agents: degradation is what is tested here
-    res = reproduce(ReportOptions(out=tmp_path, population="mixed", learned=False, **SMALL))
+    import io
+
+    from rich.console import Console
+    log = io.StringIO()      # not a terminal (a pipe, a CI log): one line per section, with its status
+    res = reproduce(ReportOptions(out=tmp_path, population="mixed", learned=False, **SMALL),
+                    console=Console(file=log, width=200))
+    lines = log.getvalue().splitlines()
+    assert any(line.startswith("report: ") and line.endswith(" ...") for line in lines)
+    assert any("not available: RuntimeError: sweep broke" in line and line.startswith("report: ") for line in lines)
+    assert sum(line.startswith("report: ") and ": ok (" in line for line in lines) >= 3
     assert res.sections["predictions"].startswith("not available")
     assert res.sections["beta_sweep"] == "not available: RuntimeError: sweep broke"
     assert res.sections["evaluation"] == "ok"

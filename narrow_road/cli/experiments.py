@@ -10,9 +10,8 @@ import typer
 from rich.markup import escape
 
 from narrow_road.cli.app import app
-from narrow_road.cli.common import console, fail, print_json, table
 from narrow_road.cli.vocab import check_out, hidden, many, one
-from narrow_road.cli.common import FORCE_HELP, console, fail, guard_out, print_json, table
+from narrow_road.cli.common import FORCE_HELP, console, err_console, fail, guard_out, print_json, table
 from narrow_road.data.io import DatasetError, write_dataset
 from narrow_road.data.records import Dataset
 from narrow_road.experiments.collect import collect as run_collect
@@ -266,7 +265,7 @@ def reproduce(
     opts = ReportOptions(export=export, out=out, episodes=episodes, population=population, seed=seed,
                          collect_episodes=collect_episodes, sweep_episodes=sweep_episodes, workers=workers,
                          agents=tuple(agent or ()))
-    res = run_reproduce(opts, console=None if json_out else console)
+    res = run_reproduce(opts, console=err_console)    # progress on stderr (stdout stays the result, --json too)
     failed = sorted((res.numbers or {}).get("errors") or {})   # sections that raised (not merely unavailable)
     if json_out:
         print_json({"report": str(res.report), "artefacts": [str(p) for p in res.artefacts],

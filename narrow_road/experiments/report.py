@@ -205,6 +205,8 @@ class _Builder:
         self.md.append(f"\n## {title}\n")
         t = time.perf_counter()
         task = self.progress.add_task(title, total=None) if self.progress else None
+        if self.console is not None and self.progress is None:      # not a terminal: a line per section
+            self.console.print(f"report: {title} ...", highlight=False, markup=False)
         try:
             yield
             self.sections[key] = "ok"
@@ -220,6 +222,9 @@ class _Builder:
             self.numbers.setdefault("timings_s", {})[key] = round(time.perf_counter() - t, 3)
             if task is not None:
                 self.progress.update(task, total=1, completed=1)
+            elif self.console is not None:
+                self.console.print(f"report: {title}: {self.sections.get(key, 'failed')} "
+                                   f"({time.perf_counter() - t:.1f} s)", highlight=False, markup=False)
 
     def text(self, s: str):
         self.md.append(s.rstrip() + "\n")
@@ -283,7 +288,7 @@ def reproduce(opts: ReportOptions, console=None) -> ReportResult:
     b = _Builder(opts, console)
     cfg = opts.cfg
     st: dict = {}   # shared state between sections
-    if console is not None:
+    if console is not None and console.is_terminal:   # a spinner per section; elsewhere a line per section
         from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
         b.progress = Progress(SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn(),
                               console=console, transient=True)
