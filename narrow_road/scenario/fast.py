@@ -29,7 +29,7 @@ import math
 import gymnasium as gym
 import numpy as np
 
-from narrow_road.grid.rules import ACTION_NAMES, ADVANCE, AGENT, HUMAN, NONE, STAY, UP
+from narrow_road.grid.rules import ADVANCE, AGENT, HUMAN, NONE, STAY, UP
 from narrow_road.scenario.abstraction import Abstraction, cell_map, predicted_cells, stop_cells
 from narrow_road.scenario.controller import BAY, ROAD, TO_BAY, TO_ROAD, ControlParams, Controller
 from narrow_road.scenario.drivers import make_driver
@@ -299,15 +299,8 @@ class FastRoadEnv(gym.Env):
             return np.array([False, True, False, False])
         return np.array(self.controllers[AGENT].available_list())
 
-    def note_decision(self, side: int, manoeuvre: int, epoch: bool = True, values=None, source: str = "",
-                      executed: int | None = None, unavailable: bool = False) -> None:
-        prev = self.decisions.get(side) or {}
-        self.decisions[side] = {
-            "manoeuvre": int(manoeuvre), "label": ACTION_NAMES[int(manoeuvre)],
-            "executed": prev.get("executed") if executed is None else int(executed),
-            "unavailable": bool(unavailable), "epoch": bool(epoch),
-            "values": None if values is None else np.asarray(values, dtype=float).tolist(),
-            "source": source or prev.get("source", ""), "time": float(self.time)}
+    # the single env's own record of a side's decision (it reads only ``decisions`` and ``time``)
+    note_decision = NarrowRoadEnv.note_decision
 
     @property
     def unwrapped(self):
