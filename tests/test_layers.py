@@ -40,8 +40,6 @@ HEAVY = {"numpy", "gymnasium", "torch", "stable_baselines3", "sb3_contrib", "hig
 # cycles (all import levels) that are known and owned: each entry names its owner, who removes it (their
 # modules' function-level imports are left to the owner too)
 KNOWN_CYCLES = [
-    # helper "scale": the engine chooses the chain fast path, the chain falls back to the engine's loop
-    {"narrow_road.experiments.engine", "narrow_road.experiments.chain"},
     # landed while this test was written; their authors remove them (the test fails on any other):
     # issue 10 (the batched scene): scenario.batched.vector builds on rl.grid_env, and rl builds on it
     {"narrow_road.rl", "narrow_road.rl.narrow_env", "narrow_road.rl.specs", "narrow_road.rl.train",
@@ -50,8 +48,7 @@ KNOWN_CYCLES = [
     # landed after this test (their owners remove them): issue 8 (models of people) - conditional models and
     # ensembles use the engine, agent tables and the planner's chain; issue 9 (safe loading) - the manifest
     # seal and the policy loader call each other
-    {"narrow_road.agents", "narrow_road.agents.planned", "narrow_road.experiments.chain",
-     "narrow_road.experiments.engine", "narrow_road.humans", "narrow_road.humans.conditional",
+    {"narrow_road.agents", "narrow_road.agents.planned", "narrow_road.humans", "narrow_road.humans.conditional",
      "narrow_road.humans.ensemble", "narrow_road.humans.outcomes", "narrow_road.humans.soft_response",
      "narrow_road.humans.study_model", "narrow_road.planning", "narrow_road.planning.build",
      "narrow_road.planning.evaluate", "narrow_road.planning.query"},

@@ -16,11 +16,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from narrow_road.agents.table import reachable_velocity_states
 from narrow_road.experiments.tabulate import Tabulated
 from narrow_road.grid.rules import (AGENT, HUMAN, NONE, RUNNING, TIMEOUT, GameState,
                                     GridConfig, advance)
-from narrow_road.grid.states import n_states, state_index
+from narrow_road.grid.states import n_states, reachable_velocity_states, state_index
 
 _CACHE: dict = {}
 
@@ -37,7 +36,6 @@ def _tables(cfg: GridConfig, agent, humans):
     hit = _CACHE.get(key)
     if hit is not None and hit[0] is agent and hit[1] is humans:
         return hit[2]
-    from narrow_road.grid.states import reachable_velocity_states
     a, h, ap, hp = reachable_velocity_states(cfg, include_parked=True)
     K = len(a)
     N = n_states(cfg, True)
