@@ -98,3 +98,29 @@ def test_trace_samples_once_per_grid_step():
     assert np.allclose(np.diff(times), env.scenario.grid_step)        # 3 s: one column at 10 m/s
     assert all(len(t) == 5 for t in row["trace"])
     assert row["states"][0] == (5, 0)                                  # a6 and a1 after reset
+
+
+def test_ray_local_cluster_gives_the_same_rows_as_one_process(ray_local):
+    """`drive` fanned out over a local Ray cluster (the evaluation's executor) returns the rows of one
+    process, in seed order."""
+    from narrow_road.experiments.parallel import make_executor
+
+    one = drive("careful", "pusher", "passing-place", episodes=6, seed=3)
+    ex = make_executor(2, "local")      # joins the session's local cluster
+    try:
+        fanned = drive("careful", "pusher", "passing-place", episodes=6, seed=3, workers=2, executor=ex)
+    finally:
+        ex.close()
+    assert [r["seed"] for r in fanned] == list(range(3, 9))
+    assert fanned == one
+
+
+def test_an_executor_error_is_raised_not_lost():
+    class Failing:
+        workers = 2
+
+        def map(self, fn, items):
+            yield 0, None, RuntimeError("node lost")
+
+    with pytest.raises(RuntimeError, match="node lost"):
+        drive("careful", "pusher", "passing-place", episodes=4, seed=0, executor=Failing())

@@ -8,15 +8,14 @@ from typing import List, Optional
 import typer
 
 from narrow_road.cli.app import app
-from narrow_road.cli.common import console, fail, print_json, table
-from narrow_road.cli.vocab import hidden, many, one
 from narrow_road.cli.common import FORCE_HELP, console, fail, guard_out, print_json, table
+from narrow_road.cli.vocab import hidden, many, one
 from narrow_road.data.io import write_dataset
 from narrow_road.data.records import Dataset
+from narrow_road.experiments.parallel import make_executor
 from narrow_road.registry import SpecError
-from narrow_road.scenario.road import ScenarioConfigError, preset, preset as make_preset
 from narrow_road.scenario import DEFAULT_DRIVER
-from narrow_road.scenario.road import ScenarioConfigError
+from narrow_road.scenario.road import ScenarioConfigError, preset
 from narrow_road.scenario.road import preset as make_preset
 
 # the unit of each measure `drive` prints
@@ -89,7 +88,10 @@ def drive(agent: str = typer.Option("careful", "--agent", help="agent SPEC drivi
           preset: str = typer.Option("passing-place", "--preset",
                                      help="road preset: passing-place, shoulder, passing-places"),
           episodes: int = typer.Option(100, "--episodes", min=1), seed: int = typer.Option(0, "--seed", min=0),
-          workers: int = typer.Option(1, "--workers", min=1, help="worker processes"),
+          workers: int = typer.Option(1, "--workers", min=1, help="worker processes (results do not depend on it)"),
+          ray_address: Optional[str] = typer.Option(None, "--ray-address",
+                                                    help="run the episodes' chunks on Ray: 'local' or HOST:PORT "
+                                                         "(the same rows as one process)"),
           humans_param: Optional[List[str]] = typer.Option(None, "--humans-param",
                                                            help="driver parameter NAME=VALUE (fixed) or NAME=LO,HI "
                                                                 "(population range); repeatable"),
@@ -109,13 +111,23 @@ def drive(agent: str = typer.Option("careful", "--agent", help="agent SPEC drivi
     from narrow_road.scenario.evaluate import drive as run_drive, episode_record, summarise  # loads highway-env (heavy): only when used
     params = _params(driver_param)
     _check(agent, driver, preset, params)
-    if json:
-        rows = run_drive(agent, driver, preset, episodes, seed, workers, params)
-    else:
-        with _progress() as prog:
-            task = prog.add_task(f"drive {agent} vs {driver} ({preset})", total=episodes)
-            rows = run_drive(agent, driver, preset, episodes, seed, workers, params,
-                             progress=lambda k: prog.advance(task, k))
+    executor = None
+    if ray_address:
+        try:
+            executor = make_executor(workers, ray_address)
+        except Exception as e:  # noqa: BLE001 - Ray missing or the cluster unreachable: one line
+            fail(f"--ray-address {ray_address}: {e}")
+    try:
+        if json:
+            rows = run_drive(agent, driver, preset, episodes, seed, workers, params, executor=executor)
+        else:
+            with _progress() as prog:
+                task = prog.add_task(f"drive {agent} vs {driver} ({preset})", total=episodes)
+                rows = run_drive(agent, driver, preset, episodes, seed, workers, params,
+                                 progress=lambda k: prog.advance(task, k), executor=executor)
+    finally:
+        if executor is not None:
+            executor.close()
     summary = summarise(rows)
     summary.update({"agent": agent, "driver": driver, "preset": preset, "seed": seed})
     if out is not None:

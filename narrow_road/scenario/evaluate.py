@@ -114,12 +114,16 @@ ENGINES = ("batched", "single")
 
 
 def drive(agent: str, driver: str, preset_name: str = "passing-place", episodes: int = 100, seed: int = 0,
-          workers: int = 1, driver_params: dict | None = None, progress=None, engine: str = "batched") -> list[dict]:
+          workers: int = 1, driver_params: dict | None = None, progress=None, engine: str = "batched",
+          executor=None) -> list[dict]:
     """Run ``episodes`` seeded episodes (seeds ``seed .. seed + episodes - 1``); ``progress(k)`` is
     called with the number of finished episodes.  ``engine="batched"`` (default) runs them as numpy
     arrays (:func:`narrow_road.scenario.batched.drive.drive_batched`, up to 1024 episodes at a time),
     ``"single"`` one highway-env episode after another (:func:`run_episode`); both give the same rows.
-    Workers split the seeds in chunks (same results)."""
+    Workers split the seeds in chunks (same results).  ``executor`` - anything with ``map(fn, items)``
+    yielding ``(index, result, error)`` as items finish, such as the evaluation's process or Ray executor
+    (:func:`narrow_road.experiments.parallel.make_executor`) - runs the chunks instead of a local pool:
+    the rows come back in seed order, the same rows as one process."""
     if engine not in ENGINES:
         raise ValueError(f"drive engine must be one of {', '.join(ENGINES)}, got {engine!r}")
     for name, v, lo, hi in (("seed", seed, 0, 2**32 - 1), ("episodes", episodes, 1, 10**7),
@@ -130,7 +134,7 @@ def drive(agent: str, driver: str, preset_name: str = "passing-place", episodes:
         raise ValueError(f"seeds {seed}..{seed + episodes - 1} go past 2**32 - 1")
     seeds = list(range(int(seed), int(seed) + int(episodes)))
     rows: list[dict] = []
-    if workers <= 1:
+    if workers <= 1 and executor is None:
         if engine == "batched":
             return drive_batched(agent, driver, preset_name, seeds, driver_params=driver_params, chunk=1024,
                                  progress=progress)
@@ -141,14 +145,24 @@ def drive(agent: str, driver: str, preset_name: str = "passing-place", episodes:
                 progress(1)
         env.close()
         return rows
-    import multiprocessing as mp   # only when asked for workers
+    shares = max(workers, getattr(executor, "workers", 1) or 1)
     if engine == "batched":
-        chunk = max(1, min(1024, -(-len(seeds) // workers)))
+        chunk = max(1, min(1024, -(-len(seeds) // shares)))
         work = _batched_worker
     else:
-        chunk = max(1, min(25, len(seeds) // (workers * 2) or 1))
+        chunk = max(1, min(25, len(seeds) // (shares * 2) or 1))
         work = _worker
     jobs = [(agent, driver, preset_name, driver_params, seeds[i:i + chunk]) for i in range(0, len(seeds), chunk)]
+    if executor is not None:
+        parts: list = [None] * len(jobs)
+        for i, part, err in executor.map(work, jobs):
+            if err is not None:
+                raise err
+            parts[i] = part
+            if progress:
+                progress(len(part))
+        return [r for part in parts for r in part]
+    import multiprocessing as mp   # only when asked for workers
     ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context()
     with ctx.Pool(workers) as pool:
         for part in pool.imap(work, jobs):
