@@ -1,16 +1,36 @@
 """The engine's Markov-chain fast path: a deterministic tabulated agent against a tabulated human.
 
-When both players are tabulated (:mod:`narrow_road.experiments.tabulate`) and the agent is
-deterministic, a game is a Markov chain on the velocity state: the next state, both players' score
-increments, the outcome and the agent's arrival depend only on (state, human action).  Those tables are
-built once by calling :func:`narrow_road.grid.rules.advance` itself on every reachable state and every
-human action - so the rules are exactly the rules - and the episodes are then stepped with a handful of
-gathers per step.
+When the agent is deterministic and tabulated (:mod:`narrow_road.experiments.tabulate`) and the human's
+move is a fixed distribution of (its participant type, the step, the velocity state), a game is a
+Markov chain: the next state, both players' score increments, the outcome and the agent's arrival
+depend only on (type, state, human action).  Those tables are built once by calling
+:func:`narrow_road.grid.rules.advance` itself on every reachable state and every human action - so the
+rules are exactly the rules - and the episodes are then stepped with a handful of gathers per step.
+
+Humans it plays:
+
+* a :class:`~narrow_road.experiments.tabulate.Tabulated` human (a Laplace model, a table, a rule):
+  one type, no dependence on the step;
+* a *typed* human: a policy offering ``chain_tables(cfg)`` -> ``(pos, cum, last)`` (``pos`` maps a dense
+  velocity index to a row of the tables, -1 outside; ``cum[g, t, row]`` the cumulative legal
+  probabilities :func:`narrow_road.policy.sample_legal` would compute for a game of type ``g`` at step
+  ``min(t, T - 1)``; ``last[row]`` the last legal action), or None when it cannot, and
+  ``chain_groups()`` -> each game's type after ``reset`` (the study model,
+  :meth:`narrow_road.humans.ensemble.HumansEnsemble.chain_tables`: the per-game type is drawn once
+  per episode by the policy's own ``reset``).
+
+The chain's state is ``(type, reachable velocity state)`` numbered densely (a few thousand states, so
+every table sits in cache), premultiplied by 4 so that ``state * 4 + human action`` is one add.  The
+sampling thresholds are the cumulative sums with every threshold at or beyond the last legal action
+set to 2, which is ``min(#(cum < u), last legal)`` - sample_legal's guard against rounding - without a
+second gather.  Both scores accumulate as one complex number per game (real: agent, imaginary: human;
+componentwise float additions, so exactly the two sums).
 
 :func:`run_chain` reproduces the engine's general loop (``narrow_road.experiments.engine.run_general``)
 record-less, draw for draw (the same human uniforms per step and the same compaction schedule, which the
-engine passes in as ``compact_div``), so it returns the same per-episode arrays; the engine chooses between
-the two functions (:func:`chain_applies`).  This module sits below the engine and never imports it.
+engine passes in as ``compact_div``), so it returns the same per-episode arrays (tested); the engine
+chooses between the two functions (:func:`chain_applies`).  This module sits below the engine and never
+imports it.
 """
 from __future__ import annotations
 
@@ -19,16 +39,46 @@ import numpy as np
 from narrow_road.experiments.tabulate import Tabulated
 from narrow_road.grid.rules import (AGENT, HUMAN, NONE, RUNNING, TIMEOUT, GameState,
                                     GridConfig, advance)
-from narrow_road.grid.states import n_states, reachable_velocity_states, state_index
+from narrow_road.grid.states import reachable_velocity_states, state_index
 
 _CACHE: dict = {}
 
 
 def chain_applies(agent, humans, cfg: GridConfig) -> bool:
-    """Both players tabulated, the agent deterministic and legal wherever the game can go."""
-    if not (isinstance(agent, Tabulated) and isinstance(humans, Tabulated) and agent.deterministic):
+    """The agent tabulated, deterministic and legal wherever the game can go; the human tabulated or typed
+    (module doc) with a distribution at every reachable state."""
+    if not (isinstance(agent, Tabulated) and agent.deterministic):
+        return False
+    if not isinstance(humans, Tabulated) and not callable(getattr(humans, "chain_tables", None)):
         return False
     return _tables(cfg, agent, humans) is not None
+
+
+def _human_thresholds(cfg: GridConfig, humans, idx: np.ndarray, h: np.ndarray):
+    """(G, T, K, 3) sampling thresholds at the K reachable states (module doc), or ``("det", actions)``
+    for a deterministic tabulated human, or None when the human cannot be played by the chain."""
+    if isinstance(humans, Tabulated):
+        if humans.deterministic:
+            hact = humans.action[idx]
+            if (hact < 0).any() or not cfg.legal[HUMAN, h, np.clip(hact, 0, 3)].all():
+                return None
+            return ("det", hact)
+        cum = humans.cum[:, idx].T[None, None]           # (1, 1, K, 4)
+        last = humans.last_legal[idx]
+        if not humans.known[idx].all():
+            return None
+    else:
+        got = humans.chain_tables(cfg)
+        if got is None:
+            return None
+        pos, cum, last = got
+        p = pos[idx]
+        if (p < 0).any():
+            return None
+        cum, last = np.asarray(cum, float)[:, :, p], np.asarray(last)[p]
+    thr = cum[..., :3].copy()
+    thr[..., np.arange(3)[None, :] >= last[:, None]] = 2.0     # never below u: at most the last legal action
+    return thr
 
 
 def _tables(cfg: GridConfig, agent, humans):
@@ -38,19 +88,19 @@ def _tables(cfg: GridConfig, agent, humans):
         return hit[2]
     a, h, ap, hp = reachable_velocity_states(cfg, include_parked=True)
     K = len(a)
-    N = n_states(cfg, True)
     idx = state_index(cfg, a, h, ap, hp, velocity=True)
     act = agent.action[idx]
     parked = a == cfg.goal[AGENT]
     act = np.where(parked, 1, act)
-    if (act < 0).any() or not cfg.legal[AGENT, a, np.clip(act, 0, 3)].all():
+    thr = None
+    if not ((act < 0).any() or not cfg.legal[AGENT, a, np.clip(act, 0, 3)].all()):
+        thr = _human_thresholds(cfg, humans, idx, h)
+    if thr is None:
         _CACHE[key] = (agent, humans, None)
         return None
-    if humans.deterministic:
-        hact = humans.action[idx]
-        if (hact < 0).any() or not cfg.legal[HUMAN, h, np.clip(hact, 0, 3)].all():
-            _CACHE[key] = (agent, humans, None)
-            return None
+    # local numbering: reachable state r in 0..K-1, K = finished (absorbing)
+    local = np.full(int(idx.max()) + 1, K, np.int64)
+    local[idx] = np.arange(K)
     # every (state, human action) pair through the rules
     rep = np.repeat(np.arange(K), 4)
     k = np.tile(np.arange(4), K)
@@ -60,76 +110,93 @@ def _tables(cfg: GridConfig, agent, humans):
                   agent_home_t=np.full(4 * K, NONE, np.int64))
     big = cfg.with_(max_steps=10**9)
     nxt = advance(big, s, act[rep], k, illegal="stay")   # illegal human actions are never drawn
-    dummy = N                                             # absorbing row for finished games
-    T_next = np.full(4 * (N + 1), dummy, np.int64)
-    T_code = np.zeros(4 * (N + 1), np.int8)
-    T_da = np.zeros(4 * (N + 1))
-    T_dh = np.zeros(4 * (N + 1))
-    T_arr = np.zeros(4 * (N + 1), bool)
-    jk = idx[rep] * 4 + k
     running = nxt.outcome == RUNNING
-    T_next[jk] = np.where(running, state_index(cfg, nxt.agent, nxt.human, nxt.agent_prev, nxt.human_prev,
-                                               velocity=True), dummy)
-    T_code[jk] = nxt.outcome
-    T_da[jk] = nxt.agent_score
-    T_dh[jk] = nxt.human_score
-    T_arr[jk] = nxt.agent_home & ~s.agent_home
-    T_ev = (T_code.astype(np.int8) | (T_arr.astype(np.int8) << 2)).astype(np.int8)   # events: code | arrival<<2
-    tables = {"next": T_next, "code": T_code, "da": T_da, "dh": T_dh, "arr": T_arr, "ev": T_ev, "dummy": dummy,
-              "start": int(state_index(cfg, *cfg.start, NONE, NONE, velocity=True))}
-    if humans.deterministic:
-        ha = np.full(N + 1, 1, np.int64)
-        ha[:N] = np.where(humans.action >= 0, humans.action, 1)
-        tables["human_action"] = ha
+    nidx = state_index(cfg, nxt.agent, nxt.human, nxt.agent_prev, nxt.human_prev, velocity=True)
+    n_loc = np.where(running, local[np.minimum(nidx, len(local) - 1)], K)
+    if (running & ((nidx >= len(local)) | (n_loc == K))).any():     # cannot happen: reachable is closed
+        _CACHE[key] = (agent, humans, None)
+        return None
+    arr = nxt.agent_home & ~s.agent_home
+    ev = (nxt.outcome.astype(np.int8) | (arr.astype(np.int8) << 2)).astype(np.int8)  # code | arrival<<2
+    det = isinstance(thr, tuple)
+    G = 1 if det else thr.shape[0]
+    S = K + 1                                            # states per type (the last: finished)
+    # tiled over the types: state (g, r) is g * S + r, its code 4 * (g * S + r)
+    base = (np.arange(G) * S)[:, None]                   # (G, 1)
+    next4 = np.zeros((G, S, 4), np.int64)
+    next4[:, :K] = 4 * (base[:, :, None] + n_loc.reshape(K, 4)[None])
+    next4[:, K] = 4 * (base + K)                         # finished stays finished
+    ev_t = np.zeros((G, S, 4), np.int8)
+    ev_t[:, :K] = ev.reshape(K, 4)
+    sc_t = np.zeros((G, S, 4), complex)
+    sc_t[:, :K] = (nxt.agent_score + 1j * nxt.human_score).reshape(K, 4)
+    finished = np.zeros((G, S), bool)
+    finished[:, K] = True
+    start = int(local[state_index(cfg, *cfg.start, NONE, NONE, velocity=True)])
+    tables = {"next": next4.ravel(), "ev": ev_t.ravel(), "score": sc_t.ravel(), "finished": finished.ravel(),
+              "start4": 4 * (np.arange(G) * S + start), "groups": G}
+    if det:
+        ha = np.ones((G, S, 4), np.int64)                # indexed by the state code (4 * state)
+        ha[:, :K, :] = thr[1][None, :, None]
+        tables["human_action"] = ha.ravel()
     else:
-        cum = np.full((4, N + 1), 2.0)
-        cum[:, :N] = humans.cum
-        last = np.zeros(N + 1, np.int64)
-        last[:N] = humans.last_legal
-        tables["cum"], tables["last"] = cum, last
-    _CACHE.clear()          # one pair at a time: the tables are a few MB
+        T = thr.shape[1]
+        c = np.full((T, 3, G, S, 4), 2.0)                # finished: k = 0 (stay put in the absorbing state)
+        c[:, :, :, :K, :] = thr.transpose(1, 3, 0, 2)[..., None]
+        tables["thresholds"] = c.reshape(T, 3, -1)
+    _CACHE.clear()          # one pair at a time
     _CACHE[key] = (agent, humans, tables)
     return tables
 
 
+def _groups(humans, B: int) -> np.ndarray:
+    if isinstance(humans, Tabulated):
+        return np.zeros(B, np.int64)
+    g = np.asarray(humans.chain_groups(), np.int64)
+    if g.shape != (B,):
+        raise ValueError(f"chain_groups() gave {g.shape} types for a batch of {B}")
+    return g
+
+
 def run_chain(cfg: GridConfig, agent, humans, B: int, rng_humans: np.random.Generator, compact: bool = True,
               compact_div: int = 2):
-    """(agent score, human score, outcome, steps, agent arrival step) arrays of B episodes; the batch is
-    compacted once more than 1/``compact_div`` of its rows have finished (the engine's schedule)."""
+    """(agent score, human score, outcome, steps, agent arrival step) arrays of B episodes of the reset
+    ``humans``; the batch is compacted once more than 1/``compact_div`` of its rows have finished (the
+    engine's schedule)."""
     tb = _tables(cfg, agent, humans)
     T = cfg.max_steps
-    f_agent, f_human = np.zeros(B), np.zeros(B)
+    f_score = np.zeros(B, complex)
     f_outcome = np.zeros(B, np.int64)
     f_steps = np.zeros(B, np.int64)
     f_home = np.full(B, -1, np.int64)
-    j = np.full(B, tb["start"], np.int64)
-    sa, sh = np.zeros(B), np.zeros(B)
+    j4 = tb["start4"][_groups(humans, B)]
+    sc = np.zeros(B, complex)
     home = np.full(B, -1, np.int64)
     code_b = np.zeros(B, np.int8)
     steps_b = np.zeros(B, np.int64)
     idx = np.arange(B)
-    dummy = tb["dummy"]
-    stochastic = "cum" in tb
+    finished = tb["finished"]
+    stochastic = "thresholds" in tb
     if stochastic:
-        c0, c1, c2, c3 = tb["cum"]
-        last = tb["last"]
-    nxt_t, da_t, dh_t, ev_t = tb["next"], tb["da"], tb["dh"], tb["ev"]
+        thr = tb["thresholds"]
+        t_last = thr.shape[0] - 1
+    else:
+        ha = tb["human_action"]
+    nxt_t, sc_t, ev_t = tb["next"], tb["score"], tb["ev"]
     nd = 0                        # finished rows in the current batch
     for t in range(T):
-        n = len(j)
+        n = len(j4)
         if stochastic:
-            # sample_legal's inverse CDF; the 4th threshold is implied by the min with the last legal action
+            # sample_legal's inverse CDF (the thresholds hold its last-legal guard, module doc)
+            c0, c1, c2 = thr[min(t, t_last)]
             u = rng_humans.random(n)
-            k = (c0[j] < u).view(np.int8).astype(np.int64)
-            k += c1[j] < u
-            k += c2[j] < u
-            np.minimum(k, last[j], out=k)
+            k = (c0[j4] < u).view(np.int8)
+            k = k + (c1[j4] < u).view(np.int8)
+            k += (c2[j4] < u).view(np.int8)
+            jk = j4 + k
         else:
-            k = tb["human_action"][j]
-        jk = j * 4
-        jk += k
-        sa += da_t[jk]
-        sh += dh_t[jk]
+            jk = j4 + ha[j4]
+        sc += sc_t[jk]
         ev = ev_t[jk]
         nz = np.flatnonzero(ev)
         if len(nz):
@@ -141,26 +208,25 @@ def run_chain(cfg: GridConfig, agent, humans, B: int, rng_humans: np.random.Gene
             code_b[nz[fin]] = c[fin]
             steps_b[nz[fin]] = t + 1
             nd += int(fin.sum())
-        j = nxt_t[jk]
+        j4 = nxt_t[jk]
         if t == T - 1:
             break
         if nd == n:
             break
         if compact and nd * compact_div > n:
-            done = j == dummy
+            done = finished[j4 >> 2]
             r = idx[done]
-            f_agent[r], f_human[r], f_outcome[r], f_steps[r], f_home[r] = (
-                sa[done], sh[done], code_b[done], steps_b[done], home[done])
+            f_score[r], f_outcome[r], f_steps[r], f_home[r] = sc[done], code_b[done], steps_b[done], home[done]
             keep = ~done
-            j, sa, sh, home, code_b, steps_b, idx = (x[keep] for x in (j, sa, sh, home, code_b, steps_b, idx))
+            j4, sc, home, code_b, steps_b, idx = (x[keep] for x in (j4, sc, home, code_b, steps_b, idx))
             nd = 0
     # still running at the cap: timeouts
-    still = j != dummy
+    still = ~finished[j4 >> 2]
     code_b = code_b.astype(np.int64)
     code_b[still] = TIMEOUT
     steps_b[still] = T
-    f_agent[idx], f_human[idx], f_outcome[idx], f_steps[idx], f_home[idx] = sa, sh, code_b, steps_b, home
-    return f_agent, f_human, f_outcome, f_steps, f_home
+    f_score[idx], f_outcome[idx], f_steps[idx], f_home[idx] = sc, code_b, steps_b, home
+    return f_score.real.copy(), f_score.imag.copy(), f_outcome, f_steps, f_home
 
 
 __all__ = ["run_chain", "chain_applies"]

@@ -187,6 +187,46 @@ class HumansEnsemble(Policy):
         cache[key] = out
         return out
 
+    # ---- the engine's Markov-chain path (narrow_road.experiments.chain) -------------------------
+    def chain_tables(self, cfg: GridConfig):
+        """``(pos, cum, last)`` of the whole ensemble for the engine's chain path, or None: ``cum[g, t, row]``
+        the cumulative legal probabilities (:func:`sample_legal`'s arithmetic, from :meth:`_cum_table`) of
+        participant kind ``g`` - every type of every playing member, in order - at step ``min(t, T - 1)``.
+        Only conditional members without history qualify: their ``action_probs`` reads these very tables
+        for every running game, so the chain draws the same moves as :meth:`act`; any other member (a BC
+        player, a soft response) leaves the ensemble to the engine's general loop."""
+        from narrow_road.humans.conditional import ConditionalHumans
+        playing = getattr(self, "playing", None)
+        if not playing:
+            return None
+        tabs = []
+        for i in playing:
+            m = self.members[i]
+            if not isinstance(m, ConditionalHumans) or m.uses_history:
+                return None
+            tab = self._cum_table(i, cfg)
+            if tab is None or tab[1].ndim != 4:
+                return None
+            tabs.append(tab)
+        pos, _, last = tabs[0]
+        if any(not np.array_equal(t[0], pos) for t in tabs[1:]):
+            return None
+        T = max(t[1].shape[1] for t in tabs)
+        blocks = [np.concatenate([c, np.repeat(c[:, -1:], T - c.shape[1], axis=1)], axis=1)
+                  if c.shape[1] < T else c for _, c, _ in tabs]      # past its last step a table stays put
+        return pos, np.concatenate(blocks), last
+
+    def chain_groups(self) -> np.ndarray:
+        """Each game's participant kind (the row of :meth:`chain_tables`) after :meth:`reset`."""
+        g = np.zeros(len(self.member), np.int64)
+        off = 0
+        for i in self.playing:
+            m = self.members[i]
+            rows = self.member == i
+            g[rows] = off + (m.type[rows] if m.k > 1 else 0)
+            off += m.k
+        return g
+
     def game_loglik(self, games, cfg: GridConfig | None = None) -> np.ndarray:
         """(G,) log-likelihood of each game's human moves under the ensemble (a member per game)."""
         from narrow_road.humans.bc import policy_game_loglik
