@@ -64,8 +64,8 @@ _ENVS = {
 
 # envs with their own vectorised form: gym.make_vec(id, n, vectorization_mode="vector_entry_point")
 _VECTOR = {"GridRoad-v0": "narrow_road.rl.grid_vector:GridRoadVectorEnv",
-           # the batched continuous road (scenario/batched): numpy arrays over all N envs
-           **{k: "narrow_road.scenario.batched.vector:NarrowRoadVectorEnv"
+           # the batched continuous road (rl/narrow_vector.py on scenario/batched): numpy arrays over all N envs
+           **{k: "narrow_road.rl.narrow_vector:NarrowRoadVectorEnv"
               for k in ("NarrowRoad-v0", "NarrowRoad-passing-place-v0", "NarrowRoad-shoulder-v0",
                         "NarrowRoad-passing-places-v0")}}
 

@@ -145,7 +145,7 @@ def decision_rate(engine: str, seconds: float, num_envs: int = 1) -> float:
     """Decisions per second of the pilot-epoch env (random legal manoeuvres, driver mixed): the single
     env on ``engine`` ("fast" / "highway"), or with ``num_envs > 1`` the vector env on that engine."""
     from narrow_road.rl.narrow_env import PilotDecisionEnv
-    from narrow_road.scenario.batched.vector import PilotDecisionVectorEnv
+    from narrow_road.rl.narrow_vector import PilotDecisionVectorEnv
     rng = np.random.default_rng(0)
     if num_envs == 1:
         env = PilotDecisionEnv(driver="mixed", engine=engine)

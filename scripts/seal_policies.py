@@ -6,11 +6,11 @@ shipped policy whose files do not match their manifest (tests/test_safe_load.py 
 """
 from __future__ import annotations
 
-from narrow_road.rl.policies import REPO_POLICIES
-from narrow_road.rl.safe_load import seal_folder
+from narrow_road.files import SHIPPED_POLICIES
+from narrow_road.policy_folders import seal_folder
 
 if __name__ == "__main__":
-    for folder in sorted(REPO_POLICIES.iterdir()):
+    for folder in sorted(SHIPPED_POLICIES.iterdir()):
         if (folder / "manifest.json").is_file():
             man = seal_folder(folder)
             print(folder.name, ", ".join(f"{k} {v[:12]}" for k, v in man["sha256"].items()))

@@ -197,10 +197,10 @@ def test_learned_agents_are_the_fixed_named_shipped_policies(tmp_path, monkeypat
     import shutil
     from narrow_road.experiments.report import REPORT_LEARNED, _learned_agents
     from narrow_road.grid.rules import GridConfig
-    from narrow_road.rl.policies import REPO_POLICIES
+    from narrow_road.files import SHIPPED_POLICIES
     # a user's own policy folder in the working directory changes nothing
     monkeypatch.chdir(tmp_path)
-    shutil.copytree(REPO_POLICIES / "ppo-mixed", tmp_path / "policies" / "my-ppo")
+    shutil.copytree(SHIPPED_POLICIES / "ppo-mixed", tmp_path / "policies" / "my-ppo")
     notes = []
     got = _learned_agents(GridConfig(n=6), notes)
     assert set(got) == {f"sb3:{n}" for n in REPORT_LEARNED}

@@ -387,7 +387,7 @@ def test_cli_json_is_strict_and_model_score_fails_without_moves(tmp_path):
 
 def test_local_ray_requires_a_private_token(monkeypatch):
     import types
-    from narrow_road.experiments.sweep import RayExecutor
+    from narrow_road.experiments.parallel import RayExecutor
     calls = []
     fake = types.SimpleNamespace(is_initialized=lambda: False, init=lambda **kw: calls.append(kw),
                                  shutdown=lambda: None)

@@ -25,7 +25,7 @@ LAYERS = [
     {"", "files", "blas"},          # the package root (names the providers, registers gym ids), file writing, BLAS threads
     {"grid"},
     {"data"},
-    {"policy", "registry"},
+    {"policy", "registry", "policy_folders"},   # policy_folders: saved policies' manifests and digests
     {"humans", "planning", "agents", "equilibria"},
     {"experiments", "scenario", "recording"},
     {"rl"},
@@ -40,30 +40,18 @@ HEAVY = {"numpy", "gymnasium", "torch", "stable_baselines3", "sb3_contrib", "hig
 # cycles (all import levels) that are known and owned: each entry names its owner, who removes it (their
 # modules' function-level imports are left to the owner too)
 KNOWN_CYCLES = [
-    # landed while this test was written; their authors remove them (the test fails on any other):
-    # issue 10 (the batched scene): scenario.batched.vector builds on rl.grid_env, and rl builds on it
-    {"narrow_road.rl", "narrow_road.rl.narrow_env", "narrow_road.rl.specs", "narrow_road.rl.train",
-     "narrow_road.rl.vec", "narrow_road.scenario.batched.drive", "narrow_road.scenario.batched.vector",
-     "narrow_road.scenario.evaluate", "narrow_road.experiments.parallel", "narrow_road.experiments.sweep"},
     # landed after this test (their owners remove them): issue 8 (models of people) - conditional models and
-    # ensembles use the engine, agent tables and the planner's chain; issue 9 (safe loading) - the manifest
-    # seal and the policy loader call each other
+    # ensembles use the engine, agent tables and the planner's chain
     {"narrow_road.agents", "narrow_road.agents.planned", "narrow_road.humans", "narrow_road.humans.conditional",
      "narrow_road.humans.ensemble", "narrow_road.humans.outcomes", "narrow_road.humans.soft_response",
      "narrow_road.humans.study_model", "narrow_road.planning", "narrow_road.planning.build",
      "narrow_road.planning.evaluate", "narrow_road.planning.query"},
-    {"narrow_road.rl.policies", "narrow_road.rl.safe_load"},
 ]
 # imports up a floor that are known and owned (the same authors): (module, target)
 KNOWN_UPWARD = {
     ("narrow_road.humans.validation", "narrow_road.experiments.engine"),    # issue 8: validation by outcomes
     ("narrow_road.humans.validation", "narrow_road.experiments.stats"),     # needs the engine; move it up a floor
-    ("narrow_road.scenario.batched.vector", "narrow_road.rl.grid_env"),     # issue 10: the batched scene
-    ("narrow_road.scenario.batched.vector", "narrow_road.rl.narrow_env"),   # issue 10: the decision env
     ("narrow_road.humans.ensemble", "narrow_road.experiments.engine"),      # issue 8: ensembles fit on games
-    ("narrow_road.experiments.report", "narrow_road.rl.policies"),          # issue 9: the report's learned agents
-    ("narrow_road.experiments.sweep", "narrow_road.rl.policies"),           # sweeps of trained agents: the
-    ("narrow_road.experiments.sweep", "narrow_road.rl.safe_load"),          # sweep's train cells live in rl
 }
 # packages of one floor importing each other, known and owned: issue 8 (humans.validation uses agents.played,
 # agents.planned fits humans.laplace)

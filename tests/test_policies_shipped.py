@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import narrow_road  # noqa: F401 - registers the env ids
-from narrow_road.rl.policies import ALGO_CLASSES
+from narrow_road.rl.algos import ALGO_CLASSES
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = sorted(p.parent.name for p in (ROOT / "policies").glob("*/manifest.json"))

@@ -15,9 +15,11 @@ from narrow_road.grid.rules import AGENT, HUMAN, GridConfig
 from narrow_road.grid.states import decode_index, n_states
 from narrow_road.policy import Observation
 from narrow_road.registry import SpecError, make_agent, make_humans
-from narrow_road.rl.policies import REPO_POLICIES, available_policies, load_sb3_policy, read_manifest
+from narrow_road.files import SHIPPED_POLICIES
+from narrow_road.policy_folders import available_policies, read_manifest
+from narrow_road.rl.policies import load_sb3_policy
 
-SHIPPED = [p.name for p in sorted(REPO_POLICIES.iterdir()) if (p / "manifest.json").is_file()]
+SHIPPED = [p.name for p in sorted(SHIPPED_POLICIES.iterdir()) if (p / "manifest.json").is_file()]
 REQUIRED = ("algorithm", "env_id", "env_config", "population", "seed", "steps", "evaluation", "versions", "side")
 
 
@@ -46,7 +48,7 @@ def test_the_expected_policies_ship():
 
 @pytest.mark.parametrize("name", SHIPPED)
 def test_shipped_policy_manifest_loads_and_plays_legal_moves(name):
-    folder = REPO_POLICIES / name
+    folder = SHIPPED_POLICIES / name
     man = read_manifest(folder)
     for k in REQUIRED:
         assert k in man and man[k] is not None, f"{name}: manifest lacks {k}"
@@ -76,7 +78,7 @@ def test_shipped_policy_manifest_loads_and_plays_legal_moves(name):
 def test_human_player_plays_the_human_side_in_the_engine():
     from narrow_road.rl.evaluation import evaluate
     from narrow_road.rl.human_env import resolve_agents
-    man = read_manifest(REPO_POLICIES / "ppo-human")
+    man = read_manifest(SHIPPED_POLICIES / "ppo-human")
     assert man["side"] == "human" and man["env_id"] == "narrow_road/HumanSide-v0"
     assert man["play"] == "stochastic" and "log p_anchor" in man["objective"]
     cfg = GridConfig()
@@ -88,7 +90,7 @@ def test_human_player_plays_the_human_side_in_the_engine():
     assert r1["episodes"] == 300 and r1["human_score"] == r2["human_score"]
     assert r1["human_low"] <= r1["human_score"] <= r1["human_high"]
     with pytest.raises(ValueError, match="trained as the human"):
-        load_sb3_policy(REPO_POLICIES / "ppo-human").reset(cfg, AGENT, 1, np.random.default_rng(0))
+        load_sb3_policy(SHIPPED_POLICIES / "ppo-human").reset(cfg, AGENT, 1, np.random.default_rng(0))
 
 
 def test_learned_agents_sit_in_the_sarl_table():
@@ -133,7 +135,7 @@ def test_decision_env_drives_exactly_like_scenario_drive():
 
 def test_narrowroad_policy_drives_in_the_drive_command():
     from narrow_road.cli import app
-    man = read_manifest(REPO_POLICIES / "ppo-narrowroad")
+    man = read_manifest(SHIPPED_POLICIES / "ppo-narrowroad")
     assert man["env_id"] == "narrow_road/NarrowRoadDecision-v0" and man["env_config"]["driver"] == "mixed"
     ev, base = man["evaluation"], man["baselines_same_seeds"]
     assert "sarl" in base and base["sarl"]["seed"] == ev["seed"] and base["sarl"]["episodes"] == ev["episodes"]
@@ -151,7 +153,7 @@ def test_anchor_bonus_is_weight_times_log_probability_of_the_move(tmp_path):
     from narrow_road.humans.bc import load_bc
     from narrow_road.rl.grid_env import GridEnvConfigError
     from narrow_road.rl.human_env import HumanSideEnv
-    path = str(REPO_POLICIES / "ppo-human" / "anchor-bc.json")
+    path = str(SHIPPED_POLICIES / "ppo-human" / "anchor-bc.json")
     cfg = GridConfig()
     plain = HumanSideEnv(agents="careful")
     env = HumanSideEnv(agents="careful", anchor=f"bc:{path}", anchor_weight=2.0)
@@ -186,7 +188,7 @@ def test_human_loglik_table_has_every_row(study_export):
     assert rows["bc-logistic"]["ll_all"] > rows["uniform"]["ll_all"] + 0.2
     assert rows["bc-logistic"]["ll_subset"] > rows["uniform"]["ll_subset"]
     # the subset is the fold the PPO player's anchor never saw
-    assert rep["subset"] == read_manifest(REPO_POLICIES / "ppo-human")["anchor_held_out"]
+    assert rep["subset"] == read_manifest(SHIPPED_POLICIES / "ppo-human")["anchor_held_out"]
     # uniform is exactly -log(#legal) averaged: every human move has 2..4 legal options
     assert -math.log(4) <= rows["uniform"]["ll_all"] <= -math.log(2)
 
@@ -205,7 +207,7 @@ def test_human_ll_cli_json_and_bad_eps(study_export):
 @pytest.mark.parametrize("name", SHIPPED)
 def test_manifest_round_trips_to_its_reproduce_command(name):
     from narrow_road.rl.train import config_from_manifest, reproduce_command
-    man = read_manifest(REPO_POLICIES / name)
+    man = read_manifest(SHIPPED_POLICIES / name)
     assert reproduce_command(config_from_manifest(man).validate()) == man["reproduce"]
 
 

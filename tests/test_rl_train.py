@@ -12,7 +12,8 @@ from narrow_road.grid.rules import AGENT, HUMAN, STAY, GridConfig
 from narrow_road.grid.states import decode_index, n_states
 from narrow_road.policy import Observation, observe
 from narrow_road.registry import SpecError, make_agent, make_humans
-from narrow_road.rl.policies import PolicyLoadError, SB3Policy, load_sb3_policy
+from narrow_road.policy_folders import PolicyLoadError
+from narrow_road.rl.policies import SB3Policy, load_sb3_policy
 from narrow_road.rl.train import TrainConfig, TrainError, latest_checkpoint, train
 
 

@@ -16,10 +16,12 @@ import pytest
 from typer.testing import CliRunner
 
 from narrow_road.registry import SpecError, make_agent
-from narrow_road.rl.policies import REPO_POLICIES, PolicyLoadError, load_sb3_policy, resolve_policy_dir
-from narrow_road.rl.safe_load import UnsafeFileError, seal_folder, sha256_file, verify_folder
+from narrow_road.files import SHIPPED_POLICIES
+from narrow_road.policy_folders import (PolicyLoadError, UnsafeFileError, resolve_policy_dir, seal_folder, sha256_file,
+                                        verify_folder)
+from narrow_road.rl.policies import load_sb3_policy
 
-SHIPPED = [p.name for p in sorted(REPO_POLICIES.iterdir()) if (p / "manifest.json").is_file()]
+SHIPPED = [p.name for p in sorted(SHIPPED_POLICIES.iterdir()) if (p / "manifest.json").is_file()]
 
 
 class Marker:
@@ -49,8 +51,8 @@ def _rezip(src: Path, dst: Path, edit_data=None, extra: dict | None = None, repl
 def _crafted_folder(tmp_path: Path, name: str = "ppo-mixed", seal: bool = True, **kw) -> Path:
     folder = tmp_path / "evil"
     folder.mkdir(exist_ok=True)
-    _rezip(REPO_POLICIES / name / "model.zip", folder / "model.zip", **kw)
-    man = json.loads((REPO_POLICIES / name / "manifest.json").read_text())
+    _rezip(SHIPPED_POLICIES / name / "model.zip", folder / "model.zip", **kw)
+    man = json.loads((SHIPPED_POLICIES / name / "manifest.json").read_text())
     man.pop("sha256", None)
     (folder / "manifest.json").write_text(json.dumps(man))
     if seal:  # the attacker ships a matching digest: the loader must still run nothing
@@ -141,8 +143,8 @@ def test_bad_manifests_are_one_clear_error(tmp_path, text, msg):
 
 def test_every_shipped_manifest_verifies():
     for name in SHIPPED:
-        man = verify_folder(REPO_POLICIES / name)
-        assert man["sha256"]["model.zip"] == sha256_file(REPO_POLICIES / name / "model.zip")
+        man = verify_folder(SHIPPED_POLICIES / name)
+        assert man["sha256"]["model.zip"] == sha256_file(SHIPPED_POLICIES / name / "model.zip")
 
 
 def test_shipped_names_are_not_shadowed_by_the_working_directory(tmp_path, monkeypatch):
@@ -153,7 +155,7 @@ def test_shipped_names_are_not_shadowed_by_the_working_directory(tmp_path, monke
     shutil.copytree(_crafted_folder(tmp_path, edit_data=lambda d: d.update(
         {"surprise": {":type:": "x", ":serialized:": _payload(marker)}})), local)
     for spec in ("ppo-mixed", "policies/ppo-mixed"):
-        assert resolve_policy_dir(spec).resolve() == (REPO_POLICIES / "ppo-mixed").resolve()
+        assert resolve_policy_dir(spec).resolve() == (SHIPPED_POLICIES / "ppo-mixed").resolve()
     make_agent("sb3:ppo-mixed")
     assert resolve_policy_dir("./policies/ppo-mixed").resolve() == local.resolve()
     with pytest.raises(SpecError, match="pickled object"):
@@ -223,7 +225,7 @@ def test_a_policy_loaded_to_play_acts_as_the_trainable_load_and_cannot_be_traine
     import torch
 
     from narrow_road.rl.safe_load import PlayOnlyOptimizer, load_model
-    folder = REPO_POLICIES / "ppo-mixed"
+    folder = SHIPPED_POLICIES / "ppo-mixed"
     man = verify_folder(folder)
     play = load_model(folder / "model.zip", man["algorithm"], man, play_only=True)
     full = load_model(folder / "model.zip", man["algorithm"], man)

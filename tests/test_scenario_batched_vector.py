@@ -1,4 +1,4 @@
-"""Native vector envs of the continuous road (scenario.batched.vector) and their SB3 adapter (rl.vec) against
+"""Native vector envs of the continuous road (rl.narrow_vector) and their SB3 adapter (rl.vec) against
 the single envs: same seeds, same actions -> the same observations, rewards, episode ends and autoresets."""
 import gymnasium as gym
 import numpy as np
@@ -6,7 +6,7 @@ import pytest
 
 import narrow_road  # noqa: F401  (registers the ids)
 from narrow_road.rl.narrow_env import PilotDecisionEnv
-from narrow_road.scenario.batched.vector import NarrowRoadVectorEnv, PilotDecisionVectorEnv
+from narrow_road.rl.narrow_vector import NarrowRoadVectorEnv, PilotDecisionVectorEnv
 
 
 def _singles_next_step(envs, actions, pending):

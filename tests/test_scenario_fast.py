@@ -139,7 +139,7 @@ def test_float_kinematics_are_highway_envs():
 @pytest.mark.parametrize("config", [{"driver": "tom", "observation": {"type": "dict"}},
                                     {"driver": "pusher", "action": {"type": "continuous"}}])
 def test_the_vector_envs_fast_engine_gives_the_batched_engines_results(config):
-    from narrow_road.scenario.batched.vector import NarrowRoadVectorEnv
+    from narrow_road.rl.narrow_vector import NarrowRoadVectorEnv
     envs = [NarrowRoadVectorEnv(2, config=config, autoreset_mode="same-step", engine=e) for e in ("batched", "fast")]
     outs = [e.reset(seed=5) for e in envs]
     rng = np.random.default_rng(3)

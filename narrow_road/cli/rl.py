@@ -16,12 +16,10 @@ from narrow_road.humans.bc import BCError, fit_and_report, fit_bc_excluding_fold
 from narrow_road.humans.likelihood import human_loglik_table
 from narrow_road.registry import SpecError
 from narrow_road.rl.grid_env import GridEnvConfigError
-from narrow_road.rl.policies import PolicyLoadError
+from narrow_road.policy_folders import PolicyLoadError, UnsafeFileError, seal_folder
 from narrow_road.rl.train import TrainConfig, TrainError, reevaluate as _reeval, train as _train
 from narrow_road.humans.bc import BCError
-from narrow_road.files import write_atomic
-from narrow_road.rl.safe_load import UnsafeFileError, seal_folder
-from narrow_road.rl.policies import REPO_POLICIES
+from narrow_road.files import SHIPPED_POLICIES, write_atomic
 from narrow_road.scenario import DEFAULT_DRIVER
 
 
@@ -306,7 +304,7 @@ def policy_seal(
     Train does this for the models it writes.  Loading refuses a folder whose files do not match; seal only
     files you trust to be what you think they are - loading never unpickles anything, the digest guards
     against a changed file."""
-    if Path(folder).resolve().is_relative_to(REPO_POLICIES.resolve()):
+    if Path(folder).resolve().is_relative_to(SHIPPED_POLICIES.resolve()):
         fail(f"{folder} is a shipped policy; its digests are part of the release (copy it elsewhere to reseal)")
     try:
         man = seal_folder(folder, write=write_atomic)

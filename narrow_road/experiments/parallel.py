@@ -7,8 +7,8 @@ self-contained and seeded, so the results are identical whatever the number of w
 in the order of the tasks.
 
 :func:`make_executor` gives the chunked engine (:mod:`narrow_road.experiments.streaming`) somewhere to run
-its chunks: a process pool, or a Ray cluster through the sweep's :class:`RayExecutor` (``"local"`` starts
-one bound to 127.0.0.1).  Both have ``map(fn, items)`` yielding ``(index, result, error)`` as items finish
+its chunks: a process pool, or a Ray cluster through :class:`RayExecutor` (``"local"`` starts
+one bound to 127.0.0.1; the sweeps, :mod:`narrow_road.experiments.sweep`, run their cells on it too).  Both have ``map(fn, items)`` yielding ``(index, result, error)`` as items finish
 and ``close()``.
 """
 from __future__ import annotations
@@ -89,7 +89,7 @@ def grid_tasks(agents: list, populations: list, seeds: list[int], episodes: int,
 
 
 class ProcessExecutor:
-    """``map`` over a process pool of ``workers`` processes (the same interface as the sweep's Ray one)."""
+    """``map`` over a process pool of ``workers`` processes (the same interface as :class:`RayExecutor`)."""
 
     def __init__(self, workers: int):
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
@@ -117,12 +117,67 @@ class ProcessExecutor:
         pass
 
 
+class ExecutorError(ValueError):
+    """An executor that cannot start (Ray asked for but not installed); one line saying what to do."""
+
+
+class RayExecutor:
+    """Cells as Ray tasks: ``address="local"`` starts a local Ray instance (``workers`` CPUs), any other
+    address joins that cluster (``ray.init(address=...)``)."""
+
+    def __init__(self, address: str, workers: int = 1):
+        try:
+            import ray  # the optional extra narrow-road[ray], heavy: loaded only for a Ray run
+        except ImportError:
+            raise ExecutorError("--ray-address needs Ray: pip install 'narrow-road[ray]' (or pip install ray); "
+                             "or run without --ray-address for local processes") from None
+        self.ray = ray
+        self._started = False
+        if not ray.is_initialized():
+            kw = dict(include_dashboard=False, log_to_driver=False, configure_logging=False)
+            if address == "local":
+                # a private local instance whose every server requires a random token that only this
+                # process (and the workers it starts) knows: Ray 2.61's GCS and raylet listen on all
+                # interfaces whatever address is asked (0.0.0.0 is compiled in), so the token is what
+                # keeps other machines out (a client without it is refused; measured)
+                import os
+                import secrets
+                os.environ.setdefault("RAY_AUTH_MODE", "token")
+                os.environ.setdefault("RAY_AUTH_TOKEN", secrets.token_hex(32))
+                ray.init(num_cpus=max(int(workers), 1), **kw)
+            else:
+                ray.init(address=address, **kw)
+            self._started = True
+
+    def map(self, fn, items: list):
+        ray = self.ray
+        remote = ray.remote(num_cpus=1, max_retries=0)(fn)
+        refs = {remote.remote(x): i for i, x in enumerate(items)}
+        pending = list(refs)
+        try:
+            while pending:
+                done, pending = ray.wait(pending, num_returns=1)
+                for ref in done:
+                    try:
+                        yield refs[ref], ray.get(ref), None
+                    except Exception as e:  # noqa: BLE001 - RayTaskError wraps the cell's error
+                        yield refs[ref], None, getattr(e, "cause", None) or e
+        except BaseException:
+            for ref in pending:
+                ray.cancel(ref, force=True)
+            raise
+
+    def close(self):
+        if self._started:
+            self.ray.shutdown()
+
+
 def make_executor(workers: int = 1, ray_address: str | None = None):
     """A Ray executor when ``ray_address`` is given (``"local"`` or ``HOST:PORT``), else a process pool."""
     if ray_address:
-        from narrow_road.experiments.sweep import RayExecutor   # ray is an optional extra: imported on demand
         return RayExecutor(ray_address, workers)
     return ProcessExecutor(workers)
 
 
-__all__ = ["Task", "run_task", "run_tasks", "grid_tasks", "ProcessExecutor", "make_executor"]
+__all__ = ["Task", "run_task", "run_tasks", "grid_tasks", "ProcessExecutor", "RayExecutor", "ExecutorError",
+           "make_executor"]

@@ -52,6 +52,7 @@ from narrow_road.humans.populations import population_names
 from narrow_road.humans.recipe import recipe_names
 from narrow_road.planning import SEED_SOLVE, SolvedPolicy, beta_report, build_agent_mdp, solve
 from narrow_road.planning import evaluate as exact_evaluate
+from narrow_road.policy_folders import read_manifest, resolve_policy_dir
 from narrow_road.registry import make_agent, make_humans, saved_policies
 
 # ---- the paper's published numbers (reference data: these are the PAPER's, not our output) ---------
@@ -522,13 +523,9 @@ def _build_agents(b, cfg, o, st):
 
 
 def _learned_agents(cfg, notes: list) -> dict:
-    """The shipped SB3 agents named in :data:`REPORT_LEARNED` (``sb3:NAME``), if SB3 is importable - a fixed
-    list, so the report's tables do not change with whatever else is in ``policies/``."""
-    try:
-        from narrow_road.rl.policies import read_manifest, resolve_policy_dir
-    except Exception as e:  # noqa: BLE001 - the RL extra is optional for the report
-        notes.append(f"learned agents: {type(e).__name__}: {e}")
-        return {}
+    """The shipped SB3 agents named in :data:`REPORT_LEARNED` (``sb3:NAME``, built through the ``sb3:`` SPEC;
+    one that cannot load, e.g. without SB3, is a note) - a fixed list, so the report's tables do not change
+    with whatever else is in ``policies/``."""
     out = {}
     for name in REPORT_LEARNED:
         try:

@@ -17,7 +17,9 @@ A sweep is a config file (TOML or JSON, same keys) describing a grid; every comb
   checkpoints), then the trained policy is evaluated like an evaluate cell (``episodes`` games,
   ``[train] eval_seed``, the same for every cell).  The RL package trains: it registers the trainer
   (:func:`register_trainer`) as one of :data:`narrow_road.SPEC_PROVIDERS`, since this module sits a layer
-  below it.
+  below it.  An ``sb3:`` agent of a grid is checked at parse time by its folder's digests
+  (:mod:`narrow_road.policy_folders`: no torch, nothing unpickled) and loaded in its cell through the SPEC
+  registry, so this module never imports :mod:`narrow_road.rl`.
 
 Example (``scripts/sweep_beta.toml``)::
 
@@ -103,8 +105,9 @@ from narrow_road.agents.planned import PLANNED
 from narrow_road.data.io import FORMAT, VERSION, jsonl_text, read_dataset, record_from_dict, write_dataset
 from narrow_road.data.records import Dataset
 from narrow_road.experiments.engine import run_episodes
-from narrow_road.experiments.parallel import _context
+from narrow_road.experiments.parallel import ExecutorError, RayExecutor, _context
 from narrow_road.files import atomic_writer, write_atomic
+from narrow_road.policy_folders import UnsafeFileError, parse_spec_rest, resolve_policy_dir, verify_folder
 from narrow_road.grid.rules import GameConfigError, GridConfig
 from narrow_road.registry import (_AGENT_PREFIXES, _HUMAN_PREFIXES, SpecError, agent_names, human_names,
                                   make_agent, make_humans, valid_forms)
@@ -239,10 +242,8 @@ def _spec_ok(spec, kind: str, field_name: str, cfg) -> str:
     if spec.startswith("sb3:") and "sb3" in prefixes:
         # a trained model is not loaded to validate a config: its folder is found and its files checked
         # against the manifest's digests (no torch, nothing unpickled; loading happens in the cell)
-        from narrow_road.rl.policies import _parse_spec_rest, resolve_policy_dir
-        from narrow_road.rl.safe_load import UnsafeFileError, verify_folder
         try:
-            ref, _ = _parse_spec_rest(spec[4:])
+            ref, _ = parse_spec_rest(spec[4:])
             man = verify_folder(resolve_policy_dir(ref))
         except (SpecError, UnsafeFileError) as e:
             raise SweepError(f"{field_name}: {e}") from None
@@ -596,61 +597,14 @@ class LocalExecutor:
         pass
 
 
-class RayExecutor:
-    """Cells as Ray tasks: ``address="local"`` starts a local Ray instance (``workers`` CPUs), any other
-    address joins that cluster (``ray.init(address=...)``)."""
-
-    def __init__(self, address: str, workers: int = 1):
-        try:
-            import ray  # the optional extra narrow-road[ray], heavy: loaded only for a Ray run
-        except ImportError:
-            raise SweepError("--ray-address needs Ray: pip install 'narrow-road[ray]' (or pip install ray); "
-                             "or run without --ray-address for local processes") from None
-        self.ray = ray
-        self._started = False
-        if not ray.is_initialized():
-            kw = dict(include_dashboard=False, log_to_driver=False, configure_logging=False)
-            if address == "local":
-                # a private local instance whose every server requires a random token that only this
-                # process (and the workers it starts) knows: Ray 2.61's GCS and raylet listen on all
-                # interfaces whatever address is asked (0.0.0.0 is compiled in), so the token is what
-                # keeps other machines out (a client without it is refused; measured)
-                import os
-                import secrets
-                os.environ.setdefault("RAY_AUTH_MODE", "token")
-                os.environ.setdefault("RAY_AUTH_TOKEN", secrets.token_hex(32))
-                ray.init(num_cpus=max(int(workers), 1), **kw)
-            else:
-                ray.init(address=address, **kw)
-            self._started = True
-
-    def map(self, fn, items: list):
-        ray = self.ray
-        remote = ray.remote(num_cpus=1, max_retries=0)(fn)
-        refs = {remote.remote(x): i for i, x in enumerate(items)}
-        pending = list(refs)
-        try:
-            while pending:
-                done, pending = ray.wait(pending, num_returns=1)
-                for ref in done:
-                    try:
-                        yield refs[ref], ray.get(ref), None
-                    except Exception as e:  # noqa: BLE001 - RayTaskError wraps the cell's error
-                        yield refs[ref], None, getattr(e, "cause", None) or e
-        except BaseException:
-            for ref in pending:
-                ray.cancel(ref, force=True)
-            raise
-
-    def close(self):
-        if self._started:
-            self.ray.shutdown()
-
-
 def make_executor(workers: int = 1, ray_address: str | None = None):
-    """The executor of a run: :class:`RayExecutor` when ``ray_address`` is given, else :class:`LocalExecutor`."""
+    """The executor of a run: :class:`~narrow_road.experiments.parallel.RayExecutor` when ``ray_address`` is
+    given (its errors as :class:`SweepError`), else :class:`LocalExecutor`."""
     if ray_address:
-        return RayExecutor(ray_address, workers)
+        try:
+            return RayExecutor(ray_address, workers)
+        except ExecutorError as e:
+            raise SweepError(str(e)) from None
     return LocalExecutor(workers)
 
 
@@ -914,4 +868,4 @@ def summary_rows(rows: list[dict]) -> list[dict]:
 
 __all__ = ["Sweep", "SweepResult", "SweepError", "GridSpec", "BoardSpec", "TrainSpec", "load_sweep",
            "parse_sweep", "make_cells", "run_cell", "run_sweep", "summary_rows", "make_executor",
-           "LocalExecutor", "RayExecutor", "finished", "cell_paths", "beta_agents", "ROW_KEYS"]
+           "LocalExecutor", "finished", "cell_paths", "beta_agents", "ROW_KEYS"]

@@ -36,6 +36,7 @@ from narrow_road.grid.rules import AGENT, N_ACTIONS, STAY
 from narrow_road.policy import Policy, as_action
 from narrow_road.rl.grid_env import GridEnvConfigError, check_beta, merge_config
 from narrow_road.scenario import DEFAULT_DRIVER
+from narrow_road.scenario.road import ScenarioConfigError
 
 
 class _Ask(Policy):
@@ -67,10 +68,9 @@ class PilotDecisionEnv(gym.Env):
                                                             beta=beta, scenario=scenario, engine=engine), config)
             preset, driver, driver_params, beta, scenario, engine = (
                 kw["preset"], kw["driver"], kw["driver_params"], kw["beta"], kw["scenario"], kw["engine"])
-        from narrow_road.scenario.pilot import GridPilot
-        from narrow_road.scenario.drivers import DriverError
-        from narrow_road.scenario.evaluate import make_env
-        from narrow_road.scenario.road import ScenarioConfigError
+        from narrow_road.scenario.pilot import GridPilot  # loads highway-env (heavy): only when the env is built
+        from narrow_road.scenario.drivers import DriverError  # loads highway-env (heavy): only when built
+        from narrow_road.scenario.evaluate import make_env  # loads highway-env (heavy): only when built
         self.beta = check_beta(beta)
         self.preset, self.driver_spec = preset, driver
         if engine not in self.ENGINES:
@@ -79,7 +79,7 @@ class PilotDecisionEnv(gym.Env):
         self.engine = engine
         try:
             if engine == "fast":
-                from narrow_road.scenario.fast import FastRoadEnv
+                from narrow_road.scenario.fast import FastRoadEnv  # loads highway-env (heavy): only when used
                 self.env = FastRoadEnv(config={"preset": preset, "driver": driver,
                                                "driver_params": driver_params or {}, "scenario": scenario or {}},
                                        observe=False)

@@ -3,8 +3,9 @@
 A trained artefact is a folder ``policies/NAME/`` with ``model.zip`` (SB3's own format) and
 ``manifest.json`` (algorithm, env id and config, population, seed, steps, evaluation scores, package
 versions; see :mod:`narrow_road.rl.train`).  :func:`load_sb3_policy` accepts the folder, its
-``model.zip``, or a bare NAME of a shipped policy (see :func:`resolve_policy_dir`).  Loading never unpickles
-anything from the archive and checks it against the SHA-256 in its manifest (:mod:`narrow_road.rl.safe_load`).
+``model.zip``, or a bare NAME of a shipped policy (see :func:`narrow_road.policy_folders.resolve_policy_dir`:
+finding and verifying a folder is file work a floor below RL).  Loading never unpickles anything from the
+archive and checks it against the SHA-256 in its manifest (:mod:`narrow_road.rl.safe_load`).
 SPEC forms: ``sb3:policies/NAME`` or ``sb3:NAME`` (agent side, or the human side for models trained
 as the human), ``#greedy`` / ``#stochastic`` to choose how it plays (default: the manifest's ``play``,
 ``greedy`` unless trained otherwise - the human-like ``ppo-human`` samples its moves).  Models trained on
@@ -14,109 +15,17 @@ policies of the road's grid and drive through the scenario's ``GridPilot`` like 
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
-from narrow_road.files import SHIPPED_POLICIES
 from narrow_road.grid.rules import AGENT, HUMAN, STAY, GridConfig
 from narrow_road.grid.states import state_index
 from narrow_road.policy import Observation, Policy, sample_legal
-from narrow_road.registry import SpecError
-from narrow_road.rl.safe_load import UnsafeFileError, load_model, read_manifest_file, verify_folder
+from narrow_road.policy_folders import PolicyLoadError, UnsafeFileError, resolve_policy_dir, verify_folder
+from narrow_road.rl.algos import algo_class, set_torch_threads
+from narrow_road.rl.safe_load import load_model
 
-REPO_POLICIES = SHIPPED_POLICIES
-ALGOS = ("ppo", "dqn", "maskable-ppo", "a2c")
-# the class that loads each algorithm's model.zip (written into every manifest as ``algorithm_class``)
-ALGO_CLASSES = {"ppo": "stable_baselines3.PPO", "dqn": "stable_baselines3.DQN", "a2c": "stable_baselines3.A2C",
-                "maskable-ppo": "sb3_contrib.MaskablePPO"}
-# SB3 algorithms that need a continuous (Box) action space; every trainable env here acts in Discrete(4)
-CONTINUOUS_ONLY = ("sac", "td3", "ddpg")
-
-
-class PolicyLoadError(SpecError):
-    """An sb3 SPEC that names no loadable model; the message lists what was tried and what exists."""
-
-
-def set_torch_threads(n: int = 1) -> None:
-    import torch  # torch is heavy to import: loaded only when used
-    if torch.get_num_threads() != n:
-        torch.set_num_threads(n)
-
-
-def algo_class(algo: str):
-    """'ppo' | 'dqn' | 'maskable-ppo' | 'a2c' -> the SB3 class (imported lazily)."""
-    algo = algo.lower()
-    if algo == "ppo":
-        from stable_baselines3 import PPO  # stable-baselines3 is heavy to import: loaded only when used
-        return PPO
-    if algo == "dqn":
-        from stable_baselines3 import DQN  # stable-baselines3 is heavy to import: loaded only when used
-        return DQN
-    if algo == "a2c":
-        from stable_baselines3 import A2C  # stable_baselines3 is heavy to import: loaded only when used
-        return A2C
-    if algo in ("maskable-ppo", "maskableppo", "maskable_ppo"):
-        from sb3_contrib import MaskablePPO  # sb3-contrib is heavy to import: loaded only when used
-        return MaskablePPO
-    if algo in CONTINUOUS_ONLY:
-        raise ValueError(f"algorithm {algo!r} needs a continuous action space; the trainable envs act in "
-                         f"Discrete(4) manoeuvres: use one of {', '.join(ALGOS)}")
-    raise ValueError(f"unknown algorithm {algo!r}; valid: {', '.join(ALGOS)}")
-
-
-def available_policies(dirs=None) -> list[str]:
-    """Names of the policy folders in ``dirs`` (default: the shipped ``policies/`` only; a user's own
-    trained folders are loaded by path, ``sb3:./policies/NAME``)."""
-    out = []
-    for d in dirs or (REPO_POLICIES,):
-        if Path(d).is_dir():
-            out += [p.name for p in sorted(Path(d).iterdir()) if (p / "manifest.json").is_file()]
-    return sorted(set(out))
-
-
-def _is_policy_dir(c: Path) -> bool:
-    return (c / "model.zip").is_file() and (c / "manifest.json").is_file()
-
-
-def resolve_policy_dir(ref: str | Path) -> Path:
-    """A policy reference -> the folder holding model.zip + manifest.json.
-
-    * a bare NAME (no path separator) is a shipped policy (``policies/NAME`` of this package) - a folder
-      of the same name in the working directory never shadows it; a NAME that is not shipped falls back
-      to ``./policies/NAME`` (where ``narrow-road train`` writes by default);
-    * ``policies/NAME`` (the README's form) is the shipped NAME when one exists, else that relative path;
-    * any other path (``./policies/NAME``, ``results/run1``, ``/abs/dir``, ``.../model.zip``) is that path.
-    """
-    ref = str(ref).strip()
-    p = Path(ref)
-    if p.suffix == ".zip":
-        p = p.parent
-    tried = []
-    if isinstance(ref, str) and ref and "/" not in ref and "\\" not in ref and ref not in (".", ".."):
-        cands = [REPO_POLICIES / ref, Path("policies") / ref]
-    elif len(p.parts) == 2 and p.parts[0] == "policies" and not ref.startswith("."):
-        cands = [REPO_POLICIES / p.parts[1], p]
-    else:
-        cands = [p]
-    for c in cands:
-        tried.append(str(c))
-        if _is_policy_dir(c):
-            return c
-    names = available_policies()
-    raise PolicyLoadError(
-        f"no trained policy at {ref!r} (looked for model.zip + manifest.json in: {', '.join(tried)}). "
-        f"Valid forms: sb3:NAME with NAME a shipped policy ({', '.join(names) if names else 'none'}), "
-        f"sb3:./policies/NAME or sb3:PATH/TO/DIR for your own (see narrow-road train)")
-
-
-def read_manifest(folder: Path) -> dict:
-    """The folder's manifest.json, checked for kinds (not yet against the files' digests)."""
-    try:
-        return read_manifest_file(folder)
-    except UnsafeFileError as e:
-        raise PolicyLoadError(str(e)) from None
 
 
 def observation_batch(obs: Observation, obs_type: str = "cells") -> np.ndarray:
@@ -236,17 +145,4 @@ def load_sb3_policy(ref: str | Path, cfg: GridConfig | None = None, deterministi
                      deterministic=deterministic, manifest=man)
 
 
-def _parse_spec_rest(rest: str) -> tuple[str, bool | None]:
-    """'policies/NAME' or 'policies/NAME#stochastic' -> (ref, deterministic); no mode -> None (the
-    manifest's ``play``)."""
-    if "#" in rest:
-        ref, mode = rest.split("#", 1)
-        if mode not in ("greedy", "stochastic"):
-            raise PolicyLoadError(f"sb3 SPEC mode {mode!r} unknown; valid: sb3:REF, sb3:REF#greedy, "
-                                  f"sb3:REF#stochastic")
-        return ref, mode == "greedy"
-    return rest, None
-
-
-__all__ = ["ALGO_CLASSES", "CONTINUOUS_ONLY", "SB3Policy", "load_sb3_policy", "resolve_policy_dir", "read_manifest", "available_policies",
-           "algo_class", "observation_batch", "PolicyLoadError", "ALGOS", "set_torch_threads"]
+__all__ = ["SB3Policy", "load_sb3_policy", "observation_batch"]

@@ -14,15 +14,14 @@ run code chosen by whoever made the file, so this module never does:
   observations as "none yet" (SB3 rebuilds them); a pickled entry this module does not know is refused;
 * ``*.pth`` members are read by SB3 with ``torch.load(weights_only=True)`` (tensors only).
 
-Manifests (``policies/NAME/manifest.json``) carry ``sha256``: ``{file name: hex digest}`` for every file
-of the policy folder the toolkit loads (at least ``model.zip``).  :func:`verify_folder` refuses a folder
-whose manifest is not a JSON object of the expected kinds, lacks a digest, or whose files do not match,
-with one :class:`UnsafeFileError` line.  :func:`seal_folder` writes the digests (``train`` does it for the
-models it writes; ``narrow-road policy-seal DIR`` for a folder made by hand).
+The manifests and their digests (``policies/NAME/manifest.json``: :func:`~narrow_road.policy_folders.
+verify_folder`, :func:`~narrow_road.policy_folders.seal_folder`, :class:`~narrow_road.policy_folders.
+UnsafeFileError`) are pure file and JSON work, so they live a floor below in :mod:`narrow_road.policy_folders`,
+where the report and the sweeps check a policy folder without importing RL; this module is the part that
+needs SB3 and torch: turning a verified archive into a model.
 """
 from __future__ import annotations
 
-import hashlib
 import io
 import json
 import re
@@ -30,6 +29,9 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
+
+from narrow_road.policy_folders import UnsafeFileError, verify_digest
+from narrow_road.rl.algos import algo_class
 
 MAX_ARCHIVE_BYTES = 512 * 2**20        # a grid-game model is ~0.2 MB; refuse anything absurd
 MAX_MEMBER_BYTES = 512 * 2**20
@@ -44,103 +46,6 @@ _CONST_RE = re.compile(r"ConstantSchedule\(val=([-+0-9.eE]+)\)")
 _NONE_OK = {"lr_schedule", "exploration_schedule", "replay_buffer_class", "rollout_buffer_class",
             "_last_obs", "_last_episode_starts", "_last_original_obs", "ep_info_buffer", "ep_success_buffer",
             "action_noise"}
-
-
-class UnsafeFileError(ValueError):
-    """A policy file or manifest that does not verify or holds something this loader refuses to rebuild."""
-
-
-def sha256_bytes(b: bytes) -> str:
-    return hashlib.sha256(b).hexdigest()
-
-
-def sha256_file(path: str | Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
-# ---- manifests ----------------------------------------------------------------------------------
-
-def check_manifest(man, where: str) -> dict:
-    """The manifest's kinds: a JSON object whose fields the loader reads have the right types."""
-    if not isinstance(man, dict):
-        raise UnsafeFileError(f"{where}: a manifest must be a JSON object, got {type(man).__name__}")
-    kinds = {"name": str, "algorithm": str, "env_id": str, "env_config": dict, "side": str, "play": str,
-             "sha256": dict, "hyperparameters": dict}
-    for k, t in kinds.items():
-        if k in man and man[k] is not None and not isinstance(man[k], t):
-            raise UnsafeFileError(f"{where}: field {k!r} must be a {t.__name__}, got {man[k]!r:.60}")
-    if man.get("side", "agent") not in ("agent", "human"):
-        raise UnsafeFileError(f"{where}: side must be 'agent' or 'human', got {man['side']!r}")
-    for f, h in (man.get("sha256") or {}).items():
-        if not (isinstance(f, str) and isinstance(h, str) and re.fullmatch(r"[0-9a-f]{64}", h)
-                and "/" not in f and "\\" not in f and f not in ("", ".", "..")):
-            raise UnsafeFileError(f"{where}: sha256 entries must be 'FILE NAME': '<64 hex digits>', got "
-                                  f"{f!r}: {h!r:.70}")
-    return man
-
-
-def read_manifest_file(folder: str | Path) -> dict:
-    p = Path(folder) / "manifest.json"
-    try:
-        text = p.read_text(encoding="utf-8")
-        if len(text) > 16 * 2**20:
-            raise UnsafeFileError(f"{p}: {len(text)} characters is too large for a manifest")
-        man = json.loads(text)
-    except UnsafeFileError:
-        raise
-    except RecursionError:
-        raise UnsafeFileError(f"{p}: JSON nested too deeply") from None
-    except (OSError, UnicodeDecodeError, ValueError) as e:
-        raise UnsafeFileError(f"{p} is unreadable: {e}") from None
-    return check_manifest(man, str(p))
-
-
-def verify_digest(data: bytes, man: dict, name: str, where: str) -> None:
-    want = (man.get("sha256") or {}).get(name)
-    if want is None:
-        raise UnsafeFileError(
-            f"{where}/manifest.json has no sha256 for {name}; refusing to load an unverified file "
-            f"(if you made this folder yourself: narrow-road policy-seal {where})")
-    got = sha256_bytes(data)
-    if got != want:
-        raise UnsafeFileError(f"{where}/{name} does not match its manifest (sha256 {got[:12]}... != "
-                              f"{want[:12]}...): the file was changed or replaced; refusing to load it")
-
-
-def verify_folder(folder: str | Path) -> dict:
-    """Check every file the manifest names (model.zip required) against its digest; returns the manifest."""
-    folder = Path(folder)
-    man = read_manifest_file(folder)
-    digests = man.get("sha256") or {}
-    if "model.zip" not in digests:
-        verify_digest(b"", man, "model.zip", str(folder))
-    for name in digests:
-        p = folder / name
-        if not p.is_file():
-            raise UnsafeFileError(f"{folder}/manifest.json lists {name}, which is missing")
-        verify_digest(p.read_bytes(), man, name, str(folder))
-    return man
-
-
-def seal_folder(folder: str | Path, write=None) -> dict:
-    """Record the SHA-256 of model.zip and every other regular file beside the manifest; returns the
-    manifest written."""
-    folder = Path(folder)
-    man = read_manifest_file(folder)
-    if not (folder / "model.zip").is_file():
-        raise UnsafeFileError(f"{folder} has no model.zip")
-    man["sha256"] = {p.name: sha256_file(p) for p in sorted(folder.iterdir())
-                     if p.is_file() and not p.is_symlink() and p.name != "manifest.json"
-                     and not p.name.startswith(".")}
-    text = json.dumps(man, indent=2) + "\n"
-    if write is None:
-        from narrow_road.files import write_atomic as write
-    write(folder / "manifest.json", text)
-    return man
 
 
 # ---- the archive --------------------------------------------------------------------------------
@@ -333,7 +238,6 @@ def load_model(path: str | Path, algo: str, manifest: dict, where: str | None = 
     the digest under the file's own name) and loaded without unpickling anything. ``play_only`` builds
     it without a torch optimiser (:class:`PlayOnlyOptimizer`: loads in a fraction of the time; it acts
     exactly the same but cannot be trained further)."""
-    from narrow_road.rl.policies import algo_class
     path = Path(path)
     where = where or str(path.parent)
     blob = read_archive(path)
@@ -354,5 +258,4 @@ def load_model(path: str | Path, algo: str, manifest: dict, where: str | None = 
         raise UnsafeFileError(f"{where}/{path.name} cannot be loaded safely: {msg[:300]}") from None
 
 
-__all__ = ["UnsafeFileError", "PlayOnlyOptimizer", "sha256_file", "sha256_bytes", "verify_folder", "seal_folder", "load_model",
-           "defuse", "rebuild_space", "read_manifest_file", "check_manifest", "verify_digest"]
+__all__ = ["PlayOnlyOptimizer", "load_model", "read_archive", "defuse", "rebuild_space"]

@@ -11,13 +11,15 @@ from __future__ import annotations
 
 from narrow_road.experiments.sweep import register_trainer
 from narrow_road.registry import register_agent_prefix, register_catalogue, register_humans_prefix
-from narrow_road.rl.policies import (ALGOS, REPO_POLICIES, PolicyLoadError, _parse_spec_rest, load_sb3_policy,
-                                     read_manifest)
+from narrow_road.files import SHIPPED_POLICIES
+from narrow_road.policy_folders import PolicyLoadError, parse_spec_rest, read_manifest
+from narrow_road.rl.algos import ALGOS
+from narrow_road.rl.policies import load_sb3_policy
 from narrow_road.rl.train import sweep_train_cell
 
 
 def _load(rest, cfg, side_name):
-    ref, det = _parse_spec_rest(rest)
+    ref, det = parse_spec_rest(rest)
     pol = load_sb3_policy(ref, cfg, deterministic=det)
     if pol.manifest.get("side", "agent") != side_name:
         raise PolicyLoadError(f"sb3:{rest} was trained as the {pol.manifest.get('side', 'agent')}; "
@@ -40,8 +42,8 @@ def _sb3_humans(rest, cfg, **kw):
 @register_catalogue("sb3")
 def _shipped_sb3() -> list[tuple[str, dict]]:
     out = []
-    if REPO_POLICIES.is_dir():
-        for p in sorted(REPO_POLICIES.iterdir()):
+    if SHIPPED_POLICIES.is_dir():
+        for p in sorted(SHIPPED_POLICIES.iterdir()):
             if (p / "manifest.json").is_file() and (p / "model.zip").is_file():
                 out.append((f"sb3:{p.name}", read_manifest(p)))
     return out

@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 import narrow_road
-from narrow_road.files import write_atomic
+from narrow_road.files import atomic_writer, write_atomic
 from narrow_road.grid.rules import HUMAN, GridConfig
 from narrow_road.grid.states import decode_index, n_states
 from narrow_road.policy import Observation
@@ -43,9 +43,10 @@ from narrow_road.rl.evaluation import evaluate
 from narrow_road.rl.grid_env import GridRoadEnv, check_beta, resolve_humans
 from narrow_road.rl.human_env import HumanSideEnv, resolve_agents, resolve_anchor
 from narrow_road.rl.narrow_env import PilotDecisionEnv
-from narrow_road.rl.policies import (ALGO_CLASSES, ALGOS, CONTINUOUS_ONLY, SB3Policy, algo_class, load_sb3_policy,
-                                     observation_batch, read_manifest, set_torch_threads)
-from narrow_road.rl.safe_load import sha256_file
+from narrow_road.policy_folders import UnsafeFileError, read_manifest, read_manifest_file, sha256_file
+from narrow_road.rl.algos import ALGO_CLASSES, ALGOS, CONTINUOUS_ONLY, algo_class, set_torch_threads
+from narrow_road.rl.policies import SB3Policy, load_sb3_policy, observation_batch
+from narrow_road.rl.safe_load import load_model
 from narrow_road.scenario import DEFAULT_DRIVER
 from narrow_road.scenario.road import ScenarioConfigError, preset
 
@@ -254,14 +255,14 @@ def make_vec_env(tc: TrainConfig, batched: bool | None = None, log_dir: Path | N
                  append: bool = False):
     """The training VecEnv.  NarrowRoad-v0 (the pilot-epoch decision env) runs as its native vector env
     (:func:`narrow_road.rl.vec.sb3_vec_env`): on the scalar fast path up to
-    :data:`~narrow_road.scenario.batched.vector.FAST_MAX_ENVS` envs, on the batched numpy scene above
+    :data:`~narrow_road.rl.narrow_vector.FAST_MAX_ENVS` envs, on the batched numpy scene above
     (``batched=True`` / ``False`` forces one) - the highway-env env's observations, rewards and episodes
     either way (tests/test_scenario_batched_vector.py, tests/test_scenario_fast.py).
     Other envs: a DummyVecEnv.  With ``log_dir`` every episode goes to SB3 monitor files there (``append``:
     continue them)."""
     from stable_baselines3.common.vec_env import DummyVecEnv  # stable_baselines3 is heavy to import: loaded only when used
     if tc.env == "NarrowRoad-v0":
-        from narrow_road.rl.vec import sb3_vec_env
+        from narrow_road.rl.vec import sb3_vec_env  # loads stable-baselines3 (heavy): only when training
         engine = "auto" if batched is None else ("batched" if batched else "fast")
         venv = sb3_vec_env(tc.n_envs, preset=tc.preset, driver=tc.driver, beta=tc.beta, engine=engine,
                            monitor=log_dir is None)
@@ -336,7 +337,6 @@ def _checkpoint_callback(folder: Path, every: int, algo: str):
 
 
 def _write(path: Path, text: str) -> None:
-    from narrow_road.files import write_atomic
     write_atomic(path, text)
 
 
@@ -357,7 +357,6 @@ _RB_FIELDS = ("observations", "next_observations", "actions", "rewards", "dones"
 def save_replay_buffer(rb, path: Path) -> None:
     """A replay buffer's arrays and position as a plain .npz (no pickle; read back with
     :func:`load_replay_buffer`)."""
-    from narrow_road.files import atomic_writer
     arrays = {k: getattr(rb, k) for k in _RB_FIELDS if isinstance(getattr(rb, k, None), np.ndarray)}
     with atomic_writer(path, "wb") as f:
         np.savez(f, pos=np.int64(rb.pos), full=np.bool_(rb.full), **arrays)
@@ -406,7 +405,6 @@ def latest_checkpoint(folder: Path) -> tuple[Path | None, int]:
 def _load_checkpoint(ckpt: Path, tc: "TrainConfig", venv):
     """Load a checkpoint or the saved model.zip without unpickling, verified against the digest recorded
     for it (index.json / the manifest); DQN's replay buffer from its .npz when one was recorded."""
-    from narrow_road.rl.safe_load import UnsafeFileError, load_model, read_manifest_file
     try:
         if ckpt.name == "model.zip":
             man = read_manifest_file(ckpt.parent)

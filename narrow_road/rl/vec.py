@@ -89,11 +89,11 @@ class SB3VecEnv(VecEnv):
 
 def sb3_vec_env(num_envs: int, *, decisions: bool = True, monitor: bool = True, **kwargs):
     """An SB3 VecEnv of the batched continuous road: the pilot-epoch decision env
-    (:class:`~narrow_road.scenario.batched.vector.PilotDecisionVectorEnv`, kwargs ``preset``, ``driver``,
+    (:class:`~narrow_road.rl.narrow_vector.PilotDecisionVectorEnv`, kwargs ``preset``, ``driver``,
     ``beta``...) or, with ``decisions=False``, NarrowRoad-v0 itself (kwarg ``config``)."""
     from stable_baselines3.common.vec_env import VecMonitor  # stable-baselines3 is heavy to import: loaded only when used
 
-    from narrow_road.scenario.batched.vector import NarrowRoadVectorEnv, PilotDecisionVectorEnv  # loads highway-env (heavy): only when used
+    from narrow_road.rl.narrow_vector import NarrowRoadVectorEnv, PilotDecisionVectorEnv  # loads highway-env (heavy): only when used
     cls = PilotDecisionVectorEnv if decisions else NarrowRoadVectorEnv
     venv = SB3VecEnv(cls(num_envs, autoreset_mode="same-step", **kwargs))
     return VecMonitor(venv) if monitor else venv

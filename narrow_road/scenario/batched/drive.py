@@ -13,7 +13,7 @@ import numpy as np
 
 from narrow_road.grid.rules import AGENT, HUMAN, STAY
 from narrow_road.scenario.batched.sim import (FIRST_NAMES, KIND_TOM, OUTCOME_CODES, BatchPilot, PolicyRunner)
-from narrow_road.scenario.batched.vector import scene_from_config
+from narrow_road.scenario.batched.config import scene_from_config
 from narrow_road.scenario.policies import resolve_agent
 
 

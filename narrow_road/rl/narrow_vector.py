@@ -19,6 +19,12 @@ stable-baselines3.
 :class:`~narrow_road.scenario.fast.FastRoadEnv` / ``PilotDecisionEnv(engine="fast")``: the same episodes) or
 ``"auto"`` (the default: fast up to :data:`FAST_MAX_ENVS` envs, where the numpy scene's fixed cost per step
 is not yet shared by enough envs, batched above).
+
+Placement: these are RL environments (gymnasium vector envs over the decision env and GridRoad-v0's
+validators), so they live in :mod:`narrow_road.rl`; the simulation kernel they wrap stays a floor below in
+:mod:`narrow_road.scenario.batched` (:mod:`~narrow_road.scenario.batched.sim`,
+:func:`~narrow_road.scenario.batched.config.scene_from_config`), where ``drive`` / ``fidelity`` use it
+without any RL.
 """
 from __future__ import annotations
 
@@ -28,12 +34,13 @@ from gymnasium import spaces
 from gymnasium.vector.utils import batch_space
 
 from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, STAY
-from narrow_road.scenario import DEFAULT_DRIVER
 from narrow_road.rl.grid_env import GridEnvConfigError, check_beta
-from narrow_road.scenario.batched.sim import (FIRST_NAMES, OUT_COLLISION, OUT_PASSED, OUTCOME_CODES, BatchedScene,
-                                             BatchPilot)
+from narrow_road.rl.narrow_env import PilotDecisionEnv
+from narrow_road.scenario import DEFAULT_DRIVER
+from narrow_road.scenario.batched.config import scene_from_config
+from narrow_road.scenario.batched.sim import FIRST_NAMES, OUT_COLLISION, OUT_PASSED, OUTCOME_CODES, BatchPilot
 from narrow_road.scenario.drivers import DriverError
-from narrow_road.scenario.env import NarrowRoadEnv
+from narrow_road.scenario.fast import FastRoadEnv
 from narrow_road.scenario.road import ScenarioConfigError
 
 _OUTCOMES = np.array(OUTCOME_CODES, dtype=object)
@@ -156,17 +163,6 @@ def _autoreset_mode(mode):
     raise ValueError(f"autoreset_mode must be 'next-step' or 'same-step', got {mode!r}")
 
 
-def scene_from_config(num_envs: int, config: dict | None):
-    """(BatchedScene, the reference NarrowRoadEnv that parsed ``config``)."""
-    ref = NarrowRoadEnv(config=config)
-    c = ref.config
-    scene = BatchedScene(num_envs, ref.scenario, c["driver"], c.get("driver_params") or {},
-                         ego_cruise=c.get("ego_cruise"), action=ref._action_kind, frames=ref.frames, dt=ref.dt,
-                         step_reward=c["step_reward"], arrival_reward=c["arrival_reward"],
-                         collision_reward=c["collision_reward"])
-    return scene, ref
-
-
 class NarrowRoadVectorEnv(gym.vector.VectorEnv):
     """``num_envs`` NarrowRoad-v0 episodes as one batched scene (see the module doc)."""
 
@@ -190,7 +186,6 @@ class NarrowRoadVectorEnv(gym.vector.VectorEnv):
         self.scene, self.ref = scene_from_config(self.num_envs if self.engine == "batched" else 1, config)
         self.loop = None
         if self.engine == "fast":
-            from narrow_road.scenario.fast import FastRoadEnv
             self.loop = _Loop([FastRoadEnv(reference=self.ref) for _ in range(self.num_envs)], self.INFO_KEYS,
                               {"executed_action": 1})
         self.autoreset = _autoreset_mode(autoreset_mode)
@@ -303,9 +298,6 @@ class PilotDecisionVectorEnv(gym.vector.VectorEnv):
     def __init__(self, num_envs: int = 1, preset: str = "passing-place", driver: str = DEFAULT_DRIVER,
                  driver_params: dict | None = None, beta: float = 1.0, scenario: dict | None = None,
                  autoreset_mode="next-step", render_mode: str | None = None, engine: str = "auto"):
-        from narrow_road.rl.grid_env import GridEnvConfigError, check_beta
-        from narrow_road.scenario.drivers import DriverError
-        from narrow_road.scenario.road import ScenarioConfigError
         if render_mode is not None:
             raise ValueError("PilotDecisionVectorEnv does not render")
         self.num_envs = _check_num_envs(num_envs)
@@ -318,7 +310,6 @@ class PilotDecisionVectorEnv(gym.vector.VectorEnv):
             raise GridEnvConfigError(f"NarrowRoad-v0 config: {e}") from e
         self.loop = None
         if self.engine == "fast":
-            from narrow_road.rl.narrow_env import PilotDecisionEnv
             self.loop = _Loop([PilotDecisionEnv(preset, driver, driver_params, self.beta, scenario, engine="fast")
                                for _ in range(self.num_envs)], self.INFO_KEYS)
         self.autoreset = _autoreset_mode(autoreset_mode)
@@ -476,4 +467,4 @@ class PilotDecisionVectorEnv(gym.vector.VectorEnv):
                 e.close()
 
 
-__all__ = ["NarrowRoadVectorEnv", "PilotDecisionVectorEnv", "scene_from_config", "FAST_MAX_ENVS", "ENGINES"]
+__all__ = ["NarrowRoadVectorEnv", "PilotDecisionVectorEnv", "FAST_MAX_ENVS", "ENGINES"]
