@@ -27,7 +27,7 @@ def test_help_imports_no_topic_module_and_nothing_heavy():
              "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
              "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('scipy', 'torch', 'highway_env', 'pandas',"
              " 'matplotlib', 'gymnasium', 'numpy', 'stable_baselines3', 'rerun')"
-             " or (m.startswith('narrow_road.cli.') and m not in ('narrow_road.cli.app', 'narrow_road.cli.vocab',"
+             " or (m.startswith('narrow_road.cli.') and m not in ('narrow_road.cli.app', 'narrow_road.cli.vocab', 'narrow_road.cli.topics',"
              " 'narrow_road.cli.common')))\n"
              "print('LOADED', bad, file=sys.stderr)")
     assert r.returncode == 0, r.stderr

@@ -57,8 +57,7 @@ KNOWN_UPWARD = {
 # agents.planned fits humans.laplace)
 KNOWN_PACKAGE_CYCLES = [{"narrow_road.agents", "narrow_road.humans", "narrow_road.planning"}]
 # imports by name outside the package root, known and owned: issue 8 (the recipes' providers)
-KNOWN_BY_NAME = {"narrow_road.humans.recipe",
-                 "narrow_road.cli.app"}   # the lazy command group: a command's topic module, by its name in COMMANDS
+KNOWN_BY_NAME = {"narrow_road.humans.recipe"}
 
 
 def _modules() -> dict[str, Path]:

@@ -7,8 +7,11 @@ from __future__ import annotations
 
 import os
 
-from narrow_road.cli.app import COMMANDS, app, load_all  # noqa: F401  (topic modules load on first use)
+from narrow_road.cli.app import COMMANDS, app, load_all, set_topic_loader  # noqa: F401  (topics load on first use)
+from narrow_road.cli.topics import load_topic
 from narrow_road.files import check_writable
+
+set_topic_loader(load_topic)
 
 DEBUG_ENV = "NARROW_ROAD_DEBUG"
 

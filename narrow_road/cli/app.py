@@ -3,12 +3,14 @@
 The command group is lazy: :data:`COMMANDS` names every command, its topic module and its one-line help,
 so ``narrow-road --help`` lists them without importing any topic module (or numpy, scipy, gymnasium,
 highway-env, torch ...), and a command's module is imported only when that command runs (or shows its own
-help).  ``tests/test_cli_lazy.py`` checks that the table is what the modules register.
+help).  ``tests/test_cli_lazy.py`` checks that the table is what the modules register.  The import itself
+is :func:`narrow_road.cli.topics.load_topic` (a static import per topic, in a module no topic imports:
+this module, which every topic imports for :data:`app`, imports no topic), handed to the group by
+``narrow_road/cli/__init__.py`` through :func:`set_topic_loader`.
 """
 from __future__ import annotations
 
-import importlib
-from typing import Optional
+from typing import Callable, Optional
 
 import click
 import typer
@@ -58,9 +60,18 @@ COMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
+# the function that imports a topic module (narrow_road.cli.topics.load_topic, set by narrow_road/cli/__init__.py)
+_TOPIC_LOADER: list[Callable[[str], None]] = []
+
+
+def set_topic_loader(load: Callable[[str], None]) -> None:
+    """Set the function that imports a topic module by its name in :data:`COMMANDS`."""
+    _TOPIC_LOADER[:] = [load]
+
+
 def load_topic(module: str) -> None:
     """Import one topic module of the command line (it registers its commands on :data:`app`)."""
-    importlib.import_module(f"narrow_road.cli.{module}")
+    _TOPIC_LOADER[0](module)
 
 
 class LazyGroup(TyperGroup):
