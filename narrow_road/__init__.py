@@ -36,7 +36,8 @@ PRESET_IDS = {"NarrowRoad-passing-place-v0": "passing-place", "NarrowRoad-should
 # (:func:`load_providers`, called by :mod:`narrow_road.registry`) - the same way the gymnasium ids below
 # name their entry points.  tests/test_layers.py checks that nothing else imports by name.
 SPEC_PROVIDERS = (
-    "narrow_road.agents",              # careful, ..., sarl, table:, agent:
+    "narrow_road.agents",              # careful, ..., random, table:, played:, agent:
+    "narrow_road.planning.agents",     # vi, vel-vi, social-vi, sarl, altruist
     "narrow_road.equilibria.theorem",  # theorem-A, theorem-B, theorem-B-yield
     "narrow_road.humans",              # the populations, pop:, model:, bc:
     "narrow_road.experiments.collect",  # the planning agents' fallback data (games collected by the engine)

@@ -94,6 +94,30 @@ class Policy:
         return f"<{type(self).__name__} {self.name}>"
 
 
+# policies known to act on each game from its observation alone (no per-episode state); a class can say
+# so itself with ``batch_independent = True``
+KNOWN_BATCH_INDEPENDENT = {
+    "narrow_road.agents.table.TablePolicy",
+    "narrow_road.humans.laplace.LaplaceModel",
+    "narrow_road.planning.policy.SolvedPolicy",
+    "narrow_road.agents.rule_based.RulePolicy",
+    "narrow_road.agents.randomized.RandomTablePolicy",
+    "narrow_road.agents.randomized.FreshRandomPolicy",
+}
+
+
+def is_batch_independent(p: Policy) -> bool:
+    """True if ``p`` acts on each game from its own observation alone (no per-episode state), so a batch
+    may drop finished games without telling it; otherwise a policy that keeps per-game state provides
+    ``compact(keep)``.  Part of the policy interface: the engine, the batched scene and ensembles of
+    policies all ask it."""
+    flag = getattr(p, "batch_independent", None)
+    if flag is not None:
+        return bool(flag)
+    cls = type(p)
+    return f"{cls.__module__}.{cls.__qualname__}" in KNOWN_BATCH_INDEPENDENT
+
+
 def sample_legal(legal: np.ndarray, probs: np.ndarray | None, rng: np.random.Generator) -> np.ndarray:
     """Draw one action per row from ``probs`` (B, 4) restricted to ``legal`` (B, 4); uniform if None."""
     p = legal.astype(float) if probs is None else np.where(legal, probs, 0.0)
@@ -122,4 +146,4 @@ def as_action(action, n: int = 4, what: str = "action") -> int:
     return int(x)
 
 
-__all__ = ["Observation", "observe", "Policy", "sample_legal", "NONE", "as_action"]
+__all__ = ["Observation", "observe", "Policy", "is_batch_independent", "sample_legal", "NONE", "as_action"]

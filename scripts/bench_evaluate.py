@@ -19,7 +19,7 @@ Targets (issue 3): (a) >= 500,000 episodes/s, (b) >= 100,000 episodes/s on one c
 Evaluation at scale (issue 10, section 3), each beside the old way in the same run:
 
 (c) comparisons of two agents' 1e6-episode samples (three measures, the shape `evaluate` compares): the
-    bootstrap on the distinct values (:func:`narrow_road.experiments.stats.compare_counts`, 2,000
+    bootstrap on the distinct values (:func:`narrow_road.stats.compare_counts`, 2,000
     multinomial resamples) beside the old resampling bootstrap (:func:`bootstrap_diff_ci`, 2,000 x n draws,
     timed on 200 resamples and scaled - it is linear in the resamples);
 (d) ``narrow-road evaluate``'s work for three agents x 1e6 episodes against ``mixed`` (the chunked engine and
@@ -238,7 +238,7 @@ def _run_child(mode, episodes, chunk=1_000_000):
 
 def scale_rows(args):
     from narrow_road.cli.experiments import evaluate_agents
-    from narrow_road.experiments.stats import ValueCounts, bootstrap_diff_ci, compare_counts
+    from narrow_road.stats import ValueCounts, bootstrap_diff_ci, compare_counts
     from narrow_road.grid.rules import GridConfig
     from narrow_road.registry import make_agent, make_humans
     from narrow_road.experiments.engine import run_episodes

@@ -33,6 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from narrow_road.data.study import default_export_path, read_export  # noqa: E402
+from narrow_road.experiments.engine import run_episodes  # noqa: E402
 from narrow_road.grid.rules import GridConfig  # noqa: E402
 from narrow_road.humans.recipe import RECIPES, recipe_names  # noqa: E402
 from narrow_road.humans.validation import validate  # noqa: E402
@@ -72,7 +73,8 @@ def main(argv=None):
         r.fit(ds, cfg, np.random.default_rng(a.seed))
         fit_w, fit_c = time.perf_counter() - t0, time.process_time() - c0
         t0, c0 = time.perf_counter(), time.process_time()
-        rep = validate(ex.dataset, [r], tables=ex.tables, episodes=a.episodes, seed=a.seed, folds=a.folds)
+        rep = validate(ex.dataset, [r], simulate=run_episodes, tables=ex.tables, episodes=a.episodes, seed=a.seed,
+                       folds=a.folds)
         val_w, val_c = time.perf_counter() - t0, time.process_time() - c0
         s = next(x for x in rep.summaries if x.kind == "loao")
         rows.append((name, fit_w, fit_c, val_w, val_c, s.fit_seconds, s.score_mae, s.chi2_score))

@@ -129,7 +129,7 @@ def native_rate(make, num_envs: int, steps: int, n_actions: int, seed: int = 0) 
 
 
 def native_rows(steps: int, repeat: int) -> None:
-    from narrow_road.agents.planned import default_model
+    from narrow_road.planning.agents import default_model
     from narrow_road.grid.rules import GridConfig
     from narrow_road.rl.grid_env import GridRoadLoopVectorEnv
     from narrow_road.rl.grid_vector import GridRoadVectorEnv

@@ -71,11 +71,13 @@ def main(argv=None):
     if args.harness_episodes:   # the shipped harness (validate-humans) on the same fits
         import copy
         from narrow_road.data.study import read_export
+        from narrow_road.experiments.engine import run_episodes
         from narrow_road.humans.recipe import Recipe
         from narrow_road.humans.validation import validate
         ex = read_export(args.export)
         rec = Recipe("study", lambda d, c, rng: copy.deepcopy(fit([g for g in d.games])), "the study recipe")
-        rep = validate(ex.dataset, [rec], tables=ex.tables, episodes=args.harness_episodes, seed=0, folds=0)
+        rep = validate(ex.dataset, [rec], simulate=run_episodes, tables=ex.tables, episodes=args.harness_episodes,
+                       seed=0, folds=0)
         keep = ("kind", "score_mae", "score_mae_noise", "collision_mae_pp", "collision_mae_noise_pp", "rank_corr",
                 "coverage_score", "coverage_collision", "chi2_score", "chi2_collisions", "chi2_critical", "dist_ll",
                 "dist_ll_reference")

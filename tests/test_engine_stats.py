@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy import stats as st
 
-from narrow_road.experiments.stats import (bootstrap_diff_ci, compare, holm, holm_family, mann_whitney, mean_ci,
+from narrow_road.stats import (bootstrap_diff_ci, compare, holm, holm_family, mann_whitney, mean_ci,
                                            welch, wilson_ci)
 
 
@@ -123,7 +123,7 @@ def test_compare_and_holm_family():
 
 # ---- statistics on distinct-value counts (what the streaming engine keeps)
 
-from narrow_road.experiments.stats import (ValueCounts, bootstrap_counts_ci, compare_counts,  # noqa: E402
+from narrow_road.stats import (ValueCounts, bootstrap_counts_ci, compare_counts,  # noqa: E402
                                            mann_whitney_counts, mean_ci_counts, welch_counts)
 
 

@@ -11,7 +11,7 @@ import pytest
 from narrow_road.data.io import DatasetError, DatasetWriter, read_dataset
 from narrow_road.experiments.engine import run_episodes
 from narrow_road.experiments.parallel import ProcessExecutor
-from narrow_road.experiments.stats import ValueCounts
+from narrow_road.stats import ValueCounts
 from narrow_road.experiments.streaming import (SummaryStream, chunk_streams, chunks, compare_streams,
                                                evaluate_many, evaluate_stream, run_chunk, ChunkJob)
 from narrow_road.grid.rules import GridConfig

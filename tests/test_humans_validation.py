@@ -11,8 +11,8 @@ from typer.testing import CliRunner
 from narrow_road.agents.table import table_from_policy
 from narrow_road.data.records import Dataset, GameRecord
 from narrow_road.experiments.collect import DATA_GATHERING, STUDY_NAMES, collect
-from narrow_road.experiments.engine import FIRST_AGENT, run_episodes
-from narrow_road.grid.rules import ADVANCE, DOWN, STAY, UP, GridConfig, parse_cell
+from narrow_road.experiments.engine import run_episodes
+from narrow_road.grid.rules import ADVANCE, DOWN, FIRST_AGENT, STAY, UP, GridConfig, parse_cell
 from narrow_road.humans.validation import (
     ValidationError, compare, dist_ll, dist_ll_reference, game_features, validate,
 )
@@ -74,7 +74,7 @@ def synthetic():
 
 def test_the_known_population_scores_within_noise_and_a_wrong_one_does_not(synthetic):
     ds, tables = synthetic
-    rep = validate(ds, ["mixed", "uniform-random"], tables=tables, episodes=2000, seed=0, folds=0,
+    rep = validate(ds, ["mixed", "uniform-random"], simulate=run_episodes, tables=tables, episodes=2000, seed=0, folds=0,
                    in_sample=False)
     truth, wrong = (next(s for s in rep.summaries if s.model == m) for m in ("mixed", "uniform-random"))
     assert not truth.refitted and truth.agents == 4
@@ -96,8 +96,8 @@ def test_a_recipe_is_refitted_per_fold(synthetic):
         seen.append(sorted({g.behavior for g in d.games}))
         return RECIPES["laplace-vel"].fit(d, cfg, rng)
 
-    rep = validate(ds, [Recipe("spy", fit, "laplace-vel, recording its folds")], tables=tables, episodes=300,
-                   seed=0, folds=3)
+    rep = validate(ds, [Recipe("spy", fit, "laplace-vel, recording its folds")], simulate=run_episodes, tables=tables,
+                   episodes=300, seed=0, folds=3)
     b = sorted(STUDY_NAMES[a] for a in DATA_GATHERING)
     assert seen[:4] == [[x for x in b if x != h] for h in b]      # leave one agent out
     assert seen[4] == b and len(seen) == 4 + 1 + 3                 # in-sample, then the 3 move folds
@@ -110,11 +110,11 @@ def test_bad_data_gets_a_clear_error(synthetic):
     ds, _ = synthetic
     one = Dataset([g for g in ds.games if g.behavior == "aggressiveBehavior"])
     with pytest.raises(ValidationError, match="at least two behaviors.*has 1 \\(aggressiveBehavior\\)"):
-        validate(one, ["mixed"], episodes=50, folds=0)
+        validate(one, ["mixed"], simulate=run_episodes, episodes=50, folds=0)
     few = Dataset([g for g in ds.games if g.behavior != "randomBehavior"]
                   + [g for g in ds.games if g.behavior == "randomBehavior"][:4])
     with pytest.raises(ValidationError, match="'randomBehavior' has only 4 scored games"):
-        validate(few, ["mixed"], episodes=50, folds=0)
+        validate(few, ["mixed"], simulate=run_episodes, episodes=50, folds=0)
 
 
 def test_cli_errors_are_one_line(tmp_path, synthetic):

@@ -1,12 +1,21 @@
 """The house's floors: every module's imports (parsed, module- and function-level) follow the layers
 
-    root, files -> grid -> data -> policy, registry -> humans, planning, agents, equilibria
+    root, files, stats -> grid -> data -> policy, registry -> agents -> humans -> planning, equilibria
       -> experiments, scenario, recording -> rl -> study -> cli
 
 (each module imports only from its own layer or those before it), there are no import cycles between
 modules nor between the packages of one layer, a function-level import of the package's own modules is
 there only because the module it imports loads a heavy third-party dependency (and says so in a
-comment), and nothing but the package root imports a module by name (the SPEC providers)."""
+comment), and nothing but the package root imports a module by name (the SPEC providers).
+
+Why the agents, the humans and the planners are three floors (they were one, "humans, planning, agents"):
+models of people are fitted and validated against the agents the study's people met - rules, study
+tables, the agents as played (``agents``) - so those agents need no model of people; an agent that plans
+puts a model of people inside its MDP (``planning``: the MDP builder, the solvers, and the planned agents
+vi / sarl / ... of ``planning.agents``), and the equilibria's best responses use the planner's queries.
+The validation of the human models plays them against the agents as played through the engine, a floor
+higher: its callers pass the engine's ``run_episodes`` in (``humans.validation.validate(simulate=...)``).
+``stats`` (intervals and tests, numpy only) is the toolkit's one statistics module, on the lowest floor."""
 from __future__ import annotations
 
 import ast
@@ -22,11 +31,14 @@ PKG = Path(narrow_road.__file__).resolve().parent
 
 # floors, lowest first: a module's floor is that of its sub-package (or single module) under narrow_road
 LAYERS = [
-    {"", "files", "blas"},          # the package root (names the providers, registers gym ids), file writing, BLAS threads
+    {"", "files", "blas", "stats"},  # the package root (names the providers, registers gym ids), file writing, BLAS
+                                     # threads, statistics (intervals and tests)
     {"grid"},
     {"data"},
     {"policy", "registry", "policy_folders"},   # policy_folders: saved policies' manifests and digests
-    {"humans", "planning", "agents", "equilibria"},
+    {"agents"},                     # the agents people met: rules, tables, random, as played (no model of people)
+    {"humans"},                     # models of people, fitted and validated against those agents
+    {"planning", "equilibria"},     # agents that plan with a model of people inside; best responses
     {"experiments", "scenario", "recording"},
     {"rl"},
     {"study"},
@@ -38,26 +50,14 @@ HEAVY = {"numpy", "gymnasium", "torch", "stable_baselines3", "sb3_contrib", "hig
          "rerun", "pyarrow", "pettingzoo", "fastapi", "starlette", "pydantic", "sqlalchemy", "uvicorn", "psycopg",
          "pygame", "selenium"}
 # cycles (all import levels) that are known and owned: each entry names its owner, who removes it (their
-# modules' function-level imports are left to the owner too)
-KNOWN_CYCLES = [
-    # landed after this test (their owners remove them): issue 8 (models of people) - conditional models and
-    # ensembles use the engine, agent tables and the planner's chain
-    {"narrow_road.agents", "narrow_road.agents.planned", "narrow_road.humans", "narrow_road.humans.conditional",
-     "narrow_road.humans.ensemble", "narrow_road.humans.outcomes", "narrow_road.humans.soft_response",
-     "narrow_road.humans.study_model", "narrow_road.planning", "narrow_road.planning.build",
-     "narrow_road.planning.evaluate", "narrow_road.planning.query"},
-]
-# imports up a floor that are known and owned (the same authors): (module, target)
-KNOWN_UPWARD = {
-    ("narrow_road.humans.validation", "narrow_road.experiments.engine"),    # issue 8: validation by outcomes
-    ("narrow_road.humans.validation", "narrow_road.experiments.stats"),     # needs the engine; move it up a floor
-    ("narrow_road.humans.ensemble", "narrow_road.experiments.engine"),      # issue 8: ensembles fit on games
-}
-# packages of one floor importing each other, known and owned: issue 8 (humans.validation uses agents.played,
-# agents.planned fits humans.laplace)
-KNOWN_PACKAGE_CYCLES = [{"narrow_road.agents", "narrow_road.humans", "narrow_road.planning"}]
-# imports by name outside the package root, known and owned: issue 8 (the recipes' providers)
-KNOWN_BY_NAME = {"narrow_road.humans.recipe"}
+# modules' function-level imports are left to the owner too) - none today
+KNOWN_CYCLES: list[set[str]] = []
+# imports up a floor that are known and owned (the same authors): (module, target) - none today
+KNOWN_UPWARD: set[tuple[str, str]] = set()
+# packages of one floor importing each other, known and owned (none today)
+KNOWN_PACKAGE_CYCLES: list[set[str]] = []
+# imports by name outside the package root, known and owned (none today)
+KNOWN_BY_NAME: set[str] = set()
 
 
 def _modules() -> dict[str, Path]:

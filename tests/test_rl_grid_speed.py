@@ -17,7 +17,7 @@ def _play(env: GridRoadEnv, fast: bool, episodes: int, seed: int) -> list:
 
 
 def _laplace(cfg):
-    from narrow_road.agents.planned import default_model
+    from narrow_road.planning.agents import default_model
     return default_model(cfg, velocity=True)
 
 

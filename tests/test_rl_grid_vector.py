@@ -11,7 +11,7 @@ from narrow_road.rl.grid_vector import GridRoadVectorEnv, RowStreams
 
 
 def _laplace():
-    from narrow_road.agents.planned import default_model
+    from narrow_road.planning.agents import default_model
     return default_model(GridConfig(), velocity=True)
 
 

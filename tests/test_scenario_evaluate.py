@@ -45,7 +45,7 @@ def test_summary_rates_and_intervals_by_hand():
     assert s["collision"]["rate"] == 0.25 and s["deadlock"]["rate"] == 0.25 and s["timeout"]["count"] == 0
     assert s["timeout"]["lo"] == 0.0 and 0 < s["timeout"]["hi"] < 0.5
     assert s["agent_first"]["count"] == 1
-    # mean +- t_{n-1} s / sqrt(n) (Student-t, experiments.stats); episodes without a time to pass are
+    # mean +- t_{n-1} s / sqrt(n) (Student-t, narrow_road.stats); episodes without a time to pass are
     # left out (20 and 22: sd = sqrt(2), so the half-width is t_1 * sqrt(2) / sqrt(2) = 12.706)
     t1 = st.t.ppf(0.975, 1)
     assert t1 == pytest.approx(12.7062, abs=1e-4)

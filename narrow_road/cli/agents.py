@@ -9,7 +9,7 @@ import numpy as np
 import typer
 
 from narrow_road import registry
-from narrow_road.agents.planned import PLANNED
+from narrow_road.planning.agents import PLANNED
 from narrow_road.cli.app import app
 from narrow_road.cli.common import console, fail, print_json, table
 from narrow_road.cli.vocab import NOTATION, hidden, one

@@ -17,7 +17,7 @@ from narrow_road.data.records import Dataset
 from narrow_road.experiments.collect import collect as run_collect
 from narrow_road.experiments.parallel import Task, run_tasks
 from narrow_road.experiments.report import ReportOptions, reproduce as run_reproduce
-from narrow_road.experiments.stats import compare_to_baseline
+from narrow_road.stats import compare_to_baseline
 from narrow_road.grid.rules import GameConfigError, GridConfig
 from narrow_road.registry import SpecError, make_agent, make_humans
 from narrow_road.experiments.parallel import make_executor

@@ -14,6 +14,7 @@ from narrow_road.cli.app import app
 from narrow_road.cli.common import console, err_console, fail, print_json, table
 from narrow_road.files import to_json, write_atomic
 from narrow_road.data.study import default_export_path
+from narrow_road.experiments.engine import run_episodes
 from narrow_road.humans.recipe import RecipeError, resolve
 from narrow_road.registry import SpecError
 from narrow_road.humans.recipe import RecipeError
@@ -131,7 +132,8 @@ def validate_humans(
         err_console.print(f"[dim]validate-humans:[/] {msg}", highlight=False)
 
     try:
-        rep = validate(ds, models, tables=tables, episodes=episodes, seed=seed, folds=folds, progress=progress)
+        rep = validate(ds, models, simulate=run_episodes, tables=tables, episodes=episodes, seed=seed, folds=folds,
+                       progress=progress)
     except (ValidationError, PlayedError, RecipeError, SpecError) as e:
         fail(str(e))
     paths = write_outputs(rep, out) if out else []

@@ -6,7 +6,7 @@ The dataset :func:`collect` returns looks like the study's own (``behavior`` is 
 ``solve`` and ``evaluate`` run on it unchanged.  Each agent meets its own fresh participants (the seed
 is split per agent), as each study participant played one game.
 
-Importing this module also gives the planning agents their fallback data (:data:`narrow_road.agents.planned.
+Importing this module also gives the planning agents their fallback data (:data:`narrow_road.planning.agents.
 FALLBACK_DATA`): without the study export, their human model is fitted on games collected here against the
 ``study-fit`` population (``mixed`` if that is missing).
 """
@@ -14,10 +14,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from narrow_road.agents import planned
 from narrow_road.data.records import Dataset
 from narrow_road.experiments.engine import run_episodes
 from narrow_road.grid.rules import GridConfig
+from narrow_road.planning import agents as planned
 from narrow_road.registry import make_agent, make_humans
 
 # our agent names -> the study's behavior names

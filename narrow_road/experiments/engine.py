@@ -37,16 +37,15 @@ import numpy as np
 
 from narrow_road.data.records import Dataset, GameRecord
 from narrow_road.experiments.chain import chain_applies, run_chain
-from narrow_road.experiments.stats import MeanCI, RateCI, mean_ci, wilson_ci
 from narrow_road.experiments.tabulate import maybe_tabulate
-from narrow_road.grid.rules import (AGENT, ARRIVED, COLLISION, HUMAN, OUTCOME_NAMES, RUNNING, TIMEOUT,
-                                    GameState, GridConfig, advance_inplace, initial_state)
+from narrow_road.grid.rules import (AGENT, ARRIVED, COLLISION, FIRST_AGENT, FIRST_BOTH, FIRST_HUMAN, FIRST_NAMES,
+                                    FIRST_NONE, HUMAN, OUTCOME_NAMES, RUNNING, TIMEOUT, GameState, GridConfig,
+                                    advance_inplace, initial_state)
 from narrow_road.grid.states import velocity_index_fast
-from narrow_road.policy import Policy, observe
+from narrow_road.policy import Policy, is_batch_independent, observe
+from narrow_road.stats import MeanCI, RateCI, mean_ci, wilson_ci
 
-FIRST_NAMES = ("none", "agent", "human", "both")
 COMPACT_DIV = 2   # compact the batch once more than 1/COMPACT_DIV of its rows have finished
-FIRST_NONE, FIRST_AGENT, FIRST_HUMAN, FIRST_BOTH = 0, 1, 2, 3
 
 
 class EngineError(ValueError):
@@ -172,26 +171,6 @@ def spawn_streams(seed: int) -> dict[str, np.random.Generator]:
     h_reset, h_act, a_reset, a_act = ss.spawn(4)
     return {"humans_reset": np.random.default_rng(h_reset), "humans_act": np.random.default_rng(h_act),
             "agent_reset": np.random.default_rng(a_reset), "agent_act": np.random.default_rng(a_act)}
-
-
-# policies of the other teams known to act on each game from its observation alone (no per-episode
-# state); a class can say so itself with ``batch_independent = True``
-KNOWN_BATCH_INDEPENDENT = {
-    "narrow_road.agents.table.TablePolicy",
-    "narrow_road.humans.laplace.LaplaceModel",
-    "narrow_road.planning.policy.SolvedPolicy",
-    "narrow_road.agents.rule_based.RulePolicy",
-    "narrow_road.agents.randomized.RandomTablePolicy",
-    "narrow_road.agents.randomized.FreshRandomPolicy",
-}
-
-
-def is_batch_independent(p: Policy) -> bool:
-    flag = getattr(p, "batch_independent", None)
-    if flag is not None:
-        return bool(flag)
-    cls = type(p)
-    return f"{cls.__module__}.{cls.__qualname__}" in KNOWN_BATCH_INDEPENDENT
 
 
 def _can_compact(p: Policy) -> bool:
@@ -440,4 +419,4 @@ def _to_dataset(cfg, ep, rec_a, rec_h, rec_aa, rec_ha, a_name, h_name, seed, par
 
 
 __all__ = ["run_episodes", "run_general", "EvalResult", "Episodes", "Summary", "summarize", "spawn_streams",
-           "first_through", "FIRST_NAMES", "EngineError"]
+           "first_through", "EngineError"]

@@ -44,8 +44,9 @@ from narrow_road.data.study import read_export
 from narrow_road.data.survey import survey_means
 from narrow_road.equilibria.classify import classify_trajectories
 from narrow_road.experiments.collect import DATA_GATHERING, STUDY_NAMES, collect
+from narrow_road.experiments.engine import run_episodes
 from narrow_road.experiments.parallel import Task, run_tasks
-from narrow_road.experiments.stats import compare_to_baseline, mean_ci, wilson_ci
+from narrow_road.stats import compare_to_baseline, mean_ci, wilson_ci
 from narrow_road.grid.rules import GridConfig
 from narrow_road.humans.laplace import LaplaceModel, cross_validate
 from narrow_road.humans.populations import population_names
@@ -754,8 +755,8 @@ def _validation(b, cfg, o, st):
     pop = st["population"]
     recipes = [r for r in o.validation_models if r in recipe_names() and r != pop]
     episodes = int(min(o.episodes, 2000))
-    rep = validate(st["ds"], [pop, *recipes], tables=_validation_tables(cfg, st), cfg=cfg, episodes=episodes,
-                   seed=o.seed, folds=0)
+    rep = validate(st["ds"], [pop, *recipes], simulate=run_episodes, tables=_validation_tables(cfg, st), cfg=cfg,
+                   episodes=episodes, seed=o.seed, folds=0)
     st["validation"] = rep
     src = "the study's real games" if o.export else "the collected games"
     b.text(f"Each model of people predicts what people do with an agent it has not seen: for each data-gathering "

@@ -4,8 +4,8 @@
 *chunks* of ``chunk`` episodes (default :data:`DEFAULT_CHUNK`, a million), each one call of
 :func:`narrow_road.experiments.engine.run_episodes`.  Nothing per episode outlives its chunk: a chunk's
 episodes are folded into a :class:`SummaryStream` - exact, mergeable statistics (distinct-value counts of
-the three scores, :class:`narrow_road.experiments.stats.ValueCounts`; outcome, first-through and step
-counts) from which the summary and the comparisons (:func:`~narrow_road.experiments.stats.compare_counts`:
+the three scores, :class:`narrow_road.stats.ValueCounts`; outcome, first-through and step
+counts) from which the summary and the comparisons (:func:`~narrow_road.stats.compare_counts`:
 Welch, Mann-Whitney and the bootstrap on the distinct values) are computed exactly as from the episodes
 themselves - and, with ``on_chunk``, handed to a writer (``narrow-road evaluate --out`` streams the games
 to a :class:`narrow_road.data.io.DatasetWriter`).
@@ -33,14 +33,13 @@ from typing import Callable
 
 import numpy as np
 
-from narrow_road.experiments.engine import (FIRST_NAMES, EngineError, EvalResult, Episodes, Summary,
-                                            run_episodes, spawn_streams)
-from narrow_road.experiments.stats import ValueCounts, mean_ci_counts, wilson_ci
+from narrow_road.experiments.engine import EngineError, EvalResult, Episodes, Summary, run_episodes, spawn_streams
 from narrow_road.experiments.tabulate import maybe_tabulate
-from narrow_road.grid.rules import AGENT, COLLISION, HUMAN, TIMEOUT, GridConfig
+from narrow_road.grid.rules import AGENT, COLLISION, FIRST_NAMES, HUMAN, TIMEOUT, GridConfig
 from narrow_road.policy import Policy
 from narrow_road.registry import make_agent, make_humans
-from narrow_road.experiments.stats import compare_to_baseline
+from narrow_road.stats import ValueCounts, mean_ci_counts, wilson_ci
+from narrow_road.stats import compare_to_baseline
 
 DEFAULT_CHUNK = 1_000_000
 # memory is flat in the episodes, time is not: 1e11 episodes is days of CPU even on a cluster; a count

@@ -101,7 +101,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from narrow_road import load_providers
-from narrow_road.agents.planned import PLANNED
+from narrow_road.planning.agents import PLANNED
 from narrow_road.data.io import FORMAT, VERSION, jsonl_text, read_dataset, record_from_dict, write_dataset
 from narrow_road.data.records import Dataset
 from narrow_road.experiments.engine import run_episodes

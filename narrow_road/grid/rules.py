@@ -36,6 +36,9 @@ NONE = -1
 # outcome codes of a game
 RUNNING, ARRIVED, COLLISION, TIMEOUT = 0, 1, 2, 3
 OUTCOME_NAMES = ("running", "arrived", "collision", "timeout")
+# who passed first (reached their destination first) in a game: neither, the agent, the human, both at once
+FIRST_NONE, FIRST_AGENT, FIRST_HUMAN, FIRST_BOTH = 0, 1, 2, 3
+FIRST_NAMES = ("none", "agent", "human", "both")
 
 
 MAX_N = 100            # columns: the velocity state tables have (2n)^2 (2n+1)^2 entries

@@ -10,22 +10,22 @@ Importing this package registers the humans SPECs: the named populations, ``stud
 ``model:PATH`` (a Laplace model JSON, a conditional model, an ensemble or a BC player: the file's
 ``format`` says which) and ``bc:PATH`` (a behaviour-cloned player).
 """
+from narrow_road.data import safejson
 from narrow_road.humans import populations  # noqa: F401  (registers the named populations and pop:)
 from narrow_road.humans import study_model  # noqa: F401  (registers study)
 from narrow_road.humans.bc import load_bc
+from narrow_road.humans.ensemble import load_humans_file
 from narrow_road.humans.laplace import LaplaceModel
 from narrow_road.registry import register_humans_prefix
 
 
 @register_humans_prefix("model", "PATH (a human model JSON: Laplace (`narrow-road fit`), conditional, ensemble)")
 def _model_humans(rest: str, cfg, **kw):
-    from narrow_road.data import safejson
     try:
         fmt = safejson.load_file(rest, "human model JSON file").get("format")
     except (ValueError, AttributeError):
         fmt = None   # LaplaceModel.load says what is wrong with the file
     if fmt not in (None, "narrow-road/laplace-model"):
-        from narrow_road.humans.ensemble import load_humans_file
         m = load_humans_file(rest, cfg)
         if hasattr(m, "_check_cfg"):
             m._check_cfg(cfg)

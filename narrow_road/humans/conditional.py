@@ -35,17 +35,21 @@ from pathlib import Path
 
 import numpy as np
 
+from narrow_road.agents.table import TablePolicy
 from narrow_road.data import safejson
 from narrow_road.data.records import Dataset, GameRecord
+from narrow_road.data.study import read_export
+from narrow_road.files import write_atomic
 from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, NONE, GridConfig, cell_name
-from narrow_road.grid.states import state_index
-from narrow_road.humans.features import (FEATURES, N_FEATURES, N_HIST, human_features, observation_features,
-                                         trajectory_history, update_history)
+from narrow_road.grid.states import n_states, state_index
+from narrow_road.humans.features import (FEATURES, N_FEATURES, N_HIST, T_CAP, T_SCALE, human_features,
+                                         observation_features, trajectory_history, update_history)
+from narrow_road.humans.outcomes import Chain, agent_probs_on, real_moments, timeout_torch, universe
+from narrow_road.policy import Observation, Policy, sample_legal
+from narrow_road.registry import make_agent
 
 HISTORY_FEATURES = [i for i, f in enumerate(FEATURES) if f in ("me_wait2+", "me_wait4+", "me_upped", "way_upped",
                                                                 "o_wait2+")]
-from narrow_road.policy import Observation, Policy, sample_legal
-
 FORMAT = "narrow-road/conditional-humans"
 DEFAULT_MOMENTS = ("collision", "agent_score", "steps")
 
@@ -148,9 +152,6 @@ class ConditionalHumans(Policy):
         key = (cfg.n, cfg.bays)
         cache = self.__dict__.setdefault("_tab_cache", {})
         if key not in cache:
-            from narrow_road.grid.states import n_states
-            from narrow_road.humans.features import T_CAP, T_SCALE
-            from narrow_road.humans.outcomes import universe
             ua, uh, uap, uhp, idx, _ = universe(GridConfig(n=cfg.n, bays=cfg.bays))
             T, U = int(T_CAP * T_SCALE) + 1, len(ua)
             X = human_features(cfg, np.tile(ua, T), np.tile(uh, T), np.tile(uap, T), np.tile(uhp, T),
@@ -228,7 +229,6 @@ class ConditionalHumans(Policy):
                 "meta": self.meta}
 
     def save(self, path) -> Path:
-        from narrow_road.files import write_atomic
         return write_atomic(path, json.dumps(self.to_json(), indent=1) + "\n")
 
     @classmethod
@@ -321,8 +321,6 @@ def played_agent_probs(games: list[GameRecord], cfg: GridConfig, table: dict | N
     """(U, 4) the agent as its logged moves show it, on every state of :func:`outcomes.universe`: the
     observed action frequencies where the logs have the state; elsewhere the ``table`` (a study table
     ``{key: label}``) if given and every logged move agrees with it, else a uniform legal move."""
-    from narrow_road.agents.table import TablePolicy
-    from narrow_road.humans.outcomes import agent_probs_on, universe
     a, h, ap, hp, idx, _ = universe(cfg)
     U = len(a)
     counts = np.zeros((U, N_ACTIONS))
@@ -360,7 +358,6 @@ def _export_tables(dataset: Dataset) -> dict:
     if not src.endswith(".json"):
         return {}
     try:
-        from narrow_road.data.study import read_export
         return read_export(src).tables
     except Exception:  # noqa: BLE001 - no tables: the logs alone describe the agents
         return {}
@@ -392,7 +389,6 @@ NO_TIMEOUT_PROBES = ("careful", "theorem-B", "theorem-B-yield")
 
 
 def _agents_for(games: list[GameRecord], cfg: GridConfig, tables: dict) -> dict[str, tuple]:
-    from narrow_road.humans.outcomes import Chain, real_moments
     out = {}
     by: dict[str, list] = {}
     for g in games:
@@ -500,7 +496,6 @@ def _fit_with_outcomes(dataset, games, cfg, mv, fit: FitConfig, agents, x0):
     import torch  # torch is heavy to import: loaded only when used
     from scipy.optimize import minimize  # scipy is heavy to import: loaded only when used
 
-    from narrow_road.humans.outcomes import timeout_torch, universe
     torch.set_num_threads(1)
     K, F, G = int(fit.types), N_FEATURES, len(games)
     dt = torch.float64
@@ -515,8 +510,6 @@ def _fit_with_outcomes(dataset, games, cfg, mv, fit: FitConfig, agents, x0):
         agents = _agents_for(games, cfg, tables)
     probes = []
     if fit.no_timeout > 0:
-        from narrow_road.humans.outcomes import Chain, agent_probs_on
-        from narrow_road.registry import make_agent
         probes = [Chain.build(cfg, agent_probs_on(cfg, make_agent(spec, cfg))) for spec in
                   (fit.probes or NO_TIMEOUT_PROBES)]
     ua, uh, uap, uhp, _, _ = universe(cfg)

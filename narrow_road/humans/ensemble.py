@@ -19,8 +19,14 @@ from pathlib import Path
 import numpy as np
 
 from narrow_road.data import safejson
+from narrow_road.files import write_atomic
 from narrow_road.grid.rules import HUMAN, GridConfig
-from narrow_road.policy import Observation, Policy, sample_legal
+from narrow_road.grid.states import decode_index, n_states, state_index
+from narrow_road.humans.bc import FORMAT as BC_FORMAT, bc_from_json, policy_game_loglik
+from narrow_road.humans.conditional import FORMAT as COND_FORMAT, ConditionalHumans
+from narrow_road.humans.outcomes import universe
+from narrow_road.humans.soft_response import FORMAT as SOFT_FORMAT, SoftResponseHumans
+from narrow_road.policy import Observation, Policy, is_batch_independent, sample_legal
 
 FORMAT = "narrow-road/humans-ensemble"
 
@@ -30,7 +36,6 @@ class EnsembleError(ValueError):
 
 
 def _universe_obs(cfg: GridConfig) -> Observation:
-    from narrow_road.humans.outcomes import universe
     ua, uh, uap, uhp, _, _ = universe(GridConfig(n=cfg.n, bays=cfg.bays))
     U = len(ua)
     return Observation(cfg, HUMAN, uh, ua, uhp, uap, np.zeros(U, np.int64), np.ones(U, bool))
@@ -74,7 +79,6 @@ class HumansEnsemble(Policy):
 
     def compact(self, keep) -> None:
         self.member = self.member[keep]
-        from narrow_road.experiments.engine import is_batch_independent
         for i in getattr(self, "playing", range(len(self.members))):
             m = self.members[i]
             if not is_batch_independent(m):
@@ -106,8 +110,6 @@ class HumansEnsemble(Policy):
         cache = self.__dict__.setdefault("_tab_cache", {})
         key = (i, cfg.n, cfg.bays)
         if key not in cache:
-            from narrow_road.grid.states import n_states
-            from narrow_road.humans.outcomes import universe
             ua, uh, uap, uhp, idx, _ = universe(GridConfig(n=cfg.n, bays=cfg.bays))
             U = len(ua)
             o = Observation(cfg, HUMAN, uh, ua, uhp, uap, np.zeros(U, np.int64), np.ones(U, bool))
@@ -117,7 +119,6 @@ class HumansEnsemble(Policy):
         pos, P = cache[key]
         vi = obs.velocity_index
         if vi is None:
-            from narrow_road.grid.states import state_index
             vi = state_index(cfg, obs.agent, obs.human, obs.agent_prev, obs.human_prev, velocity=True)
         p = pos[vi]
         if (p >= 0).all():
@@ -148,7 +149,6 @@ class HumansEnsemble(Policy):
                 u = rng.random()
                 a = int(c[0] < u) + int(c[1] < u) + int(c[2] < u) + int(c[3] < u)
                 return min(a, int(last[p]))
-        from narrow_road.grid.states import decode_index
         a, h, ap, hp = (np.array([int(x)]) for x in decode_index(cfg, j, velocity=True))
         obs = Observation(cfg, HUMAN, h, a, hp, ap, np.array([t]), np.ones(1, bool))
         return int(self.act(obs, rng)[0])
@@ -161,7 +161,6 @@ class HumansEnsemble(Policy):
         key = (i, cfg.n, cfg.bays)
         if key in cache:
             return cache[key]
-        from narrow_road.humans.conditional import ConditionalHumans
         m = self.members[i]
         out = None
         if isinstance(m, ConditionalHumans) and not m.uses_history:
@@ -172,7 +171,6 @@ class HumansEnsemble(Policy):
         else:
             pos = None
         if pos is not None:
-            from narrow_road.humans.outcomes import universe
             uh = universe(GridConfig(n=cfg.n, bays=cfg.bays))[1]
             legal = cfg.legal[HUMAN, uh]
             shape = P.shape
@@ -195,7 +193,6 @@ class HumansEnsemble(Policy):
         Only conditional members without history qualify: their ``action_probs`` reads these very tables
         for every running game, so the chain draws the same moves as :meth:`act`; any other member (a BC
         player, a soft response) leaves the ensemble to the engine's general loop."""
-        from narrow_road.humans.conditional import ConditionalHumans
         playing = getattr(self, "playing", None)
         if not playing:
             return None
@@ -229,7 +226,6 @@ class HumansEnsemble(Policy):
 
     def game_loglik(self, games, cfg: GridConfig | None = None) -> np.ndarray:
         """(G,) log-likelihood of each game's human moves under the ensemble (a member per game)."""
-        from narrow_road.humans.bc import policy_game_loglik
         L = []
         for m in self.members:
             if hasattr(m, "game_loglik"):
@@ -247,7 +243,6 @@ class HumansEnsemble(Policy):
                 "meta": self.meta}
 
     def save(self, path) -> Path:
-        from narrow_road.files import write_atomic
         return write_atomic(path, json.dumps(self.to_json(), indent=1) + "\n")
 
     @classmethod
@@ -273,10 +268,6 @@ class HumansEnsemble(Policy):
 
 def model_from_json(d, where: str, cfg: GridConfig | None = None) -> Policy:
     """A human model from its JSON object, by its ``format`` (conditional, BC player or ensemble)."""
-    from narrow_road.humans.bc import FORMAT as BC_FORMAT
-    from narrow_road.humans.bc import bc_from_json
-    from narrow_road.humans.conditional import FORMAT as COND_FORMAT
-    from narrow_road.humans.conditional import ConditionalHumans
     fmt = d.get("format") if isinstance(d, dict) else None
     if fmt == COND_FORMAT:
         return ConditionalHumans.from_json(d, where)
@@ -287,8 +278,6 @@ def model_from_json(d, where: str, cfg: GridConfig | None = None) -> Policy:
             raise EnsembleError(f"{where}: bad BC player ({e})") from None
     if fmt == FORMAT:
         return HumansEnsemble.from_json(d, where, cfg)
-    from narrow_road.humans.soft_response import FORMAT as SOFT_FORMAT
-    from narrow_road.humans.soft_response import SoftResponseHumans
     if fmt == SOFT_FORMAT:
         return SoftResponseHumans.from_json(d, where)
     raise EnsembleError(f"{where}: unknown human model format {fmt!r} (expected {COND_FORMAT!r}, "

@@ -19,7 +19,7 @@ from functools import lru_cache
 import numpy as np
 
 from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, NONE, STAY, GridConfig, joint_tables
-from narrow_road.grid.states import state_index
+from narrow_road.grid.states import reachable_velocity_states, state_index
 from narrow_road.policy import Observation, Policy
 
 MOMENTS = ("collision", "agent_score", "human_score", "steps", "human_first")
@@ -29,7 +29,6 @@ MOMENTS = ("collision", "agent_score", "human_score", "steps", "human_first")
 def universe(cfg: GridConfig):
     """(agent, human, agent_prev, human_prev) cells of every reachable running state (parked agent
     included), sorted by velocity index, and the index of the start state among them."""
-    from narrow_road.agents.table import reachable_velocity_states
     a, h, ap, hp = (np.asarray(x, np.int64) for x in reachable_velocity_states(cfg, include_parked=True))
     idx = state_index(cfg, a, h, ap, hp, velocity=True)
     a0, h0 = cfg.start
@@ -180,7 +179,6 @@ def timeout_torch(chain: "Chain", human_p):
 
 def real_moments(games) -> dict[str, tuple[float, float]]:
     """(mean, standard error) of each of :data:`MOMENTS` over scored game records."""
-    from narrow_road.data.study import logged_outcome  # noqa: F401 - outcomes are already on the records
     games = [g for g in games if g.scored]
     if not games:
         raise ValueError("no scored games")

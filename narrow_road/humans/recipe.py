@@ -52,8 +52,11 @@ class Recipe:
     refitted: bool = True        # False: a fixed SPEC, scored as is ("not refitted")
 
 
+# Every recipe, by name.  The registry is complete once this module is imported: importing it first
+# initialises its package, and ``narrow_road/humans/__init__.py`` imports every module that registers recipes
+# (:mod:`narrow_road.humans.study_model` registers ``study`` and the conditional / soft-response recipes).
+# So there is no import by name here: a new module that registers recipes is imported from the package.
 RECIPES: dict[str, Recipe] = {}
-_PROVIDERS = ("narrow_road.humans",)    # modules whose import registers more recipes
 
 
 def register_recipe(recipe: Recipe) -> Recipe:
@@ -64,14 +67,7 @@ def register_recipe(recipe: Recipe) -> Recipe:
     return recipe
 
 
-def _load():
-    import importlib
-    for m in _PROVIDERS:
-        importlib.import_module(m)
-
-
 def recipe_names() -> list[str]:
-    _load()
     return sorted(RECIPES)
 
 
@@ -88,7 +84,6 @@ def fixed(spec: str, cfg: GridConfig | None = None) -> Recipe:
 
 def resolve(spec: str, cfg: GridConfig | None = None) -> Recipe:
     """A recipe name (or ``recipe:NAME``) -> that recipe; any other humans SPEC -> :func:`fixed`."""
-    _load()
     spec = spec.strip()
     name = spec[len("recipe:"):] if spec.startswith("recipe:") else spec
     if name in RECIPES:

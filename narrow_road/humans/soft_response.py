@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from narrow_road.data.records import Dataset
+from narrow_road.files import write_atomic
 from narrow_road.grid.rules import HUMAN, N_ACTIONS, GridConfig
 from narrow_road.grid.states import state_index
 from narrow_road.humans.conditional import (ConditionalHumans, ConditionalModelError, FitConfig, _export_tables,
@@ -111,7 +112,6 @@ class SoftResponseHumans(Policy):
                 "agent_probs": np.round(self.agent_p, 8).tolist(), "meta": self.meta}
 
     def save(self, path) -> Path:
-        from narrow_road.files import write_atomic
         return write_atomic(path, json.dumps(self.to_json()) + "\n")
 
     @classmethod

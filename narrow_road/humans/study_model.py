@@ -86,9 +86,14 @@ from pathlib import Path
 import numpy as np
 
 from narrow_road.data.records import Dataset
-from narrow_road.grid.rules import GridConfig
+from narrow_road.grid.rules import HUMAN, GridConfig
+from narrow_road.humans.bc import fit_bc
+from narrow_road.humans.conditional import FitConfig, fit_conditional
+from narrow_road.humans.ensemble import EnsembleError, HumansEnsemble, model_from_json
+from narrow_road.humans.recipe import Recipe, register_recipe
+from narrow_road.humans.soft_response import fit_soft_response
 from narrow_road.policy import Policy
-from narrow_road.registry import register_humans
+from narrow_road.registry import make_humans, register_humans
 
 STUDY_PATH = Path(__file__).resolve().parent / "study.json"
 
@@ -105,10 +110,8 @@ class StudyModelError(ValueError):
 
 def fit_member(recipe: str, settings: dict, dataset: Dataset, cfg: GridConfig, rng: np.random.Generator) -> Policy:
     if recipe == "bc":
-        from narrow_road.humans.bc import fit_bc
         return fit_bc(dataset, cfg, kind=settings.get("kind", "logistic"), l2=float(settings.get("l2", 3.0)))
     if recipe == "conditional":
-        from narrow_road.humans.conditional import FitConfig, fit_conditional
         fc = FitConfig(types=int(settings.get("types", 1)), ridge=float(settings.get("ridge", 1.0)),
                        outcome_weight=float(settings.get("outcome_weight", 0.0)),
                        history=bool(settings.get("history", False)),
@@ -120,7 +123,6 @@ def fit_member(recipe: str, settings: dict, dataset: Dataset, cfg: GridConfig, r
 def fit_recipe(spec: dict, dataset: Dataset, cfg: GridConfig, rng: np.random.Generator) -> Policy:
     """Fit a recipe description (``STUDY_RECIPE``'s form) on a dataset."""
     if spec.get("kind") == "ensemble":
-        from narrow_road.humans.ensemble import HumansEnsemble
         members = [fit_member(m["recipe"], m.get("settings", {}), dataset, cfg, rng) for m in spec["members"]]
         return HumansEnsemble(members, [m["weight"] for m in spec["members"]], name="study")
     return fit_member(spec["recipe"], spec.get("settings", {}), dataset, cfg, rng)
@@ -142,7 +144,6 @@ def _study_json() -> str:
 
 def load_study(cfg: GridConfig | None = None) -> Policy:
     """A fresh instance of the shipped ``study`` humans (each call its own per-game state)."""
-    from narrow_road.humans.ensemble import EnsembleError, model_from_json
     try:
         d = json.loads(_study_json())
     except json.JSONDecodeError as e:
@@ -166,8 +167,6 @@ def default_humans(cfg: GridConfig | None = None) -> tuple[Policy, str]:
     conditional members play any board through their relative features), else - when it cannot play
     the board at all - the ``mixed`` population."""
     cfg = cfg or GridConfig()
-    from narrow_road.grid.rules import HUMAN
-    from narrow_road.registry import make_humans
     m = load_study(cfg)
     try:
         m.reset(cfg, HUMAN, 1, np.random.default_rng(0))
@@ -186,12 +185,6 @@ def _study_humans(cfg=None, **kw):
 
 def _register_recipes():
     """The recipes of this module's models for the validation harness (``narrow-road validate-humans``)."""
-    try:
-        from narrow_road.humans.recipe import Recipe, register_recipe
-    except ImportError:   # the harness is not in this version
-        return
-    from narrow_road.humans.conditional import FitConfig, fit_conditional
-    from narrow_road.humans.soft_response import fit_soft_response
     register_recipe(Recipe("study", fit_study, "the shipped default: " + describe_recipe(STUDY_RECIPE)))
     for k in (1, 2, 3):
         register_recipe(Recipe(f"conditional-k{k}", lambda ds, cfg, rng, k=k: fit_conditional(

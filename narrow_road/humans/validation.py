@@ -35,6 +35,12 @@
 
 Same seed, same result: each agent's simulated games use one seed derived from ``seed`` and the agent,
 shared by every model (common random numbers), and each fit gets its own generator from ``seed``.
+
+The games are simulated by the ``simulate`` the caller passes in: the engine's
+:func:`narrow_road.experiments.engine.run_episodes` (the command line, the report and the tests pass it), or
+anything with its signature whose result has ``.dataset.games``.  The engine is a floor above the humans
+(it plays any agent against any humans), so this module - which lives with the models it validates - does
+not import it; the intervals come from :mod:`narrow_road.stats`, the toolkit's one statistics module.
 """
 from __future__ import annotations
 
@@ -48,10 +54,10 @@ from narrow_road.agents.played import behavior_agreement, played_policy
 from narrow_road.files import atomic_writer
 from narrow_road.data.records import Dataset, GameRecord
 from narrow_road.data.validate import uncapped
-from narrow_road.experiments.engine import FIRST_AGENT, FIRST_BOTH, FIRST_HUMAN, FIRST_NONE, run_episodes
-from narrow_road.experiments.stats import mean_ci, wilson_ci
+from narrow_road.stats import mean_ci, wilson_ci
 from narrow_road.grid.rules import (
-    ADVANCE, AGENT, ARRIVED, COLLISION, HUMAN, N_ACTIONS, RUNNING, STAY, GridConfig, advance, initial_state,
+    ADVANCE, AGENT, ARRIVED, COLLISION, FIRST_AGENT, FIRST_BOTH, FIRST_HUMAN, FIRST_NONE, HUMAN, N_ACTIONS, RUNNING,
+    STAY, GridConfig, advance, initial_state,
 )
 from narrow_road.humans.laplace import fold_assignment
 from narrow_road.humans.recipe import Recipe, game_loglik, resolve
@@ -333,12 +339,13 @@ def sim_seed(seed: int, behavior: str) -> int:
     return int(np.random.SeedSequence([int(seed), zlib.crc32(behavior.encode())]).generate_state(1)[0])
 
 
-def validate(data: Dataset, models, *, tables: dict | None = None, cfg: GridConfig | None = None,
+def validate(data: Dataset, models, *, simulate, tables: dict | None = None, cfg: GridConfig | None = None,
              episodes: int = 4000, seed: int = 0, folds: int = 5, pi_draws: int = 2000,
              min_games: int = MIN_GAMES, in_sample: bool = True, progress=None) -> ValidationReport:
     """Validate ``models`` (humans SPECs / recipe names, or :class:`Recipe` objects) on ``data``
-    (module doc).  ``tables``: the behaviors' exported tables (for the played agents); ``folds = 0`` skips
-    the move likelihood; ``progress(message)`` is called per stage."""
+    (module doc).  ``simulate``: the engine's ``run_episodes`` (module doc); ``tables``: the behaviors'
+    exported tables (for the played agents); ``folds = 0`` skips the move likelihood; ``progress(message)``
+    is called per stage."""
     import time
 
 
@@ -391,8 +398,8 @@ def validate(data: Dataset, models, *, tables: dict | None = None, cfg: GridConf
             return pol
 
         def play(pol, b):
-            res = run_episodes(cfg, agents[b], pol, int(episodes), sim_seed(seed, b), record=True,
-                               agent_name=f"played:{b}", humans_name=rec.name)
+            res = simulate(cfg, agents[b], pol, int(episodes), sim_seed(seed, b), record=True,
+                           agent_name=f"played:{b}", humans_name=rec.name)
             return game_features(res.dataset.games, cfg)
 
         def row(kind, b, pol, fit_games):

@@ -2,7 +2,7 @@
 
 :func:`run_episode` drives one seeded episode (the ego through :class:`GridPilot`), :func:`drive` runs
 many (optionally in worker processes) and :func:`summarise` turns them into rates and means with 95%
-confidence intervals (Wilson for rates, Student-t for means: :mod:`narrow_road.experiments.stats`).  Each episode is also a
+confidence intervals (Wilson for rates, Student-t for means: :mod:`narrow_road.stats`).  Each episode is also a
 :class:`~narrow_road.data.records.GameRecord` (:func:`episode_record`): the abstraction's cells and the
 manoeuvres in effect at every grid step, the scores, and the continuous details in ``extra``.
 """
@@ -13,7 +13,7 @@ import numpy as np
 from narrow_road.grid.rules import AGENT, HUMAN, GridConfig, parse_cell
 from narrow_road.policy import Policy
 from narrow_road.data.records import GameRecord
-from narrow_road.experiments.stats import mean_ci, wilson_ci
+from narrow_road.stats import mean_ci, wilson_ci
 from narrow_road.registry import make_agent
 from narrow_road.scenario.abstraction import grid_log
 from narrow_road.scenario.batched.drive import drive_batched
@@ -189,7 +189,7 @@ def _mean(x) -> dict:
 
 def summarise(rows: list[dict]) -> dict:
     """Success (both passed), collision and deadlock rates (Wilson 95% CIs); time to pass, minimum gap
-    and both scores (mean, Student-t 95% CI) - both from :mod:`narrow_road.experiments.stats`, the
+    and both scores (mean, Student-t 95% CI) - both from :mod:`narrow_road.stats`, the
     toolkit's one statistics module.  A bound that is not defined (no episodes; one value of a mean) is
     None."""
     n = len(rows)

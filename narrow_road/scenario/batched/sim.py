@@ -35,9 +35,8 @@ import math
 
 import numpy as np
 
-from narrow_road.experiments.engine import is_batch_independent
 from narrow_road.grid.rules import ADVANCE, AGENT, DOWN, HUMAN, NONE, STAY, UP, GridConfig
-from narrow_road.policy import Observation, Policy
+from narrow_road.policy import Observation, Policy, is_batch_independent
 from narrow_road.scenario.controller import BAY, ROAD, TO_BAY, TO_ROAD, ControlParams
 from narrow_road.scenario.drivers import GridDriver, Mixed, make_driver
 from narrow_road.scenario.road import ScenarioConfig

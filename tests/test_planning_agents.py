@@ -4,10 +4,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from narrow_road.agents import planned
 from narrow_road.data.records import Dataset
 from narrow_road.grid.rules import AGENT, GridConfig, initial_state
 from narrow_road.humans.laplace import LaplaceModel
+from narrow_road.planning import agents as planned
 from narrow_road.policy import observe
 from narrow_road.registry import make_agent
 

@@ -23,6 +23,11 @@ Pure functions over 1-d samples (per-episode scores) and counts:
 Degenerate input (too few values, zero variance) gives NaN or an exact answer, never an exception,
 except for genuinely bad arguments (a confidence level outside (0, 1), a negative count), which raise
 ValueError naming the argument.
+
+The one statistics module of the toolkit: the engine and the report (:mod:`narrow_road.experiments`), the
+continuous scenario's evaluation, the validation of the human models (:mod:`narrow_road.humans.validation`)
+all take their intervals and tests from here.  It needs only numpy (scipy inside the functions that use it),
+so it sits on the lowest floor, beside :mod:`narrow_road.files`: every layer may use it.
 """
 from __future__ import annotations
 

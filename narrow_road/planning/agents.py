@@ -21,9 +21,16 @@ sarl's beta.  The paper reports beta = 0.13; the study export gives about 0.0005
 human scores correlate at 0.999 because collisions dominate both), and that is what ``sarl`` uses
 unless ``beta=`` says otherwise.
 
-Built on the planning team's :func:`~narrow_road.planning.build_agent_mdp`, :func:`~narrow_road.planning.solve`
+Built on :func:`~narrow_road.planning.build_agent_mdp`, :func:`~narrow_road.planning.solve`
 and :class:`~narrow_road.planning.SolvedPolicy`.  Models, beta and solved policies are cached in
 memory (per grid and parameters), so asking for the same agent twice solves once.
+
+Why these agents live in ``planning`` and not in :mod:`narrow_road.agents`: an agent that plans puts a
+model of people inside its MDP, so it sits above :mod:`narrow_road.humans`, while the humans are fitted
+and validated against the fixed agents the study's people met (rules, tables, the agents as played), so
+:mod:`narrow_road.agents` sits below them.  The floor reads ``agents -> humans -> planning``
+(``tests/test_layers.py``).  This module registers its names itself (it is one of
+:data:`narrow_road.SPEC_PROVIDERS`).
 """
 from __future__ import annotations
 
