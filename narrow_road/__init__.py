@@ -56,7 +56,8 @@ def load_providers() -> None:
 
 _ENVS = {
     "GridRoad-v0": ("narrow_road.rl.grid_env:GridRoadEnv", {}),  # vector form: grid_vector.GridRoadVectorEnv
-    "HumanSide-v0": ("narrow_road.rl.human_env:HumanSideEnv", {}),  # the grid game from the human's side
+    "HumanSide-v0": ("narrow_road.rl.human_env:HumanSideEnv", {}),  # the grid game from the human's side (vector
+    # form: human_vector.HumanSideVectorEnv)
     "NarrowRoad-v0": ("narrow_road.scenario.env:NarrowRoadEnv", {}),
     **{k: ("narrow_road.scenario.env:NarrowRoadEnv", {"preset": v}) for k, v in PRESET_IDS.items()},
     # the continuous road at the grid pilot's decision epochs (what ppo-narrowroad was trained on)
@@ -65,6 +66,7 @@ _ENVS = {
 
 # envs with their own vectorised form: gym.make_vec(id, n, vectorization_mode="vector_entry_point")
 _VECTOR = {"GridRoad-v0": "narrow_road.rl.grid_vector:GridRoadVectorEnv",
+           "HumanSide-v0": "narrow_road.rl.human_vector:human_side_vector_env",   # tables, else SyncVectorEnv
            # the batched continuous road (rl/narrow_vector.py on scenario/batched): numpy arrays over all N envs
            **{k: "narrow_road.rl.narrow_vector:NarrowRoadVectorEnv"
               for k in ("NarrowRoad-v0", "NarrowRoad-passing-place-v0", "NarrowRoad-shoulder-v0",

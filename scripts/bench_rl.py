@@ -25,7 +25,10 @@ Run: ``.venv/bin/python scripts/bench_rl.py [--steps 100000] [--ppo-steps 50000]
     (:class:`narrow_road.rl.grid_vector.GridRoadVectorEnv`, the same episodes as single envs) at 64 and 1,024
     envs, with a stochastic tabular human (the Laplace model), a deterministic one (``agent:careful``), the
     ``mixed`` population and the default humans ``study``, and the previous loop vector form (:class:`~narrow_road.rl.grid_env.
-    GridRoadLoopVectorEnv`).  Random actions (uniform over each env's 4 actions; CartPole's 2) drawn ahead.
+    GridRoadLoopVectorEnv`); HumanSide-v0's native vector env (:class:`narrow_road.rl.human_vector.
+    HumanSideVectorEnv`) against its default agents (the study's four, one drawn per episode) and one rule
+    agent, beside ``SyncVectorEnv`` over its single envs.  Random actions (uniform over each env's 4
+    actions; CartPole's 2) drawn ahead.
     ``--native-only`` runs only (c).
 
 Each env-steps rate is the best of ``--repeat`` timed runs (the machine is shared).
@@ -133,6 +136,8 @@ def native_rows(steps: int, repeat: int) -> None:
     from narrow_road.grid.rules import GridConfig
     from narrow_road.rl.grid_env import GridRoadLoopVectorEnv
     from narrow_road.rl.grid_vector import GridRoadVectorEnv
+    from narrow_road.rl.human_env import HumanSideEnv
+    from narrow_road.rl.human_vector import HumanSideVectorEnv
 
     laplace = default_model(GridConfig(), velocity=True)
     print(f"\n(c) native vector envs, steps per CPU-second, ~{steps} steps per run, best of {repeat}")
@@ -148,6 +153,13 @@ def native_rows(steps: int, repeat: int) -> None:
             print(f"{'GridRoad-v0 native vector':<34}{label[:15]:<16}{N:>6}{r:>14,.0f}{r / cart:>12.2f}x")
         r = best(native_rate, 1, lambda: GridRoadLoopVectorEnv(N, humans="agent:careful"), N, max(steps // 20, 2000), 4)
         print(f"{'GridRoad-v0 old loop vector env':<34}{'agent:careful':<16}{N:>6}{r:>14,.0f}{r / cart:>12.2f}x")
+        dflt = "study's 4 (dflt)"
+        for label, agents in ((dflt, None), ("semi-careful", "semi-careful")):
+            r = best(native_rate, repeat, lambda: HumanSideVectorEnv(N, agents=agents), N, steps, 4)
+            print(f"{'HumanSide-v0 native vector':<34}{label[:15]:<16}{N:>6}{r:>14,.0f}{r / cart:>12.2f}x")
+        r = best(native_rate, 1, lambda: gym.vector.SyncVectorEnv([HumanSideEnv for _ in range(N)]), N,
+                 max(steps // 20, 2000), 4)
+        print(f"{'HumanSide-v0 SyncVectorEnv':<34}{dflt:<16}{N:>6}{r:>14,.0f}{r / cart:>12.2f}x")
 
 
 def best(fn, repeat: int, *a, **kw) -> float:

@@ -7,23 +7,13 @@ import numpy as np
 import pytest
 
 from narrow_road.grid.rules import GridConfig
+from _vector_env_play import _same_infos, _step_both
 from narrow_road.rl.grid_vector import GridRoadVectorEnv, RowStreams
 
 
 def _laplace():
     from narrow_road.planning.agents import default_model
     return default_model(GridConfig(), velocity=True)
-
-
-def _same_infos(a: dict, b: dict):
-    assert sorted(a) == sorted(b)
-    for k in a:
-        if isinstance(a[k], dict):          # participant: a dict of arrays, batched by gymnasium's rule
-            assert isinstance(b[k], dict), k
-            _same_infos(a[k], b[k])
-            continue
-        assert a[k].dtype == b[k].dtype and a[k].shape == b[k].shape, k
-        assert (a[k] == b[k]).all(), k
 
 
 @pytest.mark.parametrize("humans, obs_type, beta", [
@@ -48,27 +38,8 @@ def test_native_vector_env_equals_sync_vector_env_of_single_envs(humans, obs_typ
         assert isinstance(own, GridRoadVectorEnv)
     assert own.observation_space == ref.observation_space and own.action_space == ref.action_space
     assert own.metadata["autoreset_mode"] == ref.metadata["autoreset_mode"]
-    (o1, i1), (o2, i2) = ref.reset(seed=11), own.reset(seed=11)
-    assert (o1 == o2).all() and o1.dtype == o2.dtype
-    _same_infos(i1, i2)
-    rng = np.random.default_rng(0)
-    ends = 0
-    for step in range(400):
-        if step == 200:                      # a second seeded reset mid-run, then reset without a seed
-            (o1, i1), (o2, i2) = ref.reset(seed=3), own.reset(seed=3)
-            assert (o1 == o2).all()
-        if step == 300:
-            (o1, i1), (o2, i2) = ref.reset(), own.reset()
-            assert (o1 == o2).all()
-        a = np.where(rng.random(n) < 0.9, [rng.choice(np.flatnonzero(m)) for m in i2["action_mask"]],
-                     rng.integers(0, 4, size=n))
-        r1, r2 = ref.step(a), own.step(a)
-        for x, y in zip(r1[:4], r2[:4]):
-            assert x.dtype == y.dtype and (x == y).all(), step
-        i1, i2 = r1[4], r2[4]
-        _same_infos(i1, i2)
-        assert (own.action_masks() == i2["action_mask"].astype(bool)).all()
-        ends += int((r1[2] | r1[3]).sum())
+    # a second seeded reset mid-run, then reset without a seed
+    ends = _step_both(ref, own, 400, seed=11, resets={200: 3, 300: None}, p_legal=0.9, rng_seed=0)
     assert ends > 40          # many autoresets on the way
     ref.close()
     own.close()
@@ -149,26 +120,6 @@ def test_participant_info_and_config_are_the_single_envs(humans):
     own.close()
 
 
-def _step_both(ref, own, steps: int, seed: int = 7) -> int:
-    """Step a reference vector env and ours with the same mostly-legal random actions; every output equal.
-    Returns the number of episodes that ended."""
-    (o1, i1), (o2, i2) = ref.reset(seed=seed), own.reset(seed=seed)
-    assert (o1 == o2).all()
-    _same_infos(i1, i2)
-    rng = np.random.default_rng(seed)
-    n, ends = own.num_envs, 0
-    for step in range(steps):
-        a = np.where(rng.random(n) < 0.8, [rng.choice(np.flatnonzero(m)) for m in i2["action_mask"]],
-                     rng.integers(0, 4, size=n))
-        r1, r2 = ref.step(a), own.step(a)
-        for x, y in zip(r1[:4], r2[:4]):
-            assert x.dtype == y.dtype and (x == y).all(), step
-        i1, i2 = r1[4], r2[4]
-        _same_infos(i1, i2)
-        ends += int((r1[2] | r1[3]).sum())
-    return ends
-
-
 @pytest.mark.parametrize("fused", [True, False])
 @pytest.mark.parametrize("tail", [0, 1000])
 @pytest.mark.parametrize("humans", ["laplace", "agent:careful", "local-uniform"])
@@ -221,3 +172,19 @@ def test_the_default_ensemble_played_for_all_envs_at_once_equals_single_envs(mon
     own = GridRoadVectorEnv(n, **kw)
     assert own._mode == "ensemble"
     assert _step_both(ref, own, 40) > 15
+
+
+@pytest.mark.parametrize("fused", [True, False])
+@pytest.mark.parametrize("beta", [1.0, 0.0])
+def test_a_deterministic_human_s_waits_read_from_one_table_equal_single_envs(monkeypatch, fused, beta):
+    """With a deterministic table human and whole-number rewards the parked agent's wait is read from a table
+    played out once for every (parked state, step): the same episodes, timeouts during the wait included."""
+    from narrow_road.rl import grid_vector
+    if not fused:
+        monkeypatch.setattr(grid_vector, "FUSED_MAX", 0)
+    n, kw = 24, dict(max_steps=11, beta=beta, humans="agent:semi-careful")
+    ref = gym.make_vec("narrow_road/GridRoad-v0", num_envs=n, vectorization_mode="sync", **kw)
+    own = GridRoadVectorEnv(n, **kw)
+    assert own._parked is not None and own._mv.fused is fused
+    assert _step_both(ref, own, 40) > 30
+    assert GridRoadVectorEnv(2, beta=0.3, humans="agent:semi-careful")._parked is None   # fractional rewards

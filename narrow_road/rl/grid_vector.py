@@ -10,7 +10,11 @@ move, and the observation and the mask gathered from per-state tables.  A finish
 *sentinel* whose every step leads to the start with nothing scored: gymnasium's autoreset (``autoreset_mode
 = NEXT_STEP``: the step after an episode ends resets that env, ignoring its action, with reward 0) is part
 of the same gathers.  When the agent arrives first it parks and the human's drive is played out within the
-step (as the single env does): on arrays over those games, the last few in Python scalars.  From
+step (as the single env does): on arrays over those games, the last few in Python scalars - or, for a
+deterministic table human and whole-number rewards (``beta`` 0 or 1), read from a table of every parked
+state's wait played out once (:meth:`GridRoadVectorEnv._parked_outcomes`).  What HumanSide-v0's vector env
+shares with this one (the board, generators, action checks, one move of every game) is
+:class:`GridVectorBase`.  From
 ``reset(seed=s)`` it returns exactly what ``SyncVectorEnv`` over single :class:`~narrow_road.rl.grid_env.
 GridRoadEnv` envs seeded ``s + i`` returns - observations, rewards, terminations, truncations and infos (with
 ``participant``, each env's drawn human batched as gymnasium batches a dict: a dict of arrays with their
@@ -45,6 +49,7 @@ from gymnasium.vector.utils import batch_space
 
 from narrow_road.grid import rules
 from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, STAY, GridConfig
+from narrow_road.experiments.tabulate import Tabulated
 from narrow_road.policy import Observation, Policy
 from narrow_road.rl.grid_env import GridEnvConfigError, GridRoadEnv, drawn_participant, step_table
 
@@ -304,55 +309,264 @@ def moves(cfg: GridConfig, fused_max: int = FUSED_MAX) -> Moves:
                  j0)
 
 
-class GridRoadVectorEnv(gym.vector.VectorEnv):
-    """``num_envs`` GridRoad-v0 games as arrays (module doc); ``kwargs`` are :class:`GridRoadEnv`'s."""
+@dataclass(frozen=True)
+class MarkovTable:
+    """A Markov player's moves over the velocity states and the sentinel ``S`` (:class:`Moves`), played for
+    all games at once: ``action[j]`` (deterministic) or ``cum3[j]``, the cumulative probabilities of its
+    first three actions with those at and after its last legal action set to 2 (never below a uniform), so
+    that :func:`~narrow_road.policy.sample_legal`'s draw is the number of them below the game's uniform;
+    ``known[j]`` False: the state is outside the table (the policy itself is asked)."""
+
+    deterministic: bool
+    action: np.ndarray | None
+    cum3: np.ndarray | None
+    known: np.ndarray
+
+    @classmethod
+    def build(cls, deterministic: bool, action=None, cum=None, last=None, known=None) -> "MarkovTable":
+        """From a table's columns over the ``S`` velocity states (``cum``: the four cumulative sums)."""
+        known = np.append(np.asarray(known, bool), True)
+        if deterministic:
+            return cls(True, np.append(np.asarray(action, np.int64), 0), None, known)
+        c3 = np.array([cum[0], cum[1], cum[2]], float)          # c3 < u never counts
+        c3[np.arange(3)[:, None] >= np.asarray(last, np.int64)[None, :]] = 2.0
+        return cls(False, None, np.ascontiguousarray(np.append(c3.T, [[2.0, 2.0, 2.0]], axis=0)), known)
+
+    @classmethod
+    def of(cls, tab: Tabulated) -> "MarkovTable":
+        if tab.deterministic:
+            return cls.build(True, tab.action, known=tab.known)
+        return cls.build(False, cum=tab.cum, last=tab.last_legal, known=tab.known)
+
+    def draw(self, streams: RowStreams, rows: np.ndarray | None, j: np.ndarray, pend: np.ndarray | None):
+        """The moves at states ``j`` of the games ``rows`` (None: all); ``pend``: games (of all) that restart
+        now - they draw nothing (their move is ignored)."""
+        if self.deterministic:
+            return self.action.take(j)
+        u = streams.uniform(rows)
+        a = np.less(self.cum3.take(j, axis=0), u[:, None]).sum(axis=1)
+        if pend is not None:
+            streams.unuse(pend)
+        return a
+
+    def draw_one(self, streams: RowStreams, i: int, j: int) -> int:
+        """:meth:`draw` of one game (row ``i``) in Python scalars."""
+        if self.deterministic:
+            return self.action.item(j)
+        u = streams.uniform_one(i)
+        c = self.cum3
+        return (c.item(3 * j) < u) + (c.item(3 * j + 1) < u) + (c.item(3 * j + 2) < u)
+
+
+def check_num_envs(num_envs) -> int:
+    if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+        raise GridEnvConfigError(f"num_envs must be a positive integer, got {num_envs!r}")
+    return int(num_envs)
+
+
+class GridVectorBase(gym.vector.VectorEnv):
+    """What the grid game's native vector envs share (GridRoad-v0's :class:`GridRoadVectorEnv`, HumanSide-v0's
+    :class:`narrow_road.rl.human_vector.HumanSideVectorEnv`): the board's :class:`Moves`, each velocity
+    state's cells, one generator per env (:class:`RowStreams`, seeded as ``SyncVectorEnv`` seeds its envs),
+    action checks and step-table keys.  A finished game sits in the sentinel state until the next step
+    restarts it (gymnasium's ``NEXT_STEP`` autoreset)."""
 
     metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP, "render_modes": []}
 
-    def __init__(self, num_envs: int = 1, **kwargs):
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise GridEnvConfigError(f"num_envs must be a positive integer, got {num_envs!r}")
-        N = self.num_envs = int(num_envs)
-        kwargs.pop("render_mode", None)
-        self.proto = env = GridRoadEnv(**kwargs)         # validates the arguments; spaces, tables, the human
-        self.cfg, self.beta, self.obs_type = env.cfg, env.beta, env.obs_type
-        self.humans_spec = env.humans_spec
-        self.single_observation_space, self.single_action_space = env.observation_space, env.action_space
-        self.observation_space = batch_space(self.single_observation_space, N)
-        self.action_space = batch_space(self.single_action_space, N)
+    def _board(self, num_envs: int, cfg: GridConfig, observation_space, action_space) -> None:
+        N = self.num_envs = check_num_envs(num_envs)
+        self.cfg = cfg
+        self.single_observation_space, self.single_action_space = observation_space, action_space
+        self.observation_space = batch_space(observation_space, N)
+        self.action_space = batch_space(action_space, N)
         self.render_mode = None
-        cfg = self.cfg
         c = cfg.n_cells
         c1 = c + 1
         mv = self._mv = moves(cfg, FUSED_MAX)
-        S = mv.S
-        self._reward = self.beta * mv.d_agent + (1.0 - self.beta) * mv.d_human   # the single env's arithmetic
         self._last_t = cfg.max_steps - 1
-        # per velocity state (+ the sentinel S): cells, the agent's action mask
-        jj = np.arange(S + 1)
+        # per velocity state (+ the sentinel S): cells and previous cells + 1
+        jj = np.arange(mv.S + 1)
         hp, rest = jj % c1 - 1, jj // c1
         ap, pair = rest % c1 - 1, np.minimum(rest // c1, c * c)
         self._j_agent, self._j_human = np.minimum(pair // c, c - 1), pair % c
-        self._obs_tab = np.stack([self._j_agent, self._j_human, ap + 1, hp + 1], axis=1).astype(np.int64)
-        masks = np.concatenate([cfg.legal[AGENT].astype(np.int8), np.array([[0, 1, 0, 0]], np.int8)])  # row c: parked
-        self._mask_tab = masks[np.where(jj == S, c, self._j_agent)]
+        self._j_agent_prev1, self._j_human_prev1 = ap + 1, hp + 1
         self._terminal = np.array([False, True, True, False, False])
+        self._outcome_names = np.array(rules.OUTCOME_NAMES + ("running",), dtype=object)
+        self._true = _frozen(np.ones(N, bool))
+        self._rows = np.arange(N)
+        self.streams = None
+        self._block = BLOCK
+
+    def _seed_streams(self, seed) -> None:
+        """Each env's generator as ``reset(seed=...)`` of its single env sets it (``seed + i`` or a list);
+        without a seed the generators go on (fresh ones at the first reset)."""
+        N = self.num_envs
+        if seed is None:
+            seeds = [None] * N
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + i for i in range(N)]
+        else:
+            seeds = list(seed)
+        if len(seeds) != N:
+            raise ValueError(f"seed list of length {len(seeds)} for num_envs={N}")
+        if self.streams is None or any(s is not None for s in seeds):
+            old = self.streams
+            gens = [seeding.np_random(s)[0] if s is not None or old is None else old.generator(i)
+                    for i, s in enumerate(seeds)]
+            self.streams = RowStreams(gens, self._block)
+
+    def _actions(self, actions, pend: np.ndarray | None) -> np.ndarray:
+        """The actions as a new int64 array, checked as the single env checks them (0..3, integers); games
+        that restart now (``pend``) ignore theirs."""
+        N = self.num_envs
+        acts = np.asarray(actions)
+        if acts.size != N:
+            raise ValueError(f"expected {N} actions, got shape {acts.shape}")
+        acts = acts.reshape(N)
+        if acts.dtype.kind not in "iu":
+            if acts.dtype.kind == "f" and np.all(acts == np.floor(acts)):
+                acts = acts.astype(np.int64)
+            else:
+                raise ValueError(f"actions must be integers in 0..3 (advance, stay, down, up), got {actions!r}")
+        a = acts.astype(np.int64)
+        if (a & ~3).any():                        # out of 0..3: an error unless the game restarts now
+            bad = (a < 0) | (a >= N_ACTIONS)
+            if pend is not None:
+                bad[pend] = False
+            if bad.any():
+                env = int(np.flatnonzero(bad)[0])
+                raise ValueError(f"action must be in 0..3 (advance, stay, down, up), got {a[env]!r} for env {env}")
+            a[pend] = 0
+        return a
+
+    def _alloc(self):
+        N = self.num_envs
+        self.j = np.full(N, self._mv.j0, np.int64)          # each game's velocity state (S: finished)
+        self._seen = self.j                                 # ... as last observed (a finished game's last)
+        self.t = np.zeros(N, np.int64)
+        self.outcome = np.zeros(N, np.int8)
+        self.agent_score, self.human_score = np.zeros(N), np.zeros(N)
+        self._pending = None                                # games that ended at the last step
+
+    def _reset_rows(self, rows: np.ndarray) -> None:          # pragma: no cover - each env says
+        raise NotImplementedError
+
+    def _advance(self, a2: np.ndarray, pend: np.ndarray | None):
+        """One move of every game with joint actions ``a2 = 4 * agent's + human's`` (``pend``: games that
+        restart now, from the sentinel, resetting their players): (keys, next states, rewards, agent and human
+        scores, outcome codes, steps) - new arrays, the env's state untouched but for the restarted players."""
+        mv = self._mv
+        j, t = self.j, self.t
+        k = self._keys(j, a2, t)
+        jn = self._to(k, j)
+        rew = self._reward.take(k)
+        agent_score = self.agent_score + mv.d_agent.take(k)
+        human_score = self.human_score + mv.d_human.take(k)
+        oc = mv.code.take(k)
+        t = t + 1
+        if pend is not None:                         # restarted from the sentinel: a new game
+            agent_score[pend] = human_score[pend] = 0.0
+            t[pend] = 0
+            self._reset_rows(pend)
+        return k, jn, rew, agent_score, human_score, oc, t
+
+    def _finish(self, jn, agent_score, human_score, oc, t, done: np.ndarray) -> None:
+        """Keep the step's results as the games' state; the games ``done`` wait in the sentinel state."""
+        self.t, self.agent_score, self.human_score, self.outcome = t, agent_score, human_score, oc
+        self._seen = jn
+        if len(done):
+            self.j = jn.copy()
+            self.j[done] = self._mv.S
+            self._pending = done
+        else:
+            self.j = jn
+            self._pending = None
+
+    def reset(self, *, seed=None, options=None):
+        self._seed_streams(seed)
+        self._alloc()
+        self._reset_rows(self._rows)
+        return self._obs(self.j), self._infos(np.zeros(self.num_envs, bool), self.outcome)
+
+    def close_extras(self, **kwargs):
+        self.proto.close()
+
+    def _keys(self, j: np.ndarray, a2: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """Step-table keys of states ``j``, joint actions ``a2 = 4 * agent's + human's``, steps ``t``."""
+        mv = self._mv
+        k = j * 16 if mv.fused else (j // mv.c1sq) * 16
+        k += a2
+        if t.max(initial=0) >= self._last_t:
+            k += (t >= self._last_t) * mv.loff
+        return k
+
+    def _to(self, k: np.ndarray, j: np.ndarray) -> np.ndarray:
+        mv = self._mv
+        if mv.fused:
+            return mv.to.take(k)
+        p = j // mv.c1sq
+        return mv.to.take(k) * mv.c1sq + mv.prev.take(p)
+
+    def _reachable(self) -> np.ndarray:
+        """The velocity states of running games reachable from the start (any actions): where the players
+        are asked to move."""
+        mv = self._mv
+        seen = np.zeros(mv.S + 1, bool)
+        seen[mv.j0] = True
+        front = np.array([mv.j0])
+        a2 = np.arange(16)
+        while len(front):
+            j = np.repeat(front, 16)
+            nxt = []
+            for t in (0, self._last_t):
+                k = self._keys(j, np.tile(a2, len(front)), np.full(len(j), t))
+                code = mv.code.take(k)
+                nxt.append(self._to(k, j)[(code == rules.RUNNING) | (code == PARKED)])
+            nxt = np.unique(np.concatenate(nxt))
+            front = nxt[~seen[nxt]]
+            seen[front] = True
+        return np.flatnonzero(seen)
+
+    def _observation(self, side: int, j: np.ndarray | int, t) -> Observation:
+        """The batch-1 Observation of state ``j`` at step ``t`` from ``side``'s view (a policy asked itself)."""
+        j = int(j)
+        a, h = self._j_agent.item(j), self._j_human.item(j)
+        ap, hp = self._j_agent_prev1.item(j) - 1, self._j_human_prev1.item(j) - 1
+        me, other, mp, op = (a, h, ap, hp) if side == AGENT else (h, a, hp, ap)
+        return Observation(self.cfg, side, np.array([me]), np.array([other]), np.array([mp]), np.array([op]),
+                           np.array([int(t)]), np.ones(1, bool))
+
+
+class GridRoadVectorEnv(GridVectorBase):
+    """``num_envs`` GridRoad-v0 games as arrays (module doc); ``kwargs`` are :class:`GridRoadEnv`'s."""
+
+    def __init__(self, num_envs: int = 1, **kwargs):
+        N = check_num_envs(num_envs)
+        kwargs.pop("render_mode", None)
+        self.proto = env = GridRoadEnv(**kwargs)         # validates the arguments; spaces, tables, the human
+        self._board(N, env.cfg, env.observation_space, env.action_space)
+        self.beta, self.obs_type = env.beta, env.obs_type
+        self.humans_spec = env.humans_spec
+        cfg = self.cfg
+        c = cfg.n_cells
+        mv = self._mv
+        S = mv.S
+        self._reward = self.beta * mv.d_agent + (1.0 - self.beta) * mv.d_human   # the single env's arithmetic
+        self._obs_tab = np.stack([self._j_agent, self._j_human, self._j_agent_prev1, self._j_human_prev1],
+                                 axis=1).astype(np.int64)
+        masks = np.concatenate([cfg.legal[AGENT].astype(np.int8), np.array([[0, 1, 0, 0]], np.int8)])  # row c: parked
+        self._mask_tab = masks[np.where(np.arange(S + 1) == S, c, self._j_agent)]
         # the human
         ht = env._htab
         self._mode = "uniform" if env._uniform else "table" if ht is not None else "each"
         self._check_known = False
+        self._parked = None
         if self._mode == "table":
-            self._det = ht.deterministic
-            known = np.append(np.array(ht.known, bool), True)
-            if self._det:
-                self._hact = np.append(np.array(ht.action, np.int64), 0)
-            else:
-                cum = np.array([ht.c0, ht.c1, ht.c2])                        # c3 < u never counts (see _human)
-                last = np.array(ht.last, np.int64)
-                cum[np.arange(3)[:, None] >= last[None, :]] = 2.0
-                self._cum3 = np.ascontiguousarray(np.append(cum.T, [[2.0, 2.0, 2.0]], axis=0))
-            self._known = known
-            self._check_known = not known[self._reachable()].all()
+            self._htab = MarkovTable.build(ht.deterministic, ht.action, (ht.c0, ht.c1, ht.c2, ht.c3), ht.last,
+                                           ht.known)
+            self._check_known = not self._htab.known[self._reachable()].all()
+            if self._htab.deterministic and not self._check_known:
+                self._parked = self._parked_outcomes()
         elif self._mode == "uniform":
             hl = [cfg.legal_actions(HUMAN, x) for x in range(c)]
             nl = np.array([max(len(x), 1) for x in hl], np.int64)
@@ -373,26 +587,14 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
         # info["participant"]: each env's drawn human (as the single env's info), batched by gymnasium's rule
         self._participants: list[dict] = [{"type": self.humans_spec}] * N
         self._participant_info: dict | None = None
-        self._outcome_names = np.array(rules.OUTCOME_NAMES + ("running",), dtype=object)
         humans_arr = np.empty(N, dtype=object)
         humans_arr[:] = [self.humans_spec] * N
         self._humans_arr = _frozen(humans_arr)
-        self._true = _frozen(np.ones(N, bool))
-        self._rows = np.arange(N)
         # uniforms drawn ahead per env: many for a Markov human; few when resets draw from the generator too
         self._block = int(min(max(BLOCK, (1 << 21) // N), 8 * BLOCK))
-        self.streams = None
         self._alloc()
 
     # --- state ------------------------------------------------------------------------------
-    def _alloc(self):
-        N = self.num_envs
-        self.j = np.full(N, self._mv.j0, np.int64)          # each game's velocity state (S: finished)
-        self.t = np.zeros(N, np.int64)
-        self.outcome = np.zeros(N, np.int8)
-        self.agent_score, self.human_score = np.zeros(N), np.zeros(N)
-        self._pending = None                                # games that ended at the last step
-
     def _reset_rows(self, rows: np.ndarray):
         if self._mode not in ("each", "ensemble"):     # a Markov or uniform human draws nothing at reset
             if not self._pols_ready:
@@ -467,22 +669,14 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
         all) that restart now - they draw nothing (their move is ignored)."""
         mode = self._mode
         if mode == "table":
-            if self._det:
-                ha = self._hact.take(j)
-            else:
-                u = self.streams.uniform(rows)
-                # sample_legal's draw: the number of cumulative probabilities below u, at most the last legal
-                # action; the cumulative sums at and after the last legal action are set to 2 (never below u)
-                ha = np.less(self._cum3.take(j, axis=0), u[:, None]).sum(axis=1)
-                if pend is not None:
-                    self.streams.unuse(pend)
+            ha = self._htab.draw(self.streams, rows, j, pend)
             if self._check_known:
-                miss = ~self._known.take(j)
+                miss = ~self._htab.known.take(j)
                 if miss.any():
                     rows_ = self._rows if rows is None else rows
                     for r in np.flatnonzero(miss).tolist():
                         i = int(rows_[r])
-                        if not self._det:
+                        if not self._htab.deterministic:
                             self.streams.unuse(np.array([i]))
                         ha[r] = self._policy_act(i, int(j[r]), int(t[r]))
             return ha
@@ -537,53 +731,55 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
 
     def _policy_act(self, i: int, j: int, t: int) -> int:
         """The single env's last resort: the human policy's batched ``act`` on a batch of one."""
-        a, h, ap1, hp1 = self._obs_tab[j].tolist()
-        obs = Observation(self.cfg, HUMAN, np.array([h]), np.array([a]), np.array([hp1 - 1]), np.array([ap1 - 1]),
-                          np.array([t]), np.ones(1, bool))
-        return int(self._pols[i].act(obs, self.streams.generator(i))[0])
-
-    def _reachable(self) -> np.ndarray:
-        """The velocity states of running games reachable from the start (any actions): where the human is
-        asked to move."""
-        mv = self._mv
-        seen = np.zeros(mv.S + 1, bool)
-        seen[mv.j0] = True
-        front = np.array([mv.j0])
-        a2 = np.arange(16)
-        while len(front):
-            j = np.repeat(front, 16)
-            nxt = []
-            for t in (0, self._last_t):
-                k = self._keys(j, np.tile(a2, len(front)), np.full(len(j), t))
-                code = mv.code.take(k)
-                nxt.append(self._to(k, j)[(code == rules.RUNNING) | (code == PARKED)])
-            nxt = np.unique(np.concatenate(nxt))
-            front = nxt[~seen[nxt]]
-            seen[front] = True
-        return np.flatnonzero(seen)
+        return int(self._pols[i].act(self._observation(HUMAN, j, t), self.streams.generator(i))[0])
 
     # --- stepping ------------------------------------------------------------------------------
-    def _keys(self, j: np.ndarray, a2: np.ndarray, t: np.ndarray) -> np.ndarray:
-        """Step-table keys of states ``j``, joint actions ``a2 = 4 * agent's + human's``, steps ``t``."""
+    def _parked_outcomes(self):
+        """For a deterministic table human and whole-number rewards: the parked agent's wait played out
+        once for every reachable (parked state, step) - the final state and step, the outcome and the scores
+        and reward the wait adds (whole numbers: the same sums in any order) - so a step reads it with one
+        gather per column instead of playing the wait.  None when rewards are not whole numbers."""
         mv = self._mv
-        k = j * 16 if mv.fused else (j // mv.c1sq) * 16
-        k += a2
-        if t.max(initial=0) >= self._last_t:
-            k += (t >= self._last_t) * mv.loff
-        return k
-
-    def _to(self, k: np.ndarray, j: np.ndarray) -> np.ndarray:
-        mv = self._mv
-        if mv.fused:
-            return mv.to.take(k)
-        p = j // mv.c1sq
-        return mv.to.take(k) * mv.c1sq + mv.prev.take(p)
+        if not (np.array_equal(self._reward, np.round(self._reward))
+                and np.array_equal(mv.d_agent, np.round(mv.d_agent))
+                and np.array_equal(mv.d_human, np.round(mv.d_human))):
+            return None
+        T = self.cfg.max_steps
+        js = self._reachable()
+        js = js[(js < mv.S) & (self._j_agent.take(js) == self.cfg.goal[AGENT])]
+        pos = np.full(mv.S + 1, -1, np.int64)
+        pos[js] = np.arange(len(js))
+        j, t = np.repeat(js, T), np.tile(np.arange(T), len(js))
+        da, dh, rw = np.zeros(len(j)), np.zeros(len(j)), np.zeros(len(j))
+        code = np.full(len(j), PARKED, np.int8)
+        run = np.arange(len(j))
+        for _ in range(T):
+            if not len(run):
+                break
+            jr = j[run]
+            k = self._keys(jr, self._htab.action.take(jr) + 4 * STAY, t[run])
+            j[run] = self._to(k, jr)
+            t[run] += 1
+            da[run] += mv.d_agent.take(k)
+            dh[run] += mv.d_human.take(k)
+            rw[run] += self._reward.take(k)
+            code[run] = mv.code.take(k)
+            run = run[code[run] == PARKED]
+        return pos, T, j, t, da, dh, rw, code
 
     def _play_out(self, P: np.ndarray, j, t, agent_score, human_score, rew, oc) -> None:
         """The parked agent's wait (rows ``P``): the human drives on within this step, all those games at once
         on compact arrays (a game leaves them when it ends), written back once; the last few games (most
         waits are short, a few long) one at a time in plain Python, which is cheaper than numpy on so few."""
         mv = self._mv
+        if self._parked is not None:
+            pos, T, fj, ft, fda, fdh, frw, fcode = self._parked
+            q = pos.take(j[P]) * T + t[P]
+            j[P], t[P], oc[P] = fj.take(q), ft.take(q), fcode.take(q)
+            agent_score[P] += fda.take(q)
+            human_score[P] += fdh.take(q)
+            rew[P] += frw.take(q)
+            return
         jp, tp, ags, hs, rw = j[P], t[P], agent_score[P], human_score[P], rew[P]
         rows = P
         stay = 4 * STAY
@@ -616,12 +812,7 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
         mode = self._mode
         while True:
             if mode == "table" and not self._check_known:
-                if self._det:
-                    ha = self._hact.item(j)
-                else:
-                    u = self.streams.uniform_one(i)
-                    c = self._cum3
-                    ha = (c.item(3 * j) < u) + (c.item(3 * j + 1) < u) + (c.item(3 * j + 2) < u)
+                ha = self._htab.draw_one(self.streams, i, j)
             else:
                 ha = self._human(np.array([i]), np.array([j]), np.array([t]), None).item(0)
             p = j if mv.fused else j // mv.c1sq
@@ -635,84 +826,25 @@ class GridRoadVectorEnv(gym.vector.VectorEnv):
             if o != PARKED:
                 return j, t, ags, hs, rw, o
 
-    def reset(self, *, seed=None, options=None):
-        N = self.num_envs
-        if seed is None:
-            seeds = [None] * N
-        elif isinstance(seed, (int, np.integer)):
-            seeds = [int(seed) + i for i in range(N)]
-        else:
-            seeds = list(seed)
-        if len(seeds) != N:
-            raise ValueError(f"seed list of length {len(seeds)} for num_envs={N}")
-        if self.streams is None or any(s is not None for s in seeds):
-            old = self.streams
-            gens = [seeding.np_random(s)[0] if s is not None or old is None else old.generator(i)
-                    for i, s in enumerate(seeds)]
-            self.streams = RowStreams(gens, self._block)
-        self._alloc()
-        self._reset_rows(self._rows)
-        return self._obs(self.j), self._infos(np.zeros(N, bool), self.outcome)
-
     def _obs(self, j):
         if self.obs_type == "cells":
             return self._obs_tab.take(j, axis=0)
         return j.copy()
 
     def step(self, actions):
-        N = self.num_envs
-        acts = np.asarray(actions)
-        if acts.size != N:
-            raise ValueError(f"expected {N} actions, got shape {acts.shape}")
-        acts = acts.reshape(N)
-        if acts.dtype.kind not in "iu":
-            if acts.dtype.kind == "f" and np.all(acts == np.floor(acts)):
-                acts = acts.astype(np.int64)
-            else:
-                raise ValueError(f"actions must be integers in 0..3 (advance, stay, down, up), got {actions!r}")
-        a2 = acts.astype(np.int64)
         pend = self._pending
-        if (a2 & ~3).any():                        # out of 0..3: an error unless the game restarts now
-            bad = (a2 < 0) | (a2 >= N_ACTIONS)
-            if pend is not None:
-                bad[pend] = False
-            if bad.any():
-                env = int(np.flatnonzero(bad)[0])
-                raise ValueError(f"action must be in 0..3 (advance, stay, down, up), got {a2[env]!r} for env {env}")
-            a2[pend] = 0
-        mv = self._mv
-        j, t = self.j, self.t
+        a2 = self._actions(actions, pend)
         a2 *= 4
-        a2 += self._human(None, j, t, pend)
-        k = self._keys(j, a2, t)
-        jn = self._to(k, j)
-        rew = self._reward.take(k)
-        agent_score = self.agent_score + mv.d_agent.take(k)
-        human_score = self.human_score + mv.d_human.take(k)
-        oc = mv.code.take(k)
-        illegal = mv.illegal.take(k)
-        t = t + 1
-        if pend is not None:                         # restarted from the sentinel: a new game
-            agent_score[pend] = human_score[pend] = 0.0
-            t[pend] = 0
-            self._reset_rows(pend)
+        a2 += self._human(None, self.j, self.t, pend)
+        k, jn, rew, agent_score, human_score, oc, t = self._advance(a2, pend)
+        illegal = self._mv.illegal.take(k)
         if oc.max() == PARKED:
             self._play_out(np.flatnonzero(oc == PARKED), jn, t, agent_score, human_score, rew, oc)
-        self.t, self.agent_score, self.human_score, self.outcome = t, agent_score, human_score, oc
         obs = self._obs(jn)
         term = self._terminal.take(oc)
         trunc = oc == rules.TIMEOUT
-        done = np.flatnonzero(oc)
-        if len(done):
-            jn[done] = mv.S
-            self._pending = done
-        else:
-            self._pending = None
-        self.j = jn
+        self._finish(jn, agent_score, human_score, oc, t, np.flatnonzero(oc))
         return obs, rew, term, trunc, self._infos(illegal, oc)
 
-    def close_extras(self, **kwargs):
-        self.proto.close()
-
-
-__all__ = ["GridRoadVectorEnv", "RowStreams", "BLOCK", "Moves", "moves"]
+__all__ = ["GridRoadVectorEnv", "GridVectorBase", "MarkovTable", "RowStreams", "BLOCK", "Moves", "moves",
+           "check_num_envs", "shared_copies"]
