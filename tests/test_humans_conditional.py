@@ -213,3 +213,53 @@ def test_no_timeout_prior_makes_people_leave_a_standoff():
         p_to[w] = probe.moments(masked_softmax(X @ m.theta[0], cfg.legal[1, uh][None]))["timeout"]
         assert m.meta["fit"]["no_timeout"] == w
     assert p_to[0.0] > 0.2 and p_to[1.0] < 0.5 * p_to[0.0]
+
+
+def test_timeout_gradient_is_exact():
+    """The numpy chain's P(timeout) is the outcome chain's, and its adjoint gradient is the derivative
+    (central differences along a random direction), for K models and several agents at once."""
+    from narrow_road.humans.outcomes import TimeoutChains, timeout_grad
+    cfg = GridConfig(max_steps=12)
+    ua, uh, *_ = universe(cfg)
+    rng = np.random.default_rng(3)
+    K, T, U = 2, 7, len(ua)
+    z = np.where(cfg.legal[1, uh][None, None], rng.standard_normal((K, T, U, 4)), -np.inf)
+    ph = np.exp(z - z.max(axis=3, keepdims=True))
+    ph /= ph.sum(axis=3, keepdims=True)
+    chains = [Chain.build(cfg, agent_probs_on(cfg, make_agent(s, cfg))) for s in ("careful", "fresh-random")]
+    P, g = timeout_grad(chains[0], ph)
+    for k in range(K):    # the chain reads step t >= T from row T - 1
+        assert P[k] == pytest.approx(chains[0].moments(ph[k][np.minimum(np.arange(cfg.max_steps), T - 1)])["timeout"],
+                                     abs=1e-12)
+    d = rng.standard_normal(ph.shape) * (ph > 0)
+    eps = 1e-6
+    fd = (timeout_grad(chains[0], ph + eps * d)[0] - timeout_grad(chains[0], ph - eps * d)[0]) / (2 * eps)
+    assert np.allclose((g * d).sum(axis=(1, 2, 3)), fd, rtol=1e-6, atol=1e-10)
+    # several agents at once: the same numbers as one by one; seeds weight the gradient linearly
+    tc = TimeoutChains(chains)
+    hp = np.ascontiguousarray(ph[:, :, tc.states].transpose(1, 2, 0, 3))
+    Pm, st = tc.forward(hp)
+    assert np.allclose(Pm[0], P, atol=1e-14) and np.allclose(Pm[1], timeout_grad(chains[1], ph)[0], atol=1e-14)
+    seed = np.array([[1.0, 0.0], [0.0, 0.0]])
+    gm = tc.backward(hp, st, seed).transpose(2, 0, 1, 3)
+    assert np.allclose(gm[0], g[0][:, tc.states], atol=1e-14) and not gm[1].any()
+
+
+def test_fast_fit_is_the_old_fit():
+    """The move likelihood on sparse features and the no-timeout prior's numpy adjoint fit what the dense
+    features and torch autograd fit (same objective, same coefficients)."""
+    import narrow_road.humans.conditional as C
+    cfg = GridConfig(n=4, bays=(2,), max_steps=15)      # a small board: 49 states
+    games = run_episodes(cfg, make_agent("aggressive", cfg), ConditionalHumans(cfg, _model(2)), 30, 4,
+                         record=True).dataset.games
+    fc = FitConfig(types=2, no_timeout=1.0, probes=("careful", "semi-careful"), max_iter=8)
+    out = {}
+    try:
+        for way in (False, True):
+            C._fast_fit = way
+            out[way] = fit_conditional(Dataset(games), cfg, fc, np.random.default_rng(0))
+    finally:
+        C._fast_fit = True
+    assert out[True].meta["fit"]["objective"] == pytest.approx(out[False].meta["fit"]["objective"], rel=1e-10)
+    assert np.allclose(out[True].theta, out[False].theta, atol=1e-6)
+    assert np.allclose(out[True].weights, out[False].weights, atol=1e-8)

@@ -402,10 +402,78 @@ def _agents_for(games: list[GameRecord], cfg: GridConfig, tables: dict) -> dict[
     return out
 
 
-def _fit_moves_numpy(mv: Moves, G: int, K: int, ridge: float, x0: np.ndarray, max_iter: int):
-    """Maximise the per-game mixture likelihood minus the ridge penalty (numpy value and gradient,
-    L-BFGS): returns (theta (K, F, 4), weights (K,), scipy result)."""
-    from scipy.optimize import minimize  # scipy is heavy to import: loaded only when used
+# True: the move likelihood on sparse features, and the no-timeout prior without an outcome term in
+# numpy with its exact adjoint gradient (outcomes.TimeoutChains); False: the old way (dense features,
+# the prior through torch autograd), kept for scripts/bench_humans.py - the same fit, slower
+_fast_fit = True
+
+
+def _last_max(z: np.ndarray) -> np.ndarray:
+    """max over the last axis of length 4 (slices: far cheaper than a reduction over a short axis)."""
+    return np.maximum(np.maximum(z[..., 0], z[..., 1]), np.maximum(z[..., 2], z[..., 3]))[..., None]
+
+
+def _last_sum(z: np.ndarray) -> np.ndarray:
+    return (z[..., 0] + z[..., 1] + z[..., 2] + z[..., 3])[..., None]
+
+
+def _softmax4(z: np.ndarray) -> np.ndarray:
+    """Softmax over the last axis (length 4; -inf = an illegal move, probability 0)."""
+    ez = np.exp(z - _last_max(z))
+    return ez / _last_sum(ez)
+
+
+def _moves_objective(mv: Moves, G: int, K: int, ridge: float):
+    """fg(x) -> (loss, gradient) of the negative per-game mixture log-likelihood plus the ridge penalty,
+    ``x`` = (theta (K, F, 4) flat, log-weights of types 1..K-1 against type 0), in numpy.  The moves
+    share few distinct (features, legal moves) rows (about a quarter), so the types' probabilities are
+    computed once per distinct row (sparse features: most are 0/1 indicators, all K types in one
+    product) and the gradient is gathered per row."""
+    if not _fast_fit:
+        return _moves_objective_dense(mv, G, K, ridge)
+    from scipy import sparse  # scipy is heavy to import: loaded only when used
+    F, M = mv.X.shape[1], len(mv.y)
+    rows, inv = np.unique(np.hstack([mv.X, mv.legal]), axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    Ru = len(rows)
+    Xs = sparse.csr_matrix(rows[:, :F])
+    XsT = Xs.T.tocsr()
+    neg = np.where(rows[:, F:] > 0, 0.0, -np.inf)[:, None, :]             # (Ru, 1, 4)
+    k = np.arange(K)[None]
+    at_y = ((inv[:, None] * K + k) * N_ACTIONS + mv.y[:, None]).ravel()   # (M K) into (Ru, K, 4)
+    at_row = (inv[:, None] * K + k).ravel()                                # (M K) into (Ru, K)
+    to_game = (k * G + mv.game[:, None]).ravel()                           # (M K) into (K, G)
+    nth = K * F * N_ACTIONS
+
+    def fg(x):
+        th = x[:nth].reshape(K, F, N_ACTIONS)
+        lw = np.concatenate([[0.0], x[nth:]])
+        logw = lw - np.logaddexp.reduce(lw)
+        z = (Xs @ th.transpose(1, 0, 2).reshape(F, K * N_ACTIONS)).reshape(Ru, K, N_ACTIONS) + neg
+        zm = _last_max(z)
+        ez = np.exp(z - zm)
+        se = _last_sum(ez)
+        P = ez / se                                                            # (Ru, K, 4)
+        lp = np.maximum(z.ravel()[at_y] - (zm + np.log(se)).ravel()[at_row], math.log(1e-300))   # (M K)
+        L = np.bincount(to_game, lp, minlength=K * G).reshape(K, G)
+        A = L + logw[:, None]
+        m = A.max(axis=0)
+        lse = m + np.log(np.exp(A - m).sum(axis=0))
+        R = np.exp(A - lse)                                                    # (K, G) posteriors
+        loss = -lse.sum() + 0.5 * ridge * (th ** 2).sum()
+        Rm = R.T[mv.game].ravel()                                              # (M K)
+        B1 = np.bincount(at_y, Rm, minlength=Ru * K * N_ACTIONS).reshape(Ru, K, N_ACTIONS)
+        Y = B1 - P * _last_sum(B1)                 # sum over the row's moves of R (onehot(y) - P)
+        gth = -(XsT @ Y.reshape(Ru, K * N_ACTIONS)).reshape(F, K, N_ACTIONS).transpose(1, 0, 2) + ridge * th
+        gw = -(R.sum(axis=1) - G * np.exp(logw))[1:]
+        return loss, np.concatenate([gth.ravel(), gw])
+
+    return fg
+
+
+def _moves_objective_dense(mv: Moves, G: int, K: int, ridge: float):
+    """:func:`_moves_objective` as it was before the sparse features (the old way of
+    ``scripts/bench_humans.py``)."""
     F = mv.X.shape[1]
     X, y, game = mv.X, mv.y, mv.game
     neg = np.where(mv.legal, 0.0, -np.inf)
@@ -435,8 +503,16 @@ def _fit_moves_numpy(mv: Moves, G: int, K: int, ridge: float, x0: np.ndarray, ma
         gw = -(R.sum(axis=1) - G * np.exp(logw))[1:]
         return loss, np.concatenate([gth.ravel(), gw])
 
-    res = minimize(fg, x0, jac=True, method="L-BFGS-B", options={"maxiter": max_iter})
-    th = res.x[:nth].reshape(K, F, N_ACTIONS)
+    return fg
+
+
+def _fit_moves_numpy(mv: Moves, G: int, K: int, ridge: float, x0: np.ndarray, max_iter: int):
+    """Maximise the per-game mixture likelihood minus the ridge penalty (numpy value and gradient,
+    L-BFGS): returns (theta (K, F, 4), weights (K,), scipy result)."""
+    from scipy.optimize import minimize  # scipy is heavy to import: loaded only when used
+    nth = K * mv.X.shape[1] * N_ACTIONS
+    res = minimize(_moves_objective(mv, G, K, ridge), x0, jac=True, method="L-BFGS-B", options={"maxiter": max_iter})
+    th = res.x[:nth].reshape(K, mv.X.shape[1], N_ACTIONS)
     lw = np.concatenate([[0.0], res.x[nth:]])
     return th, np.exp(lw - np.logaddexp.reduce(lw)), res
 
@@ -475,9 +551,11 @@ def fit_conditional(dataset: Dataset | list[GameRecord], cfg: GridConfig | None 
             th[:, HISTORY_FEATURES] = 0.0
         x0 = np.concatenate([th.ravel(), np.zeros(K - 1)])
     theta, w, res = _fit_moves_numpy(mv, G, K, fit.ridge, x0, fit.max_iter)
-    if fit.outcome_weight > 0 or fit.no_timeout > 0:
+    if fit.outcome_weight > 0 or (fit.no_timeout > 0 and not _fast_fit):
         theta, w, res = _fit_with_outcomes(dataset, games, cfg, mv, fit, agents,
                                            np.concatenate([theta.ravel(), np.log(w[1:] / w[0])]))
+    elif fit.no_timeout > 0:
+        theta, w, res = _fit_no_timeout_numpy(cfg, mv, fit, G, np.concatenate([theta.ravel(), np.log(w[1:] / w[0])]))
     if not fit.history:   # their features were zero: keep the model Markov exactly
         theta[:, HISTORY_FEATURES] = 0.0
     order = np.argsort(-w, kind="stable")
@@ -488,6 +566,99 @@ def fit_conditional(dataset: Dataset | list[GameRecord], cfg: GridConfig | None 
                     "moments": list(fit.moments), "objective": float(res.fun), "iterations": int(res.nit),
                     "converged": bool(res.success)}}
     return ConditionalHumans(cfg, theta[order], w[order], name=name, meta=meta)
+
+
+def _probe_chains(cfg: GridConfig, specs) -> list:
+    """The no-timeout prior's probe agents as outcome chains on ``cfg`` (cached per board and probes)."""
+    key = (cfg, tuple(specs))
+    if key not in _PROBE_CACHE:
+        from narrow_road.humans.outcomes import Chain, agent_probs_on
+        from narrow_road.registry import make_agent
+        _PROBE_CACHE[key] = [Chain.build(cfg, agent_probs_on(cfg, make_agent(spec, cfg))) for spec in specs]
+    return _PROBE_CACHE[key]
+
+
+_PROBE_CACHE: dict = {}
+
+
+def _universe_features(cfg: GridConfig):
+    """(X (T', U, F), legal (U, 4)): the human's features in every state of :func:`outcomes.universe` at
+    steps 0..T'-1, T' the first step from which they no longer change (so step t >= T' - 1 reads row
+    T' - 1, as :func:`outcomes.timeout_grad` does); cached per board."""
+    key = cfg
+    if key not in _UFEAT_CACHE:
+        from narrow_road.humans.outcomes import universe
+        ua, uh, uap, uhp, _, _ = universe(cfg)
+        T, U = cfg.max_steps, len(ua)
+        X = human_features(cfg, np.tile(ua, T), np.tile(uh, T), np.tile(uap, T), np.tile(uhp, T),
+                           np.repeat(np.arange(T), U)).reshape(T, U, N_FEATURES)
+        t0 = T - 1
+        while t0 > 0 and np.array_equal(X[t0 - 1], X[T - 1]):
+            t0 -= 1
+        _UFEAT_CACHE[key] = (np.ascontiguousarray(X[:t0 + 1]), cfg.legal[HUMAN, uh])
+    return _UFEAT_CACHE[key]
+
+
+_UFEAT_CACHE: dict = {}
+
+
+def _no_timeout_objective(cfg: GridConfig, K: int, G: int, specs):
+    """fg(th (K, F, 4), w (K,)) -> (the no-timeout prior's negative log-likelihood
+    ``-G sum_probes log(1 - P_timeout(probe))``, d/dth, d/dw), exact, in numpy: the human's move
+    probabilities only on the states the probes can reach (sparse features), the chain and its adjoint
+    by :class:`~narrow_road.humans.outcomes.TimeoutChains`."""
+    from scipy import sparse  # scipy is heavy to import: loaded only when used
+
+    from narrow_road.humans.outcomes import TimeoutChains
+    tc = TimeoutChains(_probe_chains(cfg, specs))
+    Xu, legal_u = _universe_features(cfg)
+    Tp, _, F = Xu.shape
+    L = len(tc.states)
+    Xs = sparse.csr_matrix(Xu[:, tc.states].reshape(Tp * L, F))              # rows (step, state)
+    XsT = Xs.T.tocsr()
+    neg = np.tile(np.where(legal_u[tc.states], 0.0, -np.inf)[:, None, :], (Tp, 1, 1))     # (T' L, 1, 4)
+
+    def fg(th, w):
+        z = (Xs @ th.transpose(1, 0, 2).reshape(F, K * N_ACTIONS)).reshape(Tp * L, K, N_ACTIONS) + neg
+        ph = _softmax4(z).reshape(Tp, L, K, N_ACTIONS)
+        P, st = tc.forward(ph)                                            # (probes, K)
+        p_to = P @ w
+        cap = np.minimum(p_to, 1 - 1e-12)                                 # torch.clamp: no gradient above
+        loss = float(-G * np.log1p(-cap).sum())
+        c = np.where(p_to <= 1 - 1e-12, G / (1 - cap), 0.0)              # (probes,)
+        gph = tc.backward(ph, st, c[:, None] * w[None, :])
+        gz = ph * (gph - _last_sum(gph * ph))                             # (T', L, K, 4)
+        gth = (XsT @ gz.reshape(Tp * L, K * N_ACTIONS)).reshape(F, K, N_ACTIONS).transpose(1, 0, 2)
+        return loss, gth, c @ P
+
+    return fg
+
+
+def _fit_no_timeout_numpy(cfg: GridConfig, mv: Moves, fit: FitConfig, G: int, x0: np.ndarray):
+    """The move likelihood plus ``no_timeout`` x the no-timeout prior (no outcome term), maximised by
+    L-BFGS on the exact numpy gradient; the objective of :func:`_fit_with_outcomes` with
+    ``outcome_weight = 0``, started from the moves-only solution ``x0``."""
+    from scipy.optimize import minimize  # scipy is heavy to import: loaded only when used
+    K, F = int(fit.types), N_FEATURES
+    nth = K * F * N_ACTIONS
+    moves_fg = _moves_objective(mv, G, K, fit.ridge)
+    prior_fg = _no_timeout_objective(cfg, K, G, fit.probes or NO_TIMEOUT_PROBES)
+
+    def fg(x):
+        loss, g = moves_fg(x)
+        th = x[:nth].reshape(K, F, N_ACTIONS)
+        lw = np.concatenate([[0.0], x[nth:]])
+        w = np.exp(lw - np.logaddexp.reduce(lw))
+        pl, pth, pw = prior_fg(th, w)
+        g = g.copy()
+        g[:nth] += fit.no_timeout * pth.ravel()
+        g[nth:] += fit.no_timeout * (w * (pw - w @ pw))[1:]       # through w = softmax(0, x[nth:])
+        return loss + fit.no_timeout * pl, g
+
+    res = minimize(fg, x0, jac=True, method="L-BFGS-B", options={"maxiter": fit.max_iter})
+    th = res.x[:nth].reshape(K, F, N_ACTIONS)
+    lw = np.concatenate([[0.0], res.x[nth:]])
+    return th, np.exp(lw - np.logaddexp.reduce(lw)), res
 
 
 def _fit_with_outcomes(dataset, games, cfg, mv, fit: FitConfig, agents, x0):

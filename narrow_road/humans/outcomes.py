@@ -177,6 +177,110 @@ def timeout_torch(chain: "Chain", human_p):
     return m.sum(dim=1)
 
 
+class TimeoutChains:
+    """P(timeout) of K human models against several agents at once, and its exact gradient (numpy).
+
+    The same chain as :func:`timeout_torch`: the state distribution ``m_t`` pushed forward through
+    ``cfg.max_steps`` steps, here only over the states each agent can reach from the start (the rest
+    never carry mass), one nonzero of the step matrix per (state, agent move, human move) the agent
+    plays.  The gradient is the adjoint recursion backward: with ``lam_S`` the weight of the mass still
+    running at the cap, ``lam_t(u) = sum_(x, y) pa(u, x) p_t(u, y) lam_{t+1}(u')`` and
+    ``d / dp_t(u, y) = m_t(u) sum_x pa(u, x) lam_{t+1}(u')`` (``u'`` the next state).
+
+    The human's probabilities are given on :attr:`states` only (universe positions, sorted), laid out
+    as a matrix product gives them: ``human_p`` (T, L, K, 4) = (step, state, model, move), L =
+    len(states); step t >= T reads row T - 1."""
+
+    def __init__(self, chains: list["Chain"]):
+        if not chains:
+            raise ValueError("no agents")
+        self.cfg = chains[0].cfg
+        self.n, U = len(chains), len(chains[0].agent_p)
+        reach = []
+        for c in chains:   # the states that can carry mass: reachable from the start against this agent
+            live = (c.dest >= 0) & (c.agent_p[:, :, None] > 0)
+            r = np.zeros(U, bool)
+            r[c.start] = True
+            while True:
+                nxt = r.copy()
+                nxt[c.dest[r][live[r]]] = True
+                if (nxt == r).all():
+                    break
+                r = nxt
+            reach.append(r)
+        self.states = np.flatnonzero(np.any(reach, axis=0))
+        loc = np.full(U, -1)
+        loc[self.states] = np.arange(len(self.states))
+        src, dst, ploc, py, vals, probe, starts, off = [], [], [], [], [], [], [], 0
+        for i, (c, r) in enumerate(zip(chains, reach)):
+            mass = np.full(U, -1)                      # this agent's mass index of each reachable state
+            mass[r] = off + np.arange(r.sum())
+            u, x, y = np.nonzero((c.dest >= 0) & (c.agent_p[:, :, None] > 0) & r[:, None, None])
+            src.append(mass[u]), dst.append(mass[c.dest[u, x, y]]), vals.append(c.agent_p[u, x])
+            ploc.append(loc[u]), py.append(y)
+            probe.append(np.full(r.sum(), i)), starts.append(mass[c.start])
+            off += int(r.sum())
+        self.src, self.dst, self.ploc, self.py, self.vals = (np.concatenate(v) for v in (src, dst, ploc, py, vals))
+        self.probe = np.concatenate(probe)
+        self.starts = np.array(starts)
+        self.M = off
+        self._kidx: dict = {}
+
+    def _idx(self, K: int):
+        """Flat indices for K models, nonzeros laid out (model, nonzero): into the (K, M) mass, each
+        nonzero's destination and source; into a step's (L, K, 4) probabilities, its entry; the values."""
+        if K not in self._kidx:
+            k = np.arange(K)[:, None]
+            self._kidx[K] = ((k * self.M + self.dst[None]).ravel(), (k * self.M + self.src[None]).ravel(),
+                             ((self.ploc[None] * K + k) * N_ACTIONS + self.py[None]).ravel(), np.tile(self.vals, K))
+        return self._kidx[K]
+
+    def forward(self, human_p: np.ndarray):
+        """(P (n, K): each agent's P(timeout) under each model, the state :meth:`backward` needs)."""
+        T, _, K, _ = human_p.shape
+        S, M = self.cfg.max_steps, self.M
+        to_dst, from_src, p_at, vals = self._idx(K)
+        A = human_p.reshape(T, -1)[:, p_at] * vals                          # (T, K nnz)
+        m = np.zeros(K * M)
+        m[(np.arange(K)[:, None] * M + self.starts[None]).ravel()] = 1.0
+        Ms = np.empty((S, len(from_src)))
+        for t in range(S):
+            np.take(m, from_src, out=Ms[t])
+            m = np.bincount(to_dst, Ms[t] * A[min(t, T - 1)], minlength=K * M)
+        P = np.zeros((self.n, K))
+        np.add.at(P, self.probe, m.reshape(K, M).T)
+        return P, (A, Ms)
+
+    def backward(self, human_p: np.ndarray, state, seed: np.ndarray) -> np.ndarray:
+        """(T, L, K, 4): the gradient of ``sum_(i, k) seed[i, k] P_i(model k)`` in ``human_p``."""
+        A, Ms = state
+        T, _, K, _ = human_p.shape
+        S, M = self.cfg.max_steps, self.M
+        to_dst, from_src, p_at, vals = self._idx(K)
+        lam = np.asarray(seed, float).T[:, self.probe].ravel()               # (K M)
+        G = np.zeros((T, len(from_src)))
+        for t in range(S - 1, -1, -1):
+            ti = min(t, T - 1)
+            Lg = lam.take(to_dst)
+            G[ti] += Ms[t] * Lg
+            lam = np.bincount(from_src, A[ti] * Lg, minlength=K * M)
+        W = human_p[0].size
+        idx = (np.arange(T)[:, None] * W + p_at[None]).ravel()
+        return np.bincount(idx, (G * vals).ravel(), minlength=T * W).reshape(human_p.shape)
+
+
+def timeout_grad(chain: "Chain", human_p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """P(timeout) of each of K human models against ``chain``'s agent and its exact gradient in their
+    action probabilities, in numpy (:class:`TimeoutChains` of one agent): ``human_p`` (K, T, U, 4) ->
+    (P (K,), dP_k / dhuman_p[k] (K, T, U, 4))."""
+    tc = TimeoutChains([chain])
+    hp = np.ascontiguousarray(human_p[:, :, tc.states].transpose(1, 2, 0, 3))
+    P, st = tc.forward(hp)
+    grad = np.zeros_like(human_p, dtype=float)
+    grad[:, :, tc.states] = tc.backward(hp, st, np.ones((1, human_p.shape[0]))).transpose(2, 0, 1, 3)
+    return P[0], grad
+
+
 def real_moments(games) -> dict[str, tuple[float, float]]:
     """(mean, standard error) of each of :data:`MOMENTS` over scored game records."""
     games = [g for g in games if g.scored]
@@ -212,4 +316,4 @@ def _human_first(g) -> bool:
     return not reached
 
 
-__all__ = ["MOMENTS", "universe", "agent_probs_on", "Chain", "real_moments", "timeout_torch"]
+__all__ = ["MOMENTS", "universe", "agent_probs_on", "Chain", "real_moments", "timeout_torch", "timeout_grad", "TimeoutChains"]
