@@ -44,7 +44,7 @@ from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, NONE, GridConfig, ce
 from narrow_road.grid.states import n_states, state_index
 from narrow_road.humans.features import (FEATURES, N_FEATURES, N_HIST, T_CAP, T_SCALE, human_features,
                                          observation_features, trajectory_history, update_history)
-from narrow_road.humans.outcomes import Chain, agent_probs_on, real_moments, timeout_torch, universe
+from narrow_road.humans.outcomes import Chain, TimeoutChains, agent_probs_on, real_moments, timeout_torch, universe
 from narrow_road.policy import Observation, Policy, sample_legal
 from narrow_road.registry import make_agent
 
@@ -572,8 +572,6 @@ def _probe_chains(cfg: GridConfig, specs) -> list:
     """The no-timeout prior's probe agents as outcome chains on ``cfg`` (cached per board and probes)."""
     key = (cfg, tuple(specs))
     if key not in _PROBE_CACHE:
-        from narrow_road.humans.outcomes import Chain, agent_probs_on
-        from narrow_road.registry import make_agent
         _PROBE_CACHE[key] = [Chain.build(cfg, agent_probs_on(cfg, make_agent(spec, cfg))) for spec in specs]
     return _PROBE_CACHE[key]
 
@@ -587,7 +585,6 @@ def _universe_features(cfg: GridConfig):
     T' - 1, as :func:`outcomes.timeout_grad` does); cached per board."""
     key = cfg
     if key not in _UFEAT_CACHE:
-        from narrow_road.humans.outcomes import universe
         ua, uh, uap, uhp, _, _ = universe(cfg)
         T, U = cfg.max_steps, len(ua)
         X = human_features(cfg, np.tile(ua, T), np.tile(uh, T), np.tile(uap, T), np.tile(uhp, T),
@@ -609,7 +606,6 @@ def _no_timeout_objective(cfg: GridConfig, K: int, G: int, specs):
     by :class:`~narrow_road.humans.outcomes.TimeoutChains`."""
     from scipy import sparse  # scipy is heavy to import: loaded only when used
 
-    from narrow_road.humans.outcomes import TimeoutChains
     tc = TimeoutChains(_probe_chains(cfg, specs))
     Xu, legal_u = _universe_features(cfg)
     Tp, _, F = Xu.shape
