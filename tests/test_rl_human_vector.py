@@ -54,7 +54,7 @@ class AgentSideLaplace(Policy):
 def test_a_stochastic_table_agent_draws_from_each_env_s_generator():
     """A Markov agent with move probabilities: one uniform per move from each env's generator, as the
     single env's ``act`` draws it (given as a Policy object; config= reaches the vector env)."""
-    from narrow_road.agents.planned import default_model
+    from narrow_road.planning.agents import default_model
 
     agent = AgentSideLaplace(default_model(GridConfig(), velocity=True))
     n, config = 6, {"agents": agent, "beta": 0.5, "max_steps": 12}
