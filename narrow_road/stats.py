@@ -38,30 +38,167 @@ from functools import lru_cache
 import numpy as np
 
 
-@lru_cache(maxsize=256)
-def _t_quantile(q: float, df: int) -> float:
-    """Student-t quantile: scipy.special's stdtrit, the function scipy.stats.t.ppf calls (same floats)."""
-    from scipy.special import stdtrit  # scipy.special only: scipy.stats costs ~0.6 s more to import
-    return float(stdtrit(df, q))
+# ---- the distributions' functions, in plain Python -----------------------------------------------
+# scipy.special costs 0.3-1 s of start-up (its array-API layer), more than a short ``evaluate`` may take;
+# these four are all the statistics need.  Accuracy (tests/test_engine_stats.py, against scipy): the
+# normal functions to a few ulps, the Student-t quantile to ~1e-13 relative, its tail to ~1e-10 relative
+# at df up to 1e7 (the incomplete beta's continued fraction), far below any interval's printed digits.
+
+_SQRT2 = math.sqrt(2.0)
+_FPMIN = 1e-300
+
+
+def _normal_sf(z: float) -> float:
+    """Standard normal survival function P(Z > z)."""
+    return 0.5 * math.erfc(z / _SQRT2)
+
+
+# Acklam's rational approximation of the normal quantile (relative error < 1.2e-9), then Halley steps
+_A = (-3.969683028665376e+01, 2.209460984245205e+02, -2.759285104469687e+02, 1.383577518672690e+02,
+      -3.066479806614716e+01, 2.506628277459239e+00)
+_B = (-5.447609879822406e+01, 1.615858368580409e+02, -1.556989798598866e+02, 6.680131188771972e+01,
+      -1.328068155288572e+01)
+_C = (-7.784894002430293e-03, -3.223964580411365e-01, -2.400758277161838e+00, -2.549732539343734e+00,
+      4.374664141464968e+00, 2.938163982698783e+00)
+_D = (7.784695709041462e-03, 3.224671290700398e-01, 2.445134137142996e+00, 3.754408661907416e+00)
+
+
+def _normal_quantile(q: float) -> float:
+    """Standard normal quantile (inverse of P(Z <= z))."""
+    if not 0.0 < q < 1.0:
+        return -math.inf if q == 0.0 else (math.inf if q == 1.0 else math.nan)
+    lo = 0.02425
+    if q < lo or q > 1 - lo:
+        r = math.sqrt(-2.0 * math.log(q if q < lo else 1.0 - q))
+        z = ((((((_C[0] * r + _C[1]) * r + _C[2]) * r + _C[3]) * r + _C[4]) * r + _C[5])
+             / ((((_D[0] * r + _D[1]) * r + _D[2]) * r + _D[3]) * r + 1.0))
+        z = z if q < lo else -z
+    else:
+        r = q - 0.5
+        r2 = r * r
+        z = (((((_A[0] * r2 + _A[1]) * r2 + _A[2]) * r2 + _A[3]) * r2 + _A[4]) * r2 + _A[5]) * r / \
+            (((((_B[0] * r2 + _B[1]) * r2 + _B[2]) * r2 + _B[3]) * r2 + _B[4]) * r2 + 1.0)
+    for _ in range(2):      # Halley on P(Z <= z) - q, the cdf from erfc (no cancellation in either tail)
+        e = (0.5 * math.erfc(-z / _SQRT2) - q) if z < 0 else (1.0 - q) - 0.5 * math.erfc(z / _SQRT2)
+        u = e * math.sqrt(2 * math.pi) * math.exp(z * z / 2)
+        z = z - u / (1 + z * u / 2)
+    return z
+
+
+def _betacf(a: float, b: float, x: float) -> float:
+    """The continued fraction of the regularized incomplete beta function (modified Lentz)."""
+    qab, qap, qam = a + b, a + 1.0, a - 1.0
+    c, d = 1.0, 1.0 - qab * x / qap
+    d = 1.0 / (d if abs(d) > _FPMIN else _FPMIN)
+    h = d
+    for m in range(1, 200 + int(20 * math.sqrt(max(a, b)))):
+        m2 = 2 * m
+        aa = m * (b - m) * x / ((qam + m2) * (a + m2))
+        d = 1.0 + aa * d
+        d = 1.0 / (d if abs(d) > _FPMIN else _FPMIN)
+        c = 1.0 + aa / c
+        c = c if abs(c) > _FPMIN else _FPMIN
+        h *= d * c
+        aa = -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2))
+        d = 1.0 + aa * d
+        d = 1.0 / (d if abs(d) > _FPMIN else _FPMIN)
+        c = 1.0 + aa / c
+        c = c if abs(c) > _FPMIN else _FPMIN
+        de = d * c
+        h *= de
+        if abs(de - 1.0) < 1e-16:
+            break
+    return h
+
+
+def _stirling_tail(x: float) -> float:
+    """lgamma(x) - ((x - 1/2) log x - x + log(2 pi) / 2): the Stirling series (x >= 50: to the last bit)."""
+    r = 1.0 / (x * x)
+    return (1 / 12 - r * (1 / 360 - r * (1 / 1260 - r / 1680))) / x
+
+
+def _log_beta_half(a: float) -> float:
+    """lgamma(a + 1/2) - lgamma(a) - lgamma(1/2), without math.lgamma's cancellation at large ``a``."""
+    if a < 50:
+        return math.lgamma(a + 0.5) - math.lgamma(a) - math.lgamma(0.5)
+    return (a * math.log1p(0.5 / a) + 0.5 * math.log(a) - 0.5 + _stirling_tail(a + 0.5) - _stirling_tail(a)
+            - 0.5 * math.log(math.pi))
+
+
+def _betainc_half(a: float, x: float, y: float, log_x: float, log_y: float) -> float:
+    """Regularized incomplete beta function I_x(a, 1/2), given ``x``, ``y = 1 - x`` and their logarithms
+    (each computed without cancellation: ``a * log x`` is large when ``a`` is)."""
+    if x <= 0.0:
+        return 0.0
+    if y <= 0.0:
+        return 1.0
+    b = 0.5
+    lbt = _log_beta_half(a) + a * log_x + b * log_y
+    if x < (a + 1.0) / (a + b + 2.0):
+        direct = math.exp(lbt) * _betacf(a, b, x) / a
+        # near x = 1 the fraction in x feels x's rounding (1 - x is small); its complement, a fraction in
+        # y, does not, and loses under two digits while I_x > 0.01
+        if direct < 0.01:
+            return direct
+    return 1.0 - math.exp(lbt) * _betacf(b, a, y) / b
 
 
 @lru_cache(maxsize=64)
 def _t_sf(x: float, df: float) -> float:
-    """Student-t survival function: scipy.special's stdtr(df, -x), what scipy.stats.t.sf calls (same floats)."""
-    from scipy.special import stdtr  # scipy.special only: scipy.stats costs ~0.6 s more to import
-    return float(stdtr(df, -x))
+    """Student-t survival function P(T > x) with ``df`` degrees of freedom (any real df > 0)."""
+    if math.isnan(x) or math.isnan(df):
+        return math.nan
+    if math.isinf(df):
+        return _normal_sf(x)
+    if not math.isfinite(x):
+        tail = 0.0
+    else:       # P(|T| > |x|) = I_{df / (df + x^2)}(df / 2, 1/2); both arguments from the sum, unrounded
+        s, x2 = df + x * x, x * x
+        tail = 0.5 * _betainc_half(df / 2.0, df / s, x2 / s, -math.log1p(x2 / df),
+                                   (2 * math.log(abs(x)) - math.log(s)) if x else -math.inf)
+    return tail if x >= 0 else 1.0 - tail
 
 
-def _normal_sf(z: float) -> float:
-    """Standard normal survival function: scipy.special's ndtr(-z), what scipy.stats.norm.sf calls."""
-    from scipy.special import ndtr  # scipy.special only: scipy.stats costs ~0.6 s more to import
-    return float(ndtr(-z))
+def _t_pdf(x: float, df: float) -> float:
+    return math.exp(math.lgamma((df + 1) / 2) - math.lgamma(df / 2) - 0.5 * math.log(df * math.pi)
+                    - (df + 1) / 2 * math.log1p(x * x / df))
 
 
-def _normal_quantile(q: float) -> float:
-    """Standard normal quantile: scipy.special's ndtri, what scipy.stats.norm.ppf calls (same floats)."""
-    from scipy.special import ndtri  # scipy.special only: scipy.stats costs ~0.6 s more to import
-    return float(ndtri(q))
+@lru_cache(maxsize=256)
+def _t_quantile(q: float, df: int) -> float:
+    """Student-t quantile (inverse of P(T <= t)) with ``df`` degrees of freedom."""
+    if not 0.0 < q < 1.0:
+        return -math.inf if q == 0.0 else (math.inf if q == 1.0 else math.nan)
+    if q == 0.5:
+        return 0.0
+    if q < 0.5:
+        return -_t_quantile(1.0 - q, df)
+    z = _normal_quantile(q)
+    if df >= 1000:      # Cornish-Fisher in 1/df (Abramowitz & Stegun 26.7.5): the next term is O(df^-5)
+        z2 = z * z
+        g1 = (z2 + 1) * z / 4
+        g2 = ((5 * z2 + 16) * z2 + 3) * z / 96
+        g3 = (((3 * z2 + 19) * z2 + 17) * z2 - 15) * z / 384
+        g4 = ((((79 * z2 + 776) * z2 + 1482) * z2 - 1920) * z2 - 945) * z / 92160
+        v = float(df)
+        return z + (g1 + (g2 + (g3 + g4 / v) / v) / v) / v
+    if df == 1:
+        return math.tan(math.pi * (q - 0.5))
+    if df == 2:
+        a = 4 * q * (1 - q)
+        return 2 * (q - 0.5) * math.sqrt(2 / a)
+    # Newton on the upper tail from the normal start (the quantile is larger than z for q > 0.5)
+    t, p = max(z, 1e-3), 1.0 - q
+    for _ in range(100):
+        f = _t_sf(t, df) - p
+        step = f / _t_pdf(t, df)
+        t_new = t + step
+        if t_new <= 0:
+            t_new = t / 2
+        if abs(t_new - t) <= 1e-15 * max(1.0, abs(t_new)):
+            return t_new
+        t = t_new
+    return t
 
 
 def _check_level(level: float) -> None:

@@ -27,8 +27,13 @@ Evaluation at scale (issue 10, section 3), each beside the old way in the same r
 (e) memory: the chunked engine (:mod:`narrow_road.experiments.streaming`) for ``--stream-episodes``
     (default 1e8) episodes beside 1e6, and the old unchunked engine at 1e7, each in a fresh process
     (peak RSS from ``getrusage``; table agent vs the Laplace model, the Markov-chain path).
-Run: ``.venv/bin/python scripts/bench_evaluate.py [--episodes N] [--quick] [--scale-only]``.  Pins itself to one
-core.
+(f) ``narrow-road evaluate``'s work for three agents (sarl, careful, aggressive) x 1e6 episodes against the
+    default humans ``study``: this checkout beside the package as it was before the chain path played typed
+    humans (git REF, default the parent of the commit that added tests/test_engine_chain.py, exported with
+    ``git archive``), each in a fresh process, alternating, CPU and wall seconds; both must give the same
+    numbers (the chain plays the general loop's games).
+Run: ``.venv/bin/python scripts/bench_evaluate.py [--episodes N] [--quick] [--scale-only] [--study-only]
+[--old REF]``.  Pins itself to one core.
 """
 from __future__ import annotations
 
@@ -135,13 +140,19 @@ def main():
     ap.add_argument("--quick", action="store_true", help="smaller runs (a smoke test, not a measurement)")
     ap.add_argument("--scale-only", action="store_true", help="only (c)-(e), the evaluation-at-scale rows")
     ap.add_argument("--stream-episodes", type=int, default=100_000_000, help="episodes of the (e) streaming run")
+    ap.add_argument("--study-only", action="store_true", help="only (f), evaluate vs study, old beside new")
+    ap.add_argument("--old", default=None, help="git REF of the old side of (f)")
+    ap.add_argument("--runs", type=int, default=1, help="runs of each side in (f)")
     ap.add_argument("--child", nargs=3, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
         return _child(*args.child)
     pin = _one_core()
+    if args.study_only:
+        return study_rows(args)
     if args.scale_only:
-        return scale_rows(args)
+        scale_rows(args)
+        return study_rows(args)
     from narrow_road.experiments.engine import run_episodes
     from narrow_road.experiments.plain import PlainRules, policy_chooser
     from narrow_road.grid.rules import GridConfig
@@ -204,6 +215,7 @@ def main():
               f" {'OK' if good else 'BELOW TARGET'}")
     print("all targets met" if ok else "some targets missed (see the rows above)")
     scale_rows(args)
+    study_rows(args)
 
 
 def _child(mode: str, episodes: str, chunk: str):
@@ -213,8 +225,10 @@ def _child(mode: str, episodes: str, chunk: str):
     from narrow_road.experiments.streaming import evaluate_stream
     from narrow_road.grid.rules import GridConfig
     cfg = GridConfig()
-    agent, model, _ = _setup(cfg)
     E, C = int(episodes), int(chunk)
+    if mode == "stream-study":
+        return _child_study(cfg, E, C)
+    agent, model, _ = _setup(cfg)
     run_episodes(cfg, agent, model, 1000, 0, record=False)          # tabulate / chain tables outside the timing
     t0 = time.process_time()
     if mode == "stream":
@@ -226,6 +240,45 @@ def _child(mode: str, episodes: str, chunk: str):
     t = time.process_time() - t0
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"{E} {t:.3f} {rss:.1f} {m:.6f}")
+
+
+def _rss_mb() -> float:
+    """Resident memory now (VmRSS), MB."""
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+def _child_study(cfg, E: int, C: int):
+    """(g): the chunked engine, careful vs the default study humans (the chain path), E episodes in chunks
+    of C; one line per chunk on stderr (chunk, episodes/s of that chunk in CPU time, RSS now), then
+    ``episodes CPU-seconds peak-RSS-MB mean first-chunk-rate min-RSS max-RSS`` on stdout."""
+    import resource
+    import sys
+    from narrow_road.experiments.streaming import evaluate_stream
+    from narrow_road.registry import make_agent, make_humans
+    agent, humans = make_agent("careful", cfg), make_humans("study", cfg)
+    from narrow_road.experiments.engine import run_episodes
+    run_episodes(cfg, agent, humans, 1000, 0, record=False)      # tables built outside the timing
+    rates, rss = [], []
+    last = [time.process_time()]
+
+    def progress(done, total):
+        now = time.process_time()
+        rates.append(C / (now - last[0]))
+        last[0] = now
+        rss.append(_rss_mb())
+        if done == 1 or done % max(1, total // 20) == 0 or done == total:
+            print(f"chunk {done}/{total}: {rates[-1]:,.0f} eps/CPU-s, RSS {rss[-1]:.0f} MB", file=sys.stderr,
+                  flush=True)
+    t0 = time.process_time()
+    r = evaluate_stream(cfg, agent, humans, E, 0, chunk=C, progress=progress, agent_name="careful",
+                        humans_name="study")
+    t = time.process_time() - t0
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"{E} {t:.3f} {peak:.1f} {r.summary.agent_score.mean:.6f} {rates[0]:.1f} {min(rss):.1f} {max(rss):.1f}")
 
 
 def _run_child(mode, episodes, chunk=1_000_000):
@@ -275,6 +328,71 @@ def scale_rows(args):
           f"peak RSS {m1:,.0f} MB; chunked {E:.0e}: {eN / cN:,.0f} eps/s ({eN / cN / (e1 / c1):.2f}x the 1e6 rate), "
           f"peak RSS {mN:,.0f} MB {'OK' if mN < 1024 else 'ABOVE 1 GB'}; old unchunked engine 1e7: "
           f"{eU / cU:,.0f} eps/s, peak RSS {mU:,.0f} MB ({mU / mN:.1f}x the chunked {E:.0e})")
+
+
+STUDY_CHILD = """
+import json, sys, time
+c0, w0 = time.process_time(), time.perf_counter()
+from narrow_road.cli.experiments import evaluate_agents
+from narrow_road.grid.rules import GridConfig
+c1, w1 = time.process_time(), time.perf_counter()
+rep = evaluate_agents(GridConfig(), ["sarl", "careful", "aggressive"], "study", int(sys.argv[1]), 0)
+c2, w2 = time.process_time(), time.perf_counter()
+import resource
+print(json.dumps({"cpu": c2 - c0, "wall": w2 - w0, "import_cpu": c1 - c0, "work_cpu": c2 - c1,
+                  "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                  "means": [r.summary.agent_score.mean for r in rep["results"]],
+                  "chain": [r.meta.get("chain") for r in rep["results"]]}))
+"""
+
+
+def study_rows(args):
+    """(f): evaluate vs study, this checkout beside the old tree, fresh processes, alternating."""
+    import json
+    import statistics
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from bench_startup import ROOT, _git, baseline_tree
+
+    n = 100_000 if args.quick else 1_000_000
+    ref = args.old
+    if ref is None:
+        added = _git("log", "--diff-filter=A", "--format=%H", "--", "tests/test_engine_chain.py").splitlines()
+        ref = f"{added[-1]}^" if added else "HEAD"
+    with tempfile.TemporaryDirectory() as tmp:
+        old_tree, what = baseline_tree(ref, Path(tmp) / "old")
+        if old_tree is None:
+            print(f"(f) skipped: {what}")
+            return
+        env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+        env["PYTHONPYCACHEPREFIX"] = str(Path(tmp) / "pyc")
+        from narrow_road.data.study import ENV_VAR, default_export_path
+        export = default_export_path()     # the old tree sits in a temporary folder: name the export for both
+        if export is not None:
+            env[ENV_VAR] = str(export)
+        runs = {"old": [], "new": []}
+        for _ in range(max(1, args.runs)):
+            for side, tree in (("old", old_tree), ("new", ROOT)):
+                r = subprocess.run([sys.executable, "-c", STUDY_CHILD, str(n)], capture_output=True, text=True,
+                                   env=dict(env, PYTHONPATH=str(tree)), cwd=tree, check=True)
+                runs[side].append(json.loads(r.stdout.strip().splitlines()[-1]))
+    load = os.getloadavg()[0]
+
+    def med(side, k):
+        return statistics.median(x[k] for x in runs[side])
+    same = runs["old"][0]["means"] == runs["new"][0]["means"]
+    print(f"\n(f) evaluate, three agents x {n:,} episodes vs study (load {load:.1f}; median of {len(runs['new'])}; "
+          f"old = {what}):")
+    for k, label in (("cpu", "CPU s, whole process"), ("work_cpu", "CPU s, after imports"), ("wall", "wall s"),
+                     ("rss_mb", "peak RSS MB")):
+        o, w = med("old", k), med("new", k)
+        print(f"    {label:24s} old {o:8.2f}   new {w:8.2f}   ratio {o / w:5.2f}x")
+    print(f"    chain path: old {runs['old'][0]['chain']}, new {runs['new'][0]['chain']}; mean agent scores "
+          f"{'identical' if same else 'DIFFER'}: {runs['new'][0]['means']}; target < 10 s "
+          f"{'OK' if med('new', 'wall') < 10 else 'ABOVE TARGET'} (wall)")
 
 
 if __name__ == "__main__":

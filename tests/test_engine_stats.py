@@ -200,3 +200,20 @@ def test_compare_accepts_counts_and_arrays_alike():
     assert a.welch_p == pytest.approx(b.welch_p, rel=1e-7)
     with pytest.raises(ValueError, match="NaN"):
         ValueCounts.of([1.0, float("nan")])
+
+
+def test_plain_python_distribution_functions_agree_with_scipy():
+    """The statistics' own normal and Student-t functions (no scipy.special at start-up) against scipy's,
+    over the levels and degrees of freedom evaluations meet (df up to 1e7, fractional Welch df)."""
+    from scipy.special import ndtr, ndtri, stdtr, stdtrit
+    from narrow_road.experiments.stats import _normal_quantile, _normal_sf, _t_quantile, _t_sf
+    for q in (1e-12, 1e-6, 0.001, 0.025, 0.3, 0.5, 0.7, 0.95, 0.975, 0.995, 0.999999):
+        assert _normal_quantile(q) == pytest.approx(float(ndtri(q)), rel=1e-14, abs=1e-15)
+    for z in (-8, -3, -1, -0.1, 0, 0.5, 1.96, 5, 10, 30):
+        assert _normal_sf(z) == pytest.approx(float(ndtr(-z)), rel=1e-12)
+    for df in (1, 2, 3, 4, 7, 19, 49, 50, 51, 99, 999, 1000, 1001, 1e4, 1e5, 1e6, 1e7, 3.7, 1234.5, 1.5e6 + 0.3):
+        for q in (0.025, 0.1, 0.5, 0.9, 0.975, 0.995, 0.9995):
+            assert _t_quantile(q, df) == pytest.approx(float(stdtrit(df, q)), rel=1e-11, abs=1e-14), (df, q)
+        for x in (0, 0.1, 1, 1.96, 4, 10, 30, -1, -3):
+            assert _t_sf(x, df) == pytest.approx(float(stdtr(df, -x)), rel=1e-9), (df, x)
+    assert _t_sf(math.inf, 5) == 0.0 and _t_quantile(1.0, 5) == math.inf and math.isnan(_t_sf(math.nan, 5))

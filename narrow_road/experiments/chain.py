@@ -162,7 +162,8 @@ def run_chain(cfg: GridConfig, agent, humans, B: int, rng_humans: np.random.Gene
               compact_div: int = 2):
     """(agent score, human score, outcome, steps, agent arrival step) arrays of B episodes of the reset
     ``humans``; the batch is compacted once more than 1/``compact_div`` of its rows have finished (the
-    engine's schedule)."""
+    engine's schedule).  Events (an arrival, the end of a game) are written to the episodes' results as
+    they happen, so a compaction carries only each row's state, scores and episode number."""
     tb = _tables(cfg, agent, humans)
     T = cfg.max_steps
     f_score = np.zeros(B, complex)
@@ -171,9 +172,6 @@ def run_chain(cfg: GridConfig, agent, humans, B: int, rng_humans: np.random.Gene
     f_home = np.full(B, -1, np.int64)
     j4 = tb["start4"][_groups(humans, B)]
     sc = np.zeros(B, complex)
-    home = np.full(B, -1, np.int64)
-    code_b = np.zeros(B, np.int8)
-    steps_b = np.zeros(B, np.int64)
     idx = np.arange(B)
     finished = tb["finished"]
     stochastic = "thresholds" in tb
@@ -201,13 +199,13 @@ def run_chain(cfg: GridConfig, agent, humans, B: int, rng_humans: np.random.Gene
         nz = np.flatnonzero(ev)
         if len(nz):
             e = ev[nz]
-            arr = (e & 4) != 0
-            home[nz[arr]] = t + 1
+            rows = idx[nz]
+            f_home[rows[(e & 4) != 0]] = t + 1
             c = e & 3
             fin = c != 0
-            code_b[nz[fin]] = c[fin]
-            steps_b[nz[fin]] = t + 1
-            nd += int(fin.sum())
+            f_outcome[rows[fin]] = c[fin]
+            f_steps[rows[fin]] = t + 1
+            nd += int(np.count_nonzero(fin))
         j4 = nxt_t[jk]
         if t == T - 1:
             break
@@ -215,17 +213,14 @@ def run_chain(cfg: GridConfig, agent, humans, B: int, rng_humans: np.random.Gene
             break
         if compact and nd * compact_div > n:
             done = finished[j4 >> 2]
-            r = idx[done]
-            f_score[r], f_outcome[r], f_steps[r], f_home[r] = sc[done], code_b[done], steps_b[done], home[done]
+            f_score[idx[done]] = sc[done]
             keep = ~done
-            j4, sc, home, code_b, steps_b, idx = (x[keep] for x in (j4, sc, home, code_b, steps_b, idx))
+            j4, sc, idx = j4[keep], sc[keep], idx[keep]
             nd = 0
-    # still running at the cap: timeouts
-    still = ~finished[j4 >> 2]
-    code_b = code_b.astype(np.int64)
-    code_b[still] = TIMEOUT
-    steps_b[still] = T
-    f_score[idx], f_outcome[idx], f_steps[idx], f_home[idx] = sc, code_b, steps_b, home
+    f_score[idx] = sc
+    still = idx[~finished[j4 >> 2]]             # still running at the cap: timeouts
+    f_outcome[still] = TIMEOUT
+    f_steps[still] = T
     return f_score.real.copy(), f_score.imag.copy(), f_outcome, f_steps, f_home
 
 
