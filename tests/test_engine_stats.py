@@ -206,7 +206,7 @@ def test_plain_python_distribution_functions_agree_with_scipy():
     """The statistics' own normal and Student-t functions (no scipy.special at start-up) against scipy's,
     over the levels and degrees of freedom evaluations meet (df up to 1e7, fractional Welch df)."""
     from scipy.special import ndtr, ndtri, stdtr, stdtrit
-    from narrow_road.experiments.stats import _normal_quantile, _normal_sf, _t_quantile, _t_sf
+    from narrow_road.stats import _normal_quantile, _normal_sf, _t_quantile, _t_sf
     for q in (1e-12, 1e-6, 0.001, 0.025, 0.3, 0.5, 0.7, 0.95, 0.975, 0.995, 0.999999):
         assert _normal_quantile(q) == pytest.approx(float(ndtri(q)), rel=1e-14, abs=1e-15)
     for z in (-8, -3, -1, -0.1, 0, 0.5, 1.96, 5, 10, 30):
