@@ -8,6 +8,7 @@ code per game.  Actions of finished games are ignored by the rules.
 """
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -146,4 +147,34 @@ def as_action(action, n: int = 4, what: str = "action") -> int:
     return int(x)
 
 
-__all__ = ["Observation", "observe", "Policy", "is_batch_independent", "sample_legal", "NONE", "as_action"]
+CACHE_ATTRS = ("_tab_cache", "_cum_cache", "_off_cache")   # the humans' per-board derived tables (filled lazily)
+
+
+def shared_copies(policy: Policy, n: int) -> list[Policy]:
+    """``n`` deep copies of ``policy`` (per-game state of their own) that share its per-board table caches
+    (dicts named ``*_cache``, keyed by board and derived from the parameters alone) and its ``meta`` (the
+    fit's record: read only, and for `study` tens of kilobytes), so N envs build the tables of a human
+    model once, not N times, and a copy costs well under a millisecond."""
+    memo: dict = {}
+    seen: set = set()
+
+    def walk(o):
+        if id(o) in seen or not isinstance(o, Policy):
+            return
+        seen.add(id(o))
+        for name in CACHE_ATTRS:
+            o.__dict__.setdefault(name, {})
+        for k, v in o.__dict__.items():
+            if (k.endswith("_cache") or k == "meta") and isinstance(v, dict):
+                memo[id(v)] = v     # derived tables and the model's metadata: shared, never per game
+            elif isinstance(v, (list, tuple)):
+                for x in v:
+                    walk(x)
+            else:
+                walk(v)
+    walk(policy)
+    return [copy.deepcopy(policy, dict(memo)) for _ in range(n)]
+
+
+__all__ = ["Observation", "observe", "Policy", "is_batch_independent", "sample_legal", "NONE", "as_action",
+           "shared_copies", "CACHE_ATTRS"]

@@ -150,7 +150,7 @@ def test_a_short_board_with_few_bays_equals_single_envs():
 
 def test_per_env_copies_of_a_human_share_its_table_caches_not_its_game_state():
     from narrow_road.registry import make_humans
-    from narrow_road.rl.grid_vector import shared_copies
+    from narrow_road.policy import shared_copies
     cfg = GridConfig()
     p = make_humans("study", cfg)
     a, b = shared_copies(p, 2)

@@ -120,3 +120,11 @@ def test_envs_reset_on_their_own_keep_the_others_running():
         sc.step(np.zeros(3, np.int64))
         ref.step(np.zeros(1, np.int64))
         assert sc.x[1].tolist() == ref.x[0].tolist() and sc.v[1].tolist() == ref.v[0].tolist()
+
+
+@pytest.mark.parametrize("driver", ["grid:study", "grid:mixed"])
+def test_grid_drivers_with_a_batch_one_move_match_over_whole_episodes(driver):
+    """The default oncoming driver (`grid:study`, per-game types) and a population (`grid:mixed`) move
+    through their batch-1 ``act_index`` in the batched scene: the same draws as the single env's act."""
+    outcomes = _compare("passing-place", driver, "manoeuvre", list(range(3)), 70)
+    assert len(outcomes) == 3

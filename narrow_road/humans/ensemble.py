@@ -151,7 +151,25 @@ class HumansEnsemble(Policy):
                 return min(a, int(last[p]))
         a, h, ap, hp = (np.array([int(x)]) for x in decode_index(cfg, j, velocity=True))
         obs = Observation(cfg, HUMAN, h, a, hp, ap, np.array([t]), np.ones(1, bool))
-        return int(self.act(obs, rng)[0])
+        if tab is None:
+            return int(self.act(obs, rng)[0])
+        # a state off the member's table (the continuous road's lifted cells can be states the grid game
+        # never reaches): a Markov member's move there depends on (state, step, type) alone, so its
+        # cumulative row - sample_legal's arithmetic on this very batch-of-one act's probabilities - is
+        # kept in a cache the env copies share; the draw is act's single rng.random()
+        typ = getattr(self.members[i], "type", None)
+        key = (i, cfg.n, cfg.bays, -1 if typ is None or len(typ) != 1 else int(typ[0]), int(j), int(t))
+        memo = self.__dict__.setdefault("_off_cache", {})
+        row = memo.get(key)
+        if row is None:
+            legal = obs.legal
+            q = np.where(legal, self.action_probs(obs), 0.0)
+            q = q / q.sum(axis=1, keepdims=True)
+            row = (np.cumsum(q, axis=1)[0].tolist(), int(3 - np.argmax(legal[0, ::-1])))
+            memo[key] = row
+        c, lst = row
+        u = rng.random()
+        return min(int(c[0] < u) + int(c[1] < u) + int(c[2] < u) + int(c[3] < u), lst)
 
     def _cum_table(self, i: int, cfg: GridConfig):
         """(map velocity index -> universe position, cumulative normalised legal probabilities, last legal

@@ -38,7 +38,6 @@ single env draws it:
 """
 from __future__ import annotations
 
-import copy
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -50,7 +49,7 @@ from gymnasium.vector.utils import batch_space
 from narrow_road.grid import rules
 from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, STAY, GridConfig
 from narrow_road.experiments.tabulate import Tabulated
-from narrow_road.policy import Observation, Policy
+from narrow_road.policy import Observation, Policy, shared_copies
 from narrow_road.rl.grid_env import GridEnvConfigError, GridRoadEnv, drawn_participant, step_table
 
 BLOCK = 256          # uniforms drawn ahead per env
@@ -134,34 +133,6 @@ class RowStreams:
         if self.ptr[i] < self.K:
             self._sync(i)
         return self.gens[i]
-
-
-CACHE_ATTRS = ("_tab_cache", "_cum_cache")     # the humans' per-board derived tables (filled lazily)
-
-
-def shared_copies(policy: Policy, n: int) -> list[Policy]:
-    """``n`` deep copies of ``policy`` (per-game state of their own) that share its per-board table caches
-    (dicts named ``*_cache``, keyed by board and derived from the parameters alone), so N envs build the
-    tables of a human model once, not N times."""
-    memo: dict = {}
-    seen: set = set()
-
-    def walk(o):
-        if id(o) in seen or not isinstance(o, Policy):
-            return
-        seen.add(id(o))
-        for name in CACHE_ATTRS:
-            o.__dict__.setdefault(name, {})
-        for k, v in o.__dict__.items():
-            if k.endswith("_cache") and isinstance(v, dict):
-                memo[id(v)] = v
-            elif isinstance(v, (list, tuple)):
-                for x in v:
-                    walk(x)
-            else:
-                walk(v)
-    walk(policy)
-    return [copy.deepcopy(policy, dict(memo)) for _ in range(n)]
 
 
 @dataclass(frozen=True)
@@ -847,4 +818,4 @@ class GridRoadVectorEnv(GridVectorBase):
         return obs, rew, term, trunc, self._infos(illegal, oc)
 
 __all__ = ["GridRoadVectorEnv", "GridVectorBase", "MarkovTable", "RowStreams", "BLOCK", "Moves", "moves",
-           "check_num_envs", "shared_copies"]
+           "check_num_envs"]

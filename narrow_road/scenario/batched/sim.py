@@ -36,7 +36,8 @@ import math
 import numpy as np
 
 from narrow_road.grid.rules import ADVANCE, AGENT, DOWN, HUMAN, NONE, STAY, UP, GridConfig
-from narrow_road.policy import Observation, Policy, is_batch_independent
+from narrow_road.grid.states import state_index
+from narrow_road.policy import Observation, Policy, is_batch_independent, shared_copies
 from narrow_road.scenario.controller import BAY, ROAD, TO_BAY, TO_ROAD, ControlParams
 from narrow_road.scenario.drivers import GridDriver, Mixed, make_driver
 from narrow_road.scenario.road import ScenarioConfig
@@ -104,15 +105,19 @@ class PolicyRunner:
                 copy.deepcopy(proto).reset(grid, side, 1, _NO_DRAW)
             except _Drew:
                 self.mode = "copies"
-        self.copies: list[Policy | None] = [None] * n
+        # per-env copies made once (sharing the model's per-board tables), reset with the env's generator
+        # at each of its episodes - as GridRoad-v0's vector env keeps its humans
+        self.copies: list[Policy | None] = shared_copies(proto, n) if self.mode == "copies" else [None] * n
+        # a humans model with a batch-1 move from the velocity state index (act_index: GridRoad-v0's path,
+        # the same probabilities and the same single draw as act on a batch of one) plays each env's copy
+        # through it: microseconds a move instead of a batch-of-one act (100x for the default `study`)
+        self.indexed = side == HUMAN and callable(getattr(proto, "act_index", None))
         if self.mode != "copies":
             proto.reset(grid, side, 1, _NO_DRAW)
 
     def reset_env(self, i: int, rng: np.random.Generator) -> None:
         if self.mode == "copies":
-            p = copy.deepcopy(self.proto)
-            p.reset(self.grid, self.side, 1, rng)
-            self.copies[i] = p
+            self.copies[i].reset(self.grid, self.side, 1, rng)
 
     def act(self, idx: np.ndarray, me, other, me_prev, other_prev, t, rngs) -> np.ndarray:
         g, side = self.grid, self.side
@@ -123,6 +128,13 @@ class PolicyRunner:
             except _Drew:
                 self.mode = "per-env"
         out = np.empty(len(idx), np.int64)
+        if self.indexed:
+            vi = state_index(g, other, me, other_prev, me_prev, velocity=True).tolist()
+            tl = np.asarray(t).tolist()
+            for j, i in enumerate(idx.tolist()):
+                p = self.copies[i] if self.mode == "copies" else self.proto
+                out[j] = p.act_index(vi[j], tl[j], rngs[i])
+            return out
         one = np.ones(1, bool)
         for j, i in enumerate(idx.tolist()):
             p = self.copies[i] if self.mode == "copies" else self.proto
