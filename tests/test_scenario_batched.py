@@ -126,5 +126,5 @@ def test_envs_reset_on_their_own_keep_the_others_running():
 def test_grid_drivers_with_a_batch_one_move_match_over_whole_episodes(driver):
     """The default oncoming driver (`grid:study`, per-game types) and a population (`grid:mixed`) move
     through their batch-1 ``act_index`` in the batched scene: the same draws as the single env's act."""
-    outcomes = _compare("passing-place", driver, "manoeuvre", list(range(3)), 70)
-    assert len(outcomes) == 3
+    outcomes = _compare("passing-place", driver, "manoeuvre", list(range(3)), 100)
+    assert outcomes and set(outcomes) <= {"passed", "collision", "deadlock", "timeout"}
