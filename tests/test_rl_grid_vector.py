@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from narrow_road.grid.rules import GridConfig
-from _vector_env_play import _same_infos, _step_both
+from _vector_env_play import _same_infos, _step_both, gappy_seeds
 from narrow_road.rl.grid_vector import GridRoadVectorEnv, RowStreams
 
 
@@ -170,8 +170,8 @@ def test_the_default_ensemble_played_for_all_envs_at_once_equals_single_envs(mon
     n, kw = 8, dict(max_steps=9, beta=0.3)
     ref = gym.make_vec("narrow_road/GridRoad-v0", num_envs=n, vectorization_mode="sync", **kw)
     own = GridRoadVectorEnv(n, **kw)
-    assert own._mode == "ensemble"
-    assert _step_both(ref, own, 40) > 15
+    assert own._mode == "ensemble" and own._ens_draws is not None   # participants drawn for all games at once
+    assert _step_both(ref, own, 40, resets={25: gappy_seeds(n)}) > 15
 
 
 @pytest.mark.parametrize("fused", [True, False])

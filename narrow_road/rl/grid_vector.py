@@ -31,6 +31,9 @@ single env draws it:
   same numbers as K calls of ``random()``), so a step costs no Python call per env - the fast path
   (``scripts/bench_rl.py`` (c));
 * the local uniform-random human likewise (one uniform per move);
+* an ensemble of tabled models (the default ``study``: :class:`EnsembleTables`) reads each game's member
+  (and type) from one table with one uniform per move; its resets draw every resetting game's member and
+  type at once from the same uniforms the single env's reset takes (:class:`EnsembleDraws`);
 * any other human (populations: a participant drawn per episode, with per-game state) plays each env's
   game through its own copy's batch-1 path (``act_index`` with that env's generator): the same games,
   one Python call per env and move.  :class:`RowStreams` hands the exact generator state to such calls
@@ -49,6 +52,8 @@ from gymnasium.vector.utils import batch_space
 from narrow_road.grid import rules
 from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, STAY, GridConfig
 from narrow_road.experiments.tabulate import Tabulated
+from narrow_road.humans.conditional import ConditionalHumans
+from narrow_road.humans.ensemble import HumansEnsemble
 from narrow_road.policy import Observation, Policy, shared_copies
 from narrow_road.rl.grid_env import GridEnvConfigError, GridRoadEnv, drawn_participant, step_table
 
@@ -148,6 +153,18 @@ class EnsembleTables:
     last: np.ndarray           # (U,) last legal action
     classes: dict              # (member, type or -1) -> q
 
+    def draw_one(self, streams: "RowStreams", i: int, q: int, j: int, t: int) -> int:
+        """The move of game ``i`` (class ``q``) at state ``j``, step ``t`` from its member's table with one
+        uniform of its generator, as ``act_index`` draws it; -1 (nothing drawn) when there is no table."""
+        p = self.pos.item(j)
+        if q < 0 or p < 0:
+            return -1
+        row = (min(t, self.steps.item(q) - 1) * self.U + self.offset.item(q) + p) * 4
+        u = streams.uniform_one(i)
+        c = self.cum
+        a = (c.item(row) < u) + (c.item(row + 1) < u) + (c.item(row + 2) < u) + (c.item(row + 3) < u)
+        return min(a, self.last.item(p))
+
     def class_of(self, policy) -> int:
         """The class of a reset batch-1 ensemble's game (-1: no table, the game asks act_index)."""
         if len(policy.member) != 1:
@@ -212,6 +229,78 @@ def _copy_info(d: dict) -> dict:
 def _frozen(a: np.ndarray) -> np.ndarray:
     a.flags.writeable = False
     return a
+
+
+PROBE_SEED = 2024
+
+
+def quiet(fn, draws: int = 0) -> bool:
+    """Whether ``fn(rng)`` takes exactly ``draws`` uniforms from ``rng`` (0: nothing)."""
+    g, twin = np.random.default_rng(PROBE_SEED), np.random.default_rng(PROBE_SEED)
+    fn(g)
+    if draws:
+        twin.random(draws)
+    return g.bit_generator.state == twin.bit_generator.state
+
+
+@dataclass(frozen=True)
+class EnsembleDraws:
+    """How a batch-1 :meth:`~narrow_road.humans.ensemble.HumansEnsemble.reset` draws, done for many games at
+    once from their generators' uniforms: every playing member is reset in turn (a conditional model of
+    several types draws its type with one uniform, any other member nothing), then the member is drawn with
+    one uniform; the game's class in the :class:`EnsembleTables` follows."""
+
+    typed: tuple               # (member, cumulative type weights, class of each type) per typed member, in order
+    member_cw: np.ndarray      # the playing members' cumulative weights
+    plain: np.ndarray          # member -> its class when it has no types (-1: typed)
+    names: np.ndarray          # member -> its name (info["participant"]["type"])
+
+    def draw(self, streams: RowStreams, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(class, member) of each game of ``rows``, drawn as their resets draw them."""
+        types = [(i, np.minimum(np.searchsorted(cw, streams.uniform(rows) * cw[-1], side="right"), len(cls) - 1),
+                  cls) for i, cw, cls in self.typed]
+        cw = self.member_cw
+        member = np.minimum(np.searchsorted(cw, streams.uniform(rows) * cw[-1], side="right"), len(cw) - 1)
+        q = self.plain.take(member)
+        for i, typ, cls in types:
+            sel = member == i
+            q[sel] = cls.take(typ[sel])
+        return q, member
+
+
+def _ensemble_draws(policy, tabs: EnsembleTables, cfg: GridConfig, reach: np.ndarray) -> EnsembleDraws | None:
+    """:class:`EnsembleDraws` of a humans ensemble whose every playing member (and type) has a table covering
+    every reachable state, and whose members draw at reset as :class:`EnsembleDraws` says; else None (each
+    game is reset through its own copy)."""
+    if type(policy) is not HumansEnsemble or not (tabs.pos.take(reach[reach < len(tabs.pos) - 1]) >= 0).all():
+        return None
+    policy.reset(cfg, HUMAN, 1, np.random.default_rng(0))
+    M = len(policy.members)
+    if len(policy.playing) != M:          # a member that cannot play the board: its reset raised (after drawing?)
+        return None
+    plain = np.full(M, -1, np.int64)
+    typed = []
+    for i in policy.playing:
+        m = policy.members[i]
+        k = int(getattr(m, "k", 1)) if isinstance(m, ConditionalHumans) else 1
+        if not quiet(lambda g, m=m: m.reset(cfg, HUMAN, 1, g), 1 if k > 1 else 0):
+            return None
+        if k > 1:
+            cls = [tabs.classes.get((i, t)) for t in range(k)]
+            if None in cls:
+                return None
+            typed.append((i, np.cumsum(m.weights), np.array(cls, np.int64)))
+        else:
+            q = tabs.classes.get((i, -1), tabs.classes.get((i, 0)) if isinstance(m, ConditionalHumans) else None)
+            if q is None:
+                return None
+            plain[i] = q
+    policy.reset(cfg, HUMAN, 1, np.random.default_rng(0))
+    w = np.zeros(M)
+    w[policy.playing] = policy.weights[policy.playing]
+    names = np.empty(M, dtype=object)
+    names[:] = [str(getattr(m, "name", f"member{i}")) for i, m in enumerate(policy.members)]
+    return EnsembleDraws(tuple(typed), np.cumsum(w / w.sum()), plain, names)
 
 
 PARKED = 4                     # step-table outcome code: running, the agent parked (the human drives on)
@@ -545,9 +634,11 @@ class GridRoadVectorEnv(GridVectorBase):
             self._nlegal = np.append(nl[self._j_human[:S]], 1)
             self._hlegal = np.append(hla[self._j_human[:S]].ravel(), [0, 0, 0, 0])
         self._ens = _ensemble_tables(env.human_policy, cfg, S) if self._mode == "each" else None
+        self._ens_draws = None
         if self._ens is not None:
             self._mode = "ensemble"
             self._cls = np.full(N, -1, np.int64)
+            self._ens_draws = _ensemble_draws(env.human_policy, self._ens, cfg, self._reachable())
         humans = env.config.get("humans")      # as given (kwargs or config=): a Policy object is copied per env
         # per-env copies of the human for the per-env path (and the rare table fallback)
         own = isinstance(humans, Policy) or self._mode == "each"
@@ -574,6 +665,13 @@ class GridRoadVectorEnv(GridVectorBase):
                 self._pols_ready = True
                 for i in range(self.num_envs):     # a Markov human is the same participant in every game
                     self._participants[i] = drawn_participant(self._pols[i], self.humans_spec)
+        elif self._ens_draws is not None:     # an ensemble's participants drawn for all those games at once
+            self._cls[rows], member = self._ens_draws.draw(self.streams, rows)
+            sub = self._participant_info
+            if sub is None:
+                self._participant_info = {"type": self._ens_draws.names.take(member), "_type": self._true.copy()}
+            else:
+                sub["type"][rows] = self._ens_draws.names.take(member)
         else:                        # the single env resets its human with its generator
             for i in rows.tolist():
                 p = self._pols[i]
@@ -785,7 +883,9 @@ class GridRoadVectorEnv(GridVectorBase):
             if mode == "table" and not self._check_known:
                 ha = self._htab.draw_one(self.streams, i, j)
             else:
-                ha = self._human(np.array([i]), np.array([j]), np.array([t]), None).item(0)
+                ha = self._ens.draw_one(self.streams, i, self._cls.item(i), j, t) if mode == "ensemble" else -1
+                if ha < 0:
+                    ha = self._human(np.array([i]), np.array([j]), np.array([t]), None).item(0)
             p = j if mv.fused else j // mv.c1sq
             k = p * 16 + 4 * STAY + ha + (mv.loff if t >= self._last_t else 0)
             j = to.item(k) if mv.fused else to.item(k) * mv.c1sq + mv.prev.item(p)

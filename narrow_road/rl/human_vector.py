@@ -35,11 +35,8 @@ import numpy as np
 from narrow_road.experiments.tabulate import Tabulated, is_markov
 from narrow_road.grid.rules import AGENT, HUMAN, STAY, TIMEOUT
 from narrow_road.rl.grid_env import GridEnvConfigError
-from narrow_road.rl.grid_vector import GridVectorBase, MarkovTable, check_num_envs
+from narrow_road.rl.grid_vector import GridVectorBase, MarkovTable, check_num_envs, quiet
 from narrow_road.rl.human_env import AgentMixture, HumanSideEnv
-
-PROBE_SEED = 2024
-
 
 class IntBlocks:
     """``integers(M, size=1)`` of each row's generator, drawn ahead in blocks of ``K`` (the same numbers, and
@@ -66,15 +63,6 @@ class IntBlocks:
             p = self.ptr[rows]
         self.ptr[rows] = p + 1
         return self.buf[rows, p]
-
-
-def _quiet(fn, draws: int = 0) -> bool:
-    """Whether ``fn(rng)`` takes exactly ``draws`` uniforms from ``rng`` (0: nothing)."""
-    g, twin = np.random.default_rng(PROBE_SEED), np.random.default_rng(PROBE_SEED)
-    fn(g)
-    if draws:
-        twin.random(draws)
-    return g.bit_generator.state == twin.bit_generator.state
 
 
 class HumanSideVectorEnv(GridVectorBase):
@@ -114,7 +102,7 @@ class HumanSideVectorEnv(GridVectorBase):
         def table(p, stochastic_ok: bool):
             if not is_markov(p):
                 return None
-            if not _quiet(lambda g: p.reset(cfg, AGENT, 1, g)):
+            if not quiet(lambda g: p.reset(cfg, AGENT, 1, g)):
                 return None
             tab = MarkovTable.of(Tabulated(p, cfg, AGENT))
             if not tab.known[reach].all():
@@ -123,7 +111,7 @@ class HumanSideVectorEnv(GridVectorBase):
             draws = 0 if tab.deterministic else 1
             if draws and not stochastic_ok:
                 return None
-            if not all(_quiet(lambda g, o=o: p.act(o, g), draws) for o in probes):
+            if not all(quiet(lambda g, o=o: p.act(o, g), draws) for o in probes):
                 return None
             if tab.deterministic:                   # an illegal move is played as stay (the single env's rule)
                 a = tab.action
