@@ -43,16 +43,22 @@ SPEC_PROVIDERS = (
     "narrow_road.experiments.collect",  # the planning agents' fallback data (games collected by the engine)
     "narrow_road.rl.specs",            # sb3: (agents and humans), the shipped SB3 policies, training sweeps
 )
+# providers whose import costs start-up (rl.specs: gymnasium and the sweeps' pydantic, ~0.3 s): a SPEC is
+# first looked up among the other providers' names and prefixes, and these load only when it is not
+# there (``sb3:...``) or when every SPEC is listed (:mod:`narrow_road.registry`)
+HEAVY_PROVIDERS = ("narrow_road.rl.specs",)
 _loaded = False
 
 
-def load_providers() -> None:
-    """Import every SPEC provider once (each registers itself on import)."""
+def load_providers(heavy: bool = True) -> None:
+    """Import every SPEC provider once (each registers itself on import); ``heavy=False``: all but
+    :data:`HEAVY_PROVIDERS`."""
     global _loaded
     if not _loaded:
         for mod in SPEC_PROVIDERS:
-            importlib.import_module(mod)
-        _loaded = True
+            if heavy or mod not in HEAVY_PROVIDERS:
+                importlib.import_module(mod)
+        _loaded = heavy
 
 _ENVS = {
     "GridRoad-v0": ("narrow_road.rl.grid_env:GridRoadEnv", {}),  # vector form: grid_vector.GridRoadVectorEnv

@@ -4,7 +4,9 @@ An agent SPEC is a registered name (``careful``, ``sarl``, ...) or a prefixed fo
 (``table:PATH#NAME``, ``sb3:policies/NAME``, ...); a humans SPEC is a population name, ``model:PATH``
 or ``table:PATH#NAME``.  Sub-packages register their names and prefixes with the decorators below; the
 registering modules (the providers) are named in :data:`narrow_road.SPEC_PROVIDERS` and imported on the
-first look-up, so ``import narrow_road`` stays light and this low module imports nothing above it.
+first look-up, so ``import narrow_road`` stays light and this low module imports nothing above it.  A
+look-up tries the light providers first and loads :data:`narrow_road.HEAVY_PROVIDERS` (gymnasium's) only
+for a SPEC they do not know, so ``evaluate --agent careful`` never imports gymnasium.
 Providers of saved policies also register a *catalogue* (:func:`register_catalogue`): what
 :func:`saved_policies` lists, e.g. the shipped SB3 policies with their manifests.
 Unknown SPECs raise :class:`SpecError` listing every valid name and form.
@@ -76,19 +78,20 @@ def saved_policies() -> list[tuple[str, dict]]:
     return sorted(out, key=lambda x: x[0])
 
 
-def _load_providers():
-    load_providers()
+def _load_providers(heavy: bool = True):
+    load_providers(heavy)
 
 
 def _resolve(spec: str, names, prefixes, kind: str, cfg: GridConfig, **kw):
-    _load_providers()
     spec = spec.strip()
-    if spec in names:
-        return names[spec][0](cfg, **kw)
-    if ":" in spec:
-        prefix, rest = spec.split(":", 1)
-        if prefix in prefixes:
-            return prefixes[prefix][0](rest, cfg, **kw)
+    for heavy in (False, True):      # the light providers first: most SPECs need no gymnasium (module doc)
+        _load_providers(heavy)
+        if spec in names:
+            return names[spec][0](cfg, **kw)
+        if ":" in spec:
+            prefix, rest = spec.split(":", 1)
+            if prefix in prefixes:
+                return prefixes[prefix][0](rest, cfg, **kw)
     raise SpecError(f"unknown {kind} SPEC {spec!r}. Valid: " + valid_forms(kind))
 
 

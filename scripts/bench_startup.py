@@ -30,8 +30,12 @@ COMMANDS = {
     "--help": ["--help"],
     "evaluate --episodes 1000": ["evaluate", "--agent", "careful", "--humans", "mixed", "--episodes", "1000",
                                  "--json"],
+    "evaluate (study) 1000": ["evaluate", "--agent", "careful", "--episodes", "1000", "--json"],
 }
-TARGETS = {"--help": 0.3, "evaluate --episodes 1000": 0.5}
+TARGETS = {"--help": 0.3, "evaluate --episodes 1000": 0.5, "evaluate (study) 1000": 0.5}
+# peers: a bare interpreter, and importing gymnasium (what every RL toolkit's start-up pays)
+PEERS = {"python -c pass": "pass", "python -c 'import numpy'": "import numpy",
+         "python -c 'import gymnasium'": "import gymnasium"}
 HEAVY = "import scipy.stats, highway_env  # the old start-up's heavy imports\n"
 
 
@@ -61,8 +65,14 @@ def baseline_tree(ref: str | None, into: Path) -> tuple[Path | None, str]:
 PYCACHE: str | None = None      # byte-code cache of both trees (as an installed package has one)
 
 
-def run_once(pythonpath: Path, args: list[str], prelude: str = "") -> float:
-    code = prelude + "import sys\nfrom narrow_road.cli import main\nsys.argv = ['narrow-road'] + sys.argv[1:]\nmain()\n"
+CPU: list[float] = []      # CPU seconds (user + system) of the last run_once's child
+
+
+def run_once(pythonpath: Path, args: list[str], prelude: str = "", code: str | None = None) -> float:
+    import resource
+    if code is None:
+        code = prelude + "import sys\nfrom narrow_road.cli import main\nsys.argv = ['narrow-road'] + sys.argv[1:]\nmain()\n"
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     env.update(PYTHONPATH=str(pythonpath), COLUMNS="120", PYTHONPYCACHEPREFIX=PYCACHE or "")
     t0 = time.perf_counter()
@@ -71,6 +81,8 @@ def run_once(pythonpath: Path, args: list[str], prelude: str = "") -> float:
     r = subprocess.run([sys.executable, "-c", code, *args], env=env, stdout=subprocess.DEVNULL,
                        stderr=subprocess.PIPE, cwd=pythonpath)
     dt = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    CPU[:] = [after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime]
     if r.returncode not in (0,):
         raise SystemExit(f"{' '.join(args)} failed ({r.returncode}): {r.stderr.decode()[-400:]}")
     return dt
@@ -93,16 +105,27 @@ def main() -> None:
         for args in COMMANDS.values():          # warm the byte-code caches of both trees
             run_once(ROOT, args)
             run_once(base, args, prelude)
-        print(f"start-up, median of {a.runs} runs; baseline: {label}")
-        print(f"{'command':<28}{'ours [s]':>10}{'baseline [s]':>14}{'ratio':>8}{'target [s]':>12}")
+        print(f"start-up, median of {a.runs} runs, wall and CPU (user + system) seconds; load "
+              f"{os.getloadavg()[0]:.1f}; baseline: {label}")
+        print(f"{'command':<34}{'ours wall':>10}{'cpu':>7}{'baseline wall':>15}{'cpu':>7}{'ratio':>8}"
+              f"{'target':>8}")
         for name, args in COMMANDS.items():
-            ours, theirs = [], []
+            ours, theirs, oc, bc = [], [], [], []
             for _ in range(a.runs):
                 ours.append(run_once(ROOT, args))
+                oc.append(CPU[0])
                 theirs.append(run_once(base, args, prelude))
+                bc.append(CPU[0])
             mo, mb = statistics.median(ours), statistics.median(theirs)
             ok = "ok" if mo < TARGETS[name] else "over"
-            print(f"{'narrow-road ' + name:<28}{mo:>10.3f}{mb:>14.3f}{mb / mo:>7.1f}x{TARGETS[name]:>9.1f} {ok}")
+            print(f"{'narrow-road ' + name:<34}{mo:>10.3f}{statistics.median(oc):>7.3f}{mb:>15.3f}"
+                  f"{statistics.median(bc):>7.3f}{mb / mo:>7.1f}x{TARGETS[name]:>7.1f} {ok}")
+        for name, code in PEERS.items():     # peers, in the same run
+            w, c = [], []
+            for _ in range(a.runs):
+                w.append(run_once(ROOT, [], code=code))
+                c.append(CPU[0])
+            print(f"{'peer: ' + name:<34}{statistics.median(w):>10.3f}{statistics.median(c):>7.3f}")
 
 
 if __name__ == "__main__":

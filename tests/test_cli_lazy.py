@@ -12,6 +12,7 @@ from pathlib import Path
 from typer.main import get_command_name
 from typer.testing import CliRunner
 
+import narrow_road
 from narrow_road.cli import COMMANDS, app, load_all
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -26,9 +27,9 @@ def test_help_imports_no_topic_module_and_nothing_heavy():
     r = _run("import sys\nfrom narrow_road.cli import main\n"
              "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
              "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('scipy', 'torch', 'highway_env', 'pandas',"
-             " 'matplotlib', 'gymnasium', 'numpy', 'stable_baselines3', 'rerun')"
+             " 'matplotlib', 'gymnasium', 'numpy', 'stable_baselines3', 'rerun', 'typer', 'click', 'rich')"
              " or (m.startswith('narrow_road.cli.') and m not in ('narrow_road.cli.app', 'narrow_road.cli.vocab', 'narrow_road.cli.topics',"
-             " 'narrow_road.cli.common')))\n"
+             " 'narrow_road.cli.common', 'narrow_road.cli.commands', 'narrow_road.cli.topics')))\n"
              "print('LOADED', bad, file=sys.stderr)")
     assert r.returncode == 0, r.stderr
     assert "LOADED []" in r.stderr, r.stderr
@@ -73,3 +74,34 @@ def test_gym_ids_are_registered_when_gymnasium_is_imported_after_narrow_road():
     r = _run("import narrow_road, sys\nassert 'gymnasium' not in sys.modules\nimport gymnasium as gym\n"
              "env = gym.make('narrow_road/GridRoad-v0', humans='agent:careful')\nprint(env.reset(seed=0)[0].shape)")
     assert r.returncode == 0 and "(4,)" in r.stdout, r.stderr
+
+
+def test_the_quick_top_level_help_is_typers():
+    """``narrow-road --help`` without Typer (cli.commands.top_help) lists what Typer's help lists: the same
+    options and commands, each with the same words of help, in the same order."""
+    import re
+    from narrow_road.cli.commands import top_help
+
+    def rows(text):
+        out, cur = [], None
+        for line in text.splitlines():
+            m = re.match(r"│ (\S+)?\s+(.*?)\s*│$", line)
+            if not m:
+                continue
+            if m.group(1):
+                cur = [m.group(1), m.group(2)]
+                out.append(cur)
+            elif cur is not None:
+                cur[1] += " " + m.group(2)
+        return [(name, " ".join(words.split())) for name, words in out]
+    typer_help = CliRunner().invoke(app, ["--help"], env={"COLUMNS": "100"})
+    assert typer_help.exit_code == 0
+    ours = top_help(100)
+    assert rows(ours) == rows(typer_help.output) and len(rows(ours)) == len(COMMANDS) + 2
+    assert "Usage: narrow-road [OPTIONS] COMMAND [ARGS]..." in ours
+    r = _run("from narrow_road.cli import main\nmain(['--help'])\n")
+    assert r.returncode == 0 and r.stdout == top_help(200)
+    r = _run("from narrow_road.cli import main\nmain([])\n")
+    assert r.returncode == 2 and r.stdout == top_help(200)          # no arguments: Typer's code, as before
+    r = _run("from narrow_road.cli import main\nmain(['--version'])\n")
+    assert r.returncode == 0 and r.stdout.strip() == f"narrow-road {narrow_road.__version__}"

@@ -48,7 +48,7 @@ LAYERS = [
 # and gymnasium: 0.3-0.5 s each, more than `narrow-road --help` may take)
 HEAVY = {"numpy", "gymnasium", "torch", "stable_baselines3", "sb3_contrib", "highway_env", "ray", "scipy", "matplotlib", "pandas",
          "rerun", "pyarrow", "pettingzoo", "fastapi", "starlette", "pydantic", "sqlalchemy", "uvicorn", "psycopg",
-         "pygame", "selenium"}
+         "pygame", "selenium", "typer", "click", "rich"}
 # cycles (all import levels) that are known and owned: each entry names its owner, who removes it (their
 # modules' function-level imports are left to the owner too) - none today
 KNOWN_CYCLES: list[set[str]] = []

@@ -6,12 +6,42 @@ Every command prints a readable table by default and machine-readable JSON with 
 from __future__ import annotations
 
 import os
+import sys
+import types
 
-from narrow_road.cli.app import COMMANDS, app, load_all, set_topic_loader  # noqa: F401  (topics load on first use)
+from narrow_road import __version__
+from narrow_road.cli.commands import COMMANDS, set_topic_loader, top_help  # noqa: F401  (COMMANDS re-exported)
 from narrow_road.cli.topics import load_topic
 from narrow_road.files import check_writable
 
 set_topic_loader(load_topic)
+
+
+class _Cli(types.ModuleType):
+    """This package, whose ``app`` is the Typer app of :mod:`narrow_road.cli.app` (as ``from narrow_road.cli
+    import app`` always gave), imported on first use: Typer, click and rich cost 0.2-0.5 s that ``narrow-road
+    --help`` does not need (:func:`main` prints it from :mod:`narrow_road.cli.commands`).  The import system
+    binds a loaded submodule on its package (``narrow_road.cli.app`` = the module); the setter keeps the
+    app instead (the module class is the documented way to customise a module's attributes)."""
+
+    @property
+    def app(self):
+        from narrow_road.cli.app import app  # Typer, click and rich (heavy at start-up): only when used
+        return app
+
+    @app.setter
+    def app(self, value):
+        if not isinstance(value, types.ModuleType):
+            raise AttributeError("narrow_road.cli.app is the command line's Typer app")
+
+
+def load_all() -> None:
+    """Import every topic module (the whole command line registered on the Typer app)."""
+    from narrow_road.cli.app import load_all as _load_all  # Typer, click and rich: only when used
+    _load_all()
+
+
+sys.modules[__name__].__class__ = _Cli
 
 DEBUG_ENV = "NARROW_ROAD_DEBUG"
 
@@ -41,14 +71,20 @@ def main(argv: list[str] | None = None):  # console script entry point
     """Run the CLI: any error is one ``error: ...`` line on stderr and a non-zero exit, never a traceback
     (set NARROW_ROAD_DEBUG=1 to see it); an --out that cannot be written stops before the work."""
     import errno
-    import sys
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv in ([], ["--help"]):        # the top-level help from the command table, without Typer
+        sys.stdout.write(top_help())
+        sys.exit(0 if argv else 2)      # (no arguments: Typer's usage-error code, as before)
+    if argv == ["--version"]:
+        sys.stdout.write(f"narrow-road {__version__}\n")
+        sys.exit(0)
     debug = os.environ.get(DEBUG_ENV, "") not in ("", "0")
     for v in _out_args(argv):
         why = preflight_out(v)
         if why:
             sys.stderr.write(f"error: {why}\n")
             sys.exit(2)
+    from narrow_road.cli.app import app  # Typer, click and rich (heavy at start-up): every other call
     try:
         app(args=argv, prog_name="narrow-road")
     except SystemExit:

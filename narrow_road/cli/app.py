@@ -10,69 +10,18 @@ this module, which every topic imports for :data:`app`, imports no topic), hande
 """
 from __future__ import annotations
 
-from typing import Callable, Optional
+from typing import Optional
 
 import click
 import typer
 from typer.core import TyperGroup
+from typer.main import get_command_from_info, get_command_name, get_group_from_info
 
 from narrow_road import __version__
+from narrow_road.cli.commands import COMMANDS, TITLE, load_topic, set_topic_loader  # noqa: F401  (re-exported)
 from narrow_road.cli.vocab import plain_flags
 
 plain_flags()   # flags (--json, --help, ...) show no <bool> placeholder
-
-# name -> (topic module under narrow_road.cli, the first paragraph of its help); in the order --help lists
-COMMANDS: dict[str, tuple[str, str]] = {
-    "fit": ("models", "Fit the paper's Laplace-rule human model on the scored games; save it as JSON."),
-    "model-score": ("models", "Log-likelihood and accuracy of a human model on the human moves of games."),
-    "agents": ("agents", "List the agent names and SPEC forms with a line of help each."),
-    "predict": ("agents", "Exact expected scores of agents against a human model."),
-    "equilibrium": ("agents", "Exploitability of the Theorem's pairs (and --agent vs --humans), with deviations."),
-    "replay": ("data", "Replay every scored game through the rules and compare with the logged scores."),
-    "convert": ("data", "Convert a study export to the toolkit's dataset format (one record per game)."),
-    "demo": ("demo", "The main job: the reproduction report and two rerun demonstration files."),
-    "version": ("demo", "Print the installed version."),
-    "evaluate": ("experiments", "Evaluate agents against a population: scores with 95% CIs and comparisons."),
-    "collect": ("experiments", "Play the data-gathering agents against a population and write the games as a "
-                               "dataset."),
-    "reproduce": ("experiments", "Write the reproduction report: the paper's tables beside ours, with figures and "
-                                 "numbers."),
-    "populations": ("experiments_pop", "List the shipped human-like populations (humans SPECs)."),
-    "calibrate": ("experiments_pop", "Fit a population to the human moves of the scored games by maximum "
-                                     "likelihood."),
-    "beta": ("planning", "The paper's beta = (1 - corr(R_agent, R_human)) / 2 from the games' scores."),
-    "solve": ("planning", "Solve the agent's MDP against a human model; write the greedy policy as a study table."),
-    "record": ("recording", "Record K episodes of an agent against the human side into a rerun file "
-                            "(`rerun FILE`)."),
-    "train": ("rl", "Train an SB3 agent (or human-side player) into OUT/NAME."),
-    "sweep": ("rl", "Run a resumable grid of experiments (beta x populations x seeds x agents, or training "
-                    "seeds)."),
-    "bc": ("rl", "Fit a behaviour-cloned human player on the study's moves; report held-out log-likelihood."),
-    "human-ll": ("rl", "Log-likelihood per move of the study's human moves under each model of people."),
-    "policy-seal": ("rl", "Record the SHA-256 of each policy file in its manifest."),
-    "drive": ("scenario", "Drive the continuous road headless: pass, collision and deadlock rates with 95% CIs."),
-    "fidelity": ("scenario", "The abstraction's fidelity: grid-predicted vs continuous outcomes per agent and "
-                             "driver."),
-    "play": ("study", "Drive the oncoming (red) car of NarrowRoad-v0 yourself, in a window."),
-    "validate-humans": ("validation", "Judge models of people by leaving one agent out: predicted vs real "
-                                      "outcomes."),
-    "study": ("study", "Run a study with people in a browser, and export its games."),
-}
-
-
-# the function that imports a topic module (narrow_road.cli.topics.load_topic, set by narrow_road/cli/__init__.py)
-_TOPIC_LOADER: list[Callable[[str], None]] = []
-
-
-def set_topic_loader(load: Callable[[str], None]) -> None:
-    """Set the function that imports a topic module by its name in :data:`COMMANDS`."""
-    _TOPIC_LOADER[:] = [load]
-
-
-def load_topic(module: str) -> None:
-    """Import one topic module of the command line (it registers its commands on :data:`app`)."""
-    _TOPIC_LOADER[0](module)
-
 
 class LazyGroup(TyperGroup):
     """The top-level group: commands listed from :data:`COMMANDS`, built from their module on first use."""
@@ -104,7 +53,6 @@ class LazyGroup(TyperGroup):
 
 def _build(name: str):
     """The click command (or group) ``name`` as Typer builds it, from what its module registered."""
-    from typer.main import get_command_from_info, get_command_name, get_group_from_info
     for ci in app.registered_commands:
         if (ci.name or get_command_name(ci.callback.__name__)) == name:
             return get_command_from_info(ci, pretty_exceptions_short=app.pretty_exceptions_short,
@@ -118,8 +66,7 @@ def _build(name: str):
 
 # markdown: a docstring's lines flow into paragraphs (rich mode would keep each source line break)
 app = typer.Typer(cls=LazyGroup, add_completion=False, no_args_is_help=True, rich_markup_mode="markdown",
-                  help="narrow-road: the single track road problem - grid game, study data, SARL, "
-                       "a highway-env scenario, rerun recordings and RL baselines.")
+                  help=TITLE)
 
 
 def _version(value: bool):

@@ -35,7 +35,6 @@ def print_json(obj) -> None:
 def table(title: str, columns: list[str], rows: list[list]) -> Table:
     """A rich table of plain text: cells, headers and title are escaped (a ``[s]`` unit or a game id
     ``[/]`` is text, not markup) and fold onto more lines when the terminal is narrow (never cropped)."""
-    from rich.markup import escape
     t = Table(title=escape(str(title)))
     for c in columns:
         t.add_column(escape(str(c)), overflow="fold")

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Optional
 
 import typer
+from typer.main import get_command
 
 from narrow_road.cli.app import app
 from narrow_road.cli.common import console
@@ -20,7 +21,6 @@ from narrow_road.data.study import default_export_path
 
 def _run(args: list[str]) -> None:
     """Run another narrow-road command in-process, exactly as on the command line."""
-    from typer.main import get_command
 
     console.rule(f"[bold]narrow-road {' '.join(args)}")
     get_command(app).main(args=args, prog_name="narrow-road", standalone_mode=False)

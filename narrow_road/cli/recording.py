@@ -67,7 +67,7 @@ def record(
     force: bool = typer.Option(False, "--force", help=FORCE_HELP),
 ):
     """Record K episodes of an agent against the human side into a rerun file (`rerun FILE`)."""
-    from rich.progress import Progress
+    from rich.progress import Progress  # rich.progress: ~20 ms, only when shown
 
 
     driver = one("--humans", humans, driver=driver)

@@ -272,7 +272,8 @@ def human_ll(
             rep = human_loglik_table(export, k=folds, seed=seed, players=player, eps=eps, bc_kind=bc_kind,
                                      population=population)
         else:
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+            from rich.progress import (BarColumn, MofNCompleteColumn, Progress,  # ~20 ms: only when shown
+                                       TextColumn, TimeElapsedColumn)
             with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                           TimeElapsedColumn(), console=console, transient=True) as prog:
                 task = prog.add_task("human-ll", total=None)

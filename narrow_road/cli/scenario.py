@@ -27,7 +27,8 @@ DRIVE_UNITS = {"time_to_pass": "s", "min_gap": "m", "agent_score": "game units",
 
 
 def _progress():
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+    from rich.progress import (BarColumn, MofNCompleteColumn, Progress,  # ~20 ms: only when shown
+                               TextColumn, TimeElapsedColumn)
     return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                     console=console, transient=True)
 

@@ -30,7 +30,7 @@ REPO_POLICIES = PACKAGE_DIR.parent / "policies"
 def plain_flags() -> None:
     """Show flags (``--json``, ``--help``, ``--grid`` ...) without a value placeholder in the help: typer
     0.29 prints ``<bool>`` after every flag, which reads as ``--json true`` (then an error)."""
-    from typer import core
+    core = typer.core
     if getattr(core.TyperOption, "_narrow_road_plain_flags", False):
         return
     original = core.TyperOption.display_type_rich

@@ -291,7 +291,7 @@ def reproduce(opts: ReportOptions, console=None) -> ReportResult:
     cfg = opts.cfg
     st: dict = {}   # shared state between sections
     if console is not None and console.is_terminal:   # a spinner per section; elsewhere a line per section
-        from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+        from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn  # ~20 ms: when shown
         b.progress = Progress(SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn(),
                               console=console, transient=True)
         b.progress.start()

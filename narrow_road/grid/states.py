@@ -102,7 +102,8 @@ def _reach(cfg: GridConfig):
                     nxt.append(state_index(c, a2[ok], h2[ok], a[ok], h[ok], velocity=True))
         if not nxt:
             break
-        new = np.unique(np.concatenate(nxt))
+        # (with counts: numpy's plain unique imports numpy.ma, 0.05-0.15 s of a short command's start-up)
+        new = np.unique(np.concatenate(nxt), return_counts=True)[0]
         new = np.array([i for i in new.tolist() if i not in seen], dtype=np.int64)
         for i in new.tolist():
             seen[i] = depth

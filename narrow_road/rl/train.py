@@ -284,7 +284,7 @@ def _rich_progress_callback(total: int, start: int, label: str):
 
     class RichProgress(BaseCallback):
         def _on_training_start(self):
-            from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
+            from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,  # ~20 ms: when shown
                                        TimeElapsedColumn, TimeRemainingColumn)
             self.bar = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                                 TimeElapsedColumn(), TimeRemainingColumn(), transient=False)
