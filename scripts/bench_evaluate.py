@@ -31,7 +31,9 @@ Evaluation at scale (issue 10, section 3), each beside the old way in the same r
     default humans ``study``: this checkout beside the package as it was before the chain path played typed
     humans (git REF, default the parent of the commit that added tests/test_engine_chain.py, exported with
     ``git archive``), each in a fresh process, alternating, CPU and wall seconds; both must give the same
-    numbers (the chain plays the general loop's games).
+    numbers (the chain plays the general loop's games);
+(g) the chunked engine, careful vs the default humans ``study`` (the chain's typed path), 1e6 and
+    ``--stream-episodes`` episodes in fresh processes: rate, peak RSS and the RSS after every chunk.
 Run: ``.venv/bin/python scripts/bench_evaluate.py [--episodes N] [--quick] [--scale-only] [--study-only]
 [--old REF]``.  Pins itself to one core.
 """
@@ -328,6 +330,18 @@ def scale_rows(args):
           f"peak RSS {m1:,.0f} MB; chunked {E:.0e}: {eN / cN:,.0f} eps/s ({eN / cN / (e1 / c1):.2f}x the 1e6 rate), "
           f"peak RSS {mN:,.0f} MB {'OK' if mN < 1024 else 'ABOVE 1 GB'}; old unchunked engine 1e7: "
           f"{eU / cU:,.0f} eps/s, peak RSS {mU:,.0f} MB ({mU / mN:.1f}x the chunked {E:.0e})")
+    # (g) the same against the default humans (study: the chain's typed path), RSS after every chunk
+    import subprocess
+    import sys
+    for n_eps in (1_000_000, E):
+        w0 = time.perf_counter()
+        out = subprocess.run([sys.executable, __file__, "--child", "stream-study", str(n_eps), "1000000"], check=True,
+                             capture_output=True, text=True).stdout.split()
+        wall = time.perf_counter() - w0
+        ne, cpu, peak, _, first, lo, hi = (float(x) for x in out)
+        print(f"(g) careful vs study, chunked, fresh process: {ne:.0e} episodes {ne / cpu:,.0f} eps/CPU-s "
+              f"(first 1e6 chunk {first:,.0f}), {wall:.0f} s wall (load {os.getloadavg()[0]:.1f}), peak RSS "
+              f"{peak:,.0f} MB, RSS after each chunk {lo:,.0f}-{hi:,.0f} MB {'OK' if peak < 1024 else 'ABOVE 1 GB'}")
 
 
 STUDY_CHILD = """

@@ -247,7 +247,8 @@ def run_episodes(cfg: GridConfig, agent: Policy, humans: Policy, episodes: int, 
     ``compact=False`` forces full-batch steps (for checking that compaction changes nothing but speed
     and the order of random draws).  ``tabulate``: play declared-Markov policies (tables, solved MDPs,
     Laplace models, position rules) from a dense table of their choices (:mod:`.tabulate`); same games,
-    faster.  Record-less runs of a deterministic tabulated agent against a tabulated human go through
+    faster.  Record-less runs of a deterministic tabulated agent against a tabulated human, or a typed one
+    (a participant type per game, a distribution per type, step and state: the study model), go through
     the Markov-chain path (:mod:`.chain`), which returns the same episodes.
 
     ``streams`` (default ``spawn_streams(seed)``), ``first_episode`` and ``id_width`` are for the chunked
@@ -266,7 +267,7 @@ def run_episodes(cfg: GridConfig, agent: Policy, humans: Policy, episodes: int, 
     participants = _participants(humans, B) if record else None
     do_compact = compact and _can_compact(agent) and _can_compact(humans)
     # the Markov-chain path plays record-less runs of a deterministic tabulated agent against a tabulated
-    # human (same episodes); everything else goes through the general loop
+    # or typed human (same episodes); everything else goes through the general loop
     chain = not record and tabulate and do_compact == compact and chain_applies(agent, humans, cfg)
     rec = None
     if chain:
