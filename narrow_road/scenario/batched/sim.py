@@ -242,29 +242,37 @@ class BatchedScene:
                 self.bays_p[s, k] = (b0, b0 + ln) if _DIR[s] > 0 else (L - b0 - ln, L - b0)
         self.stop_p = self.bays_p[:, :, 1] - LENGTH / 2 - self.p.exit_margin          # (2, K)
         self.bay_cols = [np.asarray(cfg.bay_columns(k), np.int64) for k in range(K)]
+        self._dir2 = np.array(_DIR)[:, None]                  # (2, 1) per-car constants of the frame loop
+        self._h_lane2 = np.array([np.pi, 0.0])[:, None]
+        self._goal2 = (cfg.goal_x(AGENT), cfg.goal_x(HUMAN))
         self.lag = max(1, int(round(cfg.grid_step / self.step_seconds)))
         self.look = cfg.lookahead > 0 or cfg.view != "cells"
         self.max_steps = int(math.ceil(cfg.time_limit / self.step_seconds)) + 2
         N = self.n
         f = lambda *shape: np.zeros((N, *shape))            # noqa: E731
-        self.x, self.y, self.h, self.v = f(2), f(2), f(2), f(2)
-        self.acc, self.steer = f(2), f(2)                    # the last commanded action (after highway's clip)
-        self.impact = f(2, 2)
-        self.has_impact = np.zeros((N, 2), bool)
-        self.crashed_car = np.zeros((N, 2), bool)
-        self.arrived = np.zeros((N, 2), bool)
-        self.arrival_time = np.full((N, 2), np.nan)
-        self.mode = np.zeros((N, 2), np.int64)
-        self.bay = np.full((N, 2), -1, np.int64)
-        self.man = np.full((N, 2), ADVANCE, np.int64)
-        self.deferred = np.zeros((N, 2), bool)
-        self.braking = np.zeros((N, 2), bool)
-        self.envelope = np.zeros((N, 2), bool)
-        self.cruise = f(2)
+
+        def cars(fill=0.0, dtype=float):
+            """(N, 2) per-car state stored car-major: ``a[:, s]`` (and ``a.T``, the (2, N) array the frame
+            loop works on) is one contiguous row per car."""
+            return np.full((2, N), fill, dtype).T
+        self.x, self.y, self.h, self.v = cars(), cars(), cars(), cars()
+        self.acc, self.steer = cars(), cars()                # the last commanded action (after highway's clip)
+        self.impact = np.zeros((2, 2, N)).transpose(2, 0, 1)  # (N, car, xy), stored (car, xy, N)
+        self.has_impact = cars(False, bool)
+        self.crashed_car = cars(False, bool)
+        self.arrived = cars(False, bool)
+        self.arrival_time = cars(np.nan)
+        self.mode = cars(0, np.int64)
+        self.bay = cars(-1, np.int64)
+        self.man = cars(ADVANCE, np.int64)
+        self.deferred = cars(False, bool)
+        self.braking = cars(False, bool)
+        self.envelope = cars(False, bool)
+        self.cruise = cars()
         self.raw = f(2)                                      # ego's continuous (acc, steering)
         self.time = f()
         self.steps = np.zeros(N, np.int64)
-        self.scores = f(2)
+        self.scores = cars()
         self.outcome = np.zeros(N, np.int64)
         self.crashed = np.zeros(N, bool)
         self.min_gap = np.full(N, np.inf)
@@ -513,112 +521,176 @@ class BatchedScene:
         return executed, unav
 
     # --- per frame --------------------------------------------------------------------------------
-    def command(self, s: int, m: np.ndarray) -> None:
-        """Controller.command for side s on envs ``m`` (its car on the road): sets acc / steer."""
+    # Both cars at once: the per-car state is stored car-major (``self.x.T`` is (2, N), one contiguous row per
+    # car), so a frame's controller and kinematics run as one call over (cars, N) with the per-car constants
+    # (direction, lane heading, stop points) broadcast - the arithmetic of the car-by-car code, element for
+    # element, so the results are the same bits.  What the single env does car after car and the other car
+    # reads (the ego's mode and speed clip before the oncoming car's envelope) keeps that order.
+    def _sides(self, S) -> tuple[np.ndarray, slice]:
+        """(the car indices of the row slice S, the slice of the other car of each row)."""
+        return (np.arange(2)[S], slice(None, None, -1)) if S.start == 0 else (np.arange(1, 2), slice(0, 1))
+
+    def _prog2(self, S, x: np.ndarray) -> np.ndarray:
+        """progress() of x (rows: the cars of S) in each row's car's own direction."""
+        return np.where(self._dir2[S] > 0, x, self.L - x)
+
+    def _bay_stop2(self, S, O, kk: np.ndarray) -> np.ndarray:
+        """bay_stop() for the cars of S at once (kk: bay indices >= 0, one row per car)."""
+        sidx = self._sides(S)[0][:, None]
+        X, Y = self.x.T, self.y.T
+        stop = self.stop_p[sidx, kk]
+        p_me = self._prog2(S, X[S])
+        po = self._prog2(S, X[O])
+        p0, p1 = self.bays_p[sidx, kk, 0], self.bays_p[sidx, kk, 1]
+        cand = (self.envelope.T[S] & ~self.arrived.T[O] & (Y[O] > self.half_off) & (po > p_me)
+                & (p0 - LENGTH <= po) & (po <= p1 + LENGTH))
+        alt = po - (LENGTH + LENGTH) / 2 - self.p.margin - self.p.exit_margin
+        return np.where(cand, np.minimum(stop, alt), stop)
+
+    def _path_gap2(self, S, O, mode: np.ndarray, v_other: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """path_gap() for the cars of S at once, with the other car's speed as each car's command saw it."""
+        X, Y, H = self.x.T, self.y.T, self.h.T
+        d = self._dir2[S]
+        y_ref = np.where((mode == TO_BAY) | (mode == BAY), self.cfg.bay_offset, 0.0)
+        dx = d * (X[O] - X[S])
+        half = (LENGTH + LENGTH) / 2
+        w = (WIDTH + WIDTH) / 2 + self.p.lat_margin
+        yo = Y[O]
+        ho = H[O]
+        vyo = v_other * np.sin(ho)
+        vxo = v_other * np.cos(ho)
+        ok = (~self.arrived.T[O] & ~(dx <= -half + 0.5)
+              & ~(np.minimum(np.abs(yo - y_ref), np.abs(yo + 0.5 * vyo - y_ref)) >= w))
+        return np.where(ok, dx - half, np.inf), np.where(ok, d * vxo, 0.0)
+
+    def _command(self, on: np.ndarray) -> None:
+        """Controller.command for every car on the road (``on``: (2, N)): sets acc / steer (and modes)."""
         p, cfg = self.p, self.cfg
-        if s == AGENT and self.action_kind == "continuous":
-            self.acc[m, s] = self.raw[m, 0]
-            self.steer[m, s] = self.raw[m, 1]
+        ACC, STEER = self.acc.T, self.steer.T
+        if self.action_kind == "continuous":        # the ego's command is its action
+            m0 = on[AGENT]
+            np.copyto(ACC[AGENT], self.raw[:, 0], where=m0)
+            np.copyto(STEER[AGENT], self.raw[:, 1], where=m0)
+            S = slice(1, 2)
+        else:
+            S = slice(0, 2)
+        M = on[S]
+        if not M.any():
             return
-        y = self.y[:, s]
-        mode = self.mode[:, s].copy()
-        to_bay_done = m & (mode == TO_BAY) & (np.abs(y - cfg.bay_offset) < p.lateral_tol)
-        to_road_done = m & ~to_bay_done & (mode == TO_ROAD) & (np.abs(y) < p.lateral_tol)
-        mode[to_bay_done] = BAY
-        mode[to_road_done] = ROAD
-        self.bay[to_road_done, s] = -1
-        env = m & self.envelope[:, s]
-        if env.any():
-            self.mode[:, s] = mode
-            a = env & self.deferred[:, s] & ((mode == BAY) | (mode == TO_BAY))
-            if a.any():
-                a &= self.road_clear(s)
-            b = (env & ~(self.deferred[:, s] & ((mode == BAY) | (mode == TO_BAY))) & (mode == TO_ROAD)
-                 & (y > self.half_off) & ((self.man[:, s] == UP) | (self.man[:, s] == ADVANCE)))
-            if b.any():
-                b &= ~self.road_clear(s, 0.5)
-            mode[a] = TO_ROAD
-            self.deferred[a, s] = False
-            mode[b] = TO_BAY
-            self.deferred[b, s] = True
-        self.mode[:, s] = mode
-        man = self.man[:, s]
-        cruise = self.cruise[:, s]
+        sides, O = self._sides(S)
+        Y, V, MODE = self.y.T, self.v.T, self.mode.T
+        y = Y[S]
+        mode = MODE[S].copy()
+        to_bay_done = M & (mode == TO_BAY) & (np.abs(y - cfg.bay_offset) < p.lateral_tol)
+        to_road_done = M & ~to_bay_done & (mode == TO_ROAD) & (np.abs(y) < p.lateral_tol)
+        np.copyto(mode, BAY, where=to_bay_done)
+        np.copyto(mode, ROAD, where=to_road_done)
+        np.copyto(self.bay.T[S], -1, where=to_road_done)
+        env = M & self.envelope.T[S]
+        env_any = env.any()
+        man = self.man.T[S]
+        v_other = V[O].copy() if len(sides) == 2 else V[O]     # the other car's speed as each command saw it
+        # car after car: the envelope's deferred moves (reading the other car's mode and speed as the
+        # single env leaves them), this car's mode, its reversing clip
+        for r, s in enumerate(sides.tolist()):
+            if env_any and env[r].any():
+                e, mr = env[r], mode[r]
+                dfr = self.deferred.T[s]
+                held = dfr & ((mr == BAY) | (mr == TO_BAY))
+                a = e & held
+                if a.any():
+                    a &= self.road_clear(s)
+                b = e & ~held & (mr == TO_ROAD) & (y[r] > self.half_off) & ((man[r] == UP) | (man[r] == ADVANCE))
+                if b.any():
+                    b &= ~self.road_clear(s, 0.5)
+                np.copyto(mr, TO_ROAD, where=a)
+                np.copyto(dfr, False, where=a)
+                np.copyto(mr, TO_BAY, where=b)
+                np.copyto(dfr, True, where=b)
+            MODE[s] = mode[r]
+            neg = M[r] & (V[s] < 0)
+            if neg.any():
+                np.copyto(V[s], 0.0, where=neg)
+        if len(sides) == 2:
+            v_other[1] = V[AGENT]                  # the oncoming car's command ran after the ego's clip
+        speed = V[S]
+        cruise = self.cruise.T[S]
         vb = np.minimum(cruise, p.v_bay)
-        v_t = np.where(mode == ROAD, np.where((man == ADVANCE) | (man == UP), cruise, 0.0),
-                       np.where(mode == TO_BAY, np.where(man != STAY, vb, vb * 0.5),
-                                np.where(mode == BAY, 0.0,
-                                         np.where((man == UP) | (man == ADVANCE), vb, p.v_creep))))
-        d = np.full(self.n, np.inf)
-        bay = self.bay[:, s]
+        go = (man == ADVANCE) | (man == UP)
+        to_bay, in_bay = mode == TO_BAY, mode == BAY
+        v_t = np.where(mode == ROAD, np.where(go, cruise, 0.0),
+                       np.where(to_bay, np.where(man != STAY, vb, vb * 0.5),
+                                np.where(in_bay, 0.0, np.where(go, vb, p.v_creep))))
+        stop_now = None
+        bay = self.bay.T[S]
         lat = (mode != ROAD) & (bay >= 0)
         if self.K and lat.any():
-            in_b = (mode == TO_BAY) | (mode == BAY)
-            stop = np.where(in_b, self.bay_stop(s, bay), self.stop_p[s, np.maximum(bay, 0)])
-            dd = stop - self.progress(s, self.x[:, s])
-            ext = (mode == TO_ROAD) | ((mode == TO_BAY) & (dd < 0))
+            in_b = to_bay | in_bay
+            kk = np.maximum(bay, 0)
+            stop = np.where(in_b, self._bay_stop2(S, O, kk), self.stop_p[sides[:, None], kk])
+            dd = stop - self._prog2(S, self.x.T[S])
+            to_road = mode == TO_ROAD
+            ext = to_road | (to_bay & (dd < 0))
             dd = np.where(ext, dd + p.exit_margin, dd)
-            v_t = np.where(lat & ext & (mode == TO_BAY), np.minimum(v_t, p.v_creep), v_t)
-            dd = np.where((mode == TO_ROAD) & (y < self.half_off), np.inf, dd)
+            v_t = np.where(lat & ext & to_bay, np.minimum(v_t, p.v_creep), v_t)
+            dd = np.where(to_road & (y < self.half_off), np.inf, dd)
             v_t = np.where(lat, np.minimum(v_t, np.sqrt(2 * p.b_comf * np.maximum(dd, 0.0))), v_t)
-            d = np.where(lat, dd, d)
-        speed = self.v[:, s]
-        neg = m & (speed < 0)
-        if neg.any():
-            self.v[neg, s] = 0.0
-            speed = self.v[:, s]
-        hard = np.zeros(self.n, bool)
-        brk = np.zeros(self.n, bool)
-        ec = env & (mode != BAY)
-        if ec.any():
-            gap, vo = self.path_gap(s)
+            stop_now = lat & (dd < 0)
+        ec = env & ~in_bay
+        if env_any and ec.any():
+            gap, vo = self._path_gap2(S, O, mode, v_other)
             fin = ec & np.isfinite(gap)
             v_env = self.envelope_speed(np.where(fin, gap, 1e9), vo)
             brk = fin & (v_env < v_t)
-            v_new = np.where((mode == TO_BAY), np.where(gap > p.margin / 2, np.maximum(v_env, p.v_creep), 0.0), v_env)
+            v_new = np.where(to_bay, np.where(gap > p.margin / 2, np.maximum(v_env, p.v_creep), 0.0), v_env)
             v_t = np.where(brk, v_new, v_t)
             hard = brk & (gap < p.margin)
-        self.braking[m, s] = brk[m]
+            stop_now = hard if stop_now is None else (stop_now | hard)
+            np.copyto(self.braking.T[S], brk, where=M)
+        else:
+            np.copyto(self.braking.T[S], False, where=M)
         acc = np.clip((v_t - speed) / p.tau_acc, -p.b_max, p.a_max)
-        acc = np.where((d < 0) | hard, np.where(speed > 0, -p.b_max, 0.0), acc)
+        if stop_now is not None:
+            acc = np.where(stop_now, np.where(speed > 0, -p.b_max, 0.0), acc)
         acc = np.where((speed <= 0) & (acc < 0), 0.0, acc)
         # highway-env's steering_control towards the target lane (road or bay lane of my direction)
-        sgn = _DIR[s]                          # lateral axis of my lanes: +y eastbound, -y westbound
-        y0 = np.where((mode == TO_BAY) | (mode == BAY), cfg.bay_offset, 0.0)
-        lat_c = sgn * (y - y0)
-        h_lane = 0.0 if s == HUMAN else np.pi
+        y0 = np.where(to_bay | in_bay, cfg.bay_offset, 0.0)
+        lat_c = self._dir2[S] * (y - y0)       # lateral axis of my lanes: +y eastbound, -y westbound
         nz = _not_zero(speed)
         heading_cmd = np.arcsin(np.clip(-KP_LATERAL * lat_c / nz, -1, 1))
-        heading_ref = h_lane + np.clip(heading_cmd, -np.pi / 4, np.pi / 4)
-        rate = KP_HEADING * _wrap_to_pi(heading_ref - self.h[:, s])
+        heading_ref = self._h_lane2[S] + np.clip(heading_cmd, -np.pi / 4, np.pi / 4)
+        rate = KP_HEADING * _wrap_to_pi(heading_ref - self.h.T[S])
         slip = np.arcsin(np.clip(LENGTH / 2 / nz * rate, -1, 1))
         steer = np.clip(np.arctan(2 * np.tan(slip)), -MAX_STEERING_ANGLE, MAX_STEERING_ANGLE)
         steer = np.where(speed > 0.05, steer, 0.0)
-        self.acc[m, s] = acc[m]
-        self.steer[m, s] = steer[m]
+        np.copyto(ACC[S], acc, where=M)
+        np.copyto(STEER[S], steer, where=M)
 
-    def _kinematics(self, s: int, m: np.ndarray) -> None:
-        """highway-env Vehicle.step (clip_actions, bicycle model, impact) for side s on envs m."""
+    def _kinematics(self, on: np.ndarray) -> None:
+        """highway-env Vehicle.step (clip_actions, bicycle model, impact) for every car in ``on`` (2, N)."""
         dt = self.dt
-        v = self.v[:, s]
-        acc = self.acc[:, s]
-        acc = np.where(v > MAX_SPEED, np.minimum(acc, 1.0 * (MAX_SPEED - v)),
-                       np.where(v < MIN_SPEED, np.maximum(acc, 1.0 * (MIN_SPEED - v)), acc))
-        self.acc[m, s] = acc[m]
-        delta = self.steer[:, s]
-        beta = np.arctan(1 / 2 * np.tan(delta))
-        hb = self.h[:, s] + beta
-        nx = self.x[:, s] + v * np.cos(hb) * dt
-        ny = self.y[:, s] + v * np.sin(hb) * dt
-        imp = m & self.has_impact[:, s]
+        X, Y, H, V, ACC = self.x.T, self.y.T, self.h.T, self.v.T, self.acc.T
+        acc = np.where(V > MAX_SPEED, np.minimum(ACC, 1.0 * (MAX_SPEED - V)),
+                       np.where(V < MIN_SPEED, np.maximum(ACC, 1.0 * (MIN_SPEED - V)), ACC))
+        np.copyto(ACC, acc, where=on)
+        beta = np.arctan(1 / 2 * np.tan(self.steer.T))
+        hb = H + beta
+        nx = X + V * np.cos(hb) * dt
+        ny = Y + V * np.sin(hb) * dt
+        HI = self.has_impact.T
+        imp = on & HI
         if imp.any():
-            nx = np.where(imp, nx + self.impact[:, s, 0], nx)
-            ny = np.where(imp, ny + self.impact[:, s, 1], ny)
-            self.crashed_car[imp, s] = True
-            self.has_impact[imp, s] = False
-        nh = self.h[:, s] + v * np.sin(beta) / (LENGTH / 2) * dt
-        self.x[m, s], self.y[m, s], self.h[m, s] = nx[m], ny[m], nh[m]
-        self.v[m, s] = (v + acc * dt)[m]
+            IMP = self.impact.transpose(1, 2, 0)            # (car, xy, N)
+            nx = np.where(imp, nx + IMP[:, 0], nx)
+            ny = np.where(imp, ny + IMP[:, 1], ny)
+            np.copyto(self.crashed_car.T, True, where=imp)
+            np.copyto(HI, False, where=imp)
+        nh = H + V * np.sin(beta) / (LENGTH / 2) * dt
+        nv = V + acc * dt
+        np.copyto(X, nx, where=on)
+        np.copyto(Y, ny, where=on)
+        np.copyto(H, nh, where=on)
+        np.copyto(V, nv, where=on)
 
     def _polygons(self, s: int, idx: np.ndarray) -> np.ndarray:
         c, sn = np.cos(self.h[idx, s]), np.sin(self.h[idx, s])
@@ -680,41 +752,38 @@ class BatchedScene:
         cfg, dt = self.cfg, self.dt
         step_r, arrive_r, crash_r = self.rewards
         cost = float(step_r) * dt / cfg.grid_step
-        goal = (cfg.goal_x(AGENT), cfg.goal_x(HUMAN))
+        X, ARR, CRASHED, SCORES = self.x.T, self.arrived.T, self.crashed_car.T, self.scores.T
+        goal = self._goal2
         fa = run.copy()
         for _ in range(self.frames):
             if not fa.any():
                 break
-            on = fa[:, None] & ~self.arrived
-            for s in (AGENT, HUMAN):
-                if on[:, s].any():
-                    self.command(s, on[:, s])
-            for s in (AGENT, HUMAN):
-                if on[:, s].any():
-                    self._kinematics(s, on[:, s])
-            both = on[:, 0] & on[:, 1]
+            on = fa & ~ARR                                   # (2, N): the cars on the road
+            self._command(on)
+            self._kinematics(on)
+            both = on[AGENT] & on[HUMAN]
             if both.any():
                 self._collisions(both)
-            self.time[fa] += dt
-            for s in (AGENT, HUMAN):
-                o = on[:, s]
-                self.scores[o, s] += cost
-                reached = (self.x[:, s] <= goal[AGENT]) if s == AGENT else (self.x[:, s] >= goal[HUMAN])
-                arr = o & reached & ~self.crashed_car[:, s]
-                if arr.any():
-                    self.arrived[arr, s] = True
-                    self.arrival_time[arr, s] = self.time[arr]
-                    self.scores[arr, s] += arrive_r
-                    self.first[arr & (self.first == 0)] = s + 1
-            both = fa & ~self.arrived[:, 0] & ~self.arrived[:, 1]
+            np.add(self.time, dt, out=self.time, where=fa)
+            np.add(SCORES, cost, out=SCORES, where=on)
+            reached = np.empty((2, self.n), bool)
+            np.less_equal(X[AGENT], goal[AGENT], out=reached[AGENT])
+            np.greater_equal(X[HUMAN], goal[HUMAN], out=reached[HUMAN])
+            arr = on & reached & ~CRASHED
+            if arr.any():
+                np.copyto(ARR, True, where=arr)
+                np.copyto(self.arrival_time.T, self.time, where=arr)
+                np.add(SCORES, arrive_r, out=SCORES, where=arr)
+                for s in (AGENT, HUMAN):
+                    self.first[arr[s] & (self.first == 0)] = s + 1
+            both = fa & ~ARR[AGENT] & ~ARR[HUMAN]
             if both.any():
                 self.min_gap = np.where(both, np.minimum(self.min_gap, self.clearance()), self.min_gap)
-            crash = fa & self.crashed_car.any(1)
+            crash = fa & (CRASHED[AGENT] | CRASHED[HUMAN])
             if crash.any():
                 self.crashed[crash] = True
-                for s in (AGENT, HUMAN):
-                    self.scores[crash & ~self.arrived[:, s], s] += crash_r
-            fa &= ~crash & ~(self.arrived[:, 0] & self.arrived[:, 1])
+                np.add(SCORES, crash_r, out=SCORES, where=crash & ~ARR)
+            fa &= ~crash & ~(ARR[AGENT] & ARR[HUMAN])
 
     def clearance(self) -> np.ndarray:
         dx = np.abs(self.x[:, 0] - self.x[:, 1]) - LENGTH
