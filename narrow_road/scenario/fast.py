@@ -42,6 +42,8 @@ _INF = math.inf
 _HALF = (LENGTH + LENGTH) / 2                   # centre distance of two cars touching bumpers
 _W = (WIDTH + WIDTH) / 2
 _NEAR = (DIAGONAL + DIAGONAL) / 2
+# the bicycle's slip angle at full steering lock (the same numpy functions on the same argument, once)
+_SATURATED = {s: _atan(1 / 2 * _tan(s)) for s in (MAX_STEERING_ANGLE, -MAX_STEERING_ANGLE)}
 
 
 def _command(ctrl: Controller, car: "FastCar", other: "FastCar | None") -> tuple[float, float]:
@@ -149,7 +151,9 @@ def _move(car: "FastCar", acc: float, steer: float, dt: float) -> None:
         x = pos[0] + v * _cos(h) * dt
         y = pos[1] + v * _sin(h) * dt
     else:
-        beta = _atan(1 / 2 * _tan(steer))
+        beta = _SATURATED.get(steer)
+        if beta is None:
+            beta = _atan(1 / 2 * _tan(steer))
         hb = h + beta
         x = pos[0] + v * _cos(hb) * dt
         y = pos[1] + v * _sin(hb) * dt

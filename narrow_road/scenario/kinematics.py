@@ -50,6 +50,8 @@ def _atan(x: float) -> float:
 def steering(speed: float, heading: float, lateral: float, lane_heading: float) -> float:
     """``ControlledVehicle.steering_control`` towards a straight lane: ``lateral`` is the car's lateral
     coordinate in the lane's frame, ``lane_heading`` the lane's heading (0 eastbound, pi westbound)."""
+    if lateral == 0.0 and heading == lane_heading and speed > 1e-2:
+        return 0.0    # on the centre line, along it: every term below is a (signed) zero and the steer is 0.0
     nz = speed if abs(speed) > 1e-2 else (1e-2 if speed >= 0 else -1e-2)       # utils.not_zero
     c = -KP_LATERAL * lateral / nz
     c = 1.0 if c > 1.0 else (-1.0 if c < -1.0 else c)
