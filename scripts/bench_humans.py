@@ -19,6 +19,17 @@ by EM per fold, study-fit; no SB3 players, which both ways load alike) the old w
 per call, BLAS threads left as they are - and the new way (each distinct (parameters, state) scored once
 on the state tables, BLAS held to one thread during the EM fit), back to back in one run: CPU and
 wall-clock seconds, the ratio, and whether every number of the table is identical (issue 8 §6: under 60 s).
+
+``--fit-ways`` (only): the conditional-logit recipes with the no-timeout prior (``study`` and its
+one-start form ``study-1start``, the recipe shipped before the restarts) fitted and fully validated
+(`validate-humans`: leave one agent out, in-sample, the k-fold move likelihood) the old way - the prior
+through torch autograd, dense features (``conditional._fast_fit = False``) - and the new way (the
+numpy adjoint, sparse features), back to back in one run: wall and CPU seconds, the ratio, the machine's
+load average, and the fitted objective of both ways (the same fit: equal to the optimiser's tolerance).
+``--old-folds K`` (default 0) is the move-likelihood k of the old way's validation: its full run (five
+more fits) costs about 10 minutes of CPU, so by default the old way runs the leave-one-agent-out and
+in-sample fits only, and the table adds the new way at the same k beside it; ``--no-old`` skips the old
+way's validation altogether.  The validation numbers of both ways are printed under the times.
 """
 from __future__ import annotations
 
@@ -50,6 +61,9 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--loglik", action="store_true", help="also: step-by-step vs all-at-once move likelihood")
     ap.add_argument("--human-ll", action="store_true", help="only: the human-ll table, old way vs new way")
+    ap.add_argument("--fit-ways", action="store_true", help="only: the study fit and validation, old way vs new")
+    ap.add_argument("--no-old", action="store_true", help="with --fit-ways: time the old way's fit only")
+    ap.add_argument("--old-folds", type=int, default=0, help="with --fit-ways: the old way's --folds (default 0)")
     a = ap.parse_args(argv)
     export = a.export or default_export_path()
     if export is None:
@@ -65,6 +79,9 @@ def main(argv=None):
         bench_loglik(ds)
     if a.human_ll:
         bench_human_ll(export, a.folds, a.seed)
+        return
+    if a.fit_ways:
+        bench_fit_ways(ex, ds, cfg, a)
         return
     rows = []
     for name in names:
@@ -87,6 +104,70 @@ def main(argv=None):
     for name, fw, fc, vw, vc, vf, mae, chi in rows:
         print(f"{name:<14}{fw:>8.2f}{fc:>9.2f}{vw:>12.1f}{vc:>8.1f}{vf:>12.1f}{vw / fastest:>11.1f}"
               f"{'ok' if vw < BUDGET_S else 'OVER':>8}{mae:>10.2f}{chi:>8.1f}")
+
+
+def _one_start(spec: dict) -> dict:
+    """``spec`` (STUDY_RECIPE's form) with one start of the moves-only fit (the recipe before restarts)."""
+    import copy
+    out = copy.deepcopy(spec)
+    for m in out.get("members", [out]):
+        m.get("settings", {}).pop("restarts", None)
+    return out
+
+
+def bench_fit_ways(ex, ds, cfg, a) -> None:
+    import os
+
+    import narrow_road.humans.conditional as C
+    from narrow_road.humans.recipe import Recipe
+    from narrow_road.humans.study_model import STUDY_RECIPE, fit_recipe
+    specs = {"study": STUDY_RECIPE}
+    if _one_start(STUDY_RECIPE) != STUDY_RECIPE:
+        specs["study-1start"] = _one_start(STUDY_RECIPE)
+    rows, numbers = [], []
+    for name, spec in specs.items():
+        rec = Recipe(name, lambda d, c, rng, spec=spec: fit_recipe(spec, d, c, rng), name)
+        t = {}
+        runs = [("old", a.old_folds)] + ([("new", a.old_folds)] if a.old_folds != a.folds else []) + [("new", a.folds)]
+        for way, folds in runs:
+            C._fast_fit = way == "new"
+            try:
+                load = os.getloadavg()[0]
+                t0, c0 = time.perf_counter(), time.process_time()
+                m = rec.fit(ds, cfg, np.random.default_rng(a.seed))
+                fw, fc = time.perf_counter() - t0, time.process_time() - c0
+                obj = m.members[0].meta["fit"]["objective"] if hasattr(m, "members") else m.meta["fit"]["objective"]
+                vw = vc = float("nan")
+                if way == "new" or not a.no_old:
+                    t0, c0 = time.perf_counter(), time.process_time()
+                    rep = validate(ex.dataset, [rec], simulate=run_episodes, tables=ex.tables, episodes=a.episodes,
+                                   seed=a.seed, folds=folds)
+                    vw, vc = time.perf_counter() - t0, time.process_time() - c0
+                    numbers += [(name, way, folds, s_) for s_ in rep.summaries]
+                t[(way, folds)] = (fw, fc, vw, vc, obj, (load + os.getloadavg()[0]) / 2)
+            finally:
+                C._fast_fit = True
+            print(f"  {name} {way} folds {folds}: fit {fw:.1f} s, validation {vw:.1f} s wall", file=sys.stderr, flush=True)
+        rows.append((name, t))
+    print(f"\nstudy fit and full validation ({a.episodes} episodes per agent and fit, seed {a.seed}), old way "
+          f"(torch autograd, dense features) vs new (numpy adjoint, sparse); budget {BUDGET_S:.0f} s wall for the "
+          f"whole validation ({a.folds}-fold move likelihood); load = the 1-min load average during the run (2 cores)")
+    print(f"{'recipe':<14}{'way':<5}{'folds':>6}{'fit s':>8}{'fit cpu':>9}{'validate s':>12}{'cpu':>8}{'load':>6}"
+          f"{'budget':>8}{'objective':>14}")
+    for name, t in rows:
+        for (way, folds), (fw, fc, vw, vc, obj, load) in t.items():
+            ok = "-" if vw != vw or folds != a.folds else ("ok" if vw < BUDGET_S else "OVER")
+            print(f"{name:<14}{way:<5}{folds:>6}{fw:>8.1f}{fc:>9.1f}{vw:>12.1f}{vc:>8.1f}{load:>6.1f}{ok:>8}{obj:>14.4f}")
+        o, n = t[("old", a.old_folds)], t[("new", a.old_folds)]
+        print(f"{name:<14}ratio old / new: fit {o[0] / n[0]:.1f}x wall, {o[1] / n[1]:.1f}x CPU; validation "
+              f"(folds {a.old_folds}) {o[2] / n[2]:.1f}x wall, {o[3] / n[3]:.1f}x CPU; objective difference "
+              f"{abs(o[4] - n[4]):.2e}")
+    print(f"\n{'recipe':<14}{'way':<5}{'folds':>6}{'rows':>10}{'chi2 score':>11}{'chi2 coll':>10}{'MAE':>7}{'MAE pp':>8}"
+          f"{'coverage':>10}{'move LL':>9}")
+    for name, way, folds, s_ in numbers:
+        print(f"{name:<14}{way:<5}{folds:>6}{s_.kind:>10}{s_.chi2_score:>11.2f}{s_.chi2_collisions:>10.2f}"
+              f"{s_.score_mae:>7.2f}{s_.collision_mae_pp:>8.2f}{f'{s_.coverage_score:.2f}/{s_.coverage_collision:.2f}':>10}"
+              f"{s_.move_ll:>9.4f}")
 
 
 def bench_loglik(ds, reps: int = 5):

@@ -263,3 +263,18 @@ def test_fast_fit_is_the_old_fit():
     assert out[True].meta["fit"]["objective"] == pytest.approx(out[False].meta["fit"]["objective"], rel=1e-10)
     assert np.allclose(out[True].theta, out[False].theta, atol=1e-6)
     assert np.allclose(out[True].weights, out[False].weights, atol=1e-8)
+
+
+def test_restarts_keep_the_best_start():
+    """restarts > 1: the moves-only fit from that many jittered starts, the first the one-start fit's,
+    and the highest likelihood kept (and recorded)."""
+    cfg = GridConfig(n=4, bays=(2,))
+    games = run_episodes(cfg, make_agent("fresh-random", cfg), ConditionalHumans(cfg, _model(1, K=1)), 40, 7,
+                         record=True).dataset.games
+    one = fit_conditional(Dataset(games), cfg, FitConfig(types=2, max_iter=60), np.random.default_rng(3))
+    many = fit_conditional(Dataset(games), cfg, FitConfig(types=2, max_iter=60, restarts=4), np.random.default_rng(3))
+    starts = many.meta["fit"]["start_objectives"]
+    assert len(starts) == 4 and starts[0] == pytest.approx(one.meta["fit"]["objective"], abs=1e-4)
+    assert many.meta["fit"]["objective"] == pytest.approx(min(starts), abs=1e-4)
+    with pytest.raises(ConditionalModelError, match="restarts"):
+        fit_conditional(Dataset(games), cfg, FitConfig(types=2, restarts=0))

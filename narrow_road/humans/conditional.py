@@ -12,13 +12,16 @@ is that participant's exact distribution.
 
 Fitting (:func:`fit_conditional`): maximise the per-game mixture likelihood (each game's moves all come
 from one type: ``sum_g log sum_k w_k prod_m P_k(a_m | s_m)``, the target of EM, maximised directly by
-L-BFGS on torch gradients) minus a ridge penalty ``ridge/2 |theta|^2``, and optionally minus
+L-BFGS on exact numpy gradients) minus a ridge penalty ``ridge/2 |theta|^2``, optionally minus
+``no_timeout`` times the no-timeout prior (see :mod:`narrow_road.humans.study_model`; its exact
+gradient by the adjoint of the outcome chain, :class:`~narrow_road.humans.outcomes.TimeoutChains`), and
+optionally minus
 ``outcome_weight`` times an *outcome term* (simulated method of moments, computed exactly rather than
 by simulation, see :mod:`narrow_road.humans.outcomes`): for every agent in the training games, the sum
 over the moments ``collision rate``, ``mean agent score`` and ``mean steps`` of
 ((predicted - real) / SE_real)^2, the prediction being the model's exact expected value against that
-agent as played in the training logs (:func:`played_agent_probs`).  Only the training games' outcomes
-enter, so in a leave-one-agent-out fold the held-out agent's outcomes never do.
+agent as played in the training logs (:func:`played_agent_probs`; torch gradients).  Only the training
+games' outcomes enter, so in a leave-one-agent-out fold the held-out agent's outcomes never do.
 
 Saved as JSON (``format: narrow-road/conditional-humans``): the feature names, one coefficient matrix
 per type, the weights and a ``meta`` object (how it was fitted, its validation numbers).
@@ -369,7 +372,9 @@ def _export_tables(dataset: Dataset) -> dict:
 class FitConfig:
     """How :func:`fit_conditional` fits.  types: K; ridge: L2 on the coefficients (per type);
     outcome_weight: weight of the outcome (method of moments) term, 0 = moves only; moments: which
-    expected outcomes it matches; max_iter: L-BFGS iterations."""
+    expected outcomes it matches; max_iter: L-BFGS iterations; restarts (K > 1): the number of jittered
+    starts of the moves-only fit, the one of highest likelihood kept (the mixture likelihood has several
+    local maxima: on the study's games the starts land on 2-5 of them, up to ~15 log-likelihood apart)."""
 
     types: int = 1
     ridge: float = 1.0
@@ -381,6 +386,7 @@ class FitConfig:
     extra: dict = field(default_factory=dict)
     no_timeout: float = 0.0
     probes: tuple[str, ...] = ()
+    restarts: int = 1
 
 
 # the no-timeout prior's probe agents (FitConfig.no_timeout): the toolkit's rule agents that yield or wait,
@@ -535,22 +541,32 @@ def fit_conditional(dataset: Dataset | list[GameRecord], cfg: GridConfig | None 
     K, F, G = int(fit.types), N_FEATURES, len(games)
     if K < 1:
         raise ConditionalModelError(f"types must be >= 1, got {K}")
-    # start: one type from zeros; K types spread along 'advance' around the one-type solution
+    if int(fit.restarts) < 1:
+        raise ConditionalModelError(f"restarts must be >= 1, got {fit.restarts}")
+    # start: one type from zeros; K types spread along 'advance' around the one-type solution, jittered;
+    # with restarts > 1 the moves-only fit runs from that many jitters and the best likelihood is kept
+    starts = []
     if K == 1:
-        x0 = np.zeros(F * N_ACTIONS)
+        theta, w, res = _fit_moves_numpy(mv, G, K, fit.ridge, np.zeros(F * N_ACTIONS), fit.max_iter)
     else:
         base = fit_conditional(games, cfg, FitConfig(1, fit.ridge, 0.0, fit.moments, fit.max_iter,
                                                      history=fit.history), rng)
-        th = np.repeat(base.theta, K, axis=0)
-        shift = np.linspace(-fit.spread, fit.spread, K)
-        th[:, FEATURES.index("bias"), 0] += shift
-        for f in ("way1", "way2", "bway1", "bway2"):
-            th[:, FEATURES.index(f), 0 if f.startswith("way") else 3] += shift
-        th += 0.01 * rng.standard_normal(th.shape)
-        if not fit.history:
-            th[:, HISTORY_FEATURES] = 0.0
-        x0 = np.concatenate([th.ravel(), np.zeros(K - 1)])
-    theta, w, res = _fit_moves_numpy(mv, G, K, fit.ridge, x0, fit.max_iter)
+        best = None
+        for _ in range(int(fit.restarts)):
+            th = np.repeat(base.theta, K, axis=0)
+            shift = np.linspace(-fit.spread, fit.spread, K)
+            th[:, FEATURES.index("bias"), 0] += shift
+            for f in ("way1", "way2", "bway1", "bway2"):
+                th[:, FEATURES.index(f), 0 if f.startswith("way") else 3] += shift
+            th += 0.01 * rng.standard_normal(th.shape)
+            if not fit.history:
+                th[:, HISTORY_FEATURES] = 0.0
+            x0 = np.concatenate([th.ravel(), np.zeros(K - 1)])
+            cand = _fit_moves_numpy(mv, G, K, fit.ridge, x0, fit.max_iter)
+            starts.append(float(cand[2].fun))
+            if best is None or cand[2].fun < best[2].fun:
+                best = cand
+        theta, w, res = best
     if fit.outcome_weight > 0 or (fit.no_timeout > 0 and not _fast_fit):
         theta, w, res = _fit_with_outcomes(dataset, games, cfg, mv, fit, agents,
                                            np.concatenate([theta.ravel(), np.log(w[1:] / w[0])]))
@@ -564,6 +580,7 @@ def fit_conditional(dataset: Dataset | list[GameRecord], cfg: GridConfig | None 
             "fit": {"types": K, "ridge": fit.ridge, "history": fit.history, "outcome_weight": fit.outcome_weight,
                     "no_timeout": fit.no_timeout, "probes": list(fit.probes or NO_TIMEOUT_PROBES) if fit.no_timeout else [],
                     "moments": list(fit.moments), "objective": float(res.fun), "iterations": int(res.nit),
+                    "restarts": int(fit.restarts), "start_objectives": [round(v, 4) for v in starts],
                     "converged": bool(res.success)}}
     return ConditionalHumans(cfg, theta[order], w[order], name=name, meta=meta)
 

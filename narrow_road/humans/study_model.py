@@ -76,6 +76,36 @@ Both chi-square targets are met; the coverage target is not: the semi-aggressive
 over-predicts collisions against it.  Caveats: the number of types (3) and the
 choice among these ~10 variants were made on these same four folds, so the numbers are slightly
 optimistic; the probe agents are a modelling assumption (people do not wait forever whatever the agent).
+
+**The semi-aggressive miss (investigated, not fixed).**  Against the semi-aggressive agent the real people
+pull over far more than the other agents' games teach: one cell from the agent with a bay beside them
+they go down in 84% of their moves (the fold's model: 70%; against the other three agents people do so
+in 67%), and waiting in a bay with the agent one cell away they stay 48% (model 36-42%).  People
+collide with semi-aggressive twice as often as with aggressive (66% vs 32%), so meeting this agent is
+unlike meeting any of the other three, and the other agents' games cannot show how much more people
+yield to it.  The fold's prediction is moreover not pinned down by its games: the three-type mixture
+likelihood has many local maxima (20 independently jittered starts of the moves-only fit reach 7 of
+them, spread over 12 log-likelihood), and maxima within 3.2 log-likelihood of each other after the
+prior predict -60.7 to -73.2 for this agent (the shipped recipe's start reaches -73.2 / 76.9% in exact
+expectation; a better maximum, reached by 3 of those 20 starts, -64.6 / 70.1%, which the restarts
+below did not reach).  Variants tried, each fitted on the three other agents' games only and scored by
+the exact expected outcome against semi-aggressive as played (real, replayed through the rules: -58.2
+/ 65.9%; the 95% predictive interval is about +-12 points / +-9.5 pp around a prediction), none
+adopted:
+
+=========================================================  ==================  ============
+variant (fold without semi-aggressive)                      score / collisions  verdict
+=========================================================  ==================  ============
+shipped recipe (one start, jitter 0.01)                     -73.2 / 76.9%       miss
+best likelihood of 12 starts (jitter 0.01)                  -73.2 / 76.9%       did not work
+best likelihood of 16 starts (jitter 0.3)                   -73.2 / 76.9%       did not work
+likelihood-weighted average of the 3 best maxima (9 types)  -70.6 / 74.8%       did not work
+no no-timeout prior (weight 0) / weight 0.3                 -72.5 / 76.4%       did not work
+=========================================================  ==================  ============
+
+(the prior is not the cause: without it the fold predicts the same).  Not tried: people who adapt to
+the agent within a game (yield more to an agent that keeps coming), which the Markov features cannot
+express and the history features cannot yet combine with the no-timeout prior.
 """
 from __future__ import annotations
 
