@@ -101,7 +101,22 @@ best likelihood of 12 starts (jitter 0.01)                  -73.2 / 76.9%       
 best likelihood of 16 starts (jitter 0.3)                   -73.2 / 76.9%       did not work
 likelihood-weighted average of the 3 best maxima (9 types)  -70.6 / 74.8%       did not work
 no no-timeout prior (weight 0) / weight 0.3                 -72.5 / 76.4%       did not work
+best likelihood of 40 starts (jitter 0.01)                  -64.6 / 70.1%       works, costs 5x
 =========================================================  ==================  ============
+
+The last row is the only one that helps: ``FitConfig(types=3, no_timeout=1, restarts=40)`` in the
+harness (``validate-humans``, 4,000 games per agent, seed 0, ``--folds 0``) gives leave one agent out
+chi-square 1.73 / 2.74, MAE 3.54 points / 2.83 pp, all four agents inside both predictive intervals
+(semi-aggressive -64.5 [-76.1, -52.4] vs -58.2; 70.0% vs 65.9%), in sample 2.19 / 2.10.  Not adopted
+this session: the 40 starts make a fit about 5x slower (that 5-fit run took 88 s wall at load 2.8, so
+the full validation with its 5-fold move likelihood would exceed its 2-minute budget), and the
+maximum that fixes the fold is rare (3 of 20 independently seeded starts reached it, none of 24 drawn
+in a row from one generator), so fewer starts find it by luck.  A caveat on every harness number
+of this recipe: ``validate-humans`` draws each fold's starts from one generator shared across its
+folds, so its folds can land on other maxima than ``scripts/fit_study_humans.py`` (a fresh generator
+per fit) - at 4,000 games and seed 0 the shipped one-start recipe itself lands the semi-aggressive
+fold at -65.4 there (chi-square 1.99 / 3.09, all four inside both intervals), against -73.3 in the
+manifest.  That is the same fragility, not a pass.
 
 (the prior is not the cause: without it the fold predicts the same).  Not tried: people who adapt to
 the agent within a game (yield more to an agent that keeps coming), which the Markov features cannot
