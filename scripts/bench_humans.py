@@ -27,7 +27,7 @@ through torch autograd, dense features (``conditional._fast_fit = False``) - and
 numpy adjoint, sparse features), back to back in one run: wall and CPU seconds, the ratio, the machine's
 load average, and the fitted objective of both ways (the same fit: equal to the optimiser's tolerance).
 ``--old-folds K`` (default 0) is the move-likelihood k of the old way's validation: its full run (five
-more fits) costs about 10 minutes of CPU, so by default the old way runs the leave-one-agent-out and
+more fits) costs about 7 minutes of CPU (its five fits at --folds 0: 197 s CPU, 582 s wall at load 6.4), so by default the old way runs the leave-one-agent-out and
 in-sample fits only, and the table adds the new way at the same k beside it; ``--no-old`` skips the old
 way's validation altogether.  The validation numbers of both ways are printed under the times.
 """
