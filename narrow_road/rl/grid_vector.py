@@ -452,6 +452,7 @@ class GridVectorBase(gym.vector.VectorEnv):
         self._j_agent_prev1, self._j_human_prev1 = ap + 1, hp + 1
         self._terminal = np.array([False, True, True, False, False])
         self._outcome_names = np.array(rules.OUTCOME_NAMES + ("running",), dtype=object)
+        self._all_running = np.full(N, self._outcome_names[rules.RUNNING], dtype=object)
         self._true = _frozen(np.ones(N, bool))
         self._rows = np.arange(N)
         self.streams = None
@@ -507,6 +508,14 @@ class GridVectorBase(gym.vector.VectorEnv):
         self.outcome = np.zeros(N, np.int8)
         self.agent_score, self.human_score = np.zeros(N), np.zeros(N)
         self._pending = None                                # games that ended at the last step
+
+    def _outcomes(self, oc: np.ndarray) -> np.ndarray:
+        """info["outcome"]: the outcome names (an object array; all "running" but the games just ended)."""
+        out = self._all_running.copy()
+        done = self._pending
+        if done is not None:
+            out[done] = self._outcome_names.take(oc[done])
+        return out
 
     def _reset_rows(self, rows: np.ndarray) -> None:          # pragma: no cover - each env says
         raise NotImplementedError
@@ -723,7 +732,7 @@ class GridRoadVectorEnv(GridVectorBase):
         SPEC in every env)."""
         t = self._true
         return {"action_mask": self._mask_tab.take(self.j, axis=0), "_action_mask": t, "illegal": illegal,
-                "_illegal": t, "outcome": self._outcome_names.take(oc), "_outcome": t,
+                "_illegal": t, "outcome": self._outcomes(oc), "_outcome": t,
                 "agent_score": self.agent_score.copy(), "_agent_score": t, "human_score": self.human_score.copy(),
                 "_human_score": t, "t": self.t.copy(), "_t": t, "humans": self._humans_arr, "_humans": t,
                 "participant": self._participants_info(), "_participant": t}

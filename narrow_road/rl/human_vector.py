@@ -146,7 +146,7 @@ class HumanSideVectorEnv(GridVectorBase):
         t = self._true
         return {"action_mask": self._mask_tab.take(self._seen, axis=0),
                 "_action_mask": t, "illegal": illegal, "_illegal": t,
-                "outcome": self._outcome_names.take(oc), "_outcome": t,
+                "outcome": self._outcomes(oc), "_outcome": t,
                 "agent_score": self.agent_score.copy(), "_agent_score": t,
                 "human_score": self.human_score.copy(), "_human_score": t, "t": self.t.copy(), "_t": t,
                 "anchor_loglik": self._zeros.copy(), "_anchor_loglik": t}
