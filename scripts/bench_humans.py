@@ -111,7 +111,8 @@ def _one_start(spec: dict) -> dict:
     import copy
     out = copy.deepcopy(spec)
     for m in out.get("members", [out]):
-        m.get("settings", {}).pop("restarts", None)
+        for key in ("restarts", "screen", "keep"):
+            m.get("settings", {}).pop(key, None)
     return out
 
 

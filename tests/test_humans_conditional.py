@@ -276,5 +276,10 @@ def test_restarts_keep_the_best_start():
     starts = many.meta["fit"]["start_objectives"]
     assert len(starts) == 4 and starts[0] == pytest.approx(one.meta["fit"]["objective"], abs=1e-4)
     assert many.meta["fit"]["objective"] == pytest.approx(min(starts), abs=1e-4)
+    # screened: each start a few iterations, the most likely finished - never worse than its best start
+    scr = fit_conditional(Dataset(games), cfg, FitConfig(types=2, max_iter=60, restarts=4, screen=5, keep=2),
+                          np.random.default_rng(3))
+    assert len(scr.meta["fit"]["start_objectives"]) == 4
+    assert scr.meta["fit"]["objective"] <= min(scr.meta["fit"]["start_objectives"]) + 1e-6
     with pytest.raises(ConditionalModelError, match="restarts"):
         fit_conditional(Dataset(games), cfg, FitConfig(types=2, restarts=0))

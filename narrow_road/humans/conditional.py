@@ -374,7 +374,9 @@ class FitConfig:
     outcome_weight: weight of the outcome (method of moments) term, 0 = moves only; moments: which
     expected outcomes it matches; max_iter: L-BFGS iterations; restarts (K > 1): the number of jittered
     starts of the moves-only fit, the one of highest likelihood kept (the mixture likelihood has several
-    local maxima: on the study's games the starts land on 2-5 of them, up to ~15 log-likelihood apart)."""
+    local maxima: on the study's games the starts land on 2-5 of them, up to ~15 log-likelihood apart);
+    screen > 0 (with restarts > 1): each start runs only ``screen`` iterations, and the ``keep`` most
+    likely are run to convergence."""
 
     types: int = 1
     ridge: float = 1.0
@@ -387,6 +389,8 @@ class FitConfig:
     no_timeout: float = 0.0
     probes: tuple[str, ...] = ()
     restarts: int = 1
+    screen: int = 0
+    keep: int = 3
 
 
 # the no-timeout prior's probe agents (FitConfig.no_timeout): the toolkit's rule agents that yield or wait,
@@ -551,7 +555,8 @@ def fit_conditional(dataset: Dataset | list[GameRecord], cfg: GridConfig | None 
     else:
         base = fit_conditional(games, cfg, FitConfig(1, fit.ridge, 0.0, fit.moments, fit.max_iter,
                                                      history=fit.history), rng)
-        best = None
+        best, pool = None, []
+        screened = fit.screen > 0 and fit.restarts > 1
         for _ in range(int(fit.restarts)):
             th = np.repeat(base.theta, K, axis=0)
             shift = np.linspace(-fit.spread, fit.spread, K)
@@ -562,10 +567,18 @@ def fit_conditional(dataset: Dataset | list[GameRecord], cfg: GridConfig | None 
             if not fit.history:
                 th[:, HISTORY_FEATURES] = 0.0
             x0 = np.concatenate([th.ravel(), np.zeros(K - 1)])
-            cand = _fit_moves_numpy(mv, G, K, fit.ridge, x0, fit.max_iter)
+            cand = _fit_moves_numpy(mv, G, K, fit.ridge, x0, fit.screen if screened else fit.max_iter)
             starts.append(float(cand[2].fun))
-            if best is None or cand[2].fun < best[2].fun:
+            if screened:
+                pool.append(cand)
+            elif best is None or cand[2].fun < best[2].fun:
                 best = cand
+        if screened:   # finish the most likely few of the screened starts
+            for cand in sorted(pool, key=lambda c: c[2].fun)[:int(fit.keep)]:
+                x0 = np.concatenate([cand[0].ravel(), np.log(cand[1][1:] / cand[1][0])])
+                done = _fit_moves_numpy(mv, G, K, fit.ridge, x0, fit.max_iter)
+                if best is None or done[2].fun < best[2].fun:
+                    best = done
         theta, w, res = best
     if fit.outcome_weight > 0 or (fit.no_timeout > 0 and not _fast_fit):
         theta, w, res = _fit_with_outcomes(dataset, games, cfg, mv, fit, agents,

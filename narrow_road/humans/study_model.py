@@ -88,7 +88,8 @@ likelihood has many local maxima (20 independently jittered starts of the moves-
 them, spread over 12 log-likelihood), and maxima within 3.2 log-likelihood of each other after the
 prior predict -60.7 to -73.2 for this agent (the shipped recipe's start reaches -73.2 / 76.9% in exact
 expectation; a better maximum, reached by 3 of those 20 starts, -64.6 / 70.1%, which the restarts
-below did not reach).  Variants tried, each fitted on the three other agents' games only and scored by
+below did not reach).  Eight variants tried (the rows under the first), each fitted on the three other
+agents' games only and scored by
 the exact expected outcome against semi-aggressive as played (real, replayed through the rules: -58.2
 / 65.9%; the 95% predictive interval is about +-12 points / +-9.5 pp around a prediction), none
 adopted:
@@ -101,22 +102,23 @@ best likelihood of 12 starts (jitter 0.01)                  -73.2 / 76.9%       
 best likelihood of 16 starts (jitter 0.3)                   -73.2 / 76.9%       did not work
 likelihood-weighted average of the 3 best maxima (9 types)  -70.6 / 74.8%       did not work
 no no-timeout prior (weight 0) / weight 0.3                 -72.5 / 76.4%       did not work
-best likelihood of 40 starts (jitter 0.01)                  -64.6 / 70.1%       works, costs 5x
+best likelihood of 40 starts (jitter 0.01)                  -64.6 or -73.2      did not work
+40 starts of 40 iterations, the best 3 finished             -64.6 or -73.2      did not work
+100 starts of 30 iterations, the best 5 finished            -64.6 or -73.2      did not work
 =========================================================  ==================  ============
 
-The last row is the only one that helps: ``FitConfig(types=3, no_timeout=1, restarts=40)`` in the
-harness (``validate-humans``, 4,000 games per agent, seed 0, ``--folds 0``) gives leave one agent out
-chi-square 1.73 / 2.74, MAE 3.54 points / 2.83 pp, all four agents inside both predictive intervals
-(semi-aggressive -64.5 [-76.1, -52.4] vs -58.2; 70.0% vs 65.9%), in sample 2.19 / 2.10.  Not adopted
-this session: the 40 starts make a fit about 5x slower (that 5-fit run took 88 s wall at load 2.8, so
-the full validation with its 5-fold move likelihood would exceed its 2-minute budget), and the
-maximum that fixes the fold is rare (3 of 20 independently seeded starts reached it, none of 24 drawn
-in a row from one generator), so fewer starts find it by luck.  A caveat on every harness number
-of this recipe: ``validate-humans`` draws each fold's starts from one generator shared across its
-folds, so its folds can land on other maxima than ``scripts/fit_study_humans.py`` (a fresh generator
-per fit) - at 4,000 games and seed 0 the shipped one-start recipe itself lands the semi-aggressive
-fold at -65.4 there (chi-square 1.99 / 3.09, all four inside both intervals), against -73.3 in the
-manifest.  That is the same fragility, not a pass.
+The restarts (``FitConfig.restarts``, ``screen``, ``keep``) reach the better maximum (-64.6 / 70.1%) for
+some generators and not for others: 40 screened starts for 1 of 3 seeds, 100 for 2 of 3; in
+``validate-humans`` (4,000 games, seed 0, ``--folds 0``) 40 full starts happened to reach it (leave one
+agent out chi-square 1.73 / 2.74, all four agents inside both intervals) while
+``scripts/fit_study_humans.py`` (a fresh generator per fit) with 40 screened starts did not (10,000
+games: 5.18 / 6.84, semi-aggressive -73.3, 3 of 4).  Picking the generator that lands well would be
+tuning on the held-out agent, so none is adopted: the maximum that fixes the fold is rare (3 of 20
+independently seeded starts reached it, none of 24 drawn in a row from one generator).  The same
+fragility shows in the harness with the shipped one-start recipe: ``validate-humans`` draws each fold's
+start from one generator shared across its folds, so at 4,000 games and seed 0 it lands the
+semi-aggressive fold at -65.4 (chi-square 1.99 / 3.09, all four inside both intervals) against -73.3
+in the manifest.  Not a pass.
 
 (the prior is not the cause: without it the fold predicts the same).  Not tried: people who adapt to
 the agent within a game (yield more to an agent that keeps coming), which the Markov features cannot
