@@ -31,8 +31,14 @@ COMMANDS = {
     "evaluate --episodes 1000": ["evaluate", "--agent", "careful", "--humans", "mixed", "--episodes", "1000",
                                  "--json"],
     "evaluate (study) 1000": ["evaluate", "--agent", "careful", "--episodes", "1000", "--json"],
+    # the README's three agents against the default study humans: two planned agents (solved MDPs)
+    "evaluate 3 agents (study) 1000": ["evaluate", "--agent", "sarl", "--agent", "vel-vi", "--agent", "careful",
+                                       "--episodes", "1000", "--json"],
+    "evaluate 3 agents, table output": ["evaluate", "--agent", "sarl", "--agent", "vel-vi", "--agent", "careful",
+                                        "--episodes", "1000"],
 }
-TARGETS = {"--help": 0.3, "evaluate --episodes 1000": 0.5, "evaluate (study) 1000": 0.5}
+TARGETS = {"--help": 0.3, "evaluate --episodes 1000": 0.5, "evaluate (study) 1000": 0.5,
+           "evaluate 3 agents (study) 1000": 0.5, "evaluate 3 agents, table output": 0.5}
 # peers: a bare interpreter, and importing gymnasium (what every RL toolkit's start-up pays)
 PEERS = {"python -c pass": "pass", "python -c 'import numpy'": "import numpy",
          "python -c 'import gymnasium'": "import gymnasium"}
@@ -62,23 +68,30 @@ def baseline_tree(ref: str | None, into: Path) -> tuple[Path | None, str]:
     return into, f"git {ref} ({sha})"
 
 
+EXPORT = ROOT.parent / "shared" / "data" / "seed-study" / "road-game-export.json"
 PYCACHE: str | None = None      # byte-code cache of both trees (as an installed package has one)
 
 
 CPU: list[float] = []      # CPU seconds (user + system) of the last run_once's child
 
 
-def run_once(pythonpath: Path, args: list[str], prelude: str = "", code: str | None = None) -> float:
+PYTHON = {"ours": sys.executable, "baseline": sys.executable}    # interpreters (venvs) of the two sides
+
+
+def run_once(pythonpath: Path, args: list[str], prelude: str = "", code: str | None = None,
+             python: str | None = None) -> float:
     import resource
     if code is None:
         code = prelude + "import sys\nfrom narrow_road.cli import main\nsys.argv = ['narrow-road'] + sys.argv[1:]\nmain()\n"
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     env.update(PYTHONPATH=str(pythonpath), COLUMNS="120", PYTHONPYCACHEPREFIX=PYCACHE or "")
+    if "NARROW_ROAD_STUDY_EXPORT" not in env and EXPORT.is_file():
+        env["NARROW_ROAD_STUDY_EXPORT"] = str(EXPORT)    # both trees find the same study export
     t0 = time.perf_counter()
     # cwd = the tree measured: ``python -c`` puts the working folder first on sys.path, so running both
     # sides from this checkout measured this checkout twice
-    r = subprocess.run([sys.executable, "-c", code, *args], env=env, stdout=subprocess.DEVNULL,
+    r = subprocess.run([python or PYTHON["ours"], "-c", code, *args], env=env, stdout=subprocess.DEVNULL,
                        stderr=subprocess.PIPE, cwd=pythonpath)
     dt = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -93,7 +106,13 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=7, help="runs of each command on each side (median)")
     ap.add_argument("--baseline", default=None,
                     help="git REF of the previous way (default: the commit before narrow_road/files.py was added)")
+    ap.add_argument("--baseline-python", default=sys.executable,
+                    help="interpreter of the baseline side (e.g. a venv with the dependencies it had)")
+    ap.add_argument("--commands", default=None,
+                    help="comma-separated names of COMMANDS to run (default all)")
     a = ap.parse_args()
+    PYTHON["baseline"] = a.baseline_python
+    commands = COMMANDS if a.commands is None else {k: COMMANDS[k] for k in a.commands.split(",")}
     if a.runs < 1:
         raise SystemExit("--runs must be >= 1")
     global PYCACHE
@@ -102,30 +121,31 @@ def main() -> None:
         base, label = baseline_tree(a.baseline, Path(tmp) / "base")
         prelude = "" if base is not None else HEAVY
         base = base or ROOT
-        for args in COMMANDS.values():          # warm the byte-code caches of both trees
+        for args in commands.values():          # warm the byte-code caches of both trees
             run_once(ROOT, args)
-            run_once(base, args, prelude)
+            run_once(base, args, prelude, python=PYTHON["baseline"])
         print(f"start-up, median of {a.runs} runs, wall and CPU (user + system) seconds; load "
-              f"{os.getloadavg()[0]:.1f}; baseline: {label}")
-        print(f"{'command':<34}{'ours wall':>10}{'cpu':>7}{'baseline wall':>15}{'cpu':>7}{'ratio':>8}"
+              f"{os.getloadavg()[0]:.1f}; baseline: {label}"
+              + ("" if PYTHON["baseline"] == PYTHON["ours"] else f" under {PYTHON['baseline']}"))
+        print(f"{'command':<44}{'ours wall':>10}{'cpu':>7}{'baseline wall':>15}{'cpu':>7}{'ratio':>8}"
               f"{'target':>8}")
-        for name, args in COMMANDS.items():
+        for name, args in commands.items():
             ours, theirs, oc, bc = [], [], [], []
             for _ in range(a.runs):
                 ours.append(run_once(ROOT, args))
                 oc.append(CPU[0])
-                theirs.append(run_once(base, args, prelude))
+                theirs.append(run_once(base, args, prelude, python=PYTHON["baseline"]))
                 bc.append(CPU[0])
             mo, mb = statistics.median(ours), statistics.median(theirs)
             ok = "ok" if mo < TARGETS[name] else "over"
-            print(f"{'narrow-road ' + name:<34}{mo:>10.3f}{statistics.median(oc):>7.3f}{mb:>15.3f}"
+            print(f"{'narrow-road ' + name:<44}{mo:>10.3f}{statistics.median(oc):>7.3f}{mb:>15.3f}"
                   f"{statistics.median(bc):>7.3f}{mb / mo:>7.1f}x{TARGETS[name]:>7.1f} {ok}")
         for name, code in PEERS.items():     # peers, in the same run
             w, c = [], []
             for _ in range(a.runs):
                 w.append(run_once(ROOT, [], code=code))
                 c.append(CPU[0])
-            print(f"{'peer: ' + name:<34}{statistics.median(w):>10.3f}{statistics.median(c):>7.3f}")
+            print(f"{'peer: ' + name:<44}{statistics.median(w):>10.3f}{statistics.median(c):>7.3f}")
 
 
 if __name__ == "__main__":

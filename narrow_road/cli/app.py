@@ -12,9 +12,8 @@ from __future__ import annotations
 
 from typing import Optional
 
-import click
 import typer
-from typer.core import TyperGroup
+from typer.core import TyperCommand, TyperGroup
 from typer.main import get_command_from_info, get_command_name, get_group_from_info
 
 from narrow_road import __version__
@@ -36,7 +35,7 @@ class LazyGroup(TyperGroup):
             return self.commands.get(name)
         module, short = COMMANDS[name]
         if self._listing:           # the group's own --help: the line of help, no import
-            return click.Command(name, help=short)
+            return TyperCommand(name, help=short)   # (typer's own click: the click package is not loaded)
         load_topic(module)
         cmd = _build(name)
         if cmd is not None:

@@ -1,14 +1,13 @@
 """Shared helpers of the CLI: consoles, JSON on stdout, tables, errors (files are written by
-:mod:`narrow_road.files`)."""
+:mod:`narrow_road.files`).  rich (~0.1 s of imports) loads on first use of :data:`console`,
+:data:`err_console` or :func:`table`: a command run with ``--json`` or stopped by an error does not
+need it (an error line is plain text unless stderr is a terminal)."""
 from __future__ import annotations
 
 import os
 import sys
 
 import typer
-from rich.console import Console
-from rich.markup import escape
-from rich.table import Table
 
 from narrow_road.files import OutputError, check_output, to_json
 
@@ -24,8 +23,20 @@ def _width(stream) -> int | None:
         return 160
 
 
-console = Console(width=_width(sys.stdout))
-err_console = Console(stderr=True, width=_width(sys.stderr))
+def __getattr__(name: str):
+    """``console`` (stdout) and ``err_console`` (stderr): rich consoles made on first use."""
+    if name in ("console", "err_console"):
+        from rich.console import Console  # ~0.1 s with its imports: only when something is drawn
+        globals()["console"] = Console(width=_width(sys.stdout))
+        globals()["err_console"] = Console(stderr=True, width=_width(sys.stderr))
+        return globals()[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def escape(text: str) -> str:
+    """rich's markup escape (``[`` of a would-be tag written as text)."""
+    from rich.markup import escape as _escape  # rich only when drawing
+    return _escape(text)
 
 
 def print_json(obj) -> None:
@@ -35,6 +46,7 @@ def print_json(obj) -> None:
 def table(title: str, columns: list[str], rows: list[list]) -> Table:
     """A rich table of plain text: cells, headers and title are escaped (a ``[s]`` unit or a game id
     ``[/]`` is text, not markup) and fold onto more lines when the terminal is narrow (never cropped)."""
+    from rich.table import Table  # rich only when drawing
     t = Table(title=escape(str(title)))
     for c in columns:
         t.add_column(escape(str(c)), overflow="fold")
@@ -45,7 +57,16 @@ def table(title: str, columns: list[str], rows: list[list]) -> Table:
 
 def fail(msg: str, code: int = 2):
     """One ``error: ...`` line on stderr (the message escaped: it often quotes user input) and exit."""
-    err_console.print(f"[bold red]error:[/] {escape(' '.join(str(msg).split()))}", soft_wrap=True)
+    line = " ".join(str(msg).split())
+    try:
+        tty = sys.stderr.isatty()
+    except (AttributeError, ValueError):
+        tty = False
+    if tty or "err_console" in globals():   # rich's red on a terminal (or once loaded); else plain text
+        __getattr__("err_console").print(f"[bold red]error:[/] {escape(line)}", soft_wrap=True)
+    else:
+        sys.stderr.write(f"error: {line}\n")
+        sys.stderr.flush()
     raise typer.Exit(code)
 
 

@@ -7,11 +7,11 @@ from typing import List, Optional
 
 import numpy as np
 import typer
-from rich.markup import escape
 
 from narrow_road.cli.app import app
 from narrow_road.cli.vocab import check_out, hidden, many, one
-from narrow_road.cli.common import FORCE_HELP, console, err_console, fail, guard_out, print_json, table
+from narrow_road.cli import common
+from narrow_road.cli.common import FORCE_HELP, escape, fail, guard_out, print_json, table
 from narrow_road.data.io import DatasetError, write_dataset
 from narrow_road.data.records import Dataset
 from narrow_road.experiments.collect import collect as run_collect
@@ -29,7 +29,7 @@ from narrow_road.cli.vocab import export_path
 def _progress():
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn  # ~20 ms: shown
     return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                    console=console, transient=True)
+                    console=common.console, transient=True)
 
 
 def _cfg(max_steps: int):
@@ -162,18 +162,18 @@ def evaluate(
         rows.append([s.agent, _ci(s.agent_score), _ci(s.human_score), _ci(s.welfare),
                      f"{s.collision_rate.rate:.3f}", f"{s.timeout_rate.rate:.3f}", f"{s.mean_steps:.1f}",
                      " ".join(f"{k}={v:.2f}" for k, v in s.first.items() if v)])
-    console.print(table(f"{humans}: {episodes} episodes per agent, seed {seed} (95% CIs)",
+    common.console.print(table(f"{humans}: {episodes} episodes per agent, seed {seed} (95% CIs)",
                         ["agent", "agent score [game units]", "human score [game units]",
                          "welfare [game units]", "collision [rate]", "timeout [rate]", "steps [grid steps]",
                          "first through [share]"], rows))
     if rep["comparisons"]:
         crow = [[c.x, c.measure, f"{c.diff:+.2f} [{c.diff_low:+.2f}, {c.diff_high:+.2f}]",
                  _p(c.welch_p), _p(c.p_holm), _p(c.mwu_p), _p(c.mwu_p_holm)] for c in rep["comparisons"]]
-        console.print(table(f"against {rep['baseline']} (Holm over {len(crow)} comparisons)",
+        common.console.print(table(f"against {rep['baseline']} (Holm over {len(crow)} comparisons)",
                             ["agent", "measure", "difference [bootstrap 95% CI]", "Welch p", "Holm", "MWU p",
                              "Holm"], crow))
     if out is not None:
-        console.print(f"wrote {out}")
+        common.console.print(f"wrote {out}")
 
 
 def _ci(m) -> str:
@@ -232,9 +232,9 @@ def collect(
         print_json({"out": str(out), "games": len(ds), "humans": humans, "seed": seed,
                     "per_behavior": [dict(zip(["behavior", "n", "agent", "human", "welfare"], r)) for r in rows]})
         return
-    console.print(table(f"collected {len(ds)} games vs {humans} (seed {seed})",
+    common.console.print(table(f"collected {len(ds)} games vs {humans} (seed {seed})",
                         ["behavior", "n", "mean agent", "mean human", "mean welfare"], rows))
-    console.print(f"wrote {out}")
+    common.console.print(f"wrote {out}")
 
 
 @app.command()
@@ -265,16 +265,16 @@ def reproduce(
     opts = ReportOptions(export=export, out=out, episodes=episodes, population=population, seed=seed,
                          collect_episodes=collect_episodes, sweep_episodes=sweep_episodes, workers=workers,
                          agents=tuple(agent or ()))
-    res = run_reproduce(opts, console=err_console)    # progress on stderr (stdout stays the result, --json too)
+    res = run_reproduce(opts, console=common.err_console)    # progress on stderr (stdout stays the result, --json too)
     failed = sorted((res.numbers or {}).get("errors") or {})   # sections that raised (not merely unavailable)
     if json_out:
         print_json({"report": str(res.report), "artefacts": [str(p) for p in res.artefacts],
                     "sections": res.sections, "failed_sections": failed})
     else:
-        console.print(f"wrote {res.report} ({len(res.artefacts)} artefacts)")
+        common.console.print(f"wrote {res.report} ({len(res.artefacts)} artefacts)")
         missing = {k: v for k, v in res.sections.items() if v != "ok"}
         for k, v in missing.items():
-            console.print(f"  section {k}: {escape(v)}")
+            common.console.print(f"  section {k}: {escape(v)}")
     if failed:
         fail(f"{len(failed)} report section(s) failed: "
              + "; ".join(f"{k} ({res.sections.get(k, '?').removeprefix('not available: ')})" for k in failed)

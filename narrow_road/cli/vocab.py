@@ -33,7 +33,9 @@ def plain_flags() -> None:
     core = typer.core
     if getattr(core.TyperOption, "_narrow_road_plain_flags", False):
         return
-    original = core.TyperOption.display_type_rich
+    original = getattr(core.TyperOption, "display_type_rich", None)
+    if original is None:        # typer <= 0.28 (the pinned one) shows no placeholder after a flag
+        return
 
     def display_type_rich(self, ctx):
         if self.is_flag and self.metavar is None:

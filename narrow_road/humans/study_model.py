@@ -139,7 +139,7 @@ from narrow_road.humans.conditional import FitConfig, fit_conditional
 from narrow_road.humans.ensemble import EnsembleError, HumansEnsemble, model_from_json
 from narrow_road.humans.recipe import Recipe, register_recipe
 from narrow_road.humans.soft_response import fit_soft_response
-from narrow_road.policy import Policy
+from narrow_road.policy import Policy, shared_copies
 from narrow_road.registry import make_humans, register_humans
 
 STUDY_PATH = Path(__file__).resolve().parent / "study.json"
@@ -189,8 +189,20 @@ def _study_json() -> str:
                               "`python scripts/fit_study_humans.py`)") from None
 
 
+_LOADED: dict = {}
+
+
 def load_study(cfg: GridConfig | None = None) -> Policy:
-    """A fresh instance of the shipped ``study`` humans (each call its own per-game state)."""
+    """A fresh instance of the shipped ``study`` humans (each call its own per-game state).  The instances
+    of one process are copies of one model read once (:func:`narrow_road.policy.shared_copies`): they share
+    its per-board tables (built on first use, ~0.1 s), so three agents evaluated against ``study`` build
+    them once."""
+    if cfg not in _LOADED:
+        _LOADED[cfg] = _read_study(cfg)
+    return shared_copies(_LOADED[cfg], 1)[0]
+
+
+def _read_study(cfg: GridConfig | None) -> Policy:
     try:
         d = json.loads(_study_json())
     except json.JSONDecodeError as e:

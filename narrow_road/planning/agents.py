@@ -42,6 +42,7 @@ from narrow_road.data.study import default_export_path, read_export
 from narrow_road.grid.rules import GridConfig
 from narrow_road.humans.laplace import LaplaceModel
 from narrow_road.planning import SEED_SOLVE, SolvedPolicy, beta_from_scores, build_agent_mdp, check_beta, solve
+from narrow_road.planning.shipped import clear_cache as _clear_shipped, shipped_policy
 from narrow_road.registry import register_agent
 
 PLANNED = {
@@ -123,10 +124,47 @@ def _resolve_model(model, cfg: GridConfig, velocity: bool):
     return model, ("object", id(model))
 
 
-def planned_agent(cfg: GridConfig | None = None, *, velocity: bool = True, beta: float | None = 1.0,
-                  model=None, gamma: float | None = None, reward: str = "paper", name: str = "planned"):
-    """A SolvedPolicy for the agent side (cached; each call returns its own shallow copy)."""
+def _default_entry(velocity: bool, beta) -> str | None:
+    """The PLANNED name whose defaults are (velocity, beta) (beta None: sarl's 'from the data')."""
+    for name, (vel, b0, _) in PLANNED.items():
+        if vel == bool(velocity) and ((beta is None) == (b0 is None)) and (beta is None or float(beta) == b0):
+            return name
+    return None
+
+
+def solve_defaults(cfg: GridConfig | None = None) -> dict:
+    """Every PLANNED agent with its default options, solved now the normal way (what
+    :mod:`narrow_road.planning.shipped` stores)."""
     cfg = cfg or GridConfig()
+    return {name: planned_agent(cfg, velocity=vel, beta=b0, name=name, use_shipped=False)
+            for name, (vel, b0, _) in PLANNED.items()}
+
+
+def planned_agent(cfg: GridConfig | None = None, *, velocity: bool = True, beta: float | None = 1.0,
+                  model=None, gamma: float | None = None, reward: str = "paper", name: str = "planned",
+                  use_shipped: bool = True):
+    """A SolvedPolicy for the agent side (cached; each call returns its own shallow copy).  With the
+    default model and options on the study's board, the solution shipped in the package when it was
+    computed from the very export found now and this code (:mod:`narrow_road.planning.shipped`)."""
+    cfg = cfg or GridConfig()
+    # the shipped solution, unless a default model or dataset of this board is already in memory (fitted
+    # or put there: then it is what the agent is solved against)
+    entry = (_default_entry(velocity, beta) if model is None and use_shipped and (cfg.n, cfg.bays) not in _DATA
+             and (cfg.n, cfg.bays, bool(velocity)) not in _MODELS else None)
+    if entry is not None:
+        b0 = PLANNED[entry][1]
+
+        def rebuild(cfg=cfg):
+            m = default_model(cfg, velocity)
+            b = data_beta(cfg) if b0 is None else b0
+            mdp = build_agent_mdp(cfg, m, beta=b, velocity=velocity, reward=reward, gamma=gamma)
+            return mdp, solve(mdp, "exact")
+
+        pre = shipped_policy(cfg, entry, velocity, gamma, reward, rebuild)
+        if pre is not None:
+            out = copy.copy(pre)
+            out.name = name
+            return out
     beta = data_beta(cfg) if beta is None else check_beta(beta)
     m, mkey = _resolve_model(model, cfg, velocity)
     key = (cfg, bool(velocity), float(beta), gamma, reward, mkey)
@@ -163,6 +201,7 @@ def clear_cache() -> None:
     _MODELS.clear()
     _DATA.clear()
     _SOLVED.clear()
+    _clear_shipped()
 
 
 def _register():
@@ -172,4 +211,4 @@ def _register():
 
 _register()
 
-__all__ = ["PLANNED", "planned_agent", "default_model", "default_dataset", "data_beta", "clear_cache"]
+__all__ = ["PLANNED", "planned_agent", "solve_defaults", "default_model", "default_dataset", "data_beta", "clear_cache"]

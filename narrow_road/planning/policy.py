@@ -30,14 +30,37 @@ class SolvedPolicy(Policy):
             raise ValueError("SolvedPolicy needs an MDP from build_agent_mdp")
         solution = solution or solve(mdp)
         self.mdp, self.solution, self.name = mdp, solution, name
-        self.grid: GridConfig = mdp.info["cfg"]
-        self.velocity: bool = mdp.info["velocity"]
         K = mdp.info["n_running"]
-        self.keys = mdp.info["keys"]
-        self.Q = solution.Q[:K]
-        self.V = solution.V[:K]
+        self._tables(mdp.info["cfg"], mdp.info["velocity"], mdp.info["keys"], solution.Q[:K], solution.V[:K],
+                     mdp.info["cells"])
+
+    @classmethod
+    def from_tables(cls, cfg: GridConfig, velocity: bool, keys, Q, V, cells, *, start_value: float, rebuild,
+                    name: str = "solved") -> "SolvedPolicy":
+        """The policy of an MDP solved earlier (:mod:`narrow_road.planning.shipped`): its running states'
+        ``keys``, ``Q``, ``V`` and ``cells`` as :meth:`__init__` takes them from the MDP and solution;
+        ``rebuild()`` -> (mdp, solution) builds those two on first use of ``.mdp`` / ``.solution``."""
+        self = cls.__new__(cls)
+        self.name = name
+        self._rebuild = rebuild
+        self._start_value = float(start_value)
+        self._tables(cfg, velocity, keys, Q, V, cells)
+        return self
+
+    def __getattr__(self, attr):      # only for attributes not set: .mdp / .solution of from_tables
+        if attr in ("mdp", "solution") and "_rebuild" in self.__dict__:
+            self.mdp, self.solution = self.__dict__.pop("_rebuild")()
+            return self.__dict__[attr]
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {attr!r}")
+
+    def _tables(self, cfg: GridConfig, velocity: bool, keys, Q, V, cells) -> None:
+        self.grid: GridConfig = cfg
+        self.velocity: bool = velocity
+        self.keys = keys
+        self.Q = Q
+        self.V = V
         # position-pair fallback: mean Q of the states sharing (agent, human)
-        a, h = mdp.info["cells"][:2]
+        a, h = cells[:2]
         C = self.grid.n_cells
         pair = a * C + h
         sums = np.zeros((C * C, N_ACTIONS))
@@ -52,6 +75,8 @@ class SolvedPolicy(Policy):
 
     @property
     def start_value(self) -> float:
+        if "_start_value" in self.__dict__:
+            return self._start_value
         return float(self.solution.V[self.mdp.start])
 
     def _check(self, cfg):
