@@ -147,7 +147,7 @@ def as_action(action, n: int = 4, what: str = "action") -> int:
     return int(x)
 
 
-CACHE_ATTRS = ("_tab_cache", "_cum_cache", "_off_cache")   # the humans' per-board derived tables (filled lazily)
+CACHE_ATTRS = ("_tab_cache", "_cum_cache", "_off_cache", "_chain_cache")   # the humans' per-board derived tables (filled lazily)
 
 
 def shared_copies(policy: Policy, n: int) -> list[Policy]:

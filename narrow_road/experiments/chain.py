@@ -42,6 +42,9 @@ from narrow_road.grid.rules import (AGENT, HUMAN, NONE, RUNNING, TIMEOUT, GameSt
 from narrow_road.grid.states import reachable_velocity_states, state_index
 
 _CACHE: dict = {}
+# the human side's part of the tables, which does not depend on the agent: an ensemble's thresholds (keyed by
+# the very chain_tables it gave) and their layout over the chain's states (keyed by the thresholds), one each
+_HUMAN: dict = {}
 
 
 def chain_applies(agent, humans, cfg: GridConfig) -> bool:
@@ -71,6 +74,9 @@ def _human_thresholds(cfg: GridConfig, humans, idx: np.ndarray, h: np.ndarray):
         got = humans.chain_tables(cfg)
         if got is None:
             return None
+        hit = _HUMAN.get("thr")     # the same tables (copies of one model share them): the same thresholds
+        if hit is not None and hit[0] is got and hit[1] == cfg:
+            return hit[2]
         pos, cum, last = got
         p = pos[idx]
         if (p < 0).any():
@@ -78,6 +84,8 @@ def _human_thresholds(cfg: GridConfig, humans, idx: np.ndarray, h: np.ndarray):
         cum, last = np.asarray(cum, float)[:, :, p], np.asarray(last)[p]
     thr = cum[..., :3].copy()
     thr[..., np.arange(3)[None, :] >= last[:, None]] = 2.0     # never below u: at most the last legal action
+    if not isinstance(humans, Tabulated):
+        _HUMAN["thr"] = (got, cfg, thr)
     return thr
 
 
@@ -140,10 +148,15 @@ def _tables(cfg: GridConfig, agent, humans):
         ha[:, :K, :] = thr[1][None, :, None]
         tables["human_action"] = ha.ravel()
     else:
-        T = thr.shape[1]
-        c = np.full((T, 3, G, S, 4), 2.0)                # finished: k = 0 (stay put in the absorbing state)
-        c[:, :, :, :K, :] = thr.transpose(1, 3, 0, 2)[..., None]
-        tables["thresholds"] = c.reshape(T, 3, -1)
+        hit = _HUMAN.get("layout")
+        if hit is not None and hit[0] is thr:
+            tables["thresholds"] = hit[1]              # read only (run_chain indexes it)
+        else:
+            T = thr.shape[1]
+            c = np.full((T, 3, G, S, 4), 2.0)            # finished: k = 0 (stay put in the absorbing state)
+            c[:, :, :, :K, :] = thr.transpose(1, 3, 0, 2)[..., None]
+            tables["thresholds"] = c.reshape(T, 3, -1)
+            _HUMAN["layout"] = (thr, tables["thresholds"])
     _CACHE.clear()          # one pair at a time
     _CACHE[key] = (agent, humans, tables)
     return tables

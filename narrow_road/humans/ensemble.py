@@ -214,6 +214,13 @@ class HumansEnsemble(Policy):
         playing = getattr(self, "playing", None)
         if not playing:
             return None
+        cache = self.__dict__.setdefault("_chain_cache", {})    # shared by shared_copies (built once)
+        key = (tuple(playing), cfg.n, cfg.bays)
+        if key not in cache:
+            cache[key] = self._chain_tables(playing, cfg)
+        return cache[key]
+
+    def _chain_tables(self, playing, cfg: GridConfig):
         tabs = []
         for i in playing:
             m = self.members[i]
