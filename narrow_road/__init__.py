@@ -12,7 +12,6 @@ Importing the package registers the gymnasium ids (gymnasium 1.4 loads no entry-
 from __future__ import annotations
 
 import importlib
-import importlib.abc
 import importlib.util
 import sys as _sys
 
@@ -89,7 +88,7 @@ def _register_envs() -> None:
                              **({"vector_entry_point": vec} if vec else {}))
 
 
-class _RegisterWhenGymnasiumLoads(importlib.abc.MetaPathFinder):
+class _RegisterWhenGymnasiumLoads:   # a meta path finder (importlib.abc would import importlib.resources)
     """Registers the ids the moment gymnasium finishes importing (``import narrow_road`` then ``import
     gymnasium`` in either order gives the registered ids), so importing narrow_road - the command line's
     start-up - does not pay gymnasium's ~0.5 s import when nothing uses it."""

@@ -476,7 +476,8 @@ def mann_whitney_counts(x: ValueCounts, y: ValueCounts) -> TestResult:
     n1, n2 = x.n, y.n
     if n1 == 0 or n2 == 0:
         return TestResult(math.nan, math.nan)
-    v = np.union1d(x.values, y.values)
+    # np.union1d(x, y) is np.unique of the two; with counts, numpy's unique does not import numpy.ma (~30 ms)
+    v = np.unique(np.concatenate([x.values, y.values]), return_counts=True)[0]
     cx = np.zeros(len(v), np.int64)
     cy = np.zeros(len(v), np.int64)
     cx[np.searchsorted(v, x.values)] = x.counts
