@@ -698,6 +698,8 @@ class GridRoadVectorEnv(GridVectorBase):
         sub = self._participant_info
         if sub is None:
             return
+        keys = [(k, sub[k], sub["_" + k]) for k in sub if not k.startswith("_")]
+        off = False
         for i in rows.tolist():
             d = self._participants[i]
             for k, v in d.items():
@@ -705,13 +707,16 @@ class GridRoadVectorEnv(GridVectorBase):
                 if arr is None or not _fits(arr, v):
                     self._participant_info = None        # rebuilt by the next _infos
                     return
-            for k in sub:
-                if not k.startswith("_") and k not in d:   # a key this participant has not: masked off
-                    sub[k][i] = None if sub[k].dtype == object else 0
-                    sub["_" + k][i] = False
+            for k, arr, mask in keys:
+                if k not in d and mask[i]:                 # a key this participant has not: masked off
+                    arr[i] = None if arr.dtype == object else 0
+                    mask[i] = False
+                    off = True
             for k, v in d.items():
                 sub[k][i] = v
                 sub["_" + k][i] = True
+        if not off:
+            return
         for k in [k for k in sub if not k.startswith("_") and not sub["_" + k].any()]:
             del sub[k], sub["_" + k]              # no env has this key any more: as a fresh batch
 
