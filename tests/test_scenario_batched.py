@@ -128,3 +128,34 @@ def test_grid_drivers_with_a_batch_one_move_match_over_whole_episodes(driver):
     through their batch-1 ``act_index`` in the batched scene: the same draws as the single env's act."""
     outcomes = _compare("passing-place", driver, "manoeuvre", list(range(3)), 100)
     assert outcomes and set(outcomes) <= {"passed", "collision", "deadlock", "timeout"}
+
+
+def test_an_ensembles_batched_moves_are_act_index_env_by_env():
+    """The default humans (`study`, an ensemble with per-game types) move all deciding envs at once: the
+    same moves and the same draws as each env's own ``act_index``, on and off the members' tables (a state
+    off them the first time and from act_index's cache the second)."""
+    from narrow_road.grid.rules import HUMAN
+    from narrow_road.scenario.batched.sim import PolicyRunner
+    from narrow_road.scenario.drivers import make_driver
+
+    cfg = preset("passing-place")
+    grid = cfg.grid_config()
+    n = 120
+    runner = PolicyRunner(make_driver("grid:study", {}, grid).policy, grid, HUMAN, n)
+    assert runner.ensemble is not None
+    for i in range(n):
+        runner.reset_env(i, np.random.default_rng(i))
+    assert len(set(runner.type_of.tolist())) > 1
+    rng = np.random.default_rng(0)
+    c = grid.n_cells
+    idx = np.sort(rng.choice(n, 100, replace=False))
+    vi = rng.integers(0, c * c * (c + 1) * (c + 1), len(idx))      # mostly lifted states off the tables
+    vi[::3] = rng.choice(np.flatnonzero(runner.copies[0]._cum_table(0, grid)[0] >= 0), len(vi[::3]))
+    t = rng.integers(0, 40, len(idx))
+    for _ in range(2):
+        rngs = [np.random.default_rng([i, 7]) for i in range(n)]
+        twin_rngs = [np.random.default_rng([i, 7]) for i in range(n)]
+        got = runner._ensemble_act(idx, vi, t, rngs)
+        want = [runner.copies[i].act_index(int(j), int(s), twin_rngs[i]) for i, j, s in zip(idx.tolist(), vi, t)]
+        assert got.tolist() == want
+        assert all(rngs[i].random() == twin_rngs[i].random() for i in idx.tolist())

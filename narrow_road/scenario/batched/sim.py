@@ -37,6 +37,7 @@ import numpy as np
 
 from narrow_road.grid.rules import ADVANCE, AGENT, DOWN, HUMAN, NONE, STAY, UP, GridConfig
 from narrow_road.grid.states import state_index
+from narrow_road.humans.ensemble import HumansEnsemble
 from narrow_road.policy import Observation, Policy, is_batch_independent, shared_copies
 from narrow_road.scenario.controller import BAY, ROAD, TO_BAY, TO_ROAD, ControlParams
 from narrow_road.scenario.drivers import GridDriver, Mixed, make_driver
@@ -61,8 +62,28 @@ def _not_zero(x: np.ndarray, eps: float = 1e-2) -> np.ndarray:
     return np.where(np.abs(x) > eps, x, np.where(x >= 0, eps, -eps))
 
 
+def _min4(a: np.ndarray) -> np.ndarray:
+    """a.min(-1) over a last axis of 4 (a min is exact: the same values, without a slow short reduction)."""
+    return np.minimum(np.minimum(a[..., 0], a[..., 1]), np.minimum(a[..., 2], a[..., 3]))
+
+
+def _max4(a: np.ndarray) -> np.ndarray:
+    return np.maximum(np.maximum(a[..., 0], a[..., 1]), np.maximum(a[..., 2], a[..., 3]))
+
+
 def _wrap_to_pi(x):
     return ((x + np.pi) % (2 * np.pi)) - np.pi
+
+
+def _steering(lat_c, speed, h, h_lane):
+    """highway-env's ControlledVehicle.steering_control (lateral position ``lat_c`` in the lane's frame,
+    speed > 0.05), elementwise."""
+    nz = _not_zero(speed)
+    heading_cmd = np.arcsin(np.clip(-KP_LATERAL * lat_c / nz, -1, 1))
+    heading_ref = h_lane + np.clip(heading_cmd, -np.pi / 4, np.pi / 4)
+    rate = KP_HEADING * _wrap_to_pi(heading_ref - h)
+    slip = np.arcsin(np.clip(LENGTH / 2 / nz * rate, -1, 1))
+    return np.clip(np.arctan(2 * np.tan(slip)), -MAX_STEERING_ANGLE, MAX_STEERING_ANGLE)
 
 
 class _Drew(Exception):
@@ -112,12 +133,78 @@ class PolicyRunner:
         # the same probabilities and the same single draw as act on a batch of one) plays each env's copy
         # through it: microseconds a move instead of a batch-of-one act (100x for the default `study`)
         self.indexed = side == HUMAN and callable(getattr(proto, "act_index", None))
+        # an ensemble of humans (the default `study`) moves all its on-table envs at once: act_index's
+        # lookup in its members' cumulative tables, vectorised, with each env's one draw
+        self.ensemble = None
+        if self.indexed and self.mode == "copies":
+            if isinstance(proto, HumansEnsemble) and type(proto).act_index is HumansEnsemble.act_index:
+                self.ensemble = {}
+                self.member_of = np.full(n, -1, np.int64)
+                self.type_of = np.zeros(n, np.int64)
         if self.mode != "copies":
             proto.reset(grid, side, 1, _NO_DRAW)
 
     def reset_env(self, i: int, rng: np.random.Generator) -> None:
         if self.mode == "copies":
-            self.copies[i].reset(self.grid, self.side, 1, rng)
+            c = self.copies[i]
+            c.reset(self.grid, self.side, 1, rng)
+            if self.ensemble is not None:        # the member (and its type) this episode plays
+                mi = int(c.member[0]) if len(c.member) == 1 else -1
+                typ = getattr(c.members[mi], "type", None) if mi >= 0 else None
+                self.member_of[i] = mi
+                self.type_of[i] = int(typ[0]) if typ is not None and len(typ) == 1 else -1
+
+    def _ensemble_act(self, idx: np.ndarray, vi: np.ndarray, t: np.ndarray, rngs) -> np.ndarray:
+        """HumansEnsemble.act_index for envs idx at once: per member, the velocity state's row of its
+        cumulative table (at the env's type and step), one ``random()`` from the env's generator and
+        act_index's comparison; states off a member's table (and non-Markov members) go env by env."""
+        out = np.empty(len(idx), np.int64)
+        slow = np.ones(len(idx), bool)
+        mem = self.member_of[idx]
+        g = self.grid
+        for mi in np.unique(mem).tolist():
+            if mi < 0:
+                continue
+            if mi not in self.ensemble:
+                self.ensemble[mi] = self.copies[int(idx[np.flatnonzero(mem == mi)[0]])]._cum_table(mi, g)
+            tab = self.ensemble[mi]
+            if tab is None:
+                continue
+            pos, cum, last = tab
+            sel = np.flatnonzero(mem == mi)
+            j = vi[sel]
+            inside = (j >= 0) & (j < len(pos))
+            p = np.where(inside, pos[np.where(inside, j, 0)], -1)
+            ok = p >= 0
+            if cum.ndim == 4:
+                ok &= self.type_of[idx[sel]] >= 0
+            sel, p = sel[ok], p[ok]
+            if not len(sel):
+                continue
+            if cum.ndim == 4:
+                c = cum[self.type_of[idx[sel]], np.minimum(t[sel], cum.shape[1] - 1), p]
+            else:
+                c = cum[p]
+            u = np.array([rngs[i].random() for i in idx[sel].tolist()])[:, None]
+            a = (c[:, 0:1] < u).astype(np.int64) + (c[:, 1:2] < u) + (c[:, 2:3] < u) + (c[:, 3:4] < u)
+            out[sel] = np.minimum(a[:, 0], last[p])
+            slow[sel] = False
+        # off the tables (lifted cells the grid game never reaches): act_index keeps each such state's
+        # cumulative row in a cache its copies share, keyed (member, n, bays, type, state, step); a row
+        # found there is drawn from here as act_index would, a new one is made by act_index itself
+        key0 = (g.n, g.bays)
+        for k in np.flatnonzero(slow).tolist():
+            i = int(idx[k])
+            c, mi = self.copies[i], int(mem[k])
+            memo = c.__dict__.get("_off_cache") if mi >= 0 and self.ensemble.get(mi) is not None else None
+            row = None if memo is None else memo.get((mi, *key0, int(self.type_of[i]), int(vi[k]), int(t[k])))
+            if row is None:
+                out[k] = c.act_index(int(vi[k]), int(t[k]), rngs[i])
+                continue
+            cl, lst = row
+            u = rngs[i].random()
+            out[k] = min(int(cl[0] < u) + int(cl[1] < u) + int(cl[2] < u) + int(cl[3] < u), lst)
+        return out
 
     def act(self, idx: np.ndarray, me, other, me_prev, other_prev, t, rngs) -> np.ndarray:
         g, side = self.grid, self.side
@@ -128,6 +215,9 @@ class PolicyRunner:
             except _Drew:
                 self.mode = "per-env"
         out = np.empty(len(idx), np.int64)
+        if self.ensemble is not None:
+            vi = np.asarray(state_index(g, other, me, other_prev, me_prev, velocity=True), np.int64)
+            return self._ensemble_act(idx, vi, np.asarray(t, np.int64), rngs)
         if self.indexed:
             vi = state_index(g, other, me, other_prev, me_prev, velocity=True).tolist()
             tl = np.asarray(t).tolist()
@@ -526,9 +616,26 @@ class BatchedScene:
     # (direction, lane heading, stop points) broadcast - the arithmetic of the car-by-car code, element for
     # element, so the results are the same bits.  What the single env does car after car and the other car
     # reads (the ego's mode and speed clip before the oncoming car's envelope) keeps that order.
-    def _sides(self, S) -> tuple[np.ndarray, slice]:
-        """(the car indices of the row slice S, the slice of the other car of each row)."""
-        return (np.arange(2)[S], slice(None, None, -1)) if S.start == 0 else (np.arange(1, 2), slice(0, 1))
+    @staticmethod
+    def _sides(S) -> tuple[np.ndarray, slice]:
+        """(the car indices of the row slice S - both cars or one - and the slice of each row's other car)."""
+        sides = np.arange(2)[S]
+        if len(sides) == 2:
+            return sides, slice(None, None, -1)
+        return sides, slice(1 - int(sides[0]), 2 - int(sides[0]))
+
+    @staticmethod
+    def _rows(need: np.ndarray, S) -> tuple[slice, slice] | None:
+        """(rows of ``need`` (one per car of S) that have any True, as a row slice and the cars' slice), or
+        None: a block of the controller runs only for the cars that need it (elementwise, so the same bits)."""
+        k = need.shape[0]
+        hit = [r for r in range(k) if need[r].any()]
+        if not hit:
+            return None
+        if len(hit) == k:
+            return slice(0, k), S
+        s = int(np.arange(2)[S][hit[0]])
+        return slice(hit[0], hit[0] + 1), slice(s, s + 1)
 
     def _prog2(self, S, x: np.ndarray) -> np.ndarray:
         """progress() of x (rows: the cars of S) in each row's car's own direction."""
@@ -621,48 +728,60 @@ class BatchedScene:
         v_t = np.where(mode == ROAD, np.where(go, cruise, 0.0),
                        np.where(to_bay, np.where(man != STAY, vb, vb * 0.5),
                                 np.where(in_bay, 0.0, np.where(go, vb, p.v_creep))))
-        stop_now = None
+        stop_now = np.zeros(M.shape, bool)
         bay = self.bay.T[S]
         lat = (mode != ROAD) & (bay >= 0)
-        if self.K and lat.any():
-            in_b = to_bay | in_bay
-            kk = np.maximum(bay, 0)
-            stop = np.where(in_b, self._bay_stop2(S, O, kk), self.stop_p[sides[:, None], kk])
-            dd = stop - self._prog2(S, self.x.T[S])
-            to_road = mode == TO_ROAD
-            ext = to_road | (to_bay & (dd < 0))
+        rows = self._rows(lat, S) if self.K else None
+        if rows is not None:                       # the bay's stop points
+            R, SR = rows
+            sr, o_r = self._sides(SR)
+            md, to_bay_r, yr = mode[R], to_bay[R], y[R]
+            kk = np.maximum(bay[R], 0)
+            stop = np.where(to_bay_r | in_bay[R], self._bay_stop2(SR, o_r, kk), self.stop_p[sr[:, None], kk])
+            dd = stop - self._prog2(SR, self.x.T[SR])
+            to_road = md == TO_ROAD
+            ext = to_road | (to_bay_r & (dd < 0))
             dd = np.where(ext, dd + p.exit_margin, dd)
-            v_t = np.where(lat & ext & to_bay, np.minimum(v_t, p.v_creep), v_t)
-            dd = np.where(to_road & (y < self.half_off), np.inf, dd)
-            v_t = np.where(lat, np.minimum(v_t, np.sqrt(2 * p.b_comf * np.maximum(dd, 0.0))), v_t)
-            stop_now = lat & (dd < 0)
-        ec = env & ~in_bay
-        if env_any and ec.any():
-            gap, vo = self._path_gap2(S, O, mode, v_other)
+            lr = lat[R]
+            vt = v_t[R]
+            vt = np.where(lr & ext & to_bay_r, np.minimum(vt, p.v_creep), vt)
+            dd = np.where(to_road & (yr < self.half_off), np.inf, dd)
+            v_t[R] = np.where(lr, np.minimum(vt, np.sqrt(2 * p.b_comf * np.maximum(dd, 0.0))), vt)
+            stop_now[R] = lr & (dd < 0)
+        brk = np.zeros(M.shape, bool)
+        rows = self._rows(env & ~in_bay, S) if env_any else None
+        if rows is not None:                       # the envelope's speed on the path to the other car
+            R, SR = rows
+            ec = env[R] & ~in_bay[R]
+            gap, vo = self._path_gap2(SR, self._sides(SR)[1], mode[R], v_other[R])
             fin = ec & np.isfinite(gap)
             v_env = self.envelope_speed(np.where(fin, gap, 1e9), vo)
-            brk = fin & (v_env < v_t)
-            v_new = np.where(to_bay, np.where(gap > p.margin / 2, np.maximum(v_env, p.v_creep), 0.0), v_env)
-            v_t = np.where(brk, v_new, v_t)
-            hard = brk & (gap < p.margin)
-            stop_now = hard if stop_now is None else (stop_now | hard)
-            np.copyto(self.braking.T[S], brk, where=M)
-        else:
-            np.copyto(self.braking.T[S], False, where=M)
+            vt = v_t[R]
+            b = fin & (v_env < vt)
+            v_new = np.where(to_bay[R], np.where(gap > p.margin / 2, np.maximum(v_env, p.v_creep), 0.0), v_env)
+            v_t[R] = np.where(b, v_new, vt)
+            brk[R] = b
+            stop_now[R] |= b & (gap < p.margin)
+        np.copyto(self.braking.T[S], brk, where=M)
         acc = np.clip((v_t - speed) / p.tau_acc, -p.b_max, p.a_max)
-        if stop_now is not None:
-            acc = np.where(stop_now, np.where(speed > 0, -p.b_max, 0.0), acc)
+        acc = np.where(stop_now, np.where(speed > 0, -p.b_max, 0.0), acc)
         acc = np.where((speed <= 0) & (acc < 0), 0.0, acc)
-        # highway-env's steering_control towards the target lane (road or bay lane of my direction)
+        # highway-env's steering_control towards the target lane (road or bay lane of my direction); a car
+        # on its lane's centre line with the lane's heading steers 0 (the formulas give a zero there), so
+        # the formulas run for the others only
         y0 = np.where(to_bay | in_bay, cfg.bay_offset, 0.0)
-        lat_c = self._dir2[S] * (y - y0)       # lateral axis of my lanes: +y eastbound, -y westbound
-        nz = _not_zero(speed)
-        heading_cmd = np.arcsin(np.clip(-KP_LATERAL * lat_c / nz, -1, 1))
-        heading_ref = self._h_lane2[S] + np.clip(heading_cmd, -np.pi / 4, np.pi / 4)
-        rate = KP_HEADING * _wrap_to_pi(heading_ref - self.h.T[S])
-        slip = np.arcsin(np.clip(LENGTH / 2 / nz * rate, -1, 1))
-        steer = np.clip(np.arctan(2 * np.tan(slip)), -MAX_STEERING_ANGLE, MAX_STEERING_ANGLE)
-        steer = np.where(speed > 0.05, steer, 0.0)
+        h, h_lane, sgn = self.h.T[S], self._h_lane2[S], self._dir2[S]
+        steer = np.zeros(M.shape)
+        steering = M & (speed > 0.05) & ~((y == y0) & (h == h_lane))
+        n_st = int(np.count_nonzero(steering))
+        if n_st > steering.size // 2:
+            steer = np.where(steering, _steering(sgn * (y - y0), speed, h, h_lane), 0.0)
+        elif n_st:
+            i = np.flatnonzero(steering)
+            sgn_i = np.broadcast_to(sgn, M.shape).reshape(-1)[i]
+            lane_i = np.broadcast_to(h_lane, M.shape).reshape(-1)[i]
+            steer.reshape(-1)[i] = _steering(sgn_i * (y.reshape(-1)[i] - y0.reshape(-1)[i]), speed.reshape(-1)[i],
+                                             h.reshape(-1)[i], lane_i)
         np.copyto(ACC[S], acc, where=M)
         np.copyto(STEER[S], steer, where=M)
 
@@ -670,10 +789,23 @@ class BatchedScene:
         """highway-env Vehicle.step (clip_actions, bicycle model, impact) for every car in ``on`` (2, N)."""
         dt = self.dt
         X, Y, H, V, ACC = self.x.T, self.y.T, self.h.T, self.v.T, self.acc.T
-        acc = np.where(V > MAX_SPEED, np.minimum(ACC, 1.0 * (MAX_SPEED - V)),
-                       np.where(V < MIN_SPEED, np.maximum(ACC, 1.0 * (MIN_SPEED - V)), ACC))
-        np.copyto(ACC, acc, where=on)
-        beta = np.arctan(1 / 2 * np.tan(self.steer.T))
+        if (V > MAX_SPEED).any() or (V < MIN_SPEED).any():
+            acc = np.where(V > MAX_SPEED, np.minimum(ACC, 1.0 * (MAX_SPEED - V)),
+                           np.where(V < MIN_SPEED, np.maximum(ACC, 1.0 * (MIN_SPEED - V)), ACC))
+            np.copyto(ACC, acc, where=on)
+        else:
+            acc = ACC
+        # the slip angle (0 for a car that does not steer: arctan(tan(0) / 2) is that 0)
+        steer = self.steer.T
+        turning = on & (steer != 0)
+        n_t = int(np.count_nonzero(turning))
+        if n_t > turning.size // 2:
+            beta = np.arctan(1 / 2 * np.tan(steer))
+        else:
+            beta = steer.copy()
+            if n_t:
+                i = np.flatnonzero(turning)
+                beta.reshape(-1)[i] = np.arctan(1 / 2 * np.tan(steer.reshape(-1)[i]))
         hb = H + beta
         nx = X + V * np.cos(hb) * dt
         ny = Y + V * np.sin(hb) * dt
@@ -700,6 +832,8 @@ class BatchedScene:
         Y = sn[:, None] * px + c[:, None] * py + self.y[idx, s][:, None]
         return np.stack([X, Y], axis=-1)                                  # (M, 4, 2)
 
+    _NEXT_CORNER = np.array([1, 2, 3, 0, 5, 6, 7, 4])
+
     def _collisions(self, m: np.ndarray) -> None:
         """highway-env's handle_collisions(ego, human, dt) on envs m (both cars on the road)."""
         dt = self.dt
@@ -712,17 +846,13 @@ class BatchedScene:
         A, B = self._polygons(AGENT, idx), self._polygons(HUMAN, idx)
         va = np.stack([self.v[idx, 0] * np.cos(self.h[idx, 0]), self.v[idx, 0] * np.sin(self.h[idx, 0])], -1) * dt
         vb = np.stack([self.v[idx, 1] * np.cos(self.h[idx, 1]), self.v[idx, 1] * np.sin(self.h[idx, 1])], -1) * dt
-        normals = []
-        for P in (A, B):
-            for k in range(4):
-                p1, p2 = P[:, k], P[:, (k + 1) % 4]
-                nrm = np.stack([-p2[:, 1] + p1[:, 1], p2[:, 0] - p1[:, 0]], -1)
-                nrm = nrm / np.sqrt((nrm * nrm).sum(-1))[:, None]
-                normals.append(nrm)
-        Nn = np.stack(normals, 1)                                         # (M, 8, 2)
+        P = np.concatenate([A, B], axis=1)                                # (M, 8, 2): both polygons' corners
+        p1, p2 = P, P[:, self._NEXT_CORNER]                               # each edge's two ends
+        Nn = np.stack([-p2[..., 1] + p1[..., 1], p2[..., 0] - p1[..., 0]], -1)
+        Nn = Nn / np.sqrt((Nn * Nn).sum(-1))[..., None]                   # (M, 8, 2): the edges' normals
         pa = A[:, None, :, 0] * Nn[:, :, None, 0] + A[:, None, :, 1] * Nn[:, :, None, 1]   # (M, 8, 4)
         pb = B[:, None, :, 0] * Nn[:, :, None, 0] + B[:, None, :, 1] * Nn[:, :, None, 1]
-        min_a, max_a, min_b, max_b = pa.min(-1), pa.max(-1), pb.min(-1), pb.max(-1)
+        min_a, max_a, min_b, max_b = _min4(pa), _max4(pa), _min4(pb), _max4(pb)
 
         def interval(a0, a1, b0, b1):
             return np.where(a0 < b0, b0 - a1, a0 - b1)
@@ -1109,8 +1239,8 @@ class BatchedScene:
         k[..., 3] = 2.0 * (self.v * c - -vmax) / (vmax - -vmax) - 1.0
         k[..., 4] = 2.0 * (self.v * sn - -vmax) / (vmax - -vmax) - 1.0
         k[..., 5], k[..., 6] = c, sn
-        k[self.arrived] = 0.0
-        return np.clip(k.astype(np.float32), -1.0, 1.0)
+        k = np.where(self.arrived[..., None], 0.0, k).astype(np.float32)
+        return np.clip(k, -1.0, 1.0, out=k)
 
     def cell_slots(self) -> np.ndarray:
         cur, prev = self._state(self.hist)
@@ -1122,11 +1252,14 @@ class BatchedScene:
 
     def flat_obs(self) -> np.ndarray:
         n_slots = 2 * self.grid.n + 1
-        kin = self.kinematics().reshape(self.n, -1)
-        onehot = np.zeros((self.n, 4, n_slots), np.float32)
-        slots = self.cell_slots()
-        onehot[np.arange(self.n)[:, None], np.arange(4)[None, :], slots] = 1.0
-        return np.concatenate([kin, onehot.reshape(self.n, -1), self.time_obs()[:, None]], axis=1)
+        N, K = self.n, 2 * 7
+        D = K + 4 * n_slots + 1
+        out = np.zeros((N, D), np.float32)
+        out[:, :K] = self.kinematics().reshape(N, K)
+        hot = self.cell_slots() + (np.arange(N) * D)[:, None] + (K + n_slots * np.arange(4))[None, :]
+        out.reshape(-1)[hot.reshape(-1)] = 1.0
+        out[:, -1] = self.time_obs()
+        return out
 
     def dict_obs(self) -> dict:
         return {"kinematics": self.kinematics(), "cells": self.cell_slots(), "time": self.time_obs()[:, None]}
