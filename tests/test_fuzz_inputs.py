@@ -360,11 +360,11 @@ def test_cli_replay_of_a_markup_game_id_and_a_full_disk(tmp_path, monkeypatch):
 
 
 def test_cli_unexpected_errors_are_one_line_with_a_hint_and_debug_shows_them(monkeypatch):
-    import narrow_road.cli.experiments as cli_experiments
+    import narrow_road.cli.evaluation as cli_evaluation
 
     def boom(*a, **k):
         raise KeyError("surprise")
-    monkeypatch.setattr(cli_experiments, "evaluate_agents", boom)
+    monkeypatch.setattr(cli_evaluation, "evaluate_agents", boom)
     code, _, err = run_main(["evaluate", "--agent", "careful", "--humans", "mixed", "--episodes", "5"])
     _one_line_error(code, err)
     assert "NARROW_ROAD_DEBUG=1" in err

@@ -31,7 +31,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "convert": ("data", "Convert a study export to the toolkit's dataset format (one record per game)."),
     "demo": ("demo", "The main job: the reproduction report and two rerun demonstration files."),
     "version": ("demo", "Print the installed version."),
-    "evaluate": ("experiments", "Evaluate agents against a population: scores with 95% CIs and comparisons."),
+    "evaluate": ("evaluation", "Evaluate agents against a population: scores with 95% CIs and comparisons."),
     "collect": ("experiments", "Play the data-gathering agents against a population and write the games as a "
                                "dataset."),
     "reproduce": ("experiments", "Write the reproduction report: the paper's tables beside ours, with figures and "

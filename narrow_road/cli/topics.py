@@ -18,6 +18,8 @@ def load_topic(module: str) -> None:
         import narrow_road.cli.data  # noqa: F401 - loads numpy (heavy): only when one of its commands runs
     elif module == "demo":
         import narrow_road.cli.demo  # noqa: F401 - loads numpy (heavy): only when one of its commands runs
+    elif module == "evaluation":
+        import narrow_road.cli.evaluation  # noqa: F401 - loads numpy (heavy): only when its command runs
     elif module == "experiments":
         import narrow_road.cli.experiments  # noqa: F401 - loads numpy (heavy): only when one of its commands runs
     elif module == "experiments_pop":
