@@ -10,6 +10,14 @@ the single highway-env env, and the same as vehicle-frames per second (cars on t
 per env step) beside two-way-v0's; ``drive`` episodes per second (batched vs one highway-env episode after
 another, same rows).
 
+Batched old vs new (``--batched-baseline REF``, default the batched scene before its car-major, both-cars-
+at-once frame loop; ``--no-baseline`` skips it, ``--baseline-only`` runs only it): env steps per second of the
+native vector env (engine "batched", ego advancing, next-step autoreset) at 64 and 4,096 envs for the oncoming
+``pusher`` and the default ``grid:study``, this checkout beside the package at REF (exported with ``git
+archive``), each in a fresh interpreter, the two sides alternating; per CPU-second of the child (the figure
+that does not depend on how many others share the cores) and per wall-second, best of ``--baseline-runs``
+runs, with the load average; the ratio is ours over the baseline's.
+
 Rows of the scalar fast path (``narrow_road.scenario.fast``, ``--no-fast`` skips them): env steps per second
 of :class:`FastRoadEnv` and of ``make_vec(..., num_envs=1)`` (its default engine for few envs) beside the
 single env; decisions per second of the pilot-epoch env (``NarrowRoadDecision-v0``) on the fast path beside
@@ -31,8 +39,15 @@ from __future__ import annotations
 import argparse
 import cProfile
 import io
+import json
+import os
 import pstats
+import subprocess
+import sys
+import tarfile
+import tempfile
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -80,7 +95,15 @@ def main():
     ap.add_argument("--no-fast", action="store_true", help="skip the fast-path rows")
     ap.add_argument("--fast-only", action="store_true", help="only the fast-path and PPO rows")
     ap.add_argument("--ppo-envs", type=int, default=4)
+    ap.add_argument("--batched-baseline", default=BATCHED_BASELINE,
+                    help="git REF of the batched scene to compare with (default: before the car-major frame loop)")
+    ap.add_argument("--baseline-runs", type=int, default=2, help="runs per side of the old-vs-new rows (best kept)")
+    ap.add_argument("--no-baseline", action="store_true", help="skip the batched old-vs-new rows")
+    ap.add_argument("--baseline-only", action="store_true", help="only the batched old-vs-new rows")
     args = ap.parse_args()
+    if args.baseline_only:
+        batched_vs_baseline(args)
+        return
     if args.fast_only:
         nr = gym.make("narrow_road/NarrowRoad-v0").unwrapped
         fast_rows(steps_per_second(nr, 0, args.steps), args)
@@ -98,6 +121,8 @@ def main():
     print(f"ratio in simulated seconds per wall second: {sim_ratio:.1f}x")
     if not args.no_batched:
         batched_rows(nr_sps, two_sps, two, args)
+        if not args.no_baseline:
+            batched_vs_baseline(args)
     if not args.no_fast:
         fast_rows(nr_sps, args)
     wall = episode_wall(30.0)
@@ -126,6 +151,84 @@ def batched_rate(num_envs: int, seconds: float, engine: str = "batched") -> floa
         venv.step(a)
         calls += 1
     return calls * num_envs / (time.perf_counter() - t0)
+
+
+ROOT = Path(__file__).resolve().parents[1]
+# the batched scene before its car-major state, both cars per call in the frame loop and the batched study humans
+BATCHED_BASELINE = "1f50ebe"
+BATCHED_ROWS = ((64, "pusher"), (64, "grid:study"), (4096, "pusher"), (4096, "grid:study"))
+_RATE_CHILD = """
+import json, os, sys, time
+import numpy as np, gymnasium as gym
+import narrow_road
+n, driver, seconds = int(sys.argv[1]), sys.argv[2], float(sys.argv[3])
+venv = gym.make_vec("narrow_road/NarrowRoad-v0", num_envs=n, vectorization_mode="vector_entry_point",
+                    engine="batched", config={"driver": driver})
+venv.reset(seed=0)
+a = np.zeros(n, np.int64)
+venv.step(a)
+calls, c0, w0 = 0, time.process_time(), time.perf_counter()
+while time.perf_counter() - w0 < seconds:
+    venv.step(a)
+    calls += 1
+cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+print(json.dumps({"cpu": calls * n / cpu, "wall": calls * n / wall, "load": os.getloadavg()[0],
+                  "file": narrow_road.__file__}))
+"""
+
+
+def _export_tree(ref: str, into: Path) -> str:
+    """The package (and policies/) at git ``ref`` exported into ``into``; returns the short commit id."""
+    def git(*a):
+        return subprocess.run(["git", "-C", str(ROOT), *a], check=True, capture_output=True)
+    sha = git("rev-parse", "--short", ref).stdout.decode().strip()
+    paths = [p for p in ("narrow_road", "policies")
+             if git("ls-tree", "--name-only", ref, p).stdout.strip()]
+    tar = into / "tree.tar"
+    tar.write_bytes(git("archive", "--format=tar", ref, *paths).stdout)
+    with tarfile.open(tar) as t:
+        t.extractall(into, filter="data")
+    return sha
+
+
+def _child_rate(tree: Path, n: int, driver: str, seconds: float) -> dict:
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    # cwd = the tree measured (``python -c`` puts the working folder first on sys.path)
+    r = subprocess.run([sys.executable, "-c", _RATE_CHILD, str(n), driver, str(seconds)], env=env, cwd=tree,
+                       capture_output=True, text=True)
+    if r.returncode:
+        raise SystemExit(f"batched rate in {tree} failed: {r.stderr[-600:]}")
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert Path(out["file"]).resolve().is_relative_to(tree.resolve()), (out["file"], tree)
+    return out
+
+
+def batched_vs_baseline(args) -> None:
+    """The batched vector env of this checkout beside the one at ``--batched-baseline`` (module doc)."""
+    seconds = max(1.0, args.batched_seconds)
+    with tempfile.TemporaryDirectory() as tmp:
+        base = Path(tmp)
+        try:
+            sha = _export_tree(args.batched_baseline, base)
+        except (OSError, subprocess.CalledProcessError) as e:
+            print(f"batched old vs new: no baseline tree ({e})")
+            return
+        best: dict = {}
+        loads = []
+        for _ in range(max(1, args.baseline_runs)):
+            for n, driver in BATCHED_ROWS:
+                for side, tree in (("new", ROOT), ("old", base)):
+                    r = _child_rate(tree, n, driver, seconds)
+                    loads.append(r["load"])
+                    b = best.setdefault((n, driver, side), {"cpu": 0.0, "wall": 0.0})
+                    b["cpu"], b["wall"] = max(b["cpu"], r["cpu"]), max(b["wall"], r["wall"])
+    print(f"batched NarrowRoad-v0, this checkout vs {args.batched_baseline} ({sha}), env steps/s, best of "
+          f"{args.baseline_runs} alternating runs, load {min(loads):.1f}-{max(loads):.1f} on {os.cpu_count()} cores:")
+    for n, driver in BATCHED_ROWS:
+        new, old = best[(n, driver, "new")], best[(n, driver, "old")]
+        print(f"  x{n:<5d} {driver:11s}: new {new['cpu']:8.0f}/CPU-s {new['wall']:8.0f}/wall-s   "
+              f"old {old['cpu']:8.0f}/CPU-s {old['wall']:8.0f}/wall-s   ratio {new['cpu'] / old['cpu']:4.2f}x per CPU-s, "
+              f"{new['wall'] / old['wall']:4.2f}x per wall-s" + ("   (target >= 100k at 4096)" if n == 4096 else ""))
 
 
 def drive_rates(episodes: int) -> tuple[float, float]:
