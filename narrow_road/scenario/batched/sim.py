@@ -943,14 +943,22 @@ class BatchedScene:
                     out[sel] = n + c
         return out
 
-    def now_cells(self) -> np.ndarray:
-        """(N, 2) cells of both cars now (the goal cell once arrived)."""
-        c = self.cells_at(self.x, self.y)
-        goal = np.array(self.grid.goal)
-        return np.where(self.arrived, goal[None, :], c)
+    def _cars(self, idx: np.ndarray | None = None) -> tuple:
+        """(x, y, v, h, arrived) of the envs idx (all: the arrays themselves), (M, 2) each."""
+        if idx is None:
+            return self.x, self.y, self.v, self.h, self.arrived
+        return self.x[idx], self.y[idx], self.v[idx], self.h[idx], self.arrived[idx]
 
-    def view_cells(self, now: np.ndarray) -> np.ndarray:
+    def now_cells(self, st: tuple | None = None) -> np.ndarray:
+        """(N, 2) cells of both cars now (the goal cell once arrived); ``st``: :meth:`_cars` of some envs."""
+        X, Y, _, _, ARR = st or self._cars()
+        c = self.cells_at(X, Y)
+        goal = np.array(self.grid.goal)
+        return np.where(ARR, goal[None, :], c)
+
+    def view_cells(self, now: np.ndarray, st: tuple | None = None) -> np.ndarray:
         """predicted_cells: each car's cell as the other's pilot sees it."""
+        X, Y, V, H, ARR = st or self._cars()
         cfg, n = self.cfg, self.grid.n
         h = float(cfg.lookahead)
         view = cfg.view
@@ -958,56 +966,61 @@ class BatchedScene:
         half = (LENGTH + LENGTH) / 2
         for i in (AGENT, HUMAN):
             j = 1 - i
-            skip = self.arrived[:, i] | (now[:, i] >= n)
-            vx = self.v[:, i] * np.cos(self.h[:, i])
-            x = np.clip(self.x[:, i] + vx * h, 0.0, cfg.road_length)
+            skip = ARR[:, i] | (now[:, i] >= n)
+            vx = V[:, i] * np.cos(H[:, i])
+            x = np.clip(X[:, i] + vx * h, 0.0, cfg.road_length)
             cj = now[:, j] % n
-            oa = self.arrived[:, j]
+            oa = ARR[:, j]
             if view == "gap":
                 dj = 1 if j == HUMAN else -1
-                dx = dj * (x - self.x[:, j])
+                dx = dj * (x - X[:, j])
                 k = np.maximum(1, np.ceil((np.abs(dx) - half) / cfg.segment)).astype(np.int64)
                 c = np.where(np.abs(dx) < half, cj, np.where(dx > 0, cj + dj * k, cj - dj * k))
                 c = np.clip(c, 0, n - 1)
-                c = np.where(oa, self.cells_at(x, self.y[:, i]), c)
+                c = np.where(oa, self.cells_at(x, Y[:, i]), c)
             else:
-                c = self.cells_at(x, self.y[:, i])
+                c = self.cells_at(x, Y[:, i])
                 ci = now[:, i] % n
                 d = 1 if i == HUMAN else -1
                 lvl = (view == "level") & ~oa & (c % n == cj)
-                dxl = d * (self.x[:, j] - x)
+                dxl = d * (X[:, j] - x)
                 c_l = np.where(np.abs(dxl) >= half, np.clip(np.where(dxl > 0, cj - d, cj + d), 0, n - 1), c)
                 short = ~lvl & ~oa & (now[:, j] < n) & (d * (cj - ci) > 0) & (d * (c - cj) >= 0)
                 c = np.where(lvl, c_l, np.where(short, cj - d, c))
             out[:, i] = np.where(skip, now[:, i], c)
         return out
 
-    def own_cells(self, now: np.ndarray) -> np.ndarray:
+    def own_cells(self, now: np.ndarray, st: tuple | None = None) -> np.ndarray:
         """stop_cells: each car's cell at its stopping point (ScenarioConfig.stop_cell)."""
+        X, Y, V, H, ARR = st or self._cars()
         cfg, n = self.cfg, self.grid.n
         decel = self.p.b_comf
         out = now.copy()
         for i in (AGENT, HUMAN):
             j = 1 - i
-            vx = self.v[:, i] * np.cos(self.h[:, i])
-            skip = self.arrived[:, i] | (np.abs(vx) < 1e-3) | (now[:, i] >= n)
-            x = np.clip(self.x[:, i] + np.sign(vx) * vx * vx / (2 * decel), 0.0, cfg.road_length)
-            c = self.cells_at(x, np.zeros(self.n))
+            vx = V[:, i] * np.cos(H[:, i])
+            skip = ARR[:, i] | (np.abs(vx) < 1e-3) | (now[:, i] >= n)
+            x = np.clip(X[:, i] + np.sign(vx) * vx * vx / (2 * decel), 0.0, cfg.road_length)
+            c = self.cells_at(x, np.zeros(len(X)))
             d = 1 if i == HUMAN else -1
             ci, cj = now[:, i] % n, now[:, j] % n
-            short = ~self.arrived[:, j] & (now[:, j] < n) & (d * (cj - ci) > 0) & (d * (c - cj) >= 0)
+            short = ~ARR[:, j] & (now[:, j] < n) & (d * (cj - ci) > 0) & (d * (c - cj) >= 0)
             c = np.where(short, cj - d, c)
             out[:, i] = np.where(skip, now[:, i], c)
         return out
 
     def _ab_update(self, idx: np.ndarray) -> None:
-        now = self.now_cells()
-        pred = self.view_cells(now) if self.look else now
-        own = self.own_cells(now) if self.cfg.stop_cell else now
+        """Push the cells of envs idx onto their history rings (computed for those envs only)."""
+        st = None if len(idx) == self.n else self._cars(idx)
+        now = self.now_cells(st)
+        pred = self.view_cells(now, st) if self.look else now
+        own = self.own_cells(now, st) if self.cfg.stop_cell else now
+        if st is None:
+            now, pred, own = now[idx], pred[idx], own[idx]
         w = self.count[idx] % (self.lag + 1)
-        self.hist[idx, w] = now[idx]
-        self.hist_pred[idx, w] = pred[idx]
-        self.hist_own[idx, w] = own[idx]
+        self.hist[idx, w] = now
+        self.hist_pred[idx, w] = pred
+        self.hist_own[idx, w] = own
         self.count[idx] += 1
         self.ab_time[idx] = self.time[idx]
 
