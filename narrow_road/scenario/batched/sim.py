@@ -376,6 +376,8 @@ class BatchedScene:
         self.hist_pred = np.zeros_like(self.hist)
         self.hist_own = np.zeros_like(self.hist)
         self.count = np.zeros(N, np.int64)
+        self._ab_version = 0                    # bumped by every change of the rings (keys _state's cache)
+        self._state_cache: dict = {}
         self.ab_time = f()
         # generators
         self.np_random: list[np.random.Generator | None] = [None] * N
@@ -450,6 +452,7 @@ class BatchedScene:
         self.unav_ego[idx] = False
         # abstraction after reset
         self.count[idx] = 0
+        self._ab_version += 1
         self._ab_update(idx)
         # the driver (draws from the env's generator in the single env's order)
         fake = _StepSeconds(self.step_seconds)
@@ -1017,6 +1020,7 @@ class BatchedScene:
         own = self.own_cells(now, st) if self.cfg.stop_cell else now
         if st is None:
             now, pred, own = now[idx], pred[idx], own[idx]
+        self._ab_version += 1
         w = self.count[idx] % (self.lag + 1)
         self.hist[idx, w] = now
         self.hist_pred[idx, w] = pred
@@ -1025,11 +1029,19 @@ class BatchedScene:
         self.ab_time[idx] = self.time[idx]
 
     def _state(self, hist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(cells now (N, 2), previous cells (N, 2), NONE before one grid step)."""
+        """(cells now (N, 2), previous cells (N, 2), NONE before one grid step) - read-only arrays, kept
+        until the next :meth:`_ab_update` (the pilots, the key, the observation all read them)."""
+        key = id(hist)
+        hit = self._state_cache.get(key)
+        if hit is not None and hit[0] == self._ab_version:
+            return hit[1], hit[2]
         r = np.arange(self.n)
         L = self.lag + 1
         cur = hist[r, (self.count - 1) % L]
         prev = np.where((self.count > self.lag)[:, None], hist[r, self.count % L], NONE)
+        cur.flags.writeable = False
+        prev.flags.writeable = False
+        self._state_cache[key] = (self._ab_version, cur, prev)
         return cur, prev
 
     def cur_cells(self) -> np.ndarray:
