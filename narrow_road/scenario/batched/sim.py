@@ -98,6 +98,29 @@ class _NoDraw:
 _NO_DRAW = _NoDraw()
 
 
+_KINDS = {"yielder": KIND_YIELDER, "pusher": KIND_PUSHER, "tom": KIND_TOM}
+_DRIVER_DEFAULTS = {"s0": 3.0, "ttc_brake": 1.5, "yield_dist": 60.0, "ttc_yield": 5.0, "patience": 4.0,
+                    "v0": np.nan, "prior": 0.5, "rate": 0.0, "threshold": 0.5}
+
+
+class _Descriptions:
+    """Each env's driver description (``Driver.describe()`` of its episode's driver, a new dict per read),
+    kept as the driver and described only when read: most batches never read them."""
+
+    def __init__(self, n: int):
+        self._drivers: list = [None] * n
+
+    def __setitem__(self, i: int, driver) -> None:
+        self._drivers[i] = driver
+
+    def __getitem__(self, i: int) -> dict | None:
+        d = self._drivers[i]
+        return None if d is None else d.describe()
+
+    def __len__(self) -> int:
+        return len(self._drivers)
+
+
 class _StepSeconds:
     """The little of an env a driver's ``reset`` reads."""
 
@@ -394,7 +417,7 @@ class BatchedScene:
         self.mem_len = 1
         self.mem = np.zeros((N, 1, 13))
         self.mem_count = np.zeros(N, np.int64)
-        self.descriptions: list[dict | None] = [None] * N
+        self.descriptions = _Descriptions(N)    # each env's driver description (dict), made when read
         self.human_pilot = None
         if self.grid_driver:
             self.human_pilot = BatchPilot(self, HUMAN, PolicyRunner(proto.policy, g, HUMAN, N))
@@ -460,33 +483,42 @@ class BatchedScene:
             self.kind[idx] = KIND_GRID
             self.human_pilot.reset_envs(idx, self.rngs)
             for i in idx.tolist():
-                self.descriptions[i] = self._proto_driver.describe()
+                self.descriptions[i] = self._proto_driver
             return
-        need_mem = False
+        kinds, dvals, delays, toms, cruising = [], [], [], [], []
+        names = tuple(self.dv)
         for i in idx.tolist():
             drv = make_driver(self.driver_spec, self.driver_params, self.grid)
             rng = self.rngs[i]
             drv.reset(fake, HUMAN, rng)
-            self.descriptions[i] = drv.describe()
+            self.descriptions[i] = drv             # described when asked (drive's rows)
             m = drv.member if isinstance(drv, Mixed) else drv
-            self.kind[i] = {"yielder": KIND_YIELDER, "pusher": KIND_PUSHER, "tom": KIND_TOM}[m.name]
+            kinds.append(_KINDS[m.name])
             vals = m.values
-            defaults = {"s0": 3.0, "ttc_brake": 1.5, "yield_dist": 60.0, "ttc_yield": 5.0, "patience": 4.0,
-                        "v0": np.nan, "prior": 0.5, "rate": 0.0, "threshold": 0.5}
-            for k, arr in self.dv.items():
-                arr[i] = vals.get(k, defaults.get(k, 0.0))
-            self.delay[i] = m._delay
-            need_mem = need_mem or m._delay + 1 > self.mem_len
+            dvals.append([vals.get(k, _DRIVER_DEFAULTS.get(k, 0.0)) for k in names])
+            delays.append(m._delay)
             if m.name == "tom":
-                self.logit[i] = m.logit
-            self.wait[i] = 0.0
+                toms.append((i, m.logit))
             v0 = drv.cruise
             if v0 is not None:
-                self.cruise[i, HUMAN] = float(v0)
-                self.v[i, HUMAN] = float(v0)
+                cruising.append((i, float(v0)))
             if vals["noise"] > 0:
                 self.zs[i] = rng.standard_normal(self.zs.shape[1])
-            self.zi[i] = 0
+        self.kind[idx] = kinds
+        table = np.array(dvals, dtype=float).reshape(len(idx), len(names))
+        for c, k in enumerate(names):
+            self.dv[k][idx] = table[:, c]
+        self.delay[idx] = delays
+        need_mem = max(delays) + 1 > self.mem_len
+        self.wait[idx] = 0.0
+        self.zi[idx] = 0
+        if toms:
+            ti, tl = zip(*toms)
+            self.logit[list(ti)] = tl
+        if cruising:
+            ci, cv = zip(*cruising)
+            self.cruise[list(ci), HUMAN] = cv
+            self.v[list(ci), HUMAN] = cv
         if need_mem:                       # grow the perception rings, keeping what running envs hold
             size = int(self.delay.max()) + 1
             mem = np.zeros((self.n, size, 13))
