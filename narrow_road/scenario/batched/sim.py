@@ -24,6 +24,12 @@ of standard normals at reset - the same numbers the single env draws one by one,
 from that generator), and a grid policy's draws through that env's generator (a policy that draws is
 called env by env; one that never touches its generator is called once for the whole batch).
 
+Layout and speed: the per-car state is stored car-major (``x.T`` is (2, N)), so a frame's controller and
+kinematics run for both cars in one call; blocks that few cars need (a bay's stop point, the envelope,
+the steering of a car off its lane's centre line, the slip angle of a car that steers) run for those cars
+only, elementwise as before, so the results are the same bits (``scripts/bench_scenario.py
+--baseline-only`` measures it beside the car-by-car scene).
+
 Floats agree with highway-env's to rounding (numpy's vectorised transcendental functions and dot
 products may differ from the scalar ones in the last bit); discrete results (modes, cells, outcomes)
 agree unless a comparison sits exactly on such a bit - ``tests/test_scenario_batched.py`` checks it.
@@ -578,20 +584,6 @@ class BatchedScene:
         m[:, UP] = lat
         return m
 
-    def path_gap(self, s: int) -> tuple[np.ndarray, np.ndarray]:
-        o, d = 1 - s, _DIR[s]
-        mode = self.mode[:, s]
-        y_ref = np.where((mode == TO_BAY) | (mode == BAY), self.cfg.bay_offset, 0.0)
-        dx = d * (self.x[:, o] - self.x[:, s])
-        half = (LENGTH + LENGTH) / 2
-        w = (WIDTH + WIDTH) / 2 + self.p.lat_margin
-        yo = self.y[:, o]
-        vyo = self.v[:, o] * np.sin(self.h[:, o])
-        vxo = self.v[:, o] * np.cos(self.h[:, o])
-        ok = (self._present(s) & ~(dx <= -half + 0.5)
-              & ~(np.minimum(np.abs(yo - y_ref), np.abs(yo + 0.5 * vyo - y_ref)) >= w))
-        return np.where(ok, dx - half, np.inf), np.where(ok, d * vxo, 0.0)
-
     def envelope_speed(self, gap, vo):
         b, room = self.p.b_comf, gap - self.p.margin
         root = np.sqrt(np.maximum(vo * vo + 2 * b * room, 0.0))
@@ -690,7 +682,8 @@ class BatchedScene:
         return np.where(cand, np.minimum(stop, alt), stop)
 
     def _path_gap2(self, S, O, mode: np.ndarray, v_other: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """path_gap() for the cars of S at once, with the other car's speed as each car's command saw it."""
+        """Controller.path_gap (the gap to the other car on my path, its speed along it) for the cars of S at
+        once, with the other car's speed as each car's command saw it."""
         X, Y, H = self.x.T, self.y.T, self.h.T
         d = self._dir2[S]
         y_ref = np.where((mode == TO_BAY) | (mode == BAY), self.cfg.bay_offset, 0.0)
