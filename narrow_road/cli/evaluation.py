@@ -34,19 +34,13 @@ def _cfg(max_steps: int):
 
 
 def _check_specs(agents: list[str], humans: str, cfg):
-    for a in agents:
+    for kind, spec, make in [*(("agent", a, make_agent) for a in agents), ("humans", humans, make_humans)]:
         try:
-            make_agent(a, cfg)
+            make(spec, cfg)
         except SpecError as e:
             fail(str(e))
         except (OSError, ValueError) as e:
-            fail(f"agent {a!r}: {e}")
-    try:
-        make_humans(humans, cfg)
-    except SpecError as e:
-        fail(str(e))
-    except (OSError, ValueError) as e:
-        fail(f"humans {humans!r}: {e}")
+            fail(f"{kind} {spec!r}: {e}")
 
 
 def evaluate_agents(cfg, agents: list[str], humans: str, episodes: int, seed: int, *, workers: int = 1,
