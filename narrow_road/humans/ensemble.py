@@ -157,8 +157,7 @@ class HumansEnsemble(Policy):
         # never reaches): a Markov member's move there depends on (state, step, type) alone, so its
         # cumulative row - sample_legal's arithmetic on this very batch-of-one act's probabilities - is
         # kept in a cache the env copies share; the draw is act's single rng.random()
-        typ = getattr(self.members[i], "type", None)
-        key = (i, cfg.n, cfg.bays, -1 if typ is None or len(typ) != 1 else int(typ[0]), int(j), int(t))
+        key = (i, cfg.n, cfg.bays, self.game_class()[1], int(j), int(t))
         memo = self.__dict__.setdefault("_off_cache", {})
         row = memo.get(key)
         if row is None:
@@ -170,6 +169,60 @@ class HumansEnsemble(Policy):
         c, lst = row
         u = rng.random()
         return min(int(c[0] < u) + int(c[1] < u) + int(c[2] < u) + int(c[3] < u), lst)
+
+    def game_class(self) -> tuple[int, int]:
+        """(member, type) of a reset batch-of-one game: the member it plays and that member's drawn
+        participant type (-1 where there is none: a batch of several games, a member without types)."""
+        i = int(self.member[0]) if len(self.member) == 1 else -1
+        typ = getattr(self.members[i], "type", None) if i >= 0 else None
+        return i, (int(typ[0]) if typ is not None and len(typ) == 1 else -1)
+
+    @staticmethod
+    def act_indices(games: list, member: np.ndarray, types: np.ndarray, j: np.ndarray, t: np.ndarray,
+                    rngs: list) -> np.ndarray:
+        """:meth:`act_index` of many batch-of-one games at once: ``games[k]`` (reset copies of one ensemble
+        sharing its caches, :func:`~narrow_road.policy.shared_copies`) at velocity state ``j[k]`` and step
+        ``t[k]`` with ``rngs[k]``, its class ``(member[k], types[k])`` from :meth:`game_class`.  The same
+        moves and the same single draw per game; the table lookups are vectorised per member, a state off
+        a member's table is read from act_index's shared cache or made by act_index itself."""
+        out = np.empty(len(games), np.int64)
+        slow = np.ones(len(games), bool)
+        if not len(games):
+            return out
+        cfg = games[0].cfg
+        for mi in np.unique(member).tolist():
+            if mi < 0:
+                continue
+            sel = np.flatnonzero(member == mi)
+            tab = games[int(sel[0])]._cum_table(mi, cfg)
+            if tab is None:
+                continue
+            pos, cum, last = tab
+            jj = j[sel]
+            inside = (jj >= 0) & (jj < len(pos))
+            p = np.where(inside, pos[np.where(inside, jj, 0)], -1)
+            ok = p >= 0
+            if cum.ndim == 4:
+                ok &= types[sel] >= 0
+            sel, p = sel[ok], p[ok]
+            if not len(sel):
+                continue
+            c = cum[types[sel], np.minimum(t[sel], cum.shape[1] - 1), p] if cum.ndim == 4 else cum[p]
+            u = np.array([rngs[k].random() for k in sel.tolist()])[:, None]
+            a = (c[:, 0:1] < u).astype(np.int64) + (c[:, 1:2] < u) + (c[:, 2:3] < u) + (c[:, 3:4] < u)
+            out[sel] = np.minimum(a[:, 0], last[p])
+            slow[sel] = False
+        for k in np.flatnonzero(slow).tolist():
+            g, mi = games[k], int(member[k])
+            memo = g.__dict__.get("_off_cache") if mi >= 0 else None
+            row = None if memo is None else memo.get((mi, cfg.n, cfg.bays, int(types[k]), int(j[k]), int(t[k])))
+            if row is None:
+                out[k] = g.act_index(int(j[k]), int(t[k]), rngs[k])
+                continue
+            cl, lst = row
+            u = rngs[k].random()
+            out[k] = min(int(cl[0] < u) + int(cl[1] < u) + int(cl[2] < u) + int(cl[3] < u), lst)
+        return out
 
     def _cum_table(self, i: int, cfg: GridConfig):
         """(map velocity index -> universe position, cumulative normalised legal probabilities, last legal

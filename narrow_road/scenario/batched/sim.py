@@ -167,7 +167,7 @@ class PolicyRunner:
         self.ensemble = None
         if self.indexed and self.mode == "copies":
             if isinstance(proto, HumansEnsemble) and type(proto).act_index is HumansEnsemble.act_index:
-                self.ensemble = {}
+                self.ensemble = True
                 self.member_of = np.full(n, -1, np.int64)
                 self.type_of = np.zeros(n, np.int64)
         if self.mode != "copies":
@@ -178,62 +178,12 @@ class PolicyRunner:
             c = self.copies[i]
             c.reset(self.grid, self.side, 1, rng)
             if self.ensemble is not None:        # the member (and its type) this episode plays
-                mi = int(c.member[0]) if len(c.member) == 1 else -1
-                typ = getattr(c.members[mi], "type", None) if mi >= 0 else None
-                self.member_of[i] = mi
-                self.type_of[i] = int(typ[0]) if typ is not None and len(typ) == 1 else -1
+                self.member_of[i], self.type_of[i] = c.game_class()
 
     def _ensemble_act(self, idx: np.ndarray, vi: np.ndarray, t: np.ndarray, rngs) -> np.ndarray:
-        """HumansEnsemble.act_index for envs idx at once: per member, the velocity state's row of its
-        cumulative table (at the env's type and step), one ``random()`` from the env's generator and
-        act_index's comparison; states off a member's table (and non-Markov members) go env by env."""
-        out = np.empty(len(idx), np.int64)
-        slow = np.ones(len(idx), bool)
-        mem = self.member_of[idx]
-        g = self.grid
-        for mi in np.unique(mem).tolist():
-            if mi < 0:
-                continue
-            if mi not in self.ensemble:
-                self.ensemble[mi] = self.copies[int(idx[np.flatnonzero(mem == mi)[0]])]._cum_table(mi, g)
-            tab = self.ensemble[mi]
-            if tab is None:
-                continue
-            pos, cum, last = tab
-            sel = np.flatnonzero(mem == mi)
-            j = vi[sel]
-            inside = (j >= 0) & (j < len(pos))
-            p = np.where(inside, pos[np.where(inside, j, 0)], -1)
-            ok = p >= 0
-            if cum.ndim == 4:
-                ok &= self.type_of[idx[sel]] >= 0
-            sel, p = sel[ok], p[ok]
-            if not len(sel):
-                continue
-            if cum.ndim == 4:
-                c = cum[self.type_of[idx[sel]], np.minimum(t[sel], cum.shape[1] - 1), p]
-            else:
-                c = cum[p]
-            u = np.array([rngs[i].random() for i in idx[sel].tolist()])[:, None]
-            a = (c[:, 0:1] < u).astype(np.int64) + (c[:, 1:2] < u) + (c[:, 2:3] < u) + (c[:, 3:4] < u)
-            out[sel] = np.minimum(a[:, 0], last[p])
-            slow[sel] = False
-        # off the tables (lifted cells the grid game never reaches): act_index keeps each such state's
-        # cumulative row in a cache its copies share, keyed (member, n, bays, type, state, step); a row
-        # found there is drawn from here as act_index would, a new one is made by act_index itself
-        key0 = (g.n, g.bays)
-        for k in np.flatnonzero(slow).tolist():
-            i = int(idx[k])
-            c, mi = self.copies[i], int(mem[k])
-            memo = c.__dict__.get("_off_cache") if mi >= 0 and self.ensemble.get(mi) is not None else None
-            row = None if memo is None else memo.get((mi, *key0, int(self.type_of[i]), int(vi[k]), int(t[k])))
-            if row is None:
-                out[k] = c.act_index(int(vi[k]), int(t[k]), rngs[i])
-                continue
-            cl, lst = row
-            u = rngs[i].random()
-            out[k] = min(int(cl[0] < u) + int(cl[1] < u) + int(cl[2] < u) + int(cl[3] < u), lst)
-        return out
+        """HumansEnsemble.act_index for envs idx at once (:meth:`HumansEnsemble.act_indices`)."""
+        return HumansEnsemble.act_indices([self.copies[i] for i in idx.tolist()], self.member_of[idx],
+                                          self.type_of[idx], vi, t, [rngs[i] for i in idx.tolist()])
 
     def act(self, idx: np.ndarray, me, other, me_prev, other_prev, t, rngs) -> np.ndarray:
         g, side = self.grid, self.side
