@@ -89,7 +89,10 @@ def grid_tasks(agents: list, populations: list, seeds: list[int], episodes: int,
 
 
 class ProcessExecutor:
-    """``map`` over a process pool of ``workers`` processes (the same interface as :class:`RayExecutor`)."""
+    """``map`` over ``workers`` processes (the same interface as :class:`RayExecutor`): ``workers=1`` runs
+    the items inline in this process; more, a process pool (fork, or forkserver once torch is loaded).
+    An item's error is yielded with its index (the caller decides: the evaluation raises it, a sweep
+    reports the cell and goes on); an interrupt drops the queued items without waiting for running ones."""
 
     def __init__(self, workers: int):
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
@@ -97,21 +100,29 @@ class ProcessExecutor:
         self.workers = workers
 
     def map(self, fn, items: list):
+        """Yield ``(index, result, error)`` as items finish (error None on success)."""
         items = list(items)
         if self.workers == 1 or len(items) <= 1:
             for i, x in enumerate(items):
-                yield i, fn(x), None
+                try:
+                    r = fn(x)
+                except Exception as e:  # noqa: BLE001 - yielded to the caller with its index
+                    yield i, None, e
+                else:
+                    yield i, r, None
             return
-        with ProcessPoolExecutor(max_workers=min(self.workers, len(items)), mp_context=_context()) as ex:
-            futs = {ex.submit(fn, x): i for i, x in enumerate(items)}
-            try:
-                for f in as_completed(futs):
-                    e = f.exception()
-                    yield futs[f], (None if e else f.result()), e
-            except BaseException:
-                for f in futs:
-                    f.cancel()
-                raise
+        ex = ProcessPoolExecutor(max_workers=min(self.workers, len(items)), mp_context=_context())
+        futs = {ex.submit(fn, x): i for i, x in enumerate(items)}
+        stopped = False
+        try:
+            for f in as_completed(futs):
+                e = f.exception()
+                yield futs[f], (None if e else f.result()), e
+        except BaseException:
+            stopped = True      # interrupted: drop the queued items, do not wait for the running ones
+            raise
+        finally:
+            ex.shutdown(wait=not stopped, cancel_futures=True)
 
     def close(self):
         pass

@@ -91,7 +91,6 @@ import io
 import json
 import re
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Callable, Iterator
@@ -105,7 +104,7 @@ from narrow_road.planning.agents import PLANNED
 from narrow_road.data.io import FORMAT, VERSION, jsonl_text, read_dataset, record_from_dict, write_dataset
 from narrow_road.data.records import Dataset
 from narrow_road.experiments.engine import run_episodes
-from narrow_road.experiments.parallel import ExecutorError, RayExecutor, _context
+from narrow_road.experiments.parallel import ExecutorError, ProcessExecutor, RayExecutor
 from narrow_road.files import atomic_writer, write_atomic
 from narrow_road.policy_folders import UnsafeFileError, parse_spec_rest, resolve_policy_dir, verify_folder
 from narrow_road.grid.rules import GameConfigError, GridConfig
@@ -560,52 +559,14 @@ def _train_cell(cell: dict, cfg):
 
 # ---- executors ---------------------------------------------------------------------------------
 
-class LocalExecutor:
-    """``workers=1``: cells inline in this process; more: a process pool (fork, or forkserver once torch
-    is loaded - see :mod:`narrow_road.experiments.parallel`)."""
-
-    def __init__(self, workers: int = 1):
-        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-            raise SweepError(f"workers must be a positive integer, got {workers!r}")
-        self.workers = workers
-
-    def map(self, fn, items: list) -> Iterator[tuple[int, object, BaseException | None]]:
-        """Yield ``(index, result, error)`` as items finish (error None on success)."""
-        if self.workers == 1 or len(items) <= 1:
-            for i, x in enumerate(items):
-                try:
-                    r = fn(x)
-                except Exception as e:  # noqa: BLE001 - reported per cell by the driver
-                    yield i, None, e
-                else:
-                    yield i, r, None
-            return
-        ex = ProcessPoolExecutor(max_workers=min(self.workers, len(items)), mp_context=_context())
-        futs = {ex.submit(fn, x): i for i, x in enumerate(items)}
-        stopped = False
-        try:
-            for f in as_completed(futs):
-                e = f.exception()
-                yield futs[f], (None if e else f.result()), e
-        except BaseException:
-            stopped = True      # interrupted: drop the queued cells, do not wait for the running ones
-            raise
-        finally:
-            ex.shutdown(wait=not stopped, cancel_futures=True)
-
-    def close(self):
-        pass
-
-
 def make_executor(workers: int = 1, ray_address: str | None = None):
     """The executor of a run: :class:`~narrow_road.experiments.parallel.RayExecutor` when ``ray_address`` is
-    given (its errors as :class:`SweepError`), else :class:`LocalExecutor`."""
-    if ray_address:
-        try:
-            return RayExecutor(ray_address, workers)
-        except ExecutorError as e:
-            raise SweepError(str(e)) from None
-    return LocalExecutor(workers)
+    given, else :class:`~narrow_road.experiments.parallel.ProcessExecutor` (their errors as
+    :class:`SweepError`)."""
+    try:
+        return RayExecutor(ray_address, workers) if ray_address else ProcessExecutor(workers)
+    except (ExecutorError, ValueError) as e:
+        raise SweepError(str(e)) from None
 
 
 # ---- files -------------------------------------------------------------------------------------
@@ -868,4 +829,4 @@ def summary_rows(rows: list[dict]) -> list[dict]:
 
 __all__ = ["Sweep", "SweepResult", "SweepError", "GridSpec", "BoardSpec", "TrainSpec", "load_sweep",
            "parse_sweep", "make_cells", "run_cell", "run_sweep", "summary_rows", "make_executor",
-           "LocalExecutor", "finished", "cell_paths", "beta_agents", "ROW_KEYS"]
+           "finished", "cell_paths", "beta_agents", "ROW_KEYS"]
