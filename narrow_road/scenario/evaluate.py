@@ -13,6 +13,7 @@ import numpy as np
 from narrow_road.grid.rules import AGENT, HUMAN, GridConfig, parse_cell
 from narrow_road.policy import Policy
 from narrow_road.data.records import GameRecord
+from narrow_road.experiments.parallel import ProcessExecutor
 from narrow_road.stats import mean_ci, wilson_ci
 from narrow_road.registry import make_agent
 from narrow_road.scenario.abstraction import grid_log
@@ -153,23 +154,15 @@ def drive(agent: str, driver: str, preset_name: str = "passing-place", episodes:
         chunk = max(1, min(25, len(seeds) // (shares * 2) or 1))
         work = _worker
     jobs = [(agent, driver, preset_name, driver_params, seeds[i:i + chunk]) for i in range(0, len(seeds), chunk)]
-    if executor is not None:
-        parts: list = [None] * len(jobs)
-        for i, part, err in executor.map(work, jobs):
-            if err is not None:
-                raise err
-            parts[i] = part
-            if progress:
-                progress(len(part))
-        return [r for part in parts for r in part]
-    import multiprocessing as mp   # only when asked for workers
-    ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context()
-    with ctx.Pool(workers) as pool:
-        for part in pool.imap(work, jobs):
-            rows.extend(part)
-            if progress:
-                progress(len(part))
-    return rows
+    executor = executor or ProcessExecutor(workers)
+    parts: list = [None] * len(jobs)
+    for i, part, err in executor.map(work, jobs):
+        if err is not None:
+            raise err
+        parts[i] = part
+        if progress:
+            progress(len(part))
+    return [r for part in parts for r in part]
 
 
 def _rate(k: int, n: int) -> dict:
