@@ -398,3 +398,52 @@ def test_local_ray_requires_a_private_token(monkeypatch):
     import os
     assert os.environ["RAY_AUTH_MODE"] == "token" and len(os.environ["RAY_AUTH_TOKEN"]) == 64
     assert calls and calls[0]["num_cpus"] == 2 and "address" not in calls[0]
+
+
+def _fake_ray(monkeypatch):
+    import types
+    calls = []
+    fake = types.SimpleNamespace(is_initialized=lambda: False, init=lambda **kw: calls.append(kw),
+                                 shutdown=lambda: None)
+    monkeypatch.setitem(sys.modules, "ray", fake)
+    return calls
+
+
+def _closed_port() -> int:
+    import socket
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+def test_unreachable_ray_address_fails_fast_in_one_line(monkeypatch):
+    import time
+    from narrow_road.experiments.parallel import ExecutorError, RayExecutor
+    calls = _fake_ray(monkeypatch)
+    port = _closed_port()
+    t0 = time.perf_counter()
+    with pytest.raises(ExecutorError, match=f"no Ray cluster answers at 127.0.0.1:{port}"):
+        RayExecutor(f"127.0.0.1:{port}", 1)
+    assert time.perf_counter() - t0 < 3.5 and calls == []   # ray.init (minutes of retries) never reached
+    for bad in ("nonsense", "host:", ":6379", "host:99999", "ray://"):
+        with pytest.raises(ExecutorError, match="is not HOST:PORT"):
+            RayExecutor(bad, 1)
+    assert calls == []
+    code, _, err = run_main(["evaluate", "--agent", "careful", "--humans", "mixed", "--episodes", "10",
+                             "--ray-address", f"127.0.0.1:{port}"])
+    _one_line_error(code, err)
+    assert "no Ray cluster answers" in err
+
+
+def test_listening_ray_address_goes_on_to_ray_init(monkeypatch):
+    import socket
+    from narrow_road.experiments.parallel import RayExecutor
+    calls = _fake_ray(monkeypatch)
+    with socket.socket() as srv:
+        srv.bind(("127.0.0.1", 0))
+        srv.listen(1)
+        port = srv.getsockname()[1]
+        RayExecutor(f"ray://127.0.0.1:{port}", 1)
+    assert calls and calls[0]["address"] == f"ray://127.0.0.1:{port}"

@@ -132,6 +132,24 @@ class ExecutorError(ValueError):
     """An executor that cannot start (Ray asked for but not installed); one line saying what to do."""
 
 
+def check_ray_address(address: str, timeout: float = 3.0) -> None:
+    """Fail fast, in one line, when nothing listens at a Ray cluster's ``HOST:PORT`` (or
+    ``ray://HOST:PORT``): ``ray.init`` itself retries an unreachable address for minutes.  ``auto`` (the
+    cluster this machine's ``ray start`` made) is left to Ray."""
+    import socket
+    if address == "auto":
+        return
+    hostport = address.removeprefix("ray://")
+    host, sep, port = hostport.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ExecutorError(f"Ray address {address!r} is not HOST:PORT, ray://HOST:PORT, 'auto' or 'local'")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
+    except OSError as e:
+        raise ExecutorError(f"no Ray cluster answers at {hostport} ({e.strerror or e}); start one with "
+                            "`ray start --head` there, or use --ray-address local") from None
+
+
 class RayExecutor:
     """Cells as Ray tasks: ``address="local"`` starts a local Ray instance (``workers`` CPUs), any other
     address joins that cluster (``ray.init(address=...)``)."""
@@ -157,6 +175,7 @@ class RayExecutor:
                 os.environ.setdefault("RAY_AUTH_TOKEN", secrets.token_hex(32))
                 ray.init(num_cpus=max(int(workers), 1), **kw)
             else:
+                check_ray_address(address)
                 ray.init(address=address, **kw)
             self._started = True
 
@@ -191,4 +210,4 @@ def make_executor(workers: int = 1, ray_address: str | None = None):
 
 
 __all__ = ["Task", "run_task", "run_tasks", "grid_tasks", "ProcessExecutor", "RayExecutor", "ExecutorError",
-           "make_executor"]
+           "make_executor", "check_ray_address"]
