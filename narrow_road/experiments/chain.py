@@ -81,7 +81,10 @@ def _human_thresholds(cfg: GridConfig, humans, idx: np.ndarray, h: np.ndarray):
         p = pos[idx]
         if (p < 0).any():
             return None
-        cum, last = np.asarray(cum, float)[:, :, p], np.asarray(last)[p]
+        if len(p) == cum.shape[2] and (p == np.arange(len(p))).all():    # the rows are the reachable states
+            cum, last = np.asarray(cum, float), np.asarray(last)
+        else:
+            cum, last = np.asarray(cum, float)[:, :, p], np.asarray(last)[p]
     thr = cum[..., :3].copy()
     thr[..., np.arange(3)[None, :] >= last[:, None]] = 2.0     # never below u: at most the last legal action
     if not isinstance(humans, Tabulated):

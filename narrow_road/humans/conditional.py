@@ -44,10 +44,11 @@ from narrow_road.data.records import Dataset, GameRecord
 from narrow_road.data.study import read_export
 from narrow_road.files import write_atomic
 from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, NONE, GridConfig, cell_name
-from narrow_road.grid.states import n_states, state_index
-from narrow_road.humans.features import (FEATURES, N_FEATURES, N_HIST, T_CAP, T_SCALE, human_features,
+from narrow_road.grid.states import state_index
+from narrow_road.humans.features import (FEATURES, N_FEATURES, N_HIST, human_features,
                                          observation_features, trajectory_history, update_history)
 from narrow_road.humans.outcomes import Chain, TimeoutChains, agent_probs_on, real_moments, timeout_torch, universe
+from narrow_road.humans.type_tables import masked_softmax, type_probs as _type_probs, tables as _type_tables
 from narrow_road.policy import Observation, Policy, sample_legal
 from narrow_road.registry import make_agent
 
@@ -59,13 +60,6 @@ DEFAULT_MOMENTS = ("collision", "agent_score", "steps")
 
 class ConditionalModelError(ValueError):
     """A conditional model that cannot be fitted, loaded or played as asked; says what and where."""
-
-
-def masked_softmax(logits: np.ndarray, legal: np.ndarray) -> np.ndarray:
-    z = np.where(legal, logits, -np.inf)
-    z = z - z.max(axis=-1, keepdims=True)
-    e = np.exp(z)
-    return e / e.sum(axis=-1, keepdims=True)
 
 
 class ConditionalHumans(Policy):
@@ -146,23 +140,17 @@ class ConditionalHumans(Policy):
 
     def type_probs(self, X: np.ndarray, legal: np.ndarray) -> np.ndarray:
         """(K, B, 4) every type's action probabilities for features X (B, F)."""
-        return masked_softmax(np.einsum("bf,kfa->kba", X, self.theta), legal[None])
+        return _type_probs(self.theta, X, legal)
 
     def _tables(self, cfg: GridConfig):
         """(map velocity index -> universe position (-1 outside), (K, T_TAB, U, 4) probabilities) of a
         Markov model on ``cfg``: every type's action probabilities at every reachable state and step
-        (the features stop changing at step ``T_TAB - 1``), built once per board."""
+        (the features stop changing at step ``T_TAB - 1``), once per board
+        (:func:`narrow_road.humans.type_tables.tables`: the shipped model's are precomputed)."""
         key = (cfg.n, cfg.bays)
         cache = self.__dict__.setdefault("_tab_cache", {})
         if key not in cache:
-            ua, uh, uap, uhp, idx, _ = universe(GridConfig(n=cfg.n, bays=cfg.bays))
-            T, U = int(T_CAP * T_SCALE) + 1, len(ua)
-            X = human_features(cfg, np.tile(ua, T), np.tile(uh, T), np.tile(uap, T), np.tile(uhp, T),
-                               np.repeat(np.arange(T), U))
-            P = self.type_probs(X, np.tile(cfg.legal[HUMAN, uh], (T, 1))).reshape(self.k, T, U, N_ACTIONS)
-            pos = np.full(n_states(cfg, True), -1, np.int64)
-            pos[idx] = np.arange(U)
-            cache[key] = (pos, P)
+            cache[key] = _type_tables(cfg, self.theta)
         return cache[key]
 
     def action_probs(self, obs: Observation) -> np.ndarray:

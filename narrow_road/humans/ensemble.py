@@ -244,15 +244,11 @@ class HumansEnsemble(Policy):
         if pos is not None:
             uh = universe(GridConfig(n=cfg.n, bays=cfg.bays))[1]
             legal = cfg.legal[HUMAN, uh]
-            shape = P.shape
-            flat = P.reshape(-1, shape[-2], 4)
-            cum = np.empty(flat.shape)
-            for b in range(flat.shape[0]):      # sample_legal's arithmetic, row by row as it does it
-                q = np.where(legal, flat[b], 0.0)
-                q = q / q.sum(axis=1, keepdims=True)
-                cum[b] = np.cumsum(q, axis=1)
+            q = np.where(legal, P, 0.0)           # sample_legal's arithmetic, every (type, step) row at once
+            q /= q.sum(axis=-1, keepdims=True)
+            cum = np.cumsum(q, axis=-1)
             last = 3 - np.argmax(legal[:, ::-1], axis=1)
-            out = (pos, cum.reshape(shape), last)
+            out = (pos, cum, last)
         cache[key] = out
         return out
 
