@@ -5,11 +5,11 @@
 2. Acting in B games with a study table: the study's way (build the key string, look it up in the
    dict) vs :class:`TablePolicy` (one fancy-index into a dense array).
 
-Run: .venv/bin/python scripts/bench_data.py [N]
+Run: .venv/bin/python scripts/bench_data.py [N] [--json [PATH]]   (rows ``data.*``, see scripts/benchjson.py)
 """
 from __future__ import annotations
 
-import sys
+import argparse
 import time
 
 import numpy as np
@@ -19,6 +19,8 @@ from narrow_road.data.validate import check_log, check_logs
 from narrow_road.grid.rules import AGENT, HUMAN, RUNNING, GridConfig, advance, initial_state
 from narrow_road.grid.states import table_key
 from narrow_road.policy import Observation, Policy
+
+import benchjson
 
 
 def simulate(cfg, B, rng):
@@ -61,6 +63,8 @@ def main(N=2000):
     assert r_old == r_new
     print(f"validate {N} games: one at a time {t_old * 1e3:8.1f} ms | batched {t_new * 1e3:7.1f} ms | "
           f"ratio {t_old / t_new:6.1f}x")
+    benchjson.row("data.validate", f"validate {N:,} games' logs, batched (check_logs)", t_new * 1e3, "ms",
+                  peer=t_old * 1e3, peer_name="check_log one game at a time", better="lower")
 
     class Forward(Policy):
         def act(self, obs, rng):
@@ -79,7 +83,16 @@ def main(N=2000):
     assert (o_old == o_new).all()
     print(f"table act, {B} games:  key strings + dict {t_old * 1e3:8.1f} ms | TablePolicy {t_new * 1e3:7.2f} ms | "
           f"ratio {t_old / t_new:6.0f}x")
+    benchjson.row("data.table-act", f"a study table's action in {B:,} games (TablePolicy)", t_new * 1e3, "ms",
+                  peer=t_old * 1e3, peer_name="key strings + dict", better="lower")
+
+
+def cli():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("N", nargs="?", type=int, default=2000, help="games to validate")
+    benchjson.add_arguments(ap, quick=False)
+    main(ap.parse_args().N)
 
 
 if __name__ == "__main__":
-    main(int(sys.argv[1]) if len(sys.argv) > 1 else 2000)
+    benchjson.run(cli)

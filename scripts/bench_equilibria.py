@@ -3,7 +3,9 @@ against a plain dictionary-based version written like the study's notebooks (one
 action pair at a time, Python scalars).  Both run in this one process; the script checks that they
 agree and prints the times and the ratio.
 
-    .venv/bin/python scripts/bench_equilibria.py [--n 6] [--horizon 200] [--repeat 3]
+    .venv/bin/python scripts/bench_equilibria.py [--n 6] [--horizon 200] [--repeat 3] [--json [PATH]]
+
+``--json`` writes the rows (``equilibria.*``, see scripts/benchjson.py).
 """
 from __future__ import annotations
 
@@ -17,6 +19,8 @@ from narrow_road.equilibria import exploitability
 from narrow_road.equilibria import game as game_mod
 from narrow_road.grid.rules import AGENT, HUMAN, GridConfig, collides
 from narrow_road.policy import Observation
+
+import benchjson
 
 
 # ---- the plain way --------------------------------------------------------------------------
@@ -102,6 +106,7 @@ def main():
     ap.add_argument("--n", type=int, default=6)
     ap.add_argument("--horizon", type=int, default=200)
     ap.add_argument("--repeat", type=int, default=3)
+    benchjson.add_arguments(ap, quick=False)
     args = ap.parse_args()
     cfg = GridConfig(n=args.n)
     pairs = [("aggressive", "careful"), ("careful", "aggressive"), ("semi-aggressive", "semi-careful")]
@@ -124,7 +129,10 @@ def main():
                     for s, r in ((AGENT, e.agent), (HUMAN, e.human)))
         tp, to = min(t_plain), min(t_ours)
         print(f"{a + ' vs ' + h:32s} {tp:9.3f} {to:9.4f} {tp / to:7.1f}x  {agree}")
+        benchjson.row(f"equilibria.exploitability.{a}-{h}", f"exploitability of {a} vs {h}, n={args.n}, "
+                      f"horizon {args.horizon}", to * 1e3, "ms", peer=tp * 1e3, peer_name="plain dict version",
+                      better="lower", agree=agree)
 
 
 if __name__ == "__main__":
-    main()
+    benchjson.run(main)

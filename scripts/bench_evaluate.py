@@ -35,7 +35,8 @@ Evaluation at scale (issue 10, section 3), each beside the old way in the same r
 (g) the chunked engine, careful vs the default humans ``study`` (the chain's typed path), 1e6 and
     ``--stream-episodes`` episodes in fresh processes: rate, peak RSS and the RSS after every chunk.
 Run: ``.venv/bin/python scripts/bench_evaluate.py [--episodes N] [--quick] [--scale-only] [--study-only]
-[--old REF]``.  Pins itself to one core.
+[--old REF] [--json [PATH]]``.  Pins itself to one core.  ``--json`` writes the rows (ids ``evaluate.*``, see
+``scripts/benchjson.py``); ``--quick`` is 20,000 episodes in (a)/(b), 1e5 in (c), (d) and (f), 1e7 in (e)/(g).
 """
 from __future__ import annotations
 
@@ -45,6 +46,8 @@ import random
 import time
 
 import numpy as np
+
+import benchjson
 
 
 def _one_core():
@@ -146,6 +149,7 @@ def main():
     ap.add_argument("--old", default=None, help="git REF of the old side of (f)")
     ap.add_argument("--runs", type=int, default=1, help="runs of each side in (f)")
     ap.add_argument("--child", nargs=3, help=argparse.SUPPRESS)
+    benchjson.add_arguments(ap, quick=False)
     args = ap.parse_args()
     if args.child:
         return _child(*args.child)
@@ -209,8 +213,13 @@ def main():
     print(f"{'case':80s} {'ours eps/s':>12s} {'plain eps/s':>12s} {'ratio':>8s} {'target':>10s}  "
           f"{'mean agent score ours / plain':>30s}")
     ok = True
-    for name, ours, plain, target, sa, sp in rows:
+    ids = ("evaluate.laplace.study-style", "evaluate.laplace.dict", "evaluate.mixed.numpy-batch1",
+           "evaluate.mixed.scalar-batch1")
+    for rid, (name, ours, plain, target, sa, sp) in zip(ids, rows):
         ratio = ours / plain
+        benchjson.row(rid, name.split("[")[0].strip()[4:] + f", {N if rid.startswith('evaluate.l') else Nb:,} "
+                      "episodes, record-less", ours, "episodes/CPU-s", peer=plain,
+                      peer_name=name.split("[")[1].rstrip("]"), target=f">= {target}")
         good = ours >= target and ratio >= 50
         ok &= good
         print(f"{name:80s} {ours:12,.0f} {plain:12,.0f} {ratio:7.0f}x {target:10,d}  {sa:14.2f} / {sp:<14.2f}"
@@ -314,6 +323,8 @@ def scale_rows(args):
     print(f"(c) one comparison of {n:,} vs {n:,} episodes, 3 measures, 2,000 resamples: distinct-value bootstrap "
           f"{t_new:.3f} s, resampling bootstrap {t_old:.1f} s (200 resamples timed, scaled): {t_old / t_new:,.0f}x; "
           f"CI agent score {new[0].diff_low:+.3f}..{new[0].diff_high:+.3f} vs {old.low:+.3f}..{old.high:+.3f}")
+    benchjson.row("evaluate.comparisons", f"compare two agents' {n:,}-episode samples, 3 measures, 2,000 resamples",
+                  t_new, "CPU s", peer=t_old, peer_name="resampling bootstrap (200 timed, scaled)", better="lower")
     # (d) three agents x 1e6, the evaluate command's work
     t0, w0 = time.process_time(), time.perf_counter()
     rep = evaluate_agents(cfg, ["sarl", "careful", "aggressive"], "mixed", n, 0)
@@ -321,6 +332,8 @@ def scale_rows(args):
     print(f"(d) evaluate, three agents x {n:,} episodes vs mixed, {len(rep['comparisons'])} comparisons: "
           f"{t_d:.2f} CPU s ({w_d:.2f} s wall on a shared machine); target < 10 s "
           f"{'OK' if t_d < 10 else 'ABOVE TARGET'}; the old bootstrap alone: {t_old * 2:.0f} s")
+    benchjson.row("evaluate.3-agents-mixed", f"evaluate's work, 3 agents x {n:,} episodes vs mixed", t_d, "CPU s",
+                  better="lower", target="< 10", wall=w_d)
     # (e) memory and rate, fresh processes
     E = 10_000_000 if args.quick else args.stream_episodes
     e1, c1, m1, _ = _run_child("stream", 1_000_000)
@@ -330,6 +343,10 @@ def scale_rows(args):
           f"peak RSS {m1:,.0f} MB; chunked {E:.0e}: {eN / cN:,.0f} eps/s ({eN / cN / (e1 / c1):.2f}x the 1e6 rate), "
           f"peak RSS {mN:,.0f} MB {'OK' if mN < 1024 else 'ABOVE 1 GB'}; old unchunked engine 1e7: "
           f"{eU / cU:,.0f} eps/s, peak RSS {mU:,.0f} MB ({mU / mN:.1f}x the chunked {E:.0e})")
+    benchjson.row("evaluate.stream.rss", f"chunked engine, {E:.0e} episodes vs Laplace, peak RSS", mN, "MB",
+                  peer=mU, peer_name="old unchunked engine at 1e7", better="lower", target="< 1024")
+    benchjson.row("evaluate.stream.rate", f"chunked engine, {E:.0e} episodes vs Laplace", eN / cN, "episodes/CPU-s",
+                  peer=e1 / c1, peer_name="the same at 1e6")
     # (g) the same against the default humans (study: the chain's typed path), RSS after every chunk
     import subprocess
     import sys
@@ -342,6 +359,10 @@ def scale_rows(args):
         print(f"(g) careful vs study, chunked, fresh process: {ne:.0e} episodes {ne / cpu:,.0f} eps/CPU-s "
               f"(first 1e6 chunk {first:,.0f}), {wall:.0f} s wall (load {os.getloadavg()[0]:.1f}), peak RSS "
               f"{peak:,.0f} MB, RSS after each chunk {lo:,.0f}-{hi:,.0f} MB {'OK' if peak < 1024 else 'ABOVE 1 GB'}")
+        if n_eps == E:
+            benchjson.row("evaluate.study-stream", f"chunked engine, careful vs study, {ne:.0e} episodes",
+                          ne / cpu, "episodes/CPU-s", target=None, peak_rss_mb=peak, wall=wall,
+                          rss_chunks=[lo, hi])
 
 
 STUDY_CHILD = """
@@ -357,6 +378,17 @@ print(json.dumps({"cpu": c2 - c0, "wall": w2 - w0, "import_cpu": c1 - c0, "work_
                   "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
                   "means": [r.summary.agent_score.mean for r in rep["results"]],
                   "chain": [r.meta.get("chain") for r in rep["results"]]}))
+"""
+
+
+# the old trees patch typer 0.29's flag help on import (``cli.vocab.plain_flags``); the venv now has typer 0.28,
+# which lacks the patched method: mark the patch as done (it only changes --help's look)
+OLD_PRELUDE = """
+try:
+    from typer import core as _core
+    _core.TyperOption._narrow_road_plain_flags = True
+except ImportError:
+    pass
 """
 
 
@@ -390,7 +422,8 @@ def study_rows(args):
         runs = {"old": [], "new": []}
         for _ in range(max(1, args.runs)):
             for side, tree in (("old", old_tree), ("new", ROOT)):
-                r = subprocess.run([sys.executable, "-c", STUDY_CHILD, str(n)], capture_output=True, text=True,
+                code = (OLD_PRELUDE if side == "old" else "") + STUDY_CHILD
+                r = subprocess.run([sys.executable, "-c", code, str(n)], capture_output=True, text=True,
                                    env=dict(env, PYTHONPATH=str(tree)), cwd=tree, check=True)
                 runs[side].append(json.loads(r.stdout.strip().splitlines()[-1]))
     load = os.getloadavg()[0]
@@ -407,7 +440,12 @@ def study_rows(args):
     print(f"    chain path: old {runs['old'][0]['chain']}, new {runs['new'][0]['chain']}; mean agent scores "
           f"{'identical' if same else 'DIFFER'}: {runs['new'][0]['means']}; target < 10 s "
           f"{'OK' if med('new', 'wall') < 10 else 'ABOVE TARGET'} (wall)")
+    old_id = what.split()[-1].strip("()")
+    benchjson.row("evaluate.3-agents-study", f"evaluate, 3 agents x {n:,} episodes vs study, fresh process, wall",
+                  med("new", "wall"), "s wall", peer=med("old", "wall"), peer_name=f"the engine at {old_id}",
+                  better="lower", target="< 10", cpu=med("new", "cpu"), peer_cpu=med("old", "cpu"),
+                  rss_mb=med("new", "rss_mb"), same_means=same)
 
 
 if __name__ == "__main__":
-    main()
+    benchjson.run(main)

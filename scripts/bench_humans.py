@@ -30,6 +30,9 @@ load average, and the fitted objective of both ways (the same fit: equal to the 
 more fits) costs about 7 minutes of CPU (its five fits at --folds 0: 197 s CPU, 582 s wall at load 6.4), so by default the old way runs the leave-one-agent-out and
 in-sample fits only, and the table adds the new way at the same k beside it; ``--no-old`` skips the old
 way's validation altogether.  The validation numbers of both ways are printed under the times.
+
+``--json [PATH]`` writes the rows (``humans.*``, see scripts/benchjson.py); ``--quick``: 1,000 episodes per
+agent and fit, a 2-fold move likelihood, and ``--fit-ways`` without the old way's validation (its fit is kept).
 """
 from __future__ import annotations
 
@@ -49,6 +52,8 @@ from narrow_road.grid.rules import GridConfig  # noqa: E402
 from narrow_road.humans.recipe import RECIPES, recipe_names  # noqa: E402
 from narrow_road.humans.validation import validate  # noqa: E402
 
+import benchjson  # noqa: E402
+
 BUDGET_S = 120.0
 
 
@@ -64,7 +69,10 @@ def main(argv=None):
     ap.add_argument("--fit-ways", action="store_true", help="only: the study fit and validation, old way vs new")
     ap.add_argument("--no-old", action="store_true", help="with --fit-ways: time the old way's fit only")
     ap.add_argument("--old-folds", type=int, default=0, help="with --fit-ways: the old way's --folds (default 0)")
+    benchjson.add_arguments(ap)
     a = ap.parse_args(argv)
+    if a.quick:
+        a.episodes, a.folds, a.no_old = min(a.episodes, 1000), min(a.folds, 2), True
     export = a.export or default_export_path()
     if export is None:
         sys.exit("no study export found: pass --export PATH or set NARROW_ROAD_STUDY_EXPORT")
@@ -104,6 +112,9 @@ def main(argv=None):
     for name, fw, fc, vw, vc, vf, mae, chi in rows:
         print(f"{name:<14}{fw:>8.2f}{fc:>9.2f}{vw:>12.1f}{vc:>8.1f}{vf:>12.1f}{vw / fastest:>11.1f}"
               f"{'ok' if vw < BUDGET_S else 'OVER':>8}{mae:>10.2f}{chi:>8.1f}")
+        benchjson.row(f"humans.validate.{name}", f"validate-humans of {name} alone ({a.episodes:,} episodes per agent, "
+                      f"{a.folds}-fold LL), wall", vw, "s wall", better="lower", target=f"< {BUDGET_S:.0f}",
+                      cpu=vc, fit_wall=fw, fit_cpu=fc)
 
 
 def _one_start(spec: dict) -> dict:
@@ -163,6 +174,12 @@ def bench_fit_ways(ex, ds, cfg, a) -> None:
         print(f"{name:<14}ratio old / new: fit {o[0] / n[0]:.1f}x wall, {o[1] / n[1]:.1f}x CPU; validation "
               f"(folds {a.old_folds}) {o[2] / n[2]:.1f}x wall, {o[3] / n[3]:.1f}x CPU; objective difference "
               f"{abs(o[4] - n[4]):.2e}")
+        benchjson.row(f"humans.fit.{name}", f"one fit of {name} (numpy adjoint, sparse features), CPU", n[1], "CPU s",
+                      peer=o[1], peer_name="torch autograd, dense features", better="lower", wall=n[0],
+                      peer_wall=o[0], objective_diff=abs(o[4] - n[4]))
+        vw, vc = t[("new", a.folds)][2:4]
+        benchjson.row(f"humans.fit-validate.{name}", f"validate-humans of {name} ({a.episodes:,} episodes per agent, "
+                      f"{a.folds}-fold LL), wall", vw, "s wall", better="lower", target=f"< {BUDGET_S:.0f}", cpu=vc)
     print(f"\n{'recipe':<14}{'way':<5}{'folds':>6}{'rows':>10}{'chi2 score':>11}{'chi2 coll':>10}{'MAE':>7}{'MAE pp':>8}"
           f"{'coverage':>10}{'move LL':>9}")
     for name, way, folds, s_ in numbers:
@@ -192,6 +209,9 @@ def bench_loglik(ds, reps: int = 5):
         C._stateless = flat
         print(f"{name:<10}{ms['loop']:>17.1f}{ms['flat']:>16.1f}{ms['loop'] / ms['flat']:>8.1f}"
               f"{str(bool(np.array_equal(out['loop'], out['flat']))):>14}")
+        benchjson.row(f"humans.loglik.{name}", f"per-game move likelihood of type {name}, {traj.games} games",
+                      ms["flat"], "ms", peer=ms["loop"], peer_name="step by step", better="lower",
+                      same=bool(np.array_equal(out["loop"], out["flat"])))
 
 
 def bench_human_ll(export, folds: int, seed: int) -> None:
@@ -215,7 +235,10 @@ def bench_human_ll(export, folds: int, seed: int) -> None:
         print(f"{way:<6}{cpu[way]:>9.1f}{wall[way]:>9.1f}")
     print(f"ratio old / new: {cpu['old'] / cpu['new']:.1f}x CPU, {wall['old'] / wall['new']:.1f}x wall; "
           f"identical numbers: {same}")
+    benchjson.row("humans.human-ll", f"the human-ll table ({folds}-fold, no SB3 players), CPU", cpu["new"], "CPU s",
+                  peer=cpu["old"], peer_name="every move scored per call", better="lower", target="< 60",
+                  wall=wall["new"], peer_wall=wall["old"], same=same)
 
 
 if __name__ == "__main__":
-    main()
+    benchjson.run(main)

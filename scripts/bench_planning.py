@@ -7,7 +7,9 @@ human model fitted on the study export when present, else a uniform model) at be
 Targets (issue 2, section 9): ours >= 100x faster at every beta and <= 20 ms per full build+solve
 on n = 6; n = 30 in <= 0.5 s.  Times are the median of --repeat runs (the machine is shared).
 
-    .venv/bin/python scripts/bench_planning.py [--repeat 7] [--export PATH]
+    .venv/bin/python scripts/bench_planning.py [--repeat 7] [--export PATH] [--json [PATH]] [--quick]
+
+``--json`` writes the rows (``planning.*``, see scripts/benchjson.py); ``--quick`` is ``--repeat 3``.
 """
 from __future__ import annotations
 
@@ -20,6 +22,8 @@ import numpy as np
 from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, NONE, GridConfig, cell_name
 from narrow_road.humans.laplace import LaplaceModel
 from narrow_road.planning import SolvedPolicy, build_agent_mdp, solve
+
+import benchjson
 
 BETAS = (1.0, 0.5, 0.13, 0.0)
 
@@ -213,7 +217,10 @@ def main():
     ap.add_argument("--repeat", type=int, default=7, help="runs of ours per beta (median reported)")
     ap.add_argument("--baseline-repeat", type=int, default=1)
     ap.add_argument("--export", default=None, help="study export (default: the shared one if present)")
+    benchjson.add_arguments(ap)
     args = ap.parse_args()
+    if args.quick:
+        args.repeat = min(args.repeat, 3)
 
     cfg = GridConfig()
     model = LaplaceModel.uniform(cfg)
@@ -248,6 +255,9 @@ def main():
         ok &= ratio >= 100 and tm <= 0.020
         print(f"{beta:>5} {mdp.n_states:>7} {tn:>13.3f} {tb:>9.3f} {tm * 1e3:>17.2f} {tmin * 1e3:>14.2f} "
               f"{ratio:>11.0f}x {tb / tm:>7.0f}x {v0n:>12.3f} {sol.V[mdp.start]:>9.3f} {same:>11.1%}")
+        benchjson.row(f"planning.n6.beta{beta:g}", f"build + solve the n=6 velocity MDP, beta {beta:g}, median",
+                      tm * 1e3, "ms", peer=tn * 1e3, peer_name="study-style notebook VI", better="lower",
+                      target="<= 20", dict_ms=tb * 1e3, states=mdp.n_states)
     cfg30 = GridConfig(n=30)
     m30 = LaplaceModel.uniform(cfg30)
     for beta in (1.0, 0.13):
@@ -255,6 +265,8 @@ def main():
         ok &= tm <= 0.5
         print(f"n=30 velocity, uniform human, beta {beta}: {mdp.n_states} states, build+solve median "
               f"{tm * 1e3:.0f} ms (min {tmin * 1e3:.0f} ms), V0 {sol.V[mdp.start]:.3f}")
+        benchjson.row(f"planning.n30.beta{beta:g}", f"build + solve the 2 x 30 velocity MDP ({mdp.n_states:,} states), "
+                      f"beta {beta:g}", tm * 1e3, "ms", better="lower", target="<= 500")
     t0 = time.perf_counter()
     SolvedPolicy(mdp, sol)
     print(f"n=30 SolvedPolicy construction {1e3 * (time.perf_counter() - t0):.1f} ms")
@@ -262,4 +274,4 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    benchjson.run(main)

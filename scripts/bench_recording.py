@@ -5,7 +5,8 @@ file.  Scenario: ``run_episode`` bare beside ``run_episode`` with the :class:`Sc
 Prints seconds and the ratio (recorded / bare).  Memory: ``--episodes`` (default 5,000) grid episodes
 recorded into one file in a fresh process, written as they go (chunks of 500 episodes, the recorder's
 default) beside all at once (one chunk, as before), peak RSS of each.
-Usage: ``python scripts/bench_recording.py [--episodes N] [--memory-only]``.
+Usage: ``python scripts/bench_recording.py [--episodes N] [--memory-only] [--json [PATH]] [--quick]``
+(rows ``recording.*``, see scripts/benchjson.py; ``--quick``: 1,000 episodes in the memory rows).
 """
 from __future__ import annotations
 
@@ -17,6 +18,8 @@ from narrow_road.grid.rules import GridConfig
 from narrow_road.recording.grid import record_grid_episodes
 from narrow_road.recording.scenario import ScenarioLogger, log_road, make_scenario_env
 from narrow_road.recording.stream import open_recording
+
+import benchjson
 
 
 def timed(fn, repeat=3):
@@ -54,6 +57,8 @@ def memory_rows(episodes: int) -> None:
         print(f"grid recording, {episodes} episodes careful vs mixed, {label}: peak RSS {rss:,.0f} MB, "
               f"{dt:.1f} s, file {mb:.1f} MB")
     print(f"  memory: {b[0] / a[0]:.1f}x less written as they go")
+    benchjson.row("recording.grid.rss", f"record {episodes:,} grid episodes into one file as they go, peak RSS",
+                  a[0], "MB", peer=b[0], peer_name="all at once (one chunk)", better="lower", seconds=a[1])
 
 
 def main():
@@ -62,7 +67,10 @@ def main():
     ap.add_argument("--episodes", type=int, default=5000)
     ap.add_argument("--memory-only", action="store_true")
     ap.add_argument("--child", nargs=2, type=int, help=argparse.SUPPRESS)
+    benchjson.add_arguments(ap)
     args = ap.parse_args()
+    if args.quick:
+        args.episodes = min(args.episodes, 1000)
     if args.child:
         return _child(*args.child)
     if args.memory_only:
@@ -83,6 +91,8 @@ def main():
     rec = timed(rec_grid)
     print(f"grid, {K} episodes careful vs mixed: engine {bare:.3f} s, recorded {rec:.3f} s, "
           f"ratio {rec / bare:.1f}x ({rec / K * 1e3:.2f} ms per recorded episode)")
+    benchjson.row("recording.grid", f"{K} grid episodes careful vs mixed, recorded to a file", rec, "s",
+                  peer=bare, peer_name="the engine, not recorded", better="lower")
 
     env = make_scenario_env("passing-place", "tom")
     E = 5
@@ -96,8 +106,10 @@ def main():
     rec = timed(rec_scen, repeat=2)
     print(f"scenario, {E} episodes bay-careful vs tom: bare {bare:.3f} s, recorded {rec:.3f} s, "
           f"ratio {rec / bare:.2f}x")
+    benchjson.row("recording.scenario", f"{E} scenario episodes bay-careful vs tom, recorded", rec, "s",
+                  peer=bare, peer_name="the same episodes, not recorded", better="lower")
     memory_rows(args.episodes)
 
 
 if __name__ == "__main__":
-    main()
+    benchjson.run(main)

@@ -32,6 +32,8 @@ Run: ``.venv/bin/python scripts/bench_rl.py [--steps 100000] [--ppo-steps 50000]
     ``--native-only`` runs only (c).
 
 Each env-steps rate is the best of ``--repeat`` timed runs (the machine is shared).
+``--json [PATH]`` writes the rows (ids ``rl.*``, see ``scripts/benchjson.py``); ``--quick``: 20,000 steps per
+timed run in (a), 100,000 in (c), PPO 10,000 steps.
 """
 from __future__ import annotations
 
@@ -42,6 +44,7 @@ import gymnasium as gym
 import numpy as np
 
 import narrow_road  # noqa: F401  (registers the ids)
+import benchjson
 
 GRID = "narrow_road/GridRoad-v0"
 LAKE = "FrozenLake-v1"
@@ -151,12 +154,18 @@ def native_rows(steps: int, repeat: int) -> None:
             st = steps if label[0] in "la" else max(steps // 10, 2000)
             r = best(native_rate, repeat, lambda: GridRoadVectorEnv(N, humans=humans), N, st, 4)
             print(f"{'GridRoad-v0 native vector':<34}{label[:15]:<16}{N:>6}{r:>14,.0f}{r / cart:>12.2f}x")
+            benchjson.row(f"rl.native.{N}.{label.split()[0].replace(':', '-')}", f"GridRoad-v0 native vector env x{N:,}, humans "
+                          f"{label}", r, "env steps/CPU-s", peer=cart, peer_name="CartPole-v1 native vector",
+                          target=">= 5000000" if N == 1024 and label == "agent:careful" else None)
         r = best(native_rate, 1, lambda: GridRoadLoopVectorEnv(N, humans="agent:careful"), N, max(steps // 20, 2000), 4)
         print(f"{'GridRoad-v0 old loop vector env':<34}{'agent:careful':<16}{N:>6}{r:>14,.0f}{r / cart:>12.2f}x")
         dflt = "study's 4 (dflt)"
         for label, agents in ((dflt, None), ("semi-careful", "semi-careful")):
             r = best(native_rate, repeat, lambda: HumanSideVectorEnv(N, agents=agents), N, steps, 4)
             print(f"{'HumanSide-v0 native vector':<34}{label[:15]:<16}{N:>6}{r:>14,.0f}{r / cart:>12.2f}x")
+            benchjson.row(f"rl.human-side.{N}.{'default' if agents is None else agents}",
+                          f"HumanSide-v0 native vector env x{N:,}, agents {'the study four' if agents is None else agents}",
+                          r, "env steps/CPU-s", peer=cart, peer_name="CartPole-v1 native vector")
         r = best(native_rate, 1, lambda: gym.vector.SyncVectorEnv([HumanSideEnv for _ in range(N)]), N,
                  max(steps // 20, 2000), 4)
         print(f"{'HumanSide-v0 SyncVectorEnv':<34}{dflt:<16}{N:>6}{r:>14,.0f}{r / cart:>12.2f}x")
@@ -176,7 +185,11 @@ def main(argv=None):
     ap.add_argument("--no-ppo-peer", action="store_true", help="skip the FrozenLake PPO run")
     ap.add_argument("--native-only", action="store_true", help="only (c), the native vector envs")
     ap.add_argument("--native-steps", type=int, default=300_000, help="env steps per timed run in (c)")
+    benchjson.add_arguments(ap)
     args = ap.parse_args(argv)
+    if args.quick:
+        args.steps, args.native_steps = min(args.steps, 20_000), min(args.native_steps, 100_000)
+        args.ppo_steps = min(args.ppo_steps, 10_000)
     if args.native_only:
         return native_rows(args.native_steps, args.repeat)
 
@@ -199,6 +212,10 @@ def main(argv=None):
         gv = best(vector_rate, args.repeat, GRID, args.steps, args.num_envs, humans=humans)
         print(f"{'GridRoad-v0':<16}{humans:<16}{'single':<20}{g1:>12,.0f}{g1 / lake1:>14.2f}x")
         print(f"{'GridRoad-v0':<16}{humans:<16}{rows[1][0]:<20}{gv:>12,.0f}{gv / lakev:>14.2f}x")
+        benchjson.row(f"rl.grid.single.{humans.replace(':', '-')}", f"GridRoad-v0 single env, humans {humans}, random legal actions",
+                      g1, "env steps/s", peer=lake1, peer_name="FrozenLake-v1")
+        benchjson.row(f"rl.grid.sync{args.num_envs}.{humans.replace(':', '-')}", f"GridRoad-v0 make_vec sync x{args.num_envs}, "
+                      f"humans {humans}", gv, "env steps/s", peer=lakev, peer_name=f"FrozenLake-v1 sync x{args.num_envs}")
         go = best(vector_rate, args.repeat, GRID, args.steps, args.num_envs, own=True, humans=humans)
         print(f"{'GridRoad-v0':<16}{humans:<16}{'own vector x' + str(args.num_envs):<20}{go:>12,.0f}"
               f"{go / lakev:>14.2f}x")
@@ -231,7 +248,9 @@ def main(argv=None):
         f = ppo_wall(LAKE, args.ppo_steps)
         print(f"FrozenLake-v1 {f:8.1f} s  ({args.ppo_steps / f:,.0f} steps/s)   GridRoad/FrozenLake time ratio "
               f"{g / f:.2f}")
+    benchjson.row("rl.ppo.grid", f"SB3 PPO {args.ppo_steps:,} steps on GridRoad-v0, 4 envs, wall", g, "s",
+                  peer=None if args.no_ppo_peer else f, peer_name="FrozenLake-v1 PPO", better="lower")
 
 
 if __name__ == "__main__":
-    main()
+    benchjson.run(main)

@@ -33,6 +33,12 @@ Both envs step with a fixed action (NarrowRoad: advance - the oncoming pusher st
 model; two-way-v0: IDLE) and reset on episode end; the ratio is NarrowRoad steps/s over two-way-v0's.
 A cProfile run of NarrowRoad's step prints one line of what dominates the remaining cost (own time
 grouped by component); ``--profile`` adds the top functions.
+
+``--json [PATH]`` writes the rows (ids ``scenario.*``, see ``scripts/benchjson.py``); ``--quick`` runs PPO
+for 10,000 steps, ``drive`` for 1,000 episodes, the batched rows for 1 s each and the old-vs-new rows once.
+Per step and per vehicle-frame: the rows ``scenario.*.steps`` compare env steps/s with two-way-v0's, the rows
+``scenario.*.vehicle-frames`` the same runs counted as vehicle-frames (cars x simulation frames per step:
+NarrowRoad-v0 2 x 5, two-way-v0 its vehicles x 15).
 """
 from __future__ import annotations
 
@@ -54,6 +60,7 @@ import numpy as np
 import highway_env  # noqa: F401  (registers two-way-v0)
 
 import narrow_road  # noqa: F401  (registers NarrowRoad-v0)
+import benchjson
 
 
 def steps_per_second(env, action, steps: int) -> float:
@@ -100,7 +107,11 @@ def main():
     ap.add_argument("--baseline-runs", type=int, default=2, help="runs per side of the old-vs-new rows (best kept)")
     ap.add_argument("--no-baseline", action="store_true", help="skip the batched old-vs-new rows")
     ap.add_argument("--baseline-only", action="store_true", help="only the batched old-vs-new rows")
+    benchjson.add_arguments(ap)
     args = ap.parse_args()
+    if args.quick:
+        args.ppo_steps, args.drive_episodes = min(args.ppo_steps, 10_000), min(args.drive_episodes, 1000)
+        args.batched_seconds, args.baseline_runs = min(args.batched_seconds, 1.0), 1
     if args.baseline_only:
         batched_vs_baseline(args)
         return
@@ -119,6 +130,8 @@ def main():
     print(f"ratio (NarrowRoad / two-way): {nr_sps / two_sps:.1f}x   (target >= 3x)")
     sim_ratio = (nr_sps / nr.config["policy_frequency"]) / (two_sps / two.config["policy_frequency"])
     print(f"ratio in simulated seconds per wall second: {sim_ratio:.1f}x")
+    benchjson.row("scenario.single.steps", "NarrowRoad-v0, one highway-env env, default driver", nr_sps, "env steps/s",
+                  peer=two_sps, peer_name="two-way-v0")
     if not args.no_batched:
         batched_rows(nr_sps, two_sps, two, args)
         if not args.no_baseline:
@@ -127,6 +140,8 @@ def main():
         fast_rows(nr_sps, args)
     wall = episode_wall(30.0)
     print(f"30-second NarrowRoad episode: {wall * 1000:.1f} ms wall   (target < 300 ms)")
+    benchjson.row("scenario.episode-30s", "a 30-simulated-second NarrowRoad-v0 episode, wall", wall * 1000, "ms",
+                  better="lower", target="< 300")
     pr = cProfile.Profile()
     pr.enable()
     steps_per_second(nr, 0, 1000)
@@ -229,6 +244,10 @@ def batched_vs_baseline(args) -> None:
         print(f"  x{n:<5d} {driver:11s}: new {new['cpu']:8.0f}/CPU-s {new['wall']:8.0f}/wall-s   "
               f"old {old['cpu']:8.0f}/CPU-s {old['wall']:8.0f}/wall-s   ratio {new['cpu'] / old['cpu']:4.2f}x per CPU-s, "
               f"{new['wall'] / old['wall']:4.2f}x per wall-s" + ("   (target >= 100k at 4096)" if n == 4096 else ""))
+        benchjson.row(f"scenario.batched-vs-old.{n}.{driver.replace(':', '-')}",
+                      f"batched road x{n:,}, driver {driver}, vs the scene at {args.batched_baseline}",
+                      new["cpu"], "env steps/CPU-s", peer=old["cpu"], peer_name=f"batched @{args.batched_baseline}",
+                      target=">= 100000" if n == 4096 else None, wall=new["wall"], peer_wall=old["wall"])
 
 
 def drive_rates(episodes: int) -> tuple[float, float]:
@@ -316,16 +335,27 @@ def fast_rows(nr_sps: float, args) -> None:
     print(f"fast path NarrowRoad-v0 (FastRoadEnv)      : {f_sps:9.0f} env steps/s  {f_sps / nr_sps:5.1f}x the single env "
           f"(target >= 20k steps/s)")
     print(f"make_vec NarrowRoad-v0 x1 (fast engine)     : {v1:9.0f} env steps/s  {v1 / nr_sps:5.1f}x the single env")
+    benchjson.row("scenario.fast.steps", "NarrowRoad-v0 scalar fast path (FastRoadEnv), one env", f_sps, "env steps/s",
+                  peer=nr_sps, peer_name="NarrowRoad-v0 highway-env", target=">= 20000")
+    benchjson.row("scenario.fast.make-vec-1", "make_vec(NarrowRoad-v0, num_envs=1), fast engine", v1, "env steps/s",
+                  peer=nr_sps, peer_name="NarrowRoad-v0 highway-env")
     d_fast, d_hw = decision_rate("fast", sec), decision_rate("highway", sec)
     d_b64 = decision_rate("batched", sec, 64)
     print(f"pilot-epoch env decisions/s: fast {d_fast:7.0f}, highway-env {d_hw:6.0f} ({d_fast / d_hw:.1f}x), "
           f"batched x64 {d_b64:7.0f} per env-decision ({d_fast / d_b64:.1f}x one fast env)")
+    benchjson.row("scenario.decision.fast", "NarrowRoadDecision-v0, one env on the fast path", d_fast, "decisions/s",
+                  peer=d_hw, peer_name="its highway-env engine", batched_64=d_b64)
     if not args.no_ppo:
         walls = ppo_walls(args.ppo_steps, args.ppo_envs)
         cart = walls["CartPole-v1 PPO"][0]
         for name, (total, env) in walls.items():
             print(f"PPO {args.ppo_steps} steps, {args.ppo_envs} envs, {name:24s}: {total:6.1f} s (env {env:5.1f} s, "
                   f"{env / total:3.0%})  {total / cart:5.2f}x CartPole   (target <= 2x)")
+            if not name.startswith("CartPole"):
+                algo = name.split()[-1]
+                benchjson.row(f"scenario.ppo.{algo.lower()}", f"{algo} {args.ppo_steps:,} steps, {args.ppo_envs} envs, "
+                              "pilot-epoch decision env, wall", total, "s", peer=cart, peer_name="CartPole-v1 PPO",
+                              better="lower", target="ratio >= 0.5", env_seconds=env)
 
 
 def batched_rows(nr_sps: float, two_sps: float, two, args) -> None:
@@ -335,15 +365,27 @@ def batched_rows(nr_sps: float, two_sps: float, two, args) -> None:
     print(f"per vehicle-frame: NarrowRoad-v0 single {nr_sps * 2 * frames_nr:10.0f}/s  "
           f"two-way-v0 {vf_two:10.0f}/s  ratio {nr_sps * 2 * frames_nr / vf_two:.1f}x  "
           f"(per step {nr_sps / two_sps:.1f}x)")
+    vehicles_two = len(two.road.vehicles)
+    benchjson.row("scenario.single.vehicle-frames", "NarrowRoad-v0 single env per vehicle-frame (2 cars x 5 frames)",
+                  nr_sps * 2 * frames_nr, "vehicle-frames/s", peer=vf_two,
+                  peer_name=f"two-way-v0 ({vehicles_two} cars x {frames_two} frames)")
     for n in (1, 64, 4096):
         r = batched_rate(n, args.batched_seconds)
         print(f"batched NarrowRoad-v0 x{n:<5d}: {r:10.0f} env steps/s = {r * 2 * frames_nr:11.0f} vehicle-frames/s "
               f"(at most; fewer once cars arrive)  {r / nr_sps:7.1f}x the single env, "
               f"{r * 2 * frames_nr / vf_two:7.1f}x two-way-v0 per vehicle-frame   (targets: >= 100k steps/s at 4096, "
               f">= 20k for one env)")
+        benchjson.row(f"scenario.batched.{n}.steps", f"batched road, native vector env x{n:,}, default driver", r,
+                      "env steps/s", peer=two_sps, peer_name="two-way-v0",
+                      target={1: ">= 20000", 4096: ">= 100000"}.get(n), vs_single=r / nr_sps)
+        benchjson.row(f"scenario.batched.{n}.vehicle-frames", f"batched road x{n:,} per vehicle-frame (at most)",
+                      r * 2 * frames_nr, "vehicle-frames/s", peer=vf_two,
+                      peer_name=f"two-way-v0 ({vehicles_two} cars x {frames_two} frames)")
     b, sgl = drive_rates(args.drive_episodes)
     print(f"drive careful vs mixed: batched {b:8.0f} episodes/s ({args.drive_episodes} episodes in "
           f"{args.drive_episodes / b:.1f} s), single env {sgl:6.1f} episodes/s, ratio {b / sgl:.0f}x")
+    benchjson.row("scenario.drive", f"drive careful vs mixed, {args.drive_episodes:,} episodes, batched", b,
+                  "episodes/s", peer=sgl, peer_name="one highway-env episode after another")
 
 
 # where a function's own time goes: (label, path fragment), first match wins
@@ -397,4 +439,4 @@ CUM_STAGES = (
 
 
 if __name__ == "__main__":
-    main()
+    benchjson.run(main)

@@ -12,6 +12,8 @@ trees get a byte-code cache (in a temporary folder, whatever PYTHONDONTWRITEBYTE
 installed package has.
 
 Targets (issue 10): ``narrow-road --help`` under 0.3 s, ``narrow-road evaluate --episodes 1000`` under 0.5 s.
+``--json [PATH]`` writes the rows (ids ``startup.*``, see ``scripts/benchjson.py``); ``--quick`` takes the
+median of 3 runs.
 """
 from __future__ import annotations
 
@@ -24,6 +26,8 @@ import tarfile
 import tempfile
 import time
 from pathlib import Path
+
+import benchjson
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMANDS = {
@@ -110,7 +114,10 @@ def main() -> None:
                     help="interpreter of the baseline side (e.g. a venv with the dependencies it had)")
     ap.add_argument("--commands", default=None,
                     help="comma-separated names of COMMANDS to run (default all)")
+    benchjson.add_arguments(ap)
     a = ap.parse_args()
+    if a.quick:
+        a.runs = min(a.runs, 3)
     PYTHON["baseline"] = a.baseline_python
     commands = COMMANDS if a.commands is None else {k: COMMANDS[k] for k in a.commands.split(",")}
     if a.runs < 1:
@@ -140,6 +147,10 @@ def main() -> None:
             ok = "ok" if mo < TARGETS[name] else "over"
             print(f"{'narrow-road ' + name:<44}{mo:>10.3f}{statistics.median(oc):>7.3f}{mb:>15.3f}"
                   f"{statistics.median(bc):>7.3f}{mb / mo:>7.1f}x{TARGETS[name]:>7.1f} {ok}")
+            slug = "-".join("".join(c if c.isalnum() else " " for c in name).split())
+            benchjson.row(f"startup.{slug}", f"narrow-road {name}, fresh process, median of {a.runs}", mo, "s wall",
+                          peer=mb, peer_name=f"baseline {label.split()[-1].strip('()')}", better="lower",
+                          target=f"< {TARGETS[name]}", cpu=statistics.median(oc), peer_cpu=statistics.median(bc))
         for name, code in PEERS.items():     # peers, in the same run
             w, c = [], []
             for _ in range(a.runs):
@@ -149,4 +160,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    benchjson.run(main)

@@ -25,6 +25,9 @@ Bounded: loopback only, ``--seconds`` of load per server (default 15), then the 
 
     python scripts/bench_study.py                      # 200 participants, SQLite, one process, vs a14344b
     python scripts/bench_study.py --baseline none --postgres   # also two workers on PostgreSQL
+
+``--json [PATH]`` writes the rows (``study.*``, see scripts/benchjson.py; each server's numbers in the rows'
+``extra``); ``--quick`` is 8 seconds of load per server.
 """
 from __future__ import annotations
 
@@ -49,9 +52,18 @@ QUIZ = {"collide": "crash", "arrive": "30", "step": "1"}
 SURVEY = {"aggressively": 3, "generously": 4, "wisely": 5, "predictable": 4, "computer": 5, "drivinglicense": "valid"}
 BASELINE = "a14344b"
 
+import benchjson  # noqa: E402
+
+
+# an old tree patches typer 0.29's flag help on import (cli.vocab.plain_flags); the venv's typer 0.28 lacks the
+# patched method: mark the patch as done (it only changes --help's look)
+OLD_PRELUDE = ("try:\n    from typer import core as _core\n    _core.TyperOption._narrow_road_plain_flags = True\n"
+               "except ImportError:\n    pass\n")
+
 
 def start_server(code_root: Path, db_url: str, port: int, workers: int, agents: list[str]) -> subprocess.Popen:
-    cmd = [sys.executable, "-c", "import sys; from narrow_road.cli import main; sys.argv[0] = 'narrow-road'; main()",
+    prelude = "" if Path(code_root).resolve() == ROOT.resolve() else OLD_PRELUDE
+    cmd = [sys.executable, "-c", prelude + "import sys; from narrow_road.cli import main; sys.argv[0] = 'narrow-road'; main()",
            "study", "serve", "--db", db_url, "--host", "127.0.0.1", "--port", str(port),
            "--workers", str(workers), "--admin-token", "bench"]
     for a in agents:
@@ -300,8 +312,10 @@ def main():
                                                           "('none': skip)")
     ap.add_argument("--postgres", action="store_true", help="also two workers on a loopback PostgreSQL")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--json", action="store_true")
+    benchjson.add_arguments(ap)
     args = ap.parse_args()
+    if args.quick:
+        args.seconds = min(args.seconds, 8.0)
     args.agent = args.agent or ["careful", "aggressive"]
     args.think, args.page_think = pair(args.think, "--think"), pair(args.page_think, "--page-think")
     if not (1 <= args.participants <= 1000 and 0 < args.seconds <= 120):
@@ -320,9 +334,17 @@ def main():
         if args.postgres:
             with postgres_server() as pg:
                 rows.append(run_one("postgresql 2 workers", ROOT, new_database(pg), 2, args, free_port()))
-    if args.json:
-        print(json.dumps(rows, indent=2))
-        return
+    old = rows[0] if args.baseline != "none" else None
+    for r in rows:
+        if r is old:
+            continue
+        slug = "sqlite" if r["server"].startswith("sqlite") else "postgresql-2-workers"
+        what = f"study server, {args.participants} participants, {r['server'].split(' (')[0]}"
+        benchjson.row(f"study.{slug}.p99", what + ", move p99", r["p99_ms"], "ms", peer=old and old["p99_ms"],
+                      peer_name=old and old["server"], better="lower", target="< 50", **r)
+        benchjson.row(f"study.{slug}.cpu", what + ", server CPU per request", r["server_cpu_ms_per_request"],
+                      "ms CPU/request", peer=old and old["server_cpu_ms_per_request"], peer_name=old and old["server"],
+                      better="lower")
     cols = ["server", "moves", "moves_per_s", "requests_per_s", "p50_ms", "p99_ms", "max_ms", "games", "errors",
             "lost", "conformance", "server_cpu_ms_per_request", "client_cpu_ms_per_request", "load_avg_1min"]
     heads = ["server", "moves", "moves/s", "req/s", "p50 ms", "p99 ms", "max ms", "games", "errors", "lost",
@@ -345,4 +367,4 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    benchjson.run(main)
