@@ -237,6 +237,7 @@ class FastRoadEnv(gym.Env):
         c = self.config
         self._rewards = (float(c["step_reward"]), float(c["arrival_reward"]), float(c["collision_reward"]))
         cfg = self.scenario
+        self._cost = self._rewards[0] * self.dt / cfg.grid_step
         self._goal_x = (cfg.goal_x(AGENT), cfg.goal_x(HUMAN))
         self._look = cfg.lookahead > 0 or cfg.view != "cells"
         self._cell = cell_map(cfg).cell
@@ -244,6 +245,7 @@ class FastRoadEnv(gym.Env):
         self._scale = [(lo, hi - lo) for lo, hi in (r["x"], r["y"], r["vx"], r["vy"])]
         self.road = None
         self.cars: list[FastCar] = []
+        self._driver = self._abstraction = None
 
     # --- reset ------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -256,7 +258,11 @@ class FastRoadEnv(gym.Env):
         self.done = False
         self._rng = np.random.default_rng(int(self.np_random.integers(2 ** 63)))
         self.road = road = _Road()
-        self.driver = make_driver(c["driver"], c.get("driver_params") or {}, self.grid)
+        # one driver for all the episodes of this env (its reset draws the episode's parameters; a grid
+        # player keeps its per-board tables), as the engine keeps its policies
+        if self._driver is None:
+            self._driver = make_driver(c["driver"], c.get("driver_params") or {}, self.grid)
+        self.driver = self._driver
         ego_v = float(c["ego_cruise"] or cfg.speed_limit)
         ego = FastCar(road, cfg.start_x(AGENT), math.pi, ego_v, AGENT, "agent")
         human = FastCar(road, cfg.start_x(HUMAN), 0.0, cfg.speed_limit, HUMAN, "human")
@@ -265,7 +271,11 @@ class FastRoadEnv(gym.Env):
         params = ControlParams()
         self.controllers = [Controller(ego, cfg, ego_v, params, envelope=cfg.envelope),
                             Controller(human, cfg, None, params)]
-        self.abstraction = Abstraction(cfg, self.step_seconds)
+        if self._abstraction is None:
+            self._abstraction = Abstraction(cfg, self.step_seconds)
+        else:
+            self._abstraction.reset()
+        self.abstraction = self._abstraction
         now = self._cells()
         self.abstraction.update(*now, 0.0, *self._view_cells(now))
         self.driver.reset(self, HUMAN, self._rng)
@@ -359,9 +369,9 @@ class FastRoadEnv(gym.Env):
         return obs, float(self.scores[AGENT] - before), terminated, truncated, self._info()
 
     def _simulate_frames(self) -> None:
-        cfg, dt = self.scenario, self.dt
+        dt = self.dt
         step_r, arrive_r, crash_r = self._rewards
-        cost = step_r * dt / cfg.grid_step
+        cost = self._cost
         goal_a, goal_h = self._goal_x
         road = self.road
         cars = self.cars
@@ -370,10 +380,14 @@ class FastRoadEnv(gym.Env):
         ego, human = cars
         pa, pb = ego.position, human.position                # [x, y] lists, updated in place
         dx = dy = 0.0
-        for _ in range(self.frames):
+        frames = self.frames
+        for f in range(frames):
             vs = road.vehicles
-            if len(vs) == 2:
+            two = len(vs) == 2
+            if two:
                 # Road.act (both controllers), Road.step (both cars, then the pair's collision test)
+                still = ego.speed == 0.0 and human.speed == 0.0
+                modes = (ego_ctrl.mode, ego_ctrl.deferred, hum_ctrl.mode, hum_ctrl.deferred)
                 a_acc, a_st = _command(ego_ctrl, ego, human)
                 h_acc, h_st = _command(hum_ctrl, human, ego)
                 _move(ego, a_acc, a_st, dt)
@@ -385,27 +399,41 @@ class FastRoadEnv(gym.Env):
                     if will:
                         ego.impact = (t[0] / 2, t[1] / 2)
                         human.impact = (-t[0] / 2, -t[1] / 2)
+                        still = False
                     if inter:
                         ego.crashed = human.crashed = True
+                # a frame in which neither car moved nor changed mode is a fixed point of the frame map
+                # (the commands read nothing else that changes within a step): the rest are alike
+                still = (still and a_acc == 0.0 and a_st == 0.0 and h_acc == 0.0 and h_st == 0.0
+                         and modes == (ego_ctrl.mode, ego_ctrl.deferred, hum_ctrl.mode, hum_ctrl.deferred))
             else:
+                still = len(vs) == 1
                 for car in vs:
-                    acc, st = _command(car.pilot, car, None)
+                    ctrl = car.pilot
+                    still = still and car.speed == 0.0
+                    mode = (ctrl.mode, ctrl.deferred)
+                    acc, st = _command(ctrl, car, None)
                     _move(car, acc, st, dt)
+                    still = still and acc == 0.0 and st == 0.0 and mode == (ctrl.mode, ctrl.deferred)
             self.time += dt
             if not ego.arrived:
                 scores[0] += cost
                 if pa[0] <= goal_a and not ego.crashed:
                     self._arrive(ego, arrive_r)
+                    still = False
             if not human.arrived:
                 scores[1] += cost
                 if pb[0] >= goal_h and not human.crashed:
                     self._arrive(human, arrive_r)
-            if len(vs) == 2:              # the clearance (env._clearance; both moved this frame: dx, dy are now)
+                    still = False
+            if two:                       # the clearance (env._clearance; both moved this frame: dx, dy are now)
                 gx, gy = abs(dx) - LENGTH, abs(dy) - WIDTH
                 if gx <= 0 and gy <= 0:
                     g = 0.0
                 elif gx <= 0 or gy <= 0:  # hypot(a, 0) = a in any implementation
                     g = gx if gy <= 0 else gy
+                elif gx >= self.min_gap or gy >= self.min_gap:
+                    g = _INF              # hypot(gx, gy) >= max(gx, gy): not a new minimum
                 else:
                     g = float(np.hypot(gx, gy))                 # numpy's, as the single env
                 if g < self.min_gap:
@@ -417,6 +445,15 @@ class FastRoadEnv(gym.Env):
                         scores[side] += crash_r
                 break
             if not vs:
+                break
+            if still:                     # the remaining frames of this step: only the clock and the costs run
+                a_on, h_on = not ego.arrived, not human.arrived
+                for _ in range(frames - f - 1):
+                    self.time += dt
+                    if a_on:
+                        scores[0] += cost
+                    if h_on:
+                        scores[1] += cost
                 break
 
     def _arrive(self, car: FastCar, reward: float) -> None:

@@ -28,6 +28,14 @@ class GridPilot:
 
     def reset(self, grid: GridConfig, rng: np.random.Generator) -> None:
         self.policy.reset(grid, self.side, 1, rng)
+        # a humans model with a batch-1 move from the velocity state index (``act_index``: the same
+        # probabilities and the same single draw as ``act`` on that batch of one, as GridRoad-v0 and the
+        # batched road play it) moves without building an Observation; fetched after every reset (a
+        # population's is its participant's own); only for a policy without action values to record
+        p = self.policy
+        self._act_index = (getattr(p, "act_index", None) if self.side == HUMAN
+                           and type(p).action_values is Policy.action_values else None)
+        self._n1 = grid.n_cells + 1
         self._key = None
         self._last_time = -np.inf
         self.action = None
@@ -55,7 +63,21 @@ class GridPilot:
             return self.action, False
         epoch = (key != self._key or not held_ok
                  or env.time - self._last_time >= env.scenario.grid_step - 1e-9)
-        if epoch:
+        if epoch and self._act_index is not None:
+            # ab.observation(HUMAN, look, own) as a velocity state index: me = the human's own (stop)
+            # cells, other = the agent's (predicted) cells
+            mine = ab.own if own else ab.history
+            seen = ab.predicted if look else ab.history
+            lag = ab.lag
+            h, hp = mine[-1][1], (mine[0][1] if len(mine) > lag else -1)
+            a, ap = seen[-1][0], (seen[0][0] if len(seen) > lag else -1)
+            n1 = self._n1
+            j = (((a * (n1 - 1) + h) * n1 + ap + 1) * n1) + hp + 1
+            self.action = int(self._act_index(j, int(ab.time // ab._grid_step + 1e-9), rng))
+            self.values = None
+            self._key, self._last_time = key, env.time
+            self.epochs += 1
+        elif epoch:
             obs = ab.observation(self.side, lookahead=look, own=own)
             self.action = int(np.asarray(self.policy.act(obs, rng))[0])
             vals = self.policy.action_values(obs)
