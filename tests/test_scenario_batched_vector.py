@@ -77,6 +77,12 @@ def test_decision_vector_env_matches_pilot_decision_envs(engine):
             assert rew[i] == pytest.approx(r, abs=1e-9) and (term[i], trunc[i]) == (te, tr)
             assert info["action_mask"][i].tolist() == inf["action_mask"].tolist()
             assert info["decisions"][i] == inf["decisions"] and info["illegal"][i] == inf["illegal"]
+            # every key of the single env's info, column by column
+            assert set(PilotDecisionEnv.INFO_KEYS) <= set(info) and set(inf) == set(PilotDecisionEnv.INFO_KEYS)
+            for k in ("controller_mask", "action_unavailable", "outcome", "first"):
+                assert np.asarray(info[k][i]).tolist() == np.asarray(inf[k]).tolist(), k
+            for k in ("agent_score", "human_score", "time"):
+                assert info[k][i] == pytest.approx(inf[k], abs=1e-9), k
             ends += te or tr
     assert ends >= 1
 

@@ -94,6 +94,7 @@ class PilotDecisionEnv(gym.Env):
         self.action_space = spaces.Discrete(N_ACTIONS)
         self.observation_space = spaces.MultiDiscrete([c, c, c + 1, c + 1])
         self._obs, self._legal, self._done, self._info = None, np.ones(N_ACTIONS, bool), True, {}
+        self._illegal = False
         self.decisions = 0
 
     # -- helpers -----------------------------------------------------------------------------------
@@ -127,35 +128,51 @@ class PilotDecisionEnv(gym.Env):
             self._legal = np.asarray(o.legal[0], bool)
         return self._score - before, term, trunc
 
-    def _out_info(self, illegal: bool = False) -> dict:
+    # the info's keys, in the order of :meth:`_info_values` (the vector env builds its columns from it)
+    INFO_KEYS = ("action_mask", "illegal", "controller_mask", "action_unavailable", "outcome", "agent_score",
+                 "human_score", "time", "first", "decisions")
+
+    def _info_values(self) -> tuple:
+        """The info's values, in :attr:`INFO_KEYS` order."""
         i = self._info
-        return {"action_mask": self._legal.astype(np.int8), "illegal": bool(illegal),
-                "controller_mask": self.env.action_masks().astype(np.int8),
-                "action_unavailable": bool(i.get("action_unavailable", False)),
-                "outcome": i.get("outcome", "running"), "agent_score": float(i.get("agent_score", 0.0)),
-                "human_score": float(i.get("human_score", 0.0)), "time": float(i.get("time", 0.0)),
-                "first": i.get("first", ""), "decisions": self.decisions}
+        return (self._legal.astype(np.int8), self._illegal, self.env.action_masks().astype(np.int8),
+                bool(i.get("action_unavailable", False)), i.get("outcome", "running"),
+                float(i.get("agent_score", 0.0)), float(i.get("human_score", 0.0)), float(i.get("time", 0.0)),
+                i.get("first", ""), self.decisions)
+
+    def _out_info(self) -> dict:
+        return dict(zip(self.INFO_KEYS, self._info_values()))
 
     # -- gym API -----------------------------------------------------------------------------------
     def action_masks(self) -> np.ndarray:
         return self._legal.copy()
 
     def reset(self, *, seed=None, options=None):
+        self._begin(seed)
+        return self._obs.copy(), self._out_info()
+
+    def step(self, action):
+        r, term, trunc = self._act(action)
+        return self._obs.copy(), r, term, trunc, self._out_info()
+
+    # the work of reset / step without building their observation copy and info (the vector env reads
+    # ``_obs``, ``_legal`` and :meth:`_info_values` of its envs itself)
+    def _begin(self, seed) -> None:
         super().reset(seed=seed)
         s = int(seed) if seed is not None else int(self.np_random.integers(2 ** 31))
         _, info = self.env.reset(seed=s)
         self._rng = np.random.default_rng([s, 1])       # as scenario.evaluate.run_episode seeds its pilot
         self.pilot.reset(self.grid, self._rng)
         self._info, self._score, self._done, self.decisions = info, self._weighted(info), False, 0
+        self._illegal = False
         _, term, trunc = self._advance()
         self._done = term or trunc
-        return self._obs.copy(), self._out_info()
 
-    def step(self, action):
+    def _act(self, action) -> tuple[float, bool, bool]:
         if self._done:
             raise RuntimeError("PilotDecisionEnv.step called after the episode ended; call reset()")
         a = as_action(action, N_ACTIONS)
-        illegal = not self._legal[a]
+        illegal = self._illegal = not self._legal[a]
         if illegal:
             a = STAY                                    # as SB3Policy plays an illegal pick when driving
         self.pilot.action = a                           # the pilot holds the learner's manoeuvre
@@ -166,7 +183,7 @@ class PilotDecisionEnv(gym.Env):
             r2, term, trunc = self._advance()
             r += r2
         self._done = term or trunc
-        return self._obs.copy(), float(r), bool(term), bool(trunc), self._out_info(illegal)
+        return float(r), bool(term), bool(trunc)
 
     def close(self):
         self.env.close()

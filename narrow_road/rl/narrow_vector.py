@@ -291,8 +291,7 @@ class PilotDecisionVectorEnv(gym.vector.VectorEnv):
 
     metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP, "render_modes": []}
 
-    INFO_KEYS = ("action_mask", "illegal", "controller_mask", "action_unavailable", "outcome", "agent_score",
-                 "human_score", "time", "first", "decisions")
+    INFO_KEYS = PilotDecisionEnv.INFO_KEYS
     RESET_INFO_KEYS = ("action_mask", "_action_mask")   # same-step autoreset: the new episode's mask
 
     def __init__(self, num_envs: int = 1, preset: str = "passing-place", driver: str = DEFAULT_DRIVER,
@@ -308,10 +307,12 @@ class PilotDecisionVectorEnv(gym.vector.VectorEnv):
             self.scene, self.ref = scene_from_config(self.num_envs if self.engine == "batched" else 1, config)
         except (ScenarioConfigError, DriverError) as e:
             raise GridEnvConfigError(f"NarrowRoad-v0 config: {e}") from e
-        self.loop = None
+        # the fast path: one scalar decision env per env, stepped one after the other; the vector env
+        # reads their observation, mask and info values into its own arrays (no per-env info dicts)
+        self.singles = None
         if self.engine == "fast":
-            self.loop = _Loop([PilotDecisionEnv(preset, driver, driver_params, self.beta, scenario, engine="fast")
-                               for _ in range(self.num_envs)], self.INFO_KEYS)
+            self.singles = [PilotDecisionEnv(preset, driver, driver_params, self.beta, scenario, engine="fast")
+                            for _ in range(self.num_envs)]
         self.autoreset = _autoreset_mode(autoreset_mode)
         self.metadata = {**self.metadata, "autoreset_mode": self.autoreset}
         self.grid = self.scene.grid
@@ -404,17 +405,17 @@ class PilotDecisionVectorEnv(gym.vector.VectorEnv):
 
     # -- gym API -----------------------------------------------------------------------------------
     def action_masks(self) -> np.ndarray:
-        if self.loop is not None:
-            return np.stack([e.action_masks() for e in self.loop.envs])
         return self._legal.copy()
 
     def reset(self, *, seed=None, options=None):
         seeds = _seeds(seed, self.num_envs)
         self._pending[:] = False
         self._started = True
-        if self.loop is not None:
-            self.loop.reset(seeds)
-            return self.loop.stacked_obs(), self.loop.info()
+        if self.singles is not None:
+            for e, s in zip(self.singles, seeds):
+                e._begin(s)
+            self._gather()
+            return self._obs.copy(), self._singles_info()
         self._start(np.arange(self.num_envs), seeds)
         return self._obs.copy(), self._info()
 
@@ -426,10 +427,8 @@ class PilotDecisionVectorEnv(gym.vector.VectorEnv):
             raise ValueError(f"actions must be {self.num_envs} integers in 0..3 (advance, stay, pull over, "
                              f"return), got {actions!r}")
         a = a.astype(np.int64)
-        if self.loop is not None:
-            obs, rew, term, trunc, info, self._pending = self.loop.vector_step(
-                a.tolist(), self.autoreset, self._pending, self.RESET_INFO_KEYS)
-            return obs, rew, term, trunc, info
+        if self.singles is not None:
+            return self._step_singles(a.tolist())
         sc = self.scene
         nxt = self.autoreset == gym.vector.AutoresetMode.NEXT_STEP
         again = self._pending.copy() if nxt else np.zeros(self.num_envs, bool)
@@ -462,9 +461,58 @@ class PilotDecisionVectorEnv(gym.vector.VectorEnv):
 
     def close(self, **kwargs):
         self.ref.close()
-        if self.loop is not None:
-            for e in self.loop.envs:
-                e.close()
+        for e in self.singles or ():
+            e.close()
+
+    # -- the fast path (engine "fast") -------------------------------------------------------------
+    def _gather(self, idx=None) -> None:
+        """Copy the single envs' (all, or those in ``idx``) observations and legal masks into the arrays."""
+        envs = self.singles
+        for i in range(self.num_envs) if idx is None else idx:
+            self._obs[i] = envs[i]._obs
+            self._legal[i] = envs[i]._legal
+
+    def _singles_info(self) -> dict:
+        """The vector info of the single envs: their :meth:`PilotDecisionEnv._info_values` as columns."""
+        cols = list(zip(*[e._info_values() for e in self.singles]))
+        out = {}
+        for k, col in zip(self.INFO_KEYS, cols):
+            if k == "action_mask":
+                out[k] = self._legal.astype(np.int8)
+            elif k in ("outcome", "first"):
+                out[k] = np.array(col, dtype=object)
+            else:
+                out[k] = np.array(col)
+        true = np.ones(self.num_envs, bool)
+        out.update({"_" + k: true for k in self.INFO_KEYS})
+        return out
+
+    def _step_singles(self, actions: list):
+        n, envs = self.num_envs, self.singles
+        nxt = self.autoreset == gym.vector.AutoresetMode.NEXT_STEP
+        again = self._pending.tolist() if nxt else [False] * n
+        rew, term, trunc = [0.0] * n, [False] * n, [False] * n
+        for i, e in enumerate(envs):
+            if again[i]:
+                e._begin(None)                           # next-step autoreset: this step resets it
+            else:
+                rew[i], term[i], trunc[i] = e._act(actions[i])
+        self._gather()
+        info = self._singles_info()
+        term, trunc = np.array(term), np.array(trunc)
+        done = term | trunc
+        if nxt:
+            self._pending = done
+        elif done.any():
+            info["final_obs"] = self._obs.copy()
+            info["final_info"] = {k: v.copy() for k, v in info.items() if not k.startswith("_")}
+            info["_final_obs"] = info["_final_info"] = done
+            idx = np.flatnonzero(done).tolist()
+            for i in idx:
+                envs[i]._begin(None)
+            self._gather(idx)
+            info["action_mask"] = self._legal.astype(np.int8)   # the new episodes' (RESET_INFO_KEYS)
+        return self._obs.copy(), np.array(rew), term, trunc, info
 
 
 __all__ = ["NarrowRoadVectorEnv", "PilotDecisionVectorEnv", "FAST_MAX_ENVS", "ENGINES"]

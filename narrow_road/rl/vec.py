@@ -40,16 +40,18 @@ class SB3VecEnv(VecEnv):
     def step_wait(self):
         obs, rew, term, trunc, info = self.venv.step(self._actions)
         dones = term | trunc
-        infos = []
-        final = info.get("final_obs")
-        for i in range(self.num_envs):
-            d = {k: info[k][i] for k in self.INFO_KEYS if k in info}
-            if dones[i]:
-                src = info["final_info"]
-                d.update({k: src[k][i] for k in self.INFO_KEYS if k in src})
+        # each key's column as Python values once (what a DummyVecEnv's single envs put in their infos),
+        # then one dict per env
+        cols = [(k, info[k] if k.endswith("mask") else info[k].tolist()) for k in self.INFO_KEYS if k in info]
+        infos = [{k: c[i] for k, c in cols} for i in range(self.num_envs)]
+        if dones.any():
+            final, src = info["final_obs"], info["final_info"]
+            for i in np.flatnonzero(dones).tolist():
+                d = infos[i]
+                d.update({k: src[k][i] if k.endswith("mask") else src[k][i:i + 1].tolist()[0]
+                          for k in self.INFO_KEYS if k in src})
                 d["terminal_observation"] = final[i]
                 d["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
-            infos.append(d)
         return obs, np.asarray(rew, dtype=np.float32), dones, infos
 
     def seed(self, seed=None):
