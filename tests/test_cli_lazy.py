@@ -29,7 +29,7 @@ def test_help_imports_no_topic_module_and_nothing_heavy():
              "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('scipy', 'torch', 'highway_env', 'pandas',"
              " 'matplotlib', 'gymnasium', 'numpy', 'stable_baselines3', 'rerun', 'typer', 'click', 'rich')"
              " or (m.startswith('narrow_road.cli.') and m not in ('narrow_road.cli.app', 'narrow_road.cli.vocab', 'narrow_road.cli.topics',"
-             " 'narrow_road.cli.common', 'narrow_road.cli.commands', 'narrow_road.cli.topics')))\n"
+             " 'narrow_road.cli.common', 'narrow_road.cli.commands', 'narrow_road.cli.topics', 'narrow_road.cli.plain')))\n"
              "print('LOADED', bad, file=sys.stderr)")
     assert r.returncode == 0, r.stderr
     assert "LOADED []" in r.stderr, r.stderr

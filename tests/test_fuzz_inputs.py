@@ -360,7 +360,7 @@ def test_cli_replay_of_a_markup_game_id_and_a_full_disk(tmp_path, monkeypatch):
 
 
 def test_cli_unexpected_errors_are_one_line_with_a_hint_and_debug_shows_them(monkeypatch):
-    import narrow_road.cli.evaluation as cli_evaluation
+    import narrow_road.cli.evaluation_run as cli_evaluation   # the command's work (plain and Typer paths)
 
     def boom(*a, **k):
         raise KeyError("surprise")

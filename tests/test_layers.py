@@ -45,10 +45,11 @@ LAYERS = [
     {"cli"},
 ]
 # third-party packages heavy enough to import only where used (seconds of start-up between them; numpy
-# and gymnasium: 0.3-0.5 s each, more than `narrow-road --help` may take)
+# and gymnasium: 0.3-0.5 s each, more than `narrow-road --help` may take), and the standard library's process
+# pools (multiprocessing and concurrent.futures: 25-40 ms, a tenth of a short `evaluate`, which runs in one)
 HEAVY = {"numpy", "gymnasium", "torch", "stable_baselines3", "sb3_contrib", "highway_env", "ray", "scipy", "matplotlib", "pandas",
          "rerun", "pyarrow", "pettingzoo", "fastapi", "starlette", "pydantic", "sqlalchemy", "uvicorn", "psycopg",
-         "pygame", "selenium", "typer", "click", "rich"}
+         "pygame", "selenium", "typer", "click", "rich", "multiprocessing", "concurrent"}
 # cycles (all import levels) that are known and owned: each entry names its owner, who removes it (their
 # modules' function-level imports are left to the owner too) - none today
 KNOWN_CYCLES: list[set[str]] = []

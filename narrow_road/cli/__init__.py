@@ -5,12 +5,14 @@ Every command prints a readable table by default and machine-readable JSON with 
 """
 from __future__ import annotations
 
+import errno
 import os
 import sys
 import types
 
 from narrow_road import __version__
 from narrow_road.cli.commands import COMMANDS, set_topic_loader, top_help  # noqa: F401  (COMMANDS re-exported)
+from narrow_road.cli.plain import parse as parse_plain, run as run_plain
 from narrow_road.cli.topics import load_topic
 from narrow_road.files import check_writable
 
@@ -67,10 +69,26 @@ def _one_line(e: BaseException) -> str:
     return msg if len(msg) <= 400 else msg[:397] + "..."
 
 
+def _run_plain(command: str, values: dict) -> None:
+    """Run a plain call as the Typer app would: a broken pipe on stdout exits 1 quietly (click's way); a
+    ``typer.Exit`` (should a command's module have loaded Typer after all) exits with its code."""
+    try:
+        run_plain(command, values)
+    except OSError as e:
+        if e.errno != errno.EPIPE:
+            raise
+        sys.stdout = open(os.devnull, "w")      # nothing more reaches the closed pipe (no error at exit)
+        sys.exit(1)
+    except Exception as e:
+        code = getattr(e, "exit_code", None)
+        if type(e).__module__.startswith("typer") and isinstance(code, int):
+            sys.exit(code)
+        raise
+
+
 def main(argv: list[str] | None = None):  # console script entry point
     """Run the CLI: any error is one ``error: ...`` line on stderr and a non-zero exit, never a traceback
     (set NARROW_ROAD_DEBUG=1 to see it); an --out that cannot be written stops before the work."""
-    import errno
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv in ([], ["--help"]):        # the top-level help from the command table, without Typer
         sys.stdout.write(top_help())
@@ -84,9 +102,13 @@ def main(argv: list[str] | None = None):  # console script entry point
         if why:
             sys.stderr.write(f"error: {why}\n")
             sys.exit(2)
-    from narrow_road.cli.app import app  # Typer, click and rich (heavy at start-up): every other call
+    plain = parse_plain(argv)      # a plain call of a command that runs without Typer (cli/plain.py), or None
     try:
-        app(args=argv, prog_name="narrow-road")
+        if plain is not None:
+            _run_plain(*plain)
+        else:
+            from narrow_road.cli.app import app  # Typer, click and rich (heavy at start-up): every other call
+            app(args=argv, prog_name="narrow-road")
     except SystemExit:
         raise
     except BaseException as e:  # noqa: BLE001 - the last line of defence: one line, no traceback

@@ -1,13 +1,11 @@
 """Shared helpers of the CLI: consoles, JSON on stdout, tables, errors (files are written by
-:mod:`narrow_road.files`).  rich (~0.1 s of imports) loads on first use of :data:`console`,
+:mod:`narrow_road.files`); no Typer (a plain call of :mod:`narrow_road.cli.plain` runs without it).  rich (~0.1 s of imports) loads on first use of :data:`console`,
 :data:`err_console` or :func:`table`: a command run with ``--json`` or stopped by an error does not
 need it (an error line is plain text unless stderr is a terminal)."""
 from __future__ import annotations
 
 import os
 import sys
-
-import typer
 
 from narrow_road.files import OutputError, check_output, to_json
 
@@ -67,7 +65,14 @@ def fail(msg: str, code: int = 2):
     else:
         sys.stderr.write(f"error: {line}\n")
         sys.stderr.flush()
-    raise typer.Exit(code)
+    raise _exit(code)
+
+
+def _exit(code: int) -> BaseException:
+    """The exit of :func:`fail`: ``typer.Exit`` under the Typer app (what every command raised), a plain
+    ``SystemExit`` on the path that runs a command without Typer (:mod:`narrow_road.cli.plain`)."""
+    typer = sys.modules.get("typer")
+    return typer.Exit(code) if typer is not None else SystemExit(code)
 
 
 FORCE_HELP = "overwrite even a shipped file or one of this command's inputs"

@@ -1,82 +1,17 @@
 """CLI command ``evaluate``: agents against a population, with statistics (a topic of its own, so that
 the command loads the engine and the statistics but not the data-gathering, the report or the planners
-unless an agent SPEC needs them)."""
+unless an agent SPEC needs them).  The command's work is :mod:`narrow_road.cli.evaluation_run`, which
+a plain call (:mod:`narrow_road.cli.plain`) runs without Typer."""
 from __future__ import annotations
 
 from pathlib import Path
 from typing import List, Optional
 
-import numpy as np
 import typer
 
 from narrow_road.cli.app import app
-from narrow_road.cli.vocab import check_out
-from narrow_road.cli import common
-from narrow_road.cli.common import FORCE_HELP, fail, guard_out, print_json, table
-from narrow_road.data.io import DatasetError, DatasetWriter
-from narrow_road.grid.rules import GameConfigError, GridConfig
-from narrow_road.registry import SpecError, make_agent, make_humans
-from narrow_road.experiments.parallel import make_executor
-from narrow_road.experiments.streaming import DEFAULT_CHUNK, compare_streams, evaluate_many, evaluate_stream
-
-
-def _progress():
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn  # ~20 ms: shown
-    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                    console=common.console, transient=True)
-
-
-def _cfg(max_steps: int):
-    try:
-        return GridConfig(max_steps=max_steps)
-    except GameConfigError as e:
-        fail(str(e))
-
-
-def _check_specs(agents: list[str], humans: str, cfg):
-    for kind, spec, make in [*(("agent", a, make_agent) for a in agents), ("humans", humans, make_humans)]:
-        try:
-            make(spec, cfg)
-        except SpecError as e:
-            fail(str(e))
-        except (OSError, ValueError) as e:
-            fail(f"{kind} {spec!r}: {e}")
-
-
-def evaluate_agents(cfg, agents: list[str], humans: str, episodes: int, seed: int, *, workers: int = 1,
-                    record: bool = False, baseline: str | None = None, progress=None, chunk: int | None = None,
-                    on_chunk=None, ray_address: str | None = None) -> dict:
-    """Run every agent on one population with one seed (common random numbers: the same participants
-    for every agent) and compare each with the baseline (``sarl`` if evaluated, else the first agent).
-
-    The engine runs in chunks (:mod:`narrow_road.experiments.streaming`): memory does not grow with
-    ``episodes``; ``on_chunk(agent, k, result)`` receives each chunk (its games when ``record``).
-    ``workers > 1`` spreads the chunks over processes, ``ray_address`` over a Ray cluster (record-less);
-    the numbers do not depend on either.  ``progress(done, total)`` counts chunks."""
-
-    chunk = chunk or DEFAULT_CHUNK
-    names = list(dict.fromkeys(agents))
-    if not record and on_chunk is None and (workers > 1 or ray_address):
-        executor = make_executor(workers, ray_address)
-        try:     # every chunk of every agent is one job: the agents run side by side
-            res = evaluate_many(cfg, names, humans, episodes, seed, chunk=chunk, executor=executor,
-                                progress=progress)
-        finally:
-            executor.close()
-        by_name = dict(zip(names, res))
-    else:
-        by_name = {}
-        per = -(-episodes // chunk)
-        for i, a in enumerate(names):
-            cb = None if on_chunk is None else (lambda k, r, a=a: on_chunk(a, k, r))
-            pr = None if progress is None else (lambda d, n, i=i: progress(i * per + d, per * len(names)))
-            by_name[a] = evaluate_stream(cfg, a, humans, episodes, seed, chunk=chunk, record=record, on_chunk=cb,
-                                         progress=pr)
-    if baseline is None:
-        baseline = "sarl" if "sarl" in by_name else names[0]
-    comps = compare_streams(by_name, baseline, np.random.default_rng(seed)) if len(names) > 1 else []
-    return {"humans": humans, "episodes": episodes, "seed": seed, "baseline": baseline,
-            "results": [by_name[a] for a in names], "comparisons": comps}
+from narrow_road.cli.common import FORCE_HELP
+from narrow_road.cli.evaluation_run import run_evaluate
 
 
 @app.command()
@@ -103,72 +38,4 @@ def evaluate(
     against a baseline (Welch and Mann-Whitney, Holm-corrected; bootstrap CIs of the differences).
     Any number of episodes at constant memory (the engine runs in chunks; --out streams the games).
     """
-    guard_out(out, [], force)
-    cfg = _cfg(max_steps)
-    check_out(out)
-    _check_specs(agent, humans, cfg)
-    if baseline is not None and baseline not in agent:
-        fail(f"--baseline {baseline!r} is not one of the --agent SPECs {agent}")
-    if out is not None and ray_address:
-        fail("--out writes every game on this machine; run it without --ray-address")
-    from contextlib import nullcontext
-
-    names = list(dict.fromkeys(agent))
-    writer = None
-    if out is not None:
-        if out.suffix.lower() not in (".jsonl", ".parquet"):
-            fail(f"--out {out}: use a .jsonl or .parquet file")
-        # the games go to the file chunk by chunk; it replaces --out only once every game is in it
-        writer = DatasetWriter(out, games=episodes * len(names), n=cfg.n, bays=cfg.bays,
-                               source=f"narrow-road evaluate vs {humans}, seed {seed}")
-    on_chunk = None if writer is None else (lambda a, k, r: writer.write(r.dataset.games))
-
-    def run(progress=None):
-        return evaluate_agents(cfg, agent, humans, episodes, seed, workers=workers, record=out is not None,
-                               baseline=baseline, chunk=chunk, on_chunk=on_chunk, ray_address=ray_address,
-                               progress=progress)
-
-    try:
-        with writer if writer is not None else nullcontext():
-            if json_out:
-                rep = run()
-            else:
-                with _progress() as p:
-                    task = p.add_task(f"evaluating on {humans} (chunks)", total=-(-episodes // chunk) * len(names))
-                    rep = run(lambda done, total: p.update(task, completed=done, total=total))
-    except DatasetError as e:
-        fail(str(e))
-    if json_out:
-        print_json({"humans": humans, "episodes": episodes, "seed": seed, "baseline": rep["baseline"],
-                    "summaries": [r.summary.to_dict() for r in rep["results"]],
-                    "comparisons": [c.to_dict() for c in rep["comparisons"]],
-                    "out": str(out) if out else None})
-        return
-    rows = []
-    for r in rep["results"]:
-        s = r.summary
-        rows.append([s.agent, _ci(s.agent_score), _ci(s.human_score), _ci(s.welfare),
-                     f"{s.collision_rate.rate:.3f}", f"{s.timeout_rate.rate:.3f}", f"{s.mean_steps:.1f}",
-                     " ".join(f"{k}={v:.2f}" for k, v in s.first.items() if v)])
-    common.console.print(table(f"{humans}: {episodes} episodes per agent, seed {seed} (95% CIs)",
-                        ["agent", "agent score [game units]", "human score [game units]",
-                         "welfare [game units]", "collision [rate]", "timeout [rate]", "steps [grid steps]",
-                         "first through [share]"], rows))
-    if rep["comparisons"]:
-        crow = [[c.x, c.measure, f"{c.diff:+.2f} [{c.diff_low:+.2f}, {c.diff_high:+.2f}]",
-                 _p(c.welch_p), _p(c.p_holm), _p(c.mwu_p), _p(c.mwu_p_holm)] for c in rep["comparisons"]]
-        common.console.print(table(f"against {rep['baseline']} (Holm over {len(crow)} comparisons)",
-                            ["agent", "measure", "difference [bootstrap 95% CI]", "Welch p", "Holm", "MWU p",
-                             "Holm"], crow))
-    if out is not None:
-        common.console.print(f"wrote {out}")
-
-
-def _ci(m) -> str:
-    return f"{m.mean:.2f} [{m.low:.2f}, {m.high:.2f}]"
-
-
-def _p(p: float) -> str:
-    if p != p:
-        return "n/a"
-    return "<1e-4" if p < 1e-4 else f"{p:.4f}"
+    run_evaluate(agent, humans, episodes, seed, workers, out, baseline, max_steps, chunk, ray_address, json_out, force)

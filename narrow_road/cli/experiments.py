@@ -11,7 +11,7 @@ from narrow_road.cli.app import app
 from narrow_road.cli.vocab import check_out, hidden, many, one
 from narrow_road.cli import common
 from narrow_road.cli.common import FORCE_HELP, escape, fail, guard_out, print_json, table
-from narrow_road.cli.evaluation import _cfg, _check_specs, _progress, evaluate_agents  # noqa: F401 (re-exported)
+from narrow_road.cli.evaluation_run import _cfg, _check_specs, _progress, evaluate_agents  # noqa: F401 (re-exported)
 from narrow_road.data.io import DatasetError, write_dataset
 from narrow_road.experiments.collect import collect as run_collect
 from narrow_road.experiments.report import ReportOptions, reproduce as run_reproduce

@@ -13,8 +13,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import typer
-
 from narrow_road.cli.common import fail, guard_out
 from narrow_road.files import SHIPPED
 
@@ -30,6 +28,7 @@ REPO_POLICIES = PACKAGE_DIR.parent / "policies"
 def plain_flags() -> None:
     """Show flags (``--json``, ``--help``, ``--grid`` ...) without a value placeholder in the help: typer
     0.29 prints ``<bool>`` after every flag, which reads as ``--json true`` (then an error)."""
+    import typer.core  # Typer (heavy at start-up): only where the Typer app is built
     core = typer.core
     if getattr(core.TyperOption, "_narrow_road_plain_flags", False):
         return
@@ -119,6 +118,7 @@ def unused(mode: str, **given) -> None:
 
 def hidden(default=None, *decls: str):
     """A hidden option (an old spelling kept for one release)."""
+    import typer  # Typer (heavy at start-up): only where a Typer command is declared
     return typer.Option(default, *decls, hidden=True)
 
 
