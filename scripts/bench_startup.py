@@ -47,6 +47,11 @@ TARGETS = {"--help": 0.3, "evaluate --episodes 1000": 0.5, "evaluate (study) 100
 PEERS = {"python -c pass": "pass", "python -c 'import numpy'": "import numpy",
          "python -c 'import gymnasium'": "import gymnasium"}
 HEAVY = "import scipy.stats, highway_env  # the old start-up's heavy imports\n"
+# a git baseline older than c41c90e patches typer 0.29's flag help on import (cli.vocab.plain_flags) and fails
+# under the venv's typer 0.28, which lacks the patched method: mark the patch as done (it only changes --help's
+# look; the old CLI imports typer at start anyway).  Or run the baseline under its own venv (--baseline-python).
+OLD_TYPER = ("try:\n    from typer import core as _core\n    _core.TyperOption._narrow_road_plain_flags = True\n"
+             "except ImportError:\n    pass\n")
 
 
 def _git(*args: str) -> str:
@@ -126,7 +131,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         PYCACHE = str(Path(tmp) / "pycache")
         base, label = baseline_tree(a.baseline, Path(tmp) / "base")
-        prelude = "" if base is not None else HEAVY
+        prelude = (OLD_TYPER if PYTHON["baseline"] == PYTHON["ours"] else "") if base is not None else HEAVY
         base = base or ROOT
         for args in commands.values():          # warm the byte-code caches of both trees
             run_once(ROOT, args)
