@@ -236,7 +236,8 @@ def render(runs: list[dict], results_name: str = "benchmarks/speed-results.json"
              "|---|---|---|---|---|---|---|---|---|"]
     for s in rows:
         peer = "-" if s["peer"][0] is None else f"{s['peer_name'] or 'peer'}: {fmt_range(*s['peer'])}"
-        runs_cell = f"{s['n']}{' quick' if s['quick'] else ''} @{s['commit']}"
+        sha, _, dirty = s["commit"].partition("+")
+        runs_cell = f"{s['n']}{' quick' if s['quick'] else ''} @{sha[:7]}{'+' + dirty if dirty else ''}"
         lines.append("| " + " | ".join(_cell(c) for c in (
             f"`{s['id']}`", s["what"], s["units"], fmt_range(*s["ours"]), peer, fmt_range(*s["ratio"], "x"),
             _target_cell(s), _load_cell(*s["load"]), runs_cell)) + " |")
