@@ -13,6 +13,7 @@ Importing this package registers the humans SPECs: the named populations, ``stud
 from narrow_road.data import safejson
 from narrow_road.humans import populations  # noqa: F401  (registers the named populations and pop:)
 from narrow_road.humans import study_model  # noqa: F401  (registers study)
+from narrow_road.humans import random_effects  # noqa: F401  (registers the trait recipe)
 from narrow_road.humans.bc import load_bc
 from narrow_road.humans.ensemble import load_humans_file
 from narrow_road.humans.laplace import LaplaceModel
