@@ -46,17 +46,51 @@ SPEC_PROVIDERS = (
 # first looked up among the other providers' names and prefixes, and these load only when it is not
 # there (``sb3:...``) or when every SPEC is listed (:mod:`narrow_road.registry`)
 HEAVY_PROVIDERS = ("narrow_road.rl.specs",)
+# The providers that register each SPEC name and prefix (``kind -> name -> providers``), so a look-up imports
+# only those: the planners and the equilibria cost a short command's start-up (~0.05 s) that ``evaluate
+# --agent careful`` does not need.  A SPEC not named here loads every provider, as before.
+# ``tests/test_registry_index.py`` checks that every registered name is here, under the provider that
+# registers it.
+_AGENTS_PKG, _HUMANS_PKG = ("narrow_road.agents",), ("narrow_road.humans",)
+_PLANNED = ("narrow_road.planning.agents", "narrow_road.experiments.collect")   # + their fallback data
+SPEC_INDEX = {
+    "agent": {**dict.fromkeys(("random", "fresh-random", "careful", "semi-careful", "aggressive",
+                               "semi-aggressive", "table:", "played:"), _AGENTS_PKG),
+              **dict.fromkeys(("vi", "vel-vi", "social-vi", "sarl", "altruist"), _PLANNED),
+              **dict.fromkeys(("theorem-A", "theorem-B", "theorem-B-yield"), ("narrow_road.equilibria.theorem",))},
+    "humans": {**dict.fromkeys(("uniform-random", "cautious", "assertive", "mixed", "study-fit", "study", "pop:",
+                                "model:", "bc:"), _HUMANS_PKG),
+               **dict.fromkeys(("table:", "agent:"), _AGENTS_PKG)},
+}
 _loaded = False
+_imported: set[str] = set()
 
 
-def load_providers(heavy: bool = True) -> None:
+def spec_providers(kind: str, spec: str) -> tuple[str, ...]:
+    """The providers :data:`SPEC_INDEX` names for an agent (``kind="agent"``) or humans SPEC, or ()."""
+    index = SPEC_INDEX.get(kind, {})
+    spec = spec.strip()
+    if spec in index:
+        return index[spec]
+    prefix, colon, _ = spec.partition(":")
+    return index.get(prefix + ":", ()) if colon else ()
+
+
+def load_providers(heavy: bool = True, only: tuple[str, ...] | None = None) -> None:
     """Import every SPEC provider once (each registers itself on import); ``heavy=False``: all but
-    :data:`HEAVY_PROVIDERS`."""
+    :data:`HEAVY_PROVIDERS`; ``only``: just these (:func:`spec_providers`)."""
     global _loaded
+    if only is not None:
+        for mod in only:
+            if mod not in _imported:
+                importlib.import_module(mod)
+                _imported.add(mod)
+        return
     if not _loaded:
         for mod in SPEC_PROVIDERS:
             if heavy or mod not in HEAVY_PROVIDERS:
                 importlib.import_module(mod)
+                _imported.add(mod)
         _loaded = heavy
 
 _ENVS = {

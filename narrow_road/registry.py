@@ -5,8 +5,10 @@ An agent SPEC is a registered name (``careful``, ``sarl``, ...) or a prefixed fo
 or ``table:PATH#NAME``.  Sub-packages register their names and prefixes with the decorators below; the
 registering modules (the providers) are named in :data:`narrow_road.SPEC_PROVIDERS` and imported on the
 first look-up, so ``import narrow_road`` stays light and this low module imports nothing above it.  A
-look-up tries the light providers first and loads :data:`narrow_road.HEAVY_PROVIDERS` (gymnasium's) only
-for a SPEC they do not know, so ``evaluate --agent careful`` never imports gymnasium.
+look-up imports the providers :data:`narrow_road.SPEC_INDEX` names for the SPEC first (``careful`` needs
+neither the planners nor the equilibria), then the light providers, and loads
+:data:`narrow_road.HEAVY_PROVIDERS` (gymnasium's) only for a SPEC they do not know, so ``evaluate --agent
+careful`` never imports gymnasium.
 Providers of saved policies also register a *catalogue* (:func:`register_catalogue`): what
 :func:`saved_policies` lists, e.g. the shipped SB3 policies with their manifests.
 Unknown SPECs raise :class:`SpecError` listing every valid name and form.
@@ -15,7 +17,7 @@ from __future__ import annotations
 
 from typing import Callable
 
-from narrow_road import load_providers
+from narrow_road import load_providers, spec_providers
 from narrow_road.grid.rules import GridConfig
 
 # name -> factory(cfg, **kw) -> Policy ; prefix -> factory(rest, cfg, **kw) -> Policy
@@ -84,8 +86,15 @@ def _load_providers(heavy: bool = True):
 
 def _resolve(spec: str, names, prefixes, kind: str, cfg: GridConfig, **kw):
     spec = spec.strip()
-    for heavy in (False, True):      # the light providers first: most SPECs need no gymnasium (module doc)
-        _load_providers(heavy)
+    # the providers the index names for this SPEC first, then the light ones, then all (module doc)
+    for stage in ("indexed", "light", "all"):
+        if stage == "indexed":
+            only = spec_providers("agent" if kind == "agent" else "humans", spec)
+            if not only:
+                continue
+            load_providers(only=only)
+        else:
+            _load_providers(stage == "all")
         if spec in names:
             return names[spec][0](cfg, **kw)
         if ":" in spec:
