@@ -29,7 +29,7 @@ import math
 import gymnasium as gym
 import numpy as np
 
-from narrow_road.grid.rules import ADVANCE, AGENT, HUMAN, NONE, STAY, UP
+from narrow_road.grid.rules import ACTION_NAMES, ADVANCE, AGENT, HUMAN, NONE, STAY, UP
 from narrow_road.scenario.abstraction import Abstraction, cell_map, predicted_cells, stop_cells
 from narrow_road.scenario.controller import BAY, ROAD, TO_BAY, TO_ROAD, ControlParams, Controller
 from narrow_road.scenario.drivers import make_driver
@@ -246,6 +246,9 @@ class FastRoadEnv(gym.Env):
         self.road = None
         self.cars: list[FastCar] = []
         self._driver = self._abstraction = None
+        self._memo_key = None
+        self._time_limit = cfg.time_limit
+        self._flat_zero = np.zeros(14 + 4 * self.n_slots + 1, np.float32)
 
     # --- reset ------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -276,8 +279,10 @@ class FastRoadEnv(gym.Env):
         else:
             self._abstraction.reset()
         self.abstraction = self._abstraction
-        now = self._cells()
-        self.abstraction.update(*now, 0.0, *self._view_cells(now))
+        self._memo_key = None
+        self._mask_at = None
+        now, view = self._scene_cells()
+        self.abstraction.update(now[0], now[1], 0.0, view[0], view[1])
         self.driver.reset(self, HUMAN, self._rng)
         self.controllers[HUMAN].envelope = bool(cfg.envelope and getattr(self.driver, "envelope", False))
         v0 = self.driver.cruise
@@ -292,6 +297,21 @@ class FastRoadEnv(gym.Env):
         self.decisions = {AGENT: None, HUMAN: None}
         self._last_exec = (None, False)
         return (self._observe() if self.observe else None), self._info()
+
+    def _scene_key(self) -> tuple:
+        """What the cells, the view cells and the observation's kinematics are a function of."""
+        a, h = self.cars
+        pa, ph = a.position, h.position
+        return (pa[0], pa[1], ph[0], ph[1], a.heading, h.heading, a.speed, h.speed, a.arrived, h.arrived)
+
+    def _scene_cells(self):
+        """(cells, view cells) of the scene now, memoised on :meth:`_scene_key` (a step in which neither
+        car moved - two cars standing - reuses the last step's)."""
+        key = self._scene_key()
+        if key != self._memo_key:
+            now = self._cells()
+            self._memo_key, self._memo_cells, self._memo_kin = key, (now, self._view_cells(now)), None
+        return self._memo_cells
 
     def _cells(self) -> tuple[int, int]:
         a, h = self.cars
@@ -309,9 +329,17 @@ class FastRoadEnv(gym.Env):
 
     # --- the env's API for drivers, pilots and recorders ------------------------------------------
     def action_masks(self) -> np.ndarray:
-        if self.cars[AGENT].arrived or self.done:
-            return np.array([False, True, False, False])
-        return np.array(self.controllers[AGENT].available_list())
+        return np.array(self._mask(), bool)
+
+    def _mask(self) -> list[bool]:
+        """The ego's available manoeuvres as 4 bools, computed once per step (nothing changes it in between)."""
+        ctrl = self.controllers[AGENT]
+        at = (self._memo_key, ctrl.mode, self.done)          # what the ego's mask is a function of
+        if self._mask_at != at:
+            self._mask_at = at
+            self._mask_list = ([False, True, False, False] if self.cars[AGENT].arrived or self.done
+                               else ctrl.available_list())
+        return self._mask_list
 
     # the single env's own record of a side's decision (it reads only ``decisions`` and ``time``)
     note_decision = NarrowRoadEnv.note_decision
@@ -324,7 +352,6 @@ class FastRoadEnv(gym.Env):
     def step(self, action):
         if self.road is None:
             raise RuntimeError("call reset() before step()")
-        cfg = self.scenario
         ego_ctrl, hum_ctrl = self.controllers
         ego, human = self.cars
         if self._action_kind == "manoeuvre":
@@ -335,9 +362,12 @@ class FastRoadEnv(gym.Env):
             executed, unavailable = ego_ctrl.apply(a) if not ego.arrived else (1, False)
             d = self.decisions[AGENT]
             if d is None or d["time"] != self.time:
-                self.note_decision(AGENT, a, True, None, "env")
-                d = self.decisions[AGENT]
-            d["executed"], d["unavailable"] = int(executed), bool(unavailable)
+                # note_decision(AGENT, a, True, None, "env") with this step's executed / unavailable
+                self.decisions[AGENT] = {"manoeuvre": a, "label": ACTION_NAMES[a], "executed": executed,
+                                         "unavailable": unavailable, "epoch": True, "values": None,
+                                         "source": "env", "time": self.time}
+            else:
+                d["executed"], d["unavailable"] = int(executed), bool(unavailable)
         else:
             u = np.clip(np.asarray(action, dtype=float).reshape(2), -1, 1)
             p = ego_ctrl.p
@@ -356,10 +386,10 @@ class FastRoadEnv(gym.Env):
         before = self.scores[AGENT]
         self._simulate_frames()
         self.steps += 1
-        now = self._cells()
-        self.abstraction.update(now[0], now[1], self.time, *self._view_cells(now))
+        now, view = self._scene_cells()
+        self.abstraction.update(now[0], now[1], self.time, view[0], view[1])
         terminated = self.crashed or (ego.arrived and human.arrived)
-        truncated = (not terminated) and self.time >= cfg.time_limit - 1e-9
+        truncated = (not terminated) and self.time >= self._time_limit - 1e-9
         if terminated:
             self.outcome = "collision" if self.crashed else "passed"
         elif truncated:
@@ -465,44 +495,61 @@ class FastRoadEnv(gym.Env):
             self.first = car.name
 
     # --- observation / info -----------------------------------------------------------------------
-    def _observe(self):
+    def _kinematics(self) -> list[float]:
+        """The 14 kinematics features (both cars, clipped to [-1, 1]) in float64, memoised with the cells."""
+        kin = self._memo_kin if self._memo_key == self._scene_key() else None
+        if kin is not None:
+            return kin
         vals = []
+        (lx, sx), (ly, sy), (lvx, svx), (lvy, svy) = self._scale
         for car in self.cars:
             if car.arrived:
                 vals += (0.0,) * 7
                 continue
             h, v = car.heading, car.speed
-            vals.append(1.0)
-            for q, (lo, span) in zip((car.position[0], car.position[1], v * _cos(h), v * _sin(h)), self._scale):
-                z = 2.0 * (q - lo) / span - 1.0
-                vals.append(-1.0 if z < -1.0 else (1.0 if z > 1.0 else z))
             c, s = _cos(h), _sin(h)
+            pos = car.position
+            vals.append(1.0)
+            for z in (2.0 * (pos[0] - lx) / sx - 1.0, 2.0 * (pos[1] - ly) / sy - 1.0,
+                      2.0 * (v * c - lvx) / svx - 1.0, 2.0 * (v * s - lvy) / svy - 1.0):
+                vals.append(-1.0 if z < -1.0 else (1.0 if z > 1.0 else z))
             vals.append(-1.0 if c < -1.0 else (1.0 if c > 1.0 else c))
             vals.append(-1.0 if s < -1.0 else (1.0 if s > 1.0 else s))
+        if self._memo_key == self._scene_key():
+            self._memo_kin = vals
+        return vals
+
+    def _observe(self):
+        vals = self._kinematics()
         ab = self.abstraction
         hist = ab.history
         a, h = hist[-1]
         ap, hp = hist[0] if len(hist) > ab.lag else (NONE, NONE)
         last = self.n_slots - 1
-        slots = [c if c != NONE else last for c in (a, h, ap, hp)]
-        t = min(self.time / self.scenario.time_limit, 1.0)
+        t = self.time / self._time_limit
+        t = 1.0 if t > 1.0 else t
         if self._obs_kind == "dict":
+            slots = [c if c != NONE else last for c in (a, h, ap, hp)]
             return {"kinematics": np.array(vals, np.float32).reshape(2, 7), "cells": np.array(slots, np.int64),
                     "time": np.array([t], dtype=np.float32)}
         n = self.n_slots
-        onehot = [0.0] * (4 * n)
-        for j, c in enumerate(slots):
-            onehot[j * n + c] = 1.0
-        return np.array(vals + onehot + [t], np.float32)
+        out = self._flat_zero.copy()
+        out[:14] = vals
+        out[14 + (a if a != NONE else last)] = 1.0
+        out[14 + n + (h if h != NONE else last)] = 1.0
+        out[14 + 2 * n + (ap if ap != NONE else last)] = 1.0
+        out[14 + 3 * n + (hp if hp != NONE else last)] = 1.0
+        out[-1] = t
+        return out
 
     def _info(self) -> dict:
         executed, unavailable = self._last_exec
-        info = {"time": float(self.time), "agent_score": float(self.scores[AGENT]),
-                "human_score": float(self.scores[HUMAN]), "outcome": self.outcome, "first": self.first,
-                "executed_action": executed, "action_unavailable": bool(unavailable), "crashed": bool(self.crashed),
-                "min_gap": float(self.min_gap)}
+        scores = self.scores
+        info = {"time": self.time, "agent_score": scores[0], "human_score": scores[1], "outcome": self.outcome,
+                "first": self.first, "executed_action": executed, "action_unavailable": unavailable,
+                "crashed": self.crashed, "min_gap": self.min_gap}
         if self.observe:            # without observations nobody acts on the mask: action_masks() has it
-            info["action_mask"] = self.action_masks().astype(np.int8)
+            info["action_mask"] = np.array(self._mask(), np.int8)
         return info
 
     def close(self):
