@@ -325,6 +325,9 @@ class BatchedScene:
             loop works on) is one contiguous row per car."""
             return np.full((2, N), fill, dtype).T
         self.x, self.y, self.h, self.v = cars(), cars(), cars(), cars()
+        # cos / sin of each car's heading, kept with h (a heading changes only while its car steers, so the
+        # few that changed are recomputed after a frame - np.cos elementwise, the same bits as on all N)
+        self.cos_h, self.sin_h = cars(1.0), cars()
         self.acc, self.steer = cars(), cars()                # the last commanded action (after highway's clip)
         self.impact = np.zeros((2, 2, N)).transpose(2, 0, 1)  # (N, car, xy), stored (car, xy, N)
         self.has_impact = cars(False, bool)
@@ -400,6 +403,8 @@ class BatchedScene:
         self.x[idx] = (cfg.start_x(AGENT), cfg.start_x(HUMAN))
         self.y[idx] = 0.0
         self.h[idx] = (np.pi, 0.0)
+        self.cos_h[idx] = np.cos(self.h[idx])
+        self.sin_h[idx] = np.sin(self.h[idx])
         self.v[idx] = (ego_v, cfg.speed_limit)
         self.acc[idx] = 0.0
         self.steer[idx] = 0.0
@@ -553,7 +558,7 @@ class BatchedScene:
         other_mode = self.mode[:, o]
         skip = (dx < -half - 1.0) | (in_bay & ((other_mode == BAY) | (other_mode == TO_BAY)))
         level = np.abs(dx) < half + 1.0
-        towards = -d * (self.v[:, o] * np.cos(self.h[:, o]))
+        towards = -d * (self.v[:, o] * self.cos_h[:, o])
         near = dx - half < factor * self.clear_distance(towards)
         blocked = self._present(s) & ~skip & (level | near)
         return ~blocked
@@ -634,16 +639,15 @@ class BatchedScene:
     def _path_gap2(self, S, O, mode: np.ndarray, v_other: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Controller.path_gap (the gap to the other car on my path, its speed along it) for the cars of S at
         once, with the other car's speed as each car's command saw it."""
-        X, Y, H = self.x.T, self.y.T, self.h.T
+        X, Y = self.x.T, self.y.T
         d = self._dir2[S]
         y_ref = np.where((mode == TO_BAY) | (mode == BAY), self.cfg.bay_offset, 0.0)
         dx = d * (X[O] - X[S])
         half = (LENGTH + LENGTH) / 2
         w = (WIDTH + WIDTH) / 2 + self.p.lat_margin
         yo = Y[O]
-        ho = H[O]
-        vyo = v_other * np.sin(ho)
-        vxo = v_other * np.cos(ho)
+        vyo = v_other * self.sin_h.T[O]
+        vxo = v_other * self.cos_h.T[O]
         ok = (~self.arrived.T[O] & ~(dx <= -half + 0.5)
               & ~(np.minimum(np.abs(yo - y_ref), np.abs(yo + 0.5 * vyo - y_ref)) >= w))
         return np.where(ok, dx - half, np.inf), np.where(ok, d * vxo, 0.0)
@@ -773,20 +777,22 @@ class BatchedScene:
             np.copyto(ACC, acc, where=on)
         else:
             acc = ACC
-        # the slip angle (0 for a car that does not steer: arctan(tan(0) / 2) is that 0)
+        # the slip angle: 0 for a car that does not steer (arctan(tan(0) / 2) is that 0), so its heading
+        # H + beta is H (cos / sin from the cache) and its heading does not change (V * sin(0) adds a zero);
+        # the formulas run for the cars that steer only (elementwise: the same bits as on all)
         steer = self.steer.T
         turning = on & (steer != 0)
-        n_t = int(np.count_nonzero(turning))
-        if n_t > turning.size // 2:
-            beta = np.arctan(1 / 2 * np.tan(steer))
-        else:
-            beta = steer.copy()
-            if n_t:
-                i = np.flatnonzero(turning)
-                beta.reshape(-1)[i] = np.arctan(1 / 2 * np.tan(steer.reshape(-1)[i]))
-        hb = H + beta
-        nx = X + V * np.cos(hb) * dt
-        ny = Y + V * np.sin(hb) * dt
+        cos_hb, sin_hb = self.cos_h.T, self.sin_h.T
+        i = np.flatnonzero(turning) if turning.any() else None
+        if i is not None:
+            flat = lambda a: a.reshape(-1)             # noqa: E731  ((2, N) views of car-major storage)
+            beta_i = np.arctan(1 / 2 * np.tan(flat(steer)[i]))
+            hb_i = flat(H)[i] + beta_i
+            cos_hb, sin_hb = cos_hb.copy(), sin_hb.copy()
+            flat(cos_hb)[i] = np.cos(hb_i)
+            flat(sin_hb)[i] = np.sin(hb_i)
+        nx = X + V * cos_hb * dt
+        ny = Y + V * sin_hb * dt
         HI = self.has_impact.T
         imp = on & HI
         if imp.any():
@@ -795,15 +801,18 @@ class BatchedScene:
             ny = np.where(imp, ny + IMP[:, 1], ny)
             np.copyto(self.crashed_car.T, True, where=imp)
             np.copyto(HI, False, where=imp)
-        nh = H + V * np.sin(beta) / (LENGTH / 2) * dt
-        nv = V + acc * dt
+        if i is not None:
+            h_i = flat(H)[i]
+            nh_i = h_i + flat(V)[i] * np.sin(beta_i) / (LENGTH / 2) * dt
+            flat(H)[i] = nh_i
+            flat(self.cos_h.T)[i] = np.cos(nh_i)
+            flat(self.sin_h.T)[i] = np.sin(nh_i)
+        np.add(V, acc * dt, out=V, where=on)
         np.copyto(X, nx, where=on)
         np.copyto(Y, ny, where=on)
-        np.copyto(H, nh, where=on)
-        np.copyto(V, nv, where=on)
 
     def _polygons(self, s: int, idx: np.ndarray) -> np.ndarray:
-        c, sn = np.cos(self.h[idx, s]), np.sin(self.h[idx, s])
+        c, sn = self.cos_h[idx, s], self.sin_h[idx, s]
         px = np.array([-LENGTH / 2, -LENGTH / 2, LENGTH / 2, LENGTH / 2])
         py = np.array([-WIDTH / 2, WIDTH / 2, WIDTH / 2, -WIDTH / 2])
         X = c[:, None] * px + (-sn)[:, None] * py + self.x[idx, s][:, None]
@@ -822,8 +831,9 @@ class BatchedScene:
         if len(idx) == 0:
             return
         A, B = self._polygons(AGENT, idx), self._polygons(HUMAN, idx)
-        va = np.stack([self.v[idx, 0] * np.cos(self.h[idx, 0]), self.v[idx, 0] * np.sin(self.h[idx, 0])], -1) * dt
-        vb = np.stack([self.v[idx, 1] * np.cos(self.h[idx, 1]), self.v[idx, 1] * np.sin(self.h[idx, 1])], -1) * dt
+        ch, sh, v = self.cos_h[idx], self.sin_h[idx], self.v[idx]
+        va = np.stack([v[:, 0] * ch[:, 0], v[:, 0] * sh[:, 0]], -1) * dt
+        vb = np.stack([v[:, 1] * ch[:, 1], v[:, 1] * sh[:, 1]], -1) * dt
         P = np.concatenate([A, B], axis=1)                                # (M, 8, 2): both polygons' corners
         p1, p2 = P, P[:, self._NEXT_CORNER]                               # each edge's two ends
         Nn = np.stack([-p2[..., 1] + p1[..., 1], p2[..., 0] - p1[..., 0]], -1)
@@ -922,10 +932,10 @@ class BatchedScene:
         return out
 
     def _cars(self, idx: np.ndarray | None = None) -> tuple:
-        """(x, y, v, h, arrived) of the envs idx (all: the arrays themselves), (M, 2) each."""
+        """(x, y, v, cos h, arrived) of the envs idx (all: the arrays themselves), (M, 2) each."""
         if idx is None:
-            return self.x, self.y, self.v, self.h, self.arrived
-        return self.x[idx], self.y[idx], self.v[idx], self.h[idx], self.arrived[idx]
+            return self.x, self.y, self.v, self.cos_h, self.arrived
+        return self.x[idx], self.y[idx], self.v[idx], self.cos_h[idx], self.arrived[idx]
 
     def now_cells(self, st: tuple | None = None) -> np.ndarray:
         """(N, 2) cells of both cars now (the goal cell once arrived); ``st``: :meth:`_cars` of some envs."""
@@ -936,7 +946,7 @@ class BatchedScene:
 
     def view_cells(self, now: np.ndarray, st: tuple | None = None) -> np.ndarray:
         """predicted_cells: each car's cell as the other's pilot sees it."""
-        X, Y, V, H, ARR = st or self._cars()
+        X, Y, V, COS, ARR = st or self._cars()
         cfg, n = self.cfg, self.grid.n
         h = float(cfg.lookahead)
         view = cfg.view
@@ -945,7 +955,7 @@ class BatchedScene:
         for i in (AGENT, HUMAN):
             j = 1 - i
             skip = ARR[:, i] | (now[:, i] >= n)
-            vx = V[:, i] * np.cos(H[:, i])
+            vx = V[:, i] * COS[:, i]
             x = np.clip(X[:, i] + vx * h, 0.0, cfg.road_length)
             cj = now[:, j] % n
             oa = ARR[:, j]
@@ -970,13 +980,13 @@ class BatchedScene:
 
     def own_cells(self, now: np.ndarray, st: tuple | None = None) -> np.ndarray:
         """stop_cells: each car's cell at its stopping point (ScenarioConfig.stop_cell)."""
-        X, Y, V, H, ARR = st or self._cars()
+        X, Y, V, COS, ARR = st or self._cars()
         cfg, n = self.cfg, self.grid.n
         decel = self.p.b_comf
         out = now.copy()
         for i in (AGENT, HUMAN):
             j = 1 - i
-            vx = V[:, i] * np.cos(H[:, i])
+            vx = V[:, i] * COS[:, i]
             skip = ARR[:, i] | (np.abs(vx) < 1e-3) | (now[:, i] >= n)
             x = np.clip(X[:, i] + np.sign(vx) * vx * vx / (2 * decel), 0.0, cfg.road_length)
             c = self.cells_at(x, np.zeros(len(X)))
@@ -1058,8 +1068,8 @@ class BatchedScene:
         my_p = self.progress(s, self.x[:, s])
         dx = d * (self.x[:, o] - self.x[:, s])
         gap = dx - LENGTH
-        vme = d * (self.v[:, s] * np.cos(self.h[:, s]))
-        vo = d * (self.v[:, o] * np.cos(self.h[:, o]))
+        vme = d * (self.v[:, s] * self.cos_h[:, s])
+        vo = d * (self.v[:, o] * self.cos_h[:, o])
         closing = vme - vo
         in_path = np.abs(self.y[:, o] - self.y[:, s]) < WIDTH + 0.5
         ok = in_path & (closing > 0.05) & (dx > 0)
@@ -1072,7 +1082,7 @@ class BatchedScene:
             "pulled": present & (self.y[:, o] > self.half_off),
             "other_speed": np.where(present, self.v[:, o], 0.0),
             "other_acc": np.where(present, self.acc[:, o], 0.0),
-            "other_lateral": np.where(present, self.v[:, o] * np.sin(self.h[:, o]), 0.0),
+            "other_lateral": np.where(present, self.v[:, o] * self.sin_h[:, o], 0.0),
             "my_speed": my_speed, "my_p": my_p}
         # noise (the single env draws two normals per perception while the other is present)
         noise = self.dv["noise"]
@@ -1231,7 +1241,7 @@ class BatchedScene:
         cfg = self.cfg
         vmax = 1.5 * cfg.speed_limit
         ylo, yhi = cfg.y_range
-        c, sn = np.cos(self.h), np.sin(self.h)
+        c, sn = self.cos_h, self.sin_h
         k = np.empty((self.n, 2, 7))
         k[..., 0] = 1.0
         k[..., 1] = 2.0 * (self.x - 0.0) / (float(cfg.road_length) - 0.0) - 1.0
