@@ -619,29 +619,27 @@ class BatchedScene:
         s = int(np.arange(2)[S][hit[0]])
         return slice(hit[0], hit[0] + 1), slice(s, s + 1)
 
-    def _prog2(self, S, x: np.ndarray) -> np.ndarray:
-        """progress() of x (rows: the cars of S) in each row's car's own direction."""
-        return np.where(self._dir2[S] > 0, x, self.L - x)
-
-    def _bay_stop2(self, S, O, kk: np.ndarray) -> np.ndarray:
-        """bay_stop() for the cars of S at once (kk: bay indices >= 0, one row per car)."""
-        sidx = self._sides(S)[0][:, None]
-        X, Y = self.x.T, self.y.T
-        stop = self.stop_p[sidx, kk]
-        p_me = self._prog2(S, X[S])
-        po = self._prog2(S, X[O])
-        p0, p1 = self.bays_p[sidx, kk, 0], self.bays_p[sidx, kk, 1]
-        cand = (self.envelope.T[S] & ~self.arrived.T[O] & (Y[O] > self.half_off) & (po > p_me)
+    def _bay_stop_at(self, car: np.ndarray, env: np.ndarray, kk: np.ndarray) -> np.ndarray:
+        """bay_stop() for the cars ``car`` of envs ``env`` at their bays ``kk`` (>= 0), elementwise."""
+        o = 1 - car
+        L = self.L
+        fwd = self._dir2[car, 0] > 0
+        stop = self.stop_p[car, kk]
+        x_me, xo = self.x[env, car], self.x[env, o]
+        p_me = np.where(fwd, x_me, L - x_me)
+        po = np.where(fwd, xo, L - xo)
+        p0, p1 = self.bays_p[car, kk, 0], self.bays_p[car, kk, 1]
+        cand = (self.envelope[env, car] & ~self.arrived[env, o] & (self.y[env, o] > self.half_off) & (po > p_me)
                 & (p0 - LENGTH <= po) & (po <= p1 + LENGTH))
         alt = po - (LENGTH + LENGTH) / 2 - self.p.margin - self.p.exit_margin
         return np.where(cand, np.minimum(stop, alt), stop)
 
     def _path_gap2(self, S, O, mode: np.ndarray, v_other: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Controller.path_gap (the gap to the other car on my path, its speed along it) for the cars of S at
-        once, with the other car's speed as each car's command saw it."""
+        once, with the other car's speed as each car's command saw it (``mode`` None: all in the road mode)."""
         X, Y = self.x.T, self.y.T
         d = self._dir2[S]
-        y_ref = np.where((mode == TO_BAY) | (mode == BAY), self.cfg.bay_offset, 0.0)
+        y_ref = 0.0 if mode is None else np.where((mode == TO_BAY) | (mode == BAY), self.cfg.bay_offset, 0.0)
         dx = d * (X[O] - X[S])
         half = (LENGTH + LENGTH) / 2
         w = (WIDTH + WIDTH) / 2 + self.p.lat_margin
@@ -653,7 +651,11 @@ class BatchedScene:
         return np.where(ok, dx - half, np.inf), np.where(ok, d * vxo, 0.0)
 
     def _command(self, on: np.ndarray) -> None:
-        """Controller.command for every car on the road (``on``: (2, N)): sets acc / steer (and modes)."""
+        """Controller.command for every car on the road (``on``: (2, N)): sets acc / steer (and modes).
+
+        The road mode's formulas run over all cars; what only a car off the road mode needs (its lateral
+        mode's end, the deferred moves, the speed target of a bay, the bay's stop point, the bay lane's
+        centre line) runs for those few cars, picked by flat index - elementwise, so the same bits."""
         p, cfg = self.p, self.cfg
         ACC, STEER = self.acc.T, self.steer.T
         if self.action_kind == "continuous":        # the ego's command is its action
@@ -667,22 +669,30 @@ class BatchedScene:
         if not M.any():
             return
         sides, O = self._sides(S)
+        N = self.n
         Y, V, MODE = self.y.T, self.v.T, self.mode.T
         y = Y[S]
         mode = MODE[S].copy()
-        to_bay_done = M & (mode == TO_BAY) & (np.abs(y - cfg.bay_offset) < p.lateral_tol)
-        to_road_done = M & ~to_bay_done & (mode == TO_ROAD) & (np.abs(y) < p.lateral_tol)
-        np.copyto(mode, BAY, where=to_bay_done)
-        np.copyto(mode, ROAD, where=to_road_done)
-        np.copyto(self.bay.T[S], -1, where=to_road_done)
+        flat = lambda a: a.reshape(-1)                 # noqa: E731  (the (cars, N) rows, C-contiguous)
+        # the cars of S on the road that are not in the road mode, by flat index into (cars, N)
+        off_road = M & (mode != ROAD)
+        nr = np.flatnonzero(off_road) if off_road.any() else None
+        if nr is not None:                          # a lateral move's end
+            md, yr = flat(mode)[nr], flat(y)[nr]
+            to_bay_done = (md == TO_BAY) & (np.abs(yr - cfg.bay_offset) < p.lateral_tol)
+            to_road_done = ~to_bay_done & (md == TO_ROAD) & (np.abs(yr) < p.lateral_tol)
+            md[to_bay_done] = BAY
+            md[to_road_done] = ROAD
+            flat(mode)[nr] = md
+            flat(self.bay.T[S])[nr[to_road_done]] = -1
         env = M & self.envelope.T[S]
         env_any = env.any()
         man = self.man.T[S]
         v_other = V[O].copy() if len(sides) == 2 else V[O]     # the other car's speed as each command saw it
         # car after car: the envelope's deferred moves (reading the other car's mode and speed as the
-        # single env leaves them), this car's mode, its reversing clip
+        # single env leaves them; only a car off the road mode has one), this car's mode, its reversing clip
         for r, s in enumerate(sides.tolist()):
-            if env_any and env[r].any():
+            if env_any and nr is not None and off_road[r].any() and env[r].any():
                 e, mr = env[r], mode[r]
                 dfr = self.deferred.T[s]
                 held = dfr & ((mr == BAY) | (mr == TO_BAY))
@@ -696,7 +706,8 @@ class BatchedScene:
                 np.copyto(dfr, False, where=a)
                 np.copyto(mr, TO_BAY, where=b)
                 np.copyto(dfr, True, where=b)
-            MODE[s] = mode[r]
+            if nr is not None:
+                MODE[s] = mode[r]
             neg = M[r] & (V[s] < 0)
             if neg.any():
                 np.copyto(V[s], 0.0, where=neg)
@@ -704,66 +715,91 @@ class BatchedScene:
             v_other[1] = V[AGENT]                  # the oncoming car's command ran after the ego's clip
         speed = V[S]
         cruise = self.cruise.T[S]
-        vb = np.minimum(cruise, p.v_bay)
         go = (man == ADVANCE) | (man == UP)
-        to_bay, in_bay = mode == TO_BAY, mode == BAY
-        v_t = np.where(mode == ROAD, np.where(go, cruise, 0.0),
-                       np.where(to_bay, np.where(man != STAY, vb, vb * 0.5),
-                                np.where(in_bay, 0.0, np.where(go, vb, p.v_creep))))
-        stop_now = np.zeros(M.shape, bool)
-        bay = self.bay.T[S]
-        lat = (mode != ROAD) & (bay >= 0)
-        rows = self._rows(lat, S) if self.K else None
-        if rows is not None:                       # the bay's stop points
-            R, SR = rows
-            sr, o_r = self._sides(SR)
-            md, to_bay_r, yr = mode[R], to_bay[R], y[R]
-            kk = np.maximum(bay[R], 0)
-            stop = np.where(to_bay_r | in_bay[R], self._bay_stop2(SR, o_r, kk), self.stop_p[sr[:, None], kk])
-            dd = stop - self._prog2(SR, self.x.T[SR])
-            to_road = md == TO_ROAD
-            ext = to_road | (to_bay_r & (dd < 0))
-            dd = np.where(ext, dd + p.exit_margin, dd)
-            lr = lat[R]
-            vt = v_t[R]
-            vt = np.where(lr & ext & to_bay_r, np.minimum(vt, p.v_creep), vt)
-            dd = np.where(to_road & (yr < self.half_off), np.inf, dd)
-            v_t[R] = np.where(lr, np.minimum(vt, np.sqrt(2 * p.b_comf * np.maximum(dd, 0.0))), vt)
-            stop_now[R] = lr & (dd < 0)
-        brk = np.zeros(M.shape, bool)
-        rows = self._rows(env & ~in_bay, S) if env_any else None
-        if rows is not None:                       # the envelope's speed on the path to the other car
-            R, SR = rows
-            ec = env[R] & ~in_bay[R]
-            gap, vo = self._path_gap2(SR, self._sides(SR)[1], mode[R], v_other[R])
-            fin = ec & np.isfinite(gap)
-            v_env = self.envelope_speed(np.where(fin, gap, 1e9), vo)
-            vt = v_t[R]
-            b = fin & (v_env < vt)
-            v_new = np.where(to_bay[R], np.where(gap > p.margin / 2, np.maximum(v_env, p.v_creep), 0.0), v_env)
-            v_t[R] = np.where(b, v_new, vt)
-            brk[R] = b
-            stop_now[R] |= b & (gap < p.margin)
-        np.copyto(self.braking.T[S], brk, where=M)
+        v_t = np.where(go, cruise, 0.0)            # the road mode's speed target
+        stop_now = None
+        lat_nr = None
+        if nr is not None:                          # the lateral modes' speed targets and the bay's stop point
+            md, mn, cr = flat(mode)[nr], flat(man)[nr], flat(cruise)[nr]
+            vb = np.minimum(cr, p.v_bay)
+            go_r = flat(go)[nr]
+            to_bay_r, in_bay_r = md == TO_BAY, md == BAY
+            vt = np.where(md == ROAD, np.where(go_r, cr, 0.0),
+                          np.where(to_bay_r, np.where(mn != STAY, vb, vb * 0.5),
+                                   np.where(in_bay_r, 0.0, np.where(go_r, vb, p.v_creep))))
+            bay_r = flat(self.bay.T[S])[nr]
+            lr = (md != ROAD) & (bay_r >= 0)
+            if self.K and lr.any():
+                car = sides[nr // N]
+                env_i = nr % N
+                kk = np.maximum(bay_r, 0)
+                stop = np.where(to_bay_r | in_bay_r, self._bay_stop_at(car, env_i, kk), self.stop_p[car, kk])
+                x_me = self.x[env_i, car]
+                dd = stop - np.where(self._dir2[car, 0] > 0, x_me, self.L - x_me)
+                to_road = md == TO_ROAD
+                ext = to_road | (to_bay_r & (dd < 0))
+                dd = np.where(ext, dd + p.exit_margin, dd)
+                vt = np.where(lr & ext & to_bay_r, np.minimum(vt, p.v_creep), vt)
+                dd = np.where(to_road & (flat(y)[nr] < self.half_off), np.inf, dd)
+                vt = np.where(lr, np.minimum(vt, np.sqrt(2 * p.b_comf * np.maximum(dd, 0.0))), vt)
+                stop_now = np.zeros(M.shape, bool)
+                flat(stop_now)[nr] = lr & (dd < 0)
+            flat(v_t)[nr] = vt
+            lat_nr = (to_bay_r | in_bay_r)
+        brk = None
+        if env_any:                                # the envelope's speed on the path to the other car
+            ec = env
+            if nr is not None:
+                in_bay = np.zeros(M.shape, bool)
+                flat(in_bay)[nr] = flat(mode)[nr] == BAY
+                ec = env & ~in_bay
+            rows = self._rows(ec, S)
+            if rows is not None:
+                R, SR = rows
+                ec = ec[R]
+                mode_R = mode[R] if nr is not None else None
+                gap, vo = self._path_gap2(SR, self._sides(SR)[1], mode_R, v_other[R])
+                fin = ec & np.isfinite(gap)
+                v_env = self.envelope_speed(np.where(fin, gap, 1e9), vo)
+                vt = v_t[R]
+                b = fin & (v_env < vt)
+                if nr is not None:
+                    v_new = np.where(mode_R == TO_BAY, np.where(gap > p.margin / 2, np.maximum(v_env, p.v_creep), 0.0),
+                                     v_env)
+                else:
+                    v_new = v_env
+                np.copyto(vt, v_new, where=b)
+                brk = np.zeros(M.shape, bool)
+                brk[R] = b
+                stop_b = b & (gap < p.margin)
+                if stop_b.any():
+                    if stop_now is None:
+                        stop_now = np.zeros(M.shape, bool)
+                    stop_now[R] |= stop_b
+        np.copyto(self.braking.T[S], False if brk is None else brk, where=M)
         acc = np.clip((v_t - speed) / p.tau_acc, -p.b_max, p.a_max)
-        acc = np.where(stop_now, np.where(speed > 0, -p.b_max, 0.0), acc)
-        acc = np.where((speed <= 0) & (acc < 0), 0.0, acc)
+        if stop_now is not None and stop_now.any():
+            acc = np.where(stop_now, np.where(speed > 0, -p.b_max, 0.0), acc)
+        np.copyto(acc, 0.0, where=(speed <= 0) & (acc < 0))
         # highway-env's steering_control towards the target lane (road or bay lane of my direction); a car
         # on its lane's centre line with the lane's heading steers 0 (the formulas give a zero there), so
         # the formulas run for the others only
-        y0 = np.where(to_bay | in_bay, cfg.bay_offset, 0.0)
         h, h_lane, sgn = self.h.T[S], self._h_lane2[S], self._dir2[S]
+        if lat_nr is not None and lat_nr.any():
+            y0 = np.zeros(M.shape)
+            flat(y0)[nr[lat_nr]] = cfg.bay_offset
+            on_line = y == y0
+        else:
+            y0 = None
+            on_line = y == 0.0
+        steering = M & (speed > 0.05) & ~(on_line & (h == h_lane))
         steer = np.zeros(M.shape)
-        steering = M & (speed > 0.05) & ~((y == y0) & (h == h_lane))
-        n_st = int(np.count_nonzero(steering))
-        if n_st > steering.size // 2:
-            steer = np.where(steering, _steering(sgn * (y - y0), speed, h, h_lane), 0.0)
-        elif n_st:
+        if steering.any():
             i = np.flatnonzero(steering)
             sgn_i = np.broadcast_to(sgn, M.shape).reshape(-1)[i]
             lane_i = np.broadcast_to(h_lane, M.shape).reshape(-1)[i]
-            steer.reshape(-1)[i] = _steering(sgn_i * (y.reshape(-1)[i] - y0.reshape(-1)[i]), speed.reshape(-1)[i],
-                                             h.reshape(-1)[i], lane_i)
+            y_i = flat(y)[i] if y0 is None else flat(y)[i] - flat(y0)[i]
+            flat(steer)[i] = _steering(sgn_i * y_i, flat(speed)[i], flat(h)[i], lane_i)
         np.copyto(ACC[S], acc, where=M)
         np.copyto(STEER[S], steer, where=M)
 
