@@ -360,6 +360,7 @@ class BatchedScene:
         self.count = np.zeros(N, np.int64)
         self._ab_version = 0                    # bumped by every change of the rings (keys _state's cache)
         self._state_cache: dict = {}
+        self._avail: list = [None, None]         # _reach's memo per side
         self.ab_time = f()
         # generators
         self.np_random: list[np.random.Generator | None] = [None] * N
@@ -397,6 +398,7 @@ class BatchedScene:
             return
         self.seed_envs(idx, [None] * len(idx) if seeds is None else seeds)
         cfg, p = self.cfg, self.p
+        self._avail = [None, None]
         for i in idx.tolist():
             self.rngs[i] = np.random.default_rng(int(self.np_random[i].integers(2 ** 63)))
         ego_v = float(self.ego_cruise or cfg.speed_limit)
@@ -530,14 +532,26 @@ class BatchedScene:
         return out
 
     def available(self, s: int) -> np.ndarray:
+        """(N, 4) bool: side s's available manoeuvres (read-only: kept until the cars or modes change)."""
+        return self._reach(s)[0]
+
+    def _reach(self, s: int) -> tuple[np.ndarray, np.ndarray | None]:
+        """(available(s), down_reachable(s) or None without bays), computed once per state: the memo is
+        dropped by every change of the cars or the modes (a frame, an ``apply``, a reset)."""
+        hit = self._avail[s]
+        if hit is not None:
+            return hit
         mode = self.mode[:, s]
         m = np.zeros((self.n, 4), bool)
         m[:, STAY] = True
         m[:, ADVANCE] = mode != BAY
         lat = (mode == TO_BAY) | (mode == BAY) | (mode == TO_ROAD)
-        m[:, DOWN] = np.where(mode == ROAD, self.down_reachable(s) >= 0, lat) if self.K else lat
+        reach = self.down_reachable(s) if self.K else None
+        m[:, DOWN] = np.where(mode == ROAD, reach >= 0, lat) if self.K else lat
         m[:, UP] = lat
-        return m
+        m.flags.writeable = False
+        self._avail[s] = (m, reach)
+        return m, reach
 
     def envelope_speed(self, gap, vo):
         b, room = self.p.b_comf, gap - self.p.margin
@@ -582,7 +596,8 @@ class BatchedScene:
         c4 = rest & ~c1 & ~c2 & ~c3 & (man == STAY) & (mode == TO_ROAD) & (self.y[:, s] > self.half_off)
         c5 = rest & ~c1 & ~c2 & ~c3 & ~c4 & (man == ADVANCE) & (mode == TO_BAY)
         if c1.any():
-            self.bay[c1, s] = self.down_reachable(s)[c1]
+            self.bay[c1, s] = self._reach(s)[1][c1]
+        self._avail = [None, None]
         new_mode = mode.copy()
         new_mode[c1 | c3 | c4] = TO_BAY
         new_mode[c2 | c5] = TO_ROAD
@@ -909,6 +924,7 @@ class BatchedScene:
         X, ARR, CRASHED, SCORES = self.x.T, self.arrived.T, self.crashed_car.T, self.scores.T
         goal = self._goal2
         fa = run.copy()
+        self._avail = [None, None]
         for _ in range(self.frames):
             if not fa.any():
                 break
@@ -981,8 +997,40 @@ class BatchedScene:
         return np.where(ARR, goal[None, :], c)
 
     def view_cells(self, now: np.ndarray, st: tuple | None = None) -> np.ndarray:
-        """predicted_cells: each car's cell as the other's pilot sees it."""
+        """predicted_cells: each car's cell as the other's pilot sees it (``now``: :meth:`now_cells` of
+        ``st``)."""
         X, Y, V, COS, ARR = st or self._cars()
+        cfg, n = self.cfg, self.grid.n
+        if cfg.lookahead != 0 or cfg.view == "gap":
+            return self._view_cells(now, (X, Y, V, COS, ARR))
+        # no lookahead: a car's predicted position is its own (clipped to the road: X + vx * 0 is X), so
+        # where it is on the road its cell is its cell now, and the "short" case (a cell past the other
+        # car's, seen from behind it) cannot arise; only the level case remains - the general formulas'
+        # values, in fewer steps (envs with a car off the road's ends take the general path)
+        L = float(cfg.road_length)
+        inside = (X >= 0.0) & (X <= L)
+        out = now.copy()
+        half = (LENGTH + LENGTH) / 2
+        if cfg.view == "level":
+            for i in (AGENT, HUMAN):
+                j = 1 - i
+                ni, nj = now[:, i], now[:, j]
+                lvl = ~ARR[:, i] & (ni < n) & ~ARR[:, j] & (ni % n == nj % n)
+                if lvl.any():
+                    r = np.flatnonzero(lvl)
+                    d = 1 if i == HUMAN else -1
+                    cj = nj[r] % n
+                    dxl = d * (X[r, j] - X[r, i])
+                    out[r, i] = np.where(np.abs(dxl) >= half, np.clip(np.where(dxl > 0, cj - d, cj + d), 0, n - 1),
+                                         ni[r])
+        if not inside.all():
+            r = np.flatnonzero(~inside.all(axis=1))
+            out[r] = self._view_cells(now[r], tuple(a[r] for a in (X, Y, V, COS, ARR)))
+        return out
+
+    def _view_cells(self, now: np.ndarray, st: tuple) -> np.ndarray:
+        """view_cells' general formulas (any lookahead and view)."""
+        X, Y, V, COS, ARR = st
         cfg, n = self.cfg, self.grid.n
         h = float(cfg.lookahead)
         view = cfg.view
@@ -1272,21 +1320,25 @@ class BatchedScene:
         return np.where(run, self.scores[:, AGENT] - before, 0.0)
 
     # --- observations -----------------------------------------------------------------------------
-    def kinematics(self) -> np.ndarray:
-        """(N, 2, 7) float32: present, x, y, vx, vy scaled to [-1, 1], cos / sin heading (0 once arrived)."""
+    def kinematics(self, out: np.ndarray | None = None) -> np.ndarray:
+        """(N, 2, 7) float32: present, x, y, vx, vy scaled to [-1, 1], cos / sin heading (0 once arrived);
+        written into ``out`` (an (N, 2, 7) float32 view) if given.  Each value is the float64 formula cast
+        to float32 (the scaled ones clipped first: the same numbers as clipping after the cast)."""
         cfg = self.cfg
         vmax = 1.5 * cfg.speed_limit
         ylo, yhi = cfg.y_range
         c, sn = self.cos_h, self.sin_h
-        k = np.empty((self.n, 2, 7))
+        k = np.empty((self.n, 2, 7), np.float32) if out is None else out
         k[..., 0] = 1.0
-        k[..., 1] = 2.0 * (self.x - 0.0) / (float(cfg.road_length) - 0.0) - 1.0
-        k[..., 2] = 2.0 * (self.y - ylo) / (yhi - ylo) - 1.0
-        k[..., 3] = 2.0 * (self.v * c - -vmax) / (vmax - -vmax) - 1.0
-        k[..., 4] = 2.0 * (self.v * sn - -vmax) / (vmax - -vmax) - 1.0
+        k[..., 1] = np.clip(2.0 * (self.x - 0.0) / (float(cfg.road_length) - 0.0) - 1.0, -1.0, 1.0)
+        k[..., 2] = np.clip(2.0 * (self.y - ylo) / (yhi - ylo) - 1.0, -1.0, 1.0)
+        k[..., 3] = np.clip(2.0 * (self.v * c - -vmax) / (vmax - -vmax) - 1.0, -1.0, 1.0)
+        k[..., 4] = np.clip(2.0 * (self.v * sn - -vmax) / (vmax - -vmax) - 1.0, -1.0, 1.0)
         k[..., 5], k[..., 6] = c, sn
-        k = np.where(self.arrived[..., None], 0.0, k).astype(np.float32)
-        return np.clip(k, -1.0, 1.0, out=k)
+        arr = self.arrived
+        if arr.any():
+            k[arr] = 0.0
+        return k
 
     def cell_slots(self) -> np.ndarray:
         cur, prev = self._state(self.hist)
@@ -1301,7 +1353,7 @@ class BatchedScene:
         N, K = self.n, 2 * 7
         D = K + 4 * n_slots + 1
         out = np.zeros((N, D), np.float32)
-        out[:, :K] = self.kinematics().reshape(N, K)
+        self.kinematics(out[:, :K].reshape(N, 2, 7))      # a view: the row's first K values, split by car
         hot = self.cell_slots() + (np.arange(N) * D)[:, None] + (K + n_slots * np.arange(4))[None, :]
         out.reshape(-1)[hot.reshape(-1)] = 1.0
         out[:, -1] = self.time_obs()
@@ -1311,7 +1363,7 @@ class BatchedScene:
         return {"kinematics": self.kinematics(), "cells": self.cell_slots(), "time": self.time_obs()[:, None]}
 
     def action_masks(self) -> np.ndarray:
-        m = self.available(AGENT)
+        m = self.available(AGENT).copy()
         off = self.arrived[:, AGENT] | self.done
         m[off] = (False, True, False, False)
         return m
