@@ -75,6 +75,11 @@ def parse_table_key(cfg: GridConfig, key: str) -> tuple[int, int, int, int]:
 
 # ---- reachable states -----------------------------------------------------------------------
 
+# boards up to this many velocity states keep the BFS's depths in one dense array (24k entries on the
+# study's road); larger ones (up to 1.6e9 states at n = 100) in a dict of the reached states only
+_DENSE_STATES = 1 << 23
+
+
 @lru_cache(maxsize=32)
 def _reach(cfg: GridConfig):
     """BFS over velocity states under the rules; returns (idx, depth, parked) of all states where the
@@ -82,34 +87,44 @@ def _reach(cfg: GridConfig):
     c = cfg.with_(max_steps=10**9)
     a0, h0 = c.start
     a_goal, h_goal = c.goal
-    start = state_index(c, a0, h0, NONE, NONE, velocity=True)
-    seen = {int(start): 0}
-    frontier = np.array([start])
+    start = int(state_index(c, a0, h0, NONE, NONE, velocity=True))
+    dense = n_states(c, True) <= _DENSE_STATES
+    if dense:
+        depth_of = np.full(n_states(c, True), -1, np.int64)
+        depth_of[start] = 0
+    else:
+        seen = {start: 0}
+    # every (agent action, human action) pair of every frontier state at once; a parked agent only stays
+    aa, ha = np.arange(N_ACTIONS)[:, None], np.arange(N_ACTIONS)[None, :]
+    frontier = np.array([start], np.int64)
     depth = 0
     while len(frontier):
         depth += 1
-        a, h, _, _ = (np.asarray(x) for x in _decode(c, frontier))
-        nxt = []
-        for aa in range(N_ACTIONS):
-            # a parked agent only stays
-            a2 = np.where(a == a_goal, np.where(aa == STAY, a, NONE), c.move[AGENT, a, aa])
-            for ha in range(N_ACTIONS):
-                h2 = c.move[HUMAN, h, ha]
-                ok = (a2 >= 0) & (h2 >= 0)
-                ok &= ~collides(c, a, h, np.maximum(a2, 0), np.maximum(h2, 0))
-                ok &= h2 != h_goal
-                if ok.any():
-                    nxt.append(state_index(c, a2[ok], h2[ok], a[ok], h[ok], velocity=True))
-        if not nxt:
+        a, h, _, _ = _decode(c, frontier)
+        a, h = a[:, None, None], h[:, None, None]
+        a2 = np.where(a == a_goal, np.where(aa == STAY, a, NONE), c.move[AGENT][a, aa])     # (F, 4, 1)
+        h2 = c.move[HUMAN][h, ha]                                                           # (F, 1, 4)
+        a2, h2 = np.broadcast_arrays(a2, h2)
+        ok = (a2 >= 0) & (h2 >= 0)
+        ok &= ~collides(c, a, h, np.maximum(a2, 0), np.maximum(h2, 0))
+        ok &= h2 != h_goal
+        if not ok.any():
             break
-        # (with counts: numpy's plain unique imports numpy.ma, 0.05-0.15 s of a short command's start-up)
-        new = np.unique(np.concatenate(nxt), return_counts=True)[0]
-        new = np.array([i for i in new.tolist() if i not in seen], dtype=np.int64)
-        for i in new.tolist():
-            seen[i] = depth
-        frontier = new
-    idx = np.array(sorted(seen), dtype=np.int64)
-    dep = np.array([seen[i] for i in idx.tolist()], dtype=np.int64)
+        nxt = np.sort(state_index(c, a2[ok], h2[ok], np.broadcast_to(a, ok.shape)[ok],
+                                  np.broadcast_to(h, ok.shape)[ok], velocity=True))
+        nxt = nxt[np.concatenate(([True], nxt[1:] != nxt[:-1]))]        # sorted, distinct
+        if dense:
+            frontier = nxt[depth_of[nxt] < 0]
+            depth_of[frontier] = depth
+        else:
+            frontier = np.array([i for i in nxt.tolist() if i not in seen], dtype=np.int64)
+            seen.update(dict.fromkeys(frontier.tolist(), depth))
+    if dense:
+        idx = np.flatnonzero(depth_of >= 0)
+        dep = depth_of[idx]
+    else:
+        idx = np.array(sorted(seen), dtype=np.int64)
+        dep = np.array([seen[i] for i in idx.tolist()], dtype=np.int64)
     parked = _decode(c, idx)[0] == a_goal
     return idx, dep, parked
 
