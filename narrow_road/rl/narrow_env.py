@@ -47,11 +47,15 @@ class _Ask(Policy):
     batch_independent = True
 
     def __init__(self):
-        self.asked, self.obs = False, None
+        self.asked, self.cells = False, None
 
-    def act(self, obs, rng):
-        self.asked, self.obs = True, obs
+    def act(self, obs, rng):     # (the pilot calls act_cells; a plain Policy's act for any other caller)
+        self.act_cells(int(obs.me[0]), int(obs.other[0]), int(obs.me_prev[0]), int(obs.other_prev[0]), rng)
         return np.array([STAY], dtype=np.int64)
+
+    def act_cells(self, me, other, me_prev, other_prev, rng) -> int:
+        self.asked, self.cells = True, (me, other, me_prev, other_prev)
+        return STAY
 
 
 class PilotDecisionEnv(gym.Env):
@@ -109,9 +113,9 @@ class PilotDecisionEnv(gym.Env):
             self._ask.asked = False
             a, _ = self.pilot.decide(env, self._rng)
             if self._ask.asked:
-                o = self._ask.obs
-                self._obs = np.array([o.me[0], o.other[0], o.me_prev[0] + 1, o.other_prev[0] + 1], dtype=np.int64)
-                self._legal = np.asarray(o.legal[0], bool)
+                me, other, me_p, other_p = self._ask.cells
+                self._obs = np.array([me, other, me_p + 1, other_p + 1], dtype=np.int64)
+                self._legal = self.grid.legal[AGENT, me]        # a row of the grid's table: read only
                 return total, False, False
             r, term, trunc = self._env_step(a)
             total += r

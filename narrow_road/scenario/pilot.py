@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from narrow_road.grid.rules import ADVANCE, AGENT, HUMAN, UP, GridConfig
+from narrow_road.grid.rules import ADVANCE, AGENT, HUMAN, NONE, UP, GridConfig
 from narrow_road.policy import Policy
 from narrow_road.scenario.controller import TO_BAY, TO_ROAD
 
@@ -35,6 +35,9 @@ class GridPilot:
         p = self.policy
         self._act_index = (getattr(p, "act_index", None) if self.side == HUMAN
                            and type(p).action_values is Policy.action_values else None)
+        # a policy that decides from the four cells alone (``act_cells(me, other, me_prev, other_prev, rng)``,
+        # e.g. the learner of the pilot-epoch env) gets them without an Observation either
+        self._act_cells = getattr(p, "act_cells", None) if self._act_index is None else None
         self._n1 = grid.n_cells + 1
         self._key = None
         self._last_time = -np.inf
@@ -63,17 +66,20 @@ class GridPilot:
             return self.action, False
         epoch = (key != self._key or not held_ok
                  or env.time - self._last_time >= env.scenario.grid_step - 1e-9)
-        if epoch and self._act_index is not None:
-            # ab.observation(HUMAN, look, own) as a velocity state index: me = the human's own (stop)
-            # cells, other = the agent's (predicted) cells
+        if epoch and (self._act_index is not None or self._act_cells is not None):
+            # ab.observation(side, look, own)'s cells: me = my own (stop) cells, other = the other's
+            # (predicted) cells, each with its previous one (NONE before the first grid step)
             mine = ab.own if own else ab.history
             seen = ab.predicted if look else ab.history
-            lag = ab.lag
-            h, hp = mine[-1][1], (mine[0][1] if len(mine) > lag else -1)
-            a, ap = seen[-1][0], (seen[0][0] if len(seen) > lag else -1)
-            n1 = self._n1
-            j = (((a * (n1 - 1) + h) * n1 + ap + 1) * n1) + hp + 1
-            self.action = int(self._act_index(j, int(ab.time // ab._grid_step + 1e-9), rng))
+            lag, i, o = ab.lag, self.side, 1 - self.side
+            me, me_p = mine[-1][i], (mine[0][i] if len(mine) > lag else NONE)
+            other, other_p = seen[-1][o], (seen[0][o] if len(seen) > lag else NONE)
+            if self._act_index is not None:         # the human's velocity state index
+                n1 = self._n1
+                j = (((other * (n1 - 1) + me) * n1 + other_p + 1) * n1) + me_p + 1
+                self.action = int(self._act_index(j, int(ab.time // ab._grid_step + 1e-9), rng))
+            else:
+                self.action = int(self._act_cells(me, other, me_p, other_p, rng))
             self.values = None
             self._key, self._last_time = key, env.time
             self.epochs += 1
