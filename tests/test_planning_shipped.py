@@ -70,3 +70,22 @@ def test_another_export_or_options_solve_as_before(at_export, tmp_path, monkeypa
     assert "mdp" in make_agent("social-vi", GridConfig()).__dict__
     planned.clear_cache()
     assert "mdp" in make_agent("sarl", GridConfig(), gamma=0.9).__dict__
+
+
+def test_a_damaged_or_missing_file_solves_as_before(at_export, tmp_path, monkeypatch):
+    real = shipped.PATH
+    for content in (b"not a zip file", None):
+        bad = tmp_path / "planned_agents.npz"
+        if content is None:
+            bad.unlink()
+        else:
+            bad.write_bytes(content)
+        monkeypatch.setattr(shipped, "PATH", bad)
+        planned.clear_cache()
+        assert "mdp" in make_agent("sarl", GridConfig()).__dict__
+    monkeypatch.setattr(shipped, "PATH", real)
+    planned.clear_cache()
+    assert "mdp" not in make_agent("sarl", GridConfig()).__dict__
+    # the shipped file is read member by member: one agent reads its own arrays, not all of them
+    d = shipped._load()
+    assert "sarl.Q" in d and len(d._read) < len(d._z.files)

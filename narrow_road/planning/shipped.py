@@ -20,6 +20,7 @@ every entry and checks it is identical, and fails (with that command) when the f
 from __future__ import annotations
 
 import hashlib
+import io
 import os
 import tempfile
 from pathlib import Path
@@ -54,7 +55,27 @@ def file_sha256(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def _load() -> dict | None:
+class _Members:
+    """The shipped file's arrays, each read (and decompressed) on first use: a short command uses two or
+    three of its 47 (what one or two agents need)."""
+
+    def __init__(self, data: bytes):
+        self._z = np.load(io.BytesIO(data), allow_pickle=False)     # in memory: no file is kept open
+        self._read: dict = {}
+
+    def __contains__(self, key: str) -> bool:
+        return key in self._z.files
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        if key not in self._read:
+            self._read[key] = self._z[key]
+        return self._read[key]
+
+    def get(self, key: str, default=None):
+        return self[key] if key in self else default
+
+
+def _load() -> _Members | None:
     """The shipped file's contents, or None when it is missing or does not match the export and code now."""
     if "data" in _LOADED:
         return _LOADED["data"]
@@ -62,12 +83,11 @@ def _load() -> dict | None:
     export = default_export_path()
     if export is not None and PATH.is_file():
         try:
-            with np.load(PATH, allow_pickle=False) as z:
-                d = {k: z[k] for k in z.files}
-        except (OSError, ValueError):
-            d = None
-        if (d is not None and str(d.get("export_sha256")) == file_sha256(export)
-                and str(d.get("code")) == code_fingerprint()):
+            d = _Members(PATH.read_bytes())
+            ok = (str(d.get("export_sha256")) == file_sha256(export) and str(d.get("code")) == code_fingerprint())
+        except (OSError, ValueError, KeyError):      # unreadable or damaged: solved as before
+            ok = False
+        if ok:
             out = d
     _LOADED["data"] = out
     return out
@@ -85,10 +105,13 @@ def shipped_policy(cfg, name: str, velocity: bool, gamma, reward: str, rebuild):
     d = _load()
     if d is None or f"{name}.Q" not in d:
         return None
-    f = {k: d[f"{name}.{k}"] for k in FIELDS}
+    try:
+        f = {k: d[f"{name}.{k}"] for k in FIELDS + ("start_value", "beta")}
+    except (OSError, ValueError, KeyError):          # a damaged member: solved as before
+        return None
     pol = SolvedPolicy.from_tables(cfg, velocity, f["keys"], f["Q"], f["V"], (f["a"], f["h"], f["ap"], f["hp"]),
-                                   start_value=float(d[f"{name}.start_value"]), rebuild=rebuild, name=name)
-    pol.beta = float(d[f"{name}.beta"])
+                                   start_value=float(f["start_value"]), rebuild=rebuild, name=name)
+    pol.beta = float(f["beta"])
     _LOADED[key] = pol
     return pol
 
