@@ -166,3 +166,33 @@ def test_train_builds_the_decision_env_on_the_fast_path_by_default():
     obs, rew, done, infos = venv.step(np.array([int(np.flatnonzero(m)[0]) for m in masks]))
     assert obs.shape == (2, 4) and rew.shape == (2,) and len(infos) == 2
     assert make_vec_env(TrainConfig(env="NarrowRoad-v0", n_envs=2).validate(), batched=True).venv.venv.engine == "batched"
+
+
+@pytest.mark.parametrize("driver", ["grid:study", "yielder"])
+def test_consecutive_episodes_of_one_env_match_the_single_envs(driver):
+    """One env of each kind across several episodes (reset without a seed): the fast path keeps its driver
+    and abstraction from episode to episode and skips the frames of a step in which nothing moves; the
+    episodes (with arrivals, standing cars and deadlocks) stay the single env's."""
+    config = {"driver": driver}
+    ref, fast = NarrowRoadEnv(config=config), FastRoadEnv(config=config)
+    ref.reset(seed=11)
+    fast.reset(seed=11)
+    rng = np.random.default_rng(4)
+    outcomes, steps = [], 0
+    while len(outcomes) < 3 and steps < 400:
+        steps += 1
+        mask = ref.action_masks()
+        assert np.array_equal(mask, fast.action_masks())
+        a = int(rng.choice(np.flatnonzero(mask), p=None)) if rng.random() < 0.3 else 0
+        o1, r1, te1, tr1, i1 = ref.step(a)
+        o2, r2, te2, tr2, i2 = fast.step(a)
+        assert _state(ref) == _state(fast) and _same_obs(o1, o2) and r1 == r2 and (te1, tr1) == (te2, tr2)
+        assert ref.decisions == fast.decisions
+        for k in i2:
+            assert np.array_equal(i1[k], i2[k]), (k, steps)
+        if te1 or tr1:
+            outcomes.append(i1["outcome"])
+            o1, _ = ref.reset()
+            o2, _ = fast.reset()
+            assert _same_obs(o1, o2) and _state(ref) == _state(fast)
+    assert len(outcomes) == 3 and "passed" in outcomes and "deadlock" in outcomes, outcomes

@@ -55,6 +55,47 @@ def _command(ctrl: Controller, car: "FastCar", other: "FastCar | None") -> tuple
     p = ctrl.p
     y = car.position[1]
     mode = ctrl.mode
+    if mode == ROAD:
+        # on the road (the common case: no lateral move, no bay end, no held return): the statements
+        # below for mode ROAD, in the same order
+        man = ctrl.manoeuvre
+        v_t = ctrl.cruise if (man == ADVANCE or man == UP) else 0.0
+        speed = car.speed
+        if speed < 0:
+            car.speed = speed = 0.0
+        hard = False
+        ctrl.braking = False
+        if v_t > 0 and other is not None and ctrl.envelope:
+            sgn = ctrl.dir
+            op = other.position
+            dx = sgn * (op[0] - car.position[0])
+            if not dx <= -_HALF + 0.5:
+                oh, ov = other.heading, other.speed
+                yo = op[1]
+                w = _W + p.lat_margin
+                if abs(yo) < w or abs(yo + 0.5 * (ov * _sin(oh))) < w:
+                    gap, vo = dx - _HALF, sgn * (ov * _cos(oh))
+                    b, room = p.b_comf, gap - p.margin
+                    if room <= 0:
+                        v_env = 0.0
+                    elif vo < 0:
+                        v_env = -(-vo) + _sqrt(vo * vo + 2 * b * room)
+                    else:
+                        v_env = _sqrt(vo * vo + 2 * b * room)
+                    if v_env < v_t:
+                        v_t, ctrl.braking = v_env, True
+                        hard = gap < p.margin
+        acc = (v_t - speed) / p.tau_acc
+        b_max = p.b_max
+        acc = float(-b_max if acc < -b_max else (p.a_max if acc > p.a_max else acc))
+        if hard:
+            acc = -b_max if speed > 0 else 0.0
+        if speed <= 0 and acc < 0:
+            acc = 0.0
+        car.target_speed = v_t
+        if speed > 0.05:
+            return acc, steering(speed, car.heading, ctrl.dir * (y - 0.0), ctrl._lane_heading)
+        return acc, 0.0
     if mode == TO_BAY:
         if abs(y - ctrl._bay_offset) < p.lateral_tol:
             ctrl.mode = mode = BAY
@@ -399,97 +440,124 @@ class FastRoadEnv(gym.Env):
         return obs, float(self.scores[AGENT] - before), terminated, truncated, self._info()
 
     def _simulate_frames(self) -> None:
+        """The step's simulation frames: Road.act (both controllers), Road.step (both cars, then the
+        pair's collision test), the clock, the costs, arrivals, the clearance and a crash - the single
+        env's frame loop, with the clock, scores and clearance in locals."""
         dt = self.dt
         step_r, arrive_r, crash_r = self._rewards
         cost = self._cost
         goal_a, goal_h = self._goal_x
         road = self.road
-        cars = self.cars
-        scores = self.scores
+        vs = road.vehicles
         ego_ctrl, hum_ctrl = self.controllers
-        ego, human = cars
+        ego, human = self.cars
         pa, pb = ego.position, human.position                # [x, y] lists, updated in place
-        dx = dy = 0.0
+        a_on, h_on = not ego.arrived, not human.arrived
+        t = self.time
+        sa, sh = self.scores
+        mg = self.min_gap
         frames = self.frames
-        for f in range(frames):
-            vs = road.vehicles
-            two = len(vs) == 2
-            if two:
-                # Road.act (both controllers), Road.step (both cars, then the pair's collision test)
+        f = 0
+        while f < frames:
+            f += 1
+            if a_on and h_on:
                 still = ego.speed == 0.0 and human.speed == 0.0
-                modes = (ego_ctrl.mode, ego_ctrl.deferred, hum_ctrl.mode, hum_ctrl.deferred)
+                if still:
+                    modes = (ego_ctrl.mode, ego_ctrl.deferred, hum_ctrl.mode, hum_ctrl.deferred)
                 a_acc, a_st = _command(ego_ctrl, ego, human)
                 h_acc, h_st = _command(hum_ctrl, human, ego)
                 _move(ego, a_acc, a_st, dt)
                 _move(human, h_acc, h_st, dt)
                 dx, dy = pb[0] - pa[0], pb[1] - pa[1]
                 if not _sqrt(dx * dx + dy * dy) > _NEAR + ego.speed * dt:     # collide()'s pre-check
-                    inter, will, t = collide(pa[0], pa[1], ego.heading, ego.speed, pb[0], pb[1], human.heading,
-                                             human.speed, dt)
+                    inter, will, tr = collide(pa[0], pa[1], ego.heading, ego.speed, pb[0], pb[1], human.heading,
+                                              human.speed, dt)
                     if will:
-                        ego.impact = (t[0] / 2, t[1] / 2)
-                        human.impact = (-t[0] / 2, -t[1] / 2)
+                        ego.impact = (tr[0] / 2, tr[1] / 2)
+                        human.impact = (-tr[0] / 2, -tr[1] / 2)
                         still = False
                     if inter:
                         ego.crashed = human.crashed = True
                 # a frame in which neither car moved nor changed mode is a fixed point of the frame map
                 # (the commands read nothing else that changes within a step): the rest are alike
-                still = (still and a_acc == 0.0 and a_st == 0.0 and h_acc == 0.0 and h_st == 0.0
-                         and modes == (ego_ctrl.mode, ego_ctrl.deferred, hum_ctrl.mode, hum_ctrl.deferred))
-            else:
-                still = len(vs) == 1
-                for car in vs:
-                    ctrl = car.pilot
-                    still = still and car.speed == 0.0
-                    mode = (ctrl.mode, ctrl.deferred)
-                    acc, st = _command(ctrl, car, None)
-                    _move(car, acc, st, dt)
-                    still = still and acc == 0.0 and st == 0.0 and mode == (ctrl.mode, ctrl.deferred)
-            self.time += dt
-            if not ego.arrived:
-                scores[0] += cost
+                if still:
+                    still = (a_acc == 0.0 and a_st == 0.0 and h_acc == 0.0 and h_st == 0.0
+                             and modes == (ego_ctrl.mode, ego_ctrl.deferred, hum_ctrl.mode, hum_ctrl.deferred))
+                t += dt
+                sa += cost
                 if pa[0] <= goal_a and not ego.crashed:
-                    self._arrive(ego, arrive_r)
-                    still = False
-            if not human.arrived:
-                scores[1] += cost
+                    sa += arrive_r
+                    a_on = still = False
+                    self._arrived(ego, t)
+                sh += cost
                 if pb[0] >= goal_h and not human.crashed:
-                    self._arrive(human, arrive_r)
-                    still = False
-            if two:                       # the clearance (env._clearance; both moved this frame: dx, dy are now)
-                gx, gy = abs(dx) - LENGTH, abs(dy) - WIDTH
-                if gx <= 0 and gy <= 0:
-                    g = 0.0
-                elif gx <= 0 or gy <= 0:  # hypot(a, 0) = a in any implementation
-                    g = gx if gy <= 0 else gy
-                elif gx >= self.min_gap or gy >= self.min_gap:
-                    g = _INF              # hypot(gx, gy) >= max(gx, gy): not a new minimum
+                    sh += arrive_r
+                    h_on = still = False
+                    self._arrived(human, t)
+                if a_on and h_on:         # the clearance while both are on the road (env._clearance; dx, dy are now)
+                    gx, gy = abs(dx) - LENGTH, abs(dy) - WIDTH
+                    if gx <= 0 and gy <= 0:
+                        g = 0.0
+                    elif gx <= 0 or gy <= 0:  # hypot(a, 0) = a in any implementation
+                        g = gx if gy <= 0 else gy
+                    elif gx >= mg or gy >= mg:
+                        g = _INF              # hypot(gx, gy) >= max(gx, gy): not a new minimum
+                    else:
+                        g = float(np.hypot(gx, gy))                 # numpy's, as the single env
+                    if g < mg:
+                        mg = g
+                crashed = ego.crashed or human.crashed
+            elif a_on or h_on:
+                car = ego if a_on else human
+                ctrl = car.pilot
+                still = car.speed == 0.0
+                if still:
+                    modes = (ctrl.mode, ctrl.deferred)
+                acc, st = _command(ctrl, car, None)
+                _move(car, acc, st, dt)
+                if still:
+                    still = acc == 0.0 and st == 0.0 and modes == (ctrl.mode, ctrl.deferred)
+                t += dt
+                if a_on:
+                    sa += cost
+                    if pa[0] <= goal_a and not ego.crashed:
+                        sa += arrive_r
+                        a_on = still = False
+                        self._arrived(ego, t)
                 else:
-                    g = float(np.hypot(gx, gy))                 # numpy's, as the single env
-                if g < self.min_gap:
-                    self.min_gap = g
-            if ego.crashed or human.crashed:
+                    sh += cost
+                    if pb[0] >= goal_h and not human.crashed:
+                        sh += arrive_r
+                        h_on = still = False
+                        self._arrived(human, t)
+                crashed = car.crashed
+            else:
+                break
+            if crashed:
                 self.crashed = True
-                for side in (AGENT, HUMAN):
-                    if not cars[side].arrived:
-                        scores[side] += crash_r
+                if a_on:
+                    sa += crash_r
+                if h_on:
+                    sh += crash_r
                 break
             if not vs:
                 break
             if still:                     # the remaining frames of this step: only the clock and the costs run
-                a_on, h_on = not ego.arrived, not human.arrived
-                for _ in range(frames - f - 1):
-                    self.time += dt
+                while f < frames:
+                    f += 1
+                    t += dt
                     if a_on:
-                        scores[0] += cost
+                        sa += cost
                     if h_on:
-                        scores[1] += cost
+                        sh += cost
                 break
+        self.time = t
+        self.scores[0], self.scores[1] = sa, sh
+        self.min_gap = mg
 
-    def _arrive(self, car: FastCar, reward: float) -> None:
+    def _arrived(self, car: FastCar, time: float) -> None:
         car.arrived = True
-        car.arrival_time = self.time
-        self.scores[car.side] += reward
+        car.arrival_time = time
         self.road.vehicles.remove(car)
         if not self.first:
             self.first = car.name
