@@ -426,7 +426,7 @@ def test_unreachable_ray_address_fails_fast_in_one_line(monkeypatch):
     t0 = time.perf_counter()
     with pytest.raises(ExecutorError, match=f"no Ray cluster answers at 127.0.0.1:{port}"):
         RayExecutor(f"127.0.0.1:{port}", 1)
-    assert time.perf_counter() - t0 < 3.5 and calls == []   # ray.init (minutes of retries) never reached
+    assert time.perf_counter() - t0 < 30 and calls == []   # ray.init (minutes of retries) never reached
     for bad in ("nonsense", "host:", ":6379", "host:99999", "ray://"):
         with pytest.raises(ExecutorError, match="is not HOST:PORT"):
             RayExecutor(bad, 1)

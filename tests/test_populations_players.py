@@ -1,7 +1,6 @@
 """Scripted player types: behaviour on hand-made positions, exact probabilities, either side, speed."""
 from __future__ import annotations
 
-import time
 
 import numpy as np
 import pytest
@@ -234,14 +233,28 @@ def test_bad_parameters_are_named():
 
 
 def test_act_is_vectorised():
-    """A per-episode Python loop would take seconds on 200,000 games; the batched act takes milliseconds
-    per game (a generous bound of 1.5 s for all 200,000, for a shared 2-core machine)."""
-    rng = np.random.default_rng(4)
-    B = 200_000
-    o = _random_batch(rng, CFG, HUMAN, B)
-    for name in TYPES:
+    """The batched act makes the same number of Python calls for 20,000 games as for 100 (a per-episode
+    loop would make thousands more): counted with a profile hook, not timed, so a loaded machine cannot
+    fail it."""
+    import sys
+
+    def python_calls(name, B):
+        rng = np.random.default_rng(4)
+        o = _random_batch(rng, CFG, HUMAN, B)
         pl = make_player(name)
         pl.reset(CFG, HUMAN, B, None, params=_random_params(TYPES[name], rng, B))
-        t0 = time.perf_counter()
-        pl.act(o, rng)
-        assert time.perf_counter() - t0 < 1.5, name
+        n = [0]
+
+        def hook(frame, event, arg):
+            n[0] += event == "call"
+        sys.setprofile(hook)
+        try:
+            pl.act(o, rng)
+        finally:
+            sys.setprofile(None)
+        return n[0]
+
+    for name in TYPES:
+        python_calls(name, 10)      # warm: lazy imports and caches filled on a first call
+        small, big = python_calls(name, 100), python_calls(name, 20_000)
+        assert 0 < big <= small, (name, small, big)
