@@ -31,8 +31,11 @@ type) minus ``ridge/2 |theta|^2`` minus ``no_timeout`` times the no-timeout prio
 numpy gradients; the starts as :func:`~narrow_road.humans.conditional.fit_conditional`'s.  Its settings
 are the shipped ``study``'s (3 types, ridge 1, prior weight 1), fixed a priori; the summary's caps and
 features were fixed before any held-out fold was looked at.  The recipe ``adaptive`` (``narrow-road
-validate-humans EXPORT --humans adaptive``) refits it per fold.  What the validation showed is in the
-docstring of :mod:`narrow_road.humans.study_model`.
+validate-humans EXPORT --humans adaptive``) refits it per fold; ``adaptive-inner`` chooses the parts of
+the summary (none / pushes / pushes and waits) per fit by leaving one of its own training agents out.
+What the validation showed (not adopted: it fixes the semi-aggressive fold for 3 of 5 seeds but
+breaks the random and semi-careful folds in all 5) is in the docstring of
+:mod:`narrow_road.humans.study_model`.
 
 Saved as JSON (``format: narrow-road/adaptive-humans``): the feature names, one coefficient matrix per
 type, the weights and a ``meta`` object; nothing in a file runs code.

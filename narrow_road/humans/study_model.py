@@ -120,9 +120,43 @@ start from one generator shared across its folds, so at 4,000 games and seed 0 i
 semi-aggressive fold at -65.4 (chi-square 1.99 / 3.09, all four inside both intervals) against -73.3
 in the manifest.  Not a pass.
 
-(the prior is not the cause: without it the fold predicts the same).  Not tried: people who adapt to
-the agent within a game (yield more to an agent that keeps coming), which the Markov features cannot
-express and the history features cannot yet combine with the no-timeout prior.
+(the prior is not the cause: without it the fold predicts the same).
+
+**People who adapt within a game (``adaptive``, :mod:`narrow_road.humans.adaptive`): tried, not adopted.**
+The ``study`` recipe (three types, ridge 1, no-timeout prior 1, one start) with a capped summary of the
+agent's game so far added to the features: its moves toward the human while both were on the road
+(cap 2) and whether it had waited before its last move, alone and with the human in its way / in a bay.
+The outcome chain, the prior's exact adjoint and the simulation run on the augmented state (velocity
+state x 6 summary values), so nothing else changed; the summary was fixed before any fold was scored.
+``validate-humans --humans adaptive --humans study --episodes 10000 --folds 0 --seed S`` (each seed its
+own fit generators, ``study`` in the same runs; load 8-11):
+
+====  ===========================  =====================  ============  =================================
+seed  adaptive chi2 score / coll.  MAE points / pp        coverage s/c  semi-aggr. / random / semi-careful
+====  ===========================  =====================  ============  =================================
+0     12.8 / 20.9                  9.7 / 7.2              1/4, 2/4      -74.0 / -45.6 / +6.6
+1     6.7 / 10.7                   6.2 / 4.5              2/4, 3/4      -60.3 / -44.6 / +5.3
+2     8.2 / 16.9                   7.0 / 5.1              2/4, 3/4      -60.5 / -44.3 / +7.2
+3     14.9 / 22.7                  10.4 / 7.8             1/4, 2/4      -75.2 / -43.8 / +6.5
+4     7.0 / 13.8                   6.3 / 4.6              2/4, 3/4      -59.4 / -45.0 / +6.2
+====  ===========================  =====================  ============  =================================
+
+(real, replayed: semi-aggressive -58.2, random -59.4, semi-careful -2.3.)  ``study`` in the same runs:
+chi-square 1.4-8.2 / 2.6-10.8, semi-aggressive -64.3, -64.1, -72.0, -75.8, -75.7 (4 of 4 inside for
+seeds 0 and 1 only: the maxima lottery above).  In sample ``adaptive`` is as good (1.5-2.6 / 1.2-2.3, 4
+of 4; ``study`` 1.7-1.9 / 1.0-1.7).  So the summary moves the semi-aggressive fold into its interval for 3 of 5 seeds (from 2 of 5),
+but the random agent's fold is predicted 14-16 points too kind (collisions 49-50% against 59%) and the
+semi-careful agent's 8-10 points too kind (collisions 5-6.5% against 14%) in every seed: the collision
+chi-square fails (10.7-22.7) every time.  Why: each summary value is seen mostly against one agent,
+so its coefficients act as an agent label - of the study's human moves, every one with "the agent has
+waited, no push" is against the random agent, 77% of those with "waited after two pushes" against
+semi-careful - and what is learnt against one waiting agent is carried, wrongly, to the other.  The inner
+choice (recipe ``adaptive-inner``: none / pushes / pushes + waits chosen per fit by leaving out each of
+its own training agents, exact chi-squares) agrees: the semi-aggressive fold's own agents pick no
+summary (inner chi-square 6.5 against 27.2 pushes only, 18.6 both), and so do the other three folds'
+(seed 0) - from three agents the effect is not identifiable, and ``adaptive-inner`` is the Markov logit.
+The held-out move log-likelihood (5-fold by game) is a little better with the summary, -0.5895 per
+move against ``study``'s -0.5907, while its outcomes are worse: per-move fit is again not the test.
 """
 from __future__ import annotations
 
