@@ -159,7 +159,9 @@ def predicted_cells(cfg: ScenarioConfig, grid: GridConfig, cars, now: tuple[int,
         other = cars[j]
         if car.arrived or now[i] >= n:
             continue
-        x = float(car.position[0] + float(car.velocity[0]) * h)
+        x = float(car.position[0])
+        if h != 0.0:                             # (x + vx * 0.0 is x: the velocity only with a lookahead)
+            x = float(x + float(car.velocity[0]) * h)
         x = 0.0 if x < 0.0 else (L if x > L else x)
         cj = now[j] % n
         if view == "gap":

@@ -288,6 +288,7 @@ class FastRoadEnv(gym.Env):
         self.cars: list[FastCar] = []
         self._driver = self._abstraction = None
         self._memo_key = None
+        self._goal_cells = self.grid.goal
         self._time_limit = cfg.time_limit
         self._flat_zero = np.zeros(14 + 4 * self.n_slots + 1, np.float32)
 
@@ -322,6 +323,7 @@ class FastRoadEnv(gym.Env):
         self.abstraction = self._abstraction
         self._memo_key = None
         self._mask_at = None
+        self._obs_tmpl = None
         now, view = self._scene_cells()
         self.abstraction.update(now[0], now[1], 0.0, view[0], view[1])
         self.driver.reset(self, HUMAN, self._rng)
@@ -356,7 +358,7 @@ class FastRoadEnv(gym.Env):
 
     def _cells(self) -> tuple[int, int]:
         a, h = self.cars
-        goal = self.grid.goal
+        goal = self._goal_cells
         return (goal[AGENT] if a.arrived else self._cell(a.position[0], a.position[1]),
                 goal[HUMAN] if h.arrived else self._cell(h.position[0], h.position[1]))
 
@@ -600,13 +602,21 @@ class FastRoadEnv(gym.Env):
             slots = [c if c != NONE else last for c in (a, h, ap, hp)]
             return {"kinematics": np.array(vals, np.float32).reshape(2, 7), "cells": np.array(slots, np.int64),
                     "time": np.array([t], dtype=np.float32)}
-        n = self.n_slots
-        out = self._flat_zero.copy()
-        out[:14] = vals
-        out[14 + (a if a != NONE else last)] = 1.0
-        out[14 + n + (h if h != NONE else last)] = 1.0
-        out[14 + 2 * n + (ap if ap != NONE else last)] = 1.0
-        out[14 + 3 * n + (hp if hp != NONE else last)] = 1.0
+        at = (a, h, ap, hp)
+        tmpl = self._obs_tmpl
+        if tmpl is None or tmpl[0] is not vals or tmpl[1] != at:
+            # the kinematics and the cells' one-hot, kept while they stay (a step of standing cars)
+            n = self.n_slots
+            out = self._flat_zero.copy()
+            out[:14] = vals
+            out[14 + (a if a != NONE else last)] = 1.0
+            out[14 + n + (h if h != NONE else last)] = 1.0
+            out[14 + 2 * n + (ap if ap != NONE else last)] = 1.0
+            out[14 + 3 * n + (hp if hp != NONE else last)] = 1.0
+            self._obs_tmpl = (vals, at, out)
+        else:
+            out = tmpl[2]
+        out = out.copy()
         out[-1] = t
         return out
 

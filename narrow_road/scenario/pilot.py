@@ -39,6 +39,7 @@ class GridPilot:
         # e.g. the learner of the pilot-epoch env) gets them without an Observation either
         self._act_cells = getattr(p, "act_cells", None) if self._act_index is None else None
         self._n1 = grid.n_cells + 1
+        self._scen = None
         self._key = None
         self._last_time = -np.inf
         self.action = None
@@ -52,13 +53,17 @@ class GridPilot:
         me = ab.history[-1][self.side]                   # = ab.state().agent / .human
         other_gone = self.side == AGENT and env.cars[HUMAN].arrived
         col = ab.col
-        if col[me] == col[ab.grid.goal[self.side]] or other_gone:
+        scen = env.scenario
+        if scen is not self._scen:                       # what this pilot reads of the scenario, once per scenario
+            self._scen = scen
+            self._view = (scen.lookahead > 0 or scen.view != "cells", bool(scen.stop_cell),
+                          col[ab.grid.goal[self.side]])
+        look, own, goal_col = self._view
+        if col[me] == goal_col or other_gone:
             # the grid game is over for this car - it is in its goal column, or it is the agent and
             # the human has arrived (the grid credits it its remaining path): drive out to the end
             self.action = ADVANCE if ab.grid.row[me] == 0 else UP
             return self.action, False
-        look = env.scenario.lookahead > 0 or env.scenario.view != "cells"
-        own = bool(env.scenario.stop_cell)
         key = (*ab.key(look, own), ctrl.mode)
         held_ok = self.action is not None and ctrl.can(self.action)
         if held_ok and ctrl.mode in (TO_BAY, TO_ROAD):
