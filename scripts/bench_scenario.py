@@ -24,10 +24,17 @@ single env; decisions per second of the pilot-epoch env (``NarrowRoadDecision-v0
 its highway-env engine and the batched vector env at 64 envs.
 
 PPO (``--ppo-steps`` steps, ``train.HYPERPARAMS``, ``torch.set_num_threads(1)``, ``--ppo-envs`` envs, default 4
-as ``train`` uses): the pilot-epoch env as ``train --env NarrowRoad-v0`` builds it (:func:`rl.vec.sb3_vec_env`:
-the fast path below ``FAST_MAX_ENVS`` envs) with SB3 PPO and with MaskablePPO (what ``ppo-narrowroad`` was
-trained with), beside CartPole-v1's PPO with the same settings; the env's share of each run is timed
-around ``step_wait``.
+as ``train`` uses; ``--ppo-only`` runs only these rows, ``--ppo-runs N`` repeats them and prints the spread):
+the pilot-epoch env as ``train --env NarrowRoad-v0`` builds it (:func:`rl.vec.sb3_vec_env`: the fast path
+below ``FAST_MAX_ENVS`` envs) with SB3 PPO and with MaskablePPO (what ``ppo-narrowroad`` was trained with),
+beside CartPole-v1's PPO with the same settings, one after the other in one process; wall and CPU seconds
+(CPU: what does not depend on how many others share the cores), and the env's share of the CPU, timed around
+``step_wait`` (vector env, SB3 adapter, VecMonitor).  Where the rest goes: the same two algorithms on a
+replay of recorded decision-env steps (``no env (replay)``: the same spaces, masks and episode ends, no env
+at all) give PPO's own part - ``--no-replay`` skips them.  Measured at 01:30-02:30 UTC on 2026-12-17 (load
+9-18, 1,024-2,048 steps): PPO 2.3-2.7x CartPole's CPU, MaskablePPO 2.8-3.5x; the env 47-55% of the CPU;
+on the replay PPO costs 0.94-1.14x CartPole's whole run and MaskablePPO 1.36-1.57x (its masked distribution),
+so within 2x needs the env at or under ~1.0x (PPO) / ~0.5x (MaskablePPO) CartPole's run.
 
 Both envs step with a fixed action (NarrowRoad: advance - the oncoming pusher still runs its driver
 model; two-way-v0: IDLE) and reset on episode end; the ratio is NarrowRoad steps/s over two-way-v0's.
@@ -102,6 +109,9 @@ def main():
     ap.add_argument("--no-fast", action="store_true", help="skip the fast-path rows")
     ap.add_argument("--fast-only", action="store_true", help="only the fast-path and PPO rows")
     ap.add_argument("--ppo-envs", type=int, default=4)
+    ap.add_argument("--ppo-runs", type=int, default=1, help="repeat the PPO rows (the spread is printed)")
+    ap.add_argument("--ppo-only", action="store_true", help="only the PPO rows")
+    ap.add_argument("--no-replay", action="store_true", help="skip the PPO rows on the replayed env (no env)")
     ap.add_argument("--batched-baseline", default=BATCHED_BASELINE,
                     help="git REF of the batched scene to compare with (default: before the car-major frame loop)")
     ap.add_argument("--baseline-runs", type=int, default=2, help="runs per side of the old-vs-new rows (best kept)")
@@ -114,6 +124,9 @@ def main():
         args.batched_seconds, args.baseline_runs = min(args.batched_seconds, 1.0), 1
     if args.baseline_only:
         batched_vs_baseline(args)
+        return
+    if args.ppo_only:
+        ppo_rows(args)
         return
     if args.fast_only:
         nr = gym.make("narrow_road/NarrowRoad-v0").unwrapped
@@ -291,39 +304,145 @@ def decision_rate(engine: str, seconds: float, num_envs: int = 1) -> float:
     return calls * num_envs / (time.perf_counter() - t0)
 
 
-def ppo_walls(steps: int, n_envs: int = 4) -> dict:
-    """Wall seconds (total, env) of PPO for ``steps`` steps with ``n_envs`` envs: CartPole-v1 (PPO), the
-    pilot-epoch env as ``train`` builds it (PPO and MaskablePPO), same hyperparameters."""
+class _Replay:
+    """A stable-baselines3 VecEnv that serves steps recorded from the pilot-epoch env (observations,
+    rewards, episode ends, terminal observations, action masks) in a loop, whatever the actions: PPO on it
+    costs what PPO's own part costs on these spaces and episode ends, with no env at all."""
+
+    def __new__(cls, n_envs: int, steps: int = 2048):
+        from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+
+        from narrow_road.rl.vec import sb3_vec_env
+
+        class Replay(VecEnv):
+            def __init__(self):
+                src = sb3_vec_env(n_envs, preset="passing-place", driver="mixed", monitor=False)
+                src.seed(0)
+                rng = np.random.default_rng(0)
+                self.first = src.reset()
+                self.rec, self.masks = [], []
+                for _ in range(max(1, steps // n_envs)):
+                    m = src.action_masks().astype(bool)
+                    self.masks.append(m)
+                    k = (rng.random(n_envs) * m.sum(1)).astype(np.int64)
+                    obs, rew, done, infos = src.step((np.cumsum(m, 1) <= k[:, None]).sum(1))
+                    self.rec.append((obs, rew, done, [{k: v for k, v in i.items()
+                                                      if k in ("terminal_observation", "TimeLimit.truncated")}
+                                                     for i in infos]))
+                super().__init__(n_envs, src.observation_space, src.action_space)
+                src.close()
+                self.i = 0
+
+            def reset(self):
+                self.i = 0
+                return self.first
+
+            def step_async(self, actions):
+                pass
+
+            def step_wait(self):
+                obs, rew, done, infos = self.rec[self.i % len(self.rec)]
+                self.i += 1
+                return obs, rew, done, [dict(i) for i in infos]
+
+            def action_masks(self):
+                return self.masks[self.i % len(self.masks)]
+
+            def env_method(self, name, *a, indices=None, **k):
+                if name != "action_masks":
+                    raise AttributeError(name)
+                return list(self.action_masks())
+
+            def close(self):
+                pass
+
+            def seed(self, seed=None):
+                return None
+
+            def get_attr(self, attr_name, indices=None):
+                return [None] * self.num_envs
+
+            def set_attr(self, attr_name, value, indices=None):
+                pass
+
+            def env_is_wrapped(self, wrapper_class, indices=None):
+                return [False] * self.num_envs
+
+        return Replay()
+
+
+PPO_RUNS = ("CartPole-v1 PPO", "pilot-epoch PPO", "pilot-epoch MaskablePPO", "no env (replay) PPO",
+            "no env (replay) MaskablePPO")
+
+
+def ppo_walls(steps: int, n_envs: int = 4, replay: bool = True) -> dict:
+    """(wall s, env wall s, CPU s, env CPU s) of PPO for ``steps`` steps with ``n_envs`` envs, one after the other in
+    this process: CartPole-v1 (PPO), the pilot-epoch env as ``train`` builds it (PPO and MaskablePPO), and
+    with ``replay`` the same two on :class:`_Replay` of the pilot-epoch env (PPO's own part, no env); same
+    hyperparameters (``train.HYPERPARAMS``), ``torch.set_num_threads(1)``.  The env's time is timed around
+    ``step_wait`` (the vector env, its SB3 adapter and VecMonitor)."""
     import torch
     from sb3_contrib import MaskablePPO
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecMonitor
 
     from narrow_road.rl.train import HYPERPARAMS
     from narrow_road.rl.vec import sb3_vec_env
     torch.set_num_threads(1)
     out = {}
-    for name in ("CartPole-v1 PPO", "pilot-epoch PPO", "pilot-epoch MaskablePPO"):
+    for name in PPO_RUNS if replay else PPO_RUNS[:3]:
         if name.startswith("CartPole"):
-            venv, cls, hp = make_vec_env("CartPole-v1", n_envs=n_envs, seed=0), PPO, HYPERPARAMS["ppo"]
-        else:
+            venv = make_vec_env("CartPole-v1", n_envs=n_envs, seed=0)
+        elif name.startswith("pilot"):
             venv = sb3_vec_env(n_envs, preset="passing-place", driver="mixed")
             venv.seed(0)
-            cls, hp = (MaskablePPO, HYPERPARAMS["maskable-ppo"]) if "Maskable" in name else (PPO, HYPERPARAMS["ppo"])
-        env_s = [0.0]
+        else:
+            venv = VecMonitor(_Replay(n_envs))
+        cls, hp = (MaskablePPO, HYPERPARAMS["maskable-ppo"]) if "Maskable" in name else (PPO, HYPERPARAMS["ppo"])
+        env_s = [0.0, 0.0]
         step_wait = venv.step_wait
 
         def timed(step_wait=step_wait, env_s=env_s):
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             res = step_wait()
             env_s[0] += time.perf_counter() - t
+            env_s[1] += time.process_time() - c
             return res
         venv.step_wait = timed
         model = cls("MlpPolicy", venv, seed=0, device="cpu", verbose=0, **hp)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         model.learn(total_timesteps=steps)
-        out[name] = (time.perf_counter() - t0, env_s[0])
+        out[name] = (time.perf_counter() - t0, env_s[0], time.process_time() - c0, env_s[1])
     return out
+
+
+def ppo_rows(args) -> None:
+    """The PPO rows: ``--ppo-runs`` runs of :func:`ppo_walls`, each printed with its load, then the spread."""
+    ratios: dict[str, list[float]] = {}
+    for run in range(max(1, args.ppo_runs)):
+        load0 = os.getloadavg()[0]
+        walls = ppo_walls(args.ppo_steps, args.ppo_envs, replay=not args.no_replay)
+        cart, cart_cpu = walls["CartPole-v1 PPO"][0], walls["CartPole-v1 PPO"][2]
+        print(f"PPO run {run + 1}: {args.ppo_steps} steps, {args.ppo_envs} envs, load {load0:.1f}-"
+              f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+        for name, (total, env, cpu, env_cpu) in walls.items():
+            print(f"  {name:28s}: {total:6.1f} s wall {total / cart:5.2f}x CartPole, {cpu:6.1f} s CPU "
+                  f"{cpu / cart_cpu:5.2f}x; env {env_cpu / cpu:3.0%} of the CPU, the rest (PPO's own) "
+                  f"{(cpu - env_cpu) / cart_cpu:4.2f}x CartPole's whole CPU" +
+                  ("   (target <= 2x)" if name.startswith("pilot") else ""))
+            ratios.setdefault(name, []).append(total / cart)
+            ratios.setdefault(name + " CPU", []).append(cpu / cart_cpu)
+            if name.startswith("pilot"):
+                algo = name.split()[-1]
+                benchjson.row(f"scenario.ppo.{algo.lower()}", f"{algo} {args.ppo_steps:,} steps, {args.ppo_envs} envs, "
+                              "pilot-epoch decision env, wall", total, "s", peer=cart, peer_name="CartPole-v1 PPO",
+                              better="lower", target="ratio >= 0.5", env_seconds=env, cpu_seconds=cpu,
+                              env_cpu_seconds=env_cpu, peer_cpu_seconds=cart_cpu,
+                              no_env_seconds=walls.get(f"no env (replay) {algo}", (None,))[0])
+    if args.ppo_runs > 1:
+        print("  spread over the runs (x CartPole): " + "; ".join(
+            f"{k} {min(v):.2f}-{max(v):.2f}" for k, v in ratios.items() if not k.startswith("CartPole")))
 
 
 def fast_rows(nr_sps: float, args) -> None:
@@ -346,16 +465,7 @@ def fast_rows(nr_sps: float, args) -> None:
     benchjson.row("scenario.decision.fast", "NarrowRoadDecision-v0, one env on the fast path", d_fast, "decisions/s",
                   peer=d_hw, peer_name="its highway-env engine", batched_64=d_b64)
     if not args.no_ppo:
-        walls = ppo_walls(args.ppo_steps, args.ppo_envs)
-        cart = walls["CartPole-v1 PPO"][0]
-        for name, (total, env) in walls.items():
-            print(f"PPO {args.ppo_steps} steps, {args.ppo_envs} envs, {name:24s}: {total:6.1f} s (env {env:5.1f} s, "
-                  f"{env / total:3.0%})  {total / cart:5.2f}x CartPole   (target <= 2x)")
-            if not name.startswith("CartPole"):
-                algo = name.split()[-1]
-                benchjson.row(f"scenario.ppo.{algo.lower()}", f"{algo} {args.ppo_steps:,} steps, {args.ppo_envs} envs, "
-                              "pilot-epoch decision env, wall", total, "s", peer=cart, peer_name="CartPole-v1 PPO",
-                              better="lower", target="ratio >= 0.5", env_seconds=env)
+        ppo_rows(args)
 
 
 def batched_rows(nr_sps: float, two_sps: float, two, args) -> None:
