@@ -189,18 +189,38 @@ def augmented_universe(cfg: GridConfig):
     return (np.tile(a, Z), np.tile(h, Z), np.tile(ap, Z), np.tile(hp, Z), np.repeat(np.arange(Z), U))
 
 
+def universe_features(cfg: GridConfig, steps: int) -> np.ndarray:
+    """(steps, Z U, F) the features of every augmented state (position ``z * U + u``) at steps
+    0..steps-1: the Markov features once per velocity state and step, the summary's columns per z;
+    cached per board and number of steps (shared by every model)."""
+    key = (cfg, int(steps))
+    if key not in _UX_CACHE:
+        a, h, ap, hp, _, _ = universe(cfg)
+        U, Z = len(a), N_SUMMARY
+        X = human_features(cfg, np.tile(a, steps), np.tile(h, steps), np.tile(ap, steps), np.tile(hp, steps),
+                           np.repeat(np.arange(steps), U))                       # (steps U, F0)
+        out = np.empty((steps, Z, U, N_ADAPTIVE))
+        Xm = X[:, MARKOV].reshape(steps, U, -1)
+        for z in range(Z):
+            out[:, z, :, :len(MARKOV)] = Xm
+            out[:, z, :, len(MARKOV):] = adapt_columns(X, np.full(len(X), z)).reshape(steps, U, -1)
+        _UX_CACHE[key] = out.reshape(steps, Z * U, N_ADAPTIVE)
+    return _UX_CACHE[key]
+
+
+_UX_CACHE: dict = {}
+
+
 def _augmented_features(cfg: GridConfig):
     """(X (T', Z U, F), legal (Z U, 4)) the features of every augmented state at steps 0..T'-1 (T' the
     first step from which they no longer change; step t >= T' - 1 reads row T' - 1); cached per board."""
     if cfg not in _AFEAT_CACHE:
-        a, h, ap, hp, z = augmented_universe(cfg)
-        T, U = min(cfg.max_steps, T_TAB), len(a)
-        X = adaptive_features(cfg, np.tile(a, T), np.tile(h, T), np.tile(ap, T), np.tile(hp, T),
-                              np.repeat(np.arange(T), U), np.tile(z, T)).reshape(T, U, N_ADAPTIVE)
+        X = universe_features(cfg, min(cfg.max_steps, T_TAB))
+        T = len(X)
         t0 = T - 1
         while t0 > 0 and np.array_equal(X[t0 - 1], X[T - 1]):
             t0 -= 1
-        _AFEAT_CACHE[cfg] = (np.ascontiguousarray(X[:t0 + 1]), cfg.legal[HUMAN, h])
+        _AFEAT_CACHE[cfg] = (np.ascontiguousarray(X[:t0 + 1]), cfg.legal[HUMAN, augmented_universe(cfg)[1]])
     return _AFEAT_CACHE[cfg]
 
 
@@ -331,11 +351,11 @@ class AdaptiveHumans(Policy):
         cache = self.__dict__.setdefault("_tab_cache", {})
         if key not in cache:
             c = GridConfig(n=cfg.n, bays=cfg.bays)
-            a, h, ap, hp, z = augmented_universe(c)
-            U = len(a)
-            X = adaptive_features(cfg, np.tile(a, T_TAB), np.tile(h, T_TAB), np.tile(ap, T_TAB), np.tile(hp, T_TAB),
-                                  np.repeat(np.arange(T_TAB), U), np.tile(z, T_TAB))
-            P = self.type_probs(X, np.tile(cfg.legal[HUMAN, h], (T_TAB, 1))).reshape(self.k, T_TAB, U, N_ACTIONS)
+            X = universe_features(c, T_TAB).reshape(-1, N_ADAPTIVE)
+            ZU = X.shape[0] // T_TAB
+            legal = np.tile(c.legal[HUMAN, augmented_universe(c)[1]], (T_TAB, 1))
+            z = (X @ self.theta.transpose(1, 0, 2).reshape(N_ADAPTIVE, -1)).reshape(len(X), self.k, N_ACTIONS)
+            P = masked_softmax(z.transpose(1, 0, 2), legal[None]).reshape(self.k, T_TAB, ZU, N_ACTIONS)
             _, _, _, _, idx, _ = universe(c)
             pos = np.full(n_states(cfg, True), -1, np.int64)
             pos[idx] = np.arange(len(idx))
