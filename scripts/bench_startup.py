@@ -9,11 +9,32 @@ the start of the lazy-import work, when the CLI imported scipy.stats and highway
 the baseline is this checkout plus ``import scipy.stats, highway_env`` - what the old start-up also paid.
 Runs alternate ours / baseline, so machine load is shared fairly; the ratio is baseline / ours.  Both
 trees get a byte-code cache (in a temporary folder, whatever PYTHONDONTWRITEBYTECODE says), as an
-installed package has.
+installed package has; ``--no-cache`` gives neither tree one (a first call; the dependencies keep theirs).
 
 Targets (issue 10): ``narrow-road --help`` under 0.3 s, ``narrow-road evaluate --episodes 1000`` under 0.5 s.
 ``--json [PATH]`` writes the rows (ids ``startup.*``, see ``scripts/benchjson.py``); ``--quick`` takes the
 median of 3 runs.
+
+Measured 2026-12-17 against this session's start (``--baseline 81ff2ed``), on 2 shared cores at load 6.7-10.5
+(every helper benchmarking at once: the walls are 3-4x a quiet machine's, so read the CPU columns and the
+ratios; ``python -c 'import numpy'`` alone took 0.24-0.35 s of CPU in the same runs, 0.22 s quiet).
+Median of 5, three runs (ours CPU / baseline CPU, ratio of CPU):
+
+==================================  ====================  ====================  ====================
+command                             run 1 (load 10.5)     run 2 (load 6.7)      run 3 (load 6.7-8.1)
+==================================  ====================  ====================  ====================
+``--help``                          0.090 / 0.093         0.088 / 0.090         0.118 / 0.117
+``evaluate`` careful vs mixed       0.480 / 0.771  1.6x   0.589 / 0.736  1.25x  0.597 / 0.820  1.4x
+``evaluate`` careful vs study       0.464 / 0.713  1.5x   0.568 / 0.837  1.5x   0.530 / 0.668  1.3x
+3 agents vs study, ``--json``       0.718 / 1.026  1.4x   0.752 / 1.006  1.3x   0.736 / 0.962  1.3x
+3 agents vs study, table output     0.721 / 1.333  1.85x  0.834 / 1.043  1.25x  0.907 / 1.155  1.3x
+==================================  ====================  ====================  ====================
+
+``--no-cache`` (median of 3, load 7.5): careful vs mixed 0.876 / 0.983, vs study 0.821 / 1.065, 3 agents
+1.071 / 1.165 s CPU.  Ours minus ``import numpy`` is 0.20-0.24 s of CPU for one agent vs study (the
+baseline's 0.33-0.49 s); what remains: the 2,000-resample bootstraps (12 multinomial draws, most of the
+3-agent run's evaluation), the humans package's imports (``study`` loads the fitting code: bc ->
+calibrate -> populations, players, laplace), about 35 dataclasses created at import.
 """
 from __future__ import annotations
 
@@ -50,12 +71,24 @@ HEAVY = "import scipy.stats, highway_env  # the old start-up's heavy imports\n"
 # a git baseline older than c41c90e patches typer 0.29's flag help on import (cli.vocab.plain_flags) and fails
 # under the venv's typer 0.28, which lacks the patched method: mark the patch as done (it only changes --help's
 # look; the old CLI imports typer at start anyway).  Or run the baseline under its own venv (--baseline-python).
+TYPER_028 = "c41c90e"     # the first tree that runs under typer 0.28 as it is (no OLD_TYPER needed)
 OLD_TYPER = ("try:\n    from typer import core as _core\n    _core.TyperOption._narrow_road_plain_flags = True\n"
              "except ImportError:\n    pass\n")
 
 
 def _git(*args: str) -> str:
     return subprocess.run(["git", "-C", str(ROOT), *args], check=True, capture_output=True, text=True).stdout.strip()
+
+
+def _older_than(ref: str | None, commit: str) -> bool:
+    """``ref`` (None: the default baseline, older than every such commit) does not contain ``commit``."""
+    if ref is None:
+        return True
+    try:
+        return subprocess.run(["git", "-C", str(ROOT), "merge-base", "--is-ancestor", commit, ref],
+                              capture_output=True).returncode != 0
+    except OSError:
+        return True
 
 
 def baseline_tree(ref: str | None, into: Path) -> tuple[Path | None, str]:
@@ -93,8 +126,12 @@ def run_once(pythonpath: Path, args: list[str], prelude: str = "", code: str | N
     if code is None:
         code = prelude + "import sys\nfrom narrow_road.cli import main\nsys.argv = ['narrow-road'] + sys.argv[1:]\nmain()\n"
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
-    env.update(PYTHONPATH=str(pythonpath), COLUMNS="120", PYTHONPYCACHEPREFIX=PYCACHE or "")
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONDONTWRITEBYTECODE", "PYTHONPYCACHEPREFIX")}
+    env.update(PYTHONPATH=str(pythonpath), COLUMNS="120")
+    if PYCACHE is None:     # --no-cache: both trees compiled from source every time (their dependencies keep theirs)
+        env["PYTHONDONTWRITEBYTECODE"] = "1"
+    else:
+        env["PYTHONPYCACHEPREFIX"] = PYCACHE
     if "NARROW_ROAD_STUDY_EXPORT" not in env and EXPORT.is_file():
         env["NARROW_ROAD_STUDY_EXPORT"] = str(EXPORT)    # both trees find the same study export
     t0 = time.perf_counter()
@@ -119,6 +156,8 @@ def main() -> None:
                     help="interpreter of the baseline side (e.g. a venv with the dependencies it had)")
     ap.add_argument("--commands", default=None,
                     help="comma-separated names of COMMANDS to run (default all)")
+    ap.add_argument("--no-cache", action="store_true",
+                    help="no byte-code cache for either tree (a first call; the dependencies keep their own)")
     benchjson.add_arguments(ap)
     a = ap.parse_args()
     if a.quick:
@@ -129,14 +168,16 @@ def main() -> None:
         raise SystemExit("--runs must be >= 1")
     global PYCACHE
     with tempfile.TemporaryDirectory() as tmp:
-        PYCACHE = str(Path(tmp) / "pycache")
+        PYCACHE = None if a.no_cache else str(Path(tmp) / "pycache")
         base, label = baseline_tree(a.baseline, Path(tmp) / "base")
-        prelude = (OLD_TYPER if PYTHON["baseline"] == PYTHON["ours"] else "") if base is not None else HEAVY
+        prelude = ((OLD_TYPER if PYTHON["baseline"] == PYTHON["ours"] and _older_than(a.baseline, TYPER_028) else "")
+                   if base is not None else HEAVY)
         base = base or ROOT
         for args in commands.values():          # warm the byte-code caches of both trees
             run_once(ROOT, args)
             run_once(base, args, prelude, python=PYTHON["baseline"])
-        print(f"start-up, median of {a.runs} runs, wall and CPU (user + system) seconds; load "
+        print(f"start-up, median of {a.runs} runs{', no byte-code cache' if a.no_cache else ''}, wall and CPU "
+              f"(user + system) seconds; load "
               f"{os.getloadavg()[0]:.1f}; baseline: {label}"
               + ("" if PYTHON["baseline"] == PYTHON["ours"] else f" under {PYTHON['baseline']}"))
         print(f"{'command':<44}{'ours wall':>10}{'cpu':>7}{'baseline wall':>15}{'cpu':>7}{'ratio':>8}"
@@ -153,7 +194,9 @@ def main() -> None:
             print(f"{'narrow-road ' + name:<44}{mo:>10.3f}{statistics.median(oc):>7.3f}{mb:>15.3f}"
                   f"{statistics.median(bc):>7.3f}{mb / mo:>7.1f}x{TARGETS[name]:>7.1f} {ok}")
             slug = "-".join("".join(c if c.isalnum() else " " for c in name).split())
-            benchjson.row(f"startup.{slug}", f"narrow-road {name}, fresh process, median of {a.runs}", mo, "s wall",
+            slug += "-no-cache" if a.no_cache else ""
+            benchjson.row(f"startup.{slug}", f"narrow-road {name}, fresh process"
+                          f"{', no byte-code cache' if a.no_cache else ''}, median of {a.runs}", mo, "s wall",
                           peer=mb, peer_name=f"baseline {label.split()[-1].strip('()')}", better="lower",
                           target=f"< {TARGETS[name]}", cpu=statistics.median(oc), peer_cpu=statistics.median(bc))
         for name, code in PEERS.items():     # peers, in the same run
