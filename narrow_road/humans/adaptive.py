@@ -30,7 +30,8 @@ Fitting (:func:`fit_adaptive`): the per-game mixture likelihood of K types (each
 type) minus ``ridge/2 |theta|^2`` minus ``no_timeout`` times the no-timeout prior, by L-BFGS on exact
 numpy gradients; the starts as :func:`~narrow_road.humans.conditional.fit_conditional`'s.  Its settings
 are the shipped ``study``'s (3 types, ridge 1, prior weight 1), fixed a priori; the summary's caps and
-features were fixed before any held-out fold was looked at.  The recipe ``adaptive`` (``narrow-road
+features were fixed before any held-out fold was scored (after one look at how often people pulled
+over at a gap of one, by agent and summary value).  The recipe ``adaptive`` (``narrow-road
 validate-humans EXPORT --humans adaptive``) refits it per fold; ``adaptive-inner`` chooses the parts of
 the summary (none / pushes / pushes and waits) per fit by leaving one of its own training agents out.
 What the validation showed (not adopted: it fixes the semi-aggressive fold for 3 of 5 seeds but

@@ -127,9 +127,10 @@ The ``study`` recipe (three types, ridge 1, no-timeout prior 1, one start) with 
 agent's game so far added to the features: its moves toward the human while both were on the road
 (cap 2) and whether it had waited before its last move, alone and with the human in its way / in a bay.
 The outcome chain, the prior's exact adjoint and the simulation run on the augmented state (velocity
-state x 6 summary values), so nothing else changed; the summary was fixed before any fold was scored.
+state x 6 summary values), so nothing else changed; the summary (the brief's suggestion) was fixed before
+any fold was scored, after one look at how often people pulled over at a gap of one, by agent and summary.
 ``validate-humans --humans adaptive --humans study --episodes 10000 --folds 0 --seed S`` (each seed its
-own fit generators, ``study`` in the same runs; load 8-11):
+own fit generators, ``study`` in the same runs; load 8-12):
 
 ====  ===========================  =====================  ============  =================================
 seed  adaptive chi2 score / coll.  MAE points / pp        coverage s/c  semi-aggr. / random / semi-careful
@@ -148,9 +149,13 @@ of 4; ``study`` 1.7-1.9 / 1.0-1.7).  So the summary moves the semi-aggressive fo
 but the random agent's fold is predicted 14-16 points too kind (collisions 49-50% against 59%) and the
 semi-careful agent's 8-10 points too kind (collisions 5-6.5% against 14%) in every seed: the collision
 chi-square fails (10.7-22.7) every time.  Why: each summary value is seen mostly against one agent,
-so its coefficients act as an agent label - of the study's human moves, every one with "the agent has
-waited, no push" is against the random agent, 77% of those with "waited after two pushes" against
-semi-careful - and what is learnt against one waiting agent is carried, wrongly, to the other.  The inner
+so its coefficients act as an agent label.  Against the aggressive, semi-aggressive and semi-careful
+agents "no push yet" is exactly the first move of each game (72, 88, 86 moves), while the random agent
+rarely comes on and its games sit there all game (775 of its 945 human moves); every move with "the
+agent has waited, no push" is against the random agent, and 77% of those with "waited after two
+pushes" against semi-careful.  Pushes alone (looked at after the fact, so not adoptable; two seeds,
+a fresh generator per fit, exact outcomes) break the same two folds the same way (random -43.8,
+semi-careful +5.9) and land semi-aggressive at -56.0 or -76.4.  The inner
 choice (recipe ``adaptive-inner``: none / pushes / pushes + waits chosen per fit by leaving out each of
 its own training agents, exact chi-squares) agrees: the semi-aggressive fold's own agents pick no
 summary (inner chi-square 6.5 against 27.2 pushes only, 18.6 both), and so do the other three folds'
