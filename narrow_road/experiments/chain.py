@@ -20,7 +20,8 @@ Humans it plays:
   per episode by the policy's own ``reset``).
 
 The chain's state is ``(type, reachable velocity state)`` numbered densely (a few thousand states, so
-every table sits in cache), premultiplied by 4 so that ``state * 4 + human action`` is one add.  The
+every table sits in cache), premultiplied by 4 so that ``state * 4 + human action`` is one add (the human's
+thresholds, the same for its four codes, are indexed by ``code >> 2``).  The
 sampling thresholds are the cumulative sums with every threshold at or beyond the last legal action
 set to 2, which is ``min(#(cum < u), last legal)`` - sample_legal's guard against rounding - without a
 second gather.  Both scores accumulate as one complex number per game (real: agent, imaginary: human;
@@ -156,9 +157,9 @@ def _tables(cfg: GridConfig, agent, humans):
             tables["thresholds"] = hit[1]              # read only (run_chain indexes it)
         else:
             T = thr.shape[1]
-            c = np.full((T, 3, G, S, 4), 2.0)            # finished: k = 0 (stay put in the absorbing state)
-            c[:, :, :, :K, :] = thr.transpose(1, 3, 0, 2)[..., None]
-            tables["thresholds"] = c.reshape(T, 3, -1)
+            c = np.full((T, 3, G, S), 2.0)               # finished: k = 0 (stay put in the absorbing state)
+            c[:, :, :, :K] = thr.transpose(1, 3, 0, 2)
+            tables["thresholds"] = c.reshape(T, 3, -1)   # indexed by the state (its code >> 2)
             _HUMAN["layout"] = (thr, tables["thresholds"])
     _CACHE.clear()          # one pair at a time
     _CACHE[key] = (agent, humans, tables)
@@ -204,9 +205,10 @@ def run_chain(cfg: GridConfig, agent, humans, B: int, rng_humans: np.random.Gene
             # sample_legal's inverse CDF (the thresholds hold its last-legal guard, module doc)
             c0, c1, c2 = thr[min(t, t_last)]
             u = rng_humans.random(n)
-            k = (c0[j4] < u).view(np.int8)
-            k = k + (c1[j4] < u).view(np.int8)
-            k += (c2[j4] < u).view(np.int8)
+            j = j4 >> 2
+            k = (c0[j] < u).view(np.int8)
+            k = k + (c1[j] < u).view(np.int8)
+            k += (c2[j] < u).view(np.int8)
             jk = j4 + k
         else:
             jk = j4 + ha[j4]
