@@ -90,7 +90,7 @@ def main(N=2000):
 def cli():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("N", nargs="?", type=int, default=2000, help="games to validate")
-    benchjson.add_arguments(ap, quick=False)
+    benchjson.add_arguments(ap)      # --quick: the same sizes (every row takes a second or two)
     main(ap.parse_args().N)
 
 

@@ -106,7 +106,7 @@ def main():
     ap.add_argument("--n", type=int, default=6)
     ap.add_argument("--horizon", type=int, default=200)
     ap.add_argument("--repeat", type=int, default=3)
-    benchjson.add_arguments(ap, quick=False)
+    benchjson.add_arguments(ap)      # --quick: the same sizes (every row is under a minute)
     args = ap.parse_args()
     cfg = GridConfig(n=args.n)
     pairs = [("aggressive", "careful"), ("careful", "aggressive"), ("semi-aggressive", "semi-careful")]

@@ -158,7 +158,10 @@ def test_unknown_bench_and_no_runs_are_refused_before_running(tmp_path, capsys):
 def test_every_table_bench_exists_with_json_rows():
     for name, (script, _) in st.BENCHES.items():
         src = (SCRIPTS / script).read_text()
-        assert "benchjson.add_arguments(ap" in src and "benchjson.run(" in src, name
+        assert "benchjson.run(" in src, name
+        # --json, and --quick (the table passes it to every bench): benchjson's, or the bench's own
+        assert "benchjson.add_arguments(ap)" in src or ("benchjson.add_arguments(ap, quick=False)" in src
+                                                        and '"--quick"' in src), name
     assert {p.name for p in SCRIPTS.glob("bench_*.py")} == {s for s, _ in st.BENCHES.values()}
 
 
