@@ -26,6 +26,7 @@ import argparse
 import json
 import math
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -311,6 +312,7 @@ def run_bench(name: str, quick: bool, verbose: bool) -> dict:
         log = Path(tmp) / "log.txt"
         cmd = [sys.executable, str(SCRIPTS / script), *args, *(["--quick"] if quick else []), "--json", str(out)]
         env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         with open(log, "w") as f:
             if verbose:
                 r = subprocess.run(cmd, cwd=ROOT, env=env, stdout=sys.stderr)
@@ -320,7 +322,10 @@ def run_bench(name: str, quick: bool, verbose: bool) -> dict:
             tail = log.read_text()[-1500:] if not verbose else ""
             raise RuntimeError(f"{script} {' '.join(args)} exited with {r.returncode}\n{tail}")
         doc = json.loads(out.read_text())
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     doc["table"] = name
+    # CPU seconds of the bench and its children: about the wall time it would take on a quiet machine
+    doc["cpu_seconds"] = round(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime, 3)
     return doc
 
 
@@ -384,8 +389,8 @@ def _main(a) -> int:
                     print(f"[run {i}/{a.runs}] {name}: FAILED: {e}", file=sys.stderr, flush=True)
                     continue
                 append_run(a.results, doc)
-                print(f"[run {i}/{a.runs}] {name}: {len(doc['rows'])} rows in {time.perf_counter() - t0:.0f} s, "
-                      f"stored in {a.results}", file=sys.stderr, flush=True)
+                print(f"[run {i}/{a.runs}] {name}: {len(doc['rows'])} rows in {time.perf_counter() - t0:.0f} s wall, "
+                      f"{doc['cpu_seconds']:.0f} s CPU, stored in {a.results}", file=sys.stderr, flush=True)
         print(f"all runs: {time.perf_counter() - t_all:.0f} s" + (f"; failed: {', '.join(failed)}" if failed else ""),
               file=sys.stderr)
         if a.no_readme:
