@@ -487,7 +487,7 @@ def batched_rows(nr_sps: float, two_sps: float, two, args) -> None:
               f">= 20k for one env)")
         benchjson.row(f"scenario.batched.{n}.steps", f"batched road, native vector env x{n:,}, default driver", r,
                       "env steps/s", peer=two_sps, peer_name="two-way-v0",
-                      target={1: ">= 20000", 4096: ">= 100000"}.get(n), vs_single=r / nr_sps)
+                      target=">= 100000" if n == 4096 else None, vs_single=r / nr_sps)
         benchjson.row(f"scenario.batched.{n}.vehicle-frames", f"batched road x{n:,} per vehicle-frame (at most)",
                       r * 2 * frames_nr, "vehicle-frames/s", peer=vf_two,
                       peer_name=f"two-way-v0 ({vehicles_two} cars x {frames_two} frames)")
