@@ -343,9 +343,9 @@ def scale_rows(args):
           f"peak RSS {m1:,.0f} MB; chunked {E:.0e}: {eN / cN:,.0f} eps/s ({eN / cN / (e1 / c1):.2f}x the 1e6 rate), "
           f"peak RSS {mN:,.0f} MB {'OK' if mN < 1024 else 'ABOVE 1 GB'}; old unchunked engine 1e7: "
           f"{eU / cU:,.0f} eps/s, peak RSS {mU:,.0f} MB ({mU / mN:.1f}x the chunked {E:.0e})")
-    benchjson.row("evaluate.stream.rss", f"chunked engine, {E:.0e} episodes vs Laplace, peak RSS", mN, "MB",
+    benchjson.row("evaluate.stream.rss", f"chunked engine, {E:,} episodes vs Laplace, peak RSS", mN, "MB",
                   peer=mU, peer_name="old unchunked engine at 1e7", better="lower", target="< 1024")
-    benchjson.row("evaluate.stream.rate", f"chunked engine, {E:.0e} episodes vs Laplace", eN / cN, "episodes/CPU-s",
+    benchjson.row("evaluate.stream.rate", f"chunked engine, {E:,} episodes vs Laplace", eN / cN, "episodes/CPU-s",
                   peer=e1 / c1, peer_name="the same at 1e6")
     # (g) the same against the default humans (study: the chain's typed path), RSS after every chunk
     import subprocess
@@ -360,7 +360,7 @@ def scale_rows(args):
               f"(first 1e6 chunk {first:,.0f}), {wall:.0f} s wall (load {os.getloadavg()[0]:.1f}), peak RSS "
               f"{peak:,.0f} MB, RSS after each chunk {lo:,.0f}-{hi:,.0f} MB {'OK' if peak < 1024 else 'ABOVE 1 GB'}")
         if n_eps == E:
-            benchjson.row("evaluate.study-stream", f"chunked engine, careful vs study, {ne:.0e} episodes",
+            benchjson.row("evaluate.study-stream", f"chunked engine, careful vs study, {ne:,.0f} episodes",
                           ne / cpu, "episodes/CPU-s", target=None, peak_rss_mb=peak, wall=wall,
                           rss_chunks=[lo, hi])
 

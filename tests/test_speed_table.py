@@ -192,3 +192,9 @@ def test_benchjson_writes_a_path(tmp_path, capsys):
     assert "rows written" in capsys.readouterr().err
     bj.run(lambda: print("plain"), "bench_fake", [])             # no --json: nothing written, printout as is
     assert capsys.readouterr().out == "plain\n"
+
+
+def test_the_readme_table_is_the_one_generated_from_the_stored_results():
+    root = SCRIPTS.parent
+    assert not st.is_stale(root / "README.md", root / "benchmarks" / "speed-results.json"), \
+        "README.md's speed table was edited by hand or the results changed: python scripts/speed_table.py --render"
