@@ -28,7 +28,9 @@ def test_every_light_name_and_prefix_is_indexed_under_its_provider():
         index = narrow_road.SPEC_INDEX[kind]
         registered = {**{n: f for n, (f, _) in names.items()}, **{p + ":": f for p, (f, _) in prefixes.items()}}
         heavy = {k for k, f in registered.items() if _provider_of(f) in narrow_road.HEAVY_PROVIDERS}
-        assert set(index) == set(registered) - heavy, kind
+        missing, stale = set(registered) - heavy - set(index), set(index) - set(registered)
+        assert not missing, f"{kind} SPECs registered but not in narrow_road.SPEC_INDEX (add them): {sorted(missing)}"
+        assert not stale, f"narrow_road.SPEC_INDEX names {kind} SPECs nobody registers: {sorted(stale)}"
         for key, fn in registered.items():
             if key not in heavy:
                 assert _provider_of(fn) in index[key], (kind, key, index[key])
