@@ -77,6 +77,15 @@ def _max4(a: np.ndarray) -> np.ndarray:
     return np.maximum(np.maximum(a[..., 0], a[..., 1]), np.maximum(a[..., 2], a[..., 3]))
 
 
+_PAIR = np.dtype((np.void, 16))
+
+
+def _pairs(a: np.ndarray) -> np.ndarray:
+    """A C-contiguous int64 array whose last axis is 2 as a flat view of 16-byte pairs (a ring's slots or
+    an (M, 2) block of cells), so a gather or scatter of cell pairs is one 1-d take or assignment."""
+    return a.reshape(-1, 2).view(_PAIR).reshape(-1)
+
+
 def _wrap_to_pi(x):
     return ((x + np.pi) % (2 * np.pi)) - np.pi
 
@@ -220,13 +229,13 @@ class BatchPilot:
         self.scene, self.side, self.runner = scene, side, runner
         n = scene.n
         self.action = np.full(n, -1, np.int64)
-        self.key = np.full((n, 13), -(10 ** 6), np.int64)
+        self.key = np.full((13, n), -(10 ** 6), np.int64)     # the last decision's pilot_key (rows x envs)
         self.last_time = np.full(n, -np.inf)
         self.epochs = np.zeros(n, np.int64)
 
     def reset_envs(self, idx: np.ndarray, rngs) -> None:
         self.action[idx] = -1
-        self.key[idx] = -(10 ** 6)
+        self.key[:, idx] = -(10 ** 6)
         self.last_time[idx] = -np.inf
         self.epochs[idx] = 0
         if self.runner is not None:
@@ -254,13 +263,13 @@ class BatchPilot:
         moving = (sc.mode[:, s] == TO_BAY) | (sc.mode[:, s] == TO_ROAD)
         keep = rest & held_ok & moving
         ask = rest & ~keep
-        changed = (key != self.key).any(axis=1)
+        changed = (key != self.key).any(axis=0)
         epoch = ask & (changed | ~held_ok | (sc.time - self.last_time >= sc.cfg.grid_step - 1e-9))
         return act, epoch, key
 
     def commit(self, epoch: np.ndarray, key: np.ndarray, actions: np.ndarray) -> None:
         self.action[epoch] = actions
-        self.key[epoch] = key[epoch]
+        np.copyto(self.key, key, where=epoch)
         self.last_time[epoch] = self.scene.time[epoch]
         self.epochs[epoch] += 1
 
@@ -358,6 +367,7 @@ class BatchedScene:
         self.hist_pred = np.zeros_like(self.hist)
         self.hist_own = np.zeros_like(self.hist)
         self.count = np.zeros(N, np.int64)
+        self._ring_base = np.arange(N) * (self.lag + 1)     # each env's first slot in a ring's flat pairs
         self._ab_version = 0                    # bumped by every change of the rings (keys _state's cache)
         self._state_cache: dict = {}
         self._avail: list = [None, None]         # _reach's memo per side
@@ -602,8 +612,10 @@ class BatchedScene:
         new_mode[c1 | c3 | c4] = TO_BAY
         new_mode[c2 | c5] = TO_ROAD
         self.mode[:, s] = new_mode
-        self.deferred[mask, s] = hold[mask]
-        self.man[:, s] = np.where(unav, STAY, np.where(ok, man, self.man[:, s]))
+        np.copyto(self.deferred[:, s], hold, where=mask)
+        man_s = self.man[:, s]                      # (ok and unav are disjoint)
+        np.copyto(man_s, man, where=ok)
+        np.copyto(man_s, STAY, where=unav)
         executed = np.where(unav, STAY, man)
         return executed, unav
 
@@ -1082,18 +1094,21 @@ class BatchedScene:
         return out
 
     def _ab_update(self, idx: np.ndarray) -> None:
-        """Push the cells of envs idx onto their history rings (computed for those envs only)."""
+        """Push the cells of envs idx onto their history rings (computed for those envs only; a ring that
+        is never read - the predicted cells without a view, the own cells without stop_cell - is not
+        written)."""
         st = None if len(idx) == self.n else self._cars(idx)
         now = self.now_cells(st)
-        pred = self.view_cells(now, st) if self.look else now
-        own = self.own_cells(now, st) if self.cfg.stop_cell else now
-        if st is None:
-            now, pred, own = now[idx], pred[idx], own[idx]
+        pred = self.view_cells(now, st) if self.look else None
+        own = self.own_cells(now, st) if self.cfg.stop_cell else None
         self._ab_version += 1
-        w = self.count[idx] % (self.lag + 1)
-        self.hist[idx, w] = now
-        self.hist_pred[idx, w] = pred
-        self.hist_own[idx, w] = own
+        slot = self._ring_base[idx] + self.count[idx] % (self.lag + 1)
+        for ring, cells in ((self.hist, now), (self.hist_pred, pred), (self.hist_own, own)):
+            if cells is None:
+                continue
+            if st is None:                  # computed for all envs, in env order
+                cells = cells[idx]
+            _pairs(ring)[slot] = _pairs(np.ascontiguousarray(cells))
         self.count[idx] += 1
         self.ab_time[idx] = self.time[idx]
 
@@ -1104,10 +1119,13 @@ class BatchedScene:
         hit = self._state_cache.get(key)
         if hit is not None and hit[0] == self._ab_version:
             return hit[1], hit[2]
-        r = np.arange(self.n)
         L = self.lag + 1
-        cur = hist[r, (self.count - 1) % L]
-        prev = np.where((self.count > self.lag)[:, None], hist[r, self.count % L], NONE)
+        ring = _pairs(hist)
+        cur = np.take(ring, self._ring_base + (self.count - 1) % L).view(np.int64).reshape(self.n, 2)
+        prev = np.take(ring, self._ring_base + self.count % L).view(np.int64).reshape(self.n, 2)
+        young = self.count <= self.lag
+        if young.any():
+            prev[young] = NONE
         cur.flags.writeable = False
         prev.flags.writeable = False
         self._state_cache[key] = (self._ab_version, cur, prev)
@@ -1120,20 +1138,21 @@ class BatchedScene:
         return (self.ab_time // self.cfg.grid_step + 1e-9).astype(np.int64)
 
     def pilot_key(self, s: int) -> np.ndarray:
-        cur, prev = self._state(self.hist)
-        parts = [cur, prev]
+        """(13, N) int64: what the single env's pilot keys a decision on (cells now and before, the
+        predicted and own cells now and before - zeros where unused - and side s's mode), one row per
+        component (so comparing keys reduces over rows, not along each env's short row)."""
+        key = np.zeros((13, self.n), np.int64)
+        rows = [(0, self.hist)]
         if self.look:
-            pc, pp = self._state(self.hist_pred)
-            parts += [pc, pp]
-        else:
-            parts += [np.zeros((self.n, 2), np.int64)] * 2
+            rows.append((4, self.hist_pred))
         if self.cfg.stop_cell:
-            oc, op = self._state(self.hist_own)
-            parts += [oc, op]
-        else:
-            parts += [np.zeros((self.n, 2), np.int64)] * 2
-        parts.append(self.mode[:, s:s + 1])
-        return np.concatenate(parts, axis=1)
+            rows.append((8, self.hist_own))
+        for r0, ring in rows:
+            cur, prev = self._state(ring)
+            key[r0:r0 + 2] = cur.T
+            key[r0 + 2:r0 + 4] = prev.T
+        key[12] = self.mode[:, s]
+        return key
 
     def grid_obs(self, side: int, idx: np.ndarray):
         """(me, other, me_prev, other_prev, t) of the grid observation of ``side`` in envs idx (the
