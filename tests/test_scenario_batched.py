@@ -141,21 +141,33 @@ def test_an_ensembles_batched_moves_are_act_index_env_by_env():
     cfg = preset("passing-place")
     grid = cfg.grid_config()
     n = 120
-    runner = PolicyRunner(make_driver("grid:study", {}, grid).policy, grid, HUMAN, n)
+    # max_moves=1: an env whose uniforms are drawn ahead draws its next block at every move after the first
+    runner = PolicyRunner(make_driver("grid:study", {}, grid).policy, grid, HUMAN, n, max_moves=1)
     assert runner.ensemble is not None
+    gens = [np.random.default_rng(i) for i in range(n)]
+    for i in range(0, n, 3):        # as if their member were not Markov: these draw from their generators
+        runner.copies[i].draws_one = lambda: False
     for i in range(n):
-        runner.reset_env(i, np.random.default_rng(i))
+        runner.reset_env(i, gens[i])
     assert len(set(runner.type_of.tolist())) > 1
+    assert runner.ahead.any() and not runner.ahead.all()
+    # each env's twin: its copy reset again from the same seed (the same game), its generator where the
+    # episode's draws start
+    twins = [np.random.default_rng(i) for i in range(n)]
+    for i in range(n):
+        runner.copies[i].reset(grid, HUMAN, 1, twins[i])
     rng = np.random.default_rng(0)
     c = grid.n_cells
     idx = np.sort(rng.choice(n, 100, replace=False))
     vi = rng.integers(0, c * c * (c + 1) * (c + 1), len(idx))      # mostly lifted states off the tables
     vi[::3] = rng.choice(np.flatnonzero(runner.copies[0]._cum_table(0, grid)[0] >= 0), len(vi[::3]))
     t = rng.integers(0, 40, len(idx))
-    for _ in range(2):
-        rngs = [np.random.default_rng([i, 7]) for i in range(n)]
-        twin_rngs = [np.random.default_rng([i, 7]) for i in range(n)]
-        got = runner._ensemble_act(idx, vi, t, rngs)
-        want = [runner.copies[i].act_index(int(j), int(s), twin_rngs[i]) for i, j, s in zip(idx.tolist(), vi, t)]
+    for _ in range(3):
+        got = runner._ensemble_act(idx, vi, t, gens)
+        want = [runner.copies[i].act_index(int(j), int(s), twins[i]) for i, j, s in zip(idx.tolist(), vi, t)]
         assert got.tolist() == want
-        assert all(rngs[i].random() == twin_rngs[i].random() for i in idx.tolist())
+    # the same draws: each env's next uniform (drawn ahead, or from its generator) is its twin's next draw
+    for i in idx.tolist():
+        nxt = (runner.uniforms[i, runner.next_u[i]] if runner.next_u[i] < runner.block else gens[i].random()) \
+            if runner.ahead[i] else gens[i].random()
+        assert nxt == twins[i].random()

@@ -41,6 +41,19 @@ def _universe_obs(cfg: GridConfig) -> Observation:
     return Observation(cfg, HUMAN, uh, ua, uhp, uap, np.zeros(U, np.int64), np.ones(U, bool))
 
 
+class _OneDraw:
+    """A game's one uniform drawn ahead, handed to act_index as its generator (one ``random()`` call)."""
+
+    def __init__(self, u: float):
+        self.u = u
+
+    def random(self) -> float:
+        u, self.u = self.u, None
+        if u is None:
+            raise RuntimeError("a move drawn ahead drew twice")
+        return u
+
+
 class HumansEnsemble(Policy):
     """Per-game mixture of human models (see module doc)."""
 
@@ -170,6 +183,13 @@ class HumansEnsemble(Policy):
         u = rng.random()
         return min(int(c[0] < u) + int(c[1] < u) + int(c[2] < u) + int(c[3] < u), lst)
 
+    def draws_one(self) -> bool:
+        """Whether every :meth:`act_index` of this reset batch-of-one game draws exactly one
+        ``rng.random()`` (its member is Markov: act_index reads the member's cumulative table or the
+        off-table row), so a caller may draw the game's uniforms ahead (:meth:`act_indices`' ``draws``)."""
+        i = self.game_class()[0]
+        return i >= 0 and self._cum_table(i, self.cfg) is not None
+
     def game_class(self) -> tuple[int, int]:
         """(member, type) of a reset batch-of-one game: the member it plays and that member's drawn
         participant type (-1 where there is none: a batch of several games, a member without types)."""
@@ -178,13 +198,16 @@ class HumansEnsemble(Policy):
         return i, (int(typ[0]) if typ is not None and len(typ) == 1 else -1)
 
     @staticmethod
-    def act_indices(games: list, member: np.ndarray, types: np.ndarray, j: np.ndarray, t: np.ndarray,
-                    rngs: list) -> np.ndarray:
+    def act_indices(games, member: np.ndarray, types: np.ndarray, j: np.ndarray, t: np.ndarray,
+                    rngs, draws: np.ndarray | None = None) -> np.ndarray:
         """:meth:`act_index` of many batch-of-one games at once: ``games[k]`` (reset copies of one ensemble
         sharing its caches, :func:`~narrow_road.policy.shared_copies`) at velocity state ``j[k]`` and step
         ``t[k]`` with ``rngs[k]``, its class ``(member[k], types[k])`` from :meth:`game_class`.  The same
         moves and the same single draw per game; the table lookups are vectorised per member, a state off
-        a member's table is read from act_index's shared cache or made by act_index itself."""
+        a member's table is read from act_index's shared cache or made by act_index itself.  ``draws``
+        (optional): each game's next uniform, drawn ahead by the caller from that game's generator - only
+        for games whose every move is one ``rng.random()`` (:meth:`draws_one`) - used instead of ``rngs``
+        (then unused).  ``games`` and ``rngs`` are sequences indexed by position."""
         out = np.empty(len(games), np.int64)
         slow = np.ones(len(games), bool)
         if not len(games):
@@ -208,7 +231,7 @@ class HumansEnsemble(Policy):
             if not len(sel):
                 continue
             c = cum[types[sel], np.minimum(t[sel], cum.shape[1] - 1), p] if cum.ndim == 4 else cum[p]
-            u = np.array([rngs[k].random() for k in sel.tolist()])[:, None]
+            u = (draws[sel] if draws is not None else np.array([rngs[k].random() for k in sel.tolist()]))[:, None]
             a = (c[:, 0:1] < u).astype(np.int64) + (c[:, 1:2] < u) + (c[:, 2:3] < u) + (c[:, 3:4] < u)
             out[sel] = np.minimum(a[:, 0], last[p])
             slow[sel] = False
@@ -216,11 +239,12 @@ class HumansEnsemble(Policy):
             g, mi = games[k], int(member[k])
             memo = g.__dict__.get("_off_cache") if mi >= 0 else None
             row = None if memo is None else memo.get((mi, cfg.n, cfg.bays, int(types[k]), int(j[k]), int(t[k])))
+            rng = rngs[k] if draws is None else _OneDraw(float(draws[k]))
             if row is None:
-                out[k] = g.act_index(int(j[k]), int(t[k]), rngs[k])
+                out[k] = g.act_index(int(j[k]), int(t[k]), rng)
                 continue
             cl, lst = row
-            u = rngs[k].random()
+            u = rng.random()
             out[k] = min(int(cl[0] < u) + int(cl[1] < u) + int(cl[2] < u) + int(cl[3] < u), lst)
         return out
 

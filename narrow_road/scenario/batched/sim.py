@@ -147,6 +147,21 @@ def _is_batch_independent(p: Policy) -> bool:
     return is_batch_independent(p)
 
 
+class _Picked:
+    """``items[idx[k]]`` for position k, without building the list (a sequence for act_indices)."""
+
+    __slots__ = ("items", "idx")
+
+    def __init__(self, items: list, idx: np.ndarray):
+        self.items, self.idx = items, idx
+
+    def __getitem__(self, k):
+        return self.items[self.idx[k]]
+
+    def __len__(self) -> int:
+        return len(self.idx)
+
+
 class PolicyRunner:
     """Calls a grid Policy for a set of envs with the draws the single env would make.
 
@@ -154,7 +169,7 @@ class PolicyRunner:
     (a batch-independent policy that draws: one call per env with that env's generator) and ``copies``
     (a policy with per-episode state: a copy per env, reset per episode with that env's generator)."""
 
-    def __init__(self, proto: Policy, grid: GridConfig, side: int, n: int):
+    def __init__(self, proto: Policy, grid: GridConfig, side: int, n: int, max_moves: int = 64):
         self.proto, self.grid, self.side, self.n = proto, grid, side, n
         self.mode = "batched"
         if not _is_batch_independent(proto):
@@ -179,6 +194,13 @@ class PolicyRunner:
                 self.ensemble = True
                 self.member_of = np.full(n, -1, np.int64)
                 self.type_of = np.zeros(n, np.int64)
+                # an episode's uniforms drawn at its reset from the env's generator, where each move is one
+                # draw and nothing else draws from it (HumansEnsemble.draws_one): the same numbers as one
+                # rng.random() per move; a block is drawn again from where it ended when used up
+                self.ahead = np.zeros(n, bool)
+                self.block = max(1, int(max_moves))
+                self.uniforms = np.zeros((n, self.block))
+                self.next_u = np.zeros(n, np.int64)
         if self.mode != "copies":
             proto.reset(grid, side, 1, _NO_DRAW)
 
@@ -188,11 +210,33 @@ class PolicyRunner:
             c.reset(self.grid, self.side, 1, rng)
             if self.ensemble is not None:        # the member (and its type) this episode plays
                 self.member_of[i], self.type_of[i] = c.game_class()
+                self.ahead[i] = c.draws_one()
+                if self.ahead[i]:
+                    self.uniforms[i] = rng.random(self.block)
+                    self.next_u[i] = 0
 
     def _ensemble_act(self, idx: np.ndarray, vi: np.ndarray, t: np.ndarray, rngs) -> np.ndarray:
-        """HumansEnsemble.act_index for envs idx at once (:meth:`HumansEnsemble.act_indices`)."""
-        return HumansEnsemble.act_indices([self.copies[i] for i in idx.tolist()], self.member_of[idx],
-                                          self.type_of[idx], vi, t, [rngs[i] for i in idx.tolist()])
+        """HumansEnsemble.act_index for envs idx at once (:meth:`HumansEnsemble.act_indices`): the envs
+        whose uniforms were drawn ahead with them, the others with their generators."""
+        ahead = self.ahead[idx]
+        if ahead.all():
+            return self._act_indices(idx, vi, t, rngs, True)
+        out = np.empty(len(idx), np.int64)
+        for sel, drawn in ((ahead, True), (~ahead, False)):
+            if sel.any():
+                out[sel] = self._act_indices(idx[sel], vi[sel], t[sel], rngs, drawn)
+        return out
+
+    def _act_indices(self, k: np.ndarray, vi: np.ndarray, t: np.ndarray, rngs, drawn: bool) -> np.ndarray:
+        draws = None
+        if drawn:
+            for i in k[self.next_u[k] >= self.block].tolist():   # a long episode: the next block
+                self.uniforms[i] = rngs[i].random(self.block)
+                self.next_u[i] = 0
+            draws = self.uniforms[k, self.next_u[k]]
+            self.next_u[k] += 1
+        return HumansEnsemble.act_indices(_Picked(self.copies, k), self.member_of[k], self.type_of[k], vi, t,
+                                          _Picked(rngs, k), draws)
 
     def act(self, idx: np.ndarray, me, other, me_prev, other_prev, t, rngs) -> np.ndarray:
         g, side = self.grid, self.side
@@ -390,7 +434,7 @@ class BatchedScene:
         self.descriptions = _Descriptions(N)    # each env's driver description (dict), made when read
         self.human_pilot = None
         if self.grid_driver:
-            self.human_pilot = BatchPilot(self, HUMAN, PolicyRunner(proto.policy, g, HUMAN, N))
+            self.human_pilot = BatchPilot(self, HUMAN, PolicyRunner(proto.policy, g, HUMAN, N, self.max_steps))
         self._proto_driver = proto
 
     # --- reset ------------------------------------------------------------------------------------
