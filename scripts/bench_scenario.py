@@ -26,7 +26,7 @@ its highway-env engine and the batched vector env at 64 envs.
 PPO (``--ppo-steps`` steps, ``train.HYPERPARAMS``, ``torch.set_num_threads(1)``, ``--ppo-envs`` envs, default 4
 as ``train`` uses; ``--ppo-only`` runs only these rows, ``--ppo-runs N`` repeats them and prints the spread):
 the pilot-epoch env as ``train --env NarrowRoad-v0`` builds it (:func:`rl.vec.sb3_vec_env`: the fast path
-below ``FAST_MAX_ENVS`` envs) with SB3 PPO and with MaskablePPO (what ``ppo-narrowroad`` was trained with),
+up to ``decision_fast_max_envs(driver)`` envs) with SB3 PPO and with MaskablePPO (what ``ppo-narrowroad`` was trained with),
 beside CartPole-v1's PPO with the same settings, one after the other in one process; wall and CPU seconds
 (CPU: what does not depend on how many others share the cores), and the env's share of the CPU, timed around
 ``step_wait`` (vector env, SB3 adapter, VecMonitor).  Where the rest goes: the same two algorithms on a

@@ -154,3 +154,12 @@ def test_step_before_reset_is_an_error():
         NarrowRoadVectorEnv(1).step(np.zeros(1, np.int64))
     with pytest.raises(ValueError, match="num_envs"):
         NarrowRoadVectorEnv(0)
+
+
+def test_auto_engine_of_the_decision_env_follows_its_driver(monkeypatch):
+    from narrow_road.rl import narrow_vector
+    monkeypatch.setitem(narrow_vector.DECISION_FAST_MAX_ENVS, "scripted", 1)
+    monkeypatch.setitem(narrow_vector.DECISION_FAST_MAX_ENVS, "grid", 2)
+    assert PilotDecisionVectorEnv(2, driver="mixed").engine == "batched"        # above the scripted limit
+    assert PilotDecisionVectorEnv(2, driver="grid:careful").engine == "fast"    # within the grid one
+    assert PilotDecisionVectorEnv(2, driver="mixed", engine="fast").engine == "fast"

@@ -17,8 +17,9 @@ stable-baselines3.
 
 ``engine``: ``"batched"`` (the numpy scene), ``"fast"`` (a loop over scalar fast-path envs,
 :class:`~narrow_road.scenario.fast.FastRoadEnv` / ``PilotDecisionEnv(engine="fast")``: the same episodes) or
-``"auto"`` (the default: fast up to :data:`FAST_MAX_ENVS` envs, where the numpy scene's fixed cost per step
-is not yet shared by enough envs, batched above).
+``"auto"`` (the default: fast up to :data:`FAST_MAX_ENVS` envs for NarrowRoad-v0 and
+:func:`decision_fast_max_envs` for the decision env, where the numpy scene's fixed cost per step is not yet
+shared by enough envs, batched above).
 
 Placement: these are RL environments (gymnasium vector envs over the decision env and GridRoad-v0's
 validators), so they live in :mod:`narrow_road.rl`; the simulation kernel they wrap stays a floor below in
@@ -46,18 +47,28 @@ from narrow_road.scenario.road import ScenarioConfigError
 _OUTCOMES = np.array(OUTCOME_CODES, dtype=object)
 _FIRST = np.array(FIRST_NAMES, dtype=object)
 
-# up to this many envs the vector envs loop over scalar fast-path envs ("auto"); measured on the decision
-# env (scripts/bench_rl.py --pilot): one fast env ~2x the batched scene's per-env rate at 64 envs, about
-# even at ~128
+# up to this many envs NarrowRoad-v0's vector env loops over scalar fast-path envs ("auto"); measured per
+# CPU-second on 2026-12-17 (load 6-9, mostly advancing): the batched scene at 0.16x the fast loop's rate at 4
+# envs, 0.41x at 16, 0.86-0.88x at 64 (drivers mixed and grid:study)
 FAST_MAX_ENVS = 96
+# the decision env steps each env until its own next decision, so the batched scene runs part-full steps and
+# the crossover is further out: batched / fast per CPU-second 0.18x at 16 envs, 0.64x at 96, 0.78x at 128,
+# 1.02x at 192 and 1.47x at 512 with the scripted driver mixed; 0.41x at 96, 0.54x at 256, 0.88x at 512 and
+# 1.14x at 1,024 with a grid driver (grid:study) - same day, load 6-9
+DECISION_FAST_MAX_ENVS = {"scripted": 192, "grid": 768}
 ENGINES = ("auto", "fast", "batched")
 
 
-def _engine(engine, n: int) -> str:
+def decision_fast_max_envs(driver: str) -> int:
+    """Up to how many envs the decision env's ``engine="auto"`` takes the fast path for ``driver``."""
+    return DECISION_FAST_MAX_ENVS["grid" if str(driver).startswith("grid:") else "scripted"]
+
+
+def _engine(engine, n: int, fast_max: int = FAST_MAX_ENVS) -> str:
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
     if engine == "auto":
-        return "fast" if n <= FAST_MAX_ENVS else "batched"
+        return "fast" if n <= fast_max else "batched"
     return engine
 
 
@@ -301,7 +312,7 @@ class PilotDecisionVectorEnv(gym.vector.VectorEnv):
             raise ValueError("PilotDecisionVectorEnv does not render")
         self.num_envs = _check_num_envs(num_envs)
         self.beta = check_beta(beta)
-        self.engine = _engine(engine, self.num_envs)
+        self.engine = _engine(engine, self.num_envs, decision_fast_max_envs(driver))
         config = {"preset": preset, "driver": driver, "driver_params": driver_params or {}, "scenario": scenario or {}}
         try:
             self.scene, self.ref = scene_from_config(self.num_envs if self.engine == "batched" else 1, config)
@@ -515,4 +526,5 @@ class PilotDecisionVectorEnv(gym.vector.VectorEnv):
         return self._obs.copy(), np.array(rew), term, trunc, info
 
 
-__all__ = ["NarrowRoadVectorEnv", "PilotDecisionVectorEnv", "FAST_MAX_ENVS", "ENGINES"]
+__all__ = ["NarrowRoadVectorEnv", "PilotDecisionVectorEnv", "FAST_MAX_ENVS", "DECISION_FAST_MAX_ENVS",
+           "decision_fast_max_envs", "ENGINES"]

@@ -255,7 +255,8 @@ def make_vec_env(tc: TrainConfig, batched: bool | None = None, log_dir: Path | N
                  append: bool = False):
     """The training VecEnv.  NarrowRoad-v0 (the pilot-epoch decision env) runs as its native vector env
     (:func:`narrow_road.rl.vec.sb3_vec_env`): on the scalar fast path up to
-    :data:`~narrow_road.rl.narrow_vector.FAST_MAX_ENVS` envs, on the batched numpy scene above
+    :func:`~narrow_road.rl.narrow_vector.decision_fast_max_envs` envs (192 with a scripted driver, 768 with
+    a grid driver: where each measured faster), on the batched numpy scene above
     (``batched=True`` / ``False`` forces one) - the highway-env env's observations, rewards and episodes
     either way (tests/test_scenario_batched_vector.py, tests/test_scenario_fast.py).
     Other envs: a DummyVecEnv.  With ``log_dir`` every episode goes to SB3 monitor files there (``append``:
