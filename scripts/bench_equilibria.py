@@ -5,7 +5,7 @@ agree and prints the times and the ratio.
 
     .venv/bin/python scripts/bench_equilibria.py [--n 6] [--horizon 200] [--repeat 3] [--json [PATH]]
 
-``--json`` writes the rows (``equilibria.*``, see scripts/benchjson.py).
+``--json`` writes the rows (``equilibria.*``, see scripts/benchjson.py); ``--quick`` is ``--repeat 1``.
 """
 from __future__ import annotations
 
@@ -106,8 +106,10 @@ def main():
     ap.add_argument("--n", type=int, default=6)
     ap.add_argument("--horizon", type=int, default=200)
     ap.add_argument("--repeat", type=int, default=3)
-    benchjson.add_arguments(ap)      # --quick: the same sizes (every row is under a minute)
+    benchjson.add_arguments(ap)      # --quick: one timed run per side (--repeat 1)
     args = ap.parse_args()
+    if args.quick:
+        args.repeat = 1
     cfg = GridConfig(n=args.n)
     pairs = [("aggressive", "careful"), ("careful", "aggressive"), ("semi-aggressive", "semi-careful")]
     print(f"n={args.n}, horizon={args.horizon}; time per pair (best of {args.repeat})")

@@ -19,6 +19,12 @@ many times better ours is: a rate ours / peer, a time peer / ours) as min-max, t
 some or none of those runs met it, the load range (1-min load average when the row was measured) and the
 runs used.  It is written between ``<!-- speed-table:begin -->`` and ``<!-- speed-table:end -->`` in
 ``--readme`` (default README.md) and nothing else of the file changes.
+
+What a pass costs (2026-12-17, 2 cores shared with six other jobs, load 6-18): one ``--quick`` round of every
+bench took 42 min wall and 10.7 min of CPU (the benches are single-threaded, plus about a minute of the study
+server's paced load), so on a quiet machine a ``--quick`` round is about 12 min and three about 35 min.  A
+full-size round is estimated at 35-40 min on a quiet machine (PPO 50k steps x 3, 1e8 episodes x 2, the old
+``human-ll`` and ``study`` fits, 7-run start-up medians): about 2 h for three.
 """
 from __future__ import annotations
 
@@ -48,7 +54,7 @@ BENCHES: dict[str, tuple[str, list[str]]] = {
     "data": ("bench_data.py", []),
     "equilibria": ("bench_equilibria.py", []),
     "rl": ("bench_rl.py", []),
-    "scenario": ("bench_scenario.py", []),
+    "scenario": ("bench_scenario.py", ["--no-replay"]),     # the PPO-on-replayed-steps runs are not rows
     "recording": ("bench_recording.py", []),
     "humans-fit": ("bench_humans.py", ["--fit-ways", "--no-old"]),
     "humans-ll": ("bench_humans.py", ["--human-ll"]),
