@@ -85,16 +85,19 @@ def _command(ctrl: Controller, car: "FastCar", other: "FastCar | None") -> tuple
                     if v_env < v_t:
                         v_t, ctrl.braking = v_env, True
                         hard = gap < p.margin
-        acc = (v_t - speed) / p.tau_acc
+        acc = (v_t - speed) / p.tau_acc                   # (floats: float() of it is itself)
         b_max = p.b_max
-        acc = float(-b_max if acc < -b_max else (p.a_max if acc > p.a_max else acc))
+        acc = -b_max if acc < -b_max else (p.a_max if acc > p.a_max else acc)
         if hard:
             acc = -b_max if speed > 0 else 0.0
         if speed <= 0 and acc < 0:
             acc = 0.0
         car.target_speed = v_t
         if speed > 0.05:
-            return acc, steering(speed, car.heading, ctrl.dir * (y - 0.0), ctrl._lane_heading)
+            lateral, h = ctrl.dir * (y - 0.0), car.heading
+            if lateral == 0.0 and h == ctrl._lane_heading:
+                return acc, 0.0                           # steering()'s own first case: on the line, along it
+            return acc, steering(speed, h, lateral, ctrl._lane_heading)
         return acc, 0.0
     if mode == TO_BAY:
         if abs(y - ctrl._bay_offset) < p.lateral_tol:
@@ -324,6 +327,7 @@ class FastRoadEnv(gym.Env):
         self._memo_key = None
         self._mask_at = None
         self._obs_tmpl = None
+        self._rest = None          # the controllers' state at the fixed point the last step ended in, if it did
         now, view = self._scene_cells()
         self.abstraction.update(now[0], now[1], 0.0, view[0], view[1])
         self.driver.reset(self, HUMAN, self._rng)
@@ -460,6 +464,21 @@ class FastRoadEnv(gym.Env):
         mg = self.min_gap
         frames = self.frames
         f = 0
+        rest = self._rest
+        if rest is not None:
+            self._rest = None
+            if rest == (ego_ctrl.mode, ego_ctrl.deferred, ego_ctrl.bay, ego_ctrl.manoeuvre, ego_ctrl.raw, hum_ctrl.mode,
+                        hum_ctrl.deferred, hum_ctrl.bay, hum_ctrl.manoeuvre, hum_ctrl.raw, a_on, h_on):
+                # the last step ended at a fixed point of the frame map and the decisions since changed none of
+                # its inputs (nothing moves between steps): every frame of this step is that fixed point too
+                f = frames
+                self._rest = rest
+                for _ in range(frames):
+                    t += dt
+                    if a_on:
+                        sa += cost
+                    if h_on:
+                        sh += cost
         while f < frames:
             f += 1
             if a_on and h_on:
@@ -552,6 +571,9 @@ class FastRoadEnv(gym.Env):
                         sa += cost
                     if h_on:
                         sh += cost
+                self._rest = (ego_ctrl.mode, ego_ctrl.deferred, ego_ctrl.bay, ego_ctrl.manoeuvre, ego_ctrl.raw,
+                              hum_ctrl.mode, hum_ctrl.deferred, hum_ctrl.bay, hum_ctrl.manoeuvre, hum_ctrl.raw,
+                              a_on, h_on)
                 break
         self.time = t
         self.scores[0], self.scores[1] = sa, sh
@@ -567,7 +589,7 @@ class FastRoadEnv(gym.Env):
     # --- observation / info -----------------------------------------------------------------------
     def _kinematics(self) -> list[float]:
         """The 14 kinematics features (both cars, clipped to [-1, 1]) in float64, memoised with the cells."""
-        kin = self._memo_kin if self._memo_key == self._scene_key() else None
+        kin = self._memo_kin           # (reset with the cells by _scene_cells, which reset and step call first)
         if kin is not None:
             return kin
         vals = []
@@ -585,8 +607,7 @@ class FastRoadEnv(gym.Env):
                 vals.append(-1.0 if z < -1.0 else (1.0 if z > 1.0 else z))
             vals.append(-1.0 if c < -1.0 else (1.0 if c > 1.0 else c))
             vals.append(-1.0 if s < -1.0 else (1.0 if s > 1.0 else s))
-        if self._memo_key == self._scene_key():
-            self._memo_kin = vals
+        self._memo_kin = vals
         return vals
 
     def _observe(self):
