@@ -131,8 +131,17 @@ def run(main, bench: str | None = None, argv: list[str] | None = None):
     _ROWS.clear()
     started, load_start, t0 = time.time(), os.getloadavg(), time.perf_counter()
     if known.json == "-":
-        with contextlib.redirect_stdout(sys.stderr):
-            out = main()
+        # the printout to stderr, at the file-descriptor level too (a child process that inherits stdout)
+        sys.stdout.flush()
+        saved = os.dup(1)
+        os.dup2(2, 1)
+        try:
+            with contextlib.redirect_stdout(sys.stderr):
+                out = main()
+        finally:
+            sys.stdout.flush()
+            os.dup2(saved, 1)
+            os.close(saved)
     else:
         out = main()
     if not known.json:

@@ -185,6 +185,21 @@ def test_benchjson_rows_and_json_to_stdout(capsys, monkeypatch):
         bj.row("bad", "bad", 1.0, "s", better="sideways")
 
 
+def test_benchjson_json_to_stdout_keeps_a_child_process_printout_off_stdout(tmp_path):
+    import subprocess
+    import sys
+    code = ("import subprocess, sys; sys.path.insert(0, sys.argv[1]); import benchjson\n"
+            "def main():\n"
+            "    print('python printout')\n"
+            "    subprocess.run([sys.executable, '-c', 'print(\"child printout\")'])\n"
+            "    benchjson.row('c', 'c', 1.0, 's')\n"
+            "benchjson.run(main, 'bench_child', ['--json'])\n")
+    r = subprocess.run([sys.executable, "-c", code, str(SCRIPTS)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["rows"][0]["id"] == "c"
+    assert "python printout" in r.stderr and "child printout" in r.stderr
+
+
 def test_benchjson_writes_a_path(tmp_path, capsys):
     out = tmp_path / "rows.json"
     bj.run(lambda: bj.row("z", "z", 1.0, "s") and None, "bench_fake", ["--json", str(out)])
