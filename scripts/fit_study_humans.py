@@ -4,7 +4,7 @@ Fits narrow_road.humans.study_model.STUDY_RECIPE on every scored game of the exp
 by leaving one agent out (each fold refitted on the other agents' games, simulated against the held-out
 agent as played) and in-sample, and writes the model with a manifest holding those numbers.
 Usage: python scripts/fit_study_humans.py [EXPORT] [--episodes N] [--seed S] [--out PATH]
-(about 6 minutes on a loaded 2-core machine: five fits with the no-timeout prior)."""
+(five fits of the trait model with the no-timeout prior: 44 s CPU, 9 minutes wall at load ~10)."""
 from __future__ import annotations
 
 import argparse

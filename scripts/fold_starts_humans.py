@@ -68,9 +68,12 @@ def main(argv=None):
         t0 = time.perf_counter()
         m = rec.fit(train, cfg, np.random.default_rng(np.random.SeedSequence([s, 8])))
         e = expected(m, chain, cfg)
-        rows.append({"seed": s, "score": e["agent_score"], "collision": e["collision"], "objective": objective(m)})
+        mm = m.members[0] if isinstance(m, HumansEnsemble) else m
+        starts = mm.meta.get("fit", {}).get("start_objectives", [])
+        rows.append({"seed": s, "score": e["agent_score"], "collision": e["collision"], "objective": objective(m),
+                     "start_objectives": starts})
         print(f"  seed {s:3d}: {e['agent_score']:7.2f} / {100 * e['collision']:5.1f}%  objective {rows[-1]['objective']:.3f}"
-              f"  ({time.perf_counter() - t0:.0f} s)", flush=True)
+              f"  starts {starts}  ({time.perf_counter() - t0:.0f} s)", flush=True)
     sc = np.array([r["score"] for r in rows])
     ob = np.array([r["objective"] for r in rows])
     print(f"spread over {len(rows)} fits: score {sc.min():.2f} .. {sc.max():.2f} ({sc.max() - sc.min():.2f} points), "

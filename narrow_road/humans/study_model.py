@@ -6,7 +6,8 @@ that runs code).  Its ``meta.manifest`` records how it was fitted (the recipe, i
 and its SHA-256, the command that regenerates it: ``python scripts/fit_study_humans.py``) and its
 validation numbers (leave-one-agent-out on the four agents as played, and in-sample).
 :func:`fit_study` is its recipe: fit on a dataset -> a humans Policy, so a validation harness refits
-it per fold.
+it per fold.  Since this revision ``study`` is the conditional logit with a continuous per-game trait
+(:mod:`narrow_road.humans.random_effects`): the last section below says why and what it scores.
 
 What the validation showed (leave-one-agent-out on the shared export, each fold fitted on the other
 three agents' games and simulated against the held-out agent as played: randomBehavior = a fresh uniform
@@ -65,8 +66,9 @@ ensemble 0.3 BC + 0.7 logit-3-nt                  7.4         8.6              6
 (coverage: agents whose real mean score / collision rate lies in its 95% predictive interval.)  The
 nested ensemble shows why weights chosen on the other agents fail: three of the four inner selections
 put 0.75 on BC, but the semi-careful fold - whose three training agents never wait - picks the pure
-logit, which times out against it.  ``study`` is now the three-type logit with the no-timeout prior
-(an ensemble of one member, for the ensemble's batch-1 path in GridRoad-v0).  Its manifest
+logit, which times out against it.  ``study`` was then the three-type logit with the no-timeout prior
+(an ensemble of one member, for the ensemble's batch-1 path in GridRoad-v0; now the trait model below,
+the same wrapper).  Its manifest
 (``scripts/fit_study_humans.py``, the fits shared by both validations): with the harness, 10k games per
 agent, leave one agent out chi-square 5.6 (score) / 7.3 (collisions), MAE 5.4 points (noise floor 5.1)
 / 4.4 pp, 3 of 4 agents inside both predictive intervals; in sample 1.7 / 1.3, 4 of 4.  With the older
@@ -162,6 +164,60 @@ summary (inner chi-square 6.5 against 27.2 pushes only, 18.6 both), and so do th
 (seed 0) - from three agents the effect is not identifiable, and ``adaptive-inner`` is the Markov logit.
 The held-out move log-likelihood (5-fold by game) is a little better with the summary, -0.5895 per
 move against ``study``'s -0.5907, while its outcomes are worse: per-move fit is again not the test.
+
+**A continuous trait instead of three free types (``study`` since this revision: every target met for
+every seed tried).**  The three-type
+mixture's maxima come from its freedom: three weights and three coefficient sets, any permutation of them
+alike.  :mod:`narrow_road.humans.random_effects` (recipe ``trait``) removes that freedom instead of
+searching it: each game's participant draws an "assertiveness" ``z ~ N(0, 1)`` that moves every
+coefficient along one fitted direction ``D`` (``theta0 + z D``), integrated by 9-node Gauss-Hermite
+quadrature - so the model is a mixture of 9 types with *fixed* weights on one line, played and scored
+exactly as the free mixture (the engine, the outcome chain and the no-timeout prior unchanged, weight 1).
+All settings a priori (9 nodes, ridge 1 on ``theta0`` and on ``D``, the training games' most likely of 3
+random starts of ``D``; the moves-only fit first, the prior added from there).  The fold without
+semi-aggressive, exact expected outcome against semi-aggressive as played (real -58.2 / 65.9%;
+``scripts/fold_starts_humans.py``), independently seeded fits:
+
+=========================================================  ========================================  ==========
+variant (fold without semi-aggressive)                      score / collisions (fits)                 verdict
+=========================================================  ========================================  ==========
+three types (the old ``study``), 20 jittered starts         -60.7 .. -73.2 (7 maxima)                 not pinned
+trait, 7 nodes, one start, 8 seeds                          -65.1 (5), -66.1 (2), -83.7 (1: 43 worse) pinned?
+trait, 7 nodes, push-vs-yield columns only, 6 seeds         -65.5 (4), -70.2 (2)                      2 maxima
+trait, 9 nodes, one start, 20 seeds                         -65.8 (17), -67.0 (2), -81.4 (1: 42 worse) 3 maxima
+**trait, 9 nodes, best of 3 starts (study), 20 seeds**      **-65.8 (9), -67.0 (11)**                  **1.2 pts**
+=========================================================  ========================================  ==========
+
+(the objectives of -65.8 and -67.0 differ by 0.2 - a spread of 1.2 points, both 8 points inside the
+interval; the far maximum's by 42, so the most likely of three starts never keeps it: 3 of the 60
+starts reached it.)  The other folds are less pinned: without random, 6 seeds reach -47.5 (5) and
+-50.7 (1); the random fold is the trait's weakest (its interval's edge is 1-2 points from the real mean).
+Leave one agent out with the harness (``narrow-road validate-humans --humans trait --episodes 10000
+--folds 0 --seed S``: each seed its own fit generators and simulations):
+
+==========================  ==========  ===============  =========  ==========  =========  =================
+trait (study), seed         chi2 score  chi2 collisions  score MAE  coll. MAE   coverage   in sample (chi2)
+==========================  ==========  ===============  =========  ==========  =========  =================
+0                           6.49        3.59             7.23       4.29 pp     4/4, 4/4   2.69 / 2.04
+1                           5.57        2.99             6.63       3.85 pp     4/4, 4/4   2.41 / 1.74
+2                           5.43        4.11             6.51       4.35 pp     4/4, 4/4   2.90 / 2.19
+3                           6.61        3.90             7.31       4.40 pp     4/4, 4/4   2.27 / 1.62
+4                           6.89        3.77             7.31       4.27 pp     4/4, 4/4   2.75 / 2.04
+manifest (rng 0 per fit)    6.55        3.87             7.32       4.35 pp     4/4, 4/4   2.09 / 1.47
+0, one start (not adopted)  2.50        2.06             4.43       2.98 pp     4/4, 4/4   2.41 / 1.72
+==========================  ==========  ===============  =========  ==========  =========  =================
+
+Per agent (seed 0; predicted [95% predictive interval] vs real): aggressive -12.7 [-26.2, 0.4] vs -14.5,
+random -47.2 [-60.4, -33.7] vs -59.4, semi-aggressive -65.8 [-77.7, -53.7] vs -58.2, semi-careful -9.6
+[-20.4, 0.7] vs -2.3; collisions 30 / 51 / 71 / 17% vs 32 / 59 / 66 / 14%.  Compared with the three
+types: the semi-aggressive miss is gone (-65.8 vs -72.6), but semi-careful (-9.6 vs -0.8) and random
+(-47 vs -55) move away from the real means, so the score MAE rises (6.5-7.3 vs 5.4) while both
+chi-squares stay under 9.49.  Exact LOAO chi-squares of other settings (the script harness's agents, real
+replayed): 9 nodes 4.8 / 3.6, 7 nodes + ``trait_ridge`` 10 6.9 / 8.0, push-vs-yield only 6.8 / 5.0
+(none adopted: the settings above were fixed before these runs; 7 nodes with the logged real scores 10.5
+/ 5.2, semi-careful -15.3).  Caveats: the random fold still has two maxima 3 points apart, and its
+prediction sits near its interval's edge; the number of nodes and the trait's scope were fixed a
+priori, but the choice of this model among the variants tabled here was made on these four folds.
 """
 from __future__ import annotations
 
@@ -176,6 +232,7 @@ from narrow_road.grid.rules import HUMAN, GridConfig
 from narrow_road.humans.bc import fit_bc
 from narrow_road.humans.conditional import FitConfig, fit_conditional
 from narrow_road.humans.ensemble import EnsembleError, HumansEnsemble, model_from_json
+from narrow_road.humans.random_effects import TraitConfig, fit_trait
 from narrow_road.humans.recipe import Recipe, register_recipe
 from narrow_road.humans.soft_response import fit_soft_response
 from narrow_road.policy import Policy, shared_copies
@@ -186,8 +243,8 @@ STUDY_PATH = Path(__file__).resolve().parent / "study.json"
 # the recipe of the shipped model (scripts/fit_study_humans.py writes these into the manifest)
 # (an ensemble of one member: the ensemble's batch-1 path serves GridRoad-v0)
 STUDY_RECIPE = {"kind": "ensemble", "members": [
-    {"weight": 1.0, "recipe": "conditional", "settings": {"types": 3, "ridge": 1.0, "history": False,
-                                                          "outcome_weight": 0.0, "no_timeout": 1.0}}]}
+    {"weight": 1.0, "recipe": "trait", "settings": {"nodes": 9, "scope": "all", "ridge": 1.0, "trait_ridge": 1.0,
+                                                    "no_timeout": 1.0, "restarts": 3}}]}
 
 
 class StudyModelError(ValueError):
@@ -203,6 +260,11 @@ def fit_member(recipe: str, settings: dict, dataset: Dataset, cfg: GridConfig, r
                        history=bool(settings.get("history", False)),
                        no_timeout=float(settings.get("no_timeout", 0.0)))
         return fit_conditional(dataset, cfg, fc, rng, name=f"conditional-k{fc.types}")
+    if recipe == "trait":
+        known = set(TraitConfig.__dataclass_fields__)
+        if set(settings) - known:
+            raise StudyModelError(f"trait settings {sorted(set(settings) - known)} unknown (known: {sorted(known)})")
+        return fit_trait(dataset, cfg, TraitConfig(**settings), rng, name="trait")
     raise StudyModelError(f"unknown member recipe {recipe!r}")
 
 
