@@ -215,7 +215,10 @@ types: the semi-aggressive miss is gone (-65.8 vs -72.6), but semi-careful (-9.6
 chi-squares stay under 9.49.  Exact LOAO chi-squares of other settings (the script harness's agents, real
 replayed): 9 nodes 4.8 / 3.6, 7 nodes + ``trait_ridge`` 10 6.9 / 8.0, push-vs-yield only 6.8 / 5.0
 (none adopted: the settings above were fixed before these runs; 7 nodes with the logged real scores 10.5
-/ 5.2, semi-careful -15.3).  Caveats: the random fold still has two maxima 3 points apart, and its
+/ 5.2, semi-careful -15.3).  The held-out move log-likelihood (5-fold by game, ``validate-humans --humans study``, 4,000 games)
+is -0.6028 per move, below the three types' -0.5907: better outcomes, worse per-move fit.  The whole
+default ``validate-humans $E --humans study`` (4,000 games, 5 folds: 10 fits) took 75.6 s CPU, 248 s
+wall at load 6-9 (the three types: 16 s CPU).  Caveats: the random fold still has two maxima 3 points apart, and its
 prediction sits near its interval's edge; the number of nodes and the trait's scope were fixed a
 priori, but the choice of this model among the variants tabled here was made on these four folds.
 """
