@@ -19,8 +19,29 @@ building observations and the info's ``action_mask`` (the decision env reads nei
 still answers).  States, observations, rewards and outcomes
 agree with the single env's bit for bit (``tests/test_scenario_fast.py``).
 
-It is the path for one or a few envs (~10x the single env's steps per second); for many envs at once the
-batched numpy scene (:mod:`narrow_road.scenario.batched`) is faster.
+Where the time goes and what is skipped (all exact, none changes a result):
+
+* the frame loop keeps the clock, scores and clearance in locals, and the ROAD mode's command (no lateral
+  move, no bay end) is inlined at the top of :func:`_command`;
+* a *fixed point* of the frame map - a frame in which neither car moved (speed 0, acceleration 0, steering
+  0, no impact) nor changed mode or held return - repeats: the step's remaining frames run as clock and
+  costs only, and so does every frame of the following steps while the decisions change none of the
+  controllers' inputs (two cars standing nose to nose, a car waiting in a bay for one standing beyond it);
+* the cells, the view cells, the observation's kinematics and one-hot and the ego's action mask are
+  memoised on the scene's state (positions, headings, speeds, arrivals; the mask also on the ego's mode);
+* one driver and one :class:`~narrow_road.scenario.abstraction.Abstraction` serve all the episodes of an
+  env (their resets start an episode; a grid player keeps its per-board tables), and a grid player with a
+  batch-of-one move from the velocity state index (``act_index``, the default ``study``) moves through it
+  without an :class:`~narrow_road.policy.Observation` (:class:`~narrow_road.scenario.pilot.GridPilot`).
+
+Caveat of the memos: they assume the scene changes only through ``step`` and ``reset`` (code that moves a
+car by hand between steps must ``reset``).
+
+Speed (the default config: ``grid:study``, the ego advancing; steps per CPU-second of one process, the
+envs stepped in interleaved blocks in one run at load 6-7 on the shared 2 cores): 13.3k steps per CPU-s,
+3.5x this path at 81ff2ed (3.8k) and 11.7x the highway-env single env (1.1k); two-way-v0 ~30.  It is the
+path for one or a few envs; for many envs at once the batched numpy scene
+(:mod:`narrow_road.scenario.batched`) is faster.
 """
 from __future__ import annotations
 
@@ -74,14 +95,20 @@ def _command(ctrl: Controller, car: "FastCar", other: "FastCar | None") -> tuple
                 yo = op[1]
                 w = _W + p.lat_margin
                 if abs(yo) < w or abs(yo + 0.5 * (ov * _sin(oh))) < w:
-                    gap, vo = dx - _HALF, sgn * (ov * _cos(oh))
+                    gap = dx - _HALF
                     b, room = p.b_comf, gap - p.margin
                     if room <= 0:
                         v_env = 0.0
-                    elif vo < 0:
-                        v_env = -(-vo) + _sqrt(vo * vo + 2 * b * room)
+                    elif 2 * b * room > v_t * (v_t + 2 * abs(ov)) + 1e-6:
+                        # then v_env > v_t + 1e-8 whatever the other's heading (|vo| <= its speed; the
+                        # rounding of either side is ~1e-13): no cap, as the statements below would find
+                        v_env = _INF
                     else:
-                        v_env = _sqrt(vo * vo + 2 * b * room)
+                        vo = sgn * (ov * _cos(oh))
+                        if vo < 0:
+                            v_env = -(-vo) + _sqrt(vo * vo + 2 * b * room)
+                        else:
+                            v_env = _sqrt(vo * vo + 2 * b * room)
                     if v_env < v_t:
                         v_t, ctrl.braking = v_env, True
                         hard = gap < p.margin
