@@ -18,7 +18,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import secrets
 import stat
 import sys
 from contextlib import contextmanager
@@ -195,7 +194,7 @@ def atomic_writer(path: str | Path, mode: str = "w"):
         keep_mode = stat.S_IMODE(target.stat().st_mode)
     except FileNotFoundError:
         keep_mode = None
-    tmp = target.parent / f".{target.name}.{os.getpid()}.{secrets.token_hex(4)}{TMP_SUFFIX}"
+    tmp = target.parent / f".{target.name}.{os.getpid()}.{os.urandom(4).hex()}{TMP_SUFFIX}"
     try:
         fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)     # 0o666 & ~umask
     except OSError as e:

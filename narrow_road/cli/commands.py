@@ -10,9 +10,7 @@ other call goes through the Typer app.  This module imports nothing but the stan
 from __future__ import annotations
 
 import os
-import shutil
 import sys
-import textwrap
 from typing import Callable
 
 TITLE = ("narrow-road: the single track road problem - grid game, study data, SARL, a highway-env scenario, "
@@ -78,11 +76,13 @@ def _width() -> int:
     if cols.isdigit() and int(cols) > 20:
         return int(cols)
     if sys.stdout.isatty():
+        import shutil  # (only to draw the help: a command's start-up does not pay it)
         return max(40, shutil.get_terminal_size((80, 24)).columns)
     return 80
 
 
 def _panel(title: str, rows, width: int, key: int) -> list[str]:
+    import textwrap  # (only to draw the help: a command's start-up does not pay it)
     inner = width - 4
     lines = [f"╭─ {title} " + "─" * (width - len(title) - 5) + "╮"]
     for name, help_ in rows:
@@ -96,6 +96,7 @@ def _panel(title: str, rows, width: int, key: int) -> list[str]:
 
 def top_help(width: int | None = None) -> str:
     """``narrow-road --help``: usage, the title, the options and one row per command (Typer's layout)."""
+    import textwrap  # (only to draw the help: a command's start-up does not pay it)
     width = width or _width()
     key = max(len(n) for n in list(COMMANDS) + [o for o, _ in OPTIONS]) + 2
     out = ["", f" {USAGE}", ""]

@@ -25,7 +25,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -161,6 +160,7 @@ def clear_cache() -> None:
 
 def write(cfg: GridConfig, theta: np.ndarray, path: Path = PATH, meta_path: Path = META_PATH) -> Path:
     """Build the table of ``theta`` on ``cfg``'s board and write it (and its fingerprint) atomically."""
+    import tempfile  # (only to write the files: reading them, every evaluate's start-up, does not need it)
     theta = np.asarray(theta, float)
     _, P = build(cfg, theta)
     meta = meta_for(cfg, theta)
