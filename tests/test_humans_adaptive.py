@@ -170,6 +170,12 @@ def test_save_load_round_trip_and_bad_files(tmp_path):
         AdaptiveHumans(CFG, np.zeros((1, 3, 4)))
     with pytest.raises(AdaptiveModelError, match="human side"):
         m.reset(CFG, 0, 2, np.random.default_rng(0))
+    # a saved model is a humans SPEC: model:PATH plays it
+    from narrow_road.registry import make_humans
+    played = make_humans(f"model:{p}", CFG)
+    assert isinstance(played, AdaptiveHumans) and np.allclose(played.theta, m.theta, atol=1e-8)
+    r = run_episodes(CFG, make_agent("careful", CFG), played, 20, 0, record=False)
+    assert len(r.episodes) == 20
 
 
 def test_summary_parts_and_the_inner_choice():

@@ -22,6 +22,7 @@ from narrow_road.data import safejson
 from narrow_road.files import write_atomic
 from narrow_road.grid.rules import HUMAN, GridConfig
 from narrow_road.grid.states import decode_index, n_states, state_index
+from narrow_road.humans.adaptive import FORMAT as ADAPTIVE_FORMAT, AdaptiveHumans
 from narrow_road.humans.bc import FORMAT as BC_FORMAT, bc_from_json, policy_game_loglik
 from narrow_road.humans.conditional import FORMAT as COND_FORMAT, ConditionalHumans
 from narrow_road.humans.outcomes import universe
@@ -365,7 +366,8 @@ class HumansEnsemble(Policy):
 
 
 def model_from_json(d, where: str, cfg: GridConfig | None = None) -> Policy:
-    """A human model from its JSON object, by its ``format`` (conditional, BC player or ensemble)."""
+    """A human model from its JSON object, by its ``format`` (conditional, adaptive, BC player, soft
+    response or ensemble)."""
     fmt = d.get("format") if isinstance(d, dict) else None
     if fmt == COND_FORMAT:
         return ConditionalHumans.from_json(d, where)
@@ -378,6 +380,8 @@ def model_from_json(d, where: str, cfg: GridConfig | None = None) -> Policy:
         return HumansEnsemble.from_json(d, where, cfg)
     if fmt == SOFT_FORMAT:
         return SoftResponseHumans.from_json(d, where)
+    if fmt == ADAPTIVE_FORMAT:
+        return AdaptiveHumans.from_json(d, where)
     raise EnsembleError(f"{where}: unknown human model format {fmt!r} (expected {COND_FORMAT!r}, "
                         f"{BC_FORMAT!r} or {FORMAT!r})")
 
