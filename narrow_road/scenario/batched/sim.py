@@ -64,10 +64,6 @@ KIND_YIELDER, KIND_PUSHER, KIND_TOM, KIND_GRID = 0, 1, 2, 3
 _DIR = (-1.0, 1.0)            # agent drives west, human east
 
 
-def _not_zero(x: np.ndarray, eps: float = 1e-2) -> np.ndarray:
-    return np.where(np.abs(x) > eps, x, np.where(x >= 0, eps, -eps))
-
-
 def _min4(a: np.ndarray) -> np.ndarray:
     """a.min(-1) over a last axis of 4 (a min is exact: the same values, without a slow short reduction)."""
     return np.minimum(np.minimum(a[..., 0], a[..., 1]), np.minimum(a[..., 2], a[..., 3]))
@@ -87,13 +83,20 @@ def _pairs(a: np.ndarray) -> np.ndarray:
 
 
 def _wrap_to_pi(x):
-    return ((x + np.pi) % (2 * np.pi)) - np.pi
+    """((x + pi) % 2pi) - pi, numpy's remainder only where x + pi is outside (0, 2pi) (inside, the
+    remainder is x + pi itself: the same bits, without the slow float remainder for the rest)."""
+    y = x + np.pi
+    b = 2 * np.pi
+    out_of = ~((y > 0) & (y < b))
+    if out_of.any():
+        y[out_of] = y[out_of] % b
+    return y - np.pi
 
 
 def _steering(lat_c, speed, h, h_lane):
-    """highway-env's ControlledVehicle.steering_control (lateral position ``lat_c`` in the lane's frame,
-    speed > 0.05), elementwise."""
-    nz = _not_zero(speed)
+    """highway-env's ControlledVehicle.steering_control (lateral position ``lat_c`` in the lane's frame),
+    elementwise, for speeds > 0.05 only (where not_zero(speed) is the speed itself)."""
+    nz = speed
     heading_cmd = np.arcsin(np.clip(-KP_LATERAL * lat_c / nz, -1, 1))
     heading_ref = h_lane + np.clip(heading_cmd, -np.pi / 4, np.pi / 4)
     rate = KP_HEADING * _wrap_to_pi(heading_ref - h)
@@ -366,6 +369,8 @@ class BatchedScene:
         self.bay_cols = [np.asarray(cfg.bay_columns(k), np.int64) for k in range(K)]
         self._dir2 = np.array(_DIR)[:, None]                  # (2, 1) per-car constants of the frame loop
         self._h_lane2 = np.array([np.pi, 0.0])[:, None]
+        self._sgn_flat = np.repeat(self._dir2, self.n, axis=1)      # (2, N): the same, per car
+        self._lane_flat = np.repeat(self._h_lane2, self.n, axis=1)
         self._goal2 = (cfg.goal_x(AGENT), cfg.goal_x(HUMAN))
         self.lag = max(1, int(round(cfg.grid_step / self.step_seconds)))
         self.look = cfg.lookahead > 0 or cfg.view != "cells"
@@ -705,9 +710,11 @@ class BatchedScene:
         alt = po - (LENGTH + LENGTH) / 2 - self.p.margin - self.p.exit_margin
         return np.where(cand, np.minimum(stop, alt), stop)
 
-    def _path_gap2(self, S, O, mode: np.ndarray, v_other: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _path_gap2(self, S, O, mode: np.ndarray | None, v_other: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Controller.path_gap (the gap to the other car on my path, its speed along it) for the cars of S at
-        once, with the other car's speed as each car's command saw it (``mode`` None: all in the road mode)."""
+        once, with the other car's speed as each car's command saw it (``mode`` None: all in the road mode):
+        (gap, speed, on my path) - the gap and speed are path_gap's where on my path (elsewhere it gives
+        inf and 0)."""
         X, Y = self.x.T, self.y.T
         d = self._dir2[S]
         y_ref = 0.0 if mode is None else np.where((mode == TO_BAY) | (mode == BAY), self.cfg.bay_offset, 0.0)
@@ -719,7 +726,8 @@ class BatchedScene:
         vxo = v_other * self.cos_h.T[O]
         ok = (~self.arrived.T[O] & ~(dx <= -half + 0.5)
               & ~(np.minimum(np.abs(yo - y_ref), np.abs(yo + 0.5 * vyo - y_ref)) >= w))
-        return np.where(ok, dx - half, np.inf), np.where(ok, d * vxo, 0.0)
+        # (gap, speed) where ok - elsewhere the gap is inf and the speed 0, which the caller never reads
+        return dx - half, d * vxo, ok
 
     def _command(self, on: np.ndarray) -> None:
         """Controller.command for every car on the road (``on``: (2, N)): sets acc / steer (and modes).
@@ -829,9 +837,9 @@ class BatchedScene:
                 R, SR = rows
                 ec = ec[R]
                 mode_R = mode[R] if nr is not None else None
-                gap, vo = self._path_gap2(SR, self._sides(SR)[1], mode_R, v_other[R])
-                fin = ec & np.isfinite(gap)
-                v_env = self.envelope_speed(np.where(fin, gap, 1e9), vo)
+                gap, vo, on_path = self._path_gap2(SR, self._sides(SR)[1], mode_R, v_other[R])
+                fin = ec & on_path & np.isfinite(gap)
+                v_env = self.envelope_speed(gap, vo)        # read only where fin
                 vt = v_t[R]
                 b = fin & (v_env < vt)
                 if nr is not None:
@@ -867,8 +875,8 @@ class BatchedScene:
         steer = np.zeros(M.shape)
         if steering.any():
             i = np.flatnonzero(steering)
-            sgn_i = np.broadcast_to(sgn, M.shape).reshape(-1)[i]
-            lane_i = np.broadcast_to(h_lane, M.shape).reshape(-1)[i]
+            sgn_i = np.take(self._sgn_flat[S].reshape(-1), i)
+            lane_i = np.take(self._lane_flat[S].reshape(-1), i)
             y_i = flat(y)[i] if y0 is None else flat(y)[i] - flat(y0)[i]
             flat(steer)[i] = _steering(sgn_i * y_i, flat(speed)[i], flat(h)[i], lane_i)
         np.copyto(ACC[S], acc, where=M)
@@ -878,7 +886,7 @@ class BatchedScene:
         """highway-env Vehicle.step (clip_actions, bicycle model, impact) for every car in ``on`` (2, N)."""
         dt = self.dt
         X, Y, H, V, ACC = self.x.T, self.y.T, self.h.T, self.v.T, self.acc.T
-        if (V > MAX_SPEED).any() or (V < MIN_SPEED).any():
+        if V.max() > MAX_SPEED or V.min() < MIN_SPEED:
             acc = np.where(V > MAX_SPEED, np.minimum(ACC, 1.0 * (MAX_SPEED - V)),
                            np.where(V < MIN_SPEED, np.maximum(ACC, 1.0 * (MIN_SPEED - V)), ACC))
             np.copyto(ACC, acc, where=on)
