@@ -1244,8 +1244,9 @@ class BatchedScene:
         nz = m & (noise > 0) & present
         if nz.any():
             r = np.flatnonzero(nz)
-            z1 = self.zs[r, self.zi[r]]
-            z2 = self.zs[r, self.zi[r] + 1]
+            at = r * self.zs.shape[1] + self.zi[r]          # flat positions in the noise blocks
+            z1 = np.take(self.zs.reshape(-1), at)
+            z2 = np.take(self.zs.reshape(-1), at + 1)
             self.zi[r] += 2
             g = per["gap"].copy()
             c = per["closing"].copy()
@@ -1264,11 +1265,12 @@ class BatchedScene:
         Lm = self.mem_len
         r = np.flatnonzero(m)
         vec = np.stack([np.asarray(per[k], float) for k in self._MEM], axis=1)
-        self.mem[r, self.mem_count[r] % Lm] = vec[r]
+        rows = self.mem.reshape(-1, len(self._MEM))        # (N * Lm, 13): each env's ring, flat
+        rows[r * Lm + self.mem_count[r] % Lm] = vec[r]
         self.mem_count[r] += 1
         k = self.mem_count
         old_i = np.maximum(0, k - 1 - self.delay)
-        old = self.mem[np.arange(self.n), old_i % Lm]
+        old = np.take(rows, np.arange(self.n) * Lm + old_i % Lm, axis=0)
         same = (old_i == k - 1)
         o = {name: old[:, j] for j, name in enumerate(self._MEM)}
         use_old = m & ~same & (o["present"] > 0.5)
