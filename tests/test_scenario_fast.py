@@ -1,9 +1,13 @@
 """The scalar fast path (narrow_road.scenario.fast, kinematics) against the highway-env single env.
 
 From the same seeds and the same ego actions, every step: both cars' positions, headings and speeds, the
-controller modes, the observation, the reward, the info's scores and outcome - asserted equal (bit for
-bit: the fast path uses the single env's controller, drivers and abstraction and highway-env's formulas in
-floats).  The float kinematics are checked against highway-env's own methods on random states.
+controller modes, the observation, the reward, the info's scores and outcome.  The fast path uses the single
+env's controller, drivers and abstraction and highway-env's formulas in floats, bit for bit, with one
+exception: a car whose speed decays below ``fast.STOPPED`` (1e-6 m/s) towards a zero target has stopped
+(the single env keeps shrinking it by 5/6 a frame forever).  So positions, headings and speeds are asserted
+equal to TOL (1e-5 m, rad, m/s), the observation to 1e-6, rewards and scores to 1e-9, and everything discrete
+- modes, held returns, the grid cells, arrivals, crashes, outcomes, decisions - exactly.  The float
+kinematics are checked against highway-env's own methods on random states.
 """
 import math
 
@@ -25,16 +29,39 @@ def _actions(kind: str, steps: int, seed: int = 7):
     return list(np.clip(rng.normal(0.2, 0.5, size=(steps, 2)) * [1.0, 0.05], -1, 1))
 
 
+TOL = 1e-5
+
+
 def _state(env):
     return ([(float(c.position[0]), float(c.position[1]), float(c.heading), float(c.speed), c.arrived, c.crashed)
              for c in env.cars], [c.mode for c in env.controllers], [c.deferred for c in env.controllers],
             env.abstraction.state().as_tuple())
 
 
+def _same_state(ref, fast) -> bool:
+    """The cars' floats to TOL, everything discrete exactly."""
+    (c1, m1, d1, a1), (c2, m2, d2, a2) = _state(ref), _state(fast)
+    close = all(abs(u - v) <= TOL for x, y in zip(c1, c2) for u, v in zip(x[:4], y[:4]))
+    return close and [x[4:] for x in c1] == [y[4:] for y in c2] and (m1, d1, a1) == (m2, d2, a2)
+
+
 def _same_obs(a, b) -> bool:
     if isinstance(a, dict):
-        return a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) and a[k].dtype == b[k].dtype for k in a)
-    return np.array_equal(a, b) and a.dtype == b.dtype
+        return a.keys() == b.keys() and all(_same_obs(a[k], b[k]) for k in a)
+    if a.dtype != b.dtype or a.shape != b.shape:
+        return False
+    return np.array_equal(a, b) if a.dtype.kind in "iub" else bool(np.allclose(a, b, rtol=0, atol=1e-6))
+
+
+def _same_info(i1, i2) -> bool:
+    for k in i2:
+        u, v = i1[k], i2[k]
+        if isinstance(v, float) and not isinstance(v, bool):
+            if not (u == v or abs(u - v) <= (TOL if k == "min_gap" else 1e-9)):
+                return False
+        elif not np.array_equal(u, v):
+            return False
+    return True
 
 
 def _compare(config: dict, seed: int, steps: int) -> str:
@@ -42,14 +69,13 @@ def _compare(config: dict, seed: int, steps: int) -> str:
     ref, fast = NarrowRoadEnv(config=config), FastRoadEnv(config=config)
     o1, i1 = ref.reset(seed=seed)
     o2, i2 = fast.reset(seed=seed)
-    assert _same_obs(o1, o2) and _state(ref) == _state(fast)
+    assert _same_obs(o1, o2) and _same_state(ref, fast)
     for t, a in enumerate(_actions(kind, steps, seed)):
         o1, r1, te1, tr1, i1 = ref.step(a)
         o2, r2, te2, tr2, i2 = fast.step(a)
-        assert _state(ref) == _state(fast), (config, seed, t)
-        assert _same_obs(o1, o2) and r1 == r2 and (te1, tr1) == (te2, tr2), (config, seed, t)
-        for k in i2:
-            assert np.array_equal(i1[k], i2[k]), (k, config, seed, t)
+        assert _same_state(ref, fast), (config, seed, t)
+        assert _same_obs(o1, o2) and abs(r1 - r2) <= 1e-9 and (te1, tr1) == (te2, tr2), (config, seed, t)
+        assert _same_info(i1, i2), (config, seed, t)
         if te1 or tr1:
             return i1["outcome"]
     return "running"
@@ -186,13 +212,11 @@ def test_consecutive_episodes_of_one_env_match_the_single_envs(driver):
         a = int(rng.choice(np.flatnonzero(mask), p=None)) if rng.random() < 0.3 else 0
         o1, r1, te1, tr1, i1 = ref.step(a)
         o2, r2, te2, tr2, i2 = fast.step(a)
-        assert _state(ref) == _state(fast) and _same_obs(o1, o2) and r1 == r2 and (te1, tr1) == (te2, tr2)
-        assert ref.decisions == fast.decisions
-        for k in i2:
-            assert np.array_equal(i1[k], i2[k]), (k, steps)
+        assert _same_state(ref, fast) and _same_obs(o1, o2) and abs(r1 - r2) <= 1e-9 and (te1, tr1) == (te2, tr2)
+        assert ref.decisions == fast.decisions and _same_info(i1, i2), steps
         if te1 or tr1:
             outcomes.append(i1["outcome"])
             o1, _ = ref.reset()
             o2, _ = fast.reset()
-            assert _same_obs(o1, o2) and _state(ref) == _state(fast)
+            assert _same_obs(o1, o2) and _same_state(ref, fast)
     assert len(outcomes) == 3 and "passed" in outcomes and "deadlock" in outcomes, outcomes

@@ -16,15 +16,20 @@ Differences from the single env, all outside the dynamics: no rendering, and a s
 (``time``, ``agent_score``, ``human_score``, ``outcome``, ``first``, ``action_mask``, ``executed_action``,
 ``action_unavailable``, ``crashed``, ``min_gap``: the keys the vector envs give); ``observe=False`` skips
 building observations and the info's ``action_mask`` (the decision env reads neither; ``action_masks()``
-still answers).  States, observations, rewards and outcomes
-agree with the single env's bit for bit (``tests/test_scenario_fast.py``).
+still answers).  The dynamics are the single env's bit for bit but for one stated difference: a car whose
+target speed is 0 and whose speed has decayed below :data:`STOPPED` (1e-6 m/s) stands (speed 0), where the
+single env's speed controller keeps shrinking the speed by 5/6 a frame for the rest of the episode and moves
+the car by < 1e-6 m.  So positions, headings and speeds agree to 1e-5 (m, rad, m/s), observations to 1e-6,
+rewards and scores to 1e-9, and the modes, grid cells, decisions, arrivals, crashes and outcomes exactly, on
+every preset x driver x action type tested (``tests/test_scenario_fast.py``).
 
 Where the time goes and what is skipped (all exact, none changes a result):
 
 * the frame loop keeps the clock, scores and clearance in locals, and the ROAD mode's command (no lateral
   move, no bay end) is inlined at the top of :func:`_command`;
 * a *fixed point* of the frame map - a frame in which neither car moved (speed 0, acceleration 0, steering
-  0, no impact) nor changed mode or held return - repeats: the step's remaining frames run as clock and
+  0, no impact) nor changed mode or held return - repeats (cars braking to a stop reach one through
+  :data:`STOPPED`): the step's remaining frames run as clock and
   costs only, and so does every frame of the following steps while the decisions change none of the
   controllers' inputs (two cars standing nose to nose, a car waiting in a bay for one standing beyond it);
 * the cells, the view cells, the observation's kinematics and one-hot and the ego's action mask are
@@ -60,6 +65,12 @@ from narrow_road.scenario.env import NarrowRoadEnv
 
 _cos, _sin, _sqrt = math.cos, math.sin, math.sqrt
 _INF = math.inf
+# A car whose target speed is 0 and whose speed has decayed below this [m/s] has stopped: its speed is 0.
+# The speed controller (acc = (0 - v) / tau_acc) shrinks v by a factor 5/6 a frame and never reaches 0 in
+# floats, so the single env moves a standing car by < 1e-6 m for the rest of the episode; here the car is
+# standing, and the frames of two standing cars are a fixed point (skipped).  The one difference from the
+# single env: states agree to < 1e-5 m and m/s instead of bit for bit (tests/test_scenario_fast.py).
+STOPPED = 1e-6
 _HALF = (LENGTH + LENGTH) / 2                   # centre distance of two cars touching bumpers
 _W = (WIDTH + WIDTH) / 2
 _NEAR = (DIAGONAL + DIAGONAL) / 2
@@ -112,6 +123,8 @@ def _command(ctrl: Controller, car: "FastCar", other: "FastCar | None") -> tuple
                     if v_env < v_t:
                         v_t, ctrl.braking = v_env, True
                         hard = gap < p.margin
+        if v_t == 0.0 and 0.0 < speed < STOPPED:
+            car.speed = speed = 0.0                       # stopped (see STOPPED)
         acc = (v_t - speed) / p.tau_acc                   # (floats: float() of it is itself)
         b_max = p.b_max
         acc = -b_max if acc < -b_max else (p.a_max if acc > p.a_max else acc)
@@ -192,6 +205,8 @@ def _command(ctrl: Controller, car: "FastCar", other: "FastCar | None") -> tuple
                     if mode == TO_BAY:
                         v_t = max(v_t, p.v_creep) if gap > p.margin / 2 else 0.0
                     hard = gap < p.margin
+    if v_t == 0.0 and 0.0 < speed < STOPPED:
+        car.speed = speed = 0.0                           # stopped (see STOPPED)
     acc = (v_t - speed) / p.tau_acc
     acc = float(-p.b_max if acc < -p.b_max else (p.a_max if acc > p.a_max else acc))
     if d < 0 or hard:
