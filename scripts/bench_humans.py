@@ -20,8 +20,8 @@ per call, BLAS threads left as they are - and the new way (each distinct (parame
 on the state tables, BLAS held to one thread during the EM fit), back to back in one run: CPU and
 wall-clock seconds, the ratio, and whether every number of the table is identical (issue 8 §6: under 60 s).
 
-``--fit-ways`` (only): the conditional-logit recipes with the no-timeout prior (``study`` and its
-one-start form ``study-1start``, the recipe shipped before the restarts) fitted and fully validated
+``--fit-ways`` (only): the conditional-logit recipes with the no-timeout prior (the previous ``study``,
+three free types: ``logit-3-nt``) fitted and fully validated
 (`validate-humans`: leave one agent out, in-sample, the k-fold move likelihood) the old way - the prior
 through torch autograd, dense features (``conditional._fast_fit = False``) - and the new way (the
 numpy adjoint, sparse features), back to back in one run: wall and CPU seconds, the ratio, the machine's
@@ -29,7 +29,12 @@ load average, and the fitted objective of both ways (the same fit: equal to the 
 ``--old-folds K`` (default 0) is the move-likelihood k of the old way's validation: its full run (five
 more fits) costs about 7 minutes of CPU (its five fits at --folds 0: 197 s CPU, 582 s wall at load 6.4), so by default the old way runs the leave-one-agent-out and
 in-sample fits only, and the table adds the new way at the same k beside it; ``--no-old`` skips the old
-way's validation altogether.  The validation numbers of both ways are printed under the times.
+way's validation altogether.  The validation numbers of both ways are printed under the times.  The shipped ``study`` (the trait
+model, :mod:`narrow_road.humans.random_effects`) has no old way: its fit and full validation are timed the
+new way only, in the same run.  Measured 2026-12-17 (``--fit-ways --quick``, load 6.6): one fit of
+``study`` 9.2 s CPU / 17.4 s wall against the three-type logit's 1.2 / 2.3 (old way 36.4 / 81.8); its
+validation (1,000 games, 2 folds) 46.8 s CPU / 109 s wall against 9.3 / 24.4; the whole default
+``validate-humans $E --humans study`` (4,000 games, 5 folds) 67-76 s CPU, 173-248 s wall at load 6-9.
 
 ``--json [PATH]`` writes the rows (``humans.*``, see scripts/benchjson.py); ``--quick``: 1,000 episodes per
 agent and fit, a 2-fold move likelihood, and ``--fit-ways`` without the old way's validation (its fit is kept).
@@ -117,9 +122,22 @@ def main(argv=None):
                       cpu=vc, fit_wall=fw, fit_cpu=fc)
 
 
+# the study recipe before the trait model (three free types): the recipe the old way of --fit-ways times
+PREVIOUS_STUDY_RECIPE = {"kind": "ensemble", "members": [
+    {"weight": 1.0, "recipe": "conditional", "settings": {"types": 3, "ridge": 1.0, "history": False,
+                                                          "outcome_weight": 0.0, "no_timeout": 1.0}}]}
+
+
+def _has_old_way(spec: dict) -> bool:
+    """Only the conditional logit has the old way (torch autograd, dense features)."""
+    return all(m.get("recipe") == "conditional" for m in spec.get("members", [spec]))
+
+
 def _one_start(spec: dict) -> dict:
     """``spec`` (STUDY_RECIPE's form) with one start of the moves-only fit (the recipe before restarts)."""
     import copy
+    if not _has_old_way(spec):    # the trait model's starts are part of its recipe
+        return spec
     out = copy.deepcopy(spec)
     for m in out.get("members", [out]):
         for key in ("restarts", "screen", "keep"):
@@ -136,11 +154,15 @@ def bench_fit_ways(ex, ds, cfg, a) -> None:
     specs = {"study": STUDY_RECIPE}
     if _one_start(STUDY_RECIPE) != STUDY_RECIPE:
         specs["study-1start"] = _one_start(STUDY_RECIPE)
+    if not _has_old_way(STUDY_RECIPE):     # the old way is the conditional logit's: time the previous study
+        specs["logit-3-nt"] = PREVIOUS_STUDY_RECIPE
     rows, numbers = [], []
     for name, spec in specs.items():
         rec = Recipe(name, lambda d, c, rng, spec=spec: fit_recipe(spec, d, c, rng), name)
         t = {}
         runs = [("old", a.old_folds)] + ([("new", a.old_folds)] if a.old_folds != a.folds else []) + [("new", a.folds)]
+        if not _has_old_way(spec):
+            runs = [("new", a.folds)]
         for way, folds in runs:
             C._fast_fit = way == "new"
             try:
@@ -170,6 +192,14 @@ def bench_fit_ways(ex, ds, cfg, a) -> None:
         for (way, folds), (fw, fc, vw, vc, obj, load) in t.items():
             ok = "-" if vw != vw or folds != a.folds else ("ok" if vw < BUDGET_S else "OVER")
             print(f"{name:<14}{way:<5}{folds:>6}{fw:>8.1f}{fc:>9.1f}{vw:>12.1f}{vc:>8.1f}{load:>6.1f}{ok:>8}{obj:>14.4f}")
+        if ("old", a.old_folds) not in t:   # no old way (the trait model): its fit and validation alone
+            n = t[("new", a.folds)]
+            benchjson.row(f"humans.fit.{name}", f"one fit of {name} (numpy adjoint, sparse features), CPU", n[1],
+                          "CPU s", better="lower", wall=n[0])
+            benchjson.row(f"humans.fit-validate.{name}", f"validate-humans of {name} ({a.episodes:,} episodes per "
+                          f"agent, {a.folds}-fold LL), wall", n[2], "s wall", better="lower",
+                          target=f"< {BUDGET_S:.0f}", cpu=n[3])
+            continue
         o, n = t[("old", a.old_folds)], t[("new", a.old_folds)]
         print(f"{name:<14}ratio old / new: fit {o[0] / n[0]:.1f}x wall, {o[1] / n[1]:.1f}x CPU; validation "
               f"(folds {a.old_folds}) {o[2] / n[2]:.1f}x wall, {o[3] / n[3]:.1f}x CPU; objective difference "
