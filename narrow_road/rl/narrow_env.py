@@ -23,8 +23,9 @@ Registered as ``narrow_road/NarrowRoadDecision-v0`` (``gym.make(..., preset="sho
   (the scenario's units: -1 per grid step of time, +30 on arrival, -100 collision).
 
 ``engine="fast"`` (the default) runs the scenario on the scalar fast path
-(:class:`~narrow_road.scenario.fast.FastRoadEnv`: the same episodes from the same seeds, bit for bit,
-~10x faster); ``engine="highway"`` on the highway-env :class:`~narrow_road.scenario.env.NarrowRoadEnv`.
+(:class:`~narrow_road.scenario.fast.FastRoadEnv`: the same episodes from the same seeds - the same decisions,
+cells and outcomes, states to 1e-5 (a car braking to a stop stands below 1e-6 m/s) - several times faster,
+see scripts/bench_scenario.py); ``engine="highway"`` on the highway-env :class:`~narrow_road.scenario.env.NarrowRoadEnv`.
 """
 from __future__ import annotations
 

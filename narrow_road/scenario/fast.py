@@ -23,7 +23,7 @@ the car by < 1e-6 m.  So positions, headings and speeds agree to 1e-5 (m, rad, m
 rewards and scores to 1e-9, and the modes, grid cells, decisions, arrivals, crashes and outcomes exactly, on
 every preset x driver x action type tested (``tests/test_scenario_fast.py``).
 
-Where the time goes and what is skipped (all exact, none changes a result):
+What is skipped and kept (exact: none of it changes a result):
 
 * the frame loop keeps the clock, scores and clearance in locals, and the ROAD mode's command (no lateral
   move, no bay end) is inlined at the top of :func:`_command`;
@@ -42,11 +42,13 @@ Where the time goes and what is skipped (all exact, none changes a result):
 Caveat of the memos: they assume the scene changes only through ``step`` and ``reset`` (code that moves a
 car by hand between steps must ``reset``).
 
-Speed (the default config: ``grid:study``, the ego advancing; steps per CPU-second of one process, the
-envs stepped in interleaved blocks in one run at load 6-7 on the shared 2 cores): 13.3k steps per CPU-s,
-3.5x this path at 81ff2ed (3.8k) and 11.7x the highway-env single env (1.1k); two-way-v0 ~30.  It is the
-path for one or a few envs; for many envs at once the batched numpy scene
-(:mod:`narrow_road.scenario.batched`) is faster.
+Speed (steps per CPU-second of one process, the envs stepped in interleaved blocks in one run on the
+shared 2 cores at load 7, three runs; the ego advancing): the default config (``grid:study``) 13.4-18.7k,
+4.1-4.5x this path at the session's start on today's code (3.3-4.2k) and 14-15x the highway-env single
+env (0.9-1.3k); two-way-v0 24-34.  ``scripts/bench_scenario.py --fast-only --no-ppo`` in the same hour:
+7.7k steps per wall-second, 14.4x the single env.  With scripted or rule drivers, whose cars stop later
+or not at all (one run each): ``mixed`` 8.2k (1.7x the start), ``grid:careful`` 10.8k (2.1x).  It is the path for one or
+a few envs; for many envs at once the batched numpy scene (:mod:`narrow_road.scenario.batched`) is faster.
 """
 from __future__ import annotations
 
