@@ -219,7 +219,10 @@ replayed): 9 nodes 4.8 / 3.6, 7 nodes + ``trait_ridge`` 10 6.9 / 8.0, push-vs-yi
 is -0.6028 per move, below the three types' -0.5907: better outcomes, worse per-move fit.  The whole
 default ``validate-humans $E --humans study`` (4,000 games, 5 folds: 10 fits) took 75.6 s CPU, 248 s
 wall at load 6-9 (the three types: 16 s CPU).  Caveats: the random fold still has two maxima 3 points apart, and its
-prediction sits near its interval's edge; the number of nodes and the trait's scope were fixed a
+prediction sits near its interval's edge - inside by 1.2-2.0 points at 10,000 games (the five seeds
+above), by 0.0 at the default 4,000 games (seed 0: -46.1, interval -59.4 .. -32.6, real -59.40), and
+*outside* at 1,000 games (seed 0: -42.8, interval -56.6 .. -29.2): its coverage is a pass at the
+targets' 10,000 games, not a margin; the number of nodes and the trait's scope were fixed a
 priori, but the choice of this model among the variants tabled here was made on these four folds.
 """
 from __future__ import annotations
