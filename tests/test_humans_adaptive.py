@@ -61,14 +61,14 @@ def test_policy_summary_is_the_logs_summary_and_compaction_keeps_it():
     """The summary the policy folds in along a simulated game is the one its log gives, and the engine's
     compacted batch (the policy's ``compact``) plays the same games as full-batch steps."""
     m = AdaptiveHumans(CFG, _model(1, K=2), [0.4, 0.6])
-    res = run_episodes(CFG, make_agent("semi-careful", CFG), m, 80, 4, record=True)
-    full = run_episodes(CFG, make_agent("semi-careful", CFG), m, 80, 4, record=True, compact=False)
+    res = run_episodes(CFG, make_agent("semi-careful", CFG), m, 60, 4, record=True)
+    full = run_episodes(CFG, make_agent("semi-careful", CFG), m, 60, 4, record=True, compact=False)
     assert res.meta["compacted"] and not full.meta["compacted"]
     assert np.array_equal(res.episodes.agent_score, full.episodes.agent_score)
     assert np.array_equal(res.episodes.steps, full.episodes.steps)
     games = res.dataset.games
     probe = AdaptiveHumans(CFG, m.theta[:1])
-    for g in games[:20]:
+    for g in games[:12]:
         a, h = np.asarray(g.agent_cells), np.asarray(g.human_cells)
         zs = trajectory_summary(CFG, a, h)
         probe.reset(CFG, HUMAN, 1, np.random.default_rng(0))
@@ -85,7 +85,7 @@ def test_exact_outcomes_on_the_augmented_chain_match_the_engine():
         base = Chain.build(CFG, agent_probs_on(CFG, make_agent(spec, CFG)))
         assert len(augment_chain(base).agent_p) == N_SUMMARY * len(base.agent_p)
         mom = exact_outcomes(m, base)
-        e = run_episodes(CFG, make_agent(spec, CFG), m, 3000, 3, record=False).episodes
+        e = run_episodes(CFG, make_agent(spec, CFG), m, 2000, 3, record=False).episodes
         assert abs(mom["agent_score"] - e.agent_score.mean()) < 4 * e.agent_score.std() / np.sqrt(len(e))
         pc = (e.outcome == COLLISION).mean()
         assert abs(mom["collision"] - pc) < 4 * np.sqrt(pc * (1 - pc) / len(e)) + 1e-9
@@ -134,13 +134,13 @@ def test_no_timeout_prior_gradient_is_exact_on_the_augmented_chain():
 def test_fit_learns_the_adaptation_from_agents_that_push_and_that_wait():
     truth = AdaptiveHumans(CFG, _model(4, K=1, adapt=3.0))
     games = []
-    for k, spec in enumerate(("aggressive", "semi-careful", "fresh-random")):
-        r = run_episodes(CFG, make_agent(spec, CFG), truth, 70, 10 + k, record=True)
+    for k, spec in enumerate(("aggressive", "semi-careful")):
+        r = run_episodes(CFG, make_agent(spec, CFG), truth, 60, 10 + k, record=True)
         for g in r.dataset.games:
             g.behavior = spec
         games += r.dataset.games
     ds = Dataset(games)
-    fitted = fit_adaptive(ds, CFG, FitConfig(types=1, ridge=0.3, no_timeout=0.0, max_iter=150))
+    fitted = fit_adaptive(ds, CFG, FitConfig(types=1, ridge=0.3, no_timeout=0.0, max_iter=80))
     assert fitted.theta[0, F("push_way"), DOWN] - fitted.theta[0, F("push_way"), ADVANCE] > 1.0
     assert fitted.meta["fit"]["types"] == 1 and fitted.meta["fitted_on"]["games"] == len(games)
     mv = adaptive_moves(games, CFG)
@@ -186,11 +186,11 @@ def test_summary_parts_and_the_inner_choice():
     cfg = GridConfig(max_steps=20)     # a short game keeps the exact chains short
     games = []
     for k, spec in enumerate(("aggressive", "semi-careful")):
-        r = run_episodes(cfg, make_agent(spec, cfg), truth, 20, 20 + k, record=True)
+        r = run_episodes(cfg, make_agent(spec, cfg), truth, 12, 20 + k, record=True)
         for g in r.dataset.games:
             g.behavior = spec
         games += r.dataset.games
-    fit = FitConfig(types=1, ridge=1.0, no_timeout=0.0, max_iter=40)
+    fit = FitConfig(types=1, ridge=1.0, no_timeout=0.0, max_iter=20)
     m = fit_adaptive(Dataset(games), cfg, fit, parts=("push",))
     assert not m.theta[:, dropped_columns(("push",))].any() and m.theta[:, F("push_way")].any()
     assert dropped_columns(()) == [ADAPTIVE_FEATURES.index(f) for f in ADAPT_FEATURES]

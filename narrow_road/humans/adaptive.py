@@ -356,7 +356,7 @@ class AdaptiveHumans(Policy):
             ZU = X.shape[0] // T_TAB
             legal = np.tile(c.legal[HUMAN, augmented_universe(c)[1]], (T_TAB, 1))
             z = (X @ self.theta.transpose(1, 0, 2).reshape(N_ADAPTIVE, -1)).reshape(len(X), self.k, N_ACTIONS)
-            P = masked_softmax(z.transpose(1, 0, 2), legal[None]).reshape(self.k, T_TAB, ZU, N_ACTIONS)
+            P = np.ascontiguousarray(masked_softmax(z.transpose(1, 0, 2), legal[None]).reshape(self.k, T_TAB, ZU, N_ACTIONS))
             _, _, _, _, idx, _ = universe(c)
             pos = np.full(n_states(cfg, True), -1, np.int64)
             pos[idx] = np.arange(len(idx))
@@ -377,7 +377,7 @@ class AdaptiveHumans(Policy):
         p = pos[vi]
         K, T, ZU, _ = P.shape
         t = np.minimum(np.asarray(obs.t, np.int64), T - 1)
-        flat = P.reshape(K * T * ZU, N_ACTIONS)
+        flat = P.reshape(K * T * ZU, N_ACTIONS)      # a view: the tables are contiguous
         at = (typ * T + t) * ZU + z * U + p
         ok = p >= 0
         if ok.all():
