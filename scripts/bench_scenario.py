@@ -10,8 +10,8 @@ the single highway-env env, and the same as vehicle-frames per second (cars on t
 per env step) beside two-way-v0's; ``drive`` episodes per second (batched vs one highway-env episode after
 another, same rows).
 
-Batched old vs new (``--batched-baseline REF``, default the batched scene before its car-major, both-cars-
-at-once frame loop; ``--no-baseline`` skips it, ``--baseline-only`` runs only it): env steps per second of the
+Batched old vs new (``--batched-baseline REF``, default 81ff2ed, main before the stop-10 session's work on the
+batched scene; ``--no-baseline`` skips it, ``--baseline-only`` runs only it): env steps per second of the
 native vector env (engine "batched", ego advancing, next-step autoreset) at 64 and 4,096 envs for the oncoming
 ``pusher`` and the default ``grid:study``, this checkout beside the package at REF (exported with ``git
 archive``), each in a fresh interpreter, the two sides alternating; per CPU-second of the child (the figure
@@ -182,8 +182,10 @@ def batched_rate(num_envs: int, seconds: float, engine: str = "batched") -> floa
 
 
 ROOT = Path(__file__).resolve().parents[1]
-# the batched scene before its car-major state, both cars per call in the frame loop and the batched study humans
-BATCHED_BASELINE = "1f50ebe"
+# main at the start of the stop-10 session, before the batched scene's heading cos/sin cache, the command's
+# road-mode path, the memoised available manoeuvres, the flat-index rings and the humans' uniforms drawn
+# ahead (the earlier baseline, before its car-major frame loop, was 1f50ebe)
+BATCHED_BASELINE = "81ff2ed"
 BATCHED_ROWS = ((64, "pusher"), (64, "grid:study"), (4096, "pusher"), (4096, "grid:study"))
 _RATE_CHILD = """
 import json, os, sys, time
@@ -242,12 +244,14 @@ def batched_vs_baseline(args) -> None:
             print(f"batched old vs new: no baseline tree ({e})")
             return
         best: dict = {}
+        runs: dict = {}
         loads = []
         for _ in range(max(1, args.baseline_runs)):
             for n, driver in BATCHED_ROWS:
                 for side, tree in (("new", ROOT), ("old", base)):
                     r = _child_rate(tree, n, driver, seconds)
                     loads.append(r["load"])
+                    runs.setdefault((n, driver, side), []).append(r["cpu"])
                     b = best.setdefault((n, driver, side), {"cpu": 0.0, "wall": 0.0})
                     b["cpu"], b["wall"] = max(b["cpu"], r["cpu"]), max(b["wall"], r["wall"])
     print(f"batched NarrowRoad-v0, this checkout vs {args.batched_baseline} ({sha}), env steps/s, best of "
@@ -257,6 +261,9 @@ def batched_vs_baseline(args) -> None:
         print(f"  x{n:<5d} {driver:11s}: new {new['cpu']:8.0f}/CPU-s {new['wall']:8.0f}/wall-s   "
               f"old {old['cpu']:8.0f}/CPU-s {old['wall']:8.0f}/wall-s   ratio {new['cpu'] / old['cpu']:4.2f}x per CPU-s, "
               f"{new['wall'] / old['wall']:4.2f}x per wall-s" + ("   (target >= 100k at 4096)" if n == 4096 else ""))
+        if args.baseline_runs > 1:
+            spread = [f"{min(runs[(n, driver, side)]):.0f}-{max(runs[(n, driver, side)]):.0f}" for side in ("new", "old")]
+            print(f"  {'':18s}  runs per CPU-s: new {spread[0]}, old {spread[1]}")
         benchjson.row(f"scenario.batched-vs-old.{n}.{driver.replace(':', '-')}",
                       f"batched road x{n:,}, driver {driver}, vs the scene at {args.batched_baseline}",
                       new["cpu"], "env steps/CPU-s", peer=old["cpu"], peer_name=f"batched @{args.batched_baseline}",

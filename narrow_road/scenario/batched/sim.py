@@ -922,7 +922,7 @@ class BatchedScene:
             flat(H)[i] = nh_i
             flat(self.cos_h.T)[i] = np.cos(nh_i)
             flat(self.sin_h.T)[i] = np.sin(nh_i)
-        np.add(V, acc * dt, out=V, where=on)
+        np.copyto(V, V + acc * dt, where=on)
         np.copyto(X, nx, where=on)
         np.copyto(Y, ny, where=on)
 
@@ -998,8 +998,8 @@ class BatchedScene:
             both = on[AGENT] & on[HUMAN]
             if both.any():
                 self._collisions(both)
-            np.add(self.time, dt, out=self.time, where=fa)
-            np.add(SCORES, cost, out=SCORES, where=on)
+            np.copyto(self.time, self.time + dt, where=fa)      # (a masked ufunc is slower than a masked copy)
+            np.copyto(SCORES, SCORES + cost, where=on)
             reached = np.empty((2, self.n), bool)
             np.less_equal(X[AGENT], goal[AGENT], out=reached[AGENT])
             np.greater_equal(X[HUMAN], goal[HUMAN], out=reached[HUMAN])
@@ -1012,16 +1012,23 @@ class BatchedScene:
                     self.first[arr[s] & (self.first == 0)] = s + 1
             both = fa & ~ARR[AGENT] & ~ARR[HUMAN]
             if both.any():
-                self.min_gap = np.where(both, np.minimum(self.min_gap, self.clearance()), self.min_gap)
+                # the clearance is at least its x part, so only envs whose x part is below their minimum
+                # gap can lower it (the others' minimum(min_gap, clearance) is min_gap)
+                both &= np.abs(X[AGENT] - X[HUMAN]) - LENGTH < self.min_gap
+                if both.any():
+                    r = np.flatnonzero(both)
+                    self.min_gap[r] = np.minimum(self.min_gap[r], self.clearance(r))
             crash = fa & (CRASHED[AGENT] | CRASHED[HUMAN])
             if crash.any():
                 self.crashed[crash] = True
                 np.add(SCORES, crash_r, out=SCORES, where=crash & ~ARR)
             fa &= ~crash & ~(ARR[AGENT] & ARR[HUMAN])
 
-    def clearance(self) -> np.ndarray:
-        dx = np.abs(self.x[:, 0] - self.x[:, 1]) - LENGTH
-        dy = np.abs(self.y[:, 0] - self.y[:, 1]) - WIDTH
+    def clearance(self, idx: np.ndarray | None = None) -> np.ndarray:
+        """The gap between the two cars' boxes (0 when they overlap), of all envs or of envs idx."""
+        x, y = (self.x, self.y) if idx is None else (self.x[idx], self.y[idx])
+        dx = np.abs(x[:, 0] - x[:, 1]) - LENGTH
+        dy = np.abs(y[:, 0] - y[:, 1]) - WIDTH
         return np.where((dx <= 0) & (dy <= 0), 0.0, np.hypot(np.maximum(dx, 0.0), np.maximum(dy, 0.0)))
 
     # --- abstraction ------------------------------------------------------------------------------
