@@ -49,6 +49,11 @@ from narrow_road.scenario.controller import BAY, ROAD, TO_BAY, TO_ROAD, ControlP
 from narrow_road.scenario.drivers import GridDriver, Mixed, make_driver
 from narrow_road.scenario.road import ScenarioConfig
 
+try:        # the ufunc np.clip calls, without its Python wrappers (a few microseconds a call, ~20 a step)
+    from numpy._core.umath import clip as _clip
+except ImportError:     # numpy < 2
+    _clip = np.clip
+
 # highway-env's constants (Vehicle, ControlledVehicle; checked against highway-env in the tests)
 LENGTH, WIDTH = 5.0, 2.0
 DIAGONAL = math.sqrt(LENGTH ** 2 + WIDTH ** 2)
@@ -97,11 +102,11 @@ def _steering(lat_c, speed, h, h_lane):
     """highway-env's ControlledVehicle.steering_control (lateral position ``lat_c`` in the lane's frame),
     elementwise, for speeds > 0.05 only (where not_zero(speed) is the speed itself)."""
     nz = speed
-    heading_cmd = np.arcsin(np.clip(-KP_LATERAL * lat_c / nz, -1, 1))
-    heading_ref = h_lane + np.clip(heading_cmd, -np.pi / 4, np.pi / 4)
+    heading_cmd = np.arcsin(_clip(-KP_LATERAL * lat_c / nz, -1, 1))
+    heading_ref = h_lane + _clip(heading_cmd, -np.pi / 4, np.pi / 4)
     rate = KP_HEADING * _wrap_to_pi(heading_ref - h)
-    slip = np.arcsin(np.clip(LENGTH / 2 / nz * rate, -1, 1))
-    return np.clip(np.arctan(2 * np.tan(slip)), -MAX_STEERING_ANGLE, MAX_STEERING_ANGLE)
+    slip = np.arcsin(_clip(LENGTH / 2 / nz * rate, -1, 1))
+    return _clip(np.arctan(2 * np.tan(slip)), -MAX_STEERING_ANGLE, MAX_STEERING_ANGLE)
 
 
 class _Drew(Exception):
@@ -856,7 +861,7 @@ class BatchedScene:
                         stop_now = np.zeros(M.shape, bool)
                     stop_now[R] |= stop_b
         np.copyto(self.braking.T[S], False if brk is None else brk, where=M)
-        acc = np.clip((v_t - speed) / p.tau_acc, -p.b_max, p.a_max)
+        acc = _clip((v_t - speed) / p.tau_acc, -p.b_max, p.a_max)
         if stop_now is not None and stop_now.any():
             acc = np.where(stop_now, np.where(speed > 0, -p.b_max, 0.0), acc)
         np.copyto(acc, 0.0, where=(speed <= 0) & (acc < 0))
@@ -1034,7 +1039,7 @@ class BatchedScene:
     # --- abstraction ------------------------------------------------------------------------------
     def cells_at(self, x, y) -> np.ndarray:
         cfg, n = self.cfg, self.grid.n
-        col = np.clip(np.floor(x / cfg.segment), 0, n - 1).astype(np.int64)
+        col = _clip(np.floor(x / cfg.segment), 0, n - 1).astype(np.int64)
         out = col.copy()
         pulled = y > self.half_off
         if pulled.any() and self.K:
@@ -1092,7 +1097,7 @@ class BatchedScene:
                     d = 1 if i == HUMAN else -1
                     cj = nj[r] % n
                     dxl = d * (X[r, j] - X[r, i])
-                    out[r, i] = np.where(np.abs(dxl) >= half, np.clip(np.where(dxl > 0, cj - d, cj + d), 0, n - 1),
+                    out[r, i] = np.where(np.abs(dxl) >= half, _clip(np.where(dxl > 0, cj - d, cj + d), 0, n - 1),
                                          ni[r])
         if not inside.all():
             r = np.flatnonzero(~inside.all(axis=1))
@@ -1111,7 +1116,7 @@ class BatchedScene:
             j = 1 - i
             skip = ARR[:, i] | (now[:, i] >= n)
             vx = V[:, i] * COS[:, i]
-            x = np.clip(X[:, i] + vx * h, 0.0, cfg.road_length)
+            x = _clip(X[:, i] + vx * h, 0.0, cfg.road_length)
             cj = now[:, j] % n
             oa = ARR[:, j]
             if view == "gap":
@@ -1119,7 +1124,7 @@ class BatchedScene:
                 dx = dj * (x - X[:, j])
                 k = np.maximum(1, np.ceil((np.abs(dx) - half) / cfg.segment)).astype(np.int64)
                 c = np.where(np.abs(dx) < half, cj, np.where(dx > 0, cj + dj * k, cj - dj * k))
-                c = np.clip(c, 0, n - 1)
+                c = _clip(c, 0, n - 1)
                 c = np.where(oa, self.cells_at(x, Y[:, i]), c)
             else:
                 c = self.cells_at(x, Y[:, i])
@@ -1127,7 +1132,7 @@ class BatchedScene:
                 d = 1 if i == HUMAN else -1
                 lvl = (view == "level") & ~oa & (c % n == cj)
                 dxl = d * (X[:, j] - x)
-                c_l = np.where(np.abs(dxl) >= half, np.clip(np.where(dxl > 0, cj - d, cj + d), 0, n - 1), c)
+                c_l = np.where(np.abs(dxl) >= half, _clip(np.where(dxl > 0, cj - d, cj + d), 0, n - 1), c)
                 short = ~lvl & ~oa & (now[:, j] < n) & (d * (cj - ci) > 0) & (d * (c - cj) >= 0)
                 c = np.where(lvl, c_l, np.where(short, cj - d, c))
             out[:, i] = np.where(skip, now[:, i], c)
@@ -1143,7 +1148,7 @@ class BatchedScene:
             j = 1 - i
             vx = V[:, i] * COS[:, i]
             skip = ARR[:, i] | (np.abs(vx) < 1e-3) | (now[:, i] >= n)
-            x = np.clip(X[:, i] + np.sign(vx) * vx * vx / (2 * decel), 0.0, cfg.road_length)
+            x = _clip(X[:, i] + np.sign(vx) * vx * vx / (2 * decel), 0.0, cfg.road_length)
             c = self.cells_at(x, np.zeros(len(X)))
             d = 1 if i == HUMAN else -1
             ci, cj = now[:, i] % n, now[:, j] % n
@@ -1354,7 +1359,7 @@ class BatchedScene:
             ev += np.where(per["pulled"] | (per["other_lateral"] > 0.5), 2.0, 0.0)
             ev += np.where((per["other_acc"] < -1.0) | (per["other_speed"] < 0.4 * lim), 1.0, 0.0)
             ev -= np.where((per["other_speed"] > 0.8 * lim) & (per["other_acc"] >= -0.2) & (per["gap"] < 80), 1.0, 0.0)
-            self.logit = np.where(look, np.clip(self.logit + self.dv["rate"] * ev, -8, 8), self.logit)
+            self.logit = np.where(look, _clip(self.logit + self.dv["rate"] * ev, -8, 8), self.logit)
             mode = self.mode[:, HUMAN]
             moving = (mode == BAY) | (mode == TO_BAY) | (mode == TO_ROAD)
             belief = 1 / (1 + np.exp(-self.logit))
@@ -1375,7 +1380,7 @@ class BatchedScene:
             self.exec_ego = np.where(run, np.where(ego_on, ex, 1), self.exec_ego)
             self.unav_ego = np.where(run, ego_on & un, self.unav_ego)
         else:
-            u = np.clip(np.asarray(ego_action, dtype=float).reshape(self.n, 2), -1, 1)
+            u = _clip(np.asarray(ego_action, dtype=float).reshape(self.n, 2), -1, 1)
             acc = np.where(u[:, 0] >= 0, u[:, 0] * self.p.a_max, u[:, 0] * self.p.b_max)
             self.raw[run, 0] = acc[run]
             self.raw[run, 1] = (u[:, 1] * MAX_STEERING_ANGLE)[run]
@@ -1410,10 +1415,10 @@ class BatchedScene:
         c, sn = self.cos_h, self.sin_h
         k = np.empty((self.n, 2, 7), np.float32) if out is None else out
         k[..., 0] = 1.0
-        k[..., 1] = np.clip(2.0 * (self.x - 0.0) / (float(cfg.road_length) - 0.0) - 1.0, -1.0, 1.0)
-        k[..., 2] = np.clip(2.0 * (self.y - ylo) / (yhi - ylo) - 1.0, -1.0, 1.0)
-        k[..., 3] = np.clip(2.0 * (self.v * c - -vmax) / (vmax - -vmax) - 1.0, -1.0, 1.0)
-        k[..., 4] = np.clip(2.0 * (self.v * sn - -vmax) / (vmax - -vmax) - 1.0, -1.0, 1.0)
+        k[..., 1] = _clip(2.0 * (self.x - 0.0) / (float(cfg.road_length) - 0.0) - 1.0, -1.0, 1.0)
+        k[..., 2] = _clip(2.0 * (self.y - ylo) / (yhi - ylo) - 1.0, -1.0, 1.0)
+        k[..., 3] = _clip(2.0 * (self.v * c - -vmax) / (vmax - -vmax) - 1.0, -1.0, 1.0)
+        k[..., 4] = _clip(2.0 * (self.v * sn - -vmax) / (vmax - -vmax) - 1.0, -1.0, 1.0)
         k[..., 5], k[..., 6] = c, sn
         arr = self.arrived
         if arr.any():
