@@ -31,10 +31,12 @@ beside CartPole-v1's PPO with the same settings, one after the other in one proc
 (CPU: what does not depend on how many others share the cores), and the env's share of the CPU, timed around
 ``step_wait`` (vector env, SB3 adapter, VecMonitor).  Where the rest goes: the same two algorithms on a
 replay of recorded decision-env steps (``no env (replay)``: the same spaces, masks and episode ends, no env
-at all) give PPO's own part - ``--no-replay`` skips them.  Measured at 01:30-02:30 UTC on 2026-12-17 (load
-9-18, 1,024-2,048 steps): PPO 2.3-2.7x CartPole's CPU, MaskablePPO 2.8-3.5x; the env 47-55% of the CPU;
-on the replay PPO costs 0.94-1.14x CartPole's whole run and MaskablePPO 1.36-1.57x (its masked distribution),
-so within 2x needs the env at or under ~1.0x (PPO) / ~0.5x (MaskablePPO) CartPole's run.
+at all) give PPO's own part - ``--no-replay`` skips them.  Two runs of 50,000 steps at 02:36-03:01 UTC on
+2026-12-17 (main at 40c6ad6, load 4.3-6.9; the rows run one after the other, so the load moved between
+them - CPU seconds are the fairer figure): PPO 2.24-2.71x CartPole's CPU (wall 1.57-2.91x), MaskablePPO
+2.49-3.52x (wall 1.63-3.37x); the env 47-52% of the CPU (1,100-1,220 decisions per CPU-second); on the
+replay PPO costs 0.97-1.29x CartPole's whole CPU and MaskablePPO 1.16-1.47x (its masked distribution), so
+within 2x needs the env at or under ~0.8-1.0x (PPO) / ~0.5-0.8x (MaskablePPO) CartPole's whole run.
 
 Both envs step with a fixed action (NarrowRoad: advance - the oncoming pusher still runs its driver
 model; two-way-v0: IDLE) and reset on episode end; the ratio is NarrowRoad steps/s over two-way-v0's.
