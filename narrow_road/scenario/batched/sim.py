@@ -931,13 +931,15 @@ class BatchedScene:
         np.copyto(X, nx, where=on)
         np.copyto(Y, ny, where=on)
 
-    def _polygons(self, s: int, idx: np.ndarray) -> np.ndarray:
-        c, sn = self.cos_h[idx, s], self.sin_h[idx, s]
-        px = np.array([-LENGTH / 2, -LENGTH / 2, LENGTH / 2, LENGTH / 2])
-        py = np.array([-WIDTH / 2, WIDTH / 2, WIDTH / 2, -WIDTH / 2])
-        X = c[:, None] * px + (-sn)[:, None] * py + self.x[idx, s][:, None]
-        Y = sn[:, None] * px + c[:, None] * py + self.y[idx, s][:, None]
-        return np.stack([X, Y], axis=-1)                                  # (M, 4, 2)
+    _PX = np.array([-LENGTH / 2, -LENGTH / 2, LENGTH / 2, LENGTH / 2])
+    _PY = np.array([-WIDTH / 2, WIDTH / 2, WIDTH / 2, -WIDTH / 2])
+
+    def _polygons(self, idx: np.ndarray) -> np.ndarray:
+        """(M, 8, 2): both cars' corners in envs idx (the ego's four, then the oncoming car's)."""
+        c, sn = self.cos_h[idx][:, :, None], self.sin_h[idx][:, :, None]          # (M, car, 1)
+        X = c * self._PX + (-sn) * self._PY + self.x[idx][:, :, None]
+        Y = sn * self._PX + c * self._PY + self.y[idx][:, :, None]
+        return np.stack([X, Y], axis=-1).reshape(len(idx), 8, 2)
 
     _NEXT_CORNER = np.array([1, 2, 3, 0, 5, 6, 7, 4])
 
@@ -950,11 +952,11 @@ class BatchedScene:
         idx = np.flatnonzero(near)
         if len(idx) == 0:
             return
-        A, B = self._polygons(AGENT, idx), self._polygons(HUMAN, idx)
-        ch, sh, v = self.cos_h[idx], self.sin_h[idx], self.v[idx]
-        va = np.stack([v[:, 0] * ch[:, 0], v[:, 0] * sh[:, 0]], -1) * dt
-        vb = np.stack([v[:, 1] * ch[:, 1], v[:, 1] * sh[:, 1]], -1) * dt
-        P = np.concatenate([A, B], axis=1)                                # (M, 8, 2): both polygons' corners
+        P = self._polygons(idx)                                           # (M, 8, 2): both polygons' corners
+        A, B = P[:, :4], P[:, 4:]
+        v = self.v[idx]
+        vel = np.stack([v * self.cos_h[idx], v * self.sin_h[idx]], -1) * dt    # (M, car, xy)
+        va, vb = vel[:, AGENT], vel[:, HUMAN]
         p1, p2 = P, P[:, self._NEXT_CORNER]                               # each edge's two ends
         Nn = np.stack([-p2[..., 1] + p1[..., 1], p2[..., 0] - p1[..., 0]], -1)
         Nn = Nn / np.sqrt((Nn * Nn).sum(-1))[..., None]                   # (M, 8, 2): the edges' normals
@@ -1020,7 +1022,10 @@ class BatchedScene:
                 # the clearance is at least its x part, so only envs whose x part is below their minimum
                 # gap can lower it (the others' minimum(min_gap, clearance) is min_gap)
                 both &= np.abs(X[AGENT] - X[HUMAN]) - LENGTH < self.min_gap
-                if both.any():
+                k = np.count_nonzero(both)
+                if k > self.n // 4:
+                    self.min_gap = np.where(both, np.minimum(self.min_gap, self.clearance()), self.min_gap)
+                elif k:
                     r = np.flatnonzero(both)
                     self.min_gap[r] = np.minimum(self.min_gap[r], self.clearance(r))
             crash = fa & (CRASHED[AGENT] | CRASHED[HUMAN])
