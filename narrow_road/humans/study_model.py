@@ -125,14 +125,15 @@ in the manifest.  Not a pass.
 (the prior is not the cause: without it the fold predicts the same).
 
 **People who adapt within a game (``adaptive``, :mod:`narrow_road.humans.adaptive`): tried, not adopted.**
-The ``study`` recipe (three types, ridge 1, no-timeout prior 1, one start) with a capped summary of the
-agent's game so far added to the features: its moves toward the human while both were on the road
-(cap 2) and whether it had waited before its last move, alone and with the human in its way / in a bay.
-The outcome chain, the prior's exact adjoint and the simulation run on the augmented state (velocity
-state x 6 summary values), so nothing else changed; the summary (the brief's suggestion) was fixed before
-any fold was scored, after one look at how often people pulled over at a gap of one, by agent and summary.
-``validate-humans --humans adaptive --humans study --episodes 10000 --folds 0 --seed S`` (each seed its
-own fit generators, ``study`` in the same runs; load 8-12):
+The three-type recipe (``study`` until the trait model below: three types, ridge 1, no-timeout prior 1, one
+start) with a capped summary of the agent's game so far added to the features: its moves toward the human
+while both were on the road (cap 2) and whether it had waited before its last move, alone and with the human
+in its way / in a bay. The outcome chain, the prior's exact adjoint and the simulation run on the augmented
+state (velocity state x 6 summary values), so nothing else changed; the summary (the brief's suggestion) was
+fixed before any fold was scored, after one look at how often people pulled over at a gap of one, by agent
+and summary. ``validate-humans --humans adaptive --humans study --episodes 10000 --folds 0 --seed S``,
+``study`` then the three-type logit (each seed its own fit generators; the three types in the same runs;
+load 8-12):
 
 ====  ===========================  =====================  ============  =================================
 seed  adaptive chi2 score / coll.  MAE points / pp        coverage s/c  semi-aggr. / random / semi-careful
@@ -144,26 +145,34 @@ seed  adaptive chi2 score / coll.  MAE points / pp        coverage s/c  semi-agg
 4     7.0 / 13.8                   6.3 / 4.6              2/4, 3/4      -59.4 / -45.0 / +6.2
 ====  ===========================  =====================  ============  =================================
 
-(real, replayed: semi-aggressive -58.2, random -59.4, semi-careful -2.3.)  ``study`` in the same runs:
-chi-square 1.4-8.2 / 2.6-10.8, semi-aggressive -64.3, -64.1, -72.0, -75.8, -75.7 (4 of 4 inside for
-seeds 0 and 1 only: the maxima lottery above).  In sample ``adaptive`` is as good (1.5-2.6 / 1.2-2.3, 4
-of 4; ``study`` 1.7-1.9 / 1.0-1.7).  So the summary moves the semi-aggressive fold into its interval for 3 of 5 seeds (from 2 of 5),
-but the random agent's fold is predicted 14-16 points too kind (collisions 49-50% against 59%) and the
-semi-careful agent's 8-10 points too kind (collisions 5-6.5% against 14%) in every seed: the collision
-chi-square fails (10.7-22.7) every time.  Why: each summary value is seen mostly against one agent,
-so its coefficients act as an agent label.  Against the aggressive, semi-aggressive and semi-careful
+(real, replayed: semi-aggressive -58.2, random -59.4, semi-careful -2.3.)  The three types in the same runs:
+chi-square 1.4-8.2 / 2.6-10.8, semi-aggressive -64.3, -64.1, -72.0, -75.8, -75.7 (4 of 4 inside for seeds 0
+and 1 only: the maxima lottery above).  In sample ``adaptive`` is as good (1.5-2.6 / 1.2-2.3, 4 of 4; three
+types 1.7-1.9 / 1.0-1.7).  So the summary moves the semi-aggressive fold into its interval for 3 of 5 seeds
+(from 2 of 5), but the random agent's fold is predicted 14-16 points too kind (collisions 49-50% against
+59%) and the semi-careful agent's 8-10 points too kind (collisions 5-6.5% against 14%) in every seed: the
+collision chi-square fails (10.7-22.7) every time.  Why: each summary value is seen mostly against one
+agent, so its coefficients act as an agent label.  Against the aggressive, semi-aggressive and semi-careful
 agents "no push yet" is exactly the first move of each game (72, 88, 86 moves), while the random agent
-rarely comes on and its games sit there all game (775 of its 945 human moves); every move with "the
-agent has waited, no push" is against the random agent, and 77% of those with "waited after two
-pushes" against semi-careful.  Pushes alone (looked at after the fact, so not adoptable; two seeds,
-a fresh generator per fit, exact outcomes) break the same two folds the same way (random -43.8,
-semi-careful +5.9) and land semi-aggressive at -56.0 or -76.4.  The inner
-choice (recipe ``adaptive-inner``: none / pushes / pushes + waits chosen per fit by leaving out each of
-its own training agents, exact chi-squares) agrees: the semi-aggressive fold's own agents pick no
-summary (inner chi-square 6.5 against 27.2 pushes only, 18.6 both), and so do the other three folds'
-(seed 0) - from three agents the effect is not identifiable, and ``adaptive-inner`` is the Markov logit.
-The held-out move log-likelihood (5-fold by game) is a little better with the summary, -0.5895 per
-move against ``study``'s -0.5907, while its outcomes are worse: per-move fit is again not the test.
+rarely comes on and its games sit there all game (775 of its 945 human moves); every move with "the agent
+has waited, no push" is against the random agent, and 77% of those with "waited after two pushes" against
+semi-careful.  Pushes alone (looked at after the fact, so not adoptable; two seeds, a fresh generator per
+fit, exact outcomes) break the same two folds the same way (random -43.8, semi-careful +5.9) and land
+semi-aggressive at -56.0 or -76.4.  The inner choice (recipe ``adaptive-inner``: none / pushes / pushes +
+waits chosen per fit by leaving out each of its own training agents, exact chi-squares) agrees: the
+semi-aggressive fold's own agents pick no summary (inner chi-square 6.5 against 27.2 pushes only, 18.6
+both), and so do the other three folds' (seed 0) - from three agents the effect is not identifiable.
+With the harness (10,000 games, ``--folds 0``, seeds 0-4) ``adaptive-inner`` picks no summary in 23 of its
+25 fits (every fold and the in-sample fit; pushes + waits for the random fold at seeds 3 and 4, whose
+inner maxima differ), so it is mostly the three-type logit refitted from another start draw: chi-square
+1.47 / 2.73, 2.12 / 3.61, 1.77 / 2.78 (4 of 4; semi-aggressive -64.3, -65.5, -64.7), then 12.0 / 12.9
+(semi-aggressive -75.3 and random -43.9 outside) and 5.7 / 5.6 (random -44.5 outside); in sample
+1.5-2.4 / 1.0-2.3.  Not a pass (3 of 5 seeds): the three types' maxima lottery, which three draws won,
+plus the summary's damage where it was chosen; and its 53 fits per validation take 265-894 s of wall
+time at load 3-8 (``study``'s budget is 120 s). The held-out move log-likelihood (5-fold by game) is a little better
+with the summary, -0.5895 per move against the three types' -0.5907, while its outcomes are worse: per-move
+fit is again not the test.  Beside the trait model (below; the same harness, seeds and simulated games: 4 of
+4 in all five, chi-square 5.4-6.9 / 3.0-4.1) ``adaptive`` is worse in every seed.
 
 **A continuous trait instead of three free types (``study`` since this revision: every target met for
 every seed tried).**  The three-type
