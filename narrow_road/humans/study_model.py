@@ -169,9 +169,9 @@ inner maxima differ), so it is mostly the three-type logit refitted from another
 (semi-aggressive -75.3 and random -43.9 outside) and 5.7 / 5.6 (random -44.5 outside); in sample
 1.5-2.4 / 1.0-2.3.  Not a pass (3 of 5 seeds): the three types' maxima lottery, which three draws won,
 plus the summary's damage where it was chosen; and its 53 fits per validation take 265-894 s of wall
-time at load 3-8 (``study``'s budget is 120 s). The held-out move log-likelihood (5-fold by game) is a little better
-with the summary, -0.5895 per move against the three types' -0.5907, while its outcomes are worse: per-move
-fit is again not the test.  Beside the trait model (below; the same harness, seeds and simulated games: 4 of
+time at load 3-8 (``study``'s budget is 120 s).  The held-out move log-likelihood (5-fold by game) is a
+little better with the summary, -0.5895 per move against the three types' -0.5907, while its outcomes are
+worse: per-move fit is again not the test.  Beside the trait model (below; the same harness, seeds and simulated games: 4 of
 4 in all five, chi-square 5.4-6.9 / 3.0-4.1) ``adaptive`` is worse in every seed.
 
 **A continuous trait instead of three free types (``study`` since this revision: every target met for
