@@ -16,7 +16,12 @@ native vector env (engine "batched", ego advancing, next-step autoreset) at 64 a
 ``pusher`` and the default ``grid:study``, this checkout beside the package at REF (exported with ``git
 archive``), each in a fresh interpreter, the two sides alternating; per CPU-second of the child (the figure
 that does not depend on how many others share the cores) and per wall-second, best of ``--baseline-runs``
-runs, with the load average; the ratio is ours over the baseline's.
+runs, with the load average; the ratio is ours over the baseline's.  Measured 2026-12-17 03:05-03:09 UTC
+at load 1.6-2.6 (two invocations of 2 runs each, 999caf9 vs 81ff2ed), env steps per CPU-s, range of the
+runs: x4,096 pusher 115k-199k (old 86k-122k; best per wall-s 170k/195k), grid:study 143k-196k (old
+83k-118k; wall 135k/194k); x64 pusher 7.7k-8.9k (old 5.2k-7.1k), grid:study 10.2k-14.5k (old 6.5k-9.6k).
+main's default study humans changed between the two trees (5b1d8a1: the trait model), so the grid:study
+sides play slightly different humans; the pusher sides are the same episodes.
 
 Rows of the scalar fast path (``narrow_road.scenario.fast``, ``--no-fast`` skips them): env steps per second
 of :class:`FastRoadEnv` and of ``make_vec(..., num_envs=1)`` (its default engine for few envs) beside the

@@ -22,13 +22,20 @@ Random draws: each env has the generators the single env has (``np_random`` seed
 draws: driver parameters at reset (by the drivers' own ``reset``), the perception noise (drawn as one block
 of standard normals at reset - the same numbers the single env draws one by one, since nothing else draws
 from that generator), and a grid policy's draws through that env's generator (a policy that draws is
-called env by env; one that never touches its generator is called once for the whole batch).
+called env by env; one that never touches its generator is called once for the whole batch; the default
+humans, whose every move is one uniform, draw an episode's uniforms as one block at its reset - the same
+numbers).
 
 Layout and speed: the per-car state is stored car-major (``x.T`` is (2, N)), so a frame's controller and
-kinematics run for both cars in one call; blocks that few cars need (a bay's stop point, the envelope,
-the steering of a car off its lane's centre line, the slip angle of a car that steers) run for those cars
-only, elementwise as before, so the results are the same bits (``scripts/bench_scenario.py
---baseline-only`` measures it beside the car-by-car scene).
+kinematics run for both cars in one call; blocks that few cars need (a lateral mode, a bay's stop point, the
+steering of a car off its lane's centre line, the slip angle of a car that steers) run for those cars only,
+picked by flat index, elementwise as before, so the results are the same bits.  Each car's cos / sin of its
+heading is kept beside it (recomputed only for the cars whose heading changed), the available manoeuvres
+are computed once per state, the abstraction's rings and the perception rings are gathered as flat 1-d
+takes, and the default humans' uniforms are drawn ahead at reset (``scripts/bench_scenario.py
+--baseline-only`` measures the scene beside an older tree; its docstring has the numbers).  So the state
+arrays change only through ``step`` / ``reset_envs`` (writing ``h`` or a mode from outside would leave the
+cos / sin cache or the available-manoeuvre memo stale).
 
 Floats agree with highway-env's to rounding (numpy's vectorised transcendental functions and dot
 products may differ from the scalar ones in the last bit); discrete results (modes, cells, outcomes)
