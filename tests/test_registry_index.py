@@ -27,6 +27,8 @@ def test_every_light_name_and_prefix_is_indexed_under_its_provider():
                                   ("humans", registry._HUMANS, registry._HUMAN_PREFIXES)):
         index = narrow_road.SPEC_INDEX[kind]
         registered = {**{n: f for n, (f, _) in names.items()}, **{p + ":": f for p, (f, _) in prefixes.items()}}
+        # the package's own SPECs: test modules (collected into this process) register names of their own
+        registered = {k: f for k, f in registered.items() if f.__module__.split(".")[0] == "narrow_road"}
         heavy = {k for k, f in registered.items() if _provider_of(f) in narrow_road.HEAVY_PROVIDERS}
         missing, stale = set(registered) - heavy - set(index), set(index) - set(registered)
         assert not missing, f"{kind} SPECs registered but not in narrow_road.SPEC_INDEX (add them): {sorted(missing)}"
