@@ -15,6 +15,7 @@ the command line all write their outputs the same way.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -32,6 +33,17 @@ TMP_SUFFIX = ".narrow-road-tmp"
 
 class OutputError(OSError):
     """An output path that cannot or must not be written (the message names it and why)."""
+
+
+def source_fingerprint(sources) -> str:
+    """SHA-256 over the source files ``sources`` (paths relative to the package: names and bytes): what a
+    shipped precomputed table records of the code that computed it, so a change of that code is seen."""
+    h = hashlib.sha256()
+    for rel in sources:
+        h.update(rel.encode() + b"\0")
+        h.update((PACKAGE_DIR / rel).read_bytes())
+        h.update(b"\0")
+    return h.hexdigest()
 
 
 def _numpy():

@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from narrow_road.files import source_fingerprint
 from narrow_road.grid.rules import HUMAN, N_ACTIONS, GridConfig
 from narrow_road.grid.states import n_states
 from narrow_road.humans.features import T_CAP, T_SCALE, human_features
@@ -37,7 +38,6 @@ from narrow_road.humans.outcomes import universe
 PATH = Path(__file__).with_name("study_tables.npy")
 META_PATH = Path(__file__).with_name("study_tables.json")
 FORMAT = "narrow-road/type-tables"
-_PKG = Path(__file__).resolve().parents[1]
 # the modules whose code decides the table (besides the model's coefficients and the reachable states,
 # which are compared by value): this module's arithmetic, the features, the rules' legal moves and board
 SOURCES = ("humans/type_tables.py", "humans/features.py", "grid/rules.py")
@@ -87,13 +87,8 @@ def tables(cfg: GridConfig, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 # ---- the shipped table ----------------------------------------------------------------------------
 def code_fingerprint() -> str:
-    """SHA-256 over the source of :data:`SOURCES` (names and bytes)."""
-    h = hashlib.sha256()
-    for rel in SOURCES:
-        h.update(rel.encode() + b"\0")
-        h.update((_PKG / rel).read_bytes())
-        h.update(b"\0")
-    return h.hexdigest()
+    """SHA-256 over the source of :data:`SOURCES` (:func:`narrow_road.files.source_fingerprint`)."""
+    return source_fingerprint(SOURCES)
 
 
 def array_sha256(a: np.ndarray) -> str:

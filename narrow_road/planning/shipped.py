@@ -28,11 +28,11 @@ from pathlib import Path
 import numpy as np
 
 from narrow_road.data.study import default_export_path
+from narrow_road.files import source_fingerprint
 from narrow_road.grid.rules import GridConfig
 from narrow_road.planning.policy import SolvedPolicy
 
 PATH = Path(__file__).with_name("planned_agents.npz")
-_PKG = Path(__file__).resolve().parents[1]
 # the modules whose code decides the default planned agents' tables (the export reader, the Laplace fit,
 # beta, the MDP builder and solver, the policy's fields, the rules and the state index)
 SOURCES = ("data/study.py", "data/records.py", "humans/laplace.py", "planning/agents.py", "planning/beta.py",
@@ -42,13 +42,8 @@ _LOADED: dict = {}
 
 
 def code_fingerprint() -> str:
-    """SHA-256 over the source of :data:`SOURCES` (names and bytes)."""
-    h = hashlib.sha256()
-    for rel in SOURCES:
-        h.update(rel.encode() + b"\0")
-        h.update((_PKG / rel).read_bytes())
-        h.update(b"\0")
-    return h.hexdigest()
+    """SHA-256 over the source of :data:`SOURCES` (:func:`narrow_road.files.source_fingerprint`)."""
+    return source_fingerprint(SOURCES)
 
 
 def file_sha256(path: Path) -> str:
