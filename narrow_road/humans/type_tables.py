@@ -24,12 +24,11 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from pathlib import Path
 
 import numpy as np
 
-from narrow_road.files import source_fingerprint
+from narrow_road.files import atomic_writer, source_fingerprint, write_atomic
 from narrow_road.grid.rules import HUMAN, N_ACTIONS, GridConfig
 from narrow_road.grid.states import n_states
 from narrow_road.humans.features import T_CAP, T_SCALE, human_features
@@ -155,21 +154,12 @@ def clear_cache() -> None:
 
 def write(cfg: GridConfig, theta: np.ndarray, path: Path = PATH, meta_path: Path = META_PATH) -> Path:
     """Build the table of ``theta`` on ``cfg``'s board and write it (and its fingerprint) atomically."""
-    import tempfile  # (only to write the files: reading them, every evaluate's start-up, does not need it)
     theta = np.asarray(theta, float)
     _, P = build(cfg, theta)
     meta = meta_for(cfg, theta)
-    for target, save in ((Path(path), lambda f: np.save(f, P, allow_pickle=False)),
-                         (Path(meta_path), lambda f: f.write((json.dumps(meta, indent=1) + "\n").encode()))):
-        fd, tmp = tempfile.mkstemp(dir=target.parent, suffix=target.suffix)
-        try:
-            with os.fdopen(fd, "wb") as f:
-                save(f)
-            os.chmod(tmp, 0o644)
-            os.replace(tmp, target)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
+    with atomic_writer(path, "wb") as f:
+        np.save(f, P, allow_pickle=False)
+    write_atomic(meta_path, json.dumps(meta, indent=1) + "\n")
     clear_cache()
     return Path(path)
 

@@ -21,14 +21,12 @@ from __future__ import annotations
 
 import hashlib
 import io
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from narrow_road.data.study import default_export_path
-from narrow_road.files import source_fingerprint
+from narrow_road.files import atomic_writer, source_fingerprint
 from narrow_road.grid.rules import GridConfig
 from narrow_road.planning.policy import SolvedPolicy
 
@@ -135,15 +133,8 @@ def contents(solved: dict, export: Path) -> dict:
 def write(solved: dict, export: Path, path: Path = PATH) -> Path:
     """Write :func:`contents` to ``path`` atomically."""
     d = contents(solved, export)
-    fd, tmp = tempfile.mkstemp(dir=Path(path).parent, suffix=".npz")
-    os.close(fd)
-    try:
-        np.savez_compressed(tmp, **d)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    with atomic_writer(path, "wb") as f:
+        np.savez_compressed(f, **d)
     clear_cache()
     return Path(path)
 
