@@ -463,9 +463,7 @@ class PilotDecisionVectorEnv(gym.vector.VectorEnv):
         if nxt:
             self._pending = done
         elif done.any():
-            info["final_obs"] = self._obs.copy()
-            info["final_info"] = {k: v.copy() for k, v in info.items() if not k.startswith("_")}
-            info["_final_obs"] = info["_final_info"] = done
+            self._keep_finals(info, done)
             self._start(np.flatnonzero(done), [None] * int(done.sum()))
             info.update({k: v for k, v in self._info().items() if k in ("action_mask", "_action_mask")})
         return self._obs.copy(), r.astype(np.float64), term, trunc, info
@@ -474,6 +472,12 @@ class PilotDecisionVectorEnv(gym.vector.VectorEnv):
         self.ref.close()
         for e in self.singles or ():
             e.close()
+
+    def _keep_finals(self, info: dict, done: np.ndarray) -> None:
+        """Same-step autoreset: the ended episodes' last observation and info, before they restart."""
+        info["final_obs"] = self._obs.copy()
+        info["final_info"] = {k: v.copy() for k, v in info.items() if not k.startswith("_")}
+        info["_final_obs"] = info["_final_info"] = done
 
     # -- the fast path (engine "fast") -------------------------------------------------------------
     def _gather(self, idx=None) -> None:
@@ -515,9 +519,7 @@ class PilotDecisionVectorEnv(gym.vector.VectorEnv):
         if nxt:
             self._pending = done
         elif done.any():
-            info["final_obs"] = self._obs.copy()
-            info["final_info"] = {k: v.copy() for k, v in info.items() if not k.startswith("_")}
-            info["_final_obs"] = info["_final_info"] = done
+            self._keep_finals(info, done)
             idx = np.flatnonzero(done).tolist()
             for i in idx:
                 envs[i]._begin(None)
