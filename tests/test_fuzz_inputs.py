@@ -176,7 +176,9 @@ def _readers():
 
 
 @pytest.mark.parametrize("kind", ["model", "pop", "bc"])
-@settings(max_examples=15, deadline=None, suppress_health_check=list(HealthCheck))
+# no example database: Hypothesis keys it by the test function, so an example saved for one kind's document
+# replayed on another kind's draws a different path list and fails as FlakyStrategyDefinition (seen)
+@settings(max_examples=15, deadline=None, suppress_health_check=list(HealthCheck), database=None)
 @given(data=st.data())
 def test_json_readers_raise_only_their_own_error(files, tmp_path_factory, kind, data):
     fn, err = _readers()[kind]
