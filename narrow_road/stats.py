@@ -16,6 +16,11 @@ Pure functions over 1-d samples (per-episode scores) and counts:
   n observations from a sample with counts c is a multinomial draw of n over the values with probabilities
   c / n, so each resample costs O(distinct values) instead of O(n) - the same distribution of resampled
   means (``tests/test_engine_stats.py`` checks it against :func:`bootstrap_diff_ci` and its coverage);
+* :func:`exact_bootstrap_diff_ci` - that percentile bootstrap with infinitely many resamples, computed
+  exactly (characteristic functions and one FFT) for two samples of the same size with integer values;
+  the comparisons use it where it is cheaper than the 2,000 multinomial resamples (1,000 games: ~5 ms
+  against ~20 ms a comparison) and the resamples elsewhere, so their interval is the same bootstrap's,
+  without its Monte Carlo error where exact (enumerated by brute force in ``tests/test_engine_stats.py``);
 * :func:`mean_ci_counts`, :func:`welch_counts`, :func:`mann_whitney_counts` - the interval and the tests
   from counts (Mann-Whitney's asymptotic normal form with tie and continuity correction, as scipy's);
 * :func:`compare` / :func:`compare_counts` - all of the above for one pair of samples, as a :class:`Comparison`.
@@ -505,14 +510,107 @@ def _boot_means(c: ValueCounts, k: int, rng: np.random.Generator) -> np.ndarray:
     return draws @ c.values / n
 
 
+EXACT_MAX_LEN = 1 << 18     # the longest FFT of the exact bootstrap (~10 ms); beyond it, Monte Carlo
+_TAIL_LOG = math.log(2e12)  # Bernstein's bound on the mass outside the exact bootstrap's window: <= 1e-12
+
+
+def _fast_len(m: int) -> int:
+    """The smallest 2^a 3^b 5^c >= m (numpy's FFT is fast at such lengths)."""
+    best = 1 << max(0, (m - 1).bit_length())
+    p5 = 1
+    while p5 < best:
+        p35 = p5
+        while p35 < best:
+            q = p35
+            while q < m:
+                q *= 2
+            best = min(best, q)
+            p35 *= 3
+        p5 *= 5
+    return best
+
+
+def _lattice(a: ValueCounts, b: ValueCounts):
+    """``(a0, b0, g, ka, kb)`` with a.values = a0 + g ka and b.values = b0 + g kb (ka, kb >= 0 integers,
+    g > 0 the greatest common step of both), or None when the values are not integers of moderate size."""
+    vals = np.concatenate([a.values, b.values])
+    if not (np.abs(vals) < 2.0 ** 50).all() or (vals != np.round(vals)).any():
+        return None
+    ia, ib = a.values.astype(np.int64), b.values.astype(np.int64)
+    da, db = ia - ia[0], ib - ib[0]          # values are sorted: offsets from the smallest
+    g = int(np.gcd.reduce(np.concatenate([da, db]))) or 1
+    return float(ia[0]), float(ib[0]), g, da // g, db // g
+
+
+def exact_bootstrap_diff_ci(a: ValueCounts, b: ValueCounts, level: float = 0.95, *,
+                            max_len: int = EXACT_MAX_LEN) -> DiffCI | None:
+    """The percentile bootstrap CI of mean(a) - mean(b) with infinitely many resamples (the "ideal"
+    bootstrap of Efron), computed exactly rather than drawn, when both samples have the same size n and
+    integer values (game scores); None otherwise, or when its FFT would be longer than ``max_len``.
+
+    A resample of a is n independent draws from a's values with probabilities counts / n, so n times
+    its mean is a0 n + g K_a, with K_a a sum of n independent lattice variables (``_lattice``); the
+    difference of the resampled means is (a0 - b0) + g (K_a - K_b) / n.  The distribution of
+    J = K_a - K_b is the n-th power of one draw's characteristic function times the conjugate n-th power of
+    the other's: one real FFT of each pmf and an inverse FFT of the product, on a window around E[J]
+    wide enough that Bernstein's inequality puts at most 1e-12 of J's mass outside it (the circular FFT
+    folds that mass back in).  The interval's ends are the quantiles min{d : P(D <= d) >= q} at
+    q = (1 -+ level) / 2, which the Monte Carlo percentile bootstrap (:func:`bootstrap_counts_ci`, 2,000
+    resamples) estimates with Monte Carlo error; so the coverage is the bootstrap's
+    (``tests/test_engine_stats.py`` checks both, and this against brute-force enumeration)."""
+    n = a.n
+    if n == 0 or b.n != n:
+        return None
+    lat = _lattice(a, b)
+    if lat is None:
+        return None
+    a0, b0, g, ka, kb = lat
+    pa, pb = a.counts / n, b.counts / n
+    ra, rb = int(ka[-1]), int(kb[-1])
+    mu = n * (float(pa @ ka) - float(pb @ kb))
+    var = n * (float(pa @ (ka - pa @ ka) ** 2) + float(pb @ (kb - pb @ kb) ** 2))
+    full = n * (ra + rb) + 1                 # every value J can take
+    # Bernstein: P(|J - E J| >= t) <= 2 exp(-t^2 / (2 (var + R t / 3))) for 2n independent centred terms,
+    # each within R of its mean; t solves the bound = 1e-12
+    R, L = max(ra, rb), _TAIL_LOG
+    t = (2 * L * R / 3 + math.sqrt((2 * L * R / 3) ** 2 + 8 * L * var)) / 2
+    if full <= 2 * t + 3:
+        lo, M = -n * rb, full
+    else:
+        M = 2 * int(math.ceil(t)) + 3
+        lo = int(round(mu)) - M // 2
+    M = _fast_len(M)
+    if M > max_len:
+        return None
+    fa = np.fft.rfft(np.bincount(ka, weights=pa, minlength=M))
+    fb = np.fft.rfft(np.bincount(kb, weights=pb, minlength=M))
+    z = fa * np.conj(fb)              # the characteristic function of one draw of a minus one of b
+    mag = np.abs(z)
+    big = np.flatnonzero(mag > math.exp(-45.0 / n))     # elsewhere |z|^n < 3e-20: zero
+    psi = np.zeros_like(z)
+    zb = z[big]    # the n-th power in polar form (no overflow, the angle wraps by n)
+    psi[big] = np.exp(n * np.log(mag[big])) * np.exp(1j * (n * np.angle(zb)))
+    pmf = np.fft.irfft(psi, M)                           # P(J = j) at residue j mod M
+    pmf = np.maximum(np.roll(pmf, -lo), 0.0)             # the window lo .. lo + M - 1 in order
+    cdf = np.cumsum(pmf)
+    cdf /= cdf[-1]
+    j = np.searchsorted(cdf, [0.5 - level / 2, 0.5 + level / 2]) + lo
+    low, high = (a0 - b0) + g * j / n
+    return DiffCI(float(a.mean - b.mean), float(low), float(high))
+
+
 def bootstrap_counts_ci(x, y, rng: np.random.Generator, *, level: float = 0.95, n_boot: int = 2000) -> DiffCI:
     """Percentile bootstrap CI of mean(x) - mean(y) drawn on the distinct values (module doc); ``x`` and
     ``y`` are samples or :class:`ValueCounts`.  The same distribution of resampled differences as
     :func:`bootstrap_diff_ci`, at O(n_boot x distinct values)."""
+    a, b = _counts(x), _counts(y)
+    return _mc_bootstrap_counts_ci(a, b, rng, level, n_boot)
+
+
+def _mc_bootstrap_counts_ci(a: ValueCounts, b: ValueCounts, rng, level: float, n_boot: int) -> DiffCI:
     _check_level(level)
     if n_boot < 1:
         raise ValueError(f"n_boot must be >= 1, got {n_boot}")
-    a, b = _counts(x), _counts(y)
     if a.n == 0 or b.n == 0:
         return DiffCI(math.nan, math.nan, math.nan)
     d = a.mean - b.mean
@@ -521,9 +619,23 @@ def bootstrap_counts_ci(x, y, rng: np.random.Generator, *, level: float = 0.95, 
     return DiffCI(float(d), float(lo), float(hi))
 
 
+def _bootstrap_ci(a: ValueCounts, b: ValueCounts, rng, level: float, n_boot: int) -> DiffCI:
+    """The comparisons' bootstrap CI: exact where :func:`exact_bootstrap_diff_ci` applies (equal sizes,
+    integer values) and is the cheaper (its FFT's length, at ~0.2 us a point, below the n_boot x distinct
+    values binomial draws of the multinomial resamples, ~0.2 us each; up to EXACT_MAX_LEN), else ``n_boot``
+    multinomial resamples from ``rng``.  At 1,000 games (windows of ~3e4) the exact one; at 1e5 and more
+    (windows of 1e5-1e6, while the draws do not grow with the games) Monte Carlo."""
+    _check_level(level)
+    if n_boot < 1:
+        raise ValueError(f"n_boot must be >= 1, got {n_boot}")
+    cap = min(EXACT_MAX_LEN, n_boot * (len(a.values) + len(b.values)))
+    return exact_bootstrap_diff_ci(a, b, level, max_len=cap) or _mc_bootstrap_counts_ci(a, b, rng, level, n_boot)
+
+
 @dataclass(frozen=True)
 class Comparison:
-    """x versus y on one measure: the difference of means with a bootstrap CI and both tests.
+    """x versus y on one measure: the difference of means with a percentile bootstrap CI (exact or
+    resampled, see :func:`_bootstrap_ci`) and both tests.
     ``p_holm`` is filled in by :func:`holm_family` when the comparison is one of a family."""
 
     measure: str
@@ -551,7 +663,7 @@ def compare(x, y, rng: np.random.Generator, *, measure: str = "score", x_name: s
         return compare_counts(_counts(x), _counts(y), rng, measure=measure, x_name=x_name, y_name=y_name,
                               level=level, n_boot=n_boot)
     w, u = welch(x, y), mann_whitney(x, y)
-    ci = bootstrap_counts_ci(x, y, rng, level=level, n_boot=n_boot)
+    ci = _bootstrap_ci(_counts(x), _counts(y), rng, level, n_boot)
     return Comparison(measure, x_name, y_name, ci.diff, ci.low, ci.high, w.statistic, w.p, u.statistic, u.p)
 
 
@@ -559,7 +671,7 @@ def compare_counts(x: ValueCounts, y: ValueCounts, rng: np.random.Generator, *, 
                    x_name: str = "x", y_name: str = "y", level: float = 0.95, n_boot: int = 2000) -> Comparison:
     """:func:`compare` from counts: what a streaming evaluation keeps (constant memory in the episodes)."""
     w, u = welch_counts(x, y), mann_whitney_counts(x, y)
-    ci = bootstrap_counts_ci(x, y, rng, level=level, n_boot=n_boot)
+    ci = _bootstrap_ci(x, y, rng, level, n_boot)
     return Comparison(measure, x_name, y_name, ci.diff, ci.low, ci.high, w.statistic, w.p, u.statistic, u.p)
 
 
@@ -575,7 +687,8 @@ def holm_family(comparisons: list[Comparison]) -> list[Comparison]:
 
 __all__ = ["MeanCI", "RateCI", "TestResult", "DiffCI", "Comparison", "mean_ci", "wilson_ci", "welch",
            "mann_whitney", "holm", "bootstrap_diff_ci", "compare", "holm_family", "ValueCounts",
-           "mean_ci_counts", "welch_counts", "mann_whitney_counts", "bootstrap_counts_ci", "compare_counts"]
+           "mean_ci_counts", "welch_counts", "mann_whitney_counts", "bootstrap_counts_ci", "compare_counts",
+           "exact_bootstrap_diff_ci"]
 
 
 def compare_to_baseline(groups: dict[str, dict[str, np.ndarray]], baseline: str, rng: np.random.Generator, *,

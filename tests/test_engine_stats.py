@@ -191,6 +191,70 @@ def test_counts_bootstrap_covers_the_true_difference():
     assert 0.92 <= hits / R <= 0.98, hits / R
 
 
+def _ideal_bootstrap_by_enumeration(x, y, level):
+    """Every one of the n^n x n^n equally likely resample pairs (tiny n): the percentile interval's ends
+    min{d : P(D <= d) >= q}, by brute force."""
+    n = len(x)
+    idx = np.array(np.meshgrid(*[np.arange(n)] * n, indexing="ij")).reshape(n, -1).T      # (n^n, n)
+    ma, mb = x[idx].mean(axis=1), y[idx].mean(axis=1)
+    d = np.sort((ma[:, None] - mb[None, :]).ravel())
+    k = [int(math.ceil(q * len(d) - 1e-9)) - 1 for q in (0.5 - level / 2, 0.5 + level / 2)]
+    return d[k[0]], d[k[1]]
+
+
+@pytest.mark.parametrize("x, y", [([-150.0, 24, 24, 21], [-104.0, -104, 3, 30]),     # scores, collisions
+                                  ([0.0, 2, 2, 6], [4.0, 4, 10, 10]),                 # a common step of 2
+                                  ([7.0, 7, 7, 7], [1.0, 4, 4, 9]),                   # one constant side
+                                  ([3.0, 1, 4, 1], [9.0, 2, 6, 5])])
+def test_exact_bootstrap_is_the_enumerated_ideal_bootstrap(x, y):
+    """The exact bootstrap (characteristic functions and an FFT) gives the interval of all n^n x n^n
+    resample pairs, worked out by enumeration, at several levels."""
+    from narrow_road.stats import exact_bootstrap_diff_ci
+    x, y = np.array(x), np.array(y)
+    for level in (0.95, 0.8, 0.5):
+        e = exact_bootstrap_diff_ci(ValueCounts.of(x), ValueCounts.of(y), level)
+        assert (e.low, e.high) == pytest.approx(_ideal_bootstrap_by_enumeration(x, y, level), abs=1e-9), level
+        assert e.diff == pytest.approx(x.mean() - y.mean())
+
+
+def test_exact_bootstrap_agrees_with_resampling_and_falls_back_where_it_does_not_apply():
+    from narrow_road.stats import exact_bootstrap_diff_ci
+    rng = np.random.default_rng(10)
+    x = _scores(rng, 400, [0.4, 0.3, 0.15, 0.1, 0.05])
+    y = _scores(rng, 400, [0.3, 0.3, 0.2, 0.1, 0.1])
+    old = bootstrap_diff_ci(x, y, np.random.default_rng(1), n_boot=4000)
+    e = exact_bootstrap_diff_ci(ValueCounts.of(x), ValueCounts.of(y))
+    width = old.high - old.low
+    assert abs(e.low - old.low) < 0.08 * width and abs(e.high - old.high) < 0.08 * width
+    # identical samples: the ideal bootstrap of the difference is symmetric about 0
+    s = exact_bootstrap_diff_ci(ValueCounts.of(x), ValueCounts.of(x))
+    assert s.diff == 0 and s.low == pytest.approx(-s.high) and s.low < 0
+    # compare() takes it, without drawing from the generator; unequal sizes, non-integer values and
+    # windows longer than the Monte Carlo's cost fall back to the multinomial resamples
+    g = np.random.default_rng(3)
+    c = compare(x, y, g)
+    assert (c.diff_low, c.diff_high) == (e.low, e.high) and g.bit_generator.state == \
+        np.random.default_rng(3).bit_generator.state
+    assert exact_bootstrap_diff_ci(ValueCounts.of(x), ValueCounts.of(y[:399])) is None
+    assert exact_bootstrap_diff_ci(ValueCounts.of(x + 0.5), ValueCounts.of(y)) is None
+    assert exact_bootstrap_diff_ci(ValueCounts.of(x), ValueCounts.of(y), max_len=1000) is None
+    f = compare(x + 0.5, y, np.random.default_rng(3))
+    assert f.diff_low != e.low + 0.5 and abs(f.diff_low - (e.low + 0.5)) < 0.08 * width
+
+
+def test_exact_bootstrap_covers_the_true_difference():
+    from narrow_road.stats import exact_bootstrap_diff_ci
+    rng = np.random.default_rng(11)
+    vals = np.array([24.0, 23.0, 22.0, 21.0, -104.0])
+    px, py = np.array([0.4, 0.3, 0.15, 0.1, 0.05]), np.array([0.3, 0.3, 0.2, 0.1, 0.1])
+    true = float(vals @ px - vals @ py)
+    R, hits = 300, 0
+    for _ in range(R):
+        c = exact_bootstrap_diff_ci(ValueCounts.of(_scores(rng, 200, px)), ValueCounts.of(_scores(rng, 200, py)))
+        hits += c.low <= true <= c.high
+    assert 0.91 <= hits / R <= 0.98, hits / R
+
+
 def test_compare_accepts_counts_and_arrays_alike():
     rng = np.random.default_rng(9)
     x, y = _scores(rng, 500, [0.4, 0.3, 0.15, 0.1, 0.05]), _scores(rng, 500, [0.3, 0.3, 0.2, 0.1, 0.1])
