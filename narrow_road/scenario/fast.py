@@ -523,6 +523,11 @@ class FastRoadEnv(gym.Env):
                         sa += cost
                     if h_on:
                         sh += cost
+        if (f < frames and a_on and h_on and ego_ctrl.mode == ROAD and hum_ctrl.mode == ROAD
+                and ego_ctrl.p is hum_ctrl.p):
+            f, t, sa, sh, mg, a_on, h_on, stop = self._road_frames(f, t, sa, sh, mg)
+            if stop:
+                f = frames
         while f < frames:
             f += 1
             if a_on and h_on:
@@ -622,6 +627,243 @@ class FastRoadEnv(gym.Env):
         self.time = t
         self.scores[0], self.scores[1] = sa, sh
         self.min_gap = mg
+
+    def _road_frames(self, f: int, t: float, sa: float, sh: float, mg: float):
+        """The frames of a step in which both cars are on the road in mode ROAD (neither mode can change
+        within the step: the ROAD command changes no mode and the decisions come between steps): the
+        statements of :func:`_command` (its ROAD block), :func:`_move`, the collision test, the clock, the
+        costs, the arrivals and the clearance of the frame loop below, fused for the two cars with all the
+        state in locals, written back once.  Runs frames ``f + 1 ..`` until the step's last, a crash, an
+        arrival (the loop below goes on with the other car) or a fixed point (the rest run as clock and
+        costs; ``_rest`` is set); returns ``(f, t, sa, sh, mg, a_on, h_on, stop)``, ``stop``: nothing of
+        this step is left to run."""
+        frames, dt = self.frames, self.dt
+        step_r, arrive_r, crash_r = self._rewards
+        cost = self._cost
+        goal_a, goal_h = self._goal_x
+        ego_ctrl, hum_ctrl = self.controllers
+        ego, human = self.cars
+        p = ego_ctrl.p
+        b_comf, margin, tau, b_max, a_max = p.b_comf, p.margin, p.tau_acc, p.b_max, p.a_max
+        w = _W + p.lat_margin
+        pa, pb = ego.position, human.position
+        xa, ya, ha, va = pa[0], pa[1], ego.heading, ego.speed
+        xb, yb, hb, vb = pb[0], pb[1], human.heading, human.speed
+        ca, sna, cb, snb = _cos(ha), _sin(ha), _cos(hb), _sin(hb)
+        ia, ib = ego.impact, human.impact
+        cra, crb = ego.crashed, human.crashed
+        raw_a, raw_b = ego_ctrl.raw, hum_ctrl.raw
+        if raw_a is not None:
+            acc_a, st_a = float(raw_a[0]), float(raw_a[1])
+        if raw_b is not None:
+            acc_b, st_b = float(raw_b[0]), float(raw_b[1])
+        m = ego_ctrl.manoeuvre
+        vt0_a = ego_ctrl.cruise if (m == ADVANCE or m == UP) else 0.0
+        m = hum_ctrl.manoeuvre
+        vt0_b = hum_ctrl.cruise if (m == ADVANCE or m == UP) else 0.0
+        env_a = vt0_a > 0 and ego_ctrl.envelope
+        env_b = vt0_b > 0 and hum_ctrl.envelope
+        lh_a, lh_b = ego_ctrl._lane_heading, hum_ctrl._lane_heading
+        dir_a, dir_b = ego_ctrl.dir, hum_ctrl.dir
+        tgt_a, tgt_b = ego.target_speed, human.target_speed
+        brk_a, brk_b = ego_ctrl.braking, hum_ctrl.braking
+        a_on = h_on = True
+        stop = still = False
+        while f < frames:
+            f += 1
+            still = va == 0.0 and vb == 0.0
+            # --- Road.act: the ego's command, then the human's (which sees the ego's speed as the ego's
+            # command left it: a negative or stopped speed is 0) ---
+            if raw_a is None:
+                v_t = vt0_a
+                if va < 0:
+                    va = 0.0
+                hard = brk_a = False
+                if env_a:
+                    dx = dir_a * (xb - xa)
+                    if not dx <= -_HALF + 0.5:
+                        if abs(yb) < w or abs(yb + 0.5 * (vb * snb)) < w:
+                            gap = dx - _HALF
+                            room = gap - margin
+                            if room <= 0:
+                                v_env = 0.0
+                            elif 2 * b_comf * room > v_t * (v_t + 2 * abs(vb)) + 1e-6:
+                                v_env = _INF
+                            else:
+                                vo = dir_a * (vb * cb)
+                                if vo < 0:
+                                    v_env = -(-vo) + _sqrt(vo * vo + 2 * b_comf * room)
+                                else:
+                                    v_env = _sqrt(vo * vo + 2 * b_comf * room)
+                            if v_env < v_t:
+                                v_t, brk_a = v_env, True
+                                hard = gap < margin
+                if v_t == 0.0 and 0.0 < va < STOPPED:
+                    va = 0.0
+                acc_a = (v_t - va) / tau
+                acc_a = -b_max if acc_a < -b_max else (a_max if acc_a > a_max else acc_a)
+                if hard:
+                    acc_a = -b_max if va > 0 else 0.0
+                if va <= 0 and acc_a < 0:
+                    acc_a = 0.0
+                tgt_a = v_t
+                if va > 0.05:
+                    lat = dir_a * ya
+                    st_a = 0.0 if (lat == 0.0 and ha == lh_a) else steering(va, ha, lat, lh_a)
+                else:
+                    st_a = 0.0
+            if raw_b is None:
+                v_t = vt0_b
+                if vb < 0:
+                    vb = 0.0
+                hard = brk_b = False
+                if env_b:
+                    dx = dir_b * (xa - xb)
+                    if not dx <= -_HALF + 0.5:
+                        if abs(ya) < w or abs(ya + 0.5 * (va * sna)) < w:
+                            gap = dx - _HALF
+                            room = gap - margin
+                            if room <= 0:
+                                v_env = 0.0
+                            elif 2 * b_comf * room > v_t * (v_t + 2 * abs(va)) + 1e-6:
+                                v_env = _INF
+                            else:
+                                vo = dir_b * (va * ca)
+                                if vo < 0:
+                                    v_env = -(-vo) + _sqrt(vo * vo + 2 * b_comf * room)
+                                else:
+                                    v_env = _sqrt(vo * vo + 2 * b_comf * room)
+                            if v_env < v_t:
+                                v_t, brk_b = v_env, True
+                                hard = gap < margin
+                if v_t == 0.0 and 0.0 < vb < STOPPED:
+                    vb = 0.0
+                acc_b = (v_t - vb) / tau
+                acc_b = -b_max if acc_b < -b_max else (a_max if acc_b > a_max else acc_b)
+                if hard:
+                    acc_b = -b_max if vb > 0 else 0.0
+                if vb <= 0 and acc_b < 0:
+                    acc_b = 0.0
+                tgt_b = v_t
+                if vb > 0.05:
+                    lat = dir_b * yb
+                    st_b = 0.0 if (lat == 0.0 and hb == lh_b) else steering(vb, hb, lat, lh_b)
+                else:
+                    st_b = 0.0
+            # --- Road.step: both cars (Vehicle.step: clip_actions, the bicycle, the impact) ---
+            ka = acc_a                                            # clip_actions
+            if va > MAX_SPEED:
+                ka = min(ka, 1.0 * (MAX_SPEED - va))
+            elif va < MIN_SPEED:
+                ka = max(ka, 1.0 * (MIN_SPEED - va))
+            if not (va == 0.0 and ka == 0.0 and st_a == 0.0 and ia is None):
+                if st_a == 0.0:
+                    xa += va * ca * dt
+                    ya += va * sna * dt
+                else:
+                    beta = _SATURATED.get(st_a)
+                    if beta is None:
+                        beta = _atan(1 / 2 * _tan(st_a))
+                    hbeta = ha + beta
+                    xa += va * _cos(hbeta) * dt
+                    ya += va * _sin(hbeta) * dt
+                    ha = ha + va * _sin(beta) / (LENGTH / 2) * dt
+                    ca, sna = _cos(ha), _sin(ha)
+                va = va + ka * dt
+                if ia is not None:
+                    xa, ya = xa + ia[0], ya + ia[1]
+                    cra = True
+                    ia = None
+            kb = acc_b                                            # clip_actions
+            if vb > MAX_SPEED:
+                kb = min(kb, 1.0 * (MAX_SPEED - vb))
+            elif vb < MIN_SPEED:
+                kb = max(kb, 1.0 * (MIN_SPEED - vb))
+            if not (vb == 0.0 and kb == 0.0 and st_b == 0.0 and ib is None):
+                if st_b == 0.0:
+                    xb += vb * cb * dt
+                    yb += vb * snb * dt
+                else:
+                    beta = _SATURATED.get(st_b)
+                    if beta is None:
+                        beta = _atan(1 / 2 * _tan(st_b))
+                    hbeta = hb + beta
+                    xb += vb * _cos(hbeta) * dt
+                    yb += vb * _sin(hbeta) * dt
+                    hb = hb + vb * _sin(beta) / (LENGTH / 2) * dt
+                    cb, snb = _cos(hb), _sin(hb)
+                vb = vb + kb * dt
+                if ib is not None:
+                    xb, yb = xb + ib[0], yb + ib[1]
+                    crb = True
+                    ib = None
+            # --- the pair's collision test ---
+            dx, dy = xb - xa, yb - ya
+            if not _sqrt(dx * dx + dy * dy) > _NEAR + va * dt:          # collide()'s pre-check
+                inter, will, tr = collide(xa, ya, ha, va, xb, yb, hb, vb, dt)
+                if will:
+                    ia = (tr[0] / 2, tr[1] / 2)
+                    ib = (-tr[0] / 2, -tr[1] / 2)
+                    still = False
+                if inter:
+                    cra = crb = True
+            if still:
+                still = acc_a == 0.0 and st_a == 0.0 and acc_b == 0.0 and st_b == 0.0
+            # --- the clock, the costs, the arrivals, the clearance ---
+            t += dt
+            sa += cost
+            if xa <= goal_a and not cra:
+                sa += arrive_r
+                a_on = still = False
+            sh += cost
+            if xb >= goal_h and not crb:
+                sh += arrive_r
+                h_on = still = False
+            if a_on and h_on:
+                gx, gy = abs(dx) - LENGTH, abs(dy) - WIDTH
+                if gx <= 0 and gy <= 0:
+                    g = 0.0
+                elif gx <= 0 or gy <= 0:
+                    g = gx if gy <= 0 else gy
+                elif gx >= mg or gy >= mg:
+                    g = _INF
+                else:
+                    g = float(np.hypot(gx, gy))
+                if g < mg:
+                    mg = g
+            if cra or crb or not (a_on and h_on) or still:
+                break
+        # write the state back (the last frame's commands, as the objects would hold them)
+        pa[0], pa[1], ego.heading, ego.speed = xa, ya, ha, va
+        pb[0], pb[1], human.heading, human.speed = xb, yb, hb, vb
+        ego.acc, ego.steer, human.acc, human.steer = ka, st_a, kb, st_b
+        ego.impact, human.impact, ego.crashed, human.crashed = ia, ib, cra, crb
+        if raw_a is None:
+            ego.target_speed, ego_ctrl.braking = tgt_a, brk_a
+        if raw_b is None:
+            human.target_speed, hum_ctrl.braking = tgt_b, brk_b
+        if not a_on:
+            self._arrived(ego, t)
+        if not h_on:
+            self._arrived(human, t)
+        if cra or crb:
+            self.crashed = True
+            if a_on:
+                sa += crash_r
+            if h_on:
+                sh += crash_r
+            return f, t, sa, sh, mg, a_on, h_on, True
+        if still:                     # a fixed point: the remaining frames run as the clock and the costs
+            while f < frames:
+                f += 1
+                t += dt
+                sa += cost
+                sh += cost
+            self._rest = (ego_ctrl.mode, ego_ctrl.deferred, ego_ctrl.bay, ego_ctrl.manoeuvre, ego_ctrl.raw,
+                          hum_ctrl.mode, hum_ctrl.deferred, hum_ctrl.bay, hum_ctrl.manoeuvre, hum_ctrl.raw,
+                          a_on, h_on)
+            return f, t, sa, sh, mg, a_on, h_on, True
+        return f, t, sa, sh, mg, a_on, h_on, False
 
     def _arrived(self, car: FastCar, time: float) -> None:
         car.arrived = True
