@@ -120,13 +120,22 @@ def is_batch_independent(p: Policy) -> bool:
 
 
 def sample_legal(legal: np.ndarray, probs: np.ndarray | None, rng: np.random.Generator) -> np.ndarray:
-    """Draw one action per row from ``probs`` (B, 4) restricted to ``legal`` (B, 4); uniform if None."""
+    """Draw one action per row from ``probs`` (B, 4) restricted to ``legal`` (B, 4); uniform if None.
+    A row with no legal move or no probability on one (a state off the board's cells) plays action 0
+    (ADVANCE); it draws its uniform all the same."""
     p = legal.astype(float) if probs is None else np.where(legal, probs, 0.0)
-    p = p / p.sum(axis=1, keepdims=True)
+    tot = p.sum(axis=1, keepdims=True)
+    none = tot[:, 0] <= 0
+    if none.any():
+        tot[none] = 1.0
+    p = p / tot
     u = rng.random(len(p))[:, None]
     idx = (np.cumsum(p, axis=1) < u).sum(axis=1)
     last_legal = 3 - np.argmax(legal[:, ::-1], axis=1)  # guards against rounding past the end
-    return np.minimum(idx, last_legal)
+    idx = np.minimum(idx, last_legal)
+    if none.any():
+        idx[none] = 0
+    return idx
 
 
 def as_action(action, n: int = 4, what: str = "action") -> int:

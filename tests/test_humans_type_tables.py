@@ -93,3 +93,27 @@ def test_a_missing_or_foreign_file_builds_the_table(tmp_path, monkeypatch):
     monkeypatch.setattr(type_tables, "PATH", shipped_path)
     monkeypatch.setattr(type_tables, "META_PATH", bad)
     assert type_tables.shipped(CFG, theta) is None
+
+
+def test_a_state_with_no_legal_move_has_no_nan_and_plays_action_0():
+    """A state off the board's cells (the continuous road lifts the human to one) has no legal move: the
+    softmax row is all 0 (no NaN, no numpy warning), and sampling plays action 0 there - the move it always
+    got - while drawing one uniform per row as every other row does."""
+    import warnings
+
+    from narrow_road.humans.type_tables import masked_softmax
+    from narrow_road.policy import sample_legal
+    logits = np.array([[0.3, -1.0, 2.0, 0.5], [1.0, 2.0, 3.0, 4.0], [5.0, 0.0, 0.0, 0.0]])
+    legal = np.array([[True, True, False, True], [False, False, False, False], [True, False, False, False]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        p = masked_softmax(logits, legal)
+        z = np.exp(logits[0, [0, 1, 3]])
+        assert p[0, [0, 1, 3]] == pytest.approx(z / z.sum()) and p[0, 2] == 0
+        assert p[1].tolist() == [0.0] * 4 and p[2].tolist() == [1.0, 0.0, 0.0, 0.0]
+        rng, twin = np.random.default_rng(4), np.random.default_rng(4)
+        a = sample_legal(legal, p, rng)
+        assert a[1] == 0 and a[2] == 0 and legal[0, a[0]]
+        assert sample_legal(legal, None, np.random.default_rng(0))[1] == 0
+    twin.random(3)
+    assert rng.random() == twin.random()

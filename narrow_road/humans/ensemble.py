@@ -177,8 +177,11 @@ class HumansEnsemble(Policy):
         if row is None:
             legal = obs.legal
             q = np.where(legal, self.action_probs(obs), 0.0)
-            q = q / q.sum(axis=1, keepdims=True)
-            row = (np.cumsum(q, axis=1)[0].tolist(), int(3 - np.argmax(legal[0, ::-1])))
+            tot = float(q.sum())
+            if tot > 0:
+                row = (np.cumsum(q / tot, axis=1)[0].tolist(), int(3 - np.argmax(legal[0, ::-1])))
+            else:      # no legal move (a cell off the board): action 0, as sample_legal plays it
+                row = ([1.0] * 4, 0)
             memo[key] = row
         c, lst = row
         u = rng.random()

@@ -44,10 +44,17 @@ _SHIPPED: dict = {}
 
 
 def masked_softmax(logits: np.ndarray, legal: np.ndarray) -> np.ndarray:
+    """Softmax of ``logits`` over the ``legal`` entries of the last axis (0 elsewhere).  A row with no legal
+    entry (a state off the board's cells: the continuous road's lifted positions) is all 0: no move of it
+    has a probability, and :func:`narrow_road.policy.sample_legal` plays action 0 there."""
+    legal = np.broadcast_to(legal, np.broadcast_shapes(np.shape(logits), np.shape(legal)))
     z = np.where(legal, logits, -np.inf)
-    z = z - z.max(axis=-1, keepdims=True)
-    e = np.exp(z)
-    return e / e.sum(axis=-1, keepdims=True)
+    m = z.max(axis=-1, keepdims=True)
+    m[~np.isfinite(m)] = 0.0           # no legal entry: every exp below is exp(-inf) = 0
+    e = np.exp(z - m)
+    tot = e.sum(axis=-1, keepdims=True)
+    tot[tot == 0] = 1.0
+    return e / tot
 
 
 def type_probs(theta: np.ndarray, X: np.ndarray, legal: np.ndarray) -> np.ndarray:
