@@ -4,7 +4,7 @@ their maximum-likelihood calibration on the study's games (:mod:`.calibrate`), b
 (:mod:`.bc`) and the held-out log-likelihood comparison of all of them (:mod:`.likelihood`); the
 feature-based conditional models (:mod:`.features`, :mod:`.conditional`, fitted with the exact outcome
 chain of :mod:`.outcomes`), ensembles of models (:mod:`.ensemble`), people who adapt to the agent
-within a game (:mod:`.adaptive`) and the shipped default ``study`` (:mod:`.study_model`, whose docstring records what the leave-one-agent-out validation showed).
+within a game (:mod:`.adaptive`), one or two latent traits per game (:mod:`.random_effects`, :mod:`.two_traits`) and the shipped default ``study`` (:mod:`.study_model`, whose docstring records what the leave-one-agent-out validation showed).
 
 Importing this package registers the humans SPECs: the named populations, ``study``, ``pop:PATH``,
 ``model:PATH`` (a Laplace model JSON, a conditional model, an ensemble or a BC player: the file's
@@ -14,6 +14,7 @@ from narrow_road.data import safejson
 from narrow_road.humans import populations  # noqa: F401  (registers the named populations and pop:)
 from narrow_road.humans import study_model  # noqa: F401  (registers study)
 from narrow_road.humans import random_effects  # noqa: F401  (registers the trait recipe)
+from narrow_road.humans import two_traits  # noqa: F401  (registers the recipe trait-2d)
 from narrow_road.humans import adaptive  # noqa: F401  (registers the recipe adaptive)
 from narrow_road.humans.bc import load_bc
 from narrow_road.humans.ensemble import load_humans_file
