@@ -47,17 +47,31 @@ def test_native_vector_env_equals_sync_vector_env_of_single_envs(humans, obs_typ
 
 @pytest.mark.parametrize("block", [8, 64])
 def test_row_streams_draw_what_the_generators_would(block):
-    """Blocks that grow, are refilled, handed back (generator) mid-block and restart small: the same draws."""
+    """Blocks that grow, are topped up, handed back (generator) mid-block and restart small; draws for some
+    rows, for all rows (the budget), for one row, given back: the same draws as the generators'."""
     gens = [np.random.default_rng(s) for s in (1, 2, 3)]
     twins = [np.random.default_rng(s) for s in (1, 2, 3)]
     rs = RowStreams(gens, block=block)
     got = [[], [], []]
     rng = np.random.default_rng(9)
-    for step in range(300):
-        rows = np.flatnonzero(rng.random(3) < 0.7)
-        if len(rows):
-            for r, u in zip(rows.tolist(), rs.uniform(rows).tolist()):
-                got[r].append(("u", u))
+    for step in range(400):
+        kind = rng.integers(4)
+        if kind == 0:
+            rows = np.flatnonzero(rng.random(3) < 0.7)
+            if len(rows):
+                for r, u in zip(rows.tolist(), rs.uniform(rows).tolist()):
+                    got[r].append(("u", u))
+        elif kind == 1:                       # every row; sometimes one of them gives its uniform back
+            u = rs.uniform().tolist()
+            back = int(rng.integers(4))
+            if back < 3:
+                rs.unuse(np.array([back]))
+            for r in range(3):
+                if r != back:
+                    got[r].append(("u", u[r]))
+        elif kind == 2:
+            r = int(rng.integers(3))
+            got[r].append(("u", rs.uniform_one(r)))
         if step % 7 == 3:                     # another kind of draw straight from the generator
             got[1].append(("i", int(rs.generator(1).integers(10 ** 6))))
     for r, log in enumerate(got):

@@ -65,10 +65,12 @@ class RowStreams:
 
     :meth:`uniform` takes the next uniform of each given row; :meth:`generator` returns row ``i``'s
     Generator positioned exactly after the uniforms taken so far (for draws of any other kind), and drops
-    that row's block.  A row's blocks grow from ``block / 4`` uniforms, doubling up to ``block`` (written at the
-    end of the row's buffer, so one ``ptr >= block`` test finds the rows to refill); a row whose generator was
-    handed out starts again from ``FIRST`` (its game is likely to draw from it again soon: a reset).  The
-    generator is put back by PCG64's ``advance`` over the 2^128 cycle: back past the block's unused uniforms."""
+    that row's block.  Row ``i``'s block is ``buf[i, ptr(i):]`` (written at the end of the row, so its next
+    uniform is at flat position ``at[i] = i * block + ptr(i)`` and an all-rows draw is one gather); a block
+    running low is topped up from the generator, its unused uniforms moved in front of the new ones, the
+    block size doubling from ``block / 4`` up to ``block``.  A row whose generator was handed out starts
+    again from ``FIRST`` (its game is likely to draw from it again soon: a reset).  The generator is put back
+    by PCG64's ``advance`` over the 2^128 cycle: back past the block's unused uniforms."""
 
     FIRST = 16
 
@@ -82,60 +84,99 @@ class RowStreams:
         self.buf = np.zeros((n, self.K))
         self._flat = self.buf.reshape(-1)
         self._base = np.arange(n) * self.K
-        self._idx = np.empty(n, np.int64)
-        # ptr = K: no uniforms left in the block, and the generator itself is where the row's stream is
-        self.ptr = np.full(n, self.K, np.int64)
+        # at = base + K: no uniforms left in the block, and the generator itself is where the row's stream is
+        self.at = self._base + self.K
         self.size = np.full(n, max(self.K // 8, 1), np.int64)     # the last block's size (doubled at a fill)
+        # no row has fewer than this many uniforms left in its block (a lower bound kept without looking):
+        # an all-rows draw looks for rows to top up only when it reaches 0
+        self.budget = 0
+
+    def ptr(self, i: int) -> int:
+        """Row ``i``'s next uniform's position in its row of :attr:`buf` (``block``: none left)."""
+        return self.at.item(i) - i * self.K
 
     def _fill(self, i: int) -> None:
-        k = self.size[i] = min(2 * self.size.item(i), self.K)
-        s = self.K - k
-        self.buf[i, s:] = self.gens[i].random(k)
-        self.ptr[i] = s
+        """Top row ``i``'s block up: its unused uniforms move to the front of the new block, followed by the
+        next ``k`` of its generator (the block size, doubling up to what fits)."""
+        K = self.K
+        p = self.ptr(i)
+        r = K - p
+        k = min(2 * self.size.item(i), K - r)
+        if k <= 0:
+            return
+        self.size[i] = k
+        s = K - k - r
+        if r:
+            self.buf[i, s:s + r] = self.buf[i, p:].copy()
+        self.buf[i, K - k:] = self.gens[i].random(k)
+        self.at[i] = i * K + s
 
     def uniform(self, rows: np.ndarray | None = None) -> np.ndarray:
         """The next uniform of each row of ``rows`` (None: every row)."""
-        p = self.ptr if rows is None else self.ptr[rows]
-        if p.max(initial=0) >= self.K:
-            for i in (np.flatnonzero(p >= self.K) if rows is None else rows[p >= self.K]).tolist():
-                if self.ptr[i] >= self.K:
-                    self._fill(i)     # the block was used up: the generator is right after it
-            p = self.ptr if rows is None else self.ptr[rows]
         if rows is None:
-            np.add(self._base, p, out=self._idx)
-            u = self._flat.take(self._idx)
-            p += 1
-        else:
-            u = self._flat[self._base[rows] + p]
-            self.ptr[rows] = p + 1
-        return u
+            if self.budget <= 0:
+                self._refill()
+            u = self._flat.take(self.at, mode="clip")
+            self.at += 1
+            self.budget -= 1
+            return u
+        a = self.at[rows]
+        end = self._base[rows] + self.K
+        if np.count_nonzero(a >= end):
+            for i in rows[a >= end].tolist():
+                if self.ptr(i) >= self.K:
+                    self._fill(i)     # the block was used up: the generator is right after it
+            a = self.at[rows]
+        self.at[rows] = a + 1
+        self.budget -= 1
+        return self._flat.take(a)
+
+    def _refill(self) -> None:
+        """Top up every row with less than half a block left; the budget is then the fewest uniforms any row
+        has left (rows drift apart, so topping up early keeps these passes rare)."""
+        left = self._base + self.K - self.at
+        for i in (left < self.K // 2).nonzero()[0].tolist():
+            self._fill(i)
+        self.budget = int((self._base + self.K - self.at).min())
 
     def uniform_one(self, i: int) -> float:
         """The next uniform of row ``i`` (a Python float)."""
-        p = self.ptr.item(i)
-        if p >= self.K:
+        a = self.at.item(i)
+        if a >= (i + 1) * self.K:
             self._fill(i)
-            p = self.ptr.item(i)
-        self.ptr[i] = p + 1
-        return self._flat.item(i * self.K + p)
+            a = self.at.item(i)
+        self.at[i] = a + 1
+        left = (i + 1) * self.K - a - 1
+        if left < self.budget:
+            self.budget = left
+        return self._flat.item(a)
+
+    def taken(self, i: int, a: int) -> None:
+        """Row ``i``'s uniforms were read straight from :attr:`_flat` up to flat position ``a`` (exclusive; the
+        caller topped it up with :meth:`_fill` when its block ran out): keep that as its position."""
+        self.at[i] = a
+        left = (i + 1) * self.K - a
+        if left < self.budget:
+            self.budget = left
 
     def unuse(self, rows: np.ndarray) -> None:
         """Give back the uniform just taken by each row of ``rows`` (it is the row's next one again)."""
-        self.ptr[rows] -= 1
+        self.at[rows] -= 1
 
     def _sync(self, i: int) -> None:
         """Put row i's generator right after the uniforms taken from its block (and drop the block)."""
         bg = self.gens[i].bit_generator
         saved = bg.state
-        bg.advance((1 << 128) - int(self.K - self.ptr[i]))     # back past the unused uniforms
+        bg.advance((1 << 128) - (self.K - self.ptr(i)))     # back past the unused uniforms
         st = bg.state                  # advance() drops the buffered 32-bit half; doubles never touch it
         st["has_uint32"], st["uinteger"] = saved["has_uint32"], saved["uinteger"]
         bg.state = st
-        self.ptr[i] = self.K
+        self.at[i] = (i + 1) * self.K
         self.size[i] = max(min(self.FIRST, self.K) // 2, 1)
+        self.budget = 0
 
     def generator(self, i: int) -> np.random.Generator:
-        if self.ptr[i] < self.K:
+        if self.ptr(i) < self.K:
             self._sync(i)
         return self.gens[i]
 
@@ -143,7 +184,9 @@ class RowStreams:
 @dataclass(frozen=True)
 class EnsembleTables:
     """A :class:`~narrow_road.humans.ensemble.HumansEnsemble`'s per-member cumulative tables in one array:
-    class ``q`` (a member, or a member's type) has ``steps[q]`` rows of ``U`` states from ``offset[q]``."""
+    class ``q`` (a member, or a member's type) has ``steps[q]`` rows of ``U`` states from ``offset[q]``, one
+    for every step up to the cap (a member's last step row repeated), each with the values at and after the
+    state's last legal action set to 2: the move is the number of a row's values below the uniform."""
 
     cum: np.ndarray            # (rows, 4)
     offset: np.ndarray
@@ -201,6 +244,11 @@ def _ensemble_tables(policy, cfg: GridConfig, S: int) -> EnsembleTables | None:
         U = cum.shape[-2]
         blocks = [(k, cum[k]) for k in range(cum.shape[0])] if cum.ndim == 4 else [(-1, cum[None])]
         for k, b in blocks:                   # b: (T, U, 4)
+            if not (np.diff(b, axis=-1) >= 0).all():
+                return None                   # not cumulative sums: the clipped rows below would not count right
+            # every step up to the cap (and the cap itself, a finished game's) has a row: the last one repeated
+            b = np.concatenate([b, np.repeat(b[-1:], max(cfg.max_steps + 1 - b.shape[0], 0), axis=0)])
+            b = np.where(np.arange(4) >= np.asarray(lst)[:, None], 2.0, b)   # min(count, last) as a count
             classes[(i, k)] = len(offs)
             offs.append(n)
             steps.append(b.shape[0])
@@ -304,7 +352,7 @@ def _ensemble_draws(policy, tabs: EnsembleTables, cfg: GridConfig, reach: np.nda
 
 
 PARKED = 4                     # step-table outcome code: running, the agent parked (the human drives on)
-TAIL = 4                       # play-outs of at most this many games run in Python scalars
+TAIL = 12                      # play-outs of at most this many games run in Python scalars
 FUSED_MAX = 1 << 21            # largest step table over the velocity state (n <= 7 columns); else pair-level
 
 
@@ -372,14 +420,15 @@ def moves(cfg: GridConfig, fused_max: int = FUSED_MAX) -> Moves:
 @dataclass(frozen=True)
 class MarkovTable:
     """A Markov player's moves over the velocity states and the sentinel ``S`` (:class:`Moves`), played for
-    all games at once: ``action[j]`` (deterministic) or ``cum3[j]``, the cumulative probabilities of its
-    first three actions with those at and after its last legal action set to 2 (never below a uniform), so
-    that :func:`~narrow_road.policy.sample_legal`'s draw is the number of them below the game's uniform;
-    ``known[j]`` False: the state is outside the table (the policy itself is asked)."""
+    all games at once: ``action[j]`` (deterministic) or ``cum4[j]``, the cumulative probabilities of its
+    first three actions with those at and after its last legal action set to 2 (never below a uniform) and a
+    fourth column of 2, so that :func:`~narrow_road.policy.sample_legal`'s draw is the number of them below
+    the game's uniform (:func:`count_below`); ``known[j]`` False: the state is outside the table (the
+    policy itself is asked)."""
 
     deterministic: bool
     action: np.ndarray | None
-    cum3: np.ndarray | None
+    cum4: np.ndarray | None
     known: np.ndarray
 
     @classmethod
@@ -388,9 +437,9 @@ class MarkovTable:
         known = np.append(np.asarray(known, bool), True)
         if deterministic:
             return cls(True, np.append(np.asarray(action, np.int64), 0), None, known)
-        c3 = np.array([cum[0], cum[1], cum[2]], float)          # c3 < u never counts
-        c3[np.arange(3)[:, None] >= np.asarray(last, np.int64)[None, :]] = 2.0
-        return cls(False, None, np.ascontiguousarray(np.append(c3.T, [[2.0, 2.0, 2.0]], axis=0)), known)
+        c4 = np.array([cum[0], cum[1], cum[2], np.full(len(cum[0]), 2.0)], float)     # c4 < u never counts
+        c4[np.arange(4)[:, None] >= np.asarray(last, np.int64)[None, :]] = 2.0
+        return cls(False, None, np.ascontiguousarray(np.append(c4.T, [[2.0] * 4], axis=0)), known)
 
     @classmethod
     def of(cls, tab: Tabulated) -> "MarkovTable":
@@ -404,7 +453,7 @@ class MarkovTable:
         if self.deterministic:
             return self.action.take(j)
         u = streams.uniform(rows)
-        a = np.less(self.cum3.take(j, axis=0), u[:, None]).sum(axis=1)
+        a = count_below(self.cum4.take(j, axis=0), u)
         if pend is not None:
             streams.unuse(pend)
         return a
@@ -414,8 +463,15 @@ class MarkovTable:
         if self.deterministic:
             return self.action.item(j)
         u = streams.uniform_one(i)
-        c = self.cum3
-        return (c.item(3 * j) < u) + (c.item(3 * j + 1) < u) + (c.item(3 * j + 2) < u)
+        c = self.cum4
+        return (c.item(4 * j) < u) + (c.item(4 * j + 1) < u) + (c.item(4 * j + 2) < u)
+
+
+def count_below(rows: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """How many of each row's 4 values are below that row's uniform (int64): one compare over the (n, 4)
+    rows, each row's 4 bools read as one 32-bit word and its set bits counted (a sum over the short axis
+    costs several times more)."""
+    return np.bitwise_count(np.less(rows, u[:, None]).view(np.uint32)).reshape(-1).astype(np.int64)
 
 
 def check_num_envs(num_envs) -> int:
@@ -477,26 +533,29 @@ class GridVectorBase(gym.vector.VectorEnv):
             self.streams = RowStreams(gens, self._block)
 
     def _actions(self, actions, pend: np.ndarray | None) -> np.ndarray:
-        """The actions as a new int64 array, checked as the single env checks them (0..3, integers); games
-        that restart now (``pend``) ignore theirs."""
+        """The actions as an int64 array, checked as the single env checks them (0..3, integers); games
+        that restart now (``pend``) ignore theirs.  It may be the caller's own array: never written to."""
         N = self.num_envs
-        acts = np.asarray(actions)
-        if acts.size != N:
-            raise ValueError(f"expected {N} actions, got shape {acts.shape}")
-        acts = acts.reshape(N)
-        if acts.dtype.kind not in "iu":
-            if acts.dtype.kind == "f" and np.all(acts == np.floor(acts)):
-                acts = acts.astype(np.int64)
-            else:
-                raise ValueError(f"actions must be integers in 0..3 (advance, stay, down, up), got {actions!r}")
-        a = acts.astype(np.int64)
-        if (a & ~3).any():                        # out of 0..3: an error unless the game restarts now
+        a = actions
+        if type(a) is not np.ndarray or a.dtype != np.int64 or a.shape != (N,):
+            acts = np.asarray(actions)
+            if acts.size != N:
+                raise ValueError(f"expected {N} actions, got shape {acts.shape}")
+            acts = acts.reshape(N)
+            if acts.dtype.kind not in "iu":
+                if acts.dtype.kind == "f" and np.all(acts == np.floor(acts)):
+                    acts = acts.astype(np.int64)
+                else:
+                    raise ValueError(f"actions must be integers in 0..3 (advance, stay, down, up), got {actions!r}")
+            a = acts.astype(np.int64)
+        if np.count_nonzero(a >> 2):              # out of 0..3: an error unless the game restarts now
             bad = (a < 0) | (a >= N_ACTIONS)
             if pend is not None:
                 bad[pend] = False
             if bad.any():
                 env = int(np.flatnonzero(bad)[0])
                 raise ValueError(f"action must be in 0..3 (advance, stay, down, up), got {a[env]!r} for env {env}")
+            a = a.copy()
             a[pend] = 0
         return a
 
@@ -506,8 +565,10 @@ class GridVectorBase(gym.vector.VectorEnv):
         self._seen = self.j                                 # ... as last observed (a finished game's last)
         self.t = np.zeros(N, np.int64)
         self.outcome = np.zeros(N, np.int8)
-        self.agent_score, self.human_score = np.zeros(N), np.zeros(N)
+        self._sc = np.zeros((N, 2))                         # both scores (the lean step keeps them together)
+        self.agent_score, self.human_score = self._sc[:, 0], self._sc[:, 1]
         self._pending = None                                # games that ended at the last step
+        self._tbound = 0                                    # no running game's step is above this
 
     def _outcomes(self, oc: np.ndarray) -> np.ndarray:
         """info["outcome"]: the outcome names (an object array; all "running" but the games just ended)."""
@@ -663,7 +724,129 @@ class GridRoadVectorEnv(GridVectorBase):
         self._humans_arr = _frozen(humans_arr)
         # uniforms drawn ahead per env: many for a Markov human; few when resets draw from the generator too
         self._block = int(min(max(BLOCK, (1 << 21) // N), 8 * BLOCK))
+        self._lean = self._lean_tables()
         self._alloc()
+
+    def _lean_tables(self):
+        """The tables of :meth:`_step_lean` (None: every step goes through the general path).  It plays a
+        table human (its states all tabled), the local uniform human and an ensemble whose draws are
+        :class:`EnsembleDraws`, on the fused step table.  A deterministic human's move is folded into the
+        step tables (key ``(last * (S + 1) + j) * 4 + agent's action``), so a step is the agent's action and
+        one gather per column."""
+        mv, mode = self._mv, self._mode
+        if not mv.fused or self._check_known or (mode == "ensemble" and self._ens_draws is None) \
+                or mode not in ("table", "uniform", "ensemble"):
+            return None
+        # per key: the next state, the outcome code, the illegal flag and one row of both score changes and
+        # the reward (one gather for the three)
+        cols = {"to": mv.to, "code": mv.code, "illegal": mv.illegal,
+                "F": np.stack([mv.d_agent, mv.d_human, self._reward, np.zeros_like(self._reward)], axis=1)}
+        if mode == "table" and self._htab.deterministic:
+            L, jj, aa = (x.ravel() for x in np.meshgrid(np.arange(2), np.arange(mv.S + 1), np.arange(4),
+                                                        indexing="ij"))
+            k = L * mv.loff + jj * 16 + aa * 4 + self._htab.action.take(jj)
+            tabs = {name: np.ascontiguousarray(c.take(k, axis=0)) for name, c in cols.items()}
+            tabs.update(fold=True, stride=4, loff=(mv.S + 1) * 4)
+            return tabs
+        tabs = dict(cols, fold=False, stride=16, loff=mv.loff)
+        if mode == "ensemble":
+            e = self._ens
+            tabs["pos"] = np.where(e.pos >= 0, e.pos, 0)        # the sentinel's row: any (its move is ignored)
+            self._qoff = np.zeros(self.num_envs, np.int64)      # each game's class's first row (per episode)
+        return tabs
+
+    def reset(self, *, seed=None, options=None):
+        out = super().reset(seed=seed, options=options)
+        if self._lean is not None and not self._lean["fold"]:
+            self.streams._refill()     # every game draws a uniform at every step: its first block drawn now
+        return out
+
+    def _step_lean(self, actions):
+        """:meth:`step` for the humans :meth:`_lean_tables` plays: the same arithmetic as the general path
+        (``_advance``, ``_finish``) in fewer, cheaper numpy calls: no reductions; gathers in ``mode="clip"``
+        (every index is in range by construction, and numpy's default bounds check costs 2-3x the gather);
+        the human's draw is one compare over its cumulative rows; both scores and the reward are one row."""
+        tb = self._lean
+        pend = self._pending
+        a = self._actions(actions, pend)
+        j, t = self.j, self.t
+        k = j * tb["stride"]
+        if tb["fold"]:
+            k += a
+        else:
+            k += a * 4
+            mode = self._mode
+            u = self.streams.uniform()
+            if mode == "uniform":
+                h = u * self._nlegal.take(j, mode="clip")
+                h = h.astype(np.int64)
+                h += j * 4
+                k += self._hlegal.take(h, mode="clip")
+            else:
+                if mode == "table":
+                    rows = self._htab.cum4.take(j, axis=0, mode="clip")
+                else:
+                    e = self._ens
+                    r = t * e.U
+                    r += self._qoff
+                    r += tb["pos"].take(j, mode="clip")
+                    rows = e.cum.take(r, axis=0, mode="clip")
+                # the number of the row's first three values below u (the fourth is 2): three compares on the
+                # row's columns (a compare broadcasting u over the rows' short axis costs several times more)
+                h = np.less(rows[:, 0], u).view(np.uint8)
+                h = h + np.less(rows[:, 1], u).view(np.uint8)
+                h += np.less(rows[:, 2], u).view(np.uint8)
+                k += h
+            if pend is not None:
+                self.streams.unuse(pend)
+        if self._tbound >= self._last_t:            # some game may be at the cap's last step
+            last = t >= self._last_t
+            if np.count_nonzero(last):
+                k += last * tb["loff"]
+            else:
+                self._tbound = int(t.max())
+        jn = tb["to"].take(k, mode="clip")
+        F = tb["F"].take(k, axis=0, mode="clip")
+        sc = F[:, :2] + self._sc
+        rew = F[:, 2].copy()
+        oc = tb["code"].take(k, mode="clip")
+        illegal = tb["illegal"].take(k, mode="clip")
+        t = t + 1
+        self._tbound += 1
+        if pend is not None:                         # restarted from the sentinel: a new game
+            sc[pend] = 0.0
+            t[pend] = 0
+            self._reset_rows(pend)
+        agent_score, human_score = sc[:, 0], sc[:, 1]
+        nz = oc.nonzero()[0]
+        if len(nz):
+            ocz = oc.take(nz, mode="clip")
+            parked = ocz == PARKED
+            if np.count_nonzero(parked):
+                P = nz[parked]
+                self._play_out(P, jn, t, agent_score, human_score, rew, oc)
+                self._tbound = max(self._tbound, max(t.take(P).tolist()))
+                ocz = oc.take(nz, mode="clip")
+        term = self._terminal.take(oc, mode="clip")
+        trunc = oc == rules.TIMEOUT
+        obs = self._obs_tab.take(jn, axis=0, mode="clip") if self.obs_type == "cells" else jn.copy()
+        self.t, self._sc, self.outcome = t, sc, oc
+        self.agent_score, self.human_score = agent_score, human_score
+        self._seen = jn
+        out = self._all_running.copy()
+        if len(nz):
+            jn[nz] = self._mv.S
+            self._pending = nz
+            out[nz] = self._outcome_names.take(ocz, mode="clip")
+        else:
+            self._pending = None
+        self.j = jn
+        T = self._true
+        return obs, rew, term, trunc, {
+            "action_mask": self._mask_tab.take(jn, axis=0, mode="clip"), "_action_mask": T, "illegal": illegal,
+            "_illegal": T, "outcome": out, "_outcome": T, "agent_score": agent_score.copy(), "_agent_score": T,
+            "human_score": human_score.copy(), "_human_score": T, "t": t.copy(), "_t": T,
+            "humans": self._humans_arr, "_humans": T, "participant": self._participants_info(), "_participant": T}
 
     # --- state ------------------------------------------------------------------------------
     def _reset_rows(self, rows: np.ndarray):
@@ -676,6 +859,8 @@ class GridRoadVectorEnv(GridVectorBase):
                     self._participants[i] = drawn_participant(self._pols[i], self.humans_spec)
         elif self._ens_draws is not None:     # an ensemble's participants drawn for all those games at once
             self._cls[rows], member = self._ens_draws.draw(self.streams, rows)
+            if self._lean is not None:
+                self._qoff[rows] = self._ens.offset.take(self._cls[rows])
             sub = self._participant_info
             if sub is None:
                 self._participant_info = {"type": self._ens_draws.names.take(member), "_type": self._true.copy()}
@@ -884,9 +1069,78 @@ class GridRoadVectorEnv(GridVectorBase):
             j[er], t[er], oc[er] = jp[end], tp[end], o[end]
             agent_score[er], human_score[er], rew[er] = ags[end], hs[end], rw[end]
             rows, jp, tp, ags, hs, rw = rows[go], jp[go], tp[go], ags[go], hs[go], rw[go]
+        one = self._play_out_one if self._lean is None else self._wait_one
         for r, i in enumerate(rows.tolist()):
-            j[i], t[i], agent_score[i], human_score[i], rew[i], oc[i] = self._play_out_one(
+            j[i], t[i], agent_score[i], human_score[i], rew[i], oc[i] = one(
                 i, jp.item(r), tp.item(r), ags.item(r), hs.item(r), rw.item(r))
+
+    def _wait_chain(self) -> dict:
+        """The parked agent's wait as Python data, for :meth:`_wait_one`: each reachable parked state ``j`` ->
+        per (last step of the cap, human's move) the step's (next state, agent's and human's score changes,
+        reward, outcome code); with a table human also the state's cumulative row."""
+        mv = self._mv
+        js = self._reachable()
+        js = js[(js < mv.S) & (self._j_agent.take(js) == self.cfg.goal[AGENT])]
+        k = (np.arange(2)[None, :, None] * mv.loff + js[:, None, None] * 16 + 4 * STAY
+             + np.arange(4)[None, None, :]).reshape(len(js), 8)
+        cols = [mv.to.take(k).tolist(), mv.d_agent.take(k).tolist(), mv.d_human.take(k).tolist(),
+                self._reward.take(k).tolist(), mv.code.take(k).tolist()]
+        chain = {}
+        for r, jj in enumerate(js.tolist()):
+            chain[jj] = [tuple(c[r][x] for c in cols) for x in range(8)]
+        self._chain_cum = ({jj: tuple(self._htab.cum4[jj, :3].tolist()) for jj in js.tolist()}
+                           if self._mode == "table" and not self._htab.deterministic else None)
+        return chain
+
+    def _wait_one(self, i: int, j: int, t: int, ags: float, hs: float, rw: float):
+        """:meth:`_play_out_one` for the humans :meth:`_step_lean` plays: the wait read from
+        :meth:`_wait_chain`'s Python data, the game's uniforms straight from its block (the same numbers and
+        arithmetic)."""
+        chain = self.__dict__.get("_chain")
+        if chain is None:
+            chain = self._chain = self._wait_chain()
+        mode = self._mode
+        st = self.streams
+        flat = st._flat
+        end = (i + 1) * st.K
+        p = st.at.item(i)                 # the game's next uniform in flat
+        last_t = self._last_t
+        det = mode == "table" and self._htab.deterministic
+        if mode == "table":
+            cum, act = self._chain_cum, self._htab.action
+        elif mode == "ensemble":
+            e = self._ens
+            cum, U, pos = e.cum, e.U, e.pos
+            qoff = self._qoff.item(i)
+        else:
+            nlegal, hlegal = self._nlegal, self._hlegal
+        while True:
+            if det:
+                ha = act.item(j)
+            else:
+                if p >= end:
+                    st.at[i] = p
+                    st._fill(i)
+                    p = st.at.item(i)
+                u = flat.item(p)
+                p += 1
+                if mode == "table":
+                    c0, c1, c2 = cum[j]
+                    ha = (c0 < u) + (c1 < u) + (c2 < u)
+                elif mode == "ensemble":
+                    r = 4 * (t * U + qoff + pos.item(j))
+                    ha = (cum.item(r) < u) + (cum.item(r + 1) < u) + (cum.item(r + 2) < u)
+                else:
+                    ha = hlegal.item(4 * j + int(u * nlegal.item(j)))
+            j, da, dh, dr, o = chain[j][ha + 4 if t >= last_t else ha]
+            t += 1
+            ags += da
+            hs += dh
+            rw += dr
+            if o != PARKED:
+                if not det:
+                    st.taken(i, p)
+                return j, t, ags, hs, rw, o
 
     def _play_out_one(self, i: int, j: int, t: int, ags: float, hs: float, rw: float):
         """:meth:`_play_out` of one game (row ``i``) in Python scalars: the same arithmetic, the same draws."""
@@ -917,9 +1171,10 @@ class GridRoadVectorEnv(GridVectorBase):
         return j.copy()
 
     def step(self, actions):
+        if self._lean is not None:
+            return self._step_lean(actions)
         pend = self._pending
-        a2 = self._actions(actions, pend)
-        a2 *= 4
+        a2 = self._actions(actions, pend) * 4
         a2 += self._human(None, self.j, self.t, pend)
         k, jn, rew, agent_score, human_score, oc, t = self._advance(a2, pend)
         illegal = self._mv.illegal.take(k)
