@@ -197,10 +197,14 @@ class Controller:
         if self.mode != ROAD:
             return -1
         p, speed = self.progress(), max(self.v.speed, 0.0)
-        need = self.pull_over_distance(speed)
+        need = None
         for k, (p0, _) in enumerate(self._bays_p):
-            if p0 - 1.5 <= p and p + need <= self.bay_stop_p(k):
-                return k
+            if p0 - 1.5 <= p:
+                if need is None:
+                    need = self.pull_over_distance(speed)
+                # bay_stop_p(k) <= stop_p(k): the cheap bound first (a bay passed fails it)
+                if p + need <= self.stop_p(k) and p + need <= self.bay_stop_p(k):
+                    return k
         return -1
 
     def available(self) -> np.ndarray:

@@ -53,6 +53,7 @@ a few envs; for many envs at once the batched numpy scene (:mod:`narrow_road.sce
 from __future__ import annotations
 
 import math
+import struct
 
 import gymnasium as gym
 import numpy as np
@@ -60,9 +61,9 @@ import numpy as np
 from narrow_road.grid.rules import ACTION_NAMES, ADVANCE, AGENT, HUMAN, NONE, STAY, UP
 from narrow_road.scenario.abstraction import Abstraction, cell_map, predicted_cells, stop_cells
 from narrow_road.scenario.controller import BAY, ROAD, TO_BAY, TO_ROAD, ControlParams, Controller
-from narrow_road.scenario.drivers import make_driver
-from narrow_road.scenario.kinematics import (DIAGONAL, LENGTH, MAX_SPEED, MAX_STEERING_ANGLE, MIN_SPEED, WIDTH,
-                                             _atan, _tan, collide, steering)
+from narrow_road.scenario.drivers import GridDriver, make_driver
+from narrow_road.scenario.kinematics import (_TINY, DIAGONAL, KP_HEADING, KP_LATERAL, LENGTH, MAX_SPEED,
+                                             MAX_STEERING_ANGLE, MIN_SPEED, WIDTH, _atan, _tan, collide, steering)
 from narrow_road.scenario.env import NarrowRoadEnv
 
 _cos, _sin, _sqrt = math.cos, math.sin, math.sqrt
@@ -78,6 +79,9 @@ _W = (WIDTH + WIDTH) / 2
 _NEAR = (DIAGONAL + DIAGONAL) / 2
 # the bicycle's slip angle at full steering lock (the same numpy functions on the same argument, once)
 _SATURATED = {s: _atan(1 / 2 * _tan(s)) for s in (MAX_STEERING_ANGLE, -MAX_STEERING_ANGLE)}
+# the 14 kinematics features into a float32 observation (the same round-to-nearest cast as numpy's)
+_PACK_KIN = struct.Struct("14f").pack_into
+_ZEROS7 = (0.0,) * 7
 
 
 def _command(ctrl: Controller, car: "FastCar", other: "FastCar | None") -> tuple[float, float]:
@@ -331,6 +335,7 @@ class FastRoadEnv(gym.Env):
         self._cell = cell_map(cfg).cell
         r = self.obs_ranges
         self._scale = [(lo, hi - lo) for lo, hi in (r["x"], r["y"], r["vx"], r["vy"])]
+        self._scale_flat = tuple(v for pair in self._scale for v in pair)
         self.road = None
         self.cars: list[FastCar] = []
         self._driver = self._abstraction = None
@@ -338,6 +343,9 @@ class FastRoadEnv(gym.Env):
         self._goal_cells = self.grid.goal
         self._time_limit = cfg.time_limit
         self._flat_zero = np.zeros(14 + 4 * self.n_slots + 1, np.float32)
+        # the default view ("level", no lookahead, no stop cell) has its own statements (_level_cells)
+        self._level = cfg.view == "level" and not cfg.lookahead > 0 and not cfg.stop_cell
+        self._n_cols, self._road_length = self.grid.n, float(cfg.road_length)
 
     # --- reset ------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -370,7 +378,9 @@ class FastRoadEnv(gym.Env):
         self.abstraction = self._abstraction
         self._memo_key = None
         self._mask_at = None
+        self._mask_arr = None
         self._obs_tmpl = None
+        self._still_step = False   # the last step ran its frames at the fixed point only (nothing moved)
         self._rest = None          # the controllers' state at the fixed point the last step ended in, if it did
         now, view = self._scene_cells()
         self.abstraction.update(now[0], now[1], 0.0, view[0], view[1])
@@ -398,6 +408,8 @@ class FastRoadEnv(gym.Env):
     def _scene_cells(self):
         """(cells, view cells) of the scene now, memoised on :meth:`_scene_key` (a step in which neither
         car moved - two cars standing - reuses the last step's)."""
+        if self._still_step:                # nothing moved (the frames ran at the fixed point): the memo holds
+            return self._memo_cells
         key = self._scene_key()
         if key != self._memo_key:
             now = self._cells()
@@ -414,9 +426,44 @@ class FastRoadEnv(gym.Env):
         cfg = self.scenario
         if not self._look and not cfg.stop_cell:
             return None, None
+        if self._level:
+            return self._level_cells(now), None
         pred = predicted_cells(cfg, self.grid, self.cars, now) if self._look else None
         own = stop_cells(cfg, self.grid, self.cars, now, self.controllers[0].p.b_comf) if cfg.stop_cell else None
         return pred, own
+
+    def _level_cells(self, now) -> tuple[int, int]:
+        """:func:`~narrow_road.scenario.abstraction.predicted_cells` for ``view="level"`` without a
+        lookahead (the default): the same statements for two cars of the fast path (a car's x unmoved,
+        so its cell is its cell now unless x is off the road's ends)."""
+        n = self._n_cols
+        L = self._road_length
+        cars = self.cars
+        out = [now[0], now[1]]
+        for i in (0, 1):
+            car = cars[i]
+            if car.arrived or now[i] >= n:
+                continue
+            j = 1 - i
+            other = cars[j]
+            x = car.position[0]
+            if 0.0 <= x <= L:
+                c = now[i]                              # cell(x, y) of the unclipped x is now[i]
+            else:
+                x = 0.0 if x < 0.0 else L
+                c = self._cell(x, car.position[1])
+            cj = now[j] % n
+            ci = now[i] % n
+            d = 1 if i == HUMAN else -1
+            if not other.arrived and c % n == cj:
+                dx = d * (other.position[0] - x)
+                if abs(dx) >= _HALF:                    # (car.LENGTH + other.LENGTH) / 2
+                    c = cj - d if dx > 0 else cj + d
+                    c = 0 if c < 0 else (n - 1 if c > n - 1 else c)
+            elif not other.arrived and now[j] < n and d * (cj - ci) > 0 and d * (c - cj) >= 0:
+                c = cj - d
+            out[i] = c
+        return out[0], out[1]
 
     # --- the env's API for drivers, pilots and recorders ------------------------------------------
     def action_masks(self) -> np.ndarray:
@@ -430,6 +477,7 @@ class FastRoadEnv(gym.Env):
             self._mask_at = at
             self._mask_list = ([False, True, False, False] if self.cars[AGENT].arrived or self.done
                                else ctrl.available_list())
+            self._mask_arr = None
         return self._mask_list
 
     # the single env's own record of a side's decision (it reads only ``decisions`` and ``time``)
@@ -466,13 +514,27 @@ class FastRoadEnv(gym.Env):
                             float(u[1]) * MAX_STEERING_ANGLE)
             executed, unavailable = None, False
         if not human.arrived:
-            m = self.driver.decide(self, self._rng)
-            h_exec, h_unav = hum_ctrl.apply(m)
-            d = self.decisions[HUMAN]
-            if d is None or d["time"] != self.time:
-                self.note_decision(HUMAN, m, True, None, self.driver.name)
+            driver = self.driver
+            if type(driver).decide is _GRID_DECIDE:
+                # GridDriver.decide (its pilot's move, then env.note_decision) with the executed manoeuvre
+                # noted at once: the record note_decision and the lines below would leave
+                pilot = driver.pilot
+                m, epoch = pilot.decide(self, self._rng)
+                h_exec, h_unav = hum_ctrl.apply(m)
+                vals = pilot.values
+                self.decisions[HUMAN] = {
+                    "manoeuvre": int(m), "label": ACTION_NAMES[int(m)], "executed": int(h_exec),
+                    "unavailable": bool(h_unav), "epoch": bool(epoch),
+                    "values": None if vals is None else np.asarray(vals, dtype=float).tolist(),
+                    "source": f"grid:{driver.spec}", "time": float(self.time)}
+            else:
+                m = driver.decide(self, self._rng)
+                h_exec, h_unav = hum_ctrl.apply(m)
                 d = self.decisions[HUMAN]
-            d["executed"], d["unavailable"] = int(h_exec), bool(h_unav)
+                if d is None or d["time"] != self.time:
+                    self.note_decision(HUMAN, m, True, None, driver.name)
+                    d = self.decisions[HUMAN]
+                d["executed"], d["unavailable"] = int(h_exec), bool(h_unav)
         self._last_exec = (executed, unavailable)
         before = self.scores[AGENT]
         self._simulate_frames()
@@ -508,6 +570,7 @@ class FastRoadEnv(gym.Env):
         mg = self.min_gap
         frames = self.frames
         f = 0
+        self._still_step = False
         rest = self._rest
         if rest is not None:
             self._rest = None
@@ -517,6 +580,7 @@ class FastRoadEnv(gym.Env):
                 # its inputs (nothing moves between steps): every frame of this step is that fixed point too
                 f = frames
                 self._rest = rest
+                self._still_step = True
                 for _ in range(frames):
                     t += dt
                     if a_on:
@@ -631,12 +695,13 @@ class FastRoadEnv(gym.Env):
     def _road_frames(self, f: int, t: float, sa: float, sh: float, mg: float):
         """The frames of a step in which both cars are on the road in mode ROAD (neither mode can change
         within the step: the ROAD command changes no mode and the decisions come between steps): the
-        statements of :func:`_command` (its ROAD block), :func:`_move`, the collision test, the clock, the
-        costs, the arrivals and the clearance of the frame loop below, fused for the two cars with all the
-        state in locals, written back once.  Runs frames ``f + 1 ..`` until the step's last, a crash, an
-        arrival (the loop below goes on with the other car) or a fixed point (the rest run as clock and
-        costs; ``_rest`` is set); returns ``(f, t, sa, sh, mg, a_on, h_on, stop)``, ``stop``: nothing of
-        this step is left to run."""
+        statements of :func:`_command` (its ROAD block), :func:`~narrow_road.scenario.kinematics.steering`
+        where its angles are tiny, :func:`_move`, the collision test, the clock, the costs, the arrivals and
+        the clearance of the frame loop below, fused for the two cars with all the state and constants in
+        locals, written back once (generated from one car's statements for the ego and the human).  Runs
+        frames ``f + 1 ..`` until the step's last, a crash, an arrival (the loop below goes on with the
+        other car) or a fixed point (the rest run as clock and costs; ``_rest`` is set); returns ``(f, t,
+        sa, sh, mg, a_on, h_on, stop)``, ``stop``: nothing of this step is left to run."""
         frames, dt = self.frames, self.dt
         step_r, arrive_r, crash_r = self._rewards
         cost = self._cost
@@ -645,11 +710,18 @@ class FastRoadEnv(gym.Env):
         ego, human = self.cars
         p = ego_ctrl.p
         b_comf, margin, tau, b_max, a_max = p.b_comf, p.margin, p.tau_acc, p.b_max, p.a_max
+        two_b = 2 * b_comf                    # (2 * b * room is (2 * b) * room)
         w = _W + p.lat_margin
+        half, behind, near = _HALF, -_HALF + 0.5, _NEAR
+        length, width, half_len = LENGTH, WIDTH, LENGTH / 2
+        max_speed, min_speed, stopped, inf = MAX_SPEED, MIN_SPEED, STOPPED, _INF
+        sqrt, cos, sin, asin, tan, atan, np_atan = _sqrt, _cos, _sin, math.asin, math.tan, math.atan, np.arctan
+        nkp, kph, pi, two_pi, tiny = -KP_LATERAL, KP_HEADING, math.pi, 2 * math.pi, _TINY
+        saturated, steer_fn, collide_ = _SATURATED, steering, collide
         pa, pb = ego.position, human.position
         xa, ya, ha, va = pa[0], pa[1], ego.heading, ego.speed
         xb, yb, hb, vb = pb[0], pb[1], human.heading, human.speed
-        ca, sna, cb, snb = _cos(ha), _sin(ha), _cos(hb), _sin(hb)
+        ca, sna, cb, snb = cos(ha), sin(ha), cos(hb), sin(hb)
         ia, ib = ego.impact, human.impact
         cra, crb = ego.crashed, human.crashed
         raw_a, raw_b = ego_ctrl.raw, hum_ctrl.raw
@@ -681,24 +753,24 @@ class FastRoadEnv(gym.Env):
                 hard = brk_a = False
                 if env_a:
                     dx = dir_a * (xb - xa)
-                    if not dx <= -_HALF + 0.5:
+                    if not dx <= behind:
                         if abs(yb) < w or abs(yb + 0.5 * (vb * snb)) < w:
-                            gap = dx - _HALF
+                            gap = dx - half
                             room = gap - margin
                             if room <= 0:
                                 v_env = 0.0
-                            elif 2 * b_comf * room > v_t * (v_t + 2 * abs(vb)) + 1e-6:
-                                v_env = _INF
+                            elif two_b * room > v_t * (v_t + 2 * abs(vb)) + 1e-6:
+                                v_env = inf
                             else:
                                 vo = dir_a * (vb * cb)
                                 if vo < 0:
-                                    v_env = -(-vo) + _sqrt(vo * vo + 2 * b_comf * room)
+                                    v_env = -(-vo) + sqrt(vo * vo + two_b * room)
                                 else:
-                                    v_env = _sqrt(vo * vo + 2 * b_comf * room)
+                                    v_env = sqrt(vo * vo + two_b * room)
                             if v_env < v_t:
                                 v_t, brk_a = v_env, True
                                 hard = gap < margin
-                if v_t == 0.0 and 0.0 < va < STOPPED:
+                if v_t == 0.0 and 0.0 < va < stopped:
                     va = 0.0
                 acc_a = (v_t - va) / tau
                 acc_a = -b_max if acc_a < -b_max else (a_max if acc_a > a_max else acc_a)
@@ -709,7 +781,20 @@ class FastRoadEnv(gym.Env):
                 tgt_a = v_t
                 if va > 0.05:
                     lat = dir_a * ya
-                    st_a = 0.0 if (lat == 0.0 and ha == lh_a) else steering(va, ha, lat, lh_a)
+                    if lat == 0.0 and ha == lh_a:
+                        st_a = 0.0
+                    else:
+                        # steering() where its angles are tiny (math's functions: pure floats), else steering()
+                        c = nkp * lat / va
+                        if -tiny < c < tiny:
+                            c = half_len / va * (kph * (((lh_a + asin(c)) - ha + pi) % two_pi - pi))
+                            if -tiny < c < tiny:
+                                z = 2 * tan(asin(c))
+                                st_a = atan(z) if -tiny < z < tiny else float(np_atan(z))
+                            else:
+                                st_a = steer_fn(va, ha, lat, lh_a)
+                        else:
+                            st_a = steer_fn(va, ha, lat, lh_a)
                 else:
                     st_a = 0.0
             if raw_b is None:
@@ -719,24 +804,24 @@ class FastRoadEnv(gym.Env):
                 hard = brk_b = False
                 if env_b:
                     dx = dir_b * (xa - xb)
-                    if not dx <= -_HALF + 0.5:
+                    if not dx <= behind:
                         if abs(ya) < w or abs(ya + 0.5 * (va * sna)) < w:
-                            gap = dx - _HALF
+                            gap = dx - half
                             room = gap - margin
                             if room <= 0:
                                 v_env = 0.0
-                            elif 2 * b_comf * room > v_t * (v_t + 2 * abs(va)) + 1e-6:
-                                v_env = _INF
+                            elif two_b * room > v_t * (v_t + 2 * abs(va)) + 1e-6:
+                                v_env = inf
                             else:
                                 vo = dir_b * (va * ca)
                                 if vo < 0:
-                                    v_env = -(-vo) + _sqrt(vo * vo + 2 * b_comf * room)
+                                    v_env = -(-vo) + sqrt(vo * vo + two_b * room)
                                 else:
-                                    v_env = _sqrt(vo * vo + 2 * b_comf * room)
+                                    v_env = sqrt(vo * vo + two_b * room)
                             if v_env < v_t:
                                 v_t, brk_b = v_env, True
                                 hard = gap < margin
-                if v_t == 0.0 and 0.0 < vb < STOPPED:
+                if v_t == 0.0 and 0.0 < vb < stopped:
                     vb = 0.0
                 acc_b = (v_t - vb) / tau
                 acc_b = -b_max if acc_b < -b_max else (a_max if acc_b > a_max else acc_b)
@@ -747,51 +832,70 @@ class FastRoadEnv(gym.Env):
                 tgt_b = v_t
                 if vb > 0.05:
                     lat = dir_b * yb
-                    st_b = 0.0 if (lat == 0.0 and hb == lh_b) else steering(vb, hb, lat, lh_b)
+                    if lat == 0.0 and hb == lh_b:
+                        st_b = 0.0
+                    else:
+                        # steering() where its angles are tiny (math's functions: pure floats), else steering()
+                        c = nkp * lat / vb
+                        if -tiny < c < tiny:
+                            c = half_len / vb * (kph * (((lh_b + asin(c)) - hb + pi) % two_pi - pi))
+                            if -tiny < c < tiny:
+                                z = 2 * tan(asin(c))
+                                st_b = atan(z) if -tiny < z < tiny else float(np_atan(z))
+                            else:
+                                st_b = steer_fn(vb, hb, lat, lh_b)
+                        else:
+                            st_b = steer_fn(vb, hb, lat, lh_b)
                 else:
                     st_b = 0.0
             # --- Road.step: both cars (Vehicle.step: clip_actions, the bicycle, the impact) ---
             ka = acc_a                                            # clip_actions
-            if va > MAX_SPEED:
-                ka = min(ka, 1.0 * (MAX_SPEED - va))
-            elif va < MIN_SPEED:
-                ka = max(ka, 1.0 * (MIN_SPEED - va))
+            if va > max_speed:
+                ka = min(ka, 1.0 * (max_speed - va))
+            elif va < min_speed:
+                ka = max(ka, 1.0 * (min_speed - va))
             if not (va == 0.0 and ka == 0.0 and st_a == 0.0 and ia is None):
                 if st_a == 0.0:
                     xa += va * ca * dt
                     ya += va * sna * dt
                 else:
-                    beta = _SATURATED.get(st_a)
-                    if beta is None:
-                        beta = _atan(1 / 2 * _tan(st_a))
+                    if -tiny < st_a < tiny:
+                        beta = atan(0.5 * tan(st_a))
+                    else:
+                        beta = saturated.get(st_a)
+                        if beta is None:
+                            beta = _atan(1 / 2 * _tan(st_a))
                     hbeta = ha + beta
-                    xa += va * _cos(hbeta) * dt
-                    ya += va * _sin(hbeta) * dt
-                    ha = ha + va * _sin(beta) / (LENGTH / 2) * dt
-                    ca, sna = _cos(ha), _sin(ha)
+                    xa += va * cos(hbeta) * dt
+                    ya += va * sin(hbeta) * dt
+                    ha = ha + va * sin(beta) / half_len * dt
+                    ca, sna = cos(ha), sin(ha)
                 va = va + ka * dt
                 if ia is not None:
                     xa, ya = xa + ia[0], ya + ia[1]
                     cra = True
                     ia = None
             kb = acc_b                                            # clip_actions
-            if vb > MAX_SPEED:
-                kb = min(kb, 1.0 * (MAX_SPEED - vb))
-            elif vb < MIN_SPEED:
-                kb = max(kb, 1.0 * (MIN_SPEED - vb))
+            if vb > max_speed:
+                kb = min(kb, 1.0 * (max_speed - vb))
+            elif vb < min_speed:
+                kb = max(kb, 1.0 * (min_speed - vb))
             if not (vb == 0.0 and kb == 0.0 and st_b == 0.0 and ib is None):
                 if st_b == 0.0:
                     xb += vb * cb * dt
                     yb += vb * snb * dt
                 else:
-                    beta = _SATURATED.get(st_b)
-                    if beta is None:
-                        beta = _atan(1 / 2 * _tan(st_b))
+                    if -tiny < st_b < tiny:
+                        beta = atan(0.5 * tan(st_b))
+                    else:
+                        beta = saturated.get(st_b)
+                        if beta is None:
+                            beta = _atan(1 / 2 * _tan(st_b))
                     hbeta = hb + beta
-                    xb += vb * _cos(hbeta) * dt
-                    yb += vb * _sin(hbeta) * dt
-                    hb = hb + vb * _sin(beta) / (LENGTH / 2) * dt
-                    cb, snb = _cos(hb), _sin(hb)
+                    xb += vb * cos(hbeta) * dt
+                    yb += vb * sin(hbeta) * dt
+                    hb = hb + vb * sin(beta) / half_len * dt
+                    cb, snb = cos(hb), sin(hb)
                 vb = vb + kb * dt
                 if ib is not None:
                     xb, yb = xb + ib[0], yb + ib[1]
@@ -799,8 +903,8 @@ class FastRoadEnv(gym.Env):
                     ib = None
             # --- the pair's collision test ---
             dx, dy = xb - xa, yb - ya
-            if not _sqrt(dx * dx + dy * dy) > _NEAR + va * dt:          # collide()'s pre-check
-                inter, will, tr = collide(xa, ya, ha, va, xb, yb, hb, vb, dt)
+            if not sqrt(dx * dx + dy * dy) > near + va * dt:           # collide()'s pre-check
+                inter, will, tr = collide_(xa, ya, ha, va, xb, yb, hb, vb, dt)
                 if will:
                     ia = (tr[0] / 2, tr[1] / 2)
                     ib = (-tr[0] / 2, -tr[1] / 2)
@@ -820,13 +924,13 @@ class FastRoadEnv(gym.Env):
                 sh += arrive_r
                 h_on = still = False
             if a_on and h_on:
-                gx, gy = abs(dx) - LENGTH, abs(dy) - WIDTH
+                gx, gy = abs(dx) - length, abs(dy) - width
                 if gx <= 0 and gy <= 0:
                     g = 0.0
                 elif gx <= 0 or gy <= 0:
                     g = gx if gy <= 0 else gy
                 elif gx >= mg or gy >= mg:
-                    g = _INF
+                    g = inf
                 else:
                     g = float(np.hypot(gx, gy))
                 if g < mg:
@@ -879,20 +983,23 @@ class FastRoadEnv(gym.Env):
         if kin is not None:
             return kin
         vals = []
-        (lx, sx), (ly, sy), (lvx, svx), (lvy, svy) = self._scale
+        lx, sx, ly, sy, lvx, svx, lvy, svy = self._scale_flat
         for car in self.cars:
             if car.arrived:
-                vals += (0.0,) * 7
+                vals += _ZEROS7
                 continue
             h, v = car.heading, car.speed
             c, s = _cos(h), _sin(h)
             pos = car.position
-            vals.append(1.0)
-            for z in (2.0 * (pos[0] - lx) / sx - 1.0, 2.0 * (pos[1] - ly) / sy - 1.0,
-                      2.0 * (v * c - lvx) / svx - 1.0, 2.0 * (v * s - lvy) / svy - 1.0):
-                vals.append(-1.0 if z < -1.0 else (1.0 if z > 1.0 else z))
-            vals.append(-1.0 if c < -1.0 else (1.0 if c > 1.0 else c))
-            vals.append(-1.0 if s < -1.0 else (1.0 if s > 1.0 else s))
+            zx = 2.0 * (pos[0] - lx) / sx - 1.0
+            zy = 2.0 * (pos[1] - ly) / sy - 1.0
+            zvx = 2.0 * (v * c - lvx) / svx - 1.0
+            zvy = 2.0 * (v * s - lvy) / svy - 1.0
+            vals += (1.0, -1.0 if zx < -1.0 else (1.0 if zx > 1.0 else zx),
+                     -1.0 if zy < -1.0 else (1.0 if zy > 1.0 else zy),
+                     -1.0 if zvx < -1.0 else (1.0 if zvx > 1.0 else zvx),
+                     -1.0 if zvy < -1.0 else (1.0 if zvy > 1.0 else zvy),
+                     -1.0 if c < -1.0 else (1.0 if c > 1.0 else c), -1.0 if s < -1.0 else (1.0 if s > 1.0 else s))
         self._memo_kin = vals
         return vals
 
@@ -915,7 +1022,7 @@ class FastRoadEnv(gym.Env):
             # the kinematics and the cells' one-hot, kept while they stay (a step of standing cars)
             n = self.n_slots
             out = self._flat_zero.copy()
-            out[:14] = vals
+            _PACK_KIN(out, 0, *vals)
             out[14 + (a if a != NONE else last)] = 1.0
             out[14 + n + (h if h != NONE else last)] = 1.0
             out[14 + 2 * n + (ap if ap != NONE else last)] = 1.0
@@ -934,11 +1041,17 @@ class FastRoadEnv(gym.Env):
                 "first": self.first, "executed_action": executed, "action_unavailable": unavailable,
                 "crashed": self.crashed, "min_gap": self.min_gap}
         if self.observe:            # without observations nobody acts on the mask: action_masks() has it
-            info["action_mask"] = np.array(self._mask(), np.int8)
+            self._mask()
+            arr = self._mask_arr
+            if arr is None:
+                arr = self._mask_arr = np.array(self._mask_list, np.int8)
+            info["action_mask"] = arr.copy()
         return info
 
     def close(self):
         self.road = None
 
+
+_GRID_DECIDE = GridDriver.decide
 
 __all__ = ["FastRoadEnv", "FastCar"]
