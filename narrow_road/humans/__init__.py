@@ -16,7 +16,7 @@ from narrow_road.humans import study_model  # noqa: F401  (registers study)
 from narrow_road.humans import random_effects  # noqa: F401  (registers the trait recipe)
 from narrow_road.humans import two_traits  # noqa: F401  (registers the recipe trait-2d)
 from narrow_road.humans import adaptive  # noqa: F401  (registers the recipe adaptive)
-from narrow_road.humans import lapse  # noqa: F401  (registers the recipe trait-lapse)
+from narrow_road.humans import lapse  # noqa: F401  (registers the recipes trait-lapse, trait-pulled)
 from narrow_road.humans.bc import load_bc
 from narrow_road.humans.ensemble import load_humans_file
 from narrow_road.humans.laplace import LaplaceModel

@@ -33,10 +33,11 @@ from narrow_road.humans.conditional import (HISTORY_FEATURES, NO_TIMEOUT_PROBES,
                                             _probe_chains, _softmax4, _universe_features, moves)
 from narrow_road.grid.states import state_index
 from narrow_road.humans.features import FEATURES, N_FEATURES, human_features, observation_features
-from narrow_road.humans.outcomes import TimeoutChains
+from narrow_road.humans.outcomes import TimeoutChains, universe
 from narrow_road.humans.random_effects import TraitConfig, quadrature, trait_mask
 from narrow_road.humans.random_effects import _objective as _trait_objective
 from narrow_road.humans.recipe import Recipe, register_recipe
+from narrow_road.humans.type_tables import _pos, steps
 from narrow_road.policy import Observation
 
 LAPSE_FORMAT_FIELD = "lapse"
@@ -106,8 +107,6 @@ class LapseHumans(ConditionalHumans):
         """(pos, P (K, T_TAB, U, 4)): the logit's tables (no lapse) on this model's features."""
         if self.features == "base":
             return super()._tables(cfg)
-        from narrow_road.humans.outcomes import universe
-        from narrow_road.humans.type_tables import _pos, steps
         ua, uh, uap, uhp, idx, _ = universe(GridConfig(n=cfg.n, bays=cfg.bays))
         T, U = steps(), len(ua)
         X = human_features(cfg, np.tile(ua, T), np.tile(uh, T), np.tile(uap, T), np.tile(uhp, T),
@@ -123,7 +122,6 @@ class LapseHumans(ConditionalHumans):
         if key not in cache:
             pos, P = self._logit_tables(cfg)
             if self.lapse:
-                from narrow_road.humans.outcomes import universe
                 uh = universe(GridConfig(n=cfg.n, bays=cfg.bays))[1]
                 P = self._mix(P, cfg.legal[HUMAN, uh][None, None])
             cache[key] = (pos, P)
