@@ -401,6 +401,7 @@ def ppo_walls(steps: int, n_envs: int = 4, replay: bool = True) -> dict:
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecMonitor
 
+    from narrow_road.rl.onehot import train_policy
     from narrow_road.rl.train import HYPERPARAMS
     from narrow_road.rl.vec import sb3_vec_env
     torch.set_num_threads(1)
@@ -424,7 +425,8 @@ def ppo_walls(steps: int, n_envs: int = 4, replay: bool = True) -> dict:
             env_s[1] += time.process_time() - c
             return res
         venv.step_wait = timed
-        model = cls("MlpPolicy", venv, seed=0, device="cpu", verbose=0, **hp)
+        policy = train_policy("maskable-ppo" if "Maskable" in name else "ppo", venv.observation_space)
+        model = cls(policy, venv, seed=0, device="cpu", verbose=0, **hp)
         t0, c0 = time.perf_counter(), time.process_time()
         model.learn(total_timesteps=steps)
         out[name] = (time.perf_counter() - t0, env_s[0], time.process_time() - c0, env_s[1])

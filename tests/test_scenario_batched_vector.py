@@ -137,6 +137,40 @@ def test_sb3_adapter_gives_dummy_vec_env_results(engine):
     assert episodes >= 1
 
 
+def test_fast_sb3_loop_gives_the_general_adapters_steps():
+    """The fast path's own SB3 adapter (SB3DecisionLoop) against SB3VecEnv over the same vector env: the
+    same observations, rewards, dones, masks and every info value, episode ends included."""
+    from narrow_road.rl.vec import SB3DecisionLoop, SB3VecEnv, sb3_vec_env
+    n = 3
+    ours = sb3_vec_env(n, preset="passing-place", driver="mixed", monitor=False)
+    assert isinstance(ours, SB3DecisionLoop)
+    ref = SB3VecEnv(PilotDecisionVectorEnv(n, driver="mixed", autoreset_mode="same-step", engine="fast"))
+    ours.seed(7)
+    ref.seed(7)
+    assert ours.reset().tolist() == ref.reset().tolist()
+    rng = np.random.default_rng(5)
+    ends = 0
+    for _ in range(60):
+        masks = ours.action_masks()
+        assert masks.tolist() == ref.action_masks().tolist()
+        a = np.array([rng.choice(np.flatnonzero(m)) if rng.random() < 0.9 else rng.integers(4) for m in masks])
+        ours.step_async(a)
+        ref.step_async(a)
+        (o1, r1, d1, i1), (o2, r2, d2, i2) = ours.step_wait(), ref.step_wait()
+        assert o1.tolist() == o2.tolist() and r1.tolist() == r2.tolist() and d1.tolist() == d2.tolist()
+        assert o1.dtype == o2.dtype and r1.dtype == r2.dtype and d1.dtype == d2.dtype
+        for x, y in zip(i1, i2):
+            assert x.keys() == y.keys()
+            for k in x:
+                xv, yv = x[k], y[k]
+                assert (xv.tolist(), xv.dtype) == (yv.tolist(), yv.dtype) if isinstance(xv, np.ndarray) \
+                    else (xv == yv and type(xv) is type(yv)), k
+        ends += int(d1.sum())
+    assert ends >= 3
+    with pytest.raises(ValueError, match="integers in 0..3"):
+        ours.step(np.array([0, 4, 1]))
+
+
 @pytest.mark.parametrize("bad", [np.array([0, 5]), np.array([0.5, 1.0]), np.array([0]), np.array([True, False])])
 def test_bad_actions_are_refused(bad):
     venv = NarrowRoadVectorEnv(2)

@@ -569,7 +569,9 @@ def train(tc: TrainConfig, *, resume: bool = False, progress: bool = True, keep_
         log(f"resuming {tc.name} from {ckpt} at {start_steps} steps")
     else:
         hp = copy.deepcopy({**HYPERPARAMS[tc.algo], **tc.hyperparams})   # SB3 (A2C) edits policy_kwargs in place
-        model = cls("MlpPolicy", venv, seed=tc.seed, device="cpu", verbose=0, **hp)
+        from narrow_road.rl.onehot import train_policy  # loads stable-baselines3 (heavy): only when training
+        # MlpPolicy's network and numbers; a MultiDiscrete observation's one-hot built by one scatter
+        model = cls(train_policy(tc.algo, venv.observation_space), venv, seed=tc.seed, device="cpu", verbose=0, **hp)
         if tc.init_anchor:
             init_info = distil_anchor(model, tc.algo, resolve_anchor(tc.anchor, tc.grid)[0], tc.grid)
             log(f"policy initialised from the anchor: {init_info}")

@@ -89,6 +89,45 @@ class SB3VecEnv(VecEnv):
         return None
 
 
+class SB3DecisionLoop(SB3VecEnv):
+    """:class:`SB3VecEnv` of the pilot-epoch vector env on its fast path (a list of scalar
+    :class:`~narrow_road.rl.narrow_env.PilotDecisionEnv`): each step plays the single envs one after the
+    other and writes SB3's per-env infos straight from them - what :class:`SB3VecEnv` gives (the same
+    observations, rewards, dones and info values, ``tests/test_scenario_batched_vector.py``) without the
+    vector env's info columns that it would split back into per-env dicts."""
+
+    def __init__(self, venv):
+        if getattr(venv, "singles", None) is None:
+            raise ValueError("SB3DecisionLoop needs a PilotDecisionVectorEnv on the fast engine")
+        super().__init__(venv)
+
+    def step_wait(self):
+        venv = self.venv
+        a = self._actions
+        if a.shape != (self.num_envs,) or a.dtype.kind not in "iu" or ((a < 0) | (a >= 4)).any():
+            venv.step(a)                         # (its error names the bad actions)
+        n, envs = self.num_envs, venv.singles
+        rew, dones, infos = [0.0] * n, [False] * n, [None] * n
+        ended = []
+        for i, (e, ai) in enumerate(zip(envs, a.tolist())):
+            r, term, trunc = e._act(ai)
+            rew[i] = r
+            inf = e._info
+            # SB3VecEnv.INFO_KEYS: the env's values after this step (for an ended episode: its last)
+            infos[i] = {"outcome": inf.get("outcome", "running"), "agent_score": float(inf.get("agent_score", 0.0)),
+                        "human_score": float(inf.get("human_score", 0.0)), "time": float(inf.get("time", 0.0)),
+                        "first": inf.get("first", ""), "action_mask": e._legal.astype(np.int8)}
+            if term or trunc:
+                dones[i] = True
+                ended.append(i)
+                infos[i]["terminal_observation"] = e._obs.copy()
+                infos[i]["TimeLimit.truncated"] = bool(trunc and not term)
+        for i in ended:                          # same-step autoreset
+            envs[i]._begin(None)
+        venv._gather()
+        return venv._obs.copy(), np.array(rew, dtype=np.float32), np.array(dones), infos
+
+
 def sb3_vec_env(num_envs: int, *, decisions: bool = True, monitor: bool = True, **kwargs):
     """An SB3 VecEnv of the batched continuous road: the pilot-epoch decision env
     (:class:`~narrow_road.rl.narrow_vector.PilotDecisionVectorEnv`, kwargs ``preset``, ``driver``,
@@ -97,8 +136,9 @@ def sb3_vec_env(num_envs: int, *, decisions: bool = True, monitor: bool = True, 
 
     from narrow_road.rl.narrow_vector import NarrowRoadVectorEnv, PilotDecisionVectorEnv  # loads highway-env (heavy): only when used
     cls = PilotDecisionVectorEnv if decisions else NarrowRoadVectorEnv
-    venv = SB3VecEnv(cls(num_envs, autoreset_mode="same-step", **kwargs))
+    venv = cls(num_envs, autoreset_mode="same-step", **kwargs)
+    venv = SB3DecisionLoop(venv) if getattr(venv, "singles", None) is not None else SB3VecEnv(venv)
     return VecMonitor(venv) if monitor else venv
 
 
-__all__ = ["SB3VecEnv", "sb3_vec_env"]
+__all__ = ["SB3VecEnv", "SB3DecisionLoop", "sb3_vec_env"]
