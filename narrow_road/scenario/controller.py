@@ -301,6 +301,12 @@ class Controller:
         """Set the manoeuvre; an unavailable one is executed as STAY. Returns (executed, unavailable).
         With the envelope a return onto a road that is not clear is held (``deferred``), not changed."""
         manoeuvre = int(manoeuvre)
+        if self.mode == ROAD and (manoeuvre == ADVANCE or manoeuvre == STAY):
+            # on the road, drive on or stop: always available, nothing held, no mode change (the statements
+            # below give exactly this)
+            self.deferred = False
+            self.manoeuvre = manoeuvre
+            return manoeuvre, False
         if not self.can(manoeuvre):
             self.manoeuvre = STAY
             self.deferred = False

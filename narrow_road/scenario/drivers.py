@@ -363,7 +363,7 @@ class GridDriver(Driver):
     def reset(self, env, side, rng):
         self.side = side
         self.values = {k: self.fixed.get(k, float(rng.uniform(*self.ranges[k]))) for k in self.ranges}
-        if self.grid != env.grid:
+        if self.grid is not env.grid and self.grid != env.grid:
             self.grid = env.grid
             self.policy = resolve_grid_player(self.spec, env.grid)
         self.pilot = GridPilot(self.policy, side, self.spec)

@@ -343,6 +343,7 @@ class FastRoadEnv(gym.Env):
         self._goal_cells = self.grid.goal
         self._time_limit = cfg.time_limit
         self._flat_zero = np.zeros(14 + 4 * self.n_slots + 1, np.float32)
+        self._params = ControlParams()     # (frozen: one for both cars of every episode)
         # the default view ("level", no lookahead, no stop cell) has its own statements (_level_cells)
         self._level = cfg.view == "level" and not cfg.lookahead > 0 and not cfg.stop_cell
         self._n_cols, self._road_length = self.grid.n, float(cfg.road_length)
@@ -368,7 +369,7 @@ class FastRoadEnv(gym.Env):
         human = FastCar(road, cfg.start_x(HUMAN), 0.0, cfg.speed_limit, HUMAN, "human")
         self.cars = [ego, human]
         road.vehicles = [ego, human]
-        params = ControlParams()
+        params = self._params
         self.controllers = [Controller(ego, cfg, ego_v, params, envelope=cfg.envelope),
                             Controller(human, cfg, None, params)]
         if self._abstraction is None:
