@@ -557,7 +557,7 @@ def cost_summary(stats: pstats.Stats) -> str:
 
 CUM_STAGES = (
     ("lateral controller (kinematics.steering, per frame)", "scenario/kinematics.py", "steering"),
-    ("NarrowVehicle.step (bicycle model, per frame)", "scenario/controller.py", "step"),
+    ("NarrowVehicle.step (bicycle model, per frame)", "scenario/vehicle.py", "step"),
     ("highway-env Road.step (kinematics + collision checks)", "road/road.py", "step"),
     ("oncoming driver decide", "scenario/drivers.py", "decide"),
     ("observation + info", "scenario/env.py", "_observe"),

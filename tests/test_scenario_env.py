@@ -138,3 +138,32 @@ def test_bad_env_configs_raise_clear_errors():
     env.reset(seed=0)                 # stepping before reset is itself an error (tests/test_fuzz_inputs.py)
     with pytest.raises(ValueError, match="0..3"):
         env.step(7)
+
+
+@pytest.mark.parametrize("config", [None, {"preset": "shoulder"}, {"driver": "pusher", "time_limit": 30},
+                                    {"duration": 20, "ego_cruise": 9.0},
+                                    {"action": {"type": "continuous"}, "observation": {"type": "dict"},
+                                     "simulation_frequency": 20, "policy_frequency": 4},
+                                    {"preset": "passing-places", "scenario": {"view": "gap", "lookahead": 1.0}}])
+def test_the_config_parser_without_highway_env_reads_a_config_as_the_env_does(config):
+    """:mod:`narrow_road.scenario.env_config` (what the batched ``drive`` parses its config with) gives the
+    env's defaults, config, scenario, frames, step and kinds; a bad config the env's error."""
+    from narrow_road.scenario.env_config import default_config, parse
+    assert default_config() == NarrowRoadEnv.default_config()
+    env, p = NarrowRoadEnv(config=config), parse(config)
+    assert p.config == env.config and p.scenario == env.scenario and p.grid == env.grid
+    assert (p.frames, p.dt, p.step_seconds, p._action_kind, p._obs_kind) == \
+        (env.frames, env.dt, env.step_seconds, env._action_kind, env._obs_kind)
+
+
+@pytest.mark.parametrize("bad", [{"action": {"type": "joystick"}}, {"observation": {"type": "pixels"}},
+                                 {"scenario": {"bays": [[60, 30], [70, 30]]}}, {"preset": "autobahn"},
+                                 {"manual_control": True}, {"time_limit": -1}, {"time_limit": 5, "duration": 6},
+                                 {"simulation_frequency": 1, "policy_frequency": 2}, {"scenario": 3}])
+def test_the_config_parser_refuses_what_the_env_refuses(bad):
+    from narrow_road.scenario.env_config import parse
+    with pytest.raises(ScenarioConfigError) as want:
+        NarrowRoadEnv(config=bad)
+    with pytest.raises(ScenarioConfigError) as got:
+        parse(bad)
+    assert str(got.value) == str(want.value)

@@ -12,9 +12,11 @@ from narrow_road.cli.common import FORCE_HELP, console, fail, guard_out, print_j
 from narrow_road.cli.vocab import hidden, many, one
 from narrow_road.data.io import write_dataset
 from narrow_road.data.records import Dataset
-from narrow_road.experiments.parallel import make_executor
 from narrow_road.registry import SpecError
 from narrow_road.scenario import DEFAULT_DRIVER
+from narrow_road.scenario.drivers import DriverError, make_driver
+from narrow_road.scenario.evaluate import drive as run_drive, episode_record, resolve_agent, summarise
+from narrow_road.scenario.fidelity import FIDELITY_COLUMNS, fidelity as run_fidelity
 from narrow_road.scenario.road import ScenarioConfigError, preset
 from narrow_road.scenario.road import preset as make_preset
 
@@ -48,8 +50,6 @@ def _params(items: list[str] | None) -> dict:
 
 
 def _check(agent: str, driver: str, preset_name: str, params: dict):
-    from narrow_road.scenario.drivers import DriverError, make_driver  # loads highway-env (heavy): only when used
-    from narrow_road.scenario.evaluate import resolve_agent  # loads highway-env (heavy): only when used
     try:
         cfg = preset(preset_name)
     except ScenarioConfigError as e:
@@ -109,12 +109,12 @@ def drive(agent: str = typer.Option("careful", "--agent", help="agent SPEC drivi
     guard_out(out, [], force)
     driver = one("--humans", humans, driver=driver) or DEFAULT_DRIVER
     driver_param = many("--humans-param", humans_param, driver_param=driver_param)
-    from narrow_road.scenario.evaluate import drive as run_drive, episode_record, summarise  # loads highway-env (heavy): only when used
     params = _params(driver_param)
     _check(agent, driver, preset, params)
     executor = None
     if ray_address:
         try:
+            from narrow_road.experiments.parallel import make_executor  # multiprocessing: only when asked
             executor = make_executor(workers, ray_address)
         except Exception as e:  # noqa: BLE001 - Ray missing or the cluster unreachable: one line
             fail(f"--ray-address {ray_address}: {e}")
@@ -173,7 +173,6 @@ def fidelity(agent: Optional[List[str]] = typer.Option(None, "--agent",
     """
     agent = agent or ["careful"]
     driver = many("--humans", humans, driver=driver) or ["pusher", "yielder"]
-    from narrow_road.scenario.fidelity import FIDELITY_COLUMNS, fidelity as run_fidelity  # highway_env is heavy to import: loaded only when used
     overrides = {k: v for k, v in (("view", view), ("lookahead", lookahead), ("envelope", envelope))
                  if v is not None}
     try:

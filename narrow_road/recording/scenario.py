@@ -44,6 +44,7 @@ from narrow_road.recording.columns import ColumnBuffer, log_style
 from narrow_road.recording.grid import AGENT_BLUE, HUMAN_RED
 from narrow_road.scenario import DEFAULT_DRIVER
 from narrow_road.recording.stream import open_recording
+from narrow_road.scenario.evaluate import resolve_agent, run_episode
 from narrow_road.scenario.road import RoadGeometry
 
 ROAD_GREY = (110, 110, 110)
@@ -320,8 +321,6 @@ def record_scenario_episodes(stream: rr.RecordingStream, agent, env, episodes: i
     ``frames`` logs the rendered frame (the env must render ``rgb_array``).  ``progress(1)`` is called
     after each episode.
     """
-    from narrow_road.scenario.evaluate import run_episode  # loads highway-env (heavy): only when used
-
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -350,8 +349,6 @@ def cli_runner(agent: str, driver: str, preset_name: str, episodes: int, seed: i
                description: str | None = None):
     """For ``narrow-road record``: check the SPECs now (clear errors before any file is opened) and
     return ``run(out, progress) -> summaries``."""
-    from narrow_road.scenario.evaluate import resolve_agent  # loads highway-env (heavy): only when used
-
     env = make_scenario_env(preset_name, driver, frames=frames)
     env.reset(seed=int(seed))  # builds the road and the driver: bad presets / drivers raise here
     policy = resolve_agent(agent, env.grid)

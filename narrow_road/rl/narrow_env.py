@@ -37,6 +37,9 @@ from narrow_road.grid.rules import AGENT, N_ACTIONS, STAY
 from narrow_road.policy import Policy, as_action
 from narrow_road.rl.grid_env import GridEnvConfigError, check_beta, merge_config
 from narrow_road.scenario import DEFAULT_DRIVER
+from narrow_road.scenario.drivers import DriverError
+from narrow_road.scenario.evaluate import make_env     # (highway-env loads only when make_env builds the env)
+from narrow_road.scenario.pilot import GridPilot
 from narrow_road.scenario.road import ScenarioConfigError
 
 
@@ -73,9 +76,6 @@ class PilotDecisionEnv(gym.Env):
                                                             beta=beta, scenario=scenario, engine=engine), config)
             preset, driver, driver_params, beta, scenario, engine = (
                 kw["preset"], kw["driver"], kw["driver_params"], kw["beta"], kw["scenario"], kw["engine"])
-        from narrow_road.scenario.pilot import GridPilot  # loads highway-env (heavy): only when the env is built
-        from narrow_road.scenario.drivers import DriverError  # loads highway-env (heavy): only when built
-        from narrow_road.scenario.evaluate import make_env  # loads highway-env (heavy): only when built
         self.beta = check_beta(beta)
         self.preset, self.driver_spec = preset, driver
         if engine not in self.ENGINES:

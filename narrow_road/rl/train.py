@@ -48,6 +48,7 @@ from narrow_road.rl.algos import ALGO_CLASSES, ALGOS, CONTINUOUS_ONLY, algo_clas
 from narrow_road.rl.policies import SB3Policy, load_sb3_policy, observation_batch
 from narrow_road.rl.safe_load import load_model
 from narrow_road.scenario import DEFAULT_DRIVER
+from narrow_road.scenario.evaluate import drive, summarise
 from narrow_road.scenario.road import ScenarioConfigError, preset
 
 ENV_IDS = ("GridRoad-v0", "HumanSide-v0", "NarrowRoad-v0")
@@ -495,7 +496,6 @@ def distil_anchor(model, algo: str, anchor, cfg: GridConfig, epochs: int = 400, 
 def evaluate_drive(agent, driver: str, preset: str, episodes: int, seed: int) -> dict:
     """``scenario.evaluate.drive`` of one agent (Policy or SPEC) on seeds ``seed .. seed + episodes - 1``,
     summarised (rates with Wilson CIs, means with Student-t CIs)."""
-    from narrow_road.scenario.evaluate import drive, summarise  # loads highway-env (heavy): only when used
     rows = drive(agent, driver, preset, episodes, seed)
     out = summarise(rows)
     out.update(agent=agent if isinstance(agent, str) else getattr(agent, "name", "agent"), driver=driver,

@@ -14,7 +14,7 @@ bay), ``BAY``, ``TO_ROAD`` - and handles the pitfalls of doing this with highway
   left the bay cannot pull in again at the same spot (too little room before the bay end), so a
   grid policy's "up, then down again next step" would otherwise leave it standing on the road;
 * stop before the bay end (with room to get back onto the road), so highway-env never merges a car
-  back blindly at the end of a lane (its ``follow_road`` is switched off in :class:`NarrowVehicle`);
+  back blindly at the end of a lane (its ``follow_road`` is switched off in :class:`~narrow_road.scenario.vehicle.NarrowVehicle`);
 * never stop half-way through a lateral move (a standing car steers no more, and one left at an
   angle with its nose in the road is hit by the passing car): a move into the bay that reaches the
   planned stop point finishes at ``v_creep`` within the exit margin, "stay" while pulling out
@@ -54,10 +54,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from highway_env.vehicle.controller import ControlledVehicle
 
 from narrow_road.grid.rules import ADVANCE, AGENT, DOWN, STAY, UP
-from narrow_road.scenario.kinematics import bicycle, steering
+from narrow_road.scenario.kinematics import steering
 from narrow_road.scenario.road import ScenarioConfig, bay_lane, road_lane
 
 _INF = math.inf
@@ -85,56 +84,10 @@ class ControlParams:
     lat_margin: float = 0.5     # envelope: lateral slack of "in my path" (body overlap + this)
 
 
-class NarrowVehicle(ControlledVehicle):
-    """A highway-env car driven by a :class:`Controller` (set as ``pilot``).
-
-    ``side`` is the grid side (AGENT drives west, HUMAN east).  highway-env's automatic lane
-    following at the end of a lane is off, and the per-frame closest-lane search is replaced by the
-    controller's lane (a large part of highway-env's cost per frame).
-    """
-
-    def __init__(self, road, position, heading: float, speed: float, side: int, name: str = ""):
-        super().__init__(road, position, heading=heading, speed=speed,
-                         target_lane_index=road_lane(side), target_speed=speed)
-        self.side = side
-        self.name = name or ("agent" if side == AGENT else "human")
-        self.pilot: Controller | None = None
-        self.arrived = False
-        self.arrival_time: float | None = None
-        self.color = (50, 110, 230) if side == AGENT else (220, 60, 60)
-
-    def act(self, action=None) -> None:
-        if self.pilot is not None:
-            self.action = self.pilot.command(self)
-
-    def follow_road(self) -> None:  # the controller chooses lanes; never merge blindly
-        return
-
-    def step(self, dt: float) -> None:
-        """highway-env's ``Vehicle.step`` (clip_actions, kinematic bicycle, impact) in floats
-        (:func:`~narrow_road.scenario.kinematics.bicycle`)."""
-        self.clip_actions()
-        pos = self.position
-        x, y, self.heading, self.speed = bicycle(float(pos[0]), float(pos[1]), float(self.heading),
-                                                 float(self.speed), self.action["acceleration"],
-                                                 self.action["steering"], dt)
-        pos[0], pos[1] = x, y
-        if self.impact is not None:
-            self.position += self.impact
-            self.crashed = True
-            self.impact = None
-        self.on_state_update()
-
-    def on_state_update(self) -> None:
-        if self.road:
-            self.lane_index = self.target_lane_index
-            self.lane = self.road.network.get_lane(self.lane_index)
-
-
 class Controller:
     """Mode machine + targets of one car; ``apply(manoeuvre)`` at decisions, ``command`` each frame."""
 
-    def __init__(self, vehicle: NarrowVehicle, cfg: ScenarioConfig, cruise: float | None = None,
+    def __init__(self, vehicle, cfg: ScenarioConfig, cruise: float | None = None,
                  params: ControlParams | None = None, envelope: bool = False):
         self.v, self.cfg = vehicle, cfg
         self.envelope = bool(envelope)
@@ -334,7 +287,7 @@ class Controller:
         return self._bay_index[self.bay] if self.mode in (TO_BAY, BAY) else self._road_index
 
     # --- per frame ----------------------------------------------------------------------------
-    def command(self, vehicle: NarrowVehicle) -> dict:
+    def command(self, vehicle) -> dict:
         if self.raw is not None:
             return {"acceleration": float(self.raw[0]), "steering": float(self.raw[1])}
         p = self.p
@@ -411,5 +364,5 @@ class Controller:
                 "cruise": self.cruise, "deferred": self.deferred, "braking": self.braking}
 
 
-__all__ = ["Controller", "ControlParams", "NarrowVehicle", "ROAD", "TO_BAY", "BAY", "TO_ROAD",
+__all__ = ["Controller", "ControlParams", "ROAD", "TO_BAY", "BAY", "TO_ROAD",
            "MODE_NAMES", "MANOEUVRES"]

@@ -29,15 +29,14 @@ from highway_env.envs.common.abstract import AbstractEnv
 from narrow_road.grid.rules import ACTION_NAMES, AGENT, HUMAN, NONE, cell_name
 from narrow_road.policy import as_action
 from narrow_road.scenario.abstraction import Abstraction, cell_map, predicted_cells, stop_cells
-from narrow_road.scenario.controller import MODE_NAMES, ControlParams, Controller, NarrowVehicle
-from narrow_road.scenario import DEFAULT_DRIVER
+from narrow_road.scenario.controller import MODE_NAMES, ControlParams, Controller
 from narrow_road.scenario.drivers import make_driver
-from narrow_road.scenario.road import ScenarioConfig, ScenarioConfigError, build_road, preset
+from narrow_road.scenario.env_config import (TIME_LIMIT_ALIASES, UNUSED_HIGHWAY_KEYS, check_config,  # noqa: F401
+                                             config_keys, own_defaults, resolve_config)
+from narrow_road.scenario.road import ScenarioConfigError, build_road
+from narrow_road.scenario.vehicle import NarrowVehicle
 
 N_KIN = 7
-# highway-env AbstractEnv keys this env does not read (it drives both cars itself): not accepted
-UNUSED_HIGHWAY_KEYS = ("manual_control", "other_vehicles_type", "neighbour_vehicles_connected_lanes")
-TIME_LIMIT_ALIASES = ("duration",)   # highway-env's name of the episode length [s]
 KIN_FEATURES = ("present", "x", "y", "vx", "vy", "cos_h", "sin_h")
 OUTCOMES = ("passed", "collision", "deadlock", "timeout")
 
@@ -117,26 +116,7 @@ class NarrowRoadEnv(AbstractEnv):
         config = super().default_config()
         for unused in UNUSED_HIGHWAY_KEYS:   # highway-env keys this env never reads: rejected if given
             config.pop(unused, None)
-        config.update({
-            "time_limit": None,
-            "preset": "passing-place",
-            "scenario": {},
-            "driver": DEFAULT_DRIVER,
-            "driver_params": {},
-            "ego_cruise": None,
-            "action": {"type": "manoeuvre"},
-            "observation": {"type": "flat"},
-            "simulation_frequency": 10,
-            "policy_frequency": 2,
-            "collision_reward": -100.0,
-            "arrival_reward": 30.0,
-            "step_reward": -1.0,
-            "screen_width": 960,
-            "screen_height": 160,
-            "scaling": None,
-            "centering_position": [0.5, 0.5],
-            "offscreen_rendering": None,
-        })
+        config.update(own_defaults())     # (narrow_road.scenario.env_config: the same without highway-env)
         return config
 
     def configure(self, config: dict | None) -> None:
@@ -150,55 +130,26 @@ class NarrowRoadEnv(AbstractEnv):
 
     # --- spaces -----------------------------------------------------------------------------------
     def define_spaces(self) -> None:
-        c = self.config
-        if isinstance(c.get("scenario"), ScenarioConfig):
-            self.scenario = c["scenario"]
-        else:
-            scen = c.get("scenario") or {}
-            if not isinstance(scen, dict):
-                raise ScenarioConfigError(
-                    f"NarrowRoadEnv config['scenario'] must be a dict of ScenarioConfig field overrides or a "
-                    f"ScenarioConfig, got {scen!r}")
-            if c.get("time_limit") is not None and "duration" in scen:
-                raise ScenarioConfigError(
-                    "NarrowRoadEnv config['time_limit'] and config['scenario']['duration'] both set the time "
-                    "limit; give one")
-            self.scenario = preset(c.get("preset") or "passing-place", **dict(scen))
-        if c.get("time_limit") is not None:
-            self.scenario = self.scenario.with_(duration=float(c["time_limit"]))
-        self.grid = self.scenario.grid_config()
-        sim, pol = int(c["simulation_frequency"]), float(c["policy_frequency"])
-        if sim <= 0 or pol <= 0 or sim < pol:
-            raise ScenarioConfigError(
-                f"simulation_frequency ({sim}) and policy_frequency ({pol}) must be positive, simulation >= policy")
-        self.frames = max(1, int(sim // pol))
-        self.dt = 1.0 / sim
-        self.step_seconds = self.frames * self.dt
+        r = resolve_config(self.config)     # the scenario, grid, frames and kinds (and their errors)
+        self.scenario, self.grid, self.frames, self.dt = r.scenario, r.grid, r.frames, r.dt
+        self.step_seconds = r.step_seconds
         n = self.grid.n
         self.n_slots = 2 * n + 1
-        self._action_kind = (c.get("action") or {}).get("type", "manoeuvre")
-        if self._action_kind in ("manoeuvre", "DiscreteMetaAction", "discrete"):
-            self._action_kind = "manoeuvre"
+        self._action_kind = r.action_kind
+        if self._action_kind == "manoeuvre":
             self.action_space = spaces.Discrete(4)
-        elif self._action_kind in ("continuous", "ContinuousAction"):
-            self._action_kind = "continuous"
-            self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         else:
-            raise ScenarioConfigError(
-                f"config['action']['type'] must be 'manoeuvre' or 'continuous', got {self._action_kind!r}")
-        self._obs_kind = (c.get("observation") or {}).get("type", "flat")
+            self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self._obs_kind = r.obs_kind
         if self._obs_kind == "flat":
             low = np.concatenate([-np.ones(2 * N_KIN), np.zeros(4 * self.n_slots + 1)]).astype(np.float32)
             self.observation_space = spaces.Box(low, np.ones_like(low), dtype=np.float32)
-        elif self._obs_kind == "dict":
+        else:
             self.observation_space = spaces.Dict({
                 "kinematics": spaces.Box(-1.0, 1.0, shape=(2, N_KIN), dtype=np.float32),
                 "cells": spaces.MultiDiscrete([self.n_slots] * 4),
                 "time": spaces.Box(0.0, 1.0, shape=(1,), dtype=np.float32),
             })
-        else:
-            raise ScenarioConfigError(
-                f"config['observation']['type'] must be 'flat' or 'dict', got {self._obs_kind!r}")
         vmax = 1.5 * self.scenario.speed_limit
         self.obs_ranges = {"x": (0.0, float(self.scenario.road_length)), "y": self.scenario.y_range,
                            "vx": (-vmax, vmax), "vy": (-vmax, vmax), "cos_h": (-1.0, 1.0), "sin_h": (-1.0, 1.0)}
@@ -469,43 +420,6 @@ class NarrowRoadEnv(AbstractEnv):
     @property
     def vehicles(self) -> list:
         return self.cars
-
-
-def config_keys() -> tuple[str, ...]:
-    """The keys a NarrowRoadEnv config accepts (``duration`` is highway-env's name of ``time_limit``)."""
-    return tuple(sorted(NarrowRoadEnv.default_config())) + TIME_LIMIT_ALIASES
-
-
-def check_config(config: dict) -> dict:
-    """``config`` with every key checked (:class:`ScenarioConfigError` naming an unknown key and the
-    valid ones) and ``duration`` renamed ``time_limit``."""
-    valid = config_keys()
-    unknown = sorted((k for k in config if k not in valid), key=str)
-    if unknown:
-        hint = ""
-        if "manual_control" in unknown:
-            hint = (" (manual_control is not supported: the ego is driven through step(), the oncoming car by "
-                    "config['driver'])")
-        raise ScenarioConfigError(f"NarrowRoadEnv config has unknown key(s) {unknown}{hint}; valid: "
-                                  f"{', '.join(valid)}")
-    out = dict(config)
-    given = [k for k in ("time_limit", *TIME_LIMIT_ALIASES) if out.get(k) is not None]
-    if len(given) > 1 and len({float(out[k]) if _is_number(out[k]) else repr(out[k]) for k in given}) > 1:
-        raise ScenarioConfigError(f"NarrowRoadEnv config keys {given} both set the time limit; give one")
-    for alias in TIME_LIMIT_ALIASES:
-        if alias in out:
-            v = out.pop(alias)
-            if v is not None:
-                out["time_limit"] = v
-    t = out.get("time_limit")
-    if t is not None and (not _is_number(t) or not np.isfinite(float(t)) or float(t) <= 0):
-        raise ScenarioConfigError(f"NarrowRoadEnv config['time_limit'] must be a positive number of seconds "
-                                  f"or None, got {t!r}")
-    return out
-
-
-def _is_number(v) -> bool:
-    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
 
 
 class _Anchor:

@@ -8,29 +8,31 @@ manoeuvres in effect at every grid step, the scores, and the continuous details 
 """
 from __future__ import annotations
 
+
 import numpy as np
 
 from narrow_road.grid.rules import AGENT, HUMAN, GridConfig, parse_cell
 from narrow_road.policy import Policy
 from narrow_road.data.records import GameRecord
-from narrow_road.experiments.parallel import ProcessExecutor
 from narrow_road.stats import mean_ci, wilson_ci
 from narrow_road.registry import make_agent
 from narrow_road.scenario.abstraction import grid_log
 from narrow_road.scenario.batched.drive import drive_batched
 from narrow_road.scenario import DEFAULT_DRIVER
-from narrow_road.scenario.env import NarrowRoadEnv
 from narrow_road.scenario.pilot import GridPilot
 from narrow_road.scenario.policies import resolve_agent
 
 
 def make_env(preset_name: str = "passing-place", driver: str = DEFAULT_DRIVER, driver_params: dict | None = None,
-             scenario: dict | None = None, **config) -> NarrowRoadEnv:
+             scenario: dict | None = None, **config):
+    """The highway-env :class:`~narrow_road.scenario.env.NarrowRoadEnv` of these settings (the reference
+    engine; highway-env is imported here, not with this module: the batched ``drive`` does not need it)."""
+    from narrow_road.scenario.env import NarrowRoadEnv  # highway-env (~0.85 s): only for the reference engine
     return NarrowRoadEnv(config={"preset": preset_name, "driver": driver, "driver_params": driver_params or {},
                                  "scenario": scenario or {}, **config})
 
 
-def run_episode(env: NarrowRoadEnv, agent: str | Policy, seed: int, on_step=None) -> dict:
+def run_episode(env, agent: str | Policy, seed: int, on_step=None) -> dict:
     """One episode with the ego driven by a grid agent; returns the episode's summary row.
     ``on_step(env, obs, reward, info)`` is called after reset (reward None) and after every step."""
     env = env.unwrapped
@@ -154,7 +156,9 @@ def drive(agent: str, driver: str, preset_name: str = "passing-place", episodes:
         chunk = max(1, min(25, len(seeds) // (shares * 2) or 1))
         work = _worker
     jobs = [(agent, driver, preset_name, driver_params, seeds[i:i + chunk]) for i in range(0, len(seeds), chunk)]
-    executor = executor or ProcessExecutor(workers)
+    if executor is None:
+        from narrow_road.experiments.parallel import ProcessExecutor  # multiprocessing: only when it runs
+        executor = ProcessExecutor(workers)
     parts: list = [None] * len(jobs)
     for i, part, err in executor.map(work, jobs):
         if err is not None:

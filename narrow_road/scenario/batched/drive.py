@@ -20,7 +20,7 @@ from narrow_road.scenario.policies import resolve_agent
 def _chunk_rows(agent, driver, preset_name, seeds, driver_params, scenario, details: bool) -> list[dict]:
     M = len(seeds)
     config = {"preset": preset_name, "driver": driver, "driver_params": driver_params or {}, "scenario": scenario or {}}
-    sc, ref = scene_from_config(M, config)
+    sc, ref = scene_from_config(M, config, reference=False)     # no highway-env
     grid, cfg = sc.grid, sc.cfg
     sc.reset_envs(np.arange(M), seeds)
     policy = resolve_agent(agent, grid)

@@ -456,11 +456,15 @@ class BatchedScene:
 
     # --- reset ------------------------------------------------------------------------------------
     def seed_envs(self, idx, seeds) -> None:
-        """Seed envs like ``gym.Env.reset(seed=...)`` (None: keep the env's generator)."""
-        from gymnasium.utils import seeding  # gymnasium is heavy to import: loaded only when used
+        """Seed envs like ``gym.Env.reset(seed=...)`` (None: keep the env's generator): gymnasium's
+        ``seeding.np_random`` - a PCG64 generator on the seed's SeedSequence - without importing
+        gymnasium (~0.2 s; ``tests/test_scenario_batched.py`` checks the two give the same generator)."""
         for i, s in zip(np.asarray(idx).tolist(), seeds):
+            if s is not None and int(s) < 0:
+                raise ValueError(f"Seed must be greater or equal to zero, actual value: {s}")
             if s is not None or self.np_random[i] is None:
-                self.np_random[i], _ = seeding.np_random(None if s is None else int(s))
+                self.np_random[i] = np.random.Generator(np.random.PCG64(np.random.SeedSequence(
+                    None if s is None else int(s))))
 
     def reset_envs(self, idx, seeds=None) -> None:
         """Start new episodes in envs ``idx`` (seeds per env as ``reset(seed=...)``, None: go on)."""
