@@ -76,3 +76,34 @@ def test_training_is_mlp_policys(algo, tmp_path):
         want = model.policy.get_distribution(model.policy.obs_to_tensor(obs)[0], **kw).distribution.logits
         got = loaded.policy.get_distribution(loaded.policy.obs_to_tensor(obs)[0], **kw).distribution.logits
     assert th.equal(want, got)
+
+
+def test_lean_masked_categorical_is_sb3_contribs():
+    from sb3_contrib.common.maskable.distributions import MaskableCategoricalDistribution
+
+    from narrow_road.rl.onehot import train_policy
+    lean = train_policy("maskable-ppo", spaces.MultiDiscrete([3]))(
+        spaces.MultiDiscrete([3]), spaces.Discrete(4), lambda _: 1e-3).action_dist
+    assert type(lean).__name__ == "LeanMaskableCategoricalDistribution"
+    ref = MaskableCategoricalDistribution(4)
+    g = th.Generator().manual_seed(0)
+    logits = th.randn(64, 4, generator=g) * 3
+    masks = th.rand(64, 4, generator=g) < 0.7
+    masks[:, 1] = True                                     # stay is always legal
+    masks[0] = True
+    for m in (masks.numpy(), masks, None):
+        d1, d2 = ref.proba_distribution(logits), lean.proba_distribution(logits)
+        if m is not None:
+            d1.apply_masking(m)
+            d2.apply_masking(m)
+        for f in ("logits", "probs"):
+            assert th.equal(getattr(d1.distribution, f), getattr(d2.distribution, f)), f
+        assert th.equal(d1.entropy(), d2.entropy()) and th.equal(d1.mode(), d2.mode())
+        th.manual_seed(1)
+        a1 = d1.sample()
+        th.manual_seed(1)
+        assert th.equal(a1, d2.sample()) and th.equal(d1.log_prob(a1), d2.log_prob(a1))
+    d2 = lean.proba_distribution(logits)
+    d2.apply_masking(masks)
+    d2.apply_masking(None)                                 # masks removed: the unmasked distribution
+    assert th.equal(d2.distribution.logits, ref.proba_distribution(logits).distribution.logits)

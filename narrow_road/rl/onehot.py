@@ -1,14 +1,19 @@
-"""The MLP policies SB3 trains here, with a ``MultiDiscrete`` observation's one-hot built in one scatter.
+"""The MLP policies SB3 trains here: SB3's ``MlpPolicy`` numbers, two of its per-step costs cut.
 
-SB3 feeds a ``MultiDiscrete`` observation (GridRoad-v0's and the pilot-epoch env's four cells) to its
-network as the concatenated one-hots of its entries, built per forward pass from a ``split``, one
-``one_hot`` per entry and a ``cat`` (``stable_baselines3.common.preprocessing.preprocess_obs``) - about an
-eighth of a small net's forward pass on four envs, paid at every rollout step and every minibatch.  The
-policies here build the same one-hot with one ``scatter_`` into zeros: the network, its input and so its
-numbers are SB3's ``MlpPolicy``'s exactly (the same parameters after training from the same seed,
-``tests/test_rl_onehot.py``); only the time differs.  A trained model is saved with its observation space
-and loads as a plain ``MlpPolicy`` (:mod:`narrow_road.rl.safe_load` always rebuilds ``MlpPolicy``), so
-nothing that plays or resumes a model depends on this module.
+* SB3 feeds a ``MultiDiscrete`` observation (GridRoad-v0's and the pilot-epoch env's four cells) to its
+  network as the concatenated one-hots of its entries, built per forward pass from a ``split``, one
+  ``one_hot`` per entry and a ``cat`` (``stable_baselines3.common.preprocessing.preprocess_obs``): about an
+  eighth of a small net's forward pass on four envs, paid at every rollout step and every minibatch.  The
+  policies here build the same tensor with one ``scatter_`` into zeros.
+* sb3-contrib's masked categorical (MaskablePPO) makes three torch ``Categorical`` objects per forward
+  pass (its logits normalised three times, each validated); the masked result needs one
+  (:class:`LeanMaskableCategoricalDistribution`, built inside :func:`train_policy`).
+
+The network, its input and so its numbers are ``MlpPolicy``'s exactly: the same parameters after
+training from the same seed, the same logits, samples, log-probabilities and entropies
+(``tests/test_rl_onehot.py``); only the time differs.  A trained model is saved with its observation
+space and loads as a plain ``MlpPolicy`` (:mod:`narrow_road.rl.safe_load` always rebuilds ``MlpPolicy``),
+so nothing that plays or resumes a model depends on this module.
 
 :func:`train_policy` is the policy argument :mod:`narrow_road.rl.train` (and the PPO rows of
 ``scripts/bench_scenario.py``) hand SB3: one of these classes for PPO, A2C and MaskablePPO on a
@@ -53,13 +58,61 @@ class CellsActorCriticPolicy(ActorCriticPolicy, _ScatterOneHot):
 
 
 def _maskable_class():
-    from sb3_contrib.common.maskable.policies import MaskableActorCriticPolicy  # sb3-contrib: only when used
+    from sb3_contrib.common.maskable.distributions import (  # sb3-contrib is heavy to import: only when used
+        MaskableCategorical, MaskableCategoricalDistribution)
+    from sb3_contrib.common.maskable.policies import MaskableActorCriticPolicy  # (the same)
+    from torch.distributions import Categorical
+
+    class LeanMaskableCategoricalDistribution(MaskableCategoricalDistribution):
+        """sb3-contrib's masked categorical, built once when masks follow: its ``MaskableCategorical`` is
+        made from the logits (normalised twice: torch's ``Categorical`` normalises them and the unmasked
+        re-init does again) and re-made when masked (normalised a third time) - three ``Categorical``
+        inits per forward pass.  Here the distribution waits for the masks: with masks it is made once,
+        ``normalise(where(mask, normalise(logits), -1e8))`` - the very tensor sb3-contrib ends with;
+        without, sb3-contrib's own object is made when first read.  The same logits, probabilities,
+        samples, log-probabilities and entropies (``tests/test_rl_onehot.py``)."""
+
+        def __init__(self, action_dim: int):
+            self._dist = self._logits = None
+            super().__init__(action_dim)
+
+        @property
+        def distribution(self):
+            if self._dist is None and self._logits is not None:
+                self._dist = MaskableCategorical(logits=self._logits)
+            return self._dist
+
+        @distribution.setter
+        def distribution(self, dist):
+            self._dist, self._logits = dist, None
+
+        def proba_distribution(self, action_logits):
+            self._dist, self._logits = None, action_logits.view(-1, self.action_dim)
+            return self
+
+        def apply_masking(self, masks) -> None:
+            if masks is None or self._dist is not None or self._logits is None:
+                self.distribution.apply_masking(masks)
+                return
+            logits, self._logits = self._logits, None
+            d = MaskableCategorical.__new__(MaskableCategorical)
+            d._original_logits = orig = logits - logits.logsumexp(dim=-1, keepdim=True)   # Categorical's
+            d.masks = th.as_tensor(masks, dtype=th.bool, device=orig.device).reshape(orig.shape)
+            Categorical.__init__(d, logits=th.where(d.masks, orig, th.tensor(-1e8, dtype=orig.dtype,
+                                                                              device=orig.device)))
+            self._dist = d
 
     class CellsMaskableActorCriticPolicy(MaskableActorCriticPolicy, _ScatterOneHot):
-        """sb3-contrib's ``MlpPolicy`` for MaskablePPO with the one-hot of :class:`_ScatterOneHot`."""
+        """sb3-contrib's ``MlpPolicy`` for MaskablePPO with the one-hot of :class:`_ScatterOneHot` and the
+        masked categorical built once (:class:`LeanMaskableCategoricalDistribution`)."""
 
-    CellsMaskableActorCriticPolicy.__module__ = __name__
-    CellsMaskableActorCriticPolicy.__qualname__ = "CellsMaskableActorCriticPolicy"
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            if type(self.action_dist) is MaskableCategoricalDistribution:   # (its action_net is built: no state)
+                self.action_dist = LeanMaskableCategoricalDistribution(self.action_dist.action_dim)
+
+    for c in (CellsMaskableActorCriticPolicy, LeanMaskableCategoricalDistribution):
+        c.__module__, c.__qualname__ = __name__, c.__name__
     return CellsMaskableActorCriticPolicy
 
 
