@@ -87,6 +87,29 @@ def steps_per_second(env, action, steps: int) -> float:
     return steps / (time.perf_counter() - t0)
 
 
+def interleaved_rates(envs: dict, action, steps: dict, blocks: int = 6) -> dict:
+    """Env steps per wall-second and per CPU-second of this process for each env of ``envs`` (name -> env),
+    stepped in alternating blocks in one run (``steps[name]`` steps each over ``blocks`` blocks, the order
+    reversed every other block, reset on episode end), so a change of load falls on all of them alike;
+    {name: (wall rate, CPU rate)}."""
+    for e in envs.values():
+        e.reset(seed=0)
+    wall = dict.fromkeys(envs, 0.0)
+    cpu = dict.fromkeys(envs, 0.0)
+    names = list(envs)
+    for b in range(blocks):
+        for name in (names if b % 2 == 0 else names[::-1]):
+            env, n = envs[name], steps[name] // blocks
+            w0, c0 = time.perf_counter(), time.process_time()
+            for _ in range(n):
+                _, _, term, trunc, _ = env.step(action)
+                if term or trunc:
+                    env.reset()
+            wall[name] += time.perf_counter() - w0
+            cpu[name] += time.process_time() - c0
+    return {k: (steps[k] // blocks * blocks / wall[k], steps[k] // blocks * blocks / max(cpu[k], 1e-9)) for k in envs}
+
+
 def episode_wall(seconds: float = 30.0, repeats: int = 5) -> float:
     """Wall time of a NarrowRoad episode of ``seconds`` simulated seconds (the ego stays put, so the
     episode runs its full length; the pusher drives up and waits)."""
@@ -465,13 +488,18 @@ def fast_rows(nr_sps: float, args) -> None:
     from narrow_road.scenario.fast import FastRoadEnv
     sec = args.batched_seconds
     fast = FastRoadEnv()
-    f_sps = steps_per_second(fast, 0, args.steps * 5)
+    # the fast path and the highway-env single env in alternating blocks of one run (per wall- and CPU-second)
+    rates = interleaved_rates({"fast": fast, "highway": gym.make("narrow_road/NarrowRoad-v0").unwrapped}, 0,
+                              {"fast": args.steps * 5, "highway": args.steps})
+    (f_sps, f_cpu), (h_sps, h_cpu) = rates["fast"], rates["highway"]
     v1 = batched_rate(1, sec, engine="auto")
-    print(f"fast path NarrowRoad-v0 (FastRoadEnv)      : {f_sps:9.0f} env steps/s  {f_sps / nr_sps:5.1f}x the single env "
-          f"(target >= 20k steps/s)")
+    print(f"fast path NarrowRoad-v0 (FastRoadEnv)      : {f_sps:9.0f} env steps/s  {f_sps / h_sps:5.1f}x the single env "
+          f"(target >= 20k steps/s); per CPU-second {f_cpu:.0f} vs {h_cpu:.0f} ({f_cpu / h_cpu:.1f}x), "
+          f"load {os.getloadavg()[0]:.1f}")
     print(f"make_vec NarrowRoad-v0 x1 (fast engine)     : {v1:9.0f} env steps/s  {v1 / nr_sps:5.1f}x the single env")
     benchjson.row("scenario.fast.steps", "NarrowRoad-v0 scalar fast path (FastRoadEnv), one env", f_sps, "env steps/s",
-                  peer=nr_sps, peer_name="NarrowRoad-v0 highway-env", target=">= 20000")
+                  peer=h_sps, peer_name="NarrowRoad-v0 highway-env", target=">= 20000", per_cpu_second=f_cpu,
+                  peer_per_cpu_second=h_cpu)
     benchjson.row("scenario.fast.make-vec-1", "make_vec(NarrowRoad-v0, num_envs=1), fast engine", v1, "env steps/s",
                   peer=nr_sps, peer_name="NarrowRoad-v0 highway-env")
     d_fast, d_hw = decision_rate("fast", sec), decision_rate("highway", sec)

@@ -476,10 +476,43 @@ class FastRoadEnv(gym.Env):
         at = (self._memo_key, ctrl.mode, self.done)          # what the ego's mask is a function of
         if self._mask_at != at:
             self._mask_at = at
-            self._mask_list = ([False, True, False, False] if self.cars[AGENT].arrived or self.done
-                               else ctrl.available_list())
+            if self.cars[AGENT].arrived or self.done:
+                self._mask_list = [False, True, False, False]
+            elif ctrl.mode == ROAD:               # Controller.available_list on the road
+                self._mask_list = [True, True, self._down_reachable(ctrl) >= 0, False]
+            else:
+                self._mask_list = ctrl.available_list()
             self._mask_arr = None
         return self._mask_list
+
+    def _down_reachable(self, ctrl: Controller) -> int:
+        """:meth:`Controller.down_reachable` of a car on the road: its statements (``progress``,
+        ``stop_p``, ``bay_stop_p`` over the other car) in locals, ``pull_over_distance`` itself."""
+        car = ctrl.v
+        x = car.position[0]
+        fwd = ctrl.dir > 0
+        road_length = ctrl.cfg.road_length
+        p = float(x) if fwd else float(road_length - x)
+        speed = max(car.speed, 0.0)
+        need = None
+        pp = ctrl.p
+        for k, (p0, p1) in enumerate(ctrl._bays_p):
+            if p0 - 1.5 <= p:
+                if need is None:
+                    need = ctrl.pull_over_distance(speed)
+                stop = p1 - LENGTH / 2 - pp.exit_margin               # stop_p(k)
+                if p + need <= stop:
+                    if ctrl.envelope:                                  # bay_stop_p(k): a car in the bay ahead
+                        for o in car.road.vehicles:
+                            if o is car or float(o.position[1]) <= ctrl._half_off:
+                                continue
+                            ox = float(o.position[0])
+                            po = ox if fwd else float(road_length - ox)
+                            if po > p and p0 - LENGTH <= po <= p1 + LENGTH:
+                                stop = min(stop, po - (LENGTH + LENGTH) / 2 - pp.margin - pp.exit_margin)
+                    if p + need <= stop:
+                        return k
+        return -1
 
     # the single env's own record of a side's decision (it reads only ``decisions`` and ``time``)
     note_decision = NarrowRoadEnv.note_decision
@@ -541,7 +574,16 @@ class FastRoadEnv(gym.Env):
         self._simulate_frames()
         self.steps += 1
         now, view = self._scene_cells()
-        self.abstraction.update(now[0], now[1], self.time, view[0], view[1])
+        if self._level:
+            # Abstraction.update with the default view: the cells are ints already (CellMap.cell, the goal
+            # cells, _level_cells), so the tuples are appended as they are
+            ab = self.abstraction
+            ab.history.append(now)
+            ab.predicted.append(view[0])
+            ab.own.append(now)
+            ab.time = float(self.time)
+        else:
+            self.abstraction.update(now[0], now[1], self.time, view[0], view[1])
         terminated = self.crashed or (ego.arrived and human.arrived)
         truncated = (not terminated) and self.time >= self._time_limit - 1e-9
         if terminated:
@@ -740,6 +782,22 @@ class FastRoadEnv(gym.Env):
         dir_a, dir_b = ego_ctrl.dir, hum_ctrl.dir
         tgt_a, tgt_b = ego.target_speed, human.target_speed
         brk_a, brk_b = ego_ctrl.braking, hum_ctrl.braking
+        # far apart, no envelope can cap a speed within this step and the collision test cannot start: each
+        # car's speed stays within |v| + a T (|acceleration| <= max(a_max, b_max): the controller's clip, a
+        # continuous action's scaling), so the gap closes by at most (|va| + |vb| + 2 a T) T over the step's
+        # T; then 2 b room stays above v_t (v_t + 2 |v_other|) + 1e-6 (the envelope's own no-cap test) and
+        # the centre distance above the collision pre-check's radius, with 1 m (m^2/s^2) to spare
+        far = False
+        if ia is None and ib is None:
+            span = (frames - f) * dt
+            a_top = a_max if a_max > b_max else b_max
+            va_top, vb_top = abs(va) + a_top * span, abs(vb) + a_top * span
+            closing = (va_top + vb_top) * span
+            if env_a and two_b * (dir_a * (xb - xa) - half - margin - closing) > vt0_a * (vt0_a + 2 * vb_top) + 1.0:
+                env_a = False
+            if env_b and two_b * (dir_b * (xa - xb) - half - margin - closing) > vt0_b * (vt0_b + 2 * va_top) + 1.0:
+                env_b = False
+            far = abs(xb - xa) - closing > near + va_top * dt + 1.0
         a_on = h_on = True
         stop = still = False
         while f < frames:
@@ -904,7 +962,7 @@ class FastRoadEnv(gym.Env):
                     ib = None
             # --- the pair's collision test ---
             dx, dy = xb - xa, yb - ya
-            if not sqrt(dx * dx + dy * dy) > near + va * dt:           # collide()'s pre-check
+            if not far and not sqrt(dx * dx + dy * dy) > near + va * dt:   # collide()'s pre-check
                 inter, will, tr = collide_(xa, ya, ha, va, xb, yb, hb, vb, dt)
                 if will:
                     ia = (tr[0] / 2, tr[1] / 2)
