@@ -24,6 +24,7 @@ from __future__ import annotations
 import numpy as np
 import torch as th
 from gymnasium import spaces
+from torch.distributions import Categorical
 from stable_baselines3.common.policies import ActorCriticPolicy, BaseModel
 from stable_baselines3.common.preprocessing import preprocess_obs
 
@@ -61,7 +62,6 @@ def _maskable_class():
     from sb3_contrib.common.maskable.distributions import (  # sb3-contrib is heavy to import: only when used
         MaskableCategorical, MaskableCategoricalDistribution)
     from sb3_contrib.common.maskable.policies import MaskableActorCriticPolicy  # (the same)
-    from torch.distributions import Categorical
 
     class LeanMaskableCategoricalDistribution(MaskableCategoricalDistribution):
         """sb3-contrib's masked categorical, built once when masks follow: its ``MaskableCategorical`` is
