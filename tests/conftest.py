@@ -10,6 +10,12 @@ import pytest
 # (read by rich when narrow_road.cli creates its consoles, so set before any test imports it)
 os.environ["COLUMNS"] = "200"
 
+# BLAS on one thread, as the toolkit runs it (narrow_road/__init__.py: the same setdefault, so an
+# OPENBLAS_NUM_THREADS given wins): that only reaches a process that has not loaded numpy yet, and the test
+# modules import numpy before narrow_road, so the tests ran OpenBLAS with a worker thread per core, whose
+# wake-ups on 2 shared cores cost most of a small L-BFGS fit's time (tests/test_humans_adaptive.py: 3x)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

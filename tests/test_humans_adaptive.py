@@ -23,6 +23,7 @@ from narrow_road.policy import Observation
 from narrow_road.registry import make_agent
 
 CFG = GridConfig()
+SHORT = GridConfig(max_steps=20)    # the study's board in games of at most 20 steps: shorter chains and fits
 F = ADAPTIVE_FEATURES.index
 N_MARKOV = N_ADAPTIVE - len(ADAPT_FEATURES)
 
@@ -80,12 +81,13 @@ def test_policy_summary_is_the_logs_summary_and_compaction_keeps_it():
 
 
 def test_exact_outcomes_on_the_augmented_chain_match_the_engine():
-    m = AdaptiveHumans(CFG, _model(2, K=2), [0.5, 0.5])
+    cfg = SHORT
+    m = AdaptiveHumans(cfg, _model(2, K=2), [0.5, 0.5])
     for spec in ("semi-careful",):
-        base = Chain.build(CFG, agent_probs_on(CFG, make_agent(spec, CFG)))
+        base = Chain.build(cfg, agent_probs_on(cfg, make_agent(spec, cfg)))
         assert len(augment_chain(base).agent_p) == N_SUMMARY * len(base.agent_p)
         mom = exact_outcomes(m, base)
-        e = run_episodes(CFG, make_agent(spec, CFG), m, 2000, 3, record=False).episodes
+        e = run_episodes(cfg, make_agent(spec, cfg), m, 2000, 3, record=False).episodes
         assert abs(mom["agent_score"] - e.agent_score.mean()) < 4 * e.agent_score.std() / np.sqrt(len(e))
         pc = (e.outcome == COLLISION).mean()
         assert abs(mom["collision"] - pc) < 4 * np.sqrt(pc * (1 - pc) / len(e)) + 1e-9
@@ -93,7 +95,7 @@ def test_exact_outcomes_on_the_augmented_chain_match_the_engine():
     # the summary matters: without the adaptive coefficients the exact outcome differs
     flat = _model(2, K=2)
     flat[:, N_MARKOV:] = 0.0
-    assert abs(exact_outcomes(AdaptiveHumans(CFG, flat, [0.5, 0.5]), base)["collision"] - mom["collision"]) > 0.01
+    assert abs(exact_outcomes(AdaptiveHumans(cfg, flat, [0.5, 0.5]), base)["collision"] - mom["collision"]) > 0.01
 
 
 def test_without_adaptive_coefficients_it_is_the_markov_logit():
@@ -132,20 +134,21 @@ def test_no_timeout_prior_gradient_is_exact_on_the_augmented_chain():
 
 
 def test_fit_learns_the_adaptation_from_agents_that_push_and_that_wait():
-    truth = AdaptiveHumans(CFG, _model(4, K=1, adapt=3.0))
+    cfg = SHORT
+    truth = AdaptiveHumans(cfg, _model(4, K=1, adapt=3.0))
     games = []
     for k, spec in enumerate(("aggressive", "semi-careful")):
-        r = run_episodes(CFG, make_agent(spec, CFG), truth, 60, 10 + k, record=True)
+        r = run_episodes(cfg, make_agent(spec, cfg), truth, 40, 10 + k, record=True)
         for g in r.dataset.games:
             g.behavior = spec
         games += r.dataset.games
     ds = Dataset(games)
-    fitted = fit_adaptive(ds, CFG, FitConfig(types=1, ridge=0.3, no_timeout=0.0, max_iter=80))
+    fitted = fit_adaptive(ds, cfg, FitConfig(types=1, ridge=0.3, no_timeout=0.0, max_iter=40))
     assert fitted.theta[0, F("push_way"), DOWN] - fitted.theta[0, F("push_way"), ADVANCE] > 1.0
     assert fitted.meta["fit"]["types"] == 1 and fitted.meta["fitted_on"]["games"] == len(games)
-    mv = adaptive_moves(games, CFG)
+    mv = adaptive_moves(games, cfg)
     assert mv.X.shape == (sum(g.steps for g in games), N_ADAPTIVE)
-    assert fitted.game_loglik(games).sum() > AdaptiveHumans(CFG, np.zeros((1, N_ADAPTIVE, 4))).game_loglik(games).sum()
+    assert fitted.game_loglik(games).sum() > AdaptiveHumans(cfg, np.zeros((1, N_ADAPTIVE, 4))).game_loglik(games).sum()
     assert resolve("adaptive").refitted
 
 
