@@ -192,13 +192,15 @@ def test_the_default_ensemble_played_for_all_envs_at_once_equals_single_envs(mon
 @pytest.mark.parametrize("beta", [1.0, 0.0])
 def test_a_deterministic_human_s_waits_read_from_one_table_equal_single_envs(monkeypatch, fused, beta):
     """With a deterministic table human and whole-number rewards the parked agent's wait is read from a table
-    played out once for every (parked state, step): the same episodes, timeouts during the wait included."""
+    played out once for every (parked state, step) - on the fused table folded into the step itself: the same
+    episodes, timeouts during the wait included (a short cap: waits that reach it are put right)."""
     from narrow_road.rl import grid_vector
     if not fused:
         monkeypatch.setattr(grid_vector, "FUSED_MAX", 0)
-    n, kw = 24, dict(max_steps=11, beta=beta, humans="agent:semi-careful")
+    n, kw = 24, dict(max_steps=7, beta=beta, humans="agent:semi-careful")
     ref = gym.make_vec("narrow_road/GridRoad-v0", num_envs=n, vectorization_mode="sync", **kw)
     own = GridRoadVectorEnv(n, **kw)
     assert own._parked is not None and own._mv.fused is fused
+    assert fused is (own._lean is not None and "dt" in own._lean)     # the waits folded into the step
     assert _step_both(ref, own, 40) > 30
     assert GridRoadVectorEnv(2, beta=0.3, humans="agent:semi-careful")._parked is None   # fractional rewards

@@ -95,13 +95,13 @@ class RowStreams:
         """Row ``i``'s next uniform's position in its row of :attr:`buf` (``block``: none left)."""
         return self.at.item(i) - i * self.K
 
-    def _fill(self, i: int) -> None:
+    def _fill(self, i: int, full: bool = False) -> None:
         """Top row ``i``'s block up: its unused uniforms move to the front of the new block, followed by the
-        next ``k`` of its generator (the block size, doubling up to what fits)."""
+        next ``k`` of its generator (the block size, doubling up to what fits; ``full``: all that fits)."""
         K = self.K
         p = self.ptr(i)
         r = K - p
-        k = min(2 * self.size.item(i), K - r)
+        k = K - r if full else min(2 * self.size.item(i), K - r)
         if k <= 0:
             return
         self.size[i] = k
@@ -131,12 +131,25 @@ class RowStreams:
         self.budget -= 1
         return self._flat.take(a)
 
+    def uniforms(self, rows: np.ndarray, m: int) -> np.ndarray:
+        """The next ``m`` uniforms of each row of ``rows``, as ``(len(rows), m)`` (row ``r``'s in order)."""
+        a = self.at[rows]
+        low = a + m > self._base[rows] + self.K
+        if np.count_nonzero(low):
+            for i in rows[low].tolist():
+                while self.ptr(i) + m > self.K:
+                    self._fill(i)
+            a = self.at[rows]
+        self.at[rows] = a + m
+        self.budget -= m
+        return self._flat.take(a[:, None] + np.arange(m))
+
     def _refill(self) -> None:
         """Top up every row with less than half a block left; the budget is then the fewest uniforms any row
         has left (rows drift apart, so topping up early keeps these passes rare)."""
         left = self._base + self.K - self.at
         for i in (left < self.K // 2).nonzero()[0].tolist():
-            self._fill(i)
+            self._fill(i, full=True)
         self.budget = int((self._base + self.K - self.at).min())
 
     def uniform_one(self, i: int) -> float:
@@ -303,12 +316,19 @@ class EnsembleDraws:
     plain: np.ndarray          # member -> its class when it has no types (-1: typed)
     names: np.ndarray          # member -> its name (info["participant"]["type"])
 
-    def draw(self, streams: RowStreams, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(class, member) of each game of ``rows``, drawn as their resets draw them."""
-        types = [(i, np.minimum(np.searchsorted(cw, streams.uniform(rows) * cw[-1], side="right"), len(cls) - 1),
-                  cls) for i, cw, cls in self.typed]
+    def draw(self, streams: RowStreams, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """(class, member) of each game of ``rows``, drawn as their resets draw them: each game's uniforms
+        (one per typed member, then the member's) taken at once; member None: the ensemble has one member
+        (its uniform is drawn all the same)."""
+        u = streams.uniforms(rows, len(self.typed) + 1)
+        types = [(i, np.minimum(np.searchsorted(cw, u[:, c] * cw[-1], side="right"), len(cls) - 1), cls)
+                 for c, (i, cw, cls) in enumerate(self.typed)]
         cw = self.member_cw
-        member = np.minimum(np.searchsorted(cw, streams.uniform(rows) * cw[-1], side="right"), len(cw) - 1)
+        if len(cw) == 1:
+            if types:
+                return types[0][2].take(types[0][1]), None
+            return np.full(len(rows), self.plain[0]), None
+        member = np.minimum(np.searchsorted(cw, u[:, -1] * cw[-1], side="right"), len(cw) - 1)
         q = self.plain.take(member)
         for i, typ, cls in types:
             sel = member == i
@@ -730,30 +750,102 @@ class GridRoadVectorEnv(GridVectorBase):
     def _lean_tables(self):
         """The tables of :meth:`_step_lean` (None: every step goes through the general path).  It plays a
         table human (its states all tabled), the local uniform human and an ensemble whose draws are
-        :class:`EnsembleDraws`, on the fused step table.  A deterministic human's move is folded into the
-        step tables (key ``(last * (S + 1) + j) * 4 + agent's action``), so a step is the agent's action and
-        one gather per column."""
+        :class:`EnsembleDraws`, on the fused step table.  Its states are *compact*: only the velocity states
+        a game can be in (those running games reach, where they end, the sentinel last), renumbered ``r``, so
+        every table it gathers from is a few hundred kB and stays in cache (the velocity-state tables are
+        tens of MB, and a gather from them is mostly cache misses).  A deterministic human's move is folded
+        into the step tables (key ``(last * R + r) * 4 + agent's action``), so a step is the agent's action
+        and one gather per column; otherwise the key is ``(last * R + r) * 16 + 4 * agent's + human's``."""
         mv, mode = self._mv, self._mode
         if not mv.fused or self._check_known or (mode == "ensemble" and self._ens_draws is None) \
                 or mode not in ("table", "uniform", "ensemble"):
             return None
+        run = self._reachable()
+        a2 = np.arange(16)
+        k_run = (np.arange(2)[:, None, None] * mv.loff + run[None, :, None] * 16 + a2[None, None, :]).ravel()
+        states = np.unique(np.concatenate([run, mv.to.take(k_run), [mv.S]]))     # the sentinel S is the last
+        R = len(states)
+        r_of_j = np.full(mv.S + 1, -1, np.int64)
+        r_of_j[states] = np.arange(R)
+        fold = mode == "table" and self._htab.deterministic
+        if fold:                                    # per (last, r, agent's action): the human's move folded in
+            L, r, aa = (x.ravel() for x in np.meshgrid(np.arange(2), np.arange(R), np.arange(4), indexing="ij"))
+            k = L * mv.loff + states[r] * 16 + aa * 4 + np.maximum(self._htab.action.take(states[r]), 0)
+        else:
+            L, r, aa = (x.ravel() for x in np.meshgrid(np.arange(2), np.arange(R), np.arange(16), indexing="ij"))
+            k = L * mv.loff + states[r] * 16 + aa
+        to = r_of_j.take(mv.to.take(k))
+        to[to < 0] = R - 1            # from where a game ends (never stepped from: it waits in the sentinel)
         # per key: the next state, the outcome code, the illegal flag and one row of both score changes and
         # the reward (one gather for the three)
-        cols = {"to": mv.to, "code": mv.code, "illegal": mv.illegal,
-                "F": np.stack([mv.d_agent, mv.d_human, self._reward, np.zeros_like(self._reward)], axis=1)}
-        if mode == "table" and self._htab.deterministic:
-            L, jj, aa = (x.ravel() for x in np.meshgrid(np.arange(2), np.arange(mv.S + 1), np.arange(4),
-                                                        indexing="ij"))
-            k = L * mv.loff + jj * 16 + aa * 4 + self._htab.action.take(jj)
-            tabs = {name: np.ascontiguousarray(c.take(k, axis=0)) for name, c in cols.items()}
-            tabs.update(fold=True, stride=4, loff=(mv.S + 1) * 4)
-            return tabs
-        tabs = dict(cols, fold=False, stride=16, loff=mv.loff)
-        if mode == "ensemble":
+        tabs = {"to": to, "code": mv.code.take(k), "illegal": mv.illegal.take(k), "reward": self._reward.take(k),
+                "scores": np.stack([mv.d_agent.take(k), mv.d_human.take(k)], axis=1),
+                "fold": fold, "stride": 4 if fold else 16, "loff": R * (4 if fold else 16),
+                "j": states, "j_list": states.tolist(), "r_of_j": r_of_j, "r0": int(r_of_j[mv.j0]), "R": R,
+                "obs": self._obs_tab.take(states, axis=0), "mask": self._mask_tab.take(states, axis=0)}
+        if self._parked is not None:
+            tabs["ppos"] = self._parked[0].take(states)
+            if fold:
+                self._fold_waits(tabs, mv, states, r_of_j)
+        if mode == "table" and not fold:
+            tabs["cum"] = [np.ascontiguousarray(self._htab.cum4[states, m]) for m in range(3)]
+        elif mode == "uniform":
+            tabs["nlegal"] = self._nlegal.take(states)
+            tabs["hlegal"] = self._hlegal.reshape(-1, 4).take(states, axis=0).ravel()
+        elif mode == "ensemble":
             e = self._ens
-            tabs["pos"] = np.where(e.pos >= 0, e.pos, 0)        # the sentinel's row: any (its move is ignored)
-            self._qoff = np.zeros(self.num_envs, np.int64)      # each game's class's first row (per episode)
+            pos = e.pos.take(states)
+            tabs["pos"] = np.where(pos >= 0, pos, 0)        # the sentinel's row: any (its move is ignored)
+            self._qoff = np.zeros(self.num_envs, np.int64)  # each game's class's first row (per episode)
         return tabs
+
+    def _fold_waits(self, tabs: dict, mv: Moves, states: np.ndarray, r_of_j: np.ndarray) -> None:
+        """A deterministic human with whole-number rewards: the parked agent's wait folded into the step
+        tables too.  A step whose agent parks (never one at the cap's last step) leads, with ``dt`` = 1 + the
+        wait's length, to where the wait ends, scoring the step and the wait (whole numbers: any order gives
+        the same sums) - the wait as from step 0 (:meth:`_parked_outcomes`), which is the wait from any step
+        that ends it before the cap; a game whose wait reaches the cap is put right from the unfolded tables
+        (:meth:`_unfold_waits`)."""
+        pos, T, fj, ft, fda, fdh, frw, fcode = self._parked
+        for name in ("to", "code", "scores", "reward"):
+            tabs[name + "_u"] = tabs[name].copy()
+        code = tabs["code"]
+        w = np.flatnonzero(code == PARKED)                       # keys (all with last = 0) whose agent parks
+        q = pos.take(states.take(tabs["to"].take(w))) * T        # their waits from step 0
+        dt = np.ones(len(code), np.int64)
+        dt[w] = 1 + ft.take(q)
+        to = tabs["to"]
+        to[w] = r_of_j.take(fj.take(q))
+        code[w] = fcode.take(q)
+        tabs["scores"][w] += np.stack([fda.take(q), fdh.take(q)], axis=1)
+        tabs["reward"][w] += frw.take(q)
+        tabs["dt"] = dt
+
+    def _unfold_waits(self, rows: np.ndarray, k: np.ndarray, t0: np.ndarray, jn, t, sc, rew, oc) -> None:
+        """The games ``rows`` (keys ``k``, steps ``t0`` before the step) whose folded wait reached the cap:
+        their step and wait from the unfolded tables and the exact table of waits."""
+        tb = self._lean
+        pos, T, fj, ft, fda, fdh, frw, fcode = self._parked
+        r1 = tb["to_u"].take(k)
+        q = tb["ppos"].take(r1) * T + t0 + 1
+        jn[rows] = tb["r_of_j"].take(fj.take(q))
+        t[rows], oc[rows] = ft.take(q), fcode.take(q)
+        s = self._sc[rows] + tb["scores_u"].take(k, axis=0)
+        s[:, 0] += fda.take(q)
+        s[:, 1] += fdh.take(q)
+        sc[rows] = s
+        rew[rows] = tb["reward_u"].take(k) + frw.take(q)
+
+    def _alloc(self):
+        super()._alloc()
+        if getattr(self, "_lean", None) is not None:
+            self._r = np.full(self.num_envs, self._lean["r0"], np.int64)    # each game's compact state
+
+    def action_masks(self) -> np.ndarray:
+        """(num_envs, 4) bool legal actions of every game now."""
+        if self._lean is not None:
+            return self._lean["mask"].take(self._r, axis=0).astype(bool)
+        return self._mask_tab.take(self.j, axis=0).astype(bool)
 
     def reset(self, *, seed=None, options=None):
         out = super().reset(seed=seed, options=options)
@@ -769,7 +861,7 @@ class GridRoadVectorEnv(GridVectorBase):
         tb = self._lean
         pend = self._pending
         a = self._actions(actions, pend)
-        j, t = self.j, self.t
+        j, t = self._r, self.t                       # compact states (_lean_tables)
         k = j * tb["stride"]
         if tb["fold"]:
             k += a
@@ -778,21 +870,25 @@ class GridRoadVectorEnv(GridVectorBase):
             mode = self._mode
             u = self.streams.uniform()
             if mode == "uniform":
-                h = u * self._nlegal.take(j, mode="clip")
+                h = u * tb["nlegal"].take(j, mode="clip")
                 h = h.astype(np.int64)
                 h += j * 4
-                k += self._hlegal.take(h, mode="clip")
+                k += tb["hlegal"].take(h, mode="clip")
+            elif mode == "table":
+                # the number of the state's first three cumulative values below u (the others are 2): three
+                # gathers from per-column tables and contiguous compares (a compare over (n, 4) rows,
+                # broadcasting u along the short axis or on strided columns, costs several times more)
+                c0, c1, c2 = tb["cum"]
+                h = np.less(c0.take(j, mode="clip"), u).view(np.uint8)
+                h = h + np.less(c1.take(j, mode="clip"), u).view(np.uint8)
+                h += np.less(c2.take(j, mode="clip"), u).view(np.uint8)
+                k += h
             else:
-                if mode == "table":
-                    rows = self._htab.cum4.take(j, axis=0, mode="clip")
-                else:
-                    e = self._ens
-                    r = t * e.U
-                    r += self._qoff
-                    r += tb["pos"].take(j, mode="clip")
-                    rows = e.cum.take(r, axis=0, mode="clip")
-                # the number of the row's first three values below u (the fourth is 2): three compares on the
-                # row's columns (a compare broadcasting u over the rows' short axis costs several times more)
+                e = self._ens
+                r = t * e.U
+                r += self._qoff
+                r += tb["pos"].take(j, mode="clip")
+                rows = e.cum.take(r, axis=0, mode="clip")
                 h = np.less(rows[:, 0], u).view(np.uint8)
                 h = h + np.less(rows[:, 1], u).view(np.uint8)
                 h += np.less(rows[:, 2], u).view(np.uint8)
@@ -806,12 +902,23 @@ class GridRoadVectorEnv(GridVectorBase):
             else:
                 self._tbound = int(t.max())
         jn = tb["to"].take(k, mode="clip")
-        F = tb["F"].take(k, axis=0, mode="clip")
-        sc = F[:, :2] + self._sc
-        rew = F[:, 2].copy()
+        sc = tb["scores"].take(k, axis=0, mode="clip")       # (n, 2): contiguous, so one add over both
+        sc += self._sc
+        rew = tb["reward"].take(k, mode="clip")
         oc = tb["code"].take(k, mode="clip")
         illegal = tb["illegal"].take(k, mode="clip")
-        t = t + 1
+        dt = tb.get("dt")
+        if dt is None:
+            tn = t + 1
+        else:                                        # the parked agents' waits folded in (_fold_waits)
+            tn = t + dt.take(k, mode="clip")
+            cap = tn >= self.cfg.max_steps
+            if np.count_nonzero(cap):
+                rows = cap.nonzero()[0]
+                rows = rows[tn.take(rows) - t.take(rows) > 1]
+                if len(rows):
+                    self._unfold_waits(rows, k.take(rows), t.take(rows), jn, tn, sc, rew, oc)
+        t = tn
         self._tbound += 1
         if pend is not None:                         # restarted from the sentinel: a new game
             sc[pend] = 0.0
@@ -821,32 +928,59 @@ class GridRoadVectorEnv(GridVectorBase):
         nz = oc.nonzero()[0]
         if len(nz):
             ocz = oc.take(nz, mode="clip")
-            parked = ocz == PARKED
-            if np.count_nonzero(parked):
-                P = nz[parked]
-                self._play_out(P, jn, t, agent_score, human_score, rew, oc)
-                self._tbound = max(self._tbound, max(t.take(P).tolist()))
-                ocz = oc.take(nz, mode="clip")
+            if dt is None:
+                parked = ocz == PARKED
+                if np.count_nonzero(parked):
+                    self._play_out_lean(nz[parked], jn, t, sc, rew, oc)
+                    ocz = oc.take(nz, mode="clip")
         term = self._terminal.take(oc, mode="clip")
         trunc = oc == rules.TIMEOUT
-        obs = self._obs_tab.take(jn, axis=0, mode="clip") if self.obs_type == "cells" else jn.copy()
+        obs = tb["obs"].take(jn, axis=0, mode="clip") if self.obs_type == "cells" else tb["j"].take(jn, mode="clip")
         self.t, self._sc, self.outcome = t, sc, oc
         self.agent_score, self.human_score = agent_score, human_score
-        self._seen = jn
         out = self._all_running.copy()
         if len(nz):
-            jn[nz] = self._mv.S
+            jn[nz] = tb["R"] - 1
             self._pending = nz
             out[nz] = self._outcome_names.take(ocz, mode="clip")
         else:
             self._pending = None
-        self.j = jn
+        self._r = jn
         T = self._true
         return obs, rew, term, trunc, {
-            "action_mask": self._mask_tab.take(jn, axis=0, mode="clip"), "_action_mask": T, "illegal": illegal,
+            "action_mask": tb["mask"].take(jn, axis=0, mode="clip"), "_action_mask": T, "illegal": illegal,
             "_illegal": T, "outcome": out, "_outcome": T, "agent_score": agent_score.copy(), "_agent_score": T,
             "human_score": human_score.copy(), "_human_score": T, "t": t.copy(), "_t": T,
             "humans": self._humans_arr, "_humans": T, "participant": self._participants_info(), "_participant": T}
+
+    def _play_out_lean(self, P: np.ndarray, jn, t, sc, rew, oc) -> None:
+        """:meth:`_play_out` for :meth:`_step_lean` (compact states ``jn``, both scores in ``sc``): the
+        deterministic human's table of waits, a few games in Python scalars, many on arrays."""
+        tb = self._lean
+        if self._parked is not None:
+            _, T, fj, ft, fda, fdh, frw, fcode = self._parked
+            q = tb["ppos"].take(jn.take(P)) * T + t.take(P)
+            jn[P] = tb["r_of_j"].take(fj.take(q))
+            t[P], oc[P] = ft.take(q), fcode.take(q)
+            sc[P, 0] += fda.take(q)
+            sc[P, 1] += fdh.take(q)
+            rew[P] += frw.take(q)
+            return
+        if len(P) > TAIL:                   # the games' waits on arrays, over velocity states
+            jv = tb["j"].take(jn, mode="clip")
+            self._play_out(P, jv, t, sc[:, 0], sc[:, 1], rew, oc)
+            jn[P] = tb["r_of_j"].take(jv.take(P))
+            return
+        jl, r_of_j = tb["j_list"], tb["r_of_j"]
+        for i in P.tolist():
+            j, ti, a_s, h_s, rw, o = self._wait_one(i, jl[jn.item(i)], t.item(i), sc.item(i, 0), sc.item(i, 1),
+                                                    rew.item(i))
+            jn[i] = r_of_j.item(j)
+            t[i] = ti
+            sc[i, 0] = a_s
+            sc[i, 1] = h_s
+            rew[i] = rw
+            oc[i] = o
 
     # --- state ------------------------------------------------------------------------------
     def _reset_rows(self, rows: np.ndarray):
@@ -858,11 +992,17 @@ class GridRoadVectorEnv(GridVectorBase):
                 for i in range(self.num_envs):     # a Markov human is the same participant in every game
                     self._participants[i] = drawn_participant(self._pols[i], self.humans_spec)
         elif self._ens_draws is not None:     # an ensemble's participants drawn for all those games at once
-            self._cls[rows], member = self._ens_draws.draw(self.streams, rows)
+            q, member = self._ens_draws.draw(self.streams, rows)
+            self._cls[rows] = q
             if self._lean is not None:
-                self._qoff[rows] = self._ens.offset.take(self._cls[rows])
+                self._qoff[rows] = self._ens.offset.take(q)
             sub = self._participant_info
-            if sub is None:
+            if member is None:           # one member: every game's participant is its name, for good
+                if sub is None:
+                    names = np.empty(self.num_envs, dtype=object)
+                    names[:] = [self._ens_draws.names[0]] * self.num_envs
+                    self._participant_info = {"type": _frozen(names), "_type": self._true}
+            elif sub is None:
                 self._participant_info = {"type": self._ens_draws.names.take(member), "_type": self._true.copy()}
             else:
                 sub["type"][rows] = self._ens_draws.names.take(member)
@@ -913,8 +1053,8 @@ class GridRoadVectorEnv(GridVectorBase):
             if self._mode not in ("each", "ensemble"):   # the same participants for good: shared, read-only
                 sub = {k: _frozen(v) for k, v in sub.items()}
             self._participant_info = sub
-        if self._mode not in ("each", "ensemble"):
-            return dict(self._participant_info)
+        if self._mode not in ("each", "ensemble") or self._participant_info.get("_type") is self._true:
+            return dict(self._participant_info)      # shared, read-only (a one-member ensemble's names too)
         return _copy_info(self._participant_info)
 
     def _infos(self, illegal, oc):
@@ -926,10 +1066,6 @@ class GridRoadVectorEnv(GridVectorBase):
                 "agent_score": self.agent_score.copy(), "_agent_score": t, "human_score": self.human_score.copy(),
                 "_human_score": t, "t": self.t.copy(), "_t": t, "humans": self._humans_arr, "_humans": t,
                 "participant": self._participants_info(), "_participant": t}
-
-    def action_masks(self) -> np.ndarray:
-        """(num_envs, 4) bool legal actions of every game now."""
-        return self._mask_tab.take(self.j, axis=0).astype(bool)
 
     # --- the human ---------------------------------------------------------------------------
     def _human(self, rows: np.ndarray | None, j: np.ndarray, t: np.ndarray, pend: np.ndarray | None) -> np.ndarray:
