@@ -86,15 +86,19 @@ def test_objective_gradient_is_exact_in_coefficients_and_lapse():
     games = _games(cfg, LapseHumans(cfg, th, w, lapse=0.2), 12)
     mv = moves(games, cfg, history=False)
     tc = TraitConfig(nodes=5, scope="push", ridge=0.5, trait_ridge=2.0, no_timeout=1.0, probes=("careful",))
-    fg, _, n0, nd = _lapse_objective(mv, len(games), cfg, tc)
-    rng = np.random.default_rng(3)
-    x = np.concatenate([0.3 * rng.standard_normal(n0 + nd), [-1.5]])
-    _, g = fg(x)
-    for i in list(rng.choice(np.flatnonzero(np.abs(g[:-1]) > 1e-9), 5, replace=False)) + [n0 + nd]:
-        e = np.zeros_like(x)
-        e[i] = 1e-6
-        num = (fg(x + e)[0] - fg(x - e)[0]) / 2e-6
-        assert num == pytest.approx(g[i], rel=1e-4, abs=1e-6)
+    for features, lapse in (("base", None), ("pulled-over", None), ("pulled-over", 0.0)):
+        fg, _, n0, nd = _lapse_objective(mv, len(games), cfg, tc, features, lapse)
+        rng = np.random.default_rng(3)
+        x = 0.3 * rng.standard_normal(n0 + nd)
+        if lapse is None:
+            x = np.concatenate([x, [-1.5]])
+        _, g = fg(x)
+        idx = list(rng.choice(np.flatnonzero(np.abs(g[:n0 + nd]) > 1e-9), 5, replace=False))
+        for i in idx + ([n0 + nd] if lapse is None else []):
+            e = np.zeros_like(x)
+            e[i] = 1e-6
+            num = (fg(x + e)[0] - fg(x - e)[0]) / 2e-6
+            assert num == pytest.approx(g[i], rel=1e-4, abs=1e-6)
 
 
 def test_the_likelihood_finds_the_lapse_of_known_coefficients_and_a_fit_returns_one():

@@ -1,23 +1,64 @@
-"""The trait model with lapses: now and then a person makes a move that follows no rule.
+"""Two changes to the trait model (:mod:`narrow_road.humans.random_effects`) for issue 8's random-agent fold:
+a *lapse* (recipe ``trait-lapse``) and the agent's last move *read as the human sees it* (``trait-pulled``).
 
-Participant ``z`` (the per-game assertiveness of :mod:`narrow_road.humans.random_effects`) moves with
+**A lapse (trembling hand).**  Participant ``z`` (the per-game assertiveness) moves with
 
-    P(a | s, z) = (1 - eps) softmax over legal b of (theta0 + z D)[:, b] . phi(s)  +  eps / n_legal(s),
+    P(a | s, z) = (1 - eps) softmax over legal b of (theta0 + z D)[:, b] . phi(s)  +  eps / n_legal(s):
 
-a *trembling hand*: with probability ``eps`` a move is a uniform draw among the legal moves, whatever the
-state and the participant.  ``eps`` is one number for everyone, fitted by maximum likelihood on the
-training games only, jointly with ``theta0`` and ``D`` (the move likelihood integrated over the 9
-Gauss-Hermite nodes of ``z``, plus the no-timeout prior at weight 1 with the lapsed move probabilities
-inside the outcome chain), from the trait fit (:func:`~narrow_road.humans.random_effects.fit_trait`, its
-settings and restarts) with ``eps = 0.05``.  Nothing in it names an agent: it is the same for any unseen
-agent, and it only says that a logit's tails are too thin - that in states the training agents never
-produce the softmax extrapolates with too much confidence (see the diagnosis in
-:mod:`narrow_road.humans.study_model`).
+with probability ``eps`` a move is a uniform draw among the legal moves, whatever the state and the
+participant - one number for everyone, fitted by maximum likelihood on the training games only, jointly
+with ``theta0`` and ``D`` (the move likelihood over the 9 Gauss-Hermite nodes of ``z``, then the
+no-timeout prior at weight 1 with the lapsed probabilities inside the outcome chain).  Nothing in it names
+an agent.  Result: the maximum-likelihood ``eps`` is 0 in every fold and in sample (the penalised
+objective of the fold without random rises with eps held fixed: 1165.6 at 1e-4, 1167.5 at 0.01, 1172.0
+at 0.03, 1193.1 at 0.1), so ``trait-lapse`` is the trait model (exact LOAO chi-square 4.95 / 3.95 both).
+And it could not be otherwise: on synthetic games with a true lapse of 0.3 (120 games, 856 moves) the
+free fit also puts eps at 0 - the ridge-penalised logit (~300 coefficients) absorbs a uniform tremble,
+the likelihood only finds the lapse with the true coefficients held fixed (the test).  Not identifiable
+here; any eps chosen otherwise would be a setting picked by its effect on the folds.
+
+**The agent's last move as the human sees it (``trait-pulled``: the candidate).**  The base features
+code the agent's last move as advance / stay / down / up whatever its position, so "the agent stayed"
+is one coefficient for an agent that holds its place on the road and one that waits pulled over in a
+bay.  The three training agents' games almost only show the first (of their 5 moves with both cars
+pulled over and the agent ahead having stayed, against 167 where it had just pulled over), so the fold's
+model reads an agent waiting in its bay as an agent holding the road - and waits.  ``pulled-over``
+(:func:`agent_move_features`) counts a stay *in a bay, ahead of or beside the human* with ``o_down`` (the
+agent is yielding: it went down or waits down there) and leaves ``o_stay`` to an agent that held the
+road.  A recoding of two features from the others (no new coefficient, no agent label, the same for any
+unseen agent), fixed after the diagnosis below and before any fold was scored with it; every other setting
+is the trait model's (9 nodes, ridge 1 on both, best of 3 starts of ``D`` by training likelihood, the
+no-timeout prior at weight 1).
+
+**The diagnosis (looked at the random agent's games; ``scripts/diagnose_fold_humans.py``).**  The trait
+fold without random (fitted on aggressive, semi-aggressive, semi-careful), against random as played:
+exact -47.5 / 51.1% collisions (real -59.4 / 58.5%, 82 games), simulated steps 8.8 vs 11.5.
+* *Where the collisions differ*: the commonest real collision is the agent coming up out of its bay one
+  column ahead into the lane cell the human advances into - 35% of the real games, 24% of the simulated
+  (the other kinds agree within 1-4 pp).  Many random games follow a few fixed agent sequences (e.g.
+  "stay four times, pull over, stay, come up" in about 20 games): people drive up, the agent pulls over
+  as they do, people come back up from their bay (89% of their moves with both pulled over and the agent
+  one ahead having just pulled over; the model 65%; 82% when the agent had stayed in its bay, the model
+  18%), advance, and the agent comes up into them.  The state "human in the lane, agent pulled over one
+  ahead, agent stayed" occurs 0.78 times per real game and 0.37 per simulated one.
+* *States never reached in training*: 48% of the random games' human moves (453 of 945) are in classes
+  (lane / bay, agent on the road / pulled over, gap, the agent's last move) that the training agents'
+  games never show; the model extrapolates most of them well (with the agent on the road three or more
+  ahead having stayed: people advance 82%, model 88%), the largest miss among them is people waiting in
+  a bay with the agent stopped beside them on the road (171 moves: they stay 98%, the model 78%), which
+  makes the model *less* kind, not more.
+* *Seen states, different response*: the agent on the road two ahead having stayed - against random
+  people advance 76%, against the training agents they stay 72% (the model: 53% advance): an agent that
+  follows no table is answered differently, which no feature of the state can teach from the other three.
+* *The model class*: fitted on all four agents (random's games seen) the trait model still predicts
+  random at -50.0 / 52.5% - most of the miss is what these Markov features can express, not only the
+  unseen agent.  ``pulled-over`` recovers 4 of the 12 points in the fold (-51.5 / 54.1%, exact).
 
 :class:`LapseHumans` is a :class:`~narrow_road.humans.conditional.ConditionalHumans` (nodes = types) whose
-move probabilities, per-game likelihood and tables (:meth:`LapseHumans.lapse_tables`, for the exact
-outcome chain) carry the lapse; it saves as the conditional format plus a ``lapse`` field (read back by
-:meth:`LapseHumans.from_json`).  Recipe ``trait-lapse``.
+move probabilities, per-game likelihood (``type_probs`` on the base features) and tables (``_tables``:
+the lapse included, what ``action_probs``, the ensemble's chain path and the outcome chain read) carry the
+lapse and the feature reading; it saves as the conditional format plus ``lapse`` and
+``agent_move_features`` fields (read back by :meth:`LapseHumans.from_json`).
 """
 from __future__ import annotations
 
@@ -29,7 +70,7 @@ import numpy as np
 from narrow_road.data.records import Dataset, GameRecord
 from narrow_road.grid.rules import HUMAN, N_ACTIONS, GridConfig
 from narrow_road.humans.conditional import (HISTORY_FEATURES, NO_TIMEOUT_PROBES, ConditionalHumans,
-                                            ConditionalModelError, Moves, _fit_moves_numpy, _last_sum,
+                                            ConditionalModelError, Moves, _fit_moves_numpy, _last_sum, _moves_objective,
                                             _probe_chains, _softmax4, _universe_features, moves)
 from narrow_road.grid.states import state_index
 from narrow_road.humans.features import FEATURES, N_FEATURES, human_features, observation_features
@@ -189,6 +230,7 @@ def _lapse_objective(mv, G: int, cfg: GridConfig, tc: TraitConfig, features: str
     features in ``mv``; x = (theta0, D[mask], logit eps) with the lapse free (``lapse=None``), else
     (theta0, D[mask]) with the lapse fixed at ``lapse``."""
     free = lapse is None
+    zero = not free and float(lapse) == 0.0
     z, w = quadrature(tc.nodes)
     Q, F = len(z), N_FEATURES
     mask = trait_mask(tc.scope)
@@ -204,6 +246,8 @@ def _lapse_objective(mv, G: int, cfg: GridConfig, tc: TraitConfig, features: str
     onehot[np.arange(M), y] = 1.0
     logw = np.log(w)
     to_game = (np.arange(Q)[:, None] * G + game[None]).ravel()
+    lw_nodes = np.log(w[1:] / w[0])
+    moves_fg = _moves_objective(Moves(X, mv.legal, y, game), G, Q, 0.0) if zero else None
     from scipy import sparse  # scipy is heavy to import: loaded only when used
     prior = None
     if tc.no_timeout > 0:
@@ -229,32 +273,37 @@ def _lapse_objective(mv, G: int, cfg: GridConfig, tc: TraitConfig, features: str
         eps = _sigmoid(s)
         th = th0[None] + z[:, None, None] * D[None]                    # (Q, F, 4)
         thm = th.transpose(1, 0, 2).reshape(F, Q * N_ACTIONS)
-        ps = _softmax4((X @ thm).reshape(M, Q, N_ACTIONS).transpose(1, 0, 2) + neg)   # (Q, M, 4)
-        ps_y = ps[:, np.arange(M), y]
-        p_y = (1 - eps) * ps_y + eps * u_y
-        lp = np.log(np.maximum(p_y, 1e-300))
-        L = np.bincount(to_game, lp.ravel(), minlength=Q * G).reshape(Q, G)
-        A = L + logw[:, None]
-        mx = A.max(axis=0)
-        lse = mx + np.log(np.exp(A - mx).sum(axis=0))
-        R = np.exp(A - lse)[:, game]                                   # (Q, M) posteriors
-        loss = -lse.sum()
-        c = R / np.maximum(p_y, 1e-300)
-        gz = -((1 - eps) * c * ps_y)[..., None] * (onehot[None] - ps)  # d loss / d logits (Q, M, 4)
-        gth = (XT @ gz.transpose(1, 0, 2).reshape(M, Q * N_ACTIONS)).reshape(F, Q, N_ACTIONS).transpose(1, 0, 2)
-        geps = -float((c * (u_y[None] - ps_y)).sum())
+        if zero:   # no lapse: the trait model's sparse per-row move likelihood (conditional._moves_objective)
+            loss, g = moves_fg(np.concatenate([th.ravel(), lw_nodes]))
+            gth, geps = g[:Q * n0].reshape(Q, F, N_ACTIONS), 0.0
+        else:
+            ps = _softmax4((X @ thm).reshape(M, Q, N_ACTIONS).transpose(1, 0, 2) + neg)   # (Q, M, 4)
+            ps_y = ps[:, np.arange(M), y]
+            p_y = (1 - eps) * ps_y + eps * u_y
+            lp = np.log(np.maximum(p_y, 1e-300))
+            L = np.bincount(to_game, lp.ravel(), minlength=Q * G).reshape(Q, G)
+            A = L + logw[:, None]
+            mx = A.max(axis=0)
+            lse = mx + np.log(np.exp(A - mx).sum(axis=0))
+            R = np.exp(A - lse)[:, game]                                   # (Q, M) posteriors
+            loss = -lse.sum()
+            c = R / np.maximum(p_y, 1e-300)
+            gz = -((1 - eps) * c * ps_y)[..., None] * (onehot[None] - ps)  # d loss / d logits (Q, M, 4)
+            gth = (XT @ gz.transpose(1, 0, 2).reshape(M, Q * N_ACTIONS)).reshape(F, Q, N_ACTIONS).transpose(1, 0, 2)
+            geps = -float((c * (u_y[None] - ps_y)).sum())
         if prior is not None:
             tcs, Xp, XpT, Tp, neg_p, u_p = prior
             zz = (Xp @ thm).reshape(Tp, -1, Q, N_ACTIONS) + neg_p
             ph = _softmax4(zz)                                         # (T', L, Q, 4)
-            pl_ = (1 - eps) * ph + eps * u_p
+            pl_ = ph if zero else (1 - eps) * ph + eps * u_p
             P, st = tcs.forward(pl_)
             p_to = P @ w
             cap = np.minimum(p_to, 1 - 1e-12)
             loss += tc.no_timeout * float(-G * np.log1p(-cap).sum())
             cc = np.where(p_to <= 1 - 1e-12, G / (1 - cap), 0.0)
             gpl = tc.no_timeout * tcs.backward(pl_, st, cc[:, None] * w[None, :])
-            geps += float((gpl * (u_p - ph)).sum())
+            if not zero:
+                geps += float((gpl * (u_p - ph)).sum())
             gph = (1 - eps) * gpl
             gzz = ph * (gph - _last_sum(gph * ph))
             gth = gth + (XpT @ gzz.reshape(-1, Q * N_ACTIONS)).reshape(F, Q, N_ACTIONS).transpose(1, 0, 2)
