@@ -677,6 +677,19 @@ class GridVectorBase(gym.vector.VectorEnv):
             seen[front] = True
         return np.flatnonzero(seen)
 
+    def _compact_states(self) -> tuple[np.ndarray, np.ndarray]:
+        """The velocity states a game can be in - those running games reach, where their steps lead, the
+        sentinel ``S`` last - in order, and each velocity state's place among them (-1: none): the lean
+        steps' compact states."""
+        mv = self._mv
+        run = self._reachable()
+        k = (np.arange(2)[:, None, None] * mv.loff + run[None, :, None] * 16 + np.arange(16)[None, None, :]).ravel()
+        states = np.unique(np.concatenate([run, self._to(k, np.repeat(run, 16)[None, :].repeat(2, 0).ravel()),
+                                           [mv.S]]))
+        r_of_j = np.full(mv.S + 1, -1, np.int64)
+        r_of_j[states] = np.arange(len(states))
+        return states, r_of_j
+
     def _observation(self, side: int, j: np.ndarray | int, t) -> Observation:
         """The batch-1 Observation of state ``j`` at step ``t`` from ``side``'s view (a policy asked itself)."""
         j = int(j)
@@ -760,13 +773,8 @@ class GridRoadVectorEnv(GridVectorBase):
         if not mv.fused or self._check_known or (mode == "ensemble" and self._ens_draws is None) \
                 or mode not in ("table", "uniform", "ensemble"):
             return None
-        run = self._reachable()
-        a2 = np.arange(16)
-        k_run = (np.arange(2)[:, None, None] * mv.loff + run[None, :, None] * 16 + a2[None, None, :]).ravel()
-        states = np.unique(np.concatenate([run, mv.to.take(k_run), [mv.S]]))     # the sentinel S is the last
+        states, r_of_j = self._compact_states()
         R = len(states)
-        r_of_j = np.full(mv.S + 1, -1, np.int64)
-        r_of_j[states] = np.arange(R)
         fold = mode == "table" and self._htab.deterministic
         if fold:                                    # per (last, r, agent's action): the human's move folded in
             L, r, aa = (x.ravel() for x in np.meshgrid(np.arange(2), np.arange(R), np.arange(4), indexing="ij"))

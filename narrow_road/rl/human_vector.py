@@ -90,7 +90,115 @@ class HumanSideVectorEnv(GridVectorBase):
         self._zeros = np.zeros(N)
         self._which = np.zeros(N, np.int64)
         self.ints = None
+        self._lean = self._lean_tables()
         self._alloc()
+
+    def _lean_tables(self) -> dict | None:
+        """The tables of :meth:`_step_lean` (None: the general path), on compact states as GridRoad-v0's
+        (:meth:`GridVectorBase._compact_states`).  Deterministic agents (one, or the mixture's members) are
+        folded into the step tables: key ``((last * M + member) * R + r) * 4 + learner's action``; a stochastic
+        agent's move is drawn (one uniform) and the key is ``(last * R + r) * 16 + 4 * agent's + learner's``."""
+        mv = self._mv
+        if not mv.fused:
+            return None
+        states, r_of_j = self._compact_states()
+        R, S = len(states), mv.S
+        if self._mode == "mixture":
+            acts = self._mix_action.reshape(self._M, S + 1)
+        elif self._atab.deterministic:
+            acts = self._atab.action[None, :]
+        else:
+            acts = None
+        if acts is not None:
+            M = len(acts)
+            L, m, r, ha = (x.ravel() for x in np.meshgrid(np.arange(2), np.arange(M), np.arange(R), np.arange(4),
+                                                          indexing="ij"))
+            k = L * mv.loff + states[r] * 16 + 4 * acts[m, states[r]] + ha
+        else:
+            M = 0
+            L, r, a2 = (x.ravel() for x in np.meshgrid(np.arange(2), np.arange(R), np.arange(16), indexing="ij"))
+            k, ha = L * mv.loff + states[r] * 16 + a2, a2 % 4
+        to = r_of_j.take(mv.to.take(k))
+        to[to < 0] = R - 1            # from where a game ends (never stepped from: it waits in the sentinel)
+        tabs = {"to": to, "code": mv.code.take(k), "reward": self._reward.take(k),
+                "illegal": self._h_illegal.take(states[r] * 4 + ha),
+                "scores": np.stack([mv.d_agent.take(k), mv.d_human.take(k)], axis=1),
+                "fold": M > 0, "stride": 4 if M else 16, "loff": (M * R * 4) if M else R * 16, "R": R,
+                "r0": int(r_of_j[mv.j0]), "member": R * 4,
+                "obs": self._obs_tab.take(states, axis=0), "mask": self._mask_tab.take(states, axis=0)}
+        if not M:
+            tabs["cum"] = [np.ascontiguousarray(self._atab.cum4[states, c]) for c in range(3)]
+        return tabs
+
+    def _alloc(self):
+        super()._alloc()
+        if getattr(self, "_lean", None) is not None:
+            self._r = np.full(self.num_envs, self._lean["r0"], np.int64)    # each game's compact state
+            self._woff = np.zeros(self.num_envs, np.int64)                   # its agent's block of keys
+            self._mask_seen = self._lean["mask"].take(self._r, axis=0)
+
+    def _step_lean(self, actions):
+        """:meth:`step` on :meth:`_lean_tables` (GridRoad-v0's lean step, from the other side): gathers in
+        ``mode="clip"``, no reductions, both scores one contiguous gather."""
+        tb = self._lean
+        pend = self._pending
+        ha = self._actions(actions, pend)
+        r, t = self._r, self.t
+        k = r * tb["stride"]
+        if tb["fold"]:
+            if self._mode == "mixture":
+                k += self._woff
+        else:                                         # a stochastic agent: one uniform from each game
+            u = self.streams.uniform()
+            c0, c1, c2 = tb["cum"]
+            h = np.less(c0.take(r, mode="clip"), u).view(np.uint8)
+            h = h + np.less(c1.take(r, mode="clip"), u).view(np.uint8)
+            h += np.less(c2.take(r, mode="clip"), u).view(np.uint8)
+            h <<= 2
+            k += h
+            if pend is not None:
+                self.streams.unuse(pend)
+        k += ha
+        if self._tbound >= self._last_t:             # some game may be at the cap's last step
+            last = t >= self._last_t
+            if np.count_nonzero(last):
+                k += last * tb["loff"]
+            else:
+                self._tbound = int(t.max())
+        jn = tb["to"].take(k, mode="clip")
+        sc = tb["scores"].take(k, axis=0, mode="clip")
+        sc += self._sc
+        rew = tb["reward"].take(k, mode="clip")
+        oc = tb["code"].take(k, mode="clip")
+        illegal = tb["illegal"].take(k, mode="clip")
+        t = t + 1
+        self._tbound += 1
+        if pend is not None:                          # restarted from the sentinel: a new game
+            sc[pend] = 0.0
+            t[pend] = 0
+            self._reset_rows(pend)
+        term = self._terminal.take(oc, mode="clip")
+        trunc = oc == TIMEOUT
+        obs = tb["obs"].take(jn, axis=0, mode="clip")
+        self._mask_seen = mask = tb["mask"].take(jn, axis=0, mode="clip")
+        agent_score, human_score = sc[:, 0], sc[:, 1]
+        self.t, self._sc, self.outcome = t, sc, oc
+        self.agent_score, self.human_score = agent_score, human_score
+        out = self._all_running.copy()
+        done = (term | trunc).nonzero()[0]
+        if len(done):
+            out[done] = self._outcome_names.take(oc.take(done), mode="clip")
+            jn[done] = tb["R"] - 1
+            self._pending = done
+        else:
+            self._pending = None
+        self._r = jn
+        T = self._true
+        return obs, rew, term, trunc, {
+            "action_mask": mask, "_action_mask": T, "illegal": illegal, "_illegal": T, "outcome": out,
+            "_outcome": T, "agent_score": agent_score.copy(), "_agent_score": T,
+            "human_score": human_score.copy(), "_human_score": T, "t": t.copy(), "_t": T,
+            "anchor_loglik": self._zeros.copy(), "_anchor_loglik": T}
 
     # --- the agents ---------------------------------------------------------------------------
     def _plan(self, pol) -> str | None:
@@ -140,7 +248,10 @@ class HumanSideVectorEnv(GridVectorBase):
     # --- state --------------------------------------------------------------------------------
     def _reset_rows(self, rows: np.ndarray) -> None:
         if self._mode == "mixture":                         # AgentMixture.reset: integers(M, size=1)
-            self._which[rows] = self.ints.take(rows)
+            w = self.ints.take(rows)
+            self._which[rows] = w
+            if self._lean is not None:
+                self._woff[rows] = w * self._lean["member"]
 
     def _infos(self, illegal, oc):
         t = self._true
@@ -153,6 +264,8 @@ class HumanSideVectorEnv(GridVectorBase):
 
     def action_masks(self) -> np.ndarray:
         """(num_envs, 4) bool: each learner's legal moves now."""
+        if self._lean is not None:
+            return self._mask_seen.astype(bool)
         return self._mask_tab.take(self._seen, axis=0).astype(bool)
 
     def _obs(self, j):
@@ -168,6 +281,8 @@ class HumanSideVectorEnv(GridVectorBase):
                 self.ints.follow(self.streams.gens)
 
     def step(self, actions):
+        if self._lean is not None:
+            return self._step_lean(actions)
         pend = self._pending
         ha = self._actions(actions, pend)
         illegal = self._h_illegal.take(self.j * 4 + ha)
