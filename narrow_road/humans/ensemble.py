@@ -151,38 +151,42 @@ class HumansEnsemble(Policy):
         cfg = self.cfg
         i = int(self.member[0]) if len(self.member) == 1 else -1
         tab = self._cum_table(i, cfg) if i >= 0 else None
-        if tab is not None:
-            pos, cum, last = tab
-            p = pos[j] if 0 <= j < len(pos) else -1
-            if p >= 0:
-                m = self.members[i]
-                if cum.ndim == 4:      # a conditional model: (types, steps, states, 4)
-                    c = cum[int(m.type[0]), min(t, cum.shape[1] - 1), p]
-                else:
-                    c = cum[p]
-                u = rng.random()
-                a = int(c[0] < u) + int(c[1] < u) + int(c[2] < u) + int(c[3] < u)
-                return min(a, int(last[p]))
-        a, h, ap, hp = (np.array([int(x)]) for x in decode_index(cfg, j, velocity=True))
-        obs = Observation(cfg, HUMAN, h, a, hp, ap, np.array([t]), np.ones(1, bool))
         if tab is None:
-            return int(self.act(obs, rng)[0])
-        # a state off the member's table (the continuous road's lifted cells can be states the grid game
-        # never reaches): a Markov member's move there depends on (state, step, type) alone, so its
-        # cumulative row - sample_legal's arithmetic on this very batch-of-one act's probabilities - is
-        # kept in a cache the env copies share; the draw is act's single rng.random()
-        key = (i, cfg.n, cfg.bays, self.game_class()[1], int(j), int(t))
-        memo = self.__dict__.setdefault("_off_cache", {})
-        row = memo.get(key)
+            a, h, ap, hp = (np.array([int(x)]) for x in decode_index(cfg, j, velocity=True))
+            return int(self.act(Observation(cfg, HUMAN, h, a, hp, ap, np.array([t]), np.ones(1, bool)), rng)[0])
+        pos, cum, last = tab
+        four = cum.ndim == 4               # a conditional model: (types, steps, states, 4)
+        typ = int(self.members[i].type[0]) if four else -1
+        tt = min(t, cum.shape[1] - 1) if four else -1
+        # the table's row at (type, step, j) as Python floats (the same comparisons as on its float64 row),
+        # memoised beside the tables and shared by the env copies like them: a move reads one dict entry
+        # instead of half a dozen numpy scalars; False marks a state off the table
+        rows = self.__dict__.setdefault("_row_cache", {})
+        rkey = (i, cfg.n, cfg.bays, typ, tt, j)
+        row = rows.get(rkey)
         if row is None:
-            legal = obs.legal
-            q = np.where(legal, self.action_probs(obs), 0.0)
-            tot = float(q.sum())
-            if tot > 0:
-                row = (np.cumsum(q / tot, axis=1)[0].tolist(), int(3 - np.argmax(legal[0, ::-1])))
-            else:      # no legal move (a cell off the board): action 0, as sample_legal plays it
-                row = ([1.0] * 4, 0)
-            memo[key] = row
+            p = pos[j] if 0 <= j < len(pos) else -1
+            row = ((cum[typ, tt, p] if four else cum[p]).tolist(), int(last[p])) if p >= 0 else False
+            rows[rkey] = row
+        if row is False:
+            # a state off the member's table (the continuous road's lifted cells can be states the grid
+            # game never reaches): a Markov member's move there depends on (state, step, type) alone, so
+            # its cumulative row - sample_legal's arithmetic on this very batch-of-one act's probabilities
+            # - is kept in a cache the env copies share; the draw is act's single rng.random()
+            key = (i, cfg.n, cfg.bays, self.game_class()[1], int(j), int(t))
+            memo = self.__dict__.setdefault("_off_cache", {})
+            row = memo.get(key)
+            if row is None:
+                a, h, ap, hp = (np.array([int(x)]) for x in decode_index(cfg, j, velocity=True))
+                obs = Observation(cfg, HUMAN, h, a, hp, ap, np.array([t]), np.ones(1, bool))
+                legal = obs.legal
+                q = np.where(legal, self.action_probs(obs), 0.0)
+                tot = float(q.sum())
+                if tot > 0:
+                    row = (np.cumsum(q / tot, axis=1)[0].tolist(), int(3 - np.argmax(legal[0, ::-1])))
+                else:      # no legal move (a cell off the board): action 0, as sample_legal plays it
+                    row = ([1.0] * 4, 0)
+                memo[key] = row
         c, lst = row
         u = rng.random()
         return min(int(c[0] < u) + int(c[1] < u) + int(c[2] < u) + int(c[3] < u), lst)
