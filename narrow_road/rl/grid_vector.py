@@ -131,6 +131,21 @@ class RowStreams:
         self.budget -= 1
         return self._flat.take(a)
 
+    def advance(self, rows: np.ndarray, m: int) -> np.ndarray:
+        """Take the next ``m`` uniforms of each row of ``rows``: their flat positions in :attr:`_flat` (the
+        first of each row's ``m``; the others follow it)."""
+        if self.budget < m:
+            a = self.at[rows]
+            low = a + m > self._base[rows] + self.K
+            if np.count_nonzero(low):
+                for i in rows[low].tolist():
+                    while self.ptr(i) + m > self.K:
+                        self._fill(i)
+        a = self.at[rows]
+        self.at[rows] = a + m
+        self.budget -= m
+        return a
+
     def uniforms(self, rows: np.ndarray, m: int) -> np.ndarray:
         """The next ``m`` uniforms of each row of ``rows``, as ``(len(rows), m)`` (row ``r``'s in order)."""
         a = self.at[rows]
@@ -320,10 +335,16 @@ class EnsembleDraws:
         """(class, member) of each game of ``rows``, drawn as their resets draw them: each game's uniforms
         (one per typed member, then the member's) taken at once; member None: the ensemble has one member
         (its uniform is drawn all the same)."""
+        cw = self.member_cw
+        if len(cw) == 1 and len(self.typed) == 1 and self.typed[0][1][-1] == 1.0:
+            # one typed member (the default study): its type's uniform, then the member's (drawn, unused);
+            # u < 1 = the last cumulative weight, so the type is inside without a clip
+            a = streams.advance(rows, 2)
+            _, tw, cls = self.typed[0]
+            return cls.take(np.searchsorted(tw, streams._flat.take(a), side="right")), None
         u = streams.uniforms(rows, len(self.typed) + 1)
         types = [(i, np.minimum(np.searchsorted(cw, u[:, c] * cw[-1], side="right"), len(cls) - 1), cls)
                  for c, (i, cw, cls) in enumerate(self.typed)]
-        cw = self.member_cw
         if len(cw) == 1:
             if types:
                 return types[0][2].take(types[0][1]), None
@@ -804,6 +825,7 @@ class GridRoadVectorEnv(GridVectorBase):
             e = self._ens
             pos = e.pos.take(states)
             tabs["pos"] = np.where(pos >= 0, pos, 0)        # the sentinel's row: any (its move is ignored)
+            tabs["cum"] = [np.ascontiguousarray(e.cum[:, c]) for c in range(3)]
             self._qoff = np.zeros(self.num_envs, np.int64)  # each game's class's first row (per episode)
         return tabs
 
@@ -896,10 +918,10 @@ class GridRoadVectorEnv(GridVectorBase):
                 r = t * e.U
                 r += self._qoff
                 r += tb["pos"].take(j, mode="clip")
-                rows = e.cum.take(r, axis=0, mode="clip")
-                h = np.less(rows[:, 0], u).view(np.uint8)
-                h = h + np.less(rows[:, 1], u).view(np.uint8)
-                h += np.less(rows[:, 2], u).view(np.uint8)
+                c0, c1, c2 = tb["cum"]
+                h = np.less(c0.take(r, mode="clip"), u).view(np.uint8)
+                h = h + np.less(c1.take(r, mode="clip"), u).view(np.uint8)
+                h += np.less(c2.take(r, mode="clip"), u).view(np.uint8)
                 k += h
             if pend is not None:
                 self.streams.unuse(pend)
