@@ -35,6 +35,28 @@ command                             run 1 (load 10.5)     run 2 (load 6.7)      
 baseline's 0.33-0.49 s); what remains: the 2,000-resample bootstraps (12 multinomial draws, most of the
 3-agent run's evaluation), the humans package's imports (``study`` loads the fitting code: bc ->
 calibrate -> populations, players, laplace), about 35 dataclasses created at import.
+
+Measured 2026-12-17 (the next session) against its start (``--baseline c22d192``), two runs at load 21 and 9
+(six helpers at work: read the CPU columns), ours CPU / baseline CPU (wall ours / baseline):
+
+==================================  ============================  ============================
+command                             run 1 (load 16-21, median 5)  run 2 (load 9-10, median 7)
+==================================  ============================  ============================
+``--help``                          0.117 / 0.109 (0.57 / 0.45)   0.114 / 0.109 (0.30 / 0.28)
+``evaluate`` careful vs mixed       0.690 / 0.640 (2.9 / 2.5)     0.695 / 0.704 (2.0 / 2.0)
+``evaluate`` careful vs study       0.549 / 0.596 (2.2 / 2.2)     0.675 / 0.653 (2.0 / 1.7)
+3 agents vs study, ``--json``       0.774 / 0.958 (3.8 / 3.6)     0.707 / 0.858 (2.1 / 2.6)
+3 agents vs study, table output     0.919 / 1.053 (3.6 / 4.0)     0.863 / 1.035 (2.7 / 3.2)
+``drive --episodes 10``             1.460 / 4.013 (3.7 / 11.4)    1.301 / 3.709 (3.7 / 10.1)
+==================================  ============================  ============================
+
+The three-agent rows lose the 12 multinomial bootstrap draws (the comparisons' percentile bootstrap is
+computed exactly at 1,000 games: :func:`narrow_road.stats.exact_bootstrap_diff_ci`; 0.14 -> 0.016 s); ``drive``
+no longer imports highway-env, gymnasium or multiprocessing on the batched road.  The one-agent rows are
+unchanged: numpy's import is about half of them (``import numpy``: 0.32-0.40 s CPU in these runs), the
+rest the humans package (every model of people is imported for any humans SPEC, ~25 ms quiet), the
+engine's 50 steps against ``mixed`` (~40 ms quiet, most of it the long tail of a few games) and our
+modules' imports.
 """
 from __future__ import annotations
 
@@ -61,9 +83,12 @@ COMMANDS = {
                                        "--episodes", "1000", "--json"],
     "evaluate 3 agents, table output": ["evaluate", "--agent", "sarl", "--agent", "vel-vi", "--agent", "careful",
                                         "--episodes", "1000"],
+    # the continuous road's headless drive at its defaults (the batched road, careful vs grid:study): start-up
+    # plus ten short episodes; no target in the issue (its point: no highway-env for the batched road)
+    "drive --episodes 10": ["drive", "--episodes", "10", "--json"],
 }
 TARGETS = {"--help": 0.3, "evaluate --episodes 1000": 0.5, "evaluate (study) 1000": 0.5,
-           "evaluate 3 agents (study) 1000": 0.5, "evaluate 3 agents, table output": 0.5}
+           "evaluate 3 agents (study) 1000": 0.5, "evaluate 3 agents, table output": 0.5, "drive --episodes 10": None}
 # peers: a bare interpreter, and importing gymnasium (what every RL toolkit's start-up pays)
 PEERS = {"python -c pass": "pass", "python -c 'import numpy'": "import numpy",
          "python -c 'import gymnasium'": "import gymnasium"}
@@ -190,15 +215,17 @@ def main() -> None:
                 theirs.append(run_once(base, args, prelude, python=PYTHON["baseline"]))
                 bc.append(CPU[0])
             mo, mb = statistics.median(ours), statistics.median(theirs)
-            ok = "ok" if mo < TARGETS[name] else "over"
+            target = TARGETS[name]
+            ok = "" if target is None else "ok" if mo < target else "over"
             print(f"{'narrow-road ' + name:<44}{mo:>10.3f}{statistics.median(oc):>7.3f}{mb:>15.3f}"
-                  f"{statistics.median(bc):>7.3f}{mb / mo:>7.1f}x{TARGETS[name]:>7.1f} {ok}")
+                  f"{statistics.median(bc):>7.3f}{mb / mo:>7.1f}x{'-' if target is None else f'{target:.1f}':>7} {ok}")
             slug = "-".join("".join(c if c.isalnum() else " " for c in name).split())
             slug += "-no-cache" if a.no_cache else ""
             benchjson.row(f"startup.{slug}", f"narrow-road {name}, fresh process"
                           f"{', no byte-code cache' if a.no_cache else ''}, median of {a.runs}", mo, "s wall",
                           peer=mb, peer_name=f"baseline {label.split()[-1].strip('()')}", better="lower",
-                          target=f"< {TARGETS[name]}", cpu=statistics.median(oc), peer_cpu=statistics.median(bc))
+                          target=None if target is None else f"< {target}", cpu=statistics.median(oc),
+                          peer_cpu=statistics.median(bc))
         for name, code in PEERS.items():     # peers, in the same run
             w, c = [], []
             for _ in range(a.runs):
