@@ -28,7 +28,11 @@ agent is yielding: it went down or waits down there) and leaves ``o_stay`` to an
 road.  A recoding of two features from the others (no new coefficient, no agent label, the same for any
 unseen agent), fixed after the diagnosis below and before any fold was scored with it; every other setting
 is the trait model's (9 nodes, ridge 1 on both, best of 3 starts of ``D`` by training likelihood, the
-no-timeout prior at weight 1).
+no-timeout prior at weight 1).  Leave one agent out with the harness (10,000 and 2,000 games, seeds 0-4,
+beside ``study`` in the same runs): every target met for every seed at both sizes (chi-square 2.86-5.02
+/ 2.27-4.92, 4 of 4 inside both intervals, the random fold inside by 2.4-6.2 points; the held-out move
+log-likelihood -0.6023 against -0.6028) - the table is in :mod:`narrow_road.humans.study_model`.  Not
+yet ``study`` (what shipping needs is listed there).
 
 **The diagnosis (looked at the random agent's games; ``scripts/diagnose_fold_humans.py``).**  The trait
 fold without random (fitted on aggressive, semi-aggressive, semi-careful), against random as played:

@@ -233,6 +233,75 @@ above), by 0.0 at the default 4,000 games (seed 0: -46.1, interval -59.4 .. -32.
 *outside* at 1,000 games (seed 0: -42.8, interval -56.6 .. -29.2): its coverage is a pass at the
 targets' 10,000 games, not a margin; the number of nodes and the trait's scope were fixed a
 priori, but the choice of this model among the variants tabled here was made on these four folds.
+
+**The random agent's fold: a lapse, and the agent's stay read as pulled over (``trait-lapse``,
+``trait-pulled``, :mod:`narrow_road.humans.lapse`; the diagnosis is in that module's doc - it looked at
+the random agent's games).**  Neither is ``study``.  The diagnosis: most of the random fold's miss is the
+model class, not only the unseen agent - fitted on all four agents (random's games seen) the trait model
+still predicts random at -50.0 / 52.5% against the real -59.4 / 58.5%; the commonest collision (the agent
+coming up out of its bay into the cell the human advances into) is 35% of the real games and 24% of the
+simulated, because people come back up from their bay when the agent waits pulled over in front of them
+(82-89% of those moves) and the fold's model, which reads "the agent stayed" as the road-holding stay
+of the training agents, mostly waits.  Both variants keep every setting of the trait model (9 nodes,
+ridge 1, best of 3 starts, no-timeout prior 1); exact leave-one-agent-out (``scripts/exact_loao_humans.py``:
+the fits through the outcome chain against the agents as played, no simulation noise; fit seed 0, and
+for trait-pulled seed 1 too, identical to 0.01):
+
+==================================================  ==================  ====================================
+variant                                             chi2 score / coll.  aggr. / random / semi-aggr. / s.-car.
+==================================================  ==================  ====================================
+trait (study)                                       4.95 / 3.95         -12.7 / -47.5 / -67.0 / -4.7
+trait-lapse (eps by maximum likelihood: 0)          4.95 / 3.94         the same (eps 0.000 in every fold)
+trait-pulled (a stay in a bay = pulled over)        3.37 / 2.66         -13.6 / -51.5 / -67.2 / -4.3
+==================================================  ==================  ====================================
+
+(real: -14.5 / -59.4 / -58.2 / -2.3.)  The lapse is not identifiable beside this logit: its maximum
+likelihood rate is 0 in every fold and in sample, and also on synthetic games generated with a lapse of
+0.3 - the ridge-penalised coefficients absorb a uniform tremble - so it changes nothing.  ``trait-pulled``
+recodes two features from the others (an agent that stays in a bay ahead of or beside the human counts
+with ``o_down``, ``o_stay`` is left to an agent holding the road): no new coefficient, no agent label; it
+was fixed after the diagnosis and before any fold was scored with it.  It moves the random fold 4 points
+toward the real mean and the aggressive and semi-careful folds a little, semi-aggressive 0.2 away.
+Leave one agent out with the harness (``scripts/loao_sizes_humans.py --humans trait-pulled --humans study``:
+exactly ``validate-humans --episodes N --folds 0 --seed S`` for N = 10,000 and 2,000 from one set of fits
+per seed; both models in the same runs; load 10-15):
+
+====  ======  ==============================  ==============================  ================================
+seed  games   trait-pulled chi2 / MAE / cov.  study (trait) chi2 / MAE / cov.  random: pulled vs study [margin]
+====  ======  ==============================  ==============================  ================================
+0     10,000  3.63 / 2.27, 5.3 / 3.0, 4+4/4   4.29 / 3.10, 5.8 / 3.9, 4+4/4    -51.9 [5.5] vs -47.8 [1.9]
+0     2,000   4.04 / 2.68, 5.9 / 3.5, 4+4/4   5.75 / 4.48, 7.0 / 4.9, 3+4/4    -50.0 [4.3] vs -45.7 [-0.1]
+1     10,000  3.75 / 2.97, 5.0 / 3.5, 4+4/4   6.17 / 3.52, 7.0 / 4.2, 4+4/4    -49.7 [4.4] vs -47.8 [2.2]
+1     2,000   5.02 / 4.38, 6.1 / 4.4, 4+4/4   9.60 / 5.91, 9.0 / 5.6, 3+4/4    -49.0 [3.6] vs -46.0 [-0.1]
+2     10,000  4.88 / 3.80, 6.0 / 4.1, 4+4/4   7.10 / 4.37, 7.5 / 4.5, 4+4/4    -48.0 [2.5] vs -46.8 [0.9]
+2     2,000   5.01 / 4.92, 5.6 / 4.5, 4+4/4   6.29 / 4.20, 6.8 / 4.0, 4+4/4    -48.3 [2.4] vs -47.8 [1.8]
+3     10,000  3.87 / 2.39, 5.5 / 3.1, 4+4/4   5.03 / 3.66, 6.3 / 4.2, 4+4/4    -51.7 [6.2] vs -47.4 [2.0]
+3     2,000   4.14 / 2.42, 5.5 / 3.2, 4+4/4   5.27 / 3.88, 6.3 / 4.1, 4+4/4    -51.0 [5.1] vs -47.3 [2.1]
+4     10,000  3.94 / 3.16, 5.2 / 3.5, 4+4/4   6.71 / 3.72, 7.5 / 4.4, 4+4/4    -51.1 [5.2] vs -47.6 [2.3]
+4     2,000   2.86 / 2.34, 4.5 / 3.2, 4+4/4   4.47 / 2.08, 6.1 / 3.4, 4+4/4    -51.1 [5.6] vs -49.2 [4.0]
+====  ======  ==============================  ==============================  ================================
+
+(chi-square score / collisions, MAE points / pp, coverage score + collisions; margin = how far inside its
+95% predictive interval the real -59.4 lies.)  In sample (10,000 games, seeds 0-4) ``trait-pulled``
+1.57-2.47 / 1.01-1.78, 4 of 4 (``study`` 2.13-2.85 / 1.48-2.12).  Per agent (seed 0,
+10,000 games): aggressive -13.4 vs -14.5, random -51.9 [-64.9, -37.6] vs -59.4, semi-aggressive -67.1
+[-78.8, -55.2] vs -58.2, semi-careful -6.1 vs -2.3; collisions 31 / 55 / 72 / 15% vs 32 / 59 / 66 / 14%.
+The held-out move log-likelihood (5-fold by game, the harness's fold assignment, the same folds for both)
+is -0.6023 per move against the trait's -0.6028; a fit takes 10.4 s CPU against 9.6 (5 fits: 52 / 48 s).
+So every target is met for all five seeds at both sizes: the random fold inside by 2.4-6.2 points (the
+trait's -0.1-4.0: outside at 2,000 for seeds 0 and 1), every score chi-square lower than the trait's in
+the same run (collisions lower in 8 of 10), the held-out move likelihood not worse.  The semi-aggressive
+fold is now the tightest (-65.8 to -68.7, inside by 1.4-5.0 points; the trait 1.3-6.5).  *Not shipped this
+session* (the runs finished at 05:38 on a machine at load 10-15, and shipping needs more than the hour
+left): ``study`` would become an ensemble of one :class:`~narrow_road.humans.lapse.LapseHumans`, which
+needs ``fit_member`` to know ``trait-pulled``, :func:`~narrow_road.humans.ensemble.model_from_json` to read
+its ``agent_move_features`` field, and the shipped move tables (:mod:`narrow_road.humans.type_tables`) to
+be built on its features (today the model builds them at first use, ~0.1-0.3 s, and the shipped-table
+tests assume the base features); then ``fit_study_humans.py``, ``ship_study_tables.py`` and the README.
+Caveats: the recoding was chosen after looking at the random agent's games (principled - it is how any
+agent's stay reads, and it has no free setting - but the random fold is no longer strictly unseen by the
+modeller), and the fold still predicts random 7-11 points too kind: the remaining miss is the model class
+(in sample -48.8 to -52.3 against -59.4).
 """
 from __future__ import annotations
 
