@@ -30,6 +30,13 @@ Run: ``.venv/bin/python scripts/bench_rl.py [--steps 100000] [--ppo-steps 50000]
     agent, beside ``SyncVectorEnv`` over its single envs.  Random actions (uniform over each env's 4
     actions; CartPole's 2) drawn ahead.
     ``--native-only`` runs only (c).
+    Measured (gridvec, 2026-12-17, ``--native-only --quick --repeat 2``, two runs at load 9-12 on the shared
+    2-core machine; steps per CPU-s, the ratio to CartPole in the same run): at 1,024 envs laplace 2.16-3.06 M
+    (0.84-1.30x), agent:careful 5.1-9.7 M (2.66-3.07x), study 1.30-1.37 M (0.36-0.82x), HumanSide-v0 default
+    agents 3.96-4.17 M (1.09-2.50x); at 64 envs laplace 1.64-1.81x, agent:careful 2.99-3.32x, study
+    0.97-1.18x, HumanSide-v0 default 1.71-3.48x.  Side by side with the step before this session's lean step
+    (same harness, interleaved, load 9-14): laplace 1.8-2.7x faster, agent:careful 1.6-1.9x, study 2x,
+    HumanSide-v0 1.3-1.5x.  The first block of each env's uniforms is drawn at ``reset`` (outside the timer).
 
 Each env-steps rate is the best of ``--repeat`` timed runs (the machine is shared).
 ``--json [PATH]`` writes the rows (ids ``rl.*``, see ``scripts/benchjson.py``); ``--quick``: 20,000 steps per
