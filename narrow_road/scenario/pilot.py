@@ -64,7 +64,17 @@ class GridPilot:
             # the human has arrived (the grid credits it its remaining path): drive out to the end
             self.action = ADVANCE if ab.grid.row[me] == 0 else UP
             return self.action, False
-        key = (*ab.key(look, own), ctrl.mode)
+        # what ab.key(look, own) tells apart, without building its cell tuples: the newest and the lagged cells
+        # of each history in use (the cells are never NONE, so "no lagged cells yet" is None here)
+        lag = ab.lag
+        hist = ab.history
+        key = (hist[-1], hist[0] if len(hist) > lag else None, ctrl.mode)
+        if look:
+            pred = ab.predicted
+            key += (pred[-1], pred[0] if len(pred) > lag else None)
+        if own:
+            mine = ab.own
+            key += (mine[-1], mine[0] if len(mine) > lag else None)
         held_ok = self.action is not None and ctrl.can(self.action)
         if held_ok and ctrl.mode in (TO_BAY, TO_ROAD):
             # a lateral move under way is one grid move (down / up): no new decision until it is done
