@@ -38,7 +38,9 @@ SPEC_PROVIDERS = (
     "narrow_road.agents",              # careful, ..., random, table:, played:, agent:
     "narrow_road.planning.agents",     # vi, vel-vi, social-vi, sarl, altruist
     "narrow_road.equilibria.theorem",  # theorem-A, theorem-B, theorem-B-yield
-    "narrow_road.humans",              # the populations, pop:, model:, bc:
+    "narrow_road.humans.populations",  # uniform-random, cautious, assertive, mixed, study-fit, pop:
+    "narrow_road.humans.study_model",  # study
+    "narrow_road.humans.model_files",  # model:, bc:
     "narrow_road.experiments.collect",  # the planning agents' fallback data (games collected by the engine)
     "narrow_road.rl.specs",            # sb3: (agents and humans), the shipped SB3 policies, training sweeps
 )
@@ -51,19 +53,44 @@ HEAVY_PROVIDERS = ("narrow_road.rl.specs",)
 # --agent careful`` does not need.  A SPEC not named here loads every provider, as before.
 # ``tests/test_registry_index.py`` checks that every registered name is here, under the provider that
 # registers it.
-_AGENTS_PKG, _HUMANS_PKG = ("narrow_road.agents",), ("narrow_road.humans",)
+_AGENTS_PKG, _POPULATIONS = ("narrow_road.agents",), ("narrow_road.humans.populations",)
 _PLANNED = ("narrow_road.planning.agents", "narrow_road.experiments.collect")   # + their fallback data
 SPEC_INDEX = {
     "agent": {**dict.fromkeys(("random", "fresh-random", "careful", "semi-careful", "aggressive",
                                "semi-aggressive", "table:", "played:"), _AGENTS_PKG),
               **dict.fromkeys(("vi", "vel-vi", "social-vi", "sarl", "altruist"), _PLANNED),
               **dict.fromkeys(("theorem-A", "theorem-B", "theorem-B-yield"), ("narrow_road.equilibria.theorem",))},
-    "humans": {**dict.fromkeys(("uniform-random", "cautious", "assertive", "mixed", "study-fit", "study", "pop:",
-                                "model:", "bc:"), _HUMANS_PKG),
+    "humans": {**dict.fromkeys(("uniform-random", "cautious", "assertive", "mixed", "study-fit", "pop:"), _POPULATIONS),
+               "study": ("narrow_road.humans.study_model",),
+               **dict.fromkeys(("model:", "bc:"), ("narrow_road.humans.model_files",)),
                **dict.fromkeys(("table:", "agent:"), _AGENTS_PKG)},
 }
 _loaded = False
 _imported: set[str] = set()
+
+# The modules that register the recipes of models of people (:mod:`narrow_road.humans.recipe`: a model class
+# as a way to fit it), by recipe name, imported by name on first use (:func:`load_recipes`) like the SPEC
+# providers: a recipe's fitting code (the trait models, the adaptive people, ...) costs a command that only
+# plays a shipped model its start-up.  ``narrow_road.humans.recipe`` registers its own (laplace, laplace-vel,
+# population, bc, uniform).  A module that registers a recipe adds its names here; tests/test_humans_recipe.py
+# checks that every registered recipe is here under the module that registers it, and nothing stale.
+RECIPE_INDEX = {
+    **dict.fromkeys(("study", "conditional-k1", "conditional-k2", "conditional-k3", "conditional-outcomes",
+                     "conditional-k3-nt", "soft-response"), "narrow_road.humans.study_model"),
+    "trait": "narrow_road.humans.random_effects",
+    **dict.fromkeys(("trait-2d", "trait-n13", "trait-laplace"), "narrow_road.humans.two_traits"),
+    **dict.fromkeys(("adaptive", "adaptive-inner"), "narrow_road.humans.adaptive"),
+    **dict.fromkeys(("trait-lapse", "trait-pulled"), "narrow_road.humans.lapse"),
+}
+
+
+def load_recipes(name: str | None = None) -> None:
+    """Import the module :data:`RECIPE_INDEX` names for recipe ``name`` (nothing if it names none), or
+    every recipe module (``name=None``); each registers its recipes on import."""
+    mods = set(RECIPE_INDEX.values()) if name is None else {RECIPE_INDEX[name]} if name in RECIPE_INDEX else ()
+    for mod in sorted(mods):
+        if mod not in _sys.modules:
+            importlib.import_module(mod)
 
 
 def spec_providers(kind: str, spec: str) -> tuple[str, ...]:

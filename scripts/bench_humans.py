@@ -85,7 +85,8 @@ def main(argv=None):
     ds = ex.dataset.scored()
     cfg = GridConfig()
     names = [m.strip() for m in a.models.split(",")] if a.models else recipe_names()
-    unknown = [m for m in names if m not in RECIPES]
+    known = set(recipe_names())   # loads every recipe module (RECIPES is then complete)
+    unknown = [m for m in names if m not in known]
     if unknown:
         sys.exit(f"unknown recipes {unknown}; recipes: {', '.join(recipe_names())}")
     if a.loglik:

@@ -3,9 +3,15 @@ Policy with exact move probabilities; fixed SPECs are flagged; per-game likeliho
 models' own."""
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+import narrow_road
 from narrow_road.data.records import Dataset
 from narrow_road.experiments.collect import collect
 from narrow_road.grid.rules import HUMAN, GridConfig
@@ -24,6 +30,32 @@ def data():
 def test_the_existing_models_are_recipes():
     assert {"laplace", "laplace-vel", "population", "bc", "uniform"} <= set(recipe_names())
     assert all(RECIPES[n].refitted for n in ("laplace", "laplace-vel", "population", "bc"))
+
+
+def test_every_recipe_is_indexed_under_the_module_that_registers_it():
+    recipe_names()      # loads every module narrow_road.RECIPE_INDEX names
+    own = "narrow_road.humans.recipe"
+    registered = {n: r.fit.__module__ for n, r in RECIPES.items()
+                  if r.fit.__module__.startswith("narrow_road.") and r.fit.__module__ != own}
+    index = narrow_road.RECIPE_INDEX
+    missing = sorted(set(registered) - set(index))
+    assert not missing, f"recipes registered but not in narrow_road.RECIPE_INDEX (add them): {missing}"
+    assert not set(index) - set(RECIPES), f"RECIPE_INDEX names recipes nobody registers: {set(index) - set(RECIPES)}"
+    assert {n: index[n] for n in registered} == registered
+
+
+def test_a_spec_or_recipe_loads_only_its_own_modules():
+    code = ("import sys\nfrom narrow_road.registry import make_humans\nfrom narrow_road.humans import recipe\n"
+            "make_humans('mixed')\nmods = lambda: sorted(m for m in sys.modules if m.startswith('narrow_road.humans.'))\n"
+            "print(mods())\nrecipe.resolve('trait-2d'); recipe.resolve('laplace')\nprint(mods())\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                       env=dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1])))
+    assert r.returncode == 0, r.stderr
+    first, second = (eval(line) for line in r.stdout.splitlines())
+    # the recipe module (and its own recipes' bc, calibrate) is imported by the import line, not the models it does not fit
+    for mod in ("study_model", "two_traits", "lapse", "adaptive", "random_effects", "conditional"):
+        assert f"narrow_road.humans.{mod}" not in first, first
+    assert "narrow_road.humans.two_traits" in second and "narrow_road.humans.lapse" not in second, second
 
 
 @pytest.mark.parametrize("name", ["laplace", "laplace-vel", "bc", "uniform"])

@@ -37,7 +37,7 @@ def test_every_light_name_and_prefix_is_indexed_under_its_provider():
             if key not in heavy:
                 assert _provider_of(fn) in index[key], (kind, key, index[key])
     assert narrow_road.spec_providers("agent", " sarl ") == narrow_road.SPEC_INDEX["agent"]["sarl"]
-    assert narrow_road.spec_providers("humans", "pop:x.json") == ("narrow_road.humans",)
+    assert narrow_road.spec_providers("humans", "pop:x.json") == ("narrow_road.humans.populations",)
     assert narrow_road.spec_providers("agent", "sb3:policies/x") == () == narrow_road.spec_providers("agent", "?")
 
 

@@ -30,6 +30,7 @@ from typing import Callable
 
 import numpy as np
 
+from narrow_road import load_recipes
 from narrow_road.data.records import Dataset, GameRecord
 from narrow_road.grid.rules import HUMAN, GridConfig
 from narrow_road.humans.bc import fit_bc, game_moves
@@ -52,10 +53,10 @@ class Recipe:
     refitted: bool = True        # False: a fixed SPEC, scored as is ("not refitted")
 
 
-# Every recipe, by name.  The registry is complete once this module is imported: importing it first
-# initialises its package, and ``narrow_road/humans/__init__.py`` imports every module that registers recipes
-# (:mod:`narrow_road.humans.study_model` registers ``study`` and the conditional / soft-response recipes).
-# So there is no import by name here: a new module that registers recipes is imported from the package.
+# The recipes registered so far, by name: this module's own, and those of the modules imported since.  The
+# other modules that register recipes are named in :data:`narrow_road.RECIPE_INDEX` (the package root
+# imports them by name), loaded on first use: :func:`resolve` imports a name's module, :func:`recipe_names`
+# every one (after it the registry is complete); a command that only plays a shipped model loads none.
 RECIPES: dict[str, Recipe] = {}
 
 
@@ -68,6 +69,8 @@ def register_recipe(recipe: Recipe) -> Recipe:
 
 
 def recipe_names() -> list[str]:
+    """Every recipe's name (loads every module that registers recipes)."""
+    load_recipes()
     return sorted(RECIPES)
 
 
@@ -86,6 +89,7 @@ def resolve(spec: str, cfg: GridConfig | None = None) -> Recipe:
     """A recipe name (or ``recipe:NAME``) -> that recipe; any other humans SPEC -> :func:`fixed`."""
     spec = spec.strip()
     name = spec[len("recipe:"):] if spec.startswith("recipe:") else spec
+    load_recipes(name)
     if name in RECIPES:
         return RECIPES[name]
     if spec.startswith("recipe:"):
