@@ -1,7 +1,8 @@
 """The trait model with lapses (narrow_road.humans.lapse): a lapse mixes a uniform legal move into every
 move (never an illegal one), lapse 0 is the trait model exactly, the objective's gradient is exact in the
 coefficients and the lapse rate (with the no-timeout prior), the likelihood of known coefficients peaks
-at the lapse that generated the games, the JSON round trip keeps it, and bad values get a clear error."""
+at the lapse that generated the games, the JSON round trip keeps it (also through the ensemble, as
+``study`` would load it), and bad values get a clear error."""
 from __future__ import annotations
 
 import math
@@ -9,15 +10,18 @@ import math
 import numpy as np
 import pytest
 
+from narrow_road.data.records import Dataset
 from narrow_road.experiments.engine import run_episodes
 from narrow_road.grid.rules import ADVANCE, DOWN, HUMAN, GridConfig, initial_state, parse_cell
 from narrow_road.humans.conditional import ConditionalHumans, ConditionalModelError, moves
+from narrow_road.humans.ensemble import HumansEnsemble, model_from_json
 from narrow_road.humans.features import FEATURES, human_features, observation_features
 from narrow_road.humans.lapse import (LapseHumans, _lapse_objective, agent_move_features, fit_lapse, pulled_over,
                                       trait_parts, uniform_legal)
 from narrow_road.humans.outcomes import universe
 from narrow_road.humans.random_effects import TraitConfig, quadrature, trait_mask
 from narrow_road.humans.recipe import resolve
+from narrow_road.humans.study_model import StudyModelError, fit_member
 from narrow_road.policy import Observation
 from narrow_road.registry import make_agent
 
@@ -190,3 +194,27 @@ def test_a_pulled_over_model_plays_its_features_and_round_trips():
     with pytest.raises(ConditionalModelError, match="agent move features"):
         LapseHumans(cfg, th, w, features="sideways")
     assert resolve("trait-pulled", cfg).refitted
+
+
+def test_a_lapse_member_loads_through_the_ensemble_and_fits_as_a_study_member():
+    """What shipping it as ``study`` needs: an ensemble of one LapseHumans saves and loads with its lapse and
+    feature reading (model_from_json), playing the same probabilities; ``fit_member`` knows ``trait-lapse``."""
+    cfg = GridConfig(max_steps=16)
+    th, w = _theta()
+    th[:, I["o_down"], ADVANCE] += 2.0
+    m = LapseHumans(cfg, th, w, lapse=0.05, features="pulled-over")
+    back = model_from_json(HumansEnsemble([m], [1.0], name="study").to_json(), "study.json")
+    member = back.members[0]
+    assert isinstance(member, LapseHumans) and member.features == "pulled-over" and member.lapse == pytest.approx(0.05)
+    assert not isinstance(model_from_json(ConditionalHumans(cfg, th, w).to_json(), "x"), LapseHumans)
+    obs = _first_obs(cfg, 4)
+    for pol in (m, back):
+        pol.reset(cfg, HUMAN, 4, np.random.default_rng(9))
+    assert np.allclose(m.action_probs(obs), back.action_probs(obs))
+    games = _games(cfg, m, 8)
+    fit = fit_member("trait-lapse", {"features": "pulled-over", "lapse": 0.0, "nodes": 5, "restarts": 1,
+                                     "max_iter": 15, "no_timeout": 0.0}, Dataset(games, [], "t"), cfg,
+                     np.random.default_rng(2))
+    assert isinstance(fit, LapseHumans) and fit.features == "pulled-over" and fit.lapse == 0.0
+    with pytest.raises(StudyModelError, match="unknown"):
+        fit_member("trait-lapse", {"tremble": 1}, Dataset(games, [], "t"), cfg, np.random.default_rng(2))

@@ -25,6 +25,7 @@ from narrow_road.grid.states import decode_index, n_states, state_index
 from narrow_road.humans.adaptive import FORMAT as ADAPTIVE_FORMAT, AdaptiveHumans
 from narrow_road.humans.bc import FORMAT as BC_FORMAT, bc_from_json, policy_game_loglik
 from narrow_road.humans.conditional import FORMAT as COND_FORMAT, ConditionalHumans
+from narrow_road.humans.lapse import FEATURES_FIELD, LAPSE_FORMAT_FIELD as LAPSE_FIELD, LapseHumans
 from narrow_road.humans.outcomes import universe
 from narrow_road.humans.soft_response import FORMAT as SOFT_FORMAT, SoftResponseHumans
 from narrow_road.policy import Observation, Policy, is_batch_independent, sample_legal
@@ -378,6 +379,8 @@ def model_from_json(d, where: str, cfg: GridConfig | None = None) -> Policy:
     response or ensemble)."""
     fmt = d.get("format") if isinstance(d, dict) else None
     if fmt == COND_FORMAT:
+        if LAPSE_FIELD in d or FEATURES_FIELD in d:     # the trait model with a lapse / its feature reading
+            return LapseHumans.from_json(d, where)
         return ConditionalHumans.from_json(d, where)
     if fmt == BC_FORMAT:
         try:

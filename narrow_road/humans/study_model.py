@@ -293,11 +293,12 @@ trait's -0.1-4.0: outside at 2,000 for seeds 0 and 1), every score chi-square lo
 the same run (collisions lower in 8 of 10), the held-out move likelihood not worse.  The semi-aggressive
 fold is now the tightest (-65.8 to -68.7, inside by 1.4-5.0 points; the trait 1.3-6.5).  *Not shipped this
 session* (the runs finished at 05:38 on a machine at load 10-15, and shipping needs more than the hour
-left): ``study`` would become an ensemble of one :class:`~narrow_road.humans.lapse.LapseHumans`, which
-needs ``fit_member`` to know ``trait-pulled``, :func:`~narrow_road.humans.ensemble.model_from_json` to read
-its ``agent_move_features`` field, and the shipped move tables (:mod:`narrow_road.humans.type_tables`) to
-be built on its features (today the model builds them at first use, ~0.1-0.3 s, and the shipped-table
-tests assume the base features); then ``fit_study_humans.py``, ``ship_study_tables.py`` and the README.
+left): ``study`` would become an ensemble of one :class:`~narrow_road.humans.lapse.LapseHumans` (member recipe
+``trait-lapse`` with settings ``features: pulled-over, lapse: 0`` plus the trait's: ``fit_member`` and
+:func:`~narrow_road.humans.ensemble.model_from_json` already take it), and the shipped move tables
+(:mod:`narrow_road.humans.type_tables`) would have to be built on its features (today such a model builds
+its own at first use, ~0.1-0.3 s, and the shipped-table tests assume the base features); then
+``fit_study_humans.py``, ``ship_study_tables.py``, the README and the report's numbers.
 Caveats: the recoding was chosen after looking at the random agent's games (principled - it is how any
 agent's stay reads, and it has no free setting - but the random fold is no longer strictly unseen by the
 modeller), and the fold still predicts random 7-11 points too kind: the remaining miss is the model class
@@ -316,6 +317,7 @@ from narrow_road.grid.rules import HUMAN, GridConfig
 from narrow_road.humans.bc import fit_bc
 from narrow_road.humans.conditional import FitConfig, fit_conditional
 from narrow_road.humans.ensemble import EnsembleError, HumansEnsemble, model_from_json
+from narrow_road.humans.lapse import fit_lapse
 from narrow_road.humans.random_effects import TraitConfig, fit_trait
 from narrow_road.humans.recipe import Recipe, register_recipe
 from narrow_road.humans.soft_response import fit_soft_response
@@ -349,6 +351,15 @@ def fit_member(recipe: str, settings: dict, dataset: Dataset, cfg: GridConfig, r
         if set(settings) - known:
             raise StudyModelError(f"trait settings {sorted(set(settings) - known)} unknown (known: {sorted(known)})")
         return fit_trait(dataset, cfg, TraitConfig(**settings), rng, name="trait")
+    if recipe == "trait-lapse":     # the trait model with a lapse and / or the pulled-over reading (humans.lapse)
+        extra = {"features", "lapse"}
+        known = set(TraitConfig.__dataclass_fields__) | extra
+        if set(settings) - known:
+            raise StudyModelError(f"trait-lapse settings {sorted(set(settings) - known)} unknown (known: {sorted(known)})")
+        tc = TraitConfig(**{k: v for k, v in settings.items() if k not in extra})
+        lapse = settings.get("lapse")
+        return fit_lapse(dataset, cfg, tc, rng, features=settings.get("features", "base"),
+                         lapse=None if lapse is None else float(lapse), name="trait-lapse")
     raise StudyModelError(f"unknown member recipe {recipe!r}")
 
 
