@@ -24,9 +24,14 @@ main's default study humans changed between the two trees (5b1d8a1: the trait mo
 sides play slightly different humans; the pusher sides are the same episodes.
 
 Rows of the scalar fast path (``narrow_road.scenario.fast``, ``--no-fast`` skips them): env steps per second
-of :class:`FastRoadEnv` and of ``make_vec(..., num_envs=1)`` (its default engine for few envs) beside the
-single env; decisions per second of the pilot-epoch env (``NarrowRoadDecision-v0``) on the fast path beside
-its highway-env engine and the batched vector env at 64 envs.
+of :class:`FastRoadEnv` beside the highway-env single env, the two stepped in alternating blocks of one run
+(``--steps`` x 5 and ``--steps`` steps), per wall-second and per CPU-second of the process (the row's
+``per_cpu_second`` / ``peer_per_cpu_second``); of ``make_vec(..., num_envs=1)`` (its default engine for few
+envs) beside the single env; decisions per second of the pilot-epoch env (``NarrowRoadDecision-v0``) on the
+fast path beside its highway-env engine and the batched vector env at 64 envs.  Measured 2026-12-17
+05:44 UTC (main at 495ace9, two runs, load 5.6-5.8): the fast path 6.6-7.2k steps per wall-second (target
+20k), 14.8-16.6k per CPU-second, 14-17x the single env (0.9-1.2k per CPU-second); the fast path at the
+session's start was 1.21-1.27x slower per CPU-second in the same process (see ``scenario/fast.py``).
 
 PPO (``--ppo-steps`` steps, ``train.HYPERPARAMS``, ``torch.set_num_threads(1)``, ``--ppo-envs`` envs, default 4
 as ``train`` uses; ``--ppo-only`` runs only these rows, ``--ppo-runs N`` repeats them and prints the spread):

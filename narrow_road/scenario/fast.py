@@ -25,8 +25,13 @@ every preset x driver x action type tested (``tests/test_scenario_fast.py``).
 
 What is skipped and kept (exact: none of it changes a result):
 
-* the frame loop keeps the clock, scores and clearance in locals, and the ROAD mode's command (no lateral
-  move, no bay end) is inlined at the top of :func:`_command`;
+* a step whose cars are both on the road in mode ROAD (neither mode can change within it) runs its frames
+  in one fused two-car loop (``_road_frames``: the ROAD command with its envelope, highway-env's steering
+  inlined where its angles are tiny, ``clip_actions``, the bicycle, the impact, the collision test, the
+  clock, costs, arrivals and clearance, every state and constant in locals, written back once); a car
+  in a lateral move, arrived or crashed goes through the per-car loop (:func:`_command`, :func:`_move`);
+* in such a step, cars too far apart for either envelope to cap a speed or for the collision test to
+  start within the step (bounded by ``|v| + max(a_max, b_max) T``, 1 m to spare) skip both;
 * a *fixed point* of the frame map - a frame in which neither car moved (speed 0, acceleration 0, steering
   0, no impact) nor changed mode or held return - repeats (cars braking to a stop reach one through
   :data:`STOPPED`): the step's remaining frames run as clock and
@@ -34,6 +39,9 @@ What is skipped and kept (exact: none of it changes a result):
   controllers' inputs (two cars standing nose to nose, a car waiting in a bay for one standing beyond it);
 * the cells, the view cells, the observation's kinematics and one-hot and the ego's action mask are
   memoised on the scene's state (positions, headings, speeds, arrivals; the mask also on the ego's mode);
+* the default view's predicted cells (``level``, no lookahead), the ego's mask on the road, the
+  abstraction's update and a grid driver's decision record are the same statements without the generic
+  helpers; a step that ran only at the fixed point reuses the memo without comparing the scene;
 * one driver and one :class:`~narrow_road.scenario.abstraction.Abstraction` serve all the episodes of an
   env (their resets start an episode; a grid player keeps its per-board tables), and a grid player with a
   batch-of-one move from the velocity state index (``act_index``, the default ``study``) moves through it
@@ -42,13 +50,21 @@ What is skipped and kept (exact: none of it changes a result):
 Caveat of the memos: they assume the scene changes only through ``step`` and ``reset`` (code that moves a
 car by hand between steps must ``reset``).
 
-Speed (steps per CPU-second of one process, the envs stepped in interleaved blocks in one run on the
-shared 2 cores at load 7, three runs; the ego advancing): the default config (``grid:study``) 13.4-18.7k,
-4.1-4.5x this path at the session's start on today's code (3.3-4.2k) and 14-15x the highway-env single
-env (0.9-1.3k); two-way-v0 24-34.  ``scripts/bench_scenario.py --fast-only --no-ppo`` in the same hour:
-7.7k steps per wall-second, 14.4x the single env.  With scripted or rule drivers, whose cars stop later
-or not at all (one run each): ``mixed`` 8.2k (1.7x the start), ``grid:careful`` 10.8k (2.1x).  It is the path for one or
-a few envs; for many envs at once the batched numpy scene (:mod:`narrow_road.scenario.batched`) is faster.
+Speed (2026-12-17, the default config ``grid:study``, the ego advancing; the 2 cores shared with six
+other jobs at load 5.6-11, so the per-CPU-second figures are the fair ones): this path and the one at the
+start of the session (its ``fast.py`` and ``act_index`` loaded beside today's code, the two envs in
+alternating blocks of one process, three runs) 13.9-15.3k against 11.5-12.2k steps per CPU-second, 1.21-1.27x
+(per wall-second 1.23-1.29x); fresh processes of the two trees alternating, six pairs: 1.2-1.6x but for one
+inverted pair.  ``scripts/bench_scenario.py --fast-only --no-ppo`` (the fast path and the highway-env
+single env in alternating blocks), two runs at load 5.6-5.8: 6.6-7.2k steps per wall-second (the target is
+20k), 14.8-16.6k per CPU-second, 14-17x the single env (0.9-1.2k per CPU-second).  The session started at
+19-20k per CPU-second on a quiet machine (11.9-13.1k per wall-second), so ~24-25k per CPU-second is
+expected there; the 20k per wall-second were not measured.  Where the time goes (cProfile, 5,000 steps):
+the frames 29% (35% before), the human's decision 20% (its moves' epochs: ``act_index``), observation 10%,
+info 10%, cells 5%, the ego's ``apply`` 2%, resets 6%, the step itself 18%.  With scripted or rule
+drivers (one pair of fresh processes each, load 10-11, noisy): ``mixed`` 1.27x, ``grid:careful`` 1.16x, ``pusher``
+1.23x per CPU-second.  It is the path for one or a few envs; for many envs at once the batched numpy scene
+(:mod:`narrow_road.scenario.batched`) is faster.
 """
 from __future__ import annotations
 
