@@ -35,7 +35,11 @@ PRESET_IDS = {"NarrowRoad-passing-place-v0": "passing-place", "NarrowRoad-should
 # (:func:`load_providers`, called by :mod:`narrow_road.registry`) - the same way the gymnasium ids below
 # name their entry points.  tests/test_layers.py checks that nothing else imports by name.
 SPEC_PROVIDERS = (
-    "narrow_road.agents",              # careful, ..., random, table:, played:, agent:
+    "narrow_road.agents.table",        # table: (agents and humans)
+    "narrow_road.agents.randomized",   # random, fresh-random
+    "narrow_road.agents.rule_based",   # careful, semi-careful, aggressive, semi-aggressive
+    "narrow_road.agents.played",       # played:
+    "narrow_road.agents.as_human",     # agent: (humans)
     "narrow_road.planning.agents",     # vi, vel-vi, social-vi, sarl, altruist
     "narrow_road.equilibria.theorem",  # theorem-A, theorem-B, theorem-B-yield
     "narrow_road.humans.populations",  # uniform-random, cautious, assertive, mixed, study-fit, pop:
@@ -53,17 +57,19 @@ HEAVY_PROVIDERS = ("narrow_road.rl.specs",)
 # --agent careful`` does not need.  A SPEC not named here loads every provider, as before.
 # ``tests/test_registry_index.py`` checks that every registered name is here, under the provider that
 # registers it.
-_AGENTS_PKG, _POPULATIONS = ("narrow_road.agents",), ("narrow_road.humans.populations",)
+_TABLE, _POPULATIONS = ("narrow_road.agents.table",), ("narrow_road.humans.populations",)
 _PLANNED = ("narrow_road.planning.agents", "narrow_road.experiments.collect")   # + their fallback data
 SPEC_INDEX = {
-    "agent": {**dict.fromkeys(("random", "fresh-random", "careful", "semi-careful", "aggressive",
-                               "semi-aggressive", "table:", "played:"), _AGENTS_PKG),
+    "agent": {**dict.fromkeys(("random", "fresh-random"), ("narrow_road.agents.randomized",)),
+              **dict.fromkeys(("careful", "semi-careful", "aggressive", "semi-aggressive"),
+                              ("narrow_road.agents.rule_based",)),
+              "table:": _TABLE, "played:": ("narrow_road.agents.played",),
               **dict.fromkeys(("vi", "vel-vi", "social-vi", "sarl", "altruist"), _PLANNED),
               **dict.fromkeys(("theorem-A", "theorem-B", "theorem-B-yield"), ("narrow_road.equilibria.theorem",))},
     "humans": {**dict.fromkeys(("uniform-random", "cautious", "assertive", "mixed", "study-fit", "pop:"), _POPULATIONS),
                "study": ("narrow_road.humans.study_model",),
                **dict.fromkeys(("model:", "bc:"), ("narrow_road.humans.model_files",)),
-               **dict.fromkeys(("table:", "agent:"), _AGENTS_PKG)},
+               "table:": _TABLE, "agent:": ("narrow_road.agents.as_human",)},
 }
 _loaded = False
 _imported: set[str] = set()

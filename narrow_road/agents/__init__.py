@@ -7,14 +7,7 @@ the human side).  These are the agents people are fitted and validated against, 
 nothing of :mod:`narrow_road.humans` or :mod:`narrow_road.planning`: the agents that plan with a model of
 people inside (vi, vel-vi, social-vi, sarl, altruist) are :mod:`narrow_road.planning.agents`, and the
 Theorem's strategies (theorem-A, theorem-B, theorem-B-yield) register from narrow_road.equilibria.theorem.
+
+Importing this package imports none of them: each module registering SPECs is a SPEC provider named in
+:data:`narrow_road.SPEC_INDEX` (``agent:SPEC`` in :mod:`.as_human`), loaded when a SPEC needs it.
 """
-from narrow_road.agents import table  # noqa: F401  (registers table: SPECs)
-from narrow_road.agents import randomized, rule_based  # noqa: F401  (register their names)
-from narrow_road.agents import played  # noqa: F401,E402  (played:EXPORT#BEHAVIOR)
-
-from narrow_road.registry import make_agent, register_humans_prefix  # noqa: E402
-
-
-@register_humans_prefix("agent", "SPEC (an agent SPEC played on the human side: careful, theorem-B, random, ...)")
-def _agent_as_human(rest: str, cfg, **kw):
-    return make_agent(rest, cfg, **kw)
