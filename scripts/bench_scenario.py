@@ -41,12 +41,17 @@ beside CartPole-v1's PPO with the same settings, one after the other in one proc
 (CPU: what does not depend on how many others share the cores), and the env's share of the CPU, timed around
 ``step_wait`` (vector env, SB3 adapter, VecMonitor).  Where the rest goes: the same two algorithms on a
 replay of recorded decision-env steps (``no env (replay)``: the same spaces, masks and episode ends, no env
-at all) give PPO's own part - ``--no-replay`` skips them.  Two runs of 50,000 steps at 02:36-03:01 UTC on
-2026-12-17 (main at 40c6ad6, load 4.3-6.9; the rows run one after the other, so the load moved between
-them - CPU seconds are the fairer figure): PPO 2.24-2.71x CartPole's CPU (wall 1.57-2.91x), MaskablePPO
-2.49-3.52x (wall 1.63-3.37x); the env 47-52% of the CPU (1,100-1,220 decisions per CPU-second); on the
-replay PPO costs 0.97-1.29x CartPole's whole CPU and MaskablePPO 1.16-1.47x (its masked distribution), so
-within 2x needs the env at or under ~0.8-1.0x (PPO) / ~0.5-0.8x (MaskablePPO) CartPole's whole run.
+at all) give PPO's own part - ``--no-replay`` skips them.  Both sides train with :func:`rl.onehot.train_policy`
+(``MlpPolicy``'s network and numbers; on the cells a one-hot by one scatter and MaskablePPO's masked
+categorical built once; CartPole's Box gets plain ``MlpPolicy``).  Runs after that and the fast path's own
+SB3 adapter (``rl.vec.SB3DecisionLoop``) on 2026-12-17, main at 1f4e0ea, on a crowded machine (CPU seconds
+are the fairer figure): 10,000 steps x 2 at 05:15-05:24 UTC, load 10-21: PPO 2.04-2.20x CartPole's CPU
+(wall 1.64-2.09x), MaskablePPO 2.10-2.18x (wall 1.71-2.69x), the env 48-49% / 46% of the CPU, PPO's own part
+1.05-1.12x / 1.14-1.18x CartPole's whole CPU, on the replay 0.98-1.00x / 1.07-1.16x; 50,000 steps once at
+05:27-05:38, load 6.4-8.9: PPO 2.16x CPU (wall 2.13x), MaskablePPO 2.37x (wall 1.92x), env 50% / 47%, PPO's
+own part 1.09x / 1.26x.  Before (two 50k runs at 02:36-03:01, main at 40c6ad6, load 4.3-6.9): PPO 2.24-2.71x,
+MaskablePPO 2.49-3.52x, on the replay 0.97-1.29x / 1.16-1.47x.  Within 2x now needs the env's CPU (about
+CartPole's whole run) cut by about 5-20% for PPO and 12-35% for MaskablePPO.
 
 Both envs step with a fixed action (NarrowRoad: advance - the oncoming pusher still runs its driver
 model; two-way-v0: IDLE) and reset on episode end; the ratio is NarrowRoad steps/s over two-way-v0's.

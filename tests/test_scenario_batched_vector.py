@@ -197,3 +197,29 @@ def test_auto_engine_of_the_decision_env_follows_its_driver(monkeypatch):
     assert PilotDecisionVectorEnv(2, driver="mixed").engine == "batched"        # above the scripted limit
     assert PilotDecisionVectorEnv(2, driver="grid:careful").engine == "fast"    # within the grid one
     assert PilotDecisionVectorEnv(2, driver="mixed", engine="fast").engine == "fast"
+
+
+def test_a_policy_fresh_from_training_on_the_decision_env_copies():
+    """train evaluates its model through the batched road, whose policy runner deep-copies the policy:
+    the model (holding the decision vector env, which cannot be copied) is shared, and the copy acts alike."""
+    import copy
+
+    from stable_baselines3 import PPO
+
+    from narrow_road.grid.rules import AGENT, GridConfig
+    from narrow_road.policy import Observation
+    from narrow_road.rl.policies import SB3Policy
+    from narrow_road.rl.safe_load import PlayOnlyOptimizer
+    from narrow_road.rl.vec import sb3_vec_env
+    venv = sb3_vec_env(1, preset="passing-place", driver="mixed")
+    model = PPO("MlpPolicy", venv, n_steps=8, batch_size=8, seed=0, device="cpu",
+                policy_kwargs=dict(net_arch=[8], optimizer_class=PlayOnlyOptimizer))
+    cfg = GridConfig(n=6, bays=(4,))
+    p = SB3Policy(model, "ppo", cfg=cfg)
+    c = copy.deepcopy(p)
+    assert c is not p and c.model is p.model and c.trained_cfg == p.trained_cfg
+    c.reset(cfg, AGENT, 3, np.random.default_rng(0))
+    p.reset(cfg, AGENT, 3, np.random.default_rng(0))
+    obs = Observation(cfg, AGENT, np.array([0, 1, 2]), np.array([11, 9, 8]), np.full(3, -1), np.full(3, -1),
+                      np.zeros(3, np.int64), np.ones(3, bool))
+    assert c.act(obs, np.random.default_rng(1)).tolist() == p.act(obs, np.random.default_rng(1)).tolist()

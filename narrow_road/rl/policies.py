@@ -15,6 +15,7 @@ policies of the road's grid and drive through the scenario's ``GridPilot`` like 
 """
 from __future__ import annotations
 
+import copy
 from pathlib import Path
 
 import numpy as np
@@ -54,6 +55,15 @@ class SB3Policy(Policy):
         self.name, self.spec = name, name
         self.trained_cfg, self.deterministic = cfg, deterministic
         self.manifest = manifest or {}
+
+    def __deepcopy__(self, memo):
+        """A copy that shares the SB3 model (playing never changes it; a model fresh from training holds
+        its training env, optimiser and buffers, which need not - and cannot all - be copied: the batched
+        road's policy runner copies a policy to probe it, and ``train`` evaluates its model that way)."""
+        new = copy.copy(self)
+        memo[id(self)] = new
+        new.__dict__.update({k: copy.deepcopy(v, memo) for k, v in self.__dict__.items() if k != "model"})
+        return new
 
     def reset(self, cfg, side, batch, rng):
         if side != self.play_side:
