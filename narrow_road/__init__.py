@@ -90,6 +90,21 @@ RECIPE_INDEX = {
 }
 
 
+# The human model file formats whose modules the model loader (:func:`narrow_road.humans.ensemble.
+# model_from_json`: ``model:PATH``, an ensemble's members) imports by name when it reads one: a file of the
+# shipped ``study`` (conditional members) needs none of the behaviour cloning, the soft response or the
+# adaptive people.  tests/test_humans_recipe.py checks each module's FORMAT is its key.
+MODEL_FORMATS = {"narrow-road/bc-player": "narrow_road.humans.bc",
+                 "narrow-road/soft-response-humans": "narrow_road.humans.soft_response",
+                 "narrow-road/adaptive-humans": "narrow_road.humans.adaptive"}
+
+
+def model_format_module(fmt: str):
+    """The module of human model file format ``fmt`` (:data:`MODEL_FORMATS`, imported on first use), or None."""
+    mod = MODEL_FORMATS.get(fmt) if isinstance(fmt, str) else None
+    return importlib.import_module(mod) if mod else None
+
+
 def load_recipes(name: str | None = None) -> None:
     """Import the module :data:`RECIPE_INDEX` names for recipe ``name`` (nothing if it names none), or
     every recipe module (``name=None``); each registers its recipes on import."""

@@ -58,6 +58,25 @@ def test_a_spec_or_recipe_loads_only_its_own_modules():
     assert "narrow_road.humans.two_traits" in second and "narrow_road.humans.lapse" not in second, second
 
 
+def test_every_model_format_module_reads_its_format():
+    import importlib
+
+    from narrow_road.humans import ensemble
+    for fmt, mod in narrow_road.MODEL_FORMATS.items():
+        assert importlib.import_module(mod).FORMAT == fmt
+    assert {ensemble.BC_FORMAT, ensemble.SOFT_FORMAT, ensemble.ADAPTIVE_FORMAT} == set(narrow_road.MODEL_FORMATS)
+    assert narrow_road.model_format_module("narrow-road/nope") is None is narrow_road.model_format_module(None)
+
+
+def test_the_study_model_loads_without_the_other_formats():
+    code = ("import sys\nfrom narrow_road.registry import make_humans\nmake_humans('study')\n"
+            "print(sorted(m for m in sys.modules if m in ('narrow_road.humans.adaptive', 'narrow_road.agents.played')))\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                       env=dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1])))
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "[]", r.stdout
+
+
 @pytest.mark.parametrize("name", ["laplace", "laplace-vel", "bc", "uniform"])
 def test_recipe_fits_a_policy_with_exact_probabilities(data, name):
     pol = RECIPES[name].fit(data, CFG, np.random.default_rng(0))

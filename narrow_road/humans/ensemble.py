@@ -18,19 +18,20 @@ from pathlib import Path
 
 import numpy as np
 
+from narrow_road import model_format_module
 from narrow_road.data import safejson
 from narrow_road.files import write_atomic
 from narrow_road.grid.rules import HUMAN, GridConfig
 from narrow_road.grid.states import decode_index, n_states, state_index
-from narrow_road.humans.adaptive import FORMAT as ADAPTIVE_FORMAT, AdaptiveHumans
-from narrow_road.humans.bc import FORMAT as BC_FORMAT, bc_from_json, policy_game_loglik
 from narrow_road.humans.conditional import FORMAT as COND_FORMAT, ConditionalHumans
 from narrow_road.humans.lapse import FEATURES_FIELD, LAPSE_FORMAT_FIELD as LAPSE_FIELD, LapseHumans
 from narrow_road.humans.outcomes import universe
-from narrow_road.humans.soft_response import FORMAT as SOFT_FORMAT, SoftResponseHumans
 from narrow_road.policy import Observation, Policy, is_batch_independent, sample_legal
 
 FORMAT = "narrow-road/humans-ensemble"
+# the other formats a member may have, read by their modules (imported on first use: narrow_road.MODEL_FORMATS)
+BC_FORMAT, SOFT_FORMAT, ADAPTIVE_FORMAT = ("narrow-road/bc-player", "narrow-road/soft-response-humans",
+                                           "narrow-road/adaptive-humans")
 
 
 class EnsembleError(ValueError):
@@ -339,7 +340,8 @@ class HumansEnsemble(Policy):
             if hasattr(m, "game_loglik"):
                 L.append(m.game_loglik(games, cfg))
             else:
-                L.append(policy_game_loglik(m, games, cfg or games[0].cfg))
+                # a member without its own game_loglik is a BC player or a soft response: bc is loaded
+                L.append(model_format_module(BC_FORMAT).policy_game_loglik(m, games, cfg or games[0].cfg))
         L = np.stack(L) + np.log(np.maximum(self.weights, 1e-300))[:, None]
         mx = L.max(axis=0)
         return mx + np.log(np.exp(L - mx).sum(axis=0))
@@ -384,15 +386,15 @@ def model_from_json(d, where: str, cfg: GridConfig | None = None) -> Policy:
         return ConditionalHumans.from_json(d, where)
     if fmt == BC_FORMAT:
         try:
-            return bc_from_json(d, where, cfg)
+            return model_format_module(fmt).bc_from_json(d, where, cfg)
         except (KeyError, TypeError, ValueError) as e:
             raise EnsembleError(f"{where}: bad BC player ({e})") from None
     if fmt == FORMAT:
         return HumansEnsemble.from_json(d, where, cfg)
     if fmt == SOFT_FORMAT:
-        return SoftResponseHumans.from_json(d, where)
+        return model_format_module(fmt).SoftResponseHumans.from_json(d, where)
     if fmt == ADAPTIVE_FORMAT:
-        return AdaptiveHumans.from_json(d, where)
+        return model_format_module(fmt).AdaptiveHumans.from_json(d, where)
     raise EnsembleError(f"{where}: unknown human model format {fmt!r} (expected {COND_FORMAT!r}, "
                         f"{BC_FORMAT!r} or {FORMAT!r})")
 
