@@ -49,9 +49,13 @@ are the fairer figure): 10,000 steps x 2 at 05:15-05:24 UTC, load 10-21: PPO 2.0
 (wall 1.64-2.09x), MaskablePPO 2.10-2.18x (wall 1.71-2.69x), the env 48-49% / 46% of the CPU, PPO's own part
 1.05-1.12x / 1.14-1.18x CartPole's whole CPU, on the replay 0.98-1.00x / 1.07-1.16x; 50,000 steps once at
 05:27-05:38, load 6.4-8.9: PPO 2.16x CPU (wall 2.13x), MaskablePPO 2.37x (wall 1.92x), env 50% / 47%, PPO's
-own part 1.09x / 1.26x.  Before (two 50k runs at 02:36-03:01, main at 40c6ad6, load 4.3-6.9): PPO 2.24-2.71x,
+own part 1.09x / 1.26x; 10,000 steps x 2 at 05:47-05:50, main at 38d58cf, load 2.9-3.2 (quieter: CartPole's CPU
+shrinks more than ours, so the ratios grow): PPO 2.28-2.37x CPU (wall 2.24-2.56x), MaskablePPO 2.40-2.47x
+(wall 2.39-2.48x), env 48-49% / 45-46%, PPO's own part 1.16-1.23x / 1.30-1.35x (the lead's quiet 10k runs
+before this work: wall 2.42-2.90x / 2.87-3.13x).  Before (two 50k runs at 02:36-03:01, main at 40c6ad6, load 4.3-6.9): PPO 2.24-2.71x,
 MaskablePPO 2.49-3.52x, on the replay 0.97-1.29x / 1.16-1.47x.  Within 2x now needs the env's CPU (about
-CartPole's whole run) cut by about 5-20% for PPO and 12-35% for MaskablePPO.
+CartPole's whole run) cut by 25-33% for PPO and 36-42% for MaskablePPO in the load-3 runs (5-20% / 12-35% in the loaded ones), or
+PPO's own part (its real-env figure above the replay's: 0.1-0.3x CartPole) cut with it.
 
 Both envs step with a fixed action (NarrowRoad: advance - the oncoming pusher still runs its driver
 model; two-way-v0: IDLE) and reset on episode end; the ratio is NarrowRoad steps/s over two-way-v0's.
