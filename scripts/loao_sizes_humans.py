@@ -16,6 +16,7 @@ import sys
 from narrow_road.agents.played import read_source
 from narrow_road.data.study import default_export_path
 from narrow_road.experiments.engine import run_episodes
+from narrow_road.files import write_atomic
 from narrow_road.humans.recipe import Recipe, resolve
 from narrow_road.humans.validation import validate
 
@@ -60,8 +61,8 @@ def main(argv=None):
                       f"{s['chi2_collisions']:5.2f}  MAE {s['score_mae']:4.1f} / {s['collision_mae_pp']:3.1f}pp  "
                       f"cov {round(4 * s['coverage_score'])}/4 {round(4 * s['coverage_collision'])}/4  {agents}", flush=True)
             out.append({"seed": seed, "episodes": n, "summaries": d["summaries"], "rows": d["rows"]})
-    if args.json:
-        json.dump(out, open(args.json, "w"), indent=1)
+            if args.json:                     # after every run: a long job's finished seeds are kept
+                write_atomic(args.json, json.dumps(out, indent=1))
 
 
 if __name__ == "__main__":

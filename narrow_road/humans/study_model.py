@@ -303,6 +303,99 @@ Caveats: the recoding was chosen after looking at the random agent's games (prin
 agent's stay reads, and it has no free setting - but the random fold is no longer strictly unseen by the
 modeller), and the fold still predicts random 7-11 points too kind: the remaining miss is the model class
 (in sample -48.8 to -52.3 against -59.4).
+
+**More heterogeneity: two traits, 13 nodes, a heavier-tailed trait (:mod:`narrow_road.humans.two_traits`;
+tried, not adopted).**  The trait moves every coefficient along one line, so people differ only in "more or
+less assertive".  Recipe ``trait-2d`` adds a second independent trait (``theta0 + z1 D1 + z2 D2``, ``z ~
+N(0, I)``, a 4 x 4 Gauss-Hermite grid = 16 types, the size fixed a priori for the 120 s budget; only the
+plane ``D1 D1' + D2 D2'`` is identified, the grid's weights and the ridge being rotation-free), fitted as
+``trait`` (the one-type fit with random D's, best of 3 moves-only starts, then the no-timeout prior at
+weight 1).  Then the brief's next variants, their settings fixed before any fold was scored: ``trait-n13``
+(the trait on 13 nodes: is 9 enough?) and ``trait-laplace`` (one trait of unit variance with Laplace tails,
+written as the normal scale mixture ``z = sqrt(V) x``, ``V ~ Exp(1)``: 5 Hermite x 3 Laguerre nodes = 13
+types).  Each fold fitted from independently seeded generators (``scripts/fold_starts_humans.py``, exact
+expected outcome against the held-out agent as played; the training objective is the penalised negative
+log-likelihood, lower is better):
+
+==============  ====================================================  ==================================
+recipe          without semi-aggressive (real -58.2 / 65.9%)          without random (real -59.4 / 58.5%)
+==============  ====================================================  ==================================
+trait (study)   -65.8 (9), -67.0 (11) of 20 (above)                  -47.5 (5), -50.7 (1) of 6; 1166.8
+trait-2d        -56.0 .. -73.6 over 8 fits (-70.7, -72.3, -56.0,      -45.5 (2), -40.9, -44.3 of 4;
+                -73.6, -70.5, -71.0, -69.6, -66.2): 8 maxima,         3 maxima, 1126.0 .. 1132.3
+                objectives 1270.6 .. 1284.9
+trait-n13       -66.0 (3 of 3), 1313.41                               -49.2 (3 of 3), 1166.94
+trait-laplace   -67.0 (3 of 3), 1311.99                               -50.7 (3 of 3), 1165.41
+==============  ====================================================  ==================================
+
+So the second trait buys ~40 log-likelihood on a fold's training games and is not identifiable: its
+maxima are spread over 14 objective points and 17.6 score points for the semi-aggressive fold - the three
+free types' lottery again - and it moves the random fold the wrong way.  Its held-out move log-likelihood
+(5-fold by game, ``validate-humans --humans trait-2d --humans study --folds 5 --seed 0``) is -0.6197 per
+move against -0.5934 for ``study`` in the same run: the extra 128 coefficients overfit.  Leave one agent
+out (``validate-humans ... --episodes 10000 --folds 0 --seed 0``, the same run): chi-square 9.33 / 8.50,
+MAE 8.4 / 5.5 pp, 3 of 4 for both (semi-aggressive -74.1 [-84.3, -62.3] vs -58.2, collisions 77% vs 66%;
+random -48.7), in sample 1.68 / 1.25; ``study`` 4.29 / 3.10, 4 of 4.  Rejected at the first seed.
+
+Both one-trait variants are pinned (every seed the same maximum in both folds), and the Laplace trait is
+the more likely on the training games (by 1.4-1.5 in both folds against the normal trait on as many nodes,
+with as many coefficients); it lands the random fold at -50.7, the trait's rarer maximum there (1 of 6), 3
+points nearer the real mean than its usual -47.5.  The harness (``scripts/loao_sizes_humans.py --humans
+trait-laplace --humans study --seeds S --episodes 10000 2000``: the numbers of ``validate-humans ...
+--episodes N --folds 0 --seed S`` for both sizes from one set of fits; ``!`` = outside the 95% interval):
+
+===============  ===============================  =============  =====================================  ===================
+recipe, seed     10k: chi2 s/c, MAE, cover        10k random/SA  2k: chi2 s/c, cover                    in sample 10k
+===============  ===============================  =============  =====================================  ===================
+trait-laplace 0  4.70 / 3.26, 6.5 / 4.1, 4/4 4/4  -50.5/-67.5    5.49 / 4.15, 4/4 4/4 (random -47.7)    2.45 / 1.76, 4/4 4/4
+trait-laplace 1  4.73 / 3.20, 6.5 / 4.0, 4/4 4/4  -50.1/-67.3    5.24 / 4.10, 4/4 4/4 (random -50.8)    2.46 / 1.69, 4/4 4/4
+trait-laplace 2  3.96 / 4.11, 5.6 / 4.6, 4/4 4/4  -50.4/-67.4    3.85 / 4.95, 4/4 4/4 (random -52.4)    2.87 / 2.04, 4/4 4/4
+trait-laplace 3  4.30 / 3.06, 6.3 / 4.0, 4/4 4/4  -51.2/-67.2    5.97 / 4.27, 4/4 4/4 (random -50.4)    2.50 / 1.76, 4/4 4/4
+trait-laplace 4  5.30 / 3.59, 6.9 / 4.4, 4/4 4/4  -50.0/-67.4    3.83 / 1.99, 4/4 4/4 (random -50.4)    3.37 / 2.58, 4/4 4/4
+trait-n13 0      4.87 / 2.72, 6.5 / 3.5, 4/4 4/4  -48.5/-65.5    5.32 / 3.10, 4/4 4/4 (random -48.4)    2.26 / 1.55, 4/4 4/4
+trait-n13 1      4.27 / 2.09, 6.0 / 3.1, 4/4 4/4  -49.9/-65.3    6.62 / 3.94, 4/4 4/4 (random -48.9)    2.19 / 1.46, 4/4 4/4
+trait-n13 2      5.59 / 3.17, 6.9 / 3.7, 4/4 4/4  -48.1/-66.5    5.26 / 3.47, 4/4 4/4 (random -47.8)    2.56 / 1.77, 4/4 4/4
+trait-n13 3      6.26 / 3.38, 7.2 / 4.1, 4/4 4/4  -49.0/-67.2    6.74 / 3.39, 4/4 4/4 (random -48.8)    2.36 / 1.64, 4/4 4/4
+trait-n13 4      5.37 / 3.20, 6.7 / 3.6, 4/4 4/4  -49.0/-67.1    3.58 / 1.75, 4/4 4/4 (random -49.8)    2.29 / 1.62, 4/4 4/4
+study 0          4.29 / 3.10, 5.8 / 3.9, 4/4 4/4  -47.8/-65.4    5.75 / 4.48, 3/4 4/4 (random -45.7!)   2.13 / 1.48, 4/4 4/4
+study 1          6.17 / 3.52, 7.0 / 4.2, 4/4 4/4  -47.8/-66.2    9.60 / 5.91, 3/4 4/4 (random -46.0!)   2.31 / 1.68, 4/4 4/4
+study 2          7.10 / 4.37, 7.5 / 4.5, 4/4 4/4  -46.8/-67.3    6.29 / 4.20, 4/4 4/4 (random -47.8)    2.85 / 2.12, 4/4 4/4
+study 3          5.03 / 3.66, 6.3 / 4.2, 4/4 4/4  -47.4/-66.7    5.27 / 3.88, 4/4 4/4 (random -47.3)    2.16 / 1.50, 4/4 4/4
+study 4          6.71 / 3.72, 7.5 / 4.4, 4/4 4/4  -47.6/-66.4    4.47 / 2.08, 4/4 4/4 (random -49.2)    2.70 / 1.99, 4/4 4/4
+===============  ===============================  =============  =====================================  ===================
+
+(SA = semi-aggressive; ``trait-n13`` from its own runs, ``--humans trait-n13 --seeds 0 1 2 3 4``, the same seeds; ``study`` = the
+trait, second in the runs of ``trait-laplace``; real: random -59.4, semi-aggressive -58.2.)  The random
+fold's real mean lies inside its score interval by 3.8-4.9 points at 10,000 games and 2.1-6.7 at 2,000 for
+``trait-laplace``, 2.6-4.2 and 1.4-4.0 for ``trait-n13``, 0.9-2.3 and -0.1 (outside, seeds 0 and 1) to
+4.0 for ``study``; every other agent of every run inside both intervals.  Fit time of the four folds (wall,
+load 3-14, so only the same run compares): ``trait-laplace`` 243-524 s, ``study`` 114-271 s in the same
+runs; ``trait-n13`` 86-297 s (13 types against 9: about 1.4x the trait's per evaluation, so the default
+``validate-humans --humans study`` (66 s) would be about 90 s; not measured on a quiet machine).
+
+The held-out move log-likelihood (5-fold by game, the folds of ``validate-humans --seed 0``, one generator
+per recipe): trait -0.5929, trait-n13 -0.5933, trait-laplace -0.6134 per move.  The differences come from one
+fold (the other four agree within 9 log-likelihood), where the trait and trait-n13 each reach two maxima
+with different held-out scores (three generators each; training objective with the prior): trait -572.0
+(1 of 3) or -601.2 (2 of 3, 1168.1), trait-n13 -578.2 (2 of 3, 1162.0) or -629.9 (1 of 3, 1167.0); the
+Laplace trait -631.8 (3 of 3, 1158.9).  So the trait's and trait-n13's per-move numbers move by 0.01-0.017
+with the start drawn (the trait's other maximum gives -0.6023: the -0.6028 of the manifest's run), more
+than the gap between them, and the Laplace trait is pinned below both.  The move likelihood does not
+separate the trait from trait-n13 beyond that lottery, and by the brief's rule (not worse than the
+trait's: -0.5929 here) neither variant ships; both meet every outcome target at 10,000 and 2,000 games for all five seeds, where ``study`` misses at 2,000 for two.
+``trait-n13`` is the same model as ``study`` integrated more accurately (the same likelihood to 0.2 on a
+fold's games), so it would be the least tuned change if the lead reads its -0.5933 against -0.5929 as a tie
+within the lottery above.
+
+What the random games show (looked at after the fact, to understand the miss; nothing above was chosen
+on them): a third of them (35.4%) end with the agent coming up from the bay one column ahead as the person
+advances into that column, against 24.7% in the trait fold's simulated games; real people are in that
+position 0.89 times per game, the fold's simulated people 0.52.  Facing the random agent on the road one
+cell away, real people pull over in 65% of their moves (against the other agents: 71%) but the fold's
+people only 39% (advancing 42% against the real 17%): the random agent's erratic last moves (it came up,
+went down, stayed) are feature values the three table agents rarely produced, and the model extrapolates
+them to pushing.  A latent trait changes who people are, not how they read an agent they have never seen,
+which is why none of these variants moves that fold by more than 3 points.
 """
 from __future__ import annotations
 
@@ -321,6 +414,7 @@ from narrow_road.humans.lapse import fit_lapse
 from narrow_road.humans.random_effects import TraitConfig, fit_trait
 from narrow_road.humans.recipe import Recipe, register_recipe
 from narrow_road.humans.soft_response import fit_soft_response
+from narrow_road.humans.two_traits import TwoTraitConfig, fit_two_traits
 from narrow_road.policy import Policy, shared_copies
 from narrow_road.registry import make_humans, register_humans
 
@@ -360,6 +454,11 @@ def fit_member(recipe: str, settings: dict, dataset: Dataset, cfg: GridConfig, r
         lapse = settings.get("lapse")
         return fit_lapse(dataset, cfg, tc, rng, features=settings.get("features", "base"),
                          lapse=None if lapse is None else float(lapse), name="trait-lapse")
+    if recipe == "traits":
+        known = set(TwoTraitConfig.__dataclass_fields__)
+        if set(settings) - known:
+            raise StudyModelError(f"traits settings {sorted(set(settings) - known)} unknown (known: {sorted(known)})")
+        return fit_two_traits(dataset, cfg, TwoTraitConfig(**settings), rng, name="traits")
     raise StudyModelError(f"unknown member recipe {recipe!r}")
 
 

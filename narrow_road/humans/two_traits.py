@@ -26,6 +26,12 @@ games: ``scripts/fold_starts_humans.py`` measures that (the docstring table of
 Fitted the way the one-trait model is (settings fixed a priori): the one-type fit with small random
 ``(D1, D2)`` as each of ``restarts`` starts, the move likelihood maximised from each (L-BFGS on the
 exact numpy gradient), the most likely kept, then the no-timeout prior (weight 1) added from there.
+
+What it scored (issue 8; the numbers in :mod:`narrow_road.humans.study_model`'s docstring): ``trait-2d``
+is not identifiable (8 seeded fits of the semi-aggressive fold: 8 maxima, -56 to -74) and overfits (held-out
+move log-likelihood -0.620 against the trait's -0.593); ``trait-n13`` and ``trait-laplace`` (registered below)
+are pinned and meet every outcome target at 10,000 and 2,000 games for seeds 0-4, but their held-out move
+log-likelihood (-0.5933, -0.6134) is not better than the trait's (-0.5929): not adopted.
 """
 from __future__ import annotations
 
