@@ -55,7 +55,7 @@ shrinks more than ours, so the ratios grow): PPO 2.28-2.37x CPU (wall 2.24-2.56x
 before this work: wall 2.42-2.90x / 2.87-3.13x).  Before (two 50k runs at 02:36-03:01, main at 40c6ad6, load 4.3-6.9): PPO 2.24-2.71x,
 MaskablePPO 2.49-3.52x, on the replay 0.97-1.29x / 1.16-1.47x.  Within 2x now needs the env's CPU (about
 CartPole's whole run) cut by 25-33% for PPO and 36-42% for MaskablePPO in the load-3 runs (5-20% / 12-35% in the loaded ones), or
-PPO's own part (its real-env figure above the replay's: 0.1-0.3x CartPole) cut with it.
+PPO's own part cut with it (on the real env it took 0.05-0.14x CartPole more than on the replay in the loaded runs).
 
 Both envs step with a fixed action (NarrowRoad: advance - the oncoming pusher still runs its driver
 model; two-way-v0: IDLE) and reset on episode end; the ratio is NarrowRoad steps/s over two-way-v0's.
