@@ -31,8 +31,9 @@ is the trait model's (9 nodes, ridge 1 on both, best of 3 starts of ``D`` by tra
 no-timeout prior at weight 1).  Leave one agent out with the harness (10,000 and 2,000 games, seeds 0-4,
 beside ``study`` in the same runs): every target met for every seed at both sizes (chi-square 2.86-5.02
 / 2.27-4.92, 4 of 4 inside both intervals, the random fold inside by 2.4-6.2 points; the held-out move
-log-likelihood -0.6023 against -0.6028) - the table is in :mod:`narrow_road.humans.study_model`.  Not
-yet ``study`` (what shipping needs is listed there).
+log-likelihood within the fits' start noise of the trait's: -0.6023 vs -0.6028 in one run, -0.5964 vs
+-0.5934 in another) - the table is in :mod:`narrow_road.humans.study_model`.  Not yet ``study`` (what
+shipping needs is listed there).
 
 **The diagnosis (looked at the random agent's games; ``scripts/diagnose_fold_humans.py``).**  The trait
 fold without random (fitted on aggressive, semi-aggressive, semi-careful), against random as played:

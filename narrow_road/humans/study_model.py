@@ -286,11 +286,17 @@ seed  games   trait-pulled chi2 / MAE / cov.  study (trait) chi2 / MAE / cov.  r
 1.57-2.47 / 1.01-1.78, 4 of 4 (``study`` 2.13-2.85 / 1.48-2.12).  Per agent (seed 0,
 10,000 games): aggressive -13.4 vs -14.5, random -51.9 [-64.9, -37.6] vs -59.4, semi-aggressive -67.1
 [-78.8, -55.2] vs -58.2, semi-careful -6.1 vs -2.3; collisions 31 / 55 / 72 / 15% vs 32 / 59 / 66 / 14%.
-The held-out move log-likelihood (5-fold by game, the harness's fold assignment, the same folds for both)
-is -0.6023 per move against the trait's -0.6028; a fit takes 10.4 s CPU against 9.6 (5 fits: 52 / 48 s).
-So every target is met for all five seeds at both sizes: the random fold inside by 2.4-6.2 points (the
-trait's -0.1-4.0: outside at 2,000 for seeds 0 and 1), every score chi-square lower than the trait's in
-the same run (collisions lower in 8 of 10), the held-out move likelihood not worse.  The semi-aggressive
+The held-out move log-likelihood (5-fold by game, the harness's fold assignment) is within the fits'
+start noise of the trait's, either way: -0.6023 against -0.6028 per move with one generator per model
+(5 fits each: 52 / 48 s CPU), -0.5964 against -0.5934 in ``validate-humans --humans trait-pulled --humans
+study`` at its defaults (4,000 games, seed 0; the trait's own value moves by 0.01 between generators:
+-0.6028 last session).  That default run: leave one agent out 4.24 / 2.44, 4 of 4 (``study`` 4.96 / 3.30,
+3 of 4: random outside), in sample 2.21 / 1.47; 110.4 s wall against ``study``'s 105.8 s in the same run
+(load 3-4; 222 s wall, 154 s CPU for both).  So every outcome target is met for all five seeds at both
+sizes: the random fold inside by 2.4-6.2 points (the trait's -0.1-4.0: outside at 2,000 for seeds 0 and
+1), every score chi-square lower than the trait's in the same run (collisions lower in 8 of 10); the
+held-out move likelihood is not clearly better or worse (the shipping rule's "not worse" fails in the
+default run by 0.003 per move).  The semi-aggressive
 fold is now the tightest (-65.8 to -68.7, inside by 1.4-5.0 points; the trait 1.3-6.5).  *Not shipped this
 session* (the runs finished at 05:38 on a machine at load 10-15, and shipping needs more than the hour
 left): ``study`` would become an ensemble of one :class:`~narrow_road.humans.lapse.LapseHumans` (member recipe
