@@ -57,6 +57,28 @@ unchanged: numpy's import is about half of them (``import numpy``: 0.32-0.40 s C
 rest the humans package (every model of people is imported for any humans SPEC, ~25 ms quiet), the
 engine's 50 steps against ``mixed`` (~40 ms quiet, most of it the long tail of a few games) and our
 modules' imports.
+
+Then (helper start2): a humans or agent SPEC imports only its provider module (the ``narrow_road.humans`` and
+``narrow_road.agents`` packages import nothing), a recipe only its module (``narrow_road.RECIPE_INDEX``) and a
+model file's format only its module (``narrow_road.MODEL_FORMATS``): ``mixed`` no longer loads the study model,
+the trait / lapse / adaptive models; ``careful`` not the played agents; ``study`` not the adaptive people.
+Ours CPU / baseline CPU (wall ours / baseline), median of 5 / 5 / 9 runs, the quietest session hour:
+
+==================================  ============================  ============================  ============================
+against ``c22d192``                 run 1 (load 3.2)              run 2 (load 2.6)              run 3 (load 2.2, median 9)
+==================================  ============================  ============================  ============================
+``--help``                          -                             0.123 / 0.123 (0.13 / 0.13)   -
+``evaluate`` careful vs mixed       0.365 / 0.394 (0.38 / 0.41)   0.606 / 0.674 (0.94 / 1.09)   0.513 / 0.623 (0.53 / 0.65)
+``evaluate`` careful vs study       0.421 / 0.465 (0.64 / 0.66)   0.623 / 0.643 (0.82 / 0.92)   0.513 / 0.520 (0.53 / 0.54)
+3 agents vs study, ``--json``       0.579 / 0.777 (0.76 / 1.06)   0.720 / 0.830 (0.74 / 0.95)   -
+==================================  ============================  ============================  ============================
+
+Against ``622b144`` (just before these changes; median of 7, load 2.0-2.5): careful vs mixed 0.530 / 0.592 s CPU
+(0.53 / 0.60 wall), careful vs study 0.544 / 0.562 (0.58 / 0.66).  ``import numpy`` was 0.36-0.43 s CPU in
+these runs.  What ``study`` still imports and does not use: the recipe fitting (study_model's ``fit_member``
+needs bc, and every recipe module imports ``humans.recipe``, whose own recipes import bc -> calibrate,
+players, laplace, populations: ~25 ms at load 2), the last step being to move ``fit_member`` / ``fit_recipe``
+/ the study recipes out of ``study_model`` and the registry core out of ``recipe``; about 40 dataclasses.
 """
 from __future__ import annotations
 
