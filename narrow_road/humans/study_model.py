@@ -429,7 +429,7 @@ STUDY_PATH = Path(__file__).resolve().parent / "study.json"
 # the recipe of the shipped model (scripts/fit_study_humans.py writes these into the manifest)
 # (an ensemble of one member: the ensemble's batch-1 path serves GridRoad-v0)
 STUDY_RECIPE = {"kind": "ensemble", "members": [
-    {"weight": 1.0, "recipe": "trait", "settings": {"nodes": 9, "scope": "all", "ridge": 1.0, "trait_ridge": 1.0,
+    {"weight": 1.0, "recipe": "trait", "settings": {"nodes": 13, "scope": "all", "ridge": 1.0, "trait_ridge": 1.0,
                                                     "no_timeout": 1.0, "restarts": 3}}]}
 
 
