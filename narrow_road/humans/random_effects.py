@@ -168,7 +168,7 @@ def fit_trait(dataset: Dataset | list[GameRecord], cfg: GridConfig | None = None
 
 # the recipe for the validation harness (``narrow-road validate-humans --humans trait``); its settings are
 # fixed a priori: 9 Gauss-Hermite nodes, the trait moving every coefficient, ridge 1 on both, the
-# no-timeout prior at weight 1 (as in ``study``), the training games' most likely of 3 random starts
+# no-timeout prior at weight 1 (``study`` is this on 13 nodes), the training games' most likely of 3 random starts
 TRAIT_CONFIG = TraitConfig()
 
 

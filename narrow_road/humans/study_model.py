@@ -6,8 +6,9 @@ that runs code).  Its ``meta.manifest`` records how it was fitted (the recipe, i
 and its SHA-256, the command that regenerates it: ``python scripts/fit_study_humans.py``) and its
 validation numbers (leave-one-agent-out on the four agents as played, and in-sample).
 :func:`fit_study` is its recipe: fit on a dataset -> a humans Policy, so a validation harness refits
-it per fold.  Since this revision ``study`` is the conditional logit with a continuous per-game trait
-(:mod:`narrow_road.humans.random_effects`): the last section below says why and what it scores.
+it per fold.  ``study`` is the conditional logit with a continuous per-game trait
+(:mod:`narrow_road.humans.random_effects`), integrated on 13 Gauss-Hermite nodes: the sections below say why
+and what it scores (the last one: why 13 nodes rather than 9).
 
 What the validation showed (leave-one-agent-out on the shared export, each fold fitted on the other
 three agents' games and simulated against the held-out agent as played: randomBehavior = a fresh uniform
@@ -402,6 +403,27 @@ people only 39% (advancing 42% against the real 17%): the random agent's erratic
 went down, stayed) are feature values the three table agents rarely produced, and the model extrapolates
 them to pushing.  A latent trait changes who people are, not how they read an agent they have never seen,
 which is why none of these variants moves that fold by more than 3 points.
+
+**``study`` since this revision: the trait on 13 nodes** (``STUDY_RECIPE``: the trait recipe with
+``nodes: 13``; everything else as before).  The lead's reading of the runs above: ``trait-n13`` is the
+trait model with its integral over ``z`` computed more accurately, not a new model - its fits reach the
+same training likelihood to 0.2, and the prediction for the random fold moves by 1.5 points from 9 to 13
+nodes, which says 9 nodes had not converged there.  That choice was made after the 9-node results were
+seen, among the variants of this docstring (two traits, 13 nodes, a Laplace trait, ``trait-pulled``); it is
+the one that changes no modelling assumption.  ``python scripts/fit_study_humans.py`` (76 s, load ~2):
+its own harness (20,000 games, the random agent a fresh uniform draw) 2.37 / 3.01, 4 of 4; its stored
+``validate-humans`` run (10,000 games, seed 0) leave one agent out 4.91 / 2.73, 4 of 4 for both, in sample
+2.40 / 1.78.  The lead's ``scripts/loao_sizes_humans.py --humans study --seeds 0 1 2 3 4 --episodes 10000
+2000`` gives exactly the ``trait-n13`` rows above (every target met at both sizes for every seed; the
+random fold inside its score interval by 2.6-4.2 points at 10,000 games and 1.4-4.0 at 2,000; the
+tightest agent of all 10 runs semi-careful at seed 3, 2,000 games, inside by 1.2).  The default
+``narrow-road validate-humans --humans study`` (4,000 games, seed 0, 5-fold move likelihood, load 0.9):
+84 s wall (budget 120 s; the 9-node trait 77 s in the next run), leave one agent out 5.62 / 3.15, 4 of 4
+for both, in sample 2.45 / 1.70; held-out move log-likelihood -0.6101 per move against -0.6028 for the
+9-node trait in the same harness (the trait2 helper's runs: -0.5933 against -0.5929; a fold's start
+lottery moves either by 0.01-0.017) - so per-move fit did not improve and may be slightly worse, while
+every outcome target now holds with a margin at the demo's 2,000 games.  The random fold is still
+predicted 10-11 points too kind (-48 to -50 against -59.4): the model class's miss described above.
 """
 from __future__ import annotations
 
