@@ -81,10 +81,14 @@ def trait_mask(scope: str) -> np.ndarray:
     return m
 
 
-def _objective(mv, G: int, cfg: GridConfig, tc: TraitConfig, prior: bool = True):
-    z, w = quadrature(tc.nodes)
-    Q, F = len(z), N_FEATURES
-    mask = trait_mask(tc.scope)
+def traits_objective(mv, G: int, cfg: GridConfig, Z: np.ndarray, w: np.ndarray, mask: np.ndarray, tc, prior: bool = True):
+    """The penalised objective of a model whose game draws latent traits ``Z`` (Q nodes x R traits, weights
+    ``w``), each moving the ``mask``ed coefficients along its own direction: ``theta_q = theta0 + sum_r
+    Z[q, r] D_r``.  ``tc`` carries ``ridge``, ``trait_ridge``, ``no_timeout`` and ``probes``.  Returns
+    ``(fg, thetas, w, n0, nd)``: loss and gradient of the packed ``[theta0, D[:, mask]]``, the nodes' thetas,
+    the weights, and the two blocks' sizes.  One trait (R = 1) is :func:`_objective`; more,
+    :mod:`narrow_road.humans.two_traits`."""
+    Q, R, F = len(w), Z.shape[1], N_FEATURES
     n0, nd = F * N_ACTIONS, int(mask.sum())
     live0 = np.ones((F, N_ACTIONS), bool)
     live0[HISTORY_FEATURES] = False
@@ -95,17 +99,17 @@ def _objective(mv, G: int, cfg: GridConfig, tc: TraitConfig, prior: bool = True)
 
     def unpack(x):
         th0 = x[:n0].reshape(F, N_ACTIONS) * live0
-        D = np.zeros((F, N_ACTIONS))
-        D[mask] = x[n0:]
+        D = np.zeros((R, F, N_ACTIONS))
+        D[:, mask] = x[n0:].reshape(R, nd)
         return th0, D
 
     def thetas(x):
         th0, D = unpack(x)
-        return th0[None] + z[:, None, None] * D[None]
+        return th0[None] + np.einsum("qr,rfa->qfa", Z, D)
 
     def fg(x):
         th0, D = unpack(x)
-        th = th0[None] + z[:, None, None] * D[None]
+        th = th0[None] + np.einsum("qr,rfa->qfa", Z, D)
         loss, g = moves_fg(np.concatenate([th.ravel(), lw]))
         gth = g[:Q * n0].reshape(Q, F, N_ACTIONS)
         if prior_fg is not None:
@@ -114,10 +118,16 @@ def _objective(mv, G: int, cfg: GridConfig, tc: TraitConfig, prior: bool = True)
             gth = gth + tc.no_timeout * pth
         loss += 0.5 * tc.ridge * (th0 ** 2).sum() + 0.5 * tc.trait_ridge * (D ** 2).sum()
         g0 = (gth.sum(axis=0) + tc.ridge * th0) * live0
-        gD = np.einsum("q,qfa->fa", z, gth) + tc.trait_ridge * D
-        return float(loss), np.concatenate([g0.ravel(), gD[mask]])
+        gD = np.einsum("qr,qfa->rfa", Z, gth) + tc.trait_ridge * D
+        return float(loss), np.concatenate([g0.ravel(), gD[:, mask].ravel()])
 
-    return fg, thetas, w, n0, nd
+    return fg, thetas, w, n0, R * nd
+
+
+def _objective(mv, G: int, cfg: GridConfig, tc: TraitConfig, prior: bool = True):
+    """The one-trait objective (module doc): :func:`traits_objective` on the Gauss-Hermite nodes of z."""
+    z, w = quadrature(tc.nodes)
+    return traits_objective(mv, G, cfg, z[:, None], w, trait_mask(tc.scope), tc, prior)
 
 
 def fit_trait(dataset: Dataset | list[GameRecord], cfg: GridConfig | None = None, tc: TraitConfig | None = None,

@@ -40,12 +40,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from narrow_road.data.records import Dataset, GameRecord
-from narrow_road.grid.rules import N_ACTIONS, GridConfig
+from narrow_road.grid.rules import GridConfig
 from narrow_road.humans.conditional import (HISTORY_FEATURES, NO_TIMEOUT_PROBES, ConditionalHumans,
-                                            ConditionalModelError, FitConfig, _moves_objective,
-                                            _no_timeout_objective, fit_conditional, moves)
-from narrow_road.humans.features import N_FEATURES
-from narrow_road.humans.random_effects import quadrature, trait_mask
+                                            ConditionalModelError, FitConfig, fit_conditional, moves)
+from narrow_road.humans.random_effects import quadrature, trait_mask, traits_objective
 from narrow_road.humans.recipe import Recipe, register_recipe
 
 
@@ -101,41 +99,7 @@ def grid(nodes: int, traits: int, tail: str = "normal", mix_nodes: int = 3) -> t
 
 def _objective(mv, G: int, cfg: GridConfig, tc: TwoTraitConfig, prior: bool = True):
     Z, w = grid(tc.nodes, tc.traits, tc.tail, tc.mix_nodes)
-    Q, R, F = len(w), Z.shape[1], N_FEATURES
-    mask = trait_mask("all")
-    n0, nd = F * N_ACTIONS, int(mask.sum())
-    live0 = np.ones((F, N_ACTIONS), bool)
-    live0[HISTORY_FEATURES] = False
-    moves_fg = _moves_objective(mv, G, Q, 0.0)
-    lw = np.log(w[1:] / w[0])
-    prior_fg = (_no_timeout_objective(cfg, Q, G, tc.probes or NO_TIMEOUT_PROBES)
-                if prior and tc.no_timeout > 0 else None)
-
-    def unpack(x):
-        th0 = x[:n0].reshape(F, N_ACTIONS) * live0
-        D = np.zeros((R, F, N_ACTIONS))
-        D[:, mask] = x[n0:].reshape(R, nd)
-        return th0, D
-
-    def thetas(x):
-        th0, D = unpack(x)
-        return th0[None] + np.einsum("qr,rfa->qfa", Z, D)
-
-    def fg(x):
-        th0, D = unpack(x)
-        th = th0[None] + np.einsum("qr,rfa->qfa", Z, D)
-        loss, g = moves_fg(np.concatenate([th.ravel(), lw]))
-        gth = g[:Q * n0].reshape(Q, F, N_ACTIONS)
-        if prior_fg is not None:
-            pl, pth, _ = prior_fg(th, w)
-            loss += tc.no_timeout * pl
-            gth = gth + tc.no_timeout * pth
-        loss += 0.5 * tc.ridge * (th0 ** 2).sum() + 0.5 * tc.trait_ridge * (D ** 2).sum()
-        g0 = (gth.sum(axis=0) + tc.ridge * th0) * live0
-        gD = np.einsum("qr,qfa->rfa", Z, gth) + tc.trait_ridge * D
-        return float(loss), np.concatenate([g0.ravel(), gD[:, mask].ravel()])
-
-    return fg, thetas, w, n0, R * nd
+    return traits_objective(mv, G, cfg, Z, w, trait_mask("all"), tc, prior)
 
 
 def spread(theta: np.ndarray, weights: np.ndarray) -> np.ndarray:
