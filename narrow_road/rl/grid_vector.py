@@ -148,16 +148,7 @@ class RowStreams:
 
     def uniforms(self, rows: np.ndarray, m: int) -> np.ndarray:
         """The next ``m`` uniforms of each row of ``rows``, as ``(len(rows), m)`` (row ``r``'s in order)."""
-        a = self.at[rows]
-        low = a + m > self._base[rows] + self.K
-        if np.count_nonzero(low):
-            for i in rows[low].tolist():
-                while self.ptr(i) + m > self.K:
-                    self._fill(i)
-            a = self.at[rows]
-        self.at[rows] = a + m
-        self.budget -= m
-        return self._flat.take(a[:, None] + np.arange(m))
+        return self._flat.take(self.advance(rows, m)[:, None] + np.arange(m))
 
     def _refill(self) -> None:
         """Top up every row with less than half a block left; the budget is then the fewest uniforms any row
