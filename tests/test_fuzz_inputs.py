@@ -127,7 +127,8 @@ def _mutate(doc, data, k=2):
         o = doc
         for key in path[:-1]:
             o = o[key]
-        val = data.draw(WEIRD)
+        val = copy.deepcopy(data.draw(WEIRD))     # WEIRD's lists and dicts are shared: a copy, or a later
+        # mutation writes into the constant itself (a circular document, or the next example's strategy changed)
         o[path[-1]] = val if not (isinstance(val, float) and val == float("inf")) else 1e308
     return doc
 
