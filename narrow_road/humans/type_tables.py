@@ -15,7 +15,9 @@ and ``study_tables.json`` what it was computed from.  :func:`tables` uses it onl
 * the reachable states the table's rows are (their SHA-256, computed now);
 * the source of the code that computes it (:data:`SOURCES`: this module, the features, the rules).
 
-The file is read without pickle (``np.load(allow_pickle=False)``), checked for its shape and dtype.
+The file holds only the entries of legal moves (a (K, T, legal entries) array: an illegal move's
+probability is exactly 0, so the full table is those entries scattered back - lossless, and a third smaller);
+it is read without pickle (``np.load(allow_pickle=False)``), checked for its shape and dtype.
 ``python scripts/ship_study_tables.py`` writes both files; ``tests/test_humans_type_tables.py``
 rebuilds the table and checks the shipped one equals it, and fails (naming that command) when the files
 are stale, e.g. after a refit of ``study.json``.
@@ -116,7 +118,13 @@ def meta_for(cfg: GridConfig, theta: np.ndarray, idx: np.ndarray | None = None) 
     return {"format": FORMAT, "n": int(cfg.n), "bays": _bays(cfg),
             "theta_sha256": array_sha256(theta), "states_sha256": array_sha256(np.asarray(idx, np.int64)),
             "code": code_fingerprint(),
-            "shape": [int(theta.shape[0]), steps(), int(len(idx)), N_ACTIONS], "dtype": "<f8"}
+            "shape": [int(theta.shape[0]), steps(), int(len(idx)), N_ACTIONS], "dtype": "<f8", "packed": "legal"}
+
+
+def _legal(cfg: GridConfig) -> np.ndarray:
+    """(U, 4) the human's legal moves at each reachable state (the table's rows): the entries the file keeps."""
+    uh = universe(GridConfig(n=cfg.n, bays=cfg.bays))[1]
+    return cfg.legal[HUMAN, uh].astype(bool)
 
 
 def _read() -> tuple[dict, np.ndarray] | None:
@@ -148,9 +156,14 @@ def shipped(cfg: GridConfig, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]
         if meta.get("n") == cfg.n and meta.get("bays") == _bays(cfg) and meta.get("theta_sha256") == key[2]:
             idx = universe(GridConfig(n=cfg.n, bays=cfg.bays))[4]
             now = meta_for(cfg, theta, idx)
-            if (all(meta.get(k) == now[k] for k in ("states_sha256", "code", "shape", "dtype"))
-                    and P.dtype == np.dtype("<f8") and list(P.shape) == now["shape"]):
-                out = (_pos(cfg, idx), P)
+            legal = _legal(cfg)
+            K, T = now["shape"][:2]
+            if (all(meta.get(k) == now[k] for k in ("states_sha256", "code", "shape", "dtype", "packed"))
+                    and P.dtype == np.dtype("<f8") and list(P.shape) == [K, T, int(legal.sum())]):
+                full = np.zeros(now["shape"])
+                full[:, :, legal] = P
+                full.flags.writeable = False       # shared by every model with these coefficients
+                out = (_pos(cfg, idx), full)
     _SHIPPED[key] = out
     return out
 
@@ -165,7 +178,7 @@ def write(cfg: GridConfig, theta: np.ndarray, path: Path = PATH, meta_path: Path
     _, P = build(cfg, theta)
     meta = meta_for(cfg, theta)
     with atomic_writer(path, "wb") as f:
-        np.save(f, P, allow_pickle=False)
+        np.save(f, np.ascontiguousarray(P[:, :, _legal(cfg)]), allow_pickle=False)
     write_atomic(meta_path, json.dumps(meta, indent=1) + "\n")
     clear_cache()
     return Path(path)
