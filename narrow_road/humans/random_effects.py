@@ -130,26 +130,16 @@ def _objective(mv, G: int, cfg: GridConfig, tc: TraitConfig, prior: bool = True)
     return traits_objective(mv, G, cfg, z[:, None], w, trait_mask(tc.scope), tc, prior)
 
 
-def fit_trait(dataset: Dataset | list[GameRecord], cfg: GridConfig | None = None, tc: TraitConfig | None = None,
-              rng: np.random.Generator | None = None, *, name: str = "trait") -> ConditionalHumans:
-    """Fit the trait model (module doc) on the scored games -> a ConditionalHumans of ``nodes`` types."""
+def fit_from_starts(games, cfg: GridConfig, tc, rng: np.random.Generator, objective):
+    """The fit every trait model shares: the moves-only fit of ``objective`` (:func:`traits_objective`'s
+    form) from ``tc.restarts`` random starts of the directions (cheap), the most likely kept; then the
+    no-timeout prior from there (its chain costs ~20x the move likelihood per evaluation).  Returns
+    ``(moves, G, result, start objectives, moves-only objective, thetas with history zeroed, weights, n0)``."""
     from scipy.optimize import minimize  # scipy is heavy to import: loaded only when used
-    tc = tc or TraitConfig()
-    rng = np.random.default_rng(0) if rng is None else rng
-    games = [g for g in (dataset.games if isinstance(dataset, Dataset) else dataset) if g.scored]
-    if not games:
-        raise ConditionalModelError("no scored games to fit on")
-    if int(tc.nodes) < 2:
-        raise ConditionalModelError(f"nodes must be >= 2, got {tc.nodes}")
-    cfg = cfg or games[0].cfg
     mv = moves(games, cfg, history=False)
     G = len(games)
     base = fit_conditional(games, cfg, FitConfig(1, tc.ridge), rng)        # deterministic (from zeros)
-    # the moves-only fit from each random start of D (cheap), the most likely kept; then the no-timeout
-    # prior from there (its chain costs ~20x the move likelihood per evaluation)
-    fg, thetas, w, n0, nd = _objective(mv, G, cfg, tc, prior=False)
-    if int(tc.restarts) < 1:
-        raise ConditionalModelError(f"restarts must be >= 1, got {tc.restarts}")
+    fg, thetas, w, n0, nd = objective(mv, G, cfg, tc, prior=False)
     opts = {"maxiter": int(tc.max_iter)}
     res, starts = None, []
     for _ in range(int(tc.restarts)):
@@ -158,11 +148,29 @@ def fit_trait(dataset: Dataset | list[GameRecord], cfg: GridConfig | None = None
         starts.append(round(float(r.fun), 4))
         if res is None or r.fun < res.fun:
             res = r
+    moves_objective = float(res.fun)
     if tc.no_timeout > 0:
-        fg, thetas, w, n0, nd = _objective(mv, G, cfg, tc, prior=True)
+        fg, thetas, w, n0, nd = objective(mv, G, cfg, tc, prior=True)
         res = minimize(fg, res.x, jac=True, method="L-BFGS-B", options=opts)
     th = thetas(res.x)
     th[:, HISTORY_FEATURES] = 0.0
+    return mv, G, res, starts, moves_objective, th, w, n0
+
+
+def fit_trait(dataset: Dataset | list[GameRecord], cfg: GridConfig | None = None, tc: TraitConfig | None = None,
+              rng: np.random.Generator | None = None, *, name: str = "trait") -> ConditionalHumans:
+    """Fit the trait model (module doc) on the scored games -> a ConditionalHumans of ``nodes`` types."""
+    tc = tc or TraitConfig()
+    rng = np.random.default_rng(0) if rng is None else rng
+    games = [g for g in (dataset.games if isinstance(dataset, Dataset) else dataset) if g.scored]
+    if not games:
+        raise ConditionalModelError("no scored games to fit on")
+    if int(tc.nodes) < 2:
+        raise ConditionalModelError(f"nodes must be >= 2, got {tc.nodes}")
+    if int(tc.restarts) < 1:
+        raise ConditionalModelError(f"restarts must be >= 1, got {tc.restarts}")
+    cfg = cfg or games[0].cfg
+    mv, G, res, starts, _, th, w, n0 = fit_from_starts(games, cfg, tc, rng, _objective)
     z, _ = quadrature(tc.nodes)
     meta = {"fitted_on": {"games": G, "moves": int(mv.n_moves),
                           "behaviors": sorted({g.behavior for g in games if g.behavior})},

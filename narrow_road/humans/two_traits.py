@@ -41,9 +41,9 @@ import numpy as np
 
 from narrow_road.data.records import Dataset, GameRecord
 from narrow_road.grid.rules import GridConfig
-from narrow_road.humans.conditional import (HISTORY_FEATURES, NO_TIMEOUT_PROBES, ConditionalHumans,
-                                            ConditionalModelError, FitConfig, fit_conditional, moves)
-from narrow_road.humans.random_effects import quadrature, trait_mask, traits_objective
+from narrow_road.humans.conditional import (NO_TIMEOUT_PROBES, ConditionalHumans,
+                                            ConditionalModelError)
+from narrow_road.humans.random_effects import fit_from_starts, quadrature, trait_mask, traits_objective
 from narrow_road.humans.recipe import Recipe, register_recipe
 
 
@@ -114,7 +114,6 @@ def fit_two_traits(dataset: Dataset | list[GameRecord], cfg: GridConfig | None =
                    tc: TwoTraitConfig | None = None, rng: np.random.Generator | None = None, *,
                    name: str = "trait-2d") -> ConditionalHumans:
     """Fit the two-trait model (module doc) on the scored games -> a ConditionalHumans of nodes**traits types."""
-    from scipy.optimize import minimize  # scipy is heavy to import: loaded only when used
     tc = tc or TwoTraitConfig()
     rng = np.random.default_rng(0) if rng is None else rng
     games = [g for g in (dataset.games if isinstance(dataset, Dataset) else dataset) if g.scored]
@@ -127,24 +126,7 @@ def fit_two_traits(dataset: Dataset | list[GameRecord], cfg: GridConfig | None =
     if int(tc.restarts) < 1:
         raise ConditionalModelError(f"restarts must be >= 1, got {tc.restarts}")
     cfg = cfg or games[0].cfg
-    mv = moves(games, cfg, history=False)
-    G = len(games)
-    base = fit_conditional(games, cfg, FitConfig(1, tc.ridge), rng)        # deterministic (from zeros)
-    fg, thetas, w, n0, nd = _objective(mv, G, cfg, tc, prior=False)
-    opts = {"maxiter": int(tc.max_iter)}
-    res, starts = None, []
-    for _ in range(int(tc.restarts)):
-        x0 = np.concatenate([base.theta[0].ravel(), tc.start_scale * rng.standard_normal(nd)])
-        r = minimize(fg, x0, jac=True, method="L-BFGS-B", options=opts)
-        starts.append(round(float(r.fun), 4))
-        if res is None or r.fun < res.fun:
-            res = r
-    moves_objective = float(res.fun)
-    if tc.no_timeout > 0:
-        fg, thetas, w, n0, nd = _objective(mv, G, cfg, tc, prior=True)
-        res = minimize(fg, res.x, jac=True, method="L-BFGS-B", options=opts)
-    th = thetas(res.x)
-    th[:, HISTORY_FEATURES] = 0.0
+    mv, G, res, starts, moves_objective, th, w, _ = fit_from_starts(games, cfg, tc, rng, _objective)
     Z, _ = grid(tc.nodes, tc.traits, tc.tail, tc.mix_nodes)
     sv = spread(th, w)
     meta = {"fitted_on": {"games": G, "moves": int(mv.n_moves),
