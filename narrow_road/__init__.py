@@ -75,14 +75,15 @@ _loaded = False
 _imported: set[str] = set()
 
 # The modules that register the recipes of models of people (:mod:`narrow_road.humans.recipe`: a model class
-# as a way to fit it), by recipe name, imported by name on first use (:func:`load_recipes`) like the SPEC
-# providers: a recipe's fitting code (the trait models, the adaptive people, ...) costs a command that only
-# plays a shipped model its start-up.  ``narrow_road.humans.recipe`` registers its own (laplace, laplace-vel,
-# population, bc, uniform).  A module that registers a recipe adds its names here; tests/test_humans_recipe.py
-# checks that every registered recipe is here under the module that registers it, and nothing stale.
+# as a way to fit it; the registry is :mod:`narrow_road.humans.recipe_registry`), by recipe name, imported by
+# name on first use (:func:`load_recipes`) like the SPEC providers: a recipe's fitting code (the trait models,
+# the adaptive people, behaviour cloning, ...) costs a command that only plays a shipped model its start-up.
+# A module that registers a recipe adds its names here; tests/test_humans_recipe.py checks that every
+# registered recipe is here under the module that registers it, and nothing stale.
 RECIPE_INDEX = {
+    **dict.fromkeys(("laplace", "laplace-vel", "population", "bc", "uniform"), "narrow_road.humans.recipe"),
     **dict.fromkeys(("study", "conditional-k1", "conditional-k2", "conditional-k3", "conditional-outcomes",
-                     "conditional-k3-nt", "soft-response"), "narrow_road.humans.study_model"),
+                     "conditional-k3-nt", "soft-response"), "narrow_road.humans.study_recipes"),
     "trait": "narrow_road.humans.random_effects",
     **dict.fromkeys(("trait-2d", "trait-n13", "trait-laplace"), "narrow_road.humans.two_traits"),
     **dict.fromkeys(("adaptive", "adaptive-inner"), "narrow_road.humans.adaptive"),
@@ -92,11 +93,15 @@ RECIPE_INDEX = {
 
 # The human model file formats whose modules the model loader (:func:`narrow_road.humans.ensemble.
 # model_from_json`: ``model:PATH``, an ensemble's members) imports by name when it reads one: a file of the
-# shipped ``study`` (conditional members) needs none of the behaviour cloning, the soft response or the
-# adaptive people.  tests/test_humans_recipe.py checks each module's FORMAT is its key.
+# shipped ``study`` (conditional members) needs none of the behaviour cloning, the soft response, the
+# adaptive people or the lapse.  ``...+lapse`` is a variant, not a file's ``format``: a conditional model file
+# with a ``lapse`` or ``agent_move_features`` field, read by the lapse module (whose fitting code - the trait
+# model's - a plain conditional file does not need).  tests/test_humans_recipe.py checks each module's
+# FORMAT is its key.
 MODEL_FORMATS = {"narrow-road/bc-player": "narrow_road.humans.bc",
                  "narrow-road/soft-response-humans": "narrow_road.humans.soft_response",
-                 "narrow-road/adaptive-humans": "narrow_road.humans.adaptive"}
+                 "narrow-road/adaptive-humans": "narrow_road.humans.adaptive",
+                 "narrow-road/conditional-humans+lapse": "narrow_road.humans.lapse"}
 
 
 def model_format_module(fmt: str):

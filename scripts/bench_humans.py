@@ -151,7 +151,8 @@ def bench_fit_ways(ex, ds, cfg, a) -> None:
 
     import narrow_road.humans.conditional as C
     from narrow_road.humans.recipe import Recipe
-    from narrow_road.humans.study_model import STUDY_RECIPE, fit_recipe
+    from narrow_road.humans.study_model import STUDY_RECIPE
+    from narrow_road.humans.study_recipes import fit_recipe
     specs = {"study": STUDY_RECIPE}
     if _one_start(STUDY_RECIPE) != STUDY_RECIPE:
         specs["study-1start"] = _one_start(STUDY_RECIPE)

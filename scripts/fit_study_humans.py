@@ -21,7 +21,8 @@ from loao_humans import played_spec, score, summarise  # noqa: E402
 from narrow_road.data.records import Dataset  # noqa: E402
 from narrow_road.data.study import default_export_path, read_study_dataset  # noqa: E402
 from narrow_road.grid.rules import GridConfig  # noqa: E402
-from narrow_road.humans.study_model import STUDY_PATH, STUDY_RECIPE, fit_recipe  # noqa: E402
+from narrow_road.humans.study_model import STUDY_PATH, STUDY_RECIPE  # noqa: E402
+from narrow_road.humans.study_recipes import fit_recipe  # noqa: E402
 
 
 def main(argv=None):

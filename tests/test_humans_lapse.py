@@ -21,7 +21,8 @@ from narrow_road.humans.lapse import (LapseHumans, _lapse_objective, agent_move_
 from narrow_road.humans.outcomes import universe
 from narrow_road.humans.random_effects import TraitConfig, quadrature, trait_mask
 from narrow_road.humans.recipe import resolve
-from narrow_road.humans.study_model import StudyModelError, fit_member
+from narrow_road.humans.study_model import StudyModelError
+from narrow_road.humans.study_recipes import fit_member
 from narrow_road.policy import Observation
 from narrow_road.registry import make_agent
 

@@ -34,9 +34,7 @@ def test_the_existing_models_are_recipes():
 
 def test_every_recipe_is_indexed_under_the_module_that_registers_it():
     recipe_names()      # loads every module narrow_road.RECIPE_INDEX names
-    own = "narrow_road.humans.recipe"
-    registered = {n: r.fit.__module__ for n, r in RECIPES.items()
-                  if r.fit.__module__.startswith("narrow_road.") and r.fit.__module__ != own}
+    registered = {n: r.fit.__module__ for n, r in RECIPES.items() if r.fit.__module__.startswith("narrow_road.")}
     index = narrow_road.RECIPE_INDEX
     missing = sorted(set(registered) - set(index))
     assert not missing, f"recipes registered but not in narrow_road.RECIPE_INDEX (add them): {missing}"
@@ -64,13 +62,20 @@ def test_every_model_format_module_reads_its_format():
     from narrow_road.humans import ensemble
     for fmt, mod in narrow_road.MODEL_FORMATS.items():
         assert importlib.import_module(mod).FORMAT == fmt
-    assert {ensemble.BC_FORMAT, ensemble.SOFT_FORMAT, ensemble.ADAPTIVE_FORMAT} == set(narrow_road.MODEL_FORMATS)
+    assert ({ensemble.BC_FORMAT, ensemble.SOFT_FORMAT, ensemble.ADAPTIVE_FORMAT, ensemble.LAPSE_VARIANT}
+            == set(narrow_road.MODEL_FORMATS))
     assert narrow_road.model_format_module("narrow-road/nope") is None is narrow_road.model_format_module(None)
 
 
 def test_the_study_model_loads_without_the_other_formats():
-    code = ("import sys\nfrom narrow_road.registry import make_humans\nmake_humans('study')\n"
-            "print(sorted(m for m in sys.modules if m in ('narrow_road.humans.adaptive', 'narrow_road.agents.played')))\n")
+    # playing the shipped study loads no other model's format, and none of the fitting code (the recipes, behaviour
+    # cloning, the population calibration, the trait fits): the start-up of `narrow-road evaluate`
+    unused = ["narrow_road.humans." + m for m in ("adaptive", "bc", "calibrate", "populations", "players", "laplace",
+                                                  "lapse", "random_effects", "two_traits", "soft_response", "recipe",
+                                                  "recipe_registry", "study_recipes")] + ["narrow_road.agents.played"]
+    code = ("import sys\nfrom narrow_road.registry import make_humans\nfrom narrow_road.grid.rules import GridConfig\n"
+            "import numpy as np\nm = make_humans('study')\nm.reset(GridConfig(), 1, 4, np.random.default_rng(0))\n"
+            f"print(sorted(m for m in sys.modules if m in {unused!r}))\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
                        env=dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1])))
     assert r.returncode == 0, r.stderr

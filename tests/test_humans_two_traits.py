@@ -89,6 +89,7 @@ def test_recipes_and_bad_settings():
     with pytest.raises(ConditionalModelError, match="no scored games"):
         fit_two_traits([], GridConfig())
     # the study recipe's member form (study_model.STUDY_RECIPE) names its settings; an unknown one is an error
-    from narrow_road.humans.study_model import StudyModelError, fit_member
+    from narrow_road.humans.study_model import StudyModelError
+    from narrow_road.humans.study_recipes import fit_member
     with pytest.raises(StudyModelError, match="traits settings"):
         fit_member("traits", {"nodse": 4}, games, GridConfig(), np.random.default_rng(0))

@@ -4,7 +4,7 @@ their maximum-likelihood calibration on the study's games (:mod:`.calibrate`), b
 (:mod:`.bc`) and the held-out log-likelihood comparison of all of them (:mod:`.likelihood`); the
 feature-based conditional models (:mod:`.features`, :mod:`.conditional`, fitted with the exact outcome
 chain of :mod:`.outcomes`), ensembles of models (:mod:`.ensemble`), people who adapt to the agent
-within a game (:mod:`.adaptive`), one or two latent traits per game (:mod:`.random_effects`, :mod:`.two_traits`) and the shipped default ``study`` (:mod:`.study_model`, whose docstring records what the leave-one-agent-out validation showed).
+within a game (:mod:`.adaptive`), one or two latent traits per game (:mod:`.random_effects`, :mod:`.two_traits`) and the shipped default ``study`` (:mod:`.study_model`, whose docstring records what the leave-one-agent-out validation showed; its recipe and fitting code: :mod:`.study_recipes`).
 
 Importing this package imports none of them: the modules that register humans SPECs are SPEC providers
 (:data:`narrow_road.SPEC_INDEX`: the named populations and ``pop:`` in :mod:`.populations`, ``study`` in

@@ -59,7 +59,7 @@ from narrow_road.humans.conditional import (HISTORY_FEATURES, NO_TIMEOUT_PROBES,
                                             _probe_chains, _softmax4, masked_softmax, moves)
 from narrow_road.humans.features import FEATURES, T_CAP, T_SCALE, human_features, last_move
 from narrow_road.humans.outcomes import Chain, TimeoutChains, agent_probs_on, universe
-from narrow_road.humans.recipe import Recipe, register_recipe
+from narrow_road.humans.recipe_registry import Recipe, register_recipe
 from narrow_road.policy import Observation, Policy, sample_legal
 
 FORMAT = "narrow-road/adaptive-humans"

@@ -55,6 +55,11 @@ from narrow_road.registry import make_agent
 HISTORY_FEATURES = [i for i, f in enumerate(FEATURES) if f in ("me_wait2+", "me_wait4+", "me_upped", "way_upped",
                                                                 "o_wait2+")]
 FORMAT = "narrow-road/conditional-humans"
+# the fields of a variant of this format, the trait model with a lapse / its reading of the agent's moves
+# (:class:`narrow_road.humans.lapse.LapseHumans`): the model loader reads a file with either through that
+# module (its key in narrow_road.MODEL_FORMATS is LAPSE_VARIANT), without importing it for a plain file
+LAPSE_FIELD, FEATURES_FIELD = "lapse", "agent_move_features"
+LAPSE_VARIANT = FORMAT + "+lapse"
 DEFAULT_MOMENTS = ("collision", "agent_score", "steps")
 
 

@@ -23,8 +23,8 @@ from narrow_road.data import safejson
 from narrow_road.files import write_atomic
 from narrow_road.grid.rules import HUMAN, GridConfig
 from narrow_road.grid.states import decode_index, n_states, state_index
-from narrow_road.humans.conditional import FORMAT as COND_FORMAT, ConditionalHumans
-from narrow_road.humans.lapse import FEATURES_FIELD, LAPSE_FORMAT_FIELD as LAPSE_FIELD, LapseHumans
+from narrow_road.humans.conditional import (FEATURES_FIELD, FORMAT as COND_FORMAT, LAPSE_FIELD, LAPSE_VARIANT,
+                                            ConditionalHumans)
 from narrow_road.humans.outcomes import universe
 from narrow_road.policy import Observation, Policy, is_batch_independent, sample_legal
 
@@ -382,7 +382,7 @@ def model_from_json(d, where: str, cfg: GridConfig | None = None) -> Policy:
     fmt = d.get("format") if isinstance(d, dict) else None
     if fmt == COND_FORMAT:
         if LAPSE_FIELD in d or FEATURES_FIELD in d:     # the trait model with a lapse / its feature reading
-            return LapseHumans.from_json(d, where)
+            return model_format_module(LAPSE_VARIANT).LapseHumans.from_json(d, where)
         return ConditionalHumans.from_json(d, where)
     if fmt == BC_FORMAT:
         try:

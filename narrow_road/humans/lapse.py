@@ -74,6 +74,7 @@ import numpy as np
 
 from narrow_road.data.records import Dataset, GameRecord
 from narrow_road.grid.rules import HUMAN, N_ACTIONS, GridConfig
+from narrow_road.humans.conditional import FEATURES_FIELD, LAPSE_FIELD as LAPSE_FORMAT_FIELD, LAPSE_VARIANT
 from narrow_road.humans.conditional import (HISTORY_FEATURES, NO_TIMEOUT_PROBES, ConditionalHumans,
                                             ConditionalModelError, Moves, _fit_moves_numpy, _last_sum, _moves_objective,
                                             _probe_chains, _softmax4, _universe_features, moves)
@@ -82,12 +83,13 @@ from narrow_road.humans.features import FEATURES, N_FEATURES, human_features, ob
 from narrow_road.humans.outcomes import TimeoutChains, universe
 from narrow_road.humans.random_effects import TraitConfig, quadrature, trait_mask
 from narrow_road.humans.random_effects import _objective as _trait_objective
-from narrow_road.humans.recipe import Recipe, register_recipe
+from narrow_road.humans.recipe_registry import Recipe, register_recipe
 from narrow_road.humans.type_tables import _pos, steps
 from narrow_road.policy import Observation
 
-LAPSE_FORMAT_FIELD = "lapse"
-FEATURES_FIELD = "agent_move_features"
+# this variant's key in narrow_road.MODEL_FORMATS (its files' ``format`` is the conditional one, with a LAPSE_FIELD
+# and / or a FEATURES_FIELD)
+FORMAT = LAPSE_VARIANT
 EPS_START = 0.05
 VARIANTS = ("base", "pulled-over")
 _IX = {name: i for i, name in enumerate(FEATURES)}

@@ -38,7 +38,7 @@ from narrow_road.humans.conditional import (HISTORY_FEATURES, NO_TIMEOUT_PROBES,
                                             ConditionalModelError, FitConfig, _moves_objective,
                                             _no_timeout_objective, fit_conditional, moves)
 from narrow_road.humans.features import N_FEATURES
-from narrow_road.humans.recipe import Recipe, register_recipe
+from narrow_road.humans.recipe_registry import Recipe, register_recipe
 
 SCOPES = ("all", "push")
 

@@ -18,83 +18,26 @@ Such a policy provides ``game_loglik(games, cfg) -> (G,)`` (natural log per game
 point-parameter components are scored exactly as mixtures per game (:func:`narrow_road.humans.
 calibrate.mixture_loglik`); every other policy by its ``action_probs`` move by move.
 
-Registered recipes (:func:`recipe_names`): ``laplace``, ``laplace-vel`` (the paper's models),
-``population`` (the calibrated mixture of player types, EM per fold), ``bc`` (behaviour cloning,
-logistic), ``uniform`` (uniform over the legal moves: fits nothing, the floor).  Other modules add
-theirs with :func:`register_recipe`.
+Registered here (:func:`recipe_names` lists every module's): ``laplace``, ``laplace-vel`` (the paper's
+models), ``population`` (the calibrated mixture of player types, EM per fold), ``bc`` (behaviour cloning,
+logistic), ``uniform`` (uniform over the legal moves: fits nothing, the floor).  The registry itself
+(:class:`Recipe`, :data:`RECIPES`, :func:`register_recipe`, :func:`resolve`, ...) is
+:mod:`narrow_road.humans.recipe_registry`, re-exported here: the other modules register theirs there, so
+fitting one recipe does not import this module's behaviour cloning and population calibration.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Callable
-
 import numpy as np
 
-from narrow_road import load_recipes
 from narrow_road.data.records import Dataset, GameRecord
 from narrow_road.grid.rules import HUMAN, GridConfig
 from narrow_road.humans.bc import fit_bc, game_moves
 from narrow_road.humans.calibrate import Component, DEFAULT_TYPES, fit_population, mixture_loglik, trajectories
 from narrow_road.humans.laplace import LaplaceModel
 from narrow_road.humans.populations import Population
+from narrow_road.humans.recipe_registry import (RECIPES, Recipe, RecipeError, fixed, recipe_names,  # noqa: F401
+                                                register_recipe, resolve)
 from narrow_road.policy import Policy
-from narrow_road.registry import SpecError, make_humans
-
-
-class RecipeError(ValueError):
-    """A recipe or SPEC that cannot be fitted or scored; the message says which and why."""
-
-
-@dataclass(frozen=True)
-class Recipe:
-    name: str
-    fit: Callable[[Dataset, GridConfig, np.random.Generator], Policy]
-    description: str
-    refitted: bool = True        # False: a fixed SPEC, scored as is ("not refitted")
-
-
-# The recipes registered so far, by name: this module's own, and those of the modules imported since.  The
-# other modules that register recipes are named in :data:`narrow_road.RECIPE_INDEX` (the package root
-# imports them by name), loaded on first use: :func:`resolve` imports a name's module, :func:`recipe_names`
-# every one (after it the registry is complete); a command that only plays a shipped model loads none.
-RECIPES: dict[str, Recipe] = {}
-
-
-def register_recipe(recipe: Recipe) -> Recipe:
-    """Add ``recipe`` to the registry (a later one of the same name replaces it)."""
-    if not isinstance(recipe, Recipe):
-        raise TypeError(f"register_recipe takes a Recipe, got {type(recipe).__name__}")
-    RECIPES[recipe.name] = recipe
-    return recipe
-
-
-def recipe_names() -> list[str]:
-    """Every recipe's name (loads every module that registers recipes)."""
-    load_recipes()
-    return sorted(RECIPES)
-
-
-def fixed(spec: str, cfg: GridConfig | None = None) -> Recipe:
-    """A fixed humans SPEC as a recipe that ignores the data (checked now: a bad SPEC raises here)."""
-    try:
-        make_humans(spec, cfg or GridConfig())
-    except SpecError:
-        raise
-    except (ValueError, OSError, KeyError, TypeError) as e:
-        raise RecipeError(f"humans SPEC {spec!r}: {e}") from None
-    return Recipe(spec, lambda ds, c, rng: make_humans(spec, c), f"fixed SPEC {spec} (not refitted)", False)
-
-
-def resolve(spec: str, cfg: GridConfig | None = None) -> Recipe:
-    """A recipe name (or ``recipe:NAME``) -> that recipe; any other humans SPEC -> :func:`fixed`."""
-    spec = spec.strip()
-    name = spec[len("recipe:"):] if spec.startswith("recipe:") else spec
-    load_recipes(name)
-    if name in RECIPES:
-        return RECIPES[name]
-    if spec.startswith("recipe:"):
-        raise RecipeError(f"no recipe {name!r}; recipes: {', '.join(recipe_names())}")
-    return fixed(spec, cfg)
 
 
 # ---- move likelihoods -----------------------------------------------------------------------------

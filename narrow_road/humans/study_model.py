@@ -5,8 +5,9 @@ study's people did with an agent whose games it never saw.  The toolkit's defaul
 that runs code).  Its ``meta.manifest`` records how it was fitted (the recipe, its settings, the export
 and its SHA-256, the command that regenerates it: ``python scripts/fit_study_humans.py``) and its
 validation numbers (leave-one-agent-out on the four agents as played, and in-sample).
-:func:`fit_study` is its recipe: fit on a dataset -> a humans Policy, so a validation harness refits
-it per fold.  ``study`` is the conditional logit with a continuous per-game trait
+Its recipe (:data:`STUDY_RECIPE`, fitted by :func:`narrow_road.humans.study_recipes.fit_study`: a
+dataset -> a humans Policy, so a validation harness refits it per fold) lives in
+:mod:`narrow_road.humans.study_recipes` with the fitting code: loading the shipped model imports none of it.  ``study`` is the conditional logit with a continuous per-game trait
 (:mod:`narrow_road.humans.random_effects`), integrated on 13 Gauss-Hermite nodes: the sections below say why
 and what it scores (the last one: why 13 nodes rather than 9).
 
@@ -433,74 +434,24 @@ from pathlib import Path
 
 import numpy as np
 
-from narrow_road.data.records import Dataset
 from narrow_road.grid.rules import HUMAN, GridConfig
-from narrow_road.humans.bc import fit_bc
-from narrow_road.humans.conditional import FitConfig, fit_conditional
-from narrow_road.humans.ensemble import EnsembleError, HumansEnsemble, model_from_json
-from narrow_road.humans.lapse import fit_lapse
-from narrow_road.humans.random_effects import TraitConfig, fit_trait
-from narrow_road.humans.recipe import Recipe, register_recipe
-from narrow_road.humans.soft_response import fit_soft_response
-from narrow_road.humans.two_traits import TwoTraitConfig, fit_two_traits
+from narrow_road.humans.ensemble import EnsembleError, model_from_json
 from narrow_road.policy import Policy, shared_copies
 from narrow_road.registry import make_humans, register_humans
 
 STUDY_PATH = Path(__file__).resolve().parent / "study.json"
 
-# the recipe of the shipped model (scripts/fit_study_humans.py writes these into the manifest)
-# (an ensemble of one member: the ensemble's batch-1 path serves GridRoad-v0)
+# the recipe of the shipped model (scripts/fit_study_humans.py writes these into the manifest; fitted by
+# narrow_road.humans.study_recipes.fit_recipe) (an ensemble of one member: the ensemble's batch-1 path serves
+# GridRoad-v0)
 STUDY_RECIPE = {"kind": "ensemble", "members": [
     {"weight": 1.0, "recipe": "trait", "settings": {"nodes": 13, "scope": "all", "ridge": 1.0, "trait_ridge": 1.0,
                                                     "no_timeout": 1.0, "restarts": 3}}]}
 
 
 class StudyModelError(ValueError):
-    """The shipped ``study`` model is missing or damaged; the message names the file."""
-
-
-def fit_member(recipe: str, settings: dict, dataset: Dataset, cfg: GridConfig, rng: np.random.Generator) -> Policy:
-    if recipe == "bc":
-        return fit_bc(dataset, cfg, kind=settings.get("kind", "logistic"), l2=float(settings.get("l2", 3.0)))
-    if recipe == "conditional":
-        fc = FitConfig(types=int(settings.get("types", 1)), ridge=float(settings.get("ridge", 1.0)),
-                       outcome_weight=float(settings.get("outcome_weight", 0.0)),
-                       history=bool(settings.get("history", False)),
-                       no_timeout=float(settings.get("no_timeout", 0.0)))
-        return fit_conditional(dataset, cfg, fc, rng, name=f"conditional-k{fc.types}")
-    if recipe == "trait":
-        known = set(TraitConfig.__dataclass_fields__)
-        if set(settings) - known:
-            raise StudyModelError(f"trait settings {sorted(set(settings) - known)} unknown (known: {sorted(known)})")
-        return fit_trait(dataset, cfg, TraitConfig(**settings), rng, name="trait")
-    if recipe == "trait-lapse":     # the trait model with a lapse and / or the pulled-over reading (humans.lapse)
-        extra = {"features", "lapse"}
-        known = set(TraitConfig.__dataclass_fields__) | extra
-        if set(settings) - known:
-            raise StudyModelError(f"trait-lapse settings {sorted(set(settings) - known)} unknown (known: {sorted(known)})")
-        tc = TraitConfig(**{k: v for k, v in settings.items() if k not in extra})
-        lapse = settings.get("lapse")
-        return fit_lapse(dataset, cfg, tc, rng, features=settings.get("features", "base"),
-                         lapse=None if lapse is None else float(lapse), name="trait-lapse")
-    if recipe == "traits":
-        known = set(TwoTraitConfig.__dataclass_fields__)
-        if set(settings) - known:
-            raise StudyModelError(f"traits settings {sorted(set(settings) - known)} unknown (known: {sorted(known)})")
-        return fit_two_traits(dataset, cfg, TwoTraitConfig(**settings), rng, name="traits")
-    raise StudyModelError(f"unknown member recipe {recipe!r}")
-
-
-def fit_recipe(spec: dict, dataset: Dataset, cfg: GridConfig, rng: np.random.Generator) -> Policy:
-    """Fit a recipe description (``STUDY_RECIPE``'s form) on a dataset."""
-    if spec.get("kind") == "ensemble":
-        members = [fit_member(m["recipe"], m.get("settings", {}), dataset, cfg, rng) for m in spec["members"]]
-        return HumansEnsemble(members, [m["weight"] for m in spec["members"]], name="study")
-    return fit_member(spec["recipe"], spec.get("settings", {}), dataset, cfg, rng)
-
-
-def fit_study(dataset: Dataset, cfg: GridConfig, rng: np.random.Generator) -> Policy:
-    """The recipe of ``study``: fit on ``dataset`` (its scored games) -> a humans Policy."""
-    return fit_recipe(STUDY_RECIPE, dataset, cfg, rng)
+    """The shipped ``study`` model is missing or damaged, or a recipe of its form is not known; the message
+    names the file or the recipe."""
 
 
 @lru_cache(maxsize=4)
@@ -565,30 +516,4 @@ def _study_humans(cfg=None, **kw):
     return load_study(cfg)
 
 
-def _register_recipes():
-    """The recipes of this module's models for the validation harness (``narrow-road validate-humans``)."""
-    register_recipe(Recipe("study", fit_study, "the shipped default: " + describe_recipe(STUDY_RECIPE)))
-    for k in (1, 2, 3):
-        register_recipe(Recipe(f"conditional-k{k}", lambda ds, cfg, rng, k=k: fit_conditional(
-            ds, cfg, FitConfig(types=k), rng, name=f"conditional-k{k}"),
-            f"multinomial logit on relative features, {k} per-game type(s), ridge 1"))
-    register_recipe(Recipe("conditional-outcomes", lambda ds, cfg, rng: fit_conditional(
-        ds, cfg, FitConfig(types=1, outcome_weight=1.0), rng, name="conditional-outcomes"),
-        "one-type logit + the exact outcome term (collision rate, agent score, steps per training agent; weight 1)"))
-    register_recipe(Recipe("conditional-k3-nt", lambda ds, cfg, rng: fit_conditional(
-        ds, cfg, FitConfig(types=3, no_timeout=1.0), rng, name="conditional-k3-nt"),
-        "three-type logit + the no-timeout prior (weight 1: the likelihood of no timed-out game against the "
-        "probe agents careful, theorem-B, theorem-B-yield)"))
-    register_recipe(Recipe("soft-response", lambda ds, cfg, rng: fit_soft_response(ds, cfg, 10.0, rng),
-                           "KL-regularised soft best response (lam 10) to the training agents, anchor a logit"))
-
-
-def describe_recipe(spec: dict) -> str:
-    if spec.get("kind") == "ensemble":
-        return "ensemble of " + " + ".join(f"{m['weight']:g} x {m['recipe']} {m.get('settings', {})}" for m in spec["members"])
-    return f"{spec['recipe']} {spec.get('settings', {})}"
-
-
-_register_recipes()
-
-__all__ = ["default_humans", "STUDY_PATH", "STUDY_RECIPE", "fit_study", "fit_recipe", "load_study", "manifest", "StudyModelError"]
+__all__ = ["default_humans", "STUDY_PATH", "STUDY_RECIPE", "load_study", "manifest", "StudyModelError"]

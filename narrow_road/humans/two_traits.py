@@ -44,7 +44,7 @@ from narrow_road.grid.rules import GridConfig
 from narrow_road.humans.conditional import (NO_TIMEOUT_PROBES, ConditionalHumans,
                                             ConditionalModelError)
 from narrow_road.humans.random_effects import fit_from_starts, quadrature, trait_mask, traits_objective
-from narrow_road.humans.recipe import Recipe, register_recipe
+from narrow_road.humans.recipe_registry import Recipe, register_recipe
 
 
 @dataclass
