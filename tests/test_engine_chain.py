@@ -72,3 +72,28 @@ def test_members_the_chain_cannot_play_leave_it_to_the_general_loop():
     r = run_episodes(cfg, make_agent("careful", cfg), hist, 500, 1, record=False)
     assert not r.meta["chain"]
     _same(r, run_episodes(cfg, make_agent("careful", cfg), hist, 500, 1, record=True))
+
+
+def test_legal_cumsum_is_numpys_sum_and_cumsum_to_the_bit():
+    """The ensemble's per-state tables (sample_legal's arithmetic for every row at once) equal numpy's
+    where / sum / divide / cumsum bit for bit: on random tables with illegal entries and on the shipped study's."""
+    from narrow_road.grid.rules import HUMAN
+    from narrow_road.humans.ensemble import legal_cumsum
+    from narrow_road.humans.outcomes import universe
+    from narrow_road.registry import make_humans
+
+    def ref(P, legal):
+        q = np.where(legal, P, 0.0)
+        return np.cumsum(q / q.sum(axis=-1, keepdims=True), axis=-1)
+
+    rng = np.random.default_rng(5)
+    for shape in [(7, 4), (3, 5, 11, 4)]:
+        legal = rng.random(shape[-2:]) < 0.7
+        legal[:, 0] = True
+        P = rng.random(shape) ** 3 * 10.0 ** rng.integers(-8, 3, shape)
+        assert np.array_equal(legal_cumsum(P, legal).view(np.int64), ref(P, legal).view(np.int64))
+    cfg = GridConfig()
+    m = make_humans("study", cfg).members[0]
+    _, P = m._tables(cfg)
+    legal = cfg.legal[HUMAN, universe(cfg)[1]]
+    assert np.array_equal(legal_cumsum(P, legal).view(np.int64), ref(P, legal).view(np.int64))

@@ -86,8 +86,8 @@ def _human_thresholds(cfg: GridConfig, humans, idx: np.ndarray, h: np.ndarray):
             cum, last = np.asarray(cum, float), np.asarray(last)
         else:
             cum, last = np.asarray(cum, float)[:, :, p], np.asarray(last)[p]
-    thr = cum[..., :3].copy()
-    thr[..., np.arange(3)[None, :] >= last[:, None]] = 2.0     # never below u: at most the last legal action
+    # never below u: at most the last legal action (one pass, into a new array: cum is the humans' shared table)
+    thr = np.where(np.arange(3)[None, :] >= last[:, None], 2.0, cum[..., :3])
     if not isinstance(humans, Tabulated):
         _HUMAN["thr"] = (got, cfg, thr)
     return thr

@@ -34,6 +34,23 @@ BC_FORMAT, SOFT_FORMAT, ADAPTIVE_FORMAT = ("narrow-road/bc-player", "narrow-road
                                            "narrow-road/adaptive-humans")
 
 
+def legal_cumsum(P: np.ndarray, legal: np.ndarray) -> np.ndarray:
+    """``cumsum(q / q.sum(-1))`` with ``q = where(legal, P, 0)`` over the last axis (of length 4) - the
+    arithmetic :func:`narrow_road.policy.sample_legal` does per drawn row, here for every row of a (..., 4)
+    table at once, to the bit: numpy sums a row of four left to right, ``((q0 + q1) + q2) + q3``, and the
+    cumulative sum is the running sum in place (tests/test_engine_chain.py checks it against numpy's
+    ``sum`` / ``cumsum``).  One table-sized array instead of three (7 MB each for the 13-node ``study``)."""
+    q = np.where(legal, P, 0.0)
+    tot = q[..., 0] + q[..., 1]
+    tot += q[..., 2]
+    tot += q[..., 3]
+    q /= tot[..., None]
+    q[..., 1] += q[..., 0]
+    q[..., 2] += q[..., 1]
+    q[..., 3] += q[..., 2]
+    return q
+
+
 class EnsembleError(ValueError):
     """An ensemble that cannot be built or loaded; the message says what and where."""
 
@@ -279,11 +296,7 @@ class HumansEnsemble(Policy):
         if pos is not None:
             uh = universe(GridConfig(n=cfg.n, bays=cfg.bays))[1]
             legal = cfg.legal[HUMAN, uh]
-            q = np.where(legal, P, 0.0)           # sample_legal's arithmetic, every (type, step) row at once
-            q /= q.sum(axis=-1, keepdims=True)
-            cum = np.cumsum(q, axis=-1)
-            last = 3 - np.argmax(legal[:, ::-1], axis=1)
-            out = (pos, cum, last)
+            out = (pos, legal_cumsum(P, legal), 3 - np.argmax(legal[:, ::-1], axis=1))
         cache[key] = out
         return out
 
@@ -320,7 +333,8 @@ class HumansEnsemble(Policy):
         T = max(t[1].shape[1] for t in tabs)
         blocks = [np.concatenate([c, np.repeat(c[:, -1:], T - c.shape[1], axis=1)], axis=1)
                   if c.shape[1] < T else c for _, c, _ in tabs]      # past its last step a table stays put
-        return pos, np.concatenate(blocks), last
+        # one member (the shipped study): its table as it is, not a 7 MB copy (nothing writes into either)
+        return pos, blocks[0] if len(blocks) == 1 else np.concatenate(blocks), last
 
     def chain_groups(self) -> np.ndarray:
         """Each game's participant kind (the row of :meth:`chain_tables`) after :meth:`reset`."""
