@@ -43,8 +43,8 @@ from narrow_road.grid.rules import (AGENT, HUMAN, NONE, RUNNING, TIMEOUT, GameSt
 from narrow_road.grid.states import reachable_velocity_states, state_index
 
 _CACHE: dict = {}
-# the human side's part of the tables, which does not depend on the agent: an ensemble's thresholds (keyed by
-# the very chain_tables it gave) and their layout over the chain's states (keyed by the thresholds), one each
+# the human side's part of the tables, which does not depend on the agent: an ensemble's thresholds, laid out
+# over the chain's states (keyed by the very chain_tables it gave)
 _HUMAN: dict = {}
 
 
@@ -59,7 +59,9 @@ def chain_applies(agent, humans, cfg: GridConfig) -> bool:
 
 
 def _human_thresholds(cfg: GridConfig, humans, idx: np.ndarray, h: np.ndarray):
-    """(G, T, K, 3) sampling thresholds at the K reachable states (module doc), or ``("det", actions)``
+    """(T, 3, G, K + 1) sampling thresholds at the K reachable states (module doc) in the layout
+    :func:`run_chain` reads - ``[t, i, g, r]``: the i-th threshold of participant kind ``g`` at step ``t`` in
+    reachable state ``r``, the last column the finished state (2.0: it stays put) - or ``("det", actions)``
     for a deterministic tabulated human, or None when the human cannot be played by the chain."""
     if isinstance(humans, Tabulated):
         if humans.deterministic:
@@ -86,8 +88,12 @@ def _human_thresholds(cfg: GridConfig, humans, idx: np.ndarray, h: np.ndarray):
             cum, last = np.asarray(cum, float), np.asarray(last)
         else:
             cum, last = np.asarray(cum, float)[:, :, p], np.asarray(last)[p]
-    # never below u: at most the last legal action (one pass, into a new array: cum is the humans' shared table)
-    thr = np.where(np.arange(3)[None, :] >= last[:, None], 2.0, cum[..., :3])
+    G, T, K = cum.shape[0], cum.shape[1], len(last)
+    thr = np.empty((T, 3, G, K + 1))
+    thr[..., K] = 2.0                                    # finished: k = 0 (stay put in the absorbing state)
+    thr[..., :K] = cum[..., :3].transpose(1, 3, 0, 2)
+    # never below u: at most the last legal action
+    np.copyto(thr[..., :K], 2.0, where=(np.arange(3)[:, None] >= last[None, :])[None, :, None, :])
     if not isinstance(humans, Tabulated):
         _HUMAN["thr"] = (got, cfg, thr)
     return thr
@@ -131,7 +137,7 @@ def _tables(cfg: GridConfig, agent, humans):
     arr = nxt.agent_home & ~s.agent_home
     ev = (nxt.outcome.astype(np.int8) | (arr.astype(np.int8) << 2)).astype(np.int8)  # code | arrival<<2
     det = isinstance(thr, tuple)
-    G = 1 if det else thr.shape[0]
+    G = 1 if det else thr.shape[2]
     S = K + 1                                            # states per type (the last: finished)
     # tiled over the types: state (g, r) is g * S + r, its code 4 * (g * S + r)
     base = (np.arange(G) * S)[:, None]                   # (G, 1)
@@ -152,15 +158,7 @@ def _tables(cfg: GridConfig, agent, humans):
         ha[:, :K, :] = thr[1][None, :, None]
         tables["human_action"] = ha.ravel()
     else:
-        hit = _HUMAN.get("layout")
-        if hit is not None and hit[0] is thr:
-            tables["thresholds"] = hit[1]              # read only (run_chain indexes it)
-        else:
-            T = thr.shape[1]
-            c = np.full((T, 3, G, S), 2.0)               # finished: k = 0 (stay put in the absorbing state)
-            c[:, :, :, :K] = thr.transpose(1, 3, 0, 2)
-            tables["thresholds"] = c.reshape(T, 3, -1)   # indexed by the state (its code >> 2)
-            _HUMAN["layout"] = (thr, tables["thresholds"])
+        tables["thresholds"] = thr.reshape(thr.shape[0], 3, -1)   # indexed by the state (its code >> 2); read only
     _CACHE.clear()          # one pair at a time
     _CACHE[key] = (agent, humans, tables)
     return tables

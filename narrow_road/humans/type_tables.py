@@ -17,7 +17,7 @@ and ``study_tables.json`` what it was computed from.  :func:`tables` uses it onl
 
 The file holds only the entries of legal moves (a (K, T, legal entries) array: an illegal move's
 probability is exactly 0, so the full table is those entries scattered back - lossless, and a third smaller);
-it is read without pickle (``np.load(allow_pickle=False)``), checked for its shape and dtype.
+it is read without pickle (``np.load(allow_pickle=False)``, memory-mapped), checked for its shape and dtype.
 ``python scripts/ship_study_tables.py`` writes both files; ``tests/test_humans_type_tables.py``
 rebuilds the table and checks the shipped one equals it, and fails (naming that command) when the files
 are stale, e.g. after a refit of ``study.json``.
@@ -128,18 +128,16 @@ def _legal(cfg: GridConfig) -> np.ndarray:
 
 
 def _read() -> tuple[dict, np.ndarray] | None:
-    if "file" not in _SHIPPED:
-        got = None
-        try:
-            meta = json.loads(META_PATH.read_text())
-            P = np.load(PATH, allow_pickle=False)
-            P.flags.writeable = False       # shared by every model with these coefficients
-            if isinstance(meta, dict) and meta.get("format") == FORMAT:
-                got = (meta, P)
-        except (OSError, ValueError):
-            got = None
-        _SHIPPED["file"] = got
-    return _SHIPPED["file"]
+    """(fingerprint, packed entries) of the shipped files, or None.  The entries are mapped read-only, not
+    read (``mmap_mode="r"``; still no pickle): :func:`shipped` scatters them into a new table once per board,
+    and the mapping is dropped then - 4.4 MB read into memory and copied again cost a short
+    ``narrow-road evaluate`` 3-4 ms."""
+    try:
+        meta = json.loads(META_PATH.read_text())
+        P = np.load(PATH, allow_pickle=False, mmap_mode="r")
+    except (OSError, ValueError):
+        return None
+    return (meta, P) if isinstance(meta, dict) and meta.get("format") == FORMAT else None
 
 
 def shipped(cfg: GridConfig, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
