@@ -32,7 +32,8 @@ grid populations) unless fixed by the caller:
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
+from math import inf as _INF
+from typing import NamedTuple
 
 import numpy as np
 
@@ -48,9 +49,8 @@ class DriverError(ValueError):
     """An unknown driver name or bad driver parameters; the message lists the valid ones."""
 
 
-@dataclass(slots=True)
-class Perception:
-    """What a driver sees of the other car (from its own side)."""
+class Perception(NamedTuple):
+    """What a driver sees of the other car (from its own side); a named tuple (made and read each step)."""
 
     present: bool        # the other car is still on the road
     gap: float           # bumper gap along my direction [m] (inf when absent; negative once level)
@@ -67,26 +67,40 @@ class Perception:
     my_p: float          # my progress [m]
 
 
-def perceive(env, side: int) -> Perception:
-    """The other car as seen by ``side`` in ``env`` (a NarrowRoadEnv, unwrapped), noise-free."""
-    me, other = env.cars[side], env.cars[1 - side]
-    d = -1.0 if side == AGENT else 1.0
-    ctrl = env.controllers[side]
+def _as_perception(fields: tuple) -> Perception:
+    """The :class:`Perception` of a plain tuple of its fields (tuple.__new__: no per-field call)."""
+    return _tuple_new(Perception, fields)
+
+
+_tuple_new = tuple.__new__
+
+
+def _sense(env, side: int) -> tuple:
+    """:func:`perceive`'s fields as a plain tuple (in :class:`Perception`'s order), noise-free: the
+    drivers' per-step view without building an object (each car's velocity read once)."""
+    cars = env.cars
+    me, other = cars[side], cars[1 - side]
     my_speed = float(me.speed)
     if other.arrived or other not in env.road.vehicles:
-        return Perception(False, np.inf, np.inf, 0.0, np.inf, False, True, False, 0.0, 0.0, 0.0,
-                          my_speed, ctrl.progress())
-    dx = d * float(other.position[0] - me.position[0])
+        return (False, _INF, _INF, 0.0, _INF, False, True, False, 0.0, 0.0, 0.0, my_speed,
+                env.controllers[side].progress())
+    d = -1.0 if side == AGENT else 1.0
+    po, pm = other.position, me.position
+    dx = d * float(po[0] - pm[0])
     gap = dx - me.LENGTH
-    vme = d * float(me.velocity[0])
-    vo = d * float(other.velocity[0])
-    closing = vme - vo
-    in_path = abs(float(other.position[1] - me.position[1])) < me.WIDTH + 0.5
-    ttc = gap / closing if (in_path and closing > 0.05 and dx > 0) else np.inf
-    pulled = float(other.position[1]) > env.scenario.bay_offset / 2
-    return Perception(True, gap, dx, closing, max(ttc, 0.0), in_path, dx < -me.LENGTH, pulled,
-                      float(other.speed), float(other.action.get("acceleration", 0.0)),
-                      float(other.velocity[1]), my_speed, ctrl.progress())
+    vm, vo = me.velocity, other.velocity
+    closing = d * float(vm[0]) - d * float(vo[0])
+    in_path = abs(float(po[1] - pm[1])) < me.WIDTH + 0.5
+    ttc = gap / closing if (in_path and closing > 0.05 and dx > 0) else _INF
+    return (True, gap, dx, closing, 0.0 if 0.0 > ttc else ttc, in_path,         # (max(ttc, 0.0))
+            dx < -me.LENGTH, float(po[1]) > env.scenario.bay_offset / 2, float(other.speed),
+            float(other.action.get("acceleration", 0.0)), float(vo[1]), my_speed,
+            env.controllers[side].progress())
+
+
+def perceive(env, side: int) -> Perception:
+    """The other car as seen by ``side`` in ``env`` (a NarrowRoadEnv, unwrapped), noise-free."""
+    return _as_perception(_sense(env, side))
 
 
 def _bay_between(env, side: int, per: Perception) -> tuple[int, float]:
@@ -103,6 +117,9 @@ def _bay_between(env, side: int, per: Perception) -> tuple[int, float]:
         if d_entry < best_d:
             best, best_d = k, d_entry
     return best, best_d
+
+
+_NOISE_BLOCK = 64      # noisy perceptions drawn ahead at a time (two standard normals each)
 
 
 class Driver:
@@ -144,32 +161,64 @@ class Driver:
         self.side = side
         self.values = {k: self.fixed.get(k, float(rng.uniform(*self.ranges[k]))) for k in self.ranges}
         self._delay = max(0, int(round(self.values["reaction"] / env.step_seconds)))
-        self._memory: deque[Perception] = deque(maxlen=self._delay + 1)
+        self._memory: deque[tuple] = deque(maxlen=self._delay + 1)     # :func:`_sense` tuples, noise applied
         self._wait = 0.0
+        # the perception noise: the two normals a noisy perception draws (gap, then closing speed) are drawn
+        # ahead in blocks from the generator ``perceived`` is given - the same numbers in the same order,
+        # as nothing else draws from the episode's driver generator between its perceptions - and kept as
+        # the gap's factor and the closing speed's offset (numpy's exp, as one draw at a time had it)
+        self._noise = self.values["noise"]
+        self._z_rng = None
+        self._z_gap: list[float] = []
+        self._z_closing: list[float] = []
+        self._z_at = 0
+
+    def _noise_pair(self, rng: np.random.Generator) -> tuple[float, float]:
+        """(gap factor, closing offset) of the next noisy perception: ``exp(rng.normal(0, noise))`` and
+        ``rng.normal(0, 2 * noise)``, from a block of ``rng``'s standard normals drawn at once (refilled
+        when used up, or when another generator is passed)."""
+        i = self._z_at
+        if rng is not self._z_rng or i >= len(self._z_gap):
+            noise = self._noise
+            z = rng.standard_normal(2 * _NOISE_BLOCK).reshape(-1, 2)
+            # rng.normal(0, s) is 0.0 + s * standard_normal: the same floats
+            self._z_gap = np.exp(0.0 + noise * np.ascontiguousarray(z[:, 0])).tolist()
+            self._z_closing = (0.0 + (2 * noise) * z[:, 1]).tolist()
+            self._z_rng, i = rng, 0
+        self._z_at = i + 1
+        return self._z_gap[i], self._z_closing[i]
 
     def perceived(self, env, rng: np.random.Generator) -> Perception:
-        per = perceive(env, self.side)
-        noise = self.values["noise"]
-        if noise > 0 and per.present:
-            per.gap = per.gap * float(np.exp(rng.normal(0, noise)))
-            per.closing = per.closing + float(rng.normal(0, 2 * noise))
-            if per.in_path and per.closing > 0.05 and per.ahead > 0:
-                per.ttc = max(per.gap, 0.0) / per.closing
-        self._memory.append(per)
-        old = self._memory[0]
-        if old is per or not old.present:
+        return _as_perception(self._perceived(env, rng))
+
+    def _perceived(self, env, rng: np.random.Generator) -> tuple:
+        """:meth:`perceived` as a :func:`_sense` tuple."""
+        per = _sense(env, self.side)
+        if per[0] and self._noise > 0:
+            present, gap, ahead, closing, ttc, in_path = per[:6]
+            f, c = self._noise_pair(rng)
+            gap = gap * f
+            closing = closing + c
+            if in_path and closing > 0.05 and ahead > 0:
+                ttc = max(gap, 0.0) / closing
+            per = (present, gap, ahead, closing, ttc) + per[5:]
+        mem = self._memory
+        mem.append(per)
+        old = mem[0]
+        if old is per or not old[0]:
             return per
         # the other car is seen with the reaction delay, my own motion is known now
-        moved = per.my_p - old.my_p
-        gap, ahead = old.gap - moved, old.ahead - moved
-        closing = old.closing + (per.my_speed - old.my_speed)
-        ttc = max(gap, 0.0) / closing if (old.in_path and closing > 0.05 and ahead > 0) else np.inf
-        return Perception(True, gap, ahead, closing, ttc, old.in_path, ahead < -env.cars[self.side].LENGTH,
-                          old.pulled, old.other_speed, old.other_acc, old.other_lateral, per.my_speed, per.my_p)
+        my_speed, my_p = per[11], per[12]
+        moved = my_p - old[12]
+        gap, ahead = old[1] - moved, old[2] - moved
+        closing = old[3] + (my_speed - old[11])
+        in_path = old[5]
+        ttc = max(gap, 0.0) / closing if (in_path and closing > 0.05 and ahead > 0) else _INF
+        return (True, gap, ahead, closing, ttc, in_path, ahead < -env.cars[self.side].LENGTH, old[7], old[8], old[9], old[10],
+                my_speed, my_p)
 
     def decide(self, env, rng: np.random.Generator) -> int:
-        per = self.perceived(env, rng)
-        return int(self._decide(env, per, rng))
+        return int(self._decide(env, _as_perception(self._perceived(env, rng)), rng))
 
     def _decide(self, env, per: Perception, rng) -> int:  # pragma: no cover
         raise NotImplementedError
@@ -264,10 +313,13 @@ class TheoryOfMind(Driver):
         p = float(np.clip(self.values["prior"], 1e-3, 1 - 1e-3))
         self.logit = float(np.log(p / (1 - p)))
         self.pushing = None
+        self._belief_at = None      # the logit self._belief was computed for (the belief changes with it only)
 
     @property
     def belief(self) -> float:
-        return float(1 / (1 + np.exp(-self.logit)))
+        if self._belief_at != self.logit:
+            self._belief, self._belief_at = float(1 / (1 + np.exp(-self.logit))), self.logit
+        return self._belief
 
     def _decide(self, env, per, rng):
         if per.present and not per.passed:
@@ -279,7 +331,9 @@ class TheoryOfMind(Driver):
                 evidence += 1.0
             if per.other_speed > 0.8 * lim and per.other_acc >= -0.2 and per.gap < 80:
                 evidence -= 1.0
-            self.logit = float(np.clip(self.logit + self.values["rate"] * evidence, -8, 8))
+            if evidence:            # (+ 0.0 keeps the logit; np.clip(x, -8, 8) is min(max(x, -8), 8) for a float)
+                logit = self.logit + self.values["rate"] * evidence
+                self.logit = -8.0 if logit < -8.0 else (8.0 if logit > 8.0 else logit)
         # keep a decision once committed to a manoeuvre that is under way
         ctrl = env.controllers[self.side]
         if ctrl.mode in (BAY, TO_BAY, TO_ROAD):
