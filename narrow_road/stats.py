@@ -220,6 +220,8 @@ def _as_sample(x, name: str = "sample") -> np.ndarray:
 
 @dataclass(frozen=True)
 class MeanCI:
+    """A mean with its interval (``low``, ``high``), the sample size and standard deviation."""
+
     mean: float
     low: float
     high: float
@@ -254,6 +256,8 @@ def mean_ci(x, level: float = 0.95) -> MeanCI:
 
 @dataclass(frozen=True)
 class RateCI:
+    """A rate ``k / n`` with its interval (``low``, ``high``)."""
+
     rate: float
     low: float
     high: float
@@ -285,6 +289,8 @@ def wilson_ci(k: int, n: int, level: float = 0.95) -> RateCI:
 
 @dataclass(frozen=True)
 class TestResult:
+    """A test's statistic and two-sided p-value."""
+
     statistic: float
     p: float
 
@@ -338,6 +344,8 @@ def holm(pvalues) -> np.ndarray:
 
 @dataclass(frozen=True)
 class DiffCI:
+    """A difference of means with its interval (``low``, ``high``)."""
+
     diff: float
     low: float
     high: float

@@ -59,6 +59,13 @@ KNOWN_UPWARD: set[tuple[str, str]] = set()
 KNOWN_PACKAGE_CYCLES: list[set[str]] = []
 # imports by name outside the package root, known and owned (none today)
 KNOWN_BY_NAME: set[str] = set()
+# function-level imports of the package's own light modules, there for the start-up of a short command alone
+# (module, target), each with a comment saying so: `narrow-road evaluate --episodes 1000` (target < 0.5 s, numpy
+# alone 0.2-0.3 s) loads the dataset writer only for --out, and playing a conditional model (the default study
+# humans) does not load the study export's reader that only its fit uses.  Moving that code out of the module would
+# split one concept over two modules for a few milliseconds; this keeps the exception to two named edges.
+LAZY_FOR_STARTUP: set[tuple[str, str]] = {("narrow_road.cli.evaluation_run", "narrow_road.data.io"),
+                                          ("narrow_road.humans.conditional", "narrow_road.data.study")}
 
 
 def _modules() -> dict[str, Path]:
@@ -249,6 +256,20 @@ def test_no_cycles_between_packages_of_one_floor():
     assert not cyc, f"packages of one floor importing each other: {cyc}"
 
 
+def _comment_above(mod: str, node) -> str:
+    """The comment lines right above an import (a reason too long for the import's own line)."""
+    lines = MODS[mod].read_text(encoding="utf-8").splitlines()[:node.lineno - 1]
+    out = []
+    while lines and lines[-1].strip().startswith("#"):
+        out.append(lines.pop())
+    return "\n".join(out)
+
+
+def test_lazy_for_startup_lists_only_function_level_imports_that_exist():
+    found = {(m, t) for m, imps in IMPORTS.items() for t, func, _, _ in imps if func}
+    assert LAZY_FOR_STARTUP <= found, f"LAZY_FOR_STARTUP names imports that are gone: {LAZY_FOR_STARTUP - found}"
+
+
 def test_function_level_imports_only_for_heavy_dependencies():
     heavy = _heavy_at_import()
     bad = []
@@ -263,6 +284,10 @@ def test_function_level_imports_only_for_heavy_dependencies():
                 continue
             if any(m in k for k in KNOWN_CYCLES) or (m, t) in KNOWN_UPWARD:
                 continue        # the owner of the cycle (or upward import) moves these when it breaks it
+            if (m, t) in LAZY_FOR_STARTUP:
+                if "#" not in text and "#" not in _comment_above(m, node):
+                    bad.append(f"{where} imports {t} in a function for start-up without a comment saying so")
+                continue
             extra = heavy[t] - heavy[m]
             if not extra:
                 bad.append(f"{where} imports {t} in a function; it loads nothing heavy: import it at the top")

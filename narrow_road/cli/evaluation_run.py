@@ -13,7 +13,6 @@ import numpy as np
 from narrow_road.cli import common
 from narrow_road.cli.common import fail, guard_out, print_json, table
 from narrow_road.cli.vocab import check_out
-from narrow_road.data.io import DatasetError, DatasetWriter
 from narrow_road.experiments.streaming import DEFAULT_CHUNK, compare_streams, evaluate_many, evaluate_stream
 from narrow_road.grid.rules import GameConfigError, GridConfig
 from narrow_road.registry import SpecError, make_agent, make_humans
@@ -94,10 +93,14 @@ def run_evaluate(agent: list[str], humans: str = "study", episodes: int = 10000,
         fail("--out writes every game on this machine; run it without --ray-address")
 
     names = list(dict.fromkeys(agent))
-    writer = None
+    writer, write_errors = None, ()
     if out is not None:
         if out.suffix.lower() not in (".jsonl", ".parquet"):
             fail(f"--out {out}: use a .jsonl or .parquet file")
+        # the dataset writer (data.io, data.study, data.validate: ~5 ms of start-up, ~20 ms uncompiled) only for
+        # --out (tests/test_layers.py: LAZY_FOR_STARTUP)
+        from narrow_road.data.io import DatasetError, DatasetWriter
+        write_errors = (DatasetError,)
         # the games go to the file chunk by chunk; it replaces --out only once every game is in it
         writer = DatasetWriter(out, games=episodes * len(names), n=cfg.n, bays=cfg.bays,
                                source=f"narrow-road evaluate vs {humans}, seed {seed}")
@@ -116,7 +119,7 @@ def run_evaluate(agent: list[str], humans: str = "study", episodes: int = 10000,
                 with _progress() as p:
                     task = p.add_task(f"evaluating on {humans} (chunks)", total=-(-episodes // chunk) * len(names))
                     rep = run(lambda done, total: p.update(task, completed=done, total=total))
-    except DatasetError as e:
+    except write_errors as e:
         fail(str(e))
     if json_out:
         print_json({"humans": humans, "episodes": episodes, "seed": seed, "baseline": rep["baseline"],

@@ -73,6 +73,8 @@ class Episodes:
 
 @dataclass
 class Summary:
+    """One agent against one population: the scores' and rates' 95% intervals, mean steps, who got through first."""
+
     agent: str
     humans: str
     episodes: int
@@ -150,6 +152,8 @@ class Summary:
 
 @dataclass
 class EvalResult:
+    """An evaluation: its summary, the per-episode arrays, the games when recorded."""
+
     summary: Summary
     episodes: Episodes
     dataset: Dataset | None = None

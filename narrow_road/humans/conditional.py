@@ -41,7 +41,6 @@ import numpy as np
 from narrow_road.agents.table import TablePolicy
 from narrow_road.data import safejson
 from narrow_road.data.records import Dataset, GameRecord
-from narrow_road.data.study import read_export
 from narrow_road.files import write_atomic
 from narrow_road.grid.rules import AGENT, HUMAN, N_ACTIONS, NONE, GridConfig, cell_name
 from narrow_road.grid.states import state_index
@@ -269,6 +268,8 @@ class ConditionalHumans(Policy):
 
 @dataclass
 class Moves:
+    """The human moves of some games as a fit sees them: features, legal moves, the move, the game."""
+
     X: np.ndarray       # (M, F)
     legal: np.ndarray   # (M, 4)
     y: np.ndarray       # (M,)
@@ -353,6 +354,9 @@ def _export_tables(dataset: Dataset) -> dict:
     src = getattr(dataset, "source", "") or ""
     if not src.endswith(".json"):
         return {}
+    # the study export's reader (data.study, and data.validate) only for a fit: playing a model needs neither
+    # (tests/test_layers.py: LAZY_FOR_STARTUP)
+    from narrow_road.data.study import read_export
     try:
         return read_export(src).tables
     except Exception:  # noqa: BLE001 - no tables: the logs alone describe the agents
