@@ -39,6 +39,7 @@ from narrow_road.scenario.vehicle import NarrowVehicle
 N_KIN = 7
 KIN_FEATURES = ("present", "x", "y", "vx", "vy", "cos_h", "sin_h")
 OUTCOMES = ("passed", "collision", "deadlock", "timeout")
+_NO_RECORD: dict = {}       # (read only) the previous record of a side that has none
 
 
 class NarrowRoadEnv(AbstractEnv):
@@ -239,14 +240,20 @@ class NarrowRoadEnv(AbstractEnv):
 
     def note_decision(self, side: int, manoeuvre: int, epoch: bool = True, values=None, source: str = "",
                       executed: int | None = None, unavailable: bool = False) -> None:
-        """Record a side's decision (for recorders)."""
-        prev = self.decisions.get(side) or {}
+        """Record a side's decision (for recorders); ``executed`` and ``source`` default to the side's
+        previous record's."""
+        m = int(manoeuvre)
+        if executed is None or not source:
+            prev = self.decisions.get(side) or _NO_RECORD
+            executed = prev.get("executed") if executed is None else int(executed)
+            source = source or prev.get("source", "")
+        else:
+            executed = int(executed)
         self.decisions[side] = {
-            "manoeuvre": int(manoeuvre), "label": ACTION_NAMES[int(manoeuvre)],
-            "executed": prev.get("executed") if executed is None else int(executed),
+            "manoeuvre": m, "label": ACTION_NAMES[m], "executed": executed,
             "unavailable": bool(unavailable), "epoch": bool(epoch),
             "values": None if values is None else np.asarray(values, dtype=float).tolist(),
-            "source": source or prev.get("source", ""), "time": float(self.time)}
+            "source": source, "time": float(self.time)}
 
     def step(self, action):
         if self.road is None or not getattr(self, "_was_reset", False):

@@ -49,46 +49,53 @@ class GridPilot:
     def decide(self, env, rng: np.random.Generator) -> tuple[int, bool]:
         """(manoeuvre, epoch) for this env step; ``env`` is a NarrowRoadEnv (unwrapped)."""
         ab = env.abstraction
-        ctrl = env.controllers[self.side]
-        me = ab.history[-1][self.side]                   # = ab.state().agent / .human
-        other_gone = self.side == AGENT and env.cars[HUMAN].arrived
-        col = ab.col
+        side = self.side
+        hist = ab.history
+        me = hist[-1][side]                              # = ab.state().agent / .human
         scen = env.scenario
         if scen is not self._scen:                       # what this pilot reads of the scenario, once per scenario
             self._scen = scen
             self._view = (scen.lookahead > 0 or scen.view != "cells", bool(scen.stop_cell),
-                          col[ab.grid.goal[self.side]])
-        look, own, goal_col = self._view
-        if col[me] == goal_col or other_gone:
+                          ab.col[ab.grid.goal[side]], scen.grid_step - 1e-9)
+        look, own, goal_col, every = self._view
+        if ab.col[me] == goal_col or (side == AGENT and env.cars[HUMAN].arrived):
             # the grid game is over for this car - it is in its goal column, or it is the agent and
             # the human has arrived (the grid credits it its remaining path): drive out to the end
             self.action = ADVANCE if ab.grid.row[me] == 0 else UP
             return self.action, False
+        ctrl = env.controllers[side]
+        mode = ctrl.mode
+        action = self.action
+        held_ok = action is not None and ctrl.can(action)
+        if held_ok and (mode == TO_BAY or mode == TO_ROAD):
+            # a lateral move under way is one grid move (down / up): no new decision until it is done
+            return action, False
         # what ab.key(look, own) tells apart, without building its cell tuples: the newest and the lagged cells
-        # of each history in use (the cells are never NONE, so "no lagged cells yet" is None here)
-        lag = ab.lag
-        hist = ab.history
-        key = (hist[-1], hist[0] if len(hist) > lag else None, ctrl.mode)
+        # of each history in use (the cells are never NONE, so "no lagged cells yet" is None here; the three
+        # histories grow together, so one length says whether the lagged cells exist)
+        full = len(hist) > ab.lag
         if look:
             pred = ab.predicted
-            key += (pred[-1], pred[0] if len(pred) > lag else None)
-        if own:
+            if own:
+                mine = ab.own
+                key = (hist[-1], hist[0] if full else None, mode, pred[-1], pred[0] if full else None,
+                       mine[-1], mine[0] if full else None)
+            else:
+                key = (hist[-1], hist[0] if full else None, mode, pred[-1], pred[0] if full else None)
+        elif own:
             mine = ab.own
-            key += (mine[-1], mine[0] if len(mine) > lag else None)
-        held_ok = self.action is not None and ctrl.can(self.action)
-        if held_ok and ctrl.mode in (TO_BAY, TO_ROAD):
-            # a lateral move under way is one grid move (down / up): no new decision until it is done
-            return self.action, False
-        epoch = (key != self._key or not held_ok
-                 or env.time - self._last_time >= env.scenario.grid_step - 1e-9)
+            key = (hist[-1], hist[0] if full else None, mode, mine[-1], mine[0] if full else None)
+        else:
+            key = (hist[-1], hist[0] if full else None, mode)
+        epoch = key != self._key or not held_ok or env.time - self._last_time >= every
         if epoch and (self._act_index is not None or self._act_cells is not None):
             # ab.observation(side, look, own)'s cells: me = my own (stop) cells, other = the other's
             # (predicted) cells, each with its previous one (NONE before the first grid step)
-            mine = ab.own if own else ab.history
-            seen = ab.predicted if look else ab.history
-            lag, i, o = ab.lag, self.side, 1 - self.side
-            me, me_p = mine[-1][i], (mine[0][i] if len(mine) > lag else NONE)
-            other, other_p = seen[-1][o], (seen[0][o] if len(seen) > lag else NONE)
+            mine = ab.own if own else hist
+            seen = ab.predicted if look else hist
+            o = 1 - side
+            me, me_p = mine[-1][side], (mine[0][side] if full else NONE)
+            other, other_p = seen[-1][o], (seen[0][o] if full else NONE)
             if self._act_index is not None:         # the human's velocity state index
                 n1 = self._n1
                 j = (((other * (n1 - 1) + me) * n1 + other_p + 1) * n1) + me_p + 1
