@@ -16,8 +16,6 @@ from narrow_road.grid.rules import GridConfig
 
 @dataclass
 class GameRecord:
-    """One game: both players' cells and action codes before each move, the scores and outcome if known."""
-
     game_id: str
     behavior: str | None            # the agent the human played against (study name or SPEC)
     agent_cells: np.ndarray         # (T,) agent cell before each move
@@ -47,16 +45,12 @@ class GameRecord:
 
 @dataclass
 class Skipped:
-    """A record a reader left out, and why."""
-
     game_id: str
     reason: str
 
 
 @dataclass
 class Dataset:
-    """Games read from (or played into) one source, and the records skipped on the way."""
-
     games: list[GameRecord]
     skipped: list[Skipped] = field(default_factory=list)
     source: str = ""
