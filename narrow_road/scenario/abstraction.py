@@ -72,6 +72,9 @@ def cells(cfg: ScenarioConfig, x, y, grid: GridConfig | None = None) -> np.ndarr
     return out
 
 
+_floor = math.floor
+
+
 class CellMap:
     """:func:`cells` for one car in plain floats (``cell(x, y) -> int``), the bay column table computed
     once per scenario."""
@@ -79,15 +82,23 @@ class CellMap:
     def __init__(self, cfg: ScenarioConfig):
         self.cfg = cfg
         self.n = int(cfg.n_cols)
+        self._last = self.n - 1
         self.segment = cfg.segment
         self.half_off = cfg.bay_offset / 2
         self.table = [list(cfg.bay_columns(k)) for k in range(len(cfg.bays))]
         self.bays = [(float(s), float(ln)) for s, ln in cfg.bays]
+        # the pull-over cell of a car in bay k whose centre is in column col: the bay's first nearest column
+        # (as np.argmin), a table per bay
+        self._pulled = [[self.n + min(bc, key=lambda b: abs(b - col)) for col in range(self.n)] if bc else []
+                        for bc in self.table]
 
     def cell(self, x: float, y: float) -> int:
-        n = self.n
-        col = math.floor(x / self.segment)
-        col = 0 if col < 0 else (n - 1 if col > n - 1 else col)
+        col = _floor(x / self.segment)
+        last = self._last
+        if col < 0:
+            col = 0
+        elif col > last:
+            col = last
         if y > self.half_off:
             best, dist = -1, math.inf
             for k, (s, ln) in enumerate(self.bays):
@@ -95,9 +106,7 @@ class CellMap:
                 if d < dist:
                     best, dist = k, d
             if best >= 0 and dist <= 5.0 and self.table[best]:
-                bc = self.table[best]
-                c = min(bc, key=lambda b: abs(b - col))      # the first nearest, as np.argmin
-                return n + c
+                return self._pulled[best][col]
         return col
 
 

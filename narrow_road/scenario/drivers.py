@@ -218,7 +218,7 @@ class Driver:
                 my_speed, my_p)
 
     def decide(self, env, rng: np.random.Generator) -> int:
-        return int(self._decide(env, _as_perception(self._perceived(env, rng)), rng))
+        return int(self._decide(env, _tuple_new(Perception, self._perceived(env, rng)), rng))
 
     def _decide(self, env, per: Perception, rng) -> int:  # pragma: no cover
         raise NotImplementedError
@@ -363,6 +363,7 @@ class Mixed(Driver):
             raise DriverError("driver 'mixed' needs a positive weight (w_yielder, w_pusher, w_tom)")
         self.member = self.MEMBERS[int(rng.choice(3, p=w / w.sum()))]()
         self.member.reset(env, side, rng)
+        self._member_decide = self.member.decide
         self.values = {**self.values, **self.member.values}
 
     @property
@@ -370,7 +371,7 @@ class Mixed(Driver):
         return self.member.cruise
 
     def decide(self, env, rng):
-        return self.member.decide(env, rng)
+        return self._member_decide(env, rng)
 
     def describe(self):
         return {**self.member.describe(), "population": "mixed"}
