@@ -17,9 +17,10 @@ def _same_infos(a: dict, b: dict):
 
 
 def _step_both(ref, own, steps: int, seed: int = 7, resets: dict | None = None, p_legal: float = 0.8,
-               rng_seed: int | None = None) -> int:
+               rng_seed: int | None = None, p_advance: float = 0.0) -> int:
     """Step a reference vector env and ours with the same random actions (legal with probability
-    ``p_legal``, drawn from ``rng_seed``, default ``seed``); every output equal.  ``resets``: step -> the seed
+    ``p_legal``, drawn from ``rng_seed``, default ``seed``; advance, where legal, with probability
+    ``p_advance``); every output equal.  ``resets``: step -> the seed
     of a reset there (an int, a list with gaps, None).  Returns the number of episodes that ended."""
     (o1, i1), (o2, i2) = ref.reset(seed=seed), own.reset(seed=seed)
     assert (o1 == o2).all() and o1.dtype == o2.dtype
@@ -33,6 +34,8 @@ def _step_both(ref, own, steps: int, seed: int = 7, resets: dict | None = None, 
             _same_infos(i1, i2)
         a = np.where(rng.random(n) < p_legal, [rng.choice(np.flatnonzero(m)) for m in i2["action_mask"]],
                      rng.integers(0, 4, size=n))
+        if p_advance:
+            a = np.where((rng.random(n) < p_advance) & i2["action_mask"][:, 0].astype(bool), 0, a)
         r1, r2 = ref.step(a), own.step(a)
         for x, y in zip(r1[:4], r2[:4]):
             assert x.dtype == y.dtype and (x == y).all(), step

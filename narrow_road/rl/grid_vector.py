@@ -106,9 +106,10 @@ class RowStreams:
             return
         self.size[i] = k
         s = K - k - r
+        row = self.buf[i]
         if r:
-            self.buf[i, s:s + r] = self.buf[i, p:].copy()
-        self.buf[i, K - k:] = self.gens[i].random(k)
+            row[s:s + r] = row[p:].copy()
+        self.gens[i].random(out=row[K - k:])
         self.at[i] = i * K + s
 
     def uniform(self, rows: np.ndarray | None = None) -> np.ndarray:
@@ -153,10 +154,19 @@ class RowStreams:
     def _refill(self) -> None:
         """Top up every row with less than half a block left; the budget is then the fewest uniforms any row
         has left (rows drift apart, so topping up early keeps these passes rare)."""
-        left = self._base + self.K - self.at
-        for i in (left < self.K // 2).nonzero()[0].tolist():
-            self._fill(i, full=True)
-        self.budget = int((self._base + self.K - self.at).min())
+        K = self.K
+        left = self._base + K - self.at
+        rows = (left < K // 2).nonzero()[0]
+        buf, gens = self.buf, self.gens
+        for i, r in zip(rows.tolist(), left.take(rows).tolist()):     # _fill(i, full=True), inlined
+            row = buf[i]
+            if r:
+                row[:r] = row[K - r:]            # r < K / 2: the unused uniforms do not overlap their new place
+            gens[i].random(out=row[r:])
+        if len(rows):
+            self.at[rows] = self._base.take(rows)
+            self.size[rows] = K - left.take(rows)
+        self.budget = int((self._base + K - self.at).min())
 
     def uniform_one(self, i: int) -> float:
         """The next uniform of row ``i`` (a Python float)."""
@@ -770,6 +780,7 @@ class GridRoadVectorEnv(GridVectorBase):
         # uniforms drawn ahead per env: many for a Markov human; few when resets draw from the generator too
         self._block = int(min(max(BLOCK, (1 << 21) // N), 8 * BLOCK))
         self._lean = self._lean_tables()
+        self._wait_tab = self._wait_rows() if self._lean is not None and "cum_rows" in self._lean else None
         self._alloc()
 
     def _lean_tables(self):
@@ -809,6 +820,7 @@ class GridRoadVectorEnv(GridVectorBase):
                 self._fold_waits(tabs, mv, states, r_of_j)
         if mode == "table" and not fold:
             tabs["cum"] = [np.ascontiguousarray(self._htab.cum4[states, m]) for m in range(3)]
+            tabs["cum_rows"] = [tuple(r) for r in self._htab.cum4[states, :3].tolist()]     # for the waits
         elif mode == "uniform":
             tabs["nlegal"] = self._nlegal.take(states)
             tabs["hlegal"] = self._hlegal.reshape(-1, 4).take(states, axis=0).ravel()
@@ -890,12 +902,7 @@ class GridRoadVectorEnv(GridVectorBase):
             k += a * 4
             mode = self._mode
             u = self.streams.uniform()
-            if mode == "uniform":
-                h = u * tb["nlegal"].take(j, mode="clip")
-                h = h.astype(np.int64)
-                h += j * 4
-                k += tb["hlegal"].take(h, mode="clip")
-            elif mode == "table":
+            if mode == "table":
                 # the number of the state's first three cumulative values below u (the others are 2): three
                 # gathers from per-column tables and contiguous compares (a compare over (n, 4) rows,
                 # broadcasting u along the short axis or on strided columns, costs several times more)
@@ -904,6 +911,11 @@ class GridRoadVectorEnv(GridVectorBase):
                 h = h + np.less(c1.take(j, mode="clip"), u).view(np.uint8)
                 h += np.less(c2.take(j, mode="clip"), u).view(np.uint8)
                 k += h
+            elif mode == "uniform":
+                h = u * tb["nlegal"].take(j, mode="clip")
+                h = h.astype(np.int64)
+                h += j * 4
+                k += tb["hlegal"].take(h, mode="clip")
             else:
                 e = self._ens
                 r = t * e.U
@@ -992,11 +1004,63 @@ class GridRoadVectorEnv(GridVectorBase):
             self._play_out(P, jv, t, sc[:, 0], sc[:, 1], rew, oc)
             jn[P] = tb["r_of_j"].take(jv.take(P))
             return
+        if self._wait_tab is not None:
+            return self._waits_table(P, jn, t, sc, rew, oc)
         jl, r_of_j = tb["j_list"], tb["r_of_j"]
         for i in P.tolist():
             j, ti, a_s, h_s, rw, o = self._wait_one(i, jl[jn.item(i)], t.item(i), sc.item(i, 0), sc.item(i, 1),
                                                     rew.item(i))
             jn[i] = r_of_j.item(j)
+            t[i] = ti
+            sc[i, 0] = a_s
+            sc[i, 1] = h_s
+            rew[i] = rw
+            oc[i] = o
+
+    def _wait_rows(self) -> list:
+        """Per compact state (the stochastic table human's lean step): its three cumulative values, then per
+        human's move the step with the agent staying - (next compact state, agent's and human's score
+        changes, reward, outcome code) - before the cap's last step and at it: :meth:`_waits_table`'s data."""
+        tb = self._lean
+        R = tb["R"]
+        k = (np.arange(2)[None, :, None] * tb["loff"] + np.arange(R)[:, None, None] * 16 + 4 * STAY
+             + np.arange(4)[None, None, :]).reshape(R, 8)
+        cols = [tb["to"].take(k).ravel().tolist(), tb["scores"][:, 0].take(k).ravel().tolist(),
+                tb["scores"][:, 1].take(k).ravel().tolist(), tb["reward"].take(k).ravel().tolist(),
+                tb["code"].take(k).ravel().tolist()]
+        steps = list(zip(*cols))                       # (R * 8) tuples, state-major
+        return [c + (tuple(steps[8 * r:8 * r + 4]), tuple(steps[8 * r + 4:8 * r + 8]))
+                for r, c in enumerate(tb["cum_rows"])]
+
+    def _waits_table(self, P: np.ndarray, jn, t, sc, rew, oc) -> None:
+        """The parked agent's wait in the games ``P`` for a stochastic table human, in Python scalars (a few
+        games a step): each move from the game's next uniform (its block in :attr:`RowStreams._flat`) and
+        :meth:`_wait_rows` - the same draws and arithmetic as :meth:`_play_out`."""
+        rows = self._wait_tab
+        st = self.streams
+        flat, at, K = st._flat, st.at, st.K
+        last_t = self._last_t
+        for i in P.tolist():
+            r, ti, p = jn.item(i), t.item(i), at.item(i)
+            a_s, h_s, rw = sc.item(i, 0), sc.item(i, 1), rew.item(i)
+            end = (i + 1) * K
+            while True:
+                if p >= end:
+                    at[i] = p
+                    st._fill(i)
+                    p = at.item(i)
+                u = flat.item(p)
+                p += 1
+                c0, c1, c2, before, on = rows[r]
+                r, da, dh, dr, o = (on if ti >= last_t else before)[(c0 < u) + (c1 < u) + (c2 < u)]
+                ti += 1
+                a_s += da
+                h_s += dh
+                rw += dr
+                if o != PARKED:
+                    break
+            st.taken(i, p)
+            jn[i] = r
             t[i] = ti
             sc[i, 0] = a_s
             sc[i, 1] = h_s
