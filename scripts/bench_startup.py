@@ -79,6 +79,34 @@ these runs.  What ``study`` still imports and does not use: the recipe fitting (
 needs bc, and every recipe module imports ``humans.recipe``, whose own recipes import bc -> calibrate,
 players, laplace, populations: ~25 ms at load 2), the last step being to move ``fit_member`` / ``fit_recipe``
 / the study recipes out of ``study_model`` and the registry core out of ``recipe``; about 40 dataclasses.
+
+Then (helper start3, next session): ``study`` loads none of the fitting code (its recipes are
+``humans/study_recipes.py``, the recipe registry ``humans/recipe_registry.py``, the lapse variant a
+``narrow_road.MODEL_FORMATS`` entry), ``evaluate`` loads ``data.io`` only for ``--out``, the study's chain tables
+are built with one table-sized array instead of four (``ensemble.legal_cumsum``, bit for bit numpy's arithmetic)
+straight into ``run_chain``'s layout, and the shipped tables are memory-mapped: 49 -> 33 of our modules and 34 ->
+22 dataclasses on the path of ``evaluate --agent careful``.  Against ``b45d175``, ``--quick`` (median of 3), ours CPU /
+baseline CPU (wall ours / baseline); two helpers benchmarking beside it (load 4-5: the walls are twice the CPU):
+
+==================================  ============================  ============================  ============================
+command                             run 1 (load 3.8-4.3)          run 2 (load 4.3-4.9)          ``--no-cache`` (load 4.4-5.0)
+==================================  ============================  ============================  ============================
+``--help``                          0.115 / 0.249 (0.23 / 0.50)   0.109 / 0.236 (0.27 / 0.57)   0.169 / 0.322 (0.48 / 1.06)
+``evaluate`` careful vs mixed       0.563 / 1.033 (1.13 / 2.11)   0.492 / 0.929 (1.26 / 2.32)   0.730 / 1.287 (2.94 / 3.46)
+``evaluate`` careful vs study       0.499 / 0.946 (1.24 / 2.21)   0.511 / 0.919 (1.30 / 2.32)   0.717 / 1.451 (1.56 / 3.19)
+3 agents vs study, ``--json``       0.637 / 2.142 (1.59 / 5.36)   0.704 / 1.827 (1.70 / 4.38)   0.771 / 2.149 (1.71 / 3.88)
+3 agents vs study, table output     0.739 / 2.002 (1.39 / 3.50)   0.866 / 2.215 (2.15 / 5.10)   -
+``drive --episodes 10``             1.114 / 3.729 (2.21 / 6.71)   1.425 / 5.125 (2.80 / 12.8)   -
+==================================  ============================  ============================  ============================
+
+``python -c 'import numpy'`` took 0.35-0.37 s CPU (0.54-1.01 wall) in those runs, ``python -c pass`` 0.07-0.10: numpy
+is about 70% of the study row.  Against this session's start (``--baseline d41a375``, load 4.4): careful vs study
+0.514 / 0.620 s CPU, 3 agents 0.577 / 0.675, ``--help`` 0.109 / 0.110.  In one process (``import`` and call times,
+median of 5, two runs at load 3.4 and 5-6), ours / d41a375 in ms CPU: our imports beyond numpy (the CLI,
+``evaluation_run``, ``study_model``) 87 / 135 and 66 / 89; the work (make the agent and humans, 1,000 episodes, the
+JSON) 100 / 158 and 72 / 93, of which 22-25 ms is ``numpy.random``'s own import.  Without a byte-code cache (what
+``PYTHONDONTWRITEBYTECODE=1`` gives every run of an editable checkout) compiling our modules adds 0.15-0.3 s CPU:
+``python -m compileall -q narrow_road`` once, and even that environment reads the cache.
 """
 from __future__ import annotations
 
