@@ -41,6 +41,7 @@ single env draws it:
 """
 from __future__ import annotations
 
+from bisect import bisect_left
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -1018,7 +1019,7 @@ class GridRoadVectorEnv(GridVectorBase):
             oc[i] = o
 
     def _wait_rows(self) -> list:
-        """Per compact state (the stochastic table human's lean step): its three cumulative values, then per
+        """Per compact state (the stochastic table human's lean step): its three cumulative values (a tuple), then per
         human's move the step with the agent staying - (next compact state, agent's and human's score
         changes, reward, outcome code) - before the cap's last step and at it: :meth:`_waits_table`'s data."""
         tb = self._lean
@@ -1029,13 +1030,14 @@ class GridRoadVectorEnv(GridVectorBase):
                 tb["scores"][:, 1].take(k).ravel().tolist(), tb["reward"].take(k).ravel().tolist(),
                 tb["code"].take(k).ravel().tolist()]
         steps = list(zip(*cols))                       # (R * 8) tuples, state-major
-        return [c + (tuple(steps[8 * r:8 * r + 4]), tuple(steps[8 * r + 4:8 * r + 8]))
+        return [(c, tuple(steps[8 * r:8 * r + 4]), tuple(steps[8 * r + 4:8 * r + 8]))
                 for r, c in enumerate(tb["cum_rows"])]
 
     def _waits_table(self, P: np.ndarray, jn, t, sc, rew, oc) -> None:
         """The parked agent's wait in the games ``P`` for a stochastic table human, in Python scalars (a few
         games a step): each move from the game's next uniform (its block in :attr:`RowStreams._flat`) and
-        :meth:`_wait_rows` - the same draws and arithmetic as :meth:`_play_out`."""
+        :meth:`_wait_rows` - the same draws and arithmetic as :meth:`_play_out` (the move is the number of
+        the state's sorted cumulative values below the uniform: ``bisect_left``)."""
         rows = self._wait_tab
         st = self.streams
         flat, at, K = st._flat, st.at, st.K
@@ -1049,17 +1051,18 @@ class GridRoadVectorEnv(GridVectorBase):
                     at[i] = p
                     st._fill(i)
                     p = at.item(i)
-                u = flat.item(p)
+                cum, before, on = rows[r]
+                r, da, dh, dr, o = (on if ti >= last_t else before)[bisect_left(cum, flat.item(p))]
                 p += 1
-                c0, c1, c2, before, on = rows[r]
-                r, da, dh, dr, o = (on if ti >= last_t else before)[(c0 < u) + (c1 < u) + (c2 < u)]
                 ti += 1
                 a_s += da
                 h_s += dh
                 rw += dr
                 if o != PARKED:
                     break
-            st.taken(i, p)
+            at[i] = p                          # RowStreams.taken, inlined
+            if end - p < st.budget:
+                st.budget = end - p
             jn[i] = r
             t[i] = ti
             sc[i, 0] = a_s
