@@ -82,6 +82,7 @@ class PilotDecisionEnv(gym.Env):
             raise GridEnvConfigError(f"NarrowRoadDecision-v0 engine must be one of {', '.join(self.ENGINES)}, "
                                      f"got {engine!r}")
         self.engine = engine
+        self._fast = engine == "fast"
         try:
             if engine == "fast":
                 from narrow_road.scenario.fast import FastRoadEnv  # loads highway-env (heavy): only when used
@@ -98,7 +99,7 @@ class PilotDecisionEnv(gym.Env):
         c = self.grid.n_cells
         self.action_space = spaces.Discrete(N_ACTIONS)
         self.observation_space = spaces.MultiDiscrete([c, c, c + 1, c + 1])
-        self._obs, self._legal, self._done, self._info = None, np.ones(N_ACTIONS, bool), True, {}
+        self._obs, self._legal, self._done, self._last_info = None, np.ones(N_ACTIONS, bool), True, {}
         self._illegal = False
         self.decisions = 0
 
@@ -106,9 +107,17 @@ class PilotDecisionEnv(gym.Env):
     def _weighted(self, info) -> float:
         return self.beta * float(info["agent_score"]) + (1 - self.beta) * float(info["human_score"])
 
+    @property
+    def _info(self) -> dict:
+        """The scenario's info after its last step (or reset).  On the fast path it is built from the env
+        when read (the env steps without building infos, and nothing changes it between two steps)."""
+        return self.env._info() if self._fast else self._last_info
+
     def _advance(self) -> tuple[float, bool, bool]:
         """Step the scenario with the pilot's held / automatic manoeuvres until it asks for a decision
         or the episode ends; returns (reward, terminated, truncated)."""
+        if self._fast:
+            return self._advance_fast()
         env, total = self.env, 0.0
         while True:
             self._ask.asked = False
@@ -123,14 +132,47 @@ class PilotDecisionEnv(gym.Env):
             if term or trunc:
                 return total, term, trunc
 
+    def _advance_fast(self) -> tuple[float, bool, bool]:
+        """:meth:`_advance` on the fast path: the same steps through ``FastRoadEnv.manoeuvre_step`` (no
+        observation, reward or info per step) and the same sums (the weighted score from the env's scores)."""
+        env, ask, pilot, rng = self.env, self._ask, self.pilot, self._rng
+        step, scores = env.manoeuvre_step, env.scores
+        beta = self.beta
+        total = 0.0
+        while True:
+            ask.asked = False
+            a, _ = pilot.decide(env, rng)
+            if ask.asked:
+                me, other, me_p, other_p = ask.cells
+                self._obs = np.array([me, other, me_p + 1, other_p + 1], dtype=np.int64)
+                self._legal = self.grid.legal[AGENT, me]        # a row of the grid's table: read only
+                return total, False, False
+            before = self._score
+            term, trunc = step(a)
+            self._score = beta * scores[0] + (1 - beta) * scores[1]
+            total += self._score - before
+            if term or trunc:
+                self._ended()
+                return total, term, trunc
+
+    def _ended(self) -> None:
+        """The last observation and legal mask of an episode that ended."""
+        o = self.env.abstraction.observation(AGENT)
+        self._obs = np.array([o.me[0], o.other[0], o.me_prev[0] + 1, o.other_prev[0] + 1], dtype=np.int64)
+        self._legal = np.asarray(o.legal[0], bool)
+
     def _env_step(self, a: int) -> tuple[float, bool, bool]:
         before = self._score
-        _, _, term, trunc, info = self.env.step(int(a))
-        self._info, self._score = info, self._weighted(info)
+        if self._fast:
+            env = self.env
+            term, trunc = env.manoeuvre_step(int(a))
+            sc = env.scores
+            self._score = self.beta * sc[0] + (1 - self.beta) * sc[1]
+        else:
+            _, _, term, trunc, info = self.env.step(int(a))
+            self._last_info, self._score = info, self._weighted(info)
         if term or trunc:
-            o = self.env.abstraction.observation(AGENT)
-            self._obs = np.array([o.me[0], o.other[0], o.me_prev[0] + 1, o.other_prev[0] + 1], dtype=np.int64)
-            self._legal = np.asarray(o.legal[0], bool)
+            self._ended()
         return self._score - before, term, trunc
 
     # the info's keys, in the order of :meth:`_info_values` (the vector env builds its columns from it)
@@ -168,7 +210,7 @@ class PilotDecisionEnv(gym.Env):
         _, info = self.env.reset(seed=s)
         self._rng = np.random.default_rng([s, 1])       # as scenario.evaluate.run_episode seeds its pilot
         self.pilot.reset(self.grid, self._rng)
-        self._info, self._score, self._done, self.decisions = info, self._weighted(info), False, 0
+        self._last_info, self._score, self._done, self.decisions = info, self._weighted(info), False, 0
         self._illegal = False
         _, term, trunc = self._advance()
         self._done = term or trunc

@@ -112,11 +112,10 @@ class SB3DecisionLoop(SB3VecEnv):
         for i, (e, ai) in enumerate(zip(envs, a.tolist())):
             r, term, trunc = e._act(ai)
             rew[i] = r
-            inf = e._info
+            sc = e.env                           # the FastRoadEnv: what its info would say after this step
             # SB3VecEnv.INFO_KEYS: the env's values after this step (for an ended episode: its last)
-            infos[i] = {"outcome": inf.get("outcome", "running"), "agent_score": float(inf.get("agent_score", 0.0)),
-                        "human_score": float(inf.get("human_score", 0.0)), "time": float(inf.get("time", 0.0)),
-                        "first": inf.get("first", ""), "action_mask": e._legal.astype(np.int8)}
+            infos[i] = {"outcome": sc.outcome, "agent_score": float(sc.scores[0]), "human_score": float(sc.scores[1]),
+                        "time": float(sc.time), "first": sc.first, "action_mask": e._legal.astype(np.int8)}
             if term or trunc:
                 dones[i] = True
                 ended.append(i)

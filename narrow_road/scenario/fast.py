@@ -28,8 +28,11 @@ What is skipped and kept (exact: none of it changes a result):
 * a step whose cars are both on the road in mode ROAD (neither mode can change within it) runs its frames
   in one fused two-car loop (``_road_frames``: the ROAD command with its envelope, highway-env's steering
   inlined where its angles are tiny, ``clip_actions``, the bicycle, the impact, the collision test, the
-  clock, costs, arrivals and clearance, every state and constant in locals, written back once); a car
-  in a lateral move, arrived or crashed goes through the per-car loop (:func:`_command`, :func:`_move`);
+  clock, costs, arrivals and clearance, every state and constant in locals, written back once); so does a
+  step in which one of the two stands parked in its bay (:func:`_parked`: its command is (0, 0) each frame
+  and nothing in the step changes its mode), and a step with one car left on the road in mode ROAD runs
+  the one-car version (``_solo_frames``); a car in a lateral move, braking in its bay, holding a return or
+  crashed goes through the per-car loop (:func:`_command`, :func:`_move`);
 * in such a step, cars too far apart for either envelope to cap a speed or for the collision test to
   start within the step (bounded by ``|v| + max(a_max, b_max) T``, 1 m to spare) skip both;
 * a *fixed point* of the frame map - a frame in which neither car moved (speed 0, acceleration 0, steering
@@ -273,6 +276,15 @@ def _move(car: "FastCar", acc: float, steer: float, dt: float) -> None:
         car.impact = None
     pos[0] = x
     pos[1] = y
+
+
+def _parked(ctrl: Controller, car: "FastCar") -> bool:
+    """Whether ``car`` stands in its bay for the whole of a step: mode BAY, speed 0, no impact pending, no
+    raw action, no held return (``deferred`` with the envelope tests the road every frame).  Then
+    :func:`_command` gives it (0, 0) every frame whatever the other car does (BAY: target 0, its own speed 0,
+    no envelope), :func:`_move` leaves it where it is, and nothing within the step changes its mode."""
+    return (ctrl.mode == BAY and car.speed == 0.0 and car.impact is None and ctrl.raw is None
+            and not (ctrl.deferred and ctrl.envelope))
 
 
 class FastCar:
@@ -541,13 +553,27 @@ class FastRoadEnv(gym.Env):
     def step(self, action):
         if self.road is None:
             raise RuntimeError("call reset() before step()")
-        ego_ctrl, hum_ctrl = self.controllers
-        ego, human = self.cars
+        before = self.scores[AGENT]
         if self._action_kind == "manoeuvre":
             a = action if type(action) is int else (
                 int(np.asarray(action).reshape(-1)[0]) if np.ndim(action) else int(action))
             if not 0 <= a < 4:
                 raise ValueError(f"NarrowRoadEnv action must be 0..3 (advance, stay, pull over, return), got {action!r}")
+            terminated, truncated = self.manoeuvre_step(a)
+        else:
+            terminated, truncated = self.manoeuvre_step(action, False)
+        obs = self._observe() if self.observe else None
+        return obs, float(self.scores[AGENT] - before), terminated, truncated, self._info()
+
+    def manoeuvre_step(self, action, manoeuvre: bool = True) -> tuple[bool, bool]:
+        """:meth:`step` with the manoeuvre ``action`` (an int 0..3, not checked; ``manoeuvre=False``: a
+        continuous action) without the observation, the reward and the info: (terminated, truncated) - both
+        decisions, the frames, the cells and the episode's end.  The pilot-epoch env steps its held
+        manoeuvres through it (and reads the scores, ``outcome`` and :meth:`_info` when it wants them)."""
+        ego_ctrl, hum_ctrl = self.controllers
+        ego, human = self.cars
+        if manoeuvre:
+            a = action
             executed, unavailable = ego_ctrl.apply(a) if not ego.arrived else (1, False)
             d = self.decisions[AGENT]
             if d is None or d["time"] != self.time:
@@ -586,7 +612,6 @@ class FastRoadEnv(gym.Env):
                     d = self.decisions[HUMAN]
                 d["executed"], d["unavailable"] = int(h_exec), bool(h_unav)
         self._last_exec = (executed, unavailable)
-        before = self.scores[AGENT]
         self._simulate_frames()
         self.steps += 1
         now, view = self._scene_cells()
@@ -607,8 +632,7 @@ class FastRoadEnv(gym.Env):
         elif truncated:
             self.outcome = "deadlock" if not (ego.arrived or human.arrived) else "timeout"
         self.done = terminated or truncated
-        obs = self._observe() if self.observe else None
-        return obs, float(self.scores[AGENT] - before), terminated, truncated, self._info()
+        return terminated, truncated
 
     def _simulate_frames(self) -> None:
         """The step's simulation frames: Road.act (both controllers), Road.step (both cars, then the
@@ -646,11 +670,20 @@ class FastRoadEnv(gym.Env):
                         sa += cost
                     if h_on:
                         sh += cost
-        if (f < frames and a_on and h_on and ego_ctrl.mode == ROAD and hum_ctrl.mode == ROAD
-                and ego_ctrl.p is hum_ctrl.p):
-            f, t, sa, sh, mg, a_on, h_on, stop = self._road_frames(f, t, sa, sh, mg)
-            if stop:
-                f = frames
+        if f < frames and ego_ctrl.p is hum_ctrl.p:
+            if a_on and h_on:
+                ma, mh = ego_ctrl.mode, hum_ctrl.mode
+                park_a = ma != ROAD and _parked(ego_ctrl, ego)
+                park_b = mh != ROAD and _parked(hum_ctrl, human)
+                if (ma == ROAD or park_a) and (mh == ROAD or park_b):
+                    f, t, sa, sh, mg, a_on, h_on, stop = self._road_frames(f, t, sa, sh, mg, park_a, park_b)
+                    if stop:
+                        f = frames
+            elif a_on or h_on:
+                if (ego_ctrl if a_on else hum_ctrl).mode == ROAD:
+                    f, t, sa, sh, a_on, h_on, stop = self._solo_frames(f, t, sa, sh, a_on)
+                    if stop:
+                        f = frames
         while f < frames:
             f += 1
             if a_on and h_on:
@@ -751,7 +784,8 @@ class FastRoadEnv(gym.Env):
         self.scores[0], self.scores[1] = sa, sh
         self.min_gap = mg
 
-    def _road_frames(self, f: int, t: float, sa: float, sh: float, mg: float):
+    def _road_frames(self, f: int, t: float, sa: float, sh: float, mg: float, park_a: bool = False,
+                     park_b: bool = False):
         """The frames of a step in which both cars are on the road in mode ROAD (neither mode can change
         within the step: the ROAD command changes no mode and the decisions come between steps): the
         statements of :func:`_command` (its ROAD block), :func:`~narrow_road.scenario.kinematics.steering`
@@ -760,7 +794,9 @@ class FastRoadEnv(gym.Env):
         locals, written back once (generated from one car's statements for the ego and the human).  Runs
         frames ``f + 1 ..`` until the step's last, a crash, an arrival (the loop below goes on with the
         other car) or a fixed point (the rest run as clock and costs; ``_rest`` is set); returns ``(f, t,
-        sa, sh, mg, a_on, h_on, stop)``, ``stop``: nothing of this step is left to run."""
+        sa, sh, mg, a_on, h_on, stop)``, ``stop``: nothing of this step is left to run.  ``park_a`` /
+        ``park_b``: that car stands in its bay instead (:func:`_parked`: its command is (0, 0) every frame,
+        it does not move unless an impact moves it, and its mode stays)."""
         frames, dt = self.frames, self.dt
         step_r, arrive_r, crash_r = self._rewards
         cost = self._cost
@@ -798,6 +834,13 @@ class FastRoadEnv(gym.Env):
         dir_a, dir_b = ego_ctrl.dir, hum_ctrl.dir
         tgt_a, tgt_b = ego.target_speed, human.target_speed
         brk_a, brk_b = ego_ctrl.braking, hum_ctrl.braking
+        cmd_a, cmd_b = raw_a is None and not park_a, raw_b is None and not park_b
+        if park_a:             # the command of a car standing in its bay (what _command gives it, every frame)
+            acc_a = st_a = tgt_a = 0.0
+            brk_a = env_a = False
+        if park_b:
+            acc_b = st_b = tgt_b = 0.0
+            brk_b = env_b = False
         # far apart, no envelope can cap a speed within this step and the collision test cannot start: each
         # car's speed stays within |v| + a T (|acceleration| <= max(a_max, b_max): the controller's clip, a
         # continuous action's scaling), so the gap closes by at most (|va| + |vb| + 2 a T) T over the step's
@@ -821,7 +864,7 @@ class FastRoadEnv(gym.Env):
             still = va == 0.0 and vb == 0.0
             # --- Road.act: the ego's command, then the human's (which sees the ego's speed as the ego's
             # command left it: a negative or stopped speed is 0) ---
-            if raw_a is None:
+            if cmd_a:
                 v_t = vt0_a
                 if va < 0:
                     va = 0.0
@@ -872,7 +915,7 @@ class FastRoadEnv(gym.Env):
                             st_a = steer_fn(va, ha, lat, lh_a)
                 else:
                     st_a = 0.0
-            if raw_b is None:
+            if cmd_b:
                 v_t = vt0_b
                 if vb < 0:
                     vb = 0.0
@@ -1043,6 +1086,132 @@ class FastRoadEnv(gym.Env):
                           a_on, h_on)
             return f, t, sa, sh, mg, a_on, h_on, True
         return f, t, sa, sh, mg, a_on, h_on, False
+
+    def _solo_frames(self, f: int, t: float, sa: float, sh: float, a_on: bool):
+        """The frames of a step with one car on the road, in mode ROAD (the other has arrived): the one-car
+        branch of the frame loop (:func:`_command`'s ROAD block without another car, :func:`~narrow_road.
+        scenario.kinematics.steering` inlined where its angles are tiny, :func:`_move`, the clock, the car's
+        costs and arrival) in locals, as :meth:`_road_frames` does for two; the same end cases (an arrival
+        ends the step's frames, as the loop's ``if not vs: break``).  Returns ``(f, t, sa, sh, a_on, h_on,
+        stop)``."""
+        frames, dt = self.frames, self.dt
+        step_r, arrive_r, crash_r = self._rewards
+        cost = self._cost
+        side = AGENT if a_on else HUMAN
+        car, ctrl = self.cars[side], self.controllers[side]
+        goal = self._goal_x[side]
+        p = ctrl.p
+        tau, b_max, a_max = p.tau_acc, p.b_max, p.a_max
+        half_len, max_speed, min_speed, stopped = LENGTH / 2, MAX_SPEED, MIN_SPEED, STOPPED
+        cos, sin, asin, tan, atan, np_atan = _cos, _sin, math.asin, math.tan, math.atan, np.arctan
+        nkp, kph, pi, two_pi, tiny = -KP_LATERAL, KP_HEADING, math.pi, 2 * math.pi, _TINY
+        saturated, steer_fn = _SATURATED, steering
+        pos = car.position
+        x, y, h, v = pos[0], pos[1], car.heading, car.speed
+        ch, sh_ = cos(h), sin(h)
+        imp, cr = car.impact, car.crashed
+        raw = ctrl.raw
+        if raw is not None:
+            acc, st = float(raw[0]), float(raw[1])
+        m = ctrl.manoeuvre
+        vt0 = ctrl.cruise if (m == ADVANCE or m == UP) else 0.0
+        lh, d = ctrl._lane_heading, ctrl.dir
+        tgt, brk = car.target_speed, ctrl.braking
+        ego_side = side == AGENT
+        on = True
+        still = False
+        score = sa if ego_side else sh
+        while f < frames:
+            f += 1
+            still = v == 0.0
+            if raw is None:
+                v_t = vt0
+                if v < 0:
+                    v = 0.0
+                brk = False
+                if v_t == 0.0 and 0.0 < v < stopped:
+                    v = 0.0
+                acc = (v_t - v) / tau
+                acc = -b_max if acc < -b_max else (a_max if acc > a_max else acc)
+                if v <= 0 and acc < 0:
+                    acc = 0.0
+                tgt = v_t
+                if v > 0.05:
+                    lat = d * y
+                    if lat == 0.0 and h == lh:
+                        st = 0.0
+                    else:
+                        c = nkp * lat / v
+                        if -tiny < c < tiny:
+                            c = half_len / v * (kph * (((lh + asin(c)) - h + pi) % two_pi - pi))
+                            if -tiny < c < tiny:
+                                z = 2 * tan(asin(c))
+                                st = atan(z) if -tiny < z < tiny else float(np_atan(z))
+                            else:
+                                st = steer_fn(v, h, lat, lh)
+                        else:
+                            st = steer_fn(v, h, lat, lh)
+                else:
+                    st = 0.0
+            k = acc                                               # clip_actions
+            if v > max_speed:
+                k = min(k, 1.0 * (max_speed - v))
+            elif v < min_speed:
+                k = max(k, 1.0 * (min_speed - v))
+            if not (v == 0.0 and k == 0.0 and st == 0.0 and imp is None):
+                if st == 0.0:
+                    x += v * ch * dt
+                    y += v * sh_ * dt
+                else:
+                    if -tiny < st < tiny:
+                        beta = atan(0.5 * tan(st))
+                    else:
+                        beta = saturated.get(st)
+                        if beta is None:
+                            beta = _atan(1 / 2 * _tan(st))
+                    hbeta = h + beta
+                    x += v * cos(hbeta) * dt
+                    y += v * sin(hbeta) * dt
+                    h = h + v * sin(beta) / half_len * dt
+                    ch, sh_ = cos(h), sin(h)
+                v = v + k * dt
+                if imp is not None:
+                    x, y = x + imp[0], y + imp[1]
+                    cr = True
+                    imp = None
+            if still:
+                still = acc == 0.0 and st == 0.0
+            t += dt
+            score += cost
+            if (x <= goal if ego_side else x >= goal) and not cr:
+                score += arrive_r
+                on = still = False
+            if cr or not on or still:
+                break
+        pos[0], pos[1], car.heading, car.speed = x, y, h, v
+        car.acc, car.steer, car.impact, car.crashed = k, st, imp, cr
+        if raw is None:
+            car.target_speed, ctrl.braking = tgt, brk
+        stop = True
+        if not on:
+            self._arrived(car, t)
+        elif cr:
+            self.crashed = True
+            score += crash_r
+        elif still:                   # a fixed point: the remaining frames run as the clock and the costs
+            while f < frames:
+                f += 1
+                t += dt
+                score += cost
+            ego_ctrl, hum_ctrl = self.controllers
+            self._rest = (ego_ctrl.mode, ego_ctrl.deferred, ego_ctrl.bay, ego_ctrl.manoeuvre, ego_ctrl.raw,
+                          hum_ctrl.mode, hum_ctrl.deferred, hum_ctrl.bay, hum_ctrl.manoeuvre, hum_ctrl.raw,
+                          ego_side, not ego_side)
+        else:
+            stop = False
+        if ego_side:
+            return f, t, score, sh, on, False, stop
+        return f, t, sa, score, False, on, stop
 
     def _arrived(self, car: FastCar, time: float) -> None:
         car.arrived = True
