@@ -92,6 +92,19 @@ def test_a_plain_evaluate_loads_no_typer():
     assert [s["agent"] for s in json.loads(r.stdout)["summaries"]] == ["careful", "aggressive"]
 
 
+def test_evaluate_against_study_loads_no_fitting_code_and_no_dataset_writer():
+    # the start-up of `narrow-road evaluate --agent careful` (issue 10's 0.5 s): the default study humans without
+    # the recipes, behaviour cloning, population calibration or the export reader; the dataset writer only for --out
+    unused = ["narrow_road.humans." + m for m in ("bc", "calibrate", "populations", "players", "laplace", "recipe",
+                                                  "recipe_registry", "study_recipes", "lapse", "random_effects")]
+    unused += ["narrow_road.data.io", "narrow_road.data.study"]
+    r = _run("import sys\nfrom narrow_road.cli import main\n"
+             "try:\n    main(['evaluate', '--agent', 'careful', '--episodes', '20', '--json'])\nfinally:\n"
+             f"    print('LOADED', sorted(m for m in sys.modules if m in {unused!r}), file=sys.stderr)")
+    assert r.returncode == 0 and "LOADED []" in r.stderr, r.stderr
+    assert json.loads(r.stdout)["summaries"][0]["humans"] == "study"
+
+
 def test_a_plain_evaluate_prints_what_typer_prints(monkeypatch):
     monkeypatch.setenv("COLUMNS", "200")
     for extra in (["--json"], []):
