@@ -829,7 +829,7 @@ class GridRoadVectorEnv(GridVectorBase):
             e = self._ens
             pos = e.pos.take(states)
             tabs["pos"] = np.where(pos >= 0, pos, 0)        # the sentinel's row: any (its move is ignored)
-            tabs["cum"] = [np.ascontiguousarray(e.cum[:, c]) for c in range(3)]
+            tabs["cum_all"] = np.ascontiguousarray(e.cum)  # (rows, 4): a game's row is one cache line
             self._qoff = np.zeros(self.num_envs, np.int64)  # each game's class's first row (per episode)
         return tabs
 
@@ -922,10 +922,13 @@ class GridRoadVectorEnv(GridVectorBase):
                 r = t * e.U
                 r += self._qoff
                 r += tb["pos"].take(j, mode="clip")
-                c0, c1, c2 = tb["cum"]
-                h = np.less(c0.take(r, mode="clip"), u).view(np.uint8)
-                h = h + np.less(c1.take(r, mode="clip"), u).view(np.uint8)
-                h += np.less(c2.take(r, mode="clip"), u).view(np.uint8)
+                # the members' tables are megabytes (every class, step and state): one gather of each game's
+                # row of four (one cache line) and three compares on its columns cost less than three gathers
+                # from per-column tables (three cache misses a game)
+                x = tb["cum_all"].take(r, axis=0, mode="clip")
+                h = np.less(x[:, 0], u).view(np.uint8)
+                h = h + np.less(x[:, 1], u).view(np.uint8)
+                h += np.less(x[:, 2], u).view(np.uint8)
                 k += h
             if pend is not None:
                 self.streams.unuse(pend)
