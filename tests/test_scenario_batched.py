@@ -130,20 +130,23 @@ def test_grid_drivers_with_a_batch_one_move_match_over_whole_episodes(driver):
     assert outcomes and set(outcomes) <= {"passed", "collision", "deadlock", "timeout"}
 
 
-def test_an_ensembles_batched_moves_are_act_index_env_by_env():
+def test_an_ensembles_batched_moves_are_act_index_env_by_env(monkeypatch):
     """The default humans (`study`, an ensemble with per-game types) move all deciding envs at once: the
     same moves and the same draws as each env's own ``act_index``, on and off the members' tables (a state
-    off them the first time and from act_index's cache the second)."""
+    off them the first time and from act_index's cache the second) - here with a copy per env, as for an
+    ensemble whose reset is not its uniforms alone (the next test: without copies)."""
     from narrow_road.grid.rules import HUMAN
+    from narrow_road.humans.ensemble import HumansEnsemble
     from narrow_road.scenario.batched.sim import PolicyRunner
     from narrow_road.scenario.drivers import make_driver
 
     cfg = preset("passing-place")
     grid = cfg.grid_config()
     n = 120
+    monkeypatch.setattr(HumansEnsemble, "reset_draws", lambda self, cfg: None)
     # max_moves=1: an env whose uniforms are drawn ahead draws its next block at every move after the first
     runner = PolicyRunner(make_driver("grid:study", {}, grid).policy, grid, HUMAN, n, max_moves=1)
-    assert runner.ensemble is not None
+    assert runner.ensemble is not None and runner.copies is not None
     gens = [np.random.default_rng(i) for i in range(n)]
     for i in range(0, n, 3):        # as if their member were not Markov: these draw from their generators
         runner.copies[i].draws_one = lambda: False
@@ -171,3 +174,71 @@ def test_an_ensembles_batched_moves_are_act_index_env_by_env():
         nxt = (runner.uniforms[i, runner.next_u[i]] if runner.next_u[i] < runner.block else gens[i].random()) \
             if runner.ahead[i] else gens[i].random()
         assert nxt == twins[i].random()
+
+
+@pytest.mark.parametrize("max_moves", [1, 64])
+def test_an_ensemble_reset_from_its_uniforms_plays_as_reset_copies(max_moves):
+    """`study`'s members are conditional models without history, so an episode's reset is uniforms only
+    (each member's participant type, then the member): the runner keeps no copies, resets many envs at
+    once from one draw each (the reset's uniforms, then the moves' drawn ahead) and moves them by class -
+    the same classes, moves and draws as a copy per env reset with its generator (``act_index``), on and
+    off the tables, over several resets of the same envs."""
+    from narrow_road.grid.rules import HUMAN
+    from narrow_road.policy import shared_copies
+    from narrow_road.scenario.batched.sim import PolicyRunner
+    from narrow_road.scenario.drivers import make_driver
+
+    grid = preset("passing-place").grid_config()
+    proto = make_driver("grid:study", {}, grid).policy
+    n = 90
+    runner = PolicyRunner(proto, grid, HUMAN, n, max_moves=max_moves)
+    assert runner.copies is None and runner.reset_draws == 2     # one 13-type member: its type, the member
+    twins = shared_copies(proto, n)
+    rng = np.random.default_rng(3)
+    c = grid.n_cells
+    on_table = np.flatnonzero(proto._cum_table(0, grid)[0] >= 0)
+    for episode in range(3):
+        gens = [np.random.default_rng([episode, i]) for i in range(n)]
+        tw = [np.random.default_rng([episode, i]) for i in range(n)]
+        idx = np.arange(n) if episode == 0 else np.sort(rng.choice(n, 40, replace=False))
+        runner.reset_envs(idx, gens)
+        for i in idx.tolist():
+            twins[i].reset(grid, HUMAN, 1, tw[i])
+            assert (runner.member_of[i], runner.type_of[i]) == twins[i].game_class()
+        assert len(set(runner.type_of[idx].tolist())) > 1 and runner.ahead[idx].all()
+        for _ in range(3):
+            k = np.sort(rng.choice(idx, min(len(idx), 30), replace=False))
+            vi = rng.integers(0, c * c * (c + 1) * (c + 1), len(k))         # mostly off the tables
+            vi[::2] = rng.choice(on_table, len(vi[::2]))
+            t = rng.integers(0, 45, len(k))
+            got = runner._ensemble_act(k, vi, t, gens)
+            assert got.tolist() == [twins[i].act_index(int(j), int(s), tw[i]) for i, j, s in zip(k.tolist(), vi, t)]
+        for i in idx.tolist():      # the same draws: each env's next uniform is its twin's next draw
+            nxt = runner.uniforms[i, runner.next_u[i]] if runner.next_u[i] < runner.block else gens[i].random()
+            assert nxt == tw[i].random()
+
+
+@pytest.mark.parametrize("driver,params", [
+    ("pusher", {}), ("yielder", {}), ("tom", {"prior": [0.0, 1.0]}), ("mixed", {}),
+    ("pusher", {"v0": 9.5, "noise": [0.1, 0.3]}), ("mixed", {"w_tom": [0.0, 3.0], "w_pusher": 0.5, "reaction": 0.5}),
+])
+def test_scripted_drivers_reset_in_bulk_as_the_drivers_reset_themselves(driver, params):
+    """The scripted drivers' resets done for many envs at once (each env's uniforms in one call, the
+    parameters, mixed's member - Generator.choice's arithmetic - and tom's prior logit computed for all)
+    leave the state each driver's own reset leaves: parameters, delays, cruise speeds, noise blocks,
+    descriptions, and each env's generator where the episode goes on."""
+    cfg = preset("passing-place")
+    n = 150
+    objects, bulk = BatchedScene(n, cfg, driver, params), BatchedScene(n, cfg, driver, params)
+    assert bulk._scripted_plan() is not None
+    objects._plan = None                  # the drivers reset themselves
+    for sc in (objects, bulk):
+        sc.reset_envs(np.arange(n), list(range(300, 300 + n)))
+    for name in ("kind", "delay", "logit", "cruise", "v", "zs"):
+        assert np.array_equal(getattr(objects, name), getattr(bulk, name)), name
+    for k in objects.dv:
+        assert np.array_equal(objects.dv[k], bulk.dv[k]), k
+    assert [objects.descriptions[i] for i in range(n)] == [bulk.descriptions[i] for i in range(n)]
+    assert [g.random() for g in objects.rngs] == [g.random() for g in bulk.rngs]
+    if driver == "mixed":
+        assert len(set(bulk.kind.tolist())) == 3

@@ -2,6 +2,7 @@
 import pytest
 
 from narrow_road.scenario.evaluate import drive
+from narrow_road.scenario.batched.drive import drive_batched
 from narrow_road.scenario.fidelity import continuous_outcomes
 
 
@@ -51,3 +52,75 @@ def test_the_batched_drive_imports_neither_highway_env_nor_gymnasium():
     for g, s in zip(sc.np_random, [0, 7, 123456789]):
         want, _ = seeding.np_random(s)
         assert g.bit_generator.state == want.bit_generator.state and g.random() == want.random()
+
+
+@pytest.mark.parametrize("agent,driver,preset_name,episodes", [
+    ("careful", "grid:study", "passing-place", 9),         # the default humans (no copies), deadlocks
+    ("sarl", "tom", "shoulder", 8),                         # a scripted driver with perception noise and delay
+    ("bay-careful", "grid:bay-careful", "passing-places", 6),    # copies on both sides, both draw
+])
+def test_streamed_batches_give_the_rows_of_one_batch(agent, driver, preset_name, episodes):
+    """A few envs streaming many episodes (an env that finishes starts the next seed, the batch shrinks
+    to the last ones) give the rows of one env per episode at once, and of each episode alone (a short
+    time limit keeps the episodes short)."""
+    from narrow_road.scenario.batched import drive as bd
+    seeds = list(range(5, 5 + episodes))
+    kw = dict(scenario={"duration": 25.0})
+    wide = drive_batched(agent, driver, preset_name, seeds, chunk=len(seeds), **kw)
+    if driver == "grid:study":      # episodes of different lengths: envs refill at different steps
+        assert len({r["time"] for r in wide}) > 2
+    old = bd.MIN_WIDTH
+    try:
+        bd.MIN_WIDTH = 1
+        narrow = drive_batched(agent, driver, preset_name, seeds, chunk=3, **kw)
+    finally:
+        bd.MIN_WIDTH = old
+    assert narrow == wide
+    assert [r["seed"] for r in narrow] == seeds
+    assert drive_batched(agent, driver, preset_name, seeds[:1], **kw) == wide[:1]
+    bare = drive_batched(agent, driver, preset_name, seeds, details=False, **kw)
+    assert bare == [{**r, "trace": [], "states": []} for r in wide]
+
+
+def test_a_compacted_scene_goes_on_as_before():
+    """compact(keep): the kept envs' episodes go on bit for bit (every per-env array taken along, in its
+    layout), the others gone."""
+    import numpy as np
+    from narrow_road.scenario.batched.sim import BatchedScene
+    from narrow_road.scenario.road import preset
+    cfg = preset("passing-place")
+    for driver in ("grid:study", "mixed"):
+        a, b = BatchedScene(9, cfg, driver), BatchedScene(9, cfg, driver)
+        for sc in (a, b):
+            sc.reset_envs(np.arange(9), list(range(20, 29)))
+        acts = np.random.default_rng(0).choice(4, size=(30, 9), p=[0.6, 0.2, 0.1, 0.1])
+        keep = np.array([7, 2, 5])
+        for t in range(30):
+            if t == 12:
+                b.compact(keep)
+                assert b.n == 3 and b.x.T.flags.c_contiguous and b.impact.transpose(1, 2, 0).flags.c_contiguous
+                big = [k for k, v in vars(b).items() if isinstance(v, np.ndarray) and 9 in v.shape]
+                assert not big, big           # no per-env array left at the old size
+            a.step(acts[t])
+            b.step(acts[t][keep] if t >= 12 else acts[t])
+            if t >= 12:
+                for name in ("x", "y", "v", "h", "mode", "scores", "time", "min_gap", "outcome", "done"):
+                    assert np.array_equal(getattr(a, name)[keep], getattr(b, name)), (driver, name, t)
+                assert np.array_equal(a.cur_cells()[keep], b.cur_cells())
+
+
+def test_generators_in_bulk_are_numpys():
+    """seeding.generators(seeds) is [np.random.default_rng(s) for s in seeds]: the same states and draws,
+    for every seed shape drive uses (an episode's seed, [seed, 1], a 63-bit draw) and their edge cases."""
+    import numpy as np
+    from narrow_road.scenario.batched.seeding import generators
+    rng = np.random.default_rng(11)
+    seeds = ([0, 1, 2 ** 32 - 1, 2 ** 32, 2 ** 63 - 1, 2 ** 64 - 1, 2 ** 70 + 3]
+             + rng.integers(0, 2 ** 32, 300).tolist() + rng.integers(0, 2 ** 63, 300).tolist()
+             + [[int(s), 1] for s in rng.integers(0, 2 ** 32, 300)] + [[0, 1], [2 ** 32 - 1, 1], [5], [1, 2, 3, 4, 5, 6]])
+    got, want = generators(seeds), [np.random.default_rng(s) for s in seeds]
+    for s, g, w in zip(seeds, got, want):
+        assert g.bit_generator.state == w.bit_generator.state, s
+        assert g.random(3).tolist() == w.random(3).tolist() and g.integers(2 ** 63) == w.integers(2 ** 63)
+    child, want_child = got[9].bit_generator.seed_seq.spawn(2), want[9].bit_generator.seed_seq.spawn(2)
+    assert [c.generate_state(2).tolist() for c in child] == [c.generate_state(2).tolist() for c in want_child]

@@ -120,12 +120,14 @@ def drive(agent: str = typer.Option("careful", "--agent", help="agent SPEC drivi
             fail(f"--ray-address {ray_address}: {e}")
     try:
         if json:
-            rows = run_drive(agent, driver, preset, episodes, seed, workers, params, executor=executor)
+            rows = run_drive(agent, driver, preset, episodes, seed, workers, params, executor=executor,
+                             details=out is not None)
         else:
             with _progress() as prog:
                 task = prog.add_task(f"drive {agent} vs {driver} ({preset})", total=episodes)
                 rows = run_drive(agent, driver, preset, episodes, seed, workers, params,
-                                 progress=lambda k: prog.advance(task, k), executor=executor)
+                                 progress=lambda k: prog.advance(task, k), executor=executor,
+                                 details=out is not None)   # the per-step trace only for --out's records
     finally:
         if executor is not None:
             executor.close()

@@ -74,6 +74,30 @@ class _OneDraw:
         return u
 
 
+class PosedGames:
+    """Batch-of-one games of one ensemble given only by their classes (:meth:`HumansEnsemble.classes_of`),
+    as the sequence :meth:`HumansEnsemble.act_indices` reads: item ``k`` is one scratch copy of the ensemble
+    (sharing its tables, :func:`~narrow_road.policy.shared_copies`) posed as game k - its member and that
+    member's participant type, all that :meth:`HumansEnsemble.act_index` reads of a game whose members are
+    conditional models without history (:meth:`HumansEnsemble.reset_draws`).  Each item is posed when it is
+    taken, so use it before taking the next."""
+
+    __slots__ = ("scratch", "member", "types")
+
+    def __init__(self, scratch: "HumansEnsemble", member: np.ndarray, types: np.ndarray):
+        self.scratch, self.member, self.types = scratch, member, types
+
+    def __len__(self) -> int:
+        return len(self.member)
+
+    def __getitem__(self, k) -> "HumansEnsemble":
+        s = self.scratch
+        mi = int(self.member[k])
+        s.member = np.array([mi], np.int64)
+        s.members[mi].type = np.array([int(self.types[k])], np.int64)
+        return s
+
+
 class HumansEnsemble(Policy):
     """Per-game mixture of human models (see module doc)."""
 
@@ -217,6 +241,37 @@ class HumansEnsemble(Policy):
         i = self.game_class()[0]
         return i >= 0 and self._cum_table(i, self.cfg) is not None
 
+    def reset_draws(self, cfg: GridConfig) -> int | None:
+        """How many uniforms a batch-of-one :meth:`reset` on ``cfg`` draws, where that is all it draws and
+        every game it can draw then moves by one uniform (:meth:`draws_one`); None otherwise.  It holds when
+        every member is a conditional model without history: each draws its participant type with one
+        ``rng.random()`` if it has several types, then the ensemble draws the member with one more - so
+        many games' resets can be done at once from their uniforms (:meth:`classes_of`), no copy reset."""
+        for m in self.members:
+            if type(m).reset is not ConditionalHumans.reset or m.uses_history or self._cum_table(
+                    self.members.index(m), cfg) is None:
+                return None
+        return sum(1 for m in self.members if m.k > 1) + 1
+
+    def classes_of(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(member, type) of :meth:`game_class` for M batch-of-one resets whose uniforms are the rows of
+        ``u`` (M, :meth:`reset_draws`): the arithmetic of :meth:`reset` and the members' resets, row by row."""
+        u = np.asarray(u, float)
+        M = len(u)
+        types = []
+        col = 0
+        for m in self.members:                  # each member's reset, in order (ConditionalHumans.reset)
+            if m.k == 1:
+                types.append(np.zeros(M, np.int64))
+                continue
+            cw = np.cumsum(m.weights)
+            types.append(np.minimum(np.searchsorted(cw, u[:, col] * cw[-1], side="right"), m.k - 1))
+            col += 1
+        cw = np.cumsum(self.weights / self.weights.sum())    # every member plays (reset_draws)
+        member = np.minimum(np.searchsorted(cw, u[:, col] * cw[-1], side="right"), len(self.members) - 1)
+        typ = np.stack(types)[member, np.arange(M)] if M else np.zeros(0, np.int64)
+        return member.astype(np.int64), typ.astype(np.int64)
+
     def game_class(self) -> tuple[int, int]:
         """(member, type) of a reset batch-of-one game: the member it plays and that member's drawn
         participant type (-1 where there is none: a batch of several games, a member without types)."""
@@ -263,17 +318,32 @@ class HumansEnsemble(Policy):
             a = (c[:, 0:1] < u).astype(np.int64) + (c[:, 1:2] < u) + (c[:, 2:3] < u) + (c[:, 3:4] < u)
             out[sel] = np.minimum(a[:, 0], last[p])
             slow[sel] = False
-        for k in np.flatnonzero(slow).tolist():
-            g, mi = games[k], int(member[k])
-            memo = g.__dict__.get("_off_cache") if mi >= 0 else None
-            row = None if memo is None else memo.get((mi, cfg.n, cfg.bays, int(types[k]), int(j[k]), int(t[k])))
-            rng = rngs[k] if draws is None else _OneDraw(float(draws[k]))
+        ks = np.flatnonzero(slow)
+        if not len(ks):
+            return out
+        # the rest: a state off its member's table, whose row act_index keeps in the copies' shared cache
+        # (read here for all at once, moved as act_index moves: one uniform against the row) or makes
+        # (the games share one cache: a row act_index makes here serves the games after it)
+        memo = games[int(ks[0])].__dict__.get("_off_cache")
+        kl, ml, tl, jl, sl = ks.tolist(), member[ks].tolist(), types[ks].tolist(), j[ks].tolist(), t[ks].tolist()
+        hits, rows = [], []
+        for q, (k, mi) in enumerate(zip(kl, ml)):
+            row = memo.get((mi, cfg.n, cfg.bays, tl[q], jl[q], sl[q])) if mi >= 0 and memo is not None else None
             if row is None:
-                out[k] = g.act_index(int(j[k]), int(t[k]), rng)
-                continue
-            cl, lst = row
-            u = rng.random()
-            out[k] = min(int(cl[0] < u) + int(cl[1] < u) + int(cl[2] < u) + int(cl[3] < u), lst)
+                rng = rngs[k] if draws is None else _OneDraw(float(draws[k]))
+                g = games[k]
+                out[k] = g.act_index(jl[q], sl[q], rng)
+                if memo is None:
+                    memo = g.__dict__.get("_off_cache")
+            else:
+                hits.append(k)
+                rows.append(row)
+        if hits:
+            cl = np.array([r[0] for r in rows])
+            lst = np.array([r[1] for r in rows], np.int64)
+            u = draws[hits] if draws is not None else np.array([rngs[k].random() for k in hits])
+            a = (cl[:, 0] < u).astype(np.int64) + (cl[:, 1] < u) + (cl[:, 2] < u) + (cl[:, 3] < u)
+            out[hits] = np.minimum(a, lst)
         return out
 
     def _cum_table(self, i: int, cfg: GridConfig):
@@ -425,4 +495,4 @@ def load_humans_file(path, cfg: GridConfig | None = None) -> Policy:
     return model_from_json(d, str(path), cfg)
 
 
-__all__ = ["HumansEnsemble", "EnsembleError", "model_from_json", "load_humans_file", "FORMAT"]
+__all__ = ["HumansEnsemble", "PosedGames", "EnsembleError", "model_from_json", "load_humans_file", "FORMAT"]

@@ -100,17 +100,28 @@ def episode_record(row: dict, agent_spec: str, driver_spec: str):
         n=grid.n, bays=grid.bays, extra=extra)
 
 
-def _worker(args):
-    agent, driver, preset_name, driver_params, seeds = args
+def _single_rows(agent, driver, preset_name, driver_params, seeds, details: bool, progress=None) -> list[dict]:
     env = make_env(preset_name, driver, driver_params)
-    out = [run_episode(env, agent, s) for s in seeds]
+    out = []
+    for s in seeds:
+        row = run_episode(env, agent, s)
+        if not details:
+            row["trace"], row["states"] = [], []
+        out.append(row)
+        if progress:
+            progress(1)
     env.close()
     return out
 
 
+def _worker(args):
+    agent, driver, preset_name, driver_params, seeds, details = args
+    return _single_rows(agent, driver, preset_name, driver_params, seeds, details)
+
+
 def _batched_worker(args):
-    agent, driver, preset_name, driver_params, seeds = args
-    return drive_batched(agent, driver, preset_name, seeds, driver_params=driver_params)
+    agent, driver, preset_name, driver_params, seeds, details = args
+    return drive_batched(agent, driver, preset_name, seeds, driver_params=driver_params, details=details)
 
 
 ENGINES = ("batched", "single")
@@ -118,11 +129,13 @@ ENGINES = ("batched", "single")
 
 def drive(agent: str, driver: str, preset_name: str = "passing-place", episodes: int = 100, seed: int = 0,
           workers: int = 1, driver_params: dict | None = None, progress=None, engine: str = "batched",
-          executor=None) -> list[dict]:
+          executor=None, details: bool = True) -> list[dict]:
     """Run ``episodes`` seeded episodes (seeds ``seed .. seed + episodes - 1``); ``progress(k)`` is
     called with the number of finished episodes.  ``engine="batched"`` (default) runs them as numpy
-    arrays (:func:`narrow_road.scenario.batched.drive.drive_batched`, up to 1024 episodes at a time),
-    ``"single"`` one highway-env episode after another (:func:`run_episode`); both give the same rows.
+    arrays (:func:`narrow_road.scenario.batched.drive.drive_batched`, streamed through up to 4,096 envs
+    at a time), ``"single"`` one highway-env episode after another (:func:`run_episode`); both give the
+    same rows.  ``details=False``: rows without the per-step ``trace`` and ``states`` (empty lists; what
+    :func:`summarise` reads is all there; :func:`episode_record` needs them).
     Workers split the seeds in chunks (same results).  ``executor`` - anything with ``map(fn, items)``
     yielding ``(index, result, error)`` as items finish, such as the evaluation's process or Ray executor
     (:func:`narrow_road.experiments.parallel.make_executor`) - runs the chunks instead of a local pool:
@@ -136,26 +149,20 @@ def drive(agent: str, driver: str, preset_name: str = "passing-place", episodes:
     if seed + episodes - 1 > 2**32 - 1:
         raise ValueError(f"seeds {seed}..{seed + episodes - 1} go past 2**32 - 1")
     seeds = list(range(int(seed), int(seed) + int(episodes)))
-    rows: list[dict] = []
     if workers <= 1 and executor is None:
         if engine == "batched":
-            return drive_batched(agent, driver, preset_name, seeds, driver_params=driver_params, chunk=1024,
-                                 progress=progress)
-        env = make_env(preset_name, driver, driver_params)
-        for s in seeds:
-            rows.append(run_episode(env, agent, s))
-            if progress:
-                progress(1)
-        env.close()
-        return rows
+            return drive_batched(agent, driver, preset_name, seeds, driver_params=driver_params,
+                                 progress=progress, details=details)
+        return _single_rows(agent, driver, preset_name, driver_params, seeds, details, progress)
     shares = max(workers, getattr(executor, "workers", 1) or 1)
-    if engine == "batched":
-        chunk = max(1, min(1024, -(-len(seeds) // shares)))
+    if engine == "batched":      # a share per worker, in jobs of at most 8,192 episodes (two batches' worth)
+        chunk = max(1, min(8192, -(-len(seeds) // shares)))
         work = _batched_worker
     else:
         chunk = max(1, min(25, len(seeds) // (shares * 2) or 1))
         work = _worker
-    jobs = [(agent, driver, preset_name, driver_params, seeds[i:i + chunk]) for i in range(0, len(seeds), chunk)]
+    jobs = [(agent, driver, preset_name, driver_params, seeds[i:i + chunk], details)
+            for i in range(0, len(seeds), chunk)]
     if executor is None:
         from narrow_road.experiments.parallel import ProcessExecutor  # multiprocessing: only when it runs
         executor = ProcessExecutor(workers)

@@ -2,89 +2,174 @@
 
 :func:`drive_batched` returns the rows :func:`narrow_road.scenario.evaluate.run_episode` returns for the same
 seeds (outcome, scores, times, minimum gap, the driver's description, the pilot's epochs, the trace of cells
-and manoeuvres per grid step, the abstraction's states, the envelope's counts), computed for up to
-``chunk`` episodes at a time as one :class:`~narrow_road.scenario.batched.sim.BatchedScene`: the ego's
-:class:`~narrow_road.scenario.batched.sim.BatchPilot` asks the grid agent for all deciding envs at once (env
-by env, with each episode's own generator ``default_rng([seed, 1])``, when the agent draws).
+and manoeuvres per grid step, the abstraction's states, the envelope's counts).  The episodes stream through
+one :class:`~narrow_road.scenario.batched.sim.BatchedScene` of up to ``width`` envs: an env whose episode
+ends starts the next seed's at once (so the batch stays full however long its episodes last), and once no
+seed is left and fewer than half the envs still run, the batch shrinks to those
+(:meth:`~narrow_road.scenario.batched.sim.BatchedScene.compact`: the last long episodes no longer hold a wide
+batch).  An episode's row does not depend on which env ran it, next to which others, or when: each has its
+own generators (the env's ``np_random`` from its seed, the pilot's ``default_rng([seed, 1])``), the ego's
+:class:`~narrow_road.scenario.batched.sim.BatchPilot` asks the grid agent for all deciding envs at once
+(env by env, with each episode's own generator, when the agent draws), and a reset env starts afresh.
+
+Speed (``scripts/bench_scenario.py --drive-only``, this tree beside the one at the session's start, each
+in a fresh interpreter): see that script's docstring for the measured rows.
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
 from narrow_road.grid.rules import AGENT, HUMAN, STAY
-from narrow_road.scenario.batched.sim import (FIRST_NAMES, KIND_TOM, OUTCOME_CODES, BatchPilot, PolicyRunner)
 from narrow_road.scenario.batched.config import scene_from_config
+from narrow_road.scenario.batched.seeding import generators
+from narrow_road.scenario.batched.sim import FIRST_NAMES, KIND_TOM, OUTCOME_CODES, BatchPilot, PolicyRunner
 from narrow_road.scenario.policies import resolve_agent
 
+WIDTH = 16384           # envs stepped at once: a step's fixed cost (~1,500 numpy calls) spread over many envs
+MIN_WIDTH = 64          # a batch is not shrunk below this (the fixed cost dominates there)
 
-def _chunk_rows(agent, driver, preset_name, seeds, driver_params, scenario, details: bool) -> list[dict]:
-    M = len(seeds)
+
+class _Details:
+    """Each env's trace (one entry per grid step: time, both cells, the ego's and the human's manoeuvre) and
+    states (both cells after reset and after every step) of its running episode, in arrays."""
+
+    def __init__(self, width: int, max_steps: int):
+        self.cells = np.zeros((width, max_steps + 2, 2), np.int16)      # cells and manoeuvres are small ints
+        self.tick_t = np.zeros((width, max_steps + 2))
+        self.tick = np.zeros((width, max_steps + 2, 4), np.int16)
+        self.n_ticks = np.zeros(width, np.int64)
+
+    def compact(self, keep: np.ndarray) -> None:
+        self.cells, self.tick_t, self.tick = self.cells[keep], self.tick_t[keep], self.tick[keep]
+        self.n_ticks = self.n_ticks[keep]
+
+    def rows(self, i: int, steps: int) -> tuple[list, list]:
+        k = int(self.n_ticks[i])
+        trace = [(t, *c) for t, c in zip(self.tick_t[i, :k].tolist(), self.tick[i, :k].tolist())]
+        return trace, [tuple(c) for c in self.cells[i, :steps + 1].tolist()]
+
+
+def drive_batched(agent, driver: str, preset_name: str = "passing-place", seeds=None, *, driver_params=None,
+                  scenario: dict | None = None, chunk: int = WIDTH, progress=None, details: bool = True) -> list[dict]:
+    """Rows of ``run_episode`` for every seed (in order), at most ``chunk`` episodes stepped at once;
+    ``progress(k)`` as episodes finish; ``details=False`` leaves out the per-step trace and states (rows for
+    summaries: ``trace`` and ``states`` are empty)."""
+    seeds = [int(s) for s in seeds]
+    E = len(seeds)
+    if E == 0:
+        return []
+    W = max(1, min(int(chunk), E))
     config = {"preset": preset_name, "driver": driver, "driver_params": driver_params or {}, "scenario": scenario or {}}
-    sc, ref = scene_from_config(M, config, reference=False)     # no highway-env
+    sc, ref = scene_from_config(W, config, reference=False)     # no highway-env
     grid, cfg = sc.grid, sc.cfg
-    sc.reset_envs(np.arange(M), seeds)
     policy = resolve_agent(agent, grid)
-    pilot = BatchPilot(sc, AGENT, PolicyRunner(policy, grid, AGENT, M))
-    rngs = [np.random.default_rng([int(s), 1]) for s in seeds]
-    pilot.reset_envs(np.arange(M), rngs)
-    next_tick = np.zeros(M)
-    deferred = np.zeros(M, np.int64)
-    braking = np.zeros(M, np.int64)
-    traces: list[list] = [[] for _ in range(M)]
-    cur = sc.cur_cells()
-    states = [[(int(cur[i, 0]), int(cur[i, 1]))] for i in range(M)] if details else None
-    while not sc.done.all():
+    pilot = BatchPilot(sc, AGENT, PolicyRunner(policy, grid, AGENT, W))
+    rows: list = [None] * E
+    episode = np.full(W, -1, np.int64)          # the episode (index into seeds) each env runs, -1: none
+    rngs: list = [None] * W
+    next_tick = np.zeros(W)
+    deferred = np.zeros(W, np.int64)
+    braking = np.zeros(W, np.int64)
+    det = _Details(W, sc.max_steps) if details else None
+    queued = 0                                  # seeds started so far
+
+    def start(slots: np.ndarray) -> None:
+        nonlocal queued
+        k = len(slots)
+        eps = np.arange(queued, queued + k)
+        queued += k
+        ss = [seeds[e] for e in eps.tolist()]
+        sc.reset_envs(slots, ss)
+        for i, g in zip(slots.tolist(), generators([[s, 1] for s in ss])):
+            rngs[i] = g
+        pilot.reset_envs(slots, rngs)
+        episode[slots] = eps
+        next_tick[slots] = 0.0
+        deferred[slots] = 0
+        braking[slots] = 0
+        if det is not None:
+            det.n_ticks[slots] = 0
+            det.cells[slots, 0] = sc.cur_cells()[slots]
+
+    def finish(ended: np.ndarray) -> None:
+        """The rows of the episodes that just ended in envs ``ended`` (each value read as a Python float
+        or int, as run_episode's row holds them)."""
+        el = ended.tolist()
+        outcome, first = sc.outcome[ended].tolist(), sc.first[ended].tolist()
+        scores, time = sc.scores[ended].tolist(), sc.time[ended].tolist()
+        arrived, arrival = sc.arrived[ended].tolist(), sc.arrival_time[ended].tolist()
+        gaps = sc.min_gap[ended].tolist()
+        epochs, steps = pilot.epochs[ended].tolist(), sc.steps[ended].tolist()
+        dfr, brk, eps = deferred[ended].tolist(), braking[ended].tolist(), episode[ended].tolist()
+        toms = (sc.kind[ended] == KIND_TOM).tolist()
+        for q, i in enumerate(el):
+            desc = dict(sc.descriptions[i])
+            if toms[q]:
+                desc["belief"] = round(float(1 / (1 + np.exp(-sc.logit[i]))), 4)
+            arr = arrived[q]
+            at = [arrival[q][k] if arr[k] else None for k in (AGENT, HUMAN)]
+            mg = gaps[q]
+            trace, states = det.rows(i, steps[q]) if det is not None else ([], [])
+            e = eps[q]
+            rows[e] = {
+                "seed": seeds[e], "outcome": OUTCOME_CODES[outcome[q]], "first": FIRST_NAMES[first[q]],
+                "agent_score": scores[q][AGENT], "human_score": scores[q][HUMAN],
+                "time": time[q], "time_to_pass": max(at) if all(arr) else None,
+                "agent_time": at[0], "human_time": at[1], "min_gap": mg if math.isfinite(mg) else None,
+                "driver": desc, "epochs": epochs[q],
+                "trace": trace, "states": states,
+                "deferred_steps": dfr[q], "braking_steps": brk[q],
+                "n": grid.n, "bays": grid.bays, "preset": cfg.preset,
+            }
+        episode[ended] = -1
+
+    start(np.arange(W))
+    while True:
         run = ~sc.done
+        if not run.any():
+            break
         a, _ = pilot.decide(run, rngs)
         tick = np.flatnonzero(run & (sc.time >= next_tick - 1e-9))
-        if details and len(tick):
+        if det is not None and len(tick):
             cur = sc.cur_cells()
-            for i in tick.tolist():
-                traces[i].append([float(sc.time[i]), int(cur[i, 0]), int(cur[i, 1]), int(a[i])])
+            k = det.n_ticks[tick]
+            det.tick_t[tick, k] = sc.time[tick]
+            det.tick[tick, k, 0] = cur[tick, 0]
+            det.tick[tick, k, 1] = cur[tick, 1]
+            det.tick[tick, k, 2] = a[tick]
         next_tick[tick] += cfg.grid_step
         sc.step(np.where(run, a, STAY))
         deferred += run & sc.deferred[:, AGENT]
         braking += run & sc.braking[:, AGENT]
-        if details:
-            cur = sc.cur_cells()
-            for i in np.flatnonzero(run).tolist():
-                states[i].append((int(cur[i, 0]), int(cur[i, 1])))
-            for i in tick.tolist():
-                traces[i][-1].append(int(sc.exec_human[i]))
-    rows = []
-    for i, s in enumerate(seeds):
-        desc = dict(sc.descriptions[i])
-        if sc.kind[i] == KIND_TOM:
-            desc["belief"] = round(float(1 / (1 + np.exp(-sc.logit[i]))), 4)
-        arrived = sc.arrived[i]
-        at = [float(sc.arrival_time[i, k]) if arrived[k] else None for k in (AGENT, HUMAN)]
-        mg = float(sc.min_gap[i])
-        rows.append({
-            "seed": int(s), "outcome": OUTCOME_CODES[sc.outcome[i]], "first": FIRST_NAMES[sc.first[i]],
-            "agent_score": float(sc.scores[i, AGENT]), "human_score": float(sc.scores[i, HUMAN]),
-            "time": float(sc.time[i]), "time_to_pass": max(at) if all(arrived) else None,
-            "agent_time": at[0], "human_time": at[1], "min_gap": mg if np.isfinite(mg) else None,
-            "driver": desc, "epochs": int(pilot.epochs[i]),
-            "trace": [tuple(t) for t in traces[i]], "states": states[i] if details else [],
-            "deferred_steps": int(deferred[i]), "braking_steps": int(braking[i]),
-            "n": grid.n, "bays": grid.bays, "preset": cfg.preset,
-        })
+        if det is not None:
+            r = np.flatnonzero(run)
+            det.cells[r, sc.steps[r]] = sc.cur_cells()[r]
+            det.tick[tick, det.n_ticks[tick], 3] = sc.exec_human[tick]
+            det.n_ticks[tick] += 1
+        ended = np.flatnonzero(run & sc.done)
+        if not len(ended):
+            continue
+        finish(ended)
+        if progress:
+            progress(len(ended))
+        more = min(len(ended), E - queued)
+        if more:
+            start(ended[:more])
+        elif queued == E:
+            live = np.flatnonzero(episode >= 0)
+            if len(live) and len(live) <= sc.n // 2 and sc.n > MIN_WIDTH:
+                # few episodes left: shrink the batch to them (their states taken along, unchanged)
+                sc.compact(live)
+                pilot.compact(live)
+                rngs = [rngs[i] for i in live.tolist()]
+                episode, next_tick = episode[live], next_tick[live]
+                deferred, braking = deferred[live], braking[live]
+                if det is not None:
+                    det.compact(live)
     ref.close()
     return rows
 
 
-def drive_batched(agent, driver: str, preset_name: str = "passing-place", seeds=None, *, driver_params=None,
-                  scenario: dict | None = None, chunk: int = 4096, progress=None, details: bool = True) -> list[dict]:
-    """Rows of ``run_episode`` for every seed (in order), ``chunk`` episodes per batched scene;
-    ``progress(k)`` after each chunk; ``details=False`` leaves out the per-step states (rows for summaries)."""
-    seeds = [int(s) for s in seeds]
-    rows: list[dict] = []
-    for k in range(0, len(seeds), max(1, int(chunk))):
-        part = seeds[k:k + chunk]
-        rows += _chunk_rows(agent, driver, preset_name, part, driver_params, scenario, details)
-        if progress:
-            progress(len(part))
-    return rows
-
-
-__all__ = ["drive_batched"]
+__all__ = ["drive_batched", "WIDTH"]

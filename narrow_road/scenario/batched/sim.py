@@ -50,11 +50,12 @@ import numpy as np
 
 from narrow_road.grid.rules import ADVANCE, AGENT, DOWN, HUMAN, NONE, STAY, UP, GridConfig
 from narrow_road.grid.states import state_index
-from narrow_road.humans.ensemble import HumansEnsemble
+from narrow_road.humans.ensemble import HumansEnsemble, PosedGames
 from narrow_road.policy import Observation, Policy, is_batch_independent, shared_copies
 from narrow_road.scenario.controller import BAY, ROAD, TO_BAY, TO_ROAD, ControlParams
-from narrow_road.scenario.drivers import GridDriver, Mixed, make_driver
+from narrow_road.scenario.drivers import Driver, DriverError, GridDriver, Mixed, TheoryOfMind, make_driver
 from narrow_road.scenario.road import ScenarioConfig
+from narrow_road.scenario.batched.seeding import generators
 
 try:        # the ufunc np.clip calls, without its Python wrappers (a few microseconds a call, ~20 a step)
     from numpy._core.umath import clip as _clip
@@ -129,6 +130,8 @@ _NO_DRAW = _NoDraw()
 
 
 _KINDS = {"yielder": KIND_YIELDER, "pusher": KIND_PUSHER, "tom": KIND_TOM}
+_PLAIN_RESETS = (Driver.reset, TheoryOfMind.reset)   # resets whose draws are one uniform per parameter
+_MIX_WEIGHTS = ("w_yielder", "w_pusher", "w_tom")
 _DRIVER_DEFAULTS = {"s0": 3.0, "ttc_brake": 1.5, "yield_dist": 60.0, "ttc_yield": 5.0, "patience": 4.0,
                     "v0": np.nan, "prior": 0.5, "rate": 0.0, "threshold": 0.5}
 
@@ -149,6 +152,25 @@ class _Descriptions:
 
     def __len__(self) -> int:
         return len(self._drivers)
+
+
+class _ScriptedDescription:
+    """``describe()`` of a scripted driver reset in bulk (:meth:`BatchedScene._reset_drivers_in_bulk`):
+    ``Driver.describe()``'s dict from the episode's parameters - tom's belief at its prior, ``mixed``'s
+    member's description and its population."""
+
+    __slots__ = ("name", "values", "logit", "mixed")
+
+    def __init__(self, name: str, values: dict, logit: float | None, mixed: bool):
+        self.name, self.values, self.logit, self.mixed = name, values, logit, mixed
+
+    def describe(self) -> dict:
+        out = {"driver": self.name, **{k: round(v, 4) for k, v in self.values.items()}}
+        if self.logit is not None:
+            out["belief"] = round(float(1 / (1 + np.exp(-self.logit))), 4)
+        if self.mixed:
+            out["population"] = "mixed"
+        return out
 
 
 class _StepSeconds:
@@ -182,7 +204,11 @@ class PolicyRunner:
 
     Modes: ``batched`` (a batch-independent policy that never draws: one call for all envs), ``per-env``
     (a batch-independent policy that draws: one call per env with that env's generator) and ``copies``
-    (a policy with per-episode state: a copy per env, reset per episode with that env's generator)."""
+    (a policy with per-episode state: a copy per env, reset per episode with that env's generator).  An
+    ensemble of humans whose members are conditional models without history (the default ``study``:
+    :meth:`HumansEnsemble.reset_draws`) keeps no copies at all: an episode's reset is its uniforms (its
+    participant's class, then the moves' uniforms drawn ahead, one ``random`` call), its moves are read from
+    the shared tables by class (:class:`~narrow_road.humans.ensemble.PosedGames`)."""
 
     def __init__(self, proto: Policy, grid: GridConfig, side: int, n: int, max_moves: int = 64):
         self.proto, self.grid, self.side, self.n = proto, grid, side, n
@@ -194,9 +220,6 @@ class PolicyRunner:
                 copy.deepcopy(proto).reset(grid, side, 1, _NO_DRAW)
             except _Drew:
                 self.mode = "copies"
-        # per-env copies made once (sharing the model's per-board tables), reset with the env's generator
-        # at each of its episodes - as GridRoad-v0's vector env keeps its humans
-        self.copies: list[Policy | None] = shared_copies(proto, n) if self.mode == "copies" else [None] * n
         # a humans model with a batch-1 move from the velocity state index (act_index: GridRoad-v0's path,
         # the same probabilities and the same single draw as act on a batch of one) plays each env's copy
         # through it: microseconds a move instead of a batch-of-one act (100x for the default `study`)
@@ -204,6 +227,7 @@ class PolicyRunner:
         # an ensemble of humans (the default `study`) moves all its on-table envs at once: act_index's
         # lookup in its members' cumulative tables, vectorised, with each env's one draw
         self.ensemble = None
+        self.reset_draws = None         # an ensemble reset from its uniforms alone (no copies): how many
         if self.indexed and self.mode == "copies":
             if isinstance(proto, HumansEnsemble) and type(proto).act_index is HumansEnsemble.act_index:
                 self.ensemble = True
@@ -216,11 +240,43 @@ class PolicyRunner:
                 self.block = max(1, int(max_moves))
                 self.uniforms = np.zeros((n, self.block))
                 self.next_u = np.zeros(n, np.int64)
+                if type(proto).reset is HumansEnsemble.reset:
+                    self.reset_draws = proto.reset_draws(grid)
+        # per-env copies made once (sharing the model's per-board tables), reset with the env's generator
+        # at each of its episodes - as GridRoad-v0's vector env keeps its humans; none for an ensemble
+        # reset from its uniforms (one scratch copy posed as each game where act_index needs a game)
+        self.copies: list[Policy | None] | None = None
+        if self.reset_draws is not None:
+            self.scratch = shared_copies(proto, 1)[0]
+            self.scratch.reset(grid, side, 1, np.random.default_rng(0))
+        elif self.mode == "copies":
+            self.copies = shared_copies(proto, n)
+        else:
+            self.copies = [None] * n
         if self.mode != "copies":
             proto.reset(grid, side, 1, _NO_DRAW)
 
     def reset_env(self, i: int, rng: np.random.Generator) -> None:
-        if self.mode == "copies":
+        self.reset_envs(np.array([i]), {i: rng})
+
+    def reset_envs(self, idx: np.ndarray, rngs) -> None:
+        """A new episode in envs ``idx`` (``rngs[i]``: env i's generator), drawing what the policy's reset
+        (and the uniforms drawn ahead) draws from each env's generator, in that order."""
+        if self.mode != "copies":
+            return
+        idx = np.asarray(idx, np.int64).reshape(-1)
+        if self.reset_draws is not None:     # the whole reset is uniforms: one call per env
+            D, B = self.reset_draws, self.block
+            u = np.empty((len(idx), D + B))
+            for k, i in enumerate(idx.tolist()):
+                u[k] = rngs[i].random(D + B)
+            self.member_of[idx], self.type_of[idx] = self.proto.classes_of(u[:, :D])
+            self.ahead[idx] = True
+            self.uniforms[idx] = u[:, D:]
+            self.next_u[idx] = 0
+            return
+        for i in idx.tolist():
+            rng = rngs[i]
             c = self.copies[i]
             c.reset(self.grid, self.side, 1, rng)
             if self.ensemble is not None:        # the member (and its type) this episode plays
@@ -229,6 +285,20 @@ class PolicyRunner:
                 if self.ahead[i]:
                     self.uniforms[i] = rng.random(self.block)
                     self.next_u[i] = 0
+
+    def compact(self, keep: np.ndarray) -> None:
+        """Keep only the envs ``keep`` (in that order): env k is env ``keep[k]`` from now on."""
+        self.n = len(keep)
+        if self.copies is not None:
+            self.copies = [self.copies[i] for i in keep.tolist()]
+        if self.ensemble is not None:
+            for name in ("member_of", "type_of", "ahead", "uniforms", "next_u"):
+                setattr(self, name, getattr(self, name)[keep])
+
+    def _games(self, k: np.ndarray):
+        if self.copies is None:
+            return PosedGames(self.scratch, self.member_of[k], self.type_of[k])
+        return _Picked(self.copies, k)
 
     def _ensemble_act(self, idx: np.ndarray, vi: np.ndarray, t: np.ndarray, rngs) -> np.ndarray:
         """HumansEnsemble.act_index for envs idx at once (:meth:`HumansEnsemble.act_indices`): the envs
@@ -250,9 +320,8 @@ class PolicyRunner:
                 self.next_u[i] = 0
             draws = self.uniforms[k, self.next_u[k]]
             self.next_u[k] += 1
-        return HumansEnsemble.act_indices(_Picked(self.copies, k), self.member_of[k], self.type_of[k], vi, t,
+        return HumansEnsemble.act_indices(self._games(k), self.member_of[k], self.type_of[k], vi, t,
                                           _Picked(rngs, k), draws)
-
     def act(self, idx: np.ndarray, me, other, me_prev, other_prev, t, rngs) -> np.ndarray:
         g, side = self.grid, self.side
         if self.mode == "batched":
@@ -298,8 +367,14 @@ class BatchPilot:
         self.last_time[idx] = -np.inf
         self.epochs[idx] = 0
         if self.runner is not None:
-            for i in idx.tolist():
-                self.runner.reset_env(i, rngs[i])
+            self.runner.reset_envs(idx, rngs)
+
+    def compact(self, keep: np.ndarray) -> None:
+        """Keep only the envs ``keep`` (in that order), as :meth:`BatchedScene.compact` (which calls this)."""
+        self.action, self.last_time, self.epochs = self.action[keep], self.last_time[keep], self.epochs[keep]
+        self.key = np.ascontiguousarray(self.key[:, keep])
+        if self.runner is not None:
+            self.runner.compact(keep)
 
     def pending(self, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(actions, epoch mask, key) for the envs in ``mask``: the held or automatic manoeuvre, and
@@ -458,13 +533,19 @@ class BatchedScene:
     def seed_envs(self, idx, seeds) -> None:
         """Seed envs like ``gym.Env.reset(seed=...)`` (None: keep the env's generator): gymnasium's
         ``seeding.np_random`` - a PCG64 generator on the seed's SeedSequence - without importing
-        gymnasium (~0.2 s; ``tests/test_scenario_batched.py`` checks the two give the same generator)."""
+        gymnasium (~0.2 s; ``tests/test_scenario_batched.py`` checks the two give the same generator), the
+        seed sequences of many envs mixed at once (:func:`.seeding.generators`: the same generators)."""
+        todo, given = [], []
         for i, s in zip(np.asarray(idx).tolist(), seeds):
             if s is not None and int(s) < 0:
                 raise ValueError(f"Seed must be greater or equal to zero, actual value: {s}")
-            if s is not None or self.np_random[i] is None:
-                self.np_random[i] = np.random.Generator(np.random.PCG64(np.random.SeedSequence(
-                    None if s is None else int(s))))
+            if s is not None:
+                todo.append(i)
+                given.append(int(s))
+            elif self.np_random[i] is None:
+                self.np_random[i] = np.random.Generator(np.random.PCG64(np.random.SeedSequence(None)))
+        for i, g in zip(todo, generators(given)):
+            self.np_random[i] = g
 
     def reset_envs(self, idx, seeds=None) -> None:
         """Start new episodes in envs ``idx`` (seeds per env as ``reset(seed=...)``, None: go on)."""
@@ -474,8 +555,9 @@ class BatchedScene:
         self.seed_envs(idx, [None] * len(idx) if seeds is None else seeds)
         cfg, p = self.cfg, self.p
         self._avail = [None, None]
-        for i in idx.tolist():
-            self.rngs[i] = np.random.default_rng(int(self.np_random[i].integers(2 ** 63)))
+        il = idx.tolist()
+        for i, g in zip(il, generators([int(self.np_random[i].integers(2 ** 63)) for i in il])):
+            self.rngs[i] = g
         ego_v = float(self.ego_cruise or cfg.speed_limit)
         self.x[idx] = (cfg.start_x(AGENT), cfg.start_x(HUMAN))
         self.y[idx] = 0.0
@@ -516,32 +598,18 @@ class BatchedScene:
         self._ab_version += 1
         self._ab_update(idx)
         # the driver (draws from the env's generator in the single env's order)
-        fake = _StepSeconds(self.step_seconds)
         if self.grid_driver:
             self.kind[idx] = KIND_GRID
             self.human_pilot.reset_envs(idx, self.rngs)
             for i in idx.tolist():
                 self.descriptions[i] = self._proto_driver
             return
-        kinds, dvals, delays, toms, cruising = [], [], [], [], []
+        plan = self._scripted_plan()
+        if plan is None:
+            kinds, dvals, delays, toms, cruising = self._reset_driver_objects(idx)
+        else:
+            kinds, dvals, delays, toms, cruising = self._reset_drivers_in_bulk(idx, plan)
         names = tuple(self.dv)
-        for i in idx.tolist():
-            drv = make_driver(self.driver_spec, self.driver_params, self.grid)
-            rng = self.rngs[i]
-            drv.reset(fake, HUMAN, rng)
-            self.descriptions[i] = drv             # described when asked (drive's rows)
-            m = drv.member if isinstance(drv, Mixed) else drv
-            kinds.append(_KINDS[m.name])
-            vals = m.values
-            dvals.append([vals.get(k, _DRIVER_DEFAULTS.get(k, 0.0)) for k in names])
-            delays.append(m._delay)
-            if m.name == "tom":
-                toms.append((i, m.logit))
-            v0 = drv.cruise
-            if v0 is not None:
-                cruising.append((i, float(v0)))
-            if vals["noise"] > 0:
-                self.zs[i] = rng.standard_normal(self.zs.shape[1])
         self.kind[idx] = kinds
         table = np.array(dvals, dtype=float).reshape(len(idx), len(names))
         for c, k in enumerate(names):
@@ -567,6 +635,187 @@ class BatchedScene:
                 mem[r[ok], a[ok] % size] = self.mem[r[ok], a[ok] % self.mem_len]
             self.mem, self.mem_len = mem, size
         self.mem_count[idx] = 0
+
+    def _reset_driver_objects(self, idx: np.ndarray):
+        """The scripted drivers' resets env by env, by the drivers themselves (``Driver.reset`` with each
+        env's generator): (kinds, parameter rows, delays, (env, logit) of the toms, (env, cruise))."""
+        fake = _StepSeconds(self.step_seconds)
+        kinds, dvals, delays, toms, cruising = [], [], [], [], []
+        names = tuple(self.dv)
+        for i in idx.tolist():
+            drv = make_driver(self.driver_spec, self.driver_params, self.grid)
+            rng = self.rngs[i]
+            drv.reset(fake, HUMAN, rng)
+            self.descriptions[i] = drv             # described when asked (drive's rows)
+            m = drv.member if isinstance(drv, Mixed) else drv
+            kinds.append(_KINDS[m.name])
+            vals = m.values
+            dvals.append([vals.get(k, _DRIVER_DEFAULTS.get(k, 0.0)) for k in names])
+            delays.append(m._delay)
+            if m.name == "tom":
+                toms.append((i, m.logit))
+            v0 = drv.cruise
+            if v0 is not None:
+                cruising.append((i, float(v0)))
+            if vals["noise"] > 0:
+                self.zs[i] = rng.standard_normal(self.zs.shape[1])
+        return kinds, dvals, delays, toms, cruising
+
+    def _scripted_plan(self):
+        """What a scripted driver's reset draws, for :meth:`_reset_drivers_in_bulk`: per kind (name, keys,
+        low, range, fixed columns and values), and for ``mixed`` its own draws and its members' - or None
+        where a reset is not this (a driver class with a reset of its own): then the drivers reset
+        themselves (:meth:`_reset_driver_objects`)."""
+        if "_plan" in self.__dict__:
+            return self._plan
+        proto = self._proto_driver
+
+        def kind_plan(d):
+            if type(d).reset not in _PLAIN_RESETS or d.name not in _KINDS:
+                return None
+            keys = list(d.ranges)
+            lo = np.array([d.ranges[k][0] for k in keys], float)
+            hi = np.array([d.ranges[k][1] for k in keys], float)
+            cols = [c for c, k in enumerate(keys) if k in d.fixed]
+            return (d.name, keys, lo, hi - lo, cols, [float(d.fixed[keys[c]]) for c in cols])
+        plan = None
+        if isinstance(proto, Mixed):
+            if type(proto).reset is Mixed.reset and type(proto).MEMBERS is Mixed.MEMBERS:
+                keys = list(proto.ranges)
+                lo = np.array([proto.ranges[k][0] for k in keys], float)
+                hi = np.array([proto.ranges[k][1] for k in keys], float)
+                cols = [c for c, k in enumerate(keys) if k in proto.fixed]
+                own = ("mixed", keys, lo, hi - lo, cols, [float(proto.fixed[keys[c]]) for c in cols])
+                members = [kind_plan(M()) for M in Mixed.MEMBERS]
+                if all(m is not None for m in members) and all(k in keys for k in _MIX_WEIGHTS) and \
+                        [m[0] for m in members] == ["yielder", "pusher", "tom"]:
+                    plan = ("mixed", own, members)
+        else:
+            one = kind_plan(proto)
+            if one is not None:
+                plan = ("one", one)
+        self._plan = plan
+        return plan
+
+    @staticmethod
+    def _values(kp, U: np.ndarray) -> np.ndarray:
+        """``rng.uniform(lo, hi)`` for each key of a kind plan from its uniforms U (M, keys) - numpy's
+        ``lo + (hi - lo) * u`` - with the fixed parameters put in (a fixed key still draws its uniform)."""
+        V = kp[2] + kp[3] * U
+        if kp[4]:
+            V[:, kp[4]] = kp[5]
+        return V
+
+    def _reset_drivers_in_bulk(self, idx: np.ndarray, plan):
+        """:meth:`_reset_driver_objects`' results without the driver objects: each env draws what its
+        driver's reset draws from its generator (one uniform per parameter; ``mixed``: its own, one for the
+        member - ``Generator.choice``'s cumulative weights - then the member's), read in one call per
+        draw block, the parameters computed for all envs at once; each env's description is made from
+        them when read (:class:`_ScriptedDescription`: ``Driver.describe()``'s dict)."""
+        il = idx.tolist()
+        M = len(il)
+        rngs = self.rngs
+        if plan[0] == "one":
+            kp = plan[1]
+            U = np.empty((M, len(kp[1])))
+            for q, i in enumerate(il):
+                U[q] = rngs[i].random(len(kp[1]))
+            member = np.zeros(M, np.int64)
+            plans = [kp]
+            rows = [self._values(kp, U)]
+            mixed = None
+        else:
+            own, plans = plan[1], plan[2]
+            K = len(own[1])
+            U = np.empty((M, K + 1))
+            for q, i in enumerate(il):
+                U[q] = rngs[i].random(K + 1)            # the mixture's parameters, then its member's draw
+            mixed = self._values(own, U[:, :K])
+            w = mixed[:, [own[1].index(k) for k in _MIX_WEIGHTS]]
+            tot = w.sum(axis=1)
+            if (tot <= 0).any():
+                raise DriverError("driver 'mixed' needs a positive weight (w_yielder, w_pusher, w_tom)")
+            cdf = np.cumsum(w / tot[:, None], axis=1)   # Generator.choice(3, p=w / w.sum())
+            cdf /= cdf[:, -1:]
+            member = np.count_nonzero(cdf <= U[:, K:], axis=1)
+            rows = []
+            for j, kp in enumerate(plans):
+                sel = np.flatnonzero(member == j)
+                Um = np.empty((len(sel), len(kp[1])))
+                for q, k in enumerate(sel.tolist()):
+                    Um[q] = rngs[il[k]].random(len(kp[1]))
+                rows.append((sel, self._values(kp, Um)))
+        names = tuple(self.dv)
+        dtab = np.empty((M, len(names)))
+        kinds = np.empty(M, np.int64)
+        toms, cruising = [], []
+        parts = [(np.arange(M), rows[0])] if mixed is None else rows
+        vals_of: list = [None] * M
+        for j, (sel, V) in enumerate(parts):
+            kp = plans[j] if mixed is not None else plans[0]
+            name, keys = kp[0], kp[1]
+            kinds[sel] = _KINDS[name]
+            for c, k in enumerate(names):
+                dtab[sel, c] = V[:, keys.index(k)] if k in keys else _DRIVER_DEFAULTS.get(k, 0.0)
+            for q, vrow in zip(sel.tolist(), V.tolist()):
+                vals_of[q] = (name, keys, vrow)
+        delays = []
+        step_s = self.step_seconds
+        for q, i in enumerate(il):
+            name, keys, vrow = vals_of[q]
+            vals = dict(zip(keys, vrow))
+            delays.append(max(0, int(round(vals["reaction"] / step_s))))
+            logit = None
+            if name == "tom":               # TheoryOfMind.reset's prior logit
+                pr = float(np.clip(vals["prior"], 1e-3, 1 - 1e-3))
+                logit = float(np.log(pr / (1 - pr)))
+                toms.append((i, logit))
+            v0 = vals.get("v0")
+            if v0 is not None:
+                cruising.append((i, float(v0)))
+            self.descriptions[i] = _ScriptedDescription(name, vals, logit, mixed is not None)
+            if vals["noise"] > 0:
+                self.zs[i] = rngs[i].standard_normal(self.zs.shape[1])
+        return kinds.tolist(), dtab, delays, toms, cruising
+
+    # per-env state by layout (compact keeps these; a new per-env attribute belongs in one of them)
+    _CAR_MAJOR = ("x", "y", "h", "v", "cos_h", "sin_h", "acc", "steer", "has_impact", "crashed_car", "arrived",
+                  "arrival_time", "mode", "bay", "man", "deferred", "braking", "envelope", "cruise", "scores")
+    _ENV_ROWS = ("raw", "time", "steps", "outcome", "crashed", "min_gap", "first", "done", "exec_ego",
+                 "exec_human", "unav_ego", "hist", "hist_pred", "hist_own", "count", "ab_time", "kind", "delay",
+                 "wait", "logit", "zs", "zi", "mem", "mem_count", "last_term", "last_trunc")
+
+    def compact(self, keep) -> None:
+        """Keep only the envs ``keep`` (distinct indices, in that order): env k is env ``keep[k]`` from now on,
+        its episode going on as before (every per-env array, generator, driver and pilot taken along, in
+        the same layouts).  ``drive`` shrinks its batch this way once few of its episodes still run."""
+        keep = np.asarray(keep, np.int64).reshape(-1)
+        if len(keep) == 0:
+            raise ValueError("compact needs at least one env to keep")
+        N = len(keep)
+        for name in self._CAR_MAJOR:            # (N, 2) views of (2, N) rows: stay car-major
+            setattr(self, name, np.ascontiguousarray(getattr(self, name).T[:, keep]).T)
+        for name in self._ENV_ROWS:
+            a = getattr(self, name, None)
+            if a is not None:
+                setattr(self, name, np.ascontiguousarray(a[keep]))
+        self.impact = np.ascontiguousarray(self.impact.transpose(1, 2, 0)[:, :, keep]).transpose(2, 0, 1)
+        self.dv = {k: v[keep] for k, v in self.dv.items()}
+        kl = keep.tolist()
+        self.np_random = [self.np_random[i] for i in kl]
+        self.rngs = [self.rngs[i] for i in kl]
+        d = _Descriptions(N)
+        d._drivers = [self.descriptions._drivers[i] for i in kl]
+        self.descriptions = d
+        self.n = N
+        self._sgn_flat = np.repeat(self._dir2, N, axis=1)
+        self._lane_flat = np.repeat(self._h_lane2, N, axis=1)
+        self._ring_base = np.arange(N) * (self.lag + 1)
+        self._ab_version += 1
+        self._state_cache = {}
+        self._avail = [None, None]
+        if self.human_pilot is not None:
+            self.human_pilot.compact(keep)
 
     # --- geometry helpers -------------------------------------------------------------------------
     def progress(self, s: int, x):
