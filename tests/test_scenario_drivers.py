@@ -215,6 +215,48 @@ def test_mixed_draws_a_member_per_episode_by_weight():
                               "driver_params": {"w_yielder": 0, "w_tom": 0, "w_pusher": 0}}).reset(seed=0)
 
 
+class _Steps:
+    step_seconds = 0.5          # all a driver's reset reads of the env
+
+
+def test_episode_draws_are_one_call_per_parameter_and_rng_choice_for_the_member():
+    """The parameters (one uniform per parameter in the ranges' order, fixed ones too) and mixed's member
+    (``rng.choice(3, p=weights / sum)``) come out as those calls one at a time give, leaving the generator
+    where they leave it - on fixed, ranged and zero weights."""
+    for params in ({}, {"w_yielder": [0.0, 2.0], "w_pusher": 0.0, "w_tom": [0.5, 3.0]}, {"w_tom": 0.0, "reaction": 1.0}):
+        drv = make_driver("mixed", params)
+        for seed in range(60):
+            rng, ref = np.random.default_rng(seed), np.random.default_rng(seed)
+            drv.reset(_Steps, HUMAN, rng)
+            values = {k: drv.fixed.get(k, float(ref.uniform(*drv.ranges[k]))) for k in drv.ranges}
+            w = np.array([values["w_yielder"], values["w_pusher"], values["w_tom"]])
+            member = Mixed.MEMBERS[int(ref.choice(3, p=w / w.sum()))]
+            assert type(drv.member) is member
+            member_values = {k: drv.member.fixed.get(k, float(ref.uniform(*drv.member.ranges[k])))
+                             for k in drv.member.ranges}
+            assert drv.values == {**values, **member_values}
+            assert rng.random() == ref.random()          # the generators are left at the same place
+
+
+def test_perception_noise_is_the_draws_one_perception_at_a_time():
+    """Over more perceptions than one block of drawn noise (64): the gap times exp(normal(0, noise)) and the
+    closing speed plus normal(0, 2 noise), drawn in that order one perception after the other, as a
+    generator that draws each when it is needed gives; another generator passed draws its own."""
+    env, a, h = _placed("pusher", {"reaction": 0.0, "noise": 0.1})
+    drv = env.driver
+    clean = perceive(env, HUMAN)
+    rng, ref = np.random.default_rng(3), np.random.default_rng(3)
+    for k in range(150):
+        per = drv.perceived(env, rng)
+        gap = clean.gap * float(np.exp(ref.normal(0, 0.1)))
+        closing = clean.closing + float(ref.normal(0, 0.2))
+        assert (per.gap, per.closing) == (gap, closing), k
+        assert per.ttc == (max(gap, 0.0) / closing if closing > 0.05 else clean.ttc)
+        assert per[5:] == clean[5:]                        # the rest is seen as it is
+    other, ref2 = np.random.default_rng(9), np.random.default_rng(9)
+    assert drv.perceived(env, other).gap == clean.gap * float(np.exp(ref2.normal(0, 0.1)))
+
+
 def test_a_grid_player_drives_through_the_abstraction():
     env = make_env("passing-place", "grid:push-wait")
     assert isinstance(env.driver, GridDriver)

@@ -157,9 +157,21 @@ class Driver:
     def cruise(self) -> float | None:
         return self.values.get("v0")
 
+    def _draw_values(self, rng: np.random.Generator) -> dict[str, float]:
+        """This episode's parameters: the fixed ones, the others uniform in their ranges.  Every parameter
+        draws, fixed or not, in the ranges' order - as one ``rng.uniform`` over the ranges (the same numbers
+        as one call per parameter)."""
+        ranges, fixed = self.ranges, self.fixed
+        if not ranges:
+            return {}
+        lo = np.array([r[0] for r in ranges.values()], dtype=float)
+        hi = np.array([r[1] for r in ranges.values()], dtype=float)
+        drawn = rng.uniform(lo, hi).tolist()
+        return {k: fixed.get(k, u) for k, u in zip(ranges, drawn)}
+
     def reset(self, env, side: int, rng: np.random.Generator) -> None:
         self.side = side
-        self.values = {k: self.fixed.get(k, float(rng.uniform(*self.ranges[k]))) for k in self.ranges}
+        self.values = self._draw_values(rng)
         self._delay = max(0, int(round(self.values["reaction"] / env.step_seconds)))
         self._memory: deque[tuple] = deque(maxlen=self._delay + 1)     # :func:`_sense` tuples, noise applied
         self._wait = 0.0
@@ -168,25 +180,20 @@ class Driver:
         # as nothing else draws from the episode's driver generator between its perceptions - and kept as
         # the gap's factor and the closing speed's offset (numpy's exp, as one draw at a time had it)
         self._noise = self.values["noise"]
-        self._z_rng = None
+        self._z_rng = None          # (the block is drawn at the first noisy perception)
         self._z_gap: list[float] = []
         self._z_closing: list[float] = []
         self._z_at = 0
 
-    def _noise_pair(self, rng: np.random.Generator) -> tuple[float, float]:
-        """(gap factor, closing offset) of the next noisy perception: ``exp(rng.normal(0, noise))`` and
-        ``rng.normal(0, 2 * noise)``, from a block of ``rng``'s standard normals drawn at once (refilled
-        when used up, or when another generator is passed)."""
-        i = self._z_at
-        if rng is not self._z_rng or i >= len(self._z_gap):
-            noise = self._noise
-            z = rng.standard_normal(2 * _NOISE_BLOCK).reshape(-1, 2)
-            # rng.normal(0, s) is 0.0 + s * standard_normal: the same floats
-            self._z_gap = np.exp(0.0 + noise * np.ascontiguousarray(z[:, 0])).tolist()
-            self._z_closing = (0.0 + (2 * noise) * z[:, 1]).tolist()
-            self._z_rng, i = rng, 0
-        self._z_at = i + 1
-        return self._z_gap[i], self._z_closing[i]
+    def _draw_noise(self, rng: np.random.Generator) -> None:
+        """The next block of the perception noise from ``rng``: for each of the next noisy perceptions the gap's
+        factor ``exp(rng.normal(0, noise))`` and the closing speed's offset ``rng.normal(0, 2 * noise)``, from
+        one call's standard normals (``rng.normal(0, s)`` is ``0.0 + s * standard_normal``: the same floats)."""
+        noise = self._noise
+        z = rng.standard_normal(2 * _NOISE_BLOCK).reshape(-1, 2)
+        self._z_gap = np.exp(0.0 + noise * np.ascontiguousarray(z[:, 0])).tolist()
+        self._z_closing = (0.0 + (2 * noise) * z[:, 1]).tolist()
+        self._z_rng, self._z_at = rng, 0
 
     def perceived(self, env, rng: np.random.Generator) -> Perception:
         return _as_perception(self._perceived(env, rng))
@@ -195,13 +202,19 @@ class Driver:
         """:meth:`perceived` as a :func:`_sense` tuple."""
         per = _sense(env, self.side)
         if per[0] and self._noise > 0:
-            present, gap, ahead, closing, ttc, in_path = per[:6]
-            f, c = self._noise_pair(rng)
-            gap = gap * f
-            closing = closing + c
+            i = self._z_at
+            if rng is not self._z_rng or i >= _NOISE_BLOCK:      # (a block used up, or another generator)
+                self._draw_noise(rng)
+                i = 0
+            self._z_at = i + 1
+            (present, gap, ahead, closing, ttc, in_path, passed, pulled, other_speed, other_acc, other_lateral,
+             my_speed, my_p) = per
+            gap = gap * self._z_gap[i]
+            closing = closing + self._z_closing[i]
             if in_path and closing > 0.05 and ahead > 0:
                 ttc = max(gap, 0.0) / closing
-            per = (present, gap, ahead, closing, ttc) + per[5:]
+            per = (present, gap, ahead, closing, ttc, in_path, passed, pulled, other_speed, other_acc, other_lateral,
+                   my_speed, my_p)
         mem = self._memory
         mem.append(per)
         old = mem[0]
@@ -214,8 +227,8 @@ class Driver:
         closing = old[3] + (my_speed - old[11])
         in_path = old[5]
         ttc = max(gap, 0.0) / closing if (in_path and closing > 0.05 and ahead > 0) else _INF
-        return (True, gap, ahead, closing, ttc, in_path, ahead < -env.cars[self.side].LENGTH, old[7], old[8], old[9], old[10],
-                my_speed, my_p)
+        return (True, gap, ahead, closing, ttc, in_path, ahead < -env.cars[self.side].LENGTH, old[7], old[8], old[9],
+                old[10], my_speed, my_p)
 
     def decide(self, env, rng: np.random.Generator) -> int:
         return int(self._decide(env, _tuple_new(Perception, self._perceived(env, rng)), rng))
@@ -356,12 +369,27 @@ class Mixed(Driver):
     PARAMS = {"w_yielder": (1.0, 1.0), "w_pusher": (1.0, 1.0), "w_tom": (1.0, 1.0)}
     MEMBERS = (Yielder, Pusher, TheoryOfMind)
 
+    def __init__(self, params: dict | None = None):
+        super().__init__(params)
+        self._cdfs: dict[tuple, tuple] = {}     # the member draw's cumulative distribution per weights
+
     def reset(self, env, side, rng):
         super().reset(env, side, rng)
-        w = np.array([self.values["w_yielder"], self.values["w_pusher"], self.values["w_tom"]])
-        if w.sum() <= 0:
-            raise DriverError("driver 'mixed' needs a positive weight (w_yielder, w_pusher, w_tom)")
-        self.member = self.MEMBERS[int(rng.choice(3, p=w / w.sum()))]()
+        weights = (self.values["w_yielder"], self.values["w_pusher"], self.values["w_tom"])
+        cdf = self._cdfs.get(weights)
+        if cdf is None:
+            w = np.array(weights)
+            if w.sum() <= 0:
+                raise DriverError("driver 'mixed' needs a positive weight (w_yielder, w_pusher, w_tom)")
+            # rng.choice(3, p=w / w.sum())'s own cumulative distribution (cumsum, then divided by its last)
+            c = (w / w.sum()).cumsum()
+            c /= c[-1]
+            if len(self._cdfs) > 64:
+                self._cdfs.clear()
+            cdf = self._cdfs[weights] = tuple(c.tolist())
+        # rng.choice(3, p=...): one uniform, the first member whose cumulative probability exceeds it
+        u = rng.random()
+        self.member = self.MEMBERS[0 if u < cdf[0] else (1 if u < cdf[1] else 2)]()
         self.member.reset(env, side, rng)
         self._member_decide = self.member.decide
         self.values = {**self.values, **self.member.values}
@@ -417,7 +445,7 @@ class GridDriver(Driver):
 
     def reset(self, env, side, rng):
         self.side = side
-        self.values = {k: self.fixed.get(k, float(rng.uniform(*self.ranges[k]))) for k in self.ranges}
+        self.values = self._draw_values(rng)
         if self.grid is not env.grid and self.grid != env.grid:
             self.grid = env.grid
             self.policy = resolve_grid_player(self.spec, env.grid)
