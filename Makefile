@@ -5,7 +5,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 PIP    := $(PY) -m pip install --disable-pip-version-check -q -c constraints.txt
 
-.PHONY: demo test install install-test test-system clean
+.PHONY: demo test install install-test test-system bytecode clean
 
 # system packages of the browser, PostgreSQL and rerun-screenshot tests (Debian); installed once, skipped when
 # present
@@ -17,6 +17,12 @@ $(VENV)/.installed: pyproject.toml constraints.txt
 	$(PIP) -e .
 	touch $@
 
+# an editable install leaves the package uncompiled, and with PYTHONDONTWRITEBYTECODE set (as on this machine)
+# every command would compile narrow_road from source again (0.15-0.3 s of each start-up); a cache that exists is
+# read even then, so write it as a wheel install would (only stale files are recompiled: ~0.1 s when current)
+bytecode: install
+	@$(PY) -m compileall -q narrow_road >/dev/null
+
 $(VENV)/.installed-test: $(VENV)/.installed
 	$(PIP) -e '.[test]'
 	touch $@
@@ -24,7 +30,7 @@ $(VENV)/.installed-test: $(VENV)/.installed
 install: $(VENV)/.installed
 install-test: $(VENV)/.installed-test
 
-demo: install
+demo: install bytecode
 	$(VENV)/bin/narrow-road demo
 
 test-system:
@@ -37,7 +43,7 @@ test-system:
 	    || echo "warning: could not install $(TEST_SYSTEM_PKGS): those tests will skip"; \
 	else echo "note: $(TEST_SYSTEM_PKGS) missing and not root with apt-get: the browser / PostgreSQL / screenshot tests will skip"; fi
 
-test: install-test test-system
+test: install-test test-system bytecode
 	$(PY) -m pytest -n auto --dist loadfile
 
 clean:
