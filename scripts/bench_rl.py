@@ -37,6 +37,18 @@ Run: ``.venv/bin/python scripts/bench_rl.py [--steps 100000] [--ppo-steps 50000]
     0.97-1.18x, HumanSide-v0 default 1.71-3.48x.  Side by side with the step before this session's lean step
     (same harness, interleaved, load 9-14): laplace 1.8-2.7x faster, agent:careful 1.6-1.9x, study 2x,
     HumanSide-v0 1.3-1.5x.  The first block of each env's uniforms is drawn at ``reset`` (outside the timer).
+    Each native env is timed after ``WARMUP`` (30) untimed vector steps, CartPole's too: all envs start their
+    first episode at the reset, so the first episodes end together (a burst of resets a long run never sees;
+    study's quick row at 1,024 envs, 20 timed steps before gridvec2, read ~30% low from it); study is timed
+    over the full ``--native-steps`` now (it was a tenth, as mixed still is).
+    Measured (gridvec2, 2026-12-17, ``--native-only --quick --repeat 2``, two runs at load 6.5-9.8): at 1,024
+    envs laplace 4.40-4.64 M (1.17-1.27x CartPole's 3.66-3.77 M), agent:careful 9.1-9.6 M (2.48-2.55x),
+    study 3.26-3.45 M (0.89-0.91x), HumanSide-v0 default agents 5.8-8.4 M (1.60-2.22x); at 64 envs laplace
+    1.78-2.13x, agent:careful 2.78-2.99x, study 1.18-1.47x, HumanSide-v0 default 2.11-2.57x.  Side by side
+    with the step before gridvec2 (interleaved chunks of 10 steps, order rotated, the 10th percentile of the
+    per-step CPU time, two runs at load 6.6-7.3): laplace at 1,024 envs 330-345 vs 360-370 us (1.07-1.09x),
+    study 339-605 vs 355-619 us (1.02-1.05x; 1.11x in a quieter run), agent:careful unchanged (1.01-1.03x:
+    the harness's spread).
 
 Each env-steps rate is the best of ``--repeat`` timed runs (the machine is shared).
 ``--json [PATH]`` writes the rows (ids ``rl.*``, see ``scripts/benchjson.py``); ``--quick``: 20,000 steps per
@@ -127,14 +139,21 @@ def ppo_wall(env_id: str, steps: int, seed: int = 0) -> float:
     return dt
 
 
-def native_rate(make, num_envs: int, steps: int, n_actions: int, seed: int = 0) -> float:
-    """Env steps per CPU-second of a native vector env (``make()``), random actions drawn ahead."""
+WARMUP = 30       # untimed vector steps after reset in (c): past the first, synchronised episode ends
+
+
+def native_rate(make, num_envs: int, steps: int, n_actions: int, seed: int = 0, warmup: int = WARMUP) -> float:
+    """Env steps per CPU-second of a native vector env (``make()``), random actions drawn ahead, timed after
+    ``warmup`` untimed steps (every env starts its first episode at the reset, so the first episodes end
+    together: a burst of resets that a long run does not see)."""
     venv = make()
     calls = max(steps // num_envs, 20)
-    acts = np.random.default_rng(seed).integers(0, n_actions, size=(calls, num_envs))
+    acts = np.random.default_rng(seed).integers(0, n_actions, size=(calls + warmup, num_envs))
     venv.reset(seed=seed)
+    for a in acts[:warmup]:
+        venv.step(a)
     t0 = time.process_time()
-    for a in acts:
+    for a in acts[warmup:]:
         venv.step(a)
     dt = time.process_time() - t0
     venv.close()
@@ -158,13 +177,14 @@ def native_rows(steps: int, repeat: int) -> None:
         print(f"{'CartPole-v1 native vector':<34}{'-':<16}{N:>6}{cart:>14,.0f}{1.0:>12.2f}x")
         for label, humans in (("laplace (stochastic table)", laplace), ("agent:careful", "agent:careful"),
                               ("mixed", "mixed"), ("study (default)", None)):
-            st = steps if label[0] in "la" else max(steps // 10, 2000)
+            st = steps if label != "mixed" else max(steps // 10, 2000)        # mixed: ~50k steps/s
             r = best(native_rate, repeat, lambda: GridRoadVectorEnv(N, humans=humans), N, st, 4)
             print(f"{'GridRoad-v0 native vector':<34}{label[:15]:<16}{N:>6}{r:>14,.0f}{r / cart:>12.2f}x")
             benchjson.row(f"rl.native.{N}.{label.split()[0].replace(':', '-')}", f"GridRoad-v0 native vector env x{N:,}, humans "
                           f"{label}", r, "env steps/CPU-s", peer=cart, peer_name="CartPole-v1 native vector",
                           target=(">= 5000000" if N == 1024 else "ratio > 1") if label[0] in "la" else None)
-        r = best(native_rate, 1, lambda: GridRoadLoopVectorEnv(N, humans="agent:careful"), N, max(steps // 20, 2000), 4)
+        r = best(native_rate, 1, lambda: GridRoadLoopVectorEnv(N, humans="agent:careful"), N, max(steps // 20, 2000), 4,
+                 warmup=0)        # the loop forms: slow, no warm-up
         print(f"{'GridRoad-v0 old loop vector env':<34}{'agent:careful':<16}{N:>6}{r:>14,.0f}{r / cart:>12.2f}x")
         dflt = "study's 4 (dflt)"
         for label, agents in ((dflt, None), ("semi-careful", "semi-careful")):
@@ -174,7 +194,7 @@ def native_rows(steps: int, repeat: int) -> None:
                           f"HumanSide-v0 native vector env x{N:,}, agents {'the study four' if agents is None else agents}",
                           r, "env steps/CPU-s", peer=cart, peer_name="CartPole-v1 native vector")
         r = best(native_rate, 1, lambda: gym.vector.SyncVectorEnv([HumanSideEnv for _ in range(N)]), N,
-                 max(steps // 20, 2000), 4)
+                 max(steps // 20, 2000), 4, warmup=0)
         print(f"{'HumanSide-v0 SyncVectorEnv':<34}{dflt:<16}{N:>6}{r:>14,.0f}{r / cart:>12.2f}x")
 
 
