@@ -85,7 +85,7 @@ from narrow_road.scenario.kinematics import (_TINY, DIAGONAL, KP_HEADING, KP_LAT
                                              MAX_STEERING_ANGLE, MIN_SPEED, WIDTH, _atan, _tan, collide, steering)
 from narrow_road.scenario.env import NarrowRoadEnv
 
-_cos, _sin, _sqrt = math.cos, math.sin, math.sqrt
+_cos, _sin, _sqrt, _floor = math.cos, math.sin, math.sqrt, math.floor
 _INF = math.inf
 # A car whose target speed is 0 and whose speed has decayed below this [m/s] has stopped: its speed is 0.
 # The speed controller (acc = (0 - v) / tau_acc) shrinks v by a factor 5/6 a frame and never reaches 0 in
@@ -360,7 +360,9 @@ class FastRoadEnv(gym.Env):
         self._cost = self._rewards[0] * self.dt / cfg.grid_step
         self._goal_x = (cfg.goal_x(AGENT), cfg.goal_x(HUMAN))
         self._look = cfg.lookahead > 0 or cfg.view != "cells"
-        self._cell = cell_map(cfg).cell
+        cmap = cell_map(cfg)
+        self._cell = cmap.cell
+        self._segment, self._half_off = cmap.segment, cmap.half_off
         r = self.obs_ranges
         self._scale = [(lo, hi - lo) for lo, hi in (r["x"], r["y"], r["vx"], r["vy"])]
         self._scale_flat = tuple(v for pair in self._scale for v in pair)
@@ -391,6 +393,7 @@ class FastRoadEnv(gym.Env):
         # player keeps its per-board tables), as the engine keeps its policies
         if self._driver is None:
             self._driver = make_driver(c["driver"], c.get("driver_params") or {}, self.grid)
+            self._grid_source = f"grid:{getattr(self._driver, 'spec', '')}"    # a grid driver's decision record
         self.driver = self._driver
         ego_v = float(c["ego_cruise"] or cfg.speed_limit)
         ego = FastCar(road, cfg.start_x(AGENT), math.pi, ego_v, AGENT, "agent")
@@ -439,10 +442,29 @@ class FastRoadEnv(gym.Env):
         car moved - two cars standing - reuses the last step's)."""
         if self._still_step:                # nothing moved (the frames ran at the fixed point): the memo holds
             return self._memo_cells
-        key = self._scene_key()
+        a, h = self.cars
+        pa, ph = a.position, h.position
+        key = (pa[0], pa[1], ph[0], ph[1], a.heading, h.heading, a.speed, h.speed, a.arrived, h.arrived)
         if key != self._memo_key:
-            now = self._cells()
-            self._memo_key, self._memo_cells, self._memo_kin = key, (now, self._view_cells(now)), None
+            # _cells with CellMap.cell's column for a car on the road (y at most half the bay offset) inline
+            seg, last, half_off = self._segment, self._n_cols - 1, self._half_off
+            if a.arrived:
+                ca = self._goal_cells[AGENT]
+            elif pa[1] > half_off:
+                ca = self._cell(pa[0], pa[1])
+            else:
+                ca = _floor(pa[0] / seg)
+                ca = 0 if ca < 0 else (last if ca > last else ca)
+            if h.arrived:
+                ch = self._goal_cells[HUMAN]
+            elif ph[1] > half_off:
+                ch = self._cell(ph[0], ph[1])
+            else:
+                ch = _floor(ph[0] / seg)
+                ch = 0 if ch < 0 else (last if ch > last else ch)
+            now = (ca, ch)
+            self._memo_key, self._memo_kin = key, None
+            self._memo_cells = (now, (self._level_cells(now), None) if self._level else self._view_cells(now))
         return self._memo_cells
 
     def _cells(self) -> tuple[int, int]:
@@ -602,7 +624,7 @@ class FastRoadEnv(gym.Env):
                     "manoeuvre": int(m), "label": ACTION_NAMES[int(m)], "executed": int(h_exec),
                     "unavailable": bool(h_unav), "epoch": bool(epoch),
                     "values": None if vals is None else np.asarray(vals, dtype=float).tolist(),
-                    "source": f"grid:{driver.spec}", "time": float(self.time)}
+                    "source": self._grid_source, "time": float(self.time)}
             else:
                 m = driver.decide(self, self._rng)
                 h_exec, h_unav = hum_ctrl.apply(m)

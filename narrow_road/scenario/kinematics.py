@@ -33,6 +33,9 @@ MAX_STEERING_ANGLE = math.pi / 3
 _PI, _TWO_PI, _QUARTER = math.pi, 2 * math.pi, math.pi / 4
 _cos, _sin, _sqrt = math.cos, math.sin, math.sqrt
 _TINY = 1e-8          # below this asin(x) = tan(x) = atan(x) = x in float64, numpy and math alike
+_SIN_QUARTER_UP = 0.7072    # above sin(pi/4) = 0.70711 with room: asin of it is past pi/4
+_STEER_FULL = 0.6547        # above 0.65465 with room: atan(2 tan(asin c)) is past pi/3
+_np_arcsin, _np_tan, _np_arctan = np.arcsin, np.tan, np.arctan
 
 
 def _asin(x: float) -> float:
@@ -54,17 +57,28 @@ def steering(speed: float, heading: float, lateral: float, lane_heading: float) 
         return 0.0    # on the centre line, along it: every term below is a (signed) zero and the steer is 0.0
     nz = speed if abs(speed) > 1e-2 else (1e-2 if speed >= 0 else -1e-2)       # utils.not_zero
     c = -KP_LATERAL * lateral / nz
-    c = 1.0 if c > 1.0 else (-1.0 if c < -1.0 else c)
-    heading_cmd = math.asin(c) if -_TINY < c < _TINY else float(np.arcsin(c))
-    heading_ref = lane_heading + (_QUARTER if heading_cmd > _QUARTER else
-                                  (-_QUARTER if heading_cmd < -_QUARTER else heading_cmd))
+    # asin(c) beyond +-pi/4 is clipped to +-pi/4: where c is clearly past sin(pi/4) = 0.70711 (asin(0.7072) -
+    # pi/4 = 1e-4, far above any rounding) the clip's result is known without the asin
+    if c > _SIN_QUARTER_UP:
+        heading_ref = lane_heading + _QUARTER
+    elif c < -_SIN_QUARTER_UP:
+        heading_ref = lane_heading + -_QUARTER
+    else:
+        heading_cmd = math.asin(c) if -_TINY < c < _TINY else float(np.arcsin(c))
+        heading_ref = lane_heading + (_QUARTER if heading_cmd > _QUARTER else
+                                      (-_QUARTER if heading_cmd < -_QUARTER else heading_cmd))
     rate = KP_HEADING * (((heading_ref - heading) + _PI) % _TWO_PI - _PI)       # utils.wrap_to_pi
     c = LENGTH / 2 / nz * rate
-    c = 1.0 if c > 1.0 else (-1.0 if c < -1.0 else c)
+    # the steer atan(2 tan(asin c)) is clipped to +-pi/3 where |c| > 0.65465 (2 tan(asin c) = tan(pi/3)):
+    # past 0.6547 (5e-5 rad beyond the clip) the result is the clip's
+    if c > _STEER_FULL:
+        return MAX_STEERING_ANGLE
+    if c < -_STEER_FULL:
+        return -MAX_STEERING_ANGLE
     if -_TINY < c < _TINY:            # asin and tan of a tiny angle: the angle
         steer = _atan(2 * math.tan(math.asin(c)))
-    else:
-        steer = _atan(2 * float(np.tan(np.arcsin(c))))
+    else:                             # (2 tan(asin c) >= 2 |c| is not tiny: numpy's arctan, as _atan)
+        steer = float(_np_arctan(2 * _np_tan(_np_arcsin(c))))
     return MAX_STEERING_ANGLE if steer > MAX_STEERING_ANGLE else (
         -MAX_STEERING_ANGLE if steer < -MAX_STEERING_ANGLE else steer)
 
