@@ -239,14 +239,14 @@ def test_episode_draws_are_one_call_per_parameter_and_rng_choice_for_the_member(
 
 
 def test_perception_noise_is_the_draws_one_perception_at_a_time():
-    """Over more perceptions than one block of drawn noise (64): the gap times exp(normal(0, noise)) and the
+    """Over more perceptions than one block of drawn noise (128): the gap times exp(normal(0, noise)) and the
     closing speed plus normal(0, 2 noise), drawn in that order one perception after the other, as a
     generator that draws each when it is needed gives; another generator passed draws its own."""
     env, a, h = _placed("pusher", {"reaction": 0.0, "noise": 0.1})
     drv = env.driver
     clean = perceive(env, HUMAN)
     rng, ref = np.random.default_rng(3), np.random.default_rng(3)
-    for k in range(150):
+    for k in range(300):
         per = drv.perceived(env, rng)
         gap = clean.gap * float(np.exp(ref.normal(0, 0.1)))
         closing = clean.closing + float(ref.normal(0, 0.2))

@@ -119,7 +119,7 @@ def _bay_between(env, side: int, per: Perception) -> tuple[int, float]:
     return best, best_d
 
 
-_NOISE_BLOCK = 64      # noisy perceptions drawn ahead at a time (two standard normals each)
+_NOISE_BLOCK = 128     # noisy perceptions drawn ahead at a time (two standard normals each; most episodes: one block)
 
 
 class Driver:
@@ -159,15 +159,13 @@ class Driver:
 
     def _draw_values(self, rng: np.random.Generator) -> dict[str, float]:
         """This episode's parameters: the fixed ones, the others uniform in their ranges.  Every parameter
-        draws, fixed or not, in the ranges' order - as one ``rng.uniform`` over the ranges (the same numbers
-        as one call per parameter)."""
+        draws, fixed or not, in the ranges' order: ``rng.uniform(lo, hi)`` each, which is numpy's
+        ``lo + (hi - lo) * u`` of one ``rng.random()`` - here one ``rng.random(n)`` for all (the same numbers)."""
         ranges, fixed = self.ranges, self.fixed
         if not ranges:
             return {}
-        lo = np.array([r[0] for r in ranges.values()], dtype=float)
-        hi = np.array([r[1] for r in ranges.values()], dtype=float)
-        drawn = rng.uniform(lo, hi).tolist()
-        return {k: fixed.get(k, u) for k, u in zip(ranges, drawn)}
+        drawn = rng.random(len(ranges)).tolist()
+        return {k: fixed.get(k, lo + (hi - lo) * u) for (k, (lo, hi)), u in zip(ranges.items(), drawn)}
 
     def reset(self, env, side: int, rng: np.random.Generator) -> None:
         self.side = side
