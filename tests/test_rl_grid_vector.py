@@ -206,17 +206,18 @@ def test_a_deterministic_human_s_waits_read_from_one_table_equal_single_envs(mon
     assert GridRoadVectorEnv(2, beta=0.3, humans="agent:semi-careful")._parked is None   # fractional rewards
 
 
-@pytest.mark.parametrize("block", [8, 4096])
-def test_a_stochastic_table_human_s_waits_in_python_scalars_equal_single_envs(monkeypatch, block):
-    """The parked agent's wait with a stochastic table human, played in Python scalars from each game's
-    block of uniforms: many waits (the agent mostly advances), some reaching a short cap, blocks running out
-    mid-wait (a block of 8) or never (4,096), a reset with a gappy seed list: the single env's episodes."""
+@pytest.mark.parametrize("humans, block", [("laplace", 8), ("laplace", 4096), ("study", 8)])
+def test_a_stochastic_human_s_waits_in_python_scalars_equal_single_envs(monkeypatch, humans, block):
+    """The parked agent's wait with a stochastic table human or the default ensemble (study: each game's
+    class and step row), played in Python scalars from each game's block of uniforms: many waits (the agent
+    mostly advances), some reaching a short cap, blocks running out mid-wait (a block of 8) or never (4,096),
+    a reset with a gappy seed list: the single env's episodes."""
     n, kw = 16, dict(max_steps=11, beta=0.3)
-    ref = gym.vector.SyncVectorEnv([lambda: gym.make("narrow_road/GridRoad-v0", humans=_laplace(), **kw)
-                                    for _ in range(n)])
-    own = GridRoadVectorEnv(n, humans=_laplace(), **kw)
+    h = _laplace if humans == "laplace" else (lambda: None)
+    ref = gym.vector.SyncVectorEnv([lambda: gym.make("narrow_road/GridRoad-v0", humans=h(), **kw) for _ in range(n)])
+    own = GridRoadVectorEnv(n, humans=h(), **kw)
     own._block = block
-    assert own._wait_tab is not None
+    assert own._wait_tab is not None and own._mode == ("table" if humans == "laplace" else "ensemble")
     waits = []
     play = own._waits_table
     monkeypatch.setattr(own, "_waits_table", lambda P, jn, t, *a: (play(P, jn, t, *a), waits.extend(t[P].tolist())))

@@ -781,7 +781,8 @@ class GridRoadVectorEnv(GridVectorBase):
         # uniforms drawn ahead per env: many for a Markov human; few when resets draw from the generator too
         self._block = int(min(max(BLOCK, (1 << 21) // N), 8 * BLOCK))
         self._lean = self._lean_tables()
-        self._wait_tab = self._wait_rows() if self._lean is not None and "cum_rows" in self._lean else None
+        self._wait_tab = (self._wait_rows() if self._lean is not None and self._mode in ("table", "ensemble")
+                          and not self._lean["fold"] else None)
         self._alloc()
 
     def _lean_tables(self):
@@ -1022,9 +1023,10 @@ class GridRoadVectorEnv(GridVectorBase):
             oc[i] = o
 
     def _wait_rows(self) -> list:
-        """Per compact state (the stochastic table human's lean step): its three cumulative values (a tuple), then per
-        human's move the step with the agent staying - (next compact state, agent's and human's score
-        changes, reward, outcome code) - before the cap's last step and at it: :meth:`_waits_table`'s data."""
+        """Per compact state (the lean step of a stochastic table human or an ensemble): the human's part - its
+        three cumulative values (a tuple) or the state's place in the ensemble's tables - then per human's
+        move the step with the agent staying - (next compact state, agent's and human's score changes,
+        reward, outcome code) - before the cap's last step and at it: :meth:`_waits_table`'s data."""
         tb = self._lean
         R = tb["R"]
         k = (np.arange(2)[None, :, None] * tb["loff"] + np.arange(R)[:, None, None] * 16 + 4 * STAY
@@ -1033,29 +1035,40 @@ class GridRoadVectorEnv(GridVectorBase):
                 tb["scores"][:, 1].take(k).ravel().tolist(), tb["reward"].take(k).ravel().tolist(),
                 tb["code"].take(k).ravel().tolist()]
         steps = list(zip(*cols))                       # (R * 8) tuples, state-major
-        return [(c, tuple(steps[8 * r:8 * r + 4]), tuple(steps[8 * r + 4:8 * r + 8]))
-                for r, c in enumerate(tb["cum_rows"])]
+        human = tb["cum_rows"] if self._mode == "table" else tb["pos"].tolist()
+        return [(c, tuple(steps[8 * r:8 * r + 4]), tuple(steps[8 * r + 4:8 * r + 8])) for r, c in enumerate(human)]
 
     def _waits_table(self, P: np.ndarray, jn, t, sc, rew, oc) -> None:
-        """The parked agent's wait in the games ``P`` for a stochastic table human, in Python scalars (a few
-        games a step): each move from the game's next uniform (its block in :attr:`RowStreams._flat`) and
-        :meth:`_wait_rows` - the same draws and arithmetic as :meth:`_play_out` (the move is the number of
-        the state's sorted cumulative values below the uniform: ``bisect_left``)."""
+        """The parked agent's wait in the games ``P`` for a stochastic table human or an ensemble, in Python
+        scalars (a few games a step): each move from the game's next uniform (its block in
+        :attr:`RowStreams._flat`) and :meth:`_wait_rows` - the same draws and arithmetic as :meth:`_play_out`
+        (the move is the number of the state's sorted cumulative values below the uniform: ``bisect_left``;
+        an ensemble's from its game's class and step row, as :meth:`_wait_one` reads it)."""
         rows = self._wait_tab
         st = self.streams
         flat, at, K = st._flat, st.at, st.K
         last_t = self._last_t
+        ens = self._mode == "ensemble"
+        if ens:
+            cum, U, qoff = self._ens.cum, self._ens.U, self._qoff
         for i in P.tolist():
             r, ti, p = jn.item(i), t.item(i), at.item(i)
             a_s, h_s, rw = sc.item(i, 0), sc.item(i, 1), rew.item(i)
             end = (i + 1) * K
+            q = qoff.item(i) if ens else 0
             while True:
                 if p >= end:
                     at[i] = p
                     st._fill(i)
                     p = at.item(i)
-                cum, before, on = rows[r]
-                r, da, dh, dr, o = (on if ti >= last_t else before)[bisect_left(cum, flat.item(p))]
+                c, before, on = rows[r]
+                u = flat.item(p)
+                if ens:
+                    x = 4 * (ti * U + q + c)
+                    h = (cum.item(x) < u) + (cum.item(x + 1) < u) + (cum.item(x + 2) < u)
+                else:
+                    h = bisect_left(c, u)
+                r, da, dh, dr, o = (on if ti >= last_t else before)[h]
                 p += 1
                 ti += 1
                 a_s += da
