@@ -29,10 +29,11 @@ What is skipped and kept (exact: none of it changes a result):
   in one fused two-car loop (``_road_frames``: the ROAD command with its envelope, highway-env's steering
   inlined where its angles are tiny, ``clip_actions``, the bicycle, the impact, the collision test, the
   clock, costs, arrivals and clearance, every state and constant in locals, written back once); so does a
-  step in which one of the two stands parked in its bay (:func:`_parked`: its command is (0, 0) each frame
-  and nothing in the step changes its mode), and a step with one car left on the road in mode ROAD runs
-  the one-car version (``_solo_frames``); a car in a lateral move, braking in its bay, holding a return or
-  crashed goes through the per-car loop (:func:`_command`, :func:`_move`);
+  step in which one of the two is in its bay, standing (:func:`_parked`: its command is (0, 0) each frame)
+  or braking to its stop (:func:`_in_bay`: the BAY command's statements inline; neither changes mode within
+  the step), and a step with one car left on the road in mode ROAD runs the one-car version
+  (``_solo_frames``); a car in a lateral move, holding a return or driven by raw actions off the road goes
+  through the per-car loop (:func:`_command`, :func:`_move`);
 * in such a step, cars too far apart for either envelope to cap a speed or for the collision test to
   start within the step (bounded by ``|v| + max(a_max, b_max) T``, 1 m to spare) skip both;
 * a *fixed point* of the frame map - a frame in which neither car moved (speed 0, acceleration 0, steering
@@ -285,6 +286,13 @@ def _parked(ctrl: Controller, car: "FastCar") -> bool:
     no envelope), :func:`_move` leaves it where it is, and nothing within the step changes its mode."""
     return (ctrl.mode == BAY and car.speed == 0.0 and car.impact is None and ctrl.raw is None
             and not (ctrl.deferred and ctrl.envelope))
+
+
+def _in_bay(ctrl: Controller) -> bool:
+    """Whether the car of ``ctrl`` is in its bay (mode BAY, no raw action) and holds no return: its
+    :func:`_command` is then the BAY block alone (target 0, the bay's stop, no envelope, no mode change) in
+    every frame of the step; the fused loop states it (``bay_a`` / ``bay_b``)."""
+    return ctrl.mode == BAY and ctrl.raw is None and not (ctrl.deferred and ctrl.envelope)
 
 
 class FastCar:
@@ -697,7 +705,7 @@ class FastRoadEnv(gym.Env):
                 ma, mh = ego_ctrl.mode, hum_ctrl.mode
                 park_a = ma != ROAD and _parked(ego_ctrl, ego)
                 park_b = mh != ROAD and _parked(hum_ctrl, human)
-                if (ma == ROAD or park_a) and (mh == ROAD or park_b):
+                if (ma == ROAD or park_a or _in_bay(ego_ctrl)) and (mh == ROAD or park_b or _in_bay(hum_ctrl)):
                     f, t, sa, sh, mg, a_on, h_on, stop = self._road_frames(f, t, sa, sh, mg, park_a, park_b)
                     if stop:
                         f = frames
@@ -856,13 +864,29 @@ class FastRoadEnv(gym.Env):
         dir_a, dir_b = ego_ctrl.dir, hum_ctrl.dir
         tgt_a, tgt_b = ego.target_speed, human.target_speed
         brk_a, brk_b = ego_ctrl.braking, hum_ctrl.braking
-        cmd_a, cmd_b = raw_a is None and not park_a, raw_b is None and not park_b
-        if park_a:             # the command of a car standing in its bay (what _command gives it, every frame)
+        cmd_a = raw_a is None and not park_a and ego_ctrl.mode == ROAD
+        cmd_b = raw_b is None and not park_b and hum_ctrl.mode == ROAD
+        bay_a = raw_a is None and not park_a and not cmd_a         # in its bay, still moving (see _in_bay)
+        bay_b = raw_b is None and not park_b and not cmd_b
+        if park_a or bay_a:    # a car in its bay: target 0, no envelope (what _command gives it, every frame)
             acc_a = st_a = tgt_a = 0.0
             brk_a = env_a = False
-        if park_b:
+        if park_b or bay_b:
             acc_b = st_b = tgt_b = 0.0
             brk_b = env_b = False
+        if bay_a or bay_b:
+            road_len, half_off, exit_margin = float(self.scenario.road_length), ego_ctrl._half_off, p.exit_margin
+            boff = ego_ctrl._bay_offset
+        if bay_a:
+            bk_a, benv_a = ego_ctrl.bay, ego_ctrl.envelope
+            if bk_a >= 0:
+                stop0_a = ego_ctrl.stop_p(bk_a)
+                bp0_a, bp1_a = ego_ctrl._bays_p[bk_a]
+        if bay_b:
+            bk_b, benv_b = hum_ctrl.bay, hum_ctrl.envelope
+            if bk_b >= 0:
+                stop0_b = hum_ctrl.stop_p(bk_b)
+                bp0_b, bp1_b = hum_ctrl._bays_p[bk_b]
         # far apart, no envelope can cap a speed within this step and the collision test cannot start: each
         # car's speed stays within |v| + a T (|acceleration| <= max(a_max, b_max): the controller's clip, a
         # continuous action's scaling), so the gap closes by at most (|va| + |vb| + 2 a T) T over the step's
@@ -937,6 +961,29 @@ class FastRoadEnv(gym.Env):
                             st_a = steer_fn(va, ha, lat, lh_a)
                 else:
                     st_a = 0.0
+            elif bay_a:
+                # _command in mode BAY (no held return): target 0 and the bay's stop (bay_stop_p over the
+                # other car, progress), the speed rules, the steering towards the bay's centre line
+                p_me = xa if dir_a > 0 else road_len - xa
+                d = inf
+                if bk_a >= 0:
+                    stop = stop0_a
+                    if benv_a and yb > half_off:
+                        po = xb if dir_a > 0 else road_len - xb
+                        if po > p_me and bp0_a - length <= po <= bp1_a + length:
+                            stop = min(stop, po - (length + length) / 2 - margin - exit_margin)
+                    d = stop - p_me
+                if va < 0:
+                    va = 0.0
+                if 0.0 < va < stopped:
+                    va = 0.0
+                acc_a = (0.0 - va) / tau
+                acc_a = -b_max if acc_a < -b_max else (a_max if acc_a > a_max else acc_a)
+                if d < 0:
+                    acc_a = -b_max if va > 0 else 0.0
+                if va <= 0 and acc_a < 0:
+                    acc_a = 0.0
+                st_a = steer_fn(va, ha, dir_a * (ya - boff), lh_a) if va > 0.05 else 0.0
             if cmd_b:
                 v_t = vt0_b
                 if vb < 0:
@@ -988,6 +1035,29 @@ class FastRoadEnv(gym.Env):
                             st_b = steer_fn(vb, hb, lat, lh_b)
                 else:
                     st_b = 0.0
+            elif bay_b:
+                # _command in mode BAY (no held return): target 0 and the bay's stop (bay_stop_p over the
+                # other car, progress), the speed rules, the steering towards the bay's centre line
+                p_me = xb if dir_b > 0 else road_len - xb
+                d = inf
+                if bk_b >= 0:
+                    stop = stop0_b
+                    if benv_b and ya > half_off:
+                        po = xa if dir_b > 0 else road_len - xa
+                        if po > p_me and bp0_b - length <= po <= bp1_b + length:
+                            stop = min(stop, po - (length + length) / 2 - margin - exit_margin)
+                    d = stop - p_me
+                if vb < 0:
+                    vb = 0.0
+                if 0.0 < vb < stopped:
+                    vb = 0.0
+                acc_b = (0.0 - vb) / tau
+                acc_b = -b_max if acc_b < -b_max else (a_max if acc_b > a_max else acc_b)
+                if d < 0:
+                    acc_b = -b_max if vb > 0 else 0.0
+                if vb <= 0 and acc_b < 0:
+                    acc_b = 0.0
+                st_b = steer_fn(vb, hb, dir_b * (yb - boff), lh_b) if vb > 0.05 else 0.0
             # --- Road.step: both cars (Vehicle.step: clip_actions, the bicycle, the impact) ---
             ka = acc_a                                            # clip_actions
             if va > max_speed:
