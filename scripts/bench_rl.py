@@ -29,7 +29,9 @@ Run: ``.venv/bin/python scripts/bench_rl.py [--steps 100000] [--ppo-steps 50000]
     HumanSideVectorEnv`) against its default agents (the study's four, one drawn per episode) and one rule
     agent, beside ``SyncVectorEnv`` over its single envs.  Random actions (uniform over each env's 4
     actions; CartPole's 2) drawn ahead.
-    ``--native-only`` runs only (c).
+    ``--native-only`` runs only (c).  ``--against CHECKOUT`` runs only (c'): GridRoad-v0's native vector env of
+    this checkout beside another checkout's and CartPole's (laplace, agent:careful, study; 64 and 1,024
+    envs), interleaved in chunks of 10 steps with the order rotated, per-step CPU time's 10th percentile.
     Measured (gridvec, 2026-12-17, ``--native-only --quick --repeat 2``, two runs at load 9-12 on the shared
     2-core machine; steps per CPU-s, the ratio to CartPole in the same run): at 1,024 envs laplace 2.16-3.06 M
     (0.84-1.30x), agent:careful 5.1-9.7 M (2.66-3.07x), study 1.30-1.37 M (0.36-0.82x), HumanSide-v0 default
@@ -41,14 +43,15 @@ Run: ``.venv/bin/python scripts/bench_rl.py [--steps 100000] [--ppo-steps 50000]
     first episode at the reset, so the first episodes end together (a burst of resets a long run never sees;
     study's quick row at 1,024 envs, 20 timed steps before gridvec2, read ~30% low from it); study is timed
     over the full ``--native-steps`` now (it was a tenth, as mixed still is).
-    Measured (gridvec2, 2026-12-17, ``--native-only --quick --repeat 2``, two runs at load 6.5-9.8): at 1,024
-    envs laplace 4.40-4.64 M (1.17-1.27x CartPole's 3.66-3.77 M), agent:careful 9.1-9.6 M (2.48-2.55x),
-    study 3.26-3.45 M (0.89-0.91x), HumanSide-v0 default agents 5.8-8.4 M (1.60-2.22x); at 64 envs laplace
-    1.78-2.13x, agent:careful 2.78-2.99x, study 1.18-1.47x, HumanSide-v0 default 2.11-2.57x.  Side by side
-    with the step before gridvec2 (interleaved chunks of 10 steps, order rotated, the 10th percentile of the
-    per-step CPU time, two runs at load 6.6-7.3): laplace at 1,024 envs 330-345 vs 360-370 us (1.07-1.09x),
-    study 339-605 vs 355-619 us (1.02-1.05x; 1.11x in a quieter run), agent:careful unchanged (1.01-1.03x:
-    the harness's spread).
+    Measured (gridvec2, 2026-12-17, ``--native-only --quick --repeat 2``, four runs at load 3.6-9.8; 97 timed
+    steps at 1,024 envs, so a run's ratio moves by 30%): at 1,024 envs laplace 3.41-4.64 M (0.94-1.27x
+    CartPole's 3.63-3.82 M), agent:careful 8.1-9.6 M (2.13-2.55x), study 2.50-3.45 M (0.69-0.91x),
+    HumanSide-v0 default agents 5.8-8.8 M (1.60-2.43x); at 64 envs laplace 1.78-2.78x, agent:careful
+    2.78-4.92x, study 1.18-2.06x, HumanSide-v0 default 1.50-3.39x.  Side by side with the step before
+    gridvec2 (``--against``: interleaved chunks of 10 steps, order rotated, the 10th percentile of the
+    per-step CPU time, two runs at load 4.0-4.1): laplace at 1,024 envs 205-232 vs 220-248 us (1.07x; 4.42-4.99
+    M per CPU-s, 1.27x CartPole in the same runs), study 297 vs 321-328 us (1.08-1.10x; 0.89x CartPole),
+    agent:careful (its step unchanged) 1.03-1.04x: the harness's own bias.
 
 Each env-steps rate is the best of ``--repeat`` timed runs (the machine is shared).
 ``--json [PATH]`` writes the rows (ids ``rl.*``, see ``scripts/benchjson.py``); ``--quick``: 20,000 steps per
@@ -198,6 +201,53 @@ def native_rows(steps: int, repeat: int) -> None:
         print(f"{'HumanSide-v0 SyncVectorEnv':<34}{dflt:<16}{N:>6}{r:>14,.0f}{r / cart:>12.2f}x")
 
 
+def against_rows(checkout: str, rounds: int = 150, chunk: int = 10) -> None:
+    """GridRoad-v0's native vector env of this checkout beside another checkout's (its
+    ``narrow_road/rl/grid_vector.py``, loaded under another name; the rest of the package is this one's) and
+    CartPole's: chunks of ``chunk`` steps, the envs' order rotated every round so load and cache effects
+    fall on all alike; per env the 10th percentile and the median of the per-step CPU time."""
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    from narrow_road.grid.rules import GridConfig
+    from narrow_road.planning.agents import default_model
+    from narrow_road.rl.grid_vector import GridRoadVectorEnv
+    path = Path(checkout) / "narrow_road" / "rl" / "grid_vector.py"
+    if not path.is_file():
+        raise SystemExit(f"error: --against {checkout}: no {path}")
+    spec = importlib.util.spec_from_file_location("_grid_vector_against", path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod
+    spec.loader.exec_module(mod)
+    humans = {"laplace": default_model(GridConfig(), velocity=True), "agent:careful": "agent:careful",
+              "study": None}
+    print(f"(c') this checkout ('ours') beside {checkout} ('theirs'), per-step CPU time, {rounds} rounds of {chunk}")
+    for N in (64, 1024):
+        for label, h in humans.items():
+            envs = {"theirs": mod.GridRoadVectorEnv(N, humans=h), "ours": GridRoadVectorEnv(N, humans=h),
+                    "CartPole": gym.make_vec("CartPole-v1", num_envs=N, vectorization_mode="vector_entry_point")}
+            acts = np.random.default_rng(1).integers(0, 4, size=(WARMUP + rounds * chunk, N))
+            for k, e in envs.items():
+                e.reset(seed=0)
+                for a in acts[:WARMUP]:
+                    e.step(a % 2 if k == "CartPole" else a)
+            names, per = list(envs), {k: [] for k in envs}
+            for r in range(rounds):
+                for k in names[r % 3:] + names[:r % 3]:
+                    e, A = envs[k], acts[WARMUP + r * chunk:WARMUP + (r + 1) * chunk]
+                    t0 = time.process_time()
+                    for a in A:
+                        e.step(a % 2 if k == "CartPole" else a)
+                    per[k].append((time.process_time() - t0) / chunk * 1e6)
+            p10 = {k: float(np.percentile(v, 10)) for k, v in per.items()}
+            med = {k: float(np.median(v)) for k, v in per.items()}
+            print(f"{label:<14}{N:>6} envs  p10 us/step " + "  ".join(f"{k} {p10[k]:.1f}" for k in names)
+                  + "  (median " + " ".join(f"{med[k]:.1f}" for k in names) + f")  ours/theirs "
+                  f"{p10['theirs'] / p10['ours']:.2f}x  ours {N / p10['ours']:.2f} M/CPU-s = "
+                  f"{p10['CartPole'] / p10['ours']:.2f}x CartPole")
+
+
 def best(fn, repeat: int, *a, **kw) -> float:
     return max(fn(*a, **kw) for _ in range(repeat))
 
@@ -212,11 +262,15 @@ def main(argv=None):
     ap.add_argument("--no-ppo-peer", action="store_true", help="skip the FrozenLake PPO run")
     ap.add_argument("--native-only", action="store_true", help="only (c), the native vector envs")
     ap.add_argument("--native-steps", type=int, default=300_000, help="env steps per timed run in (c)")
+    ap.add_argument("--against", metavar="CHECKOUT", help="only (c'): GridRoad-v0's native vector env beside "
+                    "another checkout's (a git worktree of the old commit), interleaved")
     benchjson.add_arguments(ap)
     args = ap.parse_args(argv)
     if args.quick:
         args.steps, args.native_steps = min(args.steps, 20_000), min(args.native_steps, 100_000)
         args.ppo_steps = min(args.ppo_steps, 10_000)
+    if args.against:
+        return against_rows(args.against, rounds=60 if args.quick else 150)
     if args.native_only:
         return native_rows(args.native_steps, args.repeat)
 
