@@ -76,6 +76,7 @@ import io
 import json
 import os
 import pstats
+import resource
 import subprocess
 import sys
 import tarfile
@@ -156,6 +157,12 @@ def main():
     ap.add_argument("--ppo-runs", type=int, default=1, help="repeat the PPO rows (the spread is printed)")
     ap.add_argument("--ppo-only", action="store_true", help="only the PPO rows")
     ap.add_argument("--no-replay", action="store_true", help="skip the PPO rows on the replayed env (no env)")
+    ap.add_argument("--drive-only", action="store_true", help="only the drive / fidelity old-vs-new rows")
+    ap.add_argument("--drive-baseline", default=DRIVE_BASELINE, help="the tree drive / fidelity are compared with")
+    ap.add_argument("--drive-runs", type=int, default=2, help="runs per side of the drive old-vs-new rows")
+    ap.add_argument("--drive-vs-old-episodes", type=int, default=10_000,
+                    help="episodes per pair of the drive old-vs-new rows (not shortened by --quick)")
+    ap.add_argument("--no-drive-baseline", action="store_true", help="skip the drive old-vs-new rows")
     ap.add_argument("--batched-baseline", default=BATCHED_BASELINE,
                     help="git REF of the batched scene to compare with (default: before the car-major frame loop)")
     ap.add_argument("--baseline-runs", type=int, default=2, help="runs per side of the old-vs-new rows (best kept)")
@@ -166,8 +173,12 @@ def main():
     if args.quick:
         args.ppo_steps, args.drive_episodes = min(args.ppo_steps, 10_000), min(args.drive_episodes, 1000)
         args.batched_seconds, args.baseline_runs = min(args.batched_seconds, 1.0), 1
+        args.drive_runs = 1
     if args.baseline_only:
         batched_vs_baseline(args)
+        return
+    if args.drive_only:
+        drive_vs_baseline(args)
         return
     if args.ppo_only:
         ppo_rows(args)
@@ -193,6 +204,8 @@ def main():
         batched_rows(nr_sps, two_sps, two, args)
         if not args.no_baseline:
             batched_vs_baseline(args)
+        if not args.no_drive_baseline:
+            drive_vs_baseline(args)
     if not args.no_fast:
         fast_rows(nr_sps, args)
     wall = episode_wall(30.0)
@@ -325,6 +338,77 @@ def drive_rates(episodes: int) -> tuple[float, float]:
     t0 = time.perf_counter()
     drive("careful", "mixed", "passing-place", k, 0, engine="single")
     return b, k / (time.perf_counter() - t0)
+
+
+# main at the start of the stop-12 session, before drive / fidelity streamed their episodes through one batch
+DRIVE_BASELINE = "d41a375"
+DRIVE_DRIVERS = ("grid:study", "mixed", "pusher", "yielder")
+
+
+def _cli_run(tree: Path, argv: list[str]) -> tuple[float, float, str]:
+    """(child CPU seconds, wall seconds, stdout) of ``python -m narrow_road.cli ARGV`` on the package at
+    ``tree`` (a fresh interpreter: start-up included, as a user runs it)."""
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    w0 = time.perf_counter()
+    r = subprocess.run([sys.executable, "-m", "narrow_road.cli", *argv], env=env, cwd=tree, capture_output=True,
+                       text=True)
+    wall = time.perf_counter() - w0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if r.returncode:
+        raise SystemExit(f"narrow-road {' '.join(argv)} in {tree} failed: {r.stderr[-600:]}")
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return cpu, wall, r.stdout
+
+
+def drive_vs_baseline(args) -> None:
+    """``narrow-road drive --episodes N --json`` (careful vs each of DRIVE_DRIVERS on passing-place) and
+    ``narrow-road fidelity --episodes N --json`` (careful x pusher, yielder: two pairs) of this checkout beside
+    the package at ``--drive-baseline`` (exported with ``git archive``), each a fresh process, the two sides
+    alternating, ``--drive-runs`` runs (one with ``--quick``); CPU and wall seconds per pair (start-up
+    included), the spread of the runs, the load; the two sides' JSON must be byte-identical (the same rows).
+
+    Measured 2026-12-17 (this tree vs d41a375, 10,000 episodes, 2 runs): see the report of helper drive and
+    the speed table; the numbers at the session's end are in ``narrow_road/scenario/batched/drive.py``."""
+    N = args.drive_vs_old_episodes
+    with tempfile.TemporaryDirectory() as tmp:
+        base = Path(tmp)
+        try:
+            sha = _export_tree(args.drive_baseline, base)
+        except (OSError, subprocess.CalledProcessError) as e:
+            print(f"drive old vs new: no baseline tree ({e})")
+            return
+        cases = [(f"drive.{d.replace(':', '-')}", f"drive careful vs {d}", 1,
+                  ["drive", "--episodes", str(N), "--json", "--humans", d]) for d in DRIVE_DRIVERS]
+        cases.append(("fidelity", "fidelity careful x pusher, yielder (2 pairs)", 2,
+                      ["fidelity", "--episodes", str(N), "--json"]))
+        runs: dict = {}
+        loads = []
+        for k in range(max(1, args.drive_runs)):
+            for key, _, pairs, argv in cases:
+                outs = {}
+                sides = (("new", ROOT), ("old", base)) if k % 2 == 0 else (("old", base), ("new", ROOT))
+                for side, tree in sides:
+                    loads.append(os.getloadavg()[0])
+                    cpu, wall, out = _cli_run(tree, argv)
+                    runs.setdefault((key, side), []).append((cpu / pairs, wall / pairs))
+                    outs[side] = out
+                if outs["new"] != outs["old"]:
+                    raise SystemExit(f"{' '.join(argv)}: this tree's output differs from {sha}'s")
+    print(f"drive / fidelity, this checkout vs {args.drive_baseline} ({sha}), {N:,} episodes per pair, seconds "
+          f"per pair (start-up included; the same JSON), {args.drive_runs} alternating runs, "
+          f"load {min(loads):.1f}-{max(loads):.1f} on {os.cpu_count()} cores:")
+    for key, what, _, _ in cases:
+        new, old = runs[(key, "new")], runs[(key, "old")]
+        nc, oc = min(c for c, _ in new), min(c for c, _ in old)
+        nw, ow = min(w for _, w in new), min(w for _, w in old)
+        spread = lambda xs: f"{min(xs):.1f}-{max(xs):.1f}"  # noqa: E731
+        print(f"  {what:46s}: new CPU {spread([c for c, _ in new]):>10s} s wall {spread([w for _, w in new]):>10s} s   "
+              f"old CPU {spread([c for c, _ in old]):>10s} s wall {spread([w for _, w in old]):>10s} s   "
+              f"ratio {oc / nc:4.2f}x CPU, {ow / nw:4.2f}x wall   (target <= 5 s CPU)")
+        benchjson.row(f"scenario.drive-vs-old.{key}", f"{what}, {N:,} episodes per pair, CPU s per pair",
+                      nc, "CPU s", peer=oc, peer_name=f"drive @{args.drive_baseline}", better="lower",
+                      target="<= 5", wall=nw, peer_wall=ow, episodes=N)
 
 
 def decision_rate(engine: str, seconds: float, num_envs: int = 1) -> float:
