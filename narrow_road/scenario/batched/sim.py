@@ -62,6 +62,22 @@ try:        # the ufunc np.clip calls, without its Python wrappers (a few micros
 except ImportError:     # numpy < 2
     _clip = np.clip
 
+try:        # numpy's C count of nonzero elements: an any() / flatnonzero() without the Python wrappers (~10 us a call)
+    from numpy._core.multiarray import count_nonzero as _count_nonzero
+except ImportError:     # numpy < 2
+    _count_nonzero = np.count_nonzero
+
+
+def _any(a: np.ndarray) -> bool:
+    """a.any() (the same truth, a few microseconds cheaper: ~170 calls an env step)."""
+    return _count_nonzero(a) > 0
+
+
+def _nz(a: np.ndarray) -> np.ndarray:
+    """np.flatnonzero(a) of an array (the indices of its nonzero elements, flat and in order)."""
+    return a.reshape(-1).nonzero()[0]
+
+
 # highway-env's constants (Vehicle, ControlledVehicle; checked against highway-env in the tests)
 LENGTH, WIDTH = 5.0, 2.0
 DIAGONAL = math.sqrt(LENGTH ** 2 + WIDTH ** 2)
@@ -101,7 +117,7 @@ def _wrap_to_pi(x):
     y = x + np.pi
     b = 2 * np.pi
     out_of = ~((y > 0) & (y < b))
-    if out_of.any():
+    if _any(out_of):
         y[out_of] = y[out_of] % b
     return y - np.pi
 
@@ -308,7 +324,7 @@ class PolicyRunner:
             return self._act_indices(idx, vi, t, rngs, True)
         out = np.empty(len(idx), np.int64)
         for sel, drawn in ((ahead, True), (~ahead, False)):
-            if sel.any():
+            if _any(sel):
                 out[sel] = self._act_indices(idx[sel], vi[sel], t[sel], rngs, drawn)
         return out
 
@@ -410,7 +426,7 @@ class BatchPilot:
     def decide(self, mask: np.ndarray, rngs) -> tuple[np.ndarray, np.ndarray]:
         """(manoeuvre, epoch) for every env in ``mask`` (others: -1), asking the policy where needed."""
         act, epoch, key = self.pending(mask)
-        idx = np.flatnonzero(epoch)
+        idx = _nz(epoch)
         if len(idx):
             obs = self.scene.grid_obs(self.side, idx)
             a = self.runner.act(idx, *obs, rngs)
@@ -733,14 +749,14 @@ class BatchedScene:
             mixed = self._values(own, U[:, :K])
             w = mixed[:, [own[1].index(k) for k in _MIX_WEIGHTS]]
             tot = w.sum(axis=1)
-            if (tot <= 0).any():
+            if _any(tot <= 0):
                 raise DriverError("driver 'mixed' needs a positive weight (w_yielder, w_pusher, w_tom)")
             cdf = np.cumsum(w / tot[:, None], axis=1)   # Generator.choice(3, p=w / w.sum())
             cdf /= cdf[:, -1:]
             member = np.count_nonzero(cdf <= U[:, K:], axis=1)
             rows = []
             for j, kp in enumerate(plans):
-                sel = np.flatnonzero(member == j)
+                sel = _nz(member == j)
                 Um = np.empty((len(sel), len(kp[1])))
                 for q, k in enumerate(sel.tolist()):
                     Um[q] = rngs[il[k]].random(len(kp[1]))
@@ -888,18 +904,30 @@ class BatchedScene:
         return np.maximum(v * p.t_out + v * v / (2 * p.b_comf) + p.v_bay ** 2 / (2 * p.b_comf) + p.margin,
                           p.clear_min)
 
-    def road_clear(self, s: int, factor: float = 1.0) -> np.ndarray:
+    def road_clear(self, s: int, factor: float = 1.0, idx: np.ndarray | None = None) -> np.ndarray:
+        """Controller.road_clear for side s in every env, or in envs ``idx`` only (elementwise: the same
+        values; the callers need it for the few envs holding or deferring a move)."""
         o, d = 1 - s, _DIR[s]
-        dx = d * (self.x[:, o] - self.x[:, s])
+        X, Y, V, C, MODE, ARR = ((self.x, self.y, self.v, self.cos_h, self.mode, self.arrived) if idx is None else
+                                 (self.x[idx], self.y[idx], self.v[idx], self.cos_h[idx], self.mode[idx],
+                                  self.arrived[idx]))
+        dx = d * (X[:, o] - X[:, s])
         half = (LENGTH + LENGTH) / 2
-        in_bay = self.y[:, o] > self.half_off
-        other_mode = self.mode[:, o]
+        in_bay = Y[:, o] > self.half_off
+        other_mode = MODE[:, o]
         skip = (dx < -half - 1.0) | (in_bay & ((other_mode == BAY) | (other_mode == TO_BAY)))
         level = np.abs(dx) < half + 1.0
-        towards = -d * (self.v[:, o] * self.cos_h[:, o])
+        towards = -d * (V[:, o] * C[:, o])
         near = dx - half < factor * self.clear_distance(towards)
-        blocked = self._present(s) & ~skip & (level | near)
+        blocked = ~ARR[:, o] & ~skip & (level | near)
         return ~blocked
+
+    def _and_clear(self, mask: np.ndarray, s: int, factor: float = 1.0, negate: bool = False) -> None:
+        """mask &= road_clear(s, factor) (``negate``: &= ~road_clear), computed where mask holds only."""
+        i = _nz(mask)
+        if len(i):
+            c = self.road_clear(s, factor, i)
+            mask[i] = ~c if negate else c
 
     # --- decisions --------------------------------------------------------------------------------
     def apply(self, s: int, man: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -911,15 +939,15 @@ class BatchedScene:
         ok = mask & avail
         leaving = ((man == UP) & ((mode == TO_BAY) | (mode == BAY))) | ((man == ADVANCE) & (mode == TO_BAY))
         hold = ok & leaving & self.envelope[:, s]
-        if hold.any():
-            hold &= ~self.road_clear(s)
+        if _any(hold):
+            self._and_clear(hold, s, negate=True)
         rest = ok & ~hold
         c1 = rest & (man == DOWN) & (mode == ROAD)
         c2 = rest & ~c1 & (man == UP) & ((mode == TO_BAY) | (mode == BAY))
         c3 = rest & ~c1 & ~c2 & (man == DOWN) & (mode == TO_ROAD)
         c4 = rest & ~c1 & ~c2 & ~c3 & (man == STAY) & (mode == TO_ROAD) & (self.y[:, s] > self.half_off)
         c5 = rest & ~c1 & ~c2 & ~c3 & ~c4 & (man == ADVANCE) & (mode == TO_BAY)
-        if c1.any():
+        if _any(c1):
             self.bay[c1, s] = self._reach(s)[1][c1]
         self._avail = [None, None]
         new_mode = mode.copy()
@@ -952,7 +980,7 @@ class BatchedScene:
         """(rows of ``need`` (one per car of S) that have any True, as a row slice and the cars' slice), or
         None: a block of the controller runs only for the cars that need it (elementwise, so the same bits)."""
         k = need.shape[0]
-        hit = [r for r in range(k) if need[r].any()]
+        hit = [r for r in range(k) if _any(need[r])]
         if not hit:
             return None
         if len(hit) == k:
@@ -1010,7 +1038,7 @@ class BatchedScene:
         else:
             S = slice(0, 2)
         M = on[S]
-        if not M.any():
+        if not _any(M):
             return
         sides, O = self._sides(S)
         N = self.n
@@ -1020,7 +1048,7 @@ class BatchedScene:
         flat = lambda a: a.reshape(-1)                 # noqa: E731  (the (cars, N) rows, C-contiguous)
         # the cars of S on the road that are not in the road mode, by flat index into (cars, N)
         off_road = M & (mode != ROAD)
-        nr = np.flatnonzero(off_road) if off_road.any() else None
+        nr = _nz(off_road) if _any(off_road) else None
         if nr is not None:                          # a lateral move's end
             md, yr = flat(mode)[nr], flat(y)[nr]
             to_bay_done = (md == TO_BAY) & (np.abs(yr - cfg.bay_offset) < p.lateral_tol)
@@ -1030,22 +1058,22 @@ class BatchedScene:
             flat(mode)[nr] = md
             flat(self.bay.T[S])[nr[to_road_done]] = -1
         env = M & self.envelope.T[S]
-        env_any = env.any()
+        env_any = _any(env)
         man = self.man.T[S]
         v_other = V[O].copy() if len(sides) == 2 else V[O]     # the other car's speed as each command saw it
         # car after car: the envelope's deferred moves (reading the other car's mode and speed as the
         # single env leaves them; only a car off the road mode has one), this car's mode, its reversing clip
         for r, s in enumerate(sides.tolist()):
-            if env_any and nr is not None and off_road[r].any() and env[r].any():
+            if env_any and nr is not None and _any(off_road[r]) and _any(env[r]):
                 e, mr = env[r], mode[r]
                 dfr = self.deferred.T[s]
                 held = dfr & ((mr == BAY) | (mr == TO_BAY))
                 a = e & held
-                if a.any():
-                    a &= self.road_clear(s)
+                if _any(a):
+                    self._and_clear(a, s)
                 b = e & ~held & (mr == TO_ROAD) & (y[r] > self.half_off) & ((man[r] == UP) | (man[r] == ADVANCE))
-                if b.any():
-                    b &= ~self.road_clear(s, 0.5)
+                if _any(b):
+                    self._and_clear(b, s, 0.5, negate=True)
                 np.copyto(mr, TO_ROAD, where=a)
                 np.copyto(dfr, False, where=a)
                 np.copyto(mr, TO_BAY, where=b)
@@ -1053,7 +1081,7 @@ class BatchedScene:
             if nr is not None:
                 MODE[s] = mode[r]
             neg = M[r] & (V[s] < 0)
-            if neg.any():
+            if _any(neg):
                 np.copyto(V[s], 0.0, where=neg)
         if len(sides) == 2:
             v_other[1] = V[AGENT]                  # the oncoming car's command ran after the ego's clip
@@ -1073,11 +1101,14 @@ class BatchedScene:
                                    np.where(in_bay_r, 0.0, np.where(go_r, vb, p.v_creep))))
             bay_r = flat(self.bay.T[S])[nr]
             lr = (md != ROAD) & (bay_r >= 0)
-            if self.K and lr.any():
+            if self.K and _any(lr):
                 car = sides[nr // N]
                 env_i = nr % N
                 kk = np.maximum(bay_r, 0)
-                stop = np.where(to_bay_r | in_bay_r, self._bay_stop_at(car, env_i, kk), self.stop_p[car, kk])
+                stop = self.stop_p[car, kk]             # a bay's stop point: computed for the cars at it only
+                at = _nz(to_bay_r | in_bay_r)
+                if len(at):
+                    stop[at] = self._bay_stop_at(car[at], env_i[at], kk[at])
                 x_me = self.x[env_i, car]
                 dd = stop - np.where(self._dir2[car, 0] > 0, x_me, self.L - x_me)
                 to_road = md == TO_ROAD
@@ -1116,20 +1147,20 @@ class BatchedScene:
                 brk = np.zeros(M.shape, bool)
                 brk[R] = b
                 stop_b = b & (gap < p.margin)
-                if stop_b.any():
+                if _any(stop_b):
                     if stop_now is None:
                         stop_now = np.zeros(M.shape, bool)
                     stop_now[R] |= stop_b
         np.copyto(self.braking.T[S], False if brk is None else brk, where=M)
         acc = _clip((v_t - speed) / p.tau_acc, -p.b_max, p.a_max)
-        if stop_now is not None and stop_now.any():
+        if stop_now is not None and _any(stop_now):
             acc = np.where(stop_now, np.where(speed > 0, -p.b_max, 0.0), acc)
         np.copyto(acc, 0.0, where=(speed <= 0) & (acc < 0))
         # highway-env's steering_control towards the target lane (road or bay lane of my direction); a car
         # on its lane's centre line with the lane's heading steers 0 (the formulas give a zero there), so
         # the formulas run for the others only
         h, h_lane, sgn = self.h.T[S], self._h_lane2[S], self._dir2[S]
-        if lat_nr is not None and lat_nr.any():
+        if lat_nr is not None and _any(lat_nr):
             y0 = np.zeros(M.shape)
             flat(y0)[nr[lat_nr]] = cfg.bay_offset
             on_line = y == y0
@@ -1138,8 +1169,8 @@ class BatchedScene:
             on_line = y == 0.0
         steering = M & (speed > 0.05) & ~(on_line & (h == h_lane))
         steer = np.zeros(M.shape)
-        if steering.any():
-            i = np.flatnonzero(steering)
+        if _any(steering):
+            i = _nz(steering)
             sgn_i = np.take(self._sgn_flat[S].reshape(-1), i)
             lane_i = np.take(self._lane_flat[S].reshape(-1), i)
             y_i = flat(y)[i] if y0 is None else flat(y)[i] - flat(y0)[i]
@@ -1163,7 +1194,7 @@ class BatchedScene:
         steer = self.steer.T
         turning = on & (steer != 0)
         cos_hb, sin_hb = self.cos_h.T, self.sin_h.T
-        i = np.flatnonzero(turning) if turning.any() else None
+        i = _nz(turning) if _any(turning) else None
         if i is not None:
             flat = lambda a: a.reshape(-1)             # noqa: E731  ((2, N) views of car-major storage)
             beta_i = np.arctan(1 / 2 * np.tan(flat(steer)[i]))
@@ -1175,7 +1206,7 @@ class BatchedScene:
         ny = Y + V * sin_hb * dt
         HI = self.has_impact.T
         imp = on & HI
-        if imp.any():
+        if _any(imp):
             IMP = self.impact.transpose(1, 2, 0)            # (car, xy, N)
             nx = np.where(imp, nx + IMP[:, 0], nx)
             ny = np.where(imp, ny + IMP[:, 1], ny)
@@ -1209,7 +1240,7 @@ class BatchedScene:
         dx = self.x[:, HUMAN] - self.x[:, AGENT]
         dy = self.y[:, HUMAN] - self.y[:, AGENT]
         near = m & ~(np.sqrt(dx * dx + dy * dy) > (DIAGONAL + DIAGONAL) / 2 + self.v[:, AGENT] * dt)
-        idx = np.flatnonzero(near)
+        idx = _nz(near)
         if len(idx) == 0:
             return
         P = self._polygons(idx)                                           # (M, 8, 2): both polygons' corners
@@ -1233,7 +1264,7 @@ class BatchedScene:
         max_a2 = np.where(vp < 0, max_a, max_a + vp)
         dist = interval(min_a2, max_a2, min_b, max_b)
         will = ~(dist > 0).any(1)
-        if will.any():
+        if _any(will):
             j = np.argmin(np.abs(dist), axis=1)
             r = np.arange(len(idx))
             md = np.abs(dist[r, j])
@@ -1257,13 +1288,13 @@ class BatchedScene:
         fa = run.copy()
         self._avail = [None, None]
         for _ in range(self.frames):
-            if not fa.any():
+            if not _any(fa):
                 break
             on = fa & ~ARR                                   # (2, N): the cars on the road
             self._command(on)
             self._kinematics(on)
             both = on[AGENT] & on[HUMAN]
-            if both.any():
+            if _any(both):
                 self._collisions(both)
             np.copyto(self.time, self.time + dt, where=fa)      # (a masked ufunc is slower than a masked copy)
             np.copyto(SCORES, SCORES + cost, where=on)
@@ -1271,14 +1302,14 @@ class BatchedScene:
             np.less_equal(X[AGENT], goal[AGENT], out=reached[AGENT])
             np.greater_equal(X[HUMAN], goal[HUMAN], out=reached[HUMAN])
             arr = on & reached & ~CRASHED
-            if arr.any():
+            if _any(arr):
                 np.copyto(ARR, True, where=arr)
                 np.copyto(self.arrival_time.T, self.time, where=arr)
                 np.add(SCORES, arrive_r, out=SCORES, where=arr)
                 for s in (AGENT, HUMAN):
                     self.first[arr[s] & (self.first == 0)] = s + 1
             both = fa & ~ARR[AGENT] & ~ARR[HUMAN]
-            if both.any():
+            if _any(both):
                 # the clearance is at least its x part, so only envs whose x part is below their minimum
                 # gap can lower it (the others' minimum(min_gap, clearance) is min_gap)
                 both &= np.abs(X[AGENT] - X[HUMAN]) - LENGTH < self.min_gap
@@ -1286,10 +1317,10 @@ class BatchedScene:
                 if k > self.n // 4:
                     self.min_gap = np.where(both, np.minimum(self.min_gap, self.clearance()), self.min_gap)
                 elif k:
-                    r = np.flatnonzero(both)
+                    r = _nz(both)
                     self.min_gap[r] = np.minimum(self.min_gap[r], self.clearance(r))
             crash = fa & (CRASHED[AGENT] | CRASHED[HUMAN])
-            if crash.any():
+            if _any(crash):
                 self.crashed[crash] = True
                 np.add(SCORES, crash_r, out=SCORES, where=crash & ~ARR)
             fa &= ~crash & ~(ARR[AGENT] & ARR[HUMAN])
@@ -1307,7 +1338,7 @@ class BatchedScene:
         col = _clip(np.floor(x / cfg.segment), 0, n - 1).astype(np.int64)
         out = col.copy()
         pulled = y > self.half_off
-        if pulled.any() and self.K:
+        if _any(pulled) and self.K:
             best = np.full(x.shape, -1, np.int64)
             dist = np.full(x.shape, np.inf)
             for k, (b0, ln) in enumerate(cfg.bays):
@@ -1319,7 +1350,7 @@ class BatchedScene:
             for k in range(self.K):
                 bc = self.bay_cols[k]
                 sel = pulled & (best == k)
-                if sel.any() and len(bc):
+                if _any(sel) and len(bc):
                     c = bc[np.argmin(np.abs(bc[None, :] - col[sel][:, None]), axis=1)]
                     out[sel] = n + c
         return out
@@ -1357,15 +1388,15 @@ class BatchedScene:
                 j = 1 - i
                 ni, nj = now[:, i], now[:, j]
                 lvl = ~ARR[:, i] & (ni < n) & ~ARR[:, j] & (ni % n == nj % n)
-                if lvl.any():
-                    r = np.flatnonzero(lvl)
+                if _any(lvl):
+                    r = _nz(lvl)
                     d = 1 if i == HUMAN else -1
                     cj = nj[r] % n
                     dxl = d * (X[r, j] - X[r, i])
                     out[r, i] = np.where(np.abs(dxl) >= half, _clip(np.where(dxl > 0, cj - d, cj + d), 0, n - 1),
                                          ni[r])
         if not inside.all():
-            r = np.flatnonzero(~inside.all(axis=1))
+            r = _nz(~inside.all(axis=1))
             out[r] = self._view_cells(now[r], tuple(a[r] for a in (X, Y, V, COS, ARR)))
         return out
 
@@ -1453,7 +1484,7 @@ class BatchedScene:
         cur = np.take(ring, self._ring_base + (self.count - 1) % L).view(np.int64).reshape(self.n, 2)
         prev = np.take(ring, self._ring_base + self.count % L).view(np.int64).reshape(self.n, 2)
         young = self.count <= self.lag
-        if young.any():
+        if _any(young):
             prev[young] = NONE
         cur.flags.writeable = False
         prev.flags.writeable = False
@@ -1519,8 +1550,8 @@ class BatchedScene:
         # noise (the single env draws two normals per perception while the other is present)
         noise = self.dv["noise"]
         nz = m & (noise > 0) & present
-        if nz.any():
-            r = np.flatnonzero(nz)
+        if _any(nz):
+            r = _nz(nz)
             at = r * self.zs.shape[1] + self.zi[r]          # flat positions in the noise blocks
             z1 = np.take(self.zs.reshape(-1), at)
             z2 = np.take(self.zs.reshape(-1), at + 1)
@@ -1540,7 +1571,7 @@ class BatchedScene:
     def _perceived(self, m: np.ndarray) -> dict:
         per = self._perceive(m)
         Lm = self.mem_len
-        r = np.flatnonzero(m)
+        r = _nz(m)
         vec = np.stack([np.asarray(per[k], float) for k in self._MEM], axis=1)
         rows = self.mem.reshape(-1, len(self._MEM))        # (N * Lm, 13): each env's ring, flat
         rows[r * Lm + self.mem_count[r] % Lm] = vec[r]
@@ -1551,7 +1582,7 @@ class BatchedScene:
         same = (old_i == k - 1)
         o = {name: old[:, j] for j, name in enumerate(self._MEM)}
         use_old = m & ~same & (o["present"] > 0.5)
-        if not use_old.any():
+        if not _any(use_old):
             return per
         moved = per["my_p"] - o["my_p"]
         gap = o["gap"] - moved
@@ -1617,7 +1648,7 @@ class BatchedScene:
         kind = self.kind
         tom = m & (kind == KIND_TOM)
         push_mask = kind == KIND_PUSHER
-        if tom.any():
+        if _any(tom):
             lim = self.cfg.speed_limit
             look = tom & per["present"] & ~per["passed"]
             ev = np.zeros(self.n)
@@ -1631,7 +1662,7 @@ class BatchedScene:
             push_mask = push_mask | (tom & ~moving & (belief > self.dv["threshold"]))
         yield_m = m & ~push_mask
         a_push = self._push(per)
-        a_yield = self._yield(per, yield_m) if yield_m.any() else a_push
+        a_yield = self._yield(per, yield_m) if _any(yield_m) else a_push
         return np.where(push_mask, a_push, a_yield)
 
     # --- step -------------------------------------------------------------------------------------
@@ -1650,7 +1681,7 @@ class BatchedScene:
             self.raw[run, 0] = acc[run]
             self.raw[run, 1] = (u[:, 1] * MAX_STEERING_ANGLE)[run]
         h_on = run & ~self.arrived[:, HUMAN]
-        if h_on.any():
+        if _any(h_on):
             if self.grid_driver:
                 m, _ = self.human_pilot.decide(h_on, self.rngs)
             else:
@@ -1660,7 +1691,7 @@ class BatchedScene:
         before = self.scores[:, AGENT].copy()
         self._frames(run)
         self.steps[run] += 1
-        self._ab_update(np.flatnonzero(run))
+        self._ab_update(_nz(run))
         term = run & (self.crashed | self.arrived.all(1))
         trunc = run & ~term & (self.time >= self.cfg.time_limit - 1e-9)
         self.outcome[term] = np.where(self.crashed[term], OUT_COLLISION, OUT_PASSED)
@@ -1686,7 +1717,7 @@ class BatchedScene:
         k[..., 4] = _clip(2.0 * (self.v * sn - -vmax) / (vmax - -vmax) - 1.0, -1.0, 1.0)
         k[..., 5], k[..., 6] = c, sn
         arr = self.arrived
-        if arr.any():
+        if _any(arr):
             k[arr] = 0.0
         return k
 
