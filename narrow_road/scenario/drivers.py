@@ -321,7 +321,8 @@ class TheoryOfMind(Driver):
 
     def reset(self, env, side, rng):
         super().reset(env, side, rng)
-        p = float(np.clip(self.values["prior"], 1e-3, 1 - 1e-3))
+        prior = self.values["prior"]
+        p = 1e-3 if prior < 1e-3 else (1 - 1e-3 if prior > 1 - 1e-3 else prior)     # np.clip for a float
         self.logit = float(np.log(p / (1 - p)))
         self.pushing = None
         self._belief_at = None      # the logit self._belief was computed for (the belief changes with it only)

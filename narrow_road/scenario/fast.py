@@ -638,9 +638,9 @@ class FastRoadEnv(gym.Env):
                 h_exec, h_unav = hum_ctrl.apply(m)
                 d = self.decisions[HUMAN]
                 if d is None or d["time"] != self.time:
-                    self.note_decision(HUMAN, m, True, None, driver.name)
-                    d = self.decisions[HUMAN]
-                d["executed"], d["unavailable"] = int(h_exec), bool(h_unav)
+                    self.note_decision(HUMAN, m, True, None, driver.name, h_exec, h_unav)
+                else:
+                    d["executed"], d["unavailable"] = int(h_exec), bool(h_unav)
         self._last_exec = (executed, unavailable)
         self._simulate_frames()
         self.steps += 1
