@@ -101,53 +101,86 @@ def bicycle(x: float, y: float, heading: float, speed: float, acc: float, steer:
             heading + speed * _sin(beta) / (LENGTH / 2) * dt, speed + acc * dt)
 
 
-def _corners(x: float, y: float, h: float):
-    c, s = _cos(h), _sin(h)
-    out = []
-    for px, py in ((-LENGTH / 2, -WIDTH / 2), (-LENGTH / 2, WIDTH / 2), (LENGTH / 2, WIDTH / 2),
-                   (LENGTH / 2, -WIDTH / 2)):
-        out.append((c * px + -s * py + x, s * px + c * py + y))
-    return out
-
-
 def collide(xa: float, ya: float, ha: float, va: float, xb: float, yb: float, hb: float, vb: float, dt: float):
     """``a.handle_collisions(b, dt)`` of two cars: (intersecting, will_intersect, (tx, ty)) - the impact
-    transition of ``a`` is ``t / 2``, of ``b`` ``-t / 2`` when ``will_intersect``."""
+    transition of ``a`` is ``t / 2``, of ``b`` ``-t / 2`` when ``will_intersect``.  (The separating-axis
+    test of ``utils.are_polygons_intersecting`` over the 8 edge normals, unrolled: the same products, sums
+    and comparisons in the same order, so the same floats.)"""
     dx, dy = xb - xa, yb - ya
     if _sqrt(dx * dx + dy * dy) > (DIAGONAL + DIAGONAL) / 2 + va * dt:
         return False, False, None
-    A, B = _corners(xa, ya, ha), _corners(xb, yb, hb)
-    ca, sa, cb, sb = _cos(ha), _sin(ha), _cos(hb), _sin(hb)
-    rx = va * ca * dt - vb * cb * dt
-    ry = va * sa * dt - vb * sb * dt
+    hl, hw = LENGTH / 2, WIDTH / 2
+    c, s = _cos(ha), _sin(ha)
+    a0x, a0y = c * -hl + -s * -hw + xa, s * -hl + c * -hw + ya           # the corners (highway-env's polygon)
+    a1x, a1y = c * -hl + -s * hw + xa, s * -hl + c * hw + ya
+    a2x, a2y = c * hl + -s * hw + xa, s * hl + c * hw + ya
+    a3x, a3y = c * hl + -s * -hw + xa, s * hl + c * -hw + ya
+    ca, sa = c, s
+    c, s = _cos(hb), _sin(hb)
+    b0x, b0y = c * -hl + -s * -hw + xb, s * -hl + c * -hw + yb
+    b1x, b1y = c * -hl + -s * hw + xb, s * -hl + c * hw + yb
+    b2x, b2y = c * hl + -s * hw + xb, s * hl + c * hw + yb
+    b3x, b3y = c * hl + -s * -hw + xb, s * hl + c * -hw + yb
+    rx = va * ca * dt - vb * c * dt
+    ry = va * sa * dt - vb * s * dt
     intersecting = will = True
     min_distance, axis = math.inf, None
-    for P in (A, B):
-        for k in range(4):
-            p1, p2 = P[k], P[(k + 1) % 4]
-            n0, n1 = -p2[1] + p1[1], p2[0] - p1[0]
-            norm = _sqrt(n0 * n0 + n1 * n1)
-            n0, n1 = n0 / norm, n1 / norm
-            pa = [p[0] * n0 + p[1] * n1 for p in A]
-            pb = [p[0] * n0 + p[1] * n1 for p in B]
-            min_a, max_a, min_b, max_b = min(pa), max(pa), min(pb), max(pb)
-            if (min_b - max_a if min_a < min_b else min_a - max_b) > 0:
-                intersecting = False
-            vp = n0 * rx + n1 * ry
-            if vp < 0:
-                min_a += vp
-            else:
-                max_a += vp
-            dist = min_b - max_a if min_a < min_b else min_a - max_b
-            if dist > 0:
-                will = False
-            if not intersecting and not will:
-                return False, False, None
-            if abs(dist) < min_distance:
-                min_distance = abs(dist)
-                cdx = (A[0][0] + A[1][0] + A[2][0] + A[3][0]) / 4 - (B[0][0] + B[1][0] + B[2][0] + B[3][0]) / 4
-                cdy = (A[0][1] + A[1][1] + A[2][1] + A[3][1]) / 4 - (B[0][1] + B[1][1] + B[2][1] + B[3][1]) / 4
-                axis = (n0, n1) if cdx * n0 + cdy * n1 > 0 else (-n0, -n1)
+    for p1x, p1y, p2x, p2y in ((a0x, a0y, a1x, a1y), (a1x, a1y, a2x, a2y), (a2x, a2y, a3x, a3y),
+                               (a3x, a3y, a0x, a0y), (b0x, b0y, b1x, b1y), (b1x, b1y, b2x, b2y),
+                               (b2x, b2y, b3x, b3y), (b3x, b3y, b0x, b0y)):
+        n0, n1 = -p2y + p1y, p2x - p1x
+        norm = _sqrt(n0 * n0 + n1 * n1)
+        n0, n1 = n0 / norm, n1 / norm
+        # min / max of the corners' projections (the first extreme, as min() / max() of the list)
+        min_a = max_a = a0x * n0 + a0y * n1
+        q = a1x * n0 + a1y * n1
+        if q < min_a:
+            min_a = q
+        if q > max_a:
+            max_a = q
+        q = a2x * n0 + a2y * n1
+        if q < min_a:
+            min_a = q
+        if q > max_a:
+            max_a = q
+        q = a3x * n0 + a3y * n1
+        if q < min_a:
+            min_a = q
+        if q > max_a:
+            max_a = q
+        min_b = max_b = b0x * n0 + b0y * n1
+        q = b1x * n0 + b1y * n1
+        if q < min_b:
+            min_b = q
+        if q > max_b:
+            max_b = q
+        q = b2x * n0 + b2y * n1
+        if q < min_b:
+            min_b = q
+        if q > max_b:
+            max_b = q
+        q = b3x * n0 + b3y * n1
+        if q < min_b:
+            min_b = q
+        if q > max_b:
+            max_b = q
+        if (min_b - max_a if min_a < min_b else min_a - max_b) > 0:
+            intersecting = False
+        vp = n0 * rx + n1 * ry
+        if vp < 0:
+            min_a += vp
+        else:
+            max_a += vp
+        dist = min_b - max_a if min_a < min_b else min_a - max_b
+        if dist > 0:
+            will = False
+        if not intersecting and not will:
+            return False, False, None
+        if abs(dist) < min_distance:
+            min_distance = abs(dist)
+            cdx = (a0x + a1x + a2x + a3x) / 4 - (b0x + b1x + b2x + b3x) / 4
+            cdy = (a0y + a1y + a2y + a3y) / 4 - (b0y + b1y + b2y + b3y) / 4
+            axis = (n0, n1) if cdx * n0 + cdy * n1 > 0 else (-n0, -n1)
     return intersecting, will, ((min_distance * axis[0], min_distance * axis[1]) if will else None)
 
 
