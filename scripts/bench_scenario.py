@@ -368,8 +368,14 @@ def drive_vs_baseline(args) -> None:
     alternating, ``--drive-runs`` runs (one with ``--quick``); CPU and wall seconds per pair (start-up
     included), the spread of the runs, the load; the two sides' JSON must be byte-identical (the same rows).
 
-    Measured 2026-12-17 (this tree vs d41a375, 10,000 episodes, 2 runs): see the report of helper drive and
-    the speed table; the numbers at the session's end are in ``narrow_road/scenario/batched/drive.py``."""
+    Measured 2026-12-17 08:21-08:26 UTC, c06dc14 vs d41a375, 10,000 episodes per pair, 2 alternating runs,
+    load 2.5-3.3 (CPU s per pair, start-up included, min-max of the runs; old / new per CPU-s of the best
+    runs): careful vs grid:study 4.9-9.3 s (old 17.9-33.1 s, 3.63x; wall 5.5-14.9 vs 30.2-50.9 s), vs mixed
+    4.5-7.3 (10.6-17.6, 2.33x), vs pusher 3.6-4.9 (7.2-9.9, 1.99x), vs yielder 4.6-5.5 (9.3-9.4, 2.04x);
+    fidelity per pair 3.8-4.0 (4.9-6.5, 1.29x: it already ran 4,096 episodes at a time without the trace).
+    Start-up is about 1.3-1.9 s of each (numpy, the study model; with PYTHONDONTWRITEBYTECODE set, as on
+    this machine, ~0.6 s of it is compiling the sources; vs grid:study ~0.5 s is building the study humans'
+    tables for the passing-place board, which are shipped for the study's own board only)."""
     N = args.drive_vs_old_episodes
     with tempfile.TemporaryDirectory() as tmp:
         base = Path(tmp)

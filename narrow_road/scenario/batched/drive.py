@@ -12,8 +12,13 @@ own generators (the env's ``np_random`` from its seed, the pilot's ``default_rng
 :class:`~narrow_road.scenario.batched.sim.BatchPilot` asks the grid agent for all deciding envs at once
 (env by env, with each episode's own generator, when the agent draws), and a reset env starts afresh.
 
-Speed (``scripts/bench_scenario.py --drive-only``, this tree beside the one at the session's start, each
-in a fresh interpreter): see that script's docstring for the measured rows.
+Speed (``scripts/bench_scenario.py --drive-only``: ``narrow-road drive --episodes 10000 --json`` of this
+tree beside d41a375's, fresh processes, the same JSON; 2 runs at load 2.5-3.3, best CPU s per pair,
+start-up included): careful vs grid:study 17.9 -> 4.9 s, mixed 10.6 -> 4.5, pusher 7.2 -> 3.6, yielder
+9.3 -> 4.6; ``fidelity`` 4.9 -> 3.8 per pair.  Where it came from: one batch per 10,000 episodes instead of
+ten (a step's fixed cost is ~1,500 numpy calls: 95 steps instead of ten chunks x 95), no long tail (the
+batch shrinks), no deep copy of the study humans per env, the scripted drivers' and the generators' resets
+in bulk, no per-step trace unless ``--out`` asks for it.
 """
 from __future__ import annotations
 

@@ -19,12 +19,19 @@ once, in the same order and with the same floating-point formulas:
 
 Random draws: each env has the generators the single env has (``np_random`` seeded like
 ``gym.Env.reset(seed=...)``, the driver's generator drawn from it), and draws from them what the single env
-draws: driver parameters at reset (by the drivers' own ``reset``), the perception noise (drawn as one block
-of standard normals at reset - the same numbers the single env draws one by one, since nothing else draws
-from that generator), and a grid policy's draws through that env's generator (a policy that draws is
-called env by env; one that never touches its generator is called once for the whole batch; the default
-humans, whose every move is one uniform, draw an episode's uniforms as one block at its reset - the same
-numbers).
+draws: driver parameters at reset (the scripted drivers' one uniform per parameter - and ``mixed``'s member
+draw - read for many envs at once, one call per env, the parameters computed for all: the values the
+drivers' own ``reset`` computes, ``tests/test_scenario_batched.py`` checks them; a driver class with a reset
+of its own resets itself), the perception noise (drawn as one block of standard normals at reset - the same
+numbers the single env draws one by one, since nothing else draws from that generator), and a grid policy's
+draws through that env's generator (a policy that draws is called env by env; one that never touches its
+generator is called once for the whole batch; the default humans, whose every move is one uniform, draw an
+episode's uniforms as one block at its reset - the same numbers - and, being conditional models without
+history, need no per-env copy: a reset is its uniforms, :meth:`HumansEnsemble.reset_draws`).  The
+generators themselves are seeded in bulk (:mod:`.seeding`: the same generators as numpy's ``default_rng``).
+
+:meth:`BatchedScene.compact` keeps a subset of the envs, their episodes going on unchanged (``drive``
+shrinks its batch to the last long episodes with it).
 
 Layout and speed: the per-car state is stored car-major (``x.T`` is (2, N)), so a frame's controller and
 kinematics run for both cars in one call; blocks that few cars need (a lateral mode, a bay's stop point, the
