@@ -132,7 +132,7 @@ def drive(agent: str, driver: str, preset_name: str = "passing-place", episodes:
           executor=None, details: bool = True) -> list[dict]:
     """Run ``episodes`` seeded episodes (seeds ``seed .. seed + episodes - 1``); ``progress(k)`` is
     called with the number of finished episodes.  ``engine="batched"`` (default) runs them as numpy
-    arrays (:func:`narrow_road.scenario.batched.drive.drive_batched`, streamed through up to 4,096 envs
+    arrays (:func:`narrow_road.scenario.batched.drive.drive_batched`, streamed through up to 16,384 envs
     at a time), ``"single"`` one highway-env episode after another (:func:`run_episode`); both give the
     same rows.  ``details=False``: rows without the per-step ``trace`` and ``states`` (empty lists; what
     :func:`summarise` reads is all there; :func:`episode_record` needs them).
