@@ -215,10 +215,11 @@ class PilotDecisionEnv(gym.Env):
         _, term, trunc = self._advance()
         self._done = term or trunc
 
-    def _act(self, action) -> tuple[float, bool, bool]:
+    def _act(self, action, checked: bool = False) -> tuple[float, bool, bool]:
+        """The work of :meth:`step`; ``checked``: ``action`` is an int 0..3 already (the vector env's check)."""
         if self._done:
             raise RuntimeError("PilotDecisionEnv.step called after the episode ended; call reset()")
-        a = as_action(action, N_ACTIONS)
+        a = action if checked else as_action(action, N_ACTIONS)
         illegal = self._illegal = not self._legal[a]
         if illegal:
             a = STAY                                    # as SB3Policy plays an illegal pick when driving

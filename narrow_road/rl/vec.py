@@ -110,7 +110,7 @@ class SB3DecisionLoop(SB3VecEnv):
         rew, dones, infos = [0.0] * n, [False] * n, [None] * n
         ended = []
         for i, (e, ai) in enumerate(zip(envs, a.tolist())):
-            r, term, trunc = e._act(ai)
+            r, term, trunc = e._act(ai, True)           # (checked above: ints 0..3)
             rew[i] = r
             sc = e.env                           # the FastRoadEnv: what its info would say after this step
             # SB3VecEnv.INFO_KEYS: the env's values after this step (for an ended episode: its last)

@@ -69,6 +69,15 @@ info 10%, cells 5%, the ego's ``apply`` 2%, resets 6%, the step itself 18%.  Wit
 drivers (one pair of fresh processes each, load 10-11, noisy): ``mixed`` 1.27x, ``grid:careful`` 1.16x, ``pusher``
 1.23x per CPU-second.  It is the path for one or a few envs; for many envs at once the batched numpy scene
 (:mod:`narrow_road.scenario.batched`) is faster.
+
+Later on 2026-12-17 (helper frames, 07:15-08:35 UTC, load 2.2-12): the pilot-epoch env's held steps through
+:meth:`FastRoadEnv.manoeuvre_step` (no observation, reward or info per env step), the fused loop for a car
+parked or braking in its bay and for a lone car, the steering's clip shortcuts and the unrolled collision
+test.  The decision env (``rl.vec.sb3_vec_env(4, driver="mixed")``, random legal manoeuvres, this tree and
+d41a375's loaded side by side in one process, alternating blocks, the same rewards): 0.67x d41a375's CPU
+per vector step at load 2.4 (with helper driver's changes to the drivers in the same tree), 0.84x main
+before these commits (797ea8a).  The one-env row (``grid:study``, the ego advancing: 70% of its steps at
+the fixed point) is unchanged by them: 0.95-1.05x in four such runs, 17-21k steps per CPU-second at load 2.4.
 """
 from __future__ import annotations
 
@@ -98,6 +107,9 @@ _HALF = (LENGTH + LENGTH) / 2                   # centre distance of two cars to
 _W = (WIDTH + WIDTH) / 2
 _NEAR = (DIAGONAL + DIAGONAL) / 2
 # the bicycle's slip angle at full steering lock (the same numpy functions on the same argument, once)
+# above this |steer| the bicycle's slip angle atan(tan(steer) / 2) has both arguments past _TINY (numpy's)
+_TINY2 = 2.1e-8
+_np_tan, _np_arctan = np.tan, np.arctan
 _SATURATED = {s: _atan(1 / 2 * _tan(s)) for s in (MAX_STEERING_ANGLE, -MAX_STEERING_ANGLE)}
 # the 14 kinematics features into a float32 observation (the same round-to-nearest cast as numpy's)
 _PACK_KIN = struct.Struct("14f").pack_into
@@ -265,7 +277,9 @@ def _move(car: "FastCar", acc: float, steer: float, dt: float) -> None:
     else:
         beta = _SATURATED.get(steer)
         if beta is None:
-            beta = _atan(1 / 2 * _tan(steer))
+            # (where |steer| >= _TINY2 both of _atan's and _tan's arguments are past _TINY: numpy's, chained)
+            beta = (_atan(1 / 2 * _tan(steer)) if -_TINY2 < steer < _TINY2
+                    else float(_np_arctan(0.5 * _np_tan(steer))))
         hb = h + beta
         x = pos[0] + v * _cos(hb) * dt
         y = pos[1] + v * _sin(hb) * dt
@@ -840,7 +854,8 @@ class FastRoadEnv(gym.Env):
         half, behind, near = _HALF, -_HALF + 0.5, _NEAR
         length, width, half_len = LENGTH, WIDTH, LENGTH / 2
         max_speed, min_speed, stopped, inf = MAX_SPEED, MIN_SPEED, STOPPED, _INF
-        sqrt, cos, sin, asin, tan, atan, np_atan = _sqrt, _cos, _sin, math.asin, math.tan, math.atan, np.arctan
+        sqrt, cos, sin, asin, tan, atan, np_atan, np_tan = (_sqrt, _cos, _sin, math.asin, math.tan, math.atan,
+                                                             np.arctan, np.tan)
         nkp, kph, pi, two_pi, tiny = -KP_LATERAL, KP_HEADING, math.pi, 2 * math.pi, _TINY
         saturated, steer_fn, collide_ = _SATURATED, steering, collide
         pa, pb = ego.position, human.position
@@ -1074,7 +1089,8 @@ class FastRoadEnv(gym.Env):
                     else:
                         beta = saturated.get(st_a)
                         if beta is None:
-                            beta = _atan(1 / 2 * _tan(st_a))
+                            beta = (_atan(1 / 2 * _tan(st_a)) if -_TINY2 < st_a < _TINY2
+                                    else float(np_atan(0.5 * np_tan(st_a))))
                     hbeta = ha + beta
                     xa += va * cos(hbeta) * dt
                     ya += va * sin(hbeta) * dt
@@ -1100,7 +1116,8 @@ class FastRoadEnv(gym.Env):
                     else:
                         beta = saturated.get(st_b)
                         if beta is None:
-                            beta = _atan(1 / 2 * _tan(st_b))
+                            beta = (_atan(1 / 2 * _tan(st_b)) if -_TINY2 < st_b < _TINY2
+                                    else float(np_atan(0.5 * np_tan(st_b))))
                     hbeta = hb + beta
                     xb += vb * cos(hbeta) * dt
                     yb += vb * sin(hbeta) * dt
@@ -1195,7 +1212,7 @@ class FastRoadEnv(gym.Env):
         p = ctrl.p
         tau, b_max, a_max = p.tau_acc, p.b_max, p.a_max
         half_len, max_speed, min_speed, stopped = LENGTH / 2, MAX_SPEED, MIN_SPEED, STOPPED
-        cos, sin, asin, tan, atan, np_atan = _cos, _sin, math.asin, math.tan, math.atan, np.arctan
+        cos, sin, asin, tan, atan, np_atan, np_tan = _cos, _sin, math.asin, math.tan, math.atan, np.arctan, np.tan
         nkp, kph, pi, two_pi, tiny = -KP_LATERAL, KP_HEADING, math.pi, 2 * math.pi, _TINY
         saturated, steer_fn = _SATURATED, steering
         pos = car.position
@@ -1260,7 +1277,8 @@ class FastRoadEnv(gym.Env):
                     else:
                         beta = saturated.get(st)
                         if beta is None:
-                            beta = _atan(1 / 2 * _tan(st))
+                            beta = (_atan(1 / 2 * _tan(st)) if -_TINY2 < st < _TINY2
+                                    else float(np_atan(0.5 * np_tan(st))))
                     hbeta = h + beta
                     x += v * cos(hbeta) * dt
                     y += v * sin(hbeta) * dt
