@@ -56,6 +56,18 @@ before this work: wall 2.42-2.90x / 2.87-3.13x).  Before (two 50k runs at 02:36-
 MaskablePPO 2.49-3.52x, on the replay 0.97-1.29x / 1.16-1.47x.  Within 2x now needs the env's CPU (about
 CartPole's whole run) cut by 25-33% for PPO and 36-42% for MaskablePPO in the load-3 runs (5-20% / 12-35% in the loaded ones), or
 PPO's own part cut with it (on the real env it took 0.05-0.14x CartPole more than on the replay in the loaded runs).
+Later that day (helper frames: the decision env's held steps without per-step info, fused frames for a car in
+its bay or alone, steering and collision shortcuts; helper driver's faster drivers), 10,000 steps x 2 at
+08:29-08:31 UTC, main at 56357b0, load 1.1-1.5: PPO 2.03-2.10x CartPole's CPU (wall 2.03-2.10x),
+MaskablePPO 2.04-2.38x (wall 2.02-2.38x), the env 41-43% of the CPU (0.87-0.88x CartPole's whole CPU),
+PPO's own part 1.16-1.21x / 1.21-1.41x, on the replay 0.81-1.03x / 1.01-1.07x; two runs at 08:25 (load
+2.3-2.6, no replay): PPO 1.95x and 2.65x CPU, MaskablePPO 1.90x and 3.06x (the second run's PPO-own part
+1.5-1.8x: the cores slowed during it).  On main d974daf, 10,000 steps x 2 at 08:34-08:36, load 1.3-1.9: PPO
+1.77-1.89x CartPole's CPU (wall 1.77-1.89x: within 2x), MaskablePPO 1.95-2.11x (wall 1.95-2.10x), the env
+39-43% of the CPU (0.76-0.82x CartPole's whole CPU), PPO's own part 1.00-1.08x / 1.16-1.29x, on the replay
+0.78-0.85x / 0.82-0.97x.  The fast rows right after (two runs, load 1.9): the fast path 29.0-31.4k steps per
+wall-second (target 20k), 17.1-17.7x the highway-env env (1.7-1.8k per CPU-second); the decision env 2.3-2.6k
+decisions/s, 7.4-8.7x its highway-env engine.
 
 Both envs step with a fixed action (NarrowRoad: advance - the oncoming pusher still runs its driver
 model; two-way-v0: IDLE) and reset on episode end; the ratio is NarrowRoad steps/s over two-way-v0's.
