@@ -9,6 +9,12 @@ import pytest
 # CLI output is checked for phrases: a wide console so that rich does not wrap them on narrow terminals
 # (read by rich when narrow_road.cli creates its consoles, so set before any test imports it)
 os.environ["COLUMNS"] = "200"
+# ... and the CLI's consoles are made on first use and keep the width they saw then: make them now, so that a
+# test that invokes the CLI with a narrower COLUMNS (CliRunner(env=...)) cannot narrow the tables of every
+# later test in the same worker (the fidelity table's headers folded when test_cli_vocabulary ran first)
+import narrow_road.cli.common as _cli_common  # noqa: E402
+
+_cli_common.console  # noqa: B018
 
 # BLAS on one thread, as the toolkit runs it (narrow_road/__init__.py: the same setdefault, so an
 # OPENBLAS_NUM_THREADS given wins): that only reaches a process that has not loaded numpy yet, and the test

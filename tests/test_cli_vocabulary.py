@@ -101,8 +101,12 @@ def test_bc_takes_the_export_positionally_and_writes_only_where_out_says(study_e
         assert shipped.read_bytes() == before
 
 
-def test_drive_table_columns_carry_units():
-    r = CliRunner().invoke(app, ["drive", "--humans", "yielder", "--episodes", "1"], env={"COLUMNS": "100"})
+def test_drive_table_columns_carry_units(monkeypatch):
+    from rich.console import Console
+
+    import narrow_road.cli.scenario as scenario_cli
+    monkeypatch.setattr(scenario_cli, "console", Console(width=100))   # a 100-column terminal, this test only
+    r = CliRunner().invoke(app, ["drive", "--humans", "yielder", "--episodes", "1"])
     assert r.exit_code == 0, r.output
     for unit in ("time_to_pass [s]", "min_gap [m]", "agent_score [game units]"):
         assert unit in r.output
