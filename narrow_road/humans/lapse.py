@@ -81,7 +81,7 @@ from narrow_road.humans.conditional import (HISTORY_FEATURES, NO_TIMEOUT_PROBES,
 from narrow_road.grid.states import state_index
 from narrow_road.humans.features import FEATURES, N_FEATURES, human_features, observation_features
 from narrow_road.humans.outcomes import TimeoutChains, universe
-from narrow_road.humans.random_effects import TraitConfig, quadrature, trait_mask
+from narrow_road.humans.random_effects import TraitConfig, quadrature, scored_games, trait_mask
 from narrow_road.humans.random_effects import _objective as _trait_objective
 from narrow_road.humans.recipe_registry import Recipe, register_recipe
 from narrow_road.humans.type_tables import _pos, steps
@@ -338,11 +338,7 @@ def fit_lapse(dataset: Dataset | list[GameRecord], cfg: GridConfig | None = None
     from scipy.optimize import minimize  # scipy is heavy to import: loaded only when used
     tc = tc or TraitConfig()
     rng = np.random.default_rng(0) if rng is None else rng
-    games = [g for g in (dataset.games if isinstance(dataset, Dataset) else dataset) if g.scored]
-    if not games:
-        raise ConditionalModelError("no scored games to fit on")
-    if int(tc.restarts) < 1 or int(tc.nodes) < 2:
-        raise ConditionalModelError(f"restarts must be >= 1 and nodes >= 2, got {tc.restarts}, {tc.nodes}")
+    games = scored_games(dataset, tc)
     if lapse is not None and not 0.0 <= float(lapse) < 1.0:
         raise ConditionalModelError(f"lapse must be in [0, 1), got {lapse}")
     cfg = cfg or games[0].cfg

@@ -130,6 +130,19 @@ def _objective(mv, G: int, cfg: GridConfig, tc: TraitConfig, prior: bool = True)
     return traits_objective(mv, G, cfg, z[:, None], w, trait_mask(tc.scope), tc, prior)
 
 
+def scored_games(dataset, tc) -> list:
+    """The scored games a trait model is fitted on, after checking the config every trait model shares
+    (``nodes`` >= 2, ``restarts`` >= 1); a clear error when there is nothing to fit."""
+    games = [g for g in (dataset.games if isinstance(dataset, Dataset) else dataset) if g.scored]
+    if not games:
+        raise ConditionalModelError("no scored games to fit on")
+    if int(tc.nodes) < 2:
+        raise ConditionalModelError(f"nodes must be >= 2, got {tc.nodes}")
+    if int(tc.restarts) < 1:
+        raise ConditionalModelError(f"restarts must be >= 1, got {tc.restarts}")
+    return games
+
+
 def fit_from_starts(games, cfg: GridConfig, tc, rng: np.random.Generator, objective):
     """The fit every trait model shares: the moves-only fit of ``objective`` (:func:`traits_objective`'s
     form) from ``tc.restarts`` random starts of the directions (cheap), the most likely kept; then the
@@ -162,13 +175,7 @@ def fit_trait(dataset: Dataset | list[GameRecord], cfg: GridConfig | None = None
     """Fit the trait model (module doc) on the scored games -> a ConditionalHumans of ``nodes`` types."""
     tc = tc or TraitConfig()
     rng = np.random.default_rng(0) if rng is None else rng
-    games = [g for g in (dataset.games if isinstance(dataset, Dataset) else dataset) if g.scored]
-    if not games:
-        raise ConditionalModelError("no scored games to fit on")
-    if int(tc.nodes) < 2:
-        raise ConditionalModelError(f"nodes must be >= 2, got {tc.nodes}")
-    if int(tc.restarts) < 1:
-        raise ConditionalModelError(f"restarts must be >= 1, got {tc.restarts}")
+    games = scored_games(dataset, tc)
     cfg = cfg or games[0].cfg
     mv, G, res, starts, _, th, w, n0 = fit_from_starts(games, cfg, tc, rng, _objective)
     z, _ = quadrature(tc.nodes)

@@ -43,7 +43,8 @@ from narrow_road.data.records import Dataset, GameRecord
 from narrow_road.grid.rules import GridConfig
 from narrow_road.humans.conditional import (NO_TIMEOUT_PROBES, ConditionalHumans,
                                             ConditionalModelError)
-from narrow_road.humans.random_effects import fit_from_starts, quadrature, trait_mask, traits_objective
+from narrow_road.humans.random_effects import (fit_from_starts, quadrature, scored_games, trait_mask,
+                                               traits_objective)
 from narrow_road.humans.recipe_registry import Recipe, register_recipe
 
 
@@ -116,15 +117,9 @@ def fit_two_traits(dataset: Dataset | list[GameRecord], cfg: GridConfig | None =
     """Fit the two-trait model (module doc) on the scored games -> a ConditionalHumans of nodes**traits types."""
     tc = tc or TwoTraitConfig()
     rng = np.random.default_rng(0) if rng is None else rng
-    games = [g for g in (dataset.games if isinstance(dataset, Dataset) else dataset) if g.scored]
-    if not games:
-        raise ConditionalModelError("no scored games to fit on")
-    if int(tc.nodes) < 2:
-        raise ConditionalModelError(f"nodes must be >= 2, got {tc.nodes}")
+    games = scored_games(dataset, tc)
     if int(tc.traits) < 1:
         raise ConditionalModelError(f"traits must be >= 1, got {tc.traits}")
-    if int(tc.restarts) < 1:
-        raise ConditionalModelError(f"restarts must be >= 1, got {tc.restarts}")
     cfg = cfg or games[0].cfg
     mv, G, res, starts, moves_objective, th, w, _ = fit_from_starts(games, cfg, tc, rng, _objective)
     Z, _ = grid(tc.nodes, tc.traits, tc.tail, tc.mix_nodes)
