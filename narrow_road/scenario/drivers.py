@@ -32,7 +32,7 @@ grid populations) unless fixed by the caller:
 from __future__ import annotations
 
 from collections import deque
-from math import inf as _INF
+from math import cos as _cos, inf as _INF, sin as _sin
 from typing import NamedTuple
 
 import numpy as np
@@ -40,7 +40,7 @@ import numpy as np
 from narrow_road.grid.rules import ADVANCE, AGENT, DOWN, HUMAN, STAY, UP, GridConfig
 from narrow_road.policy import Policy
 from narrow_road.registry import SpecError, make_agent, make_humans, valid_forms
-from narrow_road.scenario.controller import BAY, TO_BAY, TO_ROAD
+from narrow_road.scenario.controller import BAY, ROAD, TO_BAY, TO_ROAD
 from narrow_road.scenario.pilot import GridPilot
 from narrow_road.scenario.policies import BayCareful, LOCAL_POLICIES, PushWait, ReadMotion, local_policy
 
@@ -129,6 +129,7 @@ class Driver:
     envelope = False   # scripted drivers brake by their own (delayed, noisy) perception, no envelope
     PARAMS: dict[str, tuple[float, float]] = {}
     COMMON = {"reaction": (0.3, 0.9), "noise": (0.0, 0.15)}
+    _cars = None       # the cars :meth:`_bind` looked up the episode's view for (None: not yet)
 
     def __init__(self, params: dict | None = None):
         self.ranges = {**self.COMMON, **self.PARAMS}
@@ -182,6 +183,7 @@ class Driver:
         self._z_gap: list[float] = []
         self._z_closing: list[float] = []
         self._z_at = 0
+        self._cars = None           # (:meth:`_bind` at the first perception)
 
     def _draw_noise(self, rng: np.random.Generator) -> None:
         """The next block of the perception noise from ``rng``: for each of the next noisy perceptions the gap's
@@ -196,36 +198,88 @@ class Driver:
     def perceived(self, env, rng: np.random.Generator) -> Perception:
         return _as_perception(self._perceived(env, rng))
 
+    def _bind(self, env) -> None:
+        """What :meth:`_perceived` and the rules read of ``env`` in this episode, looked up once (at the first
+        perception after a reset, or of another env's cars): the two cars, my controller, the road, the
+        scene's constants, and the episode's parameters with their defaults (``values`` is the episode's
+        parameters from :meth:`reset` on)."""
+        cars = env.cars
+        side = self.side
+        me, other = cars[side], cars[1 - side]
+        ctrl = env.controllers[side]
+        self._cars, self._me, self._other, self._ctrl, self._road = cars, me, other, ctrl, env.road
+        # a fast-path car (plain floats: ``speed``, ``heading``, its last ``acc``) is read without its
+        # ``velocity`` / ``action`` properties - their own statements (v cos h, v sin h; the acceleration)
+        self._plain = getattr(type(me), "PLAIN_FLOATS", False) and getattr(type(other), "PLAIN_FLOATS", False)
+        self._dir = -1.0 if side == AGENT else 1.0
+        self._length = me.LENGTH
+        self._lane_w = me.WIDTH + 0.5
+        self._pulled_y = env.scenario.bay_offset / 2
+        self._fwd, self._road_length = ctrl.dir > 0, ctrl.cfg.road_length       # Controller.progress
+        self._step_s = env.step_seconds
+        v = self.values
+        self._s0 = v.get("s0", 3.0)
+        self._react_step = v["reaction"] + env.step_seconds
+        self._ttc_brake = v.get("ttc_brake", 1.5)
+        self._yield_dist = v.get("yield_dist", 60.0)
+        self._ttc_yield = v.get("ttc_yield", 5.0)
+        self._patience = v.get("patience", 4.0)
+
     def _perceived(self, env, rng: np.random.Generator) -> tuple:
-        """:meth:`perceived` as a :func:`_sense` tuple."""
-        per = _sense(env, self.side)
-        if per[0] and self._noise > 0:
-            i = self._z_at
-            if rng is not self._z_rng or i >= _NOISE_BLOCK:      # (a block used up, or another generator)
-                self._draw_noise(rng)
-                i = 0
-            self._z_at = i + 1
-            (present, gap, ahead, closing, ttc, in_path, passed, pulled, other_speed, other_acc, other_lateral,
-             my_speed, my_p) = per
-            gap = gap * self._z_gap[i]
-            closing = closing + self._z_closing[i]
-            if in_path and closing > 0.05 and ahead > 0:
-                ttc = max(gap, 0.0) / closing
-            per = (present, gap, ahead, closing, ttc, in_path, passed, pulled, other_speed, other_acc, other_lateral,
-                   my_speed, my_p)
+        """:meth:`perceived` as a :func:`_sense` tuple: :func:`_sense`'s statements on the bound cars, the
+        noise, then the reaction delay."""
+        if env.cars is not self._cars:
+            self._bind(env)
+        me, other = self._me, self._other
+        my_speed = float(me.speed)
+        pm = me.position
+        x = pm[0]
+        my_p = float(x) if self._fwd else float(self._road_length - x)             # Controller.progress()
+        if other.arrived or other not in self._road.vehicles:
+            per = (False, _INF, _INF, 0.0, _INF, False, True, False, 0.0, 0.0, 0.0, my_speed, my_p)
+        else:
+            d = self._dir
+            po = other.position
+            dx = d * float(po[0] - x)
+            gap = dx - self._length
+            if self._plain:
+                vm0 = me.speed * _cos(me.heading)
+                so, ho = other.speed, other.heading
+                vo0, vo1 = so * _cos(ho), so * _sin(ho)
+                o_acc = float(other.acc)
+            else:
+                vm, vo = me.velocity, other.velocity
+                vm0, vo0, vo1 = float(vm[0]), float(vo[0]), float(vo[1])
+                o_acc = float(other.action.get("acceleration", 0.0))
+            closing = d * float(vm0) - d * float(vo0)
+            in_path = abs(float(po[1] - pm[1])) < self._lane_w
+            ttc = gap / closing if (in_path and closing > 0.05 and dx > 0) else _INF
+            if ttc < 0.0:
+                ttc = 0.0                                                            # (max(ttc, 0.0))
+            if self._noise > 0:
+                i = self._z_at
+                if rng is not self._z_rng or i >= _NOISE_BLOCK:      # (a block used up, or another generator)
+                    self._draw_noise(rng)
+                    i = 0
+                self._z_at = i + 1
+                gap = gap * self._z_gap[i]
+                closing = closing + self._z_closing[i]
+                if in_path and closing > 0.05 and dx > 0:
+                    ttc = max(gap, 0.0) / closing
+            per = (True, gap, dx, closing, ttc, in_path, dx < -self._length, float(po[1]) > self._pulled_y,
+                   float(other.speed), o_acc, float(vo1), my_speed, my_p)
         mem = self._memory
         mem.append(per)
         old = mem[0]
         if old is per or not old[0]:
             return per
         # the other car is seen with the reaction delay, my own motion is known now
-        my_speed, my_p = per[11], per[12]
         moved = my_p - old[12]
         gap, ahead = old[1] - moved, old[2] - moved
         closing = old[3] + (my_speed - old[11])
         in_path = old[5]
         ttc = max(gap, 0.0) / closing if (in_path and closing > 0.05 and ahead > 0) else _INF
-        return (True, gap, ahead, closing, ttc, in_path, ahead < -env.cars[self.side].LENGTH, old[7], old[8], old[9],
+        return (True, gap, ahead, closing, ttc, in_path, ahead < -self._length, old[7], old[8], old[9],
                 old[10], my_speed, my_p)
 
     def decide(self, env, rng: np.random.Generator) -> int:
@@ -234,53 +288,60 @@ class Driver:
     def _decide(self, env, per: Perception, rng) -> int:  # pragma: no cover
         raise NotImplementedError
 
-    # shared behaviours
-    def _push(self, env, per: Perception) -> int:
-        ctrl = env.controllers[self.side]
-        if ctrl.mode in (BAY, TO_BAY):
+    # shared behaviours (``per``: a Perception, or its plain tuple)
+    def _push(self, env, per: tuple) -> int:
+        if env.cars is not self._cars:      # (called without a perception of this episode first)
+            self._bind(env)
+        mode = self._ctrl.mode
+        if mode == BAY or mode == TO_BAY:
             return UP
-        if per.passed or not per.in_path:
+        (present, gap, ahead, closing, ttc, in_path, passed, pulled, other_speed, other_acc, other_lateral,
+         my_speed, my_p) = per
+        if passed or not in_path:
             return ADVANCE
-        s0 = self.values.get("s0", 3.0)
-        if per.my_speed < 0.3 and per.other_speed < 0.3 and per.gap < 15.0:
+        if my_speed < 0.3 and other_speed < 0.3 and gap < 15.0:
             return STAY              # do not creep up on a standing car
-        v = max(per.my_speed, 3.0)   # a standing car creeps on only with room for a creep speed
-        stop_dist = s0 + v * (self.values["reaction"] + env.step_seconds) + v * v / (2 * 4.0)
-        if per.ttc < self.values.get("ttc_brake", 1.5) or per.gap < stop_dist:
+        v = my_speed if my_speed > 3.0 else 3.0   # a standing car creeps on only with room for a creep speed
+        stop_dist = self._s0 + v * self._react_step + v * v / (2 * 4.0)
+        if ttc < self._ttc_brake or gap < stop_dist:
             return STAY
         return ADVANCE
 
-    def _yield(self, env, per: Perception) -> int:
-        ctrl = env.controllers[self.side]
-        if ctrl.mode in (BAY, TO_BAY):
-            if per.passed:
+    def _yield(self, env, per: tuple) -> int:
+        if env.cars is not self._cars:
+            self._bind(env)
+        ctrl = self._ctrl
+        mode = ctrl.mode
+        (present, gap, ahead, closing, ttc, in_path, passed, pulled, other_speed, other_acc, other_lateral,
+         my_speed, my_p) = per
+        if mode == BAY or mode == TO_BAY:
+            if passed:
                 return UP
-            if per.pulled and per.other_speed < 0.3:
-                self._wait += env.step_seconds
-                if self._wait > self.values.get("patience", 4.0):
+            if pulled and other_speed < 0.3:
+                self._wait += self._step_s
+                if self._wait > self._patience:
                     return UP
             else:
                 self._wait = 0.0
-            return DOWN if ctrl.mode == TO_BAY else STAY
-        if ctrl.mode == TO_ROAD:
-            return UP if (per.passed or per.pulled or per.gap > 25) else DOWN
-        if per.passed or per.pulled:
+            return DOWN if mode == TO_BAY else STAY
+        if mode == TO_ROAD:
+            return UP if (passed or pulled or gap > 25) else DOWN
+        if passed or pulled:
             return ADVANCE
-        near = per.gap < self.values.get("yield_dist", 60.0) or per.ttc < self.values.get("ttc_yield", 5.0)
-        if not near:
+        if not (gap < self._yield_dist or ttc < self._ttc_yield):
             return ADVANCE
         if ctrl.down_reachable() >= 0:
             return DOWN
-        k, d_entry = _bay_between(env, self.side, per)
+        k, d_entry = _bay_between(env, self.side, _as_perception(per))
         if k >= 0 and d_entry > -2.0:
             # approach the bay; brake in time when it is close so that pulling in stays possible
-            v = per.my_speed
+            v = my_speed
             if d_entry < v * v / (2 * 3.0) + 2.0 and v > 5.0:
                 return STAY
-            return ADVANCE if per.gap > 2 * d_entry + 8 else STAY
+            return ADVANCE if gap > 2 * d_entry + 8 else STAY
         if k >= 0:   # beside the bay but too fast: stop, then pull in
             return STAY
-        return STAY if per.gap < self.values.get("yield_dist", 60.0) else ADVANCE
+        return STAY if gap < self._yield_dist else ADVANCE
 
     def grid_proxy(self, grid: GridConfig) -> Policy:  # pragma: no cover - overridden
         raise NotImplementedError
@@ -293,6 +354,9 @@ class Pusher(Driver):
     name = "pusher"
     PARAMS = {"v0": (9.0, 10.0), "ttc_brake": (1.0, 2.0), "s0": (2.0, 4.0)}
 
+    def decide(self, env, rng):
+        return self._push(env, self._perceived(env, rng))
+
     def _decide(self, env, per, rng):
         return self._push(env, per)
 
@@ -303,6 +367,9 @@ class Pusher(Driver):
 class Yielder(Driver):
     name = "yielder"
     PARAMS = {"v0": (7.0, 10.0), "yield_dist": (40.0, 80.0), "ttc_yield": (3.0, 6.0), "patience": (3.0, 6.0)}
+
+    def decide(self, env, rng):
+        return self._yield(env, self._perceived(env, rng))
 
     def _decide(self, env, per, rng):
         return self._yield(env, per)
@@ -333,22 +400,26 @@ class TheoryOfMind(Driver):
             self._belief, self._belief_at = float(1 / (1 + np.exp(-self.logit))), self.logit
         return self._belief
 
+    def decide(self, env, rng):
+        return self._decide(env, self._perceived(env, rng), rng)
+
     def _decide(self, env, per, rng):
-        if per.present and not per.passed:
+        (present, gap, ahead, closing, ttc, in_path, passed, pulled, other_speed, other_acc, other_lateral,
+         my_speed, my_p) = per
+        if present and not passed:
             lim = env.scenario.speed_limit
             evidence = 0.0
-            if per.pulled or per.other_lateral > 0.5:
+            if pulled or other_lateral > 0.5:
                 evidence += 2.0
-            if per.other_acc < -1.0 or per.other_speed < 0.4 * lim:
+            if other_acc < -1.0 or other_speed < 0.4 * lim:
                 evidence += 1.0
-            if per.other_speed > 0.8 * lim and per.other_acc >= -0.2 and per.gap < 80:
+            if other_speed > 0.8 * lim and other_acc >= -0.2 and gap < 80:
                 evidence -= 1.0
             if evidence:            # (+ 0.0 keeps the logit; np.clip(x, -8, 8) is min(max(x, -8), 8) for a float)
                 logit = self.logit + self.values["rate"] * evidence
                 self.logit = -8.0 if logit < -8.0 else (8.0 if logit > 8.0 else logit)
         # keep a decision once committed to a manoeuvre that is under way
-        ctrl = env.controllers[self.side]
-        if ctrl.mode in (BAY, TO_BAY, TO_ROAD):
+        if env.controllers[self.side].mode != ROAD:
             return self._yield(env, per)
         push = self.belief > self.values["threshold"]
         self.pushing = push
@@ -371,6 +442,7 @@ class Mixed(Driver):
     def __init__(self, params: dict | None = None):
         super().__init__(params)
         self._cdfs: dict[tuple, tuple] = {}     # the member draw's cumulative distribution per weights
+        self._members: dict[type, Driver] = {}  # one driver per member class, reset for each episode it is drawn
 
     def reset(self, env, side, rng):
         super().reset(env, side, rng)
@@ -388,17 +460,21 @@ class Mixed(Driver):
             cdf = self._cdfs[weights] = tuple(c.tolist())
         # rng.choice(3, p=...): one uniform, the first member whose cumulative probability exceeds it
         u = rng.random()
-        self.member = self.MEMBERS[0 if u < cdf[0] else (1 if u < cdf[1] else 2)]()
-        self.member.reset(env, side, rng)
-        self._member_decide = self.member.decide
+        cls = self.MEMBERS[0 if u < cdf[0] else (1 if u < cdf[1] else 2)]
+        member = self._members.get(cls)
+        if member is None:          # (a member has no parameters of its own: its reset draws all it keeps)
+            member = self._members[cls] = cls()
+        self.member = member
+        member.reset(env, side, rng)
+        self.decide = self.member.decide        # (an instance attribute: the member decides, no call between)
         self.values = {**self.values, **self.member.values}
 
     @property
     def cruise(self):
         return self.member.cruise
 
-    def decide(self, env, rng):
-        return self._member_decide(env, rng)
+    def decide(self, env, rng):               # (before the first reset; a reset puts the member's in its place)
+        return self.member.decide(env, rng)
 
     def describe(self):
         return {**self.member.describe(), "population": "mixed"}

@@ -317,6 +317,7 @@ class FastCar:
                  "crashed", "impact", "acc", "steer", "target_lane_index", "target_speed")
     LENGTH, WIDTH = LENGTH, WIDTH
     MAX_STEERING_ANGLE = MAX_STEERING_ANGLE
+    PLAIN_FLOATS = True   # speed, heading, position and acc are plain floats (the drivers read them directly)
 
     def __init__(self, road, x: float, heading: float, speed: float, side: int, name: str):
         self.position = [float(x), 0.0]
