@@ -113,6 +113,10 @@ _np_tan, _np_arctan = np.tan, np.arctan
 _SATURATED = {s: _atan(1 / 2 * _tan(s)) for s in (MAX_STEERING_ANGLE, -MAX_STEERING_ANGLE)}
 # the 14 kinematics features into a float32 observation (the same round-to-nearest cast as numpy's)
 _PACK_KIN = struct.Struct("14f").pack_into
+# the constants of the fused frame loops, unpacked into their locals at once
+_RF_CONSTANTS = (_HALF, -_HALF + 0.5, _NEAR, LENGTH, WIDTH, LENGTH / 2, MAX_SPEED, MIN_SPEED, STOPPED, _INF, _sqrt,
+                 _cos, _sin, math.tan, math.atan, np.arctan, np.tan, -KP_LATERAL, KP_HEADING, math.pi, 2 * math.pi,
+                 _TINY, _SATURATED, steering, collide)
 _ZEROS7 = (0.0,) * 7
 
 
@@ -279,7 +283,7 @@ def _move(car: "FastCar", acc: float, steer: float, dt: float) -> None:
         if beta is None:
             # (where |steer| >= _TINY2 both of _atan's and _tan's arguments are past _TINY: numpy's, chained)
             beta = (_atan(1 / 2 * _tan(steer)) if -_TINY2 < steer < _TINY2
-                    else float(_np_arctan(0.5 * _np_tan(steer))))
+                    else float(_np_arctan(0.5 * float(_np_tan(steer)))))
         hb = h + beta
         x = pos[0] + v * _cos(hb) * dt
         y = pos[1] + v * _sin(hb) * dt
@@ -393,6 +397,7 @@ class FastRoadEnv(gym.Env):
         self.cars: list[FastCar] = []
         self._driver = self._abstraction = None
         self._memo_key = None
+        self._rf_episode = None            # _road_frames_episode's tuple of the episode (built on first use)
         self._goal_cells = self.grid.goal
         self._time_limit = cfg.time_limit
         self._flat_zero = np.zeros(14 + 4 * self.n_slots + 1, np.float32)
@@ -720,10 +725,12 @@ class FastRoadEnv(gym.Env):
                 ma, mh = ego_ctrl.mode, hum_ctrl.mode
                 park_a = ma != ROAD and _parked(ego_ctrl, ego)
                 park_b = mh != ROAD and _parked(hum_ctrl, human)
-                if (ma == ROAD or park_a or _in_bay(ego_ctrl)) and (mh == ROAD or park_b or _in_bay(hum_ctrl)):
-                    f, t, sa, sh, mg, a_on, h_on, stop = self._road_frames(f, t, sa, sh, mg, park_a, park_b)
-                    if stop:
-                        f = frames
+                # a car in a lateral move or holding a return goes through _command itself, in the fused loop
+                gen_a = ma != ROAD and not park_a and not _in_bay(ego_ctrl) and ego_ctrl.raw is None
+                gen_b = mh != ROAD and not park_b and not _in_bay(hum_ctrl) and hum_ctrl.raw is None
+                f, t, sa, sh, mg, a_on, h_on, stop = self._road_frames(f, t, sa, sh, mg, park_a, park_b, gen_a, gen_b)
+                if stop:
+                    f = frames
             elif a_on or h_on:
                 if (ego_ctrl if a_on else hum_ctrl).mode == ROAD:
                     f, t, sa, sh, a_on, h_on, stop = self._solo_frames(f, t, sa, sh, a_on)
@@ -829,8 +836,21 @@ class FastRoadEnv(gym.Env):
         self.scores[0], self.scores[1] = sa, sh
         self.min_gap = mg
 
+    def _road_frames_episode(self) -> tuple:
+        """What :meth:`_road_frames` reads of the env, its cars and controllers that stays through an episode
+        (the controllers, cars, their lane headings and directions, the control limits), in one tuple keyed on
+        the episode's ``controllers`` list (a reset makes a new one)."""
+        ego_ctrl, hum_ctrl = ctrls = self.controllers
+        ego, human = self.cars
+        p = ego_ctrl.p
+        b_comf = p.b_comf
+        return (ctrls, self.frames, self.dt, self._rewards[1], self._rewards[2], self._cost, self._goal_x[0],
+                self._goal_x[1], ego_ctrl, hum_ctrl, ego, human, ego.position, human.position, p, b_comf, p.margin,
+                p.tau_acc, p.b_max, p.a_max, 2 * b_comf,           # (2 * b * room is (2 * b) * room)
+                _W + p.lat_margin, ego_ctrl._lane_heading, hum_ctrl._lane_heading, ego_ctrl.dir, hum_ctrl.dir)
+
     def _road_frames(self, f: int, t: float, sa: float, sh: float, mg: float, park_a: bool = False,
-                     park_b: bool = False):
+                     park_b: bool = False, gen_a: bool = False, gen_b: bool = False):
         """The frames of a step in which both cars are on the road in mode ROAD (neither mode can change
         within the step: the ROAD command changes no mode and the decisions come between steps): the
         statements of :func:`_command` (its ROAD block), :func:`~narrow_road.scenario.kinematics.steering`
@@ -842,24 +862,13 @@ class FastRoadEnv(gym.Env):
         sa, sh, mg, a_on, h_on, stop)``, ``stop``: nothing of this step is left to run.  ``park_a`` /
         ``park_b``: that car stands in its bay instead (:func:`_parked`: its command is (0, 0) every frame,
         it does not move unless an impact moves it, and its mode stays)."""
-        frames, dt = self.frames, self.dt
-        step_r, arrive_r, crash_r = self._rewards
-        cost = self._cost
-        goal_a, goal_h = self._goal_x
-        ego_ctrl, hum_ctrl = self.controllers
-        ego, human = self.cars
-        p = ego_ctrl.p
-        b_comf, margin, tau, b_max, a_max = p.b_comf, p.margin, p.tau_acc, p.b_max, p.a_max
-        two_b = 2 * b_comf                    # (2 * b * room is (2 * b) * room)
-        w = _W + p.lat_margin
-        half, behind, near = _HALF, -_HALF + 0.5, _NEAR
-        length, width, half_len = LENGTH, WIDTH, LENGTH / 2
-        max_speed, min_speed, stopped, inf = MAX_SPEED, MIN_SPEED, STOPPED, _INF
-        sqrt, cos, sin, asin, tan, atan, np_atan, np_tan = (_sqrt, _cos, _sin, math.asin, math.tan, math.atan,
-                                                             np.arctan, np.tan)
-        nkp, kph, pi, two_pi, tiny = -KP_LATERAL, KP_HEADING, math.pi, 2 * math.pi, _TINY
-        saturated, steer_fn, collide_ = _SATURATED, steering, collide
-        pa, pb = ego.position, human.position
+        k = self._rf_episode
+        if k is None or k[0] is not self.controllers:
+            k = self._rf_episode = self._road_frames_episode()
+        (_, frames, dt, arrive_r, crash_r, cost, goal_a, goal_h, ego_ctrl, hum_ctrl, ego, human, pa, pb, p, b_comf,
+         margin, tau, b_max, a_max, two_b, w, lh_a, lh_b, dir_a, dir_b) = k
+        (half, behind, near, length, width, half_len, max_speed, min_speed, stopped, inf, sqrt, cos, sin, tan, atan,
+         np_atan, np_tan, nkp, kph, pi, two_pi, tiny, saturated, steer_fn, collide_) = _RF_CONSTANTS
         xa, ya, ha, va = pa[0], pa[1], ego.heading, ego.speed
         xb, yb, hb, vb = pb[0], pb[1], human.heading, human.speed
         ca, sna, cb, snb = cos(ha), sin(ha), cos(hb), sin(hb)
@@ -876,14 +885,18 @@ class FastRoadEnv(gym.Env):
         vt0_b = hum_ctrl.cruise if (m == ADVANCE or m == UP) else 0.0
         env_a = vt0_a > 0 and ego_ctrl.envelope
         env_b = vt0_b > 0 and hum_ctrl.envelope
-        lh_a, lh_b = ego_ctrl._lane_heading, hum_ctrl._lane_heading
-        dir_a, dir_b = ego_ctrl.dir, hum_ctrl.dir
         tgt_a, tgt_b = ego.target_speed, human.target_speed
         brk_a, brk_b = ego_ctrl.braking, hum_ctrl.braking
         cmd_a = raw_a is None and not park_a and ego_ctrl.mode == ROAD
         cmd_b = raw_b is None and not park_b and hum_ctrl.mode == ROAD
-        bay_a = raw_a is None and not park_a and not cmd_a         # in its bay, still moving (see _in_bay)
-        bay_b = raw_b is None and not park_b and not cmd_b
+        bay_a = raw_a is None and not park_a and not cmd_a and not gen_a   # in its bay, still moving (_in_bay)
+        bay_b = raw_b is None and not park_b and not cmd_b and not gen_b
+        if gen_a or gen_b:
+            command = _command
+            if gen_a:
+                env_a = False
+            if gen_b:
+                env_b = False
         if park_a or bay_a:    # a car in its bay: target 0, no envelope (what _command gives it, every frame)
             acc_a = st_a = tgt_a = 0.0
             brk_a = env_a = False
@@ -921,6 +934,7 @@ class FastRoadEnv(gym.Env):
             far = abs(xb - xa) - closing > near + va_top * dt + 1.0
         a_on = h_on = True
         stop = still = False
+        hyp, q_min, q_top = [], inf, inf      # the clearance's candidates (numpy's hypot after the frames)
         while f < frames:
             f += 1
             still = va == 0.0 and vb == 0.0
@@ -967,10 +981,11 @@ class FastRoadEnv(gym.Env):
                         # steering() where its angles are tiny (math's functions: pure floats), else steering()
                         c = nkp * lat / va
                         if -tiny < c < tiny:
-                            c = half_len / va * (kph * (((lh_a + asin(c)) - ha + pi) % two_pi - pi))
+                            # (asin, tan, atan and sin of a tiny angle are the angle: see kinematics._TINY)
+                            c = half_len / va * (kph * (((lh_a + c) - ha + pi) % two_pi - pi))
                             if -tiny < c < tiny:
-                                z = 2 * tan(asin(c))
-                                st_a = atan(z) if -tiny < z < tiny else float(np_atan(z))
+                                z = 2 * c
+                                st_a = z if -tiny < z < tiny else float(np_atan(z))
                             else:
                                 st_a = steer_fn(va, ha, lat, lh_a)
                         else:
@@ -1000,6 +1015,16 @@ class FastRoadEnv(gym.Env):
                 if va <= 0 and acc_a < 0:
                     acc_a = 0.0
                 st_a = steer_fn(va, ha, dir_a * (ya - boff), lh_a) if va > 0.05 else 0.0
+            elif gen_a:
+                # a lateral move or a held return: _command itself, on the cars' state of this frame
+                pa[0], pa[1], ego.heading, ego.speed = xa, ya, ha, va
+                pb[0], pb[1], human.heading, human.speed = xb, yb, hb, vb
+                if still:
+                    modes_a = (ego_ctrl.mode, ego_ctrl.deferred)
+                acc_a, st_a = command(ego_ctrl, ego, human)
+                va, tgt_a, brk_a = ego.speed, ego.target_speed, ego_ctrl.braking
+                if still and modes_a != (ego_ctrl.mode, ego_ctrl.deferred):
+                    still = False
             if cmd_b:
                 v_t = vt0_b
                 if vb < 0:
@@ -1041,10 +1066,11 @@ class FastRoadEnv(gym.Env):
                         # steering() where its angles are tiny (math's functions: pure floats), else steering()
                         c = nkp * lat / vb
                         if -tiny < c < tiny:
-                            c = half_len / vb * (kph * (((lh_b + asin(c)) - hb + pi) % two_pi - pi))
+                            # (asin, tan, atan and sin of a tiny angle are the angle: see kinematics._TINY)
+                            c = half_len / vb * (kph * (((lh_b + c) - hb + pi) % two_pi - pi))
                             if -tiny < c < tiny:
-                                z = 2 * tan(asin(c))
-                                st_b = atan(z) if -tiny < z < tiny else float(np_atan(z))
+                                z = 2 * c
+                                st_b = z if -tiny < z < tiny else float(np_atan(z))
                             else:
                                 st_b = steer_fn(vb, hb, lat, lh_b)
                         else:
@@ -1074,6 +1100,15 @@ class FastRoadEnv(gym.Env):
                 if vb <= 0 and acc_b < 0:
                     acc_b = 0.0
                 st_b = steer_fn(vb, hb, dir_b * (yb - boff), lh_b) if vb > 0.05 else 0.0
+            elif gen_b:
+                pa[0], pa[1], ego.heading, ego.speed = xa, ya, ha, va
+                pb[0], pb[1], human.heading, human.speed = xb, yb, hb, vb
+                if still:
+                    modes_b = (hum_ctrl.mode, hum_ctrl.deferred)
+                acc_b, st_b = command(hum_ctrl, human, ego)
+                vb, tgt_b, brk_b = human.speed, human.target_speed, hum_ctrl.braking
+                if still and modes_b != (hum_ctrl.mode, hum_ctrl.deferred):
+                    still = False
             # --- Road.step: both cars (Vehicle.step: clip_actions, the bicycle, the impact) ---
             ka = acc_a                                            # clip_actions
             if va > max_speed:
@@ -1086,17 +1121,23 @@ class FastRoadEnv(gym.Env):
                     ya += va * sna * dt
                 else:
                     if -tiny < st_a < tiny:
-                        beta = atan(0.5 * tan(st_a))
+                        beta = 0.5 * st_a                     # atan(0.5 tan(st)); its sin is itself
+                        hbeta = ha + beta
+                        xa += va * cos(hbeta) * dt
+                        ya += va * sin(hbeta) * dt
+                        hn = ha + va * beta / half_len * dt
                     else:
                         beta = saturated.get(st_a)
                         if beta is None:
                             beta = (_atan(1 / 2 * _tan(st_a)) if -_TINY2 < st_a < _TINY2
-                                    else float(np_atan(0.5 * np_tan(st_a))))
-                    hbeta = ha + beta
-                    xa += va * cos(hbeta) * dt
-                    ya += va * sin(hbeta) * dt
-                    ha = ha + va * sin(beta) / half_len * dt
-                    ca, sna = cos(ha), sin(ha)
+                                    else float(np_atan(0.5 * float(np_tan(st_a)))))
+                        hbeta = ha + beta
+                        xa += va * cos(hbeta) * dt
+                        ya += va * sin(hbeta) * dt
+                        hn = ha + va * sin(beta) / half_len * dt
+                    if hn != ha or hn == 0.0:       # (the trig of an unchanged heading is kept; -0.0 is not 0.0)
+                        ha = hn
+                        ca, sna = cos(hn), sin(hn)
                 va = va + ka * dt
                 if ia is not None:
                     xa, ya = xa + ia[0], ya + ia[1]
@@ -1113,17 +1154,23 @@ class FastRoadEnv(gym.Env):
                     yb += vb * snb * dt
                 else:
                     if -tiny < st_b < tiny:
-                        beta = atan(0.5 * tan(st_b))
+                        beta = 0.5 * st_b                     # atan(0.5 tan(st)); its sin is itself
+                        hbeta = hb + beta
+                        xb += vb * cos(hbeta) * dt
+                        yb += vb * sin(hbeta) * dt
+                        hn = hb + vb * beta / half_len * dt
                     else:
                         beta = saturated.get(st_b)
                         if beta is None:
                             beta = (_atan(1 / 2 * _tan(st_b)) if -_TINY2 < st_b < _TINY2
-                                    else float(np_atan(0.5 * np_tan(st_b))))
-                    hbeta = hb + beta
-                    xb += vb * cos(hbeta) * dt
-                    yb += vb * sin(hbeta) * dt
-                    hb = hb + vb * sin(beta) / half_len * dt
-                    cb, snb = cos(hb), sin(hb)
+                                    else float(np_atan(0.5 * float(np_tan(st_b)))))
+                        hbeta = hb + beta
+                        xb += vb * cos(hbeta) * dt
+                        yb += vb * sin(hbeta) * dt
+                        hn = hb + vb * sin(beta) / half_len * dt
+                    if hn != hb or hn == 0.0:       # (the trig of an unchanged heading is kept; -0.0 is not 0.0)
+                        hb = hn
+                        cb, snb = cos(hn), sin(hn)
                 vb = vb + kb * dt
                 if ib is not None:
                     xb, yb = xb + ib[0], yb + ib[1]
@@ -1160,11 +1207,26 @@ class FastRoadEnv(gym.Env):
                 elif gx >= mg or gy >= mg:
                     g = inf
                 else:
-                    g = float(np.hypot(gx, gy))
+                    # numpy's hypot (as the single env) once, after the frames, for the candidates of the
+                    # minimum: sqrt(gx^2 + gy^2) is within 1e-15 of it (relative), so only a pair within
+                    # 1e-12 of the smallest such root can hold the minimum
+                    q = sqrt(gx * gx + gy * gy)
+                    g = inf
+                    if not 1e-100 < q < 1e100:
+                        g = float(np.hypot(gx, gy))     # (where the squares could lose bits: at once)
+                    elif q < q_top:
+                        hyp.append((q, gx, gy))
+                        if q < q_min:
+                            q_min, q_top = q, q * (1 + 1e-12)
                 if g < mg:
                     mg = g
             if cra or crb or not (a_on and h_on) or still:
                 break
+        for q, gx, gy in hyp:
+            if q <= q_top:
+                g = float(np.hypot(gx, gy))
+                if g < mg:
+                    mg = g
         # write the state back (the last frame's commands, as the objects would hold them)
         pa[0], pa[1], ego.heading, ego.speed = xa, ya, ha, va
         pb[0], pb[1], human.heading, human.speed = xb, yb, hb, vb
@@ -1253,10 +1315,11 @@ class FastRoadEnv(gym.Env):
                     else:
                         c = nkp * lat / v
                         if -tiny < c < tiny:
-                            c = half_len / v * (kph * (((lh + asin(c)) - h + pi) % two_pi - pi))
+                            # (asin, tan, atan and sin of a tiny angle are the angle: see kinematics._TINY)
+                            c = half_len / v * (kph * (((lh + c) - h + pi) % two_pi - pi))
                             if -tiny < c < tiny:
-                                z = 2 * tan(asin(c))
-                                st = atan(z) if -tiny < z < tiny else float(np_atan(z))
+                                z = 2 * c
+                                st = z if -tiny < z < tiny else float(np_atan(z))
                             else:
                                 st = steer_fn(v, h, lat, lh)
                         else:
@@ -1274,17 +1337,23 @@ class FastRoadEnv(gym.Env):
                     y += v * sh_ * dt
                 else:
                     if -tiny < st < tiny:
-                        beta = atan(0.5 * tan(st))
+                        beta = 0.5 * st                       # atan(0.5 tan(st)); its sin is itself
+                        hbeta = h + beta
+                        x += v * cos(hbeta) * dt
+                        y += v * sin(hbeta) * dt
+                        hn = h + v * beta / half_len * dt
                     else:
                         beta = saturated.get(st)
                         if beta is None:
                             beta = (_atan(1 / 2 * _tan(st)) if -_TINY2 < st < _TINY2
-                                    else float(np_atan(0.5 * np_tan(st))))
-                    hbeta = h + beta
-                    x += v * cos(hbeta) * dt
-                    y += v * sin(hbeta) * dt
-                    h = h + v * sin(beta) / half_len * dt
-                    ch, sh_ = cos(h), sin(h)
+                                    else float(np_atan(0.5 * float(np_tan(st)))))
+                        hbeta = h + beta
+                        x += v * cos(hbeta) * dt
+                        y += v * sin(hbeta) * dt
+                        hn = h + v * sin(beta) / half_len * dt
+                    if hn != h or hn == 0.0:         # (the trig of an unchanged heading is kept; -0.0 is not 0.0)
+                        h = hn
+                        ch, sh_ = cos(hn), sin(hn)
                 v = v + k * dt
                 if imp is not None:
                     x, y = x + imp[0], y + imp[1]

@@ -55,7 +55,10 @@ def steering(speed: float, heading: float, lateral: float, lane_heading: float) 
     coordinate in the lane's frame, ``lane_heading`` the lane's heading (0 eastbound, pi westbound)."""
     if lateral == 0.0 and heading == lane_heading and speed > 1e-2:
         return 0.0    # on the centre line, along it: every term below is a (signed) zero and the steer is 0.0
-    nz = speed if abs(speed) > 1e-2 else (1e-2 if speed >= 0 else -1e-2)       # utils.not_zero
+    if speed > 1e-2 or speed < -1e-2:                                           # utils.not_zero
+        nz = speed
+    else:
+        nz = 1e-2 if speed >= 0 else -1e-2
     c = -KP_LATERAL * lateral / nz
     # asin(c) beyond +-pi/4 is clipped to +-pi/4: where c is clearly past sin(pi/4) = 0.70711 (asin(0.7072) -
     # pi/4 = 1e-4, far above any rounding) the clip's result is known without the asin
@@ -64,11 +67,10 @@ def steering(speed: float, heading: float, lateral: float, lane_heading: float) 
     elif c < -_SIN_QUARTER_UP:
         heading_ref = lane_heading + -_QUARTER
     else:
-        heading_cmd = math.asin(c) if -_TINY < c < _TINY else float(np.arcsin(c))
+        heading_cmd = c if -_TINY < c < _TINY else float(_np_arcsin(c))       # (asin of a tiny c is c)
         heading_ref = lane_heading + (_QUARTER if heading_cmd > _QUARTER else
                                       (-_QUARTER if heading_cmd < -_QUARTER else heading_cmd))
-    rate = KP_HEADING * (((heading_ref - heading) + _PI) % _TWO_PI - _PI)       # utils.wrap_to_pi
-    c = LENGTH / 2 / nz * rate
+    c = LENGTH / 2 / nz * (KP_HEADING * (((heading_ref - heading) + _PI) % _TWO_PI - _PI))   # utils.wrap_to_pi
     # the steer atan(2 tan(asin c)) is clipped to +-pi/3 where |c| > 0.65465 (2 tan(asin c) = tan(pi/3)):
     # past 0.6547 (5e-5 rad beyond the clip) the result is the clip's
     if c > _STEER_FULL:
@@ -76,9 +78,11 @@ def steering(speed: float, heading: float, lateral: float, lane_heading: float) 
     if c < -_STEER_FULL:
         return -MAX_STEERING_ANGLE
     if -_TINY < c < _TINY:            # asin and tan of a tiny angle: the angle
-        steer = _atan(2 * math.tan(math.asin(c)))
+        z = 2 * c
+        steer = z if -_TINY < z < _TINY else float(_np_arctan(z))
     else:                             # (2 tan(asin c) >= 2 |c| is not tiny: numpy's arctan, as _atan)
-        steer = float(_np_arctan(2 * _np_tan(_np_arcsin(c))))
+        # (each numpy result as a float before the next call: the same values, numpy's call on a float is faster)
+        steer = float(_np_arctan(2.0 * float(_np_tan(float(_np_arcsin(c))))))
     return MAX_STEERING_ANGLE if steer > MAX_STEERING_ANGLE else (
         -MAX_STEERING_ANGLE if steer < -MAX_STEERING_ANGLE else steer)
 
