@@ -223,3 +223,28 @@ def test_a_stochastic_human_s_waits_in_python_scalars_equal_single_envs(monkeypa
     monkeypatch.setattr(own, "_waits_table", lambda P, jn, t, *a: (play(P, jn, t, *a), waits.extend(t[P].tolist())))
     assert _step_both(ref, own, 60, resets={30: gappy_seeds(n)}, p_advance=0.7) > 40
     assert len(waits) > 20 and max(waits) == 11          # the agent parked often, some waits reached the cap
+
+
+def test_outcome_arrays_handed_out_are_never_written_over_while_held(monkeypatch):
+    """info["outcome"] arrays come from a small pool, reused only once nothing else holds them: arrays a
+    caller keeps (the whole info, or a view of the array) stay as they were handed out, while the rest are
+    reused (same values as a fresh array each step)."""
+    from narrow_road.rl import grid_vector
+    monkeypatch.setattr(grid_vector, "OUT_POOL_MIN", 1)
+    env = GridRoadVectorEnv(16, humans=_laplace(), max_steps=6)
+    _, info = env.reset(seed=3)
+    rng = np.random.default_rng(0)
+    kept, views = [], []
+    for step in range(60):
+        _, _, te, tr, info = env.step(rng.integers(0, 4, size=16))
+        out = info["outcome"]
+        assert set(out[~(te | tr)].tolist()) == {"running"} and "running" not in set(out[te | tr].tolist())
+        if step % 5 == 0:
+            kept.append((info, out.copy()))
+        elif step % 7 == 0:
+            views.append((out[2:], out[2:].copy()))
+    assert len(env._out_pool) <= 3
+    for held, was in kept:
+        assert (held["outcome"] == was).all()
+    for v, was in views:
+        assert (v == was).all()

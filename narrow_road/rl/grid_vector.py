@@ -41,6 +41,7 @@ single env draws it:
 """
 from __future__ import annotations
 
+import sys
 from bisect import bisect_left
 from dataclasses import dataclass
 from functools import lru_cache
@@ -59,6 +60,8 @@ from narrow_road.policy import Observation, Policy, shared_copies
 from narrow_road.rl.grid_env import GridEnvConfigError, GridRoadEnv, drawn_participant, step_table
 
 BLOCK = 256          # uniforms drawn ahead per env
+_or_all = np.bitwise_or.reduce
+OUT_POOL_MIN = 256   # info["outcome"] arrays reused from a pool from this many envs on (_outcome_array)
 
 
 class RowStreams:
@@ -96,22 +99,27 @@ class RowStreams:
         """Row ``i``'s next uniform's position in its row of :attr:`buf` (``block``: none left)."""
         return self.at.item(i) - i * self.K
 
-    def _fill(self, i: int, full: bool = False) -> None:
-        """Top row ``i``'s block up: its unused uniforms move to the front of the new block, followed by the
-        next ``k`` of its generator (the block size, doubling up to what fits; ``full``: all that fits)."""
+    def _fill_at(self, i: int, a: int, full: bool = False) -> int:
+        """Top row ``i``'s block up, its next uniform at flat position ``a``: its unused uniforms move to the
+        front of the new block, followed by the next ``k`` of its generator (the block size, doubling up to
+        what fits; ``full``: all that fits).  Returns the next uniform's new flat position."""
         K = self.K
-        p = self.ptr(i)
+        p = a - i * K
         r = K - p
         k = K - r if full else min(2 * self.size.item(i), K - r)
         if k <= 0:
-            return
+            return a
         self.size[i] = k
         s = K - k - r
         row = self.buf[i]
         if r:
             row[s:s + r] = row[p:].copy()
         self.gens[i].random(out=row[K - k:])
-        self.at[i] = i * K + s
+        return i * K + s
+
+    def _fill(self, i: int, full: bool = False) -> None:
+        """:meth:`_fill_at` of row ``i`` at its position :attr:`at`."""
+        self.at[i] = self._fill_at(i, self.at.item(i), full)
 
     def uniform(self, rows: np.ndarray | None = None) -> np.ndarray:
         """The next uniform of each row of ``rows`` (None: every row)."""
@@ -551,7 +559,10 @@ class GridVectorBase(gym.vector.VectorEnv):
         self._j_agent_prev1, self._j_human_prev1 = ap + 1, hp + 1
         self._terminal = np.array([False, True, True, False, False])
         self._outcome_names = np.array(rules.OUTCOME_NAMES + ("running",), dtype=object)
-        self._all_running = np.full(N, self._outcome_names[rules.RUNNING], dtype=object)
+        self._running_name = self._outcome_names[rules.RUNNING]
+        self._all_running = np.full(N, self._running_name, dtype=object)
+        # [array, the rows not "running"] (_outcome_array); None: each step copies
+        self._out_pool: list | None = [] if N >= OUT_POOL_MIN else None
         self._true = _frozen(np.ones(N, bool))
         self._rows = np.arange(N)
         self.streams = None
@@ -591,7 +602,8 @@ class GridVectorBase(gym.vector.VectorEnv):
                 else:
                     raise ValueError(f"actions must be integers in 0..3 (advance, stay, down, up), got {actions!r}")
             a = acts.astype(np.int64)
-        if np.count_nonzero(a >> 2):              # out of 0..3: an error unless the game restarts now
+        if _or_all(a) >> 2:                        # out of 0..3 (the OR of all of them is): an error unless the
+            # game restarts now
             bad = (a < 0) | (a >= N_ACTIONS)
             if pend is not None:
                 bad[pend] = False
@@ -615,10 +627,40 @@ class GridVectorBase(gym.vector.VectorEnv):
 
     def _outcomes(self, oc: np.ndarray) -> np.ndarray:
         """info["outcome"]: the outcome names (an object array; all "running" but the games just ended)."""
-        out = self._all_running.copy()
         done = self._pending
-        if done is not None:
-            out[done] = self._outcome_names.take(oc[done])
+        if done is None:
+            return self._outcome_array(None, None)
+        return self._outcome_array(done, oc.take(done))
+
+    def _outcome_array(self, done: np.ndarray | None, codes: np.ndarray | None) -> np.ndarray:
+        """info["outcome"]: all "running" but the games ``done``, whose names are those of ``codes``.  A fresh
+        object array costs a reference count per env (an object copy is most of a cheap step's info), so an
+        array handed out at an earlier step is written over when nothing holds it any more - CPython's
+        reference count says so: the pool's slot, this frame and ``getrefcount``'s argument - and a new one is
+        made only while every array of the pool (up to three) is still held (a caller keeps the last step's
+        info while it calls the next).  Below ``OUT_POOL_MIN`` envs each step copies."""
+        pool = self._out_pool
+        if pool is None:                     # few envs: a copy costs less than looking for a free array
+            out = self._all_running.copy()
+            if done is not None and len(done):
+                out[done] = self._outcome_names.take(codes, mode="clip")
+            return out
+        for slot in pool:
+            out = slot[0]
+            if sys.getrefcount(out) == 3:
+                if slot[1] is not None:
+                    out[slot[1]] = self._running_name
+                break
+        else:
+            out = self._all_running.copy()
+            slot = [out, None]
+            if len(pool) < 3:
+                pool.append(slot)
+        if done is not None and len(done):
+            out[done] = self._outcome_names.take(codes, mode="clip")
+            slot[1] = done
+        else:
+            slot[1] = None
         return out
 
     def _reset_rows(self, rows: np.ndarray) -> None:          # pragma: no cover - each env says
@@ -901,9 +943,15 @@ class GridRoadVectorEnv(GridVectorBase):
         if tb["fold"]:
             k += a
         else:
-            k += a * 4
+            k += a << 2
             mode = self._mode
-            u = self.streams.uniform()
+            st = self.streams                        # RowStreams.uniform() of every row, inlined
+            if st.budget <= 0:
+                st._refill()
+            at = st.at
+            u = st._flat.take(at, mode="clip")
+            at += 1
+            st.budget -= 1
             if mode == "table":
                 # the number of the state's first three cumulative values below u (the others are 2): three
                 # gathers from per-column tables and contiguous compares (a compare over (n, 4) rows,
@@ -932,7 +980,7 @@ class GridRoadVectorEnv(GridVectorBase):
                 h += np.less(x[:, 2], u).view(np.uint8)
                 k += h
             if pend is not None:
-                self.streams.unuse(pend)
+                at[pend] -= 1                        # RowStreams.unuse, inlined
         if self._tbound >= self._last_t:            # some game may be at the cap's last step
             last = t >= self._last_t
             if np.count_nonzero(last):
@@ -961,28 +1009,30 @@ class GridRoadVectorEnv(GridVectorBase):
         if pend is not None:                         # restarted from the sentinel: a new game
             sc[pend] = 0.0
             t[pend] = 0
-            self._reset_rows(pend)
+            if not self._pols_ready or self._mode == "ensemble":     # a table or uniform human: nothing to do
+                self._reset_rows(pend)
         agent_score, human_score = sc[:, 0], sc[:, 1]
         nz = oc.nonzero()[0]
+        ocz = None
         if len(nz):
             ocz = oc.take(nz, mode="clip")
             if dt is None:
-                parked = ocz == PARKED
-                if np.count_nonzero(parked):
-                    self._play_out_lean(nz[parked], jn, t, sc, rew, oc)
+                P = nz[ocz == PARKED]
+                if len(P):
+                    self._play_out_lean(P, jn, t, sc, rew, oc)
                     ocz = oc.take(nz, mode="clip")
         term = self._terminal.take(oc, mode="clip")
         trunc = oc == rules.TIMEOUT
         obs = tb["obs"].take(jn, axis=0, mode="clip") if self.obs_type == "cells" else tb["j"].take(jn, mode="clip")
         self.t, self._sc, self.outcome = t, sc, oc
         self.agent_score, self.human_score = agent_score, human_score
-        out = self._all_running.copy()
-        if len(nz):
+        if ocz is not None:
             jn[nz] = tb["R"] - 1
             self._pending = nz
-            out[nz] = self._outcome_names.take(ocz, mode="clip")
+            out = self._outcome_array(nz, ocz)
         else:
             self._pending = None
+            out = self._outcome_array(None, None)
         self._r = jn
         T = self._true
         return obs, rew, term, trunc, {
@@ -1022,11 +1072,12 @@ class GridRoadVectorEnv(GridVectorBase):
             rew[i] = rw
             oc[i] = o
 
-    def _wait_rows(self) -> list:
+    def _wait_rows(self) -> tuple[list, list]:
         """Per compact state (the lean step of a stochastic table human or an ensemble): the human's part - its
-        three cumulative values (a tuple) or the state's place in the ensemble's tables - then per human's
+        three cumulative values (a tuple) or the state's place in the ensemble's tables - and per human's
         move the step with the agent staying - (next compact state, agent's and human's score changes,
-        reward, outcome code) - before the cap's last step and at it: :meth:`_waits_table`'s data."""
+        reward, outcome code) - before the cap's last step (the first list) and at it (the second):
+        :meth:`_waits_table`'s data."""
         tb = self._lean
         R = tb["R"]
         k = (np.arange(2)[None, :, None] * tb["loff"] + np.arange(R)[:, None, None] * 16 + 4 * STAY
@@ -1036,41 +1087,64 @@ class GridRoadVectorEnv(GridVectorBase):
                 tb["code"].take(k).ravel().tolist()]
         steps = list(zip(*cols))                       # (R * 8) tuples, state-major
         human = tb["cum_rows"] if self._mode == "table" else tb["pos"].tolist()
-        return [(c, tuple(steps[8 * r:8 * r + 4]), tuple(steps[8 * r + 4:8 * r + 8])) for r, c in enumerate(human)]
+        return ([(c, tuple(steps[8 * r:8 * r + 4])) for r, c in enumerate(human)],
+                [(c, tuple(steps[8 * r + 4:8 * r + 8])) for r, c in enumerate(human)])
 
     def _waits_table(self, P: np.ndarray, jn, t, sc, rew, oc) -> None:
         """The parked agent's wait in the games ``P`` for a stochastic table human or an ensemble, in Python
         scalars (a few games a step): each move from the game's next uniform (its block in
         :attr:`RowStreams._flat`) and :meth:`_wait_rows` - the same draws and arithmetic as :meth:`_play_out`
         (the move is the number of the state's sorted cumulative values below the uniform: ``bisect_left``;
-        an ensemble's from its game's class and step row, as :meth:`_wait_one` reads it)."""
-        rows = self._wait_tab
+        an ensemble's from its game's class and step row, as :meth:`_wait_one` reads it).  A move's step is
+        its uniform's place in the block (``p - p0``), so one bound per move covers both the block's end and
+        the cap's last step."""
+        before, at_cap = self._wait_tab
         st = self.streams
-        flat, at, K = st._flat, st.at, st.K
+        at, K = st.at, st.K
+        uniform = st._flat.item
         last_t = self._last_t
         ens = self._mode == "ensemble"
         if ens:
-            cum, U, qoff = self._ens.cum, self._ens.U, self._qoff
+            cum = self._ens.cum.item
+            U, qoff = self._ens.U, self._qoff
         for i in P.tolist():
-            r, ti, p = jn.item(i), t.item(i), at.item(i)
+            r, p = jn.item(i), at.item(i)
             a_s, h_s, rw = sc.item(i, 0), sc.item(i, 1), rew.item(i)
             end = (i + 1) * K
+            p0 = p - t.item(i)                 # the move drawing the uniform at p is at step p - p0
+            cap = p0 + last_t                  # ... and the cap's last step's from there on
+            lim = cap if cap < end else end
             q = qoff.item(i) if ens else 0
             while True:
-                if p >= end:
-                    at[i] = p
-                    st._fill(i)
-                    p = at.item(i)
-                c, before, on = rows[r]
-                u = flat.item(p)
+                if p >= lim:
+                    if p >= end:               # the block ran out: topped up, the positions move
+                        p2 = st._fill_at(i, p)
+                        p0 += p2 - p
+                        cap += p2 - p
+                        p = p2
+                        lim = cap if cap < end else end
+                        continue
+                    c, moves = at_cap[r]       # the cap's last step: the game ends with it
+                    u = uniform(p)
+                    if ens:
+                        x = 4 * ((p - p0) * U + q + c)
+                        h = (cum(x) < u) + (cum(x + 1) < u) + (cum(x + 2) < u)
+                    else:
+                        h = bisect_left(c, u)
+                    r, da, dh, dr, o = moves[h]
+                    p += 1
+                    a_s += da
+                    h_s += dh
+                    rw += dr
+                    break
+                c, moves = before[r]
                 if ens:
-                    x = 4 * (ti * U + q + c)
-                    h = (cum.item(x) < u) + (cum.item(x + 1) < u) + (cum.item(x + 2) < u)
+                    u = uniform(p)
+                    x = 4 * ((p - p0) * U + q + c)
+                    r, da, dh, dr, o = moves[(cum(x) < u) + (cum(x + 1) < u) + (cum(x + 2) < u)]
                 else:
-                    h = bisect_left(c, u)
-                r, da, dh, dr, o = (on if ti >= last_t else before)[h]
+                    r, da, dh, dr, o = moves[bisect_left(c, uniform(p))]
                 p += 1
-                ti += 1
                 a_s += da
                 h_s += dh
                 rw += dr
@@ -1080,7 +1154,7 @@ class GridRoadVectorEnv(GridVectorBase):
             if end - p < st.budget:
                 st.budget = end - p
             jn[i] = r
-            t[i] = ti
+            t[i] = p - p0
             sc[i, 0] = a_s
             sc[i, 1] = h_s
             rew[i] = rw
@@ -1359,9 +1433,7 @@ class GridRoadVectorEnv(GridVectorBase):
                 ha = act.item(j)
             else:
                 if p >= end:
-                    st.at[i] = p
-                    st._fill(i)
-                    p = st.at.item(i)
+                    p = st._fill_at(i, p)
                 u = flat.item(p)
                 p += 1
                 if mode == "table":

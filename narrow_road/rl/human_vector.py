@@ -184,13 +184,13 @@ class HumanSideVectorEnv(GridVectorBase):
         agent_score, human_score = sc[:, 0], sc[:, 1]
         self.t, self._sc, self.outcome = t, sc, oc
         self.agent_score, self.human_score = agent_score, human_score
-        out = self._all_running.copy()
         done = (term | trunc).nonzero()[0]
         if len(done):
-            out[done] = self._outcome_names.take(oc.take(done), mode="clip")
+            out = self._outcome_array(done, oc.take(done, mode="clip"))
             jn[done] = tb["R"] - 1
             self._pending = done
         else:
+            out = self._outcome_array(None, None)
             self._pending = None
         self._r = jn
         T = self._true
