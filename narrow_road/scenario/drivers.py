@@ -231,28 +231,37 @@ class Driver:
         if env.cars is not self._cars:
             self._bind(env)
         me, other = self._me, self._other
-        my_speed = float(me.speed)
         pm = me.position
         x = pm[0]
-        my_p = float(x) if self._fwd else float(self._road_length - x)             # Controller.progress()
-        if other.arrived or other not in self._road.vehicles:
+        if self._plain:         # :func:`_sense`'s statements where every value read is a float already
+            my_speed = me.speed
+            my_p = x if self._fwd else self._road_length - x                        # Controller.progress()
+            present = not (other.arrived or other not in self._road.vehicles)
+            if present:
+                po = other.position
+                dx = self._dir * (po[0] - x)
+                so, ho = other.speed, other.heading
+                vo1 = so * _sin(ho)
+                closing = self._dir * (me.speed * _cos(me.heading)) - self._dir * (so * _cos(ho))
+                in_path = abs(po[1] - pm[1]) < self._lane_w
+                pulled, other_speed, o_acc = po[1] > self._pulled_y, so, float(other.acc)
+        else:
+            my_speed = float(me.speed)
+            my_p = float(x) if self._fwd else float(self._road_length - x)
+            present = not (other.arrived or other not in self._road.vehicles)
+            if present:
+                po = other.position
+                dx = self._dir * float(po[0] - x)
+                vm, vo = me.velocity, other.velocity
+                vo1 = float(vo[1])
+                closing = self._dir * float(vm[0]) - self._dir * float(vo[0])
+                in_path = abs(float(po[1] - pm[1])) < self._lane_w
+                pulled, other_speed = float(po[1]) > self._pulled_y, float(other.speed)
+                o_acc = float(other.action.get("acceleration", 0.0))
+        if not present:
             per = (False, _INF, _INF, 0.0, _INF, False, True, False, 0.0, 0.0, 0.0, my_speed, my_p)
         else:
-            d = self._dir
-            po = other.position
-            dx = d * float(po[0] - x)
             gap = dx - self._length
-            if self._plain:
-                vm0 = me.speed * _cos(me.heading)
-                so, ho = other.speed, other.heading
-                vo0, vo1 = so * _cos(ho), so * _sin(ho)
-                o_acc = float(other.acc)
-            else:
-                vm, vo = me.velocity, other.velocity
-                vm0, vo0, vo1 = float(vm[0]), float(vo[0]), float(vo[1])
-                o_acc = float(other.action.get("acceleration", 0.0))
-            closing = d * float(vm0) - d * float(vo0)
-            in_path = abs(float(po[1] - pm[1])) < self._lane_w
             ttc = gap / closing if (in_path and closing > 0.05 and dx > 0) else _INF
             if ttc < 0.0:
                 ttc = 0.0                                                            # (max(ttc, 0.0))
@@ -266,8 +275,8 @@ class Driver:
                 closing = closing + self._z_closing[i]
                 if in_path and closing > 0.05 and dx > 0:
                     ttc = max(gap, 0.0) / closing
-            per = (True, gap, dx, closing, ttc, in_path, dx < -self._length, float(po[1]) > self._pulled_y,
-                   float(other.speed), o_acc, float(vo1), my_speed, my_p)
+            per = (True, gap, dx, closing, ttc, in_path, dx < -self._length, pulled, other_speed, o_acc, vo1,
+                   my_speed, my_p)
         mem = self._memory
         mem.append(per)
         old = mem[0]
