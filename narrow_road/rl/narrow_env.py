@@ -144,7 +144,10 @@ class PilotDecisionEnv(gym.Env):
             a, _ = pilot.decide(env, rng)
             if ask.asked:
                 me, other, me_p, other_p = ask.cells
-                self._obs = np.array([me, other, me_p + 1, other_p + 1], dtype=np.int64)
+                o = self._obs              # this env's own array (every reader copies it): written in place
+                if o is None:
+                    o = self._obs = np.empty(4, np.int64)
+                o[0], o[1], o[2], o[3] = me, other, me_p + 1, other_p + 1
                 self._legal = self.grid.legal[AGENT, me]        # a row of the grid's table: read only
                 return total, False, False
             before = self._score

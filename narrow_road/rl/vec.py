@@ -104,12 +104,15 @@ class SB3DecisionLoop(SB3VecEnv):
     def step_wait(self):
         venv = self.venv
         a = self._actions
-        if a.shape != (self.num_envs,) or a.dtype.kind not in "iu" or ((a < 0) | (a >= 4)).any():
+        if a.shape != (self.num_envs,) or a.dtype.kind not in "iu":
             venv.step(a)                         # (its error names the bad actions)
+        al = a.tolist()
+        if min(al) < 0 or max(al) >= 4:
+            venv.step(a)
         n, envs = self.num_envs, venv.singles
         rew, dones, infos = [0.0] * n, [False] * n, [None] * n
         ended = []
-        for i, (e, ai) in enumerate(zip(envs, a.tolist())):
+        for i, (e, ai) in enumerate(zip(envs, al)):
             r, term, trunc = e._act(ai, True)           # (checked above: ints 0..3)
             rew[i] = r
             sc = e.env                           # the FastRoadEnv: what its info would say after this step

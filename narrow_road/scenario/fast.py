@@ -472,27 +472,51 @@ class FastRoadEnv(gym.Env):
             return self._memo_cells
         a, h = self.cars
         pa, ph = a.position, h.position
-        key = (pa[0], pa[1], ph[0], ph[1], a.heading, h.heading, a.speed, h.speed, a.arrived, h.arrived)
-        if key != self._memo_key:
-            # _cells with CellMap.cell's column for a car on the road (y at most half the bay offset) inline
-            seg, last, half_off = self._segment, self._n_cols - 1, self._half_off
-            if a.arrived:
-                ca = self._goal_cells[AGENT]
-            elif pa[1] > half_off:
-                ca = self._cell(pa[0], pa[1])
-            else:
-                ca = _floor(pa[0] / seg)
-                ca = 0 if ca < 0 else (last if ca > last else ca)
-            if h.arrived:
-                ch = self._goal_cells[HUMAN]
-            elif ph[1] > half_off:
-                ch = self._cell(ph[0], ph[1])
-            else:
-                ch = _floor(ph[0] / seg)
-                ch = 0 if ch < 0 else (last if ch > last else ch)
-            now = (ca, ch)
-            self._memo_key, self._memo_kin = key, None
-            self._memo_cells = (now, (self._level_cells(now), None) if self._level else self._view_cells(now))
+        xa, ya, xh, yh, arr_a, arr_h = pa[0], pa[1], ph[0], ph[1], a.arrived, h.arrived
+        key = (xa, ya, xh, yh, a.heading, h.heading, a.speed, h.speed, arr_a, arr_h)
+        if key == self._memo_key:
+            return self._memo_cells
+        # _cells with CellMap.cell's column for a car on the road (y at most half the bay offset) inline
+        seg, n, half_off = self._segment, self._n_cols, self._half_off
+        if arr_a:
+            ca = self._goal_cells[AGENT]
+        elif ya > half_off:
+            ca = self._cell(xa, ya)
+        else:
+            ca = _floor(xa / seg)
+            ca = 0 if ca < 0 else (n - 1 if ca > n - 1 else ca)
+        if arr_h:
+            ch = self._goal_cells[HUMAN]
+        elif yh > half_off:
+            ch = self._cell(xh, yh)
+        else:
+            ch = _floor(xh / seg)
+            ch = 0 if ch < 0 else (n - 1 if ch > n - 1 else ch)
+        now = (ca, ch)
+        self._memo_key, self._memo_kin = key, None
+        if not self._level:
+            self._memo_cells = (now, self._view_cells(now))
+            return self._memo_cells
+        # _level_cells for two cars within the road's ends (a car's cell is its cell now unless the other
+        # car is in its column, level with it or past it by a car length): its statements, d = -1 for the ego,
+        # +1 for the human; off the ends, _level_cells itself
+        L = self._road_length
+        if (arr_a or ca >= n or 0.0 <= xa <= L) and (arr_h or ch >= n or 0.0 <= xh <= L):
+            pa_, ph_ = ca, ch
+            if not (arr_a or arr_h):
+                if ca < n and ca == ch % n:
+                    dx = -1 * (xh - xa)
+                    if abs(dx) >= _HALF:                    # (car.LENGTH + other.LENGTH) / 2
+                        c = ca + 1 if dx > 0 else ca - 1     # cj - d / cj + d, cj = ca
+                        pa_ = 0 if c < 0 else (n - 1 if c > n - 1 else c)
+                if ch < n and ch == ca % n:
+                    dx = 1 * (xa - xh)
+                    if abs(dx) >= _HALF:
+                        c = ch - 1 if dx > 0 else ch + 1
+                        ph_ = 0 if c < 0 else (n - 1 if c > n - 1 else c)
+            self._memo_cells = (now, ((pa_, ph_), None))
+        else:
+            self._memo_cells = (now, (self._level_cells(now), None))
         return self._memo_cells
 
     def _cells(self) -> tuple[int, int]:
@@ -624,7 +648,15 @@ class FastRoadEnv(gym.Env):
         ego, human = self.cars
         if manoeuvre:
             a = action
-            executed, unavailable = ego_ctrl.apply(a) if not ego.arrived else (1, False)
+            if ego.arrived:
+                executed, unavailable = 1, False
+            elif type(a) is int and ego_ctrl.mode == ROAD and (a == ADVANCE or a == STAY):
+                # Controller.apply's first case (on the road, drive on or stop), its statements
+                ego_ctrl.deferred = False
+                ego_ctrl.manoeuvre = executed = a
+                unavailable = False
+            else:
+                executed, unavailable = ego_ctrl.apply(a)
             d = self.decisions[AGENT]
             if d is None or d["time"] != self.time:
                 # note_decision(AGENT, a, True, None, "env") with this step's executed / unavailable
@@ -655,12 +687,24 @@ class FastRoadEnv(gym.Env):
                     "source": self._grid_source, "time": float(self.time)}
             else:
                 m = driver.decide(self, self._rng)
-                h_exec, h_unav = hum_ctrl.apply(m)
-                d = self.decisions[HUMAN]
-                if d is None or d["time"] != self.time:
-                    self.note_decision(HUMAN, m, True, None, driver.name, h_exec, h_unav)
+                if type(m) is int and hum_ctrl.mode == ROAD and (m == ADVANCE or m == STAY):
+                    hum_ctrl.deferred = False                 # Controller.apply's first case, as above
+                    hum_ctrl.manoeuvre = h_exec = m
+                    h_unav = False
                 else:
+                    h_exec, h_unav = hum_ctrl.apply(m)
+                d = self.decisions[HUMAN]
+                source = driver.name
+                if d is not None and d["time"] == self.time:
                     d["executed"], d["unavailable"] = int(h_exec), bool(h_unav)
+                elif source:
+                    # note_decision(HUMAN, m, True, None, driver.name, h_exec, h_unav): the record it makes
+                    m = int(m)
+                    self.decisions[HUMAN] = {"manoeuvre": m, "label": ACTION_NAMES[m], "executed": int(h_exec),
+                                             "unavailable": bool(h_unav), "epoch": True, "values": None,
+                                             "source": source, "time": float(self.time)}
+                else:
+                    self.note_decision(HUMAN, m, True, None, source, h_exec, h_unav)
         self._last_exec = (executed, unavailable)
         self._simulate_frames()
         self.steps += 1
@@ -687,16 +731,10 @@ class FastRoadEnv(gym.Env):
     def _simulate_frames(self) -> None:
         """The step's simulation frames: Road.act (both controllers), Road.step (both cars, then the
         pair's collision test), the clock, the costs, arrivals, the clearance and a crash - the single
-        env's frame loop, with the clock, scores and clearance in locals."""
-        dt = self.dt
-        step_r, arrive_r, crash_r = self._rewards
-        cost = self._cost
-        goal_a, goal_h = self._goal_x
-        road = self.road
-        vs = road.vehicles
+        env's frame loop, with the clock, scores and clearance in locals: the fused loops where they apply
+        (:meth:`_road_frames`, :meth:`_solo_frames`), else the per-car loop (:meth:`_car_frames`)."""
         ego_ctrl, hum_ctrl = self.controllers
         ego, human = self.cars
-        pa, pb = ego.position, human.position                # [x, y] lists, updated in place
         a_on, h_on = not ego.arrived, not human.arrived
         t = self.time
         sa, sh = self.scores
@@ -714,6 +752,7 @@ class FastRoadEnv(gym.Env):
                 f = frames
                 self._rest = rest
                 self._still_step = True
+                dt, cost = self.dt, self._cost
                 for _ in range(frames):
                     t += dt
                     if a_on:
@@ -723,12 +762,16 @@ class FastRoadEnv(gym.Env):
         if f < frames and ego_ctrl.p is hum_ctrl.p:
             if a_on and h_on:
                 ma, mh = ego_ctrl.mode, hum_ctrl.mode
-                park_a = ma != ROAD and _parked(ego_ctrl, ego)
-                park_b = mh != ROAD and _parked(hum_ctrl, human)
-                # a car in a lateral move or holding a return goes through _command itself, in the fused loop
-                gen_a = ma != ROAD and not park_a and not _in_bay(ego_ctrl) and ego_ctrl.raw is None
-                gen_b = mh != ROAD and not park_b and not _in_bay(hum_ctrl) and hum_ctrl.raw is None
-                f, t, sa, sh, mg, a_on, h_on, stop = self._road_frames(f, t, sa, sh, mg, park_a, park_b, gen_a, gen_b)
+                if ma == ROAD and mh == ROAD:
+                    f, t, sa, sh, mg, a_on, h_on, stop = self._road_frames(f, t, sa, sh, mg)
+                else:
+                    park_a = ma != ROAD and _parked(ego_ctrl, ego)
+                    park_b = mh != ROAD and _parked(hum_ctrl, human)
+                    # a car in a lateral move or holding a return goes through _command itself, in the fused loop
+                    gen_a = ma != ROAD and not park_a and not _in_bay(ego_ctrl) and ego_ctrl.raw is None
+                    gen_b = mh != ROAD and not park_b and not _in_bay(hum_ctrl) and hum_ctrl.raw is None
+                    f, t, sa, sh, mg, a_on, h_on, stop = self._road_frames(f, t, sa, sh, mg, park_a, park_b, gen_a,
+                                                                           gen_b)
                 if stop:
                     f = frames
             elif a_on or h_on:
@@ -736,6 +779,24 @@ class FastRoadEnv(gym.Env):
                     f, t, sa, sh, a_on, h_on, stop = self._solo_frames(f, t, sa, sh, a_on)
                     if stop:
                         f = frames
+        if f < frames:
+            t, sa, sh, mg = self._car_frames(f, t, sa, sh, mg, a_on, h_on)
+        self.time = t
+        self.scores[0], self.scores[1] = sa, sh
+        self.min_gap = mg
+
+    def _car_frames(self, f: int, t: float, sa: float, sh: float, mg: float, a_on: bool, h_on: bool):
+        """Frames ``f + 1 ..`` of the step car by car (:func:`_command`, :func:`_move`, the collision test, the
+        clock, costs, arrivals, the clearance, a crash); returns ``(t, sa, sh, mg)``."""
+        dt = self.dt
+        step_r, arrive_r, crash_r = self._rewards
+        cost = self._cost
+        goal_a, goal_h = self._goal_x
+        vs = self.road.vehicles
+        ego_ctrl, hum_ctrl = self.controllers
+        ego, human = self.cars
+        pa, pb = ego.position, human.position                # [x, y] lists, updated in place
+        frames = self.frames
         while f < frames:
             f += 1
             if a_on and h_on:
@@ -832,9 +893,7 @@ class FastRoadEnv(gym.Env):
                               hum_ctrl.mode, hum_ctrl.deferred, hum_ctrl.bay, hum_ctrl.manoeuvre, hum_ctrl.raw,
                               a_on, h_on)
                 break
-        self.time = t
-        self.scores[0], self.scores[1] = sa, sh
-        self.min_gap = mg
+        return t, sa, sh, mg
 
     def _road_frames_episode(self) -> tuple:
         """What :meth:`_road_frames` reads of the env, its cars and controllers that stays through an episode
