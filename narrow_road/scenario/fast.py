@@ -952,10 +952,25 @@ class FastRoadEnv(gym.Env):
         bay_b = raw_b is None and not park_b and not cmd_b and not gen_b
         if gen_a or gen_b:
             command = _command
+            road_len, half_off, exit_margin = float(self.scenario.road_length), ego_ctrl._half_off, p.exit_margin
+            boff, lat_tol, v_creep, t_out, clear_min = ego_ctrl._bay_offset, p.lateral_tol, p.v_creep, p.t_out, p.clear_min
+            c_clear = p.v_bay ** 2 / (2 * b_comf)
             if gen_a:
                 env_a = False
+                man_a, genv_a, cruise_a, bk_a = ego_ctrl.manoeuvre, ego_ctrl.envelope, ego_ctrl.cruise, ego_ctrl.bay
+                man_go_a = man_a == UP or man_a == ADVANCE
+                cv_a = min(cruise_a, p.v_bay)
+                if bk_a >= 0:
+                    gstop0_a = ego_ctrl.stop_p(bk_a)
+                    gbp0_a, gbp1_a = ego_ctrl._bays_p[bk_a]
             if gen_b:
                 env_b = False
+                man_b, genv_b, cruise_b, bk_b = hum_ctrl.manoeuvre, hum_ctrl.envelope, hum_ctrl.cruise, hum_ctrl.bay
+                man_go_b = man_b == UP or man_b == ADVANCE
+                cv_b = min(cruise_b, p.v_bay)
+                if bk_b >= 0:
+                    gstop0_b = hum_ctrl.stop_p(bk_b)
+                    gbp0_b, gbp1_b = hum_ctrl._bays_p[bk_b]
         if park_a or bay_a:    # a car in its bay: target 0, no envelope (what _command gives it, every frame)
             acc_a = st_a = tgt_a = 0.0
             brk_a = env_a = False
@@ -1075,13 +1090,114 @@ class FastRoadEnv(gym.Env):
                     acc_a = 0.0
                 st_a = steer_fn(va, ha, dir_a * (ya - boff), lh_a) if va > 0.05 else 0.0
             elif gen_a:
-                # a lateral move or a held return: _command itself, on the cars' state of this frame
-                pa[0], pa[1], ego.heading, ego.speed = xa, ya, ha, va
-                pb[0], pb[1], human.heading, human.speed = xb, yb, hb, vb
+                mode = ego_ctrl.mode
                 if still:
-                    modes_a = (ego_ctrl.mode, ego_ctrl.deferred)
-                acc_a, st_a = command(ego_ctrl, ego, human)
-                va, tgt_a, brk_a = ego.speed, ego.target_speed, ego_ctrl.braking
+                    modes_a = (mode, ego_ctrl.deferred)
+                if mode == ROAD:
+                    # (back on the road within this step) _command itself, on the cars' state of this frame
+                    pa[0], pa[1], ego.heading, ego.speed = xa, ya, ha, va
+                    pb[0], pb[1], human.heading, human.speed = xb, yb, hb, vb
+                    acc_a, st_a = command(ego_ctrl, ego, human)
+                    va, tgt_a, brk_a = ego.speed, ego.target_speed, ego_ctrl.braking
+                else:
+                    # _command of a car in a lateral move, in its bay holding a return, or turning back in: its
+                    # statements with road_clear, bay_stop_p, progress and path_gap over the other car inline
+                    if mode == TO_BAY:
+                        if abs(ya - boff) < lat_tol:
+                            ego_ctrl.mode = mode = BAY
+                    elif mode == TO_ROAD and abs(ya) < lat_tol:
+                        ego_ctrl.mode = mode = ROAD
+                        ego_ctrl.bay = -1
+                    if genv_a:
+                        if ego_ctrl.deferred and (mode == BAY or mode == TO_BAY):
+                            factor = 1.0
+                        elif mode == TO_ROAD and ya > half_off and man_go_a:
+                            factor = 0.5
+                        else:
+                            factor = 0.0
+                        if factor:
+                            # Controller.road_clear(factor) with the other car
+                            dxr = dir_a * (xb - xa)
+                            if dxr < -half - 1.0:
+                                clear = True                   # it has passed me
+                            elif yb > half_off and (hum_ctrl.mode == BAY or hum_ctrl.mode == TO_BAY):
+                                clear = True                   # pulled over and staying there
+                            elif abs(dxr) < half + 1.0:
+                                clear = False                  # level with me
+                            else:
+                                towards = -dir_a * (vb * cb)
+                                vv = 0.0 if 0.0 > towards else towards
+                                cdist = vv * t_out + vv * vv / two_b + c_clear + margin
+                                clear = not (dxr - half < factor * (clear_min if clear_min > cdist else cdist))
+                            if factor == 1.0:
+                                if clear:
+                                    ego_ctrl.mode, ego_ctrl.deferred = TO_ROAD, False
+                            elif not clear:
+                                ego_ctrl.mode, ego_ctrl.deferred = TO_BAY, True
+                        mode = ego_ctrl.mode
+                    if mode == ROAD:
+                        v_t = cruise_a if man_go_a else 0.0
+                    elif mode == TO_BAY:
+                        v_t = cv_a if man_a != STAY else cv_a * 0.5
+                    elif mode == BAY:
+                        v_t = 0.0
+                    else:
+                        v_t = cv_a if man_go_a else v_creep
+                    d = inf
+                    bay = ego_ctrl.bay
+                    if mode != ROAD and bay >= 0:
+                        p_me = xa if dir_a > 0 else road_len - xa
+                        stop = gstop0_a
+                        if (mode == TO_BAY or mode == BAY) and genv_a and yb > half_off:
+                            po = xb if dir_a > 0 else road_len - xb            # bay_stop_p: a car in the bay ahead
+                            if po > p_me and gbp0_a - length <= po <= gbp1_a + length:
+                                c2 = po - (length + length) / 2 - margin - exit_margin
+                                if c2 < stop:
+                                    stop = c2
+                        d = stop - p_me
+                        if mode == TO_ROAD or (mode == TO_BAY and d < 0):
+                            d += exit_margin
+                            if mode == TO_BAY:
+                                v_t = v_creep if v_creep < v_t else v_t
+                        if mode == TO_ROAD and ya < half_off:
+                            d = inf
+                        c2 = sqrt(two_b * (0.0 if 0.0 > d else d))
+                        v_t = c2 if c2 < v_t else v_t
+                    if va < 0:
+                        va = 0.0
+                    hard = brk_a = False
+                    in_bay = mode == TO_BAY or mode == BAY
+                    if genv_a and mode != BAY and v_t > 0:
+                        dx = dir_a * (xb - xa)                        # path_gap
+                        if not dx <= behind:
+                            y_ref = boff if in_bay else 0.0
+                            if abs(yb - y_ref) < w or abs(yb + 0.5 * (vb * snb) - y_ref) < w:
+                                gap, vo = dx - half, dir_a * (vb * cb)
+                                room = gap - margin
+                                if room <= 0:
+                                    v_env = 0.0
+                                elif vo < 0:
+                                    v_env = -(-vo) + sqrt(vo * vo + two_b * room)
+                                else:
+                                    v_env = sqrt(vo * vo + two_b * room)
+                                if v_env < v_t:
+                                    v_t, brk_a = v_env, True
+                                    if mode == TO_BAY:
+                                        v_t = (v_creep if v_creep > v_t else v_t) if gap > margin / 2 else 0.0
+                                    hard = gap < margin
+                    if v_t == 0.0 and 0.0 < va < stopped:
+                        va = 0.0
+                    acc_a = (v_t - va) / tau
+                    acc_a = -b_max if acc_a < -b_max else (a_max if acc_a > a_max else acc_a)
+                    if d < 0 or hard:
+                        acc_a = -b_max if va > 0 else 0.0
+                    if va <= 0 and acc_a < 0:
+                        acc_a = 0.0
+                    tgt_a = v_t
+                    if va > 0.05:
+                        st_a = steer_fn(va, ha, dir_a * (ya - (boff if in_bay else 0.0)), lh_a)
+                    else:
+                        st_a = 0.0
                 if still and modes_a != (ego_ctrl.mode, ego_ctrl.deferred):
                     still = False
             if cmd_b:
@@ -1160,12 +1276,114 @@ class FastRoadEnv(gym.Env):
                     acc_b = 0.0
                 st_b = steer_fn(vb, hb, dir_b * (yb - boff), lh_b) if vb > 0.05 else 0.0
             elif gen_b:
-                pa[0], pa[1], ego.heading, ego.speed = xa, ya, ha, va
-                pb[0], pb[1], human.heading, human.speed = xb, yb, hb, vb
+                mode = hum_ctrl.mode
                 if still:
-                    modes_b = (hum_ctrl.mode, hum_ctrl.deferred)
-                acc_b, st_b = command(hum_ctrl, human, ego)
-                vb, tgt_b, brk_b = human.speed, human.target_speed, hum_ctrl.braking
+                    modes_b = (mode, hum_ctrl.deferred)
+                if mode == ROAD:
+                    # (back on the road within this step) _command itself, on the cars' state of this frame
+                    pa[0], pa[1], ego.heading, ego.speed = xa, ya, ha, va
+                    pb[0], pb[1], human.heading, human.speed = xb, yb, hb, vb
+                    acc_b, st_b = command(hum_ctrl, human, ego)
+                    vb, tgt_b, brk_b = human.speed, human.target_speed, hum_ctrl.braking
+                else:
+                    # _command of a car in a lateral move, in its bay holding a return, or turning back in: its
+                    # statements with road_clear, bay_stop_p, progress and path_gap over the other car inline
+                    if mode == TO_BAY:
+                        if abs(yb - boff) < lat_tol:
+                            hum_ctrl.mode = mode = BAY
+                    elif mode == TO_ROAD and abs(yb) < lat_tol:
+                        hum_ctrl.mode = mode = ROAD
+                        hum_ctrl.bay = -1
+                    if genv_b:
+                        if hum_ctrl.deferred and (mode == BAY or mode == TO_BAY):
+                            factor = 1.0
+                        elif mode == TO_ROAD and yb > half_off and man_go_b:
+                            factor = 0.5
+                        else:
+                            factor = 0.0
+                        if factor:
+                            # Controller.road_clear(factor) with the other car
+                            dxr = dir_b * (xa - xb)
+                            if dxr < -half - 1.0:
+                                clear = True                   # it has passed me
+                            elif ya > half_off and (ego_ctrl.mode == BAY or ego_ctrl.mode == TO_BAY):
+                                clear = True                   # pulled over and staying there
+                            elif abs(dxr) < half + 1.0:
+                                clear = False                  # level with me
+                            else:
+                                towards = -dir_b * (va * ca)
+                                vv = 0.0 if 0.0 > towards else towards
+                                cdist = vv * t_out + vv * vv / two_b + c_clear + margin
+                                clear = not (dxr - half < factor * (clear_min if clear_min > cdist else cdist))
+                            if factor == 1.0:
+                                if clear:
+                                    hum_ctrl.mode, hum_ctrl.deferred = TO_ROAD, False
+                            elif not clear:
+                                hum_ctrl.mode, hum_ctrl.deferred = TO_BAY, True
+                        mode = hum_ctrl.mode
+                    if mode == ROAD:
+                        v_t = cruise_b if man_go_b else 0.0
+                    elif mode == TO_BAY:
+                        v_t = cv_b if man_b != STAY else cv_b * 0.5
+                    elif mode == BAY:
+                        v_t = 0.0
+                    else:
+                        v_t = cv_b if man_go_b else v_creep
+                    d = inf
+                    bay = hum_ctrl.bay
+                    if mode != ROAD and bay >= 0:
+                        p_me = xb if dir_b > 0 else road_len - xb
+                        stop = gstop0_b
+                        if (mode == TO_BAY or mode == BAY) and genv_b and ya > half_off:
+                            po = xa if dir_b > 0 else road_len - xa            # bay_stop_p: a car in the bay ahead
+                            if po > p_me and gbp0_b - length <= po <= gbp1_b + length:
+                                c2 = po - (length + length) / 2 - margin - exit_margin
+                                if c2 < stop:
+                                    stop = c2
+                        d = stop - p_me
+                        if mode == TO_ROAD or (mode == TO_BAY and d < 0):
+                            d += exit_margin
+                            if mode == TO_BAY:
+                                v_t = v_creep if v_creep < v_t else v_t
+                        if mode == TO_ROAD and yb < half_off:
+                            d = inf
+                        c2 = sqrt(two_b * (0.0 if 0.0 > d else d))
+                        v_t = c2 if c2 < v_t else v_t
+                    if vb < 0:
+                        vb = 0.0
+                    hard = brk_b = False
+                    in_bay = mode == TO_BAY or mode == BAY
+                    if genv_b and mode != BAY and v_t > 0:
+                        dx = dir_b * (xa - xb)                        # path_gap
+                        if not dx <= behind:
+                            y_ref = boff if in_bay else 0.0
+                            if abs(ya - y_ref) < w or abs(ya + 0.5 * (va * sna) - y_ref) < w:
+                                gap, vo = dx - half, dir_b * (va * ca)
+                                room = gap - margin
+                                if room <= 0:
+                                    v_env = 0.0
+                                elif vo < 0:
+                                    v_env = -(-vo) + sqrt(vo * vo + two_b * room)
+                                else:
+                                    v_env = sqrt(vo * vo + two_b * room)
+                                if v_env < v_t:
+                                    v_t, brk_b = v_env, True
+                                    if mode == TO_BAY:
+                                        v_t = (v_creep if v_creep > v_t else v_t) if gap > margin / 2 else 0.0
+                                    hard = gap < margin
+                    if v_t == 0.0 and 0.0 < vb < stopped:
+                        vb = 0.0
+                    acc_b = (v_t - vb) / tau
+                    acc_b = -b_max if acc_b < -b_max else (a_max if acc_b > a_max else acc_b)
+                    if d < 0 or hard:
+                        acc_b = -b_max if vb > 0 else 0.0
+                    if vb <= 0 and acc_b < 0:
+                        acc_b = 0.0
+                    tgt_b = v_t
+                    if vb > 0.05:
+                        st_b = steer_fn(vb, hb, dir_b * (yb - (boff if in_bay else 0.0)), lh_b)
+                    else:
+                        st_b = 0.0
                 if still and modes_b != (hum_ctrl.mode, hum_ctrl.deferred):
                     still = False
             # --- Road.step: both cars (Vehicle.step: clip_actions, the bicycle, the impact) ---
