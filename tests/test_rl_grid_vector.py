@@ -206,21 +206,25 @@ def test_a_deterministic_human_s_waits_read_from_one_table_equal_single_envs(mon
     assert GridRoadVectorEnv(2, beta=0.3, humans="agent:semi-careful")._parked is None   # fractional rewards
 
 
-@pytest.mark.parametrize("humans, block", [("laplace", 8), ("laplace", 4096), ("study", 8)])
-def test_a_stochastic_human_s_waits_in_python_scalars_equal_single_envs(monkeypatch, humans, block):
+@pytest.mark.parametrize("humans, block, beta", [("laplace", 8, 0.3), ("laplace", 4096, 0.3), ("laplace", 8, 1.0),
+                                                 ("laplace", 4096, 1.0), ("study", 8, 0.3)])
+def test_a_stochastic_human_s_waits_in_python_scalars_equal_single_envs(monkeypatch, humans, block, beta):
     """The parked agent's wait with a stochastic table human or the default ensemble (study: each game's
-    class and step row), played in Python scalars from each game's block of uniforms: many waits (the agent
-    mostly advances), some reaching a short cap, blocks running out mid-wait (a block of 8) or never (4,096),
-    a reset with a gappy seed list: the single env's episodes."""
-    n, kw = 16, dict(max_steps=11, beta=0.3)
+    class and step row), played in Python scalars from each game's block of uniforms - move by move, or
+    (whole-number rewards, beta 1) with the sums added at the wait's end: many waits (the agent mostly
+    advances), some reaching a short cap, blocks running out mid-wait (a block of 8) or never (4,096), a
+    reset with a gappy seed list: the single env's episodes."""
+    n, kw = 16, dict(max_steps=11, beta=beta)
     h = _laplace if humans == "laplace" else (lambda: None)
     ref = gym.vector.SyncVectorEnv([lambda: gym.make("narrow_road/GridRoad-v0", humans=h(), **kw) for _ in range(n)])
     own = GridRoadVectorEnv(n, humans=h(), **kw)
     own._block = block
     assert own._wait_tab is not None and own._mode == ("table" if humans == "laplace" else "ensemble")
+    assert (own._whole_tab is not None) is (humans == "laplace" and beta == 1.0)
     waits = []
-    play = own._waits_table
-    monkeypatch.setattr(own, "_waits_table", lambda P, jn, t, *a: (play(P, jn, t, *a), waits.extend(t[P].tolist())))
+    name = "_waits_whole" if own._whole_tab is not None else "_waits_table"
+    play = getattr(own, name)
+    monkeypatch.setattr(own, name, lambda P, jn, t, *a: (play(P, jn, t, *a), waits.extend(t[P].tolist())))
     assert _step_both(ref, own, 60, resets={30: gappy_seeds(n)}, p_advance=0.7) > 40
     assert len(waits) > 20 and max(waits) == 11          # the agent parked often, some waits reached the cap
 

@@ -60,7 +60,6 @@ from narrow_road.policy import Observation, Policy, shared_copies
 from narrow_road.rl.grid_env import GridEnvConfigError, GridRoadEnv, drawn_participant, step_table
 
 BLOCK = 256          # uniforms drawn ahead per env
-_or_all = np.bitwise_or.reduce
 OUT_POOL_MIN = 256   # info["outcome"] arrays reused from a pool from this many envs on (_outcome_array)
 
 
@@ -525,6 +524,14 @@ def count_below(rows: np.ndarray, u: np.ndarray) -> np.ndarray:
     return np.bitwise_count(np.less(rows, u[:, None]).view(np.uint32)).reshape(-1).astype(np.int64)
 
 
+def terminated(oc: np.ndarray) -> np.ndarray:
+    """Whether each game's outcome code ``oc`` (int8: running, arrived, collision, timeout, parked) ended it
+    (arrived or collision: codes 1 and 2), as two byte-wide ufuncs (a take indexed by int8 codes converts them
+    to intp first)."""
+    assert rules.ARRIVED == 1 and rules.COLLISION == 2
+    return np.less(oc.view(np.uint8) - np.uint8(1), 2)
+
+
 def check_num_envs(num_envs) -> int:
     if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
         raise GridEnvConfigError(f"num_envs must be a positive integer, got {num_envs!r}")
@@ -602,8 +609,7 @@ class GridVectorBase(gym.vector.VectorEnv):
                 else:
                     raise ValueError(f"actions must be integers in 0..3 (advance, stay, down, up), got {actions!r}")
             a = acts.astype(np.int64)
-        if _or_all(a) >> 2:                        # out of 0..3 (the OR of all of them is): an error unless the
-            # game restarts now
+        if np.count_nonzero(a >> 2):              # out of 0..3: an error unless the game restarts now
             bad = (a < 0) | (a >= N_ACTIONS)
             if pend is not None:
                 bad[pend] = False
@@ -825,6 +831,7 @@ class GridRoadVectorEnv(GridVectorBase):
         self._lean = self._lean_tables()
         self._wait_tab = (self._wait_rows() if self._lean is not None and self._mode in ("table", "ensemble")
                           and not self._lean["fold"] else None)
+        self._whole_tab = self._whole_waits() if self._wait_tab is not None and self._mode == "table" else None
         self._alloc()
 
     def _lean_tables(self):
@@ -1007,7 +1014,7 @@ class GridRoadVectorEnv(GridVectorBase):
         t = tn
         self._tbound += 1
         if pend is not None:                         # restarted from the sentinel: a new game
-            sc[pend] = 0.0
+            sc.view(np.complex128).reshape(-1)[pend] = 0.0     # both scores of a row as one item: a 1-d store
             t[pend] = 0
             if not self._pols_ready or self._mode == "ensemble":     # a table or uniform human: nothing to do
                 self._reset_rows(pend)
@@ -1021,7 +1028,7 @@ class GridRoadVectorEnv(GridVectorBase):
                 if len(P):
                     self._play_out_lean(P, jn, t, sc, rew, oc)
                     ocz = oc.take(nz, mode="clip")
-        term = self._terminal.take(oc, mode="clip")
+        term = terminated(oc)
         trunc = oc == rules.TIMEOUT
         obs = tb["obs"].take(jn, axis=0, mode="clip") if self.obs_type == "cells" else tb["j"].take(jn, mode="clip")
         self.t, self._sc, self.outcome = t, sc, oc
@@ -1059,6 +1066,8 @@ class GridRoadVectorEnv(GridVectorBase):
             self._play_out(P, jv, t, sc[:, 0], sc[:, 1], rew, oc)
             jn[P] = tb["r_of_j"].take(jv.take(P))
             return
+        if self._whole_tab is not None:
+            return self._waits_whole(P, jn, t, sc, rew, oc)
         if self._wait_tab is not None:
             return self._waits_table(P, jn, t, sc, rew, oc)
         jl, r_of_j = tb["j_list"], tb["r_of_j"]
@@ -1089,6 +1098,89 @@ class GridRoadVectorEnv(GridVectorBase):
         human = tb["cum_rows"] if self._mode == "table" else tb["pos"].tolist()
         return ([(c, tuple(steps[8 * r:8 * r + 4])) for r, c in enumerate(human)],
                 [(c, tuple(steps[8 * r + 4:8 * r + 8])) for r, c in enumerate(human)])
+
+    def _whole_waits(self):
+        """:meth:`_waits_whole`'s data, when every score change and reward of the step tables is a whole number
+        and every move that keeps the agent waiting changes them alike (``inc``): then a wait's sums are
+        ``inc`` times its waiting moves plus its last move's, the same floats as adding move by move (whole
+        numbers add exactly in any order).  Per compact state its cumulative values and, per human's move
+        before the cap's last step, the next compact state if the wait goes on, else ``~e`` for the last
+        move ``ends[e]`` (next state, agent's and human's score changes, reward, outcome code).  None
+        otherwise (:meth:`_waits_table` adds move by move)."""
+        tb = self._lean
+        if not all(np.array_equal(x, np.round(x)) for x in (tb["scores"], tb["reward"])):
+            return None
+        before, _ = self._wait_tab
+        incs = {mv[1:4] for _, moves in before for mv in moves if mv[4] == PARKED}
+        if len(incs) > 1:
+            return None
+        ends, index, rows = [], {}, []
+        for c, moves in before:
+            nxt = []
+            for mv in moves:
+                if mv[4] == PARKED:
+                    nxt.append(mv[0])
+                else:
+                    if mv not in index:
+                        index[mv] = len(ends)
+                        ends.append(mv)
+                    nxt.append(~index[mv])
+            rows.append((c, tuple(nxt)))
+        return rows, ends, (incs.pop() if incs else (0.0, 0.0, 0.0))
+
+    def _waits_whole(self, P: np.ndarray, jn, t, sc, rew, oc) -> None:
+        """:meth:`_waits_table` for a stochastic table human with whole-number scores and rewards
+        (:meth:`_whole_waits`): a move is one ``bisect_left`` and one lookup; the sums are added once at the
+        wait's end; the games' values read and written through memoryviews (a numpy scalar store costs
+        several times more).  The same draws and results."""
+        rows, ends, (ia, ih, ir) = self._whole_tab
+        _, at_cap = self._wait_tab
+        st = self.streams
+        K = st.K
+        at, uniform = memoryview(st.at), memoryview(st._flat)
+        mj, mt, mr, mo = memoryview(jn), memoryview(t), memoryview(rew), memoryview(oc)
+        ms = memoryview(sc).cast("B").cast("d")
+        last_t = self._last_t
+        for i in P.tolist():
+            r, p = mj[i], at[i]
+            end = (i + 1) * K
+            t0 = mt[i]
+            p0 = p - t0                        # the move drawing the uniform at p is at step p - p0
+            cap = p0 + last_t
+            lim = cap if cap < end else end
+            while True:
+                if p >= lim:
+                    if p >= end:               # the block ran out: topped up, the positions move
+                        at[i] = p
+                        st._fill(i)
+                        p2 = at[i]
+                        p0 += p2 - p
+                        cap += p2 - p
+                        p = p2
+                        lim = cap if cap < end else end
+                        continue
+                    c, moves = at_cap[r]       # the cap's last step: the game ends with it
+                    r, da, dh, dr, o = moves[bisect_left(c, uniform[p])]
+                    p += 1
+                    break
+                c, nxt = rows[r]
+                x = nxt[bisect_left(c, uniform[p])]
+                p += 1
+                if x < 0:
+                    r, da, dh, dr, o = ends[~x]
+                    break
+                r = x
+            ti = p - p0
+            w = ti - t0 - 1                    # the moves that kept the agent waiting
+            at[i] = p                          # RowStreams.taken, inlined
+            if end - p < st.budget:
+                st.budget = end - p
+            mj[i] = r
+            mt[i] = ti
+            ms[2 * i] += w * ia + da
+            ms[2 * i + 1] += w * ih + dh
+            mr[i] += w * ir + dr
+            mo[i] = o
 
     def _waits_table(self, P: np.ndarray, jn, t, sc, rew, oc) -> None:
         """The parked agent's wait in the games ``P`` for a stochastic table human or an ensemble, in Python
