@@ -1006,6 +1006,10 @@ class FastRoadEnv(gym.Env):
             if env_b and two_b * (dir_b * (xa - xb) - half - margin - closing) > vt0_b * (vt0_b + 2 * va_top) + 1.0:
                 env_b = False
             far = abs(xb - xa) - closing > near + va_top * dt + 1.0
+        if cmd_a and not env_a:
+            tgt_a, brk_a = vt0_a, False
+        if cmd_b and not env_b:
+            tgt_b, brk_b = vt0_b, False
         a_on = h_on = True
         stop = still = False
         hyp, q_min, q_top = [], inf, inf      # the clearance's candidates (numpy's hypot after the frames)
@@ -1015,38 +1019,51 @@ class FastRoadEnv(gym.Env):
             # --- Road.act: the ego's command, then the human's (which sees the ego's speed as the ego's
             # command left it: a negative or stopped speed is 0) ---
             if cmd_a:
-                v_t = vt0_a
-                if va < 0:
-                    va = 0.0
-                hard = brk_a = False
-                if env_a:
-                    dx = dir_a * (xb - xa)
-                    if not dx <= behind:
-                        if abs(yb) < w or abs(yb + 0.5 * (vb * snb)) < w:
-                            gap = dx - half
-                            room = gap - margin
-                            if room <= 0:
-                                v_env = 0.0
-                            elif two_b * room > v_t * (v_t + 2 * abs(vb)) + 1e-6:
-                                v_env = inf
-                            else:
-                                vo = dir_a * (vb * cb)
-                                if vo < 0:
-                                    v_env = -(-vo) + sqrt(vo * vo + two_b * room)
+                if not env_a:
+                    # no envelope can cap the speed within this step: the target is the manoeuvre's (tgt_a
+                    # and brk_a set before the loop), the statements below without the envelope's
+                    if va < stopped:
+                        if va < 0:
+                            va = 0.0
+                        elif vt0_a == 0.0 and 0.0 < va:
+                            va = 0.0
+                    acc_a = (vt0_a - va) / tau
+                    acc_a = -b_max if acc_a < -b_max else (a_max if acc_a > a_max else acc_a)
+                    if va <= 0 and acc_a < 0:
+                        acc_a = 0.0
+                else:
+                    v_t = vt0_a
+                    if va < 0:
+                        va = 0.0
+                    hard = brk_a = False
+                    if env_a:
+                        dx = dir_a * (xb - xa)
+                        if not dx <= behind:
+                            if abs(yb) < w or abs(yb + 0.5 * (vb * snb)) < w:
+                                gap = dx - half
+                                room = gap - margin
+                                if room <= 0:
+                                    v_env = 0.0
+                                elif two_b * room > v_t * (v_t + 2 * abs(vb)) + 1e-6:
+                                    v_env = inf
                                 else:
-                                    v_env = sqrt(vo * vo + two_b * room)
-                            if v_env < v_t:
-                                v_t, brk_a = v_env, True
-                                hard = gap < margin
-                if v_t == 0.0 and 0.0 < va < stopped:
-                    va = 0.0
-                acc_a = (v_t - va) / tau
-                acc_a = -b_max if acc_a < -b_max else (a_max if acc_a > a_max else acc_a)
-                if hard:
-                    acc_a = -b_max if va > 0 else 0.0
-                if va <= 0 and acc_a < 0:
-                    acc_a = 0.0
-                tgt_a = v_t
+                                    vo = dir_a * (vb * cb)
+                                    if vo < 0:
+                                        v_env = -(-vo) + sqrt(vo * vo + two_b * room)
+                                    else:
+                                        v_env = sqrt(vo * vo + two_b * room)
+                                if v_env < v_t:
+                                    v_t, brk_a = v_env, True
+                                    hard = gap < margin
+                    if v_t == 0.0 and 0.0 < va < stopped:
+                        va = 0.0
+                    acc_a = (v_t - va) / tau
+                    acc_a = -b_max if acc_a < -b_max else (a_max if acc_a > a_max else acc_a)
+                    if hard:
+                        acc_a = -b_max if va > 0 else 0.0
+                    if va <= 0 and acc_a < 0:
+                        acc_a = 0.0
+                    tgt_a = v_t
                 if va > 0.05:
                     lat = dir_a * ya
                     if lat == 0.0 and ha == lh_a:
@@ -1201,38 +1218,51 @@ class FastRoadEnv(gym.Env):
                 if still and modes_a != (ego_ctrl.mode, ego_ctrl.deferred):
                     still = False
             if cmd_b:
-                v_t = vt0_b
-                if vb < 0:
-                    vb = 0.0
-                hard = brk_b = False
-                if env_b:
-                    dx = dir_b * (xa - xb)
-                    if not dx <= behind:
-                        if abs(ya) < w or abs(ya + 0.5 * (va * sna)) < w:
-                            gap = dx - half
-                            room = gap - margin
-                            if room <= 0:
-                                v_env = 0.0
-                            elif two_b * room > v_t * (v_t + 2 * abs(va)) + 1e-6:
-                                v_env = inf
-                            else:
-                                vo = dir_b * (va * ca)
-                                if vo < 0:
-                                    v_env = -(-vo) + sqrt(vo * vo + two_b * room)
+                if not env_b:
+                    # no envelope can cap the speed within this step: the target is the manoeuvre's (tgt_b
+                    # and brk_b set before the loop), the statements below without the envelope's
+                    if vb < stopped:
+                        if vb < 0:
+                            vb = 0.0
+                        elif vt0_b == 0.0 and 0.0 < vb:
+                            vb = 0.0
+                    acc_b = (vt0_b - vb) / tau
+                    acc_b = -b_max if acc_b < -b_max else (a_max if acc_b > a_max else acc_b)
+                    if vb <= 0 and acc_b < 0:
+                        acc_b = 0.0
+                else:
+                    v_t = vt0_b
+                    if vb < 0:
+                        vb = 0.0
+                    hard = brk_b = False
+                    if env_b:
+                        dx = dir_b * (xa - xb)
+                        if not dx <= behind:
+                            if abs(ya) < w or abs(ya + 0.5 * (va * sna)) < w:
+                                gap = dx - half
+                                room = gap - margin
+                                if room <= 0:
+                                    v_env = 0.0
+                                elif two_b * room > v_t * (v_t + 2 * abs(va)) + 1e-6:
+                                    v_env = inf
                                 else:
-                                    v_env = sqrt(vo * vo + two_b * room)
-                            if v_env < v_t:
-                                v_t, brk_b = v_env, True
-                                hard = gap < margin
-                if v_t == 0.0 and 0.0 < vb < stopped:
-                    vb = 0.0
-                acc_b = (v_t - vb) / tau
-                acc_b = -b_max if acc_b < -b_max else (a_max if acc_b > a_max else acc_b)
-                if hard:
-                    acc_b = -b_max if vb > 0 else 0.0
-                if vb <= 0 and acc_b < 0:
-                    acc_b = 0.0
-                tgt_b = v_t
+                                    vo = dir_b * (va * ca)
+                                    if vo < 0:
+                                        v_env = -(-vo) + sqrt(vo * vo + two_b * room)
+                                    else:
+                                        v_env = sqrt(vo * vo + two_b * room)
+                                if v_env < v_t:
+                                    v_t, brk_b = v_env, True
+                                    hard = gap < margin
+                    if v_t == 0.0 and 0.0 < vb < stopped:
+                        vb = 0.0
+                    acc_b = (v_t - vb) / tau
+                    acc_b = -b_max if acc_b < -b_max else (a_max if acc_b > a_max else acc_b)
+                    if hard:
+                        acc_b = -b_max if vb > 0 else 0.0
+                    if vb <= 0 and acc_b < 0:
+                        acc_b = 0.0
+                    tgt_b = v_t
                 if vb > 0.05:
                     lat = dir_b * yb
                     if lat == 0.0 and hb == lh_b:
