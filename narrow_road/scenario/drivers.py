@@ -172,7 +172,7 @@ class Driver:
         self.side = side
         self.values = self._draw_values(rng)
         self._delay = max(0, int(round(self.values["reaction"] / env.step_seconds)))
-        self._memory: deque[tuple] = deque(maxlen=self._delay + 1)     # :func:`_sense` tuples, noise applied
+        self._memory: deque[tuple | None] = deque(maxlen=self._delay + 1)     # (see :meth:`_perceived`)
         self._wait = 0.0
         # the perception noise: the two normals a noisy perception draws (gap, then closing speed) are drawn
         # ahead in blocks from the generator ``perceived`` is given - the same numbers in the same order,
@@ -258,38 +258,44 @@ class Driver:
                 in_path = abs(float(po[1] - pm[1])) < self._lane_w
                 pulled, other_speed = float(po[1]) > self._pulled_y, float(other.speed)
                 o_acc = float(other.action.get("acceleration", 0.0))
+        # the memory keeps what the delayed view reads of each perception (None: the other car absent):
+        # (gap, ahead, closing, in_path, pulled, other_speed, other_acc, other_lateral, my_speed, my_p), noise applied
+        mem = self._memory
         if not present:
-            per = (False, _INF, _INF, 0.0, _INF, False, True, False, 0.0, 0.0, 0.0, my_speed, my_p)
+            mem.append(None)
+            old = mem[0]
+            if old is None:
+                return (False, _INF, _INF, 0.0, _INF, False, True, False, 0.0, 0.0, 0.0, my_speed, my_p)
         else:
-            gap = dx - self._length
-            ttc = gap / closing if (in_path and closing > 0.05 and dx > 0) else _INF
-            if ttc < 0.0:
-                ttc = 0.0                                                            # (max(ttc, 0.0))
+            gap = seen_gap = dx - self._length
+            seen_closing = closing
             if self._noise > 0:
                 i = self._z_at
                 if rng is not self._z_rng or i >= _NOISE_BLOCK:      # (a block used up, or another generator)
                     self._draw_noise(rng)
                     i = 0
                 self._z_at = i + 1
-                gap = gap * self._z_gap[i]
-                closing = closing + self._z_closing[i]
-                if in_path and closing > 0.05 and dx > 0:
-                    ttc = max(gap, 0.0) / closing
-            per = (True, gap, dx, closing, ttc, in_path, dx < -self._length, pulled, other_speed, o_acc, vo1,
-                   my_speed, my_p)
-        mem = self._memory
-        mem.append(per)
-        old = mem[0]
-        if old is per or not old[0]:
-            return per
+                seen_gap = gap * self._z_gap[i]
+                seen_closing = closing + self._z_closing[i]
+            seen = (seen_gap, dx, seen_closing, in_path, pulled, other_speed, o_acc, vo1, my_speed, my_p)
+            mem.append(seen)
+            old = mem[0]
+            if old is seen or old is None:      # no delay (yet), or the other car absent then: seen as it is now
+                ttc = gap / closing if (in_path and closing > 0.05 and dx > 0) else _INF
+                if ttc < 0.0:
+                    ttc = 0.0                                                        # (max(ttc, 0.0))
+                if self._noise > 0 and in_path and seen_closing > 0.05 and dx > 0:
+                    ttc = max(seen_gap, 0.0) / seen_closing
+                return (True, seen_gap, dx, seen_closing, ttc, in_path, dx < -self._length, pulled, other_speed,
+                        o_acc, vo1, my_speed, my_p)
         # the other car is seen with the reaction delay, my own motion is known now
-        moved = my_p - old[12]
-        gap, ahead = old[1] - moved, old[2] - moved
-        closing = old[3] + (my_speed - old[11])
-        in_path = old[5]
+        moved = my_p - old[9]
+        gap, ahead = old[0] - moved, old[1] - moved
+        closing = old[2] + (my_speed - old[8])
+        in_path = old[3]
         ttc = max(gap, 0.0) / closing if (in_path and closing > 0.05 and ahead > 0) else _INF
-        return (True, gap, ahead, closing, ttc, in_path, ahead < -self._length, old[7], old[8], old[9],
-                old[10], my_speed, my_p)
+        return (True, gap, ahead, closing, ttc, in_path, ahead < -self._length, old[4], old[5], old[6], old[7],
+                my_speed, my_p)
 
     def decide(self, env, rng: np.random.Generator) -> int:
         return int(self._decide(env, _tuple_new(Perception, self._perceived(env, rng)), rng))
