@@ -238,6 +238,29 @@ def test_episode_draws_are_one_call_per_parameter_and_rng_choice_for_the_member(
             assert rng.random() == ref.random()          # the generators are left at the same place
 
 
+def test_a_fast_path_drivers_perception_is_the_generic_one_of_the_same_cars():
+    """The scripted drivers read a fast-path car's plain floats directly (``FastCar.PLAIN_FLOATS``); with no
+    noise and no reaction delay their perception is :func:`perceive`'s (the cars' ``velocity`` and ``action``
+    properties) value for value, on every step of episodes that pass, pull over and stand."""
+    from narrow_road.scenario.fast import FastRoadEnv
+    for preset_name in PRESETS:
+        env = FastRoadEnv(config={"preset": preset_name, "driver": "tom",
+                                  "driver_params": {"noise": 0.0, "reaction": 0.0}}, observe=False)
+        rng = np.random.default_rng(5)
+        for seed in range(3):
+            env.reset(seed=seed)
+            assert env.driver._delay == 0
+            seen = 0
+            for _ in range(120):
+                per = env.driver.perceived(env, env._rng)
+                assert per == perceive(env, HUMAN)
+                seen += per.present
+                legal = np.flatnonzero(env.action_masks())
+                if any(env.manoeuvre_step(int(rng.choice(legal)))):
+                    break
+            assert seen > 10
+
+
 def test_perception_noise_is_the_draws_one_perception_at_a_time():
     """Over more perceptions than one block of drawn noise (128): the gap times exp(normal(0, noise)) and the
     closing speed plus normal(0, 2 noise), drawn in that order one perception after the other, as a
