@@ -862,7 +862,7 @@ class GridRoadVectorEnv(GridVectorBase):
         # the reward (one gather for the three)
         tabs = {"to": to, "code": mv.code.take(k), "illegal": mv.illegal.take(k), "reward": self._reward.take(k),
                 "scores": np.stack([mv.d_agent.take(k), mv.d_human.take(k)], axis=1),
-                "fold": fold, "stride": 4 if fold else 16, "loff": R * (4 if fold else 16),
+                "fold": fold, "stride": 4 if fold else 16, "shift": 2 if fold else 4, "loff": R * (4 if fold else 16),
                 "j": states, "j_list": states.tolist(), "r_of_j": r_of_j, "r0": int(r_of_j[mv.j0]), "R": R,
                 "obs": self._obs_tab.take(states, axis=0), "mask": self._mask_tab.take(states, axis=0)}
         if self._parked is not None:
@@ -870,7 +870,7 @@ class GridRoadVectorEnv(GridVectorBase):
             if fold:
                 self._fold_waits(tabs, mv, states, r_of_j)
         if mode == "table" and not fold:
-            tabs["cum"] = [np.ascontiguousarray(self._htab.cum4[states, m]) for m in range(3)]
+            tabs["cumT"] = np.ascontiguousarray(self._htab.cum4[states, :3].T)     # (3, R)
             tabs["cum_rows"] = [tuple(r) for r in self._htab.cum4[states, :3].tolist()]     # for the waits
         elif mode == "uniform":
             tabs["nlegal"] = self._nlegal.take(states)
@@ -924,6 +924,7 @@ class GridRoadVectorEnv(GridVectorBase):
         super()._alloc()
         if getattr(self, "_lean", None) is not None:
             self._r = np.full(self.num_envs, self._lean["r0"], np.int64)    # each game's compact state
+            self._inc = np.ones(self.num_envs, np.int64)                    # uniforms each game takes a step
 
     def action_masks(self) -> np.ndarray:
         """(num_envs, 4) bool legal actions of every game now."""
@@ -946,7 +947,7 @@ class GridRoadVectorEnv(GridVectorBase):
         pend = self._pending
         a = self._actions(actions, pend)
         j, t = self._r, self.t                       # compact states (_lean_tables)
-        k = j * tb["stride"]
+        k = j << tb["shift"]                          # j * stride
         if tb["fold"]:
             k += a
         else:
@@ -957,16 +958,22 @@ class GridRoadVectorEnv(GridVectorBase):
                 st._refill()
             at = st.at
             u = st._flat.take(at, mode="clip")
-            at += 1
+            if pend is None:
+                at += 1
+            else:                                    # the restarting games draw nothing (RowStreams.unuse)
+                inc = self._inc
+                inc[pend] = 0
+                at += inc
+                inc[pend] = 1
             st.budget -= 1
             if mode == "table":
-                # the number of the state's first three cumulative values below u (the others are 2): three
-                # gathers from per-column tables and contiguous compares (a compare over (n, 4) rows,
-                # broadcasting u along the short axis or on strided columns, costs several times more)
-                c0, c1, c2 = tb["cum"]
-                h = np.less(c0.take(j, mode="clip"), u).view(np.uint8)
-                h = h + np.less(c1.take(j, mode="clip"), u).view(np.uint8)
-                h += np.less(c2.take(j, mode="clip"), u).view(np.uint8)
+                # the number of the state's first three cumulative values below u (the others are 2): one
+                # gather of the (3, n) values from a (3, states) table and one contiguous compare with u
+                # broadcast over the three rows (three per-column gathers and compares cost ~1.4x; a compare
+                # over (n, 4) rows, broadcasting u along the short axis, several times more)
+                b = np.less(tb["cumT"].take(j, axis=1, mode="clip"), u).view(np.uint8)
+                h = b[0] + b[1]
+                h += b[2]
                 k += h
             elif mode == "uniform":
                 h = u * tb["nlegal"].take(j, mode="clip")
@@ -986,8 +993,6 @@ class GridRoadVectorEnv(GridVectorBase):
                 h = h + np.less(x[:, 1], u).view(np.uint8)
                 h += np.less(x[:, 2], u).view(np.uint8)
                 k += h
-            if pend is not None:
-                at[pend] -= 1                        # RowStreams.unuse, inlined
         if self._tbound >= self._last_t:            # some game may be at the cap's last step
             last = t >= self._last_t
             if np.count_nonzero(last):
@@ -1590,5 +1595,5 @@ class GridRoadVectorEnv(GridVectorBase):
         self._finish(jn, agent_score, human_score, oc, t, np.flatnonzero(oc))
         return obs, rew, term, trunc, self._infos(illegal, oc)
 
-__all__ = ["GridRoadVectorEnv", "GridVectorBase", "MarkovTable", "RowStreams", "BLOCK", "Moves", "moves",
+__all__ = ["GridRoadVectorEnv", "GridVectorBase", "MarkovTable", "RowStreams", "BLOCK", "Moves", "moves", "terminated",
            "check_num_envs"]

@@ -35,7 +35,7 @@ import numpy as np
 from narrow_road.experiments.tabulate import Tabulated, is_markov
 from narrow_road.grid.rules import AGENT, HUMAN, STAY, TIMEOUT
 from narrow_road.rl.grid_env import GridEnvConfigError
-from narrow_road.rl.grid_vector import GridVectorBase, MarkovTable, check_num_envs, quiet
+from narrow_road.rl.grid_vector import GridVectorBase, MarkovTable, check_num_envs, quiet, terminated
 from narrow_road.rl.human_env import AgentMixture, HumanSideEnv
 
 class IntBlocks:
@@ -127,7 +127,7 @@ class HumanSideVectorEnv(GridVectorBase):
                 "r0": int(r_of_j[mv.j0]), "member": R * 4,
                 "obs": self._obs_tab.take(states, axis=0), "mask": self._mask_tab.take(states, axis=0)}
         if not M:
-            tabs["cum"] = [np.ascontiguousarray(self._atab.cum4[states, c]) for c in range(3)]
+            tabs["cumT"] = np.ascontiguousarray(self._atab.cum4[states, :3].T)    # (3, R): one gather a step
         return tabs
 
     def _alloc(self):
@@ -150,10 +150,9 @@ class HumanSideVectorEnv(GridVectorBase):
                 k += self._woff
         else:                                         # a stochastic agent: one uniform from each game
             u = self.streams.uniform()
-            c0, c1, c2 = tb["cum"]
-            h = np.less(c0.take(r, mode="clip"), u).view(np.uint8)
-            h = h + np.less(c1.take(r, mode="clip"), u).view(np.uint8)
-            h += np.less(c2.take(r, mode="clip"), u).view(np.uint8)
+            b = np.less(tb["cumT"].take(r, axis=1, mode="clip"), u).view(np.uint8)   # as GridRoad-v0's lean step
+            h = b[0] + b[1]
+            h += b[2]
             h <<= 2
             k += h
             if pend is not None:
@@ -174,10 +173,10 @@ class HumanSideVectorEnv(GridVectorBase):
         t = t + 1
         self._tbound += 1
         if pend is not None:                          # restarted from the sentinel: a new game
-            sc[pend] = 0.0
+            sc.view(np.complex128).reshape(-1)[pend] = 0.0     # both scores of a row as one item: a 1-d store
             t[pend] = 0
             self._reset_rows(pend)
-        term = self._terminal.take(oc, mode="clip")
+        term = terminated(oc)
         trunc = oc == TIMEOUT
         obs = tb["obs"].take(jn, axis=0, mode="clip")
         self._mask_seen = mask = tb["mask"].take(jn, axis=0, mode="clip")
