@@ -524,14 +524,6 @@ def count_below(rows: np.ndarray, u: np.ndarray) -> np.ndarray:
     return np.bitwise_count(np.less(rows, u[:, None]).view(np.uint32)).reshape(-1).astype(np.int64)
 
 
-def terminated(oc: np.ndarray) -> np.ndarray:
-    """Whether each game's outcome code ``oc`` (int8: running, arrived, collision, timeout, parked) ended it
-    (arrived or collision: codes 1 and 2), as two byte-wide ufuncs (a take indexed by int8 codes converts them
-    to intp first)."""
-    assert rules.ARRIVED == 1 and rules.COLLISION == 2
-    return np.less(oc.view(np.uint8) - np.uint8(1), 2)
-
-
 def check_num_envs(num_envs) -> int:
     if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
         raise GridEnvConfigError(f"num_envs must be a positive integer, got {num_envs!r}")
@@ -1033,7 +1025,7 @@ class GridRoadVectorEnv(GridVectorBase):
                 if len(P):
                     self._play_out_lean(P, jn, t, sc, rew, oc)
                     ocz = oc.take(nz, mode="clip")
-        term = terminated(oc)
+        term = self._terminal.take(oc, mode="clip")
         trunc = oc == rules.TIMEOUT
         obs = tb["obs"].take(jn, axis=0, mode="clip") if self.obs_type == "cells" else tb["j"].take(jn, mode="clip")
         self.t, self._sc, self.outcome = t, sc, oc
@@ -1595,5 +1587,5 @@ class GridRoadVectorEnv(GridVectorBase):
         self._finish(jn, agent_score, human_score, oc, t, np.flatnonzero(oc))
         return obs, rew, term, trunc, self._infos(illegal, oc)
 
-__all__ = ["GridRoadVectorEnv", "GridVectorBase", "MarkovTable", "RowStreams", "BLOCK", "Moves", "moves", "terminated",
+__all__ = ["GridRoadVectorEnv", "GridVectorBase", "MarkovTable", "RowStreams", "BLOCK", "Moves", "moves",
            "check_num_envs"]

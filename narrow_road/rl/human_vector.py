@@ -35,7 +35,7 @@ import numpy as np
 from narrow_road.experiments.tabulate import Tabulated, is_markov
 from narrow_road.grid.rules import AGENT, HUMAN, STAY, TIMEOUT
 from narrow_road.rl.grid_env import GridEnvConfigError
-from narrow_road.rl.grid_vector import GridVectorBase, MarkovTable, check_num_envs, quiet, terminated
+from narrow_road.rl.grid_vector import GridVectorBase, MarkovTable, check_num_envs, quiet
 from narrow_road.rl.human_env import AgentMixture, HumanSideEnv
 
 class IntBlocks:
@@ -176,7 +176,7 @@ class HumanSideVectorEnv(GridVectorBase):
             sc.view(np.complex128).reshape(-1)[pend] = 0.0     # both scores of a row as one item: a 1-d store
             t[pend] = 0
             self._reset_rows(pend)
-        term = terminated(oc)
+        term = self._terminal.take(oc, mode="clip")
         trunc = oc == TIMEOUT
         obs = tb["obs"].take(jn, axis=0, mode="clip")
         self._mask_seen = mask = tb["mask"].take(jn, axis=0, mode="clip")
