@@ -169,6 +169,12 @@ def main():
     ap.add_argument("--ppo-runs", type=int, default=1, help="repeat the PPO rows (the spread is printed)")
     ap.add_argument("--ppo-only", action="store_true", help="only the PPO rows")
     ap.add_argument("--no-replay", action="store_true", help="skip the PPO rows on the replayed env (no env)")
+    ap.add_argument("--against", metavar="CHECKOUT", default=None,
+                    help="with --ppo-only / --fast-only: also run the pilot-epoch PPO rows and the fast-path rates on "
+                         "the package at CHECKOUT (a checkout or worktree folder), both sides in fresh child processes "
+                         "taking turns, and print ours / theirs")
+    ap.add_argument("--against-runs", type=int, default=3, help="turns per side of the --against fast-path rates")
+    ap.add_argument("--ppo-child", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--drive-only", action="store_true", help="only the drive / fidelity old-vs-new rows")
     ap.add_argument("--drive-baseline", default=DRIVE_BASELINE, help="the tree drive / fidelity are compared with")
     ap.add_argument("--drive-runs", type=int, default=2, help="runs per side of the drive old-vs-new rows")
@@ -192,8 +198,17 @@ def main():
     if args.drive_only:
         drive_vs_baseline(args)
         return
+    if args.ppo_child:                  # (--against's child: the pilot-epoch rows on the package on PYTHONPATH)
+        print(json.dumps({"file": narrow_road.__file__,
+                          "walls": ppo_walls(args.ppo_steps, args.ppo_envs, replay=False, cartpole=False)}))
+        return
     if args.ppo_only:
         ppo_rows(args)
+        return
+    if args.fast_only and args.against:
+        fast_against(args)
+        if not args.no_ppo:
+            ppo_rows(args)
         return
     if args.fast_only:
         nr = gym.make("narrow_road/NarrowRoad-v0").unwrapped
@@ -528,7 +543,7 @@ PPO_RUNS = ("CartPole-v1 PPO", "pilot-epoch PPO", "pilot-epoch MaskablePPO", "no
             "no env (replay) MaskablePPO")
 
 
-def ppo_walls(steps: int, n_envs: int = 4, replay: bool = True) -> dict:
+def ppo_walls(steps: int, n_envs: int = 4, replay: bool = True, cartpole: bool = True) -> dict:
     """(wall s, env wall s, CPU s, env CPU s) of PPO for ``steps`` steps with ``n_envs`` envs, one after the other in
     this process: CartPole-v1 (PPO), the pilot-epoch env as ``train`` builds it (PPO and MaskablePPO), and
     with ``replay`` the same two on :class:`_Replay` of the pilot-epoch env (PPO's own part, no env); same
@@ -545,7 +560,7 @@ def ppo_walls(steps: int, n_envs: int = 4, replay: bool = True) -> dict:
     from narrow_road.rl.vec import sb3_vec_env
     torch.set_num_threads(1)
     out = {}
-    for name in PPO_RUNS if replay else PPO_RUNS[:3]:
+    for name in (PPO_RUNS if replay else PPO_RUNS[:3])[0 if cartpole else 1:]:
         if name.startswith("CartPole"):
             venv = make_vec_env("CartPole-v1", n_envs=n_envs, seed=0)
         elif name.startswith("pilot"):
@@ -572,12 +587,98 @@ def ppo_walls(steps: int, n_envs: int = 4, replay: bool = True) -> dict:
     return out
 
 
+def _ppo_child(tree: Path, args) -> dict:
+    """The pilot-epoch PPO rows of :func:`ppo_walls` on the package at ``tree``, in a fresh child process."""
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    r = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--ppo-child", "--ppo-steps", str(args.ppo_steps),
+                        "--ppo-envs", str(args.ppo_envs)], env=env, cwd=tree, capture_output=True, text=True)
+    if r.returncode:
+        raise SystemExit(f"PPO rows in {tree} failed: {r.stderr[-600:]}")
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert Path(out["file"]).resolve().is_relative_to(Path(tree).resolve()), (out["file"], tree)
+    return {k: tuple(v) for k, v in out["walls"].items()}
+
+
+_FAST_CHILD = """
+import json, sys, time
+import numpy as np
+import narrow_road
+from narrow_road.scenario.fast import FastRoadEnv
+from narrow_road.rl.vec import sb3_vec_env
+steps, vsteps = int(sys.argv[1]), int(sys.argv[2])
+env = FastRoadEnv()
+env.reset(seed=0)
+def one(n):
+    for _ in range(n):
+        _, _, te, tr, _ = env.step(0)
+        if te or tr:
+            env.reset()
+one(200)
+c0, w0 = time.process_time(), time.perf_counter()
+one(steps)
+c1, w1 = time.process_time(), time.perf_counter()
+venv = sb3_vec_env(4, preset="passing-place", driver="mixed")
+venv.seed(0)
+venv.reset()
+rng = np.random.default_rng(0)
+def dec(n):
+    for _ in range(n):
+        m = np.array(venv.env_method("action_masks")).astype(bool)
+        k = (rng.random(4) * m.sum(1)).astype(np.int64)
+        venv.step((np.cumsum(m, 1) <= k[:, None]).sum(1))
+dec(20)
+c2, w2 = time.process_time(), time.perf_counter()
+dec(vsteps)
+c3, w3 = time.process_time(), time.perf_counter()
+print(json.dumps({"file": narrow_road.__file__, "one_cpu": steps / (c1 - c0), "one_wall": steps / (w1 - w0),
+                  "dec_cpu": 4 * vsteps / (c3 - c2), "dec_wall": 4 * vsteps / (w3 - w2)}))
+"""
+
+
+def fast_against(args) -> None:
+    """One NarrowRoad-v0 env on the fast path (steps/s, the ego advancing, default driver) and the pilot-epoch
+    decision env as PPO trains on it (4 envs, SB3 adapter and VecMonitor, random legal manoeuvres, driver
+    mixed: decisions/s), ours and the package at ``--against``, each in fresh child processes taking turns
+    (``--against-runs`` turns per side), per CPU-second and per wall-second, the ratio ours / theirs."""
+    sides = [("ours", benchjson.ROOT), ("theirs", Path(args.against))]
+    res: dict[str, list[dict]] = {"ours": [], "theirs": []}
+    load0 = os.getloadavg()[0]
+    for k in range(max(1, args.against_runs)):
+        for side, tree in (sides if k % 2 == 0 else sides[::-1]):
+            env = {**os.environ, "PYTHONPATH": str(tree)}
+            r = subprocess.run([sys.executable, "-c", _FAST_CHILD, str(args.steps * 10), str(args.steps // 2)],
+                               env=env, cwd=tree, capture_output=True, text=True)
+            if r.returncode:
+                raise SystemExit(f"fast-path rates in {tree} failed: {r.stderr[-600:]}")
+            out = json.loads(r.stdout.strip().splitlines()[-1])
+            assert Path(out["file"]).resolve().is_relative_to(Path(tree).resolve()), (out["file"], tree)
+            res[side].append(out)
+    print(f"fast path ours vs {args.against} ({args.against_runs} turns each, fresh children, load {load0:.1f}-"
+          f"{os.getloadavg()[0]:.1f}):")
+    for key, what in (("one", "one env, steps/s"), ("dec", "decision env x4, decisions/s")):
+        o_c, t_c = [r[f"{key}_cpu"] for r in res["ours"]], [r[f"{key}_cpu"] for r in res["theirs"]]
+        o_w, t_w = [r[f"{key}_wall"] for r in res["ours"]], [r[f"{key}_wall"] for r in res["theirs"]]
+        ratio = [a / b for a, b in zip(o_c, t_c)]
+        print(f"  {what:30s}: ours {min(o_c):7.0f}-{max(o_c):7.0f} per CPU-s ({min(o_w):7.0f}-{max(o_w):7.0f} wall), "
+              f"theirs {min(t_c):7.0f}-{max(t_c):7.0f} ({min(t_w):7.0f}-{max(t_w):7.0f} wall); ours / theirs per "
+              f"CPU-s {min(ratio):.2f}-{max(ratio):.2f}x")
+
+
 def ppo_rows(args) -> None:
     """The PPO rows: ``--ppo-runs`` runs of :func:`ppo_walls`, each printed with its load, then the spread."""
     ratios: dict[str, list[float]] = {}
+    against = {"ours": [], "theirs": []}
     for run in range(max(1, args.ppo_runs)):
         load0 = os.getloadavg()[0]
         walls = ppo_walls(args.ppo_steps, args.ppo_envs, replay=not args.no_replay)
+        if args.against:
+            # both sides' pilot-epoch rows in fresh children, taking turns (the order flips every run)
+            sides = [("ours", benchjson.ROOT), ("theirs", Path(args.against))]
+            for side, tree in (sides if run % 2 == 0 else sides[::-1]):
+                child = _ppo_child(tree, args)
+                against[side].append(child)
+                for name, v in child.items():
+                    walls[f"{name} [{side}]"] = v
         cart, cart_cpu = walls["CartPole-v1 PPO"][0], walls["CartPole-v1 PPO"][2]
         print(f"PPO run {run + 1}: {args.ppo_steps} steps, {args.ppo_envs} envs, load {load0:.1f}-"
               f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
@@ -585,10 +686,10 @@ def ppo_rows(args) -> None:
             print(f"  {name:28s}: {total:6.1f} s wall {total / cart:5.2f}x CartPole, {cpu:6.1f} s CPU "
                   f"{cpu / cart_cpu:5.2f}x; env {env_cpu / cpu:3.0%} of the CPU, the rest (PPO's own) "
                   f"{(cpu - env_cpu) / cart_cpu:4.2f}x CartPole's whole CPU" +
-                  ("   (target <= 2x)" if name.startswith("pilot") else ""))
+                  ("   (target <= 2x)" if name.startswith("pilot") and not name.endswith("]") else ""))
             ratios.setdefault(name, []).append(total / cart)
             ratios.setdefault(name + " CPU", []).append(cpu / cart_cpu)
-            if name.startswith("pilot"):
+            if name.startswith("pilot") and not name.endswith("]"):
                 algo = name.split()[-1]
                 benchjson.row(f"scenario.ppo.{algo.lower()}", f"{algo} {args.ppo_steps:,} steps, {args.ppo_envs} envs, "
                               "pilot-epoch decision env, wall", total, "s", peer=cart, peer_name="CartPole-v1 PPO",
@@ -598,6 +699,12 @@ def ppo_rows(args) -> None:
     if args.ppo_runs > 1:
         print("  spread over the runs (x CartPole): " + "; ".join(
             f"{k} {min(v):.2f}-{max(v):.2f}" for k, v in ratios.items() if not k.startswith("CartPole")))
+    if args.against:
+        for name in PPO_RUNS[1:3]:
+            r = [o[name][2] / t[name][2] for o, t in zip(against["ours"], against["theirs"])]
+            e = [o[name][3] / t[name][3] for o, t in zip(against["ours"], against["theirs"])]
+            print(f"  {name} ours / {args.against}: CPU {min(r):.3f}-{max(r):.3f}x, the env's CPU "
+                  f"{min(e):.3f}-{max(e):.3f}x (fresh children, {len(r)} turns each)")
 
 
 def fast_rows(nr_sps: float, args) -> None:
