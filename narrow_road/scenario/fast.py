@@ -118,6 +118,7 @@ _RF_CONSTANTS = (_HALF, -_HALF + 0.5, _NEAR, LENGTH, WIDTH, LENGTH / 2, MAX_SPEE
                  _cos, _sin, math.tan, math.atan, np.arctan, np.tan, -KP_LATERAL, KP_HEADING, math.pi, 2 * math.pi,
                  _TINY, _SATURATED, steering, collide)
 _ZEROS7 = (0.0,) * 7
+_MASK_INT8: dict[tuple, np.ndarray] = {}      # an action mask's int8 array, by the mask's 4 bools
 
 
 def _command(ctrl: Controller, car: "FastCar", other: "FastCar | None") -> tuple[float, float]:
@@ -398,6 +399,7 @@ class FastRoadEnv(gym.Env):
         self._driver = self._abstraction = None
         self._memo_key = None
         self._rf_episode = None            # _road_frames_episode's tuple of the episode (built on first use)
+        self._trig = None                  # (ha, cos, sin, hb, cos, sin) of the headings _road_frames wrote last
         self._goal_cells = self.grid.goal
         self._time_limit = cfg.time_limit
         self._flat_zero = np.zeros(14 + 4 * self.n_slots + 1, np.float32)
@@ -930,7 +932,11 @@ class FastRoadEnv(gym.Env):
          np_atan, np_tan, nkp, kph, pi, two_pi, tiny, saturated, steer_fn, collide_) = _RF_CONSTANTS
         xa, ya, ha, va = pa[0], pa[1], ego.heading, ego.speed
         xb, yb, hb, vb = pb[0], pb[1], human.heading, human.speed
-        ca, sna, cb, snb = cos(ha), sin(ha), cos(hb), sin(hb)
+        tr = self._trig                # the trig of the headings the last fused step left (the same objects)
+        if tr is not None and tr[0] is ha and tr[3] is hb:
+            ca, sna, cb, snb = tr[1], tr[2], tr[4], tr[5]
+        else:
+            ca, sna, cb, snb = cos(ha), sin(ha), cos(hb), sin(hb)
         ia, ib = ego.impact, human.impact
         cra, crb = ego.crashed, human.crashed
         raw_a, raw_b = ego_ctrl.raw, hum_ctrl.raw
@@ -1507,10 +1513,10 @@ class FastRoadEnv(gym.Env):
                 h_on = still = False
             if a_on and h_on:
                 gx, gy = abs(dx) - length, abs(dy) - width
-                if gx <= 0 and gy <= 0:
-                    g = 0.0
-                elif gx <= 0 or gy <= 0:
-                    g = gx if gy <= 0 else gy
+                if gy <= 0:                           # (the branches of the loop below, the common one first)
+                    g = gx if gx > 0 else 0.0
+                elif gx <= 0:
+                    g = gy
                 elif gx >= mg or gy >= mg:
                     g = inf
                 else:
@@ -1537,6 +1543,7 @@ class FastRoadEnv(gym.Env):
         # write the state back (the last frame's commands, as the objects would hold them)
         pa[0], pa[1], ego.heading, ego.speed = xa, ya, ha, va
         pb[0], pb[1], human.heading, human.speed = xb, yb, hb, vb
+        self._trig = (ha, ca, sna, hb, cb, snb)
         ego.acc, ego.steer, human.acc, human.steer = ka, st_a, kb, st_b
         ego.impact, human.impact, ego.crashed, human.crashed = ia, ib, cra, crb
         if raw_a is None:
@@ -1774,8 +1781,12 @@ class FastRoadEnv(gym.Env):
         if self.observe:            # without observations nobody acts on the mask: action_masks() has it
             self._mask()
             arr = self._mask_arr
-            if arr is None:
-                arr = self._mask_arr = np.array(self._mask_list, np.int8)
+            if arr is None:            # (one int8 array per mask, shared by the envs: only its copies leave)
+                key = tuple(self._mask_list)
+                arr = _MASK_INT8.get(key)
+                if arr is None:
+                    arr = _MASK_INT8[key] = np.array(key, np.int8)
+                self._mask_arr = arr
             info["action_mask"] = arr.copy()
         return info
 
