@@ -524,6 +524,17 @@ def count_below(rows: np.ndarray, u: np.ndarray) -> np.ndarray:
     return np.bitwise_count(np.less(rows, u[:, None]).view(np.uint32)).reshape(-1).astype(np.int64)
 
 
+def reward_column(reward: np.ndarray, scores: np.ndarray) -> int | None:
+    """The column of ``scores`` (per key: the agent's and the human's score changes) that ``reward`` equals
+    bit for bit - beta 1 or 0, where ``beta * d_agent + (1 - beta) * d_human`` is one of them exactly - so a
+    step copies that column of its scores' gather instead of gathering the rewards too; None: neither."""
+    for c in range(scores.shape[1]):
+        col = scores[:, c]
+        if np.array_equal(col, reward) and np.array_equal(np.signbit(col), np.signbit(reward)):
+            return c
+    return None
+
+
 def check_num_envs(num_envs) -> int:
     if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
         raise GridEnvConfigError(f"num_envs must be a positive integer, got {num_envs!r}")
@@ -861,6 +872,7 @@ class GridRoadVectorEnv(GridVectorBase):
             tabs["ppos"] = self._parked[0].take(states)
             if fold:
                 self._fold_waits(tabs, mv, states, r_of_j)
+        tabs["reward_col"] = reward_column(tabs["reward"], tabs["scores"])
         if mode == "table" and not fold:
             tabs["cumT"] = np.ascontiguousarray(self._htab.cum4[states, :3].T)     # (3, R)
             tabs["cum_rows"] = [tuple(r) for r in self._htab.cum4[states, :3].tolist()]     # for the waits
@@ -993,8 +1005,9 @@ class GridRoadVectorEnv(GridVectorBase):
                 self._tbound = int(t.max())
         jn = tb["to"].take(k, mode="clip")
         sc = tb["scores"].take(k, axis=0, mode="clip")       # (n, 2): contiguous, so one add over both
+        rc = tb["reward_col"]
+        rew = sc[:, rc].copy() if rc is not None else tb["reward"].take(k, mode="clip")
         sc += self._sc
-        rew = tb["reward"].take(k, mode="clip")
         oc = tb["code"].take(k, mode="clip")
         illegal = tb["illegal"].take(k, mode="clip")
         dt = tb.get("dt")

@@ -35,7 +35,7 @@ import numpy as np
 from narrow_road.experiments.tabulate import Tabulated, is_markov
 from narrow_road.grid.rules import AGENT, HUMAN, STAY, TIMEOUT
 from narrow_road.rl.grid_env import GridEnvConfigError
-from narrow_road.rl.grid_vector import GridVectorBase, MarkovTable, check_num_envs, quiet
+from narrow_road.rl.grid_vector import GridVectorBase, MarkovTable, check_num_envs, quiet, reward_column
 from narrow_road.rl.human_env import AgentMixture, HumanSideEnv
 
 class IntBlocks:
@@ -126,6 +126,7 @@ class HumanSideVectorEnv(GridVectorBase):
                 "fold": M > 0, "stride": 4 if M else 16, "loff": (M * R * 4) if M else R * 16, "R": R,
                 "r0": int(r_of_j[mv.j0]), "member": R * 4,
                 "obs": self._obs_tab.take(states, axis=0), "mask": self._mask_tab.take(states, axis=0)}
+        tabs["reward_col"] = reward_column(tabs["reward"], tabs["scores"])
         if not M:
             tabs["cumT"] = np.ascontiguousarray(self._atab.cum4[states, :3].T)    # (3, R): one gather a step
         return tabs
@@ -166,8 +167,9 @@ class HumanSideVectorEnv(GridVectorBase):
                 self._tbound = int(t.max())
         jn = tb["to"].take(k, mode="clip")
         sc = tb["scores"].take(k, axis=0, mode="clip")
+        rc = tb["reward_col"]
+        rew = sc[:, rc].copy() if rc is not None else tb["reward"].take(k, mode="clip")
         sc += self._sc
-        rew = tb["reward"].take(k, mode="clip")
         oc = tb["code"].take(k, mode="clip")
         illegal = tb["illegal"].take(k, mode="clip")
         t = t + 1
