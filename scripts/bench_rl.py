@@ -52,6 +52,16 @@ Run: ``.venv/bin/python scripts/bench_rl.py [--steps 100000] [--ppo-steps 50000]
     per-step CPU time, two runs at load 4.0-4.1): laplace at 1,024 envs 205-232 vs 220-248 us (1.07x; 4.42-4.99
     M per CPU-s, 1.27x CartPole in the same runs), study 297 vs 321-328 us (1.08-1.10x; 0.89x CartPole),
     agent:careful (its step unchanged) 1.03-1.04x: the harness's own bias.
+    Measured (gridvec3, 2026-12-17, main ea67fc4, load 2.3-3.0 on the shared 2-core machine, where CartPole's
+    native vector env ran 2.1-2.5 M at 1,024 envs against 3.4-3.6 M in the last session's quiet runs):
+    ``--native-only --quick --repeat 2``, two runs: at 1,024 envs laplace 3.48-4.50 M per CPU-s (1.65-1.82x
+    CartPole), agent:careful 4.99-6.31 M (2.37-2.55x), study 3.31-3.69 M (1.49-1.57x), HumanSide-v0 default
+    agents 7.2-8.8 M (3.43-3.56x); at 64 envs laplace 2.12-3.19x, agent:careful 2.95-3.56x, study 1.03-1.96x.
+    ``--against`` the session's start (634b9ac), four runs: laplace at 1,024 envs 1.05-1.08x (p10), at 64
+    1.11-1.16x; agent:careful 1.04-1.08x; study 1.02-1.09x.  Instructions per step (callgrind, 100 steps
+    after the warm-up, load-independent): laplace at 1,024 envs 590.6k -> 509.4k (1.16x), agent:careful
+    405.9k -> 359.1k (1.13x); of what is left, ``take`` is ~37%, ufuncs ~21%, the parked agents' waits
+    (about 3 games of 5 moves a step, in Python) ~15% of the time.
 
 Each env-steps rate is the best of ``--repeat`` timed runs (the machine is shared).
 ``--json [PATH]`` writes the rows (ids ``rl.*``, see ``scripts/benchjson.py``); ``--quick``: 20,000 steps per
