@@ -573,6 +573,7 @@ class GridVectorBase(gym.vector.VectorEnv):
         self._all_running = np.full(N, self._running_name, dtype=object)
         # [array, the rows not "running"] (_outcome_array); None: each step copies
         self._out_pool: list | None = [] if N >= OUT_POOL_MIN else None
+        self._out_free = None
         self._true = _frozen(np.ones(N, bool))
         self._rows = np.arange(N)
         self.streams = None
@@ -645,9 +646,10 @@ class GridVectorBase(gym.vector.VectorEnv):
         """info["outcome"]: all "running" but the games ``done``, whose names are those of ``codes``.  A fresh
         object array costs a reference count per env (an object copy is most of a cheap step's info), so an
         array handed out at an earlier step is written over when nothing holds it any more - CPython's
-        reference count says so: the pool's slot, this frame and ``getrefcount``'s argument - and a new one is
-        made only while every array of the pool (up to three) is still held (a caller keeps the last step's
-        info while it calls the next).  Below ``OUT_POOL_MIN`` envs each step copies."""
+        reference count says so: it is the count of an array only the pool and this frame hold, measured when
+        the array joined the pool - and a new one is made only while every array of the pool (up to three) is
+        still held (a caller keeps the last step's info while it calls the next).  Below ``OUT_POOL_MIN``
+        envs each step copies."""
         pool = self._out_pool
         if pool is None:                     # few envs: a copy costs less than looking for a free array
             out = self._all_running.copy()
@@ -656,7 +658,7 @@ class GridVectorBase(gym.vector.VectorEnv):
             return out
         for slot in pool:
             out = slot[0]
-            if sys.getrefcount(out) == 3:
+            if sys.getrefcount(out) == self._out_free:
                 if slot[1] is not None:
                     out[slot[1]] = self._running_name
                 break
@@ -665,6 +667,9 @@ class GridVectorBase(gym.vector.VectorEnv):
             slot = [out, None]
             if len(pool) < 3:
                 pool.append(slot)
+                # the count of an array held by the pool and this frame only, measured as the loop above
+                # measures it (whatever the interpreter counts for a local)
+                self._out_free = sys.getrefcount(out)
         if done is not None and len(done):
             out[done] = self._outcome_names.take(codes, mode="clip")
             slot[1] = done
