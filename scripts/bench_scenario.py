@@ -69,6 +69,21 @@ PPO's own part 1.16-1.21x / 1.21-1.41x, on the replay 0.81-1.03x / 1.01-1.07x; t
 wall-second (target 20k), 17.1-17.7x the highway-env env (1.7-1.8k per CPU-second); the decision env 2.3-2.6k
 decisions/s, 7.4-8.7x its highway-env engine.
 
+After helper frames3's work (lateral moves, held returns and a car whose speed no envelope caps fused into the
+two-car frame loop; the step's own overhead; main at 9b19635, 2026-12-17 10:50-11:00 UTC, load 2.2-3.4,
+the other helpers running): PPO 10,000 steps x 2: 1.01x / 1.97x CartPole's wall (CPU 1.35x / 1.93x),
+MaskablePPO 1.70x / 1.94x (CPU 1.73x / 1.88x), the env 37-38% / 35% of the CPU (0.52-0.71x CartPole's whole
+CPU), PPO's own part 0.84-1.22x / 1.12-1.22x; 50,000 steps once (load 2.8-3.4): PPO 1.61x wall (1.77x CPU),
+MaskablePPO 1.92x (1.96x), the env 40% / 36% of the CPU (24.0 s, 0.71x CartPole's 33.8 s CPU).  ``--against``
+the session's start (634b9ac, which also lacks helper driver3's faster drivers), 10,000 steps x 2 at load 2.3-3.3:
+PPO's whole CPU 0.79-0.94x, the env's CPU 0.73-0.82x; MaskablePPO 0.81-0.87x and 0.74-0.78x.  The fast rows
+(two runs, load 2.2-2.8): the fast path 21.9-25.9k steps per wall-second, 17.7-18.2x the highway-env env; the
+decision env 2.2-2.9k decisions/s; ``--against`` 634b9ac in fresh children (3 turns each, noisy): one env
+0.87-1.31x and 0.98-1.10x per CPU-second, the decision env x4 1.27-1.33x and 0.90-1.31x.  In one process
+(each tree's kinematics, controller, fast, narrow_env, narrow_vector and vec loaded side by side, the drivers
+shared, 40 alternating blocks) against 043c669 (main just before frames3's commits): the decision env 1.16x
+per CPU-second (median block 1.16x, load 2.6), one env 1.08-1.11x (load 2.4).
+
 Both envs step with a fixed action (NarrowRoad: advance - the oncoming pusher still runs its driver
 model; two-way-v0: IDLE) and reset on episode end; the ratio is NarrowRoad steps/s over two-way-v0's.
 A cProfile run of NarrowRoad's step prints one line of what dominates the remaining cost (own time
@@ -204,11 +219,6 @@ def main():
         return
     if args.ppo_only:
         ppo_rows(args)
-        return
-    if args.fast_only and args.against:
-        fast_against(args)
-        if not args.no_ppo:
-            ppo_rows(args)
         return
     if args.fast_only:
         nr = gym.make("narrow_road/NarrowRoad-v0").unwrapped
@@ -731,6 +741,8 @@ def fast_rows(nr_sps: float, args) -> None:
           f"batched x64 {d_b64:7.0f} per env-decision ({d_fast / d_b64:.1f}x one fast env)")
     benchjson.row("scenario.decision.fast", "NarrowRoadDecision-v0, one env on the fast path", d_fast, "decisions/s",
                   peer=d_hw, peer_name="its highway-env engine", batched_64=d_b64)
+    if args.against:
+        fast_against(args)
     if not args.no_ppo:
         ppo_rows(args)
 

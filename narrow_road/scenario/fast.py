@@ -31,11 +31,19 @@ What is skipped and kept (exact: none of it changes a result):
   clock, costs, arrivals and clearance, every state and constant in locals, written back once); so does a
   step in which one of the two is in its bay, standing (:func:`_parked`: its command is (0, 0) each frame)
   or braking to its stop (:func:`_in_bay`: the BAY command's statements inline; neither changes mode within
-  the step), and a step with one car left on the road in mode ROAD runs the one-car version
-  (``_solo_frames``); a car in a lateral move, holding a return or driven by raw actions off the road goes
-  through the per-car loop (:func:`_command`, :func:`_move`);
+  the step), and so does a step with a car in a lateral move, holding a return or turning back in (its
+  command's statements inline, with ``road_clear``, ``bay_stop_p`` and ``path_gap`` over the other car, the
+  mode changes written through at once; :func:`_command` itself for a car back on the road within the
+  step); a step with one car left on the road in mode ROAD runs the one-car version (``_solo_frames``); a
+  lone car off the road goes through the per-car loop (:func:`_command`, :func:`_move`, ``_car_frames``);
 * in such a step, cars too far apart for either envelope to cap a speed or for the collision test to
-  start within the step (bounded by ``|v| + max(a_max, b_max) T``, 1 m to spare) skip both;
+  start within the step (bounded by ``|v| + max(a_max, b_max) T``, 1 m to spare) skip both, and a car on
+  the road whose speed no envelope caps commands without the envelope's statements;
+* in the fused loops the tiny-angle identities (``asin``, ``tan``, ``atan`` and ``sin`` of an angle below
+  ``kinematics._TINY`` are the angle) replace those calls, a heading that did not change keeps its cos and
+  sin (also from one step to the next), and numpy's ``hypot`` of the clearance runs once per step for the
+  frames whose ``sqrt(gx^2 + gy^2)`` is within 1e-12 of the smallest (the only ones that can hold the
+  minimum);
 * a *fixed point* of the frame map - a frame in which neither car moved (speed 0, acceleration 0, steering
   0, no impact) nor changed mode or held return - repeats (cars braking to a stop reach one through
   :data:`STOPPED`): the step's remaining frames run as clock and
