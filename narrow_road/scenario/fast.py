@@ -99,8 +99,9 @@ from narrow_road.grid.rules import ACTION_NAMES, ADVANCE, AGENT, HUMAN, NONE, ST
 from narrow_road.scenario.abstraction import Abstraction, cell_map, predicted_cells, stop_cells
 from narrow_road.scenario.controller import BAY, ROAD, TO_BAY, TO_ROAD, ControlParams, Controller
 from narrow_road.scenario.drivers import GridDriver, make_driver
-from narrow_road.scenario.kinematics import (_TINY, DIAGONAL, KP_HEADING, KP_LATERAL, LENGTH, MAX_SPEED,
-                                             MAX_STEERING_ANGLE, MIN_SPEED, WIDTH, _atan, _tan, collide, steering)
+from narrow_road.scenario.kinematics import (_QUARTER, _SIN_QUARTER_UP, _STEER_FULL, _TINY, DIAGONAL, KP_HEADING,
+                                             KP_LATERAL, LENGTH, MAX_SPEED, MAX_STEERING_ANGLE, MIN_SPEED, WIDTH, _atan,
+                                             _tan, collide, steering)
 from narrow_road.scenario.env import NarrowRoadEnv
 
 _cos, _sin, _sqrt, _floor = math.cos, math.sin, math.sqrt, math.floor
@@ -124,7 +125,8 @@ _PACK_KIN = struct.Struct("14f").pack_into
 # the constants of the fused frame loops, unpacked into their locals at once
 _RF_CONSTANTS = (_HALF, -_HALF + 0.5, _NEAR, LENGTH, WIDTH, LENGTH / 2, MAX_SPEED, MIN_SPEED, STOPPED, _INF, _sqrt,
                  _cos, _sin, math.tan, math.atan, np.arctan, np.tan, -KP_LATERAL, KP_HEADING, math.pi, 2 * math.pi,
-                 _TINY, _SATURATED, steering, collide)
+                 _TINY, _SATURATED, steering, collide, np.arcsin, _SIN_QUARTER_UP, _QUARTER, _STEER_FULL,
+                 MAX_STEERING_ANGLE)
 _ZEROS7 = (0.0,) * 7
 _MASK_INT8: dict[tuple, np.ndarray] = {}      # an action mask's int8 array, by the mask's 4 bools
 
@@ -937,7 +939,8 @@ class FastRoadEnv(gym.Env):
         (_, frames, dt, arrive_r, crash_r, cost, goal_a, goal_h, ego_ctrl, hum_ctrl, ego, human, pa, pb, p, b_comf,
          margin, tau, b_max, a_max, two_b, w, lh_a, lh_b, dir_a, dir_b) = k
         (half, behind, near, length, width, half_len, max_speed, min_speed, stopped, inf, sqrt, cos, sin, tan, atan,
-         np_atan, np_tan, nkp, kph, pi, two_pi, tiny, saturated, steer_fn, collide_) = _RF_CONSTANTS
+         np_atan, np_tan, nkp, kph, pi, two_pi, tiny, saturated, steer_fn, collide_, np_asin, sin_q_up, quarter,
+         steer_full, max_steer) = _RF_CONSTANTS
         xa, ya, ha, va = pa[0], pa[1], ego.heading, ego.speed
         xb, yb, hb, vb = pb[0], pb[1], human.heading, human.speed
         tr = self._trig                # the trig of the headings the last fused step left (the same objects)
@@ -1084,17 +1087,29 @@ class FastRoadEnv(gym.Env):
                         st_a = 0.0
                     else:
                         # steering() where its angles are tiny (math's functions: pure floats), else steering()
+                        # steering()'s statements (speed > 0.05: not_zero is the speed; asin, tan, atan and sin
+                        # of a tiny angle are the angle, see kinematics._TINY; numpy's functions otherwise)
                         c = nkp * lat / va
                         if -tiny < c < tiny:
-                            # (asin, tan, atan and sin of a tiny angle are the angle: see kinematics._TINY)
-                            c = half_len / va * (kph * (((lh_a + c) - ha + pi) % two_pi - pi))
-                            if -tiny < c < tiny:
-                                z = 2 * c
-                                st_a = z if -tiny < z < tiny else float(np_atan(z))
-                            else:
-                                st_a = steer_fn(va, ha, lat, lh_a)
+                            href = lh_a + c
+                        elif c > sin_q_up:
+                            href = lh_a + quarter
+                        elif c < -sin_q_up:
+                            href = lh_a + -quarter
                         else:
-                            st_a = steer_fn(va, ha, lat, lh_a)
+                            c = float(np_asin(c))
+                            href = lh_a + (quarter if c > quarter else (-quarter if c < -quarter else c))
+                        c = half_len / va * (kph * (((href - ha) + pi) % two_pi - pi))
+                        if -tiny < c < tiny:
+                            z = 2 * c
+                            st_a = z if -tiny < z < tiny else float(np_atan(z))
+                        elif c > steer_full:
+                            st_a = max_steer
+                        elif c < -steer_full:
+                            st_a = -max_steer
+                        else:
+                            c = float(np_atan(2.0 * float(np_tan(float(np_asin(c))))))
+                            st_a = max_steer if c > max_steer else (-max_steer if c < -max_steer else c)
                 else:
                     st_a = 0.0
             elif bay_a:
@@ -1283,17 +1298,29 @@ class FastRoadEnv(gym.Env):
                         st_b = 0.0
                     else:
                         # steering() where its angles are tiny (math's functions: pure floats), else steering()
+                        # steering()'s statements (speed > 0.05: not_zero is the speed; asin, tan, atan and sin
+                        # of a tiny angle are the angle, see kinematics._TINY; numpy's functions otherwise)
                         c = nkp * lat / vb
                         if -tiny < c < tiny:
-                            # (asin, tan, atan and sin of a tiny angle are the angle: see kinematics._TINY)
-                            c = half_len / vb * (kph * (((lh_b + c) - hb + pi) % two_pi - pi))
-                            if -tiny < c < tiny:
-                                z = 2 * c
-                                st_b = z if -tiny < z < tiny else float(np_atan(z))
-                            else:
-                                st_b = steer_fn(vb, hb, lat, lh_b)
+                            href = lh_b + c
+                        elif c > sin_q_up:
+                            href = lh_b + quarter
+                        elif c < -sin_q_up:
+                            href = lh_b + -quarter
                         else:
-                            st_b = steer_fn(vb, hb, lat, lh_b)
+                            c = float(np_asin(c))
+                            href = lh_b + (quarter if c > quarter else (-quarter if c < -quarter else c))
+                        c = half_len / vb * (kph * (((href - hb) + pi) % two_pi - pi))
+                        if -tiny < c < tiny:
+                            z = 2 * c
+                            st_b = z if -tiny < z < tiny else float(np_atan(z))
+                        elif c > steer_full:
+                            st_b = max_steer
+                        elif c < -steer_full:
+                            st_b = -max_steer
+                        else:
+                            c = float(np_atan(2.0 * float(np_tan(float(np_asin(c))))))
+                            st_b = max_steer if c > max_steer else (-max_steer if c < -max_steer else c)
                 else:
                     st_b = 0.0
             elif bay_b:
