@@ -690,10 +690,16 @@ class FastRoadEnv(gym.Env):
                 # noted at once: the record note_decision and the lines below would leave
                 pilot = driver.pilot
                 m, epoch = pilot.decide(self, self._rng)
-                h_exec, h_unav = hum_ctrl.apply(m)
+                if type(m) is int and hum_ctrl.mode == ROAD and (m == ADVANCE or m == STAY):
+                    hum_ctrl.deferred = False                 # Controller.apply's first case (as the ego's)
+                    hum_ctrl.manoeuvre = h_exec = m
+                    h_unav = False
+                else:
+                    h_exec, h_unav = hum_ctrl.apply(m)
                 vals = pilot.values
+                m = int(m)
                 self.decisions[HUMAN] = {
-                    "manoeuvre": int(m), "label": ACTION_NAMES[int(m)], "executed": int(h_exec),
+                    "manoeuvre": m, "label": ACTION_NAMES[m], "executed": int(h_exec),
                     "unavailable": bool(h_unav), "epoch": bool(epoch),
                     "values": None if vals is None else np.asarray(vals, dtype=float).tolist(),
                     "source": self._grid_source, "time": float(self.time)}
