@@ -63,6 +63,15 @@ BLOCK = 256          # uniforms drawn ahead per env
 OUT_POOL_MIN = 256   # info["outcome"] arrays reused from a pool from this many envs on (_outcome_array)
 
 
+def _topped_up(st: "RowStreams", i: int, p: int, p0: int, cap: int, end: int) -> tuple[int, int, int, int]:
+    """A parked wait's bookkeeping when game ``i``'s block of uniforms ran out at flat position ``p``: the
+    block topped up (:meth:`RowStreams._fill_at`) and the wait's positions moved with it - (p, p0, cap, lim)."""
+    p2 = st._fill_at(i, p)
+    d = p2 - p
+    cap += d
+    return p2, p0 + d, cap, (cap if cap < end else end)
+
+
 class RowStreams:
     """One numpy Generator per row, with uniforms drawn ahead in blocks (module doc).
 
@@ -1166,13 +1175,7 @@ class GridRoadVectorEnv(GridVectorBase):
             while True:
                 if p >= lim:
                     if p >= end:               # the block ran out: topped up, the positions move
-                        at[i] = p
-                        st._fill(i)
-                        p2 = at[i]
-                        p0 += p2 - p
-                        cap += p2 - p
-                        p = p2
-                        lim = cap if cap < end else end
+                        p, p0, cap, lim = _topped_up(st, i, p, p0, cap, end)
                         continue
                     c, moves = at_cap[r]       # the cap's last step: the game ends with it
                     r, da, dh, dr, o = moves[bisect_left(c, uniform[p])]
@@ -1225,11 +1228,7 @@ class GridRoadVectorEnv(GridVectorBase):
             while True:
                 if p >= lim:
                     if p >= end:               # the block ran out: topped up, the positions move
-                        p2 = st._fill_at(i, p)
-                        p0 += p2 - p
-                        cap += p2 - p
-                        p = p2
-                        lim = cap if cap < end else end
+                        p, p0, cap, lim = _topped_up(st, i, p, p0, cap, end)
                         continue
                     c, moves = at_cap[r]       # the cap's last step: the game ends with it
                     u = uniform(p)
