@@ -223,3 +223,52 @@ def test_a_policy_fresh_from_training_on_the_decision_env_copies():
     obs = Observation(cfg, AGENT, np.array([0, 1, 2]), np.array([11, 9, 8]), np.full(3, -1), np.full(3, -1),
                       np.zeros(3, np.int64), np.ones(3, bool))
     assert c.act(obs, np.random.default_rng(1)).tolist() == p.act(obs, np.random.default_rng(1)).tolist()
+
+
+def test_fast_sb3_loop_is_its_own_vec_monitor():
+    """sb3_vec_env's fast path keeps VecMonitor's episode records itself: the same infos (``episode``'s
+    return and length with their numpy types; ``t`` a rounded float) and attributes as VecMonitor around
+    the plain adapter, and PPO learns the same parameters from the same seed on either."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from narrow_road.rl.vec import SB3DecisionLoop, sb3_vec_env
+    n = 2
+    ours = sb3_vec_env(n, preset="passing-place", driver="mixed")
+    ref = VecMonitor(sb3_vec_env(n, preset="passing-place", driver="mixed", monitor=False))
+    assert isinstance(ours, SB3DecisionLoop) and ours.monitor
+    for v in (ours, ref):
+        v.seed(3)
+    assert ours.reset().tolist() == ref.reset().tolist()
+    rng = np.random.default_rng(1)
+    ends = 0
+    for _ in range(30):
+        masks = ours.action_masks()
+        a = np.array([rng.choice(np.flatnonzero(m)) for m in masks])
+        (o1, r1, d1, i1), (o2, r2, d2, i2) = ours.step(a), ref.step(a)
+        assert o1.tolist() == o2.tolist() and r1.tolist() == r2.tolist() and d1.tolist() == d2.tolist()
+        for x, y in zip(i1, i2):
+            assert x.keys() == y.keys()
+            if "episode" in x:
+                ends += 1
+                ex, ey = x["episode"], y["episode"]
+                assert ex.keys() == ey.keys() == {"r", "l", "t"}
+                assert (ex["r"], type(ex["r"]), ex["l"], type(ex["l"])) == (ey["r"], type(ey["r"]), ey["l"], type(ey["l"]))
+                assert type(ex["t"]) is float and abs(ex["t"] - ey["t"]) < 5.0
+        for k in ("episode_returns", "episode_lengths"):
+            x, y = getattr(ours, k), getattr(ref, k)
+            assert (x.tolist(), x.dtype) == (y.tolist(), y.dtype)
+    assert ends >= 2 and ours.episode_count == ref.episode_count == ends
+    torch.set_num_threads(1)
+    params, buffers = [], []
+    for monitor in (True, False):
+        v = sb3_vec_env(n, preset="passing-place", driver="mixed", monitor=monitor)
+        v = v if monitor else VecMonitor(v)
+        model = PPO("MlpPolicy", v, n_steps=24, batch_size=48, n_epochs=1, seed=0, device="cpu",
+                    policy_kwargs=dict(net_arch=[8]))
+        model.learn(total_timesteps=96)
+        params.append([p.detach().clone() for p in model.policy.parameters()])
+        buffers.append([(e["r"], e["l"]) for e in model.ep_info_buffer])
+    assert all(torch.equal(p, q) for p, q in zip(*params))
+    assert buffers[0] == buffers[1] and len(buffers[0]) >= 2

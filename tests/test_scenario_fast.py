@@ -184,14 +184,14 @@ def test_the_vector_envs_fast_engine_gives_the_batched_engines_results(config):
 def test_train_builds_the_decision_env_on_the_fast_path_by_default():
     from narrow_road.rl.train import TrainConfig, make_vec_env
     venv = make_vec_env(TrainConfig(env="NarrowRoad-v0", n_envs=2).validate())
-    inner = venv.venv.venv                                   # VecMonitor -> SB3VecEnv -> the vector env
+    inner = venv.venv                                        # SB3DecisionLoop (its own VecMonitor) -> the vector env
     assert inner.engine == "fast" and inner.num_envs == 2
     obs = venv.reset()
     assert obs.shape == (2, 4)
     masks = venv.env_method("action_masks")
     obs, rew, done, infos = venv.step(np.array([int(np.flatnonzero(m)[0]) for m in masks]))
     assert obs.shape == (2, 4) and rew.shape == (2,) and len(infos) == 2
-    assert make_vec_env(TrainConfig(env="NarrowRoad-v0", n_envs=2).validate(), batched=True).venv.venv.engine == "batched"
+    assert make_vec_env(TrainConfig(env="NarrowRoad-v0", n_envs=2).validate(), batched=True).venv.venv.engine == "batched"   # VecMonitor -> SB3VecEnv -> the vector env
 
 
 @pytest.mark.parametrize("driver", ["grid:study", "yielder"])

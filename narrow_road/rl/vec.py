@@ -5,10 +5,14 @@ expects: a finished env is reset in the same step, its last observation in
 ``infos[i]["terminal_observation"]``, ``infos[i]["TimeLimit.truncated"]`` on a time limit) and answers
 ``env_method("action_masks")`` from the vector env's ``action_masks()`` (sb3-contrib's MaskablePPO).  The
 results are those of a ``DummyVecEnv`` of the single envs: ``seed(s)`` seeds the next reset with ``s + i``
-as DummyVecEnv does.  :func:`sb3_vec_env` builds one for ``NarrowRoad-v0`` / the pilot-epoch env, wrapped in
-``VecMonitor`` (episode returns and lengths in ``infos[i]["episode"]``, as ``Monitor`` gives them).
+as DummyVecEnv does.  :func:`sb3_vec_env` builds one for ``NarrowRoad-v0`` / the pilot-epoch env with
+``VecMonitor``'s episode records (episode returns and lengths in ``infos[i]["episode"]``, as ``Monitor`` gives
+them): on the fast path :class:`SB3DecisionLoop` keeps them itself (``monitor=True``: VecMonitor's values,
+types and attributes, without a wrapper's second pass over the step), else a ``VecMonitor`` around the adapter.
 """
 from __future__ import annotations
+
+import time
 
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
@@ -94,12 +98,33 @@ class SB3DecisionLoop(SB3VecEnv):
     :class:`~narrow_road.rl.narrow_env.PilotDecisionEnv`): each step plays the single envs one after the
     other and writes SB3's per-env infos straight from them - what :class:`SB3VecEnv` gives (the same
     observations, rewards, dones and info values, ``tests/test_scenario_batched_vector.py``) without the
-    vector env's info columns that it would split back into per-env dicts."""
+    vector env's info columns that it would split back into per-env dicts.
 
-    def __init__(self, venv):
+    With ``monitor=True`` it is also its own ``VecMonitor`` (no filename, no info keywords): an ended
+    episode's info gets ``"episode": {"r": np.float32 return, "l": np.int32 length, "t": seconds since the
+    start, rounded to 6 digits}`` - VecMonitor's values and types, summed the same way (float32 returns
+    over the float32 rewards) - and it keeps VecMonitor's ``episode_returns``, ``episode_lengths``,
+    ``episode_count`` and ``t_start``."""
+
+    def __init__(self, venv, monitor: bool = False):
         if getattr(venv, "singles", None) is None:
             raise ValueError("SB3DecisionLoop needs a PilotDecisionVectorEnv on the fast engine")
         super().__init__(venv)
+        self.monitor = bool(monitor)
+        if self.monitor:                # VecMonitor's attributes
+            self.episode_count = 0
+            self.t_start = time.time()
+            self.results_writer = None
+            self.info_keywords = ()
+            self.episode_returns = np.zeros(self.num_envs, dtype=np.float32)
+            self.episode_lengths = np.zeros(self.num_envs, dtype=np.int32)
+
+    def reset(self):
+        obs = super().reset()
+        if self.monitor:
+            self.episode_returns = np.zeros(self.num_envs, dtype=np.float32)
+            self.episode_lengths = np.zeros(self.num_envs, dtype=np.int32)
+        return obs
 
     def step_wait(self):
         venv = self.venv
@@ -116,31 +141,46 @@ class SB3DecisionLoop(SB3VecEnv):
             r, term, trunc = e._act(ai, True)           # (checked above: ints 0..3)
             rew[i] = r
             sc = e.env                           # the FastRoadEnv: what its info would say after this step
+            scores = sc.scores
             # SB3VecEnv.INFO_KEYS: the env's values after this step (for an ended episode: its last)
-            infos[i] = {"outcome": sc.outcome, "agent_score": float(sc.scores[0]), "human_score": float(sc.scores[1]),
-                        "time": float(sc.time), "first": sc.first, "action_mask": e._legal.astype(np.int8)}
             if term or trunc:
                 dones[i] = True
                 ended.append(i)
-                infos[i]["terminal_observation"] = e._obs.copy()
-                infos[i]["TimeLimit.truncated"] = bool(trunc and not term)
+                infos[i] = {"outcome": sc.outcome, "agent_score": float(scores[0]), "human_score": float(scores[1]),
+                            "time": float(sc.time), "first": sc.first, "action_mask": e._legal.astype(np.int8),
+                            "terminal_observation": e._obs.copy(), "TimeLimit.truncated": bool(trunc and not term)}
+            else:
+                infos[i] = {"outcome": sc.outcome, "agent_score": float(scores[0]), "human_score": float(scores[1]),
+                            "time": float(sc.time), "first": sc.first, "action_mask": e._legal.astype(np.int8)}
+        rew = np.array(rew, dtype=np.float32)
+        if self.monitor:                         # VecMonitor.step_wait's sums and episode records
+            ret, lens = self.episode_returns, self.episode_lengths
+            ret += rew
+            lens += 1
+            for i in ended:
+                infos[i]["episode"] = {"r": ret[i], "l": lens[i], "t": round(time.time() - self.t_start, 6)}
+                self.episode_count += 1
+                ret[i] = 0
+                lens[i] = 0
         for i in ended:                          # same-step autoreset
             envs[i]._begin(None)
         venv._gather()
-        return venv._obs.copy(), np.array(rew, dtype=np.float32), np.array(dones), infos
+        return venv._obs.copy(), rew, np.array(dones), infos
 
 
 def sb3_vec_env(num_envs: int, *, decisions: bool = True, monitor: bool = True, **kwargs):
     """An SB3 VecEnv of the batched continuous road: the pilot-epoch decision env
     (:class:`~narrow_road.rl.narrow_vector.PilotDecisionVectorEnv`, kwargs ``preset``, ``driver``,
-    ``beta``...) or, with ``decisions=False``, NarrowRoad-v0 itself (kwarg ``config``)."""
+    ``beta``...) or, with ``decisions=False``, NarrowRoad-v0 itself (kwarg ``config``); ``monitor``: with
+    VecMonitor's episode records (on the fast path :class:`SB3DecisionLoop`'s own, else a ``VecMonitor``)."""
     from stable_baselines3.common.vec_env import VecMonitor  # stable-baselines3 is heavy to import: loaded only when used
 
     from narrow_road.rl.narrow_vector import NarrowRoadVectorEnv, PilotDecisionVectorEnv  # loads highway-env (heavy): only when used
     cls = PilotDecisionVectorEnv if decisions else NarrowRoadVectorEnv
     venv = cls(num_envs, autoreset_mode="same-step", **kwargs)
-    venv = SB3DecisionLoop(venv) if getattr(venv, "singles", None) is not None else SB3VecEnv(venv)
-    return VecMonitor(venv) if monitor else venv
+    if getattr(venv, "singles", None) is not None:
+        return SB3DecisionLoop(venv, monitor=monitor)       # (its own VecMonitor)
+    return VecMonitor(SB3VecEnv(venv)) if monitor else SB3VecEnv(venv)
 
 
 __all__ = ["SB3VecEnv", "SB3DecisionLoop", "sb3_vec_env"]
