@@ -451,7 +451,8 @@ class FastRoadEnv(gym.Env):
         self._memo_key = None
         self._mask_at = None
         self._mask_arr = None
-        self._obs_tmpl = None
+        self._obs_tmpl = None       # (kinematics, their observation with the cells' one-hot or None) of the last
+        self._obs_hot = None        # (cells, the observation's one-hot of them, zeros elsewhere)
         self._still_step = False   # the last step ran its frames at the fixed point only (nothing moved)
         self._rest = None          # the controllers' state at the fixed point the last step ended in, if it did
         now, view = self._scene_cells()
@@ -601,19 +602,29 @@ class FastRoadEnv(gym.Env):
 
     def _down_reachable(self, ctrl: Controller) -> int:
         """:meth:`Controller.down_reachable` of a car on the road: its statements (``progress``,
-        ``stop_p``, ``bay_stop_p`` over the other car) in locals, ``pull_over_distance`` itself."""
+        ``stop_p``, ``bay_stop_p`` over the other car, ``pull_over_distance``) in locals."""
         car = ctrl.v
         x = car.position[0]
         fwd = ctrl.dir > 0
         road_length = ctrl.cfg.road_length
         p = float(x) if fwd else float(road_length - x)
-        speed = max(car.speed, 0.0)
+        speed = car.speed
+        if 0.0 > speed:
+            speed = 0.0                                                # max(car.speed, 0.0)
         need = None
         pp = ctrl.p
         for k, (p0, p1) in enumerate(ctrl._bays_p):
             if p0 - 1.5 <= p:
                 if need is None:
-                    need = ctrl.pull_over_distance(speed)
+                    # pull_over_distance(speed): its statements (min / max as their comparisons; speed is
+                    # max(speed, 0.0) already)
+                    v_bay = pp.v_bay
+                    v_in = v_bay if v_bay < speed else speed
+                    slow = speed - v_bay
+                    if 0.0 > slow:
+                        slow = 0.0
+                    slow = slow * (speed + v_bay) / 2 / pp.b_max
+                    need = slow + (2.5 if 2.5 > v_in else v_in) * 1.3 + v_in ** 2 / (2 * pp.b_comf)
                 stop = p1 - LENGTH / 2 - pp.exit_margin               # stop_p(k)
                 if p + need <= stop:
                     if ctrl.envelope:                                  # bay_stop_p(k): a car in the bay ahead
@@ -639,7 +650,8 @@ class FastRoadEnv(gym.Env):
     def step(self, action):
         if self.road is None:
             raise RuntimeError("call reset() before step()")
-        before = self.scores[AGENT]
+        scores = self.scores           # (the episode's list: the frames write the scores into it)
+        before = scores[AGENT]
         if self._action_kind == "manoeuvre":
             a = action if type(action) is int else (
                 int(np.asarray(action).reshape(-1)[0]) if np.ndim(action) else int(action))
@@ -648,8 +660,9 @@ class FastRoadEnv(gym.Env):
             terminated, truncated = self.manoeuvre_step(a)
         else:
             terminated, truncated = self.manoeuvre_step(action, False)
-        obs = self._observe() if self.observe else None
-        return obs, float(self.scores[AGENT] - before), terminated, truncated, self._info()
+        if self.observe:               # (the scores are floats: their difference is the float reward)
+            return self._observe(), scores[AGENT] - before, terminated, truncated, self._info()
+        return None, scores[AGENT] - before, terminated, truncated, self._info()
 
     def manoeuvre_step(self, action, manoeuvre: bool = True) -> tuple[bool, bool]:
         """:meth:`step` with the manoeuvre ``action`` (an int 0..3, not checked; ``manoeuvre=False``: a
@@ -771,12 +784,20 @@ class FastRoadEnv(gym.Env):
                 self._rest = rest
                 self._still_step = True
                 dt, cost = self.dt, self._cost
-                for _ in range(frames):
-                    t += dt
+                if frames == 5:
+                    # the loop below unrolled (a + b + b ... adds left to right: the same sums)
+                    t = t + dt + dt + dt + dt + dt
                     if a_on:
-                        sa += cost
+                        sa = sa + cost + cost + cost + cost + cost
                     if h_on:
-                        sh += cost
+                        sh = sh + cost + cost + cost + cost + cost
+                else:
+                    for _ in range(frames):
+                        t += dt
+                        if a_on:
+                            sa += cost
+                        if h_on:
+                            sh += cost
         if f < frames and ego_ctrl.p is hum_ctrl.p:
             if a_on and h_on:
                 ma, mh = ego_ctrl.mode, hum_ctrl.mode
@@ -1553,25 +1574,29 @@ class FastRoadEnv(gym.Env):
                 sh += arrive_r
                 h_on = still = False
             if a_on and h_on:
-                gx, gy = abs(dx) - length, abs(dy) - width
+                gy = abs(dy) - width
                 if gy <= 0:                           # (the branches of the loop below, the common one first)
-                    g = gx if gx > 0 else 0.0
-                elif gx <= 0:
-                    g = gy
-                elif gx >= mg or gy >= mg:
-                    g = inf
+                    g = abs(dx) - length
+                    if not g > 0:
+                        g = 0.0
                 else:
-                    # numpy's hypot (as the single env) once, after the frames, for the candidates of the
-                    # minimum: sqrt(gx^2 + gy^2) is within 1e-15 of it (relative), so only a pair within
-                    # 1e-12 of the smallest such root can hold the minimum
-                    q = sqrt(gx * gx + gy * gy)
-                    g = inf
-                    if not 1e-100 < q < 1e100:
-                        g = float(np.hypot(gx, gy))     # (where the squares could lose bits: at once)
-                    elif q < q_top:
-                        hyp.append((q, gx, gy))
-                        if q < q_min:
-                            q_min, q_top = q, q * (1 + 1e-12)
+                    gx = abs(dx) - length
+                    if gx <= 0:
+                        g = gy
+                    elif gx >= mg or gy >= mg:
+                        g = inf
+                    else:
+                        # numpy's hypot (as the single env) once, after the frames, for the candidates of the
+                        # minimum: sqrt(gx^2 + gy^2) is within 1e-15 of it (relative), so only a pair within
+                        # 1e-12 of the smallest such root can hold the minimum
+                        q = sqrt(gx * gx + gy * gy)
+                        g = inf
+                        if not 1e-100 < q < 1e100:
+                            g = float(np.hypot(gx, gy))     # (where the squares could lose bits: at once)
+                        elif q < q_top:
+                            hyp.append((q, gx, gy))
+                            if q < q_min:
+                                q_min, q_top = q, q * (1 + 1e-12)
                 if g < mg:
                     mg = g
             if cra or crb or not (a_on and h_on) or still:
@@ -1763,12 +1788,16 @@ class FastRoadEnv(gym.Env):
             return kin
         vals = []
         lx, sx, ly, sy, lvx, svx, lvy, svy = self._scale_flat
-        for car in self.cars:
+        tr = self._trig                # the cos / sin the fused loop kept of the headings it wrote (the same objects)
+        for i, car in enumerate(self.cars):
             if car.arrived:
                 vals += _ZEROS7
                 continue
             h, v = car.heading, car.speed
-            c, s = _cos(h), _sin(h)
+            if tr is not None and tr[3 * i] is h:
+                c, s = tr[3 * i + 1], tr[3 * i + 2]
+            else:
+                c, s = _cos(h), _sin(h)
             pos = car.position
             zx = 2.0 * (pos[0] - lx) / sx - 1.0
             zy = 2.0 * (pos[1] - ly) / sy - 1.0
@@ -1796,40 +1825,52 @@ class FastRoadEnv(gym.Env):
             return {"kinematics": np.array(vals, np.float32).reshape(2, 7), "cells": np.array(slots, np.int64),
                     "time": np.array([t], dtype=np.float32)}
         at = (a, h, ap, hp)
-        tmpl = self._obs_tmpl
-        if tmpl is None or tmpl[0] is not vals or tmpl[1] != at:
-            # the kinematics and the cells' one-hot, kept while they stay (a step of standing cars)
+        hot = self._obs_hot
+        if hot is None or hot[0] != at:
+            # the cells' one-hot (zeros elsewhere), kept while the cells stay
             n = self.n_slots
-            out = self._flat_zero.copy()
-            _PACK_KIN(out, 0, *vals)
-            out[14 + (a if a != NONE else last)] = 1.0
-            out[14 + n + (h if h != NONE else last)] = 1.0
-            out[14 + 2 * n + (ap if ap != NONE else last)] = 1.0
-            out[14 + 3 * n + (hp if hp != NONE else last)] = 1.0
-            self._obs_tmpl = (vals, at, out)
+            arr = self._flat_zero.copy()
+            arr[14 + (a if a != NONE else last)] = 1.0
+            arr[14 + n + (h if h != NONE else last)] = 1.0
+            arr[14 + 2 * n + (ap if ap != NONE else last)] = 1.0
+            arr[14 + 3 * n + (hp if hp != NONE else last)] = 1.0
+            hot = self._obs_hot = (at, arr)
+            self._obs_tmpl = None
+        tmpl = self._obs_tmpl
+        if tmpl is not None and tmpl[0] is vals:
+            # the same kinematics and cells as the last observation (a step of standing cars): the template of
+            # both, built at the second such observation
+            base = tmpl[1]
+            if base is None:
+                base = hot[1].copy()
+                _PACK_KIN(base, 0, *vals)
+                self._obs_tmpl = (vals, base)
+            out = base.copy()
         else:
-            out = tmpl[2]
-        out = out.copy()
+            out = hot[1].copy()
+            _PACK_KIN(out, 0, *vals)
+            self._obs_tmpl = (vals, None)
         out[-1] = t
         return out
 
     def _info(self) -> dict:
         executed, unavailable = self._last_exec
         scores = self.scores
-        info = {"time": self.time, "agent_score": scores[0], "human_score": scores[1], "outcome": self.outcome,
+        if not self.observe:        # without observations nobody acts on the mask: action_masks() has it
+            return {"time": self.time, "agent_score": scores[0], "human_score": scores[1], "outcome": self.outcome,
+                    "first": self.first, "executed_action": executed, "action_unavailable": unavailable,
+                    "crashed": self.crashed, "min_gap": self.min_gap}
+        self._mask()
+        arr = self._mask_arr
+        if arr is None:            # (one int8 array per mask, shared by the envs: only its copies leave)
+            key = tuple(self._mask_list)
+            arr = _MASK_INT8.get(key)
+            if arr is None:
+                arr = _MASK_INT8[key] = np.array(key, np.int8)
+            self._mask_arr = arr
+        return {"time": self.time, "agent_score": scores[0], "human_score": scores[1], "outcome": self.outcome,
                 "first": self.first, "executed_action": executed, "action_unavailable": unavailable,
-                "crashed": self.crashed, "min_gap": self.min_gap}
-        if self.observe:            # without observations nobody acts on the mask: action_masks() has it
-            self._mask()
-            arr = self._mask_arr
-            if arr is None:            # (one int8 array per mask, shared by the envs: only its copies leave)
-                key = tuple(self._mask_list)
-                arr = _MASK_INT8.get(key)
-                if arr is None:
-                    arr = _MASK_INT8[key] = np.array(key, np.int8)
-                self._mask_arr = arr
-            info["action_mask"] = arr.copy()
-        return info
+                "crashed": self.crashed, "min_gap": self.min_gap, "action_mask": arr.copy()}
 
     def close(self):
         self.road = None
