@@ -62,6 +62,19 @@ Run: ``.venv/bin/python scripts/bench_rl.py [--steps 100000] [--ppo-steps 50000]
     after the warm-up, load-independent): laplace at 1,024 envs 590.6k -> 509.4k (1.16x), agent:careful
     405.9k -> 359.1k (1.13x); of what is left, ``take`` is ~37%, ufuncs ~21%, the parked agents' waits
     (about 3 games of 5 moves a step, in Python) ~15% of the time.
+    Measured (gridvec4, 2026-12-17, main e5abdf2, load 1.2-2.4; the step itself unchanged): what a laplace step
+    at 1,024 envs spends, by leaving one part out in one process (interleaved, p10 of 200 chunks, 232 us per
+    step): the parked waits ~38 us, the step's 1,024 uniform reads ~26 us, info["outcome"] ~21 us, the action
+    check ~18 us, the rest of the info (mask, the three copies) ~18 us, terminated/truncated ~14 us: in place
+    each numpy call costs 5-10 us, several times its cost in a loop of its own.  Tried, the same episodes, and
+    no faster in one process (within +-2%, some 2-4% slower): the key as the sum of one (4, n) int64 buffer's
+    rows (the compare writing its 0/1s into it), the score changes as an int8 table, an OR-reduce action check
+    inlined, ``at += 1; at[pend] -= 1``, the parked P found by one compare, memoryviews kept across steps.
+    Smaller uniform blocks: 64-128 per env read ~20 us a step faster (median) but their per-row refills cost
+    more (mean 314 us at 2,048, 329 at 512, 352 at 128), hence the mean in ``--against`` now.  A numba kernel
+    of the same step (a prototype, not shipped: a new 200 MB dependency, 1.1 s import, 3 s JIT per process)
+    gave the same outputs and generator states on every step and ran 1.42x (1,024 envs) / 1.8x (64) the
+    numpy step's mean in one process.
 
 Each env-steps rate is the best of ``--repeat`` timed runs (the machine is shared).
 ``--json [PATH]`` writes the rows (ids ``rl.*``, see ``scripts/benchjson.py``); ``--quick``: 20,000 steps per
@@ -215,7 +228,8 @@ def against_rows(checkout: str, rounds: int = 150, chunk: int = 10) -> None:
     """GridRoad-v0's native vector env of this checkout beside another checkout's (its
     ``narrow_road/rl/grid_vector.py``, loaded under another name; the rest of the package is this one's) and
     CartPole's: chunks of ``chunk`` steps, the envs' order rotated every round so load and cache effects
-    fall on all alike; per env the 10th percentile and the median of the per-step CPU time."""
+    fall on all alike; per env the 10th percentile, the median and the mean of the per-step CPU time (the mean
+    counts the rare costly steps - a block refill every few hundred steps - that the percentiles skip)."""
     import importlib.util
     import sys
     from pathlib import Path
@@ -252,10 +266,12 @@ def against_rows(checkout: str, rounds: int = 150, chunk: int = 10) -> None:
                     per[k].append((time.process_time() - t0) / chunk * 1e6)
             p10 = {k: float(np.percentile(v, 10)) for k, v in per.items()}
             med = {k: float(np.median(v)) for k, v in per.items()}
+            mean = {k: float(np.mean(v)) for k, v in per.items()}
             print(f"{label:<14}{N:>6} envs  p10 us/step " + "  ".join(f"{k} {p10[k]:.1f}" for k in names)
-                  + "  (median " + " ".join(f"{med[k]:.1f}" for k in names) + f")  ours/theirs "
-                  f"{p10['theirs'] / p10['ours']:.2f}x  ours {N / p10['ours']:.2f} M/CPU-s = "
-                  f"{p10['CartPole'] / p10['ours']:.2f}x CartPole")
+                  + "  (median " + " ".join(f"{med[k]:.1f}" for k in names) + "; mean "
+                  + " ".join(f"{mean[k]:.1f}" for k in names) + f")  ours/theirs p10 "
+                  f"{p10['theirs'] / p10['ours']:.2f}x mean {mean['theirs'] / mean['ours']:.2f}x  ours "
+                  f"{N / mean['ours']:.2f} M/CPU-s (mean) = {mean['CartPole'] / mean['ours']:.2f}x CartPole")
 
 
 def best(fn, repeat: int, *a, **kw) -> float:
