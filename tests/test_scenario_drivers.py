@@ -124,6 +124,25 @@ def test_theory_of_mind_belief_follows_the_egos_motion():
     assert env.driver.pushing is True                   # so the tom driver pushes on against careful
 
 
+
+def test_theory_of_mind_compares_its_belief_with_the_threshold_as_the_belief_does():
+    """The push decision reads the logit against the threshold's logit away from it and the belief itself
+    near it: the same answer as ``belief > threshold`` for logits at, next to and far from the threshold."""
+    env = NarrowRoadEnv(config={"driver": "tom"})
+    env.reset(seed=0)
+    d = env.driver
+    rng = np.random.default_rng(0)
+    for t in [0.4, 0.5, 0.6, 0.45, 1e-3, 0.999, 3.4e-4, 0.9996, 0.0, 1.0, 2.0] + rng.uniform(0, 1, 40).tolist():
+        env.reset(seed=1)
+        d.values["threshold"] = t
+        d._threshold, d._t_logit = t, (np.log(t / (1 - t)) if 0 < t < 1 else None)
+        near = [] if d._t_logit is None else [d._t_logit + k * 1e-10 for k in range(-30, 31)] + \
+            [float(np.nextafter(d._t_logit, s * np.inf)) for s in (-1, 1)]
+        for logit in near + np.linspace(-8, 8, 97).tolist() + rng.uniform(-8, 8, 50).tolist():
+            d.logit = float(np.clip(logit, -8, 8))
+            assert d._believes_push() == (d.belief > t), (t, logit)
+
+
 # ---- perception on hand-placed cars -----------------------------------------------------------
 
 def _placed(driver="pusher", params=None):

@@ -32,6 +32,7 @@ grid populations) unless fixed by the caller:
 from __future__ import annotations
 
 from collections import deque
+import math
 from math import cos as _cos, inf as _INF, sin as _sin
 from typing import NamedTuple
 
@@ -103,16 +104,19 @@ def perceive(env, side: int) -> Perception:
     return _as_perception(_sense(env, side))
 
 
-def _bay_between(env, side: int, per: Perception) -> tuple[int, float]:
+def _bay_between(env, side: int, per: tuple) -> tuple[int, float]:
     """(bay index, distance to its entry) of the nearest bay ahead of me and before the other car;
-    (-1, inf) if none. The entry distance is negative when I am already beside the bay."""
+    (-1, inf) if none. The entry distance is negative when I am already beside the bay.  ``per``: a
+    :class:`Perception` or its plain tuple (read by position)."""
     ctrl = env.controllers[side]
-    best, best_d = -1, np.inf
+    best, best_d = -1, _INF
+    present, my_p = per[0], per[12]
+    beyond = my_p + per[2]                      # (the other car's progress: my_p + ahead)
     for k, (p0, _) in enumerate(ctrl._bays_p):
-        d_entry = p0 - per.my_p
-        if ctrl.stop_p(k) - per.my_p < 4.0:      # already past the usable part
+        d_entry = p0 - my_p
+        if ctrl.stop_p(k) - my_p < 4.0:      # already past the usable part
             continue
-        if per.present and p0 > per.my_p + per.ahead:   # beyond the other car
+        if present and p0 > beyond:   # beyond the other car
             continue
         if d_entry < best_d:
             best, best_d = k, d_entry
@@ -224,50 +228,53 @@ class Driver:
         self._yield_dist = v.get("yield_dist", 60.0)
         self._ttc_yield = v.get("ttc_yield", 5.0)
         self._patience = v.get("patience", 4.0)
+        self._speed_limit = env.scenario.speed_limit
+        # what _perceived reads each step, in one tuple (one load and unpack instead of an attribute each)
+        self._seen_by = (me, other, self._plain, self._fwd, self._road_length, self._dir, self._lane_w,
+                         self._pulled_y, self._length, self._memory)
 
     def _perceived(self, env, rng: np.random.Generator) -> tuple:
         """:meth:`perceived` as a :func:`_sense` tuple: :func:`_sense`'s statements on the bound cars, the
         noise, then the reaction delay."""
         if env.cars is not self._cars:
             self._bind(env)
-        me, other = self._me, self._other
+        me, other, plain, fwd, road_length, d, lane_w, pulled_y, length, mem = self._seen_by
         pm = me.position
         x = pm[0]
-        if self._plain:         # :func:`_sense`'s statements where every value read is a float already
+        if plain:               # :func:`_sense`'s statements where every value read is a float already
             my_speed = me.speed
-            my_p = x if self._fwd else self._road_length - x                        # Controller.progress()
+            my_p = x if fwd else road_length - x                                    # Controller.progress()
             present = not (other.arrived or other not in self._road.vehicles)
             if present:
                 po = other.position
-                dx = self._dir * (po[0] - x)
+                dx = d * (po[0] - x)
                 so, ho = other.speed, other.heading
                 vo1 = so * _sin(ho)
-                closing = self._dir * (me.speed * _cos(me.heading)) - self._dir * (so * _cos(ho))
-                in_path = abs(po[1] - pm[1]) < self._lane_w
-                pulled, other_speed, o_acc = po[1] > self._pulled_y, so, float(other.acc)
+                closing = d * (my_speed * _cos(me.heading)) - d * (so * _cos(ho))
+                in_path = abs(po[1] - pm[1]) < lane_w
+                pulled, other_speed, o_acc = po[1] > pulled_y, so, float(other.acc)
         else:
             my_speed = float(me.speed)
-            my_p = float(x) if self._fwd else float(self._road_length - x)
+            my_p = float(x) if fwd else float(road_length - x)
             present = not (other.arrived or other not in self._road.vehicles)
             if present:
                 po = other.position
-                dx = self._dir * float(po[0] - x)
+                dx = d * float(po[0] - x)
                 vm, vo = me.velocity, other.velocity
                 vo1 = float(vo[1])
-                closing = self._dir * float(vm[0]) - self._dir * float(vo[0])
-                in_path = abs(float(po[1] - pm[1])) < self._lane_w
-                pulled, other_speed = float(po[1]) > self._pulled_y, float(other.speed)
+                closing = d * float(vm[0]) - d * float(vo[0])
+                in_path = abs(float(po[1] - pm[1])) < lane_w
+                pulled, other_speed = float(po[1]) > pulled_y, float(other.speed)
                 o_acc = float(other.action.get("acceleration", 0.0))
         # the memory keeps what the delayed view reads of each perception (None: the other car absent):
         # (gap, ahead, closing, in_path, pulled, other_speed, other_acc, other_lateral, my_speed, my_p), noise applied
-        mem = self._memory
         if not present:
             mem.append(None)
             old = mem[0]
             if old is None:
                 return (False, _INF, _INF, 0.0, _INF, False, True, False, 0.0, 0.0, 0.0, my_speed, my_p)
         else:
-            gap = seen_gap = dx - self._length
+            gap = seen_gap = dx - length
             seen_closing = closing
             if self._noise > 0:
                 i = self._z_at
@@ -286,7 +293,7 @@ class Driver:
                     ttc = 0.0                                                        # (max(ttc, 0.0))
                 if self._noise > 0 and in_path and seen_closing > 0.05 and dx > 0:
                     ttc = max(seen_gap, 0.0) / seen_closing
-                return (True, seen_gap, dx, seen_closing, ttc, in_path, dx < -self._length, pulled, other_speed,
+                return (True, seen_gap, dx, seen_closing, ttc, in_path, dx < -length, pulled, other_speed,
                         o_acc, vo1, my_speed, my_p)
         # the other car is seen with the reaction delay, my own motion is known now
         moved = my_p - old[9]
@@ -294,7 +301,7 @@ class Driver:
         closing = old[2] + (my_speed - old[8])
         in_path = old[3]
         ttc = max(gap, 0.0) / closing if (in_path and closing > 0.05 and ahead > 0) else _INF
-        return (True, gap, ahead, closing, ttc, in_path, ahead < -self._length, old[4], old[5], old[6], old[7],
+        return (True, gap, ahead, closing, ttc, in_path, ahead < -length, old[4], old[5], old[6], old[7],
                 my_speed, my_p)
 
     def decide(self, env, rng: np.random.Generator) -> int:
@@ -347,7 +354,7 @@ class Driver:
             return ADVANCE
         if ctrl.down_reachable() >= 0:
             return DOWN
-        k, d_entry = _bay_between(env, self.side, _as_perception(per))
+        k, d_entry = _bay_between(env, self.side, per)
         if k >= 0 and d_entry > -2.0:
             # approach the bay; brake in time when it is close so that pulling in stays possible
             v = my_speed
@@ -401,6 +408,11 @@ class TheoryOfMind(Driver):
               "yield_dist": (40.0, 70.0), "ttc_yield": (3.0, 5.0), "ttc_brake": (1.0, 2.0),
               "s0": (2.0, 4.0), "patience": (3.0, 6.0)}
 
+    # the belief is compared with the threshold in logit space where the logit is this far from the threshold's
+    # logit (sigmoid is increasing, with slope >= 3e-4 for |logit| <= 8: 1e-9 apart in logit is >= 3e-13
+    # apart in belief, far above the float error of either side); closer, the belief itself
+    _LOGIT_MARGIN = 1e-9
+
     def reset(self, env, side, rng):
         super().reset(env, side, rng)
         prior = self.values["prior"]
@@ -408,6 +420,21 @@ class TheoryOfMind(Driver):
         self.logit = float(np.log(p / (1 - p)))
         self.pushing = None
         self._belief_at = None      # the logit self._belief was computed for (the belief changes with it only)
+        t = self._threshold = self.values["threshold"]
+        self._rate = self.values["rate"]
+        # (a threshold outside (0, 1): every comparison on the belief itself)
+        self._t_logit = math.log(t / (1 - t)) if 0.0 < t < 1.0 else None
+
+    def _believes_push(self) -> bool:
+        """``self.belief > threshold``: in logit space unless the logit is within ``_LOGIT_MARGIN`` of the
+        threshold's (then on the belief itself)."""
+        tl, logit = self._t_logit, self.logit
+        if tl is not None:
+            if logit > tl + self._LOGIT_MARGIN:
+                return True
+            if logit < tl - self._LOGIT_MARGIN:
+                return False
+        return self.belief > self._threshold
 
     @property
     def belief(self) -> float:
@@ -419,10 +446,12 @@ class TheoryOfMind(Driver):
         return self._decide(env, self._perceived(env, rng), rng)
 
     def _decide(self, env, per, rng):
+        if env.cars is not self._cars:      # (called without a perception of this episode first)
+            self._bind(env)
         (present, gap, ahead, closing, ttc, in_path, passed, pulled, other_speed, other_acc, other_lateral,
          my_speed, my_p) = per
         if present and not passed:
-            lim = env.scenario.speed_limit
+            lim = self._speed_limit
             evidence = 0.0
             if pulled or other_lateral > 0.5:
                 evidence += 2.0
@@ -431,13 +460,12 @@ class TheoryOfMind(Driver):
             if other_speed > 0.8 * lim and other_acc >= -0.2 and gap < 80:
                 evidence -= 1.0
             if evidence:            # (+ 0.0 keeps the logit; np.clip(x, -8, 8) is min(max(x, -8), 8) for a float)
-                logit = self.logit + self.values["rate"] * evidence
+                logit = self.logit + self._rate * evidence
                 self.logit = -8.0 if logit < -8.0 else (8.0 if logit > 8.0 else logit)
         # keep a decision once committed to a manoeuvre that is under way
-        if env.controllers[self.side].mode != ROAD:
+        if self._ctrl.mode != ROAD:
             return self._yield(env, per)
-        push = self.belief > self.values["threshold"]
-        self.pushing = push
+        push = self.pushing = self._believes_push()
         return self._push(env, per) if push else self._yield(env, per)
 
     def describe(self):

@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from narrow_road.grid.rules import ADVANCE, AGENT, HUMAN, NONE, UP, GridConfig
+from narrow_road.grid.rules import ADVANCE, AGENT, HUMAN, NONE, STAY, UP, GridConfig
 from narrow_road.policy import Policy
-from narrow_road.scenario.controller import TO_BAY, TO_ROAD
+from narrow_road.scenario.controller import BAY, ROAD, TO_BAY, TO_ROAD
 
 
 class GridPilot:
@@ -39,51 +39,72 @@ class GridPilot:
         # e.g. the learner of the pilot-epoch env) gets them without an Observation either
         self._act_cells = getattr(p, "act_cells", None) if self._act_index is None else None
         self._n1 = grid.n_cells + 1
-        self._scen = None
+        self._scen = self._hist = self._ctrls = None     # (see _bind)
         self._key = None
         self._last_time = -np.inf
         self.action = None
         self.values = None
         self.epochs = 0
 
+    def _bind(self, env) -> None:
+        """What :meth:`decide` reads of ``env`` in this episode, looked up once (at the first decision after a
+        reset - the env's controllers and the abstraction's histories are new then - or in another env): the
+        abstraction and its histories, my controller, the other car, and what the scenario's view asks for."""
+        ab = env.abstraction
+        side = self.side
+        scen = env.scenario
+        self._hist, self._ctrls = ab.history, env.controllers
+        self._ctrl = env.controllers[side]
+        self._pred, self._own_hist, self._lag, self._col = ab.predicted, ab.own, ab.lag, ab.col
+        # (the agent's grid game also ends when the human has arrived: see decide)
+        self._human_car = env.cars[HUMAN] if side == AGENT else None
+        self._scen = scen
+        self._view = (scen.lookahead > 0 or scen.view != "cells", bool(scen.stop_cell),
+                      ab.col[ab.grid.goal[side]], scen.grid_step - 1e-9)
+        # what decide reads each step, in one tuple (one load and unpack instead of an attribute each)
+        self._bound = (side, *self._view, self._human_car, self._col, self._ctrl, self._lag, self._pred,
+                       self._own_hist)
+
     def decide(self, env, rng: np.random.Generator) -> tuple[int, bool]:
         """(manoeuvre, epoch) for this env step; ``env`` is a NarrowRoadEnv (unwrapped)."""
         ab = env.abstraction
-        side = self.side
         hist = ab.history
+        if hist is not self._hist or env.controllers is not self._ctrls:     # (new in every episode)
+            self._bind(env)
+        side, look, own, goal_col, every, hc, col, ctrl, lag, pred, mine = self._bound
         me = hist[-1][side]                              # = ab.state().agent / .human
-        scen = env.scenario
-        if scen is not self._scen:                       # what this pilot reads of the scenario, once per scenario
-            self._scen = scen
-            self._view = (scen.lookahead > 0 or scen.view != "cells", bool(scen.stop_cell),
-                          ab.col[ab.grid.goal[side]], scen.grid_step - 1e-9)
-        look, own, goal_col, every = self._view
-        if ab.col[me] == goal_col or (side == AGENT and env.cars[HUMAN].arrived):
+        if col[me] == goal_col or (hc is not None and hc.arrived):
             # the grid game is over for this car - it is in its goal column, or it is the agent and
             # the human has arrived (the grid credits it its remaining path): drive out to the end
             self.action = ADVANCE if ab.grid.row[me] == 0 else UP
             return self.action, False
-        ctrl = env.controllers[side]
         mode = ctrl.mode
         action = self.action
-        held_ok = action is not None and ctrl.can(action)
+        # ctrl.can(action), its statements
+        if action is None:
+            held_ok = False
+        elif action == STAY:
+            held_ok = True
+        elif action == ADVANCE:
+            held_ok = mode != BAY
+        elif action == UP:
+            held_ok = mode != ROAD
+        else:
+            held_ok = ctrl.down_reachable() >= 0 if mode == ROAD else True
         if held_ok and (mode == TO_BAY or mode == TO_ROAD):
             # a lateral move under way is one grid move (down / up): no new decision until it is done
             return action, False
         # what ab.key(look, own) tells apart, without building its cell tuples: the newest and the lagged cells
         # of each history in use (the cells are never NONE, so "no lagged cells yet" is None here; the three
         # histories grow together, so one length says whether the lagged cells exist)
-        full = len(hist) > ab.lag
+        full = len(hist) > lag
         if look:
-            pred = ab.predicted
             if own:
-                mine = ab.own
                 key = (hist[-1], hist[0] if full else None, mode, pred[-1], pred[0] if full else None,
                        mine[-1], mine[0] if full else None)
             else:
                 key = (hist[-1], hist[0] if full else None, mode, pred[-1], pred[0] if full else None)
         elif own:
-            mine = ab.own
             key = (hist[-1], hist[0] if full else None, mode, mine[-1], mine[0] if full else None)
         else:
             key = (hist[-1], hist[0] if full else None, mode)
@@ -91,8 +112,8 @@ class GridPilot:
         if epoch and (self._act_index is not None or self._act_cells is not None):
             # ab.observation(side, look, own)'s cells: me = my own (stop) cells, other = the other's
             # (predicted) cells, each with its previous one (NONE before the first grid step)
-            mine = ab.own if own else hist
-            seen = ab.predicted if look else hist
+            mine = mine if own else hist
+            seen = pred if look else hist
             o = 1 - side
             me, me_p = mine[-1][side], (mine[0][side] if full else NONE)
             other, other_p = seen[-1][o], (seen[0][o] if full else NONE)
