@@ -86,6 +86,18 @@ d41a375's loaded side by side in one process, alternating blocks, the same rewar
 per vector step at load 2.4 (with helper driver's changes to the drivers in the same tree), 0.84x main
 before these commits (797ea8a).  The one-env row (``grid:study``, the ego advancing: 70% of its steps at
 the fixed point) is unchanged by them: 0.95-1.05x in four such runs, 17-21k steps per CPU-second at load 2.4.
+
+Session of 2026-12-17 12:31-14:10 UTC (helper frames4): the step's own overhead - the observation from a one-hot
+template kept per cells (a moving step: one copy and the kinematics' pack; standing: one copy of the kept
+observation), the kinematics with the cos / sin the fused loop kept, the ego's down-reachable with
+``pull_over_distance`` inline, the info in one dict, a fixed-point step's clock and costs unrolled.  Where one
+env's time goes (``grid:study``, the ego advancing; py-spy): 29% of its steps move (~64% of the time), 68% stand
+at the fixed point (~31%), 4% restart at a fixed point after a manoeuvre change; the fused frames ~20%, the
+step's own code (decision records, abstraction, termination) ~13%, the observation and kinematics ~13%, the
+info and mask ~9%, the human's decision (``GridPilot`` and ``act_index``) ~13%, resets ~7%.  The pilot-epoch
+env (4 envs, ``mixed``): ~4 env steps per decision, 92% of them moving (81 us each); the fused frames ~31%
+of the env; numpy's scalar trig ~33 calls per decision (0.3-0.6 us each, ~3% of the env): ``math`` differs
+from numpy's on 9.5% of ``asin`` inputs, 0.5% of ``tan`` and 0.1% of ``atan`` on this machine, so they stay.
 """
 from __future__ import annotations
 
