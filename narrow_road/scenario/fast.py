@@ -98,6 +98,9 @@ info and mask ~9%, the human's decision (``GridPilot`` and ``act_index``) ~13%, 
 env (4 envs, ``mixed``): ~4 env steps per decision, 92% of them moving (81 us each); the fused frames ~31%
 of the env; numpy's scalar trig ~33 calls per decision (0.3-0.6 us each, ~3% of the env): ``math`` differs
 from numpy's on 9.5% of ``asin`` inputs, 0.5% of ``tan`` and 0.1% of ``atan`` on this machine, so they stay.
+Measured (load 2.2-2.8): one env 1.05-1.07x per CPU-second against e5abdf2 (median of 16 alternating blocks of
+4,000 steps, the two trees' modules in one process, two runs); ``bench_scenario.py --fast-only --no-ppo`` on
+main f8410ce (with the session's driver and pilot work): 27.1k and 30.2k steps per wall-second.
 """
 from __future__ import annotations
 
