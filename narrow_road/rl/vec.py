@@ -76,10 +76,10 @@ class SB3VecEnv(VecEnv):
         setattr(self.venv, attr_name, value)
 
     def env_method(self, method_name, *method_args, indices=None, **method_kwargs):
-        idx = list(self._get_indices(indices))
-        if method_name == "action_masks":
+        if method_name == "action_masks":        # (MaskablePPO asks every rollout step: the rows of one copy)
             m = self.venv.action_masks()
-            return [m[i] for i in idx]
+            return list(m) if indices is None else [m[i] for i in self._get_indices(indices)]
+        idx = list(self._get_indices(indices))
         out = getattr(self.venv, method_name)(*method_args, **method_kwargs)
         return [out for _ in idx]
 
