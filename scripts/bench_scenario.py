@@ -99,6 +99,7 @@ from __future__ import annotations
 
 import argparse
 import cProfile
+import contextlib
 import io
 import json
 import os
@@ -315,6 +316,20 @@ def _export_tree(ref: str, into: Path) -> str:
     return sha
 
 
+@contextlib.contextmanager
+def _baseline_tree(ref: str, what: str):
+    """``(folder, short commit id)`` of the package at git ``ref`` exported into a temporary folder (removed
+    after), or None when it cannot be exported (said in one line naming ``what``)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        try:
+            sha = _export_tree(ref, Path(tmp))
+        except (OSError, subprocess.CalledProcessError) as e:
+            print(f"{what}: no baseline tree ({e})")
+            yield None
+            return
+        yield Path(tmp), sha
+
+
 def _child_rate(tree: Path, n: int, driver: str, seconds: float) -> dict:
     env = {**os.environ, "PYTHONPATH": str(tree)}
     # cwd = the tree measured (``python -c`` puts the working folder first on sys.path)
@@ -330,13 +345,10 @@ def _child_rate(tree: Path, n: int, driver: str, seconds: float) -> dict:
 def batched_vs_baseline(args) -> None:
     """The batched vector env of this checkout beside the one at ``--batched-baseline`` (module doc)."""
     seconds = max(1.0, args.batched_seconds)
-    with tempfile.TemporaryDirectory() as tmp:
-        base = Path(tmp)
-        try:
-            sha = _export_tree(args.batched_baseline, base)
-        except (OSError, subprocess.CalledProcessError) as e:
-            print(f"batched old vs new: no baseline tree ({e})")
+    with _baseline_tree(args.batched_baseline, "batched old vs new") as got:
+        if got is None:
             return
+        base, sha = got
         best: dict = {}
         runs: dict = {}
         loads = []
@@ -414,13 +426,10 @@ def drive_vs_baseline(args) -> None:
     this machine, ~0.6 s of it is compiling the sources; vs grid:study ~0.5 s is building the study humans'
     tables for the passing-place board, which are shipped for the study's own board only)."""
     N = args.drive_vs_old_episodes
-    with tempfile.TemporaryDirectory() as tmp:
-        base = Path(tmp)
-        try:
-            sha = _export_tree(args.drive_baseline, base)
-        except (OSError, subprocess.CalledProcessError) as e:
-            print(f"drive old vs new: no baseline tree ({e})")
+    with _baseline_tree(args.drive_baseline, "drive old vs new") as got:
+        if got is None:
             return
+        base, sha = got
         cases = [(f"drive.{d.replace(':', '-')}", f"drive careful vs {d}", 1,
                   ["drive", "--episodes", str(N), "--json", "--humans", d]) for d in DRIVE_DRIVERS]
         cases.append(("fidelity", "fidelity careful x pusher, yielder (2 pairs)", 2,
