@@ -139,3 +139,37 @@ def test_positions_outside_the_tables_fall_back_to_the_observation_path():
     obs = _obs(CFG, HUMAN, a, a + 1, a - 1, a - 1, np.zeros(50, np.int64))
     assert pop._state_index(obs) is None
     assert pop.act(obs, np.random.default_rng(1)).shape == (50,)
+
+
+@pytest.mark.parametrize("pop", ["mixed", "assertive", "uniform-random"])
+def test_one_pass_over_every_type_draws_what_the_calls_per_type_draw(pop):
+    """Population.act mixes and draws every type's games in one pass (_act_fused): the same moves as one
+    Player.act_tab call per type, and the generator left where those calls leave it, step after step,
+    across a compaction and at steps where some games' state does not move on."""
+    from narrow_road.humans.populations import Population
+    fused, ref = named(pop), named(pop)
+    fused.fastpath = ref.fastpath = False
+    ref._fused_order = lambda batch: None          # the calls per type (the path before the one pass)
+    B = 600
+    fused.reset(CFG, HUMAN, B, np.random.default_rng(11))
+    ref.reset(CFG, HUMAN, B, np.random.default_rng(11))
+    rf, rr = np.random.default_rng(5), np.random.default_rng(5)
+    srng = np.random.default_rng(2)
+    used = []
+    real = Population._act_fused
+    fused._act_fused = lambda *a: used.append(1) or real(fused, *a)
+    t = np.zeros(B, np.int64)
+    for step in range(12):
+        a, h, ap, hp, j = _random_states(CFG, len(t), srng)
+        obs = _obs(CFG, HUMAN, a, h, ap, hp, t)
+        obs.velocity_index = j
+        x, y = fused.act(obs, rf), ref.act(obs, rr)
+        assert x.dtype == y.dtype == np.int64 and np.array_equal(x, y), (pop, step)
+        assert rf.bit_generator.state == rr.bit_generator.state, (pop, step)
+        t = t + (srng.random(len(t)) < 0.8)         # some games' step does not move on (their state holds)
+        if step == 5:
+            keep = np.flatnonzero(srng.random(len(t)) < 0.6)
+            fused.compact(keep)
+            ref.compact(keep)
+            t = t[keep]
+    assert len(used) == (0 if len(named(pop)._types) == 1 else 12)

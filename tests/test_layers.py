@@ -63,9 +63,11 @@ KNOWN_BY_NAME: set[str] = set()
 # (module, target), each with a comment saying so: `narrow-road evaluate --episodes 1000` (target < 0.5 s, numpy
 # alone 0.2-0.3 s) loads the dataset writer only for --out, and playing a conditional model (the default study
 # humans) does not load the study export's reader that only its fit uses.  Moving that code out of the module would
-# split one concept over two modules for a few milliseconds; this keeps the exception to two named edges.
+# split one concept over two modules for a few milliseconds; this keeps the exception to named edges (the engine
+# builds game records only when games are recorded).
 LAZY_FOR_STARTUP: set[tuple[str, str]] = {("narrow_road.cli.evaluation_run", "narrow_road.data.io"),
-                                          ("narrow_road.humans.conditional", "narrow_road.data.study")}
+                                          ("narrow_road.humans.conditional", "narrow_road.data.study"),
+                                          ("narrow_road.experiments.engine", "narrow_road.data.records")}
 
 
 def _modules() -> dict[str, Path]:

@@ -32,10 +32,10 @@ same step, ``none`` if neither arrived (a collision or a timeout before any arri
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from narrow_road.data.records import Dataset, GameRecord
 from narrow_road.experiments.chain import chain_applies, run_chain
 from narrow_road.experiments.tabulate import maybe_tabulate
 from narrow_road.grid.rules import (AGENT, ARRIVED, COLLISION, FIRST_AGENT, FIRST_BOTH, FIRST_HUMAN, FIRST_NAMES,
@@ -44,6 +44,9 @@ from narrow_road.grid.rules import (AGENT, ARRIVED, COLLISION, FIRST_AGENT, FIRS
 from narrow_road.grid.states import velocity_index_fast
 from narrow_road.policy import Policy, is_batch_independent, observe
 from narrow_road.stats import MeanCI, RateCI, mean_ci, wilson_ci
+
+if TYPE_CHECKING:       # the annotations' Dataset (imported where games are recorded: _to_dataset)
+    from narrow_road.data.records import Dataset
 
 COMPACT_DIV = 2   # compact the batch once more than 1/COMPACT_DIV of its rows have finished
 
@@ -399,6 +402,10 @@ def summarize(ep: Episodes, *, agent: str = "agent", humans: str = "humans", see
 
 def _to_dataset(cfg, ep, rec_a, rec_h, rec_aa, rec_ha, a_name, h_name, seed, participants, *,
                 first_episode: int = 0, id_width: int | None = None) -> Dataset:
+    # the game records (data.records: ~4 ms of start-up, 3 dataclasses) only when games are recorded: a plain
+    # `narrow-road evaluate` against a scripted population loads nothing else of it (tests/test_layers.py:
+    # LAZY_FOR_STARTUP)
+    from narrow_road.data.records import Dataset, GameRecord
     games = []
     outcome_names = [OUTCOME_NAMES[o] for o in ep.outcome.tolist()]
     firsts = [FIRST_NAMES[f] for f in ep.first.tolist()]

@@ -567,6 +567,21 @@ class Player(Policy):
         a += v >= q[2]
         return a
 
+    def tab_columns(self, f: "TabFeatures", t: np.ndarray) -> list:
+        """What :meth:`act_tab` draws from, before its draw: the four columns of :meth:`_unmixed` (fresh
+        arrays, before the ``eps`` noise) when the type :attr:`MIXES`, else of :meth:`_probs` (the
+        probabilities themselves), after folding in the steps ``t`` as :meth:`act_tab` does.  It draws
+        nothing: :class:`~narrow_road.humans.populations.Population` mixes and draws the columns of all its
+        types in one pass (the same operations per game and the same uniforms, in the same order)."""
+        new = t != self._seen_t
+        if new.any():
+            self._update(f, new)
+            self._seen_t = t.copy()
+        if not self.MIXES:
+            p = self._probs(_Ctx(self.cfg, self.side), f)
+            return [p[:, k] for k in range(4)]
+        return self._unmixed_cols(_Ctx(self.cfg, self.side), f)
+
     def act(self, obs: Observation, rng: np.random.Generator) -> np.ndarray:
         return self._draw(self.action_probs(obs), rng)
 

@@ -55,7 +55,7 @@ import numpy as np
 from narrow_road.files import write_atomic
 from narrow_road.humans.players import (ONE_GAME, TYPES, NotFast, Param, PlayerSpecError, dist_mean,
                                              make_player, one_features, sample_param)
-from narrow_road.humans.players import TabFeatures, state_tables
+from narrow_road.humans.players import Player, TabFeatures, state_tables
 from narrow_road.data import safejson
 from narrow_road.grid.rules import AGENT, GridConfig
 from narrow_road.grid.states import decode_index, velocity_index_fast
@@ -291,7 +291,8 @@ class Population(Policy):
         plan (closures) and caches are rebuilt on the next reset."""
         self._materialise()
         d = self.__dict__.copy()
-        for k in ("_plan", "_cdf", "_one_feats", "_one_memos", "act_index", "_one_ci", "_tab", "_tab_key"):
+        for k in ("_plan", "_cdf", "_one_feats", "_one_memos", "act_index", "_one_ci", "_tab", "_tab_key",
+                  "_fused"):
             d.pop(k, None)
         d["_plan_built"], d["_one_cfg"], d["_one_side"] = False, None, None
         return d
@@ -463,6 +464,9 @@ class Population(Policy):
             if len(self._idx) == 1:
                 (t,) = self._idx
                 return self._players[t].act_tab(TabFeatures(tab, j), steps, rng)
+            fused = self._fused_order(len(j))
+            if fused is not None:
+                return self._act_fused(tab, j, steps, rng, *fused)
             a = np.empty(len(j), dtype=np.int64)
             for t, idx in self._idx.items():
                 if len(idx):
@@ -475,6 +479,63 @@ class Population(Policy):
         for t, idx in self._idx.items():
             if len(idx):
                 a[idx] = self._players[t].act(_sub_obs(obs, idx), rng)
+        return a
+
+    def _fused_order(self, batch: int):
+        """``(order, eps)`` for :meth:`_act_fused`: the games type by type (each type's in its order: the
+        order in which the per-type :meth:`Player.act_tab` calls draw) and the ``eps`` each game's columns are
+        mixed with (0 for a type that does not mix: ``c * 1 + 0 * u`` is ``c``); None where a type plays
+        its own ``act_tab`` or the types do not cover the batch.  Kept until a reset or a compaction
+        replaces the index or parameter arrays."""
+        idxs = [idx for idx in self._idx.values()]
+        players = [self._players[t] for t in self._idx]
+        eps = [pl.p["eps"] if pl.MIXES else None for pl in players]
+        c = self.__dict__.get("_fused")
+        if (c is not None and len(c[0]) == len(idxs) and all(x is y for x, y in zip(c[0], idxs))
+                and all(x is y for x, y in zip(c[1], eps))):
+            return c[2]
+        out = None
+        if (all(type(pl).act_tab is Player.act_tab and type(pl).tab_columns is Player.tab_columns
+                for pl in players) and sum(len(i) for i in idxs) == batch):
+            order = np.concatenate(idxs) if idxs else np.empty(0, np.int64)
+            e = np.concatenate([np.asarray(x, float) if x is not None else np.zeros(len(i))
+                                for x, i in zip(eps, idxs)]) if idxs else np.empty(0)
+            out = (order, e, 1.0 - e)
+        self.__dict__["_fused"] = (idxs, eps, out)
+        return out
+
+    def _act_fused(self, tab, j, steps, rng, order, eps, ome):
+        """The per-type :meth:`Player.act_tab` calls in one pass: each type's columns
+        (:meth:`Player.tab_columns`), then the ``eps`` mix, the cumulative sums and the inverse-CDF draw over
+        every game at once - the same operations per game as ``act_tab``'s, on one ``rng.random`` of the
+        whole batch in the order the per-type calls drew theirs (type by type), so the same moves."""
+        B = len(j)
+        q = np.empty((4, B))
+        off = 0
+        for t, idx in self._idx.items():
+            n = len(idx)
+            if n:
+                cols = self._players[t].tab_columns(TabFeatures(tab, j.take(idx)), steps.take(idx))
+                end = off + n
+                for k in range(4):
+                    q[k, off:end] = cols[k]
+                off = end
+        js = j.take(order)
+        luT = tab["legal_uniform_T"]
+        for k in range(4):
+            c = q[k]
+            c *= ome
+            c += eps * luT[k].take(js)
+        q[1] += q[0]
+        q[2] += q[1]
+        q[3] += q[2]
+        v = rng.random(B)
+        v *= q[3]
+        d = (v >= q[0]).astype(np.int64)
+        d += v >= q[1]
+        d += v >= q[2]
+        a = np.empty(B, dtype=np.int64)
+        a[order] = d
         return a
 
     def _state_index(self, obs: Observation):
