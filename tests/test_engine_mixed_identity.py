@@ -92,6 +92,32 @@ def test_levelk_chain_is_the_recursion():
     assert np.array_equal(LevelK._chain_go(CFG, f, l0, temp, ks), ot[ks - 1, np.arange(len(j))])
 
 
+@pytest.mark.parametrize("cfg", [CFG, GridConfig(n=3), GridConfig(n=7, bays=(2, 5)), GridConfig(n=5, bays=())])
+@pytest.mark.parametrize("side", [AGENT, HUMAN])
+def test_state_tables_are_the_facts_of_every_decoded_state_bit_for_bit(cfg, side):
+    """state_tables builds the states in index order without decode_index and the current-cell facts on the
+    (agent, human) pairs alone: every table equals the facts computed over decode_index(0..n-1) - values,
+    dtypes, shapes, contiguity."""
+    from narrow_road.humans.players import STANDOFF_GAP, _TOM_LLR, intents_to_actions
+    tab = state_tables(cfg, side)
+    n = n_states(cfg, velocity=True)
+    a, h, ap, hp = decode_index(cfg, np.arange(n, dtype=np.int64), velocity=True)
+    f = Features(_obs(cfg, side, a, h, ap, hp, np.zeros(n, np.int64)))
+    want = {name: np.ascontiguousarray(getattr(f, name)) for name in STATE_FACTS}
+    want["go"] = intents_to_actions(np.broadcast_to(np.array([1.0, 0.0, 0.0]), (n, 3)), f.on_road, f.can_down,
+                                    f.can_advance)
+    want["legal_uniform_T"] = np.ascontiguousarray(want["legal_uniform"].T)
+    want["go_T"] = np.ascontiguousarray(want["go"].T)
+    want["standoff_step"] = f.prev_in_way & (f.prev_gap <= STANDOFF_GAP)
+    want["tom_llr"] = np.where(f.prev_in_way & (f.other_move >= 0), _TOM_LLR[np.maximum(f.other_move, 0)], 0.0)
+    assert set(tab) == set(want)
+    for name, w in want.items():
+        got = tab[name]
+        assert got.dtype == w.dtype and got.shape == w.shape and got.flags.c_contiguous, name
+        assert np.array_equal(got, w), name
+        assert not got.flags.writeable, name
+
+
 def _agent():
     from narrow_road.agents.table import TablePolicy, table_from_policy
     from narrow_road.registry import make_agent

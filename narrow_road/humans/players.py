@@ -299,6 +299,7 @@ def features(obs: Observation) -> Features:
 STATE_FACTS = ("on_road", "can_down", "can_advance", "n_legal", "legal_uniform", "remaining", "o_on_road",
                "o_can_down", "o_n_legal", "o_remaining", "gap", "in_way", "prev_valid", "prev_in_way",
                "prev_gap", "other_move")
+_PREV_FACTS = frozenset({"prev_valid", "prev_in_way", "prev_gap", "other_move"})   # read the previous cells
 STATE_TABLES_MAX = 500_000       # velocity states above which no tables are built (~200 bytes a state)
 
 
@@ -309,14 +310,32 @@ def state_tables(cfg: GridConfig, side: int) -> dict | None:
     n = n_states(cfg, velocity=True)
     if n > STATE_TABLES_MAX:
         return None
-    a, h, ap, hp = decode_index(cfg, np.arange(n, dtype=np.int64), velocity=True)
+    # the states in index order (decode_index of 0..n-1, built without its divisions): the (agent, human)
+    # pairs, each repeated over its r previous-cell pairs (agent_prev, human_prev), NONE first
+    c = cfg.n_cells
+    r = (c + 1) * (c + 1)
+    pa, ph = np.repeat(np.arange(c, dtype=np.int64), c), np.tile(np.arange(c, dtype=np.int64), c)
+    a, h = np.repeat(pa, r), np.repeat(ph, r)
+    ap = np.tile(np.repeat(np.arange(-1, c, dtype=np.int64), c + 1), c * c)
+    hp = np.tile(np.arange(-1, c, dtype=np.int64), c * c * (c + 1))
     me, other, mp, op = (a, h, ap, hp) if side == AGENT else (h, a, hp, ap)
     f = Features(Observation(cfg, side, me, other, mp, op, np.zeros(n, np.int64), np.ones(n, bool)))
-    tab = {name: np.ascontiguousarray(getattr(f, name)) for name in STATE_FACTS}
-    tab["go"] = intents_to_actions(np.broadcast_to(np.array([1.0, 0.0, 0.0]), (n, 3)), f.on_road, f.can_down,
-                                   f.can_advance)
-    tab["legal_uniform_T"] = np.ascontiguousarray(tab["legal_uniform"].T)
-    tab["go_T"] = np.ascontiguousarray(tab["go"].T)
+    # the facts of the current cells alone (all but the prev_* / other_move ones) on the c * c pairs, each
+    # row then repeated r times: the same operations on the same values as over every state
+    pm, po = (pa, ph) if side == AGENT else (ph, pa)
+    none = np.full(c * c, -1, np.int64)
+    fp = Features(Observation(cfg, side, pm, po, none, none, np.zeros(c * c, np.int64), np.ones(c * c, bool)))
+    tab = {}
+    for name in STATE_FACTS:
+        if name in _PREV_FACTS:
+            tab[name] = np.ascontiguousarray(getattr(f, name))
+        else:
+            tab[name] = np.repeat(getattr(fp, name), r, axis=0)
+    go = intents_to_actions(np.broadcast_to(np.array([1.0, 0.0, 0.0]), (c * c, 3)), fp.on_road, fp.can_down,
+                            fp.can_advance)
+    tab["go"] = np.repeat(go, r, axis=0)
+    tab["legal_uniform_T"] = np.repeat(np.ascontiguousarray(fp.legal_uniform.T), r, axis=1)
+    tab["go_T"] = np.repeat(np.ascontiguousarray(go.T), r, axis=1)
     # the state updates' per-state parts (Pusher._update, TheoryOfMind._update)
     tab["standoff_step"] = f.prev_in_way & (f.prev_gap <= STANDOFF_GAP)
     tab["tom_llr"] = np.where(f.prev_in_way & (f.other_move >= 0), _TOM_LLR[np.maximum(f.other_move, 0)], 0.0)
