@@ -137,6 +137,26 @@ def test_sb3_adapter_gives_dummy_vec_env_results(engine):
     assert episodes >= 1
 
 
+def _in_lockstep(ours, ref, seed: int, steps: int, rng_seed: int, legal: float = 1.0):
+    """Seed and reset two SB3 VecEnvs of the same envs, then step both with the same random actions (a legal
+    one with probability ``legal``, else any of the four), checking that the masks, observations, rewards
+    and dones agree; yields each step's two results."""
+    ours.seed(seed)
+    ref.seed(seed)
+    assert ours.reset().tolist() == ref.reset().tolist()
+    rng = np.random.default_rng(rng_seed)
+    for _ in range(steps):
+        masks = ours.action_masks()
+        assert masks.tolist() == ref.action_masks().tolist()
+        a = np.array([rng.choice(np.flatnonzero(m)) if legal >= 1 or rng.random() < legal else rng.integers(4)
+                      for m in masks])
+        ours.step_async(a)
+        ref.step_async(a)
+        (o1, r1, d1, i1), (o2, r2, d2, i2) = ours.step_wait(), ref.step_wait()
+        assert o1.tolist() == o2.tolist() and r1.tolist() == r2.tolist() and d1.tolist() == d2.tolist()
+        yield (o1, r1, d1, i1), (o2, r2, d2, i2)
+
+
 def test_fast_sb3_loop_gives_the_general_adapters_steps():
     """The fast path's own SB3 adapter (SB3DecisionLoop) against SB3VecEnv over the same vector env: the
     same observations, rewards, dones, masks and every info value, episode ends included."""
@@ -145,19 +165,8 @@ def test_fast_sb3_loop_gives_the_general_adapters_steps():
     ours = sb3_vec_env(n, preset="passing-place", driver="mixed", monitor=False)
     assert isinstance(ours, SB3DecisionLoop)
     ref = SB3VecEnv(PilotDecisionVectorEnv(n, driver="mixed", autoreset_mode="same-step", engine="fast"))
-    ours.seed(7)
-    ref.seed(7)
-    assert ours.reset().tolist() == ref.reset().tolist()
-    rng = np.random.default_rng(5)
     ends = 0
-    for _ in range(60):
-        masks = ours.action_masks()
-        assert masks.tolist() == ref.action_masks().tolist()
-        a = np.array([rng.choice(np.flatnonzero(m)) if rng.random() < 0.9 else rng.integers(4) for m in masks])
-        ours.step_async(a)
-        ref.step_async(a)
-        (o1, r1, d1, i1), (o2, r2, d2, i2) = ours.step_wait(), ref.step_wait()
-        assert o1.tolist() == o2.tolist() and r1.tolist() == r2.tolist() and d1.tolist() == d2.tolist()
+    for (o1, r1, d1, i1), (o2, r2, d2, i2) in _in_lockstep(ours, ref, 7, 60, 5, legal=0.9):
         assert o1.dtype == o2.dtype and r1.dtype == r2.dtype and d1.dtype == d2.dtype
         for x, y in zip(i1, i2):
             assert x.keys() == y.keys()
@@ -238,16 +247,8 @@ def test_fast_sb3_loop_is_its_own_vec_monitor():
     ours = sb3_vec_env(n, preset="passing-place", driver="mixed")
     ref = VecMonitor(sb3_vec_env(n, preset="passing-place", driver="mixed", monitor=False))
     assert isinstance(ours, SB3DecisionLoop) and ours.monitor
-    for v in (ours, ref):
-        v.seed(3)
-    assert ours.reset().tolist() == ref.reset().tolist()
-    rng = np.random.default_rng(1)
     ends = 0
-    for _ in range(30):
-        masks = ours.action_masks()
-        a = np.array([rng.choice(np.flatnonzero(m)) for m in masks])
-        (o1, r1, d1, i1), (o2, r2, d2, i2) = ours.step(a), ref.step(a)
-        assert o1.tolist() == o2.tolist() and r1.tolist() == r2.tolist() and d1.tolist() == d2.tolist()
+    for (_, _, _, i1), (_, _, _, i2) in _in_lockstep(ours, ref, 3, 30, 1):
         for x, y in zip(i1, i2):
             assert x.keys() == y.keys()
             if "episode" in x:
