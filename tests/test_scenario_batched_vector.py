@@ -273,3 +273,29 @@ def test_fast_sb3_loop_is_its_own_vec_monitor():
         buffers.append([(e["r"], e["l"]) for e in model.ep_info_buffer])
     assert all(torch.equal(p, q) for p, q in zip(*params))
     assert buffers[0] == buffers[1] and len(buffers[0]) >= 2
+
+
+def test_fast_sb3_loop_counts_as_monitored_for_evaluate_policy():
+    """SB3's evaluate_policy on sb3_vec_env's fast path (its own VecMonitor): no "not wrapped with a Monitor"
+    warning, and the same episode returns and lengths as behind SB3's VecMonitor; without the records
+    (monitor=False) it is not counted as monitored."""
+    import warnings
+
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from narrow_road.rl.vec import sb3_vec_env
+    ours = sb3_vec_env(2, preset="passing-place", driver="mixed")
+    plain = sb3_vec_env(2, preset="passing-place", driver="mixed", monitor=False)
+    assert ours.env_is_wrapped(Monitor) == [True, True] and plain.env_is_wrapped(Monitor) == [False, False]
+    assert ours.env_is_wrapped(VecMonitor) == [False, False]
+    model = PPO("MlpPolicy", ours, n_steps=8, batch_size=16, seed=0, device="cpu", policy_kwargs=dict(net_arch=[8]))
+    got = []
+    for v in (ours, VecMonitor(plain)):
+        v.seed(3)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            got.append(evaluate_policy(model, v, n_eval_episodes=4, deterministic=True, return_episode_rewards=True))
+    assert got[0] == got[1] and len(got[0][0]) == 4

@@ -119,6 +119,13 @@ class SB3DecisionLoop(SB3VecEnv):
             self.episode_returns = np.zeros(self.num_envs, dtype=np.float32)
             self.episode_lengths = np.zeros(self.num_envs, dtype=np.int32)
 
+    def env_is_wrapped(self, wrapper_class, indices=None):
+        """With ``monitor=True`` every env counts as wrapped in SB3's ``Monitor`` (its infos carry the episode
+        records), so ``evaluate_policy`` reads them as it does behind a ``VecMonitor``, without its warning."""
+        from stable_baselines3.common.monitor import Monitor  # (light: gymnasium only)
+        wrapped = self.monitor and isinstance(wrapper_class, type) and issubclass(Monitor, wrapper_class)
+        return [wrapped for _ in self._get_indices(indices)]
+
     def reset(self):
         obs = super().reset()
         if self.monitor:
