@@ -199,7 +199,10 @@ def run_once(pythonpath: Path, args: list[str], prelude: str = "", code: str | N
              python: str | None = None) -> float:
     import resource
     if code is None:
-        code = prelude + "import sys\nfrom narrow_road.cli import main\nsys.argv = ['narrow-road'] + sys.argv[1:]\nmain()\n"
+        # what the console script runs: the tree's ``entry`` (pyproject's ``narrow-road = narrow_road.cli:entry``:
+        # main, then the end without the interpreter's teardown after a plain command), ``main`` in older trees
+        code = prelude + ("import sys\nfrom narrow_road import cli\nsys.argv = ['narrow-road'] + sys.argv[1:]\n"
+                          "getattr(cli, 'entry', cli.main)()\n")
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONDONTWRITEBYTECODE", "PYTHONPYCACHEPREFIX")}
     env.update(PYTHONPATH=str(pythonpath), COLUMNS="120")

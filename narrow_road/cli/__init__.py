@@ -86,9 +86,51 @@ def _run_plain(command: str, values: dict) -> None:
         raise
 
 
-def main(argv: list[str] | None = None):  # console script entry point
+_plain_done = False     # a plain command (cli/plain.py) ran to its end in this process (see entry)
+
+
+def entry() -> None:
+    """The ``narrow-road`` console script and ``python -m narrow_road.cli``: :func:`main`, then - after a
+    plain command (:mod:`narrow_road.cli.plain`: ``evaluate``) that ran to its end - the end of the process
+    without the interpreter's teardown.  Freeing every module and object once numpy is loaded costs 30-45 ms
+    of CPU (``python -c 'import numpy'`` spends 35 ms after its last line), a tenth of a short ``evaluate``.
+    Nothing is skipped that a command's output needs: stdout and stderr are flushed, the ``atexit``
+    handlers run (weakref finalizers, logging, multiprocessing, Ray), and the exit code is main's (0).  Any
+    other end - an error, ``sys.exit``, a Typer command, a flush that fails, a thread still running - ends
+    the ordinary way.  Tests calling :func:`main` in their own process are unaffected."""
+    main()
+    _end_now()
+
+
+def _end_now() -> None:
+    """``os._exit(0)`` after a plain command, once its output is flushed and the atexit handlers have run;
+    returns (the interpreter then ends as usual) when that is not certainly safe."""
+    if not _plain_done:
+        return
+    threading = sys.modules.get("threading")
+    if threading is not None and (threading.active_count() > 1 or threading.current_thread()
+                                  is not threading.main_thread()):
+        return                  # the interpreter waits for non-daemon threads: leave it to do so
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except BaseException:       # noqa: BLE001 - e.g. a closed pipe: the interpreter reports it as before
+        return
+    import atexit
+    atexit._run_exitfuncs()     # (what the interpreter would run; it clears them)
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except BaseException:       # noqa: BLE001
+        return
+    os._exit(0)
+
+
+def main(argv: list[str] | None = None):  # console script entry point (through entry)
     """Run the CLI: any error is one ``error: ...`` line on stderr and a non-zero exit, never a traceback
     (set NARROW_ROAD_DEBUG=1 to see it); an --out that cannot be written stops before the work."""
+    global _plain_done
+    _plain_done = False
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv in ([], ["--help"]):        # the top-level help from the command table, without Typer
         sys.stdout.write(top_help())
@@ -106,6 +148,7 @@ def main(argv: list[str] | None = None):  # console script entry point
     try:
         if plain is not None:
             _run_plain(*plain)
+            _plain_done = True
         else:
             from narrow_road.cli.app import app  # Typer, click and rich (heavy at start-up): every other call
             app(args=argv, prog_name="narrow-road")
