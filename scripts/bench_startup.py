@@ -107,6 +107,32 @@ median of 5, two runs at load 3.4 and 5-6), ours / d41a375 in ms CPU: our import
 JSON) 100 / 158 and 72 / 93, of which 22-25 ms is ``numpy.random``'s own import.  Without a byte-code cache (what
 ``PYTHONDONTWRITEBYTECODE=1`` gives every run of an editable checkout) compiling our modules adds 0.15-0.3 s CPU:
 ``python -m compileall -q narrow_road`` once, and even that environment reads the cache.
+
+Then (helper startup4, 2026-12-17): each command runs what the console script runs - the tree's
+``narrow_road.cli.entry`` (pyproject: ``narrow-road = narrow_road.cli:entry``), ``main`` in older trees.  After a plain
+``evaluate`` that ran to its end, ``entry`` flushes stdout / stderr, runs the atexit handlers and ends the process with
+``os._exit(0)``: the interpreter's teardown (freeing every module and object) is 30-45 ms of CPU once numpy is loaded
+(``python -c 'import numpy'``: ~35 ms after its last line), a tenth of the run.  Also: ``mixed``'s types are mixed and
+drawn in one pass per step (1.02-1.04x on a warm 1,000-game run), the per-state tables are built on the (agent,
+human) pairs and repeated (first build 10-13.6 ms against 13-19), and the engine loads ``data.records`` only when it
+records games.  Against ``e5abdf2`` (the session's start), ours CPU / baseline CPU (wall ours / baseline), alternating
+fresh processes; the machine's speed moved between runs (``import numpy`` 0.23-0.28 s CPU), the ratios less:
+
+==================================  ============================  ============================  ============================
+command                             run 1 (load 1.1, median 15)   run 2 (load 1.0, median 15)   run 3 (load 0.8-1.0, median 7)
+==================================  ============================  ============================  ============================
+``--help``                          -                             -                             0.092 / 0.089 (0.09 / 0.09)
+``evaluate`` careful vs mixed       0.311 / 0.370 (0.31 / 0.37)   0.409 / 0.482 (0.41 / 0.48)   0.335 / 0.450 (0.34 / 0.45)
+``evaluate`` careful vs study       0.363 / 0.356 (0.36 / 0.36)   0.386 / 0.445 (0.39 / 0.45)   0.279 / 0.339 (0.28 / 0.34)
+3 agents vs study, ``--json``       -                             -                             0.495 / 0.419 (0.50 / 0.42)
+==================================  ============================  ============================  ============================
+
+A fourth run (median 7, load 1.0): mixed 0.396 / 0.493, study 0.315 / 0.312, 3 agents 0.425 / 0.513.  What remains
+of careful vs mixed beyond ``import numpy`` (~0.17 s quiet) and the interpreter (~0.05 s): ``numpy.random``'s import
+(~20 ms, at the first generator), our modules' imports (~35 ms: ``stats`` ~9 with its six frozen dataclasses,
+``streaming`` ~4.5, ``grid.rules`` ~4, ``players`` ~4, ``engine`` ~3.5), the per-state tables (~10 ms) and the
+careful agent's table (~5-7 ms, most of it ``reachable_velocity_states``), and 50 steps of the six types (~45 ms
+warm, no single hot spot).
 """
 from __future__ import annotations
 
