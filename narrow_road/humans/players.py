@@ -571,20 +571,7 @@ class Player(Policy):
         # _mix_eps and _draw fused, on contiguous columns: the same operations in the same order
         q = self._unmixed_cols(_Ctx(self.cfg, self.side), f)
         eps = self.p["eps"]
-        ome, j, luT = 1.0 - eps, f.j, f._tab["legal_uniform_T"]
-        for k in range(4):
-            c = q[k]
-            c *= ome
-            c += eps * luT[k].take(j)
-        q[1] += q[0]
-        q[2] += q[1]
-        q[3] += q[2]
-        v = rng.random(len(q[0]))
-        v *= q[3]
-        a = (v >= q[0]).astype(np.int64)
-        a += v >= q[1]
-        a += v >= q[2]
-        return a
+        return mix_and_draw(q, eps, 1.0 - eps, f._tab["legal_uniform_T"], f.j, rng)
 
     def tab_columns(self, f: "TabFeatures", t: np.ndarray) -> list:
         """What :meth:`act_tab` draws from, before its draw: the four columns of :meth:`_unmixed` (fresh
@@ -613,6 +600,26 @@ class Player(Policy):
         v = rng.random(len(p)) * (c2 + p[:, 3])
         return (v >= c0).astype(np.int64) + (v >= c1) + (v >= c2)
 
+
+
+def mix_and_draw(q, eps, ome, legal_uniform_T, j, rng: np.random.Generator) -> np.ndarray:
+    """The moves drawn from the four unmixed probability columns ``q[0..3]`` (arrays, changed in place) of
+    games at state positions ``j``: each column mixed with the legal-uniform one (``ome * q + eps * lu``,
+    ``ome = 1 - eps``), then the inverse-CDF draw on one ``rng.random`` of every game (an action of
+    probability exactly 0 is never drawn).  :meth:`Player.act_tab` and the population's fused step draw here."""
+    for k in range(4):
+        c = q[k]
+        c *= ome
+        c += eps * legal_uniform_T[k].take(j)
+    q[1] += q[0]
+    q[2] += q[1]
+    q[3] += q[2]
+    v = rng.random(len(q[0]))
+    v *= q[3]
+    a = (v >= q[0]).astype(np.int64)
+    a += v >= q[1]
+    a += v >= q[2]
+    return a
 
 class Uniform(Player):
     type_name = "uniform"

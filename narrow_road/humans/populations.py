@@ -55,7 +55,7 @@ import numpy as np
 from narrow_road.files import write_atomic
 from narrow_road.humans.players import (ONE_GAME, TYPES, NotFast, Param, PlayerSpecError, dist_mean,
                                              make_player, one_features, sample_param)
-from narrow_road.humans.players import Player, TabFeatures, state_tables
+from narrow_road.humans.players import Player, TabFeatures, mix_and_draw, state_tables
 from narrow_road.data import safejson
 from narrow_road.grid.rules import AGENT, GridConfig
 from narrow_road.grid.states import decode_index, velocity_index_fast
@@ -520,20 +520,7 @@ class Population(Policy):
                 for k in range(4):
                     q[k, off:end] = cols[k]
                 off = end
-        js = j.take(order)
-        luT = tab["legal_uniform_T"]
-        for k in range(4):
-            c = q[k]
-            c *= ome
-            c += eps * luT[k].take(js)
-        q[1] += q[0]
-        q[2] += q[1]
-        q[3] += q[2]
-        v = rng.random(B)
-        v *= q[3]
-        d = (v >= q[0]).astype(np.int64)
-        d += v >= q[1]
-        d += v >= q[2]
+        d = mix_and_draw(q, eps, ome, tab["legal_uniform_T"], j.take(order), rng)
         a = np.empty(B, dtype=np.int64)
         a[order] = d
         return a
