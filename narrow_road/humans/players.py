@@ -562,10 +562,7 @@ class Player(Policy):
 
     def act_tab(self, f: "TabFeatures", t: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """:meth:`act` on the games of :class:`TabFeatures` ``f`` at steps ``t`` (the same moves and draws)."""
-        new = t != self._seen_t
-        if new.any():
-            self._update(f, new)
-            self._seen_t = t.copy()      # = np.where(new, t, self._seen_t): equal where not new
+        self._fold_steps(f, t)
         if not self.MIXES:
             return self._draw(self._probs(_Ctx(self.cfg, self.side), f), rng)
         # _mix_eps and _draw fused, on contiguous columns: the same operations in the same order
@@ -579,14 +576,18 @@ class Player(Policy):
         probabilities themselves), after folding in the steps ``t`` as :meth:`act_tab` does.  It draws
         nothing: :class:`~narrow_road.humans.populations.Population` mixes and draws the columns of all its
         types in one pass (the same operations per game and the same uniforms, in the same order)."""
-        new = t != self._seen_t
-        if new.any():
-            self._update(f, new)
-            self._seen_t = t.copy()
+        self._fold_steps(f, t)
         if not self.MIXES:
             p = self._probs(_Ctx(self.cfg, self.side), f)
             return [p[:, k] for k in range(4)]
         return self._unmixed_cols(_Ctx(self.cfg, self.side), f)
+
+    def _fold_steps(self, f: "TabFeatures", t: np.ndarray) -> None:
+        """The per-game state updates of the games of ``f`` whose step ``t`` is new (:meth:`_update`)."""
+        new = t != self._seen_t
+        if new.any():
+            self._update(f, new)
+            self._seen_t = t.copy()      # = np.where(new, t, self._seen_t): equal where not new
 
     def act(self, obs: Observation, rng: np.random.Generator) -> np.ndarray:
         return self._draw(self.action_probs(obs), rng)
@@ -599,7 +600,6 @@ class Player(Policy):
         c2 = c1 + p[:, 2]
         v = rng.random(len(p)) * (c2 + p[:, 3])
         return (v >= c0).astype(np.int64) + (v >= c1) + (v >= c2)
-
 
 
 def mix_and_draw(q, eps, ome, legal_uniform_T, j, rng: np.random.Generator) -> np.ndarray:
@@ -620,6 +620,7 @@ def mix_and_draw(q, eps, ome, legal_uniform_T, j, rng: np.random.Generator) -> n
     a += v >= q[1]
     a += v >= q[2]
     return a
+
 
 class Uniform(Player):
     type_name = "uniform"

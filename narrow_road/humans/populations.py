@@ -487,7 +487,7 @@ class Population(Policy):
         mixed with (0 for a type that does not mix: ``c * 1 + 0 * u`` is ``c``); None where a type plays
         its own ``act_tab`` or the types do not cover the batch.  Kept until a reset or a compaction
         replaces the index or parameter arrays."""
-        idxs = [idx for idx in self._idx.values()]
+        idxs = list(self._idx.values())
         players = [self._players[t] for t in self._idx]
         eps = [pl.p["eps"] if pl.MIXES else None for pl in players]
         c = self.__dict__.get("_fused")

@@ -116,8 +116,12 @@ class SB3DecisionLoop(SB3VecEnv):
             self.t_start = time.time()
             self.results_writer = None
             self.info_keywords = ()
-            self.episode_returns = np.zeros(self.num_envs, dtype=np.float32)
-            self.episode_lengths = np.zeros(self.num_envs, dtype=np.int32)
+            self._clear_episodes()
+
+    def _clear_episodes(self):
+        """VecMonitor's running sums, zero for every env (at the start and at each reset)."""
+        self.episode_returns = np.zeros(self.num_envs, dtype=np.float32)
+        self.episode_lengths = np.zeros(self.num_envs, dtype=np.int32)
 
     def env_is_wrapped(self, wrapper_class, indices=None):
         """With ``monitor=True`` every env counts as wrapped in SB3's ``Monitor`` (its infos carry the episode
@@ -129,8 +133,7 @@ class SB3DecisionLoop(SB3VecEnv):
     def reset(self):
         obs = super().reset()
         if self.monitor:
-            self.episode_returns = np.zeros(self.num_envs, dtype=np.float32)
-            self.episode_lengths = np.zeros(self.num_envs, dtype=np.int32)
+            self._clear_episodes()
         return obs
 
     def step_wait(self):
@@ -150,15 +153,14 @@ class SB3DecisionLoop(SB3VecEnv):
             sc = e.env                           # the FastRoadEnv: what its info would say after this step
             scores = sc.scores
             # SB3VecEnv.INFO_KEYS: the env's values after this step (for an ended episode: its last)
+            infos[i] = info = {"outcome": sc.outcome, "agent_score": float(scores[0]),
+                               "human_score": float(scores[1]), "time": float(sc.time), "first": sc.first,
+                               "action_mask": e._legal.astype(np.int8)}
             if term or trunc:
                 dones[i] = True
                 ended.append(i)
-                infos[i] = {"outcome": sc.outcome, "agent_score": float(scores[0]), "human_score": float(scores[1]),
-                            "time": float(sc.time), "first": sc.first, "action_mask": e._legal.astype(np.int8),
-                            "terminal_observation": e._obs.copy(), "TimeLimit.truncated": bool(trunc and not term)}
-            else:
-                infos[i] = {"outcome": sc.outcome, "agent_score": float(scores[0]), "human_score": float(scores[1]),
-                            "time": float(sc.time), "first": sc.first, "action_mask": e._legal.astype(np.int8)}
+                info["terminal_observation"] = e._obs.copy()
+                info["TimeLimit.truncated"] = bool(trunc and not term)
         rew = np.array(rew, dtype=np.float32)
         if self.monitor:                         # VecMonitor.step_wait's sums and episode records
             ret, lens = self.episode_returns, self.episode_lengths
