@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from narrow_road.grid.rules import ADVANCE, AGENT, HUMAN, NONE, STAY, UP, GridConfig
+from narrow_road.grid.rules import ADVANCE, AGENT, HUMAN, NONE, UP, GridConfig
 from narrow_road.policy import Policy
-from narrow_road.scenario.controller import BAY, ROAD, TO_BAY, TO_ROAD
+from narrow_road.scenario.controller import TO_BAY, TO_ROAD
 
 
 class GridPilot:
@@ -53,17 +53,15 @@ class GridPilot:
         ab = env.abstraction
         side = self.side
         scen = env.scenario
-        self._hist, self._ctrls = ab.history, env.controllers
-        self._ctrl = env.controllers[side]
-        self._pred, self._own_hist, self._lag, self._col = ab.predicted, ab.own, ab.lag, ab.col
+        self._hist, self._ctrls, self._scen = ab.history, env.controllers, scen
         # (the agent's grid game also ends when the human has arrived: see decide)
-        self._human_car = env.cars[HUMAN] if side == AGENT else None
-        self._scen = scen
-        self._view = (scen.lookahead > 0 or scen.view != "cells", bool(scen.stop_cell),
-                      ab.col[ab.grid.goal[side]], scen.grid_step - 1e-9)
-        # what decide reads each step, in one tuple (one load and unpack instead of an attribute each)
-        self._bound = (side, *self._view, self._human_car, self._col, self._ctrl, self._lag, self._pred,
-                       self._own_hist)
+        human_car = env.cars[HUMAN] if side == AGENT else None
+        # what decide reads each step, in one tuple (one load and unpack instead of an attribute each): the
+        # scenario's view (lookahead or a view other than the cells, own cells, the goal column, the
+        # decision timer), the human's car, the abstraction's columns, lag and histories, my controller
+        self._bound = (side, scen.lookahead > 0 or scen.view != "cells", bool(scen.stop_cell),
+                       ab.col[ab.grid.goal[side]], scen.grid_step - 1e-9, human_car, ab.col,
+                       env.controllers[side], ab.lag, ab.predicted, ab.own)
 
     def decide(self, env, rng: np.random.Generator) -> tuple[int, bool]:
         """(manoeuvre, epoch) for this env step; ``env`` is a NarrowRoadEnv (unwrapped)."""
@@ -80,17 +78,7 @@ class GridPilot:
             return self.action, False
         mode = ctrl.mode
         action = self.action
-        # ctrl.can(action), its statements
-        if action is None:
-            held_ok = False
-        elif action == STAY:
-            held_ok = True
-        elif action == ADVANCE:
-            held_ok = mode != BAY
-        elif action == UP:
-            held_ok = mode != ROAD
-        else:
-            held_ok = ctrl.down_reachable() >= 0 if mode == ROAD else True
+        held_ok = action is not None and ctrl.can(action)
         if held_ok and (mode == TO_BAY or mode == TO_ROAD):
             # a lateral move under way is one grid move (down / up): no new decision until it is done
             return action, False
