@@ -89,18 +89,18 @@ the fixed point) is unchanged by them: 0.95-1.05x in four such runs, 17-21k step
 
 Session of 2026-12-17 12:31-14:10 UTC (helper frames4): the step's own overhead - the observation from a one-hot
 template kept per cells (a moving step: one copy and the kinematics' pack; standing: one copy of the kept
-observation), the kinematics with the cos / sin the fused loop kept, the ego's down-reachable with
-``pull_over_distance`` inline, the info in one dict, a fixed-point step's clock and costs unrolled.  Where one
-env's time goes (``grid:study``, the ego advancing; py-spy): 29% of its steps move (~64% of the time), 68% stand
-at the fixed point (~31%), 4% restart at a fixed point after a manoeuvre change; the fused frames ~20%, the
-step's own code (decision records, abstraction, termination) ~13%, the observation and kinematics ~13%, the
-info and mask ~9%, the human's decision (``GridPilot`` and ``act_index``) ~13%, resets ~7%.  The pilot-epoch
-env (4 envs, ``mixed``): ~4 env steps per decision, 92% of them moving (81 us each); the fused frames ~31%
-of the env; numpy's scalar trig ~33 calls per decision (0.3-0.6 us each, ~3% of the env): ``math`` differs
-from numpy's on 9.5% of ``asin`` inputs, 0.5% of ``tan`` and 0.1% of ``atan`` on this machine, so they stay.
-Measured (load 2.2-2.8): one env 1.05-1.07x per CPU-second against e5abdf2 (median of 16 alternating blocks of
-4,000 steps, the two trees' modules in one process, two runs); ``bench_scenario.py --fast-only --no-ppo`` on
-main f8410ce (with the session's driver and pilot work): 27.1k and 30.2k steps per wall-second.
+observation), the kinematics with the cos / sin the fused loop kept, the info in one dict, a fixed-point step's
+clock and costs unrolled.  Where one env's time goes (``grid:study``, the ego advancing; py-spy): 29% of its
+steps move (~64% of the time), 68% stand at the fixed point (~31%), 4% restart at a fixed point after a
+manoeuvre change; the fused frames ~20%, the step's own code (decision records, abstraction, termination) ~13%,
+the observation and kinematics ~13%, the info and mask ~9%, the human's decision (``GridPilot`` and
+``act_index``) ~13%, resets ~7%.  The pilot-epoch env (4 envs, ``mixed``): ~4 env steps per decision, 92% of
+them moving (81 us each); the fused frames ~31% of the env; numpy's scalar trig ~33 calls per decision (0.3-0.6
+us each, ~3% of the env): ``math`` differs from numpy's on 9.5% of ``asin`` inputs, 0.5% of ``tan`` and 0.1% of
+``atan`` on this machine, so they stay. Measured (load 2.2-2.8): one env 1.05-1.07x per CPU-second against
+e5abdf2 (median of 16 alternating blocks of 4,000 steps, the two trees' modules in one process, two runs);
+``bench_scenario.py --fast-only --no-ppo`` on main f8410ce (with the session's driver and pilot work): 27.1k and
+30.2k steps per wall-second.
 """
 from __future__ import annotations
 
@@ -617,7 +617,7 @@ class FastRoadEnv(gym.Env):
 
     def _down_reachable(self, ctrl: Controller) -> int:
         """:meth:`Controller.down_reachable` of a car on the road: its statements (``progress``,
-        ``stop_p``, ``bay_stop_p`` over the other car, ``pull_over_distance``) in locals."""
+        ``stop_p``, ``bay_stop_p`` over the other car) in locals, ``pull_over_distance`` itself."""
         car = ctrl.v
         x = car.position[0]
         fwd = ctrl.dir > 0
@@ -631,15 +631,7 @@ class FastRoadEnv(gym.Env):
         for k, (p0, p1) in enumerate(ctrl._bays_p):
             if p0 - 1.5 <= p:
                 if need is None:
-                    # pull_over_distance(speed): its statements (min / max as their comparisons; speed is
-                    # max(speed, 0.0) already)
-                    v_bay = pp.v_bay
-                    v_in = v_bay if v_bay < speed else speed
-                    slow = speed - v_bay
-                    if 0.0 > slow:
-                        slow = 0.0
-                    slow = slow * (speed + v_bay) / 2 / pp.b_max
-                    need = slow + (2.5 if 2.5 > v_in else v_in) * 1.3 + v_in ** 2 / (2 * pp.b_comf)
+                    need = ctrl.pull_over_distance(speed)
                 stop = p1 - LENGTH / 2 - pp.exit_margin               # stop_p(k)
                 if p + need <= stop:
                     if ctrl.envelope:                                  # bay_stop_p(k): a car in the bay ahead
