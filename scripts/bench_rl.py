@@ -74,7 +74,11 @@ Run: ``.venv/bin/python scripts/bench_rl.py [--steps 100000] [--ppo-steps 50000]
     more (mean 314 us at 2,048, 329 at 512, 352 at 128), hence the mean in ``--against`` now.  A numba kernel
     of the same step (a prototype, not shipped: a new 200 MB dependency, 1.1 s import, 3 s JIT per process)
     gave the same outputs and generator states on every step and ran 1.42x (1,024 envs) / 1.8x (64) the
-    numpy step's mean in one process.
+    numpy step's mean in one process.  As the env's step (:mod:`narrow_road.rl.grid_kernel`, used when numba
+    is installed; the actions checked inside it): ``--against`` e5abdf2, quick, three runs at load 2.6-2.8,
+    laplace at 1,024 envs 1.24-1.34x by the mean (1.23-1.33x p10; 4.6-6.0 M per CPU-s, 1.76-1.85x CartPole),
+    at 64 envs 1.66-1.77x (p10 1.70-1.73x); agent:careful and study (their steps unchanged) 0.98-1.10x: the
+    harness's bias.
 
 Each env-steps rate is the best of ``--repeat`` timed runs (the machine is shared).
 ``--json [PATH]`` writes the rows (ids ``rl.*``, see ``scripts/benchjson.py``); ``--quick``: 20,000 steps per

@@ -217,7 +217,8 @@ def test_a_stochastic_human_s_waits_in_python_scalars_equal_single_envs(monkeypa
     n, kw = 16, dict(max_steps=11, beta=beta)
     h = _laplace if humans == "laplace" else (lambda: None)
     ref = gym.vector.SyncVectorEnv([lambda: gym.make("narrow_road/GridRoad-v0", humans=h(), **kw) for _ in range(n)])
-    own = GridRoadVectorEnv(n, humans=h(), **kw)
+    monkeypatch.setattr(GridRoadVectorEnv, "KERNEL", False)     # the numpy step's waits (the compiled step:
+    own = GridRoadVectorEnv(n, humans=h(), **kw)                # test_rl_grid_kernel.py)
     own._block = block
     assert own._wait_tab is not None and own._mode == ("table" if humans == "laplace" else "ensemble")
     assert (own._whole_tab is not None) is (humans == "laplace" and beta == 1.0)

@@ -27,7 +27,8 @@ single env draws it:
 
 * a Markov human (tables, Laplace models, rules; :func:`narrow_road.rl.grid_env.human_table`) is played
   from the table for all envs at once; a stochastic one takes one uniform per move from each env's
-  generator.  Uniforms are drawn ahead in blocks per env (:class:`RowStreams`: ``random(K)`` is the
+  generator (with numba installed - the ``fast`` extra - its whole step is one compiled loop,
+  :mod:`narrow_road.rl.grid_kernel`, the same arithmetic; ``GridRoadVectorEnv.KERNEL = False`` keeps numpy).  Uniforms are drawn ahead in blocks per env (:class:`RowStreams`: ``random(K)`` is the
   same numbers as K calls of ``random()``), so a step costs no Python call per env - the fast path
   (``scripts/bench_rl.py`` (c));
 * the local uniform-random human likewise (one uniform per move);
@@ -57,6 +58,7 @@ from narrow_road.experiments.tabulate import Tabulated
 from narrow_road.humans.conditional import ConditionalHumans
 from narrow_road.humans.ensemble import HumansEnsemble
 from narrow_road.policy import Observation, Policy, shared_copies
+from narrow_road.rl import grid_kernel
 from narrow_road.rl.grid_env import GridEnvConfigError, GridRoadEnv, drawn_participant, step_table
 
 BLOCK = 256          # uniforms drawn ahead per env
@@ -791,6 +793,8 @@ class GridVectorBase(gym.vector.VectorEnv):
 class GridRoadVectorEnv(GridVectorBase):
     """``num_envs`` GridRoad-v0 games as arrays (module doc); ``kwargs`` are :class:`GridRoadEnv`'s."""
 
+    KERNEL = True      # a stochastic table human's step compiled when numba is installed (rl/grid_kernel.py)
+
     def __init__(self, num_envs: int = 1, **kwargs):
         N = check_num_envs(num_envs)
         kwargs.pop("render_mode", None)
@@ -849,6 +853,7 @@ class GridRoadVectorEnv(GridVectorBase):
         self._wait_tab = (self._wait_rows() if self._lean is not None and self._mode in ("table", "ensemble")
                           and not self._lean["fold"] else None)
         self._whole_tab = self._whole_waits() if self._wait_tab is not None and self._mode == "table" else None
+        self._kernel = self._kernel_tables()
         self._alloc()
 
     def _lean_tables(self):
@@ -901,6 +906,75 @@ class GridRoadVectorEnv(GridVectorBase):
             self._qoff = np.zeros(self.num_envs, np.int64)  # each game's class's first row (per episode)
         return tabs
 
+    def _kernel_tables(self):
+        """:func:`narrow_road.rl.grid_kernel.table_step` and its wait tables - per (last step of the cap,
+        compact state, human's move) the move's next state, score changes, reward and outcome code, from
+        :meth:`_wait_rows` - for a stochastic table human on the lean step with cell observations, when numba
+        is installed; else None (the numpy step).  The kernel tops no block up: the step first refills every
+        block with less than half left, which leaves each game more uniforms than a step and its wait can
+        take (``max_steps + 1``) when half a block holds that many - else (tiny blocks) :meth:`step` takes the
+        numpy step."""
+        tb = self._lean
+        if not (self.KERNEL and tb is not None and self._mode == "table" and not tb["fold"]
+                and self._wait_tab is not None and self.obs_type == "cells"):
+            return None
+        fn = grid_kernel.table_step()
+        if fn is None:
+            return None
+        R = tb["R"]
+        rows = [mv for part in self._wait_tab for _, moves in part for mv in moves]    # (2, R, 4) moves in order
+        assert len(rows) == 2 * R * 4
+        cols = list(zip(*rows))
+        return (fn, np.array(cols[0], np.int64), np.array(cols[1], float), np.array(cols[2], float),
+                np.array(cols[3], float), np.array(cols[4], np.int8))
+
+    def _step_kernel(self, actions):
+        """:meth:`_step_lean` for a stochastic table human as one compiled loop (:meth:`_kernel_tables`): the
+        same results; the outcome names, the copies and the info dict as there."""
+        tb = self._lean
+        N = self.num_envs
+        pend = self._pending
+        a = actions                  # checked in the kernel when it is already what _actions returns
+        if type(a) is not np.ndarray or a.dtype != np.int64 or a.shape != (N,) or not a.flags.c_contiguous:
+            a = np.ascontiguousarray(self._actions(actions, pend))      # one compiled layout
+        st = self.streams
+        if st.budget < self.cfg.max_steps + 2:
+            st._refill()
+        restart = self._restart
+        if pend is not None:
+            restart[pend] = True
+        fn, w_to, w_da, w_dh, w_dr, w_code = self._kernel
+        r, t, sc, rew = np.empty(N, np.int64), np.empty(N, np.int64), np.empty((N, 2)), np.empty(N)
+        term, trunc, illegal = np.empty(N, bool), np.empty(N, bool), np.empty(N, bool)
+        obs, mask, oc = np.empty((N, 4), np.int64), np.empty((N, 4), np.int8), np.empty(N, np.int8)
+        rc = tb["reward_col"]
+        res = fn(self._r, self.t, self._sc, a, restart, st.at, st._flat, st._base, st.K, tb["cumT"], tb["to"],
+                 tb["scores"], -1 if rc is None else rc, tb["reward"], tb["code"], tb["illegal"], tb["loff"],
+                 self._last_t, w_to, w_da, w_dh, w_dr, w_code, tb["obs"], tb["mask"], tb["R"],
+                 r, t, sc, rew, term, trunc, illegal, obs, mask, oc, self._ended)
+        if pend is not None:
+            restart[pend] = False
+        if res < 0:                  # an action outside 0..3: _actions says which, as the numpy step does
+            self._actions(actions, pend)
+            raise AssertionError("unreachable: the kernel and _actions disagree on an action")
+        ne, st.budget = divmod(res, st.K + 1)
+        agent_score, human_score = sc[:, 0], sc[:, 1]
+        self._r, self.t, self._sc, self.outcome = r, t, sc, oc
+        self.agent_score, self.human_score = agent_score, human_score
+        if ne:
+            nz = self._ended[:ne].copy()
+            self._pending = nz
+            out = self._outcome_array(nz, oc.take(nz))
+        else:
+            self._pending = None
+            out = self._outcome_array(None, None)
+        T = self._true
+        return obs, rew, term, trunc, {
+            "action_mask": mask, "_action_mask": T, "illegal": illegal, "_illegal": T, "outcome": out,
+            "_outcome": T, "agent_score": agent_score.copy(), "_agent_score": T, "human_score": human_score.copy(),
+            "_human_score": T, "t": t.copy(), "_t": T, "humans": self._humans_arr, "_humans": T,
+            "participant": self._participants_info(), "_participant": T}
+
     def _fold_waits(self, tabs: dict, mv: Moves, states: np.ndarray, r_of_j: np.ndarray) -> None:
         """A deterministic human with whole-number rewards: the parked agent's wait folded into the step
         tables too.  A step whose agent parks (never one at the cap's last step) leads, with ``dt`` = 1 + the
@@ -943,6 +1017,8 @@ class GridRoadVectorEnv(GridVectorBase):
         if getattr(self, "_lean", None) is not None:
             self._r = np.full(self.num_envs, self._lean["r0"], np.int64)    # each game's compact state
             self._inc = np.ones(self.num_envs, np.int64)                    # uniforms each game takes a step
+            self._restart = np.zeros(self.num_envs, bool)                   # _step_kernel: games restarting
+            self._ended = np.zeros(self.num_envs, np.int64)                 # ... and those that ended
 
     def action_masks(self) -> np.ndarray:
         """(num_envs, 4) bool legal actions of every game now."""
@@ -1589,6 +1665,8 @@ class GridRoadVectorEnv(GridVectorBase):
         return j.copy()
 
     def step(self, actions):
+        if self._kernel is not None and self.streams.K >= 2 * (self.cfg.max_steps + 2):   # (_kernel_tables)
+            return self._step_kernel(actions)
         if self._lean is not None:
             return self._step_lean(actions)
         pend = self._pending
