@@ -78,7 +78,9 @@ Run: ``.venv/bin/python scripts/bench_rl.py [--steps 100000] [--ppo-steps 50000]
     is installed; the actions checked inside it): ``--against`` e5abdf2, quick, three runs at load 2.6-2.8,
     laplace at 1,024 envs 1.24-1.34x by the mean (1.23-1.33x p10; 4.6-6.0 M per CPU-s, 1.76-1.85x CartPole),
     at 64 envs 1.66-1.77x (p10 1.70-1.73x); agent:careful and study (their steps unchanged) 0.98-1.10x: the
-    harness's bias.
+    harness's bias.  With the default ensemble (study) in the kernel too, two runs at load 2.8-2.9: study
+    1.15-1.21x at 1,024 envs (3.2-3.9 M per CPU-s, 1.23-1.30x CartPole), 1.45-1.50x at 64; laplace 1.22-1.25x /
+    1.64-1.66x; agent:careful 0.99-1.04x.
 
 Each env-steps rate is the best of ``--repeat`` timed runs (the machine is shared).
 ``--json [PATH]`` writes the rows (ids ``rl.*``, see ``scripts/benchjson.py``); ``--quick``: 20,000 steps per

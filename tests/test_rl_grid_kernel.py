@@ -18,14 +18,16 @@ def _laplace():
     return default_model(GridConfig(), velocity=True)
 
 
-@pytest.mark.parametrize("beta", [1.0, 0.3])
-def test_the_compiled_step_plays_single_envs_episodes(beta):
-    """Many parked waits (the agent mostly advances), some reaching a short cap, a reset with a gappy seed
-    list, whole-number (beta 1) and fractional rewards: every output of every step as the single envs'."""
+@pytest.mark.parametrize("humans, beta", [("laplace", 1.0), ("laplace", 0.3), ("study", 0.5)])
+def test_the_compiled_step_plays_single_envs_episodes(humans, beta):
+    """A stochastic table human or the default ensemble (each game's member and type drawn at its reset):
+    many parked waits (the agent mostly advances), some reaching a short cap, a reset with a gappy seed list,
+    whole-number (beta 1) and fractional rewards: every output of every step as the single envs'."""
     n, kw = 16, dict(max_steps=11, beta=beta)
-    ref = gym.vector.SyncVectorEnv([lambda: gym.make("narrow_road/GridRoad-v0", humans=_laplace(), **kw)
+    h = _laplace if humans == "laplace" else (lambda: None)
+    ref = gym.vector.SyncVectorEnv([lambda: gym.make("narrow_road/GridRoad-v0", humans=h(), **kw)
                                     for _ in range(n)])
-    own = GridRoadVectorEnv(n, humans=_laplace(), **kw)
+    own = GridRoadVectorEnv(n, humans=h(), **kw)
     assert own._kernel is not None
     calls = []
     step = own._step_kernel
@@ -46,12 +48,14 @@ def _outputs(x):
     return flat
 
 
-def test_the_compiled_step_equals_the_numpy_step():
+@pytest.mark.parametrize("humans", ["laplace", "study"])
+def test_the_compiled_step_equals_the_numpy_step(humans):
     """64 games for 300 steps (a cap of 9, so many waits end at it): the same arrays (dtype, values, sign
     bits), the same error for an out-of-range action with nothing changed by it, the action of a restarting
     game ignored, and every game's generator where the numpy step leaves it."""
     n, kw = 64, dict(max_steps=9, beta=1.0)
-    a_env, b_env = _NumpyStep(n, humans=_laplace(), **kw), GridRoadVectorEnv(n, humans=_laplace(), **kw)
+    h = _laplace if humans == "laplace" else (lambda: None)
+    a_env, b_env = _NumpyStep(n, humans=h(), **kw), GridRoadVectorEnv(n, humans=h(), **kw)
     assert a_env._kernel is None and b_env._kernel is not None
     a_env.reset(seed=4)
     b_env.reset(seed=4)

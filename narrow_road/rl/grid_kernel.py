@@ -2,7 +2,7 @@
 
 :class:`narrow_road.rl.grid_vector.GridRoadVectorEnv` plays a stochastic table human (the Laplace model) in
 its lean step as some 35 numpy calls over the games, each of which costs 5-10 us in place at 1,024 envs
-whatever it does.  :func:`table_step` is the same step as one loop over the games, compiled by numba when it
+whatever it does.  :func:`table_step` (or the default ensemble) is the same step as one loop over the games, compiled by numba when it
 is installed: the human's draw from each game's next uniform, the step-table key and its gathers, the
 parked agent's wait (move by move, from the same uniforms, adding the same numbers in the same order), the
 restart of the games that ended at the last step, and the observation and mask rows.  The same arithmetic on
@@ -17,11 +17,13 @@ from functools import lru_cache
 PARKED = 4
 
 
-def _table_step(r_in, t_in, sc_in, acts, restart, at, flat, base, K, cumT, to, scores, rc, reward, code,
-                illegal, loff, last_t, w_to, w_da, w_dh, w_dr, w_code, obs_tab, mask_tab, R,
+def _table_step(r_in, t_in, sc_in, acts, restart, at, flat, base, K, cumT, ens, cum_all, U, qoff, pos, to, scores,
+                rc, reward, code, illegal, loff, last_t, w_to, w_da, w_dh, w_dr, w_code, obs_tab, mask_tab, R,
                 r_out, t_out, sc_out, rew, term, trunc, ill_out, obs, mask, oc_out, ended):
     """One step of every game (see the module doc; the arrays are the lean step's tables, ``w_*`` its waits'
-    moves per (last step of the cap, compact state, human's move)).  Returns ``ended games * (K + 1) + the
+    moves per (last step of the cap, compact state, human's move)).  The human's cumulative values are the
+    state's column of ``cumT`` (a table human) or, ``ens``, the game's row ``t * U + qoff + pos[state]`` of
+    ``cum_all`` (an ensemble: each game's class and step).  Returns ``ended games * (K + 1) + the
     fewest uniforms any game has left``; ``-1 - i`` (and nothing changed) when game ``i`` (not restarting) has an
     action outside 0..3."""
     n = r_in.shape[0]
@@ -36,9 +38,13 @@ def _table_step(r_in, t_in, sc_in, acts, restart, at, flat, base, K, cumT, to, s
         u = flat[p]
         if not restart[i]:             # a restarting game draws nothing (its move is ignored)
             p += 1
-        h = (cumT[0, r] < u) + (cumT[1, r] < u) + (cumT[2, r] < u)
-        k = r * 16 + (0 if restart[i] else acts[i]) * 4 + h      # a restarting game's action is ignored
         t = t_in[i]
+        if ens:
+            x = t * U + qoff[i] + pos[r]
+            h = (cum_all[x, 0] < u) + (cum_all[x, 1] < u) + (cum_all[x, 2] < u)
+        else:
+            h = (cumT[0, r] < u) + (cumT[1, r] < u) + (cumT[2, r] < u)
+        k = r * 16 + (0 if restart[i] else acts[i]) * 4 + h      # a restarting game's action is ignored
         if t >= last_t:
             k += loff
         jn = to[k]
@@ -57,7 +63,12 @@ def _table_step(r_in, t_in, sc_in, acts, restart, at, flat, base, K, cumT, to, s
                 last = 1 if tn >= last_t else 0
                 u = flat[p]
                 p += 1
-                x = ((last * R + jn) * 4 + (cumT[0, jn] < u) + (cumT[1, jn] < u) + (cumT[2, jn] < u))
+                if ens:
+                    y = tn * U + qoff[i] + pos[jn]
+                    hh = (cum_all[y, 0] < u) + (cum_all[y, 1] < u) + (cum_all[y, 2] < u)
+                else:
+                    hh = (cumT[0, jn] < u) + (cumT[1, jn] < u) + (cumT[2, jn] < u)
+                x = (last * R + jn) * 4 + hh
                 jn = w_to[x]
                 s0 += w_da[x]
                 s1 += w_dh[x]

@@ -909,13 +909,14 @@ class GridRoadVectorEnv(GridVectorBase):
     def _kernel_tables(self):
         """:func:`narrow_road.rl.grid_kernel.table_step` and its wait tables - per (last step of the cap,
         compact state, human's move) the move's next state, score changes, reward and outcome code, from
-        :meth:`_wait_rows` - for a stochastic table human on the lean step with cell observations, when numba
+        :meth:`_wait_rows` - for a stochastic table human or an ensemble (the default study) on the lean
+        step with cell observations, when numba
         is installed; else None (the numpy step).  The kernel tops no block up: the step first refills every
         block with less than half left, which leaves each game more uniforms than a step and its wait can
         take (``max_steps + 1``) when half a block holds that many - else (tiny blocks) :meth:`step` takes the
         numpy step."""
         tb = self._lean
-        if not (self.KERNEL and tb is not None and self._mode == "table" and not tb["fold"]
+        if not (self.KERNEL and tb is not None and self._mode in ("table", "ensemble") and not tb["fold"]
                 and self._wait_tab is not None and self.obs_type == "cells"):
             return None
         fn = grid_kernel.table_step()
@@ -925,30 +926,39 @@ class GridRoadVectorEnv(GridVectorBase):
         rows = [mv for part in self._wait_tab for _, moves in part for mv in moves]    # (2, R, 4) moves in order
         assert len(rows) == 2 * R * 4
         cols = list(zip(*rows))
+        if self._mode == "ensemble":
+            human = (True, tb["cum_all"], self._ens.U, tb["pos"], np.zeros((3, 1)))
+        else:
+            human = (False, np.zeros((1, 4)), 0, np.zeros(1, np.int64), tb["cumT"])
         return (fn, np.array(cols[0], np.int64), np.array(cols[1], float), np.array(cols[2], float),
-                np.array(cols[3], float), np.array(cols[4], np.int8))
+                np.array(cols[3], float), np.array(cols[4], np.int8)) + human
 
     def _step_kernel(self, actions):
-        """:meth:`_step_lean` for a stochastic table human as one compiled loop (:meth:`_kernel_tables`): the
-        same results; the outcome names, the copies and the info dict as there."""
+        """:meth:`_step_lean` for a stochastic table human or an ensemble as one compiled loop
+        (:meth:`_kernel_tables`): the same results; the ensemble's reset draws, the outcome names, the copies
+        and the info dict as there."""
         tb = self._lean
         N = self.num_envs
         pend = self._pending
-        a = actions                  # checked in the kernel when it is already what _actions returns
-        if type(a) is not np.ndarray or a.dtype != np.int64 or a.shape != (N,) or not a.flags.c_contiguous:
-            a = np.ascontiguousarray(self._actions(actions, pend))      # one compiled layout
-        st = self.streams
-        if st.budget < self.cfg.max_steps + 2:
-            st._refill()
+        fn, w_to, w_da, w_dh, w_dr, w_code, ens, cum_all, U, pos, cumT = self._kernel
+        a = actions                  # a table human's: checked in the kernel if already as _actions returns it
+        if ens or type(a) is not np.ndarray or a.dtype != np.int64 or a.shape != (N,) or not a.flags.c_contiguous:
+            a = np.ascontiguousarray(self._actions(actions, pend))  # ensemble: checked before its reset draws
         restart = self._restart
         if pend is not None:
             restart[pend] = True
-        fn, w_to, w_da, w_dh, w_dr, w_code = self._kernel
+            if ens:                  # their members and types drawn (as _step_lean, before their next move)
+                self._reset_rows(pend)
+        st = self.streams
+        if st.budget < self.cfg.max_steps + 2:
+            st._refill()
+        qoff = self._qoff if ens else self._restart_qoff
         r, t, sc, rew = np.empty(N, np.int64), np.empty(N, np.int64), np.empty((N, 2)), np.empty(N)
         term, trunc, illegal = np.empty(N, bool), np.empty(N, bool), np.empty(N, bool)
         obs, mask, oc = np.empty((N, 4), np.int64), np.empty((N, 4), np.int8), np.empty(N, np.int8)
         rc = tb["reward_col"]
-        res = fn(self._r, self.t, self._sc, a, restart, st.at, st._flat, st._base, st.K, tb["cumT"], tb["to"],
+        res = fn(self._r, self.t, self._sc, a, restart, st.at, st._flat, st._base, st.K, cumT, ens, cum_all, U,
+                 qoff, pos, tb["to"],
                  tb["scores"], -1 if rc is None else rc, tb["reward"], tb["code"], tb["illegal"], tb["loff"],
                  self._last_t, w_to, w_da, w_dh, w_dr, w_code, tb["obs"], tb["mask"], tb["R"],
                  r, t, sc, rew, term, trunc, illegal, obs, mask, oc, self._ended)
@@ -1019,6 +1029,7 @@ class GridRoadVectorEnv(GridVectorBase):
             self._inc = np.ones(self.num_envs, np.int64)                    # uniforms each game takes a step
             self._restart = np.zeros(self.num_envs, bool)                   # _step_kernel: games restarting
             self._ended = np.zeros(self.num_envs, np.int64)                 # ... and those that ended
+            self._restart_qoff = np.zeros(1, np.int64)                      # (a table human: unused)
 
     def action_masks(self) -> np.ndarray:
         """(num_envs, 4) bool legal actions of every game now."""
