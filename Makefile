@@ -14,7 +14,7 @@ TEST_SYSTEM_PKGS := chromium chromium-driver postgresql xvfb mesa-vulkan-drivers
 $(VENV)/.installed: pyproject.toml constraints.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) --upgrade pip
-	$(PIP) -e .
+	$(PIP) -e '.[fast]'
 	touch $@
 
 # an editable install leaves the package uncompiled, and with PYTHONDONTWRITEBYTECODE set (as on this machine)

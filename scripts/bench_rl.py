@@ -214,7 +214,8 @@ def native_rows(steps: int, repeat: int) -> None:
             print(f"{'GridRoad-v0 native vector':<34}{label[:15]:<16}{N:>6}{r:>14,.0f}{r / cart:>12.2f}x")
             benchjson.row(f"rl.native.{N}.{label.split()[0].replace(':', '-')}", f"GridRoad-v0 native vector env x{N:,}, humans "
                           f"{label}", r, "env steps/CPU-s", peer=cart, peer_name="CartPole-v1 native vector",
-                          target=(">= 5000000" if N == 1024 else "ratio > 1") if label[0] in "la" else None)
+                          target=(">= 5000000" if N == 1024 else "ratio > 1") if label[0] in "la" else None,
+                          compiled_step=GridRoadVectorEnv(8, humans=humans)._kernel is not None)
         r = best(native_rate, 1, lambda: GridRoadLoopVectorEnv(N, humans="agent:careful"), N, max(steps // 20, 2000), 4,
                  warmup=0)        # the loop forms: slow, no warm-up
         print(f"{'GridRoad-v0 old loop vector env':<34}{'agent:careful':<16}{N:>6}{r:>14,.0f}{r / cart:>12.2f}x")
