@@ -730,9 +730,11 @@ def fast_rows(nr_sps: float, args) -> None:
     from narrow_road.scenario.fast import FastRoadEnv
     sec = args.batched_seconds
     fast = FastRoadEnv()
-    # the fast path and the highway-env single env in alternating blocks of one run (per wall- and CPU-second)
+    # the fast path and the highway-env single env in alternating blocks of one run (per wall- and CPU-second);
+    # ~2 s of each (the fast path's 10,000 steps were 0.3-0.6 s, short enough for one slow spell of this shared
+    # machine to move its rate 2x)
     rates = interleaved_rates({"fast": fast, "highway": gym.make("narrow_road/NarrowRoad-v0").unwrapped}, 0,
-                              {"fast": args.steps * 5, "highway": args.steps})
+                              {"fast": args.steps * 25, "highway": args.steps}, blocks=10)
     (f_sps, f_cpu), (h_sps, h_cpu) = rates["fast"], rates["highway"]
     v1 = batched_rate(1, sec, engine="auto")
     print(f"fast path NarrowRoad-v0 (FastRoadEnv)      : {f_sps:9.0f} env steps/s  {f_sps / h_sps:5.1f}x the single env "
