@@ -438,7 +438,9 @@ def study_rows(args):
         o, w = med("old", k), med("new", k)
         print(f"    {label:24s} old {o:8.2f}   new {w:8.2f}   ratio {o / w:5.2f}x")
     print(f"    chain path: old {runs['old'][0]['chain']}, new {runs['new'][0]['chain']}; mean agent scores "
-          f"{'identical' if same else 'DIFFER'}: {runs['new'][0]['means']}; target < 10 s "
+          f"{'identical' if same else 'differ'}: {runs['new'][0]['means']}" +
+          ("" if same else " (the old tree's `study` is an older model: the default became the trait model at "
+           "5b1d8a1; the chain's games equal the general loop's in tests/test_engine_chain.py)") + "; target < 10 s "
           f"{'OK' if med('new', 'wall') < 10 else 'ABOVE TARGET'} (wall)")
     old_id = what.split()[-1].strip("()")
     benchjson.row("evaluate.3-agents-study", f"evaluate, 3 agents x {n:,} episodes vs study, fresh process, wall",
