@@ -37,7 +37,11 @@ PPO (``--ppo-steps`` steps, ``train.HYPERPARAMS``, ``torch.set_num_threads(1)``,
 as ``train`` uses; ``--ppo-only`` runs only these rows, ``--ppo-runs N`` repeats them and prints the spread):
 the pilot-epoch env as ``train --env NarrowRoad-v0`` builds it (:func:`rl.vec.sb3_vec_env`: the fast path
 up to ``decision_fast_max_envs(driver)`` envs) with SB3 PPO and with MaskablePPO (what ``ppo-narrowroad`` was trained with),
-beside CartPole-v1's PPO with the same settings, one after the other in one process; wall and CPU seconds
+beside CartPole-v1's PPO with the same settings, INTERLEAVED in one process (since stop 15: each model learns
+one rollout, ``n_steps`` x envs steps, in turn - CartPole, PPO, MaskablePPO, then the replays - the order flipped
+every turn, each with its own global random state, so a change of the machine's speed during the run lands on
+every side alike and each model still learns exactly what one ``learn()`` of it alone would,
+``tests/test_bench_ppo_turns.py``; before, they ran one after the other); wall and CPU seconds summed over a side's turns
 (CPU: what does not depend on how many others share the cores), and the env's share of the CPU, timed around
 ``step_wait`` (vector env, SB3 adapter, VecMonitor).  Where the rest goes: the same two algorithms on a
 replay of recorded decision-env steps (``no env (replay)``: the same spaces, masks and episode ends, no env
@@ -562,12 +566,67 @@ PPO_RUNS = ("CartPole-v1 PPO", "pilot-epoch PPO", "pilot-epoch MaskablePPO", "no
             "no env (replay) MaskablePPO")
 
 
+class _OwnRandomState:
+    """The process-wide random state (python's ``random``, numpy's legacy global, torch's CPU generator) one
+    model sees: captured when it is built, put back before each of its turns and taken again after it, so
+    models trained in turns in one process each draw what they would draw trained alone."""
+
+    def __init__(self):
+        self.state = None
+        self.take()
+
+    def take(self):
+        import random
+
+        import torch
+        self.state = (random.getstate(), np.random.get_state(), torch.get_rng_state())
+
+    def put(self):
+        import random
+
+        import torch
+        random.setstate(self.state[0])
+        np.random.set_state(self.state[1])
+        torch.set_rng_state(self.state[2])
+
+
+def learn_in_turns(models: dict, steps: int) -> dict:
+    """Train every SB3 on-policy model of ``models`` (name -> ``(model, _OwnRandomState taken right after
+    building it)``) for ``steps`` steps in turns of one rollout each (``learn(n_steps x n_envs,
+    reset_num_timesteps=False)``), the order of the models flipped every turn, each turn with its model's own
+    random state.  Every model ends where one ``learn(steps)`` of it from the same seed ends: the same
+    rollouts, updates and parameters (``tests/test_bench_ppo_turns.py``; with a constant learning rate and
+    clip range, as ``train.HYPERPARAMS`` has, nothing ``learn`` sets up again on a later call changes a
+    number).  Returns name -> ``[wall s, CPU s]`` summed over the model's turns."""
+    names = list(models)
+    spent = {name: [0.0, 0.0] for name in names}
+    done = dict.fromkeys(names, 0)
+    turn = 0
+    while any(done[n] < steps for n in names):
+        for name in (names if turn % 2 == 0 else names[::-1]):
+            model, rng = models[name]
+            if done[name] >= steps:
+                continue
+            chunk = model.n_steps * model.n_envs
+            rng.put()
+            t0, c0 = time.perf_counter(), time.process_time()
+            model.learn(total_timesteps=chunk, reset_num_timesteps=done[name] == 0)
+            spent[name][0] += time.perf_counter() - t0
+            spent[name][1] += time.process_time() - c0
+            rng.take()
+            done[name] = model.num_timesteps
+        turn += 1
+    return spent
+
+
 def ppo_walls(steps: int, n_envs: int = 4, replay: bool = True, cartpole: bool = True) -> dict:
-    """(wall s, env wall s, CPU s, env CPU s) of PPO for ``steps`` steps with ``n_envs`` envs, one after the other in
-    this process: CartPole-v1 (PPO), the pilot-epoch env as ``train`` builds it (PPO and MaskablePPO), and
-    with ``replay`` the same two on :class:`_Replay` of the pilot-epoch env (PPO's own part, no env); same
-    hyperparameters (``train.HYPERPARAMS``), ``torch.set_num_threads(1)``.  The env's time is timed around
-    ``step_wait`` (the vector env, its SB3 adapter and VecMonitor)."""
+    """(wall s, env wall s, CPU s, env CPU s) of PPO for ``steps`` steps with ``n_envs`` envs, all in this
+    process and INTERLEAVED (:func:`learn_in_turns`: one rollout of each in turn, the order flipped every
+    turn, so a change of the machine's speed lands on every side alike): CartPole-v1 (PPO), the pilot-epoch
+    env as ``train`` builds it (PPO and MaskablePPO), and with ``replay`` the same two on :class:`_Replay` of
+    the pilot-epoch env (PPO's own part, no env); same hyperparameters (``train.HYPERPARAMS``),
+    ``torch.set_num_threads(1)``.  Each model learns exactly what one ``learn(steps)`` of it alone would.
+    The env's time is timed around ``step_wait`` (the vector env, its SB3 adapter and VecMonitor)."""
     import torch
     from sb3_contrib import MaskablePPO
     from stable_baselines3 import PPO
@@ -578,7 +637,7 @@ def ppo_walls(steps: int, n_envs: int = 4, replay: bool = True, cartpole: bool =
     from narrow_road.rl.train import HYPERPARAMS
     from narrow_road.rl.vec import sb3_vec_env
     torch.set_num_threads(1)
-    out = {}
+    models, env_clocks = {}, {}
     for name in (PPO_RUNS if replay else PPO_RUNS[:3])[0 if cartpole else 1:]:
         if name.startswith("CartPole"):
             venv = make_vec_env("CartPole-v1", n_envs=n_envs, seed=0)
@@ -588,7 +647,7 @@ def ppo_walls(steps: int, n_envs: int = 4, replay: bool = True, cartpole: bool =
         else:
             venv = VecMonitor(_Replay(n_envs))
         cls, hp = (MaskablePPO, HYPERPARAMS["maskable-ppo"]) if "Maskable" in name else (PPO, HYPERPARAMS["ppo"])
-        env_s = [0.0, 0.0]
+        env_s = env_clocks[name] = [0.0, 0.0]
         step_wait = venv.step_wait
 
         def timed(step_wait=step_wait, env_s=env_s):
@@ -600,10 +659,9 @@ def ppo_walls(steps: int, n_envs: int = 4, replay: bool = True, cartpole: bool =
         venv.step_wait = timed
         policy = train_policy("maskable-ppo" if "Maskable" in name else "ppo", venv.observation_space)
         model = cls(policy, venv, seed=0, device="cpu", verbose=0, **hp)
-        t0, c0 = time.perf_counter(), time.process_time()
-        model.learn(total_timesteps=steps)
-        out[name] = (time.perf_counter() - t0, env_s[0], time.process_time() - c0, env_s[1])
-    return out
+        models[name] = (model, _OwnRandomState())
+    spent = learn_in_turns(models, steps)
+    return {name: (spent[name][0], env_clocks[name][0], spent[name][1], env_clocks[name][1]) for name in models}
 
 
 def _ppo_child(tree: Path, args) -> dict:
@@ -711,7 +769,7 @@ def ppo_rows(args) -> None:
             if name.startswith("pilot") and not name.endswith("]"):
                 algo = name.split()[-1]
                 benchjson.row(f"scenario.ppo.{algo.lower()}", f"{algo} {args.ppo_steps:,} steps, {args.ppo_envs} envs, "
-                              "pilot-epoch decision env, wall", total, "s", peer=cart, peer_name="CartPole-v1 PPO",
+                              "pilot-epoch decision env, wall, interleaved with CartPole's in rollout turns", total, "s", peer=cart, peer_name="CartPole-v1 PPO",
                               better="lower", target="ratio >= 0.5", env_seconds=env, cpu_seconds=cpu,
                               env_cpu_seconds=env_cpu, peer_cpu_seconds=cart_cpu,
                               no_env_seconds=walls.get(f"no env (replay) {algo}", (None,))[0])
