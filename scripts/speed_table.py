@@ -55,6 +55,10 @@ BENCHES: dict[str, tuple[str, list[str]]] = {
     "equilibria": ("bench_equilibria.py", []),
     "rl": ("bench_rl.py", []),
     "scenario": ("bench_scenario.py", ["--no-replay"]),     # the PPO-on-replayed-steps runs are not rows
+    # the PPO rows alone at the size (50,000 steps) and evaluate's 3 agents x 1e6 alone, for a pass
+    # that runs the rest --quick: a full-size run of a row is preferred over quick ones at the same commit
+    "scenario-ppo": ("bench_scenario.py", ["--ppo-only", "--no-replay"]),
+    "evaluate-study": ("bench_evaluate.py", ["--study-only"]),
     "recording": ("bench_recording.py", []),
     "humans-fit": ("bench_humans.py", ["--fit-ways", "--no-old"]),
     "humans-ll": ("bench_humans.py", ["--human-ll"]),
