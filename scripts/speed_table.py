@@ -59,6 +59,7 @@ BENCHES: dict[str, tuple[str, list[str]]] = {
     # that runs the rest --quick: a full-size run of a row is preferred over quick ones at the same commit
     "scenario-ppo": ("bench_scenario.py", ["--ppo-only", "--no-replay"]),
     "evaluate-study": ("bench_evaluate.py", ["--study-only"]),
+    "rl-native": ("bench_rl.py", ["--native-only"]),          # (c) alone: the native vector envs' rows
     "recording": ("bench_recording.py", []),
     "humans-fit": ("bench_humans.py", ["--fit-ways", "--no-old"]),
     "humans-ll": ("bench_humans.py", ["--human-ll"]),
