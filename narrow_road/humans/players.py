@@ -529,20 +529,17 @@ class Player(Policy):
                                                  fs.can_advance)
         return p
 
-    def _unmixed_cols(self, obs, f: "TabFeatures") -> list:
-        """The four columns of :meth:`_unmixed` on the table path, as fresh contiguous arrays."""
+    def _unmixed_into(self, obs, f: "TabFeatures", out: np.ndarray) -> None:
+        """:meth:`_unmixed` on the table path, written into ``out`` (an (n, 4) C-contiguous block): GO's row
+        of every game gathered in one take, then the intents' rows where the other is in the way."""
         if type(self)._unmixed is not Player._unmixed or self._action_level(obs, f) is not None:
-            return list(np.ascontiguousarray(self._unmixed(obs, f).T))
-        tab, j = f._tab, f.j
-        goT = tab["go_T"]
-        cols = [goT[k].take(j) for k in range(4)]
+            out[...] = self._unmixed(obs, f)
+            return
+        np.take(f._tab["go"], f.j, axis=0, out=out, mode="clip")   # j is in range: "clip" only skips a buffer
         rows = np.flatnonzero(f.in_way)
         if len(rows):        # intents where the other is in the way, GO elsewhere (as _unmixed)
             fs = f.subset(rows)
-            p = intents_to_actions(self._intents(obs, fs, rows), fs.on_road, fs.can_down, fs.can_advance)
-            for k in range(4):
-                cols[k][rows] = p[:, k]
-        return cols
+            out[rows] = intents_to_actions(self._intents(obs, fs, rows), fs.on_road, fs.can_down, fs.can_advance)
 
     def _mix_eps(self, p, f):
         """(1 - eps) * p + eps * legal_uniform (in place on ``p``, a fresh array, on the table path)."""
@@ -565,22 +562,23 @@ class Player(Policy):
         self._fold_steps(f, t)
         if not self.MIXES:
             return self._draw(self._probs(_Ctx(self.cfg, self.side), f), rng)
-        # _mix_eps and _draw fused, on contiguous columns: the same operations in the same order
-        q = self._unmixed_cols(_Ctx(self.cfg, self.side), f)
+        # _mix_eps and _draw fused: the same operations in the same order
+        q = np.empty((len(f.j), 4))
+        self._unmixed_into(_Ctx(self.cfg, self.side), f, q)
         eps = self.p["eps"]
-        return mix_and_draw(q, eps, 1.0 - eps, f._tab["legal_uniform_T"], f.j, rng)
+        return mix_and_draw(q.T, eps, 1.0 - eps, f._tab["legal_uniform"].take(f.j, axis=0).T, rng)
 
-    def tab_columns(self, f: "TabFeatures", t: np.ndarray) -> list:
-        """What :meth:`act_tab` draws from, before its draw: the four columns of :meth:`_unmixed` (fresh
-        arrays, before the ``eps`` noise) when the type :attr:`MIXES`, else of :meth:`_probs` (the
-        probabilities themselves), after folding in the steps ``t`` as :meth:`act_tab` does.  It draws
-        nothing: :class:`~narrow_road.humans.populations.Population` mixes and draws the columns of all its
+    def tab_columns_into(self, f: "TabFeatures", t: np.ndarray, out: np.ndarray) -> None:
+        """What :meth:`act_tab` draws from, before its draw, written into ``out`` (an (n, 4) C-contiguous
+        block): :meth:`_unmixed` (before the ``eps`` noise) when the type :attr:`MIXES`, else :meth:`_probs`
+        (the probabilities themselves), after folding in the steps ``t`` as :meth:`act_tab` does.  It draws
+        nothing: :class:`~narrow_road.humans.populations.Population` mixes and draws the rows of all its
         types in one pass (the same operations per game and the same uniforms, in the same order)."""
         self._fold_steps(f, t)
         if not self.MIXES:
-            p = self._probs(_Ctx(self.cfg, self.side), f)
-            return [p[:, k] for k in range(4)]
-        return self._unmixed_cols(_Ctx(self.cfg, self.side), f)
+            out[...] = self._probs(_Ctx(self.cfg, self.side), f)
+            return
+        self._unmixed_into(_Ctx(self.cfg, self.side), f, out)
 
     def _fold_steps(self, f: "TabFeatures", t: np.ndarray) -> None:
         """The per-game state updates of the games of ``f`` whose step ``t`` is new (:meth:`_update`)."""
@@ -602,15 +600,16 @@ class Player(Policy):
         return (v >= c0).astype(np.int64) + (v >= c1) + (v >= c2)
 
 
-def mix_and_draw(q, eps, ome, legal_uniform_T, j, rng: np.random.Generator) -> np.ndarray:
-    """The moves drawn from the four unmixed probability columns ``q[0..3]`` (arrays, changed in place) of
-    games at state positions ``j``: each column mixed with the legal-uniform one (``ome * q + eps * lu``,
-    ``ome = 1 - eps``), then the inverse-CDF draw on one ``rng.random`` of every game (an action of
-    probability exactly 0 is never drawn).  :meth:`Player.act_tab` and the population's fused step draw here."""
+def mix_and_draw(q, eps, ome, lu, rng: np.random.Generator) -> np.ndarray:
+    """The moves drawn from the four unmixed probability columns ``q[0..3]`` (arrays or views, changed in
+    place; e.g. the transpose of an (n, 4) block): each column mixed with the legal-uniform one ``lu[k]``
+    (``ome * q + eps * lu``, ``ome = 1 - eps``), then the inverse-CDF draw on one ``rng.random`` of every game
+    (an action of probability exactly 0 is never drawn).  :meth:`Player.act_tab` and the population's fused
+    step draw here."""
     for k in range(4):
         c = q[k]
         c *= ome
-        c += eps * legal_uniform_T[k].take(j)
+        c += eps * lu[k]
     q[1] += q[0]
     q[2] += q[1]
     q[3] += q[2]
@@ -792,24 +791,18 @@ class LevelK(Player):
         u = utilities(obs.cfg, b, fs.gap, fs.remaining, fs.on_road, fs.can_down)
         return intents_to_actions(quantal(u, temp), fs.on_road, fs.can_down, fs.can_advance)
 
-    def _unmixed_cols(self, obs, f):
-        """:meth:`_unmixed` on the table path, built column by column (the same values)."""
+    def _unmixed_into(self, obs, f, out):
+        """:meth:`_unmixed` on the table path, written into the (n, 4) block ``out`` (the same values)."""
         tab, j = f._tab, f.j
         k = self.p["k"].astype(np.int64)
         strat = np.flatnonzero((k >= 1) & f.in_way)
-        goT, luT = tab["go_T"], tab["legal_uniform_T"]
-        cols = [goT[c].take(j) for c in range(4)]
+        np.take(tab["go"], j, axis=0, out=out, mode="clip")
         r0 = np.flatnonzero(k < 1)
         if len(r0):               # level 0: l0 * go + (1 - l0) * legal_uniform
-            l0r = self.p["l0_go"].take(r0)
-            ol, jr = 1 - l0r, j.take(r0)
-            for c in range(4):
-                cols[c][r0] = l0r * cols[c].take(r0) + ol * luT[c].take(jr)
+            l0r = self.p["l0_go"].take(r0)[:, None]
+            out[r0] = l0r * out.take(r0, axis=0) + (1 - l0r) * tab["legal_uniform"].take(j.take(r0), axis=0)
         if len(strat):
-            p = self._strategic(obs, f, k, strat)
-            for c in range(4):
-                cols[c][strat] = p[:, c]
-        return cols
+            out[strat] = self._strategic(obs, f, k, strat)
 
 
 # ---- one game at a time: the batch-1 fast path ---------------------------------------------

@@ -495,7 +495,7 @@ class Population(Policy):
                 and all(x is y for x, y in zip(c[1], eps))):
             return c[2]
         out = None
-        if (all(type(pl).act_tab is Player.act_tab and type(pl).tab_columns is Player.tab_columns
+        if (all(type(pl).act_tab is Player.act_tab and type(pl).tab_columns_into is Player.tab_columns_into
                 for pl in players) and sum(len(i) for i in idxs) == batch):
             order = np.concatenate(idxs) if idxs else np.empty(0, np.int64)
             e = np.concatenate([np.asarray(x, float) if x is not None else np.zeros(len(i))
@@ -505,22 +505,22 @@ class Population(Policy):
         return out
 
     def _act_fused(self, tab, j, steps, rng, order, eps, ome):
-        """The per-type :meth:`Player.act_tab` calls in one pass: each type's columns
-        (:meth:`Player.tab_columns`), then the ``eps`` mix, the cumulative sums and the inverse-CDF draw over
-        every game at once - the same operations per game as ``act_tab``'s, on one ``rng.random`` of the
-        whole batch in the order the per-type calls drew theirs (type by type), so the same moves."""
+        """The per-type :meth:`Player.act_tab` calls in one pass: the games gathered type by type (``order``),
+        each type's rows (:meth:`Player.tab_columns_into`) written into its block of one (B, 4) array, then the
+        ``eps`` mix, the cumulative sums and the inverse-CDF draw over every game at once - the same operations
+        per game as ``act_tab``'s, on one ``rng.random`` of the whole batch in the order the per-type calls drew
+        theirs (type by type), so the same moves."""
         B = len(j)
-        q = np.empty((4, B))
+        jo, so = j.take(order), steps.take(order)
+        q = np.empty((B, 4))
         off = 0
         for t, idx in self._idx.items():
             n = len(idx)
             if n:
-                cols = self._players[t].tab_columns(TabFeatures(tab, j.take(idx)), steps.take(idx))
                 end = off + n
-                for k in range(4):
-                    q[k, off:end] = cols[k]
+                self._players[t].tab_columns_into(TabFeatures(tab, jo[off:end]), so[off:end], q[off:end])
                 off = end
-        d = mix_and_draw(q, eps, ome, tab["legal_uniform_T"], j.take(order), rng)
+        d = mix_and_draw(q.T, eps, ome, tab["legal_uniform"].take(jo, axis=0).T, rng)
         a = np.empty(B, dtype=np.int64)
         a[order] = d
         return a
