@@ -124,3 +124,15 @@ def test_generators_in_bulk_are_numpys():
         assert g.random(3).tolist() == w.random(3).tolist() and g.integers(2 ** 63) == w.integers(2 ** 63)
     child, want_child = got[9].bit_generator.seed_seq.spawn(2), want[9].bit_generator.seed_seq.spawn(2)
     assert [c.generate_state(2).tolist() for c in child] == [c.generate_state(2).tolist() for c in want_child]
+
+
+def test_keep_heap_tunes_glibcs_malloc_once():
+    """drive's malloc tuning (large temporaries kept in the heap): taken on glibc, a no-op elsewhere, and
+    asked of the C library once per process (a second call returns the first answer)."""
+    import ctypes
+    import sys
+    from narrow_road.scenario.batched import drive as bd
+    first = bd.keep_heap()
+    assert bd.keep_heap() is first
+    glibc = sys.platform.startswith("linux") and hasattr(ctypes.CDLL(None), "gnu_get_libc_version")
+    assert first is glibc

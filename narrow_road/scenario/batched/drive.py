@@ -19,10 +19,13 @@ start-up included): careful vs grid:study 17.9 -> 4.9 s, mixed 10.6 -> 4.5, push
 ten (a step's fixed cost is ~1,500 numpy calls: 95 steps instead of ten chunks x 95), no long tail (the
 batch shrinks), no deep copy of the study humans per env, the scripted drivers' and the generators' resets
 in bulk, no per-step trace unless ``--out`` asks for it.
+Then (drive5, 2026-12-17, beside a2c58c0 in one run, load 3.1, 3 alternating runs, CPU s per pair with
+start-up): vs mixed 5.73 -> 4.50 (median; system time 0.64 -> 0.13 s) by :func:`keep_heap` alone.
 """
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 
@@ -34,6 +37,36 @@ from narrow_road.scenario.policies import resolve_agent
 
 WIDTH = 16384           # envs stepped at once: a step's fixed cost (~1,500 numpy calls) spread over many envs
 MIN_WIDTH = 64          # a batch is not shrunk below this (the fixed cost dominates there)
+
+
+# glibc's malloc: a block of at least M_MMAP_THRESHOLD bytes is its own mmap (fresh zeroed pages: a page fault
+# per 4 KiB when written, and munmap when freed), and a heap whose free top exceeds M_TRIM_THRESHOLD is given
+# back to the system.  A step at 10,000 envs makes thousands of (2, N) float temporaries of 160 KB; with the
+# defaults (128 KiB, adjusted as blocks are freed) they keep being mapped and unmapped or trimmed and regrown:
+# ~0.5 s of system time in 10,000 episodes vs mixed.  These values (32 MiB: the top of glibc's own dynamic
+# threshold; 128 MiB of free heap kept) keep them in the heap.  Only where the C library is glibc.
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+_HEAP = {"mmap": 32 << 20, "trim": 128 << 20}
+_heap_set: list = []
+
+
+def keep_heap() -> bool:
+    """Tune glibc's malloc (once per process) for the scene's many large temporaries; True if it is glibc
+    and the values were taken.  Memory only: the same arithmetic, the same results."""
+    if _heap_set:
+        return _heap_set[0]
+    ok = False
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+            libc = ctypes.CDLL(None)
+            mallopt = getattr(libc, "mallopt", None)
+            if mallopt is not None and getattr(libc, "gnu_get_libc_version", None) is not None:
+                ok = bool(mallopt(_M_MMAP_THRESHOLD, _HEAP["mmap"])) & bool(mallopt(_M_TRIM_THRESHOLD, _HEAP["trim"]))
+        except (OSError, AttributeError):
+            ok = False
+    _heap_set.append(ok)
+    return ok
 
 
 class _Details:
@@ -65,6 +98,7 @@ def drive_batched(agent, driver: str, preset_name: str = "passing-place", seeds=
     E = len(seeds)
     if E == 0:
         return []
+    keep_heap()
     W = max(1, min(int(chunk), E))
     config = {"preset": preset_name, "driver": driver, "driver_params": driver_params or {}, "scenario": scenario or {}}
     sc, ref = scene_from_config(W, config, reference=False)     # no highway-env
