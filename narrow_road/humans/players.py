@@ -365,6 +365,24 @@ class TabFeatures:
     def subset(self, idx) -> "TabFeatures":
         return TabFeatures(self._tab, self.j.take(idx))
 
+    def rows(self, lo: int, hi: int) -> "TabFeatures":
+        """The games ``lo:hi``: their facts are views of this one's (each gathered once for all the games)."""
+        return _RowsFeatures(self, lo, hi)
+
+
+class _RowsFeatures(TabFeatures):
+    """:meth:`TabFeatures.rows`: the facts of games ``lo:hi`` of ``parent`` as views of its gathered ones."""
+
+    def __init__(self, parent: TabFeatures, lo: int, hi: int):
+        self._tab, self.j, self._parent, self._lo, self._hi = parent._tab, parent.j[lo:hi], parent, lo, hi
+
+    def __getattr__(self, name):
+        if name.startswith("_"):
+            raise AttributeError(name)
+        v = getattr(self._parent, name)[self._lo:self._hi]
+        self.__dict__[name] = v
+        return v
+
 
 class _Ctx:
     """What :meth:`Player._probs` needs of an observation besides the features: the grid and side."""
@@ -568,20 +586,15 @@ class Player(Policy):
         eps = self.p["eps"]
         return mix_and_draw(q.T, eps, 1.0 - eps, f._tab["legal_uniform"].take(f.j, axis=0).T, rng)
 
-    def tab_columns_into(self, f: "TabFeatures", t: np.ndarray, out: np.ndarray) -> None:
-        """What :meth:`act_tab` draws from, before its draw, written into ``out`` (an (n, 4) C-contiguous
-        block): :meth:`_unmixed` (before the ``eps`` noise) when the type :attr:`MIXES`, else :meth:`_probs`
-        (the probabilities themselves), after folding in the steps ``t`` as :meth:`act_tab` does.  It draws
-        nothing: :class:`~narrow_road.humans.populations.Population` mixes and draws the rows of all its
-        types in one pass (the same operations per game and the same uniforms, in the same order)."""
-        self._fold_steps(f, t)
-        if not self.MIXES:
-            out[...] = self._probs(_Ctx(self.cfg, self.side), f)
-            return
-        self._unmixed_into(_Ctx(self.cfg, self.side), f, out)
+    def _fused_intents(self, obs, fs, rows) -> np.ndarray:
+        """(len(rows), 3) intents of the games ``rows`` (of this type's batch; their features ``fs``) that play
+        intents - the other in the way - for the population's fused step (:meth:`_unmixed_into`'s rows)."""
+        return self._intents(obs, fs, rows)
 
     def _fold_steps(self, f: "TabFeatures", t: np.ndarray) -> None:
         """The per-game state updates of the games of ``f`` whose step ``t`` is new (:meth:`_update`)."""
+        if type(self)._update is Player._update:    # no per-game state: nothing to fold
+            return
         new = t != self._seen_t
         if new.any():
             self._update(f, new)
@@ -785,11 +798,20 @@ class LevelK(Player):
     def _strategic(self, obs, f, k, strat):
         """(len(strat), 4) action probabilities of the strategic games ``strat`` (level >= 1, in the way)."""
         fs = f.subset(strat)
+        return intents_to_actions(self._strategic_intents(obs, fs, k, strat), fs.on_road, fs.can_down,
+                                  fs.can_advance)
+
+    def _strategic_intents(self, obs, fs, k, strat):
+        """(len(strat), 3) intents of the strategic games ``strat`` (their features ``fs``): the quantal best
+        response to the other being one level below."""
         ks = k[strat]
         temp = self.p["temp"][strat]
         b = 1 - self._chain_go(obs.cfg, fs, self.p["l0_go"][strat], temp, ks)
         u = utilities(obs.cfg, b, fs.gap, fs.remaining, fs.on_road, fs.can_down)
-        return intents_to_actions(quantal(u, temp), fs.on_road, fs.can_down, fs.can_advance)
+        return quantal(u, temp)
+
+    def _fused_intents(self, obs, fs, rows):
+        return self._strategic_intents(obs, fs, self.p["k"].astype(np.int64), rows)
 
     def _unmixed_into(self, obs, f, out):
         """:meth:`_unmixed` on the table path, written into the (n, 4) block ``out`` (the same values)."""
@@ -803,6 +825,11 @@ class LevelK(Player):
             out[r0] = l0r * out.take(r0, axis=0) + (1 - l0r) * tab["legal_uniform"].take(j.take(r0), axis=0)
         if len(strat):
             out[strat] = self._strategic(obs, f, k, strat)
+
+
+# the types whose games a population's fused step plays itself, all types in one pass (as these very classes
+# define them; a subclass plays its own act_tab)
+FUSED_TYPES = (Uniform, Yielder, Pusher, Reactive, TheoryOfMind, LevelK)
 
 
 # ---- one game at a time: the batch-1 fast path ---------------------------------------------

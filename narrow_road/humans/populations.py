@@ -55,7 +55,8 @@ import numpy as np
 from narrow_road.files import write_atomic
 from narrow_road.humans.players import (ONE_GAME, TYPES, NotFast, Param, PlayerSpecError, dist_mean,
                                              make_player, one_features, sample_param)
-from narrow_road.humans.players import Player, TabFeatures, mix_and_draw, state_tables
+from narrow_road.humans.players import (FUSED_TYPES, LevelK, TabFeatures, Uniform, _Ctx, intents_to_actions,
+                                        mix_and_draw, state_tables)
 from narrow_road.data import safejson
 from narrow_road.grid.rules import AGENT, GridConfig
 from narrow_road.grid.states import decode_index, velocity_index_fast
@@ -482,11 +483,14 @@ class Population(Policy):
         return a
 
     def _fused_order(self, batch: int):
-        """``(order, eps)`` for :meth:`_act_fused`: the games type by type (each type's in its order: the
-        order in which the per-type :meth:`Player.act_tab` calls draw) and the ``eps`` each game's columns are
-        mixed with (0 for a type that does not mix: ``c * 1 + 0 * u`` is ``c``); None where a type plays
-        its own ``act_tab`` or the types do not cover the batch.  Kept until a reset or a compaction
-        replaces the index or parameter arrays."""
+        """What :meth:`_act_fused` needs of the games' types, kept until a reset or a compaction replaces the
+        index or parameter arrays: ``order`` (the games type by type, each type's in its order: the order in
+        which the per-type :meth:`Player.act_tab` calls draw), the ``eps`` each game's rows are mixed with (0
+        for a type that does not mix: ``c * 1 + 0 * u`` is ``c``) and ``1 - eps``, the types' blocks
+        ``(player, start, end)`` in ``order``, ``intents`` (which games play intents when the other is in
+        the way: all but uniform and level-0 games; None when all do), the level-0 games' positions and
+        ``l0_go``, the uniform games' positions.  None where a type plays its own ``act_tab`` or the types
+        do not cover the batch."""
         idxs = list(self._idx.values())
         players = [self._players[t] for t in self._idx]
         eps = [pl.p["eps"] if pl.MIXES else None for pl in players]
@@ -495,32 +499,65 @@ class Population(Policy):
                 and all(x is y for x, y in zip(c[1], eps))):
             return c[2]
         out = None
-        if (all(type(pl).act_tab is Player.act_tab and type(pl).tab_columns_into is Player.tab_columns_into
-                for pl in players) and sum(len(i) for i in idxs) == batch):
+        if all(type(pl) in FUSED_TYPES for pl in players) and sum(len(i) for i in idxs) == batch:
             order = np.concatenate(idxs) if idxs else np.empty(0, np.int64)
             e = np.concatenate([np.asarray(x, float) if x is not None else np.zeros(len(i))
                                 for x, i in zip(eps, idxs)]) if idxs else np.empty(0)
-            out = (order, e, 1.0 - e)
+            blocks, plays, r0, l0, uni, off = [], [], [], [], [], 0
+            for pl, i in zip(players, idxs):
+                n = len(i)
+                if n:
+                    blocks.append((pl, off, off + n))
+                    if isinstance(pl, Uniform):
+                        plays.append(np.zeros(n, bool))
+                        uni.append(off + np.arange(n))
+                    elif isinstance(pl, LevelK):
+                        k = pl.p["k"].astype(np.int64)
+                        plays.append(k >= 1)
+                        r = np.flatnonzero(k < 1)
+                        r0.append(off + r)
+                        l0.append(pl.p["l0_go"].take(r))
+                    else:
+                        plays.append(np.ones(n, bool))
+                off += n
+            intents = np.concatenate(plays) if plays else np.ones(0, bool)
+            cat = (lambda xs, dt: np.concatenate(xs) if xs else np.empty(0, dt))
+            out = (order, e, 1.0 - e, blocks, None if intents.all() else intents, cat(r0, np.int64),
+                   cat(l0, float)[:, None], cat(uni, np.int64))
         self.__dict__["_fused"] = (idxs, eps, out)
         return out
 
-    def _act_fused(self, tab, j, steps, rng, order, eps, ome):
-        """The per-type :meth:`Player.act_tab` calls in one pass: the games gathered type by type (``order``),
-        each type's rows (:meth:`Player.tab_columns_into`) written into its block of one (B, 4) array, then the
-        ``eps`` mix, the cumulative sums and the inverse-CDF draw over every game at once - the same operations
-        per game as ``act_tab``'s, on one ``rng.random`` of the whole batch in the order the per-type calls drew
-        theirs (type by type), so the same moves."""
+    def _act_fused(self, tab, j, steps, rng, order, eps, ome, blocks, intents, r0, l0, uni):
+        """The per-type :meth:`Player.act_tab` calls in one pass over every game, type by type (``order``):
+        each type folds in its new steps, then GO's rows of every game, the intents of the games in the way
+        (each type's :meth:`Player._fused_intents` on its rows of one set of gathered facts) turned into
+        moves at once, the level-0 and uniform games' rows, the ``eps`` mix, the cumulative sums and the
+        inverse-CDF draw on one ``rng.random`` of the whole batch in the order the per-type calls drew theirs
+        - the same operations per game as ``act_tab``'s, so the same moves."""
         B = len(j)
         jo, so = j.take(order), steps.take(order)
-        q = np.empty((B, 4))
-        off = 0
-        for t, idx in self._idx.items():
-            n = len(idx)
-            if n:
-                end = off + n
-                self._players[t].tab_columns_into(TabFeatures(tab, jo[off:end]), so[off:end], q[off:end])
-                off = end
-        d = mix_and_draw(q.T, eps, ome, tab["legal_uniform"].take(jo, axis=0).T, rng)
+        for pl, lo, hi in blocks:
+            pl._fold_steps(TabFeatures(tab, jo[lo:hi]), so[lo:hi])
+        q = tab["go"].take(jo, axis=0)
+        lu = tab["legal_uniform"].take(jo, axis=0)
+        way = tab["in_way"].take(jo)
+        if intents is not None:
+            way &= intents
+        rows = np.flatnonzero(way)
+        if len(rows):
+            f = TabFeatures(tab, jo.take(rows))
+            ip = np.empty((len(rows), 3))
+            ctx = _Ctx(self.cfg, self.side)
+            cut = np.searchsorted(rows, [b[1] for b in blocks] + [B]).tolist()
+            for (pl, lo, _), a, b in zip(blocks, cut, cut[1:]):
+                if b > a:
+                    ip[a:b] = pl._fused_intents(ctx, f.rows(a, b), rows[a:b] - lo)
+            q[rows] = intents_to_actions(ip, f.on_road, f.can_down, f.can_advance)
+        if len(r0):         # level 0: l0 * go + (1 - l0) * legal_uniform
+            q[r0] = l0 * q.take(r0, axis=0) + (1 - l0) * lu.take(r0, axis=0)
+        if len(uni):
+            q[uni] = lu.take(uni, axis=0)
+        d = mix_and_draw(q.T, eps, ome, lu.T, rng)
         a = np.empty(B, dtype=np.int64)
         a[order] = d
         return a
