@@ -136,3 +136,20 @@ def test_keep_heap_tunes_glibcs_malloc_once():
     assert bd.keep_heap() is first
     glibc = sys.platform.startswith("linux") and hasattr(ctypes.CDLL(None), "gnu_get_libc_version")
     assert first is glibc
+
+
+def test_pilot_generators_made_when_read_are_numpys():
+    """The lazily made pilots' generators are ``default_rng([seed, 1])`` of each env's current episode, made
+    (in bulk) only when read, through a restart and a compaction."""
+    import numpy as np
+    from narrow_road.scenario.batched.drive import _PilotGenerators
+    g = _PilotGenerators(4)
+    g.start([0, 1, 2, 3], [10, 11, 12, 13])
+    assert g.gen == [None] * 4
+    first = g[2]
+    assert all(h is not None for h in g.gen)          # all the unmade ones at once
+    assert first.random(3).tolist() == np.random.default_rng([12, 1]).random(3).tolist()
+    g.start([2], [99])                                 # a new episode in env 2: a fresh generator of its seed
+    kept = g.keep([3, 2])
+    assert len(kept) == 2 and kept[0] is g.gen[3]
+    assert kept[1].random(2).tolist() == np.random.default_rng([99, 1]).random(2).tolist()

@@ -37,6 +37,7 @@ from narrow_road.scenario.policies import resolve_agent
 
 WIDTH = 16384           # envs stepped at once: a step's fixed cost (~1,500 numpy calls) spread over many envs
 MIN_WIDTH = 64          # a batch is not shrunk below this (the fixed cost dominates there)
+SHRINK = 0.5            # the batch shrinks to its running episodes once they are at most this share of it
 
 
 # glibc's malloc: a block of at least M_MMAP_THRESHOLD bytes is its own mmap (fresh zeroed pages: a page fault
@@ -67,6 +68,39 @@ def keep_heap() -> bool:
             ok = False
     _heap_set.append(ok)
     return ok
+
+
+class _PilotGenerators:
+    """The pilots' generators (env i's: ``default_rng([seed, 1])`` of its episode's seed) for an agent that
+    draws nothing (its runner calls it once for the batch: ``PolicyRunner.mode == "batched"``), made when
+    first read - all the unmade ones at once, in bulk - instead of at every reset (~12 us each).  A generator
+    made later is the same generator: nothing draws from it before it is read."""
+
+    def __init__(self, n: int):
+        self.seed: list = [None] * n
+        self.gen: list = [None] * n
+
+    def start(self, slots: list, seeds: list) -> None:
+        for i, s in zip(slots, seeds):
+            self.seed[i] = s
+            self.gen[i] = None
+
+    def __getitem__(self, i: int) -> np.random.Generator:
+        g = self.gen[i]
+        if g is None:
+            todo = [j for j, (s, h) in enumerate(zip(self.seed, self.gen)) if h is None and s is not None]
+            for j, h in zip(todo, generators([[self.seed[j], 1] for j in todo])):
+                self.gen[j] = h
+            g = self.gen[i]
+        return g
+
+    def __len__(self) -> int:
+        return len(self.seed)
+
+    def keep(self, live: list) -> "_PilotGenerators":
+        out = _PilotGenerators(0)
+        out.seed, out.gen = [self.seed[i] for i in live], [self.gen[i] for i in live]
+        return out
 
 
 class _Details:
@@ -107,7 +141,8 @@ def drive_batched(agent, driver: str, preset_name: str = "passing-place", seeds=
     pilot = BatchPilot(sc, AGENT, PolicyRunner(policy, grid, AGENT, W))
     rows: list = [None] * E
     episode = np.full(W, -1, np.int64)          # the episode (index into seeds) each env runs, -1: none
-    rngs: list = [None] * W
+    # the pilots' generators: made at each reset, or when first read for an agent that never draws
+    rngs = _PilotGenerators(W) if pilot.runner.mode == "batched" else [None] * W
     next_tick = np.zeros(W)
     deferred = np.zeros(W, np.int64)
     braking = np.zeros(W, np.int64)
@@ -121,8 +156,11 @@ def drive_batched(agent, driver: str, preset_name: str = "passing-place", seeds=
         queued += k
         ss = [seeds[e] for e in eps.tolist()]
         sc.reset_envs(slots, ss)
-        for i, g in zip(slots.tolist(), generators([[s, 1] for s in ss])):
-            rngs[i] = g
+        if isinstance(rngs, _PilotGenerators):
+            rngs.start(slots.tolist(), ss)
+        else:
+            for i, g in zip(slots.tolist(), generators([[s, 1] for s in ss])):
+                rngs[i] = g
         pilot.reset_envs(slots, rngs)
         episode[slots] = eps
         next_tick[slots] = 0.0
@@ -198,11 +236,12 @@ def drive_batched(agent, driver: str, preset_name: str = "passing-place", seeds=
             start(ended[:more])
         elif queued == E:
             live = np.flatnonzero(episode >= 0)
-            if len(live) and len(live) <= sc.n // 2 and sc.n > MIN_WIDTH:
+            if len(live) and len(live) <= SHRINK * sc.n and sc.n > MIN_WIDTH:
                 # few episodes left: shrink the batch to them (their states taken along, unchanged)
                 sc.compact(live)
                 pilot.compact(live)
-                rngs = [rngs[i] for i in live.tolist()]
+                rngs = rngs.keep(live.tolist()) if isinstance(rngs, _PilotGenerators) else \
+                    [rngs[i] for i in live.tolist()]
                 episode, next_tick = episode[live], next_tick[live]
                 deferred, braking = deferred[live], braking[live]
                 if det is not None:

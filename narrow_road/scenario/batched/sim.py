@@ -424,11 +424,14 @@ class BatchPilot:
         epoch = ask & (changed | ~held_ok | (sc.time - self.last_time >= sc.cfg.grid_step - 1e-9))
         return act, epoch, key
 
-    def commit(self, epoch: np.ndarray, key: np.ndarray, actions: np.ndarray) -> None:
-        self.action[epoch] = actions
-        np.copyto(self.key, key, where=epoch)
-        self.last_time[epoch] = self.scene.time[epoch]
-        self.epochs[epoch] += 1
+    def commit(self, epoch: np.ndarray, key: np.ndarray, actions: np.ndarray, idx: np.ndarray | None = None) -> None:
+        """Hold ``actions`` in the envs of ``epoch`` (``idx``: its indices, if known) from their key."""
+        if idx is None:
+            idx = _nz(epoch)
+        self.action[idx] = actions
+        self.key[:, idx] = key[:, idx]          # (a gather of the deciding envs: not a masked copy of all 13 rows)
+        self.last_time[idx] = self.scene.time[idx]
+        self.epochs[idx] += 1
 
     def decide(self, mask: np.ndarray, rngs) -> tuple[np.ndarray, np.ndarray]:
         """(manoeuvre, epoch) for every env in ``mask`` (others: -1), asking the policy where needed."""
@@ -437,7 +440,7 @@ class BatchPilot:
         if len(idx):
             obs = self.scene.grid_obs(self.side, idx)
             a = self.runner.act(idx, *obs, rngs)
-            self.commit(epoch, key, a)
+            self.commit(epoch, key, a, idx)
             act[idx] = a
         act = np.where(mask, np.where(epoch, self.action, act), -1)
         return act, epoch
