@@ -428,8 +428,9 @@ def utilities(cfg: GridConfig, b, gap, remaining, on_road, can_down) -> np.ndarr
     return u
 
 
-def quantal(u: np.ndarray, temp) -> np.ndarray:
-    """Softmax of utilities ``u`` (B, 3) at temperature ``temp`` (B,) (-inf entries get 0)."""
+def quantal(u: np.ndarray, temp, go_only: bool = False) -> np.ndarray:
+    """Softmax of utilities ``u`` (B, 3) at temperature ``temp`` (B,) (-inf entries get 0); ``go_only``: its GO
+    column alone (the same numbers, without dividing the other two)."""
     inv = 1.0 / np.maximum(np.asarray(temp, float), 1e-6)
     m = np.maximum(np.maximum(u[:, 0], u[:, 1]), u[:, 2])
     # exp((u - m) * inv) / sum, column by column (no per-row broadcasting loop; the same operations)
@@ -440,6 +441,8 @@ def quantal(u: np.ndarray, temp) -> np.ndarray:
     np.exp(d, out=d)
     tot = d[0] + d[1]
     tot += d[2]
+    if go_only:
+        return np.divide(d[GO], tot)
     e = np.empty((len(u), 3))
     for k in range(3):
         np.divide(d[k], tot, out=e[:, k])
@@ -765,7 +768,7 @@ class LevelK(Player):
             u = utilities(cfg, 1 - x[act], f.gap[act], np.where(mine, f.remaining[act], f.o_remaining[act]),
                           np.where(mine, f.on_road[act], f.o_on_road[act]),
                           np.where(mine, f.can_down[act], f.o_can_down[act]))
-            x[act] = quantal(u, temp[act])[:, GO]
+            x[act] = quantal(u, temp[act], go_only=True)
         return x
 
     def _unmixed(self, obs, f):
