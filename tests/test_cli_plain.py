@@ -121,3 +121,27 @@ def test_a_plain_evaluate_fails_in_the_same_line_with_the_same_code():
         lines = err.strip().splitlines()
         assert code == typer_way.exit_code == 2, err
         assert len(lines) == 1 and lines[0].startswith("error:") and lines == typer_way.stderr.strip().splitlines()
+
+
+def test_table_output_into_a_pipe_builds_no_progress_bar():
+    # the bar is transient: off a terminal rich would draw nothing of it, so it is not built (rich.progress and its
+    # refresh thread are ~15 ms of a short call); the tables are all the output
+    r = _run("import sys\nfrom narrow_road.cli import main\n"
+             f"try:\n    main({QUICK!r})\nfinally:\n"
+             "    print('LOADED', sorted(m for m in sys.modules if m.startswith('rich.progress')), file=sys.stderr)")
+    assert r.returncode == 0 and "LOADED []" in r.stderr, r.stderr
+    assert "careful" in r.stdout and "aggressive" in r.stdout and "evaluating" not in r.stdout
+
+
+def test_on_a_terminal_evaluate_draws_its_progress_bar(monkeypatch):
+    from rich.console import Console
+
+    from narrow_road.cli import common
+    from narrow_road.cli import evaluation_run as er
+    out = io.StringIO()
+    monkeypatch.setattr(common, "console", Console(file=out, force_terminal=True, width=200), raising=False)
+    built = []
+    real = er._progress
+    monkeypatch.setattr(er, "_progress", lambda: built.append(1) or real())
+    er.run_evaluate(["careful"], "uniform-random", episodes=30)
+    assert built == [1] and "careful" in out.getvalue()

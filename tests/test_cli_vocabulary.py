@@ -132,6 +132,18 @@ def test_narrow_table_folds_instead_of_cutting_headers():
     assert any("sb3:ppo-narrowroad-social" in j for j in joined)
 
 
+def test_table_cells_are_plain_text():
+    # a cell is printed as it is: no markup ("[/]" in a game id) and no emoji codes (":smile:" in a spec)
+    from rich.console import Console
+
+    from narrow_road.cli.common import table
+    c = Console(width=120, record=True)
+    c.print(table("t [s]", ["id [game]", "value"], [["pop:a:smile:b", "g-[/]-[b]x[/b]"], ["x", 1.234]]))
+    text = c.export_text()
+    for s in ("t [s]", "id [game]", "pop:a:smile:b", "g-[/]-[b]x[/b]", "1.23"):
+        assert s in text, s
+
+
 def test_equilibrium_explains_the_study_notation():
     r = CliRunner().invoke(app, ["equilibrium", "--agent", "careful", "--humans", "aggressive",
                                  "--deviations", "2"], env={"COLUMNS": "200"})

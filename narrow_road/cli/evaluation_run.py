@@ -113,7 +113,9 @@ def run_evaluate(agent: list[str], humans: str = "study", episodes: int = 10000,
 
     try:
         with writer if writer is not None else nullcontext():
-            if json_out:
+            # the bar is transient: rich draws it on a terminal (or in Jupyter) only and leaves nothing in a pipe
+            # or a file, so elsewhere it is not built (rich.progress, its refresh thread: ~15 ms of a short call)
+            if json_out or not (common.console.is_terminal or common.console.is_jupyter):
                 rep = run()
             else:
                 with _progress() as p:
