@@ -23,17 +23,25 @@ def test_one_hot_is_sb3s(nvec):
     rng = np.random.default_rng(len(nvec))
     obs = np.stack([rng.integers(0, n, 64) for n in nvec], axis=1)
     want = preprocess_obs(th.as_tensor(obs), space)
-    for t in (th.as_tensor(obs), th.as_tensor(obs, dtype=th.float32)):   # rollout ints, buffer floats
+    # rollout ints, buffer floats (numpy's one-hot on the CPU), and torch's scatter (what another device
+    # gets; a tensor that requires grad takes it on the CPU too)
+    for t in (th.as_tensor(obs), th.as_tensor(obs, dtype=th.float32),
+              th.as_tensor(obs, dtype=th.float32).requires_grad_()):
         got = p.extract_features(t, lambda x: x)
         assert got.dtype == want.dtype and got.shape == want.shape == (64, sum(nvec))
         assert th.equal(got, want)
+    big = np.concatenate([obs] * 5)                   # more rows than the flat positions kept: they grow
+    assert th.equal(p.extract_features(th.as_tensor(big), lambda x: x), preprocess_obs(th.as_tensor(big), space))
+    assert th.equal(p.extract_features(th.as_tensor(obs[:3]), lambda x: x), want[:3])
 
 
 def test_out_of_range_refused():
     p = _policy(spaces.MultiDiscrete([3, 4]))
     for bad in ([[3, 0]], [[0, -1]], [[2, 4]]):       # each beyond its own entry, not only the whole width
-        with pytest.raises(ValueError, match="outside"):
-            p.extract_features(th.as_tensor(bad), lambda x: x)
+        for t in (th.as_tensor(bad), th.as_tensor(bad, dtype=th.float32),
+                  th.as_tensor(bad, dtype=th.float32).requires_grad_()):
+            with pytest.raises(ValueError, match="outside"):
+                p.extract_features(t, lambda x: x)
 
 
 def test_train_policy_choice():
