@@ -49,7 +49,7 @@ def test_the_batched_drive_imports_neither_highway_env_nor_gymnasium():
     from narrow_road.scenario.road import preset
     sc = BatchedScene(3, preset("passing-place"), "pusher", {})
     sc.seed_envs([0, 1, 2], [0, 7, 123456789])
-    for g, s in zip(sc.np_random, [0, 7, 123456789]):
+    for g, s in zip(sc.env_generators([0, 1, 2]), [0, 7, 123456789]):
         want, _ = seeding.np_random(s)
         assert g.bit_generator.state == want.bit_generator.state and g.random() == want.random()
 
@@ -153,3 +153,27 @@ def test_pilot_generators_made_when_read_are_numpys():
     kept = g.keep([3, 2])
     assert len(kept) == 2 and kept[0] is g.gen[3]
     assert kept[1].random(2).tolist() == np.random.default_rng([99, 1]).random(2).tolist()
+
+
+def test_first_draws_computed_from_the_seeds_are_numpys():
+    """A seeded env's first ``integers(2 ** 63)`` (its driver's seed) is computed from its seed without the
+    generator: the same numbers as numpy's for thousands of seeds of one and two words; an episode that goes
+    on without a new seed draws on from the same generator, as the single env's ``np_random`` does."""
+    import numpy as np
+    from narrow_road.scenario.batched.seeding import first_integers63
+    from narrow_road.scenario.batched.sim import BatchedScene
+    from narrow_road.scenario.road import preset
+    seeds = list(range(2000)) + [2 ** 32 - 1, 2 ** 32, 2 ** 40 + 3, 2 ** 63 + 5, [4, 1]]
+    assert first_integers63(seeds) == [int(np.random.default_rng(s).integers(2 ** 63)) for s in seeds]
+    sc = BatchedScene(3, preset("passing-place"), "pusher", {})
+    sc.reset_envs([0, 1, 2], [5, 6, 7])
+    sc.reset_envs([1, 2], [None, 8])                    # env 1 goes on, env 2 starts seed 8
+    ref = BatchedScene(3, preset("passing-place"), "pusher", {})     # the same through made generators
+    ref.np_random = [np.random.default_rng(s) for s in (5, 6, 7)]
+    ref.reset_envs([0, 1, 2])
+    ref.np_random[2] = np.random.default_rng(8)
+    ref.reset_envs([1, 2])
+    for i in range(3):
+        assert sc.env_generators([i])[0].bit_generator.state == ref.np_random[i].bit_generator.state, i
+        assert sc.rngs[i].bit_generator.state == ref.rngs[i].bit_generator.state, i
+        assert sc.descriptions[i] == ref.descriptions[i]

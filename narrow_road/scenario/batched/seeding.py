@@ -129,4 +129,33 @@ def generators(seeds) -> list[np.random.Generator]:
     return out
 
 
-__all__ = ["generators"]
+_M64, _M128 = (1 << 64) - 1, (1 << 128) - 1
+_PCG_MULT = (0x2360ED051FC65DA4 << 64) | 0x4385DF649FCCF645       # PCG_DEFAULT_MULTIPLIER_128
+
+
+def first_integers63(seeds) -> list[int]:
+    """``int(np.random.default_rng(s).integers(2 ** 63))`` for each seed (a non-negative int or a list of
+    them), without making the generators: PCG64's seeding from the bulk-mixed state words
+    (``pcg64_set_seed``: state 0, ``inc = 2 * initseq + 1``, a step, ``+= initstate``, a step), one step and
+    its XSL-RR output, and ``integers``' bounded draw of [0, 2**63) (Lemire's: the 64-bit draw shifted right
+    by one, never redrawn for that range) - in Python ints, ~3 us a seed instead of ~15 us for a generator and
+    its draw.  ``tests/test_scenario_batched_drive.py`` checks it against numpy for thousands of seeds."""
+    seeds = list(seeds)
+    words = [_words(s) for s in seeds]
+    by_len: dict[int, list[int]] = {}
+    for i, w in enumerate(words):
+        by_len.setdefault(len(w), []).append(i)
+    out: list = [0] * len(seeds)
+    for E, rows in by_len.items():
+        state = _pcg_words(np.array([words[i] for i in rows], _U32).reshape(len(rows), E)).tolist()
+        for i, (w0, w1, w2, w3) in zip(rows, state):
+            inc = ((((w2 << 64) | w3) << 1) | 1) & _M128
+            st = (inc + ((w0 << 64) | w1)) & _M128
+            st = (st * _PCG_MULT + inc) & _M128
+            st = (st * _PCG_MULT + inc) & _M128
+            x, r = ((st >> 64) ^ st) & _M64, st >> 122
+            out[i] = (((x >> r) | (x << ((64 - r) & 63))) & _M64) >> 1
+    return out
+
+
+__all__ = ["generators", "first_integers63"]

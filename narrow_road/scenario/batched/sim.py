@@ -62,7 +62,7 @@ from narrow_road.policy import Observation, Policy, is_batch_independent, shared
 from narrow_road.scenario.controller import BAY, ROAD, TO_BAY, TO_ROAD, ControlParams
 from narrow_road.scenario.drivers import Driver, DriverError, GridDriver, Mixed, TheoryOfMind, make_driver
 from narrow_road.scenario.road import ScenarioConfig
-from narrow_road.scenario.batched.seeding import generators
+from narrow_road.scenario.batched.seeding import first_integers63, generators
 
 try:        # the ufunc np.clip calls, without its Python wrappers (a few microseconds a call, ~20 a step)
     from numpy._core.umath import clip as _clip
@@ -194,6 +194,17 @@ class _ScriptedDescription:
         if self.mixed:
             out["population"] = "mixed"
         return out
+
+
+class _SeededGenerator:
+    """An env's ``np_random`` not made yet: ``np.random.default_rng(seed)`` after ``drawn`` draws of
+    ``integers(2 ** 63)`` (:meth:`BatchedScene.env_generators` makes it when an episode goes on without a
+    new seed)."""
+
+    __slots__ = ("seed", "drawn")
+
+    def __init__(self, seed: int):
+        self.seed, self.drawn = seed, 0
 
 
 class _StepSeconds:
@@ -535,7 +546,7 @@ class BatchedScene:
         self._avail: list = [None, None]         # _reach's memo per side
         self.ab_time = f()
         # generators
-        self.np_random: list[np.random.Generator | None] = [None] * N
+        self.np_random: list = [None] * N        # Generator, _SeededGenerator (not made yet) or None: env_generators
         self.rngs: list[np.random.Generator | None] = [None] * N
         # scripted drivers
         self.kind = np.zeros(N, np.int64)
@@ -570,8 +581,19 @@ class BatchedScene:
                 given.append(int(s))
             elif self.np_random[i] is None:
                 self.np_random[i] = np.random.Generator(np.random.PCG64(np.random.SeedSequence(None)))
-        for i, g in zip(todo, generators(given)):
-            self.np_random[i] = g
+        for i, s in zip(todo, given):       # made when first needed (most episodes only need its first draw)
+            self.np_random[i] = _SeededGenerator(s)
+
+    def env_generators(self, il: list) -> list:
+        """The np_random generators of envs ``il``, made (in bulk) where still a :class:`_SeededGenerator`
+        and moved past the draws it stands for."""
+        todo = [i for i in il if type(self.np_random[i]) is _SeededGenerator]
+        if todo:
+            for i, g in zip(todo, generators([self.np_random[i].seed for i in todo])):
+                for _ in range(self.np_random[i].drawn):
+                    g.integers(2 ** 63)
+                self.np_random[i] = g
+        return [self.np_random[i] for i in il]
 
     def reset_envs(self, idx, seeds=None) -> None:
         """Start new episodes in envs ``idx`` (seeds per env as ``reset(seed=...)``, None: go on)."""
@@ -582,7 +604,20 @@ class BatchedScene:
         cfg, p = self.cfg, self.p
         self._avail = [None, None]
         il = idx.tolist()
-        for i, g in zip(il, generators([int(self.np_random[i].integers(2 ** 63)) for i in il])):
+        # the driver's generator from the env's first (or next) draw: a freshly seeded env's first draw is
+        # computed from its seed (first_integers63: the same number), its generator made only if it goes on
+        draw = [None] * len(il)
+        fresh = [q for q, i in enumerate(il)
+                 if type(self.np_random[i]) is _SeededGenerator and self.np_random[i].drawn == 0]
+        if fresh:
+            for q, v in zip(fresh, first_integers63([self.np_random[il[q]].seed for q in fresh])):
+                draw[q] = v
+                self.np_random[il[q]].drawn = 1
+        if len(fresh) < len(il):
+            rest = [q for q in range(len(il)) if draw[q] is None]
+            for q, g in zip(rest, self.env_generators([il[q] for q in rest])):
+                draw[q] = int(g.integers(2 ** 63))
+        for i, g in zip(il, generators(draw)):
             self.rngs[i] = g
         ego_v = float(self.ego_cruise or cfg.speed_limit)
         self.x[idx] = (cfg.start_x(AGENT), cfg.start_x(HUMAN))
