@@ -125,10 +125,12 @@ def test_a_plain_evaluate_fails_in_the_same_line_with_the_same_code():
 
 def test_table_output_into_a_pipe_builds_no_progress_bar():
     # the bar is transient: off a terminal rich would draw nothing of it, so it is not built (rich.progress and its
-    # refresh thread are ~15 ms of a short call); the tables are all the output
+    # refresh thread are ~15 ms of a short call); the tables are all the output, drawn from plain Text (no emoji
+    # codes: ~5 ms of their import)
     r = _run("import sys\nfrom narrow_road.cli import main\n"
              f"try:\n    main({QUICK!r})\nfinally:\n"
-             "    print('LOADED', sorted(m for m in sys.modules if m.startswith('rich.progress')), file=sys.stderr)")
+             "    print('LOADED', sorted(m for m in sys.modules if m.startswith(('rich.progress', 'rich._emoji_codes'))), "
+             "file=sys.stderr)")
     assert r.returncode == 0 and "LOADED []" in r.stderr, r.stderr
     assert "careful" in r.stdout and "aggressive" in r.stdout and "evaluating" not in r.stdout
 

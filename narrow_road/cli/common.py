@@ -42,15 +42,14 @@ def print_json(obj) -> None:
 
 
 def table(title: str, columns: list[str], rows: list[list]) -> Table:
-    """A rich table of plain text: the headers and title are escaped (a ``[s]`` unit is text, not markup), the
-    cells are rich ``Text`` (a game id ``[/]`` or ``a:smile:b`` prints as it is, and rich parses no markup in
-    them: a third less of the drawing); columns fold onto more lines when the terminal is narrow (never
-    cropped)."""
+    """A rich table of plain text: title, headers and cells are rich ``Text`` (a ``[s]`` unit, a game id ``[/]``
+    or ``a:smile:b`` prints as it is; rich parses no markup and loads no emoji codes: a third less of the
+    drawing); columns fold onto more lines when the terminal is narrow (never cropped)."""
     from rich.table import Table  # rich only when drawing
     from rich.text import Text  # (loaded by rich.table)
-    t = Table(title=escape(str(title)))
+    t = Table(title=Text(str(title), style="table.title"))   # the style rich gives a title it renders itself
     for c in columns:
-        t.add_column(escape(str(c)), overflow="fold")
+        t.add_column(Text(str(c)), overflow="fold")
     for r in rows:
         t.add_row(*[Text(f"{v:.2f}" if isinstance(v, float) else str(v)) for v in r])
     return t
