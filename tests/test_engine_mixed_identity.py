@@ -199,3 +199,28 @@ def test_one_pass_over_every_type_draws_what_the_calls_per_type_draw(pop):
             ref.compact(keep)
             t = t[keep]
     assert len(used) == (0 if len(named(pop)._types) == 1 else 12)
+
+
+@pytest.mark.parametrize("pop", ["mixed", "assertive"])
+def test_a_compaction_keeps_the_fused_arrays_a_rebuild_gives(pop):
+    """Population.compact carries the fused step's arrays (order, eps, blocks, which games play intents, the
+    level-0 and uniform games) row for row: exactly what _fused_order builds afresh for the kept games."""
+    p = named(pop)
+    p.fastpath = False
+    B = 500
+    p.reset(CFG, HUMAN, B, np.random.default_rng(4))
+    rng = np.random.default_rng(9)
+    for _ in range(3):
+        p._fused_order(p.batch)
+        keep = np.flatnonzero(rng.random(p.batch) < 0.5)
+        p.compact(keep)
+        kept = p.__dict__["_fused"][2]
+        p.__dict__.pop("_fused")
+        fresh = p._fused_order(p.batch)
+        for x, y in zip(kept, fresh):
+            if isinstance(x, list):          # the blocks: (player, start, end)
+                assert [(id(pl), a, b) for pl, a, b in x] == [(id(pl), a, b) for pl, a, b in y]
+            elif x is None or y is None:
+                assert x is None and y is None
+            else:
+                assert x.dtype == y.dtype and np.array_equal(x, y)

@@ -430,6 +430,7 @@ class Population(Policy):
         keep = np.asarray(keep)
         new_pos = np.full(self.batch, -1, dtype=np.int64)
         new_pos[keep] = np.arange(len(keep))
+        fused = self._fused_order(self.batch) if "_fused" in self.__dict__ else None
         for t, idx in self._idx.items():
             kept = new_pos[idx] >= 0
             self._players[t].compact(np.flatnonzero(kept))
@@ -437,6 +438,28 @@ class Population(Policy):
         self.component = self.component[keep]
         self.type_index = self.type_index[keep]
         self.batch = len(keep)
+        if fused is not None:    # the fused step's arrays, kept row for row (what _fused_order would rebuild)
+            self._keep_fused(fused, new_pos)
+
+    def _keep_fused(self, fused, new_pos) -> None:
+        order, e, ome, blocks, intents, r0, l0, uni = fused
+        pos = new_pos[order]
+        kf = pos >= 0                                # the kept games, in the fused order
+        at = np.cumsum(kf) - 1                       # old position in the fused order -> new one
+        ends = np.cumsum(kf)
+        kept_blocks = []
+        for pl, lo, hi in blocks:
+            a, b = (int(ends[lo - 1]) if lo else 0), int(ends[hi - 1])
+            if b > a:
+                kept_blocks.append((pl, a, b))
+        if intents is not None:
+            intents = intents[kf]
+            intents = None if intents.all() else intents
+        k0, ku = kf[r0], kf[uni]
+        out = (pos[kf], e[kf], ome[kf], kept_blocks, intents, at[r0[k0]], l0[k0], at[uni[ku]])
+        players = [self._players[t] for t in self._idx]
+        self.__dict__["_fused"] = (list(self._idx.values()), [pl.p["eps"] if pl.MIXES else None for pl in players],
+                                   out)
 
     def action_probs(self, obs: Observation) -> np.ndarray:
         one = self._one
