@@ -34,8 +34,16 @@ Evaluation at scale (issue 10, section 3), each beside the old way in the same r
     numbers (the chain plays the general loop's games);
 (g) the chunked engine, careful vs the default humans ``study`` (the chain's typed path), 1e6 and
     ``--stream-episodes`` episodes in fresh processes: rate, peak RSS and the RSS after every chunk.
+(h) ``--against CHECKOUT``: only (b)'s ours, this checkout beside another one (e.g. ``git worktree add --detach
+    ../old main``), each side in fresh processes that alternate (``--runs`` turns, the order flipped every turn),
+    episodes per CPU-second of each process's own runs; it prints both sides, the median and the spread of the
+    per-turn ratios, and the load.  Both sides play the same seeds: their mean agent scores must be equal.
+    Measured 2026-12-17 (helper mixed5, 2 shared cores, three other helpers at work, load 2.5-4.6): this
+    checkout's fused population step against a2c58c0, 12 turns of 10 x 10,000 episodes: ours 73-105k (median 92k),
+    a2c58c0 64-98k (median 83k) episodes/CPU-s, per-turn ratio 0.96-1.32 (median 1.12); 8 turns earlier the same
+    day: 1.04-1.38 (median 1.21).
 Run: ``.venv/bin/python scripts/bench_evaluate.py [--episodes N] [--quick] [--scale-only] [--study-only]
-[--old REF] [--json [PATH]]``.  Pins itself to one core.  ``--json`` writes the rows (ids ``evaluate.*``, see
+[--old REF] [--against CHECKOUT] [--json [PATH]]``.  Pins itself to one core.  ``--json`` writes the rows (ids ``evaluate.*``, see
 ``scripts/benchjson.py``); ``--quick`` is 20,000 episodes in (a)/(b), 1e5 in (c), (d) and (f), 1e7 in (e)/(g).
 """
 from __future__ import annotations
@@ -148,12 +156,16 @@ def main():
     ap.add_argument("--study-only", action="store_true", help="only (f), evaluate vs study, old beside new")
     ap.add_argument("--old", default=None, help="git REF of the old side of (f)")
     ap.add_argument("--runs", type=int, default=1, help="runs of each side in (f)")
+    ap.add_argument("--against", default=None, metavar="CHECKOUT",
+                    help="only (b)'s ours: this checkout beside CHECKOUT (another tree of the package), fresh processes")
     ap.add_argument("--child", nargs=3, help=argparse.SUPPRESS)
     benchjson.add_arguments(ap, quick=False)
     args = ap.parse_args()
     if args.child:
         return _child(*args.child)
     pin = _one_core()
+    if args.against:
+        return against_rows(args, pin)
     if args.study_only:
         return study_rows(args)
     if args.scale_only:
@@ -239,6 +251,16 @@ def _child(mode: str, episodes: str, chunk: str):
     E, C = int(episodes), int(chunk)
     if mode == "stream-study":
         return _child_study(cfg, E, C)
+    if mode == "mixed":           # (h): C runs of (b)'s ours; episodes per CPU-second and the mean agent score
+        from narrow_road.registry import make_humans
+        agent, _, _ = _setup(cfg)
+        mixed = make_humans("mixed", cfg)
+        run_episodes(cfg, agent, mixed, 1000, seed=0, record=False)
+        t0 = time.process_time()
+        for _ in range(C):
+            r = run_episodes(cfg, agent, mixed, E, seed=1, record=False)
+        print(f"{C * E / (time.process_time() - t0):.1f} {r.summary.agent_score.mean!r}")
+        return
     agent, model, _ = _setup(cfg)
     run_episodes(cfg, agent, model, 1000, 0, record=False)          # tabulate / chain tables outside the timing
     t0 = time.process_time()
@@ -290,6 +312,42 @@ def _child_study(cfg, E: int, C: int):
     t = time.process_time() - t0
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"{E} {t:.3f} {peak:.1f} {r.summary.agent_score.mean:.6f} {rates[0]:.1f} {min(rss):.1f} {max(rss):.1f}")
+
+
+def against_rows(args, pin: str):
+    """(h): (b)'s ours in this checkout and in ``args.against``, alternating fresh processes."""
+    import statistics
+    import subprocess
+    import sys
+    from pathlib import Path
+    here, there = Path(__file__).resolve().parents[1], Path(args.against).resolve()
+    if not (there / "narrow_road").is_dir():
+        raise SystemExit(f"--against {there}: no narrow_road package there")
+    E, turns = (10_000, max(2, args.runs))
+    reps = 3 if args.quick else 10
+    env = dict(os.environ)
+    from narrow_road.data.study import ENV_VAR, default_export_path
+    export = default_export_path()
+    if export is not None:
+        env[ENV_VAR] = str(export)
+    got = {"ours": [], "theirs": []}
+    means = {}
+    for turn in range(turns):
+        sides = [("ours", here), ("theirs", there)]
+        for side, tree in (sides if turn % 2 == 0 else sides[::-1]):
+            out = subprocess.run([sys.executable, __file__, "--child", "mixed", str(E), str(reps)], check=True,
+                                 capture_output=True, text=True, cwd=tree, env=dict(env, PYTHONPATH=str(tree)))
+            rate, mean = out.stdout.split()[-2:]
+            got[side].append(float(rate))
+            means[side] = mean
+    ratios = [a / b for a, b in zip(got["ours"], got["theirs"])]
+    mo, mt = statistics.median(got["ours"]), statistics.median(got["theirs"])
+    print(f"bench_evaluate --against: (b) table vs mixed, {E:,} episodes x {reps} per process, {turns} turns "
+          f"alternating; episodes per CPU-second; {pin}; load {os.getloadavg()[0]:.1f}")
+    print(f"  ours   ({here}): {min(got['ours']):,.0f}-{max(got['ours']):,.0f}, median {mo:,.0f}")
+    print(f"  theirs ({there}): {min(got['theirs']):,.0f}-{max(got['theirs']):,.0f}, median {mt:,.0f}")
+    print(f"  ratio per turn {min(ratios):.2f}-{max(ratios):.2f}, median {statistics.median(ratios):.2f}; mean agent "
+          f"score {'equal' if means['ours'] == means['theirs'] else 'DIFFERS'} ({means['ours']} / {means['theirs']})")
 
 
 def _run_child(mode, episodes, chunk=1_000_000):
