@@ -3,8 +3,10 @@
 A :class:`Population` is a :class:`narrow_road.policy.Policy`.  At :meth:`Population.reset` every game
 of the batch draws one participant from the ``rng``: a *component* by its mixture weight, then the
 component's parameters from its distributions (see :func:`narrow_road.humans.players.sample_param`).
-``act`` dispatches each player type's vectorised ``act`` on the games it plays (one numpy call per type,
-no per-game Python loop); ``action_probs`` gives the drawn participant's exact move probabilities.
+``act`` plays every type's games at once (:meth:`Population._act_fused`: the facts of the games' velocity
+states gathered once, each type's intents on its rows of them, one mix and one inverse-CDF draw for the whole
+batch - the same numbers and draws as each type's own vectorised ``act``, tested; no per-game Python loop);
+``action_probs`` gives the drawn participant's exact move probabilities.
 
 A population is serialisable as JSON (:meth:`Population.to_spec` / :meth:`Population.from_spec`)::
 
