@@ -177,3 +177,16 @@ def test_first_draws_computed_from_the_seeds_are_numpys():
         assert sc.env_generators([i])[0].bit_generator.state == ref.np_random[i].bit_generator.state, i
         assert sc.rngs[i].bit_generator.state == ref.rngs[i].bit_generator.state, i
         assert sc.descriptions[i] == ref.descriptions[i]
+
+
+def test_drive_leaves_the_garbage_collector_as_it_found_it():
+    import gc
+    assert gc.isenabled()
+    try:
+        rows = drive_batched("careful", "pusher", "passing-place", [3], details=False)
+        assert gc.isenabled() and len(rows) == 1
+        gc.disable()
+        drive_batched("careful", "pusher", "passing-place", [3], details=False)
+        assert not gc.isenabled()
+    finally:
+        gc.enable()

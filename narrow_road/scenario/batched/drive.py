@@ -24,6 +24,7 @@ start-up): vs mixed 5.73 -> 4.50 (median; system time 0.64 -> 0.13 s) by :func:`
 """
 from __future__ import annotations
 
+import gc
 import math
 import sys
 
@@ -133,6 +134,19 @@ def drive_batched(agent, driver: str, preset_name: str = "passing-place", seeds=
     if E == 0:
         return []
     keep_heap()
+    # no cyclic garbage collection while the rows, generators and descriptions pile up (~300 collections,
+    # ~0.13 s of 10,000 episodes vs mixed, finding nothing: none of them is in a cycle); restored after
+    was_on = gc.isenabled()
+    gc.disable()
+    try:
+        return _drive(agent, driver, preset_name, seeds, driver_params, scenario, chunk, progress, details)
+    finally:
+        if was_on:
+            gc.enable()
+
+
+def _drive(agent, driver, preset_name, seeds, driver_params, scenario, chunk, progress, details) -> list[dict]:
+    E = len(seeds)
     W = max(1, min(int(chunk), E))
     config = {"preset": preset_name, "driver": driver, "driver_params": driver_params or {}, "scenario": scenario or {}}
     sc, ref = scene_from_config(W, config, reference=False)     # no highway-env
