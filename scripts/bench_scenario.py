@@ -434,6 +434,11 @@ def drive_vs_baseline(args) -> None:
         if got is None:
             return
         base, sha = got
+        # both packages byte-compiled first: with PYTHONDONTWRITEBYTECODE set (as on this machine) a tree
+        # without .pyc files compiles its sources in every fresh process (~0.6 s), which is not the code's speed
+        for tree in (ROOT, base):
+            subprocess.run([sys.executable, "-m", "compileall", "-q", str(tree / "narrow_road")], check=True,
+                           capture_output=True)
         cases = [(f"drive.{d.replace(':', '-')}", f"drive careful vs {d}", 1,
                   ["drive", "--episodes", str(N), "--json", "--humans", d]) for d in DRIVE_DRIVERS]
         cases.append(("fidelity", "fidelity careful x pusher, yielder (2 pairs)", 2,
