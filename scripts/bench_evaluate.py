@@ -35,13 +35,15 @@ Evaluation at scale (issue 10, section 3), each beside the old way in the same r
 (g) the chunked engine, careful vs the default humans ``study`` (the chain's typed path), 1e6 and
     ``--stream-episodes`` episodes in fresh processes: rate, peak RSS and the RSS after every chunk.
 (h) ``--against CHECKOUT``: only (b)'s ours, this checkout beside another one (e.g. ``git worktree add --detach
-    ../old main``), each side in fresh processes that alternate (``--runs`` turns, the order flipped every turn),
-    episodes per CPU-second of each process's own runs; it prints both sides, the median and the spread of the
-    per-turn ratios, and the load.  Both sides play the same seeds: their mean agent scores must be equal.
-    Measured 2026-12-17 (helper mixed5, 2 shared cores, three other helpers at work, load 2.5-4.6): this
-    checkout's fused population step against a2c58c0, 12 turns of 10 x 10,000 episodes: ours 73-105k (median 92k),
-    a2c58c0 64-98k (median 83k) episodes/CPU-s, per-turn ratio 0.96-1.32 (median 1.12); 8 turns earlier the same
-    day: 1.04-1.38 (median 1.21).
+    ../old main``), both trees' packages loaded in this one process (each side's ``narrow_road.*`` modules swapped
+    into ``sys.modules`` for its runs) and run after run, alternating with the order flipped every turn (10 x
+    ``--runs`` runs a side, 2 x with ``--quick``), so a change of machine speed lands on both; CPU seconds of each
+    10,000-episode run; it prints both sides, the per-run ratio's median and p10-p90, the total, the load, and
+    checks that both sides gave the same mean agent scores (the same seeds).
+    Measured 2026-12-17 (helper mixed5, 2 shared cores, three other helpers at work): this checkout's fused
+    population step against a2c58c0, 60 runs a side at load 5.3: ours 65-112k (median 79k), a2c58c0 55-109k
+    (median 70k) episodes/CPU-s, per-run ratio median 1.13 (p10 0.97, p90 1.27), total 1.11.  Fresh processes
+    alternating instead (12 turns of 10 runs, load 2.5-4.6): per-turn ratio 0.96-1.32, median 1.12.
 Run: ``.venv/bin/python scripts/bench_evaluate.py [--episodes N] [--quick] [--scale-only] [--study-only]
 [--old REF] [--against CHECKOUT] [--json [PATH]]``.  Pins itself to one core.  ``--json`` writes the rows (ids ``evaluate.*``, see
 ``scripts/benchjson.py``); ``--quick`` is 20,000 episodes in (a)/(b), 1e5 in (c), (d) and (f), 1e7 in (e)/(g).
@@ -251,16 +253,6 @@ def _child(mode: str, episodes: str, chunk: str):
     E, C = int(episodes), int(chunk)
     if mode == "stream-study":
         return _child_study(cfg, E, C)
-    if mode == "mixed":           # (h): C runs of (b)'s ours; episodes per CPU-second and the mean agent score
-        from narrow_road.registry import make_humans
-        agent, _, _ = _setup(cfg)
-        mixed = make_humans("mixed", cfg)
-        run_episodes(cfg, agent, mixed, 1000, seed=0, record=False)
-        t0 = time.process_time()
-        for _ in range(C):
-            r = run_episodes(cfg, agent, mixed, E, seed=1, record=False)
-        print(f"{C * E / (time.process_time() - t0):.1f} {r.summary.agent_score.mean!r}")
-        return
     agent, model, _ = _setup(cfg)
     run_episodes(cfg, agent, model, 1000, 0, record=False)          # tabulate / chain tables outside the timing
     t0 = time.process_time()
@@ -314,40 +306,63 @@ def _child_study(cfg, E: int, C: int):
     print(f"{E} {t:.3f} {peak:.1f} {r.summary.agent_score.mean:.6f} {rates[0]:.1f} {min(rss):.1f} {max(rss):.1f}")
 
 
+def _load_tree(tree):
+    """This package as it is in ``tree``, loaded beside any other tree's: its ``narrow_road.*`` modules (taken out
+    of ``sys.modules`` again) and a function running (b)'s ours there (seed -> mean agent score)."""
+    import sys
+    for k in [k for k in sys.modules if k == "narrow_road" or k.startswith("narrow_road.")]:
+        del sys.modules[k]
+    sys.path.insert(0, str(tree))
+    try:
+        from narrow_road.experiments.engine import run_episodes
+        from narrow_road.grid.rules import GridConfig
+        from narrow_road.registry import make_humans
+        cfg = GridConfig()
+        agent, _, _ = _setup(cfg)
+        mixed = make_humans("mixed", cfg)
+        run_episodes(cfg, agent, mixed, 1000, seed=0, record=False)      # tables built outside the timing
+        mods = {k: v for k, v in sys.modules.items() if k == "narrow_road" or k.startswith("narrow_road.")}
+    finally:
+        sys.path.remove(str(tree))
+    if not mods["narrow_road"].__file__.startswith(str(tree)):
+        raise SystemExit(f"--against: {tree} did not load its own narrow_road ({mods['narrow_road'].__file__})")
+    return mods, (lambda seed: run_episodes(cfg, agent, mixed, 10_000, seed=seed, record=False).summary.agent_score.mean)
+
+
 def against_rows(args, pin: str):
-    """(h): (b)'s ours in this checkout and in ``args.against``, alternating fresh processes."""
+    """(h): (b)'s ours in this checkout and in ``args.against``, both loaded in this process, run after run."""
     import statistics
-    import subprocess
     import sys
     from pathlib import Path
     here, there = Path(__file__).resolve().parents[1], Path(args.against).resolve()
     if not (there / "narrow_road").is_dir():
         raise SystemExit(f"--against {there}: no narrow_road package there")
-    E, turns = (10_000, max(2, args.runs))
-    reps = 3 if args.quick else 10
-    env = dict(os.environ)
-    from narrow_road.data.study import ENV_VAR, default_export_path
-    export = default_export_path()
-    if export is not None:
-        env[ENV_VAR] = str(export)
-    got = {"ours": [], "theirs": []}
-    means = {}
-    for turn in range(turns):
-        sides = [("ours", here), ("theirs", there)]
-        for side, tree in (sides if turn % 2 == 0 else sides[::-1]):
-            out = subprocess.run([sys.executable, __file__, "--child", "mixed", str(E), str(reps)], check=True,
-                                 capture_output=True, text=True, cwd=tree, env=dict(env, PYTHONPATH=str(tree)))
-            rate, mean = out.stdout.split()[-2:]
-            got[side].append(float(rate))
-            means[side] = mean
-    ratios = [a / b for a, b in zip(got["ours"], got["theirs"])]
-    mo, mt = statistics.median(got["ours"]), statistics.median(got["theirs"])
-    print(f"bench_evaluate --against: (b) table vs mixed, {E:,} episodes x {reps} per process, {turns} turns "
-          f"alternating; episodes per CPU-second; {pin}; load {os.getloadavg()[0]:.1f}")
-    print(f"  ours   ({here}): {min(got['ours']):,.0f}-{max(got['ours']):,.0f}, median {mo:,.0f}")
-    print(f"  theirs ({there}): {min(got['theirs']):,.0f}-{max(got['theirs']):,.0f}, median {mt:,.0f}")
-    print(f"  ratio per turn {min(ratios):.2f}-{max(ratios):.2f}, median {statistics.median(ratios):.2f}; mean agent "
-          f"score {'equal' if means['ours'] == means['theirs'] else 'DIFFERS'} ({means['ours']} / {means['theirs']})")
+    sides = {"ours": _load_tree(here), "theirs": _load_tree(there)}
+
+    def use(side):      # each side's functions see their own modules (their function-level imports too)
+        for k in [k for k in sys.modules if k == "narrow_road" or k.startswith("narrow_road.")]:
+            del sys.modules[k]
+        sys.modules.update(sides[side][0])
+    runs = max(4, 10 * args.runs) if not args.quick else max(4, 2 * args.runs)
+    cpu, means = {"ours": [], "theirs": []}, {}
+    for r in range(runs):
+        for side in (("ours", "theirs") if r % 2 == 0 else ("theirs", "ours")):
+            use(side)
+            c0 = time.process_time()
+            means.setdefault(side, []).append(sides[side][1](1 + r % 3))
+            cpu[side].append(time.process_time() - c0)
+    use("ours")
+    ratios = [t / o for o, t in zip(cpu["ours"], cpu["theirs"])]
+    rate = {k: [10_000 / x for x in v] for k, v in cpu.items()}
+    q = statistics.quantiles(ratios, n=10)
+    print(f"bench_evaluate --against: (b) table vs mixed, 10,000 episodes a run, {runs} runs a side in this process, "
+          f"alternating (the order flipped every turn); episodes per CPU-second; {pin}; load {os.getloadavg()[0]:.1f}")
+    for side, tree in (("ours", here), ("theirs", there)):
+        v = rate[side]
+        print(f"  {side:6s} ({tree}): {min(v):,.0f}-{max(v):,.0f}, median {statistics.median(v):,.0f}")
+    print(f"  ratio ours / theirs per run: median {statistics.median(ratios):.3f} (p10 {q[0]:.3f}, p90 {q[-1]:.3f}), "
+          f"total CPU {sum(cpu['theirs']) / sum(cpu['ours']):.3f}; mean agent scores "
+          f"{'equal' if means['ours'] == means['theirs'] else 'DIFFER'}")
 
 
 def _run_child(mode, episodes, chunk=1_000_000):
