@@ -88,6 +88,21 @@ decision env 2.2-2.9k decisions/s; ``--against`` 634b9ac in fresh children (3 tu
 shared, 40 alternating blocks) against 043c669 (main just before frames3's commits): the decision env 1.16x
 per CPU-second (median block 1.16x, load 2.6), one env 1.08-1.11x (load 2.4).
 
+Stop 15 (helper ppo5), the PPO rows interleaved (see above), 50,000 steps, 4 envs, ``--no-replay``, 3 runs each:
+at e1e64ee (15:11-15:23 UTC, load 2.3-3.1) PPO 1.58-1.79x CartPole's wall (CPU 1.70-1.79x), MaskablePPO 1.65-2.02x
+(CPU 1.87-1.98x); at b4264aa (the numpy one-hot; 15:38-15:54, load 2.0-7.0, the other helpers busy) PPO
+1.74-1.87x wall (CPU 1.76-1.77x), MaskablePPO 1.87-2.20x wall (CPU 1.90-1.98x).  CartPole 29.9-37.4 s CPU; our
+env 39% / 37% of our CPU (about 0.69x CartPole's whole run), PPO's own part 1.03-1.08x / 1.18-1.24x CartPole's
+whole run (CartPole's own part 0.88x).  In turns the CPU ratios spread 0.01-0.11 over 3 runs (wall 0.13-0.37,
+the load moving); stop 14's five runs one after the other spread 0.46 (PPO) and 0.88 (MaskablePPO) in wall.  Where our side's time goes (cProfile per model, the models in turns in
+one process, 10k steps): beyond CartPole's run it is the env (``_road_frames`` and the rest of
+``manoeuvre_step``'s chain, pure Python: what frames4 / driver4 found near its limit); PPO's own extra is the
+one-hot (halved by the numpy one-hot: 69 -> 29 us per rollout forward), the wider first layer and the
+4-way categorical (the spaces themselves), and ~3% of steps that end in a truncation (SB3's extra value
+forward, its semantics).  ``--against`` e1e64ee's parent (a2c58c0's one-hot), 10,000 steps x 2, fresh children,
+load 3.2-7.3: PPO's CPU 0.93-0.98x, MaskablePPO's 0.89-0.93x - but the unchanged env's CPU read 0.89-0.99x in
+the same children, so the one-hot's gain (~1-2% expected from its timing) is within the children's noise.
+
 Both envs step with a fixed action (NarrowRoad: advance - the oncoming pusher still runs its driver
 model; two-way-v0: IDLE) and reset on episode end; the ratio is NarrowRoad steps/s over two-way-v0's.
 A cProfile run of NarrowRoad's step prints one line of what dominates the remaining cost (own time
