@@ -443,7 +443,18 @@ def drive_vs_baseline(args) -> None:
     fidelity per pair 3.8-4.0 (4.9-6.5, 1.29x: it already ran 4,096 episodes at a time without the trace).
     Start-up is about 1.3-1.9 s of each (numpy, the study model; with PYTHONDONTWRITEBYTECODE set, as on
     this machine, ~0.6 s of it is compiling the sources; vs grid:study ~0.5 s is building the study humans'
-    tables for the passing-place board, which are shipped for the study's own board only)."""
+    tables for the passing-place board, which are shipped for the study's own board only).
+
+    Since 2026-12-17 15:50 both packages are byte-compiled before the runs (before, the exported baseline
+    compiled its sources in every process: ~0.6 s charged to the old side, so older ratios are ~0.6 s kinder
+    to this tree).  Measured 15:50-16:00 UTC, f149d9b vs d41a375, 2 alternating runs, load 5.0-11.3 (three
+    sessions' benches at once on 2 cores: absolute seconds are high), CPU s per pair, min-max, ratio of the
+    best runs: careful vs grid:study 6.6-7.1 (old 27.6-27.9, 4.17x), mixed 5.5-6.0 (17.0-17.7, 3.08x),
+    pusher 4.5-4.7 (11.1-12.1, 2.49x), yielder 5.0-5.2 (14.9, 2.98x), fidelity 4.2-4.4 per pair (6.7-7.8,
+    1.60x).  Against a2c58c0 (the session's start, both compiled), 15:57-16:00 at load 2.9-4.3: grid:study
+    6.3-7.1 vs 7.0-7.7 (1.11x), mixed 5.5 vs 6.4-7.3 (1.16x), pusher 4.6-5.0 vs 5.7-5.9 (1.26x), yielder
+    5.1-5.7 vs 6.9-7.0 (1.36x), fidelity 4.2-4.9 vs 4.2-5.7 (0.98x: its grid games had already raised
+    glibc's mmap threshold, so keep_heap gives it nothing)."""
     N = args.drive_vs_old_episodes
     with _baseline_tree(args.drive_baseline, "drive old vs new") as got:
         if got is None:

@@ -19,8 +19,16 @@ start-up included): careful vs grid:study 17.9 -> 4.9 s, mixed 10.6 -> 4.5, push
 ten (a step's fixed cost is ~1,500 numpy calls: 95 steps instead of ten chunks x 95), no long tail (the
 batch shrinks), no deep copy of the study humans per env, the scripted drivers' and the generators' resets
 in bulk, no per-step trace unless ``--out`` asks for it.
-Then (drive5, 2026-12-17, beside a2c58c0 in one run, load 3.1, 3 alternating runs, CPU s per pair with
-start-up): vs mixed 5.73 -> 4.50 (median; system time 0.64 -> 0.13 s) by :func:`keep_heap` alone.
+Then (2026-12-17 afternoon): :func:`keep_heap` (glibc keeps the 160 KB temporaries in its heap: vs mixed
+5.73 -> 4.50 CPU s median beside a2c58c0, 3 alternating runs at load 3.1; system time 0.64 -> 0.13 s), the
+batch shrinking at 3/4 instead of 1/2, the pilots' generators of an agent that never draws made only if
+read, a seeded env's first draw computed from its seed (:func:`~.seeding.first_integers63`), no cyclic
+garbage collection during the run: beside a2c58c0 (both byte-compiled, load 2.9-4.3) grid:study 1.11x,
+mixed 1.16x, pusher 1.26x, yielder 1.36x per CPU-s (``bench_scenario.py --drive-only``'s docstring).
+A wider batch is still the faster one: 10,000 episodes vs mixed (in-process, no start-up) in one batch
+3.9-4.4 CPU s, streamed through 8,192 / 4,096 / 2,048 envs 4.7 / 5.1 / 6.5 (before keep_heap: one batch 5.4,
+1,024 / 512 envs 11.8 / 17.2): a step's ~1,500 numpy calls cost ~6-8 ms whatever the width, and beyond
+that ~8.6 us per env and step.
 """
 from __future__ import annotations
 
