@@ -26,6 +26,14 @@ def _run(code: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env)
 
 
+def _run_main(argv: list[str], loaded: str) -> subprocess.CompletedProcess:
+    """``main(argv)`` in a fresh process; its stderr ends with ``LOADED [...]``: the modules of ``sys.modules``
+    for which the expression ``loaded`` (in ``m``) holds, when main returned or raised."""
+    return _run("import sys\nfrom narrow_road.cli import main\n"
+                f"try:\n    main({argv!r})\nfinally:\n"
+                f"    print('LOADED', sorted(m for m in sys.modules if {loaded}), file=sys.stderr)")
+
+
 def test_the_plain_options_are_the_typer_commands():
     from typer.main import get_command
     cmd = get_command(app).get_command(None, "evaluate")
@@ -84,10 +92,7 @@ def _plain(args):
 
 
 def test_a_plain_evaluate_loads_no_typer():
-    r = _run("import sys\nfrom narrow_road.cli import main\n"
-             f"try:\n    main({QUICK + ['--json']!r})\nfinally:\n"
-             "    print('LOADED', sorted(m for m in sys.modules if m.split('.')[0] in ('typer', 'click', 'rich')), "
-             "file=sys.stderr)")
+    r = _run_main(QUICK + ["--json"], "m.split('.')[0] in ('typer', 'click', 'rich')")
     assert r.returncode == 0 and "LOADED []" in r.stderr, r.stderr
     assert [s["agent"] for s in json.loads(r.stdout)["summaries"]] == ["careful", "aggressive"]
 
@@ -98,9 +103,7 @@ def test_evaluate_against_study_loads_no_fitting_code_and_no_dataset_writer():
     unused = ["narrow_road.humans." + m for m in ("bc", "calibrate", "populations", "players", "laplace", "recipe",
                                                   "recipe_registry", "study_recipes", "lapse", "random_effects")]
     unused += ["narrow_road.data.io", "narrow_road.data.study"]
-    r = _run("import sys\nfrom narrow_road.cli import main\n"
-             "try:\n    main(['evaluate', '--agent', 'careful', '--episodes', '20', '--json'])\nfinally:\n"
-             f"    print('LOADED', sorted(m for m in sys.modules if m in {unused!r}), file=sys.stderr)")
+    r = _run_main(["evaluate", "--agent", "careful", "--episodes", "20", "--json"], f"m in {unused!r}")
     assert r.returncode == 0 and "LOADED []" in r.stderr, r.stderr
     assert json.loads(r.stdout)["summaries"][0]["humans"] == "study"
 
@@ -127,10 +130,7 @@ def test_table_output_into_a_pipe_builds_no_progress_bar():
     # the bar is transient: off a terminal rich would draw nothing of it, so it is not built (rich.progress and its
     # refresh thread are ~15 ms of a short call); the tables are all the output, drawn from plain Text (no emoji
     # codes: ~5 ms of their import)
-    r = _run("import sys\nfrom narrow_road.cli import main\n"
-             f"try:\n    main({QUICK!r})\nfinally:\n"
-             "    print('LOADED', sorted(m for m in sys.modules if m.startswith(('rich.progress', 'rich._emoji_codes'))), "
-             "file=sys.stderr)")
+    r = _run_main(QUICK, "m.startswith(('rich.progress', 'rich._emoji_codes'))")
     assert r.returncode == 0 and "LOADED []" in r.stderr, r.stderr
     assert "careful" in r.stdout and "aggressive" in r.stdout and "evaluating" not in r.stdout
 
