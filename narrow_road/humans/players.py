@@ -428,6 +428,12 @@ def utilities(cfg: GridConfig, b, gap, remaining, on_road, can_down) -> np.ndarr
     return u
 
 
+def level0(l0, go, legal_uniform):
+    """A level-0 player's move probabilities: ``l0 * go + (1 - l0) * legal_uniform`` (``l0`` its chance of
+    going, broadcast against the rows ``go`` and ``legal_uniform``)."""
+    return l0 * go + (1 - l0) * legal_uniform
+
+
 def quantal(u: np.ndarray, temp, go_only: bool = False) -> np.ndarray:
     """Softmax of utilities ``u`` (B, 3) at temperature ``temp`` (B,) (-inf entries get 0); ``go_only``: its GO
     column alone (the same numbers, without dividing the other two)."""
@@ -791,9 +797,9 @@ class LevelK(Player):
             if kmax >= 1:
                 # strategic levels off the conflict just go; in it they quantal-best-respond
                 lev0 = k < 1
-                p = np.where(lev0[:, None], l0 * go + (1 - l0) * f.legal_uniform, go) if lev0.any() else go
+                p = np.where(lev0[:, None], level0(l0, go, f.legal_uniform), go) if lev0.any() else go
             else:
-                p = l0 * go + (1 - l0) * f.legal_uniform
+                p = level0(l0, go, f.legal_uniform)
         if len(strat):
             p[strat] = self._strategic(obs, f, k, strat)
         return p
@@ -825,7 +831,7 @@ class LevelK(Player):
         r0 = np.flatnonzero(k < 1)
         if len(r0):               # level 0: l0 * go + (1 - l0) * legal_uniform
             l0r = self.p["l0_go"].take(r0)[:, None]
-            out[r0] = l0r * out.take(r0, axis=0) + (1 - l0r) * tab["legal_uniform"].take(j.take(r0), axis=0)
+            out[r0] = level0(l0r, out.take(r0, axis=0), tab["legal_uniform"].take(j.take(r0), axis=0))
         if len(strat):
             out[strat] = self._strategic(obs, f, k, strat)
 

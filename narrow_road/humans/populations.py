@@ -58,7 +58,7 @@ from narrow_road.files import write_atomic
 from narrow_road.humans.players import (ONE_GAME, TYPES, NotFast, Param, PlayerSpecError, dist_mean,
                                              make_player, one_features, sample_param)
 from narrow_road.humans.players import (FUSED_TYPES, LevelK, TabFeatures, Uniform, _Ctx, intents_to_actions,
-                                        mix_and_draw, state_tables)
+                                        level0, mix_and_draw, state_tables)
 from narrow_road.data import safejson
 from narrow_road.grid.rules import AGENT, GridConfig
 from narrow_road.grid.states import decode_index, velocity_index_fast
@@ -579,7 +579,7 @@ class Population(Policy):
                     ip[a:b] = pl._fused_intents(ctx, f.rows(a, b), rows[a:b] - lo)
             q[rows] = intents_to_actions(ip, f.on_road, f.can_down, f.can_advance)
         if len(r0):         # level 0: l0 * go + (1 - l0) * legal_uniform
-            q[r0] = l0 * q.take(r0, axis=0) + (1 - l0) * lu.take(r0, axis=0)
+            q[r0] = level0(l0, q.take(r0, axis=0), lu.take(r0, axis=0))
         if len(uni):
             q[uni] = lu.take(uni, axis=0)
         d = mix_and_draw(q.T, eps, ome, lu.T, rng)

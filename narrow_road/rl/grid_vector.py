@@ -910,11 +910,10 @@ class GridRoadVectorEnv(GridVectorBase):
         """:func:`narrow_road.rl.grid_kernel.table_step` and its wait tables - per (last step of the cap,
         compact state, human's move) the move's next state, score changes, reward and outcome code, from
         :meth:`_wait_rows` - for a stochastic table human or an ensemble (the default study) on the lean
-        step with cell observations, when numba
-        is installed; else None (the numpy step).  The kernel tops no block up: the step first refills every
-        block with less than half left, which leaves each game more uniforms than a step and its wait can
-        take (``max_steps + 1``) when half a block holds that many - else (tiny blocks) :meth:`step` takes the
-        numpy step."""
+        step with cell observations, when numba is installed; else None (the numpy step).  The kernel tops
+        no block up: the step first refills every block with less than half left, which leaves each game
+        more uniforms than a step and its wait can take (``max_steps + 1``) when half a block holds that
+        many - else (tiny blocks) :meth:`step` takes the numpy step."""
         tb = self._lean
         if not (self.KERNEL and tb is not None and self._mode in ("table", "ensemble") and not tb["fold"]
                 and self._wait_tab is not None and self.obs_type == "cells"):
@@ -978,12 +977,7 @@ class GridRoadVectorEnv(GridVectorBase):
         else:
             self._pending = None
             out = self._outcome_array(None, None)
-        T = self._true
-        return obs, rew, term, trunc, {
-            "action_mask": mask, "_action_mask": T, "illegal": illegal, "_illegal": T, "outcome": out,
-            "_outcome": T, "agent_score": agent_score.copy(), "_agent_score": T, "human_score": human_score.copy(),
-            "_human_score": T, "t": t.copy(), "_t": T, "humans": self._humans_arr, "_humans": T,
-            "participant": self._participants_info(), "_participant": T}
+        return obs, rew, term, trunc, self._info_dict(mask, illegal, out)
 
     def _fold_waits(self, tabs: dict, mv: Moves, states: np.ndarray, r_of_j: np.ndarray) -> None:
         """A deterministic human with whole-number rewards: the parked agent's wait folded into the step
@@ -1152,12 +1146,7 @@ class GridRoadVectorEnv(GridVectorBase):
             self._pending = None
             out = self._outcome_array(None, None)
         self._r = jn
-        T = self._true
-        return obs, rew, term, trunc, {
-            "action_mask": tb["mask"].take(jn, axis=0, mode="clip"), "_action_mask": T, "illegal": illegal,
-            "_illegal": T, "outcome": out, "_outcome": T, "agent_score": agent_score.copy(), "_agent_score": T,
-            "human_score": human_score.copy(), "_human_score": T, "t": t.copy(), "_t": T,
-            "humans": self._humans_arr, "_humans": T, "participant": self._participants_info(), "_participant": T}
+        return obs, rew, term, trunc, self._info_dict(tb["mask"].take(jn, axis=0, mode="clip"), illegal, out)
 
     def _play_out_lean(self, P: np.ndarray, jn, t, sc, rew, oc) -> None:
         """:meth:`_play_out` for :meth:`_step_lean` (compact states ``jn``, both scores in ``sc``): the
@@ -1429,14 +1418,19 @@ class GridRoadVectorEnv(GridVectorBase):
         return _copy_info(self._participant_info)
 
     def _infos(self, illegal, oc):
-        """The batched info (the ``_key`` masks and ``humans`` are shared read-only arrays: all True / the
-        SPEC in every env)."""
+        """The batched info of the general step (:meth:`_info_dict`)."""
+        return self._info_dict(self._mask_tab.take(self.j, axis=0), illegal, self._outcomes(oc))
+
+    def _info_dict(self, mask, illegal, outcome) -> dict:
+        """The batched info from the step's action masks, illegal flags and outcome names, with copies of the
+        scores and steps (the ``_key`` masks and ``humans`` are shared read-only arrays: all True / the SPEC in
+        every env); every step form returns this one."""
         t = self._true
-        return {"action_mask": self._mask_tab.take(self.j, axis=0), "_action_mask": t, "illegal": illegal,
-                "_illegal": t, "outcome": self._outcomes(oc), "_outcome": t,
-                "agent_score": self.agent_score.copy(), "_agent_score": t, "human_score": self.human_score.copy(),
-                "_human_score": t, "t": self.t.copy(), "_t": t, "humans": self._humans_arr, "_humans": t,
-                "participant": self._participants_info(), "_participant": t}
+        return {"action_mask": mask, "_action_mask": t, "illegal": illegal, "_illegal": t, "outcome": outcome,
+                "_outcome": t, "agent_score": self.agent_score.copy(), "_agent_score": t,
+                "human_score": self.human_score.copy(), "_human_score": t, "t": self.t.copy(), "_t": t,
+                "humans": self._humans_arr, "_humans": t, "participant": self._participants_info(),
+                "_participant": t}
 
     # --- the human ---------------------------------------------------------------------------
     def _human(self, rows: np.ndarray | None, j: np.ndarray, t: np.ndarray, pend: np.ndarray | None) -> np.ndarray:
